@@ -1,0 +1,179 @@
+"""Extended state observers on the data model: the IESO of the paper and a classic linear ESO.
+
+SPEC §4, paper (3.6)–(3.7). The observer tracks the output and the disturbance *rate*
+``f = d/T`` [units of y per second]:
+
+    e(k)     = y(k) − ŷ(k)
+    ŷ(k+1)   = ŷ(k) + m(k) + T (f_ff(k) + f̂(k)) + T β1 e(k)
+    f̂(k+1)   = lim_ξ( f̂(k) + T β2 e(k) )
+    d̂(k)     = T (f_ff(k) + f̂(k))
+
+The model increment ``m(k)`` is what distinguishes the two observers (a static choice):
+
+* ``model="pg"`` — the data-driven IESO: ``m(k) = φ̂(k)ᵀ ΔH(k)``, the MFAC data model with the
+  pseudo-gradient of the controller it serves. Used with the trial-to-trial feedforward ``f_ff``
+  (:func:`mfacjax.sim.run_trials`, learning gain ``γ``).
+* ``model="nominal"`` — the classic linear ESO (Gao): ``m(k) = b0 Δu(k)`` with a fixed nominal
+  input gain ``b0``, no PG, and (in the studies) no trial axis (``γ = 0``).
+
+Gains (static ``gains``): ``"bandwidth"`` (default) ``β1 = 2ω0, β2 = ω0²`` puts both poles of the
+error dynamics at ``z = 1 − Tω0`` (stable for ``0 < Tω0 < 2``); ``"paper"`` is the paper's literal
+``β1 = β2 = ω0`` (error poles are the roots of ``w² + Tω0 w + T²ω0``, ``z = 1 + w``).
+Limiter (static ``limiter``): ``"rate"`` (default) bounds the per-step change of ``f̂`` by ``ξ``
+(the paper's (3.6) case split read as a rate limit); ``"magnitude"`` bounds ``|f̂| ≤ ξ``.
+
+Order inside step ``k``: :meth:`ESO.estimate` gives ``d̂(k)`` from the state (it needs no
+``e(k)``), the controller runs, then :meth:`ESO.step` does the correction with ``e(k)`` and the
+prediction of ``ŷ(k+1)`` with the *applied* ``ΔH(k)``. This is the causal order of SPEC §4.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from mfacjax._validate import _concrete, check_interval
+from mfacjax.angles import wrap_pi
+
+MODELS = ("pg", "nominal")
+GAINS = ("bandwidth", "paper")
+LIMITERS = ("rate", "magnitude")
+
+
+class ObserverParams(NamedTuple):
+    """Traced observer parameters (all shape ()).
+
+    omega0: bandwidth ω0 [rad/s], ``0 < T ω0 < 2`` for bandwidth gains.
+    T:      sample period [s] (1 for the discrete benchmarks).
+    xi:     limiter bound ξ > 0 (inf: no limit) [units of y / s, per step for ``"rate"``].
+    b0:     nominal input gain of the classic ESO (unused by ``model="pg"``).
+    gamma:  trial-to-trial learning gain γ ∈ [0, 1] (used by :func:`mfacjax.sim.run_trials`).
+    """
+
+    omega0: Array
+    T: Array
+    xi: Array
+    b0: Array
+    gamma: Array
+
+
+class ObserverState(NamedTuple):
+    """``z = [ŷ(k), f̂(k)]``, shape (2,) (one carry leaf)."""
+
+    z: Array
+
+    @property
+    def y_hat(self) -> Array:
+        return self.z[..., 0]
+
+    @property
+    def f_hat(self) -> Array:
+        return self.z[..., 1]
+
+
+class ObserverInputs(NamedTuple):
+    """At step ``k``: measured ``y(k)``, PG model increment ``φ̂(k)ᵀΔH(k)``, applied ``Δu(k)``,
+    feedforward ``f_ff(k)``; each shape ()."""
+
+    y: Array
+    pg_increment: Array
+    du: Array
+    f_ff: Array
+
+
+class ObserverOutputs(NamedTuple):
+    e: Array      # innovation e(k) = y(k) − ŷ(k)
+    f_hat: Array  # f̂(k), the value that made d̂(k)
+
+
+def observer_poles(gains: str, T: float, omega0: float) -> np.ndarray:
+    """Poles ``z`` of the linear error dynamics ``[[1 − Tβ1, T], [−Tβ2, 1]]`` (SPEC §4)."""
+    b1, b2 = (2.0 * omega0, omega0**2) if gains == "bandwidth" else (omega0, omega0)
+    return np.linalg.eigvals(np.array([[1.0 - T * b1, T], [-T * b2, 1.0]]))
+
+
+@dataclasses.dataclass(frozen=True)
+class ESO:
+    """Second-order extended state observer on the MFAC data model (static configuration)."""
+
+    model: str = "pg"
+    gains: str = "bandwidth"
+    limiter: str = "rate"
+    wrap_angle: bool = False
+
+    def __post_init__(self) -> None:
+        for name, value, allowed in (("model", self.model, MODELS), ("gains", self.gains, GAINS), ("limiter", self.limiter, LIMITERS)):
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+
+    @property
+    def name(self) -> str:
+        return "IESO" if self.model == "pg" else "ESO"
+
+    def params(
+        self,
+        omega0: float = 0.5,
+        T: float = 1.0,
+        xi: float = math.inf,
+        b0: float = 1.0,
+        gamma: float = 0.0,
+        dtype=None,
+    ) -> ObserverParams:
+        """Validated observer parameters; raises ``ValueError`` naming the parameter and range."""
+        check_interval("omega0", omega0, 0.0)
+        check_interval("T", T, 0.0)
+        check_interval("xi", xi, 0.0, math.inf, hi_open=False)
+        check_interval("gamma", gamma, 0.0, 1.0, lo_open=False, hi_open=False)
+        w, t = _concrete(omega0), _concrete(T)
+        if w is not None and t is not None:
+            if self.gains == "bandwidth":
+                check_interval("T*omega0", float(t * w), 0.0, 2.0)
+            elif np.max(np.abs(observer_poles(self.gains, float(t), float(w)))) >= 1.0:
+                raise ValueError(
+                    f"T*omega0 = {float(t * w):g} gives unstable observer poles with gains='paper' "
+                    f"(|z| must be < 1, got {observer_poles(self.gains, float(t), float(w))})"
+                )
+        return ObserverParams(*(jnp.asarray(v, dtype=dtype) for v in (omega0, T, xi, b0, gamma)))
+
+    def init(self, params: ObserverParams, y0: float | Array = 0.0) -> ObserverState:
+        """``ŷ(0) = y0`` (the first measurement), ``f̂(0) = 0``."""
+        dt = params.omega0.dtype
+        return ObserverState(z=jnp.stack([jnp.zeros((), dt) + y0, jnp.zeros((), dt)]))
+
+    def estimate(self, params: ObserverParams, state: ObserverState, f_ff: Array) -> Array:
+        """``d̂(k) = T (f_ff(k) + f̂(k))`` — the estimate used by the PG update and the law."""
+        return params.T * (f_ff + state.f_hat)
+
+    def step(self, params: ObserverParams, state: ObserverState, inputs: ObserverInputs) -> tuple[ObserverState, ObserverOutputs]:
+        """Correction with ``e(k)`` and prediction of ``ŷ(k+1)``, ``f̂(k+1)`` (SPEC §4, paper 3.6)."""
+        T, w = params.T, params.omega0
+        b1, b2 = (2.0 * w, w * w) if self.gains == "bandwidth" else (w, w)
+        y_hat, f_hat = state.y_hat, state.f_hat
+        e = inputs.y - y_hat
+        if self.wrap_angle:
+            e = wrap_pi(e)
+        m = inputs.pg_increment if self.model == "pg" else params.b0 * inputs.du
+        y_hat_next = y_hat + m + T * (inputs.f_ff + f_hat) + T * b1 * e
+        if self.wrap_angle:
+            y_hat_next = wrap_pi(y_hat_next)
+        increment = T * b2 * e
+        if self.limiter == "rate":
+            f_next = f_hat + jnp.clip(increment, -params.xi, params.xi)
+        else:
+            f_next = jnp.clip(f_hat + increment, -params.xi, params.xi)
+        return ObserverState(z=jnp.stack([y_hat_next, f_next])), ObserverOutputs(e=e, f_hat=f_hat)
+
+
+def ieso(**kwargs) -> ESO:
+    """The paper's data-driven iterative ESO (``model="pg"``)."""
+    return ESO(model="pg", **kwargs)
+
+
+def linear_eso(**kwargs) -> ESO:
+    """Classic linear ESO with a nominal input gain ``b0`` (``model="nominal"``)."""
+    return ESO(model="nominal", **kwargs)

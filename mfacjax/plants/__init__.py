@@ -1,0 +1,21 @@
+"""Plants, selectable by name with :func:`get_plant`."""
+
+from mfacjax.plants.benchmarks import (
+    HouSwitched,
+    PaperBenchmark,
+    PlantInputs,
+    PlantState,
+)
+
+PLANTS = {"paper": PaperBenchmark, "hou_switched": HouSwitched}
+
+
+def get_plant(name: str):
+    """Plant component by name: one of ``PLANTS``."""
+    try:
+        return PLANTS[name]()
+    except KeyError:
+        raise ValueError(f"plant must be one of {sorted(PLANTS)}, got {name!r}") from None
+
+
+__all__ = ["HouSwitched", "PaperBenchmark", "PlantInputs", "PlantState", "PLANTS", "get_plant"]
