@@ -31,7 +31,7 @@ from mfacjax._validate import check_int, check_interval
 from mfacjax.angles import wrap_pi
 from mfacjax.controllers.mfac import MFAC, MFACInputs, MFACParams, MFACState
 from mfacjax.environment import Environment, EnvParams, EnvState
-from mfacjax.observers import ESO, ObserverInputs, ObserverParams, ObserverState
+from mfacjax.observers import ESO, ObserverInputs, ObserverParams, ObserverState, learn_feedforward
 from mfacjax.plants.benchmarks import PlantInputs, PlantState
 
 RECORD_MODES = ("full", "metrics")
@@ -347,7 +347,7 @@ class Trials(NamedTuple):
     traj: LoopOutputs | None
 
 
-def _run_trials(loop, params, key, y_ref, n_trials, carry_pg, keep, checkpoint):
+def _run_trials(loop, params, key, y_ref, n_trials, carry_pg, keep, checkpoint, lead, q_window):
     K = y_ref.shape[-1] - 1
     dt = params.controller.rho.dtype
     gamma = params.observer.gamma if params.observer is not None else jnp.zeros((), dt)
@@ -356,8 +356,8 @@ def _run_trials(loop, params, key, y_ref, n_trials, carry_pg, keep, checkpoint):
         f_ff, phi1 = carry
         p = params._replace(controller=params.controller._replace(pg=params.controller.pg._replace(phi1=phi1)))
         r = _rollout(loop, p, jax.random.fold_in(key, j), y_ref, f_ff, "full", checkpoint, 1)
-        # SPEC §4 iteration axis: f_ff,j+1(k) = f_ff,j(k) + γ f̂_j(k).
-        f_next = f_ff + gamma * r.traj.f_hat
+        # SPEC §4 iteration axis, with phase lead and Q-filter (see learn_feedforward).
+        f_next = learn_feedforward(f_ff, r.traj.f_hat, gamma, lead=lead, q_window=q_window)
         # Carrying the PG means the next trial's initial and reset value φ̂(1) is this trial's
         # final estimate (the reset rule fires at k = 0, where ΔH(−1) = 0).
         phi_next = r.final.controller.phi if carry_pg else phi1
@@ -377,7 +377,7 @@ def _run_trials(loop, params, key, y_ref, n_trials, carry_pg, keep, checkpoint):
     return Trials(metrics=metrics, diverged=cat(div, last_out[1]), last=last, f_ff=f_final, traj=traj_all)
 
 
-@functools.partial(jax.jit, static_argnames=("loop", "n_trials", "carry_pg", "keep", "checkpoint"))
+@functools.partial(jax.jit, static_argnames=("loop", "n_trials", "carry_pg", "keep", "checkpoint", "lead", "q_window"))
 def run_trials(
     loop: ClosedLoop,
     params: LoopParams,
@@ -388,6 +388,8 @@ def run_trials(
     carry_pg: bool = False,
     keep: str = "last",
     checkpoint: bool = False,
+    lead: int = 3,
+    q_window: int = 5,
 ) -> Trials:
     """Repeat the same task for ``n_trials`` trials, learning ``f_ff`` between them (SPEC §4).
 
@@ -401,9 +403,11 @@ def run_trials(
       n_trials: J ≥ 1 (static).
       carry_pg: start trial j+1 from trial j's final PG estimate instead of φ̂(1).
       keep: ``"last"`` (full trajectory of the last trial only) or ``"all"`` (every trial).
+      lead, q_window: phase lead and Q-filter width of the learning update
+        (:func:`mfacjax.observers.learn_feedforward`; ``lead=0, q_window=1`` is SPEC §4 literally).
     """
     check_int("trials", n_trials, 1)
     if keep not in ("last", "all"):
         raise ValueError(f"keep must be 'last' or 'all', got {keep!r}")
-    f = lambda key: _run_trials(loop, params, key, y_ref, n_trials, carry_pg, keep, checkpoint)
+    f = lambda key: _run_trials(loop, params, key, y_ref, n_trials, carry_pg, keep, checkpoint, lead, q_window)
     return jax.vmap(f)(keys)
