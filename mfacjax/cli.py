@@ -28,7 +28,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.trials is not None and args.scenario != "observer":
+        parser.error(f"--trials applies to the observer study only, not {args.scenario}")
     from mfacjax.studies import make_study, write
 
     study = make_study(args.scenario, seeds=args.seeds, steps=args.steps, trials=args.trials)
@@ -43,7 +46,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         for name, res in summary["schemes"].items():
             m = res["metrics"]
-            print(f"  {name:5s} RMSE = {m['rmse']['mean']:.5f} ± {m['rmse']['std']:.5f}  diverged {m['diverged']}/{summary['config']['seeds']}")
+            rmse = "None (every seed diverged)" if m["rmse"]["mean"] is None else f"{m['rmse']['mean']:.5f} ± {m['rmse']['std']:.5f}"
+            print(f"  {name:5s} RMSE = {rmse}  diverged {m['diverged']}/{summary['config']['seeds']}")
     return 0
 
 

@@ -451,3 +451,12 @@ def test_main_reports_fully_diverged_schemes(tmp_path, monkeypatch):
         assert m["diverged"] == N_SEEDS
         assert m["rmse"] == {"mean": None, "std": None}
         assert re.search(rf"^\s*{key}\s+RMSE\b.*diverged {N_SEEDS}/{N_SEEDS}", stdout, re.M), stdout
+
+
+def test_trials_rejected_for_benchmark_scenarios(tmp_path, capsys):
+    """--trials only means something for the observer study; elsewhere it is an error, not ignored."""
+    with pytest.raises(SystemExit) as exc:
+        main(["reproduce", "scenario1", "--trials", "3", "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2
+    assert "--trials" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
