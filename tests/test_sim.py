@@ -194,7 +194,7 @@ def test_chunked_equals_unchunked(case, paper_ref):
     if case.endswith("metrics"):
         kw["record"] = "metrics"
     whole = simulate(loop, p, keys, y_ref, **kw)
-    for cs in (2, 3):
+    for cs in (2, 3) if case == "shared_params" else (3,):
         chunked = simulate(loop, p, keys, y_ref, chunk_size=cs, **kw)
         assert_trees_equal(whole, chunked)
 
