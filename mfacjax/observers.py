@@ -97,6 +97,19 @@ def observer_poles(gains: str, T: float, omega0: float) -> np.ndarray:
     return np.linalg.eigvals(np.array([[1.0 - T * b1, T], [-T * b2, 1.0]]))
 
 
+def observer_stable(gains: str, T: float, omega0: float, margin: float = 1e-12) -> bool:
+    """Jury test of ``z² − (2 − Tβ1) z + (1 − Tβ1 + T²β2)``: both poles strictly inside |z| < 1.
+
+    Decided on the coefficients, not on computed roots: with the paper's gains at ``T = 1`` the
+    constant term is exactly 1 (poles on the unit circle) and root-finding rounding would let
+    half of those configurations through.
+    """
+    b1, b2 = (2.0 * omega0, omega0**2) if gains == "bandwidth" else (omega0, omega0)
+    a1 = -(2.0 - T * b1)
+    a0 = 1.0 - T * b1 + T * T * b2
+    return abs(a0) < 1.0 - margin and 1.0 + a1 + a0 > margin and 1.0 - a1 + a0 > margin
+
+
 @dataclasses.dataclass(frozen=True)
 class ESO:
     """Second-order extended state observer on the MFAC data model (static configuration)."""
@@ -133,10 +146,11 @@ class ESO:
         if w is not None and t is not None:
             if self.gains == "bandwidth":
                 check_interval("T*omega0", float(t * w), 0.0, 2.0)
-            elif np.max(np.abs(observer_poles(self.gains, float(t), float(w)))) >= 1.0:
+            elif not observer_stable(self.gains, float(t), float(w)):
                 raise ValueError(
-                    f"T*omega0 = {float(t * w):g} gives unstable observer poles with gains='paper' "
-                    f"(|z| must be < 1, got {observer_poles(self.gains, float(t), float(w))})"
+                    f"T*omega0 = {float(t * w):g} (T={float(t):g}, omega0={float(w):g}) with gains='paper' gives poles "
+                    f"{observer_poles(self.gains, float(t), float(w))}; |z| must be < 1 "
+                    "(stable iff T < 1, T*omega0*(1 - T) < 2 and T*omega0*(2 - T) < 4; never at T = 1)"
                 )
         return ObserverParams(*(jnp.asarray(v, dtype=dtype) for v in (omega0, T, xi, b0, gamma)))
 
@@ -219,10 +233,13 @@ def learn_feedforward(f_ff: Array, f_hat: Array, gamma: Array, *, lead: int = 3,
         raise ValueError(f"q_window must be an odd integer >= 1, got {q_window}")
     K = f_hat.shape[-1]
     pad = [(0, 0)] * (f_hat.ndim - 1)
-    shifted = jnp.concatenate([f_hat[..., lead:], jnp.zeros(f_hat.shape[:-1] + (min(lead, K),), f_hat.dtype)], axis=-1)[..., :K]
-    if q_window > 1:
+    # Filter the led signal on its own support (edge-padded), then append the `lead` samples that
+    # learn nothing: filtering after the zero padding would leak those zeros into the last samples.
+    led = f_hat[..., min(lead, K):]
+    if q_window > 1 and led.shape[-1] > 0:
         h = q_window // 2
-        padded = jnp.pad(shifted, pad + [(h, h)], mode="edge")
+        padded = jnp.pad(led, pad + [(h, h)], mode="edge")
         c = jnp.cumsum(jnp.pad(padded, pad + [(1, 0)]), axis=-1)
-        shifted = (c[..., q_window:] - c[..., :-q_window]) / q_window
+        led = (c[..., q_window:] - c[..., :-q_window]) / q_window
+    shifted = jnp.concatenate([led, jnp.zeros(f_hat.shape[:-1] + (min(lead, K),), f_hat.dtype)], axis=-1)
     return f_ff + gamma * shifted
