@@ -63,5 +63,18 @@ def check_order(lo_name: str, lo: Any, hi_name: str, hi: Any) -> None:
     a, b = _concrete(lo), _concrete(hi)
     if a is None or b is None:
         return
+    if np.any(np.isnan(a)) or np.any(np.isnan(b)):
+        raise ValueError(f"{lo_name} and {hi_name} must not be NaN (use -inf/inf for no limit), got {lo_name}={a}, {hi_name}={b}")
     if np.any(a >= b):
         raise ValueError(f"{lo_name} must be < {hi_name}, got {lo_name}={a}, {hi_name}={b}")
+
+
+def float_dtype(dtype=None):
+    """``dtype`` or JAX's default float (float32, or float64 with x64 enabled), never weak.
+
+    Parameters built from Python floats would otherwise be *weakly typed*, and ``jit`` would
+    compile again the first time the same gain arrives as a NumPy or JAX array.
+    """
+    import jax.numpy as jnp
+
+    return jnp.result_type(float) if dtype is None else dtype

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from mfacjax._validate import check_interval
+from mfacjax._validate import check_interval, float_dtype
 
 DISTURBANCES = ("none", "step", "sine", "random_walk")
 
@@ -91,7 +91,7 @@ class Environment:
         check_interval("noise_std", noise_std, 0.0, math.inf, lo_open=False)
         check_interval("period", period, 0.0)
         check_interval("walk_std", walk_std, 0.0, math.inf, lo_open=False)
-        return EnvParams(*(jnp.asarray(v, dtype=dtype) for v in (noise_std, amplitude, k0, period, walk_std)))
+        return EnvParams(*(jnp.asarray(v, dtype=float_dtype(dtype)) for v in (noise_std, amplitude, k0, period, walk_std)))
 
     def init(self, params: EnvParams, key: Array) -> EnvState:
         return EnvState(key=key, walk=jnp.zeros((), params.amplitude.dtype))

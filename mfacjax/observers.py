@@ -37,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from mfacjax._validate import _concrete, check_interval
+from mfacjax._validate import _concrete, check_interval, float_dtype
 from mfacjax.angles import wrap_pi
 
 MODELS = ("pg", "nominal")
@@ -152,7 +152,7 @@ class ESO:
                     f"{observer_poles(self.gains, float(t), float(w))}; |z| must be < 1 "
                     "(stable iff T < 1, T*omega0*(1 - T) < 2 and T*omega0*(2 - T) < 4; never at T = 1)"
                 )
-        return ObserverParams(*(jnp.asarray(v, dtype=dtype) for v in (omega0, T, xi, b0, gamma)))
+        return ObserverParams(*(jnp.asarray(v, dtype=float_dtype(dtype)) for v in (omega0, T, xi, b0, gamma)))
 
     def init(self, params: ObserverParams, y0: float | Array = 0.0) -> ObserverState:
         """``ŷ(0) = y0`` (the first measurement), ``f̂(0) = 0``."""

@@ -15,6 +15,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
+from mfacjax._validate import float_dtype
+
 
 class PlantState(NamedTuple):
     """Plant memory, shape (n,); ``x[0]`` is always the current output ``y(k)``."""
@@ -53,7 +55,7 @@ class PaperBenchmark:
     n_state: int = 1
 
     def params(self, a_bias: float = 1.0, a_amp: float = 1.0, a_period: float = 1500.0, dtype=None) -> PaperBenchmarkParams:
-        return PaperBenchmarkParams(*(jnp.asarray(v, dtype=dtype) for v in (a_bias, a_amp, a_period)))
+        return PaperBenchmarkParams(*(jnp.asarray(v, dtype=float_dtype(dtype)) for v in (a_bias, a_amp, a_period)))
 
     def init(self, params: PaperBenchmarkParams, y0: float | Array = 0.0) -> PlantState:
         return PlantState(x=jnp.zeros((1,), params.a_bias.dtype) + y0)
@@ -91,7 +93,7 @@ class HouSwitched:
     n_state: int = 4
 
     def params(self, k_switch: float = 500.0, dtype=None) -> HouSwitchedParams:
-        return HouSwitchedParams(k_switch=jnp.asarray(k_switch, dtype=dtype))
+        return HouSwitchedParams(k_switch=jnp.asarray(k_switch, dtype=float_dtype(dtype)))
 
     def init(self, params: HouSwitchedParams, y0: float | Array = 0.0) -> PlantState:
         return PlantState(x=jnp.zeros((4,), params.k_switch.dtype).at[0].set(y0))
