@@ -6,7 +6,13 @@ position of the pivot element ``φ_p = φ_{Ly+1}`` (0-based index ``Ly``).
 
 Shapes: ``phi``, ``dH_prev``, ``phi1`` are ``(..., L)``; ``dy``, ``dhat_prev`` are ``(...)``.
 The functions are written with element-wise products and sums (no ``dot``), so that under
-``vmap`` XLA fuses them into one loop instead of dispatching tiny batched matrix products.
+``vmap`` XLA fuses them into one loop instead of dispatching tiny batched matrix products. The
+update is moreover computed element by element of the short, static last axis (sums unrolled into
+left folds of adds, :func:`fold_sum`): a ``reduce`` over a minor axis of length ``L`` would be a
+kernel of its own per step under ``vmap``, and vector-valued intermediates would be materialized
+as (B, L) arrays, whereas the element-wise form fuses with everything around it and lets
+:func:`mfacjax.sim.rollout` carry each element of ``φ̂`` and ``ΔH`` as a separate
+batch-contiguous array. The arithmetic of every element is the same as in the vector form.
 """
 
 from __future__ import annotations
@@ -16,7 +22,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
-from mfacjax._validate import check_interval
+from mfacjax._validate import check_interval, float_dtype
 
 
 class PGParams(NamedTuple):
@@ -34,12 +40,42 @@ class PGParams(NamedTuple):
     phi1: Array
 
 
+def unstack(x: Array) -> list[Array]:
+    """The elements ``x[..., i]`` of the (short, static) last axis, as a list."""
+    return [x[..., i] for i in range(x.shape[-1])]
+
+
+def fold_sum(terms, like: Array | None = None) -> Array:
+    """``(…((t₀ + t₁) + t₂) …)`` — the left fold of XLA's sequential reduce; 0 for no terms."""
+    terms = list(terms)
+    if not terms:
+        return jnp.zeros((), like.dtype if like is not None else None)
+    s = terms[0]
+    for t in terms[1:]:
+        s = s + t
+    return s
+
+
+def sum_last(x: Array) -> Array:
+    """``Σ_i x[..., i]`` over the (short, static) last axis, unrolled (see module docstring)."""
+    if x.shape[-1] == 0:
+        return jnp.zeros(x.shape[:-1], x.dtype)
+    return fold_sum(unstack(x))
+
+
+def dot_last(a: Array, b: Array) -> Array:
+    """``Σ_i a[..., i] b[..., i]``, unrolled: element-wise products, then :func:`fold_sum`."""
+    if a.shape[-1] == 0:
+        return jnp.zeros(jnp.broadcast_shapes(a.shape, b.shape)[:-1], jnp.result_type(a, b))
+    return fold_sum(x * y for x, y in zip(unstack(a), unstack(b)))
+
+
 def pg_params(eta, mu, eps, phi1, *, pivot: int, dtype=None) -> PGParams:
     """Validated :class:`PGParams`; ``pivot`` is the 0-based index of ``φ_p`` (= ``Ly``)."""
     check_interval("eta", eta, 0.0, 1.0, hi_open=False)
     check_interval("mu", mu, 0.0)
     check_interval("epsilon", eps, 0.0)
-    phi1 = jnp.asarray(phi1, dtype=dtype)
+    phi1 = jnp.asarray(phi1, dtype=float_dtype(dtype))
     if phi1.ndim != 1 or not (0 <= pivot < phi1.shape[0]):
         raise ValueError(f"phi1 must be a vector of length L > pivot index {pivot}, got shape {phi1.shape}")
     try:
@@ -83,16 +119,26 @@ def projection_update(
     Returns:
       ``φ̂(k)``, shape (L,).
     """
-    h2 = jnp.sum(dH_prev * dH_prev, axis=-1)
-    innovation = dy - jnp.sum(phi_prev * dH_prev, axis=-1) - dhat_prev
+    return jnp.stack(_projection_update(params, unstack(phi_prev), unstack(dH_prev), dy, dhat_prev, pivot), axis=-1)
+
+
+def _projection_update(params: PGParams, phi_prev: list, dH_prev: list, dy, dhat_prev, pivot: int) -> list:
+    """:func:`projection_update` on the lists of elements of ``φ̂(k−1)`` and ``ΔH(k−1)``.
+
+    Written element by element so that nothing of shape (…, L) is formed between the carried
+    elements and the returned ones (see :func:`mfacjax.sim.rollout`); the arithmetic of every
+    element is exactly that of the vector form.
+    """
+    h2 = fold_sum(h * h for h in dH_prev)
+    innovation = dy - fold_sum(f * h for f, h in zip(phi_prev, dH_prev)) - dhat_prev
     gain = params.eta * innovation / (params.mu + h2)
-    phi = phi_prev + gain[..., None] * dH_prev
+    phi = [f + gain * h for f, h in zip(phi_prev, dH_prev)]
     # Norms are compared squared: the gradient of ‖x‖ is undefined at x = 0 (and ΔH(−1) = 0 at
     # start-up), whereas ‖x‖² is smooth there and the comparison is equivalent.
     eps2 = params.eps * params.eps
     reset = (
-        (jnp.sum(phi * phi, axis=-1) <= eps2)
+        (fold_sum(f * f for f in phi) <= eps2)
         | (h2 <= eps2)
-        | (jnp.sign(phi[..., pivot]) != jnp.sign(params.phi1[..., pivot]))
+        | (jnp.sign(phi[pivot]) != jnp.sign(params.phi1[..., pivot]))
     )
-    return jnp.where(reset[..., None], params.phi1, phi)
+    return [jnp.where(reset, p1, f) for p1, f in zip(unstack(params.phi1), phi)]

@@ -31,6 +31,7 @@ from mfacjax._validate import check_int, check_interval
 from mfacjax.angles import wrap_pi
 from mfacjax.controllers.mfac import MFAC, MFACInputs, MFACParams, MFACState
 from mfacjax.environment import Environment, EnvParams, EnvState
+from mfacjax.estimators import dot_last
 from mfacjax.observers import ESO, ObserverInputs, ObserverParams, ObserverState, learn_feedforward
 from mfacjax.plants.benchmarks import PlantInputs, PlantState
 
@@ -154,7 +155,7 @@ class ClosedLoop:
         if self.observer is not None:
             obs_in = ObserverInputs(
                 y=y_meas,
-                pg_increment=jnp.sum(c.phi * c.dH),
+                pg_increment=dot_last(c.phi, c.dH),
                 du=c.dH[self.controller.pivot],
                 f_ff=f_ff,
             )
@@ -181,10 +182,19 @@ class ClosedLoop:
         # Once diverged, the dynamic state is frozen at its last valid value: outputs stay finite
         # and the flag (with k_diverged) carries the information instead of NaN or inf.
         keep = (state.plant, state.controller, state.observer, state.env)
-        frozen = jax.tree.map(lambda old, nw: jnp.where(diverged, old, nw), keep, (plant, ctrl, obs, env))
+        frozen = jax.tree.map(lambda old, nw: _select(diverged, old, nw), keep, (plant, ctrl, obs, env))
         new = new._replace(plant=frozen[0], controller=frozen[1], observer=frozen[2], env=frozen[3])
         out = LoopOutputs(y=y, y_meas=y_meas, u=c.u, phi=c.phi, dhat=dhat, d=dist.d, f_hat=f_hat)
         return new, out
+
+
+def _select(pred: Array, old: Array, new: Array) -> Array:
+    """``jnp.where(pred, old, new)`` for a per-run state leaf; small vector leaves element by
+    element, so that the select fuses with the split carry of :func:`rollout` (same values)."""
+    if not _splittable(new):
+        return jnp.where(pred, old, new)
+    o, n = old.reshape(-1), new.reshape(-1)
+    return jnp.stack([jnp.where(pred, o[i], n[i]) for i in range(n.size)]).reshape(new.shape)
 
 
 class Rollout(NamedTuple):
@@ -210,6 +220,36 @@ class Rollout(NamedTuple):
         return jnp.concatenate([self.traj.y, self.y_final[..., None]], axis=-1)
 
 
+# Largest per-run state leaf that the scan carries split into scalars (see _split_carry).
+_SPLIT_MAX = 64
+
+
+def _splittable(x: Array) -> bool:
+    return x.ndim >= 1 and x.size <= _SPLIT_MAX and not jnp.issubdtype(x.dtype, jax.dtypes.prng_key)
+
+
+def _split_carry(state):
+    """Carry layout of the time scan: every small vector leaf of the per-run state (``φ̂``, ``ΔH``,
+    ``[y, u, d̂]``, the metrics accumulator, plant and observer states) becomes a tuple of scalars.
+
+    Under ``vmap`` each scalar is one contiguous array of shape (B,) (struct of arrays, batch axis
+    minor) instead of an array of shape (B, n) with the short axis minor. The step itself is
+    unchanged: :func:`_join_carry` restacks the vectors at the top of the body and XLA folds every
+    ``slice(concatenate(…))`` away, so one step compiles to a few element-wise loops over the
+    batch. Pure data movement: results are bit-identical to carrying the vectors.
+    """
+    leaves, treedef = jax.tree.flatten(state)
+    parts = [tuple(x.reshape(-1)[i] for i in range(x.size)) if _splittable(x) else x for x in leaves]
+    shapes = [x.shape if _splittable(x) else None for x in leaves]
+    return parts, (treedef, shapes)
+
+
+def _join_carry(parts, layout):
+    treedef, shapes = layout
+    leaves = [x if shp is None else jnp.stack(x).reshape(shp) for x, shp in zip(parts, shapes)]
+    return jax.tree.unflatten(treedef, leaves)
+
+
 def _rollout(
     loop: ClosedLoop,
     params: LoopParams,
@@ -228,12 +268,14 @@ def _rollout(
         f_ff=jnp.zeros((K,), dt) if f_ff is None else jnp.asarray(f_ff, dt),
     )
     step = jax.checkpoint(loop.step) if checkpoint else loop.step
+    carry0, layout = _split_carry(loop.init(params, key))
 
-    def body(state, x):
-        state, out = step(params, state, x)
-        return state, (out if record == "full" else None)
+    def body(carry, x):
+        state, out = step(params, _join_carry(carry, layout), x)
+        return _split_carry(state)[0], (out if record == "full" else None)
 
-    final, traj = jax.lax.scan(body, loop.init(params, key), xs, unroll=unroll)
+    carry, traj = jax.lax.scan(body, carry0, xs, unroll=unroll)
+    final = _join_carry(carry, layout)
     return Rollout(
         traj=traj,
         y_final=loop.plant.output(final.plant),

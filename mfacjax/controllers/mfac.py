@@ -24,9 +24,9 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jax import Array
 
-from mfacjax._validate import check_int, check_interval, check_order
+from mfacjax._validate import check_int, check_interval, check_order, float_dtype
 from mfacjax.angles import wrap_pi
-from mfacjax.estimators import PGParams, pg_params, projection_update
+from mfacjax.estimators import PGParams, _projection_update, fold_sum, pg_params, projection_update, unstack  # noqa: F401
 
 
 class MFACParams(NamedTuple):
@@ -148,7 +148,7 @@ class MFAC:
         Raises ``ValueError`` naming the parameter and its allowed range.
         """
         check_interval("lambda", lam, 0.0)
-        rho_arr = jnp.asarray(rho, dtype=dtype)
+        rho_arr = jnp.asarray(rho, dtype=float_dtype(dtype))
         if rho_arr.ndim == 0:
             rho_arr = jnp.full((self.L,), rho_arr)
         if rho_arr.shape != (self.L,):
@@ -197,13 +197,18 @@ class MFAC:
         if self.wrap_angle:
             dy, err = wrap_pi(dy), wrap_pi(err)
 
-        phi = projection_update(params.pg, state.phi, state.dH, dy, state.dhat_prev, pivot=p)
+        # Element by element of φ̂ and ΔH (see mfacjax.estimators): the same arithmetic as the
+        # vector form, but nothing of shape (…, L) is formed between the carried elements.
+        dH_prev = unstack(state.dH)
+        phi = _projection_update(params.pg, unstack(state.phi), dH_prev, dy, state.dhat_prev, p)
 
         # Δy(k), …, Δy(k−Ly+1) and Δu(k−1), …, Δu(k−Lu+1): ΔH(k) without its Δu(k) element.
-        dy_win = jnp.concatenate([dy[None], state.dH[: Ly - 1]]) if Ly > 0 else state.dH[:0]
-        du_past = state.dH[Ly : self.L - 1]
-        rho = params.rho
-        correction = jnp.sum(rho[:Ly] * phi[:Ly] * dy_win) + jnp.sum(rho[p + 1 :] * phi[p + 1 :] * du_past)
+        dy_win = [dy] + dH_prev[: Ly - 1] if Ly > 0 else []
+        du_past = dH_prev[Ly : self.L - 1]
+        rho = unstack(params.rho)
+        correction = fold_sum((r * f * h for r, f, h in zip(rho[:Ly], phi[:Ly], dy_win)), like=dy) + fold_sum(
+            (r * f * h for r, f, h in zip(rho[p + 1 :], phi[p + 1 :], du_past)), like=dy
+        )
         phi_p = phi[p]
         u_raw = state.u_prev + phi_p * (rho[p] * (err - dhat) - correction) / (params.lam + phi_p * phi_p)
 
@@ -211,7 +216,8 @@ class MFAC:
         u = jnp.clip(u, params.u_min, params.u_max)
         du = u - state.u_prev
 
-        dH = jnp.concatenate([dy_win, du[None], du_past])
+        phi = jnp.stack(phi, axis=-1)
+        dH = jnp.stack(dy_win + [du] + du_past, axis=-1)
         new_state = MFACState(phi=phi, dH=dH, last=jnp.stack([y, u, dhat]))
         return new_state, MFACOutputs(u=u, u_raw=u_raw, phi=phi, dH=dH)
 
