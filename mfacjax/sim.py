@@ -261,6 +261,8 @@ def _rollout(
     unroll: int,
 ) -> Rollout:
     K = y_ref.shape[-1] - 1
+    if K < 0:
+        raise ValueError(f"steps K = len(y_ref) - 1 must be an integer >= 0, got y_ref of shape {y_ref.shape}")
     dt = params.controller.rho.dtype
     xs = LoopInputs(
         k=jnp.arange(K, dtype=jnp.int32),
@@ -363,12 +365,15 @@ def simulate(
     def split(x, axis):
         return x if axis is None else x.reshape((n, chunk_size) + x.shape[1:])
 
-    p_c = jax.tree.map(lambda x: split(x, params_axis), params)
-    ff_c = split(f_ff, ff_axis) if f_ff is not None else None
-    out = jax.lax.map(
-        lambda a: batched(a[0] if params_axis is not None else params, a[1], a[2] if ff_axis is not None else f_ff),
-        (p_c if params_axis is not None else 0, split(keys, 0), ff_c if ff_axis is not None else 0),
-    )
+    # Only the batched operands are scanned over; shared ones are closed over.
+    p_c = jax.tree.map(lambda x: split(x, params_axis), params) if params_axis is not None else None
+    ff_c = split(f_ff, ff_axis) if ff_axis is not None else None
+
+    def chunk(a):
+        p_i, keys_i, ff_i = a
+        return batched(params if p_i is None else p_i, keys_i, f_ff if ff_i is None else ff_i)
+
+    out = jax.lax.map(chunk, (p_c, split(keys, 0), ff_c))
     return jax.tree.map(lambda x: x.reshape((B,) + x.shape[2:]), out)
 
 
