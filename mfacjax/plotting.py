@@ -92,8 +92,10 @@ def sliding_variance(e: np.ndarray, window: int) -> np.ndarray:
     """
     e = np.atleast_2d(np.asarray(e, dtype=float))
     w = _clamp_window(window, e.shape[-1])
-    views = np.lib.stride_tricks.sliding_window_view(e, w, axis=-1)
-    return views.var(axis=-1)
+    # One implementation of the windowed variance: mfacjax.metrics (two-pass, per window).
+    from mfacjax.metrics import sliding_variance as windowed_variance
+
+    return np.asarray(windowed_variance(e, w), dtype=float)
 
 
 def _clamp_window(window: int, m: int) -> int:

@@ -51,6 +51,27 @@ def _versions() -> dict[str, str]:
     return {"mfacjax": __version__, "jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()}
 
 
+def _noise(snr_db: float | None, y_ref: np.ndarray) -> tuple[float, dict[str, Any]]:
+    """Noise std at ``snr_db`` relative to the mean power of ``y_ref``, and its JSON record."""
+    power = float(np.mean(y_ref**2))
+    std = 0.0 if snr_db is None else noise_std_from_snr(snr_db, power)
+    return std, {"snr_db": snr_db, "signal_power": power, "signal": "mean(y_ref**2)", "noise_std": std}
+
+
+def _run_record(study, noise: dict[str, Any], **extra) -> dict[str, Any]:
+    """The configuration block every study writes: what made the numbers."""
+    return {
+        "steps": study.steps,
+        "seeds": study.seeds,
+        "seed": study.seed,
+        **extra,
+        "noise": noise,
+        "y_bound": study.y_bound,
+        "dtype": str(jnp.asarray(0.0).dtype),
+        "versions": _versions(),
+    }
+
+
 def _controller_record(controller: MFAC, p: MFACParams) -> dict[str, Any]:
     return {
         "name": controller.name,
@@ -111,8 +132,7 @@ class BenchmarkStudy:
 
     def run(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         y_ref = paper_reference(self.steps)
-        power = float(np.mean(y_ref**2))
-        noise_std = 0.0 if self.snr_db is None else noise_std_from_snr(self.snr_db, power)
+        noise_std, noise = _noise(self.snr_db, y_ref)
         env = Environment("none", noise=self.snr_db is not None)
         keys = seed_keys(self.seed, self.seeds)
         arrays: dict[str, np.ndarray] = {"y_ref": y_ref}
@@ -130,16 +150,7 @@ class BenchmarkStudy:
             schemes[key] = {"controller": _controller_record(controller, cp), "metrics": _metric_summary(r.metrics, r.diverged)}
         summary = {
             "study": self.name,
-            "config": {
-                "plant": self.plant,
-                "steps": self.steps,
-                "seeds": self.seeds,
-                "seed": self.seed,
-                "noise": {"snr_db": self.snr_db, "signal_power": power, "signal": "mean(y_ref**2)", "noise_std": noise_std},
-                "y_bound": self.y_bound,
-                "dtype": str(jnp.asarray(0.0).dtype),
-                "versions": _versions(),
-            },
+            "config": _run_record(self, noise, plant=self.plant),
             "schemes": schemes,
         }
         return arrays, summary
@@ -206,8 +217,7 @@ class ObserverStudy:
 
     def run(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         y_ref = paper_reference(self.steps)
-        power = float(np.mean(y_ref**2))
-        noise_std = 0.0 if self.snr_db is None else noise_std_from_snr(self.snr_db, power)
+        noise_std, noise = _noise(self.snr_db, y_ref)
         keys = seed_keys(self.seed, self.seeds)
         arrays: dict[str, np.ndarray] = {"y_ref": y_ref}
         results: dict[str, Any] = {}
@@ -244,19 +254,14 @@ class ObserverStudy:
                 }
         summary = {
             "study": self.name,
-            "config": {
-                "plant": "paper",
-                "steps": self.steps,
-                "seeds": self.seeds,
-                "seed": self.seed,
-                "trials": self.trials,
-                "learning": {"gamma": self.gamma, "lead": self.lead, "q_window": self.q_window},
-                "noise": {"snr_db": self.snr_db, "signal_power": power, "signal": "mean(y_ref**2)", "noise_std": noise_std},
-                "disturbances": [dataclasses.asdict(d) for d in self.disturbances],
-                "y_bound": self.y_bound,
-                "dtype": str(jnp.asarray(0.0).dtype),
-                "versions": _versions(),
-            },
+            "config": _run_record(
+                self,
+                noise,
+                plant="paper",
+                trials=self.trials,
+                learning={"gamma": self.gamma, "lead": self.lead, "q_window": self.q_window},
+                disturbances=[dataclasses.asdict(d) for d in self.disturbances],
+            ),
             "results": results,
         }
         return arrays, summary
