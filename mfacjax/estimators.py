@@ -41,8 +41,19 @@ class PGParams(NamedTuple):
 
 
 def unstack(x: Array) -> list[Array]:
-    """The elements ``x[..., i]`` of the (short, static) last axis, as a list."""
-    return [x[..., i] for i in range(x.shape[-1])]
+    """The elements ``x[..., i]`` of the (short, static) last axis, as a list.
+
+    One ``split`` rather than ``L`` indexing ops: under reverse mode the transpose of ``split`` is
+    one ``concatenate`` (which XLA folds against the consumer's ``split``), whereas each index op
+    transposes to a zero-``pad`` of the full vector, summed over the elements (vector-sized
+    temporaries in every backward step).
+    """
+    if isinstance(x, (list, tuple)):  # already split (see mfacjax.sim.rollout)
+        return list(x)
+    n = x.shape[-1]
+    if n == 0:
+        return []
+    return [jnp.squeeze(part, -1) for part in jnp.split(x, n, axis=-1)]
 
 
 def fold_sum(terms, like: Array | None = None) -> Array:
@@ -54,20 +65,6 @@ def fold_sum(terms, like: Array | None = None) -> Array:
     for t in terms[1:]:
         s = s + t
     return s
-
-
-def sum_last(x: Array) -> Array:
-    """``Σ_i x[..., i]`` over the (short, static) last axis, unrolled (see module docstring)."""
-    if x.shape[-1] == 0:
-        return jnp.zeros(x.shape[:-1], x.dtype)
-    return fold_sum(unstack(x))
-
-
-def dot_last(a: Array, b: Array) -> Array:
-    """``Σ_i a[..., i] b[..., i]``, unrolled: element-wise products, then :func:`fold_sum`."""
-    if a.shape[-1] == 0:
-        return jnp.zeros(jnp.broadcast_shapes(a.shape, b.shape)[:-1], jnp.result_type(a, b))
-    return fold_sum(x * y for x, y in zip(unstack(a), unstack(b)))
 
 
 def pg_params(eta, mu, eps, phi1, *, pivot: int, dtype=None) -> PGParams:
@@ -136,9 +133,10 @@ def _projection_update(params: PGParams, phi_prev: list, dH_prev: list, dy, dhat
     # Norms are compared squared: the gradient of ‖x‖ is undefined at x = 0 (and ΔH(−1) = 0 at
     # start-up), whereas ‖x‖² is smooth there and the comparison is equivalent.
     eps2 = params.eps * params.eps
+    phi1 = unstack(params.phi1)
     reset = (
         (fold_sum(f * f for f in phi) <= eps2)
         | (h2 <= eps2)
-        | (jnp.sign(phi[pivot]) != jnp.sign(params.phi1[..., pivot]))
+        | (jnp.sign(phi[pivot]) != jnp.sign(phi1[pivot]))
     )
-    return [jnp.where(reset, p1, f) for p1, f in zip(unstack(params.phi1), phi)]
+    return [jnp.where(reset, p1, f) for p1, f in zip(phi1, phi)]

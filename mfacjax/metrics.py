@@ -24,6 +24,13 @@ def init(dtype=None) -> Array:
 
 def accumulate(acc: Array, e: Array, du: Array, valid: Array | bool = True) -> Array:
     """Add samples ``e``, ``du`` (shape (..., n) or ()) where ``valid`` (same shape) is true."""
+    # One split of the accumulator rather than five index ops (see mfacjax.estimators.unstack).
+    parts = [jnp.squeeze(a, -1) for a in jnp.split(acc, N_ACC, axis=-1)]
+    return jnp.stack(accumulate_elems(parts, e, du, valid), axis=-1)
+
+
+def accumulate_elems(acc: list, e: Array, du: Array, valid: Array | bool = True) -> list:
+    """:func:`accumulate` on the accumulator as a list of its five elements (returns a list)."""
     e = jnp.atleast_1d(e)
     du = jnp.atleast_1d(du)
     valid = jnp.broadcast_to(jnp.asarray(valid), e.shape)
@@ -32,16 +39,14 @@ def accumulate(acc: Array, e: Array, du: Array, valid: Array | bool = True) -> A
     e0 = jnp.where(valid, e, 0.0)
     du0 = jnp.where(valid, du, 0.0)
     ae = jnp.abs(e0)
-    return jnp.stack(
-        [
-            acc[..., 0] + jnp.sum(valid, axis=-1).astype(acc.dtype),
-            acc[..., 1] + jnp.sum(e0 * e0, axis=-1),
-            acc[..., 2] + jnp.sum(ae, axis=-1),
-            jnp.maximum(acc[..., 3], jnp.max(ae, axis=-1)),
-            acc[..., 4] + jnp.sum(jnp.abs(du0), axis=-1),
-        ],
-        axis=-1,
-    )
+    n, s2, s1, mx, eff = acc
+    return [
+        n + jnp.sum(valid, axis=-1).astype(n.dtype),
+        s2 + jnp.sum(e0 * e0, axis=-1),
+        s1 + jnp.sum(ae, axis=-1),
+        jnp.maximum(mx, jnp.max(ae, axis=-1)),
+        eff + jnp.sum(jnp.abs(du0), axis=-1),
+    ]
 
 
 def summarize(acc: Array, T: float | Array = 1.0) -> dict[str, Array]:

@@ -31,7 +31,7 @@ from mfacjax._validate import check_int, check_interval
 from mfacjax.angles import wrap_pi
 from mfacjax.controllers.mfac import MFAC, MFACInputs, MFACParams, MFACState
 from mfacjax.environment import Environment, EnvParams, EnvState
-from mfacjax.estimators import dot_last
+from mfacjax.estimators import fold_sum, unstack
 from mfacjax.observers import ESO, ObserverInputs, ObserverParams, ObserverState, learn_feedforward
 from mfacjax.plants.benchmarks import PlantInputs, PlantState
 
@@ -142,6 +142,13 @@ class ClosedLoop:
 
     def step(self, params: LoopParams, state: LoopState, inputs: LoopInputs) -> tuple[LoopState, LoopOutputs]:
         """One sample ``k``: measure → d̂(k) → PG update and law → limits → observer → plant."""
+        new, out = self._step_elems(params, _to_elems(state), inputs)
+        return _from_elems(new), out
+
+    def _step_elems(self, params: LoopParams, state: LoopState, inputs: LoopInputs) -> tuple[LoopState, LoopOutputs]:
+        """:meth:`step` on an *element state* (:func:`_to_elems`): the controller's vectors and the
+        metrics accumulator are lists of their elements, so that :func:`rollout`, which carries
+        the state split, never stacks and re-splits them within a step."""
         k, y_ref_next, f_ff = inputs
         env, dist = self.env.step(params.env, state.env, k)
         y = self.plant.output(state.plant)
@@ -151,31 +158,30 @@ class ClosedLoop:
             dhat, obs, f_hat = zero, None, zero
         else:
             dhat = self.observer.estimate(params.observer, state.observer, f_ff)
-        ctrl, c = self.controller.step(params.controller, state.controller, MFACInputs(y_meas, y_ref_next, dhat))
+        ctrl, u, _ = self.controller._step_elems(params.controller, state.controller, MFACInputs(y_meas, y_ref_next, dhat))
+        du = ctrl.dH[self.controller.pivot]  # the applied Δu(k)
         if self.observer is not None:
             obs_in = ObserverInputs(
                 y=y_meas,
-                pg_increment=dot_last(c.phi, c.dH),
-                du=c.dH[self.controller.pivot],
+                pg_increment=fold_sum(f * h for f, h in zip(ctrl.phi, ctrl.dH)),
+                du=du,
                 f_ff=f_ff,
             )
             obs, o = self.observer.step(params.observer, state.observer, obs_in)
             f_hat = o.f_hat
-        plant, y_next = self.plant.step(params.plant, state.plant, PlantInputs(c.u, k, dist.d))
+        plant, y_next = self.plant.step(params.plant, state.plant, PlantInputs(u, k, dist.d))
 
         err = y_ref_next - y_next
         if self.controller.wrap_angle:
             err = wrap_pi(err)
-        bad = ~jnp.isfinite(y_next) | (jnp.abs(y_next) > params.y_bound) | ~jnp.isfinite(c.u)
+        bad = ~jnp.isfinite(y_next) | (jnp.abs(y_next) > params.y_bound) | ~jnp.isfinite(u)
         diverged = state.diverged | bad
-        du = c.dH[self.controller.pivot]
-        acc = M.accumulate(state.acc, err, du, ~diverged)[..., :]
         new = LoopState(
             plant=plant,
             controller=ctrl,
             observer=obs,
             env=env,
-            acc=acc.reshape(state.acc.shape),
+            acc=M.accumulate_elems(state.acc, err, du, ~diverged),
             diverged=diverged,
             k_diverged=jnp.where(bad & ~state.diverged, k + 1, state.k_diverged).astype(jnp.int32),
         )
@@ -184,8 +190,26 @@ class ClosedLoop:
         keep = (state.plant, state.controller, state.observer, state.env)
         frozen = jax.tree.map(lambda old, nw: _select(diverged, old, nw), keep, (plant, ctrl, obs, env))
         new = new._replace(plant=frozen[0], controller=frozen[1], observer=frozen[2], env=frozen[3])
-        out = LoopOutputs(y=y, y_meas=y_meas, u=c.u, phi=c.phi, dhat=dhat, d=dist.d, f_hat=f_hat)
+        out = LoopOutputs(y=y, y_meas=y_meas, u=u, phi=jnp.stack(ctrl.phi, axis=-1), dhat=dhat, d=dist.d, f_hat=f_hat)
         return new, out
+
+
+def _to_elems(state: LoopState) -> LoopState:
+    """Element state: controller vectors and accumulator as lists of their (last-axis) elements."""
+    c = state.controller
+    return state._replace(
+        controller=MFACState(phi=unstack(c.phi), dH=unstack(c.dH), last=unstack(c.last)),
+        acc=[jnp.squeeze(a, -1) for a in jnp.split(state.acc, M.N_ACC, axis=-1)],
+    )
+
+
+def _from_elems(state: LoopState) -> LoopState:
+    """Inverse of :func:`_to_elems` (stacking as :meth:`MFAC.step` and :func:`metrics.accumulate`)."""
+    c = state.controller
+    return state._replace(
+        controller=MFACState(phi=jnp.stack(c.phi, axis=-1), dH=jnp.stack(c.dH, axis=-1), last=jnp.stack(c.last)),
+        acc=jnp.stack(state.acc, axis=-1),
+    )
 
 
 def _select(pred: Array, old: Array, new: Array) -> Array:
@@ -193,8 +217,8 @@ def _select(pred: Array, old: Array, new: Array) -> Array:
     element, so that the select fuses with the split carry of :func:`rollout` (same values)."""
     if not _splittable(new):
         return jnp.where(pred, old, new)
-    o, n = old.reshape(-1), new.reshape(-1)
-    return jnp.stack([jnp.where(pred, o[i], n[i]) for i in range(n.size)]).reshape(new.shape)
+    o, n = unstack(old.reshape(-1)), unstack(new.reshape(-1))
+    return jnp.stack([jnp.where(pred, a, b) for a, b in zip(o, n)]).reshape(new.shape)
 
 
 class Rollout(NamedTuple):
@@ -229,17 +253,22 @@ def _splittable(x: Array) -> bool:
 
 
 def _split_carry(state):
-    """Carry layout of the time scan: every small vector leaf of the per-run state (``φ̂``, ``ΔH``,
-    ``[y, u, d̂]``, the metrics accumulator, plant and observer states) becomes a tuple of scalars.
+    """Carry layout of the time scan: every small vector leaf of the per-run state (plant and
+    observer states; the controller's ``φ̂``, ``ΔH``, ``[y, u, d̂]`` and the metrics accumulator
+    are already lists in the element state of :func:`_to_elems`) becomes a tuple of scalars.
 
-    Under ``vmap`` each scalar is one contiguous array of shape (B,) (struct of arrays, batch axis
-    minor) instead of an array of shape (B, n) with the short axis minor. The step itself is
-    unchanged: :func:`_join_carry` restacks the vectors at the top of the body and XLA folds every
-    ``slice(concatenate(…))`` away, so one step compiles to a few element-wise loops over the
-    batch. Pure data movement: results are bit-identical to carrying the vectors.
+    Why (measured on XLA:CPU, FFDL(3, 3), see ``benchmarks/closed_loop.py``): under ``vmap`` a
+    vector leaf is an array of shape (B, n) with the short axis minor, and every step then ran
+    reductions over that minor axis, concatenates and (B, n) selects as separate kernels. Split,
+    each scalar is one contiguous array of shape (B,) (struct of arrays, batch axis minor) and a
+    step is a few element-wise loops over the batch. In reverse mode, vectors that are stacked and
+    re-split within a step cost vector-sized pad/concatenate kernels per backward step, which is
+    why the controller state stays split through the whole step (``_step_elems``).
+    Pure data movement: the arithmetic per element is that of the vector form (results can differ
+    by rounding only, because XLA:CPU contracts ``a*b + c`` into FMAs within a fusion).
     """
     leaves, treedef = jax.tree.flatten(state)
-    parts = [tuple(x.reshape(-1)[i] for i in range(x.size)) if _splittable(x) else x for x in leaves]
+    parts = [tuple(unstack(x.reshape(-1))) if _splittable(x) else x for x in leaves]
     shapes = [x.shape if _splittable(x) else None for x in leaves]
     return parts, (treedef, shapes)
 
@@ -248,6 +277,48 @@ def _join_carry(parts, layout):
     treedef, shapes = layout
     leaves = [x if shp is None else jnp.stack(x).reshape(shp) for x, shp in zip(parts, shapes)]
     return jax.tree.unflatten(treedef, leaves)
+
+
+# XLA:CPU runs the kernels of a loop body sequentially on the calling thread (no thread-pool
+# dispatch per kernel) when every buffer they touch is at most this many bytes.
+SMALL_BUFFER_BYTES = 512
+
+
+def _time_block(K: int, dtype) -> int:
+    """Steps per block of :func:`_scan_blocks`: per-step inputs of a block fit
+    :data:`SMALL_BUFFER_BYTES` (at most 128 steps in float32); a divisor of ``K`` in the upper half
+    of that range if there is one (no tail scan: one copy of the step less to compile)."""
+    cap = max(1, SMALL_BUFFER_BYTES // max(jnp.dtype(dtype).itemsize, 4))
+    return next((b for b in range(cap, cap // 2, -1) if K % b == 0), cap)
+
+
+def _scan_blocks(body, carry, xs, K: int, unroll: int, block: int):
+    """``lax.scan(body, carry, xs)`` over ``K`` steps as an outer scan over blocks of ``block``
+    steps (and a shorter tail). Same steps in the same order; outputs are returned as from one
+    scan.
+
+    Why: XLA:CPU's thunk executor runs a loop body's kernels one after the other on the calling
+    thread only if every buffer they touch is at most 512 bytes; otherwise it dispatches
+    independent kernels to its thread pool, and for a body of ~40 small kernels that
+    synchronization costs more than the kernels (measured: ~2x at B = 64 on 2 cores). A plain
+    scan reads its per-step inputs from arrays of length K (2.8 kB for K = 700), so its body is
+    never "small"; a block's inputs are (see also simulate's default chunk size).
+    """
+    n_blk, tail = divmod(K, block)
+    if n_blk <= 1 and tail == 0 or n_blk == 0:
+        return jax.lax.scan(body, carry, xs, unroll=unroll)
+    head = n_blk * block
+    blocks = jax.tree.map(lambda a: a[:head].reshape((n_blk, block) + a.shape[1:]), xs)
+
+    def outer(c, xb):
+        return jax.lax.scan(body, c, xb, unroll=unroll)
+
+    carry, ys = jax.lax.scan(outer, carry, blocks)
+    ys = jax.tree.map(lambda a: a.reshape((head,) + a.shape[2:]), ys)
+    if tail:
+        carry, ys_tail = jax.lax.scan(body, carry, jax.tree.map(lambda a: a[head:], xs), unroll=unroll)
+        ys = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), ys, ys_tail)
+    return carry, ys
 
 
 def _rollout(
@@ -269,15 +340,19 @@ def _rollout(
         y_ref_next=jnp.asarray(y_ref[1:], dt),
         f_ff=jnp.zeros((K,), dt) if f_ff is None else jnp.asarray(f_ff, dt),
     )
-    step = jax.checkpoint(loop.step) if checkpoint else loop.step
-    carry0, layout = _split_carry(loop.init(params, key))
+    carry0, layout = _split_carry(_to_elems(loop.init(params, key)))
+    # The controller's vector gains enter the loop as lists of their elements (split once, here,
+    # rather than in every step; see _split_carry).
+    c = params.controller
+    p_loop = params._replace(controller=c._replace(rho=unstack(c.rho), pg=c.pg._replace(phi1=unstack(c.pg.phi1))))
 
-    def body(carry, x):
-        state, out = step(params, _join_carry(carry, layout), x)
+    def step(carry, x):
+        state, out = loop._step_elems(p_loop, _join_carry(carry, layout), x)
         return _split_carry(state)[0], (out if record == "full" else None)
 
-    carry, traj = jax.lax.scan(body, carry0, xs, unroll=unroll)
-    final = _join_carry(carry, layout)
+    body = jax.checkpoint(step, prevent_cse=False) if checkpoint else step
+    carry, traj = _scan_blocks(body, carry0, xs, K, unroll, _time_block(K, dt))
+    final = _from_elems(_join_carry(carry, layout))
     return Rollout(
         traj=traj,
         y_final=loop.plant.output(final.plant),
@@ -309,7 +384,9 @@ def rollout(
       f_ff: feedforward disturbance-rate profile ``f_ff(0…K−1)``, shape (K,) (SPEC §4).
       record: ``"full"`` records :class:`LoopOutputs` per step; ``"metrics"`` keeps only the
         streaming metrics (memory independent of K).
-      checkpoint: wrap the step in ``jax.checkpoint`` (reverse mode stores only the carry).
+      checkpoint: wrap the step in ``jax.checkpoint`` (reverse mode stores only the carry and
+        recomputes the step). On XLA:CPU this is also the faster gradient (about 2x for
+        FFDL(3, 3): fewer per-step residual writes), besides using less memory.
       unroll: ``lax.scan`` unroll factor (static).
     """
     if record not in RECORD_MODES:
@@ -325,6 +402,16 @@ def seed_keys(seed: int, n: int) -> Array:
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n, dtype=jnp.uint32))
 
 
+def _is_none(x) -> bool:
+    return x is None
+
+
+def auto_chunk_size(B: int, dtype=jnp.float32) -> int:
+    """Default ``chunk_size`` of :func:`simulate`: as many runs as fit a 512-byte buffer of
+    ``dtype`` (128 in float32, 64 in float64), or ``B`` if that is smaller (no chunking)."""
+    return min(B, max(1, SMALL_BUFFER_BYTES // jnp.dtype(dtype).itemsize))
+
+
 @functools.partial(jax.jit, static_argnames=("loop", "record", "checkpoint", "unroll", "chunk_size", "params_axis"))
 def simulate(
     loop: ClosedLoop,
@@ -337,18 +424,36 @@ def simulate(
     checkpoint: bool = False,
     unroll: int = 1,
     chunk_size: int | None = None,
-    params_axis: int | None = None,
+    params_axis: int | None | LoopParams = None,
 ) -> Rollout:
     """Monte Carlo batch: :func:`rollout` vmapped over ``keys`` (shape (B,)), jitted.
 
-    ``params_axis=0`` batches the parameters too (one gain set per key, e.g. a sweep).
+    ``params_axis=0`` batches the parameters too (one gain set per key, e.g. a sweep). It may
+    also be a :class:`LoopParams` prefix of ``0``/``None`` naming which parameters are batched,
+    e.g. ``LoopParams(plant=None, controller=0, observer=None, env=None, y_bound=None, T=None)``
+    for one controller gain set per run and one shared plant and environment.
     ``f_ff`` may be shared, shape (K,), or per run, shape (B, K).
     ``chunk_size`` runs the batch as ``B / chunk_size`` sequential chunks (``lax.map``) of
-    ``chunk_size`` vmapped runs, bounding the working set for very large ``B``; ``B`` must be a
-    multiple of it. Results are identical to the unchunked batch.
+    ``chunk_size`` vmapped runs; ``B`` must be a multiple of it; ``chunk_size >= B`` runs the
+    batch unchunked. ``None`` (default) chooses: chunks of :func:`auto_chunk_size` runs (128 in
+    float32) when ``B`` is larger, the batch padded internally to a multiple of it (the padding
+    repeats the last run and is dropped from the results). Results are identical to the
+    unchunked batch.
+
+    Why chunks of 128: on XLA:CPU a step is ~40 small element-wise kernels over the batch. Their
+    buffers of 128 float32 runs (512 bytes) are small enough that the runtime executes them
+    sequentially on one thread and keeps them in L1; larger chunks make it dispatch them to its
+    thread pool (synchronization per kernel) and, for B of several thousands, spill the per-step
+    working set out of L2 (measured with ``benchmarks/closed_loop.py``: a plain batch of 16384
+    ran at ~0.6x the throughput of 1024, chunks of 128 at ~1x).
+
+    Layout: under ``vmap`` every element of the split scan carry of :func:`rollout` is one
+    contiguous array of shape (B,) (struct of arrays, batch axis minor).
     """
     if record not in RECORD_MODES:
         raise ValueError(f"record must be one of {RECORD_MODES}, got {record!r}")
+    if params_axis is not None:  # one axis (0 or None) per parameter leaf
+        params_axis = jax.tree.broadcast(params_axis, params, is_leaf=_is_none)
     B = keys.shape[0]
     ff_axis = None if (f_ff is None or f_ff.ndim == 1) else 0
 
@@ -356,25 +461,42 @@ def simulate(
         return _rollout(loop, p, key, y_ref, ff, record, checkpoint, unroll)
 
     batched = jax.vmap(one, in_axes=(params_axis, 0, ff_axis))
-    if chunk_size is None or chunk_size >= B:
-        return batched(params, keys, f_ff)
-    if B % chunk_size:
-        raise ValueError(f"number of seeds ({B}) must be a multiple of chunk_size ({chunk_size})")
-    n = B // chunk_size
 
-    def split(x, axis):
-        return x if axis is None else x.reshape((n, chunk_size) + x.shape[1:])
+    B_run = B
+    if chunk_size is None:
+        chunk_size = auto_chunk_size(B, params.controller.rho.dtype)
+        if chunk_size < B and B % chunk_size:  # pad with copies of the last run
+            B_run = -(-B // chunk_size) * chunk_size
+            idx = jnp.minimum(jnp.arange(B_run), B - 1)
+            keys = keys[idx]
+            if params_axis is not None:
+                params = jax.tree.map(lambda ax, x: x if ax is None else x[idx], params_axis, params, is_leaf=_is_none)
+            if ff_axis is not None:
+                f_ff = f_ff[idx]
+    if chunk_size >= B_run:
+        return batched(params, keys, f_ff)
+    if B_run % chunk_size:
+        raise ValueError(f"number of seeds ({B}) must be a multiple of chunk_size ({chunk_size})")
+    n = B_run // chunk_size
+
+    def split(x):
+        return x.reshape((n, chunk_size) + x.shape[1:])
 
     # Only the batched operands are scanned over; shared ones are closed over.
-    p_c = jax.tree.map(lambda x: split(x, params_axis), params) if params_axis is not None else None
-    ff_c = split(f_ff, ff_axis) if ff_axis is not None else None
+    if params_axis is None:
+        p_c = None
+    else:
+        p_c = jax.tree.map(lambda ax, x: None if ax is None else split(x), params_axis, params, is_leaf=_is_none)
+    ff_c = split(f_ff) if ff_axis is not None else None
 
     def chunk(a):
         p_i, keys_i, ff_i = a
+        if p_i is not None:
+            p_i = jax.tree.map(lambda ax, c, full: full if ax is None else c, params_axis, p_i, params, is_leaf=_is_none)
         return batched(params if p_i is None else p_i, keys_i, f_ff if ff_i is None else ff_i)
 
-    out = jax.lax.map(chunk, (p_c, split(keys, 0), ff_c))
-    return jax.tree.map(lambda x: x.reshape((B,) + x.shape[2:]), out)
+    out = jax.lax.map(chunk, (p_c, split(keys), ff_c))
+    return jax.tree.map(lambda x: x.reshape((B_run,) + x.shape[2:])[:B], out)
 
 
 class Trials(NamedTuple):

@@ -26,7 +26,7 @@ from jax import Array
 
 from mfacjax._validate import check_int, check_interval, check_order, float_dtype
 from mfacjax.angles import wrap_pi
-from mfacjax.estimators import PGParams, _projection_update, fold_sum, pg_params, projection_update, unstack  # noqa: F401
+from mfacjax.estimators import PGParams, _projection_update, fold_sum, pg_params, unstack
 
 
 class MFACParams(NamedTuple):
@@ -190,17 +190,32 @@ class MFAC:
 
         then ``u(k)`` is rate-limited by ``du_max`` and saturated to ``[u_min, u_max]``.
         """
+        new, u, u_raw = self._step_elems(
+            params, MFACState(phi=unstack(state.phi), dH=unstack(state.dH), last=unstack(state.last)), inputs
+        )
+        phi = jnp.stack(new.phi, axis=-1)
+        dH = jnp.stack(new.dH, axis=-1)
+        new_state = MFACState(phi=phi, dH=dH, last=jnp.stack(new.last))
+        return new_state, MFACOutputs(u=u, u_raw=u_raw, phi=phi, dH=dH)
+
+    def _step_elems(self, params: MFACParams, state: MFACState, inputs: MFACInputs) -> tuple[MFACState, Array, Array]:
+        """:meth:`step` on a state whose fields are *lists* of the vector elements.
+
+        Returns ``(new state as lists, u(k), u_raw(k))``. Element by element (see
+        :mod:`mfacjax.estimators`): the same arithmetic as the vector form, but nothing of shape
+        (…, L) is formed, so a caller that keeps the state split (``mfacjax.sim``) never stacks and
+        re-splits it in a step (which under ``vmap`` and reverse mode costs vector-sized kernels).
+        """
         Ly, p = self.Ly, self.pivot
         y, y_ref_next, dhat = inputs
-        dy = y - state.y_prev
+        y_prev, u_prev, dhat_prev = state.last
+        dy = y - y_prev
         err = y_ref_next - y
         if self.wrap_angle:
             dy, err = wrap_pi(dy), wrap_pi(err)
 
-        # Element by element of φ̂ and ΔH (see mfacjax.estimators): the same arithmetic as the
-        # vector form, but nothing of shape (…, L) is formed between the carried elements.
-        dH_prev = unstack(state.dH)
-        phi = _projection_update(params.pg, unstack(state.phi), dH_prev, dy, state.dhat_prev, p)
+        dH_prev = list(state.dH)
+        phi = _projection_update(params.pg, list(state.phi), dH_prev, dy, dhat_prev, p)
 
         # Δy(k), …, Δy(k−Ly+1) and Δu(k−1), …, Δu(k−Lu+1): ΔH(k) without its Δu(k) element.
         dy_win = [dy] + dH_prev[: Ly - 1] if Ly > 0 else []
@@ -210,16 +225,13 @@ class MFAC:
             (r * f * h for r, f, h in zip(rho[p + 1 :], phi[p + 1 :], du_past)), like=dy
         )
         phi_p = phi[p]
-        u_raw = state.u_prev + phi_p * (rho[p] * (err - dhat) - correction) / (params.lam + phi_p * phi_p)
+        u_raw = u_prev + phi_p * (rho[p] * (err - dhat) - correction) / (params.lam + phi_p * phi_p)
 
-        u = jnp.clip(u_raw, state.u_prev - params.du_max, state.u_prev + params.du_max)
+        u = jnp.clip(u_raw, u_prev - params.du_max, u_prev + params.du_max)
         u = jnp.clip(u, params.u_min, params.u_max)
-        du = u - state.u_prev
+        du = u - u_prev
 
-        phi = jnp.stack(phi, axis=-1)
-        dH = jnp.stack(dy_win + [du] + du_past, axis=-1)
-        new_state = MFACState(phi=phi, dH=dH, last=jnp.stack([y, u, dhat]))
-        return new_state, MFACOutputs(u=u, u_raw=u_raw, phi=phi, dH=dH)
+        return MFACState(phi=phi, dH=dy_win + [du] + du_past, last=[y, u, dhat]), u, u_raw
 
 
 def cfdl(*, wrap_angle: bool = False) -> MFAC:
