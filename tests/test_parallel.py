@@ -10,7 +10,7 @@ SCRIPT = textwrap.dedent(
     import jax, jax.numpy as jnp, numpy as np
     assert len(jax.devices()) == 2, jax.devices()
     from mfacjax import ClosedLoop, Environment, PaperBenchmark, ffdl, paper_reference, seed_keys, simulate
-    from mfacjax.parallel import shard_seeds
+    from mfacjax.parallel import shard_seeds, simulate_sharded
     c = ffdl(2, 2)
     loop = ClosedLoop(PaperBenchmark(), c, env=Environment("none", noise=True))
     p = loop.params(c.params(), env=loop.env.params(noise_std=1e-3))
@@ -21,6 +21,15 @@ SCRIPT = textwrap.dedent(
     assert len(sharded.traj.y.sharding.device_set) == 2, sharded.traj.y.sharding
     np.testing.assert_allclose(np.asarray(sharded.traj.y), np.asarray(plain.traj.y), rtol=0, atol=1e-6)
     np.testing.assert_allclose(np.asarray(sharded.metrics["rmse"]), np.asarray(plain.metrics["rmse"]), rtol=1e-6)
+    # Large enough that simulate chunks the batch (lax.map over chunks): shard_map keeps the
+    # seeds partitioned per device, with the single-device result.
+    big = seed_keys(5, 512)
+    ref = simulate(loop, p, big, y_ref, record="metrics")
+    sh = simulate_sharded(loop, p, big, y_ref, record="metrics")
+    assert sh.metrics["rmse"].sharding.spec == jax.sharding.PartitionSpec("seeds")
+    assert len(sh.metrics["rmse"].sharding.device_set) == 2
+    np.testing.assert_allclose(np.asarray(sh.metrics["rmse"]), np.asarray(ref.metrics["rmse"]), rtol=1e-6)
+    np.testing.assert_array_equal(np.asarray(sh.diverged), np.asarray(ref.diverged))
     try:
         shard_seeds(seed_keys(0, 3))
     except ValueError as e:
