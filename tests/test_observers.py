@@ -26,7 +26,6 @@ from mfacjax.observers import (
     ieso,
     ilc_lead,
     learn_feedforward,
-    linear_eso,
     observer_poles,
 )
 from mfacjax.plants import PaperBenchmark, PlantInputs, PlantState

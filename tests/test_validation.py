@@ -12,7 +12,7 @@ from mfacjax.controllers import MFAC, cfdl, ffdl, pfdl
 from mfacjax.environment import Environment
 from mfacjax.estimators import pg_params
 from mfacjax.plants import PaperBenchmark
-from mfacjax.sim import ClosedLoop, rollout, run_trials, seed_keys, simulate
+from mfacjax.sim import ClosedLoop, rollout, run_trials, seed_keys
 
 
 # ----------------------------------------------------------------------------- gains
