@@ -55,14 +55,22 @@ LABELS = {"ieso_ffdl": "IESO-FFDL-MFAC", "cfdl": "CFDL-MFAC", "eso_ffdl": "ESO-F
 
 class SafetyParams(NamedTuple):
     """surface_depth [m] (depth above it: surfaced; negative = above the mean surface),
-    max_depth [m] (working depth), corridor [m] (largest 3-D distance to the path)."""
+    max_depth [m] (working depth), corridor [m] (largest 3-D distance to the path),
+    dive_depth [m] (the vehicle counts as submerged once deeper than this).
+
+    ``surfaced`` means *broke the surface again after having dived*: the Lv.2 vehicle is launched
+    at the surface (depth 0), where a neutrally buoyant hull at rest rides the wave orbits (up to
+    the crest height, ≈ H_s for the largest waves of a 400 s record) before it has the speed to
+    dive — that is the launch, not a failure of the autopilot (measured: without this rule 1 seed
+    in 8 was flagged in the first seconds for every controller alike)."""
 
     surface_depth: Array
     max_depth: Array
     corridor: Array
+    dive_depth: Array
 
     def constraints(self) -> dict[str, C.Interval]:
-        return {"max_depth": C.positive(), "corridor": C.positive()}
+        return {"max_depth": C.positive(), "corridor": C.positive(), "dive_depth": C.nonnegative()}
 
 
 class SeaParams(NamedTuple):
@@ -93,6 +101,7 @@ class Extras(NamedTuple):
     energy: Array         # Σ P_shaft T [J]
     corner_max: Array     # max cross-track distance within corner_radius of an inner waypoint [m]
     k_done: Array         # int32 step at which the path was completed (NEVER if not)
+    dived: Array          # bool: has been deeper than safety.dive_depth
 
 
 class AutopilotOutputs(NamedTuple):
@@ -213,7 +222,7 @@ class Autopilot:
         out["yaw_rate"] = self.rate.params(**g["yaw_rate"], **rl) if yaw_rate is None else yaw_rate
         out["pitch_rate"] = self.rate.params(**g["pitch_rate"], **rl) if pitch_rate is None else pitch_rate
         out["sea"] = C.validate(SeaParams(*(jnp.asarray(v, dt) for v in (math.nan, g["rpm"], g["nav_gain"])))) if sea is None else sea
-        out["safety"] = C.validate(SafetyParams(*(jnp.asarray(v, dt) for v in (-0.5, 60.0, 50.0)))) if safety is None else safety
+        out["safety"] = C.validate(SafetyParams(*(jnp.asarray(v, dt) for v in (-0.5, 60.0, 50.0, 1.0)))) if safety is None else safety
         return out
 
     @staticmethod
@@ -250,7 +259,7 @@ class Autopilot:
             "heading": self.heading.init(params["heading"], y0.yaw),
             "pitch": self.pitch.init(params["pitch"], y0.pitch),
             "yaw_rate": self.rate.init(params["yaw_rate"], y0.r), "pitch_rate": self.rate.init(params["pitch_rate"], -y0.q),
-            "acc": acc, "extras": Extras(z, z, z, jnp.int32(NEVER)), "k": jnp.int32(0),
+            "acc": acc, "extras": Extras(z, z, z, jnp.int32(NEVER), jnp.zeros((), bool)), "k": jnp.int32(0),
         }
 
     def step(self, params: dict, state: dict, inputs: AutopilotInputs):
@@ -295,7 +304,8 @@ class Autopilot:
         # the corridor holds until the final waypoint is reached (the run goes on past it)
         flag = jnp.where((dist > saf.corridor) & ~state["guidance"].done, jnp.int32(Status.LEFT_CORRIDOR), flag)
         flag = jnp.where(y1.down > saf.max_depth, jnp.int32(Status.LEFT_DEPTH), flag)
-        flag = jnp.where(y1.down < saf.surface_depth, jnp.int32(Status.SURFACED), flag)
+        dived = state["extras"].dived | (y1.down > saf.dive_depth)
+        flag = jnp.where(dived & (y1.down < saf.surface_depth), jnp.int32(Status.SURFACED), flag)
         # metrics while the path is not yet complete
         active = ~state["guidance"].done
         zero = jnp.zeros((), dt)
@@ -318,6 +328,7 @@ class Autopilot:
             energy=ex.energy + jnp.where(active, power * T, zero),
             corner_max=jnp.where(active & near, jnp.maximum(ex.corner_max, h), ex.corner_max),
             k_done=k_done,
+            dived=dived,
         )
         new = {"vehicle": s_v, "ocean": s_o, "guidance": s_g, "nav": nav, "heading": s_h, "pitch": s_p,
                "yaw_rate": s_yr, "pitch_rate": s_pr, "acc": acc, "extras": ex, "k": state["k"] + 1}
