@@ -199,9 +199,8 @@ def zigzag_trial(vehicle="remus100", rpm=None, rudder=10.0, heading=10.0, second
 
 # ----------------------------------------------------------------------------- figures
 def _figure(kind, res, tr, title, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
+    # No matplotlib.use(): switching the backend here would turn off inline figures in a
+    # notebook; without a display matplotlib falls back to Agg by itself.
     import matplotlib.pyplot as plt
 
     t = tr["t"]
