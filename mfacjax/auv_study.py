@@ -61,12 +61,13 @@ class LV2Study:
     controllers: tuple[str, ...] = CONTROLLERS
     dtype: str = "float32"
     path: tuple = LV2_WAYPOINTS
+    gains_file: str | None = None  # a tune.json (mfacjax tune --scenario lv2): its tuned gains replace its controller's
 
     def config(self) -> dict:
         return {
             "scenario": "lv2", "vehicle": "tsea1", "seeds": self.seeds, "trials": self.trials, "seed": self.seed,
             "steps": self.steps, "sample_time_s": self.sample_time, "horizon_s": self.steps * self.sample_time,
-            "dtype": self.dtype, "controllers": list(self.controllers), "waypoints_ned_m": [list(p) for p in self.path],
+            "dtype": self.dtype, "controllers": list(self.controllers), "gains_file": self.gains_file, "waypoints_ned_m": [list(p) for p in self.path],
             "path_length_m": path_length(np.asarray(self.path)),
             "ocean": {"current_speed_mps": 0.2, "current_direction": "uniform per seed, kept over trials",
                       "waves": "modified PM, Hs 0.5 m, Tp 3.5 s, 64 components, new phases per trial",
@@ -86,6 +87,10 @@ class LV2Study:
             t0 = time.perf_counter()
             loop = autopilot(name)
             params = loop.params(wp, sample_time=self.sample_time, dtype=dt)
+            if self.gains_file is not None:
+                from mfacjax.tune_study import apply_gains
+
+                params = apply_gains(params, name, self.gains_file)
             xs = loop.inputs(self.steps, dtype=dt)
             tr = run_trials(loop, params, keys, xs, self.trials, learner=loop.learner(), save=_SAVE)
             tr = jax.device_get(tr)
@@ -194,6 +199,7 @@ def add_parser(sub) -> Any:
     p.add_argument("--steps", type=_int_at_least(100, "--steps"), default=LV2Study.steps, help=f"horizon K at T = 0.1 s (default {LV2Study.steps})")
     p.add_argument("--out", default="results", help="output directory (default: results)")
     p.add_argument("--no-plot", action="store_true", help="write no figure")
+    p.add_argument("--gains", metavar="FILE", default=None, help="tune.json of 'mfacjax tune --scenario lv2': its tuned gains replace its controller's defaults")
     return p
 
 
@@ -201,7 +207,14 @@ def demo(parser, args) -> int:
     from mfacjax.cli import check_out_dir
 
     out = check_out_dir(parser, args.out)
-    study = LV2Study(seeds=args.seeds, trials=args.trials, seed=args.seed, steps=args.steps)
+    if args.gains is not None:
+        from mfacjax.tune_study import load_gains
+
+        try:
+            load_gains(args.gains)
+        except (OSError, ValueError) as exc:
+            parser.error(f"--gains {args.gains!r}: {exc}")
+    study = LV2Study(seeds=args.seeds, trials=args.trials, seed=args.seed, steps=args.steps, gains_file=args.gains)
     n = len(study.controllers)
     count = [0]
 
@@ -252,7 +265,8 @@ def _masked(r: dict, key: str, trial: int = -1) -> np.ndarray:
 
 
 def _band(ax, t, x, color, label, ls="-"):
-    """Seed mean and the p05–p95 band (over the seeds still valid at each sample)."""
+    """Seed mean and the p05–p95 band (over the seeds still valid at each sample); returns the
+    (lo, hi) band arrays."""
     with np.errstate(all="ignore"):
         import warnings
 
@@ -263,18 +277,39 @@ def _band(ax, t, x, color, label, ls="-"):
     ax.plot(t, mean, color=color, lw=1.4, ls=ls, label=label)
     if x.shape[0] > 1:
         ax.fill_between(t, lo, hi, color=color, alpha=0.18, lw=0)
+    return lo, hi
+
+
+#: the launch (from rest, at the surface, in the waves) is left out of the time panels' y-range
+LAUNCH_S = 15.0
+
+
+def _ylim_after_launch(ax, t, bands) -> None:
+    """y-range of a time panel from the bands after :data:`LAUNCH_S`, so that the launch transient
+    (clipped, and said so on the panel) does not flatten the rest of the run."""
+    after = t >= LAUNCH_S
+    lo = [np.nanmin(b[0][after]) for b in bands if np.any(np.isfinite(b[0][after]))]
+    hi = [np.nanmax(b[1][after]) for b in bands if np.any(np.isfinite(b[1][after]))]
+    if not lo:
+        return
+    a, b = min(lo), max(hi)
+    full_lo = min(np.nanmin(x[0]) for x in bands if np.any(np.isfinite(x[0])))
+    full_hi = max(np.nanmax(x[1]) for x in bands if np.any(np.isfinite(x[1])))
+    pad = 0.08 * max(b - a, 1e-9)
+    if full_lo < a - pad or full_hi > b + pad:
+        ax.set_ylim(a - pad, b + pad)
+        ax.text(0.01, 0.02, f"launch (t < {LAUNCH_S:.0f} s) clipped", transform=ax.transAxes, fontsize=6, color="0.4")
 
 
 def _title_note(study: LV2Study) -> str:
     j = study.trials
-    tr = "trial 1" if j == 1 else f"trial {j} of {j} (after {j - 1} learning trials)"
+    tr = "trial 1" if j == 1 else f"trial {j} of {j} (after {j - 1} learning trial{'s' if j > 2 else ''})"
     return f"{study.seeds} seeds, {tr}; mean and p05–p95 band over valid seeds"
 
 
 def write_figures(study: LV2Study, runs: dict, out: Path) -> dict[str, Path]:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
+    # No matplotlib.use(): switching the backend here would turn off inline figures in a
+    # notebook; without a display matplotlib falls back to Agg by itself.
     import matplotlib.pyplot as plt
 
     from mfacjax.plotting import save
@@ -284,7 +319,7 @@ def write_figures(study: LV2Study, runs: dict, out: Path) -> dict[str, Path]:
     deg = 180.0 / math.pi
     # --- figure 6
     fig = plt.figure(figsize=(17, 10), layout="constrained")
-    gs = fig.add_gridspec(3, 4, width_ratios=(1.6, 1, 1, 1), wspace=0.08)
+    gs = fig.add_gridspec(3, 4, width_ratios=(2.0, 1, 1, 1), wspace=0.08)
     ax3 = fig.add_subplot(gs[:, 0], projection="3d")
     ax3.plot(wp[:, 1], wp[:, 0], wp[:, 2], "k--o", lw=1.5, ms=4, label="reference path")
     for name, r in runs.items():
@@ -295,7 +330,7 @@ def write_figures(study: LV2Study, runs: dict, out: Path) -> dict[str, Path]:
     ax3.set_xlabel("east [m]")
     ax3.set_ylabel("north [m]")
     ax3.set_zlabel("depth [m]", labelpad=2)
-    ax3.set_box_aspect((1.0, 1.0, 0.6), zoom=0.85)
+    ax3.set_box_aspect((1.0, 1.0, 0.6), zoom=1.05)
     ax3.invert_zaxis()
     ax3.set_title("(a) 3-D trajectories and the reference")
     ax3.legend(loc="upper left", fontsize=8)
@@ -305,18 +340,22 @@ def write_figures(study: LV2Study, runs: dict, out: Path) -> dict[str, Path]:
     for col, (title, sigs) in enumerate(groups, start=1):
         for row, (key, ylabel, scale) in enumerate(sigs):
             ax = fig.add_subplot(gs[row, col])
+            bands = []
             for name, r in runs.items():
                 t = r["trajectory"]["t"][0]
                 x = _masked(r, key)
                 if key == "yaw":
                     x = np.unwrap(np.nan_to_num(x), axis=1) + 0 * x
-                _band(ax, t, x * scale, _COLORS[name], LABELS[name], _LS[name])
+                bands.append(_band(ax, t, x * scale, _COLORS[name], LABELS[name], _LS[name]))
             if key in ("pitch", "yaw"):
                 r0 = next(iter(runs.values()))
                 ref = _masked(r0, "theta_ref" if key == "pitch" else "psi_ref")
                 if key == "yaw":
                     ref = np.unwrap(np.nan_to_num(ref), axis=1)
-                ax.plot(r0["trajectory"]["t"][0], ref[0] * deg, color="k", lw=0.8, ls="--", label="reference (seed 0)")
+                line, = ax.plot(r0["trajectory"]["t"][0], ref[0] * deg, color="k", lw=0.8, ls="--")
+                ax.legend([line], [f"{'θ_R' if key == 'pitch' else 'ψ_R'} (seed 0)"], fontsize=7, loc="best")
+            else:
+                _ylim_after_launch(ax, t, bands)
             ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
             if row == 0:

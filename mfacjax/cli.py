@@ -74,6 +74,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     maneuvers.add_parser(sub)
     auv_study.add_parser(sub)
+    from mfacjax import tune_study
+
+    tune_study.add_parser(sub)
+    from mfacjax import montecarlo_study
+
+    montecarlo_study.add_parser(sub)
     return parser
 
 
@@ -159,6 +165,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         from mfacjax import auv_study
 
         return auv_study.demo(parser, args)
+    if args.command in ("montecarlo", "replay"):
+        from mfacjax import montecarlo_study
+
+        return (montecarlo_study.run_cli if args.command == "montecarlo" else montecarlo_study.replay_cli)(parser, args)
+    if args.command == "tune":
+        from mfacjax import tune_study
+
+        return tune_study.main(parser, args)
     if args.command == "maneuver":
         from mfacjax import maneuvers
 

@@ -61,9 +61,12 @@ class Gains:
 
     @classmethod
     def from_json(cls, path: str | Path) -> "Gains":
-        """Gains from a JSON file: ``{"lam": …, …}``, or a study result (its ``config.gains``)."""
+        """Gains from a JSON file: ``{"lam": …, …}``, a study result (its ``config.gains``) or a
+        ``mfacjax tune --scenario benchmark`` result (its ``tuned.study_gains``)."""
         data = json.loads(Path(path).read_text())
-        if "config" in data and "gains" in data["config"]:
+        if "study_gains" in data.get("tuned", {}):
+            data = data["tuned"]["study_gains"]
+        elif "config" in data and "gains" in data["config"]:
             data = data["config"]["gains"]
         fields = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - fields

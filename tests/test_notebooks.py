@@ -35,7 +35,9 @@ pytest.importorskip("ipykernel", reason="install the notebooks extra: pip instal
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK_DIR = ROOT / "notebooks"
-NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
+#: Notebooks longer than the default run allows (~60 s): executed by their own ``slow`` test.
+SLOW_NOTEBOOKS = ("auv_lv2.ipynb",)
+NOTEBOOKS = sorted(p for p in NOTEBOOK_DIR.glob("*.ipynb") if p.name not in SLOW_NOTEBOOKS)
 CELL_TIMEOUT_S = 600
 KERNEL_NAME = "mfacjax-test-python3"
 
@@ -130,6 +132,26 @@ def test_notebook_runs_in_a_kernel(path, kernel_name):
     assert not problems, f"{path.name}:\n" + "\n".join(problems)
 
 
+def test_notebooks_are_stored_without_outputs():
+    """Notebooks are stored clean (no outputs, no execution counts): the tests produce the outputs."""
+    for path in sorted(NOTEBOOK_DIR.glob("*.ipynb")):
+        raw = json.loads(path.read_text(encoding="utf-8"))
+        dirty = [i for i, c in enumerate(raw["cells"])
+                 if c["cell_type"] == "code" and (c.get("outputs") or c.get("execution_count") is not None)]
+        assert not dirty, f"{path.name}: code cells {dirty} are stored with outputs or execution counts"
+
+
+@pytest.mark.slow
+def test_auv_lv2_notebook_runs_in_a_kernel(kernel_name):
+    """The Lv.2 study step by step (vehicle, ocean, one run, Monte Carlo, figure 6; ~100 s, nearly
+    all compilation): every cell runs, every figure cell shows a PNG, the notebook's checks hold."""
+    path = NOTEBOOK_DIR / "auv_lv2.ipynb"
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    assert any(is_figure_cell(c) for c in nb["cells"]), f"{path.name}: no figure cell"
+    problems = run_notebook(path, kernel_name)
+    assert not problems, f"{path.name}:\n" + "\n".join(problems)
+
+
 # ------------------------------------------------------------------ the harness can fail
 
 
@@ -168,3 +190,20 @@ def test_harness_catches_errors_missing_images_and_ids(tmp_path, kernel_name):
     assert "cell 3 raised RuntimeError: boom in a cell" in text
     assert "figure cell 0" not in text and len(problems) == 3
     assert run_notebook(noid, kernel_name) == ["cell 0 has no id"]
+
+
+def test_montecarlo_notebook_draws_the_robustness_map():
+    """notebooks/montecarlo.ipynb (run by test_notebook_runs_in_a_kernel) draws the map of the
+    benchmark sweep and replays a worst seed: the contract of issue 10, item 7."""
+    nb = json.loads((NOTEBOOK_DIR / "montecarlo.ipynb").read_text(encoding="utf-8"))
+    figures = ["".join(c["source"]) for c in nb["cells"] if is_figure_cell(c)]
+    assert any("map_figure(" in s for s in figures) and any("replay(" in s for s in figures)
+
+
+def test_tuning_notebook_tunes_then_draws_the_landscape():
+    """notebooks/tuning.ipynb (run by test_notebook_runs_in_a_kernel) tunes the benchmark, then
+    evaluates a (λ, ρ) grid in one vmapped call and draws it: the contract of issue 11, item 8."""
+    nb = json.loads((NOTEBOOK_DIR / "tuning.ipynb").read_text(encoding="utf-8"))
+    code = "\n".join("".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
+    assert "tuning.train(" in code and "jax.vmap(one)" in code
+    assert any("contourf(" in "".join(c["source"]) for c in nb["cells"] if is_figure_cell(c))

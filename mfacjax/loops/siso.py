@@ -45,11 +45,14 @@ class SISOState(NamedTuple):
 
 
 class SISOInputs(NamedTuple):
-    """Per step ``k``: ``k``, ``y*(k+1)``, feedforward ``f_ff(k)`` (see :meth:`SISOLoop.inputs`)."""
+    """Per step ``k``: ``k``, ``y*(k+1)``, feedforward ``f_ff(k)`` and an optional input
+    disturbance ``d_u(k)`` [units of u] added to the plant's input, ``u_plant(k) = u(k) + d_u(k)``
+    (``None``: none; see :meth:`SISOLoop.inputs`)."""
 
     k: Array
     y_ref_next: Array
     f_ff: Array
+    d_u: Array | None = None
 
 
 class SISOOutputs(NamedTuple):
@@ -97,9 +100,11 @@ class SISOLoop:
             env=self.env.params(dtype=dt) if env is None else env,
         )
 
-    def inputs(self, y_ref: Any, f_ff: Any = None) -> SISOInputs:
+    def inputs(self, y_ref: Any, f_ff: Any = None, d_u: Any = None) -> SISOInputs:
         """Per-step inputs from the reference ``y*(0…K)`` (1-D, float, ≥ 2 samples, finite; step
-        ``k`` receives ``y*(k+1)``) and an optional feedforward ``f_ff(0…K−1)`` (shape (K,))."""
+        ``k`` receives ``y*(k+1)``), an optional feedforward ``f_ff(0…K−1)`` and an optional input
+        disturbance ``d_u(0…K−1)`` (both shape (K,); ``d_u`` is traced, e.g. the variable of
+        :func:`mfacjax.robustness.worst_case.search`)."""
         y_ref = as_reference(y_ref)
         K = y_ref.shape[0] - 1
         dt = y_ref.dtype
@@ -108,7 +113,11 @@ class SISOLoop:
         f_ff = jnp.asarray(f_ff, dt)
         if f_ff.shape != (K,):
             raise ValueError(f"f_ff must have shape (K,) = ({K},), got {f_ff.shape}")
-        return SISOInputs(k=jnp.arange(K, dtype=jnp.int32), y_ref_next=y_ref[1:], f_ff=f_ff)
+        if d_u is not None:
+            d_u = jnp.asarray(d_u, dt)
+            if d_u.shape != (K,):
+                raise ValueError(f"d_u must have shape (K,) = ({K},), got {d_u.shape}")
+        return SISOInputs(k=jnp.arange(K, dtype=jnp.int32), y_ref_next=y_ref[1:], f_ff=f_ff, d_u=d_u)
 
     def init(self, params: SISOParams, key: Array) -> SISOState:
         plant = self.plant.init(params.plant)
@@ -116,7 +125,7 @@ class SISOLoop:
         return SISOState(plant=plant, controller=ch.controller, observer=ch.observer, env=self.env.init(params.env, key))
 
     def step(self, params: SISOParams, state: SISOState, inputs: SISOInputs) -> tuple[SISOState, SISOOutputs]:
-        k, y_ref_next, f_ff = inputs
+        k, y_ref_next, f_ff, d_u = inputs
         dt = dtype_of(params)
         y_ref_next, f_ff = y_ref_next.astype(dt), f_ff.astype(dt)
         env, dist = self.env.step(params.env, state.env, k)
@@ -127,7 +136,8 @@ class SISOLoop:
             ChannelState(state.controller, state.observer),
             ChannelInputs(y=y_meas, y_ref_next=y_ref_next, f_ff=f_ff),
         )
-        plant, y_next = self.plant.step(params.plant, state.plant, PlantInputs(c.u, k, dist.d))
+        u_plant = c.u if d_u is None else c.u + d_u.astype(dt)
+        plant, y_next = self.plant.step(params.plant, state.plant, PlantInputs(u_plant, k, dist.d))
         e = y_ref_next - y_next
         if self.wrap_angle:
             e = wrap_pi(e)

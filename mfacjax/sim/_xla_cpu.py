@@ -10,12 +10,24 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-# Largest per-run state leaf that the scan carries split into scalars (see split_carry).
-_SPLIT_MAX = 64
+# Largest per-run state leaf that the scan carries split into scalars (see split_carry). 32, not
+# 64: the AUV ocean's wave realisation (four constant (64,) leaves) split into 256 scalars cost the
+# autopilot 925 fusions instead of 418, ~13 s of compile instead of ~9 s and 0.7x the throughput
+# at B = 1024 (benchmarks/autopilot.py). The largest vector a block updates is the MIMO PG
+# matrix, m·mL = 24 for FFDL(3,3) on a 2x2 plant: still split.
+_SPLIT_MAX = 32
 
 # XLA:CPU runs the kernels of a loop body sequentially on the calling thread (no thread-pool
 # dispatch per kernel) when every buffer they touch is at most this many bytes.
 SMALL_BUFFER_BYTES = 512
+
+# simulate splits a batch over host threads only when each thread gets at least this many
+# chunks (B >= 4096 in float32 on two cores). Measured with the process pinned to one core (pure
+# overhead of the split): 0.84x at B = 1024, 0.96x at 16384; with the second core shared with
+# another process the split gained nothing below B ~ 4096 (docs/scale.md).
+MIN_CHUNKS_PER_THREAD = 16
+# ... and cuts it into up to this many slices per thread (see montecarlo._threaded).
+SLICES_PER_THREAD = 4
 
 
 def _splittable(x) -> bool:

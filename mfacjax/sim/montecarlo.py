@@ -1,13 +1,16 @@
 """The seed axis: a Monte Carlo batch of rollouts (``vmap``, chunks, padding, devices).
 
 :func:`simulate` runs :func:`mfacjax.sim.rollout` for each of ``B`` typed keys under one ``jit``.
-Seeds never interact, so a batch can be cut into sequential chunks (``lax.map``) and split over
-devices (``shard_map``) without changing any result.
+Seeds never interact, so a batch can be cut into sequential chunks (``lax.map``), split over
+host threads (every core of the machine, by default) and over devices (``shard_map``) without
+changing any result.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -131,7 +134,10 @@ def simulate(
         ``mfacjax.sim._xla_cpu.auto_chunk_size``) and pads the batch internally. Results are
         identical to one unchunked batch.
       devices: split the seeds over these devices (``shard_map``; ``B`` a multiple of their
-        number); each device runs its own chunked batch. ``None``: the default device.
+        number); each device runs its own chunked batch. ``None``: the default device, and, for
+        a concrete call (not inside ``jit``/``grad``) on the CPU with at least two chunks per
+        core, the batch split over one host thread per core (:func:`host_workers`; results
+        bit-identical to one program, docs/scale.md).
 
     Returns:
       :class:`~mfacjax.sim.result.Result` with the batch axis (B,) in front of every field.
@@ -147,9 +153,97 @@ def simulate(
     xs = as_inputs(xs)
     horizon(xs if xs_axis is None else jax.tree.map(lambda x: x[0], xs))
     kw = dict(save=save, checkpoint=checkpoint, unroll=unroll, chunk_size=chunk_size, params_axis=params_axis, xs_axis=xs_axis)
-    if devices is None:
-        return _simulate(loop, params, keys, xs, **kw)
-    return _sharded(tuple(devices), **kw)(loop, params, keys, xs)
+    if devices is not None:
+        return _sharded(tuple(devices), **kw)(loop, params, keys, xs)
+    parts = _host_parts(keys, params, xs, chunk_size)
+    if parts > 1:
+        return _threaded(parts, loop, params, keys, xs, **kw)
+    return _simulate(loop, params, keys, xs, **kw)
+
+
+# ----------------------------------------------------------------------------- every core of the host
+_WORKERS: int | None = None
+_POOL: concurrent.futures.ThreadPoolExecutor | None = None
+
+
+def host_workers(n: int | None = None) -> int:
+    """Number of host threads :func:`simulate` runs a large batch on (and, with ``n``, set it).
+
+    Default: the ``MFACJAX_HOST_WORKERS`` environment variable, else the number of cores this
+    process may run on (``os.sched_getaffinity``). ``1`` restores one program on one thread.
+    Only concrete calls on the CPU backend use it; see :func:`simulate`.
+    """
+    global _WORKERS, _POOL
+    if n is not None:
+        _WORKERS = check_int("host_workers", n, 1)
+        if _POOL is not None:
+            _POOL.shutdown(wait=False)  # idle threads of the old size would linger otherwise
+        _POOL = None
+    if _WORKERS is None:
+        env = os.environ.get("MFACJAX_HOST_WORKERS")
+        _WORKERS = check_int("MFACJAX_HOST_WORKERS", int(env), 1) if env else len(os.sched_getaffinity(0))
+    return _WORKERS
+
+
+def _host_parts(keys: Array, params: Any, xs: Any, chunk_size: int | None) -> int:
+    """How many host threads a call runs on: 1 unless every argument is concrete (a traced call
+    is part of a user's program: ``jit``, ``grad``), the default device is a CPU and the batch has
+    at least ``_xla_cpu.MIN_CHUNKS_PER_THREAD`` chunks per thread."""
+    w = host_workers()
+    if w == 1 or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((keys, params, xs))):
+        return 1
+    if jax.default_backend() != "cpu":
+        return 1
+    B = keys.shape[0]
+    if chunk_size is not None and B % chunk_size:
+        return 1  # one program, which refuses the batch with the documented message
+    chunk = chunk_size or _xla_cpu.auto_chunk_size(B, dtype_of(params))
+    return max(1, min(w, B // (_xla_cpu.MIN_CHUNKS_PER_THREAD * chunk)))
+
+
+def _threaded(parts: int, loop, params, keys, xs, *, chunk_size, params_axis, xs_axis, **kw) -> Result:
+    """The batch as equal slices (up to ``SLICES_PER_THREAD`` per thread), each a multiple of the
+    chunk, run by the same compiled :func:`_simulate` from ``parts`` host threads, concatenated.
+
+    Why: XLA:CPU runs one program's chunks one after the other on one core (the per-chunk loop
+    body is kept small precisely so that it stays on the calling thread), but it executes calls
+    made from different host threads concurrently. The slices are padded like ``_simulate``'s
+    chunks (copies of the last run, dropped), so every run keeps its position within its chunk
+    and its result is bit-identical to the single-program call.
+    """
+    global _POOL
+    B = keys.shape[0]
+    chunk = chunk_size or _xla_cpu.auto_chunk_size(B, dtype_of(params))
+    # More slices than threads, taken in turn by whichever thread is free: a core that another
+    # process also uses then runs fewer of them instead of holding the whole call back.
+    n_slices = max(parts, min(_xla_cpu.SLICES_PER_THREAD * parts, B // (_xla_cpu.MIN_CHUNKS_PER_THREAD * chunk)))
+    per = -(-B // (n_slices * chunk)) * chunk
+    args = _split(params, keys, xs, n=n_slices, per=per, params_axis=params_axis, xs_axis=xs_axis)
+    if _POOL is None:
+        _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=host_workers(), thread_name_prefix="mfacjax-sim")
+    run_one = functools.partial(_simulate, loop, chunk_size=chunk, params_axis=params_axis, xs_axis=xs_axis, **kw)
+    # block in the worker, so that a thread takes its next slice only once its last one has run
+    # (the balancing above; an async dispatch would hand out every slice at once).
+    outs = list(_POOL.map(lambda a: jax.block_until_ready(run_one(*a)), args))
+    return _join(outs, B=B)
+
+
+# Split and join are jitted: as eager ops, one per leaf and slice, they cost more than the runs
+# at B ~ 1000 (measured 5 ms of 10 ms).
+@functools.partial(jax.jit, static_argnames=("n", "per", "params_axis", "xs_axis"))
+def _split(params, keys, xs, *, n, per, params_axis, xs_axis):
+    """``n`` slices of ``per`` runs, padded with copies of the last run as ``_simulate`` pads."""
+    B = keys.shape[0]
+    p_axes, x_axes = _axes(params_axis, params), _axes(xs_axis, xs)
+    idx = jnp.minimum(jnp.arange(n * per), B - 1)
+    keys, params, xs = keys[idx], _take(params, p_axes, idx), _take(xs, x_axes, idx)
+    return [(_take(params, p_axes, jnp.arange(i * per, (i + 1) * per)), keys[i * per : (i + 1) * per],
+             _take(xs, x_axes, jnp.arange(i * per, (i + 1) * per))) for i in range(n)]
+
+
+@functools.partial(jax.jit, static_argnames=("B",))
+def _join(outs, *, B):
+    return jax.tree.map(lambda *xs_: jnp.concatenate(xs_)[:B], *outs)
 
 
 def seed_sharding(devices: Sequence[jax.Device] | None = None) -> NamedSharding:

@@ -8,6 +8,7 @@ is reported beside them.
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Any
 
 import numpy as np
@@ -15,6 +16,8 @@ import numpy as np
 from mfacjax.base import STATUS_NAMES
 
 QUANTILES = (0.05, 0.5, 0.95)
+#: Quantiles of a large Monte Carlo summary (:mod:`mfacjax.sim.streaming`): the tail to p99.
+TAIL_QUANTILES = (0.05, 0.5, 0.95, 0.99)
 
 
 def cvar(values: np.ndarray, alpha: float = 0.95) -> float:
@@ -27,21 +30,64 @@ def cvar(values: np.ndarray, alpha: float = 0.95) -> float:
     return float(v[-m:].mean())
 
 
-def summarize_seeds(values: Any, valid: Any | None = None, *, alpha: float = 0.95) -> dict[str, float | int | None]:
-    """``{mean, std, p05, p50, p95, cvar95, max, n}`` of ``values`` (shape (B,)) over ``valid``
-    seeds; statistics are ``None`` when no seed is valid."""
+def _qname(q: float) -> str:
+    return f"p{round(q * 100):02d}"
+
+
+def summarize_seeds(
+    values: Any, valid: Any | None = None, *, alpha: float = 0.95, quantiles: tuple[float, ...] = QUANTILES
+) -> dict[str, float | int | None]:
+    """``{n, mean, std, p05, p50, p95, cvar95, max}`` of ``values`` (shape (B,)) over ``valid``
+    seeds; statistics are ``None`` when no seed is valid. ``quantiles`` chooses the ``pXX`` keys
+    (e.g. :data:`TAIL_QUANTILES` adds ``p99``); they are ``np.quantile`` (linear interpolation)."""
     v = np.asarray(values, dtype=float).reshape(-1)
     ok = np.ones(v.shape, bool) if valid is None else np.asarray(valid, bool).reshape(-1)
     v = v[ok & np.isfinite(v)]
     out: dict[str, float | int | None] = {"n": int(v.size)}
+    names = ("mean", "std", *map(_qname, quantiles), f"cvar{int(alpha * 100)}", "max")
     if v.size == 0:
-        out.update({k: None for k in ("mean", "std", "p05", "p50", "p95", f"cvar{int(alpha * 100)}", "max")})
+        out.update({k: None for k in names})
         return out
-    q = np.quantile(v, QUANTILES)
-    out.update(
-        mean=float(v.mean()), std=float(v.std()), p05=float(q[0]), p50=float(q[1]), p95=float(q[2]),
-        **{f"cvar{int(alpha * 100)}": cvar(v, alpha)}, max=float(v.max()),
-    )
+    q = np.quantile(v, quantiles)
+    out.update(mean=float(v.mean()), std=float(v.std()), **{_qname(a): float(b) for a, b in zip(quantiles, q)})
+    out.update({f"cvar{int(alpha * 100)}": cvar(v, alpha), "max": float(v.max())})
+    return out
+
+
+def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion ``k / n`` at two-sided ``confidence``:
+
+    ``(p̂ + z²/2n ± z sqrt(p̂(1 − p̂)/n + z²/4n²)) / (1 + z²/n)``, ``z`` the ``(1 + confidence)/2``
+    normal quantile (Wilson, "Probable inference, the law of succession, and statistical
+    inference", 1927). Unlike the Wald interval it stays inside [0, 1] and is not empty at
+    ``k = 0``: with no failure in ``n`` runs the upper bound is ``z²/(n + z²)`` (≈ 3.84/n)."""
+    if not (isinstance(n, (int, np.integer)) and n >= 1):
+        raise ValueError(f"n (number of runs) must be an integer >= 1, got {n!r}")
+    if not (isinstance(k, (int, np.integer)) and 0 <= k <= n):
+        raise ValueError(f"k (number of failures) must be an integer in [0, n={n}], got {k!r}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    z = statistics.NormalDist().inv_cdf(0.5 + confidence / 2.0)
+    p = k / n
+    den = 1.0 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / den
+    # Exact ends: at k = 0 (k = n) the lower (upper) bound is 0 (1) analytically.
+    return (0.0 if k == 0 else max(0.0, mid - half)), (1.0 if k == n else min(1.0, mid + half))
+
+
+def failure_probability(status: Any, confidence: float = 0.95) -> dict[str, Any]:
+    """Failure probability of the runs in ``status`` with its Wilson interval, overall (any
+    status ≠ ok) and per failure status: ``{"any": {k, n, p, lo, hi}, "<status>": {…}, "confidence"}``."""
+    s = np.asarray(status).reshape(-1)
+    n = int(s.size)
+
+    def one(k: int) -> dict[str, Any]:
+        lo, hi = wilson_interval(k, n, confidence)
+        return {"k": k, "n": n, "p": k / n, "lo": lo, "hi": hi}
+
+    out: dict[str, Any] = {"confidence": confidence, "interval": "wilson", "any": one(int(np.sum(s != 0)))}
+    out.update({name: one(k) for name, k in failure_counts(s).items()})
     return out
 
 
@@ -51,11 +97,11 @@ def failure_counts(status: Any) -> dict[str, int]:
     return {name: int(np.sum(s == code)) for code, name in STATUS_NAMES.items() if code != 0}
 
 
-def summarize_metrics(metrics: dict[str, Any], status: Any) -> dict[str, Any]:
+def summarize_metrics(metrics: dict[str, Any], status: Any, *, quantiles: tuple[float, ...] = QUANTILES) -> dict[str, Any]:
     """Every metric summarised over the valid seeds, plus ``failures`` by status and counts."""
     s = np.asarray(status).reshape(-1)
     valid = s == 0
-    out: dict[str, Any] = {name: summarize_seeds(v, valid) for name, v in metrics.items()}
+    out: dict[str, Any] = {name: summarize_seeds(v, valid, quantiles=quantiles) for name, v in metrics.items()}
     out["seeds"] = int(s.size)
     out["failed"] = int(np.sum(~valid))
     out["failures"] = failure_counts(s)

@@ -1,14 +1,24 @@
 """Tuning of any gains of any loop by path (``("heading", "controller", "lam")``) or predicate.
 
-Ranges come from the params types' own declarations (:mod:`mfacjax.constraints`); no name
+Objectives (per-seed cost from the metrics, mean or CVaR over seeds, a smooth penalty for failed
+seeds, perturbed plants): :mod:`~mfacjax.tuning.objectives`; forward- and reverse-mode gradients:
+:mod:`~mfacjax.tuning.gradients`; the optimizer loop, held-out evaluation, random search and
+resumable runs: :mod:`~mfacjax.tuning.train`. Ranges come from the params types' own declarations (:mod:`mfacjax.constraints`); no name
 tables. Tuning *runs* (configurations, seed sets, scripts) live in the repository's top-level
 ``tuning/`` folder.
 """
 
-from mfacjax.tuning.optimize import TuningResult, constrain, gains_of, monte_carlo_cost, tune, unconstrain
+from mfacjax.tuning.gradients import DEFAULT_MODE, GRAD_MODES, value_and_grad
+from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation, cvar, parse_risk
+from mfacjax.tuning.optimize import SHARED, TuningResult, constrain, gains_of, monte_carlo_cost, tune, unconstrain
 from mfacjax.tuning.paths import as_path, constraint, get, path_name, set, tunable_paths
+from mfacjax.tuning.train import (
+    SearchResult, TrainConfig, TrainResult, evaluate, heldout_keys, random_search, train, train_keys, with_gains,
+)
 
 __all__ = [
-    "TuningResult", "as_path", "constrain", "constraint", "gains_of", "get", "monte_carlo_cost", "path_name", "set",
-    "tunable_paths", "tune", "unconstrain",
+    "DEFAULT_MODE", "GRAD_MODES", "MonteCarloLoss", "Objective", "Perturbation", "SHARED", "SearchResult", "TrainConfig",
+    "TrainResult", "TuningResult", "as_path", "constrain", "constraint", "cvar", "evaluate", "gains_of", "get",
+    "heldout_keys", "monte_carlo_cost", "parse_risk", "path_name", "random_search", "set", "train", "train_keys",
+    "tunable_paths", "tune", "unconstrain", "value_and_grad", "with_gains",
 ]

@@ -32,17 +32,33 @@ def _resolve(params: Any, gains: Sequence[Any] | Callable[[P.Path], bool]) -> li
     if not out:
         raise ValueError("gains must name at least one path")
     for p in out:
-        P.constraint(params, p)  # exists and has a declared range
+        P.constraint(params, _base(p))  # exists and has a declared range
     return out
+
+
+def _base(path: P.Path) -> P.Path:
+    """The path without its :data:`SHARED` marker."""
+    return path[:-1] if path and path[-1] == SHARED else path
+
+
+#: Last element of a path whose leaves are tuned as one shared value: ``"controller.rho.*"`` is
+#: one ρ for all L step factors (what a study's scalar ``rho`` means).
+SHARED = "*"
 
 
 def unconstrain(params: Any, gains: Sequence[Any] | Callable[[P.Path], bool]) -> dict[str, Any]:
     """The gains of ``params`` at the given paths (or selected by a predicate over paths) as
-    unconstrained reals, keyed by ``"a.b.c"`` path names (inverse of :func:`constrain`)."""
+    unconstrained reals, keyed by ``"a.b.c"`` path names (inverse of :func:`constrain`). A path
+    ending in :data:`SHARED` (``"controller.rho.*"``) is one value for every leaf below it."""
     z = {}
     for p in _resolve(params, gains):
-        c = P.constraint(params, p)
-        z[P.path_name(p)] = jax.tree.map(c.inverse, P.get(params, p))
+        b = _base(p)
+        c = P.constraint(params, b)
+        if b != p:  # shared: one value, the mean of the leaves' unconstrained values
+            leaves = [c.inverse(x) for x in jax.tree.leaves(P.get(params, b))]
+            z[P.path_name(p)] = sum(leaves[1:], leaves[0]) / len(leaves)
+        else:
+            z[P.path_name(p)] = jax.tree.map(c.inverse, P.get(params, p))
     return z
 
 
@@ -51,9 +67,13 @@ def constrain(z: dict[str, Any], params: Any) -> Any:
     their declared intervals; dtypes kept."""
     for name, zn in z.items():
         p = P.as_path(name)
-        c = P.constraint(params, p)
-        old = P.get(params, p)
-        params = P.set(params, p, jax.tree.map(lambda zz, o: c.forward(zz).astype(o.dtype), zn, old))
+        b = _base(p)
+        c = P.constraint(params, b)
+        old = P.get(params, b)
+        if b != p:
+            params = P.set(params, b, jax.tree.map(lambda o: c.forward(zn).astype(o.dtype), old))
+        else:
+            params = P.set(params, p, jax.tree.map(lambda zz, o: c.forward(zz).astype(o.dtype), zn, old))
     return params
 
 
@@ -61,7 +81,10 @@ def gains_of(params: Any, names: Sequence[str]) -> dict[str, Any]:
     """The current values at the path names (host numbers: floats or lists)."""
     out = {}
     for n in names:
-        v = jax.tree.leaves(P.get(params, P.as_path(n)))
+        p = P.as_path(n)
+        v = jax.tree.leaves(P.get(params, _base(p)))
+        if _base(p) != p:
+            v = v[:1]
         vals = [float(x) for x in v]
         out[n] = vals[0] if len(vals) == 1 else vals
     return out

@@ -1,0 +1,255 @@
+"""Worst-case search: the bounded input disturbance that maximises a loop's tracking cost.
+
+For fixed gains, the search solves
+
+    max_{d_u}  J(d_u) = metric( rollout(loop, params, key, xs with d_u) )
+    s.t.       ‖d_u‖₂² = Σ_{k=0}^{K−1} d_u(k)² ≤ E                                       (1)
+
+over the per-step input disturbance ``d_u(0…K−1)`` [units of u] that the loop adds to the plant's
+input (``u_plant(k) = u(k) + d_u(k)``, :class:`mfacjax.loops.SISOInputs`), by projected gradient
+ascent: from a random point of the sphere ``‖d_u‖₂ = √E``, ``steps`` Adam steps (optax) on
+``−J``, each followed by the projection onto the ℓ2 ball ``d ← d · min(1, √E / ‖d‖₂)``; the
+result is the best iterate. A run the guard flags (status ≠ 0) has cost ``+inf``: leaving the
+stated bound is worse than any finite tracking error.
+
+The comparison is the worst of ``N`` random disturbances of the same energy, uniform on the
+sphere ``‖d_u‖₂ = √E`` (``d = √E · z / ‖z‖``, ``z ~ N(0, I_K)``), at an equal budget: a gradient
+step is counted as its measured cost in forward rollouts, ``N = round(steps · t_grad / t_fwd)``
+(both timed here, jitted, best of 5), unless ``n_random`` is given. Both use the same run key
+(common random numbers when the loop draws noise).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from mfacjax._validate import check_int, check_interval
+from mfacjax.base import STATUS_NAMES, Status
+from mfacjax.sim.rollout import METRICS_ONLY, run
+
+
+@dataclasses.dataclass(frozen=True)
+class WorstCase:
+    """Result of :func:`search` (host NumPy values).
+
+    disturbance:  the worst ``d_u(0…K−1)`` found, shape (K,), ``‖d_u‖₂² ≤ energy``.
+    cost:         its cost ``J`` (``inf`` if the run failed; ``status`` says why).
+    status:       the loop's status code for it (0: valid).
+    history:      ``J`` at each ascent iterate, shape (steps,).
+    nominal_cost: ``J(0)``, the undisturbed loop.
+    random_costs: ``J`` of the ``N`` random disturbances on the sphere, shape (N,).
+    random_worst_disturbance: the worst of them, shape (K,).
+    energy:       the bound ``E`` [units of u² · steps].
+    budget:       ``steps``, measured ``t_forward_s``, ``t_grad_s``, ``grad_over_forward``,
+                  ``forward_equivalents`` of the ascent and ``n_random``.
+    config:       ``metric``, ``learning_rate``, ``seed``, ``K``.
+    """
+
+    disturbance: np.ndarray
+    cost: float
+    status: int
+    history: np.ndarray
+    nominal_cost: float
+    random_costs: np.ndarray
+    random_worst_disturbance: np.ndarray
+    energy: float
+    budget: dict
+    config: dict
+
+    @property
+    def random_worst(self) -> float:
+        return float(np.max(self.random_costs))
+
+
+def _cost_fn(loop: Any, params: Any, key: Any, xs: Any, metric: str, checkpoint: bool):
+    def cost(d):
+        r = run(loop, params, key, xs._replace(d_u=d), METRICS_ONLY, checkpoint, 1)
+        value = r.metrics[metric]
+        return jnp.where(r.status == Status.OK, value, jnp.asarray(jnp.inf, value.dtype)), r.status
+
+    return cost
+
+
+def _best_time(fn, *args, repeats: int = 5) -> float:
+    jax.block_until_ready(fn(*args))
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
+def _sphere(key: Any, n: int, K: int, radius: float, dtype) -> jax.Array:
+    z = jax.random.normal(key, (n, K), dtype)
+    return jnp.asarray(radius, dtype) * z / jnp.linalg.norm(z, axis=1, keepdims=True)
+
+
+def search(
+    loop: Any,
+    params: Any,
+    xs: Any,
+    *,
+    energy: float,
+    key: Any = None,
+    metric: str = "rmse",
+    steps: int = 40,
+    learning_rate: float | None = None,
+    n_random: int | None = None,
+    seed: int = 0,
+    checkpoint: bool = True,
+) -> WorstCase:
+    """Worst input disturbance of energy ≤ ``energy`` for ``loop`` with ``params`` (eq. (1) of
+    the module docstring), and the worst of as many random ones as the same budget buys.
+
+    Args:
+      loop: a loop whose per-step inputs have a ``d_u`` field (:class:`mfacjax.loops.SISOInputs`;
+        e.g. ``siso(...)``) and that reports ``metric`` (``Metrics``) and a status (``Guard``).
+      params: its parameters (fixed gains).
+      xs: its per-step inputs, shape (K,) per leaf (``loop.inputs(y_ref)``); ``d_u`` is replaced.
+      energy: the bound ``E > 0`` on ``Σ_k d_u(k)²``.
+      key: the run's typed key (default ``jax.random.key(seed)``), shared by every evaluation.
+      metric: the cost, a metric name of the loop (``"rmse"``, ``"iae"``, ``"ise"``, ``"max_abs"`` …).
+      steps: ascent steps (gradient evaluations), ≥ 1.
+      learning_rate: Adam step [units of u]; default ``0.1 · √E / √K`` (a tenth of the RMS
+        amplitude the bound allows).
+      n_random: random draws of the comparison; default: the equal budget ``round(steps · t_grad / t_fwd)``.
+      seed: seeds the start point (``fold_in(key(seed), 0)``) and the random draws (``fold_in(…, 1)``).
+      checkpoint: ``jax.checkpoint`` the step in the gradient (on XLA:CPU the faster gradient).
+    """
+    check_interval("energy", energy, 0.0, math.inf)
+    check_int("steps", steps, 1)
+    check_int("seed", seed, 0)
+    if n_random is not None:
+        check_int("n_random", n_random, 1)
+    if not hasattr(xs, "_replace") or "d_u" not in getattr(xs, "_fields", ()):
+        raise ValueError("xs must be the loop's per-step inputs with a d_u field (e.g. SISOInputs from loop.inputs(y_ref))")
+    K = int(xs.k.shape[0]) if hasattr(xs, "k") else int(jax.tree.leaves(xs)[0].shape[0])
+    dt = jnp.asarray(xs.y_ref_next).dtype if hasattr(xs, "y_ref_next") else jnp.float32
+    radius = math.sqrt(float(energy))
+    lr = 0.1 * radius / math.sqrt(K) if learning_rate is None else float(learning_rate)
+    check_interval("learning_rate", lr, 0.0, math.inf)
+    base = jax.random.key(seed)
+    key = base if key is None else key
+    cost = _cost_fn(loop, params, key, xs, metric, checkpoint)
+    if metric not in jax.eval_shape(lambda d: run(loop, params, key, xs._replace(d_u=d), METRICS_ONLY, False, 1).metrics, jnp.zeros((K,), dt)):
+        raise ValueError(f"metric {metric!r} is not reported by this loop")
+
+    fwd = jax.jit(lambda d: cost(d)[0])
+    status_of = jax.jit(lambda d: cost(d)[1])
+    val_grad = jax.jit(jax.value_and_grad(lambda d: cost(d)[0]))
+    d0 = _sphere(jax.random.fold_in(base, 0), 1, K, radius, dt)[0]
+    t_fwd = _best_time(fwd, d0)
+    t_grad = _best_time(val_grad, d0)
+    ratio = t_grad / t_fwd
+    optimizer = optax.adam(lr)
+    with jax.numpy_dtype_promotion("standard"):
+        opt0 = optimizer.init(d0)
+
+    def project(d):
+        n = jnp.linalg.norm(d)
+        return d * jnp.minimum(jnp.ones((), dt), jnp.asarray(radius, dt) / jnp.maximum(n, jnp.asarray(1e-30, dt)))
+
+    @jax.jit
+    def ascend(d0, opt0):
+        def it(carry, _):
+            d, opt, best_d, best = carry
+            value, g = jax.value_and_grad(lambda d: cost(d)[0])(d)
+            better = value > best
+            best_d, best = jnp.where(better, d, best_d), jnp.where(better, value, best)
+            # a non-finite gradient (a failed run) must not poison the iterate
+            g = jnp.where(jnp.isfinite(g), g, jnp.zeros_like(g))
+            with jax.numpy_dtype_promotion("standard"):
+                upd, opt = optimizer.update(-g, opt, d)  # ascent: descend on −J
+                d = optax.apply_updates(d, upd)
+            return (project(d), opt, best_d, best), value
+
+        init = (d0, opt0, d0, jnp.asarray(-jnp.inf, dt))
+        (_, _, best_d, best), hist = jax.lax.scan(it, init, None, length=steps)
+        return best_d, best, hist
+
+    best_d, best, hist = ascend(d0, opt0)
+    n = max(1, round(steps * ratio)) if n_random is None else n_random
+    draws = _sphere(jax.random.fold_in(base, 1), n, K, radius, dt)
+    batched = jax.jit(jax.vmap(lambda d: cost(d)[0]))
+    random_costs = np.concatenate([np.asarray(batched(draws[i : i + 1024])) for i in range(0, n, 1024)])
+    status = int(status_of(best_d))
+    nominal = float(fwd(jnp.zeros((K,), dt)))
+    return WorstCase(
+        disturbance=np.asarray(best_d), cost=float(best), status=status, history=np.asarray(hist), nominal_cost=nominal,
+        random_costs=random_costs, random_worst_disturbance=np.asarray(draws[int(np.argmax(random_costs))]),
+        energy=float(energy),
+        budget={"steps": steps, "t_forward_s": t_fwd, "t_grad_s": t_grad, "grad_over_forward": ratio,
+                "forward_equivalents": steps * ratio, "n_random": n},
+        config={"metric": metric, "learning_rate": lr, "seed": seed, "K": K, "checkpoint": checkpoint},
+    )
+
+
+def report(result: WorstCase, *, disturbance: bool = True) -> dict:
+    """JSON-ready summary of a :class:`WorstCase` (non-finite numbers as ``None``)."""
+    from mfacjax.studies import jsonable
+
+    out = {
+        "metric": result.config["metric"],
+        "energy_bound": result.energy,
+        "worst_case": {"cost": result.cost, "status": STATUS_NAMES.get(result.status, str(result.status)),
+                       "energy": float(np.sum(result.disturbance.astype(np.float64) ** 2))},
+        "random": {"n": int(result.random_costs.size), "worst": result.random_worst,
+                   "mean": float(np.mean(result.random_costs[np.isfinite(result.random_costs)])) if np.isfinite(result.random_costs).any() else None,
+                   "failed": int(np.sum(~np.isfinite(result.random_costs)))},
+        "nominal_cost": result.nominal_cost,
+        "ratio_worst_case_over_random_worst": result.cost / result.random_worst if result.random_worst > 0 else None,
+        "budget": result.budget,
+        "config": result.config,
+    }
+    if disturbance:
+        out["disturbance"] = result.disturbance
+        out["history"] = result.history
+    return jsonable(out)
+
+
+def plot(result: WorstCase, *, T: float = 1.0, u_label: str = "u", window: tuple[int, int] | None = None, path: Any = None):
+    """Figure of a :class:`WorstCase`: (a) the worst disturbance found and the worst random one
+    against time, over the steps ``window`` (default: the 80 steps in the middle of the horizon,
+    so that sample-to-sample changes stay visible); (b) the cost reached against the budget spent, in forward-rollout equivalents
+    (ascent: best iterate so far, each gradient counted at its measured cost; random: worst draw
+    so far). Written atomically to ``path`` (PNG) when given. Returns the figure."""
+    # No matplotlib.use(): it would turn off inline figures in a notebook.
+    import matplotlib.pyplot as plt
+
+    from mfacjax._io import atomic_write
+
+    K = result.disturbance.shape[0]
+    k0, k1 = window if window is not None else (max(0, K // 2 - 40), min(K, K // 2 + 40))
+    t = np.arange(k0, k1) * T
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    a.plot(t, result.random_worst_disturbance[k0:k1], ".-", color="0.6", lw=0.8, ms=3, label=f"worst of {result.random_costs.size} random")
+    a.plot(t, result.disturbance[k0:k1], ".-", color="C3", lw=1.0, ms=3, label="gradient ascent")
+    a.set_xlabel("step k" if T == 1.0 else "time [s]")
+    a.set_ylabel(f"input disturbance d_u(k) [units of {u_label}]")
+    a.set_title(f"(a) worst input disturbance (Σ d_u² ≤ {result.energy:g}), steps {k0}–{k1 - 1}")
+    a.legend(loc="upper right", fontsize=8)
+    ratio = result.budget["grad_over_forward"]
+    hist = np.maximum.accumulate(np.where(np.isfinite(result.history), result.history, -np.inf))
+    b.step(ratio * np.arange(1, hist.size + 1), hist, where="post", color="C3", label="ascent: best iterate")
+    rnd = np.maximum.accumulate(np.where(np.isfinite(result.random_costs), result.random_costs, np.inf))
+    b.step(np.arange(1, rnd.size + 1), rnd, where="post", color="0.4", label="random: worst draw")
+    b.axhline(result.nominal_cost, color="k", ls=":", lw=0.8, label="no disturbance")
+    metric = result.config["metric"].upper()
+    b.set_xlabel(f"budget [forward-rollout equivalents; 1 gradient = {ratio:.1f}]")
+    b.set_ylabel(f"tracking {metric} [units of y]")
+    b.set_title(f"(b) {metric} reached at equal budget")
+    b.legend(loc="lower right", fontsize=8)
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+    if path is not None:
+        atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120))
+    return fig

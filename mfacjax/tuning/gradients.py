@@ -1,0 +1,69 @@
+"""Value and gradient of a scalar loss of a few gains, by forward or reverse mode.
+
+* ``"forward"`` — forward-mode sensitivities (DiffTune's sensitivity propagation): the tangents
+  ``∂x(k)/∂θ_j`` of every gain ``θ_j`` are propagated through the scan alongside the state
+  (``jax.jvp`` vmapped over the ``n`` basis directions: the primal runs once, the tangents are
+  ``n`` columns wide). No residuals are stored, memory is O(n · carry); the cost grows with
+  ``n``.
+* ``"reverse"`` — ``jax.value_and_grad`` through a checkpointed scan (the step is recomputed in
+  the backward pass; memory O(K · carry)), cost independent of ``n``.
+
+Measured on XLA:CPU (``benchmarks/gradients.py``, ``benchmarks/results/gradients.json``,
+docs/tuning.md; a loaded 2-core machine, ratios ±50 % between runs): with 4 gains forward mode
+with the seed chunk divided by ``n`` (:func:`forward_chunk`) costs ~5 forward passes against
+~5–11 for checkpointed reverse mode; on the AUV autopilot (8 gains) 2.8–4.6 against 8–13; with 8
+gains on the benchmark reverse mode is the cheaper. :data:`DEFAULT_MODE` is ``"forward"``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from jax import Array
+from jax.flatten_util import ravel_pytree
+
+GRAD_MODES = ("forward", "reverse")
+DEFAULT_MODE = "forward"
+
+
+def forward_chunk(n: int, dtype=jnp.float32) -> int:
+    """Seed chunk for forward mode with ``n`` tangents: the default chunk
+    (:func:`mfacjax.sim._xla_cpu.auto_chunk_size`) divided by ``n``, so that the ``n``-wide
+    tangent buffers stay as small as the forward pass's (measured: 2–4x faster than the default
+    chunk at 4 gains)."""
+    from mfacjax.sim._xla_cpu import SMALL_BUFFER_BYTES
+
+    return max(1, SMALL_BUFFER_BYTES // (jnp.dtype(dtype).itemsize * max(1, n)))
+
+
+def check_mode(mode: str) -> str:
+    if mode not in GRAD_MODES:
+        raise ValueError(f"grad_mode must be one of {GRAD_MODES}, got {mode!r}")
+    return mode
+
+
+def value_and_grad(f: Callable[[Any], Array], mode: str = DEFAULT_MODE) -> Callable[[Any], tuple[Array, Any]]:
+    """``z -> (f(z), ∇f(z))`` for a scalar ``f`` of a pytree ``z`` (the unconstrained gains).
+
+    ``mode="forward"``: one ``jax.jvp`` per leaf element of ``z``, vmapped (the value is the
+    shared primal); ``mode="reverse"``: ``jax.value_and_grad``. ``f`` decides itself whether its
+    scan is checkpointed (see :class:`mfacjax.tuning.MonteCarloLoss`).
+    """
+    check_mode(mode)
+    if mode == "reverse":
+        return jax.value_and_grad(f)
+
+    def vg(z):
+        flat, unravel = ravel_pytree(z)
+        basis = jnp.eye(flat.shape[0], dtype=flat.dtype)
+
+        def one(t):
+            return jax.jvp(lambda v: f(unravel(v)), (flat,), (t,))
+
+        value, tangents = jax.vmap(one, out_axes=(None, 0))(basis)
+        return value, unravel(tangents)
+
+    return vg

@@ -1,0 +1,203 @@
+"""``mfacjax montecarlo`` / ``mfacjax replay``: files, schema, resume, refusals, replay."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mfacjax import cli
+from mfacjax.montecarlo_study import parse_sweep, summarize, sweep_points
+from mfacjax.studies import jsonable
+
+SMALL = ["--seeds", "24", "--chunk", "16", "--steps", "80", "--dtype", "float64", "--snr-db", "20"]
+SWEEP = ["--sweep", "plant.a_bias=-0.5:1.0:2", "--sweep", "controller.lam=0.5,1.0"]
+
+
+def _run(tmp_path, *extra, name="out"):
+    out = tmp_path / name
+    assert cli.main(["montecarlo", *SMALL, *SWEEP, "--no-plot", "--out", str(out), *extra]) == 0
+    return out
+
+
+def _npz(path):
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _stable(summary):
+    """The JSON without what legitimately differs between two runs (timings, memory, command)."""
+    s = json.loads(json.dumps(summary))
+    for k in ("wall_s", "peak_rss_mib", "throughput_seed_steps_per_s"):
+        s.pop(k)
+    s["config"].pop("command")
+    for c in s["controllers"].values():
+        for k in ("wall_s", "first_chunk_s", "chunks_run", "chunks_resumed", "throughput_seed_steps_per_s"):
+            c.pop(k)
+    return s
+
+
+def test_montecarlo_writes_summary_per_point_npz_and_figures(tmp_path, capsys):
+    out = tmp_path / "mc"
+    assert cli.main(["montecarlo", *SMALL, *SWEEP, "--controllers", "ffdl,cfdl", "--out", str(out)]) == 0
+    d = json.loads((out / "montecarlo.json").read_text())
+    z = _npz(out / "montecarlo.npz")
+    assert {p.name for p in out.iterdir()} == {"montecarlo.json", "montecarlo.npz", "montecarlo_hist.png", "montecarlo_map.png"}
+    assert d["config"]["seeds"] == 24 and d["config"]["points"] == [[-0.5, 0.5], [-0.5, 1.0], [1.0, 0.5], [1.0, 1.0]]
+    assert d["throughput_seed_steps_per_s"] > 0 and d["peak_rss_mib"] > 0 and "versions" in d["config"]
+    for c in ("ffdl", "cfdl"):
+        assert z[f"rmse_{c}"].shape == (4, 24) and z[f"status_{c}"].shape == (4, 24)
+        for p, pt in enumerate(d["controllers"][c]["points"]):
+            s = pt["summary"]
+            assert set(s["rmse"]) == {"n", "mean", "std", "p05", "p50", "p95", "p99", "cvar95", "max"}
+            want = summarize({k[: -len(c) - 1]: z[k][p] for k in z if k.endswith("_" + c) and not k.startswith(("status", "k_fail"))},
+                             z[f"status_{c}"][p], z[f"k_fail_{c}"][p], "rmse")
+            assert s == json.loads(json.dumps(jsonable(want)))
+            assert s["failure_probability"]["any"]["k"] == int(np.sum(z[f"status_{c}"][p] != 0))
+    bad = d["controllers"]["ffdl"]["points"][0]["summary"]  # a_bias = -0.5: a wrong-signed gain, every seed fails
+    assert bad["failure_probability"]["any"]["p"] == 1.0 and bad["rmse"]["mean"] is None and bad["worst"]["failed"]
+    good = d["controllers"]["ffdl"]["points"][3]["summary"]
+    assert good["failed"] == 0 and len(good["worst"]["valid"]) == 10
+    w = [e["rmse"] for e in good["worst"]["valid"]]
+    assert w == sorted(w, reverse=True) and w[0] == pytest.approx(z["rmse_ffdl"][3].max())
+    assert not list(out.glob(".montecarlo_*"))  # chunk stores removed once the results are written
+    assert "P(fail)" in capsys.readouterr().out
+
+
+class _Killed(Exception):
+    pass
+
+
+def test_resume_after_an_interruption_gives_the_same_final_file(tmp_path, monkeypatch, capsys):
+    ref = _run(tmp_path, name="ref")
+    import mfacjax.sim.streaming as streaming
+
+    real, calls = streaming.save_npz, []
+
+    def dies_on_third_chunk(path, arrays, **kw):
+        calls.append(path)
+        if len(calls) == 3:
+            raise _Killed  # the process dies while writing chunk 3 (nothing of it lands: atomic)
+        return real(path, arrays, **kw)
+
+    monkeypatch.setattr(streaming, "save_npz", dies_on_third_chunk)
+    with pytest.raises(_Killed):
+        _run(tmp_path, name="cut")
+    monkeypatch.setattr(streaming, "save_npz", real)
+    store = tmp_path / "cut" / ".montecarlo_ffdl"
+    assert len(list(store.glob("chunk_*.npz"))) == 2 and not (tmp_path / "cut" / "montecarlo.json").exists()
+    with pytest.raises(SystemExit):  # another configuration does not take these chunks, nor delete them
+        cli.main(["montecarlo", *SMALL[:1], "25", *SMALL[2:], *SWEEP, "--no-plot", "--out", str(tmp_path / "cut"), "--resume"])
+    assert "--resume: resume:" in capsys.readouterr().err and len(list(store.glob("chunk_*.npz"))) == 2
+    _run(tmp_path, "--resume", name="cut")
+    d_ref = json.loads((ref / "montecarlo.json").read_text())
+    d_cut = json.loads((tmp_path / "cut" / "montecarlo.json").read_text())
+    assert d_cut["controllers"]["ffdl"]["chunks_resumed"] == 2 and d_cut["controllers"]["ffdl"]["chunks_run"] == 4
+    assert _stable(d_cut) == _stable(d_ref)
+    a, b = _npz(ref / "montecarlo.npz"), _npz(tmp_path / "cut" / "montecarlo.npz")
+    assert set(a) == set(b)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--seeds", "0"], "--seeds must be an integer >= 1"),
+        (["--chunk", "0"], "--chunk must be an integer >= 1"),
+        (["--chunk", "-3"], "--chunk must be an integer >= 1"),
+        (["--sweep", "plant.mass=1:2:3"], "--sweep plant.mass: unknown parameter"),
+        (["--sweep", "plant.a_bias=1.3:0.7:3"], "bounds reversed"),
+        (["--sweep", "plant.a_bias=0.7:1.3:x"], "N must be an integer"),
+        (["--sweep", "env.noise_std=-1:0:2"], "--sweep env.noise_std"),
+        (["--sweep", "env.amplitude=0:1:2"], "has no effect"),
+        (["--controllers", "lqr"], "controller for scenario 'benchmark' must be one of"),
+        (["--lhs", "4", "--sweep", "plant.a_bias=1,2"], "--lhs needs a range"),
+    ],
+)
+def test_bad_input_is_refused_naming_it_and_nothing_written_is_lost(tmp_path, capsys, args, message):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "montecarlo.json").write_text("previous result")
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["montecarlo", "--steps", "20", "--seeds", "4", "--out", str(out), *args])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+    assert (out / "montecarlo.json").read_text() == "previous result"
+    assert sorted(p.name for p in out.iterdir()) == ["montecarlo.json"]
+
+
+def test_an_output_directory_that_is_a_file_is_refused(tmp_path, capsys):
+    f = tmp_path / "results"
+    f.write_text("keep")
+    with pytest.raises(SystemExit):
+        cli.main(["montecarlo", "--seeds", "4", "--steps", "20", "--out", str(f)])
+    assert "--out must be a directory" in capsys.readouterr().err and f.read_text() == "keep"
+
+
+def test_sweep_specs_and_latin_hypercube():
+    s = parse_sweep("vehicle.mass*=0.7:1.3:3")
+    assert s.path == ("vehicle", "mass") and s.relative and s.values == pytest.approx((0.7, 1.0, 1.3))
+    assert parse_sweep("ocean.current.speed=0,0.25,0.5").values == (0.0, 0.25, 0.5)
+    grid = sweep_points((parse_sweep("a=0:1:2"), parse_sweep("b=5,6,7")))
+    assert grid.shape == (6, 2) and {tuple(r) for r in grid} == {(a, b) for a in (0.0, 1.0) for b in (5.0, 6.0, 7.0)}
+    lhs = sweep_points((parse_sweep("a=0:1"), parse_sweep("b=-2:2")), lhs=50, seed=3)
+    assert lhs.shape == (50, 2)
+    for d, (lo, hi) in enumerate(((0, 1), (-2, 2))):  # one point in each of the 50 strata of each axis
+        strata = np.floor((lhs[:, d] - lo) / (hi - lo) * 50).astype(int)
+        assert sorted(strata) == list(range(50))
+    for bad in ("a", "=1:2:3", "a=1:2:3:4", "a=nan:1:2", "a=0:1:1"):
+        with pytest.raises(ValueError, match="--sweep"):
+            parse_sweep(bad)
+
+
+def test_replay_reruns_one_seed_with_trajectories_and_its_stored_metrics(tmp_path, capsys):
+    out = _run(tmp_path)
+    z = _npz(out / "montecarlo.npz")
+    assert cli.main(["replay", str(out), "--seed-index", "5", "--point", "2"]) == 0
+    r = _npz(out / "replay_ffdl_p2_s5.npz")
+    for m in ("rmse", "iae", "max_abs_e", "effort"):
+        # same key, same parameters; keeping the trajectories changes XLA's fusion of the metric
+        # accumulators, measured here at 1 ulp of float64
+        assert float(r[m]) == pytest.approx(z[f"{m}_ffdl"][2, 5], rel=1e-13, abs=0), m
+    assert r["traj_y"].shape == (80,) and int(r["status"]) == z["status_ffdl"][2, 5]
+    assert (out / "replay_ffdl_p2_s5.png").exists()
+    capsys.readouterr()
+    assert cli.main(["replay", str(out / "montecarlo.json"), "--point", "3"]) == 0  # default: the worst valid seed
+    d = json.loads((out / "montecarlo.json").read_text())
+    worst = d["controllers"]["ffdl"]["points"][3]["summary"]["worst"]["valid"][0]["seed_index"]
+    assert (out / f"replay_ffdl_p3_s{worst}.npz").exists()
+    with pytest.raises(SystemExit):
+        cli.main(["replay", str(out), "--seed-index", "24"])
+    assert "--seed-index must be in [0, 23]" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_lv2_montecarlo_sweeps_vehicle_and_ocean(tmp_path):
+    """The AUV scenario through the same driver: a sweep of the vehicle mass (factors) and the
+    current speed; ~2 min, nearly all compilation of the autopilot step."""
+    out = tmp_path / "lv2"
+    assert cli.main(["montecarlo", "--scenario", "lv2", "--seeds", "3", "--steps", "60", "--no-plot", "--out", str(out),
+                     "--sweep", "vehicle.mass*=0.7,1.3", "--sweep", "ocean.current.speed=0,0.5"]) == 0
+    d = json.loads((out / "montecarlo.json").read_text())
+    z = _npz(out / "montecarlo.npz")
+    assert z["status_ieso_ffdl"].shape == (4, 3) and z["cross_track_rmse_m_ieso_ffdl"].shape == (4, 3)
+    pts = d["controllers"]["ieso_ffdl"]["points"]
+    assert [p["values"] for p in pts][1] == {"vehicle.mass*": 0.7, "ocean.current.speed": 0.5}
+    assert set(pts[0]["summary"]) >= {"cross_track_rmse_m", "failure_probability", "worst"}
+    # the swept leaves reach the vehicle and the ocean (points: mass 0.7/1.3 × current 0/0.5 m/s)
+    pitch, xt = z["pitch_rmse_deg_ieso_ffdl"], z["cross_track_rmse_m_ieso_ffdl"]
+    assert np.all(np.isfinite(pitch)) and np.all(np.abs(pitch[0] - pitch[2]) > 0.5)  # mass: measured ~2.4°
+    assert np.all(xt[1] > xt[0])  # a 0.5 m/s current pushes the vehicle off the path
+
+
+def test_a_sweep_point_equals_the_same_configuration_run_alone(tmp_path):
+    swept = _run(tmp_path, name="swept")  # point 3: a_bias = 1.0, lam = 1.0, the nominal values
+    out = tmp_path / "alone"
+    assert cli.main(["montecarlo", *SMALL, "--no-plot", "--out", str(out)]) == 0
+    a, b = _npz(swept / "montecarlo.npz"), _npz(out / "montecarlo.npz")
+    assert a["rmse_ffdl"].shape == (4, 24) and b["rmse_ffdl"].shape == (1, 24)
+    for k in ("rmse_ffdl", "iae_ffdl", "max_abs_e_ffdl", "effort_ffdl", "status_ffdl", "k_fail_ffdl"):
+        np.testing.assert_array_equal(a[k][3], b[k][0], err_msg=k)
+    assert not np.array_equal(a["rmse_ffdl"][2], b["rmse_ffdl"][0])  # lam = 0.5 differs
