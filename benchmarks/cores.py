@@ -48,6 +48,24 @@ K = 700
 MODES = ("one_core", "single_program", "threads", "devices", "large_chunk", "processes")
 
 
+def workload(B: int, noise: bool):
+    """The closed-loop benchmark's workload (``closed_loop.Workload``: FFDL(3,3), K = 700, float32,
+    every run its own copy of the gains), with 90 dB-like measurement noise if ``noise``."""
+    import jax
+    import jax.numpy as jnp
+
+    from closed_loop import Workload
+    from mfacjax import Environment, loops, plants, sim
+
+    w = Workload(K)
+    loop, p = w.loop, w.p
+    if noise:
+        loop = loops.siso(plants.PaperBenchmark(), w.ctrl, env=Environment("none", noise=True), y_bound=w.y_bound)
+        p = loop.params(w.cp, env=loop.env.params(noise_std=1e-5, dtype=jnp.float32))
+    params = p._replace(controller=jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), w.cp))
+    return w, loop, params, sim.seed_keys(0, B)
+
+
 def child(mode: str, B: int, noise: bool, repeats: int, proc: tuple | None = None) -> dict:
     ncores = len(os.sched_getaffinity(0))
     if mode == "one_core":
@@ -60,20 +78,12 @@ def child(mode: str, B: int, noise: bool, repeats: int, proc: tuple | None = Non
 
         distributed.initialize(coord, n_proc, pid)
     import jax
-    import jax.numpy as jnp
     import numpy as np
 
-    from closed_loop import Workload
-    from mfacjax import Environment, loops, plants, sim
+    from mfacjax import sim
     from mfacjax.sim import montecarlo
 
-    w = Workload(K)
-    loop, p = w.loop, w.p
-    if noise:
-        loop = loops.siso(plants.PaperBenchmark(), w.ctrl, env=Environment("none", noise=True), y_bound=w.y_bound)
-        p = loop.params(w.cp, env=loop.env.params(noise_std=1e-5, dtype=jnp.float32))
-    params = p._replace(controller=jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), w.cp))
-    keys = sim.seed_keys(0, B)
+    w, loop, params, keys = workload(B, noise)
     kw = dict(save=sim.METRICS_ONLY, params_axis=w.axes)
     if mode in ("single_program", "devices", "large_chunk"):
         montecarlo.host_workers(1)
@@ -112,19 +122,11 @@ def interleaved(B: int, noise: bool, repeats: int) -> dict:
     """Single program and threads alternately in this process (see the module docstring)."""
     sys.path.insert(0, HERE)
     import jax
-    import jax.numpy as jnp
 
-    from closed_loop import Workload
-    from mfacjax import Environment, loops, plants, sim
+    from mfacjax import sim
     from mfacjax.sim import montecarlo
 
-    w = Workload(K)
-    loop, p = w.loop, w.p
-    if noise:
-        loop = loops.siso(plants.PaperBenchmark(), w.ctrl, env=Environment("none", noise=True), y_bound=w.y_bound)
-        p = loop.params(w.cp, env=loop.env.params(noise_std=1e-5, dtype=jnp.float32))
-    params = p._replace(controller=jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), w.cp))
-    keys = sim.seed_keys(0, B)
+    w, loop, params, keys = workload(B, noise)
     every = len(os.sched_getaffinity(0))
 
     def call(workers):

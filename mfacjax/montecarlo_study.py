@@ -722,6 +722,12 @@ def add_parser(sub) -> None:
     mc.add_argument("--out", default="results", help="output directory (default results)")
     mc.add_argument("--resume", action="store_true", help="continue an interrupted run in DIR from its last finished chunk")
     mc.add_argument("--no-plot", action="store_true", help="write no figure")
+    mc.add_argument("--worst-case", action="store_true",
+                    help="benchmark: also search the worst input disturbance of energy <= --energy for each controller "
+                         "(gradient ascent, mfacjax.robustness.worst_case) against as many random ones at equal budget")
+    mc.add_argument("--energy", type=float, default=1.0, help="--worst-case energy bound E on sum_k d_u(k)^2 (default 1)")
+    mc.add_argument("--worst-case-steps", type=_int_at_least(1, "--worst-case-steps"), default=40,
+                    help="--worst-case ascent steps (default 40)")
     rp = sub.add_parser("replay", help="rerun one seed of DIR/montecarlo.json with full trajectories")
     rp.add_argument("result", help="a montecarlo.json (or the directory holding it)")
     rp.add_argument("--controller", default=None, help="controller of the run (default: its first)")
@@ -740,6 +746,10 @@ def run_cli(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f"--snr-db must be finite, got {args.snr_db}")
     if args.scenario != "benchmark" and args.snr_db != 90.0:
         parser.error("--snr-db applies to the benchmark scenario only")
+    if args.worst_case and args.scenario != "benchmark":
+        parser.error("--worst-case applies to the benchmark scenario only (an input disturbance d_u(k) of the SISO loop)")
+    if not (math.isfinite(args.energy) and args.energy > 0):
+        parser.error(f"--energy must be a finite number > 0, got {args.energy}")
     out = check_out_dir(parser, args.out)
     try:
         sweeps = tuple(parse_sweep(s) for s in args.sweep)
@@ -762,6 +772,8 @@ def run_cli(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         if str(exc).startswith("resume:"):  # chunks of another configuration: refused, kept
             parser.error(f"--resume: {exc}")
         raise
+    if args.worst_case:
+        paths.update(worst_case_cli(study, summary, out, energy=args.energy, steps=args.worst_case_steps, plot=not args.no_plot))
     print(f"montecarlo: wrote {', '.join(str(p) for p in paths.values())}")
     main = scenario.main_metric
     for c, res in summary["controllers"].items():
@@ -777,6 +789,31 @@ def run_cli(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     print(f"  throughput {tp:.3g} seed-steps/s (chunks after the first, which compiles), peak RSS {summary['peak_rss_mib']:.0f} MiB" if tp else
           f"  every chunk resumed from disk; peak RSS {summary['peak_rss_mib']:.0f} MiB")
     return 0
+
+
+def worst_case_cli(study: "MonteCarloStudy", summary: dict, out: Path, *, energy: float, steps: int, plot: bool) -> dict[str, Path]:
+    """``--worst-case``: per controller, at the nominal configuration (no sweep) and the key of seed
+    0, :func:`mfacjax.robustness.worst_case.search`; the reports go into ``summary["worst_case"]``
+    and ``montecarlo.json`` is rewritten (atomically); one figure per controller."""
+    from mfacjax.robustness import worst_case
+    from mfacjax.sim import seed_keys, write_text_atomic
+    from mfacjax.studies import jsonable
+
+    nominal = dataclasses.replace(study, sweeps=(), lhs=None)
+    key = seed_keys(study.seed, 1)[0]
+    reports, paths = {}, {}
+    for c, (loop, params, _, xs) in nominal.prepare().items():
+        res = worst_case.search(loop, params, xs, energy=energy, key=key, metric=study.scenario.main_metric, steps=steps)
+        reports[c] = worst_case.report(res)
+        print(f"  worst case {c:5s}: {study.scenario.main_metric} {res.cost:.5g} (nominal {res.nominal_cost:.5g}); "
+              f"worst of {res.random_costs.size} random draws {res.random_worst:.5g}", file=sys.stderr)
+        if plot:
+            paths[f"worst_case_{c}"] = out / f"montecarlo_worst_case_{c}.png"
+            worst_case.plot(res, path=paths[f"worst_case_{c}"])
+    summary["worst_case"] = {"energy_bound": energy, "steps": steps, "key": "seed_keys(seed, 1)[0]",
+                             "configuration": "nominal (no sweep)", "controllers": reports}
+    paths["json"] = write_text_atomic(out / "montecarlo.json", json.dumps(jsonable(summary), indent=1, allow_nan=False))
+    return paths
 
 
 def replay_cli(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:

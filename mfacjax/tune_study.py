@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mfacjax import tuning
+from mfacjax._timing import time_call
 from mfacjax.base import Status
 from mfacjax.sim import SaveAt, save_npz, simulate, write_text_atomic
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation
@@ -118,16 +119,6 @@ def scenario(name: str, *, horizon: int | None = None, risk: str = "mean", dtype
     return Scenario(name, loss, params, loop.inputs(K, dtype=dt), loss, harsh, desc, SaveAt(fn=_lv2_record))
 
 
-def _time(fn, *args, repeats: int = 3) -> float:
-    jax.block_until_ready(fn(*args))
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts))
-
-
 def run(sc: Scenario, gains, config: tuning.TrainConfig, *, test_seeds: int, out: Path, resume: bool = False,
         progress: bool = True, plot: bool = True, command: str | None = None) -> dict:
     """Tune, evaluate initial / tuned / random search on held-out and harsher seeds, write the
@@ -140,7 +131,7 @@ def run(sc: Scenario, gains, config: tuning.TrainConfig, *, test_seeds: int, out
     # cost of one update in forward rollouts of the same batch (measured here, after compilation)
     fwd_keys = tuning.train_keys(config.seed, 0, config.seeds, fresh=False)
     forward = jax.jit(lambda p, x: sc.loss(p, fwd_keys, x))
-    t_fwd = _time(forward, sc.params, sc.xs)
+    t_fwd = time_call(forward, sc.params, sc.xs)
     t_grad = float(np.median(res.step_time_s[1:])) if res.step_time_s.size > 1 else math.nan
     ratio = t_grad / t_fwd if math.isfinite(t_grad) else math.nan
     budget = max(1, int(math.ceil(res.steps_done * (ratio if math.isfinite(ratio) else 1.0))))

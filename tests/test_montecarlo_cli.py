@@ -201,3 +201,21 @@ def test_a_sweep_point_equals_the_same_configuration_run_alone(tmp_path):
     for k in ("rmse_ffdl", "iae_ffdl", "max_abs_e_ffdl", "effort_ffdl", "status_ffdl", "k_fail_ffdl"):
         np.testing.assert_array_equal(a[k][3], b[k][0], err_msg=k)
     assert not np.array_equal(a["rmse_ffdl"][2], b["rmse_ffdl"][0])  # lam = 0.5 differs
+
+
+def test_worst_case_option_writes_the_search_beside_the_monte_carlo(tmp_path, capsys):
+    """``--worst-case``: per controller the ascent's cost, at the energy bound, above the nominal
+    and above the worst of the random draws of the same budget; lv2 and a bad bound are refused."""
+    out = tmp_path / "wc"
+    assert cli.main(["montecarlo", "--seeds", "8", "--steps", "150", "--controllers", "ffdl", "--worst-case",
+                     "--worst-case-steps", "15", "--energy", "0.5", "--no-plot", "--out", str(out)]) == 0
+    w = json.loads((out / "montecarlo.json").read_text())["worst_case"]
+    r = w["controllers"]["ffdl"]
+    assert w["energy_bound"] == 0.5 and r["worst_case"]["status"] == "ok"
+    assert r["worst_case"]["energy"] <= 0.5 * (1 + 1e-5)
+    assert r["worst_case"]["cost"] > r["random"]["worst"] > r["nominal_cost"], r
+    assert len(r["disturbance"]) == 150
+    for bad, msg in ((["--scenario", "lv2", "--worst-case"], "benchmark scenario only"), (["--worst-case", "--energy", "0"], "--energy")):
+        with pytest.raises(SystemExit):
+            cli.main(["montecarlo", "--seeds", "4", "--out", str(tmp_path / "x"), *bad])
+        assert msg in capsys.readouterr().err

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from typing import Any
 
 import jax
@@ -31,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from mfacjax._timing import time_call
 from mfacjax._validate import check_int, check_interval
 from mfacjax.base import STATUS_NAMES, Status
 from mfacjax.sim.rollout import METRICS_ONLY, run
@@ -76,16 +76,6 @@ def _cost_fn(loop: Any, params: Any, key: Any, xs: Any, metric: str, checkpoint:
         return jnp.where(r.status == Status.OK, value, jnp.asarray(jnp.inf, value.dtype)), r.status
 
     return cost
-
-
-def _best_time(fn, *args, repeats: int = 5) -> float:
-    jax.block_until_ready(fn(*args))
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return min(ts)
 
 
 def _sphere(key: Any, n: int, K: int, radius: float, dtype) -> jax.Array:
@@ -147,8 +137,8 @@ def search(
     status_of = jax.jit(lambda d: cost(d)[1])
     val_grad = jax.jit(jax.value_and_grad(lambda d: cost(d)[0]))
     d0 = _sphere(jax.random.fold_in(base, 0), 1, K, radius, dt)[0]
-    t_fwd = _best_time(fwd, d0)
-    t_grad = _best_time(val_grad, d0)
+    t_fwd = time_call(fwd, d0, repeats=5, reduce=min)
+    t_grad = time_call(val_grad, d0, repeats=5, reduce=min)
     ratio = t_grad / t_fwd
     optimizer = optax.adam(lr)
     with jax.numpy_dtype_promotion("standard"):
