@@ -53,8 +53,8 @@ class LV2Study:
     """Scenario Lv.2: T-SEA I from the origin at rest, current 0.2 m/s (direction per seed), waves
     H_s 0.5 m (T_p 3.5 s), sensor noise, the path :data:`mfacjax.guidance.LV2_WAYPOINTS`."""
 
-    seeds: int = 8
-    trials: int = 2
+    seeds: int = 32
+    trials: int = 3
     seed: int = 0
     steps: int = 4200
     sample_time: float = 0.1
@@ -74,7 +74,8 @@ class LV2Study:
                       "sensor_noise": "position 0.5 m, depth 0.05 m, attitude 0.2 deg, rates 0.1 deg/s, DVL 0.01 m/s"},
             "shaft_speed_rpm": 1500.0,
             "metrics": {k: v[2] for k, v in METRICS.items()},
-            "statistics": "over the seeds valid in that trial (status ok); failures counted by status",
+            "statistics": "metrics: over the seeds valid in that trial (status ok); per_trial: over the seeds valid in every "
+                          "trial (the same set in each, so the curve shows learning, not a changing set); failures counted by status",
         }
 
     def run(self, progress=None) -> dict:
@@ -87,10 +88,13 @@ class LV2Study:
             t0 = time.perf_counter()
             loop = autopilot(name)
             params = loop.params(wp, sample_time=self.sample_time, dtype=dt)
+            tuned = None
             if self.gains_file is not None:
-                from mfacjax.tune_study import apply_gains
+                from mfacjax.tune_study import apply_gains, load_gains
 
                 params = apply_gains(params, name, self.gains_file)
+                g = load_gains(self.gains_file)
+                tuned = g["gains"] if g["controller"] == name else None
             xs = loop.inputs(self.steps, dtype=dt)
             tr = run_trials(loop, params, keys, xs, self.trials, learner=loop.learner(), save=_SAVE)
             tr = jax.device_get(tr)
@@ -99,6 +103,7 @@ class LV2Study:
                 "status": np.asarray(tr.status), "k_fail": np.asarray(tr.k_fail),
                 "trajectory": {k: np.asarray(v) for k, v in tr.last.trajectory.items()},  # (B, K)
                 "wall_s": time.perf_counter() - t0,
+                "tuned_gains": tuned,
             }
             if progress is not None:
                 progress(name, out[name]["wall_s"])
@@ -112,17 +117,21 @@ class LV2Study:
             for j in range(st.shape[1]):
                 ok = st[:, j] == 0
                 trial_summ.append({key: _stats(r["metrics"][src][:, j] * scale, ok) for key, (src, scale, _) in METRICS.items()})
-            per_trial_xt = [t["cross_track_rmse_m"]["mean"] for t in trial_summ]
+            every = np.all(st == 0, axis=1)  # the same seeds in every trial
+            xt = r["metrics"][METRICS["cross_track_rmse_m"][0]]
+            per_trial_xt = [_stats(xt[:, j], every)["mean"] for j in range(st.shape[1])]
             last = st[:, -1]
             res[name] = {
                 "label": LABELS[name],
                 "gains": _gains_json(default_gains(name)),
+                # the tuned values (path → value) that replaced some of those defaults (--gains)
+                "tuned_gains": r.get("tuned_gains"),
                 "metrics": trial_summ[0],
                 "metrics_last_trial": trial_summ[-1],
                 "failures": int(np.sum(st[:, 0] != 0)),
                 "failures_by_status": {k: v for k, v in failure_counts(st[:, 0]).items()},
                 "failures_last_trial": int(np.sum(last != 0)),
-                "per_trial": {"cross_track_rmse_m": per_trial_xt,
+                "per_trial": {"cross_track_rmse_m": per_trial_xt, "seeds_valid_in_every_trial": int(np.sum(every)),
                               "failures": [int(np.sum(st[:, j] != 0)) for j in range(st.shape[1])]},
                 "per_seed_status": [STATUS_NAMES[int(s)] for s in st[:, 0]],
                 "wall_s": r["wall_s"],
@@ -236,7 +245,7 @@ def table(summary: dict) -> str:
     cfg = summary["config"]
     cols = ("cross_track_rmse_m", "cross_track_max_m", "corner_deviation_m", "depth_rmse_m", "heading_rmse_deg",
             "pitch_rmse_deg", "fin_activity_rad", "energy_kj", "completion_time_s")
-    head = "| controller | " + " | ".join(cols) + " | failed (trial 1) | xtrack RMSE per trial |"
+    head = "| controller | " + " | ".join(cols) + " | failed (trial 1) | xtrack RMSE per trial (seeds valid in all) |"
     lines = [f"Lv.2, {cfg['seeds']} seeds, {cfg['trials']} trials; trial 1, mean ± std over valid seeds", head,
              "|" + "---|" * (len(cols) + 3)]
     for name, c in summary["controllers"].items():
@@ -399,15 +408,20 @@ def write_figures(study: LV2Study, runs: dict, out: Path) -> dict[str, Path]:
     J = study.trials
     for name, r in runs.items():
         x = np.array(r["metrics"]["cross_track_rmse"], dtype=float)
-        x[r["status"] != 0] = np.nan
+        x[~np.all(r["status"] == 0, axis=1)] = np.nan  # the seeds valid in every trial, as in the JSON
+        if not np.isfinite(x).any():
+            continue  # no seed valid in every trial: nothing to draw (the JSON says so: None)
         _band(ax, np.arange(1, J + 1), x, _COLORS[name], LABELS[name], _LS[name])
         ax.plot(np.arange(1, J + 1), np.nanmean(x, axis=0), "o", color=_COLORS[name], ms=4)
     ax.set_xlabel("trial j (same path, same current; new waves and noise)")
     ax.set_ylabel("cross-track RMSE [m]")
     ax.set_xticks(np.arange(1, J + 1))
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"Per-trial cross-track RMSE ({study.seeds} seeds, mean and p05–p95)")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no seed valid in every trial", transform=ax.transAxes, ha="center", va="center")
+    ax.set_title("Per-trial cross-track RMSE (seeds valid in every trial, mean and p05–p95)")
     paths["learning"] = save(fig, out / "lv2_learning.png")
     plt.close(fig)
     return paths

@@ -104,7 +104,6 @@ def test_gradient_of_the_monte_carlo_cost_matches_central_differences():
         assert g[i] == pytest.approx(fd, rel=1e-3, abs=1e-12), (i, g[i], fd)
 
 
-@pytest.mark.slow
 def test_ieso_trial_learning_does_not_degrade_tracking():
     """Over 3 trials on the repeated path the IESO's per-trial cross-track RMSE stays within 2 % of
     trial 1 (docs/equations.md §4: with no learnable disturbance it must not grow). It does not
@@ -120,7 +119,6 @@ def test_ieso_trial_learning_does_not_degrade_tracking():
     assert np.all(np.abs(x / x[0] - 1.0) < 0.02), x
 
 
-@pytest.mark.slow
 def test_demo_writes_json_npz_png(tmp_path):
     from mfacjax.cli import main
 
