@@ -119,6 +119,7 @@ def test_ieso_trial_learning_does_not_degrade_tracking():
     assert np.all(np.abs(x / x[0] - 1.0) < 0.02), x
 
 
+@pytest.mark.slow  # ~45 s (four controllers compiled); `make demo` runs the same command at full size
 def test_demo_writes_json_npz_png(tmp_path):
     from mfacjax.cli import main
 
