@@ -149,6 +149,15 @@ BENCHMARK_SCHEMES: dict[str, MFAC] = {"cfdl": cfdl(), "pfdl": pfdl(3), "ffdl": f
 LABELS = {"cfdl": "CFDL", "pfdl": "PFDL(3)", "ffdl": "FFDL(3,3)", "eso_ffdl": "ESO-FFDL", "ieso_ffdl": "IESO-FFDL"}
 
 
+
+def _check_study(study: Any) -> None:
+    """The checks every study shares: seeds ≥ 1, steps ≥ 1, seed ≥ 0, and the record mode if it has one."""
+    check_int("seeds", study.seeds, 1)
+    check_int("steps", study.steps, 1)
+    check_int("seed", study.seed, 0)
+    if hasattr(study, "record") and study.record not in RECORD_MODES:
+        raise ValueError(f"record must be one of {RECORD_MODES}, got {study.record!r}")
+
 @dataclasses.dataclass(frozen=True)
 class BenchmarkStudy:
     """Paper §4.1 (docs/equations.md §6): CFDL, PFDL and FFDL on the nonlinear benchmark.
@@ -171,11 +180,7 @@ class BenchmarkStudy:
     dtype: str = "float32"
 
     def __post_init__(self) -> None:
-        check_int("seeds", self.seeds, 1)
-        check_int("steps", self.steps, 1)
-        check_int("seed", self.seed, 0)
-        if self.record not in RECORD_MODES:
-            raise ValueError(f"record must be one of {RECORD_MODES}, got {self.record!r}")
+        _check_study(self)
 
     def run(self, progress=None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         dt = _dtype(self.dtype)
@@ -255,10 +260,8 @@ class ObserverStudy:
     dtype: str = "float32"
 
     def __post_init__(self) -> None:
-        check_int("seeds", self.seeds, 1)
+        _check_study(self)
         check_int("trials", self.trials, 1)
-        check_int("steps", self.steps, 1)
-        check_int("seed", self.seed, 0)
 
     def schemes(self) -> dict[str, tuple[MFAC, ESO | None, dict]]:
         return {
@@ -449,11 +452,7 @@ class MimoStudy:
     dtype: str = "float32"
 
     def __post_init__(self) -> None:
-        check_int("seeds", self.seeds, 1)
-        check_int("steps", self.steps, 1)
-        check_int("seed", self.seed, 0)
-        if self.record not in RECORD_MODES:
-            raise ValueError(f"record must be one of {RECORD_MODES}, got {self.record!r}")
+        _check_study(self)
         if not (math.isfinite(self.noise_std) and self.noise_std >= 0.0):
             raise ValueError(f"noise_std must be a finite number >= 0, got {self.noise_std!r}")
 
