@@ -10,14 +10,14 @@ tables. Tuning *runs* (configurations, seed sets, scripts) live in the repositor
 
 from mfacjax.tuning.gradients import DEFAULT_MODE, GRAD_MODES, value_and_grad
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation, cvar, parse_risk
-from mfacjax.tuning.optimize import SHARED, TuningResult, constrain, gains_of, monte_carlo_cost, tune, unconstrain
+from mfacjax.tuning.optimize import SHARED, TuningResult, constrain, gains_of, gradient_step, monte_carlo_cost, tune, unconstrain
 from mfacjax.tuning.paths import as_path, constraint, get, path_name, set, tunable_paths
 from mfacjax.tuning.train import (
     SearchResult, TrainConfig, TrainResult, evaluate, heldout_keys, random_search, train, train_keys, with_gains,
 )
 
 __all__ = [
-    "DEFAULT_MODE", "GRAD_MODES", "MonteCarloLoss", "Objective", "Perturbation", "SHARED", "SearchResult", "TrainConfig",
+    "DEFAULT_MODE", "GRAD_MODES", "MonteCarloLoss", "Objective", "Perturbation", "SHARED", "SearchResult", "TrainConfig", "gradient_step",
     "TrainResult", "TuningResult", "as_path", "constrain", "constraint", "cvar", "evaluate", "gains_of", "get",
     "heldout_keys", "monte_carlo_cost", "parse_risk", "path_name", "random_search", "set", "train", "train_keys",
     "tunable_paths", "tune", "unconstrain", "value_and_grad", "with_gains",

@@ -19,6 +19,7 @@ from jax import Array
 
 from mfacjax._validate import check_int
 from mfacjax.sim import SaveAt, simulate
+from mfacjax.tuning.gradients import value_and_grad
 from mfacjax.tuning import paths as P
 
 
@@ -115,6 +116,29 @@ def monte_carlo_cost(
     return cost
 
 
+def gradient_step(optimizer: optax.GradientTransformation, objective: Callable[..., Array], mode: str = "reverse"):
+    """The one optimizer update of the tuning loops (:func:`tune`, :func:`mfacjax.tuning.train`):
+    ``(z, opt_state, *args) -> (z', opt_state', objective(z, *args), ‖∇‖)`` with the gradient of
+    ``objective`` in ``mode`` (:func:`mfacjax.tuning.value_and_grad`). A non-finite value or
+    gradient leaves ``z`` and the optimizer state unchanged. Jit it once; new gain values never
+    recompile."""
+
+    def step(z, opt_state, *args):
+        value, g = value_and_grad(lambda v: objective(v, *args), mode)(z)
+        gnorm = optax.tree.norm(g)
+        finite = jnp.isfinite(value) & jnp.isfinite(gnorm)
+        g = jax.tree.map(lambda a: jnp.where(finite, a, jnp.zeros_like(a)), g)
+        # optax mixes its int32 step count with floats (bias corrections): standard promotion
+        # there, whatever the caller's jax_numpy_dtype_promotion (the tests run "strict").
+        with jax.numpy_dtype_promotion("standard"):
+            upd, new_state = optimizer.update(g, opt_state, z)
+            new_z = optax.apply_updates(z, upd)
+        keep = lambda a, b: jnp.where(finite, a, b)  # noqa: E731
+        return jax.tree.map(keep, new_z, z), jax.tree.map(keep, new_state, opt_state), value, gnorm
+
+    return step
+
+
 class TuningResult(NamedTuple):
     params: Any          # tuned, constrained parameters
     history: np.ndarray  # cost before each update, then the final cost, shape (steps + 1,)
@@ -132,8 +156,9 @@ def tune(
     """Minimize ``cost`` over the gains at ``gains`` (paths, or a predicate over paths) with
     ``optimizer`` (default Adam, learning rate 0.05).
 
-    One jitted ``value_and_grad`` update per step; the gains are traced, so it compiles once
-    whatever values it visits.
+    One jitted update per step (:func:`gradient_step`, reverse mode); the gains are traced, so it
+    compiles once whatever values it visits. A step whose cost or gradient is not finite leaves
+    the gains unchanged (its cost is still recorded).
     """
     check_int("steps", steps, 0)
     optimizer = optax.adam(0.05) if optimizer is None else optimizer
@@ -142,21 +167,14 @@ def tune(
     with jax.numpy_dtype_promotion("standard"):
         opt_state = optimizer.init(z)
 
-    @jax.jit
-    def update(z, opt_state):
-        value, g = jax.value_and_grad(lambda zz: cost(constrain(zz, params)))(z)
-        # optax mixes its int32 step count with floats (bias corrections): standard promotion
-        # there, whatever the caller's jax_numpy_dtype_promotion (the tests run "strict").
-        with jax.numpy_dtype_promotion("standard"):
-            upd, opt_state = optimizer.update(g, opt_state, z)
-            return optax.apply_updates(z, upd), opt_state, value
+    update = jax.jit(gradient_step(optimizer, lambda zz: cost(constrain(zz, params)), "reverse"))
 
     history, trace = [], {n: [] for n in names}
     for _ in range(steps):
         current = constrain(z, params)
         for n, v in gains_of(current, names).items():
             trace[n].append(v)
-        z, opt_state, value = update(z, opt_state)
+        z, opt_state, value, _ = update(z, opt_state)
         history.append(float(value))
     final = constrain(z, params)
     for n, v in gains_of(final, names).items():

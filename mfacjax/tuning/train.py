@@ -33,8 +33,8 @@ from jax.flatten_util import ravel_pytree
 from mfacjax._validate import check_int
 from mfacjax.sim.result import save_npz
 from mfacjax.tuning import paths as P
-from mfacjax.tuning.gradients import DEFAULT_MODE, check_mode, forward_chunk, value_and_grad
-from mfacjax.tuning.optimize import _base, constrain, gains_of, unconstrain
+from mfacjax.tuning.gradients import DEFAULT_MODE, check_mode, forward_chunk
+from mfacjax.tuning.optimize import _base, constrain, gains_of, gradient_step, unconstrain
 
 SCHEDULES = ("constant", "cosine")
 
@@ -190,18 +190,7 @@ def train(
         return loss(constrain(zz, p), train_keys(config.seed, step, config.seeds, config.fresh_seeds), x,
                     checkpoint=mode == "reverse")
 
-    @jax.jit
-    def update(zz, state, step, p, x):
-        value, g = value_and_grad(lambda v: objective(v, step, p, x), mode)(zz)
-        gnorm = optax.tree.norm(g)
-        finite = jnp.isfinite(value) & jnp.isfinite(gnorm)
-        g = jax.tree.map(lambda a: jnp.where(finite, a, jnp.zeros_like(a)), g)
-        # optax mixes its int32 step count with floats: standard promotion inside (tests run strict)
-        with jax.numpy_dtype_promotion("standard"):
-            upd, new_state = opt.update(g, state, zz)
-            new_z = optax.apply_updates(zz, upd)
-        keep = lambda a, b: jnp.where(finite, a, b)  # noqa: E731
-        return jax.tree.map(keep, new_z, zz), jax.tree.map(keep, new_state, state), value, gnorm
+    update = jax.jit(gradient_step(opt, objective, mode))
 
     fp = _fingerprint(config, names, fingerprint_extra)
     path = None if checkpoint_path is None else Path(checkpoint_path)
