@@ -529,14 +529,17 @@ def ocean_from_jax(loop: Any, params: Any, keys: Any) -> OceanRealisation:
 
 
 def noise_from_jax(loop: Any, params: Any, keys: Any, K: int) -> np.ndarray:
-    """The JAX loop's sensor draws ``z`` (K, 12, B): ``normal(fold_in(sensor_key, k), (12,))``."""
+    """The JAX loop's sensor draws ``z`` (K, 12, B): ``mfacjax.rng.normals(sensor stream, k, 12)``
+    (drawn by JAX: NumPy has no ``erfinv``; the draws are an input of the step, not part of it)."""
     import jax
     import jax.numpy as jnp
 
+    from mfacjax import rng
+
     st = jax.vmap(lambda k: loop.init(params, k))(keys)
     inner = st.loop if hasattr(st, "loop") else st
-    skey = inner["ocean"].sensor_key
+    streams = inner["ocean"].sensors
     dt = params["ocean"].sensors.sigma_depth.dtype
-    draw = jax.vmap(lambda key: jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(key, k), (12,), dt))(jnp.arange(K)))
-    return np.transpose(np.asarray(draw(skey)), (1, 2, 0))
+    draw = jax.vmap(lambda s: jax.vmap(lambda k: jnp.stack(rng.normals(s, k, 12, dt)))(jnp.arange(K)))
+    return np.transpose(np.asarray(draw(streams)), (1, 2, 0))
 

@@ -3,8 +3,9 @@
 ``Environment.step(params, state, k)`` returns, for step ``k``, the additive output disturbance
 ``d(k)`` (enters ``y(k+1)``, docs/equations.md §1) and the measurement noise ``v(k)`` (``y_meas(k) = y(k) + v(k)``).
 Which disturbance shape is present is static configuration; amplitudes, periods and noise level are
-traced parameters. Randomness is drawn with ``jax.random.fold_in(key, k)``: nothing of size
-``O(K)`` is pre-generated, a seed's draws do not depend on the batch it runs in, and deterministic
+traced parameters. Randomness is drawn from the run's per-step stream (:mod:`mfacjax.rng`:
+width 2 — draw 0 of step ``k`` is the measurement noise, draw 1 the random-walk increment):
+nothing of size ``O(K)`` is pre-generated, a seed's draws do not depend on the batch it runs in, and deterministic
 disturbance shapes (step, sine) repeat exactly from trial to trial while random ones (noise,
 random walk) do not — the distinction the iterative observer relies on (§4).
 """
@@ -15,11 +16,11 @@ import dataclasses
 import math
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
+from mfacjax import rng
 from mfacjax._validate import check_interval, float_dtype
 
 DISTURBANCES = ("none", "step", "sine", "random_walk")
@@ -58,8 +59,8 @@ class EnvParams(NamedTuple):
 
 
 class EnvState(NamedTuple):
-    key: Array    # typed PRNG key of this run (trial)
-    walk: Array   # random-walk value w(k), shape ()
+    stream: rng.Stream  # per-step random stream of this run (trial)
+    walk: Array         # random-walk value w(k), shape ()
 
 
 class EnvOutputs(NamedTuple):
@@ -119,7 +120,7 @@ class Environment:
         return p
 
     def init(self, params: EnvParams, key: Array) -> EnvState:
-        return EnvState(key=key, walk=jnp.zeros((), params.amplitude.dtype))
+        return EnvState(stream=rng.stream(key), walk=jnp.zeros((), params.amplitude.dtype))
 
     def step(self, params: EnvParams, state: EnvState, k: Array) -> tuple[EnvState, EnvOutputs]:
         dt = params.amplitude.dtype
@@ -132,14 +133,12 @@ class Environment:
             d = params.amplitude * jnp.sin(2.0 * jnp.pi * kk / params.period)
         elif self.disturbance == "random_walk":
             d = walk
-            kw = jax.random.fold_in(jax.random.fold_in(state.key, 1), k)
-            walk = walk + params.walk_std * jax.random.normal(kw, (), dt)
+            walk = walk + params.walk_std * rng.normal(state.stream, k, 1, 2, dt)
         else:
             d = zero
         if self.noise:
-            kv = jax.random.fold_in(jax.random.fold_in(state.key, 0), k)
-            v = params.noise_std * jax.random.normal(kv, (), dt)
+            v = params.noise_std * rng.normal(state.stream, k, 0, 2, dt)
         else:
             v = zero
-        return EnvState(key=state.key, walk=walk), EnvOutputs(d=d, v=v)
+        return state._replace(walk=walk), EnvOutputs(d=d, v=v)
 

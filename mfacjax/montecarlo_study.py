@@ -723,11 +723,14 @@ def add_parser(sub) -> None:
     mc.add_argument("--resume", action="store_true", help="continue an interrupted run in DIR from its last finished chunk")
     mc.add_argument("--no-plot", action="store_true", help="write no figure")
     mc.add_argument("--worst-case", action="store_true",
-                    help="benchmark: also search the worst input disturbance of energy <= --energy for each controller "
-                         "(gradient ascent, mfacjax.robustness.worst_case) against as many random ones at equal budget")
+                    help="also search the worst case for each controller against as many random draws at equal budget "
+                         "(mfacjax.robustness.worst_case): benchmark, the input disturbance of energy <= --energy; "
+                         "lv2, the current speed in [0, --current-max] and its direction")
     mc.add_argument("--energy", type=float, default=1.0, help="--worst-case energy bound E on sum_k d_u(k)^2 (default 1)")
-    mc.add_argument("--worst-case-steps", type=_int_at_least(1, "--worst-case-steps"), default=40,
-                    help="--worst-case ascent steps (default 40)")
+    mc.add_argument("--worst-case-steps", type=_int_at_least(1, "--worst-case-steps"), default=None,
+                    help="--worst-case ascent steps (default 40 benchmark, 12 lv2)")
+    mc.add_argument("--current-max", type=float, default=0.4,
+                    help="lv2 --worst-case: upper bound of the current speed [m/s] (default 0.4, twice Lv.2's 0.2)")
     rp = sub.add_parser("replay", help="rerun one seed of DIR/montecarlo.json with full trajectories")
     rp.add_argument("result", help="a montecarlo.json (or the directory holding it)")
     rp.add_argument("--controller", default=None, help="controller of the run (default: its first)")
@@ -746,10 +749,14 @@ def run_cli(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f"--snr-db must be finite, got {args.snr_db}")
     if args.scenario != "benchmark" and args.snr_db != 90.0:
         parser.error("--snr-db applies to the benchmark scenario only")
-    if args.worst_case and args.scenario != "benchmark":
-        parser.error("--worst-case applies to the benchmark scenario only (an input disturbance d_u(k) of the SISO loop)")
     if not (math.isfinite(args.energy) and args.energy > 0):
         parser.error(f"--energy must be a finite number > 0, got {args.energy}")
+    if args.scenario != "benchmark" and args.energy != 1.0:
+        parser.error("--energy applies to the benchmark scenario only (lv2 searches the current: --current-max)")
+    if not (math.isfinite(args.current_max) and 0 < args.current_max <= 0.5):
+        parser.error(f"--current-max must be in (0, 0.5] m/s (the current model's speed_max), got {args.current_max}")
+    if args.scenario == "benchmark" and args.current_max != 0.4:
+        parser.error("--current-max applies to the lv2 scenario only")
     out = check_out_dir(parser, args.out)
     try:
         sweeps = tuple(parse_sweep(s) for s in args.sweep)
@@ -773,7 +780,9 @@ def run_cli(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             parser.error(f"--resume: {exc}")
         raise
     if args.worst_case:
-        paths.update(worst_case_cli(study, summary, out, energy=args.energy, steps=args.worst_case_steps, plot=not args.no_plot))
+        steps = args.worst_case_steps or (40 if args.scenario == "benchmark" else 12)
+        paths.update(worst_case_cli(study, summary, out, energy=args.energy, steps=steps, plot=not args.no_plot,
+                                    current_max=args.current_max))
     print(f"montecarlo: wrote {', '.join(str(p) for p in paths.values())}")
     main = scenario.main_metric
     for c, res in summary["controllers"].items():
@@ -791,10 +800,14 @@ def run_cli(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     return 0
 
 
-def worst_case_cli(study: "MonteCarloStudy", summary: dict, out: Path, *, energy: float, steps: int, plot: bool) -> dict[str, Path]:
+def worst_case_cli(study: "MonteCarloStudy", summary: dict, out: Path, *, energy: float, steps: int, plot: bool,
+                   current_max: float = 0.4) -> dict[str, Path]:
     """``--worst-case``: per controller, at the nominal configuration (no sweep) and the key of seed
-    0, :func:`mfacjax.robustness.worst_case.search`; the reports go into ``summary["worst_case"]``
-    and ``montecarlo.json`` is rewritten (atomically); one figure per controller."""
+    0, :func:`mfacjax.robustness.worst_case.search` (benchmark: input disturbance of energy
+    ``≤ energy``) or :func:`~mfacjax.robustness.worst_case.search_parameters` (lv2: current speed in
+    ``[0, current_max]`` m/s and direction in ``[0, 2π)``, waves and sensor noise of that key); the
+    reports go into ``summary["worst_case"]`` and ``montecarlo.json`` is rewritten (atomically);
+    one figure per controller."""
     from mfacjax.robustness import worst_case
     from mfacjax.sim import seed_keys, write_text_atomic
     from mfacjax.studies import jsonable
@@ -802,15 +815,35 @@ def worst_case_cli(study: "MonteCarloStudy", summary: dict, out: Path, *, energy
     nominal = dataclasses.replace(study, sweeps=(), lhs=None)
     key = seed_keys(study.seed, 1)[0]
     reports, paths = {}, {}
+    lv2 = study.scenario.name == "lv2"
+    bounds = {"ocean.current.speed": (0.0, current_max), "sea.current_direction": (0.0, 2 * math.pi)}
+    raw = study.scenario.main_metric
+    if lv2:
+        from mfacjax.auv_study import METRICS
+
+        raw = METRICS[raw][0]  # the loop's own name of the reported metric (scale 1)
     for c, (loop, params, _, xs) in nominal.prepare().items():
-        res = worst_case.search(loop, params, xs, energy=energy, key=key, metric=study.scenario.main_metric, steps=steps)
+        if lv2:
+            res = worst_case.search_parameters(loop, params, xs, bounds=bounds, key=key, metric=raw, steps=steps, seed=study.seed)
+        else:
+            res = worst_case.search(loop, params, xs, energy=energy, key=key, metric=raw, steps=steps)
         reports[c] = worst_case.report(res)
-        print(f"  worst case {c:5s}: {study.scenario.main_metric} {res.cost:.5g} (nominal {res.nominal_cost:.5g}); "
+        where = ""
+        if lv2:
+            v, d = res.disturbance
+            where = f" at {v:.3f} m/s towards {math.degrees(d):.0f}°"
+        print(f"  worst case {c:9s}: {raw} {res.cost:.5g}{where} (nominal {res.nominal_cost:.5g}); "
               f"worst of {res.random_costs.size} random draws {res.random_worst:.5g}", file=sys.stderr)
         if plot:
             paths[f"worst_case_{c}"] = out / f"montecarlo_worst_case_{c}.png"
-            worst_case.plot(res, path=paths[f"worst_case_{c}"])
-    summary["worst_case"] = {"energy_bound": energy, "steps": steps, "key": "seed_keys(seed, 1)[0]",
+            if lv2:
+                worst_case.plot_parameters(res, labels={"ocean.current.speed": "current speed [m/s]",
+                                                        "sea.current_direction": "current direction (towards, from north) [rad]"},
+                                           path=paths[f"worst_case_{c}"])
+            else:
+                worst_case.plot(res, path=paths[f"worst_case_{c}"])
+    what = ({"searched": {k: list(v) for k, v in bounds.items()}, "metric": raw} if lv2 else {"energy_bound": energy})
+    summary["worst_case"] = {**what, "steps": steps, "key": "seed_keys(seed, 1)[0]",
                              "configuration": "nominal (no sweep)", "controllers": reports}
     paths["json"] = write_text_atomic(out / "montecarlo.json", json.dumps(jsonable(summary), indent=1, allow_nan=False))
     return paths

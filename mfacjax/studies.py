@@ -437,7 +437,7 @@ class MimoStudy:
 
     ``noise_std`` is the measurement noise σ per output (0: noise-free, the default; the seeds
     are then identical). MIMO and decentralised runs with the same seed see the same noise
-    (both draw ``normal(fold_in(key, k), (2,))``). ``record="metrics"`` keeps per-seed metrics
+    (both draw ``rng.normals(rng.stream(key), k, 2)``). ``record="metrics"`` keeps per-seed metrics
     and status only (no trajectories, no figure).
     """
 
@@ -541,7 +541,7 @@ class MimoStudy:
                           "params": {k: float(v) for k, v in plant.params()._asdict().items()},
                           "reference": "y1*(k) = 2 sin(k/50) + 5 cos(k/20), y2*(k) = 5 sin(k/50) + 2 cos(k/20)"},
                 "steps": self.steps, "seeds": self.seeds, "seed": self.seed,
-                "noise": {"std": self.noise_std, "kind": "white Gaussian measurement noise per output, normal(fold_in(key, k))"},
+                "noise": {"std": self.noise_std, "kind": "white Gaussian measurement noise per output, mfacjax.rng.normal(stream(key), k, i, m)"},
                 "y_bound": self.y_bound, "dtype": self.dtype, "record": self.record,
                 "metric_definitions": METRIC_DEFINITIONS, "command": " ".join(sys.argv), "versions": versions(),
             },

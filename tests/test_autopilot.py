@@ -98,7 +98,10 @@ def test_gradient_of_the_monte_carlo_cost_matches_central_differences():
     assert np.all(np.isfinite(g)) and np.all(g != 0.0)
     f = jax.jit(cost)
     for i in range(4):
-        h = 1e-5 * float(theta[i])
+        # h = 1e-3 θ: the ω0 derivatives are ~1e-9 of a cost of ~12, so at h = 1e-5 θ the rounding
+        # of the two costs (~cost·ε/h ≈ 6e-11) is a few % of them; the truncation error at 1e-3 θ
+        # is below 1e-5 relative for all four (measured at h/θ = 1e-6 … 1e-3)
+        h = 1e-3 * float(theta[i])
         e = jnp.zeros(4).at[i].set(h)
         fd = (float(f(theta + e)) - float(f(theta - e))) / (2 * h)
         assert g[i] == pytest.approx(fd, rel=1e-3, abs=1e-12), (i, g[i], fd)

@@ -52,6 +52,8 @@ def test_paper_benchmark_trajectories_unchanged(name, ctrl):
 
 @pytest.mark.parametrize("name", ["ieso", "eso"])
 def test_observer_trials_unchanged(name):
+    # Pinned from ed3ba58 like the benchmark above; re-pinned once when the per-step noise moved
+    # from threefry fold_in draws to mfacjax.rng's counter stream (the noise-free pins unchanged).
     ref = np.load(DATA / "observer_trials_float64.npz")
     obs, op = (ieso(), dict(omega0=0.5, gamma=0.5)) if name == "ieso" else (linear_eso(), dict(omega0=0.5, b0=1.0))
     env = Environment("sine", noise=True)

@@ -17,6 +17,7 @@ import numpy as np
 import optax
 import pytest
 
+from mfacjax import rng
 from mfacjax.cli import main
 from mfacjax.controllers import MFACInputs, MIMOMFAC, pfdl
 from mfacjax.loops import MIMOLoop, decentralized_mimo, mimo
@@ -85,7 +86,7 @@ def test_noise_is_drawn_per_output_from_the_run_key():
     K = 30
     res = simulate(loop, p, keys, loop.inputs(jnp.asarray(mimo_reference(K))), save=SaveAt(fn=_traj))
     y, y_meas = np.asarray(res.trajectory[0]), np.asarray(res.trajectory[5])
-    draw = jax.jit(jax.vmap(lambda key, k: jax.random.normal(jax.random.fold_in(key, k), (2,), jnp.float64), in_axes=(None, 0)))
+    draw = jax.jit(jax.vmap(lambda key, k: jnp.stack(rng.normals(rng.stream(key), k, 2, jnp.float64)), in_axes=(None, 0)))
     for b in range(2):
         want = std * np.asarray(draw(keys[b], jnp.arange(K)))
         np.testing.assert_allclose(y_meas[b] - y[b], want, rtol=1e-12, atol=1e-15)
@@ -118,7 +119,7 @@ def test_decentralized_baseline_equals_siso_channels():
     ys = []
     for k in range(K):
         y = PLANT.output(pp, ps)
-        v = std * jax.random.normal(jax.random.fold_in(key[0], k), (2,), jnp.float64)
+        v = std * jnp.stack(rng.normals(rng.stream(key[0]), k, 2, jnp.float64))
         u = []
         for i in range(2):
             cs[i], o = sc.step(cp, cs[i], MFACInputs(y[i] + v[i], jnp.asarray(r[k + 1, i]), jnp.zeros(())))

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mfacjax import rng
 from mfacjax.ocean import Current, Ocean, OceanInputs, Sensors, Waves, pm_spectrum, jonswap_spectrum
 from mfacjax.plants.auv import AUV, AUVInputs
 
@@ -125,7 +126,7 @@ def test_sensor_noise_has_stated_std():
     y = v.output(pv, v.init(pv))
     sn = Sensors()
     ps = sn.params(sigma_position=0.5, sigma_depth=0.05, sigma_attitude=0.01, sigma_rate=0.002, sigma_velocity=0.01)
-    ys = jax.vmap(lambda k: sn.measure(ps, jax.random.key(0), k, y))(jnp.arange(20000))
+    ys = jax.vmap(lambda k: sn.measure(ps, rng.stream(jax.random.key(0)), k, y))(jnp.arange(20000))
     for f, sd in (("north", 0.5), ("down", 0.05), ("yaw", 0.01), ("q", 0.002), ("u", 0.01)):
         assert abs(np.asarray(getattr(ys, f)).std() / sd - 1) < 0.03, f
     assert np.all(np.asarray(ys.speed) == 0)

@@ -263,8 +263,11 @@ def test_params_axis_sweep_equals_individual_runs(paper_ref):
     prefix = SISOParams(plant=None, controller=0, observer=None, env=None)
     mixed = plist[0]._replace(controller=stacked.controller)
     part = simulate(loop, mixed, keys, xs, params_axis=prefix)
-    assert_trees_equal(part.metrics, sweep.metrics)
-    np.testing.assert_array_equal(part.trajectory.u, sweep.trajectory.u)
+    # σ shared (broadcast) or batched: XLA may contract y + σ·z into a fused multiply-add in one and
+    # not the other, so the two agree to a rounding (docs/equations.md on FMA), not bit for bit
+    np.testing.assert_allclose(part.trajectory.u, sweep.trajectory.u, rtol=1e-14, atol=1e-18)
+    for name in sweep.metrics:
+        np.testing.assert_allclose(part.metrics[name], sweep.metrics[name], rtol=1e-12, atol=0)
 
 
 def test_run_trials_without_observer_are_independent_runs(paper_ref):

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
+from mfacjax import rng
 from mfacjax._validate import float_dtype
 from mfacjax.angles import wrap_pi
 from mfacjax.base import dtype_of
@@ -103,13 +104,12 @@ class DecentralizedLoop:
         plant = self.plant.init(params["plant"])
         y0 = self.plant.output(params["plant"], plant)
         chans = {n: ch.init(params[n], y0[i]) for i, (n, ch) in enumerate(self.channels)}
-        return {"plant": plant, "channels": chans, "key": key}
+        return {"plant": plant, "channels": chans, "noise": rng.stream(key)}
 
     def step(self, params: dict, state: dict, inputs: DecentralizedInputs):
         k = inputs.k
         y = self.plant.output(params["plant"], state["plant"])
-        kv = jax.random.fold_in(state["key"], k)
-        noise = jax.random.normal(kv, (len(self.channels),), y.dtype)
+        noise = rng.normals(state["noise"], k, len(self.channels), y.dtype)
         chans, outs, u = {}, {}, []
         for i, (n, ch) in enumerate(self.channels):
             y_meas = y[i] + params["noise"][n].std * noise[i]
@@ -124,7 +124,7 @@ class DecentralizedLoop:
         out = DecentralizedOutputs(
             y={n: y[i] for i, n in enumerate(self.names)}, e=e, y_next={n: y_next[i] for i, n in enumerate(self.names)}, channel=outs
         )
-        return {"plant": plant, "channels": chans, "key": state["key"]}, out
+        return {"plant": plant, "channels": chans, "noise": state["noise"]}, out
 
 
 def effort(out: DecentralizedOutputs) -> dict[str, Array]:

@@ -1,7 +1,7 @@
 """The MIMO loop: an m × m plant with one MIMO MFAC block (docs/mimo.md, docs/equations.md §10).
 
 Step ``k`` in causal order: measure ``y(k) + v(k)`` (per output, ``v_i(k) = σ_i n_i(k)`` with
-``n(k) = normal(fold_in(key, k), (m,))`` — the same draw as :class:`DecentralizedLoop`, so a MIMO
+``n_i(k)`` draw ``i`` of width ``m`` of the run's per-step stream (:func:`mfacjax.rng.normal`) — the same draw as :class:`DecentralizedLoop`, so a MIMO
 and a decentralised run with the same key see the same noise) → MIMO MFAC (estimator, reset, law,
 limits; ``d̂ ≡ 0``: no observer) → plant gives ``y(k+1) = f(…, u(k)) + d(k)`` with an optional
 additive output disturbance ``d(k)`` (an exogenous input, zeros by default).
@@ -22,6 +22,7 @@ import numpy as np
 from jax import Array
 
 from mfacjax import constraints as C
+from mfacjax import rng
 from mfacjax._validate import float_dtype
 from mfacjax.base import dtype_of
 from mfacjax.controllers.mimo import MIMOInputs, MIMOMFAC
@@ -55,7 +56,7 @@ class MIMOLoopParams(NamedTuple):
 class MIMOLoopState(NamedTuple):
     plant: Any
     controller: Any
-    key: Array
+    noise: rng.Stream  # per-step stream of the measurement noise (width m)
 
 
 class MIMOLoopInputs(NamedTuple):
@@ -134,7 +135,7 @@ class MIMOLoop:
 
     def init(self, params: MIMOLoopParams, key: Array) -> MIMOLoopState:
         plant = self.plant.init(params.plant)
-        return MIMOLoopState(plant=plant, controller=self.controller.init(params.controller), key=key)
+        return MIMOLoopState(plant=plant, controller=self.controller.init(params.controller), noise=rng.stream(key))
 
     def step(self, params: MIMOLoopParams, state: MIMOLoopState, inputs: MIMOLoopInputs) -> tuple[MIMOLoopState, MIMOLoopOutputs]:
         k, y_ref_next, d = inputs
@@ -142,7 +143,7 @@ class MIMOLoop:
         y_ref_next, d = y_ref_next.astype(dt), d.astype(dt)
         y = self.plant.output(params.plant, state.plant)
         if self.noise:
-            n = jax.random.normal(jax.random.fold_in(state.key, k), (self.m,), y.dtype)
+            n = jnp.stack(rng.normals(state.noise, k, self.m, y.dtype))
             y_meas = y + params.noise.std * n
         else:
             y_meas = y
@@ -150,7 +151,7 @@ class MIMOLoop:
         plant, y_next = self.plant.step(params.plant, state.plant, MIMOPlantInputs(c.u, k, d))
         du = c.u - state.controller.u_prev
         out = MIMOLoopOutputs(y=y, y_meas=y_meas, u=c.u, du=du, u_raw=c.u_raw, e=y_ref_next - y_next, y_next=y_next, Phi=c.Phi, d=d)
-        return MIMOLoopState(plant=plant, controller=ctrl, key=state.key), out
+        return MIMOLoopState(plant=plant, controller=ctrl, noise=state.noise), out
 
     @staticmethod
     def y_record(trajectory: MIMOLoopOutputs) -> Array:

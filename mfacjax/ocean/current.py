@@ -10,8 +10,8 @@ by Euler–Maruyama at the sample period ``T``::
     V̇_c = −μ_V (V_c − V̄_c) + w_V,      β̇_c = −μ_β (β_c − β̄_c) + w_β,
 
 ``w`` white with intensities ``σ_V``, ``σ_β`` (per-step increments ``σ √T · N(0, 1)``), each clipped
-to ``[V_min, V_max]`` and ``β̄_c ± β_max``. One key is one current: increments at step ``k`` are
-drawn from ``fold_in(key, k)``.
+to ``[V_min, V_max]`` and ``β̄_c ± β_max``. One key is one current: the increments of step ``k`` are draws
+0 (speed) and 1 (direction) of width 2 of its per-step stream (:func:`mfacjax.rng.normal`).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
+from mfacjax import rng
 from mfacjax._validate import check_order, float_dtype
 
 
@@ -50,7 +51,7 @@ class CurrentParams(NamedTuple):
 
 
 class CurrentState(NamedTuple):
-    key: Array
+    stream: rng.Stream  # per-step stream of the Gauss–Markov increments (width 2: speed, direction)
     speed: Array
     direction: Array
     mean_speed: Array
@@ -81,7 +82,7 @@ class Current:
             else:
                 direction = 0.0
         direction = jnp.asarray(direction, dt)
-        return CurrentState(k_run, params.speed, direction, params.speed, direction)
+        return CurrentState(rng.stream(k_run), params.speed, direction, params.speed, direction)
 
     def velocity(self, state: CurrentState):
         return (state.speed * jnp.cos(state.direction), state.speed * jnp.sin(state.direction),
@@ -89,7 +90,7 @@ class Current:
 
     def step(self, params: CurrentParams, state: CurrentState, k: Array):
         if self.varying:
-            z = jax.random.normal(jax.random.fold_in(state.key, k), (2,), state.speed.dtype)
+            z = rng.normals(state.stream, k, 2, state.speed.dtype)
             T = params.sample_time
             sq = jnp.sqrt(T)
             V = state.speed + T * (-params.mu_speed * (state.speed - state.mean_speed)) + params.sigma_speed * sq * z[0]

@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
+from mfacjax import rng
 from mfacjax.ocean.current import Current, CurrentParams, CurrentState
 from mfacjax.ocean.sensors import SensorParams, Sensors
 from mfacjax.ocean.waves import WaveParams, Waves, WaveState
@@ -35,7 +36,7 @@ class OceanParams(NamedTuple):
 class OceanState(NamedTuple):
     current: CurrentState
     waves: WaveState
-    sensor_key: Array
+    sensors: rng.Stream  # per-step stream of the sensor noise
 
 
 class OceanInputs(NamedTuple):
@@ -88,7 +89,7 @@ class Ocean:
     def init(self, params: OceanParams, key: Array) -> OceanState:
         c, w, _ = self._parts()
         kc, kw, ks = jax.random.split(key, 3)
-        return OceanState(c.init(params.current, kc), w.init(params.waves, kw), ks)
+        return OceanState(c.init(params.current, kc), w.init(params.waves, kw), rng.stream(ks))
 
     def step(self, params: OceanParams, state: OceanState, inputs: OceanInputs):
         c, w, _ = self._parts()
@@ -109,4 +110,4 @@ class Ocean:
     def measure(self, params: OceanParams, state: OceanState, k: Array, y):
         if not self.noise:
             return y
-        return Sensors().measure(params.sensors, state.sensor_key, k, y)
+        return Sensors().measure(params.sensors, state.sensors, k, y)

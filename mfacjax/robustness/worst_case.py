@@ -1,4 +1,9 @@
-"""Worst-case search: the bounded input disturbance that maximises a loop's tracking cost.
+"""Worst-case search: the bounded disturbance that maximises a loop's tracking cost.
+
+Two searches share one result type (:class:`WorstCase`) and one comparison (the worst of as many
+random draws as the same budget buys): :func:`search` over a per-step input disturbance of
+bounded energy (below), and :func:`search_parameters` over a box of scalar scenario parameters
+(e.g. the AUV's current speed and direction), each addressed by path in the params tree.
 
 For fixed gains, the search solves
 
@@ -31,7 +36,7 @@ import numpy as np
 import optax
 
 from mfacjax._timing import time_call
-from mfacjax._validate import check_int, check_interval
+from mfacjax._validate import check_int, check_interval, check_order
 from mfacjax.base import STATUS_NAMES, Status
 from mfacjax.sim.rollout import METRICS_ONLY, run
 
@@ -50,7 +55,10 @@ class WorstCase:
     energy:       the bound ``E`` [units of u² · steps].
     budget:       ``steps``, measured ``t_forward_s``, ``t_grad_s``, ``grad_over_forward``,
                   ``forward_equivalents`` of the ascent and ``n_random``.
-    config:       ``metric``, ``learning_rate``, ``seed``, ``K``.
+    config:       ``metric``, ``learning_rate``, ``seed``, ``K`` (and, of
+                  :func:`search_parameters`, ``parameters``: {path: [lo, hi]}).
+    random_draws: :func:`search_parameters` only: every random draw, shape (N, n).
+    iterates:     :func:`search_parameters` only: the ascent's iterates, shape (steps, n).
     """
 
     disturbance: np.ndarray
@@ -63,6 +71,8 @@ class WorstCase:
     energy: float
     budget: dict
     config: dict
+    random_draws: np.ndarray | None = None
+    iterates: np.ndarray | None = None
 
     @property
     def random_worst(self) -> float:
@@ -183,15 +193,157 @@ def search(
     )
 
 
+def search_parameters(
+    loop: Any,
+    params: Any,
+    xs: Any,
+    *,
+    bounds: dict[str, tuple[float, float]],
+    key: Any = None,
+    metric: str = "rmse",
+    steps: int = 20,
+    starts: int = 8,
+    learning_rate: float = 0.05,
+    n_random: int | None = None,
+    seed: int = 0,
+    grad_mode: str = "forward",
+) -> WorstCase:
+    """Worst scenario parameters in a box, by projected gradient ascent from the best of
+    ``starts`` random points, against the worst of as many random points as the same budget buys.
+
+    The problem is ``max_θ J(θ)`` s.t. ``lo ≤ θ ≤ hi``, ``θ`` the scalar leaves of ``params`` at
+    the paths of ``bounds`` (e.g. ``{"ocean.current.speed": (0, 0.4), "sea.current_direction":
+    (0, 2π)}`` in the AUV autopilot), ``J`` the loop's ``metric`` with the run key ``key`` fixed
+    (common random numbers: the same waves and sensor noise for every θ); a run the guard flags
+    costs ``+inf``. The search works on ``s = (θ − lo) / (hi − lo) ∈ [0, 1]ⁿ``: ``starts`` uniform
+    points, then ``steps`` Adam steps (optax, ``learning_rate`` in units of the box) on ``−J`` from
+    the best of them, each followed by clipping to the box; the result is the best point seen.
+    Gradients in ``grad_mode`` (``"forward"``: one tangent per parameter, the cheaper for a few
+    parameters; ``"reverse"``).
+
+    Budget, in forward rollouts: ``starts + steps · t_grad / t_fwd`` (both timed here, jitted);
+    the random comparison draws that many uniform points (``n_random`` overrides), its first
+    ``starts`` being the ascent's starts — so the ascent can only lose by spending its gradient
+    budget worse than random draws would.
+    """
+    from mfacjax.tuning import gradients
+    from mfacjax.tuning import paths as P
+
+    check_int("steps", steps, 1)
+    check_int("starts", starts, 1)
+    check_int("seed", seed, 0)
+    check_interval("learning_rate", learning_rate, 0.0, math.inf)
+    gradients.check_mode(grad_mode)
+    if n_random is not None:
+        check_int("n_random", n_random, 1)
+    if not bounds:
+        raise ValueError("bounds must name at least one parameter path")
+    paths = [P.as_path(p) for p in bounds]
+    lo_hi = []
+    for name, (lo, hi) in bounds.items():
+        leaf = P.get(params, P.as_path(name))
+        if getattr(leaf, "shape", None) != ():
+            raise ValueError(f"bounds path {name!r} must be a scalar parameter, got shape {getattr(leaf, 'shape', None)}")
+        check_order(f"{name} lower bound", lo, f"{name} upper bound", hi)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"bounds of {name!r} must be finite with lo < hi, got ({lo}, {hi})")
+        lo_hi.append((float(lo), float(hi)))
+    dt = jnp.result_type(*(P.get(params, p) for p in paths))
+    lo = jnp.asarray([a for a, _ in lo_hi], dt)
+    width = jnp.asarray([b - a for a, b in lo_hi], dt)
+    n = len(paths)
+    base = jax.random.key(seed)
+    key = base if key is None else key
+
+    def theta(s):
+        return lo + width * s
+
+    def cost_and_status(s):
+        p = params
+        th = theta(s)
+        for i, path in enumerate(paths):
+            p = P.set(p, path, th[i].astype(P.get(params, path).dtype))
+        r = run(loop, p, key, xs, METRICS_ONLY, False, 1)
+        if metric not in r.metrics:
+            raise ValueError(f"metric {metric!r} is not reported by this loop (it reports {sorted(r.metrics)})")
+        value = r.metrics[metric]
+        return jnp.where(r.status == Status.OK, value, jnp.asarray(jnp.inf, value.dtype)), r.status
+
+    def cost(s):
+        return cost_and_status(s)[0]
+
+    fwd = jax.jit(cost)
+    status_of = jax.jit(lambda s: cost_and_status(s)[1])
+    vg = jax.jit(gradients.value_and_grad(cost, grad_mode))
+    batched = jax.jit(jax.vmap(cost))
+    s_mid = jnp.full((n,), 0.5, dt)
+    t_fwd = time_call(fwd, s_mid, repeats=3, reduce=min)
+    t_grad = time_call(vg, s_mid, repeats=3, reduce=min)
+    ratio = t_grad / t_fwd
+    n_rand = max(starts, starts + round(steps * ratio)) if n_random is None else max(n_random, starts)
+    draws = jax.random.uniform(jax.random.fold_in(base, 1), (n_rand, n), dt)
+
+    def evaluate(ss):
+        return np.concatenate([np.asarray(batched(ss[i : i + 256])) for i in range(0, ss.shape[0], 256)])
+
+    random_costs = evaluate(draws)
+    start_costs = random_costs[:starts]
+    i0 = int(np.argmax(np.where(np.isfinite(start_costs), start_costs, -np.inf))) if np.isfinite(start_costs).any() else 0
+    optimizer = optax.adam(learning_rate)
+    s0 = draws[i0]
+    with jax.numpy_dtype_promotion("standard"):
+        opt0 = optimizer.init(s0)
+
+    @jax.jit
+    def ascend(s0, opt0):
+        def it(carry, _):
+            s, opt, best_s, best = carry
+            value, g = vg(s)
+            better = value > best
+            best_s, best = jnp.where(better, s, best_s), jnp.where(better, value, best)
+            g = jnp.where(jnp.isfinite(g), g, jnp.zeros_like(g))  # a failed run: no direction
+            with jax.numpy_dtype_promotion("standard"):
+                upd, opt = optimizer.update(-g, opt, s)
+                s_next = jnp.clip(optax.apply_updates(s, upd), 0.0, 1.0).astype(dt)
+            return (s_next, opt, best_s, best), (value, s)
+
+        init = (s0, opt0, s0, jnp.asarray(start_costs[i0], dt))
+        (_, _, best_s, best), (hist, its) = jax.lax.scan(it, init, None, length=steps)
+        return best_s, best, hist, its
+
+    best_s, best, hist, its = ascend(s0, opt0)
+    status = int(status_of(best_s))
+    r0 = run(loop, params, key, xs, METRICS_ONLY, False, 1)  # the parameters as given
+    nominal = float(r0.metrics[metric]) if int(r0.status) == Status.OK else math.inf
+    th_best = np.asarray(theta(best_s))
+    names = {P.path_name(p): [a, b] for p, (a, b) in zip(paths, lo_hi)}
+    return WorstCase(
+        disturbance=th_best, cost=float(best), status=status, history=np.asarray(hist),
+        nominal_cost=nominal, random_costs=random_costs,
+        random_worst_disturbance=np.asarray(theta(draws[int(np.argmax(random_costs))])), energy=float("nan"),
+        budget={"steps": steps, "starts": starts, "t_forward_s": t_fwd, "t_grad_s": t_grad, "grad_over_forward": ratio,
+                "forward_equivalents": starts + steps * ratio, "n_random": n_rand, "grad_mode": grad_mode},
+        config={"metric": metric, "learning_rate": learning_rate, "seed": seed, "K": int(jax.tree.leaves(xs)[0].shape[0]),
+                "parameters": names},
+        random_draws=np.asarray(jax.vmap(theta)(draws)), iterates=np.asarray(jax.vmap(theta)(its)),
+    )
+
+
 def report(result: WorstCase, *, disturbance: bool = True) -> dict:
     """JSON-ready summary of a :class:`WorstCase` (non-finite numbers as ``None``)."""
     from mfacjax.studies import jsonable
 
+    parametric = "parameters" in result.config
+    worst = {"cost": result.cost, "status": STATUS_NAMES.get(result.status, str(result.status))}
+    if parametric:
+        names = list(result.config["parameters"])
+        worst["parameters"] = dict(zip(names, map(float, result.disturbance)))
+    else:
+        worst["energy"] = float(np.sum(result.disturbance.astype(np.float64) ** 2))
     out = {
         "metric": result.config["metric"],
-        "energy_bound": result.energy,
-        "worst_case": {"cost": result.cost, "status": STATUS_NAMES.get(result.status, str(result.status)),
-                       "energy": float(np.sum(result.disturbance.astype(np.float64) ** 2))},
+        "energy_bound": None if parametric else result.energy,
+        "worst_case": worst,
         "random": {"n": int(result.random_costs.size), "worst": result.random_worst,
                    "mean": float(np.mean(result.random_costs[np.isfinite(result.random_costs)])) if np.isfinite(result.random_costs).any() else None,
                    "failed": int(np.sum(~np.isfinite(result.random_costs)))},
@@ -200,9 +352,12 @@ def report(result: WorstCase, *, disturbance: bool = True) -> dict:
         "budget": result.budget,
         "config": result.config,
     }
+    if parametric:
+        out["random"]["worst_parameters"] = dict(zip(names, map(float, result.random_worst_disturbance)))
     if disturbance:
-        out["disturbance"] = result.disturbance
         out["history"] = result.history
+        if not parametric:
+            out["disturbance"] = result.disturbance
     return jsonable(out)
 
 
@@ -227,17 +382,67 @@ def plot(result: WorstCase, *, T: float = 1.0, u_label: str = "u", window: tuple
     a.set_ylabel(f"input disturbance d_u(k) [units of {u_label}]")
     a.set_title(f"(a) worst input disturbance (Σ d_u² ≤ {result.energy:g}), steps {k0}–{k1 - 1}")
     a.legend(loc="upper right", fontsize=8)
+    _budget_panel(b, result, "tracking")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+    if path is not None:
+        atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120))
+    return fig
+
+
+def _budget_panel(b, result: WorstCase, what: str) -> None:
+    """Cost reached against budget spent (forward-rollout equivalents): ascent against random."""
     ratio = result.budget["grad_over_forward"]
+    starts = result.budget.get("starts", 0)
     hist = np.maximum.accumulate(np.where(np.isfinite(result.history), result.history, -np.inf))
-    b.step(ratio * np.arange(1, hist.size + 1), hist, where="post", color="C3", label="ascent: best iterate")
+    if starts:
+        first = np.max(np.where(np.isfinite(result.random_costs[:starts]), result.random_costs[:starts], -np.inf))
+        hist = np.maximum(hist, first)
+    b.step(starts + ratio * np.arange(1, hist.size + 1), hist, where="post", color="C3",
+           label="ascent: best so far" + (f" (after {starts} random starts)" if starts else ""))
     rnd = np.maximum.accumulate(np.where(np.isfinite(result.random_costs), result.random_costs, np.inf))
     b.step(np.arange(1, rnd.size + 1), rnd, where="post", color="0.4", label="random: worst draw")
-    b.axhline(result.nominal_cost, color="k", ls=":", lw=0.8, label="no disturbance")
-    metric = result.config["metric"].upper()
+    if np.isfinite(result.nominal_cost):
+        b.axhline(result.nominal_cost, color="k", ls=":", lw=0.8, label="nominal")
+    metric = result.config["metric"]
     b.set_xlabel(f"budget [forward-rollout equivalents; 1 gradient = {ratio:.1f}]")
-    b.set_ylabel(f"tracking {metric} [units of y]")
+    b.set_ylabel(f"{what} {metric}")
     b.set_title(f"(b) {metric} reached at equal budget")
     b.legend(loc="lower right", fontsize=8)
+
+
+def plot_parameters(result: WorstCase, *, labels: dict[str, str] | None = None, path: Any = None):
+    """Figure of a :func:`search_parameters` result: (a) the random draws in the plane of the first
+    two parameters coloured by cost (× failed runs), the ascent's iterates and the worst point
+    found; (b) the cost reached against the budget spent. Written atomically to ``path`` (PNG)."""
+    import matplotlib.pyplot as plt
+
+    from mfacjax._io import atomic_write
+
+    names = list(result.config["parameters"])
+    labels = labels or {}
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    X = result.random_draws
+    ok = np.isfinite(result.random_costs)
+    x = X[:, 0]
+    y = X[:, 1] if X.shape[1] > 1 else result.random_costs
+    sc = a.scatter(x[ok], y[ok], c=result.random_costs[ok], s=18, cmap="viridis", label=f"{X.shape[0]} random draws")
+    if (~ok).any():
+        a.scatter(x[~ok], y[~ok], marker="x", color="C3", s=24, label=f"failed ({int((~ok).sum())})")
+    if X.shape[1] > 1:
+        fig.colorbar(sc, ax=a, label=result.config["metric"])
+        it = result.iterates
+        a.plot(it[:, 0], it[:, 1], ".-", color="C1", lw=1, ms=4, label="ascent iterates")
+        a.plot(*result.disturbance[:2], "*", color="C3", ms=14, mec="k", label=f"worst found: {result.cost:.4g}")
+    a.set_xlabel(labels.get(names[0], names[0]))
+    a.set_ylabel(labels.get(names[1], names[1]) if X.shape[1] > 1 else result.config["metric"])
+    lo_hi = result.config["parameters"]
+    a.set_xlim(*lo_hi[names[0]])
+    if X.shape[1] > 1:
+        a.set_ylim(*lo_hi[names[1]])
+    a.set_title("(a) cost over the parameter box")
+    a.legend(loc="upper left", fontsize=7, framealpha=0.8)
+    _budget_panel(b, result, "cost")
     for ax in (a, b):
         ax.grid(alpha=0.3)
     if path is not None:
