@@ -281,7 +281,9 @@ def search_parameters(
     t_grad = time_call(vg, s_mid, repeats=3, reduce=min)
     ratio = t_grad / t_fwd
     n_rand = max(starts, starts + round(steps * ratio)) if n_random is None else max(n_random, starts)
-    draws = jax.random.uniform(jax.random.fold_in(base, 1), (n_rand, n), dt)
+    # draw i from its own key: the first draws (the starts) do not depend on how many follow
+    kd = jax.random.fold_in(base, 1)
+    draws = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(kd, i), (n,), dt))(jnp.arange(n_rand, dtype=jnp.uint32))
 
     def evaluate(ss):
         return np.concatenate([np.asarray(batched(ss[i : i + 256])) for i in range(0, ss.shape[0], 256)])
