@@ -13,9 +13,12 @@ jitted value-and-gradient in
 * ``forward_chunked``: the same with the seed chunk divided by the number of gains
   (:func:`mfacjax.tuning.gradients.forward_chunk`).
 
-Gradient norm against horizon: ``|∇_z J|`` (reverse mode, float64, 64 seeds) at K = 50 … 1000.
+Gradient norm against horizon: ``|∇_z J|`` (reverse mode, float64, 64 seeds) at K = 50 … 1000,
+with full-horizon gradients and with the state's derivatives cut every N steps (``--truncate``,
+:class:`mfacjax.loops.TruncateGradient`; the loss values are the same).
 
     python benchmarks/gradients.py --out benchmarks/results/gradients.json
+    python benchmarks/gradients.py --horizon-only --out benchmarks/results/gradient_horizon.json
 """
 
 from __future__ import annotations
@@ -104,20 +107,20 @@ def measure_lv2(B: int, horizon: int, repeats: int) -> dict:
     return out
 
 
-def grad_norm_vs_horizon(horizons, B: int) -> list[dict]:
+def grad_norm_vs_horizon(horizons, B: int, truncations=(None,)) -> list[dict]:
     from mfacjax import tuning
     from mfacjax.tune_study import scenario
 
     rows = []
-    for K in horizons:
-        sc = scenario("benchmark", horizon=K, dtype="float64")
+    for K, every in ((K, every) for K in horizons for every in truncations):
+        sc = scenario("benchmark", horizon=K, dtype="float64", truncate=every)
         keys = tuning.train_keys(0, 0, B)
         z = tuning.unconstrain(sc.params, GAINS4)
         v, g = jax.jit(tuning.value_and_grad(lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs, checkpoint=True), "reverse"))(z)
-        rows.append({"steps": K, "loss": float(v), "grad_norm": float(jnp.sqrt(sum(jnp.sum(x * x) for x in jax.tree.leaves(g)))),
+        rows.append({"steps": K, "truncate": every, "loss": float(v), "grad_norm": float(jnp.sqrt(sum(jnp.sum(x * x) for x in jax.tree.leaves(g)))),
                      "grad_norm_per_loss": float(jnp.sqrt(sum(jnp.sum(x * x) for x in jax.tree.leaves(g))) / v),
                      "grad": {k: float(x) for k, x in g.items()}})
-        print(f"  K = {K}: loss {rows[-1]['loss']:.4g}, |grad| {rows[-1]['grad_norm']:.4g}", file=sys.stderr, flush=True)
+        print(f"  K = {K}, truncate {every}: loss {rows[-1]['loss']:.4g}, |grad| {rows[-1]['grad_norm']:.4g}", file=sys.stderr, flush=True)
     return rows
 
 
@@ -126,6 +129,8 @@ def main() -> int:
     ap.add_argument("--batches", default="64,1024")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--horizons", default="50,100,200,400,700,1000")
+    ap.add_argument("--truncate", default="50", help="comma-separated cut intervals N of the horizon study, besides the full gradient")
+    ap.add_argument("--horizon-only", action="store_true", help="only the gradient norm against horizon")
     ap.add_argument("--lv2", action="store_true", help="also the lv2 loss (B = 8, K = 1500; minutes of compilation)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -133,19 +138,20 @@ def main() -> int:
 
     load_start = os.getloadavg()
     rows = []
-    for B in (int(b) for b in args.batches.split(",")):
+    for B in (() if args.horizon_only else (int(b) for b in args.batches.split(","))):
         for gains in (GAINS4, GAINS8):
             r = measure(B, gains, args.repeats)
             rows.append(r)
             print(f"B={B:5d} n={r['n_gains']}: forward {r['forward_s'] * 1e3:.1f} ms; grad/forward reverse {r['reverse_over_forward']:.2f}, "
                   f"forward {r['forward_over_forward']:.2f}, forward chunked {r['forward_chunked_over_forward']:.2f}", file=sys.stderr, flush=True)
-    if args.lv2:
+    if args.lv2 and not args.horizon_only:
         r = measure_lv2(8, 1500, max(1, args.repeats // 2))
         rows.append(r)
         print(f"lv2 B=8 n={r['n_gains']}: forward {r['forward_s']:.3f} s; grad/forward reverse {r['reverse_over_forward']:.2f}, "
               f"forward chunked {r['forward_chunked_over_forward']:.2f}", file=sys.stderr, flush=True)
     jax.config.update("jax_enable_x64", True)
-    horizon = grad_norm_vs_horizon([int(k) for k in args.horizons.split(",")], 64)
+    cuts = (None,) + tuple(int(n) for n in args.truncate.split(",") if n.strip())
+    horizon = grad_norm_vs_horizon([int(k) for k in args.horizons.split(",")], 64, cuts)
     res = {"workload": "mfacjax tune --scenario benchmark loss, FFDL(3,3), float32 (horizon study float64)",
            "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
                        "load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},

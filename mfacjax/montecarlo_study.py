@@ -709,7 +709,7 @@ def add_parser(sub) -> None:
     mc.add_argument("--scenario", choices=SCENARIOS, default="benchmark", help="benchmark (paper §4.1, FFDL) or lv2 (AUV)")
     mc.add_argument("--seeds", type=_int_at_least(1, "--seeds"), default=1000, help="seeds N per controller and sweep point (default 1000)")
     mc.add_argument("--chunk", type=_int_at_least(1, "--chunk"), default=None,
-                    help="runs per jitted chunk (default: about 65536 benchmark, 256 lv2, balanced so the last chunk is full); "
+                    help="runs per jitted chunk (default: about 65536 benchmark, 4096 lv2, balanced so the last chunk is full); "
                          "results do not depend on it")
     mc.add_argument("--sweep", action="append", default=[], metavar="SPEC",
                     help="PATH=LO:HI:N | PATH=V1,V2 | PATH*=… (factors on the nominal); repeat for a grid")
@@ -768,7 +768,9 @@ def run_cli(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             from mfacjax.sim.streaming import balanced_chunk
 
             runs = args.seeds * sweep_points(sweeps, args.lhs, args.seed).shape[0]
-            chunk = balanced_chunk(runs, 65536 if args.scenario == "benchmark" else 256)
+            # lv2: 4096 runs per chunk, the smallest batch that simulate splits over two host threads
+            # (1.9e5 against 1.2e5 seed-steps/s for 256-run chunks on one thread, measured)
+            chunk = balanced_chunk(runs, 65536 if args.scenario == "benchmark" else 4096)
         study = MonteCarloStudy(scenario, ctrl, args.seeds, args.seed, chunk, sweeps, args.lhs)
         study.prepare()  # unknown paths / out-of-range values refused here, before anything is written
     except ValueError as exc:

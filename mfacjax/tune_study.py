@@ -8,7 +8,9 @@ Scenarios (:func:`scenario`):
   per seed (``a_bias``, ``a_amp`` × exp(0.05 ξ)). Gains: λ, one shared ρ, μ, η (the study's
   :class:`~mfacjax.studies.Gains`, so ``mfacjax reproduce … --gains DIR/tune.json`` runs them).
   Cost per seed: ISE + 0.01 · effort. Harsher environment: disturbance 0.1, 80 dB, plant
-  perturbation 0.15.
+  perturbation 0.15. ``--robust`` trains over a wider distribution than the held-out test
+  (:data:`ROBUST_TRAINING`: plant 0.15, disturbance amplitude × exp(0.5 ξ), noise σ × exp(ξ)),
+  held-out and harsher tests unchanged.
 * ``lv2`` — the AUV autopilot (IESO-FFDL-MFAC) of scenario Lv.2 (:mod:`mfacjax.auv_study`) on the
   first ``--horizon`` steps of the mission. Gains: λ, ρ (both factors) and ω0 of the heading and
   the pitch loops. Cost per seed: 1e-3 · cross-track ISE [m²s] + 1e-2 · depth ISE [m²s] + 1e-2 ·
@@ -62,6 +64,11 @@ class Scenario:
     harsh_params: Any
     description: dict
     record: Any  # SaveAt for the before/after figure
+    train_loss: MonteCarloLoss | None = None  # what training and random search minimise (None: ``loss``)
+
+    @property
+    def training(self) -> MonteCarloLoss:
+        return self.loss if self.train_loss is None else self.train_loss
 
 
 def _bench_record(o):
@@ -72,10 +79,26 @@ def _lv2_record(o):
     return (o.north, o.east, o.down, o.cross_track)
 
 
-def scenario(name: str, *, horizon: int | None = None, risk: str = "mean", dtype: str = "float32") -> Scenario:
-    """The configuration of scenario ``name`` (``benchmark`` or ``lv2``)."""
+# ``--robust`` (benchmark): the training distribution widened to cover the harsher environment —
+# plant mismatch at the harsh level, and the disturbance amplitude and the noise level drawn per
+# seed around the nominal (lognormal; 0.5 puts 0.1 = 2x the nominal amplitude at +1.4 sigma, 1.0
+# the harsh 80 dB noise (3.2x) at +1.2 sigma).
+ROBUST_TRAINING = (("plant.a_bias", 0.15), ("plant.a_amp", 0.15), ("env.amplitude", 0.5), ("env.noise_std", 1.0))
+
+
+def scenario(name: str, *, horizon: int | None = None, risk: str = "mean", dtype: str = "float32",
+             robust: bool = False, truncate: int | None = None) -> Scenario:
+    """The configuration of scenario ``name`` (``benchmark`` or ``lv2``). ``robust`` (benchmark
+    only): train over :data:`ROBUST_TRAINING` instead of the held-out test's distribution.
+    ``truncate`` (benchmark only): truncated-horizon gradients, cut every that many steps
+    (:class:`mfacjax.loops.TruncateGradient`)."""
     if name not in SCENARIOS:
         raise ValueError(f"scenario must be one of {SCENARIOS}, got {name!r}")
+    if robust and name != "benchmark":
+        raise ValueError("robust training is defined for the benchmark scenario only")
+    if truncate is not None and name != "benchmark":
+        raise ValueError("truncated gradients need a loop with a Metrics wrapper: the benchmark scenario only "
+                         "(the autopilot accumulates its cost in its own state)")
     dt = jnp.dtype(dtype)
     K = DEFAULTS[name]["horizon"] if horizon is None else int(horizon)
     if name == "benchmark":
@@ -94,7 +117,7 @@ def scenario(name: str, *, horizon: int | None = None, risk: str = "mean", dtype
         params = loop.params(Gains().params(c, dt), env=env.params(noise_std=noise_std_from_snr(90.0, power), amplitude=0.05, period=60.0, dtype=dt))
         harsh = params._replace(env=env.params(noise_std=noise_std_from_snr(80.0, power), amplitude=0.1, period=60.0, dtype=dt))
         obj = Objective((("ise", 1.0), ("effort", 0.01)), risk=risk, fail_cost=1.0)
-        loss = MonteCarloLoss(loop, obj, Perturbation((("plant.a_bias", 0.05), ("plant.a_amp", 0.05))))
+        loss = MonteCarloLoss(loop, obj, Perturbation((("plant.a_bias", 0.05), ("plant.a_amp", 0.05))), truncate=truncate)
         harsh_loss = MonteCarloLoss(loop, obj, Perturbation((("plant.a_bias", 0.15), ("plant.a_amp", 0.15))))
         desc = {"loop": "FFDL(3,3) on PaperBenchmark, guard y_bound 1e3 + lost tracking", "steps": K,
                 "environment": {"noise_snr_db": 90.0, "disturbance": "sine, amplitude 0.05, period 60 steps"},
@@ -102,7 +125,14 @@ def scenario(name: str, *, horizon: int | None = None, risk: str = "mean", dtype
                 "harsh": {"noise_snr_db": 80.0, "disturbance": "sine, amplitude 0.1, period 60 steps",
                           "plant_perturbation": {"plant.a_bias": 0.15, "plant.a_amp": 0.15}}}
         xs = loop.inputs(jnp.asarray(y, dt))
-        return Scenario(name, loss, params, xs, harsh_loss, harsh, desc, SaveAt(fn=_bench_record))
+        if truncate is not None:
+            desc["gradient_truncation"] = {"every_steps": truncate, "how": "stop_gradient on the loop state every N steps, inside Metrics"}
+        train = None
+        if robust:
+            train = MonteCarloLoss(loop, obj, Perturbation(ROBUST_TRAINING), truncate=truncate)
+            desc["training_distribution"] = {"perturbation": dict(ROBUST_TRAINING), "law": "x * exp(sigma * N(0,1)) per seed",
+                                             "held_out": "the nominal distribution above (not the training one)"}
+        return Scenario(name, loss, params, xs, harsh_loss, harsh, desc, SaveAt(fn=_bench_record), train)
     from mfacjax.guidance import LV2_WAYPOINTS, waypoints
     from mfacjax.loops.autopilot import autopilot
     from mfacjax.ocean import Ocean
@@ -125,24 +155,24 @@ def run(sc: Scenario, gains, config: tuning.TrainConfig, *, test_seeds: int, out
     results into ``out``; returns the summary (the content of ``tune.json``)."""
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    res = tuning.train(sc.loss, sc.params, sc.xs, gains, config, checkpoint_path=out / "tune_checkpoint.npz",
+    res = tuning.train(sc.training, sc.params, sc.xs, gains, config, checkpoint_path=out / "tune_checkpoint.npz",
                        resume=resume, progress=progress, fingerprint_extra={"scenario": sc.name, "description": sc.description})
     names = list(res.gains)
     # cost of one update in forward rollouts of the same batch (measured here, after compilation)
     fwd_keys = tuning.train_keys(config.seed, 0, config.seeds, fresh=False)
-    forward = jax.jit(lambda p, x: sc.loss(p, fwd_keys, x))
+    forward = jax.jit(lambda p, x: sc.training(p, fwd_keys, x))
     t_fwd = time_call(forward, sc.params, sc.xs)
     t_grad = float(np.median(res.step_time_s[1:])) if res.step_time_s.size > 1 else math.nan
     ratio = t_grad / t_fwd if math.isfinite(t_grad) else math.nan
     budget = max(1, int(math.ceil(res.steps_done * (ratio if math.isfinite(ratio) else 1.0))))
-    rs = tuning.random_search(sc.loss, sc.params, sc.xs, gains, budget=budget, seeds=config.seeds, seed=config.seed)
+    rs = tuning.random_search(sc.training, sc.params, sc.xs, gains, budget=budget, seeds=config.seeds, seed=config.seed)
     test = tuning.heldout_keys(config.seed, test_seeds, 1)
     hard = tuning.heldout_keys(config.seed, test_seeds, 2)
     entries = {}
     for key, p in (("initial", sc.params), ("tuned", res.params), ("random_search", rs.params)):
         h = tuning.evaluate(sc.loss, p, sc.xs, test)
         hh = tuning.evaluate(sc.harsh_loss, _harsh(sc, p, names), sc.xs, hard)
-        tr = tuning.evaluate(sc.loss, p, sc.xs, fwd_keys)
+        tr = tuning.evaluate(sc.training, p, sc.xs, fwd_keys)
         entries[key] = {
             "gains": tuning.gains_of(p, names),
             "train_cost": tr["cost"], "heldout_cost": h["cost"], "harsh_cost": hh["cost"],
@@ -334,6 +364,11 @@ def add_parser(sub) -> Any:
     p.add_argument("--lr", type=float, default=None, help="Adam learning rate > 0 (default 0.3)")
     p.add_argument("--grad-mode", choices=tuning.GRAD_MODES, default=None,
                    help="gradient mode (default forward: measured faster for these gains, docs/tuning.md)")
+    p.add_argument("--truncate", type=_int_at_least(1, "--truncate"), default=None, metavar="N",
+                   help="benchmark: truncated-horizon gradients, the state's derivatives cut every N steps (default: full horizon)")
+    p.add_argument("--robust", action="store_true",
+                   help="benchmark: train over a wider distribution (plant mismatch 15 %%, disturbance amplitude and noise level "
+                        "drawn per seed) than the held-out test, so that the gains survive the harsher environment")
     p.add_argument("--fixed-seeds", action="store_true", help="one fixed training seed set (default: fresh seeds every step)")
     p.add_argument("--patience", type=_int_at_least(0, "--patience"), default=0, help="early stop after N steps without improvement (0: off)")
     p.add_argument("--checkpoint-every", type=_int_at_least(1, "--checkpoint-every"), default=5, help="checkpoint every N steps (default 5)")
@@ -359,7 +394,11 @@ def main(parser, args) -> int:
     if args.lr is not None and not (math.isfinite(args.lr) and args.lr > 0):
         parser.error(f"--lr must be a finite number > 0, got {args.lr}")
     gains = tuple(g.strip() for g in args.gains.split(",")) if args.gains else DEFAULT_GAINS[args.scenario]
-    sc = scenario(args.scenario, horizon=args.horizon, risk=args.risk, dtype=args.dtype)
+    if args.robust and args.scenario != "benchmark":
+        parser.error("--robust applies to the benchmark scenario only")
+    if args.truncate is not None and args.scenario != "benchmark":
+        parser.error("--truncate applies to the benchmark scenario only (the autopilot keeps its cost in its own state)")
+    sc = scenario(args.scenario, horizon=args.horizon, risk=args.risk, dtype=args.dtype, robust=args.robust, truncate=args.truncate)
     try:
         tuning.unconstrain(sc.params, gains)
     except ValueError as exc:

@@ -60,8 +60,31 @@ def test_lv2_tune_json_sets_the_autopilot_gains(tmp_path):
     (["--risk", "cvar:1.5"], "alpha"),
     (["--lr", "0"], "--lr must be a finite number > 0"),
     (["--steps", "0"], "--steps must be an integer >= 1"),
+    (["--truncate", "0"], "--truncate must be an integer >= 1"),
+    (["--scenario", "lv2", "--robust"], "--robust applies to the benchmark scenario only"),
+    (["--scenario", "lv2", "--truncate", "50"], "--truncate applies to the benchmark scenario only"),
 ])
 def test_bad_options_are_named(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
         main(["tune", "--scenario", "benchmark", "--out", str(tmp_path), *argv])
     assert message in capsys.readouterr().err
+
+
+def test_robust_and_truncated_scenarios_change_training_only():
+    """--robust widens the training distribution only (held-out loss unchanged); --truncate cuts
+    the gradient, not the loss (same value at the same gains and keys)."""
+    from mfacjax import tuning
+    from mfacjax.tune_study import ROBUST_TRAINING, scenario
+
+    plain = scenario("benchmark", horizon=40)
+    robust = scenario("benchmark", horizon=40, robust=True)
+    cut = scenario("benchmark", horizon=40, truncate=10)
+    assert plain.training is plain.loss and robust.loss == plain.loss
+    assert robust.training.perturbation.paths == ROBUST_TRAINING
+    assert "training_distribution" in robust.description and "gradient_truncation" in cut.description
+    keys = tuning.train_keys(0, 0, 4)
+    v_plain = float(plain.loss(plain.params, keys, plain.xs))
+    assert float(cut.loss(cut.params, keys, cut.xs)) == v_plain
+    assert float(robust.training(robust.params, keys, robust.xs)) != v_plain
+    with pytest.raises(ValueError, match="benchmark scenario only"):
+        scenario("lv2", robust=True)

@@ -58,3 +58,75 @@ def test_unknown_grad_mode_is_named():
 
     with pytest.raises(ValueError, match="grad_mode"):
         tuning.value_and_grad(lambda z: z, "backward")
+
+
+# ----------------------------------------------------------------------------- truncated horizons
+def _truncation_problem(K: int = 60):
+    from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
+
+    c = ffdl(2, 2)
+    loop = siso(PaperBenchmark(), c)
+    p0 = loop.params(c.params(lam=1.0, rho=0.6, mu=1.0, eta=0.5))
+    xs = loop.inputs(jnp.asarray(paper_reference(K)))
+    key = seed_keys(0, 1)
+
+    def with_lam(lam):
+        return p0._replace(controller=p0.controller._replace(lam=lam))
+
+    def J(lp, lam):
+        return simulate(lp, with_lam(lam), key, xs, save=METRICS_ONLY).metrics["ise"][0]
+
+    return loop, p0, xs, key, with_lam, J
+
+
+def test_truncated_gradient_equals_the_sum_of_windowed_derivatives():
+    """every = 1: ∂J/∂λ = Σ_k ∂e_k²/∂λ with the state x(k) held fixed — computed here from the
+    inner SISOLoop's own steps; every = 20 differs from both that and the full gradient; every ≥ K
+    is the full gradient; the loss value never changes; forward mode gives the same."""
+    from mfacjax.loops import TruncateGradient, truncate_gradients
+    from mfacjax.loops.wrappers import Guard, Metrics
+
+    loop, p0, xs, key, with_lam, J = _truncation_problem()
+    lam = jnp.asarray(1.0)
+    full = jax.grad(lambda l: J(loop, l))(lam)
+    cut1 = truncate_gradients(loop, 1)
+    assert isinstance(cut1, Guard) and isinstance(cut1.loop, Metrics) and isinstance(cut1.loop.loop, TruncateGradient)
+    g1 = jax.grad(lambda l: J(cut1, l))(lam)
+    inner = loop.loop.loop  # the SISOLoop
+    x0 = inner.init(with_lam(lam), key[0])
+
+    def body(x, inp):
+        x1, out = inner.step(with_lam(lam), x, inp)
+        return x1, x
+
+    _, states = jax.lax.scan(body, x0, xs)
+
+    def e2(l, x, inp):
+        return inner.step(with_lam(l), x, inp)[1].e ** 2
+
+    ref = jnp.sum(jax.vmap(jax.grad(e2), in_axes=(None, 0, 0))(lam, states, xs))
+    np.testing.assert_allclose(float(g1), float(ref), rtol=1e-10)
+    g20 = jax.grad(lambda l: J(truncate_gradients(loop, 20), l))(lam)
+    g_long = jax.grad(lambda l: J(truncate_gradients(loop, 60), l))(lam)
+    assert float(g_long) == float(full)
+    assert len({float(g1), float(g20), float(full)}) == 3  # each cut changes the derivative
+    for every in (1, 20):
+        assert float(J(truncate_gradients(loop, every), lam)) == float(J(loop, lam))
+    # forward mode reaches the same truncated derivative
+    gf = jax.jacfwd(lambda l: J(truncate_gradients(loop, 20), l))(lam)
+    np.testing.assert_allclose(float(gf), float(g20), rtol=1e-10)
+
+
+def test_truncation_is_refused_where_it_would_cut_the_cost():
+    import pytest
+
+    from mfacjax.loops import truncate_gradients
+    from mfacjax.loops.autopilot import autopilot
+
+    with pytest.raises(ValueError, match="accumulates its cost in its own state"):
+        truncate_gradients(autopilot("ieso_ffdl"), 10)
+    loop, *_ = _truncation_problem(10)
+    with pytest.raises(ValueError, match="every must be an integer >= 1"):
+        truncate_gradients(loop, 0)
+    with pytest.raises(ValueError, match="accumulates"):
+        MonteCarloLoss(autopilot("ieso_ffdl"), truncate=5)

@@ -3,9 +3,10 @@
 own configuration is static, and its state holds the inner loop's state as ``.loop``.
 
 * :class:`Guard` — flags a run with a status code and freezes its state at the last valid value;
-* :class:`Metrics` — streaming metrics over a chosen error signal (nothing of size K kept).
+* :class:`Metrics` — streaming metrics over a chosen error signal (nothing of size K kept);
+* :class:`TruncateGradient` — truncated-horizon derivatives (values unchanged).
 
-Stacking order: ``Guard(Metrics(loop))``. The guard's freeze then covers the accumulator too, so
+Stacking order: ``Guard(Metrics(loop))`` (with truncation ``Guard(Metrics(TruncateGradient(loop)))``). The guard's freeze then covers the accumulator too, so
 the metrics of a failed run cover exactly its valid samples.
 """
 
@@ -207,3 +208,65 @@ class Metrics(_Wrapper):
         if callable(fn):
             return fn(state.loop)
         return jnp.int32(Status.OK), jnp.int32(NEVER)
+
+
+# ----------------------------------------------------------------------------- truncated gradients
+class TruncateState(NamedTuple):
+    loop: Any
+    k: Array  # steps taken (int32)
+
+
+@dataclasses.dataclass(frozen=True)
+class TruncateGradient(_Wrapper):
+    """Truncated-horizon gradients: every ``every`` steps (at ``k = every, 2·every, …``) the inner
+    loop's state passes through ``lax.stop_gradient``, so a derivative of step ``k``'s outputs
+    reaches the parameters directly and through the state only back to the last cut,
+
+        ∂c_k/∂θ  ≈  ∂c_k/∂θ |_{x(⌊k/every⌋·every) fixed},
+
+    the truncated backpropagation (and, in forward mode, the tangent reset) that bounds the
+    products of step Jacobians when long-horizon gradients explode. Values are unchanged; only
+    derivatives are. Place it *inside* the metric accumulators — ``Guard(Metrics(TruncateGradient(
+    loop)))``, :func:`truncate_gradients` does — so that the accumulated cost keeps the gradient
+    of every step. ``every ≥ K``: the full gradient.
+    """
+
+    loop: Any
+    every: int = 100
+
+    def __post_init__(self) -> None:
+        check_int("every", self.every, 1)
+
+    def init(self, params: Any, key: Array) -> TruncateState:
+        return TruncateState(loop=self.loop.init(params, key), k=jnp.zeros((), jnp.int32))
+
+    def step(self, params: Any, state: TruncateState, inputs: Any) -> tuple[TruncateState, Any]:
+        cut = (state.k > 0) & (state.k % self.every == 0)
+        inner = jax.tree.map(lambda x: jnp.where(cut, jax.lax.stop_gradient(x), x) if _is_float(x) else x, state.loop)
+        inner, out = self.loop.step(params, inner, inputs)
+        return TruncateState(loop=inner, k=state.k + 1), out
+
+    def status(self, state: TruncateState) -> tuple[Array, Array]:
+        fn = getattr(self.loop, "status", None)
+        if callable(fn):
+            return fn(state.loop)
+        return jnp.int32(Status.OK), jnp.int32(NEVER)
+
+
+def _is_float(x: Any) -> bool:
+    return hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.floating)
+
+
+def truncate_gradients(loop: Any, every: int) -> Any:
+    """``loop`` with :class:`TruncateGradient` inserted directly below its (outermost)
+    :class:`Metrics` wrapper, the other wrappers kept (``Guard(Metrics(L))`` →
+    ``Guard(Metrics(TruncateGradient(L, every)))``). A loop without a ``Metrics`` wrapper keeps
+    its cost in its own state, which a cut would detach: refused."""
+    if isinstance(loop, Metrics):
+        return dataclasses.replace(loop, loop=TruncateGradient(loop.loop, every))
+    if isinstance(loop, _Wrapper) and "loop" in getattr(loop, "__dataclass_fields__", {}):
+        return dataclasses.replace(loop, loop=truncate_gradients(loop.loop, every))
+    raise ValueError(
+        f"truncate_gradients needs a loop whose metrics come from a Metrics wrapper (e.g. siso(...)); "
+        f"{type(loop).__name__} accumulates its cost in its own state, which a cut would detach from the gradient"
+    )

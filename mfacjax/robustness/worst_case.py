@@ -354,6 +354,8 @@ def report(result: WorstCase, *, disturbance: bool = True) -> dict:
         "budget": result.budget,
         "config": result.config,
     }
+    fin = result.history[np.isfinite(result.history)]
+    out["worst_case"]["worst_finite_along_ascent"] = float(fin.max()) if fin.size else None
     if parametric:
         out["random"]["worst_parameters"] = dict(zip(names, map(float, result.random_worst_disturbance)))
     if disturbance:
@@ -393,17 +395,25 @@ def plot(result: WorstCase, *, T: float = 1.0, u_label: str = "u", window: tuple
 
 
 def _budget_panel(b, result: WorstCase, what: str) -> None:
-    """Cost reached against budget spent (forward-rollout equivalents): ascent against random."""
+    """Cost reached against budget spent (forward-rollout equivalents): ascent against random. A
+    failed run (cost ``+inf``) is drawn on a line above the finite costs, labelled."""
     ratio = result.budget["grad_over_forward"]
     starts = result.budget.get("starts", 0)
-    hist = np.maximum.accumulate(np.where(np.isfinite(result.history), result.history, -np.inf))
+    finite = np.concatenate([result.history[np.isfinite(result.history)], result.random_costs[np.isfinite(result.random_costs)]])
+    top = (1.08 * finite.max() if finite.size and finite.max() > 0 else 1.0)
+
+    def shown(v):
+        return np.where(np.isposinf(v), top, np.where(np.isfinite(v), v, -np.inf))
+
+    hist = np.maximum.accumulate(shown(result.history))
     if starts:
-        first = np.max(np.where(np.isfinite(result.random_costs[:starts]), result.random_costs[:starts], -np.inf))
-        hist = np.maximum(hist, first)
+        hist = np.maximum(hist, np.max(shown(result.random_costs[:starts])))
     b.step(starts + ratio * np.arange(1, hist.size + 1), hist, where="post", color="C3",
-           label="ascent: best so far" + (f" (after {starts} random starts)" if starts else ""))
-    rnd = np.maximum.accumulate(np.where(np.isfinite(result.random_costs), result.random_costs, np.inf))
-    b.step(np.arange(1, rnd.size + 1), rnd, where="post", color="0.4", label="random: worst draw")
+           label="ascent: worst so far" + (f" (after {starts} random starts)" if starts else ""))
+    rnd = np.maximum.accumulate(shown(result.random_costs))
+    b.step(np.arange(1, rnd.size + 1), rnd, where="post", color="0.4", label="random: worst draw so far")
+    if np.isposinf(result.history).any() or np.isposinf(result.random_costs).any():
+        b.axhline(top, color="C3", ls="--", lw=0.8, label="a run that fails (cost = ∞)")
     if np.isfinite(result.nominal_cost):
         b.axhline(result.nominal_cost, color="k", ls=":", lw=0.8, label="nominal")
     metric = result.config["metric"]
@@ -435,7 +445,9 @@ def plot_parameters(result: WorstCase, *, labels: dict[str, str] | None = None, 
         fig.colorbar(sc, ax=a, label=result.config["metric"])
         it = result.iterates
         a.plot(it[:, 0], it[:, 1], ".-", color="C1", lw=1, ms=4, label="ascent iterates")
-        a.plot(*result.disturbance[:2], "*", color="C3", ms=14, mec="k", label=f"worst found: {result.cost:.4g}")
+        found = (f"worst found: {result.cost:.4g}" if np.isfinite(result.cost)
+                 else f"worst found: the run fails ({STATUS_NAMES.get(result.status, result.status)})")
+        a.plot(*result.disturbance[:2], "*", color="C3", ms=14, mec="k", label=found)
     a.set_xlabel(labels.get(names[0], names[0]))
     a.set_ylabel(labels.get(names[1], names[1]) if X.shape[1] > 1 else result.config["metric"])
     lo_hi = result.config["parameters"]

@@ -163,19 +163,30 @@ class MonteCarloLoss:
 
     Attributes (static): the ``loop``, its inputs ``xs`` are passed at call time; ``objective``;
     ``perturbation`` of the plant per seed (``None``: the nominal plant); ``chunk_size`` of
-    :func:`mfacjax.sim.simulate`.
+    :func:`mfacjax.sim.simulate`; ``truncate``: cut the state's derivatives every that many steps
+    (:func:`mfacjax.loops.truncate_gradients`; ``None``: full-horizon gradients). The loss value
+    does not depend on ``truncate``, only its gradient.
     """
 
     loop: Any
     objective: Objective = Objective()
     perturbation: Perturbation | None = None
     chunk_size: int | None = None
+    truncate: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.truncate is not None:
+            from mfacjax.loops.wrappers import truncate_gradients
+
+            object.__setattr__(self, "_loop", truncate_gradients(self.loop, self.truncate))
+        else:
+            object.__setattr__(self, "_loop", self.loop)
 
     def run(self, params: Any, keys: Array, xs: Any, *, checkpoint: bool = False):
         axis = None
         if self.perturbation is not None and self.perturbation.paths:
             params, axis = self.perturbation.apply(params, keys)
-        return simulate(self.loop, params, keys, xs, save=SaveAt(steps=False), checkpoint=checkpoint,
+        return simulate(self._loop, params, keys, xs, save=SaveAt(steps=False), checkpoint=checkpoint,
                         chunk_size=self.chunk_size, params_axis=axis)
 
     def per_seed(self, params: Any, keys: Array, xs: Any, *, checkpoint: bool = False) -> Array:
