@@ -215,7 +215,30 @@ def test_worst_case_option_writes_the_search_beside_the_monte_carlo(tmp_path, ca
     assert r["worst_case"]["energy"] <= 0.5 * (1 + 1e-5)
     assert r["worst_case"]["cost"] > r["random"]["worst"] > r["nominal_cost"], r
     assert len(r["disturbance"]) == 150
-    for bad, msg in ((["--scenario", "lv2", "--worst-case"], "benchmark scenario only"), (["--worst-case", "--energy", "0"], "--energy")):
+    for bad, msg in ((["--scenario", "lv2", "--worst-case", "--energy", "2"], "--energy applies to the benchmark scenario only"),
+                     (["--worst-case", "--energy", "0"], "--energy"),
+                     (["--scenario", "lv2", "--worst-case", "--current-max", "0.6"], "--current-max must be in (0, 0.5]"),
+                     (["--worst-case", "--current-max", "0.3"], "--current-max applies to the lv2 scenario only")):
         with pytest.raises(SystemExit):
             cli.main(["montecarlo", "--seeds", "4", "--out", str(tmp_path / "x"), *bad])
         assert msg in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_lv2_worst_case_searches_the_current(tmp_path):
+    """``--scenario lv2 --worst-case``: the current speed and direction in their box, the full
+    mission (a shorter horizon leaves every run not completed), the report with the parameters
+    and the random comparison; ~2 min, mostly compilation."""
+    out = tmp_path / "wc_lv2"
+    assert cli.main(["montecarlo", "--scenario", "lv2", "--seeds", "2", "--worst-case", "--worst-case-steps", "2",
+                     "--current-max", "0.3", "--out", str(out)]) == 0
+    w = json.loads((out / "montecarlo.json").read_text())["worst_case"]
+    assert w["searched"] == {"ocean.current.speed": [0.0, 0.3], "sea.current_direction": [0.0, 2 * np.pi]}
+    r = w["controllers"]["ieso_ffdl"]
+    v, d = r["worst_case"]["parameters"]["ocean.current.speed"], r["worst_case"]["parameters"]["sea.current_direction"]
+    assert 0.0 <= v <= 0.3 and 0.0 <= d <= 2 * np.pi
+    assert r["random"]["n"] >= 8 and r["budget"]["starts"] == 8 and r["budget"]["grad_mode"] == "forward"
+    from mfacjax.base import STATUS_NAMES
+
+    assert r["worst_case"]["status"] in STATUS_NAMES.values() and r["nominal_cost"] > 0
+    assert (out / "montecarlo_worst_case_ieso_ffdl.png").exists()

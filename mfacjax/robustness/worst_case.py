@@ -374,8 +374,6 @@ def plot(result: WorstCase, *, T: float = 1.0, u_label: str = "u", window: tuple
     # No matplotlib.use(): it would turn off inline figures in a notebook.
     import matplotlib.pyplot as plt
 
-    from mfacjax._io import atomic_write
-
     K = result.disturbance.shape[0]
     k0, k1 = window if window is not None else (max(0, K // 2 - 40), min(K, K // 2 + 40))
     t = np.arange(k0, k1) * T
@@ -386,7 +384,14 @@ def plot(result: WorstCase, *, T: float = 1.0, u_label: str = "u", window: tuple
     a.set_ylabel(f"input disturbance d_u(k) [units of {u_label}]")
     a.set_title(f"(a) worst input disturbance (Σ d_u² ≤ {result.energy:g}), steps {k0}–{k1 - 1}")
     a.legend(loc="upper right", fontsize=8)
-    _budget_panel(b, result, "tracking")
+    return _finish(fig, a, b, result, "tracking", path)
+
+
+def _finish(fig, a, b, result: WorstCase, what: str, path: Any):
+    """Panel (b), grids, and the atomic PNG write shared by both figures."""
+    from mfacjax._io import atomic_write
+
+    _budget_panel(b, result, what)
     for ax in (a, b):
         ax.grid(alpha=0.3)
     if path is not None:
@@ -429,8 +434,6 @@ def plot_parameters(result: WorstCase, *, labels: dict[str, str] | None = None, 
     found; (b) the cost reached against the budget spent. Written atomically to ``path`` (PNG)."""
     import matplotlib.pyplot as plt
 
-    from mfacjax._io import atomic_write
-
     names = list(result.config["parameters"])
     labels = labels or {}
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
@@ -456,9 +459,4 @@ def plot_parameters(result: WorstCase, *, labels: dict[str, str] | None = None, 
         a.set_ylim(*lo_hi[names[1]])
     a.set_title("(a) cost over the parameter box")
     a.legend(loc="upper left", fontsize=7, framealpha=0.8)
-    _budget_panel(b, result, "cost")
-    for ax in (a, b):
-        ax.grid(alpha=0.3)
-    if path is not None:
-        atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120))
-    return fig
+    return _finish(fig, a, b, result, "cost", path)
