@@ -496,6 +496,7 @@ def histogram_figure(study: MonteCarloStudy, arrays: dict[str, np.ndarray], poin
     counts), p50/p95/p99, CVaR₀.₉₅ and the max marked; failures in the title. ``None``: the
     sweep point where the first controller's metric spreads most (the most informative tail)."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     from mfacjax.sim.summary import cvar
 
@@ -510,14 +511,25 @@ def histogram_figure(study: MonteCarloStudy, arrays: dict[str, np.ndarray], poin
         v = v[np.isfinite(v)]
         if v.size:
             lo, hi = float(v.min()), float(v.max())
-            pad = 0.0 if hi > lo else max(abs(lo) * 1e-6, 1e-12)  # a degenerate (noise-free) batch: one bin
-            counts, _, _ = ax.hist(v, bins=min(100, max(10, int(np.sqrt(v.size)))), range=(lo - pad, hi + pad), color="0.6")
-            if counts.max() > 100:  # a log axis shows the tail bins of a large batch
-                ax.set_yscale("log")
             q = np.quantile(v, (0.5, 0.95, 0.99))
+            rel = (hi - lo) / max(abs(float(q[0])), 1e-300)
+            if rel < 1e-6:  # (numerically) identical runs, e.g. noise-free: one bar on a readable axis
+                c0, w = float(q[0]), max(abs(float(q[0])) * 1e-3, 1e-12)
+                ax.bar([c0], [v.size], width=0.2 * w, color="0.6")
+                ax.set_xlim(c0 - w, c0 + w)
+                ax.text(0.02, 0.95, f"all {v.size} valid seeds within {hi - lo:.2g} of {c0:.6g}", transform=ax.transAxes,
+                        fontsize=8, va="top")
+            else:
+                counts, _, _ = ax.hist(v, bins=min(100, max(10, int(np.sqrt(v.size)))), range=(lo, hi), color="0.6")
+                if counts.max() > 100:  # a log axis shows the tail bins of a large batch
+                    ax.set_yscale("log")
+            # enough digits that p50 and max read differently when the seeds barely differ
+            digits = int(min(9, max(4, 2 + math.ceil(-math.log10(rel))))) if rel >= 1e-6 else 4
             for x, lab, col in ((q[0], "p50", "k"), (q[1], "p95", "tab:orange"), (q[2], "p99", "tab:red"),
                                 (cvar(v, 0.95), "CVaR$_{0.95}$", "tab:purple"), (v.max(), "max", "tab:blue")):
-                ax.axvline(x, color=col, lw=1.2, ls="--" if lab != "p50" else "-", label=f"{lab} = {x:.4g}")
+                ax.axvline(x, color=col, lw=1.2, ls="--" if lab != "p50" else "-", label=f"{lab} = {x:.{digits}g}")
+            ax.ticklabel_format(axis="x", useOffset=False)  # an offset label would overprint the axis label
+            ax.xaxis.set_major_locator(MaxNLocator(5))
             ax.axvspan(q[1], v.max(), color="tab:red", alpha=0.08, lw=0)
             ax.legend(fontsize=8)
         ax.set_xlabel(_metric_label(study, main))

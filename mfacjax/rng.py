@@ -24,7 +24,7 @@ Every step of ``b`` is a bijection of 32-bit words, so one stream never repeats 
 Why not ``jax.random.normal(jax.random.fold_in(key, k), (n,))`` (what the project drew before):
 two Threefry-2x32 evaluations (20 rounds each) per step and a typed key of two words carried in the
 scan cost the paper benchmark 2.7x its noise-free throughput on XLA:CPU; this stream costs
-1.2–1.3x (``benchmarks/cores.py --noise``). The typed key still seeds every run
+1.15–1.3x (docs/scale.md, "Random draws per step"). The typed key still seeds every run
 (:func:`mfacjax.sim.seed_keys`), so the runs of a study stay independent Threefry streams; only
 the per-step expansion inside a run is this hash. Statistical checks (moments, Kolmogorov–Smirnov,
 serial and cross-stream correlation) are in ``tests/test_rng.py``.
