@@ -3,8 +3,9 @@
 A block that draws noise at every step (measurement noise, random walks, sensor noise, a
 Gauss–Markov current) derives, once at ``init``, a :class:`Stream` from the run's typed PRNG key
 and at step ``k`` draws ``normal(stream, k, i, n)``, the ``i``-th of its ``n`` standard normals
-of that step: a pure function of ``(stream, k, i, n)``. Nothing of size ``O(K)`` is pre-generated, a run's draws do not depend on
-the batch it runs in, and the same run key gives the same draws on every backend.
+of that step: a pure function of ``(stream, k, i, n)``. Nothing of size ``O(K)`` is
+pre-generated, a run's draws do not depend on the batch it runs in, and the same run key gives
+the same draws on every backend.
 
 The stream (``w0``, ``w1`` are the two uint32 words of the derived key)::
 
@@ -18,13 +19,15 @@ The stream (``w0``, ``w1`` are the two uint32 words of the derived key)::
 
 Every step of ``b`` is a bijection of 32-bit words, so one stream never repeats a value for
 ``k · n < 2³²`` (float32; ``2³¹`` in float64). ``h`` is C. Wellons' "lowbias32" integer hash
-(strong avalanche: each input bit flips each output bit with probability close to 1/2). The normals are exact quantiles of a
-``2^p``-point grid: tails end at ``|z| ≈ 5.3`` in float32 and ``≈ 8.2`` in float64.
+(strong avalanche: each input bit flips each output bit with probability close to 1/2). The
+normals are exact quantiles of a ``2^p``-point grid: tails end at ``|z| ≈ 5.3`` in float32 and
+``≈ 8.2`` in float64.
 
 Why not ``jax.random.normal(jax.random.fold_in(key, k), (n,))`` (what the project drew before):
 two Threefry-2x32 evaluations (20 rounds each) per step and a typed key of two words carried in the
 scan cost the paper benchmark 2.7x its noise-free throughput on XLA:CPU; this stream costs
-1.15–1.3x (docs/scale.md, "Random draws per step"). The typed key still seeds every run
+1.15–1.2x in the Monte Carlo study's loop and 1.3–1.5x in the bare loop (docs/scale.md, "Random
+draws per step"). The typed key still seeds every run
 (:func:`mfacjax.sim.seed_keys`), so the runs of a study stay independent Threefry streams; only
 the per-step expansion inside a run is this hash. Statistical checks (moments, Kolmogorov–Smirnov,
 serial and cross-stream correlation) are in ``tests/test_rng.py``.
