@@ -149,7 +149,6 @@ BENCHMARK_SCHEMES: dict[str, MFAC] = {"cfdl": cfdl(), "pfdl": pfdl(3), "ffdl": f
 LABELS = {"cfdl": "CFDL", "pfdl": "PFDL(3)", "ffdl": "FFDL(3,3)", "eso_ffdl": "ESO-FFDL", "ieso_ffdl": "IESO-FFDL"}
 
 
-
 def _check_study(study: Any) -> None:
     """The checks every study shares: seeds ≥ 1, steps ≥ 1, seed ≥ 0, and the record mode if it has one."""
     check_int("seeds", study.seeds, 1)
@@ -157,6 +156,7 @@ def _check_study(study: Any) -> None:
     check_int("seed", study.seed, 0)
     if hasattr(study, "record") and study.record not in RECORD_MODES:
         raise ValueError(f"record must be one of {RECORD_MODES}, got {study.record!r}")
+
 
 @dataclasses.dataclass(frozen=True)
 class BenchmarkStudy:

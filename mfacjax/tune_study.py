@@ -233,6 +233,15 @@ def run(sc: Scenario, gains, config: tuning.TrainConfig, *, test_seeds: int, out
     return summary
 
 
+def _log_panel(ax, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+
+
 def _harsh(sc: Scenario, p: Any, names) -> Any:
     """The harsher environment's params with the gains of ``p``."""
     return tuning.with_gains(sc.harsh_params, tuning.gains_of(p, names))
@@ -252,22 +261,13 @@ def figures(sc: Scenario, summary: dict, rs, traj: dict, out: Path) -> list[Path
     a.plot(np.arange(loss.size), loss, "o-", ms=3, label="training loss (fresh seeds per step)" if summary["config"]["train"]["fresh_seeds"] else "training loss")
     for key, c in (("initial", "k"), ("tuned", "C3"), ("random_search", "C2")):
         a.axhline(summary[key]["heldout_cost"], color=c, ls="--", lw=1, label=f"held-out cost, {key.replace('_', ' ')}")
-    a.set_xlabel("optimizer step")
-    a.set_ylabel("cost J (objective units)")
-    a.set_yscale("log")
-    a.grid(alpha=0.3, which="both")
-    a.legend(fontsize=8)
-    a.set_title(f"{sc.name}: loss ({summary['config']['objective']['risk']} over seeds)")
+    _log_panel(a, "optimizer step", "cost J (objective units)", f"{sc.name}: loss ({summary['config']['objective']['risk']} over seeds)")
     bud = summary["budget"]["update_over_forward"]
     x = np.arange(1, rs.best_so_far.size + 1)
     b.plot(x, rs.best_so_far, color="C2", label="random search: best so far (train seeds)")
     b.plot(np.arange(1, loss.size + 1) * (bud if math.isfinite(bud) else 1.0), loss, color="C0", label="gradient: training loss")
-    b.set_xlabel("budget [forward rollouts of the training batch]")
-    b.set_ylabel("cost (objective units)")
-    b.set_yscale("log")
-    b.grid(alpha=0.3, which="both")
-    b.legend(fontsize=8)
-    b.set_title(f"equal budget (1 update = {bud:.1f} forward rollouts)")
+    _log_panel(b, "budget [forward rollouts of the training batch]", "cost (objective units)",
+               f"equal budget (1 update = {bud:.1f} forward rollouts)")
     paths.append(save(fig, out / "tune_loss.png"))
     plt.close(fig)
     names = list(h["gains"])

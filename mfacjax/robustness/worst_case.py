@@ -93,6 +93,31 @@ def _sphere(key: Any, n: int, K: int, radius: float, dtype) -> jax.Array:
     return jnp.asarray(radius, dtype) * z / jnp.linalg.norm(z, axis=1, keepdims=True)
 
 
+def _ascend(value_and_grad, project, optimizer, x0, opt0, best0, steps: int):
+    """``steps`` projected Adam steps of ascent on ``J`` from ``x0`` (one jitted scan), the best
+    iterate kept: ``(best x, best J, J of each iterate, the iterates)``. ``best0`` is the cost
+    to beat (``-inf``, or that of the start when it is already known). A non-finite gradient (a
+    failed run) gives no direction and must not poison the iterate."""
+
+    def it(carry, _):
+        x, opt, best_x, best = carry
+        value, g = value_and_grad(x)
+        better = value > best
+        best_x, best = jnp.where(better, x, best_x), jnp.where(better, value, best)
+        g = jnp.where(jnp.isfinite(g), g, jnp.zeros_like(g))
+        with jax.numpy_dtype_promotion("standard"):
+            upd, opt = optimizer.update(-g, opt, x)  # ascent: descend on −J
+            x_next = project(optax.apply_updates(x, upd))
+        return (x_next, opt, best_x, best), (value, x)
+
+    @jax.jit
+    def scan(x0, opt0, best0):
+        (_, _, best_x, best), (hist, its) = jax.lax.scan(it, (x0, opt0, x0, best0), None, length=steps)
+        return best_x, best, hist, its
+
+    return scan(x0, opt0, best0)
+
+
 def search(
     loop: Any,
     params: Any,
@@ -158,25 +183,8 @@ def search(
         n = jnp.linalg.norm(d)
         return d * jnp.minimum(jnp.ones((), dt), jnp.asarray(radius, dt) / jnp.maximum(n, jnp.asarray(1e-30, dt)))
 
-    @jax.jit
-    def ascend(d0, opt0):
-        def it(carry, _):
-            d, opt, best_d, best = carry
-            value, g = jax.value_and_grad(lambda d: cost(d)[0])(d)
-            better = value > best
-            best_d, best = jnp.where(better, d, best_d), jnp.where(better, value, best)
-            # a non-finite gradient (a failed run) must not poison the iterate
-            g = jnp.where(jnp.isfinite(g), g, jnp.zeros_like(g))
-            with jax.numpy_dtype_promotion("standard"):
-                upd, opt = optimizer.update(-g, opt, d)  # ascent: descend on −J
-                d = optax.apply_updates(d, upd)
-            return (project(d), opt, best_d, best), value
-
-        init = (d0, opt0, d0, jnp.asarray(-jnp.inf, dt))
-        (_, _, best_d, best), hist = jax.lax.scan(it, init, None, length=steps)
-        return best_d, best, hist
-
-    best_d, best, hist = ascend(d0, opt0)
+    best_d, best, hist, _ = _ascend(jax.value_and_grad(lambda d: cost(d)[0]), project, optimizer, d0, opt0,
+                                    jnp.asarray(-jnp.inf, dt), steps)
     n = max(1, round(steps * ratio)) if n_random is None else n_random
     draws = _sphere(jax.random.fold_in(base, 1), n, K, radius, dt)
     batched = jax.jit(jax.vmap(lambda d: cost(d)[0]))
@@ -296,24 +304,8 @@ def search_parameters(
     with jax.numpy_dtype_promotion("standard"):
         opt0 = optimizer.init(s0)
 
-    @jax.jit
-    def ascend(s0, opt0):
-        def it(carry, _):
-            s, opt, best_s, best = carry
-            value, g = vg(s)
-            better = value > best
-            best_s, best = jnp.where(better, s, best_s), jnp.where(better, value, best)
-            g = jnp.where(jnp.isfinite(g), g, jnp.zeros_like(g))  # a failed run: no direction
-            with jax.numpy_dtype_promotion("standard"):
-                upd, opt = optimizer.update(-g, opt, s)
-                s_next = jnp.clip(optax.apply_updates(s, upd), 0.0, 1.0).astype(dt)
-            return (s_next, opt, best_s, best), (value, s)
-
-        init = (s0, opt0, s0, jnp.asarray(start_costs[i0], dt))
-        (_, _, best_s, best), (hist, its) = jax.lax.scan(it, init, None, length=steps)
-        return best_s, best, hist, its
-
-    best_s, best, hist, its = ascend(s0, opt0)
+    best_s, best, hist, its = _ascend(vg, lambda s: jnp.clip(s, 0.0, 1.0).astype(dt), optimizer, s0, opt0,
+                                      jnp.asarray(start_costs[i0], dt), steps)
     status = int(status_of(best_s))
     r0 = run(loop, params, key, xs, METRICS_ONLY, False, 1)  # the parameters as given
     nominal = float(r0.metrics[metric]) if int(r0.status) == Status.OK else math.inf
