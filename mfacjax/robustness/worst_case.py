@@ -38,6 +38,7 @@ import optax
 from mfacjax._timing import time_call
 from mfacjax._validate import check_int, check_interval, check_order
 from mfacjax.base import STATUS_NAMES, Status
+from mfacjax.sim.montecarlo import fold_range
 from mfacjax.sim.rollout import METRICS_ONLY, run
 
 
@@ -290,8 +291,7 @@ def search_parameters(
     ratio = t_grad / t_fwd
     n_rand = max(starts, starts + round(steps * ratio)) if n_random is None else max(n_random, starts)
     # draw i from its own key: the first draws (the starts) do not depend on how many follow
-    kd = jax.random.fold_in(base, 1)
-    draws = jax.vmap(lambda i: jax.random.uniform(jax.random.fold_in(kd, i), (n,), dt))(jnp.arange(n_rand, dtype=jnp.uint32))
+    draws = jax.vmap(lambda k: jax.random.uniform(k, (n,), dt))(fold_range(jax.random.fold_in(base, 1), n_rand))
 
     def evaluate(ss):
         return np.concatenate([np.asarray(batched(ss[i : i + 256])) for i in range(0, ss.shape[0], 256)])

@@ -31,7 +31,12 @@ def seed_keys(seed: int, n: int) -> Array:
     """``n`` independent typed keys, shape (n,); key ``i`` depends only on ``(seed, i)``, not on ``n``."""
     check_int("seeds", n, 1)
     check_int("seed", seed, 0)
-    base = jax.random.key(seed)
+    return fold_range(jax.random.key(seed), n)
+
+
+def fold_range(base: Array, n: int) -> Array:
+    """``fold_in(base, i)`` for ``i = 0 … n−1``, shape (n,): the one way the project derives a
+    set of independent keys from a key (seeds, training and held-out sets, random draws)."""
     return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n, dtype=jnp.uint32))
 
 

@@ -31,6 +31,7 @@ from jax import Array
 from jax.flatten_util import ravel_pytree
 
 from mfacjax._validate import check_int
+from mfacjax.sim.montecarlo import fold_range
 from mfacjax.sim.result import save_npz
 from mfacjax.tuning import paths as P
 from mfacjax.tuning.gradients import DEFAULT_MODE, check_mode, forward_chunk
@@ -44,14 +45,13 @@ def train_keys(seed: int, step: Array | int, n: int, fresh: bool = True) -> Arra
     """The ``n`` training keys of step ``step`` (traced ``step`` allowed; see the module docstring)."""
     base = jax.random.fold_in(jax.random.key(seed), 0)
     s = jax.random.fold_in(base, jnp.asarray(step if fresh else 0, jnp.uint32))
-    return jax.vmap(lambda i: jax.random.fold_in(s, i))(jnp.arange(n, dtype=jnp.uint32))
+    return fold_range(s, n)
 
 
 def heldout_keys(seed: int, n: int, set_index: int = 1) -> Array:
     """``n`` held-out keys of set ``set_index`` ≥ 1 (1: nominal test seeds, 2: harsher environment)."""
     check_int("set_index", set_index, 1)
-    base = jax.random.fold_in(jax.random.key(seed), set_index)
-    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(n, dtype=jnp.uint32))
+    return fold_range(jax.random.fold_in(jax.random.key(seed), set_index), n)
 
 
 # ----------------------------------------------------------------------------- configuration
