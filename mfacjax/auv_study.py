@@ -43,6 +43,14 @@ RECORD = ("t", "north", "east", "down", "roll", "pitch", "yaw", "u", "v", "w", "
           "psi_ref", "theta_ref", "cross_track", "depth_error")
 
 
+def lv2_loop(controller: str, dtype=jnp.float32, *, path: tuple = LV2_WAYPOINTS, sample_time: float = 0.1):
+    """``(loop, params)`` of one controller in scenario Lv.2: ``autopilot(controller)`` with the
+    path ``path`` and the sample period ``sample_time`` [s] (the study's defaults). The one place
+    the Monte Carlo and tuning studies take the scenario from."""
+    loop = autopilot(controller)
+    return loop, loop.params(waypoints(path), sample_time=sample_time, dtype=dtype)
+
+
 def record(out: AutopilotOutputs) -> dict:
     """The per-step signals the study keeps (module-level: a stable, hashable selector)."""
     return {k: getattr(out, k) for k in RECORD}
@@ -82,12 +90,10 @@ class LV2Study:
         """Run every controller; returns per-controller host arrays and timing."""
         dt = jnp.float64 if self.dtype == "float64" else jnp.float32
         keys = seed_keys(self.seed, self.seeds)
-        wp = waypoints(self.path)
         out = {}
         for name in self.controllers:
             t0 = time.perf_counter()
-            loop = autopilot(name)
-            params = loop.params(wp, sample_time=self.sample_time, dtype=dt)
+            loop, params = lv2_loop(name, dt, path=self.path, sample_time=self.sample_time)
             tuned = None
             if self.gains_file is not None:
                 from mfacjax.tune_study import apply_gains, load_gains

@@ -114,11 +114,9 @@ class Scenario:
             loop = siso(get_plant("paper"), c, None, env, y_bound=1e3, tracking=BENCHMARK_TRACKING)
             params = loop.params(Gains().params(c, dt), env=env.params(noise_std=std, dtype=dt))
             return loop, params, loop.inputs(jnp.asarray(y_ref, dt))
-        from mfacjax.guidance import LV2_WAYPOINTS, waypoints
-        from mfacjax.loops.autopilot import autopilot
+        from mfacjax.auv_study import lv2_loop
 
-        loop = autopilot(controller)
-        params = loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dt)
+        loop, params = lv2_loop(controller, dt)
         return loop, params, loop.inputs(self.K, dtype=dt)
 
     def metrics(self, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -133,12 +133,10 @@ def scenario(name: str, *, horizon: int | None = None, risk: str = "mean", dtype
             desc["training_distribution"] = {"perturbation": dict(ROBUST_TRAINING), "law": "x * exp(sigma * N(0,1)) per seed",
                                              "held_out": "the nominal distribution above (not the training one)"}
         return Scenario(name, loss, params, xs, harsh_loss, harsh, desc, SaveAt(fn=_bench_record), train)
-    from mfacjax.guidance import LV2_WAYPOINTS, waypoints
-    from mfacjax.loops.autopilot import autopilot
+    from mfacjax.auv_study import lv2_loop
     from mfacjax.ocean import Ocean
 
-    loop = autopilot("ieso_ffdl")
-    params = loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dt)
+    loop, params = lv2_loop("ieso_ffdl", dt)
     harsh = dict(params, ocean=Ocean().params(current_speed=0.4, hs=1.0, sample_time=0.1, dtype=dt))
     obj = Objective((("cross_track_ise", 1e-3), ("depth_ise", 1e-2), ("fin_activity", 1e-2)), risk=risk, fail_cost=50.0,
                     ok_status=(int(Status.OK), int(Status.NOT_COMPLETED)))
