@@ -1,0 +1,272 @@
+"""The :class:`Scenario` type: everything a study, a command or a figure needs to know about one
+mission, in one frozen value.
+
+A scenario answers, for a chosen controller and horizon, *what runs* (:meth:`Scenario.build`:
+the guarded loop, its nominal params and its per-step inputs) and *how to read it* (its
+controller table, its reported metrics with units and scale, its main metric, the statuses its
+guard can raise). It also carries the defaults of the studies that use it — tuning
+(:class:`TuningDefaults`), the harsher environment (:attr:`Scenario.harsh`), the worst-case search
+space (:class:`WorstCaseSpace`) — as plain data, so that this package imports blocks, loops and
+drivers only.
+
+Nothing outside :mod:`mfacjax.scenarios` compares a scenario's *name*: a study reads the fields
+below instead. A new mission is one factory returning a :class:`Scenario`, registered with
+:func:`mfacjax.scenarios.register` or named on the command line as ``package.module:factory``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+
+class Setup(NamedTuple):
+    """What :meth:`Scenario.build` returns: a loop (block protocol), its params and its inputs."""
+
+    loop: Any
+    params: Any
+    xs: Any
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerSpec:
+    """One row of a scenario's controller table.
+
+    ``build(scenario, dtype, variant, steps) -> (loop, params)`` constructs the guarded loop with this
+    controller and its default gains (``params``). ``label``/``color``/``ls`` style it in every
+    figure and table; ``data_model`` says whether the controller carries a data model (a PG
+    estimate), which is what makes an adaptive controller adaptive.
+    """
+
+    name: str
+    label: str
+    build: Callable[..., tuple[Any, Any]]
+    color: str = "C0"
+    ls: str = "-"
+    data_model: bool = True
+    description: str = ""
+
+    @property
+    def style(self) -> dict[str, str]:
+        return {"label": self.label, "color": self.color, "ls": self.ls}
+
+
+@dataclasses.dataclass(frozen=True)
+class MetricSpec:
+    """A reported metric: ``key`` in tables and JSON, computed as ``scale · loop_metric[source]``,
+    in ``unit``; ``definition`` is recorded with every result."""
+
+    key: str
+    source: str
+    scale: float = 1.0
+    unit: str = ""
+    definition: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class TuningDefaults:
+    """Defaults of ``mfacjax tune`` for a scenario (plain data: the tuning study builds the
+    objective from them).
+
+    ``gains``: dotted gain paths; ``terms``: ``((metric, weight), …)`` of the per-seed cost;
+    ``fail_cost``: penalty scale of a failed seed; ``ok_status``: statuses counted as valid;
+    ``perturbation`` / ``harsh_perturbation`` / ``robust_perturbation``: ``((path, σ), …)`` of the
+    per-seed lognormal parameter spread for training/held-out, the harsher test and ``--robust``
+    training; ``variant``: which variant of the scenario is tuned; ``controller``: the controller
+    tuned by default; ``truncate``: whether truncated-horizon gradients apply.
+    """
+
+    gains: tuple[str, ...]
+    terms: tuple[tuple[str, float], ...]
+    steps: int = 50
+    seeds: int = 32
+    horizon: int | None = None
+    test_seeds: int = 256
+    lr: float = 0.3
+    grad_mode: str = "forward"
+    fail_cost: float = 1.0
+    ok_status: tuple[int, ...] = (0,)
+    perturbation: tuple[tuple[str, float], ...] = ()
+    harsh_perturbation: tuple[tuple[str, float], ...] = ()
+    robust_perturbation: tuple[tuple[str, float], ...] | None = None
+    variant: str | None = None
+    controller: str | None = None
+    #: short names written beside the dotted paths in tune.json (e.g. the benchmark's ``lam``)
+    aliases: tuple[tuple[str, str], ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class WorstCaseSpace:
+    """Where ``montecarlo --worst-case`` searches: ``kind="input"`` — a bounded input disturbance
+    of energy ``≤ energy`` on the loop's input; ``kind="parameters"`` — a box of scalar params
+    ``bounds`` (``((path, lo, hi), …)``); ``labels`` name the axes of its figure."""
+
+    kind: str
+    metric: str
+    steps: int = 40
+    energy: float = 1.0
+    bounds: tuple[tuple[str, float, float], ...] = ()
+    labels: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("input", "parameters"):
+            raise ValueError(f"WorstCaseSpace.kind must be 'input' or 'parameters', got {self.kind!r}")
+
+
+def _dtype(dtype: Any) -> Any:
+    dt = jnp.dtype(dtype)
+    if dt not in (jnp.float32, jnp.float64):
+        raise ValueError(f"dtype must be float32 or float64, got {dtype!r}")
+    if dt == jnp.float64 and not jax.config.jax_enable_x64:
+        raise ValueError("dtype float64 needs jax_enable_x64 (the CLI's --dtype float64 sets it before any computation)")
+    return dt
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """One mission: what runs, how it is read, and the defaults of the studies that use it.
+
+    * ``inputs(loop, steps, dtype, variant)`` — the per-step inputs of a horizon of ``steps``;
+    * ``controllers`` — the controller table (:class:`ControllerSpec`), ``default_controllers``
+      the ones a Monte Carlo run uses unless told;
+    * ``steps`` — the default horizon K; ``sample_time`` [s] (1 for discrete-time benchmarks);
+    * ``variants`` — named variants of the environment (the observer study's disturbances);
+      the first is the default;
+    * ``metrics`` (:class:`MetricSpec`, empty: the loop's own metrics as they are) and
+      ``main_metric``; ``statuses`` — the status codes the guard can raise;
+    * ``study`` — the study that reproduces it (``paper``, ``observer``, ``mimo``, ``lv2``);
+    * ``tuning``, ``harsh`` (``(params, dtype) -> params``: the harsher environment),
+      ``worst_case`` — defaults of the tuning and robustness studies;
+    * ``check`` — ``(params) -> None``: extra validation of a params tree (``--set``, sweeps),
+      raising ``ValueError`` by name;
+    * ``record`` — a JSON-able description of what the params tree does not say (reference,
+      noise definition, path, …);
+    * ``reference`` — ``(steps) -> array``: the reference the figures draw, or ``None``;
+    * ``waypoints`` — the path of a guidance scenario (figures), or ``None``.
+    """
+
+    name: str
+    description: str
+    controllers: tuple[ControllerSpec, ...]
+    inputs: Callable[..., Any]
+    steps: int
+    main_metric: str
+    study: str
+    default_controllers: tuple[str, ...] = ()
+    sample_time: float = 1.0
+    variants: tuple[str, ...] = ()
+    metrics: tuple[MetricSpec, ...] = ()
+    statuses: tuple[int, ...] = ()
+    tuning: TuningDefaults | None = None
+    harsh: Callable[[Any, Any], Any] | None = None
+    worst_case: WorstCaseSpace | None = None
+    check: Callable[[Any], None] | None = None
+    record: tuple[tuple[str, Any], ...] = ()
+    reference: Callable[[int], Any] | None = None
+    waypoints: tuple[tuple[float, float, float], ...] | None = None
+    chunk: int = 65536
+    #: options of the scenario's own study (e.g. the observer study's trials): ``((name, value), …)``
+    options: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.controllers:
+            raise ValueError(f"scenario {self.name!r}: controllers must not be empty")
+        names = self.controller_names
+        if len(set(names)) != len(names):
+            raise ValueError(f"scenario {self.name!r}: controller names must be unique, got {names}")
+        for c in self.default_controllers:
+            if c not in names:
+                raise ValueError(f"scenario {self.name!r}: default controller {c!r} is not one of {names}")
+        if not isinstance(self.steps, int) or isinstance(self.steps, bool) or self.steps < 1:
+            raise ValueError(f"scenario {self.name!r}: steps must be an integer >= 1, got {self.steps!r}")
+        if not self.sample_time > 0:
+            raise ValueError(f"scenario {self.name!r}: sample_time must be > 0, got {self.sample_time!r}")
+
+    # ------------------------------------------------------------------ controller table
+    @property
+    def controller_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.controllers)
+
+    @property
+    def defaults(self) -> tuple[str, ...]:
+        """The controllers a study runs unless told: ``default_controllers``, else all."""
+        return self.default_controllers or self.controller_names
+
+    def controller(self, name: str) -> ControllerSpec:
+        for c in self.controllers:
+            if c.name == name:
+                return c
+        raise ValueError(f"controller for scenario {self.name!r} must be one of {self.controller_names}, got {name!r}")
+
+    @property
+    def labels(self) -> dict[str, str]:
+        return {c.name: c.label for c in self.controllers}
+
+    @property
+    def styles(self) -> dict[str, dict[str, str]]:
+        return {c.name: c.style for c in self.controllers}
+
+    def variant(self, variant: str | None) -> str | None:
+        """The variant name to build (the default when ``None``), checked."""
+        if not self.variants:
+            if variant is not None:
+                raise ValueError(f"scenario {self.name!r} has no variants, got variant {variant!r}")
+            return None
+        if variant is None:
+            return self.variants[0]
+        if variant not in self.variants:
+            raise ValueError(f"variant of scenario {self.name!r} must be one of {self.variants}, got {variant!r}")
+        return variant
+
+    # ------------------------------------------------------------------ building
+    def build(self, controller: str | None = None, *, steps: int | None = None, dtype: Any = "float32",
+              variant: str | None = None) -> Setup:
+        """``Setup(loop, params, xs)`` of ``controller`` (default: the first of :attr:`defaults`)
+        over ``steps`` samples (default :attr:`steps`) in ``dtype``."""
+        spec = self.controller(self.defaults[0] if controller is None else controller)
+        K = self.steps if steps is None else steps
+        if not isinstance(K, int) or isinstance(K, bool) or K < 1:
+            raise ValueError(f"steps must be an integer >= 1, got {K!r}")
+        dt = _dtype(dtype)
+        v = self.variant(variant)
+        loop, params = spec.build(self, dt, v, K)
+        return Setup(loop, params, self.inputs(loop, K, dt, v))
+
+    def replace(self, **changes: Any) -> "Scenario":
+        """A copy with ``changes`` (``dataclasses.replace``), e.g. another horizon or name."""
+        return dataclasses.replace(self, **changes)
+
+    def option(self, name: str, default: Any = None) -> Any:
+        return dict(self.options).get(name, default)
+
+    # ------------------------------------------------------------------ reading
+    def report(self, raw: dict[str, Any]) -> dict[str, Any]:
+        """The reported metrics from the loop's raw metrics: named and scaled by :attr:`metrics`
+        (the raw ones as they are when the scenario declares none)."""
+        if not self.metrics:
+            return dict(raw)
+        return {m.key: raw[m.source] * m.scale for m in self.metrics}
+
+    def metric(self, key: str) -> MetricSpec:
+        for m in self.metrics:
+            if m.key == key:
+                return m
+        return MetricSpec(key, key)
+
+    @property
+    def metric_definitions(self) -> dict[str, str]:
+        return {m.key: m.definition for m in self.metrics}
+
+    def describe(self) -> dict[str, Any]:
+        """The scenario's own record (JSON-able; the studies add the params tree by path)."""
+        return {
+            "scenario": self.name, "description": self.description, "steps": self.steps,
+            "sample_time_s": self.sample_time, "controllers": {c.name: c.label for c in self.controllers},
+            "variants": list(self.variants), "main_metric": self.main_metric,
+            **({"metrics": self.metric_definitions} if self.metrics else {}),
+            **dict(self.record),
+        }

@@ -1,0 +1,106 @@
+"""Scenario ``lv2``: the AUV mission of ``mfacjax demo`` (docs/autopilot.md).
+
+T-SEA I from the origin at rest, current 0.2 m/s (direction uniform per seed, kept over trials),
+waves (modified Pierson–Moskowitz, H_s 0.5 m, T_p 3.5 s), sensor noise, the waypoint path
+:data:`mfacjax.guidance.LV2_WAYPOINTS` at T = 0.1 s over K = 4200 samples (420 s). The four
+attitude controllers share the guidance, the rate loops, the vehicle and the ocean, so the
+comparison isolates the attitude controller.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mfacjax.base import Status
+from mfacjax.guidance import LV2_WAYPOINTS, path_length, waypoints
+from mfacjax.ocean import Ocean
+from mfacjax.scenarios import register
+from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
+from mfacjax.loops.autopilot import LABELS, autopilot as build_autopilot
+
+# The controller table (until the autopilot is composed from blocks in scenarios/lv2_controllers.py).
+_COLORS = {"ieso_ffdl": "#d62728", "cfdl": "#1f77b4", "eso_ffdl": "#2ca02c", "pid": "#9467bd"}
+_LS = {"ieso_ffdl": "-", "cfdl": "-", "eso_ffdl": "--", "pid": ":"}
+
+
+class _Spec:
+    def __init__(self, name):
+        self.name, self.label, self.color, self.ls = name, LABELS[name], _COLORS[name], _LS[name]
+        self.data_model, self.description = name != "pid", LABELS[name]
+
+
+CONTROLLER_TABLE = tuple(_Spec(n) for n in LABELS)
+
+SAMPLE_TIME = 0.1
+
+#: reported metrics: key → (loop metric, scale, unit, definition)
+METRICS = (
+    MetricSpec("cross_track_rmse_m", "cross_track_rmse", 1.0, "m", "RMS horizontal distance to the path until completion [m]"),
+    MetricSpec("cross_track_max_m", "cross_track_max_abs_e", 1.0, "m", "max horizontal distance to the path until completion [m]"),
+    MetricSpec("corner_deviation_m", "corner_deviation", 1.0, "m", "max horizontal distance to the path within 30 m of a corner [m]"),
+    MetricSpec("depth_rmse_m", "depth_rmse", 1.0, "m", "RMS depth error w.r.t. the path depth at the nearest path point [m]"),
+    MetricSpec("heading_rmse_deg", "heading_rmse", 180.0 / math.pi, "deg", "RMS of wrap(psi_R - psi) [deg]"),
+    MetricSpec("pitch_rmse_deg", "pitch_rmse", 180.0 / math.pi, "deg", "RMS of theta_R - theta [deg]"),
+    MetricSpec("fin_activity_rad", "fin_activity", 1.0, "rad", "total variation of rudder + stern-plane angles [rad]"),
+    MetricSpec("energy_kj", "energy", 1e-3, "kJ", "shaft power integral 2*pi*rho*D^5*K_Q0*|n|^3 dt until completion [kJ]"),
+    MetricSpec("completion_time_s", "completion_time", 1.0, "s", "time at which the final waypoint was reached [s]"),
+)
+
+STATUSES = tuple(int(s) for s in Status)
+
+
+def _controller(spec: Any) -> ControllerSpec:
+    def build(sc: Scenario, dt: Any, variant: str | None, steps: int):
+        loop = build_autopilot(spec.name)
+        return loop, loop.params(waypoints(sc.waypoints), sample_time=sc.sample_time, dtype=dt)
+
+    return ControllerSpec(spec.name, spec.label, build, color=spec.color, ls=spec.ls, data_model=spec.data_model,
+                          description=spec.description)
+
+
+def _inputs(loop: Any, steps: int, dt: Any, variant: str | None) -> Any:
+    return loop.inputs(steps, dtype=dt)
+
+
+def _harsh(params: Any, dt: Any) -> Any:
+    """Current 0.4 m/s and H_s 1.0 m (twice the mission's)."""
+    return dict(params, ocean=Ocean().params(current_speed=0.4, hs=1.0, sample_time=SAMPLE_TIME, dtype=dt))
+
+
+def lv2(*, steps: int = 4200, path: tuple | None = None) -> Scenario:
+    """The Lv.2 mission (see the module docstring); ``steps`` at T = 0.1 s, ``path`` the waypoints
+    (north, east, down) [m]."""
+    wp = tuple(tuple(float(c) for c in p) for p in (LV2_WAYPOINTS if path is None else path))
+    tuning = TuningDefaults(
+        gains=("heading.controller.lam", "heading.controller.rho", "heading.observer.omega0",
+               "pitch.controller.lam", "pitch.controller.rho", "pitch.observer.omega0"),
+        terms=(("cross_track_ise", 1e-3), ("depth_ise", 1e-2), ("fin_activity", 1e-2)), steps=50, seeds=8, horizon=1500,
+        test_seeds=16, lr=0.3, grad_mode="forward", fail_cost=50.0, ok_status=(int(Status.OK), int(Status.NOT_COMPLETED)),
+        controller="ieso_ffdl",
+    )
+    worst = WorstCaseSpace(
+        "parameters", metric="cross_track_rmse", steps=12,
+        bounds=(("ocean.current.speed", 0.0, 0.4), ("sea.current_direction", 0.0, 2 * math.pi)),
+        labels=(("ocean.current.speed", "current speed [m/s]"),
+                ("sea.current_direction", "current direction (towards, from north) [rad]")),
+    )
+    record = (
+        ("vehicle", "tsea1"), ("waypoints_ned_m", [list(p) for p in wp]), ("path_length_m", path_length(np.asarray(wp))),
+        ("ocean", {"current_speed_mps": 0.2, "current_direction": "uniform per seed, kept over trials",
+                   "waves": "modified PM, Hs 0.5 m, Tp 3.5 s, new phases per trial",
+                   "sensor_noise": "position 0.5 m, depth 0.05 m, attitude 0.2 deg, rates 0.1 deg/s, DVL 0.01 m/s"}),
+        ("shaft_speed_rpm", 1500.0),
+    )
+    return Scenario(
+        name="lv2", description="AUV T-SEA I, Lv.2 waypoint mission in current, waves and sensor noise",
+        controllers=tuple(_controller(s) for s in CONTROLLER_TABLE), inputs=_inputs, steps=steps,
+        main_metric="cross_track_rmse_m", study="lv2", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
+        metrics=METRICS, statuses=STATUSES, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
+        chunk=4096, options=(("trials", 3), ("seeds", 32)),
+    )
+
+
+register("lv2", lv2)
