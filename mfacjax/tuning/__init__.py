@@ -1,4 +1,9 @@
-"""Tuning of any gains of any loop by path (``("heading", "controller", "lam")``) or predicate.
+"""Tuning of any gains of any loop by path (``"heading.controller.lam"`` or
+``("heading", "controller", "lam")``) or predicate; ``print(tuning.gain_paths(params))`` lists
+the tunable paths with their ranges and values.
+
+Gains map to unconstrained reals by :mod:`~mfacjax.tuning.bounds` (a gain on a closed bound can
+move inward); a tuned gain that ends on a bound raises a :class:`BoundWarning`.
 
 Objectives (per-seed cost from the metrics, mean or CVaR over seeds, a smooth penalty for failed
 seeds, perturbed plants): :mod:`~mfacjax.tuning.objectives`; forward- and reverse-mode gradients:
@@ -8,15 +13,19 @@ tables. Tuning *runs* (configurations, seed sets, scripts) live in the repositor
 ``tuning/`` folder.
 """
 
+from mfacjax.tuning.bounds import BoundWarning
 from mfacjax.tuning.gradients import DEFAULT_MODE, GRAD_MODES, value_and_grad
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation, cvar, parse_risk
-from mfacjax.tuning.optimize import SHARED, TuningResult, constrain, gains_of, gradient_step, monte_carlo_cost, tune, unconstrain
-from mfacjax.tuning.paths import as_path, constraint, get, path_name, set, tunable_paths
+from mfacjax.tuning.optimize import (
+    SHARED, TuningResult, constrain, gains_of, gradient_step, monte_carlo_cost, project, tune, unconstrain, warn_on_bounds,
+)
+from mfacjax.tuning.paths import GainPaths, as_path, close_matches, constraint, gain_paths, get, path_name, set, tunable_paths
 from mfacjax.tuning.train import (
     SearchResult, TrainConfig, TrainResult, evaluate, heldout_keys, random_search, train, train_keys, with_gains,
 )
 
 __all__ = [
+    "BoundWarning", "GainPaths", "close_matches", "gain_paths", "project", "warn_on_bounds",
     "DEFAULT_MODE", "GRAD_MODES", "MonteCarloLoss", "Objective", "Perturbation", "SHARED", "SearchResult", "TrainConfig", "gradient_step",
     "TrainResult", "TuningResult", "as_path", "constrain", "constraint", "cvar", "evaluate", "gains_of", "get",
     "heldout_keys", "monte_carlo_cost", "parse_risk", "path_name", "random_search", "set", "train", "train_keys",

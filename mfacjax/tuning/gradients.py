@@ -39,6 +39,14 @@ def forward_chunk(n: int, dtype=jnp.float32) -> int:
     return max(1, SMALL_BUFFER_BYTES // (jnp.dtype(dtype).itemsize * max(1, n)))
 
 
+def seed_chunk(seeds: int, cap: int) -> int:
+    """Chunk size for ``seeds`` seeds in chunks of at most ``cap``: the fewest chunks
+    ``n = ⌈seeds / cap⌉``, each ``⌈seeds / n⌉`` seeds (50 seeds, cap 32: 2 × 25; 33: 2 × 17, one
+    padded seed). ``seeds`` itself when it fits one chunk."""
+    n = -(-seeds // max(1, cap))
+    return -(-seeds // n)
+
+
 def check_mode(mode: str) -> str:
     if mode not in GRAD_MODES:
         raise ValueError(f"grad_mode must be one of {GRAD_MODES}, got {mode!r}")

@@ -163,7 +163,7 @@ class MonteCarloLoss:
 
     Attributes (static): the ``loop``, its inputs ``xs`` are passed at call time; ``objective``;
     ``perturbation`` of the plant per seed (``None``: the nominal plant); ``chunk_size`` of
-    :func:`mfacjax.sim.simulate`; ``truncate``: cut the state's derivatives every that many steps
+    :func:`mfacjax.sim.simulate` (any number of keys: a remainder is padded, see :meth:`run`); ``truncate``: cut the state's derivatives every that many steps
     (:func:`mfacjax.loops.truncate_gradients`; ``None``: full-horizon gradients). The loss value
     does not depend on ``truncate``, only its gradient.
     """
@@ -183,11 +183,18 @@ class MonteCarloLoss:
             object.__setattr__(self, "_loop", self.loop)
 
     def run(self, params: Any, keys: Array, xs: Any, *, checkpoint: bool = False):
+        """The batched run of one seed per key (metrics only). With a ``chunk_size`` that does not
+        divide the ``B`` keys, the batch is padded to the next multiple with copies of the last
+        key and the padded runs are dropped before anything reads them: the loss and its
+        gradient are those of the ``B`` seeds."""
+        B = keys.shape[0]
+        run_keys = pad_keys(keys, self.chunk_size)
         axis = None
         if self.perturbation is not None and self.perturbation.paths:
-            params, axis = self.perturbation.apply(params, keys)
-        return simulate(self._loop, params, keys, xs, save=SaveAt(steps=False), checkpoint=checkpoint,
-                        chunk_size=self.chunk_size, params_axis=axis)
+            params, axis = self.perturbation.apply(params, run_keys)
+        r = simulate(self._loop, params, run_keys, xs, save=SaveAt(steps=False), checkpoint=checkpoint,
+                     chunk_size=self.chunk_size, params_axis=axis)
+        return r if run_keys.shape[0] == B else jax.tree.map(lambda x: x[:B], r)
 
     def per_seed(self, params: Any, keys: Array, xs: Any, *, checkpoint: bool = False) -> Array:
         from mfacjax.sim.rollout import horizon
@@ -197,6 +204,15 @@ class MonteCarloLoss:
 
     def __call__(self, params: Any, keys: Array, xs: Any, *, checkpoint: bool = False) -> Array:
         return self.objective.reduce(self.per_seed(params, keys, xs, checkpoint=checkpoint))
+
+
+def pad_keys(keys: Array, chunk_size: int | None) -> Array:
+    """``keys`` (B,) padded to a multiple of ``chunk_size`` with copies of the last key (unchanged
+    when ``chunk_size`` is ``None``, at least ``B`` or a divisor of it)."""
+    B = keys.shape[0]
+    if chunk_size is None or chunk_size >= B or B % chunk_size == 0:
+        return keys
+    return keys[jnp.minimum(jnp.arange(-(-B // chunk_size) * chunk_size), B - 1)]
 
 
 def terms_from(spec: Sequence[tuple[str, float]]) -> tuple[tuple[str, float], ...]:

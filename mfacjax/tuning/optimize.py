@@ -1,9 +1,10 @@
 """Gradient tuning of any gains of any loop, through the batched closed loop, with optax.
 
-The tuned gains live in an unconstrained space: each gain ``x`` at a path is ``interval.forward(z)``
-of the interval its params type declares (:mod:`mfacjax.constraints`), so every optimizer step is
-a configuration the constructors accept. The cost is any differentiable function of the params
-tree, e.g. :func:`monte_carlo_cost`.
+The tuned gains live in an unconstrained space: each gain ``x`` at a path is ``x(z)`` of the
+interval its params type declares (:mod:`mfacjax.constraints`), by the maps of
+:mod:`mfacjax.tuning.bounds` (a gain on a closed bound keeps a non-zero derivative there), so every
+optimizer step is a configuration the constructors accept. The cost is any differentiable
+function of the params tree, e.g. :func:`monte_carlo_cost`.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from jax import Array
 
 from mfacjax._validate import check_int
 from mfacjax.sim import SaveAt, simulate
-from mfacjax.tuning.gradients import value_and_grad
+from mfacjax.tuning import bounds as Bd
 from mfacjax.tuning import paths as P
+from mfacjax.tuning.gradients import value_and_grad
 
 
 def _resolve(params: Any, gains: Sequence[Any] | Callable[[P.Path], bool]) -> list[P.Path]:
@@ -33,7 +35,7 @@ def _resolve(params: Any, gains: Sequence[Any] | Callable[[P.Path], bool]) -> li
     if not out:
         raise ValueError("gains must name at least one path")
     for p in out:
-        P.constraint(params, _base(p))  # exists and has a declared range
+        P.check_tunable(params, _base(p))  # exists, has a declared range, is not a sample period
     return out
 
 
@@ -56,10 +58,10 @@ def unconstrain(params: Any, gains: Sequence[Any] | Callable[[P.Path], bool]) ->
         b = _base(p)
         c = P.constraint(params, b)
         if b != p:  # shared: one value, the mean of the leaves' unconstrained values
-            leaves = [c.inverse(x) for x in jax.tree.leaves(P.get(params, b))]
+            leaves = [Bd.inverse(c, x) for x in jax.tree.leaves(P.get(params, b))]
             z[P.path_name(p)] = sum(leaves[1:], leaves[0]) / len(leaves)
         else:
-            z[P.path_name(p)] = jax.tree.map(c.inverse, P.get(params, p))
+            z[P.path_name(p)] = jax.tree.map(lambda x: Bd.inverse(c, x), P.get(params, p))
     return z
 
 
@@ -72,10 +74,31 @@ def constrain(z: dict[str, Any], params: Any) -> Any:
         c = P.constraint(params, b)
         old = P.get(params, b)
         if b != p:
-            params = P.set(params, b, jax.tree.map(lambda o: c.forward(zn).astype(o.dtype), old))
+            params = P.set(params, b, jax.tree.map(lambda o: Bd.forward(c, zn).astype(o.dtype), old))
         else:
-            params = P.set(params, p, jax.tree.map(lambda zz, o: c.forward(zz).astype(o.dtype), zn, old))
+            params = P.set(params, p, jax.tree.map(lambda zz, o: Bd.forward(c, zz).astype(o.dtype), zn, old))
     return params
+
+
+def project(z: dict[str, Any], params: Any) -> dict[str, Any]:
+    """``z`` with each gain on the canonical domain of its map (:func:`mfacjax.tuning.bounds.project`):
+    a step across a closed bound stops on it. The tuning loops apply it after every update."""
+    return {name: jax.tree.map(lambda zz: Bd.project(P.constraint(params, _base(P.as_path(name))), zz), zn)
+            for name, zn in z.items()}
+
+
+def warn_on_bounds(final: Any, start: Any, names: Sequence[str], stacklevel: int = 3) -> list[str]:
+    """A :class:`~mfacjax.tuning.bounds.BoundWarning` for each gain of ``final`` (at the path
+    names) that ended on a bound of its declared range; ``start``: the params it started from."""
+    checks = []
+    for n in names:
+        b = _base(P.as_path(n))
+        leaves, leaves0 = jax.tree.leaves(P.get(final, b)), jax.tree.leaves(P.get(start, b))
+        if b != P.as_path(n):
+            leaves, leaves0 = leaves[:1], leaves0[:1]
+        checks.append((n, P.constraint(final, b), np.stack([np.asarray(x) for x in leaves]),
+                       np.stack([np.asarray(x) for x in leaves0])))
+    return Bd.warn_on_bounds(checks, stacklevel=stacklevel + 1)
 
 
 def gains_of(params: Any, names: Sequence[str]) -> dict[str, Any]:
@@ -116,12 +139,13 @@ def monte_carlo_cost(
     return cost
 
 
-def gradient_step(optimizer: optax.GradientTransformation, objective: Callable[..., Array], mode: str = "reverse"):
+def gradient_step(optimizer: optax.GradientTransformation, objective: Callable[..., Array], mode: str = "reverse",
+                  projection: Callable[[Any], Any] | None = None):
     """The one optimizer update of the tuning loops (:func:`tune`, :func:`mfacjax.tuning.train`):
     ``(z, opt_state, *args) -> (z', opt_state', objective(z, *args), ‖∇‖)`` with the gradient of
-    ``objective`` in ``mode`` (:func:`mfacjax.tuning.value_and_grad`). A non-finite value or
-    gradient leaves ``z`` and the optimizer state unchanged. Jit it once; new gain values never
-    recompile."""
+    ``objective`` in ``mode`` (:func:`mfacjax.tuning.value_and_grad`), then ``z' ←
+    projection(z')`` if given (``lambda z: project(z, params)``: :func:`project`). A non-finite
+    value or gradient leaves ``z`` and the optimizer state unchanged. Jit it once; new gain values never recompile."""
 
     def step(z, opt_state, *args):
         value, g = value_and_grad(lambda v: objective(v, *args), mode)(z)
@@ -133,6 +157,8 @@ def gradient_step(optimizer: optax.GradientTransformation, objective: Callable[.
         with jax.numpy_dtype_promotion("standard"):
             upd, new_state = optimizer.update(g, opt_state, z)
             new_z = optax.apply_updates(z, upd)
+        if projection is not None:
+            new_z = projection(new_z)
         keep = lambda a, b: jnp.where(finite, a, b)  # noqa: E731
         return jax.tree.map(keep, new_z, z), jax.tree.map(keep, new_state, opt_state), value, gnorm
 
@@ -156,9 +182,11 @@ def tune(
     """Minimize ``cost`` over the gains at ``gains`` (paths, or a predicate over paths) with
     ``optimizer`` (default Adam, learning rate 0.05).
 
-    One jitted update per step (:func:`gradient_step`, reverse mode); the gains are traced, so it
-    compiles once whatever values it visits. A step whose cost or gradient is not finite leaves
-    the gains unchanged (its cost is still recorded).
+    One jitted update per step (:func:`gradient_step`, reverse mode, projected onto the closed
+    bounds: :mod:`mfacjax.tuning.bounds`); the gains are traced, so it compiles once whatever
+    values it visits. A step whose cost or gradient is not finite leaves the gains unchanged (its
+    cost is still recorded). A gain that ends on a bound of its range raises a
+    :class:`~mfacjax.tuning.BoundWarning` naming the path and the bound.
     """
     check_int("steps", steps, 0)
     optimizer = optax.adam(0.05) if optimizer is None else optimizer
@@ -167,7 +195,7 @@ def tune(
     with jax.numpy_dtype_promotion("standard"):
         opt_state = optimizer.init(z)
 
-    update = jax.jit(gradient_step(optimizer, lambda zz: cost(constrain(zz, params)), "reverse"))
+    update = jax.jit(gradient_step(optimizer, lambda zz: cost(constrain(zz, params)), "reverse", lambda zz: project(zz, params)))
 
     history, trace = [], {n: [] for n in names}
     for _ in range(steps):
@@ -180,4 +208,5 @@ def tune(
     for n, v in gains_of(final, names).items():
         trace[n].append(v)
     history.append(float(cost(final)))
+    warn_on_bounds(final, params, names)
     return TuningResult(params=final, history=np.asarray(history), gains={n: np.asarray(v) for n, v in trace.items()})

@@ -34,8 +34,8 @@ from mfacjax._validate import check_int
 from mfacjax.sim.montecarlo import fold_range
 from mfacjax.sim.result import save_npz
 from mfacjax.tuning import paths as P
-from mfacjax.tuning.gradients import DEFAULT_MODE, check_mode, forward_chunk
-from mfacjax.tuning.optimize import _base, constrain, gains_of, gradient_step, unconstrain
+from mfacjax.tuning.gradients import DEFAULT_MODE, check_mode, forward_chunk, seed_chunk
+from mfacjax.tuning.optimize import _base, constrain, gains_of, gradient_step, project, unconstrain, warn_on_bounds
 
 SCHEDULES = ("constant", "cosine")
 
@@ -166,8 +166,12 @@ def train(
     over the gains at ``gains`` with ``config.optimizer()``.
 
     Each step evaluates the loss and its gradient on that step's training keys, clips, and
-    updates; a non-finite loss or gradient leaves the gains and the optimizer state unchanged
-    (the step is still counted). ``checkpoint_path``: write gains, optimizer state, step and
+    updates, then projects the gains onto their closed bounds (:mod:`mfacjax.tuning.bounds`: a gain
+    on a closed bound moves inward when the gradient asks, stays when it pushes outward); a
+    non-finite loss or gradient leaves the gains and the optimizer state unchanged (the step is
+    still counted). Any number of seeds and gains: forward mode runs the seeds in even chunks
+    (:func:`~mfacjax.tuning.gradients.seed_chunk`) and the loss pads a remainder with masked
+    seeds. A gain that ends on a bound raises a :class:`~mfacjax.tuning.BoundWarning`. ``checkpoint_path``: write gains, optimizer state, step and
     history there (atomically) every ``config.checkpoint_every`` steps and at the end;
     ``resume=True`` continues from it (the keys are a function of the step, so a resumed run
     ends exactly where an uninterrupted one does). ``callback(step, record)`` after each step
@@ -181,8 +185,10 @@ def train(
     mode = config.grad_mode
     n = sum(int(np.size(v)) for v in jax.tree.leaves(z))
     if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
+        # the n tangents widen every buffer n-fold: chunks of at most forward_chunk(n) seeds, as
+        # even as possible (50 seeds, 4 gains: 2 x 25); the loss pads a remainder (masked)
         dt = jax.tree.leaves(z)[0].dtype
-        loss = dataclasses.replace(loss, chunk_size=min(config.seeds, forward_chunk(n, dt)))
+        loss = dataclasses.replace(loss, chunk_size=seed_chunk(config.seeds, forward_chunk(n, dt)))
     traces = [0]
 
     def objective(zz, step, p, x):
@@ -190,7 +196,7 @@ def train(
         return loss(constrain(zz, p), train_keys(config.seed, step, config.seeds, config.fresh_seeds), x,
                     checkpoint=mode == "reverse")
 
-    update = jax.jit(gradient_step(opt, objective, mode))
+    update = jax.jit(gradient_step(opt, objective, mode, lambda zz: project(zz, params)))
 
     fp = _fingerprint(config, names, fingerprint_extra)
     path = None if checkpoint_path is None else Path(checkpoint_path)
@@ -242,6 +248,7 @@ def train(
     if path is not None:
         _save_checkpoint(path, fp, z, opt_state, step, hist, best, since)
     final = constrain(z, params)
+    warn_on_bounds(final, params, names)
     gains_hist = {nm: np.asarray(hist["gains"][nm] + [gains_of(final, [nm])[nm]]) for nm in names}
     return TrainResult(params=final, z=z, loss=np.asarray(hist["loss"]), grad_norm=np.asarray(hist["grad_norm"]),
                        gains=gains_hist, steps_done=step, stopped_early=stopped, traces=traces[0],
