@@ -1,4 +1,4 @@
-"""Tests for mfacjax.plotting (pure matplotlib, no JAX)."""
+"""Tests for the paper figures, through their alias mfacjax.plotting (pure matplotlib, no JAX)."""
 
 from __future__ import annotations
 
@@ -105,10 +105,23 @@ def test_sliding_variance_clamps_window_and_accepts_1d():
 
 def test_seed_band():
     x = np.array([[1.0, 4.0], [3.0, 0.0], [2.0, 2.0]])
-    mean, lo, hi = mp.seed_band(x)
+    mean, lo, hi, n = mp.seed_band(x)
     np.testing.assert_allclose(mean, [2.0, 2.0])
-    np.testing.assert_allclose(lo, [1.0, 0.0])
-    np.testing.assert_allclose(hi, [3.0, 4.0])
+    np.testing.assert_allclose(lo, [1.1, 0.2])  # p05 of 3 values: s0 + 0.1 (s1 - s0)
+    np.testing.assert_allclose(hi, [2.9, 3.8])
+    np.testing.assert_array_equal(n, [3, 3])
+
+
+def _p05_p95(x):
+    x = np.asarray(x, float)
+    return np.nanquantile(x, 0.05, axis=0), np.nanquantile(x, 0.95, axis=0)
+
+
+def _masked(y, k_fail):
+    y = np.array(y, float)
+    for i, k in enumerate(k_fail):
+        y[i, k:] = np.nan
+    return y
 
 
 def test_sliding_variance_matches_metrics_module():
@@ -166,8 +179,9 @@ def test_plot_benchmark(tmp_path, n):
         else:
             assert len(bands) == 1 and isinstance(bands[0], PolyCollection)
             lo, hi = _band_bounds(bands[0])
-            assert lo == pytest.approx(data[f"y_{c}"].min())
-            assert hi == pytest.approx(data[f"y_{c}"].max())
+            q05, q95 = _p05_p95(data[f"y_{c}"])
+            assert lo == pytest.approx(q05.min())
+            assert hi == pytest.approx(q95.max())
         # error panel: |y* - y| from k = 1, log axis
         le = _line(ax_e, f"absE_{c}")
         np.testing.assert_allclose(le.get_ydata(), np.abs(data["y_ref"][1:] - data[f"y_{c}"][:, 1:]).mean(axis=0), rtol=1e-9)
@@ -209,7 +223,7 @@ def test_plot_benchmark(tmp_path, n):
         lb, ab = leg.get_window_extent(), ax.get_window_extent()
         assert lb.x0 >= ab.x1 - 1 or lb.y1 <= ab.y0 + 1, f"legend of {ax.get_gid()} overlaps its axes"
     if n > 1:
-        assert "min–max" in ax_t.get_title(loc="left")
+        assert "p05–p95 over the seeds still valid at each sample" in ax_t.get_title(loc="left")
 
     out = mp.save(fig, tmp_path / "sub" / "bench.png")
     _check_png(out)
@@ -236,10 +250,12 @@ def test_plot_benchmark_uses_only_valid_seeds_and_marks_failures():
     data["y_pfdl"][3, 55:] = 1e3
     fig = mp.plot_benchmark(data, SCHEMES)
     ax_t = _ax(fig, "tracking")
-    valid = [0, 2, 4]
-    np.testing.assert_allclose(_line(ax_t, "y_pfdl").get_ydata(), data["y_pfdl"][valid].mean(axis=0))
+    # a failed seed counts until its failure step, and nowhere after it
+    want = _masked(data["y_pfdl"], [81, 30, 81, 55, 81])
+    np.testing.assert_allclose(_line(ax_t, "y_pfdl").get_ydata(), np.nanmean(want, axis=0))
     lo, hi = _band_bounds(_band(ax_t, "y_pfdl_band")[0])
-    assert hi == pytest.approx(data["y_pfdl"][valid].max())
+    assert hi == pytest.approx(np.nanmax(_p05_p95(want)[1]))
+    assert ax_t.get_ylim()[1] < 10  # the 1e3 after the failure is masked, not drawn
     np.testing.assert_allclose(_line(ax_t, "y_cfdl").get_ydata(), data["y_cfdl"].mean(axis=0))
     ticks = _line(ax_t, "kfail_pfdl")
     np.testing.assert_array_equal(np.sort(ticks.get_xdata()), [30, 55])
@@ -253,15 +269,24 @@ def test_plot_benchmark_all_seeds_failed_draws_no_mean():
     data = _benchmark_data(3)
     _fail(data, "ffdl", [1, 1, 1], [5, 6, 7])
     fig = mp.plot_benchmark(data, SCHEMES)
-    assert not [ln for ln in _ax(fig, "tracking").get_lines() if ln.get_gid() == "y_ffdl"]
+    mean = _line(_ax(fig, "tracking"), "y_ffdl").get_ydata()
+    np.testing.assert_allclose(mean[:5], data["y_ffdl"][:, :5].mean(axis=0))
+    np.testing.assert_allclose(mean[6], data["y_ffdl"][2, 6])  # only the seed failing at 7 is valid
+    assert np.isnan(mean[7:]).all()  # no seed is valid from step 7 on
     np.testing.assert_array_equal(_line(_ax(fig, "tracking"), "kfail_ffdl").get_xdata(), [5, 6, 7])
+    # failed at an unknown step: valid nowhere, no mean drawn
+    del data["k_fail_ffdl"]
+    fig = mp.plot_benchmark(data, SCHEMES)
+    assert not [ln for ln in _ax(fig, "tracking").get_lines() if ln.get_gid() == "y_ffdl"]
 
 
 def test_plot_benchmark_nonfinite_seed_counts_as_failed():
     data = _benchmark_data(3)
     data["y_cfdl"][2, 40:] = np.nan
     fig = mp.plot_benchmark(data, SCHEMES)
-    np.testing.assert_allclose(_line(_ax(fig, "tracking"), "y_cfdl").get_ydata(), data["y_cfdl"][:2].mean(axis=0))
+    mean = _line(_ax(fig, "tracking"), "y_cfdl").get_ydata()
+    np.testing.assert_allclose(mean[:40], data["y_cfdl"][:, :40].mean(axis=0))
+    np.testing.assert_allclose(mean[40:], data["y_cfdl"][:2, 40:].mean(axis=0))
     assert "1 failed" in fig.get_suptitle()
 
 
@@ -272,12 +297,14 @@ def test_seed_subset_is_bounded():
     status[:5] = 1
     _fail(data, "cfdl", status, np.where(status, 3, np.iinfo(np.int32).max))
     sel = mp.select_seeds(data, "cfdl", n, check=("y_cfdl",))
-    np.testing.assert_array_equal(sel.idx, np.arange(5, 5 + mp.MAX_PLOT_SEEDS))
+    np.testing.assert_array_equal(sel.idx, np.arange(mp.MAX_PLOT_SEEDS))
+    np.testing.assert_array_equal(sel.valid_to[:6], [3, 3, 3, 3, 3, np.iinfo(np.int32).max])
     assert sel.n_failed == 5 and sel.n_total == n
     fig = mp.plot_benchmark(data, ("cfdl",))
     ln = _line(_ax(fig, "tracking"), "y_cfdl")
-    np.testing.assert_allclose(ln.get_ydata(), data["y_cfdl"][5 : 5 + mp.MAX_PLOT_SEEDS].mean(axis=0))
-    assert any(f"first {mp.MAX_PLOT_SEEDS} valid drawn" in t.get_text() for t in _ax(fig, "tracking").get_legend().get_texts())
+    want = _masked(data["y_cfdl"][: mp.MAX_PLOT_SEEDS], [3] * 5 + [21] * (mp.MAX_PLOT_SEEDS - 5))
+    np.testing.assert_allclose(ln.get_ydata(), np.nanmean(want, axis=0))
+    assert any(f"first {mp.MAX_PLOT_SEEDS} of {n} drawn" in t.get_text() for t in _ax(fig, "tracking").get_legend().get_texts())
 
 
 def test_plot_benchmark_small_k_and_labels(tmp_path):
@@ -397,8 +424,9 @@ def test_plot_observer_computes_residual_when_absent_and_masks_failures():
     fig = mp.plot_observer(data, scen, schemes)
     ax_e, _, ax_h, ax_j = fig.axes[:4]
     ok = [0, 2, 3]
-    want = mp.data_model_residual(data["y_repeatable_ieso"][ok], data["u_repeatable_ieso"][ok], data["phi_repeatable_ieso"][ok], 1)
-    np.testing.assert_allclose(_line(ax_h, "resid_repeatable_ieso").get_ydata(), want.mean(axis=0))
+    want = mp.data_model_residual(_masked(data["y_repeatable_ieso"], [61, 17, 61, 61]),
+                                  _masked(data["u_repeatable_ieso"], [60, 17, 60, 60]), data["phi_repeatable_ieso"], 1)
+    np.testing.assert_allclose(_line(ax_h, "resid_repeatable_ieso").get_ydata(), np.nanmean(want, axis=0))
     np.testing.assert_allclose(_line(ax_j, "rmse_repeatable_ieso").get_ydata(), data["rmse_trials_repeatable_ieso"][ok].mean(axis=0))
     np.testing.assert_array_equal(_line(ax_e, "kfail_repeatable_ieso").get_xdata(), [17])
     assert "1/4 failed" in fig.get_suptitle()
