@@ -23,7 +23,10 @@ The drivers in :mod:`mfacjax.sim` (time: ``rollout``; seeds: ``simulate``; trial
 
 * ``status(state) -> (status, k_fail)`` — an ``int32`` :class:`Status` code per run and the index
   of its first invalid sample (wrapper: :class:`mfacjax.loops.Guard`);
-* ``metrics(params, state) -> dict[str, Array]`` — streaming metrics (:class:`mfacjax.loops.Metrics`).
+* ``metrics(params, state) -> dict[str, Array]`` — streaming metrics (:class:`mfacjax.loops.Metrics`);
+* ``statuses`` — the failure :class:`Status` codes its ``status`` can report (a sequence of
+  codes; a wrapper adds its own to its inner loop's), so that summaries list those and no
+  other (:func:`statuses_of`; a loop that declares none gets :data:`GUARD_STATUSES`).
 
 The dtype of a run is that of its parameters (:func:`dtype_of`): the widest floating dtype among
 the leaves of the params tree, so a float64 parameter set runs in float64 and nothing reads the
@@ -109,6 +112,33 @@ class Status(enum.IntEnum):
 
 
 STATUS_NAMES = {s.value: s.name.lower() for s in Status}
+
+#: The codes a :class:`mfacjax.loops.Guard` can set: what a loop that declares no ``statuses``
+#: is taken to raise (a summary still lists any other code that did occur).
+GUARD_STATUSES = (Status.NONFINITE_INPUT, Status.NONFINITE_OUTPUT, Status.BOUND_EXCEEDED, Status.LOST_TRACKING)
+
+
+def merge_statuses(*groups: Any) -> tuple[Status, ...]:
+    """The union of groups of status codes, sorted, without ``OK``: how a wrapper declares its own
+    codes on top of its inner loop's (``merge_statuses(own, getattr(self.loop, "statuses", ()))``)."""
+    codes = {int(c) for g in groups for c in (g or ())}
+    return tuple(Status(c) for c in sorted(codes - {int(Status.OK)}))
+
+
+def statuses_of(loop: Any, default: Any = GUARD_STATUSES) -> tuple[Status, ...]:
+    """The failure statuses ``loop`` can raise: its ``statuses`` attribute (read with ``getattr``,
+    so a loop that declares nothing keeps working), else ``default``. ``ValueError`` naming the
+    loop if a declared code is not a :class:`Status`."""
+    declared = getattr(loop, "statuses", None)
+    if declared is None:
+        return merge_statuses(default)
+    try:
+        return merge_statuses(declared)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{type(loop).__name__}.statuses must be a sequence of mfacjax.base.Status codes "
+            f"{[int(s) for s in Status]}, got {declared!r}"
+        ) from None
 
 
 def dtype_of(tree: PyTree, default: Any = None) -> jnp.dtype:

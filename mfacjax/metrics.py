@@ -9,6 +9,12 @@ Definitions (docs/equations.md §6), over the ``n`` valid samples ``e(1…n)``:
 
     rmse = sqrt(Σe²/n),  iae = T Σ|e|,  ise = T Σe²,  max_abs_e = max|e|,  effort = Σ|Δu|
 
+``effort`` is the **total variation of the applied input**, ``Σ|Δu(k)|`` [units of u] — how much
+the actuator moves — and not the input energy ``Σu²`` that "control effort" often means
+elsewhere (a constant non-zero ``u`` has ``effort = 0``). The key keeps its name so that the JSON
+files, objectives (``("effort", w)``) and tables written so far stay readable; every label says
+what it is (:data:`METRIC_LABELS`).
+
 A run with no valid sample (invalid from its first step) has no metric: every value is NaN (and
 the run's status says why) — never a plausible 0.
 """
@@ -26,12 +32,21 @@ METRIC_DEFINITIONS = {
     "iae": "T * sum(|e|) [units of y * s]",
     "ise": "T * sum(e^2) [units of y^2 * s]",
     "max_abs_e": "max(|e|) [units of y]",
-    "effort": "sum(|du|), du(k) = u(k) - u(k-1) applied [units of u]",
+    "effort": "total variation of the applied input, sum(|du|), du(k) = u(k) - u(k-1) [units of u]; not the energy sum(u^2)",
+}
+#: Short axis/table labels of the metrics (``effort`` named for what it is).
+METRIC_LABELS = {
+    "rmse": "RMSE",
+    "iae": "IAE",
+    "ise": "ISE",
+    "max_abs_e": "max |e|",
+    "effort": "input total variation Σ|Δu|",
 }
 
 
 class Accumulator(NamedTuple):
-    """Streaming sums: sample count ``n``, ``Σe²``, ``Σ|e|``, ``max|e|``, ``Σ|Δu|`` (shape () each)."""
+    """Streaming sums: sample count ``n``, ``Σe²``, ``Σ|e|``, ``max|e|``, ``Σ|Δu|`` (the input's
+    total variation, reported as ``effort``) (shape () each)."""
 
     n: Array
     sum_e2: Array

@@ -25,6 +25,7 @@ from mfacjax.loops.channel import Channel, ChannelInputs, ChannelParams, Channel
 from mfacjax.loops.wrappers import Guard, LostTracking, Metrics
 from mfacjax.observers import ESO, learn_feedforward
 from mfacjax.plants.benchmarks import PlantInputs
+from mfacjax.protocol import check_siso
 from mfacjax.references import as_reference
 
 
@@ -79,6 +80,9 @@ class SISOLoop:
     controller: Any
     observer: ESO | None = None
     env: Environment = Environment()
+
+    def __post_init__(self) -> None:  # a user block that breaks the protocol is named here (mfacjax/protocol.py)
+        check_siso(self.plant, self.controller, self.observer)
 
     @property
     def channel(self) -> Channel:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -35,18 +36,25 @@ def _qname(q: float) -> str:
 
 
 def summarize_seeds(
-    values: Any, valid: Any | None = None, *, alpha: float = 0.95, quantiles: tuple[float, ...] = QUANTILES
+    values: Any,
+    valid: Any | None = None,
+    *,
+    alpha: float = 0.95,
+    quantiles: tuple[float, ...] = QUANTILES,
+    missing: float | None = None,
 ) -> dict[str, float | int | None]:
     """``{n, mean, std, p05, p50, p95, cvar95, max}`` of ``values`` (shape (B,)) over ``valid``
-    seeds; statistics are ``None`` when no seed is valid. ``quantiles`` chooses the ``pXX`` keys
-    (e.g. :data:`TAIL_QUANTILES` adds ``p99``); they are ``np.quantile`` (linear interpolation)."""
+    seeds; statistics are ``missing`` when no seed is valid (``None``, the JSON files' ``null``,
+    by default; :meth:`mfacjax.sim.Result.summary` asks for NaN, which formats in an f-string).
+    ``quantiles`` chooses the ``pXX`` keys (e.g. :data:`TAIL_QUANTILES` adds ``p99``); they are
+    ``np.quantile`` (linear interpolation)."""
     v = np.asarray(values, dtype=float).reshape(-1)
     ok = np.ones(v.shape, bool) if valid is None else np.asarray(valid, bool).reshape(-1)
     v = v[ok & np.isfinite(v)]
     out: dict[str, float | int | None] = {"n": int(v.size)}
     names = ("mean", "std", *map(_qname, quantiles), f"cvar{int(alpha * 100)}", "max")
     if v.size == 0:
-        out.update({k: None for k in names})
+        out.update({k: missing for k in names})
         return out
     q = np.quantile(v, quantiles)
     out.update(mean=float(v.mean()), std=float(v.std()), **{_qname(a): float(b) for a, b in zip(quantiles, q)})
@@ -76,33 +84,54 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     return (0.0 if k == 0 else max(0.0, mid - half)), (1.0 if k == n else min(1.0, mid + half))
 
 
-def failure_probability(status: Any, confidence: float = 0.95) -> dict[str, Any]:
+def failure_probability(status: Any, confidence: float = 0.95, *, statuses: Iterable[int] | None = None) -> dict[str, Any]:
     """Failure probability of the runs in ``status`` with its Wilson interval, overall (any
-    status ≠ ok) and per failure status: ``{"any": {k, n, p, lo, hi}, "<status>": {…}, "confidence"}``."""
+    status ≠ ok) and per failure status: ``{"any": {k, n, p, lo, hi}, "<status>": {…}, "confidence"}``.
+    ``statuses``: the codes to list one by one (see :func:`failure_counts`). With no run at all
+    ``p``, ``lo`` and ``hi`` are NaN."""
     s = np.asarray(status).reshape(-1)
     n = int(s.size)
 
     def one(k: int) -> dict[str, Any]:
+        if n == 0:
+            return {"k": 0, "n": 0, "p": math.nan, "lo": math.nan, "hi": math.nan}
         lo, hi = wilson_interval(k, n, confidence)
         return {"k": k, "n": n, "p": k / n, "lo": lo, "hi": hi}
 
     out: dict[str, Any] = {"confidence": confidence, "interval": "wilson", "any": one(int(np.sum(s != 0)))}
-    out.update({name: one(k) for name, k in failure_counts(s).items()})
+    out.update({name: one(k) for name, k in failure_counts(s, statuses).items()})
     return out
 
 
-def failure_counts(status: Any) -> dict[str, int]:
-    """Number of runs per failure status (names of :class:`mfacjax.base.Status`, ``ok`` excluded)."""
+def failure_counts(status: Any, statuses: Iterable[int] | None = None) -> dict[str, int]:
+    """Number of runs per failure status (names of :class:`mfacjax.base.Status`, ``ok`` excluded).
+
+    ``statuses``: the codes a loop can raise (:func:`mfacjax.base.statuses_of`): only those are
+    listed, zeros included, and any other code that did occur is listed too (a declaration that
+    left a code out must not hide a failure). ``None``: every code of :class:`~mfacjax.base.Status`."""
     s = np.asarray(status).reshape(-1)
-    return {name: int(np.sum(s == code)) for code, name in STATUS_NAMES.items() if code != 0}
+    if statuses is None:
+        codes = [c for c in STATUS_NAMES if c != 0]
+    else:
+        seen = {int(c) for c in np.unique(s)}
+        codes = sorted(({int(c) for c in statuses} | seen) - {0})
+    return {STATUS_NAMES.get(c, f"status_{c}"): int(np.sum(s == c)) for c in codes}
 
 
-def summarize_metrics(metrics: dict[str, Any], status: Any, *, quantiles: tuple[float, ...] = QUANTILES) -> dict[str, Any]:
-    """Every metric summarised over the valid seeds, plus ``failures`` by status and counts."""
+def summarize_metrics(
+    metrics: dict[str, Any],
+    status: Any,
+    *,
+    quantiles: tuple[float, ...] = QUANTILES,
+    statuses: Iterable[int] | None = None,
+    missing: float | None = None,
+) -> dict[str, Any]:
+    """Every metric summarised over the valid seeds (:func:`summarize_seeds`), plus counts and
+    ``failures`` by status (the codes in ``statuses``, see :func:`failure_counts`)."""
     s = np.asarray(status).reshape(-1)
     valid = s == 0
-    out: dict[str, Any] = {name: summarize_seeds(v, valid, quantiles=quantiles) for name, v in metrics.items()}
+    out: dict[str, Any] = {name: summarize_seeds(v, valid, quantiles=quantiles, missing=missing) for name, v in metrics.items()}
     out["seeds"] = int(s.size)
     out["failed"] = int(np.sum(~valid))
-    out["failures"] = failure_counts(s)
+    out["failures"] = failure_counts(s, statuses)
     return out
