@@ -175,7 +175,7 @@ def _same_state(name: str, old: Any, new: Any) -> None:
     if t_old != t_new:
         raise ProtocolError(
             f"{name}.step returns a state whose structure differs from {name.split()[1]}.init's "
-            f"(the loop scans the state: it must keep one structure):\n  init: {t_old}\n  step: {t_new}"
+            f"(the loop scans the state: it must keep one structure):\n  init: {_structure(old)}\n  step: {_structure(new)}"
         )
     for (kp, a), b in zip(jax.tree_util.tree_flatten_with_path(old)[0], jax.tree.leaves(new)):
         if (a.shape, a.dtype) != (b.shape, b.dtype):
@@ -183,6 +183,20 @@ def _same_state(name: str, old: Any, new: Any) -> None:
                 f"{name}.step returns state leaf {_path(kp) or '<root>'} as {b.dtype}{list(b.shape)} where init gives "
                 f"{a.dtype}{list(a.shape)}: every state leaf must keep its shape and dtype"
             )
+
+
+def _structure(x: Any) -> str:
+    """A tree as ``Name(field: dtype[shape], …)``: readable where a ``PyTreeDef`` is not."""
+    if hasattr(x, "_fields"):
+        return f"{type(x).__name__}(" + ", ".join(f"{f}: {_structure(getattr(x, f))}" for f in x._fields) + ")"
+    if isinstance(x, dict):
+        return "{" + ", ".join(f"{k!r}: {_structure(v)}" for k, v in x.items()) + "}"
+    if isinstance(x, (tuple, list)):
+        inner = ", ".join(_structure(v) for v in x)
+        return f"({inner},)" if isinstance(x, tuple) and len(x) == 1 else (f"({inner})" if isinstance(x, tuple) else f"[{inner}]")
+    if x is None:
+        return "None"
+    return _describe(x)
 
 
 def _scalar(x: Any, what: str, field: str) -> None:
