@@ -34,3 +34,68 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO[Any]], None], *, b
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def jsonable(x: Any) -> Any:
+    """JSON-safe copy: NumPy/JAX scalars and arrays as Python numbers/lists, tuples as lists,
+    dataclasses as dicts; non-finite floats as ``None`` (the documented encoding: ``null`` stands
+    for NaN or ±inf, e.g. an unlimited ``u_max``)."""
+    import dataclasses
+    import math
+
+    import numpy as np
+
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return jsonable(dataclasses.asdict(x))
+    if hasattr(x, "__array__") and not isinstance(x, (str, bytes)):
+        a = np.asarray(x)
+        return jsonable(a.tolist()) if a.ndim else jsonable(a.item())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> Path:
+    """``obj`` (made :func:`jsonable`) as JSON at ``path``, atomically."""
+    import json
+
+    text = json.dumps(jsonable(obj), indent=indent, allow_nan=False)
+    return atomic_write(path, lambda f: f.write(text), binary=False)
+
+
+def versions() -> dict[str, str]:
+    """Package versions and, when available, the git commit of the source tree: what every
+    result records beside its configuration and command."""
+    import platform
+    import subprocess
+
+    import jax
+    import numpy as np
+
+    from mfacjax import __version__
+
+    out = {"mfacjax": __version__, "jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()}
+    try:
+        here = Path(__file__).resolve().parent
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+        if commit.returncode == 0:
+            out["git_commit"] = commit.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return out
+
+
+def command() -> str:
+    """The command line that made a result."""
+    import sys
+
+    return " ".join(sys.argv)

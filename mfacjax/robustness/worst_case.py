@@ -325,7 +325,7 @@ def search_parameters(
 
 def report(result: WorstCase, *, disturbance: bool = True) -> dict:
     """JSON-ready summary of a :class:`WorstCase` (non-finite numbers as ``None``)."""
-    from mfacjax.studies import jsonable
+    from mfacjax._io import jsonable
 
     parametric = "parameters" in result.config
     worst = {"cost": result.cost, "status": STATUS_NAMES.get(result.status, str(result.status))}

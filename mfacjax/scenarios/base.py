@@ -49,6 +49,8 @@ class ControllerSpec:
     ls: str = "-"
     data_model: bool = True
     description: str = ""
+    #: the default gains as JSON-able data (recorded with results)
+    gains: Any = None
 
     @property
     def style(self) -> dict[str, str]:
@@ -169,6 +171,9 @@ class Scenario:
     reference: Callable[[int], Any] | None = None
     waypoints: tuple[tuple[float, float, float], ...] | None = None
     chunk: int = 65536
+    #: scenarios of one family share a params layout: a gains file of one applies to the others
+    #: (default: the name)
+    family: str = ""
     #: options of the scenario's own study (e.g. the observer study's trials): ``((name, value), …)``
     options: tuple[tuple[str, Any], ...] = ()
 
@@ -185,6 +190,11 @@ class Scenario:
             raise ValueError(f"scenario {self.name!r}: steps must be an integer >= 1, got {self.steps!r}")
         if not self.sample_time > 0:
             raise ValueError(f"scenario {self.name!r}: sample_time must be > 0, got {self.sample_time!r}")
+
+    @property
+    def kin(self) -> str:
+        """The family a gains file must belong to (:attr:`family`, else the name)."""
+        return self.family or self.name
 
     # ------------------------------------------------------------------ controller table
     @property

@@ -19,20 +19,7 @@ from mfacjax.guidance import LV2_WAYPOINTS, path_length, waypoints
 from mfacjax.ocean import Ocean
 from mfacjax.scenarios import register
 from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
-from mfacjax.loops.autopilot import LABELS, autopilot as build_autopilot
-
-# The controller table (until the autopilot is composed from blocks in scenarios/lv2_controllers.py).
-_COLORS = {"ieso_ffdl": "#d62728", "cfdl": "#1f77b4", "eso_ffdl": "#2ca02c", "pid": "#9467bd"}
-_LS = {"ieso_ffdl": "-", "cfdl": "-", "eso_ffdl": "--", "pid": ":"}
-
-
-class _Spec:
-    def __init__(self, name):
-        self.name, self.label, self.color, self.ls = name, LABELS[name], _COLORS[name], _LS[name]
-        self.data_model, self.description = name != "pid", LABELS[name]
-
-
-CONTROLLER_TABLE = tuple(_Spec(n) for n in LABELS)
+from mfacjax.scenarios.lv2_controllers import CONTROLLER_TABLE, build_autopilot, default_gains
 
 SAMPLE_TIME = 0.1
 
@@ -58,7 +45,27 @@ def _controller(spec: Any) -> ControllerSpec:
         return loop, loop.params(waypoints(sc.waypoints), sample_time=sc.sample_time, dtype=dt)
 
     return ControllerSpec(spec.name, spec.label, build, color=spec.color, ls=spec.ls, data_model=spec.data_model,
-                          description=spec.description)
+                          description=spec.description, gains=_jsonable_gains(default_gains(spec.name)))
+
+
+def _jsonable_gains(g: Any) -> Any:
+    if isinstance(g, dict):
+        return {k: _jsonable_gains(v) for k, v in g.items()}
+    if isinstance(g, (tuple, list)):
+        return [_jsonable_gains(v) for v in g]
+    if isinstance(g, float) and not math.isfinite(g):
+        return str(g)
+    return g
+
+
+def _like(ref: Any, new: Any) -> Any:
+    """``new`` with every field that is ``None`` in ``ref`` set to ``None`` (the autopilot fills
+    the sample periods it leaves out of the tree from its one ``sample_time``)."""
+    if ref is None:
+        return None
+    if hasattr(ref, "_fields"):
+        return type(ref)(*(_like(getattr(ref, f), getattr(new, f)) for f in ref._fields))
+    return new
 
 
 def _inputs(loop: Any, steps: int, dt: Any, variant: str | None) -> Any:
@@ -67,7 +74,8 @@ def _inputs(loop: Any, steps: int, dt: Any, variant: str | None) -> Any:
 
 def _harsh(params: Any, dt: Any) -> Any:
     """Current 0.4 m/s and H_s 1.0 m (twice the mission's)."""
-    return dict(params, ocean=Ocean().params(current_speed=0.4, hs=1.0, sample_time=SAMPLE_TIME, dtype=dt))
+    harsh = Ocean().params(current_speed=0.4, hs=1.0, sample_time=float(params["sample_time"]), dtype=dt)
+    return dict(params, ocean=_like(params["ocean"], harsh))
 
 
 def lv2(*, steps: int = 4200, path: tuple | None = None) -> Scenario:

@@ -50,6 +50,9 @@ class Gains:
 GAIN_PATHS = (("lam", "controller.lam"), ("rho", "controller.rho.*"), ("mu", "controller.pg.mu"), ("eta", "controller.pg.eta"),
               ("eps", "controller.pg.eps"))
 
+#: every benchmark scenario has the same SISO params layout: gains files apply across them
+FAMILY = "paper-benchmark"
+
 #: the observer study's disturbances (variant name → environment parameters)
 OBSERVER_DISTURBANCES = {
     "step": {"amplitude": 0.05, "k0": 200.0},
@@ -135,7 +138,7 @@ def _paper(name: str, description: str, snr_db: float | None, *, steps: int = 70
     return Scenario(
         name=name, description=description, controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps,
         main_metric="rmse", study="paper", check=_check_env,
-        options=_common(snr_db, gains, y_bound, tracking), record=_record(snr_db), reference=paper_reference,
+        options=_common(snr_db, gains, y_bound, tracking), record=_record(snr_db), reference=paper_reference, family=FAMILY,
     )
 
 
@@ -161,7 +164,7 @@ def observer(*, snr_db: float | None = 90.0, steps: int = 700, gains: Gains | No
         options=_common(snr_db, gains, y_bound, tracking) + (
             ("omega0", omega0), ("gamma", gamma), ("b0", b0), ("lead", lead), ("q_window", q_window), ("trials", trials),
             ("disturbances", tuple(OBSERVER_DISTURBANCES.items()))),
-        record=_record(snr_db),
+        record=_record(snr_db), family=FAMILY,
     )
 
 
@@ -191,7 +194,7 @@ def benchmark(*, snr_db: float = 90.0, steps: int = 700, gains: Gains | None = N
         default_controllers=("ffdl",), variants=("none", "sine"), check=_check_env,
         options=_common(snr_db, gains, 1e3, True) + (("disturbances", (("sine", TUNING_SINE),)),),
         record=_record(snr_db), reference=paper_reference, tuning=tuning, harsh=_harsh_benchmark,
-        worst_case=WorstCaseSpace("input", metric="rmse", steps=40, energy=1.0),
+        worst_case=WorstCaseSpace("input", metric="rmse", steps=40, energy=1.0), family=FAMILY,
     )
 
 

@@ -1,4 +1,4 @@
-"""Standard manoeuvring trials of the open-loop vehicle, and the ``mfacjax maneuver`` command.
+"""Standard manoeuvring trials of the open-loop vehicle (``mfacjax maneuver``).
 
 Definitions (open loop, calm water unless a current or waves are asked for; after a straight
 approach at the trial's shaft speed, from rest, long enough to be steady):
@@ -22,13 +22,7 @@ Signs: positive rudder turns to starboard, positive stern plane pitches the nose
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import os
-import platform
-import sys
-import tempfile
 from functools import partial
 
 import jax
@@ -198,7 +192,7 @@ def zigzag_trial(vehicle="remus100", rpm=None, rudder=10.0, heading=10.0, second
 
 
 # ----------------------------------------------------------------------------- figures
-def _figure(kind, res, tr, title, path):
+def _figure(kind, res, tr, title, path=None):
     # No matplotlib.use(): switching the backend here would turn off inline figures in a
     # notebook; without a display matplotlib falls back to Agg by itself.
     import matplotlib.pyplot as plt
@@ -312,147 +306,48 @@ def _figure(kind, res, tr, title, path):
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-# ----------------------------------------------------------------------------- CLI
-def _versions():
-    try:
-        from importlib.metadata import version
+def run_trial(kind: str, vehicle: str = "remus100", *, rpm: float | None = None, rudder: float | None = None, stern: float = 5.0,
+              heading: float = 10.0, seconds: float | None = None, approach: float = APPROACH_S, current: bool = False,
+              waves: bool = False, seed: int = 0, sample_time: float = 0.1, n_sub: int = 5) -> tuple[dict, dict, dict]:
+    """One trial of ``kind`` with the given inputs: ``(record, results, trajectory)`` where
+    ``record`` is the JSON content of ``maneuver_<kind>.json`` (inputs, ocean, integrator, units,
+    results, versions)."""
+    from mfacjax._io import versions
 
-        mv = version("mfacjax")
-    except Exception:  # pragma: no cover
-        mv = "unknown"
-    return dict(mfacjax=mv, jax=jax.__version__, numpy=np.__version__, python=platform.python_version())
-
-
-def _write_json_atomic(path, obj):
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp_", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2, allow_nan=True)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _positive(name):
-    def conv(s):
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
-        if not (v > 0 and math.isfinite(v)):
-            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {s}")
-        return v
-
-    return conv
-
-
-def _angle(name):
-    def conv(s):
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number of degrees, got {s!r}") from None
-        if not (-90.0 < v < 90.0):
-            raise argparse.ArgumentTypeError(f"{name} must lie in (-90, 90) degrees, got {s}")
-        return v
-
-    return conv
-
-
-def _configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    p.add_argument("kind", choices=KINDS, help="trial: speed, turn, pitch or zigzag")
-    p.add_argument("--vehicle", choices=VEHICLES, default="remus100", help="vehicle preset (default remus100)")
-    p.add_argument("--rpm", type=_positive("--rpm"), default=None, help="shaft speed (default: full)")
-    p.add_argument("--rudder", type=_angle("--rudder"), default=None,
-                   help="rudder angle, deg (turn 15, zigzag 10; positive turns to starboard)")
-    p.add_argument("--stern", type=_angle("--stern"), default=5.0, help="stern-plane angle, deg (default 5; positive pitches nose down)")
-    p.add_argument("--heading", type=_positive("--heading"), default=10.0, help="zigzag heading-change check angle, deg")
-    p.add_argument("--seconds", type=_positive("--seconds"), default=None, help="trial length after the approach, s")
-    p.add_argument("--approach", type=_positive("--approach"), default=APPROACH_S, help="straight approach, s (default 60)")
-    p.add_argument("--out", default="results", help="output directory (default results)")
-    p.add_argument("--current", action="store_true", help="add the 0.2 m/s current (direction from --seed)")
-    p.add_argument("--waves", action="store_true", help="add sea-state-2 waves (Hs 0.5 m, Tp 3.5 s)")
-    p.add_argument("--seed", type=int, default=0, help="ocean seed (with --current/--waves)")
-    p.add_argument("--sample-time", type=_positive("--sample-time"), default=0.1, help="sample period T, s (default 0.1)")
-    p.add_argument("--n-sub", type=int, default=5, help="RK4 sub-steps per sample (default 5)")
-    p.add_argument("--no-figure", action="store_true", help="skip the PNG")
-    return p
-
-
-def build_parser() -> argparse.ArgumentParser:
-    return _configure(argparse.ArgumentParser(prog="mfacjax maneuver", description=__doc__.split("\n\n")[0]))
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    """Register the ``maneuver`` subcommand (its handler: :func:`run`)."""
-    p = subparsers.add_parser("maneuver", help="standard manoeuvring trials of the vehicle presets",
-                              description=__doc__.split("\n\n")[0])
-    _configure(p)
-    p.set_defaults(func=run)
-    return p
-
-
-def run(args) -> int:
-    if args.n_sub < 1:
-        print(f"error: --n-sub must be >= 1, got {args.n_sub}", file=sys.stderr)
-        return 2
-    if args.kind == "turn" and args.seconds is None:
-        pass
-    kw = dict(sample_time=args.sample_time, n_sub=args.n_sub, current=args.current, waves=args.waves, seed=args.seed)
-    inputs = dict(rpm=args.rpm if args.rpm is not None else PRESET_INFO[args.vehicle]["rpm_max"],
-                  seconds=args.seconds if args.seconds is not None else DEFAULT_SECONDS[args.kind],
-                  approach_s=args.approach if args.kind != "speed" else 0.0)
-    if args.kind == "speed":
-        res, tr = speed_trial(args.vehicle, inputs["rpm"], inputs["seconds"], **kw)
-    elif args.kind == "turn":
-        inputs["rudder_deg"] = 15.0 if args.rudder is None else args.rudder
-        res, tr = turn_trial(args.vehicle, inputs["rpm"], inputs["rudder_deg"], inputs["seconds"], args.approach, **kw)
-    elif args.kind == "pitch":
-        inputs["stern_deg"] = args.stern
-        res, tr = pitch_trial(args.vehicle, inputs["rpm"], args.stern, inputs["seconds"], args.approach, **kw)
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    if vehicle not in VEHICLES:
+        raise ValueError(f"vehicle must be one of {VEHICLES}, got {vehicle!r}")
+    kw = dict(sample_time=sample_time, n_sub=n_sub, current=current, waves=waves, seed=seed)
+    inputs = dict(rpm=rpm if rpm is not None else PRESET_INFO[vehicle]["rpm_max"],
+                  seconds=seconds if seconds is not None else DEFAULT_SECONDS[kind],
+                  approach_s=approach if kind != "speed" else 0.0)
+    if kind == "speed":
+        res, tr = speed_trial(vehicle, inputs["rpm"], inputs["seconds"], **kw)
+    elif kind == "turn":
+        inputs["rudder_deg"] = 15.0 if rudder is None else rudder
+        res, tr = turn_trial(vehicle, inputs["rpm"], inputs["rudder_deg"], inputs["seconds"], approach, **kw)
+    elif kind == "pitch":
+        inputs["stern_deg"] = stern
+        res, tr = pitch_trial(vehicle, inputs["rpm"], stern, inputs["seconds"], approach, **kw)
     else:
-        inputs["rudder_deg"] = 10.0 if args.rudder is None else args.rudder
-        inputs["heading_deg"] = args.heading
-        res, tr = zigzag_trial(args.vehicle, inputs["rpm"], inputs["rudder_deg"], args.heading, inputs["seconds"],
-                               args.approach, **kw)
-    os.makedirs(args.out, exist_ok=True)
+        inputs["rudder_deg"] = 10.0 if rudder is None else rudder
+        inputs["heading_deg"] = heading
+        res, tr = zigzag_trial(vehicle, inputs["rpm"], inputs["rudder_deg"], heading, inputs["seconds"], approach, **kw)
     record = dict(
-        trial=args.kind,
-        vehicle=args.vehicle,
-        preset=PRESET_INFO[args.vehicle],
-        inputs=inputs,
-        ocean=dict(current=args.current, waves=args.waves, seed=args.seed,
-                   current_speed_mps=0.2 if args.current else 0.0, hs_m=0.5 if args.waves else 0.0,
-                   tp_s=3.5 if args.waves else None),
-        integrator=dict(method="RK4", order=4, sample_time_s=args.sample_time, n_sub=args.n_sub,
-                        substep_s=args.sample_time / args.n_sub),
-        units="SI; angles in degrees where the key says deg",
-        results=res,
-        versions=_versions(),
+        trial=kind, vehicle=vehicle, preset=PRESET_INFO[vehicle], inputs=inputs,
+        ocean=dict(current=current, waves=waves, seed=seed, current_speed_mps=0.2 if current else 0.0,
+                   hs_m=0.5 if waves else 0.0, tp_s=3.5 if waves else None),
+        integrator=dict(method="RK4", order=4, sample_time_s=sample_time, n_sub=n_sub, substep_s=sample_time / n_sub),
+        units="SI; angles in degrees where the key says deg", results=res, versions=versions(),
     )
-    path = os.path.join(args.out, f"maneuver_{args.kind}.json")
-    _write_json_atomic(path, record)
-    print(json.dumps(res, indent=2))
-    print(f"wrote {path}")
-    if not args.no_figure:
-        png = os.path.join(args.out, f"maneuver_{args.kind}.png")
-        name = PRESET_INFO[args.vehicle]["name"]
-        _figure(args.kind, res, tr, f"{name}: {args.kind} trial at {inputs['rpm']:.0f} rpm", png)
-        print(f"wrote {png}")
-    return 0
+    return record, res, tr
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    return run(args)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+def figure(kind: str, vehicle: str, record: dict, res: dict, tr: dict):
+    """The trial's figure."""
+    name = PRESET_INFO[vehicle]["name"]
+    return _figure(kind, res, tr, f"{name}: {kind} trial at {record['inputs']['rpm']:.0f} rpm", None)

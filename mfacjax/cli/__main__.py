@@ -1,0 +1,5 @@
+import sys
+
+from mfacjax.cli import main
+
+sys.exit(main())

@@ -1,0 +1,172 @@
+"""Argument types and checks shared by every command: each option is checked before any work, an
+error names the option and its allowed range, and a refused command leaves nothing behind.
+
+No JAX import at module level: ``mfacjax --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+
+def int_at_least(lo: int, option: str):
+    """An argparse type: an integer ``>= lo``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be an integer >= {lo}, got {text!r}") from None
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"{option} must be an integer >= {lo}, got {value}")
+        return value
+
+    return parse
+
+
+def finite_float(option: str, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False):
+    """An argparse type: a finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be a number, got {text!r}") from None
+        if not math.isfinite(v) or v < lo or v > hi or (lo_open and v == lo):
+            rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"{option} must be a finite number in {rng}, got {text!r}")
+        return v
+
+    return parse
+
+
+def angle_deg(option: str):
+    """An argparse type: an angle in (−90, 90) degrees."""
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} must be a number of degrees, got {text!r}") from None
+        if not (-90.0 < v < 90.0):
+            raise argparse.ArgumentTypeError(f"{option} must lie in (-90, 90) degrees, got {text}")
+        return v
+
+    return parse
+
+
+def check_out_dir(parser: argparse.ArgumentParser, out: str, option: str = "--out") -> Path:
+    """``--out`` must be a directory that exists or can be created, and be writable. Checked by
+    making (and removing) a probe directory in the nearest existing ancestor, so nothing is left
+    behind when it fails and nothing is created when it succeeds."""
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        parser.error(f"{option} must be a directory, but {out!r} is a file")
+    probe = path
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        parser.error(f"{option} {out!r} cannot be created: {str(probe)!r} is not a directory")
+    try:
+        tmp = tempfile.mkdtemp(dir=probe, prefix=".mfacjax-probe-")
+        os.rmdir(tmp)
+    except OSError as exc:
+        parser.error(f"{option} {out!r} is not writable ({exc.strerror or exc} in {str(probe)!r})")
+    return path
+
+
+def add_common(p: argparse.ArgumentParser, *, scenario: str | None, out: str = "results", set_help: str | None = None) -> None:
+    """The options every scenario command shares: ``--scenario`` (unless positional),
+    ``--set``, ``--gains``, ``--dtype``, ``--out``, ``--no-plot`` (alias ``--no-figure``)."""
+    if scenario is not None:
+        p.add_argument("--scenario", default=scenario,
+                       help=f"a registered scenario (default {scenario}) or package.module:factory (a scenario of your own)")
+    p.add_argument("--set", action="append", default=[], metavar="[CONTROLLER:]PATH=VALUE", dest="settings",
+                   help=set_help or "set one params leaf by its dotted path, e.g. heading.controller.lam=0.5 or "
+                                    "sea.current_direction=1.0 (repeatable; CONTROLLER: limits it to one controller); "
+                                    "an unknown path or an out-of-range value is refused before anything runs")
+    p.add_argument("--gains", metavar="FILE", default=None,
+                   help="a gains.json written by 'mfacjax tune' (DIR/gains.json): its gains by dotted path")
+    p.add_argument("--dtype", choices=["float32", "float64"], default="float32", help="floating-point precision (default float32)")
+    p.add_argument("--out", default=out, help=f"output directory (default: {out})")
+    p.add_argument("--no-plot", "--no-figure", action="store_true", dest="no_plot", help="write no figure")
+
+
+def scenario_of(parser: argparse.ArgumentParser, name: str, **options: Any):
+    """The scenario ``name`` with factory ``options``, or a parser error naming it."""
+    from mfacjax import scenarios
+
+    try:
+        return scenarios.get(name, **options)
+    except TypeError as exc:
+        parser.error(f"scenario {name!r} does not take that option ({exc})")
+    except ValueError as exc:
+        parser.error(str(exc))
+
+
+def set_dtype(args: argparse.Namespace) -> None:
+    if getattr(args, "dtype", None) == "float64":
+        import jax
+
+        jax.config.update("jax_enable_x64", True)
+
+
+def overrides(parser: argparse.ArgumentParser, args: argparse.Namespace, sc: Any, controllers: tuple[str, ...], *,
+              steps: int | None = None):
+    """The ``--gains`` file and the ``--set`` settings, parsed and checked against ``sc`` and
+    ``controllers`` (paths, ranges, scenario of the gains file) before anything runs."""
+    from mfacjax.studies.settings import GainsFile, Overrides, Setting
+
+    try:
+        settings = tuple(Setting.parse(s) for s in args.settings)
+    except ValueError as exc:
+        parser.error(str(exc))
+    gains = None
+    if args.gains is not None:
+        try:
+            gains = GainsFile.read(args.gains)
+        except ValueError as exc:
+            parser.error(f"--gains {args.gains!r}: {exc}")
+    ov = Overrides(settings, gains)
+    try:
+        ov.check(sc, controllers, steps=steps, dtype=args.dtype)
+    except ValueError as exc:
+        parser.error(str(exc))
+    return ov
+
+
+def controllers_of(parser: argparse.ArgumentParser, sc: Any, text: str | None, default: tuple[str, ...]) -> tuple[str, ...]:
+    """``--controllers a,b`` checked against the scenario's table."""
+    if text is None:
+        return default
+    ctrl = tuple(c.strip() for c in text.split(",") if c.strip())
+    for c in ctrl:
+        if c not in sc.controller_names:
+            parser.error(f"--controllers: {c!r} is not a controller of scenario {sc.name!r} ({', '.join(sc.controller_names)})")
+    if not ctrl:
+        parser.error("--controllers: no controller named")
+    return ctrl
+
+
+def progress(total: int, desc: str):
+    """A tqdm bar on a terminal, one plain line per item otherwise: ``(tick(name), close())``."""
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc=desc, unit="run")
+        return lambda name, *_: (bar.set_postfix_str(name), bar.update(1)), bar.close
+    count = [0]
+
+    def line(name: str, *_: Any) -> None:
+        count[0] += 1
+        print(f"{desc}: {count[0]}/{total} {name} done", file=sys.stderr, flush=True)
+
+    return line, lambda: None
+
+
+def figure_line(desc: str):
+    """A progress callback printing one line per figure written."""
+    return lambda name: print(f"{desc}: drawing {name}", file=sys.stderr, flush=True)

@@ -1,0 +1,52 @@
+"""``mfacjax demo``: the main job — the AUV mission (scenario ``lv2`` unless ``--scenario``):
+every controller in the multi closed-loop autopilot, Monte Carlo over seeds, trials on the
+repeated path; ``DIR/lv2.{json,npz}`` and the figures."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mfacjax.cli import _args as A
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=A.int_at_least(1, "--seeds"), default=None, help="Monte Carlo seeds (default: the scenario's, 32)")
+    p.add_argument("--trials", type=A.int_at_least(1, "--trials"), default=None, help="trials J on the repeated path (default 3)")
+    p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed (default 0)")
+    p.add_argument("--steps", type=A.int_at_least(100, "--steps"), default=None, help="horizon K (default: the scenario's, 4200 at T = 0.1 s)")
+    p.add_argument("--controllers", default=None, help="comma-separated controllers (default: all of the scenario's)")
+    A.add_common(p, scenario="lv2")
+
+
+def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    out = A.check_out_dir(parser, args.out)
+    A.set_dtype(args)
+    sc = A.scenario_of(parser, args.scenario)
+    if sc.study != "lv2":
+        parser.error(f"--scenario {args.scenario!r}: demo runs guidance missions (study lv2); use 'mfacjax reproduce {args.scenario}'")
+    ctrl = A.controllers_of(parser, sc, args.controllers, sc.controller_names)
+    ov = A.overrides(parser, args, sc, ctrl, steps=args.steps)
+    from mfacjax.studies.lv2 import run_lv2
+
+    seeds = args.seeds or sc.option("seeds", 32)
+    trials = args.trials or sc.option("trials", 3)
+    steps = args.steps or sc.steps
+    count = [0]
+
+    def tick(name, wall):
+        count[0] += 1
+        print(f"{sc.name}: {count[0]}/{len(ctrl)} {sc.labels[name]} done ({seeds} seeds x {trials} trials, {wall:.1f} s)",
+              file=sys.stderr, flush=True)
+
+    print(f"{sc.name}: {len(ctrl)} controllers, {seeds} seeds, {trials} trials, K = {steps} ({steps * sc.sample_time:.0f} s) ...",
+          file=sys.stderr, flush=True)
+    result = run_lv2(sc, seeds=seeds, trials=trials, seed=args.seed, steps=steps, dtype=args.dtype, controllers=ctrl,
+                     overrides=ov, progress=tick)
+    paths = result.save(out, plot=not args.no_plot, progress=A.figure_line(sc.name))
+    print(f"{sc.name}: wrote {', '.join(str(p) for p in paths.values())}")
+    fixed = [sc.labels[c] for c in ctrl if not sc.controller(c).data_model]
+    if fixed:
+        print(f"fixed-gain (no data model, nothing adapts): {', '.join(fixed)}")
+    print(result.table())
+    return 0

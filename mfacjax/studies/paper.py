@@ -1,0 +1,215 @@
+"""The paper's benchmark studies (docs/equations.md §6): :func:`run_paper` — every controller of a
+benchmark scenario over Monte Carlo seeds (``mfacjax reproduce scenario1|scenario2``) — and
+:func:`run_observer` — the observer study: every controller under each disturbance variant,
+repeated trials, learning across them (``mfacjax reproduce observer``).
+
+Summaries come from :func:`mfacjax.sim.summarize_metrics` (over valid seeds, failures counted by
+status); the configuration record holds the scenario's own description, every params leaf by
+path of every controller, the command and the versions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import numpy as np
+
+from mfacjax._io import command, versions
+from mfacjax._validate import check_int
+from mfacjax.metrics import METRIC_DEFINITIONS
+from mfacjax.scenarios import Scenario
+from mfacjax.scenarios.paper import BENCHMARK_TRACKING, noise_record
+from mfacjax.sim import SaveAt, run_trials, seed_keys, simulate, summarize_metrics
+from mfacjax.studies.result import StudyResult
+from mfacjax.studies.settings import Overrides, params_record
+
+RECORD_MODES = ("full", "metrics")
+
+
+def check_sizes(seeds: int, steps: int, seed: int, record: str = "full") -> None:
+    """The checks every study shares: seeds ≥ 1, steps ≥ 1, seed ≥ 0, the record mode."""
+    check_int("seeds", seeds, 1)
+    check_int("steps", steps, 1)
+    check_int("seed", seed, 0)
+    if record not in RECORD_MODES:
+        raise ValueError(f"record must be one of {RECORD_MODES}, got {record!r}")
+
+
+def _bench_traj(o):
+    return (o.y, o.u, o.phi, o.y_next)
+
+
+def _observer_traj(o):
+    return (o.y, o.u, o.phi, o.y_next, o.dhat, o.d, o.increment)
+
+
+def controller_record(loop: Any, params: Any) -> dict[str, Any]:
+    """The controller's windows and gains as the paper states them (from the params that ran)."""
+    c = loop.loop.loop.controller if hasattr(loop, "loop") else None
+    p = params.controller
+    out: dict[str, Any] = {}
+    if c is not None and hasattr(c, "Ly"):
+        out.update(name=c.name, Ly=c.Ly, Lu=c.Lu)
+    out.update(
+        **{"lambda": float(p.lam), "rho": [float(r) for r in p.rho], "mu": float(p.pg.mu), "eta": float(p.pg.eta),
+           "epsilon": float(p.pg.eps), "phi1": [float(x) for x in p.pg.phi1]})
+    return out
+
+
+def _config(sc: Scenario, *, seeds: int, steps: int, seed: int, dtype: str, record: str, overrides: Overrides,
+            params: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    noise = noise_record(sc.option("snr_db"), sc.reference(steps))[1] if sc.reference is not None and sc.option("snr_db", None) is not None \
+        else {"snr_db": None, "noise_std": 0.0}
+    g = sc.option("gains")
+    return {
+        **sc.describe(), "steps": steps, "seeds": seeds, "seed": seed, **extra,
+        "gains": None if g is None else {k: getattr(g, k) for k in ("lam", "rho", "mu", "eta", "eps", "phi_p1")},
+        "settings": [str(s) for s in overrides.all], "gains_file": None if overrides.gains is None else overrides.gains.source,
+        "noise": noise, "y_bound": sc.option("y_bound"),
+        "lost_tracking": dataclasses.asdict(BENCHMARK_TRACKING) if sc.option("tracking", True) else None,
+        "dtype": dtype, "record": record, "metric_definitions": METRIC_DEFINITIONS,
+        "params": params, "command": command(), "versions": versions(),
+    }
+
+
+def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None = None, record: str = "full",
+              dtype: str = "float32", controllers: tuple[str, ...] | None = None, overrides: Overrides = Overrides(),
+              progress=None) -> StudyResult:
+    """Every controller of ``sc`` (default: all) on the same ``seeds`` Monte Carlo seeds.
+    ``record="metrics"`` keeps per-seed metrics and status only (no trajectories, no figure)."""
+    K = sc.steps if steps is None else steps
+    check_sizes(seeds, K, seed, record)
+    ctrl = sc.controller_names if controllers is None else tuple(controllers)
+    keys = seed_keys(seed, seeds)
+    y_ref = sc.reference(K)
+    arrays: dict[str, np.ndarray] = {"y_ref": np.asarray(y_ref)}
+    schemes: dict[str, Any] = {}
+    recorded: dict[str, Any] = {}
+    for name in ctrl:
+        loop, params, xs = sc.build(name, steps=K, dtype=dtype)
+        params = overrides.apply(name, params)
+        recorded[name] = params_record(params)
+        save = SaveAt(fn=_bench_traj) if record == "full" else SaveAt(steps=False)
+        r = jax.device_get(simulate(loop, params, keys, xs, save=save))
+        if r.trajectory is not None:
+            y, u, phi, y_next = r.trajectory
+            arrays[f"y_{name}"] = np.concatenate([y, y_next[:, -1:]], axis=1)
+            arrays[f"u_{name}"] = u
+            arrays[f"phi_{name}"] = phi
+        arrays[f"pivot_{name}"] = np.asarray(loop.loop.loop.controller.pivot)
+        arrays[f"status_{name}"] = np.asarray(r.status)
+        arrays[f"k_fail_{name}"] = np.asarray(r.k_fail)
+        for m, v in r.metrics.items():
+            arrays[f"{m}_{name}"] = np.asarray(v)
+        schemes[name] = {"controller": controller_record(loop, params), "metrics": summarize_metrics(r.metrics, r.status)}
+        if progress is not None:
+            progress(name)
+    summary = {"study": sc.name,
+               "config": _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record=record, overrides=overrides,
+                                 params=recorded, plant="paper"),
+               "schemes": schemes}
+    figures = {}
+    if record == "full":
+        from mfacjax.figures.paper import plot_benchmark
+
+        noise = "no disturbance" if sc.option("snr_db") is None else f"white noise, SNR {sc.option('snr_db'):g} dB"
+        figures[f"{sc.name}.png"] = lambda: plot_benchmark(arrays, ctrl, title=f"{sc.name}: {noise}", labels=sc.labels)
+    return StudyResult(sc.name, summary, arrays, figures, table_fn=paper_table)
+
+
+def paper_table(summary: dict[str, Any]) -> str:
+    seeds = summary["config"]["seeds"]
+    lines = []
+    for name, res in summary["schemes"].items():
+        m = res["metrics"]
+        r = m["rmse"]
+        rmse = "None (every seed failed)" if _missing(r["mean"]) else f"{r['mean']:.5f} ± {r['std']:.5f}"
+        why = ", ".join(f"{k} {v}" for k, v in m["failures"].items() if v)
+        lines.append(f"  {name:5s} RMSE = {rmse}  failed {m['failed']}/{seeds}" + (f" ({why})" if why else ""))
+    return "\n".join(lines)
+
+
+def _missing(v: Any) -> bool:
+    return v is None or (isinstance(v, float) and v != v)
+
+
+def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | None = None, trials: int | None = None,
+                 dtype: str = "float32", controllers: tuple[str, ...] | None = None, variants: tuple[str, ...] | None = None,
+                 overrides: Overrides = Overrides(), progress=None) -> StudyResult:
+    """The observer study: every controller under each variant (disturbance) of ``sc``, ``trials``
+    repetitions of the same task; only a controller with learning (γ > 0) learns across them."""
+    K = sc.steps if steps is None else steps
+    J = sc.option("trials", 10) if trials is None else trials
+    check_sizes(seeds, K, seed)
+    check_int("trials", J, 1)
+    ctrl = sc.controller_names if controllers is None else tuple(controllers)
+    dists = sc.variants if variants is None else tuple(variants)
+    keys = seed_keys(seed, seeds)
+    arrays: dict[str, np.ndarray] = {"y_ref": np.asarray(sc.reference(K))}
+    results: dict[str, Any] = {}
+    recorded: dict[str, Any] = {}
+    lead, q_window = sc.option("lead", 3), sc.option("q_window", 5)
+    for dist in dists:
+        results[dist] = {}
+        for name in ctrl:
+            loop, params, xs = sc.build(name, steps=K, dtype=dtype, variant=dist)
+            params = overrides.apply(name, params)
+            recorded[f"{dist}/{name}"] = params_record(params)
+            tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=loop.learner(lead=lead, q_window=q_window),
+                                           save=SaveAt(fn=_observer_traj)))
+            y, u, phi, y_next, dhat, d, inc = tr.last.trajectory
+            tag = f"{dist}_{name}"
+            arrays[f"y_{tag}"] = np.concatenate([y, y_next[:, -1:]], axis=1)
+            arrays[f"u_{tag}"] = u
+            arrays[f"dhat_{tag}"] = dhat
+            arrays[f"resid_{tag}"] = y_next - y - inc  # what d̂ estimates: y(k+1) − y(k) − φ̂ᵀΔH(k)
+            arrays[f"phi_{tag}"] = phi
+            arrays[f"f_ff_{tag}"] = np.asarray(tr.learned[0])
+            arrays[f"rmse_trials_{tag}"] = tr.metrics["rmse"]
+            arrays[f"status_{tag}"] = tr.status[:, -1]
+            arrays[f"k_fail_{tag}"] = tr.k_fail[:, -1]
+            arrays[f"status_trials_{tag}"] = tr.status
+            arrays[f"d_{dist}"] = d
+            ok = np.all(tr.status == 0, axis=1)
+            status_any = np.where(ok, 0, np.max(tr.status, axis=1))
+            obs = loop.loop.loop.observer
+            results[dist][name] = {
+                "controller": controller_record(loop, params),
+                "observer": None if obs is None else {
+                    "model": obs.model, "gains": obs.gains, "limiter": obs.limiter,
+                    **{f: float(getattr(params.observer, f)) for f in ("omega0", "gamma", "b0")}},
+                "metrics_last_trial": summarize_metrics({n: v[:, -1] for n, v in tr.metrics.items()}, status_any),
+                "metrics_first_trial": summarize_metrics({n: v[:, 0] for n, v in tr.metrics.items()}, status_any),
+                "rmse_per_trial_mean": np.mean(tr.metrics["rmse"][ok], axis=0).tolist() if ok.any() else None,
+                "rmse_per_trial_std": np.std(tr.metrics["rmse"][ok], axis=0).tolist() if ok.any() else None,
+            }
+            if progress is not None:
+                progress(tag)
+    disturbances = dict(sc.option("disturbances", ()))
+    summary = {
+        "study": sc.name,
+        "config": _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record="full", overrides=overrides, params=recorded,
+                          plant="paper", trials=J,
+                          learning={k: sc.option(k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
+                          disturbances=[{"kind": d, **disturbances.get(d, {})} for d in dists]),
+        "results": results,
+    }
+    from mfacjax.figures.paper import plot_observer
+
+    figures = {f"{sc.name}.png": lambda: plot_observer(arrays, list(dists), ctrl, labels=sc.labels,
+                                                       title=f"Observer study: last of {J} trials, {seeds} seeds")}
+    return StudyResult(sc.name, summary, arrays, figures, table_fn=observer_table)
+
+
+def observer_table(summary: dict[str, Any]) -> str:
+    seeds = summary["config"]["seeds"]
+    lines = []
+    for dist, rows in summary["results"].items():
+        for name, res in rows.items():
+            m = res["metrics_last_trial"]
+            mean = m["rmse"]["mean"]
+            lines.append(f"  {dist:12s} {name:10s} RMSE(last trial) = {'None' if _missing(mean) else f'{mean:.5f}'}  "
+                         f"failed {m['failed']}/{seeds}")
+    return "\n".join(lines)

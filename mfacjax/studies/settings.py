@@ -1,0 +1,250 @@
+"""What a user changes in a scenario's params tree, checked before anything runs: ``--set
+PATH=VALUE`` and ``--gains FILE``, and the record of the params that ran.
+
+* A **setting** is ``[CONTROLLER:]PATH=VALUE``: the params leaf at the dotted ``PATH`` (e.g.
+  ``heading.controller.lam``, ``sea.current_direction``, ``controller.rho.*`` for every element)
+  set to ``VALUE`` in every controller of the scenario that has that path, or only in
+  ``CONTROLLER``. A path that no controller has, a value outside the declared range, or a
+  non-finite value is refused by name (``ValueError``).
+* A **gains file** is the ``gains.json`` that ``mfacjax tune`` writes:
+  ``{"scenario": name, "controller": name | null, "gains": {"<dotted path>": value, …}}``.
+  It applies to its controller (every controller when ``null``), and must belong to the scenario
+  it is used with.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mfacjax.tuning import paths as P
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    """One ``[CONTROLLER:]PATH=VALUE`` (``controller`` ``None``: every controller with the path)."""
+
+    path: str
+    value: float
+    controller: str | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> "Setting":
+        if "=" not in text:
+            raise ValueError(f"--set {text!r}: expected PATH=VALUE (e.g. heading.controller.lam=0.5)")
+        lhs, _, rhs = text.partition("=")
+        ctrl, _, path = lhs.rpartition(":")
+        path = path.strip()
+        if not path:
+            raise ValueError(f"--set {text!r}: no parameter path before '='")
+        try:
+            value = float(rhs)
+        except ValueError:
+            raise ValueError(f"--set {path}: {rhs!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ValueError(f"--set {path}: the value must be finite, got {rhs.strip()!r}")
+        return cls(path, value, ctrl.strip() or None)
+
+    def __str__(self) -> str:
+        return f"{self.controller + ':' if self.controller else ''}{self.path}={self.value:g}"
+
+
+def leaf_paths(tree: Any) -> list[str]:
+    """Every leaf of a params tree as a dotted path (``controller.rho.0`` …)."""
+    out = []
+    for kp, _ in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        parts = []
+        for k in kp:
+            parts.append(str(getattr(k, "name", getattr(k, "key", getattr(k, "idx", k)))))
+        out.append(".".join(parts))
+    return out
+
+
+def _expand(params: Any, path: str) -> list[tuple]:
+    """The tuple paths a dotted path addresses: ``a.b.*`` every element of the sequence at ``a.b``."""
+    if path.endswith(".*"):
+        base = P.as_path(path[:-2])
+        node = P.get(params, base)
+        if not isinstance(node, (tuple, list)):
+            raise ValueError(f"{path!r}: '.*' needs a sequence at {path[:-2]!r}")
+        return [base + (i,) for i in range(len(node))]
+    return [P.as_path(path)]
+
+
+def _close(params: Any, path: str) -> str:
+    names = leaf_paths(params)
+    near = difflib.get_close_matches(path, names, n=3, cutoff=0.5)
+    return f"; did you mean {', '.join(near)}?" if near else ""
+
+
+def set_value(params: Any, path: str, value: float, *, what: str = "--set") -> Any:
+    """``params`` with the leaf (or every element, ``.*``) at the dotted ``path`` set to ``value``,
+    checked against its declared range (``ValueError`` naming the path and the range)."""
+    if not math.isfinite(float(value)):
+        raise ValueError(f"{what} {path}: the value must be finite, got {value!r}")
+    try:
+        targets = _expand(params, path)
+        for t in targets:
+            leaf = P.get(params, t)
+            if jax.tree.structure(leaf).num_leaves != 1 or not hasattr(leaf, "dtype"):
+                raise ValueError(f"{what} {path}: the path holds a subtree, not one parameter; name a leaf "
+                                 f"({', '.join(p for p in leaf_paths(leaf)[:4])} …)")
+            if np.ndim(leaf):
+                raise ValueError(f"{what} {path}: the parameter has shape {np.shape(leaf)}; only scalars can be set")
+    except ValueError as exc:
+        if "unknown gain path" in str(exc):
+            raise ValueError(f"{what} {path}: unknown parameter path{_close(params, path)}") from None
+        raise
+    for t in targets:
+        try:
+            interval = P.constraint(params, t)
+        except ValueError:
+            interval = None
+        if interval is not None:
+            interval.check(f"{what} {path}", np.asarray(value))
+        leaf = P.get(params, t)
+        params = P.set(params, t, jnp.asarray(value, leaf.dtype))
+    return params
+
+
+@dataclasses.dataclass(frozen=True)
+class GainsFile:
+    """A parsed ``gains.json`` (see the module docstring)."""
+
+    scenario: str
+    controller: str | None
+    gains: tuple[tuple[str, float], ...]
+    source: str = ""
+
+    @classmethod
+    def read(cls, path: str | Path) -> "GainsFile":
+        """Parse and check ``path``: JSON, the keys, finite numbers (``ValueError`` by name)."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except OSError as exc:
+            raise ValueError(f"cannot read it ({exc.strerror})") from None
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"not JSON ({exc})") from None
+        if isinstance(data, dict) and isinstance(data.get("tuned"), dict) and "gains" not in data:
+            # a tune.json of earlier versions: its tuned gains by path
+            data = {"scenario": data.get("scenario"), "controller": data["tuned"].get("controller"), "gains": data["tuned"].get("gains")}
+            if isinstance(data["gains"], dict):
+                from mfacjax.studies.tune import scalar_gains
+
+                data["gains"] = scalar_gains(data["gains"]) if all(_number_like(v) for v in data["gains"].values()) else data["gains"]
+        if not isinstance(data, dict) or not isinstance(data.get("gains"), dict) or not isinstance(data.get("scenario"), str):
+            raise ValueError("not a gains.json: expected {\"scenario\": name, \"controller\": name or null, "
+                             "\"gains\": {\"<dotted path>\": value, …}} (mfacjax tune writes one into its --out)")
+        gains = []
+        for k, v in data["gains"].items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+                raise ValueError(f"gain {k!r} must be a finite number, got {v!r}")
+            gains.append((str(k), float(v)))
+        if not gains:
+            raise ValueError("no gains in the file")
+        ctrl = data.get("controller")
+        if ctrl is not None and not isinstance(ctrl, str):
+            raise ValueError(f"'controller' must be a name or null, got {ctrl!r}")
+        return cls(data["scenario"], ctrl, tuple(gains), str(path))
+
+    def settings(self) -> tuple[Setting, ...]:
+        return tuple(Setting(p, v, self.controller) for p, v in self.gains)
+
+
+def _number_like(v: Any) -> bool:
+    try:
+        return bool(np.all(np.isfinite(np.asarray(v, float))))
+    except (TypeError, ValueError):
+        return False
+
+
+def _kin(name: str) -> str | None:
+    """The family of a registered scenario (``None`` if it is not one)."""
+    from mfacjax import scenarios
+
+    try:
+        return scenarios.get(name).kin
+    except (ValueError, TypeError):
+        return None
+
+
+def write_gains(path: str | Path, scenario: str, controller: str | None, gains: dict[str, float], **extra: Any) -> Path:
+    """Write a ``gains.json`` (atomically)."""
+    from mfacjax._io import write_json
+
+    return write_json(path, {"scenario": scenario, "controller": controller, "gains": {k: float(v) for k, v in gains.items()}, **extra})
+
+
+@dataclasses.dataclass(frozen=True)
+class Overrides:
+    """The user's changes to a scenario's params: ``--gains`` first, then each ``--set``."""
+
+    settings: tuple[Setting, ...] = ()
+    gains: GainsFile | None = None
+
+    @property
+    def all(self) -> tuple[Setting, ...]:
+        return (self.gains.settings() if self.gains is not None else ()) + self.settings
+
+    def apply(self, controller: str, params: Any) -> Any:
+        for s in self.all:
+            if s.controller is None or s.controller == controller:
+                params = set_value(params, s.path, s.value)
+        return params
+
+    def applied(self, controller: str) -> dict[str, float]:
+        """``{path: value}`` that :meth:`apply` sets in ``controller``'s params."""
+        return {s.path: s.value for s in self.all if s.controller is None or s.controller == controller}
+
+    def check(self, scenario: Any, controllers: tuple[str, ...], *, steps: int | None = None, dtype: Any = "float32") -> None:
+        """Refuse, before anything runs, a gains file of another scenario or controller, a
+        controller prefix not in the run, a path that none of ``controllers`` has and an
+        out-of-range value (``ValueError`` naming it). Builds the params only (no simulation)."""
+        if self.gains is not None:
+            g = self.gains
+            if g.scenario != scenario.name and _kin(g.scenario) != scenario.kin:
+                raise ValueError(f"--gains {g.source!r}: the gains are for scenario {g.scenario!r}, not {scenario.name!r}")
+            if g.controller is not None and g.controller not in controllers:
+                raise ValueError(f"--gains {g.source!r}: the gains are for controller {g.controller!r}, which this run "
+                                 f"does not include ({', '.join(controllers)})")
+        for s in self.all:
+            if s.controller is not None and s.controller not in scenario.controller_names:
+                raise ValueError(f"--set {s}: controller must be one of {scenario.controller_names}, got {s.controller!r}")
+        hit: dict[Setting, bool] = {s: False for s in self.all}
+        errors: dict[Setting, str] = {}
+        for c in controllers:
+            params = scenario.build(c, steps=min(steps or scenario.steps, 2), dtype=dtype).params
+            for s in self.all:
+                if s.controller is not None and s.controller != c:
+                    continue
+                try:
+                    params = set_value(params, s.path, s.value)
+                    hit[s] = True
+                except ValueError as exc:
+                    if "unknown parameter path" in str(exc):
+                        errors.setdefault(s, str(exc))
+                        continue
+                    raise
+            if scenario.check is not None:
+                scenario.check(params)
+        for s, ok in hit.items():
+            if not ok:
+                raise ValueError(errors.get(s, f"--set {s.path}: no controller of this run has that path") +
+                                 f" (controllers {', '.join(controllers if s.controller is None else (s.controller,))})")
+
+
+def params_record(params: Any) -> dict[str, Any]:
+    """Every leaf of ``params`` by dotted path (scalars as numbers, arrays as lists): the record of
+    what ran."""
+    from mfacjax._io import jsonable
+
+    leaves = jax.tree.leaves(params)
+    return {p: jsonable(np.asarray(v)) for p, v in zip(leaf_paths(params), leaves)}

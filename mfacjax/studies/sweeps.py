@@ -1,0 +1,143 @@
+"""Sweeps of a scenario's parameters: ``--sweep SPEC`` addresses a params leaf by its dotted path
+(:mod:`mfacjax.tuning.paths`):
+
+* ``path=lo:hi:n`` — ``n`` values from ``lo`` to ``hi`` (``linspace``); ``path=v1,v2,…`` — a list;
+* ``path*=lo:hi:n`` / ``path*=f1,f2`` — factors on the nominal value (``vehicle.mass*=0.7:1.3:3``);
+* several sweeps form a grid (every combination); ``lhs=M`` draws ``M`` points of a Latin
+  hypercube over the ``lo:hi`` ranges instead (one stratum per point and axis).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mfacjax.scenarios import Scenario
+from mfacjax.tuning.paths import as_path, path_name
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """One swept parameter: ``path`` in the params tree, ``values`` (absolute, or factors on the
+    nominal value when ``relative``), and for a Latin hypercube its range ``(lo, hi)``."""
+
+    path: tuple
+    values: tuple[float, ...]
+    relative: bool = False
+    bounds: tuple[float, float] | None = None
+
+    @property
+    def name(self) -> str:
+        return path_name(self.path) + ("*" if self.relative else "")
+
+
+def parse_sweep(spec: str) -> Sweep:
+    """``path=lo:hi:n``, ``path=lo:hi`` (range for ``--lhs``), ``path=v1,v2,…``; ``*=`` for factors."""
+    if "=" not in spec:
+        raise ValueError(f"--sweep {spec!r}: expected PATH=LO:HI:N, PATH=V1,V2,… or PATH*=… (factors on the nominal value)")
+    path, _, rhs = spec.partition("=")
+    relative = path.endswith("*")
+    path = path.rstrip("*").strip()
+    if not path:
+        raise ValueError(f"--sweep {spec!r}: no parameter path before '='")
+
+    def num(t: str) -> float:
+        try:
+            v = float(t)
+        except ValueError:
+            raise ValueError(f"--sweep {spec!r}: {t!r} is not a number") from None
+        if not math.isfinite(v):
+            raise ValueError(f"--sweep {spec!r}: {t!r} is not finite")
+        return v
+
+    if ":" in rhs:
+        parts = rhs.split(":")
+        if len(parts) not in (2, 3):
+            raise ValueError(f"--sweep {spec!r}: a range is LO:HI:N (or LO:HI with --lhs)")
+        lo, hi = num(parts[0]), num(parts[1])
+        if lo > hi:
+            raise ValueError(f"--sweep {spec!r}: bounds reversed (LO {lo:g} > HI {hi:g})")
+        if len(parts) == 2:
+            return Sweep(as_path(path), (), relative, (lo, hi))
+        try:
+            n = int(parts[2])
+        except ValueError:
+            raise ValueError(f"--sweep {spec!r}: N must be an integer >= 1, got {parts[2]!r}") from None
+        if n < 1 or (n == 1 and lo != hi):
+            raise ValueError(f"--sweep {spec!r}: N must be an integer >= 2 for a range (>= 1 when LO == HI), got {n}")
+        return Sweep(as_path(path), tuple(float(v) for v in np.linspace(lo, hi, n)), relative, (lo, hi))
+    values = tuple(num(t) for t in rhs.split(",") if t.strip())
+    if not values:
+        raise ValueError(f"--sweep {spec!r}: no values")
+    return Sweep(as_path(path), values, relative, None)
+
+
+def sweep_points(sweeps: tuple[Sweep, ...], lhs: int | None = None, seed: int = 0) -> np.ndarray:
+    """Points (P, D): the grid of every combination of the sweeps' values, or ``lhs`` points of a
+    Latin hypercube over their ranges (each axis cut in ``lhs`` equal strata, one point per
+    stratum, uniform inside, strata paired by independent permutations)."""
+    if not sweeps:
+        return np.zeros((1, 0))
+    if lhs is None:
+        missing = [s.name for s in sweeps if not s.values]
+        if missing:
+            raise ValueError(f"--sweep {missing[0]}: LO:HI without N needs --lhs M (or give LO:HI:N)")
+        return np.asarray(list(itertools.product(*(s.values for s in sweeps))), float)
+    if lhs < 1:
+        raise ValueError(f"--lhs must be an integer >= 1, got {lhs}")
+    missing = [s.name for s in sweeps if s.bounds is None]
+    if missing:
+        raise ValueError(f"--lhs needs a range LO:HI for every --sweep; {missing[0]} gives a list of values")
+    rng = np.random.default_rng(seed)
+    u = (np.stack([rng.permutation(lhs) for _ in sweeps], axis=1) + rng.random((lhs, len(sweeps)))) / lhs
+    lo = np.asarray([s.bounds[0] for s in sweeps])
+    hi = np.asarray([s.bounds[1] for s in sweeps])
+    return lo + (hi - lo) * u
+
+
+def apply_sweep(scenario: Scenario, params: Any, sweeps: tuple[Sweep, ...], points: np.ndarray) -> tuple[Any, Any]:
+    """``(params, params_axis)``: every swept leaf replaced by its P values (leading axis), the
+    others shared. Refuses a path that does not exist, and values outside a declared range, by name."""
+    from mfacjax.tuning import paths
+
+    if not sweeps:
+        return params, None
+    axis = jax.tree.map(lambda _: None, params)
+    for d, s in enumerate(sweeps):
+        name = paths.path_name(s.path)
+        try:
+            node = paths.get(params, s.path)
+        except ValueError as exc:
+            raise ValueError(f"--sweep {name}: unknown parameter for scenario {scenario.name!r} ({exc})") from None
+        leaves, treedef = jax.tree.flatten(node)
+        if not leaves:
+            raise ValueError(f"--sweep {name}: the path holds no parameter leaf")
+        col = points[:, d]
+        new = []
+        for leaf in leaves:
+            leaf = jnp.asarray(leaf)
+            if leaf.ndim:
+                raise ValueError(f"--sweep {name}: the parameter has shape {leaf.shape}; only scalar parameters can be swept")
+            v = col * float(leaf) if s.relative else col
+            new.append(jnp.asarray(v, leaf.dtype))
+        try:
+            interval = paths.constraint(params, s.path)
+        except ValueError:
+            interval = None
+        if interval is not None:
+            for v in new:
+                interval.check(f"--sweep {name}", np.asarray(v))
+        if scenario.check is not None:  # the parameter must act in this scenario (e.g. no amplitude without a disturbance)
+            try:
+                scenario.check(paths.set(params, s.path, jax.tree.unflatten(treedef, [v.reshape(-1)[-1] for v in new])))
+            except ValueError as exc:
+                raise ValueError(f"--sweep {name}: {exc}") from None
+        params = paths.set(params, s.path, jax.tree.unflatten(treedef, new))
+        axis = paths.set(axis, s.path, 0)
+    return params, axis

@@ -1,0 +1,336 @@
+"""The tuning study (``mfacjax tune``): gradient tuning of a scenario's gains from its
+:class:`~mfacjax.scenarios.TuningDefaults`, held-out evaluation on fresh seeds and on the
+scenario's harsher environment, a random-search baseline at equal budget, resumable;
+``DIR/tune.json``, ``DIR/tune.npz``, ``DIR/gains.json`` (the best method's gains by dotted path,
+read back by ``--gains`` of every command) and figures.
+
+Built-in defaults (docs/tuning.md): ``benchmark`` — FFDL(3,3) on the paper benchmark with white
+measurement noise at 90 dB and a sine output disturbance (0.05, period 60 steps), plants perturbed
+per seed; gains λ, one shared ρ, μ, η; cost ISE + 0.01 · effort; harsher: disturbance 0.1, 80 dB,
+plant perturbation 0.15; ``--robust`` trains over a wider distribution. ``lv2`` — the AUV
+autopilot (IESO-FFDL) on the first 1500 steps; gains λ, ρ and ω0 of the heading and pitch loops;
+cost 1e-3 · cross-track ISE [m²s] + 1e-2 · depth ISE [m²s] + 1e-2 · fin activity [rad]; harsher:
+current 0.4 m/s, H_s 1.0 m.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mfacjax import tuning
+from mfacjax._timing import time_call
+from mfacjax import scenarios
+from mfacjax._io import command, versions, write_json
+from mfacjax.scenarios import Scenario
+from mfacjax.sim import SaveAt, save_npz, simulate
+from mfacjax.studies.settings import Overrides, write_gains
+from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation
+
+@dataclasses.dataclass(frozen=True)
+class Problem:
+    """What a tuning study runs: the training loss with its loop, params and inputs, and the
+    harsher environment for the second held-out test."""
+
+    name: str
+    loss: MonteCarloLoss
+    params: Any
+    xs: Any
+    harsh_loss: MonteCarloLoss
+    harsh_params: Any
+    description: dict
+    record: Any  # SaveAt for the before/after figure
+    train_loss: MonteCarloLoss | None = None  # what training and random search minimise (None: ``loss``)
+    scenario: Any = None  # the mfacjax.scenarios.Scenario
+    controller: str = ""
+    gains: tuple[str, ...] = ()  # the scenario's default gain paths for this controller
+
+    @property
+    def training(self) -> MonteCarloLoss:
+        return self.loss if self.train_loss is None else self.train_loss
+
+
+def _siso_record(o):
+    return (o.y_next, o.u)
+
+
+def _path_record(o):
+    return (o.north, o.east, o.down, o.cross_track)
+
+
+def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = None, risk: str = "mean", dtype: str = "float32",
+            robust: bool = False, truncate: int | None = None, controller: str | None = None,
+            overrides: Overrides = Overrides()) -> Problem:
+    """The tuning problem of ``scenario`` (a name, ``module:factory`` or a :class:`Scenario`)
+    from its :class:`~mfacjax.scenarios.TuningDefaults`: the training / held-out loss (objective
+    terms, failed-seed penalty, per-seed parameter spread), the harsher test and the variant to
+    tune on. ``robust``: train over the scenario's ``robust_perturbation`` instead of the
+    held-out distribution. ``truncate``: truncated-horizon gradients, cut every that many steps
+    (:class:`mfacjax.loops.TruncateGradient`). ``overrides`` (``--set``, ``--gains``) set the
+    starting point."""
+    sc = scenarios.get(scenario)
+    d = sc.tuning
+    if d is None:
+        raise ValueError(f"scenario {sc.name!r} declares no tuning defaults (Scenario.tuning)")
+    if robust and d.robust_perturbation is None:
+        raise ValueError(f"robust training: scenario {sc.name!r} declares no robust_perturbation")
+    ctrl = controller or d.controller or sc.defaults[0]
+    K = (d.horizon or sc.steps) if horizon is None else int(horizon)
+    loop, params, xs = sc.build(ctrl, steps=K, dtype=dtype, variant=d.variant)
+    params = overrides.apply(ctrl, params)
+    dt = jnp.dtype(dtype)
+    if sc.harsh is None:
+        raise ValueError(f"scenario {sc.name!r} declares no harsher environment (Scenario.harsh)")
+    harsh = sc.harsh(params, dt)
+    obj = Objective(d.terms, risk=risk, fail_cost=d.fail_cost, ok_status=d.ok_status)
+    loss = MonteCarloLoss(loop, obj, Perturbation(d.perturbation) if d.perturbation else None, truncate=truncate)
+    harsh_loss = MonteCarloLoss(loop, obj, Perturbation(d.harsh_perturbation) if d.harsh_perturbation else None)
+    desc = {**sc.describe(), "controller": ctrl, "steps": K, "variant": d.variant,
+            "objective_terms": dict(d.terms), "plant_perturbation": dict(d.perturbation),
+            "law": "x * exp(sigma * N(0,1)) per seed", "harsh": {"perturbation": dict(d.harsh_perturbation),
+                                                                 "environment": (sc.harsh.__doc__ or "").strip()},
+            "valid_statuses": [int(s) for s in d.ok_status], "settings": [str(s) for s in overrides.all]}
+    if truncate is not None:
+        desc["gradient_truncation"] = {"every_steps": truncate, "how": "stop_gradient on the loop state every N steps, inside Metrics"}
+    train = None
+    if robust:
+        train = MonteCarloLoss(loop, obj, Perturbation(d.robust_perturbation), truncate=truncate)
+        desc["training_distribution"] = {"perturbation": dict(d.robust_perturbation), "law": "x * exp(sigma * N(0,1)) per seed",
+                                         "held_out": "the nominal distribution above (not the training one)"}
+    record = SaveAt(fn=_path_record if sc.waypoints is not None else _siso_record)
+    return Problem(sc.name, loss, params, xs, harsh_loss, harsh, desc, record, train, sc, ctrl, d.gains)
+
+
+def run(sc: Problem, gains, config: tuning.TrainConfig, *, test_seeds: int, out: Path, resume: bool = False,
+        progress: bool = True, plot: bool = True, cmd: str | None = None) -> dict:
+    """Tune, evaluate initial / tuned / random search on held-out and harsher seeds, write the
+    results into ``out``; returns the summary (the content of ``tune.json``)."""
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    res = tuning.train(sc.training, sc.params, sc.xs, gains, config, checkpoint_path=out / "tune_checkpoint.npz",
+                       resume=resume, progress=progress, fingerprint_extra={"scenario": sc.name, "description": sc.description})
+    names = list(res.gains)
+    # cost of one update in forward rollouts of the same batch (measured here, after compilation)
+    fwd_keys = tuning.train_keys(config.seed, 0, config.seeds, fresh=False)
+    forward = jax.jit(lambda p, x: sc.training(p, fwd_keys, x))
+    t_fwd = time_call(forward, sc.params, sc.xs)
+    t_grad = float(np.median(res.step_time_s[1:])) if res.step_time_s.size > 1 else math.nan
+    ratio = t_grad / t_fwd if math.isfinite(t_grad) else math.nan
+    budget = max(1, int(math.ceil(res.steps_done * (ratio if math.isfinite(ratio) else 1.0))))
+    rs = tuning.random_search(sc.training, sc.params, sc.xs, gains, budget=budget, seeds=config.seeds, seed=config.seed)
+    test = tuning.heldout_keys(config.seed, test_seeds, 1)
+    hard = tuning.heldout_keys(config.seed, test_seeds, 2)
+    entries = {}
+    for key, p in (("initial", sc.params), ("tuned", res.params), ("random_search", rs.params)):
+        h = tuning.evaluate(sc.loss, p, sc.xs, test)
+        hh = tuning.evaluate(sc.harsh_loss, _harsh(sc, p, names), sc.xs, hard)
+        tr = tuning.evaluate(sc.training, p, sc.xs, fwd_keys)
+        entries[key] = {
+            "gains": tuning.gains_of(p, names),
+            "train_cost": tr["cost"], "heldout_cost": h["cost"], "harsh_cost": hh["cost"],
+            "heldout": {k: v for k, v in h.items() if k != "per_seed"},
+            "harsh": {k: v for k, v in hh.items() if k != "per_seed"},
+        }
+    aliases = dict(sc.scenario.tuning.aliases)
+    for key in entries:
+        entries[key]["controller"] = sc.controller
+        if aliases:  # short names of the scenario's gains (the benchmark's lam, rho, mu, eta)
+            g = entries[key]["gains"]
+            entries[key]["study_gains"] = {aliases[n]: v for n, v in g.items() if n in aliases}
+
+    summary = {
+        "scenario": sc.name,
+        "config": {
+            "gains": names, "train": dataclasses.asdict(config), "test_seeds": test_seeds,
+            "objective": dataclasses.asdict(sc.loss.objective),
+            "penalty": "failed seed: P*(1 + (1 - min(k_fail, K)/K) + log1p(c/P)), P = fail_cost",
+            "scenario": sc.description,
+            "keys": "train: fold_in(fold_in(fold_in(key(seed),0),step),i); held-out: fold_in(fold_in(key(seed),1),i); "
+                    "harsh: fold_in(fold_in(key(seed),2),i)",
+            "command": cmd if cmd is not None else command(), "versions": versions(),
+        },
+        **entries,
+        "random_search": {**entries["random_search"], "candidates": int(rs.costs.size), "width_unconstrained": 2.0,
+                          "keys": "the fixed training keys of step 0 (common random numbers)"},
+        "budget": {"forward_time_s": t_fwd, "update_time_s": t_grad, "update_over_forward": ratio,
+                   "gradient_steps": res.steps_done, "forward_equivalents": budget,
+                   "rule": "random search gets ceil(steps * update_over_forward) candidates, each one forward rollout of the same seeds"},
+        "history": {"loss": res.loss, "grad_norm": res.grad_norm, "gains": {n: v for n, v in res.gains.items()},
+                    "stopped_early": res.stopped_early, "traces": res.traces},
+        "ratios": {"heldout_initial_over_tuned": entries["initial"]["heldout_cost"] / entries["tuned"]["heldout_cost"],
+                   "heldout_random_search_over_tuned": entries["random_search"]["heldout_cost"] / entries["tuned"]["heldout_cost"],
+                   "harsh_initial_over_tuned": entries["initial"]["harsh_cost"] / entries["tuned"]["harsh_cost"]},
+        "wall_s": time.perf_counter() - t_start,
+    }
+    arrays = {"loss": res.loss, "grad_norm": res.grad_norm, "random_search_costs": rs.costs,
+              "random_search_best_so_far": rs.best_so_far}
+    for n, v in res.gains.items():
+        arrays[f"gain/{n}"] = v
+    for n, v in rs.gains.items():
+        arrays[f"random_search_gain/{n}"] = v
+    traj = {}
+    one = tuning.heldout_keys(config.seed, 1, 1)
+    for key, p in (("initial", sc.params), ("tuned", res.params)):
+        r = jax.device_get(simulate(sc.loss.loop, p, one, sc.xs, save=sc.record))
+        traj[key] = [np.asarray(x)[0] for x in r.trajectory]
+        for i, x in enumerate(traj[key]):
+            arrays[f"closed_loop/{key}/{i}"] = x
+    save_npz(out / "tune.npz", arrays)
+    if plot:
+        summary["figures"] = [str(p) for p in figures(sc, summary, rs, traj, out)]
+    best = "tuned" if entries["tuned"]["heldout_cost"] <= entries["random_search"]["heldout_cost"] else "random_search"
+    summary["best"] = best
+    summary["gains_file"] = str(write_gains(out / "gains.json", sc.scenario.name, sc.controller,
+                                            scalar_gains(entries[best]["gains"]), method=best,
+                                            heldout_cost=entries[best]["heldout_cost"], command=summary["config"]["command"]))
+    write_json(out / "tune.json", summary)
+    (out / "tune_checkpoint.npz").unlink(missing_ok=True)  # the run is complete: nothing left to resume
+    return summary
+
+
+def scalar_gains(gains: dict[str, Any]) -> dict[str, float]:
+    """``{dotted path: value}`` with every vector gain split into its elements (``….rho.0``)."""
+    out: dict[str, float] = {}
+    for n, v in gains.items():
+        a = np.asarray(v, float)
+        if a.ndim == 0:
+            out[n] = float(a)
+        else:
+            base = n[:-2] if n.endswith(".*") else n
+            out.update({f"{base}.{i}": float(x) for i, x in enumerate(a.reshape(-1))})
+    return out
+
+
+def _log_panel(ax, xlabel: str, ylabel: str, title: str) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+
+
+def _harsh(sc: Problem, p: Any, names) -> Any:
+    """The harsher environment's params with the gains of ``p``."""
+    return tuning.with_gains(sc.harsh_params, tuning.gains_of(p, names))
+
+
+def figures(sc: Problem, summary: dict, rs, traj: dict, out: Path) -> list[Path]:
+    # No matplotlib.use(): it would turn off inline figures in a notebook; without a display
+    # matplotlib falls back to Agg by itself.
+    import matplotlib.pyplot as plt
+
+    from mfacjax.figures import save
+
+    h = summary["history"]
+    loss = np.asarray(h["loss"], float)
+    paths = []
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
+    a.plot(np.arange(loss.size), loss, "o-", ms=3, label="training loss (fresh seeds per step)" if summary["config"]["train"]["fresh_seeds"] else "training loss")
+    for key, c in (("initial", "k"), ("tuned", "C3"), ("random_search", "C2")):
+        a.axhline(summary[key]["heldout_cost"], color=c, ls="--", lw=1, label=f"held-out cost, {key.replace('_', ' ')}")
+    _log_panel(a, "optimizer step", "cost J (objective units)", f"{sc.name}: loss ({summary['config']['objective']['risk']} over seeds)")
+    bud = summary["budget"]["update_over_forward"]
+    x = np.arange(1, rs.best_so_far.size + 1)
+    b.plot(x, rs.best_so_far, color="C2", label="random search: best so far (train seeds)")
+    b.plot(np.arange(1, loss.size + 1) * (bud if math.isfinite(bud) else 1.0), loss, color="C0", label="gradient: training loss")
+    _log_panel(b, "budget [forward rollouts of the training batch]", "cost (objective units)",
+               f"equal budget (1 update = {bud:.1f} forward rollouts)")
+    paths.append(save(fig, out / "tune_loss.png"))
+    plt.close(fig)
+    names = list(h["gains"])
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.4), layout="constrained", squeeze=False)
+    for ax, n in zip(axes[0], names):
+        v = np.asarray(h["gains"][n], float)
+        v = v.reshape(v.shape[0], -1)
+        for j in range(v.shape[1]):
+            ax.plot(v[:, j], label=f"component {j}" if v.shape[1] > 1 else None)
+        ax.set_title(n, fontsize=9)
+        ax.set_xlabel("optimizer step")
+        ax.set_ylabel("ω0 [rad/s]" if n.endswith("omega0") else "value [-] (dimensionless gain)")
+        ax.ticklabel_format(axis="y", useOffset=False)
+        ax.grid(alpha=0.3)
+        if v.shape[1] > 1:
+            ax.legend(fontsize=7)
+    fig.suptitle(f"{sc.name}: gain trajectories")
+    paths.append(save(fig, out / "tune_gains.png"))
+    plt.close(fig)
+    if sc.scenario.waypoints is None:
+        fig, (a, e_ax, b) = plt.subplots(3, 1, figsize=(11, 8), layout="constrained", sharex=True)
+        yref = np.asarray(sc.xs.y_ref_next)
+        k = np.arange(1, yref.size + 1)
+        a.plot(k, yref, "k--", lw=1, label="y*(k)")
+        for key, c in (("initial", "C0"), ("tuned", "C3")):
+            a.plot(k, traj[key][0], color=c, lw=1, label=f"y(k), {key}")
+            e_ax.semilogy(k, np.abs(yref - traj[key][0]) + 1e-12, color=c, lw=0.8, label=f"|e(k)|, {key}")
+            b.plot(k - 1, traj[key][1], color=c, lw=1, label=f"u(k), {key}")
+        a.set_ylabel("output y [-]")
+        e_ax.set_ylabel("|y*(k) - y(k)| [-]")
+        b.set_ylabel("input u [-]")
+        b.set_xlabel("step k (T = 1)")
+        for ax in (a, e_ax, b):
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8, ncol=3)
+        a.set_title("closed loop on a held-out seed (disturbance, noise, perturbed plant): initial vs tuned gains")
+    else:
+        wp = np.asarray(sc.scenario.waypoints)
+        fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5), layout="constrained")
+        a.plot(wp[:, 1], wp[:, 0], "k--o", ms=3, lw=1, label="path")
+        t = np.arange(1, traj["initial"][0].size + 1) * sc.scenario.sample_time
+        for key, c in (("initial", "C0"), ("tuned", "C3")):
+            n, e, d, xt = traj[key]
+            a.plot(e, n, color=c, lw=1.2, label=key)
+            b.plot(t, xt, color=c, lw=1.2, label=f"cross-track, {key}")
+        a.set_xlabel("east [m]")
+        a.set_ylabel("north [m]")
+        a.set_aspect("equal", adjustable="datalim")
+        a.legend(fontsize=8)
+        a.grid(alpha=0.3)
+        a.set_title("top view, held-out seed")
+        b.set_xlabel("time [s]")
+        b.set_ylabel("horizontal distance to the path [m]")
+        b.grid(alpha=0.3)
+        b.legend(fontsize=8)
+        b.set_title("cross-track error, held-out seed")
+    paths.append(save(fig, out / "tune_closed_loop.png"))
+    plt.close(fig)
+    return paths
+
+
+def default_paths(prob: Problem) -> tuple[str, ...]:
+    """The gain paths tuned by default: the scenario's, restricted to those the tuned controller
+    has (a PID has no ``controller.lam``); else every declared gain of its attitude controllers."""
+    from mfacjax.tuning import paths as P
+
+    have = []
+    for g in prob.gains:
+        try:
+            P.get(prob.params, P.as_path(g[:-2] if g.endswith(".*") else g))
+            have.append(g)
+        except ValueError:
+            pass
+    if have:
+        return tuple(have)
+    return tuple(P.path_name(p) for p in P.tunable_paths(prob.params, lambda p: p[0] in ("controller", "heading", "pitch")))
+
+
+def table(summary: dict) -> str:
+    """The printed result of a tuning run."""
+    lines = [f"tune {summary['scenario']} ({summary['initial'].get('controller', '')}): best {summary.get('best')}, "
+             f"gains in {summary.get('gains_file')}"]
+    for key in ("initial", "tuned", "random_search"):
+        e = summary[key]
+        lines.append(f"  {key:13s} train {e['train_cost']:.5g}  held-out {e['heldout_cost']:.5g}  harsh {e['harsh_cost']:.5g}  "
+                     f"failed {e['heldout']['failed']}/{e['heldout']['seeds']}")
+    b = summary["budget"]
+    lines.append(f"  update/forward {b['update_over_forward']:.2f}; random search {summary['random_search']['candidates']} candidates")
+    if summary.get("figures"):
+        lines.append("  figures: " + ", ".join(summary["figures"]))
+    return "\n".join(lines)
