@@ -4,7 +4,12 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-slow bench venv clean
+.PHONY: demo test test-slow bench venv clean notebooks lab
+
+# The editable install is in "compat" mode (a .pth entry for the checkout): the default mode's
+# import hook runs after the path search, so a script run from the folder that holds the clone
+# found the checkout folder (no __init__.py at its top) as a namespace package first.
+EDITABLE := --config-settings editable_mode=compat
 
 # The install step also registers the venv's interpreter as the Jupyter kernel "python3" inside the
 # venv (--sys-prefix: nothing in ~/.local or /usr), so `jupyter lab` from the venv uses it.
@@ -12,7 +17,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,notebooks]'
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks]'
 	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (mfacjax .venv)"
 	touch $(STAMP)
 
@@ -32,8 +37,18 @@ test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow
 
 bench: $(STAMP)
-	$(PY) -m pip install --quiet -e '.[dev,bench]'
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,bench]'
 	$(PY) benchmarks/closed_loop.py --out benchmarks/results/closed_loop.json
+
+# Execute every notebook with JupyterLab's nbconvert into results/notebooks/ (installs the jupyter extra).
+notebooks: $(STAMP)
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks,jupyter]'
+	$(VENV)/bin/jupyter nbconvert --to notebook --execute notebooks/*.ipynb --output-dir results/notebooks
+
+# JupyterLab on notebooks/ (installs the jupyter extra).
+lab: $(STAMP)
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks,jupyter]'
+	$(VENV)/bin/jupyter lab notebooks/
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
