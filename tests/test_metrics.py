@@ -138,3 +138,15 @@ def test_sliding_variance_float32_settled_error():
 def test_sliding_variance_rejects_bad_window(window):
     with pytest.raises(ValueError, match="window"):
         M.sliding_variance(jnp.zeros(100), window)
+
+
+def test_effort_is_the_total_variation_of_u_not_its_energy():
+    """``effort`` = Σ|Δu| (how much the actuator moves): a constant non-zero u costs 0, u = ±1
+    alternating costs 2 per change; the definition and the label say so."""
+    e = jnp.zeros(4)
+    constant_u = jnp.array([1.0, 0.0, 0.0, 0.0])  # u jumps to 1 once, then stays (Σu² would be 4)
+    assert float(M.from_trajectory(e, constant_u)["effort"]) == 1.0
+    alternating = jnp.array([1.0, -2.0, 2.0, -2.0])  # u = 1, −1, 1, −1
+    assert float(M.from_trajectory(e, alternating)["effort"]) == 7.0
+    assert "total variation" in M.METRIC_DEFINITIONS["effort"] and "sum(|du|)" in M.METRIC_DEFINITIONS["effort"]
+    assert "Σ|Δu|" in M.METRIC_LABELS["effort"] and set(M.METRIC_LABELS) == set(M.METRIC_NAMES)
