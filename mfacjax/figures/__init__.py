@@ -20,7 +20,7 @@ Modules:
 
 from __future__ import annotations
 
-from mfacjax.figures import common, lv2, maneuvers, montecarlo, paper, tuning
+from mfacjax.figures import common, lv2, maneuvers, montecarlo, paper, tuning, worst_case
 from mfacjax.figures.common import BAND_RULE, Band, mask_after, nanquantile, save, seed_band
 from mfacjax.figures.paper import plot_benchmark, plot_mimo, plot_observer, plot_runs
 

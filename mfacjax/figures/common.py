@@ -259,8 +259,9 @@ def notify(progress: Progress, name: str) -> None:
         progress(name)
 
 
-def save(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
-    """Write ``fig`` to ``path`` atomically and close it; returns the path.
+def save(fig: Figure, path: str | Path, *, dpi: int = 120, close: bool = True) -> Path:
+    """Write ``fig`` to ``path`` atomically and close it (unless ``close=False``, for a figure
+    that is also returned to the caller); returns the path.
 
     The figure is rendered to a temporary file in the same directory and moved over ``path``
     with :func:`os.replace`, so an interrupted save leaves the previous file intact and never a
@@ -273,10 +274,15 @@ def save(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
     try:
         atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=dpi))
     finally:
-        import sys
-
-        plt = sys.modules.get("matplotlib.pyplot")
-        if plt is not None:
-            plt.close(fig)
-        fig.clear()
+        if close:
+            _close(fig)
     return path
+
+
+def _close(fig: Figure) -> None:
+    import sys
+
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:
+        plt.close(fig)
+    fig.clear()
