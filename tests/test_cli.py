@@ -437,16 +437,15 @@ def test_console_script_rejects_bad_seeds(tmp_path):
 def test_main_reports_fully_diverged_schemes(tmp_path, monkeypatch):
     """When every seed of a scheme diverges the JSON metrics are ``null``; ``main`` must still
     print its per-scheme summary (as the observer branch does) instead of crashing on ``None``."""
-    import mfacjax.studies as studies
+    from mfacjax import scenarios
+    from mfacjax.scenarios import paper
 
     # Same shapes as the module's benchmark runs (jit cache hit); a tiny divergence bound makes
     # every run leave the valid region at once.
-    def diverging_study(name, **_):
-        return studies.BenchmarkStudy(name="scenario1", seeds=N_SEEDS, steps=K_STEPS, y_bound=1e-3)
-
-    monkeypatch.setattr(studies, "make_study", diverging_study)
+    scenarios.names()  # the built-in registry is loaded before it is patched
+    monkeypatch.setitem(scenarios._REGISTRY, "scenario1", lambda **kw: paper.scenario1(**{"y_bound": 1e-3, **kw}))
     out = tmp_path / "div"
-    rc, stdout = run_main(["reproduce", "scenario1", "--out", str(out)])
+    rc, stdout = run_main(["reproduce", "scenario1", "--seeds", str(N_SEEDS), "--steps", str(K_STEPS), "--out", str(out)])
     assert rc == 0
     summary = load_strict_json(out / "scenario1.json")
     for key in BENCH_SCHEMES:
