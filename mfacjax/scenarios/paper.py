@@ -123,14 +123,27 @@ def _record(snr_db: float | None) -> tuple[tuple[str, Any], ...]:
             ("noise", "white Gaussian measurement noise at SNR snr_db w.r.t. mean(y*^2) over the horizon" if snr_db is not None else None))
 
 
-def _check_env(params: Any) -> None:
+def _check_env(params: Any, kinds: tuple[str, ...] = ("none",)) -> None:
     """An environment parameter must act in this loop (a disturbance amplitude with no disturbance
-    is refused, by name): the environment validates the whole set."""
+    is refused, by name): the environment of one of the scenario's disturbance ``kinds``
+    validates the whole set (the first refusal is raised when none accepts it)."""
     env = getattr(params, "env", None)
     if env is None or not hasattr(env, "_fields"):
         return
     kw = {f: float(np.asarray(getattr(env, f)).reshape(-1)[-1]) for f in env._fields}
-    Environment("none", noise=True).params(**kw)
+    first = None
+    for kind in kinds:
+        try:
+            Environment(kind, noise=True).params(**kw)
+            return
+        except ValueError as exc:
+            first = first or exc
+    raise first
+
+
+def _check_observer_env(params: Any) -> None:
+    """:func:`_check_env` over the observer study's disturbances (each variant has one)."""
+    _check_env(params, tuple(OBSERVER_DISTURBANCES))
 
 
 def _paper(name: str, description: str, snr_db: float | None, *, steps: int = 700, gains: Gains | None = None,
@@ -160,7 +173,7 @@ def observer(*, snr_db: float | None = 90.0, steps: int = 700, gains: Gains | No
     return Scenario(
         name="observer", description="paper benchmark with output disturbances, repeated trials",
         controllers=(CFDL, FFDL, ESO_FFDL, IESO_FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="observer",
-        variants=tuple(OBSERVER_DISTURBANCES), check=_check_env, reference=paper_reference,
+        variants=tuple(OBSERVER_DISTURBANCES), check=_check_observer_env, reference=paper_reference,
         options=_common(snr_db, gains, y_bound, tracking) + (
             ("omega0", omega0), ("gamma", gamma), ("b0", b0), ("lead", lead), ("q_window", q_window), ("trials", trials),
             ("disturbances", tuple(OBSERVER_DISTURBANCES.items()))),

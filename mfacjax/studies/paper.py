@@ -60,7 +60,7 @@ def controller_record(loop: Any, params: Any) -> dict[str, Any]:
 
 def _config(sc: Scenario, *, seeds: int, steps: int, seed: int, dtype: str, record: str, overrides: Overrides,
             params: dict[str, Any], **extra: Any) -> dict[str, Any]:
-    noise = noise_record(sc.option("snr_db"), sc.reference(steps))[1] if sc.reference is not None and sc.option("snr_db", None) is not None \
+    noise = noise_record(sc.option("snr_db"), sc.reference(steps))[1] if sc.reference is not None \
         else {"snr_db": None, "noise_std": 0.0}
     g = sc.option("gains")
     return {
