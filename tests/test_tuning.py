@@ -224,3 +224,10 @@ def test_dotted_strings_are_paths_everywhere_and_unknown_ones_list_close_matches
         tuning.unconstrain(p, ["controller.mu"])
     with pytest.raises(ValueError, match=r"did you mean 'observer\.omega0'"):
         tuning.get(p, "observer.omega")
+
+
+def test_a_single_dotted_string_is_one_gain_and_an_unset_limit_is_refused():
+    _, p = _loop()
+    assert list(tuning.unconstrain(p, "controller.pg.mu")) == ["controller.pg.mu"]
+    with pytest.raises(ValueError, match="'controller.limits.du_max' has a non-finite value"):
+        tuning.unconstrain(p, ["controller.limits.du_max"])

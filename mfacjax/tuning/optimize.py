@@ -25,17 +25,21 @@ from mfacjax.tuning import paths as P
 from mfacjax.tuning.gradients import value_and_grad
 
 
-def _resolve(params: Any, gains: Sequence[Any] | Callable[[P.Path], bool]) -> list[P.Path]:
+def _resolve(params: Any, gains: str | Sequence[Any] | Callable[[P.Path], bool]) -> list[P.Path]:
     if callable(gains):
         found = P.tunable_paths(params, gains)
         if not found:
             raise ValueError("the gains predicate selects no tunable path")
         return found
-    out = [P.as_path(g) for g in gains]
+    out = [P.as_path(gains)] if isinstance(gains, str) else [P.as_path(g) for g in gains]
     if not out:
         raise ValueError("gains must name at least one path")
     for p in out:
         P.check_tunable(params, _base(p))  # exists, has a declared range, is not a sample period
+        values = [x for x in jax.tree.leaves(P.get(params, _base(p))) if not isinstance(x, jax.core.Tracer)]
+        if not all(np.all(np.isfinite(np.asarray(x))) for x in values):
+            raise ValueError(f"gain path {P.path_name(p)!r} has a non-finite value ({values}): an unset limit cannot be "
+                             "tuned; give it a finite value first (tuning.with_gains) or leave it out of the gains")
     return out
 
 
