@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from mfacjax import cli
-from mfacjax.montecarlo_study import parse_sweep, summarize, sweep_points
-from mfacjax.studies import jsonable
+from mfacjax._io import jsonable
+from mfacjax.studies.montecarlo import summarize
+from mfacjax.studies.sweeps import parse_sweep, sweep_points
 
 SMALL = ["--seeds", "24", "--chunk", "16", "--steps", "80", "--dtype", "float64", "--snr-db", "20"]
 SWEEP = ["--sweep", "plant.a_bias=-0.5:1.0:2", "--sweep", "controller.lam=0.5,1.0"]
@@ -112,7 +113,7 @@ def test_resume_after_an_interruption_gives_the_same_final_file(tmp_path, monkey
         (["--sweep", "plant.a_bias=0.7:1.3:x"], "N must be an integer"),
         (["--sweep", "env.noise_std=-1:0:2"], "--sweep env.noise_std"),
         (["--sweep", "env.amplitude=0:1:2"], "has no effect"),
-        (["--controllers", "lqr"], "controller for scenario 'benchmark' must be one of"),
+        (["--controllers", "lqr"], "--controllers: 'lqr' is not a controller of scenario 'benchmark'"),
         (["--lhs", "4", "--sweep", "plant.a_bias=1,2"], "--lhs needs a range"),
     ],
 )
@@ -161,7 +162,7 @@ def test_replay_reruns_one_seed_with_trajectories_and_its_stored_metrics(tmp_pat
         # same key, same parameters; keeping the trajectories changes XLA's fusion of the metric
         # accumulators, measured here at 1 ulp of float64
         assert float(r[m]) == pytest.approx(z[f"{m}_ffdl"][2, 5], rel=1e-13, abs=0), m
-    assert r["traj_y"].shape == (80,) and int(r["status"]) == z["status_ffdl"][2, 5]
+    assert r["traj/y"].shape == (80,) and int(r["status"]) == z["status_ffdl"][2, 5]
     assert (out / "replay_ffdl_p2_s5.png").exists()
     capsys.readouterr()
     assert cli.main(["replay", str(out / "montecarlo.json"), "--point", "3"]) == 0  # default: the worst valid seed
@@ -215,10 +216,10 @@ def test_worst_case_option_writes_the_search_beside_the_monte_carlo(tmp_path, ca
     assert r["worst_case"]["energy"] <= 0.5 * (1 + 1e-5)
     assert r["worst_case"]["cost"] > r["random"]["worst"] > r["nominal_cost"], r
     assert len(r["disturbance"]) == 150
-    for bad, msg in ((["--scenario", "lv2", "--worst-case", "--energy", "2"], "--energy applies to the benchmark scenario only"),
+    for bad, msg in ((["--scenario", "lv2", "--worst-case", "--energy", "2"], "--energy applies to an input-disturbance search, not scenario 'lv2'"),
                      (["--worst-case", "--energy", "0"], "--energy"),
-                     (["--scenario", "lv2", "--worst-case", "--current-max", "0.6"], "--current-max must be in (0, 0.5]"),
-                     (["--worst-case", "--current-max", "0.3"], "--current-max applies to the lv2 scenario only")):
+                     (["--scenario", "lv2", "--worst-case", "--current-max", "0.6"], "--current-max must be a finite number in (0, 0.5]"),
+                     (["--worst-case", "--current-max", "0.3"], "--current-max applies to scenarios that search ocean.current.speed, not 'benchmark'")):
         with pytest.raises(SystemExit):
             cli.main(["montecarlo", "--seeds", "4", "--out", str(tmp_path / "x"), *bad])
         assert msg in capsys.readouterr().err
