@@ -24,7 +24,8 @@ from mfacjax.observers import ieso, linear_eso
 from mfacjax.plants import PaperBenchmark
 from mfacjax.references import paper_reference
 from mfacjax.scenarios import register
-from mfacjax.scenarios.base import ControllerSpec, Scenario, TuningDefaults, WorstCaseSpace
+from mfacjax.metrics import METRIC_DEFINITIONS
+from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
 
 #: Lost tracking on the paper benchmark (|y*| ≤ 0.8): windowed error RMS above 0.5 for 50 samples.
 BENCHMARK_TRACKING = LostTracking(error="e", threshold=0.5, window=50, patience=50)
@@ -49,6 +50,11 @@ class Gains:
 #: short names of the benchmark gains ↔ their dotted paths in a SISO loop's params tree
 GAIN_PATHS = (("lam", "controller.lam"), ("rho", "controller.rho.*"), ("mu", "controller.pg.mu"), ("eta", "controller.pg.eta"),
               ("eps", "controller.pg.eps"))
+
+#: the benchmark loops' metrics, as the loop names them (e = y* − y; T = 1)
+METRICS = tuple(MetricSpec(k, k, 1.0, u, METRIC_DEFINITIONS[k]) for k, u in (
+    ("rmse", "units of y"), ("iae", "units of y · steps"), ("ise", "units of y² · steps"), ("max_abs_e", "units of y"),
+    ("effort", "units of u")))
 
 #: every benchmark scenario has the same SISO params layout: gains files apply across them
 FAMILY = "paper-benchmark"
@@ -150,7 +156,7 @@ def _paper(name: str, description: str, snr_db: float | None, *, steps: int = 70
            y_bound: float = 1e3, tracking: bool = True) -> Scenario:
     return Scenario(
         name=name, description=description, controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps,
-        main_metric="rmse", study="paper", check=_check_env,
+        main_metric="rmse", study="paper", check=_check_env, metrics=METRICS,
         options=_common(snr_db, gains, y_bound, tracking), record=_record(snr_db), reference=paper_reference, family=FAMILY,
     )
 
@@ -172,7 +178,7 @@ def observer(*, snr_db: float | None = 90.0, steps: int = 700, gains: Gains | No
     ``sine``, ``random_walk``), repeated trials; only IESO-FFDL learns across them (γ)."""
     return Scenario(
         name="observer", description="paper benchmark with output disturbances, repeated trials",
-        controllers=(CFDL, FFDL, ESO_FFDL, IESO_FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="observer",
+        controllers=(CFDL, FFDL, ESO_FFDL, IESO_FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="observer", metrics=METRICS,
         variants=tuple(OBSERVER_DISTURBANCES), check=_check_observer_env, reference=paper_reference,
         options=_common(snr_db, gains, y_bound, tracking) + (
             ("omega0", omega0), ("gamma", gamma), ("b0", b0), ("lead", lead), ("q_window", q_window), ("trials", trials),
@@ -203,7 +209,7 @@ def benchmark(*, snr_db: float = 90.0, steps: int = 700, gains: Gains | None = N
     )
     return Scenario(
         name="benchmark", description=f"paper benchmark, white measurement noise at {snr_db:g} dB SNR",
-        controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="paper",
+        controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="paper", metrics=METRICS,
         default_controllers=("ffdl",), variants=("none", "sine"), check=_check_env,
         options=_common(snr_db, gains, 1e3, True) + (("disturbances", (("sine", TUNING_SINE),)),),
         record=_record(snr_db), reference=paper_reference, tuning=tuning, harsh=_harsh_benchmark,

@@ -154,7 +154,7 @@ def fingerprint_of(params: Any, xs: Any, **config: Any) -> str:
     return h.hexdigest()
 
 
-def _bar(total: int, progress: bool | Callable[[int, int, float], None]):
+def _bar(total: int, progress: bool | Callable[[int, int, float], None], desc: str = "montecarlo"):
     """``update(done, seconds)``, ``close()``: tqdm on a terminal, one line per chunk otherwise."""
     if callable(progress):
         return (lambda done, dt: progress(done, total, dt)), (lambda: None)
@@ -163,7 +163,7 @@ def _bar(total: int, progress: bool | Callable[[int, int, float], None]):
     if sys.stderr.isatty():
         from tqdm import tqdm
 
-        bar = tqdm(total=total, unit="seed", unit_scale=True, desc="montecarlo", smoothing=0.3)
+        bar = tqdm(total=total, unit="seed", unit_scale=True, desc=desc, smoothing=0.3)
         last = [0]
 
         def update(done: int, dt: float) -> None:
@@ -181,7 +181,7 @@ def _bar(total: int, progress: bool | Callable[[int, int, float], None]):
         shown[0] = el
         rate = done / el if el > 0 else math.nan
         eta = (total - done) / rate if rate > 0 else math.nan
-        print(f"montecarlo: {done}/{total} runs, {rate:.3g} seeds/s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
+        print(f"{desc}: {done}/{total} runs, {rate:.3g} seeds/s, ETA {eta:.0f} s", file=sys.stderr, flush=True)
 
     return line, lambda: None
 
@@ -199,6 +199,7 @@ def stream(
     resume: bool = False,
     config: dict[str, Any] | None = None,
     progress: bool | Callable[[int, int, float], None] = True,
+    desc: str = "montecarlo",
 ) -> StreamResult:
     """Metrics of ``P × N`` rollouts of ``loop``, computed in chunks of ``chunk`` runs.
 
@@ -220,6 +221,7 @@ def stream(
       progress: ``True`` a bar (tqdm on a terminal, lines otherwise), ``False`` none, or
         ``callable(done_runs, total_runs, chunk_seconds)`` called after each finished chunk
         (after its file is written).
+      desc: what the progress bar or line is labelled with (e.g. the controller).
 
     Returns:
       :class:`StreamResult` with per-run metrics, status and ``k_fail`` of shape (P, N).
@@ -272,7 +274,7 @@ def stream(
     for i, arrays in done.items():
         put(i, {k[len("metric_"):]: v for k, v in arrays.items() if k.startswith("metric_")}, arrays["status"], arrays["k_fail"])
     todo = [i for i in range(n_chunks) if i not in done]
-    update, close = _bar(total, progress)
+    update, close = _bar(total, progress, desc)
     finished = sum(min(total, (i + 1) * chunk) - i * chunk for i in done)
     times: list[float] = []
     try:

@@ -71,7 +71,7 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
             "metrics": {k: np.asarray(v) for k, v in tr.metrics.items()},  # (B, J)
             "status": np.asarray(tr.status), "k_fail": np.asarray(tr.k_fail),
             "trajectory": {k: np.asarray(v) for k, v in tr.last.trajectory.items()},  # (B, K)
-            "wall_s": time.perf_counter() - t0, "settings": overrides.applied(name) or None,
+            "wall_s": time.perf_counter() - t0, "settings": overrides.applied(name, params) or None,
         }
         if progress is not None:
             progress(name, runs[name]["wall_s"])

@@ -212,7 +212,8 @@ def run(study: MonteCarloStudy, out_dir: str | Path, *, resume: bool = False, pr
     for c, (loop, params, axis, xs) in prepared.items():
         store = out / f".montecarlo_{c}"
         r = stream(loop, params, xs, study.seeds, seed=study.seed, chunk=study.chunk_size, params_axis=axis, store=store,
-                   resume=resume, config={"study": study.to_json(), "controller": c}, progress=progress)
+                   resume=resume, config={"study": study.to_json(), "controller": c}, progress=progress,
+                   desc=f"montecarlo {sc.name} {c}")
         stores.append(store)
         m = {k: np.asarray(v) for k, v in sc.report(r.metrics).items()}
         for k, v in m.items():
@@ -339,8 +340,11 @@ def _axis_label(s: Sweep) -> str:
 def _fig_data(study: MonteCarloStudy, metric: str | None = None) -> dict[str, Any]:
     sc = study.sc
     m = sc.metric(metric or sc.main_metric)
+    name = m.key
+    if m.unit and name.lower().endswith("_" + m.unit.lower()):  # cross_track_rmse_m → cross track rmse [m]
+        name = name[: -len(m.unit) - 1]
     return {"controllers": study.ctrl, "styles": sc.styles, "metric": m.key,
-            "metric_label": f"{m.key.replace('_', ' ')} [{m.unit}]" if m.unit else m.key, "name": sc.name}
+            "metric_label": f"{name.replace('_', ' ')} [{m.unit}]" if m.unit else name, "name": sc.name}
 
 
 def histogram_figure(study: MonteCarloStudy, arrays: dict[str, np.ndarray], point: int | None = None):

@@ -137,8 +137,6 @@ class GainsFile:
             # a tune.json of earlier versions: its tuned gains by path
             data = {"scenario": data.get("scenario"), "controller": data["tuned"].get("controller"), "gains": data["tuned"].get("gains")}
             if isinstance(data["gains"], dict):
-                from mfacjax.studies.tune import scalar_gains
-
                 data["gains"] = scalar_gains(data["gains"]) if all(_number_like(v) for v in data["gains"].values()) else data["gains"]
         if not isinstance(data, dict) or not isinstance(data.get("gains"), dict) or not isinstance(data.get("scenario"), str):
             raise ValueError("not a gains.json: expected {\"scenario\": name, \"controller\": name or null, "
@@ -159,6 +157,16 @@ class GainsFile:
         return tuple(Setting(p, v, self.controller) for p, v in self.gains)
 
 
+def has_path(params: Any, path: str) -> bool:
+    """Whether the dotted ``path`` exists in ``params``."""
+    try:
+        _expand(params, path)
+        P.get(params, P.as_path(path[:-2] if path.endswith(".*") else path))
+        return True
+    except ValueError:
+        return False
+
+
 def _number_like(v: Any) -> bool:
     try:
         return bool(np.all(np.isfinite(np.asarray(v, float))))
@@ -174,6 +182,19 @@ def _kin(name: str) -> str | None:
         return scenarios.get(name).kin
     except (ValueError, TypeError):
         return None
+
+
+def scalar_gains(gains: dict[str, Any]) -> dict[str, float]:
+    """``{dotted path: value}`` with every vector gain split into its elements (``….rho.0``)."""
+    out: dict[str, float] = {}
+    for n, v in gains.items():
+        a = np.asarray(v, float)
+        if a.ndim == 0:
+            out[n] = float(a)
+        else:
+            base = n[:-2] if n.endswith(".*") else n
+            out.update({f"{base}.{i}": float(x) for i, x in enumerate(a.reshape(-1))})
+    return out
 
 
 def write_gains(path: str | Path, scenario: str, controller: str | None, gains: dict[str, float], **extra: Any) -> Path:
@@ -195,14 +216,26 @@ class Overrides:
         return (self.gains.settings() if self.gains is not None else ()) + self.settings
 
     def apply(self, controller: str, params: Any) -> Any:
-        for s in self.all:
-            if s.controller is None or s.controller == controller:
-                params = set_value(params, s.path, s.value)
+        """``params`` of ``controller`` with every setting that addresses it. A setting without a
+        controller prefix skips a controller that lacks its path (a PID has no ``controller.lam``);
+        :meth:`check` has made sure that some controller of the run has it."""
+        for s in self._for(controller, params):
+            params = set_value(params, s.path, s.value)
         return params
 
-    def applied(self, controller: str) -> dict[str, float]:
+    def _for(self, controller: str, params: Any) -> list[Setting]:
+        out = []
+        for s in self.all:
+            if s.controller is not None and s.controller != controller:
+                continue
+            if s.controller is None and not has_path(params, s.path):
+                continue
+            out.append(s)
+        return out
+
+    def applied(self, controller: str, params: Any) -> dict[str, float]:
         """``{path: value}`` that :meth:`apply` sets in ``controller``'s params."""
-        return {s.path: s.value for s in self.all if s.controller is None or s.controller == controller}
+        return {s.path: s.value for s in self._for(controller, params)}
 
     def check(self, scenario: Any, controllers: tuple[str, ...], *, steps: int | None = None, dtype: Any = "float32") -> None:
         """Refuse, before anything runs, a gains file of another scenario or controller, a

@@ -31,7 +31,7 @@ from mfacjax import scenarios
 from mfacjax._io import command, versions, write_json
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt, save_npz, simulate
-from mfacjax.studies.settings import Overrides, write_gains
+from mfacjax.studies.settings import Overrides, scalar_gains, write_gains
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation
 
 @dataclasses.dataclass(frozen=True)
@@ -195,113 +195,19 @@ def run(sc: Problem, gains, config: tuning.TrainConfig, *, test_seeds: int, out:
     return summary
 
 
-def scalar_gains(gains: dict[str, Any]) -> dict[str, float]:
-    """``{dotted path: value}`` with every vector gain split into its elements (``….rho.0``)."""
-    out: dict[str, float] = {}
-    for n, v in gains.items():
-        a = np.asarray(v, float)
-        if a.ndim == 0:
-            out[n] = float(a)
-        else:
-            base = n[:-2] if n.endswith(".*") else n
-            out.update({f"{base}.{i}": float(x) for i, x in enumerate(a.reshape(-1))})
-    return out
-
-
-def _log_panel(ax, xlabel: str, ylabel: str, title: str) -> None:
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_yscale("log")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    ax.set_title(title)
-
-
 def _harsh(sc: Problem, p: Any, names) -> Any:
     """The harsher environment's params with the gains of ``p``."""
     return tuning.with_gains(sc.harsh_params, tuning.gains_of(p, names))
 
 
 def figures(sc: Problem, summary: dict, rs, traj: dict, out: Path) -> list[Path]:
-    # No matplotlib.use(): it would turn off inline figures in a notebook; without a display
-    # matplotlib falls back to Agg by itself.
-    import matplotlib.pyplot as plt
+    """The three tuning figures (:mod:`mfacjax.figures.tuning`) of a finished run."""
+    from mfacjax.figures import tuning as F
 
-    from mfacjax.figures import save
-
-    h = summary["history"]
-    loss = np.asarray(h["loss"], float)
-    paths = []
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
-    a.plot(np.arange(loss.size), loss, "o-", ms=3, label="training loss (fresh seeds per step)" if summary["config"]["train"]["fresh_seeds"] else "training loss")
-    for key, c in (("initial", "k"), ("tuned", "C3"), ("random_search", "C2")):
-        a.axhline(summary[key]["heldout_cost"], color=c, ls="--", lw=1, label=f"held-out cost, {key.replace('_', ' ')}")
-    _log_panel(a, "optimizer step", "cost J (objective units)", f"{sc.name}: loss ({summary['config']['objective']['risk']} over seeds)")
-    bud = summary["budget"]["update_over_forward"]
-    x = np.arange(1, rs.best_so_far.size + 1)
-    b.plot(x, rs.best_so_far, color="C2", label="random search: best so far (train seeds)")
-    b.plot(np.arange(1, loss.size + 1) * (bud if math.isfinite(bud) else 1.0), loss, color="C0", label="gradient: training loss")
-    _log_panel(b, "budget [forward rollouts of the training batch]", "cost (objective units)",
-               f"equal budget (1 update = {bud:.1f} forward rollouts)")
-    paths.append(save(fig, out / "tune_loss.png"))
-    plt.close(fig)
-    names = list(h["gains"])
-    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.4), layout="constrained", squeeze=False)
-    for ax, n in zip(axes[0], names):
-        v = np.asarray(h["gains"][n], float)
-        v = v.reshape(v.shape[0], -1)
-        for j in range(v.shape[1]):
-            ax.plot(v[:, j], label=f"component {j}" if v.shape[1] > 1 else None)
-        ax.set_title(n, fontsize=9)
-        ax.set_xlabel("optimizer step")
-        ax.set_ylabel("ω0 [rad/s]" if n.endswith("omega0") else "value [-] (dimensionless gain)")
-        ax.ticklabel_format(axis="y", useOffset=False)
-        ax.grid(alpha=0.3)
-        if v.shape[1] > 1:
-            ax.legend(fontsize=7)
-    fig.suptitle(f"{sc.name}: gain trajectories")
-    paths.append(save(fig, out / "tune_gains.png"))
-    plt.close(fig)
-    if sc.scenario.waypoints is None:
-        fig, (a, e_ax, b) = plt.subplots(3, 1, figsize=(11, 8), layout="constrained", sharex=True)
-        yref = np.asarray(sc.xs.y_ref_next)
-        k = np.arange(1, yref.size + 1)
-        a.plot(k, yref, "k--", lw=1, label="y*(k)")
-        for key, c in (("initial", "C0"), ("tuned", "C3")):
-            a.plot(k, traj[key][0], color=c, lw=1, label=f"y(k), {key}")
-            e_ax.semilogy(k, np.abs(yref - traj[key][0]) + 1e-12, color=c, lw=0.8, label=f"|e(k)|, {key}")
-            b.plot(k - 1, traj[key][1], color=c, lw=1, label=f"u(k), {key}")
-        a.set_ylabel("output y [-]")
-        e_ax.set_ylabel("|y*(k) - y(k)| [-]")
-        b.set_ylabel("input u [-]")
-        b.set_xlabel("step k (T = 1)")
-        for ax in (a, e_ax, b):
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8, ncol=3)
-        a.set_title("closed loop on a held-out seed (disturbance, noise, perturbed plant): initial vs tuned gains")
-    else:
-        wp = np.asarray(sc.scenario.waypoints)
-        fig, (a, b) = plt.subplots(1, 2, figsize=(13, 5), layout="constrained")
-        a.plot(wp[:, 1], wp[:, 0], "k--o", ms=3, lw=1, label="path")
-        t = np.arange(1, traj["initial"][0].size + 1) * sc.scenario.sample_time
-        for key, c in (("initial", "C0"), ("tuned", "C3")):
-            n, e, d, xt = traj[key]
-            a.plot(e, n, color=c, lw=1.2, label=key)
-            b.plot(t, xt, color=c, lw=1.2, label=f"cross-track, {key}")
-        a.set_xlabel("east [m]")
-        a.set_ylabel("north [m]")
-        a.set_aspect("equal", adjustable="datalim")
-        a.legend(fontsize=8)
-        a.grid(alpha=0.3)
-        a.set_title("top view, held-out seed")
-        b.set_xlabel("time [s]")
-        b.set_ylabel("horizontal distance to the path [m]")
-        b.grid(alpha=0.3)
-        b.legend(fontsize=8)
-        b.set_title("cross-track error, held-out seed")
-    paths.append(save(fig, out / "tune_closed_loop.png"))
-    plt.close(fig)
-    return paths
+    s = sc.scenario
+    ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
+    return F.write(summary, rs.best_so_far, traj, out, name=sc.name, reference=ref,
+                   waypoints=None if s.waypoints is None else np.asarray(s.waypoints), sample_time=s.sample_time)
 
 
 def default_paths(prob: Problem) -> tuple[str, ...]:
