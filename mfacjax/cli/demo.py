@@ -23,8 +23,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     out = A.check_out_dir(parser, args.out)
     A.set_dtype(args)
     sc = A.scenario_of(parser, args.scenario)
-    if sc.study != "lv2":
-        parser.error(f"--scenario {args.scenario!r}: demo runs guidance missions (study lv2); use 'mfacjax reproduce {args.scenario}'")
+    if sc.study != "mission":
+        parser.error(f"--scenario {args.scenario!r}: demo runs guidance missions (study mission); use 'mfacjax reproduce {args.scenario}'")
     ctrl = A.controllers_of(parser, sc, args.controllers, sc.controller_names)
     ov = A.overrides(parser, args, sc, ctrl, steps=args.steps)
     from mfacjax.studies.lv2 import run_lv2

@@ -8,7 +8,7 @@ import argparse
 from mfacjax.cli import _args as A
 
 #: studies that repeat trials (``--trials`` does something there only)
-TRIAL_STUDIES = ("observer", "lv2")
+TRIAL_STUDIES = ("trials", "mission")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -140,7 +140,9 @@ class Scenario:
       the first is the default;
     * ``metrics`` (:class:`MetricSpec`, empty: the loop's own metrics as they are) and
       ``main_metric``; ``statuses`` — the status codes the guard can raise;
-    * ``study`` — the study that reproduces it (``paper``, ``observer``, ``mimo``, ``lv2``);
+    * ``study`` — the kind of study that reproduces it: ``siso`` (every controller over seeds),
+      ``trials`` (every controller and variant over repeated trials), ``multivariable`` (MIMO and
+      its decentralised twin), ``mission`` (a guidance mission: figure 6, trials);
     * ``tuning``, ``harsh`` (``(params, dtype) -> params``: the harsher environment),
       ``worst_case`` — defaults of the tuning and robustness studies;
     * ``check`` — ``(params) -> None``: extra validation of a params tree (``--set``, sweeps),

@@ -105,7 +105,7 @@ def lv2(*, steps: int = 4200, path: tuple | None = None) -> Scenario:
     return Scenario(
         name="lv2", description="AUV T-SEA I, Lv.2 waypoint mission in current, waves and sensor noise",
         controllers=tuple(_controller(s) for s in CONTROLLER_TABLE), inputs=_inputs, steps=steps,
-        main_metric="cross_track_rmse_m", study="lv2", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
+        main_metric="cross_track_rmse_m", study="mission", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
         metrics=METRICS, statuses=STATUSES, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
         chunk=4096, options=(("trials", 3), ("seeds", 32)),
     )

@@ -70,7 +70,7 @@ def mimo(*, steps: int = 800, noise_std: float = 0.0, y_bound: float = 1e3, dece
     plant = HouCoupled2x2()
     return Scenario(
         name="mimo", description="MIMO MFAC on the coupled 2x2 benchmark (HouCoupled2x2)",
-        controllers=tuple(_spec(n) for n in SCHEMES), inputs=_inputs, steps=steps, main_metric="y1_rmse", study="mimo",
+        controllers=tuple(_spec(n) for n in SCHEMES), inputs=_inputs, steps=steps, main_metric="y1_rmse", study="multivariable",
         reference=mimo_reference,
         options=(("noise_std", float(noise_std)), ("y_bound", y_bound), ("decentralized", decentralized)),
         record=(("plant", {"name": plant.name, "m": plant.m, "source": plant.source,

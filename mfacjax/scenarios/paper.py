@@ -156,7 +156,7 @@ def _paper(name: str, description: str, snr_db: float | None, *, steps: int = 70
            y_bound: float = 1e3, tracking: bool = True) -> Scenario:
     return Scenario(
         name=name, description=description, controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps,
-        main_metric="rmse", study="paper", check=_check_env, metrics=METRICS,
+        main_metric="rmse", study="siso", check=_check_env, metrics=METRICS,
         options=_common(snr_db, gains, y_bound, tracking), record=_record(snr_db), reference=paper_reference, family=FAMILY,
     )
 
@@ -178,7 +178,7 @@ def observer(*, snr_db: float | None = 90.0, steps: int = 700, gains: Gains | No
     ``sine``, ``random_walk``), repeated trials; only IESO-FFDL learns across them (γ)."""
     return Scenario(
         name="observer", description="paper benchmark with output disturbances, repeated trials",
-        controllers=(CFDL, FFDL, ESO_FFDL, IESO_FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="observer", metrics=METRICS,
+        controllers=(CFDL, FFDL, ESO_FFDL, IESO_FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="trials", metrics=METRICS,
         variants=tuple(OBSERVER_DISTURBANCES), check=_check_observer_env, reference=paper_reference,
         options=_common(snr_db, gains, y_bound, tracking) + (
             ("omega0", omega0), ("gamma", gamma), ("b0", b0), ("lead", lead), ("q_window", q_window), ("trials", trials),
@@ -209,7 +209,7 @@ def benchmark(*, snr_db: float = 90.0, steps: int = 700, gains: Gains | None = N
     )
     return Scenario(
         name="benchmark", description=f"paper benchmark, white measurement noise at {snr_db:g} dB SNR",
-        controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="paper", metrics=METRICS,
+        controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="siso", metrics=METRICS,
         default_controllers=("ffdl",), variants=("none", "sine"), check=_check_env,
         options=_common(snr_db, gains, 1e3, True) + (("disturbances", (("sine", TUNING_SINE),)),),
         record=_record(snr_db), reference=paper_reference, tuning=tuning, harsh=_harsh_benchmark,

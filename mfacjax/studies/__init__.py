@@ -24,7 +24,7 @@ def _table() -> dict[str, Any]:
     from mfacjax.studies.mimo import run_mimo
     from mfacjax.studies.paper import run_observer, run_paper
 
-    return {"paper": run_paper, "observer": run_observer, "mimo": run_mimo, "lv2": run_lv2}
+    return {"siso": run_paper, "trials": run_observer, "multivariable": run_mimo, "mission": run_lv2}
 
 
 def run(scenario: Any, **kw: Any) -> StudyResult:

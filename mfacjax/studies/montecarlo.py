@@ -15,6 +15,7 @@ status, ``k_fail`` per controller, shape (P, N); the sweep values), and figures
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import sys
 import time
@@ -183,7 +184,8 @@ class MonteCarloStudy:
         steps, dtype = d.get("steps"), d.get("dtype", "float32")
         if isinstance(sc, dict):  # results of earlier versions: {"name", "steps", "snr_db", "dtype"}
             steps, dtype = sc.get("steps"), sc.get("dtype", "float32")
-            options = (("snr_db", sc["snr_db"]),) if sc.get("name") == "benchmark" and "snr_db" in sc else ()
+            takes = inspect.signature(scenarios.resolve(sc["name"])).parameters
+            options = (("snr_db", sc["snr_db"]),) if "snr_db" in sc and "snr_db" in takes else ()
             sc = sc["name"]
         settings = tuple(Setting(p, v, c) for c, p, v in d.get("settings", ()))
         return cls(sc, tuple(d["controllers"]), d["seeds"], d["seed"], d["chunk"], sweeps, d["lhs"], steps, dtype, options,
