@@ -218,7 +218,7 @@ def learning(runs: Mapping[str, Any], *, styles: Styles | None = None) -> Figure
 
 
 def write(runs: Mapping[str, Any], out: str | Path, *, waypoints: np.ndarray, seeds: int, trials: int,
-          styles: Styles | None = None, progress: Progress = None) -> dict[str, Path]:
+          styles: Styles | None = None, progress: Progress = None, dpi: int = 120) -> dict[str, Path]:
     """Draw and save the three Lv.2 figures into ``out`` (:data:`FILES`); ``progress(key)`` is
     called before each. Returns ``{key: path}``."""
     out = Path(out)
@@ -229,5 +229,5 @@ def write(runs: Mapping[str, Any], out: str | Path, *, waypoints: np.ndarray, se
     paths = {}
     for key, make in draw.items():
         notify(progress, key)
-        paths[key] = save(make(), out / FILES[key])
+        paths[key] = save(make(), out / FILES[key], dpi=dpi)
     return paths

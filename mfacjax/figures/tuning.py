@@ -144,7 +144,8 @@ def closed_loop(traj: Mapping[str, Sequence[np.ndarray]], *, reference: np.ndarr
 
 def write(summary: Mapping[str, Any], best_so_far: np.ndarray, traj: Mapping[str, Sequence[np.ndarray]], out: str | Path, *,
           name: str = "", reference: np.ndarray | None = None, waypoints: np.ndarray | None = None,
-          sample_time: float = 1.0, units: Mapping[str, str] | None = None, progress: Progress = None) -> list[Path]:
+          sample_time: float = 1.0, units: Mapping[str, str] | None = None, progress: Progress = None,
+          dpi: int = 120) -> list[Path]:
     """Draw and save the three tuning figures into ``out`` (:data:`FILES`); ``progress(key)``
     is called before each. Returns the paths in that order."""
     out = Path(out)
@@ -154,5 +155,5 @@ def write(summary: Mapping[str, Any], best_so_far: np.ndarray, traj: Mapping[str
     paths = []
     for key, make in draw.items():
         notify(progress, key)
-        paths.append(save(make(), out / FILES[key]))
+        paths.append(save(make(), out / FILES[key], dpi=dpi))
     return paths

@@ -53,18 +53,18 @@ def _budget_panel(b: Axes, result: Any, what: str) -> None:
     legend_below(b, ncol=2)
 
 
-def _finish(fig: Figure, a: Axes, b: Axes, result: Any, what: str, path: Any) -> Figure:
+def _finish(fig: Figure, a: Axes, b: Axes, result: Any, what: str, path: Any, dpi: int) -> Figure:
     """Panel (b), grids, and the atomic PNG write (the figure stays open: it is returned)."""
     _budget_panel(b, result, what)
     for ax in (a, b):
         ax.grid(alpha=0.3)
     if path is not None:
-        save(fig, Path(path), close=False)
+        save(fig, Path(path), close=False, dpi=dpi)
     return fig
 
 
 def disturbance(result: Any, *, T: float = 1.0, u_label: str = "u", window: tuple[int, int] | None = None,
-                path: Any = None) -> Figure:
+                path: Any = None, dpi: int = 120) -> Figure:
     """(a) the worst input disturbance found and the worst random one against time, over the
     steps ``window`` (default: the 80 steps in the middle of the horizon, so that
     sample-to-sample changes stay visible); (b) the cost reached against the budget spent, in
@@ -81,10 +81,10 @@ def disturbance(result: Any, *, T: float = 1.0, u_label: str = "u", window: tupl
     a.set_ylabel(f"input disturbance d_u(k) [units of {u_label}]")
     a.set_title(f"(a) worst input disturbance (Σ d_u² ≤ {result.energy:g}), steps {k0}–{k1 - 1}")
     legend_below(a, ncol=2)
-    return _finish(fig, a, b, result, "tracking", path)
+    return _finish(fig, a, b, result, "tracking", path, dpi)
 
 
-def parameters(result: Any, *, labels: Mapping[str, str] | None = None, path: Any = None) -> Figure:
+def parameters(result: Any, *, labels: Mapping[str, str] | None = None, path: Any = None, dpi: int = 120) -> Figure:
     """(a) the random draws in the plane of the first two parameters coloured by cost (× failed
     runs), the ascent's iterates and the worst point found (one parameter: cost against it);
     (b) the cost reached against the budget spent. Written atomically to ``path`` (PNG)."""
@@ -114,4 +114,4 @@ def parameters(result: Any, *, labels: Mapping[str, str] | None = None, path: An
         a.set_ylim(*lo_hi[names[1]])
     a.set_title("(a) cost over the parameter box")
     legend_below(a, ncol=2)
-    return _finish(fig, a, b, result, "cost", path)
+    return _finish(fig, a, b, result, "cost", path, dpi)
