@@ -130,6 +130,8 @@ def test_plot_draws_the_reference_dashed_and_labelled(run):
     import matplotlib
 
     matplotlib.use("Agg")
+    import mfacjax.figures  # noqa: F401 - Result.plot draws with it (mfacjax.sim imports no figure module)
+
     r, y_ref = run
     fig = r.plot("y", reference=np.asarray(y_ref[:-1]), window=(10, 40))
     ax = fig.axes[0]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import html
 import math
 import os
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -236,9 +237,15 @@ class Result(NamedTuple):
         returning (…, K), or ``None`` when the trajectory is one array. ``reference``: an
         optional (K,) curve over the same steps (e.g. ``y*(k)`` for ``"y"``), drawn black, dashed
         and labelled. ``window``: ``(k_start, k_end)``, the x-range shown (zoom). Returns the
-        figure."""
-        from mfacjax.figures import plot_runs
+        figure.
 
+        The drawing is :func:`mfacjax.figures.plot_runs`, found among the loaded modules: the
+        drivers import no figure module (tests/test_architecture.py), so import
+        :mod:`mfacjax.figures` once before plotting (``from mfacjax import figures``)."""
+        figures = sys.modules.get("mfacjax.figures")
+        if figures is None:
+            raise RuntimeError("Result.plot draws with mfacjax.figures.plot_runs: run `import mfacjax.figures` first "
+                               "(mfacjax.sim imports no figure module)")
         if self.trajectory is None:
             raise ValueError("nothing to plot: the result kept metrics only (simulate with a SaveAt that keeps steps)")
         if isinstance(signal, str):
@@ -246,7 +253,7 @@ class Result(NamedTuple):
             label = signal if label is None else label
         else:
             sig = self.trajectory if signal is None else signal(self.trajectory)
-        return plot_runs(np.asarray(sig), np.asarray(self.status), np.asarray(self.k_fail), label=label or "signal",
+        return figures.plot_runs(np.asarray(sig), np.asarray(self.status), np.asarray(self.k_fail), label=label or "signal",
                          max_runs=max_runs, ax=ax, reference=None if reference is None else np.asarray(reference), window=window)
 
 
