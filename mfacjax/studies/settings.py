@@ -35,6 +35,8 @@ class Setting:
     path: str
     value: float
     controller: str | None = None
+    #: where it came from, named by every error about it (``--set``, or ``--gains 'FILE'``)
+    origin: str = dataclasses.field(default="--set", compare=False)
 
     @classmethod
     def parse(cls, text: str) -> "Setting":
@@ -154,7 +156,7 @@ class GainsFile:
         return cls(data["scenario"], ctrl, tuple(gains), str(path))
 
     def settings(self) -> tuple[Setting, ...]:
-        return tuple(Setting(p, v, self.controller) for p, v in self.gains)
+        return tuple(Setting(p, v, self.controller, f"--gains {self.source!r}") for p, v in self.gains)
 
 
 def has_path(params: Any, path: str) -> bool:
@@ -220,7 +222,7 @@ class Overrides:
         controller prefix skips a controller that lacks its path (a PID has no ``controller.lam``);
         :meth:`check` has made sure that some controller of the run has it."""
         for s in self._for(controller, params):
-            params = set_value(params, s.path, s.value)
+            params = set_value(params, s.path, s.value, what=s.origin)
         return params
 
     def _for(self, controller: str, params: Any) -> list[Setting]:
@@ -250,7 +252,7 @@ class Overrides:
                                  f"does not include ({', '.join(controllers)})")
         for s in self.all:
             if s.controller is not None and s.controller not in scenario.controller_names:
-                raise ValueError(f"--set {s}: controller must be one of {scenario.controller_names}, got {s.controller!r}")
+                raise ValueError(f"{s.origin} {s}: controller must be one of {scenario.controller_names}, got {s.controller!r}")
         hit: dict[Setting, bool] = {s: False for s in self.all}
         errors: dict[Setting, str] = {}
         for c in controllers:
@@ -259,7 +261,7 @@ class Overrides:
                 if s.controller is not None and s.controller != c:
                     continue
                 try:
-                    params = set_value(params, s.path, s.value)
+                    params = set_value(params, s.path, s.value, what=s.origin)
                     hit[s] = True
                 except ValueError as exc:
                     if "unknown parameter path" in str(exc):
@@ -270,7 +272,7 @@ class Overrides:
                 scenario.check(params)
         for s, ok in hit.items():
             if not ok:
-                raise ValueError(errors.get(s, f"--set {s.path}: no controller of this run has that path") +
+                raise ValueError(errors.get(s, f"{s.origin} {s.path}: no controller of this run has that path") +
                                  f" (controllers {', '.join(controllers if s.controller is None else (s.controller,))})")
 
 
