@@ -76,7 +76,7 @@ def test_bad_out_fails_before_simulating(tmp_path, capsys, monkeypatch, kind):
     def boom(*a, **k):  # a simulation must never start
         raise AssertionError("simulated before checking --out")
 
-    monkeypatch.setattr(studies, "write", boom)
+    monkeypatch.setattr(studies, "run", boom)
     with pytest.raises(SystemExit) as exc:
         main(["reproduce", "scenario1", "--seeds", "1", "--out", str(out)])
     assert exc.value.code == 2
@@ -107,24 +107,45 @@ def test_written_files_have_ordinary_permissions(tmp_path):
 
 
 def test_gains_round_trip(tmp_path):
-    """Gains written by a run, read back with --gains, reproduce it exactly."""
-    gains = tmp_path / "gains.json"
-    gains.write_text(json.dumps({"lam": 2.0, "rho": 0.45, "mu": 0.7, "eta": 0.9}))
+    """A gains.json read with --gains reaches every controller; the params a run records, written
+    back as a gains file, reproduce it exactly."""
+    from mfacjax.studies.settings import write_gains
+
+    gains = write_gains(tmp_path / "gains.json", "scenario1", None,
+                        {"controller.lam": 2.0, "controller.rho.*": 0.45, "controller.pg.mu": 0.7, "controller.pg.eta": 0.9})
     a, b = tmp_path / "a", tmp_path / "b"
     assert main(["reproduce", "scenario1", "--seeds", "2", "--steps", "100", "--gains", str(gains), "--no-plot", "--out", str(a)]) == 0
     ja = json.loads((a / "scenario1.json").read_text())
-    assert ja["config"]["gains"]["lam"] == 2.0 and ja["config"]["gains"]["rho"] == 0.45  # as given, no float32 artefact
-    assert main(["reproduce", "scenario1", "--seeds", "2", "--steps", "100", "--gains", str(a / "scenario1.json"), "--no-plot", "--out", str(b)]) == 0
+    assert ja["config"]["gains_file"] == str(gains)
+    # as given, no float32 artefact
+    assert ja["config"]["settings"] == ["controller.lam=2", "controller.rho.*=0.45", "controller.pg.mu=0.7", "controller.pg.eta=0.9"]
+    for key in ("cfdl", "pfdl", "ffdl"):
+        rec = ja["schemes"][key]["controller"]
+        assert rec["lambda"] == 2.0
+        np.testing.assert_allclose(rec["rho"], 0.45, rtol=1e-7)
+        assert rec["mu"] == pytest.approx(0.7, rel=1e-7) and rec["eta"] == pytest.approx(0.9, rel=1e-7)
+    ran = ja["config"]["params"]["ffdl"]  # what ran, by dotted path
+    paths = ["controller.lam", "controller.pg.mu", "controller.pg.eta", *(f"controller.rho.{i}" for i in range(6))]
+    back = write_gains(tmp_path / "ran.json", "scenario1", "ffdl", {p: ran[p] for p in paths})
+    assert main(["reproduce", "scenario1", "--seeds", "2", "--steps", "100", "--gains", str(back), "--no-plot", "--out", str(b)]) == 0
     jb = json.loads((b / "scenario1.json").read_text())
-    assert ja["config"]["gains"] == jb["config"]["gains"]
-    assert ja["schemes"] == jb["schemes"]
+    assert jb["config"]["params"]["ffdl"] == ran
+    assert ja["schemes"]["ffdl"] == jb["schemes"]["ffdl"]
     za, zb = np.load(a / "scenario1.npz"), np.load(b / "scenario1.npz")
     np.testing.assert_array_equal(za["y_ffdl"], zb["y_ffdl"])
 
 
+def _gains_file(gains: dict) -> dict:
+    return {"scenario": "scenario1", "controller": None, "gains": gains}
+
+
 @pytest.mark.parametrize(
     "content, message",
-    [({"lamda": 1.0}, "unknown gain"), ({"lam": -1.0}, "lambda must lie in"), ({"rho": 2.0}, "rho must lie in")],
+    [(_gains_file({"controller.lamda": 1.0}), "controller.lamda: unknown parameter path; did you mean controller.lam"),
+     (_gains_file({"controller.lam": -1.0}), "controller.lam must lie in"),
+     (_gains_file({"controller.rho.*": 2.0}), "controller.rho.* must lie in"),
+     ({"lam": 1.0}, "not a gains.json"),
+     ({**_gains_file({"controller.lam": 1.0}), "scenario": "mimo"}, "the gains are for scenario 'mimo', not 'scenario1'")],
 )
 def test_bad_gains_file_named(tmp_path, capsys, content, message):
     g = tmp_path / "g.json"
@@ -132,7 +153,8 @@ def test_bad_gains_file_named(tmp_path, capsys, content, message):
     with pytest.raises(SystemExit):
         main(["reproduce", "scenario1", "--gains", str(g), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
-    assert "--gains" in err and message in err
+    assert f"--gains {str(g)!r}" in err and message in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_version_flag(capsys):
