@@ -15,7 +15,8 @@ import os
 import numpy as np
 import pytest
 
-from mfacjax import maneuvers as M
+from mfacjax.cli import main
+from mfacjax.studies import maneuvers as M
 from mfacjax.plants.auv.presets import KNOT
 
 # Fossen's REMUS 100 model (oracle), see the module docstring.
@@ -91,7 +92,7 @@ def test_open_loop_batch_one_key_one_ocean():
 
 
 def test_cli_turn_writes_json_and_png(tmp_path):
-    rc = M.main(["turn", "--vehicle", "remus100", "--seconds", "40", "--approach", "20", "--out", str(tmp_path)])
+    rc = main(["maneuver", "turn", "--vehicle", "remus100", "--seconds", "40", "--approach", "20", "--out", str(tmp_path)])
     assert rc == 0
     rec = json.loads((tmp_path / "maneuver_turn.json").read_text())
     for k in ("turning_diameter_m", "tactical_diameter_m", "advance_m", "transfer_m", "steady_yaw_rate_degps",
@@ -102,11 +103,11 @@ def test_cli_turn_writes_json_and_png(tmp_path):
     assert "jax" in rec["versions"]
     png = tmp_path / "maneuver_turn.png"
     assert png.stat().st_size > 10000
-    assert not [f for f in os.listdir(tmp_path) if f.startswith(".tmp_")]
+    assert sorted(os.listdir(tmp_path)) == ["maneuver_turn.json", "maneuver_turn.png"]  # no temporary file left
 
 
 def test_cli_pitch_with_ocean(tmp_path):
-    rc = M.main(["pitch", "--vehicle", "tsea1", "--seconds", "20", "--approach", "10", "--current", "--waves",
+    rc = main(["maneuver", "pitch", "--vehicle", "tsea1", "--seconds", "20", "--approach", "10", "--current", "--waves",
                  "--out", str(tmp_path), "--no-figure"])
     assert rc == 0
     rec = json.loads((tmp_path / "maneuver_pitch.json").read_text())
@@ -120,22 +121,25 @@ def test_cli_pitch_with_ocean(tmp_path):
     (["turn", "--rudder", "120"], "--rudder"),
     (["turn", "--vehicle", "nautilus"], "--vehicle"),
     (["spin"], "kind"),
+    (["speed", "--rudder", "10"], "--rudder applies to the turn/zigzag trial, not speed"),
+    (["turn", "--stern", "5"], "--stern applies to the pitch trial, not turn"),
+    (["pitch", "--heading", "5"], "--heading applies to the zigzag trial, not pitch"),
+    (["speed", "--approach", "10"], "--approach applies to the turn/pitch/zigzag trial, not speed"),
 ])
-def test_cli_errors_name_the_option(argv, name, capsys):
+def test_cli_errors_name_the_option(argv, name, capsys, tmp_path):
     with pytest.raises(SystemExit) as e:
-        M.main(argv)
+        main(["maneuver", *argv, "--out", str(tmp_path / "never")])
     assert e.value.code == 2
     assert name in capsys.readouterr().err
+    assert not (tmp_path / "never").exists()
 
 
-def test_add_parser_registers_maneuver():
-    import argparse
+def test_maneuver_is_a_command():
+    from mfacjax.cli import COMMANDS, build_parser
+    from mfacjax.cli import maneuver
 
-    top = argparse.ArgumentParser(prog="mfacjax")
-    sub = top.add_subparsers(dest="command")
-    M.add_parser(sub)
-    args = top.parse_args(["maneuver", "speed", "--vehicle", "tsea1"])
-    assert args.func is M.run and args.kind == "speed" and args.vehicle == "tsea1"
+    args = build_parser(["maneuver"]).parse_args(["maneuver", "speed", "--vehicle", "tsea1"])
+    assert COMMANDS[args.command][0] == maneuver.__name__ and args.kind == "speed" and args.vehicle == "tsea1"
 
 
 @pytest.mark.slow
