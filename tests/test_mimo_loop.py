@@ -244,7 +244,7 @@ def test_cli_writes_json_npz_png(mimo_run):
 )
 def test_cli_refuses_options_by_name(extra, message, tmp_path, capsys):
     gains = tmp_path / "gains.json"
-    gains.write_text(json.dumps({"lam": 1.0, "rho": 0.6}))
+    gains.write_text(json.dumps({"scenario": "scenario1", "controller": None, "gains": {"controller.lam": 1.0, "controller.rho.*": 0.6}}))
     extra = [str(gains) if a == "GAINS" else a for a in extra]
     with pytest.raises(SystemExit) as exc:
         main(["reproduce", "mimo", "--steps", "5", "--seeds", "1", "--no-plot", "--out", str(tmp_path), *extra])
