@@ -282,6 +282,20 @@ def _label(name: str, labels: Mapping[str, str] | None, default: str | None = No
     return name.upper() if default is None else default
 
 
+def _labels(labels: Mapping[str, str] | None, styles: Mapping[str, Mapping] | None) -> dict[str, str]:
+    """Display names: ``labels`` over the ``"label"`` entries of ``styles``."""
+    return {**{k: v["label"] for k, v in (styles or {}).items() if "label" in v}, **(labels or {})}
+
+
+def _reference(data: Mapping[str, np.ndarray]) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+    """``(y_ref, K + 1, k = 0…K, k = 0…K−1)`` of a SISO study."""
+    y_ref = np.asarray(_raw(data, "y_ref"), dtype=float)
+    if y_ref.ndim != 1:
+        raise ValueError(f"figures: 'y_ref' must be 1-D (K+1,), got shape {y_ref.shape}")
+    kp1 = y_ref.shape[0]
+    return y_ref, kp1, np.arange(kp1), np.arange(kp1 - 1)
+
+
 def _seed_note(sel: SeedSelection) -> str:
     """Legend suffix: how many seeds are drawn and how many failed."""
     parts = []
@@ -423,15 +437,10 @@ def plot_benchmark(
     Returns:
         The figure (pyplot-managed; :func:`save` closes it).
     """
-    y_ref = np.asarray(_raw(data, "y_ref"), dtype=float)
-    if y_ref.ndim != 1:
-        raise ValueError(f"figures: 'y_ref' must be 1-D (K+1,), got shape {y_ref.shape}")
-    kp1 = y_ref.shape[0]
-    k_y = np.arange(kp1)
-    k_u = np.arange(kp1 - 1)
+    y_ref, kp1, k_y, k_u = _reference(data)
     w = _clamp_window(window, kp1)
     k_var = np.arange(w - 1, kp1)
-    labels = {**{k: v["label"] for k, v in (styles or {}).items() if "label" in v}, **(labels or {})}
+    labels = _labels(labels, styles)
     fallback = zoom is not None and int(zoom[0]) >= kp1 - 1
     z0, z1 = (0, min(kp1 - 1, 80)) if zoom is None or fallback else (max(0, int(zoom[0])), int(zoom[1]))
     if z1 <= z0:
@@ -626,13 +635,8 @@ def plot_observer(
     """
     if not scenarios:
         raise ValueError("figures: plot_observer needs at least one scenario")
-    labels = {**{k: v["label"] for k, v in (styles or {}).items() if "label" in v}, **(labels or {})}
-    y_ref = np.asarray(_raw(data, "y_ref"), dtype=float)
-    if y_ref.ndim != 1:
-        raise ValueError(f"figures: 'y_ref' must be 1-D (K+1,), got shape {y_ref.shape}")
-    kp1 = y_ref.shape[0]
-    k_y = np.arange(kp1)
-    k_u = np.arange(kp1 - 1)
+    labels = _labels(labels, styles)
+    y_ref, kp1, k_y, k_u = _reference(data)
 
     n_c = len(scenarios)
     fig = _new_figure((4.6 * n_c + 2.6, 12.5))
@@ -847,7 +851,7 @@ def plot_mimo(
     line style tells the element. Legends sit right of each row's last panel or below the PJM
     panels, never over the data.
     """
-    labels = {**{k: v["label"] for k, v in (styles or {}).items() if "label" in v}, **(labels or {})}
+    labels = _labels(labels, styles)
     y_ref = np.asarray(_raw(data, "y_ref"), dtype=float)
     if y_ref.ndim != 2:
         raise ValueError(f"figures: 'y_ref' must be 2-D (K+1, m), got shape {y_ref.shape}")
@@ -876,7 +880,7 @@ def plot_mimo(
     ax_d.set_gid("pjm_diag")
     ax_o.set_gid("pjm_offdiag")
     for i in range(m):
-        (ref,) = ax_t[i].plot(k_y, y_ref[:, i], color="k", lw=2.6, alpha=0.35, label=f"y{i + 1}* (reference)", zorder=1)
+        (ref,) = ax_t[i].plot(k_y, y_ref[:, i], color="k", lw=2.6, alpha=0.35, label="yᵢ* (reference)", zorder=1)
         ref.set_gid(f"y_ref_{i + 1}")
 
     abs_e: list[list[tuple]] = [[] for _ in range(m)]
