@@ -246,6 +246,7 @@ def test_plot_benchmark_zoom_window_and_switch_are_arguments(tmp_path):
     _png(_save(fig, tmp_path / "bench.png"))
     nozoom = figures.plot_benchmark(d, ("a",), zoom=None)
     assert not [a for a in nozoom.axes if a.get_gid() == "zoom"][0].get_visible()
+    assert [a for a in nozoom.axes if a.get_gid() == "error"][0].get_title(loc="left").startswith("(b) tracking error")
     plain = figures.plot_benchmark(d, ("a",), zoom=(100, 150), switch=None)
     assert not [ln for ln in [a for a in plain.axes if a.get_gid() == "zoom"][0].get_lines() if ln.get_linestyle() == ":"]
     with pytest.raises(ValueError, match="zoom"):

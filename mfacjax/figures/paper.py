@@ -457,6 +457,7 @@ def plot_benchmark(
     ax_z = fig.add_subplot(gs[0, split:]) if zoom is not None else fig.add_axes((0, 0, 1e-9, 1e-9))
     if zoom is None:
         ax_z.set_visible(False)
+    skip = int(zoom is None)  # panel letters run on without the zoom panel
     ax_e = fig.add_subplot(gs[1, :], sharex=ax_t)
     ax_u = fig.add_subplot(gs[2, :], sharex=ax_t)
     ax_pg = [fig.add_subplot(gs[3, 2 * i : 2 * i + 2], sharex=ax_t) for i in range(len(schemes))]
@@ -520,7 +521,7 @@ def plot_benchmark(
                     label=_pg_label(i, pivot), zorder=3 if is_p else 2,
                 )
                 ln.set_gid(f"phi_{scheme}_{i}")
-        ax_p.set_title(f"({chr(ord('e') + idx)}) PG estimate φ̂(k) of {name}, seed mean", loc="left", fontsize=9)
+        ax_p.set_title(f"({chr(ord('e') - skip + idx)}) PG estimate φ̂(k) of {name}, seed mean", loc="left", fontsize=9)
         if sel.n_valid_drawn:
             ax_p.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2 if n_l > 2 else 1, **_LEGEND)
         else:
@@ -556,14 +557,14 @@ def plot_benchmark(
     if marked:
         ax_z.axvline(switch, color="0.4", lw=0.8, ls=":", zorder=0)
     ax_z.set_xlabel("k")
-    ax_e.set_title("(c) tracking error |e(k)| = |y*(k) − y(k)|, k ≥ 1", loc="left", fontsize=10)
+    ax_e.set_title(f"({'bc'[1 - skip]}) tracking error |e(k)| = |y*(k) − y(k)|, k ≥ 1", loc="left", fontsize=10)
     ax_e.set_ylabel("|e|")
     _legend_right(ax_e)
-    ax_u.set_title("(d) control input u(k)" + ("" if any(f"u_{s}" in data for s in schemes) else "  (not recorded)"),
+    ax_u.set_title(f"({'cd'[1 - skip]}) control input u(k)" + ("" if any(f"u_{s}" in data for s in schemes) else "  (not recorded)"),
                    loc="left", fontsize=10)
     ax_u.set_ylabel("u")
     _legend_right(ax_u)
-    ax_v.set_title(f"({chr(ord('e') + len(schemes))}) variance of e over sliding windows of {w} samples (at window end)", loc="left", fontsize=10)
+    ax_v.set_title(f"({chr(ord('e') - skip + len(schemes))}) variance of e over sliding windows of {w} samples (at window end)", loc="left", fontsize=10)
     ax_v.set_ylabel("var(e)")
     ax_v.set_xlabel("k")
     if var_plotted:
