@@ -79,7 +79,7 @@ class Setup:
 
         v = self.loop.loop.vehicle
         return AN.NumpyAutopilot(jax.device_get(self.params), Ly=self.loop.loop.Ly, Lu=self.loop.loop.Lu,
-                                 n_sub=v.n_sub, n_strips=v.n_strips, corner_radius=self.loop.loop.corner_radius)
+                                 n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators, corner_radius=self.loop.loop.corner_radius)
 
 
 def measure_jax(B: int, K: int, dtype: str, repeats: int, anatomy: bool = False) -> dict:

@@ -17,7 +17,9 @@ Step ``k`` in causal order:
 6. PI rate loops ``r_c − r → δ_r`` and ``q − q_c → δ_s`` (incremental form, rate limit then
    saturation at the fin limits);
 7. the 6-DOF T-SEA I (:mod:`mfacjax.plants.auv.vehicle`, equations ported from
-   ``benchmarks/vehicle_numba.py``): ``n_sub`` RK4 sub-steps of ``T/n_sub`` with the inputs held;
+   ``benchmarks/vehicle_numba.py``): ``n_sub`` RK4 sub-steps of ``T/n_sub`` with the inputs held,
+   the cross-flow integral in closed form (or ``n_strips`` strips), the fin and shaft lags solved
+   exactly per sub-step (``actuators="exact"``) or integrated with the body;
 8. path errors, monitors (surfaced after having dived, working depth, corridor), streaming metrics, fin activity,
    shaft energy, corner deviation, completion step; the guard (non-finite commands/state, then the
    monitor code) sets the status per seed and freezes a flagged seed's state.
@@ -76,6 +78,30 @@ def _clip(x, lo, hi):
     return np.minimum(np.maximum(x, lo), hi)
 
 
+def _crossflow(a, b, L):
+    """``(∫|a + bx|(a + bx) dx, ∫ x|a + bx|(a + bx) dx)`` over [−L/2, L/2] (as the library's
+    ``crossflow_integrals``: polynomial without a sign change, ``|s|³`` closed form with one)."""
+    sgn = np.sign(a)
+    f_poly, m_poly = sgn * (a * a * L + b * b * L**3 / 12.0), sgn * a * b * L**3 / 6.0
+    change = np.abs(a) < 0.5 * L * np.abs(b)
+    bs = np.where(change, b, 1.0)
+    s1, s2 = a - 0.5 * L * bs, a + 0.5 * L * bs
+    c1, c2 = np.abs(s1) * s1 * s1, np.abs(s2) * s2 * s2
+    d3 = c2 - c1
+    return (np.where(change, d3 / (3.0 * bs), f_poly),
+            np.where(change, ((s2 * c2 - s1 * c1) / 4.0 - a * d3 / 3.0) / (bs * bs), m_poly))
+
+
+def _lag_exact(x0, cmd, lim, T, rate, t):
+    """The lag with rate limit solved exactly at ``t``, the command held (as ``lag_rate_exact``)."""
+    c = _clip(cmd, -lim, lim)
+    e0 = c - x0
+    a, sgn = np.abs(e0), np.sign(e0)
+    t1 = np.maximum(a - rate * T, 0.0) / rate
+    decay = sgn * np.minimum(a, rate * T) * np.exp((np.minimum(t1, t) - t) / T)
+    return c - np.where(t < t1, sgn * (a - rate * t), decay)
+
+
 def _inv_sym3(m11, m12, m13, m22, m23, m33):
     c11 = m22 * m33 - m23 * m23
     c12 = m13 * m23 - m12 * m33
@@ -98,15 +124,16 @@ class NumpyAutopilot:
     Args:
       params: the JAX loop's params as NumPy (``jax.device_get(autopilot("ieso_ffdl").params(...))``).
       Ly, Lu: FFDL windows of both attitude channels (the loop's ``Autopilot.Ly/Lu``).
-      n_sub, n_strips: RK4 sub-steps per sample and cross-flow strips (the vehicle's ``AUV`` config).
+      n_sub, n_strips, actuators: RK4 sub-steps per sample, cross-flow strips (``None``: closed
+        form) and the lag integration (the vehicle's ``AUV`` config).
       corner_radius: [m] radius around inner waypoints for the corner deviation.
     """
 
-    def __init__(self, params: dict, *, Ly: int = 1, Lu: int = 1, n_sub: int = 5, n_strips: int = 20,
-                 corner_radius: float = 30.0):
+    def __init__(self, params: dict, *, Ly: int = 1, Lu: int = 1, n_sub: int = 1, n_strips: int | None = None,
+                 actuators: str = "exact", corner_radius: float = 30.0):
         self.p = params
         self.Ly, self.Lu, self.L = Ly, Lu, Ly + Lu
-        self.n_sub, self.n_strips = n_sub, n_strips
+        self.n_sub, self.n_strips, self.actuators = n_sub, n_strips, actuators
         pv = params["vehicle"]
         self.dt = pv.mass.dtype
         dt = self.dt
@@ -115,8 +142,9 @@ class NumpyAutopilot:
                      _inv_sym3(pv.mass + pv.added_v, -pv.mass * pv.z_g, pv.mass * pv.x_g, pv.Ix + pv.mass * pv.z_g**2 + pv.added_p,
                                -pv.mass * pv.x_g * pv.z_g, pv.Iz + pv.mass * pv.x_g**2 + pv.added_r))
         L = pv.length
-        self.strip_x = (((np.arange(n_strips) + 0.5) / n_strips - 0.5).astype(dt) * L)[:, None]  # (n_strips, 1) [m]
-        self.kcf = 0.5 * pv.rho * pv.diameter * pv.cd_crossflow * (L / n_strips)
+        if n_strips is not None:
+            self.strip_x = (((np.arange(n_strips) + 0.5) / n_strips - 0.5).astype(dt) * L)[:, None]  # (n_strips, 1) [m]
+        self.kcf = 0.5 * pv.rho * pv.diameter * pv.cd_crossflow * (1.0 if n_strips is None else L / n_strips)
         # guidance: per-segment geometry (the same arithmetic as LOS.geometry, tabulated once)
         wp = params["guidance"].waypoints
         a, b = wp[:-1], wp[1:]
@@ -208,13 +236,17 @@ class NumpyAutopilot:
         FD = qS * (P.cd0 + P.k_induced * CL * CL)
         FL = qS * CL
         X_ld, Z_ld = -ca * FD + sa * FL, -sa * FD - ca * FL
-        # cross-flow strips: (n_strips, B)
-        xs = self.strip_x
-        uh, uv = vr + xs * r, wr - xs * q
-        ah, av = np.abs(uh) * uh, np.abs(uv) * uv
         kcf = self.kcf
-        Y_cf, N_cf = -kcf * np.sum(ah, axis=0), -kcf * np.sum(xs * ah, axis=0)
-        Z_cf, M_cf = -kcf * np.sum(av, axis=0), kcf * np.sum(xs * av, axis=0)
+        if self.n_strips is None:  # the integral over the hull in closed form
+            sh, sxh = _crossflow(vr, r, P.length)
+            sv, sxv = _crossflow(wr, -q, P.length)
+            Y_cf, N_cf, Z_cf, M_cf = -kcf * sh, -kcf * sxh, -kcf * sv, kcf * sxv
+        else:  # midpoint strips: (n_strips, B)
+            xs = self.strip_x
+            uh, uv = vr + xs * r, wr - xs * q
+            ah, av = np.abs(uh) * uh, np.abs(uv) * uv
+            Y_cf, N_cf = -kcf * np.sum(ah, axis=0), -kcf * np.sum(xs * ah, axis=0)
+            Z_cf, M_cf = -kcf * np.sum(av, axis=0), kcf * np.sum(xs * av, axis=0)
         nps = n_rpm / 60.0
         Dp = P.prop_diameter
         Va = (1.0 - P.wake_fraction) * Ur
@@ -268,15 +300,27 @@ class NumpyAutopilot:
     def vehicle_step(self, x, cmd, fl):
         """One sample: ``n_sub`` RK4 sub-steps of ``h = T/n_sub``, inputs held (stages summed as
         the library's loop form: ``acc = Σ w_i k_i``, ``x + (h/6) acc``)."""
-        h = self.p["vehicle"].sample_time / self.n_sub
+        P = self.p["vehicle"]
+        h = P.sample_time / self.n_sub
+        exact = self.actuators == "exact"
+        lags = ((cmd[0], P.fin_max, P.fin_time_constant, P.fin_rate_max),
+                (cmd[1], P.fin_max, P.fin_time_constant, P.fin_rate_max),
+                (cmd[2], P.rpm_max, P.rpm_time_constant, P.rpm_rate_max))
         for _ in range(self.n_sub):
+            if exact:  # the actuators at h/2 and h, exactly; the stages see them at 0, h/2, h/2, h
+                at = {c: tuple(_lag_exact(x[12 + j], *lags[j], c * h) for j in range(3)) for c in (0.5, 1.0)}
             k = tuple(np.zeros_like(xi) for xi in x)
             acc = k
             for c, wgt in zip(self.c_stage, self.w_stage):
                 ch = c * h
-                k = self.derivatives(tuple(xi + ch * ki for xi, ki in zip(x, k)), cmd, fl)
+                xs = tuple(xi + ch * ki for xi, ki in zip(x, k))
+                if exact and c > 0:
+                    xs = xs[:12] + at[float(c)]
+                k = self.derivatives(xs, cmd, fl)
                 acc = tuple(a + wgt * ki for a, ki in zip(acc, k))
             x = tuple(xi + (h / 6.0) * a for xi, a in zip(x, acc))
+            if exact:
+                x = x[:12] + at[1.0]
         return x
 
     def guidance(self, s, n, e, d):

@@ -120,7 +120,12 @@ def machine_info() -> dict:
                     break
         with open("/proc/cpuinfo") as f:
             flags = next((ln for ln in f if ln.startswith("flags")), "")
-            info["avx512f"] = " avx512f " in flags + " "
+            fl = set(flags.split(":", 1)[-1].split())
+            info["avx512f"] = "avx512f" in fl
+            info["avx2"] = "avx2" in fl
+            # widest vector unit the CPU reports (what XLA:CPU and numba's LLVM can target)
+            info["simd"] = "avx512f" if "avx512f" in fl else "avx2" if "avx2" in fl else "avx" if "avx" in fl else "sse2"
+            info["simd_width_bits"] = {"avx512f": 512, "avx2": 256, "avx": 256, "sse2": 128}[info["simd"]]
         with open("/proc/meminfo") as f:
             info["mem_total_gib"] = round(int(f.readline().split()[1]) / 2**20, 1)
     except OSError:

@@ -1,12 +1,14 @@
 #!/usr/bin/env python
-"""Vehicle-step benchmark: the AUV sample step (actuators + 6-DOF dynamics + RK4 ×5 + ocean:
-current and 64-component waves at the vehicle) in JAX against a numba port of the same step
+"""Vehicle-step benchmark: the AUV sample step (actuators + 6-DOF dynamics + RK4 + ocean:
+current and 64-component waves at the vehicle) of the default model (``AUV()``: ``n_sub`` = 1,
+cross-flow integral in closed form, exact lags; ``--model before`` for the earlier n_sub = 5,
+20 strips, lags in RK4) in JAX against a numba port of the same step
 (``benchmarks/vehicle_numba.py``), in the same process. JAX runs the open loop
 (:class:`mfacjax.loops.open_loop.OpenLoop`) through :func:`mfacjax.sim.simulate` (chunks of 64
 runs in float64, time blocks: ``mfacjax/sim/_xla_cpu.py``), and, for comparison, as a plain
 ``jit(vmap(scan))`` of the same step over the whole batch (column ``jax_plain_*``).
 
-Workload: REMUS 100, T = 0.1 s, n_sub = 5, K = 200 samples from depth 2 m at 2.5 m/s, rudder 5°,
+Workload: REMUS 100, T = 0.1 s, K = 200 samples from depth 2 m at 2.5 m/s, rudder 5°,
 stern −2°, 1525 rpm; per seed its own ocean (current direction, wave phases, frequencies and
 heading from the seed's key). Seed-steps/s = B·K / time (best of ``--repeats``, after a warm-up);
 first-call time = trace + compile + first run of a fresh ``jax.jit``. The JAX and numba final
@@ -20,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 
@@ -38,7 +39,12 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--float32", action="store_true")
     ap.add_argument("--unroll", action="store_true", help="unrolled RK4 stages (AUV(unroll=True)): slower here")
+    ap.add_argument("--model", default="default", choices=("default", "before"),
+                    help="default: AUV() as shipped; before: n_sub 5, 20 cross-flow strips, lags in RK4")
+    ap.add_argument("--device", default="cpu", choices=("cpu", "gpu"), help="JAX platform (numba stays on the CPU)")
     a = ap.parse_args(argv)
+    os.environ.setdefault("JAX_PLATFORMS", "cuda" if a.device == "gpu" else "cpu")
+    load0 = list(os.getloadavg())
     import jax
 
     if not a.float32:
@@ -52,7 +58,9 @@ def main(argv=None):
     from mfacjax.sim import SaveAt, simulate
 
     dt = jnp.float32 if a.float32 else jnp.float64
-    veh = AUV("remus100", n_sub=5, unroll=a.unroll)
+    cfg = dict(n_sub=5, n_strips=20, actuators="rk4") if a.model == "before" else {}
+    veh = AUV("remus100", unroll=a.unroll, **cfg)
+    nb_model = (veh.n_sub, 0 if veh.n_strips is None else veh.n_strips, veh.actuators == "exact")
     pv = veh.params(0.1, dtype=dt)
     oc = Ocean(noise=False, n_waves=64)
     po = oc.params(sample_time=0.1, dtype=dt)
@@ -119,13 +127,13 @@ def main(argv=None):
         cm = np.array(cmd)
         if not rows:
             t0 = time.perf_counter()
-            vn.run_batch(P, X[:1].copy(), cm, cur[:1], wa[:1], wo[:1], wk[:1], wp[:1], wh[:1], 2, 5, 20)
+            vn.run_batch(P, X[:1].copy(), cm, cur[:1], wa[:1], wo[:1], wk[:1], wp[:1], wh[:1], 2, *nb_model)
             numba_compile = time.perf_counter() - t0
         tn = []
         for _ in range(a.repeats):
             Xc = X.copy()
             t0 = time.perf_counter()
-            vn.run_batch(P, Xc, cm, cur, wa, wo, wk, wp, wh, K, 5, 20)
+            vn.run_batch(P, Xc, cm, cur, wa, wo, wk, wp, wh, K, *nb_model)
             tn.append(time.perf_counter() - t0)
         diff = float(np.max(np.abs(Xc - np.asarray(out, np.float64))))
         row = dict(B=B, K=K, jax_seed_steps_per_s=B * K / min(tj), numba_seed_steps_per_s=B * K / min(tn),
@@ -136,11 +144,14 @@ def main(argv=None):
                    times_s=dict(jax=tj, jax_plain=tp, numba=tn))
         rows.append(row)
         print(json.dumps(row))
-    res = dict(benchmark="vehicle step: actuators + 6-DOF + RK4(n_sub=5) + ocean (current + 64 waves)",
+    from closed_loop import machine_info
+
+    res = dict(benchmark=f"vehicle step: actuators + 6-DOF + RK4(n_sub={veh.n_sub}) + ocean (current + 64 waves)",
+               model=dict(name=a.model, n_sub=veh.n_sub, n_strips=veh.n_strips, actuators=veh.actuators),
                jax_driver="mfacjax.sim.simulate(OpenLoop), default chunks; jax_plain: jit(vmap(scan)) unchunked",
-               dtype="float32" if a.float32 else "float64", K=K, jax_unroll=a.unroll, n_sub=5, n_waves=64, rows=rows,
+               dtype="float32" if a.float32 else "float64", K=K, jax_unroll=a.unroll, n_waves=64, rows=rows,
                numba_first_call_s=numba_compile,
-               machine=dict(platform=platform.platform(), cpu_count=os.cpu_count(), python=platform.python_version()),
+               machine=machine_info() | dict(backend=jax.default_backend(), load_average_at_start=load0, load_average_at_end=list(os.getloadavg())),
                versions=dict(jax=jax.__version__, numpy=np.__version__, numba=vn.nb.__version__))
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     tmp = a.out + ".tmp"

@@ -1,7 +1,8 @@
 """numba port of the AUV sample step (actuators + 6-DOF dynamics + RK4 + ocean), for the benchmark.
 
 Same equations as :mod:`mfacjax.plants.auv.vehicle` (Fossen REMUS layout, Munk couplings dropped,
-``n_strips`` midpoint cross-flow strips) and :mod:`mfacjax.ocean` (current + wave orbital
+cross-flow integral in closed form for ``n_strips = 0`` or ``n_strips`` midpoint strips, fin and
+shaft lags solved exactly per sub-step for ``exact_lags`` or integrated with the body) and :mod:`mfacjax.ocean` (current + wave orbital
 velocity/acceleration at the vehicle, held over the sample). ``P`` is the parameter vector in the
 field order of ``AUVParams``; ``X`` a (B, 15) state array in the order of ``AUVState``.
 """
@@ -17,6 +18,30 @@ from mfacjax.plants.auv.vehicle import AUVParams
 
 IDX = {f: i for i, f in enumerate(AUVParams._fields)}
 globals().update({"I_" + f: i for f, i in IDX.items()})
+
+
+@nb.njit(cache=False, fastmath=False, inline="always")
+def _cf(a, b, L):
+    """(∫|a + bx|(a + bx) dx, ∫ x|a + bx|(a + bx) dx) over [−L/2, L/2], as crossflow_integrals."""
+    if abs(a) < 0.5 * L * abs(b):
+        s1 = a - 0.5 * L * b; s2 = a + 0.5 * L * b
+        c1 = abs(s1) * s1 * s1; c2 = abs(s2) * s2 * s2
+        return (c2 - c1) / (3.0 * b), ((s2 * c2 - s1 * c1) / 4.0 - a * (c2 - c1) / 3.0) / (b * b)
+    sg = 1.0 if a > 0 else (-1.0 if a < 0 else 0.0)
+    return sg * (a * a * L + b * b * L * L * L / 12.0), sg * a * b * L * L * L / 6.0
+
+
+@nb.njit(cache=False, fastmath=False, inline="always")
+def _lag_exact(x0, cmd, lim, T, rate, t):
+    """Exact lag with rate limit at time t, the command held (as lag_rate_exact)."""
+    c = min(max(cmd, -lim), lim)
+    e0 = c - x0
+    a = abs(e0)
+    sg = 1.0 if e0 > 0 else (-1.0 if e0 < 0 else 0.0)
+    t1 = max(a - rate * T, 0.0) / rate
+    if t < t1:
+        return c - sg * (a - rate * t)
+    return c - sg * min(a, rate * T) * math.exp((min(t1, t) - t) / T)
 
 
 @nb.njit(cache=False, fastmath=False)
@@ -50,14 +75,21 @@ def _rhs(P, x, cmd, fl, out, n_strips):
     CL = P[I_cl_alpha] * alpha
     FD = qS * (P[I_cd0] + P[I_k_induced] * CL * CL); FL = qS * CL
     Xld = -ca * FD + sa * FL; Zld = -sa * FD - ca * FL
-    L = P[I_length]; dx = L / n_strips
-    k = 0.5 * rho * P[I_diameter] * P[I_cd_crossflow] * dx
+    L = P[I_length]
     Ycf = 0.0; Ncf = 0.0; Zcf = 0.0; Mcf = 0.0
-    for i in range(n_strips):
-        xs = ((i + 0.5) / n_strips - 0.5) * L
-        uh = vr + xs * r; uv = wr - xs * q
-        fh = -k * abs(uh) * uh; fv = -k * abs(uv) * uv
-        Ycf += fh; Ncf += xs * fh; Zcf += fv; Mcf -= xs * fv
+    if n_strips == 0:
+        k = 0.5 * rho * P[I_diameter] * P[I_cd_crossflow]
+        fh, mh = _cf(vr, r, L)
+        fv, mv = _cf(wr, -q, L)
+        Ycf = -k * fh; Ncf = -k * mh; Zcf = -k * fv; Mcf = k * mv
+    else:
+        dx = L / n_strips
+        k = 0.5 * rho * P[I_diameter] * P[I_cd_crossflow] * dx
+        for i in range(n_strips):
+            xs = ((i + 0.5) / n_strips - 0.5) * L
+            uh = vr + xs * r; uv = wr - xs * q
+            fh = -k * abs(uh) * uh; fv = -k * abs(uv) * uv
+            Ycf += fh; Ncf += xs * fh; Zcf += fv; Mcf -= xs * fv
     nps = n / 60.0; Dp = P[I_prop_diameter]; Va = (1 - P[I_wake_fraction]) * Ur; an = abs(nps)
     Xp = rho * Dp**4 * (P[I_kt0] * an * nps + (P[I_kt_slope] * (Va / Dp) * an if nps > 0 else 0.0))
     Kp = rho * Dp**5 * (P[I_kq0] * an * nps + (P[I_kq_slope] * (Va / Dp) * an if nps > 0 else 0.0))
@@ -117,12 +149,17 @@ def _rhs(P, x, cmd, fl, out, n_strips):
 
 
 @nb.njit(cache=False)
-def run_batch(P, X, cmd, cur, wamp, wom, wk, wph, whead, K, n_sub, n_strips):
-    """K samples for every row of X (in place). ``cur`` (B, 3) NED current; waves (B, N)."""
+def run_batch(P, X, cmd, cur, wamp, wom, wk, wph, whead, K, n_sub, n_strips, exact_lags=False):
+    """K samples for every row of X (in place). ``cur`` (B, 3) NED current; waves (B, N);
+    ``n_strips = 0``: the cross-flow integral in closed form; ``exact_lags``: the actuators solved
+    exactly over each sub-step (the body's stages see them at 0, h/2, h/2, h)."""
     Bn = X.shape[0]
     h = P[I_sample_time] / n_sub
     k1 = np.empty(15); k2 = np.empty(15); k3 = np.empty(15); k4 = np.empty(15); xt = np.empty(15)
-    fl = np.empty(6)
+    fl = np.empty(6); ah_ = np.empty(3); af_ = np.empty(3)
+    lims = np.array([P[I_fin_max], P[I_fin_max], P[I_rpm_max]])
+    Ts = np.array([P[I_fin_time_constant], P[I_fin_time_constant], P[I_rpm_time_constant]])
+    rates = np.array([P[I_fin_rate_max], P[I_fin_rate_max], P[I_rpm_rate_max]])
     for b in range(Bn):
         x = X[b]
         ch, sh = math.cos(whead[b]), math.sin(whead[b])
@@ -139,15 +176,27 @@ def run_batch(P, X, cmd, cur, wamp, wom, wk, wph, whead, K, n_sub, n_strips):
             fl[0] = cur[b, 0] + uh * ch; fl[1] = cur[b, 1] + uh * sh; fl[2] = cur[b, 2] + wd
             fl[3] = ah * ch; fl[4] = ah * sh; fl[5] = ad
             for _ in range(n_sub):
+                if exact_lags:
+                    for j in range(3):
+                        ah_[j] = _lag_exact(x[12 + j], cmd[j], lims[j], Ts[j], rates[j], 0.5 * h)
+                        af_[j] = _lag_exact(x[12 + j], cmd[j], lims[j], Ts[j], rates[j], h)
                 _rhs(P, x, cmd, fl, k1, n_strips)
                 for j in range(15):
                     xt[j] = x[j] + 0.5 * h * k1[j]
+                if exact_lags:
+                    xt[12:15] = ah_
                 _rhs(P, xt, cmd, fl, k2, n_strips)
                 for j in range(15):
                     xt[j] = x[j] + 0.5 * h * k2[j]
+                if exact_lags:
+                    xt[12:15] = ah_
                 _rhs(P, xt, cmd, fl, k3, n_strips)
                 for j in range(15):
                     xt[j] = x[j] + h * k3[j]
+                if exact_lags:
+                    xt[12:15] = af_
                 _rhs(P, xt, cmd, fl, k4, n_strips)
                 for j in range(15):
                     x[j] += h / 6.0 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j])
+                if exact_lags:
+                    x[12:15] = af_

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from mfacjax.plants.auv import AUV, AUVInputs, AUVState, mass_matrix
+from mfacjax.plants.auv.vehicle import crossflow_integrals, lag_rate_exact
 from mfacjax.sim import rollout as sim_rollout
 from oracles.remus100_fossen import Remus100, jax_overrides
 
@@ -166,16 +167,62 @@ def test_rhs_matches_fossen_oracle():
 
 
 def test_crossflow_strips_converge_to_integral():
-    """The midpoint strips of the cross-flow drag converge to the exact integral of
-    ``−½ρDC_d |v + x r|(v + x r)`` over the length."""
-    v20, v400 = AUV(n_strips=20), AUV(n_strips=400)
+    """The midpoint strips of the cross-flow drag (``n_strips``) converge to the closed-form
+    integral of ``−½ρDC_d |v + x r|(v + x r)`` over the length (the default model)."""
     p = REMUS.params(added_u=0.0)
-    s = REMUS.init(p, u=0.0, v=0.3, r=0.5)
+    s = REMUS.init(p, u=0.0, v=0.3, r=0.5, w=-0.1, q=0.4)
     u0 = AUVInputs.calm(0.0, 0.0, 0.0)
-    a = v20.derivatives(p, s, u0)
-    b = v400.derivatives(p, s, u0)
-    assert abs(float(a.v) - float(b.v)) < 0.01 * abs(float(b.v))
-    assert abs(float(a.r) - float(b.r)) < 0.01 * abs(float(b.r))
+    exact = AUV().derivatives(p, s, u0)
+    for n, tol in ((20, 0.01), (400, 1e-4)):
+        a = AUV(n_strips=n).derivatives(p, s, u0)
+        for f in ("v", "r", "w", "q"):
+            assert abs(float(getattr(a, f)) - float(getattr(exact, f))) < tol * abs(float(getattr(exact, f))), (n, f)
+
+
+@pytest.mark.parametrize("a, b", [(0.3, 0.1), (0.1, 0.5), (-0.05, 0.4), (0.0, 0.3), (0.2, -0.25), (-0.3, -0.1),
+                                  (0.24, 0.3), (1e-9, 1e-9), (0.0, 0.0), (0.5, 0.0)])
+def test_crossflow_closed_form_equals_quadrature(a, b):
+    """``∫|a + bx|(a + bx) dx`` and ``∫ x|a + bx|(a + bx) dx`` over [−L/2, L/2] in closed form
+    equal a 10⁶-point midpoint sum, with and without a sign change on the hull."""
+    L, n = 1.6, 1_000_000
+    x = ((np.arange(n) + 0.5) / n - 0.5) * L
+    s = a + b * x
+    ref_f, ref_m = np.sum(np.abs(s) * s) * L / n, np.sum(x * np.abs(s) * s) * L / n
+    f, m = crossflow_integrals(jnp.float64(a), jnp.float64(b), jnp.float64(L))
+    scale = (abs(a) + abs(b) * L) ** 2 * L
+    assert abs(float(f) - ref_f) < 1e-9 * scale + 1e-30
+    assert abs(float(m) - ref_m) < 1e-9 * scale * L + 1e-30
+
+
+def test_crossflow_closed_form_gradient_finite_at_zero():
+    g = jax.grad(lambda a, b: sum(crossflow_integrals(a, b, 1.6)), argnums=(0, 1))
+    for ab in ((0.0, 0.0), (0.1, 0.125), (1e-8, 0.0)):
+        assert all(np.isfinite(float(x)) for x in g(*map(jnp.float64, ab)))
+
+
+@pytest.mark.parametrize("x0, c", [(0.0, 0.2), (0.1, 0.105), (0.0, -0.5), (0.05, 0.0), (0.2, 0.2)])
+def test_lag_rate_exact_matches_fine_integration(x0, c):
+    """The closed-form fin lag with rate limit and saturation equals a 10⁵-step Euler
+    integration of ``ẋ = clip((clip(c) − x)/T, ±rate)`` at h/2 and h (slew, kink, decay)."""
+    T, R, lim, h, n = 0.1, math.radians(30.0), math.radians(15.0), 0.1, 100_000
+    x, dt = x0, h / n
+    for i in range(n):
+        x += dt * float(np.clip((np.clip(c, -lim, lim) - x) / T, -R, R))
+        if i == n // 2 - 1:
+            x_half = x
+    for t, ref in ((0.5 * h, x_half), (h, x)):
+        assert abs(float(lag_rate_exact(x0, c, lim, T, R, t)) - ref) < 1e-6, t
+
+
+def test_exact_lags_stay_stable_when_the_lag_is_faster_than_the_step():
+    """A fin time constant of 0.02 s at h = 0.1 s: RK4 on the lag is unstable (λh = −5), the
+    closed form is not (the fin reaches its command)."""
+    p = REMUS.params(fin_time_constant=0.02, fin_rate_max=10.0)
+    cmd = AUVInputs.calm(0.1, -0.1, 1000.0)
+    s_ex, _ = _run(AUV(n_sub=1), p, REMUS.init(p), cmd, 20)
+    s_rk, _ = _run(AUV(n_sub=1, actuators="rk4"), p, REMUS.init(p), cmd, 20)
+    assert abs(float(s_ex.rudder) - 0.1) < 1e-9 and abs(float(s_ex.stern) + 0.1) < 1e-9
+    assert not abs(float(s_rk.rudder) - 0.1) < 1e-3
 
 
 def test_mass_matrix_symmetric_positive():
@@ -260,6 +307,10 @@ def test_bad_static_configuration():
         AUV("nautilus")
     with pytest.raises(ValueError, match="n_sub"):
         AUV(n_sub=0)
+    with pytest.raises(ValueError, match="n_strips"):
+        AUV(n_strips=0)
+    with pytest.raises(ValueError, match="actuators"):
+        AUV(actuators="euler")
     with pytest.raises(TypeError, match="unknown AUV parameter"):
         REMUS.params(mas=31.9)
-    assert REMUS.params(0.1, substep=0.02).sample_time == 0.1
+    assert AUV(n_sub=5).params(0.1, substep=0.02).sample_time == 0.1

@@ -62,7 +62,7 @@ def test_numpy_autopilot_equals_jax_autopilot():
     tight = dict(p, safety=p["safety"]._replace(corridor=jnp.asarray(2.0, jnp.float64)))
     for params, expect_ok in ((p, True), (tight, False)):
         r = simulate(loop, params, keys, xs, save=SaveAt(fn=_record))
-        npl = AN.NumpyAutopilot(jax.device_get(params), Ly=loop.loop.Ly, Lu=loop.loop.Lu, n_sub=v.n_sub, n_strips=v.n_strips)
+        npl = AN.NumpyAutopilot(jax.device_get(params), Ly=loop.loop.Ly, Lu=loop.loop.Lu, n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators)
         out = npl.run(ocean, K, noise=lambda k: z[k], record=REC)
         status = np.asarray(r.status)
         if expect_ok:

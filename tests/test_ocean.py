@@ -42,6 +42,35 @@ def test_significant_height_over_long_window(seed):
     assert 0.8 * 2 * math.pi / 3.5 < float(jnp.sum(s.amplitude**2 * s.omega) / jnp.sum(s.amplitude**2)) < 1.6 * 2 * math.pi / 3.5
 
 
+@pytest.mark.parametrize("spectrum", ["pm", "jonswap"])
+def test_energy_bands_keep_variance_and_peak(spectrum):
+    """``bands="energy"``: every realisation holds exactly the band's variance ``m0,band``
+    (Σ a²/2), its components crowd at the spectral peak (half of them within ±25 % of ω_p)
+    and its energy-weighted mean frequency is the spectrum's ``m1/m0`` over the band."""
+    w = Waves(16, spectrum, bands="energy")
+    p = w.params()
+    wp = 2 * math.pi / 3.5
+    grid = jnp.linspace(0.5 * wp, 3.5 * wp, 200001)
+    S = w.density(p, grid)
+    m0 = float(jnp.trapezoid(S, grid))
+    m1 = float(jnp.trapezoid(S * grid, grid))
+    for seed in range(3):
+        s = w.init(p, jax.random.key(seed))
+        assert abs(float(jnp.sum(s.amplitude**2)) / 2 - m0) < 1e-4 * m0
+        om = np.asarray(s.omega)
+        assert np.all(np.diff(om) > 0) and om[0] > 0.5 * wp and om[-1] < 3.5 * wp
+        assert np.sum(np.abs(om / wp - 1.0) < 0.25) >= 8
+        assert abs(float(np.mean(om)) / (m1 / m0) - 1.0) < 0.03
+    u = Waves(64, spectrum, bands="uniform")
+    su = u.init(p, jax.random.key(0))
+    assert np.mean(np.abs(np.asarray(su.omega) / wp - 1.0) < 0.25) < 0.25  # equal widths: a sixth near the peak
+
+
+def test_bad_band_layout_raises():
+    with pytest.raises(ValueError, match="bands"):
+        Waves(bands="geometric")
+
+
 def test_orbital_velocity_decays_as_exp_minus_kz():
     """One component: the orbital speed |(u_h, w)| is a ω e^{−kz} at every instant, for any z;
     the acceleration is the time derivative of the velocity."""

@@ -63,7 +63,9 @@ class FluidAtVehicle(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class Ocean:
-    """Static configuration: which parts are on, wave components and spectrum, varying current."""
+    """Static configuration: which parts are on, wave components, spectrum and band layout
+    (:class:`~mfacjax.ocean.waves.Waves`), varying current. :data:`REFERENCE_OCEAN` is the wave
+    field of the accuracy reference (64 equal-width bands; docs/vehicle.md)."""
 
     current: bool = True
     waves: bool = True
@@ -71,9 +73,10 @@ class Ocean:
     n_waves: int = 64
     spectrum: str = "pm"
     varying_current: bool = False
+    wave_bands: str = "uniform"
 
     def _parts(self):
-        return Current(varying=self.varying_current), Waves(self.n_waves, self.spectrum), Sensors()
+        return Current(varying=self.varying_current), Waves(self.n_waves, self.spectrum, self.wave_bands), Sensors()
 
     def params(self, *, current_speed=0.2, hs=0.5, tp=3.5, sample_time=0.1, current=None, waves=None,
                sensors=None, dtype=None) -> OceanParams:
@@ -111,3 +114,7 @@ class Ocean:
         if not self.noise:
             return y
         return Sensors().measure(params.sensors, state.sensors, k, y)
+
+
+#: The ocean of the accuracy reference (docs/vehicle.md): 64 wave components in equal-width bands.
+REFERENCE_OCEAN = Ocean(n_waves=64, wave_bands="uniform")

@@ -9,10 +9,21 @@ significant height ``H_s`` and the peak (modal) period ``T_p``::
 ``S_J(ω) = (1 − 0.287 ln γ) S_PM(ω) γ^exp(−(ω − ω_p)²/(2σ²ω_p²))`` with γ = 3.3,
 σ = 0.07 (ω ≤ ω_p) / 0.09 (DNV's normalisation, so that ``m0 ≈ H_s²/16`` again).
 
-Realisation (per seed, in ``init``): ``N`` components (static), frequencies one per band of equal
-width ``Δω`` over ``[ω_lo, ω_hi] = [0.5, 3.5] ω_p`` at a random point of the band (no period
-repetition), amplitudes ``a_i = √(2 S(ω_i) Δω)``, phases ``ε_i`` uniform on ``[0, 2π)``, heading
-``χ`` (direction of travel, from north) uniform on ``[0, 2π)``. Deep water: ``k_i = ω_i²/g``.
+Realisation (per seed, in ``init``): ``N`` components (static), one per band of
+``[ω_lo, ω_hi] = [0.5, 3.5] ω_p``, phases ``ε_i`` uniform on ``[0, 2π)``, heading ``χ`` (direction
+of travel, from north) uniform on ``[0, 2π)``; deep water, ``k_i = ω_i²/g``. Two band layouts:
+
+* ``bands="energy"``: bands of equal energy, each holding ``m0,band/N`` of the spectrum's
+  variance over ``[ω_lo, ω_hi]``; the frequency is drawn from the spectrum within its band
+  (stratified: ``ω_i = F⁻¹((i + U_i)/N)`` with ``F`` the normalised cumulative spectrum on the band,
+  computed on a grid of 1024 points and inverted by interpolation) and every amplitude is
+  ``a = √(2 m0,band/N)``. The variance of every realisation is then exactly ``m0,band`` and the
+  components crowd around the peak where the energy is: with N = 16 the ensemble statistics of
+  the Lv.2 Monte Carlo are those of 64 uniform bands (docs/vehicle.md), but each seed is a
+  different realisation.
+* ``bands="uniform"`` (default, N = 64: the realisation the accuracy budget's reference uses and
+  the one every seed's results are pinned to): bands of equal width ``Δω``, a random point per
+  band, ``a_i = √(2 S(ω_i) Δω)``.
 
 At NED position ``(N, E, z)`` (``z`` depth, positive down; ``z`` is clipped at 0 above the mean
 surface) and time ``t``, with ``θ_i = ω_i t − k_i (N cos χ + E sin χ) + ε_i``::
@@ -39,6 +50,8 @@ from mfacjax import constraints as C
 from mfacjax._validate import check_int, float_dtype
 
 SPECTRA = ("pm", "jonswap")
+BANDS = ("energy", "uniform")
+_GRID = 1024  # points of the cumulative spectrum of the equal-energy bands
 
 
 class WaveParams(NamedTuple):
@@ -100,11 +113,14 @@ class Waves:
 
     n_components: int = 64
     spectrum: str = "pm"
+    bands: str = "uniform"
 
     def __post_init__(self):
         check_int("n_components", self.n_components, 1)
         if self.spectrum not in SPECTRA:
             raise ValueError(f"spectrum must be one of {SPECTRA}, got {self.spectrum!r}")
+        if self.bands not in BANDS:
+            raise ValueError(f"bands must be one of {BANDS}, got {self.bands!r}")
 
     def params(self, hs=0.5, tp=3.5, *, gamma=3.3, g=9.81, w_lo=0.5, w_hi=3.5, sample_time=0.1, dtype=None) -> WaveParams:
         dt = float_dtype(dtype)
@@ -124,9 +140,17 @@ class Waves:
         k1, k2, k3 = jax.random.split(key, 3)
         wp = 2.0 * jnp.pi / params.tp
         lo, hi = params.w_lo * wp, params.w_hi * wp
-        dw = (hi - lo) / N
-        omega = lo + (jnp.arange(N, dtype=dt) + jax.random.uniform(k1, (N,), dt)) * dw
-        amp = jnp.sqrt(2.0 * self.density(params, omega) * dw)
+        j = jnp.arange(N, dtype=dt) + jax.random.uniform(k1, (N,), dt)  # band index + point in the band
+        if self.bands == "uniform":
+            dw = (hi - lo) / N
+            omega = lo + j * dw
+            amp = jnp.sqrt(2.0 * self.density(params, omega) * dw)
+        else:
+            grid = lo + (hi - lo) * jnp.linspace(0.0, 1.0, _GRID, dtype=dt)
+            s = self.density(params, grid)
+            cum = jnp.concatenate([jnp.zeros((1,), dt), jnp.cumsum(0.5 * (s[1:] + s[:-1]) * (grid[1] - grid[0]))])
+            omega = jnp.interp(j / N * cum[-1], cum, grid)
+            amp = jnp.full((N,), 1.0, dt) * jnp.sqrt(2.0 * cum[-1] / N)
         phase = jax.random.uniform(k2, (N,), dt, 0.0, 2.0 * math.pi)
         heading = jax.random.uniform(k3, (), dt, 0.0, 2.0 * math.pi)
         return WaveState(amp, omega, omega**2 / params.g, phase, heading)

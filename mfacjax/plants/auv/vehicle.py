@@ -23,9 +23,10 @@ inputs of :meth:`AUV.step`), ``M = M_RB + M_A``:
 * ``τ_lift/drag``: hull as a low-aspect wing in the vertical plane, angle of attack
   ``α = atan2(w_r, u_r)``: ``F_D = ½ρU_r² S (CD_0 + k_i CL²)``, ``F_L = ½ρU_r² S CL_α α``,
   ``X = −cos α F_D + sin α F_L``, ``Z = −sin α F_D − cos α F_L``.
-* ``τ_crossflow``: strip theory over ``n_strips`` midpoint strips of the length ``L``,
-  ``Y = −½ρ D C_d,2D Σ |v_r + x r|(v_r + x r) Δx``, ``N = Σ x dY``,
-  ``Z = −½ρ D C_d,2D Σ |w_r − x q|(w_r − x q) Δx``, ``M = −Σ x dZ``.
+* ``τ_crossflow``: strip theory over the length ``L``, ``Y = −½ρ D C_d,2D ∫ |v_r + x r|(v_r + x r) dx``,
+  ``N = ∫ x dY``, ``Z = −½ρ D C_d,2D ∫ |w_r − x q|(w_r − x q) dx``, ``M = −∫ x dZ`` over
+  ``x ∈ [−L/2, L/2]``, in closed form (:func:`crossflow_integrals`; default ``n_strips=None``) or,
+  with ``n_strips = n``, by ``n`` midpoint strips (the earlier model, kept for comparison).
 * ``g(η)``: restoring forces of weight ``W = m g`` at the CG and buoyancy ``B`` at the CB.
 * ``τ_FK = [(B/g) Rᵀ a_f ; r_b × (B/g) Rᵀ a_f]``: the Froude–Krylov force of the accelerating
   fluid; with ``M_A ν̇_c`` it is the inertial (Morison) wave force. The local acceleration stands
@@ -42,7 +43,13 @@ increasing). A positive stern-plane angle ``δ_s`` gives a pitch moment ``M < 0`
 nose down (``θ < 0``), so the vehicle dives (depth increasing). Positive shaft speed drives it ahead.
 
 Actuators (rudder, stern planes, shaft speed): the command is saturated, then a first-order lag
-with a rate limit, ``ẋ = clip((sat(x_c) − x)/T, −ẋ_max, ẋ_max)``, integrated with the body.
+with a rate limit, ``ẋ = clip((sat(x_c) − x)/T, −ẋ_max, ẋ_max)``. With ``actuators="exact"``
+(default) this is solved in closed form over each sub-step (the command is held): with
+``e₀ = sat(x_c) − x₀``, the actuator slews at ``ẋ_max`` until ``|e| = ẋ_max T`` (at
+``t₁ = max(|e₀| − ẋ_max T, 0)/ẋ_max``) and then decays as ``e(t) = ±min(|e₀|, ẋ_max T) e^{−(t − t₁)/T}``
+(:func:`lag_rate_exact`); the body's RK4 stages see the exact actuator values at their times
+(``0, h/2, h/2, h``). With ``actuators="rk4"`` the lag is integrated by RK4 with the body (its
+kinks, where the rate limit starts or stops, cost RK4 its order at large steps).
 
 Kinematics: ``J(η) = diag(R_zyx(φ, θ, ψ), T_zyx(φ, θ))``, Euler angles (zyx). ``T_zyx`` is
 singular at ``θ = ±90°`` (``1/cos θ``): the singularity is accepted — a torpedo AUV never flies
@@ -50,7 +57,9 @@ vertically; the model is not valid near it (no quaternions).
 
 Integration: classical 4th-order Runge–Kutta (global error O(h⁴)), ``n_sub`` sub-steps of
 ``h = T/n_sub`` per sample ``T``; the inputs (commands, fluid velocity/acceleration) are held over
-the sample (zero-order hold).
+the sample (zero-order hold). The default (``n_sub = 1``, closed-form cross-flow, exact actuators)
+is the cheapest model that meets the accuracy budget of ``docs/vehicle.md`` against the reference
+``AUV(n_sub=10, actuators="rk4")`` (RK4 at h = 0.01 s for T = 0.1 s, cross-flow integral exact).
 
 Safe functions: ``U_r`` and ``α`` use double-``where`` guards, so ``jax.grad`` is finite from rest.
 """
@@ -70,6 +79,7 @@ from mfacjax._validate import check_int, check_interval, float_dtype
 from mfacjax.plants.auv import presets as _presets
 
 _TINY = 1e-12
+ACTUATORS = ("exact", "rk4")
 
 
 class AUVParams(NamedTuple):
@@ -236,6 +246,46 @@ def safe_atan2(y: Array, x: Array) -> Array:
     return jnp.where(pos, jnp.arctan2(jnp.where(pos, y, 0.0), jnp.where(pos, x, 1.0)), 0.0)
 
 
+def crossflow_integrals(a: Array, b: Array, length: Array) -> tuple[Array, Array]:
+    """``(∫ |s| s dx, ∫ x |s| s dx)`` over ``x ∈ [−L/2, L/2]`` for ``s = a + b x`` (exact).
+
+    Without a sign change of ``s`` on the hull (``|a| ≥ |b| L/2``, which covers ``b → 0``) the
+    integrand is ``σ s²`` (``σ = sign a``): ``σ (a² L + b² L³/12)`` and ``σ a b L³/6``. With one,
+    from ``∫ |s| s ds = |s|³/3`` and ``∫ |s| s² ds = s |s|³/4`` between ``s₁ = a − bL/2`` and
+    ``s₂ = a + bL/2``: ``(|s₂|³ − |s₁|³)/(3b)`` and ``((s₂|s₂|³ − s₁|s₁|³)/4 − a(|s₂|³ − |s₁|³)/3)/b²``
+    (here ``|b| > 2|a|/L``, so no division by a small ``b``; the divisor is guarded for ``jax.grad``).
+    Shapes: element-wise; units: ``[a]² m`` and ``[a]² m²``.
+    """
+    L = length
+    L3 = L * L * L
+    sgn = jnp.sign(a)
+    f_poly = sgn * (a * a * L + b * b * L3 / 12.0)
+    m_poly = sgn * a * b * L3 / 6.0
+    change = jnp.abs(a) < 0.5 * L * jnp.abs(b)
+    bs = jnp.where(change, b, 1.0)
+    s1, s2 = a - 0.5 * L * bs, a + 0.5 * L * bs
+    c1, c2 = jnp.abs(s1) * s1 * s1, jnp.abs(s2) * s2 * s2  # |s|³
+    d3 = c2 - c1
+    f_kink = d3 / (3.0 * bs)
+    m_kink = ((s2 * c2 - s1 * c1) / 4.0 - a * d3 / 3.0) / (bs * bs)
+    return jnp.where(change, f_kink, f_poly), jnp.where(change, m_kink, m_poly)
+
+
+def lag_rate_exact(x0: Array, cmd: Array, lim: Array, T: Array, rate: Array, t) -> Array:
+    """Exact solution at time ``t`` [s] of ``ẋ = clip((clip(c, ±lim) − x)/T, ±rate)`` from ``x0``,
+    the command ``c`` held: slew at ``rate`` while ``|e| > rate T`` (``e = clip(c) − x``), then
+    ``e(t) = ±min(|e₀|, rate T) exp(−(t − t₁)/T)``; ``t₁ = max(|e₀| − rate T, 0)/rate``."""
+    c = jnp.clip(cmd, -lim, lim)
+    e0 = c - x0
+    a = jnp.abs(e0)
+    sgn = jnp.sign(e0)
+    RT = rate * T
+    t1 = jnp.maximum(a - RT, 0.0) / rate
+    slew = sgn * (a - rate * t)
+    decay = sgn * jnp.minimum(a, RT) * jnp.exp((jnp.minimum(t1, t) - t) / T)
+    return c - jnp.where(t < t1, slew, decay)
+
+
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
@@ -288,14 +338,19 @@ class AUV:
     """6-DOF AUV block (see the module docstring for the equations).
 
     Static configuration: ``preset`` (``"remus100"`` or ``"tsea1"``: the default values of
-    :meth:`params`), ``n_sub`` RK4 sub-steps per sample, ``n_strips`` cross-flow strips, ``munk``
-    (keep the full added-mass Coriolis matrix; Fossen's REMUS 100 drops the Munk couplings),
-    ``unroll`` (unroll the RK4 stages and sub-steps: faster steps, ~4·n_sub× longer compile).
+    :meth:`params`), ``n_sub`` RK4 sub-steps per sample, ``n_strips`` cross-flow strips (``None``:
+    the integral in closed form), ``actuators`` (``"exact"``: the fin and shaft lags solved in
+    closed form per sub-step; ``"rk4"``: integrated with the body), ``munk`` (keep the full
+    added-mass Coriolis matrix; Fossen's REMUS 100 drops the Munk couplings), ``unroll`` (unroll
+    the RK4 stages and sub-steps: faster steps, ~4·n_sub× longer compile). The defaults are the
+    model chosen against the accuracy budget (docs/vehicle.md); :data:`REFERENCE` is the
+    reference it is measured against.
     """
 
     preset: str = "remus100"
-    n_sub: int = 5
-    n_strips: int = 20
+    n_sub: int = 1
+    n_strips: int | None = None
+    actuators: str = "exact"
     munk: bool = False
     unroll: bool = False
 
@@ -303,7 +358,10 @@ class AUV:
         if self.preset not in _presets.PRESETS:
             raise ValueError(f"preset must be one of {sorted(_presets.PRESETS)}, got {self.preset!r}")
         check_int("n_sub", self.n_sub, 1)
-        check_int("n_strips", self.n_strips, 1)
+        if self.n_strips is not None:
+            check_int("n_strips", self.n_strips, 1)
+        if self.actuators not in ACTUATORS:
+            raise ValueError(f"actuators must be one of {ACTUATORS}, got {self.actuators!r}")
 
     # ------------------------------------------------------------------ protocol
     def params(self, sample_time: float = 0.1, substep: float | None = None, dtype=None, **overrides) -> AUVParams:
@@ -347,32 +405,56 @@ class AUV:
         h = params.sample_time / self.n_sub
         minv = _minv_blocks(params)
         f = lambda x: self.derivatives(params, x, inputs, minv)  # noqa: E731
+        exact = self.actuators == "exact"
 
         def add(x, k, c):
             return AUVState(*(xi + c * ki for xi, ki in zip(x, k)))
 
+        def acts(x):
+            """The actuators at ``h/2`` and ``h`` from ``x`` (exact; the command is held)."""
+            p = params
+            lims = ((x.rudder, inputs.rudder_cmd, p.fin_max, p.fin_time_constant, p.fin_rate_max),
+                    (x.stern, inputs.stern_cmd, p.fin_max, p.fin_time_constant, p.fin_rate_max),
+                    (x.rpm, inputs.rpm_cmd, p.rpm_max, p.rpm_time_constant, p.rpm_rate_max))
+            return tuple(tuple(lag_rate_exact(*a, t) for a in lims) for t in (0.5 * h, h))
+
+        def put(x, a):
+            return x._replace(rudder=a[0], stern=a[1], rpm=a[2])
+
         if self.unroll:
             def rk4(_, x):
+                half, full = acts(x) if exact else (None, None)
+                at = (lambda y, a: put(y, a)) if exact else (lambda y, a: y)  # noqa: E731
                 k1 = f(x)
-                k2 = f(add(x, k1, 0.5 * h))
-                k3 = f(add(x, k2, 0.5 * h))
-                k4 = f(add(x, k3, h))
-                return AUVState(*(xi + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
-                                  for xi, a, b, c, d in zip(x, k1, k2, k3, k4)))
+                k2 = f(at(add(x, k1, 0.5 * h), half))
+                k3 = f(at(add(x, k2, 0.5 * h), half))
+                k4 = f(at(add(x, k3, h), full))
+                new = AUVState(*(xi + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
+                                 for xi, a, b, c, d in zip(x, k1, k2, k3, k4)))
+                return put(new, full) if exact else new
         else:
             # the four stages as a loop: one copy of the right-hand side in the compiled program
             c_stage = jnp.asarray([0.0, 0.5, 0.5, 1.0], dt)
             w_stage = jnp.asarray([1.0, 2.0, 2.0, 1.0], dt)
 
             def rk4(_, x):
+                if exact:
+                    half, full = acts(x)
+                    x0 = (x.rudder, x.stern, x.rpm)
+
                 def stage(i, carry):
                     k_prev, acc = carry
-                    k = f(add(x, k_prev, c_stage[i] * h))
+                    xs = add(x, k_prev, c_stage[i] * h)
+                    if exact:  # the exact actuator values at the stage's time 0, h/2, h/2, h
+                        xs = put(xs, tuple(jnp.where(i == 0, a0, jnp.where(i == 3, a1, ah))
+                                           for a0, ah, a1 in zip(x0, half, full)))
+                    k = f(xs)
                     return k, add(acc, k, w_stage[i])
 
                 zero = AUVState(*(jnp.zeros_like(xi) for xi in x))
                 _, acc = jax.lax.fori_loop(0, 4, stage, (zero, zero))
-                return add(x, acc, h / 6.0)
+                new = add(x, acc, h / 6.0)
+                return put(new, full) if exact else new
 
         if self.n_sub == 1:
             new = rk4(0, state)
@@ -425,19 +507,23 @@ class AUV:
         X_ld = -ca * FD + sa * FL
         Z_ld = -sa * FD - ca * FL
 
-        # cross-flow drag, midpoint strips over the length
+        # cross-flow drag: the integral over the length, exact or by midpoint strips
         L = p.length
-        dx = L / self.n_strips
-        kcf = 0.5 * rho * p.diameter * p.cd_crossflow * dx
-        # unrolled over the strips (element-wise under vmap: no (B, n_strips) buffers, no
-        # reductions over a short minor axis); strip i at x_i = ((i + ½)/n − ½) L
-        sh = sv = sxh = sxv = 0.0
-        for i in range(self.n_strips):
-            xi = ((i + 0.5) / self.n_strips - 0.5) * L
-            uh = vr + xi * r
-            uv = wr - xi * q
-            ah, av = jnp.abs(uh) * uh, jnp.abs(uv) * uv
-            sh, sxh, sv, sxv = sh + ah, sxh + xi * ah, sv + av, sxv + xi * av
+        kcf = 0.5 * rho * p.diameter * p.cd_crossflow
+        if self.n_strips is None:
+            sh, sxh = crossflow_integrals(vr, r, L)
+            sv, sxv = crossflow_integrals(wr, -q, L)
+        else:
+            # unrolled over the strips (element-wise under vmap: no (B, n_strips) buffers, no
+            # reductions over a short minor axis); strip i at x_i = ((i + ½)/n − ½) L
+            dx = L / self.n_strips
+            sh = sv = sxh = sxv = 0.0
+            for i in range(self.n_strips):
+                xi = ((i + 0.5) / self.n_strips - 0.5) * L
+                uh = vr + xi * r
+                uv = wr - xi * q
+                ah, av = jnp.abs(uh) * uh * dx, jnp.abs(uv) * uv * dx
+                sh, sxh, sv, sxv = sh + ah, sxh + xi * ah, sv + av, sxv + xi * av
         Y_cf, N_cf = -kcf * sh, -kcf * sxh
         Z_cf, M_cf = -kcf * sv, kcf * sxv
 
@@ -561,3 +647,8 @@ def _rot(phi, th, psi):
         [-sth, cth * sphi, cth * cphi],
     ])
 
+
+#: The reference of the accuracy budget (docs/vehicle.md): RK4 at h = T/10 (0.01 s at T = 0.1 s),
+#: the lags integrated with the body, the cross-flow integral exact. ``dataclasses.replace(REFERENCE,
+#: preset=...)`` for another vehicle.
+REFERENCE = AUV(n_sub=10, n_strips=None, actuators="rk4")
