@@ -1,9 +1,9 @@
 """Extended state observers (ESO / IESO, docs/equations.md §4): error dynamics, disturbance estimation, limiter,
-trial-to-trial learning, the observer study of ``mfacjax.studies``, gradients, validation,
+trial-to-trial learning, the observer study (:func:`mfacjax.studies.paper.run_observer`), gradients, validation,
 ``learn_feedforward`` and the causal order inside :meth:`SISOLoop.step`.
 
 float64 throughout (``tests/conftest.py``). Numbers quoted in docstrings were measured with this
-code on the ``ObserverStudy`` configuration (FFDL(3,3), λ=1, ρ=0.6, μ=1, η=1, ω0=0.5, γ=0.5,
+code on the configuration of scenario ``observer`` (FFDL(3,3), λ=1, ρ=0.6, μ=1, η=1, ω0=0.5, γ=0.5,
 lead=3, q_window=5, 700 steps, 90 dB noise relative to mean(y*²), ``seed_keys(0, 16)``).
 """
 
@@ -32,18 +32,22 @@ from mfacjax.loops import SISOInputs, SISOLoop, SISOOutputs, siso
 from mfacjax.plants import PaperBenchmark, PlantInputs
 from mfacjax.references import paper_reference
 from mfacjax.sim import METRICS_ONLY, run_trials, seed_keys, simulate
-from mfacjax.studies import OBSERVER_DISTURBANCES, ObserverStudy
+from types import SimpleNamespace
 
-STUDY = ObserverStudy()
-DIST = {d.kind: d for d in OBSERVER_DISTURBANCES}
+from mfacjax import scenarios
+from mfacjax.scenarios.paper import OBSERVER_DISTURBANCES
+from mfacjax.studies.paper import run_observer
+
+#: the observer scenario's options (snr_db, gains, omega0, gamma, lead, q_window, trials, …) and horizon
+STUDY = SimpleNamespace(**dict(scenarios.get("observer").options), steps=scenarios.get("observer").steps)
+DIST = OBSERVER_DISTURBANCES
 
 
 def _study_env(kind: str, y_ref: np.ndarray, noise: bool = True):
     """Environment and params of the observer study for disturbance ``kind`` (90 dB noise)."""
-    d = DIST[kind]
     env = Environment(kind, noise=noise)
     std = noise_std_from_snr(STUDY.snr_db, float(np.mean(np.asarray(y_ref) ** 2))) if noise else 0.0
-    return env, env.params(noise_std=std, amplitude=d.amplitude, k0=d.k0, period=d.period, walk_std=d.walk_std)
+    return env, env.params(noise_std=std, **DIST[kind])
 
 
 def _study_loop(kind: str, observer: ESO | None, K: int, noise: bool = True):
@@ -301,7 +305,7 @@ def test_run_trials_gamma0_equals_independent_simulate():
 
 @pytest.fixture(scope="module")
 def observer_study():
-    """The study itself on the repeatable scenarios: ObserverStudy(step, sine), 16 seeds
+    """The study itself on the repeatable variants of scenario ``observer`` (step, sine), 16 seeds
     (seed_keys(0, 16)), 10 trials, 700 steps. Measured mean RMSE over seeds per trial:
 
     ============  =====================================================================
@@ -316,10 +320,12 @@ def observer_study():
     """
     # The study's default dtype is now float32 (and it flags lost tracking); the numbers above were
     # measured in float64, as this module runs throughout.
-    study = ObserverStudy(disturbances=(DIST["step"], DIST["sine"]), dtype="float64")
-    assert (study.seeds, study.trials, study.steps, study.snr_db) == (16, 10, 700, 90.0)
-    assert (study.omega0, study.gamma, study.lead, study.q_window) == (0.5, 0.5, 3, 5)
-    return study.run()
+    sc = scenarios.get("observer")
+    assert (sc.option("trials"), sc.steps, sc.option("snr_db")) == (10, 700, 90.0)
+    assert tuple(sc.option(k) for k in ("omega0", "gamma", "lead", "q_window")) == (0.5, 0.5, 3, 5)
+    result = run_observer(sc, variants=("step", "sine"), dtype="float64")
+    assert (result.summary["config"]["seeds"], result.summary["config"]["trials"]) == (16, 10)
+    return result.arrays, result.summary
 
 
 @pytest.mark.parametrize("kind", ["step", "sine"])
