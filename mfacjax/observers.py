@@ -63,7 +63,12 @@ class ObserverParams(NamedTuple):
     gamma: Array
 
     def constraints(self) -> dict[str, C.Interval]:
-        # Bandwidth gains: both error poles at z = 1 − Tω0, stable iff 0 < Tω0 < 2.
+        # Bandwidth gains: both error poles at z = 1 − Tω0, stable iff 0 < Tω0 < 2. A loop that
+        # holds one sample period for all its blocks leaves T out (None) and checks ω0 once it
+        # has put T back (e.g. mfacjax.loops.autopilot.Autopilot.check).
+        if self.T is None:
+            return {"omega0": C.positive(), "xi": C.Interval(0.0, math.inf, hi_open=False),
+                    "gamma": C.unit(lo_open=False, hi_open=False)}
         return {
             "omega0": C.Interval(0.0, 2.0 / self.T),
             "T": C.positive(),
@@ -81,6 +86,8 @@ class PaperGainsParams(ObserverParams):
 
     def constraints(self) -> dict[str, C.Interval]:
         T = self.T
+        if T is None:
+            return super().constraints()
         hi = jnp.minimum(2.0 / (T * (1.0 - T)), 4.0 / (T * (2.0 - T)))
         return {**super().constraints(), "omega0": C.Interval(0.0, hi)}
 

@@ -14,8 +14,9 @@ import pytest
 from mfacjax.angles import wrap_pi
 from mfacjax.base import Status
 from mfacjax.guidance import waypoints
-from mfacjax.loops.autopilot import Autopilot, autopilot
 from mfacjax.loops.channel import ChannelInputs
+from mfacjax.scenarios.lv2_controllers import autopilot as lv2_autopilot
+from mfacjax.scenarios.lv2_controllers import build_autopilot as autopilot
 from mfacjax.sim import METRICS_ONLY, run_trials, seed_keys, simulate
 
 F32 = jnp.float32
@@ -57,9 +58,9 @@ def test_surfaced_means_back_at_the_surface_after_having_dived():
 def test_heading_channel_is_continuous_through_pi():
     """The same heading history fed wrapped to (−π, π] and unwrapped gives the same yaw-rate
     commands: the wrapped error and increments remove the 2π jump."""
-    ap = Autopilot("ieso_ffdl")
+    ap = lv2_autopilot("ieso_ffdl")
     ch = ap.heading
-    p = ap.params(waypoints())["heading"]
+    p = ap.resolve(ap.params(waypoints()))["heading"]  # the channel as the step sees it (its T filled in)
     k = np.arange(300)
     y_unwrapped = math.pi - 0.2 + 0.002 * k + 0.01 * np.sin(k / 7.0)  # crosses +π at k ≈ 100
     ref = y_unwrapped + 0.05
@@ -140,3 +141,106 @@ def test_demo_writes_json_npz_png(tmp_path):
     assert npz["ieso_ffdl/north"].shape == (8, 600)
     for png in ("lv2_figure6.png", "lv2_topview_depth.png", "lv2_learning.png"):
         assert (tmp_path / png).stat().st_size > 10_000
+
+
+# ----------------------------------------------------------------------------- composition
+def _small(name="ieso_ffdl", **kw):
+    """A small program (one RK4 sub-step, 8 wave components) of the same loop step: fast to compile."""
+    from mfacjax.ocean import Ocean
+    from mfacjax.plants.auv import AUV
+
+    return autopilot(name, vehicle=AUV("tsea1", n_sub=1), ocean=Ocean(n_waves=8), **kw)
+
+
+def test_one_sample_period_given_once_and_not_tunable():
+    """The params tree holds the sample period once (``sample_time``, no declared range: tuning
+    never lists it); every block receives that value inside the step; a part built with another
+    period is refused by name, and an observer gain out of range for that period is refused."""
+    from mfacjax import tuning
+    from mfacjax.loops.autopilot import PERIOD_FIELDS
+    from mfacjax.observers import ieso
+
+    loop = autopilot("pid")
+    p = loop.params(waypoints(), sample_time=0.2, dtype=F32)
+    periods = [path for path, leaf in jax.tree_util.tree_leaves_with_path(p)
+               if any(getattr(k, "name", getattr(k, "key", None)) in PERIOD_FIELDS + ("sample_time",) for k in path)]
+    assert [jax.tree_util.keystr(q) for q in periods] == ["['sample_time']"]
+    assert float(p["sample_time"]) == pytest.approx(0.2)
+    assert not any(path[-1] in PERIOD_FIELDS for path in tuning.tunable_paths(p))
+    with pytest.raises(ValueError, match="no declared range"):
+        tuning.constraint(p, ("sample_time",))
+    full = loop.resolve(p)
+    assert float(full["vehicle"].sample_time) == float(full["heading"].controller.T) == float(full["yaw_rate"].T) == pytest.approx(0.2)
+    assert float(full["ocean"].waves.sample_time) == float(full["guidance"].T) == float(full["navigation"].T) == pytest.approx(0.2)
+    ap = lv2_autopilot("ieso_ffdl")
+    with pytest.raises(ValueError, match=r"vehicle\.sample_time = 0\.05 differs from sample_time = 0\.1"):
+        ap.params(waypoints(), vehicle=ap.vehicle.params(sample_time=0.05))
+    bad = ieso().params(omega0=25.0, T=0.05)  # fine at T = 0.05 (ω0 < 2/T = 40), not at T = 0.1 (20)
+    q = ap.params(waypoints())
+    with pytest.raises(ValueError, match=r"pitch\.observer\.omega0 must lie in \(0, 20\)"):
+        ap.check(dict(q, pitch=q["pitch"]._replace(observer=bad._replace(T=None))))
+
+
+@pytest.mark.slow  # ~60 s idle, ~3 min on two loaded cores (three forward-mode programs of the AUV step)
+def test_truncate_gradients_on_the_autopilot():
+    """truncate_gradients on the Lv.2 autopilot (float64, 40 steps): the cost is unchanged; at
+    every = 1 its derivative w.r.t. the heading and pitch λ equals the sum over steps of each
+    step's cost derivative with that step's state held fixed (the inner loop's own steps, as on
+    the benchmark), and differs from the full derivative."""
+    from mfacjax.loops import TruncateGradient, truncate_gradients
+    from mfacjax.loops.wrappers import Guard, Metrics
+
+    loop = _small()
+    p0 = loop.params(waypoints(), dtype=jnp.float64)
+    K = 40
+    xs = loop.inputs(K, dtype=jnp.float64)
+    key = seed_keys(5, 1)
+
+    def with_lam(th):
+        p = dict(p0)
+        p["heading"] = p0["heading"]._replace(controller=p0["heading"].controller._replace(lam=th[0]))
+        p["pitch"] = p0["pitch"]._replace(controller=p0["pitch"].controller._replace(lam=th[1]))
+        return p
+
+    def J(lp, th):
+        m = simulate(lp, with_lam(th), key, xs, save=METRICS_ONLY).metrics
+        return m["heading_ise"][0] + m["pitch_ise"][0] + 1e-3 * m["cross_track_ise"][0]
+
+    th = jnp.asarray([float(p0["heading"].controller.lam), float(p0["pitch"].controller.lam)])
+    cut1 = truncate_gradients(loop, 1)
+    assert isinstance(cut1, Guard) and isinstance(cut1.loop, Metrics) and isinstance(cut1.loop.loop, TruncateGradient)
+    r = simulate(loop, with_lam(th), key, xs, save=METRICS_ONLY)
+    assert int(r.status[0]) == Status.NOT_COMPLETED and int(r.k_fail[0]) == K  # valid on every step
+    assert float(J(cut1, th)) == float(J(loop, th))
+    g1 = np.asarray(jax.jit(jax.jacfwd(lambda t: J(cut1, t)))(th))
+    full = np.asarray(jax.jit(jax.jacfwd(lambda t: J(loop, t)))(th))
+    inner = loop.loop.loop  # the Autopilot
+    x0 = inner.init(with_lam(th), key[0])
+    _, states = jax.lax.scan(lambda x, inp: (inner.step(with_lam(th), x, inp)[0], x), x0, xs)
+    T = float(p0["sample_time"])
+
+    def c(t, x, inp):
+        o = inner.step(with_lam(t), x, inp)[1]
+        return T * jnp.where(o.active, o.heading_error**2 + o.pitch_error**2 + 1e-3 * o.cross_track**2, 0.0)
+
+    ref = np.asarray(jnp.sum(jax.jit(jax.vmap(jax.jacfwd(c), in_axes=(None, 0, 0)))(th, states, xs), axis=0))
+    assert np.all(ref != 0.0)
+    np.testing.assert_allclose(g1, ref, rtol=1e-9)
+    assert not np.allclose(g1, full, rtol=1e-3)
+
+
+def test_guarded_autopilot_uses_the_generic_wrappers():
+    """The guarded autopilot is Guard(Metrics(Autopilot)) with the monitor and completion on the
+    guard and the extra accumulators on Metrics; NOT_COMPLETED on a horizon too short for the path."""
+    from mfacjax.loops.autopilot import Autopilot
+    from mfacjax.loops.wrappers import Guard, Metrics
+
+    loop = _small("cfdl")
+    assert isinstance(loop, Guard) and isinstance(loop.loop, Metrics) and isinstance(loop.loop.loop, Autopilot)
+    p = loop.params(waypoints(), dtype=F32)
+    r = simulate(loop, p, seed_keys(0, 2), loop.inputs(30, dtype=F32), save=METRICS_ONLY)
+    assert np.all(np.asarray(r.status) == Status.NOT_COMPLETED) and np.all(np.asarray(r.k_fail) == 30)
+    m = r.metrics
+    assert np.all(np.isnan(np.asarray(m["completion_time"])))
+    assert np.all(np.asarray(m["energy"]) > 0) and np.all(np.asarray(m["fin_activity"]) > 0)
+    assert {"cross_track_rmse", "depth_ise", "heading_effort", "pitch_max_abs_e", "corner_deviation"} <= set(m)

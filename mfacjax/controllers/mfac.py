@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax.numpy as jnp
 from jax import Array
@@ -28,6 +28,7 @@ from jax import Array
 from mfacjax import constraints as C
 from mfacjax._validate import check_int, float_dtype
 from mfacjax.angles import wrap_pi
+from mfacjax.controllers.base import ControllerInputs
 from mfacjax.controllers.limits import Limits, apply_limits, limits
 from mfacjax.estimators import PGParams, Vec, fold_sum, pg_params, projection_update, stack, unstack
 
@@ -77,12 +78,8 @@ class MFACState(NamedTuple):
         return stack(self.dH)
 
 
-class MFACInputs(NamedTuple):
-    """What the controller receives at step ``k``: ``y(k)``, ``y*(k+1)``, ``d̂(k)``; each shape ()."""
-
-    y: Array
-    y_ref_next: Array
-    dhat: Array
+#: The inputs of every controller (:class:`mfacjax.controllers.base.ControllerInputs`).
+MFACInputs = ControllerInputs
 
 
 class MFACOutputs(NamedTuple):
@@ -112,6 +109,7 @@ class MFAC:
     Ly: int = 0
     Lu: int = 1
     wrap_angle: bool = False
+    data_model: ClassVar[bool] = True  # outputs carry φ̂(k) and φ̂ᵀΔH(k) (mfacjax.controllers.base)
 
     def __post_init__(self) -> None:
         check_int("Ly", self.Ly, 0)

@@ -11,7 +11,7 @@ constant ``T_f`` (backward Euler). Anti-windup: the increment is added to the *a
 the velocity form's natural anti-windup. The first step uses ``e(−1) = e(0)`` and ``y(−1) = y(0)``
 (no proportional or derivative kick at start-up); ``u(−1) = 0``.
 
-The same :class:`~mfacjax.controllers.mfac.MFACInputs` as MFAC (``d̂`` is ignored), so a PID
+The inputs of every controller (:class:`~mfacjax.controllers.base.ControllerInputs`) (``d̂`` is ignored), so a PID
 plugs into any loop wired for MFAC.
 """
 
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import jax.numpy as jnp
 from jax import Array
@@ -28,7 +28,7 @@ from mfacjax import constraints as C
 from mfacjax._validate import float_dtype
 from mfacjax.angles import wrap_pi
 from mfacjax.controllers.limits import Limits, apply_limits, limits
-from mfacjax.controllers.mfac import MFACInputs
+from mfacjax.controllers.base import ControllerInputs
 
 
 class PIDParams(NamedTuple):
@@ -44,7 +44,8 @@ class PIDParams(NamedTuple):
 
     def constraints(self) -> dict[str, C.Interval]:
         nn = C.nonnegative()
-        return {"kp": nn, "ki": nn, "kd": nn, "T": C.positive(), "tf": nn}
+        # T is None inside a loop that holds one sample period for all its blocks (not a gain)
+        return {"kp": nn, "ki": nn, "kd": nn, "tf": nn, **({} if self.T is None else {"T": C.positive()})}
 
 
 class PIDState(NamedTuple):
@@ -68,6 +69,7 @@ class PID:
     """Incremental PID (static configuration: ``wrap_angle`` for heading loops)."""
 
     wrap_angle: bool = False
+    data_model: ClassVar[bool] = False  # no PG estimate: an IESO cannot serve it (mfacjax.controllers.base)
 
     @property
     def name(self) -> str:
@@ -98,7 +100,7 @@ class PID:
         zero = jnp.zeros((), params.kp.dtype)
         return PIDState(e_prev=zero, y_prev=zero + y_prev, d_prev=zero, u_prev=zero + u_prev, first=jnp.ones((), bool))
 
-    def step(self, params: PIDParams, state: PIDState, inputs: MFACInputs) -> tuple[PIDState, PIDOutputs]:
+    def step(self, params: PIDParams, state: PIDState, inputs: ControllerInputs) -> tuple[PIDState, PIDOutputs]:
         y, y_ref_next, _ = inputs
         e = y_ref_next - y
         if self.wrap_angle:

@@ -76,7 +76,7 @@ class LOSParams(NamedTuple):
         nn, pos = C.nonnegative(), C.positive()
         return {"lookahead": pos, "lookahead_v": pos, "kappa": nn, "kappa_v": nn, "gamma": nn, "gamma_v": nn,
                 "crab_max": C.Interval(0.0, math.pi / 2), "crab_max_v": C.Interval(0.0, math.pi / 2), "acceptance": pos,
-                "pitch_max": C.Interval(0.0, math.pi / 2), "T": pos}
+                "pitch_max": C.Interval(0.0, math.pi / 2), **({} if self.T is None else {"T": pos})}
 
 
 class LOSState(NamedTuple):

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import math
 
+import jax.numpy as jnp
 import numpy as np
+from jax import Array
 
 #: The Lv.2 path (docs/autopilot.md §3): start at the origin on the surface, a first 30 m leg
 #: descending to 4 m (away from the surface quickly), three sharp 90° corners, a dive leg from 4 m to 12 m and a last leg at 12 m. Depths
@@ -79,6 +81,26 @@ def path_length(points: np.ndarray) -> float:
     """Total 3-D length of the polyline [m]."""
     p = np.asarray(points, dtype=float)
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def path_errors(wp: Array, north: Array, east: Array, down: Array) -> tuple[Array, Array, Array]:
+    """The errors of a position with respect to the polyline ``wp`` (M, 3) (JAX, traced):
+    ``(h, dz, dist)`` [m] — the horizontal distance ``h`` to the nearest point of the path in the
+    horizontal plane, the depth error ``dz = down − D(nearest point)`` there, and the 3-D
+    distance ``√(h² + dz²)`` to that point. Per segment ``i`` (``a → b``), the nearest point is
+    ``a + t (b − a)`` with ``t = clip(((p − a)·(b − a))_NE / |b − a|²_NE, 0, 1)`` in the horizontal
+    plane; the segment with the smallest ``h`` is taken. (:func:`distance_to_path` is the
+    shortest 3-D distance, for figures and tests.)"""
+    a, b = wp[:-1], wp[1:]
+    dn, de = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
+    L2 = dn * dn + de * de
+    t = jnp.clip(((north - a[:, 0]) * dn + (east - a[:, 1]) * de) / L2, 0.0, 1.0)
+    hn, he = north - (a[:, 0] + t * dn), east - (a[:, 1] + t * de)
+    h2 = hn * hn + he * he
+    i = jnp.argmin(h2)
+    dz = down - (a[i, 2] + t[i] * (b[i, 2] - a[i, 2]))
+    h = jnp.sqrt(h2[i] + 1e-12)
+    return h, dz, jnp.sqrt(h2[i] + dz * dz + 1e-12)
 
 
 def distance_to_path(points: np.ndarray, north, east, down) -> np.ndarray:

@@ -1,56 +1,60 @@
-"""The AUV's multi closed-loop autopilot as one loop step (docs/autopilot.md §2, docs/equations.md §5).
+"""The AUV's multi closed-loop autopilot composed from blocks (docs/autopilot.md §2, docs/equations.md §5).
 
 Step ``k`` in causal order:
 
 1. **ocean** at the vehicle's true position: fluid velocity/acceleration (current + waves);
 2. **sensors**: noisy position, attitude, rates, DVL velocity (:meth:`mfacjax.ocean.Ocean.measure`);
-3. **navigation**: a complementary filter of the position fixes and DVL dead reckoning,
-   ``p̂(k) = p̂⁻(k) + K_nav (p_meas(k) − p̂⁻(k))``, ``p̂⁻(k+1) = p̂(k) + T R(φ,θ,ψ)_meas ν_meas``;
+3. **navigation** (:class:`mfacjax.guidance.Navigation`): a complementary filter of the position
+   fixes and DVL dead reckoning gives ``p̂(k)``;
 4. **guidance** (:class:`mfacjax.guidance.LOS`) on ``p̂(k)``: ``ψ_R``, ``θ_R``;
-5. **attitude loops** — two :class:`~mfacjax.loops.channel.Channel` s: heading (``y = ψ`` wrapped,
-   ``u = r_c``) and pitch (``y = θ``, ``u = q_c``), each an MFAC (± IESO/ESO) or a PID;
-6. **rate loops**: incremental PI (:class:`mfacjax.controllers.PID`) from ``r_c − r`` to the
-   rudder command and from ``q − q_c`` to the stern-plane command (positive stern plane pitches
-   the nose down), with the fin saturation and rate limit (:mod:`mfacjax.controllers.limits`);
+5. **attitude loops** — two :class:`~mfacjax.loops.channel.Channel` s, passed in: heading (``y = ψ``
+   wrapped, ``u = r_c``; its controller must wrap angles) and pitch (``y = θ``, ``u = q_c``);
+6. **rate loops** — two controllers, passed in (an incremental PI by default): from ``r_c − r``
+   to the rudder command and from ``q − q_c`` to the stern-plane command (positive stern plane
+   pitches the nose down, so that loop acts on ``−q``), limited to the fin saturation and rate;
 7. **vehicle**: one sample of the 6-DOF model at constant shaft speed.
 
-Controller variants (static ``controller``): ``"ieso_ffdl"`` (IESO-FFDL-MFAC, the paper's),
-``"cfdl"`` (traditional CFDL-MFAC, no observer — the paper's baseline), ``"eso_ffdl"``
-(FFDL-MFAC with a classic linear ESO), ``"pid"`` (PID attitude loops). Everything else — guidance,
-rate loops, vehicle, ocean — is shared, so the comparison isolates the attitude controller.
+Any controller of the contract :mod:`mfacjax.controllers.base` fits steps 5 and 6; which ones a
+study compares, with which gains, is its scenario's table (nothing here knows a controller by
+name). Everything else — guidance, rate loops, vehicle, ocean — is shared, so a comparison
+isolates the attitude controller.
 
-Params are a dict, so tuning paths read ``("heading", "controller", "lam")`` or
-``("pitch", "observer", "omega0")``. :func:`autopilot` wraps the loop in :class:`AutopilotGuard`
-(statuses: non-finite, surfaced, left the working depth, left the corridor, not completed).
+**One sample period**: ``params["sample_time"]`` (given once to :meth:`Autopilot.params`; not a
+gain: no declared range, so tuning never lists it). The blocks' own period fields (``T``,
+``sample_time``) are ``None`` in the params tree and filled from it inside the step
+(:meth:`Autopilot.resolve`).
+
+Params are a dict, so paths read ``heading.controller.lam`` or ``pitch.observer.omega0``.
+:func:`guarded` wraps the loop in the generic :class:`~mfacjax.loops.Metrics` (tracking metrics
+until the path is complete, fin activity, energy, corner deviation, completion time) and
+:class:`~mfacjax.loops.Guard` (non-finite, surfaced, left the working depth, left the corridor,
+not completed), so every wrapper — :func:`~mfacjax.loops.truncate_gradients` included — applies.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
-from mfacjax import metrics as M
 from mfacjax._validate import float_dtype
 from mfacjax.angles import wrap_pi
 from mfacjax.base import Status, dtype_of
-from mfacjax.controllers import PID, cfdl, ffdl
-from mfacjax.controllers.mfac import MFACInputs
-from mfacjax.guidance import LOS, LOSInputs
+from mfacjax.controllers import PID
+from mfacjax.controllers.base import ControllerInputs
+from mfacjax.guidance import LOS, LOSInputs, Navigation, path_errors
 from mfacjax.loops.channel import Channel, ChannelInputs, ChannelParams
-from mfacjax.loops.wrappers import Guard, GuardState, select
-from mfacjax.observers import ieso, learn_feedforward, linear_eso
+from mfacjax.loops.wrappers import First, Guard, Metrics, Peak, Total
+from mfacjax.observers import learn_feedforward
 from mfacjax.ocean import Ocean, OceanInputs
 from mfacjax.plants.auv import AUV, AUVInputs
-from mfacjax.sim.result import NEVER
-
-CONTROLLERS = ("ieso_ffdl", "cfdl", "eso_ffdl", "pid")
-LABELS = {"ieso_ffdl": "IESO-FFDL-MFAC", "cfdl": "CFDL-MFAC", "eso_ffdl": "ESO-FFDL-MFAC", "pid": "PID"}
+from mfacjax.plants.auv.power import shaft_power
 
 
 class SafetyParams(NamedTuple):
@@ -75,15 +79,13 @@ class SafetyParams(NamedTuple):
 
 class SeaParams(NamedTuple):
     """current_direction [rad]: NaN draws it from the run's key (per seed); a finite value fixes it
-    (the trial learner keeps one seed's current over its trials). rpm: constant shaft speed [rpm].
-    nav_gain: the navigation filter's position-fix gain K_nav ∈ (0, 1] per sample (1: raw fixes)."""
+    (the trial learner keeps one seed's current over its trials). rpm: constant shaft speed [rpm]."""
 
     current_direction: Array
     rpm: Array
-    nav_gain: Array
 
     def constraints(self) -> dict[str, C.Interval]:
-        return {"rpm": C.Interval(0.0, math.inf, lo_open=False), "nav_gain": C.unit()}
+        return {"rpm": C.Interval(0.0, math.inf, lo_open=False)}
 
 
 class AutopilotInputs(NamedTuple):
@@ -92,16 +94,6 @@ class AutopilotInputs(NamedTuple):
     k: Array
     f_ff_heading: Array
     f_ff_pitch: Array
-
-
-class Extras(NamedTuple):
-    """Streaming accumulators beyond the tracking metrics."""
-
-    fin_tv: Array         # Σ|Δδr| + Σ|Δδs| [rad]
-    energy: Array         # Σ P_shaft T [J]
-    corner_max: Array     # max cross-track distance within corner_radius of an inner waypoint [m]
-    k_done: Array         # int32 step at which the path was completed (NEVER if not)
-    dived: Array          # bool: has been deeper than safety.dive_depth
 
 
 class AutopilotOutputs(NamedTuple):
@@ -139,102 +131,151 @@ class AutopilotOutputs(NamedTuple):
     segment: Array        # int32 active guidance segment
     done: Array           # bool: final waypoint reached
     flag: Array           # int32 monitor code of this step (0 ok, else a Status)
+    active: Array         # bool: the path was not yet complete before this step (metrics count it)
+    heading_du: Array     # Δr_c, Δq_c, Δδr_c, Δδs_c applied by the four controllers at k
+    pitch_du: Array
+    rudder_du: Array
+    stern_du: Array
+    fin_change: Array     # |Δδr| + |Δδs| of the actual fins over the step [rad]
+    energy_step: Array    # shaft energy P T of the step [J] (mfacjax.plants.auv.power)
+    near_corner: Array    # bool: within corner_radius of an inner waypoint (horizontally) at k+1
 
 
-def _path_errors(wp: Array, north: Array, east: Array, down: Array):
-    """Horizontal distance to the polyline, the depth error at its nearest point and the 3-D
-    distance (to the nearest point in the horizontal sense)."""
-    a, b = wp[:-1], wp[1:]
-    dn, de = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
-    L2 = dn * dn + de * de
-    t = jnp.clip(((north - a[:, 0]) * dn + (east - a[:, 1]) * de) / L2, 0.0, 1.0)
-    hn, he = north - (a[:, 0] + t * dn), east - (a[:, 1] + t * de)
-    h2 = hn * hn + he * he
-    i = jnp.argmin(h2)
-    dz = down - (a[i, 2] + t[i] * (b[i, 2] - a[i, 2]))
-    h = jnp.sqrt(h2[i] + 1e-12)
-    return h, dz, jnp.sqrt(h2[i] + dz * dz + 1e-12)
+# ----------------------------------------------------------------------------- the one sample period
+#: Field names under which a block's params hold its sample period [s].
+PERIOD_FIELDS = ("T", "sample_time")
 
 
+def _map_periods(tree: Any, fn: Callable[[str, Any], Any], path: str = "") -> Any:
+    """``tree`` with every sample-period field of its params nodes replaced by ``fn(path, value)``."""
+    if hasattr(tree, "_fields"):
+        return type(tree)(*(fn(f"{path}{f}", v) if f in PERIOD_FIELDS and not hasattr(v, "_fields")
+                            else _map_periods(v, fn, f"{path}{f}.") for f, v in zip(tree._fields, tree)))
+    if isinstance(tree, dict):
+        return {k: _map_periods(v, fn, f"{path}{k}.") for k, v in tree.items()}
+    return tree
+
+
+def period_kwargs(fn: Callable[..., Any], T: float) -> dict[str, float]:
+    """``{"T": T}`` or ``{"sample_time": T}`` if ``fn`` (a block's ``params``) takes its sample
+    period under that name, else ``{}``: how the autopilot hands its one period to a block."""
+    names = inspect.signature(fn).parameters
+    return {n: T for n in PERIOD_FIELDS if n in names}
+
+
+def _strip(part: Any, name: str, T: float, given: bool) -> Any:
+    """``part`` with its sample-period fields set to ``None``; a *given* part whose period differs
+    from ``T`` is refused by name (defaults built here carry the block's own default period)."""
+    def drop(path: str, v: Any) -> None:
+        if given and v is not None:
+            x = C.concrete_float(v)
+            if x is not None and abs(x - T) > 1e-9 * T:
+                raise ValueError(f"{name}.{path} = {x:g} differs from sample_time = {T:g}: the autopilot has one sample period")
+        return None
+
+    return _map_periods(part, drop)
+
+
+# ----------------------------------------------------------------------------- the loop
 @dataclasses.dataclass(frozen=True)
 class Autopilot:
     """The multi closed-loop autopilot (static configuration; see the module docstring).
 
     Attributes:
-      controller: one of :data:`CONTROLLERS`.
-      vehicle, ocean, guidance: the blocks (T-SEA I, the Lv.2 ocean, ALOS by default).
-      Ly, Lu: FFDL windows of the MFAC variants (CFDL is (0, 1)).
+      heading, pitch: the attitude :class:`~mfacjax.loops.channel.Channel` s (controller ± observer);
+        the heading controller must wrap angles (``wrap_angle=True``).
+      yaw_rate, pitch_rate: the rate-loop controllers (:mod:`mfacjax.controllers.base` contract).
+      vehicle, ocean, guidance, navigation: the blocks (T-SEA I, the Lv.2 ocean, ALOS, the
+        complementary position filter by default).
       corner_radius: radius [m] around each inner waypoint within which the corner deviation is taken.
+      defaults: optional table of default parameters, ``defaults(autopilot, waypoints, *,
+        sample_time, dtype, vehicle) -> {part: params}`` (hashable; e.g. a scenario's controller
+        table), used by :meth:`params` for the parts not given.
     """
 
-    controller: str = "ieso_ffdl"
+    heading: Channel
+    pitch: Channel
+    yaw_rate: Any = PID()
+    pitch_rate: Any = PID()
     vehicle: AUV = AUV("tsea1")
     ocean: Ocean = Ocean()
     guidance: LOS = LOS("alos")
-    Ly: int = 1
-    Lu: int = 1
+    navigation: Navigation = Navigation()
     corner_radius: float = 30.0
+    defaults: Any = None
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
-
-    @property
-    def label(self) -> str:
-        return LABELS[self.controller]
-
-    def _channel(self, wrap: bool) -> Channel:
-        c = self.controller
-        if c == "pid":
-            return Channel(PID(wrap_angle=wrap))
-        if c == "cfdl":
-            return Channel(cfdl(wrap_angle=wrap))
-        obs = ieso(wrap_angle=wrap) if c == "ieso_ffdl" else linear_eso(wrap_angle=wrap)
-        return Channel(ffdl(self.Ly, self.Lu, wrap_angle=wrap), obs)
-
-    @property
-    def heading(self) -> Channel:
-        return self._channel(True)
-
-    @property
-    def pitch(self) -> Channel:
-        return self._channel(False)
-
-    rate = PID()  # the yaw- and pitch-rate loops (class attribute: one static block)
+        for name in ("heading", "pitch"):
+            if not isinstance(getattr(self, name), Channel):
+                raise ValueError(f"{name} must be a mfacjax.loops.Channel, got {type(getattr(self, name)).__name__}")
+        if not getattr(self.heading.controller, "wrap_angle", False):
+            raise ValueError("heading: the heading controller must wrap angles (wrap_angle=True): y = ψ is wrapped to (−π, π]")
 
     # ------------------------------------------------------------------ params
-    def params(self, waypoints, *, heading: ChannelParams | None = None, pitch: ChannelParams | None = None,
-               yaw_rate=None, pitch_rate=None, guidance=None, vehicle=None, ocean=None, sea=None, safety=None,
-               sample_time: float = 0.1, dtype=None) -> dict:
-        """Parameters; anything left out gets the stated defaults of :func:`default_gains`."""
-        dt = float_dtype(dtype)
-        g = default_gains(self.controller)
-        T = sample_time
-        p_v = self.vehicle.params(sample_time=T, dtype=dt) if vehicle is None else vehicle
-        fin_max, fin_rate = float(p_v.fin_max), float(p_v.fin_rate_max)
-        out: dict[str, Any] = {}
-        out["vehicle"] = p_v
-        out["ocean"] = self.ocean.params(sample_time=T, dtype=dt) if ocean is None else ocean
-        out["guidance"] = self.guidance.params(waypoints, T=T, dtype=dt, **g["guidance"]) if guidance is None else guidance
-        out["heading"] = heading if heading is not None else self._channel_params(self.heading, g["heading"], T, dt)
-        out["pitch"] = pitch if pitch is not None else self._channel_params(self.pitch, g["pitch"], T, dt)
-        rl = dict(T=T, u_min=-fin_max, u_max=fin_max, du_max=fin_rate * T, dtype=dt)
-        out["yaw_rate"] = self.rate.params(**g["yaw_rate"], **rl) if yaw_rate is None else yaw_rate
-        out["pitch_rate"] = self.rate.params(**g["pitch_rate"], **rl) if pitch_rate is None else pitch_rate
-        out["sea"] = C.validate(SeaParams(*(jnp.asarray(v, dt) for v in (math.nan, g["rpm"], g["nav_gain"])))) if sea is None else sea
-        out["safety"] = C.validate(SafetyParams(*(jnp.asarray(v, dt) for v in (-0.5, 60.0, 50.0, 1.0)))) if safety is None else safety
+    def fin_limits(self, vehicle: Any, sample_time: float) -> dict[str, float]:
+        """The rate loops' output limits from the vehicle's fins: ``±fin_max``, ``fin_rate_max T``."""
+        fin_max, fin_rate = float(vehicle.fin_max), float(vehicle.fin_rate_max)
+        return dict(u_min=-fin_max, u_max=fin_max, du_max=fin_rate * sample_time)
+
+    def params(self, waypoints, *, sample_time: float = 0.1, dtype=None, **parts: Any) -> dict:
+        """Parameters ``{"sample_time", "vehicle", "ocean", "guidance", "navigation", "heading",
+        "pitch", "yaw_rate", "pitch_rate", "sea", "safety"}``; a part left out comes from
+        :attr:`defaults` when set, else from its block's defaults (rate loops limited by
+        :meth:`fin_limits`). ``sample_time`` [s] is the one sample period (``ValueError`` if a
+        given part holds another)."""
+        C.positive().check("sample_time", sample_time)
+        T, dt = float(sample_time), float_dtype(dtype)
+        known = ("vehicle", "ocean", "guidance", "navigation", "heading", "pitch", "yaw_rate", "pitch_rate", "sea", "safety")
+        unknown = sorted(set(parts) - set(known))
+        if unknown:
+            raise ValueError(f"unknown autopilot part(s) {unknown}; the parts are {list(known)}")
+        given = {k: v for k, v in parts.items() if v is not None}
+        p_v = given.get("vehicle")
+        if p_v is None:
+            p_v = self.vehicle.params(sample_time=T, dtype=dt)
+        table = {} if self.defaults is None else dict(self.defaults(self, waypoints, sample_time=T, dtype=dt, vehicle=p_v))
+        lim = self.fin_limits(p_v, T)
+        build = {
+            "vehicle": lambda: p_v,
+            "ocean": lambda: self.ocean.params(sample_time=T, dtype=dt),
+            "guidance": lambda: self.guidance.params(waypoints, T=T, dtype=dt),
+            "navigation": lambda: self.navigation.params(T=T, dtype=dt),
+            "heading": lambda: self._channel_defaults(self.heading, T, dt),
+            "pitch": lambda: self._channel_defaults(self.pitch, T, dt),
+            "yaw_rate": lambda: self.yaw_rate.params(**lim, **period_kwargs(self.yaw_rate.params, T), dtype=dt),
+            "pitch_rate": lambda: self.pitch_rate.params(**lim, **period_kwargs(self.pitch_rate.params, T), dtype=dt),
+            "sea": lambda: C.validate(SeaParams(*(jnp.asarray(v, dt) for v in (math.nan, 1500.0)))),
+            "safety": lambda: C.validate(SafetyParams(*(jnp.asarray(v, dt) for v in (-0.5, 60.0, 50.0, 1.0)))),
+        }
+        out: dict[str, Any] = {"sample_time": jnp.asarray(T, dt)}
+        for k in known:
+            if k in given:
+                out[k] = _strip(given[k], k, T, given=True)
+            else:
+                out[k] = _strip(table[k] if k in table else build[k](), k, T, given=False)
+        self.check(out)
         return out
 
     @staticmethod
-    def _channel_params(ch: Channel, gains: dict, T: float, dt) -> ChannelParams:
-        c = dict(gains["controller"])
-        lim = c.pop("limit")
-        if isinstance(ch.controller, PID):
-            cp = ch.controller.params(**c, T=T, u_min=-lim, u_max=lim, dtype=dt)
-        else:
-            cp = ch.controller.params(**c, u_min=-lim, u_max=lim, dtype=dt)
-        op = None if ch.observer is None else ch.observer.params(T=T, dtype=dt, **gains["observer"])
+    def _channel_defaults(ch: Channel, T: float, dt) -> ChannelParams:
+        cp = ch.controller.params(**period_kwargs(ch.controller.params, T), dtype=dt)
+        op = None if ch.observer is None else ch.observer.params(T=T, dtype=dt)
         return ChannelParams(cp, op)
+
+    def resolve(self, params: dict) -> dict:
+        """The params tree with every block's sample-period field set to ``params["sample_time"]``
+        (what the blocks receive inside :meth:`step`)."""
+        T = params["sample_time"]
+        return {k: (v if k == "sample_time" else _map_periods(v, lambda path, _: T)) for k, v in params.items()}
+
+    def check(self, params: dict) -> None:
+        """Validate every part against its declared ranges with the sample period in place
+        (e.g. an observer's ``ω0 < 2/T``); ``ValueError`` naming the path and the range."""
+        C.positive().check("sample_time", params["sample_time"])
+        for k, v in self.resolve(params).items():
+            for node, prefix in _params_nodes(v, f"{k}."):
+                for name, interval in C.constraints_of(node).items():
+                    interval.check(prefix + name, getattr(node, name))
 
     def inputs(self, K: int, dtype=None) -> AutopilotInputs:
         dt = float_dtype(dtype)
@@ -243,95 +284,63 @@ class Autopilot:
 
     # ------------------------------------------------------------------ protocol
     def init(self, params: dict, key: Array) -> dict:
-        p_v, sea = params["vehicle"], params["sea"]
+        p = self.resolve(params)
+        p_v, sea = p["vehicle"], p["sea"]
         s_v = self.vehicle.init(p_v)
-        s_o = self.ocean.init(params["ocean"], key)
+        s_o = self.ocean.init(p["ocean"], key)
         cur = s_o.current
         d = jnp.where(jnp.isnan(sea.current_direction), cur.direction, sea.current_direction)
         s_o = s_o._replace(current=cur._replace(direction=d, mean_direction=d))
         y0 = self.vehicle.output(p_v, s_v)
-        dt = dtype_of(params)
-        z = jnp.zeros((), dt)
-        acc = {n: M.init(dt) for n in ("cross_track", "depth", "heading", "pitch")}
         return {
-            "vehicle": s_v, "ocean": s_o, "guidance": self.guidance.init(params["guidance"]),
-            "nav": (y0.north + z, y0.east + z, y0.down + z),
-            "heading": self.heading.init(params["heading"], y0.yaw),
-            "pitch": self.pitch.init(params["pitch"], y0.pitch),
-            "yaw_rate": self.rate.init(params["yaw_rate"], y0.r), "pitch_rate": self.rate.init(params["pitch_rate"], -y0.q),
-            "acc": acc, "extras": Extras(z, z, z, jnp.int32(NEVER), jnp.zeros((), bool)), "k": jnp.int32(0),
+            "vehicle": s_v, "ocean": s_o, "guidance": self.guidance.init(p["guidance"]),
+            "navigation": self.navigation.init(p["navigation"], y0),
+            "heading": self.heading.init(p["heading"], y0.yaw),
+            "pitch": self.pitch.init(p["pitch"], y0.pitch),
+            "yaw_rate": self.yaw_rate.init(p["yaw_rate"]), "pitch_rate": self.pitch_rate.init(p["pitch_rate"]),
+            "dived": jnp.zeros((), bool),
         }
 
     def step(self, params: dict, state: dict, inputs: AutopilotInputs):
         k = inputs.k
-        p_v, p_o, sea = params["vehicle"], params["ocean"], params["sea"]
+        p = self.resolve(params)
+        p_v, p_o, sea, saf = p["vehicle"], p["ocean"], p["sea"], p["safety"]
         dt = dtype_of(params)
-        T = p_v.sample_time
+        T = params["sample_time"]
+        zero = jnp.zeros((), dt)
         y = self.vehicle.output(p_v, state["vehicle"])
         s_o, fluid = self.ocean.step(p_o, state["ocean"], OceanInputs(k, y.north, y.east, y.down))
         m = self.ocean.measure(p_o, s_o, k, y)
-        # navigation: position fix + DVL dead reckoning (complementary filter)
-        nn, ne, nd = state["nav"]
-        Kn = sea.nav_gain
-        nn, ne, nd = nn + Kn * (m.north - nn), ne + Kn * (m.east - ne), nd + Kn * (m.down - nd)
-        # guidance
-        s_g, g = self.guidance.step(params["guidance"], state["guidance"], LOSInputs(nn, ne, nd))
-        # attitude loops
-        s_h, c_h = self.heading.step(params["heading"], state["heading"],
+        s_n, nav = self.navigation.step(p["navigation"], state["navigation"], m)
+        s_g, g = self.guidance.step(p["guidance"], state["guidance"], LOSInputs(nav.north, nav.east, nav.down))
+        s_h, c_h = self.heading.step(p["heading"], state["heading"],
                                      ChannelInputs(wrap_pi(m.yaw), g.psi_ref, inputs.f_ff_heading.astype(dt)))
-        s_p, c_p = self.pitch.step(params["pitch"], state["pitch"],
+        s_p, c_p = self.pitch.step(p["pitch"], state["pitch"],
                                    ChannelInputs(m.pitch, g.theta_ref, inputs.f_ff_pitch.astype(dt)))
         r_cmd, q_cmd = c_h.u, c_p.u
         # rate loops (stern plane: positive pitches the nose down, so it acts on −q)
-        s_yr, o_yr = self.rate.step(params["yaw_rate"], state["yaw_rate"], MFACInputs(m.r, r_cmd, jnp.zeros((), dt)))
-        s_pr, o_pr = self.rate.step(params["pitch_rate"], state["pitch_rate"], MFACInputs(-m.q, -q_cmd, jnp.zeros((), dt)))
+        s_yr, o_yr = self.yaw_rate.step(p["yaw_rate"], state["yaw_rate"], ControllerInputs(m.r, r_cmd, zero))
+        s_pr, o_pr = self.pitch_rate.step(p["pitch_rate"], state["pitch_rate"], ControllerInputs(-m.q, -q_cmd, zero))
         rudder_cmd, stern_cmd = o_yr.u, o_pr.u
         s_v, y1 = self.vehicle.step(p_v, state["vehicle"], AUVInputs.with_fluid(rudder_cmd, stern_cmd, sea.rpm, fluid))
-        # dead-reckoning prediction with the measured attitude and DVL velocity
-        phi, th, psi = m.roll, m.pitch, m.yaw
-        cph, sph, cth, sth, cps, sps = jnp.cos(phi), jnp.sin(phi), jnp.cos(th), jnp.sin(th), jnp.cos(psi), jnp.sin(psi)
-        vn = cps * cth * m.u + (-sps * cph + cps * sth * sph) * m.v + (sps * sph + cps * cph * sth) * m.w
-        ve = sps * cth * m.u + (cps * cph + sph * sth * sps) * m.v + (-cps * sph + sth * sps * cph) * m.w
-        vd = -sth * m.u + cth * sph * m.v + cth * cph * m.w
-        nav = (nn + T * vn, ne + T * ve, nd + T * vd)
         # errors on the true state at k+1
-        h, dz, dist = _path_errors(params["guidance"].waypoints, y1.north, y1.east, y1.down)
+        h, dz, dist = path_errors(p["guidance"].waypoints, y1.north, y1.east, y1.down)
         e_psi = wrap_pi(g.psi_ref - y1.yaw)
         e_th = g.theta_ref - y1.pitch
-        # monitors
-        saf = params["safety"]
+        # monitors; the corridor holds until the final waypoint is reached (the run goes on past it)
+        before = state["guidance"].done
         flag = jnp.int32(Status.OK)
-        # the corridor holds until the final waypoint is reached (the run goes on past it)
-        flag = jnp.where((dist > saf.corridor) & ~state["guidance"].done, jnp.int32(Status.LEFT_CORRIDOR), flag)
+        flag = jnp.where((dist > saf.corridor) & ~before, jnp.int32(Status.LEFT_CORRIDOR), flag)
         flag = jnp.where(y1.down > saf.max_depth, jnp.int32(Status.LEFT_DEPTH), flag)
-        dived = state["extras"].dived | (y1.down > saf.dive_depth)
+        dived = state["dived"] | (y1.down > saf.dive_depth)
         flag = jnp.where(dived & (y1.down < saf.surface_depth), jnp.int32(Status.SURFACED), flag)
-        # metrics while the path is not yet complete
-        active = ~state["guidance"].done
-        zero = jnp.zeros((), dt)
-        acc = state["acc"]
-        acc = {
-            "cross_track": M.accumulate(acc["cross_track"], h, rudder_cmd - state["yaw_rate"].u_prev, active),
-            "depth": M.accumulate(acc["depth"], dz, stern_cmd - state["pitch_rate"].u_prev, active),
-            "heading": M.accumulate(acc["heading"], e_psi, c_h.du, active),
-            "pitch": M.accumulate(acc["pitch"], e_th, c_p.du, active),
-        }
-        ex = state["extras"]
-        fin = jnp.abs(y1.rudder - y.rudder) + jnp.abs(y1.stern - y.stern)
-        n_rps = y1.rpm / 60.0
-        power = 2.0 * jnp.pi * p_v.rho * p_v.prop_diameter**5 * p_v.kq0 * jnp.abs(n_rps) ** 3
-        wp = params["guidance"].waypoints[1:-1]
-        near = jnp.min((wp[:, 0] - y1.north) ** 2 + (wp[:, 1] - y1.east) ** 2) < self.corner_radius**2 if wp.shape[0] else False
-        k_done = jnp.where((ex.k_done == NEVER) & g.done, k, ex.k_done).astype(jnp.int32)
-        ex = Extras(
-            fin_tv=ex.fin_tv + jnp.where(active, fin, zero),
-            energy=ex.energy + jnp.where(active, power * T, zero),
-            corner_max=jnp.where(active & near, jnp.maximum(ex.corner_max, h), ex.corner_max),
-            k_done=k_done,
-            dived=dived,
-        )
-        new = {"vehicle": s_v, "ocean": s_o, "guidance": s_g, "nav": nav, "heading": s_h, "pitch": s_p,
-               "yaw_rate": s_yr, "pitch_rate": s_pr, "acc": acc, "extras": ex, "k": state["k"] + 1}
+        wp = p["guidance"].waypoints[1:-1]
+        if wp.shape[0]:
+            near = jnp.min((wp[:, 0] - y1.north) ** 2 + (wp[:, 1] - y1.east) ** 2) < self.corner_radius**2
+        else:
+            near = jnp.zeros((), bool)
+        new = {"vehicle": s_v, "ocean": s_o, "guidance": s_g, "navigation": s_n, "heading": s_h, "pitch": s_p,
+               "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived}
         out = AutopilotOutputs(
             t=(k + 1).astype(dt) * T, north=y1.north, east=y1.east, down=y1.down, roll=y1.roll, pitch=y1.pitch,
             yaw=y1.yaw, u=y1.u, v=y1.v, w=y1.w, p=y1.p, q=y1.q, r=y1.r, rudder=y1.rudder, stern=y1.stern,
@@ -339,28 +348,30 @@ class Autopilot:
             stern_cmd=stern_cmd, cross_track=h, depth_error=dz, distance=dist, heading_error=e_psi,
             pitch_error=e_th, f_hat_heading=c_h.f_hat, f_hat_pitch=c_p.f_hat,
             current_direction=s_o.current.direction, segment=g.segment, done=g.done, flag=flag,
+            active=~before, heading_du=c_h.du, pitch_du=c_p.du, rudder_du=o_yr.du, stern_du=o_pr.du,
+            fin_change=jnp.abs(y1.rudder - y.rudder) + jnp.abs(y1.stern - y.stern),
+            energy_step=shaft_power(p_v, y1.rpm) * T, near_corner=near,
         )
         return new, out
 
-    def metrics(self, params: dict, state: dict) -> dict[str, Array]:
-        """Per run: tracking metrics over the samples before path completion (``<signal>_rmse``,
-        ``_max_abs_e``, ``_iae``, ``_ise``, ``_effort``), fin activity, energy, corner deviation
-        and completion time (NaN when the path was not completed)."""
-        T = params["vehicle"].sample_time
-        out = {f"{n}_{k}": v for n, a in state["acc"].items() for k, v in M.summarize(a, T).items()}
-        ex = state["extras"]
-        out["fin_activity"] = ex.fin_tv
-        out["energy"] = ex.energy
-        out["corner_deviation"] = ex.corner_max
-        out["completion_time"] = jnp.where(ex.k_done == NEVER, jnp.nan, (ex.k_done + 1).astype(T.dtype) * T)
-        return out
-
     def learner(self, *, lead: int | None = None, q_window: int = 25) -> "AutopilotLearner":
         return AutopilotLearner(lead=lead if lead is not None else 3, q_window=q_window,
-                                has_observer=self.controller in ("ieso_ffdl", "eso_ffdl"))
+                                heading_observer=self.heading.observer is not None,
+                                pitch_observer=self.pitch.observer is not None)
 
 
-# ----------------------------------------------------------------------------- selectors
+def _params_nodes(tree: Any, prefix: str):
+    """Every params node (NamedTuple) of ``tree`` with its path prefix (``"pitch.observer."``)."""
+    if hasattr(tree, "_fields"):
+        yield tree, prefix
+        for f, v in zip(tree._fields, tree):
+            yield from _params_nodes(v, f"{prefix}{f}.")
+    elif isinstance(tree, dict):
+        for k, v in tree.items():
+            yield from _params_nodes(v, f"{prefix}{k}.")
+
+
+# ----------------------------------------------------------------------------- selectors and the guarded loop
 def commands(out: AutopilotOutputs):
     """Selector of every command (for the guard's non-finite input check)."""
     return (out.r_cmd, out.q_cmd, out.rudder_cmd, out.stern_cmd)
@@ -371,39 +382,46 @@ def vehicle_state(out: AutopilotOutputs):
     return (out.north, out.east, out.down, out.roll, out.pitch, out.yaw, out.u, out.v, out.w, out.p, out.q, out.r)
 
 
-def monitor(out: AutopilotOutputs):
-    return out.flag
+def errors(out: AutopilotOutputs) -> dict[str, Array]:
+    """The tracking errors: cross-track and depth error at the nearest path point [m], heading
+    and pitch error [rad]."""
+    return {"cross_track": out.cross_track, "depth": out.depth_error, "heading": out.heading_error, "pitch": out.pitch_error}
 
 
-@dataclasses.dataclass(frozen=True)
-class AutopilotGuard(Guard):
-    """:class:`~mfacjax.loops.Guard` plus a monitor selector returning an ``int32``
-    :class:`~mfacjax.base.Status` code per step (0: fine), checked after the guard's non-finite
-    checks; and, at the end, ``NOT_COMPLETED`` for a run that stayed valid but never reached the
-    final waypoint. A flagged run is frozen like any guarded run."""
-
-    monitor: Any = monitor
-
-    def step(self, params: Any, state: GuardState, inputs: Any):
-        new, out = super().step(params, state, inputs)
-        code = select(out, self.monitor)
-        newly = (state.status == Status.OK) & (new.status == Status.OK) & (code != Status.OK)
-        status = jnp.where(newly, code, new.status).astype(jnp.int32)
-        k_fail = jnp.where(newly, state.k + 1, new.k_fail).astype(jnp.int32)
-        loop = jax.tree.map(lambda old, nw: jnp.where(newly, old, nw), state.loop, new.loop)
-        return new._replace(loop=loop, status=status, k_fail=k_fail), out
-
-    def status(self, state: GuardState):
-        done = state.loop["extras"].k_done != NEVER
-        incomplete = (state.status == Status.OK) & ~done
-        status = jnp.where(incomplete, jnp.int32(Status.NOT_COMPLETED), state.status).astype(jnp.int32)
-        k_fail = jnp.where(incomplete, state.k, state.k_fail).astype(jnp.int32)
-        return status, k_fail
+def efforts(out: AutopilotOutputs) -> dict[str, Array]:
+    """The input increment behind each error: rudder and stern-plane commands for the path
+    errors, the rate commands for the attitude errors."""
+    return {"cross_track": out.rudder_du, "depth": out.stern_du, "heading": out.heading_du, "pitch": out.pitch_du}
 
 
-def autopilot(controller: str = "ieso_ffdl", **kw) -> AutopilotGuard:
-    """The guarded autopilot loop the studies run."""
-    return AutopilotGuard(Autopilot(controller, **kw), output=vehicle_state, input=commands, bound=math.inf)
+def sample_time(params: dict) -> Array:
+    """The autopilot's one sample period (for :class:`~mfacjax.loops.Metrics`)."""
+    return params["sample_time"]
+
+
+#: The autopilot's extra metrics, over the samples before path completion.
+EXTRA_METRICS = (
+    Total("fin_activity", "fin_change"),
+    Total("energy", "energy_step"),
+    Peak("corner_deviation", "cross_track", where="near_corner"),
+    First("completion_time", "t", when="done"),
+)
+
+
+def guarded(loop: Autopilot) -> Guard:
+    """The guarded autopilot the studies run: ``Guard(Metrics(loop))``.
+
+    Metrics (until the final waypoint is reached): ``<signal>_<metric>`` for the cross-track,
+    depth, heading and pitch errors (:func:`errors`, efforts :func:`efforts`), fin activity
+    ``Σ(|Δδr| + |Δδs|)`` [rad], energy ``Σ P T`` [J], corner deviation (max cross-track within
+    ``corner_radius`` of an inner waypoint) [m] and completion time [s] (NaN if never). Statuses:
+    non-finite command or vehicle state, the step's ``flag`` (surfaced, left the working depth,
+    left the corridor), ``NOT_COMPLETED``."""
+    if not isinstance(loop, Autopilot):
+        raise ValueError(f"guarded needs an Autopilot, got {type(loop).__name__}")
+    m = Metrics(loop, error=errors, effort=efforts, T=sample_time, names=("cross_track", "depth", "heading", "pitch"),
+                active="active", extra=EXTRA_METRICS)
+    return Guard(m, output=vehicle_state, input=commands, bound=math.inf, monitor="flag", complete="done")
 
 
 # ----------------------------------------------------------------------------- trials
@@ -419,7 +437,8 @@ class AutopilotLearner:
 
     lead: int = 3
     q_window: int = 25
-    has_observer: bool = True
+    heading_observer: bool = True
+    pitch_observer: bool = True
 
     def init(self, params: dict, xs: AutopilotInputs):
         return (xs.f_ff_heading, xs.f_ff_pitch, params["sea"].current_direction)
@@ -435,44 +454,22 @@ class AutopilotLearner:
 
     def update(self, state, params: dict, recorded):
         fh, fp, _ = state
-        if self.has_observer:
-            gh, gp = params["heading"].observer.gamma, params["pitch"].observer.gamma
-        else:
-            gh = gp = jnp.zeros((), fh.dtype)
+        z = jnp.zeros((), fh.dtype)
+        gh = params["heading"].observer.gamma if self.heading_observer else z
+        gp = params["pitch"].observer.gamma if self.pitch_observer else z
         fh = learn_feedforward(fh, recorded[0], gh, lead=self.lead, q_window=self.q_window)
         fp = learn_feedforward(fp, recorded[1], gp, lead=self.lead, q_window=self.q_window)
         return (fh, fp, recorded[2][0])
 
 
-# ----------------------------------------------------------------------------- default gains
-def default_gains(controller: str) -> dict:
-    """The stated default gains of each variant (method: docs/autopilot.md §4)."""
-    T = 0.1
-    guidance = dict(lookahead=25.0, lookahead_v=20.0, gamma=1e-3, gamma_v=1e-3, crab_max=math.radians(15.0),
-                    crab_max_v=math.radians(5.0), acceptance=40.0, pitch_max=math.radians(10.0))
-    rate = dict(yaw_rate=dict(kp=4.0, ki=1.0, kd=0.0), pitch_rate=dict(kp=4.0, ki=1.0, kd=0.0))
-    r_lim, q_lim = math.radians(2.0), math.radians(2.0)
-    # One nominal design for every attitude controller: the loop "rate command → attitude" is an
-    # integrator, y(k+1) = y(k) + T u(k), i.e. the FFDL data model Δy(k+1) = Δy(k) + T Δu(k) with
-    # φ = (1, T). Closed-loop poles s² + 2ζω_n s + ω_n² with ω_n = 0.15 rad/s, ζ = 1 (docs/autopilot.md §4).
-    wn, zeta = 0.15, 1.0
-    k1 = 2.0 * zeta * wn                 # φ_2 ρ_1 φ_1 / (λ + φ_2²): damping by the Δy(k) term
-    den = T / k1                         # λ + φ_2²
-    lam = den - T * T
-    rho_p = wn * wn * T * den / T        # φ_2 ρ_2 / (λ + φ_2²) = ω_n² T
-    mfac = dict(lam=lam, rho=(1.0, rho_p), mu=1.0, eta=0.05, eps=1e-5, phi1=(1.0, T))
-    if controller == "cfdl":
-        # the paper's baseline shares λ and the pivot ρ (CFDL has no Δy(k) term, hence no damping)
-        att = dict(lam=lam, rho=rho_p, mu=1.0, eta=0.05, eps=1e-5, phi_p1=T)
-        h = dict(controller=dict(att, limit=r_lim), observer=None)
-        p = dict(controller=dict(att, limit=q_lim), observer=None)
-    elif controller == "pid":
-        # the same poles: u = k_p e + k_i ∫e on ẏ = u gives s² + k_p s + k_i
-        pid = dict(kp=2.0 * zeta * wn, ki=wn * wn, kd=0.0, tf=0.0)
-        h = dict(controller=dict(pid, limit=r_lim), observer=None)
-        p = dict(controller=dict(pid, limit=q_lim), observer=None)
-    else:
-        obs = dict(omega0=2.0, xi=math.inf, b0=T, gamma=0.5 if controller == "ieso_ffdl" else 0.0)
-        h = dict(controller=dict(mfac, limit=r_lim), observer=obs)
-        p = dict(controller=dict(mfac, limit=q_lim), observer=obs)
-    return dict(guidance=guidance, heading=h, pitch=p, rpm=1500.0, nav_gain=0.05, **rate)
+_MOVED = {"autopilot": "build_autopilot", "CONTROLLERS": "CONTROLLERS", "LABELS": "LABELS", "default_gains": "default_gains"}
+
+
+def __getattr__(name: str) -> Any:
+    # Transition only: the controller table moved to mfacjax.scenarios.lv2_controllers; callers
+    # switch to it (this lookup goes once they have).
+    if name in _MOVED:
+        import importlib
+
+        return getattr(importlib.import_module("mfacjax.scenarios.lv2_controllers"), _MOVED[name])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax.base import dtype_of
-from mfacjax.controllers.mfac import MFACInputs
+from mfacjax.controllers.base import ControllerInputs, has_data_model
 from mfacjax.observers import ESO, ObserverInputs
 
 
@@ -57,7 +57,8 @@ class ChannelOutputs(NamedTuple):
 class Channel:
     """Controller (+ observer) around one signal (static configuration).
 
-    ``observer=ieso()`` needs a controller with a data model (MFAC: its outputs carry the
+    ``controller`` follows :mod:`mfacjax.controllers.base`. ``observer=ieso()`` needs a
+    controller with a data model (``data_model = True``, e.g. MFAC: its outputs carry the
     increment ``φ̂(k)ᵀΔH(k)``); ``linear_eso()`` works with any controller.
     """
 
@@ -65,7 +66,7 @@ class Channel:
     observer: ESO | None = None
 
     def __post_init__(self) -> None:
-        if self.observer is not None and self.observer.model == "pg" and not hasattr(self.controller, "Ly"):
+        if self.observer is not None and self.observer.model == "pg" and not has_data_model(self.controller):
             raise ValueError(
                 f"observer=ieso() (model='pg') needs an MFAC controller (its PG data model); got {type(self.controller).__name__}: "
                 "use linear_eso() or no observer"
@@ -100,7 +101,7 @@ class Channel:
             dhat = zero
         else:
             dhat = self.observer.estimate(params.observer, state.observer, f_ff)
-        ctrl, c = self.controller.step(params.controller, state.controller, MFACInputs(y, y_ref_next, dhat))
+        ctrl, c = self.controller.step(params.controller, state.controller, ControllerInputs(y, y_ref_next, dhat))
         obs, f_hat = None, zero
         increment = getattr(c, "increment", zero)
         if self.observer is not None:

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax._validate import float_dtype
+from mfacjax.geometry import ned_to_body, rotation
 from mfacjax.ocean import FluidAtVehicle, Ocean, OceanInputs, OceanParams, OceanState
 from mfacjax.plants.auv import AUV, AUVInputs, AUVOutput, AUVParams, AUVState
 
@@ -147,11 +148,4 @@ class OpenLoop:
 
 def _to_body(y: AUVOutput, f: FluidAtVehicle):
     """The fluid velocity ``Rᵀ(φ, θ, ψ) v_f`` in body axes at the attitude of ``y``."""
-    sphi, cphi = jnp.sin(y.roll), jnp.cos(y.roll)
-    sth, cth = jnp.sin(y.pitch), jnp.cos(y.pitch)
-    spsi, cpsi = jnp.sin(y.yaw), jnp.cos(y.yaw)
-    R11, R12, R13 = cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth
-    R21, R22, R23 = spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi
-    R31, R32, R33 = -sth, cth * sphi, cth * cphi
-    n, e, d = f.vn, f.ve, f.vd
-    return R11 * n + R21 * e + R31 * d, R12 * n + R22 * e + R32 * d, R13 * n + R23 * e + R33 * d
+    return ned_to_body(rotation(y.roll, y.pitch, y.yaw), f.vn, f.ve, f.vd)

@@ -2,8 +2,10 @@
 ``apply_if_finite`` and gymnax's wrappers): the parameters pass through unchanged, the wrapper's
 own configuration is static, and its state holds the inner loop's state as ``.loop``.
 
-* :class:`Guard` — flags a run with a status code and freezes its state at the last valid value;
-* :class:`Metrics` — streaming metrics over a chosen error signal (nothing of size K kept);
+* :class:`Guard` — flags a run with a status code and freezes its state at the last valid value
+  (non-finite signals, a bound, lost tracking, a loop's own ``monitor`` code, completion);
+* :class:`Metrics` — streaming metrics over chosen error signals (nothing of size K kept), with
+  an ``active`` mask and extra accumulators (:class:`Total`, :class:`Peak`, :class:`First`);
 * :class:`TruncateGradient` — truncated-horizon derivatives (values unchanged).
 
 Stacking order: ``Guard(Metrics(loop))`` (with truncation ``Guard(Metrics(TruncateGradient(loop)))``). The guard's freeze then covers the accumulator too, so
@@ -78,6 +80,7 @@ class GuardState(NamedTuple):
     k: Array        # int32 steps taken
     ms: Array       # lost tracking: windowed mean square error
     above: Array    # lost tracking: consecutive samples above the threshold (int32)
+    done: Any = None  # completion latch (bool) when the guard has a ``complete`` selector, else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,7 +90,8 @@ class Guard(_Wrapper):
     After step ``k``, in this order: ``input`` (e.g. the applied ``u(k)``) non-finite →
     ``NONFINITE_INPUT``; ``output`` (e.g. ``y(k+1)``) non-finite → ``NONFINITE_OUTPUT``;
     ``|output| > bound`` → ``BOUND_EXCEEDED``; the :class:`LostTracking` criterion →
-    ``LOST_TRACKING``. The first failure sets ``status`` and ``k_fail = k + 1``; from then on the
+    ``LOST_TRACKING``; the ``monitor`` code of the step (the loop's own checks, e.g. the AUV left
+    its corridor) — the first listed wins. The first failure sets ``status`` and ``k_fail = k + 1``; from then on the
     inner state stays at its value before the failing step: the state stays finite and the
     status, not a NaN, carries the information. The step outputs after the failure are those of
     the failing step recomputed from the frozen state (they may be out of bound or non-finite):
@@ -99,6 +103,11 @@ class Guard(_Wrapper):
       bound: bound on ``|output|`` (every leaf); ``inf`` for none. A static configuration value:
         changing it recompiles.
       tracking: optional :class:`LostTracking` criterion.
+      monitor: optional selector of an ``int32`` :class:`~mfacjax.base.Status` code per step
+        (0: fine), computed by the loop from its outputs.
+      complete: optional selector of a ``bool`` per step (the task is done, e.g. the final
+        waypoint reached): a run valid to the end for which it was never true is reported
+        ``NOT_COMPLETED`` with ``k_fail = K`` (its state is not frozen: it ran to the end).
     """
 
     loop: Any
@@ -106,6 +115,8 @@ class Guard(_Wrapper):
     input: Selector = "u"
     bound: float = 1e3
     tracking: LostTracking | None = None
+    monitor: Selector | None = None
+    complete: Selector | None = None
 
     def __post_init__(self) -> None:
         check_interval("bound", self.bound, 0.0, math.inf, hi_open=False)
@@ -114,12 +125,12 @@ class Guard(_Wrapper):
         z = jnp.zeros((), dtype_of(params))
         return GuardState(
             loop=self.loop.init(params, key), status=jnp.int32(Status.OK), k_fail=jnp.int32(NEVER),
-            k=jnp.int32(0), ms=z, above=jnp.int32(0),
+            k=jnp.int32(0), ms=z, above=jnp.int32(0), done=None if self.complete is None else jnp.zeros((), bool),
         )
 
     def step(self, params: Any, state: GuardState, inputs: Any) -> tuple[GuardState, Any]:
         inner, out = self.loop.step(params, state.loop, inputs)
-        code = jnp.int32(Status.OK)
+        code = jnp.int32(Status.OK) if self.monitor is None else select(out, self.monitor).astype(jnp.int32)
         ms, above = state.ms, state.above
         if self.tracking is not None:
             tr = self.tracking
@@ -141,10 +152,15 @@ class Guard(_Wrapper):
         failed = status != Status.OK
         k_fail = jnp.where(was_ok & failed, state.k + 1, state.k_fail).astype(jnp.int32)
         frozen = jax.tree.map(lambda old, new: jnp.where(failed, old, new), state.loop, inner)
-        return GuardState(loop=frozen, status=status, k_fail=k_fail, k=state.k + 1, ms=ms, above=above), out
+        done = None if self.complete is None else state.done | select(out, self.complete)
+        return GuardState(loop=frozen, status=status, k_fail=k_fail, k=state.k + 1, ms=ms, above=above, done=done), out
 
     def status(self, state: GuardState) -> tuple[Array, Array]:
-        return state.status, state.k_fail
+        if self.complete is None:
+            return state.status, state.k_fail
+        incomplete = (state.status == Status.OK) & ~state.done
+        status = jnp.where(incomplete, jnp.int32(Status.NOT_COMPLETED), state.status).astype(jnp.int32)
+        return status, jnp.where(incomplete, state.k, state.k_fail).astype(jnp.int32)
 
     def metrics(self, params: Any, state: GuardState) -> dict[str, Array]:
         fn = getattr(self.loop, "metrics", None)
@@ -159,9 +175,72 @@ def _all(bools) -> Array:
 
 
 # ----------------------------------------------------------------------------- metrics
+@dataclasses.dataclass(frozen=True)
+class Total:
+    """Extra accumulator: ``Σ value(k)`` over the active samples, reported as ``name``
+    (e.g. fin activity ``Σ|Δδ|``, energy ``Σ P T``)."""
+
+    name: str
+    value: Selector
+
+    def init(self, dtype: Any) -> Array:
+        return jnp.zeros((), dtype)
+
+    def update(self, acc: Array, out: Any, active: Array) -> Array:
+        return acc + jnp.where(active, select(out, self.value), jnp.zeros((), acc.dtype))
+
+    def result(self, acc: Array) -> Array:
+        return acc
+
+
+@dataclasses.dataclass(frozen=True)
+class Peak:
+    """Extra accumulator: ``max(floor, max value(k))`` over the active samples where ``where(k)``
+    holds (all active samples when ``where`` is ``None``), reported as ``name``."""
+
+    name: str
+    value: Selector
+    where: Selector | None = None
+    floor: float = 0.0
+
+    def init(self, dtype: Any) -> Array:
+        return jnp.asarray(self.floor, dtype)
+
+    def update(self, acc: Array, out: Any, active: Array) -> Array:
+        take = active if self.where is None else active & select(out, self.where)
+        return jnp.where(take, jnp.maximum(acc, select(out, self.value)), acc)
+
+    def result(self, acc: Array) -> Array:
+        return acc
+
+
+@dataclasses.dataclass(frozen=True)
+class First:
+    """Extra accumulator: ``value(k)`` at the first sample where ``when(k)`` holds (the active mask
+    is not applied: the event ends the active part), NaN if it never did; e.g. the completion time
+    ``t`` at the first step with the final waypoint reached."""
+
+    name: str
+    value: Selector
+    when: Selector
+
+    def init(self, dtype: Any) -> tuple[Array, Array]:
+        return jnp.zeros((), bool), jnp.zeros((), dtype)
+
+    def update(self, acc: tuple[Array, Array], out: Any, active: Array) -> tuple[Array, Array]:
+        seen, v = acc
+        new = ~seen & select(out, self.when)
+        return seen | new, jnp.where(new, select(out, self.value), v)
+
+    def result(self, acc: tuple[Array, Array]) -> Array:
+        seen, v = acc
+        return jnp.where(seen, v, jnp.nan)
+
+
 class MetricsState(NamedTuple):
     loop: Any
     acc: Any  # an Accumulator, or a dict of them (one per named error signal)
+    extra: Any = None  # {name: state} of the extra accumulators (None without)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -173,35 +252,53 @@ class Metrics(_Wrapper):
       error: selector of the tracking error ``e``: a scalar, or with ``names`` a dict of named
         scalars (one set of metrics per name, reported as ``<name>_<metric>``).
       effort: selector of the applied input increment ``Δu`` (same structure as ``error``).
-      T: sample period [s] scaling IAE and ISE.
+      T: sample period [s] scaling IAE and ISE: a number, or a function of the params returning
+        it (a loop whose params carry their one sample period).
       names: the keys of the error dict (``()``: one scalar error signal).
+      active: optional selector of a ``bool`` per step: samples where it is false are not counted
+        (e.g. after the AUV completed its path; ``None``: every sample counts).
+      extra: further accumulators (:class:`Total`, :class:`Peak`, :class:`First`, or any object
+        with ``name``, ``init(dtype)``, ``update(acc, outputs, active)``, ``result(acc)``),
+        reported under their names after the tracking metrics.
     """
 
     loop: Any
     error: Selector = "e"
     effort: Selector = "du"
-    T: float = 1.0
+    T: float | Callable[[Any], Any] = 1.0
     names: tuple[str, ...] = ()
+    active: Selector | None = None
+    extra: tuple[Any, ...] = ()
 
     def init(self, params: Any, key: Array) -> MetricsState:
         dt = dtype_of(params)
         acc = {n: M.init(dt) for n in self.names} if self.names else M.init(dt)
-        return MetricsState(loop=self.loop.init(params, key), acc=acc)
+        extra = {x.name: x.init(dt) for x in self.extra} if self.extra else None
+        return MetricsState(loop=self.loop.init(params, key), acc=acc, extra=extra)
 
     def step(self, params: Any, state: MetricsState, inputs: Any) -> tuple[MetricsState, Any]:
         inner, out = self.loop.step(params, state.loop, inputs)
         e, du = select(out, self.error), select(out, self.effort)
+        active = True if self.active is None else select(out, self.active)
         acc = state.acc
         if self.names:
-            acc = {n: M.accumulate(acc[n], e[n], du[n]) for n in self.names}
+            acc = {n: M.accumulate(acc[n], e[n], du[n], active) for n in self.names}
         else:
-            acc = M.accumulate(acc, e, du)
-        return MetricsState(loop=inner, acc=acc), out
+            acc = M.accumulate(acc, e, du, active)
+        extra = state.extra
+        if self.extra:
+            extra = {x.name: x.update(state.extra[x.name], out, active) for x in self.extra}
+        return MetricsState(loop=inner, acc=acc, extra=extra), out
 
     def metrics(self, params: Any, state: MetricsState) -> dict[str, Array]:
+        T = self.T(params) if callable(self.T) else self.T
         if isinstance(state.acc, dict):
-            return {f"{n}_{k}": v for n, a in state.acc.items() for k, v in M.summarize(a, self.T).items()}
-        return M.summarize(state.acc, self.T)
+            out = {f"{n}_{k}": v for n, a in state.acc.items() for k, v in M.summarize(a, T).items()}
+        else:
+            out = M.summarize(state.acc, T)
+        for x in self.extra:
+            out[x.name] = x.result(state.extra[x.name])
+        return out
 
     def status(self, state: MetricsState) -> tuple[Array, Array]:
         fn = getattr(self.loop, "status", None)
