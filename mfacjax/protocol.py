@@ -12,8 +12,9 @@ field that breaks the protocol:
 * ``init`` or ``step`` that raises, or ``step`` that does not return ``(state, outputs)``;
 * a state whose tree structure, or a leaf's shape/dtype, changes between ``init`` and ``step``
   (both structures are given);
-* outputs that lack a field the loop reads (a controller's ``u``, ``du``; an observer's
-  ``f_hat``), or a plant output ``y`` that is not a scalar.
+* outputs that lack a field the loop reads (a controller's ``u``, ``du``, and ``increment`` when
+  it declares ``data_model = True``; an observer's ``f_hat``), or a plant output ``y`` that is not
+  a scalar.
 
 :class:`mfacjax.loops.SISOLoop` calls :func:`check_siso` when it is built. Checks are cached per
 (block, kind, dtype): a block that passed once costs nothing the next time.
@@ -27,7 +28,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from mfacjax.controllers.mfac import MFACInputs
+from mfacjax.controllers.base import ControllerInputs, has_data_model
 from mfacjax.observers import ObserverInputs
 from mfacjax.plants.benchmarks import PlantInputs
 
@@ -44,7 +45,8 @@ _SIGNATURES = {
     "plant": "params(..., dtype=None) -> P, init(params) -> S, output(params, state) -> y(k) (shape ()), "
              "step(params, state, PlantInputs(u, k, d)) -> (state, y(k+1))",
     "controller": "params(..., dtype=None) -> P, init(params) -> S, "
-                  "step(params, state, MFACInputs(y, y_ref_next, dhat)) -> (state, outputs with fields u, du)",
+                  "step(params, state, ControllerInputs(y, y_ref_next, dhat)) -> (state, outputs with fields u, du; "
+                  "with data_model = True also phi (L,) and increment)",
     "observer": "params(..., dtype=None) -> P, init(params, y0) -> S, estimate(params, state, f_ff) -> d_hat, "
                 "step(params, state, ObserverInputs(y, pg_increment, du, f_ff)) -> (state, outputs with field f_hat); "
                 "attribute model ('pg' or 'nominal')",
@@ -114,7 +116,7 @@ def _check_cached(cls: type, block: Any, kind: str, dtype: str) -> None:
         _scalar(y, f"{name}.output(params, state)", "y(k)")
         inputs = PlantInputs(u=z, k=k, d=z)
     elif kind == "controller":
-        inputs = MFACInputs(y=z, y_ref_next=z, dhat=z)
+        inputs = ControllerInputs(y=z, y_ref_next=z, dhat=z)
     else:
         _abstract(f"{name}.estimate", block.estimate, params, state, z)
         inputs = ObserverInputs(y=z, pg_increment=z, du=z, f_ff=z)
@@ -125,11 +127,15 @@ def _check_cached(cls: type, block: Any, kind: str, dtype: str) -> None:
     _same_state(name, state, new)
     if kind == "plant":
         _scalar(out, f"{name}.step(...)[1]", "y(k+1)")
-    for field in req["outputs"]:
+    fields = req["outputs"]
+    if kind == "controller" and has_data_model(block):
+        fields += ("increment",)  # an IESO reads the data model's increment (silently 0 if missing)
+    for field in fields:
         if not hasattr(out, field):
+            why = " (the class declares data_model = True)" if field == "increment" else ""
             raise ProtocolError(
-                f"{name}.step outputs lack the field `{field}` that the loop reads (outputs: {_describe(out)}); "
-                f"return a NamedTuple with fields {', '.join(req['outputs'])}"
+                f"{name}.step outputs lack the field `{field}` that the loop reads{why} (outputs: {_describe(out)}); "
+                f"return a NamedTuple with fields {', '.join(fields)}"
             )
         _scalar(getattr(out, field), f"{name}.step outputs .{field}", field)
 

@@ -185,6 +185,25 @@ def test_controller_output_missing_field_is_named():
     assert "NoDuController.step outputs lack the field `du`" in msg and "OnlyU(u)" in msg
 
 
+@dataclasses.dataclass(frozen=True)
+class ClaimsDataModel(NoDuController):
+    data_model = True  # but its outputs carry no increment
+
+    def step(self, params, state, inputs):
+        u = params.a * (inputs.y_ref_next - inputs.y)
+        return u, OnlyUDu(u=u, du=u - state)
+
+
+class OnlyUDu(NamedTuple):
+    u: jax.Array
+    du: jax.Array
+
+
+def test_data_model_controller_without_increment_is_named():
+    msg = _message(ClaimsDataModel(), "controller")
+    assert "ClaimsDataModel.step outputs lack the field `increment`" in msg and "data_model = True" in msg
+
+
 def test_unhashable_block_is_named():
     assert "Unhashable is not hashable" in _message(Unhashable())
 
