@@ -56,7 +56,7 @@ BAND_RULE = "mean and p05–p95 over the seeds still valid at each sample"
 INT32_MAX = int(np.iinfo(np.int32).max)
 #: Band fill opacity: low, so that two overlapping bands of different colours stay readable
 #: (their thin edge lines carry the colour).
-BAND_ALPHA = 0.10
+BAND_ALPHA = 0.07
 
 #: ``{name: {"label": …, "color": …, "ls": …}}``
 Styles = Mapping[str, Mapping[str, Any]]
@@ -193,7 +193,7 @@ def draw_band(
         lo, hi = np.where(two, band.lo, np.nan), np.where(two, band.hi, np.nan)
         if len(t) > 1 and not bars:
             fill = ax.fill_between(t, lo, hi, facecolor=to_rgba(color, alpha), zorder=zorder - 0.5,
-                                   edgecolor=to_rgba(color, 0.55) if edges else "none", lw=0.4 if edges else 0)
+                                   edgecolor=to_rgba(color, 0.8) if edges else "none", lw=0.6 if edges else 0)
         else:
             fill = ax.vlines(t, lo, hi, color=color, alpha=0.6, lw=4)
         if gid:
