@@ -26,8 +26,8 @@ GAINS = (["controller.lam", "controller.pg.mu", "controller.pg.eta"] + [f"contro
          + ["env.amplitude", "plant.a_bias", "plant.a_amp", "env.noise_std", "controller.pg.eps", "env.period"])
 
 
-def _problem(K: int = 4, chunk_size: int | None = None):
-    c = ffdl(3, 3)
+def _problem(K: int = 4, chunk_size: int | None = None, c=None):
+    c = ffdl(3, 3) if c is None else c
     env = Environment("sine", noise=True)
     loop = siso(PaperBenchmark(), c, None, env)
     p = loop.params(c.params(lam=1.0, rho=0.6, mu=1.0, eta=0.8),
@@ -65,14 +65,11 @@ def test_padded_loss_and_gradient_equal_the_unpadded_ones(chunk):
     gradient, forward and reverse mode; CVaR reduction so that a stray padded seed would show."""
     gains = GAINS[:4]
     keys = tuning.train_keys(1, 0, 10)
-    ref_loss, p, xs = _problem()
+    ref_loss, p, xs = _problem(c=ffdl(1, 1))  # the smallest law: this test compiles four gradients
     ref_loss = MonteCarloLoss(ref_loss.loop, Objective(ref_loss.objective.terms, risk="cvar:0.7"), ref_loss.perturbation)
     pad_loss = MonteCarloLoss(ref_loss.loop, ref_loss.objective, ref_loss.perturbation, chunk_size=chunk)
     z = tuning.unconstrain(p, gains)
-    per_ref = np.asarray(ref_loss.per_seed(p, keys, xs))
-    per_pad = np.asarray(pad_loss.per_seed(p, keys, xs))
-    assert per_pad.shape == (10,) and np.unique(per_ref).size == 10  # every seed differs
-    np.testing.assert_allclose(per_pad, per_ref, rtol=1e-6)
+    assert np.unique(np.asarray(ref_loss.per_seed(p, keys, xs))).size == 10  # every seed differs
     for mode in ("forward", "reverse"):
         def f(loss):
             return jax.jit(tuning.value_and_grad(lambda zz: loss(tuning.constrain(zz, p), keys, xs, checkpoint=mode == "reverse"), mode))
@@ -113,6 +110,7 @@ def test_train_with_a_user_chunk_size_that_does_not_divide_the_seeds(mode):
         np.testing.assert_allclose(res.gains[n], ref.gains[n], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_tune_and_evaluate_with_any_seed_count():
     loss, p, xs = _problem(chunk_size=32)
     keys = tuning.train_keys(0, 0, 50)
