@@ -59,10 +59,11 @@ def _write(path: Path, data: dict) -> Path:
     return path
 
 
-@pytest.fixture
-def nan_gains(tmp_path) -> Path:
-    # json.dumps writes NaN (not strict JSON): the file a hand edit or a broken run leaves
-    return _write(tmp_path / "nan_gains.json", {"scenario": "benchmark", "controller": None, "gains": {"controller.lam": float("nan")}})
+def nan_gains(directory: Path, command: str) -> Path:
+    """A gains file of the command's own scenario with a NaN (``json.dumps`` writes ``NaN``, not
+    strict JSON: what a hand edit or a broken run leaves)."""
+    scenario, path = ("lv2", "heading.controller.lam") if command == "demo" else ("benchmark", "controller.lam")
+    return _write(directory / "nan_gains.json", {"scenario": scenario, "controller": None, "gains": {path: float("nan")}})
 
 
 @pytest.fixture
@@ -100,9 +101,9 @@ def test_an_out_that_cannot_be_created_is_refused_by_name(command, where, tmp_pa
 
 
 @pytest.mark.parametrize("command", ["reproduce", "demo", "montecarlo", "tune"])
-def test_gains_with_a_nan_are_refused_and_nothing_is_written(command, nan_gains, tmp_path):
+def test_gains_with_a_nan_are_refused_and_nothing_is_written(command, tmp_path):
     out = tmp_path / "out"
-    err, wall = refuse(COMMANDS[command] + ["--gains", str(nan_gains), "--out", str(out)])
+    err, wall = refuse(COMMANDS[command] + ["--gains", str(nan_gains(tmp_path, command)), "--out", str(out)])
     assert "--gains" in err and "controller.lam" in err and "finite" in err, err
     assert wall < WITHIN_S
     nothing_written(out)
