@@ -132,6 +132,11 @@ def test_a_gain_pushed_outward_stays_on_its_closed_bound_and_warns():
     with pytest.warns(tuning.BoundWarning, match="controller.pg.eta"):
         res = tuning.tune(lambda q: -_eta(q), back, ["controller.pg.eta"], steps=50)
     assert res.gains["controller.pg.eta"][-1] == 1.0  # returns to the bound
+    loop, _ = _benchmark_params()
+    with pytest.warns(tuning.BoundWarning, match=r"'controller\.pg\.eta' ended at 1"):
+        tr = tuning.train(lambda q, keys, x, checkpoint=False: -_eta(q), p, loop.inputs(jnp.zeros(3)), "controller.pg.eta",
+                          tuning.TrainConfig(steps=5))
+    assert np.all(tr.gains["controller.pg.eta"] == 1.0)
 
 
 def test_no_bound_warning_inside_the_range():

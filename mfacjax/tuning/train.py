@@ -153,7 +153,7 @@ def train(
     loss: Any,
     params: Any,
     xs: Any,
-    gains: Sequence[Any],
+    gains: str | Sequence[Any],
     config: TrainConfig = TrainConfig(),
     *,
     checkpoint_path: str | Path | None = None,
