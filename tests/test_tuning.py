@@ -128,6 +128,7 @@ def test_a_gain_pushed_outward_stays_on_its_closed_bound_and_warns():
     with pytest.warns(tuning.BoundWarning, match=r"'controller\.pg\.eta' ended at 1, on its closed upper bound 1 \(declared range \(0, 1\]\)"):
         res = tuning.tune(lambda q: -_eta(q), p, ["controller.pg.eta"], steps=20)
     assert np.all(res.gains["controller.pg.eta"] == 1.0)  # stays put (projected onto the bound)
+    assert len(res.on_bound) == 1 and "controller.pg.eta" in res.on_bound[0]
     back = tuning.with_gains(p, {"controller.pg.eta": 0.7})
     with pytest.warns(tuning.BoundWarning, match="controller.pg.eta"):
         res = tuning.tune(lambda q: -_eta(q), back, ["controller.pg.eta"], steps=50)
@@ -137,6 +138,7 @@ def test_a_gain_pushed_outward_stays_on_its_closed_bound_and_warns():
         tr = tuning.train(lambda q, keys, x, checkpoint=False: -_eta(q), p, loop.inputs(jnp.zeros(3)), "controller.pg.eta",
                           tuning.TrainConfig(steps=5))
     assert np.all(tr.gains["controller.pg.eta"] == 1.0)
+    assert len(tr.on_bound) == 1 and "closed upper bound 1" in tr.on_bound[0]
 
 
 def test_no_bound_warning_inside_the_range():

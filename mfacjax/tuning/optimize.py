@@ -173,6 +173,7 @@ class TuningResult(NamedTuple):
     params: Any          # tuned, constrained parameters
     history: np.ndarray  # cost before each update, then the final cost, shape (steps + 1,)
     gains: dict          # path name -> values before each update and at the end, (steps + 1, ...)
+    on_bound: tuple = ()  # the BoundWarning messages: gains that ended on a bound of their range
 
 
 def tune(
@@ -212,5 +213,6 @@ def tune(
     for n, v in gains_of(final, names).items():
         trace[n].append(v)
     history.append(float(cost(final)))
-    warn_on_bounds(final, params, names)
-    return TuningResult(params=final, history=np.asarray(history), gains={n: np.asarray(v) for n, v in trace.items()})
+    on_bound = tuple(warn_on_bounds(final, params, names))
+    return TuningResult(params=final, history=np.asarray(history), gains={n: np.asarray(v) for n, v in trace.items()},
+                        on_bound=on_bound)

@@ -113,6 +113,7 @@ class TrainResult(NamedTuple):
     stopped_early: bool
     traces: int            # how many times the loss was traced (1: compiled once)
     step_time_s: np.ndarray  # wall time of each update in this process (the first includes compilation)
+    on_bound: tuple = ()   # the BoundWarning messages: gains that ended on a bound of their range
 
 
 # ----------------------------------------------------------------------------- checkpoints
@@ -248,11 +249,11 @@ def train(
     if path is not None:
         _save_checkpoint(path, fp, z, opt_state, step, hist, best, since)
     final = constrain(z, params)
-    warn_on_bounds(final, params, names)
+    on_bound = tuple(warn_on_bounds(final, params, names))
     gains_hist = {nm: np.asarray(hist["gains"][nm] + [gains_of(final, [nm])[nm]]) for nm in names}
     return TrainResult(params=final, z=z, loss=np.asarray(hist["loss"]), grad_norm=np.asarray(hist["grad_norm"]),
                        gains=gains_hist, steps_done=step, stopped_early=stopped, traces=traces[0],
-                       step_time_s=np.asarray(times))
+                       step_time_s=np.asarray(times), on_bound=on_bound)
 
 
 def _short(v: Any) -> str:
