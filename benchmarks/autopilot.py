@@ -3,7 +3,7 @@
 through the project's driver, against a plain NumPy implementation of the same loop step
 (``benchmarks/autopilot_numpy.py``), in the same process.
 
-Workload (docs/autopilot.md, :class:`mfacjax.auv_study.LV2Study`): ``autopilot("ieso_ffdl")`` —
+Workload (docs/autopilot.md, :func:`mfacjax.studies.lv2.run_lv2`): ``autopilot("ieso_ffdl")`` —
 ocean (0.2 m/s current, 64-component modified-PM waves H_s 0.5 m, T_p 3.5 s, sensor noise),
 navigation filter, ALOS guidance on :data:`mfacjax.guidance.LV2_WAYPOINTS`, IESO-FFDL(1,1)-MFAC
 heading and pitch channels, PI rate loops with fin limits, the T-SEA I with 5 RK4 sub-steps per
@@ -188,7 +188,7 @@ def main(argv=None) -> None:
     import jax
     import jaxlib
 
-    from mfacjax.studies import jsonable, versions
+    from mfacjax._io import jsonable, versions
     from mfacjax.sim import write_text_atomic
 
     batches = [int(b) for b in a.batches.split(",")]

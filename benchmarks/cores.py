@@ -243,7 +243,7 @@ def main() -> None:
     if args.out:
         sys.path.insert(0, os.path.dirname(HERE))
         from mfacjax.sim import write_text_atomic
-        from mfacjax.studies import versions
+        from mfacjax._io import versions
 
         doc = {
             "command": " ".join([os.path.basename(sys.executable)] + sys.argv),

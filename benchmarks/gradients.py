@@ -53,10 +53,10 @@ def _median_time(fn, *args, repeats: int) -> tuple[float, float]:
 
 def measure(B: int, gains, repeats: int, horizon: int = 700) -> dict:
     from mfacjax import tuning
-    from mfacjax.tune_study import scenario
+    from mfacjax.studies.tune import problem
     from mfacjax.tuning.gradients import forward_chunk
 
-    sc = scenario("benchmark", horizon=horizon)
+    sc = problem("benchmark", horizon=horizon)
     keys = tuning.train_keys(0, 0, B)
     z = tuning.unconstrain(sc.params, gains)
     n = sum(int(np.size(v)) for v in jax.tree.leaves(z))
@@ -86,11 +86,11 @@ def measure_lv2(B: int, horizon: int, repeats: int) -> dict:
     """The lv2 tuning loss (autopilot, 8 scalar gains of the heading and pitch loops): forward
     time and both gradient modes, as in :func:`measure`."""
     from mfacjax import tuning
-    from mfacjax.tune_study import DEFAULT_GAINS, scenario
+    from mfacjax.studies.tune import default_paths, problem
     from mfacjax.tuning.gradients import forward_chunk
 
-    sc = scenario("lv2", horizon=horizon)
-    gains = DEFAULT_GAINS["lv2"]
+    sc = problem("lv2", horizon=horizon)
+    gains = default_paths(sc)
     keys = tuning.train_keys(0, 0, B)
     z = tuning.unconstrain(sc.params, gains)
     n = sum(int(np.size(v)) for v in jax.tree.leaves(z))
@@ -109,11 +109,11 @@ def measure_lv2(B: int, horizon: int, repeats: int) -> dict:
 
 def grad_norm_vs_horizon(horizons, B: int, truncations=(None,)) -> list[dict]:
     from mfacjax import tuning
-    from mfacjax.tune_study import scenario
+    from mfacjax.studies.tune import problem
 
     rows = []
     for K, every in ((K, every) for K in horizons for every in truncations):
-        sc = scenario("benchmark", horizon=K, dtype="float64", truncate=every)
+        sc = problem("benchmark", horizon=K, dtype="float64", truncate=every)
         keys = tuning.train_keys(0, 0, B)
         z = tuning.unconstrain(sc.params, GAINS4)
         v, g = jax.jit(tuning.value_and_grad(lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs, checkpoint=True), "reverse"))(z)

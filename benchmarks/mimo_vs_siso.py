@@ -2,7 +2,7 @@
 
 Monte Carlo with white Gaussian measurement noise σ on each output (MIMO and decentralised runs
 of the same seed see the same noise), CFDL, PFDL(2) and FFDL(1,1) with the source's gains
-(:class:`mfacjax.studies.MimoStudy`); prints a Markdown table of the tracking RMSE per output
+(:func:`mfacjax.studies.mimo.run_mimo`); prints a Markdown table of the tracking RMSE per output
 (mean ± std over the valid seeds, whole run k = 1…K) and writes the study's JSON with ``--out``.
 
     python benchmarks/mimo_vs_siso.py --seeds 100 --steps 800 --noise-std 0.05
@@ -14,8 +14,11 @@ import argparse
 import json
 from pathlib import Path
 
+from mfacjax import scenarios
+from mfacjax._io import jsonable
+from mfacjax.scenarios.mimo import LABELS as MIMO_LABELS
 from mfacjax.sim import write_text_atomic
-from mfacjax.studies import MIMO_LABELS, MimoStudy, jsonable
+from mfacjax.studies.mimo import run_mimo
 
 
 def table(summary: dict) -> str:
@@ -42,8 +45,8 @@ def main() -> None:
         import jax
 
         jax.config.update("jax_enable_x64", True)
-    study = MimoStudy(seeds=a.seeds, steps=a.steps, noise_std=a.noise_std, seed=a.seed, record="metrics", dtype=a.dtype)
-    _, summary = study.run()
+    sc = scenarios.get("mimo", steps=a.steps, noise_std=a.noise_std)
+    summary = run_mimo(sc, seeds=a.seeds, seed=a.seed, record="metrics", dtype=a.dtype).summary
     print(f"{a.seeds} seeds, K = {a.steps}, measurement noise σ = {a.noise_std:g} per output, {a.dtype}\n")
     print(table(summary))
     if a.out:

@@ -42,17 +42,18 @@ ROOT = Path(__file__).resolve().parents[1]
 
 INMEM = r"""
 import json, sys, time, jax, jax.numpy as jnp
-from mfacjax.montecarlo_study import Scenario, peak_rss_mib
+from mfacjax import scenarios
+from mfacjax.studies.montecarlo import peak_rss_mib
 from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
 B, variant = int(sys.argv[1]), sys.argv[2]
 axis = None
 if variant == "noisy":
-    loop, params, xs = Scenario("benchmark").build("ffdl")
+    loop, params, xs = scenarios.get("benchmark").build("ffdl")
 else:  # the same loop without measurement noise; every run its own copy of the gains (as in closed_loop.py)
     from mfacjax import Environment, ffdl, siso
     from mfacjax.plants import get_plant
     from mfacjax.references import paper_reference
-    from mfacjax.studies import BENCHMARK_TRACKING, Gains
+    from mfacjax.scenarios.paper import BENCHMARK_TRACKING, Gains
     c = ffdl(3, 3)
     loop = siso(get_plant("paper"), c, None, Environment("none", noise=False), y_bound=1e3, tracking=BENCHMARK_TRACKING)
     p = loop.params(Gains().params(c, jnp.float32))
@@ -70,11 +71,11 @@ print(json.dumps({"variant": variant, "seeds": B, "steps": 700, "first_call_s": 
 
 INTERLEAVED = r"""
 import json, sys, time, jax
-from mfacjax.montecarlo_study import Scenario
+from mfacjax import scenarios
 from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
 from mfacjax.sim.streaming import stream
 B, C, R = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-loop, params, xs = Scenario("benchmark").build("ffdl")
+loop, params, xs = scenarios.get("benchmark").build("ffdl")
 keys = seed_keys(0, B)
 run = lambda: jax.block_until_ready(simulate(loop, params, keys, xs, save=METRICS_ONLY))
 run()
@@ -149,7 +150,7 @@ def main() -> int:
     if a.quick:
         a.seeds, a.inmem_seeds, a.lv2_seeds, a.lv2_steps = 100_000, 65_536, 16, 600
     from mfacjax.sim import write_text_atomic
-    from mfacjax.studies import jsonable, versions
+    from mfacjax._io import jsonable, versions
 
     rec: dict = {
         "benchmark": "montecarlo_scale", "command": " ".join([sys.executable, *sys.argv]), "versions": versions(),
