@@ -145,10 +145,7 @@ class Result(NamedTuple):
         except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
             return f"Result(traced, status {jnp.shape(self.status)})"
         shape, dtype = self._shape()
-        f = s["failure_probability"]["any"]
-        lines = [f"Result: {shape}, {dtype}; saved: {self._saved()}",
-                 f"failed {s['failed']}/{s['seeds']} = {_pct(f['p'])} (Wilson 95 %: {_pct(f['lo'])} … {_pct(f['hi'])})"
-                 + ("; " + ", ".join(f"{k} {v}" for k, v in s["failures"].items()) if s["failures"] else "")]
+        lines = [f"Result: {shape}, {dtype}; saved: {self._saved()}", _failures_line(s)]
         names = _main_first(self.metrics)
         if names:
             lines.append(f"{'metric':<12} {'mean ± std':>23} {'p50':>10} {'p99':>10}   (valid seeds)")
@@ -165,11 +162,7 @@ class Result(NamedTuple):
         except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
             return f"<pre>{html.escape(repr(self))}</pre>"
         shape, dtype = self._shape()
-        f = s["failure_probability"]["any"]
-        by = ", ".join(f"{html.escape(k)} {v}" for k, v in s["failures"].items())
-        head = (f"<b>Result</b>: {html.escape(shape)}, {dtype}; saved: {html.escape(self._saved())}<br>"
-                f"failed {s['failed']}/{s['seeds']} = {_pct(f['p'])} (Wilson 95 %: {_pct(f['lo'])} … {_pct(f['hi'])})"
-                + (f"; {by}" if by else ""))
+        head = f"<b>Result</b>: {html.escape(shape)}, {dtype}; saved: {html.escape(self._saved())}<br>{html.escape(_failures_line(s))}"
         cols = ("n", "mean", "std", "p05", "p50", "p95", "p99", "max")
         rows = "".join(
             "<tr><td>" + html.escape(name) + "</td>" + "".join(f"<td>{_num(s[name][c]) if c != 'n' else s[name][c]}</td>" for c in cols) + "</tr>"
@@ -330,6 +323,14 @@ def _rebuild(parts: dict[tuple[str, ...], np.ndarray]) -> Any:
     if all(k.isdigit() for k in items) and sorted(int(k) for k in items) == list(range(len(items))):
         return tuple(items[str(i)] for i in range(len(items)))
     return Record(items)
+
+
+def _failures_line(s: dict[str, Any]) -> str:
+    """``failed k/n = p (Wilson 95 %: lo … hi); <status> <count>, …`` of a :meth:`Result.summary`."""
+    f = s["failure_probability"]["any"]
+    by = ", ".join(f"{k} {v}" for k, v in s["failures"].items())
+    return (f"failed {s['failed']}/{s['seeds']} = {_pct(f['p'])} (Wilson {100 * s['failure_probability']['confidence']:g} %: "
+            f"{_pct(f['lo'])} … {_pct(f['hi'])})" + (f"; {by}" if by else ""))
 
 
 def _num(x: Any) -> str:
