@@ -121,12 +121,13 @@ def test_truncation_is_refused_where_it_would_cut_the_cost():
     import pytest
 
     from mfacjax.loops import truncate_gradients
-    from mfacjax.loops.autopilot import autopilot
 
-    with pytest.raises(ValueError, match="accumulates its cost in its own state"):
-        truncate_gradients(autopilot("ieso_ffdl"), 10)
     loop, *_ = _truncation_problem(10)
+    bare = loop.loop.loop  # the SISO loop below its Guard and Metrics wrappers: no Metrics to cut below
+    assert type(bare).__name__ == "SISOLoop"
+    with pytest.raises(ValueError, match="accumulates its cost in its own state"):
+        truncate_gradients(bare, 10)
     with pytest.raises(ValueError, match="every must be an integer >= 1"):
         truncate_gradients(loop, 0)
     with pytest.raises(ValueError, match="accumulates"):
-        MonteCarloLoss(autopilot("ieso_ffdl"), truncate=5)
+        MonteCarloLoss(bare, truncate=5)
