@@ -2,8 +2,8 @@
 
 A closed bound must be reachable *with a non-zero derivative*: a gain that sits on it (η = 1 of
 the pseudo-gradient estimator, ρ = 1, γ = 0) has to move inward as soon as the cost asks for it.
-A sigmoid reaches a closed bound only in the limit, where its derivative vanishes (40 Adam steps
-from η = 1 moved η by 1e-4). So each side of the interval gets its own map, with ``w = hi − lo``
+A sigmoid reaches a closed bound only in the limit, where its derivative vanishes (on the cost
+``(η − 0.5)²``, 40 Adam steps of 0.05 from η = 1 moved η by 1e-5). So each side of the interval gets its own map, with ``w = hi − lo``
 and the *fold* ``|z|₊ = z if z ≥ 0 else −z`` (derivative +1 at ``z = 0``):
 
 ====================  ===========================================  ===================================
@@ -13,12 +13,13 @@ interval              ``x(z)``                                     canonical ``z
 ``(lo, ∞)``           ``lo + softplus(z)``       (unchanged)       all reals
 ``(lo, hi]``          ``hi − w tanh(|z|₊ / 2)``                    ``z ≥ 0``
 ``[lo, hi)``          ``lo + w tanh(|z|₊ / 2)``                    ``z ≥ 0``
-``[lo, hi]``          ``lo + w tri(z / 2)``, ``tri(u) = 1 − |(u mod 2) − 1|₊``  ``0 ≤ z ≤ 2``
+``[lo, hi]``          ``lo + w tri(z / 2)``                        ``0 ≤ z ≤ 2``
 ``[lo, ∞)``           ``lo + |z|₊``                                ``z ≥ 0``
 ``(−∞, hi]``          ``hi − |z|₊``                                ``z ≥ 0``
 ``(−∞, ∞)``           ``z``                                        all reals
 ====================  ===========================================  ===================================
 
+with the triangle wave ``tri(u) = 1 − |(u mod 2) − 1|₊`` (0 at even ``u``, 1 at odd ``u``).
 An infinite bound is always open. Every real ``z`` maps inside the interval (so random search
 and any user optimizer may step anywhere), and ``x(z)`` is continuous; on its canonical domain
 each map is a bijection onto the interval, with slope ``w/2`` (bounded) or 1 (half-line) at the
