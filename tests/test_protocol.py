@@ -149,40 +149,21 @@ def test_missing_init_of_a_plain_class_is_named():
     assert "NoInit has no method `init`" in _message(NoInit())
 
 
-def test_params_without_dtype_is_named():
-    msg = _message(NoDtype())
-    assert "NoDtype.params() does not accept dtype=" in msg
-
-
-def test_params_leaf_in_another_dtype_is_named():
-    msg = _message(WrongDtype())
-    assert "WrongDtype.params(dtype=" in msg and "leaf .b as float16" in msg
-
-
-def test_state_structure_change_gives_both_structures():
-    msg = _message(StateChanges())
-    assert "StateChanges.step returns a state whose structure differs" in msg
-    assert "init: TankState(y: float64[])" in msg and "step: Tank2State(y: float64[], y1: float64[])" in msg
-
-
-def test_state_leaf_dtype_change_is_named():
-    msg = _message(StateDtypeChanges())
-    assert "StateDtypeChanges.step returns state leaf .y as float16[]" in msg
-
-
-def test_plant_output_not_scalar_is_named():
-    msg = _message(VectorOutput())
-    assert "VectorOutput.output(params, state)" in msg and "shape ()" in msg
-
-
-def test_init_that_raises_is_named():
-    msg = _message(InitRaises())
-    assert "InitRaises.init failed" in msg and "missing_field" in msg
-
-
-def test_controller_output_missing_field_is_named():
-    msg = _message(NoDuController(), "controller")
-    assert "NoDuController.step outputs lack the field `du`" in msg and "OnlyU(u)" in msg
+@pytest.mark.parametrize("block,kind,expected", [
+    (NoDtype(), "plant", ["NoDtype.params() does not accept dtype="]),
+    (WrongDtype(), "plant", ["WrongDtype.params(dtype=", "leaf .b as float16"]),
+    (StateChanges(), "plant", ["StateChanges.step returns a state whose structure differs",
+                               "init: TankState(y: float64[])", "step: Tank2State(y: float64[], y1: float64[])"]),
+    (StateDtypeChanges(), "plant", ["StateDtypeChanges.step returns state leaf .y as float16[]"]),
+    (VectorOutput(), "plant", ["VectorOutput.output(params, state)", "shape ()"]),
+    (InitRaises(), "plant", ["InitRaises.init failed", "missing_field"]),
+    (NoDuController(), "controller", ["NoDuController.step outputs lack the field `du`", "OnlyU(u)"]),
+], ids=["params_without_dtype", "leaf_in_another_dtype", "state_structure_changes", "state_leaf_dtype_changes",
+        "plant_output_not_scalar", "init_raises", "controller_output_missing_du"])
+def test_broken_protocol_is_named(block, kind, expected):
+    msg = _message(block, kind)
+    for part in expected:
+        assert part in msg, (part, msg)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -139,13 +139,21 @@ class Result(NamedTuple):
         more = f", … {len(names) - REPR_FIELDS} more" if len(names) > REPR_FIELDS else ""
         return ", ".join(names[:REPR_FIELDS]) + more
 
-    def __repr__(self) -> str:
+    def _overview(self) -> tuple[dict[str, Any], str] | None:
+        """(summary, "<shape>, <dtype>; saved: <fields>") — ``None`` for a traced result."""
         try:
             s = self.summary()
         except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
-            return f"Result(traced, status {jnp.shape(self.status)})"
+            return None
         shape, dtype = self._shape()
-        lines = [f"Result: {shape}, {dtype}; saved: {self._saved()}", _failures_line(s)]
+        return s, f"{shape}, {dtype}; saved: {self._saved()}"
+
+    def __repr__(self) -> str:
+        ov = self._overview()
+        if ov is None:
+            return f"Result(traced, status {jnp.shape(self.status)})"
+        s, head = ov
+        lines = [f"Result: {head}", _failures_line(s)]
         names = _main_first(self.metrics)
         if names:
             lines.append(f"{'metric':<12} {'mean ± std':>23} {'p50':>10} {'p99':>10}   (valid seeds)")
@@ -157,12 +165,11 @@ class Result(NamedTuple):
         return "\n".join(lines)
 
     def _repr_html_(self) -> str:
-        try:
-            s = self.summary()
-        except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        ov = self._overview()
+        if ov is None:
             return f"<pre>{html.escape(repr(self))}</pre>"
-        shape, dtype = self._shape()
-        head = f"<b>Result</b>: {html.escape(shape)}, {dtype}; saved: {html.escape(self._saved())}<br>{html.escape(_failures_line(s))}"
+        s, text = ov
+        head = f"<b>Result</b>: {html.escape(text)}<br>{html.escape(_failures_line(s))}"
         cols = ("n", "mean", "std", "p05", "p50", "p95", "p99", "max")
         rows = "".join(
             "<tr><td>" + html.escape(name) + "</td>" + "".join(f"<td>{_num(s[name][c]) if c != 'n' else s[name][c]}</td>" for c in cols) + "</tr>"
