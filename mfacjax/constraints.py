@@ -7,7 +7,8 @@ declaration serves
 * validation at construction (:func:`validate`: ``ValueError`` naming the field and the range),
 * the tuner (:mod:`mfacjax.tuning`), which optimizes an unconstrained variable ``z`` and maps it
   into the interval with :meth:`Interval.forward` (so every optimizer step is a valid
-  configuration), and back with :meth:`Interval.inverse`.
+  configuration), and back with :meth:`Interval.inverse` (a closed bound gets a map that reaches
+  it with a non-zero slope: :mod:`mfacjax.tuning.bounds`).
 
 Bounds may depend on other fields (the ESO's ``0 < ω0 < 2/T``): the interval is built from the
 params value itself, so it is traced along with it.

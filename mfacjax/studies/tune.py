@@ -161,7 +161,10 @@ def run(sc: Problem, gains, config: tuning.TrainConfig, *, test_seeds: int, out:
                           "keys": "the fixed training keys of step 0 (common random numbers)"},
         "budget": {"forward_time_s": t_fwd, "update_time_s": t_grad, "update_over_forward": ratio,
                    "gradient_steps": res.steps_done, "forward_equivalents": budget,
-                   "rule": "random search gets ceil(steps * update_over_forward) candidates, each one forward rollout of the same seeds"},
+                   "rule": "random search gets ceil(steps * update_over_forward) candidates, each one forward rollout of the same seeds"
+                           + ("" if math.isfinite(ratio) else "; update_over_forward not measured (one step, whose time includes "
+                              "compilation): one candidate per step")},
+        "on_bound": list(getattr(res, "on_bound", ()) or ()),
         "history": {"loss": res.loss, "grad_norm": res.grad_norm, "gains": {n: v for n, v in res.gains.items()},
                     "stopped_early": res.stopped_early, "traces": res.traces},
         "ratios": {"heldout_initial_over_tuned": entries["initial"]["heldout_cost"] / entries["tuned"]["heldout_cost"],
@@ -237,6 +240,8 @@ def table(summary: dict) -> str:
                      f"failed {e['heldout']['failed']}/{e['heldout']['seeds']}")
     b = summary["budget"]
     lines.append(f"  update/forward {b['update_over_forward']:.2f}; random search {summary['random_search']['candidates']} candidates")
+    for msg in summary.get("on_bound", ()):
+        lines.append(f"  on a bound: {msg}")
     if summary.get("figures"):
         lines.append("  figures: " + ", ".join(summary["figures"]))
     return "\n".join(lines)
