@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax._validate import check_int
-from mfacjax.base import Status
+from mfacjax.base import Status, statuses_of
 from mfacjax.sim import _xla_cpu
 from mfacjax.sim.result import NEVER, Result
 
@@ -103,7 +103,8 @@ def run(loop: Any, params: Any, key: Array, xs: Any, save: SaveAt, checkpoint: b
     status, k_fail = status_fn(final) if callable(status_fn) else (jnp.int32(Status.OK), jnp.int32(NEVER))
     metrics_fn = getattr(loop, "metrics", None)
     metrics = metrics_fn(params, final) if callable(metrics_fn) else {}
-    return Result(trajectory=traj if save.steps else None, final=final, metrics=metrics, status=status, k_fail=k_fail)
+    return Result(trajectory=traj if save.steps else None, final=final, metrics=metrics, status=status, k_fail=k_fail,
+                  statuses=tuple(int(s) for s in statuses_of(loop)))
 
 
 def rollout(
