@@ -213,11 +213,6 @@ def bench_tuned(tmp_path_factory) -> Path:
     return d / "gains.json"
 
 
-def _expanded(gains: dict[str, float]) -> dict[str, float]:
-    """``controller.rho.*`` → its elements as the params record names them (``controller.rho.0``)."""
-    return {k: v for k, v in gains.items() if not k.endswith(".*")}
-
-
 def _check_recorded(cfg: dict, gains_path: Path, controller: str) -> None:
     g = load(gains_path)
     assert cfg["gains_file"] == str(gains_path)
@@ -351,6 +346,7 @@ def fuzz(n_configs: int, seed: int = 0, combos: list[tuple[str, str]] | None = N
     from mfacjax.base import statuses_of
     from mfacjax.sim import seed_keys, simulate
     from mfacjax.sim import montecarlo as MC
+    from mfacjax.sim.result import NEVER
     from mfacjax.studies.settings import set_value
 
     combos = _combos() if combos is None else combos
@@ -395,9 +391,16 @@ def fuzz(n_configs: int, seed: int = 0, combos: list[tuple[str, str]] | None = N
             status = np.asarray(r.status)
             assert set(status.tolist()) <= declared, f"{name}/{ctrl}: status {status} not declared {sorted(declared)}"
             ok = status == 0
+            k_fail = np.asarray(r.k_fail)
+            assert np.all(k_fail[ok] == NEVER) and np.all(k_fail[~ok] <= FUZZ_STEPS), f"{name}/{ctrl}: k_fail {k_fail} with status {status}"
             for k, v in r.metrics.items():
                 v = np.asarray(v)
                 assert np.all(np.isfinite(v[ok])), f"{name}/{ctrl}: metric {k} = {v} with status {status} (set {done})"
+            # a run reported valid did not blow up unseen: its final state is finite too
+            for kp, leaf in jax.tree_util.tree_flatten_with_path(r.final)[0]:
+                leaf = np.asarray(leaf)
+                if np.issubdtype(leaf.dtype, np.floating):
+                    assert np.all(np.isfinite(leaf[ok])), f"{name}/{ctrl}: final state {jax.tree_util.keystr(kp)} non-finite with status {status} (set {done})"
             counts["ran"] += 1
             counts["runs_ok"] += int(ok.sum())
             counts["runs_flagged"] += int((~ok).sum())
