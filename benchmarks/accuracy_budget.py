@@ -158,7 +158,7 @@ def main(argv=None) -> int:
     refs = ["reference"] + (["reference_f32"] if any(n.endswith("_f32") for n in asked) else [])
     names = refs + [n for n in asked if n not in refs]  # the references first
     res: dict = dict(benchmark="accuracy budget of the AUV model (docs/vehicle.md)", machine=machine_info(),
-                     trial_budget=TRIAL_BUDGET, lv2_budget=LV2_BUDGET, lv2_seeds=a.lv2_seeds, lv2_steps=LV2_K,
+                     load_at_start=os.getloadavg(), trial_budget=TRIAL_BUDGET, lv2_budget=LV2_BUDGET, lv2_seeds=a.lv2_seeds, lv2_steps=LV2_K,
                      reference=dict(vehicle=dataclasses.asdict(REFERENCE) | {"preset": "per trial"},
                                     ocean=dataclasses.asdict(REFERENCE_OCEAN)),
                      defaults=dict(vehicle=dataclasses.asdict(AUV()), ocean=dataclasses.asdict(Ocean())),
@@ -203,10 +203,11 @@ def main(argv=None) -> int:
             msg += (f"  lv2 per seed max {100 * row['lv2_rel_error_max']:.3f}% mean {100 * row['lv2_rel_error_mean']:.3f}%;"
                     f" of the mean {100 * row['lv2_rel_error_of_mean']:.3f}%, of p95 {100 * row['lv2_rel_error_of_p95']:.3f}%")
         print(msg + f"  [{row['wall_s']['trials']:.0f}+{row['wall_s']['lv2']:.0f} s]", flush=True)
-    res["load_after"] = os.getloadavg()
-    if a.out:
-        with open(a.out, "w") as f:
-            json.dump(res, f, indent=1, default=float)
+        res["load_after"] = os.getloadavg()
+        if a.out:  # after every candidate: an interrupted run keeps what it measured
+            with open(a.out + ".tmp", "w") as f:
+                json.dump(res, f, indent=1, default=float)
+            os.replace(a.out + ".tmp", a.out)
     return 0
 
 
