@@ -97,8 +97,9 @@ def set_value(params: Any, path: str, value: float, *, what: str = "--set") -> A
         for t in targets:
             leaf = P.get(params, t)
             if jax.tree.structure(leaf).num_leaves != 1 or not hasattr(leaf, "dtype"):
-                raise ValueError(f"{what} {path}: the path holds a subtree, not one parameter; name a leaf "
-                                 f"({', '.join(p for p in leaf_paths(leaf)[:4])} …)")
+                star = f"{path}.*, " if isinstance(leaf, (tuple, list)) else ""
+                raise ValueError(f"{what} {path}: the path holds a subtree, not one parameter; name a leaf or every "
+                                 f"element ({star}{', '.join(path + '.' + p for p in leaf_paths(leaf)[:4])} …)")
             if np.ndim(leaf):
                 raise ValueError(f"{what} {path}: the parameter has shape {np.shape(leaf)}; only scalars can be set")
     except ValueError as exc:
