@@ -72,7 +72,7 @@ def test_lv2_tune_json_sets_the_autopilot_gains(tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["--paths", "controller.lambda"], "--paths: unknown gain path 'controller.lambda'"),
     (["--risk", "cvar:1.5"], "alpha"),
-    (["--lr", "0"], "--lr must be a finite number in (0, inf]"),
+    (["--lr", "0"], "--lr must be a finite number > 0"),
     (["--steps", "0"], "--steps must be an integer >= 1"),
     (["--truncate", "0"], "--truncate must be an integer >= 1"),
     (["--scenario", "lv2", "--robust"], "--robust: scenario 'lv2' declares no robust training distribution"),

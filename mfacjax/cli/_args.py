@@ -37,8 +37,13 @@ def finite_float(option: str, lo: float = -math.inf, hi: float = math.inf, *, lo
         except ValueError:
             raise argparse.ArgumentTypeError(f"{option} must be a number, got {text!r}") from None
         if not math.isfinite(v) or v < lo or v > hi or (lo_open and v == lo):
-            rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
-            raise argparse.ArgumentTypeError(f"{option} must be a finite number in {rng}, got {text!r}")
+            if math.isinf(hi) and math.isinf(lo):
+                rng = "number"
+            elif math.isinf(hi):
+                rng = f"number {'>' if lo_open else '>='} {lo:g}"
+            else:
+                rng = f"number in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"{option} must be a finite {rng}, got {text!r}")
         return v
 
     return parse
