@@ -76,6 +76,7 @@ from jax import Array
 
 from mfacjax import constraints as C
 from mfacjax._validate import check_int, check_interval, float_dtype
+from mfacjax.geometry import ned_to_body, rotation
 from mfacjax.plants.auv import presets as _presets
 
 _TINY = 1e-12
@@ -470,14 +471,12 @@ class AUV:
         phi, th, psi = x.roll, x.pitch, x.yaw
         sphi, cphi = jnp.sin(phi), jnp.cos(phi)
         sth, cth = jnp.sin(th), jnp.cos(th)
-        spsi, cpsi = jnp.sin(psi), jnp.cos(psi)
         # R (body → NED), zyx
-        R11, R12, R13 = cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth
-        R21, R22, R23 = spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi
-        R31, R32, R33 = -sth, cth * sphi, cth * cphi
+        R = rotation(phi, th, psi)
+        (R11, R12, R13), (R21, R22, R23), (R31, R32, R33) = R
 
         def to_body(n, e, d):
-            return (R11 * n + R21 * e + R31 * d, R12 * n + R22 * e + R32 * d, R13 * n + R23 * e + R33 * d)
+            return ned_to_body(R, n, e, d)
 
         u, v, w, pr, q, r = x.u, x.v, x.w, x.p, x.q, x.r
         om = (pr, q, r)
@@ -640,12 +639,7 @@ class AUV:
 
 
 def _rot(phi, th, psi):
-    sphi, cphi, sth, cth, spsi, cpsi = jnp.sin(phi), jnp.cos(phi), jnp.sin(th), jnp.cos(th), jnp.sin(psi), jnp.cos(psi)
-    return jnp.array([
-        [cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth],
-        [spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi],
-        [-sth, cth * sphi, cth * cphi],
-    ])
+    return jnp.array(rotation(phi, th, psi))
 
 
 #: The reference of the accuracy budget (docs/vehicle.md): RK4 at h = T/10 (0.01 s at T = 0.1 s),
