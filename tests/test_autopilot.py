@@ -17,7 +17,7 @@ from mfacjax.guidance import waypoints
 from mfacjax.loops.channel import ChannelInputs
 from mfacjax.scenarios.lv2_controllers import autopilot as lv2_autopilot
 from mfacjax.scenarios.lv2_controllers import build_autopilot as autopilot
-from mfacjax.sim import METRICS_ONLY, run_trials, seed_keys, simulate
+from mfacjax.sim import METRICS_ONLY, rollout, run_trials, seed_keys, simulate
 
 F32 = jnp.float32
 
@@ -231,14 +231,23 @@ def test_truncate_gradients_on_the_autopilot():
 
 def test_guarded_autopilot_uses_the_generic_wrappers():
     """The guarded autopilot is Guard(Metrics(Autopilot)) with the monitor and completion on the
-    guard and the extra accumulators on Metrics; NOT_COMPLETED on a horizon too short for the path."""
+    guard and the extra accumulators on Metrics, and takes per-seed perturbed parameters;
+    NOT_COMPLETED on a horizon too short for the path."""
     from mfacjax.loops.autopilot import Autopilot
     from mfacjax.loops.wrappers import Guard, Metrics
 
+    from mfacjax.tuning.objectives import Perturbation
+
     loop = _small("cfdl")
     assert isinstance(loop, Guard) and isinstance(loop.loop, Metrics) and isinstance(loop.loop.loop, Autopilot)
-    p = loop.params(waypoints(), dtype=F32)
-    r = simulate(loop, p, seed_keys(0, 2), loop.inputs(30, dtype=F32), save=METRICS_ONLY)
+    keys = seed_keys(0, 2)
+    # per-seed perturbed parameters (the tuner's robust training) reach the autopilot's tree by path
+    p, axis = Perturbation((("ocean.current.speed", 0.5), ("yaw_rate.kp", 0.2))).apply(loop.params(waypoints(), dtype=F32), keys)
+    assert p["ocean"].current.speed.shape == (2,) and p["yaw_rate"].kp.shape == (2,)
+    xs = loop.inputs(30, dtype=F32)
+    # (vmap over the seeds: simulate takes params_axis as a static, hashable argument, which a
+    # dict-shaped axis tree is not)
+    r = jax.jit(jax.vmap(lambda q, k: rollout(loop, q, k, xs, save=METRICS_ONLY), in_axes=(axis, 0)))(p, keys)
     assert np.all(np.asarray(r.status) == Status.NOT_COMPLETED) and np.all(np.asarray(r.k_fail) == 30)
     m = r.metrics
     assert np.all(np.isnan(np.asarray(m["completion_time"])))

@@ -33,6 +33,7 @@ from mfacjax.observers import linear_eso
 from mfacjax.plants import PaperBenchmark
 from mfacjax.references import paper_reference
 from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
+from test_blocks import Coupled
 
 
 # ----------------------------------------------------------------------------- a controller outside the package
@@ -220,8 +221,8 @@ def test_runs_in_siso_channel_and_decentralized_loops(case):
     loop = siso(PaperBenchmark(), case.make(False))
     r = simulate(loop, loop.params(_params(case)), seed_keys(0, 2), loop.inputs(jnp.asarray(paper_reference(60))), save=METRICS_ONLY)
     assert np.all(np.isfinite(np.asarray(r.metrics["rmse"])))
-    # DecentralizedLoop on a coupled 2×2 plant
-    dl = DecentralizedLoop(Linear2x2(), (("a", Channel(case.make(True))), ("b", Channel(case.make(False)))))
+    # DecentralizedLoop on a coupled 2×2 plant (an angle and a level: tests/test_blocks.py)
+    dl = DecentralizedLoop(Coupled(), (("a", Channel(case.make(True))), ("b", Channel(case.make(False)))))
     dp = dl.params(a=Channel(case.make(True)).params(_params(case)), b=Channel(case.make(False)).params(_params(case)),
                    dtype=jnp.float64)
     k = np.arange(31)
@@ -229,31 +230,6 @@ def test_runs_in_siso_channel_and_decentralized_loops(case):
     st = dl.init(dp, seed_keys(0, 1)[0])
     _, out = jax.lax.scan(lambda s, x: dl.step(dp, s, x), st, xs)
     assert all(np.all(np.isfinite(np.asarray(v))) for v in out.y_next.values())
-
-
-class _L2Params(NamedTuple):
-    c: jax.Array
-
-
-@dataclasses.dataclass(frozen=True)
-class Linear2x2:
-    """``y1(k+1) = y1 + 0.5 u1 + c u2``, ``y2(k+1) = 0.6 y2 + 0.8 u2 + c u1``."""
-
-    def params(self, c=0.1, dtype=None):
-        return _L2Params(jnp.asarray(c, float_dtype(dtype)))
-
-    def init(self, params):
-        z = jnp.zeros((), params.c.dtype)
-        return (z, z)
-
-    def output(self, params, state):
-        return jnp.stack(state)
-
-    def step(self, params, state, inputs):
-        u, _ = inputs
-        y1, y2 = state
-        n = (y1 + 0.5 * u[0] + params.c * u[1], 0.6 * y2 + 0.8 * u[1] + params.c * u[0])
-        return n, jnp.stack(n)
 
 
 # ----------------------------------------------------------------------------- the new controller in the autopilot

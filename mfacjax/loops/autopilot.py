@@ -189,8 +189,8 @@ class Autopilot:
         complementary position filter by default).
       corner_radius: radius [m] around each inner waypoint within which the corner deviation is taken.
       defaults: optional table of default parameters, ``defaults(autopilot, waypoints, *,
-        sample_time, dtype, vehicle) -> {part: params}`` (hashable; e.g. a scenario's controller
-        table), used by :meth:`params` for the parts not given.
+        sample_time, dtype, vehicle) -> {part: () -> params}`` (hashable; e.g. a scenario's
+        controller table), called by :meth:`params` for the parts not given.
     """
 
     heading: Channel
@@ -210,6 +210,9 @@ class Autopilot:
                 raise ValueError(f"{name} must be a mfacjax.loops.Channel, got {type(getattr(self, name)).__name__}")
         if not getattr(self.heading.controller, "wrap_angle", False):
             raise ValueError("heading: the heading controller must wrap angles (wrap_angle=True): y = ψ is wrapped to (−π, π]")
+
+    #: the codes of the step's ``flag`` (the guard's ``monitor``)
+    statuses = (Status.SURFACED, Status.LEFT_DEPTH, Status.LEFT_CORRIDOR)
 
     # ------------------------------------------------------------------ params
     def fin_limits(self, vehicle: Any, sample_time: float) -> dict[str, float]:
@@ -252,7 +255,7 @@ class Autopilot:
             if k in given:
                 out[k] = _strip(given[k], k, T, given=True)
             else:
-                out[k] = _strip(table[k] if k in table else build[k](), k, T, given=False)
+                out[k] = _strip((table[k] if k in table else build[k])(), k, T, given=False)
         self.check(out)
         return out
 

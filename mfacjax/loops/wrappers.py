@@ -25,7 +25,7 @@ from jax import Array
 
 from mfacjax import metrics as M
 from mfacjax._validate import check_int, check_interval
-from mfacjax.base import Status, dtype_of
+from mfacjax.base import GUARD_STATUSES, Status, dtype_of, merge_statuses
 from mfacjax.sim.result import NEVER
 
 Selector = str | Callable[[Any], Any]
@@ -154,6 +154,13 @@ class Guard(_Wrapper):
         frozen = jax.tree.map(lambda old, new: jnp.where(failed, old, new), state.loop, inner)
         done = None if self.complete is None else state.done | select(out, self.complete)
         return GuardState(loop=frozen, status=status, k_fail=k_fail, k=state.k + 1, ms=ms, above=above, done=done), out
+
+    @property
+    def statuses(self) -> tuple[Status, ...]:
+        """The codes this guard can set: its own checks, the inner loop's declared ``statuses``
+        (e.g. its ``monitor`` codes) and ``NOT_COMPLETED`` with a ``complete`` selector."""
+        own = GUARD_STATUSES + ((Status.NOT_COMPLETED,) if self.complete is not None else ())
+        return merge_statuses(own, getattr(self.loop, "statuses", ()))
 
     def status(self, state: GuardState) -> tuple[Array, Array]:
         if self.complete is None:

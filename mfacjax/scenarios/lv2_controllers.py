@@ -140,23 +140,29 @@ def _channel_params(ch: Channel, gains: dict, T: float, dt: Any) -> ChannelParam
 
 @dataclasses.dataclass(frozen=True)
 class TableDefaults:
-    """:attr:`Autopilot.defaults` of a row: the parts of the params tree from its default gains."""
+    """:attr:`Autopilot.defaults` of a row: the parts of the params tree from its default gains
+    (an attitude channel other than the row's, e.g. a user's controller, gets its block's defaults)."""
 
     name: str
+    Ly: int = 1
+    Lu: int = 1
 
     def __call__(self, ap: Autopilot, waypoints: Any, *, sample_time: float, dtype: Any, vehicle: Any) -> dict:
-        g = default_gains(self.name)
+        row, g = controller(self.name), default_gains(self.name)
         T, dt = sample_time, float_dtype(dtype)
         lim = ap.fin_limits(vehicle, T)
-        return {
-            "guidance": ap.guidance.params(waypoints, T=T, dtype=dt, **g["guidance"]),
-            "navigation": ap.navigation.params(g["nav_gain"], T=T, dtype=dt),
-            "heading": _channel_params(ap.heading, g["heading"], T, dt),
-            "pitch": _channel_params(ap.pitch, g["pitch"], T, dt),
-            "yaw_rate": ap.yaw_rate.params(**g["yaw_rate"], **period_kwargs(ap.yaw_rate.params, T), **lim, dtype=dt),
-            "pitch_rate": ap.pitch_rate.params(**g["pitch_rate"], **period_kwargs(ap.pitch_rate.params, T), **lim, dtype=dt),
-            "sea": C.validate(SeaParams(*(jnp.asarray(v, dt) for v in (math.nan, g["rpm"])))),
+        out = {
+            "guidance": lambda: ap.guidance.params(waypoints, T=T, dtype=dt, **g["guidance"]),
+            "navigation": lambda: ap.navigation.params(g["nav_gain"], T=T, dtype=dt),
+            "yaw_rate": lambda: ap.yaw_rate.params(**g["yaw_rate"], **period_kwargs(ap.yaw_rate.params, T), **lim, dtype=dt),
+            "pitch_rate": lambda: ap.pitch_rate.params(**g["pitch_rate"], **period_kwargs(ap.pitch_rate.params, T), **lim, dtype=dt),
+            "sea": lambda: C.validate(SeaParams(*(jnp.asarray(v, dt) for v in (math.nan, g["rpm"])))),
         }
+        for part, wrap in (("heading", True), ("pitch", False)):
+            ch = getattr(ap, part)
+            if ch == row.channel(wrap, self.Ly, self.Lu):
+                out[part] = lambda ch=ch, part=part: _channel_params(ch, g[part], T, dt)
+        return out
 
 
 def autopilot(name: str, *, Ly: int = 1, Lu: int = 1, **blocks: Any) -> Autopilot:
@@ -167,7 +173,7 @@ def autopilot(name: str, *, Ly: int = 1, Lu: int = 1, **blocks: Any) -> Autopilo
     row = controller(name)
     blocks.setdefault("heading", row.channel(True, Ly, Lu))
     blocks.setdefault("pitch", row.channel(False, Ly, Lu))
-    return Autopilot(defaults=TableDefaults(name), **blocks)
+    return Autopilot(defaults=TableDefaults(name, Ly, Lu), **blocks)
 
 
 def build_autopilot(name: str, **kw: Any):
@@ -184,5 +190,6 @@ def build_params(loop: Any, waypoints: Any, name: str | None = None, *, sample_t
     while not isinstance(ap, Autopilot):
         ap = ap.loop
     if name is not None:
-        ap = dataclasses.replace(ap, defaults=TableDefaults(controller(name).name))
+        old = ap.defaults if isinstance(ap.defaults, TableDefaults) else TableDefaults(name)
+        ap = dataclasses.replace(ap, defaults=dataclasses.replace(old, name=controller(name).name))
     return ap.params(waypoints, sample_time=sample_time, dtype=dtype, **parts)
