@@ -44,10 +44,28 @@ def _is_none(x) -> bool:
     return x is None
 
 
+class _FrozenAxes(tuple):
+    """A prefix tree of axes as ``(leaves, treedef)``: hashable, so that a dict-shaped tree (the
+    autopilot's params) can be a static argument of the jitted drivers."""
+
+    @classmethod
+    def of(cls, spec: Any) -> Any:
+        if spec is None or isinstance(spec, (int, cls)):
+            return spec
+        leaves, treedef = jax.tree.flatten(spec, is_leaf=_is_none)
+        return cls((tuple(leaves), treedef))
+
+    def thaw(self) -> Any:
+        leaves, treedef = self
+        return jax.tree.unflatten(treedef, leaves)
+
+
 def _axes(spec: Any, tree: Any) -> Any:
     """``spec`` (``None``, ``0`` or a prefix tree of them) broadcast to one axis per leaf."""
     if spec is None:
         return None
+    if isinstance(spec, _FrozenAxes):
+        spec = spec.thaw()
     return jax.tree.broadcast(spec, tree, is_leaf=_is_none)
 
 
@@ -157,6 +175,7 @@ def simulate(
     check_int("unroll", unroll, 1)
     xs = as_inputs(xs)
     horizon(xs if xs_axis is None else jax.tree.map(lambda x: x[0], xs))
+    params_axis, xs_axis = _FrozenAxes.of(params_axis), _FrozenAxes.of(xs_axis)
     kw = dict(save=save, checkpoint=checkpoint, unroll=unroll, chunk_size=chunk_size, params_axis=params_axis, xs_axis=xs_axis)
     if devices is not None:
         return _sharded(tuple(devices), **kw)(loop, params, keys, xs)
