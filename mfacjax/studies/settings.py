@@ -257,7 +257,7 @@ class Overrides:
         hit: dict[Setting, bool] = {s: False for s in self.all}
         errors: dict[Setting, str] = {}
         for c in controllers:
-            params = scenario.build(c, steps=min(steps or scenario.steps, 2), dtype=dtype).params
+            loop, params, _ = scenario.build(c, steps=min(steps or scenario.steps, 2), dtype=dtype)
             for s in self.all:
                 if s.controller is not None and s.controller != c:
                     continue
@@ -271,6 +271,14 @@ class Overrides:
                     raise
             if scenario.check is not None:
                 scenario.check(params)
+            inner = loop
+            while inner is not None and not callable(getattr(inner, "check", None)):
+                inner = getattr(inner, "loop", None)  # through the Guard/Metrics wrappers
+            if inner is not None:  # a loop that validates its whole tree (the autopilot)
+                try:
+                    inner.check(params)
+                except ValueError as exc:
+                    raise ValueError(f"{' / '.join(sorted({s.origin for s in self.all}))}: {exc}") from None
         for s, ok in hit.items():
             if not ok:
                 raise ValueError(errors.get(s, f"{s.origin} {s.path}: no controller of this run has that path") +
