@@ -62,7 +62,7 @@ class Setup:
         import jax.numpy as jnp
 
         from mfacjax.guidance import waypoints
-        from mfacjax.loops.autopilot import autopilot
+        from mfacjax.scenarios.lv2_controllers import build_autopilot as autopilot
         from mfacjax.sim import seed_keys
 
         self.dt = jnp.dtype(dtype)
@@ -78,7 +78,7 @@ class Setup:
         import autopilot_numpy as AN
 
         v = self.loop.loop.vehicle
-        return AN.NumpyAutopilot(jax.device_get(self.params), Ly=self.loop.loop.Ly, Lu=self.loop.loop.Lu,
+        return AN.NumpyAutopilot(jax.device_get(self.loop.resolve(self.params)), Ly=self.loop.heading.controller.Ly, Lu=self.loop.heading.controller.Lu,
                                  n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators, corner_radius=self.loop.loop.corner_radius)
 
 

@@ -445,7 +445,7 @@ class NumpyAutopilot:
                    sens.sigma_rate, sens.sigma_rate)
             m = tuple(xi + si * z[i] for i, (xi, si) in enumerate(zip(x[:12], sig)))
         m_n, m_e, m_d, m_roll, m_pitch, m_yaw, m_u, m_v, m_w, m_p, m_q, m_r = m
-        Kn = sea.nav_gain
+        Kn = p["navigation"].gain
         nn = s["nav_n"] + Kn * (m_n - s["nav_n"])
         ne = s["nav_e"] + Kn * (m_e - s["nav_e"])
         nd = s["nav_d"] + Kn * (m_d - s["nav_d"])
@@ -565,7 +565,9 @@ def ocean_from_jax(loop: Any, params: Any, keys: Any) -> OceanRealisation:
     import jax
 
     st = jax.device_get(jax.vmap(lambda k: loop.init(params, k))(keys))
-    inner = st.loop if hasattr(st, "loop") else st
+    inner = st
+    while hasattr(inner, "loop"):  # below the Guard and Metrics wrappers
+        inner = inner.loop
     oc = inner["ocean"]
     w = oc.waves
     return OceanRealisation(np.asarray(oc.current.speed), np.asarray(oc.current.direction), np.asarray(w.amplitude).T,
@@ -581,7 +583,9 @@ def noise_from_jax(loop: Any, params: Any, keys: Any, K: int) -> np.ndarray:
     from mfacjax import rng
 
     st = jax.vmap(lambda k: loop.init(params, k))(keys)
-    inner = st.loop if hasattr(st, "loop") else st
+    inner = st
+    while hasattr(inner, "loop"):  # below the Guard and Metrics wrappers
+        inner = inner.loop
     streams = inner["ocean"].sensors
     dt = params["ocean"].sensors.sigma_depth.dtype
     draw = jax.vmap(lambda s: jax.vmap(lambda k: jnp.stack(rng.normals(s, k, 12, dt)))(jnp.arange(K)))

@@ -16,7 +16,7 @@ import autopilot_numpy as AN  # noqa: E402
 
 from mfacjax.base import Status  # noqa: E402
 from mfacjax.guidance import waypoints  # noqa: E402
-from mfacjax.loops.autopilot import autopilot  # noqa: E402
+from mfacjax.scenarios.lv2_controllers import build_autopilot as autopilot  # noqa: E402
 from mfacjax.sim import SaveAt, seed_keys, simulate  # noqa: E402
 
 REC = ("north", "east", "down", "roll", "pitch", "yaw", "u", "q", "r", "r_cmd", "q_cmd", "rudder_cmd", "stern_cmd",
@@ -62,7 +62,7 @@ def test_numpy_autopilot_equals_jax_autopilot():
     tight = dict(p, safety=p["safety"]._replace(corridor=jnp.asarray(2.0, jnp.float64)))
     for params, expect_ok in ((p, True), (tight, False)):
         r = simulate(loop, params, keys, xs, save=SaveAt(fn=_record))
-        npl = AN.NumpyAutopilot(jax.device_get(params), Ly=loop.loop.Ly, Lu=loop.loop.Lu, n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators)
+        npl = AN.NumpyAutopilot(jax.device_get(loop.resolve(params)), Ly=loop.heading.controller.Ly, Lu=loop.heading.controller.Lu, n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators)
         out = npl.run(ocean, K, noise=lambda k: z[k], record=REC)
         status = np.asarray(r.status)
         if expect_ok:
