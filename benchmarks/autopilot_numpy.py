@@ -1,6 +1,6 @@
 """Plain NumPy port of the guarded autopilot loop step (the benchmark's yardstick).
 
-The same algorithm as :func:`mfacjax.loops.autopilot.autopilot` with the ``"ieso_ffdl"``
+The same algorithm as :func:`mfacjax.scenarios.lv2_controllers.build_autopilot` with the ``"ieso_ffdl"``
 controller (docs/autopilot.md §2, docs/equations.md §1–5), batched over the seeds: every signal
 is an array of shape (B,), the 64 wave components and the cross-flow strips are (N, B) arrays.
 Step ``k`` in causal order:

@@ -463,16 +463,3 @@ class AutopilotLearner:
         fh = learn_feedforward(fh, recorded[0], gh, lead=self.lead, q_window=self.q_window)
         fp = learn_feedforward(fp, recorded[1], gp, lead=self.lead, q_window=self.q_window)
         return (fh, fp, recorded[2][0])
-
-
-_MOVED = {"autopilot": "build_autopilot", "CONTROLLERS": "CONTROLLERS", "LABELS": "LABELS", "default_gains": "default_gains"}
-
-
-def __getattr__(name: str) -> Any:
-    # Transition only: the controller table moved to mfacjax.scenarios.lv2_controllers; callers
-    # switch to it (this lookup goes once they have).
-    if name in _MOVED:
-        import importlib
-
-        return getattr(importlib.import_module("mfacjax.scenarios.lv2_controllers"), _MOVED[name])
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
