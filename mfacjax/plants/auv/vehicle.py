@@ -58,8 +58,10 @@ vertically; the model is not valid near it (no quaternions).
 Integration: classical 4th-order Runge–Kutta (global error O(h⁴)), ``n_sub`` sub-steps of
 ``h = T/n_sub`` per sample ``T``; the inputs (commands, fluid velocity/acceleration) are held over
 the sample (zero-order hold). The default (``n_sub = 1``, closed-form cross-flow, exact actuators)
-is the cheapest model that meets the accuracy budget of ``docs/vehicle.md`` against the reference
-``AUV(n_sub=10, actuators="rk4")`` (RK4 at h = 0.01 s for T = 0.1 s, cross-flow integral exact).
+meets the accuracy budget of ``docs/vehicle.md`` against the reference :data:`REFERENCE`
+(RK4 at h = 0.01 s for T = 0.1 s, cross-flow integral exact) at 2.45× the throughput of the
+earlier n_sub = 5 / 20-strip model; ``actuators="rk4"`` is 14 % faster still, but only stable
+while every lag constant exceeds h/2.78.
 
 Safe functions: ``U_r`` and ``α`` use double-``where`` guards, so ``jax.grad`` is finite from rest.
 """
