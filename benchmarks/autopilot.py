@@ -6,8 +6,8 @@ through the project's driver, against a plain NumPy implementation of the same l
 Workload (docs/autopilot.md, :func:`mfacjax.studies.lv2.run_lv2`): ``autopilot("ieso_ffdl")`` —
 ocean (0.2 m/s current, 64-component modified-PM waves H_s 0.5 m, T_p 3.5 s, sensor noise),
 navigation filter, ALOS guidance on :data:`mfacjax.guidance.LV2_WAYPOINTS`, IESO-FFDL(1,1)-MFAC
-heading and pitch channels, PI rate loops with fin limits, the T-SEA I with 5 RK4 sub-steps per
-T = 0.1 s, monitors and metrics — from rest at the origin, per seed its own ocean.
+heading and pitch channels, PI rate loops with fin limits, the T-SEA I as ``AUV()`` defaults (one
+RK4 step per T = 0.1 s, closed-form cross-flow, exact lags; recorded in the JSON), monitors and metrics — from rest at the origin, per seed its own ocean.
 
 Measured per batch size B (default {1, 64, 1024}):
 
@@ -80,6 +80,17 @@ class Setup:
         v = self.loop.loop.vehicle
         return AN.NumpyAutopilot(jax.device_get(self.loop.resolve(self.params)), Ly=self.loop.heading.controller.Ly, Lu=self.loop.heading.controller.Lu,
                                  n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators, corner_radius=self.loop.loop.corner_radius)
+
+
+def vehicle_model() -> dict:
+    """The vehicle and ocean model choices the benchmarked loop runs (its blocks' configuration)."""
+    s = Setup(1, 1, "float32")
+    ap = s.loop
+    while not hasattr(ap, "vehicle"):
+        ap = ap.loop
+    v, o = ap.vehicle, ap.ocean
+    return {"rk4_substeps": v.n_sub, "cross_flow": "closed form" if v.n_strips is None else f"{v.n_strips} strips",
+            "actuators": v.actuators, "waves": o.n_waves, "wave_bands": o.wave_bands}
 
 
 def measure_jax(B: int, K: int, dtype: str, repeats: int, anatomy: bool = False) -> dict:
@@ -240,7 +251,7 @@ def main(argv=None) -> None:
         "command": " ".join([os.path.relpath(sys.executable)] + [os.path.relpath(sys.argv[0])] + sys.argv[1:]),
         "config": {"controller": CONTROLLER, "batches": batches, "jax_steps": a.steps, "numpy_steps": nps,
                    "repeats": a.repeats, "numpy_repeats": a.numpy_repeats, "numpy_budget_s": a.numpy_budget,
-                   "float64_batches": f64, "sample_time_s": 0.1, "rk4_substeps": 5, "cross_flow_strips": 20, "waves": 64,
+                   "float64_batches": f64, "sample_time_s": 0.1, **vehicle_model(),
                    "path": "mfacjax.guidance.LV2_WAYPOINTS", "jax_driver": "mfacjax.sim.simulate, SaveAt(steps=False), default chunks",
                    "numpy": "benchmarks/autopilot_numpy.py NumpyAutopilot, (B,) arrays, same params/ocean/sensor draws as JAX"},
         "machine": info,
