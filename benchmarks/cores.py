@@ -217,7 +217,10 @@ def main() -> None:
             from mfacjax.sim import write_text_atomic
 
             doc = json.load(open(args.out)) if os.path.exists(args.out) else {}
-            doc["interleaved"] = {"command": " ".join([os.path.basename(sys.executable)] + sys.argv), "results": rows}
+            from closed_loop import machine_info
+
+            doc["interleaved"] = {"command": " ".join([os.path.basename(sys.executable)] + sys.argv), "results": rows,
+                                  "machine": machine_info()}
             write_text_atomic(args.out, json.dumps(doc, indent=1))
             print("wrote", args.out)
         return
@@ -243,13 +246,14 @@ def main() -> None:
     if args.out:
         sys.path.insert(0, os.path.dirname(HERE))
         from mfacjax.sim import write_text_atomic
+        from closed_loop import machine_info
         from mfacjax._io import versions
 
         doc = {
             "command": " ".join([os.path.basename(sys.executable)] + sys.argv),
             "workload": "FFDL(3,3) on the paper benchmark, K=700, float32, save=METRICS_ONLY, per-run controller gains; noise: sigma=1e-5",
             "metric": "seed-steps/s = B*K / wall time, best of repeats after a warm-up call",
-            "cpu_count": os.cpu_count(), "versions": versions(), "wall_s": time.perf_counter() - t_start,
+            "cpu_count": os.cpu_count(), "machine": machine_info(), "versions": versions(), "wall_s": time.perf_counter() - t_start,
             "results": rows,
         }
         write_text_atomic(args.out, json.dumps(doc, indent=1))

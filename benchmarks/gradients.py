@@ -152,8 +152,10 @@ def main() -> int:
     jax.config.update("jax_enable_x64", True)
     cuts = (None,) + tuple(int(n) for n in args.truncate.split(",") if n.strip())
     horizon = grad_norm_vs_horizon([int(k) for k in args.horizons.split(",")], 64, cuts)
+    from closed_loop import machine_info  # CPU model and SIMD width, as every benchmark
+
     res = {"workload": "mfacjax tune --scenario benchmark loss, FFDL(3,3), float32 (horizon study float64)",
-           "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
+           "machine": machine_info() | {"cpu_count": os.cpu_count(), "platform": platform.platform(),
                        "load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},
            "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
            "command": " ".join(sys.argv), "timings": rows, "grad_norm_vs_horizon": horizon}

@@ -152,9 +152,12 @@ def main() -> int:
     from mfacjax.sim import write_text_atomic
     from mfacjax._io import jsonable, versions
 
+    from closed_loop import machine_info  # CPU model and SIMD width, as every benchmark
+
     rec: dict = {
         "benchmark": "montecarlo_scale", "command": " ".join([sys.executable, *sys.argv]), "versions": versions(),
-        "machine": {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(), "uptime_before": uptime()},
+        "machine": machine_info() | {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
+                                     "uptime_before": uptime()},
         "loadavg_before": loadavg(),
     }
     print(f"load before: {rec['loadavg_before']}", file=sys.stderr)
