@@ -29,7 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--waves", action="store_true", help="add sea-state-2 waves (Hs 0.5 m, Tp 3.5 s)")
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="ocean seed (with --current/--waves)")
     p.add_argument("--sample-time", type=A.finite_float("--sample-time", 0.0, lo_open=True), default=0.1, help="sample period T, s (default 0.1)")
-    p.add_argument("--n-sub", type=A.int_at_least(1, "--n-sub"), default=5, help="RK4 sub-steps per sample (default 5)")
+    p.add_argument("--n-sub", type=A.int_at_least(1, "--n-sub"), default=None,
+                   help="RK4 sub-steps per sample (default: the vehicle model's, 1, chosen against the accuracy budget, docs/vehicle.md)")
     p.add_argument("--no-plot", "--no-figure", action="store_true", dest="no_plot", help="skip the PNG")
 
 

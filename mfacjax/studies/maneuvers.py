@@ -59,14 +59,15 @@ def _run(loop: OpenLoop, params, key, xs):
 
 
 def _setup(vehicle_name, sample_time, n_sub, current, waves, seed, param_overrides):
-    vehicle = AUV(vehicle_name, n_sub=n_sub)
+    # ``vehicle_name``: a preset name, or an AUV (the model variant of an accuracy study)
+    vehicle = vehicle_name if isinstance(vehicle_name, AUV) else AUV(vehicle_name, **({} if n_sub is None else {"n_sub": n_sub}))
     p_v = vehicle.params(sample_time, **(param_overrides or {}))
     ocean = Ocean(current=current, waves=waves, noise=False)
     p_o = ocean.params(sample_time=sample_time)
     return vehicle, p_v, ocean, p_o, jax.random.key(seed)
 
 
-def run_schedule(vehicle_name="remus100", *, rudder, stern, rpm, sample_time=0.1, n_sub=5, current=False,
+def run_schedule(vehicle_name="remus100", *, rudder, stern, rpm, sample_time=0.1, n_sub=None, current=False,
                  waves=False, seed=0, zigzag=None, param_overrides=None):
     """Run per-step command arrays (rad, rad, rpm) through :class:`mfacjax.loops.open_loop.OpenLoop`
     and :func:`mfacjax.sim.rollout`, from rest; ``zigzag = (δ, ψ, k_execute)`` [rad, rad, step]
@@ -191,9 +192,15 @@ def zigzag_trial(vehicle="remus100", rpm=None, rudder=10.0, heading=10.0, second
 
 
 # ----------------------------------------------------------------------------- figures
+def _integrator(v: AUV, sample_time: float) -> dict:
+    """What integrated the vehicle: RK4 sub-steps, the cross-flow model, the actuator lags."""
+    return dict(method="RK4", order=4, sample_time_s=sample_time, n_sub=v.n_sub, substep_s=sample_time / v.n_sub,
+                crossflow="closed form" if v.n_strips is None else f"{v.n_strips} midpoint strips", actuators=v.actuators)
+
+
 def run_trial(kind: str, vehicle: str = "remus100", *, rpm: float | None = None, rudder: float | None = None, stern: float = 5.0,
               heading: float = 10.0, seconds: float | None = None, approach: float = APPROACH_S, current: bool = False,
-              waves: bool = False, seed: int = 0, sample_time: float = 0.1, n_sub: int = 5) -> tuple[dict, dict, dict]:
+              waves: bool = False, seed: int = 0, sample_time: float = 0.1, n_sub: int | None = None) -> tuple[dict, dict, dict]:
     """One trial of ``kind`` with the given inputs: ``(record, results, trajectory)`` where
     ``record`` is the JSON content of ``maneuver_<kind>.json`` (inputs, ocean, integrator, units,
     results, versions)."""
@@ -223,7 +230,7 @@ def run_trial(kind: str, vehicle: str = "remus100", *, rpm: float | None = None,
         trial=kind, vehicle=vehicle, preset=PRESET_INFO[vehicle], inputs=inputs,
         ocean=dict(current=current, waves=waves, seed=seed, current_speed_mps=0.2 if current else 0.0,
                    hs_m=0.5 if waves else 0.0, tp_s=3.5 if waves else None),
-        integrator=dict(method="RK4", order=4, sample_time_s=sample_time, n_sub=n_sub, substep_s=sample_time / n_sub),
+        integrator=_integrator(AUV(vehicle, **({} if n_sub is None else {"n_sub": n_sub})), sample_time),
         units="SI; angles in degrees where the key says deg", results=res, versions=versions(),
     )
     return record, res, tr
