@@ -75,6 +75,7 @@ def test_heading_channel_is_continuous_through_pi():
     np.testing.assert_allclose(u_wrapped, u_plain, atol=1e-9)
 
 
+@pytest.mark.slow  # 20 s: the gradient check of the AUV itself stays in the default run (test_auv.py)
 def test_gradient_of_the_monte_carlo_cost_matches_central_differences():
     """jax.grad of the mean cross-track + heading + pitch cost w.r.t. the heading and pitch gains
     (λ) and each observer ω0, float64, 2 seeds, 40 steps. Forward mode (4 parameters; reverse mode

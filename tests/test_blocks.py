@@ -361,7 +361,7 @@ def test_run_invalid_at_step_one_has_no_rmse():
     assert np.all(np.asarray(r.k_fail) == 1)
     assert np.all(np.isnan(np.asarray(r.metrics["rmse"])))
     s = r.summary()
-    assert s["rmse"]["mean"] is None and s["failed"] == 2 and s["failures"]["bound_exceeded"] == 2
+    assert math.isnan(s["rmse"]["mean"]) and s["failed"] == 2 and s["failures"]["bound_exceeded"] == 2
 
 
 def test_single_run_equals_same_key_in_batch_float64():
