@@ -34,6 +34,10 @@ LOWER = BLOCKS + ("guidance", "loops", "sim")
 SCENARIO_NAMES = frozenset({"lv2", "benchmark", "scenario1", "scenario2", "observer", "mimo"})
 CONTROLLER_NAMES = frozenset({"pid", "cfdl", "ffdl", "pfdl", "ieso_ffdl", "eso_ffdl"})
 MAX_SCENARIO_NAME_COMPARISONS = 3
+#: the one declared exception to the layer rule: ``Result.plot`` (results draw themselves, the
+#: python-control convention) imports the figures lazily, inside the method, when a user asks
+#: for a figure; nothing in the figures imports ``sim.result``, so no cycle follows
+ALLOWED_UPWARD = {("sim/result.py", "figures")}
 
 
 def _modules(sub: str, root: Path | None = None) -> list[Path]:
@@ -205,7 +209,8 @@ def test_scenarios_import_blocks_loops_and_drivers_only(path):
 
 @pytest.mark.parametrize("path", [p for s in LOWER for p in _modules(s)], ids=lambda p: str(p.relative_to(PKG)))
 def test_blocks_loops_and_drivers_import_no_scenario_study_figure_or_cli(path):
-    bad = _imports(path) & set(LOWER_FORBIDDEN)
+    rel = str(path.relative_to(PKG))
+    bad = {m for m in _imports(path) & set(LOWER_FORBIDDEN) if (rel, m) not in ALLOWED_UPWARD}
     assert not bad, f"{path.relative_to(PKG.parent)} imports {sorted(bad)}"
 
 

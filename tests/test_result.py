@@ -130,7 +130,7 @@ def test_plot_draws_the_reference_dashed_and_labelled(run):
     import matplotlib
 
     matplotlib.use("Agg")
-    import mfacjax.figures  # noqa: F401 - Result.plot draws with it (mfacjax.sim imports no figure module)
+    # Result.plot imports the figures itself (the one declared upward import of the drivers)
 
     r, y_ref = run
     fig = r.plot("y", reference=np.asarray(y_ref[:-1]), window=(10, 40))

@@ -12,7 +12,6 @@ from __future__ import annotations
 import html
 import math
 import os
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -239,13 +238,10 @@ class Result(NamedTuple):
         and labelled. ``window``: ``(k_start, k_end)``, the x-range shown (zoom). Returns the
         figure.
 
-        The drawing is :func:`mfacjax.figures.plot_runs`, found among the loaded modules: the
-        drivers import no figure module (tests/test_architecture.py), so import
-        :mod:`mfacjax.figures` once before plotting (``from mfacjax import figures``)."""
-        figures = sys.modules.get("mfacjax.figures")
-        if figures is None:
-            raise RuntimeError("Result.plot draws with mfacjax.figures.plot_runs: run `import mfacjax.figures` first "
-                               "(mfacjax.sim imports no figure module)")
+        The drawing is :func:`mfacjax.figures.plot_runs`, imported here when a figure is asked
+        for (the one declared upward import of the drivers, tests/test_architecture.py)."""
+        from mfacjax import figures
+
         if self.trajectory is None:
             raise ValueError("nothing to plot: the result kept metrics only (simulate with a SaveAt that keeps steps)")
         if isinstance(signal, str):
