@@ -17,7 +17,7 @@ from mfacjax.scenarios.mimo import MIMO_GAINS, decentralized_setup, siso_gains
 from mfacjax.sim import SaveAt, seed_keys, simulate, summarize_metrics
 from mfacjax.studies.paper import check_sizes
 from mfacjax.studies.result import StudyResult
-from mfacjax.studies.settings import Overrides, params_record
+from mfacjax.studies.settings import Overrides, controller_setups
 
 
 def _mimo_traj(o):
@@ -56,10 +56,8 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
     schemes: dict[str, Any] = {}
     dec: dict[str, Any] = {}
     recorded: dict[str, Any] = {}
-    for key in ctrl:
-        loop, params, xs = sc.build(key, steps=K, dtype=dtype)
-        params = overrides.apply(key, params)
-        recorded[key] = params_record(params)
+    for key, loop, params, xs, rec in controller_setups(sc, ctrl, K, dtype, overrides):
+        recorded[key] = rec
         c = loop.loop.loop.controller if hasattr(loop.loop, "loop") else loop.loop.controller
         cp = params.controller
         r = jax.device_get(simulate(loop, params, keys, xs, save=SaveAt(fn=_mimo_traj) if save else SaveAt(steps=False)))

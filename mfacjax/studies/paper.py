@@ -23,7 +23,7 @@ from mfacjax.scenarios import Scenario
 from mfacjax.scenarios.paper import BENCHMARK_TRACKING, noise_record
 from mfacjax.sim import SaveAt, run_trials, seed_keys, simulate, summarize_metrics
 from mfacjax.studies.result import StudyResult
-from mfacjax.studies.settings import Overrides, params_record
+from mfacjax.studies.settings import Overrides, controller_setups, params_record
 
 RECORD_MODES = ("full", "metrics")
 
@@ -87,10 +87,8 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
     arrays: dict[str, np.ndarray] = {"y_ref": np.asarray(y_ref)}
     schemes: dict[str, Any] = {}
     recorded: dict[str, Any] = {}
-    for name in ctrl:
-        loop, params, xs = sc.build(name, steps=K, dtype=dtype)
-        params = overrides.apply(name, params)
-        recorded[name] = params_record(params)
+    for name, loop, params, xs, rec in controller_setups(sc, ctrl, K, dtype, overrides):
+        recorded[name] = rec
         save = SaveAt(fn=_bench_traj) if record == "full" else SaveAt(steps=False)
         r = jax.device_get(simulate(loop, params, keys, xs, save=save))
         if r.trajectory is not None:

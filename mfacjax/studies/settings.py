@@ -28,6 +28,26 @@ import numpy as np
 from mfacjax.tuning import paths as P
 
 
+def finite_number(text: str, what: str) -> float:
+    """``float(text)``, refused by name (``what``) when it is not a finite number."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{what}: {text.strip()!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{what}: the value must be finite, got {text.strip()!r}")
+    return value
+
+
+def controller_setups(sc: Any, controllers: tuple[str, ...], steps: int, dtype: Any, overrides: "Overrides"):
+    """``(name, loop, params, xs, record)`` of each controller of a study, the user's overrides
+    applied and the params that will run recorded by path."""
+    for name in controllers:
+        loop, params, xs = sc.build(name, steps=steps, dtype=dtype)
+        params = overrides.apply(name, params)
+        yield name, loop, params, xs, params_record(params)
+
+
 @dataclasses.dataclass(frozen=True)
 class Setting:
     """One ``[CONTROLLER:]PATH=VALUE`` (``controller`` ``None``: every controller with the path)."""
@@ -47,13 +67,7 @@ class Setting:
         path = path.strip()
         if not path:
             raise ValueError(f"--set {text!r}: no parameter path before '='")
-        try:
-            value = float(rhs)
-        except ValueError:
-            raise ValueError(f"--set {path}: {rhs!r} is not a number") from None
-        if not math.isfinite(value):
-            raise ValueError(f"--set {path}: the value must be finite, got {rhs.strip()!r}")
-        return cls(path, value, ctrl.strip() or None)
+        return cls(path, finite_number(rhs, f"--set {path}"), ctrl.strip() or None)
 
     def __str__(self) -> str:
         return f"{self.controller + ':' if self.controller else ''}{self.path}={self.value:g}"

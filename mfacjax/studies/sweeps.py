@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 from typing import Any
 
 import jax
@@ -19,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mfacjax.scenarios import Scenario
+from mfacjax.studies.settings import finite_number
 from mfacjax.tuning.paths import as_path, path_name
 
 
@@ -48,13 +48,7 @@ def parse_sweep(spec: str) -> Sweep:
         raise ValueError(f"--sweep {spec!r}: no parameter path before '='")
 
     def num(t: str) -> float:
-        try:
-            v = float(t)
-        except ValueError:
-            raise ValueError(f"--sweep {spec!r}: {t!r} is not a number") from None
-        if not math.isfinite(v):
-            raise ValueError(f"--sweep {spec!r}: {t!r} is not finite")
-        return v
+        return finite_number(t, f"--sweep {spec!r}")
 
     if ":" in rhs:
         parts = rhs.split(":")
