@@ -60,7 +60,7 @@ def _run(loop: OpenLoop, params, key, xs):
 
 def _setup(vehicle_name, sample_time, n_sub, current, waves, seed, param_overrides):
     # ``vehicle_name``: a preset name, or an AUV (the model variant of an accuracy study)
-    vehicle = vehicle_name if isinstance(vehicle_name, AUV) else AUV(vehicle_name, **({} if n_sub is None else {"n_sub": n_sub}))
+    vehicle = AUV(vehicle_name, **({} if n_sub is None else {"n_sub": n_sub})) if isinstance(vehicle_name, str) else vehicle_name
     p_v = vehicle.params(sample_time, **(param_overrides or {}))
     ocean = Ocean(current=current, waves=waves, noise=False)
     p_o = ocean.params(sample_time=sample_time)
