@@ -227,7 +227,13 @@ def default_paths(prob: Problem) -> tuple[str, ...]:
             pass
     if have:
         return tuple(have)
-    return tuple(P.path_name(p) for p in P.tunable_paths(prob.params, lambda p: p[0] in ("controller", "heading", "pitch")))
+
+    def gain(p: tuple) -> bool:  # a controller's or observer's own gain: not a limit, not an unset value
+        if p[0] not in ("controller", "heading", "pitch") or "limits" in p:
+            return False
+        return bool(np.all(np.isfinite(np.asarray(jax.tree.leaves(P.get(prob.params, p)), float))))
+
+    return tuple(P.path_name(p) for p in P.tunable_paths(prob.params, gain))
 
 
 def table(summary: dict) -> str:
