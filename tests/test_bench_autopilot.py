@@ -41,6 +41,7 @@ def _compare(r, out, K, B):
         np.testing.assert_allclose(out["metrics"][k], np.asarray(val), rtol=1e-9, atol=1e-12, equal_nan=True, err_msg=k)
 
 
+@pytest.mark.slow  # 15 s: the benchmark yardstick's agreement; run with make test-slow and before a benchmark
 def test_numpy_autopilot_equals_jax_autopilot():
     """3 seeds x 300 steps (30 s from rest at the surface, dive to the first leg), noise on: every
     recorded signal to 1e-9 (absolute, of signals up to ~40 m), every metric to 1e-9 relative,
