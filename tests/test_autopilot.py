@@ -109,6 +109,7 @@ def test_gradient_of_the_monte_carlo_cost_matches_central_differences():
         assert g[i] == pytest.approx(fd, rel=1e-3, abs=1e-12), (i, g[i], fd)
 
 
+@pytest.mark.slow  # ~10 s; run by make test-slow (the default run stays under 10 min)
 def test_ieso_trial_learning_does_not_degrade_tracking():
     """Over 3 trials on the repeated path the IESO's per-trial cross-track RMSE stays within 2 % of
     trial 1 (docs/equations.md §4: with no learnable disturbance it must not grow). It does not

@@ -237,6 +237,7 @@ def _cross_track(p, rudder, n=150):
     return s.east
 
 
+@pytest.mark.slow  # ~10 s; run by make test-slow (the default run stays under 10 min)
 def test_grad_of_cross_track_matches_central_differences():
     """∂(final east offset)/∂(cross-flow coefficient) and ∂/∂(rudder angle) after 15 s from rest
     (float64) agree with central differences."""

@@ -423,6 +423,7 @@ def test_ieso_after_learning_beats_ffdl(observer_study, kind):
 
 
 # =============================================================================== 6. gradients
+@pytest.mark.slow  # ~10 s; run by make test-slow (the default run stays under 10 min)
 def test_grad_through_run_trials_matches_finite_differences():
     """d/dω0 and d/dγ of the seed-mean last-trial RMSE (sine disturbance, 3 seeds, 100 steps,
     3 trials, float64) are finite and equal central differences (h = 1e-5) to rel 1e-4.
