@@ -27,7 +27,7 @@ def table(summary: dict) -> str:
         dec = summary["decentralized"][key]
         for out in ("y1", "y2"):
             a, b = res["metrics"][out]["rmse"], dec["metrics"][out]["rmse"]
-            fmt = lambda r: "—" if r["mean"] is None else f"{r['mean']:.4f} ± {r['std']:.4f}"  # noqa: E731
+            fmt = lambda r: "—" if r["mean"] is None or r["mean"] != r["mean"] else f"{r['mean']:.4f} ± {r['std']:.4f}"  # noqa: E731
             rows.append(f"| {MIMO_LABELS[key][5:]} | {out} | {fmt(a)} | {fmt(b)} | {res['metrics']['failed']} / {dec['metrics']['failed']} |")
     return "\n".join(rows)
 
