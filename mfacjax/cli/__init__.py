@@ -39,6 +39,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     wanted = next((a for a in argv if a in COMMANDS), None)
     for name, (module, help_) in COMMANDS.items():
         p = sub.add_parser(name, help=help_, description=help_)
+        p.set_defaults(command_parser=p)  # the command's own parser: its errors name the command
         if wanted is None or name == wanted:
             importlib.import_module(module).add_arguments(p)
     return parser
@@ -48,8 +49,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv)
     args = parser.parse_args(argv)
-    sub = parser._subparsers._group_actions[0].choices[args.command]  # the command's own parser: errors name it
-    return importlib.import_module(COMMANDS[args.command][0]).run(sub, args)
+    return importlib.import_module(COMMANDS[args.command][0]).run(args.command_parser, args)
 
 
 if __name__ == "__main__":
