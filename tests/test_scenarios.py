@@ -358,8 +358,8 @@ def fuzz(n_configs: int, seed: int = 0, combos: list[tuple[str, str]] | None = N
         sc = scenarios.get(name)
         loop, nominal, xs = sc.build(ctrl, steps=FUZZ_STEPS, dtype="float32")
         targets = _scalar_targets(nominal)
-        # what the loop declares, and what the scenario says its guard raises
-        declared = {0} | {int(s) for s in statuses_of(loop)} | {int(s) for s in sc.statuses}
+        # the statuses the loop declares (its guard's)
+        declared = {0} | {int(s) for s in statuses_of(loop)}
         compiled = MC._simulate._cache_size()
         for _ in range(n):
             params, expect_ok, done = nominal, True, []

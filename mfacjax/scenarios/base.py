@@ -3,8 +3,8 @@ mission, in one frozen value.
 
 A scenario answers, for a chosen controller and horizon, *what runs* (:meth:`Scenario.build`:
 the guarded loop, its nominal params and its per-step inputs) and *how to read it* (its
-controller table, its reported metrics with units and scale, its main metric, the statuses its
-guard can raise). It also carries the defaults of the studies that use it — tuning
+controller table, its reported metrics with units and scale, its main metric).
+It also carries the defaults of the studies that use it — tuning
 (:class:`TuningDefaults`), the harsher environment (:attr:`Scenario.harsh`), the worst-case search
 space (:class:`WorstCaseSpace`) — as plain data, so that this package imports blocks, loops and
 drivers only.
@@ -139,7 +139,7 @@ class Scenario:
     * ``variants`` — named variants of the environment (the observer study's disturbances);
       the first is the default;
     * ``metrics`` (:class:`MetricSpec`, empty: the loop's own metrics as they are) and
-      ``main_metric``; ``statuses`` — the status codes the guard can raise;
+      ``main_metric`` (the statuses a run can end with are the loop's own, ``Guard.statuses``);
     * ``study`` — the kind of study that reproduces it: ``siso`` (every controller over seeds),
       ``trials`` (every controller and variant over repeated trials), ``multivariable`` (MIMO and
       its decentralised twin), ``mission`` (a guidance mission: figure 6, trials);
@@ -164,7 +164,6 @@ class Scenario:
     sample_time: float = 1.0
     variants: tuple[str, ...] = ()
     metrics: tuple[MetricSpec, ...] = ()
-    statuses: tuple[int, ...] = ()
     tuning: TuningDefaults | None = None
     harsh: Callable[[Any, Any], Any] | None = None
     worst_case: WorstCaseSpace | None = None

@@ -36,8 +36,6 @@ METRICS = (
     MetricSpec("completion_time_s", "completion_time", 1.0, "s", "time at which the final waypoint was reached [s]"),
 )
 
-STATUSES = tuple(int(s) for s in Status)
-
 
 def _controller(spec: Any) -> ControllerSpec:
     def build(sc: Scenario, dt: Any, variant: str | None, steps: int):
@@ -106,7 +104,7 @@ def lv2(*, steps: int = 4200, path: tuple | None = None) -> Scenario:
         name="lv2", description="AUV T-SEA I, Lv.2 waypoint mission in current, waves and sensor noise",
         controllers=tuple(_controller(s) for s in CONTROLLER_TABLE), inputs=_inputs, steps=steps,
         main_metric="cross_track_rmse_m", study="mission", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
-        metrics=METRICS, statuses=STATUSES, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
+        metrics=METRICS, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
         chunk=4096, options=(("trials", 3), ("seeds", 32)),
     )
 

@@ -16,6 +16,7 @@ import jax
 import numpy as np
 
 from mfacjax._io import command, versions
+from mfacjax._validate import check_int
 from mfacjax.base import STATUS_NAMES
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt, run_trials, seed_keys, summarize_seeds
@@ -55,7 +56,7 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
     J = sc.option("trials", 3) if trials is None else trials
     K = sc.steps if steps is None else steps
     check_sizes(B, K, seed)
-    check_sizes(J, K, seed)
+    check_int("trials", J, 1)
     ctrl = sc.controller_names if controllers is None else tuple(controllers)
     keys = seed_keys(seed, B)
     t_start = time.perf_counter()
