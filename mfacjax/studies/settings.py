@@ -15,7 +15,6 @@ PATH=VALUE`` and ``--gains FILE``, and the record of the params that ran.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import math
 from pathlib import Path
@@ -96,8 +95,7 @@ def _expand(params: Any, path: str) -> list[tuple]:
 
 
 def _close(params: Any, path: str) -> str:
-    names = leaf_paths(params)
-    near = difflib.get_close_matches(path, names, n=3, cutoff=0.5)
+    near = P.close_matches(params, path, n=3)
     return f"; did you mean {', '.join(near)}?" if near else ""
 
 
