@@ -17,7 +17,7 @@ EDITABLE := --config-settings editable_mode=compat
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks]'
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks,tuning]'
 	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (mfacjax .venv)"
 	touch $(STAMP)
 
