@@ -89,11 +89,15 @@ class SeaParams(NamedTuple):
 
 
 class AutopilotInputs(NamedTuple):
-    """Per step: ``k`` and the IESO feedforward of each attitude loop (shape (K,) each)."""
+    """Per step: ``k``, the IESO feedforward of each attitude loop, and the guidance-level
+    feedforward ``psi_ff``, ``theta_ff`` [rad] added to ψ_R, θ_R before the attitude loops
+    (learning over trials, :mod:`mfacjax.learning`); shape (K,) each, zeros by default."""
 
     k: Array
     f_ff_heading: Array
     f_ff_pitch: Array
+    psi_ff: Array | None = None
+    theta_ff: Array | None = None
 
 
 class AutopilotOutputs(NamedTuple):
@@ -283,7 +287,7 @@ class Autopilot:
     def inputs(self, K: int, dtype=None) -> AutopilotInputs:
         dt = float_dtype(dtype)
         z = jnp.zeros((K,), dt)
-        return AutopilotInputs(k=jnp.arange(K, dtype=jnp.int32), f_ff_heading=z, f_ff_pitch=z)
+        return AutopilotInputs(k=jnp.arange(K, dtype=jnp.int32), f_ff_heading=z, f_ff_pitch=z, psi_ff=z, theta_ff=z)
 
     # ------------------------------------------------------------------ protocol
     def init(self, params: dict, key: Array) -> dict:
@@ -316,10 +320,13 @@ class Autopilot:
         m = self.ocean.measure(p_o, s_o, k, y)
         s_n, nav = self.navigation.step(p["navigation"], state["navigation"], m)
         s_g, g = self.guidance.step(p["guidance"], state["guidance"], LOSInputs(nav.north, nav.east, nav.down))
+        # the guidance-level feedforward of the trial learner enters as a correction of ψ_R, θ_R
+        psi_ref = g.psi_ref if inputs.psi_ff is None else wrap_pi(g.psi_ref + inputs.psi_ff.astype(dt))
+        theta_ref = g.theta_ref if inputs.theta_ff is None else g.theta_ref + inputs.theta_ff.astype(dt)
         s_h, c_h = self.heading.step(p["heading"], state["heading"],
-                                     ChannelInputs(wrap_pi(m.yaw), g.psi_ref, inputs.f_ff_heading.astype(dt)))
+                                     ChannelInputs(wrap_pi(m.yaw), psi_ref, inputs.f_ff_heading.astype(dt)))
         s_p, c_p = self.pitch.step(p["pitch"], state["pitch"],
-                                   ChannelInputs(m.pitch, g.theta_ref, inputs.f_ff_pitch.astype(dt)))
+                                   ChannelInputs(m.pitch, theta_ref, inputs.f_ff_pitch.astype(dt)))
         r_cmd, q_cmd = c_h.u, c_p.u
         # rate loops (stern plane: positive pitches the nose down, so it acts on −q)
         s_yr, o_yr = self.yaw_rate.step(p["yaw_rate"], state["yaw_rate"], ControllerInputs(m.r, r_cmd, zero))
