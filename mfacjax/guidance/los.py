@@ -1,17 +1,29 @@
-"""3-D line-of-sight guidance along a waypoint path: a block of the protocol (docs/autopilot.md §1).
+"""3-D line-of-sight guidance along a path of lines and arcs: a block of the protocol (docs/autopilot.md §1).
 
-The path is the polyline through waypoints ``p_0 … p_{M−1}`` (NED, ``down`` = depth). Segment
-``i`` runs from ``p_i`` to ``p_{i+1}``; its horizontal path angle and flight-path angle are
+The path (:class:`mfacjax.guidance.paths.PathGeometry`) is a sequence of elements ``i``, each a
+straight line or a circular arc from ``a_i`` to ``b_i`` (NED, ``down`` = depth), of horizontal
+length ``L_i``; the polyline through waypoints ``p_0 … p_{M−1}`` is the path of lines
+``p_i → p_{i+1}`` (sharp corners), a :class:`~mfacjax.guidance.paths.Path` with a turn radius
+joins its legs by arcs. On a **line** the horizontal path angle and the flight-path angle are
 
-    π_h = atan2(E_{i+1} − E_i, N_{i+1} − N_i),     γ_p = atan2(D_i − D_{i+1}, L_i)   (L_i: horizontal length)
+    π_h = atan2(E_b − E_a, N_b − N_a),     γ_p = atan2(D_a − D_b, L_i)
 
-(``γ_p > 0`` climbs). From the vehicle's measured position the along-track distance ``s``, the
-horizontal cross-track error ``y_e`` (positive to starboard of the path) and the vertical-track
-error ``z_e`` (positive below the path) are
+(``γ_p > 0`` climbs), and from the vehicle's measured position the along-track distance ``s``,
+the horizontal cross-track error ``y_e`` (positive to starboard of the path) and the
+vertical-track error ``z_e`` (positive below the path) are
 
-    s   =  (N − N_i) cos π_h + (E − E_i) sin π_h
-    y_e = −(N − N_i) sin π_h + (E − E_i) cos π_h
-    z_e =   D − (D_i + (s / L_i)(D_{i+1} − D_i))
+    s   =  (N − N_a) cos π_h + (E − E_a) sin π_h
+    y_e = −(N − N_a) sin π_h + (E − E_a) cos π_h
+    z_e =   D − (D_a + (s / L_i)(D_b − D_a))
+
+On an **arc** of centre ``c``, radius ``R``, turn direction ``σ`` (+1 starboard) and angle
+``span`` (``L_i = R span``), with ``(ρ, φ)`` the position's polar coordinates about ``c`` (φ
+from north) and ``φ_m`` the polar angle of the arc's middle, the projection is radial:
+
+    s   = R (wrap(σ (φ − φ_m)) + span/2),    y_e = σ (R − ρ),    π_h(s) = φ + σ π/2
+
+(the tangent angle at the projection), ``z_e`` and ``γ_p`` as on a line. ``path_s = s0_i +
+clip(s, 0, L_i)`` is the arc length along the whole path of the projection on the active element.
 
 Heading reference (Fossen, *Handbook of Marine Craft Hydrodynamics and Motion Control*, 2nd ed.,
 2021, ch. 12), look-ahead ``Δ_h``:
@@ -29,12 +41,13 @@ The pitch reference is the vertical-plane counterpart (look-ahead ``Δ_v``), wit
 must hold), clipped to ``±θ_max``. The integral/adaptive states are integrated by forward Euler
 with the sample time ``T``.
 
-Waypoint switching (Fossen 2021 §12.3, acceptance radius ``R``): the segment index — an ``int32``
-in the scan state — advances when ``s ≥ L_i − R`` (the vehicle is within ``R`` of the end of the
-segment, measured along it; a vehicle that misses the radius circle still switches). The
-horizontal integral state is reset at a switch (the crab angle depends on the new course); the
-vertical one is kept. On the last segment the path is *complete* once ``s ≥ L_last − R``; the
-guidance then keeps steering along the extension of the last segment.
+Switching by arc length (Fossen 2021 §12.3, acceptance radius ``R``): the element index — an
+``int32`` in the scan state — advances when ``s ≥ L_i − R`` at a sharp vertex (the vehicle is
+within ``R`` of the end of the element, measured along it; a vehicle that misses the radius circle
+still switches) and when ``s ≥ L_i`` at a tangent join (a line into an arc or out of one: the
+reference is continuous there). The horizontal integral state is reset at a switch (the crab
+angle depends on the new course); the vertical one is kept. On the last element the path is
+*complete* once ``s ≥ L_last − R``; the guidance then keeps steering along its extension.
 """
 
 from __future__ import annotations
@@ -49,15 +62,17 @@ from jax import Array
 from mfacjax import constraints as C
 from mfacjax._validate import float_dtype
 from mfacjax.angles import wrap_pi
+from mfacjax.guidance.paths import Path, PathGeometry, arc_coordinates
 from mfacjax.guidance.paths import waypoints as _check_waypoints
 
 MODES = ("los", "ilos", "alos")
 
 
 class LOSParams(NamedTuple):
-    """waypoints (M, 3) NED [m]; lookahead Δ_h, lookahead_v Δ_v [m]; kappa κ, kappa_v κ_v (ILOS,
+    """waypoints (M, 3) NED [m] (the vertices; the corner metric reads them); lookahead Δ_h, lookahead_v Δ_v [m]; kappa κ, kappa_v κ_v (ILOS,
     ≥ 0); gamma γ_h, gamma_v γ_v (ALOS adaptation gains [1/(m s)], ≥ 0); crab_max β_max [rad]
-    (ALOS projection, horizontal), crab_max_v (vertical); acceptance R [m]; pitch_max θ_max [rad]; T sample time [s]."""
+    (ALOS projection, horizontal), crab_max_v (vertical); acceptance R [m]; pitch_max θ_max [rad]; T sample time [s];
+    path: the elements followed (:class:`~mfacjax.guidance.paths.PathGeometry`)."""
 
     waypoints: Array
     lookahead: Array
@@ -71,6 +86,7 @@ class LOSParams(NamedTuple):
     acceptance: Array
     pitch_max: Array
     T: Array
+    path: PathGeometry
 
     def constraints(self) -> dict[str, C.Interval]:
         nn, pos = C.nonnegative(), C.positive()
@@ -80,7 +96,7 @@ class LOSParams(NamedTuple):
 
 
 class LOSState(NamedTuple):
-    segment: Array  # int32 index i of the active segment p_i → p_{i+1}
+    segment: Array  # int32 index i of the active path element
     y_int: Array    # ILOS integral state [m], or ALOS β̂ [rad]
     z_int: Array    # vertical counterpart (z_int [m] or α̂ [rad])
     done: Array     # bool: the final waypoint has been reached
@@ -99,11 +115,12 @@ class LOSOutputs(NamedTuple):
     theta_ref: Array       # θ_R [rad]
     cross_track: Array     # y_e [m]
     vertical_track: Array  # z_e [m]
-    along_track: Array     # s on the active segment [m]
+    along_track: Array     # s on the active element [m]
     path_angle: Array      # π_h [rad]
     flight_path_angle: Array  # γ_p [rad]
-    segment: Array         # int32 active segment (after switching)
+    segment: Array         # int32 active element (after switching)
     done: Array            # bool
+    path_s: Array          # arc length along the whole path of the projection on the active element [m]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,11 +136,15 @@ class LOS:
     def params(self, waypoints, *, lookahead: float = 20.0, lookahead_v: float = 20.0, kappa: float = 1.0,
                kappa_v: float = 1.0, gamma: float = 1e-3, gamma_v: float = 1e-3, crab_max: float = math.radians(15.0),
                crab_max_v: float = math.radians(5.0), acceptance: float = 10.0, pitch_max: float = math.radians(20.0), T: float = 0.1, dtype=None) -> LOSParams:
-        """Validated parameters (``ValueError`` naming the field and its range)."""
+        """Validated parameters (``ValueError`` naming the field and its range). ``waypoints``:
+        an array ``(M, 3)`` (the polyline, sharp corners) or a :class:`~mfacjax.guidance.paths.Path`
+        (legs joined by arcs of its turn radius)."""
         dt = float_dtype(dtype)
+        path = waypoints if isinstance(waypoints, Path) else None
         wp = jnp.asarray(_check_waypoints(waypoints), dt)
+        geom = Path(tuple(map(tuple, _check_waypoints(waypoints))), 0.0).geometry(dt) if path is None else path.geometry(dt)
         vals = (lookahead, lookahead_v, kappa, kappa_v, gamma, gamma_v, crab_max, crab_max_v, acceptance, pitch_max, T)
-        return C.validate(LOSParams(wp, *(jnp.asarray(v, dt) for v in vals)))
+        return C.validate(LOSParams(wp, *(jnp.asarray(v, dt) for v in vals), geom))
 
     def init(self, params: LOSParams) -> LOSState:
         z = jnp.zeros((), params.lookahead.dtype)
@@ -131,24 +152,31 @@ class LOS:
 
     @staticmethod
     def geometry(params: LOSParams, segment: Array, inputs: LOSInputs):
-        """``(s, y_e, z_e, π_h, γ_p, L)`` of segment ``segment`` at the position ``inputs``."""
-        wp = params.waypoints
-        a, b = wp[segment], wp[segment + 1]
+        """``(s, y_e, z_e, π_h, γ_p, L)`` of element ``segment`` at the position ``inputs``."""
+        g = params.path
+        a, b = g.start[segment], g.end[segment]
         dn, de, dd = b[0] - a[0], b[1] - a[1], b[2] - a[2]
         L = jnp.sqrt(dn * dn + de * de)
         pi_h = jnp.arctan2(de, dn)
-        gamma_p = jnp.arctan2(-dd, L)
         c, s_ = dn / L, de / L
         xn, xe = inputs.north - a[0], inputs.east - a[1]
         s = xn * c + xe * s_
         y_e = -xn * s_ + xe * c
+        if g.turn.shape[0]:  # static: the path has arcs
+            arc = g.turn[segment] != 0
+            s_a, y_a, pi_a, _, _, _ = arc_coordinates(g, segment, inputs.north, inputs.east)
+            s, y_e, pi_h = jnp.where(arc, s_a, s), jnp.where(arc, y_a, y_e), jnp.where(arc, wrap_pi(pi_a), pi_h)
+            L = jnp.where(arc, g.length[segment], L)
+        gamma_p = jnp.arctan2(-dd, L)
         z_e = inputs.down - (a[2] + (s / L) * dd)
         return s, y_e, z_e, pi_h, gamma_p, L
 
     def step(self, params: LOSParams, state: LOSState, inputs: LOSInputs) -> tuple[LOSState, LOSOutputs]:
-        last = params.waypoints.shape[0] - 2
+        g = params.path
+        last = g.start.shape[0] - 1
         s, _, _, _, _, L = self.geometry(params, state.segment, inputs)
-        reached = s >= L - params.acceptance
+        acc = params.acceptance * g.accept[state.segment] if g.turn.shape[0] else params.acceptance
+        reached = s >= L - acc
         switch = reached & (state.segment < last)
         seg = jnp.where(switch, state.segment + 1, state.segment).astype(jnp.int32)
         done = state.done | (reached & (state.segment == last))
@@ -173,5 +201,6 @@ class LOS:
             z_int = jnp.clip(z_int + T * params.gamma_v * Dv * z_e / jnp.sqrt(Dv * Dv + z_e * z_e), -params.crab_max_v, params.crab_max_v)
         theta = jnp.clip(theta, -params.pitch_max, params.pitch_max)
         out = LOSOutputs(psi_ref=wrap_pi(psi), theta_ref=theta, cross_track=y_e, vertical_track=z_e, along_track=s,
-                         path_angle=pi_h, flight_path_angle=gamma_p, segment=seg, done=done)
+                         path_angle=pi_h, flight_path_angle=gamma_p, segment=seg, done=done,
+                         path_s=g.s0[seg] + jnp.clip(s, 0.0, L))
         return LOSState(segment=seg, y_int=y_int, z_int=z_int, done=done), out

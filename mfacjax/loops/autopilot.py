@@ -48,7 +48,7 @@ from mfacjax.angles import wrap_pi
 from mfacjax.base import Status, dtype_of
 from mfacjax.controllers import PID
 from mfacjax.controllers.base import ControllerInputs
-from mfacjax.guidance import LOS, LOSInputs, Navigation, path_errors
+from mfacjax.guidance import LOS, LOSInputs, Navigation, path_projection
 from mfacjax.loops.channel import Channel, ChannelInputs, ChannelParams
 from mfacjax.loops.wrappers import First, Guard, Metrics, Peak, Total
 from mfacjax.observers import learn_feedforward
@@ -143,6 +143,7 @@ class AutopilotOutputs(NamedTuple):
     fin_change: Array     # |Δδr| + |Δδs| of the actual fins over the step [rad]
     energy_step: Array    # shaft energy P T of the step [J] (mfacjax.plants.auv.power)
     near_corner: Array    # bool: within corner_radius of an inner waypoint (horizontally) at k+1
+    path_s: Array         # arc length along the path of the nearest path point at k+1 [m] (mfacjax.guidance.path_projection)
 
 
 # ----------------------------------------------------------------------------- the one sample period
@@ -334,7 +335,7 @@ class Autopilot:
         rudder_cmd, stern_cmd = o_yr.u, o_pr.u
         s_v, y1 = self.vehicle.step(p_v, state["vehicle"], AUVInputs.with_fluid(rudder_cmd, stern_cmd, sea.rpm, fluid))
         # errors on the true state at k+1
-        h, dz, dist = path_errors(p["guidance"].waypoints, y1.north, y1.east, y1.down)
+        h, dz, dist, s_path = path_projection(p["guidance"].path, y1.north, y1.east, y1.down)
         e_psi = wrap_pi(g.psi_ref - y1.yaw)
         e_th = g.theta_ref - y1.pitch
         # monitors; the corridor holds until the final waypoint is reached (the run goes on past it)
@@ -360,7 +361,7 @@ class Autopilot:
             current_direction=s_o.current.direction, segment=g.segment, done=g.done, flag=flag,
             active=~before, heading_du=c_h.du, pitch_du=c_p.du, rudder_du=o_yr.du, stern_du=o_pr.du,
             fin_change=jnp.abs(y1.rudder - y.rudder) + jnp.abs(y1.stern - y.stern),
-            energy_step=shaft_power(p_v, y1.rpm) * T, near_corner=near,
+            energy_step=shaft_power(p_v, y1.rpm) * T, near_corner=near, path_s=s_path,
         )
         return new, out
 
