@@ -18,6 +18,12 @@ divergence (``k_fail`` itself is an integer and carries no gradient; without the
 level a run that fails sooner would look cheaper).
 
 Reduced over the ``B`` training seeds by the mean or by :func:`cvar` (upper tail, level α).
+
+For training only, ``c_i`` may carry smooth **barriers** (:class:`Barrier`): a metric ``m`` above
+a limit ``L`` costs ``β · w · softplus((m − L)/w)`` (width ``w``, weight ``β``): the smooth
+stand-in of a guard whose status (leaving the AUV's corridor) would make the cost piecewise
+constant; :mod:`mfacjax.tuning.surrogate` builds it with the guard relaxed. Held-out evaluation
+uses an objective without barriers.
 """
 
 from __future__ import annotations
@@ -36,6 +42,29 @@ from mfacjax.sim import SaveAt, simulate
 from mfacjax.tuning import paths as P
 
 RISKS = ("mean", "cvar")
+
+
+@dataclasses.dataclass(frozen=True)
+class Barrier:
+    """Smooth penalty ``weight · width · softplus((m − limit)/width)`` of a per-seed metric ``m``
+    above ``limit`` [units of m] (≈ ``weight · (m − limit)`` beyond it, ``weight · width · log 2``
+    at it, exponentially small below). ``width > 0`` [units of m]; ``weight ≥ 0`` [cost per unit
+    of m]."""
+
+    metric: str
+    limit: float
+    width: float
+    weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name, v, ok in (("limit", self.limit, math.isfinite(self.limit)), ("width", self.width, self.width > 0),
+                            ("weight", self.weight, self.weight >= 0)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and ok):
+                raise ValueError(f"Barrier {name} must be a finite number{' > 0' if name == 'width' else ' >= 0' if name == 'weight' else ''}, got {v!r}")
+
+    def __call__(self, m: Array) -> Array:
+        w = jnp.asarray(self.width, m.dtype)
+        return jnp.asarray(self.weight * self.width, m.dtype) * jax.nn.softplus((m - jnp.asarray(self.limit, m.dtype)) / w)
 
 
 def cvar(values: Array, alpha: float) -> Array:
@@ -84,12 +113,15 @@ class Objective:
       fail_cost: ``P > 0``, the penalty scale of a failed seed [units of the cost].
       ok_status: status codes that count as valid (default ``(0,)``; a study on a horizon shorter
         than the mission adds ``Status.NOT_COMPLETED``).
+      barriers: smooth penalties added to ``c_i`` (:class:`Barrier`; training only, see the
+        module docstring); default none.
     """
 
     terms: tuple[tuple[str, float], ...] = (("ise", 1.0),)
     risk: str = "mean"
     fail_cost: float = 1.0
     ok_status: tuple[int, ...] = (0,)
+    barriers: tuple[Barrier, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.terms:
@@ -98,18 +130,23 @@ class Objective:
             if not (isinstance(w, (int, float)) and math.isfinite(w) and w >= 0):
                 raise ValueError(f"weight of metric {name!r} must be a finite number >= 0, got {w!r}")
         parse_risk(self.risk)
+        if not all(isinstance(b, Barrier) for b in self.barriers):
+            raise ValueError(f"barriers must be a tuple of mfacjax.tuning.objectives.Barrier, got {self.barriers!r}")
+        object.__setattr__(self, "barriers", tuple(self.barriers))
         if not (math.isfinite(self.fail_cost) and self.fail_cost > 0):
             raise ValueError(f"fail_cost must be a finite number > 0, got {self.fail_cost!r}")
 
     def raw(self, metrics: dict[str, Array]) -> Array:
-        """``c_i``: the weighted metrics per seed (NaN where a metric is NaN)."""
-        missing = [n for n, _ in self.terms if n not in metrics]
+        """``c_i``: the weighted metrics per seed plus the barriers (NaN where a metric is NaN)."""
+        missing = [n for n, _ in self.terms if n not in metrics] + [b.metric for b in self.barriers if b.metric not in metrics]
         if missing:
             raise ValueError(f"objective metric(s) {missing} not among the loop's metrics {sorted(metrics)}")
         c = None
         for name, w in self.terms:
             v = metrics[name] * jnp.asarray(w, metrics[name].dtype)
             c = v if c is None else c + v
+        for b in self.barriers:
+            c = c + b(metrics[b.metric])
         return c
 
     def per_seed(self, metrics: dict[str, Array], status: Array, k_fail: Array, K: int) -> Array:
