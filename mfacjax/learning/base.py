@@ -1,0 +1,129 @@
+"""What every AUV trial learner shares (docs/learning.md §1): the current of each seed kept over
+its trials (or redrawn every trial), the signals it records of a trial, the signed path errors
+and the arc-length grid of trial 1.
+
+A learner is a static, hashable configuration with the four methods of
+:class:`mfacjax.base.Learner` (``init`` / ``apply`` / ``save`` / ``update``), so
+:func:`mfacjax.sim.run_trials` runs it vmapped over seeds and jitted. Its state is a
+:class:`TrialState`: the trial counter, the grid spacing ``Δs`` and the arc length ``s_j(k)`` of
+the last trial (how a grid profile is read back in time), the current direction, and the
+learner's own profiles and design (``learned``, a pytree).
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+from jax import Array
+
+from mfacjax.angles import wrap_pi
+from mfacjax.guidance.paths import arc_coordinates, geometry_of, to_grid as _to_grid, from_grid as _from_grid
+
+
+class TrialState(NamedTuple):
+    """trial: int32 trials done; ds: grid spacing Δs [m] (trial 1's mean progress per sample);
+    s_last: (K,) arc length ``s_j(k)`` of the last trial [m]; current: the current direction [rad]
+    (NaN: drawn per trial); learned: the learner's profiles and design."""
+
+    trial: Array
+    ds: Array
+    s_last: Array
+    current: Array
+    learned: Any
+
+
+def signed_cross_track(path: Any, north: Array, east: Array, s: Array) -> Array:
+    """Signed cross-track ``e_y`` [m] (positive to starboard of the path) of a position on the
+    element that holds arc length ``s`` (the nearest point's, ``path_s``): on a line
+    ``a → b``, ``((E − E_a) ΔN − (N − N_a) ΔE) / L``; on an arc ``σ (R − ρ)``."""
+    g = geometry_of(path, jnp.result_type(north))
+    e = jnp.clip(jnp.searchsorted(g.s0, s, side="right") - 1, 0, g.s0.shape[0] - 1)
+    a, b = g.start[e], g.end[e]
+    dn, de = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+    y = ((east - a[..., 1]) * dn - (north - a[..., 0]) * de) / jnp.maximum(jnp.sqrt(dn * dn + de * de), 1e-9)
+    if g.turn.shape[0]:
+        y = jnp.where(g.turn[e] != 0, arc_coordinates(g, e, north, east)[1], y)
+    return y
+
+
+class Recorded(NamedTuple):
+    """Per step of a trial (K,): arc length ``path_s`` [m], signed errors ``e_y``, ``e_z`` [m] (on
+    the true state at k+1), ``active`` (before completion), the applied references ψ_ref, θ_ref
+    [rad], the position, the current direction, and the IESO's ``f̂`` and heading residual."""
+
+    s: Array
+    north: Array
+    east: Array
+    down: Array
+    e_z: Array
+    active: Array
+    psi_ref: Array
+    theta_ref: Array
+    current: Array
+    f_hat_heading: Array
+    f_hat_pitch: Array
+    residual_heading: Array
+
+
+def record(out: Any, xs_psi_ff: Any = None) -> Recorded:
+    """The :class:`Recorded` of one step of the autopilot's outputs."""
+    return Recorded(out.path_s, out.north, out.east, out.down, out.depth_error, out.active, out.psi_ref,
+                    out.theta_ref, out.current_direction, out.f_hat_heading, out.f_hat_pitch,
+                    getattr(out, "residual_heading", jnp.zeros_like(out.f_hat_heading)))
+
+
+def cross_track(params: dict, rec: Recorded) -> Array:
+    """``e_y(k)`` (K,) of a recorded trial on the params' path."""
+    return signed_cross_track(params["guidance"].path, rec.north, rec.east, rec.s)
+
+
+class Aligned:
+    """Mixin of the AUV learners: ``keep_current`` (bool field of the subclass) and the grid."""
+
+    keep_current: bool
+
+    def start(self, params: dict, xs: Any, learned: Any) -> TrialState:
+        K = xs.k.shape[0]
+        dt = xs.f_ff_heading.dtype
+        return TrialState(jnp.zeros((), jnp.int32), jnp.ones((), dt), jnp.zeros((K,), dt),
+                          jnp.asarray(params["sea"].current_direction, dt), learned)
+
+    def sea(self, state: TrialState, params: dict) -> dict:
+        """``params`` with the seed's current (kept) or a NaN direction (redrawn from the trial's key)."""
+        d = state.current if self.keep_current else jnp.full_like(state.current, jnp.nan)
+        return dict(params, sea=params["sea"]._replace(current_direction=d))
+
+    def save(self, out: Any) -> Recorded:
+        return record(out)
+
+    def advance(self, state: TrialState, rec: Recorded, learned: Any) -> TrialState:
+        """The state after a trial: ``Δs`` from trial 1, this trial's ``s_j(k)``, the current it ran."""
+        first = state.trial == 0
+        s_mono, n = jnp.maximum(rec.s, 0.0), jnp.maximum(jnp.sum(rec.active), 1)
+        reached = jnp.max(jnp.where(rec.active, s_mono, 0.0))
+        ds = jnp.where(first, jnp.maximum(reached / n.astype(s_mono.dtype), 1e-3), state.ds)
+        return TrialState(state.trial + 1, ds, rec.s, rec.current[0], learned)
+
+    @staticmethod
+    def grid(state: TrialState, K: int, dtype: Any) -> Array:
+        return jnp.arange(K, dtype=dtype) * state.ds
+
+    def onto_grid(self, state: TrialState, rec: Recorded, x: Array) -> Array:
+        """Trial samples ``x(k)`` (K,) resampled onto the grid ``s_i = i Δs`` (N = K)."""
+        return _to_grid(rec.s, x, self.grid(state, x.shape[-1], x.dtype), rec.active)
+
+    def in_time(self, state: TrialState, profile: Array) -> Array:
+        """A grid profile read at the last trial's ``s_j(k)``: what the next trial applies at ``k``
+        (zeros before any trial)."""
+        return jnp.where(state.trial > 0, _from_grid(self.grid(state, profile.shape[-1], profile.dtype), profile,
+                                                       state.s_last), jnp.zeros_like(profile))
+
+
+def course_increments(rec: Recorded, T: Array) -> tuple[Array, Array, Array]:
+    """``(Δψ_ref(k), Δχ(k), U(k))``: increments of the applied heading reference and of the course
+    over ground of the step ``χ(k) = atan2(ΔE, ΔN)`` (wrapped), and the speed over ground [m/s]."""
+    dn, de = jnp.diff(rec.north, prepend=rec.north[:1]), jnp.diff(rec.east, prepend=rec.east[:1])
+    chi = jnp.arctan2(de, dn)
+    U = jnp.sqrt(dn * dn + de * de) / T
+    return wrap_pi(jnp.diff(rec.psi_ref, prepend=rec.psi_ref[:1])), wrap_pi(jnp.diff(chi, prepend=chi[:1])), U
