@@ -1,5 +1,6 @@
-"""``mfacjax tune``: gradient tuning of a scenario's gains (its tuning defaults, or ``--paths``),
-held-out evaluation, random search at equal budget; ``DIR/tune.{json,npz}``, ``DIR/gains.json``."""
+"""``mfacjax tune``: a scenario's gains (its tuning defaults, the controller's declared paths, or
+``--paths``) tuned by gradient, random search and CMA-ES at equal wall-clock, then evaluated on
+the same held-out seeds; ``DIR/tune.{json,npz}``, ``DIR/gains.json``."""
 
 from __future__ import annotations
 
@@ -11,11 +12,25 @@ from mfacjax.cli import _args as A
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=None, help="controller to tune (default: the scenario's tuning default)")
     p.add_argument("--paths", default=None, metavar="PATHS",
-                   help="comma-separated gain paths to tune (default: the scenario's, e.g. controller.lam,controller.rho.*)")
-    p.add_argument("--steps", type=A.int_at_least(1, "--steps"), default=None, help="optimizer steps (default 50)")
-    p.add_argument("--seeds", type=A.int_at_least(1, "--seeds"), default=None, help="training seeds per step (benchmark 32, lv2 8)")
-    p.add_argument("--test-seeds", type=A.int_at_least(1, "--test-seeds"), default=None, help="held-out seeds (benchmark 256, lv2 16)")
-    p.add_argument("--horizon", type=A.int_at_least(2, "--horizon"), default=None, help="steps K per rollout (benchmark 700, lv2 1500)")
+                   help="comma-separated gain paths to tune (default: the controller's, e.g. controller.lam,controller.rho.*)")
+    p.add_argument("--method", default="gradient,random,cmaes", metavar="METHODS",
+                   help="comma-separated methods, each with the same --budget: gradient, random, cmaes (default: all three)")
+    p.add_argument("--budget", type=A.finite_float("--budget", 0.0, lo_open=True), default=None, metavar="SECONDS",
+                   help="wall-clock seconds per method after its compilation (benchmark 30, lv2 150)")
+    p.add_argument("--steps", type=A.int_at_least(1, "--steps"), default=None,
+                   help="at most N iterations per gradient restart / curriculum stage and per black-box method (default: the budget decides)")
+    p.add_argument("--seeds", type=A.int_at_least(1, "--seeds"), default=None,
+                   help="training seeds per iteration, the same for every candidate (benchmark 32, lv2 64)")
+    p.add_argument("--validation-seeds", type=A.int_at_least(1, "--validation-seeds"), default=None,
+                   help="seeds that choose among a method's candidates (default 64)")
+    p.add_argument("--test-seeds", type=A.int_at_least(1, "--test-seeds"), default=None, help="held-out seeds (default 256)")
+    p.add_argument("--horizon", type=A.int_at_least(2, "--horizon"), default=None, help="steps K per rollout (benchmark 700, lv2 4200)")
+    p.add_argument("--curriculum", default=None, metavar="K1,K2,...",
+                   help="shorter training horizons of the gradient before the full one (lv2 1500,3000; 'none': the full horizon only)")
+    p.add_argument("--restarts", type=A.int_at_least(1, "--restarts"), default=None, help="gradient restarts (benchmark 4, lv2 3)")
+    p.add_argument("--design", choices=("sobol", "lhs"), default="sobol", help="design of the restarts' starting gains")
+    p.add_argument("--popsize", type=A.int_at_least(2, "--popsize"), default=None,
+                   help="candidates per random-search batch and CMA-ES generation (default 4 + 3 ln d)")
     p.add_argument("--risk", default="mean", help="mean or cvar:ALPHA, ALPHA in (0, 1)")
     p.add_argument("--lr", type=A.finite_float("--lr", 0.0, lo_open=True), default=None, help="Adam learning rate > 0 (default 0.3)")
     p.add_argument("--grad-mode", choices=("forward", "reverse"), default=None,
@@ -25,13 +40,24 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robust", action="store_true",
                    help="train over the scenario's wider robust distribution (benchmark: plant mismatch 15 %%, disturbance "
                         "amplitude and noise level drawn per seed) than the held-out test")
-    p.add_argument("--fixed-seeds", action="store_true", help="one fixed training seed set (default: fresh seeds every step)")
-    p.add_argument("--patience", type=A.int_at_least(0, "--patience"), default=0, help="early stop after N steps without improvement (0: off)")
-    p.add_argument("--checkpoint-every", type=A.int_at_least(1, "--checkpoint-every"), default=5, help="checkpoint every N steps (default 5)")
-    p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed of training, held-out and search keys")
-    p.add_argument("--resume", action="store_true", help="continue the run checkpointed in DIR")
+    p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed of training, validation, held-out and search keys")
+    p.add_argument("--resume", action="store_true", help="refused: a run under a wall-clock budget is not resumable (see docs/tuning.md)")
     A.add_common(p, scenario="benchmark", out="results/tune",
                  set_help="set a params leaf of the starting point by its dotted path (repeatable), e.g. controller.pg.mu=0.5")
+
+
+def _curriculum(parser: argparse.ArgumentParser, text: str | None, default: tuple[int, ...]) -> tuple[int, ...]:
+    if text is None:
+        return tuple(default)
+    if text.strip().lower() == "none":
+        return ()
+    try:
+        ks = tuple(int(t) for t in text.split(","))
+    except ValueError:
+        ks = ()
+    if not ks or any(k < 2 for k in ks) or list(ks) != sorted(set(ks)):
+        parser.error(f"--curriculum must be increasing horizons >= 2 steps (e.g. 1500,3000) or 'none', got {text!r}")
+    return ks
 
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -39,7 +65,20 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     A.set_dtype(args)
     from mfacjax import tuning
     from mfacjax.studies import tune as T
+    from mfacjax.tuning import search as S
 
+    try:
+        methods = S.parse_methods(args.method)
+    except ValueError as exc:
+        parser.error(f"--{exc}")
+    if "cmaes" in methods:
+        try:
+            S.require_cma()
+        except ImportError as exc:
+            parser.error(str(exc))
+    if args.resume:
+        parser.error("--resume: a run under a wall-clock --budget cannot be resumed (its iterations depend on the machine's "
+                     "speed); rerun it, or resume a step-counted run with mfacjax.tuning.train")
     sc = A.scenario_of(parser, args.scenario)
     d = sc.tuning
     if d is None:
@@ -53,6 +92,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     ctrl = args.controller or d.controller or sc.defaults[0]
     if ctrl not in sc.controller_names:
         parser.error(f"--controller must be one of {sc.controller_names}, got {ctrl!r}")
+    cur = _curriculum(parser, args.curriculum, d.curriculum)
     ov = A.overrides(parser, args, sc, (ctrl,), steps=args.horizon)
     try:
         prob = T.problem(sc, horizon=args.horizon, risk=args.risk, dtype=args.dtype, robust=args.robust, truncate=args.truncate,
@@ -64,12 +104,11 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         tuning.unconstrain(prob.params, gains)
     except ValueError as exc:
         parser.error(f"--paths: {exc}")
-    if args.resume and not (out / "tune_checkpoint.npz").exists():
-        parser.error(f"--resume: no checkpoint {str(out / 'tune_checkpoint.npz')!r}")
-    config = tuning.TrainConfig(steps=args.steps or d.steps, learning_rate=args.lr or d.lr, seeds=args.seeds or d.seeds,
-                                seed=args.seed, fresh_seeds=not args.fixed_seeds, grad_mode=args.grad_mode or d.grad_mode,
-                                patience=args.patience, checkpoint_every=args.checkpoint_every)
-    summary = T.run(prob, gains, config, test_seeds=args.test_seeds or d.test_seeds, out=out, resume=args.resume,
-                    progress=True, plot=not args.no_plot)
+    cur = tuple(k for k in cur if k < prob.steps)
+    config = S.SearchConfig(budget_s=args.budget or d.budget_s, seeds=args.seeds or d.seeds,
+                            validation_seeds=args.validation_seeds or d.validation_seeds, seed=args.seed, max_iters=args.steps,
+                            restarts=args.restarts or d.restarts, design=args.design, learning_rate=args.lr or d.lr,
+                            grad_mode=args.grad_mode or d.grad_mode, curriculum=cur, popsize=args.popsize)
+    summary = T.run(prob, gains, config, methods, test_seeds=args.test_seeds or d.test_seeds, out=out, plot=not args.no_plot)
     print(T.table(summary))
     return 0

@@ -24,10 +24,13 @@ from matplotlib.figure import Figure
 
 from mfacjax.figures.common import Progress, legend_below, legend_right, new_figure, notify, save
 
-__all__ = ["FILES", "closed_loop", "gains", "loss", "write"]
+__all__ = ["FILES", "WALLCLOCK_FILE", "closed_loop", "gains", "loss", "wallclock", "write"]
 
 #: Figure key → file name written by :func:`write`.
 FILES = {"loss": "tune_loss.png", "gains": "tune_gains.png", "closed_loop": "tune_closed_loop.png"}
+#: the equal-budget comparison of the methods (:func:`wallclock`)
+WALLCLOCK_FILE = "tune_wallclock.png"
+_METHOD_COLORS = {"gradient": "C3", "random": "C2", "cmaes": "C1"}
 _RUNS = (("initial", "C0"), ("tuned", "C3"))
 
 
@@ -60,6 +63,32 @@ def loss(summary: Mapping[str, Any], best_so_far: np.ndarray, *, name: str = "")
     b.plot(np.arange(1, cost.size + 1) * (bud if math.isfinite(bud) else 1.0), cost, color="C0", label="gradient: training loss")
     _log_panel(b, "budget [forward rollouts of the training batch]", "cost J (objective units)",
                f"equal budget (1 update = {bud:.1f} forward rollouts)")
+    return fig
+
+
+def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
+    """Each method's validation cost against its wall-clock [s] (``methods.<m>.trace``: the
+    incumbent at up to 8 times of the run, evaluated afterwards on the validation seeds; the last
+    point is the chosen candidate) and, at the end of the budget, its held-out cost with the 95 %
+    confidence interval of the mean; the initial gains' held-out cost as a band."""
+    fig = new_figure((8.5, 5))
+    ax = fig.subplots()
+    ini = summary["initial"]
+    lo, hi = ini["heldout_ci95"]
+    ax.axhspan(lo, hi, color="0.85", label="held-out cost, initial gains (95 % CI)")
+    ax.axhline(ini["heldout_cost"], color="k", lw=1)
+    for m, e in summary["methods"].items():
+        c = _METHOD_COLORS.get(m, None)
+        tr = e["trace"]
+        ax.step(tr["wall_s"], tr["validation_cost"], where="post", color=c, marker="o", ms=3,
+                label=f"{m}: validation cost of its incumbent")
+        l2, h2 = e["heldout_ci95"]
+        ax.errorbar([e["wall_s"]], [e["heldout_cost"]], yerr=[[e["heldout_cost"] - l2], [h2 - e["heldout_cost"]]], color=c,
+                    marker="s", ms=7, capsize=4, ls="none", label=f"{m}: held-out cost (95 % CI), {e['wall_s']:.0f} s")
+    head = f"{name}: " if name else ""
+    b = next(iter(summary["methods"].values()))["budget_s"] if summary["methods"] else math.nan
+    _log_panel(ax, "wall-clock of the method [s] (compilation excluded)", "cost J (objective units)",
+               f"{head}equal budget, {b:g} s per method")
     return fig
 
 

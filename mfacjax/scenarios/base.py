@@ -51,6 +51,9 @@ class ControllerSpec:
     description: str = ""
     #: the default gains as JSON-able data (recorded with results)
     gains: Any = None
+    #: the gain paths ``mfacjax tune --controller NAME`` tunes by default (empty: the scenario's
+    #: ``TuningDefaults.gains`` this controller has)
+    tune_gains: tuple[str, ...] = ()
 
     @property
     def style(self) -> dict[str, str]:
@@ -79,7 +82,8 @@ class TuningDefaults:
     ``perturbation`` / ``harsh_perturbation`` / ``robust_perturbation``: ``((path, σ), …)`` of the
     per-seed lognormal parameter spread for training/held-out, the harsher test and ``--robust``
     training; ``variant``: which variant of the scenario is tuned; ``controller``: the controller
-    tuned by default; ``truncate``: whether truncated-horizon gradients apply.
+    tuned by default; ``budget_s``, ``validation_seeds``, ``restarts``, ``curriculum``: the
+    defaults of the equal-budget methods (:class:`mfacjax.tuning.search.SearchConfig`).
     """
 
     gains: tuple[str, ...]
@@ -99,6 +103,12 @@ class TuningDefaults:
     controller: str | None = None
     #: short names written beside the dotted paths in tune.json (e.g. the benchmark's ``lam``)
     aliases: tuple[tuple[str, str], ...] = ()
+    #: wall-clock seconds per tuning method (``--budget``), validation seeds, gradient restarts and
+    #: the horizon curriculum of the gradient (increasing steps; empty: the full horizon only)
+    budget_s: float = 60.0
+    validation_seeds: int = 64
+    restarts: int = 4
+    curriculum: tuple[int, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -42,8 +42,11 @@ def _controller(spec: Any) -> ControllerSpec:
         loop = build_autopilot(spec.name)
         return loop, loop.params(waypoints(sc.waypoints), sample_time=sc.sample_time, dtype=dt)
 
+    # the gains mfacjax tune --controller NAME tunes: a PID's own (kp, ki, kd of both loops), else
+    # the scenario's MFAC/observer paths that the controller has (TuningDefaults.gains)
+    tune = tuple(f"{loop}.controller.{g}" for loop in ("heading", "pitch") for g in ("kp", "ki", "kd")) if spec.name == "pid" else ()
     return ControllerSpec(spec.name, spec.label, build, color=spec.color, ls=spec.ls, data_model=spec.data_model,
-                          description=spec.description, gains=_jsonable_gains(default_gains(spec.name)))
+                          description=spec.description, gains=_jsonable_gains(default_gains(spec.name)), tune_gains=tune)
 
 
 def _jsonable_gains(g: Any) -> Any:
@@ -83,9 +86,9 @@ def lv2(*, steps: int = 4200, path: tuple | None = None) -> Scenario:
     tuning = TuningDefaults(
         gains=("heading.controller.lam", "heading.controller.rho", "heading.observer.omega0",
                "pitch.controller.lam", "pitch.controller.rho", "pitch.observer.omega0"),
-        terms=(("cross_track_ise", 1e-3), ("depth_ise", 1e-2), ("fin_activity", 1e-2)), steps=50, seeds=8, horizon=1500,
-        test_seeds=16, lr=0.3, grad_mode="forward", fail_cost=50.0, ok_status=(int(Status.OK), int(Status.NOT_COMPLETED)),
-        controller="ieso_ffdl",
+        terms=(("cross_track_ise", 1e-3), ("depth_ise", 1e-2), ("fin_activity", 1e-2)), steps=50, seeds=64, horizon=None,
+        test_seeds=256, lr=0.3, grad_mode="forward", fail_cost=50.0, ok_status=(int(Status.OK), int(Status.NOT_COMPLETED)),
+        controller="ieso_ffdl", budget_s=150.0, validation_seeds=64, restarts=3, curriculum=(1500, 3000),
     )
     worst = WorstCaseSpace(
         "parameters", metric="cross_track_rmse", steps=12,

@@ -205,7 +205,8 @@ def benchmark(*, snr_db: float = 90.0, steps: int = 700, gains: Gains | None = N
         fail_cost=1.0, perturbation=(("plant.a_bias", 0.05), ("plant.a_amp", 0.05)),
         harsh_perturbation=(("plant.a_bias", 0.15), ("plant.a_amp", 0.15)),
         robust_perturbation=(("plant.a_bias", 0.15), ("plant.a_amp", 0.15), ("env.amplitude", 0.5), ("env.noise_std", 1.0)),
-        variant="sine", controller="ffdl", aliases=tuple((p, a) for a, p in GAIN_PATHS),
+        variant="sine", controller="ffdl", aliases=tuple((p, a) for a, p in GAIN_PATHS), budget_s=30.0, validation_seeds=64,
+        restarts=4,
     )
     return Scenario(
         name="benchmark", description=f"paper benchmark, white measurement noise at {snr_db:g} dB SNR",

@@ -1,14 +1,16 @@
-"""The tuning study (``mfacjax tune``): gradient tuning of a scenario's gains from its
-:class:`~mfacjax.scenarios.TuningDefaults`, held-out evaluation on fresh seeds and on the
-scenario's harsher environment, a random-search baseline at equal budget, resumable;
-``DIR/tune.json``, ``DIR/tune.npz``, ``DIR/gains.json`` (the best method's gains by dotted path,
-read back by ``--gains`` of every command) and figures.
+"""The tuning study (``mfacjax tune``): a scenario's gains (its
+:class:`~mfacjax.scenarios.TuningDefaults`, the controller's declared gain paths) tuned by each
+listed method — gradient, random search, CMA-ES (:mod:`mfacjax.tuning.search`) — at equal
+wall-clock, then evaluated on the same held-out seeds and on the scenario's harsher environment
+with 95 % confidence intervals; ``DIR/tune.json``, ``DIR/tune.npz``, ``DIR/gains.json`` (the best
+method's gains by dotted path, read back by ``--gains`` of every command) and figures.
 
 Built-in defaults (docs/tuning.md): ``benchmark`` — FFDL(3,3) on the paper benchmark with white
 measurement noise at 90 dB and a sine output disturbance (0.05, period 60 steps), plants perturbed
 per seed; gains λ, one shared ρ, μ, η; cost ISE + 0.01 · effort; harsher: disturbance 0.1, 80 dB,
 plant perturbation 0.15; ``--robust`` trains over a wider distribution. ``lv2`` — the AUV
-autopilot (IESO-FFDL) on the first 1500 steps; gains λ, ρ and ω0 of the heading and pitch loops;
+autopilot (IESO-FFDL by default) on the whole mission, the gradient on the curriculum of its
+tuning defaults; gains λ, ρ and ω0 of the heading and pitch loops (a PID: kp, ki, kd);
 cost 1e-3 · cross-track ISE [m²s] + 1e-2 · depth ISE [m²s] + 1e-2 · fin activity [rad]; harsher:
 current 0.4 m/s, H_s 1.0 m.
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -25,14 +28,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mfacjax import tuning
-from mfacjax._timing import time_call
-from mfacjax import scenarios
+from mfacjax import scenarios, tuning
 from mfacjax._io import command, versions, write_json
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt, save_npz, simulate
 from mfacjax.studies.settings import Overrides, scalar_gains, write_gains
+from mfacjax.tuning import search as S
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation
+
 
 @dataclasses.dataclass(frozen=True)
 class Problem:
@@ -50,11 +53,18 @@ class Problem:
     train_loss: MonteCarloLoss | None = None  # what training and random search minimise (None: ``loss``)
     scenario: Any = None  # the mfacjax.scenarios.Scenario
     controller: str = ""
-    gains: tuple[str, ...] = ()  # the scenario's default gain paths for this controller
+    gains: tuple[str, ...] = ()  # the default gain paths of this controller (its own, else the scenario's)
+    steps: int = 0  # the full horizon K
+    dtype: Any = jnp.float32
+    variant: str | None = None
 
     @property
     def training(self) -> MonteCarloLoss:
         return self.loss if self.train_loss is None else self.train_loss
+
+    def xs_at(self, K: int) -> Any:
+        """The loop inputs over ``K`` steps (the curriculum's shorter horizons)."""
+        return self.xs if K == self.steps else self.scenario.inputs(self.loss.loop, K, self.dtype, self.variant)
 
 
 def _siso_record(o):
@@ -105,96 +115,126 @@ def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = Non
         desc["training_distribution"] = {"perturbation": dict(d.robust_perturbation), "law": "x * exp(sigma * N(0,1)) per seed",
                                          "held_out": "the nominal distribution above (not the training one)"}
     record = SaveAt(fn=_path_record if sc.waypoints is not None else _siso_record)
-    return Problem(sc.name, loss, params, xs, harsh_loss, harsh, desc, record, train, sc, ctrl, d.gains)
+    own = tuple(getattr(sc.controller(ctrl), "tune_gains", ()) or ())
+    return Problem(sc.name, loss, params, xs, harsh_loss, harsh, desc, record, train, sc, ctrl, own or d.gains, K, dt,
+                   sc.variant(d.variant))
 
 
-def run(sc: Problem, gains, config: tuning.TrainConfig, *, test_seeds: int, out: Path, resume: bool = False,
-        progress: bool = True, plot: bool = True, cmd: str | None = None) -> dict:
-    """Tune, evaluate initial / tuned / random search on held-out and harsher seeds, write the
-    results into ``out``; returns the summary (the content of ``tune.json``)."""
+def _ci95(x: np.ndarray) -> list[float]:
+    """The 95 % confidence interval of the mean of ``x`` (Student t, ``n − 1`` degrees of freedom)."""
+    from scipy.stats import t as student
+
+    x = np.asarray(x, np.float64)
+    if x.size < 2:
+        return [float(np.mean(x))] * 2
+    h = float(student.ppf(0.975, x.size - 1) * np.std(x, ddof=1) / math.sqrt(x.size))
+    return [float(np.mean(x) - h), float(np.mean(x) + h)]
+
+
+def _entry(sc: Problem, p: Any, names, test, hard) -> tuple[dict, np.ndarray]:
+    """Held-out and harsh evaluation of the gains of ``p``: the entry of ``tune.json`` and the per-seed held-out costs."""
+    h = tuning.evaluate(sc.loss, p, sc.xs, test)
+    hh = tuning.evaluate(sc.harsh_loss, _harsh(sc, p, names), sc.xs, hard)
+    J = np.asarray(h["per_seed"], np.float64)
+    return {"gains": tuning.gains_of(p, names), "controller": sc.controller,
+            "heldout_cost": h["cost"], "heldout_ci95": _ci95(J),
+            "harsh_cost": hh["cost"], "harsh_failed": hh["failed"], "harsh_failures": hh["failures"],
+            "heldout": {k: v for k, v in h.items() if k != "per_seed"},
+            "harsh": {k: v for k, v in hh.items() if k != "per_seed"}}, J
+
+
+def _trace_costs(eng: S.Engine, r: S.MethodResult, points: int = 8) -> dict:
+    """Validation cost of the incumbent at up to ``points`` times of a method's run (evenly
+    spaced in wall-clock, the last included), evaluated after the run (outside its budget)."""
+    w = np.asarray(r.trace["wall_s"], float)
+    if w.size == 0:
+        return {"wall_s": [], "validation_cost": []}
+    targets = np.linspace(0.0, w[-1], points)
+    idx = sorted({int(np.searchsorted(w, x, side="right") - 1) for x in targets} | {w.size - 1})
+    idx = [max(0, i) for i in idx]
+    val, _ = eng.validator()
+    v = val(np.asarray([r.trace["z"][i] for i in idx]))
+    return {"wall_s": [float(w[i]) for i in idx] + [r.wall_s], "validation_cost": [float(x) for x in v] + [r.validation_cost],
+            "label": [r.trace["label"][i] for i in idx] + ["chosen"]}
+
+
+def engine(sc: Problem, gains, config: S.SearchConfig, *, train_params=None) -> S.Engine:
+    """The compiled evaluations of ``sc`` shared by the methods (:class:`mfacjax.tuning.search.Engine`)."""
+    return S.Engine(sc.training, sc.params, sc.xs_at, sc.steps, list(gains), config, validation_loss=sc.loss,
+                    train_params=train_params)
+
+
+def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_seeds: int, out: Path, plot: bool = True,
+        cmd: str | None = None, train_params=None) -> dict:
+    """Each of ``methods`` with ``config.budget_s`` seconds (:mod:`mfacjax.tuning.search`), then
+    the initial and every method's gains on the same ``test_seeds`` held-out seeds and on the
+    harsher environment; ``out/tune.json``, ``tune.npz``, ``gains.json`` (the best method's gains
+    by held-out cost) and figures. Returns the summary (the content of ``tune.json``)."""
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    res = tuning.train(sc.training, sc.params, sc.xs, gains, config, checkpoint_path=out / "tune_checkpoint.npz",
-                       resume=resume, progress=progress, fingerprint_extra={"scenario": sc.name, "description": sc.description})
-    names = list(res.gains)
-    # cost of one update in forward rollouts of the same batch (measured here, after compilation)
-    fwd_keys = tuning.train_keys(config.seed, 0, config.seeds, fresh=False)
-    forward = jax.jit(lambda p, x: sc.training(p, fwd_keys, x))
-    t_fwd = time_call(forward, sc.params, sc.xs)
-    t_grad = float(np.median(res.step_time_s[1:])) if res.step_time_s.size > 1 else math.nan
-    ratio = t_grad / t_fwd if math.isfinite(t_grad) else math.nan
-    budget = max(1, int(math.ceil(res.steps_done * (ratio if math.isfinite(ratio) else 1.0))))
-    rs = tuning.random_search(sc.training, sc.params, sc.xs, gains, budget=budget, seeds=config.seeds, seed=config.seed)
+    load0 = os.getloadavg()
+    eng = engine(sc, gains, config, train_params=train_params)
+    names = eng.names
+    results = S.run_methods(eng, methods)
     test = tuning.heldout_keys(config.seed, test_seeds, 1)
     hard = tuning.heldout_keys(config.seed, test_seeds, 2)
-    entries = {}
-    for key, p in (("initial", sc.params), ("tuned", res.params), ("random_search", rs.params)):
-        h = tuning.evaluate(sc.loss, p, sc.xs, test)
-        hh = tuning.evaluate(sc.harsh_loss, _harsh(sc, p, names), sc.xs, hard)
-        tr = tuning.evaluate(sc.training, p, sc.xs, fwd_keys)
-        entries[key] = {
-            "gains": tuning.gains_of(p, names),
-            "train_cost": tr["cost"], "heldout_cost": h["cost"], "harsh_cost": hh["cost"],
-            "heldout": {k: v for k, v in h.items() if k != "per_seed"},
-            "harsh": {k: v for k, v in hh.items() if k != "per_seed"},
-        }
+    initial, J0 = _entry(sc, sc.params, names, test, hard)
+    val0, _ = eng.validator()
+    initial["validation_cost"] = float(val0(eng.z0[None, :])[0])
+    entries, per_seed = {}, {}
+    for m, r in results.items():
+        e, J = _entry(sc, r.params, names, test, hard)
+        e.update(validation_cost=r.validation_cost, wall_s=r.wall_s, budget_s=config.budget_s, compile_s=r.compile_s,
+                 iterations=r.iterations, rollouts=r.rollouts, stopped=r.stopped, trace=_trace_costs(eng, r),
+                 history=r.history)
+        entries[m], per_seed[m] = e, J
+    best = min(entries, key=lambda m: entries[m]["heldout_cost"])
+    for m, e in entries.items():
+        e["paired_vs_initial_ci95"] = _ci95(per_seed[m] - J0)
+        e["paired_vs_best_ci95"] = _ci95(per_seed[m] - per_seed[best])
+        e["initial_over_method"] = initial["heldout_cost"] / e["heldout_cost"]
     aliases = dict(sc.scenario.tuning.aliases)
-    for key in entries:
-        entries[key]["controller"] = sc.controller
-        if aliases:  # short names of the scenario's gains (the benchmark's lam, rho, mu, eta)
-            g = entries[key]["gains"]
-            entries[key]["study_gains"] = {aliases[n]: v for n, v in g.items() if n in aliases}
-
+    if aliases:  # short names of the scenario's gains (the benchmark's lam, rho, mu, eta)
+        for e in (initial, *entries.values()):
+            e["study_gains"] = {aliases[n]: v for n, v in e["gains"].items() if n in aliases}
     summary = {
-        "scenario": sc.name,
+        "scenario": sc.name, "controller": sc.controller,
         "config": {
-            "gains": names, "train": dataclasses.asdict(config), "test_seeds": test_seeds,
+            "gains": names, "methods": list(methods), "search": dataclasses.asdict(config), "test_seeds": test_seeds,
             "objective": dataclasses.asdict(sc.loss.objective),
             "penalty": "failed seed: P*(1 + (1 - min(k_fail, K)/K) + log1p(c/P)), P = fail_cost",
-            "scenario": sc.description,
-            "keys": "train: fold_in(fold_in(fold_in(key(seed),0),step),i); held-out: fold_in(fold_in(key(seed),1),i); "
-                    "harsh: fold_in(fold_in(key(seed),2),i)",
+            "scenario": sc.description, "horizons": eng.horizons(),
+            "keys": "train iteration t: fold_in(fold_in(fold_in(key(seed),0),t),i), the same for every candidate of t "
+                    "and every method; held-out: fold_in(fold_in(key(seed),1),i); harsh: set 2; validation: set 3",
+            "budget": "budget_s of wall-clock per method after its ahead-of-time compilation (compile_s, not counted); "
+                      "it covers the search and its validation calls",
             "command": cmd if cmd is not None else command(), "versions": versions(),
         },
-        **entries,
-        "random_search": {**entries["random_search"], "candidates": int(rs.costs.size), "width_unconstrained": 2.0,
-                          "keys": "the fixed training keys of step 0 (common random numbers)"},
-        "budget": {"forward_time_s": t_fwd, "update_time_s": t_grad, "update_over_forward": ratio,
-                   "gradient_steps": res.steps_done, "forward_equivalents": budget,
-                   "rule": "random search gets ceil(steps * update_over_forward) candidates, each one forward rollout of the same seeds"
-                           + ("" if math.isfinite(ratio) else "; update_over_forward not measured (one step, whose time includes "
-                              "compilation): one candidate per step")},
-        "on_bound": list(getattr(res, "on_bound", ()) or ()),
-        "history": {"loss": res.loss, "grad_norm": res.grad_norm, "gains": {n: v for n, v in res.gains.items()},
-                    "stopped_early": res.stopped_early, "traces": res.traces},
-        "ratios": {"heldout_initial_over_tuned": entries["initial"]["heldout_cost"] / entries["tuned"]["heldout_cost"],
-                   "heldout_random_search_over_tuned": entries["random_search"]["heldout_cost"] / entries["tuned"]["heldout_cost"],
-                   "harsh_initial_over_tuned": entries["initial"]["harsh_cost"] / entries["tuned"]["harsh_cost"]},
-        "wall_s": time.perf_counter() - t_start,
+        "initial": initial, "methods": entries, "best": best,
+        "ci95": "95 % CI of the mean over the held-out seeds (Student t); paired_*: of the per-seed difference",
+        "load_average": {"start": list(load0), "end": list(os.getloadavg())},
     }
-    arrays = {"loss": res.loss, "grad_norm": res.grad_norm, "random_search_costs": rs.costs,
-              "random_search_best_so_far": rs.best_so_far}
-    for n, v in res.gains.items():
-        arrays[f"gain/{n}"] = v
-    for n, v in rs.gains.items():
-        arrays[f"random_search_gain/{n}"] = v
+    arrays = {"initial/heldout_per_seed": J0}
+    for m, r in results.items():
+        arrays[f"{m}/heldout_per_seed"] = per_seed[m]
+        arrays[f"{m}/trace_wall_s"] = np.asarray(r.trace["wall_s"])
+        arrays[f"{m}/trace_z"] = np.asarray(r.trace["z"])
+        arrays[f"{m}/loss"] = np.asarray(r.history["loss"])
     traj = {}
     one = tuning.heldout_keys(config.seed, 1, 1)
-    for key, p in (("initial", sc.params), ("tuned", res.params)):
-        r = jax.device_get(simulate(sc.loss.loop, p, one, sc.xs, save=sc.record))
-        traj[key] = [np.asarray(x)[0] for x in r.trajectory]
+    for key, p in (("initial", sc.params), ("tuned", results[best].params)):
+        rr = jax.device_get(simulate(sc.loss.loop, p, one, sc.xs, save=sc.record))
+        traj[key] = [np.asarray(x)[0] for x in rr.trajectory]
         for i, x in enumerate(traj[key]):
             arrays[f"closed_loop/{key}/{i}"] = x
     save_npz(out / "tune.npz", arrays)
-    if plot:
-        summary["figures"] = [str(p) for p in figures(sc, summary, rs, traj, out)]
-    best = "tuned" if entries["tuned"]["heldout_cost"] <= entries["random_search"]["heldout_cost"] else "random_search"
-    summary["best"] = best
     summary["gains_file"] = str(write_gains(out / "gains.json", sc.scenario.name, sc.controller,
                                             scalar_gains(entries[best]["gains"]), method=best,
                                             heldout_cost=entries[best]["heldout_cost"], command=summary["config"]["command"]))
+    summary["wall_s"] = time.perf_counter() - t_start
+    if plot:
+        summary["figures"] = [str(p) for p in figures(sc, summary, eng, results, traj, out)]
     write_json(out / "tune.json", summary)
-    (out / "tune_checkpoint.npz").unlink(missing_ok=True)  # the run is complete: nothing left to resume
     return summary
 
 
@@ -203,14 +243,24 @@ def _harsh(sc: Problem, p: Any, names) -> Any:
     return tuning.with_gains(sc.harsh_params, tuning.gains_of(p, names))
 
 
-def figures(sc: Problem, summary: dict, rs, traj: dict, out: Path) -> list[Path]:
-    """The three tuning figures (:mod:`mfacjax.figures.tuning`) of a finished run."""
+def figures(sc: Problem, summary: dict, eng: S.Engine, results: dict, traj: dict, out: Path) -> list[Path]:
+    """The tuning figures (:mod:`mfacjax.figures.tuning`) of a finished run: validation cost
+    against wall-clock per method, the gradient's (else the best method's) gain trajectories,
+    the closed loop of a held-out seed with the initial and the best gains."""
     from mfacjax.figures import tuning as F
+    from mfacjax.figures.common import save
 
     s = sc.scenario
+    who = "gradient" if "gradient" in results else summary["best"]
+    zs = results[who].trace["z"]
+    pick = np.unique(np.linspace(0, len(zs) - 1, min(len(zs), 120)).astype(int))
+    per = [eng.gains_of(np.asarray(zs[i])) for i in pick]
+    hist = {n: [g[n] for g in per] for n in eng.names}
     ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
-    return F.write(summary, rs.best_so_far, traj, out, name=sc.name, reference=ref,
-                   waypoints=None if s.waypoints is None else np.asarray(s.waypoints), sample_time=s.sample_time)
+    return [save(F.wallclock(summary, name=sc.name), out / F.WALLCLOCK_FILE),
+            save(F.gains(hist, name=f"{sc.name}, {who}"), out / F.FILES["gains"]),
+            save(F.closed_loop(traj, reference=ref, waypoints=None if s.waypoints is None else np.asarray(s.waypoints),
+                               sample_time=s.sample_time), out / F.FILES["closed_loop"])]
 
 
 def default_paths(prob: Problem) -> tuple[str, ...]:
@@ -238,16 +288,14 @@ def default_paths(prob: Problem) -> tuple[str, ...]:
 
 def table(summary: dict) -> str:
     """The printed result of a tuning run."""
-    lines = [f"tune {summary['scenario']} ({summary['initial'].get('controller', '')}): best {summary.get('best')}, "
-             f"gains in {summary.get('gains_file')}"]
-    for key in ("initial", "tuned", "random_search"):
-        e = summary[key]
-        lines.append(f"  {key:13s} train {e['train_cost']:.5g}  held-out {e['heldout_cost']:.5g}  harsh {e['harsh_cost']:.5g}  "
-                     f"failed {e['heldout']['failed']}/{e['heldout']['seeds']}")
-    b = summary["budget"]
-    lines.append(f"  update/forward {b['update_over_forward']:.2f}; random search {summary['random_search']['candidates']} candidates")
-    for msg in summary.get("on_bound", ()):
-        lines.append(f"  on a bound: {msg}")
+    lines = [f"tune {summary['scenario']} ({summary['controller']}): best {summary['best']}, gains in {summary['gains_file']}"]
+    rows = [("initial", summary["initial"])] + list(summary["methods"].items())
+    for key, e in rows:
+        lo, hi = e["heldout_ci95"]
+        extra = (f"  wall {e['wall_s']:.1f} s of {e['budget_s']:g} (+{e['compile_s']:.1f} s compile), {e['iterations']} iterations"
+                 if "wall_s" in e else "")
+        lines.append(f"  {key:9s} held-out {e['heldout_cost']:.5g} [{lo:.5g}, {hi:.5g}]  harsh {e['harsh_cost']:.5g} "
+                     f"failed {e['harsh_failed']}/{e['harsh']['seeds']}{extra}")
     if summary.get("figures"):
         lines.append("  figures: " + ", ".join(summary["figures"]))
     return "\n".join(lines)

@@ -7,8 +7,10 @@ move inward); a tuned gain that ends on a bound raises a :class:`BoundWarning`.
 
 Objectives (per-seed cost from the metrics, mean or CVaR over seeds, a smooth penalty for failed
 seeds, perturbed plants): :mod:`~mfacjax.tuning.objectives`; forward- and reverse-mode gradients:
-:mod:`~mfacjax.tuning.gradients`; the optimizer loop, held-out evaluation, random search and
-resumable runs: :mod:`~mfacjax.tuning.train`. Ranges come from the params types' own declarations (:mod:`mfacjax.constraints`); no name
+:mod:`~mfacjax.tuning.gradients`; the optimizer loop, held-out evaluation and resumable runs:
+:mod:`~mfacjax.tuning.train`; gradient, random search and CMA-ES at equal wall-clock with common
+random numbers, restarts from a Sobol/LHS design and a horizon curriculum:
+:mod:`~mfacjax.tuning.search`. Ranges come from the params types' own declarations (:mod:`mfacjax.constraints`); no name
 tables. Tuning *runs* (configurations, seed sets, scripts) live in the repository's top-level
 ``tuning/`` folder.
 """
@@ -20,9 +22,10 @@ from mfacjax.tuning.optimize import (
     SHARED, TuningResult, constrain, gains_of, gradient_step, monte_carlo_cost, project, tune, unconstrain, warn_on_bounds,
 )
 from mfacjax.tuning.paths import GainPaths, as_path, close_matches, constraint, gain_paths, get, path_name, set, tunable_paths
-from mfacjax.tuning.train import (
-    SearchResult, TrainConfig, TrainResult, evaluate, heldout_keys, random_search, train, train_keys, with_gains,
+from mfacjax.tuning.search import (
+    METHODS, Engine, MethodResult, SearchConfig, SearchResult, parse_methods, random_search, run_methods, start_design,
 )
+from mfacjax.tuning.train import TrainConfig, TrainResult, evaluate, heldout_keys, train, train_keys, with_gains
 
 __all__ = [
     "BoundWarning", "GainPaths", "close_matches", "gain_paths", "project", "warn_on_bounds",
@@ -30,4 +33,5 @@ __all__ = [
     "TrainResult", "TuningResult", "as_path", "constrain", "constraint", "cvar", "evaluate", "gains_of", "get",
     "heldout_keys", "monte_carlo_cost", "parse_risk", "path_name", "random_search", "set", "train", "train_keys",
     "tunable_paths", "tune", "unconstrain", "value_and_grad", "with_gains",
+    "METHODS", "Engine", "MethodResult", "SearchConfig", "parse_methods", "run_methods", "start_design",
 ]

@@ -1,5 +1,5 @@
-"""The tuning loop: optax steps on a Monte Carlo loss, held-out evaluation, a random-search
-baseline at equal budget, resumable runs.
+"""The tuning loop: optax steps on a Monte Carlo loss, held-out evaluation, resumable runs (the
+equal-budget methods, random search among them: :mod:`mfacjax.tuning.search`).
 
 Seeds: training, held-out and random-search keys all derive from one base seed ``s``:
 
@@ -28,7 +28,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 from jax import Array
-from jax.flatten_util import ravel_pytree
 
 from mfacjax._validate import check_int
 from mfacjax.sim.montecarlo import fold_range
@@ -280,62 +279,6 @@ def evaluate(loss: Any, params: Any, xs: Any, keys: Array) -> dict[str, Any]:
         "failures": {k: v for k, v in failure_counts(r.status).items() if v},
         "metrics_valid_mean": {k: (float(np.mean(np.asarray(v)[ok])) if ok.any() else None) for k, v in r.metrics.items()},
     }
-
-
-# ----------------------------------------------------------------------------- baseline
-class SearchResult(NamedTuple):
-    params: Any           # the best candidate (constrained)
-    z: dict
-    costs: np.ndarray     # training cost of every candidate, (n,) (candidate 0: the initial gains)
-    best_so_far: np.ndarray  # running minimum, (n,)
-    gains: dict           # path name -> value of every candidate, (n, ...)
-
-
-def random_search(
-    loss: Any,
-    params: Any,
-    xs: Any,
-    gains: Sequence[Any],
-    *,
-    budget: int,
-    seeds: int,
-    seed: int = 0,
-    width: float = 2.0,
-    batch: int = 8,
-) -> SearchResult:
-    """Random search over the same space as the gradient tuner: ``budget`` candidates ``z =
-    z₀ + U(−width, width)`` per gain in the unconstrained coordinates (so each lies in its declared
-    range; candidate 0 is ``z₀``), each a forward Monte Carlo rollout on the same fixed ``seeds``
-    training keys (common random numbers: the keys of training step 0). ``budget`` is counted in
-    forward rollouts of ``seeds`` seeds; give it the gradient run's cost in the same unit.
-    Candidates are evaluated ``batch`` at a time (one vmapped call)."""
-    check_int("budget", budget, 1)
-    check_int("seeds", seeds, 1)
-    check_int("batch", batch, 1)
-    if not (math.isfinite(width) and width > 0):
-        raise ValueError(f"width must be a finite number > 0, got {width!r}")
-    z0 = unconstrain(params, gains)
-    names = list(z0)
-    flat0, unravel = ravel_pytree(z0)
-    rng = np.random.default_rng(seed)
-    cand = np.asarray(flat0)[None, :] + rng.uniform(-width, width, size=(budget, flat0.shape[0])).astype(np.asarray(flat0).dtype)
-    cand[0] = np.asarray(flat0)
-    keys = train_keys(seed, 0, seeds, fresh=False)
-
-    @jax.jit
-    def costs_of(zs, p, x):
-        return jax.vmap(lambda v: loss(constrain(unravel(v), p), keys, x))(zs)
-
-    pad = (-budget) % batch
-    allz = np.concatenate([cand, np.repeat(cand[-1:], pad, axis=0)]) if pad else cand
-    out = [np.asarray(costs_of(jnp.asarray(allz[i:i + batch]), params, xs)) for i in range(0, allz.shape[0], batch)]
-    costs = np.concatenate(out)[:budget]
-    costs = np.where(np.isfinite(costs), costs, np.inf)
-    best = int(np.argmin(costs))
-    zb = unravel(jnp.asarray(cand[best]))
-    per = [gains_of(constrain(unravel(jnp.asarray(c)), params), names) for c in cand]
-    return SearchResult(params=constrain(zb, params), z=zb, costs=costs, best_so_far=np.minimum.accumulate(costs),
-                        gains={nm: np.asarray([g[nm] for g in per]) for nm in names})
 
 
 # ----------------------------------------------------------------------------- loading gains

@@ -1,0 +1,557 @@
+"""Tuning methods at equal wall-clock: gradient descent with restarts and a horizon curriculum,
+random search and CMA-ES, all on the same training distribution, chosen among their own
+candidates on the same validation seeds.
+
+Every method works in the unconstrained coordinates ``z`` of :func:`~mfacjax.tuning.unconstrain`
+(flattened to a vector of ``d`` reals), projected on the closed bounds
+(:func:`~mfacjax.tuning.project`) before each evaluation, exactly as the gradient path does.
+
+**Common random numbers.** Iteration ``t`` of any method (a gradient step, a random-search
+batch, a CMA-ES generation) runs on the ``B`` training keys ``train_keys(seed, t, B)``: every
+candidate of one iteration sees the same seeds, each iteration fresh ones, and every method the
+same sequence. The population is one vmapped call, candidates × seeds in one batch.
+
+**Selection.** Each method keeps a shortlist of its candidates (gradient: the end point of each
+restart and of the curriculum; random search: its last incumbents; CMA-ES: its last means) and
+returns the one with the lowest cost on ``V`` validation keys ``heldout_keys(seed, V, 3)`` at the
+full horizon — seeds used neither in training nor in the held-out tests (sets 1 and 2).
+
+**Budget.** ``budget_s`` seconds of wall-clock per method: the clock starts after that method's
+compilation (ahead-of-time, ``jit(f).lower(...).compile()``, reported as ``compile_s``) and
+covers the search and its validation calls; an iteration starts only if its expected end (the
+last iteration's duration, plus the validation still to come) lies within ``budget_s`` plus half
+an iteration, so the reported ``wall_s`` lands within half an iteration of the budget.
+
+**Starting points** (:func:`start_design`): a scrambled Sobol or Latin-hypercube design in the box
+``z₀ ± width``, point 0 the initial gains.
+
+**Gradient** (:func:`gradient`): ``restarts`` runs from the design on the first (shortest)
+horizon of the curriculum, each for an equal share of the first stage's time; the best by
+validation cost is warm-started on each longer horizon in turn (Adam restarted at half the
+learning rate, cosine decay to 10 % over each segment's time). **Random search**
+(:func:`random`): each iteration the incumbent and ``popsize − 1`` draws ``z₀ + U(−width, width)``
+on the same keys; the lowest becomes the incumbent. **CMA-ES** (:func:`cmaes`, ``pycma``, the
+optional extra ``tuning``): mean ``z₀``, step size ``sigma0``, its default population; each
+generation asked, projected, evaluated on the same keys and told.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jax.flatten_util import ravel_pytree
+
+from mfacjax._validate import check_int
+from mfacjax.tuning.gradients import DEFAULT_MODE, check_mode, forward_chunk, seed_chunk
+from mfacjax.tuning.optimize import constrain, gains_of, gradient_step, project, unconstrain
+from mfacjax.tuning.train import heldout_keys, train_keys
+
+METHODS = ("gradient", "random", "cmaes")
+DESIGNS = ("sobol", "lhs")
+#: the held-out key set of the validation seeds (1: held-out test, 2: harsher environment)
+VALIDATION_SET = 3
+CMA_MISSING = "--method cmaes needs the optional dependency pycma: pip install 'mfacjax[tuning]'"
+
+
+def parse_methods(text: str) -> tuple[str, ...]:
+    """``"gradient,random,cmaes"`` → the tuple of method names (order kept, no repeats);
+    ``ValueError`` naming the allowed values otherwise."""
+    names = [t.strip() for t in str(text).split(",")]
+    bad = [n for n in names if n not in METHODS]
+    if bad or not names or len(set(names)) != len(names):
+        raise ValueError(f"method must be a comma-separated list of distinct names from {', '.join(METHODS)}; got {text!r}")
+    return tuple(names)
+
+
+def require_cma() -> Any:
+    """The ``cma`` module (pycma), or ``ImportError`` saying how to install it."""
+    try:
+        import cma
+    except ImportError as exc:
+        raise ImportError(CMA_MISSING) from exc
+    return cma
+
+
+def start_design(z0: np.ndarray, n: int, width: float, kind: str = "sobol", seed: int = 0) -> np.ndarray:
+    """``n`` starting points (n, d) in the box ``z0 ± width`` (unconstrained coordinates): row 0
+    is ``z0``, the others a scrambled Sobol (``kind="sobol"``) or Latin-hypercube (``"lhs"``)
+    design of the box, from ``scipy.stats.qmc``."""
+    from scipy.stats import qmc
+
+    check_int("n", n, 1)
+    if kind not in DESIGNS:
+        raise ValueError(f"design must be one of {DESIGNS}, got {kind!r}")
+    z0 = np.asarray(z0, np.float64).reshape(-1)
+    if n == 1:
+        return z0[None, :]
+    d = z0.size
+    if kind == "sobol":
+        u = qmc.Sobol(d, scramble=True, seed=seed).random(1 << math.ceil(math.log2(n - 1)))[: n - 1]
+    else:
+        u = qmc.LatinHypercube(d, seed=seed).random(n - 1)
+    return np.concatenate([z0[None, :], z0[None, :] + width * (2.0 * u - 1.0)])
+
+
+# ----------------------------------------------------------------------------- configuration
+@dataclasses.dataclass(frozen=True)
+class SearchConfig:
+    """Static configuration of the equal-budget methods (validated; errors name the field).
+
+    budget_s > 0: wall-clock seconds per method (after compilation); seeds: training seeds per
+    iteration; validation_seeds: seeds of the selection among a method's candidates; seed: the
+    base seed of every key set; max_iters: at most this many iterations per gradient segment
+    (restart or curriculum stage) and per black-box method (``None``: the budget decides);
+    restarts: starting points of the gradient (``design``: ``"sobol"`` or ``"lhs"``, in
+    ``z₀ ± width``); learning_rate, clip_norm: Adam and global-norm clipping; grad_mode:
+    ``"forward"`` or ``"reverse"``; curriculum: the training horizons in steps, increasing
+    (empty: the full horizon only); popsize: candidates per random-search batch and CMA-ES
+    generation (``None``: CMA-ES's default ``4 + ⌊3 ln d⌋``); width: half-width of the random
+    search box and of the design; sigma0: CMA-ES's initial step size (unconstrained units);
+    shortlist: candidates per validation call.
+    """
+
+    budget_s: float = 60.0
+    seeds: int = 32
+    validation_seeds: int = 64
+    seed: int = 0
+    max_iters: int | None = None
+    restarts: int = 4
+    design: str = "sobol"
+    learning_rate: float = 0.3
+    clip_norm: float = 1.0
+    grad_mode: str = DEFAULT_MODE
+    curriculum: tuple[int, ...] = ()
+    popsize: int | None = None
+    width: float = 2.0
+    sigma0: float = 1.0
+    shortlist: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("seeds", "validation_seeds", "restarts", "shortlist"):
+            check_int(name, getattr(self, name), 1)
+        check_int("seed", self.seed, 0)
+        if self.max_iters is not None:
+            check_int("max_iters", self.max_iters, 1)
+        if self.popsize is not None:
+            check_int("popsize", self.popsize, 2)
+        for name in ("budget_s", "learning_rate", "clip_norm", "width", "sigma0"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+        if self.design not in DESIGNS:
+            raise ValueError(f"design must be one of {DESIGNS}, got {self.design!r}")
+        c = tuple(self.curriculum)
+        if any(not isinstance(k, int) or k < 2 for k in c) or list(c) != sorted(set(c)):
+            raise ValueError(f"curriculum must be increasing horizons >= 2 steps, got {self.curriculum!r}")
+        check_mode(self.grad_mode)
+
+
+class MethodResult(NamedTuple):
+    name: str
+    params: Any           # the chosen candidate (constrained)
+    z: np.ndarray         # its unconstrained vector (d,)
+    gains: dict           # path name -> value
+    validation_cost: float
+    wall_s: float         # search + validation, after compilation
+    compile_s: float      # compilation before the clock started
+    iterations: int       # gradient steps / random batches / CMA-ES generations
+    rollouts: int         # seed-rollouts run (candidates × seeds, each at its horizon)
+    trace: dict           # {"wall_s": [...], "z": [[...]], "label": [...]}: the incumbent over time
+    history: dict         # per iteration: training loss (best of the batch), horizon, segment
+    stopped: str          # "budget" or "max_iters"
+
+
+# ----------------------------------------------------------------------------- the shared machinery
+class Engine:
+    """The compiled evaluations of one tuning problem, shared by the methods.
+
+    ``loss``: the training :class:`~mfacjax.tuning.MonteCarloLoss`; ``params``: the starting
+    point; ``xs_of(K)``: the loop inputs over ``K`` steps; ``horizon``: the full horizon;
+    ``gains``: the tuned paths; ``validation_loss``: the loss of the selection (default ``loss``:
+    the exact loop); ``train_params(fraction)``: the params the gradient trains on at that
+    fraction of its run (default: ``params``; e.g. annealed smooth surrogates).
+    """
+
+    def __init__(self, loss: Any, params: Any, xs_of: Callable[[int], Any], horizon: int, gains: Sequence[str],
+                 config: SearchConfig, *, validation_loss: Any = None,
+                 train_params: Callable[[Any, float], Any] | None = None) -> None:
+        self.loss, self.params, self.xs_of, self.K, self.config = loss, params, xs_of, int(horizon), config
+        self.validation_loss = loss if validation_loss is None else validation_loss
+        self.train_params = train_params
+        z0 = unconstrain(params, gains)
+        self.names = list(z0)
+        flat, self.unravel = ravel_pytree(z0)
+        self.dtype = flat.dtype
+        self.z0 = np.asarray(flat, np.float64)
+        self.d = self.z0.size
+        self._xs: dict[int, Any] = {}
+        self._compiled: dict[tuple, Any] = {}
+        self.validation_keys = heldout_keys(config.seed, config.validation_seeds, VALIDATION_SET)
+        self.validation_time_s = math.nan
+
+    # -- helpers
+    def xs(self, K: int) -> Any:
+        if K not in self._xs:
+            self._xs[K] = self.xs_of(K)
+        return self._xs[K]
+
+    def horizons(self) -> list[int]:
+        return sorted({min(int(k), self.K) for k in self.config.curriculum} | {self.K})
+
+    def params_of(self, z: np.ndarray, base: Any = None) -> Any:
+        zz = project(self.unravel(jnp.asarray(z, self.dtype)), self.params)
+        return constrain(zz, self.params if base is None else base)
+
+    def gains_of(self, z: np.ndarray) -> dict:
+        return gains_of(self.params_of(z), self.names)
+
+    def _compile(self, key: tuple, fn: Callable, *args: Any) -> tuple[Any, float]:
+        """``fn`` compiled ahead of time for ``args`` (cached by ``key``) and the seconds it took."""
+        if key in self._compiled:
+            return self._compiled[key], 0.0
+        t0 = time.perf_counter()
+        c = jax.jit(fn).lower(*args).compile()
+        self._compiled[key] = c
+        return c, time.perf_counter() - t0
+
+    # -- batched forward costs: candidates × seeds in one call
+    def batch(self, n: int, K: int, validation: bool = False) -> tuple[Callable[[np.ndarray, Any], np.ndarray], float]:
+        """``(f, compile_s)``: ``f(Z (n, d), keys) -> costs (n,)`` at horizon ``K`` (non-finite → inf)."""
+        loss = self.validation_loss if validation else self.loss
+        unravel, base = self.unravel, self.params
+
+        def costs(Z, keys, p, x):
+            return jax.vmap(lambda v: loss(constrain(project(unravel(v), base), p), keys, x))(Z)
+
+        keys = self.validation_keys if validation else train_keys(self.config.seed, 0, self.config.seeds)
+        Z = jnp.zeros((n, self.d), self.dtype)
+        c, dt = self._compile(("batch", n, K, validation), costs, Z, keys, self.params, self.xs(K))
+        xs = self.xs(K)
+
+        def f(Zh: np.ndarray, keys: Any) -> np.ndarray:
+            out = np.asarray(c(jnp.asarray(Zh, self.dtype), keys, self.params, xs), np.float64)
+            return np.where(np.isfinite(out), out, np.inf)
+
+        return f, dt
+
+    def validator(self) -> tuple[Callable[[np.ndarray], np.ndarray], float]:
+        """``(f, compile_s)``: ``f(Z (m, d)) -> validation costs (m,)`` at the full horizon, in
+        calls of ``shortlist`` candidates (padded with the last); the first use also times one call."""
+        S = self.config.shortlist
+        f, dt = self.batch(S, self.K, validation=True)
+
+        def val(Z: np.ndarray) -> np.ndarray:
+            Z = np.asarray(Z, np.float64).reshape(-1, self.d)
+            out = []
+            for i in range(0, Z.shape[0], S):
+                chunk = Z[i:i + S]
+                pad = np.concatenate([chunk, np.repeat(chunk[-1:], S - chunk.shape[0], axis=0)])
+                out.append(f(pad, self.validation_keys)[: chunk.shape[0]])
+            return np.concatenate(out)
+
+        if not math.isfinite(self.validation_time_s):
+            t0 = time.perf_counter()
+            val(self.z0[None, :])
+            self.validation_time_s = time.perf_counter() - t0
+            dt += self.validation_time_s
+        return val, dt
+
+    def keys(self, t: int) -> Any:
+        return train_keys(self.config.seed, t, self.config.seeds)
+
+    def train_params_at(self, fraction: float) -> Any:
+        """The params the gradient trains on at ``fraction`` ∈ [0, 1] of its budget."""
+        return self.params if self.train_params is None else self.train_params(self.params, min(max(fraction, 0.0), 1.0))
+
+
+class _Clock:
+    """The wall-clock of one method: started after its compilation; ``go(dt, reserve)`` says
+    whether an iteration of ``dt`` seconds, followed by ``reserve`` seconds of validation, is
+    expected to end within the budget (plus half an iteration)."""
+
+    def __init__(self, budget: float) -> None:
+        self.budget = budget
+        self.t0 = time.perf_counter()
+
+    @property
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def go(self, dt: float, reserve: float, deadline: float | None = None) -> bool:
+        end = self.budget if deadline is None else deadline
+        return self.elapsed + 0.5 * dt + reserve <= end
+
+
+def _finish(eng: Engine, name: str, shortlist: list[np.ndarray], clock: _Clock, compile_s: float, iters: int,
+            rollouts: int, trace: dict, history: dict, stopped: str) -> MethodResult:
+    val, _ = eng.validator()
+    Z = np.stack(shortlist)
+    v = val(Z)
+    wall = clock.elapsed  # the search ends with its validation; what follows is reporting
+    best = int(np.argmin(v))
+    z = Z[best]
+    return MethodResult(name, eng.params_of(z), z, eng.gains_of(z), float(v[best]), wall, compile_s, iters,
+                        rollouts + Z.shape[0] * eng.config.validation_seeds, trace, history, stopped)
+
+
+def _record(trace: dict, clock: _Clock, z: np.ndarray, label: str) -> None:
+    trace["wall_s"].append(clock.elapsed)
+    trace["z"].append(np.asarray(z, np.float64).tolist())
+    trace["label"].append(label)
+
+
+# ----------------------------------------------------------------------------- gradient
+def _lr_of(base: float, frac: float) -> float:
+    """Cosine decay from ``base`` to ``0.1 · base`` over ``frac`` ∈ [0, 1] of a segment's time."""
+    f = min(max(frac, 0.0), 1.0)
+    return base * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * f)))
+
+
+def gradient(eng: Engine) -> MethodResult:
+    """Gradient descent (see the module docstring): restarts on the first horizon, the best by
+    validation warm-started on the longer ones."""
+    cfg = eng.config
+    mode = cfg.grad_mode
+    loss = eng.loss
+    if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
+        loss = dataclasses.replace(loss, chunk_size=seed_chunk(cfg.seeds, forward_chunk(eng.d, eng.dtype)))
+    opt = optax.chain(optax.clip_by_global_norm(cfg.clip_norm), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate))
+    base = eng.params
+
+    def objective(zz, keys, p, x):
+        return loss(constrain(zz, p), keys, x, checkpoint=mode == "reverse")
+
+    step_fn = gradient_step(opt, objective, mode, lambda zz: project(zz, base))
+    z_tree = project(eng.unravel(jnp.asarray(eng.z0, eng.dtype)), base)
+    with jax.numpy_dtype_promotion("standard"):
+        state0 = opt.init(z_tree)
+    compile_s = 0.0
+    horizons = eng.horizons()
+    updates = {}
+    for K in horizons:
+        updates[K], dt = eng._compile(("grad", K), step_fn, z_tree, state0, eng.keys(0), eng.train_params_at(0.0), eng.xs(K))
+        compile_s += dt
+    val, dt = eng.validator()
+    compile_s += dt
+    tv = eng.validation_time_s
+    t0 = time.perf_counter()  # the host-side helpers' first calls compile small kernels: not in the budget
+    with jax.numpy_dtype_promotion("standard"):
+        jax.block_until_ready((opt.init(project(eng.unravel(jnp.asarray(eng.z0, eng.dtype)), base)), eng.keys(0)))
+    starts = start_design(eng.z0, cfg.restarts, cfg.width, cfg.design, cfg.seed)
+    compile_s += time.perf_counter() - t0
+
+    clock = _Clock(cfg.budget_s)
+    # planned ends [s after the start]: the restarts share the first stage (40 % of the search
+    # time when a curriculum follows, else all of it), each later stage an equal part of the rest;
+    # the validation calls (after the restarts when a curriculum follows, and at the end) are kept aside
+    mid_val = -(-cfg.restarts // cfg.shortlist) * tv if len(horizons) > 1 else 0.0
+    final_val = tv * (1 if len(horizons) > 1 else -(-cfg.restarts // cfg.shortlist))
+    search = max(0.0, cfg.budget_s - mid_val - final_val)
+    first = search * (0.4 if len(horizons) > 1 else 1.0)
+    plan = [(horizons[0], (r + 1) * first / cfg.restarts, r) for r in range(cfg.restarts)]
+    rest = (search - first) / max(1, len(horizons) - 1)
+    later = [(K, first + mid_val + (j + 1) * rest) for j, K in enumerate(horizons[1:])]
+    trace = {"wall_s": [], "z": [], "label": []}
+    hist: dict[str, list] = {"loss": [], "grad_norm": [], "horizon": [], "segment": [], "wall_s": []}
+    t, rollouts, stopped = 0, 0, "budget"
+    ends: list[np.ndarray] = []
+
+    def run_segment(z: np.ndarray, K: int, deadline: float, label: str, lr: float) -> np.ndarray:
+        nonlocal t, rollouts, stopped
+        seg_start = clock.elapsed
+        zt = project(eng.unravel(jnp.asarray(z, eng.dtype)), base)
+        with jax.numpy_dtype_promotion("standard"):
+            state = opt.init(zt)
+        dt, n = 0.0, 0
+        _record(trace, clock, np.asarray(ravel_pytree(zt)[0]), label)
+        while n == 0 or clock.go(dt, 0.0, deadline):
+            if cfg.max_iters is not None and n >= cfg.max_iters:
+                stopped = "max_iters"
+                break
+            span = deadline - seg_start
+            frac = (clock.elapsed - seg_start) / span if span > 0 else 1.0
+            state[1].hyperparams["learning_rate"] = jnp.asarray(_lr_of(lr, frac), state[1].hyperparams["learning_rate"].dtype)
+            t0 = time.perf_counter()
+            p = eng.train_params_at(clock.elapsed / cfg.budget_s)
+            zt, state, value, gnorm = updates[K](zt, state, eng.keys(t), p, eng.xs(K))
+            value, gnorm = float(value), float(gnorm)
+            dt = time.perf_counter() - t0
+            t, n, rollouts = t + 1, n + 1, rollouts + cfg.seeds
+            for k, v in (("loss", value), ("grad_norm", gnorm), ("horizon", K), ("segment", label), ("wall_s", clock.elapsed)):
+                hist[k].append(v)
+            _record(trace, clock, np.asarray(ravel_pytree(zt)[0]), label)
+        return np.asarray(ravel_pytree(zt)[0], np.float64)
+
+    for K, deadline, r in plan:
+        ends.append(run_segment(starts[r], K, deadline, f"restart {r}, K={K}", cfg.learning_rate))
+    if later:
+        v = val(np.stack(ends))
+        rollouts += len(ends) * cfg.validation_seeds
+        z = ends[int(np.argmin(v))]
+        for K, deadline in later:
+            z = run_segment(z, K, deadline, f"warm start, K={K}", 0.5 * cfg.learning_rate)
+        shortlist = [z, ends[int(np.argmin(v))]]
+    else:
+        shortlist = ends
+    return _finish(eng, "gradient", shortlist, clock, compile_s, t, rollouts, trace, hist, stopped)
+
+
+# ----------------------------------------------------------------------------- black box
+def _popsize(eng: Engine) -> int:
+    return eng.config.popsize or 4 + int(3 * math.log(eng.d))
+
+
+def _black_box(eng: Engine, name: str, propose: Callable[[int], np.ndarray], observe: Callable[[np.ndarray, np.ndarray], np.ndarray],
+               compile_extra: float = 0.0) -> MethodResult:
+    """The loop shared by random search and CMA-ES: ``propose(t) -> Z (P, d)`` (projected),
+    evaluated on the keys of iteration ``t``; ``observe(Z, costs) -> incumbent (d,)``."""
+    cfg = eng.config
+    P = _popsize(eng)
+    f, c1 = eng.batch(P, eng.K)
+    val, c2 = eng.validator()
+    t0 = time.perf_counter()
+    jax.block_until_ready(eng.keys(0))
+    compile_extra += time.perf_counter() - t0
+    clock = _Clock(cfg.budget_s)
+    tv = eng.validation_time_s
+    trace = {"wall_s": [], "z": [], "label": []}
+    hist: dict[str, list] = {"loss": [], "horizon": [], "wall_s": []}
+    incumbents: list[np.ndarray] = [eng.z0]
+    _record(trace, clock, eng.z0, "start")
+    t, dt, stopped = 0, 0.0, "budget"
+    while t == 0 or clock.go(dt, tv):
+        if cfg.max_iters is not None and t >= cfg.max_iters:
+            stopped = "max_iters"
+            break
+        t0 = time.perf_counter()
+        Z = propose(t)
+        costs = f(Z, eng.keys(t))
+        inc = observe(Z, costs)
+        dt = time.perf_counter() - t0
+        t += 1
+        hist["loss"].append(float(np.min(costs)))
+        hist["horizon"].append(eng.K)
+        hist["wall_s"].append(clock.elapsed)
+        if not np.array_equal(inc, incumbents[-1]):
+            incumbents.append(inc)
+        _record(trace, clock, inc, f"iteration {t}")
+    return _finish(eng, name, incumbents[-cfg.shortlist:], clock, compile_extra + c1 + c2, t, t * P * cfg.seeds, trace, hist,
+                   stopped)
+
+
+def random(eng: Engine) -> MethodResult:
+    """Random search with common random numbers: the incumbent and ``popsize − 1`` uniform draws
+    in ``z₀ ± width`` each iteration, on that iteration's keys; the lowest is the new incumbent."""
+    cfg = eng.config
+    P = _popsize(eng)
+    rng = np.random.default_rng(cfg.seed)
+    inc = [eng.z0]
+
+    def propose(t: int) -> np.ndarray:
+        draws = eng.z0[None, :] + rng.uniform(-cfg.width, cfg.width, size=(P - 1, eng.d))
+        return np.concatenate([inc[0][None, :], draws])
+
+    def observe(Z: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        inc[0] = Z[int(np.argmin(costs))]
+        return inc[0]
+
+    return _black_box(eng, "random", propose, observe)
+
+
+def cmaes(eng: Engine) -> MethodResult:
+    """CMA-ES (pycma): mean ``z₀``, step ``sigma0``, population ``popsize``; the candidates
+    projected on the closed bounds before evaluation, the unprojected ones told with the cost
+    of their projection; the incumbent is the distribution's mean (projected)."""
+    cma = require_cma()
+    cfg = eng.config
+    P = _popsize(eng)
+    es = cma.CMAEvolutionStrategy(eng.z0.tolist(), cfg.sigma0, {"popsize": P, "seed": cfg.seed + 1, "verbose": -9})
+    asked: list[np.ndarray] = []
+
+    def propose(t: int) -> np.ndarray:
+        asked[:] = [np.asarray(es.ask(), np.float64)]
+        return asked[0]
+
+    def observe(Z: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        worst = float(np.max(costs[np.isfinite(costs)])) if np.isfinite(costs).any() else 1.0
+        es.tell(list(asked[0]), np.where(np.isfinite(costs), costs, 2.0 * abs(worst) + 1.0).tolist())
+        return np.asarray(es.mean, np.float64)
+
+    return _black_box(eng, "cmaes", propose, observe)
+
+
+RUNNERS: dict[str, Callable[[Engine], MethodResult]] = {"gradient": gradient, "random": random, "cmaes": cmaes}
+
+
+def run_methods(eng: Engine, methods: Sequence[str]) -> dict[str, MethodResult]:
+    """Each method of ``methods`` on ``eng``, one after the other, each with the full budget."""
+    for m in methods:
+        if m not in RUNNERS:
+            raise ValueError(f"method must be one of {METHODS}, got {m!r}")
+    if "cmaes" in methods:
+        require_cma()
+    return {m: RUNNERS[m](eng) for m in methods}
+
+
+# ----------------------------------------------------------------------------- counted in candidates
+class SearchResult(NamedTuple):
+    params: Any           # the best candidate (constrained)
+    z: dict
+    costs: np.ndarray     # training cost of every candidate, (n,) (candidate 0: the initial gains)
+    best_so_far: np.ndarray  # running minimum, (n,)
+    gains: dict           # path name -> value of every candidate, (n, ...)
+
+
+def random_search(
+    loss: Any,
+    params: Any,
+    xs: Any,
+    gains: Sequence[Any],
+    *,
+    budget: int,
+    seeds: int,
+    seed: int = 0,
+    width: float = 2.0,
+    batch: int = 8,
+) -> SearchResult:
+    """Random search over the same space as the gradient tuner: ``budget`` candidates ``z =
+    z₀ + U(−width, width)`` per gain in the unconstrained coordinates (so each lies in its declared
+    range; candidate 0 is ``z₀``), each a forward Monte Carlo rollout on the same fixed ``seeds``
+    training keys (common random numbers: the keys of training step 0). ``budget`` is counted in
+    forward rollouts of ``seeds`` seeds; give it the gradient run's cost in the same unit.
+    Candidates are evaluated ``batch`` at a time (one vmapped call)."""
+    check_int("budget", budget, 1)
+    check_int("seeds", seeds, 1)
+    check_int("batch", batch, 1)
+    if not (math.isfinite(width) and width > 0):
+        raise ValueError(f"width must be a finite number > 0, got {width!r}")
+    z0 = unconstrain(params, gains)
+    names = list(z0)
+    flat0, unravel = ravel_pytree(z0)
+    rng = np.random.default_rng(seed)
+    cand = np.asarray(flat0)[None, :] + rng.uniform(-width, width, size=(budget, flat0.shape[0])).astype(np.asarray(flat0).dtype)
+    cand[0] = np.asarray(flat0)
+    keys = train_keys(seed, 0, seeds, fresh=False)
+
+    @jax.jit
+    def costs_of(zs, p, x):
+        return jax.vmap(lambda v: loss(constrain(unravel(v), p), keys, x))(zs)
+
+    pad = (-budget) % batch
+    allz = np.concatenate([cand, np.repeat(cand[-1:], pad, axis=0)]) if pad else cand
+    out = [np.asarray(costs_of(jnp.asarray(allz[i:i + batch]), params, xs)) for i in range(0, allz.shape[0], batch)]
+    costs = np.concatenate(out)[:budget]
+    costs = np.where(np.isfinite(costs), costs, np.inf)
+    best = int(np.argmin(costs))
+    zb = unravel(jnp.asarray(cand[best]))
+    per = [gains_of(constrain(unravel(jnp.asarray(c)), params), names) for c in cand]
+    return SearchResult(params=constrain(zb, params), z=zb, costs=costs, best_so_far=np.minimum.accumulate(costs),
+                        gains={nm: np.asarray([g[nm] for g in per]) for nm in names})
