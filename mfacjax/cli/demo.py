@@ -16,6 +16,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed (default 0)")
     p.add_argument("--steps", type=A.int_at_least(100, "--steps"), default=None, help="horizon K (default: the scenario's, 4200 at T = 0.1 s)")
     p.add_argument("--controllers", default=None, help="comma-separated controllers (default: all of the scenario's)")
+    from mfacjax.learning import LEARNINGS
+
+    p.add_argument("--learning", choices=LEARNINGS, default="ieso",
+                   help="learning between trials (docs/learning.md; default ieso, the IESO's own feedforward learning)")
     A.add_common(p, scenario="lv2")
 
 
@@ -42,7 +46,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     print(f"{sc.name}: {len(ctrl)} controllers, {seeds} seeds, {trials} trials, K = {steps} ({steps * sc.sample_time:.0f} s) ...",
           file=sys.stderr, flush=True)
     result = run_lv2(sc, seeds=seeds, trials=trials, seed=args.seed, steps=steps, dtype=args.dtype, controllers=ctrl,
-                     overrides=ov, progress=tick)
+                     overrides=ov, progress=tick, learning=args.learning)
     paths = result.save(out, plot=not args.no_plot, progress=A.figure_line(sc.name))
     print(f"{sc.name}: wrote {', '.join(str(p) for p in paths.values())}")
     fixed = [sc.labels[c] for c in ctrl if not sc.controller(c).data_model]

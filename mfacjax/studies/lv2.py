@@ -49,9 +49,15 @@ def _stats(values: np.ndarray, valid: np.ndarray) -> dict:
 
 def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None, seed: int = 0, steps: int | None = None,
             dtype: str = "float32", controllers: tuple[str, ...] | None = None, overrides: Overrides = Overrides(),
-            progress=None) -> StudyResult:
-    """Run every controller of ``sc`` (default: all) for ``trials`` trials on ``seeds`` seeds.
-    ``progress(name, wall_s)`` is called after each controller."""
+            progress=None, learning: str = "ieso") -> StudyResult:
+    """Run every controller of ``sc`` (default: all) for ``trials`` trials on ``seeds`` seeds,
+    learning between trials by ``learning`` (one of :data:`mfacjax.learning.LEARNINGS`; ``ieso``:
+    the IESO's own learning, as before). ``progress(name, wall_s)`` is called after each controller."""
+    from mfacjax.learning import LEARNINGS
+    from mfacjax.learning import learner as make_learner
+
+    if learning not in LEARNINGS:
+        raise ValueError(f"learning must be one of {LEARNINGS}, got {learning!r}")
     B = sc.option("seeds", 32) if seeds is None else seeds
     J = sc.option("trials", 3) if trials is None else trials
     K = sc.steps if steps is None else steps
@@ -67,7 +73,7 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
         loop, params, xs = sc.build(name, steps=K, dtype=dtype)
         params = overrides.apply(name, params)
         recorded[name] = params_record(params)
-        tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=loop.learner(), save=_SAVE))
+        tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=make_learner(learning, loop), save=_SAVE))
         runs[name] = {
             "metrics": {k: np.asarray(v) for k, v in tr.metrics.items()},  # (B, J)
             "status": np.asarray(tr.status), "k_fail": np.asarray(tr.k_fail),
@@ -77,7 +83,7 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
         if progress is not None:
             progress(name, runs[name]["wall_s"])
     config = {
-        **sc.describe(), "seeds": B, "trials": J, "seed": seed, "steps": K, "horizon_s": K * sc.sample_time,
+        **sc.describe(), "seeds": B, "trials": J, "learning": learning, "seed": seed, "steps": K, "horizon_s": K * sc.sample_time,
         "dtype": dtype, "controllers": list(ctrl), "gains_file": None if overrides.gains is None else overrides.gains.source,
         "settings": [str(s) for s in overrides.all], "params": recorded,
         "statistics": "metrics: over the seeds valid in that trial (status ok); per_trial: over the seeds valid in every "
