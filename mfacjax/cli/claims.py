@@ -1,0 +1,68 @@
+"""``mfacjax claims``: the paper's claims C1–C6 as experiments with paired effects on held-out
+seeds, 95 % t-intervals and a verdict per claim; ``DIR/claims.{json,npz}``, one figure per claim
+(``DIR/claim_<id>.png``), ``DIR/claims.md`` (the table). ``--table FILE`` prints the table of an
+existing ``claims.json`` instead of running anything."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from mfacjax.cli import _args as A
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes (8 training, 8 validation, 16 held-out seeds, 4 trials, tuning budget 8): a few minutes")
+    p.add_argument("--seeds", type=A.int_at_least(2, "--seeds"), default=None,
+                   help="held-out seeds (default 64, --quick 16); training and validation get half as many each (at least 2)")
+    p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="root seed of the three disjoint key sets (default 0)")
+    p.add_argument("--no-tune", action="store_true", help="compare the stated gains (no tuning step)")
+    p.add_argument("--only", default=None, help="comma-separated parts to run: c1,observer,learning,architecture,corners (default all)")
+    p.add_argument("--table", default=None, metavar="FILE", help="print the table of an existing claims.json and exit")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    p.add_argument("--out", default="results", help="output directory (default results/)")
+    p.add_argument("--no-plot", action="store_true", help="draw no figures")
+
+
+def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    if args.table is not None:
+        path = Path(args.table)
+        if not path.is_file():
+            parser.error(f"--table {args.table!r}: no such file")
+        summary = json.loads(path.read_text())
+        if "claims" not in summary:
+            parser.error(f"--table {args.table!r}: not a claims.json (no 'claims' list)")
+        from mfacjax.studies.claims import markdown_table, table
+
+        print(markdown_table(summary) if args.markdown else table(summary))
+        return 0
+    out = A.check_out_dir(parser, args.out)
+    from mfacjax.studies.claims import FULL, PARTS, QUICK, markdown_table, run_claims
+
+    parts = PARTS if args.only is None else tuple(p.strip() for p in args.only.split(",") if p.strip())
+    bad = [p for p in parts if p not in PARTS]
+    if bad or not parts:
+        parser.error(f"--only {args.only!r}: parts must be among {', '.join(PARTS)}")
+    sizes = QUICK if args.quick else FULL
+    if args.seeds is not None:
+        half = max(2, args.seeds // 2)
+        sizes = dataclasses.replace(sizes, held_out=args.seeds, train=half, validation=half)
+
+    def tick(part, wall):
+        print(f"claims: {part} done ({wall:.0f} s)", file=sys.stderr, flush=True)
+
+    print(f"claims: {', '.join(parts)}; seeds train {sizes.train}, validation {sizes.validation}, held-out {sizes.held_out}; "
+          f"trials {sizes.trials}; tuning budget {0 if args.no_tune else sizes.budget} ...", file=sys.stderr, flush=True)
+    result = run_claims(sizes, seed=args.seed, tune=not args.no_tune, parts=parts, progress=tick)
+    paths = result.save(out, plot=not args.no_plot, progress=A.figure_line("claims"))
+    from mfacjax._io import atomic_write
+
+    md = markdown_table(result.summary)
+    atomic_write(out / "claims.md", lambda f: f.write(md + "\n"), binary=False)
+    print(f"claims: wrote {', '.join(str(p) for p in paths.values())}, {out / 'claims.md'} ({result.summary['wall_s']:.0f} s)")
+    print(markdown_table(result.summary) if args.markdown else result.table())
+    return 0

@@ -1,0 +1,137 @@
+"""What every claim experiment shares: the seed sets, the sizes, the claim record and the fair
+tuning step.
+
+Seed sets (one root ``seed``; disjoint by construction, every key a different ``fold_in`` path):
+
+* training   ``fold_in(fold_in(fold_in(key(seed), 0), 0), i)`` — the tuner's fixed training keys
+  (:func:`mfacjax.tuning.train_keys` of step 0);
+* validation ``fold_in(fold_in(key(seed), 3), i)`` (:func:`mfacjax.tuning.heldout_keys`, set 3);
+* held-out   ``fold_in(fold_in(key(seed), 4), i)`` (set 4), the only keys any effect is measured on.
+
+Every compared run of a claim uses the same held-out keys (common random numbers): run ``i`` of
+each arm sees the same current direction, waves and noise, and the effect is the mean of the
+per-key paired differences (:mod:`mfacjax.stats`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import numpy as np
+
+from mfacjax import stats
+from mfacjax._validate import check_int
+
+
+@dataclasses.dataclass(frozen=True)
+class Sizes:
+    """Seeds per set, trials of the learning experiment and the tuning budget (candidates, each one
+    forward Monte Carlo rollout of the training seeds) of a claims run."""
+
+    train: int = 32
+    validation: int = 32
+    held_out: int = 64
+    trials: int = 10
+    budget: int = 32
+    tune_horizon: int | None = None  # steps of the AUV tuning rollouts (None: the scenario's tuning horizon)
+
+    def __post_init__(self) -> None:
+        for f in ("train", "validation", "held_out", "trials", "budget"):
+            check_int(f, getattr(self, f), 1 if f != "held_out" else 2)
+
+
+#: ``mfacjax claims --quick``
+QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=8, tune_horizon=600)
+#: ``mfacjax claims`` (R11's minimum seed counts)
+FULL = Sizes()
+
+
+@dataclasses.dataclass(frozen=True)
+class SeedSets:
+    """The three disjoint key sets of a claims run (module docstring)."""
+
+    seed: int
+    sizes: Sizes
+
+    def train(self) -> jax.Array:
+        from mfacjax.tuning import train_keys
+
+        return train_keys(self.seed, 0, self.sizes.train, fresh=False)
+
+    def validation(self) -> jax.Array:
+        from mfacjax.tuning import heldout_keys
+
+        return heldout_keys(self.seed, self.sizes.validation, 3)
+
+    def held_out(self) -> jax.Array:
+        from mfacjax.tuning import heldout_keys
+
+        return heldout_keys(self.seed, self.sizes.held_out, 4)
+
+    def record(self) -> dict[str, Any]:
+        s = self.sizes
+        return {"seed": self.seed, "train": s.train, "validation": s.validation, "held_out": s.held_out,
+                "keys": {"train": "fold_in(fold_in(fold_in(key(seed),0),0),i) (the tuner's training keys of step 0)",
+                         "validation": "fold_in(fold_in(key(seed),3),i)", "held_out": "fold_in(fold_in(key(seed),4),i)"},
+                "pairing": "every arm of a claim runs on the same held-out keys (common random numbers)"}
+
+
+@dataclasses.dataclass(frozen=True)
+class ClaimSpec:
+    """A claim of the paper as a test: ``direction`` is the sign its paired effect has when the
+    claim holds (:func:`mfacjax.stats.verdict`)."""
+
+    id: str
+    statement: str
+    experiment: str
+    metric: str
+    direction: str
+
+    def __post_init__(self) -> None:
+        if self.direction not in stats.DIRECTIONS:
+            raise ValueError(f"direction must be one of {stats.DIRECTIONS}, got {self.direction!r}")
+
+
+@dataclasses.dataclass
+class Outcome:
+    """One measured claim: per-key values ``a`` and ``b`` on the same held-out keys (effect
+    ``a − b``; ``b`` ``None`` for a one-sample effect such as a correlation), the keys valid in
+    each, what was compared (``arms``), how the arms were tuned (``tuning``), notes, the arrays
+    the figure draws and the figure itself (``figure(arrays) -> Figure``)."""
+
+    spec: ClaimSpec
+    a: np.ndarray
+    b: np.ndarray | None
+    valid_a: np.ndarray | None = None
+    valid_b: np.ndarray | None = None
+    arms: dict[str, Any] = dataclasses.field(default_factory=dict)
+    tuning: dict[str, Any] = dataclasses.field(default_factory=dict)
+    notes: list[str] = dataclasses.field(default_factory=list)
+    arrays: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    figure: Callable[[dict[str, np.ndarray]], Any] | None = None
+    wall_s: float = 0.0
+
+    def effect(self) -> stats.PairedEffect:
+        b = np.zeros_like(np.asarray(self.a, float)) if self.b is None else self.b
+        return stats.paired_effect(self.a, b, self.valid_a, self.valid_b)
+
+    def record(self) -> dict[str, Any]:
+        e = self.effect()
+        s = self.spec
+        return {"id": s.id, "statement": s.statement, "experiment": s.experiment, "metric": s.metric,
+                "claimed_sign": s.direction, "effect": e.effect, "ci95": [e.lo, e.hi], "n_seeds": e.n,
+                "seeds_dropped": e.dropped, "verdict": stats.verdict(e.ci, s.direction), "arms": self.arms,
+                "tuning": self.tuning, "notes": list(self.notes), "wall_s": self.wall_s}
+
+
+def timed(fn: Callable[..., list[Outcome]], *args: Any, **kw: Any) -> list[Outcome]:
+    """``fn(*args, **kw)`` with its wall time split over the outcomes it returns."""
+    t0 = time.perf_counter()
+    out = fn(*args, **kw)
+    for o in out:
+        o.wall_s = (time.perf_counter() - t0) / max(len(out), 1)
+    return out

@@ -1,0 +1,95 @@
+"""``mfacjax claims``: the schema of claims.json with every claim present, the verdict of each
+record from its own interval, disjoint seed sets, the table printer; the whole study at test
+size in the slow set."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from mfacjax import stats
+from mfacjax.cli import main
+from mfacjax.studies import claims as CL
+
+KEYS = ("id", "statement", "experiment", "metric", "effect", "ci95", "n_seeds", "verdict")
+
+
+def _cli(*argv: str) -> str:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(list(argv)) == 0
+    return buf.getvalue()
+
+
+def check_schema(summary: dict) -> None:
+    assert {"claims", "config", "command", "versions", "wall_s", "verdict_rule"} <= set(summary)
+    ids = [c["id"] for c in summary["claims"]]
+    assert ids == [s.id for s in CL.SPECS]
+    assert {i.rstrip("ab") for i in ids} == {f"C{n}" for n in range(1, 7)}
+    for c in summary["claims"]:
+        assert set(KEYS) <= set(c), c["id"]
+        assert c["verdict"] in stats.VERDICTS
+        lo, hi = c["ci95"]
+        if c["n_seeds"] >= 2:
+            assert math.isfinite(lo) and math.isfinite(hi) and lo <= c["effect"] <= hi
+            assert c["verdict"] == stats.verdict((lo, hi), c["claimed_sign"])
+        else:
+            assert c["verdict"] == "inconclusive" and c["notes"]
+
+
+@pytest.fixture(scope="module")
+def c1_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("claims")
+    text = _cli("claims", "--quick", "--only", "c1", "--seeds", "4", "--no-plot", "--out", str(out))
+    return out, text
+
+
+def test_claims_writes_the_schema_with_every_claim(c1_run):
+    out, text = c1_run
+    summary = json.loads((out / "claims.json").read_text())
+    check_schema(summary)
+    c1 = {c["id"]: c for c in summary["claims"] if c["id"].startswith("C1")}
+    for c in c1.values():
+        assert c["n_seeds"] == 4
+        assert c["tuning"]["ffdl"]["chosen"] in c["tuning"]["ffdl"]["candidates"]
+        assert c["tuning"]["ffdl"]["budget_rollouts"] == CL.QUICK.budget
+    assert summary["config"]["sizes"]["held_out"] == 4
+    assert "C1a" in text and "supported" in text
+    assert (out / "claims.md").read_text().startswith("| claim |")
+    # the printer reads the file back; Markdown on request
+    assert _cli("claims", "--table", str(out / "claims.json")).splitlines()[0].startswith("claim")
+    assert "| C6 |" in _cli("claims", "--table", str(out / "claims.json"), "--markdown")
+
+
+def test_seed_sets_are_disjoint():
+    s = CL.SeedSets(0, CL.Sizes(train=8, validation=8, held_out=8))
+    import jax
+
+    sets = [np.asarray(jax.random.key_data(k())).reshape(8, -1) for k in (s.train, s.validation, s.held_out)]
+    rows = {tuple(r) for x in sets for r in x}
+    assert len(rows) == 24
+
+
+def test_claims_refuses_bad_options(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["claims", "--only", "nothing", "--out", str(tmp_path)])
+    assert "--only" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["claims", "--table", str(tmp_path / "missing.json")])
+
+
+@pytest.mark.slow
+def test_every_experiment_at_test_size(tmp_path):
+    sizes = CL.Sizes(train=2, validation=2, held_out=3, trials=2, budget=2, tune_horizon=200)
+    res = CL.run_claims(sizes)
+    paths = res.save(tmp_path)
+    check_schema(res.summary)
+    ran = [c for c in res.summary["claims"] if c["n_seeds"] >= 2]
+    assert {"C1a", "C1b", "C3", "C6"} <= {c["id"] for c in ran}
+    for c in ran:
+        assert f"claim_{c['id']}" in paths
