@@ -57,7 +57,8 @@ def test_claims_writes_the_schema_with_every_claim(c1_run):
     for c in c1.values():
         assert c["n_seeds"] == 4
         assert c["tuning"]["ffdl"]["chosen"] in c["tuning"]["ffdl"]["candidates"]
-        assert c["tuning"]["ffdl"]["budget_rollouts"] == CL.QUICK.budget
+        assert c["tuning"]["ffdl"]["methods"] == list(CL.QUICK.methods)
+        assert c["tuning"]["ffdl"]["max_iterations_per_method"] == CL.QUICK.budget
     assert summary["config"]["sizes"]["held_out"] == 4
     assert "C1a" in text and "supported" in text
     assert (out / "claims.md").read_text().startswith("| claim |")
@@ -85,7 +86,7 @@ def test_claims_refuses_bad_options(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_every_experiment_at_test_size(tmp_path):
-    sizes = CL.Sizes(train=2, validation=2, held_out=3, trials=2, budget=2, tune_horizon=200)
+    sizes = CL.Sizes(train=2, validation=2, held_out=3, trials=2, budget=1, budget_s=1.0, methods=("random",), tune_horizon=200)
     res = CL.run_claims(sizes)
     paths = res.save(tmp_path)
     check_schema(res.summary)

@@ -16,7 +16,8 @@ from mfacjax.cli import _args as A
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
-                   help="small sizes (8 training, 8 validation, 16 held-out seeds, 4 trials, tuning budget 8): a few minutes")
+                   help="small sizes (8 training, 8 validation, 16 held-out seeds, 4 trials; tuning: random search and CMA-ES, "
+                        "5 s and at most 4 iterations each): under 10 minutes on 2 cores")
     p.add_argument("--seeds", type=A.int_at_least(2, "--seeds"), default=None,
                    help="held-out seeds (default 64, --quick 16); training and validation get half as many each (at least 2)")
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="root seed of the three disjoint key sets (default 0)")
@@ -55,8 +56,10 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     def tick(part, wall):
         print(f"claims: {part} done ({wall:.0f} s)", file=sys.stderr, flush=True)
 
+    how = "tuning off" if args.no_tune else \
+        f"tuning {'/'.join(sizes.methods)}, {sizes.budget_s:g} s and at most {sizes.budget} iterations each"
     print(f"claims: {', '.join(parts)}; seeds train {sizes.train}, validation {sizes.validation}, held-out {sizes.held_out}; "
-          f"trials {sizes.trials}; tuning budget {0 if args.no_tune else sizes.budget} ...", file=sys.stderr, flush=True)
+          f"trials {sizes.trials}; {how} ...", file=sys.stderr, flush=True)
     result = run_claims(sizes, seed=args.seed, tune=not args.no_tune, parts=parts, progress=tick)
     paths = result.save(out, plot=not args.no_plot, progress=A.figure_line("claims"))
     from mfacjax._io import atomic_write

@@ -86,7 +86,8 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
         "claims": records, "verdict_rule": stats.VERDICT_RULE,
         "config": {"sizes": dataclasses.asdict(sizes), "seeds": seeds.record(), "tune": tune, "parts": list(parts),
                    "lv2": None if lv2 is None else lv2.describe(), "dtype": "float32",
-                   "fair_comparison": "each compared controller tuned by the same budget of forward rollouts on the training keys, "
+                   "fair_comparison": "each compared controller tuned by the same methods with the same wall-clock budget and iteration cap on the same "
+                                      "training keys, the candidate with the lowest validation cost kept (the stated gains included), "
                                       "the candidate with the lowest validation cost kept, effects on the held-out keys only"},
         "command": command(), "versions": versions(), "wall_s": time.perf_counter() - t0,
     }

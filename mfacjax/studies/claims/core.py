@@ -36,16 +36,20 @@ class Sizes:
     validation: int = 32
     held_out: int = 64
     trials: int = 10
-    budget: int = 32
+    budget: int = 32              # at most this many iterations per tuning method
+    budget_s: float = 30.0        # wall-clock seconds per tuning method (after compilation)
+    methods: tuple[str, ...] = ("gradient", "random", "cmaes")
     tune_horizon: int | None = None  # steps of the AUV tuning rollouts (None: the scenario's tuning horizon)
 
     def __post_init__(self) -> None:
         for f in ("train", "validation", "held_out", "trials", "budget"):
             check_int(f, getattr(self, f), 1 if f != "held_out" else 2)
+        if not (self.budget_s > 0):
+            raise ValueError(f"budget_s must be > 0, got {self.budget_s!r}")
 
 
 #: ``mfacjax claims --quick``
-QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=8, tune_horizon=600)
+QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=5.0, methods=("random", "cmaes"), tune_horizon=600)
 #: ``mfacjax claims`` (R11's minimum seed counts)
 FULL = Sizes()
 
