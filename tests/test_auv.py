@@ -266,8 +266,8 @@ def test_grad_finite_from_rest():
     g = jax.jit(jax.grad(f))
     for cmd in ((0.0, 0.0, 0.0), (0.1, 0.1, 800.0)):
         gp = g(p, jnp.asarray(cmd))
-        for name, val in zip(gp._fields, gp):
-            assert np.isfinite(float(val)), name
+        for path, val in jax.tree_util.tree_leaves_with_path(gp):
+            assert np.isfinite(float(val)), jax.tree_util.keystr(path)
 
 
 def test_float32_and_vmap():

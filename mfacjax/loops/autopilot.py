@@ -2,7 +2,8 @@
 
 Step ``k`` in causal order:
 
-1. **ocean** at the vehicle's true position: fluid velocity/acceleration (current + waves);
+1. **ocean** at the vehicle's true position: fluid velocity/acceleration (current + waves) and
+   the position-dependent yaw moment ``N_d`` (:mod:`mfacjax.ocean.yaw_moment`, none by default);
 2. **sensors**: noisy position, attitude, rates, DVL velocity (:meth:`mfacjax.ocean.Ocean.measure`);
 3. **navigation** (:class:`mfacjax.guidance.Navigation`): a complementary filter of the position
    fixes and DVL dead reckoning gives ``p̂(k)``;
@@ -12,7 +13,8 @@ Step ``k`` in causal order:
 6. **rate loops** — two controllers, passed in (an incremental PI by default): from ``r_c − r``
    to the rudder command and from ``q − q_c`` to the stern-plane command (positive stern plane
    pitches the nose down, so that loop acts on ``−q``), limited to the fin saturation and rate;
-7. **vehicle**: one sample of the 6-DOF model at constant shaft speed.
+7. **vehicle**: one sample of the 6-DOF model at constant shaft speed, ``N_d`` its external yaw
+   moment, at time ``t = kT`` (its parameter jumps, ``vehicle.jump``, act from ``jump.t``).
 
 Any controller of the contract :mod:`mfacjax.controllers.base` fits steps 5 and 6; which ones a
 study compares, with which gains, is its scenario's table (nothing here knows a controller by
@@ -333,7 +335,8 @@ class Autopilot:
         s_yr, o_yr = self.yaw_rate.step(p["yaw_rate"], state["yaw_rate"], ControllerInputs(m.r, r_cmd, zero))
         s_pr, o_pr = self.pitch_rate.step(p["pitch_rate"], state["pitch_rate"], ControllerInputs(-m.q, -q_cmd, zero))
         rudder_cmd, stern_cmd = o_yr.u, o_pr.u
-        s_v, y1 = self.vehicle.step(p_v, state["vehicle"], AUVInputs.with_fluid(rudder_cmd, stern_cmd, sea.rpm, fluid))
+        s_v, y1 = self.vehicle.step(p_v, state["vehicle"], AUVInputs.with_fluid(rudder_cmd, stern_cmd, sea.rpm, fluid,
+                                                                                   t=k.astype(dt) * T))
         # errors on the true state at k+1
         h, dz, dist, s_path = path_projection(p["guidance"].path, y1.north, y1.east, y1.down)
         e_psi = wrap_pi(g.psi_ref - y1.yaw)

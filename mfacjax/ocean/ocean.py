@@ -8,7 +8,9 @@ Loop step::
 
 ``fluid`` holds the NED fluid velocity (current + wave orbital velocity) and acceleration (wave
 orbital acceleration; the current's Gauss–Markov drift is too slow to count) at the vehicle, at
-time ``t = k T``. One key is one ocean: ``init(params, key)`` splits it into the current, the wave
+time ``t = k T``, and the position-dependent yaw moment ``N_d`` there
+(:mod:`mfacjax.ocean.yaw_moment`; 0 by default), which ``AUVInputs.with_fluid`` hands to the
+vehicle as its external moment. One key is one ocean: ``init(params, key)`` splits it into the current, the wave
 realisation and the sensor-noise streams.
 """
 
@@ -25,12 +27,14 @@ from mfacjax import rng
 from mfacjax.ocean.current import Current, CurrentParams, CurrentState
 from mfacjax.ocean.sensors import SensorParams, Sensors
 from mfacjax.ocean.waves import WaveParams, Waves, WaveState
+from mfacjax.ocean.yaw_moment import YawMomentParams, yaw_moment, yaw_moment_params
 
 
 class OceanParams(NamedTuple):
     current: CurrentParams
     waves: WaveParams
     sensors: SensorParams
+    yaw_moment: YawMomentParams
 
 
 class OceanState(NamedTuple):
@@ -50,7 +54,7 @@ class OceanInputs(NamedTuple):
 
 class FluidAtVehicle(NamedTuple):
     """NED fluid velocity (vn, ve, vd) [m/s] and acceleration (an, ae, ad) [m/s²] at the vehicle,
-    and the wave elevation above it [m]."""
+    the wave elevation above it [m] and the position-dependent yaw moment N_d [N·m]."""
 
     vn: Array
     ve: Array
@@ -59,6 +63,7 @@ class FluidAtVehicle(NamedTuple):
     ae: Array
     ad: Array
     elevation: Array
+    yaw_moment: Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,14 +84,16 @@ class Ocean:
         return Current(varying=self.varying_current), Waves(self.n_waves, self.spectrum, self.wave_bands), Sensors()
 
     def params(self, *, current_speed=0.2, hs=0.5, tp=3.5, sample_time=0.1, current=None, waves=None,
-               sensors=None, dtype=None) -> OceanParams:
-        """Sea state 2 / Lv.2 defaults: current 0.2 m/s, H_s 0.5 m, T_p 3.5 s. ``current``,
-        ``waves``, ``sensors``: dicts of keyword arguments of the parts' ``params``."""
+               sensors=None, yaw_moment=None, dtype=None) -> OceanParams:
+        """Sea state 2 / Lv.2 defaults: current 0.2 m/s, H_s 0.5 m, T_p 3.5 s, no yaw moment.
+        ``current``, ``waves``, ``sensors``, ``yaw_moment``: dicts of keyword arguments of the
+        parts' ``params`` (:func:`~mfacjax.ocean.yaw_moment.yaw_moment_params`)."""
         c, w, s = self._parts()
         return OceanParams(
             c.params(current_speed, sample_time=sample_time, dtype=dtype, **(current or {})),
             w.params(hs, tp, sample_time=sample_time, dtype=dtype, **(waves or {})),
             s.params(dtype=dtype, **(sensors or {})),
+            yaw_moment_params(dtype=dtype, **(yaw_moment or {})),
         )
 
     def init(self, params: OceanParams, key: Array) -> OceanState:
@@ -107,7 +114,8 @@ class Ocean:
             wk = w.kinematics(params.waves, state.waves, t, north, east, down)
         else:
             wk = (zero,) * 7
-        fluid = FluidAtVehicle(cn + wk[1], ce + wk[2], cd + wk[3], wk[4], wk[5], wk[6], wk[0])
+        fluid = FluidAtVehicle(cn + wk[1], ce + wk[2], cd + wk[3], wk[4], wk[5], wk[6], wk[0],
+                               yaw_moment(params.yaw_moment, north, east))
         return state._replace(current=cs), fluid
 
     def measure(self, params: OceanParams, state: OceanState, k: Array, y):

@@ -37,6 +37,19 @@ inputs of :meth:`AUV.step`), ``M = M_RB + M_A``:
   at ``x_r``, ``N = x_r Y_δ``, drag ``−½ρ(u_r² + v_r²) A_r CL_r δ_r²``; stern planes
   ``Z_δ = −½ρ(u_r² + w_r²) A_s CL_s δ_s`` at ``x_s``, ``M = −x_s Z_δ``, drag likewise.
 
+* ``τ_ext``: an external body force/moment ``(X, Y, Z, K, M, N)`` [N, N·m] (input
+  ``AUVInputs.tau_ext``, zeros by default), added to ``τ`` (e.g. the ocean's position-dependent
+  yaw moment ``N_d``).
+
+Parameter jumps and fin bias (``AUVParams.jump``, ``AUVParams.bias``): from the sample whose
+start time ``t = AUVInputs.t`` reaches ``jump.t`` [s] (``inf``: never) the rudder and stern-plane
+lift slopes are ``CL_r × jump.rudder`` and ``CL_s × jump.stern`` (loss of fin effectiveness), the
+mass matrix is ``jump.inertia × (M_RB + M_A)`` in ``M ν̇ = τ − …`` (weight, buoyancy and the
+Coriolis terms unchanged) and the shaft-speed command is ``n_c × jump.shaft``; the jump is held
+over the sample. The fins act at ``δ + bias`` (a constant misalignment ``bias.rudder``,
+``bias.stern`` [rad], from the start). Defaults (factors 1, bias 0, ``t = inf``) leave the model
+unchanged bit for bit.
+
 Sign conventions (Fossen's): NED with ``z`` (depth) down, ``θ > 0`` nose up. A positive rudder
 angle ``δ_r`` gives a yaw moment ``N > 0`` and turns the vehicle to starboard (``r > 0``, heading
 increasing). A positive stern-plane angle ``δ_s`` gives a pitch moment ``M < 0`` and pitches the
@@ -85,6 +98,39 @@ _TINY = 1e-12
 ACTUATORS = ("exact", "rk4")
 
 
+class AUVJump(NamedTuple):
+    """Parameter jumps at ``t`` [s] (``inf``: none): rudder and stern-plane effectiveness factors
+    (lift slope × factor), inertia-and-added-mass factor (mass matrix × factor), shaft-speed
+    factor (command × factor). All traced: ``vehicle.jump.rudder`` etc. by path."""
+
+    t: Array
+    rudder: Array
+    stern: Array
+    inertia: Array
+    shaft: Array
+
+    def constraints(self) -> dict[str, C.Interval]:
+        return {"t": C.Interval(0.0, math.inf, lo_open=False, hi_open=False), "rudder": C.Interval(0.0, 2.0, False, False),
+                "stern": C.Interval(0.0, 2.0, False, False), "inertia": C.Interval(0.5, 2.0, False, False),
+                "shaft": C.Interval(0.0, 1.5, False, False)}
+
+
+class FinBias(NamedTuple):
+    """Constant fin misalignment [rad]: the rudder and stern planes act at ``δ + bias``."""
+
+    rudder: Array
+    stern: Array
+
+    def constraints(self) -> dict[str, C.Interval]:
+        lim = C.Interval(-0.2, 0.2, False, False)
+        return {"rudder": lim, "stern": lim}
+
+
+#: The defaults of the jumps (none) and of the fin bias (none).
+NO_JUMP = {"t": math.inf, "rudder": 1.0, "stern": 1.0, "inertia": 1.0, "shaft": 1.0}
+NO_BIAS = {"rudder": 0.0, "stern": 0.0}
+
+
 class AUVParams(NamedTuple):
     """Traced vehicle parameters (all shape (), SI units, angles in rad, shaft speed in rpm).
 
@@ -96,7 +142,8 @@ class AUVParams(NamedTuple):
     [1/rad], position x [m]. Propeller: prop_diameter [m], kt0, kt_slope, kq0, kq_slope,
     wake_fraction, thrust_deduction, prop_roll_scale. Actuators: fin_max [rad], fin_rate_max
     [rad/s], fin_time_constant [s], rpm_max [rpm], rpm_rate_max [rpm/s], rpm_time_constant [s].
-    sample_time [s]: the controller sample period ``T``.
+    sample_time [s]: the controller sample period ``T``. jump (:class:`AUVJump`) and bias
+    (:class:`FinBias`): parameter jumps at a time and a constant fin bias (module docstring).
     """
 
     rho: Array
@@ -151,10 +198,12 @@ class AUVParams(NamedTuple):
     rpm_rate_max: Array
     rpm_time_constant: Array
     sample_time: Array
+    jump: AUVJump
+    bias: FinBias
 
     def constraints(self) -> dict[str, C.Interval]:
         pos, nn, free = C.positive(), C.nonnegative(), C.Interval()
-        out = {f: pos for f in self._fields}
+        out = {f: pos for f in self._fields if f not in ("jump", "bias")}
         for f in ("x_g", "z_g", "x_b", "z_b", "rudder_x", "stern_x", "kt_slope", "kq_slope"):
             out[f] = free
         for f in ("buoyancy", "added_u", "added_v", "added_w", "added_p", "added_q", "added_r",
@@ -192,7 +241,9 @@ class AUVState(NamedTuple):
 class AUVInputs(NamedTuple):
     """Commands (rudder, stern plane [rad], shaft speed [rpm]) and the fluid velocity and
     acceleration (NED, [m/s], [m/s²]) at the vehicle: current plus wave orbital motion, from
-    :class:`mfacjax.ocean.Ocean`. ``AUVInputs.calm(δr, δs, n)`` for still water."""
+    :class:`mfacjax.ocean.Ocean`; ``tau_ext`` an external body force/moment (6,) ``(X, Y, Z, K,
+    M, N)`` [N, N·m] (0: none); ``t`` the time at the start of the sample [s] (for the parameter
+    jumps). ``AUVInputs.calm(δr, δs, n)`` for still water."""
 
     rudder_cmd: Array
     stern_cmd: Array
@@ -203,15 +254,25 @@ class AUVInputs(NamedTuple):
     fluid_an: Array = 0.0
     fluid_ae: Array = 0.0
     fluid_ad: Array = 0.0
+    tau_ext: Array = 0.0
+    t: Array = 0.0
 
     @classmethod
     def calm(cls, rudder_cmd, stern_cmd, rpm_cmd) -> "AUVInputs":
         return cls(rudder_cmd, stern_cmd, rpm_cmd)
 
     @classmethod
-    def with_fluid(cls, rudder_cmd, stern_cmd, rpm_cmd, fluid) -> "AUVInputs":
-        """Commands plus an ocean output (anything with ``vn, ve, vd, an, ae, ad``)."""
-        return cls(rudder_cmd, stern_cmd, rpm_cmd, fluid.vn, fluid.ve, fluid.vd, fluid.an, fluid.ae, fluid.ad)
+    def with_fluid(cls, rudder_cmd, stern_cmd, rpm_cmd, fluid, *, tau_ext=None, t=0.0) -> "AUVInputs":
+        """Commands plus an ocean output (anything with ``vn, ve, vd, an, ae, ad``; its
+        ``yaw_moment`` [N·m], when it has one, goes into ``tau_ext``), an external force/moment
+        ``tau_ext`` (6,) added to it, and the time ``t`` [s]."""
+        n_d = getattr(fluid, "yaw_moment", None)
+        if n_d is not None:
+            z = jnp.zeros_like(n_d)
+            ocean = jnp.stack([z, z, z, z, z, n_d])
+            tau_ext = ocean if tau_ext is None else ocean + tau_ext
+        return cls(rudder_cmd, stern_cmd, rpm_cmd, fluid.vn, fluid.ve, fluid.vd, fluid.an, fluid.ae, fluid.ad,
+                   0.0 if tau_ext is None else tau_ext, t)
 
 
 class AUVOutput(NamedTuple):
@@ -374,9 +435,17 @@ class AUV:
         (the number of sub-steps is static: build ``AUV(n_sub=...)`` for another one).
         """
         values = _presets.preset_values(self.preset)
+        values.update(jump=dict(NO_JUMP), bias=dict(NO_BIAS))
         unknown = set(overrides) - set(AUVParams._fields)
         if unknown:
             raise TypeError(f"unknown AUV parameter(s) {sorted(unknown)}; fields are {AUVParams._fields}")
+        for name, kind in (("jump", AUVJump), ("bias", FinBias)):
+            given = overrides.pop(name, None)
+            given = given._asdict() if hasattr(given, "_asdict") else dict(given or {})
+            bad = set(given) - set(kind._fields)
+            if bad:
+                raise TypeError(f"unknown {name} field(s) {sorted(bad)}; fields are {kind._fields}")
+            values[name].update(given)
         values.update(overrides)
         values["sample_time"] = sample_time
         check_interval("sample_time", sample_time, 0.0)
@@ -388,7 +457,11 @@ class AUV:
                     f"(use AUV(n_sub={max(1, round(float(sample_time) / float(substep)))}))"
                 )
         dt = float_dtype(dtype)
-        p = AUVParams(**{f: jnp.asarray(values[f], dtype=dt) for f in AUVParams._fields})
+        nested = {"jump": AUVJump, "bias": FinBias}
+        p = AUVParams(**{f: (nested[f](**{k: jnp.asarray(v, dtype=dt) for k, v in values[f].items()}) if f in nested
+                             else jnp.asarray(values[f], dtype=dt)) for f in AUVParams._fields})
+        C.validate(p.jump, "jump.")
+        C.validate(p.bias, "bias.")
         return C.validate(p)
 
     def init(self, params: AUVParams, *, north=0.0, east=0.0, down=0.0, roll=0.0, pitch=0.0, yaw=0.0,
@@ -405,8 +478,9 @@ class AUV:
     def step(self, params: AUVParams, state: AUVState, inputs: AUVInputs) -> tuple[AUVState, AUVOutput]:
         dt = params.mass.dtype
         inputs = AUVInputs(*(jnp.asarray(x, dtype=dt) for x in inputs))
+        params, minv, rpm_factor = self.jumped(params, inputs.t)
+        inputs = inputs._replace(rpm_cmd=inputs.rpm_cmd * rpm_factor)
         h = params.sample_time / self.n_sub
-        minv = _minv_blocks(params)
         f = lambda x: self.derivatives(params, x, inputs, minv)  # noqa: E731
         exact = self.actuators == "exact"
 
@@ -465,6 +539,20 @@ class AUV:
             new = jax.lax.fori_loop(0, self.n_sub, rk4, state, unroll=self.unroll)
         return new, self.output(params, new)
 
+    @staticmethod
+    def jumped(params: AUVParams, t: Array):
+        """``(params, M⁻¹ blocks, shaft factor)`` in effect at time ``t`` [s]: before
+        ``jump.t`` the nominal ones (factors exactly 1), from it the fin lift slopes, the mass
+        matrix and the shaft-speed command scaled by the jump's factors."""
+        j = params.jump
+        on = t >= j.t
+        one = jnp.ones_like(j.rudder)
+        fr, fs, fi, fn = (jnp.where(on, x, one) for x in (j.rudder, j.stern, j.inertia, j.shaft))
+        p = params._replace(rudder_cl=params.rudder_cl * fr, stern_cl=params.stern_cl * fs)
+        inv = 1.0 / fi
+        minv = tuple(tuple(c * inv for c in block) for block in _minv_blocks(params))
+        return p, minv, fn
+
     # ------------------------------------------------------------------ model
     def derivatives(self, p: AUVParams, x: AUVState, cmd: AUVInputs, minv=None) -> AUVState:
         """``ẋ = f(x, inputs)``: the continuous-time right-hand side (actuators + body)."""
@@ -496,8 +584,8 @@ class AUV:
         ca, sa = jnp.cos(alpha), jnp.sin(alpha)
 
         # actuators (actual values, saturated)
-        dr = jnp.clip(x.rudder, -p.fin_max, p.fin_max)
-        ds = jnp.clip(x.stern, -p.fin_max, p.fin_max)
+        dr = jnp.clip(x.rudder, -p.fin_max, p.fin_max) + p.bias.rudder
+        ds = jnp.clip(x.stern, -p.fin_max, p.fin_max) + p.bias.stern
         n_rpm = jnp.clip(x.rpm, -p.rpm_max, p.rpm_max)
 
         # hull lift and drag
@@ -603,6 +691,8 @@ class AUV:
             -p.stern_x * Z_s + M_cf + mFK[1],
             p.rudder_x * Y_r + N_cf + mFK[2],
         )
+        te = jnp.broadcast_to(cmd.tau_ext, (6,))
+        tau = tuple(t + te[i] for i, t in enumerate(tau))
         F = tuple(t - c - ca_ - d - gg for t, c, ca_, d, gg in zip(tau, CRB, CA, Dl, gv))
         lon, lat = minv
         du, dw, dq = _apply_sym3(lon, F[0], F[2], F[4])
