@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Autopilot closed-loop benchmark: the full guarded AUV autopilot loop (scenario Lv.2) in JAX,
 through the project's driver, against a plain NumPy implementation of the same loop step
-(``benchmarks/autopilot_numpy.py``), in the same process.
+(``benchmarks/autopilot_numpy.py``) and a numba port of the whole step with ``prange`` over the
+seeds on all cores (``benchmarks/autopilot_numba.py``), in the same process.
 
 Workload (docs/autopilot.md, :func:`mfacjax.studies.lv2.run_lv2`): ``autopilot("ieso_ffdl")`` —
 ocean (0.2 m/s current, 64-component modified-PM waves H_s 0.5 m, T_p 3.5 s, sensor noise),
@@ -20,8 +21,14 @@ Measured per batch size B (default {1, 64, 1024}):
   parameters, the same ocean realisation and the same sensor draws (taken from the JAX loop's
   state, so the per-seed results are comparable), ``--numpy-steps`` steps (fewer at B = 1024:
   its cost per step does not depend on the step), best of ``--numpy-repeats`` within a time budget.
+* numba: :class:`autopilot_numba.NumbaAutopilot`, scalar float64 per seed, one seed per thread
+  (``numba.get_num_threads()`` threads, recorded), the same parameters and ocean; it draws the
+  sensor noise itself from the JAX loop's streams (float32 runs: the float32 23-bit grid, as
+  JAX's float32 draws), the same K as JAX, best of ``--repeats`` after a compile call (compile
+  time recorded once).
 * Agreement: float64, 4 seeds, 300 steps, noise on (the JAX draws): max |Δ| of recorded
-  trajectories, relative difference of every metric, statuses and failure steps.
+  trajectories, relative difference of every ported metric, statuses and failure steps, for
+  both ports.
 * Compile anatomy (B = 1): StableHLO and optimised HLO size, number of while loops, fusions.
 
 Usage: ``python benchmarks/autopilot.py --out benchmarks/results/autopilot.json``; ``--quick``
@@ -46,7 +53,9 @@ from closed_loop import best_time, machine_info  # noqa: E402  (one helper for a
 
 CONTROLLER = "ieso_ffdl"
 RECORD = ("north", "east", "down", "yaw", "pitch", "rudder_cmd", "stern_cmd")
-TARGET_RATIO = 50.0      # JAX / NumPy seed-steps/s at B = 1024
+TARGET_RATIO = 50.0      # JAX / NumPy seed-steps/s at B = 1024 (issue 9)
+TARGET_NUMPY = 3.0       # JAX / NumPy seed-steps/s at B = 1024 (issue 18)
+TARGET_NUMBA = 1.0       # JAX / numba (all cores) seed-steps/s at B >= 1024 (issue 18)
 TARGET_COMPILE_S = 10.0  # compile time
 
 
@@ -72,14 +81,17 @@ class Setup:
         self.xs = self.loop.inputs(K, dtype=self.dt)
         self.B, self.K = B, K
 
-    def numpy_loop(self):
+    def numpy_loop(self, port: str = "numpy"):
+        """The NumPy (``"numpy"``) or numba (``"numba"``) port with this loop's params and model."""
         import jax
 
+        import autopilot_numba as AB
         import autopilot_numpy as AN
 
         v = self.loop.loop.vehicle
-        return AN.NumpyAutopilot(jax.device_get(self.loop.resolve(self.params)), Ly=self.loop.heading.controller.Ly, Lu=self.loop.heading.controller.Lu,
-                                 n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators, corner_radius=self.loop.loop.corner_radius)
+        cls = AN.NumpyAutopilot if port == "numpy" else AB.NumbaAutopilot
+        return cls(jax.device_get(self.loop.resolve(self.params)), Ly=self.loop.heading.controller.Ly, Lu=self.loop.heading.controller.Lu,
+                   n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators, corner_radius=self.loop.loop.corner_radius)
 
 
 def vehicle_model() -> dict:
@@ -156,6 +168,47 @@ def measure_numpy(B: int, K: int, dtype: str, repeats: int, budget_s: float) -> 
             "status_counts": np.bincount(res["out"]["status"], minlength=9).tolist()}
 
 
+def measure_numba(B: int, K: int, dtype: str, repeats: int) -> dict:
+    import numba
+
+    import autopilot_numba as AB
+    import autopilot_numpy as AN
+
+    s = Setup(B, K, dtype)
+    ocean = AN.ocean_from_jax(s.loop, s.params, s.keys)
+    streams = AB.sensor_streams(s.loop, s.params, s.keys)
+    nbl = s.numpy_loop("numba")
+    f64 = dtype == "float64"
+    t0 = time.perf_counter()
+    nbl.run(ocean, streams, 1, f64=f64)  # compiles on the first call of the process
+    first = time.perf_counter() - t0
+    res = {}
+
+    def run():
+        res["out"] = nbl.run(ocean, streams, K, f64=f64)
+
+    best, ts = best_time(run, repeats)
+    return {"B": B, "K": K, "dtype": dtype, "compute_dtype": "float64", "draws": "float64" if f64 else "float32 grid",
+            "threads": numba.get_num_threads(), "first_call_s": first, "time_s": best, "times_s": ts,
+            "seed_steps_per_s": B * K / best, "status_counts": np.bincount(res["out"]["status"], minlength=9).tolist()}
+
+
+def _diffs(r, out, names) -> dict:
+    """Max |Δ| per recorded signal, the worst relative metric difference (ported metrics)."""
+    dtraj = {k: float(np.max(np.abs(np.asarray(r.trajectory[k]) - out["trajectory"][k]))) for k in names}
+    rel = {}
+    for k, b in out["metrics"].items():
+        a = np.asarray(r.metrics[k])
+        both = np.isfinite(a) & np.isfinite(b)
+        rel[k] = float(np.max(np.abs(a[both] - b[both]) / np.maximum(np.abs(a[both]), 1e-12))) if both.any() else 0.0
+        if not np.array_equal(np.isnan(a), np.isnan(b)):
+            rel[k] = float("inf")
+    return {"max_abs_diff_trajectory": dtraj, "max_rel_diff_metrics": max(rel.values()), "worst_metric": max(rel, key=rel.get),
+            "metrics_not_ported": sorted(set(r.metrics) - set(out["metrics"])),
+            "status_equal": bool(np.array_equal(np.asarray(r.status), out["status"])),
+            "k_fail_equal": bool(np.array_equal(np.asarray(r.k_fail), out["k_fail"]))}
+
+
 def agreement(B: int = 4, K: int = 300) -> dict:
     """float64, noise on (the JAX draws): JAX trajectories/metrics/status against the NumPy loop."""
     import jax
@@ -163,31 +216,25 @@ def agreement(B: int = 4, K: int = 300) -> dict:
     import autopilot_numpy as AN
     from mfacjax.sim import SaveAt, simulate
 
+    import autopilot_numba as AB
+
     s = Setup(B, K, "float64")
     r = jax.device_get(simulate(s.loop, s.params, s.keys, s.xs, save=SaveAt(fn=record)))
-    out = s.numpy_loop().run(AN.ocean_from_jax(s.loop, s.params, s.keys), K,
-                             noise=(lambda z: (lambda k: z[k]))(AN.noise_from_jax(s.loop, s.params, s.keys, K)), record=RECORD)
-    dtraj = {k: float(np.max(np.abs(np.asarray(r.trajectory[k]) - out["trajectory"][k]))) for k in RECORD}
-    rel = {}
-    for k, v in r.metrics.items():
-        a, b = np.asarray(v), out["metrics"][k]
-        both = np.isfinite(a) & np.isfinite(b)
-        rel[k] = float(np.max(np.abs(a[both] - b[both]) / np.maximum(np.abs(a[both]), 1e-12))) if both.any() else 0.0
-        if not np.array_equal(np.isnan(a), np.isnan(b)):
-            rel[k] = float("inf")
-    return {"B": B, "K": K, "dtype": "float64", "noise": "on, the JAX loop's draws", "max_abs_diff_trajectory": dtraj,
-            "max_rel_diff_metrics": max(rel.values()), "worst_metric": max(rel, key=rel.get),
-            "status_equal": bool(np.array_equal(np.asarray(r.status), out["status"])),
-            "k_fail_equal": bool(np.array_equal(np.asarray(r.k_fail), out["k_fail"])),
+    ocean = AN.ocean_from_jax(s.loop, s.params, s.keys)
+    out = s.numpy_loop().run(ocean, K, noise=(lambda z: (lambda k: z[k]))(AN.noise_from_jax(s.loop, s.params, s.keys, K)),
+                             record=RECORD)
+    out_nb = s.numpy_loop("numba").run(ocean, AB.sensor_streams(s.loop, s.params, s.keys), K, record=True)
+    return {"B": B, "K": K, "dtype": "float64", "noise": "on: NumPy takes the JAX loop's draws, numba draws them from its streams",
+            **_diffs(r, out, RECORD), "numba": _diffs(r, out_nb, RECORD),
             "status_jax": np.asarray(r.status).tolist(), "k_fail_jax": np.asarray(r.k_fail).tolist()}
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=os.path.join(HERE, "results", "autopilot.json"))
-    ap.add_argument("--batches", default="1,64,1024")
+    ap.add_argument("--batches", default="1,64,1024,4096")
     ap.add_argument("--steps", type=int, default=600, help="JAX horizon K (T = 0.1 s; default 600 = 60 s from rest)")
-    ap.add_argument("--numpy-steps", default="600,600,100", help="NumPy horizon per batch size (comma list or one int)")
+    ap.add_argument("--numpy-steps", default="600,600,100,50", help="NumPy horizon per batch size (comma list or one int)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--numpy-repeats", type=int, default=3)
     ap.add_argument("--numpy-budget", type=float, default=20.0, help="seconds of NumPy repeats per B (at least one run)")
@@ -210,7 +257,11 @@ def main(argv=None) -> None:
     info = machine_info()
     info.update(jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__, backend=jax.default_backend(),
                 XLA_FLAGS=os.environ.get("XLA_FLAGS", ""), load_average_at_start=list(os.getloadavg()))
+    import numba
+
     from mfacjax.sim import montecarlo
+
+    info.update(numba=numba.__version__, numba_threads=numba.get_num_threads())
 
     if hasattr(montecarlo, "host_workers"):  # simulate may run a large batch from several host threads
         info["simulate_host_workers"] = montecarlo.host_workers()
@@ -223,23 +274,33 @@ def main(argv=None) -> None:
             # float32 first with x64 off, exactly as the study runs; then x64 for the float64 parts
             jax.config.update("jax_enable_x64", True)
             check = agreement()
-            print(f"# agreement float64, {check['B']} seeds x {check['K']} steps, noise on: max|dx| "
-                  f"{max(check['max_abs_diff_trajectory'].values()):.2e}, metrics max rel {check['max_rel_diff_metrics']:.2e} "
-                  f"({check['worst_metric']}), status equal {check['status_equal']}, k_fail equal {check['k_fail_equal']}", flush=True)
+            for name, c in (("NumPy", check), ("numba", check["numba"])):
+                print(f"# agreement {name} float64, {check['B']} seeds x {check['K']} steps, noise on: max|dx| "
+                      f"{max(c['max_abs_diff_trajectory'].values()):.2e}, metrics max rel {c['max_rel_diff_metrics']:.2e} "
+                      f"({c['worst_metric']}), status equal {c['status_equal']}, k_fail equal {c['k_fail_equal']}", flush=True)
         for B in batches if dtype == "float32" else f64:
             j = measure_jax(B, a.steps, dtype, a.repeats, anatomy=(B == batches[0] and dtype == "float32"))
             n = measure_numpy(B, nps.get(B, nps[batches[-1]]), dtype, a.numpy_repeats, a.numpy_budget)
-            row = {"jax": j, "numpy": n, "ratio_jax_over_numpy": j["seed_steps_per_s"] / n["seed_steps_per_s"]}
+            m = measure_numba(B, a.steps, dtype, a.repeats)
+            row = {"jax": j, "numpy": n, "numba": m, "ratio_jax_over_numpy": j["seed_steps_per_s"] / n["seed_steps_per_s"],
+                   "ratio_jax_over_numba": j["seed_steps_per_s"] / m["seed_steps_per_s"],
+                   "load_average": list(os.getloadavg())}
             rows[f"{dtype}/{B}"] = row
             print(f"{dtype} B={B:5d} JAX {j['seed_steps_per_s']:10.0f} seed-steps/s (first call {j['first_call_s']:.1f} s = "
                   f"lower {j['lower_s']:.1f} + compile {j['compile_s']:.1f} (cpu {j['compile_cpu_s']:.1f}) + run) | NumPy {n['seed_steps_per_s']:10.0f} "
-                  f"(K={n['K']}) | JAX/NumPy {row['ratio_jax_over_numpy']:7.1f}", flush=True)
+                  f"(K={n['K']}) | numba {m['seed_steps_per_s']:10.0f} ({m['threads']} threads) | JAX/NumPy "
+                  f"{row['ratio_jax_over_numpy']:6.2f} | JAX/numba {row['ratio_jax_over_numba']:5.2f} | load {row['load_average'][0]:.1f}",
+                  flush=True)
 
     targets = {}
     key = "float32/1024"
     if key in rows:
         ratio = rows[key]["ratio_jax_over_numpy"]
-        targets["jax_ge_50x_numpy_at_B_1024"] = {"met": ratio >= TARGET_RATIO, "value": ratio}
+        targets["jax_ge_50x_numpy_at_B_1024 (issue 9)"] = {"met": ratio >= TARGET_RATIO, "value": ratio}
+        targets["jax_ge_3x_numpy_at_B_1024 (issue 18)"] = {"met": ratio >= TARGET_NUMPY, "value": ratio}
+    big = {k: r["ratio_jax_over_numba"] for k, r in rows.items() if k.startswith("float32/") and int(k.split("/")[1]) >= 1024}
+    if big:
+        targets["jax_ge_1x_numba_all_cores_at_B_ge_1024 (issue 18)"] = {"met": min(big.values()) >= TARGET_NUMBA, "values": big}
     comp = {k: r["jax"]["compile_s"] for k, r in rows.items()}
     targets["compile_le_10s"] = {"met": all(v <= TARGET_COMPILE_S for v in comp.values()), "values": comp,
                                  "cpu_s": {k: r["jax"]["compile_cpu_s"] for k, r in rows.items()},
@@ -253,7 +314,9 @@ def main(argv=None) -> None:
                    "repeats": a.repeats, "numpy_repeats": a.numpy_repeats, "numpy_budget_s": a.numpy_budget,
                    "float64_batches": f64, "sample_time_s": 0.1, **vehicle_model(),
                    "path": "mfacjax.guidance.LV2_WAYPOINTS", "jax_driver": "mfacjax.sim.simulate, SaveAt(steps=False), default chunks",
-                   "numpy": "benchmarks/autopilot_numpy.py NumpyAutopilot, (B,) arrays, same params/ocean/sensor draws as JAX"},
+                   "numpy": "benchmarks/autopilot_numpy.py NumpyAutopilot, (B,) arrays, same params/ocean/sensor draws as JAX",
+                   "numba": "benchmarks/autopilot_numba.py NumbaAutopilot, prange over seeds, scalar float64, same params/ocean, "
+                            "draws its own sensor noise from the JAX loop's streams"},
         "machine": info,
         "versions": versions(),
         "agreement": check,

@@ -92,7 +92,7 @@ def main(argv=None):
         r = simulate(loop, lp, keys, xs, save=save)
         return jnp.stack(list(r.final.vehicle), -1), r.final.ocean
 
-    P = np.array([float(x) for x in pv], dtype=np.float64)
+    P = vn.vehicle_vector(pv)
     rows = []
     for B in [int(b) for b in a.batches.split(",")]:
         keys = jax.random.split(jax.random.key(0), B)

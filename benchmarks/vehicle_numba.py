@@ -148,55 +148,77 @@ def _rhs(P, x, cmd, fl, out, n_strips):
         out[12 + j] = min(max((c - x[12 + j]) / T, -rate), rate)
 
 
+def vehicle_vector(pv) -> np.ndarray:
+    """``P``: the scalar leaves of ``AUVParams`` as float64 in field order (a nested field, as
+    later model options may add, is NaN here: the port runs their defaults)."""
+    return np.array([float(np.asarray(getattr(pv, f))) if np.ndim(getattr(pv, f)) == 0 else np.nan
+                     for f in AUVParams._fields], dtype=np.float64)
+
+
+@nb.njit(cache=False, fastmath=False)
+def fluid_at(t, north, east, down, cn, ce, cd, wamp, wom, wk, wph, ch, sh, fl):
+    """NED fluid velocity and acceleration at the vehicle into ``fl`` (6,): current ``(cn, ce, cd)``
+    plus the waves ``Σ a_i ω_i e^{−k_i z} (cos θ_i, sin θ_i)``, ``θ_i = ω_i t − k_i (N ch + E sh) + ε_i``
+    (one seed's (N,) wave arrays; ``ch, sh`` = cos, sin of the wave heading)."""
+    z = max(down, 0.0)
+    uh = 0.0; wd = 0.0; ah = 0.0; ad = 0.0
+    for i in range(wamp.shape[0]):
+        thc = wom[i] * t - wk[i] * (north * ch + east * sh) + wph[i]
+        c, s = math.cos(thc), math.sin(thc)
+        dec = wamp[i] * math.exp(-wk[i] * z)
+        aw = dec * wom[i]; aw2 = aw * wom[i]
+        uh += aw * c; wd += aw * s; ah -= aw2 * s; ad += aw2 * c
+    fl[0] = cn + uh * ch; fl[1] = ce + uh * sh; fl[2] = cd + wd
+    fl[3] = ah * ch; fl[4] = ah * sh; fl[5] = ad
+
+
+@nb.njit(cache=False, fastmath=False)
+def sample_step(P, x, cmd, fl, n_sub, n_strips, exact_lags, wk):
+    """One sample period of one vehicle, in place on ``x`` (15,): ``n_sub`` RK4 sub-steps with
+    ``cmd`` (3,) and ``fl`` held; ``exact_lags``: the actuators solved exactly over each sub-step
+    (the body's stages see them at 0, h/2, h/2, h). ``wk``: a (7, 15) work array."""
+    h = P[I_sample_time] / n_sub
+    k1, k2, k3, k4, xt, ah_, af_ = wk[0], wk[1], wk[2], wk[3], wk[4], wk[5, :3], wk[6, :3]
+    for _ in range(n_sub):
+        if exact_lags:
+            for j in range(3):
+                lim = P[I_fin_max] if j < 2 else P[I_rpm_max]
+                T = P[I_fin_time_constant] if j < 2 else P[I_rpm_time_constant]
+                rate = P[I_fin_rate_max] if j < 2 else P[I_rpm_rate_max]
+                ah_[j] = _lag_exact(x[12 + j], cmd[j], lim, T, rate, 0.5 * h)
+                af_[j] = _lag_exact(x[12 + j], cmd[j], lim, T, rate, h)
+        _rhs(P, x, cmd, fl, k1, n_strips)
+        for j in range(15):
+            xt[j] = x[j] + 0.5 * h * k1[j]
+        if exact_lags:
+            xt[12:15] = ah_
+        _rhs(P, xt, cmd, fl, k2, n_strips)
+        for j in range(15):
+            xt[j] = x[j] + 0.5 * h * k2[j]
+        if exact_lags:
+            xt[12:15] = ah_
+        _rhs(P, xt, cmd, fl, k3, n_strips)
+        for j in range(15):
+            xt[j] = x[j] + h * k3[j]
+        if exact_lags:
+            xt[12:15] = af_
+        _rhs(P, xt, cmd, fl, k4, n_strips)
+        for j in range(15):
+            x[j] += h / 6.0 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j])
+        if exact_lags:
+            x[12:15] = af_
+
+
 @nb.njit(cache=False)
 def run_batch(P, X, cmd, cur, wamp, wom, wk, wph, whead, K, n_sub, n_strips, exact_lags=False):
-    """K samples for every row of X (in place). ``cur`` (B, 3) NED current; waves (B, N);
-    ``n_strips = 0``: the cross-flow integral in closed form; ``exact_lags``: the actuators solved
-    exactly over each sub-step (the body's stages see them at 0, h/2, h/2, h)."""
-    Bn = X.shape[0]
-    h = P[I_sample_time] / n_sub
-    k1 = np.empty(15); k2 = np.empty(15); k3 = np.empty(15); k4 = np.empty(15); xt = np.empty(15)
-    fl = np.empty(6); ah_ = np.empty(3); af_ = np.empty(3)
-    lims = np.array([P[I_fin_max], P[I_fin_max], P[I_rpm_max]])
-    Ts = np.array([P[I_fin_time_constant], P[I_fin_time_constant], P[I_rpm_time_constant]])
-    rates = np.array([P[I_fin_rate_max], P[I_fin_rate_max], P[I_rpm_rate_max]])
-    for b in range(Bn):
+    """K samples for every row of X (in place, one thread). ``cur`` (B, 3) NED current; waves
+    (B, N); ``n_strips = 0``: the cross-flow integral in closed form; ``exact_lags``: see
+    :func:`sample_step`."""
+    work = np.empty((7, 15)); fl = np.empty(6)
+    for b in range(X.shape[0]):
         x = X[b]
         ch, sh = math.cos(whead[b]), math.sin(whead[b])
         for kk in range(K):
-            t = kk * P[I_sample_time]
-            z = max(x[2], 0.0)
-            uh = 0.0; wd = 0.0; ah = 0.0; ad = 0.0
-            for i in range(wamp.shape[1]):
-                thc = wom[b, i] * t - wk[b, i] * (x[0] * ch + x[1] * sh) + wph[b, i]
-                c, s = math.cos(thc), math.sin(thc)
-                dec = wamp[b, i] * math.exp(-wk[b, i] * z)
-                aw = dec * wom[b, i]; aw2 = aw * wom[b, i]
-                uh += aw * c; wd += aw * s; ah -= aw2 * s; ad += aw2 * c
-            fl[0] = cur[b, 0] + uh * ch; fl[1] = cur[b, 1] + uh * sh; fl[2] = cur[b, 2] + wd
-            fl[3] = ah * ch; fl[4] = ah * sh; fl[5] = ad
-            for _ in range(n_sub):
-                if exact_lags:
-                    for j in range(3):
-                        ah_[j] = _lag_exact(x[12 + j], cmd[j], lims[j], Ts[j], rates[j], 0.5 * h)
-                        af_[j] = _lag_exact(x[12 + j], cmd[j], lims[j], Ts[j], rates[j], h)
-                _rhs(P, x, cmd, fl, k1, n_strips)
-                for j in range(15):
-                    xt[j] = x[j] + 0.5 * h * k1[j]
-                if exact_lags:
-                    xt[12:15] = ah_
-                _rhs(P, xt, cmd, fl, k2, n_strips)
-                for j in range(15):
-                    xt[j] = x[j] + 0.5 * h * k2[j]
-                if exact_lags:
-                    xt[12:15] = ah_
-                _rhs(P, xt, cmd, fl, k3, n_strips)
-                for j in range(15):
-                    xt[j] = x[j] + h * k3[j]
-                if exact_lags:
-                    xt[12:15] = af_
-                _rhs(P, xt, cmd, fl, k4, n_strips)
-                for j in range(15):
-                    x[j] += h / 6.0 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j])
-                if exact_lags:
-                    x[12:15] = af_
+            fluid_at(kk * P[I_sample_time], x[0], x[1], x[2], cur[b, 0], cur[b, 1], cur[b, 2], wamp[b], wom[b], wk[b],
+                     wph[b], ch, sh, fl)
+            sample_step(P, x, cmd, fl, n_sub, n_strips, exact_lags, work)
