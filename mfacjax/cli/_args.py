@@ -83,12 +83,31 @@ def check_out_dir(parser: argparse.ArgumentParser, out: str, option: str = "--ou
     return path
 
 
+class _PathFile(argparse.Action):
+    """``--path FILE``: the path file read and checked at parse time (a parser error naming the
+    file and the field); the :class:`mfacjax.guidance.Path` is stored on the namespace and kept on
+    the parser, where :func:`scenario_of` hands it to the scenario's factory (``path=``)."""
+
+    def __call__(self, parser, namespace, value, option_string=None):
+        from mfacjax.guidance.paths import read_path
+
+        try:
+            path = read_path(value)
+        except ValueError as exc:
+            parser.error(f"--path: {exc}")
+        setattr(namespace, self.dest, value)
+        parser.mfacjax_path = (value, path)
+
+
 def add_common(p: argparse.ArgumentParser, *, scenario: str | None, out: str = "results", set_help: str | None = None) -> None:
-    """The options every scenario command shares: ``--scenario`` (unless positional),
+    """The options every scenario command shares: ``--scenario`` (unless positional), ``--path``,
     ``--set``, ``--gains``, ``--dtype``, ``--out``, ``--no-plot`` (alias ``--no-figure``)."""
     if scenario is not None:
         p.add_argument("--scenario", default=scenario,
                        help=f"a registered scenario (default {scenario}) or package.module:factory (a scenario of your own)")
+    p.add_argument("--path", metavar="FILE", action=_PathFile, default=None,
+                   help='the path of a guidance scenario from a JSON file {"waypoints": [[N, E, D], ...], "turn_radius_m": r} '
+                        "(NED, m; r >= 0, 0 = sharp corners, r > 0 = legs joined by arcs of radius r); recorded in the results")
     p.add_argument("--set", action="append", default=[], metavar="[CONTROLLER:]PATH=VALUE", dest="settings",
                    help=set_help or "set one params leaf by its dotted path, e.g. heading.controller.lam=0.5 or "
                                     "sea.current_direction=1.0 (repeatable; CONTROLLER: limits it to one controller); "
@@ -101,12 +120,18 @@ def add_common(p: argparse.ArgumentParser, *, scenario: str | None, out: str = "
 
 
 def scenario_of(parser: argparse.ArgumentParser, name: str, **options: Any):
-    """The scenario ``name`` with factory ``options``, or a parser error naming it."""
+    """The scenario ``name`` with factory ``options`` (and ``path=FILE`` when ``--path`` was
+    given), or a parser error naming it."""
     from mfacjax import scenarios
 
+    given = getattr(parser, "mfacjax_path", None)
+    if given is not None:
+        options = dict(options, path=given[0])
     try:
         return scenarios.get(name, **options)
     except TypeError as exc:
+        if given is not None and "path" in str(exc):
+            parser.error(f"--path: scenario {name!r} follows no path (its factory takes no path=)")
         parser.error(f"scenario {name!r} does not take that option ({exc})")
     except ValueError as exc:
         parser.error(str(exc))

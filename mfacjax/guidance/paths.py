@@ -201,6 +201,12 @@ class Path:
         return float(el["s0"][-1] + el["length"][-1])
 
     @property
+    def length_3d(self) -> float:
+        """Total 3-D length [m] (depth is linear in the arc length on every element)."""
+        el = self.elements()
+        return float(np.sum(np.hypot(el["length"], el["end"][:, 2] - el["start"][:, 2])))
+
+    @property
     def max_curvature(self) -> float:
         """Largest curvature of the path [1/m]: 0 without a corner, 1/r with fillets, inf with a
         sharp corner (r = 0)."""
@@ -208,6 +214,13 @@ class Path:
         if not np.any(corner):
             return 0.0
         return math.inf if self.turn_radius_m == 0.0 else 1.0 / self.turn_radius_m
+
+    def point(self, s: float) -> np.ndarray:
+        """The NED point [m] at horizontal arc length ``s`` along the path (clipped to the path)."""
+        el = self.elements()
+        s = min(max(float(s), 0.0), self.length)
+        e = int(np.clip(np.searchsorted(el["s0"], s, side="right") - 1, 0, el["s0"].shape[0] - 1))
+        return point_at(el, e, s - el["s0"][e])
 
     def polyline(self, step_m: float = 2.0) -> np.ndarray:
         """Points ``(P, 3)`` along the path about every ``step_m`` metres of arc length (figures)."""

@@ -5,23 +5,35 @@ waves (modified Pierson–Moskowitz, H_s 0.5 m, T_p 3.5 s), sensor noise, the wa
 :data:`mfacjax.guidance.LV2_WAYPOINTS` at T = 0.1 s over K = 4200 samples (420 s). The four
 attitude controllers share the guidance, the rate loops, the vehicle and the ocean, so the
 comparison isolates the attitude controller.
+
+Two paths through the same waypoints (same working depth, dive leg and ocean): the sharp polygon
+(``turn_radius_m = 0``, three 90° corners a vehicle limited to 2°/s cannot fly: the stress
+variant) and the feasible path (``turn_radius_m =`` :data:`FEASIBLE_RADIUS_M` = 50 m: straight
+legs joined by arcs of curvature ≤ 0.75 r_lim/U, :func:`mfacjax.guidance.feasible_radius`).
+``lv2(turn_radius_m=50)`` or ``lv2(path=FILE)`` (``--path FILE`` on the command line) selects
+one; :data:`DEFAULT_TURN_RADIUS_M` is the default's.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 import numpy as np
 
 from mfacjax.base import Status
-from mfacjax.guidance import LV2_WAYPOINTS, path_length, waypoints
+from mfacjax.guidance import LV2_WAYPOINTS, Path, as_path, path_length
 from mfacjax.ocean import Ocean
 from mfacjax.scenarios import register
 from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
 from mfacjax.scenarios.lv2_controllers import CONTROLLER_TABLE, build_autopilot, default_gains
 
 SAMPLE_TIME = 0.1
+#: turn radius [m] of the feasible Lv.2 path (T-SEA I at 2°/s and 1.29 m/s needs ≥ 49.3 m)
+FEASIBLE_RADIUS_M = 50.0
+#: turn radius [m] of the default ``lv2`` path: 0 = the sharp polygon (set FEASIBLE_RADIUS_M for the feasible path)
+DEFAULT_TURN_RADIUS_M = 0.0
 
 #: reported metrics: key → (loop metric, scale, unit, definition)
 METRICS = (
@@ -40,7 +52,7 @@ METRICS = (
 def _controller(spec: Any) -> ControllerSpec:
     def build(sc: Scenario, dt: Any, variant: str | None, steps: int):
         loop = build_autopilot(spec.name)
-        return loop, loop.params(waypoints(sc.waypoints), sample_time=sc.sample_time, dtype=dt)
+        return loop, loop.params(as_path(sc.waypoints), sample_time=sc.sample_time, dtype=dt)
 
     # the gains mfacjax tune --controller NAME tunes: a PID's own (kp, ki, kd of both loops), else
     # the scenario's MFAC/observer paths that the controller has (TuningDefaults.gains)
@@ -79,10 +91,29 @@ def _harsh(params: Any, dt: Any) -> Any:
     return dict(params, ocean=_like(params["ocean"], harsh))
 
 
-def lv2(*, steps: int = 4200, path: tuple | None = None) -> Scenario:
-    """The Lv.2 mission (see the module docstring); ``steps`` at T = 0.1 s, ``path`` the waypoints
-    (north, east, down) [m]."""
-    wp = tuple(tuple(float(c) for c in p) for p in (LV2_WAYPOINTS if path is None else path))
+def mission_path(path: Any = None, turn_radius_m: float | None = None) -> Path:
+    """The path of the mission: ``path`` — ``None`` (the Lv.2 waypoints with
+    :data:`DEFAULT_TURN_RADIUS_M`), waypoints ``(M, 3)`` (sharp corners), a path file
+    (``{"waypoints": …, "turn_radius_m": r}``) or a :class:`~mfacjax.guidance.Path`;
+    ``turn_radius_m`` [m], when given, replaces its turn radius."""
+    if path is None:
+        return as_path(LV2_WAYPOINTS, DEFAULT_TURN_RADIUS_M if turn_radius_m is None else turn_radius_m)
+    return as_path(path, turn_radius_m)
+
+
+def _path_record(path: Path, source: Any) -> tuple:
+    """What the results record of the path: waypoints, turn radius, lengths, the file it came from."""
+    r = path.turn_radius_m
+    length3d = path_length(np.asarray(path)) if r == 0.0 else path.length_3d
+    out = (("waypoints_ned_m", [list(p) for p in path]), ("turn_radius_m", r), ("path_length_m", length3d),
+           ("path_arc_length_m", path.length))
+    return out + ((("path_file", str(source)),) if isinstance(source, (str, os.PathLike)) else ())
+
+
+def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = None) -> Scenario:
+    """The Lv.2 mission (see the module docstring); ``steps`` at T = 0.1 s; ``path`` and
+    ``turn_radius_m`` as in :func:`mission_path` (``ValueError`` naming the field on a bad one)."""
+    wp = mission_path(path, turn_radius_m)
     tuning = TuningDefaults(
         gains=("heading.controller.lam", "heading.controller.rho", "heading.observer.omega0",
                "pitch.controller.lam", "pitch.controller.rho", "pitch.observer.omega0"),
@@ -97,7 +128,7 @@ def lv2(*, steps: int = 4200, path: tuple | None = None) -> Scenario:
                 ("sea.current_direction", "current direction (towards, from north) [rad]")),
     )
     record = (
-        ("vehicle", "tsea1"), ("waypoints_ned_m", [list(p) for p in wp]), ("path_length_m", path_length(np.asarray(wp))),
+        ("vehicle", "tsea1"), *_path_record(wp, path),
         ("ocean", {"current_speed_mps": 0.2, "current_direction": "uniform per seed, kept over trials",
                    "waves": "modified PM, Hs 0.5 m, Tp 3.5 s, new phases per trial",
                    "sensor_noise": "position 0.5 m, depth 0.05 m, attitude 0.2 deg, rates 0.1 deg/s, DVL 0.01 m/s"}),
