@@ -112,7 +112,7 @@ def corners(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figu
     return fig
 
 
-def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, metric: str) -> Figure:
+def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, metric: str, unit: str = "") -> Figure:
     """C3: per-trial curves (mean and 95 % t-interval over the keys valid in every trial) of every
     arm, and the paired differences last trial − first trial of the first arm."""
     names = list(labels)
@@ -131,7 +131,7 @@ def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, met
     ax1.legend(fontsize=7)
     ax1.grid(alpha=0.3)
     per, ok = np.asarray(arrays[f"per_trial_{names[0]}"]), np.asarray(arrays[f"valid_{names[0]}"], bool)
-    paired_panel(ax2, per[:, -1], per[:, 0], ok, label=f"{labels[names[0]]}: {metric}, trial {per.shape[1]} − trial 1")
+    paired_panel(ax2, per[:, -1], per[:, 0], ok, label=f"{labels[names[0]]}: {metric}, trial {per.shape[1]} − trial 1", unit=unit)
     fig.suptitle("C3: learning over repeated trials; paired per held-out seed")
     fig.tight_layout()
     return fig

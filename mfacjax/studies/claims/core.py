@@ -40,6 +40,10 @@ class Sizes:
     budget_s: float = 30.0        # wall-clock seconds per tuning method (after compilation)
     methods: tuple[str, ...] = ("gradient", "random", "cmaes")
     tune_horizon: int | None = None  # steps of the AUV tuning rollouts (None: the scenario's tuning horizon)
+    #: E-A arms ``controller/learning`` (``learning`` of :data:`mfacjax.learning.LEARNINGS`, ``+redrawn``: the
+    #: current redrawn every trial); the first is claim C3's
+    learning_arms: tuple[str, ...] = ("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc",
+                                      "ieso_ffdl/mfailc", "ieso_ffdl/ilc+redrawn", "pid/none", "pid/ilc")
 
     def __post_init__(self) -> None:
         for f in ("train", "validation", "held_out", "trials", "budget"):
@@ -49,7 +53,8 @@ class Sizes:
 
 
 #: ``mfacjax claims --quick``
-QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=5.0, methods=("random", "cmaes"), tune_horizon=600)
+QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=3.0, methods=("random", "cmaes"), tune_horizon=600,
+              learning_arms=("ieso_ffdl/ieso", "ieso_ffdl/ilc", "pid/ilc"))
 #: ``mfacjax claims`` (R11's minimum seed counts)
 FULL = Sizes()
 
