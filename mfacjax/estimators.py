@@ -35,19 +35,26 @@ class PGParams(NamedTuple):
     eps:  reset threshold ε > 0, shape ().
     phi1: initial / reset PG φ̂(1), a tuple of L scalars (``phi1_vec``: shape (L,)); its pivot is
           non-zero.
+    scale: nominal scales ``s_i > 0`` of the elements of ``ΔH`` (units of each element), a tuple
+          of L scalars, or ``()`` (the default): no normalisation, the estimator of the paper. With
+          scales the estimator runs on the normalised increments ``ΔH_i / s_i`` (:func:`projection_update`),
+          so that ``μ`` compares with ``‖ΔH / s‖² ≈ 1`` instead of the raw ``‖ΔH‖²`` (≈ 1e-5 on the
+          AUV at 10 Hz, where ``μ = 1`` freezes the PG).
     """
 
     eta: Array
     mu: Array
     eps: Array
     phi1: Vec
+    scale: Vec = ()
 
     @property
     def phi1_vec(self) -> Array:
         return stack(self.phi1)
 
     def constraints(self) -> dict[str, C.Interval]:
-        return {"eta": C.unit(), "mu": C.positive(), "eps": C.positive()}
+        out = {"eta": C.unit(), "mu": C.positive(), "eps": C.positive()}
+        return {**out, "scale": C.positive()} if len(self.scale) else out
 
 
 def unstack(x: Array | Sequence[Array]) -> tuple[Array, ...]:
@@ -83,9 +90,10 @@ def fold_sum(terms: Iterable[Array], like: Array | None = None) -> Array:
     return s
 
 
-def pg_params(eta, mu, eps, phi1, *, pivot: int, dtype=None) -> PGParams:
+def pg_params(eta, mu, eps, phi1, *, pivot: int, scale=None, dtype=None) -> PGParams:
     """Validated :class:`PGParams`; ``phi1`` of shape (L,) or a sequence of L numbers; ``pivot``
-    is the 0-based index of ``φ_p`` (= ``Ly``)."""
+    is the 0-based index of ``φ_p`` (= ``Ly``); ``scale`` ``None`` (no normalisation) or L
+    nominal scales ``s_i > 0`` of ``ΔH`` (``ValueError`` otherwise)."""
     phi1 = jnp.asarray(phi1, dtype=float_dtype(dtype))
     if phi1.ndim != 1 or not (0 <= pivot < phi1.shape[0]):
         raise ValueError(f"phi1 must be a vector of length L > pivot index {pivot}, got shape {phi1.shape}")
@@ -97,11 +105,18 @@ def pg_params(eta, mu, eps, phi1, *, pivot: int, dtype=None) -> PGParams:
     if pivot_value is not None and pivot_value == 0.0:
         raise ValueError(f"phi1 pivot element phi1[{pivot}] must be non-zero (in (-inf, 0) or (0, inf)), got 0")
     dt = phi1.dtype
+    sc: Vec = ()
+    if scale is not None:
+        scale = jnp.broadcast_to(jnp.asarray(scale, dtype=dt), phi1.shape) if jnp.ndim(scale) == 0 else jnp.asarray(scale, dtype=dt)
+        if scale.shape != phi1.shape:
+            raise ValueError(f"scale must be a scalar or have length L = {phi1.shape[0]}, got shape {scale.shape}")
+        sc = unstack(scale)
     p = PGParams(
         eta=jnp.asarray(eta, dtype=dt),
         mu=jnp.asarray(mu, dtype=dt),
         eps=jnp.asarray(eps, dtype=dt),
         phi1=unstack(phi1),
+        scale=sc,
     )
     return C.validate(p)
 
@@ -112,6 +127,15 @@ def projection_update(params: PGParams, phi_prev: Vec, dH_prev: Vec, dy: Array, 
         φ̂(k) = φ̂(k−1) + η ΔH(k−1) [Δy(k) − φ̂(k−1)ᵀ ΔH(k−1) − d̂(k−1)] / (μ + ‖ΔH(k−1)‖²)
 
     Reset to ``φ̂(1)`` if ``‖φ̂(k)‖ ≤ ε`` or ``‖ΔH(k−1)‖ ≤ ε`` or ``sign(φ̂_p(k)) ≠ sign(φ̂_p(1))``.
+
+    With nominal scales ``s`` (``params.scale``, L elements) the same update runs on the
+    normalised increments ``h_i = ΔH_i(k−1) / s_i`` and the normalised PG ``φ̃_i = φ̂_i s_i / s_y``
+    (any output scale ``s_y``: it cancels); back in the raw PG this reads
+
+        φ̂_i(k) = φ̂_i(k−1) + η (h_i / s_i) [Δy(k) − φ̂(k−1)ᵀ ΔH(k−1) − d̂(k−1)] / (μ + ‖h‖²)
+
+    and the reset tests ``‖h‖ ≤ ε``. Without scales (``()``) ``h = ΔH`` and the code path is the
+    paper's estimator, bit for bit.
 
     Args:
       params: estimator gains.
@@ -124,10 +148,13 @@ def projection_update(params: PGParams, phi_prev: Vec, dH_prev: Vec, dy: Array, 
     Returns:
       ``φ̂(k)``, L scalars.
     """
-    h2 = fold_sum(h * h for h in dH_prev)
+    scaled = len(params.scale) > 0
+    hn = [h / s for h, s in zip(dH_prev, params.scale)] if scaled else list(dH_prev)
+    h2 = fold_sum(h * h for h in hn)
     innovation = dy - fold_sum(f * h for f, h in zip(phi_prev, dH_prev)) - dhat_prev
     gain = params.eta * innovation / (params.mu + h2)
-    phi = [f + gain * h for f, h in zip(phi_prev, dH_prev)]
+    step = [h / s for h, s in zip(hn, params.scale)] if scaled else hn
+    phi = [f + gain * h for f, h in zip(phi_prev, step)]
     # Norms are compared squared: the gradient of ‖x‖ is undefined at x = 0 (and ΔH(−1) = 0 at
     # start-up), whereas ‖x‖² is smooth there and the comparison is equivalent.
     eps2 = params.eps * params.eps

@@ -120,3 +120,57 @@ def sliding_variance(e: Array, window: int) -> Array:
     # (E[e²] − E[e]²) loses all digits in float32 once the error has settled.
     idx = jnp.arange(e.shape[-1] - window + 1)[:, None] + jnp.arange(window)[None, :]
     return jnp.var(e[..., idx], axis=-1)
+
+
+# ----------------------------------------------------------------------------- adaptation and observer diagnostics
+#: Below this PG motion a controller's gains did not adapt over the run (see :func:`fixed_gain`).
+FIXED_GAIN_THRESHOLD = 0.02
+#: The label every table prints beside a controller whose PG did not move.
+FIXED_GAIN_LABEL = "fixed-gain"
+
+
+def pg_deviation(phi: Array, phi1: Array) -> Array:
+    """Relative PG deviation of one sample: ``max_i |φ̂_i − φ̂_i(1)| / |φ̂_i(1)|`` over the elements
+    with ``φ̂_i(1) ≠ 0`` (shapes (..., L); 0 for ``L = 0``, i.e. a controller without data model).
+
+    The running maximum of it over a run is the run's ``pg_motion``."""
+    phi, phi1 = jnp.asarray(phi), jnp.asarray(phi1)
+    if phi.shape[-1] == 0:
+        return jnp.zeros(phi.shape[:-1], phi.dtype)
+    nz = phi1 != 0
+    rel = jnp.abs(phi - phi1) / jnp.where(nz, jnp.abs(phi1), 1.0)
+    return jnp.max(jnp.where(nz, rel, 0.0), axis=-1)
+
+
+def fixed_gain(pg_motion: float | Array, threshold: float = FIXED_GAIN_THRESHOLD) -> bool:
+    """Whether a controller is *fixed-gain*: its PG moved less than ``threshold`` (relative, 2 %
+    by default) over the run, ``pg_motion = max_k max_i |φ̂_i(k) − φ̂_i(1)| / |φ̂_i(1)|``.
+
+    A NaN ``pg_motion`` (no valid sample) is not labelled. A controller without data model has
+    ``pg_motion = 0`` and is fixed-gain by construction."""
+    x = float(pg_motion)
+    return bool(x < threshold)
+
+
+def gain_label(pg_motion: float | Array, threshold: float = FIXED_GAIN_THRESHOLD) -> str:
+    """:data:`FIXED_GAIN_LABEL` when :func:`fixed_gain`, else ``""`` (for a table's column)."""
+    return FIXED_GAIN_LABEL if fixed_gain(pg_motion, threshold) else ""
+
+
+def observer_score(d_hat: Array, r: Array, valid: Array | None = None) -> dict[str, Array]:
+    """Score of a disturbance estimate ``d̂(k)`` against the true data-model residual ``r(k)``
+    (same units, shapes (..., K), reduced over the last axis, over the ``valid`` samples):
+
+        corr = Σ(d̂ − d̂̄)(r − r̄) / sqrt(Σ(d̂ − d̂̄)² Σ(r − r̄)²)      (Pearson, 1 for d̂ = r)
+        rel_error = ‖d̂ − r‖ / ‖r‖                                 (0 for d̂ = r, 1 for d̂ = 0)
+
+    An estimate that is only noise has ``corr ≈ 0`` and ``rel_error ≥ 1``. NaN when a signal is
+    constant (no correlation defined) or ``r = 0``."""
+    d_hat, r = jnp.asarray(d_hat), jnp.asarray(r)
+    w = jnp.ones(r.shape, r.dtype) if valid is None else jnp.broadcast_to(jnp.asarray(valid), r.shape).astype(r.dtype)
+    n = jnp.sum(w, axis=-1, keepdims=True)
+    dc = (d_hat - jnp.sum(w * d_hat, axis=-1, keepdims=True) / n) * w
+    rc = (r - jnp.sum(w * r, axis=-1, keepdims=True) / n) * w
+    corr = jnp.sum(dc * rc, axis=-1) / jnp.sqrt(jnp.sum(dc * dc, axis=-1) * jnp.sum(rc * rc, axis=-1))
+    rel = jnp.sqrt(jnp.sum(w * (d_hat - r) ** 2, axis=-1) / jnp.sum(w * r * r, axis=-1))
+    return {"corr": corr, "rel_error": rel}

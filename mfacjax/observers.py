@@ -1,4 +1,4 @@
-"""Extended state observers on the data model: the IESO of the paper and a classic linear ESO.
+"""Extended state observers: the IESO of the paper, the CFDL-model ESO and Gao's classic ESO.
 
 docs/equations.md §4, paper (3.6)–(3.7). The observer tracks the output and the disturbance *rate*
 ``f = d/T`` [units of y per second]:
@@ -13,8 +13,16 @@ The model increment ``m(k)`` is what distinguishes the two observers (a static c
 * ``model="pg"`` — the data-driven IESO: ``m(k) = φ̂(k)ᵀ ΔH(k)``, the MFAC data model with the
   pseudo-gradient of the controller it serves. Used with the trial-to-trial feedforward ``f_ff``
   (:func:`mfacjax.sim.run_trials` with the loop's learner, learning gain ``γ``).
-* ``model="nominal"`` — the classic linear ESO (Gao): ``m(k) = b0 Δu(k)`` with a fixed nominal
-  input gain ``b0``, no PG, and (in the studies) no trial axis (``γ = 0``).
+* ``model="nominal"`` — the **CFDL-model ESO** (:func:`cfdl_model_eso`): ``m(k) = b0 Δu(k)``,
+  the compact-form data model ``Δy(k+1) = b0 Δu(k)`` with a fixed ``b0``, no PG, and (in the
+  studies) no trial axis (``γ = 0``). Not Gao's ESO: on an integrating channel (``y = ψ``,
+  ``u = r``) its model misses the ``T u(k−1)`` part of ``Δy(k+1)``, which then appears as
+  "disturbance" (≈ 94 % of the commanded rate on the AUV heading loop).
+* ``model="gao"`` — **Gao's ESO for an integrating channel** (:func:`gao_eso`):
+  ``m(k) = T b0 u(k)``, i.e. ``ŷ(k+1) = ŷ(k) + T (b0 u(k) + f̂(k)) + T β1 e(k)``,
+  ``f̂(k+1) = f̂(k) + T β2 e(k)``; the channel applies ``u = u0 − f̂ / b0`` (``κ = 1`` of
+  :class:`~mfacjax.loops.channel.Channel`). ``b0 = 1`` for (ψ, r): the rate command integrates
+  to the heading. It needs the applied input ``u(k)`` (:class:`ObserverInputs` ``u``).
 
 Gains (static ``gains``): ``"bandwidth"`` (default) ``β1 = 2ω0, β2 = ω0²`` puts both poles of the
 error dynamics at ``z = 1 − Tω0`` (stable for ``0 < Tω0 < 2``); ``"paper"`` is the paper's literal
@@ -41,7 +49,9 @@ from mfacjax import constraints as C
 from mfacjax._validate import _concrete, check_interval, float_dtype
 from mfacjax.angles import wrap_pi
 
-MODELS = ("pg", "nominal")
+MODELS = ("pg", "nominal", "gao")
+#: display name of each model
+MODEL_NAMES = {"pg": "IESO", "nominal": "CFDL-model ESO", "gao": "Gao ESO"}
 GAINS = ("bandwidth", "paper")
 LIMITERS = ("rate", "magnitude")
 
@@ -101,12 +111,13 @@ class ObserverState(NamedTuple):
 
 class ObserverInputs(NamedTuple):
     """At step ``k``: measured ``y(k)``, PG model increment ``φ̂(k)ᵀΔH(k)``, applied ``Δu(k)``,
-    feedforward ``f_ff(k)``; each shape ()."""
+    feedforward ``f_ff(k)``, applied ``u(k)`` (needed by ``model="gao"`` only); each shape ()."""
 
     y: Array
     pg_increment: Array
     du: Array
     f_ff: Array
+    u: Array | None = None
 
 
 class ObserverOutputs(NamedTuple):
@@ -149,7 +160,18 @@ class ESO:
 
     @property
     def name(self) -> str:
-        return "IESO" if self.model == "pg" else "ESO"
+        return MODEL_NAMES[self.model]
+
+    def input_gain(self, params: ObserverParams, phi_p: Array | None) -> Array:
+        """The one-step gain ``g`` of ``u(k)`` on ``y(k+1)`` in this observer's model, by which a
+        channel divides ``d̂`` to cancel it (``u = u0 − κ d̂ / g``): ``φ̂_p(k)`` for ``"pg"`` (its
+        controller's pivot PG), ``b0`` for ``"nominal"``, ``T b0`` for ``"gao"`` (so that
+        ``d̂ / g = f̂ / b0``)."""
+        if self.model == "pg":
+            if phi_p is None:
+                raise ValueError("model='pg' needs the controller's pivot PG phi_p")
+            return phi_p
+        return params.b0 if self.model == "nominal" else params.T * params.b0
 
     def params(
         self,
@@ -195,7 +217,14 @@ class ESO:
         e = inputs.y - y_hat
         if self.wrap_angle:
             e = wrap_pi(e)
-        m = inputs.pg_increment if self.model == "pg" else params.b0 * inputs.du
+        if self.model == "pg":
+            m = inputs.pg_increment
+        elif self.model == "nominal":
+            m = params.b0 * inputs.du
+        else:
+            if inputs.u is None:
+                raise ValueError("observer model='gao' needs the applied input u(k) (ObserverInputs.u)")
+            m = T * params.b0 * inputs.u
         y_hat_next = y_hat + m + T * (inputs.f_ff + f_hat) + T * b1 * e
         if self.wrap_angle:
             y_hat_next = wrap_pi(y_hat_next)
@@ -212,9 +241,19 @@ def ieso(**kwargs) -> ESO:
     return ESO(model="pg", **kwargs)
 
 
-def linear_eso(**kwargs) -> ESO:
-    """Classic linear ESO with a nominal input gain ``b0`` (``model="nominal"``)."""
+def cfdl_model_eso(**kwargs) -> ESO:
+    """The CFDL-model ESO: a fixed compact-form data model ``Δy(k+1) = b0 Δu(k)`` (``model="nominal"``)."""
     return ESO(model="nominal", **kwargs)
+
+
+#: Former name of :func:`cfdl_model_eso` (kept for one release; it is not Gao's ESO, see :func:`gao_eso`).
+linear_eso = cfdl_model_eso
+
+
+def gao_eso(**kwargs) -> ESO:
+    """Gao's linear ESO for an integrating channel ``y(k+1) = y(k) + T (b0 u(k) + f(k))``
+    (``model="gao"``; the classic ESO baseline, ``b0 = 1`` for heading with a rate command)."""
+    return ESO(model="gao", **kwargs)
 
 
 def ilc_lead(T: float, omega0: float) -> int:

@@ -308,3 +308,55 @@ def test_wrap_angle_wraps_error_and_delta_y():
     assert abs(float(out.phi[0]) - phi) < 1e-14
     assert abs(float(out.u) - u) < 1e-14
     assert abs(float(out.dH[0]) - u) < 1e-14
+
+
+# ----------------------------------------------------------------------------- PID with setpoint weight b (R11)
+def _closed_loop_u(ctrl, p, K=200, wrap=False):
+    """``u(0…K−1)`` of ``ctrl`` on the integrator ``y(k+1) = y(k) + 0.1 u(k) + 0.002`` tracking a
+    sum of sines (y(0) = 0)."""
+    from mfacjax.controllers.base import ControllerInputs
+
+    k = jnp.arange(K, dtype=jnp.float64)
+    ref = 0.5 * jnp.sin(k / 15.0) + 0.2 * jnp.cos(k / 7.0)
+
+    def body(c, r):
+        s, y = c
+        s, o = ctrl.step(p, s, ControllerInputs(y, r, jnp.zeros(())))
+        return (s, y + 0.1 * o.u + 0.002), o.u
+
+    return np.asarray(jax.lax.scan(body, (ctrl.init(p), jnp.zeros(())), ref)[1])
+
+
+def test_pid_setpoint_weight_one_is_todays_pid_bit_for_bit():
+    from mfacjax.controllers import PID
+
+    for wrap in (False, True):
+        pid = PID(wrap_angle=wrap)
+        base = pid.params(kp=0.8, ki=0.3, kd=0.05, T=0.1, tf=0.2, u_min=-2.0, u_max=2.0)
+        assert base.b is None
+        one = pid.params(kp=0.8, ki=0.3, kd=0.05, T=0.1, tf=0.2, u_min=-2.0, u_max=2.0, b=1.0)
+        a, b = _closed_loop_u(pid, base), _closed_loop_u(pid, one)
+        assert np.array_equal(a, b)
+        half = _closed_loop_u(pid, pid.params(kp=0.8, ki=0.3, kd=0.05, T=0.1, tf=0.2, u_min=-2.0, u_max=2.0, b=0.5))
+        assert np.max(np.abs(half - a)) > 1e-3  # b acts
+
+
+def test_pid_setpoint_weight_zero_is_the_frozen_ffdl11_law():
+    """b = 0, ``K_p = φ_2 ρ_1 φ_1/(λ + φ_2²)``, ``K_i T = φ_2 ρ_2/(λ + φ_2²)`` is FFDL(1, 1)-MFAC with
+    its PG frozen at φ = (φ_1, φ_2) (μ huge: the projection step is ~1e-30)."""
+    from mfacjax.controllers import PID
+
+    phi, lam, rho, T = (0.9, 0.1), 0.2, (0.7, 0.4), 0.1
+    den = lam + phi[1] ** 2
+    mfac = ffdl(1, 1)
+    pm = mfac.params(lam=lam, rho=rho, mu=1e30, eta=1.0, eps=1e-300, phi1=jnp.asarray(phi))
+    pid = PID()
+    pp = pid.params(kp=phi[1] * rho[0] * phi[0] / den, ki=phi[1] * rho[1] / den / T, T=T, b=0.0)
+    np.testing.assert_allclose(_closed_loop_u(pid, pp), _closed_loop_u(mfac, pm), rtol=1e-10, atol=1e-12)
+
+
+def test_pid_setpoint_weight_validated():
+    from mfacjax.controllers import PID
+
+    with pytest.raises(ValueError, match=r"b must lie in \[0, 1\]"):
+        PID().params(b=1.5)

@@ -185,3 +185,39 @@ def test_reset_rule_has_finite_gradient_at_zero_delta_H():
 def test_pg_params_rejects_bad_mu(bad):
     with pytest.raises(ValueError, match="mu"):
         pg_params(eta=1.0, mu=bad, eps=1e-5, phi1=[1.0], pivot=0)
+
+
+# ----------------------------------------------------------------------------- R4: nominal scales of ΔH
+def test_scales_of_one_are_bit_identical_to_the_paper_estimator():
+    """``scale = (1, …, 1)`` runs the normalised code path and must give the paper's estimator
+    bit for bit (and ``()``, the default, is that estimator: no leaf is added)."""
+    rng = np.random.default_rng(3)
+    raw = pg_params(eta=0.7, mu=0.4, eps=1e-5, phi1=[0.3, 1.0, 0.2], pivot=1)
+    ones = pg_params(eta=0.7, mu=0.4, eps=1e-5, phi1=[0.3, 1.0, 0.2], pivot=1, scale=1.0)
+    assert raw.scale == () and len(ones.scale) == 3
+    for _ in range(20):
+        phi, dH = rng.normal(size=3), rng.normal(size=3) * 0.3
+        dy, dhat = rng.normal(), 0.1 * rng.normal()
+        a, b = _pu(raw, phi, dH, dy, dhat, 1), _pu(ones, phi, dH, dy, dhat, 1)
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_scaled_estimator_is_the_projection_on_normalised_increments():
+    """With scales ``s`` the update equals the paper's projection run on ``h = ΔH/s`` for the
+    normalised PG ``φ̃ = φ̂ s`` (output scale 1), mapped back (docs/equations.md §2.1)."""
+    s = np.array([0.05, 0.035])
+    p = pg_params(eta=0.5, mu=1.0, eps=1e-5, phi1=[1.0, 0.1], pivot=1, scale=s)
+    phi, dH, dy, dhat = np.array([0.9, 0.12]), np.array([0.004, -0.002]), 0.003, 1e-4
+    got = np.asarray(_pu(p, phi, dH, dy, dhat, 1), float)
+    tilde = _hand_projection(list(phi * s), list(dH / s), dy, dhat, 0.5, 1.0)
+    np.testing.assert_allclose(got, np.asarray(tilde) / s, rtol=1e-5)
+    # the raw estimator with μ = 1 barely moves on such increments; the scaled one moves
+    raw = np.asarray(_pu(pg_params(eta=0.5, mu=1.0, eps=1e-5, phi1=[1.0, 0.1], pivot=1), phi, dH, dy, dhat, 1), float)
+    assert np.max(np.abs(raw - phi) / np.abs(phi)) < 1e-4 < np.max(np.abs(got - phi) / np.abs(phi))
+
+
+def test_scale_validated():
+    with pytest.raises(ValueError, match="scale"):
+        pg_params(eta=1.0, mu=1.0, eps=1e-5, phi1=[1.0, 0.1], pivot=1, scale=[1.0, 0.0])
+    with pytest.raises(ValueError, match="scale must be a scalar or have length L = 2"):
+        pg_params(eta=1.0, mu=1.0, eps=1e-5, phi1=[1.0, 0.1], pivot=1, scale=[1.0, 1.0, 1.0])

@@ -668,3 +668,92 @@ def test_closed_loop_step_order_by_hand():
         y_prev, y, u_prev, dhat_prev, yh, fh = y, y_next, u, dhat, yh_next, fh_next
     # the saturation changes the prediction: the test distinguishes applied from raw Δu
     assert min(saturated_diffs) > 1e-3, saturated_diffs
+
+
+# =============================================================================== Gao's ESO and the CFDL-model ESO (R6)
+def _gao_run(w0: float, T: float, d: float, K: int, b0_true: float = 1.0):
+    """Gao's ESO (b0 = 1) on the integrator ``y(k+1) = y(k) + T (b0_true u(k) + d)``, u a sine."""
+    from mfacjax.observers import gao_eso
+
+    obs = gao_eso()
+    p = obs.params(omega0=w0, T=T, b0=1.0)
+    u = 0.3 * np.sin(np.arange(K) / 13.0)
+
+    def body(c, uk):
+        s, y = c
+        s, o = obs.step(p, s, ObserverInputs(y=y, pg_increment=jnp.zeros(()), du=jnp.zeros(()), f_ff=jnp.zeros(()), u=uk))
+        return (s, y + T * (b0_true * uk + d)), o.f_hat
+
+    return np.asarray(jax.lax.scan(body, (obs.init(p, 0.0), jnp.zeros(())), jnp.asarray(u))[1])
+
+
+@pytest.mark.parametrize("T,w0", [(0.1, 0.5), (0.1, 2.0), (1.0, 0.5)])
+def test_gao_eso_estimates_a_constant_input_disturbance(T, w0):
+    """f̂ → d within 1 % of d after ``10/(Tω0)`` samples (the double pole at 1 − Tω0, as for the
+    IESO above); the input u(k) itself is not mistaken for disturbance (model ``T b0 u``)."""
+    d = 0.04
+    n = math.ceil(10.0 / (T * w0))
+    f = _gao_run(w0, T, d, 2 * n)
+    assert np.all(np.abs(f[n:] - d) < 0.01 * d), np.max(np.abs(f[n:] - d))
+    # a model input gain off by 20 %: the unmodelled 0.2 u(k) appears in f̂ (so the test can fail)
+    f_bad = _gao_run(w0, T, d, 2 * n, b0_true=1.2)
+    assert np.max(np.abs(f_bad[n:] - d)) > 0.1 * d
+
+
+def test_cfdl_model_eso_keeps_its_name_and_the_old_alias():
+    from mfacjax.observers import cfdl_model_eso, gao_eso, linear_eso
+
+    assert linear_eso is cfdl_model_eso and cfdl_model_eso() == ESO(model="nominal")
+    assert cfdl_model_eso().name == "CFDL-model ESO" and gao_eso().name == "Gao ESO" and ieso().name == "IESO"
+    with pytest.raises(ValueError, match="needs the applied input"):
+        gao_eso().step(gao_eso().params(), gao_eso().init(gao_eso().params()),
+                       ObserverInputs(y=jnp.zeros(()), pg_increment=jnp.zeros(()), du=jnp.zeros(()), f_ff=jnp.zeros(())))
+
+
+# =============================================================================== κ: the estimate applied outside the law (R5)
+def _channel_run(kappa, observer, K=120, d=0.05, limit=math.inf):
+    """A channel (FFDL(1,1), φ̂ frozen at the true (1, T)) on ``y(k+1) = y(k) + T(u(k) + d)`` (the
+    integrator has the data model Δy(k+1) = Δy(k) + T Δu(k)), reference 0."""
+    from mfacjax.loops.channel import Channel, ChannelInputs
+
+    T = 0.1
+    ch = Channel(ffdl(1, 1), observer)
+    cp = ch.controller.params(lam=0.3, rho=(1.0, 0.05), mu=1e30, eps=1e-300, phi1=jnp.asarray([1.0, T]), u_min=-limit, u_max=limit)
+    op = observer.params(omega0=2.0, T=T, b0=1.0 if observer.model == "gao" else T)
+    p = ch.params(cp, op, kappa=kappa)
+
+    def body(c, _):
+        s, y = c
+        s, o = ch.step(p, s, ChannelInputs(y, jnp.zeros(()), jnp.zeros(())))
+        return (s, y + T * (o.u + d)), (y, o.u, o.dhat)
+
+    return p, [np.asarray(x) for x in jax.lax.scan(body, (ch.init(p, 0.0), jnp.zeros(())), None, length=K)[1]]
+
+
+def test_kappa_zero_is_the_paper_channel_and_one_cancels_the_disturbance():
+    from mfacjax.observers import gao_eso
+
+    for obs in (ieso(), gao_eso()):
+        p0, none = _channel_run(None, obs)
+        assert p0.kappa is None
+        _, zero = _channel_run(0.0, obs)
+        for a, b in zip(none, zero):
+            assert np.array_equal(a, b)
+    # κ = 1 with Gao's ESO: u = u0 − f̂/b0 cancels the input disturbance d = 0.05, so y stays
+    # nearer 0 than through the law's integral action alone (measured: max|y| 0.032 against 0.074)
+    _, (y0, _, _) = _channel_run(0.0, gao_eso())
+    _, (y1, u1, dh1) = _channel_run(1.0, gao_eso())
+    assert np.max(np.abs(y1)) < 0.5 * np.max(np.abs(y0)) and np.sum(np.abs(y1)) < 0.6 * np.sum(np.abs(y0))
+    np.testing.assert_allclose(u1[-20:], -0.05, atol=0.01)  # the applied input holds −d
+    # the cancellation obeys the controller's limits
+    _, (_, u_lim, _) = _channel_run(1.0, gao_eso(), limit=0.02)
+    assert np.max(np.abs(u_lim)) <= 0.02 + 1e-15
+
+
+def test_kappa_validated():
+    from mfacjax.loops.channel import Channel
+
+    with pytest.raises(ValueError, match="kappa needs an observer"):
+        Channel(ffdl(1, 1)).params(kappa=0.5)
+    with pytest.raises(ValueError, match=r"kappa must lie in \[0, 1\]"):
+        Channel(ffdl(1, 1), ieso()).params(kappa=1.5)

@@ -144,6 +144,7 @@ class MFAC:
         phi1: Array | None = None,
         *,
         phi_p1: float = 1.0,
+        pg_scale: float | Array | None = None,
         u_min: float = -math.inf,
         u_max: float = math.inf,
         du_max: float = math.inf,
@@ -151,7 +152,9 @@ class MFAC:
     ) -> MFACParams:
         """Validated gains. ``rho`` may be a scalar (shared by all ``L`` elements) or shape (L,).
 
-        ``phi1`` defaults to ``phi_p1`` at the pivot and 0 elsewhere.
+        ``phi1`` defaults to ``phi_p1`` at the pivot and 0 elsewhere. ``pg_scale``: nominal scales
+        of ``ΔH`` for the PG estimator (a scalar or shape (L,); ``None``: no normalisation, the
+        paper's estimator; :class:`mfacjax.estimators.PGParams`).
         Raises ``ValueError`` naming the parameter and its allowed range.
         """
         dt = float_dtype(dtype)
@@ -167,7 +170,7 @@ class MFAC:
         if phi1.shape != (self.L,):
             raise ValueError(f"phi1 must have length L = Ly + Lu = {self.L}, got shape {phi1.shape}")
         p = MFACParams(
-            pg=pg_params(eta, mu, eps, phi1, pivot=self.pivot, dtype=dt),
+            pg=pg_params(eta, mu, eps, phi1, pivot=self.pivot, scale=pg_scale, dtype=dt),
             lam=jnp.asarray(lam, dtype=dt),
             rho=unstack(rho_arr),
             limits=limits(u_min, u_max, du_max, dtype=dt),

@@ -2,9 +2,14 @@
 
     e(k)  = y*(k+1) − y(k)                      (wrapped to (−π, π] for angles)
     D(k)  = a D(k−1) − K_d (1 − a)/T · (y(k) − y(k−1))          a = T_f / (T_f + T)
-    u(k)  = u(k−1) + K_p (e(k) − e(k−1)) + K_i T e(k) + (D(k) − D(k−1))
+    u(k)  = u(k−1) + K_p (b Δy*(k+1) − Δy(k)) + K_i T e(k) + (D(k) − D(k−1))
+    Δy*(k+1) = y*(k+1) − y*(k),   Δy(k) = y(k) − y(k−1)
 
-then the rate limit and saturation of :mod:`mfacjax.controllers.limits`. The derivative acts on
+i.e. ``u = K_p (b y* − y) + K_i Σ(y* − y) T + D`` with the **setpoint weight** ``b ∈ [0, 1]``
+(``PIDParams.b``; ``None``, the default, is ``b = 1``: ``K_p (e(k) − e(k−1))``, the PI with the
+zero on the error). ``b = 0`` puts the proportional action on the measurement only (an I-P law):
+with ``K_p = φ_2 ρ_1 φ_1 / (λ + φ_2²)`` and ``K_i T = φ_2 ρ_2 / (λ + φ_2²)`` it is FFDL(1, 1)-MFAC
+with its PG frozen at ``φ = (φ_1, φ_2)``. Then the rate limit and saturation of :mod:`mfacjax.controllers.limits`. The derivative acts on
 the measurement (no derivative kick at reference steps) through a first-order filter of time
 constant ``T_f`` (backward Euler). Anti-windup: the increment is added to the *applied*
 ``u(k−1)``, so the integral action is the output itself and cannot wind up beyond the limits —
@@ -33,7 +38,8 @@ from mfacjax.controllers.base import ControllerInputs
 
 class PIDParams(NamedTuple):
     """kp, ki [1/s], kd [s] ≥ 0; T sample period [s] > 0; tf derivative filter time constant [s]
-    ≥ 0 (0: unfiltered); limits of the applied input. Shapes ()."""
+    ≥ 0 (0: unfiltered); limits of the applied input; b setpoint weight ∈ [0, 1] of the
+    proportional action (``None``: b = 1, no leaf). Shapes ()."""
 
     kp: Array
     ki: Array
@@ -41,11 +47,13 @@ class PIDParams(NamedTuple):
     T: Array
     tf: Array
     limits: Limits
+    b: Array | None = None
 
     def constraints(self) -> dict[str, C.Interval]:
         nn = C.nonnegative()
         # T is None inside a loop that holds one sample period for all its blocks (not a gain)
-        return {"kp": nn, "ki": nn, "kd": nn, "tf": nn, **({} if self.T is None else {"T": C.positive()})}
+        out = {"kp": nn, "ki": nn, "kd": nn, "tf": nn, **({} if self.T is None else {"T": C.positive()})}
+        return out if self.b is None else {**out, "b": C.unit(lo_open=False, hi_open=False)}
 
 
 class PIDState(NamedTuple):
@@ -83,16 +91,19 @@ class PID:
         *,
         T: float = 1.0,
         tf: float = 0.0,
+        b: float | None = None,
         u_min: float = -math.inf,
         u_max: float = math.inf,
         du_max: float = math.inf,
         dtype=None,
     ) -> PIDParams:
-        """Validated gains; ``ValueError`` naming the parameter and its range."""
+        """Validated gains (``b``: setpoint weight, ``None`` = 1 without a leaf); ``ValueError``
+        naming the parameter and its range."""
         dt = float_dtype(dtype)
         p = PIDParams(
             *(jnp.asarray(v, dtype=dt) for v in (kp, ki, kd, T, tf)),
             limits=limits(u_min, u_max, du_max, dtype=dt),
+            b=None if b is None else jnp.asarray(b, dtype=dt),
         )
         return C.validate(p)
 
@@ -112,7 +123,14 @@ class PID:
             dy = wrap_pi(dy)
         a = params.tf / (params.tf + params.T)
         d = a * state.d_prev - params.kd * (1.0 - a) / params.T * dy
-        u_raw = state.u_prev + params.kp * (e - e_prev) + params.ki * params.T * e + (d - state.d_prev)
+        de = e - e_prev
+        if params.b is not None:
+            # b Δy* − Δy = Δe + (b − 1) Δy*, with Δy* = Δe + Δy
+            dref = de + dy
+            if self.wrap_angle:
+                dref = wrap_pi(dref)
+            de = de + (params.b - 1.0) * dref
+        u_raw = state.u_prev + params.kp * de + params.ki * params.T * e + (d - state.d_prev)
         u = apply_limits(params.limits, u_raw, state.u_prev)
         du = u - state.u_prev
         new = PIDState(e_prev=e, y_prev=y, d_prev=d, u_prev=u, first=jnp.zeros((), bool))

@@ -53,7 +53,9 @@ from mfacjax.controllers.base import ControllerInputs
 from mfacjax.guidance import LOS, LOSInputs, Navigation, path_projection
 from mfacjax.loops.channel import Channel, ChannelInputs, ChannelParams
 from mfacjax.loops.wrappers import First, Guard, Metrics, Peak, Total
-from mfacjax.observers import learn_feedforward
+from mfacjax.metrics import pg_deviation
+# the IESO's trial learner lives in mfacjax.learning; re-exported under its old name
+from mfacjax.learning.ieso import AutopilotLearner
 from mfacjax.ocean import Ocean, OceanInputs
 from mfacjax.plants.auv import AUV, AUVInputs
 from mfacjax.plants.auv.power import shaft_power
@@ -146,6 +148,10 @@ class AutopilotOutputs(NamedTuple):
     energy_step: Array    # shaft energy P T of the step [J] (mfacjax.plants.auv.power)
     near_corner: Array    # bool: within corner_radius of an inner waypoint (horizontally) at k+1
     path_s: Array         # arc length along the path of the nearest path point at k+1 [m] (mfacjax.guidance.path_projection)
+    phi_heading: Array    # PG estimate φ̂(k) of each attitude controller, (L,); zeros (1,) without data model
+    phi_pitch: Array
+    pg_deviation: Array   # max_i |φ̂_i(k) − φ̂_i(1)| / |φ̂_i(1)| over both loops (0 without data model)
+    residual_heading: Array  # data-model residual on the true state: ψ(k+1) − ψ(k) − φ̂(k)ᵀΔH_true(k) [rad]
 
 
 # ----------------------------------------------------------------------------- the one sample period
@@ -184,6 +190,16 @@ def _strip(part: Any, name: str, T: float, given: bool) -> Any:
 
 
 # ----------------------------------------------------------------------------- the loop
+#: ``"M"``: attitude → rate command → rate loop → fins; ``"S"``: attitude → fins.
+ARCHITECTURES = ("M", "S")
+
+
+def _phi1(params: ChannelParams) -> Array | None:
+    """φ̂(1) (L,) of a channel's controller, ``None`` for one without PG estimator."""
+    pg = getattr(params.controller, "pg", None)
+    return None if pg is None else jnp.stack(pg.phi1, axis=-1)
+
+
 @dataclasses.dataclass(frozen=True)
 class Autopilot:
     """The multi closed-loop autopilot (static configuration; see the module docstring).
@@ -195,6 +211,11 @@ class Autopilot:
       vehicle, ocean, guidance, navigation: the blocks (T-SEA I, the Lv.2 ocean, ALOS, the
         complementary position filter by default).
       corner_radius: radius [m] around each inner waypoint within which the corner deviation is taken.
+      architecture: ``"M"`` (default) the multi closed loop: attitude controller → rate command →
+        rate loop → fins; ``"S"`` the single loop: the attitude controllers command the fins
+        directly (heading: ``u = δr``; pitch: ``u = −δs``, so that a nose-up θ needs a positive
+        ``u``), the rate loops are not run, no rate-command limit (the channels carry the fin limits).
+        docs/autopilot.md, "Single loop".
       defaults: optional table of default parameters, ``defaults(autopilot, waypoints, *,
         sample_time, dtype, vehicle) -> {part: () -> params}`` (hashable; e.g. a scenario's
         controller table), called by :meth:`params` for the parts not given.
@@ -210,8 +231,11 @@ class Autopilot:
     navigation: Navigation = Navigation()
     corner_radius: float = 30.0
     defaults: Any = None
+    architecture: str = "M"
 
     def __post_init__(self) -> None:
+        if self.architecture not in ARCHITECTURES:
+            raise ValueError(f"architecture must be one of {ARCHITECTURES}, got {self.architecture!r}")
         for name in ("heading", "pitch"):
             if not isinstance(getattr(self, name), Channel):
                 raise ValueError(f"{name} must be a mfacjax.loops.Channel, got {type(getattr(self, name)).__name__}")
@@ -308,8 +332,29 @@ class Autopilot:
             "heading": self.heading.init(p["heading"], y0.yaw),
             "pitch": self.pitch.init(p["pitch"], y0.pitch),
             "yaw_rate": self.yaw_rate.init(p["yaw_rate"]), "pitch_rate": self.pitch_rate.init(p["pitch_rate"]),
-            "dived": jnp.zeros((), bool),
+            "dived": jnp.zeros((), bool), "residual": self._residual_init(y0.yaw.dtype),
         }
+
+    # ------------------------------------------------------------------ the heading data-model residual
+    def _residual_init(self, dt) -> tuple:
+        """``(ψ(k−1) true, ψ(k−1) measured, Δψ window true, measured)`` (windows: ``Ly`` scalars
+        each); zero before step 0 like the controller's ``y(−1)`` (docs/equations.md §6)."""
+        n = getattr(self.heading.controller, "Ly", 0)
+        z = jnp.zeros((), dt)
+        return (z, z, (z,) * n, (z,) * n)
+
+    def _residual(self, st: tuple, psi_true: Array, psi_meas: Array, phi: Array, increment: Array):
+        """The data-model prediction ``φ̂(k)ᵀΔH_true(k)`` on the true heading: the controller's
+        ``φ̂(k)ᵀΔH(k)`` with its ``Ly`` measured ``Δψ`` replaced by the true ones."""
+        t_prev, m_prev, win_t, win_m = st
+        n = len(win_t)
+        if n:
+            win_t = (wrap_pi(psi_true - t_prev),) + win_t[:-1]
+            win_m = (wrap_pi(psi_meas - m_prev),) + win_m[:-1]
+        pred = increment
+        for i in range(n):
+            pred = pred + phi[i] * (win_t[i] - win_m[i])
+        return (psi_true, psi_meas, win_t, win_m), pred
 
     def step(self, params: dict, state: dict, inputs: AutopilotInputs):
         k = inputs.k
@@ -330,11 +375,16 @@ class Autopilot:
                                      ChannelInputs(wrap_pi(m.yaw), psi_ref, inputs.f_ff_heading.astype(dt)))
         s_p, c_p = self.pitch.step(p["pitch"], state["pitch"],
                                    ChannelInputs(m.pitch, theta_ref, inputs.f_ff_pitch.astype(dt)))
-        r_cmd, q_cmd = c_h.u, c_p.u
-        # rate loops (stern plane: positive pitches the nose down, so it acts on −q)
-        s_yr, o_yr = self.yaw_rate.step(p["yaw_rate"], state["yaw_rate"], ControllerInputs(m.r, r_cmd, zero))
-        s_pr, o_pr = self.pitch_rate.step(p["pitch_rate"], state["pitch_rate"], ControllerInputs(-m.q, -q_cmd, zero))
-        rudder_cmd, stern_cmd = o_yr.u, o_pr.u
+        if self.architecture == "M":
+            r_cmd, q_cmd = c_h.u, c_p.u
+            # rate loops (stern plane: positive pitches the nose down, so it acts on −q)
+            s_yr, o_yr = self.yaw_rate.step(p["yaw_rate"], state["yaw_rate"], ControllerInputs(m.r, r_cmd, zero))
+            s_pr, o_pr = self.pitch_rate.step(p["pitch_rate"], state["pitch_rate"], ControllerInputs(-m.q, -q_cmd, zero))
+            rudder_cmd, stern_cmd, rudder_du, stern_du = o_yr.u, o_pr.u, o_yr.du, o_pr.du
+        else:  # single loop: the attitude channels command the fins (pitch through u = −δs)
+            r_cmd = q_cmd = zero
+            s_yr, s_pr = state["yaw_rate"], state["pitch_rate"]
+            rudder_cmd, stern_cmd, rudder_du, stern_du = c_h.u, -c_p.u, c_h.du, -c_p.du
         s_v, y1 = self.vehicle.step(p_v, state["vehicle"], AUVInputs.with_fluid(rudder_cmd, stern_cmd, sea.rpm, fluid,
                                                                                    t=k.astype(dt) * T))
         # errors on the true state at k+1
@@ -353,8 +403,15 @@ class Autopilot:
             near = jnp.min((wp[:, 0] - y1.north) ** 2 + (wp[:, 1] - y1.east) ** 2) < self.corner_radius**2
         else:
             near = jnp.zeros((), bool)
+        s_r, pred = self._residual(state["residual"], y.yaw, wrap_pi(m.yaw), c_h.phi, c_h.increment)
+        dev = jnp.zeros((), dt)
+        for c, part in ((c_h, "heading"), (c_p, "pitch")):
+            phi1 = _phi1(p[part])
+            if phi1 is not None and c.phi.shape[-1]:
+                dev = jnp.maximum(dev, pg_deviation(c.phi, phi1))
+        no_phi = jnp.zeros((1,), dt)
         new = {"vehicle": s_v, "ocean": s_o, "guidance": s_g, "navigation": s_n, "heading": s_h, "pitch": s_p,
-               "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived}
+               "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived, "residual": s_r}
         out = AutopilotOutputs(
             t=(k + 1).astype(dt) * T, north=y1.north, east=y1.east, down=y1.down, roll=y1.roll, pitch=y1.pitch,
             yaw=y1.yaw, u=y1.u, v=y1.v, w=y1.w, p=y1.p, q=y1.q, r=y1.r, rudder=y1.rudder, stern=y1.stern,
@@ -362,9 +419,11 @@ class Autopilot:
             stern_cmd=stern_cmd, cross_track=h, depth_error=dz, distance=dist, heading_error=e_psi,
             pitch_error=e_th, f_hat_heading=c_h.f_hat, f_hat_pitch=c_p.f_hat,
             current_direction=s_o.current.direction, segment=g.segment, done=g.done, flag=flag,
-            active=~before, heading_du=c_h.du, pitch_du=c_p.du, rudder_du=o_yr.du, stern_du=o_pr.du,
+            active=~before, heading_du=c_h.du, pitch_du=c_p.du, rudder_du=rudder_du, stern_du=stern_du,
             fin_change=jnp.abs(y1.rudder - y.rudder) + jnp.abs(y1.stern - y.stern),
             energy_step=shaft_power(p_v, y1.rpm) * T, near_corner=near, path_s=s_path,
+            phi_heading=c_h.phi if c_h.phi.shape[-1] else no_phi, phi_pitch=c_p.phi if c_p.phi.shape[-1] else no_phi,
+            pg_deviation=dev, residual_heading=wrap_pi(y1.yaw - y.yaw) - pred,
         )
         return new, out
 
@@ -419,6 +478,7 @@ EXTRA_METRICS = (
     Total("energy", "energy_step"),
     Peak("corner_deviation", "cross_track", where="near_corner"),
     First("completion_time", "t", when="done"),
+    Peak("pg_motion", "pg_deviation"),
 )
 
 
@@ -428,7 +488,9 @@ def guarded(loop: Autopilot) -> Guard:
     Metrics (until the final waypoint is reached): ``<signal>_<metric>`` for the cross-track,
     depth, heading and pitch errors (:func:`errors`, efforts :func:`efforts`), fin activity
     ``Σ(|Δδr| + |Δδs|)`` [rad], energy ``Σ P T`` [J], corner deviation (max cross-track within
-    ``corner_radius`` of an inner waypoint) [m] and completion time [s] (NaN if never). Statuses:
+    ``corner_radius`` of an inner waypoint) [m], completion time [s] (NaN if never) and
+    ``pg_motion = max_k max_i |φ̂_i(k) − φ̂_i(1)| / |φ̂_i(1)|`` over both attitude loops (0 for
+    controllers without PG; below 2 % the controller is *fixed-gain*, :func:`mfacjax.metrics.fixed_gain`). Statuses:
     non-finite command or vehicle state, the step's ``flag`` (surfaced, left the working depth,
     left the corridor), ``NOT_COMPLETED``."""
     if not isinstance(loop, Autopilot):
@@ -436,41 +498,3 @@ def guarded(loop: Autopilot) -> Guard:
     m = Metrics(loop, error=errors, effort=efforts, T=sample_time, names=("cross_track", "depth", "heading", "pitch"),
                 active="active", extra=EXTRA_METRICS)
     return Guard(m, output=vehicle_state, input=commands, bound=math.inf, monitor="flag", complete="done")
-
-
-# ----------------------------------------------------------------------------- trials
-@dataclasses.dataclass(frozen=True)
-class AutopilotLearner:
-    """Trial-to-trial learning of each attitude loop's IESO feedforward (docs/equations.md §4):
-    ``f_ff,j+1(k) = f_ff,j(k) + γ Q[f̂_j(k + lead)]`` per loop (γ: that loop's observer ``gamma``;
-    :func:`mfacjax.observers.learn_feedforward`), for :func:`mfacjax.sim.run_trials`. It also keeps
-    each seed's current direction from its first trial, so that the repeated path is run in the
-    same current (waves and sensor noise are new each trial). Without an observer nothing is
-    learned. State: ``(f_ff_heading (K,), f_ff_pitch (K,), current direction)``.
-    """
-
-    lead: int = 3
-    q_window: int = 25
-    heading_observer: bool = True
-    pitch_observer: bool = True
-
-    def init(self, params: dict, xs: AutopilotInputs):
-        return (xs.f_ff_heading, xs.f_ff_pitch, params["sea"].current_direction)
-
-    def apply(self, state, params: dict, xs: AutopilotInputs):
-        fh, fp, d = state
-        params = dict(params)
-        params["sea"] = params["sea"]._replace(current_direction=d)
-        return params, xs._replace(f_ff_heading=fh, f_ff_pitch=fp)
-
-    def save(self, out: AutopilotOutputs):
-        return (out.f_hat_heading, out.f_hat_pitch, out.current_direction)
-
-    def update(self, state, params: dict, recorded):
-        fh, fp, _ = state
-        z = jnp.zeros((), fh.dtype)
-        gh = params["heading"].observer.gamma if self.heading_observer else z
-        gp = params["pitch"].observer.gamma if self.pitch_observer else z
-        fh = learn_feedforward(fh, recorded[0], gh, lead=self.lead, q_window=self.q_window)
-        fp = learn_feedforward(fp, recorded[1], gp, lead=self.lead, q_window=self.q_window)
-        return (fh, fp, recorded[2][0])

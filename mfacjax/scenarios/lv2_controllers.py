@@ -4,9 +4,26 @@ how each channel is built, their labels, styles and default gains.
 Each row (:class:`Lv2Controller`) builds the heading and pitch :class:`~mfacjax.loops.Channel`
 of :class:`~mfacjax.loops.autopilot.Autopilot`; everything else (guidance, rate loops, vehicle,
 ocean) is shared. Rows: ``"ieso_ffdl"`` (IESO-FFDL-MFAC, the paper's), ``"cfdl"`` (traditional
-CFDL-MFAC, no observer — the paper's baseline), ``"eso_ffdl"`` (FFDL-MFAC with a classic linear
-ESO), ``"pid"`` (PID attitude loops). A controller outside this table needs no edit here:
-``Autopilot(Channel(my_controller(wrap_angle=True)), Channel(my_controller()))``.
+CFDL-MFAC, no observer — the paper's baseline), ``"eso_ffdl"`` (FFDL-MFAC with the CFDL-model ESO,
+formerly called "linear ESO"), ``"pid"`` (PID attitude loops), ``"ffdl"`` (FFDL-MFAC, no
+observer), ``"gao_eso_ffdl"`` (FFDL-MFAC with Gao's ESO applied outside the law, ``κ = 1``: the
+classic ESO baseline), ``"pid_b"`` (PID with setpoint weight ``b``), and the single-loop
+architecture S (:class:`~mfacjax.loops.autopilot.Autopilot` ``architecture="S"``, attitude → fins)
+of ``"ieso_ffdl_s"``, ``"ffdl_s"``, ``"pid_s"``. A controller outside this table needs no edit
+here: ``Autopilot(Channel(my_controller(wrap_angle=True)), Channel(my_controller()))``.
+
+Two settings of every row (static, options of :func:`autopilot` / :func:`default_gains`), each
+with its **one-line default switch** below (:data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`):
+
+* ``pg="raw"`` (today's) or ``"scaled"`` (R4 of docs/equations.md §2.1): the PG estimator on
+  ``ΔH`` normalised by nominal scales — :data:`PG_SCALE_DY` for ``Δψ``/``Δθ`` (ten times their
+  noise std), ``r_lim`` for the rate command (S: the fin limit) — and ``η`` = :data:`PG_SCALED_ETA`,
+  so that ``μ = 1`` weighs increments of order one;
+* ``rate_loops="shipped"`` (today's PI ``k_p = 4, k_i = 1``) or ``"rule"`` (docs/autopilot.md
+  "Inner loops by a rule"): PI with the zero on the identified fin-response pole
+  (``k_i/k_p = 1/T``), ``k_p`` for a rate-loop bandwidth ``RATE_RULE_RATIO = 10`` × the attitude
+  bandwidth ``ω_n = 0.15 rad/s``, and a low-pass (:class:`~mfacjax.controllers.base.LowPass`,
+  ``τ = 0.1 s``) on the measured rate; the same inner loops for every attitude controller.
 
 Old names → new: ``loops.autopilot.autopilot(c)`` → :func:`build_autopilot`; ``CONTROLLERS``,
 ``LABELS``, ``default_gains`` → the same names here.
@@ -24,9 +41,24 @@ import jax.numpy as jnp
 from mfacjax import constraints as C
 from mfacjax._validate import float_dtype
 from mfacjax.controllers import PID, cfdl, ffdl
+from mfacjax.controllers.base import LowPass
 from mfacjax.loops.autopilot import Autopilot, SeaParams, guarded, period_kwargs
 from mfacjax.loops.channel import Channel, ChannelParams
-from mfacjax.observers import ieso, linear_eso
+from mfacjax.observers import cfdl_model_eso, gao_eso, ieso
+
+PG_SETTINGS = ("raw", "scaled")
+RATE_LOOPS = ("shipped", "rule")
+#: One-line default switches (the lead flips them once, so pinned numbers move once):
+DEFAULT_PG = "raw"             # "scaled": the R4 PG normalisation in every MFAC row
+DEFAULT_RATE_LOOPS = "shipped"  # "rule": the R9 inner loops for every row of architecture M
+
+#: Identified fin responses of T-SEA I at 1500 rpm (:func:`identify_fin_response`, 3° steps from
+#: the straight run, T = 0.1 s): yaw rate ``r/δr = K/(T_N s + 1)``, pitch ``θ/δs = −K/(T s + 1)``.
+FIN_RESPONSE = {"yaw": (0.22, 0.65), "pitch": (0.93, 3.0)}
+#: Rate-loop bandwidth over the attitude bandwidth (R9: at least 5).
+RATE_RULE_RATIO = 10.0
+#: Time constant [s] of the low-pass on the measured rate (R9).
+RATE_FILTER_TAU = 0.1
 
 
 def _nominal() -> dict:
@@ -52,29 +84,138 @@ def _design(T: float = 0.1) -> tuple[float, float, float, float]:
 _R_LIM = _Q_LIM = math.radians(2.0)  # attitude-loop output limits: |r_c|, |q_c| ≤ 2°/s
 
 
-def _mfac_gains(observer_gamma: float | None) -> dict:
-    lam, rho_p, _, _ = _design()
+#: φ̂(1) of the single-loop data model ``y(k+1) = y(k) + φ_1 Δy(k) + φ_2 Δu(k)`` (Nomoto, T = 0.1 s):
+#: yaw ``(1, T K)`` (ψ̇ = K δr once the 0.6 s lag has passed), pitch ``(e^{−T/3}, 0.93 (1 − e^{−T/3}))``
+#: for ``θ = 0.93 u / (3 s + 1)``, ``u = −δs``.
+PHI1_S = {"heading": (1.0, 0.1 * FIN_RESPONSE["yaw"][0]),
+          "pitch": (math.exp(-0.1 / 3.0), 0.93 * (1.0 - math.exp(-0.1 / 3.0)))}
+_WN_S = 0.3  # attitude bandwidth of the single-loop designs [rad/s]
+
+
+def _design_s(phi: tuple[float, float], wn: float = _WN_S, T: float = 0.1) -> tuple[float, float]:
+    # FFDL(1,1) on Δy(k+1) = a Δy(k) + b Δu(k) with ρ_1 = 1: the closed loop has the characteristic
+    # polynomial z² − (1 + α − β) z + α, α = a (1 − g), β = g ρ_2, g = b²/(λ + b²); a double pole
+    # at z = e^{−ω_n T} gives α = z², β = 1 + α − 2 z.
+    a, b = phi
+    z = math.exp(-wn * T)
+    alpha, beta = z * z, 1.0 + z * z - 2.0 * z
+    g = 1.0 - alpha / a
+    return b * b / g - b * b, beta / g  # λ, ρ_2
+
+
+#: R4 nominal scale of the Δψ, Δθ elements of ΔH [rad]: ten times the increment's noise std
+#: (attitude noise 0.2°, so σ_Δy = √2 · 0.2° ≈ 0.005 rad): sensor noise adds ≈ 1 % to ‖ΔH/s‖².
+PG_SCALE_DY = 0.05
+#: R4 step factor η with the scales (the normalised estimator adapts at η = 0.005; larger η
+#: lets the noise-driven drift of φ̂_1 grow, measured in docs/autopilot.md "PG that adapts").
+PG_SCALED_ETA = 0.005
+
+
+def _scale(part: str, arch: str, Ly: int = 1, Lu: int = 1) -> tuple[float, ...]:
+    # R4: nominal scales of ΔH — Δy by PG_SCALE_DY, the input by its full range: the rate limit
+    # (M) or the fin limit (S; 15° on T-SEA I).
+    lim = (_R_LIM if part == "heading" else _Q_LIM) if arch == "M" else math.radians(15.0)
+    return (PG_SCALE_DY,) * Ly + (lim,) * Lu
+
+
+def _mfac_gains(observer: dict | None, arch: str = "M", *, pg: str = "raw", kappa: float | None = None) -> dict:
     T = 0.1
-    mfac = dict(lam=lam, rho=(1.0, rho_p), mu=1.0, eta=0.05, eps=1e-5, phi1=(1.0, T))
-    obs = dict(omega0=2.0, xi=math.inf, b0=T, gamma=observer_gamma)
-    return dict(heading=dict(controller=dict(mfac, limit=_R_LIM), observer=obs),
-                pitch=dict(controller=dict(mfac, limit=_Q_LIM), observer=obs))
+    out = {}
+    for part, lim in (("heading", _R_LIM), ("pitch", _Q_LIM)):
+        if arch == "M":
+            lam, rho_p, _, _ = _design()
+            mfac = dict(lam=lam, rho=(1.0, rho_p), mu=1.0, eta=0.05, eps=1e-5, phi1=(1.0, T), limit=lim)
+        else:
+            lam, rho_p = _design_s(PHI1_S[part])
+            mfac = dict(lam=lam, rho=(1.0, rho_p), mu=1.0, eta=0.05, eps=1e-5, phi1=PHI1_S[part], limit="fins")
+        if pg == "scaled":
+            mfac.update(pg_scale=_scale(part, arch), eta=PG_SCALED_ETA)
+        out[part] = dict(controller=mfac, observer=observer, **({} if kappa is None else {"kappa": kappa}))
+    return out
 
 
-def _cfdl_gains() -> dict:
+def _cfdl_gains(*, pg: str = "raw") -> dict:
     # the paper's baseline shares λ and the pivot ρ (CFDL has no Δy(k) term, hence no damping)
     lam, rho_p, _, _ = _design()
     att = dict(lam=lam, rho=rho_p, mu=1.0, eta=0.05, eps=1e-5, phi_p1=0.1)
+    if pg == "scaled":
+        att.update(pg_scale=_scale("heading", "M", 0, 1), eta=PG_SCALED_ETA)
     return dict(heading=dict(controller=dict(att, limit=_R_LIM), observer=None),
                 pitch=dict(controller=dict(att, limit=_Q_LIM), observer=None))
 
 
-def _pid_gains() -> dict:
-    # the same poles: u = k_p e + k_i ∫e on ẏ = u gives s² + k_p s + k_i
+def _pid_gains(arch: str = "M", b: float | None = None) -> dict:
+    # the same poles: u = k_p e + k_i ∫e on ẏ = K u gives s² + K k_p s + K k_i (K = 1 for a rate
+    # command; S: the fin-to-attitude-rate gain φ_2 / T of the Nomoto model)
     _, _, wn, zeta = _design()
-    pid = dict(kp=2.0 * zeta * wn, ki=wn * wn, kd=0.0, tf=0.0)
-    return dict(heading=dict(controller=dict(pid, limit=_R_LIM), observer=None),
-                pitch=dict(controller=dict(pid, limit=_Q_LIM), observer=None))
+    out = {}
+    for part, lim in (("heading", _R_LIM), ("pitch", _Q_LIM)):
+        if arch == "M":
+            K, w, limit = 1.0, wn, lim
+        else:
+            K, w, limit = PHI1_S[part][1] / 0.1, _WN_S, "fins"
+        pid = dict(kp=2.0 * zeta * w / K, ki=w * w / K, kd=0.0, tf=0.0, limit=limit, **({} if b is None else {"b": b}))
+        out[part] = dict(controller=pid, observer=None)
+    return out
+
+
+def rate_gains(rate_loops: str = "shipped") -> dict:
+    """The rate-loop PI gains: ``"shipped"`` ``k_p = 4, k_i = 1`` (both axes), or ``"rule"``
+    (R9, docs/autopilot.md "Inner loops by a rule"): for each axis the PI zero on the identified
+    pole, ``k_i = k_p / T``, and ``k_p`` for a loop bandwidth ``RATE_RULE_RATIO ω_n``:
+    yaw ``r/δr = K/(T_N s + 1)`` → ``k_p = RATIO ω_n T_N / K``; pitch ``q/δs = −K s/(T s + 1)``
+    (no integrator: the loop gain is the constant ``k_p K / T``) → ``k_p = RATIO ω_n T / K`` with
+    ``ω_n`` in rad/s read as a number, i.e. the same static loop gain ``RATIO ω_n = 1.5``."""
+    if rate_loops not in RATE_LOOPS:
+        raise ValueError(f"rate_loops must be one of {RATE_LOOPS}, got {rate_loops!r}")
+    if rate_loops == "shipped":
+        return dict(yaw_rate=dict(kp=4.0, ki=1.0, kd=0.0), pitch_rate=dict(kp=4.0, ki=1.0, kd=0.0))
+    _, _, wn, _ = _design()
+    out = {}
+    for part, axis in (("yaw_rate", "yaw"), ("pitch_rate", "pitch")):
+        K, Tc = FIN_RESPONSE[axis]
+        kp = RATE_RULE_RATIO * wn * Tc / K
+        out[part] = dict(kp=kp, ki=kp / Tc, kd=0.0, tau=RATE_FILTER_TAU)
+    return out
+
+
+def identify_fin_response(axis: str, *, step_deg: float = 3.0, seconds: float = 30.0, vehicle: Any = None) -> tuple[float, float]:
+    """Identify ``(K, T)`` of the fin response of the vehicle (T-SEA I by default) from a step of
+    ``step_deg`` from the straight run at 1500 rpm, in still water, T = 0.1 s.
+
+    yaw: ``r/δr = K/(T_N s + 1)``: ``K = r_ss/δ``, ``T_N`` = time to 63 % of ``r_ss`` less half
+    the fin's ramp time ``δ / (2 δ̇_max)`` (the actuator's rate limit is not the hull's lag).
+    pitch: ``θ/δs = −K/(T s + 1)``: ``K = −θ_ss/δ``, ``T`` the time to 63 % of ``θ_ss``.
+    Recorded values: :data:`FIN_RESPONSE`."""
+    import jax
+    import numpy as np
+
+    from mfacjax.plants.auv import AUV, AUVInputs
+
+    if axis not in ("yaw", "pitch"):
+        raise ValueError(f"axis must be 'yaw' or 'pitch', got {axis!r}")
+    v = AUV("tsea1") if vehicle is None else vehicle
+    p = v.params(sample_time=0.1)
+    T = 0.1
+
+    def run(rudder, stern, n, s0):
+        def f(s, _):
+            s, y = v.step(p, s, AUVInputs.calm(rudder, stern, 1500.0))
+            return s, (y.r, y.pitch)
+        return jax.lax.scan(f, s0, None, length=n)
+
+    s0, _ = run(0.0, 0.0, 1500, v.init(p, u=1.3, rpm=1500.0))
+    d = math.radians(step_deg)
+    n = int(round(seconds / T))
+    _, (r, th) = run(d, 0.0, n, s0) if axis == "yaw" else run(0.0, d, n, s0)
+    x = np.asarray(r if axis == "yaw" else np.asarray(th) - float(s0.pitch), float)
+    xs = x[-1]
+    t = (np.arange(n) + 1) * T
+    i = int(np.argmax(np.abs(x) >= 0.632 * abs(xs)))
+    t63 = np.interp(0.632 * abs(xs), [abs(x[i - 1]) if i else 0.0, abs(x[i])], [t[i] - T, t[i]])
+    if axis == "yaw":
+        return float(xs / d), float(t63 - d / (2.0 * float(p.fin_rate_max)))
+    return float(-xs / d), float(t63)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +232,7 @@ class Lv2Controller:
     color: str
     ls: str
     data_model: bool
+    architecture: str = "M"
 
     @property
     def description(self) -> str:
@@ -101,13 +243,41 @@ class Lv2Controller:
         return {"label": self.label, "color": self.color, "ls": self.ls}
 
 
+_IESO_OBS = dict(omega0=2.0, xi=math.inf, b0=0.1, gamma=0.5)
+_CFDL_ESO_OBS = dict(omega0=2.0, xi=math.inf, b0=0.1, gamma=0.0)
+# Gao's ESO on (ψ, r): b0 = 1 (the rate command integrates to the heading); ω0 = 0.5 rad/s keeps
+# the noise-driven f̂ below the residual it estimates (docs/equations.md §4.2, R7 noise budget).
+_GAO_OBS = dict(omega0=0.5, xi=math.inf, b0=1.0, gamma=0.0)
+
+
+def _ieso_ch(w, Ly, Lu):
+    return Channel(ffdl(Ly, Lu, wrap_angle=w), ieso(wrap_angle=w))
+
+
+def _ffdl_ch(w, Ly, Lu):
+    return Channel(ffdl(Ly, Lu, wrap_angle=w))
+
+
+def _pid_ch(w, Ly, Lu):
+    return Channel(PID(wrap_angle=w))
+
+
 CONTROLLER_TABLE: tuple[Lv2Controller, ...] = (
-    Lv2Controller("ieso_ffdl", "IESO-FFDL-MFAC", lambda w, Ly, Lu: Channel(ffdl(Ly, Lu, wrap_angle=w), ieso(wrap_angle=w)),
-                  lambda: _mfac_gains(0.5), "#d62728", "-", True),
+    Lv2Controller("ieso_ffdl", "IESO-FFDL-MFAC", _ieso_ch, lambda pg="raw": _mfac_gains(_IESO_OBS, pg=pg), "#d62728", "-", True),
     Lv2Controller("cfdl", "CFDL-MFAC", lambda w, Ly, Lu: Channel(cfdl(wrap_angle=w)), _cfdl_gains, "#1f77b4", "-", True),
-    Lv2Controller("eso_ffdl", "ESO-FFDL-MFAC", lambda w, Ly, Lu: Channel(ffdl(Ly, Lu, wrap_angle=w), linear_eso(wrap_angle=w)),
-                  lambda: _mfac_gains(0.0), "#2ca02c", "--", True),
-    Lv2Controller("pid", "PID", lambda w, Ly, Lu: Channel(PID(wrap_angle=w)), _pid_gains, "#9467bd", ":", False),
+    Lv2Controller("eso_ffdl", "CFDL-model-ESO-FFDL-MFAC",
+                  lambda w, Ly, Lu: Channel(ffdl(Ly, Lu, wrap_angle=w), cfdl_model_eso(wrap_angle=w)),
+                  lambda pg="raw": _mfac_gains(_CFDL_ESO_OBS, pg=pg), "#2ca02c", "--", True),
+    Lv2Controller("pid", "PID", _pid_ch, lambda pg="raw": _pid_gains(), "#9467bd", ":", False),
+    Lv2Controller("ffdl", "FFDL-MFAC", _ffdl_ch, lambda pg="raw": _mfac_gains(None, pg=pg), "#ff7f0e", "-", True),
+    Lv2Controller("gao_eso_ffdl", "Gao-ESO-FFDL-MFAC",
+                  lambda w, Ly, Lu: Channel(ffdl(Ly, Lu, wrap_angle=w), gao_eso(wrap_angle=w)),
+                  lambda pg="raw": _mfac_gains(_GAO_OBS, pg=pg, kappa=1.0), "#8c564b", "-.", True),
+    Lv2Controller("pid_b", "PID (setpoint weight b)", _pid_ch, lambda pg="raw": _pid_gains(b=0.5), "#e377c2", ":", False),
+    Lv2Controller("ieso_ffdl_s", "IESO-FFDL-MFAC (S)", _ieso_ch, lambda pg="raw": _mfac_gains(_IESO_OBS, "S", pg=pg),
+                  "#d62728", "-.", True, "S"),
+    Lv2Controller("ffdl_s", "FFDL-MFAC (S)", _ffdl_ch, lambda pg="raw": _mfac_gains(None, "S", pg=pg), "#ff7f0e", "-.", True, "S"),
+    Lv2Controller("pid_s", "PID (S)", _pid_ch, lambda pg="raw": _pid_gains("S"), "#9467bd", "-.", False, "S"),
 )
 
 CONTROLLERS: tuple[str, ...] = tuple(c.name for c in CONTROLLER_TABLE)
@@ -122,20 +292,33 @@ def controller(name: str) -> Lv2Controller:
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 
-def default_gains(name: str) -> dict:
+def _setting(name: str, value: str | None, allowed: tuple[str, ...], default: str) -> str:
+    value = default if value is None else value
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+    return value
+
+
+def default_gains(name: str, *, pg: str | None = None, rate_loops: str | None = None) -> dict:
     """The stated default gains of controller ``name``: guidance, heading, pitch, yaw_rate,
-    pitch_rate, rpm, nav_gain (method: docs/autopilot.md §4)."""
-    n, c = _nominal(), controller(name).gains()
+    pitch_rate, rpm, nav_gain (method: docs/autopilot.md §4); ``pg`` ∈ :data:`PG_SETTINGS`,
+    ``rate_loops`` ∈ :data:`RATE_LOOPS` (``None``: :data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`)."""
+    pg = _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
+    rl = _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
+    n, c = _nominal(), controller(name).gains(pg=pg)
+    rate = rate_gains(rl)
     return dict(guidance=n["guidance"], heading=c["heading"], pitch=c["pitch"], rpm=n["rpm"], nav_gain=n["nav_gain"],
-                yaw_rate=n["yaw_rate"], pitch_rate=n["pitch_rate"])
+                yaw_rate=rate["yaw_rate"], pitch_rate=rate["pitch_rate"])
 
 
-def _channel_params(ch: Channel, gains: dict, T: float, dt: Any) -> ChannelParams:
+def _channel_params(ch: Channel, gains: dict, T: float, dt: Any, fins: dict) -> ChannelParams:
     c = dict(gains["controller"])
     lim = c.pop("limit")
-    cp = ch.controller.params(**c, **period_kwargs(ch.controller.params, T), u_min=-lim, u_max=lim, dtype=dt)
+    lims = dict(fins) if lim == "fins" else dict(u_min=-lim, u_max=lim)
+    cp = ch.controller.params(**c, **period_kwargs(ch.controller.params, T), **lims, dtype=dt)
     op = None if ch.observer is None else ch.observer.params(T=T, dtype=dt, **gains["observer"])
-    return ChannelParams(cp, op)
+    kappa = gains.get("kappa")
+    return ChannelParams(cp, op, None if kappa is None else jnp.asarray(kappa, dt))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,9 +329,11 @@ class TableDefaults:
     name: str
     Ly: int = 1
     Lu: int = 1
+    pg: str | None = None
+    rate_loops: str | None = None
 
     def __call__(self, ap: Autopilot, waypoints: Any, *, sample_time: float, dtype: Any, vehicle: Any) -> dict:
-        row, g = controller(self.name), default_gains(self.name)
+        row, g = controller(self.name), default_gains(self.name, pg=self.pg, rate_loops=self.rate_loops)
         T, dt = sample_time, float_dtype(dtype)
         lim = ap.fin_limits(vehicle, T)
         out = {
@@ -161,19 +346,27 @@ class TableDefaults:
         for part, wrap in (("heading", True), ("pitch", False)):
             ch = getattr(ap, part)
             if ch == row.channel(wrap, self.Ly, self.Lu):
-                out[part] = lambda ch=ch, part=part: _channel_params(ch, g[part], T, dt)
+                out[part] = lambda ch=ch, part=part: _channel_params(ch, g[part], T, dt, lim)
         return out
 
 
-def autopilot(name: str, *, Ly: int = 1, Lu: int = 1, **blocks: Any) -> Autopilot:
+def autopilot(name: str, *, Ly: int = 1, Lu: int = 1, pg: str | None = None, rate_loops: str | None = None,
+              **blocks: Any) -> Autopilot:
     """The (unguarded) autopilot with controller ``name`` in both attitude loops; FFDL windows
-    ``Ly``, ``Lu`` (CFDL and PID ignore them); ``blocks`` replace the shared blocks (``vehicle``,
+    ``Ly``, ``Lu`` (CFDL and PID ignore them); ``pg``, ``rate_loops`` the settings of the module
+    docstring (``None``: the defaults); ``blocks`` replace the shared blocks (``vehicle``,
     ``ocean``, ``guidance``, ``navigation``, ``yaw_rate``, ``pitch_rate``, ``corner_radius``) or a
-    channel (``heading``, ``pitch``). ``loop.params(...)`` then gives this row's default gains."""
+    channel (``heading``, ``pitch``). ``loop.params(...)`` then gives this row's default gains.
+    A row of architecture S builds ``Autopilot(architecture="S")``."""
     row = controller(name)
+    _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
+    if _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS) == "rule":
+        blocks.setdefault("yaw_rate", LowPass(PID()))
+        blocks.setdefault("pitch_rate", LowPass(PID()))
     blocks.setdefault("heading", row.channel(True, Ly, Lu))
     blocks.setdefault("pitch", row.channel(False, Ly, Lu))
-    return Autopilot(defaults=TableDefaults(name, Ly, Lu), **blocks)
+    blocks.setdefault("architecture", row.architecture)
+    return Autopilot(defaults=TableDefaults(name, Ly, Lu, pg, rate_loops), **blocks)
 
 
 def build_autopilot(name: str, **kw: Any):
