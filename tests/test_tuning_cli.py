@@ -13,26 +13,30 @@ from mfacjax.cli import main
 
 @pytest.mark.slow
 def test_tune_writes_results_that_load_back(tmp_path, capsys):
-    """End to end (~20 s, most of it compilation): slow, so that the default run stays within budget."""
+    """End to end (~1 min on a loaded 2-core machine, most of it compilation): slow, so that the default run stays within budget."""
     out = tmp_path / "t"
-    rc = main(["tune", "--scenario", "benchmark", "--steps", "2", "--seeds", "4", "--test-seeds", "4", "--horizon", "60",
-               "--checkpoint-every", "1", "--out", str(out)])
+    rc = main(["tune", "--scenario", "benchmark", "--budget", "2", "--seeds", "4", "--validation-seeds", "4", "--test-seeds", "8",
+               "--horizon", "60", "--restarts", "2", "--out", str(out)])
     assert rc == 0
     data = json.loads((out / "tune.json").read_text())
-    for key in ("initial", "tuned", "random_search"):
-        assert set(data[key]) >= {"gains", "heldout_cost", "train_cost", "harsh_cost"}
-        assert np.isfinite(data[key]["heldout_cost"])
+    assert set(data["methods"]) == {"gradient", "random", "cmaes"}
+    for e in (data["initial"], *data["methods"].values()):
+        assert set(e) >= {"gains", "heldout_cost", "heldout_ci95", "harsh_cost", "harsh_failed"}
+        lo, hi = e["heldout_ci95"]
+        assert lo <= e["heldout_cost"] <= hi
+    for m, e in data["methods"].items():
+        assert abs(e["wall_s"] - 2.0) <= 0.2 and e["budget_s"] == 2.0, m
+        assert len(e["paired_vs_initial_ci95"]) == 2 and len(e["paired_vs_best_ci95"]) == 2
+    assert data["methods"][data["best"]]["paired_vs_best_ci95"] == [0.0, 0.0]
     assert data["config"]["gains"] == ["controller.lam", "controller.rho.*", "controller.pg.mu", "controller.pg.eta"]
-    assert len(data["history"]["loss"]) == 2 and data["history"]["traces"] == 1
-    assert data["random_search"]["candidates"] == data["budget"]["forward_equivalents"] >= 2
-    assert "versions" in data["config"] and "command" in data["config"]
-    for name in ("tune.npz", "tune_loss.png", "tune_gains.png", "tune_closed_loop.png", "gains.json"):
+    assert "versions" in data["config"] and "command" in data["config"] and len(data["load_average"]["start"]) == 3
+    for name in ("tune.npz", "tune_wallclock.png", "tune_gains.png", "tune_closed_loop.png", "gains.json"):
         assert (out / name).exists(), name
     from mfacjax.studies import GainsFile
 
     # gains.json: the best method's gains by dotted path, for the scenario and controller tuned
     g = GainsFile.read(out / "gains.json")
-    best = data[data["best"]]["gains"]
+    best = data["methods"][data["best"]]["gains"]
     assert (g.scenario, g.controller) == ("benchmark", "ffdl")
     assert dict(g.gains)["controller.lam"] == pytest.approx(best["controller.lam"])
     assert dict(g.gains)["controller.rho.*"] == pytest.approx(best["controller.rho.*"])
@@ -43,14 +47,24 @@ def test_tune_writes_results_that_load_back(tmp_path, capsys):
     ffdl = json.loads((rep / "scenario1.json").read_text())["schemes"]["ffdl"]["controller"]
     assert ffdl["lambda"] == pytest.approx(best["controller.lam"], rel=1e-6)
     assert ffdl["rho"] == pytest.approx([best["controller.rho.*"]] * 6, rel=1e-6)
-    # the run is complete: its checkpoint is removed, so there is nothing to --resume
-    assert not (out / "tune_checkpoint.npz").exists()
-    capsys.readouterr()
-    with pytest.raises(SystemExit):
-        main(["tune", "--scenario", "benchmark", "--steps", "2", "--seeds", "4", "--test-seeds", "4", "--horizon", "60",
-              "--checkpoint-every", "1", "--out", str(out), "--resume"])
-    assert "--resume: no checkpoint" in capsys.readouterr().err
-    assert json.loads((out / "tune.json").read_text())["tuned"]["gains"] == data["tuned"]["gains"]
+
+
+@pytest.mark.slow
+def test_lv2_pid_tunes_its_own_gains_and_writes_gains_json(tmp_path):
+    """``tune --scenario lv2 --controller pid --steps 2``: the PID's kp, ki, kd of both loops by
+    every method (~2 min: three compilations of the autopilot)."""
+    out = tmp_path / "pid"
+    assert main(["tune", "--scenario", "lv2", "--controller", "pid", "--steps", "2", "--horizon", "30", "--curriculum", "15",
+                 "--seeds", "2", "--validation-seeds", "2", "--test-seeds", "2", "--restarts", "2", "--popsize", "3",
+                 "--budget", "5", "--no-plot", "--out", str(out)]) == 0
+    data = json.loads((out / "tune.json").read_text())
+    paths = [f"{loop}.controller.{g}" for loop in ("heading", "pitch") for g in ("kp", "ki", "kd")]
+    assert data["controller"] == "pid" and data["config"]["gains"] == paths
+    assert all(e["stopped"] == "max_iters" for e in data["methods"].values())
+    from mfacjax.studies import GainsFile
+
+    g = GainsFile.read(out / "gains.json")
+    assert g.controller == "pid" and set(dict(g.gains)) == set(paths)
 
 
 def test_lv2_tune_json_sets_the_autopilot_gains(tmp_path):
@@ -76,11 +90,27 @@ def test_lv2_tune_json_sets_the_autopilot_gains(tmp_path):
     (["--steps", "0"], "--steps must be an integer >= 1"),
     (["--truncate", "0"], "--truncate must be an integer >= 1"),
     (["--scenario", "lv2", "--robust"], "--robust: scenario 'lv2' declares no robust training distribution"),
+    (["--method", "gradient,adam"], "--method must be a comma-separated list of distinct names from gradient, random, cmaes"),
+    (["--budget", "0"], "--budget must be a finite number > 0"),
+    (["--curriculum", "3000,1500"], "--curriculum must be increasing horizons"),
+    (["--resume"], "--resume: a run under a wall-clock --budget cannot be resumed"),
 ])
 def test_bad_options_are_named(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
         main(["tune", "--scenario", "benchmark", "--out", str(tmp_path), *argv])
     assert message in capsys.readouterr().err
+
+
+def test_cmaes_without_pycma_names_the_extra(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "cma", None)
+    with pytest.raises(SystemExit):
+        main(["tune", "--scenario", "benchmark", "--method", "cmaes", "--out", str(tmp_path)])
+    assert "pip install 'mfacjax[tuning]'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # without cmaes in the list, pycma is not needed (the parser stops at --budget)
+        main(["tune", "--scenario", "benchmark", "--method", "gradient,random", "--budget", "-1", "--out", str(tmp_path)])
+    assert "--budget must be" in capsys.readouterr().err
 
 
 def test_robust_and_truncated_scenarios_change_training_only():

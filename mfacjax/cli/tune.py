@@ -31,6 +31,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--design", choices=("sobol", "lhs"), default="sobol", help="design of the restarts' starting gains")
     p.add_argument("--popsize", type=A.int_at_least(2, "--popsize"), default=None,
                    help="candidates per random-search batch and CMA-ES generation (default 4 + 3 ln d)")
+    p.add_argument("--surrogate", type=A.finite_float("--surrogate", 0.0), default=0.0, metavar="TAU0",
+                   help="the gradient trains on smooth limits of softness TAU0, annealed geometrically to the exact loop over "
+                        "80 %% of its budget (mfacjax.tuning.surrogate; 0: the exact loop throughout, the default)")
     p.add_argument("--risk", default="mean", help="mean or cvar:ALPHA, ALPHA in (0, 1)")
     p.add_argument("--lr", type=A.finite_float("--lr", 0.0, lo_open=True), default=None, help="Adam learning rate > 0 (default 0.3)")
     p.add_argument("--grad-mode", choices=("forward", "reverse"), default=None,
@@ -109,6 +112,12 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                             validation_seeds=args.validation_seeds or d.validation_seeds, seed=args.seed, max_iters=args.steps,
                             restarts=args.restarts or d.restarts, design=args.design, learning_rate=args.lr or d.lr,
                             grad_mode=args.grad_mode or d.grad_mode, curriculum=cur, popsize=args.popsize)
-    summary = T.run(prob, gains, config, methods, test_seeds=args.test_seeds or d.test_seeds, out=out, plot=not args.no_plot)
+    anneal = None
+    if args.surrogate > 0:
+        from mfacjax.tuning.surrogate import Anneal
+
+        anneal = Anneal(args.surrogate, "geometric", final_fraction=0.2)
+    summary = T.run(prob, gains, config, methods, test_seeds=args.test_seeds or d.test_seeds, out=out, plot=not args.no_plot,
+                    anneal=anneal)
     print(T.table(summary))
     return 0

@@ -158,22 +158,33 @@ def _trace_costs(eng: S.Engine, r: S.MethodResult, points: int = 8) -> dict:
             "label": [r.trace["label"][i] for i in idx] + ["chosen"]}
 
 
-def engine(sc: Problem, gains, config: S.SearchConfig, *, train_params=None) -> S.Engine:
-    """The compiled evaluations of ``sc`` shared by the methods (:class:`mfacjax.tuning.search.Engine`)."""
+def engine(sc: Problem, gains, config: S.SearchConfig, *, anneal: Any = None) -> S.Engine:
+    """The compiled evaluations of ``sc`` shared by the methods (:class:`mfacjax.tuning.search.Engine`);
+    ``anneal`` (a :class:`mfacjax.tuning.surrogate.Anneal`): the gradient trains on the smooth
+    surrogate at τ = ``anneal(fraction of its budget)`` with the corridor barrier, annealed to the exact loop."""
+    if anneal is None:
+        return S.Engine(sc.training, sc.params, sc.xs_at, sc.steps, list(gains), config, validation_loss=sc.loss)
+    from mfacjax.tuning import surrogate
+
+    def train_params(p: Any, fraction: float) -> Any:
+        return surrogate.training_params(p, anneal(int(round(1000 * fraction)), 1000))
+
+    grad_loss = dataclasses.replace(sc.training, objective=surrogate.training_objective(sc.training.objective, sc.params))
     return S.Engine(sc.training, sc.params, sc.xs_at, sc.steps, list(gains), config, validation_loss=sc.loss,
-                    train_params=train_params)
+                    train_params=train_params, gradient_loss=grad_loss)
 
 
 def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_seeds: int, out: Path, plot: bool = True,
-        cmd: str | None = None, train_params=None) -> dict:
+        cmd: str | None = None, anneal: Any = None) -> dict:
     """Each of ``methods`` with ``config.budget_s`` seconds (:mod:`mfacjax.tuning.search`), then
     the initial and every method's gains on the same ``test_seeds`` held-out seeds and on the
     harsher environment; ``out/tune.json``, ``tune.npz``, ``gains.json`` (the best method's gains
-    by held-out cost) and figures. Returns the summary (the content of ``tune.json``)."""
+    by held-out cost) and figures. ``anneal``: the gradient's smooth surrogate (:func:`engine`).
+    Returns the summary (the content of ``tune.json``)."""
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     load0 = os.getloadavg()
-    eng = engine(sc, gains, config, train_params=train_params)
+    eng = engine(sc, gains, config, anneal=anneal)
     names = eng.names
     results = S.run_methods(eng, methods)
     test = tuning.heldout_keys(config.seed, test_seeds, 1)
@@ -204,6 +215,8 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
             "objective": dataclasses.asdict(sc.loss.objective),
             "penalty": "failed seed: P*(1 + (1 - min(k_fail, K)/K) + log1p(c/P)), P = fail_cost",
             "scenario": sc.description, "horizons": eng.horizons(),
+            "surrogate": None if anneal is None else {**dataclasses.asdict(anneal), "over": "the gradient's budget (fraction x 1000 steps)",
+                                                      "corridor": "relaxed with a smooth barrier while tau > 0"},
             "keys": "train iteration t: fold_in(fold_in(fold_in(key(seed),0),t),i), the same for every candidate of t "
                     "and every method; held-out: fold_in(fold_in(key(seed),1),i); harsh: set 2; validation: set 3",
             "budget": "budget_s of wall-clock per method after its ahead-of-time compilation (compile_s, not counted); "

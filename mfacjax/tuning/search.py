@@ -176,15 +176,18 @@ class Engine:
     ``loss``: the training :class:`~mfacjax.tuning.MonteCarloLoss`; ``params``: the starting
     point; ``xs_of(K)``: the loop inputs over ``K`` steps; ``horizon``: the full horizon;
     ``gains``: the tuned paths; ``validation_loss``: the loss of the selection (default ``loss``:
-    the exact loop); ``train_params(fraction)``: the params the gradient trains on at that
-    fraction of its run (default: ``params``; e.g. annealed smooth surrogates).
+    the exact loop); ``train_params(params, fraction)``: the params the gradient trains on at that
+    fraction of its budget (default: ``params``; e.g. annealed smooth surrogates,
+    :mod:`mfacjax.tuning.surrogate`) with ``gradient_loss`` (default ``loss``; e.g. with the
+    surrogate's corridor barrier). The black-box methods always evaluate ``loss`` on the exact loop.
     """
 
     def __init__(self, loss: Any, params: Any, xs_of: Callable[[int], Any], horizon: int, gains: Sequence[str],
                  config: SearchConfig, *, validation_loss: Any = None,
-                 train_params: Callable[[Any, float], Any] | None = None) -> None:
+                 train_params: Callable[[Any, float], Any] | None = None, gradient_loss: Any = None) -> None:
         self.loss, self.params, self.xs_of, self.K, self.config = loss, params, xs_of, int(horizon), config
         self.validation_loss = loss if validation_loss is None else validation_loss
+        self.gradient_loss = loss if gradient_loss is None else gradient_loss
         self.train_params = train_params
         z0 = unconstrain(params, gains)
         self.names = list(z0)
@@ -320,7 +323,7 @@ def gradient(eng: Engine) -> MethodResult:
     validation warm-started on the longer ones."""
     cfg = eng.config
     mode = cfg.grad_mode
-    loss = eng.loss
+    loss = eng.gradient_loss
     if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
         loss = dataclasses.replace(loss, chunk_size=seed_chunk(cfg.seeds, forward_chunk(eng.d, eng.dtype)))
     opt = optax.chain(optax.clip_by_global_norm(cfg.clip_norm), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate))
