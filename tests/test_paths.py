@@ -50,7 +50,7 @@ def test_cross_track_and_arc_length_on_an_arc_by_hand():
     # 5 m outside the arc at its middle (45° about the centre (60, 40)): port of the path, y = 5 m
     ang = -math.pi / 4
     n, e = 60.0 + 45.0 * math.cos(ang), 40.0 + 45.0 * math.sin(ang)
-    h, dz, dist, s = path_projection(g, jnp.float32(n), jnp.float32(e), jnp.float32(3.0))
+    h, dz, dist, s = jax.jit(path_projection)(g, jnp.float32(n), jnp.float32(e), jnp.float32(3.0))
     assert float(h) == pytest.approx(5.0, abs=1e-4)
     assert float(s) == pytest.approx(60.0 + 10.0 * math.pi, abs=1e-3)
     assert float(dz) == pytest.approx(3.0 - 2.0, abs=1e-4)  # path depth at the arc's middle: 2 m
@@ -59,7 +59,7 @@ def test_cross_track_and_arc_length_on_an_arc_by_hand():
     los = LOS("los")
     p = los.params(Path(CORNER, 40.0), dtype=jnp.float32)
     st = los.init(p)._replace(segment=jnp.int32(1))
-    _, out = los.step(p, st, LOSInputs(jnp.float32(n), jnp.float32(e), jnp.float32(3.0)))
+    _, out = jax.jit(los.step)(p, st, LOSInputs(jnp.float32(n), jnp.float32(e), jnp.float32(3.0)))
     assert int(out.segment) == 1
     assert float(out.cross_track) == pytest.approx(-5.0, abs=1e-4)
     assert float(out.path_angle) == pytest.approx(math.pi / 4, abs=1e-5)
@@ -70,7 +70,7 @@ def test_path_s_grows_along_the_path_and_reaches_its_length():
     path = Path(LV2_WAYPOINTS, 50.0)
     pts = path.polyline(0.5)
     g = path.geometry(jnp.float32)
-    h, _, _, s = jax.vmap(lambda n, e, d: path_projection(g, n, e, d))(*jnp.asarray(pts.T, jnp.float32))
+    h, _, _, s = jax.jit(jax.vmap(lambda n, e, d: path_projection(g, n, e, d)))(*jnp.asarray(pts.T, jnp.float32))
     s = np.asarray(s)
     assert float(np.max(np.asarray(h))) < 1e-2
     assert np.all(np.diff(s) > 0.0)
@@ -83,7 +83,7 @@ def test_path_s_grows_along_the_path_and_reaches_its_length():
         st, o = los.step(p, st, LOSInputs(x[0], x[1], x[2]))
         return st, (o.path_s, o.segment, o.done, o.cross_track)
 
-    _, (ps, seg, done, ye) = jax.lax.scan(body, los.init(p), jnp.asarray(pts, jnp.float32))
+    _, (ps, seg, done, ye) = jax.jit(lambda xs: jax.lax.scan(body, los.init(p), xs))(jnp.asarray(pts, jnp.float32))
     ps, seg = np.asarray(ps), np.asarray(seg)
     assert np.all(np.diff(ps) >= -1e-3) and np.all(np.diff(seg) >= 0) and seg[-1] == 7
     assert float(np.max(np.abs(np.asarray(ye)))) < 1e-2
@@ -94,8 +94,9 @@ def test_zero_radius_is_the_polyline_bit_for_bit():
     rng = np.random.default_rng(1)
     q = jnp.asarray(rng.uniform(-20, 250, (3, 400)) * np.array([[1.0], [1.0], [0.05]]), jnp.float32)
     wp = jnp.asarray(waypoints(), jnp.float32)
-    a = jax.vmap(lambda n, e, d: path_errors(wp, n, e, d))(*q)
-    b = jax.vmap(lambda n, e, d: path_projection(Path(LV2_WAYPOINTS).geometry(jnp.float32), n, e, d)[:3])(*q)
+    g = Path(LV2_WAYPOINTS).geometry(jnp.float32)
+    a = jax.jit(jax.vmap(lambda n, e, d: path_errors(wp, n, e, d)))(*q)
+    b = jax.jit(jax.vmap(lambda n, e, d: path_projection(g, n, e, d)[:3]))(*q)
     for x, y in zip(a, b):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     # the same guidance outputs from the array and from Path(r = 0), and no arc arithmetic in either
@@ -103,6 +104,7 @@ def test_zero_radius_is_the_polyline_bit_for_bit():
     pa, pb = los.params(waypoints(), dtype=jnp.float32), los.params(Path(LV2_WAYPOINTS, 0.0), dtype=jnp.float32)
     assert pa.path.turn.shape == (0,) and pa.path.start.shape == (5, 3)
 
+    @jax.jit
     def run(p):
         return jax.lax.scan(lambda s, x: los.step(p, s, LOSInputs(*x)), los.init(p), q.T)[1]
 
@@ -168,10 +170,31 @@ def test_trials_align_by_arc_length():
     for speed in (1.0, 1.7):
         s = jnp.minimum(jnp.arange(200.0) * speed, path.length)
         valid = jnp.arange(200) < 150
-        on_grid = to_grid(s, sig(s), grid, valid)
+        on_grid = jax.jit(to_grid)(s, sig(s), grid, valid)
         reach = float(s[149])
         sel = np.asarray(grid) <= reach
         np.testing.assert_allclose(np.asarray(on_grid)[sel], np.asarray(sig(grid))[sel], atol=2e-3)
         assert np.all(np.asarray(on_grid)[~sel] == pytest.approx(float(sig(s[149]))))  # held past the last valid sample
     back = from_grid(grid, sig(grid), jnp.asarray([10.0, 50.5]), lead_m=2.0)
     np.testing.assert_allclose(np.asarray(back), np.asarray(sig(jnp.asarray([12.0, 52.5]))), atol=1e-3)
+
+
+@pytest.mark.slow  # ~2 min on two loaded cores: two Lv.2 controllers, 8 seeds, 4200 steps
+def test_the_feasible_lv2_mission_completes_on_8_seeds():
+    """Scenario lv2 with turn_radius_m = 50 (three 50 m arcs), seeds 0–7, float32, shipped gains:
+    every seed completes for ieso_ffdl and pid. Measured (mean [min, max] cross-track RMSE):
+    PID 5.64 [2.99, 12.02] m, IESO-FFDL 10.74 [6.37, 18.42] m (the polygon: 7.74 and 9.74 m)."""
+    from mfacjax import scenarios
+    from mfacjax.base import Status
+    from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
+
+    sc = scenarios.get("lv2", turn_radius_m=50.0)
+    assert sc.waypoints.turn_radius_m == 50.0 and dict(sc.record)["turn_radius_m"] == 50.0
+    for name, bound in (("pid", 8.0), ("ieso_ffdl", 14.0)):
+        s = sc.build(name)
+        r = simulate(s.loop, s.params, seed_keys(0, 8), s.xs, save=METRICS_ONLY)
+        assert np.all(np.asarray(r.status) == Status.OK), (name, np.asarray(r.status))
+        rmse = np.asarray(r.metrics["cross_track_rmse"])
+        assert np.all(np.isfinite(rmse)) and float(np.mean(rmse)) < bound, (name, rmse)
+        done = np.asarray(r.metrics["completion_time"])
+        assert np.all(done < 400.0), (name, done)
