@@ -198,3 +198,36 @@ def test_the_feasible_lv2_mission_completes_on_8_seeds():
         assert np.all(np.isfinite(rmse)) and float(np.mean(rmse)) < bound, (name, rmse)
         done = np.asarray(r.metrics["completion_time"])
         assert np.all(done < 400.0), (name, done)
+
+
+@pytest.mark.parametrize("command", [["demo"], ["montecarlo", "--scenario", "lv2"], ["tune", "--scenario", "lv2"]])
+def test_every_scenario_command_takes_a_checked_path_file(command, tmp_path, capsys):
+    from mfacjax.cli import main
+
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"waypoints": [list(p) for p in CORNER], "turn_radius_m": -3}))
+    with pytest.raises(SystemExit) as exc:
+        main([*command, "--path", str(bad), "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--path: path file" in err and "field 'turn_radius_m' must be a finite number >= 0" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_path_file_reaches_the_scenario_and_its_record(tmp_path):
+    import argparse
+
+    from mfacjax.cli import _args as A
+
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps({"waypoints": [list(p) for p in CORNER], "turn_radius_m": 40}))
+    parser = argparse.ArgumentParser()
+    A.add_common(parser, scenario="lv2")
+    args = parser.parse_args(["--path", str(f)])
+    sc = A.scenario_of(parser, args.scenario)
+    assert sc.waypoints == Path(CORNER, 40.0)
+    rec = dict(sc.record)
+    assert rec["turn_radius_m"] == 40.0 and rec["path_file"] == str(f) and rec["waypoints_ned_m"][1] == [100.0, 0.0, 0.0]
+    assert rec["path_arc_length_m"] == pytest.approx(120.0 + 20.0 * math.pi)
+    with pytest.raises(SystemExit):
+        A.scenario_of(parser, "benchmark")  # a scenario without a path refuses --path
