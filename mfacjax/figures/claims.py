@@ -135,3 +135,90 @@ def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, met
     fig.suptitle("C3: learning over repeated trials; paired per held-out seed")
     fig.tight_layout()
     return fig
+
+
+def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
+    """C2: the heading observer's estimate against the true data-model residual (one held-out
+    seed, κ = 1), the per-seed correlation of the two, and the paired heading-RMSE differences
+    κ = 1 − κ = 0."""
+    fig = new_figure((14.0, 4.2))
+    ax1, ax2, ax3 = fig.subplots(1, 3, gridspec_kw={"width_ratios": [2.0, 1.0, 1.2]})
+    t = np.asarray(arrays["t_kappa1"])
+    T = float(t[1] - t[0]) if t.size > 1 else 1.0
+    r = np.asarray(arrays["residual_kappa1"])[0]
+    ax1.plot(t, np.degrees(r), color="#7f7f7f", lw=0.5, label="true residual r(k)")
+    ax1.plot(t, np.degrees(T * np.asarray(arrays["f_hat_kappa1"])[0]), color="#d62728", lw=1.0, label="estimate T f̂(k)")
+    lim = np.nanquantile(np.abs(np.degrees(r)), 0.995) * 1.5
+    if np.isfinite(lim) and lim > 0:
+        ax1.set_ylim(-lim, lim)
+    ax1.set_xlabel("t [s]")
+    ax1.set_ylabel("heading, per step [deg]")
+    ax1.set_title("held-out seed 0, estimate applied (κ = 1)", fontsize=9)
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3)
+    c, ok = np.asarray(arrays["corr_kappa1"]), np.asarray(arrays["valid_kappa1"], bool)
+    m, lo, hi = stats.t_interval(c[ok & np.isfinite(c)])
+    ax2.plot(np.zeros(int(ok.sum())) + np.linspace(-0.2, 0.2, int(ok.sum())), c[ok], "o", ms=3, color="#d62728")
+    ax2.axhline(0.0, color="k", lw=0.8)
+    if np.isfinite(lo):
+        ax2.axhspan(lo, hi, color="#d62728", alpha=0.2, label=f"mean {m:.3g}, 95 % CI [{lo:.3g}, {hi:.3g}]")
+        ax2.legend(fontsize=7)
+    ax2.set_xticks([])
+    ax2.set_ylabel("corr(f̂, r) per seed")
+    ax2.set_title("C2a: estimation", fontsize=9)
+    ax2.grid(alpha=0.3)
+    both = np.asarray(arrays["valid_kappa1"], bool) & np.asarray(arrays["valid_kappa0"], bool)
+    paired_panel(ax3, arrays["heading_rmse_kappa1"], arrays["heading_rmse_kappa0"], both,
+                 label="C2b: heading RMSE, κ = 1 − κ = 0", unit="deg")
+    fig.suptitle("C2: IESO on the single loop S with a 3° rudder bias and a yaw moment N_d(s)")
+    fig.tight_layout()
+    return fig
+
+
+def _mean_of(ax: Axes, t: np.ndarray, x: np.ndarray, k_fail: np.ndarray | None, color: str, label: str, ls: str = "-") -> None:
+    """The mean over the seeds valid (finite, before their failure) at each sample."""
+    x = mask_after(np.asarray(x, float), k_fail)
+    n = np.sum(np.isfinite(x), axis=0)
+    mean = np.where(n > 0, np.sum(np.where(np.isfinite(x), x, 0.0), axis=0) / np.maximum(n, 1), np.nan)
+    ax.plot(t, mean, color=color, ls=ls, lw=1.0, label=label)
+
+
+def architecture(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figure:
+    """C4: the mean |heading error| of M and S over the mission (nominal), the 5° band, and the
+    paired differences of the time spent outside it."""
+    fig = new_figure((12.0, 4.2))
+    ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2.0, 1.0]})
+    for i, a in enumerate(("M", "S")):
+        _mean_of(ax1, arrays[f"t_{a}_nominal"], np.degrees(np.abs(arrays[f"heading_error_{a}_nominal"])),
+                 arrays.get(f"k_fail_{a}_nominal"), _COLORS[i], f"{a}: {labels[a]}")
+    ax1.axhline(5.0, color="k", lw=0.8, ls="--", label="5° band")
+    ax1.set_xlabel("t [s]")
+    ax1.set_ylabel("mean |heading error| over held-out seeds [deg]")
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3)
+    both = np.asarray(arrays["valid_M"], bool) & np.asarray(arrays["valid_S"], bool)
+    paired_panel(ax2, arrays["band_M"], arrays["band_S"], both, label="time outside ±5°, M − S", unit="s")
+    fig.suptitle("C4: multi closed loop M against single loop S (nominal mission); paired per held-out seed")
+    fig.tight_layout()
+    return fig
+
+
+def jumps(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figure:
+    """C5: the mean cross-track error of M and S with and without the jump (the jump time
+    marked), and the paired differences of the jump effects Δm_M − Δm_S."""
+    fig = new_figure((12.0, 4.2))
+    ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2.0, 1.0]})
+    for i, a in enumerate(("M", "S")):
+        for tag, ls in (("nominal", ":"), ("jump", "-")):
+            _mean_of(ax1, arrays[f"t_{a}_{tag}"], np.abs(arrays[f"cross_track_{a}_{tag}"]), arrays.get(f"k_fail_{a}_{tag}"),
+                     _COLORS[i], f"{a} {tag}", ls)
+    ax1.axvline(float(arrays["t_jump"]), color="k", lw=0.8, ls="--", label="jump")
+    ax1.set_xlabel("t [s]")
+    ax1.set_ylabel("mean cross-track error over held-out seeds [m]")
+    ax1.legend(fontsize=7, ncol=2)
+    ax1.grid(alpha=0.3)
+    both = np.asarray(arrays["valid_dm_M"], bool) & np.asarray(arrays["valid_dm_S"], bool)
+    paired_panel(ax2, arrays["dm_M"], arrays["dm_S"], both, label="Δm = RMSE(jump) − RMSE(none): M − S", unit="m")
+    fig.suptitle(f"C5: rudder lift slope × 0.7 from t = {float(arrays['t_jump']):g} s; {labels['M']} in M and S")
+    fig.tight_layout()
+    return fig

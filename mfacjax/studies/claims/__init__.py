@@ -45,9 +45,7 @@ __all__ = ["FULL", "PARTS", "QUICK", "SPECS", "ClaimSpec", "Outcome", "SeedSets"
 
 def _lv2() -> Any:
     """The AUV scenario of E-A, E-B and E-C: Lv.2 on its feasible path when the tree has one."""
-    from mfacjax import scenarios
-
-    return scenarios.get("lv2")
+    return auv.feasible_scenario()
 
 
 def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: tuple[str, ...] = PARTS,

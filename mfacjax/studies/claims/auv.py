@@ -9,7 +9,7 @@ recorded, with no effect, verdict *inconclusive* and a note naming the missing p
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
@@ -23,7 +23,7 @@ from mfacjax.studies.claims.fair import apply_gains, fair_gains
 from mfacjax.studies.settings import set_value
 
 #: what the figures of the AUV claims draw per step (the last trial)
-SIGNALS = ("t", "north", "east", "cross_track", "heading_error", "rudder")
+SIGNALS = ("t", "north", "east", "cross_track", "heading_error", "rudder", "active")
 
 
 def signals(o: Any) -> dict:
@@ -37,13 +37,17 @@ def missing(spec: ClaimSpec, what: Sequence[str]) -> Outcome:
 
 
 def mission(sc: Scenario, ctrl: str, keys: Any, *, gains: dict[str, Any] | None = None, trials: int = 1,
-            learner: Any = None, settings: Sequence[tuple[str, float]] = (), save: SaveAt | None = None) -> Any:
+            learner: Any = None, settings: Sequence[tuple[str, float]] = (), edit: Callable[[Any], Any] | None = None,
+            save: SaveAt | None = None) -> Any:
     """``run_trials`` of controller ``ctrl`` of ``sc`` over its whole horizon on ``keys`` with
-    ``gains`` and ``settings`` (dotted path → value) set; ``learner`` the loop's own by default.
+    ``gains`` and ``settings`` (dotted path → value) set and then ``edit(params)`` applied (a
+    change of the tree's structure, e.g. an observer's κ); ``learner`` the loop's own by default.
     Returns the host copy of :class:`mfacjax.sim.trials.Trials`."""
     loop, params, xs = sc.build(ctrl, steps=sc.steps, dtype="float32")
     if gains:
         params = apply_gains(params, gains)
+    if edit is not None:
+        params = edit(params)
     for path, value in settings:
         params = set_value(params, path, value)
     return jax.device_get(run_trials(loop, params, keys, xs, trials, learner=learner or loop.learner(),
@@ -76,17 +80,27 @@ C6 = ClaimSpec("C6", "IESO-MFAC is more accurate at sharp corners than tradition
 
 def sharp_scenario() -> Scenario:
     """Lv.2 on the sharp polygon (corners not rounded)."""
-    try:
-        return scenarios.get("lv2", turn_radius_m=0.0)
-    except TypeError:  # a tree whose lv2 has only the sharp polygon
-        return scenarios.get("lv2")
+    return scenarios.get("lv2", turn_radius_m=0.0)
+
+
+def feasible_scenario() -> Scenario:
+    """Lv.2 on the feasible path (straight legs joined by arcs of the feasible radius)."""
+    from mfacjax.scenarios.lv2 import FEASIBLE_RADIUS_M
+
+    return scenarios.get("lv2", turn_radius_m=FEASIBLE_RADIUS_M)
+
+
+def waypoints_of(sc: Scenario) -> np.ndarray:
+    """The vertices (n, 3) of the scenario's path (the polygon its arcs round)."""
+    wp = sc.waypoints
+    return np.asarray(getattr(wp, "waypoints", wp), float)
 
 
 def run_c6(seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
     sc = sharp_scenario()
     cache = {} if cache is None else cache
     held = seeds.held_out()
-    arrays: dict[str, np.ndarray] = {"waypoints": np.asarray(sc.waypoints)}
+    arrays: dict[str, np.ndarray] = {"waypoints": waypoints_of(sc)}
     arms, tuning = {}, {}
     vals = {}
     for ctrl in ("ieso_ffdl", "cfdl"):

@@ -39,7 +39,9 @@ class Sizes:
     budget: int = 32              # at most this many iterations per tuning method
     budget_s: float = 30.0        # wall-clock seconds per tuning method (after compilation)
     methods: tuple[str, ...] = ("gradient", "random", "cmaes")
-    tune_horizon: int | None = None  # steps of the AUV tuning rollouts (None: the scenario's tuning horizon)
+    #: steps of the tuning rollouts and of the validation choice (None: the scenario's tuning horizon, on Lv.2 the
+    #: whole mission, so that the chosen gains are validated on the mission they are compared on)
+    tune_horizon: int | None = None
     #: E-A arms ``controller/learning`` (``learning`` of :data:`mfacjax.learning.LEARNINGS`, ``+redrawn``: the
     #: current redrawn every trial); the first is claim C3's
     learning_arms: tuple[str, ...] = ("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc",
@@ -53,7 +55,7 @@ class Sizes:
 
 
 #: ``mfacjax claims --quick``
-QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=3.0, methods=("random", "cmaes"), tune_horizon=600,
+QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=3.0, methods=("random", "cmaes"),
               learning_arms=("ieso_ffdl/ieso", "ieso_ffdl/ilc", "pid/ilc"))
 #: ``mfacjax claims`` (R11's minimum seed counts)
 FULL = Sizes()

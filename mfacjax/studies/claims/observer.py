@@ -1,36 +1,139 @@
 """Experiment E-B, claim C2: the IESO estimates and compensates the disturbance.
 
-Architecture S with a repeatable yaw moment, wave yaw near the surface and a fin bias; the
-estimate is scored against the true data-model residual ``r(k) = y(k+1) − y(k) − φ̂ᵀΔH(k)``
-(per key: the correlation of ``d̂`` with ``r``; claimed positive), and the compensation by the
-paired difference of the heading RMSE with the estimate applied (κ = 1) and not (κ = 0).
+The single-loop architecture S (attitude controller → fins) on the feasible Lv.2 path with two
+disturbances the feedback does not already reject: a constant rudder bias of 3° and a repeatable
+position-dependent yaw moment ``N_d(s)`` (three Gaussian bumps of ±40 N·m, σ = 15 m, at 25, 50
+and 75 % of the path). IESO-FFDL (S) with its estimate applied outside the law, κ = 1
+(``u = u_MFAC − κ d̂/φ̂_p``), against the same controller with κ = 0, both with the gains chosen
+on the nominal mission by the fair tuning step.
+
+* C2a (estimation): per held-out key, the correlation of the heading observer's ``f̂(k)`` with
+  the true data-model residual ``r(k) = ψ(k+1) − ψ(k) − φ̂(k)ᵀΔH(k)`` (on the true state) over
+  the mission after the first 20 s (κ = 1). Claimed positive; one-sample t-interval of the mean.
+* C2b (compensation): the paired per-key difference of the heading RMSE, κ = 1 minus κ = 0
+  (negative: applying the estimate helps). The cross-track RMSE difference is recorded beside it.
+
+Wave yaw near the surface (the third disturbance of the experiment's design) is not part of this
+run: the mission's working depth is kept.
 """
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from mfacjax import stats
 from mfacjax.scenarios import Scenario
-from mfacjax.studies.claims.auv import missing
+from mfacjax.sim import SaveAt
+from mfacjax.studies.claims.auv import metric_of, missing, mission, tuned
 from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets
 
-EXPERIMENT = "E-B observer: architecture S, repeatable yaw moment N_d(s), wave yaw at 1.5 m, 3-degree fin bias"
+EXPERIMENT = "E-B observer: architecture S on the feasible path, 3-degree rudder bias and a repeatable yaw moment N_d(s)"
 C2A = ClaimSpec("C2a", "The IESO estimates the disturbance (its estimate follows the true data-model residual)", EXPERIMENT,
-                "per-seed correlation of the heading estimate d_hat with the true residual r(k), held-out", "positive")
+                "per-seed correlation of the heading observer's f_hat with the true residual r(k) after 20 s, held-out (kappa = 1)",
+                "positive")
 C2B = ClaimSpec("C2b", "The IESO compensates the disturbance (applying its estimate lowers the tracking error)", EXPERIMENT,
-                "held-out heading RMSE [deg], IESO-FFDL with the estimate applied (kappa = 1) - not applied (kappa = 0), paired",
+                "held-out heading RMSE [deg], IESO-FFDL (S) with the estimate applied (kappa = 1) - not applied (kappa = 0), paired",
                 "negative")
 SPECS = (C2A, C2B)
+CONTROLLER = "ieso_ffdl_s"
+BIAS_RAD = math.radians(3.0)
+BUMPS = dict(amplitude=40.0, width=15.0, weight=(1.0, -1.0, 1.0), at=(0.25, 0.5, 0.75))
+SKIP_S = 20.0
+KAPPAS = (1.0, 0.0)
 
 
 def parts() -> list[str]:
     """The parts of the toolkit E-B needs that this tree lacks."""
     from mfacjax.loops.autopilot import AutopilotOutputs
+    from mfacjax.loops.channel import ChannelParams
+    from mfacjax.scenarios.lv2_controllers import CONTROLLERS
 
     need = []
     if "residual_heading" not in AutopilotOutputs._fields:
         need.append("AutopilotOutputs.residual_heading (the true data-model residual)")
+    if "kappa" not in ChannelParams._fields:
+        need.append("the estimate applied outside the law (ChannelParams.kappa)")
+    if CONTROLLER not in CONTROLLERS:
+        need.append(f"the single-loop controller {CONTROLLER!r}")
     return need
+
+
+def record(o: Any) -> dict:
+    """What E-B keeps per step (module level: a stable, hashable selector)."""
+    return {"t": o.t, "f_hat": o.f_hat_heading, "residual": o.residual_heading, "heading_error": o.heading_error,
+            "active": o.active}
+
+
+def disturbed(sc: Scenario, kappa: float):
+    """``edit(params)``: the disturbances of the module docstring and the channel's κ."""
+    from mfacjax.ocean.yaw_moment import bumps_along, yaw_moment_params
+
+    L = float(sc.waypoints.length)
+    centers = bumps_along(sc.waypoints, [f * L for f in BUMPS["at"]])
+
+    def edit(p: dict) -> dict:
+        dt = p["heading"].controller.lam.dtype
+        ym = yaw_moment_params(BUMPS["amplitude"], centers, BUMPS["width"], BUMPS["weight"], dtype=dt)
+        veh = p["vehicle"]._replace(bias=p["vehicle"].bias._replace(rudder=jnp.asarray(BIAS_RAD, dt)))
+        return dict(p, vehicle=veh, ocean=p["ocean"]._replace(yaw_moment=ym),
+                    heading=p["heading"]._replace(kappa=jnp.asarray(kappa, dt)))
+
+    return edit
+
+
+def correlation(f_hat: np.ndarray, r: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """Per run, the Pearson correlation of ``f_hat`` and ``r`` over the samples ``use`` (B, K)."""
+    out = np.full(f_hat.shape[0], np.nan)
+    for i in range(f_hat.shape[0]):
+        a, b = f_hat[i, use[i]], r[i, use[i]]
+        if a.size > 2 and np.std(a) > 0 and np.std(b) > 0:
+            out[i] = float(np.corrcoef(a, b)[0, 1])
+    return out
 
 
 def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
     need = parts()
-    return [missing(s, need) for s in SPECS]
+    if need:
+        return [missing(s, need) for s in SPECS]
+    cache = {} if cache is None else cache
+    held = seeds.held_out()
+    gains, trec = tuned(sc, CONTROLLER, seeds, tune, cache)
+    arrays: dict[str, np.ndarray] = {}
+    res = {}
+    for kappa in KAPPAS:
+        tr = mission(sc, CONTROLLER, held, gains=gains, edit=disturbed(sc, kappa), save=SaveAt(fn=record))
+        traj = {k: np.asarray(v) for k, v in tr.last.trajectory.items()}
+        ok = np.asarray(tr.status[:, 0]) == 0
+        tag = f"kappa{kappa:g}"
+        hd, _ = metric_of(tr, sc, "heading_rmse_deg")
+        xt, _ = metric_of(tr, sc, "cross_track_rmse_m")
+        use = traj["active"].astype(bool) & (traj["t"] > SKIP_S)
+        res[tag] = {"ok": ok, "heading": hd, "cross": xt, "corr": correlation(traj["f_hat"], traj["residual"], use)}
+        arrays[f"heading_rmse_{tag}"], arrays[f"valid_{tag}"], arrays[f"corr_{tag}"] = hd, ok, res[tag]["corr"]
+        arrays[f"t_{tag}"] = traj["t"][0]
+        arrays[f"f_hat_{tag}"], arrays[f"residual_{tag}"] = traj["f_hat"][:2], traj["residual"][:2]
+    on, off = res["kappa1"], res["kappa0"]
+    sd_on = [float(np.nanstd(arrays["f_hat_kappa1"][0]))]
+    arms = {f"kappa {k:g}": {"label": f"{sc.labels[CONTROLLER]}, kappa = {k:g}", "failed": int(np.sum(~res[f'kappa{k:g}']['ok'])),
+                             "heading_rmse_deg_mean": float(np.nanmean(res[f"kappa{k:g}"]["heading"])),
+                             "cross_track_rmse_m_mean": float(np.nanmean(res[f"kappa{k:g}"]["cross"])),
+                             "corr_f_hat_residual_mean": float(np.nanmean(res[f"kappa{k:g}"]["corr"]))} for k in KAPPAS}
+    arms["cross_track_rmse_m_kappa1_minus_kappa0"] = stats.paired_effect(on["cross"], off["cross"], on["ok"], off["ok"])._asdict()
+    setup = {"controller": CONTROLLER, "rudder_bias_rad": BIAS_RAD, "yaw_moment": BUMPS, "skip_s": SKIP_S,
+             "f_hat_std_seed0": sd_on[0]}
+    a = Outcome(C2A, on["corr"], None, on["ok"], None, arms={**arms, "setup": setup}, tuning={CONTROLLER: trec}, arrays=arrays,
+                notes=["one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean"],
+                figure=_figure)
+    b = Outcome(C2B, on["heading"], off["heading"], on["ok"], off["ok"], arms={**arms, "setup": setup},
+                tuning={CONTROLLER: trec}, arrays=arrays, figure=_figure)
+    return [a, b]
+
+
+def _figure(arrays: dict[str, np.ndarray]):
+    from mfacjax.figures import claims as F
+
+    return F.observer(arrays)
