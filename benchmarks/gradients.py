@@ -19,6 +19,11 @@ with full-horizon gradients and with the state's derivatives cut every N steps (
 
     python benchmarks/gradients.py --out benchmarks/results/gradients.json
     python benchmarks/gradients.py --horizon-only --out benchmarks/results/gradient_horizon.json
+    python benchmarks/gradients.py --lv2-only --repeats 3 --out benchmarks/results/gradients_lv2.json
+
+lv2 (``--lv2``, ``--lv2-only``): the ``mfacjax tune --scenario lv2`` loss of each of
+``--lv2-controllers`` at ``--lv2-batch`` seeds and ``--lv2-steps`` samples, the variants of
+:func:`measure_lv2` timed interleaved in one process.
 """
 
 from __future__ import annotations
@@ -82,28 +87,57 @@ def measure(B: int, gains, repeats: int, horizon: int = 700) -> dict:
     return out
 
 
-def measure_lv2(B: int, horizon: int, repeats: int) -> dict:
-    """The lv2 tuning loss (autopilot, 8 scalar gains of the heading and pitch loops): forward
-    time and both gradient modes, as in :func:`measure`."""
+def measure_lv2(B: int, horizon: int, repeats: int, controller: str = "ieso_ffdl", reverse: bool = False) -> dict:
+    """The lv2 tuning loss (autopilot, the tuner's default gains of ``controller``): the forward
+    pass and the value-and-gradient variants, timed **interleaved** (each repeat runs every variant
+    once, so a change of the machine's load hits all alike); medians after compilation.
+
+    * ``forward_mode``: vmapped ``jax.jvp`` (:func:`mfacjax.tuning.value_and_grad`), seed chunk = B;
+    * ``forward_mode_chunked``: seed chunk divided by the number of gains (:func:`forward_chunk`);
+    * ``forward_mode_local_waves``: chunk B, the wave field through its local Jacobian
+      (:func:`mfacjax.tuning.gradients.local_wave_jacobian`: same value and first derivatives);
+    * ``reverse`` (``reverse=True``): ``jax.value_and_grad`` through ``simulate(checkpoint=True)``.
+    """
     from mfacjax import tuning
     from mfacjax.studies.tune import default_paths, problem
-    from mfacjax.tuning.gradients import forward_chunk
+    from mfacjax.tuning.gradients import forward_chunk, local_wave_jacobian
 
-    sc = problem("lv2", horizon=horizon)
+    sc = problem("lv2", horizon=horizon, controller=controller)
     gains = default_paths(sc)
     keys = tuning.train_keys(0, 0, B)
     z = tuning.unconstrain(sc.params, gains)
     n = sum(int(np.size(v)) for v in jax.tree.leaves(z))
-    fwd = jax.jit(lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs))
-    t_fwd, c_fwd = _median_time(fwd, z, repeats=repeats)
-    out = {"scenario": "lv2", "B": B, "steps": horizon, "gains": list(gains), "n_gains": n, "forward_s": t_fwd, "forward_first_call_s": c_fwd}
-    rev = jax.jit(tuning.value_and_grad(lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs, checkpoint=True), "reverse"))
-    t, c = _median_time(rev, z, repeats=repeats)
-    out.update(reverse_s=t, reverse_first_call_s=c, reverse_over_forward=t / t_fwd)
-    lc = dataclasses.replace(sc.loss, chunk_size=min(B, forward_chunk(n)))
-    f = jax.jit(tuning.value_and_grad(lambda zz: lc(tuning.constrain(zz, sc.params), keys, sc.xs), "forward"))
-    t, c = _median_time(f, z, repeats=repeats)
-    out.update(forward_chunked_s=t, forward_chunked_first_call_s=c, forward_chunked_over_forward=t / t_fwd, forward_chunk=min(B, forward_chunk(n)))
+
+    def vg(loss, mode="forward", **kw):
+        return jax.jit(tuning.value_and_grad(lambda zz: loss(tuning.constrain(zz, sc.params), keys, sc.xs, **kw), mode))
+
+    fns = {"forward": jax.jit(lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs)),
+           "forward_mode": vg(dataclasses.replace(sc.loss, chunk_size=B)),
+           "forward_mode_chunked": vg(dataclasses.replace(sc.loss, chunk_size=min(B, forward_chunk(n)))),
+           "forward_mode_local_waves": vg(dataclasses.replace(sc.loss, loop=local_wave_jacobian(sc.loss.loop), chunk_size=B))}
+    if reverse:
+        fns["reverse"] = vg(sc.loss, "reverse", checkpoint=True)
+    out = {"scenario": "lv2", "controller": controller, "B": B, "steps": horizon, "gains": list(gains), "n_gains": n,
+           "forward_chunk": min(B, forward_chunk(n)), "timing": "interleaved, median of repeats after the first (compiling) call"}
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for k, f in fns.items():
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(z))
+        out[f"{k}_first_call_s"] = time.perf_counter() - t0
+        print(f"  lv2 {controller} {k}: first call {out[f'{k}_first_call_s']:.1f} s", file=sys.stderr, flush=True)
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(z))
+            times[k].append(time.perf_counter() - t0)
+    t_fwd = float(np.median(times["forward"]))
+    for k in fns:
+        out[f"{k}_s"] = float(np.median(times[k]))
+        if k != "forward":
+            out[f"{k}_over_forward"] = out[f"{k}_s"] / t_fwd
+    ref = np.concatenate([np.ravel(x) for x in jax.tree.leaves(fns["forward_mode"](z)[1])])
+    loc = np.concatenate([np.ravel(x) for x in jax.tree.leaves(fns["forward_mode_local_waves"](z)[1])])
+    out["max_rel_diff_local_waves"] = float(np.max(np.abs(loc - ref) / (np.abs(ref) + 1e-30)))
     return out
 
 
@@ -131,30 +165,39 @@ def main() -> int:
     ap.add_argument("--horizons", default="50,100,200,400,700,1000")
     ap.add_argument("--truncate", default="50", help="comma-separated cut intervals N of the horizon study, besides the full gradient")
     ap.add_argument("--horizon-only", action="store_true", help="only the gradient norm against horizon")
-    ap.add_argument("--lv2", action="store_true", help="also the lv2 loss (B = 8, K = 1500; minutes of compilation)")
+    ap.add_argument("--lv2", action="store_true", help="also the lv2 loss (minutes of compilation per variant)")
+    ap.add_argument("--lv2-only", action="store_true", help="only the lv2 loss (no benchmark timings, no horizon study)")
+    ap.add_argument("--lv2-controllers", default="ieso_ffdl,pid")
+    ap.add_argument("--lv2-batch", type=int, default=64)
+    ap.add_argument("--lv2-steps", type=int, default=600)
+    ap.add_argument("--lv2-reverse", action="store_true", help="also checkpointed reverse mode on lv2")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     import os
 
     load_start = os.getloadavg()
     rows = []
-    for B in (() if args.horizon_only else (int(b) for b in args.batches.split(","))):
+    for B in (() if args.horizon_only or args.lv2_only else (int(b) for b in args.batches.split(","))):
         for gains in (GAINS4, GAINS8):
             r = measure(B, gains, args.repeats)
             rows.append(r)
             print(f"B={B:5d} n={r['n_gains']}: forward {r['forward_s'] * 1e3:.1f} ms; grad/forward reverse {r['reverse_over_forward']:.2f}, "
                   f"forward {r['forward_over_forward']:.2f}, forward chunked {r['forward_chunked_over_forward']:.2f}", file=sys.stderr, flush=True)
-    if args.lv2 and not args.horizon_only:
-        r = measure_lv2(8, 1500, max(1, args.repeats // 2))
-        rows.append(r)
-        print(f"lv2 B=8 n={r['n_gains']}: forward {r['forward_s']:.3f} s; grad/forward reverse {r['reverse_over_forward']:.2f}, "
-              f"forward chunked {r['forward_chunked_over_forward']:.2f}", file=sys.stderr, flush=True)
-    jax.config.update("jax_enable_x64", True)
-    cuts = (None,) + tuple(int(n) for n in args.truncate.split(",") if n.strip())
-    horizon = grad_norm_vs_horizon([int(k) for k in args.horizons.split(",")], 64, cuts)
+    if (args.lv2 or args.lv2_only) and not args.horizon_only:
+        for ctrl in args.lv2_controllers.split(","):
+            r = measure_lv2(args.lv2_batch, args.lv2_steps, args.repeats, ctrl, reverse=args.lv2_reverse)
+            rows.append(r)
+            print(f"lv2 {ctrl} B={args.lv2_batch} K={args.lv2_steps} n={r['n_gains']}: forward {r['forward_s']:.3f} s; grad/forward "
+                  + ", ".join(f"{k[:-len('_over_forward')]} {v:.2f}" for k, v in r.items() if k.endswith("_over_forward")),
+                  file=sys.stderr, flush=True)
+    horizon = []
+    if not args.lv2_only:
+        jax.config.update("jax_enable_x64", True)
+        cuts = (None,) + tuple(int(n) for n in args.truncate.split(",") if n.strip())
+        horizon = grad_norm_vs_horizon([int(k) for k in args.horizons.split(",")], 64, cuts)
     from closed_loop import machine_info  # CPU model and SIMD width, as every benchmark
 
-    res = {"workload": "mfacjax tune --scenario benchmark loss, FFDL(3,3), float32 (horizon study float64)",
+    res = {"workload": "mfacjax tune --scenario benchmark loss, FFDL(3,3), float32 (horizon study float64); lv2: the lv2 tuning loss",
            "machine": machine_info() | {"cpu_count": os.cpu_count(), "platform": platform.platform(),
                        "load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},
            "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},

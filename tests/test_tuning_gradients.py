@@ -131,3 +131,34 @@ def test_truncation_is_refused_where_it_would_cut_the_cost():
         truncate_gradients(loop, 0)
     with pytest.raises(ValueError, match="accumulates"):
         MonteCarloLoss(bare, truncate=5)
+
+
+def test_local_wave_jacobian_keeps_the_value_and_the_first_derivatives():
+    """The wave field differentiated through its 3-direction local Jacobian: same value (to the
+    bit), same forward- and reverse-mode derivative w.r.t. the position, on the Lv.2 ocean."""
+    from mfacjax.ocean.waves import Waves
+    from mfacjax.scenarios.lv2_controllers import build_autopilot
+    from mfacjax.tuning.gradients import local_wave_jacobian
+
+    guarded_loop = build_autopilot("ieso_ffdl")
+    loop = guarded_loop.loop.loop
+    ocean = local_wave_jacobian(guarded_loop).loop.loop.ocean
+    assert type(ocean) is not type(loop.ocean)
+    plain = siso(PaperBenchmark(), ffdl(1, 1))
+    assert local_wave_jacobian(plain) == plain              # no ocean: unchanged
+    p = loop.ocean.params(dtype=jnp.float64)
+    s = loop.ocean.init(p, jax.random.key(3)).waves
+    w_fast = ocean._parts()[1]
+    w_ref = Waves(loop.ocean.n_waves, loop.ocean.spectrum, loop.ocean.wave_bands)
+
+    def f(w, x):
+        return jnp.stack(w.kinematics(p.waves, s, 12.3, x[0] ** 2, 2.0 * x[1], 0.5 + x[0] * x[1]))
+
+    x = jnp.asarray([3.0, -1.5])
+    both = jax.jit(lambda v: (f(w_fast, v), f(w_ref, v), jax.jacfwd(lambda u: f(w_fast, u))(v),
+                              jax.jacrev(lambda u: f(w_fast, u))(v), jax.jacfwd(lambda u: f(w_ref, u))(v)))
+    v_fast, v_ref, j_fwd, j_rev, j_ref = map(np.asarray, both(x))
+    np.testing.assert_array_equal(v_fast, v_ref)
+    assert np.abs(j_ref).max() > 0
+    np.testing.assert_allclose(j_fwd, j_ref, rtol=1e-10, atol=1e-14 * np.abs(j_ref).max())
+    np.testing.assert_allclose(j_rev, j_ref, rtol=1e-10, atol=1e-14 * np.abs(j_ref).max())

@@ -75,3 +75,63 @@ def value_and_grad(f: Callable[[Any], Array], mode: str = DEFAULT_MODE) -> Calla
         return value, unravel(tangents)
 
     return vg
+
+
+# ----------------------------------------------------------------------------- cheaper tangents of the wave field
+def local_wave_jacobian(loop: Any) -> Any:
+    """``loop`` (a guarded AUV autopilot, any wrappers) with the ocean's wave kinematics
+    differentiated through a *local Jacobian*: the same values, the same first derivatives,
+    fewer tangent operations in forward mode.
+
+    The wave field at the vehicle, ``w(x) = Σ_j a_j(·) e^{−k_j z}`` over the ``N`` components
+    (seven outputs: elevation, orbital velocities and accelerations), depends on the gains only
+    through the vehicle's position ``x = (north, east, depth)``. Forward mode with ``n`` gains
+    propagates ``n`` tangents through every one of the ``N`` components (7·N·n products per
+    step). Here the step computes instead, at ``x₀ = stop_gradient(x)``,
+
+        w = w(x₀) + J(x₀) (x − x₀),   J = ∂w/∂x (7 × 3, three jvp directions through the N components)
+
+    whose value is ``w(x₀)`` exactly (``x − x₀ = 0``) and whose derivative is ``J ∂x/∂θ``: the
+    chain rule of the original, with the ``N``-component work done for 3 directions instead of
+    ``n``. The wave field's own parameters and realisation carry no derivative here (nothing of
+    theirs is a gain); second derivatives are not those of the original. Reverse mode gets the
+    same first derivatives. A loop without an autopilot ocean is returned unchanged.
+    """
+    import dataclasses
+
+    from mfacjax.ocean.ocean import Ocean
+    from mfacjax.ocean.waves import Waves
+
+    @dataclasses.dataclass(frozen=True)
+    class _LocalJacobianWaves(Waves):
+        def kinematics(self, params, state, t, north, east, depth):
+            sg = jax.lax.stop_gradient
+            p, s, tt = sg(params), sg(state), sg(t)
+            x0 = jnp.stack([sg(north), sg(east), sg(depth)])
+
+            def w(x):
+                return Waves.kinematics(self, p, s, tt, x[0], x[1], x[2])
+
+            basis = jnp.eye(3, dtype=x0.dtype)
+            w0, J = jax.vmap(lambda d: jax.jvp(w, (x0,), (d,)), out_axes=(None, 0))(basis)
+            dx = jnp.stack([north, east, depth]) - x0
+            return type(w0)(*(v + jnp.dot(Jv, dx) for v, Jv in zip(w0, J)))
+
+    @dataclasses.dataclass(frozen=True)
+    class _LocalJacobianOcean(Ocean):
+        def _parts(self):
+            c, w, s = Ocean._parts(self)
+            return c, _LocalJacobianWaves(w.n_components, w.spectrum, w.bands), s
+
+    def swap(node: Any) -> Any:
+        if not dataclasses.is_dataclass(node):
+            return node
+        names = {f.name for f in dataclasses.fields(node)}
+        if "ocean" in names and type(node.ocean) is Ocean:
+            return dataclasses.replace(node, ocean=_LocalJacobianOcean(**{f.name: getattr(node.ocean, f.name)
+                                                                           for f in dataclasses.fields(node.ocean)}))
+        if "loop" in names:
+            return dataclasses.replace(node, loop=swap(node.loop))
+        return node
+
+    return swap(loop)
