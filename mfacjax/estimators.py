@@ -107,7 +107,8 @@ def pg_params(eta, mu, eps, phi1, *, pivot: int, scale=None, dtype=None) -> PGPa
     dt = phi1.dtype
     sc: Vec = ()
     if scale is not None:
-        scale = jnp.broadcast_to(jnp.asarray(scale, dtype=dt), phi1.shape) if jnp.ndim(scale) == 0 else jnp.asarray(scale, dtype=dt)
+        scale = jnp.asarray(scale, dtype=dt)
+        scale = jnp.broadcast_to(scale, phi1.shape) if scale.ndim == 0 else scale
         if scale.shape != phi1.shape:
             raise ValueError(f"scale must be a scalar or have length L = {phi1.shape[0]}, got shape {scale.shape}")
         sc = unstack(scale)

@@ -134,7 +134,8 @@ def pg_deviation(phi: Array, phi1: Array) -> Array:
     with ``φ̂_i(1) ≠ 0`` (shapes (..., L); 0 for ``L = 0``, i.e. a controller without data model).
 
     The running maximum of it over a run is the run's ``pg_motion``."""
-    phi, phi1 = jnp.asarray(phi), jnp.asarray(phi1)
+    phi = jnp.asarray(phi)
+    phi1 = jnp.broadcast_to(jnp.asarray(phi1, phi.dtype), phi.shape)
     if phi.shape[-1] == 0:
         return jnp.zeros(phi.shape[:-1], phi.dtype)
     nz = phi1 != 0
