@@ -96,10 +96,9 @@ def _run_lifted(learn, K=1200, trials=8):
 
 
 def test_ilc_law_converges_with_a_matched_design_and_diverges_without():
-    il = GuidanceILC()
-    ok = ChannelDesign(q=51, lead=100, gain=0.02).make if False else None  # noqa: F841 (design below is explicit)
     from mfacjax.learning.ilc import Design
 
+    il = GuidanceILC()
     d_ok = Design(jnp.int32(100), jnp.asarray(0.02), jnp.asarray(0.5), jnp.asarray(25.0), jnp.asarray(True))
     r = _run_lifted(lambda psi, e: il.learn(psi, e, d_ok, 51, -1.0))
     assert np.all(np.diff(r) <= 0) and r[-1] < 0.3 * r[0], r
@@ -112,6 +111,30 @@ def test_ilc_law_converges_with_a_matched_design_and_diverges_without():
     assert np.allclose(rr, rr[0])
 
 
+def test_gain_schedule_does_not_accumulate_a_non_repeatable_error():
+    """Errors that are new every trial (no repeatable part): the constant gain accumulates them
+    (RMS ≈ √(1 + α/(2 − α)) of not learning), the 1/j schedule averages them (≈ √(1 + 1/j))."""
+    from mfacjax.learning.ilc import Design
+
+    K, trials = 1200, 20
+    h = _lifted(K, ell_true=0)
+    d = Design(jnp.int32(0), jnp.asarray(0.9 / 25.0), jnp.asarray(0.5), jnp.asarray(25.0), jnp.asarray(True))
+    rng = np.random.default_rng(1)
+    noise = [np.convolve(rng.normal(size=K), np.ones(200) / 200, mode="same") for _ in range(trials)]
+    il = GuidanceILC()
+
+    def run(decay):
+        psi, out = jnp.zeros(K), []
+        for j, n in enumerate(noise):
+            e = n + np.convolve(np.asarray(psi), h)[:K]
+            out.append(np.sqrt(np.mean(e**2)) / np.sqrt(np.mean(n**2)))
+            psi = il.learn(psi, jnp.asarray(e), d, 51, -float(j + 1) ** -decay)
+        return np.array(out)
+
+    const, avg = run(0.0)[10:].mean(), run(1.0)[10:].mean()
+    assert const > 1.2 and avg < 1.1, (const, avg)
+
+
 def test_learner_names_and_options():
     with pytest.raises(ValueError, match="learning must be one of"):
         learner("sgd", None)
@@ -120,3 +143,65 @@ def test_learner_names_and_options():
         ChannelDesign(alpha=0.0)
     with pytest.raises(ValueError, match="odd"):
         ChannelDesign(q=50)
+
+
+# ----------------------------------------------------------------------------- mission length (slow)
+def _mission(controller, lrn, trials, seeds=8):
+    """Per-trial cross-track RMSE (seeds, trials) and the final learner state of ``lrn`` on the
+    feasible Lv.2 path (legs joined by 50 m arcs), inner loops by the rule, float32."""
+    from mfacjax.guidance import LV2_WAYPOINTS
+    from mfacjax.guidance.paths import Path
+    from mfacjax.scenarios.lv2_controllers import build_autopilot
+    from mfacjax.sim import METRICS_ONLY, run_trials, seed_keys
+
+    loop = build_autopilot(controller, rate_loops="rule")
+    params = loop.params(Path(LV2_WAYPOINTS, turn_radius_m=50.0), dtype=F32)
+    tr = run_trials(loop, params, seed_keys(0, seeds), loop.inputs(4200, dtype=F32), trials, learner=lrn, save=METRICS_ONLY)
+    assert np.all(np.asarray(tr.status) == 0), np.asarray(tr.status)
+    return np.asarray(tr.metrics["cross_track_rmse"]), tr.learned
+
+
+def _falls_to_half(x):
+    m = x.mean(axis=0)
+    assert np.all(np.diff(m) <= 0.0) and m[-1] <= 0.5 * m[0], m
+
+
+#: the design rule's settings per controller (Q width, α): the pilot's Q widths
+RULE = {"pid": ChannelDesign(q=51, alpha=0.35), "ieso_ffdl": ChannelDesign(q=101, alpha=0.5)}
+
+
+@pytest.mark.slow  # ~1 min per controller on 2 cores (8 seeds x 6 trials of 420 s, mostly compilation)
+@pytest.mark.parametrize("controller", ["pid", "ieso_ffdl"])
+def test_ilc_halves_the_cross_track_error_within_six_trials(controller):
+    """The mean per-trial cross-track RMSE (8 seeds) falls monotonically over 6 trials to <= 0.5x
+    trial 1, with the design from trial 1's data (the design rule) that passed its check."""
+    x, st = _mission(controller, GuidanceILC(heading=RULE[controller]), 6)
+    assert np.all(np.asarray(st.learned.heading.ok)), st.learned.heading
+    _falls_to_half(x)
+
+
+@pytest.mark.slow  # ~3 min: 20 trials, with and without learning
+def test_ilc_does_not_grow_when_the_current_is_redrawn_every_trial():
+    """A new current direction every trial (the same draws with and without learning: same keys):
+    the ILC with the 1/j gain schedule stays at or below trial 1 over trials 11-20 and at no trial
+    is more than 2 % above trials without learning (the constant-gain law accumulates the
+    non-repeatable error instead: docs/learning.md §5)."""
+    from mfacjax.learning import NoLearning
+
+    x, _ = _mission("pid", GuidanceILC(heading=ChannelDesign(q=51, alpha=0.5), decay=1.0, keep_current=False), 20)
+    x0, _ = _mission("pid", NoLearning(keep_current=False), 20)
+    m, m0 = x.mean(axis=0), x0.mean(axis=0)
+    assert m[10:].mean() <= m[0] and np.all(m <= 1.02 * m0), (m, m0)
+
+
+@pytest.mark.slow  # ~1 min
+def test_a_mismatched_design_is_refused_before_it_runs_and_would_have_diverged():
+    """ℓ = 0 and L = 0.2 rad/m (α ≈ 5): the check on trial 1's data fails, so trial 2 runs without
+    learning (refused); run anyway, the same design makes the error grow."""
+    bad = ChannelDesign(q=51, lead=0, gain=0.2)
+    x, st = _mission("pid", GuidanceILC(heading=bad), 3, seeds=2)
+    d = st.learned.heading
+    assert not np.any(np.asarray(d.ok)) and np.all(np.asarray(d.margin) > 1.0), d
+    assert np.allclose(np.asarray(st.learned.psi_ff), 0.0)
+    xb, _ = _mission("pid", GuidanceILC(heading=bad, refuse=False), 3, seeds=2)
+    assert np.all(xb[:, -1] > xb[:, 0]), xb

@@ -26,7 +26,7 @@ from mfacjax.learning.base import Aligned, Recorded, TrialState
 
 @dataclasses.dataclass(frozen=True)
 class IterationIESO(Aligned):
-    """R3 on the heading channel (module docstring); ``gamma`` γ ∈ (0, 1], ``lead`` ℓ ≥ 0 and
+    """The iteration-axis IESO of the heading channel (module docstring); ``gamma`` γ ∈ (0, 1], ``lead`` ℓ ≥ 0 and
     ``q`` (odd) in grid points. Needs an observer in the heading channel (else nothing is applied)."""
 
     gamma: float = 0.5

@@ -152,7 +152,7 @@ def identify(rec: Recorded, params: dict, channel: str, q: int, *, na: int = 4, 
     valid = rec.active & (jnp.arange(rec.s.shape[0]) > 1)
     a, b = arx(dr, dchi, valid, na, nb)
     w = frequencies(q, U.dtype)
-    Ubar = jnp.sum(jnp.where(valid, U, 0.0)) / jnp.maximum(jnp.sum(valid), 1)
+    Ubar = jnp.sum(jnp.where(valid, U, 0.0)) / jnp.maximum(jnp.sum(valid), 1).astype(U.dtype)
     return learning_plant(arx_response(a, b, w), w, Ubar, T, look), w
 
 
@@ -199,7 +199,11 @@ class GuidanceILC(Aligned):
     """The error-based ILC of the module docstring, for :func:`mfacjax.sim.run_trials` on the
     autopilot. ``heading``/``pitch``: each channel's :class:`ChannelDesign`; ``limit`` the bound of
     ψ_ff, θ_ff [rad]; ``refuse``: a channel whose check fails after trial 1 learns nothing;
-    ``keep_current``: the seed's current over its trials (else redrawn every trial).
+    ``keep_current``: the seed's current over its trials (else redrawn every trial); ``decay``
+    ``p ∈ [0, 1]``: the gain of the update after trial ``j`` is ``L j^{−p}`` (0: constant, the law
+    above; 1: ``L/j``, which averages the errors of all trials, so that a non-repeatable error is
+    not accumulated — docs/learning.md §2). The check of the first (largest) gain covers the later
+    ones: ``|1 − cLe^{iωℓ}P| ≤ (1 − c) + c |1 − Le^{iωℓ}P|`` for ``0 < c ≤ 1``.
     State: :class:`~mfacjax.learning.base.TrialState` with :class:`ILCLearned`."""
 
     heading: ChannelDesign = ChannelDesign()
@@ -207,6 +211,11 @@ class GuidanceILC(Aligned):
     limit: float = math.radians(20.0)
     refuse: bool = True
     keep_current: bool = True
+    decay: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.decay <= 1.0 and self.limit > 0):
+            raise ValueError(f"decay must be in [0, 1] and limit > 0, got decay={self.decay}, limit={self.limit}")
 
     def init(self, params: dict, xs: Any) -> TrialState:
         K, dt = xs.k.shape[0], xs.f_ff_heading.dtype
@@ -229,11 +238,13 @@ class GuidanceILC(Aligned):
             des[name] = jax.tree.map(lambda n, o: jnp.where(first, n, o), new, getattr(lr, name))
         e_y = self.onto_grid(st, rec, cross_track(params, rec))
         e_z = self.onto_grid(st, rec, rec.e_z)
-        psi = self.learn(lr.psi_ff, e_y, des["heading"], self.heading.q, -1.0)
-        theta = self.learn(lr.theta_ff, e_z, des["pitch"], self.pitch.q, 1.0)
+        c = st.trial.astype(e_y.dtype) ** jnp.asarray(-self.decay, e_y.dtype)
+        psi = self.learn(lr.psi_ff, e_y, des["heading"], self.heading.q, -c)
+        theta = self.learn(lr.theta_ff, e_z, des["pitch"], self.pitch.q, c)
         return st._replace(learned=ILCLearned(psi, theta, des["heading"], des["pitch"]))
 
-    def learn(self, ff: Array, e: Array, d: Design, q: int, sign: float) -> Array:
-        """``sat(Q[ff + sign L S_ℓ e])``; unchanged where the design is refused."""
+    def learn(self, ff: Array, e: Array, d: Design, q: int, sign: Any) -> Array:
+        """``sat(Q[ff + sign L S_ℓ e])`` (``sign``: ±1 times the gain schedule); unchanged where the
+        design is refused."""
         new = jnp.clip(align.zero_phase_average(ff + sign * d.gain * align.lead(e, d.lead), q), -self.limit, self.limit)
         return jnp.where(d.ok | (not self.refuse), new, ff)
