@@ -49,8 +49,13 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                      overrides=ov, progress=tick, learning=args.learning)
     paths = result.save(out, plot=not args.no_plot, progress=A.figure_line(sc.name))
     print(f"{sc.name}: wrote {', '.join(str(p) for p in paths.values())}")
-    fixed = [sc.labels[c] for c in ctrl if not sc.controller(c).data_model]
-    if fixed:
-        print(f"fixed-gain (no data model, nothing adapts): {', '.join(fixed)}")
+    rows = result.summary["controllers"]
+
+    def why(c: str) -> str:
+        pg = rows[c]["pg_motion"]
+        return "no data model" if not rows[c]["data_model"] else f"PG moved {100 * pg:.2g} %"
+
+    fixed = [f"{sc.labels[c]} ({why(c)})" for c in ctrl if rows[c]["fixed_gain"]]
+    print(f"fixed-gain (PG moved < 2 % over the mission, or no data model): {', '.join(fixed) if fixed else 'none'}")
     print(result.table())
     return 0

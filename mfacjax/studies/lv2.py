@@ -117,6 +117,7 @@ def summarize(sc: Scenario, runs: dict[str, Any]) -> dict[str, Any]:
         xt = r["metrics"][main.source] * main.scale
         last = st[:, -1]
         spec = sc.controller(name)
+        pg = _pg_motion(r["metrics"], st)
         res[name] = {
             "label": spec.label,
             "data_model": spec.data_model,
@@ -132,9 +133,29 @@ def summarize(sc: Scenario, runs: dict[str, Any]) -> dict[str, Any]:
                           "seeds_valid_in_every_trial": int(np.sum(every)),
                           "failures": [int(np.sum(st[:, j] != 0)) for j in range(st.shape[1])]},
             "per_seed_status": [STATUS_NAMES[int(s)] for s in st[:, 0]],
+            # R4: max over the seeds (trial 1) of max_k |phi_i(k) - phi_i(1)| / |phi_i(1)|; fixed-gain below 2 %
+            "pg_motion": pg, "fixed_gain": (not spec.data_model) or _fixed(pg),
             "wall_s": r["wall_s"],
         }
     return res
+
+
+def _pg_motion(metrics: dict[str, np.ndarray], status: np.ndarray) -> float | None:
+    """The R4 diagnostic of a controller: max over the seeds of trial 1 of the run's ``pg_motion``
+    (``None`` when the loop does not report it)."""
+    if "pg_motion" not in metrics:
+        return None
+    v = np.asarray(metrics["pg_motion"], float)[:, 0]
+    v = v[np.isfinite(v)]
+    return float(np.max(v)) if v.size else None
+
+
+def _fixed(pg: float | None) -> bool:
+    if pg is None:
+        return False
+    from mfacjax.metrics import fixed_gain
+
+    return fixed_gain(pg)
 
 
 def _figures(sc: Scenario, runs: dict[str, Any], seeds: int, trials: int) -> dict[str, Any]:
@@ -169,6 +190,6 @@ def table(summary: dict) -> str:
         cells = [_cell(c["metrics"][k]) for k in cols]
         why = ", ".join(f"{k} {v}" for k, v in c["failures_by_status"].items() if v)
         per = ", ".join("—" if v is None or v != v else f"{v:.2f}" for v in c["per_trial"][main])
-        label = c["label"] + ("" if c.get("data_model", True) else " (fixed-gain)")
+        label = c["label"] + (" (fixed-gain)" if c.get("fixed_gain", not c.get("data_model", True)) else "")
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {c['failures']}/{cfg['seeds']}" + (f" ({why})" if why else "") + f" | {per} |")
     return "\n".join(lines)
