@@ -257,11 +257,11 @@ def test_guarded_autopilot_uses_the_generic_wrappers():
     assert {"cross_track_rmse", "depth_ise", "heading_effort", "pitch_max_abs_e", "corner_deviation"} <= set(m)
 
 
-# ----------------------------------------------------------------------------- data-model outputs (R4, R7)
+# ----------------------------------------------------------------------------- data-model outputs (docs/equations.md §2.1, §4.1)
 @pytest.fixture(scope="module")
 def pg_runs():
     """IESO-FFDL on Lv.2, 2 seeds, the first 150 s (small program, same loop step), one compiled
-    program: the R4 scales (``pg="scaled"``) and, through scales of one (bit-identical to the raw
+    program: the nominal scales (``pg="scaled"``) and, through scales of one (bit-identical to the raw
     estimator, tests/test_estimator.py) and the raw η, today's estimator with μ = 1."""
     from mfacjax import tuning
 
@@ -279,7 +279,7 @@ def pg_runs():
 
 
 def test_pg_adapts_with_the_scales_and_is_labelled_fixed_gain_at_mu_one(pg_runs):
-    """With μ = 1 on raw increments the PG moves < 2 % (fixed-gain, labelled so); with the R4
+    """With μ = 1 on raw increments the PG moves < 2 % (fixed-gain, labelled so); with the nominal
     scales it moves by more than 2 %. The outputs carry φ̂(k) of both loops and the metric
     ``pg_motion`` is the running maximum of ``pg_deviation`` over the active samples.
     Measured (full mission, 8 seeds): raw 0.0186–0.0203, scaled 1.90–2.08."""

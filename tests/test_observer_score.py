@@ -1,4 +1,4 @@
-"""The observer score (R7, docs/equations.md §4.3): an estimate d̂ against the true data-model
+"""The observer score (docs/equations.md §4.1): an estimate d̂ against the true data-model
 residual r — ``corr(d̂, r)`` and ``‖d̂ − r‖/‖r‖`` — and the fixed-gain label of the PG motion."""
 
 from __future__ import annotations

@@ -670,7 +670,7 @@ def test_closed_loop_step_order_by_hand():
     assert min(saturated_diffs) > 1e-3, saturated_diffs
 
 
-# =============================================================================== Gao's ESO and the CFDL-model ESO (R6)
+# =============================================================================== Gao's ESO and the CFDL-model ESO
 def _gao_run(w0: float, T: float, d: float, K: int, b0_true: float = 1.0):
     """Gao's ESO (b0 = 1) on the integrator ``y(k+1) = y(k) + T (b0_true u(k) + d)``, u a sine."""
     from mfacjax.observers import gao_eso
@@ -710,7 +710,7 @@ def test_cfdl_model_eso_keeps_its_name_and_the_old_alias():
                        ObserverInputs(y=jnp.zeros(()), pg_increment=jnp.zeros(()), du=jnp.zeros(()), f_ff=jnp.zeros(())))
 
 
-# =============================================================================== κ: the estimate applied outside the law (R5)
+# =============================================================================== κ: the estimate applied outside the law (docs/equations.md §3.1)
 def _channel_run(kappa, observer, K=120, d=0.05, limit=math.inf):
     """A channel (FFDL(1,1), φ̂ frozen at the true (1, T)) on ``y(k+1) = y(k) + T(u(k) + d)`` (the
     integrator has the data model Δy(k+1) = Δy(k) + T Δu(k)), reference 0."""

@@ -1,4 +1,4 @@
-"""The single closed loop S beside the multi closed loop M (R10, docs/autopilot.md "Single loop"):
+"""The single closed loop S beside the multi closed loop M (docs/equations.md §5.1, docs/autopilot.md "Single loop"):
 the attitude controllers command the fins directly, through the same Autopilot step."""
 
 from __future__ import annotations

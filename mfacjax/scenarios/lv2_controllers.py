@@ -15,7 +15,7 @@ here: ``Autopilot(Channel(my_controller(wrap_angle=True)), Channel(my_controller
 Two settings of every row (static, options of :func:`autopilot` / :func:`default_gains`), each
 with its **one-line default switch** below (:data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`):
 
-* ``pg="raw"`` (today's) or ``"scaled"`` (R4 of docs/equations.md §2.1): the PG estimator on
+* ``pg="raw"`` (today's) or ``"scaled"`` (docs/equations.md §2.1): the PG estimator on
   ``ΔH`` normalised by nominal scales — :data:`PG_SCALE_DY` for ``Δψ``/``Δθ`` (ten times their
   noise std), ``r_lim`` for the rate command (S: the fin limit) — and ``η`` = :data:`PG_SCALED_ETA`,
   so that ``μ = 1`` weighs increments of order one;
@@ -49,15 +49,15 @@ from mfacjax.observers import cfdl_model_eso, gao_eso, ieso
 PG_SETTINGS = ("raw", "scaled")
 RATE_LOOPS = ("shipped", "rule")
 #: One-line default switches (the lead flips them once, so pinned numbers move once):
-DEFAULT_PG = "raw"             # "scaled": the R4 PG normalisation in every MFAC row
-DEFAULT_RATE_LOOPS = "shipped"  # "rule": the R9 inner loops for every row of architecture M
+DEFAULT_PG = "raw"             # "scaled": the PG normalisation of docs/equations.md §2.1 in every MFAC row
+DEFAULT_RATE_LOOPS = "shipped"  # "rule": the inner loops by a rule (docs/autopilot.md) for every row of architecture M
 
 #: Identified fin responses of T-SEA I at 1500 rpm (:func:`identify_fin_response`, 3° steps from
 #: the straight run, T = 0.1 s): yaw rate ``r/δr = K/(T_N s + 1)``, pitch ``θ/δs = −K/(T s + 1)``.
 FIN_RESPONSE = {"yaw": (0.22, 0.65), "pitch": (0.93, 3.0)}
-#: Rate-loop bandwidth over the attitude bandwidth (R9: at least 5).
+#: Rate-loop bandwidth over the attitude bandwidth (the rule asks for at least 5).
 RATE_RULE_RATIO = 10.0
-#: Time constant [s] of the low-pass on the measured rate (R9).
+#: Time constant [s] of the low-pass on the measured rate.
 RATE_FILTER_TAU = 0.1
 
 
@@ -103,16 +103,16 @@ def _design_s(phi: tuple[float, float], wn: float = _WN_S, T: float = 0.1) -> tu
     return b * b / g - b * b, beta / g  # λ, ρ_2
 
 
-#: R4 nominal scale of the Δψ, Δθ elements of ΔH [rad]: ten times the increment's noise std
+#: Nominal scale of the Δψ, Δθ elements of ΔH [rad]: ten times the increment's noise std
 #: (attitude noise 0.2°, so σ_Δy = √2 · 0.2° ≈ 0.005 rad): sensor noise adds ≈ 1 % to ‖ΔH/s‖².
 PG_SCALE_DY = 0.05
-#: R4 step factor η with the scales (the normalised estimator adapts at η = 0.005; larger η
+#: Step factor η with the scales (the normalised estimator adapts at η = 0.005; larger η
 #: lets the noise-driven drift of φ̂_1 grow, measured in docs/autopilot.md "PG that adapts").
 PG_SCALED_ETA = 0.005
 
 
 def _scale(part: str, arch: str, Ly: int = 1, Lu: int = 1) -> tuple[float, ...]:
-    # R4: nominal scales of ΔH — Δy by PG_SCALE_DY, the input by its full range: the rate limit
+    # Nominal scales of ΔH — Δy by PG_SCALE_DY, the input by its full range: the rate limit
     # (M) or the fin limit (S; 15° on T-SEA I).
     lim = (_R_LIM if part == "heading" else _Q_LIM) if arch == "M" else math.radians(15.0)
     return (PG_SCALE_DY,) * Ly + (lim,) * Lu
@@ -161,7 +161,7 @@ def _pid_gains(arch: str = "M", b: float | None = None) -> dict:
 
 def rate_gains(rate_loops: str = "shipped") -> dict:
     """The rate-loop PI gains: ``"shipped"`` ``k_p = 4, k_i = 1`` (both axes), or ``"rule"``
-    (R9, docs/autopilot.md "Inner loops by a rule"): for each axis the PI zero on the identified
+    (docs/autopilot.md "Inner loops by a rule"): for each axis the PI zero on the identified
     pole, ``k_i = k_p / T``, and ``k_p`` for a loop bandwidth ``RATE_RULE_RATIO ω_n``:
     yaw ``r/δr = K/(T_N s + 1)`` → ``k_p = RATIO ω_n T_N / K``; pitch ``q/δs = −K s/(T s + 1)``
     (no integrator: the loop gain is the constant ``k_p K / T``) → ``k_p = RATIO ω_n T / K`` with
@@ -246,7 +246,7 @@ class Lv2Controller:
 _IESO_OBS = dict(omega0=2.0, xi=math.inf, b0=0.1, gamma=0.5)
 _CFDL_ESO_OBS = dict(omega0=2.0, xi=math.inf, b0=0.1, gamma=0.0)
 # Gao's ESO on (ψ, r): b0 = 1 (the rate command integrates to the heading); ω0 = 0.5 rad/s keeps
-# the noise-driven f̂ below the residual it estimates (docs/equations.md §4.2, R7 noise budget).
+# the noise-driven f̂ below the residual it estimates (docs/equations.md §4.1, the noise budget).
 _GAO_OBS = dict(omega0=0.5, xi=math.inf, b0=1.0, gamma=0.0)
 
 
