@@ -236,6 +236,30 @@ def test_chunked_equals_unchunked(case, paper_ref):
         assert len(set(np.asarray(whole.metrics["rmse"]).tolist())) == B
 
 
+def test_default_unroll_is_chosen_per_loop_and_changes_no_result(paper_ref, monkeypatch):
+    """``unroll=None`` (the default) unrolls the small benchmark loop twice in a long call and
+    leaves a loop with a large state, a checkpointed step or a short call at 1; every unroll
+    gives bit-identical runs."""
+    from mfacjax.sim import _xla_cpu
+
+    ctrl = ffdl(3, 3)
+    loop, p = _noisy_loop(ctrl)
+    keys = seed_keys(4, 5)
+    xs = _xs(loop, jnp.asarray(paper_ref(60)))
+    carry, _ = _xla_cpu.split_carry(loop.init(p, keys[0]))
+    assert _xla_cpu.auto_unroll(carry, checkpoint=False) == 2
+    assert _xla_cpu.auto_unroll(carry, checkpoint=True) == 1
+    assert _xla_cpu.auto_unroll(carry + [jnp.zeros(())] * _xla_cpu.UNROLL_MAX_LEAVES, checkpoint=False) == 1
+    seen = []
+    real = _xla_cpu.scan_blocks
+    monkeypatch.setattr(_xla_cpu, "scan_blocks", lambda body, c, x, K, unroll, block: seen.append(unroll) or real(body, c, x, K, unroll, block))
+    short = simulate(loop, p, keys, xs)
+    monkeypatch.setattr(_xla_cpu, "UNROLL_MIN_SEED_STEPS", 5 * 60)  # this call counts as long
+    auto = simulate(loop, p, keys, xs)
+    assert seen == [1, 2]
+    assert_trees_equal(auto, short)
+
+
 def test_chunk_size_must_divide_batch(paper_ref):
     ctrl = pfdl(2)
     loop, p = _noisy_loop(ctrl)

@@ -57,6 +57,26 @@ def join_carry(parts, layout):
     return jax.tree.unflatten(treedef, leaves)
 
 
+# The time scan of a loop whose split carry has at most this many leaves is unrolled twice by
+# default (simulate ``unroll=None``) in a call of at least UNROLL_MIN_SEED_STEPS seed-steps.
+# Measured on the AMD EPYC AVX2 VM, float32, one process, results bit-equal (docs/scale.md,
+# "Unrolling"): the benchmark loop FFDL(3,3) (29 leaves) 53 -> 43 kernels per step (the window
+# shifts become renames between the two steps instead of copies), 1.16-1.22x the throughput at
+# B = 64 and 1024, compile +0.5-1.3 s under load (3.0 -> 4.4 s); the Lv.2 autopilot (100 leaves)
+# 450 -> 416 kernels per sample but 0.58x the throughput and +33 % compile (a body twice as
+# large). The seed-step floor keeps short calls (tests, single studies) at the shorter compile:
+# ~2^24 seed-steps is where ~20 % of a run at ~2e7 seed-steps/s repays a second of compile.
+UNROLL_MAX_LEAVES = 64
+UNROLL_MIN_SEED_STEPS = 2**24
+
+
+def auto_unroll(carry, checkpoint: bool) -> int:
+    """Default ``lax.scan`` unroll of a run's time scan in a long call: 2 for a small split carry
+    (:data:`UNROLL_MAX_LEAVES`) in the forward pass, else 1 (a checkpointed step is
+    differentiated: not measured unrolled, left as it was)."""
+    return 2 if not checkpoint and len(jax.tree.leaves(carry)) <= UNROLL_MAX_LEAVES else 1
+
+
 def time_block(K: int, xs) -> int:
     """Steps per block of :func:`scan_blocks`: the per-step inputs of a block fit
     :data:`SMALL_BUFFER_BYTES` (128 steps of one float32 input); a divisor of ``K`` in the upper

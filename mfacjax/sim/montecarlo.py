@@ -130,7 +130,7 @@ def simulate(
     *,
     save: SaveAt = SaveAt(),
     checkpoint: bool = False,
-    unroll: int = 1,
+    unroll: int | None = None,
     chunk_size: int | None = None,
     params_axis: Any = None,
     xs_axis: Any = None,
@@ -152,6 +152,9 @@ def simulate(
       params_axis: ``0`` batches every parameter leaf along a leading axis of size B (one
         parameter set per key, e.g. a sweep); a prefix tree of ``0``/``None`` batches some.
       xs_axis: the same for ``xs``.
+      unroll: ``lax.scan`` unroll of the time scan (results are identical for every value);
+        ``None`` (default): 2 for a loop with a small state in a long forward call (at least
+        2^24 seed-steps), else 1 (``mfacjax.sim._xla_cpu.auto_unroll``).
       chunk_size: run the batch as sequential chunks of ``chunk_size`` vmapped runs (``B`` a
         multiple of it). ``None`` (default) chooses 128 runs in float32 (64 in float64; see
         ``mfacjax.sim._xla_cpu.auto_chunk_size``) and pads the batch internally. Results are
@@ -172,9 +175,12 @@ def simulate(
         raise ValueError(f"keys must have shape (B,) (one typed key per run), got shape {keys.shape}")
     if chunk_size is not None:
         check_int("chunk_size", chunk_size, 1)
-    check_int("unroll", unroll, 1)
+    if unroll is not None:
+        check_int("unroll", unroll, 1)
     xs = as_inputs(xs)
-    horizon(xs if xs_axis is None else jax.tree.map(lambda x: x[0], xs))
+    K = horizon(xs if xs_axis is None else jax.tree.map(lambda x: x[0], xs))
+    if unroll is None and keys.shape[0] * K < _xla_cpu.UNROLL_MIN_SEED_STEPS:
+        unroll = 1  # a short call: the compile of an unrolled body would not pay (None: run() decides)
     params_axis, xs_axis = _FrozenAxes.of(params_axis), _FrozenAxes.of(xs_axis)
     kw = dict(save=save, checkpoint=checkpoint, unroll=unroll, chunk_size=chunk_size, params_axis=params_axis, xs_axis=xs_axis)
     if devices is not None:

@@ -73,10 +73,12 @@ def horizon(xs: Any) -> int:
     return K
 
 
-def run(loop: Any, params: Any, key: Array, xs: Any, save: SaveAt, checkpoint: bool, unroll: int) -> Result:
+def run(loop: Any, params: Any, key: Array, xs: Any, save: SaveAt, checkpoint: bool, unroll: int | None) -> Result:
     """:func:`rollout` without argument checks (the body of every driver)."""
     K = horizon(xs)
     carry0, layout = _xla_cpu.split_carry(loop.init(params, key))
+    if unroll is None:  # simulate's default for a long call: by the size of the carry
+        unroll = _xla_cpu.auto_unroll(carry0, checkpoint)
 
     def step(carry, x):
         state, out = loop.step(params, _xla_cpu.join_carry(carry, layout), x)
@@ -129,7 +131,7 @@ def rollout(
       save: what to keep of each step (:class:`SaveAt`).
       checkpoint: wrap the step in ``jax.checkpoint`` (reverse mode stores only the carry and
         recomputes the step; on XLA:CPU also the faster gradient).
-      unroll: ``lax.scan`` unroll factor (static).
+      unroll: ``lax.scan`` unroll factor (static; results are identical for every value).
 
     Returns:
       :class:`~mfacjax.sim.result.Result` with the saved trajectory (time axis K), the final
