@@ -32,8 +32,9 @@ from mfacjax.scenarios.lv2_controllers import CONTROLLER_TABLE, build_autopilot,
 SAMPLE_TIME = 0.1
 #: turn radius [m] of the feasible Lv.2 path (T-SEA I at 2°/s and 1.29 m/s needs ≥ 49.3 m)
 FEASIBLE_RADIUS_M = 50.0
-#: turn radius [m] of the default ``lv2`` path: 0 = the sharp polygon (set FEASIBLE_RADIUS_M for the feasible path)
-DEFAULT_TURN_RADIUS_M = 0.0
+#: turn radius [m] of the default ``lv2`` path: the feasible path (0 = the sharp polygon, the stress
+#: variant: ``--path`` a file with ``"turn_radius_m": 0`` or ``lv2(turn_radius_m=0)``)
+DEFAULT_TURN_RADIUS_M = FEASIBLE_RADIUS_M
 
 #: reported metrics: key → (loop metric, scale, unit, definition)
 METRICS = (

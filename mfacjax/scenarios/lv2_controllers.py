@@ -48,9 +48,9 @@ from mfacjax.observers import cfdl_model_eso, gao_eso, ieso
 
 PG_SETTINGS = ("raw", "scaled")
 RATE_LOOPS = ("shipped", "rule")
-#: One-line default switches (the lead flips them once, so pinned numbers move once):
-DEFAULT_PG = "raw"             # "scaled": the PG normalisation of docs/equations.md §2.1 in every MFAC row
-DEFAULT_RATE_LOOPS = "shipped"  # "rule": the inner loops by a rule (docs/autopilot.md) for every row of architecture M
+#: The defaults (switched together with the feasible path of the lv2 scenario; the former stay selectable):
+DEFAULT_PG = "scaled"          # "raw": the PG estimator on unscaled increments (it freezes at mu = 1)
+DEFAULT_RATE_LOOPS = "rule"    # "shipped": the former slow PI rate loops (kp = 4, ki = 1)
 
 #: Identified fin responses of T-SEA I at 1500 rpm (:func:`identify_fin_response`, 3° steps from
 #: the straight run, T = 0.1 s): yaw rate ``r/δr = K/(T_N s + 1)``, pitch ``θ/δs = −K/(T s + 1)``.
@@ -245,8 +245,9 @@ class Lv2Controller:
 
 _IESO_OBS = dict(omega0=2.0, xi=math.inf, b0=0.1, gamma=0.5)
 _CFDL_ESO_OBS = dict(omega0=2.0, xi=math.inf, b0=0.1, gamma=0.0)
-# Gao's ESO on (ψ, r): b0 = 1 (the rate command integrates to the heading); ω0 = 0.5 rad/s keeps
-# the noise-driven f̂ below the residual it estimates (docs/equations.md §4.1, the noise budget).
+# Gao's ESO on (ψ, r): b0 = 1 (the rate command integrates to the heading). ω0 = 0.5 rad/s, below
+# the IESO's 2 rad/s because the sensor noise reaches f̂ through β2 = ω0² (a starting value, not
+# tuned: the noise budget of docs/equations.md §4.1 is for the claims study to measure).
 _GAO_OBS = dict(omega0=0.5, xi=math.inf, b0=1.0, gamma=0.0)
 
 
