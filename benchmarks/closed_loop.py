@@ -30,6 +30,14 @@ Measured per batch size B, all in this one process:
 * the agreement of the NumPy and numba results with JAX (max |Δy| over full trajectories for 64
   runs with spread gains, and max relative difference of the metrics at every B).
 
+All cores, in the same process and interleaved with the above: the numba ``prange`` loop, and
+JAX called the way a user calls it (``simulate`` outside ``jit``, which splits a large batch over
+one host thread per core, :func:`mfacjax.sim.montecarlo.host_workers`); the better of the two JAX
+calls is compared with numba ``prange``. ``--unroll`` (default 2, what ``simulate`` picks for a
+long call of this loop, ``mfacjax/sim/_xla_cpu.py``) is measured against ``unroll = 1`` (the
+earlier default) in the same process; kernels and bytes per step are read from the compiled HLO
+(``benchmarks/hlo_count.py``).
+
 Extras (subprocesses, so that they can set what must be set before JAX starts): JAX with the
 process pinned to one core (``os.sched_setaffinity``), and a numba ``prange`` loop on all cores.
 
@@ -213,6 +221,9 @@ def measure_jax_forward(w: Workload, B: int, chunk, unroll: int, repeats: int) -
     jax.block_until_ready(out)
     first = time.perf_counter() - t0
     compiled = jax.jit(fwd).lower(params, keys).compile()
+    import hlo_count
+
+    cnt = hlo_count.count(compiled.as_text())
     ma = compiled.memory_analysis()
     run = lambda: jax.block_until_ready(compiled(params, keys))  # noqa: E731
     run()
@@ -226,11 +237,28 @@ def measure_jax_forward(w: Workload, B: int, chunk, unroll: int, repeats: int) -
         "seed_steps_per_s": B * w.K / best,
         "xla_bytes": int(ma.argument_size_in_bytes + ma.output_size_in_bytes + ma.temp_size_in_bytes),
         "xla_temp_bytes": int(ma.temp_size_in_bytes),
+        "kernels_per_step": cnt["kernels"] / w.K,
+        "bytes_per_step": cnt["bytes"] / w.K,
         "rss_peak_growth_mib": rss.mib,
         "rss_hwm_mib": rss.hwm_mib,
         "metrics": {k: np.asarray(v) for k, v in metrics.items()},
         "n_diverged": int(np.asarray(diverged).sum()),
     }
+
+
+def measure_jax_user_call(w: Workload, B: int, chunk, unroll: int, repeats: int) -> dict:
+    """``simulate`` called concretely (not inside ``jit``): the host-thread split applies."""
+    from mfacjax.sim import montecarlo
+
+    jax = w.jax
+    keys = w.sim.seed_keys(0, B)
+    params = w.batched_params(B)
+    fwd = w.forward_fn(B, chunk, unroll)
+    run = lambda: jax.block_until_ready(fwd(params, keys))  # noqa: E731
+    run()
+    best, ts = best_time(run, repeats)
+    threads = montecarlo._host_parts(keys, params, w.xs, chunk)
+    return {"time_s": best, "times_s": ts, "seed_steps_per_s": B * w.K / best, "host_threads": threads}
 
 
 def measure_jax_grad(w: Workload, B: int, chunk, unroll: int, repeats: int, checkpoint: bool) -> dict:
@@ -475,7 +503,8 @@ def main() -> None:
     ap.add_argument("--numpy-repeats", type=int, default=3)
     ap.add_argument("--numpy-budget", type=float, default=6.0, help="seconds of NumPy repeats per B (at least one run)")
     ap.add_argument("--chunk", default="auto", help="chunk_size for simulate: auto (simulate's default), none, or an int")
-    ap.add_argument("--unroll", type=int, default=1)
+    ap.add_argument("--unroll", type=int, default=2, help="time-scan unroll of the forward (2: simulate's choice for a long call of this loop)")
+    ap.add_argument("--no-grad", action="store_true", help="skip the gradient measurements (forward A/B runs)")
     ap.add_argument("--grad-chunk", type=int, default=4096, help="chunk_size of the second grad measurement (min(B, this))")
     ap.add_argument("--no-checkpoint-grad", action="store_true", help="differentiate without simulate(checkpoint=True)")
     ap.add_argument("--no-extras", action="store_true", help="skip the subprocess variants (1-core JAX, numba prange)")
@@ -512,6 +541,11 @@ def main() -> None:
     print(f"# {info.get('cpu_model', '?')}, {info['cpus_allowed']} CPUs, jax {jax.__version__}, numba {numba_version}, numpy {np.__version__}, dtype {w.dtype.name}")
     refs = RefLoops(w)
     print(f"# numba compile (first call): {refs.numba_compile_s:.2f} s")
+    import reference_loops as R
+
+    nb_par = R.numba_loop(w.ctrl.Ly, w.ctrl.Lu, parallel=True)
+    refs._run_numba(nb_par, 4)
+    info.update(numba_threads=numba.get_num_threads(), load_average_at_start=list(os.getloadavg()))
     check = agreement_check(w, refs)
     print(f"# agreement, {check['runs']} runs with spread gains, full trajectories: max|y_numba - y_jax| = {check['max_abs_dy_numba_vs_jax']:.3g}, "
           f"max|y_numpy - y_jax| = {check['max_abs_dy_numpy_vs_jax']:.3g} (max|y| = {check['max_abs_y']:.3g}); "
@@ -523,16 +557,26 @@ def main() -> None:
         chunk = _chunk(args.chunk, B)
         jf = measure_jax_forward(w, B, chunk, args.unroll, args.repeats)
         nb = refs.numba(B, args.repeats)
+        u1 = measure_jax_forward(w, B, chunk, 1, args.repeats) if args.unroll != 1 else None  # the earlier default
+        nbp = refs.numba(B, args.repeats, f=nb_par)
+        ju = measure_jax_user_call(w, B, chunk, args.unroll, args.repeats)
         jf2 = measure_jax_forward(w, B, chunk, args.unroll, max(2, args.repeats // 2))  # second JAX pass: interleaving
         if jf2["time_s"] < jf["time_s"]:
             jf.update({k: jf2[k] for k in ("time_s", "seed_steps_per_s")})
         jf["times_s"] = jf["times_s"] + jf2["times_s"]
+        nbp2 = refs.numba(B, args.repeats, f=nb_par)
+        if nbp2["time_s"] < nbp["time_s"]:
+            nbp = nbp2
+        load_row = list(os.getloadavg())
         npy = refs.numpy(B, args.numpy_repeats, args.numpy_budget)
-        jg = measure_jax_grad(w, B, chunk, args.unroll, args.grad_repeats, checkpoint_grad)
+        # the gradients at unroll 1 (an unrolled checkpointed step is not what simulate runs)
+        nan_grad = {"ratio": float("nan"), "grad_time_s": float("nan"), "first_call_s": float("nan"), "xla_bytes": 0, "rss_hwm_mib": None}
+        jg = nan_grad if args.no_grad else measure_jax_grad(w, B, chunk, 1, args.grad_repeats, checkpoint_grad)
         # reverse mode prefers large chunks (fewer kernel launches; residual traffic dominates)
-        jg_big = measure_jax_grad(w, B, min(B, args.grad_chunk), args.unroll, args.grad_repeats, checkpoint_grad)
+        jg_big = dict(nan_grad) if args.no_grad else measure_jax_grad(w, B, min(B, args.grad_chunk), 1, args.grad_repeats, checkpoint_grad)
         jg_big["ratio_to_default_forward"] = jg_big["grad_time_s"] / jf["time_s"]
         jg["ratio_to_default_forward"] = jg["grad_time_s"] / jf["time_s"]
+        best_jax = max(jf["seed_steps_per_s"], ju["seed_steps_per_s"])
         chunk_eff = w.xla_cpu.auto_chunk_size(B, w.dtype) if chunk is None else min(chunk, B)
         row = {
             "B": B,
@@ -541,6 +585,12 @@ def main() -> None:
             "unroll": args.unroll,
             "jax": {k: v for k, v in jf.items() if k != "metrics"},
             "numba": {k: v for k, v in nb.items() if k != "metrics"},
+            "numba_prange": {k: v for k, v in nbp.items() if k != "metrics"},
+            "jax_user_call": ju,
+            "jax_unroll_1": None if u1 is None else {k: v for k, v in u1.items() if k != "metrics"},
+            "ratio_jax_over_numba_prange": best_jax / nbp["seed_steps_per_s"],
+            "ratio_unroll_over_unroll_1": None if u1 is None else jf["seed_steps_per_s"] / u1["seed_steps_per_s"],
+            "load_average": load_row,
             "numpy": {k: v for k, v in npy.items() if k != "metrics"},
             "jax_grad": jg,
             "jax_grad_large_chunks": dict(jg_big, chunk_size=min(B, args.grad_chunk)),
@@ -552,6 +602,11 @@ def main() -> None:
             "rmse_mean_jax": float(np.mean(jf["metrics"]["rmse"])),
         }
         rows[B] = row
+        print(
+            f"B={B:6d} all cores: JAX user call {fmt_rate(ju['seed_steps_per_s'])} ({ju['host_threads']} host threads), numba prange "
+            f"{fmt_rate(nbp['seed_steps_per_s'])} -> JAX/numba-prange {row['ratio_jax_over_numba_prange']:.2f} | unroll {args.unroll} "
+            f"{jf['kernels_per_step']:.1f} kernels/step" + ("" if u1 is None else f", unroll 1 {fmt_rate(u1['seed_steps_per_s'])} "
+            f"{u1['kernels_per_step']:.1f} kernels/step -> {row['ratio_unroll_over_unroll_1']:.2f}x") + f" | load {load_row[0]:.1f}", flush=True)
         print(
             f"B={B:6d} chunk={chunk_eff:5d} JAX {fmt_rate(jf['seed_steps_per_s'])} numba {fmt_rate(nb['seed_steps_per_s'])} "
             f"numpy {fmt_rate(npy['seed_steps_per_s'])} | JAX/numba {row['ratio_jax_over_numba']:5.2f} JAX/numpy {row['ratio_jax_over_numpy']:6.1f} | "
@@ -604,6 +659,12 @@ def main() -> None:
             "met": all(rows[B]["ratio_jax_over_numba"] >= 1.0 for B in big), "values": {B: rows[B]["ratio_jax_over_numba"] for B in big}}
     if 64 in rows:
         targets["jax_ge_0.5x_numba_at_B_64"] = {"met": rows[64]["ratio_jax_over_numba"] >= 0.5, "value": rows[64]["ratio_jax_over_numba"]}
+        targets["jax_ge_0.7x_numba_prange_at_B_64 (issue 18)"] = {"met": rows[64]["ratio_jax_over_numba_prange"] >= 0.7,
+                                                                  "value": rows[64]["ratio_jax_over_numba_prange"]}
+    if big:
+        targets["jax_ge_1.0x_numba_prange_for_B_ge_1024 (issue 18)"] = {
+            "met": all(rows[B]["ratio_jax_over_numba_prange"] >= 1.0 for B in big),
+            "values": {B: rows[B]["ratio_jax_over_numba_prange"] for B in big}}
     if 1024 in rows and 16384 in rows:
         s = rows[16384]["jax"]["seed_steps_per_s"] / rows[1024]["jax"]["seed_steps_per_s"]
         targets["throughput_16384_ge_0.9x_1024"] = {"met": s >= 0.9, "value": s}
