@@ -77,9 +77,9 @@ def test_each_jump_changes_the_response_only_after_its_time():
 
 def test_tau_ext_and_fin_bias_act_as_a_moment_and_a_fin_angle():
     p, d3 = V.params(), math.radians(3.0)
-    N = 20.0  # [N m], yaw moment to starboard
+    N = 0.5  # [N m], yaw moment to starboard (about a 3° rudder's)
     out = _many((p, 0.0, 0.0, 0.0), (p, 0.0, 0.0, [0, 0, 0, 0, 0, N]), (V.params(bias={"rudder": d3}), 0.0, 0.0, 0.0),
-                (p, d3, 0.0, 0.0), (p, 0.0, 0.0, [30.0, 0, 0, 0, 0, 0]))
+                (p, d3, 0.0, 0.0), (p, 0.0, 0.0, [5.0, 0, 0, 0, 0, 0]))
     r, u = np.asarray(out.r), np.asarray(out.u)
     assert abs(r[0, -1]) < 1e-6 and r[1, -1] > 1e-3  # N > 0 turns to starboard
     # a 3° rudder bias with zero command turns the vehicle as a 3° rudder command does once the
@@ -111,16 +111,16 @@ def test_the_ocean_yaw_moment_is_a_sum_of_bumps_handed_to_the_vehicle():
     wp = ((0.0, 0.0, 5.0), (200.0, 0.0, 5.0))
     c = bumps_along(wp, [50.0, 150.0])
     np.testing.assert_allclose(c, [[50.0, 0.0], [150.0, 0.0]])
-    yp = yaw_moment_params(40.0, c, width=10.0, weight=(1.0, -0.5))
-    assert float(yaw_moment(yp, 50.0, 0.0)) == pytest.approx(40.0 * (1.0 - 0.5 * math.exp(-50.0)))
-    assert float(yaw_moment(yp, 150.0, 10.0)) == pytest.approx(-20.0 * math.exp(-0.5), rel=1e-6)
+    yp = yaw_moment_params(4.0, c, width=10.0, weight=(1.0, -0.5))
+    assert float(yaw_moment(yp, 50.0, 0.0)) == pytest.approx(4.0 * (1.0 - 0.5 * math.exp(-50.0)))
+    assert float(yaw_moment(yp, 150.0, 10.0)) == pytest.approx(-2.0 * math.exp(-0.5), rel=1e-6)
     assert float(yaw_moment(yaw_moment_params(), 50.0, 0.0)) == 0.0  # no bumps, no moment
     oc = Ocean(current=False, waves=False, noise=False)
-    po = oc.params(yaw_moment={"amplitude": 40.0, "centers": c, "width": 10.0})
+    po = oc.params(yaw_moment={"amplitude": 4.0, "centers": c, "width": 10.0})
     _, fl = oc.step(po, oc.init(po, jax.random.key(0)), OceanInputs(0, 50.0, 0.0, 5.0))
-    assert float(fl.yaw_moment) == pytest.approx(40.0)
+    assert float(fl.yaw_moment) == pytest.approx(4.0)
     u = AUVInputs.with_fluid(0.0, 0.0, 1500.0, fl, t=3.0)
-    np.testing.assert_allclose(np.asarray(u.tau_ext), [0, 0, 0, 0, 0, 40.0])
+    np.testing.assert_allclose(np.asarray(u.tau_ext), [0, 0, 0, 0, 0, 4.0])
     assert float(u.t) == 3.0
 
 
@@ -150,7 +150,7 @@ def test_jumps_bias_and_tau_ext_through_simulate_have_finite_gradients():
     cases = {"none": p0}
     for path, v in (("vehicle.jump.rudder", 0.5), ("vehicle.jump.stern", 0.5), ("vehicle.jump.inertia", 1.3),
                     ("vehicle.jump.shaft", 0.7333), ("vehicle.bias.rudder", math.radians(3.0)),
-                    ("ocean.yaw_moment.amplitude", 60.0)):
+                    ("ocean.yaw_moment.amplitude", 1.0)):
         cases[path] = set_value(set_value(p0, "vehicle.jump.t", 10.0), path, v)
     base = None
     for name, p in cases.items():
@@ -160,3 +160,20 @@ def test_jumps_bias_and_tau_ext_through_simulate_have_finite_gradients():
             base = float(val)
         else:
             assert float(val) != base, name
+
+
+def test_the_lv2_yaw_moment_profile_sits_on_the_path():
+    from mfacjax import scenarios
+    from mfacjax.scenarios.lv2 import YAW_BUMPS_S, with_yaw_moment
+    from mfacjax.studies.settings import set_value
+
+    sc = scenarios.get("lv2", turn_radius_m=50.0)
+    p = sc.build("pid", steps=10).params
+    q = with_yaw_moment(sc, p)
+    ym = q["ocean"].yaw_moment
+    assert ym.centers.shape == (3, 2) and float(ym.amplitude) == 0.5
+    for s, c in zip(YAW_BUMPS_S, np.asarray(ym.centers)):
+        np.testing.assert_allclose(c, sc.waypoints.point(s)[:2], atol=1e-4)
+    assert float(yaw_moment(ym, *np.asarray(ym.centers)[1])) == pytest.approx(-0.5, rel=1e-4)
+    assert float(set_value(q, "ocean.yaw_moment.amplitude", 1.5)["ocean"].yaw_moment.amplitude) == 1.5
+    assert p["ocean"].yaw_moment.centers.shape == (0, 2)  # the default mission has none

@@ -23,8 +23,9 @@ from mfacjax._validate import float_dtype
 
 
 class YawMomentParams(NamedTuple):
-    """amplitude A [N·m] (traced: tuning, Monte Carlo and worst-case search reach it by
-    ``ocean.yaw_moment.amplitude``); centers (n, 2) north/east [m]; width σ_j (n,) [m]; weight
+    """amplitude A [N·m] in [−5, 5] (traced: tuning, Monte Carlo and worst-case search reach it by
+    ``ocean.yaw_moment.amplitude``; the T-SEA I's rudder gives ≈ 0.17 N·m per degree at 1.29 m/s,
+    so 0.5 N·m is the moment of a 3° rudder); centers (n, 2) north/east [m]; width σ_j (n,) [m]; weight
     w_j (n,) (signed)."""
 
     amplitude: Array
@@ -33,7 +34,7 @@ class YawMomentParams(NamedTuple):
     weight: Array
 
     def constraints(self) -> dict[str, C.Interval]:
-        return {"amplitude": C.Interval(-1e4, 1e4, False, False), "width": C.positive()}
+        return {"amplitude": C.Interval(-5.0, 5.0, False, False), "width": C.positive()}
 
 
 def yaw_moment_params(amplitude: float = 0.0, centers: Any = (), width: Any = 10.0, weight: Any = 1.0,

@@ -86,6 +86,25 @@ def _inputs(loop: Any, steps: int, dt: Any, variant: str | None) -> Any:
     return loop.inputs(steps, dtype=dt)
 
 
+#: the repeatable yaw-moment profile N_d(s) of the observer experiments: bumps at these arc
+#: lengths [m] along the path (on straight legs of the feasible path), alternating in sign
+YAW_BUMPS_S = (50.0, 158.0, 380.0)
+YAW_BUMPS_WIDTH_M = 10.0
+
+
+def with_yaw_moment(sc: Scenario, params: dict, amplitude: float = 0.5, at_s: tuple = YAW_BUMPS_S,
+                    width: float = YAW_BUMPS_WIDTH_M, weight: Any = (1.0, -1.0, 1.0)) -> dict:
+    """``params`` (an autopilot's) with the position-dependent yaw moment ``N_d(s) = A Σ_j w_j
+    exp(−|p − p(s_j)|²/(2σ²))`` placed at the arc lengths ``at_s`` of the scenario's path
+    (:mod:`mfacjax.ocean.yaw_moment`); ``amplitude`` A [N·m] (0.5 ≈ a 3° rudder) stays a traced
+    leaf, ``ocean.yaw_moment.amplitude``, for ``--set``, sweeps and tuning."""
+    from mfacjax.ocean import bumps_along, yaw_moment_params
+
+    dt = params["ocean"].yaw_moment.amplitude.dtype
+    ym = yaw_moment_params(amplitude, bumps_along(sc.waypoints, at_s), width, weight, dtype=dt)
+    return dict(params, ocean=params["ocean"]._replace(yaw_moment=ym))
+
+
 def _harsh(params: Any, dt: Any) -> Any:
     """Current 0.4 m/s and H_s 1.0 m (twice the mission's)."""
     harsh = Ocean().params(current_speed=0.4, hs=1.0, sample_time=float(params["sample_time"]), dtype=dt)
