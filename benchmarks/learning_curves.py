@@ -2,9 +2,9 @@
 :data:`mfacjax.learning.LEARNINGS` with PID and IESO-FFDL (inner loops by the rule), the mean
 cross-track RMSE per trial over the seeds valid in every trial.
 
-    .venv/bin/python benchmarks/learning_curves.py [--seeds 8] [--trials 6] [--redraw] [--out benchmarks/results]
+    .venv/bin/python benchmarks/learning_curves.py [--seeds 8] [--trials 6] [--redraw] [--decay P] [--out benchmarks/results]
 
-writes ``learning_curves[_redraw].json`` and ``.png`` into ``--out``.
+writes ``learning_curves[_redraw][_decayP].json`` and ``.png`` into ``--out``.
 """
 
 from __future__ import annotations
@@ -30,10 +30,10 @@ CONTROLLERS = ("pid", "ieso_ffdl")
 RULE = {"pid": ChannelDesign(q=51, alpha=0.35), "ieso_ffdl": ChannelDesign(q=101, alpha=0.5)}
 
 
-def options(name: str, controller: str) -> dict:
+def options(name: str, controller: str, decay: float = 0.0) -> dict:
     d = RULE[controller]
     if name == "ilc":
-        return {"heading": d}
+        return {"heading": d, "decay": decay}
     if name == "mfailc":
         return {"design": d, "rho": d.alpha}
     return {}
@@ -44,13 +44,14 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--trials", type=int, default=6)
     ap.add_argument("--redraw", action="store_true", help="a new current direction every trial")
+    ap.add_argument("--decay", type=float, default=0.0, help="the ILC's gain schedule L j^-p (0: constant)")
     ap.add_argument("--out", default="benchmarks/results")
     a = ap.parse_args()
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
     path = Path(LV2_WAYPOINTS, turn_radius_m=50.0)
     res: dict = {"command": "benchmarks/learning_curves.py " + " ".join(os.sys.argv[1:]), "seeds": a.seeds, "trials": a.trials,
-                 "redraw_current": a.redraw, "path": path.to_json(), "rate_loops": "rule", "dtype": "float32",
+                 "redraw_current": a.redraw, "ilc_decay": a.decay, "path": path.to_json(), "rate_loops": "rule", "dtype": "float32",
                  "loadavg_start": os.getloadavg(), "curves": {}}
     for c in CONTROLLERS:
         loop = build_autopilot(c, rate_loops="rule")
@@ -58,7 +59,7 @@ def main() -> None:
         xs = loop.inputs(4200, dtype=jnp.float32)
         for name in LEARNINGS:
             t0 = time.perf_counter()
-            lr = learner(name, loop, keep_current=not a.redraw, **options(name, c)) if name != "ieso" else loop.learner()
+            lr = learner(name, loop, keep_current=not a.redraw, **options(name, c, a.decay)) if name != "ieso" else loop.learner()
             tr = jax.device_get(run_trials(loop, params, seed_keys(0, a.seeds), xs, a.trials, learner=lr, save=METRICS_ONLY))
             x, st = np.asarray(tr.metrics["cross_track_rmse"]), np.asarray(tr.status)
             every = np.all(st == 0, axis=1)
@@ -68,7 +69,7 @@ def main() -> None:
             print(f"{c:10s} {name:10s} " + " ".join(f"{v:.2f}" for v in m) + f"  ({every.sum()}/{a.seeds} valid, "
                   f"{time.perf_counter() - t0:.0f} s)", flush=True)
     res["loadavg_end"] = os.getloadavg()
-    stem = "learning_curves" + ("_redraw" if a.redraw else "")
+    stem = "learning_curves" + ("_redraw" if a.redraw else "") + (f"_decay{a.decay:g}" if a.decay else "")
     (out / f"{stem}.json").write_text(json.dumps(res, indent=1))
     import matplotlib
 

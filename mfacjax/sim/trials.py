@@ -2,8 +2,9 @@
 
 :func:`run_trials` repeats a rollout ``J`` times per seed (an outer ``lax.scan``), and between
 trials lets a :class:`~mfacjax.base.Learner` update what the next trial runs with (for the IESO
-loops, the feedforward profile of docs/equations.md §4: ``mfacjax.loops.FeedforwardLearner``).
-The driver knows only the loop and learner protocols.
+loops, the feedforward profile of docs/equations.md §4: ``mfacjax.loops.FeedforwardLearner``; for
+the AUV's repeated path, the learners of :mod:`mfacjax.learning`, aligned by arc length,
+docs/learning.md). The driver knows only the loop and learner protocols.
 """
 
 from __future__ import annotations
