@@ -136,8 +136,13 @@ def test_gain_schedule_does_not_accumulate_a_non_repeatable_error():
 
 
 def test_learner_names_and_options():
+    from mfacjax.scenarios import get
+    from mfacjax.studies.lv2 import run_lv2
+
     with pytest.raises(ValueError, match="learning must be one of"):
         learner("sgd", None)
+    with pytest.raises(ValueError, match="learning must be one of"):  # refused before anything runs
+        run_lv2(get("lv2"), seeds=1, trials=1, steps=100, learning="sgd")
     assert isinstance(learner("mfailc", None, keep_current=False), MFAILC)
     with pytest.raises(ValueError, match="alpha"):
         ChannelDesign(alpha=0.0)

@@ -160,7 +160,8 @@ def identify(rec: Recorded, params: dict, channel: str, q: int, *, na: int = 4, 
 class ChannelDesign:
     """Static design settings of one channel: ``q`` (odd) the Q width [grid points], ``lead`` ℓ and
     ``gain`` L [rad/m] (``None``: from trial 1 by the design rule), ``alpha`` α of the rule,
-    ``max_lead`` the largest lead the rule tries; ``gain = 0`` switches the channel off."""
+    ``max_lead`` the largest lead the rule tries; ``gain = 0`` switches the channel off (its
+    :class:`Design` then reads ``ok = False``: nothing is learned)."""
 
     q: int = 51
     lead: int | None = None
