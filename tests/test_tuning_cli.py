@@ -132,3 +132,11 @@ def test_robust_and_truncated_scenarios_change_training_only():
     assert float(robust.training(robust.params, keys, robust.xs)) != v_plain
     with pytest.raises(ValueError, match="scenario 'lv2' declares no robust_perturbation"):
         problem("lv2", robust=True)
+
+
+def test_confidence_interval_of_the_mean_is_student_t():
+    from mfacjax.studies.tune import _ci95
+
+    lo, hi = _ci95(np.array([1.0, 2.0, 3.0, 4.0, 5.0]))  # mean 3, s = 1.5811, t(0.975, 4) = 2.7764
+    assert (lo, hi) == pytest.approx((3.0 - 1.9632, 3.0 + 1.9632), abs=1e-4)
+    assert _ci95(np.array([2.0])) == [2.0, 2.0]

@@ -93,3 +93,13 @@ def test_missing_pycma_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "cma", None)  # import cma raises ImportError
     with pytest.raises(ImportError, match=r"pip install 'mfacjax\[tuning\]'"):
         S.require_cma()
+
+
+def test_cmaes_stays_in_its_box_on_a_flat_cost():
+    """On a flat cost CMA-ES's step size grows without bound; the box z₀ ± CMA_BOX keeps every
+    incumbent where the gains' maps have not saturated to an open bound."""
+    loss, p, _ = _bowl()
+    cfg = S.SearchConfig(seeds=1, validation_seeds=1, budget_s=30.0, max_iters=300, sigma0=2.0)
+    eng = S.Engine(lambda params, keys, xs, checkpoint=False: jnp.zeros(()), p, lambda K: None, 100, GAINS, cfg)
+    r = S.cmaes(eng)
+    assert np.all(np.abs(np.asarray(r.trace["z"]) - eng.z0) <= S.CMA_BOX + 1e-9)

@@ -83,7 +83,8 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
         ax.step(tr["wall_s"], tr["validation_cost"], where="post", color=c, marker="o", ms=3,
                 label=f"{m}: validation cost of its incumbent")
         l2, h2 = e["heldout_ci95"]
-        ax.errorbar([e["wall_s"]], [e["heldout_cost"]], yerr=[[e["heldout_cost"] - l2], [h2 - e["heldout_cost"]]], color=c,
+        err = [[max(0.0, e["heldout_cost"] - l2)], [max(0.0, h2 - e["heldout_cost"])]]  # float32 cost, float64 CI
+        ax.errorbar([e["wall_s"]], [e["heldout_cost"]], yerr=err, color=c,
                     marker="s", ms=7, capsize=4, ls="none", label=f"{m}: held-out cost (95 % CI), {e['wall_s']:.0f} s")
     head = f"{name}: " if name else ""
     b = next(iter(summary["methods"].values()))["budget_s"] if summary["methods"] else math.nan

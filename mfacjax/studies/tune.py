@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -175,18 +176,20 @@ def engine(sc: Problem, gains, config: S.SearchConfig, *, anneal: Any = None) ->
 
 
 def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_seeds: int, out: Path, plot: bool = True,
-        cmd: str | None = None, anneal: Any = None) -> dict:
+        cmd: str | None = None, anneal: Any = None, progress: bool = True) -> dict:
     """Each of ``methods`` with ``config.budget_s`` seconds (:mod:`mfacjax.tuning.search`), then
     the initial and every method's gains on the same ``test_seeds`` held-out seeds and on the
     harsher environment; ``out/tune.json``, ``tune.npz``, ``gains.json`` (the best method's gains
-    by held-out cost) and figures. ``anneal``: the gradient's smooth surrogate (:func:`engine`).
+    by held-out cost) and figures. ``anneal``: the gradient's smooth surrogate (:func:`engine`);
+    ``progress``: a line on stderr after each method.
     Returns the summary (the content of ``tune.json``)."""
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     load0 = os.getloadavg()
     eng = engine(sc, gains, config, anneal=anneal)
     names = eng.names
-    results = S.run_methods(eng, methods)
+    results = S.run_methods(eng, methods, report=(lambda line: print(f"tune {sc.name}/{sc.controller}: {line}", file=sys.stderr,
+                                                                      flush=True)) if progress else None)
     test = tuning.heldout_keys(config.seed, test_seeds, 1)
     hard = tuning.heldout_keys(config.seed, test_seeds, 2)
     initial, J0 = _entry(sc, sc.params, names, test, hard)
@@ -245,9 +248,10 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
                                             scalar_gains(entries[best]["gains"]), method=best,
                                             heldout_cost=entries[best]["heldout_cost"], command=summary["config"]["command"]))
     summary["wall_s"] = time.perf_counter() - t_start
+    write_json(out / "tune.json", summary)  # before the figures: a figure that fails loses no result
     if plot:
         summary["figures"] = [str(p) for p in figures(sc, summary, eng, results, traj, out)]
-    write_json(out / "tune.json", summary)
+        write_json(out / "tune.json", summary)
     return summary
 
 

@@ -12,7 +12,8 @@ candidate of one iteration sees the same seeds, each iteration fresh ones, and e
 same sequence. The population is one vmapped call, candidates × seeds in one batch.
 
 **Selection.** Each method keeps a shortlist of its candidates (gradient: the end point of each
-restart and of the curriculum; random search: its last incumbents; CMA-ES: its last means) and
+restart and of the curriculum; random search: its last incumbents; CMA-ES: its last means and
+best candidates) and
 returns the one with the lowest cost on ``V`` validation keys ``heldout_keys(seed, V, 3)`` at the
 full horizon — seeds used neither in training nor in the held-out tests (sets 1 and 2).
 
@@ -31,8 +32,9 @@ validation cost is warm-started on each longer horizon in turn (Adam restarted a
 learning rate, cosine decay to 10 % over each segment's time). **Random search**
 (:func:`random`): each iteration the incumbent and ``popsize − 1`` draws ``z₀ + U(−width, width)``
 on the same keys; the lowest becomes the incumbent. **CMA-ES** (:func:`cmaes`, ``pycma``, the
-optional extra ``tuning``): mean ``z₀``, step size ``sigma0``, its default population; each
-generation asked, projected, evaluated on the same keys and told.
+optional extra ``tuning``): mean ``z₀``, step size ``sigma0``, its default population, inside
+the box ``z₀ ± CMA_BOX``; each generation asked, projected, evaluated on the same keys and told;
+its shortlist: the best candidate and the mean of each of its last generations.
 """
 
 from __future__ import annotations
@@ -58,6 +60,8 @@ METHODS = ("gradient", "random", "cmaes")
 DESIGNS = ("sobol", "lhs")
 #: the held-out key set of the validation seeds (1: held-out test, 2: harsher environment)
 VALIDATION_SET = 3
+#: half-width of CMA-ES's box around z₀ (unconstrained units; softplus(z₀ − 10) ≈ 4.5e-5 of a unit gain)
+CMA_BOX = 10.0
 CMA_MISSING = "--method cmaes needs the optional dependency pycma: pip install 'mfacjax[tuning]'"
 
 
@@ -414,8 +418,9 @@ def _popsize(eng: Engine) -> int:
 
 def _black_box(eng: Engine, name: str, propose: Callable[[int], np.ndarray], observe: Callable[[np.ndarray, np.ndarray], np.ndarray],
                compile_extra: float = 0.0) -> MethodResult:
-    """The loop shared by random search and CMA-ES: ``propose(t) -> Z (P, d)`` (projected),
-    evaluated on the keys of iteration ``t``; ``observe(Z, costs) -> incumbent (d,)``."""
+    """The loop shared by random search and CMA-ES: ``propose(t) -> Z (P, d)``, evaluated on the
+    keys of iteration ``t``; ``observe(Z, costs) -> (m, d)``: the points it adds to its shortlist
+    (the last is its incumbent)."""
     cfg = eng.config
     P = _popsize(eng)
     f, c1 = eng.batch(P, eng.K)
@@ -437,15 +442,15 @@ def _black_box(eng: Engine, name: str, propose: Callable[[int], np.ndarray], obs
         t0 = time.perf_counter()
         Z = propose(t)
         costs = f(Z, eng.keys(t))
-        inc = observe(Z, costs)
+        for inc in observe(Z, costs):
+            if not any(np.array_equal(inc, x) for x in incumbents[-cfg.shortlist:]):
+                incumbents.append(inc)
         dt = time.perf_counter() - t0
         t += 1
         hist["loss"].append(float(np.min(costs)))
         hist["horizon"].append(eng.K)
         hist["wall_s"].append(clock.elapsed)
-        if not np.array_equal(inc, incumbents[-1]):
-            incumbents.append(inc)
-        _record(trace, clock, inc, f"iteration {t}")
+        _record(trace, clock, incumbents[-1], f"iteration {t}")
     return _finish(eng, name, incumbents[-cfg.shortlist:], clock, compile_extra + c1 + c2, t, t * P * cfg.seeds, trace, hist,
                    stopped)
 
@@ -464,19 +469,25 @@ def random(eng: Engine) -> MethodResult:
 
     def observe(Z: np.ndarray, costs: np.ndarray) -> np.ndarray:
         inc[0] = Z[int(np.argmin(costs))]
-        return inc[0]
+        return inc[0][None, :]
 
     return _black_box(eng, "random", propose, observe)
 
 
 def cmaes(eng: Engine) -> MethodResult:
-    """CMA-ES (pycma): mean ``z₀``, step ``sigma0``, population ``popsize``; the candidates
-    projected on the closed bounds before evaluation, the unprojected ones told with the cost
-    of their projection; the incumbent is the distribution's mean (projected)."""
+    """CMA-ES (pycma): mean ``z₀``, step ``sigma0``, population ``popsize``, in the box
+    ``z₀ ± CMA_BOX``; the candidates projected on the closed bounds before evaluation, the
+    unprojected ones told with the cost of their projection; the shortlist gets each
+    generation's best candidate and the distribution's mean (the incumbent)."""
     cma = require_cma()
     cfg = eng.config
     P = _popsize(eng)
-    es = cma.CMAEvolutionStrategy(eng.z0.tolist(), cfg.sigma0, {"popsize": P, "seed": cfg.seed + 1, "verbose": -9})
+    # a box z0 ± BOX: far out, the maps of half-open ranges saturate (softplus, tanh) and a gain
+    # reaches its open bound in float32 (μ = 0: a division by zero), where the cost is flat and
+    # CMA-ES's mean would drift without bound
+    lo, hi = (eng.z0 - CMA_BOX).tolist(), (eng.z0 + CMA_BOX).tolist()
+    es = cma.CMAEvolutionStrategy(eng.z0.tolist(), cfg.sigma0, {"popsize": P, "seed": cfg.seed + 1, "verbose": -9,
+                                                                "bounds": [lo, hi]})
     asked: list[np.ndarray] = []
 
     def propose(t: int) -> np.ndarray:
@@ -486,7 +497,8 @@ def cmaes(eng: Engine) -> MethodResult:
     def observe(Z: np.ndarray, costs: np.ndarray) -> np.ndarray:
         worst = float(np.max(costs[np.isfinite(costs)])) if np.isfinite(costs).any() else 1.0
         es.tell(list(asked[0]), np.where(np.isfinite(costs), costs, 2.0 * abs(worst) + 1.0).tolist())
-        return np.asarray(es.mean, np.float64)
+        mean = np.clip(np.asarray(es.mean, np.float64), lo, hi)
+        return np.stack([Z[int(np.argmin(costs))], mean])
 
     return _black_box(eng, "cmaes", propose, observe)
 
@@ -494,14 +506,21 @@ def cmaes(eng: Engine) -> MethodResult:
 RUNNERS: dict[str, Callable[[Engine], MethodResult]] = {"gradient": gradient, "random": random, "cmaes": cmaes}
 
 
-def run_methods(eng: Engine, methods: Sequence[str]) -> dict[str, MethodResult]:
-    """Each method of ``methods`` on ``eng``, one after the other, each with the full budget."""
+def run_methods(eng: Engine, methods: Sequence[str], report: Callable[[str], None] | None = None) -> dict[str, MethodResult]:
+    """Each method of ``methods`` on ``eng``, one after the other, each with the full budget;
+    ``report(line)`` after each (e.g. ``print``)."""
     for m in methods:
         if m not in RUNNERS:
             raise ValueError(f"method must be one of {METHODS}, got {m!r}")
     if "cmaes" in methods:
         require_cma()
-    return {m: RUNNERS[m](eng) for m in methods}
+    out = {}
+    for m in methods:
+        r = out[m] = RUNNERS[m](eng)
+        if report is not None:
+            report(f"{m}: validation cost {r.validation_cost:.5g} after {r.iterations} iterations, {r.wall_s:.1f} s of "
+                   f"{eng.config.budget_s:g} (+{r.compile_s:.1f} s compilation), stopped by {r.stopped}")
+    return out
 
 
 # ----------------------------------------------------------------------------- counted in candidates
