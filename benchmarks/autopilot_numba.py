@@ -47,8 +47,8 @@ QN = ["nav_gain", "acceptance", "lookahead", "lookahead_v", "guid_T", "gamma", "
       "pitch_max"]
 for _c in ("h", "p"):
     QN += [f"{_c}_{n}" for n in ("eta", "mu", "eps", "lam", "du_max", "u_min", "u_max", "To", "omega0", "xi")]
-for _r in ("yr", "pr"):
-    QN += [f"{_r}_{n}" for n in ("tf", "T", "kd", "kp", "ki", "du_max", "u_min", "u_max")]
+for _r in ("yr", "pr"):  # PID gains and limits, setpoint weight b (1: none), low-pass a = τ/(τ + T) and its flag
+    QN += [f"{_r}_{n}" for n in ("tf", "T", "kd", "kp", "ki", "du_max", "u_min", "u_max", "b", "has_b", "lp_a", "lp")]
 QN += ["sig_pos", "sig_depth", "sig_att", "sig_vel", "sig_rate", "rpm", "corridor", "max_depth", "dive_depth",
        "surface_depth", "wave_T", "corner_r2", "sample_time"]
 globals().update({"Q_" + n: i for i, n in enumerate(QN)})
@@ -66,7 +66,7 @@ def state_layout(L: int) -> list[str]:
         names += [f"{ch}_phi{i}" for i in range(L)] + [f"{ch}_dH{i}" for i in range(L)]
         names += [f"{ch}_{n}" for n in ("y_prev", "u_prev", "dhat_prev", "y_hat", "f_hat")]
     for r in ("yr", "pr"):
-        names += [f"{r}_{n}" for n in ("e_prev", "y_prev", "d_prev", "u_prev", "first")]
+        names += [f"{r}_{n}" for n in ("e_prev", "y_prev", "d_prev", "u_prev", "first", "y_f", "lp_first")]
     for s in AN.SIGNALS:
         names += [f"acc_{s}_{a}" for a in AN.ACC]
     return names + ["fin_tv", "energy", "corner_max", "k_done", "dived", "status", "k_fail", "gk"]
@@ -145,9 +145,10 @@ def _sign(x):
 
 
 @nb.njit(cache=False)
-def _channel(Q, q0, phi1, rho, S, N, o, L, Ly, y, y_ref, wrap):
+def _channel(Q, q0, phi1, rho, scale, S, N, o, L, Ly, y, y_ref, wrap):
     """IESO-FFDL-MFAC channel (as NumpyAutopilot.channel) on the state block at offset ``o`` of
-    ``S``, written into ``N``; ``q0`` the channel's first index in Q. Returns (u, Δu)."""
+    ``S``, written into ``N``; ``q0`` the channel's first index in Q; ``scale`` the PG
+    estimator's nominal scales of ΔH (ones without: x / 1 is x exactly). Returns (u, Δu)."""
     piv = Ly
     po, ho, so = o, o + L, o + 2 * L  # phi, dH, scalars (y_prev, u_prev, dhat_prev, y_hat, f_hat)
     f_hat, y_hat = S[so + 4], S[so + 3]
@@ -159,13 +160,14 @@ def _channel(Q, q0, phi1, rho, S, N, o, L, Ly, y, y_ref, wrap):
     h2 = 0.0
     fh = 0.0
     for i in range(L):
-        h2 += S[ho + i] * S[ho + i]
+        hn = S[ho + i] / scale[i]
+        h2 += hn * hn
         fh += S[po + i] * S[ho + i]
     innov = dy - fh - S[so + 2]
     gain = Q[q0] * innov / (Q[q0 + 1] + h2)
     p2 = 0.0
     for i in range(L):
-        N[po + i] = S[po + i] + gain * S[ho + i]
+        N[po + i] = S[po + i] + gain * (S[ho + i] / scale[i] / scale[i])
         p2 += N[po + i] * N[po + i]
     eps2 = Q[q0 + 2] * Q[q0 + 2]
     if (p2 <= eps2) or (h2 <= eps2) or (_sign(N[po + piv]) != _sign(phi1[piv])):
@@ -209,7 +211,12 @@ def _channel(Q, q0, phi1, rho, S, N, o, L, Ly, y, y_ref, wrap):
 
 @nb.njit(cache=False)
 def _rate(Q, q0, S, N, o, y, y_ref):
-    """Incremental PID with the fin limits (as NumpyAutopilot.rate_loop) at state offset ``o``."""
+    """Incremental PID with the fin limits (as NumpyAutopilot.rate_loop) at state offset ``o``,
+    on the low-passed measurement when the Q flag says so."""
+    if Q[q0 + 11] != 0.0:
+        lp = Q[q0 + 10]
+        y = y if S[o + 6] != 0.0 else lp * S[o + 5] + (1.0 - lp) * y
+        N[o + 5], N[o + 6] = y, 0.0
     e = y_ref - y
     first = S[o + 4] != 0.0
     e_prev = e if first else S[o]
@@ -218,7 +225,10 @@ def _rate(Q, q0, S, N, o, y, y_ref):
     a = tf / (tf + T)
     d = a * S[o + 2] - Q[q0 + 2] * (1.0 - a) / T * (y - y_prev)
     u_prev = S[o + 3]
-    u_raw = u_prev + Q[q0 + 3] * (e - e_prev) + Q[q0 + 4] * T * e + (d - S[o + 2])
+    de = e - e_prev
+    if Q[q0 + 9] != 0.0:
+        de = de + (Q[q0 + 8] - 1.0) * (de + (y - y_prev))
+    u_raw = u_prev + Q[q0 + 3] * de + Q[q0 + 4] * T * e + (d - S[o + 2])
     u = _clip(_clip(u_raw, u_prev - Q[q0 + 5], u_prev + Q[q0 + 5]), Q[q0 + 6], Q[q0 + 7])
     N[o], N[o + 1], N[o + 2], N[o + 3], N[o + 4] = e, y, d, u, 0.0
     return u
@@ -234,7 +244,7 @@ def _geom(G, i, n, e, d):
 
 
 @nb.njit(cache=False)
-def _seed(P, Q, PHI1, RHO, G, INNER, S, N, cn, ce, wamp, wom, wkn, wph, ch, sh, w0, w1, K, L, Ly, n_sub, f64, rec):
+def _seed(P, Q, PHI1, RHO, SCALE, G, INNER, S, N, cn, ce, wamp, wom, wkn, wph, ch, sh, w0, w1, K, L, Ly, n_sub, f64, rec):
     """K steps of one seed, in place on its state vector ``S``."""
     work = np.empty((7, 15))
     fl = np.empty(6)
@@ -248,8 +258,8 @@ def _seed(P, Q, PHI1, RHO, G, INNER, S, N, cn, ce, wamp, wom, wkn, wph, ch, sh, 
     CW = 2 * L + 5
     o_h, o_p = S_CH0, S_CH0 + CW
     o_yr = S_CH0 + 2 * CW
-    o_pr = o_yr + 5
-    o_acc = o_pr + 5
+    o_pr = o_yr + 7
+    o_acc = o_pr + 7
     o_misc = o_acc + 20  # fin_tv, energy, corner_max, k_done, dived, status, k_fail, gk
     last = G.shape[0] - 1
     T = Q[Q_sample_time]
@@ -282,8 +292,8 @@ def _seed(P, Q, PHI1, RHO, G, INNER, S, N, cn, ce, wamp, wom, wkn, wph, ch, sh, 
         theta_ref = _clip(theta_ref, -Q[Q_pitch_max], Q[Q_pitch_max])
         N[S_SEG] = seg_new
         N[S_DONE] = 1.0 if done else 0.0
-        r_cmd, du_h = _channel(Q, Q_h_eta, PHI1[0], RHO[0], S, N, o_h, L, Ly, _wrap(m_yaw), psi_ref, True)
-        q_cmd, du_p = _channel(Q, Q_p_eta, PHI1[1], RHO[1], S, N, o_p, L, Ly, m_pitch, theta_ref, False)
+        r_cmd, du_h = _channel(Q, Q_h_eta, PHI1[0], RHO[0], SCALE[0], S, N, o_h, L, Ly, _wrap(m_yaw), psi_ref, True)
+        q_cmd, du_p = _channel(Q, Q_p_eta, PHI1[1], RHO[1], SCALE[1], S, N, o_p, L, Ly, m_pitch, theta_ref, False)
         rudder_cmd = _rate(Q, Q_yr_tf, S, N, o_yr, xs[11], r_cmd)
         stern_cmd = _rate(Q, Q_pr_tf, S, N, o_pr, -xs[10], -q_cmd)
         cmd[0], cmd[1], cmd[2] = rudder_cmd, stern_cmd, Q[Q_rpm]
@@ -378,13 +388,13 @@ def _seed(P, Q, PHI1, RHO, G, INNER, S, N, cn, ce, wamp, wom, wkn, wph, ch, sh, 
 
 
 @nb.njit(cache=False, parallel=True)
-def run_seeds(P, Q, PHI1, RHO, G, INNER, S, cur, wamp, wom, wkn, wph, whead, w0, w1, K, Ly, n_sub, f64, REC):
+def run_seeds(P, Q, PHI1, RHO, SCALE, G, INNER, S, cur, wamp, wom, wkn, wph, whead, w0, w1, K, Ly, n_sub, f64, REC):
     """K steps of every seed (rows of ``S``, in place), ``prange`` over the seeds. ``REC``
     (B, 21, K) receives the recorded signals (:data:`REC_NAMES`) when its last axis is K."""
     L = PHI1.shape[1]
     for b in nb.prange(S.shape[0]):
         N = np.empty(S.shape[1])
-        _seed(P, Q, PHI1, RHO, G, INNER, S[b], N, cur[b, 0], cur[b, 1], wamp[b], wom[b], wkn[b], wph[b],
+        _seed(P, Q, PHI1, RHO, SCALE, G, INNER, S[b], N, cur[b, 0], cur[b, 1], wamp[b], wom[b], wkn[b], wph[b],
               math.cos(whead[b]), math.sin(whead[b]), w0[b], w1[b], K, L, Ly, n_sub, f64, REC[b])
 
 
@@ -436,11 +446,18 @@ class NumbaAutopilot:
                       f"{c}_To": op.T, f"{c}_omega0": op.omega0, f"{c}_xi": op.xi})
         for c, name in (("yr", "yaw_rate"), ("pr", "pitch_rate")):
             pp = p[name]
+            lp = hasattr(pp, "inner")  # LowPass(PID)
+            q.update({f"{c}_lp": float(lp), f"{c}_lp_a": float(pp.tau) / (float(pp.tau) + float(pp.T)) if lp else 0.0})
+            pp = pp.inner if lp else pp
+            b = getattr(pp, "b", None)
+            q.update({f"{c}_b": 1.0 if b is None else b, f"{c}_has_b": float(b is not None)})
             q.update({f"{c}_tf": pp.tf, f"{c}_T": pp.T, f"{c}_kd": pp.kd, f"{c}_kp": pp.kp, f"{c}_ki": pp.ki,
                       f"{c}_du_max": pp.limits.du_max, f"{c}_u_min": pp.limits.u_min, f"{c}_u_max": pp.limits.u_max})
         self.Q = np.array([float(q[n]) for n in QN])
         self.PHI1 = np.stack([np.asarray(p[n].controller.pg.phi1, np.float64) for n in ("heading", "pitch")])
         self.RHO = np.stack([np.asarray(p[n].controller.rho, np.float64) for n in ("heading", "pitch")])
+        self.SCALE = np.stack([np.asarray(getattr(p[n].controller.pg, "scale", ()) or np.ones(self.L), np.float64)
+                               for n in ("heading", "pitch")])
         self.G = np.stack([r.seg_a[:, 0], r.seg_a[:, 1], r.seg_a[:, 2], r.seg_dn, r.seg_de, r.seg_dd, r.seg_L, r.seg_pi,
                            r.seg_gamma, r.seg_c, r.seg_s, r.seg_L2[:, 0]], axis=1).astype(np.float64)
         self.INNER = np.ascontiguousarray(np.asarray(r.inner, np.float64)[:, :2]).reshape(-1, 2)
@@ -457,13 +474,13 @@ class NumbaAutopilot:
         cur = np.stack([self.ref.cur_n, self.ref.cur_e], 1).astype(np.float64)
         f = lambda a: np.ascontiguousarray(np.asarray(a, np.float64).T)  # noqa: E731  (N, B) -> (B, N)
         REC = np.zeros((B, len(REC_NAMES), K if record else 0))
-        run_seeds(self.P, self.Q, self.PHI1, self.RHO, self.G, self.INNER, S, cur, f(ocean.amplitude), f(ocean.omega),
+        run_seeds(self.P, self.Q, self.PHI1, self.RHO, self.SCALE, self.G, self.INNER, S, cur, f(ocean.amplitude), f(ocean.omega),
                   f(ocean.wavenumber), f(ocean.phase), np.asarray(ocean.heading, np.float64), streams[0], streams[1], K,
                   self.Ly, self.n_sub, f64, REC)
         s = {n: S[:, i] for i, n in enumerate(self.names)}
         for n in ("seg", "status", "k_fail", "gk", "k_done"):
             s[n] = s[n].astype(np.int32)
-        for n in ("done", "dived"):
+        for n in ("done", "dived", "yr_first", "pr_first", "yr_lp_first", "pr_lp_first"):
             s[n] = s[n] != 0.0
         done = s["k_done"] != AN.NEVER
         incomplete = (s["status"] == AN.OK) & ~done

@@ -12,10 +12,14 @@ Step ``k`` in causal order:
    (12, B) standard-normal draw per step, or given);
 3. navigation: ``p̂(k) = p̂⁻(k) + K_nav (p_meas − p̂⁻(k))``, then ``p̂⁻(k+1) = p̂(k) + T R_meas ν_meas``;
 4. ALOS guidance with waypoint switching (acceptance radius, crab-angle projection);
-5. heading (wrapped) and pitch channels: FFDL(Ly, Lu)-MFAC with the projection PG estimator and
-   its reset rule, and the data-model IESO (bandwidth gains, rate limiter);
-6. PI rate loops ``r_c − r → δ_r`` and ``q − q_c → δ_s`` (incremental form, rate limit then
-   saturation at the fin limits);
+5. heading (wrapped) and pitch channels: FFDL(Ly, Lu)-MFAC with the projection PG estimator
+   (on the increments normalised by the nominal scales ``s_i`` when the params hold them:
+   ``h_i = ΔH_i / s_i``) and its reset rule, and the data-model IESO (bandwidth gains, rate
+   limiter);
+6. PI rate loops ``r_c − r → δ_r`` and ``q − q_c → δ_s`` (incremental form, setpoint weight
+   ``b`` when given, rate limit then saturation at the fin limits), on the measured rate or, for
+   a low-passed rate loop (``LowPassParams``), on ``y_f(k) = a y_f(k−1) + (1 − a) y(k)``,
+   ``a = τ/(τ + T)``, ``y_f(0) = y(0)``;
 7. the 6-DOF T-SEA I (:mod:`mfacjax.plants.auv.vehicle`, equations ported from
    ``benchmarks/vehicle_numba.py``): ``n_sub`` RK4 sub-steps of ``T/n_sub`` with the inputs held,
    the cross-flow integral in closed form (or ``n_strips`` strips), the fin and shaft lags solved
@@ -132,6 +136,9 @@ class NumpyAutopilot:
     def __init__(self, params: dict, *, Ly: int = 1, Lu: int = 1, n_sub: int = 1, n_strips: int | None = None,
                  actuators: str = "exact", corner_radius: float = 30.0):
         self.p = params
+        for name in ("heading", "pitch"):
+            if getattr(params[name], "kappa", None) is not None:
+                raise ValueError(f"the port runs channels without the estimate applied outside the law; {name}.kappa is set")
         self.Ly, self.Lu, self.L = Ly, Lu, Ly + Lu
         self.n_sub, self.n_strips, self.actuators = n_sub, n_strips, actuators
         pv = params["vehicle"]
@@ -179,7 +186,7 @@ class NumpyAutopilot:
                       f"{ch}_y_hat": z.copy(), f"{ch}_f_hat": z.copy()})  # ŷ(0) = y(0) = 0
         for r in ("yr", "pr"):
             s.update({f"{r}_e_prev": z.copy(), f"{r}_y_prev": z.copy(), f"{r}_d_prev": z.copy(), f"{r}_u_prev": z.copy(),
-                      f"{r}_first": np.ones(B, bool)})
+                      f"{r}_first": np.ones(B, bool), f"{r}_y_f": z.copy(), f"{r}_lp_first": np.ones(B, bool)})
         for n in SIGNALS:
             for a in ACC:
                 s[f"acc_{n}_{a}"] = z.copy()
@@ -364,10 +371,13 @@ class NumpyAutopilot:
         if wrap:
             dy, err = wrap_pi(dy), wrap_pi(err)
         pg = cp.pg
-        h2 = _fold((h * h for h in dH_prev), dy)
+        sc = tuple(getattr(pg, "scale", ()))
+        hn = [h / c for h, c in zip(dH_prev, sc)] if sc else dH_prev
+        h2 = _fold((h * h for h in hn), dy)
         innov = dy - _fold((f * h for f, h in zip(phi_prev, dH_prev)), dy) - s[f"{ch}_dhat_prev"]
         gain = pg.eta * innov / (pg.mu + h2)
-        phi = [f + gain * h for f, h in zip(phi_prev, dH_prev)]
+        step = [h / c for h, c in zip(hn, sc)] if sc else hn
+        phi = [f + gain * h for f, h in zip(phi_prev, step)]
         eps2 = pg.eps * pg.eps
         reset = (_fold((f * f for f in phi), dy) <= eps2) | (h2 <= eps2) | (np.sign(phi[piv]) != np.sign(pg.phi1[piv]))
         phi = [np.where(reset, p1, f) for p1, f in zip(pg.phi1, phi)]
@@ -402,19 +412,29 @@ class NumpyAutopilot:
 
     @staticmethod
     def rate_loop(r: str, pp, s, y, y_ref):
-        """Incremental PID (:class:`mfacjax.controllers.PID`) with the fin limits."""
+        """Incremental PID (:class:`mfacjax.controllers.PID`) with the fin limits, on the
+        low-passed measurement for ``LowPassParams`` (:class:`mfacjax.controllers.base.LowPass`)."""
+        new = {}
+        if hasattr(pp, "inner"):  # LowPass(PID)
+            lp = pp.tau / (pp.tau + pp.T)
+            y = np.where(s[f"{r}_lp_first"], y, lp * s[f"{r}_y_f"] + (1.0 - lp) * y)
+            new = {f"{r}_y_f": y, f"{r}_lp_first": np.zeros_like(s[f"{r}_lp_first"])}
+            pp = pp.inner
         e = y_ref - y
         first = s[f"{r}_first"]
         e_prev = np.where(first, e, s[f"{r}_e_prev"])
         y_prev = np.where(first, y, s[f"{r}_y_prev"])
         a = pp.tf / (pp.tf + pp.T)
         d = a * s[f"{r}_d_prev"] - pp.kd * (1.0 - a) / pp.T * (y - y_prev)
+        de = e - e_prev
+        if getattr(pp, "b", None) is not None:  # setpoint weight: b Δy* − Δy = Δe + (b − 1) Δy*
+            de = de + (pp.b - 1.0) * (de + (y - y_prev))
         u_prev = s[f"{r}_u_prev"]
-        u_raw = u_prev + pp.kp * (e - e_prev) + pp.ki * pp.T * e + (d - s[f"{r}_d_prev"])
+        u_raw = u_prev + pp.kp * de + pp.ki * pp.T * e + (d - s[f"{r}_d_prev"])
         lim = pp.limits
         u = _clip(_clip(u_raw, u_prev - lim.du_max, u_prev + lim.du_max), lim.u_min, lim.u_max)
         return u, {f"{r}_e_prev": e, f"{r}_y_prev": y, f"{r}_d_prev": d, f"{r}_u_prev": u,
-                   f"{r}_first": np.zeros_like(first)}
+                   f"{r}_first": np.zeros_like(first), **new}
 
     def path_errors(self, n, e, d):
         """Horizontal distance to the polyline, depth error at its nearest point, 3-D distance."""
