@@ -102,7 +102,7 @@ def test_zero_radius_is_the_polyline_bit_for_bit():
     # the same guidance outputs from the array and from Path(r = 0), and no arc arithmetic in either
     los = LOS("alos")
     pa, pb = los.params(waypoints(), dtype=jnp.float32), los.params(Path(LV2_WAYPOINTS, 0.0), dtype=jnp.float32)
-    assert pa.path.turn.shape == (0,) and pa.path.start.shape == (5, 3)
+    assert pa.path.arc.shape == (0, 9) and pa.path.start.shape == (5, 3)
 
     @jax.jit
     def run(p):

@@ -162,21 +162,39 @@ class LOS:
         xn, xe = inputs.north - a[0], inputs.east - a[1]
         s = xn * c + xe * s_
         y_e = -xn * s_ + xe * c
-        if g.turn.shape[0]:  # static: the path has arcs
-            arc = g.turn[segment] != 0
-            s_a, y_a, pi_a, _, _, _ = arc_coordinates(g, segment, inputs.north, inputs.east)
-            s, y_e, pi_h = jnp.where(arc, s_a, s), jnp.where(arc, y_a, y_e), jnp.where(arc, wrap_pi(pi_a), pi_h)
-            L = jnp.where(arc, g.length[segment], L)
+        if g.arc.shape[0]:  # static: the path has arcs
+            row = g.arc[segment]
+            arc = row[0] != 0
+            d, y_a, pi_a, _ = arc_coordinates(row, inputs.north, inputs.east)
+            L_a = g.length[segment]
+            s = jnp.where(arc, L_a * (0.5 + d / row[7]), s)
+            y_e, pi_h = jnp.where(arc, y_a, y_e), jnp.where(arc, wrap_pi(pi_a), pi_h)
+            L = jnp.where(arc, L_a, L)
         gamma_p = jnp.arctan2(-dd, L)
         z_e = inputs.down - (a[2] + (s / L) * dd)
         return s, y_e, z_e, pi_h, gamma_p, L
 
+    @staticmethod
+    def reached(params: LOSParams, segment: Array, inputs: LOSInputs) -> Array:
+        """Whether the vehicle has reached the end of element ``segment``: ``s ≥ L − R`` on a line
+        (``s ≥ L`` at a tangent join); on an arc (always ending at a tangent join) ``s ≥ L``,
+        i.e. ``d ≥ span/2``, tested without an angle: the position lies on the far side of the
+        end radius and on the turn's side of the middle radius."""
+        g = params.path
+        s, _, _, _, _, L = LOS.geometry(params._replace(path=g._replace(arc=g.arc[:0])), segment, inputs)
+        if not g.arc.shape[0]:
+            return s >= L - params.acceptance
+        row, b = g.arc[segment], g.end[segment]
+        sg = row[0]
+        vn, ve = inputs.north - row[1], inputs.east - row[2]
+        past_end = sg * ((b[0] - row[1]) * ve - (b[1] - row[2]) * vn) >= 0.0
+        past_mid = sg * (row[4] * ve - row[5] * vn) >= 0.0
+        return jnp.where(sg != 0.0, past_end & past_mid, s >= L - params.acceptance * row[8])
+
     def step(self, params: LOSParams, state: LOSState, inputs: LOSInputs) -> tuple[LOSState, LOSOutputs]:
         g = params.path
         last = g.start.shape[0] - 1
-        s, _, _, _, _, L = self.geometry(params, state.segment, inputs)
-        acc = params.acceptance * g.accept[state.segment] if g.turn.shape[0] else params.acceptance
-        reached = s >= L - acc
+        reached = self.reached(params, state.segment, inputs)
         switch = reached & (state.segment < last)
         seg = jnp.where(switch, state.segment + 1, state.segment).astype(jnp.int32)
         done = state.done | (reached & (state.segment == last))

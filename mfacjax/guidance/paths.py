@@ -130,25 +130,33 @@ class PathGeometry(NamedTuple):
     the horizontal arc length of the path at its start and ``length[e]`` its horizontal length
     [m] (E,). Depth varies linearly with the horizontal arc length on every element.
 
-    Arc fields, shape (E,) — or (0,) when the path has no arc (sharp corners: the guidance and
-    :func:`path_projection` then run the straight-line arithmetic only, statically): ``turn`` σ
-    (+1: the path turns to starboard, heading increasing; −1: to port; 0: a line), ``center``
-    (E, 2) north/east [m], ``radius`` R [m], ``phi_mid`` the polar angle (from north, about the
-    centre) of the arc's middle point [rad], ``span`` the angle it turns [rad], and ``accept``
+    ``arc`` (E, 9) — or (0, 9) when the path has no arc (sharp corners: the guidance and
+    :func:`path_projection` then run the straight-line arithmetic only, statically) — holds per
+    element, in the columns :data:`ARC_COLUMNS` (one row, one gather): ``turn`` σ (+1: the path
+    turns to starboard, heading increasing; −1: to port; 0: a line), ``center`` north/east [m],
+    ``radius`` R [m], ``mid`` the unit vector from the centre to the arc's middle point,
+    ``chi_mid`` the tangent angle there [rad], ``span`` the angle it turns [rad], and ``accept``
     (1: the element ends at a sharp vertex — switching uses the acceptance radius; 0: it ends at a
-    tangent join — switching at its end). Line entries hold dummies (R = 1, centre at the start).
+    tangent join — switching at its end). Line rows hold dummies (R = 1, centre at the start).
     """
 
     start: Array
     end: Array
     s0: Array
     length: Array
-    turn: Array
-    center: Array
-    radius: Array
-    phi_mid: Array
-    span: Array
-    accept: Array
+    arc: Array
+
+    @property
+    def turn(self) -> Array:
+        return self.arc[..., 0]
+
+    @property
+    def accept(self) -> Array:
+        return self.arc[..., 8]
+
+
+#: the columns of :attr:`PathGeometry.arc`
+ARC_COLUMNS = ("turn", "center_n", "center_e", "radius", "mid_n", "mid_e", "chi_mid", "span", "accept")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,7 +200,11 @@ class Path:
     def geometry(self, dtype=None) -> PathGeometry:
         """The elements as a :class:`PathGeometry` of JAX arrays of ``dtype``."""
         el = self.elements()
-        return PathGeometry(*(jnp.asarray(el[f], dtype) for f in PathGeometry._fields))
+        n = el["turn"].shape[0]
+        cols = {"center_n": el["center"][:, 0], "center_e": el["center"][:, 1], "mid_n": np.cos(el["phi_mid"]),
+                "mid_e": np.sin(el["phi_mid"]), "chi_mid": el["phi_mid"] + el["turn"] * (0.5 * math.pi), **el}
+        arc = np.stack([cols[c] for c in ARC_COLUMNS], axis=1) if n else np.zeros((0, len(ARC_COLUMNS)))
+        return PathGeometry(*(jnp.asarray(el[f], dtype) for f in ("start", "end", "s0", "length")), jnp.asarray(arc, dtype))
 
     @property
     def length(self) -> float:
@@ -383,33 +395,31 @@ def geometry_of(path: Any, dtype=None) -> PathGeometry:
     wp = jnp.asarray(path, dtype)
     a, b = wp[:-1], wp[1:]
     L = jnp.sqrt((b[:, 0] - a[:, 0]) ** 2 + (b[:, 1] - a[:, 1]) ** 2)
-    z = jnp.zeros((0,), wp.dtype)
-    return PathGeometry(a, b, jnp.concatenate([jnp.zeros((1,), wp.dtype), jnp.cumsum(L)[:-1]]), L, z,
-                        jnp.zeros((0, 2), wp.dtype), z, z, z, z)
+    return PathGeometry(a, b, jnp.concatenate([jnp.zeros((1,), wp.dtype), jnp.cumsum(L)[:-1]]), L,
+                        jnp.zeros((0, len(ARC_COLUMNS)), wp.dtype))
 
 
-def _safe_polar(xn: Array, xe: Array) -> tuple[Array, Array]:
-    """``(ρ, φ)`` of ``(xn, xe)`` with finite gradients at the origin."""
-    r2 = xn * xn + xe * xe
-    pos = r2 > 1e-12
-    rho = jnp.where(pos, jnp.sqrt(jnp.where(pos, r2, 1.0)), 0.0)
-    phi = jnp.where(pos, jnp.arctan2(jnp.where(pos, xe, 0.0), jnp.where(pos, xn, 1.0)), 0.0)
-    return rho, phi
+def _safe_sqrt(x: Array) -> Array:
+    return jnp.sqrt(jnp.maximum(x, 1e-12))
 
 
-def arc_coordinates(g: PathGeometry, e: Array, north: Array, east: Array):
-    """On arc element ``e`` (index or indices): ``(s, y_e, π_h)`` — the arc length from its start
-    of the radial projection ``s = R (wrap(σ(φ − φ_mid)) + span/2)``, the signed cross-track
-    ``y_e = σ (R − ρ)`` (positive to starboard) and the tangent angle ``π_h = φ + σ π/2`` there;
-    ``(ρ, φ)`` the polar coordinates of the position about the centre."""
-    sg, R = g.turn[e], g.radius[e]
-    rho, phi = _safe_polar(north - g.center[e, 0], east - g.center[e, 1])
-    d = _wrap_pi(sg * (phi - g.phi_mid[e]))
-    return R * (d + 0.5 * g.span[e]), sg * (R - rho), phi + sg * (0.5 * math.pi), d, rho, phi
+def _safe_atan2(y: Array, x: Array) -> Array:
+    """``atan2(y, x)`` with a finite gradient at the origin."""
+    pos = x * x + y * y > 1e-12
+    return jnp.where(pos, jnp.arctan2(jnp.where(pos, y, 0.0), jnp.where(pos, x, 1.0)), 0.0)
 
 
-def _wrap_pi(x: Array) -> Array:
-    return jnp.pi - jnp.mod(jnp.pi - x, 2.0 * jnp.pi)
+def arc_coordinates(row: Array, north: Array, east: Array) -> tuple[Array, Array, Array, Array]:
+    """On the arc of ``row`` (a row of :attr:`PathGeometry.arc`): ``(d, y_e, π_h, ρ)`` — the angle
+    ``d = σ ∠(mid, p − c) ∈ (−π, π]`` of the radial projection from the arc's middle (the arc
+    length from its start is ``R (d + span/2)``), the signed cross-track ``y_e = σ (R − ρ)``
+    (positive to starboard), the tangent angle ``π_h = χ_mid + σ d`` there (unwrapped) and the
+    distance ``ρ`` from the centre. One ``atan2`` and one square root."""
+    sg, R, mn, me = row[0], row[3], row[4], row[5]
+    vn, ve = north - row[1], east - row[2]
+    rho = _safe_sqrt(vn * vn + ve * ve)
+    d = _safe_atan2(sg * (mn * ve - me * vn), mn * vn + me * ve)
+    return d, sg * (R - rho), row[6] + sg * d, rho
 
 
 def path_projection(path: Any, north: Array, east: Array, down: Array) -> tuple[Array, Array, Array, Array]:
@@ -429,20 +439,28 @@ def path_projection(path: Any, north: Array, east: Array, down: Array) -> tuple[
     t = jnp.clip(((north - a[:, 0]) * dn + (east - a[:, 1]) * de) / L2, 0.0, 1.0)
     hn, he = north - (a[:, 0] + t * dn), east - (a[:, 1] + t * de)
     h2 = hn * hn + he * he
-    if g.turn.shape[0]:
-        idx = jnp.arange(g.turn.shape[0])
-        _, _, _, d, _, _ = arc_coordinates(g, idx, north, east)
-        half = 0.5 * g.span
-        dc = jnp.clip(d, -half, half)
-        ang = g.phi_mid + g.turn * dc
-        an, ae = north - (g.center[:, 0] + g.radius * jnp.cos(ang)), east - (g.center[:, 1] + g.radius * jnp.sin(ang))
-        arc = g.turn != 0
-        h2 = jnp.where(arc, an * an + ae * ae, h2)
-        t = jnp.where(arc, (dc + half) / g.span, t)
-    i = jnp.argmin(h2)
-    dz = down - (a[i, 2] + t[i] * (b[i, 2] - a[i, 2]))
+    if g.arc.shape[0]:
+        # arcs without a transcendental per element: the radial projection lies on the arc when
+        # the position is on the arc's side of both end radii (span < π); else an end is nearest
+        A = g.arc
+        sg, R = A[:, 0], A[:, 3]
+        vn, ve = north - A[:, 1], east - A[:, 2]
+        un0, ue0, un1, ue1 = a[:, 0] - A[:, 1], a[:, 1] - A[:, 2], b[:, 0] - A[:, 1], b[:, 1] - A[:, 2]
+        inside = (sg * (un0 * ve - ue0 * vn) >= 0.0) & (sg * (vn * ue1 - ve * un1) >= 0.0)
+        rho = _safe_sqrt(vn * vn + ve * ve)
+        an, ae, bn, be = north - a[:, 0], east - a[:, 1], north - b[:, 0], east - b[:, 1]
+        ends = jnp.minimum(an * an + ae * ae, bn * bn + be * be)
+        h2 = jnp.where(sg != 0.0, jnp.where(inside, (rho - R) ** 2, ends), h2)
+        i = jnp.argmin(h2)
+        d = arc_coordinates(A[i], north, east)[0]
+        half = 0.5 * A[i, 7]
+        ti = jnp.where(A[i, 0] != 0.0, (jnp.clip(d, -half, half) + half) / A[i, 7], t[i])
+    else:
+        i = jnp.argmin(h2)
+        ti = t[i]
+    dz = down - (a[i, 2] + ti * (b[i, 2] - a[i, 2]))
     h = jnp.sqrt(h2[i] + 1e-12)
-    return h, dz, jnp.sqrt(h2[i] + dz * dz + 1e-12), g.s0[i] + t[i] * g.length[i]
+    return h, dz, jnp.sqrt(h2[i] + dz * dz + 1e-12), g.s0[i] + ti * g.length[i]
 
 
 # ----------------------------------------------------------------------------- trials aligned by arc length
