@@ -17,7 +17,6 @@ gains on the benchmark reverse mode is the cheaper. :data:`DEFAULT_MODE` is ``"f
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -81,19 +80,25 @@ def value_and_grad(f: Callable[[Any], Array], mode: str = DEFAULT_MODE) -> Calla
 # ----------------------------------------------------------------------------- cheaper tangents of the wave field
 def local_wave_jacobian(loop: Any) -> Any:
     """``loop`` (a guarded AUV autopilot, any wrappers) with the ocean's wave kinematics
-    differentiated through a *local Jacobian*: the same values (the primal is the original code),
-    the same first derivatives, fewer tangent operations in forward mode.
+    differentiated through a *local Jacobian*: the same values (to rounding), the same first
+    derivatives, fewer tangent operations in forward mode. For the loss that is *differentiated*:
+    a forward-only run of it computes the local Jacobian for nothing (evaluate with the original).
 
     The wave field at the vehicle, ``w(x) = Σ_j a_j(·) e^{−k_j z}`` over the ``N`` components
     (seven outputs: elevation, orbital velocities and accelerations), depends on the gains only
-    through the vehicle's position ``x = (north, east, depth)``. Plain forward mode with ``n``
-    gains propagates ``n`` tangents through every one of the ``N`` components (~7·N·n products per
-    step). Here a ``jax.custom_jvp`` rule computes ``J = ∂w/∂x`` (7 × 3: three jvp directions
-    through the ``N`` components, independent of ``n``) and returns the tangent ``J ẋ`` (21
-    products per tangent): the chain rule of the original. The wave field's own parameters,
-    realisation and time carry no derivative through it (nothing of theirs is a gain). Reverse
-    mode transposes ``J ẋ`` (the same first derivatives); higher derivatives are not supported.
-    A loop without an autopilot ocean is returned unchanged (equal).
+    through the vehicle's position ``x = (north, east, depth)``. Forward mode with ``n`` gains
+    propagates ``n`` tangents through every one of the ``N`` components (7·N·n products per
+    step). Here the step computes instead, at ``x₀ = stop_gradient(x)``,
+
+        w = w(x₀) + J(x₀) (x − x₀),   J = ∂w/∂x (7 × 3, three jvp directions through the N components)
+
+    whose value is ``w(x₀)`` (``x − x₀ = 0``; equal to the original to rounding: XLA may fuse
+    the primal differently) and whose derivative is ``J ∂x/∂θ``: the chain rule of the original,
+    with the ``N``-component work done for 3 directions instead of ``n``. (A ``jax.custom_jvp``
+    rule with the same Jacobian measured slower than plain forward mode: under the vmapped
+    tangents JAX batched the rule's primal part as well.) The wave field's own parameters and realisation carry no derivative here (nothing of
+    theirs is a gain); second derivatives are not those of the original. Reverse mode gets the
+    same first derivatives. A loop without an autopilot ocean is returned unchanged.
     """
     import dataclasses
 
@@ -103,8 +108,17 @@ def local_wave_jacobian(loop: Any) -> Any:
     @dataclasses.dataclass(frozen=True)
     class _LocalJacobianWaves(Waves):
         def kinematics(self, params, state, t, north, east, depth):
-            base = Waves(self.n_components, self.spectrum, self.bands)
-            return _wave_kinematics(base, params, state, t, jnp.stack([north, east, depth]))
+            sg = jax.lax.stop_gradient
+            p, s, tt = sg(params), sg(state), sg(t)
+            x0 = jnp.stack([sg(north), sg(east), sg(depth)])
+
+            def w(x):
+                return Waves.kinematics(self, p, s, tt, x[0], x[1], x[2])
+
+            basis = jnp.eye(3, dtype=x0.dtype)
+            w0, J = jax.vmap(lambda d: jax.jvp(w, (x0,), (d,)), out_axes=(None, 0))(basis)
+            dx = jnp.stack([north, east, depth]) - x0
+            return type(w0)(*(v + jnp.dot(Jv, dx) for v, Jv in zip(w0, J)))
 
     @dataclasses.dataclass(frozen=True)
     class _LocalJacobianOcean(Ocean):
@@ -124,20 +138,3 @@ def local_wave_jacobian(loop: Any) -> Any:
         return node
 
     return swap(loop)
-
-
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _wave_kinematics(waves: Any, params: Any, state: Any, t: Array, x: Array) -> Any:
-    return waves.kinematics(params, state, t, x[0], x[1], x[2])
-
-
-@_wave_kinematics.defjvp
-def _wave_kinematics_jvp(waves: Any, primals, tangents):
-    params, state, t, x = primals
-    dx = tangents[3]
-
-    def w(xx):
-        return waves.kinematics(params, state, t, xx[0], xx[1], xx[2])
-
-    w0, J = jax.vmap(lambda d: jax.jvp(w, (x,), (d,)), out_axes=(None, 0))(jnp.eye(3, dtype=x.dtype))
-    return w0, type(w0)(*(jnp.dot(Jv, dx) for Jv in J))
