@@ -72,10 +72,15 @@ def per_seed_gradients(prob, gains, *, tau: float, seeds: int, block: int, seed:
         v, g = jax.device_get(block_grads(all_keys[b0:b0 + block], jnp.asarray(tau, flat.dtype)))
         Js.append(np.asarray(v))
         Gs.append(np.asarray(g).T)
-    names = []
-    for name, leaf in zip(gains, jax.tree.leaves(z)):
-        names += [name] if np.size(leaf) == 1 else [f"{name}.{i}" for i in range(np.size(leaf))]
-    return np.concatenate(Js), np.concatenate(Gs), names
+    return np.concatenate(Js), np.concatenate(Gs), flat_names(z)
+
+
+def flat_names(z) -> list[str]:
+    """The dotted gain name of each element of ``ravel_pytree(z)`` (its order: sorted dict keys)."""
+    out = []
+    for path, _ in jax.tree_util.tree_flatten_with_path(z)[0]:
+        out.append(".".join(str(getattr(k, "key", getattr(k, "idx", k))) for k in path))
+    return out
 
 
 def snr_table(g: np.ndarray, sizes) -> dict:
