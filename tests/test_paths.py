@@ -55,6 +55,16 @@ def test_cross_track_and_arc_length_on_an_arc_by_hand():
     assert float(s) == pytest.approx(60.0 + 10.0 * math.pi, abs=1e-3)
     assert float(dz) == pytest.approx(3.0 - 2.0, abs=1e-4)  # path depth at the arc's middle: 2 m
     assert float(dist) == pytest.approx(math.hypot(5.0, 1.0), abs=1e-4)
+    # on the circle's far side, away from the arc: the nearest path points are on the legs
+    far = (60.0 - 40.0 * math.cos(ang), 40.0 - 40.0 * math.sin(ang))
+    h_far = jax.jit(path_projection)(g, jnp.float32(far[0]), jnp.float32(far[1]), jnp.float32(0.0))[0]
+    assert float(h_far) == pytest.approx(40.0 + 40.0 * math.sin(math.pi / 4), abs=1e-3)
+    # the end of the arc is reached past its end radius only (not behind its start, nor before its end)
+    p_arc = LOS("los").params(Path(CORNER, 40.0), dtype=jnp.float32)
+    for d, want in ((math.pi / 4 + 0.05, True), (math.pi / 4 - 0.05, False), (-math.pi + 0.05, False), (0.0, False)):
+        a_ = ang + d  # polar angle about the centre, from the arc's middle
+        pos = LOSInputs(jnp.float32(60.0 + 45.0 * math.cos(a_)), jnp.float32(40.0 + 45.0 * math.sin(a_)), jnp.float32(0.0))
+        assert bool(jax.jit(LOS.reached)(p_arc, jnp.int32(1), pos)) is want, d
     # the guidance on the arc element: signed y_e (outside a starboard turn is port: negative), π_h 45°
     los = LOS("los")
     p = los.params(Path(CORNER, 40.0), dtype=jnp.float32)
