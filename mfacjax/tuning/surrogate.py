@@ -26,7 +26,7 @@ guard as built, no barrier).
 Use inside a training objective (``z`` the unconstrained gains, ``step`` traced)::
 
     from mfacjax.tuning import surrogate
-    schedule = surrogate.Anneal(0.1, "geometric", final_fraction=0.2)
+    schedule = surrogate.Anneal(0.03, "geometric", final_fraction=0.2)
     train_loss = dataclasses.replace(loss, objective=surrogate.training_objective(loss.objective, params))
     def objective(z, step):
         p = surrogate.training_params(tuning.constrain(z, params), schedule(step, steps))
@@ -105,7 +105,7 @@ class Anneal:
     (geometric: τ just before the exact phase, relative to ``start``).
     """
 
-    start: float = 0.1
+    start: float = 0.03
     kind: str = "geometric"
     final_fraction: float = 0.2
     end_ratio: float = 0.01
