@@ -38,6 +38,9 @@ from mfacjax.studies.result import StudyResult
 SPECS: tuple[ClaimSpec, ...] = (*benchmark.SPECS, *observer.SPECS, learning.C3, *architecture.SPECS, auv.C6)
 #: what each part of a run is called on the command line (``--only``)
 PARTS = ("c1", "observer", "learning", "architecture", "corners")
+#: the claims of each part
+SPECS_OF = {"c1": benchmark.SPECS, "observer": observer.SPECS, "learning": (learning.C3,), "architecture": architecture.SPECS,
+            "corners": (auv.C6,)}
 
 __all__ = ["FULL", "PARTS", "QUICK", "SPECS", "ClaimSpec", "Outcome", "SeedSets", "Sizes", "markdown_table", "run_claims",
            "table"]
@@ -72,8 +75,12 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
     for part in PARTS:
         if part not in parts:
             continue
-        for o in timed(steps[part]):
-            done[o.spec.id] = o
+        try:
+            for o in timed(steps[part]):
+                done[o.spec.id] = o
+        except Exception as exc:  # one experiment's error leaves the others' results standing, and is recorded
+            for s in SPECS_OF[part]:
+                done[s.id] = Outcome(s, np.zeros(0), None, notes=[f"not run: the experiment raised {type(exc).__name__}: {exc}"])
         if progress is not None:
             progress(part, time.perf_counter() - t0)
     outcomes = [done.get(s.id) or Outcome(s, np.zeros(0), None, notes=["not run in this invocation (--only)"]) for s in SPECS]

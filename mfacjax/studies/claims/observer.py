@@ -4,8 +4,9 @@ The single-loop architecture S (attitude controller → fins) on the feasible Lv
 disturbances the feedback does not already reject: a constant rudder bias of 3° and a repeatable
 position-dependent yaw moment ``N_d(s)`` (three Gaussian bumps of ±40 N·m, σ = 15 m, at 25, 50
 and 75 % of the path). IESO-FFDL (S) with its estimate applied outside the law, κ = 1
-(``u = u_MFAC − κ d̂/φ̂_p``), against the same controller with κ = 0, both with the gains chosen
-on the nominal mission by the fair tuning step.
+(``u = u_MFAC − κ d̂/φ̂_p``), against the same controller with κ = 0, both with the row's stated
+gains, so that the estimate is the only difference; the gains the fair tuning step chooses on the
+nominal mission are run under the same disturbances too and their failures recorded.
 
 * C2a (estimation): per held-out key, the correlation of the heading observer's ``f̂(k)`` with
   the true data-model residual ``r(k) = ψ(k+1) − ψ(k) − φ̂(k)ᵀΔH(k)`` (on the true state) over
@@ -102,10 +103,17 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     cache = {} if cache is None else cache
     held = seeds.held_out()
     gains, trec = tuned(sc, CONTROLLER, seeds, tune, cache)
-    arrays: dict[str, np.ndarray] = {}
-    res = {}
+    # the tuned gains (chosen on the nominal mission) under the disturbances: recorded beside the claim
+    tuned_runs = {}
     for kappa in KAPPAS:
         tr = mission(sc, CONTROLLER, held, gains=gains, edit=disturbed(sc, kappa), save=SaveAt(fn=record))
+        hd, ok = metric_of(tr, sc, "heading_rmse_deg")
+        tuned_runs[f"kappa {kappa:g}"] = {"failed": int(np.sum(~ok)), "heading_rmse_deg_mean_valid": float(np.mean(hd[ok])) if ok.any()
+                                          else None}
+    arrays: dict[str, np.ndarray] = {}
+    res = {}
+    for kappa in KAPPAS:  # the claim: both arms with the row's stated gains (the estimate is the only difference)
+        tr = mission(sc, CONTROLLER, held, edit=disturbed(sc, kappa), save=SaveAt(fn=record))
         traj = {k: np.asarray(v) for k, v in tr.last.trajectory.items()}
         ok = np.asarray(tr.status[:, 0]) == 0
         tag = f"kappa{kappa:g}"
@@ -124,12 +132,16 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
                              "corr_f_hat_residual_mean": float(np.nanmean(res[f"kappa{k:g}"]["corr"]))} for k in KAPPAS}
     arms["cross_track_rmse_m_kappa1_minus_kappa0"] = stats.paired_effect(on["cross"], off["cross"], on["ok"], off["ok"])._asdict()
     setup = {"controller": CONTROLLER, "rudder_bias_rad": BIAS_RAD, "yaw_moment": BUMPS, "skip_s": SKIP_S,
-             "f_hat_std_seed0": sd_on[0]}
+             "f_hat_std_seed0": sd_on[0], "gains": "the row's stated gains in both arms",
+             "tuned_gains_under_the_disturbances": tuned_runs}
+    note = ("both arms run the row's stated gains; the fairly tuned gains (chosen on the nominal mission) under the same "
+            f"disturbances: failed {tuned_runs['kappa 1']['failed']}/{held.shape[0]} (kappa 1), "
+            f"{tuned_runs['kappa 0']['failed']}/{held.shape[0]} (kappa 0) held-out seeds (arms.setup)")
     a = Outcome(C2A, on["corr"], None, on["ok"], None, arms={**arms, "setup": setup}, tuning={CONTROLLER: trec}, arrays=arrays,
-                notes=["one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean"],
+                notes=["one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean", note],
                 figure=_figure)
     b = Outcome(C2B, on["heading"], off["heading"], on["ok"], off["ok"], arms={**arms, "setup": setup},
-                tuning={CONTROLLER: trec}, arrays=arrays, figure=_figure)
+                tuning={CONTROLLER: trec}, arrays=arrays, notes=[note], figure=_figure)
     return [a, b]
 
 
