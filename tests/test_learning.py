@@ -42,6 +42,17 @@ def test_signed_cross_track_is_positive_to_starboard():
     assert np.allclose(y, [3.0, -2.0])
 
 
+def test_signed_cross_track_on_an_arc_is_positive_inside_a_starboard_turn():
+    from mfacjax.guidance.paths import Path, path_projection
+
+    path = Path(((0.0, 0.0, 0.0), (100.0, 0.0, 0.0), (100.0, 100.0, 0.0)), turn_radius_m=50.0)  # north, then east
+    g = path.geometry(F32)
+    c, u = np.array([50.0, 50.0]), np.array([1.0, -1.0]) / math.sqrt(2.0)  # centre; towards the arc's middle
+    n, e = (jnp.asarray([c[i] + 45.0 * u[i], c[i] + 55.0 * u[i]], F32) for i in range(2))
+    s = jax.vmap(lambda a, b: path_projection(g, a, b, jnp.zeros((), F32))[3])(n, e)
+    assert np.allclose(signed_cross_track(g, n, e, s), [5.0, -5.0], atol=1e-3)
+
+
 # ----------------------------------------------------------------------------- identification and the check
 def _second_order(u, a=(1.6, -0.64), b=(0.0, 0.04)):
     """y(k) = a1 y(k−1) + a2 y(k−2) + b0 u(k) + b1 u(k−1): a double pole at 0.8, unit DC gain."""

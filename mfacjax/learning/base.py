@@ -42,8 +42,10 @@ def signed_cross_track(path: Any, north: Array, east: Array, s: Array) -> Array:
     a, b = g.start[e], g.end[e]
     dn, de = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
     y = ((east - a[..., 1]) * dn - (north - a[..., 0]) * de) / jnp.maximum(jnp.sqrt(dn * dn + de * de), 1e-9)
-    if g.turn.shape[0]:
-        y = jnp.where(g.turn[e] != 0, arc_coordinates(g, e, north, east)[1], y)
+    if g.arc.shape[0]:
+        row = g.arc[e]
+        y_arc = jnp.vectorize(lambda r, n, x: arc_coordinates(r, n, x)[1], signature="(9),(),()->()")(row, north, east)
+        y = jnp.where(row[..., 0] != 0, y_arc, y)
     return y
 
 
