@@ -191,9 +191,10 @@ def test_trials_align_by_arc_length():
 
 @pytest.mark.slow  # ~2 min on two loaded cores: two Lv.2 controllers, 8 seeds, 4200 steps
 def test_the_feasible_lv2_mission_completes_on_8_seeds():
-    """Scenario lv2 with turn_radius_m = 50 (three 50 m arcs), seeds 0–7, float32, shipped gains:
-    every seed completes for ieso_ffdl and pid. Measured (mean [min, max] cross-track RMSE):
-    PID 5.64 [2.99, 12.02] m, IESO-FFDL 10.74 [6.37, 18.42] m (the polygon: 7.74 and 9.74 m)."""
+    """Scenario lv2 with turn_radius_m = 50 (three 50 m arcs), seeds 0–7, float32, default gains:
+    every seed completes for ieso_ffdl and pid. Measured (mean [min, max] cross-track RMSE, the
+    defaults of commit 1b0ece9): PID 2.84 [2.49, 3.72] m, IESO-FFDL 7.42 [5.21, 11.25] m (the
+    polygon: 5.23 and 7.45 m; with the earlier shipped loops 5.64 and 10.74 m on this path)."""
     from mfacjax import scenarios
     from mfacjax.base import Status
     from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
