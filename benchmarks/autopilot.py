@@ -240,7 +240,9 @@ def main(argv=None) -> None:
     ap.add_argument("--numpy-budget", type=float, default=20.0, help="seconds of NumPy repeats per B (at least one run)")
     ap.add_argument("--float64", default="64", help="batch sizes also measured in float64 (comma list; '' for none)")
     ap.add_argument("--quick", action="store_true", help="smoke run: B in {1, 64}, K = 240, NumPy K = 24, one repeat, no float64")
+    ap.add_argument("--device", default="cpu", choices=("cpu", "gpu"), help="JAX platform (the NumPy and numba ports stay on the CPU)")
     a = ap.parse_args(argv)
+    os.environ.setdefault("JAX_PLATFORMS", "cuda" if a.device == "gpu" else "cpu")
     if a.quick:
         a.batches, a.steps, a.numpy_steps, a.repeats, a.numpy_repeats, a.float64 = "1,64", 240, "24", 1, 1, ""
     import jax

@@ -510,7 +510,9 @@ def main() -> None:
     ap.add_argument("--no-extras", action="store_true", help="skip the subprocess variants (1-core JAX, numba prange)")
     ap.add_argument("--quick", action="store_true", help="smoke run: B in {1, 64, 1024}, fewer repeats, no extras")
     ap.add_argument("--extra", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--device", default="cpu", choices=("cpu", "gpu"), help="JAX platform (NumPy and numba stay on the CPU)")
     args = ap.parse_args()
+    os.environ.setdefault("JAX_PLATFORMS", "cuda" if args.device == "gpu" else "cpu")
     if args.quick:
         args.batches, args.repeats, args.grad_repeats, args.numpy_repeats, args.no_extras = "1,64,1024", 3, 2, 1, True
     if args.extra:
