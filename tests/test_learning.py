@@ -186,7 +186,7 @@ def _falls_to_half(x):
 RULE = {"pid": ChannelDesign(q=51, alpha=0.35), "ieso_ffdl": ChannelDesign(q=101, alpha=0.5)}
 
 
-@pytest.mark.slow  # ~1 min per controller on 2 cores (8 seeds x 6 trials of 420 s, mostly compilation)
+@pytest.mark.slow  # 1.5-2 min per controller at load 14 on 2 cores (8 seeds x 6 trials of 420 s, mostly compilation)
 @pytest.mark.parametrize("controller", ["pid", "ieso_ffdl"])
 def test_ilc_halves_the_cross_track_error_within_six_trials(controller):
     """The mean per-trial cross-track RMSE (8 seeds) falls monotonically over 6 trials to <= 0.5x
@@ -196,7 +196,7 @@ def test_ilc_halves_the_cross_track_error_within_six_trials(controller):
     _falls_to_half(x)
 
 
-@pytest.mark.slow  # ~3 min: 20 trials, with and without learning
+@pytest.mark.slow  # ~4 min at load 14: 20 trials, with and without learning
 def test_ilc_does_not_grow_when_the_current_is_redrawn_every_trial():
     """A new current direction every trial (the same draws with and without learning: same keys):
     the ILC with the 1/j gain schedule stays at or below trial 1 over trials 11-20 and at no trial
@@ -210,7 +210,7 @@ def test_ilc_does_not_grow_when_the_current_is_redrawn_every_trial():
     assert m[10:].mean() <= m[0] and np.all(m <= 1.02 * m0), (m, m0)
 
 
-@pytest.mark.slow  # ~1 min
+@pytest.mark.slow  # ~4 min at load 14 (two compilations)
 def test_a_mismatched_design_is_refused_before_it_runs_and_would_have_diverged():
     """ℓ = 0 and L = 0.2 rad/m (α ≈ 5): the check on trial 1's data fails, so trial 2 runs without
     learning (refused); run anyway, the same design makes the error grow."""
