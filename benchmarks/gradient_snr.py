@@ -26,12 +26,10 @@ compiled function serves both (τ is traced).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -111,6 +109,7 @@ def main() -> int:
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     from closed_loop import machine_info  # CPU model and SIMD width, as every benchmark
+    from gradients import write_result
 
     from mfacjax.studies.tune import default_paths, problem
 
@@ -139,11 +138,7 @@ def main() -> int:
            "machine": machine_info() | {"load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},
            "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
            "command": " ".join(sys.argv), "wall_s": time.perf_counter() - t_all, "results": results}
-    if args.out:
-        from mfacjax.sim import write_text_atomic
-
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(args.out, json.dumps(res, indent=2))
+    write_result(args.out, res)
     return 0
 
 

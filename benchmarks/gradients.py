@@ -87,7 +87,8 @@ def measure(B: int, gains, repeats: int, horizon: int = 700) -> dict:
     return out
 
 
-def measure_lv2(B: int, horizon: int, repeats: int, controller: str = "ieso_ffdl", reverse: bool = False) -> dict:
+def measure_lv2(B: int, horizon: int, repeats: int, controller: str = "ieso_ffdl", reverse: bool = False,
+                variants: tuple[str, ...] | None = None) -> dict:
     """The lv2 tuning loss (autopilot, the tuner's default gains of ``controller``): the forward
     pass and the value-and-gradient variants, timed **interleaved** (each repeat runs every variant
     once, so a change of the machine's load hits all alike); medians after compilation.
@@ -97,6 +98,10 @@ def measure_lv2(B: int, horizon: int, repeats: int, controller: str = "ieso_ffdl
     * ``forward_mode_local_waves``: chunk B, the wave field through its local Jacobian
       (:func:`mfacjax.tuning.gradients.local_wave_jacobian`: same value and first derivatives);
     * ``reverse`` (``reverse=True``): ``jax.value_and_grad`` through ``simulate(checkpoint=True)``.
+
+    ``variants``: the names to time besides ``forward`` (``None``: all). Wall time and the
+    process's CPU time (all threads) are both recorded: on a loaded machine the CPU time is the
+    steadier measure of the work.
     """
     from mfacjax import tuning
     from mfacjax.studies.tune import default_paths, problem
@@ -119,7 +124,9 @@ def measure_lv2(B: int, horizon: int, repeats: int, controller: str = "ieso_ffdl
         fns["reverse"] = vg(sc.loss, "reverse", checkpoint=True)
     out = {"scenario": "lv2", "controller": controller, "B": B, "steps": horizon, "gains": list(gains), "n_gains": n,
            "forward_chunk": min(B, forward_chunk(n)), "timing": "interleaved, median of repeats after the first (compiling) call"}
+    fns = {k: f for k, f in fns.items() if k == "forward" or variants is None or k in variants}
     times: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
     for k, f in fns.items():
         t0 = time.perf_counter()
         jax.block_until_ready(f(z))
@@ -127,17 +134,21 @@ def measure_lv2(B: int, horizon: int, repeats: int, controller: str = "ieso_ffdl
         print(f"  lv2 {controller} {k}: first call {out[f'{k}_first_call_s']:.1f} s", file=sys.stderr, flush=True)
     for _ in range(repeats):
         for k, f in fns.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             jax.block_until_ready(f(z))
             times[k].append(time.perf_counter() - t0)
-    t_fwd = float(np.median(times["forward"]))
+            cpu[k].append(time.process_time() - c0)
+    # under load the wall time includes waiting for a core; the process's CPU time does not
+    t_fwd, c_fwd = float(np.median(times["forward"])), float(np.median(cpu["forward"]))
     for k in fns:
-        out[f"{k}_s"] = float(np.median(times[k]))
+        out[f"{k}_s"], out[f"{k}_cpu_s"] = float(np.median(times[k])), float(np.median(cpu[k]))
         if k != "forward":
             out[f"{k}_over_forward"] = out[f"{k}_s"] / t_fwd
-    ref = np.concatenate([np.ravel(x) for x in jax.tree.leaves(fns["forward_mode"](z)[1])])
-    loc = np.concatenate([np.ravel(x) for x in jax.tree.leaves(fns["forward_mode_local_waves"](z)[1])])
-    out["max_rel_diff_local_waves"] = float(np.max(np.abs(loc - ref) / (np.abs(ref) + 1e-30)))
+            out[f"{k}_cpu_over_forward"] = out[f"{k}_cpu_s"] / c_fwd
+    if "forward_mode" in fns and "forward_mode_local_waves" in fns:
+        ref = np.concatenate([np.ravel(x) for x in jax.tree.leaves(fns["forward_mode"](z)[1])])
+        loc = np.concatenate([np.ravel(x) for x in jax.tree.leaves(fns["forward_mode_local_waves"](z)[1])])
+        out["max_rel_diff_local_waves"] = float(np.max(np.abs(loc - ref) / (np.abs(ref) + 1e-30)))
     return out
 
 
@@ -171,6 +182,7 @@ def main() -> int:
     ap.add_argument("--lv2-batch", type=int, default=64)
     ap.add_argument("--lv2-steps", type=int, default=600)
     ap.add_argument("--lv2-reverse", action="store_true", help="also checkpointed reverse mode on lv2")
+    ap.add_argument("--lv2-variants", default=None, help="comma list of the lv2 variants to time (default: all)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     import os
@@ -185,7 +197,8 @@ def main() -> int:
                   f"forward {r['forward_over_forward']:.2f}, forward chunked {r['forward_chunked_over_forward']:.2f}", file=sys.stderr, flush=True)
     if (args.lv2 or args.lv2_only) and not args.horizon_only:
         for ctrl in args.lv2_controllers.split(","):
-            r = measure_lv2(args.lv2_batch, args.lv2_steps, args.repeats, ctrl, reverse=args.lv2_reverse)
+            r = measure_lv2(args.lv2_batch, args.lv2_steps, args.repeats, ctrl, reverse=args.lv2_reverse,
+                            variants=None if args.lv2_variants is None else tuple(args.lv2_variants.split(",")))
             rows.append(r)
             print(f"lv2 {ctrl} B={args.lv2_batch} K={args.lv2_steps} n={r['n_gains']}: forward {r['forward_s']:.3f} s; grad/forward "
                   + ", ".join(f"{k[:-len('_over_forward')]} {v:.2f}" for k, v in r.items() if k.endswith("_over_forward")),
@@ -202,12 +215,17 @@ def main() -> int:
                        "load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},
            "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
            "command": " ".join(sys.argv), "timings": rows, "grad_norm_vs_horizon": horizon}
-    if args.out:
+    write_result(args.out, res)
+    return 0
+
+
+def write_result(path: str | None, res: dict) -> None:
+    """``res`` as indented JSON into ``path`` (atomically; nothing when ``path`` is None)."""
+    if path:
         from mfacjax.sim import write_text_atomic
 
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(args.out, json.dumps(res, indent=2))
-    return 0
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(path, json.dumps(res, indent=2))
 
 
 if __name__ == "__main__":
