@@ -86,12 +86,13 @@ def test_claims_refuses_bad_options(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_every_experiment_at_test_size(tmp_path):
-    sizes = CL.Sizes(train=2, validation=2, held_out=3, trials=2, budget=1, budget_s=1.0, methods=("random",), tune_horizon=200)
+    sizes = CL.Sizes(train=2, validation=2, held_out=3, trials=2, budget=1, budget_s=1.0, methods=("random",), tune_horizon=200,
+                     learning_arms=("ieso_ffdl/ieso", "pid/ilc"))
     res = CL.run_claims(sizes)
     paths = res.save(tmp_path)
     check_schema(res.summary)
     ran = [c for c in res.summary["claims"] if c["n_seeds"] >= 2]
-    assert {"C1a", "C1b", "C3", "C6"} <= {c["id"] for c in ran}
+    assert {c["id"] for c in ran} == {s.id for s in CL.SPECS}  # every experiment ran: no part missing or raising
     for c in ran:
         assert f"claim_{c['id']}" in paths
 

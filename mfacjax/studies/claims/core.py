@@ -59,7 +59,7 @@ QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=3
               learning_arms=("ieso_ffdl/ieso", "ieso_ffdl/ilc", "pid/ilc"))
 #: ``mfacjax claims``: the minimum seed counts of a fair comparison (32 training per iteration, 32 validation, 64
 #: held-out), 10 trials; tuning by random search and CMA-ES, 10 s each (the gradient method is left out of the
-#: default run for its compile time on the whole mission; ``Sizes(methods=...)`` adds it)
+#: default run to bound its wall time; ``Sizes(methods=...)`` adds it)
 FULL = Sizes(budget_s=10.0, methods=("random", "cmaes"),
              learning_arms=("ieso_ffdl/ieso", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "pid/ilc"))
 
