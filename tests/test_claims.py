@@ -88,7 +88,7 @@ def test_claims_refuses_bad_options(tmp_path, capsys):
 def test_every_experiment_at_test_size(tmp_path):
     sizes = CL.Sizes(train=2, validation=2, held_out=3, trials=2, budget=1, budget_s=1.0, methods=("random",), tune_horizon=200,
                      learning_arms=("ieso_ffdl/ieso", "pid/ilc"))
-    res = CL.run_claims(sizes)
+    res = CL.run_claims(sizes, tune=False)  # the tuning step is covered by the C1 test above
     paths = res.save(tmp_path)
     check_schema(res.summary)
     ran = [c for c in res.summary["claims"] if c["n_seeds"] >= 2]
