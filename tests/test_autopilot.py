@@ -23,12 +23,15 @@ F32 = jnp.float32
 
 
 def test_ieso_ffdl_completes_the_path_and_beats_cfdl():
-    """10 seeds (fixed keys), the full Lv.2 path: IESO-FFDL-MFAC completes it with every flag clear
-    on >= 90 % of the seeds, and its mean cross-track RMSE is lower than CFDL-MFAC's by >= 5 %."""
+    """10 seeds (fixed keys), the full Lv.2 path (sharp polygon), the former settings (raw PG,
+    shipped rate loops): IESO-FFDL-MFAC completes it with every flag clear on >= 90 % of the
+    seeds, and its mean cross-track RMSE is lower than CFDL-MFAC's by >= 5 %. With the present
+    defaults (scaled PG, rule rate loops) the order flips: measured 7.33 m (IESO-FFDL) against
+    5.06 m (CFDL) on these keys — the paper's claim is a property of the former gains."""
     keys = seed_keys(0, 10)
     res = {}
     for name in ("ieso_ffdl", "cfdl"):
-        loop = autopilot(name)
+        loop = autopilot(name, pg="raw", rate_loops="shipped")
         p = loop.params(waypoints(), dtype=F32)
         r = simulate(loop, p, keys, loop.inputs(4200, dtype=F32), save=METRICS_ONLY)
         res[name] = r
@@ -268,7 +271,7 @@ def pg_runs():
     keys, K = seed_keys(0, 2), 1500
     loop = _small("ieso_ffdl", pg="scaled")
     scaled = loop.params(waypoints(), dtype=F32)
-    raw = loop.params(waypoints(), dtype=F32, **{part: lv2_autopilot("ieso_ffdl").params(waypoints(), dtype=F32)[part]
+    raw = loop.params(waypoints(), dtype=F32, **{part: lv2_autopilot("ieso_ffdl", pg="raw").params(waypoints(), dtype=F32)[part]
                                                 for part in ("heading", "pitch")})
     one = jnp.ones((), F32)
     for part in ("heading", "pitch"):
@@ -282,7 +285,7 @@ def test_pg_adapts_with_the_scales_and_is_labelled_fixed_gain_at_mu_one(pg_runs)
     """With μ = 1 on raw increments the PG moves < 2 % (fixed-gain, labelled so); with the nominal
     scales it moves by more than 2 %. The outputs carry φ̂(k) of both loops and the metric
     ``pg_motion`` is the running maximum of ``pg_deviation`` over the active samples.
-    Measured (full mission, 8 seeds): raw 0.0186–0.0203, scaled 1.90–2.08."""
+    Measured (full mission, 8 seeds, shipped rate loops): raw 0.0186–0.0203, scaled 1.90–2.08."""
     from mfacjax.metrics import FIXED_GAIN_LABEL, gain_label
 
     motion = {}

@@ -37,29 +37,25 @@ def test_stacked_loops_equal_separate_loops():
 
 # ----------------------------------------------------------------------------- inner loops by a rule (docs/autopilot.md)
 def test_rule_rate_loops_follow_the_identified_fin_response():
-    """``rate_loops="rule"``: a low-passed PI on each rate with ``k_i/k_p = 1/T`` (T identified:
-    yaw T_N ≈ 0.6 s), ``k_p`` for a rate-loop bandwidth ≥ 5 × the attitude bandwidth; the same
-    inner loops for every attitude controller; the shipped loops stay the default. The recorded
-    identification is reproduced from the vehicle (3° fin steps)."""
+    """``rate_loops="rule"``: a PI on each rate with ``k_i/k_p = 1/T`` (T identified: yaw
+    T_N ≈ 0.6 s), ``k_p`` for a rate-loop bandwidth ≥ 5 × the attitude bandwidth and a low-pass
+    on the measured rate; the same inner loops for every attitude controller; the former loops
+    stay selectable. The recorded identification is reproduced from the vehicle (3° fin steps)."""
     import math
 
-    from mfacjax.controllers import PID
-    from mfacjax.controllers.base import LowPass
     from mfacjax.guidance import waypoints
     from mfacjax.scenarios import lv2_controllers as L
 
     wn = L._design()[2]
     for name in ("ieso_ffdl", "pid", "cfdl"):
-        ap = L.autopilot(name, rate_loops="rule")
-        assert ap.yaw_rate == LowPass(PID()) and ap.pitch_rate == LowPass(PID())
-        p = ap.params(waypoints())
+        p = L.autopilot(name, rate_loops="rule").params(waypoints())
         for part, axis in (("yaw_rate", "yaw"), ("pitch_rate", "pitch")):
             K, Tn = L.FIN_RESPONSE[axis]
-            kp, ki = float(p[part].inner.kp), float(p[part].inner.ki)
-            assert ki / kp == pytest.approx(1.0 / Tn) and float(p[part].tau) == pytest.approx(L.RATE_FILTER_TAU)
+            kp, ki = float(p[part].kp), float(p[part].ki)
+            assert ki / kp == pytest.approx(1.0 / Tn) and float(p[part].tm) == pytest.approx(L.RATE_FILTER_TAU)
             assert kp * K / Tn >= 5.0 * wn  # yaw: the rate-loop bandwidth; pitch: the static loop gain
-    assert L.autopilot("pid").yaw_rate == PID() and L.DEFAULT_RATE_LOOPS == "shipped"
-    assert L.default_gains("pid")["yaw_rate"] == dict(kp=4.0, ki=1.0, kd=0.0)
+    former = L.autopilot("pid", rate_loops="shipped").params(waypoints())["yaw_rate"]
+    assert former.tm is None and (float(former.kp), float(former.ki)) == (4.0, 1.0)
     K_yaw, T_yaw = L.identify_fin_response("yaw")
     K_th, T_th = L.identify_fin_response("pitch")
     assert (K_yaw, T_yaw) == pytest.approx(L.FIN_RESPONSE["yaw"], rel=0.05) and 0.5 < T_yaw < 0.7
@@ -67,32 +63,30 @@ def test_rule_rate_loops_follow_the_identified_fin_response():
     assert L.PHI1_S["pitch"] == pytest.approx((math.exp(-0.1 / 3.0), 0.93 * (1.0 - math.exp(-0.1 / 3.0))))
 
 
-def test_low_pass_wrapper_filters_the_measurement():
-    """:class:`LowPass` with τ = 0 is its controller; with τ > 0 the controller sees
-    ``y_f(k) = a y_f(k−1) + (1 − a) y(k)``, ``a = τ/(τ + T)``."""
+def test_pid_measurement_low_pass():
+    """The PID's ``tm``: ``None`` is the PID without filter, bit for bit (and so is ``tm = 0``);
+    with ``tm > 0`` the law sees ``y_f(k) = a y_f(k−1) + (1 − a) y(k)``, ``a = tm/(tm + T)``."""
     import jax
 
     from mfacjax.controllers import PID
-    from mfacjax.controllers.base import ControllerInputs, LowPass
+    from mfacjax.controllers.base import ControllerInputs
 
-    pid, lp = PID(), LowPass(PID())
+    pid = PID()
     y = jnp.asarray(np.random.default_rng(0).normal(size=50))
-    def run(c, p):
-        def body(s, yk):
-            s, o = c.step(p, s, ControllerInputs(yk, jnp.zeros(()), jnp.zeros(())))
-            return s, o.u
-        return np.asarray(jax.lax.scan(body, c.init(p), y)[1])
     g = dict(kp=0.7, ki=0.4, T=0.1)
-    assert np.array_equal(run(lp, lp.params(**g, tau=0.0)), run(pid, pid.params(**g)))
+
+    def run(p, yy):
+        def body(s, yk):
+            s, o = pid.step(p, s, ControllerInputs(yk, jnp.zeros(()), jnp.zeros(())))
+            return s, o.u
+        return np.asarray(jax.lax.scan(body, pid.init(p), jnp.asarray(yy))[1])
+
+    plain = run(pid.params(**g), y)
+    assert pid.params(**g).tm is None and np.array_equal(run(pid.params(**g, tm=0.0), y), plain)
     a = 0.2 / 0.3
     yf = np.zeros(50)
     for k in range(50):
         yf[k] = y[k] if k == 0 else a * yf[k - 1] + (1 - a) * y[k]
-    def run_on(yy):
-        def body(s, yk):
-            s, o = pid.step(pid.params(**g), s, ControllerInputs(yk, jnp.zeros(()), jnp.zeros(())))
-            return s, o.u
-        return np.asarray(jax.lax.scan(body, pid.init(pid.params(**g)), jnp.asarray(yy))[1])
-    np.testing.assert_allclose(run(lp, lp.params(**g, tau=0.2)), run_on(yf), rtol=1e-12, atol=1e-14)
-    with pytest.raises(ValueError, match="tau"):
-        lp.params(tau=-1.0)
+    np.testing.assert_allclose(run(pid.params(**g, tm=0.2), y), run(pid.params(**g), yf), rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match="tm"):
+        pid.params(tm=-1.0)

@@ -36,14 +36,9 @@ Not under this contract: :class:`~mfacjax.controllers.MIMOMFAC`, whose ``y``, ``
 
 from __future__ import annotations
 
-import dataclasses
-import inspect
-from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
-import jax.numpy as jnp
 from jax import Array
-
-from mfacjax import constraints as C
 
 
 class ControllerInputs(NamedTuple):
@@ -70,69 +65,4 @@ class Controller(Protocol):
 def has_data_model(controller: Any) -> bool:
     """Whether ``controller`` declares a data model (``data_model = True``)."""
     return bool(getattr(controller, "data_model", False))
-
-
-# ----------------------------------------------------------------------------- a measurement low-pass
-class LowPassParams(NamedTuple):
-    """The wrapped controller's params (``inner``), the filter time constant ``tau`` [s] ≥ 0
-    (0: no filter) and the sample period ``T`` [s] (``None`` inside a loop that holds one)."""
-
-    inner: Any
-    tau: Array
-    T: Any
-
-    @property
-    def limits(self) -> Any:
-        return self.inner.limits
-
-    def constraints(self) -> dict[str, C.Interval]:
-        return {"tau": C.nonnegative()}
-
-
-class LowPassState(NamedTuple):
-    inner: Any
-    y_f: Array
-    first: Array
-
-
-@dataclasses.dataclass(frozen=True)
-class LowPass:
-    """A controller of this contract fed a low-passed measurement (a block of the same contract):
-
-        y_f(k) = a y_f(k−1) + (1 − a) y(k),   a = τ / (τ + T)      (backward Euler; y_f(0) = y(0))
-
-    and ``controller`` sees ``y_f(k)`` instead of ``y(k)`` (e.g. the AUV's rate loops on the
-    measured rate, docs/autopilot.md "Inner loops by a rule"). Not for angles: ``y`` is not wrapped."""
-
-    controller: Any
-    data_model: ClassVar[bool] = False
-
-    @property
-    def wrap_angle(self) -> bool:
-        return False
-
-    @property
-    def name(self) -> str:
-        return f"{getattr(self.controller, 'name', type(self.controller).__name__)} (low-passed y)"
-
-    def params(self, *args: Any, tau: float = 0.1, T: float = 1.0, dtype=None, **kwargs: Any) -> LowPassParams:
-        """``tau`` [s] ≥ 0, ``T`` [s] > 0 (also handed to the wrapped controller when it takes a
-        ``T``); the other arguments are the wrapped controller's (``ValueError`` on a bad range)."""
-        if "T" in inspect.signature(self.controller.params).parameters:
-            kwargs["T"] = T
-        inner = self.controller.params(*args, dtype=dtype, **kwargs)
-        C.nonnegative().check("tau", tau)
-        C.positive().check("T", T)
-        dt = jnp.asarray(inner.limits.u_min).dtype
-        return C.validate(LowPassParams(inner=inner, tau=jnp.asarray(tau, dt), T=jnp.asarray(T, dt)))
-
-    def init(self, params: LowPassParams) -> LowPassState:
-        z = jnp.zeros((), params.tau.dtype)
-        return LowPassState(inner=self.controller.init(params.inner), y_f=z, first=jnp.ones((), bool))
-
-    def step(self, params: LowPassParams, state: LowPassState, inputs: ControllerInputs) -> tuple[LowPassState, Any]:
-        a = params.tau / (params.tau + params.T)
-        y_f = jnp.where(state.first, inputs.y, a * state.y_f + (1.0 - a) * inputs.y)
-        inner, out = self.controller.step(params.inner, state.inner, inputs._replace(y=y_f))
-        return LowPassState(inner=inner, y_f=y_f, first=jnp.zeros((), bool)), out
 

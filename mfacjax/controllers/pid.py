@@ -9,7 +9,10 @@ i.e. ``u = K_p (b y* − y) + K_i Σ(y* − y) T + D`` with the **setpoint weigh
 (``PIDParams.b``; ``None``, the default, is ``b = 1``: ``K_p (e(k) − e(k−1))``, the PI with the
 zero on the error). ``b = 0`` puts the proportional action on the measurement only (an I-P law):
 with ``K_p = φ_2 ρ_1 φ_1 / (λ + φ_2²)`` and ``K_i T = φ_2 ρ_2 / (λ + φ_2²)`` it is FFDL(1, 1)-MFAC
-with its PG frozen at ``φ = (φ_1, φ_2)``. Then the rate limit and saturation of :mod:`mfacjax.controllers.limits`. The derivative acts on
+with its PG frozen at ``φ = (φ_1, φ_2)``. An optional low-pass on the measurement (``tm`` [s],
+``None`` by default: none) feeds ``y_f(k) = a y_f(k−1) + (1 − a) y(k)``, ``a = tm/(tm + T)``,
+``y_f(0) = y(0)``, to the law in place of ``y(k)`` (the AUV's rate loops on the measured rate;
+not meant for angles). Then the rate limit and saturation of :mod:`mfacjax.controllers.limits`. The derivative acts on
 the measurement (no derivative kick at reference steps) through a first-order filter of time
 constant ``T_f`` (backward Euler). Anti-windup: the increment is added to the *applied*
 ``u(k−1)``, so the integral action is the output itself and cannot wind up beyond the limits —
@@ -39,7 +42,8 @@ from mfacjax.controllers.base import ControllerInputs
 class PIDParams(NamedTuple):
     """kp, ki [1/s], kd [s] ≥ 0; T sample period [s] > 0; tf derivative filter time constant [s]
     ≥ 0 (0: unfiltered); limits of the applied input; b setpoint weight ∈ [0, 1] of the
-    proportional action (``None``: b = 1, no leaf). Shapes ()."""
+    proportional action (``None``: b = 1, no leaf); tm time constant [s] ≥ 0 of a first-order
+    low-pass on the measurement (``None``: none, no leaf). Shapes ()."""
 
     kp: Array
     ki: Array
@@ -48,22 +52,29 @@ class PIDParams(NamedTuple):
     tf: Array
     limits: Limits
     b: Array | None = None
+    tm: Array | None = None
 
     def constraints(self) -> dict[str, C.Interval]:
         nn = C.nonnegative()
         # T is None inside a loop that holds one sample period for all its blocks (not a gain)
         out = {"kp": nn, "ki": nn, "kd": nn, "tf": nn, **({} if self.T is None else {"T": C.positive()})}
-        return out if self.b is None else {**out, "b": C.unit(lo_open=False, hi_open=False)}
+        if self.b is not None:
+            out["b"] = C.unit(lo_open=False, hi_open=False)
+        if self.tm is not None:
+            out["tm"] = nn
+        return out
 
 
 class PIDState(NamedTuple):
-    """``e(k−1)``, ``y(k−1)``, ``D(k−1)``, ``u(k−1)`` (shape () each) and whether step 0 is next."""
+    """``e(k−1)``, ``y(k−1)``, ``D(k−1)``, ``u(k−1)`` (shape () each), whether step 0 is next, and
+    the low-passed measurement ``y_f(k−1)`` (``None`` without the filter)."""
 
     e_prev: Array
     y_prev: Array
     d_prev: Array
     u_prev: Array
     first: Array
+    y_f: Array | None = None
 
 
 class PIDOutputs(NamedTuple):
@@ -92,6 +103,7 @@ class PID:
         T: float = 1.0,
         tf: float = 0.0,
         b: float | None = None,
+        tm: float | None = None,
         u_min: float = -math.inf,
         u_max: float = math.inf,
         du_max: float = math.inf,
@@ -104,15 +116,21 @@ class PID:
             *(jnp.asarray(v, dtype=dt) for v in (kp, ki, kd, T, tf)),
             limits=limits(u_min, u_max, du_max, dtype=dt),
             b=None if b is None else jnp.asarray(b, dtype=dt),
+            tm=None if tm is None else jnp.asarray(tm, dtype=dt),
         )
         return C.validate(p)
 
     def init(self, params: PIDParams, y_prev: float | Array = 0.0, u_prev: float | Array = 0.0) -> PIDState:
         zero = jnp.zeros((), params.kp.dtype)
-        return PIDState(e_prev=zero, y_prev=zero + y_prev, d_prev=zero, u_prev=zero + u_prev, first=jnp.ones((), bool))
+        return PIDState(e_prev=zero, y_prev=zero + y_prev, d_prev=zero, u_prev=zero + u_prev, first=jnp.ones((), bool),
+                        y_f=None if params.tm is None else zero)
 
     def step(self, params: PIDParams, state: PIDState, inputs: ControllerInputs) -> tuple[PIDState, PIDOutputs]:
         y, y_ref_next, _ = inputs
+        y_f = None
+        if params.tm is not None:  # backward Euler: y_f(k) = a y_f(k−1) + (1 − a) y(k), y_f(0) = y(0)
+            a_m = params.tm / (params.tm + params.T)
+            y = y_f = jnp.where(state.first, y, a_m * state.y_f + (1.0 - a_m) * y)
         e = y_ref_next - y
         if self.wrap_angle:
             e = wrap_pi(e)
@@ -133,5 +151,5 @@ class PID:
         u_raw = state.u_prev + params.kp * de + params.ki * params.T * e + (d - state.d_prev)
         u = apply_limits(params.limits, u_raw, state.u_prev)
         du = u - state.u_prev
-        new = PIDState(e_prev=e, y_prev=y, d_prev=d, u_prev=u, first=jnp.zeros((), bool))
+        new = PIDState(e_prev=e, y_prev=y, d_prev=d, u_prev=u, first=jnp.zeros((), bool), y_f=y_f)
         return new, PIDOutputs(u=u, u_raw=u_raw, du=du)

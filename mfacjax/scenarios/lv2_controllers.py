@@ -13,17 +13,16 @@ of ``"ieso_ffdl_s"``, ``"ffdl_s"``, ``"pid_s"``. A controller outside this table
 here: ``Autopilot(Channel(my_controller(wrap_angle=True)), Channel(my_controller()))``.
 
 Two settings of every row (static, options of :func:`autopilot` / :func:`default_gains`), each
-with its **one-line default switch** below (:data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`):
+with its one-line default below (:data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`):
 
-* ``pg="raw"`` (today's) or ``"scaled"`` (docs/equations.md §2.1): the PG estimator on
+* ``pg="scaled"`` (the default) or ``"raw"`` (the former): the PG estimator (docs/equations.md §2.1) on
   ``ΔH`` normalised by nominal scales — :data:`PG_SCALE_DY` for ``Δψ``/``Δθ`` (ten times their
   noise std), ``r_lim`` for the rate command (S: the fin limit) — and ``η`` = :data:`PG_SCALED_ETA`,
   so that ``μ = 1`` weighs increments of order one;
-* ``rate_loops="shipped"`` (today's PI ``k_p = 4, k_i = 1``) or ``"rule"`` (docs/autopilot.md
+* ``rate_loops="rule"`` (the default) or ``"shipped"`` (the former PI ``k_p = 4, k_i = 1``) (docs/autopilot.md
   "Inner loops by a rule"): PI with the zero on the identified fin-response pole
   (``k_i/k_p = 1/T``), ``k_p`` for a rate-loop bandwidth ``RATE_RULE_RATIO = 10`` × the attitude
-  bandwidth ``ω_n = 0.15 rad/s``, and a low-pass (:class:`~mfacjax.controllers.base.LowPass`,
-  ``τ = 0.1 s``) on the measured rate; the same inner loops for every attitude controller.
+  bandwidth ``ω_n = 0.15 rad/s``, and a low-pass (the PID's ``tm = 0.1 s``) on the measured rate; the same inner loops for every attitude controller.
 
 Old names → new: ``loops.autopilot.autopilot(c)`` → :func:`build_autopilot`; ``CONTROLLERS``,
 ``LABELS``, ``default_gains`` → the same names here.
@@ -41,7 +40,6 @@ import jax.numpy as jnp
 from mfacjax import constraints as C
 from mfacjax._validate import float_dtype
 from mfacjax.controllers import PID, cfdl, ffdl
-from mfacjax.controllers.base import LowPass
 from mfacjax.loops.autopilot import Autopilot, SeaParams, guarded, period_kwargs
 from mfacjax.loops.channel import Channel, ChannelParams
 from mfacjax.observers import cfdl_model_eso, gao_eso, ieso
@@ -175,7 +173,7 @@ def rate_gains(rate_loops: str = "shipped") -> dict:
     for part, axis in (("yaw_rate", "yaw"), ("pitch_rate", "pitch")):
         K, Tc = FIN_RESPONSE[axis]
         kp = RATE_RULE_RATIO * wn * Tc / K
-        out[part] = dict(kp=kp, ki=kp / Tc, kd=0.0, tau=RATE_FILTER_TAU)
+        out[part] = dict(kp=kp, ki=kp / Tc, kd=0.0, tm=RATE_FILTER_TAU)
     return out
 
 
@@ -361,9 +359,7 @@ def autopilot(name: str, *, Ly: int = 1, Lu: int = 1, pg: str | None = None, rat
     A row of architecture S builds ``Autopilot(architecture="S")``."""
     row = controller(name)
     _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
-    if _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS) == "rule":
-        blocks.setdefault("yaw_rate", LowPass(PID()))
-        blocks.setdefault("pitch_rate", LowPass(PID()))
+    _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
     blocks.setdefault("heading", row.channel(True, Ly, Lu))
     blocks.setdefault("pitch", row.channel(False, Ly, Lu))
     blocks.setdefault("architecture", row.architecture)
