@@ -2,7 +2,8 @@
 :data:`mfacjax.learning.LEARNINGS` with PID and IESO-FFDL (inner loops by the rule), the mean
 cross-track RMSE per trial over the seeds valid in every trial.
 
-    .venv/bin/python benchmarks/learning_curves.py [--seeds 8] [--trials 6] [--redraw] [--decay P] [--out benchmarks/results]
+    .venv/bin/python benchmarks/learning_curves.py [--seeds 8] [--trials 6] [--redraw] [--decay P]
+        [--controllers pid,ieso_ffdl] [--learnings none,ieso,ilc,mfailc,ieso_iter] [--out benchmarks/results]
 
 writes ``learning_curves[_redraw][_decayP].json`` and ``.png`` into ``--out``.
 """
@@ -45,6 +46,8 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=6)
     ap.add_argument("--redraw", action="store_true", help="a new current direction every trial")
     ap.add_argument("--decay", type=float, default=0.0, help="the ILC's gain schedule L j^-p (0: constant)")
+    ap.add_argument("--controllers", default=",".join(CONTROLLERS))
+    ap.add_argument("--learnings", default=",".join(LEARNINGS))
     ap.add_argument("--out", default="benchmarks/results")
     a = ap.parse_args()
     out = FsPath(a.out)
@@ -53,11 +56,12 @@ def main() -> None:
     res: dict = {"command": "benchmarks/learning_curves.py " + " ".join(os.sys.argv[1:]), "seeds": a.seeds, "trials": a.trials,
                  "redraw_current": a.redraw, "ilc_decay": a.decay, "path": path.to_json(), "rate_loops": "rule", "dtype": "float32",
                  "loadavg_start": os.getloadavg(), "curves": {}}
-    for c in CONTROLLERS:
+    ctrls, names = a.controllers.split(","), a.learnings.split(",")
+    for c in ctrls:
         loop = build_autopilot(c, rate_loops="rule")
         params = loop.params(path, dtype=jnp.float32)
         xs = loop.inputs(4200, dtype=jnp.float32)
-        for name in LEARNINGS:
+        for name in names:
             t0 = time.perf_counter()
             lr = learner(name, loop, keep_current=not a.redraw, **options(name, c, a.decay)) if name != "ieso" else loop.learner()
             tr = jax.device_get(run_trials(loop, params, seed_keys(0, a.seeds), xs, a.trials, learner=lr, save=METRICS_ONLY))
@@ -76,10 +80,11 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(CONTROLLERS), figsize=(10, 3.8), sharey=True)
+    fig, axes = plt.subplots(1, len(ctrls), figsize=(5 * len(ctrls), 3.8), sharey=True, squeeze=False)
+    axes = axes[0]
     j = np.arange(1, a.trials + 1)
-    for ax, c in zip(axes, CONTROLLERS):
-        for name in LEARNINGS:
+    for ax, c in zip(axes, ctrls):
+        for name in names:
             ax.plot(j, res["curves"][f"{c}/{name}"]["mean"], marker="o", label=name)
         ax.set_title(f"{'PID' if c == 'pid' else 'IESO-FFDL'}: {a.seeds} seeds, current {'redrawn' if a.redraw else 'kept'}")
         ax.set_xlabel("trial j")
