@@ -231,6 +231,28 @@ def limit_to_bands(ax: Axes, t: np.ndarray, bands: Iterable[Band], *, after: flo
             ax.text(0.01, 0.02, note, transform=ax.transAxes, fontsize=6, color="0.4")
 
 
+
+def path_lines(path: Any, step_m: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(flown, vertices)``: the reference path as the vehicle is asked to fly it — the arcs of a
+    :class:`mfacjax.guidance.Path` sampled every ``step_m`` [m] — and its waypoints, each (N, 3)
+    north, east, down [m]. A plain (M, 3) waypoint array is its own flown path (sharp corners)."""
+    vertices = np.asarray(path, float)
+    flown = np.asarray(path.polyline(step_m), float) if hasattr(path, "polyline") else vertices
+    return flown, vertices
+
+
+def draw_path(ax: Axes, path: Any, *, dims: Sequence[int] = (1, 0), label: str = "reference path", **kw: Any) -> None:
+    """The reference path on ``ax``: the flown path (arcs included, :func:`path_lines`) dashed black,
+    the waypoints as markers; ``dims`` the columns plotted (``(1, 0)``: east, north; ``(1, 0, 2)``
+    for a 3-D axis)."""
+    flown, vertices = path_lines(path)
+    style = dict(color="k", ls="--", lw=1.5, zorder=5)
+    style.update(kw)
+    ax.plot(*(flown[:, d] for d in dims), label=label, **style)
+    ax.plot(*(vertices[:, d] for d in dims), ls="none", marker="o", ms=4, color=style["color"], zorder=5,
+            label="waypoints" if flown is not vertices else None)
+
+
 def legend_right(ax: Axes, **kw: Any) -> None:
     """The legend of ``ax`` outside its right edge (never over the data)."""
     handles, labels = ax.get_legend_handles_labels()

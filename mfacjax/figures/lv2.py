@@ -28,6 +28,7 @@ from matplotlib.lines import Line2D
 
 from mfacjax.figures.common import (
     BAND_RULE,
+    draw_path,
     Progress,
     Styles,
     draw_band,
@@ -98,18 +99,17 @@ def _tracks(ax, runs, st, keys, *, lw: float) -> None:
                     label=st[name]["label"] if i == 0 else None)
 
 
-def figure6(runs: Mapping[str, Any], *, waypoints: np.ndarray, styles: Styles | None = None, note: str = "") -> Figure:
+def figure6(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | None = None, note: str = "") -> Figure:
     """Figure 6: (a) 3-D tracks of every seed and the waypoint path; (b) roll φ, pitch θ, yaw ψ
     [deg] with the references θ_R, ψ_R; (c) rates p, q, r [deg/s]; (d) body velocities u, v, w
     [m/s], each against time [s] as the seed band per controller. The time panels' y-range
     leaves out the launch (t < :data:`LAUNCH_S`) when it would flatten the rest (said on the
     panel). One legend for the whole figure, below the panels."""
     st = _styles(runs, styles)
-    wp = np.asarray(waypoints, float)
     fig = new_figure((17, 10.5))
     gs = fig.add_gridspec(3, 4, width_ratios=(2.0, 1, 1, 1), wspace=0.08)
     ax3 = fig.add_subplot(gs[:, 0], projection="3d")
-    ax3.plot(wp[:, 1], wp[:, 0], wp[:, 2], "k--o", lw=1.5, ms=4, label="reference path (waypoints)")
+    draw_path(ax3, waypoints, dims=(1, 0, 2))
     _tracks(ax3, runs, st, ("east", "north", "down"), lw=0.6)
     ax3.set_xlabel("east [m]")
     ax3.set_ylabel("north [m]")
@@ -147,8 +147,8 @@ def figure6(runs: Mapping[str, Any], *, waypoints: np.ndarray, styles: Styles | 
                 ax.set_xlabel("time [s]")
     # proxies: the legend shows each controller's line as drawn in the time panels, not the
     # faint per-seed tracks
-    handles = [Line2D([], [], color="k", ls="--", marker="o", lw=1.5, ms=4)]
-    labels = ["reference path (waypoints)"]
+    handles = [Line2D([], [], color="k", ls="--", lw=1.5), Line2D([], [], color="k", ls="none", marker="o", ms=4)]
+    labels = ["reference path", "waypoints"]
     for name in runs:
         handles.append(Line2D([], [], color=st[name]["color"], ls=st[name]["ls"], lw=2.0))
         labels.append(st[name]["label"])
@@ -160,14 +160,13 @@ def figure6(runs: Mapping[str, Any], *, waypoints: np.ndarray, styles: Styles | 
     return fig
 
 
-def topview_depth(runs: Mapping[str, Any], *, waypoints: np.ndarray, styles: Styles | None = None, note: str = "") -> Figure:
+def topview_depth(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | None = None, note: str = "") -> Figure:
     """Top view (north over east [m], every seed, equal axes) and the depth [m] against time [s]
     as the seed band per controller with the path depth of seed 0 (depth axis pointing down)."""
     st = _styles(runs, styles)
-    wp = np.asarray(waypoints, float)
     fig = new_figure((15, 5.5))
     a, b = fig.subplots(1, 2, width_ratios=(1, 1.3))
-    a.plot(wp[:, 1], wp[:, 0], "k--o", lw=1.5, ms=4, label="reference path", zorder=5)
+    draw_path(a, waypoints)
     _tracks(a, runs, st, ("east", "north"), lw=0.7)
     a.set_aspect("equal")
     a.set_xlabel("east [m]")

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from mfacjax.figures.common import Styles, legend_right, new_figure, style
+from mfacjax.figures.common import Styles, draw_path, legend_right, new_figure, style
 from mfacjax.sim.summary import cvar, wilson_interval
 
 __all__ = ["histogram", "nominal_point", "replay", "robustness_map"]
@@ -248,9 +248,8 @@ def replay(
     title = f"{title}, status {(status_names or STATUS_NAMES).get(code, code)}"
     fig = new_figure((12, 4.8) if waypoints is not None else (10, 6.2))
     if waypoints is not None:
-        wp = np.asarray(waypoints, float)
         a, b = fig.subplots(1, 2)
-        a.plot(wp[:, 1], wp[:, 0], "k--o", lw=1, ms=4, label="waypoint path")
+        draw_path(a, waypoints, lw=1)
         a.plot(np.asarray(o.east)[0], np.asarray(o.north)[0], lw=1, label="vehicle")
         a.set_xlabel("east [m]")
         a.set_ylabel("north [m]")

@@ -22,7 +22,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from mfacjax.figures.common import Progress, legend_below, legend_right, new_figure, notify, save
+from mfacjax.figures.common import Progress, draw_path, legend_below, legend_right, new_figure, notify, save
 
 __all__ = ["FILES", "WALLCLOCK_FILE", "closed_loop", "gains", "loss", "wallclock", "write"]
 
@@ -128,10 +128,9 @@ def closed_loop(traj: Mapping[str, Sequence[np.ndarray]], *, reference: np.ndarr
     east, down [m]): top view and cross-track error [m] against time [s] (``sample_time`` [s]
     per step). Otherwise: y(k) against ``reference`` (y*(1…K)), |e(k)| on a log axis, u(k)."""
     if waypoints is not None:
-        wp = np.asarray(waypoints, float)
         fig = new_figure((14, 5))
         a, b = fig.subplots(1, 2)
-        a.plot(wp[:, 1], wp[:, 0], "k--o", ms=3, lw=1, label="path")
+        draw_path(a, waypoints, lw=1, label="path")
         t = np.arange(1, np.asarray(traj["initial"][0]).size + 1) * sample_time
         for key, c in _RUNS:
             n, e, _, xt = traj[key]

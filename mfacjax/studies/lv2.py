@@ -163,7 +163,7 @@ def _figures(sc: Scenario, runs: dict[str, Any], seeds: int, trials: int) -> dic
 
     note = F.title_note(seeds, trials)
     styles = sc.styles
-    wp = np.asarray(sc.waypoints)
+    wp = sc.waypoints  # the Path (its arcs are drawn)
     return {
         "lv2_figure6.png": lambda: F.figure6(runs, waypoints=wp, styles=styles, note=note),
         "lv2_topview_depth.png": lambda: F.topview_depth(runs, waypoints=wp, styles=styles, note=note),

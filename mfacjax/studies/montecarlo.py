@@ -369,7 +369,7 @@ def replay_figure(study: MonteCarloStudy, r, controller: str, seed_index: int, p
     sc = study.sc
     return F.replay(r, title=f"replay: {sc.name}, {sc.labels[controller]}, seed index {seed_index}, point {point}",
                     reference=None if sc.reference is None else np.asarray(sc.reference(study.K)),
-                    waypoints=None if sc.waypoints is None else np.asarray(sc.waypoints))
+                    waypoints=sc.waypoints)
 
 
 def table(summary: dict[str, Any], *, max_points: int = 8) -> str:

@@ -276,7 +276,7 @@ def figures(sc: Problem, summary: dict, eng: S.Engine, results: dict, traj: dict
     ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
     return [save(F.wallclock(summary, name=sc.name), out / F.WALLCLOCK_FILE),
             save(F.gains(hist, name=f"{sc.name}, {who}"), out / F.FILES["gains"]),
-            save(F.closed_loop(traj, reference=ref, waypoints=None if s.waypoints is None else np.asarray(s.waypoints),
+            save(F.closed_loop(traj, reference=ref, waypoints=s.waypoints,
                                sample_time=s.sample_time), out / F.FILES["closed_loop"])]
 
 
