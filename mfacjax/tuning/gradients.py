@@ -13,6 +13,10 @@ docs/tuning.md; a loaded 2-core machine, ratios ±50 % between runs): with 4 gai
 with the seed chunk divided by ``n`` (:func:`forward_chunk`) costs ~5 forward passes against
 ~5–11 for checkpointed reverse mode; on the AUV autopilot (8 gains) 2.8–4.6 against 8–13; with 8
 gains on the benchmark reverse mode is the cheaper. :data:`DEFAULT_MODE` is ``"forward"``.
+On the Lv.2 loss at B = 64 (K = 600, 8 gains, ``benchmarks/gradients.py --lv2-only``, interleaved,
+load average 12–17) forward mode cost 8.0× a forward pass in CPU time (12.4× wall), and 5.4×
+(CPU) with the wave field through :func:`local_wave_jacobian`. Dividing the chunk by ``n``
+(:func:`forward_chunk`) was slower there (11.7–25.7× wall against 8.1–8.2× for chunk = B).
 """
 
 from __future__ import annotations
