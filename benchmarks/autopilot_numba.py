@@ -446,9 +446,8 @@ class NumbaAutopilot:
                       f"{c}_To": op.T, f"{c}_omega0": op.omega0, f"{c}_xi": op.xi})
         for c, name in (("yr", "yaw_rate"), ("pr", "pitch_rate")):
             pp = p[name]
-            lp = hasattr(pp, "inner")  # LowPass(PID)
-            q.update({f"{c}_lp": float(lp), f"{c}_lp_a": float(pp.tau) / (float(pp.tau) + float(pp.T)) if lp else 0.0})
-            pp = pp.inner if lp else pp
+            tau, T_lp, pp = AN.low_pass(pp)
+            q.update({f"{c}_lp": float(tau is not None), f"{c}_lp_a": 0.0 if tau is None else float(tau) / (float(tau) + float(T_lp))})
             b = getattr(pp, "b", None)
             q.update({f"{c}_b": 1.0 if b is None else b, f"{c}_has_b": float(b is not None)})
             q.update({f"{c}_tf": pp.tf, f"{c}_T": pp.T, f"{c}_kd": pp.kd, f"{c}_kp": pp.kp, f"{c}_ki": pp.ki,

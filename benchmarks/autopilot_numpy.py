@@ -415,11 +415,11 @@ class NumpyAutopilot:
         """Incremental PID (:class:`mfacjax.controllers.PID`) with the fin limits, on the
         low-passed measurement for ``LowPassParams`` (:class:`mfacjax.controllers.base.LowPass`)."""
         new = {}
-        if hasattr(pp, "inner"):  # LowPass(PID)
-            lp = pp.tau / (pp.tau + pp.T)
+        tau, T_lp, pp = low_pass(pp)
+        if tau is not None:
+            lp = tau / (tau + T_lp)
             y = np.where(s[f"{r}_lp_first"], y, lp * s[f"{r}_y_f"] + (1.0 - lp) * y)
             new = {f"{r}_y_f": y, f"{r}_lp_first": np.zeros_like(s[f"{r}_lp_first"])}
-            pp = pp.inner
         e = y_ref - y
         first = s[f"{r}_first"]
         e_prev = np.where(first, e, s[f"{r}_e_prev"])
@@ -571,6 +571,16 @@ class NumpyAutopilot:
         out["corner_deviation"] = s["corner_max"]
         out["completion_time"] = np.where(s["k_done"] == NEVER, np.nan, (s["k_done"] + 1).astype(self.dt) * T)
         return out
+
+
+def low_pass(pp: Any) -> tuple[Any, Any, Any]:
+    """``(τ, T, PID params)`` of a rate loop's measurement low-pass: a ``LowPass(PID)`` wrapper
+    (``tau``, ``T``, ``inner``) or the PID's own ``tm``; ``(None, None, pp)`` without one."""
+    if hasattr(pp, "inner"):
+        return pp.tau, pp.T, pp.inner
+    if getattr(pp, "tm", None) is not None:
+        return pp.tm, pp.T, pp
+    return None, None, pp
 
 
 def rng_noise(B: int, dtype, seed: int = 0) -> Callable[[int], np.ndarray]:
