@@ -23,7 +23,7 @@ _EXPORTS = {
     **{n: "mfacjax.environment" for n in ("Environment", "noise_std_from_snr")},
     **{n: "mfacjax.estimators" for n in ("PGParams", "projection_update")},
     **{n: "mfacjax.loops" for n in ("Guard", "LostTracking", "Metrics", "SISOLoop", "siso")},
-    **{n: "mfacjax.observers" for n in ("ESO", "ieso", "learn_feedforward", "linear_eso")},
+    **{n: "mfacjax.observers" for n in ("ESO", "cfdl_model_eso", "gao_eso", "ieso", "learn_feedforward", "linear_eso")},
     **{n: "mfacjax.plants" for n in ("HouSwitched", "PaperBenchmark", "get_plant")},
     "paper_reference": "mfacjax.references",
     **{n: "mfacjax.sim" for n in ("METRICS_ONLY", "Result", "SaveAt", "Trials", "rollout", "run_trials", "seed_keys", "simulate")},

@@ -167,7 +167,7 @@ def test_demo_records_a_set_value_and_the_gains_file(tmp_path):
     assert "heading.controller.lam=0.5" in cfg["settings"] and "ieso_ffdl:pitch.controller.lam=0.7" in cfg["settings"]
     assert cfg["gains_file"] == str(gains)
     with_lam = [c for c in cfg["params"] if "heading.controller.lam" in default_params("lv2", c)]
-    assert set(with_lam) == {"cfdl", "eso_ffdl", "ieso_ffdl"}  # the PID has no λ: skipped, not an error
+    assert set(with_lam) == set(cfg["params"]) - {"pid"}  # the PID has no λ: skipped, not an error
     for c in with_lam:
         assert default_params("lv2", c)["heading.controller.lam"] != 0.5
         assert cfg["params"][c]["heading.controller.lam"] == 0.5

@@ -15,7 +15,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trials", type=A.int_at_least(1, "--trials"), default=None, help="trials J on the repeated path (default 3)")
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed (default 0)")
     p.add_argument("--steps", type=A.int_at_least(100, "--steps"), default=None, help="horizon K (default: the scenario's, 4200 at T = 0.1 s)")
-    p.add_argument("--controllers", default=None, help="comma-separated controllers (default: all of the scenario's)")
+    p.add_argument("--controllers", default=None, help="comma-separated controllers (default: the scenario's demo set; lv2: ieso_ffdl,cfdl,gao_eso_ffdl,pid)")
     from mfacjax.learning import LEARNINGS
 
     p.add_argument("--learning", choices=LEARNINGS, default="ieso",
@@ -29,7 +29,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     sc = A.scenario_of(parser, args.scenario)
     if sc.study != "mission":
         parser.error(f"--scenario {args.scenario!r}: demo runs guidance missions (study mission); use 'mfacjax reproduce {args.scenario}'")
-    ctrl = A.controllers_of(parser, sc, args.controllers, sc.controller_names)
+    ctrl = A.controllers_of(parser, sc, args.controllers, tuple(sc.option("controllers", sc.controller_names)))
     ov = A.overrides(parser, args, sc, ctrl, steps=args.steps)
     from mfacjax.studies.lv2 import run_lv2
 

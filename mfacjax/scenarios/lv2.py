@@ -36,6 +36,10 @@ FEASIBLE_RADIUS_M = 50.0
 #: variant: ``--path`` a file with ``"turn_radius_m": 0`` or ``lv2(turn_radius_m=0)``)
 DEFAULT_TURN_RADIUS_M = FEASIBLE_RADIUS_M
 
+#: the controllers ``mfacjax demo`` compares by default: the paper's IESO-FFDL-MFAC, traditional
+#: CFDL-MFAC, the classic (Gao) ESO baseline and PID (every row stays reachable by ``--controllers``)
+DEMO_CONTROLLERS = ("ieso_ffdl", "cfdl", "gao_eso_ffdl", "pid")
+
 #: reported metrics: key → (loop metric, scale, unit, definition)
 METRICS = (
     MetricSpec("cross_track_rmse_m", "cross_track_rmse", 1.0, "m", "RMS horizontal distance to the path until completion [m]"),
@@ -159,7 +163,7 @@ def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = No
         controllers=tuple(_controller(s) for s in CONTROLLER_TABLE), inputs=_inputs, steps=steps,
         main_metric="cross_track_rmse_m", study="mission", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
         metrics=METRICS, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
-        chunk=4096, options=(("trials", 3), ("seeds", 32)),
+        chunk=4096, options=(("trials", 3), ("seeds", 32), ("controllers", DEMO_CONTROLLERS)),
     )
 
 

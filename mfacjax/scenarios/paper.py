@@ -20,7 +20,7 @@ import numpy as np
 from mfacjax.controllers import MFAC, cfdl, ffdl, pfdl
 from mfacjax.environment import Environment, noise_std_from_snr
 from mfacjax.loops import LostTracking, siso
-from mfacjax.observers import ieso, linear_eso
+from mfacjax.observers import cfdl_model_eso, ieso
 from mfacjax.plants import PaperBenchmark
 from mfacjax.references import paper_reference
 from mfacjax.scenarios import register
@@ -108,13 +108,13 @@ def _observed(name: str, label: str, observer_make, gains_of, color: str, ls: st
     def build(sc: Scenario, dt: Any, variant: str | None, steps: int):
         return benchmark_setup(ffdl(3, 3), observer_make(), sc, dt, variant, steps, observer_gains=gains_of(sc))
 
-    return ControllerSpec(name, label, build, color=color, ls=ls, description=f"FFDL(3,3)-MFAC with {label.split('-')[0]}")
+    return ControllerSpec(name, label, build, color=color, ls=ls, description=f"FFDL(3,3)-MFAC with {label.rsplit('-FFDL', 1)[0]}")
 
 
 CFDL = _mfac("cfdl", "CFDL", cfdl, "#1f77b4")
 PFDL = _mfac("pfdl", "PFDL(3)", lambda: pfdl(3), "#ff7f0e")
 FFDL = _mfac("ffdl", "FFDL(3,3)", lambda: ffdl(3, 3), "#2ca02c")
-ESO_FFDL = _observed("eso_ffdl", "ESO-FFDL", linear_eso,
+ESO_FFDL = _observed("eso_ffdl", "CFDL-model-ESO-FFDL", cfdl_model_eso,
                      lambda sc: {"omega0": sc.option("omega0", 0.5), "b0": sc.option("b0", 1.0), "gamma": 0.0}, "#9467bd", "--")
 IESO_FFDL = _observed("ieso_ffdl", "IESO-FFDL", ieso,
                       lambda sc: {"omega0": sc.option("omega0", 0.5), "gamma": sc.option("gamma", 0.5)}, "#d62728", "-")
