@@ -2,7 +2,7 @@
 
 The single-loop architecture S (attitude controller → fins) on the feasible Lv.2 path with two
 disturbances the feedback does not already reject: a constant rudder bias of 3° and a repeatable
-position-dependent yaw moment ``N_d(s)`` (three Gaussian bumps of ±40 N·m, σ = 15 m, at 25, 50
+position-dependent yaw moment ``N_d(s)`` (three Gaussian bumps of ±0.5 N·m — each about the moment of a 3° rudder — σ = 15 m, at 25, 50
 and 75 % of the path). IESO-FFDL (S) with its estimate applied outside the law, κ = 1
 (``u = u_MFAC − κ d̂/φ̂_p``), against the same controller with κ = 0, both with the row's stated
 gains, so that the estimate is the only difference; the gains the fair tuning step chooses on the
@@ -42,7 +42,7 @@ C2B = ClaimSpec("C2b", "The IESO compensates the disturbance (applying its estim
 SPECS = (C2A, C2B)
 CONTROLLER = "ieso_ffdl_s"
 BIAS_RAD = math.radians(3.0)
-BUMPS = dict(amplitude=40.0, width=15.0, weight=(1.0, -1.0, 1.0), at=(0.25, 0.5, 0.75))
+BUMPS = dict(amplitude=0.5, width=15.0, weight=(1.0, -1.0, 1.0), at=(0.25, 0.5, 0.75))
 SKIP_S = 20.0
 KAPPAS = (1.0, 0.0)
 
