@@ -3,7 +3,7 @@
 cross-track RMSE per trial over the seeds valid in every trial.
 
     .venv/bin/python benchmarks/learning_curves.py [--seeds 8] [--trials 6] [--redraw] [--decay P]
-        [--controllers pid,ieso_ffdl] [--learnings none,ieso,ilc,mfailc,ieso_iter] [--out benchmarks/results]
+        [--controllers pid,ieso_ffdl] [--learnings none,ieso,ilc,mfailc,ieso_iter] [--kappa K] [--out benchmarks/results]
 
 writes ``learning_curves[_redraw][_decayP].json`` and ``.png`` into ``--out``.
 """
@@ -49,18 +49,21 @@ def main() -> None:
     ap.add_argument("--decay", type=float, default=0.0, help="the ILC's gain schedule L j^-p (0: constant)")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--learnings", default=",".join(LEARNINGS))
+    ap.add_argument("--kappa", type=float, default=None, help="κ of the observer channels (the estimate applied outside the law)")
     ap.add_argument("--out", default="benchmarks/results")
     a = ap.parse_args()
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
     path = Path(LV2_WAYPOINTS, turn_radius_m=50.0)
     res: dict = {"command": "benchmarks/learning_curves.py " + " ".join(os.sys.argv[1:]), "seeds": a.seeds, "trials": a.trials,
-                 "redraw_current": a.redraw, "ilc_decay": a.decay, "path": path.to_json(), "rate_loops": "rule", "dtype": "float32",
+                 "redraw_current": a.redraw, "ilc_decay": a.decay, "kappa": a.kappa, "path": path.to_json(), "rate_loops": "rule", "dtype": "float32",
                  "loadavg_start": os.getloadavg(), "versions": versions(), "curves": {}}
     ctrls, names = a.controllers.split(","), a.learnings.split(",")
     for c in ctrls:
         loop = build_autopilot(c, rate_loops="rule")
         params = loop.params(path, dtype=jnp.float32)
+        if a.kappa is not None and params["heading"].observer is not None:
+            params = dict(params, **{ch: params[ch]._replace(kappa=jnp.asarray(a.kappa, jnp.float32)) for ch in ("heading", "pitch")})
         xs = loop.inputs(4200, dtype=jnp.float32)
         for name in names:
             t0 = time.perf_counter()
@@ -74,7 +77,8 @@ def main() -> None:
             print(f"{c:10s} {name:10s} " + " ".join(f"{v:.2f}" for v in m) + f"  ({every.sum()}/{a.seeds} valid, "
                   f"{time.perf_counter() - t0:.0f} s)", flush=True)
     res["loadavg_end"] = os.getloadavg()
-    stem = "learning_curves" + ("_redraw" if a.redraw else "") + (f"_decay{a.decay:g}" if a.decay else "")
+    stem = "learning_curves" + ("_redraw" if a.redraw else "") + (f"_decay{a.decay:g}" if a.decay else "") + \
+        ("" if a.kappa is None else f"_kappa{a.kappa:g}")
     (out / f"{stem}.json").write_text(json.dumps(res, indent=1))
     import matplotlib
 
