@@ -11,13 +11,16 @@ STAMP  := $(VENV)/.installed
 # found the checkout folder (no __init__.py at its top) as a namespace package first.
 EDITABLE := --config-settings editable_mode=compat
 
+# The test environment includes the benchmark yardsticks (numba): tests/test_bench_autopilot.py
+# checks the JAX autopilot against its NumPy and numba ports. The package itself never imports numba.
+#
 # The install step also registers the venv's interpreter as the Jupyter kernel "python3" inside the
 # venv (--sys-prefix: nothing in ~/.local or /usr), so `jupyter lab` from the venv uses it.
 # tests/test_notebooks.py does not depend on it: it runs its own kernelspec for sys.executable.
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks,tuning]'
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks,tuning,bench]'
 	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (mfacjax .venv)"
 	touch $(STAMP)
 
