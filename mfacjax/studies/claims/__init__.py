@@ -119,7 +119,7 @@ HEAD = ("claim", "statement", "effect measured", "effect", "95 % CI", "n", "verd
 def markdown_table(summary: dict[str, Any]) -> str:
     """The claims table of a ``claims.json`` summary as Markdown."""
     lines = ["| " + " | ".join(HEAD) + " |", "|" + "---|" * len(HEAD)]
-    lines += ["| " + " | ".join(r) + " |" for r in rows(summary)]
+    lines += ["| " + " | ".join(x.replace("|", "\\|") for x in r) + " |" for r in rows(summary)]
     return "\n".join(lines)
 
 
