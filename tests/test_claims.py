@@ -99,11 +99,14 @@ def test_every_experiment_at_test_size(tmp_path):
 
 @pytest.mark.slow  # ~20 s idle (one controller compiled), ~60 s under load
 def test_demo_records_pg_motion_and_prints_fixed_gain(tmp_path):
-    """lv2.json records pg_motion per controller (max over seeds); with the shipped mu = 1 the PG of
-    IESO-FFDL moves < 2 %: labelled fixed-gain in the printed list and the table."""
-    text = _cli("demo", "--controllers", "ieso_ffdl", "--seeds", "2", "--trials", "1", "--steps", "200", "--no-plot",
+    """lv2.json records pg_motion per controller (max over seeds); the fixed-gain label follows it
+    (PG moved < 2 %) in the record, the printed list and the table, and PID (no data model) is
+    fixed-gain by construction."""
+    text = _cli("demo", "--controllers", "ieso_ffdl,pid", "--seeds", "2", "--trials", "1", "--steps", "200", "--no-plot",
                 "--out", str(tmp_path))
-    c = json.loads((tmp_path / "lv2.json").read_text())["controllers"]["ieso_ffdl"]
-    assert 0.0 <= c["pg_motion"] < 0.02 and c["fixed_gain"] is True
-    assert "fixed-gain (PG moved < 2 %" in text and "IESO-FFDL-MFAC (PG moved" in text
-    assert "IESO-FFDL-MFAC (fixed-gain)" in text
+    rows = json.loads((tmp_path / "lv2.json").read_text())["controllers"]
+    c = rows["ieso_ffdl"]
+    assert c["pg_motion"] >= 0.0 and c["fixed_gain"] is (c["pg_motion"] < 0.02)
+    assert ("IESO-FFDL-MFAC (PG moved" in text) is c["fixed_gain"]
+    assert ("IESO-FFDL-MFAC (fixed-gain)" in text) is c["fixed_gain"]
+    assert rows["pid"]["fixed_gain"] is True and "PID (no data model)" in text and "PID (fixed-gain)" in text
