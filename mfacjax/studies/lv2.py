@@ -133,7 +133,7 @@ def summarize(sc: Scenario, runs: dict[str, Any]) -> dict[str, Any]:
                           "seeds_valid_in_every_trial": int(np.sum(every)),
                           "failures": [int(np.sum(st[:, j] != 0)) for j in range(st.shape[1])]},
             "per_seed_status": [STATUS_NAMES[int(s)] for s in st[:, 0]],
-            # R4: max over the seeds (trial 1) of max_k |phi_i(k) - phi_i(1)| / |phi_i(1)|; fixed-gain below 2 %
+            # the PG-motion diagnostic: max over the seeds (trial 1) of max_k |phi_i(k) - phi_i(1)| / |phi_i(1)|; fixed-gain below 2 %
             "pg_motion": pg, "fixed_gain": (not spec.data_model) or _fixed(pg),
             "wall_s": r["wall_s"],
         }
@@ -141,7 +141,7 @@ def summarize(sc: Scenario, runs: dict[str, Any]) -> dict[str, Any]:
 
 
 def _pg_motion(metrics: dict[str, np.ndarray], status: np.ndarray) -> float | None:
-    """The R4 diagnostic of a controller: max over the seeds of trial 1 of the run's ``pg_motion``
+    """The PG-motion diagnostic (docs/equations.md §2.1) of a controller: max over the seeds of trial 1 of the run's ``pg_motion``
     (``None`` when the loop does not report it)."""
     if "pg_motion" not in metrics:
         return None
