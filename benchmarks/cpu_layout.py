@@ -131,11 +131,10 @@ def main(argv=None) -> None:
                machine=machine_info() | dict(backend=jax.default_backend(), load_average_at_start=load0,
                                              load_average_at_end=list(os.getloadavg())),
                versions=dict(jax=jax.__version__, numpy=np.__version__))
+    from mfacjax.sim import write_text_atomic
+
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    tmp = a.out + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump(res, fh, indent=1)
-    os.replace(tmp, a.out)
+    write_text_atomic(a.out, json.dumps(res, indent=1))
     print("wrote", a.out)
 
 

@@ -64,9 +64,8 @@ def outside_band(heading_error: np.ndarray, t: np.ndarray, active: np.ndarray, d
 
 
 def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
-    need = parts()
-    if need:
-        return [missing(s, need) for s in SPECS]
+    if need := parts():
+        return missing(SPECS, need)
     cache = {} if cache is None else cache
     held = seeds.held_out()
     arrays: dict[str, np.ndarray] = {}

@@ -31,9 +31,9 @@ def signals(o: Any) -> dict:
     return {k: getattr(o, k) for k in SIGNALS}
 
 
-def missing(spec: ClaimSpec, what: Sequence[str]) -> Outcome:
-    """The record of a claim whose experiment could not run: ``what`` names the missing parts."""
-    return Outcome(spec, np.zeros(0), None, notes=[f"not run: this tree lacks {', '.join(what)}"])
+def missing(specs: Sequence[ClaimSpec], what: Sequence[str]) -> list[Outcome]:
+    """The records of claims whose experiment could not run: ``what`` names the missing parts."""
+    return [Outcome(spec, np.zeros(0), None, notes=[f"not run: this tree lacks {', '.join(what)}"]) for spec in specs]
 
 
 def mission(sc: Scenario, ctrl: str, keys: Any, *, gains: dict[str, Any] | None = None, trials: int = 1,

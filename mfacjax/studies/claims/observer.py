@@ -97,9 +97,8 @@ def correlation(f_hat: np.ndarray, r: np.ndarray, use: np.ndarray) -> np.ndarray
 
 
 def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
-    need = parts()
-    if need:
-        return [missing(s, need) for s in SPECS]
+    if need := parts():
+        return missing(SPECS, need)
     cache = {} if cache is None else cache
     held = seeds.held_out()
     gains, trec = tuned(sc, CONTROLLER, seeds, tune, cache)
