@@ -22,6 +22,7 @@ from mfacjax.sim import METRICS_ONLY, rollout, run_trials, seed_keys, simulate
 F32 = jnp.float32
 
 
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_ieso_ffdl_completes_the_path_and_beats_cfdl():
     """10 seeds (fixed keys), the full Lv.2 path (sharp polygon), the former settings (raw PG,
     shipped rate loops): IESO-FFDL-MFAC completes it with every flag clear on >= 90 % of the

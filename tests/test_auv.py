@@ -255,6 +255,7 @@ def test_grad_of_cross_track_matches_central_differences():
     np.testing.assert_allclose(float(gd), float(fd_d), rtol=1e-5)
 
 
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_grad_finite_from_rest():
     """Gradients w.r.t. every parameter are finite from rest, with and without commands."""
     p = REMUS.params()

@@ -266,6 +266,7 @@ def test_benchmark_stdout_lists_rmse_per_scheme(bench_runs, scenario):
 # --------------------------------------------------------------------------- observer study
 
 
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_observer_writes_files_and_json_schema(observer_run):
     d, stdout, rc = observer_run
     assert rc == 0

@@ -29,6 +29,7 @@ EXE = Path(sys.executable).parent / "mfacjax"
 
 
 # ----------------------------------------------------------------------------- scale
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_100k_seeds_metrics_only_under_1_gib(tmp_path):
     """``reproduce scenario2 --seeds 100000 --record metrics``: peak RSS of the process < 1 GiB."""
     # VmHWM of the child's own address space: getrusage's ru_maxrss survives execve, so it would

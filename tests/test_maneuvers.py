@@ -66,6 +66,7 @@ def test_zigzag_overshoots():
     assert len(res["reversal_times_s"]) >= 3
 
 
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_open_loop_batch_one_key_one_ocean():
     """The open loop in an ocean, batched by mfacjax.sim.simulate (chunked): each run equals its
     key's single rollout, and different keys give different oceans (different tracks)."""

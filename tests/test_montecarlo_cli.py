@@ -204,6 +204,7 @@ def test_a_sweep_point_equals_the_same_configuration_run_alone(tmp_path):
     assert not np.array_equal(a["rmse_ffdl"][2], b["rmse_ffdl"][0])  # lam = 0.5 differs
 
 
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_worst_case_option_writes_the_search_beside_the_monte_carlo(tmp_path, capsys):
     """``--worst-case``: per controller the ascent's cost, at the energy bound, above the nominal
     and above the worst of the random draws of the same budget; lv2 and a bad bound are refused."""

@@ -329,6 +329,7 @@ def observer_study():
 
 
 @pytest.mark.parametrize("kind", ["step", "sine"])
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_learning_decreases_rmse_and_settles(observer_study, kind):
     """Repeatable disturbance, γ = 0.5: the per-trial RMSE decreases strictly over trials 1..5
     (for the seed mean and for each of the 16 seeds) and settles: trials 8–10 within 5 % of each

@@ -6,6 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from jax.flatten_util import ravel_pytree
 
 from mfacjax import tuning
@@ -79,6 +80,7 @@ def _truncation_problem(K: int = 60):
     return loop, p0, xs, key, with_lam, J
 
 
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_truncated_gradient_equals_the_sum_of_windowed_derivatives():
     """every = 1: ∂J/∂λ = Σ_k ∂e_k²/∂λ with the state x(k) held fixed — computed here from the
     inner SISOLoop's own steps; every = 20 differs from both that and the full gradient; every ≥ K

@@ -33,6 +33,7 @@ def test_zero_input_disturbance_changes_nothing():
         loop.inputs(y_ref, d_u=jnp.zeros((K + 1,), jnp.float64))
 
 
+@pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores
 def test_search_beats_random_draws_at_equal_budget():
     loop, p, y_ref = _bench()
     E = 0.5
