@@ -122,14 +122,12 @@ def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = Non
 
 
 def _ci95(x: np.ndarray) -> list[float]:
-    """The 95 % confidence interval of the mean of ``x`` (Student t, ``n − 1`` degrees of freedom)."""
-    from scipy.stats import t as student
+    """The 95 % confidence interval of the mean of ``x`` (:func:`mfacjax.stats.t_interval`; one
+    sample: the interval collapses onto it)."""
+    from mfacjax.stats import t_interval
 
-    x = np.asarray(x, np.float64)
-    if x.size < 2:
-        return [float(np.mean(x))] * 2
-    h = float(student.ppf(0.975, x.size - 1) * np.std(x, ddof=1) / math.sqrt(x.size))
-    return [float(np.mean(x) - h), float(np.mean(x) + h)]
+    m, lo, hi = t_interval(x)
+    return [m, m] if np.size(x) < 2 else [lo, hi]
 
 
 def _entry(sc: Problem, p: Any, names, test, hard) -> tuple[dict, np.ndarray]:
