@@ -40,7 +40,7 @@ def _equal(a, b):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-@pytest.mark.parametrize("B, save", [(2 * 16 * 128 + 37, METRICS_ONLY), (2 * 16 * 128, SaveAt(fn=lambda o: o.y))])
+@pytest.mark.parametrize("B, save", [(2 * 2 * 128 + 37, METRICS_ONLY), (2 * 2 * 128, SaveAt(fn=lambda o: o.y))])
 def test_threads_match_single_program(two_workers, B, save):
     loop, p, xs = _loop(B)
     axes = SISOParams(plant=None, controller=0, observer=None, env=None)
@@ -55,10 +55,10 @@ def test_threads_match_single_program(two_workers, B, save):
 
 
 def test_small_and_traced_calls_stay_one_program(two_workers):
-    loop, p, xs = _loop(4096)
-    # fewer than MIN_CHUNKS_PER_THREAD chunks per thread: one program
-    assert montecarlo._host_parts(seed_keys(0, 4000), p, xs, None) == 1
-    keys = seed_keys(0, 4096)
+    loop, p, xs = _loop(512)
+    # fewer than MIN_CHUNKS_PER_THREAD chunks (of 128 runs in float32) per thread: one program
+    assert montecarlo._host_parts(seed_keys(0, 500), p, xs, None) == 1
+    keys = seed_keys(0, 512)
     assert montecarlo._host_parts(keys, p, xs, None) == 2
     axes = SISOParams(plant=None, controller=0, observer=None, env=None)
     seen = []

@@ -21,11 +21,14 @@ _SPLIT_MAX = 32
 # dispatch per kernel) when every buffer they touch is at most this many bytes.
 SMALL_BUFFER_BYTES = 512
 
-# simulate splits a batch over host threads only when each thread gets at least this many
-# chunks (B >= 4096 in float32 on two cores). Measured with the process pinned to one core (pure
-# overhead of the split): 0.84x at B = 1024, 0.96x at 16384; with the second core shared with
-# another process the split gained nothing below B ~ 4096 (docs/scale.md).
-MIN_CHUNKS_PER_THREAD = 16
+# simulate splits a batch over host threads when each thread gets at least this many chunks
+# (B >= 512 in float32 on two cores). Each thread runs the whole time scan on its slice, so the
+# split costs one dispatch per call, not per step. Measured on the idle 2-core AMD EPYC (AVX2),
+# float32, interleaved in one process (docs/scale.md): the Lv.2 autopilot at B = 1024, K = 600
+# 2.56e5 -> 5.82e5 seed-steps/s (2.3x) with the split; the FFDL(3,3) benchmark loop at B = 1024
+# 2.85e7 -> 3.23e7 (1.13x). The former threshold (16 chunks, B >= 4096) was set under load, when
+# the second core was not free: pinned to one core the split costs ~16 % (0.84x at B = 1024).
+MIN_CHUNKS_PER_THREAD = 2
 # ... and cuts it into up to this many slices per thread (see montecarlo._threaded).
 SLICES_PER_THREAD = 4
 
