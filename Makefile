@@ -33,8 +33,11 @@ demo: $(STAMP)
 	$(VENV)/bin/mfacjax reproduce observer --out results
 	$(VENV)/bin/mfacjax reproduce mimo --out results
 
+# One pytest worker per core (pytest-xdist): most tests are XLA compiles, which run on one
+# thread, so two workers on two cores take about half the wall time of one. --dist loadscope
+# keeps a module's tests (and its module-scoped fixtures) on one worker.
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n logical --dist loadscope
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow

@@ -28,6 +28,8 @@ def test_tune_writes_results_that_load_back(tmp_path, capsys):
         assert abs(e["wall_s"] - 2.0) <= 0.2 and e["budget_s"] == 2.0, m
         assert len(e["paired_vs_initial_ci95"]) == 2 and len(e["paired_vs_best_ci95"]) == 2
     assert data["methods"][data["best"]]["paired_vs_best_ci95"] == [0.0, 0.0]
+    # the validation seeds choose the winner, never the held-out ones
+    assert data["best"] == min(data["methods"], key=lambda m: data["methods"][m]["validation_cost"])
     assert data["config"]["gains"] == ["controller.lam", "controller.rho.*", "controller.pg.mu", "controller.pg.eta"]
     assert "versions" in data["config"] and "command" in data["config"] and len(data["load_average"]["start"]) == 3
     for name in ("tune.npz", "tune_wallclock.png", "tune_gains.png", "tune_closed_loop.png", "gains.json"):

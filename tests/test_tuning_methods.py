@@ -103,3 +103,23 @@ def test_cmaes_stays_in_its_box_on_a_flat_cost():
     eng = S.Engine(lambda params, keys, xs, checkpoint=False: jnp.zeros(()), p, lambda K: None, 100, GAINS, cfg)
     r = S.cmaes(eng)
     assert np.all(np.abs(np.asarray(r.trace["z"]) - eng.z0) <= S.CMA_BOX + 1e-9)
+
+
+def test_black_box_draws_beyond_a_closed_bound_reflect_inside_instead_of_clipping_onto_it():
+    # rho has the range (0, 1], closed at 1: a draw z past the closed
+    # bound maps by the fold to the mirror point, not onto the bound (no point mass of draws there)
+    eng, _ = _engine(budget_s=1.0)
+
+    def with_rho_z(v):
+        zt = dict(eng.unravel(jnp.asarray(eng.z0, eng.dtype)))
+        zt["controller.rho.*"] = jnp.full_like(zt["controller.rho.*"], v)  # rho's canonical z >= 0
+        return np.asarray(ravel_pytree(zt)[0], np.float64)
+
+    z, z0 = with_rho_z(-0.3), with_rho_z(0.3)  # -0.3 must read as +0.3, not as the bound (z = 0)
+    a, b = eng.gains_of(z), eng.gains_of(z0)
+    assert a["controller.rho.*"] == pytest.approx(b["controller.rho.*"], rel=1e-6)
+    assert 0.0 < a["controller.rho.*"] < 1.0
+    # and the batched cost sees the same gains as params_of
+    f, _ = eng.batch(2, 100)
+    costs = f(np.stack([z, z0]), S.train_keys(0, 0, 1))
+    assert costs[0] == pytest.approx(costs[1], rel=1e-6)

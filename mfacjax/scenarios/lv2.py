@@ -27,7 +27,9 @@ from mfacjax.guidance import LV2_WAYPOINTS, Path, as_path, path_length
 from mfacjax.ocean import Ocean
 from mfacjax.scenarios import register
 from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
-from mfacjax.scenarios.lv2_controllers import CONTROLLER_TABLE, build_autopilot, default_gains
+from mfacjax.scenarios.lv2_controllers import (
+    CONTROLLER_TABLE, DEFAULT_GAINS, GAINS_SETTINGS, _setting, build_autopilot, default_gains, gains_source,
+)
 
 SAMPLE_TIME = 0.1
 #: turn radius [m] of the feasible Lv.2 path (T-SEA I at 2°/s and 1.29 m/s needs ≥ 49.3 m)
@@ -54,16 +56,16 @@ METRICS = (
 )
 
 
-def _controller(spec: Any) -> ControllerSpec:
+def _controller(spec: Any, gains: str | None = None) -> ControllerSpec:
     def build(sc: Scenario, dt: Any, variant: str | None, steps: int):
-        loop = build_autopilot(spec.name)
+        loop = build_autopilot(spec.name, gains=gains)
         return loop, loop.params(as_path(sc.waypoints), sample_time=sc.sample_time, dtype=dt)
 
     # the gains mfacjax tune --controller NAME tunes: a PID's own (kp, ki, kd of both loops), else
     # the scenario's MFAC/observer paths that the controller has (TuningDefaults.gains)
     tune = tuple(f"{loop}.controller.{g}" for loop in ("heading", "pitch") for g in ("kp", "ki", "kd")) if spec.name == "pid" else ()
     return ControllerSpec(spec.name, spec.label, build, color=spec.color, ls=spec.ls, data_model=spec.data_model,
-                          description=spec.description, gains=_jsonable_gains(default_gains(spec.name)), tune_gains=tune)
+                          description=spec.description, gains=_jsonable_gains(default_gains(spec.name, gains=gains)), tune_gains=tune)
 
 
 def _jsonable_gains(g: Any) -> Any:
@@ -134,9 +136,12 @@ def _path_record(path: Path, source: Any) -> tuple:
     return out + ((("path_file", str(source)),) if isinstance(source, (str, os.PathLike)) else ())
 
 
-def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = None) -> Scenario:
+def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = None, gains: str | None = None) -> Scenario:
     """The Lv.2 mission (see the module docstring); ``steps`` at T = 0.1 s; ``path`` and
-    ``turn_radius_m`` as in :func:`mission_path` (``ValueError`` naming the field on a bad one)."""
+    ``turn_radius_m`` as in :func:`mission_path` (``ValueError`` naming the field on a bad one);
+    ``gains`` ∈ ``("tuned", "design")`` the rows' default gains (``None``: ``"tuned"``, the shipped
+    gains of the fair tuning protocol where a row has them; :mod:`~mfacjax.scenarios.lv2_controllers`)."""
+    gains = _setting("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
     wp = mission_path(path, turn_radius_m)
     tuning = TuningDefaults(
         gains=("heading.controller.lam", "heading.controller.rho", "heading.observer.omega0",
@@ -157,14 +162,21 @@ def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = No
                    "waves": "modified PM, Hs 0.5 m, Tp 3.5 s, new phases per trial",
                    "sensor_noise": "position 0.5 m, depth 0.05 m, attitude 0.2 deg, rates 0.1 deg/s, DVL 0.01 m/s"}),
         ("shaft_speed_rpm", 1500.0),
+        ("default_gains", {s.name: gains_source(s.name, gains=gains) for s in CONTROLLER_TABLE}),
     )
     return Scenario(
         name="lv2", description="AUV T-SEA I, Lv.2 waypoint mission in current, waves and sensor noise",
-        controllers=tuple(_controller(s) for s in CONTROLLER_TABLE), inputs=_inputs, steps=steps,
+        controllers=tuple(_controller(s, gains) for s in CONTROLLER_TABLE), inputs=_inputs, steps=steps,
         main_metric="cross_track_rmse_m", study="mission", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
         metrics=METRICS, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
         chunk=4096, options=(("trials", 3), ("seeds", 32), ("controllers", DEMO_CONTROLLERS)),
     )
+
+
+def lv2_design(**kw: Any) -> Scenario:
+    """:func:`lv2` with every row on its design-rule gains (``gains="design"``): the starting
+    point of the shipped tuning runs, ``mfacjax tune --scenario mfacjax.scenarios.lv2:lv2_design``."""
+    return lv2(gains="design", **kw)
 
 
 register("lv2", lv2)

@@ -24,14 +24,25 @@ with its one-line default below (:data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`)
   (``k_i/k_p = 1/T``), ``k_p`` for a rate-loop bandwidth ``RATE_RULE_RATIO = 10`` × the attitude
   bandwidth ``ω_n = 0.15 rad/s``, and a low-pass (the PID's ``tm = 0.1 s``) on the measured rate; the same inner loops for every attitude controller.
 
+* ``gains="tuned"`` (the default) or ``"design"``: the rows tuned by the fair protocol of
+  docs/tuning.md ("Shipped Lv.2 gains": every row the same tuner budget, the method that wins on
+  the validation seeds, paired held-out CIs) take those gains from :data:`TUNED_FILE` — where the
+  row was tuned and the other two settings are the ones it was tuned under; ``"design"`` (and
+  every other row or setting) takes the design rules below. :func:`tuned_record` reads the
+  record: gains by dotted path, the method, its held-out cost and CI and the command that made it.
+
 Old names → new: ``loops.autopilot.autopilot(c)`` → :func:`build_autopilot`; ``CONTROLLERS``,
 ``LABELS``, ``default_gains`` → the same names here.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
+import json
 import math
+from pathlib import Path
 from collections.abc import Callable
 from typing import Any
 
@@ -49,6 +60,11 @@ RATE_LOOPS = ("shipped", "rule")
 #: The defaults (switched together with the feasible path of the lv2 scenario; the former stay selectable):
 DEFAULT_PG = "scaled"          # "raw": the PG estimator on unscaled increments (it freezes at mu = 1)
 DEFAULT_RATE_LOOPS = "rule"    # "shipped": the former slow PI rate loops (kp = 4, ki = 1)
+GAINS_SETTINGS = ("tuned", "design")
+DEFAULT_GAINS = "tuned"        # "design": the design rules of this module for every row
+
+#: The shipped tuned gains (written by ``tuning/ship_lv2_defaults.py`` from ``mfacjax tune`` runs).
+TUNED_FILE = Path(__file__).with_name("lv2_tuned.json")
 
 #: Identified fin responses of T-SEA I at 1500 rpm (:func:`identify_fin_response`, 3° steps from
 #: the straight run, T = 0.1 s): yaw rate ``r/δr = K/(T_N s + 1)``, pitch ``θ/δs = −K/(T s + 1)``.
@@ -298,13 +314,60 @@ def _setting(name: str, value: str | None, allowed: tuple[str, ...], default: st
     return value
 
 
-def default_gains(name: str, *, pg: str | None = None, rate_loops: str | None = None) -> dict:
+@functools.cache
+def _tuned() -> dict:
+    return json.loads(TUNED_FILE.read_text())
+
+
+def tuned_record(name: str) -> dict | None:
+    """The shipped tuning record of row ``name`` (``None``: the row was not tuned): ``gains``
+    ``{dotted path: value}``, ``method``, ``heldout_cost``, ``heldout_ci95``, ``initial_heldout_cost``,
+    ``paired_vs_initial_ci95``, ``budget_s``, ``command``, ``git_commit``; the settings it was tuned
+    under are ``_tuned()["settings"]``."""
+    controller(name)
+    rec = _tuned()["controllers"].get(name)
+    return None if rec is None else copy.deepcopy(rec)
+
+
+def gains_source(name: str, *, pg: str | None = None, rate_loops: str | None = None, gains: str | None = None) -> str:
+    """``"tuned"`` when :func:`default_gains` of these settings takes the shipped tuned gains of
+    row ``name``, else ``"design"``."""
+    pg = _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
+    rl = _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
+    src = _setting("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
+    at = _tuned()["settings"]
+    ok = src == "tuned" and tuned_record(name) is not None and (pg, rl) == (at["pg"], at["rate_loops"])
+    return "tuned" if ok else "design"
+
+
+def _overlay(c: dict, values: dict[str, float]) -> dict:
+    """``c`` (``{"heading"|"pitch": {"controller"|"observer": {...}}}``) with ``values`` set by
+    dotted path ``part.block.key[.index]`` — the paths of the params tree, so a gains file of
+    ``mfacjax tune`` reads the same here and under ``--gains``."""
+    c = copy.deepcopy(c)
+    for path, v in values.items():
+        part, block, key, *idx = path.split(".")
+        d = c[part][block]
+        if idx:
+            seq = list(d[key])
+            seq[int(idx[0])] = v
+            d[key] = tuple(seq)
+        else:
+            d[key] = v
+    return c
+
+
+def default_gains(name: str, *, pg: str | None = None, rate_loops: str | None = None, gains: str | None = None) -> dict:
     """The stated default gains of controller ``name``: guidance, heading, pitch, yaw_rate,
     pitch_rate, rpm, nav_gain (method: docs/autopilot.md §4); ``pg`` ∈ :data:`PG_SETTINGS`,
-    ``rate_loops`` ∈ :data:`RATE_LOOPS` (``None``: :data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`)."""
+    ``rate_loops`` ∈ :data:`RATE_LOOPS`, ``gains`` ∈ :data:`GAINS_SETTINGS` (``None``:
+    :data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`, :data:`DEFAULT_GAINS`). With the tuned gains
+    (:func:`gains_source`), the attitude-loop values the tuner chose replace the design rule's."""
     pg = _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
     rl = _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
     n, c = _nominal(), controller(name).gains(pg=pg)
+    if gains_source(name, pg=pg, rate_loops=rl, gains=gains) == "tuned":
+        c = _overlay(c, tuned_record(name)["gains"])
     rate = rate_gains(rl)
     return dict(guidance=n["guidance"], heading=c["heading"], pitch=c["pitch"], rpm=n["rpm"], nav_gain=n["nav_gain"],
                 yaw_rate=rate["yaw_rate"], pitch_rate=rate["pitch_rate"])
@@ -330,9 +393,10 @@ class TableDefaults:
     Lu: int = 1
     pg: str | None = None
     rate_loops: str | None = None
+    gains: str | None = None
 
     def __call__(self, ap: Autopilot, waypoints: Any, *, sample_time: float, dtype: Any, vehicle: Any) -> dict:
-        row, g = controller(self.name), default_gains(self.name, pg=self.pg, rate_loops=self.rate_loops)
+        row, g = controller(self.name), default_gains(self.name, pg=self.pg, rate_loops=self.rate_loops, gains=self.gains)
         T, dt = sample_time, float_dtype(dtype)
         lim = ap.fin_limits(vehicle, T)
         out = {
@@ -350,9 +414,9 @@ class TableDefaults:
 
 
 def autopilot(name: str, *, Ly: int = 1, Lu: int = 1, pg: str | None = None, rate_loops: str | None = None,
-              **blocks: Any) -> Autopilot:
+              gains: str | None = None, **blocks: Any) -> Autopilot:
     """The (unguarded) autopilot with controller ``name`` in both attitude loops; FFDL windows
-    ``Ly``, ``Lu`` (CFDL and PID ignore them); ``pg``, ``rate_loops`` the settings of the module
+    ``Ly``, ``Lu`` (CFDL and PID ignore them); ``pg``, ``rate_loops``, ``gains`` the settings of the module
     docstring (``None``: the defaults); ``blocks`` replace the shared blocks (``vehicle``,
     ``ocean``, ``guidance``, ``navigation``, ``yaw_rate``, ``pitch_rate``, ``corner_radius``) or a
     channel (``heading``, ``pitch``). ``loop.params(...)`` then gives this row's default gains.
@@ -360,10 +424,11 @@ def autopilot(name: str, *, Ly: int = 1, Lu: int = 1, pg: str | None = None, rat
     row = controller(name)
     _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
     _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
+    _setting("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
     blocks.setdefault("heading", row.channel(True, Ly, Lu))
     blocks.setdefault("pitch", row.channel(False, Ly, Lu))
     blocks.setdefault("architecture", row.architecture)
-    return Autopilot(defaults=TableDefaults(name, Ly, Lu, pg, rate_loops), **blocks)
+    return Autopilot(defaults=TableDefaults(name, Ly, Lu, pg, rate_loops, gains), **blocks)
 
 
 def build_autopilot(name: str, **kw: Any):

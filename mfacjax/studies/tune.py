@@ -200,7 +200,9 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
                  iterations=r.iterations, rollouts=r.rollouts, stopped=r.stopped, trace=_trace_costs(eng, r),
                  history=r.history)
         entries[m], per_seed[m] = e, J
-    best = min(entries, key=lambda m: entries[m]["heldout_cost"])
+    # the validation seeds choose the winner; the held-out seeds only report it (choosing on them
+    # would bias the reported cost of the winner low)
+    best = min(entries, key=lambda m: entries[m]["validation_cost"])
     for m, e in entries.items():
         e["paired_vs_initial_ci95"] = _ci95(per_seed[m] - J0)
         e["paired_vs_best_ci95"] = _ci95(per_seed[m] - per_seed[best])

@@ -3,8 +3,10 @@ random search and CMA-ES, all on the same training distribution, chosen among th
 candidates on the same validation seeds.
 
 Every method works in the unconstrained coordinates ``z`` of :func:`~mfacjax.tuning.unconstrain`
-(flattened to a vector of ``d`` reals), projected on the closed bounds
-(:func:`~mfacjax.tuning.project`) before each evaluation, exactly as the gradient path does.
+(flattened to a vector of ``d`` reals). The gradient's ``z`` is projected on the closed bounds
+(:func:`~mfacjax.tuning.project`) after every step; a random or CMA-ES draw is not: the maps of
+:mod:`mfacjax.tuning.bounds` reflect a ``z`` beyond a closed bound back inside, so the draws have
+no point mass on the bound (a clip would put every draw past ``k_p = 0`` exactly on 0).
 
 **Common random numbers.** Iteration ``t`` of any method (a gradient step, a random-search
 batch, a CMA-ES generation) runs on the ``B`` training keys ``train_keys(seed, t, B)``: every
@@ -214,8 +216,11 @@ class Engine:
         return sorted({min(int(k), self.K) for k in self.config.curriculum} | {self.K})
 
     def params_of(self, z: np.ndarray, base: Any = None) -> Any:
-        zz = project(self.unravel(jnp.asarray(z, self.dtype)), self.params)
-        return constrain(zz, self.params if base is None else base)
+        # No projection: the fold map reflects a z beyond a closed bound back inside (a random or
+        # CMA-ES draw past kp = 0 lands at |z|, not on 0; projecting first would clip it and put a
+        # point mass of draws exactly on the bound). The gradient's z is projected after every
+        # step, where both readings agree.
+        return constrain(self.unravel(jnp.asarray(z, self.dtype)), self.params if base is None else base)
 
     def gains_of(self, z: np.ndarray) -> dict:
         return gains_of(self.params_of(z), self.names)
@@ -233,10 +238,10 @@ class Engine:
     def batch(self, n: int, K: int, validation: bool = False) -> tuple[Callable[[np.ndarray, Any], np.ndarray], float]:
         """``(f, compile_s)``: ``f(Z (n, d), keys) -> costs (n,)`` at horizon ``K`` (non-finite → inf)."""
         loss = self.validation_loss if validation else self.loss
-        unravel, base = self.unravel, self.params
+        unravel = self.unravel
 
         def costs(Z, keys, p, x):
-            return jax.vmap(lambda v: loss(constrain(project(unravel(v), base), p), keys, x))(Z)
+            return jax.vmap(lambda v: loss(constrain(unravel(v), p), keys, x))(Z)  # reflected, as params_of
 
         keys = self.validation_keys if validation else train_keys(self.config.seed, 0, self.config.seeds)
         Z = jnp.zeros((n, self.d), self.dtype)
