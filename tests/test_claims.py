@@ -33,13 +33,14 @@ def check_schema(summary: dict) -> None:
     assert {i.rstrip("ab") for i in ids} == {f"C{n}" for n in range(1, 7)}
     for c in summary["claims"]:
         assert set(KEYS) <= set(c), c["id"]
-        assert c["verdict"] in stats.VERDICTS
+        assert c["verdict"] in CL.VERDICTS
         lo, hi = c["ci95"]
         if c["n_seeds"] >= 2:
             assert math.isfinite(lo) and math.isfinite(hi) and lo <= c["effect"] <= hi
             assert c["verdict"] == stats.verdict((lo, hi), c["claimed_sign"])
         else:
-            assert c["verdict"] == "inconclusive" and c["notes"]
+            assert c["verdict"] in ("inconclusive", "error") and c["notes"]
+        assert (c["verdict"] == "error") is (c["id"] in summary["errors"]) is (c["error"] is not None)
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +58,15 @@ def test_claims_writes_the_schema_with_every_claim(c1_run):
     for c in c1.values():
         assert c["n_seeds"] == 4
         assert c["tuning"]["ffdl"]["chosen"] in c["tuning"]["ffdl"]["candidates"]
-        assert c["tuning"]["ffdl"]["methods"] == list(CL.QUICK.methods)
-        assert c["tuning"]["ffdl"]["max_iterations_per_method"] == CL.QUICK.budget
+        t = c["tuning"]["ffdl"]
+        assert t["methods"] == list(CL.QUICK.methods)
+        assert t["budget"] == {"kind": "wall_clock", "budget_s_per_method": CL.QUICK.budget_s,
+                               "max_iterations_per_method": CL.QUICK.budget}
+        for m in CL.QUICK.methods:  # what each method spent, recorded
+            r = t["candidates"][m]
+            assert 1 <= r["iterations"] <= r["iteration_cap"] == CL.QUICK.budget
+            assert r["budget_overrun"] is (r["wall_s"] > 1.5 * CL.QUICK.budget_s)
+    assert summary["errors"] == []
     assert summary["config"]["sizes"]["held_out"] == 4
     assert "C1a" in text and "supported" in text
     assert (out / "claims.md").read_text().startswith("| claim |")
@@ -110,3 +118,129 @@ def test_demo_records_pg_motion_and_prints_fixed_gain(tmp_path):
     assert ("IESO-FFDL-MFAC (PG moved" in text) is c["fixed_gain"]
     assert ("IESO-FFDL-MFAC (fixed-gain)" in text) is c["fixed_gain"]
     assert rows["pid"]["fixed_gain"] is True and "PID (no data model)" in text and "PID (fixed-gain)" in text
+
+
+# ----------------------------------------------------------------------------- unit checks of the protocol
+def test_an_experiment_that_raises_is_an_error_and_exits_non_zero(tmp_path, monkeypatch):
+    def boom(*args, **kw):
+        raise RuntimeError("boom in the benchmark")
+
+    monkeypatch.setattr(CL.benchmark, "run", boom)
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["claims", "--only", "c1", "--no-plot", "--out", str(tmp_path)]) == 1
+    summary = json.loads((tmp_path / "claims.json").read_text())  # written before the exit status
+    check_schema(summary)
+    by = {c["id"]: c for c in summary["claims"]}
+    assert summary["errors"] == ["C1a", "C1b"]
+    for i in ("C1a", "C1b"):
+        assert by[i]["verdict"] == "error" and by[i]["error"] == "RuntimeError: boom in the benchmark"
+    assert by["C6"]["verdict"] == "inconclusive" and by["C6"]["error"] is None  # left out by --only, not an error
+    assert "error: the experiment raised RuntimeError" in CL.table(summary)
+
+
+def test_the_gradient_shares_one_iteration_cap_with_the_other_methods():
+    from mfacjax.studies.claims import fair
+
+    sizes = CL.Sizes(budget=32, budget_s=10.0)
+    for n in (1, 2, 3, 5, 8, 32):
+        base, cfg = fair.search_configs(sizes, 0, ("gradient", "random", "cmaes"), iterations=n)
+        assert base.budget_s == fair.UNLIMITED_S  # the iterations, not the clock, are the budget
+        assert cfg["random"].max_iters == cfg["cmaes"].max_iters == n
+        assert 1 <= fair.iteration_cap("gradient", cfg["gradient"]) <= n  # max_iters of the tuner is per segment
+    base, cfg = fair.search_configs(sizes, 0, ("gradient", "random"))
+    assert (base.budget_s, base.max_iters) == (10.0, 32) and fair.iteration_cap("gradient", cfg["gradient"]) <= 32
+
+
+def test_what_each_method_spent_is_recorded_with_its_flags():
+    from types import SimpleNamespace
+
+    from mfacjax.studies.claims import fair
+
+    def result(iterations, wall_s):
+        return SimpleNamespace(gains={}, validation_cost=1.0, iterations=iterations, rollouts=9 * 32 * iterations, wall_s=wall_s,
+                               compile_s=1.0, stopped="budget")
+
+    cfg = SimpleNamespace(budget_s=10.0, max_iters=32)
+    over = fair.method_row("random", result(1, 56.0), cfg, iterations=None, cap=32)
+    fine = fair.method_row("cmaes", result(5, 14.0), cfg, iterations=None, cap=32)
+    assert over["budget_overrun"] and over["untuned_beyond_one_batch"] and over["iterations"] == 1
+    assert not fine["budget_overrun"] and not fine["untuned_beyond_one_batch"]
+    w = fair.warnings_of({"random": over, "cmaes": fine})
+    assert any("random overran its wall-clock budget: 56.0 s for 10 s" in x for x in w)
+    assert any(x.startswith("random untuned beyond one batch") for x in w)
+    assert fair.warnings_of({"random": over, "cmaes": over})[-1].startswith("untuned beyond one batch: every method")
+    by_iter = fair.method_row("random", result(3, 500.0), cfg, iterations=3, cap=3)
+    assert by_iter["budget_iterations"] == 3 and not by_iter["budget_overrun"] and fair.warnings_of({"random": by_iter}) == []
+    # the claim's record repeats them in its notes
+    o = CL.Outcome(CL.SPECS[0], np.zeros(4), np.ones(4), tuning={"M": {"warnings": w}})
+    assert [n for n in o.record()["notes"] if n.startswith("tuning of M: ")] == [f"tuning of M: {x}" for x in w]
+
+
+def test_auv_tuning_is_budgeted_in_iterations_and_scored_by_the_claims_validity(monkeypatch):
+    from mfacjax.base import Status
+    from mfacjax.studies import tune
+    from mfacjax.studies.claims import auv, fair
+
+    seen = {}
+
+    def fake_fair_gains(sc, ctrl, seeds, **kw):
+        seen.update(kw)
+        return {}, {}
+
+    monkeypatch.setattr(auv, "fair_gains", fake_fair_gains)
+    sc = auv.sharp_scenario()
+    auv.tuned(sc, "cfdl", CL.SeedSets(0, CL.QUICK), True, {})
+    assert seen == {"iterations": CL.QUICK.auv_iterations}
+
+    class Stop(Exception):
+        pass
+
+    def fake_problem(scenario, **kw):
+        seen["ok_status"] = tuple(scenario.tuning.ok_status)
+        raise Stop
+
+    monkeypatch.setattr(tune, "problem", fake_problem)
+    assert int(Status.NOT_COMPLETED) in sc.tuning.ok_status  # the scenario's own tuning counts an unfinished mission valid
+    with pytest.raises(Stop):
+        fair.fair_gains(sc, "cfdl", CL.SeedSets(0, CL.QUICK))
+    assert seen["ok_status"] == CL.VALID_STATUSES == (int(Status.OK),)  # the claims' tuning does not
+    assert CL.core.valid(np.array([0, int(Status.NOT_COMPLETED), int(Status.LEFT_CORRIDOR)])).tolist() == [True, False, False]
+
+
+def test_ieso_with_the_current_redrawn_redraws_it():
+    from mfacjax.studies.claims import auv, learning
+
+    sc = auv.feasible_scenario()
+    _, params, xs = sc.build("ieso_ffdl", steps=20, dtype="float32")
+    params = dict(params, sea=params["sea"]._replace(current_direction=np.float32(1.25)))
+    for keep in (True, False):
+        ctrl, name, k = learning.parse_arm("ieso_ffdl/ieso" + ("" if keep else "+redrawn"))
+        ln = learning.learner_of(name, k, sc, ctrl)
+        p, _ = ln.apply(ln.init(params, xs), params, xs)
+        d = float(p["sea"].current_direction)
+        assert (d == 1.25) if keep else math.isnan(d)  # NaN: the trial draws the direction from its own key
+
+
+def test_training_keys_are_those_of_each_tuning_iteration():
+    from mfacjax.tuning import train_keys
+
+    import jax
+
+    s = CL.SeedSets(3, CL.Sizes(train=4))
+    data = jax.random.key_data
+    assert np.array_equal(data(s.train(2)), data(train_keys(3, 2, 4)))
+    assert not np.array_equal(data(s.train(2)), data(s.train(0)))
+    assert "iteration t" in s.record()["keys"]["train"]
+
+
+def test_quick_help_states_the_quick_sizes():
+    import argparse
+
+    from mfacjax.cli import claims as cli
+
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    text = " ".join(p.format_help().split())
+    q = CL.QUICK
+    assert f"{q.budget_s:g} s and at most {q.budget} iterations each" in text
+    assert f"on the AUV {q.auv_iterations} iteration each" in text

@@ -1,7 +1,8 @@
 """``mfacjax claims``: the paper's claims C1–C6 as experiments with paired effects on held-out
 seeds, 95 % t-intervals and a verdict per claim; ``DIR/claims.{json,npz}``, one figure per claim
 (``DIR/claim_<id>.png``), ``DIR/claims.md`` (the table). ``--table FILE`` prints the table of an
-existing ``claims.json`` instead of running anything."""
+existing ``claims.json`` instead of running anything. Exit status 1 when an experiment raised
+(its claims' verdict ``error``; every file is written first)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,9 @@ from mfacjax.cli import _args as A
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help="small sizes (8 training, 8 validation, 16 held-out seeds, 4 trials; tuning: random search and CMA-ES, "
-                        "5 s and at most 4 iterations each): under 10 minutes on 2 cores")
+                        "on the benchmark 3 s and at most 4 iterations each, on the AUV 1 iteration each: untuned beyond one batch)")
+    p.add_argument("--auv-iterations", type=A.int_at_least(1, "--auv-iterations"), default=None,
+                   help="the AUV tuning budget: exactly this many iterations per method (default 3, --quick 1)")
     p.add_argument("--seeds", type=A.int_at_least(2, "--seeds"), default=None,
                    help="held-out seeds (default 64, --quick 16); training and validation get half as many each (at least 2)")
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="root seed of the three disjoint key sets (default 0)")
@@ -52,12 +55,16 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.seeds is not None:
         half = max(2, args.seeds // 2)
         sizes = dataclasses.replace(sizes, held_out=args.seeds, train=half, validation=half)
+    if args.auv_iterations is not None:
+        sizes = dataclasses.replace(sizes, auv_iterations=args.auv_iterations)
 
     def tick(part, wall):
         print(f"claims: {part} done ({wall:.0f} s)", file=sys.stderr, flush=True)
 
+    auv = f"{sizes.budget_s:g} s and at most {sizes.budget} iterations" if sizes.auv_iterations is None else \
+        f"{sizes.auv_iterations} iterations"
     how = "tuning off" if args.no_tune else \
-        f"tuning {'/'.join(sizes.methods)}, {sizes.budget_s:g} s and at most {sizes.budget} iterations each"
+        f"tuning {'/'.join(sizes.methods)}: benchmark {sizes.budget_s:g} s and at most {sizes.budget} iterations each, AUV {auv} each"
     print(f"claims: {', '.join(parts)}; seeds train {sizes.train}, validation {sizes.validation}, held-out {sizes.held_out}; "
           f"trials {sizes.trials}; {how} ...", file=sys.stderr, flush=True)
     result = run_claims(sizes, seed=args.seed, tune=not args.no_tune, parts=parts, progress=tick)
@@ -68,4 +75,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     atomic_write(out / "claims.md", lambda f: f.write(md + "\n"), binary=False)
     print(f"claims: wrote {', '.join(str(p) for p in paths.values())}, {out / 'claims.md'} ({result.summary['wall_s']:.0f} s)")
     print(markdown_table(result.summary) if args.markdown else result.table())
+    if result.summary["errors"]:
+        print(f"claims: the experiments of {', '.join(result.summary['errors'])} raised (verdict error, notes in claims.json)",
+              file=sys.stderr)
+        return 1
     return 0

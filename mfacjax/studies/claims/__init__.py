@@ -16,7 +16,8 @@ C6          IESO-MFAC is more accurate at sharp corners than CFDL   sharp polygo
 Protocol (:mod:`~mfacjax.studies.claims.core`, :mod:`~mfacjax.studies.claims.fair`): disjoint
 training, validation and held-out keys from one root seed; every compared controller tuned by the
 same budget on the training keys, chosen on the validation keys; effects measured on the held-out
-keys only, every arm on the same keys.
+keys only, every arm on the same keys. An experiment that raises leaves the others standing: its
+claims get the verdict ``"error"`` with the exception recorded (``mfacjax claims`` then exits 1).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 from mfacjax import stats
 from mfacjax._io import command, versions
 from mfacjax.studies.claims import architecture, auv, benchmark, learning, observer
-from mfacjax.studies.claims.core import FULL, QUICK, ClaimSpec, Outcome, SeedSets, Sizes, timed
+from mfacjax.studies.claims.core import FULL, QUICK, VALID_STATUSES, VERDICTS, ClaimSpec, Outcome, SeedSets, Sizes, timed
 from mfacjax.studies.result import StudyResult
 
 #: every claim, in the order of the table
@@ -42,8 +43,8 @@ PARTS = ("c1", "observer", "learning", "architecture", "corners")
 SPECS_OF = {"c1": benchmark.SPECS, "observer": observer.SPECS, "learning": (learning.C3,), "architecture": architecture.SPECS,
             "corners": (auv.C6,)}
 
-__all__ = ["FULL", "PARTS", "QUICK", "SPECS", "ClaimSpec", "Outcome", "SeedSets", "Sizes", "markdown_table", "run_claims",
-           "table"]
+__all__ = ["FULL", "PARTS", "QUICK", "SPECS", "VALID_STATUSES", "VERDICTS", "ClaimSpec", "Outcome", "SeedSets", "Sizes",
+           "markdown_table", "run_claims", "table"]
 
 
 def _lv2() -> Any:
@@ -56,7 +57,8 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
     """Run the experiments of ``parts`` at ``sizes`` and return the ``claims`` study: summary
     ``{"claims": [...], "verdict_rule", "config", "command", "versions", "wall_s"}``, the arrays of
     every figure (``<claim id>/<name>``) and one figure per claim (``claim_<id>.png``). A claim
-    whose part is not run is recorded as not run (verdict *inconclusive*)."""
+    whose part is not run is recorded as not run (verdict *inconclusive*); one whose experiment
+    raised gets the verdict *error* with the exception (``summary["errors"]`` lists them)."""
     for p in parts:
         if p not in PARTS:
             raise ValueError(f"parts must be among {PARTS}, got {p!r}")
@@ -80,21 +82,25 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
                 done[o.spec.id] = o
         except Exception as exc:  # one experiment's error leaves the others' results standing, and is recorded
             for s in SPECS_OF[part]:
-                done[s.id] = Outcome(s, np.zeros(0), None, notes=[f"not run: the experiment raised {type(exc).__name__}: {exc}"])
+                done[s.id] = Outcome.errored(s, exc)
         if progress is not None:
             progress(part, time.perf_counter() - t0)
     outcomes = [done.get(s.id) or Outcome(s, np.zeros(0), None, notes=["not run in this invocation (--only)"]) for s in SPECS]
     records = [o.record() for o in outcomes]
+    errors = [r["id"] for r in records if r["verdict"] == "error"]
     arrays = {f"{o.spec.id}/{k}": np.asarray(v) for o in outcomes for k, v in o.arrays.items()}
     figures = {f"claim_{o.spec.id}.png": (lambda o=o: o.figure(o.arrays)) for o in outcomes if o.figure is not None}
     summary = {
         "claims": records, "verdict_rule": stats.VERDICT_RULE,
         "config": {"sizes": dataclasses.asdict(sizes), "seeds": seeds.record(), "tune": tune, "parts": list(parts),
                    "lv2": None if lv2 is None else lv2.describe(), "dtype": "float32",
-                   "fair_comparison": "each compared controller tuned by the same methods with the same wall-clock budget and iteration cap on the same "
-                                      "training keys, the candidate with the lowest validation cost kept (the stated gains included), "
-                                      "the candidate with the lowest validation cost kept, effects on the held-out keys only"},
-        "command": command(), "versions": versions(), "wall_s": time.perf_counter() - t0,
+                   "valid_statuses": list(VALID_STATUSES),
+                   "fair_comparison": "each compared controller tuned by the same methods with the same budget on the same training keys "
+                                      "(benchmark: the same wall-clock budget and iteration cap per method; AUV: the same number of "
+                                      "iterations per method when sizes.auv_iterations is set), the iterations and seconds each method "
+                                      "spent recorded under tuning; the candidate with the lowest validation cost kept (the stated gains "
+                                      "included); effects on the held-out keys only"},
+        "errors": errors, "command": command(), "versions": versions(), "wall_s": time.perf_counter() - t0,
     }
     return StudyResult("claims", summary, arrays, figures, table_fn=table)
 
@@ -130,5 +136,5 @@ def table(summary: dict[str, Any]) -> str:
     head = [HEAD[i] for i in keep]
     w = [max(len(x) for x in col) for col in zip(head, *body)]
     fmt = lambda r: "  ".join(x.ljust(n) for x, n in zip(r, w)).rstrip()  # noqa: E731
-    notes = [f"  {c['id']}: {n}" for c in summary["claims"] for n in c.get("notes", ()) if n.startswith("not run")]
+    notes = [f"  {c['id']}: {n}" for c in summary["claims"] for n in c.get("notes", ()) if n.startswith(("not run", "error"))]
     return "\n".join([fmt(head), *map(fmt, body), f"rule: {summary['verdict_rule']}", *notes])

@@ -18,7 +18,7 @@ import numpy as np
 from mfacjax import scenarios
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt, run_trials
-from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets
+from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
 from mfacjax.studies.claims.fair import apply_gains, fair_gains
 from mfacjax.studies.settings import set_value
 
@@ -56,19 +56,21 @@ def mission(sc: Scenario, ctrl: str, keys: Any, *, gains: dict[str, Any] | None 
 
 def tuned(sc: Scenario, ctrl: str, seeds: SeedSets, tune: bool, cache: dict) -> tuple[dict[str, Any], dict[str, Any]]:
     """The fairly tuned gains of ``ctrl`` on ``sc`` (once per scenario and controller: ``cache``),
-    or the stated gains when ``tune`` is off."""
+    budgeted in ``seeds.sizes.auv_iterations`` iterations per method when set, or the stated gains
+    when ``tune`` is off."""
     if not tune:
         return {}, {"chosen": "stated", "rule": "tuning off (--no-tune): the controller's stated gains"}
     key = (sc.name, sc.describe().get("path_length_m"), ctrl)
     if key not in cache:
-        cache[key] = fair_gains(sc, ctrl, seeds)
+        cache[key] = fair_gains(sc, ctrl, seeds, iterations=seeds.sizes.auv_iterations)
     return cache[key]
 
 
 def metric_of(tr: Any, sc: Scenario, key: str, trial: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """``(values, valid)`` of the scenario metric ``key`` in trial ``trial`` (scaled to its unit)."""
+    """``(values, valid)`` of the scenario metric ``key`` in trial ``trial`` (scaled to its unit;
+    valid: the claims' rule, :func:`~mfacjax.studies.claims.core.valid`)."""
     m = sc.metric(key)
-    return np.asarray(tr.metrics[m.source][:, trial], float) * m.scale, np.asarray(tr.status[:, trial]) == 0
+    return np.asarray(tr.metrics[m.source][:, trial], float) * m.scale, valid(tr.status[:, trial])
 
 
 # ----------------------------------------------------------------------------- C6: sharp corners

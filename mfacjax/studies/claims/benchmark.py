@@ -17,7 +17,7 @@ import numpy as np
 
 from mfacjax import scenarios
 from mfacjax.sim import SaveAt
-from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets
+from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
 from mfacjax.studies.claims.fair import apply_gains, fair_gains
 
 EXPERIMENT = "C1 benchmark: scenario 2 noise + sine disturbance, plants spread per seed, each scheme tuned by the same budget"
@@ -58,7 +58,7 @@ def run(seeds: SeedSets, *, tune: bool = True) -> list[Outcome]:
         p = apply_gains(prob.params, gains)
         r = _held_out_run(prob, p, held)
         arrays[f"rmse_{name}"] = np.asarray(r.metrics["rmse"], float)
-        arrays[f"valid_{name}"] = np.asarray(r.status) == 0
+        arrays[f"valid_{name}"] = valid(r.status)
         arrays[f"abs_e_{name}"] = np.abs(np.asarray(prob.xs.y_ref_next)[None, :] - np.asarray(r.trajectory))
     arms = {n: {"label": sc.labels[n], "failed": int(np.sum(~arrays[f"valid_{n}"])),
                 "rmse_mean": float(np.nanmean(arrays[f"rmse_{n}"]))} for n in SCHEMES}

@@ -1,16 +1,24 @@
-"""What every claim experiment shares: the seed sets, the sizes, the claim record and the fair
-tuning step.
+"""What every claim experiment shares: the seed sets, the sizes, the rule of a valid run, the
+claim record and the fair tuning step.
 
 Seed sets (one root ``seed``; disjoint by construction, every key a different ``fold_in`` path):
 
-* training   ``fold_in(fold_in(fold_in(key(seed), 0), 0), i)`` — the tuner's fixed training keys
-  (:func:`mfacjax.tuning.train_keys` of step 0);
+* training   ``fold_in(fold_in(fold_in(key(seed), 0), t), i)`` — the tuner's keys of iteration
+  ``t`` (``mfacjax.tuning.train_keys(seed, t, B)``: fresh keys every iteration, the same
+  sequence for every method);
 * validation ``fold_in(fold_in(key(seed), 3), i)`` (:func:`mfacjax.tuning.heldout_keys`, set 3);
 * held-out   ``fold_in(fold_in(key(seed), 4), i)`` (set 4), the only keys any effect is measured on.
 
 Every compared run of a claim uses the same held-out keys (common random numbers): run ``i`` of
 each arm sees the same current direction, waves and noise, and the effect is the mean of the
 per-key paired differences (:mod:`mfacjax.stats`).
+
+Valid run (:data:`VALID_STATUSES`, :func:`valid`): a run counts only when it ended with status
+``OK`` — on the AUV, the mission completed without leaving the corridor or the depth band; every
+other status (``NOT_COMPLETED`` included: a mission not finished within the horizon has not seen
+every turn and corner the metrics sum over) is a failed run, dropped from the pairs and counted
+per arm. The tuning step of the claims scores its training and validation seeds by the same
+rule (:func:`mfacjax.studies.claims.fair.fair_gains`).
 """
 
 from __future__ import annotations
@@ -25,12 +33,30 @@ import numpy as np
 
 from mfacjax import stats
 from mfacjax._validate import check_int
+from mfacjax.base import Status
+
+#: the statuses of a valid run (module docstring): completed missions only
+VALID_STATUSES: tuple[int, ...] = (int(Status.OK),)
+#: the verdicts of a claim record: :data:`mfacjax.stats.VERDICTS` and ``"error"`` (its experiment raised)
+VERDICTS: tuple[str, ...] = (*stats.VERDICTS, "error")
+
+
+def valid(status: Any) -> np.ndarray:
+    """``status`` (any shape, int codes of :class:`mfacjax.base.Status`) → bool: the run is valid."""
+    return np.isin(np.asarray(status), VALID_STATUSES)
 
 
 @dataclasses.dataclass(frozen=True)
 class Sizes:
-    """Seeds per set, trials of the learning experiment and the tuning budget (candidates, each one
-    forward Monte Carlo rollout of the training seeds) of a claims run."""
+    """Seeds per set, trials of the learning experiment and the tuning budget of a claims run.
+
+    The benchmark's tuning (C1) is budgeted in wall-clock: ``budget_s`` per method and at most
+    ``budget`` iterations. The AUV's (C2–C6) in iterations when ``auv_iterations`` is set: every
+    method runs exactly that many (one Lv.2 iteration of a black-box method is one batch of its
+    population on the training seeds over the whole mission, tens of seconds; a wall-clock budget of
+    a few seconds would let every method run one batch and overrun it); ``None``: as the
+    benchmark. :func:`mfacjax.studies.claims.fair.fair_gains` records per method the iterations
+    and seconds actually spent."""
 
     train: int = 32
     validation: int = 32
@@ -38,6 +64,7 @@ class Sizes:
     trials: int = 10
     budget: int = 32              # at most this many iterations per tuning method
     budget_s: float = 30.0        # wall-clock seconds per tuning method (after compilation)
+    auv_iterations: int | None = None  # the AUV tuning budget: exactly this many iterations per method (None: as above)
     methods: tuple[str, ...] = ("gradient", "random", "cmaes")
     #: steps of the tuning rollouts and of the validation choice (None: the scenario's tuning horizon, on Lv.2 the
     #: whole mission, so that the chosen gains are validated on the mission they are compared on)
@@ -50,17 +77,21 @@ class Sizes:
     def __post_init__(self) -> None:
         for f in ("train", "validation", "held_out", "trials", "budget"):
             check_int(f, getattr(self, f), 1 if f != "held_out" else 2)
+        if self.auv_iterations is not None:
+            check_int("auv_iterations", self.auv_iterations, 1)
         if not (self.budget_s > 0):
             raise ValueError(f"budget_s must be > 0, got {self.budget_s!r}")
 
 
 #: ``mfacjax claims --quick``
-QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=3.0, methods=("random", "cmaes"),
+#: (the AUV arms tuned by one batch per method: "untuned beyond one batch", said in every such claim's notes)
+QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=3.0, auv_iterations=1, methods=("random", "cmaes"),
               learning_arms=("ieso_ffdl/ieso", "ieso_ffdl/ilc", "pid/ilc"))
 #: ``mfacjax claims``: the minimum seed counts of a fair comparison (32 training per iteration, 32 validation, 64
-#: held-out), 10 trials; tuning by random search and CMA-ES, 10 s each (the gradient method is left out of the
-#: default run to bound its wall time; ``Sizes(methods=...)`` adds it)
-FULL = Sizes(budget_s=10.0, methods=("random", "cmaes"),
+#: held-out), 10 trials; tuning by random search and CMA-ES: on the benchmark 10 s and at most 32 iterations each,
+#: on the AUV 3 iterations each (the gradient method is left out of the default run to bound its wall time;
+#: ``Sizes(methods=...)`` adds it)
+FULL = Sizes(budget_s=10.0, auv_iterations=3, methods=("random", "cmaes"),
              learning_arms=("ieso_ffdl/ieso", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "pid/ilc"))
 
 
@@ -71,10 +102,11 @@ class SeedSets:
     seed: int
     sizes: Sizes
 
-    def train(self) -> jax.Array:
+    def train(self, t: int = 0) -> jax.Array:
+        """The training keys of tuning iteration ``t`` (those the tuner draws for it)."""
         from mfacjax.tuning import train_keys
 
-        return train_keys(self.seed, 0, self.sizes.train, fresh=False)
+        return train_keys(self.seed, t, self.sizes.train)
 
     def validation(self) -> jax.Array:
         from mfacjax.tuning import heldout_keys
@@ -89,7 +121,7 @@ class SeedSets:
     def record(self) -> dict[str, Any]:
         s = self.sizes
         return {"seed": self.seed, "train": s.train, "validation": s.validation, "held_out": s.held_out,
-                "keys": {"train": "fold_in(fold_in(fold_in(key(seed),0),0),i) (the tuner's training keys of step 0)",
+                "keys": {"train": "fold_in(fold_in(fold_in(key(seed),0),t),i) (the tuner's training keys of iteration t)",
                          "validation": "fold_in(fold_in(key(seed),3),i)", "held_out": "fold_in(fold_in(key(seed),4),i)"},
                 "pairing": "every arm of a claim runs on the same held-out keys (common random numbers)"}
 
@@ -128,18 +160,30 @@ class Outcome:
     arrays: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     figure: Callable[[dict[str, np.ndarray]], Any] | None = None
     wall_s: float = 0.0
+    #: the exception of an experiment that raised (``"TypeName: message"``): verdict ``"error"``
+    error: str | None = None
+
+    @classmethod
+    def errored(cls, spec: ClaimSpec, exc: BaseException) -> Outcome:
+        """The record of a claim whose experiment raised ``exc``: no effect, verdict ``"error"``."""
+        return cls(spec, np.zeros(0), None, error=f"{type(exc).__name__}: {exc}")
 
     def effect(self) -> stats.PairedEffect:
         b = np.zeros_like(np.asarray(self.a, float)) if self.b is None else self.b
         return stats.paired_effect(self.a, b, self.valid_a, self.valid_b)
 
     def record(self) -> dict[str, Any]:
+        """The claim's entry of ``claims.json``; the tuning step's warnings of every arm (an overrun
+        wall-clock budget, an arm untuned beyond one batch) are repeated in its notes."""
         e = self.effect()
         s = self.spec
+        verdict = "error" if self.error is not None else stats.verdict(e.ci, s.direction)
+        notes = ([f"error: the experiment raised {self.error}"] if self.error is not None else []) + list(self.notes)
+        notes += [f"tuning of {arm}: {w}" for arm, t in self.tuning.items() for w in t.get("warnings", ())]
         return {"id": s.id, "statement": s.statement, "experiment": s.experiment, "metric": s.metric,
                 "claimed_sign": s.direction, "effect": e.effect, "ci95": [e.lo, e.hi], "n_seeds": e.n,
-                "seeds_dropped": e.dropped, "verdict": stats.verdict(e.ci, s.direction), "arms": self.arms,
-                "tuning": self.tuning, "notes": list(self.notes), "wall_s": self.wall_s}
+                "seeds_dropped": e.dropped, "verdict": verdict, "error": self.error, "arms": self.arms,
+                "tuning": self.tuning, "notes": notes, "wall_s": self.wall_s}
 
 
 def timed(fn: Callable[..., list[Outcome]], *args: Any, **kw: Any) -> list[Outcome]:

@@ -3,50 +3,144 @@ on the same training keys, the candidate is chosen on the validation keys, and o
 held-out keys measure an effect (:mod:`mfacjax.studies.claims.core`).
 
 The tuning problem is the scenario's own (:func:`mfacjax.studies.tune.problem`: its objective,
-failed-seed penalty, per-seed plant spread and tuning horizon), the gains its default paths for
-that controller (:func:`mfacjax.studies.tune.default_paths`), the methods those of
-:mod:`mfacjax.tuning.search` (gradient, random search, CMA-ES), each with the same wall-clock
-budget and at most the same number of iterations, on the same per-iteration training keys
-(common random numbers). Candidates: the stated gains and each method's choice; the one with the
-lowest validation cost is kept (the stated gains when no method beats them).
+failed-seed penalty, per-seed plant spread and tuning horizon) with the claims' rule of a valid
+run (:data:`~mfacjax.studies.claims.core.VALID_STATUSES`: a seed whose mission did not complete
+pays the failed-seed penalty), the gains its default paths for that controller
+(:func:`mfacjax.studies.tune.default_paths`), the methods those of :mod:`mfacjax.tuning.search`
+(gradient, random search, CMA-ES) on the same per-iteration training keys (common random
+numbers). The budget (:func:`search_configs`), the same for every method:
+
+* **wall-clock** (the benchmark): ``budget_s`` seconds per method and at most ``budget``
+  iterations;
+* **iterations** (the AUV, ``Sizes.auv_iterations``): exactly that many iterations per method,
+  the wall-clock not limiting.
+
+An iteration is a gradient step or a batch of the population (random search, CMA-ES: the same
+population, so the same rollouts); the gradient's restarts share its cap (``max_iters`` of the
+tuner is per gradient segment: each gets ``⌊N / segments⌋``, so its total is at most ``N``).
+What each method actually spent — iterations, seconds, rollouts — is recorded with the flags
+``budget_overrun`` (wall-clock budget: ``wall_s`` > 1.5 × ``budget_s``) and
+``untuned_beyond_one_batch`` (at most one iteration); both, and an arm whose every method ran at
+most one iteration, are repeated as warnings in the claim's notes.
+
+Candidates: the stated gains and each method's choice; the one with the lowest validation cost is
+kept (the stated gains when no method beats them).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
-from mfacjax import tuning
-from mfacjax.studies.claims.core import SeedSets
+from mfacjax import scenarios, tuning
+from mfacjax.studies.claims.core import VALID_STATUSES, SeedSets, Sizes
 from mfacjax.studies.settings import Overrides
+
+#: a wall-clock budget that never binds: the budget in iterations decides (``Sizes.auv_iterations``)
+UNLIMITED_S = 1e9
+#: ``wall_s`` above this multiple of ``budget_s`` is flagged ``budget_overrun``
+OVERRUN = 1.5
+#: the gradient's restarts (each a segment of its iteration cap)
+RESTARTS = 4
+
+
+def search_configs(sizes: Sizes, seed: int, methods: tuple[str, ...], *, iterations: int | None = None,
+                   horizons: int = 1) -> tuple[Any, dict[str, Any]]:
+    """``(base, per_method)``: the :class:`~mfacjax.tuning.search.SearchConfig` of the black-box
+    methods and that of each of ``methods``, budgeted in ``iterations`` (each method exactly that
+    many) when given, else in ``sizes.budget_s`` seconds and at most ``sizes.budget`` iterations.
+    ``horizons``: the gradient's curriculum stages (its segments, restarts + horizons − 1, share
+    its iterations: ``max_iters`` of the tuner is per segment)."""
+    from mfacjax.tuning import search as S
+
+    total = sizes.budget if iterations is None else iterations
+    restarts = min(RESTARTS, total)
+    base = S.SearchConfig(budget_s=sizes.budget_s if iterations is None else UNLIMITED_S, seeds=sizes.train,
+                          validation_seeds=sizes.validation, seed=seed, max_iters=total, restarts=restarts)
+    grad = dataclasses.replace(base, max_iters=max(1, total // (restarts + horizons - 1)))
+    return base, {m: grad if m == "gradient" else base for m in methods}
+
+
+def iteration_cap(method: str, cfg: Any, horizons: int = 1) -> int:
+    """The most iterations ``method`` can run under ``cfg`` (the gradient: its cap per segment × segments)."""
+    return cfg.max_iters * (cfg.restarts + horizons - 1) if method == "gradient" else cfg.max_iters
+
+
+def method_row(method: str, r: Any, cfg: Any, *, iterations: int | None, cap: int) -> dict[str, Any]:
+    """The record of one method's run ``r`` (:class:`~mfacjax.tuning.search.MethodResult`) under
+    ``cfg``: what it spent and the flags of the module docstring."""
+    row = {"gains": r.gains, "validation_cost": float(r.validation_cost), "iterations": int(r.iterations), "iteration_cap": cap,
+           "rollouts": int(r.rollouts), "wall_s": float(r.wall_s), "compile_s": float(r.compile_s), "stopped": r.stopped,
+           "untuned_beyond_one_batch": r.iterations <= 1}
+    if iterations is None:
+        row.update(budget_s=cfg.budget_s, budget_overrun=bool(r.wall_s > OVERRUN * cfg.budget_s))
+    else:
+        row.update(budget_iterations=iterations, budget_overrun=False)
+    return row
+
+
+def warnings_of(rows: dict[str, dict[str, Any]]) -> list[str]:
+    """What a claim must say of its tuning step (``rows``: method → :func:`method_row`)."""
+    out = []
+    for m, r in rows.items():
+        if r.get("budget_overrun"):
+            out.append(f"{m} overran its wall-clock budget: {r['wall_s']:.1f} s for {r['budget_s']:g} s "
+                       f"({r['iterations']} iterations)")
+    ran = {m: r for m, r in rows.items() if "iterations" in r}
+    if ran and all(r["untuned_beyond_one_batch"] for r in ran.values()):
+        spent = ", ".join(f"{m} {r['iterations']}" for m, r in ran.items())
+        out.append(f"untuned beyond one batch: every method ran at most one iteration ({spent})")
+    else:
+        out += [f"{m} untuned beyond one batch ({r['iterations']} iteration)" for m, r in ran.items() if r["untuned_beyond_one_batch"]]
+    return out
+
+
+def with_claims_validity(scenario: Any) -> Any:
+    """``scenario`` (a name or :class:`~mfacjax.scenarios.Scenario`) with its tuning's valid
+    statuses set to the claims' rule (:data:`~mfacjax.studies.claims.core.VALID_STATUSES`)."""
+    sc = scenarios.get(scenario)
+    if sc.tuning is None or tuple(sc.tuning.ok_status) == VALID_STATUSES:
+        return sc
+    return dataclasses.replace(sc, tuning=dataclasses.replace(sc.tuning, ok_status=VALID_STATUSES))
 
 
 def fair_gains(scenario: Any, controller: str, seeds: SeedSets, *, paths: tuple[str, ...] | None = None,
-               horizon: int | None = None, overrides: Overrides = Overrides()) -> tuple[dict[str, Any], dict[str, Any]]:
+               horizon: int | None = None, iterations: int | None = None,
+               overrides: Overrides = Overrides()) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(gains, record)``: the gains (dotted path → value) chosen for ``controller`` of
-    ``scenario`` by the protocol above, and the record of every candidate's validation cost."""
+    ``scenario`` by the protocol above (``iterations``: the budget in iterations per method, else
+    the wall-clock budget of ``seeds.sizes``), and the record of every candidate's validation cost
+    and of what each method spent."""
     from mfacjax.studies.tune import default_paths, engine, problem
     from mfacjax.tuning import search as S
 
     t0 = time.perf_counter()
     sz = seeds.sizes
     h = horizon if horizon is not None else sz.tune_horizon
-    prob = problem(scenario, controller=controller, horizon=h, overrides=overrides)
+    prob = problem(with_claims_validity(scenario), controller=controller, horizon=h, overrides=overrides)
     paths = tuple(paths or default_paths(prob))
-    cfg = S.SearchConfig(budget_s=sz.budget_s, seeds=sz.train, validation_seeds=sz.validation, seed=seeds.seed,
-                         max_iters=sz.budget, restarts=min(4, sz.budget))
-    eng = engine(prob, paths, cfg)
+    base, _ = search_configs(sz, seeds.seed, sz.methods, iterations=iterations)
+    eng = engine(prob, paths, base)
+    nh = len(eng.horizons())
+    _, cfgs = search_configs(sz, seeds.seed, sz.methods, iterations=iterations, horizons=nh)
     val, _ = eng.validator()
     rows: dict[str, dict[str, Any]] = {"stated": {"gains": eng.gains_of(eng.z0), "validation_cost": float(val(eng.z0[None, :])[0])}}
-    for m, r in S.run_methods(eng, sz.methods).items():
-        rows[m] = {"gains": r.gains, "validation_cost": float(r.validation_cost), "iterations": r.iterations,
-                   "rollouts": r.rollouts, "wall_s": r.wall_s, "compile_s": r.compile_s, "stopped": r.stopped}
+    for m in sz.methods:
+        # the methods share the engine's compiled evaluations; only the iteration cap differs (the gradient's per segment)
+        eng.config = cfgs[m]
+        r = S.run_methods(eng, (m,))[m]
+        rows[m] = method_row(m, r, cfgs[m], iterations=iterations, cap=iteration_cap(m, cfgs[m], nh))
     best = min(rows, key=lambda m: rows[m]["validation_cost"])
+    budget = ({"kind": "iterations", "iterations_per_method": iterations} if iterations is not None else
+              {"kind": "wall_clock", "budget_s_per_method": sz.budget_s, "max_iterations_per_method": sz.budget})
     record = {"controller": controller, "scenario": prob.name, "paths": list(paths), "methods": list(sz.methods),
-              "budget_s_per_method": sz.budget_s, "max_iterations_per_method": sz.budget, "train_seeds_per_iteration": sz.train,
-              "validation_seeds": sz.validation, "horizon_steps": prob.steps, "objective": dict(prob.description["objective_terms"]),
-              "candidates": rows, "chosen": best, "rule": "the candidate with the lowest validation cost (the stated gains included)",
-              "wall_s": time.perf_counter() - t0}
+              "budget": budget, "train_seeds_per_iteration": sz.train, "validation_seeds": sz.validation,
+              "horizon_steps": prob.steps, "objective": dict(prob.description["objective_terms"]),
+              "valid_statuses": list(VALID_STATUSES), "candidates": rows, "chosen": best,
+              "rule": "the candidate with the lowest validation cost (the stated gains included)",
+              "untuned_beyond_one_batch": all(rows[m]["untuned_beyond_one_batch"] for m in sz.methods),
+              "warnings": warnings_of({m: rows[m] for m in sz.methods}), "wall_s": time.perf_counter() - t0}
     return rows[best]["gains"], record
 
 

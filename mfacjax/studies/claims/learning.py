@@ -11,12 +11,16 @@ and the trials to 90 % of its converged error are recorded.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
+import jax.numpy as jnp
 import numpy as np
 
 from mfacjax import stats
 from mfacjax.scenarios import Scenario
 from mfacjax.studies.claims.auv import metric_of, mission, tuned
-from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets
+from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
 
 EXPERIMENT = "E-A learning: Lv.2 mission repeated J trials per key, current direction kept per key, waves and noise new"
 C3 = ClaimSpec("C3", "IESO-MFAC learns from repeated iterations (the tracking error falls over the trials)", EXPERIMENT,
@@ -34,11 +38,39 @@ def parse_arm(arm: str) -> tuple[str, str, bool]:
     return ctrl, learning, extra != "redrawn"
 
 
-def _learner(name: str, keep_current: bool, sc: Scenario, ctrl: str):
+@dataclasses.dataclass(frozen=True)
+class Redrawn:
+    """The learner ``inner`` with the current redrawn every trial: each trial's sea gets a NaN
+    current direction, which the autopilot draws from that trial's key. For a learner that keeps
+    the current itself and has no ``keep_current`` of its own (the IESO's, ``ieso``)."""
+
+    inner: Any
+
+    def init(self, params: dict, xs: Any) -> Any:
+        return self.inner.init(params, xs)
+
+    def apply(self, state: Any, params: dict, xs: Any) -> tuple[dict, Any]:
+        params, xs = self.inner.apply(state, params, xs)
+        sea = params["sea"]
+        return dict(params, sea=sea._replace(current_direction=jnp.full_like(sea.current_direction, jnp.nan))), xs
+
+    def save(self, out: Any) -> Any:
+        return self.inner.save(out)
+
+    def update(self, state: Any, params: dict, recorded: Any) -> Any:
+        return self.inner.update(state, params, recorded)
+
+
+def learner_of(name: str, keep_current: bool, sc: Scenario, ctrl: str) -> Any:
+    """The learner ``name`` of :func:`mfacjax.learning.learner` for ``ctrl`` of ``sc``, the current
+    kept over the trials or redrawn every trial (``keep_current`` false)."""
     from mfacjax.learning import learner
 
     loop, _, _ = sc.build(ctrl, steps=sc.steps, dtype="float32")
-    return learner(name, loop) if name == "ieso" else learner(name, loop, keep_current=keep_current)
+    if name == "ieso":  # the loop's own learner keeps the current and takes no keep_current
+        own = learner(name, loop)
+        return own if keep_current else Redrawn(own)
+    return learner(name, loop, keep_current=keep_current)
 
 
 def trials_to_90(curve: np.ndarray) -> int | None:
@@ -63,9 +95,9 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
         ctrl, learning, keep = parse_arm(arm)
         gains, trec = tuned(sc, ctrl, seeds, tune, cache)
         tuning[ctrl] = trec
-        tr = mission(sc, ctrl, held, gains=gains, trials=J, learner=_learner(learning, keep, sc, ctrl))
+        tr = mission(sc, ctrl, held, gains=gains, trials=J, learner=learner_of(learning, keep, sc, ctrl))
         per = np.stack([metric_of(tr, sc, METRIC, j)[0] for j in range(J)], axis=1)  # (B, J)
-        ok = np.all(np.asarray(tr.status) == 0, axis=1)
+        ok = np.all(valid(tr.status), axis=1)
         arrays[f"per_trial_{arm}"], arrays[f"valid_{arm}"] = per, ok
         curve = [stats.t_interval(per[ok, j]) for j in range(J)]
         mean = np.array([c[0] for c in curve])

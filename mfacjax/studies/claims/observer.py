@@ -30,7 +30,7 @@ from mfacjax import stats
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt
 from mfacjax.studies.claims.auv import metric_of, missing, mission, tuned
-from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets
+from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
 
 EXPERIMENT = "E-B observer: architecture S on the feasible path, 3-degree rudder bias and a repeatable yaw moment N_d(s)"
 C2A = ClaimSpec("C2a", "The IESO estimates the disturbance (its estimate follows the true data-model residual)", EXPERIMENT,
@@ -87,13 +87,11 @@ def disturbed(sc: Scenario, kappa: float):
 
 
 def correlation(f_hat: np.ndarray, r: np.ndarray, use: np.ndarray) -> np.ndarray:
-    """Per run, the Pearson correlation of ``f_hat`` and ``r`` over the samples ``use`` (B, K)."""
-    out = np.full(f_hat.shape[0], np.nan)
-    for i in range(f_hat.shape[0]):
-        a, b = f_hat[i, use[i]], r[i, use[i]]
-        if a.size > 2 and np.std(a) > 0 and np.std(b) > 0:
-            out[i] = float(np.corrcoef(a, b)[0, 1])
-    return out
+    """Per run, the Pearson correlation of ``f_hat`` and ``r`` over the samples ``use`` (B, K)
+    (:func:`mfacjax.metrics.observer_score`; NaN where a signal is constant over them)."""
+    from mfacjax.metrics import observer_score
+
+    return np.asarray(observer_score(f_hat, r, use)["corr"], float)
 
 
 def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
@@ -114,7 +112,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     for kappa in KAPPAS:  # the claim: both arms with the row's stated gains (the estimate is the only difference)
         tr = mission(sc, CONTROLLER, held, edit=disturbed(sc, kappa), save=SaveAt(fn=record))
         traj = {k: np.asarray(v) for k, v in tr.last.trajectory.items()}
-        ok = np.asarray(tr.status[:, 0]) == 0
+        ok = valid(tr.status[:, 0])
         tag = f"kappa{kappa:g}"
         hd, _ = metric_of(tr, sc, "heading_rmse_deg")
         xt, _ = metric_of(tr, sc, "cross_track_rmse_m")
