@@ -174,6 +174,7 @@ def test_what_each_method_spent_is_recorded_with_its_flags():
     # the claim's record repeats them in its notes
     o = CL.Outcome(CL.SPECS[0], np.zeros(4), np.ones(4), tuning={"M": {"warnings": w}})
     assert [n for n in o.record()["notes"] if n.startswith("tuning of M: ")] == [f"tuning of M: {x}" for x in w]
+    assert f"C1a: tuning of M: {w[0]}" in CL.table({"claims": [o.record()], "verdict_rule": "r"})  # and the printed table
 
 
 def test_auv_tuning_is_budgeted_in_iterations_and_scored_by_the_claims_validity(monkeypatch):

@@ -130,11 +130,13 @@ def markdown_table(summary: dict[str, Any]) -> str:
 
 
 def table(summary: dict[str, Any]) -> str:
-    """The claims table as aligned text (statement and metric left out: see ``claims.json``)."""
+    """The claims table as aligned text (statement and metric left out: see ``claims.json``),
+    then the notes of claims not run, raised and of their tuning step's warnings."""
     keep = (0, 3, 4, 5, 6)
     body = [[r[i] for i in keep] for r in rows(summary)]
     head = [HEAD[i] for i in keep]
     w = [max(len(x) for x in col) for col in zip(head, *body)]
     fmt = lambda r: "  ".join(x.ljust(n) for x, n in zip(r, w)).rstrip()  # noqa: E731
-    notes = [f"  {c['id']}: {n}" for c in summary["claims"] for n in c.get("notes", ()) if n.startswith(("not run", "error"))]
+    notes = [f"  {c['id']}: {n}" for c in summary["claims"] for n in c.get("notes", ())
+             if n.startswith(("not run", "error", "tuning of"))]
     return "\n".join([fmt(head), *map(fmt, body), f"rule: {summary['verdict_rule']}", *notes])
