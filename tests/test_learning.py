@@ -6,6 +6,7 @@ design refused before it runs) in the slow set."""
 from __future__ import annotations
 
 import math
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -14,7 +15,8 @@ import pytest
 
 from mfacjax.learning import GuidanceILC, MFAILC, learner, signed_cross_track
 from mfacjax.learning import align
-from mfacjax.learning.ilc import ChannelDesign, arx, arx_response, design, frequencies, learning_plant, margin
+from mfacjax.learning.ilc import (ChannelDesign, Design, arx, arx_response, design, frequencies, learning_plant, margin,
+                                  robust_margin)
 
 F32 = jnp.float32
 
@@ -80,10 +82,31 @@ def test_design_rule_passes_the_check_and_a_mismatched_design_fails_it():
     P, w = _plant(q)
     assert abs(float(jnp.abs(P[0])) - 25.0) < 0.1  # |P| → Δ_h at low frequency: the guidance closes the loop
     d = design(P, w, q, alpha=0.5)
-    assert bool(d.ok) and float(d.margin) < 1.0 and float(d.gain) == pytest.approx(0.5 / float(d.dc_gain), rel=1e-5)
+    assert bool(d.ok) and float(d.robust) < 1.0 and float(d.gain) == pytest.approx(0.5 / float(d.dc_gain), rel=1e-5)
+    assert float(d.margin) <= float(d.robust)  # the nominal margin is the δ = 0 case
+    assert float(w[-1]) == pytest.approx(math.pi, rel=1e-6)  # the supremum is over [ω_0, π], not Q's band
     # too large a gain (α = 2.5 at DC) and no lead against a lag: both refused
     assert float(margin(P, w, q, 0, 0.1)) > 1.0
     assert not bool(design(P, w, q, alpha=0.5, lead=0, gain=0.1).ok)
+
+
+def test_the_check_asks_for_a_robustness_margin():
+    """m_δ adds δ L|P| under |Q|: L|P(ω_0)| = 1.7 passes the nominal criterion (|1 − 1.7| = 0.7 at
+    DC) but not for a plant 20 % off (0.7 + 0.2 · 1.7 > 1): refused."""
+    q = 51
+    P, w = _plant(q)
+    d = design(P, w, q, alpha=0.5)
+    assert float(robust_margin(P, w, q, d.lead, d.gain, 0.0)) == pytest.approx(float(d.margin), rel=1e-6)
+    hi = design(P, w, q, alpha=0.5, lead=int(d.lead), gain=1.7 / float(d.dc_gain))
+    assert float(hi.margin) < 1.0 < float(hi.robust) and not bool(hi.ok), hi
+    assert bool(design(P, w, q, alpha=0.5, lead=int(d.lead), gain=1.7 / float(d.dc_gain), delta=0.1).ok)
+
+
+def test_a_gain_zero_design_is_not_ok():
+    q = 51
+    P, w = _plant(q)
+    d = design(P, w, q, alpha=0.5, gain=0.0)
+    assert float(d.margin) < 1.0 and not bool(d.ok)
 
 
 def _lifted(K, ell_true=40):
@@ -106,11 +129,15 @@ def _run_lifted(learn, K=1200, trials=8):
     return np.array(rms)
 
 
-def test_ilc_law_converges_with_a_matched_design_and_diverges_without():
-    from mfacjax.learning.ilc import Design
+def _design(lead, gain, ok=True):
+    one = jnp.asarray(1.0)
+    return Design(jnp.int32(lead), jnp.asarray(gain), jnp.asarray(0.5), jnp.asarray(0.5), jnp.asarray(25.0), one, one,
+                  jnp.asarray(ok))
 
+
+def test_ilc_law_converges_with_a_matched_design_and_diverges_without():
     il = GuidanceILC()
-    d_ok = Design(jnp.int32(100), jnp.asarray(0.02), jnp.asarray(0.5), jnp.asarray(25.0), jnp.asarray(True))
+    d_ok = _design(100, 0.02)
     r = _run_lifted(lambda psi, e: il.learn(psi, e, d_ok, 51, -1.0))
     assert np.all(np.diff(r) <= 0) and r[-1] < 0.3 * r[0], r
     d_bad = d_ok._replace(lead=jnp.int32(0), gain=jnp.asarray(0.2))
@@ -125,11 +152,9 @@ def test_ilc_law_converges_with_a_matched_design_and_diverges_without():
 def test_gain_schedule_does_not_accumulate_a_non_repeatable_error():
     """Errors that are new every trial (no repeatable part): the constant gain accumulates them
     (RMS ≈ √(1 + α/(2 − α)) of not learning), the 1/j schedule averages them (≈ √(1 + 1/j))."""
-    from mfacjax.learning.ilc import Design
-
     K, trials = 1200, 20
     h = _lifted(K, ell_true=0)
-    d = Design(jnp.int32(0), jnp.asarray(0.9 / 25.0), jnp.asarray(0.5), jnp.asarray(25.0), jnp.asarray(True))
+    d = _design(0, 0.9 / 25.0)
     rng = np.random.default_rng(1)
     noise = [np.convolve(rng.normal(size=K), np.ones(200) / 200, mode="same") for _ in range(trials)]
     il = GuidanceILC()
@@ -159,6 +184,165 @@ def test_learner_names_and_options():
         ChannelDesign(alpha=0.0)
     with pytest.raises(ValueError, match="odd"):
         ChannelDesign(q=50)
+
+
+# ----------------------------------------------------------------------------- the learners on a synthetic path
+class _Guidance(NamedTuple):
+    path: Any
+    lookahead: Any
+    lookahead_v: Any
+
+
+class _Sea(NamedTuple):
+    current_direction: Any
+
+
+class _Xs(NamedTuple):
+    k: Any
+    f_ff_heading: Any
+    psi_ff: Any
+    theta_ff: Any
+
+
+_U, _T, _DELTA, _K = 1.5, 0.1, 25.0, 1200
+
+
+def _synthetic():
+    """A straight path due north (east = starboard = e_y), float32 params, and trial 1: the heading
+    reference a smooth random excitation, the course its first-order lag (pole 0.9), the position
+    integrated from the course: the data the ILC identifies its model from. Returns
+    ``(params, xs, e_1 (K,) numpy, trial-1 Recorded)``."""
+    from mfacjax.learning.base import Recorded
+
+    K = _K
+    params = {"sample_time": jnp.asarray(_T, F32),
+              "guidance": _Guidance(jnp.asarray([[0.0, 0.0, 0.0], [2 * _U * _T * K, 0.0, 0.0]], F32), jnp.asarray(_DELTA, F32),
+                                    jnp.asarray(_DELTA, F32)),
+              "sea": _Sea(jnp.asarray(0.0, F32))}
+    z = jnp.zeros((K,), F32)
+    xs = _Xs(jnp.arange(K), z, z, z)
+    rng = np.random.default_rng(3)
+    psi_ref = 0.05 * np.convolve(rng.normal(size=K), np.ones(20) / np.sqrt(20), mode="same")
+    chi = np.zeros(K)
+    for k in range(1, K):
+        chi[k] = 0.9 * chi[k - 1] + 0.1 * psi_ref[k - 1]
+    north = np.cumsum(_U * _T * np.cos(chi))
+    east = np.cumsum(_U * _T * np.sin(chi))
+    return params, xs, east, _rec(north, east, psi_ref)
+
+
+def _rec(north, east, psi_ref, step_ok=None):
+    from mfacjax.learning.base import Recorded
+
+    K = len(north)
+    f = lambda x: jnp.asarray(x, F32)
+    z = jnp.zeros((K,), F32)
+    ok = jnp.ones((K,), bool) if step_ok is None else jnp.asarray(step_ok)
+    return Recorded(f(north), f(north), f(east), z, z, jnp.ones((K,), bool), f(psi_ref), z, z, z, z, z, ok)
+
+
+def _response(psi_ff, gain):
+    """The synthetic vehicle's cross-track response to a heading feedforward, guidance closed:
+    ``χ(k+1) = 0.9 χ(k) + 0.1 (gain ψ_ff(k) − e(k)/Δ)``, ``e(k+1) = e(k) + U T χ(k)`` (``gain`` = 1:
+    the plant trial 1 identifies; else the feedforward acts ``gain`` times as strongly)."""
+    e, chi, out = 0.0, 0.0, np.zeros(len(psi_ff))
+    for k in range(len(psi_ff)):
+        e, chi = e + _U * _T * chi, 0.9 * chi + 0.1 * (gain * psi_ff[k] - e / _DELTA)
+        out[k] = e
+    return out
+
+
+def _run_synthetic(lrn, trials, gain=1.0, fail_at=None):
+    """``trials`` trials of the synthetic path with learner ``lrn``: e_j = e_1 + response(ψ_ff,j);
+    returns (per-trial RMS of e_j, final state, the ψ_ff of every trial applied in time)."""
+    params, xs, e1, rec1 = _synthetic()
+    update = jax.jit(lrn.update)
+    st = lrn.init(params, xs)
+    rms, applied = [], []
+    north = np.asarray(rec1.north)
+    for j in range(trials):
+        _, xs_j = lrn.apply(st, params, xs)
+        psi = np.asarray(xs_j.psi_ff, float)
+        e = e1 + _response(psi, gain) if j else e1
+        rms.append(float(np.sqrt(np.mean(e**2))))
+        applied.append(psi)
+        rec = rec1 if j == 0 else _rec(north, e, np.asarray(rec1.psi_ref))
+        st = update(st, params, rec)
+    return np.array(rms), st, applied
+
+
+def test_the_synthetic_ilc_converges_when_the_model_is_right():
+    """The rule's design on the identified model (fit and check pass) on the plant it identified:
+    the error falls every trial, the guard never fires."""
+    from mfacjax.learning import LEARNING
+
+    r, st, _ = _run_synthetic(GuidanceILC(heading=ChannelDesign(q=51, alpha=0.5)), 5)
+    d = st.learned.heading
+    assert bool(d.ok) and abs(float(d.fit_dc) - 1.0) < 0.05 and float(d.fit_r2) > 0.9, d
+    assert np.all(np.diff(r) < 0) and r[-1] < 0.5 * r[0], r
+    assert int(st.learned.watch_heading.status) == LEARNING
+
+
+def test_the_measured_error_guard_stops_a_design_the_check_let_through():
+    """The check passes on trial 1's model, but the feedforward acts 5x as strongly as identified
+    (L|P_true| = 2.5 at DC: diverging). Without the guard the error grows trial after trial; with
+    it the channel stops at trial 2 or 3, the profile of the trial before restored, and no later
+    trial exceeds the guard's factor times the best trial's error."""
+    from mfacjax.learning import DIVERGED
+
+    des = ChannelDesign(q=51, alpha=0.5)
+    free, st_free, _ = _run_synthetic(GuidanceILC(heading=des, guard=math.inf), 6, gain=5.0)
+    assert bool(st_free.learned.heading.ok)  # the trial-1 check lets it through
+    assert np.all(np.diff(free[:4]) > 0) and free.max() > 1.5 * free[0], free
+    r, st, applied = _run_synthetic(GuidanceILC(heading=des), 6, gain=5.0)
+    w = st.learned.watch_heading
+    assert int(w.status) == DIVERGED, w
+    stopped = int(np.argmax(r[1:] > 1.05 * r[:-1])) + 1  # the first trial whose error rose (0-based)
+    assert stopped in (1, 2), r
+    assert np.allclose(applied[stopped + 1], applied[stopped - 1]) and np.allclose(applied[-1], applied[stopped - 1])
+    assert np.all(r[stopped + 1:] <= 1.05 * r[: stopped].min()), r
+
+
+def test_mfailc_learns_nothing_with_a_refused_design():
+    """A design refused by the check (no lead against the loop's lag, L|P| = 5): ψ_ff stays 0."""
+    from mfacjax.learning import REFUSED
+
+    r, st, applied = _run_synthetic(MFAILC(design=ChannelDesign(q=51, lead=0, gain=0.2), rho=0.5), 3)
+    assert not bool(st.learned.design.ok) and int(st.learned.watch.status) == REFUSED
+    assert np.allclose(np.asarray(st.learned.psi_ff), 0.0) and all(np.allclose(a, 0.0) for a in applied)
+    # the same learner with a design that passes does learn
+    _, st_ok, _ = _run_synthetic(MFAILC(design=ChannelDesign(q=51, alpha=0.5), rho=0.5), 2)
+    assert bool(st_ok.learned.design.ok) and float(jnp.max(jnp.abs(st_ok.learned.psi_ff))) > 1e-3
+
+
+def test_samples_after_the_guard_fired_are_not_learned():
+    """Trial 1 failed at k_fail = 600 (the guard fired in step 599): its outputs from that step on
+    (recomputed from the frozen state, here a 1 km error) change neither the design nor the
+    profile; on the grid the error is 0 beyond the arc length reached before the failure."""
+    params, xs, e1, rec1 = _synthetic()
+    il = GuidanceILC(heading=ChannelDesign(q=51, alpha=0.5))
+    north, psi_ref, k_fail = np.asarray(rec1.north), np.asarray(rec1.psi_ref), 600
+    ok = np.arange(_K) < k_fail - 1
+    recs = [_rec(north, np.where(ok, e1, bad), psi_ref, ok) for bad in (1000.0, 0.0)]
+    update = jax.jit(il.update)
+    out = [update(il.init(params, xs), params, r) for r in recs]
+    assert bool(out[0].learned.heading.ok) and np.max(np.abs(np.asarray(out[0].learned.psi_ff))) > 1e-3
+    assert np.allclose(out[0].learned.psi_ff, out[1].learned.psi_ff, atol=1e-6)
+    assert np.allclose(out[0].learned.heading.gain, out[1].learned.heading.gain)
+    e_grid = np.asarray(il.onto_grid(out[0], recs[0], recs[0].east))
+    beyond = np.asarray(il.grid(out[0], _K, F32)) > north[k_fail - 2] + 1e-3
+    assert beyond.sum() > 500 and np.all(e_grid[beyond] == 0.0) and np.max(np.abs(e_grid)) < 100.0
+
+
+def test_step_ok_reads_the_guard_checks_of_the_autopilot():
+    from mfacjax.learning.base import step_ok
+    from mfacjax.loops.autopilot import AutopilotOutputs
+
+    out = AutopilotOutputs(*[jnp.zeros((), F32) for _ in AutopilotOutputs._fields])._replace(flag=jnp.int32(0))
+    assert bool(step_ok(out))
+    assert not bool(step_ok(out._replace(flag=jnp.int32(3))))
+    assert not bool(step_ok(out._replace(rudder_cmd=jnp.asarray(jnp.nan, F32))))
+    assert not bool(step_ok(out._replace(north=jnp.asarray(jnp.inf, F32))))
 
 
 # ----------------------------------------------------------------------------- mission length (slow)

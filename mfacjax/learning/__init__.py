@@ -13,25 +13,32 @@ from __future__ import annotations
 
 from typing import Any
 
-from mfacjax.learning.base import TrialState, signed_cross_track
+from mfacjax.learning.base import DIVERGED, LEARNING, REFUSED, TrialState, signed_cross_track
 from mfacjax.learning.ieso import AutopilotLearner, NoLearning
 from mfacjax.learning.ieso_iter import IterationIESO
-from mfacjax.learning.ilc import PILOT, ChannelDesign, Design, GuidanceILC
+from mfacjax.learning.ilc import PILOT, RULE, ChannelDesign, Design, GuidanceILC, rule_design
 from mfacjax.learning.mfailc import MFAILC
 
 LEARNINGS = ("none", "ieso", "ilc", "mfailc", "ieso_iter")
 
 
-def learner(name: str, loop: Any, *, keep_current: bool = True, **options: Any) -> Any:
+def learner(name: str, loop: Any, *, keep_current: bool = True, controller: str | None = None, **options: Any) -> Any:
     """The learner ``name`` (one of :data:`LEARNINGS`) for the autopilot ``loop`` (guarded or
-    not); ``options`` go to its constructor (``ieso``: the loop's own ``loop.learner(**options)``)."""
+    not); ``options`` go to its constructor (``ieso``: the loop's own ``loop.learner(**options)``).
+    ``controller`` (the loop's controller row, e.g. ``"pid"``, ``"ieso_ffdl"``): ``ilc`` and
+    ``mfailc`` take that controller's design rule settings (:func:`rule_design`) for the heading
+    channel unless ``heading=`` / ``design=`` is given."""
     if name not in LEARNINGS:
         raise ValueError(f"learning must be one of {LEARNINGS}, got {name!r}")
     if name == "ieso":
         return loop.learner(**options)
+    if controller is not None:
+        key = {"ilc": "heading", "mfailc": "design"}.get(name)
+        if key is not None and key not in options:
+            options[key] = rule_design(controller)
     cls = {"none": NoLearning, "ilc": GuidanceILC, "mfailc": MFAILC, "ieso_iter": IterationIESO}[name]
     return cls(keep_current=keep_current, **options)
 
 
-__all__ = ["LEARNINGS", "MFAILC", "PILOT", "AutopilotLearner", "ChannelDesign", "Design", "GuidanceILC", "IterationIESO",
-           "NoLearning", "TrialState", "learner", "signed_cross_track"]
+__all__ = ["DIVERGED", "LEARNING", "LEARNINGS", "MFAILC", "PILOT", "REFUSED", "RULE", "AutopilotLearner", "ChannelDesign",
+           "Design", "GuidanceILC", "IterationIESO", "NoLearning", "TrialState", "learner", "rule_design", "signed_cross_track"]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import Array
 
@@ -52,7 +53,8 @@ def signed_cross_track(path: Any, north: Array, east: Array, s: Array) -> Array:
 class Recorded(NamedTuple):
     """Per step of a trial (K,): arc length ``path_s`` [m], signed errors ``e_y``, ``e_z`` [m] (on
     the true state at k+1), ``active`` (before completion), the applied references ψ_ref, θ_ref
-    [rad], the position, the current direction, and the IESO's ``f̂`` and heading residual."""
+    [rad], the position, the current direction, the IESO's ``f̂`` and heading residual, and
+    ``step_ok``: the checks of the guarded autopilot passed in this step (:func:`step_ok`)."""
 
     s: Array
     north: Array
@@ -66,13 +68,44 @@ class Recorded(NamedTuple):
     f_hat_heading: Array
     f_hat_pitch: Array
     residual_heading: Array
+    step_ok: Array
+
+
+def step_ok(out: Any) -> Array:
+    """The failure checks of :func:`mfacjax.loops.autopilot.guarded` on one step's outputs: the
+    step's monitor ``flag`` is 0 and every command and vehicle-state component is finite. The
+    guard freezes a run at the first step where this is false (its ``k_fail`` is that step + 1),
+    and the outputs from that step on are recomputed from the frozen state: not to be learned."""
+    from mfacjax.loops.autopilot import commands, vehicle_state
+
+    fine = jnp.asarray(out.flag) == 0
+    for v in jax.tree.leaves((commands(out), vehicle_state(out))):
+        fine = fine & jnp.all(jnp.isfinite(v))
+    return fine
 
 
 def record(out: Any, xs_psi_ff: Any = None) -> Recorded:
     """The :class:`Recorded` of one step of the autopilot's outputs."""
     return Recorded(out.path_s, out.north, out.east, out.down, out.depth_error, out.active, out.psi_ref,
                     out.theta_ref, out.current_direction, out.f_hat_heading, out.f_hat_pitch,
-                    getattr(out, "residual_heading", jnp.zeros_like(out.f_hat_heading)))
+                    getattr(out, "residual_heading", jnp.zeros_like(out.f_hat_heading)), step_ok(out))
+
+
+def usable(rec: Recorded) -> Array:
+    """(K,) bool: the samples a learner may use, ``active(k) ∧ ok(0) ∧ … ∧ ok(k)`` — before the
+    path's completion and before the step where the guard fired (every sample of steps
+    ``k ≥ k_fail − 1`` of a failed run is out)."""
+    return rec.active & (jnp.cumprod(rec.step_ok.astype(jnp.int32)) > 0)
+
+
+def failed(rec: Recorded) -> Array:
+    """bool: the guard fired in this trial (some step's checks failed)."""
+    return ~jnp.all(rec.step_ok)
+
+
+def reach(rec: Recorded) -> Array:
+    """The arc length reached by the usable samples [m] (0 if none)."""
+    return jnp.max(jnp.where(usable(rec), jnp.maximum(rec.s, 0.0), 0.0))
 
 
 def cross_track(params: dict, rec: Recorded) -> Array:
@@ -102,9 +135,8 @@ class Aligned:
     def advance(self, state: TrialState, rec: Recorded, learned: Any) -> TrialState:
         """The state after a trial: ``Δs`` from trial 1, this trial's ``s_j(k)``, the current it ran."""
         first = state.trial == 0
-        s_mono, n = jnp.maximum(rec.s, 0.0), jnp.maximum(jnp.sum(rec.active), 1)
-        reached = jnp.max(jnp.where(rec.active, s_mono, 0.0))
-        ds = jnp.where(first, jnp.maximum(reached / n.astype(s_mono.dtype), 1e-3), state.ds)
+        n = jnp.maximum(jnp.sum(usable(rec)), 1)
+        ds = jnp.where(first, jnp.maximum(reach(rec) / n.astype(rec.s.dtype), 1e-3), state.ds)
         return TrialState(state.trial + 1, ds, rec.s, rec.current[0], learned)
 
     @staticmethod
@@ -112,8 +144,12 @@ class Aligned:
         return jnp.arange(K, dtype=dtype) * state.ds
 
     def onto_grid(self, state: TrialState, rec: Recorded, x: Array) -> Array:
-        """Trial samples ``x(k)`` (K,) resampled onto the grid ``s_i = i Δs`` (N = K)."""
-        return _to_grid(rec.s, x, self.grid(state, x.shape[-1], x.dtype), rec.active)
+        """Trial samples ``x(k)`` (K,) resampled onto the grid ``s_i = i Δs`` (N = K) from the
+        :func:`usable` samples only; in a failed trial the grid points beyond the arc length its
+        usable samples reached are 0 (nothing is learned where the vehicle did not fly)."""
+        g = self.grid(state, x.shape[-1], x.dtype)
+        xg = _to_grid(rec.s, x, g, usable(rec))
+        return jnp.where(failed(rec) & (g > reach(rec)), jnp.zeros((), x.dtype), xg)
 
     def in_time(self, state: TrialState, profile: Array) -> Array:
         """A grid profile read at the last trial's ``s_j(k)``: what the next trial applies at ``k``
@@ -129,3 +165,59 @@ def course_increments(rec: Recorded, T: Array) -> tuple[Array, Array, Array]:
     chi = jnp.arctan2(de, dn)
     U = jnp.sqrt(dn * dn + de * de) / T
     return wrap_pi(jnp.diff(rec.psi_ref, prepend=rec.psi_ref[:1])), wrap_pi(jnp.diff(chi, prepend=chi[:1])), U
+
+
+# ----------------------------------------------------------------------------- the measured-error guard
+#: channel status of a learner (int32): learning, refused by the check after trial 1, stopped by
+#: the measured-error guard (the error of a trial rose: the previous profile restored)
+LEARNING, REFUSED, DIVERGED = 0, 1, 2
+
+
+class Watch(NamedTuple):
+    """The measured-error guard's memory of one channel (per seed): ``e_prev`` (K,) the last
+    trial's error on the grid [m], ``reach`` the arc length its usable samples reached [m],
+    ``failed`` whether its run failed, ``ff_prev`` (K,) the profile the trial before it ran with
+    [rad], ``status`` (int32: :data:`LEARNING`, :data:`REFUSED`, :data:`DIVERGED`), ``ratio`` the
+    last measured ratio ρ_j (NaN before trial 2)."""
+
+    e_prev: Array
+    reach: Array
+    failed: Array
+    ff_prev: Array
+    status: Array
+    ratio: Array
+
+
+def watch_init(K: int, dtype: Any) -> Watch:
+    z = jnp.zeros((K,), dtype)
+    return Watch(z, jnp.zeros((), dtype), jnp.zeros((), bool), z, jnp.int32(LEARNING), jnp.full((), jnp.nan, dtype))
+
+
+def rms_ratio(grid: Array, e: Array, reach_e: Array, e_prev: Array, reach_prev: Array) -> Array:
+    """``ρ = RMS_C(e) / RMS_C(e_prev)`` over the grid points ``C = {i : s_i ≤ min(reach, reach_prev)}``
+    both trials flew (``inf`` where the previous RMS is 0 and this one is not)."""
+    c = (grid <= jnp.minimum(reach_e, reach_prev)).astype(e.dtype)
+    num, den = jnp.sum(c * e * e), jnp.sum(c * e_prev * e_prev)
+    return jnp.where(den > 0, jnp.sqrt(num / jnp.where(den > 0, den, 1.0)), jnp.where(num > 0, jnp.inf, 1.0))
+
+
+def guarded_update(w: Watch, *, trial: Array, ok: Array, grid: Array, e: Array, rec: Recorded, ff: Array,
+                   learned: Array, factor: float) -> tuple[Array, Watch]:
+    """One channel's next profile under the measured-error guard (docs/learning.md §2).
+
+    After trial ``j`` (``trial`` = j, 1-based), with the profile ``ff`` it ran with, its error
+    ``e`` on the grid and ``learned`` the learning law's next profile: the channel stops at trial
+    ``j ≥ 2`` when ``ρ_j = RMS_C(e_j)/RMS_C(e_{j−1}) > factor`` (:func:`rms_ratio`) or trial ``j``
+    failed and ``j − 1`` did not; it then restores the profile trial ``j − 1`` ran with and keeps
+    it for every later trial (status :data:`DIVERGED`). A channel whose check failed after trial 1
+    (``ok`` false) keeps ``ff`` (status :data:`REFUSED`). Traced per seed (``jnp.where``)."""
+    fail = failed(rec)
+    r = reach(rec)
+    rho = rms_ratio(grid, e, r, w.e_prev, w.reach)
+    learning = (w.status == LEARNING) & ok
+    worse = (trial >= 2) & learning & ((rho > factor) | (fail & ~w.failed))
+    nxt = jnp.where(worse, w.ff_prev, jnp.where(learning, learned, ff))
+    status = jnp.where(w.status != LEARNING, w.status,
+                       jnp.where(~ok, jnp.int32(REFUSED), jnp.where(worse, jnp.int32(DIVERGED), jnp.int32(LEARNING))))
+    ratio = jnp.where(trial >= 2, rho, w.ratio)
+    return nxt, Watch(e, r, fail, ff, status.astype(jnp.int32), ratio)

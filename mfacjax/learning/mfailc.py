@@ -27,8 +27,8 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax.learning import align
-from mfacjax.learning.base import Aligned, Recorded, TrialState, cross_track
-from mfacjax.learning.ilc import ChannelDesign, Design
+from mfacjax.learning.base import Aligned, Recorded, TrialState, Watch, cross_track, guarded_update, watch_init
+from mfacjax.learning.ilc import GUARD, ChannelDesign, Design, _design0
 
 
 class MFAILCLearned(NamedTuple):
@@ -38,6 +38,7 @@ class MFAILCLearned(NamedTuple):
     phi: Array        # (K,) φ̂ [m/rad]
     phi1: Array       # φ̂_1 [m/rad]
     design: Design    # trial 1's design of the heading channel (lead, check)
+    watch: Watch      # the measured-error guard (status: LEARNING / REFUSED / DIVERGED)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,7 +46,11 @@ class MFAILC(Aligned):
     """MFAILC of the heading channel (module docstring), for :func:`mfacjax.sim.run_trials`.
     ``design``: Q width and lead (:class:`~mfacjax.learning.ilc.ChannelDesign`; its ``gain`` is not
     used); ``eta`` η ∈ (0, 2), ``mu`` μ_I > 0 [rad²], ``rho`` ρ_I ∈ (0, 1], ``lam`` λ_I ≥ 0
-    [m²/rad²], ``eps`` ε, ``phi1`` φ̂_1 > 0 [m/rad] (``None``: from trial 1), ``limit`` [rad]."""
+    [m²/rad²], ``eps`` ε, ``phi1`` φ̂_1 > 0 [m/rad] (``None``: from trial 1), ``limit`` [rad],
+    ``guard`` g > 1 of the measured-error guard (``math.inf``: off). A design that fails the check
+    after trial 1 (:class:`~mfacjax.learning.ilc.Design` ``ok`` false) learns nothing; the guard
+    stops the channel as in :mod:`~mfacjax.learning.ilc` (the profile trial ``j − 1`` ran with
+    restored where ``ρ_j > g``)."""
 
     design: ChannelDesign = ChannelDesign()
     eta: float = 0.5
@@ -56,8 +61,11 @@ class MFAILC(Aligned):
     phi1: float | None = None
     limit: float = math.radians(20.0)
     keep_current: bool = True
+    guard: float = GUARD
 
     def __post_init__(self) -> None:
+        if not self.guard > 1.0:
+            raise ValueError(f"guard must be > 1 (math.inf: off), got {self.guard}")
         for name, ok in (("eta", 0 < self.eta < 2), ("mu", self.mu > 0), ("rho", 0 < self.rho <= 1), ("lam", self.lam >= 0),
                          ("eps", self.eps > 0), ("phi1", self.phi1 is None or self.phi1 > 0)):
             if not ok:
@@ -66,8 +74,7 @@ class MFAILC(Aligned):
     def init(self, params: dict, xs: Any) -> TrialState:
         K, dt = xs.k.shape[0], xs.f_ff_heading.dtype
         z, zk = jnp.zeros((), dt), jnp.zeros((K,), dt)
-        d0 = Design(jnp.zeros((), jnp.int32), z, z, z, jnp.zeros((), bool))
-        return self.start(params, xs, MFAILCLearned(zk, zk, zk, zk, z, d0))
+        return self.start(params, xs, MFAILCLearned(zk, zk, zk, zk, z, _design0(dt), watch_init(K, dt)))
 
     def apply(self, state: TrialState, params: dict, xs: Any):
         return self.sea(state, params), xs._replace(psi_ff=self.in_time(state, state.learned.psi_ff))
@@ -87,4 +94,6 @@ class MFAILC(Aligned):
         phi = jnp.where(reset, phi1, phi)
         step = self.rho * phi / (self.lam + phi * phi) * align.lead(e, d.lead)
         psi = jnp.clip(align.zero_phase_average(lr.psi_ff - step, self.design.q), -self.limit, self.limit)
-        return st._replace(learned=MFAILCLearned(psi, lr.psi_ff, e, phi, phi1, d))
+        psi, wt = guarded_update(lr.watch, trial=st.trial, ok=d.ok, grid=self.grid(st, e.shape[-1], e.dtype), e=e, rec=rec,
+                                 ff=lr.psi_ff, learned=psi, factor=self.guard)
+        return st._replace(learned=MFAILCLearned(psi, lr.psi_ff, e, phi, phi1, d, wt))
