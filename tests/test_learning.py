@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mfacjax.learning import GuidanceILC, MFAILC, learner, signed_cross_track
+from mfacjax.learning import RULE, GuidanceILC, MFAILC, learner, rule_design, signed_cross_track
 from mfacjax.learning import align
 from mfacjax.learning.ilc import (ChannelDesign, Design, arx, arx_response, design, frequencies, learning_plant, margin,
                                   robust_margin)
@@ -184,6 +184,13 @@ def test_learner_names_and_options():
         ChannelDesign(alpha=0.0)
     with pytest.raises(ValueError, match="odd"):
         ChannelDesign(q=50)
+    with pytest.raises(ValueError, match="guard"):
+        GuidanceILC(guard=1.0)
+    # the design rule's settings per controller: learner(..., controller=) takes them
+    assert learner("ilc", None, controller="pid").heading == RULE["pid"] == rule_design("pid")
+    assert learner("mfailc", None, controller="ieso_ffdl").design == RULE["ieso_ffdl"]
+    assert learner("ilc", None, controller="cfdl").heading == ChannelDesign()
+    assert learner("ilc", None, controller="pid", heading=ChannelDesign(q=11)).heading.q == 11
 
 
 # ----------------------------------------------------------------------------- the learners on a synthetic path
@@ -366,8 +373,6 @@ def _falls_to_half(x):
     assert np.all(np.diff(m) <= 0.0) and m[-1] <= 0.5 * m[0], m
 
 
-#: the design rule's settings per controller (Q width, α): the pilot's Q widths
-RULE = {"pid": ChannelDesign(q=51, alpha=0.35), "ieso_ffdl": ChannelDesign(q=101, alpha=0.5)}
 
 
 @pytest.mark.slow  # 1.5-2 min per controller at load 14 on 2 cores (8 seeds x 6 trials of 420 s, mostly compilation)
@@ -388,7 +393,10 @@ def test_ilc_does_not_grow_when_the_current_is_redrawn_every_trial():
     non-repeatable error instead: docs/learning.md §5)."""
     from mfacjax.learning import NoLearning
 
-    x, _ = _mission("pid", GuidanceILC(heading=ChannelDesign(q=51, alpha=0.5), decay=1.0, keep_current=False), 20)
+    # the measured-error guard compares repeated trials; with a current redrawn every trial ρ_j
+    # measures the new draw as much as the learning, so this arm runs without it
+    x, _ = _mission("pid", GuidanceILC(heading=ChannelDesign(q=51, alpha=0.5), decay=1.0, keep_current=False,
+                                       guard=math.inf), 20)
     x0, _ = _mission("pid", NoLearning(keep_current=False), 20)
     m, m0 = x.mean(axis=0), x0.mean(axis=0)
     assert m[10:].mean() <= m[0] and np.all(m <= 1.02 * m0), (m, m0)
@@ -403,5 +411,5 @@ def test_a_mismatched_design_is_refused_before_it_runs_and_would_have_diverged()
     d = st.learned.heading
     assert not np.any(np.asarray(d.ok)) and np.all(np.asarray(d.margin) > 1.0), d
     assert np.allclose(np.asarray(st.learned.psi_ff), 0.0)
-    xb, _ = _mission("pid", GuidanceILC(heading=bad, refuse=False), 3, seeds=2)
+    xb, _ = _mission("pid", GuidanceILC(heading=bad, refuse=False, guard=math.inf), 3, seeds=2)  # run anyway, unguarded
     assert np.all(xb[:, -1] > xb[:, 0]), xb

@@ -72,6 +72,7 @@ R2_MIN = 0.5
 #: the measured-error guard's factor g: a trial whose error RMS exceeds g × the previous one's stops the channel
 GUARD = 1.05
 
+
 class Design(NamedTuple):
     """One channel's design and check (traced, per seed): ``lead`` ℓ [grid points] (int32),
     ``gain`` L [rad/m], ``margin`` the nominal max_ω |Q(1 − L e^{iωℓ}P)| on [ω_0, π], ``robust``
