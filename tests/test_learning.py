@@ -5,6 +5,7 @@ design refused before it runs) in the slow set."""
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, NamedTuple
 
@@ -259,11 +260,17 @@ def _response(psi_ff, gain):
     return out
 
 
-def _run_synthetic(lrn, trials, gain=1.0, fail_at=None):
+@functools.lru_cache(maxsize=None)
+def _update(lrn):
+    """The jitted update of a learner (one compilation per configuration over the tests)."""
+    return jax.jit(lrn.update)
+
+
+def _run_synthetic(lrn, trials, gain=1.0):
     """``trials`` trials of the synthetic path with learner ``lrn``: e_j = e_1 + response(ψ_ff,j);
     returns (per-trial RMS of e_j, final state, the ψ_ff of every trial applied in time)."""
     params, xs, e1, rec1 = _synthetic()
-    update = jax.jit(lrn.update)
+    update = _update(lrn)
     st = lrn.init(params, xs)
     rms, applied = [], []
     north = np.asarray(rec1.north)
@@ -331,7 +338,7 @@ def test_samples_after_the_guard_fired_are_not_learned():
     north, psi_ref, k_fail = np.asarray(rec1.north), np.asarray(rec1.psi_ref), 600
     ok = np.arange(_K) < k_fail - 1
     recs = [_rec(north, np.where(ok, e1, bad), psi_ref, ok) for bad in (1000.0, 0.0)]
-    update = jax.jit(il.update)
+    update = _update(il)
     out = [update(il.init(params, xs), params, r) for r in recs]
     assert bool(out[0].learned.heading.ok) and np.max(np.abs(np.asarray(out[0].learned.psi_ff))) > 1e-3
     assert np.allclose(out[0].learned.psi_ff, out[1].learned.psi_ff, atol=1e-6)
