@@ -348,6 +348,21 @@ def test_samples_after_the_guard_fired_are_not_learned():
     assert beyond.sum() > 500 and np.all(e_grid[beyond] == 0.0) and np.max(np.abs(e_grid)) < 100.0
 
 
+def test_a_trial_that_fails_after_a_valid_one_stops_the_channel():
+    """Trial 2 fails (the guard fired in step 899) after a valid trial 1: the channel stops, the
+    profile trial 1 ran with (zeros) restored, even though the error it did fly was lower."""
+    from mfacjax.learning import DIVERGED, LEARNING
+
+    params, xs, e1, rec1 = _synthetic()
+    il = GuidanceILC(heading=ChannelDesign(q=51, alpha=0.5))
+    update = _update(il)
+    st = update(il.init(params, xs), params, rec1)
+    assert int(st.learned.watch_heading.status) == LEARNING and np.max(np.abs(np.asarray(st.learned.psi_ff))) > 1e-3
+    ok = np.arange(_K) < 899
+    st2 = update(st, params, _rec(np.asarray(rec1.north), 0.5 * e1, np.asarray(rec1.psi_ref), ok))
+    assert int(st2.learned.watch_heading.status) == DIVERGED and np.allclose(np.asarray(st2.learned.psi_ff), 0.0)
+
+
 def test_step_ok_reads_the_guard_checks_of_the_autopilot():
     from mfacjax.learning.base import step_ok
     from mfacjax.loops.autopilot import AutopilotOutputs
