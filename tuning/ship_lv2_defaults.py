@@ -34,6 +34,17 @@ def _protocol(command: str) -> str:
     return " ".join(cmd.split()[1:])  # the executable's path is not part of the protocol
 
 
+def _scalar(gains: dict) -> dict[str, float]:
+    """``{path: value}`` with a vector gain as one entry per element (``path.i``), as gains.json."""
+    out = {}
+    for k, v in gains.items():
+        if isinstance(v, (list, tuple)):
+            out.update({f"{k}.{i}": float(x) for i, x in enumerate(v)})
+        else:
+            out[k] = float(v)
+    return out
+
+
 def record(folder: Path) -> tuple[str, dict, str]:
     d = json.loads((folder / "tune.json").read_text())
     if d.get("scenario") != "lv2":
@@ -42,12 +53,12 @@ def record(folder: Path) -> tuple[str, dict, str]:
     best = min(d["methods"], key=lambda k: d["methods"][k]["validation_cost"])  # chosen on validation, as mfacjax tune
     m, ini = d["methods"][best], d["initial"]
     rec = {
-        "gains": m["gains"],
+        "gains": _scalar(m["gains"]),
         "method": best,
         "heldout_cost": m["heldout_cost"],
         "heldout_ci95": m["heldout_ci95"],
         "validation_cost": m["validation_cost"],
-        "initial_gains": ini["gains"],
+        "initial_gains": _scalar(ini["gains"]),
         "initial_heldout_cost": ini["heldout_cost"],
         "paired_vs_initial_ci95": m["paired_vs_initial_ci95"],
         "methods_heldout_cost": {k: v["heldout_cost"] for k, v in d["methods"].items()},
@@ -94,7 +105,8 @@ def main(argv: list[str] | None = None) -> None:
         "controllers": out,
     }
     args.out.write_text(json.dumps(data, indent=1) + "\n")
-    print(f"wrote {args.out}: {', '.join(f'{k} ({v['method']}, held-out {v['heldout_cost']:.3f} vs design {v['initial_heldout_cost']:.3f})' for k, v in out.items())}")
+    rows = [f"{k} ({v['method']}, held-out {v['heldout_cost']:.3f} vs design {v['initial_heldout_cost']:.3f})" for k, v in out.items()]
+    print(f"wrote {args.out}: " + ", ".join(rows))
 
 
 if __name__ == "__main__":

@@ -344,7 +344,9 @@ def _overlay(c: dict, values: dict[str, float]) -> dict:
     """``c`` (``{"heading"|"pitch": {"controller"|"observer": {...}}}``) with ``values`` set by
     dotted path ``part.block.key[.index]`` — the paths of the params tree, so a gains file of
     ``mfacjax tune`` reads the same here and under ``--gains``."""
-    c = copy.deepcopy(c)
+    # one copy per part and block: the rows share one observer dict between heading and pitch
+    # (deepcopy would keep that sharing, and a pitch value would land in the heading too)
+    c = {part: {blk: (dict(b) if isinstance(b, dict) else b) for blk, b in ch.items()} for part, ch in c.items()}
     for path, v in values.items():
         part, block, key, *idx = path.split(".")
         d = c[part][block]

@@ -1,0 +1,106 @@
+"""The shipped tuned gains of the Lv.2 rows (mfacjax/scenarios/lv2_tuned.json): where they apply,
+where the design rule stays, and that every shipped value lies on a path and in the range of the
+params tree (no simulation: params only)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mfacjax import scenarios
+from mfacjax.guidance import waypoints
+from mfacjax.scenarios import lv2_controllers as L
+from mfacjax.studies.settings import set_value
+from mfacjax.tuning import paths as P
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _value(g: dict, path: str) -> float:
+    part, block, key, *idx = path.split(".")
+    v = g[part][block][key]
+    return float(v[int(idx[0])] if idx else v)
+
+
+def test_the_record_names_known_rows_settings_and_the_protocol():
+    data = json.loads(L.TUNED_FILE.read_text())
+    assert data["settings"] == {"pg": L.DEFAULT_PG, "rate_loops": L.DEFAULT_RATE_LOOPS}
+    for name, rec in data["controllers"].items():
+        L.controller(name)  # a row of the table
+        assert rec["method"] in ("gradient", "random", "cmaes")
+        # the validation seeds chose it
+        assert rec["method"] == min(rec["methods_validation_cost"], key=rec["methods_validation_cost"].get)
+        assert rec["command"].split()[1:3] == ["tune", "--scenario"] and f"--controller {name}" in rec["command"]
+        lo, hi = rec["heldout_ci95"]
+        assert lo <= rec["heldout_cost"] <= hi
+
+
+@pytest.mark.parametrize("name", sorted(json.loads(L.TUNED_FILE.read_text())["controllers"]) or ["pid"])
+def test_tuned_rows_take_the_shipped_values_and_design_restores_the_rule(name):
+    rec = L.tuned_record(name)
+    if rec is None:
+        pytest.fail(f"no shipped record for {name}")
+    tuned, design = L.default_gains(name), L.default_gains(name, gains="design")
+    assert L.gains_source(name) == "tuned" and L.gains_source(name, gains="design") == "design"
+    for path, v in rec["gains"].items():
+        assert _value(tuned, path) == pytest.approx(v)
+        assert _value(design, path) == pytest.approx(rec["initial_gains"][path])
+    # under other settings than it was tuned with, a row keeps the design rule
+    assert L.gains_source(name, rate_loops="shipped") == "design"
+    assert L.default_gains(name, pg="raw") == L.default_gains(name, pg="raw", gains="design")
+    # the values are valid gains of the params tree: set by path through the declared ranges
+    loop = L.build_autopilot(name)
+    p = loop.params(waypoints(), sample_time=0.1)
+    for path, v in rec["gains"].items():
+        # CFDL's rho is a one-element window in the params tree: its scalar gain is every element
+        leaf = P.get(p, P.as_path(path))
+        path = f"{path}.*" if isinstance(leaf, (tuple, list)) else path
+        q = set_value(p, path, v, what="lv2_tuned.json")
+        for x in (q, p):  # set through the declared range, and carried by the default params
+            got = P.get(x, P.as_path(path[:-2] if path.endswith(".*") else path))
+            assert [float(g) for g in (got if isinstance(got, (tuple, list)) else [got])] == pytest.approx([v], rel=1e-6)
+
+
+def test_rows_without_a_record_and_bad_settings():
+    untuned = [c for c in L.CONTROLLERS if L.tuned_record(c) is None]
+    for c in untuned:
+        assert L.gains_source(c) == "design" and L.default_gains(c) == L.default_gains(c, gains="design")
+    with pytest.raises(ValueError, match=r"gains must be one of \('tuned', 'design'\)"):
+        L.default_gains("pid", gains="best")
+    with pytest.raises(ValueError, match="gains must be one of"):
+        scenarios.get("lv2", gains="tuneed")
+
+
+def test_the_scenario_records_which_gains_each_row_runs():
+    rec = dict(scenarios.get("lv2").record)["default_gains"]
+    assert rec == {c: L.gains_source(c) for c in L.CONTROLLERS}
+    assert set(dict(scenarios.get("mfacjax.scenarios.lv2:lv2_design").record)["default_gains"].values()) == {"design"}
+
+
+def test_ship_script_refuses_runs_of_different_protocols(tmp_path):
+    def fake(folder, controller, command):
+        g = L.default_gains(controller, gains="design")
+        ini = {"heading.controller.lam": g["heading"]["controller"]["lam"]}
+        m = {"gains": {"heading.controller.lam": 0.2}, "heldout_cost": 1.0, "heldout_ci95": [0.9, 1.1], "validation_cost": 1.0,
+             "paired_vs_initial_ci95": [-1, -0.5]}
+        d = {"scenario": "lv2", "controller": controller, "best": "random", "initial": {"gains": ini, "heldout_cost": 2.0},
+             "methods": {"random": m}, "config": {"search": {"budget_s": 1.0}, "test_seeds": 4, "objective": {"terms": []},
+                                                  "command": command, "versions": {"git_commit": "x"}}}
+        folder.mkdir()
+        (folder / "tune.json").write_text(json.dumps(d))
+        return folder
+
+    a = fake(tmp_path / "a", "ieso_ffdl", "mfacjax tune --scenario lv2 --controller ieso_ffdl --budget 120 --out a")
+    b = fake(tmp_path / "b", "cfdl", "mfacjax tune --scenario lv2 --controller cfdl --budget 60 --out b")
+    out = tmp_path / "lv2_tuned.json"
+    r = subprocess.run([sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "differ in more than the controller" in r.stderr and not out.exists()
+    r = subprocess.run([sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(out.read_text())["controllers"]["ieso_ffdl"]["gains"] == {"heading.controller.lam": 0.2}
