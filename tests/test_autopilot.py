@@ -75,7 +75,10 @@ def test_heading_channel_is_continuous_through_pi():
         return np.asarray(jax.lax.scan(body, ch.init(p, y[0]), jnp.stack([y, r], 1))[1])
     u_wrapped = run(wrap_pi(jnp.asarray(y_unwrapped)), wrap_pi(jnp.asarray(ref)))
     u_plain = run(jnp.asarray(y_unwrapped), jnp.asarray(ref))
-    assert np.max(np.abs(np.diff(u_wrapped))) < 1e-3
+    # no jump at the wrap: a 2π jump in the error would swing the command across its range
+    # (2·r_lim = 0.07 rad/s); the gains' own steps stay below a third of it
+    lim = float(p.controller.limits.u_max)
+    assert np.max(np.abs(np.diff(u_wrapped))) < 0.3 * 2 * lim
     np.testing.assert_allclose(u_wrapped, u_plain, atol=1e-9)
 
 
