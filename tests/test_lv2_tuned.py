@@ -104,3 +104,23 @@ def test_ship_script_refuses_runs_of_different_protocols(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert json.loads(out.read_text())["controllers"]["ieso_ffdl"]["gains"] == {"heading.controller.lam": 0.2}
+
+
+@pytest.mark.parametrize("folder", sorted(p.name for p in (ROOT / "tuning").glob("lv2_*") if (p / "gains.json").exists()))
+def test_every_lv2_gains_file_applies_with_gains(folder):
+    """A gains.json that ``mfacjax tune`` wrote is accepted by ``--gains`` (paths that name one
+    parameter each: CFDL's one-element ρ window as …rho.0)."""
+    from mfacjax.studies.settings import GainsFile, Overrides
+
+    g = GainsFile.read(ROOT / "tuning" / folder / "gains.json")
+    Overrides((), g).check(scenarios.get("lv2"), (g.controller,))
+
+
+def test_gains_of_keeps_a_one_element_window_a_list():
+    from mfacjax.studies.settings import scalar_gains
+    from mfacjax.tuning.optimize import gains_of
+
+    p = L.build_autopilot("cfdl").params(waypoints())
+    g = gains_of(p, ["heading.controller.rho", "heading.controller.lam"])
+    assert isinstance(g["heading.controller.rho"], list) and isinstance(g["heading.controller.lam"], float)
+    assert set(scalar_gains(g)) == {"heading.controller.rho.0", "heading.controller.lam"}

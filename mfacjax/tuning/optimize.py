@@ -110,11 +110,15 @@ def gains_of(params: Any, names: Sequence[str]) -> dict[str, Any]:
     out = {}
     for n in names:
         p = P.as_path(n)
-        v = jax.tree.leaves(P.get(params, _base(p)))
+        node = P.get(params, _base(p))
+        v = jax.tree.leaves(node)
         if _base(p) != p:
             v = v[:1]
         vals = [float(x) for x in v]
-        out[n] = vals[0] if len(vals) == 1 else vals
+        # a window of one element (CFDL's ρ) stays a list: its path names a subtree, and a
+        # gains file must address the element (…rho.0) for --gains to set it
+        subtree = _base(p) == p and isinstance(node, (tuple, list))
+        out[n] = vals if subtree or len(vals) != 1 else vals[0]
     return out
 
 
