@@ -241,7 +241,8 @@ def test_two_loop_runs_batched_with_per_channel_metrics():
     assert float(jnp.max(jnp.abs(r.trajectory.e["heading"]))) < math.pi
 
 
-@pytest.mark.parametrize("path", [("heading", "controller", "lam"), ("depth", "observer", "omega0"), ("plant", "c")])
+@pytest.mark.parametrize("path", [("heading", "controller", "lam"), pytest.param(("depth", "observer", "omega0"), marks=pytest.mark.slow),
+                                  pytest.param(("plant", "c"), marks=pytest.mark.slow)])
 def test_two_loop_grad_matches_central_differences(path):
     loop, p, xs = _two_loop_case(80)
     keys = seed_keys(2, 4)

@@ -82,7 +82,8 @@ def test_padded_loss_and_gradient_equal_the_unpadded_ones(chunk):
 # The gain counts that failed with 32 seeds (5, 6, 7, 9-14 gains: chunks of 25, 21, 18, 14, ...)
 # and the seed counts that failed with 4 gains (50: chunk 32), plus 1 seed and a prime.
 # The two cases run by default, the rest of the grid with -m slow.
-GRID = [(5, 32), (4, 50)] + [pytest.param(n, s, marks=pytest.mark.slow) for n, s in [(6, 32), (7, 32), (9, 32), (14, 32), (7, 37), (3, 1)]]
+# the default run keeps one case (padding of gains and seeds both); the rest run in make test-slow
+GRID = [(5, 32)] + [pytest.param(n, s, marks=pytest.mark.slow) for n, s in [(4, 50), (6, 32), (7, 32), (9, 32), (14, 32), (7, 37), (3, 1)]]
 
 
 @pytest.mark.parametrize("n_gains,seeds", GRID)
