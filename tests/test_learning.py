@@ -300,8 +300,9 @@ def test_the_synthetic_ilc_converges_when_the_model_is_right():
 def test_the_measured_error_guard_stops_a_design_the_check_let_through():
     """The check passes on trial 1's model, but the feedforward acts 5x as strongly as identified
     (L|P_true| = 2.5 at DC: diverging). Without the guard the error grows trial after trial; with
-    it the channel stops at trial 2 or 3, the profile of the trial before restored, and no later
-    trial exceeds the guard's factor times the best trial's error."""
+    it the channel stops at trial 3 (the second rise in a row), the profile before the rise
+    (trial 1's) restored, and no later trial exceeds the guard's factor times the best trial's
+    error."""
     from mfacjax.learning import DIVERGED
 
     des = ChannelDesign(q=51, alpha=0.5)
@@ -311,10 +312,9 @@ def test_the_measured_error_guard_stops_a_design_the_check_let_through():
     r, st, applied = _run_synthetic(GuidanceILC(heading=des), 6, gain=5.0)
     w = st.learned.watch_heading
     assert int(w.status) == DIVERGED, w
-    stopped = int(np.argmax(r[1:] > 1.05 * r[:-1])) + 1  # the first trial whose error rose (0-based)
-    assert stopped in (1, 2), r
-    assert np.allclose(applied[stopped + 1], applied[stopped - 1]) and np.allclose(applied[-1], applied[stopped - 1])
-    assert np.all(r[stopped + 1:] <= 1.05 * r[: stopped].min()), r
+    assert np.allclose(r[:3], free[:3]) and r[2] > 1.05 * r[1] > 1.05**2 * r[0], (r, free)  # rose twice: stop
+    assert all(np.allclose(a, applied[0]) for a in applied[3:])
+    assert np.all(r[3:] <= 1.05 * r[:3].min()), r
 
 
 def test_mfailc_learns_nothing_with_a_refused_design():

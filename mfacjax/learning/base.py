@@ -176,21 +176,24 @@ LEARNING, REFUSED, DIVERGED = 0, 1, 2
 class Watch(NamedTuple):
     """The measured-error guard's memory of one channel (per seed): ``e_prev`` (K,) the last
     trial's error on the grid [m], ``reach`` the arc length its usable samples reached [m],
-    ``failed`` whether its run failed, ``ff_prev`` (K,) the profile the trial before it ran with
-    [rad], ``status`` (int32: :data:`LEARNING`, :data:`REFUSED`, :data:`DIVERGED`), ``ratio`` the
-    last measured ratio ρ_j (NaN before trial 2)."""
+    ``failed`` whether its run failed, ``ff_prev`` (K,) the profile it ran with [rad],
+    ``ff_prev2`` (K,) the profile the trial before it ran with, ``rose`` whether its error rose
+    (ρ > g), ``status`` (int32: :data:`LEARNING`, :data:`REFUSED`, :data:`DIVERGED`), ``ratio``
+    the last measured ratio ρ_j (NaN before trial 2)."""
 
     e_prev: Array
     reach: Array
     failed: Array
     ff_prev: Array
+    ff_prev2: Array
+    rose: Array
     status: Array
     ratio: Array
 
 
 def watch_init(K: int, dtype: Any) -> Watch:
-    z = jnp.zeros((K,), dtype)
-    return Watch(z, jnp.zeros((), dtype), jnp.zeros((), bool), z, jnp.int32(LEARNING), jnp.full((), jnp.nan, dtype))
+    z, f = jnp.zeros((K,), dtype), jnp.zeros((), bool)
+    return Watch(z, jnp.zeros((), dtype), f, z, z, f, jnp.int32(LEARNING), jnp.full((), jnp.nan, dtype))
 
 
 def rms_ratio(grid: Array, e: Array, reach_e: Array, e_prev: Array, reach_prev: Array) -> Array:
@@ -205,19 +208,24 @@ def guarded_update(w: Watch, *, trial: Array, ok: Array, grid: Array, e: Array, 
                    learned: Array, factor: float) -> tuple[Array, Watch]:
     """One channel's next profile under the measured-error guard (docs/learning.md §2).
 
-    After trial ``j`` (``trial`` = j, 1-based), with the profile ``ff`` it ran with, its error
-    ``e`` on the grid and ``learned`` the learning law's next profile: the channel stops at trial
-    ``j ≥ 2`` when ``ρ_j = RMS_C(e_j)/RMS_C(e_{j−1}) > factor`` (:func:`rms_ratio`) or trial ``j``
-    failed and ``j − 1`` did not; it then restores the profile trial ``j − 1`` ran with and keeps
-    it for every later trial (status :data:`DIVERGED`). A channel whose check failed after trial 1
+    After trial ``j`` (``trial`` = j, 1-based), with the profile ``ψ_j = ff`` it ran with, its
+    error ``e`` on the grid and ``learned`` the learning law's next profile; the trial's error
+    *rose* when ``ρ_j = RMS_C(e_j)/RMS_C(e_{j−1}) > g`` (``factor``, :func:`rms_ratio`). The
+    channel stops when the error rose in two consecutive trials ``j − 1`` and ``j`` (a growth,
+    not one noisy trial) — restoring ``ψ_{j−2}``, the profile before the rise — or when trial ``j``
+    failed after a valid trial ``j − 1`` — restoring ``ψ_{j−1}``; the restored profile is kept for
+    every later trial (status :data:`DIVERGED`). A channel whose check failed after trial 1
     (``ok`` false) keeps ``ff`` (status :data:`REFUSED`). Traced per seed (``jnp.where``)."""
     fail = failed(rec)
     r = reach(rec)
     rho = rms_ratio(grid, e, r, w.e_prev, w.reach)
     learning = (w.status == LEARNING) & ok
-    worse = (trial >= 2) & learning & ((rho > factor) | (fail & ~w.failed))
-    nxt = jnp.where(worse, w.ff_prev, jnp.where(learning, learned, ff))
+    rose = (trial >= 2) & (rho > factor)
+    grew = learning & rose & w.rose
+    broke = learning & (trial >= 2) & fail & ~w.failed
+    nxt = jnp.where(broke, w.ff_prev, jnp.where(grew, w.ff_prev2, jnp.where(learning, learned, ff)))
+    stop = grew | broke
     status = jnp.where(w.status != LEARNING, w.status,
-                       jnp.where(~ok, jnp.int32(REFUSED), jnp.where(worse, jnp.int32(DIVERGED), jnp.int32(LEARNING))))
+                       jnp.where(~ok, jnp.int32(REFUSED), jnp.where(stop, jnp.int32(DIVERGED), jnp.int32(LEARNING))))
     ratio = jnp.where(trial >= 2, rho, w.ratio)
-    return nxt, Watch(e, r, fail, ff, status.astype(jnp.int32), ratio)
+    return nxt, Watch(e, r, fail, ff, w.ff_prev, rose, status.astype(jnp.int32), ratio)

@@ -32,8 +32,8 @@ true one, so the check asks it of every plant ``P (1 + Δ)`` with a relative err
 (:func:`robust_margin`; ``δ = 0`` is the nominal :func:`margin`), on :data:`N_FREQ` log-spaced
 frequencies from ``ω_0 =`` :data:`W_MIN` to ``π``, ``δ =`` :data:`DELTA` by default. A check on a
 far-off model proves nothing, so the fit must also pass: the attitude loop's DC gain
-``|T_χ(1) − 1| ≤`` :data:`DC_TOL` (the course follows a constant change of the heading reference)
-and the one-step prediction ``R² ≥`` :data:`R2_MIN` on trial 1's samples. A channel with ``L = 0``
+``|T_χ(1) − 1| <`` :data:`DC_TOL` (the course follows a constant change of the heading reference,
+in its direction) and the one-step prediction ``R² >`` :data:`R2_MIN` on trial 1's samples. A channel with ``L = 0``
 is off (not ok). **Design rule**: ``L = α / |P(e^{iω_0})|`` (α ∈ (0, 1]) and ``ℓ`` the lead in
 ``0 … ℓ_max`` that minimises ``m_δ`` — the lead that cancels the loop's phase lag over the
 learning band. A design that fails the check is *refused* (``refuse=True``: nothing is learned,
@@ -42,9 +42,11 @@ the state says why) or only reported.
 **The measured-error guard** (from trial 2 on, :func:`mfacjax.learning.base.guarded_update`):
 the check is made once, on a model; the trials' own errors decide after that. With
 ``ρ_j = RMS_C(e_j) / RMS_C(e_{j−1})`` over the grid points ``C`` both trials flew, a channel
-whose ``ρ_j > g`` (``guard``, 1.05 by default), or whose trial ``j`` failed after a valid trial
-``j − 1``, restores the profile trial ``j − 1`` ran with and stops learning for that seed
-(status ``DIVERGED``).
+whose error rose (``ρ > g``, ``guard``, 1.05 by default) in two consecutive trials ``j − 1``,
+``j`` restores ``ψ_ff,j−2`` (the profile before the rise); one whose trial ``j`` failed after a
+valid trial ``j − 1`` restores ``ψ_ff,j−1``; either stops learning for that seed (status
+``DIVERGED``). One rise alone does not stop it: the trial-to-trial change of a seed's error
+from waves and noise alone exceeds 5 % often (measured: +18 % without learning).
 """
 
 from __future__ import annotations
@@ -66,9 +68,11 @@ N_FREQ = 512
 W_MIN = 1e-4
 #: the relative model error δ the check must tolerate (m_δ < 1)
 DELTA = 0.2
-#: the fit must pass: |T_χ(1) − 1| ≤ DC_TOL and one-step prediction R² ≥ R2_MIN
-DC_TOL = 0.5
-R2_MIN = 0.5
+#: the fit must pass: |T_χ(1) − 1| < DC_TOL (0 < T_χ(1) < 2) and one-step prediction R² > R2_MIN
+#: (better than the mean): sanity bounds; on 8 seeds of the feasible path that all converge
+#: (PID and IESO-FFDL) T_χ(1) read 0.32-0.83 and R² 0.08-0.99
+DC_TOL = 1.0
+R2_MIN = 0.0
 #: the measured-error guard's factor g: a trial whose error RMS exceeds g × the previous one's stops the channel
 GUARD = 1.05
 
@@ -253,7 +257,7 @@ class ChannelDesign:
         P, w, (dc, r2) = identify(rec, params, channel, self.q)
         d = design(P, w, self.q, alpha=self.alpha, lead=self.lead, gain=self.gain, max_lead=self.max_lead,
                    delta=self.delta)
-        fit = (jnp.abs(dc - 1.0) <= DC_TOL) & (r2 >= R2_MIN)
+        fit = (jnp.abs(dc - 1.0) < DC_TOL) & (r2 > R2_MIN)
         return d._replace(fit_dc=dc.astype(d.gain.dtype), fit_r2=r2.astype(d.gain.dtype), ok=d.ok & fit)
 
 
