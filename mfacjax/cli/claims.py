@@ -62,7 +62,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         print(f"claims: {part} done ({wall:.0f} s)", file=sys.stderr, flush=True)
 
     auv = f"{sizes.budget_s:g} s and at most {sizes.budget} iterations" if sizes.auv_iterations is None else \
-        f"{sizes.auv_iterations} iterations"
+        f"{sizes.auv_iterations} iteration{'s' if sizes.auv_iterations > 1 else ''}"
     how = "tuning off" if args.no_tune else \
         f"tuning {'/'.join(sizes.methods)}: benchmark {sizes.budget_s:g} s and at most {sizes.budget} iterations each, AUV {auv} each"
     print(f"claims: {', '.join(parts)}; seeds train {sizes.train}, validation {sizes.validation}, held-out {sizes.held_out}; "
