@@ -73,7 +73,8 @@ DELTA = 0.2
 #: (PID and IESO-FFDL) T_χ(1) read 0.32-0.83 and R² 0.08-0.99
 DC_TOL = 1.0
 R2_MIN = 0.0
-#: the measured-error guard's factor g: a trial whose error RMS exceeds g × the previous one's stops the channel
+#: the measured-error guard's factor g: the error rose when its RMS exceeds g × the previous trial's;
+#: two rises in a row stop the channel (:func:`mfacjax.learning.base.guarded_update`)
 GUARD = 1.05
 
 

@@ -49,8 +49,8 @@ class MFAILC(Aligned):
     [m²/rad²], ``eps`` ε, ``phi1`` φ̂_1 > 0 [m/rad] (``None``: from trial 1), ``limit`` [rad],
     ``guard`` g > 1 of the measured-error guard (``math.inf``: off). A design that fails the check
     after trial 1 (:class:`~mfacjax.learning.ilc.Design` ``ok`` false) learns nothing; the guard
-    stops the channel as in :mod:`~mfacjax.learning.ilc` (the profile trial ``j − 1`` ran with
-    restored where ``ρ_j > g``)."""
+    stops the channel as in :mod:`~mfacjax.learning.ilc` (two consecutive rises ``ρ > g``, or a
+    failed trial after a valid one: the profile before restored)."""
 
     design: ChannelDesign = ChannelDesign()
     eta: float = 0.5
