@@ -23,13 +23,11 @@ import numpy as np
 from mfacjax._io import versions
 from mfacjax.guidance import LV2_WAYPOINTS
 from mfacjax.guidance.paths import Path
-from mfacjax.learning import LEARNINGS, ChannelDesign, learner
+from mfacjax.learning import LEARNINGS, RULE, learner
 from mfacjax.scenarios.lv2_controllers import build_autopilot
 from mfacjax.sim import METRICS_ONLY, run_trials, seed_keys
 
 CONTROLLERS = ("pid", "ieso_ffdl")
-#: the design rule's settings per controller (Q width, α), as in tests/test_learning.py
-RULE = {"pid": ChannelDesign(q=51, alpha=0.35), "ieso_ffdl": ChannelDesign(q=101, alpha=0.5)}
 
 
 def options(name: str, controller: str, decay: float = 0.0) -> dict:
