@@ -435,3 +435,33 @@ def test_a_mismatched_design_is_refused_before_it_runs_and_would_have_diverged()
     assert np.allclose(np.asarray(st.learned.psi_ff), 0.0)
     xb, _ = _mission("pid", GuidanceILC(heading=bad, refuse=False, guard=math.inf), 3, seeds=2)  # run anyway, unguarded
     assert np.all(xb[:, -1] > xb[:, 0]), xb
+
+
+def test_arx_fit_returns_on_non_finite_samples():
+    """A trial whose recorded signals hold NaN or inf (a diverged seed) must not reach LAPACK's SVD
+    with them: gesdd does not return on such input (the hang of a claims run). The fit in a fresh
+    process, with a timeout, equals the fit with those samples marked invalid."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import jax.numpy as jnp, numpy as np
+        from mfacjax.learning.ilc import arx
+        k = np.arange(400)
+        u = np.sin(k / 9.0) + 0.3 * np.sin(k / 2.3)
+        y = np.zeros(400)
+        for i in range(1, 400):
+            y[i] = 0.8 * y[i - 1] + 0.2 * u[i]
+        valid = np.ones(400, bool)
+        yb = y.copy(); yb[200:] = np.nan; yb[150] = np.inf
+        a, b = arx(jnp.asarray(u, jnp.float32), jnp.asarray(yb, jnp.float32), jnp.asarray(valid))
+        v2 = valid.copy(); v2[150:] = False
+        a2, b2 = arx(jnp.asarray(u, jnp.float32), jnp.asarray(np.nan_to_num(yb, posinf=0.0), jnp.float32), jnp.asarray(v2))
+        assert np.all(np.isfinite(np.asarray(a))) and np.all(np.isfinite(np.asarray(b)))
+        print(float(np.max(np.abs(np.asarray(a) - np.asarray(a2)))), float(np.max(np.abs(np.asarray(b) - np.asarray(b2)))))
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    da, db = map(float, r.stdout.split())
+    assert da < 1e-3 and db < 1e-3

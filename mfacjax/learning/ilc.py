@@ -94,13 +94,17 @@ class Design(NamedTuple):
     ok: Array
 
 
-def _regressors(u: Array, y: Array, valid: Array, na: int, nb: int) -> tuple[Array, Array]:
-    """``(X (K, na+nb), w (K,))``: the lagged ``y`` and ``u`` and the weight of each row (valid
-    and every lag inside the trial)."""
+def _regressors(u: Array, y: Array, valid: Array, na: int, nb: int) -> tuple[Array, Array, Array]:
+    """``(X (K, na+nb), y (K,), w (K,))``: the lagged ``y`` and ``u``, the regressand and the
+    weight of each row (valid, every lag inside the trial, every entry finite). Rows with a
+    non-finite entry are zeroed, not only weighted 0: ``0 · NaN`` is NaN, and LAPACK's SVD
+    (lstsq) does not return on a NaN or inf input."""
     K = u.shape[-1]
     m = max(na, nb - 1)
     cols = [jnp.roll(y, i) for i in range(1, na + 1)] + [jnp.roll(u, i) for i in range(nb)]
-    return jnp.stack(cols, axis=-1), (valid & (jnp.arange(K) >= m)).astype(u.dtype)
+    X = jnp.stack(cols, axis=-1)
+    ok = valid & (jnp.arange(K) >= m) & jnp.all(jnp.isfinite(X), axis=-1) & jnp.isfinite(y)
+    return jnp.where(ok[..., None], X, 0.0), jnp.where(ok, y, 0.0), ok.astype(u.dtype)
 
 
 def arx(u: Array, y: Array, valid: Array, na: int = 4, nb: int = 4) -> tuple[Array, Array]:
@@ -111,7 +115,7 @@ def arx(u: Array, y: Array, valid: Array, na: int = 4, nb: int = 4) -> tuple[Arr
     RMS, not by the normal equations (their condition number is the square, which float32 does not
     hold); singular values below lstsq's ``rcond · σ_max`` are dropped (the minimum-norm solution
     where the regressors are collinear, e.g. a trial without heading changes)."""
-    X, w = _regressors(u, y, valid, na, nb)
+    X, y, w = _regressors(u, y, valid, na, nb)
     sw = jnp.sqrt(w)[:, None]
     Xw = sw * X
     D = jnp.sqrt(jnp.sum(Xw * Xw, axis=0) / jnp.maximum(jnp.sum(w), 1.0))
@@ -123,7 +127,7 @@ def arx(u: Array, y: Array, valid: Array, na: int = 4, nb: int = 4) -> tuple[Arr
 def arx_quality(a: Array, b: Array, u: Array, y: Array, valid: Array) -> tuple[Array, Array]:
     """``(T(1), R²)`` of an ARX model: its DC gain ``Σb / (1 − Σa)`` and the one-step prediction
     ``R² = 1 − Σ w (y − ŷ)² / Σ w (y − ȳ)²`` on the fit's samples (``ȳ`` their weighted mean)."""
-    X, w = _regressors(u, y, valid, a.shape[0], b.shape[0])
+    X, y, w = _regressors(u, y, valid, a.shape[0], b.shape[0])
     res = y - X @ jnp.concatenate([a, b])
     sw = jnp.maximum(jnp.sum(w), 1.0)
     ybar = jnp.sum(w * y) / sw

@@ -73,7 +73,7 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
         loop, params, xs = sc.build(name, steps=K, dtype=dtype)
         params = overrides.apply(name, params)
         recorded[name] = params_record(params)
-        tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=make_learner(learning, loop), save=_SAVE))
+        tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=make_learner(learning, loop, controller=name), save=_SAVE))
         runs[name] = {
             "metrics": {k: np.asarray(v) for k, v in tr.metrics.items()},  # (B, J)
             "status": np.asarray(tr.status), "k_fail": np.asarray(tr.k_fail),

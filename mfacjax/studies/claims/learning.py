@@ -70,7 +70,8 @@ def learner_of(name: str, keep_current: bool, sc: Scenario, ctrl: str) -> Any:
     if name == "ieso":  # the loop's own learner keeps the current and takes no keep_current
         own = learner(name, loop)
         return own if keep_current else Redrawn(own)
-    return learner(name, loop, keep_current=keep_current)
+    # the controller's design rule (mfacjax.learning.RULE), as the documented learning runs
+    return learner(name, loop, keep_current=keep_current, controller=ctrl)
 
 
 def trials_to_90(curve: np.ndarray) -> int | None:
