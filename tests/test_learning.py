@@ -438,9 +438,9 @@ def test_a_mismatched_design_is_refused_before_it_runs_and_would_have_diverged()
 
 
 def test_arx_fit_returns_on_non_finite_samples():
-    """A trial whose recorded signals hold NaN or inf (a diverged seed) must not reach LAPACK's SVD
-    with them: gesdd does not return on such input (the hang of a claims run). The fit in a fresh
-    process, with a timeout, equals the fit with those samples marked invalid."""
+    """A trial whose recorded signals hold NaN or inf (a diverged seed): its rows drop out of the
+    fit, which equals the fit with those samples marked invalid (in a fresh process, with a
+    timeout, so that a fit that does not return fails the test instead of hanging the run)."""
     import subprocess
     import sys
     import textwrap
@@ -465,3 +465,15 @@ def test_arx_fit_returns_on_non_finite_samples():
     assert r.returncode == 0, r.stderr[-2000:]
     da, db = map(float, r.stdout.split())
     assert da < 1e-3 and db < 1e-3
+
+
+def test_arx_fit_is_plain_array_ops_under_vmap():
+    """The per-seed fit, vmapped, holds no LAPACK kernel: the batched SVD of jnp.linalg.lstsq
+    deadlocked XLA:CPU's two-thread pool (two kernels, each waiting on the pool for its batch)."""
+    from mfacjax.learning.ilc import arx
+
+    u = jnp.zeros((3, 200), jnp.float32)
+    jaxpr = str(jax.make_jaxpr(jax.vmap(lambda a, b, c: arx(a, b, c)))(u, u, jnp.ones((3, 200), bool)))
+    import re
+
+    assert not re.findall(r"\b(svd|lu|qr|eigh|cholesky|triangular_solve|custom_call)\[", jaxpr)

@@ -97,8 +97,7 @@ class Design(NamedTuple):
 def _regressors(u: Array, y: Array, valid: Array, na: int, nb: int) -> tuple[Array, Array, Array]:
     """``(X (K, na+nb), y (K,), w (K,))``: the lagged ``y`` and ``u``, the regressand and the
     weight of each row (valid, every lag inside the trial, every entry finite). Rows with a
-    non-finite entry are zeroed, not only weighted 0: ``0 · NaN`` is NaN, and LAPACK's SVD
-    (lstsq) does not return on a NaN or inf input."""
+    non-finite entry are zeroed, not only weighted 0: ``0 · NaN`` is NaN and would spoil the fit."""
     K = u.shape[-1]
     m = max(na, nb - 1)
     cols = [jnp.roll(y, i) for i in range(1, na + 1)] + [jnp.roll(u, i) for i in range(nb)]
@@ -107,20 +106,53 @@ def _regressors(u: Array, y: Array, valid: Array, na: int, nb: int) -> tuple[Arr
     return jnp.where(ok[..., None], X, 0.0), jnp.where(ok, y, 0.0), ok.astype(u.dtype)
 
 
+def _qr_lstsq(A: Array, b: Array, rtol: float = 1e-5) -> Array:
+    """Least squares ``min ‖Aθ − b‖`` for a tall ``A (K, n)`` with a small ``n``, by modified
+    Gram–Schmidt QR with one reorthogonalisation (stable like Householder QR; the condition
+    number is not squared as in the normal equations) and back substitution, in plain array ops.
+
+    Why not :func:`jax.numpy.linalg.lstsq`: its LAPACK SVD kernel, batched under ``vmap`` (one
+    fit per seed), splits the batch over XLA:CPU's intra-op thread pool from inside a pool thread,
+    and on two cores two such kernels waited for each other forever (a claims run hung). A column
+    whose part orthogonal to the previous ones is below ``rtol`` of its norm drops out (θ_j = 0):
+    the regressors of a trial without heading changes are collinear."""
+    n = A.shape[-1]
+    Q, R = [], [[jnp.zeros((), A.dtype)] * n for _ in range(n)]
+    keep = []
+    for j in range(n):
+        v = A[:, j]
+        norm0 = jnp.sqrt(jnp.sum(v * v))
+        for _ in range(2):  # the second pass restores orthogonality lost to rounding
+            for i, q in enumerate(Q):
+                r = jnp.sum(q * v)
+                R[i][j] = R[i][j] + r
+                v = v - r * q
+        rjj = jnp.sqrt(jnp.sum(v * v))
+        ok = rjj > rtol * jnp.maximum(norm0, jnp.finfo(A.dtype).tiny)
+        R[j][j] = jnp.where(ok, rjj, 1.0)
+        Q.append(jnp.where(ok, v / R[j][j], 0.0))
+        keep.append(ok)
+    c = [jnp.sum(q * b) for q in Q]
+    theta = [jnp.zeros((), A.dtype)] * n
+    for j in reversed(range(n)):
+        t = c[j] - sum((R[j][k] * theta[k] for k in range(j + 1, n)), jnp.zeros((), A.dtype))
+        theta[j] = jnp.where(keep[j], t / R[j][j], 0.0)
+    return jnp.stack(theta)
+
+
 def arx(u: Array, y: Array, valid: Array, na: int = 4, nb: int = 4) -> tuple[Array, Array]:
     """Least-squares ARX fit ``y(k) = Σ_{i=1}^{na} a_i y(k−i) + Σ_{i=0}^{nb−1} b_i u(k−i)`` on the
     samples where ``valid`` (and the lags exist); returns ``(a (na,), b (nb,))`` so that
     ``Y/U = (Σ b_i z^{−i}) / (1 − Σ a_i z^{−i})``. Solved as the least squares of
-    ``√w X D⁻¹ (Dθ) = √w y`` by SVD (:func:`jax.numpy.linalg.lstsq`), ``D`` each column's weighted
-    RMS, not by the normal equations (their condition number is the square, which float32 does not
-    hold); singular values below lstsq's ``rcond · σ_max`` are dropped (the minimum-norm solution
-    where the regressors are collinear, e.g. a trial without heading changes)."""
+    ``√w X D⁻¹ (Dθ) = √w y`` by QR (:func:`_qr_lstsq`), ``D`` each column's weighted RMS, not by
+    the normal equations (their condition number is the square, which float32 does not hold); a
+    regressor collinear with the earlier ones drops out (e.g. a trial without heading changes)."""
     X, y, w = _regressors(u, y, valid, na, nb)
     sw = jnp.sqrt(w)[:, None]
     Xw = sw * X
     D = jnp.sqrt(jnp.sum(Xw * Xw, axis=0) / jnp.maximum(jnp.sum(w), 1.0))
     D = jnp.where(D > 0, D, 1.0)
-    theta = jnp.linalg.lstsq(Xw / D[None, :], sw[:, 0] * y)[0] / D
+    theta = _qr_lstsq(Xw / D[None, :], sw[:, 0] * y) / D
     return theta[:na], theta[na:]
 
 
