@@ -40,7 +40,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q -n logical --dist loadscope
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m slow
+	$(PY) -m pytest -q -m slow -n logical --dist loadscope
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,bench]'
