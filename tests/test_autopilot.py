@@ -139,7 +139,10 @@ def test_demo_writes_json_npz_png(tmp_path):
     assert main(["demo", "--seeds", "8", "--trials", "2", "--steps", "600", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "lv2.json").read_text())
     assert data["config"]["seeds"] == 8 and data["config"]["trials"] == 2
-    for name in ("ieso_ffdl", "cfdl", "eso_ffdl", "pid"):
+    from mfacjax.scenarios.lv2 import DEMO_CONTROLLERS
+
+    assert set(data["controllers"]) == set(DEMO_CONTROLLERS)  # ieso_ffdl, cfdl, gao_eso_ffdl, pid
+    for name in DEMO_CONTROLLERS:
         c = data["controllers"][name]
         for key in ("cross_track_rmse_m", "cross_track_max_m", "depth_rmse_m", "fin_activity_rad"):
             assert set(c["metrics"][key]) >= {"mean", "std", "p05", "p50", "p95"}
