@@ -238,7 +238,8 @@ def test_lv2_worst_case_searches_the_current(tmp_path):
     assert w["searched"] == {"ocean.current.speed": [0.0, 0.3], "sea.current_direction": [0.0, 2 * np.pi]}
     r = w["controllers"]["ieso_ffdl"]
     v, d = r["worst_case"]["parameters"]["ocean.current.speed"], r["worst_case"]["parameters"]["sea.current_direction"]
-    assert 0.0 <= v <= 0.3 and 0.0 <= d <= 2 * np.pi
+    # inside the box (float32: the upper edge 0.3 reads 0.30000001)
+    assert 0.0 <= v <= 0.3 + 1e-6 and 0.0 <= d <= 2 * np.pi + 1e-6
     assert r["random"]["n"] >= 8 and r["budget"]["starts"] == 8 and r["budget"]["grad_mode"] == "forward"
     from mfacjax.base import STATUS_NAMES
 

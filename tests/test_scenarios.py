@@ -149,7 +149,8 @@ def test_own_lv2_scenario_runs_through_demo(tmp_path):
     assert rc == 0
     s = load(tmp_path / "lv2.json")
     assert (s["config"]["scenario"], s["config"]["steps"]) == ("lv2_short", SHORT_LV2_STEPS)
-    assert set(s["controllers"]) == set(scenarios.get("lv2").controller_names)
+    # the demo compares the scenario's default demo controllers (every row stays reachable by --controllers)
+    assert set(s["controllers"]) == set(scenarios.get("lv2").option("controllers"))
 
 
 # --------------------------------------------------------------------------- (b) --set on the demo
