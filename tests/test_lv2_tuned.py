@@ -20,12 +20,6 @@ from mfacjax.tuning import paths as P
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _value(g: dict, path: str) -> float:
-    part, block, key, *idx = path.split(".")
-    v = g[part][block][key]
-    return float(v[int(idx[0])] if idx else v)
-
-
 def test_the_record_names_known_rows_settings_and_the_protocol():
     data = json.loads(L.TUNED_FILE.read_text())
     assert data["settings"] == {"pg": L.DEFAULT_PG, "rate_loops": L.DEFAULT_RATE_LOOPS}
@@ -47,8 +41,8 @@ def test_tuned_rows_take_the_shipped_values_and_design_restores_the_rule(name):
     tuned, design = L.default_gains(name), L.default_gains(name, gains="design")
     assert L.gains_source(name) == "tuned" and L.gains_source(name, gains="design") == "design"
     for path, v in rec["gains"].items():
-        assert _value(tuned, path) == pytest.approx(v)
-        assert _value(design, path) == pytest.approx(rec["initial_gains"][path])
+        assert L.gain_value(tuned, path) == pytest.approx(v)
+        assert L.gain_value(design, path) == pytest.approx(rec["initial_gains"][path])
     # under other settings than it was tuned with, a row keeps the design rule
     assert L.gains_source(name, rate_loops="shipped") == "design"
     assert L.default_gains(name, pg="raw") == L.default_gains(name, pg="raw", gains="design")

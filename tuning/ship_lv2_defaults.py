@@ -34,18 +34,9 @@ def _protocol(command: str) -> str:
     return " ".join(cmd.split()[1:])  # the executable's path is not part of the protocol
 
 
-def _scalar(gains: dict) -> dict[str, float]:
-    """``{path: value}`` with a vector gain as one entry per element (``path.i``), as gains.json."""
-    out = {}
-    for k, v in gains.items():
-        if isinstance(v, (list, tuple)):
-            out.update({f"{k}.{i}": float(x) for i, x in enumerate(v)})
-        else:
-            out[k] = float(v)
-    return out
-
-
 def record(folder: Path) -> tuple[str, dict, str]:
+    from mfacjax.studies.settings import scalar_gains  # the gains.json layout: a vector gain per element
+
     d = json.loads((folder / "tune.json").read_text())
     if d.get("scenario") != "lv2":
         raise SystemExit(f"{folder}: scenario {d.get('scenario')!r}, not 'lv2'")
@@ -53,12 +44,12 @@ def record(folder: Path) -> tuple[str, dict, str]:
     best = min(d["methods"], key=lambda k: d["methods"][k]["validation_cost"])  # chosen on validation, as mfacjax tune
     m, ini = d["methods"][best], d["initial"]
     rec = {
-        "gains": _scalar(m["gains"]),
+        "gains": scalar_gains(m["gains"]),
         "method": best,
         "heldout_cost": m["heldout_cost"],
         "heldout_ci95": m["heldout_ci95"],
         "validation_cost": m["validation_cost"],
-        "initial_gains": _scalar(ini["gains"]),
+        "initial_gains": scalar_gains(ini["gains"]),
         "initial_heldout_cost": ini["heldout_cost"],
         "paired_vs_initial_ci95": m["paired_vs_initial_ci95"],
         "methods_heldout_cost": {k: v["heldout_cost"] for k, v in d["methods"].items()},
@@ -87,10 +78,8 @@ def main(argv: list[str] | None = None) -> None:
         name, rec, proto = record(f)
         design = L.default_gains(name, gains="design")
         for path, v in rec["initial_gains"].items():
-            part, block, key, *idx = path.split(".")
-            dv = design[part][block][key]
-            dv = dv[int(idx[0])] if idx else dv
-            if abs(float(dv) - float(v)) > 1e-6 * max(1.0, abs(float(dv))):
+            dv = L.gain_value(design, path)
+            if abs(dv - float(v)) > 1e-6 * max(1.0, abs(dv)):
                 raise SystemExit(f"{f}: initial gain {path} = {v} is not the design rule's {dv}: tune from the design gains")
         out[name] = rec
         protocols.add(proto)

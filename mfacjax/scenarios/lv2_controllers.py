@@ -340,6 +340,14 @@ def gains_source(name: str, *, pg: str | None = None, rate_loops: str | None = N
     return "tuned" if ok else "design"
 
 
+def gain_value(gains: dict, path: str) -> float:
+    """The value at the dotted ``path`` (``part.block.key[.index]``, the params tree's paths) of a
+    :func:`default_gains` dict."""
+    part, block, key, *idx = path.split(".")
+    v = gains[part][block][key]
+    return float(v[int(idx[0])] if idx else v)
+
+
 def _overlay(c: dict, values: dict[str, float]) -> dict:
     """``c`` (``{"heading"|"pitch": {"controller"|"observer": {...}}}``) with ``values`` set by
     dotted path ``part.block.key[.index]`` — the paths of the params tree, so a gains file of
