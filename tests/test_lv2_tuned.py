@@ -118,3 +118,25 @@ def test_gains_of_keeps_a_one_element_window_a_list():
     g = gains_of(p, ["heading.controller.rho", "heading.controller.lam"])
     assert isinstance(g["heading.controller.rho"], list) and isinstance(g["heading.controller.lam"], float)
     assert set(scalar_gains(g)) == {"heading.controller.rho.0", "heading.controller.lam"}
+
+
+def test_the_table_of_the_shipped_rows_pairs_their_held_out_seeds():
+    """``ship_lv2_defaults.py --table``: one row per shipped controller with its recorded held-out
+    cost, and the paired differences computed from the folders' per-seed held-out costs."""
+    import importlib.util
+
+    import numpy as np
+
+    spec = importlib.util.spec_from_file_location("ship", ROOT / "tuning" / "ship_lv2_defaults.py")
+    ship = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ship)
+    text = ship.table()
+    rec = json.loads(L.TUNED_FILE.read_text())["controllers"]
+    for c, r in rec.items():
+        assert f"| {c} ({r['method']}) | {r['heldout_cost']:.3f} " in text
+        per = np.load(ROOT / r["folder"] / "tune.npz")[f"{r['method']}/heldout_per_seed"]
+        assert np.mean(per) == pytest.approx(r["heldout_cost"], rel=1e-6)  # the folder holds the shipped run
+    a, b = next((a, b) for a, b in ship.PAIRS if a in rec and b in rec)
+    d = (np.load(ROOT / rec[a]["folder"] / "tune.npz")[f"{rec[a]['method']}/heldout_per_seed"]
+         - np.load(ROOT / rec[b]["folder"] / "tune.npz")[f"{rec[b]['method']}/heldout_per_seed"])
+    assert f"| {a} − {b} | {np.mean(d):+.4f} [" in text

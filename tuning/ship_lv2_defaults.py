@@ -1,6 +1,7 @@
 """Ship the winners of ``mfacjax tune`` runs as the Lv.2 rows' default gains.
 
     python tuning/ship_lv2_defaults.py tuning/lv2_ieso_ffdl tuning/lv2_cfdl tuning/lv2_gao_eso_ffdl tuning/lv2_pid
+    python tuning/ship_lv2_defaults.py --table            # the Markdown table of the shipped file
 
 reads each folder's ``tune.json`` and writes ``mfacjax/scenarios/lv2_tuned.json``: per controller
 the gains of the method that won on the validation seeds (``best``), its held-out cost with its
@@ -65,12 +66,55 @@ def record(folder: Path) -> tuple[str, dict, str]:
     return d["controller"], rec, _protocol(cfg["command"])
 
 
+#: pairs of rows compared seed by seed in the table (same held-out keys in every run of the protocol):
+#: observer, data model and structure (multi against single loop), setpoint weight
+PAIRS = (("ieso_ffdl", "cfdl"), ("ieso_ffdl", "gao_eso_ffdl"), ("ieso_ffdl", "eso_ffdl"), ("ieso_ffdl", "ffdl"),
+         ("cfdl", "gao_eso_ffdl"), ("ieso_ffdl", "ieso_ffdl_s"), ("ffdl", "ffdl_s"), ("pid", "pid_s"), ("pid_b", "pid"))
+
+
+def table(path: Path = OUT) -> str:
+    """The shipped rows as a Markdown table: held-out cost of the tuned gains with its 95 % CI, the
+    design-rule gains' cost, the paired (per held-out seed) tuned − design and row − PID intervals,
+    then the paired differences of :data:`PAIRS`. Reads the per-seed held-out costs of each row's
+    folder (``tune.npz``); every row of the protocol ran on the same held-out keys."""
+    import numpy as np
+
+    from mfacjax.stats import t_interval
+
+    rec = json.loads(path.read_text())["controllers"]
+    root = path.parents[2]
+    per = {c: np.load(root / r["folder"] / "tune.npz") for c, r in rec.items()}
+    J = {c: per[c][f"{r['method']}/heldout_per_seed"] for c, r in rec.items()}
+    J0 = {c: per[c]["initial/heldout_per_seed"] for c in rec}
+
+    def ci(d: "np.ndarray", f: str) -> str:
+        _, lo, hi = t_interval(d)
+        return f"{np.mean(d):{f}} [{lo:{f}}, {hi:{f}}]"
+
+    lines = ["| controller (method) | held-out cost, tuned [95 % CI] | design-rule gains | paired tuned − design | paired vs PID |",
+             "|---|---|---|---|---|"]
+    for c, r in rec.items():
+        lo, hi = r["heldout_ci95"]
+        vs = "—" if c == "pid" or "pid" not in J else ci(J[c] - J["pid"], "+.3f")
+        lines.append(f"| {c} ({r['method']}) | {r['heldout_cost']:.3f} [{lo:.3f}, {hi:.3f}] | {np.mean(J0[c]):.2f} | "
+                     f"{ci(J[c] - J0[c], '+.2f')} | {vs} |")
+    lines += ["", "| paired (same held-out seeds) | mean difference [95 % CI] | n |", "|---|---|---|"]
+    lines += [f"| {a} − {b} | {ci(J[a] - J[b], '+.4f')} | {J[a].size} |" for a, b in PAIRS if a in J and b in J]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("folders", nargs="+", type=Path, help="tuning/lv2_<controller> folders of mfacjax tune")
+    ap.add_argument("folders", nargs="*", type=Path, help="tuning/lv2_<controller> folders of mfacjax tune")
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--table", action="store_true", help="print the Markdown table of the shipped file and exit")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(OUT.parents[2]))
+    if args.table:
+        print(table(args.out))
+        return
+    if not args.folders:
+        ap.error("give the tuning/lv2_<controller> folders to ship (or --table)")
     from mfacjax.scenarios import lv2_controllers as L
 
     out, protocols = {}, set()
