@@ -1,5 +1,6 @@
 """``mfacjax tune``: a scenario's gains (its tuning defaults, the controller's declared paths, or
-``--paths``) tuned by gradient, random search and CMA-ES at equal wall-clock, then evaluated on
+``--paths``) tuned by gradient, random search and CMA-ES at an equal budget (``--budget`` seconds and/or
+``--iterations`` per method), then evaluated on
 the same held-out seeds; ``DIR/tune.{json,npz}``, ``DIR/gains.json``."""
 
 from __future__ import annotations
@@ -14,11 +15,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--paths", default=None, metavar="PATHS",
                    help="comma-separated gain paths to tune (default: the controller's, e.g. controller.lam,controller.rho.*)")
     p.add_argument("--method", default="gradient,random,cmaes", metavar="METHODS",
-                   help="comma-separated methods, each with the same --budget: gradient, random, cmaes (default: all three)")
+                   help="comma-separated methods, each with the same budget: gradient, random, cmaes (default: all three)")
     p.add_argument("--budget", type=A.finite_float("--budget", 0.0, lo_open=True), default=None, metavar="SECONDS",
-                   help="wall-clock seconds per method after its compilation (benchmark 30, lv2 150)")
-    p.add_argument("--steps", type=A.int_at_least(1, "--steps"), default=None,
-                   help="at most N iterations per gradient restart / curriculum stage and per black-box method (default: the budget decides)")
+                   help="wall-clock seconds per method after its compilation (default: the scenario's, benchmark 30, lv2 150; "
+                        "with --iterations and no --budget: no wall-clock limit)")
+    p.add_argument("--iterations", "--steps", dest="iterations", type=A.int_at_least(1, "--iterations"), default=None,
+                   metavar="N",
+                   help="at most N iterations per method in all: gradient steps over all restarts and curriculum stages "
+                        "(split as docs/tuning.md says), random-search batches, CMA-ES generations (--steps: the same; "
+                        "default: the wall-clock budget decides)")
     p.add_argument("--seeds", type=A.int_at_least(1, "--seeds"), default=None,
                    help="training seeds per iteration, the same for every candidate (benchmark 32, lv2 64)")
     p.add_argument("--validation-seeds", type=A.int_at_least(1, "--validation-seeds"), default=None,
@@ -44,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="train over the scenario's wider robust distribution (benchmark: plant mismatch 15 %%, disturbance "
                         "amplitude and noise level drawn per seed) than the held-out test")
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed of training, validation, held-out and search keys")
-    p.add_argument("--resume", action="store_true", help="refused: a run under a wall-clock budget is not resumable (see docs/tuning.md)")
+    p.add_argument("--resume", action="store_true", help="refused: the equal-budget methods are not resumable (see docs/tuning.md)")
     A.add_common(p, scenario="benchmark", out="results/tune",
                  set_help="set a params leaf of the starting point by its dotted path (repeatable), e.g. controller.pg.mu=0.5")
 
@@ -80,8 +85,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         except ImportError as exc:
             parser.error(str(exc))
     if args.resume:
-        parser.error("--resume: a run under a wall-clock --budget cannot be resumed (its iterations depend on the machine's "
-                     "speed); rerun it, or resume a step-counted run with mfacjax.tuning.train")
+        parser.error("--resume: the equal-budget methods keep no checkpoint (and under a wall-clock --budget their "
+                     "iterations depend on the machine's speed); rerun it, or resume a step-counted run with mfacjax.tuning.train")
     sc = A.scenario_of(parser, args.scenario)
     d = sc.tuning
     if d is None:
@@ -108,8 +113,10 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     except ValueError as exc:
         parser.error(f"--paths: {exc}")
     cur = tuple(k for k in cur if k < prob.steps)
-    config = S.SearchConfig(budget_s=args.budget or d.budget_s, seeds=args.seeds or d.seeds,
-                            validation_seeds=args.validation_seeds or d.validation_seeds, seed=args.seed, max_iters=args.steps,
+    # an iteration budget alone is the budget; the scenario's seconds apply only when neither is given
+    budget_s = args.budget if args.budget is not None else (None if args.iterations is not None else d.budget_s)
+    config = S.SearchConfig(budget_s=budget_s, seeds=args.seeds or d.seeds,
+                            validation_seeds=args.validation_seeds or d.validation_seeds, seed=args.seed, max_iters=args.iterations,
                             restarts=args.restarts or d.restarts, design=args.design, learning_rate=args.lr or d.lr,
                             grad_mode=args.grad_mode or d.grad_mode, curriculum=cur, popsize=args.popsize)
     anneal = None

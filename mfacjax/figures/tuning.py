@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 
 from mfacjax.figures.common import Progress, draw_path, legend_below, legend_right, new_figure, notify, save
 
-__all__ = ["FILES", "WALLCLOCK_FILE", "closed_loop", "gains", "loss", "wallclock", "write"]
+__all__ = ["FILES", "WALLCLOCK_FILE", "best_so_far", "closed_loop", "gains", "loss", "wallclock", "write"]
 
 #: Figure key → file name written by :func:`write`.
 FILES = {"loss": "tune_loss.png", "gains": "tune_gains.png", "closed_loop": "tune_closed_loop.png"}
@@ -66,11 +66,19 @@ def loss(summary: Mapping[str, Any], best_so_far: np.ndarray, *, name: str = "")
     return fig
 
 
+def best_so_far(costs: Sequence[float]) -> np.ndarray:
+    """The running minimum of ``costs`` (a NaN never lowers it; a leading NaN stays until the first number)."""
+    c = np.asarray(costs, float)
+    return np.fmin.accumulate(c) if c.size else c
+
+
 def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
     """Each method's validation cost against its wall-clock [s] (``methods.<m>.trace``: the
-    incumbent at up to 8 times of the run, evaluated afterwards on the validation seeds; the last
-    point is the chosen candidate) and, at the end of the budget, its held-out cost with the 95 %
-    confidence interval of the mean; the initial gains' held-out cost as a band."""
+    method's current point at up to 8 times of the run, evaluated afterwards on the validation
+    seeds; the last point is the chosen candidate): the best so far (the running minimum of those
+    costs, solid) and the current point (faint: it rises at a restart or a curriculum switch);
+    at the end of the run, its held-out cost with the 95 % confidence interval of the mean; the
+    initial gains' held-out cost as a band."""
     fig = new_figure((8.5, 5))
     ax = fig.subplots()
     ini = summary["initial"]
@@ -80,16 +88,21 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
     for m, e in summary["methods"].items():
         c = _METHOD_COLORS.get(m, None)
         tr = e["trace"]
-        ax.step(tr["wall_s"], tr["validation_cost"], where="post", color=c, marker="o", ms=3,
-                label=f"{m}: validation cost of its incumbent")
+        ax.plot(tr["wall_s"], tr["validation_cost"], color=c, lw=0.8, alpha=0.35, marker="o", ms=2.5,
+                label=f"{m}: validation cost of its current point")
+        ax.step(tr["wall_s"], best_so_far(tr["validation_cost"]), where="post", color=c, lw=1.8,
+                label=f"{m}: best so far (validation cost)")
         l2, h2 = e["heldout_ci95"]
         err = [[max(0.0, e["heldout_cost"] - l2)], [max(0.0, h2 - e["heldout_cost"])]]  # float32 cost, float64 CI
         ax.errorbar([e["wall_s"]], [e["heldout_cost"]], yerr=err, color=c,
                     marker="s", ms=7, capsize=4, ls="none", label=f"{m}: held-out cost (95 % CI), {e['wall_s']:.0f} s")
+    from mfacjax.tuning.search import budget_text
+
     head = f"{name}: " if name else ""
-    b = next(iter(summary["methods"].values()))["budget_s"] if summary["methods"] else math.nan
+    first = next(iter(summary["methods"].values()), {})
+    budget = budget_text(first.get("budget_s"), first.get("max_iters"))
     _log_panel(ax, "wall-clock of the method [s] (compilation excluded)", "cost J (objective units)",
-               f"{head}equal budget, {b:g} s per method")
+               f"{head}equal budget, {budget or 'unknown'} per method")
     return fig
 
 

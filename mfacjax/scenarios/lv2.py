@@ -28,7 +28,7 @@ from mfacjax.ocean import Ocean
 from mfacjax.scenarios import register
 from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
 from mfacjax.scenarios.lv2_controllers import (
-    CONTROLLER_TABLE, DEFAULT_GAINS, GAINS_SETTINGS, _setting, build_autopilot, default_gains, gains_source,
+    CONTROLLER_TABLE, DEFAULT_GAINS, GAINS_SETTINGS, build_autopilot, default_gains, gains_source, setting_of,
 )
 
 SAMPLE_TIME = 0.1
@@ -141,7 +141,7 @@ def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = No
     ``turn_radius_m`` as in :func:`mission_path` (``ValueError`` naming the field on a bad one);
     ``gains`` ∈ ``("tuned", "design")`` the rows' default gains (``None``: ``"tuned"``, the shipped
     gains of the fair tuning protocol where a row has them; :mod:`~mfacjax.scenarios.lv2_controllers`)."""
-    gains = _setting("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
+    gains = setting_of("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
     wp = mission_path(path, turn_radius_m)
     tuning = TuningDefaults(
         gains=("heading.controller.lam", "heading.controller.rho", "heading.observer.omega0",

@@ -307,7 +307,8 @@ def controller(name: str) -> Lv2Controller:
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 
-def _setting(name: str, value: str | None, allowed: tuple[str, ...], default: str) -> str:
+def setting_of(name: str, value: str | None, allowed: tuple[str, ...], default: str) -> str:
+    """``value`` (``None``: ``default``) if it is one of ``allowed``, else ``ValueError`` naming ``name`` and ``allowed``."""
     value = default if value is None else value
     if value not in allowed:
         raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
@@ -332,9 +333,9 @@ def tuned_record(name: str) -> dict | None:
 def gains_source(name: str, *, pg: str | None = None, rate_loops: str | None = None, gains: str | None = None) -> str:
     """``"tuned"`` when :func:`default_gains` of these settings takes the shipped tuned gains of
     row ``name``, else ``"design"``."""
-    pg = _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
-    rl = _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
-    src = _setting("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
+    pg = setting_of("pg", pg, PG_SETTINGS, DEFAULT_PG)
+    rl = setting_of("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
+    src = setting_of("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
     at = _tuned()["settings"]
     ok = src == "tuned" and tuned_record(name) is not None and (pg, rl) == (at["pg"], at["rate_loops"])
     return "tuned" if ok else "design"
@@ -373,8 +374,8 @@ def default_gains(name: str, *, pg: str | None = None, rate_loops: str | None = 
     ``rate_loops`` ∈ :data:`RATE_LOOPS`, ``gains`` ∈ :data:`GAINS_SETTINGS` (``None``:
     :data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`, :data:`DEFAULT_GAINS`). With the tuned gains
     (:func:`gains_source`), the attitude-loop values the tuner chose replace the design rule's."""
-    pg = _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
-    rl = _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
+    pg = setting_of("pg", pg, PG_SETTINGS, DEFAULT_PG)
+    rl = setting_of("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
     n, c = _nominal(), controller(name).gains(pg=pg)
     if gains_source(name, pg=pg, rate_loops=rl, gains=gains) == "tuned":
         c = _overlay(c, tuned_record(name)["gains"])
@@ -432,9 +433,9 @@ def autopilot(name: str, *, Ly: int = 1, Lu: int = 1, pg: str | None = None, rat
     channel (``heading``, ``pitch``). ``loop.params(...)`` then gives this row's default gains.
     A row of architecture S builds ``Autopilot(architecture="S")``."""
     row = controller(name)
-    _setting("pg", pg, PG_SETTINGS, DEFAULT_PG)
-    _setting("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
-    _setting("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
+    setting_of("pg", pg, PG_SETTINGS, DEFAULT_PG)
+    setting_of("rate_loops", rate_loops, RATE_LOOPS, DEFAULT_RATE_LOOPS)
+    setting_of("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
     blocks.setdefault("heading", row.channel(True, Ly, Lu))
     blocks.setdefault("pitch", row.channel(False, Ly, Lu))
     blocks.setdefault("architecture", row.architecture)

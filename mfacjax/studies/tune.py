@@ -1,9 +1,10 @@
 """The tuning study (``mfacjax tune``): a scenario's gains (its
 :class:`~mfacjax.scenarios.TuningDefaults`, the controller's declared gain paths) tuned by each
-listed method — gradient, random search, CMA-ES (:mod:`mfacjax.tuning.search`) — at equal
-wall-clock, then evaluated on the same held-out seeds and on the scenario's harsher environment
-with 95 % confidence intervals; ``DIR/tune.json``, ``DIR/tune.npz``, ``DIR/gains.json`` (the best
-method's gains by dotted path, read back by ``--gains`` of every command) and figures.
+listed method — gradient, random search, CMA-ES (:mod:`mfacjax.tuning.search`) — at an equal
+budget (wall-clock seconds and/or iterations per method), then evaluated on the same held-out
+seeds and on the scenario's harsher environment with 95 % confidence intervals;
+``DIR/tune.json``, ``DIR/tune.npz``, ``DIR/gains.json`` (the best method's gains by dotted path,
+read back by ``--gains`` of every command) and figures.
 
 Built-in defaults (docs/tuning.md): ``benchmark`` — FFDL(3,3) on the paper benchmark with white
 measurement noise at 90 dB and a sine output disturbance (0.05, period 60 steps), plants perturbed
@@ -175,7 +176,8 @@ def engine(sc: Problem, gains, config: S.SearchConfig, *, anneal: Any = None) ->
 
 def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_seeds: int, out: Path, plot: bool = True,
         cmd: str | None = None, anneal: Any = None, progress: bool = True) -> dict:
-    """Each of ``methods`` with ``config.budget_s`` seconds (:mod:`mfacjax.tuning.search`), then
+    """Each of ``methods`` with the budget of ``config`` (``budget_s`` seconds and/or ``max_iters``
+    iterations per method, :mod:`mfacjax.tuning.search`), then
     the initial and every method's gains on the same ``test_seeds`` held-out seeds and on the
     harsher environment; ``out/tune.json``, ``tune.npz``, ``gains.json`` (the best method's gains
     by held-out cost) and figures. ``anneal``: the gradient's smooth surrogate (:func:`engine`);
@@ -196,9 +198,9 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
     entries, per_seed = {}, {}
     for m, r in results.items():
         e, J = _entry(sc, r.params, names, test, hard)
-        e.update(validation_cost=r.validation_cost, wall_s=r.wall_s, budget_s=config.budget_s, compile_s=r.compile_s,
-                 iterations=r.iterations, rollouts=r.rollouts, stopped=r.stopped, trace=_trace_costs(eng, r),
-                 history=r.history)
+        e.update(validation_cost=r.validation_cost, wall_s=r.wall_s, budget_s=config.budget_s, max_iters=config.max_iters,
+                 compile_s=r.compile_s, iterations=r.iterations, rollouts=r.rollouts, stopped=r.stopped, planned=r.planned,
+                 trace=_trace_costs(eng, r), history=r.history)
         entries[m], per_seed[m] = e, J
     # the validation seeds choose the winner; the held-out seeds only report it (choosing on them
     # would bias the reported cost of the winner low)
@@ -222,8 +224,10 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
                                                       "corridor": "relaxed with a smooth barrier while tau > 0"},
             "keys": "train iteration t: fold_in(fold_in(fold_in(key(seed),0),t),i), the same for every candidate of t "
                     "and every method; held-out: fold_in(fold_in(key(seed),1),i); harsh: set 2; validation: set 3",
-            "budget": "budget_s of wall-clock per method after its ahead-of-time compilation (compile_s, not counted); "
-                      "it covers the search and its validation calls",
+            "budget": f"{S.budget_text(config.budget_s, config.max_iters)} per method: budget_s of wall-clock after its "
+                      "ahead-of-time compilation (compile_s, not counted; it covers the search and its validation calls; "
+                      "null: no wall-clock limit), "
+                      "max_iters iterations in all (the gradient's split over its segments: methods.<m>.planned; null: no cap)",
             "command": cmd if cmd is not None else command(), "versions": versions(),
         },
         "initial": initial, "methods": entries, "best": best,
@@ -309,8 +313,8 @@ def table(summary: dict) -> str:
     rows = [("initial", summary["initial"])] + list(summary["methods"].items())
     for key, e in rows:
         lo, hi = e["heldout_ci95"]
-        extra = (f"  wall {e['wall_s']:.1f} s of {e['budget_s']:g} (+{e['compile_s']:.1f} s compile), {e['iterations']} iterations"
-                 if "wall_s" in e else "")
+        extra = (f"  wall {e['wall_s']:.1f} s, {e['iterations']} iterations (+{e['compile_s']:.1f} s compile; planned "
+                 f"{S.budget_text(e.get('budget_s'), e.get('max_iters'))})" if "wall_s" in e else "")
         lines.append(f"  {key:9s} held-out {e['heldout_cost']:.5g} [{lo:.5g}, {hi:.5g}]  harsh {e['harsh_cost']:.5g} "
                      f"failed {e['harsh_failed']}/{e['harsh']['seeds']}{extra}")
     if summary.get("figures"):

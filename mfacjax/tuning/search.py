@@ -19,19 +19,27 @@ best candidates) and
 returns the one with the lowest cost on ``V`` validation keys ``heldout_keys(seed, V, 3)`` at the
 full horizon — seeds used neither in training nor in the held-out tests (sets 1 and 2).
 
-**Budget.** ``budget_s`` seconds of wall-clock per method: the clock starts after that method's
-compilation (ahead-of-time, ``jit(f).lower(...).compile()``, reported as ``compile_s``) and
-covers the search and its validation calls; an iteration starts only if its expected end (the
-last iteration's duration, plus the validation still to come) lies within ``budget_s`` plus half
-an iteration, so the reported ``wall_s`` lands within half an iteration of the budget.
+**Budget.** Each method gets ``budget_s`` seconds of wall-clock and at most ``max_iters``
+iterations (either may be ``None``, not both; an iteration: a gradient step, a random-search
+batch, a CMA-ES generation). The clock starts after that method's compilation (ahead-of-time,
+``jit(f).lower(...).compile()``, reported as ``compile_s``) and covers the search and its
+validation calls; an iteration starts only if its expected end (the last iteration's duration,
+plus the validation still to come) lies within ``budget_s`` plus half an iteration, so the
+reported ``wall_s`` lands within half an iteration of the budget. ``max_iters`` is the total of
+the method: the gradient splits it over its segments in the shares of its time (below,
+:func:`gradient_plan`). The schedules (the gradient's learning rate, the surrogate's annealing)
+run on the *progress* of the budget: the larger of the fraction of the time and the fraction of
+the iterations spent (:func:`progress`), so either budget alone drives them. Each result records
+the budget it was planned with (``MethodResult.planned``) beside what it spent.
 
 **Starting points** (:func:`start_design`): a scrambled Sobol or Latin-hypercube design in the box
 ``z₀ ± width``, point 0 the initial gains.
 
 **Gradient** (:func:`gradient`): ``restarts`` runs from the design on the first (shortest)
-horizon of the curriculum, each for an equal share of the first stage's time; the best by
-validation cost is warm-started on each longer horizon in turn (Adam restarted at half the
-learning rate, cosine decay to 10 % over each segment's time). **Random search**
+horizon of the curriculum, each for an equal share of the first stage (40 % of the budget when a
+curriculum follows, else all of it); the best by validation cost is warm-started on each longer
+horizon in turn, an equal share of the rest each (Adam restarted at half the learning rate,
+cosine decay to 10 % over each segment's progress). **Random search**
 (:func:`random`): each iteration the incumbent and ``popsize − 1`` draws ``z₀ + U(−width, width)``
 on the same keys; the lowest becomes the incumbent. **CMA-ES** (:func:`cmaes`, ``pycma``, the
 optional extra ``tuning``): mean ``z₀``, step size ``sigma0``, its default population, inside
@@ -44,6 +52,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from fractions import Fraction
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -111,10 +120,12 @@ def start_design(z0: np.ndarray, n: int, width: float, kind: str = "sobol", seed
 class SearchConfig:
     """Static configuration of the equal-budget methods (validated; errors name the field).
 
-    budget_s > 0: wall-clock seconds per method (after compilation); seeds: training seeds per
-    iteration; validation_seeds: seeds of the selection among a method's candidates; seed: the
-    base seed of every key set; max_iters: at most this many iterations per gradient segment
-    (restart or curriculum stage) and per black-box method (``None``: the budget decides);
+    budget_s > 0: wall-clock seconds per method (after compilation; ``None``: no wall-clock
+    limit); max_iters ≥ 1: at most this many iterations per method in all — the gradient's steps
+    over all its segments (split by :func:`gradient_plan`), random-search batches, CMA-ES
+    generations (``None``: the wall-clock decides); at least one of the two is set. seeds: training
+    seeds per iteration; validation_seeds: seeds of the selection among a method's candidates;
+    seed: the base seed of every key set;
     restarts: starting points of the gradient (``design``: ``"sobol"`` or ``"lhs"``, in
     ``z₀ ± width``); learning_rate, clip_norm: Adam and global-norm clipping; grad_mode:
     ``"forward"`` or ``"reverse"``; curriculum: the training horizons in steps, increasing
@@ -124,7 +135,7 @@ class SearchConfig:
     shortlist: candidates per validation call.
     """
 
-    budget_s: float = 60.0
+    budget_s: float | None = 60.0
     seeds: int = 32
     validation_seeds: int = 64
     seed: int = 0
@@ -148,8 +159,12 @@ class SearchConfig:
             check_int("max_iters", self.max_iters, 1)
         if self.popsize is not None:
             check_int("popsize", self.popsize, 2)
+        if self.budget_s is None and self.max_iters is None:
+            raise ValueError("budget_s and max_iters are both None: set at least one (seconds or iterations per method)")
         for name in ("budget_s", "learning_rate", "clip_norm", "width", "sigma0"):
             v = getattr(self, name)
+            if name == "budget_s" and v is None:
+                continue
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if self.design not in DESIGNS:
@@ -161,6 +176,15 @@ class SearchConfig:
 
 
 class MethodResult(NamedTuple):
+    """What one method chose, what it spent and the budget it was planned with.
+
+    ``planned`` (what the method was given, JSON-ready): ``budget_s`` (seconds or ``None``),
+    ``max_iters`` (its total or ``None``), ``candidates_per_iteration`` (the gradient 1, a
+    black-box method its population), ``seeds_per_iteration`` and ``segments``: per segment
+    ``label``, ``horizon`` [steps], ``max_iters`` (its share of the total, ``None`` without one)
+    and ``end_s`` (its planned end [s after the start of the clock], ``None`` without a
+    wall-clock). ``wall_s``, ``iterations`` and ``rollouts`` are what it spent."""
+
     name: str
     params: Any           # the chosen candidate (constrained)
     z: np.ndarray         # its unconstrained vector (d,)
@@ -170,9 +194,70 @@ class MethodResult(NamedTuple):
     compile_s: float      # compilation before the clock started
     iterations: int       # gradient steps / random batches / CMA-ES generations
     rollouts: int         # seed-rollouts run (candidates × seeds, each at its horizon)
-    trace: dict           # {"wall_s": [...], "z": [[...]], "label": [...]}: the incumbent over time
+    trace: dict           # {"wall_s": [...], "z": [[...]], "label": [...]}: the current point over time
     history: dict         # per iteration: training loss (best of the batch), horizon, segment
-    stopped: str          # "budget" or "max_iters"
+    stopped: str          # "max_iters" (the whole iteration cap spent) or "budget" (the wall-clock ended it)
+    planned: dict         # the budget it was given (see above)
+
+
+def progress(elapsed_s: float, budget_s: float | None, done: int, max_iters: int | None) -> float:
+    """The fraction ∈ [0, 1] of a budget spent: ``max(elapsed_s / budget_s, done / max_iters)``,
+    a ``None`` budget counting 0 — the binding budget drives the schedules."""
+    t = elapsed_s / budget_s if budget_s is not None and budget_s > 0 else (1.0 if budget_s is not None else 0.0)
+    n = done / max_iters if max_iters else (1.0 if max_iters is not None else 0.0)
+    return min(max(t, n, 0.0), 1.0)
+
+
+class Segment(NamedTuple):
+    """One planned gradient segment: a restart or a curriculum stage."""
+
+    label: str
+    horizon: int               # training horizon [steps]
+    restart: int | None        # the design point it starts from (None: warm start from the best so far)
+    end_s: float | None        # planned end [s after the clock's start] (None: no wall-clock)
+    max_iters: int | None      # its share of the iteration cap (None: no cap)
+
+
+def gradient_plan(cfg: SearchConfig, horizons: Sequence[int], validation_s: float = 0.0) -> list[Segment]:
+    """The gradient's segments under ``cfg``: ``cfg.restarts`` restarts on ``horizons[0]``, then one
+    warm-started stage per longer horizon. The restarts share the first stage — 40 % of the budget
+    when a curriculum follows, else all of it — each later stage an equal part of the rest.
+    In seconds the shares are of the search time (``budget_s`` less the validation calls,
+    ``validation_s`` each: after the restarts when a curriculum follows, and at the end); in
+    iterations segment ``i`` ends at ``⌈N · cᵢ⌉`` of the total ``N = max_iters`` (``cᵢ``: the
+    cumulative share), so the shares sum to ``N`` exactly, the earlier segments taking the
+    remainders (a segment may get 0 iterations when ``N`` is below the number of segments)."""
+    R, L = cfg.restarts, len(horizons) - 1
+    first = Fraction(2, 5) if L else Fraction(1)
+    shares = [first * (r + 1) / R for r in range(R)] + [first + (1 - first) * (j + 1) / L for j in range(L)]
+    ends_s: list[float | None] = [None] * (R + L)
+    if cfg.budget_s is not None:
+        mid_val = -(-R // cfg.shortlist) * validation_s if L else 0.0
+        final_val = validation_s * (1 if L else -(-R // cfg.shortlist))
+        search = max(0.0, cfg.budget_s - mid_val - final_val)
+        t_first = search * (0.4 if L else 1.0)
+        rest = (search - t_first) / max(1, L)
+        ends_s = [(r + 1) * t_first / R for r in range(R)] + [t_first + mid_val + (j + 1) * rest for j in range(L)]
+    caps: list[int | None] = [None] * (R + L)
+    if cfg.max_iters is not None:
+        ends_n = [math.ceil(cfg.max_iters * c) for c in shares]
+        caps = [b - a for a, b in zip([0] + ends_n[:-1], ends_n)]
+    labels = [(f"restart {r}, K={horizons[0]}", horizons[0], r) for r in range(R)]
+    labels += [(f"warm start, K={K}", K, None) for K in horizons[1:]]
+    return [Segment(lab, K, r, e, c) for (lab, K, r), e, c in zip(labels, ends_s, caps)]
+
+
+def _planned(cfg: SearchConfig, candidates: int, segments: Sequence[Segment]) -> dict:
+    return {"budget_s": cfg.budget_s, "max_iters": cfg.max_iters, "candidates_per_iteration": candidates,
+            "seeds_per_iteration": cfg.seeds,
+            "segments": [{"label": s.label, "horizon": s.horizon, "max_iters": s.max_iters, "end_s": s.end_s} for s in segments]}
+
+
+def budget_text(budget_s: float | None, max_iters: int | None) -> str:
+    """``"120 s"``, ``"5 iterations"`` or ``"120 s and at most 5 iterations"``."""
+    parts = ([f"{budget_s:g} s"] if budget_s is not None else []) + (
+        [f"{'at most ' if budget_s is not None else ''}{max_iters} iterations"] if max_iters is not None else [])
+    return " and ".join(parts)
 
 
 # ----------------------------------------------------------------------------- the shared machinery
@@ -289,7 +374,7 @@ class _Clock:
     whether an iteration of ``dt`` seconds, followed by ``reserve`` seconds of validation, is
     expected to end within the budget (plus half an iteration)."""
 
-    def __init__(self, budget: float) -> None:
+    def __init__(self, budget: float | None) -> None:
         self.budget = budget
         self.t0 = time.perf_counter()
 
@@ -299,19 +384,20 @@ class _Clock:
 
     def go(self, dt: float, reserve: float, deadline: float | None = None) -> bool:
         end = self.budget if deadline is None else deadline
-        return self.elapsed + 0.5 * dt + reserve <= end
+        return end is None or self.elapsed + 0.5 * dt + reserve <= end
 
 
 def _finish(eng: Engine, name: str, shortlist: list[np.ndarray], clock: _Clock, compile_s: float, iters: int,
-            rollouts: int, trace: dict, history: dict, stopped: str) -> MethodResult:
+            rollouts: int, trace: dict, history: dict, planned: dict) -> MethodResult:
     val, _ = eng.validator()
     Z = np.stack(shortlist)
     v = val(Z)
     wall = clock.elapsed  # the search ends with its validation; what follows is reporting
     best = int(np.argmin(v))
     z = Z[best]
+    stopped = "max_iters" if iters == eng.config.max_iters else "budget"
     return MethodResult(name, eng.params_of(z), z, eng.gains_of(z), float(v[best]), wall, compile_s, iters,
-                        rollouts + Z.shape[0] * eng.config.validation_seeds, trace, history, stopped)
+                        rollouts + Z.shape[0] * eng.config.validation_seeds, trace, history, stopped, planned)
 
 
 def _record(trace: dict, clock: _Clock, z: np.ndarray, label: str) -> None:
@@ -322,7 +408,8 @@ def _record(trace: dict, clock: _Clock, z: np.ndarray, label: str) -> None:
 
 # ----------------------------------------------------------------------------- gradient
 def _lr_of(base: float, frac: float) -> float:
-    """Cosine decay from ``base`` to ``0.1 · base`` over ``frac`` ∈ [0, 1] of a segment's time."""
+    """Cosine decay from ``base`` to ``0.1 · base`` over ``frac`` ∈ [0, 1] of a segment's
+    progress (:func:`progress`: its time or its iterations, the larger)."""
     f = min(max(frac, 0.0), 1.0)
     return base * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * f)))
 
@@ -360,60 +447,52 @@ def gradient(eng: Engine) -> MethodResult:
     starts = start_design(eng.z0, cfg.restarts, cfg.width, cfg.design, cfg.seed)
     compile_s += time.perf_counter() - t0
 
+    plan = gradient_plan(cfg, horizons, tv)
     clock = _Clock(cfg.budget_s)
-    # planned ends [s after the start]: the restarts share the first stage (40 % of the search
-    # time when a curriculum follows, else all of it), each later stage an equal part of the rest;
-    # the validation calls (after the restarts when a curriculum follows, and at the end) are kept aside
-    mid_val = -(-cfg.restarts // cfg.shortlist) * tv if len(horizons) > 1 else 0.0
-    final_val = tv * (1 if len(horizons) > 1 else -(-cfg.restarts // cfg.shortlist))
-    search = max(0.0, cfg.budget_s - mid_val - final_val)
-    first = search * (0.4 if len(horizons) > 1 else 1.0)
-    plan = [(horizons[0], (r + 1) * first / cfg.restarts, r) for r in range(cfg.restarts)]
-    rest = (search - first) / max(1, len(horizons) - 1)
-    later = [(K, first + mid_val + (j + 1) * rest) for j, K in enumerate(horizons[1:])]
     trace = {"wall_s": [], "z": [], "label": []}
-    hist: dict[str, list] = {"loss": [], "grad_norm": [], "horizon": [], "segment": [], "wall_s": []}
-    t, rollouts, stopped = 0, 0, "budget"
+    hist: dict[str, list] = {"loss": [], "grad_norm": [], "horizon": [], "segment": [], "wall_s": [], "lr": []}
+    t, rollouts = 0, 0
     ends: list[np.ndarray] = []
 
-    def run_segment(z: np.ndarray, K: int, deadline: float, label: str, lr: float) -> np.ndarray:
-        nonlocal t, rollouts, stopped
+    def run_segment(z: np.ndarray, seg: Segment, lr: float) -> np.ndarray:
+        nonlocal t, rollouts
+        K, deadline, cap = seg.horizon, seg.end_s, seg.max_iters
         seg_start = clock.elapsed
         zt = project(eng.unravel(jnp.asarray(z, eng.dtype)), base)
         with jax.numpy_dtype_promotion("standard"):
             state = opt.init(zt)
         dt, n = 0.0, 0
-        _record(trace, clock, np.asarray(ravel_pytree(zt)[0]), label)
-        while n == 0 or clock.go(dt, 0.0, deadline):
-            if cfg.max_iters is not None and n >= cfg.max_iters:
-                stopped = "max_iters"
-                break
-            span = deadline - seg_start
-            frac = (clock.elapsed - seg_start) / span if span > 0 else 1.0
-            state[1].hyperparams["learning_rate"] = jnp.asarray(_lr_of(lr, frac), state[1].hyperparams["learning_rate"].dtype)
+        _record(trace, clock, np.asarray(ravel_pytree(zt)[0]), seg.label)
+        # a wall-clock segment runs at least one step; an iteration share of 0 runs none
+        while (cap is None or n < cap) and (n == 0 or clock.go(dt, 0.0, deadline)):
+            span = None if deadline is None else deadline - seg_start
+            rate = _lr_of(lr, progress(clock.elapsed - seg_start, span, n, cap))
+            state[1].hyperparams["learning_rate"] = jnp.asarray(rate, state[1].hyperparams["learning_rate"].dtype)
             t0 = time.perf_counter()
-            p = eng.train_params_at(clock.elapsed / cfg.budget_s)
+            p = eng.train_params_at(progress(clock.elapsed, cfg.budget_s, t, cfg.max_iters))
             zt, state, value, gnorm = updates[K](zt, state, eng.keys(t), p, eng.xs(K))
             value, gnorm = float(value), float(gnorm)
             dt = time.perf_counter() - t0
             t, n, rollouts = t + 1, n + 1, rollouts + cfg.seeds
-            for k, v in (("loss", value), ("grad_norm", gnorm), ("horizon", K), ("segment", label), ("wall_s", clock.elapsed)):
+            for k, v in (("loss", value), ("grad_norm", gnorm), ("horizon", K), ("segment", seg.label), ("wall_s", clock.elapsed),
+                         ("lr", rate)):
                 hist[k].append(v)
-            _record(trace, clock, np.asarray(ravel_pytree(zt)[0]), label)
+            _record(trace, clock, np.asarray(ravel_pytree(zt)[0]), seg.label)
         return np.asarray(ravel_pytree(zt)[0], np.float64)
 
-    for K, deadline, r in plan:
-        ends.append(run_segment(starts[r], K, deadline, f"restart {r}, K={K}", cfg.learning_rate))
-    if later:
+    first = [g for g in plan if g.restart is not None]
+    for g in first:
+        ends.append(run_segment(starts[g.restart], g, cfg.learning_rate))
+    if len(plan) > len(first):
         v = val(np.stack(ends))
         rollouts += len(ends) * cfg.validation_seeds
         z = ends[int(np.argmin(v))]
-        for K, deadline in later:
-            z = run_segment(z, K, deadline, f"warm start, K={K}", 0.5 * cfg.learning_rate)
+        for g in plan[len(first):]:
+            z = run_segment(z, g, 0.5 * cfg.learning_rate)
         shortlist = [z, ends[int(np.argmin(v))]]
     else:
         shortlist = ends
-    return _finish(eng, "gradient", shortlist, clock, compile_s, t, rollouts, trace, hist, stopped)
+    return _finish(eng, "gradient", shortlist, clock, compile_s, t, rollouts, trace, hist, _planned(cfg, 1, plan))
 
 
 # ----------------------------------------------------------------------------- black box
@@ -439,11 +518,8 @@ def _black_box(eng: Engine, name: str, propose: Callable[[int], np.ndarray], obs
     hist: dict[str, list] = {"loss": [], "horizon": [], "wall_s": []}
     incumbents: list[np.ndarray] = [eng.z0]
     _record(trace, clock, eng.z0, "start")
-    t, dt, stopped = 0, 0.0, "budget"
-    while t == 0 or clock.go(dt, tv):
-        if cfg.max_iters is not None and t >= cfg.max_iters:
-            stopped = "max_iters"
-            break
+    t, dt = 0, 0.0
+    while (cfg.max_iters is None or t < cfg.max_iters) and (t == 0 or clock.go(dt, tv)):
         t0 = time.perf_counter()
         Z = propose(t)
         costs = f(Z, eng.keys(t))
@@ -456,8 +532,9 @@ def _black_box(eng: Engine, name: str, propose: Callable[[int], np.ndarray], obs
         hist["horizon"].append(eng.K)
         hist["wall_s"].append(clock.elapsed)
         _record(trace, clock, incumbents[-1], f"iteration {t}")
+    planned = _planned(cfg, P, [Segment("population batches", eng.K, None, cfg.budget_s, cfg.max_iters)])
     return _finish(eng, name, incumbents[-cfg.shortlist:], clock, compile_extra + c1 + c2, t, t * P * cfg.seeds, trace, hist,
-                   stopped)
+                   planned)
 
 
 def random(eng: Engine) -> MethodResult:
@@ -523,8 +600,9 @@ def run_methods(eng: Engine, methods: Sequence[str], report: Callable[[str], Non
     for m in methods:
         r = out[m] = RUNNERS[m](eng)
         if report is not None:
-            report(f"{m}: validation cost {r.validation_cost:.5g} after {r.iterations} iterations, {r.wall_s:.1f} s of "
-                   f"{eng.config.budget_s:g} (+{r.compile_s:.1f} s compilation), stopped by {r.stopped}")
+            budget = budget_text(eng.config.budget_s, eng.config.max_iters)
+            report(f"{m}: validation cost {r.validation_cost:.5g} after {r.iterations} iterations, {r.wall_s:.1f} s "
+                   f"(budget {budget}; +{r.compile_s:.1f} s compilation), stopped by {r.stopped}")
     return out
 
 

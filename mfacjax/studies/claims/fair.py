@@ -8,20 +8,22 @@ run (:data:`~mfacjax.studies.claims.core.VALID_STATUSES`: a seed whose mission d
 pays the failed-seed penalty), the gains its default paths for that controller
 (:func:`mfacjax.studies.tune.default_paths`), the methods those of :mod:`mfacjax.tuning.search`
 (gradient, random search, CMA-ES) on the same per-iteration training keys (common random
-numbers). The budget (:func:`search_configs`), the same for every method:
+numbers). The budget (:func:`search_config`), the same for every method:
 
 * **wall-clock** (the benchmark): ``budget_s`` seconds per method and at most ``budget``
   iterations;
-* **iterations** (the AUV, ``Sizes.auv_iterations``): exactly that many iterations per method,
-  the wall-clock not limiting.
+* **iterations** (the AUV, ``Sizes.auv_iterations``): that many iterations per method
+  (``budget_s=None``: no wall-clock limit).
 
 An iteration is a gradient step or a batch of the population (random search, CMA-ES: the same
-population, so the same rollouts); the gradient's restarts share its cap (``max_iters`` of the
-tuner is per gradient segment: each gets ``⌊N / segments⌋``, so its total is at most ``N``).
-What each method actually spent — iterations, seconds, rollouts — is recorded with the flags
-``budget_overrun`` (wall-clock budget: ``wall_s`` > 1.5 × ``budget_s``) and
-``untuned_beyond_one_batch`` (at most one iteration); both, and an arm whose every method ran at
-most one iteration, are repeated as warnings in the claim's notes.
+population, so the same rollouts); the tuner's ``max_iters`` is a method's total, which the
+gradient splits evenly over its ``min(RESTARTS, N)`` restarts (``⌈N·(r+1)/R⌉ − ⌈N·r/R⌉`` for
+restart ``r``: :func:`mfacjax.tuning.search.gradient_plan`), its learning rate decaying over
+each restart's iterations. What each method was given (its
+``planned`` budget, from the tuner's result) and what it actually spent — iterations, seconds,
+rollouts — are recorded with the flags ``budget_overrun`` (wall-clock budget: ``wall_s`` >
+1.5 × ``budget_s``) and ``untuned_beyond_one_batch`` (at most one iteration); both, and an arm
+whose every method ran at most one iteration, are repeated as warnings in the claim's notes.
 
 Candidates: the stated gains and each method's choice; the one with the lowest validation cost is
 kept (the stated gains when no method beats them).
@@ -37,46 +39,35 @@ from mfacjax import scenarios, tuning
 from mfacjax.studies.claims.core import VALID_STATUSES, SeedSets, Sizes
 from mfacjax.studies.settings import Overrides
 
-#: a wall-clock budget that never binds: the budget in iterations decides (``Sizes.auv_iterations``)
-UNLIMITED_S = 1e9
 #: ``wall_s`` above this multiple of ``budget_s`` is flagged ``budget_overrun``
 OVERRUN = 1.5
-#: the gradient's restarts (each a segment of its iteration cap)
+#: the gradient's restarts (at most: one per iteration of the cap)
 RESTARTS = 4
 
 
-def search_configs(sizes: Sizes, seed: int, methods: tuple[str, ...], *, iterations: int | None = None,
-                   horizons: int = 1) -> tuple[Any, dict[str, Any]]:
-    """``(base, per_method)``: the :class:`~mfacjax.tuning.search.SearchConfig` of the black-box
-    methods and that of each of ``methods``, budgeted in ``iterations`` (each method exactly that
-    many) when given, else in ``sizes.budget_s`` seconds and at most ``sizes.budget`` iterations.
-    ``horizons``: the gradient's curriculum stages (its segments, restarts + horizons − 1, share
-    its iterations: ``max_iters`` of the tuner is per segment)."""
+def search_config(sizes: Sizes, seed: int, *, iterations: int | None = None) -> Any:
+    """The :class:`~mfacjax.tuning.search.SearchConfig` of every method: budgeted in
+    ``iterations`` per method (no wall-clock limit) when given, else in ``sizes.budget_s``
+    seconds and at most ``sizes.budget`` iterations per method."""
     from mfacjax.tuning import search as S
 
     total = sizes.budget if iterations is None else iterations
-    restarts = min(RESTARTS, total)
-    base = S.SearchConfig(budget_s=sizes.budget_s if iterations is None else UNLIMITED_S, seeds=sizes.train,
-                          validation_seeds=sizes.validation, seed=seed, max_iters=total, restarts=restarts)
-    grad = dataclasses.replace(base, max_iters=max(1, total // (restarts + horizons - 1)))
-    return base, {m: grad if m == "gradient" else base for m in methods}
+    return S.SearchConfig(budget_s=sizes.budget_s if iterations is None else None, seeds=sizes.train,
+                          validation_seeds=sizes.validation, seed=seed, max_iters=total, restarts=min(RESTARTS, total))
 
 
-def iteration_cap(method: str, cfg: Any, horizons: int = 1) -> int:
-    """The most iterations ``method`` can run under ``cfg`` (the gradient: its cap per segment × segments)."""
-    return cfg.max_iters * (cfg.restarts + horizons - 1) if method == "gradient" else cfg.max_iters
-
-
-def method_row(method: str, r: Any, cfg: Any, *, iterations: int | None, cap: int) -> dict[str, Any]:
-    """The record of one method's run ``r`` (:class:`~mfacjax.tuning.search.MethodResult`) under
-    ``cfg``: what it spent and the flags of the module docstring."""
-    row = {"gains": r.gains, "validation_cost": float(r.validation_cost), "iterations": int(r.iterations), "iteration_cap": cap,
-           "rollouts": int(r.rollouts), "wall_s": float(r.wall_s), "compile_s": float(r.compile_s), "stopped": r.stopped,
-           "untuned_beyond_one_batch": r.iterations <= 1}
-    if iterations is None:
-        row.update(budget_s=cfg.budget_s, budget_overrun=bool(r.wall_s > OVERRUN * cfg.budget_s))
+def method_row(r: Any) -> dict[str, Any]:
+    """The record of one method's run ``r`` (:class:`~mfacjax.tuning.search.MethodResult`): the
+    budget it was planned with (``planned``, ``iteration_cap``, ``budget_s`` or
+    ``budget_iterations``), what it spent and the flags of the module docstring."""
+    plan = r.planned
+    row = {"gains": r.gains, "validation_cost": float(r.validation_cost), "iterations": int(r.iterations),
+           "iteration_cap": plan["max_iters"], "rollouts": int(r.rollouts), "wall_s": float(r.wall_s),
+           "compile_s": float(r.compile_s), "stopped": r.stopped, "planned": plan, "untuned_beyond_one_batch": r.iterations <= 1}
+    if plan["budget_s"] is not None:
+        row.update(budget_s=plan["budget_s"], budget_overrun=bool(r.wall_s > OVERRUN * plan["budget_s"]))
     else:
-        row.update(budget_iterations=iterations, budget_overrun=False)
+        row.update(budget_iterations=plan["max_iters"], budget_overrun=False)
     return row
 
 
@@ -120,17 +111,11 @@ def fair_gains(scenario: Any, controller: str, seeds: SeedSets, *, paths: tuple[
     h = horizon if horizon is not None else sz.tune_horizon
     prob = problem(with_claims_validity(scenario), controller=controller, horizon=h, overrides=overrides)
     paths = tuple(paths or default_paths(prob))
-    base, _ = search_configs(sz, seeds.seed, sz.methods, iterations=iterations)
-    eng = engine(prob, paths, base)
-    nh = len(eng.horizons())
-    _, cfgs = search_configs(sz, seeds.seed, sz.methods, iterations=iterations, horizons=nh)
+    eng = engine(prob, paths, search_config(sz, seeds.seed, iterations=iterations))
     val, _ = eng.validator()
     rows: dict[str, dict[str, Any]] = {"stated": {"gains": eng.gains_of(eng.z0), "validation_cost": float(val(eng.z0[None, :])[0])}}
-    for m in sz.methods:
-        # the methods share the engine's compiled evaluations; only the iteration cap differs (the gradient's per segment)
-        eng.config = cfgs[m]
-        r = S.run_methods(eng, (m,))[m]
-        rows[m] = method_row(m, r, cfgs[m], iterations=iterations, cap=iteration_cap(m, cfgs[m], nh))
+    for m, r in S.run_methods(eng, sz.methods).items():
+        rows[m] = method_row(r)
     best = min(rows, key=lambda m: rows[m]["validation_cost"])
     budget = ({"kind": "iterations", "iterations_per_method": iterations} if iterations is not None else
               {"kind": "wall_clock", "budget_s_per_method": sz.budget_s, "max_iterations_per_method": sz.budget})
