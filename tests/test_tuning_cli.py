@@ -89,13 +89,14 @@ def test_lv2_tune_json_sets_the_autopilot_gains(tmp_path):
     (["--paths", "controller.lambda"], "--paths: unknown gain path 'controller.lambda'"),
     (["--risk", "cvar:1.5"], "alpha"),
     (["--lr", "0"], "--lr must be a finite number > 0"),
-    (["--steps", "0"], "--steps must be an integer >= 1"),
+    (["--steps", "0"], "--iterations must be an integer >= 1"),  # --steps: the same flag
+    (["--iterations", "0"], "--iterations must be an integer >= 1"),
     (["--truncate", "0"], "--truncate must be an integer >= 1"),
     (["--scenario", "lv2", "--robust"], "--robust: scenario 'lv2' declares no robust training distribution"),
     (["--method", "gradient,adam"], "--method must be a comma-separated list of distinct names from gradient, random, cmaes"),
     (["--budget", "0"], "--budget must be a finite number > 0"),
     (["--curriculum", "3000,1500"], "--curriculum must be increasing horizons"),
-    (["--resume"], "--resume: a run under a wall-clock --budget cannot be resumed"),
+    (["--resume"], "--resume: the equal-budget methods keep no checkpoint"),
 ])
 def test_bad_options_are_named(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
@@ -142,3 +143,36 @@ def test_confidence_interval_of_the_mean_is_student_t():
     lo, hi = _ci95(np.array([1.0, 2.0, 3.0, 4.0, 5.0]))  # mean 3, s = 1.5811, t(0.975, 4) = 2.7764
     assert (lo, hi) == pytest.approx((3.0 - 1.9632, 3.0 + 1.9632), abs=1e-4)
     assert _ci95(np.array([2.0])) == [2.0, 2.0]
+
+
+@pytest.mark.parametrize("argv, budget", [
+    ([], (30.0, None)),  # the scenario's seconds, no cap: as before
+    (["--budget", "5"], (5.0, None)),
+    (["--iterations", "3"], (None, 3)),  # an iteration budget alone: no wall-clock limit
+    (["--steps", "3"], (None, 3)),
+    (["--budget", "5", "--iterations", "3"], (5.0, 3)),
+])
+def test_the_budget_options_make_the_search_config(tmp_path, monkeypatch, argv, budget):
+    from mfacjax.studies import tune as T
+
+    seen = {}
+    monkeypatch.setattr(T, "run", lambda prob, gains, config, methods, **kw: seen.setdefault("config", config))
+    monkeypatch.setattr(T, "table", lambda summary: "")
+    assert main(["tune", "--scenario", "benchmark", "--horizon", "20", "--no-plot", "--out", str(tmp_path), *argv]) == 0
+    assert (seen["config"].budget_s, seen["config"].max_iters) == budget
+
+
+def test_the_wallclock_figure_draws_the_best_so_far_beside_the_current_point():
+    from mfacjax.figures import tuning as F
+
+    cost = [5.0, 3.0, 4.0, 2.5, 6.0, 2.0]  # the current point rises at a restart and a curriculum switch
+    e = {"trace": {"wall_s": [0.0, 1.0, 2.0, 3.0, 4.0, 5.0], "validation_cost": cost}, "heldout_cost": 2.1,
+         "heldout_ci95": [2.0, 2.2], "wall_s": 5.0, "budget_s": None, "max_iters": 6}
+    fig = F.wallclock({"initial": {"heldout_cost": 5.0, "heldout_ci95": [4.8, 5.2]}, "methods": {"gradient": e}})
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    best = lines["gradient: best so far (validation cost)"].get_ydata()
+    assert list(best) == [5.0, 3.0, 3.0, 2.5, 2.5, 2.0] and np.all(np.diff(best) <= 0)
+    assert list(lines["gradient: validation cost of its current point"].get_ydata()) == cost
+    assert lines["gradient: best so far (validation cost)"].get_alpha() in (None, 1.0)
+    assert "6 iterations" in fig.axes[0].get_title()
+    assert list(F.best_so_far([np.nan, 4.0, np.nan, 3.0])[1:]) == [4.0, 4.0, 3.0]

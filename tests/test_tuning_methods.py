@@ -123,3 +123,88 @@ def test_black_box_draws_beyond_a_closed_bound_reflect_inside_instead_of_clippin
     f, _ = eng.batch(2, 100)
     costs = f(np.stack([z, z0]), S.train_keys(0, 0, 1))
     assert costs[0] == pytest.approx(costs[1], rel=1e-6)
+
+
+# ----------------------------------------------------------------------------- the budget
+def test_the_iteration_cap_is_the_total_of_the_gradients_segments():
+    """max_iters counts every gradient step of the method: restarts=2, max_iters=5 → 3 + 2 steps
+    (the earlier restart takes the remainder), recorded as planned; with a curriculum the first
+    stage takes ⌈0.4 N⌉ of them."""
+    eng, _ = _engine(budget_s=None, max_iters=5, restarts=2)
+    g = S.gradient(eng)
+    assert g.iterations == len(g.history["loss"]) == 5 and g.stopped == "max_iters"
+    assert [g.history["segment"].count(f"restart {r}, K=100") for r in (0, 1)] == [3, 2]
+    assert g.planned["max_iters"] == 5 and g.planned["budget_s"] is None
+    assert [s["max_iters"] for s in g.planned["segments"]] == [3, 2]
+    assert g.rollouts == 5 * 1 + 2 * 1  # training seeds per step + the validation of its shortlist
+    eng, _ = _engine(budget_s=30.0, max_iters=7, restarts=2, curriculum=(40,))  # both budgets: the cap binds first here
+    g = S.gradient(eng)
+    assert g.iterations == 7 and [g.history["horizon"].count(K) for K in (40, 100)] == [3, 4]
+    assert [(s["horizon"], s["max_iters"]) for s in g.planned["segments"]] == [(40, 2), (40, 1), (100, 4)]
+    assert all(s["end_s"] > 0 for s in g.planned["segments"])
+
+
+def test_below_one_step_per_segment_a_restart_gets_none():
+    plan = S.gradient_plan(S.SearchConfig(budget_s=None, max_iters=3, restarts=4), [100])
+    assert [s.max_iters for s in plan] == [1, 1, 1, 0]
+    plan = S.gradient_plan(S.SearchConfig(budget_s=None, max_iters=20, restarts=2), [1500, 3000, 4200])
+    assert [(s.horizon, s.max_iters, s.restart) for s in plan] == [(1500, 4, 0), (1500, 4, 1), (3000, 6, None), (4200, 6, None)]
+    eng, _ = _engine(budget_s=None, max_iters=3, restarts=4)
+    assert S.gradient(eng).iterations == 3
+
+
+def test_an_iteration_budget_alone_runs_every_method_without_a_clock():
+    eng, _ = _engine(budget_s=None, max_iters=3, popsize=4)
+    for run in (S.random, S.cmaes):
+        r = run(eng)
+        assert r.iterations == 3 and r.stopped == "max_iters"
+        assert 0 < r.rollouts - 3 * 4 * 1 <= eng.config.shortlist  # batches × candidates × seeds, then its validation
+        p = r.planned
+        assert (p["budget_s"], p["max_iters"], p["candidates_per_iteration"], p["seeds_per_iteration"]) == (None, 3, 4, 1)
+        assert p["segments"] == [{"label": "population batches", "horizon": 100, "max_iters": 3, "end_s": None}]
+    with pytest.raises(ValueError, match="budget_s and max_iters"):
+        S.SearchConfig(budget_s=None, max_iters=None)
+    with pytest.raises(ValueError, match="max_iters"):
+        S.SearchConfig(budget_s=None, max_iters=0)
+
+
+def test_the_learning_rate_decays_over_the_iterations_of_an_iteration_budget():
+    eng, _ = _engine(budget_s=None, max_iters=8, learning_rate=0.2)
+    lr = S.gradient(eng).history["lr"]
+    assert lr[0] == pytest.approx(0.2) and np.all(np.diff(lr) < 0)
+    assert lr == pytest.approx([S._lr_of(0.2, n / 8) for n in range(8)])
+    # progress: the larger fraction of the two budgets, a missing one counting 0
+    assert S.progress(5.0, 10.0, 1, 4) == 0.5 and S.progress(1.0, 10.0, 3, 4) == 0.75
+    assert S.progress(3.0, None, 1, 4) == 0.25 and S.progress(3.0, 10.0, 1, None) == pytest.approx(0.3)
+    assert S.progress(30.0, 10.0, 0, None) == 1.0
+
+
+def test_a_seconds_budget_plans_and_schedules_the_gradient_as_before(monkeypatch):
+    """Under a wall-clock budget alone (the shipped protocol: --budget, no iteration cap) the
+    segments, their steps and the learning rates are those of the tuner before the cap became a
+    total. A fake clock advancing only in the compiled calls (a step 0.05 s, a validation call
+    0.2 s) makes the run deterministic; the numbers were recorded from the earlier tuner."""
+    import types
+
+    now = [0.0]
+    monkeypatch.setattr(S, "time", types.SimpleNamespace(perf_counter=lambda: now[0]))
+    eng, _ = _engine(budget_s=3.0, restarts=2, curriculum=(40,))
+    compile_ = eng._compile
+
+    def timed(key, fn, *args):
+        c, dt = compile_(key, fn, *args)
+
+        def f(*a):
+            now[0] += 0.05 if key[0] == "grad" else 0.2
+            return c(*a)
+        return f, dt
+
+    eng._compile = timed
+    g = S.gradient(eng)
+    segs = g.history["segment"]
+    assert [segs.count(s) for s in ("restart 0, K=40", "restart 1, K=40", "warm start, K=100")] == [10, 11, 31]
+    assert [s["end_s"] for s in g.planned["segments"]] == pytest.approx([0.52, 1.04, 2.8])
+    assert all(s["max_iters"] is None for s in g.planned["segments"]) and g.stopped == "budget"
+    lr = g.history["lr"]
+    assert lr[:3] == pytest.approx([0.3, 0.2938873, 0.2761028], abs=1e-6) and lr[-1] == pytest.approx(0.0153463, abs=1e-6)
+    assert g.wall_s == pytest.approx(3.0)

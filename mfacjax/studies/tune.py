@@ -19,7 +19,6 @@ current 0.4 m/s, H_s 1.0 m.
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import sys
 import time
