@@ -170,9 +170,9 @@ def test_the_wallclock_figure_draws_the_best_so_far_beside_the_current_point():
          "heldout_ci95": [2.0, 2.2], "wall_s": 5.0, "budget_s": None, "max_iters": 6}
     fig = F.wallclock({"initial": {"heldout_cost": 5.0, "heldout_ci95": [4.8, 5.2]}, "methods": {"gradient": e}})
     lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
-    best = lines["gradient: best so far (validation cost)"].get_ydata()
+    best = lines["gradient: best so far (validation cost of the sampled points)"].get_ydata()
     assert list(best) == [5.0, 3.0, 3.0, 2.5, 2.5, 2.0] and np.all(np.diff(best) <= 0)
     assert list(lines["gradient: validation cost of its current point"].get_ydata()) == cost
-    assert lines["gradient: best so far (validation cost)"].get_alpha() in (None, 1.0)
+    assert lines["gradient: best so far (validation cost of the sampled points)"].get_alpha() in (None, 1.0)
     assert "6 iterations" in fig.axes[0].get_title()
     assert list(F.best_so_far([np.nan, 4.0, np.nan, 3.0])[1:]) == [4.0, 4.0, 3.0]

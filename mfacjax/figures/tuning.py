@@ -76,7 +76,9 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
     """Each method's validation cost against its wall-clock [s] (``methods.<m>.trace``: the
     method's current point at up to 8 times of the run, evaluated afterwards on the validation
     seeds; the last point is the chosen candidate): the best so far (the running minimum of those
-    costs, solid) and the current point (faint: it rises at a restart or a curriculum switch);
+    costs, solid; it may lie below the chosen candidate, which is the best of the method's
+    shortlist, not of every point it passed) and the current point (faint: it rises at a restart
+    or a curriculum switch);
     at the end of the run, its held-out cost with the 95 % confidence interval of the mean; the
     initial gains' held-out cost as a band."""
     fig = new_figure((8.5, 5))
@@ -91,7 +93,7 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
         ax.plot(tr["wall_s"], tr["validation_cost"], color=c, lw=0.8, alpha=0.35, marker="o", ms=2.5,
                 label=f"{m}: validation cost of its current point")
         ax.step(tr["wall_s"], best_so_far(tr["validation_cost"]), where="post", color=c, lw=1.8,
-                label=f"{m}: best so far (validation cost)")
+                label=f"{m}: best so far (validation cost of the sampled points)")
         l2, h2 = e["heldout_ci95"]
         err = [[max(0.0, e["heldout_cost"] - l2)], [max(0.0, h2 - e["heldout_cost"])]]  # float32 cost, float64 CI
         ax.errorbar([e["wall_s"]], [e["heldout_cost"]], yerr=err, color=c,
