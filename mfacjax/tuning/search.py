@@ -52,8 +52,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from fractions import Fraction
 from collections.abc import Callable, Sequence
+from fractions import Fraction
 from typing import Any, NamedTuple
 
 import jax
@@ -202,10 +202,12 @@ class MethodResult(NamedTuple):
 
 def progress(elapsed_s: float, budget_s: float | None, done: int, max_iters: int | None) -> float:
     """The fraction ∈ [0, 1] of a budget spent: ``max(elapsed_s / budget_s, done / max_iters)``,
-    a ``None`` budget counting 0 — the binding budget drives the schedules."""
-    t = elapsed_s / budget_s if budget_s is not None and budget_s > 0 else (1.0 if budget_s is not None else 0.0)
-    n = done / max_iters if max_iters else (1.0 if max_iters is not None else 0.0)
-    return min(max(t, n, 0.0), 1.0)
+    a ``None`` budget counting 0 (and one of 0 as spent) — the binding budget drives the schedules."""
+
+    def spent(x: float, total: float | None) -> float:
+        return 0.0 if total is None else (x / total if total > 0 else 1.0)
+
+    return min(max(spent(elapsed_s, budget_s), spent(done, max_iters), 0.0), 1.0)
 
 
 class Segment(NamedTuple):
