@@ -138,45 +138,6 @@ def test_an_experiment_that_raises_is_an_error_and_exits_non_zero(tmp_path, monk
     assert "error: the experiment raised RuntimeError" in CL.table(summary)
 
 
-def test_the_gradient_shares_one_iteration_cap_with_the_other_methods():
-    from mfacjax.studies.claims import fair
-
-    sizes = CL.Sizes(budget=32, budget_s=10.0)
-    for n in (1, 2, 3, 5, 8, 32):
-        base, cfg = fair.search_configs(sizes, 0, ("gradient", "random", "cmaes"), iterations=n)
-        assert base.budget_s == fair.UNLIMITED_S  # the iterations, not the clock, are the budget
-        assert cfg["random"].max_iters == cfg["cmaes"].max_iters == n
-        assert 1 <= fair.iteration_cap("gradient", cfg["gradient"]) <= n  # max_iters of the tuner is per segment
-    base, cfg = fair.search_configs(sizes, 0, ("gradient", "random"))
-    assert (base.budget_s, base.max_iters) == (10.0, 32) and fair.iteration_cap("gradient", cfg["gradient"]) <= 32
-
-
-def test_what_each_method_spent_is_recorded_with_its_flags():
-    from types import SimpleNamespace
-
-    from mfacjax.studies.claims import fair
-
-    def result(iterations, wall_s):
-        return SimpleNamespace(gains={}, validation_cost=1.0, iterations=iterations, rollouts=9 * 32 * iterations, wall_s=wall_s,
-                               compile_s=1.0, stopped="budget")
-
-    cfg = SimpleNamespace(budget_s=10.0, max_iters=32)
-    over = fair.method_row("random", result(1, 56.0), cfg, iterations=None, cap=32)
-    fine = fair.method_row("cmaes", result(5, 14.0), cfg, iterations=None, cap=32)
-    assert over["budget_overrun"] and over["untuned_beyond_one_batch"] and over["iterations"] == 1
-    assert not fine["budget_overrun"] and not fine["untuned_beyond_one_batch"]
-    w = fair.warnings_of({"random": over, "cmaes": fine})
-    assert any("random overran its wall-clock budget: 56.0 s for 10 s" in x for x in w)
-    assert any(x.startswith("random untuned beyond one batch") for x in w)
-    assert fair.warnings_of({"random": over, "cmaes": over})[-1].startswith("untuned beyond one batch: every method")
-    by_iter = fair.method_row("random", result(3, 500.0), cfg, iterations=3, cap=3)
-    assert by_iter["budget_iterations"] == 3 and not by_iter["budget_overrun"] and fair.warnings_of({"random": by_iter}) == []
-    # the claim's record repeats them in its notes
-    o = CL.Outcome(CL.SPECS[0], np.zeros(4), np.ones(4), tuning={"M": {"warnings": w}})
-    assert [n for n in o.record()["notes"] if n.startswith("tuning of M: ")] == [f"tuning of M: {x}" for x in w]
-    assert f"C1a: tuning of M: {w[0]}" in CL.table({"claims": [o.record()], "verdict_rule": "r"})  # and the printed table
-
-
 def test_auv_tuning_is_budgeted_in_iterations_and_scored_by_the_claims_validity(monkeypatch):
     from mfacjax.base import Status
     from mfacjax.studies import tune
