@@ -358,6 +358,13 @@ def test_tuning_figures(tmp_path):
     assert [a.get_ylabel() for a in g.axes] == ["λ [-]", "ω0 [rad/s]"]
     path = {k: [np.arange(K), np.arange(K), np.zeros(K), np.ones(K)] for k in ("initial", "tuned")}
     _png(_save(tuning.closed_loop(path, waypoints=WAYPOINTS, sample_time=0.1), tmp_path / "cl.png"))
+    # with the mission's `active` flag the traces end where the mission ends
+    done = {k: [*v, np.arange(K) < 25] for k, v in path.items()}
+    fig = tuning.closed_loop(done, waypoints=WAYPOINTS, sample_time=0.1)
+    xt = [ln for ln in fig.axes[1].get_lines() if ln.get_label().startswith("cross-track")]
+    assert [ln.get_xdata().size for ln in xt] == [25, 25]
+    top = [ln for ln in fig.axes[0].get_lines() if ln.get_label() in ("initial", "tuned")]
+    assert all(np.isnan(ln.get_ydata()[25:]).all() and np.isfinite(ln.get_ydata()[:25]).all() for ln in top)
     with pytest.raises(ValueError, match="reference"):
         tuning.closed_loop(siso)
 

@@ -141,16 +141,18 @@ def closed_loop(traj: Mapping[str, Sequence[np.ndarray]], *, reference: np.ndarr
                 waypoints: np.ndarray | None = None, sample_time: float = 1.0) -> Figure:
     """The held-out seed with the initial and the tuned gains. With ``waypoints`` ((W, 3) north,
     east, down [m]): top view and cross-track error [m] against time [s] (``sample_time`` [s]
-    per step). Otherwise: y(k) against ``reference`` (y*(1…K)), |e(k)| on a log axis, u(k)."""
+    per step); a fifth signal ``active`` (bool per step) ends each trace where the mission ends.
+    Otherwise: y(k) against ``reference`` (y*(1…K)), |e(k)| on a log axis, u(k)."""
     if waypoints is not None:
         fig = new_figure((14, 5))
         a, b = fig.subplots(1, 2)
         draw_path(a, waypoints, lw=1, label="path")
         t = np.arange(1, np.asarray(traj["initial"][0]).size + 1) * sample_time
         for key, c in _RUNS:
-            n, e, _, xt = traj[key]
-            a.plot(e, n, color=c, lw=1.2, label=key)
-            b.plot(t, xt, color=c, lw=1.2, label=f"cross-track, {key}")
+            n, e, _, xt, *act = (np.asarray(x, float) for x in traj[key])
+            keep = act[0].astype(bool) if act else np.ones(t.size, bool)
+            a.plot(np.where(keep, e, np.nan), np.where(keep, n, np.nan), color=c, lw=1.2, label=key)
+            b.plot(t[keep], xt[keep], color=c, lw=1.2, label=f"cross-track, {key}")
         a.set_xlabel("east [m]")
         a.set_ylabel("north [m]")
         a.set_aspect("equal", adjustable="datalim")

@@ -73,7 +73,9 @@ def _siso_record(o):
 
 
 def _path_record(o):
-    return (o.north, o.east, o.down, o.cross_track)
+    # `active`: the closed-loop figure stops where the mission ends (past the last waypoint the
+    # distance to the path grows without meaning and would set the figure's scale)
+    return (o.north, o.east, o.down, o.cross_track, o.active)
 
 
 def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = None, risk: str = "mean", dtype: str = "float32",
