@@ -34,6 +34,11 @@ def test_tune_writes_results_that_load_back(tmp_path, capsys):
     assert "versions" in data["config"] and "command" in data["config"] and len(data["load_average"]["start"]) == 3
     for name in ("tune.npz", "tune_wallclock.png", "tune_gains.png", "tune_closed_loop.png", "gains.json"):
         assert (out / name).exists(), name
+    # --replot redraws the wall-clock and closed-loop figures from tune.json alone
+    for name in ("tune_wallclock.png", "tune_closed_loop.png"):
+        (out / name).unlink()
+    assert main(["tune", "--replot", str(out)]) == 0
+    assert (out / "tune_wallclock.png").stat().st_size > 0 and (out / "tune_closed_loop.png").stat().st_size > 0
     from mfacjax.studies import GainsFile
 
     # gains.json: the best method's gains by dotted path, for the scenario and controller tuned
@@ -135,6 +140,18 @@ def test_robust_and_truncated_scenarios_change_training_only():
     assert float(robust.training(robust.params, keys, robust.xs)) != v_plain
     with pytest.raises(ValueError, match="scenario 'lv2' declares no robust_perturbation"):
         problem("lv2", robust=True)
+
+
+def test_replot_refuses_a_folder_without_a_run_or_a_changed_problem(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["tune", "--replot", str(tmp_path)])
+    assert "no tune.json" in capsys.readouterr().err
+    cfg = {"command": "mfacjax tune --scenario lv2 --set vehicle.jump.rudder=0.5", "scenario": {"settings": [], "steps": 10},
+           "search": {"seed": 0}}
+    (tmp_path / "tune.json").write_text(json.dumps({"config": cfg, "scenario": "lv2", "controller": "pid"}))
+    with pytest.raises(SystemExit):
+        main(["tune", "--replot", str(tmp_path)])
+    assert "options that change the problem" in capsys.readouterr().err
 
 
 def test_confidence_interval_of_the_mean_is_student_t():

@@ -49,6 +49,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="train over the scenario's wider robust distribution (benchmark: plant mismatch 15 %%, disturbance "
                         "amplitude and noise level drawn per seed) than the held-out test")
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed of training, validation, held-out and search keys")
+    p.add_argument("--replot", default=None, metavar="DIR",
+                   help="redraw the wall-clock and closed-loop figures of a finished run in DIR from its tune.json "
+                        "(the closed loop rerun on its held-out seed) and exit; nothing is tuned")
     p.add_argument("--resume", action="store_true", help="refused: the equal-budget methods are not resumable (see docs/tuning.md)")
     A.add_common(p, scenario="benchmark", out="results/tune",
                  set_help="set a params leaf of the starting point by its dotted path (repeatable), e.g. controller.pg.mu=0.5")
@@ -69,6 +72,19 @@ def _curriculum(parser: argparse.ArgumentParser, text: str | None, default: tupl
 
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    if args.replot is not None:
+        from pathlib import Path
+
+        from mfacjax.studies import tune as T
+
+        if not (Path(args.replot) / "tune.json").is_file():
+            parser.error(f"--replot: no tune.json in {args.replot!r}")
+        try:
+            for f in T.replot(args.replot):
+                print(f)
+        except ValueError as exc:
+            parser.error(f"--replot: {exc}")
+        return 0
     out = A.check_out_dir(parser, args.out)
     A.set_dtype(args)
     from mfacjax import tuning

@@ -241,13 +241,8 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
         arrays[f"{m}/trace_wall_s"] = np.asarray(r.trace["wall_s"])
         arrays[f"{m}/trace_z"] = np.asarray(r.trace["z"])
         arrays[f"{m}/loss"] = np.asarray(r.history["loss"])
-    traj = {}
-    one = tuning.heldout_keys(config.seed, 1, 1)
-    for key, p in (("initial", sc.params), ("tuned", results[best].params)):
-        rr = jax.device_get(simulate(sc.loss.loop, p, one, sc.xs, save=sc.record))
-        traj[key] = [np.asarray(x)[0] for x in rr.trajectory]
-        for i, x in enumerate(traj[key]):
-            arrays[f"closed_loop/{key}/{i}"] = x
+    traj = closed_loop_runs(sc, sc.params, results[best].params, config.seed)
+    arrays.update({f"closed_loop/{key}/{i}": x for key, xs in traj.items() for i, x in enumerate(xs)})
     save_npz(out / "tune.npz", arrays)
     summary["gains_file"] = str(write_gains(out / "gains.json", sc.scenario.name, sc.controller,
                                             scalar_gains(entries[best]["gains"]), method=best,
@@ -258,6 +253,47 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
         summary["figures"] = [str(p) for p in figures(sc, summary, eng, results, traj, out)]
         write_json(out / "tune.json", summary)
     return summary
+
+
+def closed_loop_runs(sc: Problem, initial: Any, tuned: Any, seed: int) -> dict[str, list[np.ndarray]]:
+    """The first held-out seed run with the ``initial`` and the ``tuned`` params: per key the
+    recorded signals (:func:`_path_record` or :func:`_siso_record`), each (K,)."""
+    one = tuning.heldout_keys(seed, 1, 1)
+    traj = {}
+    for key, p in (("initial", initial), ("tuned", tuned)):
+        rr = jax.device_get(simulate(sc.loss.loop, p, one, sc.xs, save=sc.record))
+        traj[key] = [np.asarray(x)[0] for x in rr.trajectory]
+    return traj
+
+
+def replot(out: str | Path) -> list[Path]:
+    """Redraw the wall-clock and closed-loop figures of a finished ``mfacjax tune`` run in
+    ``out`` from its ``tune.json`` (the closed loop rerun on the same held-out seed with the
+    initial and the chosen gains; the gain-trajectory figure needs the search and is left as it
+    is). Refuses (``ValueError``) a run made with ``--set``/``--gains`` or other options that
+    change the problem beyond its horizon (``--risk``, ``--robust``, ``--truncate``, ``--dtype``):
+    only the scenario, the controller and the horizon are read back."""
+    import json
+    import re
+
+    from mfacjax.figures import tuning as F
+    from mfacjax.figures.common import save
+
+    out = Path(out)
+    summary = json.loads((out / "tune.json").read_text())
+    cfg = summary["config"]
+    cmd = cfg.get("command", "")
+    if cfg["scenario"].get("settings") or re.search(r"--(set|gains|risk|robust|truncate|dtype)\b", cmd):
+        raise ValueError(f"replot: {out} was made with options that change the problem ({cmd!r}); rerun mfacjax tune")
+    m = re.search(r"--scenario (\S+)", cmd)
+    sc = problem(m.group(1) if m else summary["scenario"], controller=summary["controller"], horizon=int(cfg["scenario"]["steps"]))
+    tuned = tuning.with_gains(sc.params, summary["methods"][summary["best"]]["gains"])
+    traj = closed_loop_runs(sc, sc.params, tuned, int(cfg["search"]["seed"]))
+    s = sc.scenario
+    ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
+    return [save(F.wallclock(summary, name=sc.name), out / F.WALLCLOCK_FILE),
+            save(F.closed_loop(traj, reference=ref, waypoints=s.waypoints, sample_time=s.sample_time),
+                 out / F.FILES["closed_loop"])]
 
 
 def _harsh(sc: Problem, p: Any, names) -> Any:
