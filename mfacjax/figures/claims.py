@@ -138,11 +138,17 @@ def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, met
 
 
 def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
-    """C2: the heading observer's estimate against the true data-model residual (one held-out
-    seed, κ = 1), the per-seed correlation of the two, and the paired heading-RMSE differences
-    κ = 1 − κ = 0."""
-    fig = new_figure((14.0, 4.2))
-    ax1, ax2, ax3 = fig.subplots(1, 3, gridspec_kw={"width_ratios": [2.0, 1.0, 1.2]})
+    """C2 (E-B). Top: the heading observer's estimate against the true data-model residual (one
+    held-out seed, κ = 1), the per-seed correlation of the two (C2a), and the paired heading-RMSE
+    differences κ = 1 − κ = 0 (C2b). Bottom, when the arrays hold the grid (:func:`observer_grid`):
+    heading RMSE and ``corr(f̂, r)`` per observer × ω0 × κ (mean and 95 % t-interval over the valid
+    keys; the no-observer arm a band), the paired κ = 1 − κ = 0 heading-RMSE effect per (observer,
+    ω0), and the observer's noise budget."""
+    grid = _grid_tags(arrays)
+    fig = new_figure((16.0, 8.4) if grid else (14.0, 4.2))
+    gs = fig.add_gridspec(2 if grid else 1, 4, width_ratios=[1.0, 1.0, 1.0, 1.0])
+    ax1 = fig.add_subplot(gs[0, :2])
+    ax2, ax3 = fig.add_subplot(gs[0, 2]), fig.add_subplot(gs[0, 3])
     t = np.asarray(arrays["t_kappa1"])
     T = float(t[1] - t[0]) if t.size > 1 else 1.0
     r = np.asarray(arrays["residual_kappa1"])[0]
@@ -153,7 +159,7 @@ def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
         ax1.set_ylim(-lim, lim)
     ax1.set_xlabel("t [s]")
     ax1.set_ylabel("heading, per step [deg]")
-    ax1.set_title("held-out seed 0, estimate applied (κ = 1)", fontsize=9)
+    ax1.set_title("IESO, held-out seed 0, estimate applied (κ = 1)", fontsize=9)
     ax1.legend(fontsize=7)
     ax1.grid(alpha=0.3)
     c, ok = np.asarray(arrays["corr_kappa1"]), np.asarray(arrays["valid_kappa1"], bool)
@@ -165,14 +171,103 @@ def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
         ax2.legend(fontsize=7)
     ax2.set_xticks([])
     ax2.set_ylabel("corr(f̂, r) per seed")
-    ax2.set_title("C2a: estimation", fontsize=9)
+    ax2.set_title("C2a: estimation (IESO, κ = 1)", fontsize=9)
     ax2.grid(alpha=0.3)
     both = np.asarray(arrays["valid_kappa1"], bool) & np.asarray(arrays["valid_kappa0"], bool)
     paired_panel(ax3, arrays["heading_rmse_kappa1"], arrays["heading_rmse_kappa0"], both,
-                 label="C2b: heading RMSE, κ = 1 − κ = 0", unit="deg")
-    fig.suptitle("C2: IESO on the single loop S with a 3° rudder bias and a yaw moment N_d(s)")
+                 label="C2b: heading RMSE, κ = 1 − κ = 0 (IESO)", unit="deg")
+    if grid:
+        observer_grid(arrays, [fig.add_subplot(gs[1, i]) for i in range(4)], grid)
+    fig.suptitle("C2 (E-B): observers on the single loop S with a 3° rudder bias and a yaw moment N_d(s); "
+                 "every arm on the same held-out seeds")
     fig.tight_layout()
     return fig
+
+
+_OBS_STYLE = {"ieso": ("IESO", "#d62728"), "gao": ("Gao ESO", "#8c564b")}
+_BUDGET = ("all_on", "sensor_noise_off", "waves_off", "current_off", "all_off")
+
+
+def _grid_tags(arrays: Mapping[str, np.ndarray]) -> list[tuple[str, float, float]]:
+    """The grid arms ``(observer, κ, ω0)`` whose arrays are present (``valid_<obs>_k<κ>_w<ω0>``)."""
+    import re
+
+    out = []
+    for key in arrays:
+        if (mt := re.fullmatch(r"valid_(ieso|gao)_k([0-9.]+)_w([0-9.]+)", key)) is not None:
+            out.append((mt.group(1), float(mt.group(2)), float(mt.group(3))))
+    return sorted(out)
+
+
+def _ci_of(x: np.ndarray, ok: np.ndarray) -> tuple[float, float, float]:
+    x = np.asarray(x, float)[np.asarray(ok, bool)]
+    return stats.t_interval(x[np.isfinite(x)])
+
+
+def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: Sequence[tuple[str, float, float]]) -> None:
+    """E-B's grid on four axes: heading RMSE and heading ``corr(f̂, r)`` per ω0 for each observer and
+    κ (κ = 0 open, κ = 1 filled markers; the no-observer arm a grey band), the paired
+    κ = 1 − κ = 0 heading-RMSE effect per (observer, ω0), and the noise budget (std of ``T f̂`` and
+    of ``r`` with each source off)."""
+    ax_h, ax_c, ax_k, ax_n = axes
+    omegas = sorted({w for _, _, w in grid})
+    x_of = {w: i for i, w in enumerate(omegas)}
+    tag = lambda o, k, w: f"{o}_k{k:g}_w{w:g}"  # noqa: E731
+    if "valid_none" in arrays:
+        m, lo, hi = _ci_of(arrays["heading_none"], arrays["valid_none"])
+        ax_h.axhspan(lo, hi, color="#7f7f7f", alpha=0.25)
+        ax_h.axhline(m, color="#7f7f7f", lw=1.0, label=f"no observer (FFDL): {m:.3g}")
+    for j, (obs, (name, color)) in enumerate(_OBS_STYLE.items()):
+        for kappa, fill in ((0.0, "none"), (1.0, color)):
+            ws = [w for o, k, w in grid if o == obs and k == kappa]
+            if not ws:
+                continue
+            dx = (j - 0.5) * 0.24 + (kappa - 0.5) * 0.1
+            for ax, key in ((ax_h, "heading"), (ax_c, "corr")):
+                ci = np.array([_ci_of(arrays[f"{key}_{tag(obs, kappa, w)}"], arrays[f"valid_{tag(obs, kappa, w)}"]) for w in ws])
+                xs = np.array([x_of[w] for w in ws]) + dx
+                ax.errorbar(xs, ci[:, 0], yerr=[ci[:, 0] - ci[:, 1], ci[:, 2] - ci[:, 0]], fmt="o", mfc=fill, mec=color,
+                            color=color, ms=5, capsize=2, label=f"{name}, κ = {kappa:g}")
+        ws = [w for o, k, w in grid if o == obs and k == 1.0 and (obs, 0.0, w) in grid]
+        eff = []
+        for w in ws:
+            a, b = tag(obs, 1.0, w), tag(obs, 0.0, w)
+            ok = np.asarray(arrays[f"valid_{a}"], bool) & np.asarray(arrays[f"valid_{b}"], bool)
+            d, _ = stats.paired_differences(arrays[f"heading_{a}"], arrays[f"heading_{b}"], ok, ok)
+            eff.append(stats.t_interval(d))
+        if eff:
+            e = np.array(eff)
+            xs = np.array([x_of[w] for w in ws]) + (j - 0.5) * 0.2
+            ax_k.errorbar(xs, e[:, 0], yerr=[e[:, 0] - e[:, 1], e[:, 2] - e[:, 0]], fmt="s", color=color, ms=5, capsize=2,
+                          label=name)
+    for ax, ylab, title in ((ax_h, "heading RMSE [deg]", "tracking: mean and 95 % CI"),
+                            (ax_c, "corr(f̂, r), heading", "estimation: mean and 95 % CI"),
+                            (ax_k, "heading RMSE, κ = 1 − κ = 0 [deg]", "compensation: paired effect and 95 % CI")):
+        ax.set_xticks(range(len(omegas)), [f"{w:g}" for w in omegas])
+        ax.set_xlim(-0.5, len(omegas) - 0.5)
+        ax.set_xlabel("observer bandwidth ω0 [rad/s]")
+        ax.set_ylabel(ylab)
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    ax_c.axhline(0.0, color="k", lw=0.8)
+    ax_k.axhline(0.0, color="k", lw=0.8)
+    present = [b for b in _BUDGET if f"budget_f_std_{b}" in arrays]
+    if present:
+        t = np.asarray(arrays["t_kappa1"])
+        T = float(t[1] - t[0]) if t.size > 1 else 1.0
+        fs = [np.degrees(T * _ci_of(arrays[f"budget_f_std_{b}"], arrays[f"budget_valid_{b}"])[0]) for b in present]
+        rs = [np.degrees(_ci_of(arrays[f"budget_r_std_{b}"], arrays[f"budget_valid_{b}"])[0]) for b in present]
+        x = np.arange(len(present))
+        ax_n.bar(x - 0.2, fs, 0.4, color="#d62728", label="std of T f̂ (IESO, κ = 1)")
+        ax_n.bar(x + 0.2, rs, 0.4, color="#7f7f7f", label="std of the residual r")
+        ax_n.set_xticks(x, [b.replace("_", " ").replace("sensor noise", "noise") for b in present], rotation=20, fontsize=7)
+        ax_n.set_ylabel("per step [deg] (mean over seeds)")
+        ax_n.set_title("noise budget: each source switched off", fontsize=9)
+        ax_n.legend(fontsize=7)
+        ax_n.grid(alpha=0.3, axis="y")
+    else:
+        ax_n.set_axis_off()
 
 
 def _mean_of(ax: Axes, t: np.ndarray, x: np.ndarray, k_fail: np.ndarray | None, color: str, label: str, ls: str = "-") -> None:

@@ -152,6 +152,7 @@ class AutopilotOutputs(NamedTuple):
     phi_pitch: Array
     pg_deviation: Array   # max_i |φ̂_i(k) − φ̂_i(1)| / |φ̂_i(1)| over both loops (0 without data model)
     residual_heading: Array  # data-model residual on the true state: ψ(k+1) − ψ(k) − φ̂(k)ᵀΔH_true(k) [rad]
+    residual_pitch: Array    # the same for the pitch loop: θ(k+1) − θ(k) − φ̂(k)ᵀΔH_true(k) [rad]
 
 
 # ----------------------------------------------------------------------------- the one sample period
@@ -333,28 +334,32 @@ class Autopilot:
             "pitch": self.pitch.init(p["pitch"], y0.pitch),
             "yaw_rate": self.yaw_rate.init(p["yaw_rate"]), "pitch_rate": self.pitch_rate.init(p["pitch_rate"]),
             "dived": jnp.zeros((), bool), "residual": self._residual_init(y0.yaw.dtype),
+            "residual_pitch": self._residual_init(y0.yaw.dtype, "pitch"),
         }
 
-    # ------------------------------------------------------------------ the heading data-model residual
-    def _residual_init(self, dt) -> tuple:
-        """``(ψ(k−1) true, ψ(k−1) measured, Δψ window true, measured)`` (windows: ``Ly`` scalars
-        each); zero before step 0 like the controller's ``y(−1)`` (docs/equations.md §6)."""
-        n = getattr(self.heading.controller, "Ly", 0)
+    # ------------------------------------------------------------------ the attitude loops' data-model residuals
+    def _residual_init(self, dt, part: str = "heading") -> tuple:
+        """``(y(k−1) true, y(k−1) measured, Δy window true, measured)`` of the ``part`` loop
+        (``y = ψ`` or ``θ``; windows: its controller's ``Ly`` scalars each); zero before step 0 like
+        the controller's ``y(−1)`` (docs/equations.md §6)."""
+        n = getattr(getattr(self, part).controller, "Ly", 0)
         z = jnp.zeros((), dt)
         return (z, z, (z,) * n, (z,) * n)
 
-    def _residual(self, st: tuple, psi_true: Array, psi_meas: Array, phi: Array, increment: Array):
-        """The data-model prediction ``φ̂(k)ᵀΔH_true(k)`` on the true heading: the controller's
-        ``φ̂(k)ᵀΔH(k)`` with its ``Ly`` measured ``Δψ`` replaced by the true ones."""
+    def _residual(self, st: tuple, y_true: Array, y_meas: Array, phi: Array, increment: Array, wrap: bool = True):
+        """The data-model prediction ``φ̂(k)ᵀΔH_true(k)`` on the true attitude: the controller's
+        ``φ̂(k)ᵀΔH(k)`` with its ``Ly`` measured ``Δy`` replaced by the true ones (``wrap``: the
+        increments wrapped to (−π, π], the heading's; the pitch's are not)."""
         t_prev, m_prev, win_t, win_m = st
         n = len(win_t)
+        w = wrap_pi if wrap else (lambda x: x)
         if n:
-            win_t = (wrap_pi(psi_true - t_prev),) + win_t[:-1]
-            win_m = (wrap_pi(psi_meas - m_prev),) + win_m[:-1]
+            win_t = (w(y_true - t_prev),) + win_t[:-1]
+            win_m = (w(y_meas - m_prev),) + win_m[:-1]
         pred = increment
         for i in range(n):
             pred = pred + phi[i] * (win_t[i] - win_m[i])
-        return (psi_true, psi_meas, win_t, win_m), pred
+        return (y_true, y_meas, win_t, win_m), pred
 
     def step(self, params: dict, state: dict, inputs: AutopilotInputs):
         k = inputs.k
@@ -404,6 +409,7 @@ class Autopilot:
         else:
             near = jnp.zeros((), bool)
         s_r, pred = self._residual(state["residual"], y.yaw, wrap_pi(m.yaw), c_h.phi, c_h.increment)
+        s_rp, pred_p = self._residual(state["residual_pitch"], y.pitch, m.pitch, c_p.phi, c_p.increment, wrap=False)
         dev = jnp.zeros((), dt)
         for c, part in ((c_h, "heading"), (c_p, "pitch")):
             phi1 = _phi1(p[part])
@@ -411,7 +417,8 @@ class Autopilot:
                 dev = jnp.maximum(dev, pg_deviation(c.phi, phi1))
         no_phi = jnp.zeros((1,), dt)
         new = {"vehicle": s_v, "ocean": s_o, "guidance": s_g, "navigation": s_n, "heading": s_h, "pitch": s_p,
-               "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived, "residual": s_r}
+               "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived, "residual": s_r,
+               "residual_pitch": s_rp}
         out = AutopilotOutputs(
             t=(k + 1).astype(dt) * T, north=y1.north, east=y1.east, down=y1.down, roll=y1.roll, pitch=y1.pitch,
             yaw=y1.yaw, u=y1.u, v=y1.v, w=y1.w, p=y1.p, q=y1.q, r=y1.r, rudder=y1.rudder, stern=y1.stern,
@@ -423,7 +430,7 @@ class Autopilot:
             fin_change=jnp.abs(y1.rudder - y.rudder) + jnp.abs(y1.stern - y.stern),
             energy_step=shaft_power(p_v, y1.rpm) * T, near_corner=near, path_s=s_path,
             phi_heading=c_h.phi if c_h.phi.shape[-1] else no_phi, phi_pitch=c_p.phi if c_p.phi.shape[-1] else no_phi,
-            pg_deviation=dev, residual_heading=wrap_pi(y1.yaw - y.yaw) - pred,
+            pg_deviation=dev, residual_heading=wrap_pi(y1.yaw - y.yaw) - pred, residual_pitch=(y1.pitch - y.pitch) - pred_p,
         )
         return new, out
 

@@ -9,7 +9,8 @@ formerly called "linear ESO"), ``"pid"`` (PID attitude loops), ``"ffdl"`` (FFDL-
 observer), ``"gao_eso_ffdl"`` (FFDL-MFAC with Gao's ESO applied outside the law, ``κ = 1``: the
 classic ESO baseline), ``"pid_b"`` (PID with setpoint weight ``b``), and the single-loop
 architecture S (:class:`~mfacjax.loops.autopilot.Autopilot` ``architecture="S"``, attitude → fins)
-of ``"ieso_ffdl_s"``, ``"ffdl_s"``, ``"pid_s"``. A controller outside this table needs no edit
+of ``"ieso_ffdl_s"``, ``"ffdl_s"``, ``"pid_s"``, ``"gao_eso_ffdl_s"`` (Gao's ESO in S, κ = 1, ``b0`` of the
+rudder and stern-plane channels: :data:`_GAO_OBS_S`). A controller outside this table needs no edit
 here: ``Autopilot(Channel(my_controller(wrap_angle=True)), Channel(my_controller()))``.
 
 Two settings of every row (static, options of :func:`autopilot` / :func:`default_gains`), each
@@ -265,6 +266,26 @@ _CFDL_ESO_OBS = dict(omega0=2.0, xi=math.inf, b0=0.1, gamma=0.0)
 _GAO_OBS = dict(omega0=0.5, xi=math.inf, b0=1.0, gamma=0.0)
 
 
+#: Gao's ESO in the single loop S, on (ψ, δr) and (θ, −δs): ``y(k+1) = y(k) + T (b0 u(k) + f(k))``
+#: with ``b0 = φ_2(1)/T`` of :data:`PHI1_S` — heading ``b0 = K = 0.22 1/s`` (ψ̇ ≈ K δr once the 0.65 s
+#: fin-response lag has passed; the lag is left to ``f``), pitch ``b0 = 0.93 (1 − e^{−T/3})/T ≈ 0.30 1/s``
+#: (θ̇ = (0.93 u − θ)/3, the ``−θ/3`` left to ``f``) — so that its one-step input gain ``T b0`` is the
+#: data model's ``φ_2(1)``, the value the IESO's ``φ̂_p`` starts from. ω0 = 1 rad/s: a starting value,
+#: not tuned (the claims' experiment E-B measures 0.3 and 2 rad/s beside it).
+_GAO_OBS_S = dict(omega0=1.0, xi=math.inf, gamma=0.0)
+
+
+def _gao_s_gains(pg: str = "raw") -> dict:
+    g = _mfac_gains(None, "S", pg=pg, kappa=1.0)
+    for part in ("heading", "pitch"):
+        g[part]["observer"] = dict(_GAO_OBS_S, b0=PHI1_S[part][1] / 0.1)
+    return g
+
+
+def _gao_ch(w, Ly, Lu):
+    return Channel(ffdl(Ly, Lu, wrap_angle=w), gao_eso(wrap_angle=w))
+
+
 def _ieso_ch(w, Ly, Lu):
     return Channel(ffdl(Ly, Lu, wrap_angle=w), ieso(wrap_angle=w))
 
@@ -285,14 +306,14 @@ CONTROLLER_TABLE: tuple[Lv2Controller, ...] = (
                   lambda pg="raw": _mfac_gains(_CFDL_ESO_OBS, pg=pg), "#2ca02c", "--", True),
     Lv2Controller("pid", "PID", _pid_ch, lambda pg="raw": _pid_gains(), "#9467bd", ":", False),
     Lv2Controller("ffdl", "FFDL-MFAC", _ffdl_ch, lambda pg="raw": _mfac_gains(None, pg=pg), "#ff7f0e", "-", True),
-    Lv2Controller("gao_eso_ffdl", "Gao-ESO-FFDL-MFAC",
-                  lambda w, Ly, Lu: Channel(ffdl(Ly, Lu, wrap_angle=w), gao_eso(wrap_angle=w)),
+    Lv2Controller("gao_eso_ffdl", "Gao-ESO-FFDL-MFAC", _gao_ch,
                   lambda pg="raw": _mfac_gains(_GAO_OBS, pg=pg, kappa=1.0), "#8c564b", "-.", True),
     Lv2Controller("pid_b", "PID (setpoint weight b)", _pid_ch, lambda pg="raw": _pid_gains(b=0.5), "#e377c2", ":", False),
     Lv2Controller("ieso_ffdl_s", "IESO-FFDL-MFAC (S)", _ieso_ch, lambda pg="raw": _mfac_gains(_IESO_OBS, "S", pg=pg),
                   "#d62728", "-.", True, "S"),
     Lv2Controller("ffdl_s", "FFDL-MFAC (S)", _ffdl_ch, lambda pg="raw": _mfac_gains(None, "S", pg=pg), "#ff7f0e", "-.", True, "S"),
     Lv2Controller("pid_s", "PID (S)", _pid_ch, lambda pg="raw": _pid_gains("S"), "#9467bd", "-.", False, "S"),
+    Lv2Controller("gao_eso_ffdl_s", "Gao-ESO-FFDL-MFAC (S)", _gao_ch, _gao_s_gains, "#8c564b", ":", True, "S"),
 )
 
 CONTROLLERS: tuple[str, ...] = tuple(c.name for c in CONTROLLER_TABLE)

@@ -14,22 +14,41 @@ nominal mission are run under the same disturbances too and their failures recor
 * C2b (compensation): the paired per-key difference of the heading RMSE, κ = 1 minus κ = 0
   (negative: applying the estimate helps). The cross-track RMSE difference is recorded beside it.
 
-Wave yaw near the surface (the third disturbance of the experiment's design) is not part of this
-run: the mission's working depth is kept.
+Beside the claims, on the same held-out keys (common random numbers), each arm with its row's
+gains except the heading observer's ω0 and the heading channel's κ (``arms``, the figure,
+``claims.npz``):
+
+* **the grid** (:func:`grid`): observer {none, IESO, Gao ESO} × κ {0, 1} × ω0 {0.3, 1, 2} rad/s —
+  rows ``ffdl_s`` (no observer, one arm), ``ieso_ffdl_s``, ``gao_eso_ffdl_s`` (Gao's classic ESO
+  ``ŷ(k+1) = ŷ(k) + T (b0 u(k) + f̂(k)) + T β1 e(k)``, ``f̂(k+1) = f̂(k) + T β2 e(k)`` on the rudder
+  channel, ``b0 = K = 0.22 1/s``). κ and ω0 act on the heading channel (the disturbances are yaw);
+  the pitch channel keeps its row's (IESO: not applied; Gao: κ = 1). At fewer than
+  :data:`FULL_GRID_FROM` held-out keys (``--quick``) the grid runs each row's own ω0 only. Per arm:
+  ``corr(f̂, r)`` and ``‖T f̂ − r‖/‖r‖`` (:func:`mfacjax.metrics.observer_score`) of the heading
+  and of the pitch observer (against ``residual_pitch``, the same construction on θ), heading,
+  cross-track RMSE, fin activity, failures; paired CIs of each arm against the no-observer arm and
+  of κ = 1 − κ = 0 at each (observer, ω0);
+* **the noise budget** (:data:`SOURCES`): the C2a arm with the sensor noise, the waves or the
+  current switched off one at a time and all together: the std of the heading ``f̂`` per source,
+  the share of its variance each source carries, and whether the noise-driven part of ``T f̂``
+  stays below the std of the residual ``r`` it should estimate;
+* **near the surface** (:data:`SURFACE_DEPTH_M`): the same feasible path at 1.5 m depth (wave yaw
+  acts on the hull there), IESO κ = 0 and 1 at the row's ω0.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
-from mfacjax import stats
+from mfacjax import scenarios, stats
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt
-from mfacjax.studies.claims.auv import metric_of, missing, mission, tuned
+from mfacjax.base import Status
+from mfacjax.studies.claims.auv import metric_of, missing, mission, tuned, waypoints_of
 from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
 
 EXPERIMENT = "E-B observer: architecture S on the feasible path, 3-degree rudder bias and a repeatable yaw moment N_d(s)"
@@ -46,6 +65,62 @@ BUMPS = dict(amplitude=0.5, width=15.0, weight=(1.0, -1.0, 1.0), at=(0.25, 0.5, 
 SKIP_S = 20.0
 KAPPAS = (1.0, 0.0)
 
+#: the grid's observers and their single-loop rows ("none": FFDL (S) without observer, one arm)
+ROWS = {"none": "ffdl_s", "ieso": "ieso_ffdl_s", "gao": "gao_eso_ffdl_s"}
+#: the grid's observer bandwidths [rad/s] (the heading observer's ω0)
+OMEGAS = (0.3, 1.0, 2.0)
+#: the full grid from this many held-out keys on; below (``--quick``: 16), each row's own ω0 only
+FULL_GRID_FROM = 32
+#: the noise budget: the sources and the params paths that switch each off (value 0)
+SOURCES = {
+    "sensor noise": ("ocean.sensors.sigma_position", "ocean.sensors.sigma_depth", "ocean.sensors.sigma_attitude",
+                     "ocean.sensors.sigma_rate", "ocean.sensors.sigma_velocity"),
+    "waves": ("ocean.waves.hs",),
+    "current": ("ocean.current.speed", "ocean.current.sigma_speed"),
+}
+#: the depth [m] of the near-surface variant of the feasible path (every waypoint after the launch point)
+SURFACE_DEPTH_M = 1.5
+
+
+class Arm(NamedTuple):
+    """One arm of the grid: ``observer`` ∈ :data:`ROWS`, the heading channel's ``kappa`` and its
+    observer's ``omega0`` [rad/s] (both ``None`` for ``"none"``)."""
+
+    observer: str
+    kappa: float | None = None
+    omega0: float | None = None
+
+    @property
+    def tag(self) -> str:
+        """The arm's name in ``arms`` and the arrays: ``none`` or ``<observer>_k<κ>_w<ω0>``."""
+        return "none" if self.observer == "none" else f"{self.observer}_k{self.kappa:g}_w{self.omega0:g}"
+
+    @property
+    def row(self) -> str:
+        return ROWS[self.observer]
+
+
+def row_omega0(observer: str) -> float:
+    """The heading observer's ω0 [rad/s] in the default gains of ``observer``'s row."""
+    from mfacjax.scenarios.lv2_controllers import default_gains, gain_value
+
+    return gain_value(default_gains(ROWS[observer]), "heading.observer.omega0")
+
+
+def grid(held_out: int) -> tuple[Arm, ...]:
+    """The arms of the grid at ``held_out`` keys (module docstring), "none" first."""
+    arms = [Arm("none")]
+    for obs in ("ieso", "gao"):
+        omegas = OMEGAS if held_out >= FULL_GRID_FROM else (row_omega0(obs),)
+        arms += [Arm(obs, k, w) for w in omegas for k in (0.0, 1.0)]
+    return tuple(arms)
+
+
+def claim_arms() -> tuple[Arm, Arm]:
+    """The arms of C2a/C2b: IESO-FFDL (S) at the row's ω0, κ = 1 and κ = 0."""
+    w = row_omega0("ieso")
+    return Arm("ieso", 1.0, w), Arm("ieso", 0.0, w)
+
 
 def parts() -> list[str]:
     """The parts of the toolkit E-B needs that this tree lacks."""
@@ -54,23 +129,24 @@ def parts() -> list[str]:
     from mfacjax.scenarios.lv2_controllers import CONTROLLERS
 
     need = []
-    if "residual_heading" not in AutopilotOutputs._fields:
-        need.append("AutopilotOutputs.residual_heading (the true data-model residual)")
+    for f in ("residual_heading", "residual_pitch"):
+        if f not in AutopilotOutputs._fields:
+            need.append(f"AutopilotOutputs.{f} (the true data-model residual)")
     if "kappa" not in ChannelParams._fields:
         need.append("the estimate applied outside the law (ChannelParams.kappa)")
-    if CONTROLLER not in CONTROLLERS:
-        need.append(f"the single-loop controller {CONTROLLER!r}")
+    need += [f"the single-loop controller {r!r}" for r in ROWS.values() if r not in CONTROLLERS]
     return need
 
 
 def record(o: Any) -> dict:
     """What E-B keeps per step (module level: a stable, hashable selector)."""
-    return {"t": o.t, "f_hat": o.f_hat_heading, "residual": o.residual_heading, "heading_error": o.heading_error,
-            "active": o.active}
+    return {"t": o.t, "f_hat": o.f_hat_heading, "residual": o.residual_heading, "f_hat_pitch": o.f_hat_pitch,
+            "residual_pitch": o.residual_pitch, "active": o.active}
 
 
-def disturbed(sc: Scenario, kappa: float):
-    """``edit(params)``: the disturbances of the module docstring and the channel's κ."""
+def disturbed(sc: Scenario, kappa: float | None, omega0: float | None = None):
+    """``edit(params)``: the disturbances of the module docstring, the heading channel's κ and its
+    observer's ω0 (``None``: the row's)."""
     from mfacjax.ocean.yaw_moment import bumps_along, yaw_moment_params
 
     L = float(sc.waypoints.length)
@@ -80,8 +156,12 @@ def disturbed(sc: Scenario, kappa: float):
         dt = p["heading"].controller.lam.dtype
         ym = yaw_moment_params(BUMPS["amplitude"], centers, BUMPS["width"], BUMPS["weight"], dtype=dt)
         veh = p["vehicle"]._replace(bias=p["vehicle"].bias._replace(rudder=jnp.asarray(BIAS_RAD, dt)))
-        return dict(p, vehicle=veh, ocean=p["ocean"]._replace(yaw_moment=ym),
-                    heading=p["heading"]._replace(kappa=jnp.asarray(kappa, dt)))
+        h = p["heading"]
+        if kappa is not None:
+            h = h._replace(kappa=jnp.asarray(kappa, dt))
+        if omega0 is not None:
+            h = h._replace(observer=h.observer._replace(omega0=jnp.asarray(omega0, dt)))
+        return dict(p, vehicle=veh, ocean=p["ocean"]._replace(yaw_moment=ym), heading=h)
 
     return edit
 
@@ -89,9 +169,102 @@ def disturbed(sc: Scenario, kappa: float):
 def correlation(f_hat: np.ndarray, r: np.ndarray, use: np.ndarray) -> np.ndarray:
     """Per run, the Pearson correlation of ``f_hat`` and ``r`` over the samples ``use`` (B, K)
     (:func:`mfacjax.metrics.observer_score`; NaN where a signal is constant over them)."""
+    return score(f_hat, r, use)[0]
+
+
+def score(f_hat: np.ndarray, r: np.ndarray, use: np.ndarray, T: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per run ``(corr(f̂, r), ‖T f̂ − r‖/‖r‖)`` over the samples ``use`` (B, K)
+    (:func:`mfacjax.metrics.observer_score`; ``T f̂ = d̂`` is in the residual's units)."""
     from mfacjax.metrics import observer_score
 
-    return np.asarray(observer_score(f_hat, r, use)["corr"], float)
+    s = observer_score(T * np.asarray(f_hat, float), np.asarray(r, float), use)
+    return np.asarray(s["corr"], float), np.asarray(s["rel_error"], float)
+
+
+def _masked_std(x: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """Per run, the std of ``x`` over the samples ``use`` (NaN where none)."""
+    n = use.sum(axis=1)
+    m = np.where(use, x, 0.0).sum(axis=1) / np.maximum(n, 1)
+    v = np.where(use, (x - m[:, None]) ** 2, 0.0).sum(axis=1) / np.maximum(n, 1)
+    return np.where(n > 0, np.sqrt(v), np.nan)
+
+
+def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
+            settings: tuple[tuple[str, float], ...] = ()) -> dict[str, np.ndarray]:
+    """One arm under the disturbances on ``keys``: per key ``ok`` (valid), ``heading`` [deg],
+    ``cross`` [m], ``fin`` [rad], the heading (``corr``, ``rel``) and pitch (``corr_pitch``,
+    ``rel_pitch``) observer scores, the std of ``f̂`` and of ``r`` (``f_std``, ``r_std``), over the
+    active samples after :data:`SKIP_S` and before a failure; ``t``, ``f_hat``, ``residual`` of
+    the first two keys."""
+    tr = mission(sc, arm.row, keys, gains=gains, edit=disturbed(sc, arm.kappa, arm.omega0), settings=settings,
+                 save=SaveAt(fn=record))
+    traj = {k: np.asarray(v) for k, v in tr.last.trajectory.items()}
+    t = traj["t"]
+    T = float(t[0, 1] - t[0, 0]) if t.shape[1] > 1 else 1.0
+    k_fail = np.asarray(tr.k_fail[:, -1]).reshape(-1, 1)
+    use = traj["active"].astype(bool) & (t > SKIP_S) & (np.arange(t.shape[1])[None, :] < k_fail)
+    out = {"ok": valid(tr.status[:, 0]), "status": np.asarray(tr.status[:, 0])}
+    for name, key in (("heading", "heading_rmse_deg"), ("cross", "cross_track_rmse_m"), ("fin", "fin_activity_rad")):
+        out[name] = metric_of(tr, sc, key)[0]
+    nan = np.full(out["ok"].shape, np.nan)
+    for sfx, f, r in (("", "f_hat", "residual"), ("_pitch", "f_hat_pitch", "residual_pitch")):
+        c, e = score(traj[f], traj[r], use, T) if arm.observer != "none" else (nan, nan)
+        out["corr" + sfx], out["rel" + sfx] = c, e
+    out["f_std"], out["r_std"] = _masked_std(traj["f_hat"], use), _masked_std(traj["residual"], use)
+    out["t"], out["f_hat"], out["residual"] = t[0], traj["f_hat"][:2], traj["residual"][:2]
+    return out
+
+
+def _mean_ci(x: np.ndarray, ok: np.ndarray) -> dict[str, float | None]:
+    x = np.asarray(x, float)[np.asarray(ok, bool)]
+    m, lo, hi = stats.t_interval(x[np.isfinite(x)])
+    f = lambda v: float(v) if math.isfinite(v) else None  # noqa: E731
+    return {"mean": f(m), "lo": f(lo), "hi": f(hi)}
+
+
+def failures(r: dict) -> dict[str, int]:
+    """The failed keys of an arm by status name (``{"SURFACED": 3, …}``)."""
+    codes, n = np.unique(r["status"][~r["ok"]], return_counts=True)
+    return {Status(int(c)).name: int(m) for c, m in zip(codes, n)}
+
+
+def _paired(a: dict, b: dict, key: str) -> dict:
+    return stats.paired_effect(a[key], b[key], a["ok"], b["ok"])._asdict()
+
+
+def surface_scenario(sc: Scenario) -> Scenario:
+    """``sc``'s path (same horizontal track and turn radius) with every waypoint after the launch
+    point at :data:`SURFACE_DEPTH_M`."""
+    wp = waypoints_of(sc).copy()
+    wp[1:, 2] = SURFACE_DEPTH_M
+    return scenarios.get("lv2", steps=sc.steps, path=wp, turn_radius_m=float(sc.waypoints.turn_radius_m))
+
+
+def noise_budget(runs: dict[str, dict]) -> dict[str, Any]:
+    """From the C2a arm with ``"all on"`` and each source of :data:`SOURCES` off (and ``"all off"``):
+    the per-key variance of the heading ``f̂`` (mean over the keys valid in both), the share of the
+    all-on variance each source carries ``(var_on − var_off)/var_on`` with the paired CI of the
+    variance difference, and the noise-driven part of ``T f̂`` against the std of ``r``."""
+    on = runs["all on"]
+    T = float(on["t"][1] - on["t"][0])
+    out: dict[str, Any] = {}
+    for name, r in runs.items():
+        ok = on["ok"] & r["ok"]
+        out[name] = {"f_hat_std_mean": _mean_ci(r["f_std"], r["ok"])["mean"], "residual_std_mean": _mean_ci(r["r_std"], r["ok"])["mean"],
+                     "failed": int(np.sum(~r["ok"]))}
+        if name not in ("all on",):
+            var_on, var_off = on["f_std"] ** 2, r["f_std"] ** 2
+            d = stats.paired_effect(var_on, var_off, ok, ok)
+            tot = float(np.nanmean(var_on[ok])) if ok.any() else math.nan
+            out[name]["f_hat_variance_on_minus_off"] = d._asdict()
+            out[name]["share_of_f_hat_variance"] = d.effect / tot if tot > 0 else None
+            out[name]["f_hat_std_attributed"] = math.sqrt(max(d.effect, 0.0)) if math.isfinite(d.effect) else None
+    noise = out.get("sensor noise off", {}).get("f_hat_std_attributed")
+    r_std = out["all on"]["residual_std_mean"]
+    out["noise_driven_T_f_hat_std"] = None if noise is None else T * noise
+    out["residual_std"] = r_std
+    out["noise_driven_below_residual"] = None if noise is None or r_std is None else bool(T * noise < r_std)
+    return out
 
 
 def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
@@ -100,45 +273,103 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     cache = {} if cache is None else cache
     held = seeds.held_out()
     gains, trec = tuned(sc, CONTROLLER, seeds, tune, cache)
+    c_on, c_off = claim_arms()
     # the tuned gains (chosen on the nominal mission) under the disturbances: recorded beside the claim
     tuned_runs = {}
-    for kappa in KAPPAS:
-        tr = mission(sc, CONTROLLER, held, gains=gains, edit=disturbed(sc, kappa), save=SaveAt(fn=record))
-        hd, ok = metric_of(tr, sc, "heading_rmse_deg")
-        tuned_runs[f"kappa {kappa:g}"] = {"failed": int(np.sum(~ok)), "heading_rmse_deg_mean_valid": float(np.mean(hd[ok])) if ok.any()
-                                          else None}
+    for arm in (c_on, c_off):
+        r = run_arm(sc, arm, held, gains=gains)
+        tuned_runs[f"kappa {arm.kappa:g}"] = {"failed": int(np.sum(~r["ok"])), "heading_rmse_deg_mean_valid":
+                                              float(np.mean(r["heading"][r["ok"]])) if r["ok"].any() else None}
+    # the grid (the claims' two arms among it), every arm with its row's stated gains except ω0 and κ
+    arms_run = grid(seeds.sizes.held_out)
+    if c_on not in arms_run or c_off not in arms_run:
+        arms_run = (*arms_run, c_on, c_off)
+    res = {a.tag: run_arm(sc, a, held) for a in arms_run}
+    # the noise budget of the C2a arm, and the near-surface pair
+    budget_runs = {"all on": res[c_on.tag]}
+    for name, paths in SOURCES.items():
+        budget_runs[f"{name} off"] = run_arm(sc, c_on, held, settings=tuple((p, 0.0) for p in paths))
+    budget_runs["all off"] = run_arm(sc, c_on, held, settings=tuple((p, 0.0) for ps in SOURCES.values() for p in ps))
+    surf = surface_scenario(sc)
+    surface = {a.tag: run_arm(surf, a, held) for a in (c_on, c_off)}
+
     arrays: dict[str, np.ndarray] = {}
-    res = {}
-    for kappa in KAPPAS:  # the claim: both arms with the row's stated gains (the estimate is the only difference)
-        tr = mission(sc, CONTROLLER, held, edit=disturbed(sc, kappa), save=SaveAt(fn=record))
-        traj = {k: np.asarray(v) for k, v in tr.last.trajectory.items()}
-        ok = valid(tr.status[:, 0])
-        tag = f"kappa{kappa:g}"
-        hd, _ = metric_of(tr, sc, "heading_rmse_deg")
-        xt, _ = metric_of(tr, sc, "cross_track_rmse_m")
-        use = traj["active"].astype(bool) & (traj["t"] > SKIP_S)
-        res[tag] = {"ok": ok, "heading": hd, "cross": xt, "corr": correlation(traj["f_hat"], traj["residual"], use)}
-        arrays[f"heading_rmse_{tag}"], arrays[f"valid_{tag}"], arrays[f"corr_{tag}"] = hd, ok, res[tag]["corr"]
-        arrays[f"t_{tag}"] = traj["t"][0]
-        arrays[f"f_hat_{tag}"], arrays[f"residual_{tag}"] = traj["f_hat"][:2], traj["residual"][:2]
-    on, off = res["kappa1"], res["kappa0"]
-    sd_on = [float(np.nanstd(arrays["f_hat_kappa1"][0]))]
-    arms = {f"kappa {k:g}": {"label": f"{sc.labels[CONTROLLER]}, kappa = {k:g}", "failed": int(np.sum(~res[f'kappa{k:g}']['ok'])),
-                             "heading_rmse_deg_mean": float(np.nanmean(res[f"kappa{k:g}"]["heading"])),
-                             "cross_track_rmse_m_mean": float(np.nanmean(res[f"kappa{k:g}"]["cross"])),
-                             "corr_f_hat_residual_mean": float(np.nanmean(res[f"kappa{k:g}"]["corr"]))} for k in KAPPAS}
-    arms["cross_track_rmse_m_kappa1_minus_kappa0"] = stats.paired_effect(on["cross"], off["cross"], on["ok"], off["ok"])._asdict()
+    for tag, r in res.items():
+        for k in ("heading", "cross", "fin", "corr", "rel", "corr_pitch", "rel_pitch"):
+            arrays[f"{k}_{tag}"] = r[k]
+        arrays[f"valid_{tag}"] = r["ok"]
+    for kappa, arm in ((1, c_on), (0, c_off)):  # the claims' arms under their former names (the figure's first row)
+        r = res[arm.tag]
+        arrays[f"heading_rmse_kappa{kappa}"], arrays[f"valid_kappa{kappa}"], arrays[f"corr_kappa{kappa}"] = r["heading"], r["ok"], r["corr"]
+        arrays[f"t_kappa{kappa}"], arrays[f"f_hat_kappa{kappa}"], arrays[f"residual_kappa{kappa}"] = r["t"], r["f_hat"], r["residual"]
+    for name, r in budget_runs.items():
+        key = name.replace(" ", "_")
+        arrays[f"budget_f_std_{key}"], arrays[f"budget_r_std_{key}"], arrays[f"budget_valid_{key}"] = r["f_std"], r["r_std"], r["ok"]
+    for tag, r in surface.items():
+        arrays[f"surface_heading_{tag}"], arrays[f"surface_valid_{tag}"] = r["heading"], r["ok"]
+    arrays["claim_tags"] = np.asarray([c_on.tag, c_off.tag])
+
+    on, off = res[c_on.tag], res[c_off.tag]
+    labels = sc.labels
+    grid_rec = {}
+    for a in arms_run:
+        r = res[a.tag]
+        grid_rec[a.tag] = {
+            "label": labels[a.row] + ("" if a.observer == "none" else f", kappa = {a.kappa:g}, omega0 = {a.omega0:g} rad/s"),
+            "row": a.row, "observer": a.observer, "kappa": a.kappa, "omega0": a.omega0, "failed": int(np.sum(~r["ok"])),
+            "heading_rmse_deg": _mean_ci(r["heading"], r["ok"]), "cross_track_rmse_m": _mean_ci(r["cross"], r["ok"]),
+            "fin_activity_rad": _mean_ci(r["fin"], r["ok"]), "failures": failures(r),
+            "corr_f_hat_residual": _mean_ci(r["corr"], r["ok"]), "rel_error": _mean_ci(r["rel"], r["ok"]),
+            "pitch_corr_f_hat_residual": _mean_ci(r["corr_pitch"], r["ok"]), "pitch_rel_error": _mean_ci(r["rel_pitch"], r["ok"]),
+        }
+    none = res["none"]
+    vs_none = {a.tag: {m: _paired(res[a.tag], none, k) for m, k in
+                       (("heading_rmse_deg", "heading"), ("cross_track_rmse_m", "cross"), ("fin_activity_rad", "fin"))}
+               for a in arms_run if a.observer != "none"}
+    by_kappa = {}
+    for a in arms_run:
+        if a.observer != "none" and a.kappa == 1.0 and (b := a._replace(kappa=0.0)).tag in res:
+            by_kappa[f"{a.observer}_w{a.omega0:g}"] = {m: _paired(res[a.tag], res[b.tag], k) for m, k in
+                                                       (("heading_rmse_deg", "heading"), ("cross_track_rmse_m", "cross"),
+                                                        ("fin_activity_rad", "fin"))}
+    s_on, s_off = surface[c_on.tag], surface[c_off.tag]
+    near_surface = {
+        "depth_m": SURFACE_DEPTH_M, "path_waypoints_ned_m": waypoints_of(surf).tolist(),
+        **{f"kappa {a.kappa:g}": {"failed": int(np.sum(~surface[a.tag]["ok"])), "failures": failures(surface[a.tag]),
+                                  "heading_rmse_deg": _mean_ci(surface[a.tag]["heading"], surface[a.tag]["ok"]),
+                                  "corr_f_hat_residual": _mean_ci(surface[a.tag]["corr"], surface[a.tag]["ok"]),
+                                  "residual_std": _mean_ci(surface[a.tag]["r_std"], surface[a.tag]["ok"])["mean"]}
+           for a in (c_on, c_off)},
+        "heading_rmse_deg_kappa1_minus_kappa0": _paired(s_on, s_off, "heading"),
+        "residual_std_surface_minus_working_depth_kappa1": _paired(s_on, on, "r_std"),
+    }
+    arms = {f"kappa {a.kappa:g}": {"label": f"{labels[CONTROLLER]}, kappa = {a.kappa:g}", "failed": int(np.sum(~res[a.tag]["ok"])),
+                                   "heading_rmse_deg_mean": float(np.nanmean(res[a.tag]["heading"])),
+                                   "cross_track_rmse_m_mean": float(np.nanmean(res[a.tag]["cross"])),
+                                   "corr_f_hat_residual_mean": float(np.nanmean(res[a.tag]["corr"]))} for a in (c_on, c_off)}
+    arms["cross_track_rmse_m_kappa1_minus_kappa0"] = _paired(on, off, "cross")
+    arms["grid"] = grid_rec
+    arms["grid_vs_no_observer"] = vs_none
+    arms["grid_kappa1_minus_kappa0"] = by_kappa
+    arms["noise_budget"] = noise_budget(budget_runs)
+    arms["near_surface"] = near_surface
     setup = {"controller": CONTROLLER, "rudder_bias_rad": BIAS_RAD, "yaw_moment": BUMPS, "skip_s": SKIP_S,
-             "f_hat_std_seed0": sd_on[0], "gains": "the row's stated gains in both arms",
+             "f_hat_std_seed0": float(np.nanstd(on["f_hat"][0])), "gains": "the row's stated gains in both arms",
+             "grid": {"rows": ROWS, "omega0_rad_s": sorted({a.omega0 for a in arms_run if a.omega0 is not None}),
+                      "kappa": [0.0, 1.0], "acts_on": "the heading channel's kappa and its observer's omega0; the pitch "
+                      "channel keeps its row's", "full_grid_from_held_out": FULL_GRID_FROM},
+             "noise_budget_switches": {k: list(v) for k, v in SOURCES.items()},
              "tuned_gains_under_the_disturbances": tuned_runs}
     note = ("both arms run the row's stated gains; the fairly tuned gains (chosen on the nominal mission) under the same "
             f"disturbances: failed {tuned_runs['kappa 1']['failed']}/{held.shape[0]} (kappa 1), "
             f"{tuned_runs['kappa 0']['failed']}/{held.shape[0]} (kappa 0) held-out seeds (arms.setup)")
+    grid_note = (f"grid of {len(arms_run)} arms (observer x kappa x omega0), the noise budget and the near-surface pair in "
+                 "arms.grid, arms.noise_budget, arms.near_surface")
     a = Outcome(C2A, on["corr"], None, on["ok"], None, arms={**arms, "setup": setup}, tuning={CONTROLLER: trec}, arrays=arrays,
-                notes=["one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean", note],
-                figure=_figure)
+                notes=["one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean", note,
+                       grid_note], figure=_figure)
     b = Outcome(C2B, on["heading"], off["heading"], on["ok"], off["ok"], arms={**arms, "setup": setup},
-                tuning={CONTROLLER: trec}, arrays=arrays, notes=[note], figure=_figure)
+                tuning={CONTROLLER: trec}, arrays=arrays, notes=[note, grid_note], figure=_figure)
     return [a, b]
 
 

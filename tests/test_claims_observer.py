@@ -1,0 +1,188 @@
+"""E-B (claims C2a/C2b, ``mfacjax/studies/claims/observer.py``): the grid's arm set and the record
+it writes, the noise-budget switches, the pitch data-model residual of the autopilot and the
+single-loop Gao-ESO row."""
+
+from __future__ import annotations
+
+import zlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mfacjax import scenarios
+from mfacjax.guidance import waypoints
+from mfacjax.ocean import Ocean, OceanInputs
+from mfacjax.plants.auv import AUV
+from mfacjax.scenarios.lv2_controllers import build_autopilot, default_gains
+from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
+from mfacjax.studies.claims import observer as OB
+from mfacjax.studies.claims.core import Sizes, SeedSets
+from mfacjax.studies.settings import set_value
+
+F32 = jnp.float32
+
+
+def _small(name: str):
+    """A small program (one RK4 sub-step, 8 wave components) of the same loop step."""
+    return build_autopilot(name, vehicle=AUV("tsea1", n_sub=1), ocean=Ocean(n_waves=8))
+
+
+# ----------------------------------------------------------------------------- the grid
+def test_grid_is_observer_by_kappa_by_omega0_with_one_no_observer_arm():
+    full = OB.grid(64)
+    tags = [a.tag for a in full]
+    assert tags[0] == "none" and len(tags) == len(set(tags)) == 1 + 2 * 2 * 3
+    assert {(a.observer, a.kappa, a.omega0) for a in full[1:]} == {
+        (o, k, w) for o in ("ieso", "gao") for k in (0.0, 1.0) for w in (0.3, 1.0, 2.0)}
+    assert {a.row for a in full} == {"ffdl_s", "ieso_ffdl_s", "gao_eso_ffdl_s"}
+    assert set(OB.claim_arms()) <= set(full)  # the claims' arms are grid arms (IESO at the row's 2 rad/s)
+    quick = OB.grid(16)  # --quick: each row's own omega0
+    assert [a.tag for a in quick] == ["none", "ieso_k0_w2", "ieso_k1_w2", "gao_k0_w1", "gao_k1_w1"]
+
+
+def _fake_arm(sc, arm, keys, *, gains=None, settings=()):
+    """What :func:`observer.run_arm` returns, from the arm and its settings (no simulation)."""
+    B = keys.shape[0]
+    rng = np.random.default_rng(zlib.crc32(repr((arm.tag, settings, float(OB.waypoints_of(sc)[1, 2]))).encode()))
+    off = {p for p, _ in settings}
+    f_std = 0.01 + 0.01 * ("ocean.sensors.sigma_attitude" not in off) + 0.001 * rng.random(B)
+    t = np.arange(1, 301) * 0.1
+    nan = np.full(B, np.nan)
+    obs = arm.observer != "none"
+    return {"ok": np.arange(B) != 1, "status": np.where(np.arange(B) != 1, 0, 5), "heading": 5.0 + rng.random(B),
+            "cross": 2.0 + rng.random(B), "fin": 3.0 + rng.random(B), "corr": rng.random(B) if obs else nan,
+            "rel": 1.0 + rng.random(B) if obs else nan, "corr_pitch": rng.random(B) if obs else nan,
+            "rel_pitch": rng.random(B) if obs else nan, "f_std": f_std, "r_std": 0.002 + 0.001 * rng.random(B),
+            "t": t, "f_hat": rng.normal(size=(2, t.size)) * 0.01, "residual": rng.normal(size=(2, t.size)) * 1e-3}
+
+
+def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, tmp_path):
+    monkeypatch.setattr(OB, "run_arm", _fake_arm)
+    sc = scenarios.get("lv2", steps=300, turn_radius_m=50.0)
+    seeds = SeedSets(0, Sizes(train=2, validation=2, held_out=4))
+    a, b = OB.run(sc, seeds, tune=False)
+    assert (a.spec.id, b.spec.id) == ("C2a", "C2b")
+    arms = a.arms
+    tags = {x.tag for x in OB.grid(4)}
+    assert set(arms["grid"]) == tags
+    for tag, rec in arms["grid"].items():
+        assert {"heading_rmse_deg", "cross_track_rmse_m", "fin_activity_rad", "corr_f_hat_residual", "rel_error",
+                "pitch_corr_f_hat_residual", "pitch_rel_error", "failed", "failures"} <= set(rec), tag
+        assert rec["failed"] == 1 and rec["failures"] == {"SURFACED": 1}
+    assert set(arms["grid_vs_no_observer"]) == tags - {"none"}
+    assert set(arms["grid_kappa1_minus_kappa0"]) == {"ieso_w2", "gao_w1"}
+    eff = arms["grid_kappa1_minus_kappa0"]["ieso_w2"]["heading_rmse_deg"]
+    assert eff["n"] == 3 and eff["dropped"] == 1 and eff["lo"] <= eff["effect"] <= eff["hi"]
+    nb = arms["noise_budget"]
+    assert set(nb) >= {"all on", "sensor noise off", "waves off", "current off", "all off", "noise_driven_below_residual"}
+    # the fake's sensor noise carries 0.01 of the 0.02 f_hat std: its share of the variance is about 3/4, the others' 0
+    assert nb["sensor noise off"]["share_of_f_hat_variance"] == pytest.approx(0.75, abs=0.1)
+    assert abs(nb["waves off"]["share_of_f_hat_variance"]) < 0.2
+    assert nb["noise_driven_T_f_hat_std"] == pytest.approx(0.1 * nb["sensor noise off"]["f_hat_std_attributed"])
+    ns = arms["near_surface"]
+    assert ns["depth_m"] == OB.SURFACE_DEPTH_M and all(p[2] == OB.SURFACE_DEPTH_M for p in ns["path_waypoints_ned_m"][1:])
+    assert {"kappa 1", "kappa 0", "heading_rmse_deg_kappa1_minus_kappa0"} <= set(ns)
+    # the claims keep their definitions: C2a the kappa = 1 arm's correlations, C2b kappa 1 - kappa 0 heading RMSE
+    on, off = (x.tag for x in OB.claim_arms())
+    np.testing.assert_array_equal(a.a, a.arrays[f"corr_{on}"])
+    np.testing.assert_array_equal(b.a - b.b, a.arrays[f"heading_{on}"] - a.arrays[f"heading_{off}"])
+    assert b.record()["n_seeds"] == 3
+    fig = a.figure(a.arrays)  # the figure draws the claims' row and the grid's from these arrays
+    assert len(fig.axes) == 7  # the claims row (the estimate over two columns) and the grid row
+    fig.savefig(tmp_path / "c2.png")
+
+
+# ----------------------------------------------------------------------------- the noise budget's switches
+def test_each_noise_budget_source_is_switched_off_by_its_paths():
+    sc = scenarios.get("lv2", steps=10, turn_radius_m=50.0)
+    loop, p, _ = sc.build(OB.CONTROLLER, steps=10)
+    ap = loop.loop.loop
+    ocean = ap.ocean
+
+    def fluid_and_noise(params):
+        po = ap.resolve(params)["ocean"]
+        s = ocean.init(po, jax.random.key(3))
+        y = ap.vehicle.output(ap.resolve(params)["vehicle"], ap.vehicle.init(ap.resolve(params)["vehicle"]))
+        y = y._replace(down=jnp.asarray(1.5, F32))
+        _, f = ocean.step(po, s, OceanInputs(jnp.int32(5), y.north, y.east, y.down))
+        m = ocean.measure(po, s, jnp.int32(5), y)
+        noise = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(m[:12], y[:12]))
+        return np.asarray([f.vn, f.ve, f.vd]), np.asarray([f.an, f.ae, f.ad]), noise
+
+    def off(*names):
+        q = p
+        for n in names:
+            for path in OB.SOURCES[n]:
+                q = set_value(q, path, 0.0)
+        return q
+
+    v, acc, noise = fluid_and_noise(p)
+    assert noise > 0 and np.linalg.norm(acc) > 0 and np.linalg.norm(v) > 0
+    assert fluid_and_noise(off("sensor noise"))[2] == 0.0
+    v_w, acc_w, _ = fluid_and_noise(off("waves"))
+    assert np.all(acc_w == 0.0) and v_w[2] == 0.0 and np.linalg.norm(v_w[:2]) > 0  # the current alone
+    v_c, _, _ = fluid_and_noise(off("current"))
+    np.testing.assert_allclose(v_c, v - v_w, atol=1e-6)  # the waves alone
+    v0, acc0, noise0 = fluid_and_noise(off(*OB.SOURCES))
+    assert np.all(v0 == 0.0) and np.all(acc0 == 0.0) and noise0 == 0.0
+
+
+# ----------------------------------------------------------------------------- the autopilot's pitch residual
+def test_residual_pitch_is_the_pitch_data_model_residual_on_the_true_pitch():
+    """``residual_pitch(k) = θ(k+1) − θ(k) − φ̂(k)ᵀΔH_true(k)``, ΔH_true = (Δθ_true(k), Δu(k)) for
+    FFDL(1, 1) (single loop: u = −δs), from the recorded trajectory (k ≥ 2, where θ(k−1) is recorded)."""
+    loop = _small("ieso_ffdl_s")
+    p = loop.params(waypoints(), dtype=F32)
+    tr = simulate(loop, p, seed_keys(0, 2), loop.inputs(300, dtype=F32)).trajectory
+    for b in range(2):
+        th = np.asarray(tr.pitch[b], float)  # θ(1…K)
+        phi = np.asarray(tr.phi_pitch[b], float)
+        du = np.asarray(tr.pitch_du[b], float)
+        k = np.arange(2, th.size)  # residual(k) needs θ(k+1), θ(k), θ(k−1): tr.pitch[k], [k−1], [k−2]
+        want = (th[k] - th[k - 1]) - phi[k, 0] * (th[k - 1] - th[k - 2]) - phi[k, 1] * du[k]
+        res = np.asarray(tr.residual_pitch[b], float)[k]
+        np.testing.assert_allclose(res, want, atol=2e-6)
+        assert np.std(res) > 1e-5  # not trivially zero
+
+
+# ----------------------------------------------------------------------------- the single-loop Gao row
+def test_gao_single_loop_row_runs_with_its_channel_b0_and_a_finite_omega0_gradient():
+    """``gao_eso_ffdl_s``: Gao's ESO on the fins with b0 = φ_2(1)/T of each channel, κ = 1; d cost /
+    d (heading ω0, pitch ω0) by forward mode through ``simulate`` (2 seeds, 60 steps) is finite
+    and non-zero."""
+    from mfacjax.scenarios.lv2_controllers import PHI1_S
+
+    g = default_gains("gao_eso_ffdl_s")
+    for part in ("heading", "pitch"):
+        assert g[part]["observer"]["b0"] == pytest.approx(PHI1_S[part][1] / 0.1) and g[part]["kappa"] == 1.0
+    assert g["heading"]["observer"]["b0"] == pytest.approx(0.22)
+    loop = _small("gao_eso_ffdl_s")
+    assert loop.loop.loop.architecture == "S" and loop.loop.loop.heading.observer.model == "gao"
+    p0 = loop.params(waypoints(), dtype=F32)
+    xs, keys = loop.inputs(60, dtype=F32), seed_keys(2, 2)
+
+    def cost(w):
+        p = dict(p0)
+        h, q = p["heading"], p["pitch"]
+        p["heading"] = h._replace(observer=h.observer._replace(omega0=w[0]))
+        p["pitch"] = q._replace(observer=q.observer._replace(omega0=w[1]))
+        m = simulate(loop, p, keys, xs, save=METRICS_ONLY).metrics
+        return jnp.mean(m["cross_track_ise"] + 100.0 * m["heading_ise"] + 100.0 * m["pitch_ise"])
+
+    grad = np.asarray(jax.jit(jax.jacfwd(cost))(jnp.asarray([1.0, 1.0], F32)))
+    assert np.all(np.isfinite(grad)) and np.all(grad != 0.0), grad
+
+
+# ----------------------------------------------------------------------------- at test size (slow)
+@pytest.mark.slow
+def test_e_b_at_test_size_runs_every_arm_on_the_real_loop():
+    """The whole E-B (grid at --quick's reduction, budget, surface pair) on 2 keys over 400 steps:
+    every arm ran, the all-off residual is smaller than the all-on one, the no-noise f̂ differs."""
+    sc = scenarios.get("lv2", steps=400, turn_radius_m=50.0)
+    a, _ = OB.run(sc, SeedSets(0, Sizes(train=2, validation=2, held_out=2)), tune=False)
+    arr = a.arrays  # per key, before the (unfinished: 40 s) mission's end; the record keeps completed missions only
+    assert np.all(arr["budget_r_std_all_off"] < arr["budget_r_std_all_on"])
+    assert np.all(arr["budget_f_std_sensor_noise_off"] != arr["budget_f_std_all_on"])
+    assert set(a.arms["grid"]) == {x.tag for x in OB.grid(2)}
