@@ -54,7 +54,8 @@ def _fake_arm(sc, arm, keys, *, gains=None, settings=()):
     return {"ok": np.arange(B) != 1, "status": np.where(np.arange(B) != 1, 0, 5), "heading": 5.0 + rng.random(B),
             "cross": 2.0 + rng.random(B), "fin": 3.0 + rng.random(B), "corr": rng.random(B) if obs else nan,
             "rel": 1.0 + rng.random(B) if obs else nan, "corr_pitch": rng.random(B) if obs else nan,
-            "rel_pitch": rng.random(B) if obs else nan, "f_std": f_std, "r_std": 0.002 + 0.001 * rng.random(B),
+            "rel_pitch": rng.random(B) if obs else nan, "corr_own": rng.random(B) if obs else nan,
+            "rel_own": rng.random(B) if obs else nan, "f_std": f_std, "r_std": 0.002 + 0.001 * rng.random(B),
             "t": t, "f_hat": rng.normal(size=(2, t.size)) * 0.01, "residual": rng.normal(size=(2, t.size)) * 1e-3}
 
 
@@ -69,7 +70,7 @@ def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, 
     assert set(arms["grid"]) == tags
     for tag, rec in arms["grid"].items():
         assert {"heading_rmse_deg", "cross_track_rmse_m", "fin_activity_rad", "corr_f_hat_residual", "rel_error",
-                "pitch_corr_f_hat_residual", "pitch_rel_error", "failed", "failures"} <= set(rec), tag
+                "pitch_corr_f_hat_residual", "pitch_rel_error", "own_model_corr", "own_model_rel_error", "failed", "failures"} <= set(rec), tag
         assert rec["failed"] == 1 and rec["failures"] == {"SURFACED": 1}
     assert set(arms["grid_vs_no_observer"]) == tags - {"none"}
     assert set(arms["grid_kappa1_minus_kappa0"]) == {"ieso_w2", "gao_w1"}
@@ -92,6 +93,19 @@ def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, 
     fig = a.figure(a.arrays)  # the figure draws the claims' row and the grid's from these arrays
     assert len(fig.axes) == 7  # the claims row (the estimate over two columns) and the grid row
     fig.savefig(tmp_path / "c2.png")
+
+
+def test_gao_residual_recovers_the_disturbance_of_gaos_model():
+    """On a heading that follows Gao's model exactly, ψ(k+1) = ψ(k) + T (b0 u(k) + f(k)) (wrapped
+    through ±π), :func:`gao_residual` is T f(k) for k ≥ 1."""
+    rng = np.random.default_rng(0)
+    T, b0, K = 0.1, 0.22, 400
+    u, f = rng.normal(size=K) * 0.2, np.sin(np.arange(K) * 0.05)
+    psi = np.cumsum(T * (b0 * u + f)) + 3.0  # ψ(k+1), crossing π
+    wrapped = (psi + np.pi) % (2 * np.pi) - np.pi
+    got = OB.gao_residual(wrapped[None], u[None], T, b0)[0]
+    np.testing.assert_allclose(got[1:], T * f[1:], atol=1e-12)
+    assert got[0] == 0.0
 
 
 # ----------------------------------------------------------------------------- the noise budget's switches

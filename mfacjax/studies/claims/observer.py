@@ -25,9 +25,11 @@ gains except the heading observer's ω0 and the heading channel's κ (``arms``, 
   the pitch channel keeps its row's (IESO: not applied; Gao: κ = 1). At fewer than
   :data:`FULL_GRID_FROM` held-out keys (``--quick``) the grid runs each row's own ω0 only. Per arm:
   ``corr(f̂, r)`` and ``‖T f̂ − r‖/‖r‖`` (:func:`mfacjax.metrics.observer_score`) of the heading
-  and of the pitch observer (against ``residual_pitch``, the same construction on θ), heading,
-  cross-track RMSE, fin activity, failures; paired CIs of each arm against the no-observer arm and
-  of κ = 1 − κ = 0 at each (observer, ω0);
+  and of the pitch observer (against ``residual_pitch``, the same construction on θ), for Gao's ESO
+  also against the disturbance of its own model ``ψ(k+1) − ψ(k) − T b0 u(k)`` (:func:`gao_residual`;
+  ``r`` is the FFDL data model's residual, which the IESO's model shares and Gao's does not),
+  heading and cross-track RMSE, fin activity (rudder + stern plane), failures; paired CIs of each
+  arm against the no-observer arm and of κ = 1 − κ = 0 at each (observer, ω0);
 * **the noise budget** (:data:`SOURCES`): the C2a arm with the sensor noise, the waves or the
   current switched off one at a time and all together: the std of the heading ``f̂`` per source,
   the share of its variance each source carries, and whether the noise-driven part of ``T f̂``
@@ -141,7 +143,7 @@ def parts() -> list[str]:
 def record(o: Any) -> dict:
     """What E-B keeps per step (module level: a stable, hashable selector)."""
     return {"t": o.t, "f_hat": o.f_hat_heading, "residual": o.residual_heading, "f_hat_pitch": o.f_hat_pitch,
-            "residual_pitch": o.residual_pitch, "active": o.active}
+            "residual_pitch": o.residual_pitch, "active": o.active, "yaw": o.yaw, "rudder_cmd": o.rudder_cmd}
 
 
 def disturbed(sc: Scenario, kappa: float | None, omega0: float | None = None):
@@ -181,6 +183,17 @@ def score(f_hat: np.ndarray, r: np.ndarray, use: np.ndarray, T: float = 1.0) -> 
     return np.asarray(s["corr"], float), np.asarray(s["rel_error"], float)
 
 
+def gao_residual(yaw: np.ndarray, rudder: np.ndarray, T: float, b0: float) -> np.ndarray:
+    """Gao's own-model disturbance on the true heading, per step: ``wrap(ψ(k+1) − ψ(k)) − T b0 u(k)``
+    (``u = δr``, the heading channel's applied input in S) from the recorded ``ψ(k+1)`` (B, K);
+    0 at ``k = 0`` (``ψ(0)`` is not recorded; the scores skip the first :data:`SKIP_S` anyway)."""
+    d = np.diff(np.asarray(yaw, float), axis=1)
+    d = np.concatenate([np.zeros_like(d[:, :1]), (d + np.pi) % (2.0 * np.pi) - np.pi], axis=1)
+    out = d - T * b0 * np.asarray(rudder, float)
+    out[:, 0] = 0.0
+    return out
+
+
 def _masked_std(x: np.ndarray, use: np.ndarray) -> np.ndarray:
     """Per run, the std of ``x`` over the samples ``use`` (NaN where none)."""
     n = use.sum(axis=1)
@@ -210,6 +223,13 @@ def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
     for sfx, f, r in (("", "f_hat", "residual"), ("_pitch", "f_hat_pitch", "residual_pitch")):
         c, e = score(traj[f], traj[r], use, T) if arm.observer != "none" else (nan, nan)
         out["corr" + sfx], out["rel" + sfx] = c, e
+    if arm.observer == "gao":  # its estimate against the disturbance of its own model, beside r
+        from mfacjax.scenarios.lv2_controllers import default_gains, gain_value
+
+        b0 = gain_value(default_gains(arm.row), "heading.observer.b0")
+        out["corr_own"], out["rel_own"] = score(traj["f_hat"], gao_residual(traj["yaw"], traj["rudder_cmd"], T, b0), use, T)
+    else:  # the IESO's own model is the data model of r
+        out["corr_own"], out["rel_own"] = out["corr"], out["rel"]
     out["f_std"], out["r_std"] = _masked_std(traj["f_hat"], use), _masked_std(traj["residual"], use)
     out["t"], out["f_hat"], out["residual"] = t[0], traj["f_hat"][:2], traj["residual"][:2]
     return out
@@ -295,7 +315,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
 
     arrays: dict[str, np.ndarray] = {}
     for tag, r in res.items():
-        for k in ("heading", "cross", "fin", "corr", "rel", "corr_pitch", "rel_pitch"):
+        for k in ("heading", "cross", "fin", "corr", "rel", "corr_pitch", "rel_pitch", "corr_own", "rel_own"):
             arrays[f"{k}_{tag}"] = r[k]
         arrays[f"valid_{tag}"] = r["ok"]
     for kappa, arm in ((1, c_on), (0, c_off)):  # the claims' arms under their former names (the figure's first row)
@@ -321,6 +341,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
             "fin_activity_rad": _mean_ci(r["fin"], r["ok"]), "failures": failures(r),
             "corr_f_hat_residual": _mean_ci(r["corr"], r["ok"]), "rel_error": _mean_ci(r["rel"], r["ok"]),
             "pitch_corr_f_hat_residual": _mean_ci(r["corr_pitch"], r["ok"]), "pitch_rel_error": _mean_ci(r["rel_pitch"], r["ok"]),
+            "own_model_corr": _mean_ci(r["corr_own"], r["ok"]), "own_model_rel_error": _mean_ci(r["rel_own"], r["ok"]),
         }
     none = res["none"]
     vs_none = {a.tag: {m: _paired(res[a.tag], none, k) for m, k in
