@@ -95,7 +95,8 @@ class Arm(NamedTuple):
     @property
     def tag(self) -> str:
         """The arm's name in ``arms`` and the arrays: ``none`` or ``<observer>_k<κ>_w<ω0>``."""
-        return "none" if self.observer == "none" else f"{self.observer}_k{self.kappa:g}_w{self.omega0:g}"
+        w = "row" if self.omega0 is None else f"{self.omega0:g}"
+        return "none" if self.observer == "none" else f"{self.observer}_k{self.kappa:g}_w{w}"
 
     @property
     def row(self) -> str:
@@ -296,8 +297,8 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     c_on, c_off = claim_arms()
     # the tuned gains (chosen on the nominal mission) under the disturbances: recorded beside the claim
     tuned_runs = {}
-    for arm in (c_on, c_off):
-        r = run_arm(sc, arm, held, gains=gains)
+    for arm in (c_on, c_off):  # (ω0 as tuned: omega0 None leaves it)
+        r = run_arm(sc, arm._replace(omega0=None), held, gains=gains)
         tuned_runs[f"kappa {arm.kappa:g}"] = {"failed": int(np.sum(~r["ok"])), "heading_rmse_deg_mean_valid":
                                               float(np.mean(r["heading"][r["ok"]])) if r["ok"].any() else None}
     # the grid (the claims' two arms among it), every arm with its row's stated gains except ω0 and κ
