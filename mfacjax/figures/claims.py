@@ -228,6 +228,10 @@ def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: 
                 xs = np.array([x_of[w] for w in ws]) + dx
                 ax.errorbar(xs, ci[:, 0], yerr=[ci[:, 0] - ci[:, 1], ci[:, 2] - ci[:, 0]], fmt="o", mfc=fill, mec=color,
                             color=color, ms=5, capsize=2, label=f"{name}, κ = {kappa:g}")
+            if obs == "gao" and all(f"corr_own_{tag(obs, kappa, w)}" in arrays for w in ws):  # against its own model
+                ci = np.array([_ci_of(arrays[f"corr_own_{tag(obs, kappa, w)}"], arrays[f"valid_{tag(obs, kappa, w)}"]) for w in ws])
+                ax_c.errorbar(xs + 0.05, ci[:, 0], yerr=[ci[:, 0] - ci[:, 1], ci[:, 2] - ci[:, 0]], fmt="D", mfc=fill, mec=color,
+                              color=color, ms=4, capsize=2, alpha=0.7, label=f"{name}, κ = {kappa:g}, vs its own model")
         ws = [w for o, k, w in grid if o == obs and k == 1.0 and (obs, 0.0, w) in grid]
         eff = []
         for w in ws:
@@ -261,6 +265,11 @@ def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: 
         x = np.arange(len(present))
         ax_n.bar(x - 0.2, fs, 0.4, color="#d62728", label="std of T f̂ (IESO, κ = 1)")
         ax_n.bar(x + 0.2, rs, 0.4, color="#7f7f7f", label="std of the residual r")
+        for i, b in enumerate(present):
+            if f"budget_corr_{b}" in arrays:
+                c = _ci_of(arrays[f"budget_corr_{b}"], arrays[f"budget_valid_{b}"])[0]
+                ax_n.annotate(f"corr {c:.2f}", (i, max(fs[i], rs[i])), textcoords="offset points", xytext=(0, 3),
+                              ha="center", fontsize=7)
         ax_n.set_xticks(x, [b.replace("_", " ").replace("sensor noise", "noise") for b in present], rotation=20, fontsize=7)
         ax_n.set_ylabel("per step [deg] (mean over seeds)")
         ax_n.set_title("noise budget: each source switched off", fontsize=9)

@@ -272,7 +272,7 @@ def noise_budget(runs: dict[str, dict]) -> dict[str, Any]:
     for name, r in runs.items():
         ok = on["ok"] & r["ok"]
         out[name] = {"f_hat_std_mean": _mean_ci(r["f_std"], r["ok"])["mean"], "residual_std_mean": _mean_ci(r["r_std"], r["ok"])["mean"],
-                     "failed": int(np.sum(~r["ok"]))}
+                     "corr_f_hat_residual": _mean_ci(r["corr"], r["ok"]), "failed": int(np.sum(~r["ok"]))}
         if name not in ("all on",):
             var_on, var_off = on["f_std"] ** 2, r["f_std"] ** 2
             d = stats.paired_effect(var_on, var_off, ok, ok)
@@ -326,6 +326,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     for name, r in budget_runs.items():
         key = name.replace(" ", "_")
         arrays[f"budget_f_std_{key}"], arrays[f"budget_r_std_{key}"], arrays[f"budget_valid_{key}"] = r["f_std"], r["r_std"], r["ok"]
+        arrays[f"budget_corr_{key}"] = r["corr"]
     for tag, r in surface.items():
         arrays[f"surface_heading_{tag}"], arrays[f"surface_valid_{tag}"] = r["heading"], r["ok"]
     arrays["claim_tags"] = np.asarray([c_on.tag, c_off.tag])
