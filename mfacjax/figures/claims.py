@@ -253,7 +253,10 @@ def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: 
         ax.set_ylabel(ylab)
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6, ncol=2 if ax is not ax_k else 1, loc="upper center")
+    for ax in (ax_h, ax_c):  # head room for the legends above the markers
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(lo, hi + 0.45 * (hi - lo))
     ax_c.axhline(0.0, color="k", lw=0.8)
     ax_k.axhline(0.0, color="k", lw=0.8)
     present = [b for b in _BUDGET if f"budget_f_std_{b}" in arrays]
@@ -273,7 +276,8 @@ def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: 
         ax_n.set_xticks(x, [b.replace("_", " ").replace("sensor noise", "noise") for b in present], rotation=20, fontsize=7)
         ax_n.set_ylabel("per step [deg] (mean over seeds)")
         ax_n.set_title("noise budget: each source switched off", fontsize=9)
-        ax_n.legend(fontsize=7)
+        ax_n.set_ylim(0.0, 1.5 * max(max(fs), max(rs)))
+        ax_n.legend(fontsize=7, loc="upper center", ncol=2)
         ax_n.grid(alpha=0.3, axis="y")
     else:
         ax_n.set_axis_off()
