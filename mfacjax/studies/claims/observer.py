@@ -15,7 +15,9 @@ nominal mission are run under the same disturbances too and their failures recor
   (negative: applying the estimate helps). The cross-track RMSE difference is recorded beside it.
 
 Beside the claims, on the same held-out keys (common random numbers), each arm with its row's
-gains except the heading observer's ω0 and the heading channel's κ (``arms``, the figure,
+observer gains except the heading observer's ω0 and the heading channel's κ, and every arm with
+the FFDL law of the IESO row (:func:`law_of`: the rows' laws are the same design today, and a row
+tuned on its own would otherwise change the law with the observer) (``arms``, the figure,
 ``claims.npz``):
 
 * **the grid** (:func:`grid`): observer {none, IESO, Gao ESO} × κ {0, 1} × ω0 {0.3, 1, 2} rad/s —
@@ -50,6 +52,7 @@ from mfacjax import scenarios, stats
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt
 from mfacjax.base import Status
+from mfacjax.scenarios.lv2_controllers import gains_source
 from mfacjax.studies.claims.auv import metric_of, missing, mission, tuned, waypoints_of
 from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
 
@@ -147,9 +150,10 @@ def record(o: Any) -> dict:
             "residual_pitch": o.residual_pitch, "active": o.active, "yaw": o.yaw, "rudder_cmd": o.rudder_cmd}
 
 
-def disturbed(sc: Scenario, kappa: float | None, omega0: float | None = None):
+def disturbed(sc: Scenario, kappa: float | None, omega0: float | None = None, law: tuple | None = None):
     """``edit(params)``: the disturbances of the module docstring, the heading channel's κ and its
-    observer's ω0 (``None``: the row's)."""
+    observer's ω0 (``None``: the row's) and, when given, the controller params ``law`` =
+    ``(heading, pitch)`` of both channels (every arm of the grid runs the same FFDL law)."""
     from mfacjax.ocean.yaw_moment import bumps_along, yaw_moment_params
 
     L = float(sc.waypoints.length)
@@ -159,12 +163,14 @@ def disturbed(sc: Scenario, kappa: float | None, omega0: float | None = None):
         dt = p["heading"].controller.lam.dtype
         ym = yaw_moment_params(BUMPS["amplitude"], centers, BUMPS["width"], BUMPS["weight"], dtype=dt)
         veh = p["vehicle"]._replace(bias=p["vehicle"].bias._replace(rudder=jnp.asarray(BIAS_RAD, dt)))
-        h = p["heading"]
+        h, q = p["heading"], p["pitch"]
+        if law is not None:
+            h, q = h._replace(controller=law[0]), q._replace(controller=law[1])
         if kappa is not None:
             h = h._replace(kappa=jnp.asarray(kappa, dt))
         if omega0 is not None:
             h = h._replace(observer=h.observer._replace(omega0=jnp.asarray(omega0, dt)))
-        return dict(p, vehicle=veh, ocean=p["ocean"]._replace(yaw_moment=ym), heading=h)
+        return dict(p, vehicle=veh, ocean=p["ocean"]._replace(yaw_moment=ym), heading=h, pitch=q)
 
     return edit
 
@@ -203,6 +209,13 @@ def _masked_std(x: np.ndarray, use: np.ndarray) -> np.ndarray:
     return np.where(n > 0, np.sqrt(v), np.nan)
 
 
+def law_of(sc: Scenario) -> tuple:
+    """The controller params ``(heading, pitch)`` of the IESO row (:data:`CONTROLLER`) in ``sc``:
+    the FFDL law every arm of the grid runs, so that the observer is the only difference."""
+    _, p, _ = sc.build(CONTROLLER, steps=1)
+    return p["heading"].controller, p["pitch"].controller
+
+
 def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
             settings: tuple[tuple[str, float], ...] = ()) -> dict[str, np.ndarray]:
     """One arm under the disturbances on ``keys``: per key ``ok`` (valid), ``heading`` [deg],
@@ -210,7 +223,8 @@ def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
     ``rel_pitch``) observer scores, the std of ``f̂`` and of ``r`` (``f_std``, ``r_std``), over the
     active samples after :data:`SKIP_S` and before a failure; ``t``, ``f_hat``, ``residual`` of
     the first two keys."""
-    tr = mission(sc, arm.row, keys, gains=gains, edit=disturbed(sc, arm.kappa, arm.omega0), settings=settings,
+    law = None if arm.row == CONTROLLER else law_of(sc)
+    tr = mission(sc, arm.row, keys, gains=gains, edit=disturbed(sc, arm.kappa, arm.omega0, law), settings=settings,
                  save=SaveAt(fn=record))
     traj = {k: np.asarray(v) for k, v in tr.last.trajectory.items()}
     t = traj["t"]
@@ -378,7 +392,8 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     arms["near_surface"] = near_surface
     setup = {"controller": CONTROLLER, "rudder_bias_rad": BIAS_RAD, "yaw_moment": BUMPS, "skip_s": SKIP_S,
              "f_hat_std_seed0": float(np.nanstd(on["f_hat"][0])), "gains": "the row's stated gains in both arms",
-             "grid": {"rows": ROWS, "omega0_rad_s": sorted({a.omega0 for a in arms_run if a.omega0 is not None}),
+             "grid": {"rows": ROWS, "law": f"every arm the FFDL law (controller params of both channels) of {CONTROLLER}",
+                      "gains_source": {r: gains_source(r) for r in ROWS.values()}, "omega0_rad_s": sorted({a.omega0 for a in arms_run if a.omega0 is not None}),
                       "kappa": [0.0, 1.0], "acts_on": "the heading channel's kappa and its observer's omega0; the pitch "
                       "channel keeps its row's", "full_grid_from_held_out": FULL_GRID_FROM},
              "noise_budget_switches": {k: list(v) for k, v in SOURCES.items()},
