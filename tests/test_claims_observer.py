@@ -37,9 +37,12 @@ def test_grid_is_observer_by_kappa_by_omega0_with_one_no_observer_arm():
     assert {(a.observer, a.kappa, a.omega0) for a in full[1:]} == {
         (o, k, w) for o in ("ieso", "gao") for k in (0.0, 1.0) for w in (0.3, 1.0, 2.0)}
     assert {a.row for a in full} == {"ffdl_s", "ieso_ffdl_s", "gao_eso_ffdl_s"}
-    assert set(OB.claim_arms()) <= set(full)  # the claims' arms are grid arms (IESO at the row's 2 rad/s)
+    # the claims' arms: IESO at the row's own omega0 (the shipped one; run() adds them to the grid when it is not a grid point)
+    w = OB.row_omega0("ieso")
+    assert OB.claim_arms() == (OB.Arm("ieso", 1.0, w), OB.Arm("ieso", 0.0, w))
     quick = OB.grid(16)  # --quick: each row's own omega0
-    assert [a.tag for a in quick] == ["none", "ieso_k0_w2", "ieso_k1_w2", "gao_k0_w1", "gao_k1_w1"]
+    wg = OB.row_omega0("gao")
+    assert [a.tag for a in quick] == ["none", f"ieso_k0_w{w:g}", f"ieso_k1_w{w:g}", f"gao_k0_w{wg:g}", f"gao_k1_w{wg:g}"]
 
 
 def _fake_arm(sc, arm, keys, *, gains=None, settings=()):
@@ -73,8 +76,9 @@ def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, 
                 "pitch_corr_f_hat_residual", "pitch_rel_error", "own_model_corr", "own_model_rel_error", "failed", "failures"} <= set(rec), tag
         assert rec["failed"] == 1 and rec["failures"] == {"SURFACED": 1}
     assert set(arms["grid_vs_no_observer"]) == tags - {"none"}
-    assert set(arms["grid_kappa1_minus_kappa0"]) == {"ieso_w2", "gao_w1"}
-    eff = arms["grid_kappa1_minus_kappa0"]["ieso_w2"]["heading_rmse_deg"]
+    wi, wg = (f"{OB.row_omega0(o):g}" for o in ("ieso", "gao"))  # held_out 4: each row's own omega0
+    assert set(arms["grid_kappa1_minus_kappa0"]) == {f"ieso_w{wi}", f"gao_w{wg}"}
+    eff = arms["grid_kappa1_minus_kappa0"][f"ieso_w{wi}"]["heading_rmse_deg"]
     assert eff["n"] == 3 and eff["dropped"] == 1 and eff["lo"] <= eff["effect"] <= eff["hi"]
     nb = arms["noise_budget"]
     assert set(nb) >= {"all on", "sensor noise off", "waves off", "current off", "all off", "noise_driven_below_residual"}
