@@ -21,9 +21,10 @@ the run's status says why) — never a plausible 0.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 METRIC_NAMES = ("rmse", "iae", "ise", "max_abs_e", "effort")
@@ -175,3 +176,88 @@ def observer_score(d_hat: Array, r: Array, valid: Array | None = None) -> dict[s
     corr = jnp.sum(dc * rc, axis=-1) / jnp.sqrt(jnp.sum(dc * dc, axis=-1) * jnp.sum(rc * rc, axis=-1))
     rel = jnp.sqrt(jnp.sum(w * (d_hat - r) ** 2, axis=-1) / jnp.sum(w * r * r, axis=-1))
     return {"corr": corr, "rel_error": rel}
+
+
+# ----------------------------------------------------------------------------- settling after events (host-side, NumPy)
+def settling_times(err: Any, t: Any, events: Any, band: float, active: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """Settling time of ``|err|`` into the band ``±band`` after each event (NumPy, on recorded runs).
+
+    ``err`` (..., K) any unit, ``t`` (K,) sample times [s] (uniform spacing ``T``), ``events``
+    (..., E) event times [s], increasing along the last axis (NaN: not reached — every later one
+    too), ``active`` (..., K) bool: the samples that count (default all). Event ``e`` owns the
+    active samples ``t_e ≤ t(k) < t_{e+1}`` up to the next event (the last event's interval ends at
+    the end of the active samples, ``t_end`` = the last active sample's time + ``T``). With ``k*``
+    the last sample of that interval with ``|err(k*)| > band``,
+
+        τ_e = t(k*) + T − t_e      (the time from the event until the error last enters the band),
+
+    ``τ_e = 0`` when no sample of the interval is outside, and ``τ_e = t_{e+1} − t_e`` (the whole
+    interval) when its last sample is still outside: the error never settled before the next
+    event (``settled`` false). Returns ``(tau (..., E) [s], settled (..., E) bool)``; ``tau`` is NaN
+    where the event was not reached or its interval holds no active sample. NaN errors count as
+    inside the band (a failed run's frozen tail is the caller's to mask with ``active``)."""
+    err = np.asarray(err, float)
+    t = np.broadcast_to(np.asarray(t, float), err.shape)
+    ev = np.asarray(events, float)
+    if ev.shape[:-1] != err.shape[:-1]:
+        ev = np.broadcast_to(ev, err.shape[:-1] + ev.shape[-1:])
+    if not band > 0:
+        raise ValueError(f"band must be > 0, got {band}")
+    act = np.ones(err.shape, bool) if active is None else np.broadcast_to(np.asarray(active, bool), err.shape)
+    T = float(t[(0,) * (t.ndim - 1) + (1,)] - t[(0,) * t.ndim]) if err.shape[-1] > 1 else 1.0
+    end = np.max(np.where(act, t + T, -np.inf), axis=-1)
+    nxt = np.concatenate([ev[..., 1:], end[..., None]], axis=-1)
+    nxt = np.where(np.isnan(nxt), end[..., None], nxt)
+    out = np.abs(err) > band
+    tau = np.full(ev.shape, np.nan)
+    settled = np.ones(ev.shape, bool)
+    for e in range(ev.shape[-1]):
+        t0, t1 = ev[..., e, None], nxt[..., e, None]
+        inside = act & (t >= t0) & (t < t1)
+        last_in = np.max(np.where(inside, t, -np.inf), axis=-1)
+        last_out = np.max(np.where(inside & out, t, -np.inf), axis=-1)
+        any_out = np.isfinite(last_out)
+        never = any_out & (last_out >= last_in)
+        val = np.where(never, t1[..., 0] - t0[..., 0], np.where(any_out, last_out + T - t0[..., 0], 0.0))
+        ok = np.isfinite(t0[..., 0]) & np.isfinite(last_in)
+        tau[..., e] = np.where(ok, val, np.nan)
+        settled[..., e] = ~never
+    return tau, settled
+
+
+def steady_state(x: Any, active: Any, last: float = 0.2) -> np.ndarray:
+    """The mean of ``x`` (..., K, L) over the last ``last`` fraction (0 < last ≤ 1) of each run's
+    active samples (``active`` (..., K) bool): (..., L). NaN where a run has no active sample."""
+    if not 0 < last <= 1:
+        raise ValueError(f"last must be in (0, 1], got {last}")
+    x = np.asarray(x, float)
+    act = np.asarray(active, bool)
+    n = np.sum(act, axis=-1, keepdims=True)
+    rank = np.cumsum(act, axis=-1)
+    use = act & (rank > n - np.maximum(np.ceil(last * n), 1))
+    w = use[..., None].astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sum(np.where(use[..., None], x, 0.0), axis=-2) / np.sum(w, axis=-2)
+
+
+def pg_convergence_time(phi: Any, t: Any, active: Any, *, rel: float = 0.1, last: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """The time [s] the PG estimate ``φ̂`` (..., K, L) takes to converge: with ``φ̂_ss`` its mean over
+    the last ``last`` fraction of the active samples (:func:`steady_state`), the settling time
+    (:func:`settling_times`, one event at the first active sample) of the relative deviation
+
+        δ(k) = max_i |φ̂_i(k) − φ̂_ss,i| / |φ̂_ss,i|        (over the elements with φ̂_ss,i ≠ 0)
+
+    into the band ``δ < rel`` (10 % by default). Returns ``(time (...,), settled (...,))``; the
+    whole active interval with ``settled`` false when ``δ`` is still above ``rel`` at the end.
+    Meaningful only for a PG that moved (see :func:`fixed_gain`): a fixed φ̂ has ``δ = 0``."""
+    phi = np.asarray(phi, float)
+    act = np.asarray(active, bool)
+    ss = steady_state(phi, act, last)[..., None, :]
+    nz = np.abs(ss) > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dev = np.max(np.where(nz, np.abs(phi - ss) / np.where(nz, np.abs(ss), 1.0), 0.0), axis=-1)
+    t = np.broadcast_to(np.asarray(t, float), act.shape)
+    start = np.min(np.where(act, t, np.inf), axis=-1)
+    start = np.where(np.isfinite(start), start, np.nan)
+    tau, settled = settling_times(dev, t, start[..., None], rel, act)
+    return tau[..., 0], settled[..., 0]

@@ -215,8 +215,8 @@ def test_ieso_with_the_current_redrawn_redraws_it():
     _, params, xs = sc.build("ieso_ffdl", steps=20, dtype="float32")
     params = dict(params, sea=params["sea"]._replace(current_direction=np.float32(1.25)))
     for keep in (True, False):
-        ctrl, name, k = learning.parse_arm("ieso_ffdl/ieso" + ("" if keep else "+redrawn"))
-        ln = learning.learner_of(name, k, sc, ctrl)
+        arm = learning.parse_arm("ieso_ffdl/ieso" + ("" if keep else "+redrawn"))
+        ln = learning.learner_of(arm.learning, arm.keep_current, sc, arm.controller)
         p, _ = ln.apply(ln.init(params, xs), params, xs)
         d = float(p["sea"].current_direction)
         assert (d == 1.25) if keep else math.isnan(d)  # NaN: the trial draws the direction from its own key

@@ -112,29 +112,75 @@ def corners(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figu
     return fig
 
 
-def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, metric: str, unit: str = "") -> Figure:
+#: colour of each learning in the C3 figure (the same in every controller's panel)
+_LEARNING_COLORS = {"none": "#7f7f7f", "ieso": "#d62728", "ieso_iter": "#ff7f0e", "ilc": "#1f77b4", "mfailc": "#2ca02c"}
+
+
+def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, metric: str, unit: str = "",
+             groups: Mapping[str, Sequence[str]] | None = None, versus: Mapping[str, str] | None = None) -> Figure:
     """C3: per-trial curves (mean and 95 % t-interval over the keys valid in every trial) of every
-    arm, and the paired differences last trial − first trial of the first arm."""
+    arm, one panel per controller (``groups``: controller → its arms; one panel when ``None``),
+    each learning arm's trial-``J`` error against its controller's ``none`` arm (``versus``: arm →
+    baseline arm; paired mean and 95 % interval), and the paired differences last trial − first
+    trial of the first arm (the claim's)."""
     names = list(labels)
-    fig = new_figure((11.0, 4.2))
-    ax1, ax2 = fig.subplots(1, 2)
-    for i, n in enumerate(names):
-        per, ok = np.asarray(arrays[f"per_trial_{n}"]), np.asarray(arrays[f"valid_{n}"], bool)
-        ci = np.array([stats.t_interval(per[ok, j]) for j in range(per.shape[1])])
-        j = np.arange(1, per.shape[1] + 1)
-        ax1.plot(j, ci[:, 0], "o-", color=_COLORS[i], label=f"{labels[n]} (n = {int(ok.sum())})")
-        ax1.fill_between(j, ci[:, 1], ci[:, 2], color=_COLORS[i], alpha=0.2)
-    ax1.set_xlabel("trial j")
-    ax1.set_xticks(np.arange(1, per.shape[1] + 1))
-    ax1.set_ylabel(metric)
-    ax1.set_title("mean and 95 % t-interval over the seeds valid in every trial", fontsize=9)
-    ax1.legend(fontsize=7)
-    ax1.grid(alpha=0.3)
+    groups = {"": names} if groups is None else dict(groups)
+    versus = dict(versus or {})
+    n_panels = len(groups) + (1 if versus else 0) + 1
+    ncols = min(3, n_panels)
+    nrows = -(-n_panels // ncols)
+    fig = new_figure((4.6 * ncols, 3.7 * nrows))
+    axes = np.atleast_1d(fig.subplots(nrows, ncols)).reshape(-1)
+    J = np.asarray(arrays[f"per_trial_{names[0]}"]).shape[1]
+    for ax, (group, arms) in zip(axes, groups.items()):
+        for i, n in enumerate(arms):
+            _trial_curve(ax, arrays, n, J, i)
+        ax.set_xlabel("trial j")
+        ax.set_xticks(np.arange(1, J + 1))
+        ax.set_ylabel(metric)
+        ax.set_title(f"{labels[arms[0]].split(',')[0]}{' (κ = ' + group.partition('@k')[2] + ')' if '@k' in group else ''}: "
+                     "mean and 95 % CI", fontsize=9)
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    k = len(groups)
+    if versus:
+        _versus_panel(axes[k], arrays, versus, J, unit)
+        k += 1
     per, ok = np.asarray(arrays[f"per_trial_{names[0]}"]), np.asarray(arrays[f"valid_{names[0]}"], bool)
-    paired_panel(ax2, per[:, -1], per[:, 0], ok, label=f"{labels[names[0]]}: {metric}, trial {per.shape[1]} − trial 1", unit=unit)
-    fig.suptitle("C3: learning over repeated trials; paired per held-out seed")
-    fig.tight_layout()
+    paired_panel(axes[k], per[:, -1], per[:, 0], ok, label=f"C3, {labels[names[0]]}: trial {J} − trial 1", unit=unit)
+    for ax in axes[k + 1:]:
+        ax.set_visible(False)
+    fig.suptitle("C3: learning over repeated trials (cross-track RMSE per trial); paired per held-out seed")
     return fig
+
+
+def _trial_curve(ax: Axes, arrays: Mapping[str, np.ndarray], arm: str, J: int, i: int) -> None:
+    """One arm's per-trial mean and 95 % t-interval (colour by learning, dashed: current redrawn)."""
+    per, ok = np.asarray(arrays[f"per_trial_{arm}"]), np.asarray(arrays[f"valid_{arm}"], bool)
+    ci = np.array([stats.t_interval(per[ok, j]) for j in range(J)])
+    how = arm.partition("/")[2]
+    color = _LEARNING_COLORS.get(how.partition("+")[0], _COLORS[i % len(_COLORS)])
+    j = np.arange(1, J + 1)
+    ax.plot(j, ci[:, 0], "o-" if "+" not in how else "s--", ms=3, color=color, label=f"{how} (n = {int(ok.sum())})")
+    ax.fill_between(j, ci[:, 1], ci[:, 2], color=color, alpha=0.2)
+
+
+def _versus_panel(ax: Axes, arrays: Mapping[str, np.ndarray], versus: Mapping[str, str], J: int, unit: str) -> None:
+    """Each learning arm's trial-``J`` error minus its ``none`` arm's, paired: mean and 95 % CI."""
+    rows = list(versus.items())
+    for y, (arm, base) in enumerate(rows):
+        ok = np.asarray(arrays[f"valid_{arm}"], bool) & np.asarray(arrays[f"valid_{base}"], bool)
+        d, _ = stats.paired_differences(np.asarray(arrays[f"per_trial_{arm}"])[:, -1], np.asarray(arrays[f"per_trial_{base}"])[:, -1],
+                                        ok, ok)
+        m, lo, hi = stats.t_interval(d)
+        color = _LEARNING_COLORS.get(arm.partition("/")[2].partition("+")[0], "k")
+        ax.errorbar([m], [y], xerr=[[m - lo], [hi - m]] if np.isfinite(lo) else None, fmt="o", color=color, capsize=3)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_yticks(range(len(rows)), [a for a, _ in rows], fontsize=7)
+    ax.invert_yaxis()
+    ax.set_xlabel(f"trial {J}: arm − its controller's none arm{f' [{unit}]' if unit else ''}")
+    ax.set_title("effect of learning beyond trial-to-trial noise (mean, 95 % CI)", fontsize=9)
+    ax.grid(alpha=0.3)
 
 
 def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
@@ -183,31 +229,62 @@ def _mean_of(ax: Axes, t: np.ndarray, x: np.ndarray, k_fail: np.ndarray | None, 
     ax.plot(t, mean, color=color, ls=ls, lw=1.0, label=label)
 
 
-def architecture(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figure:
-    """C4: the mean |heading error| of M and S over the mission (nominal), the 5° band, and the
-    paired differences of the time spent outside it."""
-    fig = new_figure((12.0, 4.2))
-    ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2.0, 1.0]})
+def architecture(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, events: Sequence[str] | None = None,
+                 pairs: Mapping[str, Mapping[str, str]] | None = None) -> Figure:
+    """C4: the mean |heading error| of M and S over the mission (nominal, the claims' pair) with the
+    5° band; the settling time after each event (mean and 95 % CI over the valid keys) of M and S
+    of every pair; the paired differences of the mean settling time M − S of each pair."""
+    pairs = dict(pairs or {"": dict(labels)})
+    fig = new_figure((13.0, 8.0))
+    (ax1, ax2), bottom = fig.subplots(2, 2, gridspec_kw={"width_ratios": [1.6, 1.0]})
     for i, a in enumerate(("M", "S")):
         _mean_of(ax1, arrays[f"t_{a}_nominal"], np.degrees(np.abs(arrays[f"heading_error_{a}_nominal"])),
                  arrays.get(f"k_fail_{a}_nominal"), _COLORS[i], f"{a}: {labels[a]}")
     ax1.axhline(5.0, color="k", lw=0.8, ls="--", label="5° band")
     ax1.set_xlabel("t [s]")
     ax1.set_ylabel("mean |heading error| over held-out seeds [deg]")
+    ax1.set_title("nominal mission, the claims' pair", fontsize=9)
     ax1.legend(fontsize=7)
     ax1.grid(alpha=0.3)
-    both = np.asarray(arrays["valid_M"], bool) & np.asarray(arrays["valid_S"], bool)
-    paired_panel(ax2, arrays["band_M"], arrays["band_S"], both, label="time outside ±5°, M − S", unit="s")
-    fig.suptitle("C4: multi closed loop M against single loop S (nominal mission); paired per held-out seed")
-    fig.tight_layout()
+    _settling_panel(ax2, arrays, events, pairs)
+    for ax, (p, lab) in zip(bottom, pairs.items()):
+        pre = "" if p == next(iter(pairs)) else f"{p}_"
+        both = np.asarray(arrays[f"valid_{pre}M"], bool) & np.asarray(arrays[f"valid_{pre}S"], bool)
+        paired_panel(ax, arrays[f"settling_{pre}M"], arrays[f"settling_{pre}S"], both,
+                     label=f"mean settling time over the events, M − S: {lab['M']}", unit="s")
+    fig.suptitle("C4: settling of the heading error into ±5° after the start and each turn; multi closed loop M against "
+                 "single loop S, paired per held-out seed")
     return fig
 
 
-def jumps(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figure:
+def _settling_panel(ax: Axes, arrays: Mapping[str, np.ndarray], events: Sequence[str] | None,
+                    pairs: Mapping[str, Mapping[str, str]]) -> None:
+    """Settling time per event, mean and 95 % CI, of M and S of every pair (side by side)."""
+    first = next(iter(pairs))
+    series = [(p, a, "" if p == first else f"{p}_") for p in pairs for a in ("M", "S")]
+    n_ev = np.asarray(arrays[f"settle_{series[0][2]}M"]).shape[1]
+    x = np.arange(n_ev)
+    width = 0.8 / len(series)
+    for i, (p, a, pre) in enumerate(series):
+        v, ok = np.asarray(arrays[f"settle_{pre}{a}"], float), np.asarray(arrays[f"valid_{pre}{a}"], bool)
+        ci = np.array([stats.t_interval(v[ok, e][np.isfinite(v[ok, e])]) for e in range(n_ev)])
+        err = np.abs(ci[:, 1:] - ci[:, :1]).T if np.all(np.isfinite(ci[:, 1:])) else None
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, ci[:, 0], width, yerr=err, capsize=2,
+               color=_COLORS[i % len(_COLORS)], alpha=0.85 if a == "M" else 0.45, label=f"{a}: {pairs[p][a]}")
+    ax.set_xticks(x, list(events) if events is not None else [f"event {e}" for e in x], fontsize=8)
+    ax.set_ylabel("settling time into ±5° [s]")
+    ax.set_title("after each event (nominal): mean and 95 % CI", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, axis="y")
+
+
+def jumps(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, jumps: Sequence[str] | None = None,
+          pairs: Mapping[str, Mapping[str, str]] | None = None) -> Figure:
     """C5: the mean cross-track error of M and S with and without the jump (the jump time
-    marked), and the paired differences of the jump effects Δm_M − Δm_S."""
-    fig = new_figure((12.0, 4.2))
-    ax1, ax2 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [2.0, 1.0]})
+    marked), the paired differences of the jump effects Δm_M − Δm_S of the claim's jump, and
+    Δm_M − Δm_S of every jump (``jumps``, the columns of ``dm_all_*``) for every pair."""
+    fig = new_figure((16.0, 4.4))
+    ax1, ax2, ax3 = fig.subplots(1, 3, gridspec_kw={"width_ratios": [2.0, 1.0, 1.2]})
     for i, a in enumerate(("M", "S")):
         for tag, ls in (("nominal", ":"), ("jump", "-")):
             _mean_of(ax1, arrays[f"t_{a}_{tag}"], np.abs(arrays[f"cross_track_{a}_{tag}"]), arrays.get(f"k_fail_{a}_{tag}"),
@@ -219,6 +296,32 @@ def jumps(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figure
     ax1.grid(alpha=0.3)
     both = np.asarray(arrays["valid_dm_M"], bool) & np.asarray(arrays["valid_dm_S"], bool)
     paired_panel(ax2, arrays["dm_M"], arrays["dm_S"], both, label="Δm = RMSE(jump) − RMSE(none): M − S", unit="m")
+    if "dm_all_M" in arrays:
+        _jumps_panel(ax3, arrays, list(jumps) if jumps is not None else None, dict(pairs or {"": dict(labels)}))
+    else:
+        ax3.set_visible(False)
     fig.suptitle(f"C5: rudder lift slope × 0.7 from t = {float(arrays['t_jump']):g} s; {labels['M']} in M and S")
-    fig.tight_layout()
     return fig
+
+
+def _jumps_panel(ax: Axes, arrays: Mapping[str, np.ndarray], names: list[str] | None, pairs: Mapping[str, Mapping[str, str]]) -> None:
+    """Δm_M − Δm_S per jump and pair: paired mean and 95 % CI (left of 0: M less sensitive)."""
+    first = next(iter(pairs))
+    n_j = np.asarray(arrays["dm_all_M"]).shape[1]
+    names = names or [f"jump {j}" for j in range(n_j)]
+    for i, p in enumerate(pairs):
+        pre = "" if p == first else f"{p}_"
+        for j in range(n_j):
+            am, vm = np.asarray(arrays[f"dm_all_{pre}M"])[:, j], np.asarray(arrays[f"valid_dm_all_{pre}M"], bool)[:, j]
+            as_, vs = np.asarray(arrays[f"dm_all_{pre}S"])[:, j], np.asarray(arrays[f"valid_dm_all_{pre}S"], bool)[:, j]
+            m, lo, hi = stats.t_interval(stats.paired_differences(am, as_, vm, vs)[0])
+            y = j + (i - (len(pairs) - 1) / 2) * 0.25
+            ax.errorbar([m], [y], xerr=[[m - lo], [hi - m]] if np.isfinite(lo) else None, fmt="o", capsize=3,
+                        color=_COLORS[i % len(_COLORS)], label=pairs[p]["M"] if j == 0 else None)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_yticks(range(n_j), names, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("Δm_M − Δm_S [m] (mean, 95 % CI)")
+    ax.set_title("every jump, every pair", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)

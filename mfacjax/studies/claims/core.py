@@ -26,7 +26,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -44,6 +44,94 @@ VERDICTS: tuple[str, ...] = (*stats.VERDICTS, "error")
 def valid(status: Any) -> np.ndarray:
     """``status`` (any shape, int codes of :class:`mfacjax.base.Status`) → bool: the run is valid."""
     return np.isin(np.asarray(status), VALID_STATUSES)
+
+
+#: the learnings that learn an IESO's feedforward (they need the IESO in the heading channel)
+IESO_LEARNINGS = ("ieso", "ieso_iter")
+
+
+class Arm(NamedTuple):
+    """A parsed learning arm: ``name`` as written, the controller row, ``kappa`` (``None``: the
+    row's own, no estimate applied outside the law), the learning and whether the current is
+    kept over the trials."""
+
+    name: str
+    controller: str
+    kappa: float | None
+    learning: str
+    keep_current: bool
+
+    @property
+    def spec(self) -> str:
+        """The controller with its κ option (``"ieso_ffdl@k1"``): the group of the arm."""
+        return self.name.partition("/")[0]
+
+
+def _observer(controller: str) -> Any:
+    from mfacjax.scenarios.lv2_controllers import controller as row
+
+    return row(controller).channel(True, 1, 1).observer
+
+
+def why_not(controller: str, kappa: float | None, learning: str) -> str | None:
+    """Why the E-A combination does not exist (``None``: it does): ``κ`` applies an observer's
+    estimate, so it needs an observer; the IESO's learnings (:data:`IESO_LEARNINGS`) learn the
+    feedforward of the IESO, so they need the iterative ESO (``model="pg"``) in the heading channel
+    (PID and FFDL have none; another ESO is not the IESO)."""
+    obs = _observer(controller)
+    if kappa is not None and obs is None:
+        return f"kappa applies an observer's estimate and {controller} has no observer"
+    if learning in IESO_LEARNINGS and getattr(obs, "model", None) != "pg":
+        have = "no observer" if obs is None else f"an ESO with model {obs.model!r}, not the IESO"
+        return f"{learning} learns the IESO's feedforward and {controller} has {have}"
+    return None
+
+
+def parse_arm(arm: str) -> Arm:
+    """``"controller[@k<κ>]/learning[+redrawn]"`` → :class:`Arm`. ``ValueError`` naming the arm for
+    a malformed one, an unknown controller or learning, ``κ`` outside [0, 1], or a combination
+    that does not exist (:func:`why_not`)."""
+    from mfacjax.learning import LEARNINGS
+    from mfacjax.scenarios.lv2_controllers import CONTROLLERS
+
+    spec, _, how = arm.partition("/")
+    ctrl, at, opt = spec.partition("@")
+    learning, _, extra = how.partition("+")
+    if not ctrl or not learning or extra not in ("", "redrawn") or (at and not opt.startswith("k")):
+        raise ValueError(f"a learning arm is 'controller[@k<kappa>]/learning[+redrawn]', got {arm!r}")
+    if ctrl not in CONTROLLERS:
+        raise ValueError(f"learning arm {arm!r}: controller must be one of {CONTROLLERS}, got {ctrl!r}")
+    if learning not in LEARNINGS:
+        raise ValueError(f"learning arm {arm!r}: learning must be one of {LEARNINGS}, got {learning!r}")
+    kappa = None
+    if at:
+        try:
+            kappa = float(opt[1:])
+        except ValueError:
+            kappa = float("nan")
+        if not 0.0 <= kappa <= 1.0:
+            raise ValueError(f"learning arm {arm!r}: kappa must be a number in [0, 1] ('@k1'), got {opt[1:]!r}")
+    if (reason := why_not(ctrl, kappa, learning)) is not None:
+        raise ValueError(f"learning arm {arm!r} does not exist: {reason}")
+    return Arm(arm, ctrl, kappa, learning, extra != "redrawn")
+
+
+#: E-A's whole grid (:mod:`~mfacjax.studies.claims.learning`): controllers {IESO-FFDL (κ = 0, the row as it is), IESO-FFDL
+#: with κ = 1, FFDL, PID} × learnings {none, ieso, ilc, mfailc, ieso_iter} where the combination exists (the IESO's
+#: learnings need the IESO: not for FFDL and PID), and the current redrawn every trial for IESO-FFDL with no learning,
+#: its own learning and the ILC. The claim's arm first. ``Sizes(learning_arms=LEARNING_GRID)`` runs it all.
+LEARNING_GRID: tuple[str, ...] = (
+    "ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "ieso_ffdl/mfailc",
+    "ieso_ffdl@k1/none", "ieso_ffdl@k1/ieso", "ieso_ffdl@k1/ieso_iter", "ieso_ffdl@k1/ilc", "ieso_ffdl@k1/mfailc",
+    "ffdl/none", "ffdl/ilc", "ffdl/mfailc", "pid/none", "pid/ilc", "pid/mfailc",
+    "ieso_ffdl/none+redrawn", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn")
+#: E-A's arms of ``mfacjax claims`` (the most informative part of the grid that fits its time: see docs/claims.md)
+FULL_LEARNING_ARMS: tuple[str, ...] = (
+    "ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "ieso_ffdl/mfailc",
+    "ieso_ffdl@k1/none", "ieso_ffdl@k1/ieso", "pid/none", "pid/ilc",
+    "ieso_ffdl/none+redrawn", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn")
+#: E-A's arms of ``mfacjax claims --quick``
+QUICK_LEARNING_ARMS: tuple[str, ...] = ("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ilc", "ieso_ffdl/mfailc", "pid/none", "pid/ilc")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,10 +157,10 @@ class Sizes:
     #: steps of the tuning rollouts and of the validation choice (None: the scenario's tuning horizon, on Lv.2 the
     #: whole mission, so that the chosen gains are validated on the mission they are compared on)
     tune_horizon: int | None = None
-    #: E-A arms ``controller/learning`` (``learning`` of :data:`mfacjax.learning.LEARNINGS`, ``+redrawn``: the
-    #: current redrawn every trial); the first is claim C3's
-    learning_arms: tuple[str, ...] = ("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc",
-                                      "ieso_ffdl/mfailc", "ieso_ffdl/ilc+redrawn", "pid/none", "pid/ilc")
+    #: E-A arms ``controller[@k<κ>]/learning[+redrawn]`` (:func:`mfacjax.studies.claims.learning.parse_arm`:
+    #: ``learning`` of :data:`mfacjax.learning.LEARNINGS`, ``@k1`` the estimate applied outside the law with κ = 1,
+    #: ``+redrawn`` the current redrawn every trial); the first is claim C3's. :data:`LEARNING_GRID`: the whole grid
+    learning_arms: tuple[str, ...] = FULL_LEARNING_ARMS
 
     def __post_init__(self) -> None:
         for f in ("train", "validation", "held_out", "trials", "budget"):
@@ -81,18 +169,22 @@ class Sizes:
             check_int("auv_iterations", self.auv_iterations, 1)
         if not (self.budget_s > 0):
             raise ValueError(f"budget_s must be > 0, got {self.budget_s!r}")
+        if not self.learning_arms:
+            raise ValueError("learning_arms must name at least one arm (the first is claim C3's)")
+        for arm in self.learning_arms:  # a ValueError naming a malformed or non-existent arm, before anything runs
+            parse_arm(arm)
 
 
 #: ``mfacjax claims --quick``
 #: (the AUV arms tuned by one batch per method: "untuned beyond one batch", said in every such claim's notes)
 QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=3.0, auv_iterations=1, methods=("random", "cmaes"),
-              learning_arms=("ieso_ffdl/ieso", "ieso_ffdl/ilc", "pid/ilc"))
+              learning_arms=QUICK_LEARNING_ARMS)
 #: ``mfacjax claims``: the minimum seed counts of a fair comparison (32 training per iteration, 32 validation, 64
 #: held-out), 10 trials; tuning by random search and CMA-ES: on the benchmark 10 s and at most 32 iterations each,
 #: on the AUV 3 iterations each (the gradient method is left out of the default run to bound its wall time;
 #: ``Sizes(methods=...)`` adds it)
 FULL = Sizes(budget_s=10.0, auv_iterations=3, methods=("random", "cmaes"),
-             learning_arms=("ieso_ffdl/ieso", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "pid/ilc"))
+             learning_arms=FULL_LEARNING_ARMS)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,12 +1,29 @@
 """Experiment E-A, claim C3: the IESO-MFAC learns from repeated iterations.
 
 The Lv.2 mission repeated ``J`` trials per held-out key (the current's direction kept per key over
-the trials unless an arm redraws it, waves and noise new in each). Arms ``controller/learning``
-(:attr:`~mfacjax.studies.claims.core.Sizes.learning_arms`, learners of :mod:`mfacjax.learning`):
-the first is the claim's, IESO-FFDL with the IESO's own trial-to-trial learning. Effect: the
-paired per-key difference of the cross-track RMSE between the last trial and the first,
-``e_J − e_1`` (negative: it learned). Every arm's per-trial curve (95 % t-intervals), ``e_J/e_1``
-and the trials to 90 % of its converged error are recorded.
+the trials unless an arm redraws it, waves and noise new in each). An arm is
+
+    controller[@k<κ>]/learning[+redrawn]
+
+(:func:`parse_arm`): a controller row of :mod:`mfacjax.scenarios.lv2_controllers`, optionally
+with the observer's estimate applied outside the law with ``κ`` (``@k1``: ``κ = 1`` in both
+attitude channels, ``heading.kappa`` / ``pitch.kappa`` of :mod:`mfacjax.loops.channel`; without
+``@k`` the row as it is, the paper's in-law term only, i.e. ``κ = 0``), a learner of
+:data:`mfacjax.learning.LEARNINGS` and ``+redrawn`` for the current drawn anew every trial. The
+arms of a run are :attr:`~mfacjax.studies.claims.core.Sizes.learning_arms`; the first is the
+claim's, IESO-FFDL with the IESO's own trial-to-trial learning.
+
+Effect: the paired per-key difference of the cross-track RMSE between the last trial and the
+first, ``e_J − e_1`` (negative: it learned). Every arm's record: the per-trial mean curve with
+95 % t-intervals, the failures per trial, ``e_J/e_1`` (of the means, and per seed with its
+interval), the trials to 90 % of the drop, the seeds the measured-error guard stopped or the
+design check refused, and the paired difference of its trial-``J`` error against the same
+controller's ``none`` arm (the effect of learning beyond trial-to-trial noise).
+
+Combinations that do not exist (:func:`why_not`): the IESO's learnings (``ieso``, ``ieso_iter``)
+learn the feedforward of an IESO, so they need the iterative ESO (``model="pg"``) in the heading
+channel — PID and FFDL have no observer, and another ESO is not the IESO; ``κ`` applies an
+observer's estimate, so it needs an observer.
 """
 
 from __future__ import annotations
@@ -14,28 +31,39 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from mfacjax import stats
 from mfacjax.scenarios import Scenario
 from mfacjax.studies.claims.auv import metric_of, mission, tuned
-from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
+from mfacjax.studies.claims.core import (IESO_LEARNINGS, LEARNING_GRID, Arm, ClaimSpec, Outcome, SeedSets, parse_arm, valid,
+                                         why_not)
+
+__all__ = ["C3", "IESO_LEARNINGS", "Arm", "grid", "parse_arm", "run", "why_not"]
 
 EXPERIMENT = "E-A learning: Lv.2 mission repeated J trials per key, current direction kept per key, waves and noise new"
 C3 = ClaimSpec("C3", "IESO-MFAC learns from repeated iterations (the tracking error falls over the trials)", EXPERIMENT,
                "held-out cross-track RMSE [m], last trial - first trial of IESO-FFDL with its iteration learning, paired per seed",
                "negative")
 METRIC = "cross_track_rmse_m"
+#: the controllers and learnings of the specified grid (:data:`~mfacjax.studies.claims.core.LEARNING_GRID`)
+GRID_CONTROLLERS = ("ieso_ffdl", "ieso_ffdl@k1", "ffdl", "pid")
+GRID_LEARNINGS = ("none", "ieso", "ilc", "mfailc", "ieso_iter")
 
 
-def parse_arm(arm: str) -> tuple[str, str, bool]:
-    """``"controller/learning[+redrawn]"`` → ``(controller, learning, keep_current)``."""
-    ctrl, _, how = arm.partition("/")
-    learning, _, extra = how.partition("+")
-    if not ctrl or not learning or extra not in ("", "redrawn"):
-        raise ValueError(f"a learning arm is 'controller/learning[+redrawn]', got {arm!r}")
-    return ctrl, learning, extra != "redrawn"
+def grid(controllers: tuple[str, ...] = GRID_CONTROLLERS, learnings: tuple[str, ...] = GRID_LEARNINGS) -> tuple[list[str], dict[str, str]]:
+    """The arms ``controller/learning`` of the grid that exist, and those that do not with the
+    reason (:func:`why_not`)."""
+    arms, absent = [], {}
+    for c in controllers:
+        for n in learnings:
+            try:
+                arms.append(parse_arm(f"{c}/{n}").name)
+            except ValueError as exc:
+                absent[f"{c}/{n}"] = str(exc).partition(": ")[2]
+    return arms, absent
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,6 +102,40 @@ def learner_of(name: str, keep_current: bool, sc: Scenario, ctrl: str) -> Any:
     return learner(name, loop, keep_current=keep_current, controller=ctrl)
 
 
+def design_of(arm: Arm) -> str | None:
+    """Which heading design the ILC-type learners of ``arm`` run (``None`` for the others)."""
+    from mfacjax.learning import RULE
+
+    if arm.learning not in ("ilc", "mfailc"):
+        return None
+    return f"the design rule of {arm.controller}" if arm.controller in RULE else \
+        f"the default ChannelDesign (no design rule for {arm.controller} in mfacjax.learning.RULE)"
+
+
+def with_kappa(kappa: float):
+    """``edit(params)``: ``κ`` in both attitude channels (the estimate applied outside the law)."""
+
+    def edit(p: dict) -> dict:
+        dt = jax.tree.leaves(p["heading"].controller)[0].dtype
+        k = jnp.asarray(kappa, dt)
+        return dict(p, heading=p["heading"]._replace(kappa=k), pitch=p["pitch"]._replace(kappa=k))
+
+    return edit
+
+
+def guard_counts(learned: Any) -> dict[str, int] | None:
+    """Seeds whose learner the measured-error guard stopped (some channel ``DIVERGED``) or whose
+    design check refused it (``REFUSED``), from the learner's final state (every
+    :class:`mfacjax.learning.base.Watch` in it); ``None`` for a learner without the guard."""
+    from mfacjax.learning.base import DIVERGED, REFUSED, Watch
+
+    watches = [w for w in jax.tree.leaves(learned, is_leaf=lambda x: isinstance(x, Watch)) if isinstance(w, Watch)]
+    if not watches:
+        return None
+    status = np.stack([np.asarray(w.status) for w in watches], axis=-1)  # (B, channels)
+    return {"stopped": int(np.sum(np.any(status == DIVERGED, axis=-1))), "refused": int(np.sum(np.any(status == REFUSED, axis=-1)))}
+
+
 def trials_to_90(curve: np.ndarray) -> int | None:
     """The first trial (1-based) whose mean error has covered 90 % of the drop from trial 1 to the
     best trial (``None`` when the error never fell)."""
@@ -84,40 +146,84 @@ def trials_to_90(curve: np.ndarray) -> int | None:
     return int(np.argmax(c <= c[0] - 0.9 * drop)) + 1
 
 
+def baseline_of(arm: Arm, names: tuple[str, ...]) -> str | None:
+    """The same controller's ``none`` arm among ``names`` (the same current rule when present,
+    else the kept current); ``None`` when the run has none, or for a ``none`` arm itself."""
+    if arm.learning == "none":
+        return None
+    same = f"{arm.spec}/none" + ("" if arm.keep_current else "+redrawn")
+    kept = f"{arm.spec}/none"
+    return same if same in names else kept if kept in names else None
+
+
+def _interval(x: np.ndarray) -> dict[str, float | int]:
+    m, lo, hi = stats.t_interval(x)
+    return {"mean": m, "lo": lo, "hi": hi, "n": int(np.asarray(x).size)}
+
+
 def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
     """C3 on ``sc`` with every arm of ``seeds.sizes.learning_arms``."""
     cache = {} if cache is None else cache
     J = seeds.sizes.trials
     held = seeds.held_out()
+    arms = [parse_arm(a) for a in seeds.sizes.learning_arms]
+    names = tuple(a.name for a in arms)
     arrays: dict[str, np.ndarray] = {}
-    rec, tuning = {}, {}
-    first = None
-    for arm in seeds.sizes.learning_arms:
-        ctrl, learning, keep = parse_arm(arm)
-        gains, trec = tuned(sc, ctrl, seeds, tune, cache)
-        tuning[ctrl] = trec
-        tr = mission(sc, ctrl, held, gains=gains, trials=J, learner=learner_of(learning, keep, sc, ctrl))
+    rec: dict[str, Any] = {}
+    tuning: dict[str, Any] = {}
+    per_arm: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for arm in arms:
+        gains, tuning[arm.controller] = tuned(sc, arm.controller, seeds, tune, cache)
+        tr = mission(sc, arm.controller, held, gains=gains, trials=J,
+                     learner=learner_of(arm.learning, arm.keep_current, sc, arm.controller),
+                     edit=None if arm.kappa is None else with_kappa(arm.kappa))
         per = np.stack([metric_of(tr, sc, METRIC, j)[0] for j in range(J)], axis=1)  # (B, J)
-        ok = np.all(valid(tr.status), axis=1)
-        arrays[f"per_trial_{arm}"], arrays[f"valid_{arm}"] = per, ok
+        ok_j = valid(tr.status)
+        ok = np.all(ok_j, axis=1)
+        per_arm[arm.name] = (per, ok)
+        arrays[f"per_trial_{arm.name}"], arrays[f"valid_{arm.name}"] = per, ok
         curve = [stats.t_interval(per[ok, j]) for j in range(J)]
         mean = np.array([c[0] for c in curve])
-        rec[arm] = {"label": f"{sc.labels[ctrl]}, {learning}" + ("" if keep else ", current redrawn"),
-                    "failed_any_trial": int(np.sum(~ok)), "per_trial_mean": mean.tolist(),
-                    "per_trial_ci95": [[c[1], c[2]] for c in curve],
-                    "e_last_over_e_first": float(mean[-1] / mean[0]) if ok.any() else None,
-                    "trials_to_90_percent": trials_to_90(mean) if ok.any() else None,
-                    "last_minus_first": stats.paired_effect(per[:, -1], per[:, 0], ok, ok)._asdict()}
-        if first is None:
-            first = (per[:, -1], per[:, 0], ok)
-    a, b, ok = first
-    labels = {n: rec[n]["label"] for n in rec}
-    return [Outcome(C3, a, b, ok, ok, arms=rec, tuning=tuning, arrays=arrays,
-                    notes=[f"J = {J} trials; pairs: the keys valid in every trial; the claim's arm: {seeds.sizes.learning_arms[0]}"],
-                    figure=lambda arr: _figure(arr, labels))]
+        kappa = "" if arm.kappa is None else f", kappa = {arm.kappa:g}"
+        rec[arm.name] = {
+            "label": f"{sc.labels[arm.controller]}{kappa}, {arm.learning}" + ("" if arm.keep_current else ", current redrawn"),
+            "controller": arm.controller, "kappa": arm.kappa, "learning": arm.learning,
+            "current": "kept per key" if arm.keep_current else "redrawn every trial", "design": design_of(arm),
+            "failed_any_trial": int(np.sum(~ok)), "failed_per_trial": np.sum(~ok_j, axis=0).astype(int).tolist(),
+            "guard": guard_counts(tr.learned),
+            "per_trial_mean": mean.tolist(), "per_trial_ci95": [[c[1], c[2]] for c in curve],
+            "e_last_over_e_first": float(mean[-1] / mean[0]) if ok.any() else None,
+            "e_last_over_e_first_per_seed": _interval(per[ok, -1] / per[ok, 0]),
+            "trials_to_90_percent": trials_to_90(mean) if ok.any() else None,
+            "last_minus_first": stats.paired_effect(per[:, -1], per[:, 0], ok, ok)._asdict()}
+    for arm in arms:
+        base = baseline_of(arm, names)
+        if base is None:
+            rec[arm.name]["vs_none_trial_J"] = None
+            continue
+        (a, va), (b, vb) = per_arm[arm.name], per_arm[base]
+        rec[arm.name]["vs_none_trial_J"] = dict(stats.paired_effect(a[:, -1], b[:, -1], va, vb)._asdict(), baseline=base)
+    _, absent = grid()
+    rec["combinations_that_do_not_exist"] = absent
+    rec["grid_arms_not_in_this_run"] = [a for a in LEARNING_GRID if a not in names]
+    per, ok = per_arm[names[0]]
+    labels = {n: rec[n]["label"] for n in names}
+    groups: dict[str, list[str]] = {}
+    for arm in arms:
+        groups.setdefault(arm.spec, []).append(arm.name)
+    versus = {a.name: b for a in arms if (b := baseline_of(a, names)) is not None}
+    notes = [f"J = {J} trials; pairs: the keys valid in every trial; the claim's arm: {names[0]}",
+             "vs_none_trial_J: trial J of the arm - trial J of the same controller's none arm, paired per key (the effect "
+             "of learning beyond trial-to-trial noise)"]
+    if any(a.kappa is not None for a in arms):
+        notes.append("a kappa arm runs its controller's gains as tuned for the row (the estimate not applied outside the law)")
+    if absent:
+        notes.append("combinations that do not exist (arms.combinations_that_do_not_exist): " + "; ".join(f"{k}: {v}" for k, v in absent.items()))
+    return [Outcome(C3, per[:, -1], per[:, 0], ok, ok, arms=rec, tuning=tuning, arrays=arrays, notes=notes,
+                    figure=lambda arr: _figure(arr, labels, groups, versus))]
 
 
-def _figure(arrays: dict[str, np.ndarray], labels: dict[str, str]):
+def _figure(arrays: dict[str, np.ndarray], labels: dict[str, str], groups: dict[str, list[str]], versus: dict[str, str]):
     from mfacjax.figures import claims as F
 
-    return F.learning(arrays, labels, metric="cross-track RMSE [m]", unit="m")
+    return F.learning(arrays, labels, metric="cross-track RMSE [m]", unit="m", groups=groups, versus=versus)

@@ -1,0 +1,178 @@
+"""E-C (claims C4, C5): the settling time after events on synthetic signals, the PG convergence
+time, the turn events of the Lv.2 paths, the figures from plain arrays; the experiment itself at
+test size (both pairs, IESO-FFDL and PID, in M and S) in the slow set."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mfacjax.metrics import pg_convergence_time, settling_times, steady_state
+from mfacjax.studies.claims import architecture as A
+
+T = 0.1
+
+
+def _t(K: int) -> np.ndarray:
+    return np.arange(K) * T
+
+
+def test_a_decaying_error_settles_when_it_enters_the_band():
+    """e(t) = 20 exp(−t/10): |e| ≤ 5 from t* = 10 ln 4 = 13.86 s on; the sampled settling time is
+    the first sample at or after t* (13.9 s)."""
+    t = _t(600)
+    e = 20.0 * np.exp(-t / 10.0)
+    tau, settled = settling_times(e, t, np.array([0.0]), 5.0)
+    assert settled.tolist() == [True]
+    assert 10 * math.log(4) <= tau[0] <= 10 * math.log(4) + T + 1e-9
+    assert tau[0] == pytest.approx(13.9)
+    # a sign change does not matter (|e|), nor a batch axis
+    tau2, _ = settling_times(np.stack([-e, e]), t, np.zeros((2, 1)), 5.0)
+    assert np.allclose(tau2[:, 0], tau[0])
+
+
+def test_the_last_entry_into_the_band_counts_and_each_event_owns_its_interval():
+    """Outside on [0, 2) s, inside, outside again on [3, 4) s: settled at 4 s (not 2 s). A second
+    event at 10 s with the error outside on [10, 11.5) s settles 1.5 s after it; the first event's
+    interval ends at the second, so that later excursion is not the first event's."""
+    t = _t(300)
+    e = np.zeros_like(t)
+    e[(t < 2.0 - 1e-9) | ((t >= 3.0 - 1e-9) & (t < 4.0 - 1e-9)) | ((t >= 10.0 - 1e-9) & (t < 11.5 - 1e-9))] = 9.0
+    tau, settled = settling_times(e, t, np.array([0.0, 10.0]), 5.0)
+    assert tau == pytest.approx([4.0, 1.5])
+    assert settled.all()
+    # an event whose interval never leaves the band settles in 0 s
+    tau, _ = settling_times(e, t, np.array([0.0, 5.0, 10.0]), 5.0)
+    assert tau == pytest.approx([4.0, 0.0, 1.5])
+
+
+def test_never_settling_is_the_whole_interval_and_unreached_events_are_nan():
+    t = _t(200)  # 20 s of samples
+    e = np.full_like(t, 10.0)
+    tau, settled = settling_times(e, t, np.array([0.0, 12.0]), 5.0)
+    assert tau == pytest.approx([12.0, 8.0])  # to the next event, then to the end of the samples (20 s)
+    assert settled.tolist() == [False, False]
+    tau, settled = settling_times(e, t, np.array([0.0, np.nan]), 5.0)
+    assert tau[0] == pytest.approx(20.0) and math.isnan(tau[1])
+
+
+def test_only_active_samples_count():
+    t = _t(200)
+    e = np.zeros_like(t)
+    e[150:] = 30.0  # after the mission's completion: not counted
+    active = t < 15.0 - 1e-9
+    tau, settled = settling_times(e, t, np.array([0.0]), 5.0, active)
+    assert tau[0] == 0.0 and settled[0]
+    tau, settled = settling_times(e, t, np.array([0.0]), 5.0)
+    assert tau[0] == pytest.approx(20.0) and not settled[0]
+    with pytest.raises(ValueError, match="band"):
+        settling_times(e, t, np.array([0.0]), 0.0)
+
+
+def test_pg_convergence_time_of_an_exponential_approach():
+    """φ̂(t) = φ_ss (1 + exp(−t/5)) per element: |φ̂ − φ_ss|/|φ_ss| = exp(−t/5) < 0.1 from
+    t = 5 ln 10 = 11.5 s; φ_ss read from the last 20 % of the run."""
+    t = _t(1000)
+    ss = np.array([0.8, -0.05])
+    phi = ss[None, :] * (1.0 + np.exp(-t / 5.0))[:, None]
+    act = np.ones(t.shape, bool)
+    assert steady_state(phi[None], act[None])[0] == pytest.approx(ss, rel=1e-6)
+    conv, ok = pg_convergence_time(phi[None], t, act[None])
+    assert ok[0] and 5 * math.log(10) <= conv[0] <= 5 * math.log(10) + T + 1e-9
+    # a PG that keeps oscillating by ±50 % never converges: the whole run
+    swing = ss[None, :] * (1.0 + 0.5 * np.sin(t))[:, None]
+    conv, ok = pg_convergence_time(swing[None], t, act[None])
+    assert not ok[0] and conv[0] == pytest.approx(100.0)
+
+
+def test_turn_events_of_the_lv2_paths():
+    from mfacjax.studies.claims.auv import feasible_scenario, sharp_scenario
+
+    feasible = A.turn_starts(feasible_scenario().waypoints)
+    sharp = A.turn_starts(sharp_scenario().waypoints)
+    assert feasible.size == sharp.size == 3  # three turns, each an arc of the feasible path, a vertex of the sharp one
+    assert np.all(feasible < sharp)  # an arc starts a tangent length before its vertex
+    # the event times: the first sample, then the first active sample reaching each turn
+    t = np.tile(_t(100), (2, 1))
+    s = np.tile(np.arange(100) * 1.0, (2, 1))
+    s[1] *= 0.5
+    traj = {"t": t, "path_s": s, "active": np.ones_like(t, bool)}
+    ev = A.event_times(traj, np.array([20.0, 60.0]), (5.0,))
+    assert ev[0] == pytest.approx([0.0, 2.0, 6.0, 5.0])
+    assert ev[1, :2] == pytest.approx([0.0, 4.0]) and math.isnan(ev[1, 2])  # 60 m never reached at half the speed
+
+
+def test_settle_returns_the_events_in_their_own_order():
+    """A jump event listed last but earlier in time than the second turn cuts that turn's interval."""
+    t = np.tile(_t(300), (1, 1))
+    e = np.zeros_like(t)
+    e[0, (t[0] >= 20.0 - 1e-9) & (t[0] < 22.0 - 1e-9)] = math.radians(10.0)
+    traj = {"t": t, "heading_error": e, "active": np.ones_like(t, bool)}
+    tau = A.settle(traj, np.array([[0.0, 10.0, 25.0, 19.0]]))  # start, turn 1, turn 2, the jump at 19 s
+    assert tau[0] == pytest.approx([0.0, 0.0, 0.0, 3.0])
+
+
+def _fake_arrays(B: int = 6, K: int = 50, E: int = 4, rng=np.random.default_rng(0)) -> dict:
+    arr = {"t_jump": np.asarray(2.0)}
+    for pre in ("", "pid_"):
+        for a in ("M", "S"):
+            for tag in ("nominal", "jump"):
+                arr[f"t_{pre}{a}_{tag}"] = _t(K)
+                arr[f"heading_error_{pre}{a}_{tag}"] = rng.normal(0, 0.05, (B, K))
+                arr[f"cross_track_{pre}{a}_{tag}"] = rng.normal(0, 1, (B, K))
+                arr[f"k_fail_{pre}{a}_{tag}"] = np.full(B, K + 1)
+            arr[f"valid_{pre}{a}"] = np.ones(B, bool)
+            arr[f"settle_{pre}{a}"] = rng.uniform(0, 10, (B, E))
+            arr[f"settling_{pre}{a}"] = arr[f"settle_{pre}{a}"].mean(axis=1)
+            arr[f"band_{pre}{a}"] = rng.uniform(0, 10, B)
+            arr[f"dm_{pre}{a}"], arr[f"valid_dm_{pre}{a}"] = rng.normal(0, 1, B), np.ones(B, bool)
+            arr[f"dm_all_{pre}{a}"], arr[f"valid_dm_all_{pre}{a}"] = rng.normal(0, 1, (B, 4)), np.ones((B, 4), bool)
+    return arr
+
+
+def test_the_figures_draw_both_pairs_from_plain_arrays():
+    from mfacjax.figures import claims as F
+
+    arr = _fake_arrays()
+    pairs = {"ieso_ffdl": {"M": "IESO-FFDL-MFAC", "S": "IESO-FFDL-MFAC (S)"}, "pid": {"M": "PID", "S": "PID (S)"}}
+    labels = pairs["ieso_ffdl"]
+    fig = F.architecture(arr, labels, events=["start", "turn 1", "turn 2", "turn 3"], pairs=pairs)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert any("PID" in x for x in titles) and any("IESO" in x for x in titles)
+    fig = F.jumps(arr, labels, jumps=list(A.JUMPS), pairs=pairs)
+    assert [t.get_text() for t in fig.axes[2].get_yticklabels()] == list(A.JUMPS)
+
+
+def test_the_pid_pair_is_compared_beside_the_claims_pair():
+    assert list(A.PAIRS) == ["ieso_ffdl", "pid"]
+    assert A.PAIRS["pid"] == {"M": "pid", "S": "pid_s"} and A.ARCHS == {"M": "ieso_ffdl", "S": "ieso_ffdl_s"}
+    assert A.parts() == []
+
+
+@pytest.mark.slow  # four controllers compiled, 20 short missions on 2 seeds (~1-2 min)
+def test_ec_at_test_size_records_both_pairs(monkeypatch):
+    from mfacjax.base import Status
+    from mfacjax.studies import claims as CL
+    from mfacjax.studies.claims.auv import feasible_scenario
+
+    # a 1700-step mission does not complete: count such runs valid here, to exercise the metrics on them
+    monkeypatch.setattr(CL.core, "VALID_STATUSES", (int(Status.OK), int(Status.NOT_COMPLETED)))
+    sc = feasible_scenario().replace(steps=1700)
+    out = A.run(sc, CL.SeedSets(0, CL.Sizes(held_out=2, learning_arms=("ieso_ffdl/ieso",))), tune=False)
+    c4, c5 = (o.record() for o in out)
+    assert c4["id"] == "C4" and c5["id"] == "C5" and c4["n_seeds"] == 2
+    arms = c4["arms"]
+    for pair in (arms, arms["pid"]):
+        for a in ("M", "S"):
+            r = pair[a]
+            assert {"settling_s_mean_over_events", "settling_s_per_event", "time_outside_5deg_s_mean", "pg_motion_median",
+                    "fixed_gain", "pg_convergence_s", "stated_gains"} <= set(r)
+            assert list(r["settling_s_per_event"]) == arms["events"]["names"]
+        assert {"settling_s_M_minus_S", "time_outside_5deg_s_M_minus_S", "jumps"} <= set(pair)
+        assert set(pair["jumps"]) == set(A.JUMPS)
+    assert arms["pid"]["M"]["fixed_gain"] is True and arms["pid"]["M"]["pg_convergence_s"] is None  # PID: no PG
+    assert arms["pid"]["pg_convergence_s_M_minus_S"] is None
+    assert out[0].arrays["settle_pid_M"].shape == (2, 4)
+    assert c4["effect"] == pytest.approx(float(np.mean(out[0].arrays["settling_M"] - out[0].arrays["settling_S"])))
