@@ -245,19 +245,21 @@ def pg_convergence_time(phi: Any, t: Any, active: Any, *, rel: float = 0.1, last
     the last ``last`` fraction of the active samples (:func:`steady_state`), the settling time
     (:func:`settling_times`, one event at the first active sample) of the relative deviation
 
-        δ(k) = max_i |φ̂_i(k) − φ̂_ss,i| / |φ̂_ss,i|        (over the elements with φ̂_ss,i ≠ 0)
+        δ(k) = ‖φ̂(k) − φ̂_ss‖ / ‖φ̂_ss‖        (Euclidean norms over the L elements)
 
-    into the band ``δ < rel`` (10 % by default). Returns ``(time (...,), settled (...,))``; the
-    whole active interval with ``settled`` false when ``δ`` is still above ``rel`` at the end.
-    Meaningful only for a PG that moved (see :func:`fixed_gain`): a fixed φ̂ has ``δ = 0``."""
+    into the band ``δ < rel`` (10 % by default) — the norm, not each element, so that an element
+    whose steady state is near 0 does not make the ratio meaningless. Returns ``(time (...,),
+    settled (...,))``; the whole active interval with ``settled`` false when ``δ`` is still above
+    ``rel`` at the end; NaN where ``φ̂_ss = 0``. Meaningful only for a PG that moved (see
+    :func:`fixed_gain`): a fixed φ̂ has ``δ = 0``."""
     phi = np.asarray(phi, float)
     act = np.asarray(active, bool)
     ss = steady_state(phi, act, last)[..., None, :]
-    nz = np.abs(ss) > 0
     with np.errstate(invalid="ignore", divide="ignore"):
-        dev = np.max(np.where(nz, np.abs(phi - ss) / np.where(nz, np.abs(ss), 1.0), 0.0), axis=-1)
+        dev = np.linalg.norm(phi - ss, axis=-1) / np.linalg.norm(ss, axis=-1)
     t = np.broadcast_to(np.asarray(t, float), act.shape)
     start = np.min(np.where(act, t, np.inf), axis=-1)
     start = np.where(np.isfinite(start), start, np.nan)
     tau, settled = settling_times(dev, t, start[..., None], rel, act)
-    return tau[..., 0], settled[..., 0]
+    zero = np.linalg.norm(ss[..., 0, :], axis=-1) == 0
+    return np.where(zero, np.nan, tau[..., 0]), settled[..., 0] & ~zero

@@ -11,8 +11,9 @@ and PID in M and S beside it in ``arms.pid``.
   does). Per key the mean over the events; M minus S, paired (negative: M settles faster).
   Beside it in ``arms``: each event's settling time, the former proxy (the time with
   ``|heading error| > 5°`` after the first 20 s) and, for a PG that adapts, the time ``φ̂``
-  of the heading controller takes to stay within 10 % of its steady state ``φ̂_ss`` (its mean
-  over the last 20 % of the mission; :func:`mfacjax.metrics.pg_convergence_time`). A
+  of the heading controller takes to stay within 10 % of its steady state,
+  ``‖φ̂ − φ̂_ss‖ < 0.1 ‖φ̂_ss‖`` with ``φ̂_ss`` its mean over the last 20 % of the mission
+  (:func:`mfacjax.metrics.pg_convergence_time`). A
   controller whose PG moved less than 2 % (``pg_motion``, median over the keys) is labelled
   *fixed-gain* and gets no PG convergence time.
 * C5 (less sensitive to parameter jumps): the change a jump causes on the same key,
@@ -25,6 +26,7 @@ and PID in M and S beside it in ``arms.pid``.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -228,11 +230,13 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     per_pair: dict[str, dict] = {}
     first_jump = next(iter(JUMPS))
     for pname, pair in PAIRS.items():
-        per = {}
+        per, wall = {}, 0.0
         pre = "" if pname == "ieso_ffdl" else f"{pname}_"
         for arch, ctrl in pair.items():
             gains, tuning[pre + arch] = tuned(sc, ctrl, seeds, tune, cache)
+            t0 = time.perf_counter()
             per[arch] = runs = _runs(sc, ctrl, held, gains, s_turns)
+            wall += time.perf_counter() - t0
             for name, tag in (("none", "nominal"), (first_jump, "jump")):
                 r, act = runs[name], runs[name]["traj"]["active"].astype(bool)  # until the path is complete
                 arrays[f"t_{pre}{arch}_{tag}"] = r["traj"]["t"][0]
@@ -247,7 +251,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
             arrays[f"dm_all_{pre}{arch}"] = np.stack([d for d, _ in dms], axis=1)
             arrays[f"valid_dm_all_{pre}{arch}"] = np.stack([v for _, v in dms], axis=1)
         per_pair[pname] = per
-        records[pname] = _pair_record(sc, pair, per, event_names)
+        records[pname] = dict(_pair_record(sc, pair, per, event_names), wall_s_runs=wall)
     arrays["t_jump"] = np.asarray(T_JUMP)
     first = next(iter(PAIRS))
     arms = {**records[first], **{p: r for p, r in records.items() if p != first}, "jump_time_s": T_JUMP,
@@ -258,7 +262,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
             "settling_definition": f"time from an event until |heading error| last enters the +-{BAND_DEG:g} deg band before "
                                    "the next event (0 if it never leaves; the whole interval if it never settles); "
                                    "mfacjax.metrics.settling_times",
-            "pg_convergence_definition": f"time until max_i |phi_i - phi_ss,i| / |phi_ss,i| of the heading controller stays "
+            "pg_convergence_definition": f"time until ||phi - phi_ss|| / ||phi_ss|| of the heading controller's PG stays "
                                          f"below {PG_BAND:g}, phi_ss its mean over the last {PG_LAST:.0%} of the mission; "
                                          f"only where the median pg_motion >= {FIXED_GAIN_THRESHOLD:g} (else fixed-gain)"}
     labels = {a: sc.labels[c] for a, c in ARCHS.items()}

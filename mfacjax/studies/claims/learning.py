@@ -29,6 +29,7 @@ observer's estimate, so it needs an observer.
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any
 
 import jax
@@ -174,6 +175,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     per_arm: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for arm in arms:
         gains, tuning[arm.controller] = tuned(sc, arm.controller, seeds, tune, cache)
+        t0 = time.perf_counter()  # the arm's own cost (its compilation included, its controller's tuning not)
         tr = mission(sc, arm.controller, held, gains=gains, trials=J,
                      learner=learner_of(arm.learning, arm.keep_current, sc, arm.controller),
                      edit=None if arm.kappa is None else with_kappa(arm.kappa))
@@ -195,7 +197,8 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
             "e_last_over_e_first": float(mean[-1] / mean[0]) if ok.any() else None,
             "e_last_over_e_first_per_seed": _interval(per[ok, -1] / per[ok, 0]),
             "trials_to_90_percent": trials_to_90(mean) if ok.any() else None,
-            "last_minus_first": stats.paired_effect(per[:, -1], per[:, 0], ok, ok)._asdict()}
+            "last_minus_first": stats.paired_effect(per[:, -1], per[:, 0], ok, ok)._asdict(),
+            "wall_s": time.perf_counter() - t0}
     for arm in arms:
         base = baseline_of(arm, names)
         if base is None:
@@ -212,7 +215,8 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     for arm in arms:
         groups.setdefault(arm.spec, []).append(arm.name)
     versus = {a.name: b for a in arms if (b := baseline_of(a, names)) is not None}
-    notes = [f"J = {J} trials; pairs: the keys valid in every trial; the claim's arm: {names[0]}",
+    notes = [f"J = {J} trials; pairs: the keys valid in every trial; the claim's arm: {names[0]}; wall_s of an arm: its "
+             "mission runs and their compilation, not its controller's tuning",
              "vs_none_trial_J: trial J of the arm - trial J of the same controller's none arm, paired per key (the effect "
              "of learning beyond trial-to-trial noise)"]
     if any(a.kappa is not None for a in arms):
