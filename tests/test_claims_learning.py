@@ -94,7 +94,7 @@ def test_the_figure_groups_the_arms_by_controller():
         arr[f"per_trial_{n}"] = 2.0 + rng.normal(0, 0.1, (8, 4))
         arr[f"valid_{n}"] = np.ones(8, bool)
     labels = {n: f"{n.partition('/')[0].split('@')[0].upper()}, {n.partition('/')[2]}" for n in names}
-    groups = {"ieso_ffdl": names[:2], "ieso_ffdl@k1": names[2:4], "pid": names[4:]}
+    groups = {"IESO-FFDL": names[:2], "IESO-FFDL, κ = 1": names[2:4], "PID": names[4:]}
     versus = {"ieso_ffdl/ieso": "ieso_ffdl/none", "ieso_ffdl@k1/ilc": "ieso_ffdl@k1/none", "pid/ilc+redrawn": "pid/none"}
     fig = F.learning(arr, labels, metric="cross-track RMSE [m]", unit="m", groups=groups, versus=versus)
     visible = [ax for ax in fig.axes if ax.get_visible()]

@@ -119,7 +119,8 @@ _LEARNING_COLORS = {"none": "#7f7f7f", "ieso": "#d62728", "ieso_iter": "#ff7f0e"
 def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, metric: str, unit: str = "",
              groups: Mapping[str, Sequence[str]] | None = None, versus: Mapping[str, str] | None = None) -> Figure:
     """C3: per-trial curves (mean and 95 % t-interval over the keys valid in every trial) of every
-    arm, one panel per controller (``groups``: controller → its arms; one panel when ``None``),
+    arm, one panel per group (``groups``: panel title → its arms, e.g. a controller's arms with the
+    current kept, and those with the current redrawn; one panel when ``None``),
     each learning arm's trial-``J`` error against its controller's ``none`` arm (``versus``: arm →
     baseline arm; paired mean and 95 % interval), and the paired differences last trial − first
     trial of the first arm (the claim's)."""
@@ -138,8 +139,7 @@ def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, met
         ax.set_xlabel("trial j")
         ax.set_xticks(np.arange(1, J + 1))
         ax.set_ylabel(metric)
-        ax.set_title(f"{labels[arms[0]].split(',')[0]}{' (κ = ' + group.partition('@k')[2] + ')' if '@k' in group else ''}: "
-                     "mean and 95 % CI", fontsize=9)
+        ax.set_title(f"{group}: mean and 95 % CI" if group else "mean and 95 % CI", fontsize=9)
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
     k = len(groups)
@@ -241,6 +241,9 @@ def architecture(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *,
         _mean_of(ax1, arrays[f"t_{a}_nominal"], np.degrees(np.abs(arrays[f"heading_error_{a}_nominal"])),
                  arrays.get(f"k_fail_{a}_nominal"), _COLORS[i], f"{a}: {labels[a]}")
     ax1.axhline(5.0, color="k", lw=0.8, ls="--", label="5° band")
+    if "events_M" in arrays:  # the events' mean times (M), where each settling interval starts
+        for e, te in enumerate(np.nanmean(np.asarray(arrays["events_M"], float), axis=0)):
+            ax1.axvline(te, color="#555555", lw=0.8, ls=":", label="events (mean time, M)" if e == 0 else None)
     ax1.set_xlabel("t [s]")
     ax1.set_ylabel("mean |heading error| over held-out seeds [deg]")
     ax1.set_title("nominal mission, the claims' pair", fontsize=9)
@@ -269,8 +272,9 @@ def _settling_panel(ax: Axes, arrays: Mapping[str, np.ndarray], events: Sequence
         v, ok = np.asarray(arrays[f"settle_{pre}{a}"], float), np.asarray(arrays[f"valid_{pre}{a}"], bool)
         ci = np.array([stats.t_interval(v[ok, e][np.isfinite(v[ok, e])]) for e in range(n_ev)])
         err = np.abs(ci[:, 1:] - ci[:, :1]).T if np.all(np.isfinite(ci[:, 1:])) else None
-        ax.bar(x + (i - (len(series) - 1) / 2) * width, ci[:, 0], width, yerr=err, capsize=2,
-               color=_COLORS[i % len(_COLORS)], alpha=0.85 if a == "M" else 0.45, label=f"{a}: {pairs[p][a]}")
+        color = _COLORS[list(pairs).index(p) % len(_COLORS)]  # one colour per pair; S hatched and lighter
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, ci[:, 0], width, yerr=err, capsize=2, color=color,
+               alpha=0.9 if a == "M" else 0.4, hatch=None if a == "M" else "//", edgecolor=color, label=f"{a}: {pairs[p][a]}")
     ax.set_xticks(x, list(events) if events is not None else [f"event {e}" for e in x], fontsize=8)
     ax.set_ylabel("settling time into ±5° [s]")
     ax.set_title("after each event (nominal): mean and 95 % CI", fontsize=9)

@@ -244,7 +244,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
                 arrays[f"heading_error_{pre}{arch}_{tag}"] = np.where(act, r["traj"]["heading_error"].astype(float), np.nan)
                 arrays[f"k_fail_{pre}{arch}_{tag}"] = r["k_fail"]
             arrays[f"band_{pre}{arch}"], arrays[f"valid_{pre}{arch}"] = runs["none"]["band"], runs["none"]["ok"]
-            arrays[f"settle_{pre}{arch}"] = runs["none"]["settle"]
+            arrays[f"settle_{pre}{arch}"], arrays[f"events_{pre}{arch}"] = runs["none"]["settle"], runs["none"]["events"]
             arrays[f"settling_{pre}{arch}"] = np.nanmean(runs["none"]["settle"], axis=1)
             arrays[f"dm_{pre}{arch}"], arrays[f"valid_dm_{pre}{arch}"] = _dm(per, arch, first_jump)
             dms = [_dm(per, arch, j) for j in JUMPS]

@@ -213,7 +213,9 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     labels = {n: rec[n]["label"] for n in names}
     groups: dict[str, list[str]] = {}
     for arm in arms:
-        groups.setdefault(arm.spec, []).append(arm.name)
+        title = sc.labels[arm.controller] + ("" if arm.kappa is None else f", κ = {arm.kappa:g}") + \
+            ("" if arm.keep_current else ", current redrawn every trial")
+        groups.setdefault(title, []).append(arm.name)
     versus = {a.name: b for a in arms if (b := baseline_of(a, names)) is not None}
     notes = [f"J = {J} trials; pairs: the keys valid in every trial; the claim's arm: {names[0]}; wall_s of an arm: its "
              "mission runs and their compilation, not its controller's tuning",
