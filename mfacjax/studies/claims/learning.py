@@ -224,7 +224,8 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     if any(a.kappa is not None for a in arms):
         notes.append("a kappa arm runs its controller's gains as tuned for the row (the estimate not applied outside the law)")
     if absent:
-        notes.append("combinations that do not exist (arms.combinations_that_do_not_exist): " + "; ".join(f"{k}: {v}" for k, v in absent.items()))
+        notes.append("combinations that do not exist (arms.combinations_that_do_not_exist): "
+                     + "; ".join(f"{k}: {v}" for k, v in absent.items()))
     return [Outcome(C3, per[:, -1], per[:, 0], ok, ok, arms=rec, tuning=tuning, arrays=arrays, notes=notes,
                     figure=lambda arr: _figure(arr, labels, groups, versus))]
 
