@@ -73,9 +73,14 @@ def test_guard_counts_read_every_watch_of_the_learner_state():
         w = watch_init(3, np.float32)
         return w._replace(status=np.asarray(status, np.int32))
 
-    state = {"heading": watch([LEARNING, DIVERGED, LEARNING, REFUSED]), "pitch": watch([DIVERGED, DIVERGED, LEARNING, LEARNING]),
-             "other": np.zeros(4)}
-    assert L.guard_counts(state) == {"stopped": 2, "refused": 1}
+    from mfacjax.learning.ilc import ILCLearned
+    from mfacjax.learning.mfailc import MFAILCLearned
+
+    z = np.zeros(4)
+    state = ILCLearned(z, z, None, None, watch([LEARNING, DIVERGED, LEARNING, REFUSED]), watch([DIVERGED, DIVERGED, LEARNING, REFUSED]))
+    assert L.guard_counts(state) == {"heading": {"stopped": 1, "refused": 1}, "pitch": {"stopped": 2, "refused": 1}}
+    one = MFAILCLearned(z, z, z, z, z, None, watch([REFUSED, LEARNING, LEARNING, LEARNING]))
+    assert L.guard_counts(one) == {"heading": {"stopped": 0, "refused": 1}}
     assert L.guard_counts((np.zeros(4), np.zeros((4, 3)))) is None  # no guard in the learner
 
 

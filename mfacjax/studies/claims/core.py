@@ -126,12 +126,12 @@ LEARNING_GRID: tuple[str, ...] = (
     "ffdl/none", "ffdl/ilc", "ffdl/mfailc", "pid/none", "pid/ilc", "pid/mfailc",
     "ieso_ffdl/none+redrawn", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn")
 #: E-A's arms of ``mfacjax claims`` (the most informative part of the grid that fits its time: see docs/claims.md)
+#: (the redrawn arms are paired against the kept-current none arm: ``ieso_ffdl/none+redrawn`` is in the grid only)
 FULL_LEARNING_ARMS: tuple[str, ...] = (
     "ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "ieso_ffdl/mfailc",
-    "ieso_ffdl@k1/none", "ieso_ffdl@k1/ieso", "pid/none", "pid/ilc",
-    "ieso_ffdl/none+redrawn", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn")
+    "ieso_ffdl@k1/none", "ieso_ffdl@k1/ieso", "pid/none", "pid/ilc", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn")
 #: E-A's arms of ``mfacjax claims --quick``
-QUICK_LEARNING_ARMS: tuple[str, ...] = ("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ilc", "ieso_ffdl/mfailc", "pid/none", "pid/ilc")
+QUICK_LEARNING_ARMS: tuple[str, ...] = ("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ilc", "pid/none", "pid/ilc")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -124,17 +124,24 @@ def with_kappa(kappa: float):
     return edit
 
 
-def guard_counts(learned: Any) -> dict[str, int] | None:
-    """Seeds whose learner the measured-error guard stopped (some channel ``DIVERGED``) or whose
-    design check refused it (``REFUSED``), from the learner's final state (every
-    :class:`mfacjax.learning.base.Watch` in it); ``None`` for a learner without the guard."""
+def guard_counts(learned: Any) -> dict[str, dict[str, int]] | None:
+    """Per channel of the learner, the seeds whose learning the measured-error guard stopped
+    (``DIVERGED``) and those whose design check refused it after trial 1 (``REFUSED``: that
+    channel learned nothing), from the learner's final state — every
+    :class:`mfacjax.learning.base.Watch` in it, named by its field (``watch_heading`` →
+    ``heading``; a single ``watch``, MFAILC's, is the heading channel's). ``None`` for a learner
+    without the guard."""
     from mfacjax.learning.base import DIVERGED, REFUSED, Watch
 
-    watches = [w for w in jax.tree.leaves(learned, is_leaf=lambda x: isinstance(x, Watch)) if isinstance(w, Watch)]
-    if not watches:
-        return None
-    status = np.stack([np.asarray(w.status) for w in watches], axis=-1)  # (B, channels)
-    return {"stopped": int(np.sum(np.any(status == DIVERGED, axis=-1))), "refused": int(np.sum(np.any(status == REFUSED, axis=-1)))}
+    leaves = jax.tree_util.tree_flatten_with_path(learned, is_leaf=lambda x: isinstance(x, Watch))[0]
+    out = {}
+    for path, w in leaves:
+        if isinstance(w, Watch):
+            name = str(getattr(path[-1], "name", getattr(path[-1], "key", path[-1]))) if path else "watch"
+            name = "heading" if name == "watch" else name.removeprefix("watch_")
+            st = np.asarray(w.status)
+            out[name] = {"stopped": int(np.sum(st == DIVERGED)), "refused": int(np.sum(st == REFUSED))}
+    return out or None
 
 
 def trials_to_90(curve: np.ndarray) -> int | None:
