@@ -8,7 +8,9 @@ and PID in M and S beside it in ``arms.pid``.
   reaches the turn: an arc of the feasible path, or a vertex where the course changes) —
   :func:`mfacjax.metrics.settling_times` with the band ±5°: the time from the event until
   the error last enters the band before the next event (the whole interval when it never
-  does). Per key the mean over the events; M minus S, paired (negative: M settles faster).
+  does). The error is the sampled ``|heading error|`` itself: a limit cycle that keeps crossing
+  5° has not settled. Per key the mean over the events; M minus S, paired (negative: M settles
+  faster).
   Beside it in ``arms``: each event's settling time, the former proxy (the time with
   ``|heading error| > 5°`` after the first 20 s) and, for a PG that adapts, the time ``φ̂``
   of the heading controller takes to stay within 10 % of its steady state,
