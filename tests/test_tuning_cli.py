@@ -185,7 +185,11 @@ def test_the_wallclock_figure_draws_the_best_so_far_beside_the_current_point():
     cost = [5.0, 3.0, 4.0, 2.5, 6.0, 2.0]  # the current point rises at a restart and a curriculum switch
     e = {"trace": {"wall_s": [0.0, 1.0, 2.0, 3.0, 4.0, 5.0], "validation_cost": cost}, "heldout_cost": 2.1,
          "heldout_ci95": [2.0, 2.2], "wall_s": 5.0, "budget_s": None, "max_iters": 6}
-    fig = F.wallclock({"initial": {"heldout_cost": 5.0, "heldout_ci95": [4.8, 5.2]}, "methods": {"gradient": e}})
+    from mfacjax.studies.tune import _budget
+
+    summary = {"initial": {"heldout_cost": 5.0, "heldout_ci95": [4.8, 5.2]}, "methods": {"gradient": e},
+               "config": {"search": {"budget_s": None, "max_iters": 6}}}
+    fig = F.wallclock(summary, budget=_budget(summary))
     lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
     best = lines["gradient: best so far (validation cost of the sampled points)"].get_ydata()
     assert list(best) == [5.0, 3.0, 3.0, 2.5, 2.5, 2.0] and np.all(np.diff(best) <= 0)

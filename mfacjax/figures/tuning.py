@@ -72,7 +72,7 @@ def best_so_far(costs: Sequence[float]) -> np.ndarray:
     return np.fmin.accumulate(c) if c.size else c
 
 
-def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
+def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -> Figure:
     """Each method's validation cost against its wall-clock [s] (``methods.<m>.trace``: the
     method's current point at up to 8 times of the run, evaluated afterwards on the validation
     seeds; the last point is the chosen candidate): the best so far (the running minimum of those
@@ -80,7 +80,8 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
     shortlist, not of every point it passed) and the current point (faint: it rises at a restart
     or a curriculum switch);
     at the end of the run, its held-out cost with the 95 % confidence interval of the mean; the
-    initial gains' held-out cost as a band."""
+    initial gains' held-out cost as a band. ``budget``: the budget per method in words, for the
+    title (the caller formats it: this module does not import the tuner)."""
     fig = new_figure((8.5, 5))
     ax = fig.subplots()
     ini = summary["initial"]
@@ -98,13 +99,9 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "") -> Figure:
         err = [[max(0.0, e["heldout_cost"] - l2)], [max(0.0, h2 - e["heldout_cost"])]]  # float32 cost, float64 CI
         ax.errorbar([e["wall_s"]], [e["heldout_cost"]], yerr=err, color=c,
                     marker="s", ms=7, capsize=4, ls="none", label=f"{m}: held-out cost (95 % CI), {e['wall_s']:.0f} s")
-    from mfacjax.tuning.search import budget_text
-
     head = f"{name}: " if name else ""
-    first = next(iter(summary["methods"].values()), {})
-    budget = budget_text(first.get("budget_s"), first.get("max_iters"))
     _log_panel(ax, "wall-clock of the method [s] (compilation excluded)", "cost J (objective units)",
-               f"{head}equal budget, {budget or 'unknown'} per method")
+               f"{head}equal budget" + (f", {budget} per method" if budget else ""))
     return fig
 
 

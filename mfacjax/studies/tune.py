@@ -255,6 +255,12 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
     return summary
 
 
+def _budget(summary: dict) -> str:
+    """The budget per method of a run, in words (the wall-clock figure's title)."""
+    cfg = summary["config"]["search"]
+    return S.budget_text(cfg.get("budget_s"), cfg.get("max_iters"))
+
+
 def closed_loop_runs(sc: Problem, initial: Any, tuned: Any, seed: int) -> dict[str, list[np.ndarray]]:
     """The first held-out seed run with the ``initial`` and the ``tuned`` params: per key the
     recorded signals (:func:`_path_record` or :func:`_siso_record`), each (K,)."""
@@ -291,7 +297,7 @@ def replot(out: str | Path) -> list[Path]:
     traj = closed_loop_runs(sc, sc.params, tuned, int(cfg["search"]["seed"]))
     s = sc.scenario
     ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
-    return [save(F.wallclock(summary, name=sc.name), out / F.WALLCLOCK_FILE),
+    return [save(F.wallclock(summary, name=sc.name, budget=_budget(summary)), out / F.WALLCLOCK_FILE),
             save(F.closed_loop(traj, reference=ref, waypoints=s.waypoints, sample_time=s.sample_time),
                  out / F.FILES["closed_loop"])]
 
@@ -315,7 +321,7 @@ def figures(sc: Problem, summary: dict, eng: S.Engine, results: dict, traj: dict
     per = [eng.gains_of(np.asarray(zs[i])) for i in pick]
     hist = {n: [g[n] for g in per] for n in eng.names}
     ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
-    return [save(F.wallclock(summary, name=sc.name), out / F.WALLCLOCK_FILE),
+    return [save(F.wallclock(summary, name=sc.name, budget=_budget(summary)), out / F.WALLCLOCK_FILE),
             save(F.gains(hist, name=f"{sc.name}, {who}"), out / F.FILES["gains"]),
             save(F.closed_loop(traj, reference=ref, waypoints=s.waypoints,
                                sample_time=s.sample_time), out / F.FILES["closed_loop"])]
