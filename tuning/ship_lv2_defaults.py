@@ -69,7 +69,8 @@ def record(folder: Path) -> tuple[str, dict, str]:
 #: pairs of rows compared seed by seed in the table (same held-out keys in every run of the protocol):
 #: observer, data model and structure (multi against single loop), setpoint weight
 PAIRS = (("ieso_ffdl", "cfdl"), ("ieso_ffdl", "gao_eso_ffdl"), ("ieso_ffdl", "eso_ffdl"), ("ieso_ffdl", "ffdl"),
-         ("cfdl", "gao_eso_ffdl"), ("ieso_ffdl", "ieso_ffdl_s"), ("ffdl", "ffdl_s"), ("pid", "pid_s"), ("pid_b", "pid"))
+         ("cfdl", "gao_eso_ffdl"), ("ieso_ffdl", "ieso_ffdl_s"), ("ffdl", "ffdl_s"), ("pid", "pid_s"), ("pid_b", "pid"),
+         ("ieso_ffdl_s", "ffdl_s"), ("gao_eso_ffdl_s", "ieso_ffdl_s"), ("gao_eso_ffdl_s", "ffdl_s"), ("pid_s", "ieso_ffdl_s"))
 
 
 def table(path: Path = OUT) -> str:
