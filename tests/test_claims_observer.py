@@ -13,20 +13,19 @@ import pytest
 
 from mfacjax import scenarios
 from mfacjax.guidance import waypoints
-from mfacjax.ocean import Ocean, OceanInputs
-from mfacjax.plants.auv import AUV
-from mfacjax.scenarios.lv2_controllers import build_autopilot, default_gains
-from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
+from mfacjax.ocean import OceanInputs
+from mfacjax.scenarios.lv2_controllers import default_gains
+from mfacjax.sim import seed_keys, simulate
 from mfacjax.studies.claims import observer as OB
 from mfacjax.studies.claims.core import Sizes, SeedSets
 from mfacjax.studies.settings import set_value
 
+from helpers import attitude_gradient, small_autopilot
+
 F32 = jnp.float32
 
 
-def _small(name: str):
-    """A small program (one RK4 sub-step, 8 wave components) of the same loop step."""
-    return build_autopilot(name, vehicle=AUV("tsea1", n_sub=1), ocean=Ocean(n_waves=8))
+_small = small_autopilot
 
 
 # ----------------------------------------------------------------------------- the grid
@@ -180,17 +179,7 @@ def test_gao_single_loop_row_runs_with_its_channel_b0_and_a_finite_omega0_gradie
     loop = _small("gao_eso_ffdl_s")
     assert loop.loop.loop.architecture == "S" and loop.loop.loop.heading.observer.model == "gao"
     p0 = loop.params(waypoints(), dtype=F32)
-    xs, keys = loop.inputs(60, dtype=F32), seed_keys(2, 2)
-
-    def cost(w):
-        p = dict(p0)
-        h, q = p["heading"], p["pitch"]
-        p["heading"] = h._replace(observer=h.observer._replace(omega0=w[0]))
-        p["pitch"] = q._replace(observer=q.observer._replace(omega0=w[1]))
-        m = simulate(loop, p, keys, xs, save=METRICS_ONLY).metrics
-        return jnp.mean(m["cross_track_ise"] + 100.0 * m["heading_ise"] + 100.0 * m["pitch_ise"])
-
-    grad = np.asarray(jax.jit(jax.jacfwd(cost))(jnp.asarray([1.0, 1.0], F32)))
+    grad = attitude_gradient(loop, p0, 60, "observer", "omega0", [1.0, 1.0])
     assert np.all(np.isfinite(grad)) and np.all(grad != 0.0), grad
 
 

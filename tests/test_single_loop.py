@@ -3,23 +3,21 @@ the attitude controllers command the fins directly, through the same Autopilot s
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from mfacjax.guidance import waypoints
 from mfacjax.loops.autopilot import Autopilot
-from mfacjax.ocean import Ocean
-from mfacjax.plants.auv import AUV
-from mfacjax.scenarios.lv2_controllers import PHI1_S, build_autopilot, controller
-from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
+from mfacjax.scenarios.lv2_controllers import PHI1_S, controller
+from mfacjax.sim import seed_keys, simulate
+
+from helpers import attitude_gradient, small_autopilot
 
 F32 = jnp.float32
 
 
-def _small(name: str):
-    return build_autopilot(name, vehicle=AUV("tsea1", n_sub=1), ocean=Ocean(n_waves=8))
+_small = small_autopilot
 
 
 def test_single_loop_commands_the_fins_with_fin_limits_and_nomoto_phi1():
@@ -47,16 +45,6 @@ def test_single_loop_runs_through_simulate_with_finite_gradients():
     through ``simulate`` is finite and non-zero."""
     loop = _small("ffdl_s")
     p0 = loop.params(waypoints(), dtype=F32)
-    xs, keys = loop.inputs(40, dtype=F32), seed_keys(2, 2)
-
-    def cost(theta):
-        p = dict(p0)
-        h, q = p["heading"], p["pitch"]
-        p["heading"] = h._replace(controller=h.controller._replace(lam=theta[0]))
-        p["pitch"] = q._replace(controller=q.controller._replace(lam=theta[1]))
-        m = simulate(loop, p, keys, xs, save=METRICS_ONLY).metrics
-        return jnp.mean(m["cross_track_ise"] + 100.0 * m["heading_ise"] + 100.0 * m["pitch_ise"])
-
-    theta = jnp.asarray([float(p0["heading"].controller.lam), float(p0["pitch"].controller.lam)], F32)
-    g = np.asarray(jax.jit(jax.jacfwd(cost))(theta))
+    theta = [float(p0["heading"].controller.lam), float(p0["pitch"].controller.lam)]
+    g = attitude_gradient(loop, p0, 40, "controller", "lam", theta)
     assert np.all(np.isfinite(g)) and np.all(g != 0.0), g
