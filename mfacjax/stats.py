@@ -85,6 +85,16 @@ def t_interval(x: Any, level: float = 0.95) -> tuple[float, float, float]:
     return m, m - half, m + half
 
 
+def mean_interval(x: Any, valid: Any = None, level: float = 0.95) -> dict[str, float | int | None]:
+    """``{"mean", "lo", "hi", "n"}``: :func:`t_interval` of the finite values of ``x`` where
+    ``valid`` (``None``: all), as a JSON-ready record (a bound that cannot be formed is ``None``)."""
+    x = np.asarray(x, np.float64).reshape(-1)
+    x = x[_valid(x, valid)]
+    m, lo, hi = t_interval(x, level)
+    f = lambda v: float(v) if math.isfinite(v) else None  # noqa: E731
+    return {"mean": f(m), "lo": f(lo), "hi": f(hi), "n": int(x.size)}
+
+
 def paired_effect(a: Any, b: Any, valid_a: Any = None, valid_b: Any = None, level: float = 0.95) -> PairedEffect:
     """The mean paired difference ``a − b`` on the same keys and its t-interval (module docstring)."""
     d, keep = paired_differences(a, b, valid_a, valid_b)

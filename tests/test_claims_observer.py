@@ -84,7 +84,7 @@ def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, 
     # the fake's sensor noise carries 0.01 of the 0.02 f_hat std: its share of the variance is about 3/4, the others' 0
     assert nb["sensor noise off"]["share_of_f_hat_variance"] == pytest.approx(0.75, abs=0.1)
     assert abs(nb["waves off"]["share_of_f_hat_variance"]) < 0.2
-    assert all(set(nb[c]["corr_f_hat_residual"]) == {"mean", "lo", "hi"} for c in ("all on", "all off"))
+    assert all(set(nb[c]["corr_f_hat_residual"]) == {"mean", "lo", "hi", "n"} for c in ("all on", "all off"))
     assert nb["noise_driven_T_f_hat_std"] == pytest.approx(0.1 * nb["sensor noise off"]["f_hat_std_attributed"])
     ns = arms["near_surface"]
     assert ns["depth_m"] == OB.SURFACE_DEPTH_M and all(p[2] == OB.SURFACE_DEPTH_M for p in ns["path_waypoints_ned_m"][1:])

@@ -19,6 +19,15 @@ def test_t_interval_matches_the_textbook_value():
     assert hi90 - lo90 == pytest.approx(2 * 2.1318468 * math.sqrt(2.5) / math.sqrt(5), abs=1e-6)
 
 
+def test_mean_interval_keeps_the_finite_valid_values_and_names_what_cannot_be_formed():
+    x = np.array([1.0, 2.0, 3.0, 4.0, 5.0, np.nan, 100.0])
+    r = stats.mean_interval(x, [True] * 6 + [False])  # NaN dropped, 100 not valid
+    m, lo, hi = stats.t_interval([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert r == pytest.approx({"mean": m, "lo": lo, "hi": hi, "n": 5})
+    assert stats.mean_interval([7.0]) == {"mean": 7.0, "lo": None, "hi": None, "n": 1}
+    assert stats.mean_interval([np.nan]) == {"mean": None, "lo": None, "hi": None, "n": 0}
+
+
 def test_paired_effect_is_the_interval_of_the_differences_on_keys_valid_in_both():
     a = np.array([2.0, 3.0, 4.0, 5.0, 6.0, np.nan, 100.0])
     b = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0])

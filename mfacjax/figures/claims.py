@@ -246,8 +246,9 @@ def _grid_tags(arrays: Mapping[str, np.ndarray]) -> list[tuple[str, float, float
 
 
 def _ci_of(x: np.ndarray, ok: np.ndarray) -> tuple[float, float, float]:
-    x = np.asarray(x, float)[np.asarray(ok, bool)]
-    return stats.t_interval(x[np.isfinite(x)])
+    """(mean, lo, hi) over the finite values where ``ok`` (NaN where a value cannot be formed)."""
+    r = stats.mean_interval(x, ok)
+    return tuple(np.nan if r[k] is None else r[k] for k in ("mean", "lo", "hi"))
 
 
 def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: Sequence[tuple[str, float, float]]) -> None:

@@ -135,13 +135,6 @@ def settle(traj: dict, events: np.ndarray) -> np.ndarray:
     return np.take_along_axis(tau, np.argsort(order, axis=1), axis=1)
 
 
-def _interval(x: np.ndarray) -> dict[str, float | int]:
-    x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
-    m, lo, hi = stats.t_interval(x)
-    return {"mean": m, "lo": lo, "hi": hi, "n": int(x.size)}
-
-
 def _runs(sc: Scenario, ctrl: str, held: Any, gains: dict, s_turns: np.ndarray) -> dict[str, dict[str, Any]]:
     """Nominal and every jump of :data:`JUMPS` for one controller: per run name the cross-track
     RMSE, validity, settling per event, the proxy, PG motion and convergence, and the trajectory."""
@@ -170,12 +163,12 @@ def _arch_record(sc: Scenario, ctrl: str, runs: dict, event_names: list[str]) ->
     rec = {"label": sc.labels[ctrl], "controller": ctrl, "stated_gains": gains_source(ctrl),
            "failed_nominal": int(np.sum(~ok)),
            "cross_track_rmse_m_nominal_mean": float(np.nanmean(r["cross"][ok])) if ok.any() else None,
-           "settling_s_mean_over_events": _interval(np.nanmean(r["settle"][ok], axis=1)),
-           "settling_s_per_event": {n: _interval(r["settle"][ok, i]) for i, n in enumerate(event_names)},
+           "settling_s_mean_over_events": stats.mean_interval(np.nanmean(r["settle"][ok], axis=1)),
+           "settling_s_per_event": {n: stats.mean_interval(r["settle"][ok, i]) for i, n in enumerate(event_names)},
            "time_outside_5deg_s_mean": float(np.nanmean(r["band"][ok])) if ok.any() else None,
            "pg_motion_median": motion, "fixed_gain": fixed}
     if fixed is False:
-        rec["pg_convergence_s"] = _interval(r["pg_conv"][ok])
+        rec["pg_convergence_s"] = stats.mean_interval(r["pg_conv"][ok])
         rec["pg_not_converged"] = int(np.sum(~r["pg_settled"][ok]))
     else:
         rec["pg_convergence_s"] = None

@@ -164,11 +164,6 @@ def baseline_of(arm: Arm, names: tuple[str, ...]) -> str | None:
     return same if same in names else kept if kept in names else None
 
 
-def _interval(x: np.ndarray) -> dict[str, float | int]:
-    m, lo, hi = stats.t_interval(x)
-    return {"mean": m, "lo": lo, "hi": hi, "n": int(np.asarray(x).size)}
-
-
 def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
     """C3 on ``sc`` with every arm of ``seeds.sizes.learning_arms``."""
     cache = {} if cache is None else cache
@@ -202,7 +197,7 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
             "guard": guard_counts(tr.learned),
             "per_trial_mean": mean.tolist(), "per_trial_ci95": [[c[1], c[2]] for c in curve],
             "e_last_over_e_first": float(mean[-1] / mean[0]) if ok.any() else None,
-            "e_last_over_e_first_per_seed": _interval(per[ok, -1] / per[ok, 0]),
+            "e_last_over_e_first_per_seed": stats.mean_interval(per[ok, -1] / per[ok, 0]),
             "trials_to_90_percent": trials_to_90(mean) if ok.any() else None,
             "last_minus_first": stats.paired_effect(per[:, -1], per[:, 0], ok, ok)._asdict(),
             "wall_s": time.perf_counter() - t0}

@@ -250,13 +250,6 @@ def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
     return out
 
 
-def _mean_ci(x: np.ndarray, ok: np.ndarray) -> dict[str, float | None]:
-    x = np.asarray(x, float)[np.asarray(ok, bool)]
-    m, lo, hi = stats.t_interval(x[np.isfinite(x)])
-    f = lambda v: float(v) if math.isfinite(v) else None  # noqa: E731
-    return {"mean": f(m), "lo": f(lo), "hi": f(hi)}
-
-
 def failures(r: dict) -> dict[str, int]:
     """The failed keys of an arm by status name (``{"SURFACED": 3, …}``)."""
     codes, n = np.unique(r["status"][~r["ok"]], return_counts=True)
@@ -285,8 +278,9 @@ def noise_budget(runs: dict[str, dict]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, r in runs.items():
         ok = on["ok"] & r["ok"]
-        out[name] = {"f_hat_std_mean": _mean_ci(r["f_std"], r["ok"])["mean"], "residual_std_mean": _mean_ci(r["r_std"], r["ok"])["mean"],
-                     "corr_f_hat_residual": _mean_ci(r["corr"], r["ok"]), "failed": int(np.sum(~r["ok"]))}
+        out[name] = {"f_hat_std_mean": stats.mean_interval(r["f_std"], r["ok"])["mean"],
+                     "residual_std_mean": stats.mean_interval(r["r_std"], r["ok"])["mean"],
+                     "corr_f_hat_residual": stats.mean_interval(r["corr"], r["ok"]), "failed": int(np.sum(~r["ok"]))}
         if name not in ("all on",):
             var_on, var_off = on["f_std"] ** 2, r["f_std"] ** 2
             d = stats.paired_effect(var_on, var_off, ok, ok)
@@ -353,11 +347,11 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
         grid_rec[a.tag] = {
             "label": labels[a.row] + ("" if a.observer == "none" else f", kappa = {a.kappa:g}, omega0 = {a.omega0:g} rad/s"),
             "row": a.row, "observer": a.observer, "kappa": a.kappa, "omega0": a.omega0, "failed": int(np.sum(~r["ok"])),
-            "heading_rmse_deg": _mean_ci(r["heading"], r["ok"]), "cross_track_rmse_m": _mean_ci(r["cross"], r["ok"]),
-            "fin_activity_rad": _mean_ci(r["fin"], r["ok"]), "failures": failures(r),
-            "corr_f_hat_residual": _mean_ci(r["corr"], r["ok"]), "rel_error": _mean_ci(r["rel"], r["ok"]),
-            "pitch_corr_f_hat_residual": _mean_ci(r["corr_pitch"], r["ok"]), "pitch_rel_error": _mean_ci(r["rel_pitch"], r["ok"]),
-            "own_model_corr": _mean_ci(r["corr_own"], r["ok"]), "own_model_rel_error": _mean_ci(r["rel_own"], r["ok"]),
+            "failures": failures(r),
+            **{name: stats.mean_interval(r[key], r["ok"]) for name, key in (
+                ("heading_rmse_deg", "heading"), ("cross_track_rmse_m", "cross"), ("fin_activity_rad", "fin"),
+                ("corr_f_hat_residual", "corr"), ("rel_error", "rel"), ("pitch_corr_f_hat_residual", "corr_pitch"),
+                ("pitch_rel_error", "rel_pitch"), ("own_model_corr", "corr_own"), ("own_model_rel_error", "rel_own"))},
         }
     none = res["none"]
     vs_none = {a.tag: {m: _paired(res[a.tag], none, k) for m, k in
@@ -373,9 +367,9 @@ def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None 
     near_surface = {
         "depth_m": SURFACE_DEPTH_M, "path_waypoints_ned_m": waypoints_of(surf).tolist(),
         **{f"kappa {a.kappa:g}": {"failed": int(np.sum(~surface[a.tag]["ok"])), "failures": failures(surface[a.tag]),
-                                  "heading_rmse_deg": _mean_ci(surface[a.tag]["heading"], surface[a.tag]["ok"]),
-                                  "corr_f_hat_residual": _mean_ci(surface[a.tag]["corr"], surface[a.tag]["ok"]),
-                                  "residual_std": _mean_ci(surface[a.tag]["r_std"], surface[a.tag]["ok"])["mean"]}
+                                  "heading_rmse_deg": stats.mean_interval(surface[a.tag]["heading"], surface[a.tag]["ok"]),
+                                  "corr_f_hat_residual": stats.mean_interval(surface[a.tag]["corr"], surface[a.tag]["ok"]),
+                                  "residual_std": stats.mean_interval(surface[a.tag]["r_std"], surface[a.tag]["ok"])["mean"]}
            for a in (c_on, c_off)},
         "heading_rmse_deg_kappa1_minus_kappa0": _paired(s_on, s_off, "heading"),
         "residual_std_surface_minus_working_depth_kappa1": _paired(s_on, on, "r_std"),
