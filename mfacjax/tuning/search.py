@@ -237,9 +237,8 @@ def gradient_plan(cfg: SearchConfig, horizons: Sequence[int], validation_s: floa
         mid_val = -(-R // cfg.shortlist) * validation_s if L else 0.0
         final_val = validation_s * (1 if L else -(-R // cfg.shortlist))
         search = max(0.0, cfg.budget_s - mid_val - final_val)
-        t_first = search * (0.4 if L else 1.0)
-        rest = (search - t_first) / max(1, L)
-        ends_s = [(r + 1) * t_first / R for r in range(R)] + [t_first + mid_val + (j + 1) * rest for j in range(L)]
+        # the same shares as the iterations; the later stages start after the restarts' validation
+        ends_s = [search * float(c) + (mid_val if i >= R else 0.0) for i, c in enumerate(shares)]
     caps: list[int | None] = [None] * (R + L)
     if cfg.max_iters is not None:
         ends_n = [math.ceil(cfg.max_iters * c) for c in shares]
