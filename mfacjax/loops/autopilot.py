@@ -333,7 +333,7 @@ class Autopilot:
             "heading": self.heading.init(p["heading"], y0.yaw),
             "pitch": self.pitch.init(p["pitch"], y0.pitch),
             "yaw_rate": self.yaw_rate.init(p["yaw_rate"]), "pitch_rate": self.pitch_rate.init(p["pitch_rate"]),
-            "dived": jnp.zeros((), bool), "residual": self._residual_init(y0.yaw.dtype),
+            "dived": jnp.zeros((), bool), "residual_heading": self._residual_init(y0.yaw.dtype),
             "residual_pitch": self._residual_init(y0.yaw.dtype, "pitch"),
         }
 
@@ -408,7 +408,7 @@ class Autopilot:
             near = jnp.min((wp[:, 0] - y1.north) ** 2 + (wp[:, 1] - y1.east) ** 2) < self.corner_radius**2
         else:
             near = jnp.zeros((), bool)
-        s_r, pred = self._residual(state["residual"], y.yaw, wrap_pi(m.yaw), c_h.phi, c_h.increment)
+        s_r, pred = self._residual(state["residual_heading"], y.yaw, wrap_pi(m.yaw), c_h.phi, c_h.increment)
         s_rp, pred_p = self._residual(state["residual_pitch"], y.pitch, m.pitch, c_p.phi, c_p.increment, wrap=False)
         dev = jnp.zeros((), dt)
         for c, part in ((c_h, "heading"), (c_p, "pitch")):
@@ -417,7 +417,7 @@ class Autopilot:
                 dev = jnp.maximum(dev, pg_deviation(c.phi, phi1))
         no_phi = jnp.zeros((1,), dt)
         new = {"vehicle": s_v, "ocean": s_o, "guidance": s_g, "navigation": s_n, "heading": s_h, "pitch": s_p,
-               "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived, "residual": s_r,
+               "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived, "residual_heading": s_r,
                "residual_pitch": s_rp}
         out = AutopilotOutputs(
             t=(k + 1).astype(dt) * T, north=y1.north, east=y1.east, down=y1.down, roll=y1.roll, pitch=y1.pitch,

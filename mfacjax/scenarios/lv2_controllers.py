@@ -270,8 +270,9 @@ _GAO_OBS = dict(omega0=0.5, xi=math.inf, b0=1.0, gamma=0.0)
 #: with ``b0 = φ_2(1)/T`` of :data:`PHI1_S` — heading ``b0 = K = 0.22 1/s`` (ψ̇ ≈ K δr once the 0.65 s
 #: fin-response lag has passed; the lag is left to ``f``), pitch ``b0 = 0.93 (1 − e^{−T/3})/T ≈ 0.30 1/s``
 #: (θ̇ = (0.93 u − θ)/3, the ``−θ/3`` left to ``f``) — so that its one-step input gain ``T b0`` is the
-#: data model's ``φ_2(1)``, the value the IESO's ``φ̂_p`` starts from. ω0 = 1 rad/s: a starting value,
-#: not tuned (the claims' experiment E-B measures 0.3 and 2 rad/s beside it).
+#: data model's ``φ_2(1)``, the value the IESO's ``φ̂_p`` starts from. ω0 = 1 rad/s: the design rule's
+#: starting value; the row's shipped gains are tuned (:data:`TUNED_FILE`), and the claims' experiment E-B
+#: measures 0.3, 1 and 2 rad/s.
 _GAO_OBS_S = dict(omega0=1.0, xi=math.inf, gamma=0.0)
 
 
