@@ -282,9 +282,6 @@ def replot(out: str | Path) -> list[Path]:
     import json
     import re
 
-    from mfacjax.figures import tuning as F
-    from mfacjax.figures.common import save
-
     out = Path(out)
     summary = json.loads((out / "tune.json").read_text())
     cfg = summary["config"]
@@ -294,7 +291,14 @@ def replot(out: str | Path) -> list[Path]:
     m = re.search(r"--scenario (\S+)", cmd)
     sc = problem(m.group(1) if m else summary["scenario"], controller=summary["controller"], horizon=int(cfg["scenario"]["steps"]))
     tuned = tuning.with_gains(sc.params, summary["methods"][summary["best"]]["gains"])
-    traj = closed_loop_runs(sc, sc.params, tuned, int(cfg["search"]["seed"]))
+    return _summary_figures(sc, summary, closed_loop_runs(sc, sc.params, tuned, int(cfg["search"]["seed"])), out)
+
+
+def _summary_figures(sc: Problem, summary: dict, traj: dict, out: Path) -> list[Path]:
+    """The two figures drawn from the summary and the closed-loop runs alone: wall-clock, closed loop."""
+    from mfacjax.figures import tuning as F
+    from mfacjax.figures.common import save
+
     s = sc.scenario
     ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
     return [save(F.wallclock(summary, name=sc.name, budget=_budget(summary)), out / F.WALLCLOCK_FILE),
@@ -314,17 +318,13 @@ def figures(sc: Problem, summary: dict, eng: S.Engine, results: dict, traj: dict
     from mfacjax.figures import tuning as F
     from mfacjax.figures.common import save
 
-    s = sc.scenario
     who = "gradient" if "gradient" in results else summary["best"]
     zs = results[who].trace["z"]
     pick = np.unique(np.linspace(0, len(zs) - 1, min(len(zs), 120)).astype(int))
     per = [eng.gains_of(np.asarray(zs[i])) for i in pick]
     hist = {n: [g[n] for g in per] for n in eng.names}
-    ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
-    return [save(F.wallclock(summary, name=sc.name, budget=_budget(summary)), out / F.WALLCLOCK_FILE),
-            save(F.gains(hist, name=f"{sc.name}, {who}"), out / F.FILES["gains"]),
-            save(F.closed_loop(traj, reference=ref, waypoints=s.waypoints,
-                               sample_time=s.sample_time), out / F.FILES["closed_loop"])]
+    wall, closed = _summary_figures(sc, summary, traj, out)
+    return [wall, save(F.gains(hist, name=f"{sc.name}, {who}"), out / F.FILES["gains"]), closed]
 
 
 def default_paths(prob: Problem) -> tuple[str, ...]:
