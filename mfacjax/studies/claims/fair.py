@@ -17,7 +17,7 @@ numbers). The budget (:func:`search_config`), the same for every method:
 
 An iteration is a gradient step or a batch of the population (random search, CMA-ES: the same
 population, so the same rollouts); the tuner's ``max_iters`` is a method's total, which the
-gradient splits evenly over its ``min(RESTARTS, N)`` restarts (``⌈N·(r+1)/R⌉ − ⌈N·r/R⌉`` for
+gradient splits evenly over its ``min(RESTARTS, N)`` restarts (the claims' tuning has no curriculum) (``⌈N·(r+1)/R⌉ − ⌈N·r/R⌉`` for
 restart ``r``: :func:`mfacjax.tuning.search.gradient_plan`), its learning rate decaying over
 each restart's iterations. What each method was given (its
 ``planned`` budget, from the tuner's result) and what it actually spent — iterations, seconds,
