@@ -1,11 +1,7 @@
-"""Angle helpers shared by controllers, observers and guidance."""
+"""Angle helpers shared by controllers, observers and guidance (the kernel lives in :mod:`mfacjax.trig`)."""
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-from jax import Array
+from mfacjax.trig import wrap_pi
 
-
-def wrap_pi(x: Array) -> Array:
-    """Wrap an angle [rad] to (−π, π] (docs/equations.md §5, heading errors)."""
-    return jnp.pi - jnp.mod(jnp.pi - x, 2.0 * jnp.pi)
+__all__ = ["wrap_pi"]

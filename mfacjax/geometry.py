@@ -15,16 +15,21 @@ state, which keeps every product element-wise.
 from __future__ import annotations
 
 from jax import Array
-import jax.numpy as jnp
+
+from mfacjax.trig import sincos
 
 Rotation = tuple[tuple[Array, Array, Array], tuple[Array, Array, Array], tuple[Array, Array, Array]]
 
 
 def rotation(phi: Array, theta: Array, psi: Array) -> Rotation:
     """``R(φ, θ, ψ)`` [-] as three rows of three elements (angles [rad], any equal shapes)."""
-    sphi, cphi = jnp.sin(phi), jnp.cos(phi)
-    sth, cth = jnp.sin(theta), jnp.cos(theta)
-    spsi, cpsi = jnp.sin(psi), jnp.cos(psi)
+    return rotation_sc(sincos(phi), sincos(theta), sincos(psi))
+
+
+def rotation_sc(sc_phi: tuple[Array, Array], sc_theta: tuple[Array, Array], sc_psi: tuple[Array, Array]) -> Rotation:
+    """``R`` from the ``(sin, cos)`` pairs of ``φ, θ, ψ`` (a caller that needs the sines and
+    cosines itself computes them once, :func:`mfacjax.trig.sincos`, and passes them here)."""
+    (sphi, cphi), (sth, cth), (spsi, cpsi) = sc_phi, sc_theta, sc_psi
     return (
         (cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth),
         (spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi),

@@ -61,7 +61,7 @@ from jax import Array
 
 from mfacjax import constraints as C
 from mfacjax._validate import float_dtype
-from mfacjax.angles import wrap_pi
+from mfacjax.trig import arctan, atan2, wrap_pi
 from mfacjax.guidance.paths import Path, PathGeometry, arc_coordinates
 from mfacjax.guidance.paths import waypoints as _check_waypoints
 
@@ -157,7 +157,7 @@ class LOS:
         a, b = g.start[segment], g.end[segment]
         dn, de, dd = b[0] - a[0], b[1] - a[1], b[2] - a[2]
         L = jnp.sqrt(dn * dn + de * de)
-        pi_h = jnp.arctan2(de, dn)
+        pi_h = atan2(de, dn)
         c, s_ = dn / L, de / L
         xn, xe = inputs.north - a[0], inputs.east - a[1]
         s = xn * c + xe * s_
@@ -170,7 +170,7 @@ class LOS:
             s = jnp.where(arc, L_a * (0.5 + d / row[7]), s)
             y_e, pi_h = jnp.where(arc, y_a, y_e), jnp.where(arc, wrap_pi(pi_a), pi_h)
             L = jnp.where(arc, L_a, L)
-        gamma_p = jnp.arctan2(-dd, L)
+        gamma_p = atan2(-dd, L)
         z_e = inputs.down - (a[2] + (s / L) * dd)
         return s, y_e, z_e, pi_h, gamma_p, L
 
@@ -203,18 +203,18 @@ class LOS:
         s, y_e, z_e, pi_h, gamma_p, L = self.geometry(params, seg, inputs)
         D, Dv, T = params.lookahead, params.lookahead_v, params.T
         if self.mode == "los":
-            psi = pi_h - jnp.arctan(y_e / D)
-            theta = gamma_p + jnp.arctan(z_e / Dv)
+            psi = pi_h - arctan(y_e / D)
+            theta = gamma_p + arctan(z_e / Dv)
         elif self.mode == "ilos":
             ye_i = y_e + params.kappa * y_int
             ze_i = z_e + params.kappa_v * z_int
-            psi = pi_h - jnp.arctan(ye_i / D)
-            theta = gamma_p + jnp.arctan(ze_i / Dv)
+            psi = pi_h - arctan(ye_i / D)
+            theta = gamma_p + arctan(ze_i / Dv)
             y_int = y_int + T * D * y_e / (D * D + ye_i * ye_i)
             z_int = z_int + T * Dv * z_e / (Dv * Dv + ze_i * ze_i)
         else:
-            psi = pi_h - y_int - jnp.arctan(y_e / D)
-            theta = gamma_p + z_int + jnp.arctan(z_e / Dv)
+            psi = pi_h - y_int - arctan(y_e / D)
+            theta = gamma_p + z_int + arctan(z_e / Dv)
             y_int = jnp.clip(y_int + T * params.gamma * D * y_e / jnp.sqrt(D * D + y_e * y_e), -params.crab_max, params.crab_max)
             z_int = jnp.clip(z_int + T * params.gamma_v * Dv * z_e / jnp.sqrt(Dv * Dv + z_e * z_e), -params.crab_max_v, params.crab_max_v)
         theta = jnp.clip(theta, -params.pitch_max, params.pitch_max)

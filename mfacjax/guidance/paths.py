@@ -29,6 +29,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from mfacjax.trig import atan2
+
 #: The Lv.2 path (docs/autopilot.md §3): start at the origin on the surface, a first 30 m leg
 #: descending to 4 m (away from the surface quickly), three sharp 90° corners, a dive leg from 4 m to 12 m and a last leg at 12 m. Depths
 #: stay shallow enough that waves matter (the RMS orbital velocity of the Lv.2 sea, measured on
@@ -406,7 +408,7 @@ def _safe_sqrt(x: Array) -> Array:
 def _safe_atan2(y: Array, x: Array) -> Array:
     """``atan2(y, x)`` with a finite gradient at the origin."""
     pos = x * x + y * y > 1e-12
-    return jnp.where(pos, jnp.arctan2(jnp.where(pos, y, 0.0), jnp.where(pos, x, 1.0)), 0.0)
+    return jnp.where(pos, atan2(jnp.where(pos, y, 0.0), jnp.where(pos, x, 1.0)), 0.0)
 
 
 def arc_coordinates(row: Array, north: Array, east: Array) -> tuple[Array, Array, Array, Array]:

@@ -27,6 +27,7 @@ from jax import Array
 from mfacjax import constraints as C
 from mfacjax import rng
 from mfacjax._validate import check_order, float_dtype
+from mfacjax.trig import sincos
 
 
 class CurrentParams(NamedTuple):
@@ -85,8 +86,8 @@ class Current:
         return CurrentState(rng.stream(k_run), params.speed, direction, params.speed, direction)
 
     def velocity(self, state: CurrentState):
-        return (state.speed * jnp.cos(state.direction), state.speed * jnp.sin(state.direction),
-                jnp.zeros_like(state.speed))
+        s, c = sincos(state.direction)
+        return state.speed * c, state.speed * s, jnp.zeros_like(state.speed)
 
     def step(self, params: CurrentParams, state: CurrentState, k: Array):
         if self.varying:

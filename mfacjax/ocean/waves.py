@@ -48,6 +48,7 @@ from jax import Array
 
 from mfacjax import constraints as C
 from mfacjax._validate import check_int, float_dtype
+from mfacjax.trig import sincos
 
 SPECTRA = ("pm", "jonswap")
 BANDS = ("energy", "uniform")
@@ -156,10 +157,10 @@ class Waves:
         return WaveState(amp, omega, omega**2 / params.g, phase, heading)
 
     def kinematics(self, params: WaveParams, state: WaveState, t, north, east, depth) -> WaveKinematics:
-        ch, sh = jnp.cos(state.heading), jnp.sin(state.heading)
+        sh, ch = sincos(state.heading)
         z = jnp.maximum(depth, 0.0)
         th = state.omega * t - state.wavenumber * (north * ch + east * sh) + state.phase
-        c, s = jnp.cos(th), jnp.sin(th)
+        s, c = sincos(th)
         decay = state.amplitude * jnp.exp(-state.wavenumber * z)
         aw, aw2 = decay * state.omega, decay * state.omega**2
         uh = jnp.sum(aw * c)

@@ -91,8 +91,9 @@ from jax import Array
 
 from mfacjax import constraints as C
 from mfacjax._validate import check_int, check_interval, float_dtype
-from mfacjax.geometry import ned_to_body, rotation
+from mfacjax.geometry import ned_to_body, rotation, rotation_sc
 from mfacjax.plants.auv import presets as _presets
+from mfacjax.trig import atan2, sincos
 
 _TINY = 1e-12
 ACTUATORS = ("exact", "rk4")
@@ -307,7 +308,7 @@ def safe_norm(*xs: Array) -> Array:
 def safe_atan2(y: Array, x: Array) -> Array:
     """``atan2(y, x)``, 0 with a zero gradient at ``(0, 0)``."""
     pos = (x * x + y * y) > _TINY
-    return jnp.where(pos, jnp.arctan2(jnp.where(pos, y, 0.0), jnp.where(pos, x, 1.0)), 0.0)
+    return jnp.where(pos, atan2(jnp.where(pos, y, 0.0), jnp.where(pos, x, 1.0)), 0.0)
 
 
 def crossflow_integrals(a: Array, b: Array, length: Array) -> tuple[Array, Array]:
@@ -558,11 +559,10 @@ class AUV:
         """``ẋ = f(x, inputs)``: the continuous-time right-hand side (actuators + body)."""
         if minv is None:
             minv = _minv_blocks(p)
-        phi, th, psi = x.roll, x.pitch, x.yaw
-        sphi, cphi = jnp.sin(phi), jnp.cos(phi)
-        sth, cth = jnp.sin(th), jnp.cos(th)
+        # one sincos per attitude angle, shared by R, the restoring forces and the kinematics
+        (sphi, cphi), (sth, cth) = sincos(x.roll), sincos(x.pitch)
         # R (body → NED), zyx
-        R = rotation(phi, th, psi)
+        R = rotation_sc((sphi, cphi), (sth, cth), sincos(x.yaw))
         (R11, R12, R13), (R21, R22, R23), (R31, R32, R33) = R
 
         def to_body(n, e, d):
@@ -581,7 +581,7 @@ class AUV:
         Ur2 = ur * ur + vr * vr + wr * wr
         Ur = safe_norm(ur, vr, wr)
         alpha = safe_atan2(wr, ur)
-        ca, sa = jnp.cos(alpha), jnp.sin(alpha)
+        sa, ca = sincos(alpha)
 
         # actuators (actual values, saturated)
         dr = jnp.clip(x.rudder, -p.fin_max, p.fin_max) + p.bias.rudder
