@@ -48,6 +48,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robust", action="store_true",
                    help="train over the scenario's wider robust distribution (benchmark: plant mismatch 15 %%, disturbance "
                         "amplitude and noise level drawn per seed) than the held-out test")
+    p.add_argument("--replicates", type=A.int_at_least(1, "--replicates"), default=1, metavar="R",
+                   help="independent tunings per method: replicate r trains on its own seeds and draws its own restarts and "
+                        "search points (base seed + r * 10007); one validation and one held-out set for all (default 1)")
+    p.add_argument("--starts", type=A.int_at_least(0, "--starts"), default=0, metavar="N",
+                   help="besides the design-rule start (the scenario's gains), N starts drawn in z0 +/- 2.5 (unconstrained "
+                        "units, seeded by --seed, the same in every replicate); each replicate x start is a run (default 0)")
+    p.add_argument("--target", type=A.finite_float("--target", 0.0, lo_open=True), default=0.02, metavar="REL",
+                   help="time to target: the first second at which a run's best-so-far validation cost is within REL of the "
+                        "lowest final validation cost of all methods and runs (default 0.02: 2 %%)")
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed of training, validation, held-out and search keys")
     p.add_argument("--replot", default=None, metavar="DIR",
                    help="redraw the wall-clock and closed-loop figures of a finished run in DIR from its tune.json "
@@ -141,6 +150,6 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
         anneal = Anneal(args.surrogate, "geometric", final_fraction=0.2)
     summary = T.run(prob, gains, config, methods, test_seeds=args.test_seeds or d.test_seeds, out=out, plot=not args.no_plot,
-                    anneal=anneal)
+                    anneal=anneal, replicates=args.replicates, starts=args.starts, target=args.target)
     print(T.table(summary))
     return 0

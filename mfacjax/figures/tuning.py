@@ -88,6 +88,14 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -
     lo, hi = ini["heldout_ci95"]
     ax.axhspan(lo, hi, color="0.85", label="held-out cost, initial gains (95 % CI)")
     ax.axhline(ini["heldout_cost"], color="k", lw=1)
+    head = f"{name}: " if name else ""
+    if any(len(e.get("replicates", ())) > 1 for e in summary["methods"].values()):
+        _replicated(ax, summary)
+        ttt = summary["time_to_target"]
+        _log_panel(ax, "wall-clock of the method [s] (compilation excluded)", "validation cost J (objective units)",
+                   f"{head}{ttt['runs_per_method']} runs per method ({ttt['replicates']} replicates × {ttt['starts']} "
+                   "start" + ("s" if ttt["starts"] > 1 else "") + ")" + (f", {budget} each" if budget else ""))
+        return fig
     for m, e in summary["methods"].items():
         c = _METHOD_COLORS.get(m, None)
         tr = e["trace"]
@@ -99,10 +107,44 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -
         err = [[max(0.0, e["heldout_cost"] - l2)], [max(0.0, h2 - e["heldout_cost"])]]  # float32 cost, float64 CI
         ax.errorbar([e["wall_s"]], [e["heldout_cost"]], yerr=err, color=c,
                     marker="s", ms=7, capsize=4, ls="none", label=f"{m}: held-out cost (95 % CI), {e['wall_s']:.0f} s")
-    head = f"{name}: " if name else ""
     _log_panel(ax, "wall-clock of the method [s] (compilation excluded)", "cost J (objective units)",
                f"{head}equal budget" + (f", {budget} per method" if budget else ""))
     return fig
+
+
+def _replicated(ax: Axes, summary: Mapping[str, Any]) -> None:
+    """The replicated runs of each method (``methods.<m>.replicates``): the median over the runs
+    of the best-so-far validation cost on one time grid, with the band between the quartiles
+    (q25–q75), the target threshold, each method's median time to target with its quartiles,
+    and the held-out cost over the runs (mean, 95 % CI)."""
+    from mfacjax.tuning import replicates as RP
+
+    ttt = summary["time_to_target"]
+    end = max(q["trace"][-1][0] for e in summary["methods"].values() for q in e["replicates"] if q["trace"])
+    grid = np.linspace(0.0, end, 200)
+    ax.axhline(ttt["threshold"], color="0.4", ls="--", lw=1,
+               label=f"target: within {100 * ttt['target']:g} % of the lowest final validation cost")
+    for m, e in summary["methods"].items():
+        c = _METHOD_COLORS.get(m, None)
+        runs = e["replicates"]
+        vals = RP.on_grid([tuple(zip(*q["trace"])) if q["trace"] else ((), ()) for q in runs], grid)
+        med, q25, q75 = RP.band(vals)
+        ax.fill_between(grid, q25, q75, color=c, alpha=0.2, step="post", lw=0)
+        ax.step(grid, med, where="post", color=c, lw=1.8,
+                label=f"{m}: best-so-far validation cost, median of {len(runs)} runs (band: q25–q75)")
+        t = e["time_to_target_s"]
+        if t["median"] is not None:
+            x25, x75 = t["q25"], t["q75"] if t["q75"] is not None else end
+            ax.errorbar([t["median"]], [ttt["threshold"]], xerr=[[t["median"] - x25], [x75 - t["median"]]], color=c,
+                        marker="v", ms=7, capsize=3, ls="none",
+                        label=f"{m}: time to target, median {t['median']:.1f} s [q25, q75], reached {t['reached']}/{t['runs']}")
+        else:
+            ax.plot([], [], " ", label=f"{m}: time to target not reached by the median run ({t['reached']}/{t['runs']} reached)")
+        h = e["heldout_over_replicates"]
+        wall = float(np.median([q["wall_s"] for q in runs]))
+        lo, hi = h["ci95"]
+        ax.errorbar([wall], [h["mean"]], yerr=[[max(0.0, h["mean"] - lo)], [max(0.0, hi - h["mean"])]], color=c, marker="s", ms=7,
+                    capsize=4, ls="none", label=f"{m}: held-out cost, mean of the runs (95 % CI)")
 
 
 def _unit(path: str, units: Mapping[str, str] | None) -> str:

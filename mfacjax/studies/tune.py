@@ -34,8 +34,13 @@ from mfacjax._io import command, versions, write_json
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt, save_npz, simulate
 from mfacjax.studies.settings import Overrides, scalar_gains, write_gains
+from mfacjax.tuning import adaptation
+from mfacjax.tuning import replicates as RP
 from mfacjax.tuning import search as S
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation
+
+#: sampled points of a run's validation trace (evenly spaced in wall-clock, the chosen candidate added)
+TRACE_POINTS = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,19 +137,31 @@ def _ci95(x: np.ndarray) -> list[float]:
     return [m, m] if np.size(x) < 2 else [lo, hi]
 
 
+def _heldout(sc: Problem, p: Any, test) -> tuple[dict, adaptation.FixedGain]:
+    """The held-out evaluation of ``p`` (:func:`mfacjax.tuning.evaluate`'s record) and its
+    fixed-gain verdict (:func:`mfacjax.tuning.adaptation.check`) on the same held-out seeds:
+    η on its floor, or a PG motion below 2 % (the loop's ``pg_motion`` metric of that run, else
+    a run recording the PG)."""
+    from mfacjax.tuning.train import summarize_run
+
+    r = jax.device_get(sc.loss.run(p, test, sc.xs))
+    fixed = adaptation.check(p, loop=sc.loss.loop, keys=test, xs=sc.xs, perturbation=sc.loss.perturbation, run=r)
+    return summarize_run(sc.loss, r, sc.xs), fixed
+
+
 def _entry(sc: Problem, p: Any, names, test, hard) -> tuple[dict, np.ndarray]:
     """Held-out and harsh evaluation of the gains of ``p``: the entry of ``tune.json`` and the per-seed held-out costs."""
-    h = tuning.evaluate(sc.loss, p, sc.xs, test)
+    h, fixed = _heldout(sc, p, test)
     hh = tuning.evaluate(sc.harsh_loss, _harsh(sc, p, names), sc.xs, hard)
     J = np.asarray(h["per_seed"], np.float64)
     return {"gains": tuning.gains_of(p, names), "controller": sc.controller,
             "heldout_cost": h["cost"], "heldout_ci95": _ci95(J),
             "harsh_cost": hh["cost"], "harsh_failed": hh["failed"], "harsh_failures": hh["failures"],
             "heldout": {k: v for k, v in h.items() if k != "per_seed"},
-            "harsh": {k: v for k, v in hh.items() if k != "per_seed"}}, J
+            "harsh": {k: v for k, v in hh.items() if k != "per_seed"}, **fixed.as_json()}, J
 
 
-def _trace_costs(eng: S.Engine, r: S.MethodResult, points: int = 8) -> dict:
+def _trace_costs(eng: S.Engine, r: S.MethodResult, points: int = TRACE_POINTS) -> dict:
     """Validation cost of the incumbent at up to ``points`` times of a method's run (evenly
     spaced in wall-clock, the last included), evaluated after the run (outside its budget)."""
     w = np.asarray(r.trace["wall_s"], float)
@@ -159,38 +176,147 @@ def _trace_costs(eng: S.Engine, r: S.MethodResult, points: int = 8) -> dict:
             "label": [r.trace["label"][i] for i in idx] + ["chosen"]}
 
 
-def engine(sc: Problem, gains, config: S.SearchConfig, *, anneal: Any = None) -> S.Engine:
+def engine(sc: Problem, gains, config: S.SearchConfig, *, anneal: Any = None, params: Any = None,
+           share: S.Engine | None = None) -> S.Engine:
     """The compiled evaluations of ``sc`` shared by the methods (:class:`mfacjax.tuning.search.Engine`);
     ``anneal`` (a :class:`mfacjax.tuning.surrogate.Anneal`): the gradient trains on the smooth
-    surrogate at τ = ``anneal(fraction of its budget)`` with the corridor barrier, annealed to the exact loop."""
+    surrogate at τ = ``anneal(fraction of its budget)`` with the corridor barrier, annealed to the exact loop.
+    ``params``: the starting point (default ``sc.params``). ``share``: an engine of the same
+    problem whose compiled functions, loop inputs and validation keys this one reuses (a replicate
+    or another start: the compiled evaluations take the params, keys and inputs as arguments, so
+    a run that differs only in its start and training seeds compiles nothing; every run is chosen
+    and traced on the same validation seeds, so their validation costs compare)."""
+    start = sc.params if params is None else params
     if anneal is None:
-        return S.Engine(sc.training, sc.params, sc.xs_at, sc.steps, list(gains), config, validation_loss=sc.loss)
-    from mfacjax.tuning import surrogate
+        eng = S.Engine(sc.training, start, sc.xs_at, sc.steps, list(gains), config, validation_loss=sc.loss)
+    else:
+        from mfacjax.tuning import surrogate
 
-    def train_params(p: Any, fraction: float) -> Any:
-        return surrogate.training_params(p, anneal(int(round(1000 * fraction)), 1000))
+        def train_params(p: Any, fraction: float) -> Any:
+            return surrogate.training_params(p, anneal(int(round(1000 * fraction)), 1000))
 
-    grad_loss = dataclasses.replace(sc.training, objective=surrogate.training_objective(sc.training.objective, sc.params))
-    return S.Engine(sc.training, sc.params, sc.xs_at, sc.steps, list(gains), config, validation_loss=sc.loss,
-                    train_params=train_params, gradient_loss=grad_loss)
+        grad_loss = dataclasses.replace(sc.training, objective=surrogate.training_objective(sc.training.objective, sc.params))
+        eng = S.Engine(sc.training, start, sc.xs_at, sc.steps, list(gains), config, validation_loss=sc.loss,
+                       train_params=train_params, gradient_loss=grad_loss)
+    if share is not None:
+        eng._compiled, eng._xs, eng.validation_keys = share._compiled, share._xs, share.validation_keys
+    return eng
+
+
+def _runs(sc: Problem, gains, config: S.SearchConfig, methods, eng: S.Engine, first: dict, *, replicates: int, starts: int,
+          anneal: Any, report) -> list[tuple[int, int, S.Engine, dict]]:
+    """Every replicate × start of the study: ``(replicate, start, engine, {method: MethodResult})``;
+    run ``(0, 0)`` is ``first`` (the base seed from the design-rule start ``sc.params``). Replicate
+    ``r`` trains on the keys and draws its restarts and search points from the base seed
+    :func:`~mfacjax.tuning.replicates.replicate_seed` ``(seed, r)``; start ``s ≥ 1`` is
+    :func:`~mfacjax.tuning.replicates.poor_starts` row ``s − 1`` (the box ``z₀ ± START_WIDTH``)."""
+    box = RP.poor_starts(eng.z0, starts, config.seed)
+    out = [(0, 0, eng, first)]
+    for r in range(replicates):
+        cfg = dataclasses.replace(config, seed=RP.replicate_seed(config.seed, r))
+        for s in range(1 + starts):
+            if (r, s) == (0, 0):
+                continue
+            p0 = sc.params if s == 0 else eng.params_of(box[s - 1])
+            e = engine(sc, gains, cfg, anneal=anneal, params=p0, share=eng)
+            tag = f"replicate {r}, start {s}: "
+            out.append((r, s, e, S.run_methods(e, methods, report=(lambda line, t=tag: report(t + line)) if report else None)))
+    return out
+
+
+def _replicate_entries(sc: Problem, runs, methods, test, target: float, best_entries: dict) -> tuple[dict, dict]:
+    """Per method the list of its runs' records (``methods.<m>.replicates``), their time to target
+    and held-out spread, and the summary's ``time_to_target`` record."""
+    per: dict[str, list[dict]] = {m: [] for m in methods}
+    for r, s, e, res in runs:
+        for m in methods:
+            x = res[m]
+            if (r, s) == (0, 0):  # the method's own entry: evaluated and traced already
+                b = best_entries[m]
+                tr, cost = b["trace"], b["heldout_cost"]
+                fixed = adaptation.FixedGain(b["fixed_gain"], tuple(b["why"]), b["pg_motion"], True)
+            else:
+                tr = _trace_costs(e, x)
+                h, fixed = _heldout(sc, x.params, test)
+                cost = h["cost"]
+            per[m].append({"replicate": r, "start": s, "seed": e.config.seed,
+                           "start_gains": tuning.gains_of(e.params, e.names), "start_z": e.z0.tolist(),
+                           "heldout_cost": cost, "validation_cost": x.validation_cost, "wall_s": x.wall_s,
+                           "iterations": x.iterations, "stopped": x.stopped,
+                           "trace": [[w, c] for w, c in zip(tr["wall_s"], tr["validation_cost"])],
+                           "fixed_gain": fixed.fixed, "why": list(fixed.why), "pg_motion": fixed.pg_motion,
+                           "on_bound": tuning.warn_on_bounds(x.params, e.params, e.names)})
+    ref_m, ref = min(((m, q) for m in methods for q in per[m]), key=lambda mq: mq[1]["validation_cost"])
+    reference = ref["validation_cost"]
+    thr = RP.threshold(reference, target)
+    stats = {}
+    for m in methods:
+        for q in per[m]:
+            w, c = zip(*q["trace"]) if q["trace"] else ((), ())
+            q["time_to_target_s"] = RP.time_to_target(w, c, reference, target)
+        ttt = RP.quantiles([q["time_to_target_s"] for q in per[m]]).as_json()
+        if len({q["start"] for q in per[m]}) > 1:
+            ttt["by_start"] = [{"start": s, **RP.quantiles([q["time_to_target_s"] for q in per[m] if q["start"] == s]).as_json()}
+                               for s in sorted({q["start"] for q in per[m]})]
+        stats[m] = {"replicates": per[m], "time_to_target_s": ttt,
+                    "heldout_over_replicates": RP.spread([q["heldout_cost"] for q in per[m]]).as_json(),
+                    "fixed_gain_runs": sum(q["fixed_gain"] for q in per[m])}
+    record = {
+        "target": target, "reference_cost": reference, "threshold": thr,
+        "reference_run": {"method": ref_m, "replicate": ref["replicate"], "start": ref["start"]},
+        "replicates": 1 + max(q["replicate"] for q in per[methods[0]]), "starts": 1 + max(q["start"] for q in per[methods[0]]),
+        "runs_per_method": len(per[methods[0]]),
+        "definition": "time_to_target_s of a run: the first wall-clock second (after its compilation) at which its best-so-far "
+                      "validation cost (running minimum over its trace: the incumbent sampled at "
+                      f"{TRACE_POINTS} evenly spaced times, and the chosen candidate at the end) is at most reference_cost + "
+                      "target * |reference_cost|, reference_cost: the lowest final (chosen) validation cost over all methods, "
+                      "replicates and starts; exact up to the trace's sampling (an upper bound within one interval)",
+        "nulls": "a run that never reaches the threshold has time_to_target_s null and counts as +inf in the median and "
+                 "quartiles (linear interpolation between order statistics); a quantile that lands on such a run is null; "
+                 "reached: how many runs reached it",
+        "seeds": f"replicate r: base seed seed + r * {RP.REPLICATE_STRIDE} for its training keys (set 0), restart design and "
+                 "search draws; one validation set (set 3 of the base seed) chooses and traces every run; one held-out test "
+                 "set (set 1 of the base seed) evaluates every run",
+        "start_box": f"start 0: the design-rule start (the scenario's gains); start s >= 1: z0 + U(-{RP.START_WIDTH:g}, "
+                     f"{RP.START_WIDTH:g}) per unconstrained coordinate, numpy default_rng([seed, 0x57A275]), the same in every "
+                     "replicate; each replicate x start is a run",
+        "heldout_over_replicates": "mean, sample std, min, max and 95 % Student-t CI of the mean of the runs' held-out costs",
+    }
+    return stats, record
 
 
 def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_seeds: int, out: Path, plot: bool = True,
-        cmd: str | None = None, anneal: Any = None, progress: bool = True) -> dict:
+        cmd: str | None = None, anneal: Any = None, progress: bool = True, replicates: int = 1, starts: int = 0,
+        target: float = RP.TARGET) -> dict:
     """Each of ``methods`` with the budget of ``config`` (``budget_s`` seconds and/or ``max_iters``
     iterations per method, :mod:`mfacjax.tuning.search`), then
     the initial and every method's gains on the same ``test_seeds`` held-out seeds and on the
     harsher environment; ``out/tune.json``, ``tune.npz``, ``gains.json`` (the best method's gains
     by held-out cost) and figures. ``anneal``: the gradient's smooth surrogate (:func:`engine`);
     ``progress``: a line on stderr after each method.
+
+    ``replicates`` × (1 + ``starts``) runs per method (:func:`_runs`; ``methods.<m>.replicates``):
+    each with its own training seeds and search draws (replicate) from the design-rule start or
+    one of ``starts`` starts of the box (:mod:`mfacjax.tuning.replicates`), all on the same
+    validation and held-out seeds; the time to ``target`` (relative distance to the lowest final
+    validation cost of all runs) per method (``methods.<m>.time_to_target_s``, the summary's
+    ``time_to_target``). ``methods.<m>`` itself is run (replicate 0, start 0): with ``replicates=1,
+    starts=0`` the former study. Every entry carries its fixed-gain verdict
+    (:mod:`mfacjax.tuning.adaptation`: ``fixed_gain``, ``why``, ``pg_motion``) and the gains that
+    ended on a bound (``on_bound``, each also a :class:`~mfacjax.tuning.BoundWarning`).
     Returns the summary (the content of ``tune.json``)."""
+    from mfacjax._validate import check_int
+
+    check_int("replicates", replicates, 1)
+    check_int("starts", starts, 0)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     load0 = os.getloadavg()
     eng = engine(sc, gains, config, anneal=anneal)
     names = eng.names
-    results = S.run_methods(eng, methods, report=(lambda line: print(f"tune {sc.name}/{sc.controller}: {line}", file=sys.stderr,
-                                                                      flush=True)) if progress else None)
+    report = (lambda line: print(f"tune {sc.name}/{sc.controller}: {line}", file=sys.stderr, flush=True)) if progress else None
+    results = S.run_methods(eng, methods, report=report)
+    runs = _runs(sc, gains, config, methods, eng, results, replicates=replicates, starts=starts, anneal=anneal, report=report)
     test = tuning.heldout_keys(config.seed, test_seeds, 1)
     hard = tuning.heldout_keys(config.seed, test_seeds, 2)
     initial, J0 = _entry(sc, sc.params, names, test, hard)
@@ -203,6 +329,10 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
                  compile_s=r.compile_s, iterations=r.iterations, rollouts=r.rollouts, stopped=r.stopped, planned=r.planned,
                  trace=_trace_costs(eng, r), history=r.history)
         entries[m], per_seed[m] = e, J
+    stats, ttt = _replicate_entries(sc, runs, methods, test, target, entries)
+    for m, e in entries.items():
+        e["on_bound"] = stats[m]["replicates"][0]["on_bound"]
+        e.update(stats[m])
     # the validation seeds choose the winner; the held-out seeds only report it (choosing on them
     # would bias the reported cost of the winner low)
     best = min(entries, key=lambda m: entries[m]["validation_cost"])
@@ -218,6 +348,7 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
         "scenario": sc.name, "controller": sc.controller,
         "config": {
             "gains": names, "methods": list(methods), "search": dataclasses.asdict(config), "test_seeds": test_seeds,
+            "replicates": replicates, "starts": starts, "target": target,
             "objective": dataclasses.asdict(sc.loss.objective),
             "penalty": "failed seed: P*(1 + (1 - min(k_fail, K)/K) + log1p(c/P)), P = fail_cost",
             "scenario": sc.description, "horizons": eng.horizons(),
@@ -231,7 +362,7 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
                       "max_iters iterations in all (the gradient's split over its segments: methods.<m>.planned; null: no cap)",
             "command": cmd if cmd is not None else command(), "versions": versions(),
         },
-        "initial": initial, "methods": entries, "best": best,
+        "initial": initial, "methods": entries, "best": best, "time_to_target": ttt,
         "ci95": "95 % CI of the mean over the held-out seeds (Student t); paired_*: of the per-seed difference",
         "load_average": {"start": list(load0), "end": list(os.getloadavg())},
     }
@@ -350,16 +481,39 @@ def default_paths(prob: Problem) -> tuple[str, ...]:
     return tuple(P.path_name(p) for p in P.tunable_paths(prob.params, gain))
 
 
+def _seconds(x: float | None) -> str:
+    return "never" if x is None else f"{x:.1f}"
+
+
 def table(summary: dict) -> str:
-    """The printed result of a tuning run."""
+    """The printed result of a tuning run; a row whose gains left the controller fixed-gain
+    (``fixed_gain``: η on its floor, PG motion < 2 %, no PG estimator) is labelled
+    ``(fixed-gain)`` as in the Lv.2 table, and the reasons follow; with replicates or starts, the
+    time to target and the held-out spread over the runs."""
     lines = [f"tune {summary['scenario']} ({summary['controller']}): best {summary['best']}, gains in {summary['gains_file']}"]
     rows = [("initial", summary["initial"])] + list(summary["methods"].items())
     for key, e in rows:
         lo, hi = e["heldout_ci95"]
         extra = (f"  wall {e['wall_s']:.1f} s, {e['iterations']} iterations (+{e['compile_s']:.1f} s compile; planned "
                  f"{S.budget_text(e.get('budget_s'), e.get('max_iters'))})" if "wall_s" in e else "")
-        lines.append(f"  {key:9s} held-out {e['heldout_cost']:.5g} [{lo:.5g}, {hi:.5g}]  harsh {e['harsh_cost']:.5g} "
+        label = key + (" (fixed-gain)" if e.get("fixed_gain") else "")
+        lines.append(f"  {label:9s} held-out {e['heldout_cost']:.5g} [{lo:.5g}, {hi:.5g}]  harsh {e['harsh_cost']:.5g} "
                      f"failed {e['harsh_failed']}/{e['harsh']['seeds']}{extra}")
+        for why in e.get("why", ()) if e.get("fixed_gain") else ():
+            lines.append(f"      fixed-gain: {why}")
+        for msg in e.get("on_bound", ()):
+            lines.append(f"      on a bound: {msg}")
+    ttt = summary.get("time_to_target")
+    if ttt and ttt["runs_per_method"] > 1:
+        lines.append(f"  time to within {100 * ttt['target']:g} % of the lowest final validation cost {ttt['reference_cost']:.5g} "
+                     f"({ttt['replicates']} replicates x {ttt['starts']} starts per method): median [q25, q75] s, reached; "
+                     "held-out over the runs: mean ± std [min, max]")
+        for m, e in summary["methods"].items():
+            t, h = e["time_to_target_s"], e["heldout_over_replicates"]
+            fg = f", fixed-gain in {e['fixed_gain_runs']}/{t['runs']} runs" if e.get("fixed_gain_runs") else ""
+            lines.append(f"  {m:9s} {_seconds(t['median'])} [{_seconds(t['q25'])}, {_seconds(t['q75'])}] s, reached "
+                         f"{t['reached']}/{t['runs']}; held-out {h['mean']:.5g} ± {h['std'] or 0.0:.2g} [{h['min']:.5g}, "
+                         f"{h['max']:.5g}]{fg}")
     if summary.get("figures"):
         lines.append("  figures: " + ", ".join(summary["figures"]))
     return "\n".join(lines)

@@ -178,6 +178,7 @@ class TuningResult(NamedTuple):
     history: np.ndarray  # cost before each update, then the final cost, shape (steps + 1,)
     gains: dict          # path name -> values before each update and at the end, (steps + 1, ...)
     on_bound: tuple = ()  # the BoundWarning messages: gains that ended on a bound of their range
+    fixed_gain: Any = None  # mfacjax.tuning.adaptation.FixedGain: did the tuned gains switch the adaptation off?
 
 
 def tune(
@@ -187,6 +188,7 @@ def tune(
     *,
     optimizer: optax.GradientTransformation | None = None,
     steps: int = 50,
+    closed_loop: tuple[Any, Array, Any] | None = None,
 ) -> TuningResult:
     """Minimize ``cost`` over the gains at ``gains`` (paths, or a predicate over paths) with
     ``optimizer`` (default Adam, learning rate 0.05).
@@ -196,6 +198,10 @@ def tune(
     values it visits. A step whose cost or gradient is not finite leaves the gains unchanged (its
     cost is still recorded). A gain that ends on a bound of its range raises a
     :class:`~mfacjax.tuning.BoundWarning` naming the path and the bound.
+
+    ``fixed_gain`` of the result (:func:`mfacjax.tuning.adaptation.check`) flags tuned gains that
+    left the controller fixed-gain: η on its floor, no PG estimator, and — with ``closed_loop =
+    (loop, keys, xs)``, one run of the tuned params — a PG motion below 2 %.
     """
     check_int("steps", steps, 0)
     optimizer = optax.adam(0.05) if optimizer is None else optimizer
@@ -218,5 +224,8 @@ def tune(
         trace[n].append(v)
     history.append(float(cost(final)))
     on_bound = tuple(warn_on_bounds(final, params, names))
+    from mfacjax.tuning.adaptation import check
+
+    loop, keys, xs = closed_loop if closed_loop is not None else (None, None, None)
     return TuningResult(params=final, history=np.asarray(history), gains={n: np.asarray(v) for n, v in trace.items()},
-                        on_bound=on_bound)
+                        on_bound=on_bound, fixed_gain=check(final, loop=loop, keys=keys, xs=xs))

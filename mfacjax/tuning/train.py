@@ -265,7 +265,11 @@ def _short(v: Any) -> str:
 def evaluate(loss: Any, params: Any, xs: Any, keys: Array) -> dict[str, Any]:
     """Forward Monte Carlo evaluation: the loss, the per-seed cost, how many seeds failed and the
     mean of each metric over the valid seeds (host numbers)."""
-    r = jax.device_get(loss.run(params, keys, xs))
+    return summarize_run(loss, jax.device_get(loss.run(params, keys, xs)), xs)
+
+
+def summarize_run(loss: Any, r: Any, xs: Any) -> dict[str, Any]:
+    """:func:`evaluate`'s record of a finished run ``r`` (``loss.run(params, keys, xs)`` on the host)."""
     from mfacjax.sim.rollout import horizon
     from mfacjax.sim.summary import failure_counts
 
