@@ -81,7 +81,11 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -
     or a curriculum switch);
     at the end of the run, its held-out cost with the 95 % confidence interval of the mean; the
     initial gains' held-out cost as a band. ``budget``: the budget per method in words, for the
-    title (the caller formats it: this module does not import the tuner)."""
+    title (the caller formats it: this module does not import the tuner).
+
+    With several runs per method (``methods.<m>.replicates``, ``mfacjax tune --replicates/--starts``):
+    the median over the runs of the best-so-far validation cost with its q25–q75 band, the
+    target threshold and the time to target (:func:`_replicated`)."""
     fig = new_figure((8.5, 5))
     ax = fig.subplots()
     ini = summary["initial"]
@@ -116,7 +120,8 @@ def _replicated(ax: Axes, summary: Mapping[str, Any]) -> None:
     """The replicated runs of each method (``methods.<m>.replicates``): the median over the runs
     of the best-so-far validation cost on one time grid, with the band between the quartiles
     (q25–q75), the target threshold, each method's median time to target with its quartiles,
-    and the held-out cost over the runs (mean, 95 % CI)."""
+    and the held-out cost over the runs (mean, bar from the lowest to the highest run) at the
+    median run's wall-clock."""
     from mfacjax.tuning import replicates as RP
 
     ttt = summary["time_to_target"]
@@ -142,9 +147,8 @@ def _replicated(ax: Axes, summary: Mapping[str, Any]) -> None:
             ax.plot([], [], " ", label=f"{m}: time to target not reached by the median run ({t['reached']}/{t['runs']} reached)")
         h = e["heldout_over_replicates"]
         wall = float(np.median([q["wall_s"] for q in runs]))
-        lo, hi = h["ci95"]
-        ax.errorbar([wall], [h["mean"]], yerr=[[max(0.0, h["mean"] - lo)], [max(0.0, hi - h["mean"])]], color=c, marker="s", ms=7,
-                    capsize=4, ls="none", label=f"{m}: held-out cost, mean of the runs (95 % CI)")
+        ax.errorbar([wall], [h["mean"]], yerr=[[max(0.0, h["mean"] - h["min"])], [max(0.0, h["max"] - h["mean"])]], color=c,
+                    marker="s", ms=7, capsize=4, ls="none", label=f"{m}: held-out cost, mean of the runs (bar: min–max)")
 
 
 def _unit(path: str, units: Mapping[str, str] | None) -> str:
