@@ -21,6 +21,7 @@ from jax import Array
 
 from mfacjax import constraints as C
 from mfacjax import rng
+from mfacjax import trig
 from mfacjax._validate import check_interval, float_dtype
 
 DISTURBANCES = ("none", "step", "sine", "random_walk")
@@ -130,7 +131,7 @@ class Environment:
         if self.disturbance == "step":
             d = jnp.where(kk >= params.k0, params.amplitude, zero)
         elif self.disturbance == "sine":
-            d = params.amplitude * jnp.sin(2.0 * jnp.pi * kk / params.period)
+            d = params.amplitude * trig.sin(2.0 * jnp.pi * kk / params.period)
         elif self.disturbance == "random_walk":
             d = walk
             walk = walk + params.walk_std * rng.normal(state.stream, k, 1, 2, dt)

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
+from mfacjax import trig
 from mfacjax._validate import float_dtype
 
 
@@ -71,7 +72,7 @@ class PaperBenchmark:
     def step(self, params: PaperBenchmarkParams, state: PaperBenchmarkState, inputs: PlantInputs) -> tuple[PaperBenchmarkState, Array]:
         y = state.y
         u, k, d = inputs
-        a = params.a_bias + params.a_amp * jnp.sin(2.0 * jnp.pi * k.astype(y.dtype) / params.a_period)
+        a = params.a_bias + params.a_amp * trig.sin(2.0 * jnp.pi * k.astype(y.dtype) / params.a_period)
         y_next = y / (1.0 + y * y) + u * u + a * u + d
         return PaperBenchmarkState(y=y_next), y_next
 

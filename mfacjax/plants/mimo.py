@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from mfacjax import trig
 from mfacjax._validate import float_dtype
 
 
@@ -116,7 +117,7 @@ class HouCoupled2x2:
         y, yp, up = state
         p = params
         sat = up / (1.0 + up * up)  # u_j(k−1) / (1 + u_j(k−1)²)
-        y1 = -p.a1 * jnp.sin(y[0]) - p.a2 * yp[0] + u[0] + p.g1 * up[0] + p.c12 * up[1] + sat[1]
+        y1 = -p.a1 * trig.sin(y[0]) - p.a2 * yp[0] + u[0] + p.g1 * up[0] + p.c12 * up[1] + sat[1]
         y2 = -p.a1 * y[1] - p.a2 * yp[1] + u[1] + p.g2 * up[1] + p.c21 * up[0] + sat[0]
         y_next = jnp.stack([y1, y2]) + d
         return MIMOPlantState(y=y_next, y_prev=y, u_prev=jnp.asarray(u, y.dtype)), y_next
