@@ -50,7 +50,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -114,31 +113,11 @@ def best_time(fn, repeats: int, budget_s: float = float("inf")) -> tuple[float, 
 
 
 def machine_info() -> dict:
-    info = {
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "cpu_count": os.cpu_count(),
-        "cpus_allowed": len(os.sched_getaffinity(0)),
-    }
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    info["cpu_model"] = line.split(":", 1)[1].strip()
-                    break
-        with open("/proc/cpuinfo") as f:
-            flags = next((ln for ln in f if ln.startswith("flags")), "")
-            fl = set(flags.split(":", 1)[-1].split())
-            info["avx512f"] = "avx512f" in fl
-            info["avx2"] = "avx2" in fl
-            # widest vector unit the CPU reports (what XLA:CPU and numba's LLVM can target)
-            info["simd"] = "avx512f" if "avx512f" in fl else "avx2" if "avx2" in fl else "avx" if "avx" in fl else "sse2"
-            info["simd_width_bits"] = {"avx512f": 512, "avx2": 256, "avx": 256, "sse2": 128}[info["simd"]]
-        with open("/proc/meminfo") as f:
-            info["mem_total_gib"] = round(int(f.readline().split()[1]) / 2**20, 1)
-    except OSError:
-        pass
-    return info
+    """Where a benchmark ran: CPU model, ISA, cores, memory, load now (``mfacjax._host.machine``)
+    and the XLA flag set and flags in effect (``mfacjax._xla_flags``)."""
+    from mfacjax import _host, _xla_flags
+
+    return {**_host.machine(), "xla": _xla_flags.record()}
 
 
 # ----------------------------------------------------------------------------- workload

@@ -14,7 +14,11 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from mfacjax import _xla_flags
 from mfacjax._version import __version__
+
+# Before any JAX import of the package: XLA reads XLA_FLAGS once, when its backend starts.
+_xla_flags.apply()
 
 #: public name → the module that defines it
 _EXPORTS = {

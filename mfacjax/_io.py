@@ -73,8 +73,9 @@ def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 2) -> Path:
 
 
 def versions() -> dict[str, str]:
-    """Package versions and, when available, the git commit of the source tree: what every
-    result records beside its configuration and command."""
+    """Package versions, the XLA flag set and flags in effect (:mod:`mfacjax._xla_flags`), the
+    CPU's vector ISA and, when available, the git commit of the source tree: what every result
+    records beside its configuration and command."""
     import platform
     import subprocess
 
@@ -83,7 +84,11 @@ def versions() -> dict[str, str]:
 
     from mfacjax import __version__
 
-    out = {"mfacjax": __version__, "jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()}
+    from mfacjax import _xla_flags
+
+    xla = _xla_flags.record()
+    out = {"mfacjax": __version__, "jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version(),
+           "xla_flag_set": str(xla["set"]), "xla_flags": xla["xla_flags"], "simd": xla["simd"]}
     try:
         here = Path(__file__).resolve().parent
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
