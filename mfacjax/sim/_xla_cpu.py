@@ -89,9 +89,14 @@ def time_block(K: int, xs) -> int:
     return next((b for b in range(cap, cap // 2, -1) if K % b == 0), cap)
 
 
-def scan_blocks(body, carry, xs, K: int, unroll: int, block: int):
+def scan_blocks(body, carry, xs, K: int, unroll: int, block: int, remat: bool = False):
     """``lax.scan(body, carry, xs)`` over ``K`` steps as an outer scan over blocks of ``block``
     steps (and a shorter tail). Same steps in the same order; outputs as from one scan.
+
+    ``remat``: ``jax.checkpoint`` the outer body too (nested rematerialisation, the √K scheme of
+    reverse mode: the forward pass stores the carry at the ``K / block`` block boundaries only,
+    the backward pass recomputes each block's steps; memory O((K/block + block) · carry) instead of
+    O(K · carry), one more forward pass of work). Values are unchanged.
 
     Why: XLA:CPU's thunk executor runs a loop body's kernels one after the other on the calling
     thread only if every buffer they touch is at most 512 bytes; otherwise it dispatches
@@ -109,6 +114,8 @@ def scan_blocks(body, carry, xs, K: int, unroll: int, block: int):
     def outer(c, xb):
         return jax.lax.scan(body, c, xb, unroll=unroll)
 
+    if remat:
+        outer = jax.checkpoint(outer, prevent_cse=False)
     carry, ys = jax.lax.scan(outer, carry, blocks)
     ys = jax.tree.map(lambda a: a.reshape((head,) + a.shape[2:]), ys)
     if tail:

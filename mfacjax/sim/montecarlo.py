@@ -129,7 +129,7 @@ def simulate(
     xs: Any,
     *,
     save: SaveAt = SaveAt(),
-    checkpoint: bool = False,
+    checkpoint: bool | str = False,
     unroll: int | None = None,
     chunk_size: int | None = None,
     params_axis: Any = None,
@@ -148,7 +148,9 @@ def simulate(
         by every run unless ``xs_axis=0`` (then shape (B, K, …)); or an int ``K``.
       save: what to keep per step (:class:`~mfacjax.sim.SaveAt`); ``SaveAt(steps=False)`` keeps
         only metrics and status (memory independent of K).
-      checkpoint: ``jax.checkpoint`` the step (for gradients: memory O(carry) per step).
+      checkpoint: ``jax.checkpoint`` the step (for gradients: memory O(carry) per step);
+        ``"blocks"``: the blocks of steps of the time scan as well (nested, √K rematerialisation:
+        memory O((K/128 + 128) · carry), one more forward pass in the backward pass).
       params_axis: ``0`` batches every parameter leaf along a leading axis of size B (one
         parameter set per key, e.g. a sweep); a prefix tree of ``0``/``None`` batches some.
       xs_axis: the same for ``xs``.

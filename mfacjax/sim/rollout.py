@@ -73,7 +73,7 @@ def horizon(xs: Any) -> int:
     return K
 
 
-def run(loop: Any, params: Any, key: Array, xs: Any, save: SaveAt, checkpoint: bool, unroll: int | None) -> Result:
+def run(loop: Any, params: Any, key: Array, xs: Any, save: SaveAt, checkpoint: bool | str, unroll: int | None) -> Result:
     """:func:`rollout` without argument checks (the body of every driver)."""
     K = horizon(xs)
     carry0, layout = _xla_cpu.split_carry(loop.init(params, key))
@@ -86,7 +86,8 @@ def run(loop: Any, params: Any, key: Array, xs: Any, save: SaveAt, checkpoint: b
 
     body = jax.checkpoint(step, prevent_cse=False) if checkpoint else step
     if save.every == 1 or not save.steps:
-        carry, traj = _xla_cpu.scan_blocks(body, carry0, xs, K, unroll, _xla_cpu.time_block(K, xs))
+        carry, traj = _xla_cpu.scan_blocks(body, carry0, xs, K, unroll, _xla_cpu.time_block(K, xs),
+                                           remat=checkpoint == "blocks")
     else:
         n, tail = divmod(K, save.every)
         if n == 0:

@@ -7,6 +7,12 @@
   ``n``.
 * ``"reverse"`` — ``jax.value_and_grad`` through a checkpointed scan (the step is recomputed in
   the backward pass; memory O(K · carry)), cost independent of ``n``.
+* ``"remat"`` — reverse mode with nested rematerialisation: the blocks of ~128 steps of the time
+  scan are checkpointed as well (``simulate(checkpoint="blocks")``, the √K scheme): the forward
+  pass stores the carry at the block boundaries only, the backward pass recomputes each block.
+  Memory O((K/128 + 128) · carry); one more forward pass of work than ``"reverse"``.
+* ``"auto"`` — :func:`resolve_mode`: forward mode up to :data:`AUTO_FORWARD_MAX_GAINS` gains,
+  reverse mode beyond (the crossover measured inside the tuner, ``benchmarks/gradient_cost.py``).
 
 Measured on XLA:CPU (``benchmarks/gradients.py``, ``benchmarks/results/gradients.json``,
 docs/tuning.md; a loaded 2-core machine, ratios ±50 % between runs): with 4 gains forward mode
@@ -29,8 +35,15 @@ import jax.numpy as jnp
 from jax import Array
 from jax.flatten_util import ravel_pytree
 
-GRAD_MODES = ("forward", "reverse")
+GRAD_MODES = ("forward", "reverse", "remat", "auto")
 DEFAULT_MODE = "forward"
+#: ``"auto"`` takes forward mode up to this many gains, reverse mode beyond. Measured inside the
+#: tuner at the full horizon (benchmarks/results/gradient_cost.json, docs/tuning.md "The gradient
+#: step"): on the benchmark loop (K = 700, 32 seeds) forward mode cost less than reverse mode up
+#: to 8 gains and more beyond; reverse mode's cost does not grow with the number of gains.
+AUTO_FORWARD_MAX_GAINS = 8
+#: the ``checkpoint`` argument of the loss (:meth:`mfacjax.tuning.MonteCarloLoss.__call__`) per mode
+CHECKPOINT_OF = {"forward": False, "reverse": True, "remat": "blocks"}
 
 
 def forward_chunk(n: int, dtype=jnp.float32) -> int:
@@ -57,15 +70,92 @@ def check_mode(mode: str) -> str:
     return mode
 
 
+def resolve_mode(mode: str, n: int) -> str:
+    """The mode that runs for ``n`` tuned reals: ``mode`` itself, or for ``"auto"`` forward mode
+    when ``n ≤ AUTO_FORWARD_MAX_GAINS``, else ``"reverse"``."""
+    check_mode(mode)
+    if mode != "auto":
+        return mode
+    return "forward" if n <= AUTO_FORWARD_MAX_GAINS else "reverse"
+
+
+def per_seed_gradients(per_seed: Callable[[Array, Array], Array], mode: str, chunk: int | None = None
+                       ) -> Callable[[Array, Array], tuple[Array, Array]]:
+    """``(z, keys) -> (J (B,), G (B, n))``: the per-seed costs ``J_i(z)`` of ``per_seed(z, keys)``
+    (``z`` a flat vector of ``n`` reals, ``keys`` (B,)) and their gradients ``G_i = ∂J_i/∂z``.
+
+    ``mode="forward"``: one ``jax.jvp`` of the whole vector ``J`` per basis direction, vmapped
+    (the tangents *are* the per-seed gradients: the cost of one gradient of the mean).
+    ``"reverse"`` / ``"remat"``: ``jax.value_and_grad`` of one seed's cost, vmapped over the seeds
+    in chunks of ``chunk`` (``lax.map``; ``None``: one chunk), so the per-seed gradients cost one
+    backward pass of the batch, not ``B``. ``per_seed`` chooses its own checkpointing
+    (:data:`CHECKPOINT_OF`); ``"auto"`` must be resolved first (:func:`resolve_mode`).
+    """
+    if mode not in ("forward", "reverse", "remat"):
+        raise ValueError(f"grad_mode must be one of ('forward', 'reverse', 'remat') here (resolve 'auto' first), got {mode!r}")
+
+    if mode == "forward":
+        def fwd(z, keys):
+            basis = jnp.eye(z.shape[0], dtype=z.dtype)
+            J, T = jax.vmap(lambda t: jax.jvp(lambda v: per_seed(v, keys), (z,), (t,)), out_axes=(None, 0))(basis)
+            return J, T.T
+        return fwd
+
+    def rev(z, keys):
+        B = keys.shape[0]
+        C = B if chunk is None else max(1, min(int(chunk), B))
+        one = jax.value_and_grad(lambda v, k: per_seed(v, k[None])[0])
+        batch = jax.vmap(one, in_axes=(None, 0))
+        if C >= B:
+            return batch(z, keys)
+        n = -(-B // C)
+        idx = jnp.minimum(jnp.arange(n * C), B - 1)
+        J, G = jax.lax.map(lambda k: batch(z, k), keys[idx].reshape((n, C)))
+        return J.reshape(-1)[:B], G.reshape((n * C, -1))[:B]
+    return rev
+
+
+def reduced_gradient(J: Array, G: Array, reduce: Callable[[Array], Array]) -> tuple[Array, Array, Array]:
+    """``(value, g, C)`` of the reduced cost ``value = reduce(J)`` (mean, CVaR, …) from the
+    per-seed costs ``J`` (B,) and gradients ``G`` (B, n): ``w = ∂reduce/∂J`` (B,), the gradient
+    ``g = Gᵀ w`` (n,) and the per-seed contributions ``C_i = B · w_i · G_i`` (B, n), whose mean
+    over seeds is ``g`` (for the mean, ``C = G``): their spread over seeds gives the gradient's
+    standard error (:func:`snr`)."""
+    value, w = jax.value_and_grad(reduce)(J)
+    g = G.T @ w
+    return value, g, (J.shape[0] * w)[:, None] * G
+
+
+def snr(C: Any) -> Any:
+    """Per-coordinate signal-to-noise ratio of the mean of the per-seed contributions ``C``
+    (B, n) (NumPy): ``|mean_i C_ij| / (std_i C_ij / √B)`` (sample std, ``ddof=1``); ``inf`` where
+    the spread is 0 and the mean is not, 0 where both are; ``nan`` for ``B < 2``."""
+    import numpy as np
+
+    C = np.asarray(C, np.float64)
+    B = C.shape[0]
+    if B < 2:
+        return np.full(C.shape[1:], np.nan)
+    m = np.abs(C.mean(0))
+    se = C.std(0, ddof=1) / np.sqrt(B)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(se > 0, m / np.where(se > 0, se, 1.0), np.where(m > 0, np.inf, 0.0))
+
+
 def value_and_grad(f: Callable[[Any], Array], mode: str = DEFAULT_MODE) -> Callable[[Any], tuple[Array, Any]]:
     """``z -> (f(z), ∇f(z))`` for a scalar ``f`` of a pytree ``z`` (the unconstrained gains).
 
     ``mode="forward"``: one ``jax.jvp`` per leaf element of ``z``, vmapped (the value is the
-    shared primal); ``mode="reverse"``: ``jax.value_and_grad``. ``f`` decides itself whether its
-    scan is checkpointed (see :class:`mfacjax.tuning.MonteCarloLoss`).
+    shared primal); ``mode="reverse"`` or ``"remat"``: ``jax.value_and_grad``. ``f`` decides
+    itself whether its scan is checkpointed (see :class:`mfacjax.tuning.MonteCarloLoss`);
+    ``"auto"`` is resolved by the number of reals in ``z`` (:func:`resolve_mode`).
     """
     check_mode(mode)
-    if mode == "reverse":
+    if mode == "auto":
+        def auto(z):
+            return value_and_grad(f, resolve_mode("auto", ravel_pytree(z)[0].shape[0]))(z)
+        return auto
+    if mode in ("reverse", "remat"):
         return jax.value_and_grad(f)
 
     def vg(z):

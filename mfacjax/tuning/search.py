@@ -63,12 +63,17 @@ import optax
 from jax.flatten_util import ravel_pytree
 
 from mfacjax._validate import check_int
-from mfacjax.tuning.gradients import DEFAULT_MODE, check_mode, forward_chunk, seed_chunk
+from mfacjax.tuning.gradients import (
+    CHECKPOINT_OF, DEFAULT_MODE, check_mode, forward_chunk, per_seed_gradients, reduced_gradient, resolve_mode, seed_chunk, snr,
+)
 from mfacjax.tuning.optimize import constrain, gains_of, gradient_step, project, unconstrain
 from mfacjax.tuning.train import heldout_keys, train_keys
 
 METHODS = ("gradient", "random", "cmaes")
 DESIGNS = ("sobol", "lhs")
+#: the gradient's step rules: ``"line"`` (a batched line search along the gradient, the default)
+#: and ``"adam"`` (Adam with a cosine-decayed learning rate, the rule before it)
+STEP_RULES = ("line", "adam")
 #: the held-out key set of the validation seeds (1: held-out test, 2: harsher environment)
 VALIDATION_SET = 3
 #: half-width of CMA-ES's box around z₀ (unconstrained units; softplus(z₀ − 10) ≈ 4.5e-5 of a unit gain)
@@ -133,6 +138,14 @@ class SearchConfig:
     generation (``None``: CMA-ES's default ``4 + ⌊3 ln d⌋``); width: half-width of the random
     search box and of the design; sigma0: CMA-ES's initial step size (unconstrained units);
     shortlist: candidates per validation call.
+
+    The gradient's step rule (:func:`gradient`): step_rule ``"line"`` (default) or ``"adam"``;
+    line_steps ≥ 2: step lengths of the line search, ``α_c · line_ratio^k`` (line_ratio > 1),
+    centred on the last accepted step ``α_c`` (initially line_start > 0, unconstrained units);
+    snr_min ≥ 0: below this median per-gain signal-to-noise ratio of the gradient the seeds per
+    step double, up to max_seed_factor ≥ 1 times ``seeds``; min_alignment ∈ [−1, 1]: the smallest
+    cosine between the gradient a stage or a surrogate trains on and the exact full-horizon
+    gradient at the start point (a surrogate below it is refused, a curriculum stage dropped).
     """
 
     budget_s: float | None = 60.0
@@ -150,10 +163,27 @@ class SearchConfig:
     width: float = 2.0
     sigma0: float = 1.0
     shortlist: int = 4
+    step_rule: str = "line"
+    line_steps: int = 8
+    line_ratio: float = 2.0
+    line_start: float = 1.0
+    snr_min: float = 2.0
+    max_seed_factor: int = 8
+    min_alignment: float = 0.8
 
     def __post_init__(self) -> None:
-        for name in ("seeds", "validation_seeds", "restarts", "shortlist"):
+        for name in ("seeds", "validation_seeds", "restarts", "shortlist", "max_seed_factor"):
             check_int(name, getattr(self, name), 1)
+        check_int("line_steps", self.line_steps, 2)
+        if self.step_rule not in STEP_RULES:
+            raise ValueError(f"step_rule must be one of {STEP_RULES}, got {self.step_rule!r}")
+        for name, lo, hi, lo_open in (("line_ratio", 1.0, math.inf, True), ("line_start", 0.0, math.inf, True),
+                                      ("snr_min", 0.0, math.inf, False), ("min_alignment", -1.0, 1.0, False)):
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
+            if not ok:
+                raise ValueError(f"{name} must be a finite number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi == math.inf else ']'}, "
+                                 f"got {v!r}")
         check_int("seed", self.seed, 0)
         if self.max_iters is not None:
             check_int("max_iters", self.max_iters, 1)
@@ -198,6 +228,7 @@ class MethodResult(NamedTuple):
     history: dict         # per iteration: training loss (best of the batch), horizon, segment
     stopped: str          # "max_iters" (the whole iteration cap spent) or "budget" (the wall-clock ended it)
     planned: dict         # the budget it was given (see above)
+    chosen_by: str = ""   # which part of the method produced the chosen candidate (e.g. "line search, restart 0, K=700")
 
 
 def progress(elapsed_s: float, budget_s: float | None, done: int, max_iters: int | None) -> float:
@@ -365,6 +396,59 @@ class Engine:
     def keys(self, t: int) -> Any:
         return train_keys(self.config.seed, t, self.config.seeds)
 
+    # -- the line-search gradient's compiled pieces
+    def gradient_fn(self, K: int, mode: str, exact: bool = False) -> tuple[Callable[..., Any], float]:
+        """``(f, compile_s)``: ``f(z (d,), keys (B,), params, xs) -> (value, g (d,), C (B, d))`` of
+        the gradient loss (``exact``: of ``loss``, the exact training loss) at horizon ``K`` in
+        ``mode`` (resolved: ``"forward"``, ``"reverse"`` or ``"remat"``), ``C`` the per-seed
+        contributions of :func:`~mfacjax.tuning.gradients.reduced_gradient`. A loss without
+        ``per_seed`` and ``objective`` (a plain callable) gives ``C = g[None]`` (no spread)."""
+        loss = self.loss if exact else self.gradient_loss
+        unravel, ck = self.unravel, CHECKPOINT_OF[mode]
+        B = self.config.seeds
+        if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
+            loss = dataclasses.replace(loss, chunk_size=seed_chunk(B, forward_chunk(self.d, self.dtype)))
+        if hasattr(loss, "per_seed") and hasattr(loss, "objective"):
+            def f(z, keys, p, x):
+                from mfacjax.sim._xla_cpu import auto_chunk_size
+
+                per = per_seed_gradients(lambda v, k: loss.per_seed(constrain(unravel(v), p), k, x, checkpoint=ck), mode,
+                                         auto_chunk_size(B, self.dtype))
+                J, G = per(z, keys)
+                return reduced_gradient(J, G, loss.objective.reduce)
+        else:
+            from mfacjax.tuning.gradients import value_and_grad
+
+            def f(z, keys, p, x):
+                v, g = value_and_grad(lambda zz: loss(constrain(unravel(zz), p), keys, x, checkpoint=ck), mode)(z)
+                return v, g, g[None, :]
+        z = jnp.asarray(self.z0, self.dtype)
+        return self._compile(("vg", K, mode, exact), f, z, self.keys(0), self.params if exact else self.train_params_at(0.0),
+                             self.xs(K))
+
+    def line_batch(self, n: int, K: int) -> tuple[Callable[[np.ndarray, Any], np.ndarray], float]:
+        """``(f, compile_s)``: ``f(Z (n, d), keys) -> (costs (n,), Zp (n, d))``: the exact training
+        loss of the candidates ``Z`` *projected* on the closed bounds (:func:`project`; ``Zp``)
+        at horizon ``K``, candidates × seeds in one vmapped call (non-finite → inf)."""
+        loss, unravel, base = self.loss, self.unravel, self.params
+
+        def costs(Z, keys, p, x):
+            def one(v):
+                zp = project(unravel(v), base)
+                return loss(constrain(zp, p), keys, x), ravel_pytree(zp)[0]
+            return jax.vmap(one)(Z)
+
+        Z = jnp.zeros((n, self.d), self.dtype)
+        c, dt = self._compile(("line", n, K), costs, Z, self.keys(0), self.params, self.xs(K))
+        xs = self.xs(K)
+
+        def f(Zh: np.ndarray, keys: Any) -> tuple[np.ndarray, np.ndarray]:
+            out, zp = c(jnp.asarray(Zh, self.dtype), keys, self.params, xs)
+            out = np.asarray(out, np.float64)
+            return np.where(np.isfinite(out), out, np.inf), np.asarray(zp, np.float64)
+
+        return f, dt
+
     def train_params_at(self, fraction: float) -> Any:
         """The params the gradient trains on at ``fraction`` ∈ [0, 1] of its budget."""
         return self.params if self.train_params is None else self.train_params(self.params, min(max(fraction, 0.0), 1.0))
@@ -389,7 +473,7 @@ class _Clock:
 
 
 def _finish(eng: Engine, name: str, shortlist: list[np.ndarray], clock: _Clock, compile_s: float, iters: int,
-            rollouts: int, trace: dict, history: dict, planned: dict) -> MethodResult:
+            rollouts: int, trace: dict, history: dict, planned: dict, labels: Sequence[str] | None = None) -> MethodResult:
     val, _ = eng.validator()
     Z = np.stack(shortlist)
     v = val(Z)
@@ -398,7 +482,8 @@ def _finish(eng: Engine, name: str, shortlist: list[np.ndarray], clock: _Clock, 
     z = Z[best]
     stopped = "max_iters" if iters == eng.config.max_iters else "budget"
     return MethodResult(name, eng.params_of(z), z, eng.gains_of(z), float(v[best]), wall, compile_s, iters,
-                        rollouts + Z.shape[0] * eng.config.validation_seeds, trace, history, stopped, planned)
+                        rollouts + Z.shape[0] * eng.config.validation_seeds, trace, history, stopped, planned,
+                        name if labels is None else labels[best])
 
 
 def _record(trace: dict, clock: _Clock, z: np.ndarray, label: str) -> None:
@@ -419,7 +504,9 @@ def gradient(eng: Engine) -> MethodResult:
     """Gradient descent (see the module docstring): restarts on the first horizon, the best by
     validation warm-started on the longer ones."""
     cfg = eng.config
-    mode = cfg.grad_mode
+    if cfg.step_rule == "line":
+        return _line_gradient(eng)
+    mode = resolve_mode(cfg.grad_mode, eng.d)
     loss = eng.gradient_loss
     if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
         loss = dataclasses.replace(loss, chunk_size=seed_chunk(cfg.seeds, forward_chunk(eng.d, eng.dtype)))
@@ -427,7 +514,7 @@ def gradient(eng: Engine) -> MethodResult:
     base = eng.params
 
     def objective(zz, keys, p, x):
-        return loss(constrain(zz, p), keys, x, checkpoint=mode == "reverse")
+        return loss(constrain(zz, p), keys, x, checkpoint=CHECKPOINT_OF[mode])
 
     step_fn = gradient_step(opt, objective, mode, lambda zz: project(zz, base))
     z_tree = project(eng.unravel(jnp.asarray(eng.z0, eng.dtype)), base)
@@ -493,7 +580,226 @@ def gradient(eng: Engine) -> MethodResult:
         shortlist = [z, ends[int(np.argmin(v))]]
     else:
         shortlist = ends
-    return _finish(eng, "gradient", shortlist, clock, compile_s, t, rollouts, trace, hist, _planned(cfg, 1, plan))
+    planned = {**_planned(cfg, 1, plan), "step_rule": "adam", "grad_mode": mode}
+    return _finish(eng, "gradient", shortlist, clock, compile_s, t, rollouts, trace, hist, planned)
+
+
+def line_alphas(center: float, n: int, ratio: float) -> np.ndarray:
+    """The ``n`` step lengths of one line search, increasing: ``center · ratio^k`` for
+    ``k = −max(n − 3, 0), …, n − 1 − max(n − 3, 0)`` (8 steps, ratio 2: ``center/32 … 4·center``):
+    mostly shorter than the last accepted step ``center``, two longer (room to grow ×4 a step)."""
+    k = np.arange(n) - max(n - 3, 0)
+    return center * float(ratio) ** k
+
+
+def line_choice(alphas: np.ndarray, costs: np.ndarray) -> tuple[int, float]:
+    """``(i, α)``: the best of the line search's candidates ``[0, *alphas]`` by ``costs`` (n + 1,)
+    (``i = 0``: the current point, no step) and the step taken: the vertex of the parabola in
+    ``α`` through the best candidate and its two neighbours when it has both, the best is lower
+    than each and the vertex lies between them (exact on a quadratic; otherwise the best ``α``).
+    The vertex is not evaluated: it lies between two evaluated steps, both higher than the best."""
+    a = np.concatenate([[0.0], np.asarray(alphas, np.float64)])
+    c = np.asarray(costs, np.float64)
+    i = int(np.argmin(np.where(np.isfinite(c), c, np.inf)))
+    if i == 0 or not np.isfinite(c[i]):
+        return 0, 0.0
+    if i + 1 < a.size and np.isfinite(c[i - 1]) and np.isfinite(c[i + 1]) and c[i] < c[i - 1] and c[i] < c[i + 1]:
+        x0, x1, x2 = a[i - 1], a[i], a[i + 1]
+        f0, f1, f2 = c[i - 1], c[i], c[i + 1]
+        num = (x1 - x0) ** 2 * (f1 - f2) - (x1 - x2) ** 2 * (f1 - f0)
+        den = (x1 - x0) * (f1 - f2) - (x1 - x2) * (f1 - f0)
+        if den != 0:
+            v = x1 - 0.5 * num / den
+            if x0 < v < x2 and math.isfinite(v):
+                return i, float(v)
+    return i, float(a[i])
+
+
+def _cosine(a: np.ndarray, b: np.ndarray) -> float:
+    na, nb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+    return float(np.dot(a, b) / (na * nb)) if na > 0 and nb > 0 else math.nan
+
+
+def _surrogate_tau(p: Any) -> float | None:
+    from mfacjax.tuning.surrogate import softness_leaves
+
+    leaves = softness_leaves(p)
+    return float(np.max(np.asarray(leaves[0]))) if leaves else None
+
+
+def _line_gradient(eng: Engine) -> MethodResult:
+    """The gradient with the line-search step rule (``SearchConfig.step_rule = "line"``).
+
+    Each iteration at the point ``z``, on the training keys of iteration ``t``:
+
+    1. the gradient ``g`` of the gradient loss and its per-seed contributions ``C`` (B, d)
+       (:meth:`Engine.gradient_fn`, mode ``grad_mode``, ``"auto"`` resolved by ``d``);
+    2. the line search: ``z`` and ``project(z − α_i g/‖g‖)`` for the ``line_steps`` lengths
+       ``α_i = α_c · line_ratio^k`` (:func:`line_alphas`, unconstrained units) evaluated on the
+       exact training loss, candidates × the *same* seeds in one vmapped call
+       (:meth:`Engine.line_batch`); the step taken is the best candidate, refined by the parabola
+       through it and its neighbours (:func:`line_choice`); ``α_c`` becomes the step taken (no
+       step: the shortest length tried);
+    3. the noise-aware endgame: the per-gain signal-to-noise ratio ``SNR_j = |mean_i C_ij| /
+       (std_i C_ij / √(mB))`` over the ``m·B`` seeds of the step (:func:`~mfacjax.tuning.gradients.snr`);
+       while its median over the gains is below ``snr_min`` the seeds per step double
+       (``m ← 2m``, at most ``max_seed_factor``): the ``m`` sub-batches are the keys
+       ``train_keys(seed, t, m·B)`` in slices of ``B`` (the first one the iteration's common keys),
+       each through the same compiled calls (no recompilation), their gradients averaged and the
+       line search's costs averaged over them.
+
+    Before the first step (on the clock, on the keys of iteration 0, at the initial gains): the
+    cosine between the gradient each segment trains on (each curriculum horizon, the surrogate's
+    ``train_params`` at the start) and the exact full-horizon gradient. A surrogate below
+    ``min_alignment`` is refused (``ValueError``); a curriculum stage below it is dropped, recorded
+    in ``planned["alignment"]``. Restarts and segments are those of :func:`gradient_plan` over the
+    horizons kept. One iteration costs ``m·B`` seeds of the gradient plus ``m·B·(line_steps + 1)``
+    forward rollouts.
+    """
+    cfg = eng.config
+    mode = resolve_mode(cfg.grad_mode, eng.d)
+    P = cfg.line_steps + 1
+    B = cfg.seeds
+    full = eng.K
+    all_h = eng.horizons()
+    surrogate = eng.train_params is not None or eng.gradient_loss is not eng.loss
+    compile_s = 0.0
+    grads, lines = {}, {}
+    for K in all_h:
+        grads[K], dt = eng.gradient_fn(K, mode)
+        compile_s += dt
+        lines[K], dt = eng.line_batch(P, K)
+        compile_s += dt
+    exact_full = grads[full]
+    if surrogate:
+        exact_full, dt = eng.gradient_fn(full, mode, exact=True)
+        compile_s += dt
+    val, dt = eng.validator()
+    compile_s += dt
+    tv = eng.validation_time_s
+    t0 = time.perf_counter()  # the host-side helpers' first calls compile small kernels: not in the budget
+    proj = jax.jit(lambda v: ravel_pytree(project(eng.unravel(v), eng.params))[0])
+
+    def project_flat(z: np.ndarray) -> np.ndarray:
+        return np.asarray(proj(jnp.asarray(z, eng.dtype)), np.float64)
+
+    jax.block_until_ready((eng.keys(0), train_keys(cfg.seed, 0, 2 * B), project_flat(eng.z0)))
+    starts = start_design(eng.z0, cfg.restarts, cfg.width, cfg.design, cfg.seed)
+    compile_s += time.perf_counter() - t0
+
+    clock = _Clock(cfg.budget_s)
+    trace = {"wall_s": [], "z": [], "label": []}
+    hist: dict[str, list] = {"loss": [], "grad_norm": [], "horizon": [], "segment": [], "wall_s": [], "alpha": [],
+                             "line_index": [], "snr_median": [], "seeds": [], "rule": []}
+    rollouts = 0
+    z0 = jnp.asarray(eng.z0, eng.dtype)
+
+    # -- alignment of what each segment trains on with the exact full-horizon gradient, at the start
+    alignment: list[dict] = []
+    horizons = list(all_h)
+    if surrogate or len(all_h) > 1:
+        k0 = eng.keys(0)
+        ref = np.asarray(exact_full(z0, k0, eng.params, eng.xs(full))[1], np.float64)
+        rollouts += B
+        p0 = eng.train_params_at(0.0)
+        for K in all_h:
+            if K == full and not surrogate:
+                continue
+            c = _cosine(np.asarray(grads[K](z0, k0, p0, eng.xs(K))[1], np.float64), ref)
+            rollouts += B
+            keep = bool(c >= cfg.min_alignment)
+            alignment.append({"horizon": K, "surrogate": surrogate, "cosine": c, "kept": keep})
+            if K == full and not keep:
+                tau = _surrogate_tau(p0)
+                raise ValueError(
+                    f"surrogate: the gradient of the training surrogate (tau = {tau if tau is not None else 'n/a'} at the start) "
+                    f"has cosine {c:.3f} with the exact gradient at the initial gains, below min_alignment = {cfg.min_alignment:g}: "
+                    f"it points elsewhere; train on the exact loop (surrogate 0) or a smaller tau")
+            if not keep:
+                horizons.remove(K)
+
+    plan = gradient_plan(cfg, horizons, tv)
+    t = 0
+    factor = [1]
+
+    def step_at(z: np.ndarray, K: int, center: float, label: str) -> tuple[np.ndarray, float]:
+        nonlocal t, rollouts
+        m = factor[0]
+        keys_all = train_keys(cfg.seed, t, m * B) if m > 1 else eng.keys(t)
+        p = eng.train_params_at(progress(clock.elapsed, cfg.budget_s, t, cfg.max_iters))
+        x = eng.xs(K)
+        zj = jnp.asarray(z, eng.dtype)
+        parts = [grads[K](zj, keys_all[j * B:(j + 1) * B], p, x) for j in range(m)]
+        value = float(np.mean([float(v) for v, _, _ in parts]))
+        g = np.mean([np.asarray(gg, np.float64) for _, gg, _ in parts], axis=0)
+        C = np.concatenate([np.asarray(cc, np.float64) for _, _, cc in parts])
+        gnorm = float(np.linalg.norm(g))
+        s = snr(C)
+        med = math.nan if np.all(np.isnan(s)) else float(np.nanmedian(s))
+        alphas = line_alphas(center, cfg.line_steps, cfg.line_ratio)
+        if math.isfinite(gnorm) and gnorm > 0:
+            direction = -g / gnorm
+            Z = np.concatenate([z[None, :], z[None, :] + alphas[:, None] * direction[None, :]])
+            res = [lines[K](Z, keys_all[j * B:(j + 1) * B]) for j in range(m)]
+            costs = np.mean([r[0] for r in res], axis=0)
+            i, a = line_choice(alphas, costs)
+            if i == 0:
+                z_new, center = z, float(alphas[0])
+            elif a == alphas[i - 1]:
+                z_new, center = res[0][1][i], a
+            else:
+                # the refined step, projected as the candidates are
+                z_new = project_flat(z + a * direction)
+                center = a
+            rollouts += m * B * P
+        else:
+            i, a, z_new = 0, 0.0, z
+        rollouts += m * B
+        t += 1
+        for k, v in (("loss", value), ("grad_norm", gnorm), ("horizon", K), ("segment", label), ("wall_s", clock.elapsed),
+                     ("alpha", a), ("line_index", i), ("snr_median", med), ("seeds", m * B), ("rule", "line")):
+            hist[k].append(v)
+        if math.isfinite(med) and med < cfg.snr_min and factor[0] < cfg.max_seed_factor:
+            factor[0] = min(2 * factor[0], cfg.max_seed_factor)
+        return z_new, center
+
+    def run_segment(z: np.ndarray, seg: Segment, center: float) -> tuple[np.ndarray, float]:
+        deadline, cap = seg.end_s, seg.max_iters
+        z = project_flat(z)
+        dt, n = 0.0, 0
+        _record(trace, clock, z, seg.label)
+        while (cap is None or n < cap) and (n == 0 or clock.go(dt, 0.0, deadline)):
+            t1 = time.perf_counter()
+            z, center = step_at(z, seg.horizon, center, seg.label)
+            dt = time.perf_counter() - t1
+            n += 1
+            _record(trace, clock, z, seg.label)
+        return z, center
+
+    first = [g for g in plan if g.restart is not None]
+    ends: list[np.ndarray] = []
+    labels: list[str] = []
+    centers: list[float] = []
+    for g in first:
+        zend, c = run_segment(starts[g.restart], g, cfg.line_start)
+        ends.append(zend)
+        centers.append(c)
+        labels.append(f"line search, {g.label}")
+    if len(plan) > len(first):
+        v = val(np.stack(ends))
+        rollouts += len(ends) * cfg.validation_seeds
+        b = int(np.argmin(v))
+        z, c = ends[b], centers[b]
+        for g in plan[len(first):]:
+            z, c = run_segment(z, g, c)
+        shortlist, labels = [z, ends[b]], [f"line search, {plan[-1].label}", labels[b]]
+    else:
+        shortlist = ends
+    planned = {**_planned(cfg, P, plan), "step_rule": "line", "grad_mode": mode, "alignment": alignment,
+               "seeds_per_iteration_final": factor[0] * B,
+               "line_search": {"steps": cfg.line_steps, "ratio": cfg.line_ratio, "start": cfg.line_start},
+               "endgame": {"snr_min": cfg.snr_min, "max_seed_factor": cfg.max_seed_factor}}
+    return _finish(eng, "gradient", shortlist, clock, compile_s, t, rollouts, trace, hist, planned, labels)
 
 
 # ----------------------------------------------------------------------------- black box

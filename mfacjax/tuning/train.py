@@ -33,7 +33,7 @@ from mfacjax._validate import check_int
 from mfacjax.sim.montecarlo import fold_range
 from mfacjax.sim.result import save_npz
 from mfacjax.tuning import paths as P
-from mfacjax.tuning.gradients import DEFAULT_MODE, check_mode, forward_chunk, seed_chunk
+from mfacjax.tuning.gradients import CHECKPOINT_OF, DEFAULT_MODE, check_mode, forward_chunk, resolve_mode, seed_chunk
 from mfacjax.tuning.optimize import _base, constrain, gains_of, gradient_step, project, unconstrain, warn_on_bounds
 
 SCHEDULES = ("constant", "cosine")
@@ -61,8 +61,8 @@ class TrainConfig:
     steps: optimizer steps (upper bound with early stopping); learning_rate > 0 (Adam);
     schedule: ``"constant"`` or ``"cosine"`` (decay to 10 % over ``steps``); clip_norm > 0:
     global-norm clipping of the gradient; seeds: training seeds per step; seed: the base seed;
-    fresh_seeds: new training seeds every step (else one fixed set); grad_mode: ``"forward"`` or
-    ``"reverse"`` (:mod:`mfacjax.tuning.gradients`); patience: stop after this many steps without
+    fresh_seeds: new training seeds every step (else one fixed set); grad_mode: ``"forward"``,
+    ``"reverse"``, ``"remat"`` or ``"auto"`` (:mod:`mfacjax.tuning.gradients`); patience: stop after this many steps without
     a relative improvement of the best loss by ``min_delta`` (0: never); checkpoint_every: write
     the checkpoint every this many steps (0: only at the end, when a path is given).
     """
@@ -182,8 +182,8 @@ def train(
     opt = config.optimizer()
     with jax.numpy_dtype_promotion("standard"):
         opt_state = opt.init(z)
-    mode = config.grad_mode
     n = sum(int(np.size(v)) for v in jax.tree.leaves(z))
+    mode = resolve_mode(config.grad_mode, n)
     if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
         # the n tangents widen every buffer n-fold: chunks of at most forward_chunk(n) seeds, as
         # even as possible (50 seeds, 4 gains: 2 x 25); the loss pads a remainder (masked)
@@ -194,7 +194,7 @@ def train(
     def objective(zz, step, p, x):
         traces[0] += 1
         return loss(constrain(zz, p), train_keys(config.seed, step, config.seeds, config.fresh_seeds), x,
-                    checkpoint=mode == "reverse")
+                    checkpoint=CHECKPOINT_OF[mode])
 
     update = jax.jit(gradient_step(opt, objective, mode, lambda zz: project(zz, params)))
 
