@@ -595,15 +595,17 @@ def line_alphas(center: float, n: int, ratio: float) -> np.ndarray:
 def line_choice(alphas: np.ndarray, costs: np.ndarray) -> tuple[int, float]:
     """``(i, α)``: the best of the line search's candidates ``[0, *alphas]`` by ``costs`` (n + 1,)
     (``i = 0``: the current point, no step) and the step taken: the vertex of the parabola in
-    ``α`` through the best candidate and its two neighbours when it has both, the best is lower
-    than each and the vertex lies between them (exact on a quadratic; otherwise the best ``α``).
-    The vertex is not evaluated: it lies between two evaluated steps, both higher than the best."""
+    ``α`` through the best candidate and its two neighbours when it has both, the best is not
+    higher than either and the vertex lies between them (exact on a quadratic; otherwise the best ``α``).
+    The vertex is not evaluated: it lies between two evaluated steps, neither lower than the best.
+    (``argmin`` takes the first of equal costs, so the left neighbour is strictly higher; a tie on
+    the right puts the vertex at the midpoint, where a quadratic's minimum is.)"""
     a = np.concatenate([[0.0], np.asarray(alphas, np.float64)])
     c = np.asarray(costs, np.float64)
     i = int(np.argmin(np.where(np.isfinite(c), c, np.inf)))
     if i == 0 or not np.isfinite(c[i]):
         return 0, 0.0
-    if i + 1 < a.size and np.isfinite(c[i - 1]) and np.isfinite(c[i + 1]) and c[i] < c[i - 1] and c[i] < c[i + 1]:
+    if i + 1 < a.size and np.isfinite(c[i - 1]) and np.isfinite(c[i + 1]) and c[i] <= c[i - 1] and c[i] <= c[i + 1]:
         x0, x1, x2 = a[i - 1], a[i], a[i + 1]
         f0, f1, f2 = c[i - 1], c[i], c[i + 1]
         num = (x1 - x0) ** 2 * (f1 - f2) - (x1 - x2) ** 2 * (f1 - f0)
