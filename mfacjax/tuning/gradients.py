@@ -39,8 +39,11 @@ GRAD_MODES = ("forward", "reverse", "remat", "auto")
 DEFAULT_MODE = "forward"
 #: ``"auto"`` takes forward mode up to this many gains, reverse mode beyond. Measured inside the
 #: tuner at the full horizon (benchmarks/results/gradient_cost.json, docs/tuning.md "The gradient
-#: step"): on the benchmark loop (K = 700, 32 seeds) forward mode cost less than reverse mode up
-#: to 8 gains and more beyond; reverse mode's cost does not grow with the number of gains.
+#: step's price and step rule"; a 2-core machine at load 13-19, ratios ±50 %): on the benchmark
+#: loop (K = 700, 32 seeds) forward mode cost 5.3x a forward evaluation with 8 gains, reverse
+#: 8.4x, about equal with 4 (11.9x, 11.1x); reverse mode's cost did not grow with the number of
+#: reals (6-11x from 8 to 512). Forward mode beyond 8 gains was not timed there (its tangents
+#: widen every buffer n-fold: benchmarks/gradients.py, docs/tuning.md "Gradients").
 AUTO_FORWARD_MAX_GAINS = 8
 #: the ``checkpoint`` argument of the loss (:meth:`mfacjax.tuning.MonteCarloLoss.__call__`) per mode
 CHECKPOINT_OF = {"forward": False, "reverse": True, "remat": "blocks"}
