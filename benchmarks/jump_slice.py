@@ -18,12 +18,13 @@ seed ``i`` jumps when ``max_j d_ij > 5 · median_j d_ij`` **and** ``max_j d_ij >
 J_i(Δ_j)`` (a step five times the seed's typical step and above 1 % of its cost). The count of
 jumping seeds per gain is the result.
 
-``--switching`` selects the guidance's leg switching (:class:`mfacjax.guidance.LOS`
-``switching``: ``"hard"``, the element index advances at the switching test, or ``"blend"``); it
-is set on the loop the scenario builds, nothing else changes.
+``--reset`` selects the PG reset rule of both attitude controllers
+(:class:`mfacjax.controllers.MFAC` ``excitation_reset``): ``paper`` — the paper's rule, which
+also resets φ̂ to φ̂(1) when ``‖ΔH(k−1)‖ ≤ ε`` (the jumps' cause), ``hold`` — without that test;
+it is set on the loop the scenario builds, nothing else changes (default: as built).
 
-    python benchmarks/jump_slice.py --label before --switching hard
-    python benchmarks/jump_slice.py --label after  --switching blend
+    python benchmarks/jump_slice.py --label before --reset paper
+    python benchmarks/jump_slice.py --label after  --reset hold
 
 Writes (merged by label) ``benchmarks/results/jump_slice.json`` and ``benchmarks/results/jump_slice_<label>.png``.
 """
@@ -48,14 +49,27 @@ DEFINITION = ("seed i jumps when max_j d_ij > RATIO * median_j d_ij and max_j d_
               "d_ij = |J_i(z_{j+1}) - J_i(z_j)| the adjacent-point change along the slice")
 
 
-def with_switching(loop, switching: str | None):
-    """``loop`` (the scenario's guarded autopilot: Guard(Metrics(Autopilot))) with its guidance's
-    ``switching`` replaced (``None``: unchanged)."""
-    if switching is None:
+def with_reset(loop, reset: str | None):
+    """``loop`` (the scenario's guarded autopilot: Guard(Metrics(Autopilot))) with the PG reset
+    rule of both attitude controllers set (:class:`mfacjax.controllers.MFAC` ``excitation_reset``:
+    ``"paper"`` → ``True``, ``"hold"`` → ``False``; ``None``: as built)."""
+    if reset is None:
         return loop
     if "loop" in getattr(loop, "__dataclass_fields__", {}):  # a wrapper (it forwards attribute reads to .loop)
-        return dataclasses.replace(loop, loop=with_switching(loop.loop, switching))
-    return dataclasses.replace(loop, guidance=dataclasses.replace(loop.guidance, switching=switching))
+        return dataclasses.replace(loop, loop=with_reset(loop.loop, reset))
+    flag = {"paper": True, "hold": False}[reset]
+    ch = {}
+    for part in ("heading", "pitch"):
+        c = getattr(loop, part)
+        if hasattr(c.controller, "excitation_reset"):
+            ch[part] = dataclasses.replace(c, controller=dataclasses.replace(c.controller, excitation_reset=flag))
+    return dataclasses.replace(loop, **ch)
+
+
+def _autopilot(loop):
+    while "loop" in getattr(loop, "__dataclass_fields__", {}):
+        loop = loop.loop
+    return loop
 
 
 def flat_names(z) -> list[str]:
@@ -138,7 +152,8 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=32)
     ap.add_argument("--ratio", type=float, default=5.0)
     ap.add_argument("--rel", type=float, default=0.01)
-    ap.add_argument("--switching", default=None, help="guidance leg switching ('hard' or 'blend'; default: as built)")
+    ap.add_argument("--reset", default=None, choices=("paper", "hold"),
+                    help="PG reset rule of the attitude controllers (default: as the scenario builds them)")
     ap.add_argument("--label", default="run")
     ap.add_argument("--out", default=os.path.join(HERE, "results", "jump_slice.json"))
     args = ap.parse_args()
@@ -150,7 +165,7 @@ def main() -> int:
     load0 = os.getloadavg()
     t_all = time.perf_counter()
     prob = problem("lv2")
-    loop = with_switching(prob.loss.loop, args.switching)
+    loop = with_reset(prob.loss.loop, args.reset)
     runs = {}
     for g in args.gains.split(","):
         d, J, z0, wall = slice_costs(prob, loop, g, args.half, args.points, args.seeds)
@@ -160,7 +175,9 @@ def main() -> int:
         print(f"{args.label} {g}: {jumps['jumps']} of {args.seeds} seeds jump {jumps['jumping_seeds']} "
               f"(largest step {100 * max(jumps['max_step_rel']):.1f} % of the cost; {wall:.0f} s, load {os.getloadavg()[0]:.2f})",
               file=sys.stderr, flush=True)
-    entry = {"label": args.label, "switching": getattr(loop.guidance, "switching", "hard"), "guidance": repr(loop.guidance),
+    ap_ = _autopilot(loop)
+    entry = {"label": args.label, "heading_controller": repr(ap_.heading.controller), "pitch_controller": repr(ap_.pitch.controller),
+             "excitation_reset": getattr(ap_.heading.controller, "excitation_reset", True),
              "command": " ".join(["python", *sys.argv]), "wall_s": time.perf_counter() - t_all,
              "machine": machine_info() | {"load_average_1_5_15min_start": load0, "load_average_1_5_15min_end": os.getloadavg()},
              "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},

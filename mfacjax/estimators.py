@@ -122,12 +122,23 @@ def pg_params(eta, mu, eps, phi1, *, pivot: int, scale=None, dtype=None) -> PGPa
     return C.validate(p)
 
 
-def projection_update(params: PGParams, phi_prev: Vec, dH_prev: Vec, dy: Array, dhat_prev: Array, pivot: int) -> Vec:
+def projection_update(params: PGParams, phi_prev: Vec, dH_prev: Vec, dy: Array, dhat_prev: Array, pivot: int,
+                      excitation_reset: bool = True) -> Vec:
     """One step of the projection estimator with the reset rule (docs/equations.md §2, paper 3.2).
 
         φ̂(k) = φ̂(k−1) + η ΔH(k−1) [Δy(k) − φ̂(k−1)ᵀ ΔH(k−1) − d̂(k−1)] / (μ + ‖ΔH(k−1)‖²)
 
     Reset to ``φ̂(1)`` if ``‖φ̂(k)‖ ≤ ε`` or ``‖ΔH(k−1)‖ ≤ ε`` or ``sign(φ̂_p(k)) ≠ sign(φ̂_p(1))``.
+
+    ``excitation_reset`` (static): ``True`` (default) the paper's rule above; ``False`` drops its
+    middle test ``‖ΔH(k−1)‖ ≤ ε`` — a documented departure: without excitation the update's step,
+    proportional to ``ΔH(k−1)``, already vanishes, so φ̂ *holds* (continuously in ``ΔH``) instead
+    of jumping back to φ̂(1); the two tests on the estimate itself are kept. Why: in a loop whose
+    applied input is rate-limited, ``Δu(k−1) = 0`` exactly while the limit holds, and the test
+    then fires when the measured ``|Δy(k−1)| ≤ ε s_y`` (5e-7 rad on the Lv.2 heading: about two
+    float32 ulps of ψ, i.e. sensor noise cancelling the motion to round-off) — a chance event that
+    a gain change of 1e-3 turns on or off, and with it the rest of the run (docs/tuning.md, "Jumps
+    in the Lv.2 cost: cause and removal").
 
     With nominal scales ``s`` (``params.scale``, L elements) the same update runs on the
     normalised increments ``h_i = ΔH_i(k−1) / s_i`` and the normalised PG ``φ̃_i = φ̂_i s_i / s_y``
@@ -159,9 +170,7 @@ def projection_update(params: PGParams, phi_prev: Vec, dH_prev: Vec, dy: Array, 
     # Norms are compared squared: the gradient of ‖x‖ is undefined at x = 0 (and ΔH(−1) = 0 at
     # start-up), whereas ‖x‖² is smooth there and the comparison is equivalent.
     eps2 = params.eps * params.eps
-    reset = (
-        (fold_sum(f * f for f in phi) <= eps2)
-        | (h2 <= eps2)
-        | (jnp.sign(phi[pivot]) != jnp.sign(params.phi1[pivot]))
-    )
+    reset = (fold_sum(f * f for f in phi) <= eps2) | (jnp.sign(phi[pivot]) != jnp.sign(params.phi1[pivot]))
+    if excitation_reset:
+        reset = reset | (h2 <= eps2)
     return tuple(jnp.where(reset, p1, f) for p1, f in zip(params.phi1, phi))

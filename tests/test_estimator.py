@@ -221,3 +221,55 @@ def test_scale_validated():
         pg_params(eta=1.0, mu=1.0, eps=1e-5, phi1=[1.0, 0.1], pivot=1, scale=[1.0, 0.0])
     with pytest.raises(ValueError, match="scale must be a scalar or have length L = 2"):
         pg_params(eta=1.0, mu=1.0, eps=1e-5, phi1=[1.0, 0.1], pivot=1, scale=[1.0, 1.0, 1.0])
+
+
+# ----------------------------------------------------------------------------- the hold rule (excitation_reset=False)
+def _pu_rule(p, phi, dH, dy, dhat, pivot, excitation_reset):
+    return stack(projection_update(p, unstack(jnp.asarray(phi)), unstack(jnp.asarray(dH)), dy, dhat, pivot,
+                                   excitation_reset=excitation_reset))
+
+
+def test_hold_rule_is_continuous_across_the_excitation_threshold():
+    """The Lv.2 heading case (docs/tuning.md, "Jumps in the Lv.2 cost"): scaled FFDL(1, 1), the
+    rate command on its limit (Δu(k−1) = 0) and a measured Δy(k−1) swept across ε s_y = 5e-7 rad.
+    The paper's rule jumps to φ̂(1) below it; without the excitation test φ̂ moves by round-off."""
+    p = pg_params(eta=0.005, mu=1.0, eps=1e-5, phi1=[1.0, 0.1], pivot=1, scale=[0.05, 0.0349])
+    phi = jnp.array([0.9043, 0.1639])
+    dys = np.linspace(0.0, 1e-6, 41)  # the threshold |Δy| = 5e-7 lies inside
+    paper = np.stack([np.asarray(_pu_rule(p, phi, jnp.array([d, 0.0]), jnp.array(0.0034), jnp.array(3e-4), 1, True))
+                      for d in dys])
+    hold = np.stack([np.asarray(_pu_rule(p, phi, jnp.array([d, 0.0]), jnp.array(0.0034), jnp.array(3e-4), 1, False))
+                     for d in dys])
+    assert np.abs(np.diff(paper, axis=0)).max() > 0.05  # the paper's rule: a jump of φ̂_p by 0.064
+    np.testing.assert_array_equal(paper[0], [1.0, 0.1])
+    assert np.abs(np.diff(hold, axis=0)).max() < 1e-6  # the hold rule: continuous in Δy(k−1)
+    np.testing.assert_allclose(hold, np.broadcast_to(np.asarray(phi), hold.shape), atol=1e-6)
+    # above the threshold both rules take the same projection step
+    np.testing.assert_array_equal(paper[dys > 5.5e-7], hold[dys > 5.5e-7])
+
+
+def test_hold_rule_keeps_the_estimate_tests():
+    """Without the excitation test the other two still reset: ‖φ̂(k)‖ ≤ ε and a pivot sign flip;
+    at ΔH(k−1) = 0 the estimate holds (the start-up φ̂(0) = φ̂(−1) = φ̂(1) of MFAC.init)."""
+    zero = jnp.array(0.0)
+    out = _pu_rule(_params(1e-5), jnp.array([1e-6, 1e-6]), jnp.array([1.0, 1.0]), jnp.array(2e-6), zero, 0, False)
+    np.testing.assert_array_equal(out, PHI1)
+    out = _pu_rule(_params(1e-5), jnp.array([0.1, 0.2]), jnp.array([1.0, 0.0]), jnp.array(-1.0), zero, 0, False)
+    np.testing.assert_array_equal(out, PHI1)
+    out = _pu_rule(_params(1e-5), jnp.array([3.0, 7.0]), jnp.zeros(2), jnp.array(0.4), zero, 0, False)
+    np.testing.assert_array_equal(out, [3.0, 7.0])
+
+
+def test_lv2_rows_use_the_hold_rule_and_the_paper_default_is_kept():
+    from mfacjax.controllers import MFAC, cfdl, ffdl, pfdl
+    from mfacjax.scenarios.lv2_controllers import CONTROLLER_TABLE, autopilot
+
+    assert MFAC().excitation_reset and cfdl().excitation_reset and ffdl(1, 1).excitation_reset and pfdl(2).excitation_reset
+    n = 0
+    for row in CONTROLLER_TABLE:
+        ap = autopilot(row.name)
+        for ch in (ap.heading, ap.pitch):
+            if isinstance(ch.controller, MFAC):
+                assert ch.controller.excitation_reset is False, row.name
+                n += 1
+    assert n >= 16

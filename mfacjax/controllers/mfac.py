@@ -104,11 +104,15 @@ class MFAC:
       Lu: input window length, ``Lu ≥ 1``.
       wrap_angle: treat ``y`` as an angle [rad]: ``Δy`` and the tracking error are wrapped to
         (−π, π] (§5, heading loop).
+      excitation_reset: the PG reset rule's test ``‖ΔH(k−1)‖ ≤ ε`` (``True``, default: the
+        paper's rule); ``False`` drops it and φ̂ holds without excitation
+        (:func:`mfacjax.estimators.projection_update`; the Lv.2 autopilot rows use ``False``).
     """
 
     Ly: int = 0
     Lu: int = 1
     wrap_angle: bool = False
+    excitation_reset: bool = True
     data_model: ClassVar[bool] = True  # outputs carry φ̂(k) and φ̂ᵀΔH(k) (mfacjax.controllers.base)
 
     def __post_init__(self) -> None:
@@ -209,7 +213,7 @@ class MFAC:
             dy, err = wrap_pi(dy), wrap_pi(err)
 
         dH_prev = list(state.dH)
-        phi = projection_update(params.pg, state.phi, state.dH, dy, state.dhat_prev, p)
+        phi = projection_update(params.pg, state.phi, state.dH, dy, state.dhat_prev, p, self.excitation_reset)
 
         # Δy(k), …, Δy(k−Ly+1) and Δu(k−1), …, Δu(k−Lu+1): ΔH(k) without its Δu(k) element.
         dy_win = [dy] + dH_prev[: Ly - 1] if Ly > 0 else []
@@ -229,17 +233,17 @@ class MFAC:
         return new, MFACOutputs(u=u, u_raw=u_raw, du=du, increment=increment, phi=stack(phi), dH=stack(dH))
 
 
-def cfdl(*, wrap_angle: bool = False) -> MFAC:
+def cfdl(*, wrap_angle: bool = False, excitation_reset: bool = True) -> MFAC:
     """Compact-form MFAC: ``(Ly, Lu) = (0, 1)`` (Hou's classic scheme)."""
-    return MFAC(0, 1, wrap_angle)
+    return MFAC(0, 1, wrap_angle, excitation_reset)
 
 
-def pfdl(L: int, *, wrap_angle: bool = False) -> MFAC:
+def pfdl(L: int, *, wrap_angle: bool = False, excitation_reset: bool = True) -> MFAC:
     """Partial-form MFAC with an input window of length ``L``: ``(Ly, Lu) = (0, L)``."""
     check_int("L", L, 1)
-    return MFAC(0, L, wrap_angle)
+    return MFAC(0, L, wrap_angle, excitation_reset)
 
 
-def ffdl(Ly: int, Lu: int, *, wrap_angle: bool = False) -> MFAC:
+def ffdl(Ly: int, Lu: int, *, wrap_angle: bool = False, excitation_reset: bool = True) -> MFAC:
     """Full-form MFAC with output window ``Ly`` and input window ``Lu``."""
-    return MFAC(Ly, Lu, wrap_angle)
+    return MFAC(Ly, Lu, wrap_angle, excitation_reset)

@@ -63,6 +63,13 @@ DEFAULT_PG = "scaled"          # "raw": the PG estimator on unscaled increments 
 DEFAULT_RATE_LOOPS = "rule"    # "shipped": the former slow PI rate loops (kp = 4, ki = 1)
 GAINS_SETTINGS = ("tuned", "design")
 DEFAULT_GAINS = "tuned"        # "design": the design rules of this module for every row
+#: The PG reset rule of every MFAC row (:class:`mfacjax.controllers.MFAC` ``excitation_reset``):
+#: ``False`` — φ̂ holds without excitation instead of the paper's reset to φ̂(1) on ``‖ΔH(k−1)‖ ≤ ε``,
+#: which fired by chance while the rate command sat on its limit (``Δu = 0``) and made the tuning
+#: cost jump between neighbouring gains (docs/tuning.md, "Jumps in the Lv.2 cost: cause and removal");
+#: ``True`` (the paper's rule, the former) stays selectable: ``autopilot(name, heading=…, pitch=…)``
+#: with ``ffdl(…, excitation_reset=True)`` channels.
+EXCITATION_RESET = False
 
 #: The shipped tuned gains (written by ``tuning/ship_lv2_defaults.py`` from ``mfacjax tune`` runs).
 TUNED_FILE = Path(__file__).with_name("lv2_tuned.json")
@@ -284,15 +291,15 @@ def _gao_s_gains(pg: str = "raw") -> dict:
 
 
 def _gao_ch(w, Ly, Lu):
-    return Channel(ffdl(Ly, Lu, wrap_angle=w), gao_eso(wrap_angle=w))
+    return Channel(ffdl(Ly, Lu, wrap_angle=w, excitation_reset=EXCITATION_RESET), gao_eso(wrap_angle=w))
 
 
 def _ieso_ch(w, Ly, Lu):
-    return Channel(ffdl(Ly, Lu, wrap_angle=w), ieso(wrap_angle=w))
+    return Channel(ffdl(Ly, Lu, wrap_angle=w, excitation_reset=EXCITATION_RESET), ieso(wrap_angle=w))
 
 
 def _ffdl_ch(w, Ly, Lu):
-    return Channel(ffdl(Ly, Lu, wrap_angle=w))
+    return Channel(ffdl(Ly, Lu, wrap_angle=w, excitation_reset=EXCITATION_RESET))
 
 
 def _pid_ch(w, Ly, Lu):
@@ -301,9 +308,9 @@ def _pid_ch(w, Ly, Lu):
 
 CONTROLLER_TABLE: tuple[Lv2Controller, ...] = (
     Lv2Controller("ieso_ffdl", "IESO-FFDL-MFAC", _ieso_ch, lambda pg="raw": _mfac_gains(_IESO_OBS, pg=pg), "#d62728", "-", True),
-    Lv2Controller("cfdl", "CFDL-MFAC", lambda w, Ly, Lu: Channel(cfdl(wrap_angle=w)), _cfdl_gains, "#1f77b4", "-", True),
+    Lv2Controller("cfdl", "CFDL-MFAC", lambda w, Ly, Lu: Channel(cfdl(wrap_angle=w, excitation_reset=EXCITATION_RESET)), _cfdl_gains, "#1f77b4", "-", True),
     Lv2Controller("eso_ffdl", "CFDL-model-ESO-FFDL-MFAC",
-                  lambda w, Ly, Lu: Channel(ffdl(Ly, Lu, wrap_angle=w), cfdl_model_eso(wrap_angle=w)),
+                  lambda w, Ly, Lu: Channel(ffdl(Ly, Lu, wrap_angle=w, excitation_reset=EXCITATION_RESET), cfdl_model_eso(wrap_angle=w)),
                   lambda pg="raw": _mfac_gains(_CFDL_ESO_OBS, pg=pg), "#2ca02c", "--", True),
     Lv2Controller("pid", "PID", _pid_ch, lambda pg="raw": _pid_gains(), "#9467bd", ":", False),
     Lv2Controller("ffdl", "FFDL-MFAC", _ffdl_ch, lambda pg="raw": _mfac_gains(None, pg=pg), "#ff7f0e", "-", True),
