@@ -185,7 +185,8 @@ class MFAC:
     def init(self, params: MFACParams, y_prev: float | Array = 0.0, u_prev: float | Array = 0.0) -> MFACState:
         """State before step 0: ``y(−1)``, ``u(−1)`` (zero by default, §6), ``ΔH(−1) = 0``.
 
-        ``φ̂(−1) = φ̂(1)``; with ``ΔH(−1) = 0`` the reset rule gives ``φ̂(0) = φ̂(1)``.
+        ``φ̂(−1) = φ̂(1)``; with ``ΔH(−1) = 0`` the reset rule gives ``φ̂(0) = φ̂(1)`` (without
+        ``excitation_reset`` the update's step is zero: the same ``φ̂(0)``).
         """
         zero = jnp.zeros((), params.lam.dtype)
         return MFACState(
