@@ -22,9 +22,13 @@ jumping seeds per gain is the result.
 (:class:`mfacjax.controllers.MFAC` ``excitation_reset``): ``paper`` — the paper's rule, which
 also resets φ̂ to φ̂(1) when ``‖ΔH(k−1)‖ ≤ ε`` (the jumps' cause), ``hold`` — without that test;
 it is set on the loop the scenario builds, nothing else changes (default: as built).
+``--joins`` selects whether the ALOS crab estimate is reset at a tangent join
+(:class:`mfacjax.guidance.LOS` ``reset_at_joins``: ``reset`` — the module's rule, the remaining
+jumps' cause — or ``keep``).
 
     python benchmarks/jump_slice.py --label before --reset paper
     python benchmarks/jump_slice.py --label after  --reset hold
+    python benchmarks/jump_slice.py --label after_joins --reset hold --joins keep
 
 Writes (merged by label) ``benchmarks/results/jump_slice.json`` and ``benchmarks/results/jump_slice_<label>.png``.
 """
@@ -64,6 +68,16 @@ def with_reset(loop, reset: str | None):
         if hasattr(c.controller, "excitation_reset"):
             ch[part] = dataclasses.replace(c, controller=dataclasses.replace(c.controller, excitation_reset=flag))
     return dataclasses.replace(loop, **ch)
+
+
+def with_joins(loop, joins: str | None):
+    """``loop`` with its guidance's ALOS reset at tangent joins set (:class:`mfacjax.guidance.LOS`
+    ``reset_at_joins``: ``"reset"`` → ``True``, ``"keep"`` → ``False``; ``None``: as built)."""
+    if joins is None:
+        return loop
+    if "loop" in getattr(loop, "__dataclass_fields__", {}):
+        return dataclasses.replace(loop, loop=with_joins(loop.loop, joins))
+    return dataclasses.replace(loop, guidance=dataclasses.replace(loop.guidance, reset_at_joins={"reset": True, "keep": False}[joins]))
 
 
 def _autopilot(loop):
@@ -154,6 +168,8 @@ def main() -> int:
     ap.add_argument("--rel", type=float, default=0.01)
     ap.add_argument("--reset", default=None, choices=("paper", "hold"),
                     help="PG reset rule of the attitude controllers (default: as the scenario builds them)")
+    ap.add_argument("--joins", default=None, choices=("reset", "keep"),
+                    help="ALOS crab estimate at a tangent join: reset (the module's rule) or keep (default: as built)")
     ap.add_argument("--label", default="run")
     ap.add_argument("--out", default=os.path.join(HERE, "results", "jump_slice.json"))
     args = ap.parse_args()
@@ -165,7 +181,7 @@ def main() -> int:
     load0 = os.getloadavg()
     t_all = time.perf_counter()
     prob = problem("lv2")
-    loop = with_reset(prob.loss.loop, args.reset)
+    loop = with_joins(with_reset(prob.loss.loop, args.reset), args.joins)
     runs = {}
     for g in args.gains.split(","):
         d, J, z0, wall = slice_costs(prob, loop, g, args.half, args.points, args.seeds)
@@ -178,6 +194,7 @@ def main() -> int:
     ap_ = _autopilot(loop)
     entry = {"label": args.label, "heading_controller": repr(ap_.heading.controller), "pitch_controller": repr(ap_.pitch.controller),
              "excitation_reset": getattr(ap_.heading.controller, "excitation_reset", True),
+             "guidance": repr(ap_.guidance), "reset_at_joins": getattr(ap_.guidance, "reset_at_joins", True),
              "command": " ".join(["python", *sys.argv]), "wall_s": time.perf_counter() - t_all,
              "machine": machine_info() | {"load_average_1_5_15min_start": load0, "load_average_1_5_15min_end": os.getloadavg()},
              "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},

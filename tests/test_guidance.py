@@ -93,3 +93,33 @@ def test_paths():
         waypoints([[0, 0, 0], [0, 0, 5]])
     with pytest.raises(ValueError, match="lookahead"):
         LOS().params(WP, lookahead=-1.0)
+
+
+def test_alos_keeps_its_crab_estimate_through_a_tangent_join_when_asked():
+    """``LOS(reset_at_joins=False)`` (docs/tuning.md, "Jumps in the Lv.2 cost: cause and removal"):
+    β̂ is kept when a line switches into its fillet (a tangent join) — ψ_R is then continuous
+    across the switch — and still reset at a sharp vertex (a depth change on a straight leg);
+    the default resets at both, ψ_R jumping by β̂ at the join."""
+    from mfacjax.guidance import Path
+    from mfacjax.guidance.los import LOSState
+
+    wp = ((0.0, 0.0, 0.0), (50.0, 0.0, 5.0), (100.0, 0.0, 5.0), (100.0, 100.0, 5.0))  # sharp at (50, 0), a 40 m fillet at (100, 0)
+    beta = 0.1
+    out = {}
+    for keep in (False, True):
+        g = LOS("alos", reset_at_joins=not keep)
+        p = g.params(Path(wp, 40.0), gamma=0.0, acceptance=10.0)  # γ_h = 0: β̂ changes only by a reset
+        st = lambda seg: LOSState(jnp.int32(seg), jnp.asarray(beta), jnp.asarray(0.0), jnp.asarray(False))
+        at = lambda n: LOSInputs(jnp.asarray(n), jnp.asarray(0.0), jnp.asarray(5.0))
+        s_sharp, _ = g.step(p, st(0), at(45.0))                 # within R of the sharp vertex: 0 → 1
+        before = g.step(p, st(1), at(59.999))[1]                # on the line, just before the join
+        s_join, after = g.step(p, st(1), at(60.001))            # just past it: 1 → 2, the arc
+        assert int(s_sharp.segment) == 1 and int(before.segment) == 1 and int(s_join.segment) == 2
+        assert float(s_sharp.y_int) == 0.0  # reset at a sharp vertex either way
+        out[keep] = (float(s_join.y_int), float(wrap_pi_np(float(after.psi_ref) - float(before.psi_ref))))
+    assert out[False][0] == 0.0 and abs(out[False][1] - beta) < 1e-3   # default: reset, ψ_R jumps by β̂
+    assert out[True][0] == beta and abs(out[True][1]) < 1e-3            # kept: ψ_R continuous
+
+
+def wrap_pi_np(x: float) -> float:
+    return (x + math.pi) % (2 * math.pi) - math.pi

@@ -46,7 +46,8 @@ Switching by arc length (Fossen 2021 §12.3, acceptance radius ``R``): the eleme
 within ``R`` of the end of the element, measured along it; a vehicle that misses the radius circle
 still switches) and when ``s ≥ L_i`` at a tangent join (a line into an arc or out of one: the
 reference is continuous there). The horizontal integral state is reset at a switch (the crab
-angle depends on the new course); the vertical one is kept. On the last element the path is
+angle depends on the new course; ``LOS(reset_at_joins=False)``: only at a sharp vertex, kept
+through a tangent join, where the course is continuous); the vertical one is kept. On the last element the path is
 *complete* once ``s ≥ L_last − R``; the guidance then keeps steering along its extension.
 """
 
@@ -125,9 +126,20 @@ class LOSOutputs(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class LOS:
-    """Line-of-sight guidance block (static: ``mode`` in ``("los", "ilos", "alos")``)."""
+    """Line-of-sight guidance block (static: ``mode`` in ``("los", "ilos", "alos")``).
+
+    ``reset_at_joins`` (static): ``True`` (default) resets the horizontal integral state at every
+    switch (module docstring); ``False`` resets it only at a sharp vertex and keeps it through a
+    tangent join (a line into an arc or out of one), where the course — and with it the crab angle
+    β̂ estimates — is continuous. Why: at a tangent join the reset makes ψ_R jump by β̂ at the
+    switching step, and which sample that is changes with the gains in steps of one sample; a
+    gain change of 1e-3 moves the reset by one sample and changes the run (docs/tuning.md, "Jumps
+    in the Lv.2 cost: cause and removal"). Without it the reference is continuous in time at a
+    tangent join and the switching step only selects between two projections that agree there.
+    """
 
     mode: str = "alos"
+    reset_at_joins: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -198,7 +210,11 @@ class LOS:
         switch = reached & (state.segment < last)
         seg = jnp.where(switch, state.segment + 1, state.segment).astype(jnp.int32)
         done = state.done | (reached & (state.segment == last))
-        y_int = jnp.where(switch, jnp.zeros_like(state.y_int), state.y_int)
+        reset = switch
+        if not self.reset_at_joins and g.arc.shape[0]:  # static; without arcs every vertex is sharp
+            row = g.arc[state.segment]
+            reset = switch & (row[0] == 0.0) & (row[8] != 0.0)  # a line ending at a sharp vertex
+        y_int = jnp.where(reset, jnp.zeros_like(state.y_int), state.y_int)
         z_int = state.z_int
         s, y_e, z_e, pi_h, gamma_p, L = self.geometry(params, seg, inputs)
         D, Dv, T = params.lookahead, params.lookahead_v, params.T
