@@ -12,7 +12,13 @@ evaluation is the protocol's.
 
     python benchmarks/reset_heldout.py --seeds 64
 
-Writes ``benchmarks/results/reset_heldout.json``.
+``--compare joins`` instead compares the ALOS crab estimate reset at tangent joins (``reset``,
+:class:`mfacjax.guidance.LOS` ``reset_at_joins=True``, as built) with it kept (``keep``), both
+with the rows' shipped PG rule (hold), on any rows (PID included):
+
+    python benchmarks/reset_heldout.py --compare joins --rows ieso_ffdl,pid,ieso_ffdl_s,pid_s --seeds 64 --out benchmarks/results/joins_heldout.json
+
+Writes ``benchmarks/results/reset_heldout.json`` (``--out``).
 """
 
 from __future__ import annotations
@@ -36,11 +42,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rows", default=MFAC_ROWS)
     ap.add_argument("--seeds", type=int, default=64)
+    ap.add_argument("--compare", default="reset", choices=("reset", "joins"))
     ap.add_argument("--out", default=os.path.join(HERE, "results", "reset_heldout.json"))
     args = ap.parse_args()
     sys.path.insert(0, HERE)
     from closed_loop import machine_info
-    from jump_slice import with_reset
+    from jump_slice import with_joins, with_reset
 
     from mfacjax import tuning
     from mfacjax.stats import t_interval
@@ -56,16 +63,18 @@ def main() -> int:
         prob = problem("lv2", controller=row)
         L0 = prob.loss
         J = {}
-        for rule in ("paper", "hold"):
-            loss = MonteCarloLoss(with_reset(L0.loop, rule), L0.objective, L0.perturbation, L0.chunk_size, L0.truncate)
+        A, B = ("paper", "hold") if args.compare == "reset" else ("reset", "keep")
+        for rule in (A, B):
+            lp = with_reset(L0.loop, rule) if args.compare == "reset" else with_joins(L0.loop, rule)
+            loss = MonteCarloLoss(lp, L0.objective, L0.perturbation, L0.chunk_size, L0.truncate)
             J[rule] = np.asarray(tuning.evaluate(loss, prob.params, prob.xs, keys)["per_seed"], np.float64)
-        d = J["hold"] - J["paper"]
+        d = J[B] - J[A]
         _, lo, hi = t_interval(d)
-        entry = {"paper_cost": float(J["paper"].mean()), "hold_cost": float(J["hold"].mean()),
-                 "paired_hold_minus_paper": float(d.mean()), "paired_ci95": [float(lo), float(hi)],
-                 "seeds_hold_better": int((d < 0).sum()), "seeds_equal": int((d == 0).sum()), "seeds_hold_worse": int((d > 0).sum()),
+        entry = {f"{A}_cost": float(J[A].mean()), f"{B}_cost": float(J[B].mean()),
+                 f"paired_{B}_minus_{A}": float(d.mean()), "paired_ci95": [float(lo), float(hi)],
+                 f"seeds_{B}_better": int((d < 0).sum()), "seeds_equal": int((d == 0).sum()), f"seeds_{B}_worse": int((d > 0).sum()),
                  "max_abs_seed_difference": float(np.abs(d).max()),
-                 "per_seed_paper": J["paper"].tolist(), "per_seed_hold": J["hold"].tolist(),
+                 f"per_seed_{A}": J[A].tolist(), f"per_seed_{B}": J[B].tolist(),
                  "wall_s": time.perf_counter() - t0, "load_average_1_5_15min": os.getloadavg()}
         npz = os.path.join(ROOT, "tuning", f"lv2_{row}", "tune.npz")
         tj = os.path.join(ROOT, "tuning", f"lv2_{row}", "tune.json")
@@ -73,15 +82,17 @@ def main() -> int:
             with open(tj) as f:
                 best = json.load(f)["best"]
             ref = np.load(npz)[f"{best}/heldout_per_seed"][: args.seeds]
-            entry["protocol_heldout_per_seed_max_abs_diff_paper"] = float(np.abs(ref - J["paper"]).max())
+            entry[f"protocol_heldout_per_seed_max_abs_diff_{A}"] = float(np.abs(ref - J[A]).max())
             entry["protocol_heldout_cost_first_n"] = float(ref.mean())
         rows[row] = entry
-        print(f"{row}: paper {entry['paper_cost']:.4f}  hold {entry['hold_cost']:.4f}  hold-paper {d.mean():+.4f} "
-              f"[{lo:+.4f}, {hi:+.4f}]  better/equal/worse {entry['seeds_hold_better']}/{entry['seeds_equal']}/"
-              f"{entry['seeds_hold_worse']}  protocol check {entry.get('protocol_heldout_per_seed_max_abs_diff_paper')}  "
+        print(f"{row}: {A} {entry[f'{A}_cost']:.4f}  {B} {entry[f'{B}_cost']:.4f}  {B}-{A} {d.mean():+.4f} "
+              f"[{lo:+.4f}, {hi:+.4f}]  better/equal/worse {entry[f'seeds_{B}_better']}/{entry['seeds_equal']}/"
+              f"{entry[f'seeds_{B}_worse']}  protocol check {entry.get(f'protocol_heldout_per_seed_max_abs_diff_{A}')}  "
               f"({entry['wall_s']:.0f} s, load {os.getloadavg()[0]:.2f})", file=sys.stderr, flush=True)
+    what = ("excitation_reset True (paper) vs False (hold) on both attitude controllers" if args.compare == "reset" else
+            "ALOS crab estimate at tangent joins: reset (LOS.reset_at_joins=True, as built) vs keep (False); PG rule as shipped (hold)")
     res = {"workload": "lv2 tuning loss per held-out seed (scenario objective), whole mission K = 4200, float32, shipped tuned "
-                       "gains per row; excitation_reset True (paper) vs False (hold) on both attitude controllers",
+                       "gains per row; " + what, "compare": args.compare,
            "keys": f"heldout_keys(0, {args.seeds}, 1)", "command": " ".join(["python", *sys.argv]),
            "wall_s": time.perf_counter() - t_all,
            "machine": machine_info() | {"load_average_1_5_15min_start": load0, "load_average_1_5_15min_end": os.getloadavg()},
