@@ -96,8 +96,9 @@ def main() -> int:
             k0 = int(np.argmax(d > 1e-3)) if (d > 1e-3).any() else -1
             dphi = np.abs(t["phi_h"] - prev["phi_h"]).max(-1)
             kp = int(np.argmax(dphi > 1e-3)) if (dphi > 1e-3).any() else -1
+            dpsi = np.abs(np.angle(np.exp(1j * (t["psi_ref"] - prev["psi_ref"]))))
             print(f"   vs previous point: max |Δe_y| {d.max():.4f} m, first |Δe_y| > 1 mm at step {k0}, "
-                  f"first |Δφ̂_h| > 1e-3 at step {kp}; max |Δψ_R| {np.abs(np.angle(np.exp(1j * (t['psi_ref'] - prev['psi_ref'])))).max():.2e} rad")
+                  f"first |Δφ̂_h| > 1e-3 at step {kp}; max |Δψ_R| {dpsi.max():.2e} rad at step {int(dpsi.argmax())}")
         prev = t
     return 0
 
