@@ -135,7 +135,7 @@ def projection_update(params: PGParams, phi_prev: Vec, dH_prev: Vec, dy: Array, 
     proportional to ``ΔH(k−1)``, already vanishes, so φ̂ *holds* (continuously in ``ΔH``) instead
     of jumping back to φ̂(1); the two tests on the estimate itself are kept. Why: in a loop whose
     applied input is rate-limited, ``Δu(k−1) = 0`` exactly while the limit holds, and the test
-    then fires when the measured ``|Δy(k−1)| ≤ ε s_y`` (5e-7 rad on the Lv.2 heading: about two
+    then fires when the measured ``|Δy(k−1)| ≤ ε s_y`` (5e-7 rad on the Lv.2 heading: a few
     float32 ulps of ψ, i.e. sensor noise cancelling the motion to round-off) — a chance event that
     a gain change of 1e-3 turns on or off, and with it the rest of the run (docs/tuning.md, "Jumps
     in the Lv.2 cost: cause and removal").
