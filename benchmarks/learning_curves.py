@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mfacjax import _host
 from mfacjax._io import versions
 from mfacjax.guidance import LV2_WAYPOINTS
 from mfacjax.guidance.paths import Path
@@ -55,7 +56,7 @@ def main() -> None:
     path = Path(LV2_WAYPOINTS, turn_radius_m=50.0)
     res: dict = {"command": "benchmarks/learning_curves.py " + " ".join(os.sys.argv[1:]), "seeds": a.seeds, "trials": a.trials,
                  "redraw_current": a.redraw, "ilc_decay": a.decay, "kappa": a.kappa, "path": path.to_json(), "rate_loops": "rule", "dtype": "float32",
-                 "loadavg_start": os.getloadavg(), "versions": versions(), "curves": {}}
+                 "loadavg_start": os.getloadavg(), "versions": versions(), "machine": _host.machine(), "curves": {}}
     ctrls, names = a.controllers.split(","), a.learnings.split(",")
     for c in ctrls:
         loop = build_autopilot(c, rate_loops="rule")

@@ -15,7 +15,8 @@ import json
 from pathlib import Path
 
 from mfacjax import scenarios
-from mfacjax._io import jsonable
+from mfacjax import _host
+from mfacjax._io import jsonable, versions
 from mfacjax.scenarios.mimo import LABELS as MIMO_LABELS
 from mfacjax.sim import write_text_atomic
 from mfacjax.studies.mimo import run_mimo
@@ -51,7 +52,7 @@ def main() -> None:
     print(table(summary))
     if a.out:
         Path(a.out).mkdir(parents=True, exist_ok=True)
-        write_text_atomic(Path(a.out) / "mimo_vs_siso.json", json.dumps(jsonable(summary), indent=2, allow_nan=False))
+        write_text_atomic(Path(a.out) / "mimo_vs_siso.json", json.dumps(jsonable({**summary, "machine": _host.machine(), "versions": versions()}), indent=2, allow_nan=False))
 
 
 if __name__ == "__main__":
