@@ -136,7 +136,8 @@ def test_the_iteration_cap_is_the_total_of_the_gradients_segments():
     assert [g.history["segment"].count(f"restart {r}, K=100") for r in (0, 1)] == [3, 2]
     assert g.planned["max_iters"] == 5 and g.planned["budget_s"] is None
     assert [s["max_iters"] for s in g.planned["segments"]] == [3, 2]
-    assert g.rollouts == 5 * 1 + 2 * 1  # training seeds per step + the validation of its shortlist
+    # per step: the gradient on its seeds (1) and the line search's line_steps + 1 candidates on them; + the shortlist's validation
+    assert g.rollouts == 5 * 1 * (1 + eng.config.line_steps + 1) + 2 * 1
     eng, _ = _engine(budget_s=30.0, max_iters=7, restarts=2, curriculum=(40,))  # both budgets: the cap binds first here
     g = S.gradient(eng)
     assert g.iterations == 7 and [g.history["horizon"].count(K) for K in (40, 100)] == [3, 4]
@@ -169,7 +170,7 @@ def test_an_iteration_budget_alone_runs_every_method_without_a_clock():
 
 
 def test_the_learning_rate_decays_over_the_iterations_of_an_iteration_budget():
-    eng, _ = _engine(budget_s=None, max_iters=8, learning_rate=0.2)
+    eng, _ = _engine(budget_s=None, max_iters=8, learning_rate=0.2, step_rule="adam")  # the Adam rule's schedule
     lr = S.gradient(eng).history["lr"]
     assert lr[0] == pytest.approx(0.2) and np.all(np.diff(lr) < 0)
     assert lr == pytest.approx([S._lr_of(0.2, n / 8) for n in range(8)])
@@ -188,7 +189,7 @@ def test_a_seconds_budget_plans_and_schedules_the_gradient_as_before(monkeypatch
 
     now = [0.0]
     monkeypatch.setattr(S, "time", types.SimpleNamespace(perf_counter=lambda: now[0]))
-    eng, _ = _engine(budget_s=3.0, restarts=2, curriculum=(40,))
+    eng, _ = _engine(budget_s=3.0, restarts=2, curriculum=(40,), step_rule="adam")  # the Adam rule, as recorded
     compile_ = eng._compile
 
     def timed(key, fn, *args):
