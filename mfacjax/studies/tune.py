@@ -39,8 +39,9 @@ from mfacjax.tuning import replicates as RP
 from mfacjax.tuning import search as S
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation
 
-#: sampled points of a run's validation trace (evenly spaced in wall-clock, the chosen candidate added)
-TRACE_POINTS = 16
+#: sampled points of a run's validation trace (evenly spaced in wall-clock, the chosen candidate added; 48:
+#: the time to target resolved to 1/47 of the budget, 16 before)
+TRACE_POINTS = 48
 
 
 @dataclasses.dataclass(frozen=True)
