@@ -52,6 +52,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--replot", default=None, metavar="DIR",
                    help="redraw the wall-clock and closed-loop figures of a finished run in DIR from its tune.json "
                         "(the closed loop rerun on its held-out seed) and exit; nothing is tuned")
+    p.add_argument("--schedule", type=A.int_at_least(1, "--schedule"), default=None, metavar="N",
+                   help="make every tuned gain a schedule: piecewise-linear in --schedule-var with N knots, each starting "
+                        "at the constant gain (N = 1: the constant gain; docs/tuning.md, Gain schedules)")
+    p.add_argument("--schedule-var", default=None, metavar="VAR",
+                   help="the scheduling variable of --schedule: time (every scenario: the step index over the horizon), "
+                        "or what the scenario provides (lv2: arc_length, curvature, speed; default time)")
     p.add_argument("--resume", action="store_true", help="refused: the equal-budget methods are not resumable (see docs/tuning.md)")
     A.add_common(p, scenario="benchmark", out="results/tune",
                  set_help="set a params leaf of the starting point by its dotted path (repeatable), e.g. controller.pg.mu=0.5")
@@ -128,6 +134,13 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         tuning.unconstrain(prob.params, gains)
     except ValueError as exc:
         parser.error(f"--paths: {exc}")
+    if args.schedule_var is not None and args.schedule is None:
+        parser.error("--schedule-var needs --schedule N (the number of knots)")
+    if args.schedule is not None:
+        try:
+            prob = T.schedule_problem(prob, gains, args.schedule, args.schedule_var or "time")
+        except ValueError as exc:
+            parser.error(str(exc))
     cur = tuple(k for k in cur if k < prob.steps)
     # an iteration budget alone is the budget; the scenario's seconds apply only when neither is given
     budget_s = args.budget if args.budget is not None else (None if args.iterations is not None else d.budget_s)

@@ -225,3 +225,22 @@ def schedule(loop: Any, params: Any, paths: Any, variable: Variable, knots: int)
     s = Scheduled(loop, base, variable, knots)
     return s, s.expand(params)
 
+
+
+def variables(scenario: Any, steps: int) -> dict[str, Variable]:
+    """The scheduling variables ``scenario`` provides over a horizon of ``steps``: ``"time"``
+    (every scenario) and its ``schedule_variables`` (e.g. the AUV's ``arc_length``, ``curvature``,
+    ``speed``), by name."""
+    out = {"time": time_variable(max(int(steps), 2), float(getattr(scenario, "sample_time", 1.0)))}
+    for v in getattr(scenario, "schedule_variables", ()) or ():
+        out[v.name] = v
+    return out
+
+
+def variable_of(scenario: Any, name: str, steps: int, what: str = "--schedule-var") -> Variable:
+    """The variable ``name`` of ``scenario`` (:func:`variables`); ``ValueError`` naming ``what``
+    and the allowed values for one it does not provide."""
+    table = variables(scenario, steps)
+    if name not in table:
+        raise ValueError(f"{what} must be one of {sorted(table)} for scenario {getattr(scenario, 'name', '?')!r}, got {name!r}")
+    return table[name]

@@ -187,6 +187,9 @@ class Scenario:
     family: str = ""
     #: options of the scenario's own study (e.g. the observer study's trials): ``((name, value), …)``
     options: tuple[tuple[str, Any], ...] = ()
+    #: the variables a gain schedule may use besides ``"time"`` (every scenario has it: the step
+    #: index over the horizon), :class:`mfacjax.loops.schedule.Variable` s (e.g. the AUV's arc length)
+    schedule_variables: tuple[Any, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.controllers:

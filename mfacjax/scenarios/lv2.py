@@ -136,6 +136,36 @@ def _path_record(path: Path, source: Any) -> tuple:
     return out + ((("path_file", str(source)),) if isinstance(source, (str, os.PathLike)) else ())
 
 
+def schedule_variables(path: Path) -> tuple:
+    """The variables a gain schedule of the mission may use (besides ``"time"``), each read from
+    the previous step's outputs (true state at ``k``, :mod:`mfacjax.loops.schedule`):
+    ``arc_length`` (of the nearest path point, ``path_s``) over ``[0, path length]`` m;
+    ``curvature`` of the path there (0 on a leg, 1/r on an arc; piecewise constant) over
+    ``[0, max curvature]`` 1/m (refused by the factory of a sharp-cornered path: infinite);
+    ``speed`` — surge speed over ground ``u`` over ``[0, 1.5]`` m/s (0 at the launch)."""
+    from mfacjax.loops.schedule import Variable
+
+    out = [Variable("arc_length", 0.0, float(path.length), "path_s", 0.0, "m",
+                    "horizontal arc length of the nearest path point (true position) [m]")]
+    kmax = path.max_curvature
+    if 0.0 < kmax < math.inf:
+        el = path.elements()
+        s0 = np.asarray(el["s0"][1:], np.float64)
+        kappa = np.where(el["turn"] != 0.0, 1.0 / np.maximum(el["radius"], 1e-12), 0.0)
+
+        def curvature(o: Any) -> Any:
+            import jax.numpy as jnp
+
+            dt = o.path_s.dtype
+            e = jnp.searchsorted(jnp.asarray(s0, dt), o.path_s, side="right")
+            return jnp.asarray(kappa, dt)[e]
+
+        out.append(Variable("curvature", 0.0, float(kmax), curvature, 0.0, "1/m",
+                            "path curvature at the nearest path point (0 on legs, 1/r on arcs) [1/m]"))
+    out.append(Variable("speed", 0.0, 1.5, "u", 0.0, "m/s", "surge speed over ground u [m/s] (0 at the launch)"))
+    return tuple(out)
+
+
 def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = None, gains: str | None = None) -> Scenario:
     """The Lv.2 mission (see the module docstring); ``steps`` at T = 0.1 s; ``path`` and
     ``turn_radius_m`` as in :func:`mission_path` (``ValueError`` naming the field on a bad one);
@@ -170,6 +200,7 @@ def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = No
         main_metric="cross_track_rmse_m", study="mission", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
         metrics=METRICS, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
         chunk=4096, options=(("trials", 3), ("seeds", 32), ("controllers", DEMO_CONTROLLERS)),
+        schedule_variables=schedule_variables(wp),
     )
 
 

@@ -70,8 +70,7 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
     recorded: dict[str, Any] = {}
     for name in ctrl:
         t0 = time.perf_counter()
-        loop, params, xs = sc.build(name, steps=K, dtype=dtype)
-        params = overrides.apply(name, params)
+        loop, params, xs = overrides.build(sc, name, steps=K, dtype=dtype)
         recorded[name] = params_record(params)
         tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=make_learner(learning, loop, controller=name), save=_SAVE))
         runs[name] = {

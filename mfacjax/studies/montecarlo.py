@@ -132,8 +132,8 @@ class MonteCarloStudy:
 
     def setup(self, controller: str) -> tuple[Any, Any, Any]:
         """``(loop, params, xs)`` of ``controller`` with the overrides applied (no sweep)."""
-        loop, params, xs = self.sc.build(controller, steps=self.K, dtype=self.dtype)
-        return loop, self.overrides.apply(controller, params), xs
+        loop, params, xs = self.overrides.build(self.sc, controller, steps=self.K, dtype=self.dtype)
+        return loop, params, xs
 
     def prepare(self) -> dict[str, tuple[Any, Any, Any, Any]]:
         """Per controller ``(loop, params, params_axis, xs)`` with the overrides and the sweep

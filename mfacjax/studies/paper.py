@@ -152,8 +152,7 @@ def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | N
     for dist in dists:
         results[dist] = {}
         for name in ctrl:
-            loop, params, xs = sc.build(name, steps=K, dtype=dtype, variant=dist)
-            params = overrides.apply(name, params)
+            loop, params, xs = overrides.build(sc, name, steps=K, dtype=dtype, variant=dist)
             recorded[f"{dist}/{name}"] = params_record(params)
             tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=loop.learner(lead=lead, q_window=q_window),
                                            save=SaveAt(fn=_observer_traj)))

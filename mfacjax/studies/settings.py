@@ -42,8 +42,7 @@ def controller_setups(sc: Any, controllers: tuple[str, ...], steps: int, dtype: 
     """``(name, loop, params, xs, record)`` of each controller of a study, the user's overrides
     applied and the params that will run recorded by path."""
     for name in controllers:
-        loop, params, xs = sc.build(name, steps=steps, dtype=dtype)
-        params = overrides.apply(name, params)
+        loop, params, xs = overrides.build(sc, name, steps=steps, dtype=dtype)
         yield name, loop, params, xs, params_record(params)
 
 
@@ -132,12 +131,17 @@ def set_value(params: Any, path: str, value: float, *, what: str = "--set") -> A
 
 @dataclasses.dataclass(frozen=True)
 class GainsFile:
-    """A parsed ``gains.json`` (see the module docstring)."""
+    """A parsed ``gains.json`` (see the module docstring). A file with a ``"schedule"`` record
+    (``mfacjax tune --schedule N``) holds knot lists for its scheduled gains: ``scheduled``
+    (path → nested list of knot values), ``schedule`` (the record: ``variable``, ``knots``,
+    ``paths``, ``variable_spec.range``); its numbers are constant settings as in any file."""
 
     scenario: str
     controller: str | None
     gains: tuple[tuple[str, float], ...]
     source: str = ""
+    scheduled: tuple[tuple[str, Any], ...] = ()
+    schedule: Any = None
 
     @classmethod
     def read(cls, path: str | Path) -> "GainsFile":
@@ -156,20 +160,81 @@ class GainsFile:
         if not isinstance(data, dict) or not isinstance(data.get("gains"), dict) or not isinstance(data.get("scenario"), str):
             raise ValueError("not a gains.json: expected {\"scenario\": name, \"controller\": name or null, "
                              "\"gains\": {\"<dotted path>\": value, …}} (mfacjax tune writes one into its --out)")
-        gains = []
+        sched = _read_schedule(data.get("schedule")) if data.get("schedule") is not None else None
+        gains, knots = [], []
         for k, v in data["gains"].items():
+            if sched is not None and isinstance(v, list):
+                a = _knot_list(k, v)
+                if a.shape[-1] != sched["knots"]:
+                    raise ValueError(f"gain {k!r}: the schedule has {sched['knots']} knots, got {a.shape[-1]} value(s) per leaf")
+                if not any(k == p or k.startswith(p + ".") for p in sched["paths"]):
+                    raise ValueError(f"gain {k!r} holds knots but is not under a scheduled path {sched['paths']}")
+                knots.append((str(k), v))
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
                 raise ValueError(f"gain {k!r} must be a finite number, got {v!r}")
             gains.append((str(k), float(v)))
-        if not gains:
+        if not gains and not knots:
             raise ValueError("no gains in the file")
         ctrl = data.get("controller")
         if ctrl is not None and not isinstance(ctrl, str):
             raise ValueError(f"'controller' must be a name or null, got {ctrl!r}")
-        return cls(data["scenario"], ctrl, tuple(gains), str(path))
+        return cls(data["scenario"], ctrl, tuple(gains), str(path), tuple(knots), sched)
+
+    def setup(self, scenario: Any, loop: Any, params: Any, steps: int) -> tuple[Any, Any]:
+        """``(loop, params)`` with this file's schedules: the loop wrapped in
+        :class:`~mfacjax.loops.schedule.Scheduled` (its variable from ``scenario``, its range the
+        file's) and the knots set; unchanged for a file without schedules. ``ValueError`` naming
+        the file for a variable the scenario does not provide or a knot list that does not fit."""
+        if self.schedule is None:
+            return loop, params
+        from mfacjax.loops import schedule as SC
+        from mfacjax.tuning.train import with_gains
+
+        what = f"--gains {self.source!r}"
+        sch = self.schedule
+        try:
+            var = SC.variable_of(scenario, sch["variable"], steps, what=f"{what}: schedule variable")
+            lo, hi = sch["range"] if sch.get("range") is not None else (var.lo, var.hi)
+            var = dataclasses.replace(var, lo=float(lo), hi=float(hi))
+            loop, params = SC.schedule(loop, params, sch["paths"], var, sch["knots"])
+            params = with_gains(params, dict(self.scheduled))
+        except ValueError as exc:
+            raise ValueError(str(exc) if str(exc).startswith(what) else f"{what}: {exc}") from None
+        return loop, params
 
     def settings(self) -> tuple[Setting, ...]:
         return tuple(Setting(p, v, self.controller, f"--gains {self.source!r}") for p, v in self.gains)
+
+
+def _read_schedule(rec: Any) -> dict:
+    """The ``"schedule"`` record of a gains file, checked (``ValueError`` by name)."""
+    if not isinstance(rec, dict):
+        raise ValueError(f"'schedule' must be an object {{\"variable\", \"knots\", \"paths\"}}, got {rec!r}")
+    var, n, paths = rec.get("variable"), rec.get("knots"), rec.get("paths")
+    if not isinstance(var, str) or not var:
+        raise ValueError(f"schedule.variable must be a name, got {var!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"schedule.knots must be an integer >= 1, got {n!r}")
+    if not isinstance(paths, list) or not paths or not all(isinstance(p, str) and p for p in paths):
+        raise ValueError(f"schedule.paths must be a non-empty list of dotted paths, got {paths!r}")
+    spec = rec.get("variable_spec") or {}
+    rng = spec.get("range") if isinstance(spec, dict) else None
+    if rng is not None:
+        if not (isinstance(rng, list) and len(rng) == 2 and all(_number_like(x) for x in rng) and float(rng[1]) > float(rng[0])):
+            raise ValueError(f"schedule.variable_spec.range must be [lo, hi] with hi > lo, got {rng!r}")
+        rng = (float(rng[0]), float(rng[1]))
+    return {**rec, "variable": var, "knots": n, "paths": list(paths), "range": rng}
+
+
+def _knot_list(name: str, v: Any) -> np.ndarray:
+    try:
+        a = np.asarray(v, float)
+    except (TypeError, ValueError):
+        raise ValueError(f"gain {name!r}: the knots must be a (nested) list of numbers, got {v!r}") from None
+    if a.ndim < 1 or a.size == 0 or not np.all(np.isfinite(a)):
+        raise ValueError(f"gain {name!r}: the knots must be a non-empty list of finite numbers, got {v!r}")
+    return a
 
 
 def has_path(params: Any, path: str) -> bool:
@@ -216,7 +281,10 @@ def write_gains(path: str | Path, scenario: str, controller: str | None, gains: 
     """Write a ``gains.json`` (atomically)."""
     from mfacjax._io import write_json
 
-    return write_json(path, {"scenario": scenario, "controller": controller, "gains": {k: float(v) for k, v in gains.items()}, **extra})
+    def value(v: Any) -> Any:  # a number, or a scheduled gain's knots (nested lists)
+        return float(v) if np.ndim(v) == 0 else np.asarray(v, float).tolist()
+
+    return write_json(path, {"scenario": scenario, "controller": controller, "gains": {k: value(v) for k, v in gains.items()}, **extra})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -237,6 +305,25 @@ class Overrides:
         for s in self._for(controller, params):
             params = set_value(params, s.path, s.value, what=s.origin)
         return params
+
+    def setup(self, scenario: Any, controller: str, loop: Any, params: Any, steps: int) -> tuple[Any, Any]:
+        """``(loop, params)`` of ``controller`` with every setting (:meth:`apply`) and the gains
+        file's schedules (:meth:`GainsFile.setup`: the loop wrapped) when it holds any."""
+        params = self.apply(controller, params)
+        g = self.gains
+        if g is not None and g.schedule is not None and (g.controller is None or g.controller == controller):
+            loop, params = g.setup(scenario, loop, params, steps)
+        return loop, params
+
+    def build(self, scenario: Any, controller: str, *, steps: int | None = None, dtype: Any = "float32",
+              variant: str | None = None) -> Any:
+        """``Setup(loop, params, xs)`` of ``controller`` in ``scenario`` with these overrides
+        (:meth:`setup`): what every command runs."""
+        from mfacjax.scenarios.base import Setup
+
+        loop, params, xs = scenario.build(controller, steps=steps, dtype=dtype, variant=variant)
+        loop, params = self.setup(scenario, controller, loop, params, steps or scenario.steps)
+        return Setup(loop, params, xs)
 
     def _for(self, controller: str, params: Any) -> list[Setting]:
         out = []
@@ -291,6 +378,8 @@ class Overrides:
                     inner.check(params)
                 except ValueError as exc:
                     raise ValueError(f"{' / '.join(sorted({s.origin for s in self.all}))}: {exc}") from None
+            if self.gains is not None and self.gains.schedule is not None and self.gains.controller in (None, c):
+                self.gains.setup(scenario, loop, params, steps or scenario.steps)  # variable, paths, knots (ValueError by name)
         for s, ok in hit.items():
             if not ok:
                 raise ValueError(errors.get(s, f"{s.origin} {s.path}: no controller of this run has that path") +

@@ -58,6 +58,7 @@ class Problem:
     steps: int = 0  # the full horizon K
     dtype: Any = jnp.float32
     variant: str | None = None
+    schedule: dict | None = None  # the gain schedule's record (mfacjax.loops.schedule.Scheduled.record), None: constant gains
 
     @property
     def training(self) -> MonteCarloLoss:
@@ -96,8 +97,7 @@ def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = Non
         raise ValueError(f"robust training: scenario {sc.name!r} declares no robust_perturbation")
     ctrl = controller or d.controller or sc.defaults[0]
     K = (d.horizon or sc.steps) if horizon is None else int(horizon)
-    loop, params, xs = sc.build(ctrl, steps=K, dtype=dtype, variant=d.variant)
-    params = overrides.apply(ctrl, params)
+    loop, params, xs = overrides.build(sc, ctrl, steps=K, dtype=dtype, variant=d.variant)
     dt = jnp.dtype(dtype)
     if sc.harsh is None:
         raise ValueError(f"scenario {sc.name!r} declares no harsher environment (Scenario.harsh)")
@@ -119,8 +119,34 @@ def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = Non
                                          "held_out": "the nominal distribution above (not the training one)"}
     record = SaveAt(fn=_path_record if sc.waypoints is not None else _siso_record)
     own = tuple(getattr(sc.controller(ctrl), "tune_gains", ()) or ())
+    from mfacjax.loops.schedule import Scheduled
+
+    sched = loop.record() if isinstance(loop, Scheduled) else None  # scheduled by a --gains file
+    if sched is not None:
+        desc["schedule"] = sched
     return Problem(sc.name, loss, params, xs, harsh_loss, harsh, desc, record, train, sc, ctrl, own or d.gains, K, dt,
-                   sc.variant(d.variant))
+                   sc.variant(d.variant), sched)
+
+
+def schedule_problem(prob: Problem, gains, knots: int, variable: str = "time") -> Problem:
+    """``prob`` with every gain at ``gains`` (the tuned paths) made a schedule of ``knots`` knots
+    in ``variable`` (:mod:`mfacjax.loops.schedule`; a name the scenario provides: ``"time"``, and
+    e.g. the AUV's ``"arc_length"``), each knot starting at the constant gain. ``ValueError``
+    naming the argument for ``knots < 1``, an unknown variable or an already scheduled problem."""
+    from mfacjax.loops import schedule as SC
+
+    if isinstance(knots, bool) or not isinstance(knots, int) or knots < 1:
+        raise ValueError(f"--schedule must be an integer >= 1 (knots per gain), got {knots!r}")
+    if prob.schedule is not None:
+        raise ValueError(f"--schedule: the starting gains are already scheduled ({prob.schedule['knots']} knots in "
+                         f"{prob.schedule['variable']!r}, from --gains); leave --schedule out to tune those schedules")
+    var = SC.variable_of(prob.scenario, variable, prob.steps, what="--schedule-var")
+    loop, params = SC.schedule(prob.loss.loop, prob.params, gains, var, knots)
+    harsh = loop.expand(prob.harsh_params)
+    rec = loop.record()
+    relo = lambda loss: None if loss is None else dataclasses.replace(loss, loop=loop)  # noqa: E731
+    return dataclasses.replace(prob, loss=relo(prob.loss), params=params, harsh_loss=relo(prob.harsh_loss), harsh_params=harsh,
+                               train_loss=relo(prob.train_loss), description={**prob.description, "schedule": rec}, schedule=rec)
 
 
 def _ci95(x: np.ndarray) -> list[float]:
@@ -244,9 +270,10 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
     traj = closed_loop_runs(sc, sc.params, results[best].params, config.seed)
     arrays.update({f"closed_loop/{key}/{i}": x for key, xs in traj.items() for i, x in enumerate(xs)})
     save_npz(out / "tune.npz", arrays)
-    summary["gains_file"] = str(write_gains(out / "gains.json", sc.scenario.name, sc.controller,
-                                            scalar_gains(entries[best]["gains"]), method=best,
-                                            heldout_cost=entries[best]["heldout_cost"], command=summary["config"]["command"]))
+    best_gains = entries[best]["gains"] if sc.schedule is not None else scalar_gains(entries[best]["gains"])
+    summary["gains_file"] = str(write_gains(out / "gains.json", sc.scenario.name, sc.controller, best_gains, method=best,
+                                            heldout_cost=entries[best]["heldout_cost"], command=summary["config"]["command"],
+                                            **({"schedule": sc.schedule} if sc.schedule is not None else {})))
     summary["wall_s"] = time.perf_counter() - t_start
     write_json(out / "tune.json", summary)  # before the figures: a figure that fails loses no result
     if plot:
@@ -286,7 +313,7 @@ def replot(out: str | Path) -> list[Path]:
     summary = json.loads((out / "tune.json").read_text())
     cfg = summary["config"]
     cmd = cfg.get("command", "")
-    if cfg["scenario"].get("settings") or re.search(r"--(set|gains|risk|robust|truncate|dtype)\b", cmd):
+    if cfg["scenario"].get("settings") or re.search(r"--(set|gains|risk|robust|truncate|dtype|schedule)\b", cmd):
         raise ValueError(f"replot: {out} was made with options that change the problem ({cmd!r}); rerun mfacjax tune")
     m = re.search(r"--scenario (\S+)", cmd)
     sc = problem(m.group(1) if m else summary["scenario"], controller=summary["controller"], horizon=int(cfg["scenario"]["steps"]))

@@ -114,6 +114,10 @@ def gains_of(params: Any, names: Sequence[str]) -> dict[str, Any]:
         v = jax.tree.leaves(node)
         if _base(p) != p:
             v = v[:1]
+        if any(np.ndim(x) for x in v):  # a scheduled gain (mfacjax.loops.schedule): its knots, one list per leaf
+            knots = [np.asarray(x, float).tolist() for x in v]
+            out[n] = knots[0] if len(knots) == 1 and not (_base(p) == p and isinstance(node, (tuple, list))) else knots
+            continue
         vals = [float(x) for x in v]
         # a window of one element (CFDL's ρ) stays a list: its path names a subtree, and a
         # gains file must address the element (…rho.0) for --gains to set it

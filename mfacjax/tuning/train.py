@@ -292,6 +292,9 @@ def with_gains(params: Any, gains: dict[str, Any]) -> Any:
         c = P.constraint(params, b)
         old = P.get(params, b)
         leaves, treedef = jax.tree.flatten(old)
+        if any(np.ndim(x) for x in leaves):  # a scheduled gain (mfacjax.loops.schedule): knots by leaf shape
+            params = P.set(params, b, jax.tree.unflatten(treedef, _knot_values(name, c, value, leaves, shared=b != p)))
+            continue
         vals = [value] * len(leaves) if b != p or not isinstance(value, (list, tuple)) else list(value)
         if len(vals) != len(leaves):
             raise ValueError(f"gain {name!r} has {len(leaves)} value(s), got {len(vals)}")
@@ -299,3 +302,22 @@ def with_gains(params: Any, gains: dict[str, Any]) -> Any:
             c.check(name, float(v))
         params = P.set(params, b, jax.tree.unflatten(treedef, [jnp.asarray(v, x.dtype) for v, x in zip(vals, leaves)]))
     return params
+
+
+def _knot_values(name: str, c: Any, value: Any, leaves: list, shared: bool) -> list:
+    """The leaves of a scheduled gain from ``value``: every leaf's knots in order (nested or
+    flat), or one leaf's knots for all (``shared``, or a list the size of one leaf); checked
+    against the declared range (``ValueError`` naming the path)."""
+    a = np.asarray(value, float)
+    size = sum(int(np.size(x)) for x in leaves)
+    if a.size == size:
+        parts = np.split(a.reshape(-1), np.cumsum([np.size(x) for x in leaves])[:-1])
+    elif (shared or len(leaves) > 1) and all(np.shape(x) == np.shape(leaves[0]) for x in leaves) and a.size == np.size(leaves[0]):
+        parts = [a.reshape(-1)] * len(leaves)
+    else:
+        raise ValueError(f"gain {name!r} is scheduled with {[list(np.shape(x)) for x in leaves]} knot value(s) per leaf, "
+                         f"got {a.size} value(s)")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"gain {name!r}: the knot values must be finite, got {value!r}")
+    c.check(name, a)
+    return [jnp.asarray(v.reshape(np.shape(x)), x.dtype) for v, x in zip(parts, leaves)]
