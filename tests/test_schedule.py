@@ -191,3 +191,38 @@ def test_lv2_provides_its_variables_and_knot_counts_are_checked():
         variable_of(sc, "depth", 4200)
     with pytest.raises(ValueError, match="knots must be an integer >= 1"):
         Scheduled(object(), ("a",), time_variable(10), 0)
+
+
+# ----------------------------------------------------------------------------- read back by the commands
+def _scheduled_gains_file(tmp_path, scenario: str, horizon: int, knots: int, variable: str, path: str, factors):
+    prob = T.problem(scenario, horizon=horizon, dtype="float32")
+    gains = T.default_paths(prob)
+    sp = T.schedule_problem(prob, gains, knots, variable)
+    p = tuning.set(sp.params, path, tuning.get(sp.params, path) * jnp.asarray(factors, jnp.float32))
+    g = tuning.gains_of(p, gains)
+    return write_gains(tmp_path / "gains.json", scenario, prob.controller, g, schedule=sp.schedule), g[path]
+
+
+def test_reproduce_and_the_python_api_run_a_scheduled_gains_file(tmp_path):
+    """``mfacjax reproduce benchmark --gains`` (the Python API ``studies.run`` with
+    ``Overrides(gains=GainsFile.read(...))`` underneath) runs the tuned controller's schedule and
+    records its knots; the other controllers keep their constant gains."""
+    f, lam = _scheduled_gains_file(tmp_path, "benchmark", 80, 3, "time", "controller.lam", [0.5, 0.9, 1.7])
+    assert main(["reproduce", "benchmark", "--gains", str(f), "--steps", "80", "--seeds", "2", "--no-plot", "--no-npz",
+                 "--out", str(tmp_path / "rep")]) == 0
+    d = json.loads((tmp_path / "rep" / "benchmark.json").read_text())
+    ffdl = d["schemes"]["ffdl"]["controller"]
+    assert ffdl["name"].startswith("FFDL") and ffdl["lambda"] == pytest.approx(lam) and len(ffdl["rho"][0]) == 3
+    assert np.ndim(d["schemes"]["cfdl"]["controller"]["lambda"]) == 0  # not the file's controller: constant
+
+
+@pytest.mark.slow
+def test_demo_runs_a_scheduled_gains_file(tmp_path):
+    """``mfacjax demo --gains`` with an arc-length schedule of the Lv.2 autopilot (~60 s on the
+    loaded 2-core machine: the autopilot's compilation): slow."""
+    f, lam = _scheduled_gains_file(tmp_path, "lv2", 150, 3, "arc_length", "heading.controller.lam", [1.0, 1.5, 2.0])
+    assert main(["demo", "--gains", str(f), "--steps", "150", "--seeds", "2", "--trials", "1", "--controllers", "ieso_ffdl",
+                 "--no-plot", "--out", str(tmp_path / "demo")]) == 0
+    d = json.loads((tmp_path / "demo" / "lv2.json").read_text())
+    s = json.dumps(d)
+    assert json.dumps(lam)[1:-1] in s  # the knots of the file are the params that ran

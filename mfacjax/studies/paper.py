@@ -47,14 +47,22 @@ def _observer_traj(o):
 
 def controller_record(loop: Any, params: Any) -> dict[str, Any]:
     """The controller's windows and gains as the paper states them (from the params that ran)."""
+    from mfacjax.loops.schedule import Scheduled
+
+    if isinstance(loop, Scheduled):  # a gain schedule (--gains with knots): the wrapped loop's controller
+        loop = loop.loop
     c = loop.loop.loop.controller if hasattr(loop, "loop") else None
     p = params.controller
     out: dict[str, Any] = {}
     if c is not None and hasattr(c, "Ly"):
         out.update(name=c.name, Ly=c.Ly, Lu=c.Lu)
+
+    def num(x: Any) -> Any:  # a number, or a scheduled gain's knots (a list)
+        return float(x) if np.ndim(x) == 0 else np.asarray(x, float).tolist()
+
     out.update(
-        **{"lambda": float(p.lam), "rho": [float(r) for r in p.rho], "mu": float(p.pg.mu), "eta": float(p.pg.eta),
-           "epsilon": float(p.pg.eps), "phi1": [float(x) for x in p.pg.phi1]})
+        **{"lambda": num(p.lam), "rho": [num(r) for r in p.rho], "mu": num(p.pg.mu), "eta": num(p.pg.eta),
+           "epsilon": num(p.pg.eps), "phi1": [num(x) for x in p.pg.phi1]})
     return out
 
 
