@@ -70,7 +70,82 @@ def _git() -> str | None:
         return None
 
 
+def table(path: str | Path) -> str:
+    """The markdown tables of a result JSON (docs/tuning.md, "Gain schedules")."""
+    import json
+
+    d = json.loads(Path(path).read_text())
+    f = lambda x: f"{x:.4g}"  # noqa: E731
+    c = lambda e: f"{f(e['mean'])} [{f(e['ci95'][0])}, {f(e['ci95'][1])}]"  # noqa: E731
+    ms = d["methods"]
+    rows = ["| N | gains | " + " | ".join(f"{m} held-out (mean over replicates, 95 % CI)" for m in ms)
+            + " | gradient − CMA-ES (over replicates) | per replicate: CI < 0 / CI > 0 | floor: chosen N − chosen N=1 | "
+            "per replicate: CI < 0 / CI > 0 | iterations per method (mean) |",
+            "|---" * (7 + len(ms)) + "|"]
+    def count(e):
+        return "—" if not e else f"{e['replicates_ci_below_0']}/{e['replicates_ci_above_0']} of {e['n']}"
+
+    for N, run in d["runs"].items():
+        p = d["pairs"].get(N, {})
+        reps = run["replicates"]
+        it = ", ".join(f"{m} {np.mean([e['methods'][m]['iterations'] for e in reps]):.0f}" for m in ms)
+        g = p.get("gradient_minus_cmaes")
+        fl = p.get("floor_vs_constant") if N != "1" else None
+        rows.append(f"| {N} | {run['unconstrained_gains']} ({run['grad_mode']}) | "
+                    + " | ".join(c(p["heldout_cost_mean_over_replicates"][m]) for m in ms)
+                    + f" | {c(g) if g else '—'} | {count(g)} | {c(fl) if fl else '—'} | {count(fl)} | {it} |")
+    per = ["| N | replicate | " + " | ".join(ms) + " | chosen | gradient − CMA-ES (paired over held-out seeds) | load (start) |",
+           "|---" * (5 + len(ms)) + "|"]
+    for N, run in d["runs"].items():
+        for e in run["replicates"]:
+            g = e.get("gradient_minus_cmaes")
+            per.append(f"| {N} | {e['replicate']} | " + " | ".join(f(e["methods"][m]["heldout_cost"]) for m in ms)
+                       + f" | {e['best']} | {c(g) if g else '—'} | {e['load_average']['start'][0]:.1f} |")
+    return "\n".join(rows) + "\n\n" + "\n".join(per) + "\n"
+
+
+def figure(path: str | Path, png: str | Path) -> Path:
+    """Held-out cost against N per method (every replicate a dot, the replicate mean a line),
+    the constant gains' level (N = 1, chosen method) dashed."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = json.loads(Path(path).read_text())
+    Ns = [int(n) for n in d["runs"]]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for j, (m, col) in enumerate(zip(d["methods"], ["C0", "C2", "C3", "C4"])):
+        ys = [[e["methods"][m]["heldout_cost"] for e in d["runs"][str(n)]["replicates"]] for n in Ns]
+        x = np.arange(len(Ns)) + (j - 1) * 0.08
+        for xi, y in zip(x, ys):
+            ax.plot([xi] * len(y), y, "o", color=col, alpha=0.5, ms=4)
+        ax.plot(x, [np.mean(y) for y in ys], "-", color=col, label=m)
+    floor = np.mean([e["methods"][e["best"]]["heldout_cost"] for e in d["runs"]["1"]["replicates"]]) if "1" in d["runs"] else None
+    if floor is not None:
+        ax.axhline(floor, color="k", ls="--", lw=0.8, label="constant gains (N = 1), chosen method")
+    ax.set_xticks(np.arange(len(Ns)), [f"{n}\n({d['runs'][str(n)]['unconstrained_gains']} gains)" for n in Ns])
+    ax.set_yscale("log")
+    ax.set_xlabel("knots per gain N")
+    ax.set_ylabel(f"held-out cost ({d['test_seeds']} seeds)")
+    ax.set_title(f"{d['scenario']}: schedule in {d['variable']}, {d['budget_s_per_method']:g} s per method, "
+                 f"{d['replicates']} replicates", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return Path(png)
+
+
 def main(argv=None) -> int:
+    if argv is None and len(sys.argv) == 3 and sys.argv[1] == "--table":
+        print(table(sys.argv[2]))
+        return 0
+    if argv is None and len(sys.argv) == 4 and sys.argv[1] == "--figure":
+        print(figure(sys.argv[2], sys.argv[3]))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenario", default="benchmark")
     ap.add_argument("--controller", default=None)
