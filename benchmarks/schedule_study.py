@@ -25,10 +25,13 @@ Pairs (per-seed differences on the same held-out seeds, Student t 95 % CI of the
 The gradient runs forward mode up to ``--forward-max`` unconstrained gains, reverse mode above
 (forward-mode cost grows with the number of gains); recorded per N.
 
-    python benchmarks/schedule_study.py --knots 1,4,16,64 --replicates 3 --budget 15 \\
+    python benchmarks/schedule_study.py --knots 1,4,16,64 --replicates 3 --budget 20 \\
         --out benchmarks/results/schedule_study.json
-    python benchmarks/schedule_study.py --scenario lv2 --var arc_length --knots 1,16 --replicates 3 \\
-        --horizon 600 --curriculum none --budget 40 --test-seeds 64 --out benchmarks/results/schedule_study_lv2.json
+    python benchmarks/schedule_study.py --scenario lv2 --var arc_length --knots 1,16 --replicates 3 --budget 40 \\
+        --seeds 16 --validation-seeds 16 --test-seeds 64 --horizon 600 --restarts 2 --curriculum none \\
+        --out benchmarks/results/schedule_study_lv2.json          # (and --knots 64: ..._lv2_n64.json)
+    python benchmarks/schedule_study.py --table RESULT.json       # the markdown tables of docs/tuning.md
+    python benchmarks/schedule_study.py --figure RESULT.json OUT.png
 """
 
 from __future__ import annotations
