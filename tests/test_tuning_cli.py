@@ -197,3 +197,10 @@ def test_the_wallclock_figure_draws_the_best_so_far_beside_the_current_point():
     assert lines["gradient: best so far (validation cost of the sampled points)"].get_alpha() in (None, 1.0)
     assert "6 iterations" in fig.axes[0].get_title()
     assert list(F.best_so_far([np.nan, 4.0, np.nan, 3.0])[1:]) == [4.0, 4.0, 3.0]
+
+
+def test_the_cli_offers_every_gradient_mode():
+    from mfacjax.cli import tune as cli_tune
+    from mfacjax.tuning import gradients
+
+    assert cli_tune.GRAD_MODES == gradients.GRAD_MODES

@@ -9,6 +9,10 @@ import argparse
 
 from mfacjax.cli import _args as A
 
+#: = mfacjax.tuning.gradients.GRAD_MODES, written out so that building the parser imports no JAX
+#: (tests/test_tuning_cli.py checks that the two agree)
+GRAD_MODES = ("forward", "reverse", "remat", "auto")
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=None, help="controller to tune (default: the scenario's tuning default)")
@@ -41,8 +45,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "80 %% of its budget (mfacjax.tuning.surrogate; 0: the exact loop throughout, the default)")
     p.add_argument("--risk", default="mean", help="mean or cvar:ALPHA, ALPHA in (0, 1)")
     p.add_argument("--lr", type=A.finite_float("--lr", 0.0, lo_open=True), default=None, help="Adam learning rate > 0 (default 0.3)")
-    p.add_argument("--grad-mode", choices=("forward", "reverse"), default=None,
-                   help="gradient mode (default forward: measured faster for these gains, docs/tuning.md)")
+    p.add_argument("--grad-mode", choices=GRAD_MODES, default=None,
+                   help="gradient mode: forward, reverse (checkpointed steps), remat (checkpointed blocks of steps as well) or "
+                        "auto (by the number of tuned gains); default forward, docs/tuning.md")
     p.add_argument("--truncate", type=A.int_at_least(1, "--truncate"), default=None, metavar="N",
                    help="truncated-horizon gradients, the state's derivatives cut every N steps (default: full horizon)")
     p.add_argument("--robust", action="store_true",
