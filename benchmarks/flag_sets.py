@@ -3,8 +3,8 @@
 One worker process per flag set (XLA reads its flags once per process; the worker is started
 with ``MFACJAX_XLA_FLAGS=<set>``). Each worker computes, in float32:
 
-* the **calm** Lv.2 mission (IESO-FFDL, whole mission, no current, waves or sensor noise: a
-  deterministic run) — every streaming metric;
+* the **calm** Lv.2 mission (IESO-FFDL, whole mission, current, waves and sensor noise at zero
+  amplitude: a deterministic run, the same compiled program as the ocean run) — every metric;
 * the Lv.2 mission in its **ocean** (``--lv2-seeds`` seeds) — every metric per seed, status;
 * the paper's **benchmark** loop (FFDL(3,3), default gains, ``--bench-steps``) — ``y(k)``;
 
@@ -45,20 +45,29 @@ OCEAN_RTOL = 1e-4
 
 
 # ----------------------------------------------------------------------------- worker side
+def calm_ocean(dtype):
+    """Ocean params with no current (speed 0), no waves (H_s = 0) and no sensor noise (every σ 0):
+    the mission is deterministic, while the loop — and so the compiled program — is the one of
+    the ocean run (the random draws still happen; every one of them is multiplied by zero)."""
+    from mfacjax.ocean import Ocean
+
+    zero = dict(sigma_position=0.0, sigma_depth=0.0, sigma_attitude=0.0, sigma_rate=0.0, sigma_velocity=0.0)
+    return Ocean().params(current_speed=0.0, hs=0.0, sensors=zero, dtype=dtype)
+
+
 def lv2(seeds: int, steps: int, dtype, calm: bool = False):
-    """``(metrics {name: (seeds,)}, status (seeds,))`` of the Lv.2 mission (keys ``seed_keys(0, seeds)``).
-    ``calm``: no current, waves or sensor noise — a deterministic mission, comparable step for step
-    between float32 and float64 (with the ocean on, the two dtypes draw different random samples
-    from the same key, so only the float32 results of the flag sets compare seed by seed)."""
+    """``(metrics {name: [seeds]}, status [seeds])`` of the Lv.2 mission (keys ``seed_keys(0, seeds)``).
+    ``calm``: :func:`calm_ocean` — comparable step for step between float32 and float64 (in the
+    ocean the two dtypes draw different random samples from the same key, so only the float32
+    results of the flag sets compare seed by seed)."""
     import numpy as np
 
     from mfacjax.guidance import LV2_WAYPOINTS, waypoints
-    from mfacjax.ocean import Ocean
     from mfacjax.scenarios.lv2_controllers import build_autopilot
     from mfacjax.sim import SaveAt, seed_keys, simulate
 
-    loop = build_autopilot("ieso_ffdl", **({"ocean": Ocean(current=False, waves=False, noise=False)} if calm else {}))
-    params = loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dtype)
+    loop = build_autopilot("ieso_ffdl")
+    params = loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dtype, **({"ocean": calm_ocean(dtype)} if calm else {}))
     r = simulate(loop, params, seed_keys(0, seeds), loop.inputs(steps, dtype=dtype), save=SaveAt(steps=False))
     return {k: np.asarray(v, np.float64).tolist() for k, v in r.metrics.items()}, np.asarray(r.status).tolist()
 
@@ -93,11 +102,11 @@ def worker(a) -> int:
     t0 = time.perf_counter()
     m, st = lv2(a.lv2_seeds, a.lv2_steps, jnp.float32)
     out["ocean_f32"] = {"metrics": m, "status": st}
-    m, st = lv2(1, a.lv2_steps, jnp.float32, calm=True)
+    m, st = lv2(a.lv2_seeds, a.lv2_steps, jnp.float32, calm=True)  # same shapes: the ocean run's program
     out["calm_f32"] = {"metrics": m, "status": st}
     out["bench_f32"] = bench(a.bench_steps, jnp.float32).tolist()
     if a.f64:
-        m, st = lv2(1, a.lv2_steps, jnp.float64, calm=True)
+        m, st = lv2(a.lv2_seeds, a.lv2_steps, jnp.float64, calm=True)
         out["calm_f64"] = {"metrics": m, "status": st}
         out["bench_f64"] = bench(a.bench_steps, jnp.float64).tolist()
     out["results_s"] = time.perf_counter() - t0
@@ -147,7 +156,7 @@ def verdict(res: dict, ref: dict) -> dict:
     ocean = {k: rel(v, ref["ocean_f32"]["metrics"][k]) for k, v in res["ocean_f32"]["metrics"].items()}
     dy = float(np.max(np.abs(np.asarray(res["bench_f32"]) - np.asarray(ref["bench_f64"]))))
     checks = {
-        "calm_status": res["calm_f32"]["status"] == ref["calm_f64"]["status"] == [0],
+        "calm_status": res["calm_f32"]["status"] == ref["calm_f64"]["status"] == [0] * len(ref["calm_f64"]["status"]),
         "calm_key_metrics": max(calm[k] for k in KEY_METRICS) < CALM_KEY_RTOL,
         "calm_all_metrics": max(calm.values()) < CALM_ALL_RTOL,
         "bench_trajectory": dy < BENCH_ATOL,

@@ -319,3 +319,19 @@ def test_residual_heading_is_the_data_model_residual_on_the_true_heading(pg_runs
         res = np.asarray(tr.residual_heading[b], float)
         np.testing.assert_allclose(res, dpsi_next - pred, atol=2e-6)
         assert np.std(res) > 1e-5  # not trivially zero
+
+
+def test_a_given_part_with_the_same_period_is_accepted_in_float32_and_another_period_refused():
+    """``params(ocean=…)``: a float32 part holds 0.1 s as 0.100000001 and is the same period; a
+    part made for 0.2 s is refused by name (the autopilot has one sample period)."""
+    import jax.numpy as jnp
+
+    from mfacjax.guidance import LV2_WAYPOINTS, waypoints
+    from mfacjax.ocean import Ocean
+    from mfacjax.scenarios.lv2_controllers import build_autopilot
+
+    loop = build_autopilot("ieso_ffdl")
+    for dt in (jnp.float32, jnp.float64):
+        loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dt, ocean=Ocean().params(sample_time=0.1, dtype=dt))
+        with pytest.raises(ValueError, match=r"ocean\.current\.sample_time = 0\.2 differs from sample_time = 0\.1"):
+            loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dt, ocean=Ocean().params(sample_time=0.2, dtype=dt))

@@ -183,7 +183,9 @@ def _strip(part: Any, name: str, T: float, given: bool) -> Any:
     def drop(path: str, v: Any) -> None:
         if given and v is not None:
             x = C.concrete_float(v)
-            if x is not None and abs(x - T) > 1e-9 * T:
+            # compared at the part's precision: a float32 part holds 0.1 as 0.100000001
+            tol = 4 * float(jnp.finfo(jnp.asarray(v).dtype).eps) if jnp.issubdtype(jnp.asarray(v).dtype, jnp.floating) else 1e-9
+            if x is not None and abs(x - T) > tol * T:
                 raise ValueError(f"{name}.{path} = {x:g} differs from sample_time = {T:g}: the autopilot has one sample period")
         return None
 
