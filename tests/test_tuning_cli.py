@@ -27,6 +27,7 @@ def test_tune_writes_results_that_load_back(tmp_path, capsys):
     for m, e in data["methods"].items():
         assert abs(e["wall_s"] - 2.0) <= 0.2 and e["budget_s"] == 2.0, m
         assert len(e["paired_vs_initial_ci95"]) == 2 and len(e["paired_vs_best_ci95"]) == 2
+        assert e["chosen_by"] and (m != "gradient" or e["chosen_by"].startswith("line search")), (m, e["chosen_by"])
     assert data["methods"][data["best"]]["paired_vs_best_ci95"] == [0.0, 0.0]
     # the validation seeds choose the winner, never the held-out ones
     assert data["best"] == min(data["methods"], key=lambda m: data["methods"][m]["validation_cost"])

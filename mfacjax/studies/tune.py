@@ -354,7 +354,7 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
         e, J = _entry(sc, r.params, names, test, hard)
         e.update(validation_cost=r.validation_cost, wall_s=r.wall_s, budget_s=config.budget_s, max_iters=config.max_iters,
                  compile_s=r.compile_s, iterations=r.iterations, rollouts=r.rollouts, stopped=r.stopped, planned=r.planned,
-                 trace=_trace_costs(eng, r), history=r.history)
+                 chosen_by=r.chosen_by, trace=_trace_costs(eng, r), history=r.history)
         entries[m], per_seed[m] = e, J
     stats, ttt = _replicate_entries(sc, runs, methods, test, target, entries)
     for m, e in entries.items():

@@ -228,6 +228,7 @@ class MethodResult(NamedTuple):
     history: dict         # per iteration: training loss (best of the batch), horizon, segment
     stopped: str          # "max_iters" (the whole iteration cap spent) or "budget" (the wall-clock ended it)
     planned: dict         # the budget it was given (see above)
+    chosen_by: str = ""   # which part of the method produced the chosen candidate (e.g. "line search, restart 0, K=700")
 
 
 def progress(elapsed_s: float, budget_s: float | None, done: int, max_iters: int | None) -> float:
