@@ -205,3 +205,13 @@ def test_the_cli_offers_every_gradient_mode():
     from mfacjax.tuning import gradients
 
     assert cli_tune.GRAD_MODES == gradients.GRAD_MODES
+
+
+def test_method_help_names_every_method_of_the_table():
+    """The --method help is written out (no JAX at parse time); it must name the table's methods."""
+    from mfacjax.cli import build_parser
+    from mfacjax.tuning import search as S
+
+    p = build_parser(["tune"])
+    sub = next(a for a in p._subparsers._group_actions[0].choices["tune"]._actions if a.dest == "method")
+    assert sub.default is None and ", ".join(S.METHODS) in sub.help

@@ -210,3 +210,25 @@ def test_a_seconds_budget_plans_and_schedules_the_gradient_as_before(monkeypatch
     lr = g.history["lr"]
     assert lr[:3] == pytest.approx([0.3, 0.2938873, 0.2761028], abs=1e-6) and lr[-1] == pytest.approx(0.0153463, abs=1e-6)
     assert g.wall_s == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("entry", S.TABLE, ids=lambda m: m.name)
+def test_every_method_of_the_table_runs_and_returns_its_typed_result(entry):
+    """Conformance over the method table: each entry runs on a tiny problem (a few iterations of
+    the bowl) and returns a MethodResult named after it, within the iteration cap, no worse than the start."""
+    if entry.requires is not None:
+        entry.requires()  # an optional dependency missing fails here, naming its install hint
+    eng, _ = _engine(max_iters=4, learning_rate=0.05, popsize=4)
+    r = entry.run(eng)
+    assert isinstance(r, S.MethodResult) and r.name == entry.name
+    assert r.iterations <= 4 and r.stopped == "max_iters"
+    assert np.isfinite(r.validation_cost) and r.validation_cost <= float(np.sum(OFFSET ** 2)) + 1e-6
+    assert set(r.gains) == set(eng.names) and entry.color
+
+
+def test_table_derives_names_defaults_and_colors():
+    assert S.METHODS == tuple(m.name for m in S.TABLE) and len(set(S.METHODS)) == len(S.METHODS)
+    assert S.parse_methods(None) == S.DEFAULT_METHODS == tuple(m.name for m in S.TABLE if m.default)
+    assert S.COLORS == {m.name: m.color for m in S.TABLE}
+    with pytest.raises(ValueError, match="method must be one of"):
+        S.method("adam")

@@ -18,8 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=None, help="controller to tune (default: the scenario's tuning default)")
     p.add_argument("--paths", default=None, metavar="PATHS",
                    help="comma-separated gain paths to tune (default: the controller's, e.g. controller.lam,controller.rho.*)")
-    p.add_argument("--method", default="gradient,random,cmaes", metavar="METHODS",
-                   help="comma-separated methods, each with the same budget: gradient, random, cmaes (default: all three)")
+    p.add_argument("--method", default=None, metavar="METHODS",
+                   help="comma-separated methods, each with the same budget: the names of mfacjax.tuning.search.TABLE "
+                        "(gradient, random, cmaes; default: every entry marked default, all three)")
     p.add_argument("--budget", type=A.finite_float("--budget", 0.0, lo_open=True), default=None, metavar="SECONDS",
                    help="wall-clock seconds per method after its compilation (default: the scenario's, benchmark 30, lv2 150; "
                         "with --iterations and no --budget: no wall-clock limit)")
@@ -115,11 +116,10 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         methods = S.parse_methods(args.method)
     except ValueError as exc:
         parser.error(f"--{exc}")
-    if "cmaes" in methods:
-        try:
-            S.require_cma()
-        except ImportError as exc:
-            parser.error(str(exc))
+    try:
+        S.check_available(methods)
+    except ImportError as exc:
+        parser.error(str(exc))
     if args.resume:
         parser.error("--resume: the equal-budget methods keep no checkpoint (and under a wall-clock --budget their "
                      "iterations depend on the machine's speed); rerun it, or resume a step-counted run with mfacjax.tuning.train")

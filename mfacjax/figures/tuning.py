@@ -30,8 +30,15 @@ __all__ = ["FILES", "WALLCLOCK_FILE", "best_so_far", "closed_loop", "gains", "lo
 FILES = {"loss": "tune_loss.png", "gains": "tune_gains.png", "closed_loop": "tune_closed_loop.png"}
 #: the equal-budget comparison of the methods (:func:`wallclock`)
 WALLCLOCK_FILE = "tune_wallclock.png"
-_METHOD_COLORS = {"gradient": "C3", "random": "C2", "cmaes": "C1"}
 _RUNS = (("initial", "C0"), ("tuned", "C3"))
+
+
+def _method_color(name: str) -> str | None:
+    """The colour of method ``name`` from the method table (:data:`mfacjax.tuning.search.TABLE`;
+    ``None``: matplotlib's cycle, for a name the table does not hold)."""
+    from mfacjax.tuning.search import COLORS
+
+    return COLORS.get(name)
 
 
 def _log_panel(ax: Axes, xlabel: str, ylabel: str, title: str) -> None:
@@ -101,7 +108,7 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -
                    "start" + ("s" if ttt["starts"] > 1 else "") + ")" + (f", {budget} each" if budget else ""))
         return fig
     for m, e in summary["methods"].items():
-        c = _METHOD_COLORS.get(m, None)
+        c = _method_color(m)
         tr = e["trace"]
         ax.plot(tr["wall_s"], tr["validation_cost"], color=c, lw=0.8, alpha=0.35, marker="o", ms=2.5,
                 label=f"{m}: validation cost of its current point")
@@ -130,7 +137,7 @@ def _replicated(ax: Axes, summary: Mapping[str, Any]) -> None:
     ax.axhline(ttt["threshold"], color="0.4", ls="--", lw=1,
                label=f"target: within {100 * ttt['target']:g} % of the lowest final validation cost")
     for m, e in summary["methods"].items():
-        c = _METHOD_COLORS.get(m, None)
+        c = _method_color(m)
         runs = e["replicates"]
         vals = RP.on_grid([tuple(zip(*q["trace"])) if q["trace"] else ((), ()) for q in runs], grid)
         med, q25, q75 = RP.band(vals)

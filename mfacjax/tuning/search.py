@@ -69,7 +69,6 @@ from mfacjax.tuning.gradients import (
 from mfacjax.tuning.optimize import constrain, gains_of, gradient_step, project, unconstrain
 from mfacjax.tuning.train import heldout_keys, train_keys
 
-METHODS = ("gradient", "random", "cmaes")
 DESIGNS = ("sobol", "lhs")
 #: the gradient's step rules: ``"line"`` (a batched line search along the gradient, the default)
 #: and ``"adam"`` (Adam with a cosine-decayed learning rate, the rule before it)
@@ -81,9 +80,11 @@ CMA_BOX = 10.0
 CMA_MISSING = "--method cmaes needs the optional dependency pycma: pip install 'mfacjax[tuning]'"
 
 
-def parse_methods(text: str) -> tuple[str, ...]:
-    """``"gradient,random,cmaes"`` → the tuple of method names (order kept, no repeats);
-    ``ValueError`` naming the allowed values otherwise."""
+def parse_methods(text: str | None) -> tuple[str, ...]:
+    """``"gradient,random,cmaes"`` → the tuple of method names (order kept, no repeats; ``None``:
+    :data:`DEFAULT_METHODS`); ``ValueError`` naming the allowed values (:data:`METHODS`) otherwise."""
+    if text is None:
+        return DEFAULT_METHODS
     names = [t.strip() for t in str(text).split(",")]
     bad = [n for n in names if n not in METHODS]
     if bad or not names or len(set(names)) != len(names):
@@ -894,20 +895,61 @@ def cmaes(eng: Engine) -> MethodResult:
     return _black_box(eng, "cmaes", propose, observe)
 
 
-RUNNERS: dict[str, Callable[[Engine], MethodResult]] = {"gradient": gradient, "random": random, "cmaes": cmaes}
+class Method(NamedTuple):
+    """One entry of the tuning-method table :data:`TABLE`: ``name`` (the ``--method`` value and
+    the key of ``tune.json``'s ``methods``), ``run`` (``Engine -> MethodResult``), ``color`` (a
+    matplotlib colour of its curves), ``default`` (run when no ``--method`` is given) and
+    ``requires`` (``() -> None``, raising ``ImportError`` with the install hint when an optional
+    dependency is missing; ``None``: nothing optional)."""
+
+    name: str
+    run: Callable[[Engine], MethodResult]
+    color: str
+    default: bool = True
+    requires: Callable[[], Any] | None = None
+
+
+#: the tuning methods, in the order a study runs them. Adding a method: one function
+#: ``Engine -> MethodResult`` and one entry here (CLI choices, defaults and colours follow).
+TABLE: tuple[Method, ...] = (
+    Method("gradient", gradient, "C3"),
+    Method("random", random, "C2"),
+    Method("cmaes", cmaes, "C1", requires=require_cma),
+)
+#: the method names (``--method`` choices)
+METHODS: tuple[str, ...] = tuple(m.name for m in TABLE)
+#: what ``mfacjax tune`` runs without ``--method``
+DEFAULT_METHODS: tuple[str, ...] = tuple(m.name for m in TABLE if m.default)
+#: name → runner (kept for callers of the former dict)
+RUNNERS: dict[str, Callable[[Engine], MethodResult]] = {m.name: m.run for m in TABLE}
+#: name → colour of its curves (:mod:`mfacjax.figures.tuning`)
+COLORS: dict[str, str] = {m.name: m.color for m in TABLE}
+
+
+def method(name: str) -> Method:
+    """The table entry ``name``; ``ValueError`` naming the allowed values otherwise."""
+    for m in TABLE:
+        if m.name == name:
+            return m
+    raise ValueError(f"method must be one of {METHODS}, got {name!r}")
+
+
+def check_available(methods: Sequence[str]) -> None:
+    """Each method of ``methods`` exists and its optional dependencies are installed
+    (``ValueError`` / ``ImportError`` naming what is missing)."""
+    for name in methods:
+        m = method(name)
+        if m.requires is not None:
+            m.requires()
 
 
 def run_methods(eng: Engine, methods: Sequence[str], report: Callable[[str], None] | None = None) -> dict[str, MethodResult]:
     """Each method of ``methods`` on ``eng``, one after the other, each with the full budget;
     ``report(line)`` after each (e.g. ``print``)."""
-    for m in methods:
-        if m not in RUNNERS:
-            raise ValueError(f"method must be one of {METHODS}, got {m!r}")
-    if "cmaes" in methods:
-        require_cma()
+    check_available(methods)
     out = {}
     for m in methods:
-        r = out[m] = RUNNERS[m](eng)
+        r = out[m] = method(m).run(eng)
         if report is not None:
             budget = budget_text(eng.config.budget_s, eng.config.max_iters)
             report(f"{m}: validation cost {r.validation_cost:.5g} after {r.iterations} iterations, {r.wall_s:.1f} s "
