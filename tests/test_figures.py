@@ -292,23 +292,25 @@ def test_plot_mimo_and_observer_run_with_styles(tmp_path):
 
 # ----------------------------------------------------------------------------- Monte Carlo
 def _mc(points, seeds=200):
+    """``(runs, sweep)`` of a made-up Monte Carlo run (the typed arrays the figures take)."""
+    from mfacjax.studies.montecarlo import Batch, SweepArrays
+
     rng = np.random.default_rng(4)
     P = points.shape[0]
-    a = {"sweep_values": points, "sweep_paths": np.asarray([f"x{i}" for i in range(points.shape[1])]),
-         "sweep_nominal": points.mean(axis=0)}
+    sweep = SweepArrays(points, np.asarray([f"x{i}" for i in range(points.shape[1])]), points.mean(axis=0))
+    runs = {}
     for c in ("a", "b"):
-        a[f"rmse_{c}"] = rng.lognormal(-3, 0.3, (P, seeds))
         st = np.zeros((P, seeds), int)
         st[0, :7] = 2
-        a[f"status_{c}"] = st
-    return a
+        runs[c] = Batch({"rmse": rng.lognormal(-3, 0.3, (P, seeds))}, st, np.full((P, seeds), 10**6))
+    return runs, sweep
 
 
 def test_montecarlo_figures(tmp_path):
     grid = [np.array([0.5, 1.0, 1.5]), np.array([1.0, 2.0])]
     pts = np.array([[x, y] for x in grid[0] for y in grid[1]])
     arrays = _mc(pts)
-    h = montecarlo.histogram(arrays, controllers=("a", "b"), metric="rmse", metric_label="RMSE [m]", styles=STYLES, name="demo")
+    h = montecarlo.histogram(*arrays, controllers=("a", "b"), metric="rmse", metric_label="RMSE [m]", styles=STYLES, name="demo")
     assert h.axes[0].get_title().startswith("Ctrl A: 200 seeds")
     assert h.axes[0].get_xlabel() == "RMSE [m]"
     h.canvas.draw()
@@ -317,11 +319,11 @@ def test_montecarlo_figures(tmp_path):
             assert not _overlaps_data(ax.get_legend().get_window_extent(), ax)
     _png(_save(h, tmp_path / "hist.png"))
     for g, p in ((grid, pts), (None, pts), (None, pts[:, :1])):
-        f = montecarlo.robustness_map(_mc(p), controllers=("a",), metric="rmse", grid=g, axis_labels=["x [m]", "y [s]"][: p.shape[1]])
+        f = montecarlo.robustness_map(*_mc(p), controllers=("a",), metric="rmse", grid=g, axis_labels=["x [m]", "y [s]"][: p.shape[1]])
         _png(_save(f, tmp_path / f"map{p.shape[1]}{g is None}.png"))
-    assert montecarlo.nominal_point(arrays) in (2, 3)
+    assert montecarlo.nominal_point(arrays[1]) in (2, 3)
     with pytest.raises(ValueError, match="stat"):
-        montecarlo.robustness_map(arrays, controllers=("a",), metric="rmse", stat="p50")
+        montecarlo.robustness_map(*arrays, controllers=("a",), metric="rmse", stat="p50")
 
 
 def test_montecarlo_replay_siso_and_path(tmp_path):

@@ -9,7 +9,8 @@ import pytest
 
 from mfacjax import cli
 from mfacjax._io import jsonable
-from mfacjax.studies.montecarlo import summarize
+from mfacjax.studies.montecarlo import MonteCarloArrays, MonteCarloRecord, summarize
+from mfacjax.studies.result import StudyResult
 from mfacjax.studies.sweeps import parse_sweep, sweep_points
 
 SMALL = ["--seeds", "24", "--chunk", "16", "--steps", "80", "--dtype", "float64", "--snr-db", "20"]
@@ -45,23 +46,30 @@ def test_montecarlo_writes_summary_per_point_npz_and_figures(tmp_path, capsys):
     d = json.loads((out / "montecarlo.json").read_text())
     z = _npz(out / "montecarlo.npz")
     assert {p.name for p in out.iterdir()} == {"montecarlo.json", "montecarlo.npz", "montecarlo_hist.png", "montecarlo_map.png"}
+    loaded = StudyResult.load(out)  # the JSON and NPZ read back into the typed record and arrays
+    assert isinstance(loaded.record, MonteCarloRecord) and isinstance(loaded.data, MonteCarloArrays)
+    assert set(z) == {"sweep/values", "sweep/paths", "sweep/nominal"} | {
+        f"{c}/{f}" for c in ("ffdl", "cfdl") for f in ("status", "k_fail", "metrics/rmse", "metrics/iae", "metrics/ise", "metrics/max_abs_e", "metrics/effort")}
+    assert d["definitions"]["peak_rss_mib"] == {"meaning": "peak resident set size of the process (VmHWM)", "units": "MiB"}
     assert d["config"]["seeds"] == 24 and d["config"]["points"] == [[-0.5, 0.5], [-0.5, 1.0], [1.0, 0.5], [1.0, 1.0]]
     assert d["throughput_seed_steps_per_s"] > 0 and d["peak_rss_mib"] > 0 and "versions" in d["config"]
     for c in ("ffdl", "cfdl"):
-        assert z[f"rmse_{c}"].shape == (4, 24) and z[f"status_{c}"].shape == (4, 24)
+        b = loaded.data.runs[c]
+        assert b.metrics["rmse"].shape == (4, 24) and b.status.shape == (4, 24)
+        np.testing.assert_array_equal(b.status, z[f"{c}/status"])
         for p, pt in enumerate(d["controllers"][c]["points"]):
             s = pt["summary"]
             assert set(s["rmse"]) == {"n", "mean", "std", "p05", "p50", "p95", "p99", "cvar95", "max"}
-            want = summarize({k[: -len(c) - 1]: z[k][p] for k in z if k.endswith("_" + c) and not k.startswith(("status", "k_fail"))},
-                             z[f"status_{c}"][p], z[f"k_fail_{c}"][p], "rmse")
+            want = summarize({k: v[p] for k, v in b.metrics.items()}, b.status[p], b.k_fail[p], "rmse")
             assert s == json.loads(json.dumps(jsonable(want)))
-            assert s["failure_probability"]["any"]["k"] == int(np.sum(z[f"status_{c}"][p] != 0))
+            assert s == loaded.record.controllers[c].points[p].summary
+            assert s["failure_probability"]["any"]["k"] == int(np.sum(b.status[p] != 0))
     bad = d["controllers"]["ffdl"]["points"][0]["summary"]  # a_bias = -0.5: a wrong-signed gain, every seed fails
     assert bad["failure_probability"]["any"]["p"] == 1.0 and bad["rmse"]["mean"] is None and bad["worst"]["failed"]
     good = d["controllers"]["ffdl"]["points"][3]["summary"]
     assert good["failed"] == 0 and len(good["worst"]["valid"]) == 10
     w = [e["rmse"] for e in good["worst"]["valid"]]
-    assert w == sorted(w, reverse=True) and w[0] == pytest.approx(z["rmse_ffdl"][3].max())
+    assert w == sorted(w, reverse=True) and w[0] == pytest.approx(z["ffdl/metrics/rmse"][3].max())
     assert not list(out.glob(".montecarlo_*"))  # chunk stores removed once the results are written
     assert "P(fail)" in capsys.readouterr().out
 
@@ -161,8 +169,8 @@ def test_replay_reruns_one_seed_with_trajectories_and_its_stored_metrics(tmp_pat
     for m in ("rmse", "iae", "max_abs_e", "effort"):
         # same key, same parameters; keeping the trajectories changes XLA's fusion of the metric
         # accumulators, measured here at 1 ulp of float64
-        assert float(r[m]) == pytest.approx(z[f"{m}_ffdl"][2, 5], rel=1e-13, abs=0), m
-    assert r["traj/y"].shape == (80,) and int(r["status"]) == z["status_ffdl"][2, 5]
+        assert float(r[m]) == pytest.approx(z[f"ffdl/metrics/{m}"][2, 5], rel=1e-13, abs=0), m
+    assert r["traj/y"].shape == (80,) and int(r["status"]) == z["ffdl/status"][2, 5]
     assert (out / "replay_ffdl_p2_s5.png").exists()
     capsys.readouterr()
     assert cli.main(["replay", str(out / "montecarlo.json"), "--point", "3"]) == 0  # default: the worst valid seed
@@ -183,12 +191,12 @@ def test_lv2_montecarlo_sweeps_vehicle_and_ocean(tmp_path):
                      "--sweep", "vehicle.mass*=0.7,1.3", "--sweep", "ocean.current.speed=0,0.5"]) == 0
     d = json.loads((out / "montecarlo.json").read_text())
     z = _npz(out / "montecarlo.npz")
-    assert z["status_ieso_ffdl"].shape == (4, 3) and z["cross_track_rmse_m_ieso_ffdl"].shape == (4, 3)
+    assert z["ieso_ffdl/status"].shape == (4, 3) and z["ieso_ffdl/metrics/cross_track_rmse_m"].shape == (4, 3)
     pts = d["controllers"]["ieso_ffdl"]["points"]
     assert [p["values"] for p in pts][1] == {"vehicle.mass*": 0.7, "ocean.current.speed": 0.5}
     assert set(pts[0]["summary"]) >= {"cross_track_rmse_m", "failure_probability", "worst"}
     # the swept leaves reach the vehicle and the ocean (points: mass 0.7/1.3 × current 0/0.5 m/s)
-    pitch, xt = z["pitch_rmse_deg_ieso_ffdl"], z["cross_track_rmse_m_ieso_ffdl"]
+    pitch, xt = z["ieso_ffdl/metrics/pitch_rmse_deg"], z["ieso_ffdl/metrics/cross_track_rmse_m"]
     assert np.all(np.isfinite(pitch)) and np.all(np.abs(pitch[0] - pitch[2]) > 0.5)  # mass: measured ~2.4°
     assert np.all(xt[1] > xt[0])  # a 0.5 m/s current pushes the vehicle off the path
 
@@ -198,10 +206,10 @@ def test_a_sweep_point_equals_the_same_configuration_run_alone(tmp_path):
     out = tmp_path / "alone"
     assert cli.main(["montecarlo", *SMALL, "--no-plot", "--out", str(out)]) == 0
     a, b = _npz(swept / "montecarlo.npz"), _npz(out / "montecarlo.npz")
-    assert a["rmse_ffdl"].shape == (4, 24) and b["rmse_ffdl"].shape == (1, 24)
-    for k in ("rmse_ffdl", "iae_ffdl", "max_abs_e_ffdl", "effort_ffdl", "status_ffdl", "k_fail_ffdl"):
-        np.testing.assert_array_equal(a[k][3], b[k][0], err_msg=k)
-    assert not np.array_equal(a["rmse_ffdl"][2], b["rmse_ffdl"][0])  # lam = 0.5 differs
+    assert a["ffdl/metrics/rmse"].shape == (4, 24) and b["ffdl/metrics/rmse"].shape == (1, 24)
+    for k in ("metrics/rmse", "metrics/iae", "metrics/max_abs_e", "metrics/effort", "status", "k_fail"):
+        np.testing.assert_array_equal(a[f"ffdl/{k}"][3], b[f"ffdl/{k}"][0], err_msg=k)
+    assert not np.array_equal(a["ffdl/metrics/rmse"][2], b["ffdl/metrics/rmse"][0])  # lam = 0.5 differs
 
 
 @pytest.mark.slow  # ~10–35 s: the default run stays near 10 min on 2 cores

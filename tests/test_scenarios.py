@@ -109,7 +109,7 @@ def test_own_scenario_runs_through_montecarlo(tmp_path):
     assert (s["config"]["scenario"], s["config"]["steps"], s["config"]["seeds"]) == ("bench_short", SHORT_BENCH_STEPS, 8)
     assert (tmp_path / "montecarlo.npz").is_file()
     with np.load(tmp_path / "montecarlo.npz") as z:
-        rmse = z["rmse_ffdl"]
+        rmse = z["ffdl/metrics/rmse"]
     assert rmse.shape == (1, 8) and np.all(np.isfinite(rmse))
 
 

@@ -80,14 +80,14 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     try:
-        paths, summary = M.run(study, out, resume=args.resume, plot=not args.no_plot)
+        res = M.run(study, out, resume=args.resume, plot=not args.no_plot)
     except ValueError as exc:
         if str(exc).startswith("resume:"):  # chunks of another configuration: refused, kept
             parser.error(f"--resume: {exc}")
         raise
     if args.worst_case:
-        paths.update(M.worst_case(study, summary, out, energy=args.energy, steps=args.worst_case_steps, plot=not args.no_plot,
-                                  bounds=bounds))
+        res = M.worst_case(study, res, energy=args.energy, steps=args.worst_case_steps, plot=not args.no_plot, bounds=bounds)
+    paths = res.save(out)  # the one place the files are written; the resumable chunks go after
     print(f"montecarlo: wrote {', '.join(str(p) for p in paths.values())}")
-    print(M.table(summary))
+    print(res.table())
     return 0

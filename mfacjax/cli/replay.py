@@ -4,7 +4,6 @@ trajectories, checked against the stored metrics."""
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
@@ -28,26 +27,29 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         path = path / "montecarlo.json"
     if not path.is_file():
         parser.error(f"result {args.result!r}: no montecarlo.json there")
+    from mfacjax.studies.result import StudyResult
+
     try:
-        summary = json.loads(path.read_text())
-        rec = summary["replay"]
-    except (OSError, ValueError, KeyError) as exc:
+        saved = StudyResult.load(path)
+        rec = saved.record
+        spec = rec.replay
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         parser.error(f"result {args.result!r} is not a montecarlo.json ({exc})")
-    dtype = rec.get("dtype") or (rec["scenario"].get("dtype") if isinstance(rec["scenario"], dict) else "float32")
+    dtype = spec.get("dtype") or (spec["scenario"].get("dtype") if isinstance(spec["scenario"], dict) else "float32")
     out = A.check_out_dir(parser, args.out or str(path.parent))
     if dtype == "float64":
         import jax
 
         jax.config.update("jax_enable_x64", True)
-    c = args.controller or rec["controllers"][0]
-    res = summary["controllers"].get(c)
+    c = args.controller or spec["controllers"][0]
+    res = rec.controllers.get(c)
     if res is None:
-        parser.error(f"--controller must be one of {list(summary['controllers'])}, got {c!r}")
-    if not 0 <= args.point < len(res["points"]):
-        parser.error(f"--point must be in [0, {len(res['points']) - 1}], got {args.point}")
+        parser.error(f"--controller must be one of {list(rec.controllers)}, got {c!r}")
+    if not 0 <= args.point < len(res.points):
+        parser.error(f"--point must be in [0, {len(res.points) - 1}], got {args.point}")
     i = args.seed_index
     if i is None:
-        worst = res["points"][args.point]["summary"]["worst"]
+        worst = res.points[args.point].summary["worst"]
         pick = worst["valid"] or worst["failed"]
         if not pick:
             parser.error("the run records no worst seed; give --seed-index")
@@ -56,7 +58,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     from mfacjax.studies import montecarlo as M
 
     try:
-        r, study = M.replay(summary, c, i, args.point)
+        r, study = M.replay(rec, c, i, args.point)
     except ValueError as exc:
         parser.error(str(exc))
     metrics = study.sc.report({k: np.asarray(v) for k, v in r.metrics.items()})
@@ -69,11 +71,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         from mfacjax.figures import save
 
         written.append(save(M.replay_figure(study, r, c, i, args.point), out / f"{tag}.png"))
-    stored = None
-    npz = path.parent / "montecarlo.npz"
-    if npz.exists():
-        with np.load(npz) as z:
-            stored = {k: float(z[f"{k}_{c}"][args.point, i]) for k in metrics if f"{k}_{c}" in z.files}
+    batch = None if saved.data is None else saved.data.runs.get(c)  # None: no NPZ (or one of an earlier layout)
+    stored = None if batch is None else {k: float(v[args.point, i]) for k, v in batch.metrics.items() if k in metrics}
     print(f"replay: wrote {', '.join(str(p) for p in written)}; status {int(arrays['status'])}")
     for k, v in metrics.items():
         s = "" if stored is None else f" (stored {stored.get(k, math.nan):.6g})"

@@ -1,9 +1,11 @@
 """Figures of a streamed Monte Carlo run: the per-seed distribution of a metric, robustness
 maps over a sweep, and one replayed seed.
 
-Input ``arrays``: what the run writes to ``montecarlo.npz``: ``<metric>_<controller>`` (P, N)
-per sweep point and seed, ``status_<controller>`` (P, N), ``sweep_values`` (P, D),
-``sweep_paths`` (D,) names of the swept parameters, optional ``sweep_nominal`` (D,).
+Inputs are the run's typed arrays (:class:`mfacjax.studies.montecarlo.MonteCarloArrays`, e.g.
+``StudyResult.load(dir).data``): ``runs`` — per controller a batch with ``metrics`` (metric →
+(P, N) per sweep point and seed), ``status`` (P, N; 0 = valid) and ``k_fail``; ``sweep`` — with
+``values`` (P, D), ``paths`` (D,) the names of the swept parameters and ``nominal`` (D,). A
+renamed field fails where the record is built, not here at draw time.
 """
 
 from __future__ import annotations
@@ -21,20 +23,20 @@ from mfacjax.sim.summary import cvar, wilson_interval
 __all__ = ["histogram", "nominal_point", "replay", "robustness_map"]
 
 
-def nominal_point(arrays: Mapping[str, np.ndarray]) -> int:
-    """The sweep point nearest the nominal parameters (``arrays["sweep_nominal"]``), each axis
-    scaled by its range; 0 without a sweep."""
-    pts, nom = np.asarray(arrays["sweep_values"], float), arrays.get("sweep_nominal")
+def nominal_point(sweep: Any) -> int:
+    """The sweep point nearest the nominal parameters (``sweep.nominal``), each axis scaled by
+    its range; 0 without a sweep."""
+    pts, nom = np.asarray(sweep.values, float), sweep.nominal
     if pts.ndim < 2 or pts.shape[1] == 0 or nom is None:
         return 0
     span = np.ptp(pts, axis=0)
     return int(np.argmin(np.sum(((pts - np.asarray(nom, float)) / np.where(span > 0, span, 1.0)) ** 2, axis=1)))
 
 
-def _sweep_names(arrays: Mapping[str, np.ndarray], names: Sequence[str] | None) -> list[str]:
+def _sweep_names(sweep: Any, names: Sequence[str] | None) -> list[str]:
     if names is not None:
         return list(names)
-    return [str(x) for x in np.asarray(arrays.get("sweep_paths", np.zeros(0, str))).reshape(-1)]
+    return [str(x) for x in np.asarray(sweep.paths).reshape(-1)]
 
 
 def _digits(rel: float) -> int:
@@ -43,7 +45,8 @@ def _digits(rel: float) -> int:
 
 
 def histogram(
-    arrays: Mapping[str, np.ndarray],
+    runs: Mapping[str, Any],
+    sweep: Any,
     point: int | None = None,
     *,
     controllers: Sequence[str],
@@ -59,20 +62,21 @@ def histogram(
     point nearest the nominal parameters (:func:`nominal_point`).
 
     Args:
-        controllers: controller names, one panel each (keys ``<metric>_<c>``, ``status_<c>``).
+        runs: controller → its batch (``metrics``, ``status``: (P, N)); ``sweep``: ``values``, ``paths``, ``nominal``.
+        controllers: controller names, one panel each.
         metric: the metric's key; ``metric_label``: the x-axis label with its unit.
         styles: ``{c: {"label": …}}`` for the panel titles.
-        sweep_names: names of the swept parameters (default ``arrays["sweep_paths"]``).
+        sweep_names: names of the swept parameters (default ``sweep.paths``).
         name: the scenario's name, in the title.
     """
     if point is None:
-        point = nominal_point(arrays)
+        point = nominal_point(sweep)
     n = len(controllers)
     fig = new_figure((max(8.0, 6.8 * n), 4.4))
     axes = fig.subplots(1, n, squeeze=False)[0]
     for i, (ax, c) in enumerate(zip(axes, controllers)):
-        st = np.asarray(arrays[f"status_{c}"])[point]
-        v = np.asarray(arrays[f"{metric}_{c}"][point], float)[st == 0]
+        st = np.asarray(runs[c].status)[point]
+        v = np.asarray(runs[c].metrics[metric][point], float)[st == 0]
         v = v[np.isfinite(v)]
         if v.size:
             lo, hi = float(v.min()), float(v.max())
@@ -102,8 +106,8 @@ def histogram(
         ax.set_xlabel(metric_label or metric)
         ax.set_ylabel("seeds per bin")
         ax.set_title(f"{style(c, styles, i)['label']}: {st.size} seeds, {int(np.sum(st != 0))} failed", fontsize=10)
-    pt = np.asarray(arrays["sweep_values"])[point] if "sweep_values" in arrays else np.zeros(0)
-    where = ", ".join(f"{s} = {x:.3g}" for s, x in zip(_sweep_names(arrays, sweep_names), pt))
+    pt = np.asarray(sweep.values)[point]
+    where = ", ".join(f"{s} = {x:.3g}" for s, x in zip(_sweep_names(sweep, sweep_names), pt))
     head = f"{name}: " if name else ""
     fig.suptitle(f"{head}per-seed {metric} over the valid seeds" + (f"\npoint {point}: {where}" if where else ""), fontsize=10)
     return fig
@@ -139,7 +143,8 @@ def _point_stat(v: np.ndarray, ok: np.ndarray, stat: str) -> np.ndarray:
 
 
 def robustness_map(
-    arrays: Mapping[str, np.ndarray],
+    runs: Mapping[str, Any],
+    sweep: Any,
     *,
     controllers: Sequence[str],
     metric: str,
@@ -157,13 +162,14 @@ def robustness_map(
     its 95 % Wilson band; otherwise a scatter over the first two axes.
 
     Args:
-        axis_labels: per swept axis, its label with unit (default ``arrays["sweep_paths"]``).
+        runs, sweep: as :func:`histogram`.
+        axis_labels: per swept axis, its label with unit (default ``sweep.paths``).
         metric_label: the metric's colour-bar / axis label with its unit.
     """
     if stat not in ("mean", "p95"):
         raise ValueError(f"stat must be 'mean' or 'p95', got {stat!r}")
-    pts = np.asarray(arrays["sweep_values"], float)
-    labels = _sweep_names(arrays, axis_labels)
+    pts = np.asarray(sweep.values, float)
+    labels = _sweep_names(sweep, axis_labels)
     d = pts.shape[1]
     labels += [f"axis {i}" for i in range(len(labels), d)]
     mlabel = metric_label or metric
@@ -172,9 +178,9 @@ def robustness_map(
     axes = fig.subplots(n, 2, squeeze=False)
     seeds = 0
     for i, (row, c) in enumerate(zip(axes, controllers)):
-        st = np.asarray(arrays[f"status_{c}"])
+        st = np.asarray(runs[c].status)
         seeds = st.shape[1]
-        v = np.asarray(arrays[f"{metric}_{c}"], float)
+        v = np.asarray(runs[c].metrics[metric], float)
         vals = _point_stat(v, (st == 0) & np.isfinite(v), stat)
         pf = np.mean(st != 0, axis=1)
         lab = style(c, styles, i)["label"]

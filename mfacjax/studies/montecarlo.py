@@ -20,15 +20,17 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
 
 from mfacjax import scenarios
-from mfacjax._io import command, versions, write_json
+from mfacjax._io import command, versions
 from mfacjax.scenarios import Scenario
 from mfacjax.sim.summary import TAIL_QUANTILES, failure_probability, summarize_metrics
+from mfacjax.studies.result import Definition, StudyResult, register, unflatten
 from mfacjax.studies.settings import Overrides, Setting, params_record
 from mfacjax.studies.sweeps import Sweep, apply_sweep, parse_sweep, sweep_points  # noqa: F401 (parse_sweep: public here too)
 
@@ -191,87 +193,204 @@ class MonteCarloStudy:
         return cls(sc, tuple(d["controllers"]), d["seeds"], d["seed"], d["chunk"], sweeps, d["lhs"], steps, dtype, options,
                    Overrides(settings))
 
-def run(study: MonteCarloStudy, out_dir: str | Path, *, resume: bool = False, progress: Any = True, plot: bool = True) -> tuple[dict[str, Path], dict[str, Any]]:
-    """Stream ``study`` and write ``montecarlo.json``, ``montecarlo.npz`` and the figures into
-    ``out_dir`` (atomically). Finished chunks live in ``out_dir/.montecarlo_<controller>/``
-    until the results are written; ``resume=True`` continues an interrupted run from them."""
-    from mfacjax.sim import save_npz
-    from mfacjax.sim.streaming import clear_store, stream
+# --------------------------------------------------------------------------- records
+class Batch(NamedTuple):
+    """Per-seed results of one controller at every sweep point (P points, N seeds; common
+    random numbers: seed i uses the same key at every point).
 
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"out_dir must be a directory, but {str(out)!r} is a file")
+    ``metrics``: reported metric name → value per point and seed, (P, N) float (units: the
+    scenario's :class:`~mfacjax.scenarios.MetricSpec`); ``status``: (P, N) int, 0 = valid run, else
+    the failure code (:data:`mfacjax.sim.summary.STATUS_NAMES`); ``k_fail``: (P, N) int, the step
+    at which a failed run failed (a large sentinel for a valid one)."""
+
+    metrics: dict[str, np.ndarray]
+    status: np.ndarray
+    k_fail: np.ndarray
+
+
+class SweepArrays(NamedTuple):
+    """The sweep of a run: ``values`` (P, D) the swept parameters at each point (a factor on the
+    nominal for ``PATH*``), ``paths`` (D,) str their names (``PATH*``: relative), ``nominal``
+    (D,) the nominal value of each (1 for a factor). No sweep: P = 1, D = 0."""
+
+    values: np.ndarray
+    paths: np.ndarray
+    nominal: np.ndarray
+
+
+class MonteCarloArrays(NamedTuple):
+    """``montecarlo.npz``: ``sweep/{values,paths,nominal}`` and, per controller ``c``,
+    ``c/metrics/<metric>``, ``c/status``, ``c/k_fail`` (:class:`Batch`)."""
+
+    sweep: SweepArrays
+    runs: dict[str, Batch]
+
+    def tree(self) -> dict[str, Any]:
+        """The NPZ tree: the controllers (arms) at the top level, beside ``sweep``."""
+        return {**self.runs, _SWEEP: self.sweep}
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> "MonteCarloArrays":
+        """The typed arrays of a saved ``montecarlo.npz`` (its tree paths)."""
+        t = unflatten(arrays)
+        sweep = SweepArrays(**t.pop(_SWEEP))
+        return cls(sweep, {c: Batch(**b) for c, b in t.items()})
+
+
+_SWEEP = "sweep"  # the NPZ subtree of the sweep (a controller cannot be named so: checked in run)
+
+
+class PointSummary(NamedTuple):
+    """One sweep point of one controller: ``values`` (swept path → value at the point) and
+    ``summary`` (:func:`summarize`: per metric its statistics over the valid seeds, the failure
+    probability with its Wilson interval, the worst seeds)."""
+
+    values: dict[str, float]
+    summary: dict[str, Any]
+
+
+class ControllerRun(NamedTuple):
+    """One controller's streamed run: ``points`` (:class:`PointSummary` per sweep point);
+    ``throughput_seed_steps_per_s`` [seed-steps/s] over the chunks after the first; ``wall_s``
+    [s] the whole stream; ``first_chunk_s`` [s] (it compiles; ``None``: every chunk resumed);
+    ``chunk`` runs per chunk; ``chunks_run`` / ``chunks_resumed`` counts."""
+
+    points: list[PointSummary]
+    throughput_seed_steps_per_s: float | None
+    wall_s: float
+    first_chunk_s: float | None
+    chunk: int
+    chunks_run: int
+    chunks_resumed: int
+
+
+class MonteCarloRecord(NamedTuple):
+    """``montecarlo.json``: ``study`` (``"montecarlo"``), ``config`` (:meth:`MonteCarloStudy.config`),
+    ``replay`` (:meth:`MonteCarloStudy.to_json`: what rebuilds the study), ``controllers`` (name →
+    :class:`ControllerRun`), ``throughput_seed_steps_per_s`` [seed-steps/s] over every
+    controller, ``wall_s`` [s], ``peak_rss_mib`` [MiB] and, after ``--worst-case``, ``worst_case``
+    (:func:`worst_case`)."""
+
+    study: str
+    config: dict[str, Any]
+    replay: dict[str, Any]
+    controllers: dict[str, ControllerRun]
+    throughput_seed_steps_per_s: float | None
+    wall_s: float
+    peak_rss_mib: float
+    worst_case: dict[str, Any] | None = None
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "MonteCarloRecord":
+        """The typed record of a saved ``montecarlo.json`` (its ``definitions`` are the table's)."""
+        runs = {c: ControllerRun(**{**r, "points": [PointSummary(**p) for p in r["points"]]}) for c, r in d["controllers"].items()}
+        fields = {k: d[k] for k in cls._fields if k in d}
+        return cls(**{**fields, "controllers": runs})
+
+
+#: field → meaning and units of ``montecarlo.json`` (written beside the record)
+DEFINITIONS: dict[str, Definition] = {
+    "study": Definition("the study kind, 'montecarlo'"),
+    "config": Definition("the configuration: scenario record, horizon, seeds, chunk, sweep, settings, params, command, versions"),
+    "replay": Definition("what rebuilds the study (mfacjax replay): scenario and its factory options, sweeps, settings"),
+    "controllers": Definition("per controller: per sweep point the summary over the seeds; throughput and timing"),
+    "throughput_seed_steps_per_s": Definition("seed-steps per second over the chunks after the first (which compiles)", "1/s"),
+    "wall_s": Definition("wall-clock of the whole run", "s"),
+    "peak_rss_mib": Definition("peak resident set size of the process (VmHWM)", "MiB"),
+    "worst_case": Definition("--worst-case: the search space and per controller the worst-case report (null: not searched)"),
+}
+
+
+def run(study: MonteCarloStudy, store: str | Path | None = None, *, resume: bool = False, progress: Any = True,
+        plot: bool = True) -> StudyResult:
+    """Stream ``study``: a :class:`StudyResult` (``montecarlo``: :class:`MonteCarloRecord`,
+    :class:`MonteCarloArrays`, figures ``montecarlo_hist.png`` and, with a sweep,
+    ``montecarlo_map.png``); ``.save(dir)`` writes them. Finished chunks live in
+    ``store/.montecarlo_<controller>/`` (``store``: the output folder; ``None``: no store, nothing
+    written) until the result is saved (its ``scratch``); ``resume=True`` continues an
+    interrupted run from them. ``plot=False``: no figures."""
+    from mfacjax.sim.streaming import stream
+
+    root = None if store is None else Path(store)
+    if root is not None and root.exists() and not root.is_dir():
+        raise ValueError(f"out_dir must be a directory, but {str(root)!r} is a file")
+    if _SWEEP in study.ctrl:
+        raise ValueError(f"controllers: a controller must not be named {_SWEEP!r} (the NPZ subtree of the sweep)")
     prepared = study.prepare()  # every sweep path checked before anything is written
-    out.mkdir(parents=True, exist_ok=True)
     pts = study.points()
     sc = study.sc
     t_all = time.perf_counter()
-    arrays: dict[str, np.ndarray] = {"sweep_values": pts, "sweep_paths": np.asarray([s.name for s in study.sweeps], dtype=str),
-                                     "sweep_nominal": study.nominal()}
-    controllers: dict[str, Any] = {}
+    sweep = SweepArrays(pts, np.asarray([s.name for s in study.sweeps], dtype=str), study.nominal())
+    batches: dict[str, Batch] = {}
+    controllers: dict[str, ControllerRun] = {}
     stores = []
     total_steps, total_wall = 0, 0.0
     for c, (loop, params, axis, xs) in prepared.items():
-        store = out / f".montecarlo_{c}"
-        r = stream(loop, params, xs, study.seeds, seed=study.seed, chunk=study.chunk_size, params_axis=axis, store=store,
+        where = None if root is None else root / f".montecarlo_{c}"
+        r = stream(loop, params, xs, study.seeds, seed=study.seed, chunk=study.chunk_size, params_axis=axis, store=where,
                    resume=resume, config={"study": study.to_json(), "controller": c}, progress=progress,
                    desc=f"montecarlo {sc.name} {c}")
-        stores.append(store)
+        if where is not None:
+            stores.append(where)
         m = {k: np.asarray(v) for k, v in sc.report(r.metrics).items()}
-        for k, v in m.items():
-            arrays[f"{k}_{c}"] = v
-        arrays[f"status_{c}"] = r.status
-        arrays[f"k_fail_{c}"] = r.k_fail
-        points = []
-        for p in range(pts.shape[0]):
-            points.append({
-                "values": {s.name: float(pts[p, d]) for d, s in enumerate(study.sweeps)},
-                "summary": summarize({k: v[p] for k, v in m.items()}, r.status[p], r.k_fail[p], sc.main_metric),
-            })
+        batches[c] = Batch(m, r.status, r.k_fail)
+        points = [PointSummary({s.name: float(pts[p, d]) for d, s in enumerate(study.sweeps)},
+                               summarize({k: v[p] for k, v in m.items()}, r.status[p], r.k_fail[p], sc.main_metric))
+                  for p in range(pts.shape[0])]
         steady = r.chunk_s[1:] or r.chunk_s  # the first chunk compiles
         if steady:
             total_steps += len(steady) * r.chunk * r.steps
             total_wall += sum(steady)
-        controllers[c] = {
-            "points": points,
-            "throughput_seed_steps_per_s": r.seed_steps_per_s,
-            "wall_s": r.wall_s, "first_chunk_s": r.chunk_s[0] if r.chunk_s else None, "chunk": r.chunk,
-            "chunks_run": r.chunks_run, "chunks_resumed": r.chunks_resumed,
-        }
-    summary = {
-        "study": "montecarlo",
-        "config": study.config(),
-        "replay": study.to_json(),
-        "controllers": controllers,
-        "throughput_seed_steps_per_s": total_steps / total_wall if total_wall > 0 else None,
-        "wall_s": time.perf_counter() - t_all,
-        "peak_rss_mib": peak_rss_mib(),
-    }
-    paths = {"npz": save_npz(out / "montecarlo.npz", arrays)}
-    if plot:
-        from mfacjax.figures import save
+        controllers[c] = ControllerRun(points, r.seed_steps_per_s, r.wall_s, r.chunk_s[0] if r.chunk_s else None, r.chunk,
+                                       r.chunks_run, r.chunks_resumed)
+    record = MonteCarloRecord("montecarlo", study.config(), study.to_json(), controllers,
+                              total_steps / total_wall if total_wall > 0 else None, time.perf_counter() - t_all, peak_rss_mib())
+    return _result(study, record, MonteCarloArrays(sweep, batches), plot=plot, scratch=tuple(stores))
 
-        paths["hist"] = out / "montecarlo_hist.png"
-        save(histogram_figure(study, arrays), paths["hist"])
+
+def _result(study: MonteCarloStudy, record: MonteCarloRecord, data: MonteCarloArrays, *, plot: bool = True,
+            scratch: tuple[Path, ...] = (), extra: dict[str, Any] | None = None) -> StudyResult:
+    figs: dict[str, Any] = {}
+    if plot:
+        figs["montecarlo_hist.png"] = lambda: histogram_figure(study, data)
         if study.sweeps:
-            paths["map"] = out / "montecarlo_map.png"
-            save(map_figure(study, arrays), paths["map"])
-    summary["peak_rss_mib"] = peak_rss_mib()
-    paths["json"] = write_json(out / "montecarlo.json", summary, indent=1)
-    for s in stores:  # only now: the assembled results are on disk
-        clear_store(s)
-    return paths, summary
+            figs["montecarlo_map.png"] = lambda: map_figure(study, data)
+        figs.update(extra or {})
+    return StudyResult.of("montecarlo", record, data, definitions=DEFINITIONS, figures=figs, table_fn=table, json_indent=1,
+                          scratch=scratch)
+
+
+@register("montecarlo")
+def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
+    record = MonteCarloRecord.from_json(summary)
+    try:
+        data = MonteCarloArrays.from_arrays(arrays) if arrays else None
+    except (KeyError, TypeError):  # an NPZ of the layout before tree paths (rmse_ffdl, sweep_values): arrays only
+        data = None
+    return StudyResult("montecarlo", summary, arrays, table_fn=table, json_indent=1, record=record, data=data)
 
 
 # --------------------------------------------------------------------------- replay
-def replay(summary: dict[str, Any], controller: str, seed_index: int, point: int = 0):
-    """One seed of a finished run again, with every per-step output (the loop's outputs as a
-    pytree, time axis K): returns ``(Result, stored per-seed metrics or None)``. The run uses
-    key ``seed_keys(seed, N)[seed_index]`` and the parameters of sweep point ``point``."""
+def _replay_spec(run: Any) -> dict[str, Any]:
+    """The study's rebuild record (``replay``) of a :class:`StudyResult`, a :class:`MonteCarloRecord`
+    or the ``montecarlo.json`` mapping."""
+    if isinstance(run, StudyResult):
+        run = run.record if run.record is not None else MonteCarloRecord.from_json(run.summary)
+    if isinstance(run, MonteCarloRecord):
+        return run.replay
+    return MonteCarloRecord.from_json(run).replay
+
+
+def replay(run: Any, controller: str, seed_index: int, point: int = 0):
+    """One seed of a finished run (``run``: its :class:`StudyResult`, e.g.
+    ``StudyResult.load(dir)``, its :class:`MonteCarloRecord` or the ``montecarlo.json`` mapping)
+    again, with every per-step output (the loop's outputs as a pytree, time axis K): returns
+    ``(Result, the rebuilt MonteCarloStudy)``. The run uses key ``seed_keys(seed, N)[seed_index]``
+    and the parameters of sweep point ``point``."""
     from mfacjax.sim import SaveAt, seed_keys, simulate
     from mfacjax.sim.streaming import _leaf_axes
 
-    study = MonteCarloStudy.from_json(summary["replay"])
+    study = MonteCarloStudy.from_json(_replay_spec(run))
     if controller not in study.ctrl:
         raise ValueError(f"--controller must be one of the run's controllers {study.ctrl}, got {controller!r}")
     if not 0 <= seed_index < study.seeds:
@@ -287,14 +406,15 @@ def replay(summary: dict[str, Any], controller: str, seed_index: int, point: int
     return jax.device_get(simulate(loop, params, keys, xs, save=SaveAt())), study
 
 
-def worst_case(study: MonteCarloStudy, summary: dict, out: Path, *, energy: float | None = None, steps: int | None = None,
-               plot: bool = True, bounds: dict[str, tuple[float, float]] | None = None) -> dict[str, Path]:
+def worst_case(study: MonteCarloStudy, result: StudyResult, *, energy: float | None = None, steps: int | None = None,
+               plot: bool = True, bounds: dict[str, tuple[float, float]] | None = None) -> StudyResult:
     """``--worst-case``: per controller, at the nominal configuration (no sweep) and the key of
     seed 0, search the scenario's worst-case space (:class:`mfacjax.scenarios.WorstCaseSpace`):
     ``input`` — :func:`mfacjax.robustness.worst_case.search` (input disturbance of energy
     ``≤ energy``); ``parameters`` — :func:`~mfacjax.robustness.worst_case.search_parameters` over
-    the box ``bounds`` (default the scenario's); the reports go into ``summary["worst_case"]`` and
-    ``montecarlo.json`` is rewritten (atomically); one figure per controller."""
+    the box ``bounds`` (default the scenario's). Returns ``result`` with the reports in its
+    record's ``worst_case`` and one figure per controller (``montecarlo_worst_case_<c>.png``);
+    nothing is written (``.save(dir)`` does)."""
     from mfacjax.robustness import worst_case as W
     from mfacjax.sim import seed_keys
 
@@ -307,7 +427,7 @@ def worst_case(study: MonteCarloStudy, summary: dict, out: Path, *, energy: floa
     box = {p: (lo, hi) for p, lo, hi in space.bounds} if bounds is None else dict(bounds)
     nominal = dataclasses.replace(study, sweeps=(), lhs=None)
     key = seed_keys(study.seed, 1)[0]
-    reports, paths = {}, {}
+    reports, figs = {}, {}
     raw = space.metric
     boxed = space.kind == "parameters"
     for c, (loop, params, _, xs) in nominal.prepare().items():
@@ -321,16 +441,12 @@ def worst_case(study: MonteCarloStudy, summary: dict, out: Path, *, energy: floa
         print(f"  worst case {c:9s}: {raw} {res.cost:.5g}{where} (nominal {res.nominal_cost:.5g}); "
               f"worst of {res.random_costs.size} random draws {res.random_worst:.5g}", file=sys.stderr)
         if plot:
-            paths[f"worst_case_{c}"] = out / f"montecarlo_worst_case_{c}.png"
-            if boxed:
-                W.plot_parameters(res, labels=dict(space.labels), path=paths[f"worst_case_{c}"])
-            else:
-                W.plot(res, path=paths[f"worst_case_{c}"])
+            draw = (lambda r=res: W.plot_parameters(r, labels=dict(space.labels))) if boxed else (lambda r=res: W.plot(r))
+            figs[f"montecarlo_worst_case_{c}.png"] = draw
     what = {"searched": {k: list(v) for k, v in box.items()}, "metric": raw} if boxed else {"energy_bound": energy}
-    summary["worst_case"] = {**what, "steps": steps, "key": "seed_keys(seed, 1)[0]",
-                             "configuration": "nominal (no sweep)", "controllers": reports}
-    paths["json"] = write_json(out / "montecarlo.json", summary, indent=1)
-    return paths
+    record = result.record._replace(worst_case={**what, "steps": steps, "key": "seed_keys(seed, 1)[0]",
+                                                "configuration": "nominal (no sweep)", "controllers": reports})
+    return _result(study, record, result.data, plot=plot, scratch=result.scratch, extra=figs)
 
 
 # --------------------------------------------------------------------------- figures
@@ -349,17 +465,29 @@ def _fig_data(study: MonteCarloStudy, metric: str | None = None) -> dict[str, An
             "metric_label": f"{name.replace('_', ' ')} [{m.unit}]" if m.unit else name, "name": sc.name}
 
 
-def histogram_figure(study: MonteCarloStudy, arrays: dict[str, np.ndarray], point: int | None = None):
+def _data(data: Any) -> MonteCarloArrays:
+    """The typed arrays of ``data``: a :class:`StudyResult`, :class:`MonteCarloArrays` or the NPZ mapping."""
+    if isinstance(data, StudyResult):
+        data = data.data if data.data is not None else data.arrays
+    return data if isinstance(data, MonteCarloArrays) else MonteCarloArrays.from_arrays(data)
+
+
+def histogram_figure(study: MonteCarloStudy, data: Any, point: int | None = None):
+    """The per-seed distribution figure (:func:`mfacjax.figures.montecarlo.histogram`) of ``data``
+    (the run's :class:`StudyResult` or :class:`MonteCarloArrays`) at sweep point ``point``."""
     from mfacjax.figures import montecarlo as F
 
-    return F.histogram(arrays, point, sweep_names=[s.name for s in study.sweeps], **_fig_data(study))
+    d = _data(data)
+    return F.histogram(d.runs, d.sweep, point, sweep_names=[s.name for s in study.sweeps], **_fig_data(study))
 
 
-def map_figure(study: MonteCarloStudy, arrays: dict[str, np.ndarray], metric: str | None = None, stat: str = "mean"):
+def map_figure(study: MonteCarloStudy, data: Any, metric: str | None = None, stat: str = "mean"):
+    """The robustness maps (:func:`mfacjax.figures.montecarlo.robustness_map`) of ``data``."""
     from mfacjax.figures import montecarlo as F
 
+    d = _data(data)
     grid = [s.values for s in study.sweeps] if len(study.sweeps) == 2 and study.lhs is None else None
-    return F.robustness_map(arrays, stat=stat, grid=grid, axis_labels=[_axis_label(s) for s in study.sweeps],
+    return F.robustness_map(d.runs, d.sweep, stat=stat, grid=grid, axis_labels=[_axis_label(s) for s in study.sweeps],
                             **_fig_data(study, metric))
 
 
@@ -372,22 +500,23 @@ def replay_figure(study: MonteCarloStudy, r, controller: str, seed_index: int, p
                     waypoints=sc.waypoints)
 
 
-def table(summary: dict[str, Any], *, max_points: int = 8) -> str:
-    """The printed summary of a Monte Carlo result: per controller and sweep point the main
-    metric (mean, p99, CVaR₉₅), the failure probability with its 95 % Wilson interval; the throughput."""
-    main = summary["config"]["main_metric"]
+def table(run: Any, *, max_points: int = 8) -> str:
+    """The printed summary of a Monte Carlo result (``run``: its :class:`MonteCarloRecord` or the
+    ``montecarlo.json`` mapping): per controller and sweep point the main metric (mean, p99,
+    CVaR₉₅), the failure probability with its 95 % Wilson interval; the throughput."""
+    rec = run if isinstance(run, MonteCarloRecord) else MonteCarloRecord.from_json(run)
+    main = rec.config["main_metric"]
     lines = []
-    for c, res in summary["controllers"].items():
-        for pt in res["points"][:max_points]:
-            s = pt["summary"]
-            m, f = s[main], s["failure_probability"]["any"]
-            where = ", ".join(f"{k}={v:.3g}" for k, v in pt["values"].items())
+    for c, res in rec.controllers.items():
+        for pt in res.points[:max_points]:
+            m, f = pt.summary[main], pt.summary["failure_probability"]["any"]
+            where = ", ".join(f"{k}={v:.3g}" for k, v in pt.values.items())
             stat = "None (every seed failed)" if m["mean"] is None or m["mean"] != m["mean"] else \
                 f"mean {m['mean']:.5g}, p99 {m['p99']:.5g}, CVaR95 {m['cvar95']:.5g}"
             lines.append(f"  {c:9s} {where} {main}: {stat}; P(fail) {f['p']:.3g} [{f['lo']:.3g}, {f['hi']:.3g}]")
-        if len(res["points"]) > max_points:
-            lines.append(f"  … {len(res['points']) - max_points} more points in montecarlo.json")
-    tp = summary["throughput_seed_steps_per_s"]
-    lines.append(f"  throughput {tp:.3g} seed-steps/s (chunks after the first, which compiles), peak RSS {summary['peak_rss_mib']:.0f} MiB"
-                 if tp else f"  every chunk resumed from disk; peak RSS {summary['peak_rss_mib']:.0f} MiB")
+        if len(res.points) > max_points:
+            lines.append(f"  … {len(res.points) - max_points} more points in montecarlo.json")
+    tp = rec.throughput_seed_steps_per_s
+    lines.append(f"  throughput {tp:.3g} seed-steps/s (chunks after the first, which compiles), peak RSS {rec.peak_rss_mib:.0f} MiB"
+                 if tp else f"  every chunk resumed from disk; peak RSS {rec.peak_rss_mib:.0f} MiB")
     return "\n".join(lines)
