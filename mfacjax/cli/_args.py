@@ -119,14 +119,20 @@ def add_common(p: argparse.ArgumentParser, *, scenario: str | None, out: str = "
     p.add_argument("--no-plot", "--no-figure", action="store_true", dest="no_plot", help="write no figure")
 
 
+def factory_options(parser: argparse.ArgumentParser, **options: Any) -> dict[str, Any]:
+    """The scenario factory's options of this command: ``options`` and ``path=FILE`` when
+    ``--path`` was given (what :func:`scenario_of` builds with, and a record rebuilds from)."""
+    given = getattr(parser, "mfacjax_path", None)
+    return dict(options) if given is None else dict(options, path=given[0])
+
+
 def scenario_of(parser: argparse.ArgumentParser, name: str, **options: Any):
     """The scenario ``name`` with factory ``options`` (and ``path=FILE`` when ``--path`` was
     given), or a parser error naming it."""
     from mfacjax import scenarios
 
     given = getattr(parser, "mfacjax_path", None)
-    if given is not None:
-        options = dict(options, path=given[0])
+    options = factory_options(parser, **options)
     try:
         return scenarios.get(name, **options)
     except TypeError as exc:

@@ -139,8 +139,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     cur = _curriculum(parser, args.curriculum, d.curriculum)
     ov = A.overrides(parser, args, sc, (ctrl,), steps=args.horizon)
     try:
-        prob = T.problem(sc, horizon=args.horizon, risk=args.risk, dtype=args.dtype, robust=args.robust, truncate=args.truncate,
-                         controller=ctrl, overrides=ov)
+        prob = T.problem(args.scenario, horizon=args.horizon, risk=args.risk, dtype=args.dtype, robust=args.robust,
+                         truncate=args.truncate, controller=ctrl, overrides=ov, options=A.factory_options(parser))
     except ValueError as exc:
         parser.error(str(exc))
     gains = tuple(g.strip() for g in args.paths.split(",")) if args.paths else T.default_paths(prob)
@@ -167,7 +167,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         from mfacjax.tuning.surrogate import Anneal
 
         anneal = Anneal(args.surrogate, "geometric", final_fraction=0.2)
-    summary = T.run(prob, gains, config, methods, test_seeds=args.test_seeds or d.test_seeds, out=out, plot=not args.no_plot,
-                    anneal=anneal, replicates=args.replicates, starts=args.starts, target=args.target)
-    print(T.table(summary))
+    res = T.run(prob, gains, config, methods, test_seeds=args.test_seeds or d.test_seeds, plot=not args.no_plot,
+                anneal=anneal, replicates=args.replicates, starts=args.starts, target=args.target)
+    paths = res.save(out)  # tune.json once, before the figures (a figure that fails loses no result)
+    print(f"tune: wrote {', '.join(str(p) for p in paths.values())}")
+    print(res.table())
     return 0

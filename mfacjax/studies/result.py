@@ -107,7 +107,7 @@ class StudyResult:
     ``figures``: ``{file name: draw()}`` — each ``draw`` returns a matplotlib figure;
     ``table_fn``: ``(record or summary) -> str``, the printed table. Typed studies also carry ``record``
     (the typed summary) and ``data`` (the typed arrays, whose :func:`flatten` is ``arrays``).
-    ``files``: side JSON files ``{file name: content}`` (``gains.json``); ``scratch``: folders
+    ``files``: side files ``{file name: JSON content or writer(path) -> path}`` (``gains.json``); ``scratch``: folders
     of intermediate state (resumable chunks) removed once everything is saved.
     """
 
@@ -158,8 +158,8 @@ class StudyResult:
         if npz and self.arrays:
             paths["npz"] = save_npz(out / f"{self.name}.npz", self.arrays)
         paths["json"] = write_json(out / f"{self.name}.json", self.summary, indent=self.json_indent)
-        for fname, content in self.files.items():
-            paths[Path(fname).stem] = write_json(out / fname, content)
+        for fname, content in self.files.items():  # a writer (path -> path) or JSON content
+            paths[Path(fname).stem] = content(out / fname) if callable(content) else write_json(out / fname, content)
         if plot and self.figures:
             from mfacjax.figures import save
 

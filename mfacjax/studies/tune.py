@@ -22,17 +22,19 @@ import dataclasses
 import os
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from mfacjax import scenarios, tuning
-from mfacjax._io import command, versions, write_json
+from mfacjax._io import command, versions
 from mfacjax.scenarios import Scenario
-from mfacjax.sim import SaveAt, save_npz, simulate
+from mfacjax.sim import SaveAt, simulate
+from mfacjax.studies.result import Definition, StudyResult, register, unflatten
 from mfacjax.studies.settings import Overrides, scalar_gains, write_gains
 from mfacjax.tuning import adaptation
 from mfacjax.tuning import replicates as RP
@@ -42,6 +44,34 @@ from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation
 #: sampled points of a run's validation trace (evenly spaced in wall-clock, the chosen candidate added; 48:
 #: the time to target resolved to 1/47 of the budget, 16 before)
 TRACE_POINTS = 48
+
+
+class ProblemSpec(NamedTuple):
+    """What rebuilds a tuning problem (``tune.json``'s ``config.problem``; :func:`rebuild`):
+    ``scenario`` (a registered name or ``package.module:factory``) with its factory ``options``
+    (e.g. ``path``: a ``--path`` file), ``controller``, ``horizon`` K [steps], ``risk``, ``dtype``,
+    ``robust``, ``truncate`` [steps] (``None``: full-horizon gradients), ``settings`` (the
+    ``--set`` values, ``[controller or null, dotted path, value]``), ``gains_file`` (the
+    ``--gains`` file read, ``None``: none) and, for ``--schedule``, ``schedule_paths`` (the
+    scheduled gain paths), ``schedule_knots`` and ``schedule_variable``."""
+
+    scenario: str
+    options: dict[str, Any]
+    controller: str
+    horizon: int
+    risk: str = "mean"
+    dtype: str = "float32"
+    robust: bool = False
+    truncate: int | None = None
+    settings: tuple[tuple[str | None, str, Any], ...] = ()
+    gains_file: str | None = None
+    schedule_paths: tuple[str, ...] = ()
+    schedule_knots: int | None = None
+    schedule_variable: str | None = None
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "ProblemSpec":
+        return cls(**{**d, "settings": tuple(tuple(x) for x in d["settings"]), "schedule_paths": tuple(d["schedule_paths"])})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,6 +95,7 @@ class Problem:
     dtype: Any = jnp.float32
     variant: str | None = None
     schedule: dict | None = None  # the gain schedule's record (mfacjax.loops.schedule.Scheduled.record), None: constant gains
+    spec: ProblemSpec | None = None  # what rebuilds it (replot); None: built from a Scenario object of unknown source
 
     @property
     def training(self) -> MonteCarloLoss:
@@ -87,15 +118,19 @@ def _path_record(o):
 
 def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = None, risk: str = "mean", dtype: str = "float32",
             robust: bool = False, truncate: int | None = None, controller: str | None = None,
-            overrides: Overrides = Overrides()) -> Problem:
+            overrides: Overrides = Overrides(), options: Mapping[str, Any] | None = None) -> Problem:
     """The tuning problem of ``scenario`` (a name, ``module:factory`` or a :class:`Scenario`)
     from its :class:`~mfacjax.scenarios.TuningDefaults`: the training / held-out loss (objective
     terms, failed-seed penalty, per-seed parameter spread), the harsher test and the variant to
     tune on. ``robust``: train over the scenario's ``robust_perturbation`` instead of the
     held-out distribution. ``truncate``: truncated-horizon gradients, cut every that many steps
     (:class:`mfacjax.loops.TruncateGradient`). ``overrides`` (``--set``, ``--gains``) set the
-    starting point."""
-    sc = scenarios.get(scenario)
+    starting point. ``options``: the scenario factory's options (a name or ``module:factory``
+    only); with a name the problem records what rebuilds it (:class:`ProblemSpec`)."""
+    opts = dict(options or {})
+    if opts and not isinstance(scenario, str):
+        raise ValueError("options apply to a scenario given by name (or module:factory), not to a Scenario object")
+    sc = scenarios.get(scenario, **opts)
     d = sc.tuning
     if d is None:
         raise ValueError(f"scenario {sc.name!r} declares no tuning defaults (Scenario.tuning)")
@@ -130,8 +165,13 @@ def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = Non
     sched = loop.record() if isinstance(loop, Scheduled) else None  # scheduled by a --gains file
     if sched is not None:
         desc["schedule"] = sched
+    spec = None
+    if isinstance(scenario, str):
+        spec = ProblemSpec(scenario, opts, ctrl, K, risk, str(dt), robust, truncate,
+                           tuple((x.controller, x.path, x.value) for x in overrides.settings),
+                           None if overrides.gains is None else overrides.gains.source)
     return Problem(sc.name, loss, params, xs, harsh_loss, harsh, desc, record, train, sc, ctrl, own or d.gains, K, dt,
-                   sc.variant(d.variant), sched)
+                   sc.variant(d.variant), sched, spec)
 
 
 def schedule_problem(prob: Problem, gains, knots: int, variable: str = "time") -> Problem:
@@ -151,8 +191,31 @@ def schedule_problem(prob: Problem, gains, knots: int, variable: str = "time") -
     harsh = loop.expand(prob.harsh_params)
     rec = loop.record()
     relo = lambda loss: None if loss is None else dataclasses.replace(loss, loop=loop)  # noqa: E731
+    spec = None if prob.spec is None else prob.spec._replace(schedule_paths=tuple(gains), schedule_knots=knots,
+                                                             schedule_variable=variable)
     return dataclasses.replace(prob, loss=relo(prob.loss), params=params, harsh_loss=relo(prob.harsh_loss), harsh_params=harsh,
-                               train_loss=relo(prob.train_loss), description={**prob.description, "schedule": rec}, schedule=rec)
+                               train_loss=relo(prob.train_loss), description={**prob.description, "schedule": rec}, schedule=rec,
+                               spec=spec)
+
+
+def rebuild(spec: ProblemSpec) -> Problem:
+    """The problem ``spec`` records (the same scenario, options, settings, gains file, risk,
+    dtype, horizon and schedule); ``ValueError`` naming what no longer loads (e.g. a gains file
+    that is gone)."""
+    from mfacjax.studies.settings import GainsFile, Setting
+
+    gains = None
+    if spec.gains_file is not None:
+        try:
+            gains = GainsFile.read(spec.gains_file)
+        except ValueError as exc:
+            raise ValueError(f"--gains {spec.gains_file!r} of the run: {exc}") from None
+    ov = Overrides(tuple(Setting(p, v, c) for c, p, v in spec.settings), gains)
+    prob = problem(spec.scenario, horizon=spec.horizon, risk=spec.risk, dtype=spec.dtype, robust=spec.robust,
+                   truncate=spec.truncate, controller=spec.controller, overrides=ov, options=spec.options)
+    if spec.schedule_knots is not None:
+        prob = schedule_problem(prob, spec.schedule_paths, spec.schedule_knots, spec.schedule_variable or "time")
+    return prob
 
 
 def _ci95(x: np.ndarray) -> list[float]:
@@ -312,14 +375,115 @@ def _replicate_entries(sc: Problem, runs, methods, test, target: float, best_ent
     return stats, record
 
 
-def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_seeds: int, out: Path, plot: bool = True,
+# ----------------------------------------------------------------------------- records
+#: the side file of a run: the best method's gains by dotted path (read back by ``--gains``)
+GAINS_FILE = "gains.json"
+
+
+class InitialArrays(NamedTuple):
+    """The design-rule start: ``heldout_per_seed`` (S,) its cost on each held-out seed (objective units)."""
+
+    heldout_per_seed: np.ndarray
+
+
+class MethodArrays(NamedTuple):
+    """One method's run (replicate 0, start 0): ``heldout_per_seed`` (S,) the chosen gains' cost
+    per held-out seed (objective units); ``trace_wall_s`` (T,) [s] and ``trace_z`` (T, d) its
+    current point over time (unconstrained coordinates); ``loss`` (I,) the training loss per iteration."""
+
+    heldout_per_seed: np.ndarray
+    trace_wall_s: np.ndarray
+    trace_z: np.ndarray
+    loss: np.ndarray
+
+
+class TuneArrays(NamedTuple):
+    """``tune.npz``: ``initial/heldout_per_seed``, per method ``<m>/{heldout_per_seed, trace_wall_s,
+    trace_z, loss}`` and ``closed_loop/{initial,tuned}/<i>``: the i-th recorded signal (K,) of
+    the first held-out seed (SISO: y(1…K), u(0…K−1); a path: north, east, down [m],
+    cross-track [m], active)."""
+
+    initial: InitialArrays
+    methods: dict[str, MethodArrays]
+    closed_loop: dict[str, tuple[np.ndarray, ...]]
+
+    def tree(self) -> dict[str, Any]:
+        """The NPZ tree: the arms (``initial``, each method, ``closed_loop``) at the top level."""
+        return {"initial": self.initial, **self.methods,
+                "closed_loop": {k: {str(i): x for i, x in enumerate(xs)} for k, xs in self.closed_loop.items()}}
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> "TuneArrays":
+        t = unflatten(arrays)
+        initial = InitialArrays(**t.pop("initial"))
+        closed = {k: tuple(v[str(i)] for i in range(len(v))) for k, v in t.pop("closed_loop", {}).items()}
+        return cls(initial, {m: MethodArrays(**v) for m, v in t.items()}, closed)
+
+
+class TuneRecord(NamedTuple):
+    """``tune.json``: ``scenario``, ``controller``; ``config`` (gains, methods, search
+    configuration, seeds, objective, budget, ``problem``: :class:`ProblemSpec`, command,
+    versions); ``initial`` and ``methods`` (name → entry: gains, held-out and harsh costs with
+    their 95 % CIs, validation cost, wall-clock [s], iterations, trace, replicates, fixed-gain
+    verdict); ``best`` (chosen on the validation seeds); ``time_to_target``; ``ci95`` (how the
+    CIs are made); ``load_average`` (1/5/15-min load at the start and end); ``gains_file`` (the
+    side file, relative to the result's folder); ``wall_s`` [s]; ``figures`` (file names)."""
+
+    scenario: str
+    controller: str
+    config: dict[str, Any]
+    initial: dict[str, Any]
+    methods: dict[str, dict[str, Any]]
+    best: str
+    time_to_target: dict[str, Any]
+    ci95: str
+    load_average: dict[str, list[float]]
+    gains_file: str
+    wall_s: float
+    figures: tuple[str, ...] = ()
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "TuneRecord":
+        return cls(**{k: d[k] for k in cls._fields if k in d})
+
+
+#: field → meaning and units of ``tune.json`` (written beside the record)
+DEFINITIONS: dict[str, Definition] = {
+    "scenario": Definition("the scenario tuned"),
+    "controller": Definition("the controller tuned"),
+    "config": Definition("gains, methods, search configuration, seeds, objective, budget, problem (what rebuilds it), command, versions"),
+    "initial": Definition("the design-rule start evaluated on the held-out and harsh seeds", "objective units"),
+    "methods": Definition("per method its chosen gains, held-out / harsh / validation costs with 95 % CIs, wall-clock, "
+                          "iterations, trace, replicates, fixed-gain verdict", "objective units, s"),
+    "best": Definition("the method with the lowest validation cost (the held-out seeds only report it)"),
+    "time_to_target": Definition("time to within target of the lowest final validation cost over every run", "s"),
+    "ci95": Definition("how the confidence intervals are made"),
+    "load_average": Definition("1-, 5-, 15-minute load average at the start and the end"),
+    "gains_file": Definition("the best method's gains by dotted path, relative to the result's folder"),
+    "wall_s": Definition("wall-clock of the whole study", "s"),
+    "figures": Definition("the figure files, relative to the result's folder"),
+}
+
+
+@register("tune")
+def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
+    record = TuneRecord.from_json(summary)
+    try:
+        data = TuneArrays.from_arrays(arrays) if arrays else None
+    except (KeyError, TypeError):  # a layout this version does not read: the arrays only
+        data = None
+    return StudyResult("tune", summary, arrays, table_fn=table, record=record, data=data)
+
+
+def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *, test_seeds: int, plot: bool = True,
         cmd: str | None = None, anneal: Any = None, progress: bool = True, replicates: int = 1, starts: int = 0,
-        target: float = RP.TARGET) -> dict:
+        target: float = RP.TARGET) -> StudyResult:
     """Each of ``methods`` with the budget of ``config`` (``budget_s`` seconds and/or ``max_iters``
     iterations per method, :mod:`mfacjax.tuning.search`), then
     the initial and every method's gains on the same ``test_seeds`` held-out seeds and on the
-    harsher environment; ``out/tune.json``, ``tune.npz``, ``gains.json`` (the best method's gains
-    by held-out cost) and figures. ``anneal``: the gradient's smooth surrogate (:func:`engine`);
+    harsher environment: a :class:`StudyResult` (``tune``: :class:`TuneRecord`, :class:`TuneArrays`,
+    the side file ``gains.json`` with the best method's gains (chosen on the validation seeds)
+    and the figures); nothing is written (``.save(dir)`` writes ``tune.json`` once). ``anneal``: the gradient's smooth surrogate (:func:`engine`);
     ``progress``: a line on stderr after each method.
 
     ``replicates`` × (1 + ``starts``) runs per method (:func:`_runs`; ``methods.<m>.replicates``):
@@ -331,12 +495,11 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
     starts=0`` the former study. Every entry carries its fixed-gain verdict
     (:mod:`mfacjax.tuning.adaptation`: ``fixed_gain``, ``why``, ``pg_motion``) and the gains that
     ended on a bound (``on_bound``, each also a :class:`~mfacjax.tuning.BoundWarning`).
-    Returns the summary (the content of ``tune.json``)."""
+    """
     from mfacjax._validate import check_int
 
     check_int("replicates", replicates, 1)
     check_int("starts", starts, 0)
-    out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     load0 = os.getloadavg()
     eng = engine(sc, gains, config, anneal=anneal)
@@ -371,9 +534,7 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
     if aliases:  # short names of the scenario's gains (the benchmark's lam, rho, mu, eta)
         for e in (initial, *entries.values()):
             e["study_gains"] = {aliases[n]: v for n, v in e["gains"].items() if n in aliases}
-    summary = {
-        "scenario": sc.name, "controller": sc.controller,
-        "config": {
+    cfg = {
             "gains": names, "methods": list(methods), "search": dataclasses.asdict(config), "test_seeds": test_seeds,
             "replicates": replicates, "starts": starts, "target": target,
             "objective": dataclasses.asdict(sc.loss.objective),
@@ -387,31 +548,29 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.METHODS, *, test_s
                       "ahead-of-time compilation (compile_s, not counted; it covers the search and its validation calls; "
                       "null: no wall-clock limit), "
                       "max_iters iterations in all (the gradient's split over its segments: methods.<m>.planned; null: no cap)",
+            "problem": sc.spec,
             "command": cmd if cmd is not None else command(), "versions": versions(),
-        },
-        "initial": initial, "methods": entries, "best": best, "time_to_target": ttt,
-        "ci95": "95 % CI of the mean over the held-out seeds (Student t); paired_*: of the per-seed difference",
-        "load_average": {"start": list(load0), "end": list(os.getloadavg())},
     }
-    arrays = {"initial/heldout_per_seed": J0}
-    for m, r in results.items():
-        arrays[f"{m}/heldout_per_seed"] = per_seed[m]
-        arrays[f"{m}/trace_wall_s"] = np.asarray(r.trace["wall_s"])
-        arrays[f"{m}/trace_z"] = np.asarray(r.trace["z"])
-        arrays[f"{m}/loss"] = np.asarray(r.history["loss"])
     traj = closed_loop_runs(sc, sc.params, results[best].params, config.seed)
-    arrays.update({f"closed_loop/{key}/{i}": x for key, xs in traj.items() for i, x in enumerate(xs)})
-    save_npz(out / "tune.npz", arrays)
+    data = TuneArrays(InitialArrays(J0), {m: MethodArrays(per_seed[m], np.asarray(r.trace["wall_s"]), np.asarray(r.trace["z"]),
+                                                          np.asarray(r.history["loss"])) for m, r in results.items()},
+                      {k: tuple(xs) for k, xs in traj.items()})
     best_gains = entries[best]["gains"] if sc.schedule is not None else scalar_gains(entries[best]["gains"])
-    summary["gains_file"] = str(write_gains(out / "gains.json", sc.scenario.name, sc.controller, best_gains, method=best,
-                                            heldout_cost=entries[best]["heldout_cost"], command=summary["config"]["command"],
-                                            **({"schedule": sc.schedule} if sc.schedule is not None else {})))
-    summary["wall_s"] = time.perf_counter() - t_start
-    write_json(out / "tune.json", summary)  # before the figures: a figure that fails loses no result
+
+    def gains_file(path: Path) -> Path:
+        return write_gains(path, sc.scenario.name, sc.controller, best_gains, method=best, heldout_cost=entries[best]["heldout_cost"],
+                           command=cfg["command"], **({"schedule": sc.schedule} if sc.schedule is not None else {}))
+
+    names_out = _figure_files(plot)
+    record = TuneRecord(sc.name, sc.controller, cfg, initial, entries, best, ttt,
+                        "95 % CI of the mean over the held-out seeds (Student t); paired_*: of the per-seed difference",
+                        {"start": list(load0), "end": list(os.getloadavg())}, GAINS_FILE, time.perf_counter() - t_start, names_out)
+    figs = {}
     if plot:
-        summary["figures"] = [str(p) for p in figures(sc, summary, eng, results, traj, out)]
-        write_json(out / "tune.json", summary)
-    return summary
+        wall, closed = _summary_draws(sc, lambda: _as_summary(record), traj)
+        figs = dict(zip(names_out, (wall, lambda: _gains_figure(sc, eng, results, record.best), closed)))
+    return StudyResult.of("tune", record, data, definitions=DEFINITIONS, figures=figs, table_fn=table,
+                          files={GAINS_FILE: gains_file})
 
 
 def _budget(summary: dict) -> str:
@@ -433,36 +592,59 @@ def closed_loop_runs(sc: Problem, initial: Any, tuned: Any, seed: int) -> dict[s
 
 def replot(out: str | Path) -> list[Path]:
     """Redraw the wall-clock and closed-loop figures of a finished ``mfacjax tune`` run in
-    ``out`` from its ``tune.json`` (the closed loop rerun on the same held-out seed with the
-    initial and the chosen gains; the gain-trajectory figure needs the search and is left as it
-    is). Refuses (``ValueError``) a run made with ``--set``/``--gains`` or other options that
-    change the problem beyond its horizon (``--risk``, ``--robust``, ``--truncate``, ``--dtype``):
-    only the scenario, the controller and the horizon are read back."""
-    import json
-    import re
-
+    ``out`` from its saved record (:meth:`StudyResult.load`): the problem is rebuilt from the
+    record's ``config.problem`` (:class:`ProblemSpec`: scenario and its options, settings, gains
+    file, risk, dtype, horizon, schedule) and the closed loop rerun on the same held-out seed with
+    the initial and the chosen gains; the gain-trajectory figure needs the search and is left as
+    it is. ``ValueError`` for a record without its problem (made before it was recorded)."""
     out = Path(out)
-    summary = json.loads((out / "tune.json").read_text())
-    cfg = summary["config"]
-    cmd = cfg.get("command", "")
-    if cfg["scenario"].get("settings") or re.search(r"--(set|gains|risk|robust|truncate|dtype|schedule)\b", cmd):
-        raise ValueError(f"replot: {out} was made with options that change the problem ({cmd!r}); rerun mfacjax tune")
-    m = re.search(r"--scenario (\S+)", cmd)
-    sc = problem(m.group(1) if m else summary["scenario"], controller=summary["controller"], horizon=int(cfg["scenario"]["steps"]))
-    tuned = tuning.with_gains(sc.params, summary["methods"][summary["best"]]["gains"])
-    return _summary_figures(sc, summary, closed_loop_runs(sc, sc.params, tuned, int(cfg["search"]["seed"])), out)
-
-
-def _summary_figures(sc: Problem, summary: dict, traj: dict, out: Path) -> list[Path]:
-    """The two figures drawn from the summary and the closed-loop runs alone: wall-clock, closed loop."""
-    from mfacjax.figures import tuning as F
+    saved = StudyResult.load(out / "tune.json")
+    rec: TuneRecord = saved.record
+    spec = rec.config.get("problem")
+    if spec is None:
+        raise ValueError(f"replot: {out}/tune.json records no problem (config.problem; made by an earlier version); rerun mfacjax tune")
+    spec = ProblemSpec.from_json(spec)
+    if spec.dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    sc = rebuild(spec)
+    tuned = tuning.with_gains(sc.params, rec.methods[rec.best]["gains"])
+    traj = closed_loop_runs(sc, sc.params, tuned, int(rec.config["search"]["seed"]))
     from mfacjax.figures.common import save
+
+    wall, closed = _summary_draws(sc, lambda: saved.summary, traj)
+    return [save(wall(), out / _figure_files(True)[0]), save(closed(), out / _figure_files(True)[2])]
+
+
+def _figure_files(plot: bool) -> tuple[str, ...]:
+    """The figure files of a run: wall-clock, gain trajectories, closed loop (none without ``plot``)."""
+    from mfacjax.figures import tuning as F
+
+    return (F.WALLCLOCK_FILE, F.FILES["gains"], F.FILES["closed_loop"]) if plot else ()
+
+
+def _summary_draws(sc: Problem, summary, traj: dict):
+    """The two figures drawn from the summary (``summary()``: the ``tune.json`` mapping) and
+    the closed-loop runs alone: ``(wall-clock draw, closed-loop draw)``."""
+    from mfacjax.figures import tuning as F
 
     s = sc.scenario
     ref = np.asarray(sc.xs.y_ref_next) if s.waypoints is None else None
-    return [save(F.wallclock(summary, name=sc.name, budget=_budget(summary)), out / F.WALLCLOCK_FILE),
-            save(F.closed_loop(traj, reference=ref, waypoints=s.waypoints, sample_time=s.sample_time),
-                 out / F.FILES["closed_loop"])]
+
+    def wall():
+        d = summary()
+        return F.wallclock(d, name=sc.name, budget=_budget(d))
+
+    def closed():
+        return F.closed_loop(traj, reference=ref, waypoints=s.waypoints, sample_time=s.sample_time)
+
+    return wall, closed
+
+
+def _as_summary(record: "TuneRecord") -> dict:
+    from mfacjax._io import jsonable
+    from mfacjax.studies.result import as_json
+
+    return jsonable(as_json(record))
 
 
 def _harsh(sc: Problem, p: Any, names) -> Any:
@@ -470,20 +652,16 @@ def _harsh(sc: Problem, p: Any, names) -> Any:
     return tuning.with_gains(sc.harsh_params, tuning.gains_of(p, names))
 
 
-def figures(sc: Problem, summary: dict, eng: S.Engine, results: dict, traj: dict, out: Path) -> list[Path]:
-    """The tuning figures (:mod:`mfacjax.figures.tuning`) of a finished run: validation cost
-    against wall-clock per method, the gradient's (else the best method's) gain trajectories,
-    the closed loop of a held-out seed with the initial and the best gains."""
+def _gains_figure(sc: Problem, eng: S.Engine, results: dict, best: str):
+    """The gain trajectories of the gradient's (else the best method's) search."""
     from mfacjax.figures import tuning as F
-    from mfacjax.figures.common import save
 
-    who = "gradient" if "gradient" in results else summary["best"]
+    who = "gradient" if "gradient" in results else best
     zs = results[who].trace["z"]
     pick = np.unique(np.linspace(0, len(zs) - 1, min(len(zs), 120)).astype(int))
     per = [eng.gains_of(np.asarray(zs[i])) for i in pick]
     hist = {n: [g[n] for g in per] for n in eng.names}
-    wall, closed = _summary_figures(sc, summary, traj, out)
-    return [wall, save(F.gains(hist, name=f"{sc.name}, {who}"), out / F.FILES["gains"]), closed]
+    return F.gains(hist, name=f"{sc.name}, {who}")
 
 
 def default_paths(prob: Problem) -> tuple[str, ...]:
@@ -517,7 +695,10 @@ def table(summary: dict) -> str:
     """The printed result of a tuning run; a row whose gains left the controller fixed-gain
     (``fixed_gain``: η on its floor, PG motion < 2 %, no PG estimator) is labelled
     ``(fixed-gain)`` as in the Lv.2 table, and the reasons follow; with replicates or starts, the
-    time to target and the held-out spread over the runs."""
+    time to target and the held-out spread over the runs. ``summary``: the :class:`TuneRecord`
+    or the ``tune.json`` mapping."""
+    if isinstance(summary, TuneRecord):
+        summary = _as_summary(summary)
     lines = [f"tune {summary['scenario']} ({summary['controller']}): best {summary['best']}, gains in {summary['gains_file']}"]
     rows = [("initial", summary["initial"])] + list(summary["methods"].items())
     for key, e in rows:
