@@ -98,6 +98,28 @@ def test_ship_script_refuses_runs_of_different_protocols(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert json.loads(out.read_text())["controllers"]["ieso_ffdl"]["gains"] == {"heading.controller.lam": 0.2}
+    # a record with its problem: the protocol is read from it (the controller and the command's --out aside)
+    problem = {"scenario": "lv2", "options": {}, "controller": "ieso_ffdl", "horizon": 4200, "risk": "mean", "dtype": "float32",
+               "robust": False, "truncate": None, "settings": [], "gains_file": None, "schedule_paths": [],
+               "schedule_knots": None, "schedule_variable": None}
+
+    def with_problem(folder, controller, **change):
+        d = json.loads((folder / "tune.json").read_text())
+        d["config"]["problem"] = {**problem, "controller": controller, **change}
+        (folder / "tune.json").write_text(json.dumps(d))
+
+    with_problem(a, "ieso_ffdl")
+    with_problem(b, "cfdl")
+    d = json.loads((b / "tune.json").read_text())
+    d["config"]["search"]["budget_s"] = 1.0  # the same budget: the commands differ, the records do not
+    (b / "tune.json").write_text(json.dumps(d))
+    r = subprocess.run([sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    with_problem(b, "cfdl", risk="cvar:0.9")
+    r = subprocess.run([sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "differ in more than the controller" in r.stderr
 
 
 @pytest.mark.parametrize("folder", sorted(p.name for p in (ROOT / "tuning").glob("lv2_*") if (p / "gains.json").exists()))

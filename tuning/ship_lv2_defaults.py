@@ -13,7 +13,10 @@ budget, the validation seeds choosing the winner, the held-out seeds reporting i
 
 Refuses (``SystemExit`` naming the folder) a run of another scenario, a run whose initial gains
 were not the design rule's (it would compound an earlier tuning), or runs whose commands differ
-in anything but the controller and the output folder (not the same protocol).
+in anything but the controller and the output folder (not the same protocol). The protocol is
+read from the run's record (``config.problem``, the search configuration, the methods and the
+held-out seeds; the controller left out); a ``tune.json`` made before the record carried its
+problem falls back to its command line, without the controller and the output folder.
 """
 
 from __future__ import annotations
@@ -28,9 +31,17 @@ from pathlib import Path
 OUT = Path(__file__).resolve().parents[1] / "mfacjax" / "scenarios" / "lv2_tuned.json"
 
 
-def _protocol(command: str) -> str:
-    """The command without the controller and the output folder: equal for one protocol."""
-    cmd = re.sub(r"--controller \S+", "", command)
+def _protocol(config: dict) -> str:
+    """What must be equal across the rows of one protocol: the recorded problem without its
+    controller, the search configuration, methods and held-out seeds (``config.problem``); for
+    a record without a problem, the command without the controller and the output folder."""
+    problem = config.get("problem")
+    if problem is not None:
+        same = {"problem": {k: v for k, v in problem.items() if k != "controller"},
+                **{k: config.get(k) for k in ("search", "methods", "test_seeds", "gains", "replicates", "starts")}}
+        return json.dumps(same, sort_keys=True)
+    # records of earlier versions carry only their command line
+    cmd = re.sub(r"--controller \S+", "", config["command"])
     cmd = re.sub(r"--out \S+", "", cmd)
     return " ".join(cmd.split()[1:])  # the executable's path is not part of the protocol
 
@@ -63,7 +74,7 @@ def record(folder: Path) -> tuple[str, dict, str]:
         "load_average": d.get("load_average"),
         "folder": str(folder),
     }
-    return d["controller"], rec, _protocol(cfg["command"])
+    return d["controller"], rec, _protocol(cfg)
 
 
 #: pairs of rows compared seed by seed in the table (same held-out keys in every run of the protocol):
