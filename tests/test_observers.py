@@ -39,7 +39,7 @@ from mfacjax.scenarios.paper import OBSERVER_DISTURBANCES
 from mfacjax.studies.paper import run_observer
 
 #: the observer scenario's options (snr_db, gains, omega0, gamma, lead, q_window, trials, …) and horizon
-STUDY = SimpleNamespace(**dict(scenarios.get("observer").options), steps=scenarios.get("observer").steps)
+STUDY = SimpleNamespace(**vars(scenarios.get("observer").options), steps=scenarios.get("observer").steps)
 DIST = OBSERVER_DISTURBANCES
 
 
@@ -321,8 +321,9 @@ def observer_study():
     # The study's default dtype is now float32 (and it flags lost tracking); the numbers above were
     # measured in float64, as this module runs throughout.
     sc = scenarios.get("observer")
-    assert (sc.option("trials"), sc.steps, sc.option("snr_db")) == (10, 700, 90.0)
-    assert tuple(sc.option(k) for k in ("omega0", "gamma", "lead", "q_window")) == (0.5, 0.5, 3, 5)
+    o = sc.options
+    assert (o.trials, sc.steps, o.snr_db) == (10, 700, 90.0)
+    assert (o.omega0, o.gamma, o.lead, o.q_window) == (0.5, 0.5, 3, 5)
     result = run_observer(sc, variants=("step", "sine"), dtype="float64")
     assert (result.summary["config"]["seeds"], result.summary["config"]["trials"]) == (16, 10)
     return result.arrays, result.summary

@@ -150,7 +150,7 @@ def test_own_lv2_scenario_runs_through_demo(tmp_path):
     s = load(tmp_path / "lv2.json")
     assert (s["config"]["scenario"], s["config"]["steps"]) == ("lv2_short", SHORT_LV2_STEPS)
     # the demo compares the scenario's default demo controllers (every row stays reachable by --controllers)
-    assert set(s["controllers"]) == set(scenarios.get("lv2").option("controllers"))
+    assert set(s["controllers"]) == set(scenarios.get("lv2").options.controllers)
 
 
 # --------------------------------------------------------------------------- (b) --set on the demo
@@ -419,3 +419,23 @@ def test_fuzz_over_the_registry_refuses_by_name_or_flags_every_failure(n_configs
     # the draw exercises both outcomes and both kinds of run
     assert counts["refused"] > n_configs // 10 and counts["ran"] > n_configs // 10, counts
     assert counts["runs_ok"] > 0 and counts["runs_flagged"] > 0, counts
+
+
+def test_study_options_are_typed_with_one_default_and_refuse_by_field():
+    """Each study kind has one options type (mfacjax.scenarios.options) with its defaults; a bad
+    value is refused at construction, naming the field and its range; a scenario carries its kind's."""
+    from mfacjax.scenarios import MimoOptions, MissionOptions, SisoOptions, TrialsOptions, options_of
+
+    assert isinstance(scenarios.get("observer").options, TrialsOptions) and isinstance(scenarios.get("mimo").options, MimoOptions)
+    assert isinstance(scenarios.get("scenario1").options, SisoOptions) and isinstance(scenarios.get("lv2").options, MissionOptions)
+    assert (MissionOptions().seeds, MissionOptions().trials, TrialsOptions().trials) == (32, 3, 10)
+    for make, message in ((lambda: MissionOptions(seeds=0), "seeds must be an integer >= 1, got 0"),
+                          (lambda: TrialsOptions(q_window=0), "q_window must be an integer >= 1"),
+                          (lambda: SisoOptions(y_bound=-1.0), "y_bound must be a finite number > 0"),
+                          (lambda: MimoOptions(noise_std=float("nan")), "noise_std must be a finite number >= 0")):
+        with pytest.raises(ValueError, match=message):
+            make()
+    bare = scenarios.get("scenario1").replace(options=None)
+    assert options_of(bare, SisoOptions) == SisoOptions()  # a scenario without options: the kind's defaults
+    with pytest.raises(ValueError, match="options must be MimoOptions, got SisoOptions"):
+        options_of(scenarios.get("scenario1"), MimoOptions)

@@ -29,12 +29,18 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     sc = A.scenario_of(parser, args.scenario)
     if sc.study != "mission":
         parser.error(f"--scenario {args.scenario!r}: demo runs guidance missions (study mission); use 'mfacjax reproduce {args.scenario}'")
-    ctrl = A.controllers_of(parser, sc, args.controllers, tuple(sc.option("controllers", sc.controller_names)))
+    from mfacjax.scenarios import MissionOptions, options_of
+
+    try:
+        opt = options_of(sc, MissionOptions)
+    except ValueError as exc:
+        parser.error(f"--scenario: {exc}")
+    ctrl = A.controllers_of(parser, sc, args.controllers, opt.controllers or sc.controller_names)
     ov = A.overrides(parser, args, sc, ctrl, steps=args.steps)
     from mfacjax.studies.lv2 import run_lv2
 
-    seeds = args.seeds or sc.option("seeds", 32)
-    trials = args.trials or sc.option("trials", 3)
+    seeds = args.seeds or opt.seeds
+    trials = args.trials or opt.trials
     steps = args.steps or sc.steps
     count = [0]
 

@@ -52,4 +52,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
 def _items(sc) -> int:
     n = len(sc.controllers)
-    return n * max(1, len(sc.variants)) * (2 if sc.option("decentralized", False) else 1)
+    from mfacjax.scenarios import MimoOptions
+
+    twins = isinstance(sc.options, MimoOptions) and sc.options.decentralized  # the decentralised twins run too
+    return n * max(1, len(sc.variants)) * (2 if twins else 1)

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from typing import Any
 
 from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, Setup, TuningDefaults, WorstCaseSpace
+from mfacjax.scenarios.options import MimoOptions, MissionOptions, SisoOptions, TrialsOptions, options_of
 
 _REGISTRY: dict[str, Callable[..., Scenario]] = {}
 #: modules that register the built-in scenarios, imported on first use (keeps ``import mfacjax`` light)
@@ -81,5 +82,6 @@ def get(name: str | Scenario, **overrides: Any) -> Scenario:
     return sc
 
 
-__all__ = ["ControllerSpec", "MetricSpec", "Scenario", "Setup", "TuningDefaults", "WorstCaseSpace", "get", "names", "register",
+__all__ = ["ControllerSpec", "MetricSpec", "MimoOptions", "MissionOptions", "Scenario", "Setup", "SisoOptions", "TrialsOptions",
+           "TuningDefaults", "WorstCaseSpace", "get", "names", "options_of", "register",
            "resolve"]

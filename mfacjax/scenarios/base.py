@@ -185,8 +185,10 @@ class Scenario:
     #: scenarios of one family share a params layout: a gains file of one applies to the others
     #: (default: the name)
     family: str = ""
-    #: options of the scenario's own study (e.g. the observer study's trials): ``((name, value), …)``
-    options: tuple[tuple[str, Any], ...] = ()
+    #: typed options of the scenario's own study, one dataclass per study kind
+    #: (:mod:`mfacjax.scenarios.options`: e.g. :class:`~mfacjax.scenarios.options.TrialsOptions`;
+    #: ``None``: the kind's defaults, read by :func:`~mfacjax.scenarios.options.options_of`)
+    options: Any = None
     #: the variables a gain schedule may use besides ``"time"`` (every scenario has it: the step
     #: index over the horizon), :class:`mfacjax.loops.schedule.Variable` s (e.g. the AUV's arc length)
     schedule_variables: tuple[Any, ...] = ()
@@ -263,9 +265,6 @@ class Scenario:
     def replace(self, **changes: Any) -> "Scenario":
         """A copy with ``changes`` (``dataclasses.replace``), e.g. another horizon or name."""
         return dataclasses.replace(self, **changes)
-
-    def option(self, name: str, default: Any = None) -> Any:
-        return dict(self.options).get(name, default)
 
     # ------------------------------------------------------------------ reading
     def report(self, raw: dict[str, Any]) -> dict[str, Any]:

@@ -27,6 +27,7 @@ from mfacjax.guidance import LV2_WAYPOINTS, Path, as_path, path_length
 from mfacjax.ocean import Ocean
 from mfacjax.scenarios import register
 from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
+from mfacjax.scenarios.options import MissionOptions
 from mfacjax.scenarios.lv2_controllers import (
     CONTROLLER_TABLE, DEFAULT_GAINS, GAINS_SETTINGS, build_autopilot, default_gains, gains_source, setting_of,
 )
@@ -199,7 +200,7 @@ def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = No
         controllers=tuple(_controller(s, gains) for s in CONTROLLER_TABLE), inputs=_inputs, steps=steps,
         main_metric="cross_track_rmse_m", study="mission", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
         metrics=METRICS, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
-        chunk=4096, options=(("trials", 3), ("seeds", 32), ("controllers", DEMO_CONTROLLERS)),
+        chunk=4096, options=MissionOptions(seeds=32, trials=3, controllers=tuple(DEMO_CONTROLLERS)),
         schedule_variables=schedule_variables(wp),
     )
 

@@ -18,6 +18,7 @@ from mfacjax.loops import decentralized_mimo, mimo as mimo_loop
 from mfacjax.plants import HouCoupled2x2, mimo_reference
 from mfacjax.scenarios import register
 from mfacjax.scenarios.base import ControllerSpec, Scenario
+from mfacjax.scenarios.options import MimoOptions, options_of
 
 #: The source's MIMO gains (docs/mimo.md), recorded exactly as given; Φ̂(1) is ``Phi_p1`` in the
 #: pivot block and 0 elsewhere.
@@ -38,8 +39,9 @@ def siso_gains(g: dict[str, Any]) -> dict[str, float]:
 def _spec(name: str) -> ControllerSpec:
     def build(sc: Scenario, dt: Any, variant: str | None, steps: int):
         ctrl = SCHEMES[name][0]()
-        noise = float(sc.option("noise_std", 0.0))
-        loop = mimo_loop(HouCoupled2x2(), ctrl, noise=noise > 0.0, y_bound=sc.option("y_bound", 1e3))
+        opt = options_of(sc, MimoOptions)
+        noise = float(opt.noise_std)
+        loop = mimo_loop(HouCoupled2x2(), ctrl, noise=noise > 0.0, y_bound=opt.y_bound)
         return loop, loop.params(ctrl.params(**MIMO_GAINS, dtype=dt), noise_std=noise, dtype=dt)
 
     return ControllerSpec(name, LABELS[name], build, color=COLORS[name])
@@ -53,8 +55,9 @@ def decentralized_setup(sc: Scenario, name: str, steps: int, dt: Any) -> tuple[A
     """``(loop, params, xs, siso controller)`` of the decentralised SISO twin of scheme ``name``."""
     plant = HouCoupled2x2()
     c = SCHEMES[name][1]()
-    noise = float(sc.option("noise_std", 0.0))
-    dloop = decentralized_mimo(plant, c, y_bound=sc.option("y_bound", 1e3))
+    opt = options_of(sc, MimoOptions)
+    noise = float(opt.noise_std)
+    dloop = decentralized_mimo(plant, c, y_bound=opt.y_bound)
     chp = dloop.loop.loop.channels[0][1].params(c.params(**siso_gains(MIMO_GAINS), dtype=dt))
     names = tuple(n for n, _ in dloop.loop.loop.channels)
     params = dloop.params(dtype=dt, noise_std={n: noise for n in names}, **{n: chp for n in names})
@@ -72,7 +75,7 @@ def mimo(*, steps: int = 800, noise_std: float = 0.0, y_bound: float = 1e3, dece
         name="mimo", description="MIMO MFAC on the coupled 2x2 benchmark (HouCoupled2x2)",
         controllers=tuple(_spec(n) for n in SCHEMES), inputs=_inputs, steps=steps, main_metric="y1_rmse", study="multivariable",
         reference=mimo_reference,
-        options=(("noise_std", float(noise_std)), ("y_bound", y_bound), ("decentralized", decentralized)),
+        options=MimoOptions(float(noise_std), y_bound, decentralized),
         record=(("plant", {"name": plant.name, "m": plant.m, "source": plant.source,
                            "params": {k: float(v) for k, v in plant.params()._asdict().items()},
                            "reference": "y1*(k) = 2 sin(k/50) + 5 cos(k/20), y2*(k) = 5 sin(k/50) + 2 cos(k/20)"}),),

@@ -26,6 +26,7 @@ from mfacjax.references import paper_reference
 from mfacjax.scenarios import register
 from mfacjax.metrics import METRIC_DEFINITIONS
 from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
+from mfacjax.scenarios.options import SisoOptions, TrialsOptions, options_of
 
 #: Lost tracking on the paper benchmark (|y*| ≤ 0.8): windowed error RMS above 0.5 for 50 samples.
 BENCHMARK_TRACKING = LostTracking(error="e", threshold=0.5, window=50, patience=50)
@@ -80,16 +81,17 @@ def benchmark_setup(controller: MFAC, observer: Any, sc: Scenario, dt: Any, vari
                     observer_gains: dict[str, float] | None = None) -> tuple[Any, Any]:
     """The one construction of a benchmark loop: ``(loop, params)`` with the scenario's options
     (``snr_db``, ``gains``, ``y_bound``, ``tracking``, ``disturbances``)."""
-    snr_db = sc.option("snr_db")
-    dist = dict(sc.option("disturbances", ())).get(variant, {}) if variant is not None else {}
+    opt = options_of(sc, SisoOptions)
+    snr_db = opt.snr_db
+    dist = dict(opt.disturbances).get(variant, {}) if variant is not None else {}
     kind = variant if variant in ("step", "sine", "random_walk") else "none"
     env = Environment(kind, noise=snr_db is not None)
-    loop = siso(PaperBenchmark(), controller, observer, env, y_bound=sc.option("y_bound", 1e3),
-                tracking=BENCHMARK_TRACKING if sc.option("tracking", True) else None)
+    loop = siso(PaperBenchmark(), controller, observer, env, y_bound=opt.y_bound,
+                tracking=BENCHMARK_TRACKING if opt.tracking else None)
     std, _ = noise_record(snr_db, paper_reference(steps))
     env_p = env.params(noise_std=std, dtype=dt, **dist) if (snr_db is not None or dist) else None
     obs_p = None if observer is None else observer.params(dtype=dt, **(observer_gains or {}))
-    gains = sc.option("gains", Gains())
+    gains = opt.gains if opt.gains is not None else Gains()
     return loop, loop.params(gains.params(controller, dt), observer=obs_p, env=env_p)
 
 
@@ -111,17 +113,25 @@ def _observed(name: str, label: str, observer_make, gains_of, color: str, ls: st
     return ControllerSpec(name, label, build, color=color, ls=ls, description=f"FFDL(3,3)-MFAC with {label.rsplit('-FFDL', 1)[0]}")
 
 
+def _observer_gains(sc: Scenario, *, learn: bool) -> dict[str, float]:
+    """The observer's gains from the scenario's :class:`TrialsOptions`: the CFDL-model ESO
+    (ω0, b0, no learning) or the IESO (ω0 and its learning gain γ)."""
+    o = options_of(sc, TrialsOptions)
+    return {"omega0": o.omega0, "gamma": o.gamma} if learn else {"omega0": o.omega0, "b0": o.b0, "gamma": 0.0}
+
+
 CFDL = _mfac("cfdl", "CFDL", cfdl, "#1f77b4")
 PFDL = _mfac("pfdl", "PFDL(3)", lambda: pfdl(3), "#ff7f0e")
 FFDL = _mfac("ffdl", "FFDL(3,3)", lambda: ffdl(3, 3), "#2ca02c")
 ESO_FFDL = _observed("eso_ffdl", "CFDL-model-ESO-FFDL", cfdl_model_eso,
-                     lambda sc: {"omega0": sc.option("omega0", 0.5), "b0": sc.option("b0", 1.0), "gamma": 0.0}, "#9467bd", "--")
+                     lambda sc: _observer_gains(sc, learn=False), "#9467bd", "--")
 IESO_FFDL = _observed("ieso_ffdl", "IESO-FFDL", ieso,
-                      lambda sc: {"omega0": sc.option("omega0", 0.5), "gamma": sc.option("gamma", 0.5)}, "#d62728", "-")
+                      lambda sc: _observer_gains(sc, learn=True), "#d62728", "-")
 
 
-def _common(snr_db: float | None, gains: Gains | None, y_bound: float, tracking: bool) -> tuple[tuple[str, Any], ...]:
-    return (("snr_db", snr_db), ("gains", gains or Gains()), ("y_bound", y_bound), ("tracking", tracking))
+def _common(snr_db: float | None, gains: Gains | None, y_bound: float, tracking: bool) -> dict[str, Any]:
+    """The :class:`SisoOptions` fields every benchmark scenario sets."""
+    return dict(snr_db=snr_db, gains=gains or Gains(), y_bound=y_bound, tracking=tracking)
 
 
 def _record(snr_db: float | None) -> tuple[tuple[str, Any], ...]:
@@ -157,7 +167,8 @@ def _paper(name: str, description: str, snr_db: float | None, *, steps: int = 70
     return Scenario(
         name=name, description=description, controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps,
         main_metric="rmse", study="siso", check=_check_env, metrics=METRICS,
-        options=_common(snr_db, gains, y_bound, tracking), record=_record(snr_db), reference=paper_reference, family=FAMILY,
+        options=SisoOptions(**_common(snr_db, gains, y_bound, tracking)), record=_record(snr_db), reference=paper_reference,
+        family=FAMILY,
     )
 
 
@@ -180,9 +191,8 @@ def observer(*, snr_db: float | None = 90.0, steps: int = 700, gains: Gains | No
         name="observer", description="paper benchmark with output disturbances, repeated trials",
         controllers=(CFDL, FFDL, ESO_FFDL, IESO_FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="trials", metrics=METRICS,
         variants=tuple(OBSERVER_DISTURBANCES), check=_check_observer_env, reference=paper_reference,
-        options=_common(snr_db, gains, y_bound, tracking) + (
-            ("omega0", omega0), ("gamma", gamma), ("b0", b0), ("lead", lead), ("q_window", q_window), ("trials", trials),
-            ("disturbances", tuple(OBSERVER_DISTURBANCES.items()))),
+        options=TrialsOptions(**_common(snr_db, gains, y_bound, tracking), omega0=omega0, gamma=gamma, b0=b0, lead=lead,
+                              q_window=q_window, trials=trials, disturbances=tuple(OBSERVER_DISTURBANCES.items())),
         record=_record(snr_db), family=FAMILY,
     )
 
@@ -212,7 +222,7 @@ def benchmark(*, snr_db: float = 90.0, steps: int = 700, gains: Gains | None = N
         name="benchmark", description=f"paper benchmark, white measurement noise at {snr_db:g} dB SNR",
         controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="siso", metrics=METRICS,
         default_controllers=("ffdl",), variants=("none", "sine"), check=_check_env,
-        options=_common(snr_db, gains, 1e3, True) + (("disturbances", (("sine", TUNING_SINE),)),),
+        options=SisoOptions(**_common(snr_db, gains, 1e3, True), disturbances=(("sine", TUNING_SINE),)),
         record=_record(snr_db), reference=paper_reference, tuning=tuning, harsh=_harsh_benchmark,
         worst_case=WorstCaseSpace("input", metric="rmse", steps=40, energy=1.0), family=FAMILY,
     )

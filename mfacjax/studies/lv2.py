@@ -18,7 +18,7 @@ import numpy as np
 from mfacjax._io import command, versions
 from mfacjax._validate import check_int
 from mfacjax.base import STATUS_NAMES
-from mfacjax.scenarios import Scenario
+from mfacjax.scenarios import MissionOptions, Scenario, options_of
 from mfacjax.sim import SaveAt, run_trials, seed_keys, summarize_seeds
 from mfacjax.sim.summary import failure_counts
 from mfacjax.studies.paper import check_sizes
@@ -58,8 +58,9 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
 
     if learning not in LEARNINGS:
         raise ValueError(f"learning must be one of {LEARNINGS}, got {learning!r}")
-    B = sc.option("seeds", 32) if seeds is None else seeds
-    J = sc.option("trials", 3) if trials is None else trials
+    opt = options_of(sc, MissionOptions)
+    B = opt.seeds if seeds is None else seeds
+    J = opt.trials if trials is None else trials
     K = sc.steps if steps is None else steps
     check_sizes(B, K, seed)
     check_int("trials", J, 1)

@@ -12,7 +12,7 @@ import numpy as np
 
 from mfacjax._io import command, versions
 from mfacjax.metrics import METRIC_DEFINITIONS
-from mfacjax.scenarios import Scenario
+from mfacjax.scenarios import MimoOptions, Scenario, options_of
 from mfacjax.scenarios.mimo import MIMO_GAINS, decentralized_setup, siso_gains
 from mfacjax.sim import SaveAt, seed_keys, simulate, summarize_metrics
 from mfacjax.studies.paper import check_sizes
@@ -51,7 +51,8 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
     ctrl = sc.controller_names if controllers is None else tuple(controllers)
     keys = seed_keys(seed, seeds)
     save = record == "full"
-    noise_std = float(sc.option("noise_std", 0.0))
+    opt = options_of(sc, MimoOptions)
+    noise_std = float(opt.noise_std)
     arrays: dict[str, np.ndarray] = {"y_ref": np.asarray(sc.reference(K))}
     schemes: dict[str, Any] = {}
     dec: dict[str, Any] = {}
@@ -85,7 +86,7 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
         schemes[key] = {"controller": rec, "metrics": _per_output(summarize_metrics(r.metrics, r.status), loop.names)}
         if progress is not None:
             progress(key)
-        if not sc.option("decentralized", True):
+        if not opt.decentralized:
             continue
         dloop, dparams, dxs, sc_ctrl = decentralized_setup(sc, key, K, dtype)
         g = siso_gains(MIMO_GAINS)
@@ -112,12 +113,12 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
         "config": {
             **sc.describe(), "plant": dict(sc.record)["plant"], "steps": K, "seeds": seeds, "seed": seed,
             "noise": {"std": noise_std, "kind": "white Gaussian measurement noise per output, mfacjax.rng.normal(stream(key), k, i, m)"},
-            "y_bound": sc.option("y_bound"), "dtype": dtype, "record": record, "settings": [str(s) for s in overrides.all],
+            "y_bound": opt.y_bound, "dtype": dtype, "record": record, "settings": [str(s) for s in overrides.all],
             "metric_definitions": METRIC_DEFINITIONS, "params": recorded, "command": command(), "versions": versions(),
         },
         "schemes": schemes,
     }
-    if sc.option("decentralized", True):
+    if opt.decentralized:
         summary["decentralized"] = dec
     figures = {}
     if save:

@@ -19,7 +19,7 @@ import numpy as np
 from mfacjax._io import command, versions
 from mfacjax._validate import check_int
 from mfacjax.metrics import METRIC_DEFINITIONS
-from mfacjax.scenarios import Scenario
+from mfacjax.scenarios import Scenario, SisoOptions, TrialsOptions, options_of
 from mfacjax.scenarios.paper import BENCHMARK_TRACKING, noise_record
 from mfacjax.sim import SaveAt, run_trials, seed_keys, simulate, summarize_metrics
 from mfacjax.studies.result import StudyResult
@@ -68,15 +68,16 @@ def controller_record(loop: Any, params: Any) -> dict[str, Any]:
 
 def _config(sc: Scenario, *, seeds: int, steps: int, seed: int, dtype: str, record: str, overrides: Overrides,
             params: dict[str, Any], **extra: Any) -> dict[str, Any]:
-    noise = noise_record(sc.option("snr_db"), sc.reference(steps))[1] if sc.reference is not None \
+    opt = options_of(sc, SisoOptions)
+    noise = noise_record(opt.snr_db, sc.reference(steps))[1] if sc.reference is not None \
         else {"snr_db": None, "noise_std": 0.0}
-    g = sc.option("gains")
+    g = opt.gains
     return {
         **sc.describe(), "steps": steps, "seeds": seeds, "seed": seed, **extra,
         "gains": None if g is None else {k: getattr(g, k) for k in ("lam", "rho", "mu", "eta", "eps", "phi_p1")},
         "settings": [str(s) for s in overrides.all], "gains_file": None if overrides.gains is None else overrides.gains.source,
-        "noise": noise, "y_bound": sc.option("y_bound"),
-        "lost_tracking": dataclasses.asdict(BENCHMARK_TRACKING) if sc.option("tracking", True) else None,
+        "noise": noise, "y_bound": opt.y_bound,
+        "lost_tracking": dataclasses.asdict(BENCHMARK_TRACKING) if opt.tracking else None,
         "dtype": dtype, "record": record, "metric_definitions": METRIC_DEFINITIONS,
         "params": params, "command": command(), "versions": versions(),
     }
@@ -120,7 +121,8 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
     if record == "full":
         from mfacjax.figures.paper import plot_benchmark
 
-        noise = "no disturbance" if sc.option("snr_db") is None else f"white noise, SNR {sc.option('snr_db'):g} dB"
+        snr = options_of(sc, SisoOptions).snr_db
+        noise = "no disturbance" if snr is None else f"white noise, SNR {snr:g} dB"
         figures[f"{sc.name}.png"] = lambda: plot_benchmark(arrays, ctrl, title=f"{sc.name}: {noise}", labels=sc.labels)
     return StudyResult(sc.name, summary, arrays, figures, table_fn=paper_table)
 
@@ -147,7 +149,8 @@ def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | N
     """The observer study: every controller under each variant (disturbance) of ``sc``, ``trials``
     repetitions of the same task; only a controller with learning (γ > 0) learns across them."""
     K = sc.steps if steps is None else steps
-    J = sc.option("trials", 10) if trials is None else trials
+    opt = options_of(sc, TrialsOptions)
+    J = opt.trials if trials is None else trials
     check_sizes(seeds, K, seed)
     check_int("trials", J, 1)
     ctrl = sc.controller_names if controllers is None else tuple(controllers)
@@ -156,7 +159,7 @@ def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | N
     arrays: dict[str, np.ndarray] = {"y_ref": np.asarray(sc.reference(K))}
     results: dict[str, Any] = {}
     recorded: dict[str, Any] = {}
-    lead, q_window = sc.option("lead", 3), sc.option("q_window", 5)
+    lead, q_window = opt.lead, opt.q_window
     for dist in dists:
         results[dist] = {}
         for name in ctrl:
@@ -192,12 +195,12 @@ def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | N
             }
             if progress is not None:
                 progress(tag)
-    disturbances = dict(sc.option("disturbances", ()))
+    disturbances = dict(opt.disturbances)
     summary = {
         "study": sc.name,
         "config": _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record="full", overrides=overrides, params=recorded,
                           plant="paper", trials=J,
-                          learning={k: sc.option(k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
+                          learning={k: getattr(opt, k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
                           disturbances=[{"kind": d, **disturbances.get(d, {})} for d in dists]),
         "results": results,
     }
