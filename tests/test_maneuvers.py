@@ -154,3 +154,14 @@ def test_oracle_reference_values():
     got = trials()
     for k, ref in FOSSEN.items():
         assert abs(got[k] - ref) < 1e-3 * abs(ref) + 0.01, (k, got[k], ref)
+
+
+def test_cli_kinds_are_the_trial_table():
+    """The CLI's written-out trial names (no JAX at parse time) are the table's, in its order;
+    the defaults derive from the table."""
+    from mfacjax.cli import maneuver
+
+    assert maneuver.KINDS == M.KINDS == tuple(k.name for k in M.TABLE)
+    assert M.DEFAULT_SECONDS == {k.name: k.seconds for k in M.TABLE}
+    with pytest.raises(ValueError, match="kind must be one of"):
+        M.kind("spin")

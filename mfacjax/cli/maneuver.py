@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 from mfacjax.cli import _args as A
 
+#: = the names of mfacjax.studies.maneuvers.TABLE, written out so that building the parser imports
+#: no JAX (tests/test_maneuvers.py checks that the two agree)
 KINDS = ("speed", "turn", "pitch", "zigzag")
 VEHICLES = ("remus100", "tsea1")
 
@@ -36,26 +37,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     out = A.check_out_dir(parser, args.out)
-    for opt, val, kinds in (("--stern", args.stern, ("pitch",)), ("--heading", args.heading, ("zigzag",)),
-                            ("--rudder", args.rudder, ("turn", "zigzag")), ("--approach", args.approach, ("turn", "pitch", "zigzag"))):
-        if val is not None and args.kind not in kinds:
+    from mfacjax.studies import maneuvers as M
+
+    # which trial reads which input: from the table (an option another trial reads is refused)
+    for opt, val, field in (("--stern", args.stern, "stern"), ("--heading", args.heading, "heading"),
+                            ("--rudder", args.rudder, "rudder"), ("--approach", args.approach, "approach")):
+        if val is not None and field not in M.kind(args.kind).takes:
+            kinds = [k.name for k in M.TABLE if field in k.takes]
             parser.error(f"{opt} applies to the {'/'.join(kinds)} trial, not {args.kind}")
     if args.seed and not (args.current or args.waves):
         parser.error("--seed applies with --current or --waves only (calm water has nothing random)")
-    from mfacjax._io import write_json
-    from mfacjax.studies import maneuvers as M
-
     kw = {k: v for k, v in dict(rpm=args.rpm, rudder=args.rudder, stern=args.stern, heading=args.heading, seconds=args.seconds,
                                 approach=args.approach).items() if v is not None}
-    record, res, tr = M.run_trial(args.kind, args.vehicle, current=args.current, waves=args.waves, seed=args.seed,
-                                  sample_time=args.sample_time, n_sub=args.n_sub, **kw)
-    out.mkdir(parents=True, exist_ok=True)
-    path = write_json(Path(out) / f"maneuver_{args.kind}.json", record)
-    print(json.dumps(res, indent=2))
-    print(f"wrote {path}")
-    if not args.no_plot:
-        from mfacjax.figures import save
-
-        png = save(M.figure(args.kind, args.vehicle, record, res, tr), Path(out) / f"maneuver_{args.kind}.png")
-        print(f"wrote {png}")
+    res = M.run_trial(args.kind, args.vehicle, current=args.current, waves=args.waves, seed=args.seed,
+                      sample_time=args.sample_time, n_sub=args.n_sub, **kw)
+    print(json.dumps(res.record.results, indent=2))
+    for p in res.save(out, npz=False, plot=not args.no_plot).values():  # the JSON first, then the figure
+        print(f"wrote {p}")
     return 0

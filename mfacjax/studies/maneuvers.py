@@ -23,7 +23,9 @@ Signs: positive rudder turns to starboard, positive stern plane pitches the nose
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import partial
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -33,11 +35,10 @@ from mfacjax.ocean import Ocean
 from mfacjax.plants.auv import AUV, PRESET_INFO
 from mfacjax.plants.auv.presets import PRESETS
 from mfacjax.sim import SaveAt, rollout
+from mfacjax.studies.result import StudyResult
 
-KINDS = ("speed", "turn", "pitch", "zigzag")
 VEHICLES = tuple(PRESETS)
 APPROACH_S = 60.0
-DEFAULT_SECONDS = {"speed": 120.0, "turn": 120.0, "pitch": 90.0, "zigzag": 60.0}
 
 
 # ----------------------------------------------------------------------------- simulation
@@ -103,7 +104,7 @@ def _cross_at(x, y, level):
 
 def speed_trial(vehicle="remus100", rpm=None, seconds=None, **kw):
     T = kw.get("sample_time", 0.1)
-    seconds = DEFAULT_SECONDS["speed"] if seconds is None else seconds
+    seconds = kind("speed").seconds if seconds is None else seconds
     rpm = PRESET_INFO[vehicle]["rpm_max"] if rpm is None else rpm
     K = _steps(seconds, T)
     tr = run_schedule(vehicle, rudder=np.zeros(K), stern=np.zeros(K), rpm=np.full(K, rpm), **kw)
@@ -125,7 +126,7 @@ def _approach_then(vehicle, rpm, seconds, approach, rudder_deg=0.0, stern_deg=0.
 
 
 def turn_trial(vehicle="remus100", rpm=None, rudder=15.0, seconds=None, approach=APPROACH_S, **kw):
-    seconds = DEFAULT_SECONDS["turn"] if seconds is None else seconds
+    seconds = kind("turn").seconds if seconds is None else seconds
     rpm = PRESET_INFO[vehicle]["rpm_max"] if rpm is None else rpm
     tr, K0 = _approach_then(vehicle, rpm, seconds, approach, rudder_deg=rudder, **kw)
     psi0 = tr["yaw"][K0]
@@ -151,7 +152,7 @@ def turn_trial(vehicle="remus100", rpm=None, rudder=15.0, seconds=None, approach
 
 
 def pitch_trial(vehicle="remus100", rpm=None, stern=5.0, seconds=None, approach=APPROACH_S, **kw):
-    seconds = DEFAULT_SECONDS["pitch"] if seconds is None else seconds
+    seconds = kind("pitch").seconds if seconds is None else seconds
     rpm = PRESET_INFO[vehicle]["rpm_max"] if rpm is None else rpm
     tr, K0 = _approach_then(vehicle, rpm, seconds, approach, stern_deg=stern, **kw)
     last = tr["t"] >= tr["t"][-1] - 10.0
@@ -162,7 +163,7 @@ def pitch_trial(vehicle="remus100", rpm=None, stern=5.0, seconds=None, approach=
 
 
 def zigzag_trial(vehicle="remus100", rpm=None, rudder=10.0, heading=10.0, seconds=None, approach=APPROACH_S, **kw):
-    seconds = DEFAULT_SECONDS["zigzag"] if seconds is None else seconds
+    seconds = kind("zigzag").seconds if seconds is None else seconds
     rpm = PRESET_INFO[vehicle]["rpm_max"] if rpm is None else rpm
     tr, K0 = _approach_then(vehicle, rpm, seconds, approach, zigzag=(rudder, heading), **kw)
     dpsi = np.degrees(tr["yaw"][K0:] - tr["yaw"][K0])
@@ -198,47 +199,123 @@ def _integrator(v: AUV, sample_time: float) -> dict:
                 crossflow="closed form" if v.n_strips is None else f"{v.n_strips} midpoint strips", actuators=v.actuators)
 
 
-def run_trial(kind: str, vehicle: str = "remus100", *, rpm: float | None = None, rudder: float | None = None, stern: float = 5.0,
-              heading: float = 10.0, seconds: float | None = None, approach: float = APPROACH_S, current: bool = False,
-              waves: bool = False, seed: int = 0, sample_time: float = 0.1, n_sub: int | None = None) -> tuple[dict, dict, dict]:
-    """One trial of ``kind`` with the given inputs: ``(record, results, trajectory)`` where
-    ``record`` is the JSON content of ``maneuver_<kind>.json`` (inputs, ocean, integrator, units,
-    results, versions)."""
+# ----------------------------------------------------------------------------- the trial table
+class Inputs(NamedTuple):
+    """The inputs a trial reads besides the shaft speed and its length: ``rudder`` [deg],
+    ``stern`` [deg], ``heading`` (the zig-zag check angle) [deg], ``approach`` [s]."""
+
+    rudder: float
+    stern: float
+    heading: float
+    approach: float
+
+
+class Kind(NamedTuple):
+    """One manoeuvring trial of :data:`TABLE`: ``name``; ``run(vehicle, rpm, seconds, inputs, kw)
+    -> (results, trajectory, recorded inputs)``; ``seconds`` its default length after the
+    approach [s]; ``rudder`` its default rudder angle [deg] (``None``: no rudder input); ``takes``:
+    the :class:`Inputs` fields it reads (the CLI refuses the others for it)."""
+
+    name: str
+    run: Callable[..., tuple[dict, dict, dict]]
+    seconds: float
+    rudder: float | None = None
+    takes: tuple[str, ...] = ()
+
+
+def _speed(vehicle, rpm, seconds, i: Inputs, kw):
+    res, tr = speed_trial(vehicle, rpm, seconds, **kw)
+    return res, tr, {}
+
+
+def _turn(vehicle, rpm, seconds, i: Inputs, kw):
+    res, tr = turn_trial(vehicle, rpm, i.rudder, seconds, i.approach, **kw)
+    return res, tr, dict(rudder_deg=i.rudder)
+
+
+def _pitch(vehicle, rpm, seconds, i: Inputs, kw):
+    res, tr = pitch_trial(vehicle, rpm, i.stern, seconds, i.approach, **kw)
+    return res, tr, dict(stern_deg=i.stern)
+
+
+def _zigzag(vehicle, rpm, seconds, i: Inputs, kw):
+    res, tr = zigzag_trial(vehicle, rpm, i.rudder, i.heading, seconds, i.approach, **kw)
+    return res, tr, dict(rudder_deg=i.rudder, heading_deg=i.heading)
+
+
+#: the manoeuvring trials. Adding one: a function ``(vehicle, rpm, seconds, inputs, kw) ->
+#: (results, trajectory, recorded inputs)``, an entry here, a panel in
+#: :func:`mfacjax.figures.maneuvers.maneuver` and its name in ``mfacjax.cli.maneuver.KINDS``
+#: (written out there so that parsing imports no JAX; a test keeps the two equal).
+TABLE: tuple[Kind, ...] = (
+    Kind("speed", _speed, 120.0),
+    Kind("turn", _turn, 120.0, rudder=15.0, takes=("rudder", "approach")),
+    Kind("pitch", _pitch, 90.0, takes=("stern", "approach")),
+    Kind("zigzag", _zigzag, 60.0, rudder=10.0, takes=("rudder", "heading", "approach")),
+)
+KINDS: tuple[str, ...] = tuple(k.name for k in TABLE)
+#: trial → its default length after the approach [s]
+DEFAULT_SECONDS: dict[str, float] = {k.name: k.seconds for k in TABLE}
+
+
+def kind(name: str) -> Kind:
+    """The table entry ``name``; ``ValueError`` naming the allowed values otherwise."""
+    for k in TABLE:
+        if k.name == name:
+            return k
+    raise ValueError(f"kind must be one of {KINDS}, got {name!r}")
+
+
+class ManeuverRecord(NamedTuple):
+    """``maneuver_<kind>.json``: ``trial`` (the kind), ``vehicle`` and its ``preset``; ``inputs``
+    (``rpm``, ``seconds`` [s], ``approach_s`` [s], and the kind's ``rudder_deg`` / ``stern_deg`` /
+    ``heading_deg``); ``ocean`` (current, waves, seed; ``current_speed_mps`` [m/s], ``hs_m`` [m],
+    ``tp_s`` [s]); ``integrator`` (RK4 sub-steps, cross-flow model, actuators); ``units``;
+    ``results`` (the kind's measures, SI, degrees where the key says deg); ``versions``."""
+
+    trial: str
+    vehicle: str
+    preset: dict[str, Any]
+    inputs: dict[str, Any]
+    ocean: dict[str, Any]
+    integrator: dict[str, Any]
+    units: str
+    results: dict[str, Any]
+    versions: dict[str, str]
+
+
+def run_trial(kind_name: str, vehicle: str = "remus100", *, rpm: float | None = None, rudder: float | None = None,
+              stern: float = 5.0, heading: float = 10.0, seconds: float | None = None, approach: float = APPROACH_S,
+              current: bool = False, waves: bool = False, seed: int = 0, sample_time: float = 0.1,
+              n_sub: int | None = None) -> StudyResult:
+    """One trial of ``kind_name`` (:data:`TABLE`) with the given inputs: a :class:`StudyResult`
+    ``maneuver_<kind>`` whose record is a :class:`ManeuverRecord`, ``data`` the trajectory
+    (signal → (K,)), and the figure ``maneuver_<kind>.png``; nothing is written (``.save(dir)``)."""
     from mfacjax._io import versions
 
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    k = kind(kind_name)
     if vehicle not in VEHICLES:
         raise ValueError(f"vehicle must be one of {VEHICLES}, got {vehicle!r}")
     kw = dict(sample_time=sample_time, n_sub=n_sub, current=current, waves=waves, seed=seed)
-    inputs = dict(rpm=rpm if rpm is not None else PRESET_INFO[vehicle]["rpm_max"],
-                  seconds=seconds if seconds is not None else DEFAULT_SECONDS[kind],
-                  approach_s=approach if kind != "speed" else 0.0)
-    if kind == "speed":
-        res, tr = speed_trial(vehicle, inputs["rpm"], inputs["seconds"], **kw)
-    elif kind == "turn":
-        inputs["rudder_deg"] = 15.0 if rudder is None else rudder
-        res, tr = turn_trial(vehicle, inputs["rpm"], inputs["rudder_deg"], inputs["seconds"], approach, **kw)
-    elif kind == "pitch":
-        inputs["stern_deg"] = stern
-        res, tr = pitch_trial(vehicle, inputs["rpm"], stern, inputs["seconds"], approach, **kw)
-    else:
-        inputs["rudder_deg"] = 10.0 if rudder is None else rudder
-        inputs["heading_deg"] = heading
-        res, tr = zigzag_trial(vehicle, inputs["rpm"], inputs["rudder_deg"], heading, inputs["seconds"], approach, **kw)
-    record = dict(
-        trial=kind, vehicle=vehicle, preset=PRESET_INFO[vehicle], inputs=inputs,
-        ocean=dict(current=current, waves=waves, seed=seed, current_speed_mps=0.2 if current else 0.0,
-                   hs_m=0.5 if waves else 0.0, tp_s=3.5 if waves else None),
-        integrator=_integrator(AUV(vehicle, **({} if n_sub is None else {"n_sub": n_sub})), sample_time),
-        units="SI; angles in degrees where the key says deg", results=res, versions=versions(),
+    rpm = rpm if rpm is not None else PRESET_INFO[vehicle]["rpm_max"]
+    seconds = seconds if seconds is not None else k.seconds
+    given = Inputs(k.rudder if rudder is None else rudder, stern, heading, approach)
+    res, tr, used = k.run(vehicle, rpm, seconds, given, kw)
+    inputs = dict(rpm=rpm, seconds=seconds, approach_s=approach if "approach" in k.takes else 0.0, **used)
+    record = ManeuverRecord(
+        k.name, vehicle, PRESET_INFO[vehicle], inputs,
+        dict(current=current, waves=waves, seed=seed, current_speed_mps=0.2 if current else 0.0,
+             hs_m=0.5 if waves else 0.0, tp_s=3.5 if waves else None),
+        _integrator(AUV(vehicle, **({} if n_sub is None else {"n_sub": n_sub})), sample_time),
+        "SI; angles in degrees where the key says deg", res, versions(),
     )
-    return record, res, tr
+    name = f"maneuver_{k.name}"
+    return StudyResult.of(name, record, tr, figures={f"{name}.png": lambda: figure(record, tr)})
 
 
-def figure(kind: str, vehicle: str, record: dict, res: dict, tr: dict):
-    """The trial's figure."""
+def figure(record: ManeuverRecord, tr: dict):
+    """The trial's figure (:func:`mfacjax.figures.maneuvers.maneuver`) from its record and trajectory."""
     from mfacjax.figures.maneuvers import maneuver
 
-    name = PRESET_INFO[vehicle]["name"]
-    return maneuver(kind, res, tr, title=f"{name}: {kind} trial at {record['inputs']['rpm']:.0f} rpm")
+    name = PRESET_INFO[record.vehicle]["name"]
+    return maneuver(record.trial, record.results, tr, title=f"{name}: {record.trial} trial at {record.inputs['rpm']:.0f} rpm")
