@@ -179,8 +179,9 @@ class StudyResult:
         arrays. Studies registered with :func:`register` come back with their typed ``record``
         and ``data``; others as ``summary`` and ``arrays``. ``ValueError`` names what is missing."""
         p = Path(path)
+        known = _known()  # imports the studies that register their loaders
         if p.is_dir():
-            found = [p / f"{n}.json" for n in _known() if (p / f"{n}.json").is_file()]
+            found = [p / f"{n}.json" for n in known if (p / f"{n}.json").is_file()]
             if len(found) != 1:
                 raise ValueError(f"path {str(p)!r} must hold exactly one study JSON of {sorted(_known())}, found "
                                  f"{[f.name for f in found]}")
