@@ -283,7 +283,7 @@ def test_tuning_by_path_compiles_once_and_stays_in_range():
 
 def test_tuning_paths_are_checked_by_name():
     loop, p, _ = _two_loop_case(10)
-    with pytest.raises(ValueError, match="unknown gain path 'heading.controller.lamda'"):
+    with pytest.raises(ValueError, match="unknown parameter path 'heading.controller.lamda'"):
         tuning.unconstrain(p, [("heading", "controller", "lamda")])
     with pytest.raises(ValueError, match="has no declared range"):
         tuning.unconstrain(p, [("heading", "controller", "limits", "u_min")])

@@ -142,7 +142,7 @@ def _gains_file(gains: dict) -> dict:
 
 @pytest.mark.parametrize(
     "content, message",
-    [(_gains_file({"controller.lamda": 1.0}), "controller.lamda: unknown parameter path; did you mean controller.lam"),
+    [(_gains_file({"controller.lamda": 1.0}), "controller.lamda: unknown parameter path 'controller.lamda'"),
      (_gains_file({"controller.lam": -1.0}), "controller.lam must lie in"),
      (_gains_file({"controller.rho.*": 2.0}), "controller.rho.* must lie in"),
      ({"lam": 1.0}, "not a gains.json"),

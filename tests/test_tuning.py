@@ -89,7 +89,7 @@ def test_monte_carlo_cost_has_no_zero_gradient_failure_term():
 @pytest.mark.parametrize("bad", [("controller", "lambda"), ("observer", "omega"), ("plant", 3)])
 def test_unknown_path_is_named(bad):
     _, p = _loop()
-    with pytest.raises(ValueError, match="unknown gain path"):
+    with pytest.raises(ValueError, match="unknown parameter path"):
         tuning.unconstrain(p, [bad])
 
 
@@ -227,7 +227,7 @@ def test_dotted_strings_are_paths_everywhere_and_unknown_ones_list_close_matches
     assert float(tuning.set(p, "controller.lam", jnp.float32(3.0)).controller.lam) == 3.0
     z1, z2 = tuning.unconstrain(p, ["controller.pg.mu"]), tuning.unconstrain(p, [("controller", "pg", "mu")])
     assert z1.keys() == z2.keys() and float(z1["controller.pg.mu"]) == float(z2["controller.pg.mu"])
-    with pytest.raises(ValueError, match=r"unknown gain path 'controller\.mu'.*did you mean 'controller\.pg\.mu'"):
+    with pytest.raises(ValueError, match=r"unknown parameter path 'controller\.mu'.*did you mean 'controller\.pg\.mu'"):
         tuning.unconstrain(p, ["controller.mu"])
     with pytest.raises(ValueError, match=r"did you mean 'observer\.omega0'"):
         tuning.get(p, "observer.omega")

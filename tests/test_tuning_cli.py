@@ -92,7 +92,7 @@ def test_lv2_tune_json_sets_the_autopilot_gains(tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--paths", "controller.lambda"], "--paths: unknown gain path 'controller.lambda'"),
+    (["--paths", "controller.lambda"], "--paths: unknown parameter path 'controller.lambda'"),
     (["--risk", "cvar:1.5"], "alpha"),
     (["--lr", "0"], "--lr must be a finite number > 0"),
     (["--steps", "0"], "--iterations must be an integer >= 1"),  # --steps: the same flag

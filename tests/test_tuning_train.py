@@ -98,7 +98,7 @@ def test_with_gains_loads_back_and_checks_ranges():
 
 def test_bad_configuration_raises_naming_the_parameter():
     loss, p, xs = _problem(K=100)
-    with pytest.raises(ValueError, match="unknown gain path 'controller.lambda'"):
+    with pytest.raises(ValueError, match="unknown parameter path 'controller.lambda'"):
         tuning.train(loss, p, xs, ["controller.lambda"], TrainConfig(steps=1, seeds=2))
     for lr in (0.0, -0.1, float("nan")):
         with pytest.raises(ValueError, match="learning_rate"):

@@ -124,7 +124,7 @@ def test_search_parameters_in_two_dimensions_reports_the_random_comparison():
 
 def test_search_parameters_arguments_are_checked():
     loop, p, xs = _sine_bench()
-    with pytest.raises(ValueError, match="unknown gain path 'env.bogus'"):
+    with pytest.raises(ValueError, match="unknown parameter path 'env.bogus'"):
         worst_case.search_parameters(loop, p, xs, bounds={"env.bogus": (0.0, 1.0)})
     with pytest.raises(ValueError, match="env.amplitude lower bound must be <"):
         worst_case.search_parameters(loop, p, xs, bounds={"env.amplitude": (0.1, 0.0)})

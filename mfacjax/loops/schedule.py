@@ -37,7 +37,7 @@ from mfacjax._validate import check_int
 from mfacjax.base import Status, dtype_of
 from mfacjax.loops.wrappers import Selector, _Wrapper, select
 from mfacjax.sim.result import NEVER
-from mfacjax.tuning import paths as P
+from mfacjax import tree as P
 
 
 @dataclasses.dataclass(frozen=True)

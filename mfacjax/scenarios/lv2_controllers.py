@@ -50,6 +50,7 @@ from typing import Any
 import jax.numpy as jnp
 
 from mfacjax import constraints as C
+from mfacjax import tree
 from mfacjax._validate import float_dtype
 from mfacjax.controllers import PID, cfdl, ffdl
 from mfacjax.loops.autopilot import Autopilot, SeaParams, guarded, period_kwargs
@@ -380,21 +381,12 @@ def gain_value(gains: dict, path: str) -> float:
 
 def _overlay(c: dict, values: dict[str, float]) -> dict:
     """``c`` (``{"heading"|"pitch": {"controller"|"observer": {...}}}``) with ``values`` set by
-    dotted path ``part.block.key[.index]`` — the paths of the params tree, so a gains file of
-    ``mfacjax tune`` reads the same here and under ``--gains``."""
-    # one copy per part and block: the rows share one observer dict between heading and pitch
-    # (deepcopy would keep that sharing, and a pitch value would land in the heading too)
-    c = {part: {blk: (dict(b) if isinstance(b, dict) else b) for blk, b in ch.items()} for part, ch in c.items()}
-    for path, v in values.items():
-        part, block, key, *idx = path.split(".")
-        d = c[part][block]
-        if idx:
-            seq = list(d[key])
-            seq[int(idx[0])] = v
-            d[key] = tuple(seq)
-        else:
-            d[key] = v
-    return c
+    dotted path ``part.block.key[.index]`` through :func:`mfacjax.tree.set_checked` — the paths of
+    the params tree, so a gains file of ``mfacjax tune`` reads the same here and under ``--gains``.
+    A missing path or a non-finite value is refused here; the declared ranges are checked when
+    the blocks' ``params(...)`` are built from ``c``. (``tree.set`` copies every dict on the path:
+    the rows share one observer dict between heading and pitch, which stays unchanged.)"""
+    return tree.set_many(c, values, what=TUNED_FILE.name)
 
 
 def default_gains(name: str, *, pg: str | None = None, rate_loops: str | None = None, gains: str | None = None) -> dict:

@@ -20,11 +20,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from mfacjax.tuning import paths as P
+from mfacjax import tree
 
 
 def finite_number(text: str, what: str) -> float:
@@ -71,62 +69,16 @@ class Setting:
         return f"{self.controller + ':' if self.controller else ''}{self.path}={self.value:g}"
 
 
-def leaf_paths(tree: Any) -> list[str]:
+def leaf_paths(params: Any) -> list[str]:
     """Every leaf of a params tree as a dotted path (``controller.rho.0`` …)."""
-    out = []
-    for kp, _ in jax.tree_util.tree_flatten_with_path(tree)[0]:
-        parts = []
-        for k in kp:
-            parts.append(str(getattr(k, "name", getattr(k, "key", getattr(k, "idx", k)))))
-        out.append(".".join(parts))
-    return out
-
-
-def _expand(params: Any, path: str) -> list[tuple]:
-    """The tuple paths a dotted path addresses: ``a.b.*`` every element of the sequence at ``a.b``."""
-    if path.endswith(".*"):
-        base = P.as_path(path[:-2])
-        node = P.get(params, base)
-        if not isinstance(node, (tuple, list)):
-            raise ValueError(f"{path!r}: '.*' needs a sequence at {path[:-2]!r}")
-        return [base + (i,) for i in range(len(node))]
-    return [P.as_path(path)]
-
-
-def _close(params: Any, path: str) -> str:
-    near = P.close_matches(params, path, n=3)
-    return f"; did you mean {', '.join(near)}?" if near else ""
+    return list(tree.leaves_by_name(params))
 
 
 def set_value(params: Any, path: str, value: float, *, what: str = "--set") -> Any:
-    """``params`` with the leaf (or every element, ``.*``) at the dotted ``path`` set to ``value``,
-    checked against its declared range (``ValueError`` naming the path and the range)."""
-    if not math.isfinite(float(value)):
-        raise ValueError(f"{what} {path}: the value must be finite, got {value!r}")
-    try:
-        targets = _expand(params, path)
-        for t in targets:
-            leaf = P.get(params, t)
-            if jax.tree.structure(leaf).num_leaves != 1 or not hasattr(leaf, "dtype"):
-                star = f"{path}.*, " if isinstance(leaf, (tuple, list)) else ""
-                raise ValueError(f"{what} {path}: the path holds a subtree, not one parameter; name a leaf or every "
-                                 f"element ({star}{', '.join(path + '.' + p for p in leaf_paths(leaf)[:4])} …)")
-            if np.ndim(leaf):
-                raise ValueError(f"{what} {path}: the parameter has shape {np.shape(leaf)}; only scalars can be set")
-    except ValueError as exc:
-        if "unknown gain path" in str(exc):
-            raise ValueError(f"{what} {path}: unknown parameter path{_close(params, path)}") from None
-        raise
-    for t in targets:
-        try:
-            interval = P.constraint(params, t)
-        except ValueError:
-            interval = None
-        if interval is not None:
-            interval.check(f"{what} {path}", np.asarray(value))
-        leaf = P.get(params, t)
-        params = P.set(params, t, jnp.asarray(value, leaf.dtype))
-    return params
+    """``params`` with the scalar leaf (or every element, ``.*``) at the dotted ``path`` set to
+    ``value`` by :func:`mfacjax.tree.set_checked` (``ValueError`` naming ``what``, the path and the
+    declared range; :class:`~mfacjax.tree.UnknownPath` with the closest paths)."""
+    return tree.set_checked(params, path, value, what=f"{what} {path}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,10 +192,9 @@ def _knot_list(name: str, v: Any) -> np.ndarray:
 def has_path(params: Any, path: str) -> bool:
     """Whether the dotted ``path`` exists in ``params``."""
     try:
-        _expand(params, path)
-        P.get(params, P.as_path(path[:-2] if path.endswith(".*") else path))
+        tree.get(params, path[:-2] if path.endswith(".*") else path)
         return True
-    except ValueError:
+    except tree.UnknownPath:
         return False
 
 
@@ -391,5 +342,4 @@ def params_record(params: Any) -> dict[str, Any]:
     what ran."""
     from mfacjax._io import jsonable
 
-    leaves = jax.tree.leaves(params)
-    return {p: jsonable(np.asarray(v)) for p, v in zip(leaf_paths(params), leaves)}
+    return {p: jsonable(np.asarray(v)) for p, v in tree.leaves_by_name(params).items()}

@@ -1,5 +1,5 @@
 """Sweeps of a scenario's parameters: ``--sweep SPEC`` addresses a params leaf by its dotted path
-(:mod:`mfacjax.tuning.paths`):
+(:mod:`mfacjax.tree`):
 
 * ``path=lo:hi:n`` — ``n`` values from ``lo`` to ``hi`` (``linspace``); ``path=v1,v2,…`` — a list;
 * ``path*=lo:hi:n`` / ``path*=f1,f2`` — factors on the nominal value (``vehicle.mass*=0.7:1.3:3``);
@@ -19,7 +19,9 @@ import numpy as np
 
 from mfacjax.scenarios import Scenario
 from mfacjax.studies.settings import finite_number
-from mfacjax.tuning.paths import as_path, path_name
+from mfacjax import tree
+from mfacjax.tree import as_path
+from mfacjax.tree import name as path_name
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,41 +99,37 @@ def sweep_points(sweeps: tuple[Sweep, ...], lhs: int | None = None, seed: int = 
 
 def apply_sweep(scenario: Scenario, params: Any, sweeps: tuple[Sweep, ...], points: np.ndarray) -> tuple[Any, Any]:
     """``(params, params_axis)``: every swept leaf replaced by its P values (leading axis), the
-    others shared. Refuses a path that does not exist, and values outside a declared range, by name."""
-    from mfacjax.tuning import paths
-
+    others shared. Each point is checked by :func:`mfacjax.tree.set_checked` (a path that does not
+    exist, a non-finite value or one outside a declared range is refused by name) and by the
+    scenario's own check."""
     if not sweeps:
         return params, None
     axis = jax.tree.map(lambda _: None, params)
     for d, s in enumerate(sweeps):
-        name = paths.path_name(s.path)
+        what = f"--sweep {tree.name(s.path)}"
         try:
-            node = paths.get(params, s.path)
-        except ValueError as exc:
-            raise ValueError(f"--sweep {name}: unknown parameter for scenario {scenario.name!r} ({exc})") from None
+            node = tree.get(params, s.path)
+        except tree.UnknownPath as exc:
+            raise tree.UnknownPath(exc.path, exc.at, f"the params of scenario {scenario.name!r}", exc.close, what) from None
         leaves, treedef = jax.tree.flatten(node)
         if not leaves:
-            raise ValueError(f"--sweep {name}: the path holds no parameter leaf")
-        col = points[:, d]
-        new = []
-        for leaf in leaves:
-            leaf = jnp.asarray(leaf)
-            if leaf.ndim:
-                raise ValueError(f"--sweep {name}: the parameter has shape {leaf.shape}; only scalar parameters can be swept")
-            v = col * float(leaf) if s.relative else col
-            new.append(jnp.asarray(v, leaf.dtype))
-        try:
-            interval = paths.constraint(params, s.path)
-        except ValueError:
-            interval = None
-        if interval is not None:
-            for v in new:
-                interval.check(f"--sweep {name}", np.asarray(v))
+            raise ValueError(f"{what}: the path holds no parameter leaf")
+        leaves = [jnp.asarray(x) for x in leaves]
+        if any(x.ndim for x in leaves):
+            raise ValueError(f"{what}: the parameter has shape {max((x.shape for x in leaves), key=len)}; only scalar "
+                             "parameters can be swept")
+        col = np.asarray(points[:, d], float)
+        # (P, n leaves): a relative sweep scales each leaf's nominal value
+        values = col[:, None] * np.array([float(x) for x in leaves])[None, :] if s.relative else np.repeat(col[:, None], len(leaves), 1)
+        point = params
+        for row in values:  # every point through the one checked setter
+            point = tree.set_checked(params, s.path, row.tolist() if len(leaves) > 1 else float(row[0]), what=what)
         if scenario.check is not None:  # the parameter must act in this scenario (e.g. no amplitude without a disturbance)
             try:
-                scenario.check(paths.set(params, s.path, jax.tree.unflatten(treedef, [v.reshape(-1)[-1] for v in new])))
+                scenario.check(point)
             except ValueError as exc:
-                raise ValueError(f"--sweep {name}: {exc}") from None
-        params = paths.set(params, s.path, jax.tree.unflatten(treedef, new))
-        axis = paths.set(axis, s.path, 0)
+                raise ValueError(f"{what}: {exc}") from None
+        new = [jnp.asarray(values[:, i], x.dtype) for i, x in enumerate(leaves)]
+        params = tree.set(params, s.path, jax.tree.unflatten(treedef, new))
+        axis = tree.set(axis, s.path, 0)
     return params, axis

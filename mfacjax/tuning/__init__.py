@@ -21,7 +21,8 @@ from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation, c
 from mfacjax.tuning.optimize import (
     SHARED, TuningResult, constrain, gains_of, gradient_step, monte_carlo_cost, project, tune, unconstrain, warn_on_bounds,
 )
-from mfacjax.tuning.paths import GainPaths, as_path, close_matches, constraint, gain_paths, get, path_name, set, tunable_paths
+from mfacjax.tree import set_checked as set
+from mfacjax.tuning.paths import GainPaths, as_path, close_matches, constraint, gain_paths, get, path_name, tunable_paths
 from mfacjax.tuning.search import (
     METHODS, Engine, MethodResult, SearchConfig, SearchResult, parse_methods, random_search, run_methods, start_design,
 )

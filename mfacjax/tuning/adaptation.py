@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mfacjax import tree
 from mfacjax.metrics import FIXED_GAIN_LABEL, FIXED_GAIN_THRESHOLD, pg_deviation
 from mfacjax.metrics import fixed_gain as _below
 
@@ -53,21 +54,17 @@ class FixedGain(NamedTuple):
         return f" ({FIXED_GAIN_LABEL})" if self.fixed else ""
 
 
-def pg_estimators(params: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
-    """``(dotted path, PGParams)`` of every PG estimator in the params tree."""
+def pg_estimators(params: Any) -> Iterator[tuple[str, Any]]:
+    """``(dotted path, PGParams)`` of every PG estimator in the params tree (outermost first)."""
     from mfacjax.estimators import PGParams
 
     if isinstance(params, PGParams):
-        yield prefix, params
+        yield "", params
         return
-    if hasattr(params, "_fields"):
-        items = [(f, getattr(params, f)) for f in params._fields]
-    elif isinstance(params, dict):
-        items = list(params.items())
-    else:
-        return
-    for k, v in items:
-        yield from pg_estimators(v, f"{prefix}.{k}" if prefix else str(k))
+    for p in tree.paths(params):
+        node = tree.get(params, p)
+        if isinstance(node, PGParams):
+            yield tree.name(p), node
 
 
 def eta_at_floor(params: Any) -> list[str]:

@@ -16,7 +16,6 @@ params type declares a range for it (that range validates the configuration).
 
 from __future__ import annotations
 
-import difflib
 import html
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, NamedTuple
@@ -24,13 +23,22 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
+from mfacjax import tree
 from mfacjax.constraints import Interval, constraints_of
 
-PathKey = str | int
-Path = tuple[PathKey, ...]
+PathKey = tree.PathKey
+Path = tree.Path
 
 #: Field names of sample periods (a step's duration, fixed by the discretisation, not a gain).
 SAMPLE_PERIODS = frozenset({"T", "Ts", "dt", "sample_time", "sample_period"})
+
+# the generic tree operations live in mfacjax.tree (below every block and scenario); these names
+# are kept here because the tuners' users know them as ``tuning.get`` etc.
+as_path = tree.as_path
+path_name = tree.name
+get = tree.get
+set = tree.set  # noqa: A001 - mirrors get
+close_matches = tree.close_matches
 
 
 def is_sample_period(path: Sequence[PathKey]) -> bool:
@@ -39,105 +47,12 @@ def is_sample_period(path: Sequence[PathKey]) -> bool:
     return bool(named) and named[-1] in SAMPLE_PERIODS
 
 
-def as_path(path: str | Sequence[PathKey]) -> Path:
-    """``"heading.controller.lam"`` or a sequence → a tuple path (digits become indices)."""
-    if isinstance(path, str):
-        return tuple(int(p) if p.isdigit() else p for p in path.split("."))
-    return tuple(path)
-
-
-def path_name(path: Path) -> str:
-    return ".".join(str(p) for p in path)
-
-
-def _child(node: Any, key: PathKey) -> Any:
-    if isinstance(node, dict):
-        return node[key]
-    if hasattr(node, "_fields") and isinstance(key, str):
-        if key not in node._fields:
-            raise KeyError(key)
-        return getattr(node, key)
-    if isinstance(node, (tuple, list)) and isinstance(key, int):
-        return node[key]
-    raise KeyError(key)
-
-
-def get(tree: Any, path: str | Sequence[PathKey]) -> Any:
-    """The subtree of ``tree`` at ``path`` (``ValueError`` naming the path, where it breaks off
-    and the closest existing paths, if it does not exist)."""
-    path = as_path(path)
-    node = tree
-    for i, key in enumerate(path):
-        try:
-            node = _child(node, key)
-        except (KeyError, IndexError, TypeError):
-            hint = close_matches(tree, path)
-            raise ValueError(f"unknown gain path {path_name(path)!r}: no {key!r} in {_describe(node)} at "
-                             f"{path_name(path[:i]) or '<root>'}" + (f"; did you mean {', '.join(map(repr, hint))}?" if hint else "")) from None
-    return node
-
-
-def close_matches(tree: Any, path: str | Sequence[PathKey], n: int = 5) -> list[str]:
-    """Existing paths of ``tree`` that look like ``path``: those ending in the same field first
-    (``controller.mu`` → ``controller.pg.mu``), then the closest by :mod:`difflib`."""
-    path = as_path(path)
-    names = [path_name(p) for p in _all_paths(tree)]
-    last = str(path[-1]) if path else ""
-    same_leaf = [m for m in names if m.split(".")[-1] == last]
-    same_leaf.sort(key=lambda m: -difflib.SequenceMatcher(None, path_name(path), m).ratio())
-    fuzzy = difflib.get_close_matches(path_name(path), names, n=n, cutoff=0.6)
-    return list(dict.fromkeys(same_leaf + fuzzy))[:n]
-
-
-def _all_paths(tree: Any) -> list[Path]:
-    """Every path to a named field or dict key (leaves and subtrees) of ``tree``."""
-    out: list[Path] = []
-
-    def walk(node: Any, prefix: Path) -> None:
-        if hasattr(node, "_fields"):
-            items = [(f, getattr(node, f)) for f in node._fields]
-        elif isinstance(node, dict):
-            items = list(node.items())
-        else:
-            return
-        for k, v in items:
-            out.append(prefix + (k,))
-            walk(v, prefix + (k,))
-
-    walk(tree, ())
-    return out
-
-
-def set(tree: Any, path: str | Sequence[PathKey], value: Any) -> Any:  # noqa: A001 - mirrors get
-    """A copy of ``tree`` with the subtree at ``path`` replaced by ``value``."""
-    path = as_path(path)
-    if not path:
-        return value
-    key, rest = path[0], path[1:]
-    child = set(_child(tree, key), rest, value)
-    if isinstance(tree, dict):
-        return {**tree, key: child}
-    if hasattr(tree, "_fields") and isinstance(key, str):
-        return tree._replace(**{key: child})
-    items = list(tree)
-    items[key] = child
-    return type(tree)(items)
-
-
-def constraint(tree: Any, path: str | Sequence[PathKey]) -> Interval:
-    """The declared range of the gain at ``path``: the deepest named field on the path that its
-    params node declares. ``ValueError`` if the path exists but nothing declares its range."""
-    path = as_path(path)
-    get(tree, path)
-    node, found = tree, None
-    for key in path:
-        if isinstance(key, str):
-            c = constraints_of(node).get(key)
-            if c is not None:
-                found = c
-        node = _child(node, key)
+def constraint(params: Any, path: str | Sequence[PathKey]) -> Interval:
+    """The declared range of the gain at ``path`` (:func:`mfacjax.tree.constraint`);
+    ``ValueError`` if the path exists but nothing declares its range."""
+    found = tree.constraint(params, path)
     if found is None:
-        raise ValueError(f"gain path {path_name(tuple(path))!r} has no declared range (its params type declares none in constraints())")
+        raise ValueError(f"gain path {path_name(as_path(path))!r} has no declared range (its params type declares none in constraints())")
     return found
 
 
@@ -243,9 +158,3 @@ def _leaves(node: Any) -> list[Any]:
     return [x for leaf in jax.tree.leaves(node) for x in np.ravel(np.asarray(leaf))]
 
 
-def _describe(node: Any) -> str:
-    if hasattr(node, "_fields"):
-        return f"{type(node).__name__} (fields {', '.join(node._fields)})"
-    if isinstance(node, dict):
-        return f"dict (keys {', '.join(map(str, node))})"
-    return type(node).__name__

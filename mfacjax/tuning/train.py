@@ -32,9 +32,9 @@ from jax import Array
 from mfacjax._validate import check_int
 from mfacjax.sim.montecarlo import fold_range
 from mfacjax.sim.result import save_npz
-from mfacjax.tuning import paths as P
+from mfacjax import tree
 from mfacjax.tuning.gradients import CHECKPOINT_OF, DEFAULT_MODE, check_mode, forward_chunk, resolve_mode, seed_chunk
-from mfacjax.tuning.optimize import _base, constrain, gains_of, gradient_step, project, unconstrain, warn_on_bounds
+from mfacjax.tuning.optimize import constrain, gains_of, gradient_step, project, unconstrain, warn_on_bounds
 
 SCHEDULES = ("constant", "cosine")
 
@@ -288,40 +288,7 @@ def summarize_run(loss: Any, r: Any, xs: Any) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- loading gains
 def with_gains(params: Any, gains: dict[str, Any]) -> Any:
     """``params`` with the constrained values ``gains`` (path name → number or list, as in a
-    ``tune.json``) set in place; each checked against its declared range (``ValueError`` naming the
-    path). A shared path (``"controller.rho.*"``) sets every leaf below it."""
-    for name, value in gains.items():
-        p = P.as_path(name)
-        b = _base(p)
-        c = P.constraint(params, b)
-        old = P.get(params, b)
-        leaves, treedef = jax.tree.flatten(old)
-        if any(np.ndim(x) for x in leaves):  # a scheduled gain (mfacjax.loops.schedule): knots by leaf shape
-            params = P.set(params, b, jax.tree.unflatten(treedef, _knot_values(name, c, value, leaves, shared=b != p)))
-            continue
-        vals = [value] * len(leaves) if b != p or not isinstance(value, (list, tuple)) else list(value)
-        if len(vals) != len(leaves):
-            raise ValueError(f"gain {name!r} has {len(leaves)} value(s), got {len(vals)}")
-        for v in vals:
-            c.check(name, float(v))
-        params = P.set(params, b, jax.tree.unflatten(treedef, [jnp.asarray(v, x.dtype) for v, x in zip(vals, leaves)]))
-    return params
-
-
-def _knot_values(name: str, c: Any, value: Any, leaves: list, shared: bool) -> list:
-    """The leaves of a scheduled gain from ``value``: every leaf's knots in order (nested or
-    flat), or one leaf's knots for all (``shared``, or a list the size of one leaf); checked
-    against the declared range (``ValueError`` naming the path)."""
-    a = np.asarray(value, float)
-    size = sum(int(np.size(x)) for x in leaves)
-    if a.size == size:
-        parts = np.split(a.reshape(-1), np.cumsum([np.size(x) for x in leaves])[:-1])
-    elif (shared or len(leaves) > 1) and all(np.shape(x) == np.shape(leaves[0]) for x in leaves) and a.size == np.size(leaves[0]):
-        parts = [a.reshape(-1)] * len(leaves)
-    else:
-        raise ValueError(f"gain {name!r} is scheduled with {[list(np.shape(x)) for x in leaves]} knot value(s) per leaf, "
-                         f"got {a.size} value(s)")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"gain {name!r}: the knot values must be finite, got {value!r}")
-    c.check(name, a)
-    return [jnp.asarray(v.reshape(np.shape(x)), x.dtype) for v, x in zip(parts, leaves)]
+    ``tune.json``) set in place by :func:`mfacjax.tree.set_checked`: each path must declare a
+    range and every value lie in it (``ValueError`` naming the path). A shared path
+    (``"controller.rho.*"``) sets every leaf below it; a scheduled gain takes its knots."""
+    return tree.set_many(params, gains, require_range=True)
