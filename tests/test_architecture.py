@@ -7,6 +7,9 @@
   CLI, tuning or robustness module);
 * no block, loop or driver module imports a scenario, study, figure or CLI module;
 * the package has no import cycle (module-level and function-level imports alike);
+* every import goes down (or along) the floors of :data:`FLOORS` — low modules, blocks, drivers,
+  loops, learning, scenarios, tuning, figures, robustness, studies, CLI — but for the declared
+  exceptions of :data:`ALLOWED_UPWARD`;
 * outside ``mfacjax/scenarios/`` at most :data:`MAX_SCENARIO_NAME_COMPARISONS` comparisons against a
   scenario-name literal remain; ``loops/`` and ``sim/`` compare against no controller-name literal.
 
@@ -38,6 +41,23 @@ MAX_SCENARIO_NAME_COMPARISONS = 3
 #: python-control convention) imports the figures lazily, inside the method, when a user asks
 #: for a figure; nothing in the figures imports ``sim.result``, so no cycle follows
 ALLOWED_UPWARD = {("sim/result.py", "figures")}
+#: the floors of the package, lowest first: a module imports only from its own floor or below
+#: (``mfacjax/__init__.py`` and ``__main__`` stand above them all). A new top-level module or
+#: package must be placed here (the test names it otherwise).
+FLOORS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("low", ("_validate", "_io", "_host", "_timing", "_version", "_xla_flags", "angles", "base", "constraints", "tree",
+             "trig", "rng", "stats", "smooth", "geometry", "references", "metrics")),
+    ("blocks", BLOCKS + ("guidance", "protocol")),
+    ("drivers", ("sim",)),
+    ("loops", ("loops",)),
+    ("learning", ("learning",)),
+    ("scenarios", ("scenarios",)),
+    ("tuning", ("tuning", "design")),
+    ("figures", ("figures", "plotting")),
+    ("robustness", ("robustness",)),
+    ("studies", ("studies", "explore")),
+    ("cli", ("cli",)),
+)
 
 
 def _modules(sub: str, root: Path | None = None) -> list[Path]:
@@ -219,6 +239,44 @@ def test_the_package_has_no_import_cycle():
     assert len(graph) > 50 and "mfacjax.cli" in graph  # the graph covers the package
     cycles = import_cycles(graph)
     assert not cycles, "import cycles:\n" + "\n".join(_describe_cycle(c, graph, PKG) for c in cycles)
+
+
+def upward_imports(graph: dict[str, dict[str, int]], floors=FLOORS) -> tuple[list[str], list[str]]:
+    """``(upward edges "a -> b (file:line)", top-level names that no floor holds)`` of ``graph``."""
+    floor = {m: i for i, (_, names) in enumerate(floors) for m in names}
+    up, unplaced = [], set()
+    for a, deps in graph.items():
+        ta = a.split(".")[1] if a.count(".") else None
+        if ta in (None, "__main__"):
+            continue
+        for b, line in deps.items():
+            tb = b.split(".")[1] if b.count(".") else None
+            if tb is None or tb == ta:
+                continue
+            for t in (ta, tb):
+                if t not in floor:
+                    unplaced.add(t)
+            if ta in floor and tb in floor and floor[tb] > floor[ta]:
+                up.append(f"{a} -> {b} ({a.replace('.', '/')}.py:{line})")
+    return sorted(up), sorted(unplaced)
+
+
+def test_imports_go_down_the_floors():
+    up, unplaced = upward_imports(import_graph(PKG))
+    assert not unplaced, f"top-level modules on no floor (add them to FLOORS): {unplaced}"
+    allowed = {f"mfacjax.{a.removesuffix('.py').replace('/', '.')}" for a, _ in ALLOWED_UPWARD}
+    bad = [e for e in up if e.split(" -> ")[0] not in allowed]
+    assert not bad, "imports up the floors:\n" + "\n".join(bad)
+    assert len(up) <= 1, f"at most one declared back-arrow, found {len(up)}: {up}"
+
+
+def test_floor_rule_sees_an_upward_import(tmp_path):
+    pkg = _plant(tmp_path / "mfacjax", {
+        "__init__.py": "", "tree.py": "def f():\n    from mfacjax.tuning import paths\n",
+        "tuning/__init__.py": "", "tuning/paths.py": "from mfacjax import tree\n", "newthing.py": "from mfacjax import tree\n",
+    })
+    up, unplaced = upward_imports(import_graph(pkg))
+    assert up == ["mfacjax.tree -> mfacjax.tuning.paths (mfacjax/tree.py:2)"] and unplaced == ["newthing"]
 
 
 def test_few_comparisons_against_a_scenario_name_outside_the_scenarios():
