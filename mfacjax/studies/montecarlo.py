@@ -125,12 +125,12 @@ class MonteCarloStudy:
 
     def nominal(self) -> np.ndarray:
         """Nominal value of each swept parameter (D,): the first controller's, first leaf; 1 for factors."""
-        from mfacjax.tuning import paths
+        from mfacjax import tree
 
         if not self.sweeps:
             return np.zeros(0)
         params = self.setup(self.ctrl[0])[1]
-        return np.asarray([1.0 if s.relative else float(jax.tree.leaves(paths.get(params, s.path))[0]) for s in self.sweeps])
+        return np.asarray([1.0 if s.relative else float(jax.tree.leaves(tree.get(params, s.path))[0]) for s in self.sweeps])
 
     def setup(self, controller: str) -> tuple[Any, Any, Any]:
         """``(loop, params, xs)`` of ``controller`` with the overrides applied (no sweep)."""

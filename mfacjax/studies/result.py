@@ -35,10 +35,12 @@ class Definition(NamedTuple):
 
 def as_json(x: Any) -> Any:
     """A JSON-ready copy of a record: NamedTuples and dataclasses as objects of their fields
-    (recursively; :func:`mfacjax._io.jsonable` would write a NamedTuple as a list), mappings
+    (recursively; :func:`mfacjax._io.jsonable` would write a NamedTuple as a list; one without
+    fields stays a list), mappings
     with string keys, sequences as lists; arrays and NumPy scalars are left to ``jsonable``."""
-    if hasattr(x, "_asdict") and isinstance(x, tuple):
+    if hasattr(x, "_asdict") and isinstance(x, tuple) and x._fields:
         return {k: as_json(v) for k, v in x._asdict().items()}
+    # (a NamedTuple without fields, e.g. an empty params node, stays a list, as jsonable writes it)
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return {f.name: as_json(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, Mapping):

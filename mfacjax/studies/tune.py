@@ -19,6 +19,7 @@ current 0.4 m/s, H_s 1.0 m.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 import time
@@ -239,31 +240,122 @@ def _heldout(sc: Problem, p: Any, test) -> tuple[dict, adaptation.FixedGain]:
     return summarize_run(sc.loss, r, sc.xs), fixed
 
 
-def _entry(sc: Problem, p: Any, names, test, hard) -> tuple[dict, np.ndarray]:
-    """Held-out and harsh evaluation of the gains of ``p``: the entry of ``tune.json`` and the per-seed held-out costs."""
+@dataclasses.dataclass
+class Evaluation:
+    """One set of gains on the held-out seeds and in the harsher environment (costs in objective
+    units): ``gains`` (dotted path → value), ``controller``; ``heldout_cost`` (mean over the held-out
+    seeds) with ``heldout_ci95`` [lo, hi]; ``harsh_cost``, ``harsh_failed`` (failed seeds) and
+    ``harsh_failures`` (by status); ``heldout`` / ``harsh`` (their records without the per-seed
+    costs); the fixed-gain verdict ``fixed_gain``, ``why`` and ``pg_motion`` (relative, or ``None``)
+    (:mod:`mfacjax.tuning.adaptation`); ``validation_cost`` on the validation seeds (``None``: not
+    evaluated there); ``study_gains``: the scenario's short names of the gains (``None``: it has none)."""
+
+    gains: dict[str, Any]
+    controller: str
+    heldout_cost: float
+    heldout_ci95: list[float]
+    harsh_cost: float
+    harsh_failed: int
+    harsh_failures: Any
+    heldout: dict[str, Any]
+    harsh: dict[str, Any]
+    fixed_gain: bool
+    why: list[str]
+    pg_motion: float | None
+    validation_cost: float | None = None
+    study_gains: dict[str, Any] | None = None
+
+
+class Trace(NamedTuple):
+    """A method's validation trace: ``wall_s`` [s] the sampled times, ``validation_cost`` the
+    incumbent's cost at each (objective units), ``label`` what produced it (``"chosen"``: the end)."""
+
+    wall_s: list[float]
+    validation_cost: list[float]
+    label: list[str] = []
+
+
+@dataclasses.dataclass
+class MethodEntry(Evaluation):
+    """A method's entry (``methods.<m>``): its chosen gains evaluated (:class:`Evaluation`) and
+    what it spent: ``wall_s`` [s] after ``compile_s`` [s], its ``budget_s`` [s] / ``max_iters``,
+    ``iterations``, ``rollouts`` (seed-rollouts), ``stopped`` (budget or max_iters), ``planned``,
+    ``chosen_by``, ``trace`` (:class:`Trace`), ``history`` (per iteration); ``on_bound`` (gains
+    that ended on a bound); over its replicate × start runs: ``replicates``,
+    ``time_to_target_s`` (quantiles [s]), ``heldout_over_replicates``, ``fixed_gain_runs``; the
+    paired 95 % CIs of its per-seed held-out cost minus the initial's and the best method's, and
+    ``initial_over_method`` (initial held-out cost / its own)."""
+
+    wall_s: float = 0.0
+    budget_s: float | None = None
+    max_iters: int | None = None
+    compile_s: float = 0.0
+    iterations: int = 0
+    rollouts: int = 0
+    stopped: str = ""
+    planned: dict[str, Any] = dataclasses.field(default_factory=dict)
+    chosen_by: str = ""
+    trace: Trace | None = None
+    history: dict[str, Any] = dataclasses.field(default_factory=dict)
+    on_bound: list[str] = dataclasses.field(default_factory=list)
+    replicates: list["RunRecord"] = dataclasses.field(default_factory=list)
+    time_to_target_s: dict[str, Any] = dataclasses.field(default_factory=dict)
+    heldout_over_replicates: dict[str, Any] = dataclasses.field(default_factory=dict)
+    fixed_gain_runs: int = 0
+    paired_vs_initial_ci95: list[float] = dataclasses.field(default_factory=list)
+    paired_vs_best_ci95: list[float] = dataclasses.field(default_factory=list)
+    initial_over_method: float = math.nan
+
+
+class RunRecord(NamedTuple):
+    """One replicate × start run of a method (``methods.<m>.replicates[i]``): ``replicate``,
+    ``start`` (0: the design-rule start), its base ``seed``, ``start_gains`` / ``start_z`` (its
+    start, unconstrained ``z``), ``heldout_cost`` and ``validation_cost`` (objective units),
+    ``wall_s`` [s], ``iterations``, ``stopped``, ``trace`` ([[wall_s, validation cost], …]), the
+    fixed-gain verdict (``fixed_gain``, ``why``, ``pg_motion``), ``on_bound`` and its
+    ``time_to_target_s`` [s] (``None``: never reached)."""
+
+    replicate: int
+    start: int
+    seed: int
+    start_gains: dict[str, Any]
+    start_z: list[float]
+    heldout_cost: float
+    validation_cost: float
+    wall_s: float
+    iterations: int
+    stopped: str
+    trace: list[list[float]]
+    fixed_gain: bool
+    why: list[str]
+    pg_motion: float | None
+    on_bound: list[str]
+    time_to_target_s: float | None = None
+
+
+def _entry(sc: Problem, p: Any, names, test, hard) -> tuple[Evaluation, np.ndarray]:
+    """Held-out and harsh evaluation of the gains of ``p``: its :class:`Evaluation` and the per-seed held-out costs."""
     h, fixed = _heldout(sc, p, test)
     hh = tuning.evaluate(sc.harsh_loss, _harsh(sc, p, names), sc.xs, hard)
     J = np.asarray(h["per_seed"], np.float64)
-    return {"gains": tuning.gains_of(p, names), "controller": sc.controller,
-            "heldout_cost": h["cost"], "heldout_ci95": _ci95(J),
-            "harsh_cost": hh["cost"], "harsh_failed": hh["failed"], "harsh_failures": hh["failures"],
-            "heldout": {k: v for k, v in h.items() if k != "per_seed"},
-            "harsh": {k: v for k, v in hh.items() if k != "per_seed"}, **fixed.as_json()}, J
+    without = lambda rec: {k: v for k, v in rec.items() if k != "per_seed"}  # noqa: E731 (the per-seed costs go to the NPZ)
+    return Evaluation(tuning.gains_of(p, names), sc.controller, h["cost"], _ci95(J), hh["cost"], hh["failed"], hh["failures"],
+                      without(h), without(hh), fixed.fixed, list(fixed.why), fixed.pg_motion), J
 
 
-def _trace_costs(eng: S.Engine, r: S.MethodResult, points: int = TRACE_POINTS) -> dict:
+def _trace_costs(eng: S.Engine, r: S.MethodResult, points: int = TRACE_POINTS) -> Trace:
     """Validation cost of the incumbent at up to ``points`` times of a method's run (evenly
     spaced in wall-clock, the last included), evaluated after the run (outside its budget)."""
     w = np.asarray(r.trace["wall_s"], float)
     if w.size == 0:
-        return {"wall_s": [], "validation_cost": []}
+        return Trace([], [])
     targets = np.linspace(0.0, w[-1], points)
     idx = sorted({int(np.searchsorted(w, x, side="right") - 1) for x in targets} | {w.size - 1})
     idx = [max(0, i) for i in idx]
     val, _ = eng.validator()
     v = val(np.asarray([r.trace["z"][i] for i in idx]))
-    return {"wall_s": [float(w[i]) for i in idx] + [r.wall_s], "validation_cost": [float(x) for x in v] + [r.validation_cost],
-            "label": [r.trace["label"][i] for i in idx] + ["chosen"]}
+    return Trace([float(w[i]) for i in idx] + [r.wall_s], [float(x) for x in v] + [r.validation_cost],
+                 [r.trace["label"][i] for i in idx] + ["chosen"])
 
 
 def engine(sc: Problem, gains, config: S.SearchConfig, *, anneal: Any = None, params: Any = None,
@@ -314,64 +406,100 @@ def _runs(sc: Problem, gains, config: S.SearchConfig, methods, eng: S.Engine, fi
     return out
 
 
-def _replicate_entries(sc: Problem, runs, methods, test, target: float, best_entries: dict) -> tuple[dict, dict]:
-    """Per method the list of its runs' records (``methods.<m>.replicates``), their time to target
-    and held-out spread, and the summary's ``time_to_target`` record."""
-    per: dict[str, list[dict]] = {m: [] for m in methods}
+class ReplicateStats(NamedTuple):
+    """A method over its runs: ``replicates`` (:class:`RunRecord` each), ``time_to_target_s``
+    (median and quartiles [s], reached/runs, ``by_start`` with several starts),
+    ``heldout_over_replicates`` (mean, std, min, max, 95 % CI of the held-out costs) and
+    ``fixed_gain_runs`` (runs whose gains left the controller fixed-gain)."""
+
+    replicates: list[RunRecord]
+    time_to_target_s: dict[str, Any]
+    heldout_over_replicates: dict[str, Any]
+    fixed_gain_runs: int
+
+
+class ReferenceRun(NamedTuple):
+    """The run with the lowest final validation cost: its ``method``, ``replicate`` and ``start``."""
+
+    method: str
+    replicate: int
+    start: int
+
+
+class TimeToTarget(NamedTuple):
+    """``tune.json``'s ``time_to_target``: ``target`` (relative), ``reference_cost`` (the lowest
+    final validation cost, objective units) and ``threshold``; ``reference_run``; the counts
+    ``replicates``, ``starts``, ``runs_per_method``; and how each figure is made (``definition``,
+    ``nulls``, ``seeds``, ``start_box``, ``heldout_over_replicates``)."""
+
+    target: float
+    reference_cost: float
+    threshold: float
+    reference_run: ReferenceRun
+    replicates: int
+    starts: int
+    runs_per_method: int
+    definition: str
+    nulls: str
+    seeds: str
+    start_box: str
+    heldout_over_replicates: str
+
+
+def _replicate_entries(sc: Problem, runs, methods, test, target: float,
+                       best_entries: dict[str, MethodEntry]) -> tuple[dict[str, ReplicateStats], TimeToTarget]:
+    """Per method its runs' records (``methods.<m>.replicates``), their time to target and
+    held-out spread (:class:`ReplicateStats`), and the summary's :class:`TimeToTarget`."""
+    per: dict[str, list[RunRecord]] = {m: [] for m in methods}
     for r, s, e, res in runs:
         for m in methods:
             x = res[m]
             if (r, s) == (0, 0):  # the method's own entry: evaluated and traced already
                 b = best_entries[m]
-                tr, cost = b["trace"], b["heldout_cost"]
-                fixed = adaptation.FixedGain(b["fixed_gain"], tuple(b["why"]), b["pg_motion"], True)
+                tr, cost = b.trace, b.heldout_cost
+                fixed = adaptation.FixedGain(b.fixed_gain, tuple(b.why), b.pg_motion, True)
             else:
                 tr = _trace_costs(e, x)
                 h, fixed = _heldout(sc, x.params, test)
                 cost = h["cost"]
-            per[m].append({"replicate": r, "start": s, "seed": e.config.seed,
-                           "start_gains": tuning.gains_of(e.params, e.names), "start_z": e.z0.tolist(),
-                           "heldout_cost": cost, "validation_cost": x.validation_cost, "wall_s": x.wall_s,
-                           "iterations": x.iterations, "stopped": x.stopped,
-                           "trace": [[w, c] for w, c in zip(tr["wall_s"], tr["validation_cost"])],
-                           "fixed_gain": fixed.fixed, "why": list(fixed.why), "pg_motion": fixed.pg_motion,
-                           "on_bound": tuning.warn_on_bounds(x.params, e.params, e.names)})
-    ref_m, ref = min(((m, q) for m in methods for q in per[m]), key=lambda mq: mq[1]["validation_cost"])
-    reference = ref["validation_cost"]
+            per[m].append(RunRecord(r, s, e.config.seed, tuning.gains_of(e.params, e.names), e.z0.tolist(), cost,
+                                    x.validation_cost, x.wall_s, x.iterations, x.stopped,
+                                    [[w, c] for w, c in zip(tr.wall_s, tr.validation_cost)], fixed.fixed, list(fixed.why),
+                                    fixed.pg_motion, tuning.warn_on_bounds(x.params, e.params, e.names)))
+    ref_m, ref = min(((m, q) for m in methods for q in per[m]), key=lambda mq: mq[1].validation_cost)
+    reference = ref.validation_cost
     thr = RP.threshold(reference, target)
     stats = {}
     for m in methods:
-        for q in per[m]:
-            w, c = zip(*q["trace"]) if q["trace"] else ((), ())
-            q["time_to_target_s"] = RP.time_to_target(w, c, reference, target)
-        ttt = RP.quantiles([q["time_to_target_s"] for q in per[m]]).as_json()
-        if len({q["start"] for q in per[m]}) > 1:
-            ttt["by_start"] = [{"start": s, **RP.quantiles([q["time_to_target_s"] for q in per[m] if q["start"] == s]).as_json()}
-                               for s in sorted({q["start"] for q in per[m]})]
-        stats[m] = {"replicates": per[m], "time_to_target_s": ttt,
-                    "heldout_over_replicates": RP.spread([q["heldout_cost"] for q in per[m]]).as_json(),
-                    "fixed_gain_runs": sum(q["fixed_gain"] for q in per[m])}
-    record = {
-        "target": target, "reference_cost": reference, "threshold": thr,
-        "reference_run": {"method": ref_m, "replicate": ref["replicate"], "start": ref["start"]},
-        "replicates": 1 + max(q["replicate"] for q in per[methods[0]]), "starts": 1 + max(q["start"] for q in per[methods[0]]),
-        "runs_per_method": len(per[methods[0]]),
-        "definition": "time_to_target_s of a run: the first wall-clock second (after its compilation) at which its best-so-far "
+        runs_m = [q._replace(time_to_target_s=RP.time_to_target(*(zip(*q.trace) if q.trace else ((), ())), reference, target))
+                  for q in per[m]]
+        ttt = RP.quantiles([q.time_to_target_s for q in runs_m]).as_json()
+        starts_m = sorted({q.start for q in runs_m})
+        if len(starts_m) > 1:
+            ttt["by_start"] = [{"start": s, **RP.quantiles([q.time_to_target_s for q in runs_m if q.start == s]).as_json()}
+                               for s in starts_m]
+        stats[m] = ReplicateStats(runs_m, ttt, RP.spread([q.heldout_cost for q in runs_m]).as_json(),
+                                  sum(q.fixed_gain for q in runs_m))
+    first = per[methods[0]]
+    record = TimeToTarget(
+        target=target, reference_cost=reference, threshold=thr, reference_run=ReferenceRun(ref_m, ref.replicate, ref.start),
+        replicates=1 + max(q.replicate for q in first), starts=1 + max(q.start for q in first), runs_per_method=len(first),
+        definition="time_to_target_s of a run: the first wall-clock second (after its compilation) at which its best-so-far "
                       "validation cost (running minimum over its trace: the incumbent sampled at "
                       f"{TRACE_POINTS} evenly spaced times, and the chosen candidate at the end) is at most reference_cost + "
                       "target * |reference_cost|, reference_cost: the lowest final (chosen) validation cost over all methods, "
                       "replicates and starts; exact up to the trace's sampling (an upper bound within one interval)",
-        "nulls": "a run that never reaches the threshold has time_to_target_s null and counts as +inf in the median and "
+        nulls="a run that never reaches the threshold has time_to_target_s null and counts as +inf in the median and "
                  "quartiles (linear interpolation between order statistics); a quantile that lands on such a run is null; "
                  "reached: how many runs reached it",
-        "seeds": f"replicate r: base seed seed + r * {RP.REPLICATE_STRIDE} for its training keys (set 0), restart design and "
+        seeds=f"replicate r: base seed seed + r * {RP.REPLICATE_STRIDE} for its training keys (set 0), restart design and "
                  "search draws; one validation set (set 3 of the base seed) chooses and traces every run; one held-out test "
                  "set (set 1 of the base seed) evaluates every run",
-        "start_box": f"start 0: the design-rule start (the scenario's gains); start s >= 1: z0 + U(-{RP.START_WIDTH:g}, "
+        start_box=f"start 0: the design-rule start (the scenario's gains); start s >= 1: z0 + U(-{RP.START_WIDTH:g}, "
                      f"{RP.START_WIDTH:g}) per unconstrained coordinate, numpy default_rng([seed, 0x57A275]), the same in every "
                      "replicate; each replicate x start is a run",
-        "heldout_over_replicates": "mean, sample std, min, max and 95 % Student-t CI of the mean of the runs' held-out costs",
-    }
+        heldout_over_replicates="mean, sample std, min, max and 95 % Student-t CI of the mean of the runs' held-out costs",
+    )
     return stats, record
 
 
@@ -432,10 +560,10 @@ class TuneRecord(NamedTuple):
     scenario: str
     controller: str
     config: dict[str, Any]
-    initial: dict[str, Any]
-    methods: dict[str, dict[str, Any]]
+    initial: Evaluation
+    methods: dict[str, MethodEntry]
     best: str
-    time_to_target: dict[str, Any]
+    time_to_target: TimeToTarget
     ci95: str
     load_average: dict[str, list[float]]
     gains_file: str
@@ -444,7 +572,23 @@ class TuneRecord(NamedTuple):
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "TuneRecord":
-        return cls(**{k: d[k] for k in cls._fields if k in d})
+        """The typed record of a saved ``tune.json`` (fields it does not know are left out)."""
+        def method(e: Mapping[str, Any]) -> MethodEntry:
+            m = _known_fields(MethodEntry, e)
+            return dataclasses.replace(m, trace=None if m.trace is None else Trace(**m.trace),
+                                       replicates=[RunRecord(**q) for q in m.replicates])
+
+        t = d["time_to_target"]
+        ttt = TimeToTarget(**{**t, "reference_run": ReferenceRun(**t["reference_run"])})
+        fields = {k: d[k] for k in cls._fields if k in d}
+        return cls(**{**fields, "initial": _known_fields(Evaluation, d["initial"]),
+                      "methods": {k: method(e) for k, e in d["methods"].items()}, "time_to_target": ttt})
+
+
+def _known_fields(kind: type, d: Mapping[str, Any]) -> Any:
+    """``kind(**d)`` over the fields ``kind`` declares (a record of another version may carry more)."""
+    names = {f.name for f in dataclasses.fields(kind)}
+    return kind(**{k: v for k, v in d.items() if k in names})
 
 
 #: field → meaning and units of ``tune.json`` (written beside the record)
@@ -511,29 +655,28 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *
     hard = tuning.heldout_keys(config.seed, test_seeds, 2)
     initial, J0 = _entry(sc, sc.params, names, test, hard)
     val0, _ = eng.validator()
-    initial["validation_cost"] = float(val0(eng.z0[None, :])[0])
-    entries, per_seed = {}, {}
+    initial.validation_cost = float(val0(eng.z0[None, :])[0])
+    entries: dict[str, MethodEntry] = {}
+    per_seed: dict[str, np.ndarray] = {}
     for m, r in results.items():
         e, J = _entry(sc, r.params, names, test, hard)
-        e.update(validation_cost=r.validation_cost, wall_s=r.wall_s, budget_s=config.budget_s, max_iters=config.max_iters,
-                 compile_s=r.compile_s, iterations=r.iterations, rollouts=r.rollouts, stopped=r.stopped, planned=r.planned,
-                 chosen_by=r.chosen_by, trace=_trace_costs(eng, r), history=r.history)
-        entries[m], per_seed[m] = e, J
+        entries[m] = MethodEntry(**vars(dataclasses.replace(e, validation_cost=r.validation_cost)), wall_s=r.wall_s, budget_s=config.budget_s,
+                                 max_iters=config.max_iters, compile_s=r.compile_s, iterations=r.iterations, rollouts=r.rollouts,
+                                 stopped=r.stopped, planned=r.planned, chosen_by=r.chosen_by, trace=_trace_costs(eng, r),
+                                 history=r.history)
+        per_seed[m] = J
     stats, ttt = _replicate_entries(sc, runs, methods, test, target, entries)
-    for m, e in entries.items():
-        e["on_bound"] = stats[m]["replicates"][0]["on_bound"]
-        e.update(stats[m])
     # the validation seeds choose the winner; the held-out seeds only report it (choosing on them
     # would bias the reported cost of the winner low)
-    best = min(entries, key=lambda m: entries[m]["validation_cost"])
-    for m, e in entries.items():
-        e["paired_vs_initial_ci95"] = _ci95(per_seed[m] - J0)
-        e["paired_vs_best_ci95"] = _ci95(per_seed[m] - per_seed[best])
-        e["initial_over_method"] = initial["heldout_cost"] / e["heldout_cost"]
+    best = min(entries, key=lambda m: entries[m].validation_cost)
     aliases = dict(sc.scenario.tuning.aliases)
-    if aliases:  # short names of the scenario's gains (the benchmark's lam, rho, mu, eta)
-        for e in (initial, *entries.values()):
-            e["study_gains"] = {aliases[n]: v for n, v in e["gains"].items() if n in aliases}
+    short = (lambda g: {aliases[n]: v for n, v in g.items() if n in aliases}) if aliases else (lambda g: None)  # noqa: E731
+    initial.study_gains = short(initial.gains)  # the scenario's short names (the benchmark's lam, rho, mu, eta)
+    for m, e in entries.items():
+        entries[m] = dataclasses.replace(
+            e, on_bound=stats[m].replicates[0].on_bound, **stats[m]._asdict(),
+            paired_vs_initial_ci95=_ci95(per_seed[m] - J0), paired_vs_best_ci95=_ci95(per_seed[m] - per_seed[best]),
+            initial_over_method=initial.heldout_cost / e.heldout_cost, study_gains=short(e.gains))
     cfg = {
             "gains": names, "methods": list(methods), "search": dataclasses.asdict(config), "test_seeds": test_seeds,
             "replicates": replicates, "starts": starts, "target": target,
@@ -555,10 +698,10 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *
     data = TuneArrays(InitialArrays(J0), {m: MethodArrays(per_seed[m], np.asarray(r.trace["wall_s"]), np.asarray(r.trace["z"]),
                                                           np.asarray(r.history["loss"])) for m, r in results.items()},
                       {k: tuple(xs) for k, xs in traj.items()})
-    best_gains = entries[best]["gains"] if sc.schedule is not None else scalar_gains(entries[best]["gains"])
+    best_gains = entries[best].gains if sc.schedule is not None else scalar_gains(entries[best].gains)
 
     def gains_file(path: Path) -> Path:
-        return write_gains(path, sc.scenario.name, sc.controller, best_gains, method=best, heldout_cost=entries[best]["heldout_cost"],
+        return write_gains(path, sc.scenario.name, sc.controller, best_gains, method=best, heldout_cost=entries[best].heldout_cost,
                            command=cfg["command"], **({"schedule": sc.schedule} if sc.schedule is not None else {}))
 
     names_out = _figure_files(plot)
@@ -573,9 +716,9 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *
                           files={GAINS_FILE: gains_file})
 
 
-def _budget(summary: dict) -> str:
+def _budget(summary: Mapping[str, Any]) -> str:
     """The budget per method of a run, in words (the wall-clock figure's title)."""
-    cfg = summary["config"]["search"]
+    cfg = summary["config"]["search"]  # a mapping: records of earlier versions carry other fields
     return S.budget_text(cfg.get("budget_s"), cfg.get("max_iters"))
 
 
@@ -607,7 +750,7 @@ def replot(out: str | Path) -> list[Path]:
     if spec.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     sc = rebuild(spec)
-    tuned = tuning.with_gains(sc.params, rec.methods[rec.best]["gains"])
+    tuned = tuning.with_gains(sc.params, rec.methods[rec.best].gains)
     traj = closed_loop_runs(sc, sc.params, tuned, int(rec.config["search"]["seed"]))
     from mfacjax.figures.common import save
 
@@ -667,14 +810,15 @@ def _gains_figure(sc: Problem, eng: S.Engine, results: dict, best: str):
 def default_paths(prob: Problem) -> tuple[str, ...]:
     """The gain paths tuned by default: the scenario's, restricted to those the tuned controller
     has (a PID has no ``controller.lam``); else every declared gain of its attitude controllers."""
+    from mfacjax import tree
     from mfacjax.tuning import paths as P
 
     have = []
     for g in prob.gains:
         try:
-            P.get(prob.params, P.as_path(g[:-2] if g.endswith(".*") else g))
+            tree.get(prob.params, tree.as_path(g[:-2] if g.endswith(".*") else g))
             have.append(g)
-        except ValueError:
+        except tree.UnknownPath:  # a gain this controller does not have (a PID has no controller.lam)
             pass
     if have:
         return tuple(have)
@@ -682,47 +826,45 @@ def default_paths(prob: Problem) -> tuple[str, ...]:
     def gain(p: tuple) -> bool:  # a controller's or observer's own gain: not a limit, not an unset value
         if p[0] not in ("controller", "heading", "pitch") or "limits" in p:
             return False
-        return bool(np.all(np.isfinite(np.asarray(jax.tree.leaves(P.get(prob.params, p)), float))))
+        return bool(np.all(np.isfinite(np.asarray(jax.tree.leaves(tree.get(prob.params, p)), float))))
 
-    return tuple(P.path_name(p) for p in P.tunable_paths(prob.params, gain))
+    return tuple(tree.name(p) for p in P.tunable_paths(prob.params, gain))
 
 
 def _seconds(x: float | None) -> str:
     return "never" if x is None else f"{x:.1f}"
 
 
-def table(summary: dict) -> str:
+def table(summary: Any) -> str:
     """The printed result of a tuning run; a row whose gains left the controller fixed-gain
     (``fixed_gain``: η on its floor, PG motion < 2 %, no PG estimator) is labelled
     ``(fixed-gain)`` as in the Lv.2 table, and the reasons follow; with replicates or starts, the
     time to target and the held-out spread over the runs. ``summary``: the :class:`TuneRecord`
     or the ``tune.json`` mapping."""
-    if isinstance(summary, TuneRecord):
-        summary = _as_summary(summary)
-    lines = [f"tune {summary['scenario']} ({summary['controller']}): best {summary['best']}, gains in {summary['gains_file']}"]
-    rows = [("initial", summary["initial"])] + list(summary["methods"].items())
-    for key, e in rows:
-        lo, hi = e["heldout_ci95"]
-        extra = (f"  wall {e['wall_s']:.1f} s, {e['iterations']} iterations (+{e['compile_s']:.1f} s compile; planned "
-                 f"{S.budget_text(e.get('budget_s'), e.get('max_iters'))})" if "wall_s" in e else "")
-        label = key + (" (fixed-gain)" if e.get("fixed_gain") else "")
-        lines.append(f"  {label:9s} held-out {e['heldout_cost']:.5g} [{lo:.5g}, {hi:.5g}]  harsh {e['harsh_cost']:.5g} "
-                     f"failed {e['harsh_failed']}/{e['harsh']['seeds']}{extra}")
-        for why in e.get("why", ()) if e.get("fixed_gain") else ():
+    rec = summary if isinstance(summary, TuneRecord) else TuneRecord.from_json(summary)
+    lines = [f"tune {rec.scenario} ({rec.controller}): best {rec.best}, gains in {rec.gains_file}"]
+    for key, e in [("initial", rec.initial), *rec.methods.items()]:
+        lo, hi = e.heldout_ci95
+        extra = (f"  wall {e.wall_s:.1f} s, {e.iterations} iterations (+{e.compile_s:.1f} s compile; planned "
+                 f"{S.budget_text(e.budget_s, e.max_iters)})" if isinstance(e, MethodEntry) else "")
+        label = key + (" (fixed-gain)" if e.fixed_gain else "")
+        lines.append(f"  {label:9s} held-out {e.heldout_cost:.5g} [{lo:.5g}, {hi:.5g}]  harsh {e.harsh_cost:.5g} "
+                     f"failed {e.harsh_failed}/{e.harsh['seeds']}{extra}")
+        for why in e.why if e.fixed_gain else ():
             lines.append(f"      fixed-gain: {why}")
-        for msg in e.get("on_bound", ()):
+        for msg in getattr(e, "on_bound", ()):
             lines.append(f"      on a bound: {msg}")
-    ttt = summary.get("time_to_target")
-    if ttt and ttt["runs_per_method"] > 1:
-        lines.append(f"  time to within {100 * ttt['target']:g} % of the lowest final validation cost {ttt['reference_cost']:.5g} "
-                     f"({ttt['replicates']} replicates x {ttt['starts']} starts per method): median [q25, q75] s, reached; "
+    ttt = rec.time_to_target
+    if ttt and ttt.runs_per_method > 1:
+        lines.append(f"  time to within {100 * ttt.target:g} % of the lowest final validation cost {ttt.reference_cost:.5g} "
+                     f"({ttt.replicates} replicates x {ttt.starts} starts per method): median [q25, q75] s, reached; "
                      "held-out over the runs: mean ± std [min, max]")
-        for m, e in summary["methods"].items():
-            t, h = e["time_to_target_s"], e["heldout_over_replicates"]
-            fg = f", fixed-gain in {e['fixed_gain_runs']}/{t['runs']} runs" if e.get("fixed_gain_runs") else ""
+        for m, e in rec.methods.items():
+            t, h = e.time_to_target_s, e.heldout_over_replicates
+            fg = f", fixed-gain in {e.fixed_gain_runs}/{t['runs']} runs" if e.fixed_gain_runs else ""
             lines.append(f"  {m:9s} {_seconds(t['median'])} [{_seconds(t['q25'])}, {_seconds(t['q75'])}] s, reached "
                          f"{t['reached']}/{t['runs']}; held-out {h['mean']:.5g} ± {h['std'] or 0.0:.2g} [{h['min']:.5g}, "
                          f"{h['max']:.5g}]{fg}")
-    if summary.get("figures"):
-        lines.append("  figures: " + ", ".join(summary["figures"]))
+    if rec.figures:
+        lines.append("  figures: " + ", ".join(rec.figures))
     return "\n".join(lines)
