@@ -30,7 +30,7 @@ from mfacjax import scenarios
 from mfacjax._io import command, versions
 from mfacjax.scenarios import Scenario
 from mfacjax.sim.summary import TAIL_QUANTILES, failure_probability, summarize_metrics
-from mfacjax.studies.result import Definition, StudyResult, register, unflatten
+from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
 from mfacjax.studies.settings import Overrides, Setting, params_record
 from mfacjax.studies.sweeps import Sweep, apply_sweep, parse_sweep, sweep_points  # noqa: F401 (parse_sweep: public here too)
 
@@ -289,16 +289,17 @@ class MonteCarloRecord(NamedTuple):
 
 
 #: field → meaning and units of ``montecarlo.json`` (written beside the record)
-DEFINITIONS: dict[str, Definition] = {
-    "study": Definition("the study kind, 'montecarlo'"),
-    "config": Definition("the configuration: scenario record, horizon, seeds, chunk, sweep, settings, params, command, versions"),
-    "replay": Definition("what rebuilds the study (mfacjax replay): scenario and its factory options, sweeps, settings"),
-    "controllers": Definition("per controller: per sweep point the summary over the seeds; throughput and timing"),
-    "throughput_seed_steps_per_s": Definition("seed-steps per second over the chunks after the first (which compiles)", "1/s"),
-    "wall_s": Definition("wall-clock of the whole run", "s"),
-    "peak_rss_mib": Definition("peak resident set size of the process (VmHWM)", "MiB"),
-    "worst_case": Definition("--worst-case: the search space and per controller the worst-case report (null: not searched)"),
-}
+DEFINITIONS: dict[str, Definition] = definitions(
+    MonteCarloRecord,
+    study=Definition("the study kind, 'montecarlo'"),
+    config=Definition("the configuration: scenario record, horizon, seeds, chunk, sweep, settings, params, command, versions"),
+    replay=Definition("what rebuilds the study (mfacjax replay): scenario and its factory options, sweeps, settings"),
+    controllers=Definition("per controller: per sweep point the summary over the seeds; throughput and timing"),
+    throughput_seed_steps_per_s=Definition("seed-steps per second over the chunks after the first (which compiles)", "1/s"),
+    wall_s=Definition("wall-clock of the whole run", "s"),
+    peak_rss_mib=Definition("peak resident set size of the process (VmHWM)", "MiB"),
+    worst_case=Definition("--worst-case: the search space and per controller the worst-case report (null: not searched)"),
+)
 
 
 def run(study: MonteCarloStudy, store: str | Path | None = None, *, resume: bool = False, progress: Any = True,

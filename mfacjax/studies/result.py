@@ -82,6 +82,18 @@ def unflatten(arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
     return out
 
 
+def definitions(record: type, **meaning: Definition) -> dict[str, Definition]:
+    """The ``definitions`` table of ``record`` (a NamedTuple type): one :class:`Definition` per
+    field, given by field name; ``ValueError`` at import time for a field left undefined or a
+    definition of no field (a renamed field fails where it is declared, not when a file is read)."""
+    fields = tuple(record._fields)
+    missing = [f for f in fields if f not in meaning]
+    extra = [k for k in meaning if k not in fields]
+    if missing or extra:
+        raise ValueError(f"definitions of {record.__name__}: every field {fields} needs one; missing {missing}, unknown {extra}")
+    return {f: meaning[f] for f in fields}
+
+
 def definitions_json(definitions: Mapping[str, Definition]) -> dict[str, Any]:
     return {k: as_json(d) for k, d in definitions.items()}
 

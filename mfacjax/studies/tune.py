@@ -35,7 +35,7 @@ from mfacjax import scenarios, tuning
 from mfacjax._io import command, versions
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt, simulate
-from mfacjax.studies.result import Definition, StudyResult, register, unflatten
+from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
 from mfacjax.studies.settings import Overrides, scalar_gains, write_gains
 from mfacjax.tuning import adaptation
 from mfacjax.tuning import replicates as RP
@@ -592,21 +592,22 @@ def _known_fields(kind: type, d: Mapping[str, Any]) -> Any:
 
 
 #: field → meaning and units of ``tune.json`` (written beside the record)
-DEFINITIONS: dict[str, Definition] = {
-    "scenario": Definition("the scenario tuned"),
-    "controller": Definition("the controller tuned"),
-    "config": Definition("gains, methods, search configuration, seeds, objective, budget, problem (what rebuilds it), command, versions"),
-    "initial": Definition("the design-rule start evaluated on the held-out and harsh seeds", "objective units"),
-    "methods": Definition("per method its chosen gains, held-out / harsh / validation costs with 95 % CIs, wall-clock, "
+DEFINITIONS: dict[str, Definition] = definitions(
+    TuneRecord,
+    scenario=Definition("the scenario tuned"),
+    controller=Definition("the controller tuned"),
+    config=Definition("gains, methods, search configuration, seeds, objective, budget, problem (what rebuilds it), command, versions"),
+    initial=Definition("the design-rule start evaluated on the held-out and harsh seeds", "objective units"),
+    methods=Definition("per method its chosen gains, held-out / harsh / validation costs with 95 % CIs, wall-clock, "
                           "iterations, trace, replicates, fixed-gain verdict", "objective units, s"),
-    "best": Definition("the method with the lowest validation cost (the held-out seeds only report it)"),
-    "time_to_target": Definition("time to within target of the lowest final validation cost over every run", "s"),
-    "ci95": Definition("how the confidence intervals are made"),
-    "load_average": Definition("1-, 5-, 15-minute load average at the start and the end"),
-    "gains_file": Definition("the best method's gains by dotted path, relative to the result's folder"),
-    "wall_s": Definition("wall-clock of the whole study", "s"),
-    "figures": Definition("the figure files, relative to the result's folder"),
-}
+    best=Definition("the method with the lowest validation cost (the held-out seeds only report it)"),
+    time_to_target=Definition("time to within target of the lowest final validation cost over every run", "s"),
+    ci95=Definition("how the confidence intervals are made"),
+    load_average=Definition("1-, 5-, 15-minute load average at the start and the end"),
+    gains_file=Definition("the best method's gains by dotted path, relative to the result's folder"),
+    wall_s=Definition("wall-clock of the whole study", "s"),
+    figures=Definition("the figure files, relative to the result's folder"),
+)
 
 
 @register("tune")
