@@ -74,8 +74,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     try:
         sweeps = tuple(M.parse_sweep(s) for s in args.sweep)
+        # the factory options the run is rebuilt with (replay): --snr-db and --path
         study = M.MonteCarloStudy(args.scenario, ctrl, args.seeds, args.seed, args.chunk, sweeps, args.lhs, args.steps, args.dtype,
-                                  tuple(options.items()), ov)
+                                  tuple(A.factory_options(parser, **options).items()), ov)
         study.prepare()  # unknown paths / out-of-range values refused here, before anything is written
     except ValueError as exc:
         parser.error(str(exc))

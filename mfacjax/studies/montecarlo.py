@@ -30,7 +30,7 @@ from mfacjax import scenarios
 from mfacjax._io import command, versions
 from mfacjax.scenarios import Scenario
 from mfacjax.sim.summary import TAIL_QUANTILES, failure_probability, summarize_metrics
-from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
+from mfacjax.studies.result import Definition, StudyResult, as_json, definitions, register, unflatten
 from mfacjax.studies.settings import Overrides, Setting, params_record
 from mfacjax.studies.sweeps import Sweep, apply_sweep, parse_sweep, sweep_points  # noqa: F401 (parse_sweep: public here too)
 
@@ -168,30 +168,64 @@ class MonteCarloStudy:
             "versions": versions(),
         }
 
+    def spec(self) -> "ReplaySpec":
+        """What :meth:`from_json` needs to rebuild this study (replay), typed."""
+        return ReplaySpec(self.scenario, [list(o) for o in self.options], self.K, self.dtype, list(self.ctrl), self.seeds,
+                          self.seed, self.chunk_size, self.lhs,
+                          [SweepSpec(list(s.path), list(s.values), s.relative, s.bounds) for s in self.sweeps],
+                          [[x.controller, x.path, x.value] for x in self.overrides.all],
+                          None if self.overrides.gains is None else self.overrides.gains.source)
+
     def to_json(self) -> dict[str, Any]:
-        """What :meth:`from_json` needs to rebuild this study (replay)."""
-        return {
-            "scenario": self.scenario, "options": [list(o) for o in self.options], "steps": self.K, "dtype": self.dtype,
-            "controllers": list(self.ctrl), "seeds": self.seeds, "seed": self.seed,
-            "chunk": self.chunk_size, "lhs": self.lhs,
-            "sweeps": [{"path": list(s.path), "values": list(s.values), "relative": s.relative, "bounds": s.bounds} for s in self.sweeps],
-            "settings": [[s.controller, s.path, s.value] for s in self.overrides.all],
-        }
+        """:meth:`spec` as JSON (``montecarlo.json``'s ``replay``; the chunk store's configuration)."""
+        return as_json(self.spec())
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> "MonteCarloStudy":
-        sweeps = tuple(Sweep(tuple(s["path"]), tuple(s["values"]), s["relative"], None if s["bounds"] is None else tuple(s["bounds"])) for s in d["sweeps"])
-        sc = d["scenario"]
-        options: tuple = tuple(tuple(o) for o in d.get("options", ()))
-        steps, dtype = d.get("steps"), d.get("dtype", "float32")
-        if isinstance(sc, dict):  # results of earlier versions: {"name", "steps", "snr_db", "dtype"}
-            steps, dtype = sc.get("steps"), sc.get("dtype", "float32")
-            takes = inspect.signature(scenarios.resolve(sc["name"])).parameters
-            options = (("snr_db", sc["snr_db"]),) if "snr_db" in sc and "snr_db" in takes else ()
-            sc = sc["name"]
-        settings = tuple(Setting(p, v, c) for c, p, v in d.get("settings", ()))
-        return cls(sc, tuple(d["controllers"]), d["seeds"], d["seed"], d["chunk"], sweeps, d["lhs"], steps, dtype, options,
-                   Overrides(settings))
+    def from_json(cls, d: Mapping[str, Any]) -> "MonteCarloStudy":
+        """The study a ``replay`` record (:class:`ReplaySpec` as JSON, or the layout of earlier versions) rebuilds."""
+        if isinstance(d["scenario"], dict):  # results of earlier versions: {"name", "steps", "snr_db", "dtype"}
+            old = d["scenario"]
+            takes = inspect.signature(scenarios.resolve(old["name"])).parameters
+            options = [["snr_db", old["snr_db"]]] if "snr_db" in old and "snr_db" in takes else []
+            d = {**d, "scenario": old["name"], "options": options, "steps": old.get("steps"), "dtype": old.get("dtype", "float32")}
+        r = ReplaySpec(**{**{f: ReplaySpec._field_defaults[f] for f in ReplaySpec._field_defaults}, **d})
+        sweeps = tuple(Sweep(tuple(w["path"]), tuple(w["values"]), w["relative"], None if w["bounds"] is None else tuple(w["bounds"]))
+                       for w in r.sweeps)
+        settings = tuple(Setting(p, v, c) for c, p, v in r.settings)
+        return cls(r.scenario, tuple(r.controllers), r.seeds, r.seed, r.chunk, sweeps, r.lhs, r.steps, r.dtype,
+                   tuple(tuple(o) for o in r.options), Overrides(settings))
+
+
+class SweepSpec(NamedTuple):
+    """One swept parameter: ``path`` (keys), ``values`` (or the LO:HI:N grid's), ``relative``
+    (factors on the nominal), ``bounds`` ([lo, hi] of a Latin hypercube, ``None``: a grid)."""
+
+    path: list
+    values: list
+    relative: bool
+    bounds: list | None
+
+
+class ReplaySpec(NamedTuple):
+    """What rebuilds a :class:`MonteCarloStudy` (``montecarlo.json``'s ``replay``): ``scenario``
+    (a name or ``module:factory``) with its factory ``options`` ([[name, value], …], e.g.
+    ``snr_db``, ``path``), horizon ``steps``, ``dtype``, ``controllers``, ``seeds``, ``seed``,
+    ``chunk``, ``lhs``, ``sweeps`` (:class:`SweepSpec`), ``settings`` ([[controller, path, value],
+    …]: the ``--gains`` file's, then each ``--set``) and ``gains_file`` (the ``--gains`` file read, or ``None``)."""
+
+    scenario: str
+    options: list = []
+    steps: int | None = None
+    dtype: str = "float32"
+    controllers: list = []
+    seeds: int = 1
+    seed: int = 0
+    chunk: int | None = None
+    lhs: int | None = None
+    sweeps: list = []
+    settings: list = []
+    gains_file: str | None = None
+
 
 # --------------------------------------------------------------------------- records
 class Batch(NamedTuple):
