@@ -253,3 +253,39 @@ def test_lv2_worst_case_searches_the_current(tmp_path):
 
     assert r["worst_case"]["status"] in STATUS_NAMES.values() and r["nominal_cost"] > 0
     assert (out / "montecarlo_worst_case_ieso_ffdl.png").exists()
+
+
+def test_the_study_is_built_and_replayed_with_its_path_file(tmp_path, monkeypatch):
+    """``--path FILE`` is a factory option of the run: the study's scenario follows it, and the
+    replay record carries it (before, the Monte Carlo study dropped it and ran the default path)."""
+    import argparse
+
+    from mfacjax.cli import _args as A
+    from mfacjax.guidance import Path as GuidancePath
+    from mfacjax.studies.montecarlo import MonteCarloStudy
+
+    corner = [[0.0, 0.0, 0.0], [100.0, 0.0, 0.0], [100.0, 100.0, 0.0]]
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps({"waypoints": corner, "turn_radius_m": 20}))
+    parser = argparse.ArgumentParser()
+    A.add_common(parser, scenario="lv2")
+    parser.parse_args(["--path", str(f)])
+    options = A.factory_options(parser)
+    assert options == {"path": str(f)}
+    study = MonteCarloStudy("lv2", ("ieso_ffdl",), seeds=2, options=tuple(options.items()))
+    assert study.sc.waypoints == GuidancePath(tuple(map(tuple, corner)), 20.0)
+    again = MonteCarloStudy.from_json(json.loads(json.dumps(study.to_json())))
+    assert again.sc.waypoints == study.sc.waypoints and study.to_json()["options"] == [["path", str(f)]]
+    # the command builds its study so: stop it where the run would start
+    from mfacjax.studies import montecarlo as M
+
+    seen = []
+
+    def stop(study, *a, **k):
+        seen.append(study)
+        raise _Killed
+
+    monkeypatch.setattr(M, "run", stop)
+    with pytest.raises(_Killed):
+        cli.main(["montecarlo", "--scenario", "lv2", "--seeds", "2", "--path", str(f), "--no-plot", "--out", str(tmp_path / "o")])
+    assert seen[0].sc.waypoints == study.sc.waypoints
