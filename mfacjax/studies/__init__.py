@@ -1,12 +1,16 @@
 """Studies: each runs a scenario (:mod:`mfacjax.scenarios`) and returns a
-:class:`~mfacjax.studies.result.StudyResult` (``.save(dir)``, ``.table()``, ``.summary``).
+:class:`~mfacjax.studies.result.StudyResult` (``.save(dir)``, ``.table()``, ``.summary``) and
+writes nothing itself: the command saves it (``StudyResult.save``), and
+``StudyResult.load(dir)`` reads a saved one back (typed records for the studies that register
+theirs: Monte Carlo, tuning).
 
 Siblings on one floor: :mod:`~mfacjax.studies.paper` (the benchmark scenarios, the observer
 study), :mod:`~mfacjax.studies.mimo`, :mod:`~mfacjax.studies.lv2` (the AUV mission),
 :mod:`~mfacjax.studies.montecarlo` (streamed seeds, worst case, replay) with
 :mod:`~mfacjax.studies.sweeps`, :mod:`~mfacjax.studies.tune` and
-:mod:`~mfacjax.studies.maneuvers`; :mod:`~mfacjax.studies.settings` holds what the user changes
-(``--set``, ``--gains``) and the record of the params that ran.
+:mod:`~mfacjax.studies.maneuvers` (one table of trials); :mod:`~mfacjax.studies.settings` holds
+what the user changes (``--set``, ``--gains``) and the record of the params that ran. A
+scenario's study options are typed per study kind (:mod:`mfacjax.scenarios.options`).
 
 :func:`run` runs the study a scenario names (``Scenario.study``).
 """
