@@ -150,9 +150,14 @@ def test_replot_refuses_a_folder_without_a_run_or_a_changed_problem(tmp_path, ca
     cfg = {"command": "mfacjax tune --scenario lv2 --set vehicle.jump.rudder=0.5", "scenario": {"settings": [], "steps": 10},
            "search": {"seed": 0}}
     (tmp_path / "tune.json").write_text(json.dumps({"config": cfg, "scenario": "lv2", "controller": "pid"}))
+    with pytest.raises(SystemExit):  # a record without its problem cannot be rebuilt (no command line is parsed)
+        main(["tune", "--replot", str(tmp_path)])
+    assert "records no problem (config.problem" in capsys.readouterr().err
+    cfg["problem"] = {"scenario": "lv2"}
+    (tmp_path / "tune.json").write_text(json.dumps({"config": cfg, "scenario": "lv2", "controller": "pid"}))
     with pytest.raises(SystemExit):
         main(["tune", "--replot", str(tmp_path)])
-    assert "options that change the problem" in capsys.readouterr().err
+    assert "not a complete tuning record" in capsys.readouterr().err
 
 
 def test_confidence_interval_of_the_mean_is_student_t():
@@ -215,3 +220,25 @@ def test_method_help_names_every_method_of_the_table():
     p = build_parser(["tune"])
     sub = next(a for a in p._subparsers._group_actions[0].choices["tune"]._actions if a.dest == "method")
     assert sub.default is None and ", ".join(S.METHODS) in sub.help
+
+
+def test_replot_rebuilds_the_problem_from_the_record_with_its_settings(tmp_path):
+    """A run made with --set replots (the problem is rebuilt from config.problem, no command line
+    parsed): the rebuilt starting point carries the --set value; tune.json is written once."""
+    from mfacjax import tree
+    from mfacjax.studies import tune as T
+    from mfacjax.studies.result import StudyResult
+
+    out = tmp_path / "t"
+    assert main(["tune", "--scenario", "benchmark", "--method", "random", "--iterations", "1", "--seeds", "2",
+                 "--validation-seeds", "2", "--test-seeds", "4", "--horizon", "40", "--popsize", "2",
+                 "--set", "controller.pg.mu=0.5", "--out", str(out)]) == 0
+    saved = StudyResult.load(out)  # the folder holds tune.json and gains.json: the study's is found
+    assert isinstance(saved.record, T.TuneRecord) and isinstance(saved.data, T.TuneArrays)
+    spec = T.ProblemSpec.from_json(saved.summary["config"]["problem"])
+    assert spec.settings == ((None, "controller.pg.mu", 0.5),) and spec.horizon == 40 and spec.scenario == "benchmark"
+    assert float(tree.get(T.rebuild(spec).params, "controller.pg.mu")) == 0.5
+    (out / "tune_closed_loop.png").unlink()
+    assert main(["tune", "--replot", str(out)]) == 0
+    assert (out / "tune_closed_loop.png").stat().st_size > 0
+    assert T.table(saved.record) == T.table(saved.summary)  # the printed table from the record or the mapping

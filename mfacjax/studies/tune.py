@@ -612,7 +612,10 @@ DEFINITIONS: dict[str, Definition] = definitions(
 
 @register("tune")
 def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
-    record = TuneRecord.from_json(summary)
+    try:
+        record = TuneRecord.from_json(summary)
+    except (KeyError, TypeError):  # not a complete record (a partial or foreign file): the mapping only
+        record = None
     try:
         data = TuneArrays.from_arrays(arrays) if arrays else None
     except (KeyError, TypeError):  # a layout this version does not read: the arrays only
@@ -743,10 +746,12 @@ def replot(out: str | Path) -> list[Path]:
     it is. ``ValueError`` for a record without its problem (made before it was recorded)."""
     out = Path(out)
     saved = StudyResult.load(out / "tune.json")
-    rec: TuneRecord = saved.record
-    spec = rec.config.get("problem")
+    spec = saved.summary.get("config", {}).get("problem")
     if spec is None:
-        raise ValueError(f"replot: {out}/tune.json records no problem (config.problem; made by an earlier version); rerun mfacjax tune")
+        raise ValueError(f"{out}/tune.json records no problem (config.problem: made by an earlier version); rerun mfacjax tune")
+    rec: TuneRecord | None = saved.record
+    if rec is None:
+        raise ValueError(f"{out}/tune.json is not a complete tuning record; rerun mfacjax tune")
     spec = ProblemSpec.from_json(spec)
     if spec.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
