@@ -178,9 +178,15 @@ def test_confidence_interval_of_the_mean_is_student_t():
 def test_the_budget_options_make_the_search_config(tmp_path, monkeypatch, argv, budget):
     from mfacjax.studies import tune as T
 
+    from mfacjax.studies.result import StudyResult
+
     seen = {}
-    monkeypatch.setattr(T, "run", lambda prob, gains, config, methods, **kw: seen.setdefault("config", config))
-    monkeypatch.setattr(T, "table", lambda summary: "")
+
+    def run(prob, gains, config, methods, **kw):  # the study returns its result; the command saves it
+        seen["config"] = config
+        return StudyResult("tune", {})
+
+    monkeypatch.setattr(T, "run", run)
     assert main(["tune", "--scenario", "benchmark", "--horizon", "20", "--no-plot", "--out", str(tmp_path), *argv]) == 0
     assert (seen["config"].budget_s, seen["config"].max_iters) == budget
 
