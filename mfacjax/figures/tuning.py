@@ -33,14 +33,6 @@ WALLCLOCK_FILE = "tune_wallclock.png"
 _RUNS = (("initial", "C0"), ("tuned", "C3"))
 
 
-def _method_color(name: str) -> str | None:
-    """The colour of method ``name`` from the method table (:data:`mfacjax.tuning.search.TABLE`;
-    ``None``: matplotlib's cycle, for a name the table does not hold)."""
-    from mfacjax.tuning.search import COLORS
-
-    return COLORS.get(name)
-
-
 def _log_panel(ax: Axes, xlabel: str, ylabel: str, title: str) -> None:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
@@ -79,7 +71,7 @@ def best_so_far(costs: Sequence[float]) -> np.ndarray:
     return np.fmin.accumulate(c) if c.size else c
 
 
-def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -> Figure:
+def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "", colors: Mapping[str, str] | None = None) -> Figure:
     """Each method's validation cost against its wall-clock [s] (``methods.<m>.trace``: the
     method's current point at up to 8 times of the run, evaluated afterwards on the validation
     seeds; the last point is the chosen candidate): the best so far (the running minimum of those
@@ -88,7 +80,9 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -
     or a curriculum switch);
     at the end of the run, its held-out cost with the 95 % confidence interval of the mean; the
     initial gains' held-out cost as a band. ``budget``: the budget per method in words, for the
-    title (the caller formats it: this module does not import the tuner).
+    title (the caller formats it: this module does not import the tuner); ``colors``: method →
+    colour of its curves (the caller passes the method table's, ``mfacjax.tuning.search.COLORS``;
+    a method it lacks takes matplotlib's cycle).
 
     With several runs per method (``methods.<m>.replicates``, ``mfacjax tune --replicates/--starts``):
     the median over the runs of the best-so-far validation cost with its q25–q75 band, the
@@ -101,14 +95,14 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -
     ax.axhline(ini["heldout_cost"], color="k", lw=1)
     head = f"{name}: " if name else ""
     if any(len(e.get("replicates", ())) > 1 for e in summary["methods"].values()):
-        _replicated(ax, summary)
+        _replicated(ax, summary, colors or {})
         ttt = summary["time_to_target"]
         _log_panel(ax, "wall-clock of the method [s] (compilation excluded)", "validation cost J (objective units)",
                    f"{head}{ttt['runs_per_method']} runs per method ({ttt['replicates']} replicates × {ttt['starts']} "
                    "start" + ("s" if ttt["starts"] > 1 else "") + ")" + (f", {budget} each" if budget else ""))
         return fig
     for m, e in summary["methods"].items():
-        c = _method_color(m)
+        c = (colors or {}).get(m)
         tr = e["trace"]
         ax.plot(tr["wall_s"], tr["validation_cost"], color=c, lw=0.8, alpha=0.35, marker="o", ms=2.5,
                 label=f"{m}: validation cost of its current point")
@@ -123,7 +117,7 @@ def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "") -
     return fig
 
 
-def _replicated(ax: Axes, summary: Mapping[str, Any]) -> None:
+def _replicated(ax: Axes, summary: Mapping[str, Any], colors: Mapping[str, str]) -> None:
     """The replicated runs of each method (``methods.<m>.replicates``): the median over the runs
     of the best-so-far validation cost on one time grid, with the band between the quartiles
     (q25–q75), the target threshold, each method's median time to target with its quartiles,
@@ -137,7 +131,7 @@ def _replicated(ax: Axes, summary: Mapping[str, Any]) -> None:
     ax.axhline(ttt["threshold"], color="0.4", ls="--", lw=1,
                label=f"target: within {100 * ttt['target']:g} % of the lowest final validation cost")
     for m, e in summary["methods"].items():
-        c = _method_color(m)
+        c = (colors or {}).get(m)
         runs = e["replicates"]
         vals = RP.on_grid([tuple(zip(*q["trace"])) if q["trace"] else ((), ()) for q in runs], grid)
         med, q25, q75 = RP.band(vals)

@@ -212,8 +212,15 @@ class StudyResult:
         return cls(p.stem, summary, arrays) if loader is None else loader(summary, arrays)
 
 
-def _known() -> tuple[str, ...]:
-    import mfacjax.studies.montecarlo  # noqa: F401 (each registers its loader)
-    import mfacjax.studies.tune  # noqa: F401
+#: the study modules that register a loader (:func:`register`), imported when a result is loaded
+#: (by name, as :data:`mfacjax.cli.COMMANDS` names its modules: the studies import this module,
+#: so it must not import them)
+STUDY_MODULES = ("mfacjax.studies.montecarlo", "mfacjax.studies.tune")
 
+
+def _known() -> tuple[str, ...]:
+    import importlib
+
+    for module in STUDY_MODULES:
+        importlib.import_module(module)
     return tuple(_LOADERS)

@@ -781,7 +781,7 @@ def _summary_draws(sc: Problem, summary, traj: dict):
 
     def wall():
         d = summary()
-        return F.wallclock(d, name=sc.name, budget=_budget(d))
+        return F.wallclock(d, name=sc.name, budget=_budget(d), colors=S.COLORS)
 
     def closed():
         return F.closed_loop(traj, reference=ref, waypoints=s.waypoints, sample_time=s.sample_time)
