@@ -35,7 +35,7 @@ from mfacjax.ocean import Ocean
 from mfacjax.plants.auv import AUV, PRESET_INFO
 from mfacjax.plants.auv.presets import PRESETS
 from mfacjax.sim import SaveAt, rollout
-from mfacjax.studies.result import StudyResult
+from mfacjax.studies.result import Definition, StudyResult, definitions
 
 VEHICLES = tuple(PRESETS)
 APPROACH_S = 60.0
@@ -284,6 +284,21 @@ class ManeuverRecord(NamedTuple):
     versions: dict[str, str]
 
 
+#: field → meaning and units of ``maneuver_<kind>.json`` (written beside the record)
+DEFINITIONS: dict[str, Definition] = definitions(
+    ManeuverRecord,
+    trial=Definition("the trial kind (mfacjax.studies.maneuvers.TABLE)"),
+    vehicle=Definition("the vehicle preset"),
+    preset=Definition("the preset's record: name, mass, full shaft speed, ..."),
+    inputs=Definition("shaft speed, trial length and approach, the kind's rudder / stern / heading angles", "rpm, s, deg"),
+    ocean=Definition("current and waves of the trial: on/off, seed, current speed, significant height, peak period", "m/s, m, s"),
+    integrator=Definition("what integrated the vehicle: RK4 sub-steps, cross-flow model, actuator lags", "s"),
+    units=Definition("the units of the results"),
+    results=Definition("the trial's measures (module docstring: definitions)", "SI; deg where the key says deg"),
+    versions=Definition("package versions, XLA flags, git commit"),
+)
+
+
 def run_trial(kind_name: str, vehicle: str = "remus100", *, rpm: float | None = None, rudder: float | None = None,
               stern: float = 5.0, heading: float = 10.0, seconds: float | None = None, approach: float = APPROACH_S,
               current: bool = False, waves: bool = False, seed: int = 0, sample_time: float = 0.1,
@@ -310,7 +325,7 @@ def run_trial(kind_name: str, vehicle: str = "remus100", *, rpm: float | None = 
         "SI; angles in degrees where the key says deg", res, versions(),
     )
     name = f"maneuver_{k.name}"
-    return StudyResult.of(name, record, tr, figures={f"{name}.png": lambda: figure(record, tr)})
+    return StudyResult.of(name, record, tr, definitions=DEFINITIONS, figures={f"{name}.png": lambda: figure(record, tr)})
 
 
 def figure(record: ManeuverRecord, tr: dict):
