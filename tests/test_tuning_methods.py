@@ -54,9 +54,33 @@ def test_cmaes_and_gradient_reach_the_minimum_of_a_bowl():
     assert r.validation_cost < float(np.sum(OFFSET ** 2))
 
 
-def test_each_method_spends_its_budget_within_ten_percent():
-    budget = 1.5
+def _fake_clock(monkeypatch, eng, seconds=lambda key: 0.05 if key[0] == "grad" else 0.2) -> list[float]:
+    """A clock that advances only in the engine's compiled calls (``seconds(key)`` each): the run's
+    timing is deterministic and independent of the machine's load (no wall-clock assertion)."""
+    import types
+
+    now = [0.0]
+    monkeypatch.setattr(S, "time", types.SimpleNamespace(perf_counter=lambda: now[0]))
+    compile_ = eng._compile
+
+    def timed(key, fn, *args):
+        c, dt = compile_(key, fn, *args)
+
+        def f(*a):
+            now[0] += seconds(key)
+            return c(*a)
+        return f, dt
+
+    eng._compile = timed
+    return now
+
+
+def test_each_method_spends_its_budget_within_ten_percent(monkeypatch):
+    """On a fake clock (a gradient 0.05 s, a training batch 0.01 s, a validation call 0.1 s) each
+    method stops at its budget, overshooting by less than a call."""
+    budget = 3.0
     eng, _ = _engine(budget_s=budget, restarts=3, curriculum=(40,), shortlist=2)
+    _fake_clock(monkeypatch, eng, lambda key: 0.05 if key[0] == "grad" else (0.1 if key[-1] is True else 0.01))
     res = S.run_methods(eng, S.METHODS)
     for m, r in res.items():
         assert abs(r.wall_s - budget) <= 0.1 * budget, (m, r.wall_s)
@@ -186,22 +210,8 @@ def test_a_seconds_budget_plans_and_schedules_the_gradient_as_before(monkeypatch
     segments, their steps and the learning rates are those of the tuner before the cap became a
     total. A fake clock advancing only in the compiled calls (a step 0.05 s, a validation call
     0.2 s) makes the run deterministic; the numbers were recorded from the earlier tuner."""
-    import types
-
-    now = [0.0]
-    monkeypatch.setattr(S, "time", types.SimpleNamespace(perf_counter=lambda: now[0]))
     eng, _ = _engine(budget_s=3.0, restarts=2, curriculum=(40,), step_rule="adam")  # the Adam rule, as before
-    compile_ = eng._compile
-
-    def timed(key, fn, *args):
-        c, dt = compile_(key, fn, *args)
-
-        def f(*a):
-            now[0] += 0.05 if key[0] == "grad" else 0.2
-            return c(*a)
-        return f, dt
-
-    eng._compile = timed
+    _fake_clock(monkeypatch, eng)
     g = S.gradient(eng)
     segs = g.history["segment"]
     assert [segs.count(s) for s in ("restart 0, K=40", "restart 1, K=40", "warm start, K=100")] == [10, 11, 31]
