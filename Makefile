@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-slow bench venv clean notebooks lab
+.PHONY: demo test test-slow lint bench venv clean notebooks lab
 
 # The editable install is in "compat" mode (a .pth entry for the checkout): the default mode's
 # import hook runs after the path search, so a script run from the folder that holds the clone
@@ -36,8 +36,12 @@ demo: $(STAMP)
 # One pytest worker per core (pytest-xdist): most tests are XLA compiles, which run on one
 # thread, so two workers on two cores take about half the wall time of one. --dist loadscope
 # keeps a module's tests (and its module-scoped fixtures) on one worker.
-test: $(STAMP)
+test: $(STAMP) lint
 	$(PY) -m pytest -q -n logical --dist loadscope
+
+# The linter (ruff, configured in pyproject.toml: pyflakes, pycodestyle, lines of at most 120).
+lint: $(STAMP)
+	$(VENV)/bin/ruff check mfacjax tuning tests benchmarks
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m slow -n logical --dist loadscope

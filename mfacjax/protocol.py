@@ -28,6 +28,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from mfacjax import tree
 from mfacjax.controllers.base import ControllerInputs, has_data_model
 from mfacjax.observers import ObserverInputs
 from mfacjax.plants.benchmarks import PlantInputs
@@ -221,4 +222,4 @@ def _describe(x: Any) -> str:
 
 
 def _path(kp: Any) -> str:
-    return "".join(f".{k.name}" if hasattr(k, "name") else f"[{getattr(k, 'key', getattr(k, 'idx', k))!r}]" for k in kp)
+    return tree.key_name(kp)  # the dotted path that --set and the tuners take

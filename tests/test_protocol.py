@@ -151,10 +151,10 @@ def test_missing_init_of_a_plain_class_is_named():
 
 @pytest.mark.parametrize("block,kind,expected", [
     (NoDtype(), "plant", ["NoDtype.params() does not accept dtype="]),
-    (WrongDtype(), "plant", ["WrongDtype.params(dtype=", "leaf .b as float16"]),
+    (WrongDtype(), "plant", ["WrongDtype.params(dtype=", "leaf b as float16"]),
     (StateChanges(), "plant", ["StateChanges.step returns a state whose structure differs",
                                "init: TankState(y: float64[])", "step: Tank2State(y: float64[], y1: float64[])"]),
-    (StateDtypeChanges(), "plant", ["StateDtypeChanges.step returns state leaf .y as float16[]"]),
+    (StateDtypeChanges(), "plant", ["StateDtypeChanges.step returns state leaf y as float16[]"]),
     (VectorOutput(), "plant", ["VectorOutput.output(params, state)", "shape ()"]),
     (InitRaises(), "plant", ["InitRaises.init failed", "missing_field"]),
     (NoDuController(), "controller", ["NoDuController.step outputs lack the field `du`", "OnlyU(u)"]),
