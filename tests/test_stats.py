@@ -68,3 +68,76 @@ def test_verdict_at_the_boundary_and_invalid_arguments():
         stats.verdict((1.0, -1.0), "negative")
     with pytest.raises(ValueError, match="level"):
         stats.t_interval([1.0, 2.0], level=1.5)
+
+
+# --------------------------------------------------------------------------- the refereed rule (R14, R15)
+
+
+def _sample(mean: float, sd: float, n: int, seed: int = 0) -> np.ndarray:
+    """n paired differences with exactly the given sample mean and sample sd (no sampling luck)."""
+    z = np.random.default_rng(seed).standard_normal(n)
+    z = (z - z.mean()) / z.std(ddof=1)
+    return mean + sd * z
+
+
+@pytest.mark.parametrize("mean, sd, n, direction, expected", [
+    (-0.30, 0.2, 64, "negative", "supported"),      # well beyond -δ on the claimed side
+    (+0.30, 0.2, 64, "negative", "contradicted"),   # beyond +δ on the other side
+    (+0.30, 0.2, 64, "positive", "supported"),
+    (0.00, 0.2, 64, "negative", "equivalent"),      # inside (-δ, δ) by both one-sided tests
+    (-0.10, 0.2, 64, "negative", "inconclusive"),   # the interval crosses -δ: neither beyond nor inside
+    (0.00, 2.0, 64, "negative", "inconclusive"),    # a true null, but too noisy to call it equivalent
+    (-0.30, 0.2, 1, "negative", "inconclusive"),    # fewer than 2 pairs
+])
+def test_refereed_rule_on_constructed_samples(mean, sd, n, direction, expected):
+    r = stats.refereed(_sample(mean, sd, n), 0.1, direction)
+    assert r.verdict == expected, r
+    if n >= 2:
+        assert r.lo <= r.effect <= r.hi and r.effect == pytest.approx(mean)
+
+
+def test_refereed_p_values_are_the_textbook_one_sided_t_tests():
+    from scipy.stats import t
+
+    d = _sample(-0.15, 0.4, 30)
+    r = stats.refereed(d, 0.1, "negative")
+    se = 0.4 / math.sqrt(30)
+    assert r.p_claimed == pytest.approx(t.sf((0.15 - 0.1) / se, 29))          # H0: mu >= -delta
+    assert r.p_opposite == pytest.approx(t.cdf((0.15 + 0.1) / se, 29))        # H0: mu <= +delta
+    assert r.p_equivalent == pytest.approx(max(t.sf((0.15 + 0.1) / se, 29), t.cdf((0.15 - 0.1) / se, 29)))
+
+
+def test_holm_matches_the_step_down_definition_and_changes_a_verdict():
+    p = np.array([0.01, 0.04, 0.03, 0.005])
+    # sorted 0.005, 0.01, 0.03, 0.04 -> 4*0.005, 3*0.01, 2*0.03, 1*0.04 with the running max
+    np.testing.assert_allclose(stats.holm(p), [0.03, 0.06, 0.06, 0.02])
+    with pytest.raises(ValueError, match="p-values"):
+        stats.holm([0.5, 1.5])
+    # a row supported alone (p ~ 0.03) is inconclusive among four rows of the same strength
+    d = _sample(-0.1 - 1.96 * 0.2 / 8 * 1.1, 0.2, 64)
+    alone = stats.refereed(d, 0.1, "negative")
+    assert alone.verdict == "supported" and 0.01 < alone.p_claimed < 0.05
+    four = stats.referee_rows([alone] * 4)
+    assert {r.verdict for r in four} == {"inconclusive"}
+
+
+def test_over_draws_pools_the_draw_means_and_flags_draw_dependence():
+    steady = [_sample(-0.3, 0.2, 64, seed=j) + 0.01 * j for j in range(5)]
+    o = stats.over_draws(steady, 0.1, "negative")
+    assert o.verdict == "supported" and o.agreement == 1.0 and o.pooled.n == 5 and len(o.within_se) == 5
+    assert o.pooled.effect == pytest.approx(np.mean([d.mean() for d in steady]))
+    # the effect's sign depends on the tuning draw: 3 of 5 draws supported, 2 contradicted
+    mixed = [_sample(m, 0.2, 64, seed=j) for j, m in enumerate((-0.4, -0.35, -0.45, 0.3, 0.35))]
+    o = stats.over_draws(mixed, 0.1, "negative")
+    assert o.agreement < 0.8 and o.verdict == "draw-dependent"
+    assert sorted(r.verdict for r in o.per_draw) == ["contradicted", "contradicted", "supported", "supported", "supported"]
+    with pytest.raises(ValueError, match="at least 2"):
+        stats.over_draws(steady[:1], 0.1, "negative")
+
+
+def test_refereed_rule_refuses_a_missing_margin_or_sign():
+    for delta in (0.0, -1.0, math.nan, None):
+        with pytest.raises(ValueError, match="delta"):
+            stats.refereed([0.1, 0.2], delta, "negative")
+    with pytest.raises(ValueError, match="direction"):
+        stats.refereed([0.1, 0.2], 0.1, "down")
