@@ -247,7 +247,7 @@ class Evaluation:
     seeds) with ``heldout_ci95`` [lo, hi]; ``harsh_cost``, ``harsh_failed`` (failed seeds) and
     ``harsh_failures`` (by status); ``heldout`` / ``harsh`` (their records without the per-seed
     costs); the fixed-gain verdict ``fixed_gain``, ``why`` and ``pg_motion`` (relative, or ``None``)
-    (:mod:`mfacjax.tuning.adaptation`); ``validation_cost`` on the validation seeds (``None``: not
+    (:mod:`mfacjax.tuning.adaptation`; ``fixed_gain`` ``None``: not assessed, a record older than the check); ``validation_cost`` on the validation seeds (``None``: not
     evaluated there); ``study_gains``: the scenario's short names of the gains (``None``: it has none)."""
 
     gains: dict[str, Any]
@@ -259,9 +259,10 @@ class Evaluation:
     harsh_failures: Any
     heldout: dict[str, Any]
     harsh: dict[str, Any]
-    fixed_gain: bool
-    why: list[str]
-    pg_motion: float | None
+    # None / [] / None in the records made before the fixed-gain check existed (not assessed)
+    fixed_gain: bool | None = None
+    why: list[str] = dataclasses.field(default_factory=list)
+    pg_motion: float | None = None
     validation_cost: float | None = None
     study_gains: dict[str, Any] | None = None
 
@@ -563,7 +564,7 @@ class TuneRecord(NamedTuple):
     initial: Evaluation
     methods: dict[str, MethodEntry]
     best: str
-    time_to_target: TimeToTarget
+    time_to_target: TimeToTarget | None
     ci95: str
     load_average: dict[str, list[float]]
     gains_file: str
@@ -578,8 +579,8 @@ class TuneRecord(NamedTuple):
             return dataclasses.replace(m, trace=None if m.trace is None else Trace(**m.trace),
                                        replicates=[RunRecord(**q) for q in m.replicates])
 
-        t = d["time_to_target"]
-        ttt = TimeToTarget(**{**t, "reference_run": ReferenceRun(**t["reference_run"])})
+        t = d.get("time_to_target")  # None in the records made before replicates existed
+        ttt = None if t is None else TimeToTarget(**{**t, "reference_run": ReferenceRun(**t["reference_run"])})
         fields = {k: d[k] for k in cls._fields if k in d}
         return cls(**{**fields, "initial": _known_fields(Evaluation, d["initial"]),
                       "methods": {k: method(e) for k, e in d["methods"].items()}, "time_to_target": ttt})
