@@ -263,3 +263,84 @@ def pg_convergence_time(phi: Any, t: Any, active: Any, *, rel: float = 0.1, last
     tau, settled = settling_times(dev, t, start[..., None], rel, act)
     zero = np.linalg.norm(ss[..., 0, :], axis=-1) == 0
     return np.where(zero, np.nan, tau[..., 0]), settled[..., 0] & ~zero
+
+
+# ----------------------------------------------------------------------------- step-response metrics (host-side, NumPy)
+#: The step-response metrics :func:`step_response` returns, in order.
+STEP_METRIC_NAMES = ("overshoot", "rise_time", "settling_time", "steady_state_error")
+STEP_METRIC_DEFINITIONS = {
+    "overshoot": "max over t >= t0 of (y - y1)/(y1 - y0), in % of the step size, 0 if y never passes y1 [%]",
+    "rise_time": "time from t0 until y first reaches y0 + 0.9 (y1 - y0) minus the time it first reaches y0 + 0.1 (y1 - y0) [s]",
+    "settling_time": "time from t0 until |y - y1| last leaves the band (band * |y1 - y0|) [s]",
+    "steady_state_error": "y1 - mean(y) over the last `last` fraction of the samples after t0 [units of y]",
+}
+
+
+class StepMetrics(NamedTuple):
+    """Step-response metrics per run (each shape ``(...)``, the batch shape of the response);
+    definitions in :data:`STEP_METRIC_DEFINITIONS`. NaN where undefined (the response never
+    reached the 10 % / 90 % levels, no valid sample after the step)."""
+
+    overshoot: np.ndarray
+    rise_time: np.ndarray
+    settling_time: np.ndarray
+    steady_state_error: np.ndarray
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return dict(zip(self._fields, self))
+
+
+def step_response(y: Any, t: Any, *, t0: float, y0: float, y1: float, band: float = 0.02,
+                  last: float = 0.2, active: Any = None) -> StepMetrics:
+    """Overshoot, rise and settling time and steady-state error of responses ``y`` (..., K)
+    sampled at ``t`` (K,) [s] to a reference step ``y0 → y1`` at time ``t0`` [s].
+
+    With the step size ``s = y1 − y0`` and only the samples ``t(k) ≥ t0`` (and ``active``,
+    (..., K) bool, default all: a failed run's samples after ``k_fail`` are the caller's to
+    mask) counted:
+
+        overshoot          = 100 · max(0, max_k (y(k) − y1) / s)                      [%]
+        rise_time          = t(first k: (y − y0)/s ≥ 0.9) − t(first k: (y − y0)/s ≥ 0.1)   [s]
+        settling_time      = t(last k: |y(k) − y1| > band·|s|) + T − t0 (0 if never outside) [s]
+        steady_state_error = y1 − mean(y over the last ``last`` fraction of the samples)   [units of y]
+
+    (``T`` the sample period, from ``t``). A response that never reaches a level has a NaN rise
+    time; one still outside the band at its last sample settles at ``t_end − t0`` (the whole
+    interval: read it with the steady-state error). ``band`` is a fraction of ``|s|`` in (0, 1);
+    ``s`` must be non-zero.
+    """
+    if not 0.0 < band < 1.0:
+        raise ValueError(f"band must be a fraction of the step size in (0, 1), got {band!r}")
+    if not 0.0 < last <= 1.0:
+        raise ValueError(f"last must be in (0, 1], got {last!r}")
+    s = float(y1) - float(y0)
+    if s == 0.0 or not np.isfinite(s):
+        raise ValueError(f"the step y0 -> y1 must have a finite non-zero size, got y0={y0!r}, y1={y1!r}")
+    y = np.asarray(y, float)
+    t = np.asarray(t, float).reshape(-1)
+    if y.shape[-1] != t.size:
+        raise ValueError(f"t has {t.size} samples, y {y.shape[-1]} (shape {y.shape})")
+    T = float(t[1] - t[0]) if t.size > 1 else 1.0
+    after = np.broadcast_to(t >= t0, y.shape)
+    act = after & np.isfinite(y) & (np.ones(y.shape, bool) if active is None else np.broadcast_to(np.asarray(active, bool), y.shape))
+    n = act.sum(axis=-1)
+    frac = np.where(act, (y - y0) / s, np.nan)
+    with np.errstate(invalid="ignore"):
+        over = np.nanmax(np.where(act, frac, -np.inf), axis=-1) - 1.0
+    overshoot = np.where(n > 0, 100.0 * np.maximum(over, 0.0), np.nan)
+    tt = np.broadcast_to(t, y.shape)
+
+    def first_time(level: float) -> np.ndarray:
+        hit = act & (frac >= level)
+        return np.where(hit.any(axis=-1), np.min(np.where(hit, tt, np.inf), axis=-1), np.nan)
+
+    rise = first_time(0.9) - first_time(0.1)
+    outside = act & (np.abs(y - y1) > band * abs(s))
+    last_out = np.max(np.where(outside, tt, -np.inf), axis=-1)
+    settling = np.where(n > 0, np.where(np.isfinite(last_out), last_out + T - t0, 0.0), np.nan)
+    rank = np.cumsum(act, axis=-1)
+    tail = act & (rank > n[..., None] - np.maximum(np.ceil(last * n[..., None]), 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_tail = np.sum(np.where(tail, y, 0.0), axis=-1) / np.sum(tail, axis=-1)
+    sse = np.where(n > 0, float(y1) - mean_tail, np.nan)
+    return StepMetrics(overshoot, rise, settling, sse)
