@@ -567,7 +567,7 @@ def paired_table(metrics_a: dict[str, Any], valid_a: Any, metrics_b: dict[str, A
     Student t-interval of its mean (:func:`mfacjax.stats.paired_effect`)."""
     from mfacjax.stats import paired_effect
 
-    names = [n for n in metrics_a if n in metrics_b] if names is None else list(names)
+    names = [n for n in _main_first(metrics_a) if n in metrics_b] if names is None else list(names)
     rows = []
     for n in names:
         if n not in metrics_a or n not in metrics_b:

@@ -1,0 +1,467 @@
+"""First gains from data: a step test (or any open-loop record) → a data model → MFAC gains.
+
+The rule (stated once here and in docs/own_plant.md, "First gains from a step test"):
+
+1. **Noise level.** For white measurement noise of std σ on a smooth response, the second
+   difference ``Δ²y(k) = y(k+1) − 2y(k) + y(k−1)`` is dominated by noise of variance ``6σ²``;
+   robustly, ``σ̂ = 1.4826 · median|Δ²y − median Δ²y| / √6``.
+2. **Data model.** A least-squares fit of the level ARX model
+   ``y(k+1) = Σ_{i=1..2} a_i y(k−i+1) + Σ_{j=1..2} b_j u(k−j+1) + c`` to the record. Differenced,
+   it is the increment model ``Δy(k+1) = a_1 Δy(k) + a_2 Δy(k−1) + b_1 Δu(k) + b_2 Δu(k−1)``:
+   the full-form dynamic linearisation with ``Ly = Lu = 2`` whose coefficients are the PG.
+   For a controller with other windows the lags beyond the window are folded into the last one
+   kept (``Δy(k−1) ≈ Δy(k)``), so that the model's steady response is kept: FFDL(1,1):
+   ``φ̂(1) = (a_1 + a_2, b_1 + b_2)``; CFDL (``Ly = 0, Lu = 1``): ``φ̂(1) = (b_1 + b_2)/(1 − a_1 − a_2)``
+   capped at the response after one dominant time constant (not defined for an integrating
+   plant: a ``ValueError`` says to use FFDL). The PG's **sign** is that of the pivot ``b_1 + b_2``.
+3. **Dominant time constant.** The poles ``z`` of ``z² − a_1 z − a_2``: a pole within
+   ``INTEGRATOR_TOL`` of 1 is an integrator; the slowest other real pole gives
+   ``τ = −T / ln z`` [s] (``T`` the sample period).
+4. **Gains.** With the pivot ``φ_p = b_1 + b_2`` and a target fraction of the one-step error
+   corrected per step ``f = min(0.5, T / τ_cl)`` for a closed-loop time constant
+   ``τ_cl = TAU_RATIO · τ`` (the open loop's, or for an integrator, the time the rate settles in),
+
+       λ = φ_p² (1/f − 1),   ρ = 1 (every element),
+       μ = max(median ‖ΔH‖² over the excited samples, MU_NOISE · 2 Ly σ̂²),   η = 0.5,
+
+   so the law corrects ``ρ φ_p²/(λ + φ_p²) = f`` of the predicted error each step, the estimator
+   moves at about half speed where the step test excited it, and measurement noise alone
+   (``‖ΔH‖² ≈ 2 Ly σ̂²`` from the output increments) moves it ``MU_NOISE`` times slower. For an
+   observer: ``ω0 = min(1.0, 10 T/τ_cl)`` (``T ω0`` the per-step bandwidth, inside ``(0, 2)``).
+
+**Drift diagnostic** (:func:`drift`): over a closed-loop result that saved ``phi_max``
+(``max_i |φ̂_i(k)|`` per step, what :func:`mfacjax.explore` keeps), a seed *drifted* when its PG
+magnitude moved by more than ``DRIFT_FACTOR`` (×1000) up or down from ``|φ̂(1)|``; the controller
+is *fixed-gain* when η is on its floor (:func:`mfacjax.tuning.adaptation.eta_at_floor`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mfacjax import constraints as C
+from mfacjax import rng
+
+__all__ = [
+    "DRIFT_FACTOR", "Design", "Drift", "ShipHeading", "ShipWaves", "StepModel", "drift", "fit", "from_record",
+    "from_step", "step_test",
+]
+
+#: A pole this close to 1 (|z − 1| < tol) is read as an integrator.
+INTEGRATOR_TOL = 2e-3
+#: Closed-loop time constant / dominant open-loop time constant of the design.
+TAU_RATIO = 1.0
+#: μ is at least this many times the noise-only ‖ΔH‖².
+MU_NOISE = 100.0
+#: A PG magnitude moved by this factor (up or down) from |φ̂(1)| is a drift.
+DRIFT_FACTOR = 1000.0
+
+
+# ----------------------------------------------------------------------------- the data model
+class StepModel(NamedTuple):
+    """The fitted data model of an open-loop record (module docstring, steps 1–3).
+
+    a: (2,) output coefficients ``a_1, a_2``; b: (2,) input coefficients ``b_1, b_2``; c: offset;
+    T: sample period [s]; sigma: the noise std σ̂ [units of y]; tau: the dominant time constant
+    [s] (``inf`` for an integrator only); integrator: whether a pole sits at 1; poles: the two
+    poles; dH2: median ‖ΔH‖² over the excited samples (``Ly = Lu = 2``); fit_rmse: the
+    one-step residual's RMS [units of y].
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    c: float
+    T: float
+    sigma: float
+    tau: float
+    integrator: bool
+    poles: np.ndarray
+    dH2: float
+    fit_rmse: float
+
+    @property
+    def sign(self) -> int:
+        """The sign of the input gain (the pivot ``b_1 + b_2``)."""
+        return 1 if float(np.sum(self.b)) > 0 else -1
+
+    def pg(self, Ly: int, Lu: int) -> np.ndarray:
+        """The PG of an ``(Ly, Lu)`` data model, lags folded (module docstring, step 2), (Ly+Lu,)."""
+        a, b = np.asarray(self.a, float), np.asarray(self.b, float)
+        if Ly == 0 and Lu == 1:
+            if self.integrator:
+                raise ValueError("CFDL (Ly = 0, Lu = 1) has no PG for an integrating plant (Δy does not return to 0 "
+                                 "after a step in u): use ffdl(1, 1) or ffdl(2, 2)")
+            n = max(1, int(round(self.tau / self.T)))
+            # the response to a unit Δu after one dominant time constant: Σ_{k<n} h(k)
+            return np.array([_step_after(a, b, n)])
+        ya = np.zeros(Ly)
+        ub = np.zeros(Lu)
+        for i, ai in enumerate(a):
+            if Ly:
+                ya[min(i, Ly - 1)] += ai
+        for j, bj in enumerate(b):
+            ub[min(j, Lu - 1)] += bj
+        return np.concatenate([ya, ub])
+
+
+def _step_after(a: np.ndarray, b: np.ndarray, n: int) -> float:
+    """y(n) of the increment model from rest after a unit step in u at 0."""
+    y = [0.0, 0.0]
+    u = lambda k: 1.0 if k >= 0 else 0.0  # noqa: E731
+    for k in range(n):
+        y.append(a[0] * y[-1] + a[1] * y[-2] + b[0] * u(k) + b[1] * u(k - 1))
+    return float(y[-1])
+
+
+def noise_level(y: Any) -> float:
+    """σ̂ = 1.4826 · median|Δ²y − median Δ²y| / √6 (module docstring, step 1) [units of y]."""
+    y = np.asarray(y, float).reshape(-1)
+    if y.size < 5:
+        raise ValueError(f"y must hold at least 5 samples, got {y.size}")
+    d2 = np.diff(y, 2)
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+
+
+def _filter2(u: np.ndarray, p1: float, p2: float) -> np.ndarray:
+    """x(k) with (1 − p1 q⁻¹)(1 − p2 q⁻¹) x = u, from rest (NumPy recursion)."""
+    from scipy.signal import lfilter
+
+    return lfilter([1.0], [1.0, -(p1 + p2), p1 * p2], u)
+
+
+def fit(u: Any, y: Any, T: float, *, grid: int = 48) -> StepModel:
+    """The :class:`StepModel` of an open-loop record by **output error** (unbiased under white
+    measurement noise, unlike an equation-error ARX fit): over a log grid of ``grid`` time
+    constants τ ∈ [T/2, 2·K·T] the poles ``p = exp(−T/τ)``, pairs ``(p1, p2)`` with ``p1`` also 1
+    (an integrator), the simulated output
+
+        ŷ(k) = b_1 x(k−1) + b_2 x(k−2) + c,   (1 − p1 q⁻¹)(1 − p2 q⁻¹) x = u − u(0)
+
+    is linear in ``(b_1, b_2, c)`` (least squares); the pair with the smallest residual wins,
+    ``a = (p1 + p2, −p1 p2)``. ``u`` (K,) the applied input, ``y`` (K,) the measured output with
+    ``y[k]`` measured before ``u[k]`` acts; ``T`` the sample period [s] > 0. σ̂ is the residual's
+    RMS (:func:`noise_level` where smaller: a model error inflates the residual)."""
+    u = np.asarray(u, float).reshape(-1)
+    y = np.asarray(y, float).reshape(-1)
+    if u.shape != y.shape:
+        raise ValueError(f"u and y must have the same length, got {u.size} and {y.size}")
+    if not (isinstance(T, (int, float)) and T > 0 and math.isfinite(T)):
+        raise ValueError(f"T (sample period) must be a finite number > 0 [s], got {T!r}")
+    if u.size < 10:
+        raise ValueError(f"the record must hold at least 10 samples, got {u.size}")
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
+        raise ValueError("u and y must be finite")
+    if np.ptp(u) == 0:
+        raise ValueError("u never changes: a step test needs at least one step in u")
+    K = u.size
+    taus = np.geomspace(T / 2, 2 * K * T, grid)
+    poles = np.exp(-T / taus)
+    du = u - u[0]
+    best = (math.inf, None)
+    for i, p1 in enumerate(np.concatenate([[1.0], poles])):
+        for p2 in poles[: (i if i else len(poles))]:
+            x = _filter2(du, p1, p2)
+            X = np.stack([np.concatenate([[0.0], x[:-1]]), np.concatenate([[0.0, 0.0], x[:-2]]), np.ones(K)], axis=1)
+            coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+            r = float(np.mean((y - X @ coef) ** 2))
+            if r < best[0]:
+                best = (r, (p1, p2, coef))
+    mse, (p1, p2, coef) = best
+    a = np.array([p1 + p2, -p1 * p2])
+    b = np.array(coef[:2])
+    sigma = min(math.sqrt(mse), noise_level(y))
+    integrator = bool(abs(p1 - 1.0) < INTEGRATOR_TOL)
+    lags = [p for p in (p1, p2) if abs(p - 1.0) >= INTEGRATOR_TOL]
+    tau = float(max(-T / math.log(p) for p in lags)) if lags else math.inf
+    dy, dU = np.diff(y), np.diff(u)
+    H = np.stack([dy[1:-1], dy[:-2], dU[1:-1], dU[:-2]], axis=1)
+    n2 = np.sum(H * H, axis=1)
+    excited = n2[n2 > 4 * (2 * 2 * sigma**2) + 1e-300]
+    dH2 = float(np.median(excited)) if excited.size else float(np.median(n2))
+    return StepModel(a, b, float(coef[2]), float(T), float(sigma), tau, integrator, np.array([p1, p2]), dH2, math.sqrt(mse))
+
+
+# ----------------------------------------------------------------------------- the design
+class Design(NamedTuple):
+    """Proposed first gains (module docstring, step 4).
+
+    gains: ``{dotted path: value}`` for ``tuning.with_gains``, ``--set`` and ``gains.json``
+        (``controller.lam``, ``controller.rho.*``, ``controller.pg.mu``, ``controller.pg.eta``,
+        ``controller.pg.phi1`` and, with ``observer=True``, ``observer.omega0``);
+    model: the fitted :class:`StepModel`; phi1: the PG φ̂(1), (Ly+Lu,); fraction: ``f``, the
+        share of the predicted one-step error the law corrects per step; tau_cl: the target
+        closed-loop time constant [s]; notes: what the rule did (warnings included).
+    """
+
+    gains: dict
+    model: StepModel
+    phi1: np.ndarray
+    fraction: float
+    tau_cl: float
+    notes: tuple[str, ...]
+
+    def set_line(self, controller: str | None = None) -> str:
+        pre = f"{controller}:" if controller else ""
+        out = []
+        for p, v in self.gains.items():
+            val = ",".join(f"{x:.6g}" for x in v) if isinstance(v, (list, tuple)) else f"{v:.6g}"
+            out.append(f"--set {pre}{p}={val}")
+        return " ".join(out)
+
+    def __repr__(self) -> str:
+        m = self.model
+        lines = [f"Design from a step test: PG sign {m.sign:+d}, φ̂(1) = {np.array2string(self.phi1, precision=4)}, "
+                 f"τ = {m.tau:.4g} s{' (integrator)' if m.integrator else ''}, σ̂ = {m.sigma:.3g}, f = {self.fraction:.3g}"]
+        lines += [f"  {p} = {v}" for p, v in self.gains.items()]
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+def from_record(u: Any, y: Any, T: float, *, Ly: int = 1, Lu: int = 1, observer: bool = False, tau_ratio: float = TAU_RATIO) -> Design:
+    """Gains for an MFAC controller with windows ``(Ly, Lu)`` (CFDL: ``(0, 1)``) from any
+    open-loop record ``u``, ``y`` (K,) at sample period ``T`` [s] (rule: module docstring)."""
+    if not (isinstance(Ly, int) and Ly >= 0 and isinstance(Lu, int) and Lu >= 1):
+        raise ValueError(f"windows must be Ly >= 0 and Lu >= 1 (integers), got Ly={Ly!r}, Lu={Lu!r}")
+    if not tau_ratio > 0:
+        raise ValueError(f"tau_ratio must be > 0, got {tau_ratio!r}")
+    m = fit(u, y, T)
+    notes = []
+    phi = m.pg(Ly, Lu)
+    phi_p = float(phi[Ly])
+    if phi_p == 0 or not math.isfinite(phi_p):
+        raise ValueError("the record shows no input gain (the fitted b_1 + b_2 is 0): apply a larger step")
+    if m.integrator:
+        # the rate's time constant: the other pole; the heading then needs a few of them
+        tau = m.tau if math.isfinite(m.tau) else 10 * T
+        notes.append(f"integrating plant (a pole at {np.max(np.real(m.poles)):.5f}); τ is the rate's time constant")
+    else:
+        tau = m.tau
+    tau_cl = tau_ratio * tau
+    f = min(0.5, T / tau_cl)
+    lam = phi_p**2 * (1.0 / f - 1.0)
+    mu_noise = MU_NOISE * 2 * max(Ly, 1) * m.sigma**2
+    mu = max(m.dH2, mu_noise, 1e-12)
+    if mu_noise > m.dH2:
+        notes.append(f"μ set by the noise (σ̂ = {m.sigma:.3g}): the step test excited ‖ΔH‖² ≈ {m.dH2:.3g} only")
+    snr = (m.dH2 / (2 * max(Ly, 1) * m.sigma**2)) if m.sigma > 0 else math.inf
+    if snr < 10:
+        notes.append(f"low excitation over noise (‖ΔH‖²/noise ≈ {snr:.3g}): repeat the step test with a larger step")
+    gains: dict[str, Any] = {
+        "controller.lam": float(lam),
+        "controller.rho.*": 1.0,
+        "controller.pg.mu": float(mu),
+        "controller.pg.eta": 0.5,
+        "controller.pg.phi1": [float(x) for x in phi],
+    }
+    if observer:
+        gains["observer.omega0"] = float(min(1.0, 10 * T / tau_cl))
+    return Design(gains, m, phi, float(f), float(tau_cl), tuple(notes))
+
+
+def from_step(u: Any, y: Any, T: float, **kw: Any) -> Design:
+    """:func:`from_record` of a step test: ``u`` (K,) the input with (at least) one step,
+    ``y`` (K,) the measured output (keywords: windows ``Ly``, ``Lu``, ``observer``)."""
+    return from_record(u, y, T, **kw)
+
+
+def step_test(plant: Any, plant_params: Any, *, steps: int, k0: int, du: float, u0: float = 0.0, noise_std: float = 0.0,
+              key: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """An open-loop step test of a plant block: ``u(k) = u0 + du·[k ≥ k0]`` for ``k < steps``,
+    ``y(k)`` the plant's output before ``u(k)`` acts, plus white noise of std ``noise_std``
+    (drawn from ``key``). Returns ``(u, y)``, (steps,) each, NumPy."""
+    from mfacjax.plants.benchmarks import PlantInputs
+
+    if not (isinstance(steps, int) and steps >= 10):
+        raise ValueError(f"steps must be an integer >= 10, got {steps!r}")
+    if not (isinstance(k0, int) and 0 <= k0 < steps):
+        raise ValueError(f"k0 must be an integer in [0, steps), got {k0!r}")
+    dt = jax.tree.leaves(plant_params)[0].dtype
+    u = u0 + du * (jnp.arange(steps) >= k0).astype(dt)
+
+    def body(s, xk):
+        uk, k = xk
+        y = plant.output(plant_params, s)
+        s, _ = plant.step(plant_params, s, PlantInputs(uk.astype(dt), k, jnp.zeros((), dt)))
+        return s, y
+
+    _, y = jax.lax.scan(body, plant.init(plant_params), (u, jnp.arange(steps, dtype=jnp.int32)))
+    y = np.asarray(y, float)
+    if noise_std > 0:
+        k = jax.random.key(0) if key is None else key
+        y = y + noise_std * np.asarray(jax.random.normal(k, y.shape), float)
+    return np.asarray(u, float), y
+
+
+# ----------------------------------------------------------------------------- drift diagnostic
+class Drift(NamedTuple):
+    """PG drift over a closed-loop result (module docstring): per seed the largest factor
+    ``max(max_k |φ̂|_∞ / |φ̂(1)|_∞, |φ̂(1)|_∞ / min_k |φ̂|_∞)``; ``drifted`` the seeds beyond
+    :data:`DRIFT_FACTOR`; ``worst`` the largest factor; ``eta_floor`` the estimators whose η is on
+    its floor (fixed-gain)."""
+
+    factor: np.ndarray
+    drifted: int
+    seeds: int
+    worst: float
+    eta_floor: tuple[str, ...]
+
+    @property
+    def fixed_gain(self) -> bool:
+        return bool(self.eta_floor)
+
+    def text(self) -> str:
+        s = f"PG drift: worst ×{self.worst:.3g} of |φ̂(1)|; {self.drifted}/{self.seeds} seeds drifted beyond ×{DRIFT_FACTOR:g}"
+        if self.fixed_gain:
+            s += "; FIXED-GAIN: " + "; ".join(self.eta_floor)
+        return s
+
+
+def drift(result: Any, params: Any) -> Drift | None:
+    """The :class:`Drift` of a result whose trajectory saved ``phi_max`` (None otherwise, or
+    when the params hold no PG estimator)."""
+    from mfacjax.tuning.adaptation import eta_at_floor, pg_estimators
+
+    t = result.trajectory
+    if t is None:
+        return None
+    pm = t.get("phi_max") if isinstance(t, dict) else getattr(t, "phi_max", None)
+    ests = list(pg_estimators(params))
+    if pm is None or not ests:
+        return None
+    phi1 = float(np.max(np.abs(np.asarray(ests[0][1].phi1_vec))))
+    pm = np.asarray(pm, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.nanmax(np.where(np.isfinite(pm), pm, np.nan), axis=-1) / phi1
+        down = phi1 / np.nanmin(np.where(np.isfinite(pm), pm, np.nan), axis=-1)
+    factor = np.maximum(up, down)
+    return Drift(factor, int(np.sum(factor > DRIFT_FACTOR)), int(factor.size), float(np.nanmax(factor)) if factor.size else math.nan,
+                 tuple(eta_at_floor(params)))
+
+
+# ----------------------------------------------------------------------------- the ship example
+class ShipParams(NamedTuple):
+    """Nomoto ship, shape () each: gain K [1/s] (yaw rate per rudder angle), time constant T_n [s]."""
+
+    K: jax.Array
+    T_n: jax.Array
+
+    def constraints(self) -> dict[str, C.Interval]:
+        return {"K": C.Interval(), "T_n": C.positive()}
+
+
+class ShipState(NamedTuple):
+    psi: jax.Array  # heading ψ [deg]
+    r: jax.Array    # yaw rate r [deg/s]
+
+
+@dataclasses.dataclass(frozen=True)
+class ShipHeading:
+    """First-order Nomoto ship heading, ``T_n ṙ + r = K δ``, ``ψ̇ = r``, discretised exactly with
+    a zero-order hold over ``T`` [s] (``a = exp(−T/T_n)``):
+
+        r(k+1) = a r(k) + K (1 − a) δ(k)
+        ψ(k+1) = ψ(k) + T_n (1 − a) r(k) + K (T − T_n (1 − a)) δ(k) + d(k)
+
+    y = ψ [deg], u = rudder δ [deg] (its ±35°, 5 °/s limits are the controller's), d(k) [deg]
+    the environment's heading disturbance (:class:`ShipWaves`: the increment of the wave-induced
+    heading)."""
+
+    T: float = 0.5
+
+    def params(self, K: float = 0.5, T_n: float = 10.0, dtype=None) -> ShipParams:
+        dt = jnp.result_type(float) if dtype is None else dtype
+        return C.validate(ShipParams(jnp.asarray(K, dt), jnp.asarray(T_n, dt)))
+
+    def init(self, params: ShipParams) -> ShipState:
+        z = jnp.zeros((), params.K.dtype)
+        return ShipState(z, z)
+
+    def output(self, params: ShipParams, state: ShipState) -> jax.Array:
+        return state.psi
+
+    def step(self, params: ShipParams, state: ShipState, inputs) -> tuple[ShipState, jax.Array]:
+        u, _, d = inputs
+        a = jnp.exp(-self.T / params.T_n)
+        r = a * state.r + params.K * (1 - a) * u
+        psi = state.psi + params.T_n * (1 - a) * state.r + params.K * (self.T - params.T_n * (1 - a)) * u + d
+        return ShipState(psi, r), psi
+
+
+class WaveParams(NamedTuple):
+    """Waves and heading noise, shape () each: ``amplitude`` of each wave component [deg],
+    ``noise_std`` σ of the heading measurement noise [deg]."""
+
+    amplitude: jax.Array
+    noise_std: jax.Array
+
+    def constraints(self) -> dict[str, C.Interval]:
+        return {"amplitude": C.nonnegative(), "noise_std": C.nonnegative()}
+
+
+class WaveState(NamedTuple):
+    stream: Any
+    phase: tuple  # random phases φ_i [rad] of the components, drawn per run
+
+
+class WaveOutputs(NamedTuple):
+    d: jax.Array
+    v: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class ShipWaves:
+    """Random-phase waves on the heading and white heading noise (an environment block):
+
+        ψ_w(t) = A Σ_i sin(2π t / P_i + φ_i),   φ_i ~ U(0, 2π) per run,
+        d(k) = ψ_w((k+1)T) − ψ_w(kT)  [deg],    v(k) ~ N(0, σ²)  [deg]
+
+    ``periods`` P_i [s] and ``T`` [s] are static."""
+
+    T: float = 0.5
+    periods: tuple[float, ...] = (7.0, 9.0, 11.0)
+
+    def params(self, amplitude: float = 0.5, noise_std: float = 0.2, dtype=None) -> WaveParams:
+        dt = jnp.result_type(float) if dtype is None else dtype
+        return C.validate(WaveParams(jnp.asarray(amplitude, dt), jnp.asarray(noise_std, dt)))
+
+    def init(self, params: WaveParams, key: jax.Array) -> WaveState:
+        dt = params.amplitude.dtype
+        ph = jax.random.uniform(jax.random.fold_in(key, 7), (len(self.periods),), dt, 0.0, 2 * jnp.pi)
+        return WaveState(rng.stream(key), tuple(ph[i] for i in range(len(self.periods))))
+
+    def _psi(self, params: WaveParams, state: WaveState, t: jax.Array) -> jax.Array:
+        return params.amplitude * sum(jnp.sin(2 * jnp.pi * t / P + ph) for P, ph in zip(self.periods, state.phase))
+
+    def step(self, params: WaveParams, state: WaveState, k: jax.Array) -> tuple[WaveState, WaveOutputs]:
+        dt = params.amplitude.dtype
+        t = k.astype(dt) * self.T
+        d = self._psi(params, state, t + self.T) - self._psi(params, state, t)
+        v = params.noise_std * rng.normal(state.stream, k, 0, 2, dt)
+        return state, WaveOutputs(d, v)
+
+
+def ship_reference(steps: int, T: float = 0.5, k0: int = 20, heading: float = 20.0) -> np.ndarray:
+    """The ship's heading reference y*(0…steps) [deg]: 0, then ``heading`` from sample ``k0``."""
+    k = np.arange(steps + 1)
+    return np.where(k >= k0, heading, 0.0)
+
+
+def ship_loop(controller: Any, observer: Any = None, T: float = 0.5) -> Any:
+    """The guarded SISO loop of the ship example (heading bound 720°)."""
+    from mfacjax.loops import siso
+
+    return siso(ShipHeading(T), controller, observer, ShipWaves(T), y_bound=720.0, T=T)
+
+
+def ship_params(loop: Any, controller_params: Any, K: float = 0.5, T_n: float = 10.0, waves: float = 0.5, noise_std: float = 0.2) -> Any:
+    """Params of :func:`ship_loop` with the rudder limits ±35° and 5 °/s."""
+    dt = jax.tree.leaves(controller_params)[0].dtype
+    return loop.params(controller_params, plant=loop.plant.params(K=K, T_n=T_n, dtype=dt),
+                       env=loop.env.params(amplitude=waves, noise_std=noise_std, dtype=dt))
