@@ -48,6 +48,7 @@ import numpy as np
 
 from mfacjax import constraints as C
 from mfacjax import rng
+from mfacjax.tuning import paths as P
 
 __all__ = [
     "DRIFT_FACTOR", "Design", "Drift", "ShipHeading", "ShipWaves", "StepModel", "drift", "fit", "from_record",
@@ -188,86 +189,226 @@ def fit(u: Any, y: Any, T: float, *, grid: int = 48) -> StepModel:
     return StepModel(a, b, float(coef[2]), float(T), float(sigma), tau, integrator, np.array([p1, p2]), dH2, math.sqrt(mse))
 
 
+# ----------------------------------------------------------------------------- the identified plant
+class ModelParams(NamedTuple):
+    """Coefficients of :class:`ModelPlant`, shape () each (no declared range: not a gain)."""
+
+    a1: jax.Array
+    a2: jax.Array
+    b1: jax.Array
+    b2: jax.Array
+
+
+class ModelState(NamedTuple):
+    y: jax.Array
+    y_prev: jax.Array
+    u_prev: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelPlant:
+    """The fitted data model as a plant block: ``y(k+1) = a_1 y(k) + a_2 y(k−1) + b_1 u(k) +
+    b_2 u(k−1) + d(k)`` (from rest; the offset ``c`` dropped: the design is about increments)."""
+
+    T: float = 1.0
+
+    def params(self, a1: float = 1.0, a2: float = 0.0, b1: float = 1.0, b2: float = 0.0, dtype=None) -> ModelParams:
+        dt = jnp.result_type(float) if dtype is None else dtype
+        return ModelParams(*(jnp.asarray(v, dt) for v in (a1, a2, b1, b2)))
+
+    def init(self, params: ModelParams) -> ModelState:
+        z = jnp.zeros((), params.a1.dtype)
+        return ModelState(z, z, z)
+
+    def output(self, params: ModelParams, state: ModelState) -> jax.Array:
+        return state.y
+
+    def step(self, params: ModelParams, state: ModelState, inputs) -> tuple[ModelState, jax.Array]:
+        u, _, d = inputs
+        y = params.a1 * state.y + params.a2 * state.y_prev + params.b1 * u + params.b2 * state.u_prev + d
+        return ModelState(y, state.y, u), y
+
+
 # ----------------------------------------------------------------------------- the design
+#: λ grid of the design, in units of φ_p²: λ = φ_p² · 10^x for x on this grid.
+LAMBDA_DECADES = (-3.0, 7.0, 41)
+#: ρ of the pivot (the error term) on the design grid.
+RHO_PIVOT = (1.0, 0.75, 0.5, 0.3, 0.1, 0.03, 0.01)
+#: The largest share of the predicted one-step error the law may correct per step,
+#: ``f = ρ_p φ_p² / (λ + φ_p²) ≤ F_MAX``: a deadbeat law (f → 1) on the model of a plant that is
+#: not that model has no margin.
+F_MAX = 0.75
+#: ρ shared by the other elements (the Δy and past-Δu terms) on the design grid.
+RHO_OTHER = (1.0, 0.75, 0.5)
+#: The model errors the design must tolerate: per design run, the input gain ``b`` times one of
+#: GAIN_FACTORS and the lag's time constant times one of TAU_FACTORS (every pair: 16 runs).
+GAIN_FACTORS = (0.6, 0.8, 1.25, 1.6)
+TAU_FACTORS = (0.7, 0.85, 1.2, 1.4)
+
+
 class Design(NamedTuple):
     """Proposed first gains (module docstring, step 4).
 
-    gains: ``{dotted path: value}`` for ``tuning.with_gains``, ``--set`` and ``gains.json``
-        (``controller.lam``, ``controller.rho.*``, ``controller.pg.mu``, ``controller.pg.eta``,
-        ``controller.pg.phi1`` and, with ``observer=True``, ``observer.omega0``);
-    model: the fitted :class:`StepModel`; phi1: the PG φ̂(1), (Ly+Lu,); fraction: ``f``, the
-        share of the predicted one-step error the law corrects per step; tau_cl: the target
-        closed-loop time constant [s]; notes: what the rule did (warnings included).
+    gains: ``{dotted path: value}`` of the ranged gains, for ``tuning.with_gains``, ``--set`` and
+        ``gains.json`` (``controller.lam``, ``controller.rho`` (a list: the pivot's ρ differs),
+        ``controller.pg.mu``, ``controller.pg.eta`` and, with ``observer=True``,
+        ``observer.omega0``);
+    phi1: the PG φ̂(1), (Ly+Lu,) — it has no declared range, so it is not a ``--set`` path:
+        pass it to the controller (``controller.params(phi1=design.phi1)``) or use :meth:`apply`;
+    model: the fitted :class:`StepModel`; fraction: the share ``f = ρ_p φ_p²/(λ + φ_p²)`` of
+        the predicted one-step error the law corrects per step; cost: the design's cost on the
+        identified model (mean ISE over :data:`DESIGN_SEEDS` noisy runs); notes: what the rule
+        did (warnings included).
     """
 
     gains: dict
-    model: StepModel
     phi1: np.ndarray
+    model: StepModel
     fraction: float
-    tau_cl: float
+    cost: float
     notes: tuple[str, ...]
 
+    def apply(self, params: Any, prefix: str = "controller") -> Any:
+        """``params`` with :attr:`gains` (``tuning.with_gains``, range-checked) and φ̂(1) set
+        (``prefix.pg.phi1``, every element, in the leaves' dtype)."""
+        from mfacjax.tuning import with_gains
+
+        g = {(prefix + k[len("controller"):] if k.startswith("controller") else k): v for k, v in self.gains.items()}
+        params = with_gains(params, g)
+        old = P.get(params, f"{prefix}.pg.phi1")
+        if len(old) != self.phi1.size:
+            raise ValueError(f"the design's φ̂(1) has {self.phi1.size} elements, {prefix}.pg.phi1 has {len(old)}: "
+                             "design with the controller's windows (Ly, Lu)")
+        return P.set(params, f"{prefix}.pg.phi1", tuple(jnp.asarray(v, o.dtype) for v, o in zip(self.phi1, old)))
+
     def set_line(self, controller: str | None = None) -> str:
+        """The ranged gains as ``--set [CONTROLLER:]PATH=VALUE`` options (φ̂(1) is not one)."""
         pre = f"{controller}:" if controller else ""
         out = []
         for p, v in self.gains.items():
-            val = ",".join(f"{x:.6g}" for x in v) if isinstance(v, (list, tuple)) else f"{v:.6g}"
-            out.append(f"--set {pre}{p}={val}")
+            if isinstance(v, (list, tuple)):
+                out += [f"--set {pre}{p}.{i}={x:.6g}" for i, x in enumerate(v)]
+            else:
+                out.append(f"--set {pre}{p}={v:.6g}")
         return " ".join(out)
+
+    def gains_json(self, scenario: str | None = None, controller: str | None = None) -> str:
+        import json
+
+        return json.dumps({"scenario": scenario, "controller": controller, "gains": self.gains,
+                           "phi1": [float(x) for x in self.phi1]}, indent=2)
 
     def __repr__(self) -> str:
         m = self.model
         lines = [f"Design from a step test: PG sign {m.sign:+d}, φ̂(1) = {np.array2string(self.phi1, precision=4)}, "
-                 f"τ = {m.tau:.4g} s{' (integrator)' if m.integrator else ''}, σ̂ = {m.sigma:.3g}, f = {self.fraction:.3g}"]
+                 f"τ = {m.tau:.4g} s{' (+ integrator)' if m.integrator else ''}, σ̂ = {m.sigma:.3g}, f = {self.fraction:.3g}, "
+                 f"model cost {self.cost:.4g}"]
         lines += [f"  {p} = {v}" for p, v in self.gains.items()]
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
 
 
-def from_record(u: Any, y: Any, T: float, *, Ly: int = 1, Lu: int = 1, observer: bool = False, tau_ratio: float = TAU_RATIO) -> Design:
-    """Gains for an MFAC controller with windows ``(Ly, Lu)`` (CFDL: ``(0, 1)``) from any
-    open-loop record ``u``, ``y`` (K,) at sample period ``T`` [s] (rule: module docstring)."""
-    if not (isinstance(Ly, int) and Ly >= 0 and isinstance(Lu, int) and Lu >= 1):
-        raise ValueError(f"windows must be Ly >= 0 and Lu >= 1 (integers), got Ly={Ly!r}, Lu={Lu!r}")
-    if not tau_ratio > 0:
-        raise ValueError(f"tau_ratio must be > 0, got {tau_ratio!r}")
+def _default_reference(m: StepModel, y: np.ndarray, steps: int) -> np.ndarray:
+    k = np.arange(steps + 1)
+    size = 0.5 * float(np.ptp(y)) or 1.0
+    return np.where(k >= steps // 10, size, 0.0)
+
+
+def from_record(u: Any, y: Any, T: float, *, controller: Any = None, reference: Any = None, limits: dict | None = None,
+                observer: bool = False, eta: float = 0.5) -> Design:
+    """Gains for the MFAC ``controller`` (default ``ffdl(1, 1)``; any ``MFAC(Ly, Lu)``) from an
+    open-loop record ``u``, ``y`` (K,) at sample period ``T`` [s] (rule: module docstring).
+
+    ``reference``: the y*(0…K') the loop will track (default: a step of half the record's
+    output range at K'/10, K' = 4K); ``limits``: the controller's actuator limits
+    (``{"u_min", "u_max", "du_max"}``) used in the design's runs; ``observer``: propose ω0 too.
+    """
+    from mfacjax import Environment, ffdl, siso
+    from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
+
+    controller = ffdl(1, 1) if controller is None else controller
+    Ly, Lu = int(getattr(controller, "Ly", -1)), int(getattr(controller, "Lu", -1))
+    if Ly < 0 or Lu < 1:
+        raise ValueError(f"controller must be an MFAC controller with windows Ly >= 0, Lu >= 1, got {controller!r}")
+    C.unit().check("eta", eta)
+    y = np.asarray(y, float).reshape(-1)
     m = fit(u, y, T)
-    notes = []
+    notes: list[str] = []
     phi = m.pg(Ly, Lu)
     phi_p = float(phi[Ly])
     if phi_p == 0 or not math.isfinite(phi_p):
         raise ValueError("the record shows no input gain (the fitted b_1 + b_2 is 0): apply a larger step")
     if m.integrator:
-        # the rate's time constant: the other pole; the heading then needs a few of them
-        tau = m.tau if math.isfinite(m.tau) else 10 * T
-        notes.append(f"integrating plant (a pole at {np.max(np.real(m.poles)):.5f}); τ is the rate's time constant")
-    else:
-        tau = m.tau
-    tau_cl = tau_ratio * tau
-    f = min(0.5, T / tau_cl)
-    lam = phi_p**2 * (1.0 / f - 1.0)
-    mu_noise = MU_NOISE * 2 * max(Ly, 1) * m.sigma**2
+        notes.append("integrating plant (a pole at 1): the PG is that of the increments; CFDL/PFDL cannot hold it, use FFDL")
+    mu_noise = MU_NOISE * 2 * max(Ly, 1) * m.sigma ** 2
     mu = max(m.dH2, mu_noise, 1e-12)
     if mu_noise > m.dH2:
         notes.append(f"μ set by the noise (σ̂ = {m.sigma:.3g}): the step test excited ‖ΔH‖² ≈ {m.dH2:.3g} only")
-    snr = (m.dH2 / (2 * max(Ly, 1) * m.sigma**2)) if m.sigma > 0 else math.inf
+    snr = (m.dH2 / (2 * max(Ly, 1) * m.sigma ** 2)) if m.sigma > 0 else math.inf
     if snr < 10:
         notes.append(f"low excitation over noise (‖ΔH‖²/noise ≈ {snr:.3g}): repeat the step test with a larger step")
+    ref = _default_reference(m, y, 4 * y.size) if reference is None else np.asarray(reference, float).reshape(-1)
+    lim = dict(limits or {})
+    plant = ModelPlant(float(T))
+    env = Environment("none", noise=m.sigma > 0)
+    loop = siso(plant, controller, None, env, y_bound=1e3 * max(float(np.max(np.abs(ref))), 1.0), T=float(T))
+    dt = jnp.float32
+    cp = controller.params(lam=1.0, rho=1.0, mu=mu, eta=eta, phi1=jnp.asarray(phi, dt), dtype=dt, **lim)
+    # the perturbed models, one per design run: b·g, the lag pole p2 → exp(−T/(τ·t))
+    p1, p2 = (float(np.real(z)) for z in m.poles)
+    g, tf = np.meshgrid(np.asarray(GAIN_FACTORS), np.asarray(TAU_FACTORS), indexing="ij")
+    g, tf = g.reshape(-1), tf.reshape(-1)
+    tau2 = -T / math.log(p2) if 0 < p2 < 1 else math.inf
+    q2 = np.exp(-T / (tau2 * tf)) if math.isfinite(tau2) else np.full(tf.shape, p2)
+    a1, a2 = p1 + q2, -p1 * q2
+    n = g.size
+    vec = lambda v: jnp.asarray(np.broadcast_to(v, (n,)), dt)  # noqa: E731
+    plant_p = ModelParams(vec(a1), vec(a2), vec(g * m.b[0]), vec(g * m.b[1]))
+    env_p = env.params(noise_std=m.sigma, dtype=dt) if m.sigma > 0 else env.params(dtype=dt)
+    base = loop.params(cp, plant=plant.params(dtype=dt), env=env_p)
+    base = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), base)._replace(plant=plant_p)
+    xs = loop.inputs(jnp.asarray(ref, dt))
+    keys = seed_keys(0, n)
+    x = np.linspace(*LAMBDA_DECADES[:2], int(LAMBDA_DECADES[2]))
+    lams = phi_p ** 2 * 10.0 ** x
+    L = Ly + Lu
+    G = np.array([(lam, rp, ro) for lam in lams for rp in RHO_PIVOT for ro in RHO_OTHER
+                  if rp * phi_p ** 2 / (lam + phi_p ** 2) <= F_MAX + 1e-12])
+    grid_lam, grid_rho, grid_other = G[:, 0], G[:, 1], G[:, 2]
+
+    def cost(lam, rho_p, rho_o):
+        c = base.controller
+        rho = tuple(jnp.broadcast_to(rho_p if i == Ly else rho_o, (n,)) for i in range(L))
+        p = base._replace(controller=c._replace(lam=jnp.broadcast_to(lam, (n,)), rho=rho))
+        r = simulate(loop, p, keys, xs, save=METRICS_ONLY, params_axis=0)
+        ise = r.metrics["ise"]
+        ok = (r.status == 0) & jnp.isfinite(ise)
+        return jnp.where(jnp.all(ok), jnp.mean(jnp.where(ok, ise, 0.0)), jnp.inf)
+
+    costs = np.asarray(jax.jit(jax.vmap(cost))(jnp.asarray(grid_lam, dt), jnp.asarray(grid_rho, dt), jnp.asarray(grid_other, dt)))
+    if not np.any(np.isfinite(costs)):
+        raise ValueError("no gains on the design grid keep the identified model's loop valid: check the record "
+                         "(sign and size of the step) and the limits")
+    i = int(np.nanargmin(np.where(np.isfinite(costs), costs, np.nan)))
+    lam, rho_p, rho_o = float(grid_lam[i]), float(grid_rho[i]), float(grid_other[i])
+    if lam in (lams[0], lams[-1]):
+        notes.append(f"λ at the edge of the design grid (λ/φ_p² = {lam / phi_p ** 2:.3g})")
     gains: dict[str, Any] = {
-        "controller.lam": float(lam),
-        "controller.rho.*": 1.0,
+        "controller.lam": lam,
+        "controller.rho": [rho_p if j == Ly else rho_o for j in range(L)],
         "controller.pg.mu": float(mu),
-        "controller.pg.eta": 0.5,
-        "controller.pg.phi1": [float(x) for x in phi],
+        "controller.pg.eta": float(eta),
     }
     if observer:
-        gains["observer.omega0"] = float(min(1.0, 10 * T / tau_cl))
-    return Design(gains, m, phi, float(f), float(tau_cl), tuple(notes))
+        tau = m.tau if math.isfinite(m.tau) else 10 * T
+        gains["observer.omega0"] = float(min(1.0, 10 * T / tau))
+    f = rho_p * phi_p ** 2 / (lam + phi_p ** 2)
+    return Design(gains, phi, m, float(f), float(costs[i]), tuple(notes))
 
 
 def from_step(u: Any, y: Any, T: float, **kw: Any) -> Design:
     """:func:`from_record` of a step test: ``u`` (K,) the input with (at least) one step,
-    ``y`` (K,) the measured output (keywords: windows ``Ly``, ``Lu``, ``observer``)."""
+    ``y`` (K,) the measured output (keywords of :func:`from_record`)."""
     return from_record(u, y, T, **kw)
 
 
