@@ -22,7 +22,7 @@ _xla_flags.apply()
 
 #: public name → the module that defines it
 _EXPORTS = {
-    "metrics": None, "Status": "mfacjax.base",
+    "metrics": None, "explore": None, "design": None, "Status": "mfacjax.base",
     **{n: "mfacjax.controllers" for n in ("MFAC", "PID", "MFACParams", "cfdl", "ffdl", "pfdl")},
     **{n: "mfacjax.environment" for n in ("Environment", "noise_std_from_snr")},
     **{n: "mfacjax.estimators" for n in ("PGParams", "projection_update")},

@@ -385,28 +385,71 @@ class Explorer:
                 f"</tr></thead><tbody>{rows}</tbody></table></div>")
 
     def figure(self):
-        """The figure of the current result: the seed band of the output (with the reference)
-        and of the input over time [s]."""
-        from mfacjax.sim.result import _figure
+        """The figure of the current result: the seed band (mean and p05–p95 over the seeds
+        still valid at each sample, :func:`mfacjax.figures.common.seed_band`) of the output (with
+        the reference) and of the input over time [s]. Built once; each redraw replaces the
+        curves and keeps the axes (a fixed layout: no layout pass per frame)."""
+        from matplotlib.colors import to_rgba
 
+        from mfacjax.figures.common import BAND_ALPHA, BAND_RULE, seed_band
         r = self.result
         panels = [self.output] + ([self.input] if self.input else [])
-        if self._fig is None:
-            self._fig = _figure((8.0, 2.4 * len(panels)))
-            self._fig.subplots(len(panels), 1, sharex=True)
-        fig = self._fig
+        st = np.asarray(r.status).reshape(-1)
+        kmask = np.where(st == 0, np.iinfo(np.int32).max, np.asarray(r.k_fail).reshape(-1))
         ref = self.references[self.reference_name][1]
+        if self._fig is None:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            fig = Figure(figsize=(8.0, 2.2 * len(panels)))
+            FigureCanvasAgg(fig)
+            axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+            fig.subplots_adjust(left=0.1, right=0.98, top=0.9, bottom=0.14, hspace=0.15)
+            self._fig, self._artists = fig, {}
+            from matplotlib.ticker import MaxNLocator
+
+            for ax, name in zip(axes, panels):
+                ax.set_ylabel(self.labels.get(name, name), fontsize=8)
+                ax.tick_params(labelsize=7)
+                ax.yaxis.set_major_locator(MaxNLocator(4))  # few labels: text is most of a frame's drawing
+                ax.xaxis.set_major_locator(MaxNLocator(6))
+            axes[0].set_title(f"seed band: {BAND_RULE}", fontsize=9)
+            axes[-1].set_xlabel("time t [s]" if r.sample_time else "sample k")
+        fig = self._fig
         for ax, name in zip(fig.axes, panels):
-            ax.clear()
-            ax._mfacjax_results = []
-            K = np.shape(r.trajectory[name])[-1]
-            curve = None if ref is None or name != self.output else np.asarray(ref, float).reshape(-1)[:K]
-            r.plot(name, band=True, ax=ax, name=f"{self.n_shown} seeds", reference=curve, label=self.labels.get(name, name))
+            x = np.asarray(r.trajectory[name], float).reshape(st.size, -1)
+            t = np.arange(x.shape[1]) * (r.sample_time or 1.0)
+            b = seed_band(x, kmask)
+            old = self._artists.get(name)
+            if old is not None:
+                for art in old:
+                    art.remove()
+            arts = []
+            (line,) = ax.plot(t, b.mean, color="C0", lw=1.4, label=f"{self.n_shown} seeds, {int(np.sum(st != 0))} failed")
+            arts.append(line)
+            two = b.n >= 2
+            lo, hi = np.where(two, b.lo, np.nan), np.where(two, b.hi, np.nan)
+            arts.append(ax.fill_between(t, lo, hi, facecolor=to_rgba("C0", max(BAND_ALPHA, 0.2)), edgecolor=to_rgba("C0", 0.8), lw=0.6))
+            vals = [lo, hi, b.mean]
+            if name == self.output and ref is not None:
+                curve = np.asarray(ref, float).reshape(-1)[: t.size]
+                (rl,) = ax.plot(t[: curve.size], curve, color="k", ls="--", lw=1.0, label="reference")
+                arts.append(rl)
+                vals.append(curve)
+            self._artists[name] = arts
+            v = np.concatenate([np.ravel(q) for q in vals])
+            v = v[np.isfinite(v)]
+            if v.size:
+                pad = 0.08 * max(float(v.max() - v.min()), 1e-9)
+                ax.set_ylim(float(v.min()) - pad, float(v.max()) + pad)
+            ax.set_xlim(float(t[0]), float(t[-1]))
+            if name == self.output:
+                ax.legend(fontsize=8, frameon=False, loc="upper right")
         return fig
 
     def _png(self) -> bytes:
         buf = io.BytesIO()
-        self.figure().savefig(buf, format="png", dpi=72)
+        self.figure().savefig(buf, format="png", dpi=72, pil_kwargs={"compress_level": 1})
         return buf.getvalue()
 
     def _redraw(self) -> None:
