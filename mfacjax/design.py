@@ -271,15 +271,16 @@ class Design(NamedTuple):
     def apply(self, params: Any, prefix: str = "controller") -> Any:
         """``params`` with :attr:`gains` (``tuning.with_gains``, range-checked) and φ̂(1) set
         (``prefix.pg.phi1``, every element, in the leaves' dtype)."""
-        from mfacjax.tuning import with_gains
+        from mfacjax import tree
 
-        g = {(prefix + k[len("controller"):] if k.startswith("controller") else k): v for k, v in self.gains.items()}
-        params = with_gains(params, g)
-        old = P.get(params, f"{prefix}.pg.phi1")
+        for k, v in self.gains.items():
+            path = prefix + k[len("controller"):] if k.startswith("controller") else k
+            params = tree.set_checked(params, path, v, require_range=True)
+        old = tree.get(params, f"{prefix}.pg.phi1")
         if len(old) != self.phi1.size:
             raise ValueError(f"the design's φ̂(1) has {self.phi1.size} elements, {prefix}.pg.phi1 has {len(old)}: "
                              "design with the controller's windows (Ly, Lu)")
-        return P.set(params, f"{prefix}.pg.phi1", tuple(jnp.asarray(v, o.dtype) for v, o in zip(self.phi1, old)))
+        return tree.set_checked(params, f"{prefix}.pg.phi1", [float(v) for v in self.phi1])
 
     def set_line(self, controller: str | None = None) -> str:
         """The ranged gains as ``--set [CONTROLLER:]PATH=VALUE`` options (φ̂(1) is not one)."""
@@ -315,7 +316,7 @@ def _default_reference(m: StepModel, y: np.ndarray, steps: int) -> np.ndarray:
 
 
 def from_record(u: Any, y: Any, T: float, *, controller: Any = None, reference: Any = None, limits: dict | None = None,
-                observer: bool = False, eta: float = 0.5) -> Design:
+                observer: bool = False, eta: float = 0.1) -> Design:
     """Gains for the MFAC ``controller`` (default ``ffdl(1, 1)``; any ``MFAC(Ly, Lu)``) from an
     open-loop record ``u``, ``y`` (K,) at sample period ``T`` [s] (rule: module docstring).
 

@@ -212,10 +212,14 @@ class Explorer:
 
     # ------------------------------------------------------------------ running
     def current_params(self) -> Any:
-        """The params with the slider values set (each checked against its declared range)."""
-        from mfacjax.tuning import with_gains
+        """The params with the slider values set, each by :func:`mfacjax.tree.set_checked`
+        (finite, inside its declared range)."""
+        from mfacjax import tree
 
-        return with_gains(self.params0, dict(self.values))
+        p = self.params0
+        for path, v in self.values.items():
+            p = tree.set_checked(p, path, float(v), require_range=True)
+        return p
 
     def simulate(self) -> _Run:
         """One run of the compiled simulation at the current gains, base seed and reference."""
@@ -258,12 +262,11 @@ class Explorer:
         """Set gain ``path`` to ``value`` (checked against its declared range, ``ValueError``
         naming the path), re-run the compiled simulation and redraw — what moving its slider
         does. Returns after the redraw with the round trip [s]."""
-        from mfacjax.constraints import Interval  # noqa: F401  (the range type the check uses)
+        from mfacjax import tree
 
         if path not in self.specs:
             raise ValueError(f"path {path!r} has no slider; sliders: {self.paths}")
-        base = P.as_path(path.removesuffix(".*"))
-        P.constraint(self.params0, base).check(path, float(value))
+        tree.set_checked(self.params0, path, float(value), what=f"explorer.set({path!r})", require_range=True)
         self.values[path] = float(value)
         s = self._ui.get("sliders", {}).get(path)
         if s is not None:
