@@ -2,37 +2,42 @@
 
 The rule (stated once here and in docs/own_plant.md, "First gains from a step test"):
 
-1. **Noise level.** For white measurement noise of std σ on a smooth response, the second
-   difference ``Δ²y(k) = y(k+1) − 2y(k) + y(k−1)`` is dominated by noise of variance ``6σ²``;
-   robustly, ``σ̂ = 1.4826 · median|Δ²y − median Δ²y| / √6``.
-2. **Data model.** A least-squares fit of the level ARX model
-   ``y(k+1) = Σ_{i=1..2} a_i y(k−i+1) + Σ_{j=1..2} b_j u(k−j+1) + c`` to the record. Differenced,
-   it is the increment model ``Δy(k+1) = a_1 Δy(k) + a_2 Δy(k−1) + b_1 Δu(k) + b_2 Δu(k−1)``:
-   the full-form dynamic linearisation with ``Ly = Lu = 2`` whose coefficients are the PG.
-   For a controller with other windows the lags beyond the window are folded into the last one
-   kept (``Δy(k−1) ≈ Δy(k)``), so that the model's steady response is kept: FFDL(1,1):
-   ``φ̂(1) = (a_1 + a_2, b_1 + b_2)``; CFDL (``Ly = 0, Lu = 1``): ``φ̂(1) = (b_1 + b_2)/(1 − a_1 − a_2)``
-   capped at the response after one dominant time constant (not defined for an integrating
-   plant: a ``ValueError`` says to use FFDL). The PG's **sign** is that of the pivot ``b_1 + b_2``.
-3. **Dominant time constant.** The poles ``z`` of ``z² − a_1 z − a_2``: a pole within
-   ``INTEGRATOR_TOL`` of 1 is an integrator; the slowest other real pole gives
-   ``τ = −T / ln z`` [s] (``T`` the sample period).
-4. **Gains.** With the pivot ``φ_p = b_1 + b_2`` and a target fraction of the one-step error
-   corrected per step ``f = min(0.5, T / τ_cl)`` for a closed-loop time constant
-   ``τ_cl = TAU_RATIO · τ`` (the open loop's, or for an integrator, the time the rate settles in),
-
-       λ = φ_p² (1/f − 1),   ρ = 1 (every element),
-       μ = max(median ‖ΔH‖² over the excited samples, MU_NOISE · 2 Ly σ̂²),   η = 0.5,
-
-   so the law corrects ``ρ φ_p²/(λ + φ_p²) = f`` of the predicted error each step, the estimator
-   moves at about half speed where the step test excited it, and measurement noise alone
-   (``‖ΔH‖² ≈ 2 Ly σ̂²`` from the output increments) moves it ``MU_NOISE`` times slower. For an
-   observer: ``ω0 = min(1.0, 10 T/τ_cl)`` (``T ω0`` the per-step bandwidth, inside ``(0, 2)``).
+1. **Data model, by output error.** Over a log grid of time constants τ ∈ [T/2, 2KT] (poles
+   ``p = exp(−T/τ)``, pairs ``(p1, p2)``, ``p1`` also exactly 1: an integrator), the simulated
+   response ``ŷ(k) = b_1 x(k−1) + b_2 x(k−2) + c`` with ``(1 − p1 q⁻¹)(1 − p2 q⁻¹) x = u − u(0)``
+   is linear in ``(b_1, b_2, c)``; the pair with the least squared error wins (:func:`fit`).
+   Output error is unbiased under white measurement noise, where an equation-error (ARX) fit
+   of the same record is not (on the ship example ARX found no dynamics at all).
+   Differenced, the model is ``Δy(k+1) = a_1 Δy(k) + a_2 Δy(k−1) + b_1 Δu(k) + b_2 Δu(k−1)``,
+   ``a = (p1 + p2, −p1 p2)``: a full-form dynamic linearisation with ``Ly = Lu = 2`` whose
+   coefficients are the PG.
+2. **PG φ̂(1) and its sign.** For windows ``(Ly, Lu)`` the lags beyond a window fold into its
+   last element (FFDL(1,1): ``φ̂(1) = (a_1 + a_2, b_1 + b_2)``); CFDL (``Ly = 0``):
+   ``φ̂(1)`` = the step response after one dominant time constant (refused for an integrating
+   plant). The sign is the pivot's, ``sign(b_1 + b_2)``.
+3. **Noise level and time constant.** σ̂ = the fit's residual RMS (or
+   ``1.4826·MAD(Δ²y)/√6`` where smaller); τ = the slowest lag ``−T/ln p`` [s].
+4. **Estimator.** ``μ = max(median ‖ΔH‖² over the excited samples, 100 · 2 Ly σ̂²)`` (the PG
+   moves at about half speed where the test excited it, and noise alone — ``‖ΔH‖² ≈ 2Lyσ̂²`` —
+   moves it 100 times slower); ``η = 0.1`` (the step test's PG is good to tens of percent; the
+   estimator only tracks what changes).
+5. **Law: λ and ρ on the identified model.** The MFAC law runs on the identified model
+   (:class:`ModelPlant`) over the reference the loop will track, with the measured noise σ̂,
+   the controller's actuator limits and the estimator of step 4, in 16 runs that each perturb
+   the model — input gain ×{0.6, 0.8, 1.25, 1.6}, lag ×{0.7, 0.85, 1.2, 1.4} — over the grid
+   ``λ = φ_p²·10^x``, ``x ∈ [−3, 7]`` (41 values), pivot ρ_p ∈ {1, 0.75, 0.5, 0.3, 0.1, 0.03,
+   0.01}, the other ρ ∈ {1, 0.75, 0.5}, keeping only ``f = ρ_p φ_p²/(λ + φ_p²) ≤ 0.75`` (the
+   share of the predicted one-step error corrected per step: a deadbeat law on a model of a
+   plant that is not the model has no margin). The pair with the least mean ISE, every run
+   valid, wins. For an observer: ``ω0 = min(1, 10 T/τ)``.
 
 **Drift diagnostic** (:func:`drift`): over a closed-loop result that saved ``phi_max``
 (``max_i |φ̂_i(k)|`` per step, what :func:`mfacjax.explore` keeps), a seed *drifted* when its PG
 magnitude moved by more than ``DRIFT_FACTOR`` (×1000) up or down from ``|φ̂(1)|``; the controller
 is *fixed-gain* when η is on its floor (:func:`mfacjax.tuning.adaptation.eta_at_floor`).
+
+The ship of docs/own_plant.md (:class:`ShipHeading`, :class:`ShipWaves`, :func:`ship_loop`) is
+here too, so that tests, notebooks and the docs use one definition.
 """
 
 from __future__ import annotations
@@ -57,8 +62,6 @@ __all__ = [
 
 #: A pole this close to 1 (|z − 1| < tol) is read as an integrator.
 INTEGRATOR_TOL = 2e-3
-#: Closed-loop time constant / dominant open-loop time constant of the design.
-TAU_RATIO = 1.0
 #: μ is at least this many times the noise-only ‖ΔH‖².
 MU_NOISE = 100.0
 #: A PG magnitude moved by this factor (up or down) from |φ̂(1)| is a drift.

@@ -95,6 +95,16 @@ def slider_spec(params: Any, path: str, decades: float = LOG_DECADES, span: tupl
     return SliderSpec(path, False, lo, hi, v)
 
 
+def _slider_path(params: Any, path: str) -> str:
+    """``path`` dotted, with ``.*`` appended where it names a vector of several scalars (one
+    slider shares its value over them, as ``--set PATH.*=v``)."""
+    base = P.path_name(P.as_path(path.removesuffix(".*")))
+    node = P.get(params, base)
+    if path.endswith(".*") or (isinstance(node, (tuple, list)) and len(jax.tree.leaves(node)) > 1):
+        return base + ".*"
+    return base
+
+
 class _Run(NamedTuple):
     result: Result
     seconds: float
@@ -170,7 +180,7 @@ class Explorer:
         if not paths:
             raise ValueError("paths must name at least one gain (e.g. ['controller.lam'])")
         self.loop, self.params0, self.params = loop, params, params
-        self.paths = [P.path_name(P.as_path(p.removesuffix(".*"))) + (".*" if p.endswith(".*") else "") for p in paths]
+        self.paths = [_slider_path(params, p) for p in paths]
         self.specs = {p: slider_spec(params, p, span=(spans or {}).get(p)) for p in self.paths}
         self.values = {p: s.value for p, s in self.specs.items()}
         self.N, self.n_shown, self.seed = seeds, seeds, seed

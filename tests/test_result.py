@@ -140,3 +140,132 @@ def test_plot_draws_the_reference_dashed_and_labelled(run):
     assert ax.get_xlim() == (10.0, 40.0)
     with pytest.raises(ValueError, match="metrics only"):
         _synthetic(4).plot()
+
+
+# ------------------------------------------------------------------ issue 31: plot, compare, step metrics, exports
+def _band_run(T: float = 0.5, n: int = 8, steps: int = 40, noise: float = 1e-2, lam: float = 1.0):
+    c = ffdl(1, 1)
+    loop = siso(PaperBenchmark(), c, env=Environment("none", noise=True), T=T)
+    p = loop.params(c.params(lam=lam, dtype=jnp.float32), env=loop.env.params(noise_std=noise, dtype=jnp.float32))
+    y_ref = jnp.asarray(paper_reference(steps), jnp.float32)
+    r = simulate(loop, p, seed_keys(0, n), loop.inputs(y_ref), save=SaveAt(fn=lambda o: {"y": o.y, "u": o.u}))
+    return r.for_loop(loop), y_ref
+
+
+def test_for_loop_reads_the_sample_time_and_plot_puts_seconds_on_x():
+    r, y_ref = _band_run(T=0.5)
+    assert r.sample_time == 0.5
+    fig = r.plot("y", reference=np.asarray(y_ref[:-1]))
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "time t [s]"
+    ref = next(ln for ln in ax.get_lines() if ln.get_label() == "reference")
+    np.testing.assert_allclose(ref.get_xdata(), 0.5 * np.arange(40))
+    # a result that does not know its sample period counts samples
+    bare = r._replace(sample_time=None)
+    assert bare.plot("y").axes[0].get_xlabel() == "sample k"
+    with pytest.raises(ValueError, match="sample_time T must be a finite number > 0"):
+        r.with_sample_time(0.0)
+
+
+def test_plot_band_overlays_results_in_their_own_colours_and_is_not_held_by_pyplot():
+    import matplotlib.pyplot as plt
+
+    from mfacjax.figures.common import seed_band
+
+    a, y_ref = _band_run(lam=1.0)
+    b, _ = _band_run(lam=5.0)
+    before = plt.get_fignums()
+    fig = a.plot("y", band=True, name="λ = 1", reference=np.asarray(y_ref[:-1]))
+    b.plot("y", band=True, name="λ = 5", ax=fig.axes[0], reference=np.asarray(y_ref[:-1]))
+    assert plt.get_fignums() == before  # not a pyplot figure: Jupyter shows it once, when displayed
+    ax = fig.axes[0]
+    means = {ln.get_gid(): ln for ln in ax.get_lines() if (ln.get_gid() or "").startswith("band:")}
+    assert set(means) == {"band:λ = 1", "band:λ = 5"}
+    assert means["band:λ = 1"].get_color() != means["band:λ = 5"].get_color()
+    assert sum(1 for ln in ax.get_lines() if ln.get_label() == "reference") == 1  # drawn once
+    band = seed_band(np.asarray(a.trajectory["y"]), np.where(np.asarray(a.status) == 0, NEVER, np.asarray(a.k_fail)))
+    np.testing.assert_allclose(means["band:λ = 1"].get_ydata(), band.mean)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "λ = 1 (8 seeds, 0 failed)" in labels and "λ = 5 (8 seeds, 0 failed)" in labels
+    with pytest.raises(ValueError, match="signal 'x' is not saved"):
+        a.plot("x")
+
+
+def test_compare_is_the_paired_t_interval_of_every_metric():
+    from mfacjax.sim.result import compare
+    from mfacjax.stats import paired_effect
+
+    a, _ = _band_run(lam=1.0, n=16)
+    b, _ = _band_run(lam=5.0, n=16)
+    c = compare(a, b, names=("λ=1", "λ=5"))
+    assert [r.metric for r in c.rows][:5] == ["rmse", "iae", "ise", "max_abs_e", "effort"]
+    e = paired_effect(np.asarray(a.metrics["rmse"]), np.asarray(b.metrics["rmse"]), np.asarray(a.valid), np.asarray(b.valid))
+    row = c.row("rmse")
+    assert (row.effect, row.lo, row.hi, row.n) == pytest.approx((e.effect, e.lo, e.hi, e.n))
+    assert row.mean_a - row.mean_b == pytest.approx(row.effect, rel=1e-6)
+    assert "<table>" in c._repr_html_() and "λ=1 − λ=5" in repr(c) and "| rmse |" in c.to_markdown()
+    with pytest.raises(ValueError, match="same seeds"):
+        compare(a, _band_run(n=4)[0])
+
+
+def test_step_metrics_of_a_second_order_response():
+    from mfacjax.metrics import step_response
+
+    t = np.arange(400) * 0.05
+    z, wn = 0.3, 1.0
+    wd = wn * np.sqrt(1 - z * z)
+    y = 1 - np.exp(-z * wn * t) * (np.cos(wd * t) + z / np.sqrt(1 - z * z) * np.sin(wd * t))
+    m = step_response(y[None], t, t0=0.0, y0=0.0, y1=1.0, band=0.02)
+    assert m.overshoot[0] == pytest.approx(100 * np.exp(-z * np.pi / np.sqrt(1 - z * z)), rel=1e-3)  # 37.2 %
+    assert abs(m.steady_state_error[0]) < 0.01
+    # 10–90 % rise and 2 % settling time of this response, solved on a 1000 times finer grid:
+    # the sampled metrics are within one sample period (0.05 s)
+    tf = np.linspace(0, 20, 400001)
+    yf = 1 - np.exp(-z * wn * tf) * (np.cos(wd * tf) + z / np.sqrt(1 - z * z) * np.sin(wd * tf))
+    rise = tf[np.argmax(yf >= 0.9)] - tf[np.argmax(yf >= 0.1)]
+    settle = tf[np.nonzero(np.abs(yf - 1) > 0.02)[0][-1]]
+    assert m.rise_time[0] == pytest.approx(rise, abs=0.05 + 1e-9)
+    assert m.settling_time[0] == pytest.approx(settle, abs=0.05 + 1e-9)
+    never = step_response(np.zeros((1, 10)), np.arange(10.0), t0=0, y0=0, y1=1)
+    assert np.isnan(never.rise_time[0]) and never.overshoot[0] == 0 and never.settling_time[0] == 10.0
+    with pytest.raises(ValueError, match="band must be a fraction"):
+        step_response(y, t, t0=0, y0=0, y1=1, band=2.0)
+    with pytest.raises(ValueError, match="non-zero size"):
+        step_response(y, t, t0=0, y0=1, y1=1)
+
+
+def test_step_metrics_are_metrics_of_the_result():
+    r, _ = _band_run(T=1.0, n=4, steps=60)
+    s = r.step_metrics("y", t0=0.0, y0=0.0, y1=0.5, band=0.05)
+    assert {"overshoot", "rise_time", "settling_time", "steady_state_error"} <= set(s.metrics)
+    assert s.summary()["overshoot"]["n"] == 4
+    with pytest.raises(ValueError, match="one value per run"):
+        r.with_metrics(bad=np.zeros(3))
+
+
+def test_csv_markdown_dataframe_of_the_summary(tmp_path):
+    import csv
+
+    r, _ = _band_run(n=8)
+    text = r.to_csv(tmp_path / "s.csv")
+    rows = list(csv.DictReader(open(tmp_path / "s.csv")))
+    assert text == (tmp_path / "s.csv").read_text()
+    assert rows[0]["metric"] == "rmse" and float(rows[0]["mean"]) == pytest.approx(r.summary()["rmse"]["mean"])
+    md = r.to_markdown()
+    assert "| metric | n | mean |" in md and "| rmse | 8 |" in md and md.startswith("failed 0/8")
+    pd = pytest.importorskip("pandas")
+    df = r.to_dataframe()
+    assert isinstance(df, pd.DataFrame) and df.loc["ise", "n"] == 8
+
+
+def test_xarray_export_and_netcdf_round_trip(tmp_path):
+    pytest.importorskip("xarray")
+    r, _ = _band_run(T=0.5, n=5)
+    ds = r.to_xarray(units={"y": "m", "u": "m3/s"}, config={"controller.lam": 1.0})
+    assert ds["signals"].dims == ("seed", "time", "signal") and ds["signals"].shape == (5, 40, 2)
+    assert ds["time"].attrs["units"] == "s" and float(ds["time"][1]) == 0.5
+    np.testing.assert_allclose(ds["signals"].sel(signal="y").values, np.asarray(r.trajectory["y"]))
+    q, attrs = Result.load_netcdf(r.save_netcdf(tmp_path / "r.nc", units={"y": "m"}, config={"lam": 1.0}))
+    np.testing.assert_allclose(q.trajectory.y, np.asarray(r.trajectory["y"]))
+    np.testing.assert_allclose(q.metrics["rmse"], np.asarray(r.metrics["rmse"]))
+    assert q.sample_time == 0.5 and q.statuses == r.statuses and attrs == {"units": {"y": "m"}, "config": {"lam": 1.0}}
