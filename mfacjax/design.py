@@ -276,13 +276,13 @@ class Design(NamedTuple):
         (``prefix.pg.phi1``, every element, in the leaves' dtype)."""
         from mfacjax import tree
 
-        for k, v in self.gains.items():
-            path = prefix + k[len("controller"):] if k.startswith("controller") else k
-            params = tree.set_checked(params, path, v, require_range=True)
         old = tree.get(params, f"{prefix}.pg.phi1")
         if len(old) != self.phi1.size:
             raise ValueError(f"the design's φ̂(1) has {self.phi1.size} elements, {prefix}.pg.phi1 has {len(old)}: "
                              "design with the controller's windows (Ly, Lu)")
+        for k, v in self.gains.items():
+            path = prefix + k[len("controller"):] if k.startswith("controller") else k
+            params = tree.set_checked(params, path, v, require_range=True)
         return tree.set_checked(params, f"{prefix}.pg.phi1", [float(v) for v in self.phi1])
 
     def set_line(self, controller: str | None = None) -> str:
