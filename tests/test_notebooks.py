@@ -36,8 +36,10 @@ pytest.importorskip("ipykernel", reason="install the notebooks extra: pip instal
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK_DIR = ROOT / "notebooks"
 #: Notebooks longer than the default run allows (~60 s): executed by their own ``slow`` test.
-SLOW_NOTEBOOKS = ("auv_lv2.ipynb",)
-NOTEBOOKS = sorted(p for p in NOTEBOOK_DIR.glob("*.ipynb") if p.name not in SLOW_NOTEBOOKS)
+SLOW_NOTEBOOKS = ("auv_lv2.ipynb", "explore_lv2.ipynb")
+#: Notebooks executed once by their own test, which also reads their outputs.
+OWN_TEST_NOTEBOOKS = ("explore.ipynb",)
+NOTEBOOKS = sorted(p for p in NOTEBOOK_DIR.glob("*.ipynb") if p.name not in SLOW_NOTEBOOKS + OWN_TEST_NOTEBOOKS)
 CELL_TIMEOUT_S = 600
 KERNEL_NAME = "mfacjax-test-python3"
 
@@ -89,6 +91,12 @@ def cells_without_id(path: Path) -> list[int]:
 
 def run_notebook(path: Path, kernel: str, cwd: Path | None = None) -> list[str]:
     """Execute ``path`` in a fresh kernel; return the list of problems (empty: all good)."""
+    return execute_notebook(path, kernel, cwd)[0]
+
+
+def execute_notebook(path: Path, kernel: str, cwd: Path | None = None):
+    """``(problems, executed notebook)`` of :func:`run_notebook` (the outputs, for a test that
+    reads them)."""
     problems = [f"cell {i} has no id" for i in cells_without_id(path)]
     nb = nbformat.read(str(path), as_version=4)
     client = nbclient.NotebookClient(
@@ -117,7 +125,7 @@ def run_notebook(path: Path, kernel: str, cwd: Path | None = None) -> list[str]:
                 problems.append(f"figure cell {i} produced no image/png output (outputs: {kinds})")
     if n_code == 0:
         problems.append("the notebook has no code cell")
-    return problems
+    return problems, nb
 
 
 def test_there_are_notebooks():
@@ -139,6 +147,48 @@ def test_notebooks_are_stored_without_outputs():
         dirty = [i for i, c in enumerate(raw["cells"])
                  if c["cell_type"] == "code" and (c.get("outputs") or c.get("execution_count") is not None)]
         assert not dirty, f"{path.name}: code cells {dirty} are stored with outputs or execution counts"
+
+
+def _text(cell) -> str:
+    return "".join(o.get("text", "") for o in cell.get("outputs", []) if o.get("output_type") == "stream")
+
+
+def test_explore_notebook_builds_the_bench_sets_a_value_and_prints_the_round_trip(kernel_name):
+    """notebooks/explore.ipynb (issue 31): the ship's step test → first gains → a 1000-seed bench; a
+    value set programmatically re-runs the compiled simulation (1 compilation, the output moved),
+    the widget is displayed, the round trip is printed (read here, never asserted against a
+    clock); the benchmark bench likewise; a figure returned by ``Result.plot`` at the end of a
+    cell is shown once."""
+    path = NOTEBOOK_DIR / "explore.ipynb"
+    problems, nb = execute_notebook(path, kernel_name)
+    assert not problems, f"{path.name}:\n" + "\n".join(problems)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    printed = "\n".join(_text(c) for c in code)
+    for line in printed.splitlines():
+        if "round trip" in line:
+            print(line)  # the measured round trips (pytest -s shows them)
+    assert re.search(r"ship, 1000 seeds: round trip \d+\.\d+ s .*compilations 1", printed)
+    assert re.search(r"benchmark, 1000 seeds: round trip \d+\.\d+ s .*compilations 1", printed)
+    assert "mean ISE" in printed and "--set controller.lam=" in printed
+    widgets = [c for c in code if any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in c.get("outputs", []))]
+    assert len(widgets) == 2  # the ship's and the benchmark's panels
+    overlay = next(c for c in code if "r_default.plot(" in "".join(c.source))
+    assert sum("image/png" in o.get("data", {}) for o in overlay.outputs) == 1  # shown once, not twice
+    table = next(c for c in code if "compare(r_design" in "".join(c.source))
+    html = "".join(o.get("data", {}).get("text/html", "") for o in table.outputs)
+    assert "<table>" in html and "design − default" in html and "overshoot" in html
+
+
+@pytest.mark.slow
+def test_explore_lv2_notebook_runs_in_a_kernel(kernel_name):
+    """The bench on the Lv.2 mission (16 seeds; ~100 s of compilation): runs, shows the panel and the
+    figure, prints the round trip with 1 compilation."""
+    path = NOTEBOOK_DIR / "explore_lv2.ipynb"
+    problems, nb = execute_notebook(path, kernel_name)
+    assert not problems, f"{path.name}:\n" + "\n".join(problems)
+    printed = "\n".join(_text(c) for c in nb.cells if c.cell_type == "code")
+    print(next(line for line in printed.splitlines() if "round trip" in line))
+    assert re.search(r"Lv\.2, 16 seeds: round trip \d+\.\d+ s .*compilations 1", printed)
 
 
 @pytest.mark.slow
