@@ -426,7 +426,6 @@ class Explorer:
                 ax.tick_params(labelsize=7)
                 ax.yaxis.set_major_locator(MaxNLocator(4))  # few labels: text is most of a frame's drawing
                 ax.xaxis.set_major_locator(MaxNLocator(6))
-            axes[0].set_title(f"seed band: {BAND_RULE}", fontsize=9)
             axes[-1].set_xlabel("time t [s]" if r.sample_time else "sample k")
         fig = self._fig
         for ax, name in zip(fig.axes, panels):
@@ -438,7 +437,7 @@ class Explorer:
                 for art in old:
                     art.remove()
             arts = []
-            (line,) = ax.plot(t, b.mean, color="C0", lw=1.4, label=f"{self.n_shown} seeds, {int(np.sum(st != 0))} failed")
+            (line,) = ax.plot(t, b.mean, color="C0", lw=1.4)
             arts.append(line)
             two = b.n >= 2
             lo, hi = np.where(two, b.lo, np.nan), np.where(two, b.hi, np.nan)
@@ -456,8 +455,8 @@ class Explorer:
                 pad = 0.08 * max(float(v.max() - v.min()), 1e-9)
                 ax.set_ylim(float(v.min()) - pad, float(v.max()) + pad)
             ax.set_xlim(float(t[0]), float(t[-1]))
-            if name == self.output:
-                ax.legend(fontsize=8, frameon=False, loc="upper right")
+        fig.axes[0].set_title(f"{self.n_shown} seeds, {int(np.sum(st != 0))} failed — seed band: {BAND_RULE}"
+                              + ("; reference dashed" if ref is not None else ""), fontsize=8)
         return fig
 
     def _png(self) -> bytes:

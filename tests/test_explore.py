@@ -20,7 +20,7 @@ from mfacjax import design as D
 from mfacjax import ffdl
 from mfacjax.explore import Explorer, slider_spec
 
-pytest.importorskip("ipywidgets")
+#: ipywidgets is in the notebooks extra that the test install has (``make test``)
 
 T = 0.5
 K = 160

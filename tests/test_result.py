@@ -253,14 +253,24 @@ def test_csv_markdown_dataframe_of_the_summary(tmp_path):
     assert rows[0]["metric"] == "rmse" and float(rows[0]["mean"]) == pytest.approx(r.summary()["rmse"]["mean"])
     md = r.to_markdown()
     assert "| metric | n | mean |" in md and "| rmse | 8 |" in md and md.startswith("failed 0/8")
-    pd = pytest.importorskip("pandas")
+    try:
+        import pandas as pd
+    except ImportError:  # pandas is optional: the error says how to get it
+        with pytest.raises(ImportError, match="needs pandas"):
+            r.to_dataframe()
+        return
     df = r.to_dataframe()
     assert isinstance(df, pd.DataFrame) and df.loc["ise", "n"] == 8
 
 
 def test_xarray_export_and_netcdf_round_trip(tmp_path):
-    pytest.importorskip("xarray")
     r, _ = _band_run(T=0.5, n=5)
+    try:
+        import xarray  # noqa: F401
+    except ImportError:  # the export extra is optional: the error names it
+        with pytest.raises(ImportError, match=r"mfacjax\[export\]"):
+            r.to_xarray()
+        return
     ds = r.to_xarray(units={"y": "m", "u": "m3/s"}, config={"controller.lam": 1.0})
     assert ds["signals"].dims == ("seed", "time", "signal") and ds["signals"].shape == (5, 40, 2)
     assert ds["time"].attrs["units"] == "s" and float(ds["time"][1]) == 0.5
