@@ -95,14 +95,21 @@ def slider_spec(params: Any, path: str, decades: float = LOG_DECADES, span: tupl
     return SliderSpec(path, False, lo, hi, v)
 
 
-def _slider_path(params: Any, path: str) -> str:
-    """``path`` dotted, with ``.*`` appended where it names a vector of several scalars (one
-    slider shares its value over them, as ``--set PATH.*=v``)."""
+def _slider_paths(params: Any, path: str) -> list[str]:
+    """The slider paths of ``path`` (dotted): itself for a scalar; for a vector of several
+    scalars one shared slider ``path.*`` (as ``--set PATH.*=v``) when its elements are equal (or
+    ``path`` ends with ``.*``), else one slider per element (``path.0``, ``path.1``, …), so that
+    building the bench never changes a gain."""
     base = P.path_name(P.as_path(path.removesuffix(".*")))
     node = P.get(params, base)
-    if path.endswith(".*") or (isinstance(node, (tuple, list)) and len(jax.tree.leaves(node)) > 1):
-        return base + ".*"
-    return base
+    if path.endswith(".*"):
+        return [base + ".*"]
+    if isinstance(node, (tuple, list)) and len(jax.tree.leaves(node)) > 1:
+        vals = [float(np.ravel(np.asarray(x))[0]) for x in jax.tree.leaves(node)]
+        if all(v == vals[0] for v in vals):
+            return [base + ".*"]
+        return [f"{base}.{i}" for i in range(len(node))]
+    return [base]
 
 
 class _Run(NamedTuple):
@@ -180,7 +187,7 @@ class Explorer:
         if not paths:
             raise ValueError("paths must name at least one gain (e.g. ['controller.lam'])")
         self.loop, self.params0, self.params = loop, params, params
-        self.paths = [_slider_path(params, p) for p in paths]
+        self.paths = [q for p in paths for q in _slider_paths(params, p)]
         self.specs = {p: slider_spec(params, p, span=(spans or {}).get(p)) for p in self.paths}
         self.values = {p: s.value for p, s in self.specs.items()}
         self.N, self.n_shown, self.seed = seeds, seeds, seed

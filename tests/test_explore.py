@@ -48,7 +48,9 @@ def test_the_module_is_callable_and_builds_the_panel(ex):
     assert callable(mfacjax.explore) and mfacjax.explore.Explorer is Explorer
     assert isinstance(ex.widget, W.VBox)
     sliders = ex._ui["sliders"]
-    assert set(sliders) == {"controller.lam", "controller.rho.*", "controller.pg.eta"}  # a vector leaf shares one slider
+    # a vector of unequal elements gets a slider per element (building the bench changes no gain)
+    assert set(sliders) == {"controller.lam", "controller.rho.0", "controller.rho.1", "controller.pg.eta"}
+    np.testing.assert_allclose([float(x) for x in ex.params.controller.rho], [0.5, 0.03], rtol=1e-6)
     assert isinstance(sliders["controller.lam"], W.FloatLogSlider)
     assert ex._ui["image"].value[:8] == b"\x89PNG\r\n\x1a\n"
     assert "failed 0/32" in ex._ui["table"].value and "PG drift" in ex._ui["table"].value
@@ -113,7 +115,7 @@ def test_a_change_that_would_recompile_raises():
 
 def test_gains_out_as_set_line_and_gains_json(ex, tmp_path):
     line = ex.set_line()
-    assert line.startswith("--set controller.lam=") and "--set controller.rho.*=" in line
+    assert line.startswith("--set controller.lam=") and "--set controller.rho.1=0.03" in line
     g = json.loads(ex.gains_json())
     assert set(g["gains"]) == set(ex.paths)
     from mfacjax.tuning import with_gains
@@ -133,6 +135,16 @@ def test_tune_button_moves_the_sliders_without_recompiling_the_bench():
     assert e.values != start and "tuned: cost" in e._ui["status"].value
     assert e._ui["sliders"]["controller.lam"].value == pytest.approx(e.values["controller.lam"])
     assert e.compiles == 1
+
+
+def test_a_vector_of_equal_elements_shares_one_slider():
+    c = ffdl(1, 1)
+    loop = D.ship_loop(c, T=T)
+    p = D.ship_params(loop, c.params(rho=0.4))
+    e = Explorer(loop, p, loop.inputs(jnp.asarray(D.ship_reference(40, T))), ["controller.rho"], seeds=2, build_widget=False)
+    assert e.paths == ["controller.rho.*"]
+    e.set("controller.rho.*", 0.2)
+    assert [float(x) for x in e.params.controller.rho] == pytest.approx([0.2, 0.2])
 
 
 def test_slider_spec_log_where_positive_linear_otherwise():
