@@ -421,6 +421,10 @@ class Explorer:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
 
+            from mfacjax.sim.result import display_hooks
+
+            display_hooks()  # in a kernel: the inline display of a returned figure
+
             fig = Figure(figsize=(8.0, 2.2 * len(panels)))
             FigureCanvasAgg(fig)
             axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]

@@ -618,13 +618,24 @@ def loop_sample_time(loop: Any) -> float | None:
 def _figure(size: tuple[float, float]):
     """A figure that pyplot does not manage (so Jupyter shows it once, when displayed), with an
     Agg canvas; pyplot is imported first so that in a kernel its inline display is set up."""
-    import matplotlib.pyplot  # noqa: F401  (the kernel's figure display hooks)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    display_hooks()
     fig = Figure(figsize=size, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+def display_hooks() -> None:
+    """Load pyplot's backend once: in a Jupyter kernel its inline backend then registers the
+    display of a returned :class:`~matplotlib.figure.Figure` (PNG), which it does only when the
+    backend module is loaded (pyplot resolves it lazily, at its first figure)."""
+    import matplotlib.pyplot as plt
+
+    resolve = getattr(plt, "_get_backend_mod", None)
+    if resolve is not None:
+        resolve()
 
 
 def _require_xarray(what: str):
