@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import jax
@@ -53,7 +52,6 @@ import numpy as np
 
 from mfacjax import constraints as C
 from mfacjax import rng
-from mfacjax.tuning import paths as P
 
 __all__ = [
     "DRIFT_FACTOR", "Design", "Drift", "ShipHeading", "ShipWaves", "StepModel", "drift", "fit", "from_record",
@@ -102,7 +100,7 @@ class StepModel(NamedTuple):
             if self.integrator:
                 raise ValueError("CFDL (Ly = 0, Lu = 1) has no PG for an integrating plant (Δy does not return to 0 "
                                  "after a step in u): use ffdl(1, 1) or ffdl(2, 2)")
-            n = max(1, int(round(self.tau / self.T)))
+            n = max(1, round(self.tau / self.T))
             # the response to a unit Δu after one dominant time constant: Σ_{k<n} h(k)
             return np.array([_step_after(a, b, n)])
         ya = np.zeros(Ly)
@@ -118,7 +116,7 @@ class StepModel(NamedTuple):
 def _step_after(a: np.ndarray, b: np.ndarray, n: int) -> float:
     """y(n) of the increment model from rest after a unit step in u at 0."""
     y = [0.0, 0.0]
-    u = lambda k: 1.0 if k >= 0 else 0.0  # noqa: E731
+    u = lambda k: 1.0 if k >= 0 else 0.0
     for k in range(n):
         y.append(a[0] * y[-1] + a[1] * y[-2] + b[0] * u(k) + b[1] * u(k - 1))
     return float(y[-1])
@@ -304,9 +302,9 @@ class Design(NamedTuple):
 
     def __repr__(self) -> str:
         m = self.model
-        lines = [f"Design from a step test: PG sign {m.sign:+d}, φ̂(1) = {np.array2string(self.phi1, precision=4)}, "
-                 f"τ = {m.tau:.4g} s{' (+ integrator)' if m.integrator else ''}, σ̂ = {m.sigma:.3g}, f = {self.fraction:.3g}, "
-                 f"model cost {self.cost:.4g}"]
+        lines = [(f"Design from a step test: PG sign {m.sign:+d}, φ̂(1) = {np.array2string(self.phi1, precision=4)}, "
+                  f"τ = {m.tau:.4g} s{' (+ integrator)' if m.integrator else ''}, σ̂ = {m.sigma:.3g}, f = {self.fraction:.3g}, "
+                  f"model cost {self.cost:.4g}")]
         lines += [f"  {p} = {v}" for p, v in self.gains.items()]
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
@@ -366,7 +364,7 @@ def from_record(u: Any, y: Any, T: float, *, controller: Any = None, reference: 
     q2 = np.exp(-T / (tau2 * tf)) if math.isfinite(tau2) else np.full(tf.shape, p2)
     a1, a2 = p1 + q2, -p1 * q2
     n = g.size
-    vec = lambda v: jnp.asarray(np.broadcast_to(v, (n,)), dt)  # noqa: E731
+    vec = lambda v: jnp.asarray(np.broadcast_to(v, (n,)), dt)
     plant_p = ModelParams(vec(a1), vec(a2), vec(g * m.b[0]), vec(g * m.b[1]))
     env_p = env.params(noise_std=m.sigma, dtype=dt) if m.sigma > 0 else env.params(dtype=dt)
     base = loop.params(cp, plant=plant.params(dtype=dt), env=env_p)
@@ -582,7 +580,7 @@ class ShipWaves:
         return WaveState(rng.stream(key), tuple(ph[i] for i in range(len(self.periods))))
 
     def _psi(self, params: WaveParams, state: WaveState, t: jax.Array) -> jax.Array:
-        return params.amplitude * sum(jnp.sin(2 * jnp.pi * t / P + ph) for P, ph in zip(self.periods, state.phase))
+        return params.amplitude * sum(jnp.sin(2 * jnp.pi * t / period + ph) for period, ph in zip(self.periods, state.phase))
 
     def step(self, params: WaveParams, state: WaveState, k: jax.Array) -> tuple[WaveState, WaveOutputs]:
         dt = params.amplitude.dtype

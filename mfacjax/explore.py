@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mfacjax.sim import METRICS_ONLY, Result, SaveAt, seed_keys, simulate
+from mfacjax.sim import Result, SaveAt, seed_keys, simulate
 from mfacjax.tuning import paths as P
 
 __all__ = ["Explorer", "SliderSpec", "explore", "from_scenario", "slider_spec"]
@@ -167,7 +167,7 @@ class Explorer:
         reference: Any = None,
         save: Callable[[Any], Any] | None = None,
         output: str = "y",
-        input: str | None = "u",  # noqa: A002 - the plant input's panel
+        input: str | None = "u",
         labels: Mapping[str, str] | None = None,
         sample_time: float | None = None,
         metric: str | None = None,
@@ -275,7 +275,7 @@ class Explorer:
         self.history.append(self.last_seconds)
         return self.last_seconds
 
-    def set(self, path: str, value: float) -> float:  # noqa: A003 - what a slider does
+    def set(self, path: str, value: float) -> float:
         """Set gain ``path`` to ``value`` (checked against its declared range, ``ValueError``
         naming the path), re-run the compiled simulation and redraw — what moving its slider
         does. Returns after the redraw with the round trip [s]."""
@@ -399,7 +399,8 @@ class Explorer:
                        for n in r.metrics if n in s)
         fail = f"<b>failed {s['failed']}/{s['seeds']}</b>" + "".join(f", {k} {v}" for k, v in s["failures"].items() if v)
         d = drift(r, self.params)
-        tail = f"<br>{d.text()}" if d is not None else ""
+        alarm = d is not None and (d.drifted > 0 or d.fixed_gain)
+        tail = (f"<br><span style='color:#b00'><b>warning</b>: {d.text()}</span>" if alarm else f"<br>{d.text()}") if d is not None else ""
         timing = f"<br>round trip {self.last_seconds:.3f} s (simulation {self.last_sim_seconds:.3f} s), compilations {self.compiles}"
         return (f"<div>{fail}{tail}{timing}<table><thead><tr><th>metric</th><th>mean</th><th>p05</th><th>p50</th><th>p95</th>"
                 f"</tr></thead><tbody>{rows}</tbody></table></div>")

@@ -94,6 +94,11 @@ def test_values_are_range_checked_by_path(ex):
         ex.set("controller.pg.eta", 1.5)
     with pytest.raises(ValueError, match="has no slider"):
         ex.set("controller.pg.mu", 1.0)
+    # η on its floor: the table warns that the controller is fixed-gain
+    ex.set("controller.pg.eta", 1e-4)
+    assert "warning" in ex._ui["table"].value and "FIXED-GAIN" in ex._ui["table"].value
+    ex.set("controller.pg.eta", 0.1)
+    assert "warning" not in ex._ui["table"].value
     # a value beyond the slider's span widens the slider
     ex.set("controller.lam", 50.0)
     assert ex._ui["sliders"]["controller.lam"].value == pytest.approx(50.0)
@@ -123,7 +128,8 @@ def test_gains_out_as_set_line_and_gains_json(ex, tmp_path):
     p = with_gains(ex.params0, g["gains"])  # what --gains FILE does
     assert float(p.controller.lam) == pytest.approx(ex.values["controller.lam"], rel=1e-6)
     path = ex.save_gains(str(tmp_path / "gains.json"))
-    assert json.loads(open(path).read()) == g
+    with open(path) as f:
+        assert json.loads(f.read()) == g
     ex._ui["copy_set"].click()
     assert ex._ui["text"].value == line
 

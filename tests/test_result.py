@@ -248,7 +248,8 @@ def test_csv_markdown_dataframe_of_the_summary(tmp_path):
 
     r, _ = _band_run(n=8)
     text = r.to_csv(tmp_path / "s.csv")
-    rows = list(csv.DictReader(open(tmp_path / "s.csv")))
+    with open(tmp_path / "s.csv") as f:
+        rows = list(csv.DictReader(f))
     assert text == (tmp_path / "s.csv").read_text()
     assert rows[0]["metric"] == "rmse" and float(rows[0]["mean"]) == pytest.approx(r.summary()["rmse"]["mean"])
     md = r.to_markdown()

@@ -543,7 +543,7 @@ class Comparison(NamedTuple):
     def __repr__(self) -> str:
         head, lines = self._head(), self._lines()
         w = [max(len(h), *(len(l[i]) for l in lines)) if lines else len(h) for i, h in enumerate(head)]
-        fmt = lambda cells: "  ".join(c.rjust(w[i]) if i else c.ljust(w[i]) for i, c in enumerate(cells))  # noqa: E731
+        fmt = lambda cells: "  ".join(c.rjust(w[i]) if i else c.ljust(w[i]) for i, c in enumerate(cells))
         top = f"paired on the same seeds: {self.name_a} failed {self.failed_a}, {self.name_b} failed {self.failed_b}"
         return "\n".join([top, fmt(head), *(fmt(l) for l in lines)])
 
