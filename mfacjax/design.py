@@ -54,8 +54,17 @@ from mfacjax import constraints as C
 from mfacjax import rng
 
 __all__ = [
-    "DRIFT_FACTOR", "Design", "Drift", "ShipHeading", "ShipWaves", "StepModel", "drift", "fit", "from_record",
-    "from_step", "step_test",
+    "DRIFT_FACTOR",
+    "Design",
+    "Drift",
+    "ShipHeading",
+    "ShipWaves",
+    "StepModel",
+    "drift",
+    "fit",
+    "from_record",
+    "from_step",
+    "step_test",
 ]
 
 #: A pole this close to 1 (|z − 1| < tol) is read as an integrator.
@@ -98,8 +107,10 @@ class StepModel(NamedTuple):
         a, b = np.asarray(self.a, float), np.asarray(self.b, float)
         if Ly == 0 and Lu == 1:
             if self.integrator:
-                raise ValueError("CFDL (Ly = 0, Lu = 1) has no PG for an integrating plant (Δy does not return to 0 "
-                                 "after a step in u): use ffdl(1, 1) or ffdl(2, 2)")
+                raise ValueError(
+                    "CFDL (Ly = 0, Lu = 1) has no PG for an integrating plant (Δy does not return to 0 "
+                    "after a step in u): use ffdl(1, 1) or ffdl(2, 2)"
+                )
             n = max(1, round(self.tau / self.T))
             # the response to a unit Δu after one dominant time constant: Σ_{k<n} h(k)
             return np.array([_step_after(a, b, n)])
@@ -187,7 +198,9 @@ def fit(u: Any, y: Any, T: float, *, grid: int = 48) -> StepModel:
     n2 = np.sum(H * H, axis=1)
     excited = n2[n2 > 4 * (2 * 2 * sigma**2) + 1e-300]
     dH2 = float(np.median(excited)) if excited.size else float(np.median(n2))
-    return StepModel(a, b, float(coef[2]), float(T), float(sigma), tau, integrator, np.array([p1, p2]), dH2, math.sqrt(mse))
+    return StepModel(
+        a, b, float(coef[2]), float(T), float(sigma), tau, integrator, np.array([p1, p2]), dH2, math.sqrt(mse)
+    )
 
 
 # ----------------------------------------------------------------------------- the identified plant
@@ -276,10 +289,12 @@ class Design(NamedTuple):
 
         old = tree.get(params, f"{prefix}.pg.phi1")
         if len(old) != self.phi1.size:
-            raise ValueError(f"the design's φ̂(1) has {self.phi1.size} elements, {prefix}.pg.phi1 has {len(old)}: "
-                             "design with the controller's windows (Ly, Lu)")
+            raise ValueError(
+                f"the design's φ̂(1) has {self.phi1.size} elements, {prefix}.pg.phi1 has {len(old)}: "
+                "design with the controller's windows (Ly, Lu)"
+            )
         for k, v in self.gains.items():
-            path = prefix + k[len("controller"):] if k.startswith("controller") else k
+            path = prefix + k[len("controller") :] if k.startswith("controller") else k
             params = tree.set_checked(params, path, v, require_range=True)
         return tree.set_checked(params, f"{prefix}.pg.phi1", [float(v) for v in self.phi1])
 
@@ -297,14 +312,26 @@ class Design(NamedTuple):
     def gains_json(self, scenario: str | None = None, controller: str | None = None) -> str:
         import json
 
-        return json.dumps({"scenario": scenario, "controller": controller, "gains": self.gains,
-                           "phi1": [float(x) for x in self.phi1]}, indent=2)
+        return json.dumps(
+            {
+                "scenario": scenario,
+                "controller": controller,
+                "gains": self.gains,
+                "phi1": [float(x) for x in self.phi1],
+            },
+            indent=2,
+        )
 
     def __repr__(self) -> str:
         m = self.model
-        lines = [(f"Design from a step test: PG sign {m.sign:+d}, φ̂(1) = {np.array2string(self.phi1, precision=4)}, "
-                  f"τ = {m.tau:.4g} s{' (+ integrator)' if m.integrator else ''}, σ̂ = {m.sigma:.3g}, f = {self.fraction:.3g}, "
-                  f"model cost {self.cost:.4g}")]
+        lines = [
+            (
+                f"Design from a step test: PG sign {m.sign:+d}, φ̂(1) = {np.array2string(self.phi1, precision=4)}, "
+                f"τ = {m.tau:.4g} s{' (+ integrator)' if m.integrator else ''}, σ̂ = {m.sigma:.3g}, "
+                f"f = {self.fraction:.3g}, "
+                f"model cost {self.cost:.4g}"
+            )
+        ]
         lines += [f"  {p} = {v}" for p, v in self.gains.items()]
         lines += [f"  note: {n}" for n in self.notes]
         return "\n".join(lines)
@@ -316,8 +343,17 @@ def _default_reference(m: StepModel, y: np.ndarray, steps: int) -> np.ndarray:
     return np.where(k >= steps // 10, size, 0.0)
 
 
-def from_record(u: Any, y: Any, T: float, *, controller: Any = None, reference: Any = None, limits: dict | None = None,
-                observer: bool = False, eta: float = 0.1) -> Design:
+def from_record(
+    u: Any,
+    y: Any,
+    T: float,
+    *,
+    controller: Any = None,
+    reference: Any = None,
+    limits: dict | None = None,
+    observer: bool = False,
+    eta: float = 0.1,
+) -> Design:
     """Gains for the MFAC ``controller`` (default ``ffdl(1, 1)``; any ``MFAC(Ly, Lu)``) from an
     open-loop record ``u``, ``y`` (K,) at sample period ``T`` [s] (rule: module docstring).
 
@@ -341,12 +377,14 @@ def from_record(u: Any, y: Any, T: float, *, controller: Any = None, reference: 
     if phi_p == 0 or not math.isfinite(phi_p):
         raise ValueError("the record shows no input gain (the fitted b_1 + b_2 is 0): apply a larger step")
     if m.integrator:
-        notes.append("integrating plant (a pole at 1): the PG is that of the increments; CFDL/PFDL cannot hold it, use FFDL")
-    mu_noise = MU_NOISE * 2 * max(Ly, 1) * m.sigma ** 2
+        notes.append(
+            "integrating plant (a pole at 1): the PG is that of the increments; CFDL/PFDL cannot hold it, use FFDL"
+        )
+    mu_noise = MU_NOISE * 2 * max(Ly, 1) * m.sigma**2
     mu = max(m.dH2, mu_noise, 1e-12)
     if mu_noise > m.dH2:
         notes.append(f"μ set by the noise (σ̂ = {m.sigma:.3g}): the step test excited ‖ΔH‖² ≈ {m.dH2:.3g} only")
-    snr = (m.dH2 / (2 * max(Ly, 1) * m.sigma ** 2)) if m.sigma > 0 else math.inf
+    snr = (m.dH2 / (2 * max(Ly, 1) * m.sigma**2)) if m.sigma > 0 else math.inf
     if snr < 10:
         notes.append(f"low excitation over noise (‖ΔH‖²/noise ≈ {snr:.3g}): repeat the step test with a larger step")
     ref = _default_reference(m, y, 4 * y.size) if reference is None else np.asarray(reference, float).reshape(-1)
@@ -372,10 +410,17 @@ def from_record(u: Any, y: Any, T: float, *, controller: Any = None, reference: 
     xs = loop.inputs(jnp.asarray(ref, dt))
     keys = seed_keys(0, n)
     x = np.linspace(*LAMBDA_DECADES[:2], int(LAMBDA_DECADES[2]))
-    lams = phi_p ** 2 * 10.0 ** x
+    lams = phi_p**2 * 10.0**x
     L = Ly + Lu
-    G = np.array([(lam, rp, ro) for lam in lams for rp in RHO_PIVOT for ro in RHO_OTHER
-                  if rp * phi_p ** 2 / (lam + phi_p ** 2) <= F_MAX + 1e-12])
+    G = np.array(
+        [
+            (lam, rp, ro)
+            for lam in lams
+            for rp in RHO_PIVOT
+            for ro in RHO_OTHER
+            if rp * phi_p**2 / (lam + phi_p**2) <= F_MAX + 1e-12
+        ]
+    )
     grid_lam, grid_rho, grid_other = G[:, 0], G[:, 1], G[:, 2]
 
     def cost(lam, rho_p, rho_o):
@@ -387,14 +432,18 @@ def from_record(u: Any, y: Any, T: float, *, controller: Any = None, reference: 
         ok = (r.status == 0) & jnp.isfinite(ise)
         return jnp.where(jnp.all(ok), jnp.mean(jnp.where(ok, ise, 0.0)), jnp.inf)
 
-    costs = np.asarray(jax.jit(jax.vmap(cost))(jnp.asarray(grid_lam, dt), jnp.asarray(grid_rho, dt), jnp.asarray(grid_other, dt)))
+    costs = np.asarray(
+        jax.jit(jax.vmap(cost))(jnp.asarray(grid_lam, dt), jnp.asarray(grid_rho, dt), jnp.asarray(grid_other, dt))
+    )
     if not np.any(np.isfinite(costs)):
-        raise ValueError("no gains on the design grid keep the identified model's loop valid: check the record "
-                         "(sign and size of the step) and the limits")
+        raise ValueError(
+            "no gains on the design grid keep the identified model's loop valid: check the record "
+            "(sign and size of the step) and the limits"
+        )
     i = int(np.nanargmin(np.where(np.isfinite(costs), costs, np.nan)))
     lam, rho_p, rho_o = float(grid_lam[i]), float(grid_rho[i]), float(grid_other[i])
     if lam in (lams[0], lams[-1]):
-        notes.append(f"λ at the edge of the design grid (λ/φ_p² = {lam / phi_p ** 2:.3g})")
+        notes.append(f"λ at the edge of the design grid (λ/φ_p² = {lam / phi_p**2:.3g})")
     gains: dict[str, Any] = {
         "controller.lam": lam,
         "controller.rho": [rho_p if j == Ly else rho_o for j in range(L)],
@@ -404,7 +453,7 @@ def from_record(u: Any, y: Any, T: float, *, controller: Any = None, reference: 
     if observer:
         tau = m.tau if math.isfinite(m.tau) else 10 * T
         gains["observer.omega0"] = float(min(1.0, 10 * T / tau))
-    f = rho_p * phi_p ** 2 / (lam + phi_p ** 2)
+    f = rho_p * phi_p**2 / (lam + phi_p**2)
     return Design(gains, phi, m, float(f), float(costs[i]), tuple(notes))
 
 
@@ -414,8 +463,17 @@ def from_step(u: Any, y: Any, T: float, **kw: Any) -> Design:
     return from_record(u, y, T, **kw)
 
 
-def step_test(plant: Any, plant_params: Any, *, steps: int, k0: int, du: float, u0: float = 0.0, noise_std: float = 0.0,
-              key: Any = None) -> tuple[np.ndarray, np.ndarray]:
+def step_test(
+    plant: Any,
+    plant_params: Any,
+    *,
+    steps: int,
+    k0: int,
+    du: float,
+    u0: float = 0.0,
+    noise_std: float = 0.0,
+    key: Any = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """An open-loop step test of a plant block: ``u(k) = u0 + du·[k ≥ k0]`` for ``k < steps``,
     ``y(k)`` the plant's output before ``u(k)`` acts, plus white noise of std ``noise_std``
     (drawn from ``key``). Returns ``(u, y)``, (steps,) each, NumPy."""
@@ -460,7 +518,8 @@ class Drift(NamedTuple):
         return bool(self.eta_floor)
 
     def text(self) -> str:
-        s = f"PG drift: worst ×{self.worst:.3g} of |φ̂(1)|; {self.drifted}/{self.seeds} seeds drifted beyond ×{DRIFT_FACTOR:g}"
+        s = (f"PG drift: worst ×{self.worst:.3g} of |φ̂(1)|; {self.drifted}/{self.seeds} seeds drifted "
+             f"beyond ×{DRIFT_FACTOR:g}")
         if self.fixed_gain:
             s += "; FIXED-GAIN: " + "; ".join(self.eta_floor)
         return s
@@ -484,8 +543,13 @@ def drift(result: Any, params: Any) -> Drift | None:
         up = np.nanmax(np.where(np.isfinite(pm), pm, np.nan), axis=-1) / phi1
         down = phi1 / np.nanmin(np.where(np.isfinite(pm), pm, np.nan), axis=-1)
     factor = np.maximum(up, down)
-    return Drift(factor, int(np.sum(factor > DRIFT_FACTOR)), int(factor.size), float(np.nanmax(factor)) if factor.size else math.nan,
-                 tuple(eta_at_floor(params)))
+    return Drift(
+        factor,
+        int(np.sum(factor > DRIFT_FACTOR)),
+        int(factor.size),
+        float(np.nanmax(factor)) if factor.size else math.nan,
+        tuple(eta_at_floor(params)),
+    )
 
 
 # ----------------------------------------------------------------------------- the ship example
@@ -501,7 +565,7 @@ class ShipParams(NamedTuple):
 
 class ShipState(NamedTuple):
     psi: jax.Array  # heading ψ [deg]
-    r: jax.Array    # yaw rate r [deg/s]
+    r: jax.Array  # yaw rate r [deg/s]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -580,7 +644,9 @@ class ShipWaves:
         return WaveState(rng.stream(key), tuple(ph[i] for i in range(len(self.periods))))
 
     def _psi(self, params: WaveParams, state: WaveState, t: jax.Array) -> jax.Array:
-        return params.amplitude * sum(jnp.sin(2 * jnp.pi * t / period + ph) for period, ph in zip(self.periods, state.phase))
+        return params.amplitude * sum(
+            jnp.sin(2 * jnp.pi * t / period + ph) for period, ph in zip(self.periods, state.phase)
+        )
 
     def step(self, params: WaveParams, state: WaveState, k: jax.Array) -> tuple[WaveState, WaveOutputs]:
         dt = params.amplitude.dtype
@@ -603,8 +669,13 @@ def ship_loop(controller: Any, observer: Any = None, T: float = 0.5) -> Any:
     return siso(ShipHeading(T), controller, observer, ShipWaves(T), y_bound=720.0, T=T)
 
 
-def ship_params(loop: Any, controller_params: Any, K: float = 0.5, T_n: float = 10.0, waves: float = 0.5, noise_std: float = 0.2) -> Any:
+def ship_params(
+    loop: Any, controller_params: Any, K: float = 0.5, T_n: float = 10.0, waves: float = 0.5, noise_std: float = 0.2
+) -> Any:
     """Params of :func:`ship_loop` with the rudder limits ±35° and 5 °/s."""
     dt = jax.tree.leaves(controller_params)[0].dtype
-    return loop.params(controller_params, plant=loop.plant.params(K=K, T_n=T_n, dtype=dt),
-                       env=loop.env.params(amplitude=waves, noise_std=noise_std, dtype=dt))
+    return loop.params(
+        controller_params,
+        plant=loop.plant.params(K=K, T_n=T_n, dtype=dt),
+        env=loop.env.params(amplitude=waves, noise_std=noise_std, dtype=dt),
+    )

@@ -64,7 +64,9 @@ def _first_value(params: Any, path: str) -> float:
     return float(np.ravel(np.asarray(leaves[0]))[0])
 
 
-def slider_spec(params: Any, path: str, decades: float = LOG_DECADES, span: tuple[float, float] | None = None) -> SliderSpec:
+def slider_spec(
+    params: Any, path: str, decades: float = LOG_DECADES, span: tuple[float, float] | None = None
+) -> SliderSpec:
     """The slider of gain ``path`` (``"controller.lam"``, shared ``"controller.rho.*"``): log
     scale when the declared range (``constraints()``) lies in ``x > 0`` or ``x ≥ 0`` and the value
     is positive — from ``value·10^−decades`` to ``value·10^decades``, clipped inside the range
@@ -85,8 +87,8 @@ def slider_spec(params: Any, path: str, decades: float = LOG_DECADES, span: tupl
             raise ValueError(f"span of {path!r} must be (lo, hi) with lo < hi, got {span!r}")
         return SliderSpec(path, log and lo > 0, lo, hi, min(max(v, lo), hi))
     if log:
-        lo = max(v * 10.0 ** -decades, lo_in if lo_in > 0 else v * 10.0 ** -decades)
-        hi = min(v * 10.0 ** decades, hi_in)
+        lo = max(v * 10.0**-decades, lo_in if lo_in > 0 else v * 10.0**-decades)
+        hi = min(v * 10.0**decades, hi_in)
         if hi <= lo:
             hi = v
         return SliderSpec(path, True, lo, hi, v)
@@ -196,7 +198,9 @@ class Explorer:
         first = next(iter(shapes.values()))
         for n, s in shapes.items():
             if s != first:
-                raise ValueError(f"references must share one shape (one compiled simulation); {n!r} has {s}, the first {first}")
+                raise ValueError(
+                    f"references must share one shape (one compiled simulation); {n!r} has {s}, the first {first}"
+                )
         self.reference_name = next(iter(self.references))
         self.save = save or _default_save
         self.output, self.input = output, input
@@ -265,8 +269,10 @@ class Explorer:
         self.params = self.current_params()
         run = self.simulate()
         if before >= 1 and self.compiles > before:
-            raise RuntimeError(f"the explorer's simulation recompiled ({before} -> {self.compiles} compilations): "
-                               "a changed value altered a shape or a static setting")
+            raise RuntimeError(
+                f"the explorer's simulation recompiled ({before} -> {self.compiles} compilations): "
+                "a changed value altered a shape or a static setting"
+            )
         self.result = run.result
         self.last_sim_seconds = run.seconds
         if self.widget is not None:
@@ -365,8 +371,13 @@ class Explorer:
         loss = tuning.MonteCarloLoss(self.loop, tuning.Objective(((metric, 1.0),)))
         keys = tuning.train_keys(self.seed, 0, self.train_seeds, fresh=False)
         xs = self.references[self.reference_name][0]
-        tuned = tuning.tune(lambda p: loss(p, keys, xs), self.params, self.paths, steps=self.tune_steps if steps is None else steps,
-                            optimizer=optax.adam(self.learning_rate))
+        tuned = tuning.tune(
+            lambda p: loss(p, keys, xs),
+            self.params,
+            self.paths,
+            steps=self.tune_steps if steps is None else steps,
+            optimizer=optax.adam(self.learning_rate),
+        )
         for p in self.paths:
             v = _first_value(tuned.params, p)
             self.values[p] = v
@@ -395,15 +406,27 @@ class Explorer:
 
         r = self.result
         s = r.summary()
-        rows = "".join(f"<tr><td>{n}</td>" + "".join(f"<td>{s[n][c]:.4g}</td>" for c in ("mean", "p05", "p50", "p95")) + "</tr>"
-                       for n in r.metrics if n in s)
-        fail = f"<b>failed {s['failed']}/{s['seeds']}</b>" + "".join(f", {k} {v}" for k, v in s["failures"].items() if v)
+        rows = "".join(
+            f"<tr><td>{n}</td>" + "".join(f"<td>{s[n][c]:.4g}</td>" for c in ("mean", "p05", "p50", "p95")) + "</tr>"
+            for n in r.metrics
+            if n in s
+        )
+        fail = f"<b>failed {s['failed']}/{s['seeds']}</b>" + "".join(
+            f", {k} {v}" for k, v in s["failures"].items() if v
+        )
         d = drift(r, self.params)
         alarm = d is not None and (d.drifted > 0 or d.fixed_gain)
-        tail = (f"<br><span style='color:#b00'><b>warning</b>: {d.text()}</span>" if alarm else f"<br>{d.text()}") if d is not None else ""
-        timing = f"<br>round trip {self.last_seconds:.3f} s (simulation {self.last_sim_seconds:.3f} s), compilations {self.compiles}"
-        return (f"<div>{fail}{tail}{timing}<table><thead><tr><th>metric</th><th>mean</th><th>p05</th><th>p50</th><th>p95</th>"
-                f"</tr></thead><tbody>{rows}</tbody></table></div>")
+        tail = (
+            (f"<br><span style='color:#b00'><b>warning</b>: {d.text()}</span>" if alarm else f"<br>{d.text()}")
+            if d is not None
+            else ""
+        )
+        timing = (f"<br>round trip {self.last_seconds:.3f} s (simulation {self.last_sim_seconds:.3f} s), "
+                  f"compilations {self.compiles}")
+        return (
+            f"<div>{fail}{tail}{timing}<table><thead><tr><th>metric</th><th>mean</th><th>p05</th><th>p50</th><th>p95</th>"
+            f"</tr></thead><tbody>{rows}</tbody></table></div>"
+        )
 
     def figure(self):
         """The figure of the current result: the seed band (mean and p05–p95 over the seeds
@@ -413,6 +436,7 @@ class Explorer:
         from matplotlib.colors import to_rgba
 
         from mfacjax.figures.common import BAND_ALPHA, BAND_RULE, seed_band
+
         r = self.result
         panels = [self.output] + ([self.input] if self.input else [])
         st = np.asarray(r.status).reshape(-1)
@@ -453,7 +477,11 @@ class Explorer:
             arts.append(line)
             two = b.n >= 2
             lo, hi = np.where(two, b.lo, np.nan), np.where(two, b.hi, np.nan)
-            arts.append(ax.fill_between(t, lo, hi, facecolor=to_rgba("C0", max(BAND_ALPHA, 0.2)), edgecolor=to_rgba("C0", 0.8), lw=0.6))
+            arts.append(
+                ax.fill_between(
+                    t, lo, hi, facecolor=to_rgba("C0", max(BAND_ALPHA, 0.2)), edgecolor=to_rgba("C0", 0.8), lw=0.6
+                )
+            )
             vals = [lo, hi, b.mean]
             if name == self.output and ref is not None:
                 curve = np.asarray(ref, float).reshape(-1)[: t.size]
@@ -467,8 +495,11 @@ class Explorer:
                 pad = 0.08 * max(float(v.max() - v.min()), 1e-9)
                 ax.set_ylim(float(v.min()) - pad, float(v.max()) + pad)
             ax.set_xlim(float(t[0]), float(t[-1]))
-        fig.axes[0].set_title(f"{self.n_shown} seeds, {int(np.sum(st != 0))} failed — seed band: {BAND_RULE}"
-                              + ("; reference dashed" if ref is not None else ""), fontsize=8)
+        fig.axes[0].set_title(
+            f"{self.n_shown} seeds, {int(np.sum(st != 0))} failed — seed band: {BAND_RULE}"
+            + ("; reference dashed" if ref is not None else ""),
+            fontsize=8,
+        )
         return fig
 
     def _png(self) -> bytes:
@@ -484,15 +515,23 @@ class Explorer:
         try:
             import ipywidgets as W
         except ImportError as e:
-            raise ImportError("mfacjax.explore needs ipywidgets: pip install 'mfacjax[jupyter]' "
-                              "(or build_widget=False for the bench without a panel)") from e
+            raise ImportError(
+                "mfacjax.explore needs ipywidgets: pip install 'mfacjax[jupyter]' "
+                "(or build_widget=False for the bench without a panel)"
+            ) from e
         sliders = {}
         for p, spec in self.specs.items():
-            common = dict(description=p, continuous_update=False, style={"description_width": "180px"},
-                          layout=W.Layout(width="520px"), readout_format=".3g")
+            common = dict(
+                description=p,
+                continuous_update=False,
+                style={"description_width": "180px"},
+                layout=W.Layout(width="520px"),
+                readout_format=".3g",
+            )
             if spec.log:
-                s = W.FloatLogSlider(value=spec.value, base=10, min=math.log10(spec.lo), max=math.log10(spec.hi),
-                                     step=0.01, **common)
+                s = W.FloatLogSlider(
+                    value=spec.value, base=10, min=math.log10(spec.lo), max=math.log10(spec.hi), step=0.01, **common
+                )
             else:
                 s = W.FloatSlider(value=spec.value, min=spec.lo, max=spec.hi, step=(spec.hi - spec.lo) / 500, **common)
             s.observe(self._on_slider(p), names="value")
@@ -512,15 +551,27 @@ class Explorer:
         def on_tune(_):
             status.value = "tuning…"
             t = self.tune()
-            status.value = f"tuned: cost {t.history[0]:.4g} → {t.history[-1]:.4g} ({self.metric}, {self.train_seeds} training seeds)"
+            status.value = (f"tuned: cost {t.history[0]:.4g} → {t.history[-1]:.4g} "
+                            f"({self.metric}, {self.train_seeds} training seeds)")
 
         tune_b.on_click(on_tune)
         set_b.on_click(lambda _: setattr(text, "value", self.set_line()))
         json_b.on_click(lambda _: setattr(text, "value", self.gains_json()))
         image = W.Image(format="png")
         table = W.HTML()
-        self._ui = {"sliders": sliders, "n": n, "seed": base, "reference": ref, "image": image, "table": table,
-                    "tune": tune_b, "copy_set": set_b, "copy_json": json_b, "text": text, "status": status}
+        self._ui = {
+            "sliders": sliders,
+            "n": n,
+            "seed": base,
+            "reference": ref,
+            "image": image,
+            "table": table,
+            "tune": tune_b,
+            "copy_set": set_b,
+            "copy_json": json_b,
+            "text": text,
+            "status": status,
+        }
         controls = W.VBox([*sliders.values(), W.HBox([n, base]), ref, W.HBox([tune_b, set_b, json_b]), status, text])
         self.widget = W.VBox([controls, image, table])
 
@@ -539,8 +590,10 @@ class Explorer:
         display(self.widget if self.widget is not None else self.table_html())
 
     def __repr__(self) -> str:
-        return (f"Explorer({len(self.paths)} gains, {self.N} seeds, reference {self.reference_name!r}; "
-                f"last round trip {self.last_seconds:.3f} s, compilations {self.compiles})")
+        return (
+            f"Explorer({len(self.paths)} gains, {self.N} seeds, reference {self.reference_name!r}; "
+            f"last round trip {self.last_seconds:.3f} s, compilations {self.compiles})"
+        )
 
 
 def explore(loop: Any, params: Any, xs: Any, paths: Sequence[str], **kw: Any) -> Explorer:
@@ -549,8 +602,16 @@ def explore(loop: Any, params: Any, xs: Any, paths: Sequence[str], **kw: Any) ->
     return Explorer(loop, params, xs, paths, **kw)
 
 
-def from_scenario(scenario: Any, controller: str | None = None, *, paths: Sequence[str] | None = None, seeds: int = 1000,
-                  steps: int | None = None, dtype: Any = "float32", **kw: Any) -> Explorer:
+def from_scenario(
+    scenario: Any,
+    controller: str | None = None,
+    *,
+    paths: Sequence[str] | None = None,
+    seeds: int = 1000,
+    steps: int | None = None,
+    dtype: Any = "float32",
+    **kw: Any,
+) -> Explorer:
     """An :class:`Explorer` of one row of a scenario's controller table (``scenario``: a name of
     :func:`mfacjax.scenarios.get` or a :class:`~mfacjax.scenarios.base.Scenario`): its loop,
     default gains and inputs; sliders on ``paths`` (default: the row's ``tune_gains``, else the

@@ -270,7 +270,8 @@ def pg_convergence_time(phi: Any, t: Any, active: Any, *, rel: float = 0.1, last
 STEP_METRIC_NAMES = ("overshoot", "rise_time", "settling_time", "steady_state_error")
 STEP_METRIC_DEFINITIONS = {
     "overshoot": "max over t >= t0 of (y - y1)/(y1 - y0), in % of the step size, 0 if y never passes y1 [%]",
-    "rise_time": "time from t0 until y first reaches y0 + 0.9 (y1 - y0) minus the time it first reaches y0 + 0.1 (y1 - y0) [s]",
+    "rise_time": ("time from t0 until y first reaches y0 + 0.9 (y1 - y0) minus the time it first reaches "
+                  "y0 + 0.1 (y1 - y0) [s]"),
     "settling_time": "time from t0 until |y - y1| last leaves the band (band * |y1 - y0|) [s]",
     "steady_state_error": "y1 - mean(y) over the last `last` fraction of the samples after t0 [units of y]",
 }
@@ -322,7 +323,8 @@ def step_response(y: Any, t: Any, *, t0: float, y0: float, y1: float, band: floa
         raise ValueError(f"t has {t.size} samples, y {y.shape[-1]} (shape {y.shape})")
     T = float(t[1] - t[0]) if t.size > 1 else 1.0
     after = np.broadcast_to(t >= t0, y.shape)
-    act = after & np.isfinite(y) & (np.ones(y.shape, bool) if active is None else np.broadcast_to(np.asarray(active, bool), y.shape))
+    given = np.ones(y.shape, bool) if active is None else np.broadcast_to(np.asarray(active, bool), y.shape)
+    act = after & np.isfinite(y) & given
     n = act.sum(axis=-1)
     frac = np.where(act, (y - y0) / s, np.nan)
     with np.errstate(invalid="ignore"):

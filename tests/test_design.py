@@ -26,8 +26,13 @@ LIMITS = dict(u_min=-35.0, u_max=35.0, du_max=5.0 * T)
 SHIP_PATHS = ["controller.lam", "controller.rho.0", "controller.rho.1", "controller.pg.mu", "controller.pg.eta"]
 #: gains of the ship's FFDL(1,1) found by the slow test's search (random search, 3 × 256
 #: candidates on 32 training seeds, from the design): held-out ISE 4135 deg²·s (256 seeds)
-SHIP_TUNED = {"controller.lam": 0.0018548, "controller.rho.0": 0.17826, "controller.rho.1": 0.0057268,
-              "controller.pg.mu": 4.0945, "controller.pg.eta": 0.0072570}
+SHIP_TUNED = {
+    "controller.lam": 0.0018548,
+    "controller.rho.0": 0.17826,
+    "controller.rho.1": 0.0057268,
+    "controller.pg.mu": 4.0945,
+    "controller.pg.eta": 0.0072570,
+}
 
 
 def _ship_step(noise: float = 0.2):
@@ -94,12 +99,14 @@ def test_the_design_states_its_rule(ship_design):
     phi_p = d.phi1[1]
     assert set(d.gains) == {"controller.lam", "controller.rho", "controller.pg.mu", "controller.pg.eta"}
     assert d.gains["controller.pg.eta"] == 0.1
-    assert d.gains["controller.pg.mu"] == pytest.approx(max(m.dH2, D.MU_NOISE * 2 * m.sigma ** 2))
+    assert d.gains["controller.pg.mu"] == pytest.approx(max(m.dH2, D.MU_NOISE * 2 * m.sigma**2))
     rho_p = d.gains["controller.rho"][1]
-    assert d.fraction == pytest.approx(rho_p * phi_p ** 2 / (d.gains["controller.lam"] + phi_p ** 2))
+    assert d.fraction == pytest.approx(rho_p * phi_p**2 / (d.gains["controller.lam"] + phi_p**2))
     assert d.fraction <= D.F_MAX + 1e-9
-    lam_over = d.gains["controller.lam"] / phi_p ** 2
-    assert any(math.isclose(lam_over, 10.0 ** x, rel_tol=1e-6) for x in np.linspace(*D.LAMBDA_DECADES[:2], D.LAMBDA_DECADES[2]))
+    lam_over = d.gains["controller.lam"] / phi_p**2
+    assert any(
+        math.isclose(lam_over, 10.0**x, rel_tol=1e-6) for x in np.linspace(*D.LAMBDA_DECADES[:2], D.LAMBDA_DECADES[2])
+    )
     assert "integrating plant" in repr(d) and "--set controller.rho.1=" in d.set_line()
     c = ffdl(1, 1)
     loop = D.ship_loop(c, T=T)
@@ -135,9 +142,11 @@ def test_drift_counts_seeds_whose_pg_moved_a_thousandfold():
     loop = D.ship_loop(c, T=T)
     p = D.ship_params(loop, c.params(phi1=jnp.asarray([1.0, 0.01])))
     pm = np.ones((4, 50))
-    pm[1, 20:] = 2e3       # ×2000 up
-    pm[2, 30:] = 5e-4      # ×2000 down
-    r = Result(trajectory={"phi_max": pm}, final=None, metrics={}, status=np.zeros(4, np.int32), k_fail=np.zeros(4, np.int32))
+    pm[1, 20:] = 2e3  # ×2000 up
+    pm[2, 30:] = 5e-4  # ×2000 down
+    r = Result(
+        trajectory={"phi_max": pm}, final=None, metrics={}, status=np.zeros(4, np.int32), k_fail=np.zeros(4, np.int32)
+    )
     d = D.drift(r, p)
     assert d.drifted == 2 and d.seeds == 4 and d.worst == pytest.approx(2000.0)
     assert not d.fixed_gain and "2/4 seeds drifted" in d.text()
@@ -150,6 +159,7 @@ def test_drift_counts_seeds_whose_pg_moved_a_thousandfold():
 def test_design_within_twice_the_tuned_cost_on_the_ship_and_the_benchmark():
     """The measurement (printed): tune with the project's tuner from the design and compare
     held-out costs (256 seeds)."""
+
     def tuned_of(loss, p, xs, paths):
         q = p
         for w in (2.0, 1.0, 0.5):

@@ -30,11 +30,26 @@ def _ship(seeds: int = 32, **kw) -> Explorer:
     c = ffdl(1, 1)
     loop = D.ship_loop(c, T=T)
     lim = dict(u_min=-35.0, u_max=35.0, du_max=5.0 * T)
-    p = D.ship_params(loop, c.params(lam=0.02, rho=[0.5, 0.03], mu=5.0, eta=0.1, phi1=jnp.asarray([1.0, 0.0123]), **lim))
-    refs = {name: (loop.inputs(jnp.asarray(r)), r[:-1]) for name, r in
-            (("20° step", D.ship_reference(K, T, heading=20.0)), ("40° step", D.ship_reference(K, T, heading=40.0)))}
-    return mfacjax.explore(loop, p, None, ["controller.lam", "controller.rho", "controller.pg.eta"], seeds=seeds,
-                           references=refs, labels={"y": "heading ψ [deg]", "u": "rudder δ [deg]"}, **kw)
+    p = D.ship_params(
+        loop, c.params(lam=0.02, rho=[0.5, 0.03], mu=5.0, eta=0.1, phi1=jnp.asarray([1.0, 0.0123]), **lim)
+    )
+    refs = {
+        name: (loop.inputs(jnp.asarray(r)), r[:-1])
+        for name, r in (
+            ("20° step", D.ship_reference(K, T, heading=20.0)),
+            ("40° step", D.ship_reference(K, T, heading=40.0)),
+        )
+    }
+    return mfacjax.explore(
+        loop,
+        p,
+        None,
+        ["controller.lam", "controller.rho", "controller.pg.eta"],
+        seeds=seeds,
+        references=refs,
+        labels={"y": "heading ψ [deg]", "u": "rudder δ [deg]"},
+        **kw,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -114,8 +129,15 @@ def test_a_change_that_would_recompile_raises():
     with pytest.raises(RuntimeError, match="recompiled"):
         e.set_reference("longer")
     with pytest.raises(ValueError, match="references must share one shape"):
-        Explorer(loop, e.params0, None, ["controller.lam"], seeds=4, build_widget=False,
-                 references={"a": (xs, ref), "b": e.references["longer"]})
+        Explorer(
+            loop,
+            e.params0,
+            None,
+            ["controller.lam"],
+            seeds=4,
+            build_widget=False,
+            references={"a": (xs, ref), "b": e.references["longer"]},
+        )
 
 
 def test_gains_out_as_set_line_and_gains_json(ex, tmp_path):
@@ -147,7 +169,9 @@ def test_a_vector_of_equal_elements_shares_one_slider():
     c = ffdl(1, 1)
     loop = D.ship_loop(c, T=T)
     p = D.ship_params(loop, c.params(rho=0.4))
-    e = Explorer(loop, p, loop.inputs(jnp.asarray(D.ship_reference(40, T))), ["controller.rho"], seeds=2, build_widget=False)
+    e = Explorer(
+        loop, p, loop.inputs(jnp.asarray(D.ship_reference(40, T))), ["controller.rho"], seeds=2, build_widget=False
+    )
     assert e.paths == ["controller.rho.*"]
     e.set("controller.rho.*", 0.2)
     assert [float(x) for x in e.params.controller.rho] == pytest.approx([0.2, 0.2])

@@ -170,7 +170,8 @@ def test_explore_notebook_builds_the_bench_sets_a_value_and_prints_the_round_tri
     assert re.search(r"ship, 1000 seeds: round trip \d+\.\d+ s .*compilations 1", printed)
     assert re.search(r"benchmark, 1000 seeds: round trip \d+\.\d+ s .*compilations 1", printed)
     assert "mean ISE" in printed and "--set controller.lam=" in printed
-    widgets = [c for c in code if any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in c.get("outputs", []))]
+    view = "application/vnd.jupyter.widget-view+json"
+    widgets = [c for c in code if any(view in o.get("data", {}) for o in c.get("outputs", []))]
     assert len(widgets) == 2  # the ship's and the benchmark's panels
     overlay = next(c for c in code if "r_default.plot(" in "".join(c.source))
     assert sum("image/png" in o.get("data", {}) for o in overlay.outputs) == 1  # shown once, not twice

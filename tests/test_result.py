@@ -25,8 +25,14 @@ def _synthetic(n: int, failed: dict[int, int] | None = None, statuses=None) -> R
         status[i : i + k] = code
         i += k
     metrics = {m: rng.lognormal(size=n).astype(np.float32) for m in ("rmse", "iae", "ise", "max_abs_e", "effort")}
-    return Result(trajectory=None, final=None, metrics=metrics, status=status,
-                  k_fail=np.where(status == 0, NEVER, 10).astype(np.int32), statuses=statuses)
+    return Result(
+        trajectory=None,
+        final=None,
+        metrics=metrics,
+        status=status,
+        k_fail=np.where(status == 0, NEVER, 10).astype(np.int32),
+        statuses=statuses,
+    )
 
 
 class _Declares:
@@ -54,7 +60,9 @@ def test_repr_is_short_for_a_million_seeds():
 def test_repr_lists_only_declared_statuses_and_any_code_that_occurred():
     r = _synthetic(100, {3: 2})
     assert "surfaced" not in repr(r) and "not_completed" not in repr(r)  # AUV codes: not this loop's
-    assert set(r.summary()["failures"]) == {STATUS for STATUS in ("nonfinite_input", "nonfinite_output", "bound_exceeded", "lost_tracking")}
+    assert set(r.summary()["failures"]) == {
+        STATUS for STATUS in ("nonfinite_input", "nonfinite_output", "bound_exceeded", "lost_tracking")
+    }
     d = r.for_loop(_Declares())
     assert d.statuses == (int(Status.BOUND_EXCEEDED),)
     assert d.summary()["failures"] == {"bound_exceeded": 2}
@@ -91,7 +99,9 @@ def test_statuses_survive_jit_and_vmap_as_static_metadata():
     r = _synthetic(8).for_loop(_Declares())
     out = jax.jit(lambda x: x)(jax.tree.map(jnp.asarray, r))
     assert out.statuses == r.statuses
-    assert jax.tree.leaves(r.statuses) == [int(Status.BOUND_EXCEEDED)] and len(jax.tree.leaves(r)) == 7  # 5 metrics, status, k_fail
+    assert (
+        jax.tree.leaves(r.statuses) == [int(Status.BOUND_EXCEEDED)] and len(jax.tree.leaves(r)) == 7
+    )  # 5 metrics, status, k_fail
 
 
 @pytest.fixture(scope="module")
@@ -100,14 +110,22 @@ def run():
     loop = siso(PaperBenchmark(), c, env=Environment("none", noise=True))
     p = loop.params(c.params(dtype=jnp.float32), env=loop.env.params(noise_std=1e-3, dtype=jnp.float32))
     y_ref = jnp.asarray(paper_reference(60), jnp.float32)
-    r = simulate(loop, p, seed_keys(0, 6), loop.inputs(y_ref), save=SaveAt(fn=lambda o: {"y": o.y, "u": o.u, "pair": (o.e, o.du)}))
+    r = simulate(
+        loop,
+        p,
+        seed_keys(0, 6),
+        loop.inputs(y_ref),
+        save=SaveAt(fn=lambda o: {"y": o.y, "u": o.u, "pair": (o.e, o.du)}),
+    )
     return r.for_loop(loop), y_ref
 
 
 def test_repr_of_a_run_names_shape_fields_and_metrics(run):
     r, _ = run
     text = repr(r)
-    assert text.startswith("Result: 6 seeds × 60 steps, float32; saved: y, u, pair") or text.startswith("Result: 6 seeds × 60 steps, float32; saved: pair, u, y")
+    assert text.startswith("Result: 6 seeds × 60 steps, float32; saved: y, u, pair") or text.startswith(
+        "Result: 6 seeds × 60 steps, float32; saved: pair, u, y"
+    )
     assert "rmse" in text.splitlines()[3]  # the main metric first
 
 
@@ -115,7 +133,17 @@ def test_save_load_keeps_field_names(run, tmp_path):
     r, _ = run
     path = r.save(tmp_path / "r.npz", note=np.arange(3))
     keys = set(np.load(path).keys())
-    assert {"traj/y", "traj/u", "traj/pair/0", "traj/pair/1", "metrics/rmse", "status", "k_fail", "statuses", "note"} <= keys
+    assert {
+        "traj/y",
+        "traj/u",
+        "traj/pair/0",
+        "traj/pair/1",
+        "metrics/rmse",
+        "status",
+        "k_fail",
+        "statuses",
+        "note",
+    } <= keys
     q = Result.load(path)
     np.testing.assert_array_equal(q.trajectory.y, np.asarray(r.trajectory["y"]))
     np.testing.assert_array_equal(q.trajectory["u"], np.asarray(r.trajectory["u"]))
@@ -199,7 +227,9 @@ def test_compare_is_the_paired_t_interval_of_every_metric():
     b, _ = _band_run(lam=5.0, n=16)
     c = compare(a, b, names=("λ=1", "λ=5"))
     assert [r.metric for r in c.rows][:5] == ["rmse", "iae", "ise", "max_abs_e", "effort"]
-    e = paired_effect(np.asarray(a.metrics["rmse"]), np.asarray(b.metrics["rmse"]), np.asarray(a.valid), np.asarray(b.valid))
+    e = paired_effect(
+        np.asarray(a.metrics["rmse"]), np.asarray(b.metrics["rmse"]), np.asarray(a.valid), np.asarray(b.valid)
+    )
     row = c.row("rmse")
     assert (row.effect, row.lo, row.hi, row.n) == pytest.approx((e.effect, e.lo, e.hi, e.n))
     assert row.mean_a - row.mean_b == pytest.approx(row.effect, rel=1e-6)

@@ -82,8 +82,10 @@ class Result(NamedTuple):
     def for_loop(self, loop: Any) -> Result:
         """This result with the failure codes ``loop`` declares (:func:`~mfacjax.base.statuses_of`),
         so that summaries list exactly those."""
-        return self._replace(statuses=tuple(int(s) for s in statuses_of(loop)),
-                             sample_time=self.sample_time if self.sample_time is not None else loop_sample_time(loop))
+        return self._replace(
+            statuses=tuple(int(s) for s in statuses_of(loop)),
+            sample_time=self.sample_time if self.sample_time is not None else loop_sample_time(loop),
+        )
 
     def with_sample_time(self, T: float) -> Result:
         """This result with the sample period ``T`` [s] > 0 of its saved signals."""
@@ -102,8 +104,9 @@ class Result(NamedTuple):
                 raise ValueError(f"metric {k!r} must have one value per run, shape {shape}, got {np.shape(v)}")
         return self._replace(metrics={**self.metrics, **{k: np.asarray(v) for k, v in metrics.items()}})
 
-    def step_metrics(self, signal: str = "y", *, t0: float, y0: float, y1: float, band: float = 0.02,
-                     last: float = 0.2) -> Result:
+    def step_metrics(
+        self, signal: str = "y", *, t0: float, y0: float, y1: float, band: float = 0.02, last: float = 0.2
+    ) -> Result:
         """This result with the step-response metrics of saved ``signal`` to a reference step
         ``y0 → y1`` at ``t0`` [s] (:func:`mfacjax.metrics.step_response`: ``overshoot`` [%],
         ``rise_time`` [s], ``settling_time`` [s] into ``±band·|y1 − y0|``, ``steady_state_error``)
@@ -137,8 +140,13 @@ class Result(NamedTuple):
         """
         m = jax.device_get(self.metrics)
         status = np.asarray(self.status)
-        out = summarize_metrics({k: np.asarray(v) for k, v in m.items()}, status, quantiles=TAIL_QUANTILES,
-                                statuses=self.possible_statuses, missing=math.nan)
+        out = summarize_metrics(
+            {k: np.asarray(v) for k, v in m.items()},
+            status,
+            quantiles=TAIL_QUANTILES,
+            statuses=self.possible_statuses,
+            missing=math.nan,
+        )
         out["failure_probability"] = failure_probability(status, confidence, statuses=self.possible_statuses)
         return out
 
@@ -163,8 +171,11 @@ class Result(NamedTuple):
         shape = f"{runs} × {steps if steps is not None else '?'} steps"
         if saved is not None and saved != steps:
             shape += f" ({saved} saved)"
-        floats = [x for x in jax.tree.leaves((self.metrics, self.trajectory, self.final))
-                  if hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.floating)]
+        floats = [
+            x
+            for x in jax.tree.leaves((self.metrics, self.trajectory, self.final))
+            if hasattr(x, "dtype") and jnp.issubdtype(x.dtype, jnp.floating)
+        ]
         return shape, (str(floats[0].dtype) if floats else "-")
 
     def _saved(self) -> str:
@@ -197,7 +208,10 @@ class Result(NamedTuple):
             lines.append(f"{'metric':<12} {'mean ± std':>23} {'p50':>10} {'p99':>10}   (valid seeds)")
             for name in names[:REPR_METRICS]:
                 m = s[name]
-                lines.append(f"{name[:12]:<12} {_num(m['mean']):>10} ± {_num(m['std']):<10} {_num(m['p50']):>10} {_num(m['p99']):>10}   n={m['n']}")
+                lines.append(
+                    f"{name[:12]:<12} {_num(m['mean']):>10} ± {_num(m['std']):<10} {_num(m['p50']):>10} "
+                    f"{_num(m['p99']):>10}   n={m['n']}"
+                )
             if len(names) > REPR_METRICS:
                 lines.append(f"… {len(names) - REPR_METRICS} more metrics: .summary() has all")
         return "\n".join(lines)
@@ -210,11 +224,21 @@ class Result(NamedTuple):
         head = f"<b>Result</b>: {html.escape(text)}<br>{html.escape(_failures_line(s))}"
         cols = ("n", "mean", "std", "p05", "p50", "p95", "p99", "max")
         rows = "".join(
-            "<tr><td>" + html.escape(name) + "</td>" + "".join(f"<td>{_num(s[name][c]) if c != 'n' else s[name][c]}</td>" for c in cols) + "</tr>"
+            "<tr><td>"
+            + html.escape(name)
+            + "</td>"
+            + "".join(f"<td>{_num(s[name][c]) if c != 'n' else s[name][c]}</td>" for c in cols)
+            + "</tr>"
             for name in _main_first(self.metrics)
         )
-        table = ("<table><thead><tr><th>metric</th>" + "".join(f"<th>{c}</th>" for c in cols) + "</tr></thead>"
-                 f"<tbody>{rows}</tbody></table>") if rows else ""
+        table = (
+            (
+                "<table><thead><tr><th>metric</th>" + "".join(f"<th>{c}</th>" for c in cols) + "</tr></thead>"
+                f"<tbody>{rows}</tbody></table>"
+            )
+            if rows
+            else ""
+        )
         return f"<div>{head}{table}</div>"
 
     # ------------------------------------------------------------------ files
@@ -234,7 +258,9 @@ class Result(NamedTuple):
                 arrays["/".join(("traj", *(_key_part(_key_name(k)) for k in kp)))] = np.asarray(leaf)
         for k, v in extra.items():
             if k in arrays or k.split("/")[0] in _RESERVED or k.startswith("metrics/"):
-                raise ValueError(f"extra array name {k!r} is taken by the result itself ({', '.join(_RESERVED)}, metrics/...)")
+                raise ValueError(
+                    f"extra array name {k!r} is taken by the result itself ({', '.join(_RESERVED)}, metrics/...)"
+                )
             arrays[k] = np.asarray(v)
         return save_npz(path, arrays)
 
@@ -249,13 +275,20 @@ class Result(NamedTuple):
         for k in ("status", "k_fail"):
             if k not in data:
                 raise ValueError(f"{str(path)!r} is not a Result file: no {k!r} array")
-        metrics = {k[len("metrics/"):]: v for k, v in data.items() if k.startswith("metrics/")}
+        metrics = {k[len("metrics/") :]: v for k, v in data.items() if k.startswith("metrics/")}
         traj = data.get("traj")
         if traj is None:
             parts = {tuple(k.split("/")[1:]): v for k, v in data.items() if k.startswith("traj/")}
             traj = _rebuild(parts) if parts else None
         statuses = tuple(int(c) for c in data["statuses"]) if "statuses" in data else None
-        return cls(trajectory=traj, final=None, metrics=metrics, status=data["status"], k_fail=data["k_fail"], statuses=statuses)
+        return cls(
+            trajectory=traj,
+            final=None,
+            metrics=metrics,
+            status=data["status"],
+            k_fail=data["k_fail"],
+            statuses=statuses,
+        )
 
     # ------------------------------------------------------------------ figures
     def _signal(self, signal: str | Callable[[Any], Any] | None) -> np.ndarray:
@@ -331,13 +364,15 @@ class Result(NamedTuple):
             if ref.size != K:
                 raise ValueError(f"reference has {ref.size} samples, the signal {K}")
             if not any(line.get_gid() == "reference" for line in ax.get_lines()):
-                line, = ax.plot(t, ref, color="k", lw=1.0, ls="--", label="reference", zorder=3)
+                (line,) = ax.plot(t, ref, color="k", lw=1.0, ls="--", label="reference", zorder=3)
                 line.set_gid("reference")
         failed = int(np.sum(st != 0))
         who = name or "result"
         if band:
             b = common.seed_band(sig, kmask)
-            common.draw_band(ax, t, b, color=color, ls=ls, label=f"{who} ({st.size} seeds, {failed} failed)", gid=f"band:{who}")
+            common.draw_band(
+                ax, t, b, color=color, ls=ls, label=f"{who} ({st.size} seeds, {failed} failed)", gid=f"band:{who}"
+            )
             drawn = [np.where(b.n >= 2, b.lo, b.mean), np.where(b.n >= 2, b.hi, b.mean)]
             ax.set_title(f"{label}: {common.BAND_RULE}", fontsize=9)
         else:
@@ -345,20 +380,33 @@ class Result(NamedTuple):
             masked = common.mask_after(sig[:n], kmask[:n])
             for i in range(n):
                 ok = st[i] == 0
-                ax.plot(t, masked[i], lw=0.8, color=color if ok else "C3", ls=ls if ok else "--", alpha=0.6 if ok else 0.8,
-                        label=(f"{who} ({n} of {sig.shape[0]} runs, {failed} failed)" if i == 0 else None))
+                ax.plot(
+                    t,
+                    masked[i],
+                    lw=0.8,
+                    color=color if ok else "C3",
+                    ls=ls if ok else "--",
+                    alpha=0.6 if ok else 0.8,
+                    label=(f"{who} ({n} of {sig.shape[0]} runs, {failed} failed)" if i == 0 else None),
+                )
                 end = min(int(kf[i]), K)
                 if not ok and end > 0:
                     ax.plot([t[end - 1]], [sig[i, end - 1]], marker="x", color="C3")
             drawn = [masked]
-            ax.set_title(f"{label}: {n} of {sig.shape[0]} runs drawn, {failed} failed (dashed, × at k_fail)", fontsize=9)
+            ax.set_title(
+                f"{label}: {n} of {sig.shape[0]} runs drawn, {failed} failed (dashed, × at k_fail)", fontsize=9
+            )
         if window is not None:
             w0, w1 = float(window[0]), float(window[1])
             if not (w1 > w0 and w0 < t[-1] and w1 > t[0]):
-                raise ValueError(f"window must be (t_start, t_end) with t_start < t_end inside [{t[0]:g}, {t[-1]:g}], got {window!r}")
+                raise ValueError(
+                    f"window must be (t_start, t_end) with t_start < t_end inside [{t[0]:g}, {t[-1]:g}], got {window!r}"
+                )
             ax.set_xlim(w0, w1)
             inside = (t >= w0) & (t <= w1)
-            vals = np.concatenate([np.ravel(d[..., inside]) for d in drawn] + ([ref[inside]] if ref is not None else []))
+            vals = np.concatenate(
+                [np.ravel(d[..., inside]) for d in drawn] + ([ref[inside]] if ref is not None else [])
+            )
             vals = vals[np.isfinite(vals)]
             if vals.size:
                 pad = 0.08 * max(float(vals.max() - vals.min()), 1e-9)
@@ -401,8 +449,16 @@ class Result(NamedTuple):
     def to_markdown(self, metrics: Sequence[str] | None = None) -> str:
         """The summary rows as a GitHub-flavoured markdown table (4 significant digits), with
         the failure line above it."""
-        head = "| " + " | ".join(SummaryRow._fields) + " |\n|" + "|".join(["---"] + ["---:"] * (len(SummaryRow._fields) - 1)) + "|\n"
-        body = "".join(f"| {r.metric} | {r.n} | " + " | ".join(_num(v) for v in r[2:]) + " |\n" for r in self.summary_rows(metrics))
+        head = (
+            "| "
+            + " | ".join(SummaryRow._fields)
+            + " |\n|"
+            + "|".join(["---"] + ["---:"] * (len(SummaryRow._fields) - 1))
+            + "|\n"
+        )
+        body = "".join(
+            f"| {r.metric} | {r.n} | " + " | ".join(_num(v) for v in r[2:]) + " |\n" for r in self.summary_rows(metrics)
+        )
         return _failures_line(self.summary()) + "\n\n" + head + body
 
     def to_dataframe(self, metrics: Sequence[str] | None = None):
@@ -411,11 +467,19 @@ class Result(NamedTuple):
         try:
             import pandas as pd
         except ImportError as e:  # pragma: no cover - depends on the environment
-            raise ImportError("Result.to_dataframe needs pandas: pip install pandas (or use to_csv / to_markdown)") from e
+            raise ImportError(
+                "Result.to_dataframe needs pandas: pip install pandas (or use to_csv / to_markdown)"
+            ) from e
         rows = self.summary_rows(metrics)
         return pd.DataFrame([r._asdict() for r in rows]).set_index("metric")
 
-    def to_xarray(self, *, units: dict[str, str] | None = None, config: dict[str, Any] | None = None, signals: Sequence[str] | None = None):
+    def to_xarray(
+        self,
+        *,
+        units: dict[str, str] | None = None,
+        config: dict[str, Any] | None = None,
+        signals: Sequence[str] | None = None,
+    ):
         """An ``xarray.Dataset`` (xarray is optional: the ``export`` extra) with
 
         * ``signals`` (dims ``seed``, ``time``, ``signal``): the saved scalar signals per step
@@ -453,9 +517,12 @@ class Result(NamedTuple):
             data_vars[f"metric_{k}"] = (("seed",), np.asarray(v, float).reshape(-1))
         data_vars["status"] = (("seed",), st.astype(np.int32))
         data_vars["k_fail"] = (("seed",), np.asarray(self.k_fail).reshape(-1).astype(np.int32))
-        attrs = {"units": json.dumps(units or {}), "config": json.dumps(config or {}, default=_json_default),
-                 "statuses": json.dumps(list(self.statuses) if self.statuses is not None else None),
-                 "sample_time": float(self.sample_time) if self.sample_time else 0.0}
+        attrs = {
+            "units": json.dumps(units or {}),
+            "config": json.dumps(config or {}, default=_json_default),
+            "statuses": json.dumps(list(self.statuses) if self.statuses is not None else None),
+            "sample_time": float(self.sample_time) if self.sample_time else 0.0,
+        }
         return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
     def save_netcdf(self, path: str | os.PathLike, **kw: Any) -> Path:
@@ -477,11 +544,18 @@ class Result(NamedTuple):
             traj = None
             if "signals" in ds:
                 traj = Record({str(n): np.asarray(ds["signals"].sel(signal=n).values) for n in ds["signal"].values})
-            metrics = {k[len("metric_"):]: np.asarray(ds[k].values) for k in ds.data_vars if k.startswith("metric_")}
+            metrics = {k[len("metric_") :]: np.asarray(ds[k].values) for k in ds.data_vars if k.startswith("metric_")}
             statuses = json.loads(ds.attrs["statuses"])
             T = float(ds.attrs.get("sample_time", 0.0)) or None
-            r = cls(trajectory=traj, final=None, metrics=metrics, status=np.asarray(ds["status"].values),
-                    k_fail=np.asarray(ds["k_fail"].values), statuses=None if statuses is None else tuple(statuses), sample_time=T)
+            r = cls(
+                trajectory=traj,
+                final=None,
+                metrics=metrics,
+                status=np.asarray(ds["status"].values),
+                k_fail=np.asarray(ds["k_fail"].values),
+                statuses=None if statuses is None else tuple(statuses),
+                sample_time=T,
+            )
             return r, {"units": json.loads(ds.attrs["units"]), "config": json.loads(ds.attrs["config"])}
 
 
@@ -533,8 +607,18 @@ class Comparison(NamedTuple):
         raise KeyError(f"no metric {metric!r}; metrics: {[r.metric for r in self.rows]}")
 
     def _lines(self) -> list[tuple[str, ...]]:
-        return [(r.metric, _num(r.mean_a), _num(r.mean_b), _num(r.effect), f"[{_num(r.lo)}, {_num(r.hi)}]", str(r.n), str(r.dropped))
-                for r in self.rows]
+        return [
+            (
+                r.metric,
+                _num(r.mean_a),
+                _num(r.mean_b),
+                _num(r.effect),
+                f"[{_num(r.lo)}, {_num(r.hi)}]",
+                str(r.n),
+                str(r.dropped),
+            )
+            for r in self.rows
+        ]
 
     def _head(self) -> tuple[str, ...]:
         lvl = f"{100 * self.rows[0].level:g} %" if self.rows else "95 %"
@@ -550,17 +634,31 @@ class Comparison(NamedTuple):
     def _repr_html_(self) -> str:
         head = "".join(f"<th>{html.escape(h)}</th>" for h in self._head())
         body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in l) + "</tr>" for l in self._lines())
-        top = html.escape(f"paired on the same seeds: {self.name_a} failed {self.failed_a}, {self.name_b} failed {self.failed_b}")
+        top = html.escape(
+            f"paired on the same seeds: {self.name_a} failed {self.failed_a}, {self.name_b} failed {self.failed_b}"
+        )
         return f"<div>{top}<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>"
 
     def to_markdown(self) -> str:
         head = self._head()
-        return ("| " + " | ".join(head) + " |\n|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|\n"
-                + "".join("| " + " | ".join(l) + " |\n" for l in self._lines()))
+        return (
+            "| "
+            + " | ".join(head)
+            + " |\n|"
+            + "|".join(["---"] + ["---:"] * (len(head) - 1))
+            + "|\n"
+            + "".join("| " + " | ".join(l) + " |\n" for l in self._lines())
+        )
 
 
-def paired_table(metrics_a: dict[str, Any], valid_a: Any, metrics_b: dict[str, Any], valid_b: Any,
-                 names: Sequence[str] | None = None, level: float = 0.95) -> tuple[PairedRow, ...]:
+def paired_table(
+    metrics_a: dict[str, Any],
+    valid_a: Any,
+    metrics_b: dict[str, Any],
+    valid_b: Any,
+    names: Sequence[str] | None = None,
+    level: float = 0.95,
+) -> tuple[PairedRow, ...]:
     """The paired statistic of :func:`compare`, on plain per-seed arrays (so a ``mfacjax
     compare`` command can call it on two result files): for each metric in ``names`` (default:
     those both hold), ``d_i = a_i − b_i`` over the seeds valid in both and finite, and the
@@ -575,15 +673,26 @@ def paired_table(metrics_a: dict[str, Any], valid_a: Any, metrics_b: dict[str, A
         a = np.asarray(metrics_a[n], float).reshape(-1)
         b = np.asarray(metrics_b[n], float).reshape(-1)
         e = paired_effect(a, b, valid_a, valid_b, level)
-        keep = np.isfinite(a) & np.isfinite(b) & np.asarray(valid_a, bool).reshape(-1) & np.asarray(valid_b, bool).reshape(-1)
+        keep = (
+            np.isfinite(a)
+            & np.isfinite(b)
+            & np.asarray(valid_a, bool).reshape(-1)
+            & np.asarray(valid_b, bool).reshape(-1)
+        )
         ma = float(np.mean(a[keep])) if keep.any() else math.nan
         mb = float(np.mean(b[keep])) if keep.any() else math.nan
         rows.append(PairedRow(n, ma, mb, e.effect, e.lo, e.hi, e.n, e.dropped, level))
     return tuple(rows)
 
 
-def compare(a: Result, b: Result, *, names: tuple[str, str] = ("a", "b"), metrics: Sequence[str] | None = None,
-            level: float = 0.95) -> Comparison:
+def compare(
+    a: Result,
+    b: Result,
+    *,
+    names: tuple[str, str] = ("a", "b"),
+    metrics: Sequence[str] | None = None,
+    level: float = 0.95,
+) -> Comparison:
     """Paired comparison of two results **on the same seeds** (seed ``i`` of ``a`` and of ``b``
     drew the same noise): per metric the mean of ``a_i − b_i`` over the seeds valid in both with
     its ``level`` t-interval (:func:`paired_table`). A negative effect with the whole interval
@@ -592,8 +701,12 @@ def compare(a: Result, b: Result, *, names: tuple[str, str] = ("a", "b"), metric
     na, nb = np.size(a.status), np.size(b.status)
     if na != nb:
         raise ValueError(f"compare needs the same seeds in a and b: a has {na} runs, b has {nb}")
-    rows = paired_table(a.metrics, np.asarray(a.valid).reshape(-1), b.metrics, np.asarray(b.valid).reshape(-1), metrics, level)
-    return Comparison(rows, str(names[0]), str(names[1]), int(np.sum(~np.asarray(a.valid))), int(np.sum(~np.asarray(b.valid))))
+    rows = paired_table(
+        a.metrics, np.asarray(a.valid).reshape(-1), b.metrics, np.asarray(b.valid).reshape(-1), metrics, level
+    )
+    return Comparison(
+        rows, str(names[0]), str(names[1]), int(np.sum(~np.asarray(a.valid))), int(np.sum(~np.asarray(b.valid)))
+    )
 
 
 def loop_sample_time(loop: Any) -> float | None:
@@ -662,7 +775,9 @@ def _unflatten(aux, children) -> Result:
 
 # ``statuses`` and ``sample_time`` are static metadata: a pytree leaf of Python numbers would be
 # batched by ``vmap``.
-jax.tree_util.register_pytree_with_keys(Result, _key_flatten, _unflatten, lambda r: (tuple(r[:5]), (r.statuses, r.sample_time)))
+jax.tree_util.register_pytree_with_keys(
+    Result, _key_flatten, _unflatten, lambda r: (tuple(r[:5]), (r.statuses, r.sample_time))
+)
 
 
 class Record(dict):
@@ -731,8 +846,11 @@ def _failures_line(s: dict[str, Any]) -> str:
     """``failed k/n = p (Wilson 95 %: lo … hi); <status> <count>, …`` of a :meth:`Result.summary`."""
     f = s["failure_probability"]["any"]
     by = ", ".join(f"{k} {v}" for k, v in s["failures"].items())
-    return (f"failed {s['failed']}/{s['seeds']} = {_pct(f['p'])} (Wilson {100 * s['failure_probability']['confidence']:g} %: "
-            f"{_pct(f['lo'])} … {_pct(f['hi'])})" + (f"; {by}" if by else ""))
+    return (
+        f"failed {s['failed']}/{s['seeds']} = {_pct(f['p'])} "
+        f"(Wilson {100 * s['failure_probability']['confidence']:g} %: "
+        f"{_pct(f['lo'])} … {_pct(f['hi'])})" + (f"; {by}" if by else "")
+    )
 
 
 def _num(x: Any) -> str:
