@@ -267,8 +267,9 @@ class Design(NamedTuple):
         ``gains.json`` (``controller.lam``, ``controller.rho`` (a list: the pivot's ρ differs),
         ``controller.pg.mu``, ``controller.pg.eta`` and, with ``observer=True``,
         ``observer.omega0``);
-    phi1: the PG φ̂(1), (Ly+Lu,) — it has no declared range, so it is not a ``--set`` path:
-        pass it to the controller (``controller.params(phi1=design.phi1)``) or use :meth:`apply`;
+    phi1: the PG φ̂(1), (Ly+Lu,) — it has no declared range, so ``tuning.with_gains`` does not
+        take it; ``--set``/``--gains`` do (:meth:`scalar_gains`: ``controller.pg.phi1.0``, …),
+        and :meth:`apply` sets everything;
     model: the fitted :class:`StepModel`; fraction: the share ``f = ρ_p φ_p²/(λ + φ_p²)`` of
         the predicted one-step error the law corrects per step; cost: the design's cost on the
         identified model (mean ISE over :data:`DESIGN_SEEDS` noisy runs); notes: what the rule
@@ -298,29 +299,36 @@ class Design(NamedTuple):
             params = tree.set_checked(params, path, v, require_range=True)
         return tree.set_checked(params, f"{prefix}.pg.phi1", [float(v) for v in self.phi1])
 
-    def set_line(self, controller: str | None = None) -> str:
-        """The ranged gains as ``--set [CONTROLLER:]PATH=VALUE`` options (φ̂(1) is not one)."""
-        pre = f"{controller}:" if controller else ""
-        out = []
+    def scalar_gains(self) -> dict[str, float]:
+        """Every proposed value as one scalar per dotted path — the ranged gains (a vector as
+        ``controller.rho.0``, ``controller.rho.1``, …) and φ̂(1) as ``controller.pg.phi1.0``, … —
+        the form ``--set`` and a ``gains.json`` (``--gains``) take (both set a path by
+        :func:`mfacjax.tree.set_checked`, which checks a ranged path against its range and φ̂(1)
+        for finiteness)."""
+        out: dict[str, float] = {}
         for p, v in self.gains.items():
             if isinstance(v, (list, tuple)):
-                out += [f"--set {pre}{p}.{i}={x:.6g}" for i, x in enumerate(v)]
+                out.update({f"{p}.{i}": float(x) for i, x in enumerate(v)})
             else:
-                out.append(f"--set {pre}{p}={v:.6g}")
-        return " ".join(out)
+                out[p] = float(v)
+        out.update({f"controller.pg.phi1.{i}": float(x) for i, x in enumerate(self.phi1)})
+        return out
 
-    def gains_json(self, scenario: str | None = None, controller: str | None = None) -> str:
+    def set_line(self, controller: str | None = None) -> str:
+        """:meth:`scalar_gains` as ``--set [CONTROLLER:]PATH=VALUE`` options."""
+        pre = f"{controller}:" if controller else ""
+        return " ".join(f"--set {pre}{p}={v:.6g}" for p, v in self.scalar_gains().items())
+
+    def gains_json(self, scenario: str, controller: str | None = None) -> str:
+        """The ``gains.json`` that ``--gains FILE`` reads: ``{"scenario", "controller", "gains":
+        {path: value}}`` with :meth:`scalar_gains`."""
         import json
 
-        return json.dumps(
-            {
-                "scenario": scenario,
-                "controller": controller,
-                "gains": self.gains,
-                "phi1": [float(x) for x in self.phi1],
-            },
-            indent=2,
-        )
+        if not isinstance(scenario, str) or not scenario:
+            raise ValueError(
+                f"scenario must name the scenario the gains are for (a gains.json records it), got {scenario!r}"
+            )
+        return json.dumps({"scenario": scenario, "controller": controller, "gains": self.scalar_gains()}, indent=2)
 
     def __repr__(self) -> str:
         m = self.model

@@ -108,6 +108,7 @@ def test_the_design_states_its_rule(ship_design):
         math.isclose(lam_over, 10.0**x, rel_tol=1e-6) for x in np.linspace(*D.LAMBDA_DECADES[:2], D.LAMBDA_DECADES[2])
     )
     assert "integrating plant" in repr(d) and "--set controller.rho.1=" in d.set_line()
+    assert "--set controller.pg.phi1.1=0.0123" in d.set_line()
     c = ffdl(1, 1)
     loop = D.ship_loop(c, T=T)
     p = d.apply(D.ship_params(loop, c.params(**LIMITS)))
@@ -115,6 +116,29 @@ def test_the_design_states_its_rule(ship_design):
     assert float(p.controller.lam) == pytest.approx(d.gains["controller.lam"], rel=1e-6)
     with pytest.raises(ValueError, match="design with the controller's windows"):
         d.apply(D.ship_params(D.ship_loop(ffdl(2, 2), T=T), ffdl(2, 2).params()))
+
+
+def test_design_gains_json_is_what_gains_and_set_read(ship_design, tmp_path):
+    from mfacjax.studies.settings import GainsFile, set_value
+
+    d = ship_design
+    c = ffdl(1, 1)
+    loop = D.ship_loop(c, T=T)
+    p0 = D.ship_params(loop, c.params(**LIMITS))
+    path = tmp_path / "gains.json"
+    path.write_text(d.gains_json("ship", "ffdl"))
+    g = GainsFile.read(path)  # the reader of --gains FILE
+    assert g.scenario == "ship" and dict(g.gains) == d.scalar_gains()
+    p = p0
+    for k, v in g.gains:
+        p = set_value(p, k, v)  # what --set PATH=VALUE does
+    ref = d.apply(p0)
+    for k in d.scalar_gains():
+        from mfacjax import tree
+
+        assert float(tree.get(p, k)) == pytest.approx(float(tree.get(ref, k)), rel=1e-6), k
+    with pytest.raises(ValueError, match="scenario must name the scenario"):
+        d.gains_json(None)
 
 
 def _ship_cost(params, seeds: int):
