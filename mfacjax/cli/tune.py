@@ -18,8 +18,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=None, help="controller to tune (default: the scenario's tuning default)")
     p.add_argument("--paths", default=None, metavar="PATHS",
                    help="comma-separated gain paths to tune (default: the controller's, e.g. controller.lam,controller.rho.*)")
-    p.add_argument("--method", default="gradient,random,cmaes", metavar="METHODS",
-                   help="comma-separated methods, each with the same budget: gradient, random, cmaes (default: all three)")
+    p.add_argument("--method", default=None, metavar="METHODS",
+                   help="comma-separated methods, each with the same budget: the names of mfacjax.tuning.search.TABLE "
+                        "(gradient, random, cmaes; default: every entry marked default, all three)")
     p.add_argument("--budget", type=A.finite_float("--budget", 0.0, lo_open=True), default=None, metavar="SECONDS",
                    help="wall-clock seconds per method after its compilation (default: the scenario's, benchmark 30, lv2 150; "
                         "with --iterations and no --budget: no wall-clock limit)")
@@ -115,11 +116,10 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         methods = S.parse_methods(args.method)
     except ValueError as exc:
         parser.error(f"--{exc}")
-    if "cmaes" in methods:
-        try:
-            S.require_cma()
-        except ImportError as exc:
-            parser.error(str(exc))
+    try:
+        S.check_available(methods)
+    except ImportError as exc:
+        parser.error(str(exc))
     if args.resume:
         parser.error("--resume: the equal-budget methods keep no checkpoint (and under a wall-clock --budget their "
                      "iterations depend on the machine's speed); rerun it, or resume a step-counted run with mfacjax.tuning.train")
@@ -139,8 +139,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     cur = _curriculum(parser, args.curriculum, d.curriculum)
     ov = A.overrides(parser, args, sc, (ctrl,), steps=args.horizon)
     try:
-        prob = T.problem(sc, horizon=args.horizon, risk=args.risk, dtype=args.dtype, robust=args.robust, truncate=args.truncate,
-                         controller=ctrl, overrides=ov)
+        prob = T.problem(args.scenario, horizon=args.horizon, risk=args.risk, dtype=args.dtype, robust=args.robust,
+                         truncate=args.truncate, controller=ctrl, overrides=ov, options=A.factory_options(parser))
     except ValueError as exc:
         parser.error(str(exc))
     gains = tuple(g.strip() for g in args.paths.split(",")) if args.paths else T.default_paths(prob)
@@ -167,7 +167,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         from mfacjax.tuning.surrogate import Anneal
 
         anneal = Anneal(args.surrogate, "geometric", final_fraction=0.2)
-    summary = T.run(prob, gains, config, methods, test_seeds=args.test_seeds or d.test_seeds, out=out, plot=not args.no_plot,
-                    anneal=anneal, replicates=args.replicates, starts=args.starts, target=args.target)
-    print(T.table(summary))
+    res = T.run(prob, gains, config, methods, test_seeds=args.test_seeds or d.test_seeds, plot=not args.no_plot,
+                anneal=anneal, replicates=args.replicates, starts=args.starts, target=args.target)
+    paths = res.save(out)  # tune.json once, before the figures (a figure that fails loses no result)
+    print(f"tune: wrote {', '.join(str(p) for p in paths.values())}")
+    print(res.table())
     return 0
