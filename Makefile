@@ -11,7 +11,8 @@ STAMP  := $(VENV)/.installed
 # found the checkout folder (no __init__.py at its top) as a namespace package first.
 EDITABLE := --config-settings editable_mode=compat
 
-# The test environment includes the benchmark yardsticks (numba): tests/test_bench_autopilot.py
+# The test environment includes the optional exports (xarray, pandas: tests/test_result.py runs them)
+# and the benchmark yardsticks (numba): tests/test_bench_autopilot.py
 # checks the JAX autopilot against its NumPy and numba ports. The package itself never imports numba.
 #
 # The install step also registers the venv's interpreter as the Jupyter kernel "python3" inside the
@@ -20,7 +21,7 @@ EDITABLE := --config-settings editable_mode=compat
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks,tuning,bench]'
+	$(PY) -m pip install --quiet $(EDITABLE) -e '.[dev,notebooks,tuning,bench,export]'
 	$(PY) -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (mfacjax .venv)"
 	touch $(STAMP)
 
