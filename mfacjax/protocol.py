@@ -13,8 +13,12 @@ field that breaks the protocol:
 * a state whose tree structure, or a leaf's shape/dtype, changes between ``init`` and ``step``
   (both structures are given);
 * outputs that lack a field the loop reads (a controller's ``u``, ``du``, and ``increment`` when
-  it declares ``data_model = True``; an observer's ``f_hat``), or a plant output ``y`` that is not
-  a scalar.
+  it declares ``data_model = True``; an observer's ``f_hat``; an environment's ``d`` and ``v``),
+  or a plant output ``y`` that is not a scalar.
+
+An **environment** block (:class:`mfacjax.environment.Environment` or a user's own, e.g. a
+random-phase wave) has ``params(dtype=None)``, ``init(params, key)`` and ``step(params, state, k)``
+returning ``(state, outputs with d and v)``; it is checked like the others when the loop is built.
 
 :class:`mfacjax.loops.SISOLoop` calls :func:`check_siso` when it is built. Checks are cached per
 (block, kind, dtype): a block that passed once costs nothing the next time.
@@ -32,13 +36,14 @@ from mfacjax.controllers.base import ControllerInputs, has_data_model
 from mfacjax.observers import ObserverInputs
 from mfacjax.plants.benchmarks import PlantInputs
 
-KINDS = ("plant", "controller", "observer")
+KINDS = ("plant", "controller", "observer", "environment")
 
 #: Per kind: methods and attributes it must have, and the output fields the loop reads.
 REQUIRED = {
     "plant": {"methods": ("params", "init", "output", "step"), "attributes": (), "outputs": ()},
     "controller": {"methods": ("params", "init", "step"), "attributes": (), "outputs": ("u", "du")},
     "observer": {"methods": ("params", "init", "estimate", "step"), "attributes": ("model",), "outputs": ("f_hat",)},
+    "environment": {"methods": ("params", "init", "step"), "attributes": (), "outputs": ("d", "v")},
 }
 
 _SIGNATURES = {
@@ -49,7 +54,10 @@ _SIGNATURES = {
                   "with data_model = True also phi (L,) and increment)",
     "observer": "params(..., dtype=None) -> P, init(params, y0) -> S, estimate(params, state, f_ff) -> d_hat, "
                 "step(params, state, ObserverInputs(y, pg_increment, du, f_ff)) -> (state, outputs with field f_hat); "
-                "attribute model ('pg' or 'nominal')",
+                "attribute model ('pg', 'nominal' or 'gao')",
+    "environment": "params(..., dtype=None) -> P, init(params, key) -> S (key: the run's typed PRNG key), "
+                   "step(params, state, k) -> (state, outputs with fields d (output disturbance d(k)) and v "
+                   "(measurement noise v(k)), shape () each; k: the int32 step index)",
 }
 
 
@@ -78,12 +86,15 @@ def check_block(block: Any, kind: str, *, dtype: Any = None) -> None:
     _check_cached(type(block), block, kind, dt.name)
 
 
-def check_siso(plant: Any, controller: Any, observer: Any = None) -> None:
-    """:func:`check_block` of the blocks of a SISO loop (what :class:`~mfacjax.loops.SISOLoop` runs)."""
+def check_siso(plant: Any, controller: Any, observer: Any = None, env: Any = None) -> None:
+    """:func:`check_block` of the blocks of a SISO loop (what :class:`~mfacjax.loops.SISOLoop` runs),
+    its environment block included (``env``; ``None``: not checked)."""
     check_block(plant, "plant")
     check_block(controller, "controller")
     if observer is not None:
         check_block(observer, "observer")
+    if env is not None:
+        check_block(env, "environment")
 
 
 @functools.lru_cache(maxsize=256)
@@ -109,7 +120,7 @@ def _check_cached(cls: type, block: Any, kind: str, dtype: str) -> None:
         )
     z = jax.ShapeDtypeStruct((), dt)
     k = jax.ShapeDtypeStruct((), jnp.int32)
-    init_args: tuple = (z,) if kind == "observer" else ()
+    init_args: tuple = (z,) if kind == "observer" else (jax.random.key(0),) if kind == "environment" else ()
     state = _abstract(f"{name}.init", lambda p, *a: block.init(p, *a), params, *init_args)
     if kind == "plant":
         y = _abstract(f"{name}.output", block.output, params, state)
@@ -117,6 +128,8 @@ def _check_cached(cls: type, block: Any, kind: str, dtype: str) -> None:
         inputs = PlantInputs(u=z, k=k, d=z)
     elif kind == "controller":
         inputs = ControllerInputs(y=z, y_ref_next=z, dhat=z)
+    elif kind == "environment":
+        inputs = k
     else:
         _abstract(f"{name}.estimate", block.estimate, params, state, z)
         inputs = ObserverInputs(y=z, pg_increment=z, du=z, f_ff=z)

@@ -84,17 +84,18 @@ class Channel:
 
     ``controller`` follows :mod:`mfacjax.controllers.base`. ``observer=ieso()`` needs a
     controller with a data model (``data_model = True``, e.g. MFAC: its outputs carry the
-    increment ``φ̂(k)ᵀΔH(k)``); ``linear_eso()`` works with any controller.
+    increment ``φ̂(k)ᵀΔH(k)``); ``cfdl_model_eso()`` and ``gao_eso()`` work with any controller.
     """
 
     controller: Any
     observer: ESO | None = None
 
     def __post_init__(self) -> None:
-        if self.observer is not None and self.observer.model == "pg" and not has_data_model(self.controller):
+        if self.observer is not None and getattr(self.observer, "model", None) == "pg" and not has_data_model(self.controller):
             raise ValueError(
-                f"observer=ieso() (model='pg') needs an MFAC controller (its PG data model); got {type(self.controller).__name__}: "
-                "use linear_eso() or no observer"
+                f"observer=ieso() (ESO(model='pg')) needs a controller with a PG data model (data_model = True: "
+                f"mfacjax.controllers.MFAC, cfdl/pfdl/ffdl); got controller {type(self.controller).__name__}: use "
+                "observer=cfdl_model_eso() (ESO(model='nominal')), observer=gao_eso() (ESO(model='gao')) or observer=None"
             )
 
     @property

@@ -11,12 +11,14 @@ IESO-MFAC; with a :class:`~mfacjax.controllers.PID` it is the PID baseline — t
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from mfacjax._validate import check_interval
 from mfacjax.angles import wrap_pi
 from mfacjax.base import dtype_of
 from mfacjax.environment import Environment
@@ -27,6 +29,13 @@ from mfacjax.observers import ESO, learn_feedforward
 from mfacjax.plants.benchmarks import PlantInputs
 from mfacjax.protocol import check_siso
 from mfacjax.references import as_reference
+
+
+def _check_period(name: str, T: Any) -> None:
+    """A static sample period [s]: a real number, finite and > 0 (``TypeError``/``ValueError`` naming it)."""
+    if isinstance(T, bool) or not isinstance(T, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} (sample period [s]) must be a number in (0, inf), got {type(T).__name__} {T!r}")
+    check_interval(f"{name} (sample period [s])", float(T), 0.0, math.inf)
 
 
 class SISOParams(NamedTuple):
@@ -82,7 +91,8 @@ class SISOLoop:
     env: Environment = Environment()
 
     def __post_init__(self) -> None:  # a user block that breaks the protocol is named here (mfacjax/protocol.py)
-        check_siso(self.plant, self.controller, self.observer)
+        check_siso(self.plant, self.controller, self.observer, self.env)
+        self.channel  # noqa: B018 - builds the Channel now: an observer the controller cannot serve is refused at construction
 
     @property
     def channel(self) -> Channel:
@@ -212,5 +222,9 @@ def siso(
 
     Metrics over ``e = y* − y`` and ``Δu`` (IAE/ISE scaled by ``T``); the guard flags
     non-finite ``u``/``y``, ``|y| > y_bound`` and, with ``tracking``, lost tracking.
+
+    ``T``: sample period [s], finite and > 0 (``ValueError`` naming ``T`` otherwise: a negative
+    one would make the ISE negative, a zero one every cost 0). ``y_bound`` in ``(0, inf]``.
     """
+    _check_period("T", T)
     return Guard(Metrics(SISOLoop(plant, controller, observer, env), T=T), bound=y_bound, tracking=tracking)

@@ -21,6 +21,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from mfacjax import metrics as M
@@ -276,6 +277,15 @@ class Metrics(_Wrapper):
     names: tuple[str, ...] = ()
     active: Selector | None = None
     extra: tuple[Any, ...] = ()
+
+    def __post_init__(self) -> None:
+        # IAE/ISE are scaled by T: T <= 0 would give a negative (or zero) cost that a tuner
+        # minimises, so a number is checked here; a function of the params is the loop's own.
+        if not callable(self.T):
+            if isinstance(self.T, bool) or not isinstance(self.T, (int, float, np.floating, np.integer)):
+                raise TypeError(f"Metrics T (sample period [s]) must be a number in (0, inf) or a function of the params, "
+                                f"got {type(self.T).__name__}")
+            check_interval("Metrics T (sample period [s])", float(self.T), 0.0, math.inf)
 
     def init(self, params: Any, key: Array) -> MetricsState:
         dt = dtype_of(params)

@@ -24,7 +24,7 @@ from mfacjax._validate import check_int
 from mfacjax.base import dtype_of
 from mfacjax.sim import _xla_cpu
 from mfacjax.sim.result import Result
-from mfacjax.sim.rollout import SaveAt, _check_key, as_inputs, horizon, run
+from mfacjax.sim.rollout import SaveAt, _check_key, as_inputs, check_tree, diagnose, horizon, run
 
 
 def seed_keys(seed: int, n: int) -> Array:
@@ -180,17 +180,29 @@ def simulate(
     if unroll is not None:
         check_int("unroll", unroll, 1)
     xs = as_inputs(xs)
+    check_tree("params", params)
+    check_tree("xs", xs)
     K = horizon(xs if xs_axis is None else jax.tree.map(lambda x: x[0], xs))
     if unroll is None and keys.shape[0] * K < _xla_cpu.UNROLL_MIN_SEED_STEPS:
         unroll = 1  # a short call: the compile of an unrolled body would not pay (None: run() decides)
-    params_axis, xs_axis = _FrozenAxes.of(params_axis), _FrozenAxes.of(xs_axis)
-    kw = dict(save=save, checkpoint=checkpoint, unroll=unroll, chunk_size=chunk_size, params_axis=params_axis, xs_axis=xs_axis)
-    if devices is not None:
-        return _sharded(tuple(devices), **kw)(loop, params, keys, xs)
-    parts = _host_parts(keys, params, xs, chunk_size)
-    if parts > 1:
-        return _threaded(parts, loop, params, keys, xs, **kw)
-    return _simulate(loop, params, keys, xs, **kw)
+    frozen_p, frozen_x = _FrozenAxes.of(params_axis), _FrozenAxes.of(xs_axis)
+    kw = dict(save=save, checkpoint=checkpoint, unroll=unroll, chunk_size=chunk_size, params_axis=frozen_p, xs_axis=frozen_x)
+    try:
+        if devices is not None:
+            return _sharded(tuple(devices), **kw)(loop, params, keys, xs)
+        parts = _host_parts(keys, params, xs, chunk_size)
+        if parts > 1:
+            return _threaded(parts, loop, params, keys, xs, **kw)
+        return _simulate(loop, params, keys, xs, **kw)
+    except (TypeError, AttributeError, IndexError, KeyError) as e:
+        # A raw array (or a tree of another loop) fails deep inside the step ("iteration over a
+        # 0-d array"); say which argument does not fit, then re-raise anything else unchanged.
+        p1 = params if params_axis is None else jax.tree.map(lambda a, ax: a if ax is None else a[0],
+                                                              params, _axes(frozen_p, params), is_leaf=_is_none)
+        x1 = xs if xs_axis is None else jax.tree.map(lambda a, ax: a if ax is None else a[0],
+                                                     xs, _axes(frozen_x, xs), is_leaf=_is_none)
+        diagnose(loop, p1, keys[0], x1, e)
+        raise
 
 
 # ----------------------------------------------------------------------------- every core of the host

@@ -140,7 +140,57 @@ def rollout(
     """
     check_int("unroll", unroll, 1)
     _check_key(key, ())
-    return run(loop, params, key, as_inputs(xs), save, checkpoint, unroll)
+    xs = as_inputs(xs)
+    check_tree("params", params)
+    check_tree("xs", xs)
+    try:
+        return run(loop, params, key, xs, save, checkpoint, unroll)
+    except (TypeError, AttributeError, IndexError, KeyError) as e:
+        diagnose(loop, params, key, xs, e)
+        raise
+
+
+#: What a driver's arguments are, for the messages of :func:`diagnose`.
+_EXPECTED = {
+    "params": "the loop's parameter tree (e.g. loop.params(...), a pytree of arrays)",
+    "xs": "the loop's per-step inputs with a leading time axis (e.g. loop.inputs(y_ref) for a SISO loop), "
+          "or an int number of steps for a loop whose only input is the step index",
+}
+
+
+def _what(x: Any) -> str:
+    if hasattr(x, "shape") and hasattr(x, "dtype") and not hasattr(x, "_fields"):
+        return f"a raw {type(x).__name__} of shape {tuple(x.shape)} and dtype {x.dtype}"
+    return type(x).__name__
+
+
+def check_tree(name: str, tree: Any) -> None:
+    """``TypeError`` naming ``name`` if ``tree`` holds a leaf that is not an array or a number
+    (a string, an object): jit would refuse it with a message that names no argument."""
+    for path, x in jax.tree_util.tree_flatten_with_path(tree)[0]:
+        if isinstance(x, (str, bytes)) or not (hasattr(x, "dtype") or isinstance(x, (bool, int, float, complex))):
+            where = jax.tree_util.keystr(path) or "<root>"
+            raise TypeError(f"{name} must be {_EXPECTED[name]}; its leaf {name}{where} is {type(x).__name__} {x!r:.60}, "
+                            "not an array or a number")
+
+
+def diagnose(loop: Any, params: Any, key: Any, x: Any, error: BaseException, *, batched: bool = False) -> None:
+    """After a driver failed with ``error`` (a ``TypeError``/``AttributeError``/... from deep inside
+    the loop): find which argument does not fit ``loop`` and raise a ``TypeError`` naming it and
+    what is expected (chained to ``error``). Returns when neither ``params`` nor ``xs`` is at
+    fault (the caller re-raises ``error``). Abstract evaluation only: nothing runs or compiles."""
+    name = type(loop).__name__
+    try:
+        state = jax.eval_shape(loop.init, params, key)
+    except Exception as e:  # noqa: BLE001 - any failure of init with these params says params do not fit
+        raise TypeError(f"params must be {_EXPECTED['params']}; got {_what(params)}: {name}.init(params, key) failed with "
+                        f"{type(e).__name__}: {e}") from error
+    try:
+        x0 = jax.tree.map(lambda a: a[0], x)
+        jax.eval_shape(loop.step, params, state, x0)
+    except Exception as e:  # noqa: BLE001 - init passed: the step's inputs are at fault
+        raise TypeError(f"xs must be {_EXPECTED['xs']}; got {_what(x)}: {name}.step(params, state, xs[0]) failed with "
+                        f"{type(e).__name__}: {e}") from error
 
 
 def _check_key(keys: Any, shape: tuple[int, ...] | None) -> None:
