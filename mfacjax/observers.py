@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -50,7 +51,7 @@ from mfacjax._validate import _concrete, check_interval, float_dtype
 from mfacjax.angles import wrap_pi
 
 MODELS = ("pg", "nominal", "gao")
-#: display name of each model
+#: display name of each model (the labels of :data:`MODEL_TABLE`)
 MODEL_NAMES = {"pg": "IESO", "nominal": "CFDL-model ESO", "gao": "Gao ESO"}
 GAINS = ("bandwidth", "paper")
 LIMITERS = ("rate", "magnitude")
@@ -127,7 +128,7 @@ class ObserverOutputs(NamedTuple):
 
 def observer_poles(gains: str, T: float, omega0: float) -> np.ndarray:
     """Poles ``z`` of the linear error dynamics ``[[1 − Tβ1, T], [−Tβ2, 1]]`` (§4)."""
-    b1, b2 = (2.0 * omega0, omega0**2) if gains == "bandwidth" else (omega0, omega0)
+    b1, b2 = _gain_rule(gains).betas(omega0)
     return np.linalg.eigvals(np.array([[1.0 - T * b1, T], [-T * b2, 1.0]]))
 
 
@@ -138,15 +139,117 @@ def observer_stable(gains: str, T: float, omega0: float, margin: float = 1e-12) 
     constant term is exactly 1 (poles on the unit circle) and root-finding rounding would let
     half of those configurations through.
     """
-    b1, b2 = (2.0 * omega0, omega0**2) if gains == "bandwidth" else (omega0, omega0)
+    b1, b2 = _gain_rule(gains).betas(omega0)
     a1 = -(2.0 - T * b1)
     a0 = 1.0 - T * b1 + T * T * b2
     return abs(a0) < 1.0 - margin and 1.0 + a1 + a0 > margin and 1.0 - a1 + a0 > margin
 
 
+# ----------------------------------------------------------------------------- variant tables
+# Each static string of an ESO names one entry of one of these tables; the ESO resolves its
+# entries when it is built, so `step` calls functions and branches on no string.
+def _increment_pg(params: ObserverParams, inputs: ObserverInputs) -> Array:
+    """``m(k) = φ̂(k)ᵀΔH(k)``: the MFAC data model of the controller served (IESO)."""
+    return inputs.pg_increment
+
+
+def _increment_nominal(params: ObserverParams, inputs: ObserverInputs) -> Array:
+    """``m(k) = b0 Δu(k)``: the fixed compact-form data model (CFDL-model ESO)."""
+    return params.b0 * inputs.du
+
+
+def _increment_gao(params: ObserverParams, inputs: ObserverInputs) -> Array:
+    """``m(k) = T b0 u(k)``: Gao's ESO of an integrating channel (needs the applied ``u(k)``)."""
+    if inputs.u is None:
+        raise ValueError("observer model='gao' needs the applied input u(k) (ObserverInputs.u)")
+    return params.T * params.b0 * inputs.u
+
+
+def _input_gain_pg(params: ObserverParams, phi_p: Array | None) -> Array:
+    if phi_p is None:
+        raise ValueError("model='pg' needs the controller's pivot PG phi_p")
+    return phi_p
+
+
+def _input_gain_nominal(params: ObserverParams, phi_p: Array | None) -> Array:
+    return params.b0
+
+
+def _input_gain_gao(params: ObserverParams, phi_p: Array | None) -> Array:
+    return params.T * params.b0
+
+
+def _gains_bandwidth(w: Array) -> tuple[Array, Array]:
+    """``β1 = 2ω0, β2 = ω0²``: both error poles at ``z = 1 − Tω0``."""
+    return 2.0 * w, w * w
+
+
+def _gains_paper(w: Array) -> tuple[Array, Array]:
+    """The paper's literal ``β1 = β2 = ω0``."""
+    return w, w
+
+
+def _limit_rate(f_hat: Array, increment: Array, xi: Array) -> Array:
+    """``|f̂(k+1) − f̂(k)| ≤ ξ``."""
+    return f_hat + jnp.clip(increment, -xi, xi)
+
+
+def _limit_magnitude(f_hat: Array, increment: Array, xi: Array) -> Array:
+    """``|f̂(k+1)| ≤ ξ``."""
+    return jnp.clip(f_hat + increment, -xi, xi)
+
+
+class ModelVariant(NamedTuple):
+    """One observer model: its display name, its model increment ``m(k)`` and the one-step input
+    gain a channel divides ``d̂`` by (:meth:`ESO.input_gain`)."""
+
+    label: str
+    increment: Callable[[ObserverParams, ObserverInputs], Array]
+    input_gain: Callable[[ObserverParams, Array | None], Array]
+
+
+#: ``model`` name → implementation (the module docstring describes each).
+MODEL_TABLE: dict[str, ModelVariant] = {
+    "pg": ModelVariant("IESO", _increment_pg, _input_gain_pg),
+    "nominal": ModelVariant("CFDL-model ESO", _increment_nominal, _input_gain_nominal),
+    "gao": ModelVariant("Gao ESO", _increment_gao, _input_gain_gao),
+}
+
+
+class GainsVariant(NamedTuple):
+    """One gain rule: ``(β1, β2)`` from ``ω0`` and the params type that declares its stable range."""
+
+    betas: Callable[[Array], tuple[Array, Array]]
+    params_type: type
+
+
+#: ``gains`` name → gain rule.
+GAINS_TABLE: dict[str, GainsVariant] = {
+    "bandwidth": GainsVariant(_gains_bandwidth, ObserverParams),
+    "paper": GainsVariant(_gains_paper, PaperGainsParams),
+}
+
+def _gain_rule(gains: str) -> GainsVariant:
+    if not isinstance(gains, str) or gains not in GAINS_TABLE:
+        raise ValueError(f"gains must be one of {tuple(GAINS_TABLE)}, got {gains!r}")
+    return GAINS_TABLE[gains]
+
+
+#: ``limiter`` name → ``f̂(k+1)`` from ``f̂(k)``, the correction ``T β2 e(k)`` and ``ξ``.
+LIMITER_TABLE: dict[str, Callable[[Array, Array, Array], Array]] = {"rate": _limit_rate, "magnitude": _limit_magnitude}
+
+assert tuple(MODEL_TABLE) == MODELS and tuple(GAINS_TABLE) == GAINS and tuple(LIMITER_TABLE) == LIMITERS  # one list of names
+
+
 @dataclasses.dataclass(frozen=True)
 class ESO:
-    """Second-order extended state observer on the MFAC data model (static configuration)."""
+    """Second-order extended state observer on the MFAC data model (static configuration).
+
+    ``model`` (one of :data:`MODELS`), ``gains`` (:data:`GAINS`) and ``limiter``
+    (:data:`LIMITERS`) name entries of :data:`MODEL_TABLE`, :data:`GAINS_TABLE` and
+    :data:`LIMITER_TABLE`, resolved when the ESO is built (``ValueError`` naming the field and the
+    allowed names for an unknown one), so that :meth:`step` branches on no string.
+    """
 
     model: str = "pg"
     gains: str = "bandwidth"
@@ -154,24 +257,27 @@ class ESO:
     wrap_angle: bool = False
 
     def __post_init__(self) -> None:
-        for name, value, allowed in (("model", self.model, MODELS), ("gains", self.gains, GAINS), ("limiter", self.limiter, LIMITERS)):
-            if value not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
+        for name, value, table in (("model", self.model, MODEL_TABLE), ("gains", self.gains, GAINS_TABLE),
+                                   ("limiter", self.limiter, LIMITER_TABLE)):
+            if not isinstance(value, str) or value not in table:
+                raise ValueError(f"ESO {name} must be one of {tuple(table)}, got {value!r}")
+        if not isinstance(self.wrap_angle, bool):
+            raise TypeError(f"ESO wrap_angle must be a bool, got {type(self.wrap_angle).__name__} {self.wrap_angle!r}")
+        # Resolved once here (not dataclass fields: equality and hashing stay those of the names).
+        object.__setattr__(self, "_model", MODEL_TABLE[self.model])
+        object.__setattr__(self, "_gains", GAINS_TABLE[self.gains])
+        object.__setattr__(self, "_limit", LIMITER_TABLE[self.limiter])
 
     @property
     def name(self) -> str:
-        return MODEL_NAMES[self.model]
+        return self._model.label
 
     def input_gain(self, params: ObserverParams, phi_p: Array | None) -> Array:
         """The one-step gain ``g`` of ``u(k)`` on ``y(k+1)`` in this observer's model, by which a
         channel divides ``d̂`` to cancel it (``u = u0 − κ d̂ / g``): ``φ̂_p(k)`` for ``"pg"`` (its
         controller's pivot PG), ``b0`` for ``"nominal"``, ``T b0`` for ``"gao"`` (so that
         ``d̂ / g = f̂ / b0``)."""
-        if self.model == "pg":
-            if phi_p is None:
-                raise ValueError("model='pg' needs the controller's pivot PG phi_p")
-            return phi_p
-        return params.b0 if self.model == "nominal" else params.T * params.b0
+        return self._model.input_gain(params, phi_p)
 
     def params(
         self,
@@ -182,10 +288,14 @@ class ESO:
         gamma: float = 0.0,
         dtype=None,
     ) -> ObserverParams:
-        """Validated observer parameters; raises ``ValueError`` naming the parameter and range."""
+        """Validated observer parameters; raises ``ValueError`` naming the parameter and range.
+
+        omega0 [rad/s] > 0 with ``T ω0`` in the stable range of the gain rule; T [s] > 0;
+        xi ≥ 0 (inf: no limit); b0 finite; gamma ∈ [0, 1]."""
         check_interval("omega0", omega0, 0.0)
         check_interval("T", T, 0.0)
         check_interval("xi", xi, 0.0, math.inf, hi_open=False)
+        check_interval("b0", b0)
         check_interval("gamma", gamma, 0.0, 1.0, lo_open=False, hi_open=False)
         w, t = _concrete(omega0), _concrete(T)
         if w is not None and t is not None:
@@ -197,7 +307,7 @@ class ESO:
                     f"{observer_poles(self.gains, float(t), float(w))}; |z| must be < 1 "
                     "(stable iff T < 1, T*omega0*(1 - T) < 2 and T*omega0*(2 - T) < 4; never at T = 1)"
                 )
-        cls = ObserverParams if self.gains == "bandwidth" else PaperGainsParams
+        cls = self._gains.params_type
         return C.validate(cls(*(jnp.asarray(v, dtype=float_dtype(dtype)) for v in (omega0, T, xi, b0, gamma))))
 
     def init(self, params: ObserverParams, y0: float | Array = 0.0) -> ObserverState:
@@ -211,28 +321,17 @@ class ESO:
 
     def step(self, params: ObserverParams, state: ObserverState, inputs: ObserverInputs) -> tuple[ObserverState, ObserverOutputs]:
         """Correction with ``e(k)`` and prediction of ``ŷ(k+1)``, ``f̂(k+1)`` (§4, paper 3.6)."""
-        T, w = params.T, params.omega0
-        b1, b2 = (2.0 * w, w * w) if self.gains == "bandwidth" else (w, w)
+        T = params.T
+        b1, b2 = self._gains.betas(params.omega0)
         y_hat, f_hat = state.y_hat, state.f_hat
         e = inputs.y - y_hat
         if self.wrap_angle:
             e = wrap_pi(e)
-        if self.model == "pg":
-            m = inputs.pg_increment
-        elif self.model == "nominal":
-            m = params.b0 * inputs.du
-        else:
-            if inputs.u is None:
-                raise ValueError("observer model='gao' needs the applied input u(k) (ObserverInputs.u)")
-            m = T * params.b0 * inputs.u
+        m = self._model.increment(params, inputs)
         y_hat_next = y_hat + m + T * (inputs.f_ff + f_hat) + T * b1 * e
         if self.wrap_angle:
             y_hat_next = wrap_pi(y_hat_next)
-        increment = T * b2 * e
-        if self.limiter == "rate":
-            f_next = f_hat + jnp.clip(increment, -params.xi, params.xi)
-        else:
-            f_next = jnp.clip(f_hat + increment, -params.xi, params.xi)
+        f_next = self._limit(f_hat, T * b2 * e, params.xi)
         return ObserverState(y_hat=y_hat_next, f_hat=f_next), ObserverOutputs(e=e, f_hat=f_hat)
 
 
