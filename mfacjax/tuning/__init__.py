@@ -15,17 +15,53 @@ tables. Tuning *runs* (configurations, seed sets, scripts) live in the repositor
 ``tuning/`` folder.
 """
 
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+
+from mfacjax import constraints as _constraints
+from mfacjax.tuning import paths as _paths
 from mfacjax.tuning.bounds import BoundWarning
 from mfacjax.tuning.gradients import DEFAULT_MODE, GRAD_MODES, value_and_grad
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation, cvar, parse_risk
 from mfacjax.tuning.optimize import (
     SHARED, TuningResult, constrain, gains_of, gradient_step, monte_carlo_cost, project, tune, unconstrain, warn_on_bounds,
 )
-from mfacjax.tuning.paths import GainPaths, as_path, close_matches, constraint, gain_paths, get, path_name, set, tunable_paths
+from mfacjax.tuning.paths import GainPaths, as_path, close_matches, constraint, gain_paths, get, path_name, tunable_paths
 from mfacjax.tuning.search import (
     METHODS, Engine, MethodResult, SearchConfig, SearchResult, parse_methods, random_search, run_methods, start_design,
 )
 from mfacjax.tuning.train import TrainConfig, TrainResult, evaluate, heldout_keys, train, train_keys, with_gains
+
+
+
+def set(tree: Any, path: str | Sequence[Any], value: Any) -> Any:  # noqa: A001 - mirrors get
+    """A copy of ``tree`` with the subtree at ``path`` replaced by ``value``, checked as the params
+    constructors check: ``ValueError`` naming the path and its declared range when a concrete value
+    lies outside it (the params node holding the field is validated again, so a range that depends on
+    another field, e.g. the ESO's ``ω0 < 2/T``, is checked too), ``ValueError`` naming the path (with
+    close matches) for an unknown path, ``TypeError`` for a value that is not numbers or arrays.
+    Traced values (under ``jit``/``grad``) are not checked, as everywhere (:mod:`mfacjax._validate`)."""
+    p = _paths.as_path(path)
+    get(tree, p)  # an unknown path: ValueError naming it (paths.set would raise a bare KeyError)
+    for kp, x in jax.tree_util.tree_flatten_with_path(value)[0]:
+        if isinstance(x, (str, bytes)) or not (hasattr(x, "dtype") or isinstance(x, (bool, int, float))):
+            raise TypeError(f"tuning.set: the value for {_paths.path_name(p)!r}{jax.tree_util.keystr(kp)} must be numbers or "
+                            f"arrays, got {type(x).__name__} {x!r:.60}")
+    new = _paths.set(tree, p, value)
+    # the deepest params node on the path that holds a named field of it, validated with its prefix
+    node, parent, prefix = new, None, ""
+    for i, key in enumerate(p):
+        if hasattr(node, "_fields") and isinstance(key, str):
+            parent, prefix = node, _paths.path_name(p[:i]) + "." if i else ""
+        node = _paths._child(node, key)
+    if parent is not None:
+        _constraints.validate(parent, prefix)
+    if hasattr(node, "_fields"):  # a whole params node was set: its own fields too
+        _constraints.validate(node, _paths.path_name(p) + ".")
+    return new
+
 
 __all__ = [
     "BoundWarning", "GainPaths", "close_matches", "gain_paths", "project", "warn_on_bounds",
