@@ -26,8 +26,44 @@ from jax import Array
 
 from mfacjax._validate import check_interval
 
-# Distance kept from a closed bound that the sigmoid can only approach (ρ = 1, η = 1, γ = 0).
+# Distance kept from an excluded bound of a *bounded* interval, as a fraction of its width (so it
+# scales with the declared range): in floating point sigmoid(z) reaches 0 or 1 for large |z|.
 _INSIDE = 1e-6
+
+
+class FloorWarning(UserWarning):
+    """A gain was put on (or lifted to) the floor kept above an excluded bound: the optimizer asked for
+    a value the map cannot represent closer to the bound (:func:`half_line_floor`)."""
+
+
+def half_line_floor(lo: Any, dtype: Any) -> Array:
+    """The least distance kept above the open bound ``lo`` of a half-line ``(lo, inf)``:
+    ``max(tiny, eps · |lo|)`` of ``dtype`` — the smallest step above ``lo`` the dtype can hold, so
+    that ``lo + softplus(z)`` never rounds onto the excluded bound.
+
+    Scale-aware, not an absolute number: a positive gain declared on ``(0, inf)`` (``ε`` of the PG
+    reset, default 1e-5; ``μ``; ``λ``) may move down by as many decades as the dtype allows (the
+    former floor was an absolute 1e-6, silently one decade below ``ε``'s default). A gain that
+    ends near its open bound — relative to its starting distance from it — is reported by the
+    tuners' :class:`mfacjax.tuning.BoundWarning`; one set on the floor here warns
+    :class:`FloorWarning` when the values are concrete."""
+    fi = jnp.finfo(dtype)
+    return jnp.maximum(jnp.asarray(fi.tiny, dtype), jnp.asarray(fi.eps, dtype) * jnp.abs(jnp.asarray(lo, dtype)))
+
+
+def _warn_floor(what: str, values: Any, floor: Any, lo: Any) -> None:
+    from jax.core import Tracer
+
+    if any(isinstance(v, Tracer) for v in (values, floor, lo)):
+        return  # traced (inside a tuner's jit): the final-value BoundWarning reports it
+    import warnings
+
+    import numpy as np
+
+    if np.any(np.asarray(values) <= np.asarray(floor)):
+        warnings.warn(f"{what}: a value reached the floor {float(np.max(floor)):.3g} kept above the open lower bound "
+                      f"{float(np.max(lo)):g} of (lo, inf) (the least step the dtype holds above it); the gain cannot move "
+                      "closer to the bound", FloorWarning, stacklevel=3)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,7 +101,11 @@ class Interval:
             if _is_inf(lo):
                 return z
             t = jax.nn.softplus(z)
-            return lo + (jnp.maximum(t, _INSIDE) if self.lo_open else t)
+            if not self.lo_open:
+                return lo + t
+            floor = half_line_floor(lo, jnp.result_type(t))
+            _warn_floor("Interval.forward", t, floor, lo)
+            return lo + jnp.maximum(t, floor)
         s = jax.nn.sigmoid(z)
         s = jnp.clip(s, _INSIDE if self.lo_open else 0.0, 1.0 - _INSIDE if self.hi_open else 1.0)
         return lo + (hi - lo) * s
@@ -76,7 +116,11 @@ class Interval:
         if _is_inf(hi):
             if _is_inf(lo):
                 return x
-            t = jnp.maximum(x - lo, _INSIDE)
+            x = jnp.asarray(x)
+            dt = x.dtype if jnp.issubdtype(x.dtype, jnp.floating) else jnp.result_type(float)
+            floor = half_line_floor(lo, dt)
+            _warn_floor("Interval.inverse", x - lo, floor, lo)
+            t = jnp.maximum(x - lo, floor)
             return t + jnp.log(-jnp.expm1(-t))  # softplus⁻¹
         s = jnp.clip((x - lo) / (hi - lo), _INSIDE, 1.0 - _INSIDE)
         return jnp.log(s) - jnp.log1p(-s)

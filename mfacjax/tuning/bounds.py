@@ -24,7 +24,10 @@ An infinite bound is always open. Every real ``z`` maps inside the interval (so 
 and any user optimizer may step anywhere), and ``x(z)`` is continuous; on its canonical domain
 each map is a bijection onto the interval, with slope ``w/2`` (bounded) or 1 (half-line) at the
 closed bound. Open bounds keep the smooth maps that never reach them (kept 1e-6 of the width
-inside, as :meth:`mfacjax.constraints.Interval.forward` does).
+inside a bounded interval, and the dtype's least step above the bound of a half-line,
+:func:`mfacjax.constraints.half_line_floor` — scale-aware, no absolute floor —, as
+:meth:`mfacjax.constraints.Interval.forward` does; a value put on that floor warns
+:class:`mfacjax.constraints.FloorWarning`).
 
 The tuning loops (:func:`mfacjax.tuning.tune`, :func:`mfacjax.tuning.train`) *project* ``z`` onto
 its canonical domain after every optimizer step: a gain on a closed bound that the cost pushes
@@ -47,7 +50,7 @@ from jax import Array
 
 from mfacjax.constraints import Interval, concrete_float
 
-# As mfacjax.constraints: distance kept from an open bound (fraction of the width).
+# As mfacjax.constraints: distance kept from an open bound of a bounded interval (fraction of the width).
 _INSIDE = 1e-6
 #: An open bound counts as reached within this fraction of the width (bounded interval) or of the
 #: gain's starting distance from it (half-line).
