@@ -56,6 +56,41 @@ def check_int(name: str, value: Any, lo: int) -> int:
     return int(value)
 
 
+#: Seeds below which a confidence interval over seeds is refused (a t-interval needs n − 1 ≥ 1).
+MIN_CI_SEEDS_HARD = 2
+#: Seeds below which a confidence interval over seeds warns (:class:`FewSeedsWarning`): with
+#: n < 10 the 95 % t-quantile is > 2.26 (n = 10) and the interval is wide and itself noisy.
+MIN_CI_SEEDS = 10
+
+
+class FewSeedsWarning(UserWarning):
+    """A confidence interval is taken over fewer than :data:`MIN_CI_SEEDS` seeds."""
+
+
+def check_ci_seeds(name: str, n: Any, *, minimum: int = MIN_CI_SEEDS, stacklevel: int = 2) -> int:
+    """``n`` seeds meant for a confidence interval (held-out, validation, test seeds): ``TypeError``
+    unless an integer, ``ValueError`` naming ``name`` below :data:`MIN_CI_SEEDS_HARD` (no interval
+    can be formed), :class:`FewSeedsWarning` naming ``name`` below ``minimum`` (default
+    :data:`MIN_CI_SEEDS`). Returns ``n``."""
+    import warnings
+
+    n = check_int(name, n, 1)
+    if n < MIN_CI_SEEDS_HARD:
+        raise ValueError(f"{name} must be an integer >= {MIN_CI_SEEDS_HARD} for a confidence interval over seeds "
+                         f"(a t-interval has n - 1 degrees of freedom), got {n}; use >= {minimum}")
+    if n < minimum:
+        warnings.warn(f"{name}={n}: a confidence interval over fewer than {minimum} seeds is wide and itself noisy "
+                      f"(95 % t-quantile {_t975(n):.2f} vs 1.96); use >= {minimum} seeds", FewSeedsWarning,
+                      stacklevel=stacklevel + 1)
+    return n
+
+
+def _t975(n: int) -> float:
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, n - 1))
+
+
 def check_shape(name: str, value: Any, shape: tuple[int, ...]) -> None:
     got = np.shape(value)
     if got != shape:

@@ -69,7 +69,8 @@ def paired_differences(a: Any, b: Any, valid_a: Any = None, valid_b: Any = None)
 
 def t_interval(x: Any, level: float = 0.95) -> tuple[float, float, float]:
     """``(mean, lo, hi)``: Student's ``level`` t-interval of the mean of the samples ``x``
-    (``lo = hi = NaN`` for fewer than 2 samples; ``mean`` NaN for none)."""
+    (``lo = hi = NaN`` for fewer than 2 samples; ``mean`` NaN for none; a
+    :class:`mfacjax.sim.montecarlo.FewSeedsWarning` for 2 to 9 samples)."""
     if not 0.0 < level < 1.0:
         raise ValueError(f"level must be in (0, 1), got {level!r}")
     x = np.asarray(x, np.float64).reshape(-1)
@@ -79,6 +80,10 @@ def t_interval(x: Any, level: float = 0.95) -> tuple[float, float, float]:
     m = float(np.mean(x))
     if n < 2:
         return m, math.nan, math.nan
+    if n < 10:  # formed, but say so: a CI over a handful of seeds looks as firm as one over hundreds
+        from mfacjax._validate import MIN_CI_SEEDS, check_ci_seeds
+
+        check_ci_seeds("t_interval: number of samples n", n, minimum=MIN_CI_SEEDS, stacklevel=3)
     from scipy.stats import t
 
     half = float(t.ppf(0.5 + level / 2.0, n - 1)) * float(np.std(x, ddof=1)) / math.sqrt(n)
