@@ -132,7 +132,7 @@ def _check_cached(cls: type, block: Any, kind: str, dtype: str) -> None:
         inputs = k
     else:
         _abstract(f"{name}.estimate", block.estimate, params, state, z)
-        inputs = ObserverInputs(y=z, pg_increment=z, du=z, f_ff=z)
+        inputs = ObserverInputs(y=z, pg_increment=z, du=z, f_ff=z, u=z)  # the channel passes the applied u (gao needs it)
     ret = _abstract(f"{name}.step", block.step, params, state, inputs)
     if not (isinstance(ret, tuple) and len(ret) == 2):
         raise ProtocolError(f"{name}.step must return a pair (state, outputs), got {_describe(ret)}")
