@@ -49,6 +49,7 @@ def set(tree: Any, path: str | Sequence[Any], value: Any) -> Any:  # noqa: A001 
         if isinstance(x, (str, bytes)) or not (hasattr(x, "dtype") or isinstance(x, (bool, int, float))):
             raise TypeError(f"tuning.set: the value for {_paths.path_name(p)!r}{jax.tree_util.keystr(kp)} must be numbers or "
                             f"arrays, got {type(x).__name__} {x!r:.60}")
+    value = _like(tree, p, value)
     new = _paths.set(tree, p, value)
     # the deepest params node on the path that holds a named field of it, validated with its prefix
     node, parent, prefix = new, None, ""
@@ -61,6 +62,33 @@ def set(tree: Any, path: str | Sequence[Any], value: Any) -> Any:  # noqa: A001 
     if hasattr(node, "_fields"):  # a whole params node was set: its own fields too
         _constraints.validate(node, _paths.path_name(p) + ".")
     return new
+
+
+def _like(tree: Any, path: tuple, value: Any) -> Any:
+    """``value`` with the structure, shapes and dtypes of the subtree it replaces: each leaf cast to
+    the old leaf's dtype (as :func:`with_gains` does; a Python float would be weakly typed and
+    recompile, a float64 array in a float32 tree fails deep in JAX); ``ValueError`` naming the path
+    for another tree structure or leaf shape. A subtree without leaves (``None``) takes any value."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    old = get(tree, path)
+    old_leaves, old_def = jax.tree.flatten(old)
+    if not old_leaves:
+        return value
+    new_leaves, new_def = jax.tree.flatten(value)
+    name = _paths.path_name(path)
+    if new_def != old_def and not (len(old_leaves) == len(new_leaves) == 1):  # one leaf for one: the old structure
+        raise ValueError(f"tuning.set: the value for {name!r} must have the structure of the subtree it replaces "
+                         f"({old_def}), got {new_def}")
+    out = []
+    for i, (o, v) in enumerate(zip(old_leaves, new_leaves)):
+        if np.shape(v) != np.shape(o):
+            where = name if len(old_leaves) == 1 else f"{name}[{i}]"
+            raise ValueError(f"tuning.set: the value for {where!r} must have shape {tuple(np.shape(o))} (that of the "
+                             f"leaf it replaces), got shape {tuple(np.shape(v))}")
+        out.append(jnp.asarray(v).astype(o.dtype) if hasattr(o, "dtype") else v)
+    return jax.tree.unflatten(old_def, out)
 
 
 __all__ = [
