@@ -79,7 +79,8 @@ def declared_leaves(tree: Any, prefix: tuple = ()) -> list[tuple[tuple, Interval
         cons = constraints_of(tree)
         for f in tree._fields:
             child = getattr(tree, f)
-            if f in cons and child is not None and not hasattr(child, "_fields"):
+            if f in cons and child is not None and not hasattr(child, "_fields") and all(np.size(x) for x in jax.tree.leaves(child)) \
+                    and jax.tree.leaves(child):
                 out.append((prefix + (f,), cons[f]))
             out += declared_leaves(child, prefix + (f,))
     elif isinstance(tree, dict):
