@@ -250,10 +250,10 @@ def option_case(rng: np.random.Generator, structures: tuple) -> Outcome:
         return refused_or_ran(lambda: simulate(loop, p, seed_keys(0, B_FUZZ), K_FUZZ, save=METRICS_ONLY), ("xs",),
                               f"simulate({name}, xs={K_FUZZ})", ok=lambda _: Outcome("ran", "ok", f"int xs on {name}"))
     if kind == "chunk":
-        c = (0, -2, 1.5, 3)[int(rng.integers(4))]
+        c = (0, -2, 1.5, 3)[int(rng.integers(4))]  # 3 >= B: one chunk, valid
         return refused_or_ran(lambda: simulate(loop, p, seed_keys(0, B_FUZZ), xs, save=METRICS_ONLY, chunk_size=c),
                               ("chunk_size",), f"simulate(chunk_size={c!r})",
-                              ok=lambda _: Outcome("BAD", "accepted", f"chunk_size={c!r}"))
+                              ok=lambda _: Outcome("ran" if c == 3 else "BAD", "ok" if c == 3 else "accepted", f"chunk_size={c!r}"))
     if kind == "unroll":
         u = (0, -1, 1.5)[int(rng.integers(3))]
         return refused_or_ran(lambda: simulate(loop, p, seed_keys(0, B_FUZZ), xs, save=METRICS_ONLY, unroll=u),
