@@ -90,8 +90,9 @@ def test_raw_array_as_keys_refused_naming_keys():
 # ----------------------------------------------------------------------------- tuning.set
 @pytest.mark.parametrize("path,value,match", [
     ("controller.lam", -1.0, r"controller\.lam must lie in \(0, inf\)"),
-    ("controller.lam", math.nan, r"controller\.lam must lie in \(0, inf\)"),
-    ("controller.rho", (0.5, 1.5, 0.5), r"controller\.rho must lie in \(0, 1\]"),
+    ("controller.lam", math.nan, r"controller\.lam: the value must be finite"),
+    ("controller.rho", (0.5, 1.5, 0.5), r"controller\.rho: expected one number, got 3 value\(s\)"),
+    ("controller.rho.*", 1.5, r"controller\.rho\.\* must lie in \(0, 1\]"),
     ("controller.pg.eta", 0.0, r"controller\.pg\.eta must lie in \(0, 1\]"),
     ("env.noise_std", -0.1, r"env\.noise_std must lie in \[0, inf\)"),
 ])
@@ -110,9 +111,9 @@ def test_tuning_set_range_that_depends_on_another_field():
 
 def test_tuning_set_unknown_path_and_bad_type_named():
     _, p, _ = _setup()
-    with pytest.raises(ValueError, match="unknown gain path 'controller.lamx'.*did you mean 'controller.lam'"):
+    with pytest.raises(ValueError, match="unknown .*path 'controller.lamx'.*did you mean 'controller.lam'"):
         tuning.set(p, "controller.lamx", 1.0)
-    with pytest.raises(TypeError, match="controller.lam.*must be numbers or arrays"):
+    with pytest.raises(ValueError, match="controller.lam: expected a number"):
         tuning.set(p, "controller.lam", "big")
 
 
