@@ -104,7 +104,8 @@ def _refusal(e: BaseException, names: tuple[str, ...], case: str) -> Outcome:
     if not isinstance(e, (ValueError, TypeError)):
         return Outcome("BAD", f"{type(e).__name__} is not a ValueError/TypeError: {msg[:200]}", case)
     if not _raised_in_mfacjax(e):
-        return Outcome("BAD", f"raw {type(e).__name__} from {traceback.extract_tb(e.__traceback__)[-1].filename}: {msg[:200]}", case)
+        tb = traceback.extract_tb(e.__traceback__)
+        return Outcome("BAD", f"raw {type(e).__name__} from {tb[-1].filename if tb else '?'}: {msg[:200]}", case)
     if not _names_argument(msg, names):
         return Outcome("BAD", f"{type(e).__name__} does not name any of {names}: {msg[:200]}", case)
     return Outcome("refused", type(e).__name__, case)
@@ -334,11 +335,13 @@ def test_fuzz_detects_a_raw_exception_and_a_negative_cost():
         np.asarray("x", float)
     except ValueError as e:
         assert _refusal(e, ("x",), "raw").kind == "BAD"
+    from mfacjax._validate import check_interval
+
     try:
-        raise ValueError("something is wrong")
+        check_interval("other", -1.0, 0.0)  # raised in mfacjax, but names another argument
     except ValueError as e:
-        e.__traceback__ = None
         assert _refusal(e, ("lam",), "unnamed").kind == "BAD"
+        assert _refusal(e, ("other",), "named").kind == "refused"
 
     class Neg:
         statuses = ()
