@@ -37,7 +37,7 @@ from mfacjax.controllers.base import ControllerInputs, has_data_model
 from mfacjax.observers import ObserverInputs
 from mfacjax.plants.benchmarks import PlantInputs
 
-KINDS = ("plant", "controller", "observer", "environment")
+KINDS = ("plant", "controller", "observer", "environment", "ocean")
 
 #: Per kind: methods and attributes it must have, and the output fields the loop reads.
 REQUIRED = {
@@ -45,6 +45,9 @@ REQUIRED = {
     "controller": {"methods": ("params", "init", "step"), "attributes": (), "outputs": ("u", "du")},
     "observer": {"methods": ("params", "init", "estimate", "step"), "attributes": ("model",), "outputs": ("f_hat",)},
     "environment": {"methods": ("params", "init", "step"), "attributes": (), "outputs": ("d", "v")},
+    # the autopilot's environment: the fluid at the vehicle (mfacjax.ocean.FluidAtVehicle) and the sensors
+    "ocean": {"methods": ("params", "init", "step", "measure"), "attributes": (),
+              "outputs": ("vn", "ve", "vd", "an", "ae", "ad", "elevation", "yaw_moment")},
 }
 
 _SIGNATURES = {
@@ -59,6 +62,9 @@ _SIGNATURES = {
     "environment": "params(..., dtype=None) -> P, init(params, key) -> S (key: the run's typed PRNG key), "
                    "step(params, state, k) -> (state, outputs with fields d (output disturbance d(k)) and v "
                    "(measurement noise v(k)), shape () each; k: the int32 step index)",
+    "ocean": "params(..., sample_time=0.1, dtype=None) -> P, init(params, key) -> S, "
+             "step(params, state, OceanInputs(k, north, east, down)) -> (state, outputs with fields vn, ve, vd, an, ae, ad, "
+             "elevation, yaw_moment, shape () each), measure(params, state, k, y) -> y with sensor noise",
 }
 
 
@@ -121,7 +127,7 @@ def _check_cached(cls: type, block: Any, kind: str, dtype: str) -> None:
         )
     z = jax.ShapeDtypeStruct((), dt)
     k = jax.ShapeDtypeStruct((), jnp.int32)
-    init_args: tuple = (z,) if kind == "observer" else (jax.random.key(0),) if kind == "environment" else ()
+    init_args: tuple = (z,) if kind == "observer" else (jax.random.key(0),) if kind in ("environment", "ocean") else ()
     state = _abstract(f"{name}.init", lambda p, *a: block.init(p, *a), params, *init_args)
     if kind == "plant":
         y = _abstract(f"{name}.output", block.output, params, state)
@@ -131,6 +137,10 @@ def _check_cached(cls: type, block: Any, kind: str, dtype: str) -> None:
         inputs = ControllerInputs(y=z, y_ref_next=z, dhat=z)
     elif kind == "environment":
         inputs = k
+    elif kind == "ocean":
+        from mfacjax.ocean.ocean import OceanInputs  # here: the SISO checks need no ocean
+
+        inputs = OceanInputs(k=k, north=z, east=z, down=z)
     else:
         _abstract(f"{name}.estimate", block.estimate, params, state, z)
         inputs = ObserverInputs(y=z, pg_increment=z, du=z, f_ff=z, u=z)  # the channel passes the applied u (gao needs it)

@@ -300,3 +300,26 @@ def test_eso_step_has_no_string_branch():
 def test_eso_b0_must_be_finite():
     with pytest.raises(ValueError, match="b0 must lie in"):
         cfdl_model_eso().params(b0=math.nan)
+
+
+@dataclasses.dataclass(frozen=True)
+class _OceanWithoutSensors:
+    """A user's ocean that forgot ``measure`` (the autopilot reads its sensors through it)."""
+
+    def params(self, *, sample_time=0.1, dtype=None):
+        return ()
+
+    def init(self, params, key):
+        return ()
+
+    def step(self, params, state, inputs):
+        return state, ()
+
+
+def test_the_autopilot_checks_its_ocean_at_build():
+    from mfacjax.ocean import Ocean
+    from mfacjax.scenarios.lv2_controllers import build_autopilot
+
+    with pytest.raises(ProtocolError, match="ocean _OceanWithoutSensors has no method `measure`"):
+        build_autopilot("pid", ocean=_OceanWithoutSensors())
+    build_autopilot("pid", ocean=Ocean(n_waves=4))

@@ -243,6 +243,9 @@ class Autopilot:
                 raise ValueError(f"{name} must be a mfacjax.loops.Channel, got {type(getattr(self, name)).__name__}")
         if not getattr(self.heading.controller, "wrap_angle", False):
             raise ValueError("heading: the heading controller must wrap angles (wrap_angle=True): y = ψ is wrapped to (−π, π]")
+        from mfacjax.protocol import check_block  # the environment block (a user's own ocean) named at build, as a SISO loop's
+
+        check_block(self.ocean, "ocean")
 
     #: the codes of the step's ``flag`` (the guard's ``monitor``)
     statuses = (Status.SURFACED, Status.LEFT_DEPTH, Status.LEFT_CORRIDOR)
