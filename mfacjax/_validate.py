@@ -32,8 +32,14 @@ def check_interval(
     lo_open: bool = True,
     hi_open: bool = True,
 ) -> None:
-    """Raise ``ValueError`` naming ``name`` unless every element of ``value`` lies in the interval."""
-    v = _concrete(value)
+    """Raise ``ValueError`` naming ``name`` unless every element of ``value`` lies in the interval
+    (``TypeError`` naming it for a value that is not numbers: ``None``, a string, an object)."""
+    if value is None or isinstance(value, (str, bytes)):
+        raise TypeError(f"{name} must be a real number (or an array of them), got {type(value).__name__} {value!r}")
+    try:
+        v = _concrete(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a real number (or an array of them), got {type(value).__name__} {value!r:.60}") from None
     if v is None:
         return
     left = "(" if lo_open else "["
@@ -91,6 +97,13 @@ def _t975(n: int) -> float:
     return float(t.ppf(0.975, n - 1))
 
 
+def check_bool(name: str, value: Any) -> bool:
+    """A static switch: ``TypeError`` naming ``name`` unless a ``bool`` (a string ``"False"`` is truthy)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a bool (True or False), got {type(value).__name__} {value!r}")
+    return bool(value)
+
+
 def check_shape(name: str, value: Any, shape: tuple[int, ...]) -> None:
     got = np.shape(value)
     if got != shape:
@@ -105,6 +118,28 @@ def check_order(lo_name: str, lo: Any, hi_name: str, hi: Any) -> None:
         raise ValueError(f"{lo_name} and {hi_name} must not be NaN (use -inf/inf for no limit), got {lo_name}={a}, {hi_name}={b}")
     if np.any(a >= b):
         raise ValueError(f"{lo_name} must be < {hi_name}, got {lo_name}={a}, {hi_name}={b}")
+
+
+def number(name: str, value: Any, dtype: Any) -> Any:
+    """``jnp.asarray(value, dtype)`` of a numeric configuration value, or ``TypeError`` naming
+    ``name`` for one that is not numbers (a string, ``None``, an object): JAX's own message would
+    name neither the argument nor what it expects. Traced values pass through (as in every check)."""
+    import jax.numpy as jnp
+
+    if isinstance(value, Tracer):
+        return jnp.asarray(value, dtype)
+    if value is None or isinstance(value, (str, bytes)):
+        raise TypeError(f"{name} must be a real number (or an array of them), got {type(value).__name__} {value!r}")
+    try:
+        return jnp.asarray(value, dtype)
+    except (TypeError, ValueError) as e:
+        raise TypeError(f"{name} must be a real number (or an array of them), got {type(value).__name__} {value!r:.60} "
+                        f"({e})") from None
+
+
+def numbers(dtype: Any, **values: Any) -> list:
+    """:func:`number` of each keyword argument, in order (``*numbers(dt, kp=kp, ki=ki)``)."""
+    return [number(k, v, dtype) for k, v in values.items()]
 
 
 def float_dtype(dtype=None):

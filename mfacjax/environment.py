@@ -22,7 +22,7 @@ from jax import Array
 from mfacjax import constraints as C
 from mfacjax import rng
 from mfacjax import trig
-from mfacjax._validate import check_interval, float_dtype
+from mfacjax._validate import check_bool, check_interval, float_dtype, numbers
 
 DISTURBANCES = ("none", "step", "sine", "random_walk")
 
@@ -83,8 +83,9 @@ class Environment:
     noise: bool = False
 
     def __post_init__(self) -> None:
-        if self.disturbance not in DISTURBANCES:
+        if not isinstance(self.disturbance, str) or self.disturbance not in DISTURBANCES:
             raise ValueError(f"disturbance must be one of {DISTURBANCES}, got {self.disturbance!r}")
+        check_bool("noise", self.noise)
 
     def params(
         self,
@@ -101,7 +102,7 @@ class Environment:
         amplitude of no disturbance, ``walk_std`` of a deterministic one, ...) must keep its
         default: a non-default value is refused rather than silently ignored.
         """
-        p = C.validate(EnvParams(*(jnp.asarray(v, dtype=float_dtype(dtype)) for v in (noise_std, amplitude, k0, period, walk_std))))
+        p = C.validate(EnvParams(*numbers(float_dtype(dtype), noise_std=noise_std, amplitude=amplitude, k0=k0, period=period, walk_std=walk_std)))
         uses = {
             "noise_std": self.noise,
             "amplitude": self.disturbance in ("step", "sine"),

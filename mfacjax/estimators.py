@@ -22,7 +22,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
-from mfacjax._validate import float_dtype
+from mfacjax._validate import float_dtype, number
 
 Vec = tuple  # a vector of length L in its native layout: a tuple of L arrays of shape (...)
 
@@ -94,7 +94,7 @@ def pg_params(eta, mu, eps, phi1, *, pivot: int, scale=None, dtype=None) -> PGPa
     """Validated :class:`PGParams`; ``phi1`` of shape (L,) or a sequence of L numbers; ``pivot``
     is the 0-based index of ``φ_p`` (= ``Ly``); ``scale`` ``None`` (no normalisation) or L
     nominal scales ``s_i > 0`` of ``ΔH`` (``ValueError`` otherwise)."""
-    phi1 = jnp.asarray(phi1, dtype=float_dtype(dtype))
+    phi1 = number("phi1", phi1, float_dtype(dtype))
     if phi1.ndim != 1 or not (0 <= pivot < phi1.shape[0]):
         raise ValueError(f"phi1 must be a vector of length L > pivot index {pivot}, got shape {phi1.shape}")
     C.Interval().check("phi1", phi1)  # finite (NaN rejected)
@@ -107,15 +107,15 @@ def pg_params(eta, mu, eps, phi1, *, pivot: int, scale=None, dtype=None) -> PGPa
     dt = phi1.dtype
     sc: Vec = ()
     if scale is not None:
-        scale = jnp.asarray(scale, dtype=dt)
+        scale = number("scale", scale, dt)
         scale = jnp.broadcast_to(scale, phi1.shape) if scale.ndim == 0 else scale
         if scale.shape != phi1.shape:
             raise ValueError(f"scale must be a scalar or have length L = {phi1.shape[0]}, got shape {scale.shape}")
         sc = unstack(scale)
     p = PGParams(
-        eta=jnp.asarray(eta, dtype=dt),
-        mu=jnp.asarray(mu, dtype=dt),
-        eps=jnp.asarray(eps, dtype=dt),
+        eta=number("eta", eta, dt),
+        mu=number("mu", mu, dt),
+        eps=number("eps", eps, dt),
         phi1=unstack(phi1),
         scale=sc,
     )

@@ -47,7 +47,7 @@ import numpy as np
 from jax import Array
 
 from mfacjax import constraints as C
-from mfacjax._validate import _concrete, check_interval, float_dtype
+from mfacjax._validate import _concrete, check_interval, float_dtype, numbers
 from mfacjax.angles import wrap_pi
 
 MODELS = ("pg", "nominal", "gao")
@@ -308,7 +308,7 @@ class ESO:
                     "(stable iff T < 1, T*omega0*(1 - T) < 2 and T*omega0*(2 - T) < 4; never at T = 1)"
                 )
         cls = self._gains.params_type
-        return C.validate(cls(*(jnp.asarray(v, dtype=float_dtype(dtype)) for v in (omega0, T, xi, b0, gamma))))
+        return C.validate(cls(*numbers(float_dtype(dtype), omega0=omega0, T=T, xi=xi, b0=b0, gamma=gamma)))
 
     def init(self, params: ObserverParams, y0: float | Array = 0.0) -> ObserverState:
         """``ŷ(0) = y0`` (the first measurement), ``f̂(0) = 0``."""

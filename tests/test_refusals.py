@@ -323,3 +323,29 @@ def test_the_autopilot_checks_its_ocean_at_build():
     with pytest.raises(ProtocolError, match="ocean _OceanWithoutSensors has no method `measure`"):
         build_autopilot("pid", ocean=_OceanWithoutSensors())
     build_autopilot("pid", ocean=Ocean(n_waves=4))
+
+
+# ----------------------------------------------------------------------------- non-numeric values and switches
+@pytest.mark.parametrize("make,arg", [
+    (lambda v: PID().params(kp=v), "kp"), (lambda v: PID().params(du_max=v), "du_max"),
+    (lambda v: MFAC(1, 1).params(lam=v), "lam"), (lambda v: MFAC(1, 1).params(eta=v), "eta"),
+    (lambda v: MFAC(1, 1).params(rho=v), "rho"), (lambda v: ieso().params(omega0=v), "omega0"),
+    (lambda v: Environment("sine").params(period=v), "period"), (lambda v: PaperBenchmark().params(a_amp=v), "a_amp"),
+])
+@pytest.mark.parametrize("value", ["0.5", None, object()])
+def test_non_numeric_parameter_values_refused_by_name(make, arg, value):
+    with pytest.raises(TypeError, match=rf"^{arg} must be a real number"):
+        make(value)
+
+
+def test_phi_p1_must_be_a_scalar():
+    with pytest.raises(ValueError, match="phi_p1 must be a scalar"):
+        MFAC(1, 1).params(phi_p1=np.ones(3))
+
+
+@pytest.mark.parametrize("make,arg", [(lambda v: PID(wrap_angle=v), "wrap_angle"), (lambda v: MFAC(wrap_angle=v), "wrap_angle"),
+                                      (lambda v: MFAC(excitation_reset=v), "excitation_reset"),
+                                      (lambda v: Environment(noise=v), "noise"), (lambda v: ESO(wrap_angle=v), "wrap_angle")])
+def test_switches_must_be_bools(make, arg):
+    with pytest.raises(TypeError, match=f"{arg} must be a bool"):
+        make("False")  # a non-empty string is truthy: it would switch the feature on

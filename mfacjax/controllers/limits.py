@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
-from mfacjax._validate import check_order
+from mfacjax._validate import check_order, numbers
 from mfacjax.smooth import soft_clip
 
 
@@ -49,7 +49,7 @@ def limits(u_min: float = -math.inf, u_max: float = math.inf, du_max: float = ma
     finite and ≥ 0, shaped like ``u_min``)."""
     check_order("u_min", u_min, "u_max", u_max)
     C.Interval(0.0, math.inf, lo_open=False).check("softness", jnp.asarray(softness))
-    lim = Limits(*(jnp.asarray(v, dtype=dtype) for v in (u_min, u_max, du_max)),
+    lim = Limits(*numbers(dtype, u_min=u_min, u_max=u_max, du_max=du_max),
                  softness=jnp.broadcast_to(jnp.asarray(softness, dtype=dtype), jnp.shape(u_min)))
     return C.validate(lim)
 

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
-from mfacjax._validate import check_int, float_dtype
+from mfacjax._validate import check_bool, check_int, float_dtype, number
 from mfacjax.angles import wrap_pi
 from mfacjax.controllers.base import ControllerInputs
 from mfacjax.controllers.limits import Limits, apply_limits, limits
@@ -118,6 +118,8 @@ class MFAC:
     def __post_init__(self) -> None:
         check_int("Ly", self.Ly, 0)
         check_int("Lu", self.Lu, 1)
+        check_bool("wrap_angle", self.wrap_angle)
+        check_bool("excitation_reset", self.excitation_reset)
 
     @property
     def L(self) -> int:
@@ -162,20 +164,22 @@ class MFAC:
         Raises ``ValueError`` naming the parameter and its allowed range.
         """
         dt = float_dtype(dtype)
-        rho_arr = jnp.asarray(rho, dtype=dt)
+        rho_arr = number("rho", rho, dt)
         if rho_arr.ndim == 0:
             rho_arr = jnp.full((self.L,), rho_arr)
         if rho_arr.shape != (self.L,):
             raise ValueError(f"rho must be a scalar or have length L = Ly + Lu = {self.L}, got shape {rho_arr.shape}")
+        if jnp.ndim(number("phi_p1", phi_p1, dt)) != 0:
+            raise ValueError(f"phi_p1 must be a scalar (the pivot element of phi1), got shape {jnp.shape(phi_p1)}")
         C.Interval().check("phi_p1", phi_p1)
         if phi1 is None:
             phi1 = jnp.zeros((self.L,), dtype=dt).at[self.pivot].set(phi_p1)
-        phi1 = jnp.asarray(phi1, dtype=dt)
+        phi1 = number("phi1", phi1, dt)
         if phi1.shape != (self.L,):
             raise ValueError(f"phi1 must have length L = Ly + Lu = {self.L}, got shape {phi1.shape}")
         p = MFACParams(
             pg=pg_params(eta, mu, eps, phi1, pivot=self.pivot, scale=pg_scale, dtype=dt),
-            lam=jnp.asarray(lam, dtype=dt),
+            lam=number("lam", lam, dt),
             rho=unstack(rho_arr),
             limits=limits(u_min, u_max, du_max, dtype=dt),
         )

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from mfacjax import constraints as C
-from mfacjax._validate import float_dtype
+from mfacjax._validate import check_bool, float_dtype, number, numbers
 from mfacjax.angles import wrap_pi
 from mfacjax.controllers.limits import Limits, apply_limits, limits
 from mfacjax.controllers.base import ControllerInputs
@@ -90,6 +90,9 @@ class PID:
     wrap_angle: bool = False
     data_model: ClassVar[bool] = False  # no PG estimate: an IESO cannot serve it (mfacjax.controllers.base)
 
+    def __post_init__(self) -> None:
+        check_bool("wrap_angle", self.wrap_angle)
+
     @property
     def name(self) -> str:
         return "PID"
@@ -113,10 +116,10 @@ class PID:
         naming the parameter and its range."""
         dt = float_dtype(dtype)
         p = PIDParams(
-            *(jnp.asarray(v, dtype=dt) for v in (kp, ki, kd, T, tf)),
+            *numbers(dt, kp=kp, ki=ki, kd=kd, T=T, tf=tf),
             limits=limits(u_min, u_max, du_max, dtype=dt),
-            b=None if b is None else jnp.asarray(b, dtype=dt),
-            tm=None if tm is None else jnp.asarray(tm, dtype=dt),
+            b=None if b is None else number("b", b, dt),
+            tm=None if tm is None else number("tm", tm, dt),
         )
         return C.validate(p)
 

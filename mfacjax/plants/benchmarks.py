@@ -17,7 +17,7 @@ from jax import Array
 
 from mfacjax import constraints as C
 from mfacjax import trig
-from mfacjax._validate import float_dtype
+from mfacjax._validate import float_dtype, numbers
 
 
 class PlantInputs(NamedTuple):
@@ -60,7 +60,7 @@ class PaperBenchmark:
 
     def params(self, a_bias: float = 1.0, a_amp: float = 1.0, a_period: float = 1500.0, dtype=None) -> PaperBenchmarkParams:
         """Validated parameters: ``a_bias``, ``a_amp`` finite, ``a_period > 0``."""
-        p = PaperBenchmarkParams(*(jnp.asarray(v, dtype=float_dtype(dtype)) for v in (a_bias, a_amp, a_period)))
+        p = PaperBenchmarkParams(*numbers(float_dtype(dtype), a_bias=a_bias, a_amp=a_amp, a_period=a_period))
         return C.validate(p)
 
     def init(self, params: PaperBenchmarkParams, y0: float | Array = 0.0) -> PaperBenchmarkState:

@@ -21,7 +21,7 @@ import numpy as np
 from jax import Array
 
 from mfacjax import trig
-from mfacjax._validate import float_dtype
+from mfacjax._validate import float_dtype, numbers
 
 
 class MIMOPlantState(NamedTuple):
@@ -102,7 +102,7 @@ class HouCoupled2x2:
         dtype=None,
     ) -> CoupledParams:
         dt = float_dtype(dtype)
-        return CoupledParams(*(jnp.asarray(v, dtype=dt) for v in (a1, a2, g1, g2, c12, c21)))
+        return CoupledParams(*numbers(dt, a1=a1, a2=a2, g1=g1, g2=g2, c12=c12, c21=c21))
 
     def init(self, params: CoupledParams, y0: float | Array = 0.0) -> MIMOPlantState:
         """``y(0) = y0`` (0 by default), ``y(−1) = 0``, ``u(−1) = 0``."""
