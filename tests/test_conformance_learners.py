@@ -71,8 +71,12 @@ def test_learner_options_are_the_listed_ones(name):
 def test_unknown_learning_refused_with_the_allowed_list():
     with pytest.raises(ValueError, match=r"learning must be one of \('none', 'ieso'"):
         learner("sgd", _Loop())
-    with pytest.raises(ValueError, match="keep_current=True"):
-        learner("ieso", _Loop(), keep_current=False)
+    for n in NAMES:
+        if LEARNERS[n].takes_keep_current:
+            assert learner(n, _Loop(), keep_current=False).keep_current is False
+        else:
+            with pytest.raises(ValueError, match="keep_current=True"):
+                learner(n, _Loop(), keep_current=False)
     with pytest.raises(TypeError, match="keep_current must be a bool"):
         learner("none", _Loop(), keep_current="yes")
     with pytest.raises(ValueError, match="needs a loop with its own learner"):

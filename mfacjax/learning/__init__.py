@@ -23,9 +23,6 @@ from mfacjax.learning.mfailc import MFAILC
 
 def _ieso_options(loop: Any, keep_current: bool, options: dict[str, Any]) -> Any:
     """The IESO's own feedforward learning: the loop's ``learner(**options)`` (it keeps the current)."""
-    if not keep_current:
-        raise ValueError("learning 'ieso' always keeps each seed's current over its trials (keep_current=True); "
-                         "wrap its learner to redraw it (mfacjax.studies.claims.learning.Redrawn does)")
     own = getattr(loop, "learner", None)
     if not callable(own):
         raise ValueError(f"learning 'ieso' needs a loop with its own learner() (an autopilot or a SISO loop), "
@@ -51,6 +48,7 @@ class LearnerEntry(NamedTuple):
     design_option: the option that receives the controller's design rule
       (:func:`rule_design`) when ``learner(..., controller=...)`` is given and the option is not.
     description: one line, for listings and ``--help``.
+    takes_keep_current: whether ``keep_current=False`` is accepted (else refused by name).
     """
 
     build: Callable[[Any, bool, dict[str, Any]], Any]
@@ -58,6 +56,9 @@ class LearnerEntry(NamedTuple):
     needs_ieso: bool
     design_option: str | None
     description: str
+    #: the learner takes ``keep_current=False`` (redraws each seed's current every trial); the IESO's
+    #: own learner always keeps it (a study wraps it to redraw)
+    takes_keep_current: bool = True
 
 
 def _fields(cls: type) -> tuple[str, ...]:
@@ -68,7 +69,7 @@ def _fields(cls: type) -> tuple[str, ...]:
 LEARNERS: dict[str, LearnerEntry] = {
     "none": LearnerEntry(_constructor(NoLearning), _fields(NoLearning), False, None, "trials without learning"),
     "ieso": LearnerEntry(_ieso_options, ("lead", "q_window"), True, None,
-                         "the IESO's own feedforward learning (docs/equations.md §4)"),
+                         "the IESO's own feedforward learning (docs/equations.md §4)", takes_keep_current=False),
     "ilc": LearnerEntry(_constructor(GuidanceILC), _fields(GuidanceILC), False, "heading",
                         "error-based ILC at the guidance level (mfacjax.learning.ilc)"),
     "mfailc": LearnerEntry(_constructor(MFAILC), _fields(MFAILC), False, "design",
@@ -101,6 +102,9 @@ def learner(name: str, loop: Any, *, keep_current: bool = True, controller: str 
     unknown = sorted(set(options) - set(entry.options))
     if unknown:
         raise ValueError(f"learning {name!r} takes the options {list(entry.options)}, got unknown option(s) {unknown}")
+    if not keep_current and not entry.takes_keep_current:
+        raise ValueError(f"learning {name!r} always keeps each seed's current over its trials (keep_current=True); "
+                         "wrap its learner to redraw it (mfacjax.studies.claims.learning.Redrawn does)")
     if controller is not None and entry.design_option is not None and entry.design_option not in options:
         options[entry.design_option] = rule_design(controller)
     return entry.build(loop, keep_current, options)
