@@ -33,9 +33,9 @@ from mfacjax.references import as_reference
 
 def _check_period(name: str, T: Any) -> None:
     """A static sample period [s]: a real number, finite and > 0 (``TypeError``/``ValueError`` naming it)."""
-    if isinstance(T, bool) or not isinstance(T, (int, float, np.integer, np.floating)):
+    if isinstance(T, (bool, str, bytes)) or T is None or np.ndim(T) != 0:
         raise TypeError(f"{name} (sample period [s]) must be a number in (0, inf), got {type(T).__name__} {T!r}")
-    check_interval(f"{name} (sample period [s])", float(T), 0.0, math.inf)
+    check_interval(f"{name} (sample period [s])", T, 0.0, math.inf)
 
 
 class SISOParams(NamedTuple):

@@ -282,10 +282,10 @@ class Metrics(_Wrapper):
         # IAE/ISE are scaled by T: T <= 0 would give a negative (or zero) cost that a tuner
         # minimises, so a number is checked here; a function of the params is the loop's own.
         if not callable(self.T):
-            if isinstance(self.T, bool) or not isinstance(self.T, (int, float, np.floating, np.integer)):
+            if isinstance(self.T, (bool, str, bytes)) or self.T is None or np.ndim(self.T) != 0:
                 raise TypeError(f"Metrics T (sample period [s]) must be a number in (0, inf) or a function of the params, "
-                                f"got {type(self.T).__name__}")
-            check_interval("Metrics T (sample period [s])", float(self.T), 0.0, math.inf)
+                                f"got {type(self.T).__name__} {self.T!r}")
+            check_interval("Metrics T (sample period [s])", self.T, 0.0, math.inf)
 
     def init(self, params: Any, key: Array) -> MetricsState:
         dt = dtype_of(params)
