@@ -18,6 +18,8 @@ tables. Tuning *runs* (configurations, seed sets, scripts) live in the repositor
 from collections.abc import Sequence
 from typing import Any
 
+import jax
+
 from mfacjax import constraints as _constraints
 from mfacjax import tree as _tree
 from mfacjax.tuning.bounds import BoundWarning
@@ -41,8 +43,15 @@ def set(tree: Any, path: str | Sequence[Any], value: Any) -> Any:  # noqa: A001 
     that depends on another field is checked too: setting the ESO's ``T`` refuses an ``ω0`` that
     is no longer below ``2/T``. Traced values are not checked (:mod:`mfacjax._validate`)."""
     p = _tree.as_path(path)
-    new = _set_checked(tree, p, value)
     base = p[:-1] if p and p[-1] == "*" else p
+    if base == p:
+        # a value shaped like the subtree it replaces (a gradient, a tree.map of the old value: a
+        # tuple of L scalars for rho) goes in as its leaves, in tree order, as set_checked takes them
+        old = _tree.get(tree, base)
+        if not hasattr(value, "shape") and jax.tree.structure(value) == jax.tree.structure(old):
+            leaves = jax.tree.leaves(value)
+            value = leaves[0] if len(leaves) == 1 else list(leaves)
+    new = _set_checked(tree, p, value)
     node, parent, prefix = new, None, ""
     for i, key in enumerate(base):
         if hasattr(node, "_fields") and isinstance(key, str):
