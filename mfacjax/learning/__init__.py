@@ -21,6 +21,7 @@ from mfacjax.learning.ieso_iter import IterationIESO
 from mfacjax.learning.ilc import PILOT, RULE, ChannelDesign, Design, GuidanceILC, rule_design
 from mfacjax.learning.mfailc import MFAILC
 
+
 def _ieso_options(loop: Any, keep_current: bool, options: dict[str, Any]) -> Any:
     """The IESO's own feedforward learning: the loop's ``learner(**options)`` (it keeps the current)."""
     own = getattr(loop, "learner", None)
@@ -110,5 +111,5 @@ def learner(name: str, loop: Any, *, keep_current: bool = True, controller: str 
     return entry.build(loop, keep_current, options)
 
 
-__all__ = ["DIVERGED", "IESO_LEARNINGS", "LEARNERS", "LEARNING", "LEARNINGS", "LearnerEntry", "MFAILC", "PILOT", "REFUSED", "RULE", "AutopilotLearner", "ChannelDesign",
-           "Design", "GuidanceILC", "IterationIESO", "NoLearning", "TrialState", "learner", "rule_design", "signed_cross_track"]
+__all__ = ["DIVERGED", "IESO_LEARNINGS", "LEARNERS", "LEARNING", "LEARNINGS", "LearnerEntry", "MFAILC", "PILOT", "REFUSED",
+           "RULE", "AutopilotLearner", "ChannelDesign", "Design", "GuidanceILC", "IterationIESO", "NoLearning", "TrialState", "learner", "rule_design", "signed_cross_track"]

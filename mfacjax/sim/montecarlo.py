@@ -20,7 +20,9 @@ import numpy as np
 from jax import Array
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from mfacjax._validate import MIN_CI_SEEDS, MIN_CI_SEEDS_HARD, FewSeedsWarning, check_ci_seeds, check_int
+from mfacjax._validate import check_int
+# the seed-count rule of a confidence interval over seeds, re-exported beside the seed keys
+from mfacjax._validate import MIN_CI_SEEDS, MIN_CI_SEEDS_HARD, FewSeedsWarning, check_ci_seeds  # noqa: F401
 from mfacjax.base import dtype_of
 from mfacjax.sim import _xla_cpu
 from mfacjax.sim.result import Result
