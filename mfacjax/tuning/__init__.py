@@ -15,18 +15,52 @@ tables. Tuning *runs* (configurations, seed sets, scripts) live in the repositor
 ``tuning/`` folder.
 """
 
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+
+from mfacjax import constraints as _constraints
+from mfacjax import tree as _tree
 from mfacjax.tuning.bounds import BoundWarning
 from mfacjax.tuning.gradients import DEFAULT_MODE, GRAD_MODES, value_and_grad
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation, cvar, parse_risk
 from mfacjax.tuning.optimize import (
     SHARED, TuningResult, constrain, gains_of, gradient_step, monte_carlo_cost, project, tune, unconstrain, warn_on_bounds,
 )
-from mfacjax.tree import set_checked as set
+from mfacjax.tree import set_checked as _set_checked
 from mfacjax.tuning.paths import GainPaths, as_path, close_matches, constraint, gain_paths, get, path_name, tunable_paths
 from mfacjax.tuning.search import (
     METHODS, Engine, MethodResult, SearchConfig, SearchResult, parse_methods, random_search, run_methods, start_design,
 )
 from mfacjax.tuning.train import TrainConfig, TrainResult, evaluate, heldout_keys, train, train_keys, with_gains
+
+
+def set(tree: Any, path: str | Sequence[Any], value: Any) -> Any:  # noqa: A001 - mirrors get
+    """:func:`mfacjax.tree.set_checked` (the one checked setter: numbers cast to the leaf's dtype,
+    finite, inside the declared range; ``ValueError`` naming the path), and then the params node
+    that holds the field validated again (:func:`mfacjax.constraints.validate`), so that a range
+    that depends on another field is checked too: setting the ESO's ``T`` refuses an ``ω0`` that
+    is no longer below ``2/T``. Traced values are not checked (:mod:`mfacjax._validate`)."""
+    p = _tree.as_path(path)
+    base = p[:-1] if p and p[-1] == "*" else p
+    if base == p:
+        # a value shaped like the subtree it replaces (a gradient, a tree.map of the old value: a
+        # tuple of L scalars for rho) goes in as its leaves, in tree order, as set_checked takes them
+        old = _tree.get(tree, base)
+        if not hasattr(value, "shape") and jax.tree.structure(value) == jax.tree.structure(old):
+            leaves = jax.tree.leaves(value)
+            value = leaves[0] if len(leaves) == 1 else list(leaves)
+    new = _set_checked(tree, p, value)
+    node, parent, prefix = new, None, ""
+    for i, key in enumerate(base):
+        if hasattr(node, "_fields") and isinstance(key, str):
+            parent, prefix = node, (_tree.name(base[:i]) + "." if i else "")
+        node = _tree._child(node, key)
+    if parent is not None:
+        _constraints.validate(parent, prefix)
+    return new
+
 
 __all__ = [
     "BoundWarning", "GainPaths", "close_matches", "gain_paths", "project", "warn_on_bounds",
