@@ -225,6 +225,12 @@ def set_checked(tree: Any, path: PathLike, value: Any, *, what: str = "", requir
     label = what or name(p)
     base, shared = _base(p)
     old = get(tree, base, what=what)
+    if not shared and not hasattr(value, "shape") and _children(value) and \
+            jax.tree.structure(value) == jax.tree.structure(old):
+        # a value shaped like the subtree it replaces (a gradient, a tree.map of the old value, a
+        # 1-tuple for a 1-element rho) goes in as its leaves, in tree order
+        leaves_v = jax.tree.leaves(value)
+        value = leaves_v[0] if len(leaves_v) == 1 else list(leaves_v)
     c = constraint(tree, base)
     if c is None and require_range:
         raise ValueError(f"{label}: the path {name(base)!r} has no declared range (its params type declares none in "
@@ -249,7 +255,24 @@ def set_checked(tree: Any, path: PathLike, value: Any, *, what: str = "", requir
             raise ValueError(f"{label}: the value must be finite, got {value!r}")
         if c is not None:
             c.check(label, a)
-    return set(tree, base, jax.tree.unflatten(treedef, new))
+    out = set(tree, base, jax.tree.unflatten(treedef, new))
+    _revalidate(out, base)
+    return out
+
+
+def _revalidate(tree: Any, path: Path) -> None:
+    """Validate again the params node that holds the deepest named field of ``path``
+    (:func:`mfacjax.constraints.validate`), so that a range that depends on another field is
+    checked too: setting an ESO's ``T`` refuses an ``omega0`` no longer below ``2/T``."""
+    from mfacjax.constraints import validate
+
+    node, holder, prefix = tree, None, ""
+    for i, key in enumerate(path):
+        if hasattr(node, "_fields") and isinstance(key, str) and hasattr(node, "constraints"):
+            holder, prefix = node, (name(path[:i]) + "." if i else "")
+        node = _child(node, key)
+    if holder is not None:
+        validate(holder, prefix)
 
 
 def _scalars(label: str, base: Path, value: Any, leaves: list, shared: bool) -> list[float]:

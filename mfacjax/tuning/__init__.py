@@ -15,13 +15,6 @@ tables. Tuning *runs* (configurations, seed sets, scripts) live in the repositor
 ``tuning/`` folder.
 """
 
-from collections.abc import Sequence
-from typing import Any
-
-import jax
-
-from mfacjax import constraints as _constraints
-from mfacjax import tree as _tree
 from mfacjax.tuning.bounds import BoundWarning
 from mfacjax.tuning.gradients import DEFAULT_MODE, GRAD_MODES, value_and_grad
 from mfacjax.tuning.objectives import MonteCarloLoss, Objective, Perturbation, cvar, parse_risk
@@ -36,30 +29,9 @@ from mfacjax.tuning.search import (
 from mfacjax.tuning.train import TrainConfig, TrainResult, evaluate, heldout_keys, train, train_keys, with_gains
 
 
-def set(tree: Any, path: str | Sequence[Any], value: Any) -> Any:  # noqa: A001 - mirrors get
-    """:func:`mfacjax.tree.set_checked` (the one checked setter: numbers cast to the leaf's dtype,
-    finite, inside the declared range; ``ValueError`` naming the path), and then the params node
-    that holds the field validated again (:func:`mfacjax.constraints.validate`), so that a range
-    that depends on another field is checked too: setting the ESO's ``T`` refuses an ``ω0`` that
-    is no longer below ``2/T``. Traced values are not checked (:mod:`mfacjax._validate`)."""
-    p = _tree.as_path(path)
-    base = p[:-1] if p and p[-1] == "*" else p
-    if base == p:
-        # a value shaped like the subtree it replaces (a gradient, a tree.map of the old value: a
-        # tuple of L scalars for rho) goes in as its leaves, in tree order, as set_checked takes them
-        old = _tree.get(tree, base)
-        if not hasattr(value, "shape") and jax.tree.structure(value) == jax.tree.structure(old):
-            leaves = jax.tree.leaves(value)
-            value = leaves[0] if len(leaves) == 1 else list(leaves)
-    new = _set_checked(tree, p, value)
-    node, parent, prefix = new, None, ""
-    for i, key in enumerate(base):
-        if hasattr(node, "_fields") and isinstance(key, str):
-            parent, prefix = node, (_tree.name(base[:i]) + "." if i else "")
-        node = _tree._child(node, key)
-    if parent is not None:
-        _constraints.validate(parent, prefix)
-    return new
+#: ``tuning.set(params, path, value)``: the one checked setter (:func:`mfacjax.tree.set_checked`):
+#: finite, the right count, inside the declared range, the holding params node validated again
+set = _set_checked  # noqa: A001 - mirrors get
 
 
 __all__ = [
