@@ -349,3 +349,11 @@ def test_phi_p1_must_be_a_scalar():
 def test_switches_must_be_bools(make, arg):
     with pytest.raises(TypeError, match=f"{arg} must be a bool"):
         make("False")  # a non-empty string is truthy: it would switch the feature on
+
+
+@pytest.mark.parametrize("dtype", [None, "bogus", 3, "int32"])
+def test_scenario_build_refuses_a_dtype_by_name(dtype):
+    from mfacjax import scenarios
+
+    with pytest.raises(ValueError, match=r"dtype must be float32 or float64, got"):
+        scenarios.get("benchmark").build(dtype=dtype, steps=5)

@@ -130,7 +130,12 @@ class WorstCaseSpace:
 
 
 def _dtype(dtype: Any) -> Any:
-    dt = jnp.dtype(dtype)
+    if dtype is None:  # jnp.dtype(None) is float64: refuse it rather than run in a precision not asked for
+        raise ValueError("dtype must be float32 or float64, got None")
+    try:
+        dt = jnp.dtype(dtype)
+    except TypeError:
+        raise ValueError(f"dtype must be float32 or float64, got {dtype!r}") from None
     if dt not in (jnp.float32, jnp.float64):
         raise ValueError(f"dtype must be float32 or float64, got {dtype!r}")
     if dt == jnp.float64 and not jax.config.jax_enable_x64:

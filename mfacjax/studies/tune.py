@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mfacjax._validate import check_ci_seeds
 from mfacjax import scenarios, tuning
 from mfacjax._io import command, versions
 from mfacjax.scenarios import Scenario
@@ -656,6 +657,7 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *
     report = (lambda line: print(f"tune {sc.name}/{sc.controller}: {line}", file=sys.stderr, flush=True)) if progress else None
     results = S.run_methods(eng, methods, report=report)
     runs = _runs(sc, gains, config, methods, eng, results, replicates=replicates, starts=starts, anneal=anneal, report=report)
+    check_ci_seeds("test_seeds", test_seeds)  # the held-out CIs: refused below 2, warned below 10
     test = tuning.heldout_keys(config.seed, test_seeds, 1)
     hard = tuning.heldout_keys(config.seed, test_seeds, 2)
     initial, J0 = _entry(sc, sc.params, names, test, hard)
