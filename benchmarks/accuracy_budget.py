@@ -72,8 +72,18 @@ CANDIDATES: dict[str, tuple[dict, dict]] = {
 }
 
 
-TRIALS_SKIP = ("waves_E8", "waves_E16", "waves_E32", "waves_E64", "waves_U16", "waves_U32", "reference_f32", "default_f32",
-               "before_f32", "waves_E16_f32")  # ocean-only variants: same trials
+TRIALS_SKIP = (
+    "waves_E8",
+    "waves_E16",
+    "waves_E32",
+    "waves_E64",
+    "waves_U16",
+    "waves_U32",
+    "reference_f32",
+    "default_f32",
+    "before_f32",
+    "waves_E16_f32",
+)  # ocean-only variants: same trials
 
 
 def vehicle(preset: str, cfg: dict) -> AUV:
@@ -157,12 +167,20 @@ def main(argv=None) -> int:
     asked = list(CANDIDATES) if a.candidates == "all" else a.candidates.split(",")
     refs = ["reference"] + (["reference_f32"] if any(n.endswith("_f32") for n in asked) else [])
     names = refs + [n for n in asked if n not in refs]  # the references first
-    res: dict = dict(benchmark="accuracy budget of the AUV model (docs/vehicle.md)", machine=machine_info(),
-                     load_at_start=os.getloadavg(), trial_budget=TRIAL_BUDGET, lv2_budget=LV2_BUDGET, lv2_seeds=a.lv2_seeds, lv2_steps=LV2_K,
-                     reference=dict(vehicle=dataclasses.asdict(REFERENCE) | {"preset": "per trial"},
-                                    ocean=dataclasses.asdict(REFERENCE_OCEAN)),
-                     defaults=dict(vehicle=dataclasses.asdict(AUV()), ocean=dataclasses.asdict(Ocean())),
-                     candidates={})
+    res: dict = dict(
+        benchmark="accuracy budget of the AUV model (docs/vehicle.md)",
+        machine=machine_info(),
+        load_at_start=os.getloadavg(),
+        trial_budget=TRIAL_BUDGET,
+        lv2_budget=LV2_BUDGET,
+        lv2_seeds=a.lv2_seeds,
+        lv2_steps=LV2_K,
+        reference=dict(
+            vehicle=dataclasses.asdict(REFERENCE) | {"preset": "per trial"}, ocean=dataclasses.asdict(REFERENCE_OCEAN)
+        ),
+        defaults=dict(vehicle=dataclasses.asdict(AUV()), ocean=dataclasses.asdict(Ocean())),
+        candidates={},
+    )
     ref_trials: dict[str, dict] = {}
     refs_lv2: dict[bool, np.ndarray] = {}  # float32?: the reference's per-seed values
     for name in names:
@@ -200,8 +218,10 @@ def main(argv=None) -> int:
             w = row["trial_worst"]
             msg += f" trials max {100 * w['rel_error']:.3f}% ({w['preset']} {w['value']})"
         if "lv2_rel_error_max" in row:
-            msg += (f"  lv2 per seed max {100 * row['lv2_rel_error_max']:.3f}% mean {100 * row['lv2_rel_error_mean']:.3f}%;"
-                    f" of the mean {100 * row['lv2_rel_error_of_mean']:.3f}%, of p95 {100 * row['lv2_rel_error_of_p95']:.3f}%")
+            msg += (
+                f"  lv2 per seed max {100 * row['lv2_rel_error_max']:.3f}% mean {100 * row['lv2_rel_error_mean']:.3f}%;"
+                f" of the mean {100 * row['lv2_rel_error_of_mean']:.3f}%, of p95 {100 * row['lv2_rel_error_of_p95']:.3f}%"
+            )
         print(msg + f"  [{row['wall_s']['trials']:.0f}+{row['wall_s']['lv2']:.0f} s]", flush=True)
         res["load_after"] = os.getloadavg()
         if a.out:  # after every candidate: an interrupted run keeps what it measured

@@ -90,8 +90,15 @@ class Setup:
 
         v = self.loop.loop.vehicle
         cls = AN.NumpyAutopilot if port == "numpy" else AB.NumbaAutopilot
-        return cls(jax.device_get(self.loop.resolve(self.params)), Ly=self.loop.heading.controller.Ly, Lu=self.loop.heading.controller.Lu,
-                   n_sub=v.n_sub, n_strips=v.n_strips, actuators=v.actuators, corner_radius=self.loop.loop.corner_radius)
+        return cls(
+            jax.device_get(self.loop.resolve(self.params)),
+            Ly=self.loop.heading.controller.Ly,
+            Lu=self.loop.heading.controller.Lu,
+            n_sub=v.n_sub,
+            n_strips=v.n_strips,
+            actuators=v.actuators,
+            corner_radius=self.loop.loop.corner_radius,
+        )
 
 
 def vehicle_model() -> dict:
@@ -203,10 +210,14 @@ def _diffs(r, out, names) -> dict:
         rel[k] = float(np.max(np.abs(a[both] - b[both]) / np.maximum(np.abs(a[both]), 1e-12))) if both.any() else 0.0
         if not np.array_equal(np.isnan(a), np.isnan(b)):
             rel[k] = float("inf")
-    return {"max_abs_diff_trajectory": dtraj, "max_rel_diff_metrics": max(rel.values()), "worst_metric": max(rel, key=rel.get),
-            "metrics_not_ported": sorted(set(r.metrics) - set(out["metrics"])),
-            "status_equal": bool(np.array_equal(np.asarray(r.status), out["status"])),
-            "k_fail_equal": bool(np.array_equal(np.asarray(r.k_fail), out["k_fail"]))}
+    return {
+        "max_abs_diff_trajectory": dtraj,
+        "max_rel_diff_metrics": max(rel.values()),
+        "worst_metric": max(rel, key=rel.get),
+        "metrics_not_ported": sorted(set(r.metrics) - set(out["metrics"])),
+        "status_equal": bool(np.array_equal(np.asarray(r.status), out["status"])),
+        "k_fail_equal": bool(np.array_equal(np.asarray(r.k_fail), out["k_fail"])),
+    }
 
 
 def agreement(B: int = 4, K: int = 300) -> dict:
@@ -221,12 +232,20 @@ def agreement(B: int = 4, K: int = 300) -> dict:
     s = Setup(B, K, "float64")
     r = jax.device_get(simulate(s.loop, s.params, s.keys, s.xs, save=SaveAt(fn=record)))
     ocean = AN.ocean_from_jax(s.loop, s.params, s.keys)
-    out = s.numpy_loop().run(ocean, K, noise=(lambda z: (lambda k: z[k]))(AN.noise_from_jax(s.loop, s.params, s.keys, K)),
-                             record=RECORD)
+    out = s.numpy_loop().run(
+        ocean, K, noise=(lambda z: lambda k: z[k])(AN.noise_from_jax(s.loop, s.params, s.keys, K)), record=RECORD
+    )
     out_nb = s.numpy_loop("numba").run(ocean, AB.sensor_streams(s.loop, s.params, s.keys), K, record=True)
-    return {"B": B, "K": K, "dtype": "float64", "noise": "on: NumPy takes the JAX loop's draws, numba draws them from its streams",
-            **_diffs(r, out, RECORD), "numba": _diffs(r, out_nb, RECORD),
-            "status_jax": np.asarray(r.status).tolist(), "k_fail_jax": np.asarray(r.k_fail).tolist()}
+    return {
+        "B": B,
+        "K": K,
+        "dtype": "float64",
+        "noise": "on: NumPy takes the JAX loop's draws, numba draws them from its streams",
+        **_diffs(r, out, RECORD),
+        "numba": _diffs(r, out_nb, RECORD),
+        "status_jax": np.asarray(r.status).tolist(),
+        "k_fail_jax": np.asarray(r.k_fail).tolist(),
+    }
 
 
 def main(argv=None) -> None:
@@ -234,13 +253,24 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=os.path.join(HERE, "results", "autopilot.json"))
     ap.add_argument("--batches", default="1,64,1024,4096")
     ap.add_argument("--steps", type=int, default=600, help="JAX horizon K (T = 0.1 s; default 600 = 60 s from rest)")
-    ap.add_argument("--numpy-steps", default="600,600,100,50", help="NumPy horizon per batch size (comma list or one int)")
+    ap.add_argument(
+        "--numpy-steps", default="600,600,100,50", help="NumPy horizon per batch size (comma list or one int)"
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--numpy-repeats", type=int, default=3)
-    ap.add_argument("--numpy-budget", type=float, default=20.0, help="seconds of NumPy repeats per B (at least one run)")
+    ap.add_argument(
+        "--numpy-budget", type=float, default=20.0, help="seconds of NumPy repeats per B (at least one run)"
+    )
     ap.add_argument("--float64", default="64", help="batch sizes also measured in float64 (comma list; '' for none)")
-    ap.add_argument("--quick", action="store_true", help="smoke run: B in {1, 64}, K = 240, NumPy K = 24, one repeat, no float64")
-    ap.add_argument("--device", default="cpu", choices=("cpu", "gpu"), help="JAX platform (the NumPy and numba ports stay on the CPU)")
+    ap.add_argument(
+        "--quick", action="store_true", help="smoke run: B in {1, 64}, K = 240, NumPy K = 24, one repeat, no float64"
+    )
+    ap.add_argument(
+        "--device",
+        default="cpu",
+        choices=("cpu", "gpu"),
+        help="JAX platform (the NumPy and numba ports stay on the CPU)",
+    )
     a = ap.parse_args(argv)
     os.environ.setdefault("JAX_PLATFORMS", "cuda" if a.device == "gpu" else "cpu")
     if a.quick:
@@ -267,8 +297,11 @@ def main(argv=None) -> None:
 
     if hasattr(montecarlo, "host_workers"):  # simulate may run a large batch from several host threads
         info["simulate_host_workers"] = montecarlo.host_workers()
-    print(f"# {info.get('cpu_model', '?')}, {info['cpus_allowed']} CPUs, jax {jax.__version__}, numpy {np.__version__}, "
-          f"load {info['load_average_at_start']}", flush=True)
+    print(
+        f"# {info.get('cpu_model', '?')}, {info['cpus_allowed']} CPUs, jax {jax.__version__}, numpy {np.__version__}, "
+        f"load {info['load_average_at_start']}",
+        flush=True,
+    )
 
     rows, check = {}, None
     for dtype in ["float32", "float64"]:
@@ -277,22 +310,32 @@ def main(argv=None) -> None:
             jax.config.update("jax_enable_x64", True)
             check = agreement()
             for name, c in (("NumPy", check), ("numba", check["numba"])):
-                print(f"# agreement {name} float64, {check['B']} seeds x {check['K']} steps, noise on: max|dx| "
-                      f"{max(c['max_abs_diff_trajectory'].values()):.2e}, metrics max rel {c['max_rel_diff_metrics']:.2e} "
-                      f"({c['worst_metric']}), status equal {c['status_equal']}, k_fail equal {c['k_fail_equal']}", flush=True)
+                print(
+                    f"# agreement {name} float64, {check['B']} seeds x {check['K']} steps, noise on: max|dx| "
+                    f"{max(c['max_abs_diff_trajectory'].values()):.2e}, metrics max rel {c['max_rel_diff_metrics']:.2e} "
+                    f"({c['worst_metric']}), status equal {c['status_equal']}, k_fail equal {c['k_fail_equal']}",
+                    flush=True,
+                )
         for B in batches if dtype == "float32" else f64:
             j = measure_jax(B, a.steps, dtype, a.repeats, anatomy=(B == batches[0] and dtype == "float32"))
             n = measure_numpy(B, nps.get(B, nps[batches[-1]]), dtype, a.numpy_repeats, a.numpy_budget)
             m = measure_numba(B, a.steps, dtype, a.repeats)
-            row = {"jax": j, "numpy": n, "numba": m, "ratio_jax_over_numpy": j["seed_steps_per_s"] / n["seed_steps_per_s"],
-                   "ratio_jax_over_numba": j["seed_steps_per_s"] / m["seed_steps_per_s"],
-                   "load_average": list(os.getloadavg())}
+            row = {
+                "jax": j,
+                "numpy": n,
+                "numba": m,
+                "ratio_jax_over_numpy": j["seed_steps_per_s"] / n["seed_steps_per_s"],
+                "ratio_jax_over_numba": j["seed_steps_per_s"] / m["seed_steps_per_s"],
+                "load_average": list(os.getloadavg()),
+            }
             rows[f"{dtype}/{B}"] = row
-            print(f"{dtype} B={B:5d} JAX {j['seed_steps_per_s']:10.0f} seed-steps/s (first call {j['first_call_s']:.1f} s = "
-                  f"lower {j['lower_s']:.1f} + compile {j['compile_s']:.1f} (cpu {j['compile_cpu_s']:.1f}) + run) | NumPy {n['seed_steps_per_s']:10.0f} "
-                  f"(K={n['K']}) | numba {m['seed_steps_per_s']:10.0f} ({m['threads']} threads) | JAX/NumPy "
-                  f"{row['ratio_jax_over_numpy']:6.2f} | JAX/numba {row['ratio_jax_over_numba']:5.2f} | load {row['load_average'][0]:.1f}",
-                  flush=True)
+            print(
+                f"{dtype} B={B:5d} JAX {j['seed_steps_per_s']:10.0f} seed-steps/s (first call {j['first_call_s']:.1f} s = "
+                f"lower {j['lower_s']:.1f} + compile {j['compile_s']:.1f} (cpu {j['compile_cpu_s']:.1f}) + run) | NumPy {n['seed_steps_per_s']:10.0f} "
+                f"(K={n['K']}) | numba {m['seed_steps_per_s']:10.0f} ({m['threads']} threads) | JAX/NumPy "
+                f"{row['ratio_jax_over_numpy']:6.2f} | JAX/numba {row['ratio_jax_over_numba']:5.2f} | load {row['load_average'][0]:.1f}",
+                flush=True,
+            )
 
     targets = {}
     key = "float32/1024"
@@ -300,9 +343,16 @@ def main(argv=None) -> None:
         ratio = rows[key]["ratio_jax_over_numpy"]
         targets["jax_ge_50x_numpy_at_B_1024 (issue 9)"] = {"met": ratio >= TARGET_RATIO, "value": ratio}
         targets["jax_ge_3x_numpy_at_B_1024 (issue 18)"] = {"met": ratio >= TARGET_NUMPY, "value": ratio}
-    big = {k: r["ratio_jax_over_numba"] for k, r in rows.items() if k.startswith("float32/") and int(k.split("/")[1]) >= 1024}
+    big = {
+        k: r["ratio_jax_over_numba"]
+        for k, r in rows.items()
+        if k.startswith("float32/") and int(k.split("/")[1]) >= 1024
+    }
     if big:
-        targets["jax_ge_1x_numba_all_cores_at_B_ge_1024 (issue 18)"] = {"met": min(big.values()) >= TARGET_NUMBA, "values": big}
+        targets["jax_ge_1x_numba_all_cores_at_B_ge_1024 (issue 18)"] = {
+            "met": min(big.values()) >= TARGET_NUMBA,
+            "values": big,
+        }
     comp = {k: r["jax"]["compile_s"] for k, r in rows.items()}
     targets["compile_le_10s"] = {"met": all(v <= TARGET_COMPILE_S for v in comp.values()), "values": comp,
                                  "cpu_s": {k: r["jax"]["compile_cpu_s"] for k, r in rows.items()},
@@ -312,13 +362,23 @@ def main(argv=None) -> None:
     result = {
         "benchmark": "autopilot closed loop (scenario Lv.2, autopilot('ieso_ffdl'), T-SEA I, ALOS, ocean with noise)",
         "command": " ".join([os.path.relpath(sys.executable)] + [os.path.relpath(sys.argv[0])] + sys.argv[1:]),
-        "config": {"controller": CONTROLLER, "batches": batches, "jax_steps": a.steps, "numpy_steps": nps,
-                   "repeats": a.repeats, "numpy_repeats": a.numpy_repeats, "numpy_budget_s": a.numpy_budget,
-                   "float64_batches": f64, "sample_time_s": 0.1, **vehicle_model(),
-                   "path": "mfacjax.guidance.LV2_WAYPOINTS", "jax_driver": "mfacjax.sim.simulate, SaveAt(steps=False), default chunks",
-                   "numpy": "benchmarks/autopilot_numpy.py NumpyAutopilot, (B,) arrays, same params/ocean/sensor draws as JAX",
-                   "numba": "benchmarks/autopilot_numba.py NumbaAutopilot, prange over seeds, scalar float64, same params/ocean, "
-                            "draws its own sensor noise from the JAX loop's streams"},
+        "config": {
+            "controller": CONTROLLER,
+            "batches": batches,
+            "jax_steps": a.steps,
+            "numpy_steps": nps,
+            "repeats": a.repeats,
+            "numpy_repeats": a.numpy_repeats,
+            "numpy_budget_s": a.numpy_budget,
+            "float64_batches": f64,
+            "sample_time_s": 0.1,
+            **vehicle_model(),
+            "path": "mfacjax.guidance.LV2_WAYPOINTS",
+            "jax_driver": "mfacjax.sim.simulate, SaveAt(steps=False), default chunks",
+            "numpy": "benchmarks/autopilot_numpy.py NumpyAutopilot, (B,) arrays, same params/ocean/sensor draws as JAX",
+            "numba": "benchmarks/autopilot_numba.py NumbaAutopilot, prange over seeds, scalar float64, same params/ocean, "
+            "draws its own sensor noise from the JAX loop's streams",
+        },
         "machine": info,
         "versions": versions(),
         "agreement": check,

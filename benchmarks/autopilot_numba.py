@@ -244,7 +244,9 @@ def _geom(G, i, n, e, d):
 
 
 @nb.njit(cache=False)
-def _seed(P, Q, PHI1, RHO, SCALE, G, INNER, S, N, cn, ce, wamp, wom, wkn, wph, ch, sh, w0, w1, K, L, Ly, n_sub, f64, rec):
+def _seed(
+    P, Q, PHI1, RHO, SCALE, G, INNER, S, N, cn, ce, wamp, wom, wkn, wph, ch, sh, w0, w1, K, L, Ly, n_sub, f64, rec
+):
     """K steps of one seed, in place on its state vector ``S``."""
     work = np.empty((7, 15))
     fl = np.empty(6)
@@ -286,7 +288,9 @@ def _seed(P, Q, PHI1, RHO, SCALE, G, INNER, S, N, cn, ce, wamp, wom, wkn, wph, c
         D, Dv, gT = Q[Q_lookahead], Q[Q_lookahead_v], Q[Q_guid_T]
         psi_ref = _wrap(G[seg_new, 7] - y_int - math.atan(y_e / D))
         theta_ref = G[seg_new, 8] + S[S_ZINT] + math.atan(z_e / Dv)
-        N[S_YINT] = _clip(y_int + gT * Q[Q_gamma] * D * y_e / math.sqrt(D * D + y_e * y_e), -Q[Q_crab_max], Q[Q_crab_max])
+        N[S_YINT] = _clip(
+            y_int + gT * Q[Q_gamma] * D * y_e / math.sqrt(D * D + y_e * y_e), -Q[Q_crab_max], Q[Q_crab_max]
+        )
         N[S_ZINT] = _clip(S[S_ZINT] + gT * Q[Q_gamma_v] * Dv * z_e / math.sqrt(Dv * Dv + z_e * z_e), -Q[Q_crab_max_v],
                           Q[Q_crab_max_v])
         theta_ref = _clip(theta_ref, -Q[Q_pitch_max], Q[Q_pitch_max])
@@ -424,21 +428,41 @@ class NumbaAutopilot:
     def __init__(self, params: dict, *, Ly: int = 1, Lu: int = 1, n_sub: int = 1, n_strips: int | None = None,
                  actuators: str = "exact", corner_radius: float = 30.0):
         if n_strips is not None or actuators != "exact":
-            raise ValueError(f"the numba port runs the closed-form cross-flow and exact lags, got n_strips={n_strips!r}, "
-                             f"actuators={actuators!r}")
+            raise ValueError(
+                f"the numba port runs the closed-form cross-flow and exact lags, got n_strips={n_strips!r}, "
+                f"actuators={actuators!r}"
+            )
         self.ref = AN.NumpyAutopilot(params, Ly=Ly, Lu=Lu, n_sub=n_sub, n_strips=n_strips, actuators=actuators,
                                      corner_radius=corner_radius)  # its tables and its metrics
         self.Ly, self.L, self.n_sub = Ly, Ly + Lu, n_sub
         p, r = params, self.ref
         self.P = VN.vehicle_vector(p["vehicle"])
         g, sens, saf = p["guidance"], p["ocean"].sensors, p["safety"]
-        q = dict(nav_gain=p["navigation"].gain, acceptance=g.acceptance, lookahead=g.lookahead, lookahead_v=g.lookahead_v,
-                 guid_T=g.T, gamma=g.gamma, gamma_v=g.gamma_v, crab_max=g.crab_max, crab_max_v=g.crab_max_v,
-                 pitch_max=g.pitch_max, sig_pos=sens.sigma_position, sig_depth=sens.sigma_depth,
-                 sig_att=sens.sigma_attitude, sig_vel=sens.sigma_velocity, sig_rate=sens.sigma_rate, rpm=p["sea"].rpm,
-                 corridor=saf.corridor, max_depth=saf.max_depth, dive_depth=saf.dive_depth,
-                 surface_depth=saf.surface_depth, wave_T=p["ocean"].waves.sample_time, corner_r2=r.corner_r2,
-                 sample_time=p["vehicle"].sample_time)
+        q = dict(
+            nav_gain=p["navigation"].gain,
+            acceptance=g.acceptance,
+            lookahead=g.lookahead,
+            lookahead_v=g.lookahead_v,
+            guid_T=g.T,
+            gamma=g.gamma,
+            gamma_v=g.gamma_v,
+            crab_max=g.crab_max,
+            crab_max_v=g.crab_max_v,
+            pitch_max=g.pitch_max,
+            sig_pos=sens.sigma_position,
+            sig_depth=sens.sigma_depth,
+            sig_att=sens.sigma_attitude,
+            sig_vel=sens.sigma_velocity,
+            sig_rate=sens.sigma_rate,
+            rpm=p["sea"].rpm,
+            corridor=saf.corridor,
+            max_depth=saf.max_depth,
+            dive_depth=saf.dive_depth,
+            surface_depth=saf.surface_depth,
+            wave_T=p["ocean"].waves.sample_time,
+            corner_r2=r.corner_r2,
+            sample_time=p["vehicle"].sample_time,
+        )
         for c, name in (("h", "heading"), ("p", "pitch")):
             cp, op = p[name].controller, p[name].observer
             q.update({f"{c}_eta": cp.pg.eta, f"{c}_mu": cp.pg.mu, f"{c}_eps": cp.pg.eps, f"{c}_lam": cp.lam,
@@ -447,7 +471,12 @@ class NumbaAutopilot:
         for c, name in (("yr", "yaw_rate"), ("pr", "pitch_rate")):
             pp = p[name]
             tau, T_lp, pp = AN.low_pass(pp)
-            q.update({f"{c}_lp": float(tau is not None), f"{c}_lp_a": 0.0 if tau is None else float(tau) / (float(tau) + float(T_lp))})
+            q.update(
+                {
+                    f"{c}_lp": float(tau is not None),
+                    f"{c}_lp_a": 0.0 if tau is None else float(tau) / (float(tau) + float(T_lp)),
+                }
+            )
             b = getattr(pp, "b", None)
             q.update({f"{c}_b": 1.0 if b is None else b, f"{c}_has_b": float(b is not None)})
             q.update({f"{c}_tf": pp.tf, f"{c}_T": pp.T, f"{c}_kd": pp.kd, f"{c}_kp": pp.kp, f"{c}_ki": pp.ki,
@@ -473,9 +502,29 @@ class NumbaAutopilot:
         cur = np.stack([self.ref.cur_n, self.ref.cur_e], 1).astype(np.float64)
         f = lambda a: np.ascontiguousarray(np.asarray(a, np.float64).T)  # noqa: E731  (N, B) -> (B, N)
         REC = np.zeros((B, len(REC_NAMES), K if record else 0))
-        run_seeds(self.P, self.Q, self.PHI1, self.RHO, self.SCALE, self.G, self.INNER, S, cur, f(ocean.amplitude), f(ocean.omega),
-                  f(ocean.wavenumber), f(ocean.phase), np.asarray(ocean.heading, np.float64), streams[0], streams[1], K,
-                  self.Ly, self.n_sub, f64, REC)
+        run_seeds(
+            self.P,
+            self.Q,
+            self.PHI1,
+            self.RHO,
+            self.SCALE,
+            self.G,
+            self.INNER,
+            S,
+            cur,
+            f(ocean.amplitude),
+            f(ocean.omega),
+            f(ocean.wavenumber),
+            f(ocean.phase),
+            np.asarray(ocean.heading, np.float64),
+            streams[0],
+            streams[1],
+            K,
+            self.Ly,
+            self.n_sub,
+            f64,
+            REC,
+        )
         s = {n: S[:, i] for i, n in enumerate(self.names)}
         for n in ("seg", "status", "k_fail", "gk", "k_done"):
             s[n] = s[n].astype(np.int32)

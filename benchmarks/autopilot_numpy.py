@@ -138,16 +138,32 @@ class NumpyAutopilot:
         self.p = params
         for name in ("heading", "pitch"):
             if getattr(params[name], "kappa", None) is not None:
-                raise ValueError(f"the port runs channels without the estimate applied outside the law; {name}.kappa is set")
+                raise ValueError(
+                    f"the port runs channels without the estimate applied outside the law; {name}.kappa is set"
+                )
         self.Ly, self.Lu, self.L = Ly, Lu, Ly + Lu
         self.n_sub, self.n_strips, self.actuators = n_sub, n_strips, actuators
         pv = params["vehicle"]
         self.dt = pv.mass.dtype
         dt = self.dt
-        self.minv = (_inv_sym3(pv.mass + pv.added_u, np.zeros_like(pv.mass), pv.mass * pv.z_g, pv.mass + pv.added_w,
-                               -pv.mass * pv.x_g, pv.Iy + pv.mass * (pv.x_g**2 + pv.z_g**2) + pv.added_q),
-                     _inv_sym3(pv.mass + pv.added_v, -pv.mass * pv.z_g, pv.mass * pv.x_g, pv.Ix + pv.mass * pv.z_g**2 + pv.added_p,
-                               -pv.mass * pv.x_g * pv.z_g, pv.Iz + pv.mass * pv.x_g**2 + pv.added_r))
+        self.minv = (
+            _inv_sym3(
+                pv.mass + pv.added_u,
+                np.zeros_like(pv.mass),
+                pv.mass * pv.z_g,
+                pv.mass + pv.added_w,
+                -pv.mass * pv.x_g,
+                pv.Iy + pv.mass * (pv.x_g**2 + pv.z_g**2) + pv.added_q,
+            ),
+            _inv_sym3(
+                pv.mass + pv.added_v,
+                -pv.mass * pv.z_g,
+                pv.mass * pv.x_g,
+                pv.Ix + pv.mass * pv.z_g**2 + pv.added_p,
+                -pv.mass * pv.x_g * pv.z_g,
+                pv.Iz + pv.mass * pv.x_g**2 + pv.added_r,
+            ),
+        )
         L = pv.length
         if n_strips is not None:
             self.strip_x = (((np.arange(n_strips) + 0.5) / n_strips - 0.5).astype(dt) * L)[:, None]  # (n_strips, 1) [m]
@@ -185,8 +201,17 @@ class NumpyAutopilot:
             s.update({f"{ch}_y_prev": z.copy(), f"{ch}_u_prev": z.copy(), f"{ch}_dhat_prev": z.copy(),
                       f"{ch}_y_hat": z.copy(), f"{ch}_f_hat": z.copy()})  # ŷ(0) = y(0) = 0
         for r in ("yr", "pr"):
-            s.update({f"{r}_e_prev": z.copy(), f"{r}_y_prev": z.copy(), f"{r}_d_prev": z.copy(), f"{r}_u_prev": z.copy(),
-                      f"{r}_first": np.ones(B, bool), f"{r}_y_f": z.copy(), f"{r}_lp_first": np.ones(B, bool)})
+            s.update(
+                {
+                    f"{r}_e_prev": z.copy(),
+                    f"{r}_y_prev": z.copy(),
+                    f"{r}_d_prev": z.copy(),
+                    f"{r}_u_prev": z.copy(),
+                    f"{r}_first": np.ones(B, bool),
+                    f"{r}_y_f": z.copy(),
+                    f"{r}_lp_first": np.ones(B, bool),
+                }
+            )
         for n in SIGNALS:
             for a in ACC:
                 s[f"acc_{n}_{a}"] = z.copy()
@@ -213,7 +238,14 @@ class NumpyAutopilot:
         aw, aw2 = decay * o.omega, decay * self.omega2
         uh, wd = np.sum(aw * c, axis=0), np.sum(aw * s, axis=0)
         ah, ad = -np.sum(aw2 * s, axis=0), np.sum(aw2 * c, axis=0)
-        return (self.cur_n + uh * self.wave_ch, self.cur_e + uh * self.wave_sh, wd, ah * self.wave_ch, ah * self.wave_sh, ad)
+        return (
+            self.cur_n + uh * self.wave_ch,
+            self.cur_e + uh * self.wave_sh,
+            wd,
+            ah * self.wave_ch,
+            ah * self.wave_sh,
+            ad,
+        )
 
     def derivatives(self, x, cmd, fl):
         """ẋ of the 15 vehicle states (actuators + 6-DOF body; :meth:`mfacjax.plants.auv.AUV.derivatives`)."""
@@ -224,8 +256,16 @@ class NumpyAutopilot:
         R21, R22, R23 = spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi
         R31, R32, R33 = -sth, cth * sphi, cth * cphi
         fvn, fve, fvd, fan, fae, fad = fl
-        uc, vc, wc = R11 * fvn + R21 * fve + R31 * fvd, R12 * fvn + R22 * fve + R32 * fvd, R13 * fvn + R23 * fve + R33 * fvd
-        a1f, a2f, a3f = R11 * fan + R21 * fae + R31 * fad, R12 * fan + R22 * fae + R32 * fad, R13 * fan + R23 * fae + R33 * fad
+        uc, vc, wc = (
+            R11 * fvn + R21 * fve + R31 * fvd,
+            R12 * fvn + R22 * fve + R32 * fvd,
+            R13 * fvn + R23 * fve + R33 * fvd,
+        )
+        a1f, a2f, a3f = (
+            R11 * fan + R21 * fae + R31 * fad,
+            R12 * fan + R22 * fae + R32 * fad,
+            R13 * fan + R23 * fae + R33 * fad,
+        )
         dnu1, dnu2, dnu3 = a1f - (q * wc - r * vc), a2f - (r * uc - pr * wc), a3f - (pr * vc - q * uc)
         ur, vr, wr = u - uc, v - vc, w - wc
         rho = P.rho
@@ -285,7 +325,15 @@ class NumpyAutopilot:
         F2 = Y_r + Y_cf + A2 * dnu2 + FK2 - f2 - CA2 - P.damp_v * vr + WB * cth * sphi
         F3 = Z_s + Z_ld + Z_cf + A3 * dnu3 + FK3 - f3 - CA3 - P.damp_w * wr + WB * cth * cphi
         F4 = P.prop_roll_scale * K_prop - P.z_b * FK2 - C4 - CA4 - P.damp_p * pr - zgb * cth * sphi
-        F5 = -P.stern_x * Z_s + M_cf + (P.z_b * FK1 - P.x_b * FK3) - C5 - CA5 - P.damp_q * q - (zgb * sth + xgb * cth * cphi)
+        F5 = (
+            -P.stern_x * Z_s
+            + M_cf
+            + (P.z_b * FK1 - P.x_b * FK3)
+            - C5
+            - CA5
+            - P.damp_q * q
+            - (zgb * sth + xgb * cth * cphi)
+        )
         F6 = P.rudder_x * Y_r + N_cf + P.x_b * FK2 - C6 - CA6 - P.damp_r * r + xgb * cth * sphi
         lon, lat = self.minv
         du, dw, dq = _apply_sym3(lon, F1, F3, F5)
@@ -470,18 +518,29 @@ class NumpyAutopilot:
         ne = s["nav_e"] + Kn * (m_e - s["nav_e"])
         nd = s["nav_d"] + Kn * (m_d - s["nav_d"])
         psi_ref, theta_ref, g_new = self.guidance(s, nn, ne, nd)
-        r_cmd, du_h, h_new = self.channel("h", p["heading"].controller, p["heading"].observer, s, wrap_pi(m_yaw), psi_ref, True)
+        r_cmd, du_h, h_new = self.channel(
+            "h", p["heading"].controller, p["heading"].observer, s, wrap_pi(m_yaw), psi_ref, True
+        )
         q_cmd, du_p, p_new = self.channel("p", p["pitch"].controller, p["pitch"].observer, s, m_pitch, theta_ref, False)
         rudder_cmd, yr_new = self.rate_loop("yr", p["yaw_rate"], s, m_r, r_cmd)
         stern_cmd, pr_new = self.rate_loop("pr", p["pitch_rate"], s, -m_q, -q_cmd)
         x1 = self.vehicle_step(x, (rudder_cmd, stern_cmd, sea.rpm), fl)
         # dead reckoning with the measured attitude and DVL velocity
-        cph, sph, cth, sth, cps, sps = np.cos(m_roll), np.sin(m_roll), np.cos(m_pitch), np.sin(m_pitch), np.cos(m_yaw), np.sin(m_yaw)
+        cph, sph, cth, sth, cps, sps = (
+            np.cos(m_roll),
+            np.sin(m_roll),
+            np.cos(m_pitch),
+            np.sin(m_pitch),
+            np.cos(m_yaw),
+            np.sin(m_yaw),
+        )
         vn = cps * cth * m_u + (-sps * cph + cps * sth * sph) * m_v + (sps * sph + cps * cph * sth) * m_w
         ve = sps * cth * m_u + (cps * cph + sph * sth * sps) * m_v + (-cps * sph + sth * sps * cph) * m_w
         vd = -sth * m_u + cth * sph * m_v + cth * cph * m_w
         new = dict(zip(VEHICLE, x1))
-        new.update(nav_n=nn + T * vn, nav_e=ne + T * ve, nav_d=nd + T * vd, **g_new, **h_new, **p_new, **yr_new, **pr_new)
+        new.update(
+            nav_n=nn + T * vn, nav_e=ne + T * ve, nav_d=nd + T * vd, **g_new, **h_new, **p_new, **yr_new, **pr_new
+        )
         n1, e1, d1 = new["north"], new["east"], new["down"]
         h, dz, dist = self.path_errors(n1, e1, d1)
         e_psi = wrap_pi(psi_ref - new["yaw"])
@@ -495,8 +554,12 @@ class NumpyAutopilot:
         flag = np.where(dived & (d1 < saf.surface_depth), SURFACED, flag).astype(np.int32)
         active = ~old_done
         va = active.astype(self.dt)
-        for name, err, du in (("cross_track", h, rudder_cmd - s["yr_u_prev"]), ("depth", dz, stern_cmd - s["pr_u_prev"]),
-                              ("heading", e_psi, du_h), ("pitch", e_th, du_p)):
+        for name, err, du in (
+            ("cross_track", h, rudder_cmd - s["yr_u_prev"]),
+            ("depth", dz, stern_cmd - s["pr_u_prev"]),
+            ("heading", e_psi, du_h),
+            ("pitch", e_th, du_p),
+        ):
             e0 = np.where(active, err, 0.0)
             ae = np.abs(e0)
             pre = f"acc_{name}_"
@@ -600,8 +663,15 @@ def ocean_from_jax(loop: Any, params: Any, keys: Any) -> OceanRealisation:
         inner = inner.loop
     oc = inner["ocean"]
     w = oc.waves
-    return OceanRealisation(np.asarray(oc.current.speed), np.asarray(oc.current.direction), np.asarray(w.amplitude).T,
-                            np.asarray(w.omega).T, np.asarray(w.wavenumber).T, np.asarray(w.phase).T, np.asarray(w.heading))
+    return OceanRealisation(
+        np.asarray(oc.current.speed),
+        np.asarray(oc.current.direction),
+        np.asarray(w.amplitude).T,
+        np.asarray(w.omega).T,
+        np.asarray(w.wavenumber).T,
+        np.asarray(w.phase).T,
+        np.asarray(w.heading),
+    )
 
 
 def noise_from_jax(loop: Any, params: Any, keys: Any, K: int) -> np.ndarray:

@@ -177,7 +177,15 @@ class Workload:
                 p = tuning.set(p, path, v)
             params = p._replace(controller=jax.tree.map(lambda x: jnp.broadcast_to(x, (B,) + x.shape), p.controller))
             r = sim.simulate(
-                loop, params, keys, xs, save=sim.METRICS_ONLY, params_axis=axes, chunk_size=cs, unroll=unroll, checkpoint=checkpoint
+                loop,
+                params,
+                keys,
+                xs,
+                save=sim.METRICS_ONLY,
+                params_axis=axes,
+                chunk_size=cs,
+                unroll=unroll,
+                checkpoint=checkpoint,
             )
             return jnp.mean(r.metrics["rmse"])
 
@@ -284,12 +292,17 @@ def ref_args(w: Workload, B: int, gains=None):
 
     def per_run(x, shape=()):
         x = np.asarray(x, dt)
-        return np.ascontiguousarray(np.broadcast_to(x, (B,) + shape)) if x.ndim <= len(shape) else np.ascontiguousarray(x)
+        return (
+            np.ascontiguousarray(np.broadcast_to(x, (B,) + shape)) if x.ndim <= len(shape) else np.ascontiguousarray(x)
+        )
 
     # a(k) = a_bias + a_amp sin(2πk/a_period), computed in the working dtype (shared by all runs)
     pp = w.p.plant
     k = np.arange(w.K).astype(dt)
-    a_k = (np.asarray(pp.a_bias, dt) + np.asarray(pp.a_amp, dt) * np.sin(dt.type(2.0 * np.pi) * k / np.asarray(pp.a_period, dt))).astype(dt)
+    a_k = (
+        np.asarray(pp.a_bias, dt)
+        + np.asarray(pp.a_amp, dt) * np.sin(dt.type(2.0 * np.pi) * k / np.asarray(pp.a_period, dt))
+    ).astype(dt)
     return (
         per_run(cp.lam),
         per_run(np.stack(cp.rho, axis=-1), (L,)),
@@ -310,7 +323,9 @@ def acc_metrics(acc: np.ndarray, T: float = 1.0) -> dict:
     """:func:`mfacjax.metrics.summarize` of a NumPy accumulator (B, 5) (the oracle's layout)."""
     from mfacjax import metrics
 
-    return {k: np.asarray(v) for k, v in metrics.summarize(metrics.Accumulator(*(acc[:, i] for i in range(5))), T).items()}
+    return {
+        k: np.asarray(v) for k, v in metrics.summarize(metrics.Accumulator(*(acc[:, i] for i in range(5))), T).items()
+    }
 
 
 def max_rel(a: dict, b: dict) -> float:
@@ -416,8 +431,22 @@ def agreement_check(w: Workload, refs: RefLoops, B: int = 64, spread: float = 0.
 # ----------------------------------------------------------------------------- subprocess extras
 def run_extra(args, kind: str) -> dict | None:
     """Re-run this script in a subprocess for one extra variant; returns its JSON (or None)."""
-    cmd = [sys.executable, os.path.abspath(__file__), "--extra", kind, "--batches", args.batches, "--steps", str(args.steps),
-           "--repeats", str(args.repeats), "--chunk", str(args.chunk), "--unroll", str(args.unroll)]
+    cmd = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--extra",
+        kind,
+        "--batches",
+        args.batches,
+        "--steps",
+        str(args.steps),
+        "--repeats",
+        str(args.repeats),
+        "--chunk",
+        str(args.chunk),
+        "--unroll",
+        str(args.unroll),
+    ]
     try:
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
         line = [ln for ln in p.stdout.splitlines() if ln.startswith("EXTRA_JSON ")]
@@ -439,8 +468,12 @@ def extra_main(args) -> None:
         for B in batches:
             r = measure_jax_forward(w, B, _chunk(args.chunk, B), args.unroll, args.repeats)
             n = refs.numba(B, args.repeats)
-            out["per_B"][B] = {"seed_steps_per_s": r["seed_steps_per_s"], "time_s": r["time_s"], "first_call_s": r["first_call_s"],
-                               "numba_seed_steps_per_s": n["seed_steps_per_s"]}
+            out["per_B"][B] = {
+                "seed_steps_per_s": r["seed_steps_per_s"],
+                "time_s": r["time_s"],
+                "first_call_s": r["first_call_s"],
+                "numba_seed_steps_per_s": n["seed_steps_per_s"],
+            }
     elif args.extra == "numba_parallel":
         w = Workload(args.steps)
         import reference_loops as R
@@ -481,15 +514,26 @@ def main() -> None:
     ap.add_argument("--grad-repeats", type=int, default=3)
     ap.add_argument("--numpy-repeats", type=int, default=3)
     ap.add_argument("--numpy-budget", type=float, default=6.0, help="seconds of NumPy repeats per B (at least one run)")
-    ap.add_argument("--chunk", default="auto", help="chunk_size for simulate: auto (simulate's default), none, or an int")
-    ap.add_argument("--unroll", type=int, default=2, help="time-scan unroll of the forward (2: simulate's choice for a long call of this loop)")
+    ap.add_argument(
+        "--chunk", default="auto", help="chunk_size for simulate: auto (simulate's default), none, or an int"
+    )
+    ap.add_argument(
+        "--unroll",
+        type=int,
+        default=2,
+        help="time-scan unroll of the forward (2: simulate's choice for a long call of this loop)",
+    )
     ap.add_argument("--no-grad", action="store_true", help="skip the gradient measurements (forward A/B runs)")
-    ap.add_argument("--grad-chunk", type=int, default=4096, help="chunk_size of the second grad measurement (min(B, this))")
+    ap.add_argument(
+        "--grad-chunk", type=int, default=4096, help="chunk_size of the second grad measurement (min(B, this))"
+    )
     ap.add_argument("--no-checkpoint-grad", action="store_true", help="differentiate without simulate(checkpoint=True)")
     ap.add_argument("--no-extras", action="store_true", help="skip the subprocess variants (1-core JAX, numba prange)")
     ap.add_argument("--quick", action="store_true", help="smoke run: B in {1, 64, 1024}, fewer repeats, no extras")
     ap.add_argument("--extra", default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--device", default="cpu", choices=("cpu", "gpu"), help="JAX platform (NumPy and numba stay on the CPU)")
+    ap.add_argument(
+        "--device", default="cpu", choices=("cpu", "gpu"), help="JAX platform (NumPy and numba stay on the CPU)"
+    )
     args = ap.parse_args()
     os.environ.setdefault("JAX_PLATFORMS", "cuda" if args.device == "gpu" else "cpu")
     if args.quick:
@@ -514,12 +558,21 @@ def main() -> None:
 
     info = machine_info()
     info.update(
-        jax=jax.__version__, jaxlib=jaxlib.__version__, numpy=np.__version__, numba=numba_version,
-        backend=jax.default_backend(), devices=[str(d) for d in jax.devices()],
-        XLA_FLAGS=os.environ.get("XLA_FLAGS", ""), dtype=w.dtype.name, numba_dtype=w.dtype.name, numpy_dtype=w.dtype.name,
+        jax=jax.__version__,
+        jaxlib=jaxlib.__version__,
+        numpy=np.__version__,
+        numba=numba_version,
+        backend=jax.default_backend(),
+        devices=[str(d) for d in jax.devices()],
+        XLA_FLAGS=os.environ.get("XLA_FLAGS", ""),
+        dtype=w.dtype.name,
+        numba_dtype=w.dtype.name,
+        numpy_dtype=w.dtype.name,
         device_memory_stats=jax.devices()[0].memory_stats(),
     )
-    print(f"# {info.get('cpu_model', '?')}, {info['cpus_allowed']} CPUs, jax {jax.__version__}, numba {numba_version}, numpy {np.__version__}, dtype {w.dtype.name}")
+    print(
+        f"# {info.get('cpu_model', '?')}, {info['cpus_allowed']} CPUs, jax {jax.__version__}, numba {numba_version}, numpy {np.__version__}, dtype {w.dtype.name}"
+    )
     refs = RefLoops(w)
     print(f"# numba compile (first call): {refs.numba_compile_s:.2f} s")
     import reference_loops as R
@@ -528,10 +581,12 @@ def main() -> None:
     refs._run_numba(nb_par, 4)
     info.update(numba_threads=numba.get_num_threads(), load_average_at_start=list(os.getloadavg()))
     check = agreement_check(w, refs)
-    print(f"# agreement, {check['runs']} runs with spread gains, full trajectories: max|y_numba - y_jax| = {check['max_abs_dy_numba_vs_jax']:.3g}, "
-          f"max|y_numpy - y_jax| = {check['max_abs_dy_numpy_vs_jax']:.3g} (max|y| = {check['max_abs_y']:.3g}); "
-          f"metrics max rel {check['max_rel_metrics_numba_vs_jax']:.3g}; numpy == numba bitwise: {check['numpy_equals_numba_bitwise']}; "
-          f"divergence flags equal: {check['diverged_equal']}")
+    print(
+        f"# agreement, {check['runs']} runs with spread gains, full trajectories: max|y_numba - y_jax| = {check['max_abs_dy_numba_vs_jax']:.3g}, "
+        f"max|y_numpy - y_jax| = {check['max_abs_dy_numpy_vs_jax']:.3g} (max|y| = {check['max_abs_y']:.3g}); "
+        f"metrics max rel {check['max_rel_metrics_numba_vs_jax']:.3g}; numpy == numba bitwise: {check['numpy_equals_numba_bitwise']}; "
+        f"divergence flags equal: {check['diverged_equal']}"
+    )
 
     rows = {}
     for B in batches:
@@ -551,10 +606,20 @@ def main() -> None:
         load_row = list(os.getloadavg())
         npy = refs.numpy(B, args.numpy_repeats, args.numpy_budget)
         # the gradients at unroll 1 (an unrolled checkpointed step is not what simulate runs)
-        nan_grad = {"ratio": float("nan"), "grad_time_s": float("nan"), "first_call_s": float("nan"), "xla_bytes": 0, "rss_hwm_mib": None}
+        nan_grad = {
+            "ratio": float("nan"),
+            "grad_time_s": float("nan"),
+            "first_call_s": float("nan"),
+            "xla_bytes": 0,
+            "rss_hwm_mib": None,
+        }
         jg = nan_grad if args.no_grad else measure_jax_grad(w, B, chunk, 1, args.grad_repeats, checkpoint_grad)
         # reverse mode prefers large chunks (fewer kernel launches; residual traffic dominates)
-        jg_big = dict(nan_grad) if args.no_grad else measure_jax_grad(w, B, min(B, args.grad_chunk), 1, args.grad_repeats, checkpoint_grad)
+        jg_big = (
+            dict(nan_grad)
+            if args.no_grad
+            else measure_jax_grad(w, B, min(B, args.grad_chunk), 1, args.grad_repeats, checkpoint_grad)
+        )
         jg_big["ratio_to_default_forward"] = jg_big["grad_time_s"] / jf["time_s"]
         jg["ratio_to_default_forward"] = jg["grad_time_s"] / jf["time_s"]
         best_jax = max(jf["seed_steps_per_s"], ju["seed_steps_per_s"])
@@ -586,8 +651,16 @@ def main() -> None:
         print(
             f"B={B:6d} all cores: JAX user call {fmt_rate(ju['seed_steps_per_s'])} ({ju['host_threads']} host threads), numba prange "
             f"{fmt_rate(nbp['seed_steps_per_s'])} -> JAX/numba-prange {row['ratio_jax_over_numba_prange']:.2f} | unroll {args.unroll} "
-            f"{jf['kernels_per_step']:.1f} kernels/step" + ("" if u1 is None else f", unroll 1 {fmt_rate(u1['seed_steps_per_s'])} "
-            f"{u1['kernels_per_step']:.1f} kernels/step -> {row['ratio_unroll_over_unroll_1']:.2f}x") + f" | load {load_row[0]:.1f}", flush=True)
+            f"{jf['kernels_per_step']:.1f} kernels/step"
+            + (
+                ""
+                if u1 is None
+                else f", unroll 1 {fmt_rate(u1['seed_steps_per_s'])} "
+                f"{u1['kernels_per_step']:.1f} kernels/step -> {row['ratio_unroll_over_unroll_1']:.2f}x"
+            )
+            + f" | load {load_row[0]:.1f}",
+            flush=True,
+        )
         print(
             f"B={B:6d} chunk={chunk_eff:5d} JAX {fmt_rate(jf['seed_steps_per_s'])} numba {fmt_rate(nb['seed_steps_per_s'])} "
             f"numpy {fmt_rate(npy['seed_steps_per_s'])} | JAX/numba {row['ratio_jax_over_numba']:5.2f} JAX/numpy {row['ratio_jax_over_numpy']:6.1f} | "
@@ -603,10 +676,14 @@ def main() -> None:
 
     # ------------------------------------------------------------------ table
     print()
-    hdr = (f"{'B':>6} | {'JAX':>9} {'numba':>9} {'NumPy':>9} | {'JAX/nb':>6} {'JAX/np':>7} {'nb/np':>6} | {'first':>6} | "
-           f"{'grad/fwd':>8} {'g/f big':>7} {'grad1st':>7} | {'XLA MiB':>8} {'gXLA MiB':>8} {'RSS MiB':>8} | {'rel err':>7}")
-    print("Throughput in seed-steps/s (M = 1e6), times in s; grad/fwd: same chunking as the forward; g/f big: grad with chunks of "
-          f"min(B, {args.grad_chunk}) over the default forward; memory: XLA buffer assignment (fwd, grad), process peak RSS after the grad")
+    hdr = (
+        f"{'B':>6} | {'JAX':>9} {'numba':>9} {'NumPy':>9} | {'JAX/nb':>6} {'JAX/np':>7} {'nb/np':>6} | {'first':>6} | "
+        f"{'grad/fwd':>8} {'g/f big':>7} {'grad1st':>7} | {'XLA MiB':>8} {'gXLA MiB':>8} {'RSS MiB':>8} | {'rel err':>7}"
+    )
+    print(
+        "Throughput in seed-steps/s (M = 1e6), times in s; grad/fwd: same chunking as the forward; g/f big: grad with chunks of "
+        f"min(B, {args.grad_chunk}) over the default forward; memory: XLA buffer assignment (fwd, grad), process peak RSS after the grad"
+    )
     print(hdr)
     print("-" * len(hdr))
     for B, r in rows.items():
@@ -629,7 +706,9 @@ def main() -> None:
                 if "numba_seed_steps_per_s" in r:
                     line += f"  numba(1 core) {fmt_rate(r['numba_seed_steps_per_s'])}  ratio {r['seed_steps_per_s'] / r['numba_seed_steps_per_s']:.2f}"
                 if main_r and kind == "numba_parallel":
-                    line += f"  JAX(default)/numba_prange {main_r['jax']['seed_steps_per_s'] / r['seed_steps_per_s']:.2f}"
+                    line += (
+                        f"  JAX(default)/numba_prange {main_r['jax']['seed_steps_per_s'] / r['seed_steps_per_s']:.2f}"
+                    )
                 print(line)
 
     # ------------------------------------------------------------------ targets
@@ -637,9 +716,14 @@ def main() -> None:
     targets = {}
     if big:
         targets["jax_ge_1.0x_numba_for_B_ge_1024"] = {
-            "met": all(rows[B]["ratio_jax_over_numba"] >= 1.0 for B in big), "values": {B: rows[B]["ratio_jax_over_numba"] for B in big}}
+            "met": all(rows[B]["ratio_jax_over_numba"] >= 1.0 for B in big),
+            "values": {B: rows[B]["ratio_jax_over_numba"] for B in big},
+        }
     if 64 in rows:
-        targets["jax_ge_0.5x_numba_at_B_64"] = {"met": rows[64]["ratio_jax_over_numba"] >= 0.5, "value": rows[64]["ratio_jax_over_numba"]}
+        targets["jax_ge_0.5x_numba_at_B_64"] = {
+            "met": rows[64]["ratio_jax_over_numba"] >= 0.5,
+            "value": rows[64]["ratio_jax_over_numba"],
+        }
         targets["jax_ge_0.7x_numba_prange_at_B_64 (issue 18)"] = {"met": rows[64]["ratio_jax_over_numba_prange"] >= 0.7,
                                                                   "value": rows[64]["ratio_jax_over_numba_prange"]}
     if big:
@@ -650,9 +734,15 @@ def main() -> None:
         s = rows[16384]["jax"]["seed_steps_per_s"] / rows[1024]["jax"]["seed_steps_per_s"]
         targets["throughput_16384_ge_0.9x_1024"] = {"met": s >= 0.9, "value": s}
     targets["grad_over_fwd_le_3"] = {
-        "met": all(min(r["jax_grad"]["ratio"], r["jax_grad_large_chunks"]["ratio_to_default_forward"]) <= 3 for r in rows.values()),
+        "met": all(
+            min(r["jax_grad"]["ratio"], r["jax_grad_large_chunks"]["ratio_to_default_forward"]) <= 3
+            for r in rows.values()
+        ),
         "values": {B: r["jax_grad"]["ratio"] for B, r in rows.items()},
-        "values_large_chunk_grad_vs_default_forward": {B: r["jax_grad_large_chunks"]["ratio_to_default_forward"] for B, r in rows.items()}}
+        "values_large_chunk_grad_vs_default_forward": {
+            B: r["jax_grad_large_chunks"]["ratio_to_default_forward"] for B, r in rows.items()
+        },
+    }
     if not targets["grad_over_fwd_le_3"]["met"]:
         targets["grad_over_fwd_le_3"]["limit"] = (
             "Reverse mode on XLA:CPU. Each kernel has one output (no multi-output fusion on CPU), so a forward step is "
@@ -671,7 +761,10 @@ def main() -> None:
 
     result = {
         "benchmark": "closed_loop FFDL(3,3) on PaperBenchmark, docs/equations.md §6 reference, noise-free",
-        "command": " ".join([os.path.relpath(sys.executable, os.getcwd()) if sys.executable.startswith(os.getcwd()) else sys.executable] + sys.argv),
+        "command": " ".join(
+            [os.path.relpath(sys.executable, os.getcwd()) if sys.executable.startswith(os.getcwd()) else sys.executable]
+            + sys.argv
+        ),
         "steps": args.steps,
         "gains": {"lam": 1.0, "rho": 0.6, "mu": 1.0, "eta": 1.0, "eps": 1e-5, "phi1": "pivot 1, others 0"},
         "batching": "one controller gain set per run (params_axis = controller only), shared plant/reference; noise-free",

@@ -156,8 +156,26 @@ def run_processes(B: int, noise: bool, repeats: int) -> dict:
         port = s.getsockname()[1]
     n = len(os.sched_getaffinity(0))
     env = dict(os.environ, JAX_PLATFORMS="cpu")
-    cmd = [sys.executable, os.path.abspath(__file__), "--child", "processes", "--B", str(B), "--repeats", str(repeats)] + (["--noise"] if noise else [])
-    procs = [subprocess.Popen(cmd + ["--proc", f"localhost:{port},{n},{i}"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in range(n)]
+    cmd = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--child",
+        "processes",
+        "--B",
+        str(B),
+        "--repeats",
+        str(repeats),
+    ] + (["--noise"] if noise else [])
+    procs = [
+        subprocess.Popen(
+            cmd + ["--proc", f"localhost:{port},{n},{i}"],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(n)
+    ]
     outs = [p.communicate(timeout=1200) for p in procs]
     for p, (o, e) in zip(procs, outs):
         if p.returncode:
@@ -172,8 +190,12 @@ def run_child(mode: str, B: int, noise: bool, repeats: int) -> dict:
         return run_processes(B, noise, repeats)
     env = dict(os.environ, JAX_PLATFORMS="cpu")
     if mode == "devices":
-        env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={os.cpu_count()}").strip()
-    cmd = [sys.executable, os.path.abspath(__file__), "--child", mode, "--B", str(B), "--repeats", str(repeats)] + (["--noise"] if noise else [])
+        env["XLA_FLAGS"] = (
+            env.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={os.cpu_count()}"
+        ).strip()
+    cmd = [sys.executable, os.path.abspath(__file__), "--child", mode, "--B", str(B), "--repeats", str(repeats)] + (
+        ["--noise"] if noise else []
+    )
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1200)
     if out.returncode:
         raise RuntimeError(f"{mode} B={B} noise={noise} failed:\n{out.stderr[-2000:]}")
@@ -207,11 +229,16 @@ def main() -> None:
             for noise in (False, True):
                 r = interleaved(B, noise, repeats)
                 rows.append(r)
-                print(f"B={B:6d} noise={'on ' if noise else 'off'} load={r['loadavg_1min']:.1f} | single program "
-                      f"{r['single_program_seed_steps_per_s'] / 1e6:6.1f}M  threads {r['threads_seed_steps_per_s'] / 1e6:6.1f}M  ({r['speedup']:.2f}x)", flush=True)
+                print(
+                    f"B={B:6d} noise={'on ' if noise else 'off'} load={r['loadavg_1min']:.1f} | single program "
+                    f"{r['single_program_seed_steps_per_s'] / 1e6:6.1f}M  threads {r['threads_seed_steps_per_s'] / 1e6:6.1f}M  ({r['speedup']:.2f}x)",
+                    flush=True,
+                )
         for B in sizes:
             on, off = (next(r for r in rows if r["B"] == B and r["noise"] == n) for n in (True, False))
-            print(f"B={B:6d} threads: noise on costs {off['threads_seed_steps_per_s'] / on['threads_seed_steps_per_s']:.2f}x noise off")
+            print(
+                f"B={B:6d} threads: noise on costs {off['threads_seed_steps_per_s'] / on['threads_seed_steps_per_s']:.2f}x noise off"
+            )
         if args.out:
             sys.path.insert(0, os.path.dirname(HERE))
             from mfacjax.sim import write_text_atomic
@@ -235,14 +262,20 @@ def main() -> None:
                 group[mode] = r
                 rows.append(r)
             base = group.get("one_core")
-            line = " ".join(f"{m} {r['seed_steps_per_s'] / 1e6:6.1f}M" + (f" ({r['seed_steps_per_s'] / base['seed_steps_per_s']:.2f}x)" if base else "") for m, r in group.items())
+            line = " ".join(
+                f"{m} {r['seed_steps_per_s'] / 1e6:6.1f}M"
+                + (f" ({r['seed_steps_per_s'] / base['seed_steps_per_s']:.2f}x)" if base else "")
+                for m, r in group.items()
+            )
             print(f"B={B:6d} noise={'on ' if noise else 'off'} load={os.getloadavg()[0]:.1f} | {line}", flush=True)
     for B in sizes:
         for mode in modes:
             on = next((r for r in rows if r["B"] == B and r["mode"] == mode and r["noise"]), None)
             off = next((r for r in rows if r["B"] == B and r["mode"] == mode and not r["noise"]), None)
             if on and off:
-                print(f"B={B:6d} {mode:15s} noise on costs {off['seed_steps_per_s'] / on['seed_steps_per_s']:.2f}x noise off")
+                print(
+                    f"B={B:6d} {mode:15s} noise on costs {off['seed_steps_per_s'] / on['seed_steps_per_s']:.2f}x noise off"
+                )
     if args.out:
         sys.path.insert(0, os.path.dirname(HERE))
         from mfacjax.sim import write_text_atomic
@@ -253,7 +286,10 @@ def main() -> None:
             "command": " ".join([os.path.basename(sys.executable)] + sys.argv),
             "workload": "FFDL(3,3) on the paper benchmark, K=700, float32, save=METRICS_ONLY, per-run controller gains; noise: sigma=1e-5",
             "metric": "seed-steps/s = B*K / wall time, best of repeats after a warm-up call",
-            "cpu_count": os.cpu_count(), "machine": machine_info(), "versions": versions(), "wall_s": time.perf_counter() - t_start,
+            "cpu_count": os.cpu_count(),
+            "machine": machine_info(),
+            "versions": versions(),
+            "wall_s": time.perf_counter() - t_start,
             "results": rows,
         }
         write_text_atomic(args.out, json.dumps(doc, indent=1))

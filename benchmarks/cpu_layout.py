@@ -68,16 +68,29 @@ def measure(name: str, B: int, K: int, make, variants, rounds: int) -> dict:
     rows = []
     for (chunk, unroll), v in built.items():
         n_chunks = -(-B // chunk)
-        rows.append(dict(workload=name, B=B, K=K, chunk=chunk, unroll=unroll, compile_s=v["compile_s"],
-                         kernels_per_step_per_chunk=v["kernels"] / K / n_chunks, bytes_per_step_per_chunk=v["bytes"] / K / n_chunks,
-                         seed_steps_per_s=B * K / v["best"], cpu_s_per_1e6_seed_steps=v["cpu"] / (B * K) * 1e6,
-                         metrics_bit_equal_to_first=bool(np.array_equal(v["metric"], first, equal_nan=True)),
-                         load_average=list(os.getloadavg())))
+        rows.append(
+            dict(
+                workload=name,
+                B=B,
+                K=K,
+                chunk=chunk,
+                unroll=unroll,
+                compile_s=v["compile_s"],
+                kernels_per_step_per_chunk=v["kernels"] / K / n_chunks,
+                bytes_per_step_per_chunk=v["bytes"] / K / n_chunks,
+                seed_steps_per_s=B * K / v["best"],
+                cpu_s_per_1e6_seed_steps=v["cpu"] / (B * K) * 1e6,
+                metrics_bit_equal_to_first=bool(np.array_equal(v["metric"], first, equal_nan=True)),
+                load_average=list(os.getloadavg()),
+            )
+        )
         r = rows[-1]
-        print(f"{name:9s} B={B:5d} chunk={chunk:5d} unroll={unroll} kernels/step/chunk {r['kernels_per_step_per_chunk']:6.1f} "
-              f"bytes {r['bytes_per_step_per_chunk']:9.0f} compile {r['compile_s']:5.1f}s {r['seed_steps_per_s'] / 1e6:7.3f}M seed-steps/s "
-              f"cpu {r['cpu_s_per_1e6_seed_steps']:.3f} s/1e6 equal {r['metrics_bit_equal_to_first']} load {r['load_average'][0]:.1f}",
-              flush=True)
+        print(
+            f"{name:9s} B={B:5d} chunk={chunk:5d} unroll={unroll} kernels/step/chunk {r['kernels_per_step_per_chunk']:6.1f} "
+            f"bytes {r['bytes_per_step_per_chunk']:9.0f} compile {r['compile_s']:5.1f}s {r['seed_steps_per_s'] / 1e6:7.3f}M seed-steps/s "
+            f"cpu {r['cpu_s_per_1e6_seed_steps']:.3f} s/1e6 equal {r['metrics_bit_equal_to_first']} load {r['load_average'][0]:.1f}",
+            flush=True,
+        )
     return rows
 
 
@@ -125,7 +138,9 @@ def main(argv=None) -> None:
 
             return fn, (s.params, s.keys, s.xs), lambda out: out[0]
 
-        rows += measure("autopilot", a.autopilot_batch, a.autopilot_steps, make_ap, _variants(a.autopilot_variants), a.rounds)
+        rows += measure(
+            "autopilot", a.autopilot_batch, a.autopilot_steps, make_ap, _variants(a.autopilot_variants), a.rounds
+        )
     res = dict(benchmark="chunk size and unroll per workload, one program on one thread, float32, interleaved rounds",
                command=" ".join([os.path.relpath(sys.executable)] + sys.argv), rows=rows,
                machine=machine_info() | dict(backend=jax.default_backend(), load_average_at_start=load0,

@@ -32,9 +32,15 @@ def main(out: str = "docs/explore_ship.png") -> None:
     loop = D.ship_loop(c, T=T)
     params = design.apply(D.ship_params(loop, c.params(**LIMITS)))
     ref = D.ship_reference(K, T)
-    ex = mfacjax.explore(loop, params, None, ["controller.lam", "controller.rho", "controller.pg.mu", "controller.pg.eta"],
-                         seeds=1000, references={"20° step": (loop.inputs(jnp.asarray(ref)), ref[:-1])},
-                         labels={"y": "heading ψ [deg]", "u": "rudder δ [deg]"})
+    ex = mfacjax.explore(
+        loop,
+        params,
+        None,
+        ["controller.lam", "controller.rho", "controller.pg.mu", "controller.pg.eta"],
+        seeds=1000,
+        references={"20° step": (loop.inputs(jnp.asarray(ref)), ref[:-1])},
+        labels={"y": "heading ψ [deg]", "u": "rudder δ [deg]"},
+    )
     lam = float(np.asarray(params.controller.lam))
     times = [ex.set("controller.lam", v) for v in (2.0 * lam, 0.5 * lam, lam)]
     print(f"round trip {np.median(times):.3f} s (median of 3), compilations {ex.compiles}")
@@ -65,7 +71,9 @@ def picture(ex: "mfacjax.explore.Explorer"):
         ax.plot([0, f], [yy, yy], color="tab:blue", lw=4, solid_capstyle="round")
         ax.plot([f], [yy], "o", color="tab:blue", ms=9)
         ax.text(0, yy + 0.28, f"{sp.path} = {v:.4g}", fontsize=9)
-        ax.text(1, yy - 0.42, f"[{sp.lo:.3g}, {sp.hi:.3g}]{' log' if sp.log else ''}", fontsize=7, ha="right", color="0.4")
+        ax.text(
+            1, yy - 0.42, f"[{sp.lo:.3g}, {sp.hi:.3g}]{' log' if sp.log else ''}", fontsize=7, ha="right", color="0.4"
+        )
     ax.set_xlim(-0.05, 1.05)
     ax.set_ylim(-0.8, len(specs) - 0.3)
     ax.axis("off")

@@ -67,7 +67,9 @@ def lv2(seeds: int, steps: int, dtype, calm: bool = False):
     from mfacjax.sim import SaveAt, seed_keys, simulate
 
     loop = build_autopilot("ieso_ffdl")
-    params = loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dtype, **({"ocean": calm_ocean(dtype)} if calm else {}))
+    params = loop.params(
+        waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dtype, **({"ocean": calm_ocean(dtype)} if calm else {})
+    )
     r = simulate(loop, params, seed_keys(0, seeds), loop.inputs(steps, dtype=dtype), save=SaveAt(steps=False))
     return {k: np.asarray(v, np.float64).tolist() for k, v in r.metrics.items()}, np.asarray(r.status).tolist()
 
@@ -127,7 +129,12 @@ def worker(a) -> int:
         for _ in sys.stdin:  # one timed call per line
             c0, t0 = time.process_time(), time.perf_counter()
             jax.block_until_ready(fn(params, keys, xs))
-            print(json.dumps({"wall": time.perf_counter() - t0, "cpu": time.process_time() - c0, "load": os.getloadavg()[0]}), flush=True)
+            print(
+                json.dumps(
+                    {"wall": time.perf_counter() - t0, "cpu": time.process_time() - c0, "load": os.getloadavg()[0]}
+                ),
+                flush=True,
+            )
     return 0
 
 
@@ -136,9 +143,23 @@ def start(name: str, a, f64: bool) -> subprocess.Popen:
     env = dict(os.environ, MFACJAX_XLA_FLAGS=name, MFACJAX_XLA_FLAGS_ALLOW_UNSAFE="1", JAX_PLATFORMS="cpu",
                PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
     env.pop("XLA_FLAGS", None)  # each worker runs its set and nothing else
-    argv = [sys.executable, os.path.abspath(__file__), "--worker", "--lv2-seeds", str(a.lv2_seeds), "--lv2-steps", str(a.lv2_steps),
-            "--bench-steps", str(a.bench_steps), "--rounds", str(a.rounds), "--time-seeds", str(a.time_seeds),
-            "--time-steps", str(a.time_steps)] + (["--f64"] if f64 else [])
+    argv = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--worker",
+        "--lv2-seeds",
+        str(a.lv2_seeds),
+        "--lv2-steps",
+        str(a.lv2_steps),
+        "--bench-steps",
+        str(a.bench_steps),
+        "--rounds",
+        str(a.rounds),
+        "--time-seeds",
+        str(a.time_seeds),
+        "--time-steps",
+        str(a.time_steps),
+    ] + (["--f64"] if f64 else [])
     return subprocess.Popen(argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
 
 
@@ -184,9 +205,15 @@ def run(a) -> dict:
         ss = a.time_seeds * a.time_steps
         for s in a.sets:
             wall, cpu = statistics.median(t["wall"] for t in times[s]), statistics.median(t["cpu"] for t in times[s])
-            out["sets"][s].update(first_call_s=res[s]["time_first_call_s"], first_call_cpu_s=res[s]["time_first_call_cpu_s"],
-                                  wall_s=wall, cpu_s=cpu, seed_steps_per_s=ss / wall, seed_steps_per_cpu_s=ss / cpu,
-                                  load=[t["load"] for t in times[s]])
+            out["sets"][s].update(
+                first_call_s=res[s]["time_first_call_s"],
+                first_call_cpu_s=res[s]["time_first_call_cpu_s"],
+                wall_s=wall,
+                cpu_s=cpu,
+                seed_steps_per_s=ss / wall,
+                seed_steps_per_cpu_s=ss / cpu,
+                load=[t["load"] for t in times[s]],
+            )
     for p in procs.values():
         p.stdin.close()
         p.wait()
@@ -214,19 +241,33 @@ def main(argv=None) -> int:
     from mfacjax import _host, _io
 
     t0 = time.perf_counter()
-    out = {"command": " ".join([os.path.relpath(__file__, ROOT)] + (argv if argv is not None else sys.argv[1:])),
-           "machine": _host.machine(), "versions": _io.versions(),
-           "tolerances": {"calm_key_rtol": CALM_KEY_RTOL, "calm_all_rtol": CALM_ALL_RTOL, "bench_atol": BENCH_ATOL, "ocean_rtol": OCEAN_RTOL},
-           "lv2_seeds": a.lv2_seeds, "lv2_steps": a.lv2_steps, "bench_steps": a.bench_steps,
-           "time_seeds": a.time_seeds, "time_steps": a.time_steps, **run(a)}
+    out = {
+        "command": " ".join([os.path.relpath(__file__, ROOT)] + (argv if argv is not None else sys.argv[1:])),
+        "machine": _host.machine(),
+        "versions": _io.versions(),
+        "tolerances": {
+            "calm_key_rtol": CALM_KEY_RTOL,
+            "calm_all_rtol": CALM_ALL_RTOL,
+            "bench_atol": BENCH_ATOL,
+            "ocean_rtol": OCEAN_RTOL,
+        },
+        "lv2_seeds": a.lv2_seeds,
+        "lv2_steps": a.lv2_steps,
+        "bench_steps": a.bench_steps,
+        "time_seeds": a.time_seeds,
+        "time_steps": a.time_steps,
+        **run(a),
+    }
     out["wall_s"] = time.perf_counter() - t0
     out["load_average_end"] = list(os.getloadavg())
     for s, v in out["sets"].items():
         t = f" {v['seed_steps_per_cpu_s']:.3g} seed-steps/CPU-s, {v['seed_steps_per_s']:.3g}/s" if "cpu_s" in v else ""
         bad = [c for c, ok in v["checks"].items() if not ok]
-        print(f"{s:12s} {'ok ' if v['ok'] else 'BAD ' + ','.join(bad)} calm vs f64 ≤ {max(v['calm_max_rel_vs_f64'].values()):.1e}, "
-              f"ocean vs default f32 ≤ {max(v['ocean_max_rel_vs_default_f32'].values()):.1e} (mean cross-track RMSE "
-              f"{v['ocean_mean_cross_track_rmse_m']:.4f} m), bench |dy| ≤ {v['bench_max_abs_vs_f64']:.1e}{t}")
+        print(
+            f"{s:12s} {'ok ' if v['ok'] else 'BAD ' + ','.join(bad)} calm vs f64 ≤ {max(v['calm_max_rel_vs_f64'].values()):.1e}, "
+            f"ocean vs default f32 ≤ {max(v['ocean_max_rel_vs_default_f32'].values()):.1e} (mean cross-track RMSE "
+            f"{v['ocean_mean_cross_track_rmse_m']:.4f} m), bench |dy| ≤ {v['bench_max_abs_vs_f64']:.1e}{t}"
+        )
     if a.out:
         _io.write_json(a.out, out)
     return 0

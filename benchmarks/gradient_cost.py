@@ -77,7 +77,9 @@ class WideLoss:
         return p.loop._replace(controller=c._replace(lam=lam))
 
     def per_seed(self, p: Wide, keys: Any, xs: Any, *, checkpoint: Any = False) -> Any:
-        return dataclasses.replace(self.base, chunk_size=self.chunk_size).per_seed(self._params(p), keys, xs, checkpoint=checkpoint)
+        return dataclasses.replace(self.base, chunk_size=self.chunk_size).per_seed(
+            self._params(p), keys, xs, checkpoint=checkpoint
+        )
 
     def __call__(self, p: Wide, keys: Any, xs: Any, *, checkpoint: Any = False) -> Any:
         return self.objective.reduce(self.per_seed(p, keys, xs, checkpoint=checkpoint))
@@ -94,13 +96,19 @@ def case(name: str, seeds: int | None, lv2_steps: int | None = None) -> tuple[An
         B = seeds or 16
     else:
         prob = T.problem("benchmark")
-        gains = list(T.default_paths(prob)) if name == "benchmark-4" else ["controller.lam", "controller.rho", "controller.pg.mu"]
+        gains = (
+            list(T.default_paths(prob))
+            if name == "benchmark-4"
+            else ["controller.lam", "controller.rho", "controller.pg.mu"]
+        )
         B = seeds or 32
     cfg = S.SearchConfig(seeds=B, validation_seeds=B, budget_s=None, max_iters=1, restarts=1)
     if name.startswith("wide-"):
         n = int(name.split("-", 1)[1])
         p = Wide(prob.params, jnp.zeros((n,), prob.dtype))
-        eng = S.Engine(WideLoss(prob.training), p, prob.xs_at, prob.steps, ["w"], cfg, validation_loss=WideLoss(prob.loss))
+        eng = S.Engine(
+            WideLoss(prob.training), p, prob.xs_at, prob.steps, ["w"], cfg, validation_loss=WideLoss(prob.loss)
+        )
         return eng, ["w"], B
     return S.Engine(prob.training, prob.params, prob.xs_at, prob.steps, gains, cfg, validation_loss=prob.loss), gains, B
 
@@ -116,7 +124,9 @@ def adam_step(eng: Any) -> Any:
     loss = eng.gradient_loss
     if getattr(loss, "chunk_size", 0) is None:
         loss = dataclasses.replace(loss, chunk_size=seed_chunk(cfg.seeds, forward_chunk(eng.d, eng.dtype)))
-    opt = optax.chain(optax.clip_by_global_norm(cfg.clip_norm), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate))
+    opt = optax.chain(
+        optax.clip_by_global_norm(cfg.clip_norm), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+    )
     base = eng.params
     step = gradient_step(opt, lambda zz, keys, p, x: loss(constrain(zz, p), keys, x, checkpoint=False), "forward",
                          lambda zz: project(zz, base))
@@ -168,12 +178,36 @@ def measure(name: str, repeats: int, seeds: int | None, modes: list[str], lv2_st
         if f"grad_{m}" in med:
             ratios[f"line_step_{m}"] = (med[f"grad_{m}"] + med["line_batch"]) / f
             ratios_cpu[f"line_step_{m}"] = (medc[f"grad_{m}"] + medc["line_batch"]) / fc
-    out = {"case": name, "gains": gains, "reals": d, "seeds": B, "horizon": K, "repeats": repeats,
-           "median_wall_s": med, "median_cpu_s": medc, "ratio_wall": ratios, "ratio_cpu": ratios_cpu, "compile_s": compile_s,
-           "load_before": load_before, "load_after": list(os.getloadavg())}
-    print(json.dumps({"case": name, "d": d, "B": B, "K": K, "forward_eval_s": f,
-                      "ratio_wall": {k: round(v, 2) for k, v in ratios.items()},
-                      "ratio_cpu": {k: round(v, 2) for k, v in ratios_cpu.items()}, "load": os.getloadavg()[0]}), flush=True)
+    out = {
+        "case": name,
+        "gains": gains,
+        "reals": d,
+        "seeds": B,
+        "horizon": K,
+        "repeats": repeats,
+        "median_wall_s": med,
+        "median_cpu_s": medc,
+        "ratio_wall": ratios,
+        "ratio_cpu": ratios_cpu,
+        "compile_s": compile_s,
+        "load_before": load_before,
+        "load_after": list(os.getloadavg()),
+    }
+    print(
+        json.dumps(
+            {
+                "case": name,
+                "d": d,
+                "B": B,
+                "K": K,
+                "forward_eval_s": f,
+                "ratio_wall": {k: round(v, 2) for k, v in ratios.items()},
+                "ratio_cpu": {k: round(v, 2) for k, v in ratios_cpu.items()},
+                "load": os.getloadavg()[0],
+            }
+        ),
+        flush=True,
+    )
     return out
 
 
@@ -234,13 +268,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=None, help="seeds per call (default: benchmark 32, lv2 16)")
     ap.add_argument("--out", default="benchmarks/results/gradient_cost.json")
-    ap.add_argument("--taus", default="", help="also the surrogate's alignment check at these τ (comma-separated), on --alignment-case")
+    ap.add_argument(
+        "--taus",
+        default="",
+        help="also the surrogate's alignment check at these τ (comma-separated), on --alignment-case",
+    )
     ap.add_argument("--alignment-case", default="lv2")
     a = ap.parse_args(argv)
-    res = {"machine": {**machine_info(), "lscpu": lscpu(), "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""), "jax": jax.__version__,
-                       "load_average_at_start": list(os.getloadavg())},
-           "command": " ".join(["python", "benchmarks/gradient_cost.py", *(argv if argv is not None else sys.argv[1:])]),
-           "cases": []}
+    res = {
+        "machine": {
+            **machine_info(),
+            "lscpu": lscpu(),
+            "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
+            "jax": jax.__version__,
+            "load_average_at_start": list(os.getloadavg()),
+        },
+        "command": " ".join(["python", "benchmarks/gradient_cost.py", *(argv if argv is not None else sys.argv[1:])]),
+        "cases": [],
+    }
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     for name in [c for c in a.cases.split(",") if c.strip()]:
@@ -248,7 +293,9 @@ def main(argv: list[str] | None = None) -> int:
         res["machine"]["load_average_at_end"] = list(os.getloadavg())
         out.write_text(json.dumps(res, indent=1))
     if a.taus:
-        res["alignment"] = alignment(a.alignment_case, [float(t) for t in a.taus.split(",")], a.seeds, a.lv2_steps, "forward")
+        res["alignment"] = alignment(
+            a.alignment_case, [float(t) for t in a.taus.split(",")], a.seeds, a.lv2_steps, "forward"
+        )
         res["machine"]["load_average_at_end"] = list(os.getloadavg())
         out.write_text(json.dumps(res, indent=1))
     return 0

@@ -41,9 +41,16 @@ def main() -> int:
                    "wall_s": g.wall_s, "load": load, "seeds_last": g.history["seeds"][-1]}
             print(json.dumps(rec), flush=True)
             runs.append(rec)
-    _io.write_json(os.path.join(HERE, "results", "gradient_endgame.json"),
-                   {"command": "python benchmarks/gradient_endgame.py", "machine": _host.machine(), "xla": _xla_flags.record(),
-                    "versions": _io.versions(), "runs": runs})
+    _io.write_json(
+        os.path.join(HERE, "results", "gradient_endgame.json"),
+        {
+            "command": "python benchmarks/gradient_endgame.py",
+            "machine": _host.machine(),
+            "xla": _xla_flags.record(),
+            "versions": _io.versions(),
+            "runs": runs,
+        },
+    )
     return 0
 
 

@@ -87,7 +87,10 @@ def snr_table(g: np.ndarray, sizes) -> dict:
     mean, std = g.mean(0), g.std(0, ddof=1)
     out = {}
     for n in sizes:
-        row = {"seeds_per_estimate": n, "snr_iid": (np.sqrt(n) * np.abs(mean) / np.where(std > 0, std, np.nan)).tolist()}
+        row = {
+            "seeds_per_estimate": n,
+            "snr_iid": (np.sqrt(n) * np.abs(mean) / np.where(std > 0, std, np.nan)).tolist(),
+        }
         S = M // n
         if S >= 4:  # fewer subsets give no usable std
             est = g[: S * n].reshape(S, n, -1).mean(1)
@@ -104,7 +107,9 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=256, help="M: per-seed gradients computed per controller and setting")
     ap.add_argument("--block", type=int, default=128, help="seeds per compiled call")
     ap.add_argument("--sizes", default="8,16,32,64,128")
-    ap.add_argument("--tau", type=float, default=0.1, help="surrogate temperature (relative to each limit's half-width)")
+    ap.add_argument(
+        "--tau", type=float, default=0.1, help="surrogate temperature (relative to each limit's half-width)"
+    )
     ap.add_argument("--horizon", type=int, default=None, help="samples (default: the whole mission)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
@@ -125,19 +130,46 @@ def main() -> int:
             J, g, names = per_seed_gradients(prob, gains, tau=tau, seeds=args.seeds, block=args.block)
             wall = time.perf_counter() - t0
             tab = snr_table(g, sizes)
-            results.append({"controller": ctrl, "setting": label, "tau": tau, "steps": int(prob.xs.k.shape[0]), "gains": names,
-                            "seeds": args.seeds, "cost_mean": float(J.mean()), "cost_std": float(J.std(ddof=1)),
-                            "grad_mean": g.mean(0).tolist(), "grad_std": g.std(0, ddof=1).tolist(),
-                            "grad_zero_fraction": (g == 0).mean(0).tolist(), "nonfinite": int((~np.isfinite(g)).sum()),
-                            "snr": tab, "wall_s": wall, "load_average_1_5_15min": os.getloadavg()})
-            med = {n: float(np.nanmedian(r.get("snr_subsets", r["snr_iid"]))) for n, r in ((int(k), v) for k, v in tab.items())}
-            print(f"{ctrl:10s} {label:9s} J {J.mean():.4g} ± {J.std(ddof=1):.3g}; median SNR over gains by n: "
-                  + ", ".join(f"{n}: {v:.2f}" for n, v in med.items()) + f"  ({wall:.0f} s)", file=sys.stderr, flush=True)
-    res = {"workload": "lv2 tuning loss (scenario objective, mean over seeds), whole mission unless --horizon, float32, shipped gains, "
-                       "forward-mode per-seed gradients in the unconstrained space",
-           "machine": machine_info() | {"load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},
-           "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
-           "command": " ".join(sys.argv), "wall_s": time.perf_counter() - t_all, "results": results}
+            results.append(
+                {
+                    "controller": ctrl,
+                    "setting": label,
+                    "tau": tau,
+                    "steps": int(prob.xs.k.shape[0]),
+                    "gains": names,
+                    "seeds": args.seeds,
+                    "cost_mean": float(J.mean()),
+                    "cost_std": float(J.std(ddof=1)),
+                    "grad_mean": g.mean(0).tolist(),
+                    "grad_std": g.std(0, ddof=1).tolist(),
+                    "grad_zero_fraction": (g == 0).mean(0).tolist(),
+                    "nonfinite": int((~np.isfinite(g)).sum()),
+                    "snr": tab,
+                    "wall_s": wall,
+                    "load_average_1_5_15min": os.getloadavg(),
+                }
+            )
+            med = {
+                n: float(np.nanmedian(r.get("snr_subsets", r["snr_iid"])))
+                for n, r in ((int(k), v) for k, v in tab.items())
+            }
+            print(
+                f"{ctrl:10s} {label:9s} J {J.mean():.4g} ± {J.std(ddof=1):.3g}; median SNR over gains by n: "
+                + ", ".join(f"{n}: {v:.2f}" for n, v in med.items())
+                + f"  ({wall:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+    res = {
+        "workload": "lv2 tuning loss (scenario objective, mean over seeds), whole mission unless --horizon, float32, shipped gains, "
+        "forward-mode per-seed gradients in the unconstrained space",
+        "machine": machine_info()
+        | {"load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},
+        "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
+        "command": " ".join(sys.argv),
+        "wall_s": time.perf_counter() - t_all,
+        "results": results,
+    }
     write_result(args.out, res)
     return 0
 

@@ -68,8 +68,17 @@ def measure(B: int, gains, repeats: int, horizon: int = 700) -> dict:
     loss = sc.loss
     fwd = jax.jit(lambda zz: loss(tuning.constrain(zz, sc.params), keys, sc.xs))
     t_fwd, c_fwd = _median_time(fwd, z, repeats=repeats)
-    out = {"B": B, "gains": list(gains), "n_gains": n, "steps": horizon, "forward_s": t_fwd, "forward_first_call_s": c_fwd}
-    rev = jax.jit(tuning.value_and_grad(lambda zz: loss(tuning.constrain(zz, sc.params), keys, sc.xs, checkpoint=True), "reverse"))
+    out = {
+        "B": B,
+        "gains": list(gains),
+        "n_gains": n,
+        "steps": horizon,
+        "forward_s": t_fwd,
+        "forward_first_call_s": c_fwd,
+    }
+    rev = jax.jit(
+        tuning.value_and_grad(lambda zz: loss(tuning.constrain(zz, sc.params), keys, sc.xs, checkpoint=True), "reverse")
+    )
     t, c = _median_time(rev, z, repeats=repeats)
     out["reverse_s"], out["reverse_first_call_s"], out["reverse_over_forward"] = t, c, t / t_fwd
     for name, chunk in (("forward", None), ("forward_chunked", forward_chunk(n))):
@@ -116,14 +125,26 @@ def measure_lv2(B: int, horizon: int, repeats: int, controller: str = "ieso_ffdl
     def vg(loss, mode="forward", **kw):
         return jax.jit(tuning.value_and_grad(lambda zz: loss(tuning.constrain(zz, sc.params), keys, sc.xs, **kw), mode))
 
-    fns = {"forward": jax.jit(lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs)),
-           "forward_mode": vg(dataclasses.replace(sc.loss, chunk_size=B)),
-           "forward_mode_chunked": vg(dataclasses.replace(sc.loss, chunk_size=min(B, forward_chunk(n)))),
-           "forward_mode_local_waves": vg(dataclasses.replace(sc.loss, loop=local_wave_jacobian(sc.loss.loop), chunk_size=B))}
+    fns = {
+        "forward": jax.jit(lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs)),
+        "forward_mode": vg(dataclasses.replace(sc.loss, chunk_size=B)),
+        "forward_mode_chunked": vg(dataclasses.replace(sc.loss, chunk_size=min(B, forward_chunk(n)))),
+        "forward_mode_local_waves": vg(
+            dataclasses.replace(sc.loss, loop=local_wave_jacobian(sc.loss.loop), chunk_size=B)
+        ),
+    }
     if reverse:
         fns["reverse"] = vg(sc.loss, "reverse", checkpoint=True)
-    out = {"scenario": "lv2", "controller": controller, "B": B, "steps": horizon, "gains": list(gains), "n_gains": n,
-           "forward_chunk": min(B, forward_chunk(n)), "timing": "interleaved, median of repeats after the first (compiling) call"}
+    out = {
+        "scenario": "lv2",
+        "controller": controller,
+        "B": B,
+        "steps": horizon,
+        "gains": list(gains),
+        "n_gains": n,
+        "forward_chunk": min(B, forward_chunk(n)),
+        "timing": "interleaved, median of repeats after the first (compiling) call",
+    }
     fns = {k: f for k, f in fns.items() if k == "forward" or variants is None or k in variants}
     times: dict[str, list[float]] = {k: [] for k in fns}
     cpu: dict[str, list[float]] = {k: [] for k in fns}
@@ -161,11 +182,26 @@ def grad_norm_vs_horizon(horizons, B: int, truncations=(None,)) -> list[dict]:
         sc = problem("benchmark", horizon=K, dtype="float64", truncate=every)
         keys = tuning.train_keys(0, 0, B)
         z = tuning.unconstrain(sc.params, GAINS4)
-        v, g = jax.jit(tuning.value_and_grad(lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs, checkpoint=True), "reverse"))(z)
-        rows.append({"steps": K, "truncate": every, "loss": float(v), "grad_norm": float(jnp.sqrt(sum(jnp.sum(x * x) for x in jax.tree.leaves(g)))),
-                     "grad_norm_per_loss": float(jnp.sqrt(sum(jnp.sum(x * x) for x in jax.tree.leaves(g))) / v),
-                     "grad": {k: float(x) for k, x in g.items()}})
-        print(f"  K = {K}, truncate {every}: loss {rows[-1]['loss']:.4g}, |grad| {rows[-1]['grad_norm']:.4g}", file=sys.stderr, flush=True)
+        v, g = jax.jit(
+            tuning.value_and_grad(
+                lambda zz: sc.loss(tuning.constrain(zz, sc.params), keys, sc.xs, checkpoint=True), "reverse"
+            )
+        )(z)
+        rows.append(
+            {
+                "steps": K,
+                "truncate": every,
+                "loss": float(v),
+                "grad_norm": float(jnp.sqrt(sum(jnp.sum(x * x) for x in jax.tree.leaves(g)))),
+                "grad_norm_per_loss": float(jnp.sqrt(sum(jnp.sum(x * x) for x in jax.tree.leaves(g))) / v),
+                "grad": {k: float(x) for k, x in g.items()},
+            }
+        )
+        print(
+            f"  K = {K}, truncate {every}: loss {rows[-1]['loss']:.4g}, |grad| {rows[-1]['grad_norm']:.4g}",
+            file=sys.stderr,
+            flush=True,
+        )
     return rows
 
 
@@ -174,10 +210,16 @@ def main() -> int:
     ap.add_argument("--batches", default="64,1024")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--horizons", default="50,100,200,400,700,1000")
-    ap.add_argument("--truncate", default="50", help="comma-separated cut intervals N of the horizon study, besides the full gradient")
+    ap.add_argument(
+        "--truncate",
+        default="50",
+        help="comma-separated cut intervals N of the horizon study, besides the full gradient",
+    )
     ap.add_argument("--horizon-only", action="store_true", help="only the gradient norm against horizon")
     ap.add_argument("--lv2", action="store_true", help="also the lv2 loss (minutes of compilation per variant)")
-    ap.add_argument("--lv2-only", action="store_true", help="only the lv2 loss (no benchmark timings, no horizon study)")
+    ap.add_argument(
+        "--lv2-only", action="store_true", help="only the lv2 loss (no benchmark timings, no horizon study)"
+    )
     ap.add_argument("--lv2-controllers", default="ieso_ffdl,pid")
     ap.add_argument("--lv2-batch", type=int, default=64)
     ap.add_argument("--lv2-steps", type=int, default=600)
@@ -193,16 +235,25 @@ def main() -> int:
         for gains in (GAINS4, GAINS8):
             r = measure(B, gains, args.repeats)
             rows.append(r)
-            print(f"B={B:5d} n={r['n_gains']}: forward {r['forward_s'] * 1e3:.1f} ms; grad/forward reverse {r['reverse_over_forward']:.2f}, "
-                  f"forward {r['forward_over_forward']:.2f}, forward chunked {r['forward_chunked_over_forward']:.2f}", file=sys.stderr, flush=True)
+            print(
+                f"B={B:5d} n={r['n_gains']}: forward {r['forward_s'] * 1e3:.1f} ms; grad/forward reverse {r['reverse_over_forward']:.2f}, "
+                f"forward {r['forward_over_forward']:.2f}, forward chunked {r['forward_chunked_over_forward']:.2f}",
+                file=sys.stderr,
+                flush=True,
+            )
     if (args.lv2 or args.lv2_only) and not args.horizon_only:
         for ctrl in args.lv2_controllers.split(","):
             r = measure_lv2(args.lv2_batch, args.lv2_steps, args.repeats, ctrl, reverse=args.lv2_reverse,
                             variants=None if args.lv2_variants is None else tuple(args.lv2_variants.split(",")))
             rows.append(r)
-            print(f"lv2 {ctrl} B={args.lv2_batch} K={args.lv2_steps} n={r['n_gains']}: forward {r['forward_s']:.3f} s; grad/forward "
-                  + ", ".join(f"{k[:-len('_over_forward')]} {v:.2f}" for k, v in r.items() if k.endswith("_over_forward")),
-                  file=sys.stderr, flush=True)
+            print(
+                f"lv2 {ctrl} B={args.lv2_batch} K={args.lv2_steps} n={r['n_gains']}: forward {r['forward_s']:.3f} s; grad/forward "
+                + ", ".join(
+                    f"{k[: -len('_over_forward')]} {v:.2f}" for k, v in r.items() if k.endswith("_over_forward")
+                ),
+                file=sys.stderr,
+                flush=True,
+            )
     horizon = []
     if not args.lv2_only:
         jax.config.update("jax_enable_x64", True)
@@ -210,11 +261,20 @@ def main() -> int:
         horizon = grad_norm_vs_horizon([int(k) for k in args.horizons.split(",")], 64, cuts)
     from closed_loop import machine_info  # CPU model and SIMD width, as every benchmark
 
-    res = {"workload": "mfacjax tune --scenario benchmark loss, FFDL(3,3), float32 (horizon study float64); lv2: the lv2 tuning loss",
-           "machine": machine_info() | {"cpu_count": os.cpu_count(), "platform": platform.platform(),
-                       "load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},
-           "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
-           "command": " ".join(sys.argv), "timings": rows, "grad_norm_vs_horizon": horizon}
+    res = {
+        "workload": "mfacjax tune --scenario benchmark loss, FFDL(3,3), float32 (horizon study float64); lv2: the lv2 tuning loss",
+        "machine": machine_info()
+        | {
+            "cpu_count": os.cpu_count(),
+            "platform": platform.platform(),
+            "load_average_1_5_15min_start": load_start,
+            "load_average_1_5_15min_end": os.getloadavg(),
+        },
+        "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
+        "command": " ".join(sys.argv),
+        "timings": rows,
+        "grad_norm_vs_horizon": horizon,
+    }
     write_result(args.out, res)
     return 0
 

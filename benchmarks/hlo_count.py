@@ -81,7 +81,9 @@ def count(hlo: str) -> dict:
                 k += n * (kb + kc)
                 b += n * (bb + bc)
             elif op in ("call", "conditional"):
-                for c in re.findall(r"(?:to_apply|branch_computations=\{|true_computation|false_computation)=?%?([\w.\-]+)", rest):
+                for c in re.findall(
+                    r"(?:to_apply|branch_computations=\{|true_computation|false_computation)=?%?([\w.\-]+)", rest
+                ):
                     kc, bc = walk(c, seen + (name,))
                     k += kc
                     b += bc

@@ -87,10 +87,12 @@ def main() -> int:
         rh = np.flatnonzero(np.all(t["phi_h"] == phi1h, axis=-1))
         rp = np.flatnonzero(np.all(t["phi_p"] == phi1p, axis=-1))
         act = t["active"]
-        print(f" point {jj} (Δz {deltas[jj]:+.4f}) J {Js[jj]:.5f}: switches {sw.tolist()} done@{done[:1].tolist()} "
-              f"flags {sorted(set(t['flag'].tolist()))} heading φ̂=φ̂(1) steps {len(rh)} (last {rh[-5:].tolist()}) "
-              f"pitch φ̂=φ̂(1) steps {len(rp)}; Δr_c=0 {int(((t['hdu'] == 0) & act).sum())}, Δq_c=0 {int(((t['pdu'] == 0) & act).sum())}; "
-              f"metrics {m}")
+        print(
+            f" point {jj} (Δz {deltas[jj]:+.4f}) J {Js[jj]:.5f}: switches {sw.tolist()} done@{done[:1].tolist()} "
+            f"flags {sorted(set(t['flag'].tolist()))} heading φ̂=φ̂(1) steps {len(rh)} (last {rh[-5:].tolist()}) "
+            f"pitch φ̂=φ̂(1) steps {len(rp)}; Δr_c=0 {int(((t['hdu'] == 0) & act).sum())}, Δq_c=0 {int(((t['pdu'] == 0) & act).sum())}; "
+            f"metrics {m}"
+        )
         if prev is not None:
             d = np.abs(t["e_y"] - prev["e_y"])
             k0 = int(np.argmax(d > 1e-3)) if (d > 1e-3).any() else -1

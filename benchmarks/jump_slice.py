@@ -77,7 +77,9 @@ def with_joins(loop, joins: str | None):
         return loop
     if "loop" in getattr(loop, "__dataclass_fields__", {}):
         return dataclasses.replace(loop, loop=with_joins(loop.loop, joins))
-    return dataclasses.replace(loop, guidance=dataclasses.replace(loop.guidance, reset_at_joins={"reset": True, "keep": False}[joins]))
+    return dataclasses.replace(
+        loop, guidance=dataclasses.replace(loop.guidance, reset_at_joins={"reset": True, "keep": False}[joins])
+    )
 
 
 def _autopilot(loop):
@@ -101,9 +103,13 @@ def count_jumps(J: np.ndarray, ratio: float = 5.0, rel: float = 0.01) -> dict:
     big = d.max(axis=0)
     cost = np.median(J, axis=0)
     jump = (big > ratio * med_d) & (big > rel * cost)
-    return {"jumps": int(jump.sum()), "jumping_seeds": np.flatnonzero(jump).tolist(),
-            "max_step_rel": (big / cost).tolist(), "max_step_over_median_step": (big / np.where(med_d > 0, med_d, np.nan)).tolist(),
-            "argmax_step": d.argmax(axis=0).tolist()}
+    return {
+        "jumps": int(jump.sum()),
+        "jumping_seeds": np.flatnonzero(jump).tolist(),
+        "max_step_rel": (big / cost).tolist(),
+        "max_step_over_median_step": (big / np.where(med_d > 0, med_d, np.nan)).tolist(),
+        "argmax_step": d.argmax(axis=0).tolist(),
+    }
 
 
 def slice_costs(prob, loop, gain: str, half: float, points: int, seeds: int):
@@ -148,7 +154,13 @@ def figure(path: str, runs: dict, label: str) -> None:
         jumping = set(r["jumps"]["jumping_seeds"])
         for b in range(J.shape[1]):
             rel = 100.0 * (J[:, b] / J0[b] - 1.0)
-            ax.plot(d, rel, color="C3" if b in jumping else "0.6", lw=1.2 if b in jumping else 0.6, alpha=0.9 if b in jumping else 0.6)
+            ax.plot(
+                d,
+                rel,
+                color="C3" if b in jumping else "0.6",
+                lw=1.2 if b in jumping else 0.6,
+                alpha=0.9 if b in jumping else 0.6,
+            )
         ax.set_xlabel(f"Δz of {g}")
         ax.set_ylabel("J_i / J_i(z*) − 1  [%]")
         ax.set_title(f"{label}: {r['jumps']['jumps']} of {J.shape[1]} seeds jump (red)", fontsize=10)
@@ -188,25 +200,45 @@ def main() -> int:
         jumps = count_jumps(J, args.ratio, args.rel)
         runs[g] = {"z_star": z0, "delta_z": d.tolist(), "per_seed_cost": J.tolist(), "mean_cost": J.mean(1).tolist(),
                    "jumps": jumps, "wall_s": wall, "load_average_1_5_15min": os.getloadavg()}
-        print(f"{args.label} {g}: {jumps['jumps']} of {args.seeds} seeds jump {jumps['jumping_seeds']} "
-              f"(largest step {100 * max(jumps['max_step_rel']):.1f} % of the cost; {wall:.0f} s, load {os.getloadavg()[0]:.2f})",
-              file=sys.stderr, flush=True)
+        print(
+            f"{args.label} {g}: {jumps['jumps']} of {args.seeds} seeds jump {jumps['jumping_seeds']} "
+            f"(largest step {100 * max(jumps['max_step_rel']):.1f} % of the cost; {wall:.0f} s, load {os.getloadavg()[0]:.2f})",
+            file=sys.stderr,
+            flush=True,
+        )
     ap_ = _autopilot(loop)
-    entry = {"label": args.label, "heading_controller": repr(ap_.heading.controller), "pitch_controller": repr(ap_.pitch.controller),
-             "excitation_reset": getattr(ap_.heading.controller, "excitation_reset", True),
-             "guidance": repr(ap_.guidance), "reset_at_joins": getattr(ap_.guidance, "reset_at_joins", True),
-             "command": " ".join(["python", *sys.argv]), "wall_s": time.perf_counter() - t_all,
-             "machine": machine_info() | {"load_average_1_5_15min_start": load0, "load_average_1_5_15min_end": os.getloadavg()},
-             "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
-             "runs": runs}
+    entry = {
+        "label": args.label,
+        "heading_controller": repr(ap_.heading.controller),
+        "pitch_controller": repr(ap_.pitch.controller),
+        "excitation_reset": getattr(ap_.heading.controller, "excitation_reset", True),
+        "guidance": repr(ap_.guidance),
+        "reset_at_joins": getattr(ap_.guidance, "reset_at_joins", True),
+        "command": " ".join(["python", *sys.argv]),
+        "wall_s": time.perf_counter() - t_all,
+        "machine": machine_info()
+        | {"load_average_1_5_15min_start": load0, "load_average_1_5_15min_end": os.getloadavg()},
+        "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
+        "runs": runs,
+    }
     res = {}
     if os.path.exists(args.out):
         with open(args.out) as f:
             res = json.load(f)
-    res.update({"workload": "lv2 tuning loss per seed (scenario objective), IESO-FFDL, whole mission K = 4200, float32, shipped "
-                            "tuned gains; one unconstrained gain z_g moved over z_g* + linspace(-h, h, P), train_keys(0, 0, B)",
-                "definition": {"jump": DEFINITION, "RATIO": args.ratio, "REL": args.rel, "h": args.half, "P": args.points,
-                               "B": args.seeds}})
+    res.update(
+        {
+            "workload": "lv2 tuning loss per seed (scenario objective), IESO-FFDL, whole mission K = 4200, float32, shipped "
+            "tuned gains; one unconstrained gain z_g moved over z_g* + linspace(-h, h, P), train_keys(0, 0, B)",
+            "definition": {
+                "jump": DEFINITION,
+                "RATIO": args.ratio,
+                "REL": args.rel,
+                "h": args.half,
+                "P": args.points,
+                "B": args.seeds,
+            },
+        }
+    )
     res.setdefault("labels", {})[args.label] = entry
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as f:

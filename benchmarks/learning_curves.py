@@ -48,31 +48,59 @@ def main() -> None:
     ap.add_argument("--decay", type=float, default=0.0, help="the ILC's gain schedule L j^-p (0: constant)")
     ap.add_argument("--controllers", default=",".join(CONTROLLERS))
     ap.add_argument("--learnings", default=",".join(LEARNINGS))
-    ap.add_argument("--kappa", type=float, default=None, help="κ of the observer channels (the estimate applied outside the law)")
+    ap.add_argument(
+        "--kappa", type=float, default=None, help="κ of the observer channels (the estimate applied outside the law)"
+    )
     ap.add_argument("--out", default="benchmarks/results")
     a = ap.parse_args()
     out = FsPath(a.out)
     out.mkdir(parents=True, exist_ok=True)
     path = Path(LV2_WAYPOINTS, turn_radius_m=50.0)
-    res: dict = {"command": "benchmarks/learning_curves.py " + " ".join(os.sys.argv[1:]), "seeds": a.seeds, "trials": a.trials,
-                 "redraw_current": a.redraw, "ilc_decay": a.decay, "kappa": a.kappa, "path": path.to_json(), "rate_loops": "rule", "dtype": "float32",
-                 "loadavg_start": os.getloadavg(), "versions": versions(), "machine": _host.machine(), "curves": {}}
+    res: dict = {
+        "command": "benchmarks/learning_curves.py " + " ".join(os.sys.argv[1:]),
+        "seeds": a.seeds,
+        "trials": a.trials,
+        "redraw_current": a.redraw,
+        "ilc_decay": a.decay,
+        "kappa": a.kappa,
+        "path": path.to_json(),
+        "rate_loops": "rule",
+        "dtype": "float32",
+        "loadavg_start": os.getloadavg(),
+        "versions": versions(),
+        "machine": _host.machine(),
+        "curves": {},
+    }
     ctrls, names = a.controllers.split(","), a.learnings.split(",")
     for c in ctrls:
         loop = build_autopilot(c, rate_loops="rule")
         params = loop.params(path, dtype=jnp.float32)
         if a.kappa is not None and params["heading"].observer is not None:
-            params = dict(params, **{ch: params[ch]._replace(kappa=jnp.asarray(a.kappa, jnp.float32)) for ch in ("heading", "pitch")})
+            params = dict(
+                params,
+                **{ch: params[ch]._replace(kappa=jnp.asarray(a.kappa, jnp.float32)) for ch in ("heading", "pitch")},
+            )
         xs = loop.inputs(4200, dtype=jnp.float32)
         for name in names:
             t0 = time.perf_counter()
-            lr = learner(name, loop, keep_current=not a.redraw, **options(name, c, a.decay)) if name != "ieso" else loop.learner()
-            tr = jax.device_get(run_trials(loop, params, seed_keys(0, a.seeds), xs, a.trials, learner=lr, save=METRICS_ONLY))
+            lr = (
+                learner(name, loop, keep_current=not a.redraw, **options(name, c, a.decay))
+                if name != "ieso"
+                else loop.learner()
+            )
+            tr = jax.device_get(
+                run_trials(loop, params, seed_keys(0, a.seeds), xs, a.trials, learner=lr, save=METRICS_ONLY)
+            )
             x, st = np.asarray(tr.metrics["cross_track_rmse"]), np.asarray(tr.status)
             every = np.all(st == 0, axis=1)
             m = x[every].mean(axis=0) if every.any() else np.full(a.trials, np.nan)
-            res["curves"][f"{c}/{name}"] = {"mean": m.tolist(), "per_seed": x.tolist(), "valid_in_every_trial": int(every.sum()),
-                                            "ratio_last_first": float(m[-1] / m[0]), "wall_s": time.perf_counter() - t0}
+            res["curves"][f"{c}/{name}"] = {
+                "mean": m.tolist(),
+                "per_seed": x.tolist(),
+                "valid_in_every_trial": int(every.sum()),
+                "ratio_last_first": float(m[-1] / m[0]),
+                "wall_s": time.perf_counter() - t0,
+            }
             print(f"{c:10s} {name:10s} " + " ".join(f"{v:.2f}" for v in m) + f"  ({every.sum()}/{a.seeds} valid, "
                   f"{time.perf_counter() - t0:.0f} s)", flush=True)
     res["loadavg_end"] = os.getloadavg()
@@ -90,7 +118,9 @@ def main() -> None:
     for ax, c in zip(axes, ctrls):
         for name in names:
             ax.plot(j, res["curves"][f"{c}/{name}"]["mean"], marker="o", label=name)
-        ax.set_title(f"{'PID' if c == 'pid' else 'IESO-FFDL'}: {a.seeds} seeds, current {'redrawn' if a.redraw else 'kept'}")
+        ax.set_title(
+            f"{'PID' if c == 'pid' else 'IESO-FFDL'}: {a.seeds} seeds, current {'redrawn' if a.redraw else 'kept'}"
+        )
         ax.set_xlabel("trial j")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("mean cross-track RMSE [m]")

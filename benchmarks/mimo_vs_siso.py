@@ -29,7 +29,9 @@ def table(summary: dict) -> str:
         for out in ("y1", "y2"):
             a, b = res["metrics"][out]["rmse"], dec["metrics"][out]["rmse"]
             fmt = lambda r: "—" if r["mean"] is None or r["mean"] != r["mean"] else f"{r['mean']:.4f} ± {r['std']:.4f}"  # noqa: E731
-            rows.append(f"| {MIMO_LABELS[key][5:]} | {out} | {fmt(a)} | {fmt(b)} | {res['metrics']['failed']} / {dec['metrics']['failed']} |")
+            rows.append(
+                f"| {MIMO_LABELS[key][5:]} | {out} | {fmt(a)} | {fmt(b)} | {res['metrics']['failed']} / {dec['metrics']['failed']} |"
+            )
     return "\n".join(rows)
 
 
@@ -52,7 +54,12 @@ def main() -> None:
     print(table(summary))
     if a.out:
         Path(a.out).mkdir(parents=True, exist_ok=True)
-        write_text_atomic(Path(a.out) / "mimo_vs_siso.json", json.dumps(jsonable({**summary, "machine": _host.machine(), "versions": versions()}), indent=2, allow_nan=False))
+        write_text_atomic(
+            Path(a.out) / "mimo_vs_siso.json",
+            json.dumps(
+                jsonable({**summary, "machine": _host.machine(), "versions": versions()}), indent=2, allow_nan=False
+            ),
+        )
 
 
 if __name__ == "__main__":

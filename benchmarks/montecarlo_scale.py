@@ -90,7 +90,13 @@ print(json.dumps({"seeds": B, "chunk": C, "repeats": rows}))
 
 
 def interleaved(B: int, C: int, R: int) -> dict:
-    out = subprocess.run([sys.executable, "-c", INTERLEAVED, str(B), str(C), str(R)], capture_output=True, text=True, cwd=ROOT, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", INTERLEAVED, str(B), str(C), str(R)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=True,
+    )
     rec = json.loads(out.stdout.strip().splitlines()[-1])
     ratios = sorted(r["streamed"] / r["inmemory"] for r in rec["repeats"])
     rec["ratio_median"] = ratios[len(ratios) // 2]
@@ -111,7 +117,9 @@ def uptime() -> str:
 
 def inmem(B: int, variant: str = "noisy") -> dict:
     t = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", INMEM, str(B), variant], capture_output=True, text=True, cwd=ROOT, check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", INMEM, str(B), variant], capture_output=True, text=True, cwd=ROOT, check=True
+    )
     rec = json.loads(out.stdout.strip().splitlines()[-1])
     rec["process_wall_s"] = time.perf_counter() - t
     rec["loadavg_after"] = loadavg()
@@ -130,11 +138,19 @@ def cli(args: list[str]) -> dict:
     main = "rmse" if "rmse" in s else "cross_track_rmse_m"
     return {
         "command": "mfacjax montecarlo " + " ".join(args),
-        "seeds": d["config"]["seeds"], "steps": d["config"]["steps"], "chunk": d["config"]["chunk"],
-        "process_wall_s": wall, "study_wall_s": d["wall_s"], "first_chunk_s": ctrl["first_chunk_s"], "chunk_loop_s": ctrl["wall_s"],
+        "seeds": d["config"]["seeds"],
+        "steps": d["config"]["steps"],
+        "chunk": d["config"]["chunk"],
+        "process_wall_s": wall,
+        "study_wall_s": d["wall_s"],
+        "first_chunk_s": ctrl["first_chunk_s"],
+        "chunk_loop_s": ctrl["wall_s"],
         "chunks": ctrl["chunks_run"],
-        "seed_steps_per_s": d["throughput_seed_steps_per_s"], "peak_rss_mib": d["peak_rss_mib"],
-        "failure_probability": s["failure_probability"]["any"], main: s[main], "loadavg_after": loadavg(),
+        "seed_steps_per_s": d["throughput_seed_steps_per_s"],
+        "peak_rss_mib": d["peak_rss_mib"],
+        "failure_probability": s["failure_probability"]["any"],
+        main: s[main],
+        "loadavg_after": loadavg(),
     }
 
 
@@ -175,25 +191,39 @@ def main() -> int:
     print("in-memory, noise-free:", rec["inmemory_noise_free"], file=sys.stderr)
     best_inmem = max(rec["inmemory_before"]["seed_steps_per_s"], rec["inmemory_after"]["seed_steps_per_s"])
     # two chunks: the second gives the steady rate (the first compiles)
-    rec["lv2_measured"] = cli(["--scenario", "lv2", "--seeds", str(2 * a.lv2_seeds), "--chunk", str(a.lv2_seeds), "--steps", str(a.lv2_steps)])
+    rec["lv2_measured"] = cli(
+        ["--scenario", "lv2", "--seeds", str(2 * a.lv2_seeds), "--chunk", str(a.lv2_seeds), "--steps", str(a.lv2_steps)]
+    )
     print("lv2:", rec["lv2_measured"], file=sys.stderr)
     rate = rec["lv2_measured"]["seed_steps_per_s"]
     rec["lv2_1e5_extrapolated"] = {
-        "seeds": 100_000, "steps": 4200, "from": f"the second chunk of {a.lv2_seeds} seeds × {a.lv2_steps} steps measured above (same machine, same load)",
-        "chunk_loop_s": 1e5 * 4200 / rate, "hours": 1e5 * 4200 / rate / 3600,
+        "seeds": 100_000,
+        "steps": 4200,
+        "from": f"the second chunk of {a.lv2_seeds} seeds × {a.lv2_steps} steps measured above (same machine, same load)",
+        "chunk_loop_s": 1e5 * 4200 / rate,
+        "hours": 1e5 * 4200 / rate / 3600,
         "note": "extrapolated, not run: linear in seeds (chunks are independent); the measured rate already includes batching over the chunk",
     }
     s = rec["streamed"]
     rec["targets"] = {
-        "throughput_ratio_interleaved": {"value": rec["interleaved"]["ratio_median"], "target": ">= 0.9",
-                                         "met": rec["interleaved"]["ratio_median"] >= 0.9,
-                                         "against": "in-memory batch of the same seeds, alternating in one process (median of 3)"},
-        "throughput_ratio_streamed_over_inmemory": {"value": s["seed_steps_per_s"] / best_inmem, "target": ">= 0.9",
-                                                    "met": s["seed_steps_per_s"] / best_inmem >= 0.9,
-                                                    "against": "the faster of the two in-memory measurements"},
+        "throughput_ratio_interleaved": {
+            "value": rec["interleaved"]["ratio_median"],
+            "target": ">= 0.9",
+            "met": rec["interleaved"]["ratio_median"] >= 0.9,
+            "against": "in-memory batch of the same seeds, alternating in one process (median of 3)",
+        },
+        "throughput_ratio_streamed_over_inmemory": {
+            "value": s["seed_steps_per_s"] / best_inmem,
+            "target": ">= 0.9",
+            "met": s["seed_steps_per_s"] / best_inmem >= 0.9,
+            "against": "the faster of the two in-memory measurements",
+        },
         "peak_rss_mib": {"value": s["peak_rss_mib"], "target": "< 1024", "met": s["peak_rss_mib"] < 1024},
-        "wall_1e6_s": {"value": s["process_wall_s"], "target": "10–15 s at ~7e7 seed-steps/s (noise-free rate)",
-                       "met": s["process_wall_s"] <= 15.0},
+        "wall_1e6_s": {
+            "value": s["process_wall_s"],
+            "target": "10–15 s at ~7e7 seed-steps/s (noise-free rate)",
+            "met": s["process_wall_s"] <= 15.0,
+        },
     }
     rec["loadavg_after"] = loadavg()
     rec["machine"]["uptime_after"] = uptime()

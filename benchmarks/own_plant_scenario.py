@@ -99,7 +99,16 @@ def tank(steps: int = STEPS) -> Scenario:
     )
     spec = ControllerSpec("ieso_ffdl", "IESO-FFDL(1,1)", _build, color="#d62728",
                           description="FFDL(1,1)-MFAC with IESO on the tank of docs/own_plant.md")
-    return Scenario(name="own_plant_tank", description="gravity-drained tank of docs/own_plant.md, noise 0.01 m",
-                    controllers=(spec,), inputs=_inputs, steps=steps, main_metric="rmse", study="siso",
-                    tuning=tuning, harsh=_harsh, reference=reference,
-                    record=(("plant", "Tank of docs/own_plant.md §1"), ("reference", "1 -> 1.5 (k=100) -> 0.8 m (k=200)")))
+    return Scenario(
+        name="own_plant_tank",
+        description="gravity-drained tank of docs/own_plant.md, noise 0.01 m",
+        controllers=(spec,),
+        inputs=_inputs,
+        steps=steps,
+        main_metric="rmse",
+        study="siso",
+        tuning=tuning,
+        harsh=_harsh,
+        reference=reference,
+        record=(("plant", "Tank of docs/own_plant.md §1"), ("reference", "1 -> 1.5 (k=100) -> 0.8 m (k=200)")),
+    )

@@ -70,12 +70,20 @@ def main() -> int:
             J[rule] = np.asarray(tuning.evaluate(loss, prob.params, prob.xs, keys)["per_seed"], np.float64)
         d = J[B] - J[A]
         _, lo, hi = t_interval(d)
-        entry = {f"{A}_cost": float(J[A].mean()), f"{B}_cost": float(J[B].mean()),
-                 f"paired_{B}_minus_{A}": float(d.mean()), "paired_ci95": [float(lo), float(hi)],
-                 f"seeds_{B}_better": int((d < 0).sum()), "seeds_equal": int((d == 0).sum()), f"seeds_{B}_worse": int((d > 0).sum()),
-                 "max_abs_seed_difference": float(np.abs(d).max()),
-                 f"per_seed_{A}": J[A].tolist(), f"per_seed_{B}": J[B].tolist(),
-                 "wall_s": time.perf_counter() - t0, "load_average_1_5_15min": os.getloadavg()}
+        entry = {
+            f"{A}_cost": float(J[A].mean()),
+            f"{B}_cost": float(J[B].mean()),
+            f"paired_{B}_minus_{A}": float(d.mean()),
+            "paired_ci95": [float(lo), float(hi)],
+            f"seeds_{B}_better": int((d < 0).sum()),
+            "seeds_equal": int((d == 0).sum()),
+            f"seeds_{B}_worse": int((d > 0).sum()),
+            "max_abs_seed_difference": float(np.abs(d).max()),
+            f"per_seed_{A}": J[A].tolist(),
+            f"per_seed_{B}": J[B].tolist(),
+            "wall_s": time.perf_counter() - t0,
+            "load_average_1_5_15min": os.getloadavg(),
+        }
         npz = os.path.join(ROOT, "tuning", f"lv2_{row}", "tune.npz")
         tj = os.path.join(ROOT, "tuning", f"lv2_{row}", "tune.json")
         if os.path.exists(npz) and os.path.exists(tj):
@@ -85,19 +93,31 @@ def main() -> int:
             entry[f"protocol_heldout_per_seed_max_abs_diff_{A}"] = float(np.abs(ref - J[A]).max())
             entry["protocol_heldout_cost_first_n"] = float(ref.mean())
         rows[row] = entry
-        print(f"{row}: {A} {entry[f'{A}_cost']:.4f}  {B} {entry[f'{B}_cost']:.4f}  {B}-{A} {d.mean():+.4f} "
-              f"[{lo:+.4f}, {hi:+.4f}]  better/equal/worse {entry[f'seeds_{B}_better']}/{entry['seeds_equal']}/"
-              f"{entry[f'seeds_{B}_worse']}  protocol check {entry.get(f'protocol_heldout_per_seed_max_abs_diff_{A}')}  "
-              f"({entry['wall_s']:.0f} s, load {os.getloadavg()[0]:.2f})", file=sys.stderr, flush=True)
-    what = ("excitation_reset True (paper) vs False (hold) on both attitude controllers" if args.compare == "reset" else
-            "ALOS crab estimate at tangent joins: reset (LOS.reset_at_joins=True, as built) vs keep (False); PG rule as shipped (hold)")
-    res = {"workload": "lv2 tuning loss per held-out seed (scenario objective), whole mission K = 4200, float32, shipped tuned "
-                       "gains per row; " + what, "compare": args.compare,
-           "keys": f"heldout_keys(0, {args.seeds}, 1)", "command": " ".join(["python", *sys.argv]),
-           "wall_s": time.perf_counter() - t_all,
-           "machine": machine_info() | {"load_average_1_5_15min_start": load0, "load_average_1_5_15min_end": os.getloadavg()},
-           "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
-           "rows": rows}
+        print(
+            f"{row}: {A} {entry[f'{A}_cost']:.4f}  {B} {entry[f'{B}_cost']:.4f}  {B}-{A} {d.mean():+.4f} "
+            f"[{lo:+.4f}, {hi:+.4f}]  better/equal/worse {entry[f'seeds_{B}_better']}/{entry['seeds_equal']}/"
+            f"{entry[f'seeds_{B}_worse']}  protocol check {entry.get(f'protocol_heldout_per_seed_max_abs_diff_{A}')}  "
+            f"({entry['wall_s']:.0f} s, load {os.getloadavg()[0]:.2f})",
+            file=sys.stderr,
+            flush=True,
+        )
+    what = (
+        "excitation_reset True (paper) vs False (hold) on both attitude controllers"
+        if args.compare == "reset"
+        else "ALOS crab estimate at tangent joins: reset (LOS.reset_at_joins=True, as built) vs keep (False); PG rule as shipped (hold)"
+    )
+    res = {
+        "workload": "lv2 tuning loss per held-out seed (scenario objective), whole mission K = 4200, float32, shipped tuned "
+        "gains per row; " + what,
+        "compare": args.compare,
+        "keys": f"heldout_keys(0, {args.seeds}, 1)",
+        "command": " ".join(["python", *sys.argv]),
+        "wall_s": time.perf_counter() - t_all,
+        "machine": machine_info()
+        | {"load_average_1_5_15min_start": load0, "load_average_1_5_15min_end": os.getloadavg()},
+        "versions": {"jax": jax.__version__, "numpy": np.__version__, "python": platform.python_version()},
+        "rows": rows,
+    }
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w") as f:
         json.dump(res, f, indent=1)

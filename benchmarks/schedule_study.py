@@ -55,7 +55,9 @@ def _machine() -> dict:
     info = machine_info()
     try:
         ls = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-        info["lscpu_model_name"] = next((ln.split(":", 1)[1].strip() for ln in ls.splitlines() if ln.startswith("Model name")), None)
+        info["lscpu_model_name"] = next(
+            (ln.split(":", 1)[1].strip() for ln in ls.splitlines() if ln.startswith("Model name")), None
+        )
     except (OSError, subprocess.SubprocessError):
         info["lscpu_model_name"] = None
     info["machine"] = platform.machine()
@@ -65,7 +67,9 @@ def _machine() -> dict:
 def _git() -> str | None:
     try:
         root = Path(__file__).resolve().parent.parent
-        h = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10).stdout.strip()
+        h = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
+        ).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root, capture_output=True,
                                text=True, timeout=10).stdout.strip()
         return h + ("+dirty" if dirty else "")
@@ -81,10 +85,13 @@ def table(path: str | Path) -> str:
     f = lambda x: f"{x:.4g}"  # noqa: E731
     c = lambda e: f"{f(e['mean'])} [{f(e['ci95'][0])}, {f(e['ci95'][1])}]"  # noqa: E731
     ms = d["methods"]
-    rows = ["| N | gains | " + " | ".join(f"{m} held-out (mean over replicates, 95 % CI)" for m in ms)
-            + " | gradient − CMA-ES (over replicates) | per replicate: CI < 0 / CI > 0 | floor: chosen N − chosen N=1 | "
-            "per replicate: CI < 0 / CI > 0 | iterations per method (mean) |",
-            "|---" * (7 + len(ms)) + "|"]
+    rows = [
+        "| N | gains | "
+        + " | ".join(f"{m} held-out (mean over replicates, 95 % CI)" for m in ms)
+        + " | gradient − CMA-ES (over replicates) | per replicate: CI < 0 / CI > 0 | floor: chosen N − chosen N=1 | "
+        "per replicate: CI < 0 / CI > 0 | iterations per method (mean) |",
+        "|---" * (7 + len(ms)) + "|",
+    ]
     def count(e):
         return "—" if not e else f"{e['replicates_ci_below_0']}/{e['replicates_ci_above_0']} of {e['n']}"
 
@@ -97,8 +104,12 @@ def table(path: str | Path) -> str:
         rows.append(f"| {N} | {run['unconstrained_gains']} ({run['grad_mode']}) | "
                     + " | ".join(c(p["heldout_cost_mean_over_replicates"][m]) for m in ms)
                     + f" | {c(g) if g else '—'} | {count(g)} | {c(fl) if fl else '—'} | {count(fl)} | {it} |")
-    per = ["| N | replicate | " + " | ".join(ms) + " | chosen | gradient − CMA-ES (paired over held-out seeds) | load (start) |",
-           "|---" * (5 + len(ms)) + "|"]
+    per = [
+        "| N | replicate | "
+        + " | ".join(ms)
+        + " | chosen | gradient − CMA-ES (paired over held-out seeds) | load (start) |",
+        "|---" * (5 + len(ms)) + "|",
+    ]
     for N, run in d["runs"].items():
         for e in run["replicates"]:
             g = e.get("gradient_minus_cmaes")
@@ -126,7 +137,11 @@ def figure(path: str | Path, png: str | Path) -> Path:
         for xi, y in zip(x, ys):
             ax.plot([xi] * len(y), y, "o", color=col, alpha=0.5, ms=4)
         ax.plot(x, [np.mean(y) for y in ys], "-", color=col, label=m)
-    floor = np.mean([e["methods"][e["best"]]["heldout_cost"] for e in d["runs"]["1"]["replicates"]]) if "1" in d["runs"] else None
+    floor = (
+        np.mean([e["methods"][e["best"]]["heldout_cost"] for e in d["runs"]["1"]["replicates"]])
+        if "1" in d["runs"]
+        else None
+    )
     if floor is not None:
         ax.axhline(floor, color="k", ls="--", lw=0.8, label="constant gains (N = 1), chosen method")
     ax.set_xticks(np.arange(len(Ns)), [f"{n}\n({d['runs'][str(n)]['unconstrained_gains']} gains)" for n in Ns])
@@ -153,7 +168,9 @@ def main(argv=None) -> int:
     ap.add_argument("--scenario", default="benchmark")
     ap.add_argument("--controller", default=None)
     ap.add_argument("--var", default="time", help="scheduling variable (time; lv2: arc_length, curvature, speed)")
-    ap.add_argument("--knots", default="1,4,16,64", help="comma-separated N (1 first: the pairs against the constant gains)")
+    ap.add_argument(
+        "--knots", default="1,4,16,64", help="comma-separated N (1 first: the pairs against the constant gains)"
+    )
     ap.add_argument("--methods", default="gradient,random,cmaes")
     ap.add_argument("--replicates", type=int, default=3)
     ap.add_argument("--budget", type=float, default=15.0, help="wall-clock seconds per method after compilation")
@@ -164,7 +181,9 @@ def main(argv=None) -> int:
     ap.add_argument("--horizon", type=int, default=None)
     ap.add_argument("--restarts", type=int, default=None)
     ap.add_argument("--curriculum", default=None, help="K1,K2 or 'none' (default: the scenario's)")
-    ap.add_argument("--forward-max", type=int, default=16, help="forward-mode gradient up to this many unconstrained gains")
+    ap.add_argument(
+        "--forward-max", type=int, default=16, help="forward-mode gradient up to this many unconstrained gains"
+    )
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--out", default="benchmarks/results/schedule_study.json")
     args = ap.parse_args(argv)
@@ -190,17 +209,37 @@ def main(argv=None) -> int:
     knots = [int(k) for k in args.knots.split(",")]
     base = T.problem(sc, horizon=args.horizon, dtype=args.dtype, controller=args.controller)
     gains = T.default_paths(base)
-    cur = d.curriculum if args.curriculum is None else (() if args.curriculum == "none" else tuple(int(k) for k in args.curriculum.split(",")))
+    cur = (
+        d.curriculum
+        if args.curriculum is None
+        else (() if args.curriculum == "none" else tuple(int(k) for k in args.curriculum.split(",")))
+    )
     cur = tuple(k for k in cur if k < base.steps)
     test = tuning.heldout_keys(args.heldout_seed, args.test_seeds, 1)
-    result = {"scenario": sc.name, "controller": base.controller, "variable": args.var, "gains": list(gains),
-              "horizon": base.steps, "curriculum": list(cur), "budget_s_per_method": args.budget, "methods": list(methods),
-              "replicates": args.replicates, "test_seeds": args.test_seeds, "heldout_seed": args.heldout_seed,
-              "keys": "replicate r: SearchConfig.seed = r (training, validation, restart design, random, CMA-ES); "
-                      "held-out: heldout_keys(heldout_seed, test_seeds, 1), the same for every N, method and replicate",
-              "command": " ".join([os.path.basename(sys.executable), *sys.argv]), "git": _git(), "machine": _machine(),
-              "load_average_start": list(os.getloadavg()), "runs": {}, "pairs": {}}
-    per_seed: dict[tuple[int, int, str], np.ndarray] = {}  # (N, r, method or "best" or "initial") -> held-out per-seed cost
+    result = {
+        "scenario": sc.name,
+        "controller": base.controller,
+        "variable": args.var,
+        "gains": list(gains),
+        "horizon": base.steps,
+        "curriculum": list(cur),
+        "budget_s_per_method": args.budget,
+        "methods": list(methods),
+        "replicates": args.replicates,
+        "test_seeds": args.test_seeds,
+        "heldout_seed": args.heldout_seed,
+        "keys": "replicate r: SearchConfig.seed = r (training, validation, restart design, random, CMA-ES); "
+        "held-out: heldout_keys(heldout_seed, test_seeds, 1), the same for every N, method and replicate",
+        "command": " ".join([os.path.basename(sys.executable), *sys.argv]),
+        "git": _git(),
+        "machine": _machine(),
+        "load_average_start": list(os.getloadavg()),
+        "runs": {},
+        "pairs": {},
+    }
+    per_seed: dict[
+        tuple[int, int, str], np.ndarray
+    ] = {}  # (N, r, method or "best" or "initial") -> held-out per-seed cost
     t_all = time.perf_counter()
     out = Path(args.out)
 
@@ -218,9 +257,16 @@ def main(argv=None) -> int:
                                          "initial_heldout_cost": float(np.mean(J0)), "replicates": []}
         compiled: dict = {}
         for r in range(args.replicates):
-            config = S.SearchConfig(budget_s=args.budget, seeds=args.seeds or d.seeds,
-                                    validation_seeds=args.validation_seeds or d.validation_seeds, seed=r,
-                                    restarts=args.restarts or d.restarts, learning_rate=d.lr, grad_mode=mode, curriculum=cur)
+            config = S.SearchConfig(
+                budget_s=args.budget,
+                seeds=args.seeds or d.seeds,
+                validation_seeds=args.validation_seeds or d.validation_seeds,
+                seed=r,
+                restarts=args.restarts or d.restarts,
+                learning_rate=d.lr,
+                grad_mode=mode,
+                curriculum=cur,
+            )
             eng = T.engine(prob, gains, config)
             eng._compiled = compiled  # the compiled evaluations take the keys as arguments: shared across replicates
             load0 = os.getloadavg()
@@ -230,9 +276,16 @@ def main(argv=None) -> int:
             for m, mr in res.items():
                 J = np.asarray(tuning.evaluate(prob.loss, mr.params, prob.xs, test)["per_seed"], np.float64)
                 per_seed[(N, r, m)] = J
-                rec["methods"][m] = {"heldout_cost": float(np.mean(J)), "heldout_ci95": ci(J)["ci95"],
-                                     "validation_cost": mr.validation_cost, "wall_s": mr.wall_s, "compile_s": mr.compile_s,
-                                     "iterations": mr.iterations, "rollouts": mr.rollouts, "stopped": mr.stopped}
+                rec["methods"][m] = {
+                    "heldout_cost": float(np.mean(J)),
+                    "heldout_ci95": ci(J)["ci95"],
+                    "validation_cost": mr.validation_cost,
+                    "wall_s": mr.wall_s,
+                    "compile_s": mr.compile_s,
+                    "iterations": mr.iterations,
+                    "rollouts": mr.rollouts,
+                    "stopped": mr.stopped,
+                }
             best = min(res, key=lambda m: res[m].validation_cost)
             per_seed[(N, r, "best")] = per_seed[(N, r, best)]
             rec["best"] = best
@@ -251,7 +304,9 @@ def main(argv=None) -> int:
             # across replicates (n = replicates done): replicate means of the paired differences
             reps = runN["replicates"]
             pairs = result["pairs"].setdefault(str(N), {})
-            pairs["heldout_cost_mean_over_replicates"] = {m: ci([e["methods"][m]["heldout_cost"] for e in reps]) for m in methods}
+            pairs["heldout_cost_mean_over_replicates"] = {
+                m: ci([e["methods"][m]["heldout_cost"] for e in reps]) for m in methods
+            }
             if all("gradient_minus_cmaes" in e for e in reps):
                 g = [e["gradient_minus_cmaes"] for e in reps]
                 pairs["gradient_minus_cmaes"] = {**ci([x["mean"] for x in g]),

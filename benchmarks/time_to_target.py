@@ -31,8 +31,10 @@ def table(summary: dict, targets: list[float]) -> dict:
     methods = summary["config"]["methods"]
     runs = {m: summary["methods"][m]["replicates"] for m in methods}
     reference = min(q["validation_cost"] for m in methods for q in runs[m])
-    levels = {"all runs' best": reference, **{f"{m}'s median final": float(np.median([q["validation_cost"] for q in runs[m]]))
-                                              for m in methods}}
+    levels = {
+        "all runs' best": reference,
+        **{f"{m}'s median final": float(np.median([q["validation_cost"] for q in runs[m]])) for m in methods},
+    }
     out: dict = {"reference": reference, "levels": levels, "rows": []}
     for name, ref in levels.items():
         for t in targets:
@@ -61,7 +63,10 @@ def main() -> None:
         if a.markdown:
             print(f"| {row['level']} ({row['reference']:.4g}) | {row['target']:.0%} | " + " | ".join(cells) + " |")
         else:
-            print(f"{row['level']:>24} {row['reference']:.5g} {row['target']:>5.0%}  " + "  ".join(f"{m} {c}" for m, c in zip(methods, cells)))
+            print(
+                f"{row['level']:>24} {row['reference']:.5g} {row['target']:>5.0%}  "
+                + "  ".join(f"{m} {c}" for m, c in zip(methods, cells))
+            )
 
 
 if __name__ == "__main__":

@@ -146,13 +146,20 @@ def main(argv=None):
         print(json.dumps(row))
     from closed_loop import machine_info
 
-    res = dict(benchmark=f"vehicle step: actuators + 6-DOF + RK4(n_sub={veh.n_sub}) + ocean (current + 64 waves)",
-               model=dict(name=a.model, n_sub=veh.n_sub, n_strips=veh.n_strips, actuators=veh.actuators),
-               jax_driver="mfacjax.sim.simulate(OpenLoop), default chunks; jax_plain: jit(vmap(scan)) unchunked",
-               dtype="float32" if a.float32 else "float64", K=K, jax_unroll=a.unroll, n_waves=64, rows=rows,
-               numba_first_call_s=numba_compile,
-               machine=machine_info() | dict(backend=jax.default_backend(), load_average_at_start=load0, load_average_at_end=list(os.getloadavg())),
-               versions=dict(jax=jax.__version__, numpy=np.__version__, numba=vn.nb.__version__))
+    res = dict(
+        benchmark=f"vehicle step: actuators + 6-DOF + RK4(n_sub={veh.n_sub}) + ocean (current + 64 waves)",
+        model=dict(name=a.model, n_sub=veh.n_sub, n_strips=veh.n_strips, actuators=veh.actuators),
+        jax_driver="mfacjax.sim.simulate(OpenLoop), default chunks; jax_plain: jit(vmap(scan)) unchunked",
+        dtype="float32" if a.float32 else "float64",
+        K=K,
+        jax_unroll=a.unroll,
+        n_waves=64,
+        rows=rows,
+        numba_first_call_s=numba_compile,
+        machine=machine_info()
+        | dict(backend=jax.default_backend(), load_average_at_start=load0, load_average_at_end=list(os.getloadavg())),
+        versions=dict(jax=jax.__version__, numpy=np.__version__, numba=vn.nb.__version__),
+    )
     from mfacjax.sim import write_text_atomic
 
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)

@@ -128,7 +128,12 @@ def _rhs(P, x, cmd, fl, out, n_strips):
     out[6] = (c11 * F1 + c12 * F3 + c13 * F5) / det
     out[8] = (c12 * F1 + c22 * F3 + c23 * F5) / det
     out[10] = (c13 * F1 + c23 * F3 + c33 * F5) / det
-    n11 = m + A2; n12 = -m * zg; n13 = m * xg; n22 = Ix + m * zg * zg + A4; n23 = -m * xg * zg; n33 = Iz + m * xg * xg + A6
+    n11 = m + A2
+    n12 = -m * zg
+    n13 = m * xg
+    n22 = Ix + m * zg * zg + A4
+    n23 = -m * xg * zg
+    n33 = Iz + m * xg * xg + A6
     e11 = n22 * n33 - n23 * n23; e12 = n13 * n23 - n12 * n33; e13 = n12 * n23 - n13 * n22
     e22 = n11 * n33 - n13 * n13; e23 = n12 * n13 - n11 * n23; e33 = n11 * n22 - n12 * n12
     det2 = n11 * e11 + n12 * e12 + n13 * e13

@@ -22,7 +22,10 @@ _xla_flags.apply()
 
 #: public name → the module that defines it
 _EXPORTS = {
-    "metrics": None, "explore": None, "design": None, "Status": "mfacjax.base",
+    "metrics": None,
+    "explore": None,
+    "design": None,
+    "Status": "mfacjax.base",
     **{n: "mfacjax.controllers" for n in ("MFAC", "PID", "MFACParams", "cfdl", "ffdl", "pfdl")},
     **{n: "mfacjax.environment" for n in ("Environment", "noise_std_from_snr")},
     **{n: "mfacjax.estimators" for n in ("PGParams", "projection_update")},
@@ -30,14 +33,21 @@ _EXPORTS = {
     **{n: "mfacjax.observers" for n in ("ESO", "cfdl_model_eso", "gao_eso", "ieso", "learn_feedforward", "linear_eso")},
     **{n: "mfacjax.plants" for n in ("HouSwitched", "PaperBenchmark", "get_plant")},
     "paper_reference": "mfacjax.references",
-    **{n: "mfacjax.sim" for n in ("METRICS_ONLY", "Result", "SaveAt", "Trials", "rollout", "run_trials", "seed_keys", "simulate")},
+    **{
+        n: "mfacjax.sim"
+        for n in ("METRICS_ONLY", "Result", "SaveAt", "Trials", "rollout", "run_trials", "seed_keys", "simulate")
+    },
 }
 
 
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         module = _EXPORTS[name]
-        value = importlib.import_module(f"mfacjax.{name}") if module is None else getattr(importlib.import_module(module), name)
+        value = (
+            importlib.import_module(f"mfacjax.{name}")
+            if module is None
+            else getattr(importlib.import_module(module), name)
+        )
         globals()[name] = value
         return value
     raise AttributeError(f"module 'mfacjax' has no attribute {name!r}")

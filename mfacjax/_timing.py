@@ -11,7 +11,9 @@ import jax
 import numpy as np
 
 
-def time_call(fn: Callable[..., Any], *args: Any, repeats: int = 3, reduce: Callable[[list[float]], float] = np.median) -> float:
+def time_call(
+    fn: Callable[..., Any], *args: Any, repeats: int = 3, reduce: Callable[[list[float]], float] = np.median
+) -> float:
     """Seconds per call of ``fn(*args)`` after one warm-up call (compilation excluded):
     ``reduce`` (median by default; ``min`` for a best-of) of ``repeats`` timed calls, each waited
     for with ``jax.block_until_ready``."""

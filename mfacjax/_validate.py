@@ -39,7 +39,9 @@ def check_interval(
     try:
         v = _concrete(value)
     except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a real number (or an array of them), got {type(value).__name__} {value!r:.60}") from None
+        raise TypeError(
+            f"{name} must be a real number (or an array of them), got {type(value).__name__} {value!r:.60}"
+        ) from None
     if v is None:
         return
     left = "(" if lo_open else "["
@@ -115,7 +117,9 @@ def check_order(lo_name: str, lo: Any, hi_name: str, hi: Any) -> None:
     if a is None or b is None:
         return
     if np.any(np.isnan(a)) or np.any(np.isnan(b)):
-        raise ValueError(f"{lo_name} and {hi_name} must not be NaN (use -inf/inf for no limit), got {lo_name}={a}, {hi_name}={b}")
+        raise ValueError(
+            f"{lo_name} and {hi_name} must not be NaN (use -inf/inf for no limit), got {lo_name}={a}, {hi_name}={b}"
+        )
     if np.any(a >= b):
         raise ValueError(f"{lo_name} must be < {hi_name}, got {lo_name}={a}, {hi_name}={b}")
 

@@ -61,9 +61,13 @@ def _warn_floor(what: str, values: Any, floor: Any, lo: Any) -> None:
     import numpy as np
 
     if np.any(np.asarray(values) <= np.asarray(floor)):
-        warnings.warn(f"{what}: a value reached the floor {float(np.max(floor)):.3g} kept above the open lower bound "
-                      f"{float(np.max(lo)):g} of (lo, inf) (the least step the dtype holds above it); the gain cannot move "
-                      "closer to the bound", FloorWarning, stacklevel=3)
+        warnings.warn(
+            f"{what}: a value reached the floor {float(np.max(floor)):.3g} kept above the open lower bound "
+            f"{float(np.max(lo)):g} of (lo, inf) (the least step the dtype holds above it); the gain cannot move "
+            "closer to the bound",
+            FloorWarning,
+            stacklevel=3,
+        )
 
 
 @dataclasses.dataclass(frozen=True)

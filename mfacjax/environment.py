@@ -102,7 +102,18 @@ class Environment:
         amplitude of no disturbance, ``walk_std`` of a deterministic one, ...) must keep its
         default: a non-default value is refused rather than silently ignored.
         """
-        p = C.validate(EnvParams(*numbers(float_dtype(dtype), noise_std=noise_std, amplitude=amplitude, k0=k0, period=period, walk_std=walk_std)))
+        p = C.validate(
+            EnvParams(
+                *numbers(
+                    float_dtype(dtype),
+                    noise_std=noise_std,
+                    amplitude=amplitude,
+                    k0=k0,
+                    period=period,
+                    walk_std=walk_std,
+                )
+            )
+        )
         uses = {
             "noise_std": self.noise,
             "amplitude": self.disturbance in ("step", "sine"),

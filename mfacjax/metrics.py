@@ -240,7 +240,9 @@ def steady_state(x: Any, active: Any, last: float = 0.2) -> np.ndarray:
         return np.sum(np.where(use[..., None], x, 0.0), axis=-2) / np.sum(w, axis=-2)
 
 
-def pg_convergence_time(phi: Any, t: Any, active: Any, *, rel: float = 0.1, last: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+def pg_convergence_time(
+    phi: Any, t: Any, active: Any, *, rel: float = 0.1, last: float = 0.2
+) -> tuple[np.ndarray, np.ndarray]:
     """The time [s] the PG estimate ``φ̂`` (..., K, L) takes to converge: with ``φ̂_ss`` its mean over
     the last ``last`` fraction of the active samples (:func:`steady_state`), the settling time
     (:func:`settling_times`, one event at the first active sample) of the relative deviation

@@ -238,7 +238,9 @@ def _gain_rule(gains: str) -> GainsVariant:
 #: ``limiter`` name → ``f̂(k+1)`` from ``f̂(k)``, the correction ``T β2 e(k)`` and ``ξ``.
 LIMITER_TABLE: dict[str, Callable[[Array, Array, Array], Array]] = {"rate": _limit_rate, "magnitude": _limit_magnitude}
 
-assert tuple(MODEL_TABLE) == MODELS and tuple(GAINS_TABLE) == GAINS and tuple(LIMITER_TABLE) == LIMITERS  # one list of names
+assert (
+    tuple(MODEL_TABLE) == MODELS and tuple(GAINS_TABLE) == GAINS and tuple(LIMITER_TABLE) == LIMITERS
+)  # one list of names
 
 
 @dataclasses.dataclass(frozen=True)
@@ -319,7 +321,9 @@ class ESO:
         """``d̂(k) = T (f_ff(k) + f̂(k))`` — the estimate used by the PG update and the law."""
         return params.T * (f_ff + state.f_hat)
 
-    def step(self, params: ObserverParams, state: ObserverState, inputs: ObserverInputs) -> tuple[ObserverState, ObserverOutputs]:
+    def step(
+        self, params: ObserverParams, state: ObserverState, inputs: ObserverInputs
+    ) -> tuple[ObserverState, ObserverOutputs]:
         """Correction with ``e(k)`` and prediction of ``ŷ(k+1)``, ``f̂(k+1)`` (§4, paper 3.6)."""
         T = params.T
         b1, b2 = self._gains.betas(params.omega0)

@@ -52,19 +52,19 @@ REQUIRED = {
 
 _SIGNATURES = {
     "plant": "params(..., dtype=None) -> P, init(params) -> S, output(params, state) -> y(k) (shape ()), "
-             "step(params, state, PlantInputs(u, k, d)) -> (state, y(k+1))",
+    "step(params, state, PlantInputs(u, k, d)) -> (state, y(k+1))",
     "controller": "params(..., dtype=None) -> P, init(params) -> S, "
-                  "step(params, state, ControllerInputs(y, y_ref_next, dhat)) -> (state, outputs with fields u, du; "
-                  "with data_model = True also phi (L,) and increment)",
+    "step(params, state, ControllerInputs(y, y_ref_next, dhat)) -> (state, outputs with fields u, du; "
+    "with data_model = True also phi (L,) and increment)",
     "observer": "params(..., dtype=None) -> P, init(params, y0) -> S, estimate(params, state, f_ff) -> d_hat, "
-                "step(params, state, ObserverInputs(y, pg_increment, du, f_ff)) -> (state, outputs with field f_hat); "
-                "attribute model ('pg', 'nominal' or 'gao')",
+    "step(params, state, ObserverInputs(y, pg_increment, du, f_ff)) -> (state, outputs with field f_hat); "
+    "attribute model ('pg', 'nominal' or 'gao')",
     "environment": "params(..., dtype=None) -> P, init(params, key) -> S (key: the run's typed PRNG key), "
-                   "step(params, state, k) -> (state, outputs with fields d (output disturbance d(k)) and v "
-                   "(measurement noise v(k)), shape () each; k: the int32 step index)",
+    "step(params, state, k) -> (state, outputs with fields d (output disturbance d(k)) and v "
+    "(measurement noise v(k)), shape () each; k: the int32 step index)",
     "ocean": "params(..., sample_time=0.1, dtype=None) -> P, init(params, key) -> S, "
-             "step(params, state, OceanInputs(k, north, east, down)) -> (state, outputs with fields vn, ve, vd, an, ae, ad, "
-             "elevation, yaw_moment, shape () each), measure(params, state, k, y) -> y with sensor noise",
+    "step(params, state, OceanInputs(k, north, east, down)) -> (state, outputs with fields vn, ve, vd, an, ae, ad, "
+    "elevation, yaw_moment, shape () each), measure(params, state, k, y) -> y with sensor noise",
 }
 
 
@@ -143,7 +143,9 @@ def _check_cached(cls: type, block: Any, kind: str, dtype: str) -> None:
         inputs = OceanInputs(k=k, north=z, east=z, down=z)
     else:
         _abstract(f"{name}.estimate", block.estimate, params, state, z)
-        inputs = ObserverInputs(y=z, pg_increment=z, du=z, f_ff=z, u=z)  # the channel passes the applied u (gao needs it)
+        inputs = ObserverInputs(
+            y=z, pg_increment=z, du=z, f_ff=z, u=z
+        )  # the channel passes the applied u (gao needs it)
     ret = _abstract(f"{name}.step", block.step, params, state, inputs)
     if not (isinstance(ret, tuple) and len(ret) == 2):
         raise ProtocolError(f"{name}.step must return a pair (state, outputs), got {_describe(ret)}")
@@ -174,14 +176,18 @@ def _params(block: Any, name: str, dt: jnp.dtype) -> Any:
             sig = inspect.signature(block.params)
         except (TypeError, ValueError):
             sig = None
-        takes_dtype = sig is None or "dtype" in sig.parameters or any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+        takes_dtype = (
+            sig is None or "dtype" in sig.parameters or any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+        )
         if not takes_dtype:
             raise ProtocolError(
                 f"{name}.params() does not accept dtype=: add a keyword `dtype=None` and build every float leaf with it "
                 "(the loop asks each block for its params in the run's dtype)"
             ) from None
         missing = sig is not None and any(
-            p.default is p.empty and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY) and p.name != "dtype"
+            p.default is p.empty
+            and p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+            and p.name != "dtype"
             for p in sig.parameters.values()
         )
         if missing:
@@ -223,7 +229,11 @@ def _structure(x: Any) -> str:
         return "{" + ", ".join(f"{k!r}: {_structure(v)}" for k, v in x.items()) + "}"
     if isinstance(x, (tuple, list)):
         inner = ", ".join(_structure(v) for v in x)
-        return f"({inner},)" if isinstance(x, tuple) and len(x) == 1 else (f"({inner})" if isinstance(x, tuple) else f"[{inner}]")
+        return (
+            f"({inner},)"
+            if isinstance(x, tuple) and len(x) == 1
+            else (f"({inner})" if isinstance(x, tuple) else f"[{inner}]")
+        )
     if x is None:
         return "None"
     return _describe(x)

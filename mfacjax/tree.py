@@ -165,7 +165,9 @@ def get(tree: Any, path: PathLike, *, what: str = "") -> Any:
         try:
             node = _child(node, key)
         except (KeyError, IndexError, TypeError):
-            raise UnknownPath(name(path), name(path[:i]), _describe(node), close_matches(tree, path), what, key) from None
+            raise UnknownPath(
+                name(path), name(path[:i]), _describe(node), close_matches(tree, path), what, key
+            ) from None
     return node
 
 
@@ -284,8 +286,11 @@ def _scalars(label: str, base: Path, value: Any, leaves: list, shared: bool) -> 
     if not seq:
         raise ValueError(f"{label}: the path holds {len(leaves)} parameters, not one; give {len(leaves)} values, set "
                          f"{name(base)}.* for one value in all, or one element ({name(base)}.0 …)")
-    vals = list(value) if isinstance(value, (list, tuple)) else list(jnp.ravel(value) if isinstance(value, jax.core.Tracer)
-                                                                     else np.ravel(np.asarray(value, dtype=object)))
+    vals = (
+        list(value)
+        if isinstance(value, (list, tuple))
+        else list(jnp.ravel(value) if isinstance(value, jax.core.Tracer) else np.ravel(np.asarray(value, dtype=object)))
+    )
     if len(vals) != len(leaves):
         raise ValueError(f"{label}: the path holds {len(leaves)} parameters, got {len(vals)} value(s)")
     return [_number(label, v) for v in vals]
@@ -317,8 +322,10 @@ def _knots(label: str, value: Any, leaves: list, shared: bool) -> list:
     elif (shared or len(leaves) > 1) and all(x.shape == leaves[0].shape for x in leaves) and a.size == leaves[0].size:
         parts = [a.reshape(-1)] * len(leaves)
     else:
-        raise ValueError(f"{label}: the gain is scheduled with {[list(x.shape) for x in leaves]} knot value(s) per leaf, "
-                         f"got {a.size} value(s)")
+        raise ValueError(
+            f"{label}: the gain is scheduled with {[list(x.shape) for x in leaves]} knot value(s) per leaf, "
+            f"got {a.size} value(s)"
+        )
     return [jnp.asarray(v.reshape(x.shape), x.dtype) for v, x in zip(parts, leaves)]
 
 
@@ -326,5 +333,7 @@ def set_many(tree: Any, values: Mapping[str, Any], *, what: str = "", require_ra
     """``tree`` with every ``{dotted path: value}`` of ``values`` set by :func:`set_checked`, in order
     (a gains file, a ``--set`` list); ``what`` prefixes each error (``"--gains 'g.json'"``)."""
     for path, value in values.items():
-        tree = set_checked(tree, path, value, what=f"{what} {path}".strip() if what else "", require_range=require_range)
+        tree = set_checked(
+            tree, path, value, what=f"{what} {path}".strip() if what else "", require_range=require_range
+        )
     return tree

@@ -72,7 +72,9 @@ def _imports(path: Path) -> set[str]:
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.module:
-            names = [node.module] + ([f"{node.module}.{a.name}" for a in node.names] if node.module == "mfacjax" else [])
+            names = [node.module] + (
+                [f"{node.module}.{a.name}" for a in node.names] if node.module == "mfacjax" else []
+            )
         else:
             continue
         for n in names:
@@ -189,10 +191,14 @@ def literal_comparisons(paths: Iterable[Path], names: frozenset[str], base: Path
     out = []
     for path in paths:
         src = path.read_text()
-        for node in sorted((n for n in ast.walk(ast.parse(src)) if isinstance(n, ast.Compare)), key=lambda n: (n.lineno, n.col_offset)):
+        for node in sorted(
+            (n for n in ast.walk(ast.parse(src)) if isinstance(n, ast.Compare)), key=lambda n: (n.lineno, n.col_offset)
+        ):
             hit = sorted({s for operand in [node.left, *node.comparators] for s in _str_constants(operand)} & names)
             if hit:
-                out.append(f"{path.relative_to(base)}:{node.lineno}: {ast.get_source_segment(src, node)}  [{', '.join(hit)}]")
+                out.append(
+                    f"{path.relative_to(base)}:{node.lineno}: {ast.get_source_segment(src, node)}  [{', '.join(hit)}]"
+                )
     return out
 
 
@@ -271,10 +277,16 @@ def test_imports_go_down_the_floors():
 
 
 def test_floor_rule_sees_an_upward_import(tmp_path):
-    pkg = _plant(tmp_path / "mfacjax", {
-        "__init__.py": "", "tree.py": "def f():\n    from mfacjax.tuning import paths\n",
-        "tuning/__init__.py": "", "tuning/paths.py": "from mfacjax import tree\n", "newthing.py": "from mfacjax import tree\n",
-    })
+    pkg = _plant(
+        tmp_path / "mfacjax",
+        {
+            "__init__.py": "",
+            "tree.py": "def f():\n    from mfacjax.tuning import paths\n",
+            "tuning/__init__.py": "",
+            "tuning/paths.py": "from mfacjax import tree\n",
+            "newthing.py": "from mfacjax import tree\n",
+        },
+    )
     up, unplaced = upward_imports(import_graph(pkg))
     assert up == ["mfacjax.tree -> mfacjax.tuning.paths (mfacjax/tree.py:2)"] and unplaced == ["newthing"]
 

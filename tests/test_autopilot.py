@@ -41,7 +41,9 @@ def test_ieso_ffdl_completes_the_path_and_beats_cfdl():
     assert not np.any(np.asarray(res["ieso_ffdl"].status) == Status.SURFACED)  # the launch is not a failure
     assert np.all(np.isfinite(np.asarray(res["ieso_ffdl"].metrics["completion_time"])[ok]))
     x_ieso = float(res["ieso_ffdl"].valid_mean("cross_track_rmse"))
-    x_cfdl = float(np.nanmean(np.asarray(res["cfdl"].metrics["cross_track_rmse"])))  # all seeds: failures only help CFDL
+    x_cfdl = float(
+        np.nanmean(np.asarray(res["cfdl"].metrics["cross_track_rmse"]))
+    )  # all seeds: failures only help CFDL
     assert x_ieso < 0.95 * x_cfdl, (x_ieso, x_cfdl)
 
 
@@ -98,8 +100,12 @@ def test_gradient_of_the_monte_carlo_cost_matches_central_differences():
     def cost(theta):
         p = dict(p0)
         h, q = p["heading"], p["pitch"]
-        p["heading"] = h._replace(controller=h.controller._replace(lam=theta[0]), observer=h.observer._replace(omega0=theta[2]))
-        p["pitch"] = q._replace(controller=q.controller._replace(lam=theta[1]), observer=q.observer._replace(omega0=theta[3]))
+        p["heading"] = h._replace(
+            controller=h.controller._replace(lam=theta[0]), observer=h.observer._replace(omega0=theta[2])
+        )
+        p["pitch"] = q._replace(
+            controller=q.controller._replace(lam=theta[1]), observer=q.observer._replace(omega0=theta[3])
+        )
         m = simulate(loop, p, keys, xs, save=METRICS_ONLY).metrics
         return jnp.mean(m["cross_track_ise"] + 100.0 * m["heading_ise"] + 100.0 * m["pitch_ise"])
     theta = jnp.asarray([float(p0["heading"].controller.lam), float(p0["pitch"].controller.lam), 2.0, 2.0])
@@ -125,7 +131,9 @@ def test_ieso_trial_learning_does_not_degrade_tracking():
     learn); the issue's "falls over the first trials" is not met on Lv.2."""
     loop = autopilot("ieso_ffdl")
     p = loop.params(waypoints(), dtype=F32)
-    tr = run_trials(loop, p, seed_keys(0, 4), loop.inputs(4200, dtype=F32), 3, learner=loop.learner(), save=METRICS_ONLY)
+    tr = run_trials(
+        loop, p, seed_keys(0, 4), loop.inputs(4200, dtype=F32), 3, learner=loop.learner(), save=METRICS_ONLY
+    )
     ok = np.all(np.asarray(tr.status) == Status.OK, axis=1)
     assert ok.sum() >= 3, np.asarray(tr.status)
     x = np.asarray(tr.metrics["cross_track_rmse"])[ok].mean(axis=0)
@@ -182,8 +190,18 @@ def test_one_sample_period_given_once_and_not_tunable():
     with pytest.raises(ValueError, match="no declared range"):
         tuning.constraint(p, ("sample_time",))
     full = loop.resolve(p)
-    assert float(full["vehicle"].sample_time) == float(full["heading"].controller.T) == float(full["yaw_rate"].T) == pytest.approx(0.2)
-    assert float(full["ocean"].waves.sample_time) == float(full["guidance"].T) == float(full["navigation"].T) == pytest.approx(0.2)
+    assert (
+        float(full["vehicle"].sample_time)
+        == float(full["heading"].controller.T)
+        == float(full["yaw_rate"].T)
+        == pytest.approx(0.2)
+    )
+    assert (
+        float(full["ocean"].waves.sample_time)
+        == float(full["guidance"].T)
+        == float(full["navigation"].T)
+        == pytest.approx(0.2)
+    )
     ap = lv2_autopilot("ieso_ffdl")
     with pytest.raises(ValueError, match=r"vehicle\.sample_time = 0\.05 differs from sample_time = 0\.1"):
         ap.params(waypoints(), vehicle=ap.vehicle.params(sample_time=0.05))
@@ -254,7 +272,9 @@ def test_guarded_autopilot_uses_the_generic_wrappers():
     assert isinstance(loop, Guard) and isinstance(loop.loop, Metrics) and isinstance(loop.loop.loop, Autopilot)
     keys = seed_keys(0, 2)
     # per-seed perturbed parameters (the tuner's robust training) reach the autopilot's tree by path
-    p, axis = Perturbation((("ocean.current.speed", 0.5), ("yaw_rate.kp", 0.2))).apply(loop.params(waypoints(), dtype=F32), keys)
+    p, axis = Perturbation((("ocean.current.speed", 0.5), ("yaw_rate.kp", 0.2))).apply(
+        loop.params(waypoints(), dtype=F32), keys
+    )
     assert p["ocean"].current.speed.shape == (2,) and p["yaw_rate"].kp.shape == (2,)
     xs = loop.inputs(30, dtype=F32)
     # (vmap over the seeds: simulate takes params_axis as a static, hashable argument, which a
@@ -278,8 +298,14 @@ def pg_runs():
     keys, K = seed_keys(0, 2), 1500
     loop = _small("ieso_ffdl", pg="scaled")
     scaled = loop.params(waypoints(), dtype=F32)
-    raw = loop.params(waypoints(), dtype=F32, **{part: lv2_autopilot("ieso_ffdl", pg="raw").params(waypoints(), dtype=F32)[part]
-                                                for part in ("heading", "pitch")})
+    raw = loop.params(
+        waypoints(),
+        dtype=F32,
+        **{
+            part: lv2_autopilot("ieso_ffdl", pg="raw").params(waypoints(), dtype=F32)[part]
+            for part in ("heading", "pitch")
+        },
+    )
     one = jnp.ones((), F32)
     for part in ("heading", "pitch"):
         c = raw[part].controller
@@ -332,6 +358,10 @@ def test_a_given_part_with_the_same_period_is_accepted_in_float32_and_another_pe
 
     loop = build_autopilot("ieso_ffdl")
     for dt in (jnp.float32, jnp.float64):
-        loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dt, ocean=Ocean().params(sample_time=0.1, dtype=dt))
+        loop.params(
+            waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dt, ocean=Ocean().params(sample_time=0.1, dtype=dt)
+        )
         with pytest.raises(ValueError, match=r"ocean\.current\.sample_time = 0\.2 differs from sample_time = 0\.1"):
-            loop.params(waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dt, ocean=Ocean().params(sample_time=0.2, dtype=dt))
+            loop.params(
+                waypoints(LV2_WAYPOINTS), sample_time=0.1, dtype=dt, ocean=Ocean().params(sample_time=0.2, dtype=dt)
+            )

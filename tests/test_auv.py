@@ -162,7 +162,9 @@ def test_rhs_matches_fossen_oracle():
         s = AUVState(*[jnp.asarray(z) for z in (*eta, *nu, ui[0], ui[1], ui[2])])
         u = AUVInputs(0.0, 0.0, 0.0, Vc * math.cos(beta), Vc * math.sin(beta), 0.0, 0.0, 0.0, 0.0)
         d = f(s, u)
-        got = np.array([float(z) for z in (d.u, d.v, d.w, d.p, d.q, d.r, d.north, d.east, d.down, d.roll, d.pitch, d.yaw)])
+        got = np.array(
+            [float(z) for z in (d.u, d.v, d.w, d.p, d.q, d.r, d.north, d.east, d.down, d.roll, d.pitch, d.yaw)]
+        )
         np.testing.assert_allclose(got, xd_ref, rtol=1e-9, atol=1e-9)
 
 

@@ -114,10 +114,14 @@ def test_numba_port_draws_the_jax_loop_sensor_noise():
     keys = seed_keys(3, B)
     w0, w1 = AB.sensor_streams(loop, loop.params(waypoints(), dtype=jnp.float64), keys)  # the words: not of the dtype
     for dt, f64, atol in ((jnp.float64, True, 1e-13), (jnp.float32, False, 2e-6)):
-        s = rng.Stream(jnp.asarray(np.broadcast_to(w0, (K, B)), jnp.uint32), jnp.asarray(np.broadcast_to(w1, (K, B)), jnp.uint32))
+        s = rng.Stream(
+            jnp.asarray(np.broadcast_to(w0, (K, B)), jnp.uint32), jnp.asarray(np.broadcast_to(w1, (K, B)), jnp.uint32)
+        )
         k = jnp.broadcast_to(jnp.arange(K)[:, None], (K, B))
         z = np.stack([np.asarray(rng.normal(s, k, i, 12, dt)) for i in range(12)], axis=1)  # (K, 12, B), as the loop
         assert z.dtype == dt and z.shape == (K, 12, B)
-        zn = np.array([[[AB.normal(w0[b], w1[b], k, i, 12, f64) for b in range(B)] for i in range(12)] for k in range(K)])
+        zn = np.array(
+            [[[AB.normal(w0[b], w1[b], k, i, 12, f64) for b in range(B)] for i in range(12)] for k in range(K)]
+        )
         assert np.all(np.isfinite(zn)) and 0.8 < np.std(zn) < 1.2
         np.testing.assert_allclose(zn, z, rtol=0, atol=atol * max(1.0, float(np.max(np.abs(z)))))

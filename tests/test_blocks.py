@@ -214,8 +214,15 @@ class Coupled:
 
 
 def _two_loop():
-    inner = DecentralizedLoop(Coupled(), (("heading", Channel(cfdl(wrap_angle=True))), ("depth", Channel(ffdl(1, 2), ieso()))))
-    return Guard(Metrics(inner, error=errors, effort=effort, names=("heading", "depth")), output=_y_next, input=inputs_of, bound=1e3)
+    inner = DecentralizedLoop(
+        Coupled(), (("heading", Channel(cfdl(wrap_angle=True))), ("depth", Channel(ffdl(1, 2), ieso())))
+    )
+    return Guard(
+        Metrics(inner, error=errors, effort=effort, names=("heading", "depth")),
+        output=_y_next,
+        input=inputs_of,
+        bound=1e3,
+    )
 
 
 def _y_next(out):
@@ -241,8 +248,14 @@ def test_two_loop_runs_batched_with_per_channel_metrics():
     assert float(jnp.max(jnp.abs(r.trajectory.e["heading"]))) < math.pi
 
 
-@pytest.mark.parametrize("path", [("heading", "controller", "lam"), pytest.param(("depth", "observer", "omega0"), marks=pytest.mark.slow),
-                                  pytest.param(("plant", "c"), marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "path",
+    [
+        ("heading", "controller", "lam"),
+        pytest.param(("depth", "observer", "omega0"), marks=pytest.mark.slow),
+        pytest.param(("plant", "c"), marks=pytest.mark.slow),
+    ],
+)
 def test_two_loop_grad_matches_central_differences(path):
     loop, p, xs = _two_loop_case(80)
     keys = seed_keys(2, 4)
@@ -350,7 +363,13 @@ def test_status_lost_tracking_and_valid_run_never_fails():
     xs = loop.inputs(jnp.asarray(paper_reference(1500)))
     r = simulate(loop, loop.params(pfdl(3).params(lam=1.0, rho=0.6)), seed_keys(0, 2), xs, save=METRICS_ONLY)
     assert np.all(np.asarray(r.status) == Status.LOST_TRACKING)
-    r = simulate(loop, loop.params(pfdl(3).params()), seed_keys(0, 2), loop.inputs(jnp.asarray(paper_reference(700))), save=METRICS_ONLY)
+    r = simulate(
+        loop,
+        loop.params(pfdl(3).params()),
+        seed_keys(0, 2),
+        loop.inputs(jnp.asarray(paper_reference(700))),
+        save=METRICS_ONLY,
+    )
     assert np.all(np.asarray(r.status) == Status.OK) and np.all(np.asarray(r.k_fail) == NEVER)
 
 

@@ -63,17 +63,24 @@ def nan_gains(directory: Path, command: str) -> Path:
     """A gains file of the command's own scenario with a NaN (``json.dumps`` writes ``NaN``, not
     strict JSON: what a hand edit or a broken run leaves)."""
     scenario, path = ("lv2", "heading.controller.lam") if command == "demo" else ("benchmark", "controller.lam")
-    return _write(directory / "nan_gains.json", {"scenario": scenario, "controller": None, "gains": {path: float("nan")}})
+    return _write(
+        directory / "nan_gains.json", {"scenario": scenario, "controller": None, "gains": {path: float("nan")}}
+    )
 
 
 @pytest.fixture
 def lv2_gains(tmp_path) -> Path:
-    return _write(tmp_path / "lv2_gains.json", {"scenario": "lv2", "controller": "ieso_ffdl", "gains": {"heading.controller.lam": 0.5}})
+    return _write(
+        tmp_path / "lv2_gains.json",
+        {"scenario": "lv2", "controller": "ieso_ffdl", "gains": {"heading.controller.lam": 0.5}},
+    )
 
 
 @pytest.fixture
 def bench_gains(tmp_path) -> Path:
-    return _write(tmp_path / "bench_gains.json", {"scenario": "benchmark", "controller": "ffdl", "gains": {"controller.lam": 0.5}})
+    return _write(
+        tmp_path / "bench_gains.json", {"scenario": "benchmark", "controller": "ffdl", "gains": {"controller.lam": 0.5}}
+    )
 
 
 COMMANDS = {
@@ -93,7 +100,9 @@ def test_an_out_that_cannot_be_created_is_refused_by_name(command, where, tmp_pa
     else:
         (tmp_path / "afile").write_text("x")
         out = str(tmp_path / "afile" / "out")
-    argv = ([command, str(request.getfixturevalue("montecarlo_json"))] if command == "replay" else COMMANDS[command]) + ["--out", out]
+    argv = (
+        [command, str(request.getfixturevalue("montecarlo_json"))] if command == "replay" else COMMANDS[command]
+    ) + ["--out", out]
     err, wall = refuse(argv)
     assert "--out" in err and out in err, err
     assert wall < WITHIN_S, f"{command}: refused after {wall:.1f} s"

@@ -59,7 +59,10 @@ def test_scenario_builds_runs_and_reports_its_metrics(name, controller):
         if sc.metrics:  # declared metrics: exactly those, from sources the loop has
             assert list(reported) == [m.key for m in sc.metrics]
             assert all(m.source in r.metrics for m in sc.metrics)
-        assert sc.main_metric in reported or any(k.endswith(sc.main_metric) for k in reported), (sc.main_metric, list(reported))
+        assert sc.main_metric in reported or any(k.endswith(sc.main_metric) for k in reported), (
+            sc.main_metric,
+            list(reported),
+        )
         finite_somewhere = 0
         for k, v in reported.items():
             v = np.asarray(v)

@@ -75,7 +75,9 @@ def _gains(ctrl, **kw):
 
 def _state(phi, dH, y_prev, u_prev, dhat_prev):
     f = lambda v: jnp.asarray(v, float)
-    return MFACState(phi=tuple(map(f, phi)), dH=tuple(map(f, dH)), y_prev=f(y_prev), u_prev=f(u_prev), dhat_prev=f(dhat_prev))
+    return MFACState(
+        phi=tuple(map(f, phi)), dH=tuple(map(f, dH)), y_prev=f(y_prev), u_prev=f(u_prev), dhat_prev=f(dhat_prev)
+    )
 
 
 # ----------------------------------------------------------------------------- control law by hand

@@ -68,7 +68,11 @@ class SlidingMode:
 
     def params(self, k=0.2, c=1.0, width=0.5, *, u_min=-math.inf, u_max=math.inf, du_max=math.inf, dtype=None):
         dt = float_dtype(dtype)
-        return C.validate(SMCParams(jnp.asarray(k, dt), jnp.asarray(c, dt), jnp.asarray(width, dt), limits(u_min, u_max, du_max, dtype=dt)))
+        return C.validate(
+            SMCParams(
+                jnp.asarray(k, dt), jnp.asarray(c, dt), jnp.asarray(width, dt), limits(u_min, u_max, du_max, dtype=dt)
+            )
+        )
 
     def init(self, params):
         z = jnp.zeros((), params.k.dtype)
@@ -99,7 +103,12 @@ class Case:
 CASES = [
     Case("cfdl", lambda w: cfdl(wrap_angle=w), (("lam", 1.0), ("rho", 0.6), ("eta", 0.5)), ("lam", -1.0, "lambda")),
     Case("pfdl3", lambda w: pfdl(3, wrap_angle=w), (("lam", 1.0), ("rho", 0.5), ("eta", 0.5)), ("rho", 1.5, "rho")),
-    Case("ffdl22", lambda w: ffdl(2, 2, wrap_angle=w), (("lam", 2.0), ("rho", 0.6), ("eta", 0.5), ("mu", 1.0)), ("eta", 0.0, "eta")),
+    Case(
+        "ffdl22",
+        lambda w: ffdl(2, 2, wrap_angle=w),
+        (("lam", 2.0), ("rho", 0.6), ("eta", 0.5), ("mu", 1.0)),
+        ("eta", 0.0, "eta"),
+    ),
     Case("pid", lambda w: PID(wrap_angle=w), (("kp", 0.4), ("ki", 0.1), ("kd", 0.05), ("tf", 0.5)), ("kp", -0.1, "kp")),
     Case("smc", lambda w: SlidingMode(wrap_angle=w), (("k", 0.1), ("c", 1.0), ("width", 0.5)), ("width", 0.0, "width")),
 ]
@@ -145,7 +154,9 @@ def test_jit_and_dtype(case, dtype):
     jitted = jax.jit(_run, static_argnums=0)(ctrl, p, ys, refs)
     for a, b in zip(eager, jitted):
         assert a.dtype == jnp.dtype(dtype)
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5 if dtype == jnp.float32 else 1e-12, atol=1e-6)
+        np.testing.assert_allclose(
+            np.asarray(a), np.asarray(b), rtol=1e-5 if dtype == jnp.float32 else 1e-12, atol=1e-6
+        )
     s = ctrl.step(p, ctrl.init(p), ControllerInputs(*(jnp.asarray(v, dtype) for v in (0.1, 0.2, 0.0))))[0]
     assert all(x.dtype == jnp.dtype(dtype) for x in jax.tree.leaves(s) if jnp.issubdtype(x.dtype, jnp.floating))
 
@@ -154,7 +165,9 @@ def test_jit_and_dtype(case, dtype):
 def test_vmap_over_gain_sets(case):
     ctrl = case.make(False)
     pa = _params(case)
-    pb = tuning.set(pa, tuning.tunable_paths(pa)[0], jax.tree.map(lambda x: 0.7 * x, tuning.get(pa, tuning.tunable_paths(pa)[0])))
+    pb = tuning.set(
+        pa, tuning.tunable_paths(pa)[0], jax.tree.map(lambda x: 0.7 * x, tuning.get(pa, tuning.tunable_paths(pa)[0]))
+    )
     ys, refs = _signals()
     both = jax.tree.map(lambda *x: jnp.stack(x), pa, pb)
     u2 = jax.vmap(lambda p: _run(ctrl, p, ys, refs)[0])(both)
@@ -219,7 +232,13 @@ def test_runs_in_siso_channel_and_decentralized_loops(case):
         assert np.isfinite(float(o.u))
     # SISOLoop
     loop = siso(PaperBenchmark(), case.make(False))
-    r = simulate(loop, loop.params(_params(case)), seed_keys(0, 2), loop.inputs(jnp.asarray(paper_reference(60))), save=METRICS_ONLY)
+    r = simulate(
+        loop,
+        loop.params(_params(case)),
+        seed_keys(0, 2),
+        loop.inputs(jnp.asarray(paper_reference(60))),
+        save=METRICS_ONLY,
+    )
     assert np.all(np.isfinite(np.asarray(r.metrics["rmse"])))
     # DecentralizedLoop on a coupled 2×2 plant (an angle and a level: tests/test_blocks.py)
     dl = DecentralizedLoop(Coupled(), (("a", Channel(case.make(True))), ("b", Channel(case.make(False)))))

@@ -77,7 +77,14 @@ def test_explicit_chunk_size_is_still_checked(two_workers):
     loop, p, xs = _loop(8)
     keys = seed_keys(0, 1050)
     with pytest.raises(ValueError, match=r"multiple of chunk_size \(100\)"):
-        simulate(loop, p._replace(controller=jax.tree.map(lambda x: x[0], p.controller)), keys, xs, save=METRICS_ONLY, chunk_size=100)
+        simulate(
+            loop,
+            p._replace(controller=jax.tree.map(lambda x: x[0], p.controller)),
+            keys,
+            xs,
+            save=METRICS_ONLY,
+            chunk_size=100,
+        )
 
 
 def test_host_workers_is_checked():

@@ -73,7 +73,9 @@ def test_projection_batched_matches_single():
     for i in range(5):
         single = _pu(p, phi[i], dH[i], dy[i], dhat[i], pivot=1)
         np.testing.assert_allclose(batched[i], single, rtol=0, atol=1e-15)
-        hand = _hand_projection(list(map(float, phi[i])), list(map(float, dH[i])), float(dy[i]), float(dhat[i]), 0.9, 0.3)
+        hand = _hand_projection(
+            list(map(float, phi[i])), list(map(float, dH[i])), float(dy[i]), float(dhat[i]), 0.9, 0.3
+        )
         if hand[1] > 0 and sum(x * x for x in hand) > 1e-10:
             np.testing.assert_allclose(single, hand, rtol=0, atol=1e-14)
         else:
@@ -264,7 +266,9 @@ def test_lv2_rows_use_the_hold_rule_and_the_paper_default_is_kept():
     from mfacjax.controllers import MFAC, cfdl, ffdl, pfdl
     from mfacjax.scenarios.lv2_controllers import CONTROLLER_TABLE, autopilot
 
-    assert MFAC().excitation_reset and cfdl().excitation_reset and ffdl(1, 1).excitation_reset and pfdl(2).excitation_reset
+    assert (
+        MFAC().excitation_reset and cfdl().excitation_reset and ffdl(1, 1).excitation_reset and pfdl(2).excitation_reset
+    )
     n = 0
     for row in CONTROLLER_TABLE:
         ap = autopilot(row.name)

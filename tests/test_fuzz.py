@@ -79,8 +79,13 @@ def declared_leaves(tree: Any, prefix: tuple = ()) -> list[tuple[tuple, Interval
         cons = constraints_of(tree)
         for f in tree._fields:
             child = getattr(tree, f)
-            if f in cons and child is not None and not hasattr(child, "_fields") and all(np.size(x) for x in jax.tree.leaves(child)) \
-                    and jax.tree.leaves(child):
+            if (
+                f in cons
+                and child is not None
+                and not hasattr(child, "_fields")
+                and all(np.size(x) for x in jax.tree.leaves(child))
+                and jax.tree.leaves(child)
+            ):
                 out.append((prefix + (f,), cons[f]))
             out += declared_leaves(child, prefix + (f,))
     elif isinstance(tree, dict):
@@ -184,7 +189,10 @@ def leaf_case(rng: np.random.Generator, structure: tuple) -> Outcome:
         names.append(name)
         desc.append(f"{name}={v!r:.40} [{cat}, range {c.describe()}]")
         # a range that depends on another field (ω0 < 2/T) is reported under that field's name
-        names += [".".join(map(str, path[:-1] + (f,))) for f in constraints_of(tuning.get(p0, path[:-1]) if len(path) > 1 else p0)]
+        names += [
+            ".".join(map(str, path[:-1] + (f,)))
+            for f in constraints_of(tuning.get(p0, path[:-1]) if len(path) > 1 else p0)
+        ]
         try:
             p = tuning.set(p, path, _as_leaf_values(old, v))
         except Exception as e:  # noqa: BLE001 - what is raised is the point of the test
@@ -217,7 +225,9 @@ def option_case(rng: np.random.Generator, structures: tuple) -> Outcome:
                            "disturbance", "eso", "ieso_pid", "ci_seeds", "y_bound")))
     bad_word = "".join(rng.choice(list("abcxyz_"), size=5))
 
-    def refused_or_ran(fn: Callable[[], Any], names: tuple[str, ...], case: str, ok: Callable[[Any], Outcome] | None = None) -> Outcome:
+    def refused_or_ran(
+        fn: Callable[[], Any], names: tuple[str, ...], case: str, ok: Callable[[Any], Outcome] | None = None
+    ) -> Outcome:
         try:
             out = fn()
         except Exception as e:  # noqa: BLE001
@@ -226,8 +236,12 @@ def option_case(rng: np.random.Generator, structures: tuple) -> Outcome:
 
     if kind == "steps":
         s = BAD_STEPS[int(rng.integers(len(BAD_STEPS)))]
-        return refused_or_ran(lambda: sc.build(ctrl, steps=s, variant=variant), ("steps",), f"{name}.build(steps={s!r})",
-                              ok=lambda _: Outcome("BAD", "accepted", f"steps={s!r}"))
+        return refused_or_ran(
+            lambda: sc.build(ctrl, steps=s, variant=variant),
+            ("steps",),
+            f"{name}.build(steps={s!r})",
+            ok=lambda _: Outcome("BAD", "accepted", f"steps={s!r}"),
+        )
     if kind == "seeds":
         n = BAD_SEEDS[int(rng.integers(len(BAD_SEEDS)))]
         return refused_or_ran(lambda: seed_keys(0, n), ("seeds",), f"seed_keys(0, {n!r})",
@@ -238,27 +252,42 @@ def option_case(rng: np.random.Generator, structures: tuple) -> Outcome:
                               ok=lambda _: Outcome("BAD", "accepted", f"ci seeds {n}"))
     if kind == "dtype":
         d = BAD_DTYPES[int(rng.integers(len(BAD_DTYPES)))]
-        return refused_or_ran(lambda: sc.build(ctrl, steps=K_FUZZ, dtype=d, variant=variant), ("dtype",), f"{name}.build(dtype={d!r})",
-                              ok=lambda _: Outcome("BAD", "accepted", f"dtype={d!r}"))
+        return refused_or_ran(
+            lambda: sc.build(ctrl, steps=K_FUZZ, dtype=d, variant=variant),
+            ("dtype",),
+            f"{name}.build(dtype={d!r})",
+            ok=lambda _: Outcome("BAD", "accepted", f"dtype={d!r}"),
+        )
     if kind == "controller":
         return refused_or_ran(lambda: sc.build(bad_word, steps=K_FUZZ), ("controller",), f"{name}.build({bad_word!r})",
                               ok=lambda _: Outcome("BAD", "accepted", f"controller {bad_word!r}"))
     if kind == "variant":
-        return refused_or_ran(lambda: sc.build(ctrl, steps=K_FUZZ, variant=bad_word), ("variant",), f"{name}.build(variant={bad_word!r})",
-                              ok=lambda _: Outcome("BAD", "accepted", f"variant {bad_word!r}"))
+        return refused_or_ran(
+            lambda: sc.build(ctrl, steps=K_FUZZ, variant=bad_word),
+            ("variant",),
+            f"{name}.build(variant={bad_word!r})",
+            ok=lambda _: Outcome("BAD", "accepted", f"variant {bad_word!r}"),
+        )
     loop, p, xs = _built(structure)
     if kind == "int_xs":  # a SISO/MIMO loop needs its inputs, not a step count
         return refused_or_ran(lambda: simulate(loop, p, seed_keys(0, B_FUZZ), K_FUZZ, save=METRICS_ONLY), ("xs",),
                               f"simulate({name}, xs={K_FUZZ})", ok=lambda _: Outcome("ran", "ok", f"int xs on {name}"))
     if kind == "chunk":
         c = (0, -2, 1.5, 3)[int(rng.integers(4))]  # 3 >= B: one chunk, valid
-        return refused_or_ran(lambda: simulate(loop, p, seed_keys(0, B_FUZZ), xs, save=METRICS_ONLY, chunk_size=c),
-                              ("chunk_size",), f"simulate(chunk_size={c!r})",
-                              ok=lambda _: Outcome("ran" if c == 3 else "BAD", "ok" if c == 3 else "accepted", f"chunk_size={c!r}"))
+        return refused_or_ran(
+            lambda: simulate(loop, p, seed_keys(0, B_FUZZ), xs, save=METRICS_ONLY, chunk_size=c),
+            ("chunk_size",),
+            f"simulate(chunk_size={c!r})",
+            ok=lambda _: Outcome("ran" if c == 3 else "BAD", "ok" if c == 3 else "accepted", f"chunk_size={c!r}"),
+        )
     if kind == "unroll":
         u = (0, -1, 1.5)[int(rng.integers(3))]
-        return refused_or_ran(lambda: simulate(loop, p, seed_keys(0, B_FUZZ), xs, save=METRICS_ONLY, unroll=u),
-                              ("unroll",), f"simulate(unroll={u!r})", ok=lambda _: Outcome("BAD", "accepted", f"unroll={u!r}"))
+        return refused_or_ran(
+            lambda: simulate(loop, p, seed_keys(0, B_FUZZ), xs, save=METRICS_ONLY, unroll=u),
+            ("unroll",),
+            f"simulate(unroll={u!r})",
+            ok=lambda _: Outcome("BAD", "accepted", f"unroll={u!r}"),
+        )
     if kind == "T":
         T = (-0.1, 0.0, math.nan, math.inf, "1", None)[int(rng.integers(6))]
         return refused_or_ran(lambda: siso(PaperBenchmark(), MFAC(), T=T), ("T",), f"siso(T={T!r})",
@@ -286,7 +315,9 @@ def run_cases(start: int, stop: int, structures: tuple) -> list[Outcome]:
 
     out = []
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # NumPy's "overflow in cast" of 1e30 into float32: refused after
+        warnings.simplefilter(
+            "ignore", RuntimeWarning
+        )  # NumPy's "overflow in cast" of 1e30 into float32: refused after
         for i in range(start, stop):
             rng = np.random.default_rng([SEED, i])
             if rng.uniform() < 0.75:
@@ -304,7 +335,9 @@ def summary(outcomes: list[Outcome]) -> dict[str, Any]:
 
 def _assert_all_good(outcomes: list[Outcome]) -> None:
     bad = [o for o in outcomes if o.kind == "BAD"]
-    assert not bad, f"{len(bad)} of {len(outcomes)} cases misbehaved:\n" + "\n".join(f"  {o.case}\n    -> {o.detail}" for o in bad[:15])
+    assert not bad, f"{len(bad)} of {len(outcomes)} cases misbehaved:\n" + "\n".join(
+        f"  {o.case}\n    -> {o.detail}" for o in bad[:15]
+    )
     kinds = Counter(o.kind for o in outcomes)
     # the fuzz must exercise both outcomes (a fuzz that only ever refuses tests nothing)
     assert kinds["ran"] > 0 and kinds["refused"] > 0, kinds
@@ -357,4 +390,7 @@ def test_fuzz_detects_a_raw_exception_and_a_negative_cost():
 
     import mfacjax.sim.montecarlo as mc  # noqa: F401 - the driver runs any loop of the protocol
 
-    assert _check_run(dataclasses.make_dataclass("NegLoop", [], frozen=True, bases=(Neg,))(), {}, 2, "neg", None).kind == "BAD"
+    assert (
+        _check_run(dataclasses.make_dataclass("NegLoop", [], frozen=True, bases=(Neg,))(), {}, 2, "neg", None).kind
+        == "BAD"
+    )

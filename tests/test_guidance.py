@@ -48,7 +48,10 @@ def test_waypoints_advance_and_the_path_completes():
     g = LOS("los")
     p = g.params(WP, acceptance=5.0)
     # a point moving along the path at 1 m per step
-    pts = np.concatenate([np.stack([np.arange(0, 100.0), np.zeros(100)], 1), np.stack([np.full(100, 100.0), np.arange(0, 100.0)], 1)])
+    pts = np.concatenate(
+        [np.stack([np.arange(0, 100.0), np.zeros(100)], 1), np.stack([np.full(100, 100.0), np.arange(0, 100.0)], 1)]
+    )
+
     def body(s, x):
         s, o = g.step(p, s, LOSInputs(x[0], x[1], jnp.zeros(())))
         return s, (o.segment, o.done)
@@ -103,7 +106,12 @@ def test_alos_keeps_its_crab_estimate_through_a_tangent_join_when_asked():
     from mfacjax.guidance import Path
     from mfacjax.guidance.los import LOSState
 
-    wp = ((0.0, 0.0, 0.0), (50.0, 0.0, 5.0), (100.0, 0.0, 5.0), (100.0, 100.0, 5.0))  # sharp at (50, 0), a 40 m fillet at (100, 0)
+    wp = (
+        (0.0, 0.0, 0.0),
+        (50.0, 0.0, 5.0),
+        (100.0, 0.0, 5.0),
+        (100.0, 100.0, 5.0),
+    )  # sharp at (50, 0), a 40 m fillet at (100, 0)
     beta = 0.1
     out = {}
     for keep in (False, True):

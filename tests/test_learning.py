@@ -223,10 +223,15 @@ def _synthetic():
     from mfacjax.learning.base import Recorded
 
     K = _K
-    params = {"sample_time": jnp.asarray(_T, F32),
-              "guidance": _Guidance(jnp.asarray([[0.0, 0.0, 0.0], [2 * _U * _T * K, 0.0, 0.0]], F32), jnp.asarray(_DELTA, F32),
-                                    jnp.asarray(_DELTA, F32)),
-              "sea": _Sea(jnp.asarray(0.0, F32))}
+    params = {
+        "sample_time": jnp.asarray(_T, F32),
+        "guidance": _Guidance(
+            jnp.asarray([[0.0, 0.0, 0.0], [2 * _U * _T * K, 0.0, 0.0]], F32),
+            jnp.asarray(_DELTA, F32),
+            jnp.asarray(_DELTA, F32),
+        ),
+        "sea": _Sea(jnp.asarray(0.0, F32)),
+    }
     z = jnp.zeros((K,), F32)
     xs = _Xs(jnp.arange(K), z, z, z)
     rng = np.random.default_rng(3)
@@ -385,7 +390,9 @@ def _mission(controller, lrn, trials, seeds=8):
 
     loop = build_autopilot(controller, rate_loops="rule")
     params = loop.params(Path(LV2_WAYPOINTS, turn_radius_m=50.0), dtype=F32)
-    tr = run_trials(loop, params, seed_keys(0, seeds), loop.inputs(4200, dtype=F32), trials, learner=lrn, save=METRICS_ONLY)
+    tr = run_trials(
+        loop, params, seed_keys(0, seeds), loop.inputs(4200, dtype=F32), trials, learner=lrn, save=METRICS_ONLY
+    )
     assert np.all(np.asarray(tr.status) == 0), np.asarray(tr.status)
     return np.asarray(tr.metrics["cross_track_rmse"]), tr.learned
 

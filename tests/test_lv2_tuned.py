@@ -56,7 +56,9 @@ def test_tuned_rows_take_the_shipped_values_and_design_restores_the_rule(name):
         q = set_value(p, path, v, what="lv2_tuned.json")
         for x in (q, p):  # set through the declared range, and carried by the default params
             got = P.get(x, P.as_path(path[:-2] if path.endswith(".*") else path))
-            assert [float(g) for g in (got if isinstance(got, (tuple, list)) else [got])] == pytest.approx([v], rel=1e-6)
+            assert [float(g) for g in (got if isinstance(got, (tuple, list)) else [got])] == pytest.approx(
+                [v], rel=1e-6
+            )
 
 
 def test_rows_without_a_record_and_bad_settings():
@@ -79,11 +81,27 @@ def test_ship_script_refuses_runs_of_different_protocols(tmp_path):
     def fake(folder, controller, command):
         g = L.default_gains(controller, gains="design")
         ini = {"heading.controller.lam": g["heading"]["controller"]["lam"]}
-        m = {"gains": {"heading.controller.lam": 0.2}, "heldout_cost": 1.0, "heldout_ci95": [0.9, 1.1], "validation_cost": 1.0,
-             "paired_vs_initial_ci95": [-1, -0.5]}
-        d = {"scenario": "lv2", "controller": controller, "best": "random", "initial": {"gains": ini, "heldout_cost": 2.0},
-             "methods": {"random": m}, "config": {"search": {"budget_s": 1.0}, "test_seeds": 4, "objective": {"terms": []},
-                                                  "command": command, "versions": {"git_commit": "x"}}}
+        m = {
+            "gains": {"heading.controller.lam": 0.2},
+            "heldout_cost": 1.0,
+            "heldout_ci95": [0.9, 1.1],
+            "validation_cost": 1.0,
+            "paired_vs_initial_ci95": [-1, -0.5],
+        }
+        d = {
+            "scenario": "lv2",
+            "controller": controller,
+            "best": "random",
+            "initial": {"gains": ini, "heldout_cost": 2.0},
+            "methods": {"random": m},
+            "config": {
+                "search": {"budget_s": 1.0},
+                "test_seeds": 4,
+                "objective": {"terms": []},
+                "command": command,
+                "versions": {"git_commit": "x"},
+            },
+        }
         folder.mkdir()
         (folder / "tune.json").write_text(json.dumps(d))
         return folder
@@ -91,17 +109,32 @@ def test_ship_script_refuses_runs_of_different_protocols(tmp_path):
     a = fake(tmp_path / "a", "ieso_ffdl", "mfacjax tune --scenario lv2 --controller ieso_ffdl --budget 120 --out a")
     b = fake(tmp_path / "b", "cfdl", "mfacjax tune --scenario lv2 --controller cfdl --budget 60 --out b")
     out = tmp_path / "lv2_tuned.json"
-    r = subprocess.run([sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode != 0 and "differ in more than the controller" in r.stderr and not out.exists()
     r = subprocess.run([sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), "--out", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert json.loads(out.read_text())["controllers"]["ieso_ffdl"]["gains"] == {"heading.controller.lam": 0.2}
     # a record with its problem: the protocol is read from it (the controller and the command's --out aside)
-    problem = {"scenario": "lv2", "options": {}, "controller": "ieso_ffdl", "horizon": 4200, "risk": "mean", "dtype": "float32",
-               "robust": False, "truncate": None, "settings": [], "gains_file": None, "schedule_paths": [],
-               "schedule_knots": None, "schedule_variable": None}
+    problem = {
+        "scenario": "lv2",
+        "options": {},
+        "controller": "ieso_ffdl",
+        "horizon": 4200,
+        "risk": "mean",
+        "dtype": "float32",
+        "robust": False,
+        "truncate": None,
+        "settings": [],
+        "gains_file": None,
+        "schedule_paths": [],
+        "schedule_knots": None,
+        "schedule_variable": None,
+    }
 
     def with_problem(folder, controller, **change):
         d = json.loads((folder / "tune.json").read_text())
@@ -113,16 +146,24 @@ def test_ship_script_refuses_runs_of_different_protocols(tmp_path):
     d = json.loads((b / "tune.json").read_text())
     d["config"]["search"]["budget_s"] = 1.0  # the same budget: the commands differ, the records do not
     (b / "tune.json").write_text(json.dumps(d))
-    r = subprocess.run([sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     with_problem(b, "cfdl", risk="cvar:0.9")
-    r = subprocess.run([sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tuning" / "ship_lv2_defaults.py"), str(a), str(b), "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode != 0 and "differ in more than the controller" in r.stderr
 
 
-@pytest.mark.parametrize("folder", sorted(p.name for p in (ROOT / "tuning").glob("lv2_*") if (p / "gains.json").exists()))
+@pytest.mark.parametrize(
+    "folder", sorted(p.name for p in (ROOT / "tuning").glob("lv2_*") if (p / "gains.json").exists())
+)
 def test_every_lv2_gains_file_applies_with_gains(folder):
     """A gains.json that ``mfacjax tune`` wrote is accepted by ``--gains`` (paths that name one
     parameter each: CFDL's one-element ρ window as …rho.0)."""

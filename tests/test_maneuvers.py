@@ -93,7 +93,9 @@ def test_open_loop_batch_one_key_one_ocean():
 
 
 def test_cli_turn_writes_json_and_png(tmp_path):
-    rc = main(["maneuver", "turn", "--vehicle", "remus100", "--seconds", "40", "--approach", "20", "--out", str(tmp_path)])
+    rc = main(
+        ["maneuver", "turn", "--vehicle", "remus100", "--seconds", "40", "--approach", "20", "--out", str(tmp_path)]
+    )
     assert rc == 0
     rec = json.loads((tmp_path / "maneuver_turn.json").read_text())
     for k in ("turning_diameter_m", "tactical_diameter_m", "advance_m", "transfer_m", "steady_yaw_rate_degps",

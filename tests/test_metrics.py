@@ -71,7 +71,9 @@ def test_streaming_accumulate_equals_batch():
         acc = M.accumulate(acc, jnp.array(e[i]), jnp.array(du[i]))
     batch = M.accumulate(M.init(jnp.float64), jnp.asarray(e), jnp.asarray(du))
     np.testing.assert_allclose(jnp.stack(acc), jnp.stack(batch), rtol=1e-13)
-    np.testing.assert_allclose(jnp.stack(acc), [50, np.sum(e**2), np.sum(np.abs(e)), np.max(np.abs(e)), np.sum(np.abs(du))], rtol=1e-13)
+    np.testing.assert_allclose(
+        jnp.stack(acc), [50, np.sum(e**2), np.sum(np.abs(e)), np.max(np.abs(e)), np.sum(np.abs(du))], rtol=1e-13
+    )
 
 
 def test_batched_from_trajectory():

@@ -45,12 +45,31 @@ def test_montecarlo_writes_summary_per_point_npz_and_figures(tmp_path, capsys):
     assert cli.main(["montecarlo", *SMALL, *SWEEP, "--controllers", "ffdl,cfdl", "--out", str(out)]) == 0
     d = json.loads((out / "montecarlo.json").read_text())
     z = _npz(out / "montecarlo.npz")
-    assert {p.name for p in out.iterdir()} == {"montecarlo.json", "montecarlo.npz", "montecarlo_hist.png", "montecarlo_map.png"}
+    assert {p.name for p in out.iterdir()} == {
+        "montecarlo.json",
+        "montecarlo.npz",
+        "montecarlo_hist.png",
+        "montecarlo_map.png",
+    }
     loaded = StudyResult.load(out)  # the JSON and NPZ read back into the typed record and arrays
     assert isinstance(loaded.record, MonteCarloRecord) and isinstance(loaded.data, MonteCarloArrays)
     assert set(z) == {"sweep/values", "sweep/paths", "sweep/nominal"} | {
-        f"{c}/{f}" for c in ("ffdl", "cfdl") for f in ("status", "k_fail", "metrics/rmse", "metrics/iae", "metrics/ise", "metrics/max_abs_e", "metrics/effort")}
-    assert d["definitions"]["peak_rss_mib"] == {"meaning": "peak resident set size of the process (VmHWM)", "units": "MiB"}
+        f"{c}/{f}"
+        for c in ("ffdl", "cfdl")
+        for f in (
+            "status",
+            "k_fail",
+            "metrics/rmse",
+            "metrics/iae",
+            "metrics/ise",
+            "metrics/max_abs_e",
+            "metrics/effort",
+        )
+    }
+    assert d["definitions"]["peak_rss_mib"] == {
+        "meaning": "peak resident set size of the process (VmHWM)",
+        "units": "MiB",
+    }
     assert d["config"]["seeds"] == 24 and d["config"]["points"] == [[-0.5, 0.5], [-0.5, 1.0], [1.0, 0.5], [1.0, 1.0]]
     assert d["throughput_seed_steps_per_s"] > 0 and d["peak_rss_mib"] > 0 and "versions" in d["config"]
     for c in ("ffdl", "cfdl"):
@@ -97,7 +116,19 @@ def test_resume_after_an_interruption_gives_the_same_final_file(tmp_path, monkey
     store = tmp_path / "cut" / ".montecarlo_ffdl"
     assert len(list(store.glob("chunk_*.npz"))) == 2 and not (tmp_path / "cut" / "montecarlo.json").exists()
     with pytest.raises(SystemExit):  # another configuration does not take these chunks, nor delete them
-        cli.main(["montecarlo", *SMALL[:1], "25", *SMALL[2:], *SWEEP, "--no-plot", "--out", str(tmp_path / "cut"), "--resume"])
+        cli.main(
+            [
+                "montecarlo",
+                *SMALL[:1],
+                "25",
+                *SMALL[2:],
+                *SWEEP,
+                "--no-plot",
+                "--out",
+                str(tmp_path / "cut"),
+                "--resume",
+            ]
+        )
     assert "--resume: resume:" in capsys.readouterr().err and len(list(store.glob("chunk_*.npz"))) == 2
     _run(tmp_path, "--resume", name="cut")
     d_ref = json.loads((ref / "montecarlo.json").read_text())
@@ -225,10 +256,21 @@ def test_worst_case_option_writes_the_search_beside_the_monte_carlo(tmp_path, ca
     assert r["worst_case"]["energy"] <= 0.5 * (1 + 1e-5)
     assert r["worst_case"]["cost"] > r["random"]["worst"] > r["nominal_cost"], r
     assert len(r["disturbance"]) == 150
-    for bad, msg in ((["--scenario", "lv2", "--worst-case", "--energy", "2"], "--energy applies to an input-disturbance search, not scenario 'lv2'"),
-                     (["--worst-case", "--energy", "0"], "--energy"),
-                     (["--scenario", "lv2", "--worst-case", "--current-max", "0.6"], "--current-max must be a finite number in (0, 0.5]"),
-                     (["--worst-case", "--current-max", "0.3"], "--current-max applies to scenarios that search ocean.current.speed, not 'benchmark'")):
+    for bad, msg in (
+        (
+            ["--scenario", "lv2", "--worst-case", "--energy", "2"],
+            "--energy applies to an input-disturbance search, not scenario 'lv2'",
+        ),
+        (["--worst-case", "--energy", "0"], "--energy"),
+        (
+            ["--scenario", "lv2", "--worst-case", "--current-max", "0.6"],
+            "--current-max must be a finite number in (0, 0.5]",
+        ),
+        (
+            ["--worst-case", "--current-max", "0.3"],
+            "--current-max applies to scenarios that search ocean.current.speed, not 'benchmark'",
+        ),
+    ):
         with pytest.raises(SystemExit):
             cli.main(["montecarlo", "--seeds", "4", "--out", str(tmp_path / "x"), *bad])
         assert msg in capsys.readouterr().err
@@ -287,5 +329,18 @@ def test_the_study_is_built_and_replayed_with_its_path_file(tmp_path, monkeypatc
 
     monkeypatch.setattr(M, "run", stop)
     with pytest.raises(_Killed):
-        cli.main(["montecarlo", "--scenario", "lv2", "--seeds", "2", "--path", str(f), "--no-plot", "--out", str(tmp_path / "o")])
+        cli.main(
+            [
+                "montecarlo",
+                "--scenario",
+                "lv2",
+                "--seeds",
+                "2",
+                "--path",
+                str(f),
+                "--no-plot",
+                "--out",
+                str(tmp_path / "o"),
+            ]
+        )
     assert seen[0].sc.waypoints == study.sc.waypoints

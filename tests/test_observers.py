@@ -69,7 +69,11 @@ def _error_map(eso: ESO, p, phi, dH, y, f):
     m = jnp.sum(phi * dH) if eso.model == "pg" else p.b0 * dH[-1]
 
     def next_errors(e):
-        new, _ = eso.step(p, ObserverState(y_hat=y - e[0], f_hat=f - e[1]), ObserverInputs(y=y, pg_increment=jnp.sum(phi * dH), du=dH[-1], f_ff=jnp.zeros(())))
+        new, _ = eso.step(
+            p,
+            ObserverState(y_hat=y - e[0], f_hat=f - e[1]),
+            ObserverInputs(y=y, pg_increment=jnp.sum(phi * dH), du=dH[-1], f_ff=jnp.zeros(())),
+        )
         y_next = y + m + p.T * f
         return jnp.stack([y_next - new.y_hat, f - new.f_hat])
 
@@ -97,7 +101,9 @@ def test_bandwidth_error_dynamics_double_pole(model, T, Tw):
         jacs.append(J)
         # Same Jacobian read directly off the observer step w.r.t. z: d(next errors)/dz = −J.
         def z_map(z):
-            new, _ = eso.step(p, ObserverState(y_hat=z[0], f_hat=z[1]), ObserverInputs(y, jnp.sum(phi * dH), dH[-1], jnp.zeros(())))
+            new, _ = eso.step(
+                p, ObserverState(y_hat=z[0], f_hat=z[1]), ObserverInputs(y, jnp.sum(phi * dH), dH[-1], jnp.zeros(()))
+            )
             return jnp.stack([new.y_hat, new.f_hat])
 
         np.testing.assert_allclose(np.asarray(jax.jacfwd(z_map)(jnp.zeros(2))), J, atol=1e-14)
@@ -120,7 +126,9 @@ def test_paper_gains_error_dynamics_match_observer_poles(T, w0):
     eso = ieso(gains="paper")
     p = eso.params(omega0=w0, T=T)
     rng = np.random.default_rng(1)
-    g = _error_map(eso, p, jnp.asarray(rng.normal(size=6)), jnp.asarray(rng.normal(size=6)), jnp.asarray(0.3), jnp.asarray(-0.2))
+    g = _error_map(
+        eso, p, jnp.asarray(rng.normal(size=6)), jnp.asarray(rng.normal(size=6)), jnp.asarray(0.3), jnp.asarray(-0.2)
+    )
     J = np.asarray(jax.jacfwd(g)(jnp.zeros(2)))
     np.testing.assert_allclose(J, [[1 - T * w0, T], [-T * w0, 1.0]], atol=1e-13)
     eig = np.sort_complex(np.linalg.eigvals(J))
@@ -239,7 +247,9 @@ def limiter_runs():
             loop, cp, ep, xs = _study_loop("step", obs, K)
             r = simulate(loop, loop.params(cp, observer=obs.params(omega0=STUDY.omega0, xi=xi), env=ep), keys, xs)
             # f̂(0…K−1) recorded, f̂(K) from the final observer state (Guard → Metrics → SISOLoop)
-            f = np.concatenate([np.asarray(r.trajectory.f_hat), np.asarray(r.final.loop.loop.observer.f_hat)[:, None]], axis=1)
+            f = np.concatenate(
+                [np.asarray(r.trajectory.f_hat), np.asarray(r.final.loop.loop.observer.f_hat)[:, None]], axis=1
+            )
             out[lim, xi] = (f, r)
     return XI, out
 
@@ -287,15 +297,25 @@ def test_run_trials_gamma0_equals_independent_simulate():
     loop, cp, ep, xs = _study_loop("random_walk", obs, K)
     params = loop.params(cp, observer=obs.params(omega0=STUDY.omega0, gamma=0.0), env=ep)
     keys = seed_keys(3, 3)
-    tr = run_trials(loop, params, keys, xs, J, keep="all", learner=loop.learner(lead=STUDY.lead, q_window=STUDY.q_window))
+    tr = run_trials(
+        loop, params, keys, xs, J, keep="all", learner=loop.learner(lead=STUDY.lead, q_window=STUDY.q_window)
+    )
     np.testing.assert_array_equal(np.asarray(tr.learned[0]), 0.0)  # the learned f_ff (was tr.f_ff)
     np.testing.assert_array_equal(np.asarray(tr.status), 0)
     for j in range(J):
         kj = jax.vmap(lambda s: jax.random.fold_in(s, j))(keys)
         r = simulate(loop, params, kj, xs)
         for name in SISOOutputs._fields:
-            np.testing.assert_allclose(np.asarray(getattr(tr.trajectory, name)[:, j]), np.asarray(getattr(r.trajectory, name)), rtol=0, atol=1e-12, err_msg=name)
-        np.testing.assert_allclose(np.asarray(tr.metrics["rmse"][:, j]), np.asarray(r.metrics["rmse"]), rtol=1e-12, atol=0)
+            np.testing.assert_allclose(
+                np.asarray(getattr(tr.trajectory, name)[:, j]),
+                np.asarray(getattr(r.trajectory, name)),
+                rtol=0,
+                atol=1e-12,
+                err_msg=name,
+            )
+        np.testing.assert_allclose(
+            np.asarray(tr.metrics["rmse"][:, j]), np.asarray(r.metrics["rmse"]), rtol=1e-12, atol=0
+        )
     np.testing.assert_allclose(np.asarray(tr.last.trajectory.y), np.asarray(tr.trajectory.y[:, -1]), atol=0)
     # the trials are genuinely different runs (so the check above is not vacuous)
     diff_y = np.abs(np.asarray(tr.trajectory.y[:, 1] - tr.trajectory.y[:, 0])).max()
@@ -370,7 +390,9 @@ def random_walk_trials():
     out = {}
     for g in (0.0, STUDY.gamma):
         params = loop.params(cp, observer=obs.params(omega0=STUDY.omega0, gamma=g), env=ep)
-        tr = run_trials(loop, params, keys, xs, STUDY.trials, learner=loop.learner(lead=STUDY.lead, q_window=STUDY.q_window))
+        tr = run_trials(
+            loop, params, keys, xs, STUDY.trials, learner=loop.learner(lead=STUDY.lead, q_window=STUDY.q_window)
+        )
         assert not np.asarray(tr.status).any()
         out[g] = np.asarray(tr.metrics["rmse"])
     return out
@@ -537,7 +559,15 @@ def test_unknown_strings_rejected(field):
         ESO(**{field: "bogus"})
 
 
-@pytest.mark.parametrize("kwargs,match", [({"q_window": 2}, "q_window"), ({"q_window": 4}, "q_window"), ({"q_window": 0}, "q_window"), ({"lead": -1}, "lead")])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"q_window": 2}, "q_window"),
+        ({"q_window": 4}, "q_window"),
+        ({"q_window": 0}, "q_window"),
+        ({"lead": -1}, "lead"),
+    ],
+)
 def test_learn_feedforward_validation(kwargs, match):
     x = jnp.zeros(8)
     with pytest.raises(ValueError, match=match):
@@ -566,7 +596,9 @@ def test_learn_feedforward_lead_only_and_filter_only_hand_computed():
     fh = jnp.array([1.0, 2.0, 4.0, 8.0, 16.0])
     ff = jnp.array([0.5, 0.0, 0.0, 0.0, -0.5])
     # lead 2, no filter: f̂(k+2), zeros for the last 2 samples
-    np.testing.assert_allclose(np.asarray(learn_feedforward(ff, fh, 0.5, lead=2, q_window=1)), [0.5 + 2.0, 4.0, 8.0, 0.0, -0.5], atol=1e-15)
+    np.testing.assert_allclose(
+        np.asarray(learn_feedforward(ff, fh, 0.5, lead=2, q_window=1)), [0.5 + 2.0, 4.0, 8.0, 0.0, -0.5], atol=1e-15
+    )
     # no lead, 3-sample centred average, edge-padded: [1,1,2,4,8,16,16]
     np.testing.assert_allclose(
         np.asarray(learn_feedforward(ff, fh, 1.0, lead=0, q_window=3)),
@@ -625,7 +657,9 @@ def test_closed_loop_step_order_by_hand():
     saturated_diffs = []
     for k in range(3):
         before = state
-        state, out = loop.step(params, state, SISOInputs(jnp.int32(k), jnp.asarray(y_ref_next[k]), jnp.asarray(f_ff[k])))
+        state, out = loop.step(
+            params, state, SISOInputs(jnp.int32(k), jnp.asarray(y_ref_next[k]), jnp.asarray(f_ff[k]))
+        )
         # d̂(k) from the observer state before its update
         dhat = T * (f_ff[k] + fh)
         assert float(out.dhat) == pytest.approx(T * (f_ff[k] + float(before.observer.f_hat)), abs=1e-15)
@@ -663,7 +697,9 @@ def test_closed_loop_step_order_by_hand():
         np.testing.assert_allclose(float(out.du), u - u_prev, atol=1e-15)
         np.testing.assert_allclose(float(out.increment), m, atol=1e-14)
         np.testing.assert_allclose(float(out.f_hat), fh, atol=1e-15)
-        np.testing.assert_allclose([float(state.observer.y_hat), float(state.observer.f_hat)], [yh_next, fh_next], atol=1e-14)
+        np.testing.assert_allclose(
+            [float(state.observer.y_hat), float(state.observer.f_hat)], [yh_next, fh_next], atol=1e-14
+        )
         np.testing.assert_allclose(float(state.plant.y), y_next, atol=1e-14)
         np.testing.assert_allclose(float(out.y_next), y_next, atol=1e-14)
         saturated_diffs.append(abs(yh_raw - yh_next))
@@ -683,7 +719,9 @@ def _gao_run(w0: float, T: float, d: float, K: int, b0_true: float = 1.0):
 
     def body(c, uk):
         s, y = c
-        s, o = obs.step(p, s, ObserverInputs(y=y, pg_increment=jnp.zeros(()), du=jnp.zeros(()), f_ff=jnp.zeros(()), u=uk))
+        s, o = obs.step(
+            p, s, ObserverInputs(y=y, pg_increment=jnp.zeros(()), du=jnp.zeros(()), f_ff=jnp.zeros(()), u=uk)
+        )
         return (s, y + T * (b0_true * uk + d)), o.f_hat
 
     return np.asarray(jax.lax.scan(body, (obs.init(p, 0.0), jnp.zeros(())), jnp.asarray(u))[1])
@@ -708,8 +746,11 @@ def test_cfdl_model_eso_keeps_its_name_and_the_old_alias():
     assert linear_eso is cfdl_model_eso and cfdl_model_eso() == ESO(model="nominal")
     assert cfdl_model_eso().name == "CFDL-model ESO" and gao_eso().name == "Gao ESO" and ieso().name == "IESO"
     with pytest.raises(ValueError, match="needs the applied input"):
-        gao_eso().step(gao_eso().params(), gao_eso().init(gao_eso().params()),
-                       ObserverInputs(y=jnp.zeros(()), pg_increment=jnp.zeros(()), du=jnp.zeros(()), f_ff=jnp.zeros(())))
+        gao_eso().step(
+            gao_eso().params(),
+            gao_eso().init(gao_eso().params()),
+            ObserverInputs(y=jnp.zeros(()), pg_increment=jnp.zeros(()), du=jnp.zeros(()), f_ff=jnp.zeros(())),
+        )
 
 
 # =============================================================================== κ: the estimate applied outside the law (docs/equations.md §3.1)
@@ -720,7 +761,9 @@ def _channel_run(kappa, observer, K=120, d=0.05, limit=math.inf):
 
     T = 0.1
     ch = Channel(ffdl(1, 1), observer)
-    cp = ch.controller.params(lam=0.3, rho=(1.0, 0.05), mu=1e30, eps=1e-300, phi1=jnp.asarray([1.0, T]), u_min=-limit, u_max=limit)
+    cp = ch.controller.params(
+        lam=0.3, rho=(1.0, 0.05), mu=1e30, eps=1e-300, phi1=jnp.asarray([1.0, T]), u_min=-limit, u_max=limit
+    )
     op = observer.params(omega0=2.0, T=T, b0=1.0 if observer.model == "gao" else T)
     p = ch.params(cp, op, kappa=kappa)
 

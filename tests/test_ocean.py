@@ -39,7 +39,11 @@ def test_significant_height_over_long_window(seed):
     hs = 4.0 * zeta.std()
     assert abs(hs - 0.5) < 0.05 * 0.5, hs
     # and not a trivial realisation: the peak period is near T_p
-    assert 0.8 * 2 * math.pi / 3.5 < float(jnp.sum(s.amplitude**2 * s.omega) / jnp.sum(s.amplitude**2)) < 1.6 * 2 * math.pi / 3.5
+    assert (
+        0.8 * 2 * math.pi / 3.5
+        < float(jnp.sum(s.amplitude**2 * s.omega) / jnp.sum(s.amplitude**2))
+        < 1.6 * 2 * math.pi / 3.5
+    )
 
 
 @pytest.mark.parametrize("spectrum", ["pm", "jonswap"])

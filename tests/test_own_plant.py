@@ -42,7 +42,9 @@ def run_blocks(code_blocks: list[tuple[str, str]]) -> tuple[dict, list[str]]:
             try:
                 exec(compile(code, f"{DOC.name}, block {i} ({section})", "exec"), ns)  # noqa: S102 - the doc's own code
             except Exception as e:  # name the block that broke
-                raise AssertionError(f"docs/own_plant.md block {i} under {section!r} raised {type(e).__name__}: {e}") from e
+                raise AssertionError(
+                    f"docs/own_plant.md block {i} under {section!r} raised {type(e).__name__}: {e}"
+                ) from e
         printed.append(buf.getvalue())
     return ns, printed
 

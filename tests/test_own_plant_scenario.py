@@ -22,6 +22,8 @@ def test_the_tank_scenario_is_the_problem_of_docs_own_plant():
     assert p.steps == 300 and p.controller == "ieso_ffdl"
     assert p.gains == ("controller.lam", "controller.rho.*", "controller.pg.mu", "controller.pg.eta", "observer.omega0")
     assert p.loss.objective.terms == (("ise", 1.0),) and p.loss.perturbation is None
-    assert tuning.evaluate(p.loss, p.params, p.xs, tuning.heldout_keys(0, 256))["cost"] == pytest.approx(4.149, abs=5e-4)
+    assert tuning.evaluate(p.loss, p.params, p.xs, tuning.heldout_keys(0, 256))["cost"] == pytest.approx(
+        4.149, abs=5e-4
+    )
     h = tuning.evaluate(p.harsh_loss, p.harsh_params, p.xs, tuning.heldout_keys(0, 16, 2))
     assert np.isfinite(h["cost"]) and h["cost"] > 0

@@ -63,7 +63,9 @@ def test_cross_track_and_arc_length_on_an_arc_by_hand():
     p_arc = LOS("los").params(Path(CORNER, 40.0), dtype=jnp.float32)
     for d, want in ((math.pi / 4 + 0.05, True), (math.pi / 4 - 0.05, False), (-math.pi + 0.05, False), (0.0, False)):
         a_ = ang + d  # polar angle about the centre, from the arc's middle
-        pos = LOSInputs(jnp.float32(60.0 + 45.0 * math.cos(a_)), jnp.float32(40.0 + 45.0 * math.sin(a_)), jnp.float32(0.0))
+        pos = LOSInputs(
+            jnp.float32(60.0 + 45.0 * math.cos(a_)), jnp.float32(40.0 + 45.0 * math.sin(a_)), jnp.float32(0.0)
+        )
         assert bool(jax.jit(LOS.reached)(p_arc, jnp.int32(1), pos)) is want, d
     # the guidance on the arc element: signed y_e (outside a starboard turn is port: negative), π_h 45°
     los = LOS("los")
@@ -156,11 +158,16 @@ def test_path_files_are_read_and_refused_by_field(tmp_path):
     f.write_text(json.dumps({"waypoints": [list(p) for p in CORNER], "turn_radius_m": 40}))
     assert read_path(f) == Path(CORNER, 40.0) == as_path(str(f))
     assert as_path(CORNER, 40.0) == Path(CORNER, 40.0)
-    for data, msg in (({"waypoints": [[0, 0, 0]]}, "field 'waypoints' must be a list of at least 2"),
-                      ({"turn_radius_m": 3}, "field 'waypoints' is missing"),
-                      ({"waypoints": [list(p) for p in CORNER], "turn_radius_m": "big"}, "field 'turn_radius_m' must be a finite number >= 0"),
-                      ({"waypoints": [list(p) for p in CORNER], "radius": 3}, r"unknown field\(s\) \['radius'\]"),
-                      ([1, 2], "must be a JSON object")):
+    for data, msg in (
+        ({"waypoints": [[0, 0, 0]]}, "field 'waypoints' must be a list of at least 2"),
+        ({"turn_radius_m": 3}, "field 'waypoints' is missing"),
+        (
+            {"waypoints": [list(p) for p in CORNER], "turn_radius_m": "big"},
+            "field 'turn_radius_m' must be a finite number >= 0",
+        ),
+        ({"waypoints": [list(p) for p in CORNER], "radius": 3}, r"unknown field\(s\) \['radius'\]"),
+        ([1, 2], "must be a JSON object"),
+    ):
         f.write_text(json.dumps(data))
         with pytest.raises(ValueError, match=msg):
             read_path(f)
@@ -238,7 +245,9 @@ def test_a_path_file_reaches_the_scenario_and_its_record(tmp_path):
     sc = A.scenario_of(parser, args.scenario)
     assert sc.waypoints == Path(CORNER, 40.0)
     rec = dict(sc.record)
-    assert rec["turn_radius_m"] == 40.0 and rec["path_file"] == str(f) and rec["waypoints_ned_m"][1] == [100.0, 0.0, 0.0]
+    assert (
+        rec["turn_radius_m"] == 40.0 and rec["path_file"] == str(f) and rec["waypoints_ned_m"][1] == [100.0, 0.0, 0.0]
+    )
     assert rec["path_arc_length_m"] == pytest.approx(120.0 + 20.0 * math.pi)
     with pytest.raises(SystemExit):
         A.scenario_of(parser, "benchmark")  # a scenario without a path refuses --path

@@ -162,7 +162,16 @@ def test_plot_benchmark(tmp_path, n):
     fig = mp.plot_benchmark(data, SCHEMES, title="test", window=window)
     assert isinstance(fig, Figure)
     assert plt.fignum_exists(fig.number)  # pyplot-managed: rendered inline by Jupyter
-    assert [a.get_gid() for a in fig.axes] == ["tracking", "zoom", "error", "input", "pg_cfdl", "pg_pfdl", "pg_ffdl", "variance"]
+    assert [a.get_gid() for a in fig.axes] == [
+        "tracking",
+        "zoom",
+        "error",
+        "input",
+        "pg_cfdl",
+        "pg_pfdl",
+        "pg_ffdl",
+        "variance",
+    ]
     ax_t, ax_e, ax_u, ax_v = (_ax(fig, g) for g in ("tracking", "error", "input", "variance"))
 
     first = ax_t.get_lines()[0]
@@ -184,7 +193,9 @@ def test_plot_benchmark(tmp_path, n):
             assert hi == pytest.approx(q95.max())
         # error panel: |y* - y| from k = 1, log axis
         le = _line(ax_e, f"absE_{c}")
-        np.testing.assert_allclose(le.get_ydata(), np.abs(data["y_ref"][1:] - data[f"y_{c}"][:, 1:]).mean(axis=0), rtol=1e-9)
+        np.testing.assert_allclose(
+            le.get_ydata(), np.abs(data["y_ref"][1:] - data[f"y_{c}"][:, 1:]).mean(axis=0), rtol=1e-9
+        )
         np.testing.assert_array_equal(le.get_xdata(), np.arange(1, 81))
         lu = _line(ax_u, f"u_{c}")
         np.testing.assert_allclose(lu.get_ydata(), data[f"u_{c}"].mean(axis=0))
@@ -304,7 +315,9 @@ def test_seed_subset_is_bounded():
     ln = _line(_ax(fig, "tracking"), "y_cfdl")
     want = _masked(data["y_cfdl"][: mp.MAX_PLOT_SEEDS], [3] * 5 + [21] * (mp.MAX_PLOT_SEEDS - 5))
     np.testing.assert_allclose(ln.get_ydata(), np.nanmean(want, axis=0))
-    assert any(f"first {mp.MAX_PLOT_SEEDS} of {n} drawn" in t.get_text() for t in _ax(fig, "tracking").get_legend().get_texts())
+    assert any(
+        f"first {mp.MAX_PLOT_SEEDS} of {n} drawn" in t.get_text() for t in _ax(fig, "tracking").get_legend().get_texts()
+    )
 
 
 def test_plot_benchmark_small_k_and_labels(tmp_path):
@@ -365,12 +378,19 @@ def test_plot_observer(tmp_path, n, j):
     assert fig.get_suptitle().startswith("observer")
     for col, s in enumerate(scen):
         ax_e, ax_d, ax_h, ax_j = fig.axes[4 * col : 4 * col + 4]
-        assert [a.get_gid() for a in (ax_e, ax_d, ax_h, ax_j)] == [f"error_{s}", f"dist_{s}", f"dhat_{s}", f"trials_{s}"]
+        assert [a.get_gid() for a in (ax_e, ax_d, ax_h, ax_j)] == [
+            f"error_{s}",
+            f"dist_{s}",
+            f"dhat_{s}",
+            f"trials_{s}",
+        ]
         assert ax_e.get_title() == s  # scenario heads its column
 
         for c in schemes:
             ln = _line(ax_e, f"absE_{s}_{c}")
-            np.testing.assert_allclose(ln.get_ydata(), np.abs(data["y_ref"][1:] - data[f"y_{s}_{c}"][:, 1:]).mean(axis=0), rtol=1e-9)
+            np.testing.assert_allclose(
+                ln.get_ydata(), np.abs(data["y_ref"][1:] - data[f"y_{s}_{c}"][:, 1:]).mean(axis=0), rtol=1e-9
+            )
             assert len(_band(ax_e, f"absE_{s}_{c}_band")) == (1 if n > 1 else 0)
 
         # the additive disturbance alone in its panel, black
@@ -420,14 +440,18 @@ def test_plot_observer_computes_residual_when_absent_and_masks_failures():
     data["u_repeatable_ieso"] = np.random.default_rng(0).standard_normal((4, 60))
     data["pivot_ieso"] = np.array(1)
     data["status_repeatable_ieso"] = np.array([0, 4, 0, 0])
-    data["k_fail_repeatable_ieso"] = np.array([np.iinfo(np.int32).max, 17, np.iinfo(np.int32).max, np.iinfo(np.int32).max])
+    data["k_fail_repeatable_ieso"] = np.array(
+        [np.iinfo(np.int32).max, 17, np.iinfo(np.int32).max, np.iinfo(np.int32).max]
+    )
     fig = mp.plot_observer(data, scen, schemes)
     ax_e, _, ax_h, ax_j = fig.axes[:4]
     ok = [0, 2, 3]
     want = mp.data_model_residual(_masked(data["y_repeatable_ieso"], [61, 17, 61, 61]),
                                   _masked(data["u_repeatable_ieso"], [60, 17, 60, 60]), data["phi_repeatable_ieso"], 1)
     np.testing.assert_allclose(_line(ax_h, "resid_repeatable_ieso").get_ydata(), np.nanmean(want, axis=0))
-    np.testing.assert_allclose(_line(ax_j, "rmse_repeatable_ieso").get_ydata(), data["rmse_trials_repeatable_ieso"][ok].mean(axis=0))
+    np.testing.assert_allclose(
+        _line(ax_j, "rmse_repeatable_ieso").get_ydata(), data["rmse_trials_repeatable_ieso"][ok].mean(axis=0)
+    )
     np.testing.assert_array_equal(_line(ax_e, "kfail_repeatable_ieso").get_xdata(), [17])
     assert "1/4 failed" in fig.get_suptitle()
     # without u/phi/resid the d̂ panel has no residual line (and says nothing false)

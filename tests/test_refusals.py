@@ -60,7 +60,9 @@ def test_siso_positive_sample_period_scales_ise():
 # ----------------------------------------------------------------------------- raw arrays into the drivers
 def test_raw_array_as_xs_refused_naming_xs():
     loop, p, _ = _setup()
-    with pytest.raises(TypeError, match=r"^xs must be the loop's per-step inputs.*loop\.inputs\(y_ref\).*raw ndarray of shape \(3,\)"):
+    with pytest.raises(
+        TypeError, match=r"^xs must be the loop's per-step inputs.*loop\.inputs\(y_ref\).*raw ndarray of shape \(3,\)"
+    ):
         simulate(loop, p, seed_keys(0, 2), np.zeros(3))
     with pytest.raises(TypeError, match=r"^xs must be"):
         rollout(loop, p, jax.random.key(0), np.zeros(3))
@@ -225,7 +227,9 @@ def test_seeds_for_a_confidence_interval():
     with pytest.raises(TypeError, match="test_seeds must be an integer"):
         check_ci_seeds("test_seeds", 3.0)
     for n in (2, 3, MIN_CI_SEEDS - 1):
-        with pytest.warns(FewSeedsWarning, match=f"test_seeds={n}: a confidence interval over fewer than {MIN_CI_SEEDS}"):
+        with pytest.warns(
+            FewSeedsWarning, match=f"test_seeds={n}: a confidence interval over fewer than {MIN_CI_SEEDS}"
+        ):
             assert check_ci_seeds("test_seeds", n) == n
     with warnings.catch_warnings():
         warnings.simplefilter("error", FewSeedsWarning)
@@ -276,7 +280,9 @@ def test_eso_variants_come_from_the_tables():
     assert ESO() == ESO() and hash(ESO()) == hash(ESO())  # resolution does not change equality
 
 
-@pytest.mark.parametrize("field,value", [("model", "luenberger"), ("gains", "fast"), ("limiter", "none"), ("model", None)])
+@pytest.mark.parametrize(
+    "field,value", [("model", "luenberger"), ("gains", "fast"), ("limiter", "none"), ("model", None)]
+)
 def test_eso_unknown_names_refused_with_the_allowed_list(field, value):
     table = {"model": MODEL_TABLE, "gains": GAINS_TABLE, "limiter": LIMITER_TABLE}[field]
     import re
@@ -343,9 +349,16 @@ def test_phi_p1_must_be_a_scalar():
         MFAC(1, 1).params(phi_p1=np.ones(3))
 
 
-@pytest.mark.parametrize("make,arg", [(lambda v: PID(wrap_angle=v), "wrap_angle"), (lambda v: MFAC(wrap_angle=v), "wrap_angle"),
-                                      (lambda v: MFAC(excitation_reset=v), "excitation_reset"),
-                                      (lambda v: Environment(noise=v), "noise"), (lambda v: ESO(wrap_angle=v), "wrap_angle")])
+@pytest.mark.parametrize(
+    "make,arg",
+    [
+        (lambda v: PID(wrap_angle=v), "wrap_angle"),
+        (lambda v: MFAC(wrap_angle=v), "wrap_angle"),
+        (lambda v: MFAC(excitation_reset=v), "excitation_reset"),
+        (lambda v: Environment(noise=v), "noise"),
+        (lambda v: ESO(wrap_angle=v), "wrap_angle"),
+    ],
+)
 def test_switches_must_be_bools(make, arg):
     with pytest.raises(TypeError, match=f"{arg} must be a bool"):
         make("False")  # a non-empty string is truthy: it would switch the feature on

@@ -44,7 +44,9 @@ SL = "tests.test_scenarios:short_lv2"
 def short_bench(**kw) -> scenarios.Scenario:
     """The benchmark of ``montecarlo``/``tune`` over a shorter horizon, under another name."""
     sc = scenarios.get("benchmark", **kw)
-    return sc.replace(name="bench_short", steps=SHORT_BENCH_STEPS, tuning=dataclasses.replace(sc.tuning, horizon=SHORT_BENCH_STEPS))
+    return sc.replace(
+        name="bench_short", steps=SHORT_BENCH_STEPS, tuning=dataclasses.replace(sc.tuning, horizon=SHORT_BENCH_STEPS)
+    )
 
 
 def short_lv2(**kw) -> scenarios.Scenario:
@@ -97,7 +99,12 @@ def default_params(name: str, controller: str) -> dict:
 
 def test_the_module_factories_resolve():
     sc = scenarios.get(SB)
-    assert (sc.name, sc.steps, sc.tuning.horizon, sc.kin) == ("bench_short", SHORT_BENCH_STEPS, SHORT_BENCH_STEPS, "paper-benchmark")
+    assert (sc.name, sc.steps, sc.tuning.horizon, sc.kin) == (
+        "bench_short",
+        SHORT_BENCH_STEPS,
+        SHORT_BENCH_STEPS,
+        "paper-benchmark",
+    )
     assert scenarios.get(SL).name == "lv2_short"
     assert "bench_short" not in scenarios.names()  # used by module:factory, never registered
 
@@ -106,7 +113,11 @@ def test_own_scenario_runs_through_montecarlo(tmp_path):
     rc, out, _ = cli(["montecarlo", "--scenario", SB, "--seeds", "8", "--no-plot", "--out", str(tmp_path)])
     assert rc == 0 and "ffdl" in out
     s = load(tmp_path / "montecarlo.json")
-    assert (s["config"]["scenario"], s["config"]["steps"], s["config"]["seeds"]) == ("bench_short", SHORT_BENCH_STEPS, 8)
+    assert (s["config"]["scenario"], s["config"]["steps"], s["config"]["seeds"]) == (
+        "bench_short",
+        SHORT_BENCH_STEPS,
+        8,
+    )
     assert (tmp_path / "montecarlo.npz").is_file()
     with np.load(tmp_path / "montecarlo.npz") as z:
         rmse = z["ffdl/metrics/rmse"]
@@ -127,7 +138,9 @@ def test_own_scenario_runs_through_reproduce(tmp_path):
 @pytest.mark.slow
 def test_own_scenario_runs_through_tune_and_reproduce_with_its_gains(tmp_path):
     d = tmp_path / "tune"
-    rc, _, _ = cli(["tune", "--scenario", SB, "--steps", "1", "--seeds", "4", "--test-seeds", "4", "--no-plot", "--out", str(d)])
+    rc, _, _ = cli(
+        ["tune", "--scenario", SB, "--steps", "1", "--seeds", "4", "--test-seeds", "4", "--no-plot", "--out", str(d)]
+    )
     assert rc == 0
     g = load(d / "gains.json")
     assert g["scenario"] == "bench_short" and g["controller"] == "ffdl"
@@ -161,8 +174,24 @@ def test_demo_records_a_set_value_and_the_gains_file(tmp_path):
     gains = tmp_path / "gains.json"
     gains.write_text(json.dumps({"scenario": "lv2", "controller": "ieso_ffdl", "gains": {"pitch.controller.lam": 0.7}}))
     out = tmp_path / "out"
-    rc, _, _ = cli(["demo", "--seeds", "2", "--trials", "1", "--steps", "200", "--no-plot", "--set", "heading.controller.lam=0.5",
-                    "--gains", str(gains), "--out", str(out)])
+    rc, _, _ = cli(
+        [
+            "demo",
+            "--seeds",
+            "2",
+            "--trials",
+            "1",
+            "--steps",
+            "200",
+            "--no-plot",
+            "--set",
+            "heading.controller.lam=0.5",
+            "--gains",
+            str(gains),
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     cfg = load(out / "lv2.json")["config"]
     assert "heading.controller.lam=0.5" in cfg["settings"] and "ieso_ffdl:pitch.controller.lam=0.7" in cfg["settings"]
@@ -208,8 +237,24 @@ def test_demo_refuses_a_bad_set_before_anything_runs(setting, names, tmp_path, n
 @pytest.fixture(scope="module")
 def bench_tuned(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("tune_bench")
-    rc, _, _ = cli(["tune", "--scenario", "benchmark", "--steps", "1", "--seeds", "4", "--test-seeds", "8", "--horizon", "50",
-                    "--no-plot", "--out", str(d)])
+    rc, _, _ = cli(
+        [
+            "tune",
+            "--scenario",
+            "benchmark",
+            "--steps",
+            "1",
+            "--seeds",
+            "4",
+            "--test-seeds",
+            "8",
+            "--horizon",
+            "50",
+            "--no-plot",
+            "--out",
+            str(d),
+        ]
+    )
     assert rc == 0
     return d / "gains.json"
 
@@ -237,16 +282,46 @@ def test_tune_writes_gains_json(bench_tuned):
 
 
 def test_reproduce_runs_with_the_tuned_gains_and_records_them(bench_tuned, tmp_path):
-    rc, _, _ = cli(["reproduce", "scenario2", "--gains", str(bench_tuned), "--seeds", "2", "--steps", "50", "--no-plot", "--out", str(tmp_path)])
+    rc, _, _ = cli(
+        [
+            "reproduce",
+            "scenario2",
+            "--gains",
+            str(bench_tuned),
+            "--seeds",
+            "2",
+            "--steps",
+            "50",
+            "--no-plot",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 0
     cfg = load(tmp_path / "scenario2.json")["config"]
     _check_recorded(cfg, bench_tuned, "ffdl")
-    assert cfg["params"]["cfdl"]["controller.lam"] == default_params("scenario2", "cfdl")["controller.lam"]  # gains of FFDL only
+    assert (
+        cfg["params"]["cfdl"]["controller.lam"] == default_params("scenario2", "cfdl")["controller.lam"]
+    )  # gains of FFDL only
 
 
 def test_montecarlo_runs_with_the_tuned_gains_and_records_them(bench_tuned, tmp_path):
-    rc, _, _ = cli(["montecarlo", "--scenario", "benchmark", "--gains", str(bench_tuned), "--seeds", "8", "--steps", "50", "--no-plot",
-                    "--out", str(tmp_path)])
+    rc, _, _ = cli(
+        [
+            "montecarlo",
+            "--scenario",
+            "benchmark",
+            "--gains",
+            str(bench_tuned),
+            "--seeds",
+            "8",
+            "--steps",
+            "50",
+            "--no-plot",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 0
     _check_recorded(load(tmp_path / "montecarlo.json")["config"], bench_tuned, "ffdl")
 
@@ -372,11 +447,15 @@ def fuzz(n_configs: int, seed: int = 0, combos: list[tuple[str, str]] | None = N
                 try:
                     params = set_value(params, path, value)
                 except ValueError as exc:
-                    assert not _admissible(value, _bounds(nominal, path)), f"{name}/{ctrl}: {path}={value!r} refused: {exc}"
+                    assert not _admissible(value, _bounds(nominal, path)), (
+                        f"{name}/{ctrl}: {path}={value!r} refused: {exc}"
+                    )
                     assert path in str(exc), f"{name}/{ctrl}: the refusal of {path}={value!r} does not name it: {exc}"
                     params = None
                     break
-                assert _admissible(value, _bounds(nominal, path)), f"{name}/{ctrl}: {path}={value!r} accepted, outside {_bounds(nominal, path)}"
+                assert _admissible(value, _bounds(nominal, path)), (
+                    f"{name}/{ctrl}: {path}={value!r} accepted, outside {_bounds(nominal, path)}"
+                )
             if params is not None and sc.check is not None:
                 try:
                     sc.check(params)
@@ -393,7 +472,9 @@ def fuzz(n_configs: int, seed: int = 0, combos: list[tuple[str, str]] | None = N
             assert set(status.tolist()) <= declared, f"{name}/{ctrl}: status {status} not declared {sorted(declared)}"
             ok = status == 0
             k_fail = np.asarray(r.k_fail)
-            assert np.all(k_fail[ok] == NEVER) and np.all(k_fail[~ok] <= FUZZ_STEPS), f"{name}/{ctrl}: k_fail {k_fail} with status {status}"
+            assert np.all(k_fail[ok] == NEVER) and np.all(k_fail[~ok] <= FUZZ_STEPS), (
+                f"{name}/{ctrl}: k_fail {k_fail} with status {status}"
+            )
             for k, v in r.metrics.items():
                 v = np.asarray(v)
                 assert np.all(np.isfinite(v[ok])), f"{name}/{ctrl}: metric {k} = {v} with status {status} (set {done})"
@@ -401,7 +482,9 @@ def fuzz(n_configs: int, seed: int = 0, combos: list[tuple[str, str]] | None = N
             for kp, leaf in jax.tree_util.tree_flatten_with_path(r.final)[0]:
                 leaf = np.asarray(leaf)
                 if np.issubdtype(leaf.dtype, np.floating):
-                    assert np.all(np.isfinite(leaf[ok])), f"{name}/{ctrl}: final state {jax.tree_util.keystr(kp)} non-finite with status {status} (set {done})"
+                    assert np.all(np.isfinite(leaf[ok])), (
+                        f"{name}/{ctrl}: final state {jax.tree_util.keystr(kp)} non-finite with status {status} (set {done})"
+                    )
             counts["ran"] += 1
             counts["runs_ok"] += int(ok.sum())
             counts["runs_flagged"] += int((~ok).sum())
@@ -413,7 +496,11 @@ def fuzz(n_configs: int, seed: int = 0, combos: list[tuple[str, str]] | None = N
 @pytest.mark.parametrize("n_configs, every", [(200, False), pytest.param(1000, True, marks=pytest.mark.slow)])
 def test_fuzz_over_the_registry_refuses_by_name_or_flags_every_failure(n_configs, every):
     combos = _combos(every)
-    assert {n for n, _ in combos} == set(scenarios.names()) >= {"scenario1", "scenario2", "observer", "benchmark", "mimo", "lv2"}
+    assert (
+        {n for n, _ in combos}
+        == set(scenarios.names())
+        >= {"scenario1", "scenario2", "observer", "benchmark", "mimo", "lv2"}
+    )
     counts = fuzz(n_configs, seed=n_configs, combos=combos)
     assert counts["refused"] + counts["ran"] == n_configs
     # the draw exercises both outcomes and both kinds of run
@@ -426,8 +513,12 @@ def test_study_options_are_typed_with_one_default_and_refuse_by_field():
     value is refused at construction, naming the field and its range; a scenario carries its kind's."""
     from mfacjax.scenarios import MimoOptions, MissionOptions, SisoOptions, TrialsOptions, options_of
 
-    assert isinstance(scenarios.get("observer").options, TrialsOptions) and isinstance(scenarios.get("mimo").options, MimoOptions)
-    assert isinstance(scenarios.get("scenario1").options, SisoOptions) and isinstance(scenarios.get("lv2").options, MissionOptions)
+    assert isinstance(scenarios.get("observer").options, TrialsOptions) and isinstance(
+        scenarios.get("mimo").options, MimoOptions
+    )
+    assert isinstance(scenarios.get("scenario1").options, SisoOptions) and isinstance(
+        scenarios.get("lv2").options, MissionOptions
+    )
     assert (MissionOptions().seeds, MissionOptions().trials, TrialsOptions().trials) == (32, 3, 10)
     for make, message in ((lambda: MissionOptions(seeds=0), "seeds must be an integer >= 1, got 0"),
                           (lambda: TrialsOptions(q_window=0), "q_window must be an integer >= 1"),

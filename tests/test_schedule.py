@@ -68,7 +68,9 @@ def test_one_knot_is_the_constant_gain_bit_for_bit_on_the_benchmark():
         s, p = schedule(loop, params, sc.tuning.gains, var, 1)
         r1 = simulate(s, p, keys, xs)
         assert _equal(r0.trajectory, r1.trajectory)
-        assert set(r0.metrics) == set(r1.metrics) and all(bool(jnp.all(r0.metrics[k] == r1.metrics[k])) for k in r0.metrics)
+        assert set(r0.metrics) == set(r1.metrics) and all(
+            bool(jnp.all(r0.metrics[k] == r1.metrics[k])) for k in r0.metrics
+        )
         assert bool(jnp.all(r0.status == r1.status)) and bool(jnp.all(r0.k_fail == r1.k_fail))
 
 
@@ -142,7 +144,9 @@ def test_schedule_round_trips_through_gains_json(tmp_path):
     gf = GainsFile.read(f)
     assert gf.schedule["variable"] == "time" and dict(gf.scheduled)["controller.lam"] == [0.5, 0.9, 1.7]
     sc = scenarios.get("benchmark")
-    loop, params, xs = Overrides(gains=gf).build(sc, prob.controller, steps=80, dtype="float64", variant=sc.tuning.variant)
+    loop, params, xs = Overrides(gains=gf).build(
+        sc, prob.controller, steps=80, dtype="float64", variant=sc.tuning.variant
+    )
     assert isinstance(loop, Scheduled) and loop.record() == sp.schedule
     assert _equal(params, p)
     # read back by the tuning study (the starting point of a further run) and refused with --schedule again
@@ -157,26 +161,52 @@ def test_schedule_round_trips_through_gains_json(tmp_path):
 def test_gains_file_with_bad_knots_is_refused(tmp_path):
     f = tmp_path / "g.json"
     rec = {"variable": "time", "knots": 3, "paths": ["controller.lam"], "variable_spec": {"range": [0.0, 79.0]}}
-    f.write_text(json.dumps({"scenario": "benchmark", "controller": "ffdl", "gains": {"controller.lam": [1.0, 2.0]}, "schedule": rec}))
+    f.write_text(
+        json.dumps(
+            {"scenario": "benchmark", "controller": "ffdl", "gains": {"controller.lam": [1.0, 2.0]}, "schedule": rec}
+        )
+    )
     with pytest.raises(ValueError, match="3 knots"):
         GainsFile.read(f)
-    f.write_text(json.dumps({"scenario": "benchmark", "controller": "ffdl", "gains": {"controller.lam": [1.0, 2.0, 3.0]},
-                             "schedule": {**rec, "variable": "speed"}}))
+    f.write_text(
+        json.dumps(
+            {
+                "scenario": "benchmark",
+                "controller": "ffdl",
+                "gains": {"controller.lam": [1.0, 2.0, 3.0]},
+                "schedule": {**rec, "variable": "speed"},
+            }
+        )
+    )
     gf = GainsFile.read(f)
     with pytest.raises(ValueError, match=r"schedule variable must be one of \['time'\]"):
         Overrides(gains=gf).check(scenarios.get("benchmark"), ("ffdl",), steps=80, dtype="float64")
-    f.write_text(json.dumps({"scenario": "benchmark", "controller": "ffdl", "gains": {"controller.lam": [1.0, -2.0, 3.0]},
-                             "schedule": rec}))
+    f.write_text(
+        json.dumps(
+            {
+                "scenario": "benchmark",
+                "controller": "ffdl",
+                "gains": {"controller.lam": [1.0, -2.0, 3.0]},
+                "schedule": rec,
+            }
+        )
+    )
     with pytest.raises(ValueError, match="controller.lam"):  # outside (0, inf)
         Overrides(gains=GainsFile.read(f)).check(scenarios.get("benchmark"), ("ffdl",), steps=80, dtype="float64")
 
 
 # ----------------------------------------------------------------------------- refusals
-@pytest.mark.parametrize("argv, message", [
-    (["--schedule", "0"], "--schedule must be an integer >= 1"),
-    (["--schedule", "2", "--schedule-var", "speed"], "--schedule-var must be one of ['time'] for scenario 'benchmark', got 'speed'"),
-    (["--schedule-var", "time"], "--schedule-var needs --schedule N"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--schedule", "0"], "--schedule must be an integer >= 1"),
+        (
+            ["--schedule", "2", "--schedule-var", "speed"],
+            "--schedule-var must be one of ['time'] for scenario 'benchmark', got 'speed'",
+        ),
+        (["--schedule-var", "time"], "--schedule-var needs --schedule N"),
+    ],
+)
 def test_bad_schedule_options_are_named(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
         main(["tune", "--scenario", "benchmark", "--iterations", "1", "--out", str(tmp_path), *argv])
@@ -221,8 +251,27 @@ def test_demo_runs_a_scheduled_gains_file(tmp_path):
     """``mfacjax demo --gains`` with an arc-length schedule of the Lv.2 autopilot (~60 s on the
     loaded 2-core machine: the autopilot's compilation): slow."""
     f, lam = _scheduled_gains_file(tmp_path, "lv2", 150, 3, "arc_length", "heading.controller.lam", [1.0, 1.5, 2.0])
-    assert main(["demo", "--gains", str(f), "--steps", "150", "--seeds", "2", "--trials", "1", "--controllers", "ieso_ffdl",
-                 "--no-plot", "--out", str(tmp_path / "demo")]) == 0
+    assert (
+        main(
+            [
+                "demo",
+                "--gains",
+                str(f),
+                "--steps",
+                "150",
+                "--seeds",
+                "2",
+                "--trials",
+                "1",
+                "--controllers",
+                "ieso_ffdl",
+                "--no-plot",
+                "--out",
+                str(tmp_path / "demo"),
+            ]
+        )
+        == 0
+    )
     d = json.loads((tmp_path / "demo" / "lv2.json").read_text())
     s = json.dumps(d)
     assert json.dumps(lam)[1:-1] in s  # the knots of the file are the params that ran

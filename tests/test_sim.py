@@ -252,7 +252,11 @@ def test_default_unroll_is_chosen_per_loop_and_changes_no_result(paper_ref, monk
     assert _xla_cpu.auto_unroll(carry + [jnp.zeros(())] * _xla_cpu.UNROLL_MAX_LEAVES, checkpoint=False) == 1
     seen = []
     real = _xla_cpu.scan_blocks
-    monkeypatch.setattr(_xla_cpu, "scan_blocks", lambda body, c, x, K, unroll, block, **kw: seen.append(unroll) or real(body, c, x, K, unroll, block, **kw))
+    monkeypatch.setattr(
+        _xla_cpu,
+        "scan_blocks",
+        lambda body, c, x, K, unroll, block, **kw: seen.append(unroll) or real(body, c, x, K, unroll, block, **kw),
+    )
     short = simulate(loop, p, keys, xs)
     monkeypatch.setattr(_xla_cpu, "UNROLL_MIN_SEED_STEPS", 5 * 60)  # this call counts as long
     auto = simulate(loop, p, keys, xs)

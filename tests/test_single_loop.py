@@ -27,7 +27,9 @@ def test_single_loop_commands_the_fins_with_fin_limits_and_nomoto_phi1():
     p = loop.params(waypoints(), dtype=F32)
     c = p["heading"].controller
     fin = float(p["vehicle"].fin_max)
-    assert float(c.limits.u_max) == pytest.approx(fin) and float(c.limits.du_max) == pytest.approx(float(p["vehicle"].fin_rate_max) * 0.1)
+    assert float(c.limits.u_max) == pytest.approx(fin) and float(c.limits.du_max) == pytest.approx(
+        float(p["vehicle"].fin_rate_max) * 0.1
+    )
     np.testing.assert_allclose([float(x) for x in c.pg.phi1], PHI1_S["heading"], rtol=1e-6)
     np.testing.assert_allclose([float(x) for x in p["pitch"].controller.pg.phi1], PHI1_S["pitch"], rtol=1e-6)
     tr = simulate(loop, p, seed_keys(0, 1), loop.inputs(200, dtype=F32)).trajectory

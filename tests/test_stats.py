@@ -130,7 +130,13 @@ def test_over_draws_pools_the_draw_means_and_flags_draw_dependence():
     mixed = [_sample(m, 0.2, 64, seed=j) for j, m in enumerate((-0.4, -0.35, -0.45, 0.3, 0.35))]
     o = stats.over_draws(mixed, 0.1, "negative")
     assert o.agreement < 0.8 and o.verdict == "draw-dependent"
-    assert sorted(r.verdict for r in o.per_draw) == ["contradicted", "contradicted", "supported", "supported", "supported"]
+    assert sorted(r.verdict for r in o.per_draw) == [
+        "contradicted",
+        "contradicted",
+        "supported",
+        "supported",
+        "supported",
+    ]
     with pytest.raises(ValueError, match="at least 2"):
         stats.over_draws(steady[:1], 0.1, "negative")
 

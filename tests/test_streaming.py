@@ -18,7 +18,14 @@ import pytest
 from mfacjax import Environment, PaperBenchmark, ffdl, paper_reference, seed_keys, simulate, siso
 from mfacjax.sim import METRICS_ONLY
 from mfacjax.sim.streaming import stream
-from mfacjax.sim.summary import TAIL_QUANTILES, cvar, failure_probability, summarize_metrics, summarize_seeds, wilson_interval
+from mfacjax.sim.summary import (
+    TAIL_QUANTILES,
+    cvar,
+    failure_probability,
+    summarize_metrics,
+    summarize_seeds,
+    wilson_interval,
+)
 from mfacjax.tuning import paths
 
 K = 60
@@ -67,7 +74,15 @@ def test_sweep_point_equals_the_same_configuration_run_alone():
     s = stream(loop, swept, xs, N, seed=1, chunk=20, params_axis=axis, progress=False)  # chunks straddle points
     assert s.status.shape == (P, N)
     for i, a in enumerate(values):
-        alone = jax.device_get(simulate(loop, paths.set(p, ("plant", "a_bias"), jnp.asarray(a, jnp.float64)), seed_keys(1, N), xs, save=METRICS_ONLY))
+        alone = jax.device_get(
+            simulate(
+                loop,
+                paths.set(p, ("plant", "a_bias"), jnp.asarray(a, jnp.float64)),
+                seed_keys(1, N),
+                xs,
+                save=METRICS_ONLY,
+            )
+        )
         _same({k: v[i] for k, v in s.metrics.items()}, alone.metrics)
         np.testing.assert_array_equal(s.status[i], alone.status)
     assert (s.status[0] != 0).any() and (s.status[2] == 0).all()
@@ -94,7 +109,9 @@ def test_resume_after_an_interruption_gives_the_same_arrays(tmp_path):
         stream(loop, swept, xs, N, chunk=chunk, params_axis=axis, store=store, config={"t": 1}, progress=stop_after_two)
     assert sorted(f.name for f in store.glob("chunk_*.npz")) == ["chunk_000000.npz", "chunk_000001.npz"]
     assert not list(store.glob(".*tmp"))  # atomic writes leave no temporary file
-    again = stream(loop, swept, xs, N, chunk=chunk, params_axis=axis, store=store, resume=True, config={"t": 1}, progress=False)
+    again = stream(
+        loop, swept, xs, N, chunk=chunk, params_axis=axis, store=store, resume=True, config={"t": 1}, progress=False
+    )
     assert (again.chunks_resumed, again.chunks_run) == (2, 2)
     _same(again.metrics, full.metrics)
     np.testing.assert_array_equal(again.status, full.status)
@@ -103,7 +120,9 @@ def test_resume_after_an_interruption_gives_the_same_arrays(tmp_path):
     with pytest.raises(ValueError, match="different configuration"):
         stream(loop, swept, xs, N, chunk=8, params_axis=axis, store=store, resume=True, config={"t": 1}, progress=False)
     with pytest.raises(ValueError, match="different configuration"):
-        stream(loop, swept, xs, N, chunk=chunk, params_axis=axis, store=store, resume=True, config={"t": 2}, progress=False)
+        stream(
+            loop, swept, xs, N, chunk=chunk, params_axis=axis, store=store, resume=True, config={"t": 2}, progress=False
+        )
 
 
 def test_stream_refuses_bad_input(tmp_path):
@@ -134,7 +153,12 @@ def test_summary_quantiles_and_cvar_equal_numpy():
     m = math.ceil(0.05 * ok.size)
     assert s["cvar95"] == pytest.approx(np.partition(ok, ok.size - m)[ok.size - m:].mean(), rel=1e-14)
     assert s["cvar95"] == cvar(ok)
-    assert (s["mean"], s["std"], s["max"], s["n"]) == (pytest.approx(ok.mean()), pytest.approx(ok.std()), ok.max(), ok.size)
+    assert (s["mean"], s["std"], s["max"], s["n"]) == (
+        pytest.approx(ok.mean()),
+        pytest.approx(ok.std()),
+        ok.max(),
+        ok.size,
+    )
     # the default key set of the other studies is unchanged
     assert set(summarize_seeds(v)) == {"n", "mean", "std", "p05", "p50", "p95", "cvar95", "max"}
     assert "p99" in summarize_metrics({"x": v}, status, quantiles=TAIL_QUANTILES)["x"]

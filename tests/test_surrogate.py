@@ -172,8 +172,11 @@ def test_corridor_is_relaxed_while_hot_and_the_barrier_is_smooth():
     assert (b.metric, b.limit, b.width, b.weight) == ("cross_track_max_abs_e", 50.0, 5.0, 0.4)
     m = {"ise": jnp.asarray([1.0, 1.0, 1.0]), "cross_track_max_abs_e": jnp.asarray([10.0, 50.0, 70.0])}
     c = np.asarray(obj.raw(m))
-    np.testing.assert_allclose(c - 1.0, [0.4 * 5 * math.log1p(math.exp(-8.0)), 0.4 * 5 * math.log(2), 0.4 * 5 * math.log1p(math.exp(4.0))],
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        c - 1.0,
+        [0.4 * 5 * math.log1p(math.exp(-8.0)), 0.4 * 5 * math.log(2), 0.4 * 5 * math.log1p(math.exp(4.0))],
+        rtol=1e-5,
+    )
     gm = jax.grad(lambda v: jnp.sum(obj.raw({**m, "cross_track_max_abs_e": v})))(m["cross_track_max_abs_e"])
     assert np.all(np.asarray(gm) > 0) and float(gm[2]) == pytest.approx(0.4 / (1 + math.exp(-4.0)), rel=1e-5)
     # a loop without a corridor: the objective and params unchanged

@@ -34,7 +34,9 @@ def test_unknown_path_is_a_key_error_with_close_matches(params):
         tree.get(params, "controller.mu")
     assert isinstance(e.value, KeyError) and isinstance(e.value, ValueError)
     assert e.value.close[0] == "controller.pg.mu"
-    assert "unknown parameter path 'controller.mu'" in str(e.value) and "did you mean 'controller.pg.mu'" in str(e.value)
+    assert "unknown parameter path 'controller.mu'" in str(e.value) and "did you mean 'controller.pg.mu'" in str(
+        e.value
+    )
     with pytest.raises(tree.UnknownPath, match="--set controller.rho.7: unknown parameter path"):
         tree.set_checked(params, "controller.rho.7", 0.5, what="--set controller.rho.7")
 
@@ -70,7 +72,9 @@ def test_set_checked_checks_range_finiteness_and_count(params):
 def test_set_checked_keeps_python_numbers_and_passes_tracers():
     kwargs = {"heading": {"controller": {"lam": 0.3, "rho": (1.0, 0.5)}}}
     out = tree.set_many(kwargs, {"heading.controller.rho.1": 0.25})
-    assert out["heading"]["controller"]["rho"] == (1.0, 0.25) and isinstance(out["heading"]["controller"]["rho"][1], float)
+    assert out["heading"]["controller"]["rho"] == (1.0, 0.25) and isinstance(
+        out["heading"]["controller"]["rho"][1], float
+    )
     assert kwargs["heading"]["controller"]["rho"] == (1.0, 0.5)
 
     c = ffdl(Ly=1, Lu=1)

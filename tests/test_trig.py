@@ -40,7 +40,9 @@ def test_atan2_float32_error_bound_and_octants():
     np.testing.assert_allclose(got, [0.0, np.pi, -np.pi / 2, np.pi / 2, np.pi / 4, -3 * np.pi / 4], atol=3e-7)
     assert np.isnan(float(trig.atan2(f(np.nan), f(1.0)))) and np.isnan(float(trig.atan2(f(1.0), f(np.nan))))
     v = np.linspace(-50, 50, 1001, dtype=np.float32)
-    np.testing.assert_allclose(np.asarray(trig.arctan(jnp.asarray(v)), np.float64), np.arctan(v.astype(np.float64)), atol=3e-7)
+    np.testing.assert_allclose(
+        np.asarray(trig.arctan(jnp.asarray(v)), np.float64), np.arctan(v.astype(np.float64)), atol=3e-7
+    )
 
 
 def test_wrap_pi_range_and_accuracy():
@@ -67,8 +69,12 @@ def test_float64_keeps_the_library_functions_bit_for_bit():
 def test_derivatives_are_the_exact_ones_in_both_modes():
     x = jnp.float32(0.7)
     f = lambda v: trig.sin(v) * trig.cos(2 * v) + trig.atan2(v, 2 * v + 1) + trig.wrap_pi(v + 7.0)  # noqa: E731
-    want = (np.cos(0.7) * np.cos(1.4) - 2 * np.sin(0.7) * np.sin(1.4) + ((2 * 0.7 + 1) - 2 * 0.7) / ((2 * 0.7 + 1) ** 2 + 0.49)
-            + 1.0)
+    want = (
+        np.cos(0.7) * np.cos(1.4)
+        - 2 * np.sin(0.7) * np.sin(1.4)
+        + ((2 * 0.7 + 1) - 2 * 0.7) / ((2 * 0.7 + 1) ** 2 + 0.49)
+        + 1.0
+    )
     np.testing.assert_allclose(float(jax.grad(f)(x)), want, atol=3e-7)
     np.testing.assert_allclose(float(jax.jvp(f, (x,), (jnp.float32(1.0),))[1]), want, atol=3e-7)
 

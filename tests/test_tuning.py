@@ -125,7 +125,10 @@ def test_a_gain_on_its_closed_bound_moves_inward_when_the_cost_asks():
 
 def test_a_gain_pushed_outward_stays_on_its_closed_bound_and_warns():
     _, p = _benchmark_params()
-    with pytest.warns(tuning.BoundWarning, match=r"'controller\.pg\.eta' ended at 1, on its closed upper bound 1 \(declared range \(0, 1\]\)"):
+    with pytest.warns(
+        tuning.BoundWarning,
+        match=r"'controller\.pg\.eta' ended at 1, on its closed upper bound 1 \(declared range \(0, 1\]\)",
+    ):
         res = tuning.tune(lambda q: -_eta(q), p, ["controller.pg.eta"], steps=20)
     assert np.all(res.gains["controller.pg.eta"] == 1.0)  # stays put (projected onto the bound)
     assert len(res.on_bound) == 1 and "controller.pg.eta" in res.on_bound[0]
@@ -135,8 +138,13 @@ def test_a_gain_pushed_outward_stays_on_its_closed_bound_and_warns():
     assert res.gains["controller.pg.eta"][-1] == 1.0  # returns to the bound
     loop, _ = _benchmark_params()
     with pytest.warns(tuning.BoundWarning, match=r"'controller\.pg\.eta' ended at 1"):
-        tr = tuning.train(lambda q, keys, x, checkpoint=False: -_eta(q), p, loop.inputs(jnp.zeros(3)), "controller.pg.eta",
-                          tuning.TrainConfig(steps=5))
+        tr = tuning.train(
+            lambda q, keys, x, checkpoint=False: -_eta(q),
+            p,
+            loop.inputs(jnp.zeros(3)),
+            "controller.pg.eta",
+            tuning.TrainConfig(steps=5),
+        )
     assert np.all(tr.gains["controller.pg.eta"] == 1.0)
     assert len(tr.on_bound) == 1 and "closed upper bound 1" in tr.on_bound[0]
 
@@ -147,7 +155,12 @@ def test_no_bound_warning_inside_the_range():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", tuning.BoundWarning)
-        tuning.tune(lambda q: (_eta(q) - 0.5) ** 2 + (q.controller.lam - 2.0) ** 2, p, ["controller.pg.eta", "controller.lam"], steps=30)
+        tuning.tune(
+            lambda q: (_eta(q) - 0.5) ** 2 + (q.controller.lam - 2.0) ** 2,
+            p,
+            ["controller.pg.eta", "controller.lam"],
+            steps=30,
+        )
 
 
 @pytest.mark.parametrize("interval", [
@@ -161,7 +174,9 @@ def test_closed_bound_maps_reach_the_bound_with_a_nonzero_slope(interval):
     inside = [v for v in (-0.5, 0.0, 0.3, 0.5, 0.9, 1.0, 2.0, 2.9, 10.0)
               if (v > lo or (v == lo and not interval.lo_open)) and (v < hi or (v == hi and not interval.hi_open))]
     x = jnp.asarray(inside, jnp.float64)
-    np.testing.assert_allclose(np.asarray(bounds.forward(interval, bounds.inverse(interval, x))), inside, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(bounds.forward(interval, bounds.inverse(interval, x))), inside, rtol=1e-9, atol=1e-12
+    )
     # every real maps inside; the canonical z of the closed bound has a non-zero derivative
     zs = jnp.linspace(-30.0, 30.0, 601, dtype=jnp.float64)
     xs = np.asarray(bounds.forward(interval, zs))

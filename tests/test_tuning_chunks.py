@@ -66,24 +66,36 @@ def test_padded_loss_and_gradient_equal_the_unpadded_ones(chunk):
     gains = GAINS[:4]
     keys = tuning.train_keys(1, 0, 10)
     ref_loss, p, xs = _problem(c=ffdl(1, 1))  # the smallest law: this test compiles four gradients
-    ref_loss = MonteCarloLoss(ref_loss.loop, Objective(ref_loss.objective.terms, risk="cvar:0.7"), ref_loss.perturbation)
+    ref_loss = MonteCarloLoss(
+        ref_loss.loop, Objective(ref_loss.objective.terms, risk="cvar:0.7"), ref_loss.perturbation
+    )
     pad_loss = MonteCarloLoss(ref_loss.loop, ref_loss.objective, ref_loss.perturbation, chunk_size=chunk)
     z = tuning.unconstrain(p, gains)
     assert np.unique(np.asarray(ref_loss.per_seed(p, keys, xs))).size == 10  # every seed differs
     for mode in ("forward", "reverse"):
         def f(loss):
-            return jax.jit(tuning.value_and_grad(lambda zz: loss(tuning.constrain(zz, p), keys, xs, checkpoint=mode == "reverse"), mode))
+            return jax.jit(
+                tuning.value_and_grad(
+                    lambda zz: loss(tuning.constrain(zz, p), keys, xs, checkpoint=mode == "reverse"), mode
+                )
+            )
+
         v_ref, g_ref = f(ref_loss)(z)
         v_pad, g_pad = f(pad_loss)(z)
         np.testing.assert_allclose(float(v_pad), float(v_ref), rtol=1e-6)
-        np.testing.assert_allclose(np.asarray(ravel_pytree(g_pad)[0]), np.asarray(ravel_pytree(g_ref)[0]), rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(
+            np.asarray(ravel_pytree(g_pad)[0]), np.asarray(ravel_pytree(g_ref)[0]), rtol=1e-5, atol=1e-9
+        )
 
 
 # The gain counts that failed with 32 seeds (5, 6, 7, 9-14 gains: chunks of 25, 21, 18, 14, ...)
 # and the seed counts that failed with 4 gains (50: chunk 32), plus 1 seed and a prime.
 # The two cases run by default, the rest of the grid with -m slow.
 # the default run keeps one case (padding of gains and seeds both); the rest run in make test-slow
-GRID = [(5, 32)] + [pytest.param(n, s, marks=pytest.mark.slow) for n, s in [(4, 50), (6, 32), (7, 32), (9, 32), (14, 32), (7, 37), (3, 1)]]
+GRID = [(5, 32)] + [
+    pytest.param(n, s, marks=pytest.mark.slow)
+    for n, s in [(4, 50), (6, 32), (7, 32), (9, 32), (14, 32), (7, 37), (3, 1)]
+]
 
 
 @pytest.mark.parametrize("n_gains,seeds", GRID)

@@ -15,8 +15,27 @@ from mfacjax.cli import main
 def test_tune_writes_results_that_load_back(tmp_path, capsys):
     """End to end (~1 min on a loaded 2-core machine, most of it compilation): slow, so that the default run stays within budget."""
     out = tmp_path / "t"
-    rc = main(["tune", "--scenario", "benchmark", "--budget", "2", "--seeds", "4", "--validation-seeds", "4", "--test-seeds", "8",
-               "--horizon", "60", "--restarts", "2", "--out", str(out)])
+    rc = main(
+        [
+            "tune",
+            "--scenario",
+            "benchmark",
+            "--budget",
+            "2",
+            "--seeds",
+            "4",
+            "--validation-seeds",
+            "4",
+            "--test-seeds",
+            "8",
+            "--horizon",
+            "60",
+            "--restarts",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
     assert rc == 0
     data = json.loads((out / "tune.json").read_text())
     assert set(data["methods"]) == {"gradient", "random", "cmaes"}
@@ -50,8 +69,24 @@ def test_tune_writes_results_that_load_back(tmp_path, capsys):
     assert dict(g.gains)["controller.rho.*"] == pytest.approx(best["controller.rho.*"])
     # ... and loads back into reproduce (a scenario of the same family): the recorded gains are these
     rep = tmp_path / "rep"
-    assert main(["reproduce", "scenario1", "--seeds", "1", "--steps", "60", "--no-plot", "--gains", str(out / "gains.json"),
-                 "--out", str(rep)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "scenario1",
+                "--seeds",
+                "1",
+                "--steps",
+                "60",
+                "--no-plot",
+                "--gains",
+                str(out / "gains.json"),
+                "--out",
+                str(rep),
+            ]
+        )
+        == 0
+    )
     ffdl = json.loads((rep / "scenario1.json").read_text())["schemes"]["ffdl"]["controller"]
     assert ffdl["lambda"] == pytest.approx(best["controller.lam"], rel=1e-6)
     assert ffdl["rho"] == pytest.approx([best["controller.rho.*"]] * 6, rel=1e-6)
@@ -62,9 +97,39 @@ def test_lv2_pid_tunes_its_own_gains_and_writes_gains_json(tmp_path):
     """``tune --scenario lv2 --controller pid --steps 2``: the PID's kp, ki, kd of both loops by
     every method (~2 min: three compilations of the autopilot)."""
     out = tmp_path / "pid"
-    assert main(["tune", "--scenario", "lv2", "--controller", "pid", "--steps", "2", "--horizon", "30", "--curriculum", "15",
-                 "--seeds", "2", "--validation-seeds", "2", "--test-seeds", "2", "--restarts", "2", "--popsize", "3",
-                 "--budget", "5", "--no-plot", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "tune",
+                "--scenario",
+                "lv2",
+                "--controller",
+                "pid",
+                "--steps",
+                "2",
+                "--horizon",
+                "30",
+                "--curriculum",
+                "15",
+                "--seeds",
+                "2",
+                "--validation-seeds",
+                "2",
+                "--test-seeds",
+                "2",
+                "--restarts",
+                "2",
+                "--popsize",
+                "3",
+                "--budget",
+                "5",
+                "--no-plot",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     data = json.loads((out / "tune.json").read_text())
     paths = [f"{loop}.controller.{g}" for loop in ("heading", "pitch") for g in ("kp", "ki", "kd")]
     assert data["controller"] == "pid" and data["config"]["gains"] == paths
@@ -91,19 +156,25 @@ def test_lv2_tune_json_sets_the_autopilot_gains(tmp_path):
     assert ov.apply("pid", p) is p  # other variants keep their gains
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--paths", "controller.lambda"], "--paths: unknown parameter path 'controller.lambda'"),
-    (["--risk", "cvar:1.5"], "alpha"),
-    (["--lr", "0"], "--lr must be a finite number > 0"),
-    (["--steps", "0"], "--iterations must be an integer >= 1"),  # --steps: the same flag
-    (["--iterations", "0"], "--iterations must be an integer >= 1"),
-    (["--truncate", "0"], "--truncate must be an integer >= 1"),
-    (["--scenario", "lv2", "--robust"], "--robust: scenario 'lv2' declares no robust training distribution"),
-    (["--method", "gradient,adam"], "--method must be a comma-separated list of distinct names from gradient, random, cmaes"),
-    (["--budget", "0"], "--budget must be a finite number > 0"),
-    (["--curriculum", "3000,1500"], "--curriculum must be increasing horizons"),
-    (["--resume"], "--resume: the equal-budget methods keep no checkpoint"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--paths", "controller.lambda"], "--paths: unknown parameter path 'controller.lambda'"),
+        (["--risk", "cvar:1.5"], "alpha"),
+        (["--lr", "0"], "--lr must be a finite number > 0"),
+        (["--steps", "0"], "--iterations must be an integer >= 1"),  # --steps: the same flag
+        (["--iterations", "0"], "--iterations must be an integer >= 1"),
+        (["--truncate", "0"], "--truncate must be an integer >= 1"),
+        (["--scenario", "lv2", "--robust"], "--robust: scenario 'lv2' declares no robust training distribution"),
+        (
+            ["--method", "gradient,adam"],
+            "--method must be a comma-separated list of distinct names from gradient, random, cmaes",
+        ),
+        (["--budget", "0"], "--budget must be a finite number > 0"),
+        (["--curriculum", "3000,1500"], "--curriculum must be increasing horizons"),
+        (["--resume"], "--resume: the equal-budget methods keep no checkpoint"),
+    ],
+)
 def test_bad_options_are_named(tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
         main(["tune", "--scenario", "benchmark", "--out", str(tmp_path), *argv])
@@ -118,7 +189,9 @@ def test_cmaes_without_pycma_names_the_extra(tmp_path, capsys, monkeypatch):
         main(["tune", "--scenario", "benchmark", "--method", "cmaes", "--out", str(tmp_path)])
     assert "pip install 'mfacjax[tuning]'" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # without cmaes in the list, pycma is not needed (the parser stops at --budget)
-        main(["tune", "--scenario", "benchmark", "--method", "gradient,random", "--budget", "-1", "--out", str(tmp_path)])
+        main(
+            ["tune", "--scenario", "benchmark", "--method", "gradient,random", "--budget", "-1", "--out", str(tmp_path)]
+        )
     assert "--budget must be" in capsys.readouterr().err
 
 
@@ -147,8 +220,11 @@ def test_replot_refuses_a_folder_without_a_run_or_a_changed_problem(tmp_path, ca
     with pytest.raises(SystemExit):
         main(["tune", "--replot", str(tmp_path)])
     assert "no tune.json" in capsys.readouterr().err
-    cfg = {"command": "mfacjax tune --scenario lv2 --set vehicle.jump.rudder=0.5", "scenario": {"settings": [], "steps": 10},
-           "search": {"seed": 0}}
+    cfg = {
+        "command": "mfacjax tune --scenario lv2 --set vehicle.jump.rudder=0.5",
+        "scenario": {"settings": [], "steps": 10},
+        "search": {"seed": 0},
+    }
     (tmp_path / "tune.json").write_text(json.dumps({"config": cfg, "scenario": "lv2", "controller": "pid"}))
     with pytest.raises(SystemExit):  # a record without its problem cannot be rebuilt (no command line is parsed)
         main(["tune", "--replot", str(tmp_path)])

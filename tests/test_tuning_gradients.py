@@ -49,7 +49,9 @@ def test_forward_and_reverse_gradients_match_central_differences_and_each_other(
     np.testing.assert_allclose(np.asarray(gf), np.asarray(gr), rtol=1e-8, atol=1e-14)
     h = 1e-5
     f = jax.jit(lambda v: f_fwd(unravel(v)))
-    fd = np.array([(float(f(flat.at[i].add(h))) - float(f(flat.at[i].add(-h)))) / (2 * h) for i in range(flat.shape[0])])
+    fd = np.array(
+        [(float(f(flat.at[i].add(h))) - float(f(flat.at[i].add(-h)))) / (2 * h) for i in range(flat.shape[0])]
+    )
     np.testing.assert_allclose(np.asarray(gr), fd, rtol=1e-4, atol=1e-10)
     np.testing.assert_allclose(np.asarray(gf), fd, rtol=1e-4, atol=1e-10)
 

@@ -174,7 +174,12 @@ def test_below_one_step_per_segment_a_restart_gets_none():
     plan = S.gradient_plan(S.SearchConfig(budget_s=None, max_iters=3, restarts=4), [100])
     assert [s.max_iters for s in plan] == [1, 1, 1, 0]
     plan = S.gradient_plan(S.SearchConfig(budget_s=None, max_iters=20, restarts=2), [1500, 3000, 4200])
-    assert [(s.horizon, s.max_iters, s.restart) for s in plan] == [(1500, 4, 0), (1500, 4, 1), (3000, 6, None), (4200, 6, None)]
+    assert [(s.horizon, s.max_iters, s.restart) for s in plan] == [
+        (1500, 4, 0),
+        (1500, 4, 1),
+        (3000, 6, None),
+        (4200, 6, None),
+    ]
     eng, _ = _engine(budget_s=None, max_iters=3, restarts=4)
     assert S.gradient(eng).iterations == 3
 
@@ -186,7 +191,12 @@ def test_an_iteration_budget_alone_runs_every_method_without_a_clock():
         assert r.iterations == 3 and r.stopped == "max_iters"
         assert 0 < r.rollouts - 3 * 4 * 1 <= eng.config.shortlist  # batches × candidates × seeds, then its validation
         p = r.planned
-        assert (p["budget_s"], p["max_iters"], p["candidates_per_iteration"], p["seeds_per_iteration"]) == (None, 3, 4, 1)
+        assert (p["budget_s"], p["max_iters"], p["candidates_per_iteration"], p["seeds_per_iteration"]) == (
+            None,
+            3,
+            4,
+            1,
+        )
         assert p["segments"] == [{"label": "population batches", "horizon": 100, "max_iters": 3, "end_s": None}]
     with pytest.raises(ValueError, match="budget_s and max_iters"):
         S.SearchConfig(budget_s=None, max_iters=None)
@@ -218,7 +228,9 @@ def test_a_seconds_budget_plans_and_schedules_the_gradient_as_before(monkeypatch
     assert [s["end_s"] for s in g.planned["segments"]] == pytest.approx([0.52, 1.04, 2.8])
     assert all(s["max_iters"] is None for s in g.planned["segments"]) and g.stopped == "budget"
     lr = g.history["lr"]
-    assert lr[:3] == pytest.approx([0.3, 0.2938873, 0.2761028], abs=1e-6) and lr[-1] == pytest.approx(0.0153463, abs=1e-6)
+    assert lr[:3] == pytest.approx([0.3, 0.2938873, 0.2761028], abs=1e-6) and lr[-1] == pytest.approx(
+        0.0153463, abs=1e-6
+    )
     assert g.wall_s == pytest.approx(3.0)
 
 

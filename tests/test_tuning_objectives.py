@@ -43,7 +43,9 @@ def test_failed_seed_penalty_is_finite_with_the_documented_value():
     status = jnp.asarray([0, 3, 3], jnp.int32)
     k_fail = jnp.asarray([NEVER, 25, 1], jnp.int32)
     J = obj.per_seed(m, status, k_fail, 100)
-    np.testing.assert_allclose(np.asarray(J), [0.6, 2.0 * (1 + 0.75 + math.log1p(4.0 / 2.0)), 2.0 * (1 + 0.99)], rtol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(J), [0.6, 2.0 * (1 + 0.75 + math.log1p(4.0 / 2.0)), 2.0 * (1 + 0.99)], rtol=1e-12
+    )
     g = jax.grad(lambda mm: jnp.sum(obj.per_seed(mm, status, k_fail, 100)))(m)
     assert all(np.all(np.isfinite(np.asarray(x))) for x in g.values())
     assert float(g["ise"][1]) == pytest.approx(1.0 / (1.0 + 4.0 / 2.0))  # useful, damped gradient

@@ -89,7 +89,11 @@ def test_replicates_train_on_disjoint_seeds_and_share_the_validation_and_heldout
     # one validation set for every run (their validation costs compare) and the compiled functions shared
     assert all(e.validation_keys is eng.validation_keys and e._compiled is eng._compiled for e in engines.values())
     # replicate r's base seed drives its training keys, restart design and search draws
-    assert [engines[(r, 0)].config.seed for r in range(3)] == [RP.replicate_seed(3, r) for r in range(3)] == [3, 10010, 20017]
+    assert (
+        [engines[(r, 0)].config.seed for r in range(3)]
+        == [RP.replicate_seed(3, r) for r in range(3)]
+        == [3, 10010, 20017]
+    )
     assert len({e.config.seed for e in engines.values()}) == 3
     train = {r: _data(*[engines[(r, 0)].keys(t) for t in range(3)]) for r in range(3)}
     assert all(len(train[r]) == 3 * 8 for r in range(3))
@@ -160,9 +164,34 @@ def test_tune_replicates_and_starts_write_the_new_keys_and_replot(tmp_path):
     from mfacjax.cli import main
 
     out = tmp_path / "r"
-    assert main(["tune", "--scenario", "benchmark", "--method", "random,cmaes", "--replicates", "2", "--starts", "1",
-                 "--iterations", "2", "--seeds", "4", "--validation-seeds", "8", "--test-seeds", "16", "--horizon", "100",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "tune",
+                "--scenario",
+                "benchmark",
+                "--method",
+                "random,cmaes",
+                "--replicates",
+                "2",
+                "--starts",
+                "1",
+                "--iterations",
+                "2",
+                "--seeds",
+                "4",
+                "--validation-seeds",
+                "8",
+                "--test-seeds",
+                "16",
+                "--horizon",
+                "100",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     data = json.loads((out / "tune.json").read_text())
     ttt = data["time_to_target"]
     assert (ttt["replicates"], ttt["starts"], ttt["runs_per_method"], ttt["target"]) == (2, 2, 4, 0.02)
@@ -174,7 +203,16 @@ def test_tune_replicates_and_starts_write_the_new_keys_and_replot(tmp_path):
         assert first["heldout_cost"] == e["heldout_cost"] and first["validation_cost"] == e["validation_cost"]
         assert {"gains", "heldout_ci95", "harsh_cost", "trace", "paired_vs_initial_ci95"} <= set(e)
         for q in e["replicates"]:
-            assert {"heldout_cost", "wall_s", "trace", "start_gains", "seed", "time_to_target_s", "fixed_gain", "why"} <= set(q)
+            assert {
+                "heldout_cost",
+                "wall_s",
+                "trace",
+                "start_gains",
+                "seed",
+                "time_to_target_s",
+                "fixed_gain",
+                "why",
+            } <= set(q)
             assert all(len(pt) == 2 for pt in q["trace"]) and q["trace"][-1][1] == q["validation_cost"]
         assert set(e["time_to_target_s"]) >= {"median", "q25", "q75", "reached", "runs", "by_start"}
         assert set(e["heldout_over_replicates"]) == {"mean", "std", "min", "max", "ci95", "n"}
@@ -183,7 +221,11 @@ def test_tune_replicates_and_starts_write_the_new_keys_and_replot(tmp_path):
     assert seeds == {0, RP.REPLICATE_STRIDE}
     # the run that set the reference reached the target
     ref = ttt["reference_run"]
-    run = [q for q in data["methods"][ref["method"]]["replicates"] if (q["replicate"], q["start"]) == (ref["replicate"], ref["start"])]
+    run = [
+        q
+        for q in data["methods"][ref["method"]]["replicates"]
+        if (q["replicate"], q["start"]) == (ref["replicate"], ref["start"])
+    ]
     assert run[0]["time_to_target_s"] is not None
     (out / "tune_wallclock.png").unlink()
     assert main(["tune", "--replot", str(out)]) == 0

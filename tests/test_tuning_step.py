@@ -90,7 +90,9 @@ def _benchmark_loss(K):
     c = ffdl(2, 2)
     env = Environment("sine", noise=True)
     loop = siso(PaperBenchmark(), c, None, env)
-    p = loop.params(c.params(lam=1.0, rho=0.6, mu=1.0, eta=0.5), env=env.params(noise_std=1e-3, amplitude=0.05, period=60.0))
+    p = loop.params(
+        c.params(lam=1.0, rho=0.6, mu=1.0, eta=0.5), env=env.params(noise_std=1e-3, amplitude=0.05, period=60.0)
+    )
     xs = loop.inputs(jnp.asarray(paper_reference(K)))
     loss = MonteCarloLoss(loop, Objective((("ise", 1.0), ("effort", 0.01)), risk="cvar:0.5"),
                           Perturbation((("plant.a_bias", 0.05),)))
@@ -120,8 +122,12 @@ def _compare_modes(modes, whole_batch=False):
     out = {}
     for mode in modes:
         per = G.per_seed_gradients(
-            lambda v, k, mode=mode: loss.per_seed(tuning.constrain(unravel(v), p), k, xs, checkpoint=G.CHECKPOINT_OF[mode]),
-            mode, chunk=3)  # chunk 3 of 4 seeds: the padded lax.map path of reverse mode
+            lambda v, k, mode=mode: loss.per_seed(
+                tuning.constrain(unravel(v), p), k, xs, checkpoint=G.CHECKPOINT_OF[mode]
+            ),
+            mode,
+            chunk=3,
+        )  # chunk 3 of 4 seeds: the padded lax.map path of reverse mode
         J, Gs = jax.jit(per)(flat, keys)
         out[mode] = (np.asarray(J), np.asarray(Gs), *map(np.asarray, G.reduced_gradient(J, Gs, loss.objective.reduce)))
     Jf, Gf, vf, gf, Cf = out["forward"]
@@ -173,7 +179,9 @@ def test_a_misaligned_surrogate_is_refused_and_a_misaligned_curriculum_stage_dro
     assert set(g.history["horizon"]) == {100} and [s["horizon"] for s in g.planned["segments"]] == [100]
     np.testing.assert_allclose(_zs(g.params), z0 + off, atol=1e-3)
     # the Adam rule keeps its former behaviour (no check)
-    g = S.gradient(S.Engine(by_horizon, p, lambda K: jnp.asarray(K), 100, GAINS, dataclasses.replace(cfg, step_rule="adam")))
+    g = S.gradient(
+        S.Engine(by_horizon, p, lambda K: jnp.asarray(K), 100, GAINS, dataclasses.replace(cfg, step_rule="adam"))
+    )
     assert sorted(set(g.history["horizon"])) == [40, 100]
 
 
@@ -210,7 +218,9 @@ def test_the_seeds_per_step_grow_where_the_gradient_is_noise_and_not_where_it_is
     assert g.planned["seeds_per_iteration_final"] == 32
     assert g.rollouts == sum(g.history["seeds"]) * (1 + cfg.line_steps + 1) + 8
     # far from it with little noise: SNR ≫ 2, the seeds stay at 8
-    g = S.gradient(S.Engine(NoisyBowl(tuple(z0 + off), 1e-3), p, lambda K: None, 100, GAINS, dataclasses.replace(cfg, max_iters=2)))
+    g = S.gradient(
+        S.Engine(NoisyBowl(tuple(z0 + off), 1e-3), p, lambda K: None, 100, GAINS, dataclasses.replace(cfg, max_iters=2))
+    )
     assert g.history["seeds"] == [8, 8] and g.history["snr_median"][0] > 100
 
 

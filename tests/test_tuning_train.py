@@ -22,7 +22,9 @@ def _problem(K=200):
     c = ffdl(2, 2)
     env = Environment("sine", noise=True)
     loop = siso(PaperBenchmark(), c, None, env)
-    p = loop.params(c.params(lam=1.0, rho=0.6, mu=1.0, eta=1.0), env=env.params(noise_std=1e-4, amplitude=0.05, period=60.0))
+    p = loop.params(
+        c.params(lam=1.0, rho=0.6, mu=1.0, eta=1.0), env=env.params(noise_std=1e-4, amplitude=0.05, period=60.0)
+    )
     xs = loop.inputs(jnp.asarray(paper_reference(K)))
     loss = MonteCarloLoss(loop, Objective((("ise", 1.0), ("effort", 0.01))), Perturbation((("plant.a_bias", 0.05),)))
     return loss, p, xs

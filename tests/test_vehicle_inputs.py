@@ -63,7 +63,9 @@ def test_the_defaults_are_no_jump_and_no_bias():
 def test_each_jump_changes_the_response_only_after_its_time():
     names = ("rudder", "stern", "inertia", "shaft")
     values = {"rudder": 0.5, "stern": 0.5, "inertia": 1.3, "shaft": 1100.0 / 1500.0}
-    out = _many(*[(p, 0.1, 0.05, 0.0) for p in [V.params()] + [V.params(jump={"t": T_JUMP, n: values[n]}) for n in names]])
+    out = _many(
+        *[(p, 0.1, 0.05, 0.0) for p in [V.params()] + [V.params(jump={"t": T_JUMP, n: values[n]}) for n in names]]
+    )
     k = int(round(T_JUMP / 0.1))
     signal = {"rudder": out.r, "stern": out.q, "inertia": out.r, "shaft": out.rpm}
     for i, n in enumerate(names, start=1):

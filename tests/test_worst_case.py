@@ -52,7 +52,9 @@ def test_search_beats_random_draws_at_equal_budget():
     assert rep["ratio_worst_case_over_random_worst"] > 1.0
     assert rep["worst_case"]["status"] == "ok" and len(rep["disturbance"]) == K
     # the reported cost is the cost of the reported disturbance
-    again = simulate(loop, p, jax.random.key(3)[None], loop.inputs(y_ref, d_u=jnp.asarray(r.disturbance)), save=METRICS_ONLY)
+    again = simulate(
+        loop, p, jax.random.key(3)[None], loop.inputs(y_ref, d_u=jnp.asarray(r.disturbance)), save=METRICS_ONLY
+    )
     assert float(again.metrics["rmse"][0]) == pytest.approx(r.cost, rel=1e-9)
 
 

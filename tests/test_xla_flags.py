@@ -26,7 +26,9 @@ import flag_sets as FS  # noqa: E402
 
 @pytest.fixture(scope="module")
 def flag_set_results():
-    a = argparse.Namespace(sets=FS.SETS, lv2_seeds=2, lv2_steps=4200, bench_steps=700, rounds=0, time_seeds=0, time_steps=0)
+    a = argparse.Namespace(
+        sets=FS.SETS, lv2_seeds=2, lv2_steps=4200, bench_steps=700, rounds=0, time_seeds=0, time_steps=0
+    )
     procs = {s: FS.start(s, a, f64=(s == "default")) for s in a.sets}
     import json
 
@@ -45,7 +47,9 @@ def test_flag_set_matches_references(flag_set_results, name):
     expect = _xla_flags.compose("", _xla_flags.FLAG_SETS[name])
     assert res["flags"]["set"] == name and res["flags"]["xla_flags"] == expect
     v = FS.verdict(res, flag_set_results["default"])
-    assert v["ok"], {k: v[k] for k in ("checks", "calm_max_rel_vs_f64", "ocean_max_rel_vs_default_f32", "bench_max_abs_vs_f64")}
+    assert v["ok"], {
+        k: v[k] for k in ("checks", "calm_max_rel_vs_f64", "ocean_max_rel_vs_default_f32", "bench_max_abs_vs_f64")
+    }
 
 
 def test_verdict_rejects_a_changed_result(flag_set_results):
@@ -80,15 +84,21 @@ def test_auto_choice_follows_the_isa(monkeypatch):
 
 def test_compose_keeps_the_users_flags():
     fs = _xla_flags.FLAG_SETS["hoisted+512"]
-    assert _xla_flags.compose("", fs) == (f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={_xla_flags.HOIST_THRESHOLD}"
-                                          " --xla_cpu_experimental_ynn_fusion_type= --xla_cpu_prefer_vector_width=512")
+    assert _xla_flags.compose("", fs) == (
+        f"--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold={_xla_flags.HOIST_THRESHOLD}"
+        " --xla_cpu_experimental_ynn_fusion_type= --xla_cpu_prefer_vector_width=512"
+    )
     # a user's own value of a flag wins; other extra options are merged into the one option
     user = "--xla_cpu_prefer_vector_width=256 --xla_backend_extra_options=foo=1"
     out = _xla_flags.compose(user, fs)
     assert "--xla_cpu_prefer_vector_width=256" in out and "=512" not in out
-    assert f"--xla_backend_extra_options=foo=1,xla_cpu_small_while_loop_byte_threshold={_xla_flags.HOIST_THRESHOLD}" in out
+    assert (
+        f"--xla_backend_extra_options=foo=1,xla_cpu_small_while_loop_byte_threshold={_xla_flags.HOIST_THRESHOLD}" in out
+    )
     mine = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=7"
-    assert _xla_flags.compose(mine, _xla_flags.FLAG_SETS["hoisted"]) == mine + " --xla_cpu_experimental_ynn_fusion_type="
+    assert (
+        _xla_flags.compose(mine, _xla_flags.FLAG_SETS["hoisted"]) == mine + " --xla_cpu_experimental_ynn_fusion_type="
+    )
     assert _xla_flags.compose("--foo", _xla_flags.FLAG_SETS["default"]) == "--foo"
 
 

@@ -79,9 +79,21 @@ def record(folder: Path) -> tuple[str, dict, str]:
 
 #: pairs of rows compared seed by seed in the table (same held-out keys in every run of the protocol):
 #: observer, data model and structure (multi against single loop), setpoint weight
-PAIRS = (("ieso_ffdl", "cfdl"), ("ieso_ffdl", "gao_eso_ffdl"), ("ieso_ffdl", "eso_ffdl"), ("ieso_ffdl", "ffdl"),
-         ("cfdl", "gao_eso_ffdl"), ("ieso_ffdl", "ieso_ffdl_s"), ("ffdl", "ffdl_s"), ("pid", "pid_s"), ("pid_b", "pid"),
-         ("ieso_ffdl_s", "ffdl_s"), ("gao_eso_ffdl_s", "ieso_ffdl_s"), ("gao_eso_ffdl_s", "ffdl_s"), ("pid_s", "ieso_ffdl_s"))
+PAIRS = (
+    ("ieso_ffdl", "cfdl"),
+    ("ieso_ffdl", "gao_eso_ffdl"),
+    ("ieso_ffdl", "eso_ffdl"),
+    ("ieso_ffdl", "ffdl"),
+    ("cfdl", "gao_eso_ffdl"),
+    ("ieso_ffdl", "ieso_ffdl_s"),
+    ("ffdl", "ffdl_s"),
+    ("pid", "pid_s"),
+    ("pid_b", "pid"),
+    ("ieso_ffdl_s", "ffdl_s"),
+    ("gao_eso_ffdl_s", "ieso_ffdl_s"),
+    ("gao_eso_ffdl_s", "ffdl_s"),
+    ("pid_s", "ieso_ffdl_s"),
+)
 
 
 def table(path: Path = OUT) -> str:
@@ -103,8 +115,10 @@ def table(path: Path = OUT) -> str:
         _, lo, hi = t_interval(d)
         return f"{np.mean(d):{f}} [{lo:{f}}, {hi:{f}}]"
 
-    lines = ["| controller (method) | held-out cost, tuned [95 % CI] | design-rule gains | paired tuned − design | paired vs PID |",
-             "|---|---|---|---|---|"]
+    lines = [
+        "| controller (method) | held-out cost, tuned [95 % CI] | design-rule gains | paired tuned − design | paired vs PID |",
+        "|---|---|---|---|---|",
+    ]
     for c, r in rec.items():
         lo, hi = r["heldout_ci95"]
         vs = "—" if c == "pid" or "pid" not in J else ci(J[c] - J["pid"], "+.3f")
@@ -136,7 +150,9 @@ def main(argv: list[str] | None = None) -> None:
         for path, v in rec["initial_gains"].items():
             dv = L.gain_value(design, path)
             if abs(dv - float(v)) > 1e-6 * max(1.0, abs(dv)):
-                raise SystemExit(f"{f}: initial gain {path} = {v} is not the design rule's {dv}: tune from the design gains")
+                raise SystemExit(
+                    f"{f}: initial gain {path} = {v} is not the design rule's {dv}: tune from the design gains"
+                )
         out[name] = rec
         protocols.add(proto)
     if len(protocols) > 1:
@@ -150,7 +166,10 @@ def main(argv: list[str] | None = None) -> None:
         "controllers": out,
     }
     args.out.write_text(json.dumps(data, indent=1) + "\n")
-    rows = [f"{k} ({v['method']}, held-out {v['heldout_cost']:.3f} vs design {v['initial_heldout_cost']:.3f})" for k, v in out.items()]
+    rows = [
+        f"{k} ({v['method']}, held-out {v['heldout_cost']:.3f} vs design {v['initial_heldout_cost']:.3f})"
+        for k, v in out.items()
+    ]
     print(f"wrote {args.out}: " + ", ".join(rows))
 
 

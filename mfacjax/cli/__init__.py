@@ -16,11 +16,17 @@ from collections.abc import Sequence
 COMMANDS = {
     "reproduce": ("mfacjax.cli.reproduce", "run a scenario's study and write DIR/<scenario>.{json,npz,png}"),
     "demo": ("mfacjax.cli.demo", "the AUV mission Lv.2: four controllers, figure 6, DIR/lv2.{json,npz,png}"),
-    "montecarlo": ("mfacjax.cli.montecarlo", "streamed Monte Carlo (sweeps, robustness maps, worst case): DIR/montecarlo.{json,npz}"),
+    "montecarlo": (
+        "mfacjax.cli.montecarlo",
+        "streamed Monte Carlo (sweeps, robustness maps, worst case): DIR/montecarlo.{json,npz}",
+    ),
     "replay": ("mfacjax.cli.replay", "rerun one seed of DIR/montecarlo.json with full trajectories"),
     "tune": ("mfacjax.cli.tune", "tune gains through the closed loop; DIR/tune.{json,npz,png}, DIR/gains.json"),
     "maneuver": ("mfacjax.cli.maneuver", "standard manoeuvring trials of the vehicle presets"),
-    "claims": ("mfacjax.cli.claims", "the paper's claims C1-C6 as paired experiments with 95 % CIs and verdicts: DIR/claims.json"),
+    "claims": (
+        "mfacjax.cli.claims",
+        "the paper's claims C1-C6 as paired experiments with 95 % CIs and verdicts: DIR/claims.json",
+    ),
 }
 
 

@@ -99,22 +99,34 @@ class _PathFile(argparse.Action):
         parser.mfacjax_path = (value, path)
 
 
-def add_common(p: argparse.ArgumentParser, *, scenario: str | None, out: str = "results", set_help: str | None = None) -> None:
+def add_common(
+    p: argparse.ArgumentParser, *, scenario: str | None, out: str = "results", set_help: str | None = None
+) -> None:
     """The options every scenario command shares: ``--scenario`` (unless positional), ``--path``,
     ``--set``, ``--gains``, ``--dtype``, ``--out``, ``--no-plot`` (alias ``--no-figure``)."""
     if scenario is not None:
-        p.add_argument("--scenario", default=scenario,
-                       help=f"a registered scenario (default {scenario}) or package.module:factory (a scenario of your own)")
-    p.add_argument("--path", metavar="FILE", action=_PathFile, default=None,
-                   help='the path of a guidance scenario from a JSON file {"waypoints": [[N, E, D], ...], "turn_radius_m": r} '
-                        "(NED, m; r >= 0, 0 = sharp corners, r > 0 = legs joined by arcs of radius r); recorded in the results")
+        p.add_argument(
+            "--scenario",
+            default=scenario,
+            help=f"a registered scenario (default {scenario}) or package.module:factory (a scenario of your own)",
+        )
+    p.add_argument(
+        "--path",
+        metavar="FILE",
+        action=_PathFile,
+        default=None,
+        help='the path of a guidance scenario from a JSON file {"waypoints": [[N, E, D], ...], "turn_radius_m": r} '
+        "(NED, m; r >= 0, 0 = sharp corners, r > 0 = legs joined by arcs of radius r); recorded in the results",
+    )
     p.add_argument("--set", action="append", default=[], metavar="[CONTROLLER:]PATH=VALUE", dest="settings",
                    help=set_help or "set one params leaf by its dotted path, e.g. heading.controller.lam=0.5 or "
                                     "sea.current_direction=1.0 (repeatable; CONTROLLER: limits it to one controller); "
                                     "an unknown path or an out-of-range value is refused before anything runs")
     p.add_argument("--gains", metavar="FILE", default=None,
                    help="a gains.json written by 'mfacjax tune' (DIR/gains.json): its gains by dotted path")
-    p.add_argument("--dtype", choices=["float32", "float64"], default="float32", help="floating-point precision (default float32)")
+    p.add_argument(
+        "--dtype", choices=["float32", "float64"], default="float32", help="floating-point precision (default float32)"
+    )
     p.add_argument("--out", default=out, help=f"output directory (default: {out})")
     p.add_argument("--no-plot", "--no-figure", action="store_true", dest="no_plot", help="write no figure")
 
@@ -174,14 +186,18 @@ def overrides(parser: argparse.ArgumentParser, args: argparse.Namespace, sc: Any
     return ov
 
 
-def controllers_of(parser: argparse.ArgumentParser, sc: Any, text: str | None, default: tuple[str, ...]) -> tuple[str, ...]:
+def controllers_of(
+    parser: argparse.ArgumentParser, sc: Any, text: str | None, default: tuple[str, ...]
+) -> tuple[str, ...]:
     """``--controllers a,b`` checked against the scenario's table."""
     if text is None:
         return default
     ctrl = tuple(c.strip() for c in text.split(",") if c.strip())
     for c in ctrl:
         if c not in sc.controller_names:
-            parser.error(f"--controllers: {c!r} is not a controller of scenario {sc.name!r} ({', '.join(sc.controller_names)})")
+            parser.error(
+                f"--controllers: {c!r} is not a controller of scenario {sc.name!r} ({', '.join(sc.controller_names)})"
+            )
     if not ctrl:
         parser.error("--controllers: no controller named")
     return ctrl

@@ -11,11 +11,27 @@ from mfacjax.cli import _args as A
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seeds", type=A.int_at_least(1, "--seeds"), default=None, help="Monte Carlo seeds (default: the scenario's, 32)")
-    p.add_argument("--trials", type=A.int_at_least(1, "--trials"), default=None, help="trials J on the repeated path (default 3)")
+    p.add_argument(
+        "--seeds",
+        type=A.int_at_least(1, "--seeds"),
+        default=None,
+        help="Monte Carlo seeds (default: the scenario's, 32)",
+    )
+    p.add_argument(
+        "--trials", type=A.int_at_least(1, "--trials"), default=None, help="trials J on the repeated path (default 3)"
+    )
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed (default 0)")
-    p.add_argument("--steps", type=A.int_at_least(100, "--steps"), default=None, help="horizon K (default: the scenario's, 4200 at T = 0.1 s)")
-    p.add_argument("--controllers", default=None, help="comma-separated controllers (default: the scenario's demo set; lv2: ieso_ffdl,cfdl,gao_eso_ffdl,pid)")
+    p.add_argument(
+        "--steps",
+        type=A.int_at_least(100, "--steps"),
+        default=None,
+        help="horizon K (default: the scenario's, 4200 at T = 0.1 s)",
+    )
+    p.add_argument(
+        "--controllers",
+        default=None,
+        help="comma-separated controllers (default: the scenario's demo set; lv2: ieso_ffdl,cfdl,gao_eso_ffdl,pid)",
+    )
     from mfacjax.learning import LEARNINGS
 
     p.add_argument("--learning", choices=LEARNINGS, default="ieso",
@@ -28,7 +44,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     A.set_dtype(args)
     sc = A.scenario_of(parser, args.scenario)
     if sc.study != "mission":
-        parser.error(f"--scenario {args.scenario!r}: demo runs guidance missions (study mission); use 'mfacjax reproduce {args.scenario}'")
+        parser.error(
+            f"--scenario {args.scenario!r}: demo runs guidance missions (study mission); use 'mfacjax reproduce {args.scenario}'"
+        )
     from mfacjax.scenarios import MissionOptions, options_of
 
     try:
@@ -46,11 +64,17 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     def tick(name, wall):
         count[0] += 1
-        print(f"{sc.name}: {count[0]}/{len(ctrl)} {sc.labels[name]} done ({seeds} seeds x {trials} trials, {wall:.1f} s)",
-              file=sys.stderr, flush=True)
+        print(
+            f"{sc.name}: {count[0]}/{len(ctrl)} {sc.labels[name]} done ({seeds} seeds x {trials} trials, {wall:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
 
-    print(f"{sc.name}: {len(ctrl)} controllers, {seeds} seeds, {trials} trials, K = {steps} ({steps * sc.sample_time:.0f} s) ...",
-          file=sys.stderr, flush=True)
+    print(
+        f"{sc.name}: {len(ctrl)} controllers, {seeds} seeds, {trials} trials, K = {steps} ({steps * sc.sample_time:.0f} s) ...",
+        file=sys.stderr,
+        flush=True,
+    )
     result = run_lv2(sc, seeds=seeds, trials=trials, seed=args.seed, steps=steps, dtype=args.dtype, controllers=ctrl,
                      overrides=ov, progress=tick, learning=args.learning)
     paths = result.save(out, plot=not args.no_plot, progress=A.figure_line(sc.name))

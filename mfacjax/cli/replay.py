@@ -15,7 +15,12 @@ from mfacjax.cli import _args as A
 def add_arguments(rp: argparse.ArgumentParser) -> None:
     rp.add_argument("result", help="a montecarlo.json (or the directory holding it)")
     rp.add_argument("--controller", default=None, help="controller of the run (default: its first)")
-    rp.add_argument("--seed-index", type=A.int_at_least(0, "--seed-index"), default=None, help="seed index i (default: the worst valid seed)")
+    rp.add_argument(
+        "--seed-index",
+        type=A.int_at_least(0, "--seed-index"),
+        default=None,
+        help="seed index i (default: the worst valid seed)",
+    )
     rp.add_argument("--point", type=A.int_at_least(0, "--point"), default=0, help="sweep point index (default 0)")
     rp.add_argument("--out", default=None, help="output directory (default: the result's directory)")
     rp.add_argument("--no-plot", "--no-figure", action="store_true", dest="no_plot", help="write no figure")

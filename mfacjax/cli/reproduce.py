@@ -13,11 +13,25 @@ TRIAL_STUDIES = ("trials", "mission")
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="scenario1, scenario2, observer, mimo, lv2, or package.module:factory")
-    p.add_argument("--seeds", type=A.int_at_least(1, "--seeds"), default=None, help="Monte Carlo seeds (default: 5, observer 16)")
-    p.add_argument("--steps", type=A.int_at_least(1, "--steps"), default=None, help="horizon K (default: the scenario's)")
+    p.add_argument(
+        "--seeds", type=A.int_at_least(1, "--seeds"), default=None, help="Monte Carlo seeds (default: 5, observer 16)"
+    )
+    p.add_argument(
+        "--steps", type=A.int_at_least(1, "--steps"), default=None, help="horizon K (default: the scenario's)"
+    )
     p.add_argument("--trials", type=A.int_at_least(1, "--trials"), default=None, help="trials J (studies with trials)")
-    p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="base seed: run i uses fold_in(key(seed), i) (default 0)")
-    p.add_argument("--record", choices=["full", "metrics"], default="full", help="keep trajectories (full) or per-seed metrics only")
+    p.add_argument(
+        "--seed",
+        type=A.int_at_least(0, "--seed"),
+        default=0,
+        help="base seed: run i uses fold_in(key(seed), i) (default 0)",
+    )
+    p.add_argument(
+        "--record",
+        choices=["full", "metrics"],
+        default="full",
+        help="keep trajectories (full) or per-seed metrics only",
+    )
     p.add_argument("--no-npz", action="store_true", help="write no NPZ arrays")
     A.add_common(p, scenario=None)
 
@@ -27,7 +41,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     A.set_dtype(args)
     sc = A.scenario_of(parser, args.scenario)
     if args.trials is not None and sc.study not in TRIAL_STUDIES:
-        parser.error(f"--trials applies to studies with trials ({', '.join(TRIAL_STUDIES)}), not scenario {sc.name!r} (study {sc.study})")
+        parser.error(
+            f"--trials applies to studies with trials ({', '.join(TRIAL_STUDIES)}), not scenario {sc.name!r} (study {sc.study})"
+        )
     if args.record == "metrics" and sc.study in TRIAL_STUDIES:
         parser.error(f"--record metrics applies to single-trial studies, not scenario {sc.name!r} (study {sc.study})")
     ov = A.overrides(parser, args, sc, sc.controller_names, steps=args.steps)

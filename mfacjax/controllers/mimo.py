@@ -246,12 +246,18 @@ class MIMOMFAC:
                 raise ValueError(f"Phi1 pivot diagonal must be non-zero, got {np.diag(Pp)}")
             lo, hi = float(cb2), float(cal) * float(cb2)
             if np.any(diag < lo) or np.any(diag > hi):
-                raise ValueError(f"Phi1 pivot diagonal |Phi1_ii| must lie in [b2, alpha*b2] = [{lo:g}, {hi:g}], got {np.diag(Pp)}")
+                raise ValueError(
+                    f"Phi1 pivot diagonal |Phi1_ii| must lie in [b2, alpha*b2] = [{lo:g}, {hi:g}], got {np.diag(Pp)}"
+                )
             off = np.abs(Pp[~np.eye(m, dtype=bool)])
             if np.any(off > float(cb1)):
-                raise ValueError(f"Phi1 pivot off-diagonal |Phi1_ij| must lie in [0, b1] = [0, {float(cb1):g}], got {Pp}")
+                raise ValueError(
+                    f"Phi1 pivot off-diagonal |Phi1_ij| must lie in [0, b1] = [0, {float(cb1):g}], got {Pp}"
+                )
 
-        lim = limits(*(_per_channel(n, v, m, dt) for n, v in (("u_min", u_min), ("u_max", u_max), ("du_max", du_max))), dtype=dt)
+        lim = limits(
+            *(_per_channel(n, v, m, dt) for n, v in (("u_min", u_min), ("u_max", u_max), ("du_max", du_max))), dtype=dt
+        )
         s = lambda v: jnp.asarray(v, dtype=dt)  # noqa: E731
         return MIMOParams(
             lam=s(lam), rho=rho_arr, mu=s(mu), eta=s(eta), b1=s(b1), b2=s(b2), alpha=s(alpha), Phi1=Phi1, limits=lim,

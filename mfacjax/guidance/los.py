@@ -145,16 +145,34 @@ class LOS:
         if self.mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
 
-    def params(self, waypoints, *, lookahead: float = 20.0, lookahead_v: float = 20.0, kappa: float = 1.0,
-               kappa_v: float = 1.0, gamma: float = 1e-3, gamma_v: float = 1e-3, crab_max: float = math.radians(15.0),
-               crab_max_v: float = math.radians(5.0), acceptance: float = 10.0, pitch_max: float = math.radians(20.0), T: float = 0.1, dtype=None) -> LOSParams:
+    def params(
+        self,
+        waypoints,
+        *,
+        lookahead: float = 20.0,
+        lookahead_v: float = 20.0,
+        kappa: float = 1.0,
+        kappa_v: float = 1.0,
+        gamma: float = 1e-3,
+        gamma_v: float = 1e-3,
+        crab_max: float = math.radians(15.0),
+        crab_max_v: float = math.radians(5.0),
+        acceptance: float = 10.0,
+        pitch_max: float = math.radians(20.0),
+        T: float = 0.1,
+        dtype=None,
+    ) -> LOSParams:
         """Validated parameters (``ValueError`` naming the field and its range). ``waypoints``:
         an array ``(M, 3)`` (the polyline, sharp corners) or a :class:`~mfacjax.guidance.paths.Path`
         (legs joined by arcs of its turn radius)."""
         dt = float_dtype(dtype)
         path = waypoints if isinstance(waypoints, Path) else None
         wp = jnp.asarray(_check_waypoints(waypoints), dt)
-        geom = Path(tuple(map(tuple, _check_waypoints(waypoints))), 0.0).geometry(dt) if path is None else path.geometry(dt)
+        geom = (
+            Path(tuple(map(tuple, _check_waypoints(waypoints))), 0.0).geometry(dt)
+            if path is None
+            else path.geometry(dt)
+        )
         vals = (lookahead, lookahead_v, kappa, kappa_v, gamma, gamma_v, crab_max, crab_max_v, acceptance, pitch_max, T)
         return C.validate(LOSParams(wp, *(jnp.asarray(v, dt) for v in vals), geom))
 
@@ -231,8 +249,14 @@ class LOS:
         else:
             psi = pi_h - y_int - arctan(y_e / D)
             theta = gamma_p + z_int + arctan(z_e / Dv)
-            y_int = jnp.clip(y_int + T * params.gamma * D * y_e / jnp.sqrt(D * D + y_e * y_e), -params.crab_max, params.crab_max)
-            z_int = jnp.clip(z_int + T * params.gamma_v * Dv * z_e / jnp.sqrt(Dv * Dv + z_e * z_e), -params.crab_max_v, params.crab_max_v)
+            y_int = jnp.clip(
+                y_int + T * params.gamma * D * y_e / jnp.sqrt(D * D + y_e * y_e), -params.crab_max, params.crab_max
+            )
+            z_int = jnp.clip(
+                z_int + T * params.gamma_v * Dv * z_e / jnp.sqrt(Dv * Dv + z_e * z_e),
+                -params.crab_max_v,
+                params.crab_max_v,
+            )
         theta = jnp.clip(theta, -params.pitch_max, params.pitch_max)
         out = LOSOutputs(psi_ref=wrap_pi(psi), theta_ref=theta, cross_track=y_e, vertical_track=z_e, along_track=s,
                          path_angle=pi_h, flight_path_angle=gamma_p, segment=seg, done=done,

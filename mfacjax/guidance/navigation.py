@@ -63,7 +63,9 @@ class Navigation:
         z = jnp.zeros((), params.gain.dtype)
         return NavigationState(y0.north + z, y0.east + z, y0.down + z)
 
-    def step(self, params: NavigationParams, state: NavigationState, m: Any) -> tuple[NavigationState, NavigationOutputs]:
+    def step(
+        self, params: NavigationParams, state: NavigationState, m: Any
+    ) -> tuple[NavigationState, NavigationOutputs]:
         K, T = params.gain, params.T
         nn = state.north + K * (m.north - state.north)
         ne = state.east + K * (m.east - state.east)

@@ -206,7 +206,9 @@ class Path:
         cols = {"center_n": el["center"][:, 0], "center_e": el["center"][:, 1], "mid_n": np.cos(el["phi_mid"]),
                 "mid_e": np.sin(el["phi_mid"]), "chi_mid": el["phi_mid"] + el["turn"] * (0.5 * math.pi), **el}
         arc = np.stack([cols[c] for c in ARC_COLUMNS], axis=1) if n else np.zeros((0, len(ARC_COLUMNS)))
-        return PathGeometry(*(jnp.asarray(el[f], dtype) for f in ("start", "end", "s0", "length")), jnp.asarray(arc, dtype))
+        return PathGeometry(
+            *(jnp.asarray(el[f], dtype) for f in ("start", "end", "s0", "length")), jnp.asarray(arc, dtype)
+        )
 
     @property
     def length(self) -> float:
@@ -279,7 +281,9 @@ def _fillet(wp: np.ndarray, r: float) -> dict[str, np.ndarray]:
     turn[np.abs(turn) < _COLLINEAR] = 0.0
     if np.any(np.abs(turn) > math.pi - 1e-6):
         i = int(np.argmax(np.abs(turn)))
-        raise ValueError(f"turn_radius_m > 0 needs no reversal of the path at a waypoint (waypoint {i} turns by 180 deg)")
+        raise ValueError(
+            f"turn_radius_m > 0 needs no reversal of the path at a waypoint (waypoint {i} turns by 180 deg)"
+        )
     t = r * np.tan(np.abs(turn) / 2.0)  # tangent distance of each fillet from its waypoint
     for j in range(M - 1):
         if t[j] + t[j + 1] > legL[j] * (1.0 + 1e-12):
@@ -365,10 +369,20 @@ def path_from_dict(data: Any, *, where: str = "path") -> Path:
     if "waypoints" not in data:
         raise ValueError(f"{where}: field 'waypoints' is missing (a list of [north, east, down] in m, at least 2)")
     pts = data["waypoints"]
-    ok = isinstance(pts, list) and len(pts) >= 2 and all(
-        isinstance(p, list) and len(p) == 3 and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in p) for p in pts)
+    ok = (
+        isinstance(pts, list)
+        and len(pts) >= 2
+        and all(
+            isinstance(p, list)
+            and len(p) == 3
+            and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in p)
+            for p in pts
+        )
+    )
     if not ok:
-        raise ValueError(f"{where}: field 'waypoints' must be a list of at least 2 [north, east, down] numbers (m), got {pts!r:.200}")
+        raise ValueError(
+            f"{where}: field 'waypoints' must be a list of at least 2 [north, east, down] numbers (m), got {pts!r:.200}"
+        )
     r = data.get("turn_radius_m", 0.0)
     if not isinstance(r, (int, float)) or isinstance(r, bool) or not math.isfinite(r) or r < 0:
         raise ValueError(f"{where}: field 'turn_radius_m' must be a finite number >= 0 (m), got {r!r}")

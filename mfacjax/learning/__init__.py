@@ -111,5 +111,25 @@ def learner(name: str, loop: Any, *, keep_current: bool = True, controller: str 
     return entry.build(loop, keep_current, options)
 
 
-__all__ = ["DIVERGED", "IESO_LEARNINGS", "LEARNERS", "LEARNING", "LEARNINGS", "LearnerEntry", "MFAILC", "PILOT", "REFUSED",
-           "RULE", "AutopilotLearner", "ChannelDesign", "Design", "GuidanceILC", "IterationIESO", "NoLearning", "TrialState", "learner", "rule_design", "signed_cross_track"]
+__all__ = [
+    "DIVERGED",
+    "IESO_LEARNINGS",
+    "LEARNERS",
+    "LEARNING",
+    "LEARNINGS",
+    "LearnerEntry",
+    "MFAILC",
+    "PILOT",
+    "REFUSED",
+    "RULE",
+    "AutopilotLearner",
+    "ChannelDesign",
+    "Design",
+    "GuidanceILC",
+    "IterationIESO",
+    "NoLearning",
+    "TrialState",
+    "learner",
+    "rule_design",
+    "signed_cross_track",
+]

@@ -386,7 +386,9 @@ class GuidanceILC(Aligned):
 
     def step(self, ff: Array, e: Array, d: Design, q: int, sign: Any) -> Array:
         """The learning law ``sat(Q[ff + sign L S_ℓ e])`` (``sign``: ±1 times the gain schedule)."""
-        return jnp.clip(align.zero_phase_average(ff + sign * d.gain * align.lead(e, d.lead), q), -self.limit, self.limit)
+        return jnp.clip(
+            align.zero_phase_average(ff + sign * d.gain * align.lead(e, d.lead), q), -self.limit, self.limit
+        )
 
     def learn(self, ff: Array, e: Array, d: Design, q: int, sign: Any) -> Array:
         """:meth:`step`, unchanged where the design is refused (``refuse``)."""

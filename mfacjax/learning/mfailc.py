@@ -66,10 +66,18 @@ class MFAILC(Aligned):
     def __post_init__(self) -> None:
         if not self.guard > 1.0:
             raise ValueError(f"guard must be > 1 (math.inf: off), got {self.guard}")
-        for name, ok in (("eta", 0 < self.eta < 2), ("mu", self.mu > 0), ("rho", 0 < self.rho <= 1), ("lam", self.lam >= 0),
-                         ("eps", self.eps > 0), ("phi1", self.phi1 is None or self.phi1 > 0)):
+        for name, ok in (
+            ("eta", 0 < self.eta < 2),
+            ("mu", self.mu > 0),
+            ("rho", 0 < self.rho <= 1),
+            ("lam", self.lam >= 0),
+            ("eps", self.eps > 0),
+            ("phi1", self.phi1 is None or self.phi1 > 0),
+        ):
             if not ok:
-                raise ValueError(f"{name} out of range: eta in (0, 2), mu > 0, rho in (0, 1], lam >= 0, eps > 0, phi1 > 0; got {getattr(self, name)}")
+                raise ValueError(
+                    f"{name} out of range: eta in (0, 2), mu > 0, rho in (0, 1], lam >= 0, eps > 0, phi1 > 0; got {getattr(self, name)}"
+                )
 
     def init(self, params: dict, xs: Any) -> TrialState:
         K, dt = xs.k.shape[0], xs.f_ff_heading.dtype
@@ -94,6 +102,15 @@ class MFAILC(Aligned):
         phi = jnp.where(reset, phi1, phi)
         step = self.rho * phi / (self.lam + phi * phi) * align.lead(e, d.lead)
         psi = jnp.clip(align.zero_phase_average(lr.psi_ff - step, self.design.q), -self.limit, self.limit)
-        psi, wt = guarded_update(lr.watch, trial=st.trial, ok=d.ok, grid=self.grid(st, e.shape[-1], e.dtype), e=e, rec=rec,
-                                 ff=lr.psi_ff, learned=psi, factor=self.guard)
+        psi, wt = guarded_update(
+            lr.watch,
+            trial=st.trial,
+            ok=d.ok,
+            grid=self.grid(st, e.shape[-1], e.dtype),
+            e=e,
+            rec=rec,
+            ff=lr.psi_ff,
+            learned=psi,
+            factor=self.guard,
+        )
         return st._replace(learned=MFAILCLearned(psi, lr.psi_ff, e, phi, phi1, d, wt))

@@ -145,8 +145,8 @@ class AutopilotOutputs(NamedTuple):
     stern_du: Array
     fin_change: Array     # |Δδr| + |Δδs| of the actual fins over the step [rad]
     energy_step: Array    # shaft energy P T of the step [J] (mfacjax.plants.auv.power)
-    near_corner: Array    # bool: within corner_radius of an inner waypoint (horizontally) at k+1
-    path_s: Array         # arc length along the path of the nearest path point at k+1 [m] (mfacjax.guidance.path_projection)
+    near_corner: Array  # bool: within corner_radius of an inner waypoint (horizontally) at k+1
+    path_s: Array  # arc length along the path of the nearest path point at k+1 [m] (mfacjax.guidance.path_projection)
     phi_heading: Array    # PG estimate φ̂(k) of each attitude controller, (L,); zeros (1,) without data model
     phi_pitch: Array
     pg_deviation: Array   # max_i |φ̂_i(k) − φ̂_i(1)| / |φ̂_i(1)| over both loops (0 without data model)
@@ -183,9 +183,15 @@ def _strip(part: Any, name: str, T: float, given: bool) -> Any:
         if given and v is not None:
             x = C.concrete_float(v)
             # compared at the part's precision: a float32 part holds 0.1 as 0.100000001
-            tol = 4 * float(jnp.finfo(jnp.asarray(v).dtype).eps) if jnp.issubdtype(jnp.asarray(v).dtype, jnp.floating) else 1e-9
+            tol = (
+                4 * float(jnp.finfo(jnp.asarray(v).dtype).eps)
+                if jnp.issubdtype(jnp.asarray(v).dtype, jnp.floating)
+                else 1e-9
+            )
             if x is not None and abs(x - T) > tol * T:
-                raise ValueError(f"{name}.{path} = {x:g} differs from sample_time = {T:g}: the autopilot has one sample period")
+                raise ValueError(
+                    f"{name}.{path} = {x:g} differs from sample_time = {T:g}: the autopilot has one sample period"
+                )
         return None
 
     return _map_periods(part, drop)
@@ -242,8 +248,12 @@ class Autopilot:
             if not isinstance(getattr(self, name), Channel):
                 raise ValueError(f"{name} must be a mfacjax.loops.Channel, got {type(getattr(self, name)).__name__}")
         if not getattr(self.heading.controller, "wrap_angle", False):
-            raise ValueError("heading: the heading controller must wrap angles (wrap_angle=True): y = ψ is wrapped to (−π, π]")
-        from mfacjax.protocol import check_block  # the environment block (a user's own ocean) named at build, as a SISO loop's
+            raise ValueError(
+                "heading: the heading controller must wrap angles (wrap_angle=True): y = ψ is wrapped to (−π, π]"
+            )
+        from mfacjax.protocol import (
+            check_block,
+        )  # the environment block (a user's own ocean) named at build, as a SISO loop's
 
         check_block(self.ocean, "ocean")
 
@@ -264,7 +274,18 @@ class Autopilot:
         given part holds another)."""
         C.positive().check("sample_time", sample_time)
         T, dt = float(sample_time), float_dtype(dtype)
-        known = ("vehicle", "ocean", "guidance", "navigation", "heading", "pitch", "yaw_rate", "pitch_rate", "sea", "safety")
+        known = (
+            "vehicle",
+            "ocean",
+            "guidance",
+            "navigation",
+            "heading",
+            "pitch",
+            "yaw_rate",
+            "pitch_rate",
+            "sea",
+            "safety",
+        )
         unknown = sorted(set(parts) - set(known))
         if unknown:
             raise ValueError(f"unknown autopilot part(s) {unknown}; the parts are {list(known)}")
@@ -272,7 +293,9 @@ class Autopilot:
         p_v = given.get("vehicle")
         if p_v is None:
             p_v = self.vehicle.params(sample_time=T, dtype=dt)
-        table = {} if self.defaults is None else dict(self.defaults(self, waypoints, sample_time=T, dtype=dt, vehicle=p_v))
+        table = (
+            {} if self.defaults is None else dict(self.defaults(self, waypoints, sample_time=T, dtype=dt, vehicle=p_v))
+        )
         lim = self.fin_limits(p_v, T)
         build = {
             "vehicle": lambda: p_v,
@@ -388,7 +411,9 @@ class Autopilot:
             r_cmd, q_cmd = c_h.u, c_p.u
             # rate loops (stern plane: positive pitches the nose down, so it acts on −q)
             s_yr, o_yr = self.yaw_rate.step(p["yaw_rate"], state["yaw_rate"], ControllerInputs(m.r, r_cmd, zero))
-            s_pr, o_pr = self.pitch_rate.step(p["pitch_rate"], state["pitch_rate"], ControllerInputs(-m.q, -q_cmd, zero))
+            s_pr, o_pr = self.pitch_rate.step(
+                p["pitch_rate"], state["pitch_rate"], ControllerInputs(-m.q, -q_cmd, zero)
+            )
             rudder_cmd, stern_cmd, rudder_du, stern_du = o_yr.u, o_pr.u, o_yr.du, o_pr.du
         else:  # single loop: the attitude channels command the fins (pitch through u = −δs)
             r_cmd = q_cmd = zero
@@ -424,17 +449,52 @@ class Autopilot:
                "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived, "residual_heading": s_r,
                "residual_pitch": s_rp}
         out = AutopilotOutputs(
-            t=(k + 1).astype(dt) * T, north=y1.north, east=y1.east, down=y1.down, roll=y1.roll, pitch=y1.pitch,
-            yaw=y1.yaw, u=y1.u, v=y1.v, w=y1.w, p=y1.p, q=y1.q, r=y1.r, rudder=y1.rudder, stern=y1.stern,
-            psi_ref=g.psi_ref, theta_ref=g.theta_ref, r_cmd=r_cmd, q_cmd=q_cmd, rudder_cmd=rudder_cmd,
-            stern_cmd=stern_cmd, cross_track=h, depth_error=dz, distance=dist, heading_error=e_psi,
-            pitch_error=e_th, f_hat_heading=c_h.f_hat, f_hat_pitch=c_p.f_hat,
-            current_direction=s_o.current.direction, segment=g.segment, done=g.done, flag=flag,
-            active=~before, heading_du=c_h.du, pitch_du=c_p.du, rudder_du=rudder_du, stern_du=stern_du,
+            t=(k + 1).astype(dt) * T,
+            north=y1.north,
+            east=y1.east,
+            down=y1.down,
+            roll=y1.roll,
+            pitch=y1.pitch,
+            yaw=y1.yaw,
+            u=y1.u,
+            v=y1.v,
+            w=y1.w,
+            p=y1.p,
+            q=y1.q,
+            r=y1.r,
+            rudder=y1.rudder,
+            stern=y1.stern,
+            psi_ref=g.psi_ref,
+            theta_ref=g.theta_ref,
+            r_cmd=r_cmd,
+            q_cmd=q_cmd,
+            rudder_cmd=rudder_cmd,
+            stern_cmd=stern_cmd,
+            cross_track=h,
+            depth_error=dz,
+            distance=dist,
+            heading_error=e_psi,
+            pitch_error=e_th,
+            f_hat_heading=c_h.f_hat,
+            f_hat_pitch=c_p.f_hat,
+            current_direction=s_o.current.direction,
+            segment=g.segment,
+            done=g.done,
+            flag=flag,
+            active=~before,
+            heading_du=c_h.du,
+            pitch_du=c_p.du,
+            rudder_du=rudder_du,
+            stern_du=stern_du,
             fin_change=jnp.abs(y1.rudder - y.rudder) + jnp.abs(y1.stern - y.stern),
-            energy_step=shaft_power(p_v, y1.rpm) * T, near_corner=near, path_s=s_path,
-            phi_heading=c_h.phi if c_h.phi.shape[-1] else no_phi, phi_pitch=c_p.phi if c_p.phi.shape[-1] else no_phi,
-            pg_deviation=dev, residual_heading=wrap_pi(y1.yaw - y.yaw) - pred, residual_pitch=(y1.pitch - y.pitch) - pred_p,
+            energy_step=shaft_power(p_v, y1.rpm) * T,
+            near_corner=near,
+            path_s=s_path,
+            phi_heading=c_h.phi if c_h.phi.shape[-1] else no_phi,
+            phi_pitch=c_p.phi if c_p.phi.shape[-1] else no_phi,
+            pg_deviation=dev,
+            residual_heading=wrap_pi(y1.yaw - y.yaw) - pred,
+            residual_pitch=(y1.pitch - y.pitch) - pred_p,
         )
         return new, out
 
@@ -507,7 +567,12 @@ def vehicle_state(out: AutopilotOutputs):
 def errors(out: AutopilotOutputs) -> dict[str, Array]:
     """The tracking errors: cross-track and depth error at the nearest path point [m], heading
     and pitch error [rad]."""
-    return {"cross_track": out.cross_track, "depth": out.depth_error, "heading": out.heading_error, "pitch": out.pitch_error}
+    return {
+        "cross_track": out.cross_track,
+        "depth": out.depth_error,
+        "heading": out.heading_error,
+        "pitch": out.pitch_error,
+    }
 
 
 def efforts(out: AutopilotOutputs) -> dict[str, Array]:

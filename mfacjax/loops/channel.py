@@ -91,7 +91,11 @@ class Channel:
     observer: ESO | None = None
 
     def __post_init__(self) -> None:
-        if self.observer is not None and getattr(self.observer, "model", None) == "pg" and not has_data_model(self.controller):
+        if (
+            self.observer is not None
+            and getattr(self.observer, "model", None) == "pg"
+            and not has_data_model(self.controller)
+        ):
             raise ValueError(
                 f"observer=ieso() (ESO(model='pg')) needs a controller with a PG data model (data_model = True: "
                 f"mfacjax.controllers.MFAC, cfdl/pfdl/ffdl); got controller {type(self.controller).__name__}: use "
@@ -103,7 +107,9 @@ class Channel:
         c = getattr(self.controller, "name", type(self.controller).__name__)
         return c if self.observer is None else f"{self.observer.name}-{c}"
 
-    def params(self, controller: Any = None, observer: Any = None, *, kappa: float | None = None, dtype=None) -> ChannelParams:
+    def params(
+        self, controller: Any = None, observer: Any = None, *, kappa: float | None = None, dtype=None
+    ) -> ChannelParams:
         """Bundle the parameters; defaults are each block's own defaults (dtype of ``controller``);
         ``kappa`` ``κ ∈ [0, 1]`` needs an observer (``ValueError`` otherwise)."""
         if controller is None:
@@ -126,7 +132,9 @@ class Channel:
         u_prev = None if params.kappa is None else jnp.zeros_like(params.kappa)
         return ChannelState(controller=ctrl, observer=obs, u_prev=u_prev)
 
-    def step(self, params: ChannelParams, state: ChannelState, inputs: ChannelInputs) -> tuple[ChannelState, ChannelOutputs]:
+    def step(
+        self, params: ChannelParams, state: ChannelState, inputs: ChannelInputs
+    ) -> tuple[ChannelState, ChannelOutputs]:
         y, y_ref_next, f_ff = inputs
         zero = jnp.zeros_like(y)
         if self.observer is None:

@@ -71,7 +71,9 @@ class DecentralizedLoop:
     def names(self) -> tuple[str, ...]:
         return tuple(n for n, _ in self.channels)
 
-    def params(self, plant: Any = None, *, noise_std: dict | None = None, dtype=None, **channels: ChannelParams) -> dict:
+    def params(
+        self, plant: Any = None, *, noise_std: dict | None = None, dtype=None, **channels: ChannelParams
+    ) -> dict:
         """``{"plant": …, "noise": {name: NoiseParams}, name: ChannelParams}``; channels left out
         get their blocks' defaults."""
         dt = float_dtype(dtype)
@@ -83,7 +85,10 @@ class DecentralizedLoop:
         dt = dtype_of([out[n] for n in self.names])
         out["plant"] = self.plant.params(dtype=dt) if plant is None else plant
         noise_std = noise_std or {}
-        out["noise"] = {n: C.validate(NoiseParams(jnp.asarray(noise_std.get(n, 0.0), dt)), prefix=f"noise_std[{n}].") for n in self.names}
+        out["noise"] = {
+            n: C.validate(NoiseParams(jnp.asarray(noise_std.get(n, 0.0), dt)), prefix=f"noise_std[{n}].")
+            for n in self.names
+        }
         return out
 
     def inputs(self, y_ref: dict, f_ff: dict | None = None) -> DecentralizedInputs:
@@ -113,7 +118,9 @@ class DecentralizedLoop:
         chans, outs, u = {}, {}, []
         for i, (n, ch) in enumerate(self.channels):
             y_meas = y[i] + params["noise"][n].std * noise[i]
-            chans[n], outs[n] = ch.step(params[n], state["channels"][n], ChannelInputs(y_meas, inputs.y_ref_next[n], inputs.f_ff[n]))
+            chans[n], outs[n] = ch.step(
+                params[n], state["channels"][n], ChannelInputs(y_meas, inputs.y_ref_next[n], inputs.f_ff[n])
+            )
             u.append(outs[n].u)
         plant, y_next = self.plant.step(params["plant"], state["plant"], (jnp.stack(u), k))
         e = {}
@@ -122,7 +129,10 @@ class DecentralizedLoop:
             if getattr(ch.controller, "wrap_angle", False):
                 e[n] = wrap_pi(e[n])
         out = DecentralizedOutputs(
-            y={n: y[i] for i, n in enumerate(self.names)}, e=e, y_next={n: y_next[i] for i, n in enumerate(self.names)}, channel=outs
+            y={n: y[i] for i, n in enumerate(self.names)},
+            e=e,
+            y_next={n: y_next[i] for i, n in enumerate(self.names)},
+            channel=outs,
         )
         return {"plant": plant, "channels": chans, "noise": state["noise"]}, out
 

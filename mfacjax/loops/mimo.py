@@ -106,7 +106,9 @@ class MIMOLoop:
         """Names of the outputs: ``("y1", …, "ym")`` (keys of the per-output metrics)."""
         return output_names(self.m)
 
-    def params(self, controller: Any = None, plant: Any = None, *, noise_std: float | Array = 0.0, dtype=None) -> MIMOLoopParams:
+    def params(
+        self, controller: Any = None, plant: Any = None, *, noise_std: float | Array = 0.0, dtype=None
+    ) -> MIMOLoopParams:
         """Bundle the parameters; a block left out gets its defaults in the dtype of
         ``controller`` (or ``dtype``). ``noise_std``: scalar or (m,), ``≥ 0``."""
         if controller is None:
@@ -137,7 +139,9 @@ class MIMOLoop:
         plant = self.plant.init(params.plant)
         return MIMOLoopState(plant=plant, controller=self.controller.init(params.controller), noise=rng.stream(key))
 
-    def step(self, params: MIMOLoopParams, state: MIMOLoopState, inputs: MIMOLoopInputs) -> tuple[MIMOLoopState, MIMOLoopOutputs]:
+    def step(
+        self, params: MIMOLoopParams, state: MIMOLoopState, inputs: MIMOLoopInputs
+    ) -> tuple[MIMOLoopState, MIMOLoopOutputs]:
         k, y_ref_next, d = inputs
         dt = dtype_of(params)
         y_ref_next, d = y_ref_next.astype(dt), d.astype(dt)
@@ -147,10 +151,14 @@ class MIMOLoop:
             y_meas = y + params.noise.std * n
         else:
             y_meas = y
-        ctrl, c = self.controller.step(params.controller, state.controller, MIMOInputs(y_meas, y_ref_next, jnp.zeros_like(y)))
+        ctrl, c = self.controller.step(
+            params.controller, state.controller, MIMOInputs(y_meas, y_ref_next, jnp.zeros_like(y))
+        )
         plant, y_next = self.plant.step(params.plant, state.plant, MIMOPlantInputs(c.u, k, d))
         du = c.u - state.controller.u_prev
-        out = MIMOLoopOutputs(y=y, y_meas=y_meas, u=c.u, du=du, u_raw=c.u_raw, e=y_ref_next - y_next, y_next=y_next, Phi=c.Phi, d=d)
+        out = MIMOLoopOutputs(
+            y=y, y_meas=y_meas, u=c.u, du=du, u_raw=c.u_raw, e=y_ref_next - y_next, y_next=y_next, Phi=c.Phi, d=d
+        )
         return MIMOLoopState(plant=plant, controller=ctrl, noise=state.noise), out
 
     @staticmethod
@@ -179,7 +187,9 @@ def mimo(plant: Any, controller: MIMOMFAC, *, noise: bool = False, y_bound: floa
     (``y1_rmse``, …, IAE/ISE scaled by ``T``); the guard flags non-finite ``u``/``y`` and any
     ``|y_i| > y_bound``."""
     loop = MIMOLoop(plant, controller, noise)
-    return Guard(Metrics(loop, error=errors, effort=efforts, T=T, names=loop.names), output="y_next", input="u", bound=y_bound)
+    return Guard(
+        Metrics(loop, error=errors, effort=efforts, T=T, names=loop.names), output="y_next", input="u", bound=y_bound
+    )
 
 
 # ----------------------------------------------------------------------------- decentralised baseline
@@ -216,4 +226,9 @@ def decentralized_mimo(plant: Any, controller: Any, *, y_bound: float = 1e3, T: 
     inputs: ``loop.inputs({"y1": y_ref[:, 0], …})``."""
     m = plant.m
     loop = DecentralizedLoop(WithoutDisturbance(plant), tuple((n, Channel(controller)) for n in output_names(m)))
-    return Guard(Metrics(loop, error=_dec_errors, effort=_dec_effort, T=T, names=loop.names), output="y_next", input=_dec_inputs, bound=y_bound)
+    return Guard(
+        Metrics(loop, error=_dec_errors, effort=_dec_effort, T=T, names=loop.names),
+        output="y_next",
+        input=_dec_inputs,
+        bound=y_bound,
+    )

@@ -59,7 +59,9 @@ class Variable:
         if not (isinstance(self.name, str) and self.name):
             raise ValueError(f"Variable.name must be a non-empty string, got {self.name!r}")
         if not (math.isfinite(self.lo) and math.isfinite(self.hi) and self.hi > self.lo):
-            raise ValueError(f"Variable {self.name!r}: the range must be finite with hi > lo, got [{self.lo!r}, {self.hi!r}]")
+            raise ValueError(
+                f"Variable {self.name!r}: the range must be finite with hi > lo, got [{self.lo!r}, {self.hi!r}]"
+            )
 
     @property
     def start(self) -> float:
@@ -125,7 +127,9 @@ class Scheduled(_Wrapper):
             raise ValueError("Scheduled.paths must be a non-empty tuple of dotted gain paths")
         for p in self.paths:
             if p.endswith(".*"):
-                raise ValueError(f"Scheduled.paths: name the subtree {p[:-2]!r}, not {p!r} (every leaf below a path is scheduled)")
+                raise ValueError(
+                    f"Scheduled.paths: name the subtree {p[:-2]!r}, not {p!r} (every leaf below a path is scheduled)"
+                )
 
     @property
     def grid(self) -> np.ndarray:
@@ -136,7 +140,9 @@ class Scheduled(_Wrapper):
         """``params`` with each scheduled leaf (constant) made ``knots`` equal knots, shape ``(N,) + shape``."""
         for p in self.paths:
             node = P.get(params, p)
-            params = P.set(params, p, jax.tree.map(lambda x: jnp.repeat(jnp.asarray(x)[None], self.knots, axis=0), node))
+            params = P.set(
+                params, p, jax.tree.map(lambda x: jnp.repeat(jnp.asarray(x)[None], self.knots, axis=0), node)
+            )
         return params
 
     def params(self, *args: Any, **kwargs: Any) -> Any:
@@ -163,8 +169,12 @@ class Scheduled(_Wrapper):
         out = {}
         for p in self.paths:
             node = P.get(params, p)
-            out[p] = jax.tree.map(lambda x: np.asarray(jax.vmap(lambda s: interpolate(x, self.variable.lo, self.variable.hi, s))(
-                jnp.atleast_1d(v))), node)
+            out[p] = jax.tree.map(
+                lambda x: np.asarray(
+                    jax.vmap(lambda s: interpolate(x, self.variable.lo, self.variable.hi, s))(jnp.atleast_1d(v))
+                ),
+                node,
+            )
         return out
 
     # ------------------------------------------------------------------ protocol
@@ -177,7 +187,11 @@ class Scheduled(_Wrapper):
         var = self.variable
         v = state.k.astype(state.v.dtype) if var.of is None else state.v
         inner, out = self.loop.step(self.at(params, v), state.loop, inputs)
-        v_next = (state.k + 1).astype(state.v.dtype) if var.of is None else jnp.asarray(select(out, var.of)).astype(state.v.dtype)
+        v_next = (
+            (state.k + 1).astype(state.v.dtype)
+            if var.of is None
+            else jnp.asarray(select(out, var.of)).astype(state.v.dtype)
+        )
         return ScheduledState(loop=inner, k=state.k + 1, v=v_next), out
 
     def status(self, state: ScheduledState) -> tuple[Array, Array]:
@@ -242,5 +256,7 @@ def variable_of(scenario: Any, name: str, steps: int, what: str = "--schedule-va
     and the allowed values for one it does not provide."""
     table = variables(scenario, steps)
     if name not in table:
-        raise ValueError(f"{what} must be one of {sorted(table)} for scenario {getattr(scenario, 'name', '?')!r}, got {name!r}")
+        raise ValueError(
+            f"{what} must be one of {sorted(table)} for scenario {getattr(scenario, 'name', '?')!r}, got {name!r}"
+        )
     return table[name]

@@ -102,7 +102,9 @@ class SISOLoop:
     def wrap_angle(self) -> bool:
         return bool(getattr(self.controller, "wrap_angle", False))
 
-    def params(self, controller: Any = None, plant: Any = None, observer: Any = None, env: Any = None, *, dtype=None) -> SISOParams:
+    def params(
+        self, controller: Any = None, plant: Any = None, observer: Any = None, env: Any = None, *, dtype=None
+    ) -> SISOParams:
         """Bundle the parameters; a block left out gets its defaults in the dtype of
         ``controller`` (or ``dtype``)."""
         ch = self.channel.params(controller, observer, dtype=dtype)
@@ -135,8 +137,12 @@ class SISOLoop:
 
     def init(self, params: SISOParams, key: Array) -> SISOState:
         plant = self.plant.init(params.plant)
-        ch = self.channel.init(ChannelParams(params.controller, params.observer), self.plant.output(params.plant, plant))
-        return SISOState(plant=plant, controller=ch.controller, observer=ch.observer, env=self.env.init(params.env, key))
+        ch = self.channel.init(
+            ChannelParams(params.controller, params.observer), self.plant.output(params.plant, plant)
+        )
+        return SISOState(
+            plant=plant, controller=ch.controller, observer=ch.observer, env=self.env.init(params.env, key)
+        )
 
     def step(self, params: SISOParams, state: SISOState, inputs: SISOInputs) -> tuple[SISOState, SISOOutputs]:
         k, y_ref_next, f_ff, d_u = inputs
@@ -156,7 +162,19 @@ class SISOLoop:
         if self.wrap_angle:
             e = wrap_pi(e)
         new = SISOState(plant=plant, controller=ch_state.controller, observer=ch_state.observer, env=env)
-        out = SISOOutputs(y=y, y_meas=y_meas, u=c.u, du=c.du, e=e, y_next=y_next, phi=c.phi, dhat=c.dhat, d=dist.d, f_hat=c.f_hat, increment=c.increment)
+        out = SISOOutputs(
+            y=y,
+            y_meas=y_meas,
+            u=c.u,
+            du=c.du,
+            e=e,
+            y_next=y_next,
+            phi=c.phi,
+            dhat=c.dhat,
+            d=dist.d,
+            f_hat=c.f_hat,
+            increment=c.increment,
+        )
         return new, out
 
     @staticmethod
@@ -166,7 +184,9 @@ class SISOLoop:
 
     def learner(self, *, lead: int = 3, q_window: int = 5, carry_pg: bool = False) -> "FeedforwardLearner":
         """The iteration axis of the IESO (docs/equations.md §4) for :func:`mfacjax.sim.run_trials`."""
-        return FeedforwardLearner(lead=lead, q_window=q_window, carry_pg=carry_pg, has_observer=self.observer is not None)
+        return FeedforwardLearner(
+            lead=lead, q_window=q_window, carry_pg=carry_pg, has_observer=self.observer is not None
+        )
 
 
 @dataclasses.dataclass(frozen=True)

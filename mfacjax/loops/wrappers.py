@@ -283,8 +283,10 @@ class Metrics(_Wrapper):
         # minimises, so a number is checked here; a function of the params is the loop's own.
         if not callable(self.T):
             if isinstance(self.T, (bool, str, bytes)) or self.T is None or np.ndim(self.T) != 0:
-                raise TypeError(f"Metrics T (sample period [s]) must be a number in (0, inf) or a function of the params, "
-                                f"got {type(self.T).__name__} {self.T!r}")
+                raise TypeError(
+                    f"Metrics T (sample period [s]) must be a number in (0, inf) or a function of the params, "
+                    f"got {type(self.T).__name__} {self.T!r}"
+                )
             check_interval("Metrics T (sample period [s])", self.T, 0.0, math.inf)
 
     def init(self, params: Any, key: Array) -> MetricsState:

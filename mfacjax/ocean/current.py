@@ -96,7 +96,11 @@ class Current:
             sq = jnp.sqrt(T)
             V = state.speed + T * (-params.mu_speed * (state.speed - state.mean_speed)) + params.sigma_speed * sq * z[0]
             V = jnp.clip(V, params.speed_min, params.speed_max)
-            b = state.direction + T * (-params.mu_dir * (state.direction - state.mean_direction)) + params.sigma_dir * sq * z[1]
+            b = (
+                state.direction
+                + T * (-params.mu_dir * (state.direction - state.mean_direction))
+                + params.sigma_dir * sq * z[1]
+            )
             b = jnp.clip(b, state.mean_direction - params.dir_max, state.mean_direction + params.dir_max)
             state = state._replace(speed=V, direction=b)
         return state, self.velocity(state)

@@ -123,7 +123,9 @@ class Waves:
         if self.bands not in BANDS:
             raise ValueError(f"bands must be one of {BANDS}, got {self.bands!r}")
 
-    def params(self, hs=0.5, tp=3.5, *, gamma=3.3, g=9.81, w_lo=0.5, w_hi=3.5, sample_time=0.1, dtype=None) -> WaveParams:
+    def params(
+        self, hs=0.5, tp=3.5, *, gamma=3.3, g=9.81, w_lo=0.5, w_hi=3.5, sample_time=0.1, dtype=None
+    ) -> WaveParams:
         dt = float_dtype(dtype)
         p = WaveParams(*(jnp.asarray(v, dt) for v in (hs, tp, gamma, g, w_lo, w_hi, sample_time)))
         from mfacjax._validate import check_order

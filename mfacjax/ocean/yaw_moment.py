@@ -48,8 +48,10 @@ def yaw_moment_params(amplitude: float = 0.0, centers: Any = (), width: Any = 10
     g = np.broadcast_to(np.asarray(weight, np.float64), (n,))
     if not (np.all(np.isfinite(c)) and np.all(np.isfinite(g))):
         raise ValueError("yaw_moment: centers and weight must be finite")
-    return C.validate(YawMomentParams(jnp.asarray(amplitude, dt), jnp.asarray(c, dt), jnp.asarray(w, dt), jnp.asarray(g, dt)),
-                      "yaw_moment.")
+    return C.validate(
+        YawMomentParams(jnp.asarray(amplitude, dt), jnp.asarray(c, dt), jnp.asarray(w, dt), jnp.asarray(g, dt)),
+        "yaw_moment.",
+    )
 
 
 def yaw_moment(params: YawMomentParams, north: Array, east: Array) -> Array:

@@ -20,5 +20,17 @@ def get_plant(name: str):
         raise ValueError(f"plant must be one of {sorted(PLANTS)}, got {name!r}") from None
 
 
-__all__ = ["HouSwitched", "HouSwitchedState", "PaperBenchmark", "PaperBenchmarkState", "PlantInputs", "PLANTS", "get_plant",
-           "CoupledParams", "HouCoupled2x2", "MIMOPlantInputs", "MIMOPlantState", "mimo_reference"]
+__all__ = [
+    "HouSwitched",
+    "HouSwitchedState",
+    "PaperBenchmark",
+    "PaperBenchmarkState",
+    "PlantInputs",
+    "PLANTS",
+    "get_plant",
+    "CoupledParams",
+    "HouCoupled2x2",
+    "MIMOPlantInputs",
+    "MIMOPlantState",
+    "mimo_reference",
+]

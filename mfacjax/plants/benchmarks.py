@@ -58,7 +58,9 @@ class PaperBenchmark:
 
     name: str = "paper"
 
-    def params(self, a_bias: float = 1.0, a_amp: float = 1.0, a_period: float = 1500.0, dtype=None) -> PaperBenchmarkParams:
+    def params(
+        self, a_bias: float = 1.0, a_amp: float = 1.0, a_period: float = 1500.0, dtype=None
+    ) -> PaperBenchmarkParams:
         """Validated parameters: ``a_bias``, ``a_amp`` finite, ``a_period > 0``."""
         p = PaperBenchmarkParams(*numbers(float_dtype(dtype), a_bias=a_bias, a_amp=a_amp, a_period=a_period))
         return C.validate(p)
@@ -69,7 +71,9 @@ class PaperBenchmark:
     def output(self, params: PaperBenchmarkParams, state: PaperBenchmarkState) -> Array:
         return state.y
 
-    def step(self, params: PaperBenchmarkParams, state: PaperBenchmarkState, inputs: PlantInputs) -> tuple[PaperBenchmarkState, Array]:
+    def step(
+        self, params: PaperBenchmarkParams, state: PaperBenchmarkState, inputs: PlantInputs
+    ) -> tuple[PaperBenchmarkState, Array]:
         y = state.y
         u, k, d = inputs
         a = params.a_bias + params.a_amp * trig.sin(2.0 * jnp.pi * k.astype(y.dtype) / params.a_period)
@@ -120,7 +124,9 @@ class HouSwitched:
     def output(self, params: HouSwitchedParams, state: HouSwitchedState) -> Array:
         return state.y
 
-    def step(self, params: HouSwitchedParams, state: HouSwitchedState, inputs: PlantInputs) -> tuple[HouSwitchedState, Array]:
+    def step(
+        self, params: HouSwitchedParams, state: HouSwitchedState, inputs: PlantInputs
+    ) -> tuple[HouSwitchedState, Array]:
         y0, y1, y2, u1 = state
         u, k, d = inputs
         first = y0 / (1.0 + y0 * y0) + u * u * u

@@ -112,7 +112,9 @@ class HouCoupled2x2:
     def output(self, params: CoupledParams, state: MIMOPlantState) -> Array:
         return state.y
 
-    def step(self, params: CoupledParams, state: MIMOPlantState, inputs: MIMOPlantInputs) -> tuple[MIMOPlantState, Array]:
+    def step(
+        self, params: CoupledParams, state: MIMOPlantState, inputs: MIMOPlantInputs
+    ) -> tuple[MIMOPlantState, Array]:
         u, _k, d = inputs
         y, yp, up = state
         p = params
@@ -131,4 +133,6 @@ def mimo_reference(steps: int) -> np.ndarray:
     Step ``k`` of a loop receives ``y*(k+1)``; ``y*(0)`` (= [5, 2]) is never used.
     """
     k = np.arange(steps + 1, dtype=np.float64)
-    return np.stack([2.0 * np.sin(k / 50.0) + 5.0 * np.cos(k / 20.0), 5.0 * np.sin(k / 50.0) + 2.0 * np.cos(k / 20.0)], axis=-1)
+    return np.stack(
+        [2.0 * np.sin(k / 50.0) + 5.0 * np.cos(k / 20.0), 5.0 * np.sin(k / 50.0) + 2.0 * np.cos(k / 20.0)], axis=-1
+    )

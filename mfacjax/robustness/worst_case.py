@@ -157,7 +157,9 @@ def search(
     if n_random is not None:
         check_int("n_random", n_random, 1)
     if not hasattr(xs, "_replace") or "d_u" not in getattr(xs, "_fields", ()):
-        raise ValueError("xs must be the loop's per-step inputs with a d_u field (e.g. SISOInputs from loop.inputs(y_ref))")
+        raise ValueError(
+            "xs must be the loop's per-step inputs with a d_u field (e.g. SISOInputs from loop.inputs(y_ref))"
+        )
     K = int(xs.k.shape[0]) if hasattr(xs, "k") else int(jax.tree.leaves(xs)[0].shape[0])
     dt = jnp.asarray(xs.y_ref_next).dtype if hasattr(xs, "y_ref_next") else jnp.float32
     radius = math.sqrt(float(energy))
@@ -166,7 +168,9 @@ def search(
     base = jax.random.key(seed)
     key = base if key is None else key
     cost = _cost_fn(loop, params, key, xs, metric, checkpoint)
-    if metric not in jax.eval_shape(lambda d: run(loop, params, key, xs._replace(d_u=d), METRICS_ONLY, False, 1).metrics, jnp.zeros((K,), dt)):
+    if metric not in jax.eval_shape(
+        lambda d: run(loop, params, key, xs._replace(d_u=d), METRICS_ONLY, False, 1).metrics, jnp.zeros((K,), dt)
+    ):
         raise ValueError(f"metric {metric!r} is not reported by this loop")
 
     fwd = jax.jit(lambda d: cost(d)[0])
@@ -252,7 +256,9 @@ def search_parameters(
     for name, (lo, hi) in bounds.items():
         leaf = P.get(params, P.as_path(name))
         if getattr(leaf, "shape", None) != ():
-            raise ValueError(f"bounds path {name!r} must be a scalar parameter, got shape {getattr(leaf, 'shape', None)}")
+            raise ValueError(
+                f"bounds path {name!r} must be a scalar parameter, got shape {getattr(leaf, 'shape', None)}"
+            )
         check_order(f"{name} lower bound", lo, f"{name} upper bound", hi)
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise ValueError(f"bounds of {name!r} must be finite with lo < hi, got ({lo}, {hi})")
@@ -298,7 +304,11 @@ def search_parameters(
 
     random_costs = evaluate(draws)
     start_costs = random_costs[:starts]
-    i0 = int(np.argmax(np.where(np.isfinite(start_costs), start_costs, -np.inf))) if np.isfinite(start_costs).any() else 0
+    i0 = (
+        int(np.argmax(np.where(np.isfinite(start_costs), start_costs, -np.inf)))
+        if np.isfinite(start_costs).any()
+        else 0
+    )
     optimizer = optax.adam(learning_rate)
     s0 = draws[i0]
     with jax.numpy_dtype_promotion("standard"):
@@ -312,14 +322,33 @@ def search_parameters(
     th_best = np.asarray(theta(best_s))
     names = {P.path_name(p): [a, b] for p, (a, b) in zip(paths, lo_hi)}
     return WorstCase(
-        disturbance=th_best, cost=float(best), status=status, history=np.asarray(hist),
-        nominal_cost=nominal, random_costs=random_costs,
-        random_worst_disturbance=np.asarray(theta(draws[int(np.argmax(random_costs))])), energy=float("nan"),
-        budget={"steps": steps, "starts": starts, "t_forward_s": t_fwd, "t_grad_s": t_grad, "grad_over_forward": ratio,
-                "forward_equivalents": starts + steps * ratio, "n_random": n_rand, "grad_mode": grad_mode},
-        config={"metric": metric, "learning_rate": learning_rate, "seed": seed, "K": int(jax.tree.leaves(xs)[0].shape[0]),
-                "parameters": names},
-        random_draws=np.asarray(jax.vmap(theta)(draws)), iterates=np.asarray(jax.vmap(theta)(its)),
+        disturbance=th_best,
+        cost=float(best),
+        status=status,
+        history=np.asarray(hist),
+        nominal_cost=nominal,
+        random_costs=random_costs,
+        random_worst_disturbance=np.asarray(theta(draws[int(np.argmax(random_costs))])),
+        energy=float("nan"),
+        budget={
+            "steps": steps,
+            "starts": starts,
+            "t_forward_s": t_fwd,
+            "t_grad_s": t_grad,
+            "grad_over_forward": ratio,
+            "forward_equivalents": starts + steps * ratio,
+            "n_random": n_rand,
+            "grad_mode": grad_mode,
+        },
+        config={
+            "metric": metric,
+            "learning_rate": learning_rate,
+            "seed": seed,
+            "K": int(jax.tree.leaves(xs)[0].shape[0]),
+            "parameters": names,
+        },
+        random_draws=np.asarray(jax.vmap(theta)(draws)),
+        iterates=np.asarray(jax.vmap(theta)(its)),
     )
 
 
@@ -338,9 +367,14 @@ def report(result: WorstCase, *, disturbance: bool = True) -> dict:
         "metric": result.config["metric"],
         "energy_bound": None if parametric else result.energy,
         "worst_case": worst,
-        "random": {"n": int(result.random_costs.size), "worst": result.random_worst,
-                   "mean": float(np.mean(result.random_costs[np.isfinite(result.random_costs)])) if np.isfinite(result.random_costs).any() else None,
-                   "failed": int(np.sum(~np.isfinite(result.random_costs)))},
+        "random": {
+            "n": int(result.random_costs.size),
+            "worst": result.random_worst,
+            "mean": float(np.mean(result.random_costs[np.isfinite(result.random_costs)]))
+            if np.isfinite(result.random_costs).any()
+            else None,
+            "failed": int(np.sum(~np.isfinite(result.random_costs))),
+        },
         "nominal_cost": result.nominal_cost,
         "ratio_worst_case_over_random_worst": result.cost / result.random_worst if result.random_worst > 0 else None,
         "budget": result.budget,
@@ -357,7 +391,9 @@ def report(result: WorstCase, *, disturbance: bool = True) -> dict:
     return jsonable(out)
 
 
-def plot(result: WorstCase, *, T: float = 1.0, u_label: str = "u", window: tuple[int, int] | None = None, path: Any = None):
+def plot(
+    result: WorstCase, *, T: float = 1.0, u_label: str = "u", window: tuple[int, int] | None = None, path: Any = None
+):
     """The input-disturbance worst case (:func:`mfacjax.figures.worst_case.disturbance`)."""
     from mfacjax.figures.worst_case import disturbance
 

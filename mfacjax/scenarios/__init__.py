@@ -82,6 +82,20 @@ def get(name: str | Scenario, **overrides: Any) -> Scenario:
     return sc
 
 
-__all__ = ["ControllerSpec", "MetricSpec", "MimoOptions", "MissionOptions", "Scenario", "Setup", "SisoOptions", "TrialsOptions",
-           "TuningDefaults", "WorstCaseSpace", "get", "names", "options_of", "register",
-           "resolve"]
+__all__ = [
+    "ControllerSpec",
+    "MetricSpec",
+    "MimoOptions",
+    "MissionOptions",
+    "Scenario",
+    "Setup",
+    "SisoOptions",
+    "TrialsOptions",
+    "TuningDefaults",
+    "WorstCaseSpace",
+    "get",
+    "names",
+    "options_of",
+    "register",
+    "resolve",
+]

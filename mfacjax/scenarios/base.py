@@ -139,7 +139,9 @@ def _dtype(dtype: Any) -> Any:
     if dt not in (jnp.float32, jnp.float64):
         raise ValueError(f"dtype must be float32 or float64, got {dtype!r}")
     if dt == jnp.float64 and not jax.config.jax_enable_x64:
-        raise ValueError("dtype float64 needs jax_enable_x64 (the CLI's --dtype float64 sets it before any computation)")
+        raise ValueError(
+            "dtype float64 needs jax_enable_x64 (the CLI's --dtype float64 sets it before any computation)"
+        )
     return dt
 
 

@@ -45,14 +45,32 @@ DEMO_CONTROLLERS = ("ieso_ffdl", "cfdl", "gao_eso_ffdl", "pid")
 
 #: reported metrics: key → (loop metric, scale, unit, definition)
 METRICS = (
-    MetricSpec("cross_track_rmse_m", "cross_track_rmse", 1.0, "m", "RMS horizontal distance to the path until completion [m]"),
-    MetricSpec("cross_track_max_m", "cross_track_max_abs_e", 1.0, "m", "max horizontal distance to the path until completion [m]"),
-    MetricSpec("corner_deviation_m", "corner_deviation", 1.0, "m", "max horizontal distance to the path within 30 m of a corner [m]"),
-    MetricSpec("depth_rmse_m", "depth_rmse", 1.0, "m", "RMS depth error w.r.t. the path depth at the nearest path point [m]"),
+    MetricSpec(
+        "cross_track_rmse_m", "cross_track_rmse", 1.0, "m", "RMS horizontal distance to the path until completion [m]"
+    ),
+    MetricSpec(
+        "cross_track_max_m",
+        "cross_track_max_abs_e",
+        1.0,
+        "m",
+        "max horizontal distance to the path until completion [m]",
+    ),
+    MetricSpec(
+        "corner_deviation_m",
+        "corner_deviation",
+        1.0,
+        "m",
+        "max horizontal distance to the path within 30 m of a corner [m]",
+    ),
+    MetricSpec(
+        "depth_rmse_m", "depth_rmse", 1.0, "m", "RMS depth error w.r.t. the path depth at the nearest path point [m]"
+    ),
     MetricSpec("heading_rmse_deg", "heading_rmse", 180.0 / math.pi, "deg", "RMS of wrap(psi_R - psi) [deg]"),
     MetricSpec("pitch_rmse_deg", "pitch_rmse", 180.0 / math.pi, "deg", "RMS of theta_R - theta [deg]"),
     MetricSpec("fin_activity_rad", "fin_activity", 1.0, "rad", "total variation of rudder + stern-plane angles [rad]"),
-    MetricSpec("energy_kj", "energy", 1e-3, "kJ", "shaft power integral 2*pi*rho*D^5*K_Q0*|n|^3 dt until completion [kJ]"),
+    MetricSpec(
+        "energy_kj", "energy", 1e-3, "kJ", "shaft power integral 2*pi*rho*D^5*K_Q0*|n|^3 dt until completion [kJ]"
+    ),
     MetricSpec("completion_time_s", "completion_time", 1.0, "s", "time at which the final waypoint was reached [s]"),
 )
 
@@ -64,9 +82,22 @@ def _controller(spec: Any, gains: str | None = None) -> ControllerSpec:
 
     # the gains mfacjax tune --controller NAME tunes: a PID's own (kp, ki, kd of both loops), else
     # the scenario's MFAC/observer paths that the controller has (TuningDefaults.gains)
-    tune = tuple(f"{loop}.controller.{g}" for loop in ("heading", "pitch") for g in ("kp", "ki", "kd")) if spec.name == "pid" else ()
-    return ControllerSpec(spec.name, spec.label, build, color=spec.color, ls=spec.ls, data_model=spec.data_model,
-                          description=spec.description, gains=_jsonable_gains(default_gains(spec.name, gains=gains)), tune_gains=tune)
+    tune = (
+        tuple(f"{loop}.controller.{g}" for loop in ("heading", "pitch") for g in ("kp", "ki", "kd"))
+        if spec.name == "pid"
+        else ()
+    )
+    return ControllerSpec(
+        spec.name,
+        spec.label,
+        build,
+        color=spec.color,
+        ls=spec.ls,
+        data_model=spec.data_model,
+        description=spec.description,
+        gains=_jsonable_gains(default_gains(spec.name, gains=gains)),
+        tune_gains=tune,
+    )
 
 
 def _jsonable_gains(g: Any) -> Any:
@@ -167,7 +198,9 @@ def schedule_variables(path: Path) -> tuple:
     return tuple(out)
 
 
-def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = None, gains: str | None = None) -> Scenario:
+def lv2(
+    *, steps: int = 4200, path: Any = None, turn_radius_m: float | None = None, gains: str | None = None
+) -> Scenario:
     """The Lv.2 mission (see the module docstring); ``steps`` at T = 0.1 s; ``path`` and
     ``turn_radius_m`` as in :func:`mission_path` (``ValueError`` naming the field on a bad one);
     ``gains`` ∈ ``("tuned", "design")`` the rows' default gains (``None``: ``"tuned"``, the shipped
@@ -175,11 +208,28 @@ def lv2(*, steps: int = 4200, path: Any = None, turn_radius_m: float | None = No
     gains = setting_of("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
     wp = mission_path(path, turn_radius_m)
     tuning = TuningDefaults(
-        gains=("heading.controller.lam", "heading.controller.rho", "heading.observer.omega0",
-               "pitch.controller.lam", "pitch.controller.rho", "pitch.observer.omega0"),
-        terms=(("cross_track_ise", 1e-3), ("depth_ise", 1e-2), ("fin_activity", 1e-2)), steps=50, seeds=64, horizon=None,
-        test_seeds=256, lr=0.3, grad_mode="forward", fail_cost=50.0, ok_status=(int(Status.OK), int(Status.NOT_COMPLETED)),
-        controller="ieso_ffdl", budget_s=150.0, validation_seeds=64, restarts=3, curriculum=(1500, 3000),
+        gains=(
+            "heading.controller.lam",
+            "heading.controller.rho",
+            "heading.observer.omega0",
+            "pitch.controller.lam",
+            "pitch.controller.rho",
+            "pitch.observer.omega0",
+        ),
+        terms=(("cross_track_ise", 1e-3), ("depth_ise", 1e-2), ("fin_activity", 1e-2)),
+        steps=50,
+        seeds=64,
+        horizon=None,
+        test_seeds=256,
+        lr=0.3,
+        grad_mode="forward",
+        fail_cost=50.0,
+        ok_status=(int(Status.OK), int(Status.NOT_COMPLETED)),
+        controller="ieso_ffdl",
+        budget_s=150.0,
+        validation_seeds=64,
+        restarts=3,
+        curriculum=(1500, 3000),
     )
     worst = WorstCaseSpace(
         "parameters", metric="cross_track_rmse", steps=12,

@@ -202,7 +202,9 @@ def rate_gains(rate_loops: str = "shipped") -> dict:
     return out
 
 
-def identify_fin_response(axis: str, *, step_deg: float = 3.0, seconds: float = 30.0, vehicle: Any = None) -> tuple[float, float]:
+def identify_fin_response(
+    axis: str, *, step_deg: float = 3.0, seconds: float = 30.0, vehicle: Any = None
+) -> tuple[float, float]:
     """Identify ``(K, T)`` of the fin response of the vehicle (T-SEA I by default) from a step of
     ``step_deg`` from the straight run at 1500 rpm, in still water, T = 0.1 s.
 
@@ -308,19 +310,56 @@ def _pid_ch(w, Ly, Lu):
 
 
 CONTROLLER_TABLE: tuple[Lv2Controller, ...] = (
-    Lv2Controller("ieso_ffdl", "IESO-FFDL-MFAC", _ieso_ch, lambda pg="raw": _mfac_gains(_IESO_OBS, pg=pg), "#d62728", "-", True),
-    Lv2Controller("cfdl", "CFDL-MFAC", lambda w, Ly, Lu: Channel(cfdl(wrap_angle=w, excitation_reset=EXCITATION_RESET)), _cfdl_gains, "#1f77b4", "-", True),
-    Lv2Controller("eso_ffdl", "CFDL-model-ESO-FFDL-MFAC",
-                  lambda w, Ly, Lu: Channel(ffdl(Ly, Lu, wrap_angle=w, excitation_reset=EXCITATION_RESET), cfdl_model_eso(wrap_angle=w)),
-                  lambda pg="raw": _mfac_gains(_CFDL_ESO_OBS, pg=pg), "#2ca02c", "--", True),
+    Lv2Controller(
+        "ieso_ffdl", "IESO-FFDL-MFAC", _ieso_ch, lambda pg="raw": _mfac_gains(_IESO_OBS, pg=pg), "#d62728", "-", True
+    ),
+    Lv2Controller(
+        "cfdl",
+        "CFDL-MFAC",
+        lambda w, Ly, Lu: Channel(cfdl(wrap_angle=w, excitation_reset=EXCITATION_RESET)),
+        _cfdl_gains,
+        "#1f77b4",
+        "-",
+        True,
+    ),
+    Lv2Controller(
+        "eso_ffdl",
+        "CFDL-model-ESO-FFDL-MFAC",
+        lambda w, Ly, Lu: Channel(
+            ffdl(Ly, Lu, wrap_angle=w, excitation_reset=EXCITATION_RESET), cfdl_model_eso(wrap_angle=w)
+        ),
+        lambda pg="raw": _mfac_gains(_CFDL_ESO_OBS, pg=pg),
+        "#2ca02c",
+        "--",
+        True,
+    ),
     Lv2Controller("pid", "PID", _pid_ch, lambda pg="raw": _pid_gains(), "#9467bd", ":", False),
     Lv2Controller("ffdl", "FFDL-MFAC", _ffdl_ch, lambda pg="raw": _mfac_gains(None, pg=pg), "#ff7f0e", "-", True),
-    Lv2Controller("gao_eso_ffdl", "Gao-ESO-FFDL-MFAC", _gao_ch,
-                  lambda pg="raw": _mfac_gains(_GAO_OBS, pg=pg, kappa=1.0), "#8c564b", "-.", True),
-    Lv2Controller("pid_b", "PID (setpoint weight b)", _pid_ch, lambda pg="raw": _pid_gains(b=0.5), "#e377c2", ":", False),
-    Lv2Controller("ieso_ffdl_s", "IESO-FFDL-MFAC (S)", _ieso_ch, lambda pg="raw": _mfac_gains(_IESO_OBS, "S", pg=pg),
-                  "#d62728", "-.", True, "S"),
-    Lv2Controller("ffdl_s", "FFDL-MFAC (S)", _ffdl_ch, lambda pg="raw": _mfac_gains(None, "S", pg=pg), "#ff7f0e", "-.", True, "S"),
+    Lv2Controller(
+        "gao_eso_ffdl",
+        "Gao-ESO-FFDL-MFAC",
+        _gao_ch,
+        lambda pg="raw": _mfac_gains(_GAO_OBS, pg=pg, kappa=1.0),
+        "#8c564b",
+        "-.",
+        True,
+    ),
+    Lv2Controller(
+        "pid_b", "PID (setpoint weight b)", _pid_ch, lambda pg="raw": _pid_gains(b=0.5), "#e377c2", ":", False
+    ),
+    Lv2Controller(
+        "ieso_ffdl_s",
+        "IESO-FFDL-MFAC (S)",
+        _ieso_ch,
+        lambda pg="raw": _mfac_gains(_IESO_OBS, "S", pg=pg),
+        "#d62728",
+        "-.",
+        True,
+        "S",
+    ),
+    Lv2Controller(
+        "ffdl_s", "FFDL-MFAC (S)", _ffdl_ch, lambda pg="raw": _mfac_gains(None, "S", pg=pg), "#ff7f0e", "-.", True, "S"
+    ),
     Lv2Controller("pid_s", "PID (S)", _pid_ch, lambda pg="raw": _pid_gains("S"), "#9467bd", "-.", False, "S"),
     Lv2Controller("gao_eso_ffdl_s", "Gao-ESO-FFDL-MFAC (S)", _gao_ch, _gao_s_gains, "#8c564b", ":", True, "S"),
 )
@@ -428,14 +467,21 @@ class TableDefaults:
     gains: str | None = None
 
     def __call__(self, ap: Autopilot, waypoints: Any, *, sample_time: float, dtype: Any, vehicle: Any) -> dict:
-        row, g = controller(self.name), default_gains(self.name, pg=self.pg, rate_loops=self.rate_loops, gains=self.gains)
+        row, g = (
+            controller(self.name),
+            default_gains(self.name, pg=self.pg, rate_loops=self.rate_loops, gains=self.gains),
+        )
         T, dt = sample_time, float_dtype(dtype)
         lim = ap.fin_limits(vehicle, T)
         out = {
             "guidance": lambda: ap.guidance.params(waypoints, T=T, dtype=dt, **g["guidance"]),
             "navigation": lambda: ap.navigation.params(g["nav_gain"], T=T, dtype=dt),
-            "yaw_rate": lambda: ap.yaw_rate.params(**g["yaw_rate"], **period_kwargs(ap.yaw_rate.params, T), **lim, dtype=dt),
-            "pitch_rate": lambda: ap.pitch_rate.params(**g["pitch_rate"], **period_kwargs(ap.pitch_rate.params, T), **lim, dtype=dt),
+            "yaw_rate": lambda: ap.yaw_rate.params(
+                **g["yaw_rate"], **period_kwargs(ap.yaw_rate.params, T), **lim, dtype=dt
+            ),
+            "pitch_rate": lambda: ap.pitch_rate.params(
+                **g["pitch_rate"], **period_kwargs(ap.pitch_rate.params, T), **lim, dtype=dt
+            ),
             "sea": lambda: C.validate(SeaParams(*(jnp.asarray(v, dt) for v in (math.nan, g["rpm"])))),
         }
         for part, wrap in (("heading", True), ("pitch", False)):

@@ -22,7 +22,16 @@ from mfacjax.scenarios.options import MimoOptions, options_of
 
 #: The source's MIMO gains (docs/mimo.md), recorded exactly as given; Φ̂(1) is ``Phi_p1`` in the
 #: pivot block and 0 elsewhere.
-MIMO_GAINS = {"lam": 0.01, "rho": 0.5, "mu": 1.0, "eta": 0.5, "b1": 0.3, "b2": 1.3, "alpha": 1.5, "Phi_p1": [[1.5, 0.1], [0.1, 1.5]]}
+MIMO_GAINS = {
+    "lam": 0.01,
+    "rho": 0.5,
+    "mu": 1.0,
+    "eta": 0.5,
+    "b1": 0.3,
+    "b2": 1.3,
+    "alpha": 1.5,
+    "Phi_p1": [[1.5, 0.1], [0.1, 1.5]],
+}
 #: scheme → (MIMO controller, its decentralised SISO twin)
 SCHEMES = {"cfdl": (lambda: MIMOMFAC(2, 0, 1), cfdl), "pfdl": (lambda: MIMOMFAC(2, 0, 2), lambda: pfdl(2)),
            "ffdl": (lambda: MIMOMFAC(2, 1, 1), lambda: ffdl(1, 1))}
@@ -33,7 +42,14 @@ COLORS = {"cfdl": "#1f77b4", "pfdl": "#ff7f0e", "ffdl": "#2ca02c"}
 def siso_gains(g: dict[str, Any]) -> dict[str, float]:
     """The decentralised loops' SISO gains from the MIMO gains: λ, ρ, μ, η and φ̂_p(1) = the mean
     diagonal of Φ̂_p(1) (1.5 for the source's gains); ε = 1e-5 (the SISO default)."""
-    return {"lam": g["lam"], "rho": g["rho"], "mu": g["mu"], "eta": g["eta"], "eps": 1e-5, "phi_p1": float(np.mean(np.diag(g["Phi_p1"])))}
+    return {
+        "lam": g["lam"],
+        "rho": g["rho"],
+        "mu": g["mu"],
+        "eta": g["eta"],
+        "eps": 1e-5,
+        "phi_p1": float(np.mean(np.diag(g["Phi_p1"]))),
+    }
 
 
 def _spec(name: str) -> ControllerSpec:
@@ -72,13 +88,27 @@ def mimo(*, steps: int = 800, noise_std: float = 0.0, y_bound: float = 1e3, dece
         raise ValueError(f"noise_std must be a finite number >= 0, got {noise_std!r}")
     plant = HouCoupled2x2()
     return Scenario(
-        name="mimo", description="MIMO MFAC on the coupled 2x2 benchmark (HouCoupled2x2)",
-        controllers=tuple(_spec(n) for n in SCHEMES), inputs=_inputs, steps=steps, main_metric="y1_rmse", study="multivariable",
+        name="mimo",
+        description="MIMO MFAC on the coupled 2x2 benchmark (HouCoupled2x2)",
+        controllers=tuple(_spec(n) for n in SCHEMES),
+        inputs=_inputs,
+        steps=steps,
+        main_metric="y1_rmse",
+        study="multivariable",
         reference=mimo_reference,
         options=MimoOptions(float(noise_std), y_bound, decentralized),
-        record=(("plant", {"name": plant.name, "m": plant.m, "source": plant.source,
-                           "params": {k: float(v) for k, v in plant.params()._asdict().items()},
-                           "reference": "y1*(k) = 2 sin(k/50) + 5 cos(k/20), y2*(k) = 5 sin(k/50) + 2 cos(k/20)"}),),
+        record=(
+            (
+                "plant",
+                {
+                    "name": plant.name,
+                    "m": plant.m,
+                    "source": plant.source,
+                    "params": {k: float(v) for k, v in plant.params()._asdict().items()},
+                    "reference": "y1*(k) = 2 sin(k/50) + 5 cos(k/20), y2*(k) = 5 sin(k/50) + 2 cos(k/20)",
+                },
+            ),
+        ),
     )
 
 

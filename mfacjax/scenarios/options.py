@@ -28,7 +28,12 @@ def _int(name: str, v: Any, lo: int) -> None:
 def _number(name: str, v: Any, lo: float = -math.inf, *, lo_open: bool = False, none: bool = False) -> None:
     if v is None and none:
         return
-    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and (v > lo if lo_open else v >= lo)
+    ok = (
+        isinstance(v, (int, float))
+        and not isinstance(v, bool)
+        and math.isfinite(v)
+        and (v > lo if lo_open else v >= lo)
+    )
     if not ok:
         rng = "number" if math.isinf(lo) else f"number {'>' if lo_open else '>='} {lo:g}"
         raise ValueError(f"{name} must be a finite {rng}{' or None' if none else ''}, got {v!r}")

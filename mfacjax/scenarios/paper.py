@@ -45,12 +45,19 @@ class Gains:
     phi_p1: float = 1.0
 
     def params(self, controller: MFAC, dtype=None):
-        return controller.params(lam=self.lam, rho=self.rho, mu=self.mu, eta=self.eta, eps=self.eps, phi_p1=self.phi_p1, dtype=dtype)
+        return controller.params(
+            lam=self.lam, rho=self.rho, mu=self.mu, eta=self.eta, eps=self.eps, phi_p1=self.phi_p1, dtype=dtype
+        )
 
 
 #: short names of the benchmark gains ↔ their dotted paths in a SISO loop's params tree
-GAIN_PATHS = (("lam", "controller.lam"), ("rho", "controller.rho.*"), ("mu", "controller.pg.mu"), ("eta", "controller.pg.eta"),
-              ("eps", "controller.pg.eps"))
+GAIN_PATHS = (
+    ("lam", "controller.lam"),
+    ("rho", "controller.rho.*"),
+    ("mu", "controller.pg.mu"),
+    ("eta", "controller.pg.eta"),
+    ("eps", "controller.pg.eps"),
+)
 
 #: the benchmark loops' metrics, as the loop names them (e = y* − y; T = 1)
 METRICS = tuple(MetricSpec(k, k, 1.0, u, METRIC_DEFINITIONS[k]) for k, u in (
@@ -110,7 +117,9 @@ def _observed(name: str, label: str, observer_make, gains_of, color: str, ls: st
     def build(sc: Scenario, dt: Any, variant: str | None, steps: int):
         return benchmark_setup(ffdl(3, 3), observer_make(), sc, dt, variant, steps, observer_gains=gains_of(sc))
 
-    return ControllerSpec(name, label, build, color=color, ls=ls, description=f"FFDL(3,3)-MFAC with {label.rsplit('-FFDL', 1)[0]}")
+    return ControllerSpec(
+        name, label, build, color=color, ls=ls, description=f"FFDL(3,3)-MFAC with {label.rsplit('-FFDL', 1)[0]}"
+    )
 
 
 def _observer_gains(sc: Scenario, *, learn: bool) -> dict[str, float]:
@@ -135,8 +144,16 @@ def _common(snr_db: float | None, gains: Gains | None, y_bound: float, tracking:
 
 
 def _record(snr_db: float | None) -> tuple[tuple[str, Any], ...]:
-    return (("plant", "paper"), ("reference", "paper_reference: y*(k) of docs/equations.md §6"),
-            ("noise", "white Gaussian measurement noise at SNR snr_db w.r.t. mean(y*^2) over the horizon" if snr_db is not None else None))
+    return (
+        ("plant", "paper"),
+        ("reference", "paper_reference: y*(k) of docs/equations.md §6"),
+        (
+            "noise",
+            "white Gaussian measurement noise at SNR snr_db w.r.t. mean(y*^2) over the horizon"
+            if snr_db is not None
+            else None,
+        ),
+    )
 
 
 def _check_env(params: Any, kinds: tuple[str, ...] = ("none",)) -> None:
@@ -165,9 +182,18 @@ def _check_observer_env(params: Any) -> None:
 def _paper(name: str, description: str, snr_db: float | None, *, steps: int = 700, gains: Gains | None = None,
            y_bound: float = 1e3, tracking: bool = True) -> Scenario:
     return Scenario(
-        name=name, description=description, controllers=(CFDL, PFDL, FFDL), inputs=_inputs, steps=steps,
-        main_metric="rmse", study="siso", check=_check_env, metrics=METRICS,
-        options=SisoOptions(**_common(snr_db, gains, y_bound, tracking)), record=_record(snr_db), reference=paper_reference,
+        name=name,
+        description=description,
+        controllers=(CFDL, PFDL, FFDL),
+        inputs=_inputs,
+        steps=steps,
+        main_metric="rmse",
+        study="siso",
+        check=_check_env,
+        metrics=METRICS,
+        options=SisoOptions(**_common(snr_db, gains, y_bound, tracking)),
+        record=_record(snr_db),
+        reference=paper_reference,
         family=FAMILY,
     )
 
@@ -188,12 +214,29 @@ def observer(*, snr_db: float | None = 90.0, steps: int = 700, gains: Gains | No
     """CFDL, FFDL, ESO-FFDL and IESO-FFDL under output disturbances (variants ``step``,
     ``sine``, ``random_walk``), repeated trials; only IESO-FFDL learns across them (γ)."""
     return Scenario(
-        name="observer", description="paper benchmark with output disturbances, repeated trials",
-        controllers=(CFDL, FFDL, ESO_FFDL, IESO_FFDL), inputs=_inputs, steps=steps, main_metric="rmse", study="trials", metrics=METRICS,
-        variants=tuple(OBSERVER_DISTURBANCES), check=_check_observer_env, reference=paper_reference,
-        options=TrialsOptions(**_common(snr_db, gains, y_bound, tracking), omega0=omega0, gamma=gamma, b0=b0, lead=lead,
-                              q_window=q_window, trials=trials, disturbances=tuple(OBSERVER_DISTURBANCES.items())),
-        record=_record(snr_db), family=FAMILY,
+        name="observer",
+        description="paper benchmark with output disturbances, repeated trials",
+        controllers=(CFDL, FFDL, ESO_FFDL, IESO_FFDL),
+        inputs=_inputs,
+        steps=steps,
+        main_metric="rmse",
+        study="trials",
+        metrics=METRICS,
+        variants=tuple(OBSERVER_DISTURBANCES),
+        check=_check_observer_env,
+        reference=paper_reference,
+        options=TrialsOptions(
+            **_common(snr_db, gains, y_bound, tracking),
+            omega0=omega0,
+            gamma=gamma,
+            b0=b0,
+            lead=lead,
+            q_window=q_window,
+            trials=trials,
+            disturbances=tuple(OBSERVER_DISTURBANCES.items()),
+        ),
+        record=_record(snr_db),
+        family=FAMILY,
     )
 
 
@@ -201,7 +244,9 @@ def _harsh_benchmark(params: Any, dt: Any) -> Any:
     """The tuning study's harsher environment: noise at 80 dB, sine disturbance 0.1."""
     power = float(np.mean(paper_reference(700) ** 2))
     env = Environment("sine", noise=True)
-    return params._replace(env=env.params(noise_std=noise_std_from_snr(80.0, power), amplitude=0.1, period=60.0, dtype=dt))
+    return params._replace(
+        env=env.params(noise_std=noise_std_from_snr(80.0, power), amplitude=0.1, period=60.0, dtype=dt)
+    )
 
 
 def benchmark(*, snr_db: float = 90.0, steps: int = 700, gains: Gains | None = None) -> Scenario:
@@ -211,11 +256,27 @@ def benchmark(*, snr_db: float = 90.0, steps: int = 700, gains: Gains | None = N
     η of FFDL(3,3); cost ISE + 0.01 effort; plants perturbed per seed (a_bias, a_amp, σ 0.05)."""
     tuning = TuningDefaults(
         gains=("controller.lam", "controller.rho.*", "controller.pg.mu", "controller.pg.eta"),
-        terms=(("ise", 1.0), ("effort", 0.01)), steps=50, seeds=32, horizon=700, test_seeds=256, lr=0.3, grad_mode="forward",
-        fail_cost=1.0, perturbation=(("plant.a_bias", 0.05), ("plant.a_amp", 0.05)),
+        terms=(("ise", 1.0), ("effort", 0.01)),
+        steps=50,
+        seeds=32,
+        horizon=700,
+        test_seeds=256,
+        lr=0.3,
+        grad_mode="forward",
+        fail_cost=1.0,
+        perturbation=(("plant.a_bias", 0.05), ("plant.a_amp", 0.05)),
         harsh_perturbation=(("plant.a_bias", 0.15), ("plant.a_amp", 0.15)),
-        robust_perturbation=(("plant.a_bias", 0.15), ("plant.a_amp", 0.15), ("env.amplitude", 0.5), ("env.noise_std", 1.0)),
-        variant="sine", controller="ffdl", aliases=tuple((p, a) for a, p in GAIN_PATHS), budget_s=30.0, validation_seeds=64,
+        robust_perturbation=(
+            ("plant.a_bias", 0.15),
+            ("plant.a_amp", 0.15),
+            ("env.amplitude", 0.5),
+            ("env.noise_std", 1.0),
+        ),
+        variant="sine",
+        controller="ffdl",
+        aliases=tuple((p, a) for a, p in GAIN_PATHS),
+        budget_s=30.0,
+        validation_seeds=64,
         restarts=4,
     )
     return Scenario(

@@ -9,11 +9,34 @@ from mfacjax.sim.montecarlo import seed_keys, seed_sharding, simulate
 from mfacjax.sim.result import NEVER, Result, save_npz, write_text_atomic
 from mfacjax.sim.rollout import METRICS_ONLY, SaveAt, rollout
 from mfacjax.sim.streaming import stream
-from mfacjax.sim.summary import cvar, failure_counts, failure_probability, summarize_metrics, summarize_seeds, wilson_interval
+from mfacjax.sim.summary import (
+    cvar,
+    failure_counts,
+    failure_probability,
+    summarize_metrics,
+    summarize_seeds,
+    wilson_interval,
+)
 from mfacjax.sim.trials import Trials, run_trials
 
 __all__ = [
-    "METRICS_ONLY", "NEVER", "Result", "SaveAt", "Trials", "cvar", "failure_counts", "rollout", "run_trials",
-    "failure_probability", "save_npz", "seed_keys", "seed_sharding", "simulate", "stream", "summarize_metrics", "summarize_seeds",
-    "wilson_interval", "write_text_atomic",
+    "METRICS_ONLY",
+    "NEVER",
+    "Result",
+    "SaveAt",
+    "Trials",
+    "cvar",
+    "failure_counts",
+    "rollout",
+    "run_trials",
+    "failure_probability",
+    "save_npz",
+    "seed_keys",
+    "seed_sharding",
+    "simulate",
+    "stream",
+    "summarize_metrics",
+    "summarize_seeds",
+    "wilson_interval",
+    "write_text_atomic",
 ]

@@ -52,7 +52,9 @@ def initialize(coordinator: str, num_processes: int, process_id: int, *, local_d
     if not isinstance(coordinator, str) or ":" not in coordinator:
         raise ValueError(f"coordinator must be 'host:port', got {coordinator!r}")
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
-    jax.distributed.initialize(coordinator, num_processes=num_processes, process_id=process_id, local_device_ids=local_devices)
+    jax.distributed.initialize(
+        coordinator, num_processes=num_processes, process_id=process_id, local_device_ids=local_devices
+    )
 
 
 def process_slice(B: int, process_id: int | None = None, num_processes: int | None = None, multiple: int = 1) -> slice:
@@ -66,7 +68,9 @@ def process_slice(B: int, process_id: int | None = None, num_processes: int | No
     return slice(min(i * n, B), min((i + 1) * n, B))
 
 
-def simulate(loop: Any, params: Any, keys: Array, xs: Any, *, params_axis: Any = None, xs_axis: Any = None, **kw: Any) -> Result:
+def simulate(
+    loop: Any, params: Any, keys: Array, xs: Any, *, params_axis: Any = None, xs_axis: Any = None, **kw: Any
+) -> Result:
     """:func:`mfacjax.sim.simulate` of the whole batch ``keys`` (B,), each process running
     :func:`process_slice` of it on its local devices; returns the full gathered :class:`Result`
     (host NumPy arrays, batch axis (B,) in front) on every process.
@@ -87,7 +91,13 @@ def simulate(loop: Any, params: Any, keys: Array, xs: Any, *, params_axis: Any =
     if len(local) > 1:
         kw.setdefault("devices", local)
     res = _simulate_local(
-        loop, _take(params, p_axes, idx), keys[idx], _take(xs, x_axes, idx), params_axis=params_axis, xs_axis=xs_axis, **kw
+        loop,
+        _take(params, p_axes, idx),
+        keys[idx],
+        _take(xs, x_axes, idx),
+        params_axis=params_axis,
+        xs_axis=xs_axis,
+        **kw,
     )
     leaves, treedef = jax.tree.flatten(res)
     # typed keys (in the final state) travel as their key data and are wrapped again after

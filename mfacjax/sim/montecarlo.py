@@ -99,7 +99,9 @@ def _simulate(loop, params, keys, xs, *, save, checkpoint, unroll, chunk_size, p
     if chunk_size >= B_run:
         return batched(params, keys, xs)
     if B_run % chunk_size:
-        raise ValueError(f"the number of seeds ({B}) must be a multiple of chunk_size ({chunk_size}), or leave chunk_size=None")
+        raise ValueError(
+            f"the number of seeds ({B}) must be a multiple of chunk_size ({chunk_size}), or leave chunk_size=None"
+        )
     n = B_run // chunk_size
 
     def split(x):
@@ -188,7 +190,9 @@ def simulate(
     if unroll is None and keys.shape[0] * K < _xla_cpu.UNROLL_MIN_SEED_STEPS:
         unroll = 1  # a short call: the compile of an unrolled body would not pay (None: run() decides)
     frozen_p, frozen_x = _FrozenAxes.of(params_axis), _FrozenAxes.of(xs_axis)
-    kw = dict(save=save, checkpoint=checkpoint, unroll=unroll, chunk_size=chunk_size, params_axis=frozen_p, xs_axis=frozen_x)
+    kw = dict(
+        save=save, checkpoint=checkpoint, unroll=unroll, chunk_size=chunk_size, params_axis=frozen_p, xs_axis=frozen_x
+    )
     try:
         if devices is not None:
             return _sharded(tuple(devices), **kw)(loop, params, keys, xs)
@@ -317,8 +321,18 @@ def _sharded(devices: tuple, *, save, checkpoint, unroll, chunk_size, params_axi
             return _simulate(loop, p, k, x, save=save, checkpoint=checkpoint, unroll=unroll, chunk_size=chunk_size,
                              params_axis=params_axis, xs_axis=xs_axis)
 
-        p_spec = jax.tree.map(lambda ax: spec(ax), _axes(params_axis, params), is_leaf=_is_none) if params_axis is not None else PartitionSpec()
-        x_spec = jax.tree.map(lambda ax: spec(ax), _axes(xs_axis, xs), is_leaf=_is_none) if xs_axis is not None else PartitionSpec()
-        return jax.shard_map(local, mesh=mesh, in_specs=(p_spec, seeds, x_spec), out_specs=seeds, check_vma=False)(params, keys, xs)
+        p_spec = (
+            jax.tree.map(lambda ax: spec(ax), _axes(params_axis, params), is_leaf=_is_none)
+            if params_axis is not None
+            else PartitionSpec()
+        )
+        x_spec = (
+            jax.tree.map(lambda ax: spec(ax), _axes(xs_axis, xs), is_leaf=_is_none)
+            if xs_axis is not None
+            else PartitionSpec()
+        )
+        return jax.shard_map(local, mesh=mesh, in_specs=(p_spec, seeds, x_spec), out_specs=seeds, check_vma=False)(
+            params, keys, xs
+        )
 
     return call

@@ -63,17 +63,23 @@ def horizon(xs: Any) -> int:
     disagree or there are none."""
     leaves = jax.tree.leaves(xs)
     if not leaves:
-        raise ValueError("xs must be a pytree of arrays with a leading time axis (or an int number of steps), got no leaves")
+        raise ValueError(
+            "xs must be a pytree of arrays with a leading time axis (or an int number of steps), got no leaves"
+        )
     Ks = {jnp.shape(x)[0] if jnp.ndim(x) else None for x in leaves}
     if None in Ks or len(Ks) != 1:
-        raise ValueError(f"every leaf of xs must have the same leading (time) axis, got leading sizes {sorted(map(str, Ks))}")
+        raise ValueError(
+            f"every leaf of xs must have the same leading (time) axis, got leading sizes {sorted(map(str, Ks))}"
+        )
     K = Ks.pop()
     if K < 1:
         raise ValueError(f"xs must have at least one step (leading axis >= 1), got {K}")
     return K
 
 
-def run(loop: Any, params: Any, key: Array, xs: Any, save: SaveAt, checkpoint: bool | str, unroll: int | None) -> Result:
+def run(
+    loop: Any, params: Any, key: Array, xs: Any, save: SaveAt, checkpoint: bool | str, unroll: int | None
+) -> Result:
     """:func:`rollout` without argument checks (the body of every driver)."""
     K = horizon(xs)
     carry0, layout = _xla_cpu.split_carry(loop.init(params, key))
@@ -170,8 +176,10 @@ def check_tree(name: str, tree: Any) -> None:
     for path, x in jax.tree_util.tree_flatten_with_path(tree)[0]:
         if isinstance(x, (str, bytes)) or not (hasattr(x, "dtype") or isinstance(x, (bool, int, float, complex))):
             where = jax.tree_util.keystr(path) or "<root>"
-            raise TypeError(f"{name} must be {_EXPECTED[name]}; its leaf {name}{where} is {type(x).__name__} {x!r:.60}, "
-                            "not an array or a number")
+            raise TypeError(
+                f"{name} must be {_EXPECTED[name]}; its leaf {name}{where} is {type(x).__name__} {x!r:.60}, "
+                "not an array or a number"
+            )
 
 
 def diagnose(loop: Any, params: Any, key: Any, x: Any, error: BaseException, *, batched: bool = False) -> None:
@@ -183,8 +191,10 @@ def diagnose(loop: Any, params: Any, key: Any, x: Any, error: BaseException, *, 
     try:
         state = jax.eval_shape(loop.init, params, key)
     except Exception as e:  # noqa: BLE001 - any failure of init with these params says params do not fit
-        raise TypeError(f"params must be {_EXPECTED['params']}; got {_what(params)}: {name}.init(params, key) failed with "
-                        f"{type(e).__name__}: {e}") from error
+        raise TypeError(
+            f"params must be {_EXPECTED['params']}; got {_what(params)}: {name}.init(params, key) failed with "
+            f"{type(e).__name__}: {e}"
+        ) from error
     try:
         x0 = jax.tree.map(lambda a: a[0], x)
         jax.eval_shape(loop.step, params, state, x0)

@@ -108,9 +108,13 @@ def n_points(params: Any, params_axis: Any) -> int:
     axes = _leaf_axes(params, params_axis)
     if axes is None or all(a is None for a in axes):
         return 1
-    sizes = {int(jnp.shape(x)[0]) if jnp.ndim(x) else 0 for ax, x in zip(axes, jax.tree.leaves(params)) if ax is not None}
+    sizes = {
+        int(jnp.shape(x)[0]) if jnp.ndim(x) else 0 for ax, x in zip(axes, jax.tree.leaves(params)) if ax is not None
+    }
     if len(sizes) != 1 or 0 in sizes:
-        raise ValueError(f"params_axis: the batched parameter leaves must share one leading size (the points), got sizes {sorted(sizes)}")
+        raise ValueError(
+            f"params_axis: the batched parameter leaves must share one leading size (the points), got sizes {sorted(sizes)}"
+        )
     return sizes.pop()
 
 
@@ -272,7 +276,12 @@ def stream(
         k_fail[lo:hi] = kf[: hi - lo]
 
     for i, arrays in done.items():
-        put(i, {k[len("metric_"):]: v for k, v in arrays.items() if k.startswith("metric_")}, arrays["status"], arrays["k_fail"])
+        put(
+            i,
+            {k[len("metric_") :]: v for k, v in arrays.items() if k.startswith("metric_")},
+            arrays["status"],
+            arrays["k_fail"],
+        )
     todo = [i for i in range(n_chunks) if i not in done]
     update, close = _bar(total, progress, desc)
     finished = sum(min(total, (i + 1) * chunk) - i * chunk for i in done)
@@ -302,7 +311,9 @@ def stream(
     )
 
 
-def _open_store(store: Path, fp: str, n_chunks: int, resume: bool, config: dict | None) -> dict[int, dict[str, np.ndarray]]:
+def _open_store(
+    store: Path, fp: str, n_chunks: int, resume: bool, config: dict | None
+) -> dict[int, dict[str, np.ndarray]]:
     """Finished chunks to resume from (``{}`` for a fresh run, whose stale chunks are removed)."""
     manifest = store / MANIFEST
     if resume and manifest.exists():
@@ -321,7 +332,9 @@ def _open_store(store: Path, fp: str, n_chunks: int, resume: bool, config: dict 
         return done
     for f in store.glob("chunk_*.npz"):
         f.unlink()
-    write_text_atomic(manifest, json.dumps({"fingerprint": fp, "chunks": n_chunks, "config": config}, indent=1, default=str))
+    write_text_atomic(
+        manifest, json.dumps({"fingerprint": fp, "chunks": n_chunks, "config": config}, indent=1, default=str)
+    )
     return {}
 
 

@@ -84,7 +84,9 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     return (0.0 if k == 0 else max(0.0, mid - half)), (1.0 if k == n else min(1.0, mid + half))
 
 
-def failure_probability(status: Any, confidence: float = 0.95, *, statuses: Iterable[int] | None = None) -> dict[str, Any]:
+def failure_probability(
+    status: Any, confidence: float = 0.95, *, statuses: Iterable[int] | None = None
+) -> dict[str, Any]:
     """Failure probability of the runs in ``status`` with its Wilson interval, overall (any
     status ≠ ok) and per failure status: ``{"any": {k, n, p, lo, hi}, "<status>": {…}, "confidence"}``.
     ``statuses``: the codes to list one by one (see :func:`failure_counts`). With no run at all
@@ -130,7 +132,9 @@ def summarize_metrics(
     ``failures`` by status (the codes in ``statuses``, see :func:`failure_counts`)."""
     s = np.asarray(status).reshape(-1)
     valid = s == 0
-    out: dict[str, Any] = {name: summarize_seeds(v, valid, quantiles=quantiles, missing=missing) for name, v in metrics.items()}
+    out: dict[str, Any] = {
+        name: summarize_seeds(v, valid, quantiles=quantiles, missing=missing) for name, v in metrics.items()
+    }
     out["seeds"] = int(s.size)
     out["failed"] = int(np.sum(~valid))
     out["failures"] = failure_counts(s, statuses)

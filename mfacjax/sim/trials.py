@@ -64,7 +64,14 @@ def _run_trials(loop, learner, params, key, xs, n_trials, save, keep, checkpoint
     cat = lambda a, b: jnp.concatenate([a, b[None]], axis=0)
     metrics = {name: cat(m[name], last.metrics[name]) for name in last.metrics}
     traj_all = None if keep != "all" else jax.tree.map(cat, traj, last.trajectory)
-    return Trials(metrics=metrics, status=cat(st, last.status), k_fail=cat(kf, last.k_fail), last=last, learned=lstate, trajectory=traj_all)
+    return Trials(
+        metrics=metrics,
+        status=cat(st, last.status),
+        k_fail=cat(kf, last.k_fail),
+        last=last,
+        learned=lstate,
+        trajectory=traj_all,
+    )
 
 
 class _Both(NamedTuple):
@@ -118,4 +125,6 @@ def run_trials(
         raise ValueError(f"keys must have shape (B,) (one typed key per run), got shape {keys.shape}")
     xs = as_inputs(xs)
     horizon(xs)
-    return _run_trials_batch(loop, learner, params, keys, xs, n_trials=n_trials, save=save, keep=keep, checkpoint=checkpoint)
+    return _run_trials_batch(
+        loop, learner, params, keys, xs, n_trials=n_trials, save=save, keep=keep, checkpoint=checkpoint
+    )

@@ -61,7 +61,11 @@ def _run(loop: OpenLoop, params, key, xs):
 
 def _setup(vehicle_name, sample_time, n_sub, current, waves, seed, param_overrides):
     # ``vehicle_name``: a preset name, or an AUV (the model variant of an accuracy study)
-    vehicle = AUV(vehicle_name, **({} if n_sub is None else {"n_sub": n_sub})) if isinstance(vehicle_name, str) else vehicle_name
+    vehicle = (
+        AUV(vehicle_name, **({} if n_sub is None else {"n_sub": n_sub}))
+        if isinstance(vehicle_name, str)
+        else vehicle_name
+    )
     p_v = vehicle.params(sample_time, **(param_overrides or {}))
     ocean = Ocean(current=current, waves=waves, noise=False)
     p_o = ocean.params(sample_time=sample_time)
@@ -195,8 +199,15 @@ def zigzag_trial(vehicle="remus100", rpm=None, rudder=10.0, heading=10.0, second
 # ----------------------------------------------------------------------------- figures
 def _integrator(v: AUV, sample_time: float) -> dict:
     """What integrated the vehicle: RK4 sub-steps, the cross-flow model, the actuator lags."""
-    return dict(method="RK4", order=4, sample_time_s=sample_time, n_sub=v.n_sub, substep_s=sample_time / v.n_sub,
-                crossflow="closed form" if v.n_strips is None else f"{v.n_strips} midpoint strips", actuators=v.actuators)
+    return dict(
+        method="RK4",
+        order=4,
+        sample_time_s=sample_time,
+        n_sub=v.n_sub,
+        substep_s=sample_time / v.n_sub,
+        crossflow="closed form" if v.n_strips is None else f"{v.n_strips} midpoint strips",
+        actuators=v.actuators,
+    )
 
 
 # ----------------------------------------------------------------------------- the trial table
@@ -290,8 +301,12 @@ DEFINITIONS: dict[str, Definition] = definitions(
     trial=Definition("the trial kind (mfacjax.studies.maneuvers.TABLE)"),
     vehicle=Definition("the vehicle preset"),
     preset=Definition("the preset's record: name, mass, full shaft speed, ..."),
-    inputs=Definition("shaft speed, trial length and approach, the kind's rudder / stern / heading angles", "rpm, s, deg"),
-    ocean=Definition("current and waves of the trial: on/off, seed, current speed, significant height, peak period", "m/s, m, s"),
+    inputs=Definition(
+        "shaft speed, trial length and approach, the kind's rudder / stern / heading angles", "rpm, s, deg"
+    ),
+    ocean=Definition(
+        "current and waves of the trial: on/off, seed, current speed, significant height, peak period", "m/s, m, s"
+    ),
     integrator=Definition("what integrated the vehicle: RK4 sub-steps, cross-flow model, actuator lags", "s"),
     units=Definition("the units of the results"),
     results=Definition("the trial's measures (module docstring: definitions)", "SI; deg where the key says deg"),
@@ -325,7 +340,9 @@ def run_trial(kind_name: str, vehicle: str = "remus100", *, rpm: float | None = 
         "SI; angles in degrees where the key says deg", res, versions(),
     )
     name = f"maneuver_{k.name}"
-    return StudyResult.of(name, record, tr, definitions=DEFINITIONS, figures={f"{name}.png": lambda: figure(record, tr)})
+    return StudyResult.of(
+        name, record, tr, definitions=DEFINITIONS, figures={f"{name}.png": lambda: figure(record, tr)}
+    )
 
 
 def figure(record: ManeuverRecord, tr: dict):
@@ -333,4 +350,6 @@ def figure(record: ManeuverRecord, tr: dict):
     from mfacjax.figures.maneuvers import maneuver
 
     name = PRESET_INFO[record.vehicle]["name"]
-    return maneuver(record.trial, record.results, tr, title=f"{name}: {record.trial} trial at {record.inputs['rpm']:.0f} rpm")
+    return maneuver(
+        record.trial, record.results, tr, title=f"{name}: {record.trial} trial at {record.inputs['rpm']:.0f} rpm"
+    )

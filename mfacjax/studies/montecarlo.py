@@ -36,7 +36,9 @@ from mfacjax.studies.sweeps import Sweep, apply_sweep, parse_sweep, sweep_points
 
 N_WORST = 10
 
-def summarize(metrics: dict[str, np.ndarray], status: np.ndarray, k_fail: np.ndarray, main: str, *, n_worst: int = N_WORST) -> dict[str, Any]:
+def summarize(
+    metrics: dict[str, np.ndarray], status: np.ndarray, k_fail: np.ndarray, main: str, *, n_worst: int = N_WORST
+) -> dict[str, Any]:
     """Summary of one Monte Carlo batch (per-seed arrays of shape (N,)): per metric
     ``{n, mean, std, p05, p50, p95, p99, cvar95, max}`` over valid seeds; failures by status
     and the failure probability with its Wilson interval (95 %); and the worst seeds — the
@@ -50,7 +52,10 @@ def summarize(metrics: dict[str, np.ndarray], status: np.ndarray, k_fail: np.nda
     out["worst"] = {
         "metric": main,
         "valid": [{"seed_index": int(i), main: float(metrics[main][i])} for i in idx],
-        "failed": [{"seed_index": int(i), "status": int(status[i]), "k_fail": int(k_fail[i])} for i in np.flatnonzero(status != 0)[:n_worst]],
+        "failed": [
+            {"seed_index": int(i), "status": int(status[i]), "k_fail": int(k_fail[i])}
+            for i in np.flatnonzero(status != 0)[:n_worst]
+        ],
     }
     return out
 
@@ -89,9 +94,13 @@ class MonteCarloStudy:
         for name, v, lo in (("seeds", self.seeds, 1), ("seed", self.seed, 0)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
-        if self.chunk is not None and (isinstance(self.chunk, bool) or not isinstance(self.chunk, (int, np.integer)) or self.chunk < 1):
+        if self.chunk is not None and (
+            isinstance(self.chunk, bool) or not isinstance(self.chunk, (int, np.integer)) or self.chunk < 1
+        ):
             raise ValueError(f"chunk must be an integer >= 1, got {self.chunk!r}")
-        if self.steps is not None and (isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)) or self.steps < 1):
+        if self.steps is not None and (
+            isinstance(self.steps, bool) or not isinstance(self.steps, (int, np.integer)) or self.steps < 1
+        ):
             raise ValueError(f"steps must be an integer >= 1, got {self.steps!r}")
         for c in self.ctrl:
             self.sc.controller(c)  # refuses by name
@@ -130,7 +139,9 @@ class MonteCarloStudy:
         if not self.sweeps:
             return np.zeros(0)
         params = self.setup(self.ctrl[0])[1]
-        return np.asarray([1.0 if s.relative else float(jax.tree.leaves(tree.get(params, s.path))[0]) for s in self.sweeps])
+        return np.asarray(
+            [1.0 if s.relative else float(jax.tree.leaves(tree.get(params, s.path))[0]) for s in self.sweeps]
+        )
 
     def setup(self, controller: str) -> tuple[Any, Any, Any]:
         """``(loop, params, xs)`` of ``controller`` with the overrides applied (no sweep)."""
@@ -153,11 +164,18 @@ class MonteCarloStudy:
     def config(self) -> dict[str, Any]:
         sc = self.sc
         return {
-            **sc.describe(), "steps": self.K, "dtype": self.dtype,
+            **sc.describe(),
+            "steps": self.K,
+            "dtype": self.dtype,
             "controllers": list(self.ctrl),
-            "seeds": self.seeds, "seed": self.seed, "chunk": self.chunk_size,
+            "seeds": self.seeds,
+            "seed": self.seed,
+            "chunk": self.chunk_size,
             "keys": "run (point p, seed i) uses seed_keys(seed, seeds)[i] at every point (common random numbers)",
-            "sweep": [{"path": s.name.rstrip("*"), "relative": s.relative, "values": list(s.values), "bounds": s.bounds} for s in self.sweeps],
+            "sweep": [
+                {"path": s.name.rstrip("*"), "relative": s.relative, "values": list(s.values), "bounds": s.bounds}
+                for s in self.sweeps
+            ],
             "lhs": self.lhs,
             "points": self.points().tolist(),
             "settings": [str(s) for s in self.overrides.all],
@@ -170,11 +188,20 @@ class MonteCarloStudy:
 
     def spec(self) -> "ReplaySpec":
         """What :meth:`from_json` needs to rebuild this study (replay), typed."""
-        return ReplaySpec(self.scenario, [list(o) for o in self.options], self.K, self.dtype, list(self.ctrl), self.seeds,
-                          self.seed, self.chunk_size, self.lhs,
-                          [SweepSpec(list(s.path), list(s.values), s.relative, s.bounds) for s in self.sweeps],
-                          [[x.controller, x.path, x.value] for x in self.overrides.all],
-                          None if self.overrides.gains is None else self.overrides.gains.source)
+        return ReplaySpec(
+            self.scenario,
+            [list(o) for o in self.options],
+            self.K,
+            self.dtype,
+            list(self.ctrl),
+            self.seeds,
+            self.seed,
+            self.chunk_size,
+            self.lhs,
+            [SweepSpec(list(s.path), list(s.values), s.relative, s.bounds) for s in self.sweeps],
+            [[x.controller, x.path, x.value] for x in self.overrides.all],
+            None if self.overrides.gains is None else self.overrides.gains.source,
+        )
 
     def to_json(self) -> dict[str, Any]:
         """:meth:`spec` as JSON (``montecarlo.json``'s ``replay``; the chunk store's configuration)."""
@@ -187,10 +214,20 @@ class MonteCarloStudy:
             old = d["scenario"]
             takes = inspect.signature(scenarios.resolve(old["name"])).parameters
             options = [["snr_db", old["snr_db"]]] if "snr_db" in old and "snr_db" in takes else []
-            d = {**d, "scenario": old["name"], "options": options, "steps": old.get("steps"), "dtype": old.get("dtype", "float32")}
+            d = {
+                **d,
+                "scenario": old["name"],
+                "options": options,
+                "steps": old.get("steps"),
+                "dtype": old.get("dtype", "float32"),
+            }
         r = ReplaySpec(**{**{f: ReplaySpec._field_defaults[f] for f in ReplaySpec._field_defaults}, **d})
-        sweeps = tuple(Sweep(tuple(w["path"]), tuple(w["values"]), w["relative"], None if w["bounds"] is None else tuple(w["bounds"]))
-                       for w in r.sweeps)
+        sweeps = tuple(
+            Sweep(
+                tuple(w["path"]), tuple(w["values"]), w["relative"], None if w["bounds"] is None else tuple(w["bounds"])
+            )
+            for w in r.sweeps
+        )
         settings = tuple(Setting(p, v, c) for c, p, v in r.settings)
         return cls(r.scenario, tuple(r.controllers), r.seeds, r.seed, r.chunk, sweeps, r.lhs, r.steps, r.dtype,
                    tuple(tuple(o) for o in r.options), Overrides(settings))
@@ -317,7 +354,10 @@ class MonteCarloRecord(NamedTuple):
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "MonteCarloRecord":
         """The typed record of a saved ``montecarlo.json`` (its ``definitions`` are the table's)."""
-        runs = {c: ControllerRun(**{**r, "points": [PointSummary(**p) for p in r["points"]]}) for c, r in d["controllers"].items()}
+        runs = {
+            c: ControllerRun(**{**r, "points": [PointSummary(**p) for p in r["points"]]})
+            for c, r in d["controllers"].items()
+        }
         fields = {k: d[k] for k in cls._fields if k in d}
         return cls(**{**fields, "controllers": runs})
 
@@ -326,13 +366,19 @@ class MonteCarloRecord(NamedTuple):
 DEFINITIONS: dict[str, Definition] = definitions(
     MonteCarloRecord,
     study=Definition("the study kind, 'montecarlo'"),
-    config=Definition("the configuration: scenario record, horizon, seeds, chunk, sweep, settings, params, command, versions"),
+    config=Definition(
+        "the configuration: scenario record, horizon, seeds, chunk, sweep, settings, params, command, versions"
+    ),
     replay=Definition("what rebuilds the study (mfacjax replay): scenario and its factory options, sweeps, settings"),
     controllers=Definition("per controller: per sweep point the summary over the seeds; throughput and timing"),
-    throughput_seed_steps_per_s=Definition("seed-steps per second over the chunks after the first (which compiles)", "1/s"),
+    throughput_seed_steps_per_s=Definition(
+        "seed-steps per second over the chunks after the first (which compiles)", "1/s"
+    ),
     wall_s=Definition("wall-clock of the whole run", "s"),
     peak_rss_mib=Definition("peak resident set size of the process (VmHWM)", "MiB"),
-    worst_case=Definition("--worst-case: the search space and per controller the worst-case report (null: not searched)"),
+    worst_case=Definition(
+        "--worst-case: the search space and per controller the worst-case report (null: not searched)"
+    ),
 )
 
 
@@ -362,9 +408,20 @@ def run(study: MonteCarloStudy, store: str | Path | None = None, *, resume: bool
     total_steps, total_wall = 0, 0.0
     for c, (loop, params, axis, xs) in prepared.items():
         where = None if root is None else root / f".montecarlo_{c}"
-        r = stream(loop, params, xs, study.seeds, seed=study.seed, chunk=study.chunk_size, params_axis=axis, store=where,
-                   resume=resume, config={"study": study.to_json(), "controller": c}, progress=progress,
-                   desc=f"montecarlo {sc.name} {c}")
+        r = stream(
+            loop,
+            params,
+            xs,
+            study.seeds,
+            seed=study.seed,
+            chunk=study.chunk_size,
+            params_axis=axis,
+            store=where,
+            resume=resume,
+            config={"study": study.to_json(), "controller": c},
+            progress=progress,
+            desc=f"montecarlo {sc.name} {c}",
+        )
         if where is not None:
             stores.append(where)
         m = {k: np.asarray(v) for k, v in sc.report(r.metrics).items()}
@@ -376,10 +433,24 @@ def run(study: MonteCarloStudy, store: str | Path | None = None, *, resume: bool
         if steady:
             total_steps += len(steady) * r.chunk * r.steps
             total_wall += sum(steady)
-        controllers[c] = ControllerRun(points, r.seed_steps_per_s, r.wall_s, r.chunk_s[0] if r.chunk_s else None, r.chunk,
-                                       r.chunks_run, r.chunks_resumed)
-    record = MonteCarloRecord("montecarlo", study.config(), study.to_json(), controllers,
-                              total_steps / total_wall if total_wall > 0 else None, time.perf_counter() - t_all, peak_rss_mib())
+        controllers[c] = ControllerRun(
+            points,
+            r.seed_steps_per_s,
+            r.wall_s,
+            r.chunk_s[0] if r.chunk_s else None,
+            r.chunk,
+            r.chunks_run,
+            r.chunks_resumed,
+        )
+    record = MonteCarloRecord(
+        "montecarlo",
+        study.config(),
+        study.to_json(),
+        controllers,
+        total_steps / total_wall if total_wall > 0 else None,
+        time.perf_counter() - t_all,
+        peak_rss_mib(),
+    )
     return _result(study, record, MonteCarloArrays(sweep, batches), plot=plot, scratch=tuple(stores))
 
 
@@ -391,8 +462,16 @@ def _result(study: MonteCarloStudy, record: MonteCarloRecord, data: MonteCarloAr
         if study.sweeps:
             figs["montecarlo_map.png"] = lambda: map_figure(study, data)
         figs.update(extra or {})
-    return StudyResult.of("montecarlo", record, data, definitions=DEFINITIONS, figures=figs, table_fn=table, json_indent=1,
-                          scratch=scratch)
+    return StudyResult.of(
+        "montecarlo",
+        record,
+        data,
+        definitions=DEFINITIONS,
+        figures=figs,
+        table_fn=table,
+        json_indent=1,
+        scratch=scratch,
+    )
 
 
 @register("montecarlo")
@@ -436,7 +515,9 @@ def replay(run: Any, controller: str, seed_index: int, point: int = 0):
     loop, params, axis, xs = study.prepare()[controller]
     if axis is not None:
         leaves, treedef = jax.tree.flatten(params)
-        params = jax.tree.unflatten(treedef, [x if ax is None else x[point] for ax, x in zip(_leaf_axes(params, axis), leaves)])
+        params = jax.tree.unflatten(
+            treedef, [x if ax is None else x[point] for ax, x in zip(_leaf_axes(params, axis), leaves)]
+        )
     keys = seed_keys(study.seed, study.seeds)[seed_index : seed_index + 1]
     return jax.device_get(simulate(loop, params, keys, xs, save=SaveAt())), study
 
@@ -476,7 +557,9 @@ def worst_case(study: MonteCarloStudy, result: StudyResult, *, energy: float | N
         print(f"  worst case {c:9s}: {raw} {res.cost:.5g}{where} (nominal {res.nominal_cost:.5g}); "
               f"worst of {res.random_costs.size} random draws {res.random_worst:.5g}", file=sys.stderr)
         if plot:
-            draw = (lambda r=res: W.plot_parameters(r, labels=dict(space.labels))) if boxed else (lambda r=res: W.plot(r))
+            draw = (
+                (lambda r=res: W.plot_parameters(r, labels=dict(space.labels))) if boxed else (lambda r=res: W.plot(r))
+            )
             figs[f"montecarlo_worst_case_{c}.png"] = draw
     what = {"searched": {k: list(v) for k, v in box.items()}, "metric": raw} if boxed else {"energy_bound": energy}
     record = result.record._replace(worst_case={**what, "steps": steps, "key": "seed_keys(seed, 1)[0]",
@@ -552,6 +635,9 @@ def table(run: Any, *, max_points: int = 8) -> str:
         if len(res.points) > max_points:
             lines.append(f"  … {len(res.points) - max_points} more points in montecarlo.json")
     tp = rec.throughput_seed_steps_per_s
-    lines.append(f"  throughput {tp:.3g} seed-steps/s (chunks after the first, which compiles), peak RSS {rec.peak_rss_mib:.0f} MiB"
-                 if tp else f"  every chunk resumed from disk; peak RSS {rec.peak_rss_mib:.0f} MiB")
+    lines.append(
+        f"  throughput {tp:.3g} seed-steps/s (chunks after the first, which compiles), peak RSS {rec.peak_rss_mib:.0f} MiB"
+        if tp
+        else f"  every chunk resumed from disk; peak RSS {rec.peak_rss_mib:.0f} MiB"
+    )
     return "\n".join(lines)

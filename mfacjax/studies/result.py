@@ -90,7 +90,9 @@ def definitions(record: type, **meaning: Definition) -> dict[str, Definition]:
     missing = [f for f in fields if f not in meaning]
     extra = [k for k in meaning if k not in fields]
     if missing or extra:
-        raise ValueError(f"definitions of {record.__name__}: every field {fields} needs one; missing {missing}, unknown {extra}")
+        raise ValueError(
+            f"definitions of {record.__name__}: every field {fields} needs one; missing {missing}, unknown {extra}"
+        )
     return {f: meaning[f] for f in fields}
 
 

@@ -106,10 +106,22 @@ class GainsFile:
             raise ValueError(f"not JSON ({exc})") from None
         if isinstance(data, dict) and isinstance(data.get("tuned"), dict) and "gains" not in data:
             # a tune.json of earlier versions: its tuned gains by path
-            data = {"scenario": data.get("scenario"), "controller": data["tuned"].get("controller"), "gains": data["tuned"].get("gains")}
+            data = {
+                "scenario": data.get("scenario"),
+                "controller": data["tuned"].get("controller"),
+                "gains": data["tuned"].get("gains"),
+            }
             if isinstance(data["gains"], dict):
-                data["gains"] = scalar_gains(data["gains"]) if all(_number_like(v) for v in data["gains"].values()) else data["gains"]
-        if not isinstance(data, dict) or not isinstance(data.get("gains"), dict) or not isinstance(data.get("scenario"), str):
+                data["gains"] = (
+                    scalar_gains(data["gains"])
+                    if all(_number_like(v) for v in data["gains"].values())
+                    else data["gains"]
+                )
+        if (
+            not isinstance(data, dict)
+            or not isinstance(data.get("gains"), dict)
+            or not isinstance(data.get("scenario"), str)
+        ):
             raise ValueError("not a gains.json: expected {\"scenario\": name, \"controller\": name or null, "
                              "\"gains\": {\"<dotted path>\": value, …}} (mfacjax tune writes one into its --out)")
         sched = _read_schedule(data.get("schedule")) if data.get("schedule") is not None else None
@@ -118,7 +130,9 @@ class GainsFile:
             if sched is not None and isinstance(v, list):
                 a = _knot_list(k, v)
                 if a.shape[-1] != sched["knots"]:
-                    raise ValueError(f"gain {k!r}: the schedule has {sched['knots']} knots, got {a.shape[-1]} value(s) per leaf")
+                    raise ValueError(
+                        f"gain {k!r}: the schedule has {sched['knots']} knots, got {a.shape[-1]} value(s) per leaf"
+                    )
                 if not any(k == p or k.startswith(p + ".") for p in sched["paths"]):
                     raise ValueError(f"gain {k!r} holds knots but is not under a scheduled path {sched['paths']}")
                 knots.append((str(k), v))
@@ -173,7 +187,12 @@ def _read_schedule(rec: Any) -> dict:
     spec = rec.get("variable_spec") or {}
     rng = spec.get("range") if isinstance(spec, dict) else None
     if rng is not None:
-        if not (isinstance(rng, list) and len(rng) == 2 and all(_number_like(x) for x in rng) and float(rng[1]) > float(rng[0])):
+        if not (
+            isinstance(rng, list)
+            and len(rng) == 2
+            and all(_number_like(x) for x in rng)
+            and float(rng[1]) > float(rng[0])
+        ):
             raise ValueError(f"schedule.variable_spec.range must be [lo, hi] with hi > lo, got {rng!r}")
         rng = (float(rng[0]), float(rng[1]))
     return {**rec, "variable": var, "knots": n, "paths": list(paths), "range": rng}
@@ -235,7 +254,10 @@ def write_gains(path: str | Path, scenario: str, controller: str | None, gains: 
     def value(v: Any) -> Any:  # a number, or a scheduled gain's knots (nested lists)
         return float(v) if np.ndim(v) == 0 else np.asarray(v, float).tolist()
 
-    return write_json(path, {"scenario": scenario, "controller": controller, "gains": {k: value(v) for k, v in gains.items()}, **extra})
+    return write_json(
+        path,
+        {"scenario": scenario, "controller": controller, "gains": {k: value(v) for k, v in gains.items()}, **extra},
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -290,20 +312,26 @@ class Overrides:
         """``{path: value}`` that :meth:`apply` sets in ``controller``'s params."""
         return {s.path: s.value for s in self._for(controller, params)}
 
-    def check(self, scenario: Any, controllers: tuple[str, ...], *, steps: int | None = None, dtype: Any = "float32") -> None:
+    def check(
+        self, scenario: Any, controllers: tuple[str, ...], *, steps: int | None = None, dtype: Any = "float32"
+    ) -> None:
         """Refuse, before anything runs, a gains file of another scenario or controller, a
         controller prefix not in the run, a path that none of ``controllers`` has and an
         out-of-range value (``ValueError`` naming it). Builds the params only (no simulation)."""
         if self.gains is not None:
             g = self.gains
             if g.scenario != scenario.name and _kin(g.scenario) != scenario.kin:
-                raise ValueError(f"--gains {g.source!r}: the gains are for scenario {g.scenario!r}, not {scenario.name!r}")
+                raise ValueError(
+                    f"--gains {g.source!r}: the gains are for scenario {g.scenario!r}, not {scenario.name!r}"
+                )
             if g.controller is not None and g.controller not in controllers:
                 raise ValueError(f"--gains {g.source!r}: the gains are for controller {g.controller!r}, which this run "
                                  f"does not include ({', '.join(controllers)})")
         for s in self.all:
             if s.controller is not None and s.controller not in scenario.controller_names:
-                raise ValueError(f"{s.origin} {s}: controller must be one of {scenario.controller_names}, got {s.controller!r}")
+                raise ValueError(
+                    f"{s.origin} {s}: controller must be one of {scenario.controller_names}, got {s.controller!r}"
+                )
         hit: dict[Setting, bool] = {s: False for s in self.all}
         errors: dict[Setting, str] = {}
         for c in controllers:
@@ -330,11 +358,15 @@ class Overrides:
                 except ValueError as exc:
                     raise ValueError(f"{' / '.join(sorted({s.origin for s in self.all}))}: {exc}") from None
             if self.gains is not None and self.gains.schedule is not None and self.gains.controller in (None, c):
-                self.gains.setup(scenario, loop, params, steps or scenario.steps)  # variable, paths, knots (ValueError by name)
+                self.gains.setup(
+                    scenario, loop, params, steps or scenario.steps
+                )  # variable, paths, knots (ValueError by name)
         for s, ok in hit.items():
             if not ok:
-                raise ValueError(errors.get(s, f"{s.origin} {s.path}: no controller of this run has that path") +
-                                 f" (controllers {', '.join(controllers if s.controller is None else (s.controller,))})")
+                raise ValueError(
+                    errors.get(s, f"{s.origin} {s.path}: no controller of this run has that path")
+                    + f" (controllers {', '.join(controllers if s.controller is None else (s.controller,))})"
+                )
 
 
 def params_record(params: Any) -> dict[str, Any]:

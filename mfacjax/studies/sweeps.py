@@ -42,7 +42,9 @@ class Sweep:
 def parse_sweep(spec: str) -> Sweep:
     """``path=lo:hi:n``, ``path=lo:hi`` (range for ``--lhs``), ``path=v1,v2,…``; ``*=`` for factors."""
     if "=" not in spec:
-        raise ValueError(f"--sweep {spec!r}: expected PATH=LO:HI:N, PATH=V1,V2,… or PATH*=… (factors on the nominal value)")
+        raise ValueError(
+            f"--sweep {spec!r}: expected PATH=LO:HI:N, PATH=V1,V2,… or PATH*=… (factors on the nominal value)"
+        )
     path, _, rhs = spec.partition("=")
     relative = path.endswith("*")
     path = path.rstrip("*").strip()
@@ -110,7 +112,9 @@ def apply_sweep(scenario: Scenario, params: Any, sweeps: tuple[Sweep, ...], poin
         try:
             node = tree.get(params, s.path)
         except tree.UnknownPath as exc:
-            raise tree.UnknownPath(exc.path, exc.at, f"the params of scenario {scenario.name!r}", exc.close, what) from None
+            raise tree.UnknownPath(
+                exc.path, exc.at, f"the params of scenario {scenario.name!r}", exc.close, what
+            ) from None
         leaves, treedef = jax.tree.flatten(node)
         if not leaves:
             raise ValueError(f"{what}: the path holds no parameter leaf")
@@ -120,11 +124,17 @@ def apply_sweep(scenario: Scenario, params: Any, sweeps: tuple[Sweep, ...], poin
                              "parameters can be swept")
         col = np.asarray(points[:, d], float)
         # (P, n leaves): a relative sweep scales each leaf's nominal value
-        values = col[:, None] * np.array([float(x) for x in leaves])[None, :] if s.relative else np.repeat(col[:, None], len(leaves), 1)
+        values = (
+            col[:, None] * np.array([float(x) for x in leaves])[None, :]
+            if s.relative
+            else np.repeat(col[:, None], len(leaves), 1)
+        )
         point = params
         for row in values:  # every point through the one checked setter
             point = tree.set_checked(params, s.path, row.tolist() if len(leaves) > 1 else float(row[0]), what=what)
-        if scenario.check is not None:  # the parameter must act in this scenario (e.g. no amplitude without a disturbance)
+        if (
+            scenario.check is not None
+        ):  # the parameter must act in this scenario (e.g. no amplitude without a disturbance)
             try:
                 scenario.check(point)
             except ValueError as exc:

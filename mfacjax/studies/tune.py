@@ -73,7 +73,9 @@ class ProblemSpec(NamedTuple):
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "ProblemSpec":
-        return cls(**{**d, "settings": tuple(tuple(x) for x in d["settings"]), "schedule_paths": tuple(d["schedule_paths"])})
+        return cls(
+            **{**d, "settings": tuple(tuple(x) for x in d["settings"]), "schedule_paths": tuple(d["schedule_paths"])}
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,7 +98,9 @@ class Problem:
     steps: int = 0  # the full horizon K
     dtype: Any = jnp.float32
     variant: str | None = None
-    schedule: dict | None = None  # the gain schedule's record (mfacjax.loops.schedule.Scheduled.record), None: constant gains
+    schedule: dict | None = (
+        None  # the gain schedule's record (mfacjax.loops.schedule.Scheduled.record), None: constant gains
+    )
     spec: ProblemSpec | None = None  # what rebuilds it (replot); None: built from a Scenario object of unknown source
 
     @property
@@ -118,9 +122,18 @@ def _path_record(o):
     return (o.north, o.east, o.down, o.cross_track, o.active)
 
 
-def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = None, risk: str = "mean", dtype: str = "float32",
-            robust: bool = False, truncate: int | None = None, controller: str | None = None,
-            overrides: Overrides = Overrides(), options: Mapping[str, Any] | None = None) -> Problem:
+def problem(
+    scenario: str | Scenario = "benchmark",
+    *,
+    horizon: int | None = None,
+    risk: str = "mean",
+    dtype: str = "float32",
+    robust: bool = False,
+    truncate: int | None = None,
+    controller: str | None = None,
+    overrides: Overrides = Overrides(),
+    options: Mapping[str, Any] | None = None,
+) -> Problem:
     """The tuning problem of ``scenario`` (a name, ``module:factory`` or a :class:`Scenario`)
     from its :class:`~mfacjax.scenarios.TuningDefaults`: the training / held-out loss (objective
     terms, failed-seed penalty, per-seed parameter spread), the harsher test and the variant to
@@ -154,12 +167,18 @@ def problem(scenario: str | Scenario = "benchmark", *, horizon: int | None = Non
                                                                  "environment": (sc.harsh.__doc__ or "").strip()},
             "valid_statuses": [int(s) for s in d.ok_status], "settings": [str(s) for s in overrides.all]}
     if truncate is not None:
-        desc["gradient_truncation"] = {"every_steps": truncate, "how": "stop_gradient on the loop state every N steps, inside Metrics"}
+        desc["gradient_truncation"] = {
+            "every_steps": truncate,
+            "how": "stop_gradient on the loop state every N steps, inside Metrics",
+        }
     train = None
     if robust:
         train = MonteCarloLoss(loop, obj, Perturbation(d.robust_perturbation), truncate=truncate)
-        desc["training_distribution"] = {"perturbation": dict(d.robust_perturbation), "law": "x * exp(sigma * N(0,1)) per seed",
-                                         "held_out": "the nominal distribution above (not the training one)"}
+        desc["training_distribution"] = {
+            "perturbation": dict(d.robust_perturbation),
+            "law": "x * exp(sigma * N(0,1)) per seed",
+            "held_out": "the nominal distribution above (not the training one)",
+        }
     record = SaveAt(fn=_path_record if sc.waypoints is not None else _siso_record)
     own = tuple(getattr(sc.controller(ctrl), "tune_gains", ()) or ())
     from mfacjax.loops.schedule import Scheduled
@@ -195,9 +214,17 @@ def schedule_problem(prob: Problem, gains, knots: int, variable: str = "time") -
     relo = lambda loss: None if loss is None else dataclasses.replace(loss, loop=loop)  # noqa: E731
     spec = None if prob.spec is None else prob.spec._replace(schedule_paths=tuple(gains), schedule_knots=knots,
                                                              schedule_variable=variable)
-    return dataclasses.replace(prob, loss=relo(prob.loss), params=params, harsh_loss=relo(prob.harsh_loss), harsh_params=harsh,
-                               train_loss=relo(prob.train_loss), description={**prob.description, "schedule": rec}, schedule=rec,
-                               spec=spec)
+    return dataclasses.replace(
+        prob,
+        loss=relo(prob.loss),
+        params=params,
+        harsh_loss=relo(prob.harsh_loss),
+        harsh_params=harsh,
+        train_loss=relo(prob.train_loss),
+        description={**prob.description, "schedule": rec},
+        schedule=rec,
+        spec=spec,
+    )
 
 
 def rebuild(spec: ProblemSpec) -> Problem:
@@ -341,8 +368,20 @@ def _entry(sc: Problem, p: Any, names, test, hard) -> tuple[Evaluation, np.ndarr
     hh = tuning.evaluate(sc.harsh_loss, _harsh(sc, p, names), sc.xs, hard)
     J = np.asarray(h["per_seed"], np.float64)
     without = lambda rec: {k: v for k, v in rec.items() if k != "per_seed"}  # noqa: E731 (the per-seed costs go to the NPZ)
-    return Evaluation(tuning.gains_of(p, names), sc.controller, h["cost"], _ci95(J), hh["cost"], hh["failed"], hh["failures"],
-                      without(h), without(hh), fixed.fixed, list(fixed.why), fixed.pg_motion), J
+    return Evaluation(
+        tuning.gains_of(p, names),
+        sc.controller,
+        h["cost"],
+        _ci95(J),
+        hh["cost"],
+        hh["failed"],
+        hh["failures"],
+        without(h),
+        without(hh),
+        fixed.fixed,
+        list(fixed.why),
+        fixed.pg_motion,
+    ), J
 
 
 def _trace_costs(eng: S.Engine, r: S.MethodResult, points: int = TRACE_POINTS) -> Trace:
@@ -379,7 +418,9 @@ def engine(sc: Problem, gains, config: S.SearchConfig, *, anneal: Any = None, pa
         def train_params(p: Any, fraction: float) -> Any:
             return surrogate.training_params(p, anneal(int(round(1000 * fraction)), 1000))
 
-        grad_loss = dataclasses.replace(sc.training, objective=surrogate.training_objective(sc.training.objective, sc.params))
+        grad_loss = dataclasses.replace(
+            sc.training, objective=surrogate.training_objective(sc.training.objective, sc.params)
+        )
         eng = S.Engine(sc.training, start, sc.xs_at, sc.steps, list(gains), config, validation_loss=sc.loss,
                        train_params=train_params, gradient_loss=grad_loss)
     if share is not None:
@@ -387,8 +428,19 @@ def engine(sc: Problem, gains, config: S.SearchConfig, *, anneal: Any = None, pa
     return eng
 
 
-def _runs(sc: Problem, gains, config: S.SearchConfig, methods, eng: S.Engine, first: dict, *, replicates: int, starts: int,
-          anneal: Any, report) -> list[tuple[int, int, S.Engine, dict]]:
+def _runs(
+    sc: Problem,
+    gains,
+    config: S.SearchConfig,
+    methods,
+    eng: S.Engine,
+    first: dict,
+    *,
+    replicates: int,
+    starts: int,
+    anneal: Any,
+    report,
+) -> list[tuple[int, int, S.Engine, dict]]:
     """Every replicate × start of the study: ``(replicate, start, engine, {method: MethodResult})``;
     run ``(0, 0)`` is ``first`` (the base seed from the design-rule start ``sc.params``). Replicate
     ``r`` trains on the keys and draws its restarts and search points from the base seed
@@ -404,7 +456,9 @@ def _runs(sc: Problem, gains, config: S.SearchConfig, methods, eng: S.Engine, fi
             p0 = sc.params if s == 0 else eng.params_of(box[s - 1])
             e = engine(sc, gains, cfg, anneal=anneal, params=p0, share=eng)
             tag = f"replicate {r}, start {s}: "
-            out.append((r, s, e, S.run_methods(e, methods, report=(lambda line, t=tag: report(t + line)) if report else None)))
+            out.append(
+                (r, s, e, S.run_methods(e, methods, report=(lambda line, t=tag: report(t + line)) if report else None))
+            )
     return out
 
 
@@ -464,42 +518,66 @@ def _replicate_entries(sc: Problem, runs, methods, test, target: float,
                 tr = _trace_costs(e, x)
                 h, fixed = _heldout(sc, x.params, test)
                 cost = h["cost"]
-            per[m].append(RunRecord(r, s, e.config.seed, tuning.gains_of(e.params, e.names), e.z0.tolist(), cost,
-                                    x.validation_cost, x.wall_s, x.iterations, x.stopped,
-                                    [[w, c] for w, c in zip(tr.wall_s, tr.validation_cost)], fixed.fixed, list(fixed.why),
-                                    fixed.pg_motion, tuning.warn_on_bounds(x.params, e.params, e.names)))
+            per[m].append(
+                RunRecord(
+                    r,
+                    s,
+                    e.config.seed,
+                    tuning.gains_of(e.params, e.names),
+                    e.z0.tolist(),
+                    cost,
+                    x.validation_cost,
+                    x.wall_s,
+                    x.iterations,
+                    x.stopped,
+                    [[w, c] for w, c in zip(tr.wall_s, tr.validation_cost)],
+                    fixed.fixed,
+                    list(fixed.why),
+                    fixed.pg_motion,
+                    tuning.warn_on_bounds(x.params, e.params, e.names),
+                )
+            )
     ref_m, ref = min(((m, q) for m in methods for q in per[m]), key=lambda mq: mq[1].validation_cost)
     reference = ref.validation_cost
     thr = RP.threshold(reference, target)
     stats = {}
     for m in methods:
-        runs_m = [q._replace(time_to_target_s=RP.time_to_target(*(zip(*q.trace) if q.trace else ((), ())), reference, target))
-                  for q in per[m]]
+        runs_m = [
+            q._replace(time_to_target_s=RP.time_to_target(*(zip(*q.trace) if q.trace else ((), ())), reference, target))
+            for q in per[m]
+        ]
         ttt = RP.quantiles([q.time_to_target_s for q in runs_m]).as_json()
         starts_m = sorted({q.start for q in runs_m})
         if len(starts_m) > 1:
-            ttt["by_start"] = [{"start": s, **RP.quantiles([q.time_to_target_s for q in runs_m if q.start == s]).as_json()}
-                               for s in starts_m]
+            ttt["by_start"] = [
+                {"start": s, **RP.quantiles([q.time_to_target_s for q in runs_m if q.start == s]).as_json()}
+                for s in starts_m
+            ]
         stats[m] = ReplicateStats(runs_m, ttt, RP.spread([q.heldout_cost for q in runs_m]).as_json(),
                                   sum(q.fixed_gain for q in runs_m))
     first = per[methods[0]]
     record = TimeToTarget(
-        target=target, reference_cost=reference, threshold=thr, reference_run=ReferenceRun(ref_m, ref.replicate, ref.start),
-        replicates=1 + max(q.replicate for q in first), starts=1 + max(q.start for q in first), runs_per_method=len(first),
+        target=target,
+        reference_cost=reference,
+        threshold=thr,
+        reference_run=ReferenceRun(ref_m, ref.replicate, ref.start),
+        replicates=1 + max(q.replicate for q in first),
+        starts=1 + max(q.start for q in first),
+        runs_per_method=len(first),
         definition="time_to_target_s of a run: the first wall-clock second (after its compilation) at which its best-so-far "
-                      "validation cost (running minimum over its trace: the incumbent sampled at "
-                      f"{TRACE_POINTS} evenly spaced times, and the chosen candidate at the end) is at most reference_cost + "
-                      "target * |reference_cost|, reference_cost: the lowest final (chosen) validation cost over all methods, "
-                      "replicates and starts; exact up to the trace's sampling (an upper bound within one interval)",
+        "validation cost (running minimum over its trace: the incumbent sampled at "
+        f"{TRACE_POINTS} evenly spaced times, and the chosen candidate at the end) is at most reference_cost + "
+        "target * |reference_cost|, reference_cost: the lowest final (chosen) validation cost over all methods, "
+        "replicates and starts; exact up to the trace's sampling (an upper bound within one interval)",
         nulls="a run that never reaches the threshold has time_to_target_s null and counts as +inf in the median and "
-                 "quartiles (linear interpolation between order statistics); a quantile that lands on such a run is null; "
-                 "reached: how many runs reached it",
+        "quartiles (linear interpolation between order statistics); a quantile that lands on such a run is null; "
+        "reached: how many runs reached it",
         seeds=f"replicate r: base seed seed + r * {RP.REPLICATE_STRIDE} for its training keys (set 0), restart design and "
-                 "search draws; one validation set (set 3 of the base seed) chooses and traces every run; one held-out test "
-                 "set (set 1 of the base seed) evaluates every run",
+        "search draws; one validation set (set 3 of the base seed) chooses and traces every run; one held-out test "
+        "set (set 1 of the base seed) evaluates every run",
         start_box=f"start 0: the design-rule start (the scenario's gains); start s >= 1: z0 + U(-{RP.START_WIDTH:g}, "
-                     f"{RP.START_WIDTH:g}) per unconstrained coordinate, numpy default_rng([seed, 0x57A275]), the same in every "
-                     "replicate; each replicate x start is a run",
+        f"{RP.START_WIDTH:g}) per unconstrained coordinate, numpy default_rng([seed, 0x57A275]), the same in every "
+        "replicate; each replicate x start is a run",
         heldout_over_replicates="mean, sample std, min, max and 95 % Student-t CI of the mean of the runs' held-out costs",
     )
     return stats, record
@@ -598,10 +676,15 @@ DEFINITIONS: dict[str, Definition] = definitions(
     TuneRecord,
     scenario=Definition("the scenario tuned"),
     controller=Definition("the controller tuned"),
-    config=Definition("gains, methods, search configuration, seeds, objective, budget, problem (what rebuilds it), command, versions"),
+    config=Definition(
+        "gains, methods, search configuration, seeds, objective, budget, problem (what rebuilds it), command, versions"
+    ),
     initial=Definition("the design-rule start evaluated on the held-out and harsh seeds", "objective units"),
-    methods=Definition("per method its chosen gains, held-out / harsh / validation costs with 95 % CIs, wall-clock, "
-                          "iterations, trace, replicates, fixed-gain verdict", "objective units, s"),
+    methods=Definition(
+        "per method its chosen gains, held-out / harsh / validation costs with 95 % CIs, wall-clock, "
+        "iterations, trace, replicates, fixed-gain verdict",
+        "objective units, s",
+    ),
     best=Definition("the method with the lowest validation cost (the held-out seeds only report it)"),
     time_to_target=Definition("time to within target of the lowest final validation cost over every run", "s"),
     ci95=Definition("how the confidence intervals are made"),
@@ -654,9 +737,15 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *
     load0 = os.getloadavg()
     eng = engine(sc, gains, config, anneal=anneal)
     names = eng.names
-    report = (lambda line: print(f"tune {sc.name}/{sc.controller}: {line}", file=sys.stderr, flush=True)) if progress else None
+    report = (
+        (lambda line: print(f"tune {sc.name}/{sc.controller}: {line}", file=sys.stderr, flush=True))
+        if progress
+        else None
+    )
     results = S.run_methods(eng, methods, report=report)
-    runs = _runs(sc, gains, config, methods, eng, results, replicates=replicates, starts=starts, anneal=anneal, report=report)
+    runs = _runs(
+        sc, gains, config, methods, eng, results, replicates=replicates, starts=starts, anneal=anneal, report=report
+    )
     check_ci_seeds("test_seeds", test_seeds)  # the held-out CIs: refused below 2, warned below 10
     test = tuning.heldout_keys(config.seed, test_seeds, 1)
     hard = tuning.heldout_keys(config.seed, test_seeds, 2)
@@ -667,10 +756,20 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *
     per_seed: dict[str, np.ndarray] = {}
     for m, r in results.items():
         e, J = _entry(sc, r.params, names, test, hard)
-        entries[m] = MethodEntry(**vars(dataclasses.replace(e, validation_cost=r.validation_cost)), wall_s=r.wall_s, budget_s=config.budget_s,
-                                 max_iters=config.max_iters, compile_s=r.compile_s, iterations=r.iterations, rollouts=r.rollouts,
-                                 stopped=r.stopped, planned=r.planned, chosen_by=r.chosen_by, trace=_trace_costs(eng, r),
-                                 history=r.history)
+        entries[m] = MethodEntry(
+            **vars(dataclasses.replace(e, validation_cost=r.validation_cost)),
+            wall_s=r.wall_s,
+            budget_s=config.budget_s,
+            max_iters=config.max_iters,
+            compile_s=r.compile_s,
+            iterations=r.iterations,
+            rollouts=r.rollouts,
+            stopped=r.stopped,
+            planned=r.planned,
+            chosen_by=r.chosen_by,
+            trace=_trace_costs(eng, r),
+            history=r.history,
+        )
         per_seed[m] = J
     stats, ttt = _replicate_entries(sc, runs, methods, test, target, entries)
     # the validation seeds choose the winner; the held-out seeds only report it (choosing on them
@@ -685,36 +784,74 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *
             paired_vs_initial_ci95=_ci95(per_seed[m] - J0), paired_vs_best_ci95=_ci95(per_seed[m] - per_seed[best]),
             initial_over_method=initial.heldout_cost / e.heldout_cost, study_gains=short(e.gains))
     cfg = {
-            "gains": names, "methods": list(methods), "search": dataclasses.asdict(config), "test_seeds": test_seeds,
-            "replicates": replicates, "starts": starts, "target": target,
-            "objective": dataclasses.asdict(sc.loss.objective),
-            "penalty": "failed seed: P*(1 + (1 - min(k_fail, K)/K) + log1p(c/P)), P = fail_cost",
-            "scenario": sc.description, "horizons": eng.horizons(),
-            "surrogate": None if anneal is None else {**dataclasses.asdict(anneal), "over": "the gradient's budget (fraction x 1000 steps)",
-                                                      "corridor": "relaxed with a smooth barrier while tau > 0"},
-            "keys": "train iteration t: fold_in(fold_in(fold_in(key(seed),0),t),i), the same for every candidate of t "
-                    "and every method; held-out: fold_in(fold_in(key(seed),1),i); harsh: set 2; validation: set 3",
-            "budget": f"{S.budget_text(config.budget_s, config.max_iters)} per method: budget_s of wall-clock after its "
-                      "ahead-of-time compilation (compile_s, not counted; it covers the search and its validation calls; "
-                      "null: no wall-clock limit), "
-                      "max_iters iterations in all (the gradient's split over its segments: methods.<m>.planned; null: no cap)",
-            "problem": sc.spec,
-            "command": cmd if cmd is not None else command(), "versions": versions(),
+        "gains": names,
+        "methods": list(methods),
+        "search": dataclasses.asdict(config),
+        "test_seeds": test_seeds,
+        "replicates": replicates,
+        "starts": starts,
+        "target": target,
+        "objective": dataclasses.asdict(sc.loss.objective),
+        "penalty": "failed seed: P*(1 + (1 - min(k_fail, K)/K) + log1p(c/P)), P = fail_cost",
+        "scenario": sc.description,
+        "horizons": eng.horizons(),
+        "surrogate": None
+        if anneal is None
+        else {
+            **dataclasses.asdict(anneal),
+            "over": "the gradient's budget (fraction x 1000 steps)",
+            "corridor": "relaxed with a smooth barrier while tau > 0",
+        },
+        "keys": "train iteration t: fold_in(fold_in(fold_in(key(seed),0),t),i), the same for every candidate of t "
+        "and every method; held-out: fold_in(fold_in(key(seed),1),i); harsh: set 2; validation: set 3",
+        "budget": f"{S.budget_text(config.budget_s, config.max_iters)} per method: budget_s of wall-clock after its "
+        "ahead-of-time compilation (compile_s, not counted; it covers the search and its validation calls; "
+        "null: no wall-clock limit), "
+        "max_iters iterations in all (the gradient's split over its segments: methods.<m>.planned; null: no cap)",
+        "problem": sc.spec,
+        "command": cmd if cmd is not None else command(),
+        "versions": versions(),
     }
     traj = closed_loop_runs(sc, sc.params, results[best].params, config.seed)
-    data = TuneArrays(InitialArrays(J0), {m: MethodArrays(per_seed[m], np.asarray(r.trace["wall_s"]), np.asarray(r.trace["z"]),
-                                                          np.asarray(r.history["loss"])) for m, r in results.items()},
-                      {k: tuple(xs) for k, xs in traj.items()})
+    data = TuneArrays(
+        InitialArrays(J0),
+        {
+            m: MethodArrays(
+                per_seed[m], np.asarray(r.trace["wall_s"]), np.asarray(r.trace["z"]), np.asarray(r.history["loss"])
+            )
+            for m, r in results.items()
+        },
+        {k: tuple(xs) for k, xs in traj.items()},
+    )
     best_gains = entries[best].gains if sc.schedule is not None else scalar_gains(entries[best].gains)
 
     def gains_file(path: Path) -> Path:
-        return write_gains(path, sc.scenario.name, sc.controller, best_gains, method=best, heldout_cost=entries[best].heldout_cost,
-                           command=cfg["command"], **({"schedule": sc.schedule} if sc.schedule is not None else {}))
+        return write_gains(
+            path,
+            sc.scenario.name,
+            sc.controller,
+            best_gains,
+            method=best,
+            heldout_cost=entries[best].heldout_cost,
+            command=cfg["command"],
+            **({"schedule": sc.schedule} if sc.schedule is not None else {}),
+        )
 
     names_out = _figure_files(plot)
-    record = TuneRecord(sc.name, sc.controller, cfg, initial, entries, best, ttt,
-                        "95 % CI of the mean over the held-out seeds (Student t); paired_*: of the per-seed difference",
-                        {"start": list(load0), "end": list(os.getloadavg())}, GAINS_FILE, time.perf_counter() - t_start, names_out)
+    record = TuneRecord(
+        sc.name,
+        sc.controller,
+        cfg,
+        initial,
+        entries,
+        best,
+        ttt,
+        "95 % CI of the mean over the held-out seeds (Student t); paired_*: of the per-seed difference",
+        {"start": list(load0), "end": list(os.getloadavg())},
+        GAINS_FILE,
+        time.perf_counter() - t_start,
+        names_out,
+    )
     figs = {}
     if plot:
         wall, closed = _summary_draws(sc, lambda: _as_summary(record), traj)
@@ -751,7 +888,9 @@ def replot(out: str | Path) -> list[Path]:
     saved = StudyResult.load(out / "tune.json")
     spec = saved.summary.get("config", {}).get("problem")
     if spec is None:
-        raise ValueError(f"{out}/tune.json records no problem (config.problem: made by an earlier version); rerun mfacjax tune")
+        raise ValueError(
+            f"{out}/tune.json records no problem (config.problem: made by an earlier version); rerun mfacjax tune"
+        )
     rec: TuneRecord | None = saved.record
     if rec is None:
         raise ValueError(f"{out}/tune.json is not a complete tuning record; rerun mfacjax tune")
@@ -865,15 +1004,19 @@ def table(summary: Any) -> str:
             lines.append(f"      on a bound: {msg}")
     ttt = rec.time_to_target
     if ttt and ttt.runs_per_method > 1:
-        lines.append(f"  time to within {100 * ttt.target:g} % of the lowest final validation cost {ttt.reference_cost:.5g} "
-                     f"({ttt.replicates} replicates x {ttt.starts} starts per method): median [q25, q75] s, reached; "
-                     "held-out over the runs: mean ± std [min, max]")
+        lines.append(
+            f"  time to within {100 * ttt.target:g} % of the lowest final validation cost {ttt.reference_cost:.5g} "
+            f"({ttt.replicates} replicates x {ttt.starts} starts per method): median [q25, q75] s, reached; "
+            "held-out over the runs: mean ± std [min, max]"
+        )
         for m, e in rec.methods.items():
             t, h = e.time_to_target_s, e.heldout_over_replicates
             fg = f", fixed-gain in {e.fixed_gain_runs}/{t['runs']} runs" if e.fixed_gain_runs else ""
-            lines.append(f"  {m:9s} {_seconds(t['median'])} [{_seconds(t['q25'])}, {_seconds(t['q75'])}] s, reached "
-                         f"{t['reached']}/{t['runs']}; held-out {h['mean']:.5g} ± {h['std'] or 0.0:.2g} [{h['min']:.5g}, "
-                         f"{h['max']:.5g}]{fg}")
+            lines.append(
+                f"  {m:9s} {_seconds(t['median'])} [{_seconds(t['q25'])}, {_seconds(t['q75'])}] s, reached "
+                f"{t['reached']}/{t['runs']}; held-out {h['mean']:.5g} ± {h['std'] or 0.0:.2g} [{h['min']:.5g}, "
+                f"{h['max']:.5g}]{fg}"
+            )
     if rec.figures:
         lines.append("  figures: " + ", ".join(rec.figures))
     return "\n".join(lines)

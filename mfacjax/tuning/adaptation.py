@@ -132,13 +132,17 @@ def check(params: Any, *, loop: Any = None, keys: Any = None, xs: Any = None, pe
     ``threshold`` (:func:`pg_motion`)."""
     has_pg = any(len(pg.phi1) for _, pg in pg_estimators(params))
     if not has_pg:
-        return FixedGain(True, ("no PG estimator: the controller has no data model (fixed-gain by design)",), None, False)
+        return FixedGain(
+            True, ("no PG estimator: the controller has no data model (fixed-gain by design)",), None, False
+        )
     why = eta_at_floor(params)
     motion = None
     if run is not None or (loop is not None and keys is not None and xs is not None):
         motion = pg_motion(loop, params, keys, xs, perturbation, run)
     if motion is not None and math.isfinite(motion) and _below(motion, threshold):
         n = "the seeds" if keys is None else f"{int(np.shape(keys)[0])} seeds"
-        why.append(f"PG motion {motion:.3g} < {threshold:g} (max over {n} of max_k max_i |phi_i(k) - phi_i(1)| / |phi_i(1)|, "
-                   "elements with phi_i(1) != 0): the PG did not move")
+        why.append(
+            f"PG motion {motion:.3g} < {threshold:g} (max over {n} of max_k max_i |phi_i(k) - phi_i(1)| / |phi_i(1)|, "
+            "elements with phi_i(1) != 0): the PG did not move"
+        )
     return FixedGain(bool(why), tuple(why), motion, True)

@@ -95,7 +95,9 @@ def per_seed_gradients(per_seed: Callable[[Array, Array], Array], mode: str, chu
     (:data:`CHECKPOINT_OF`); ``"auto"`` must be resolved first (:func:`resolve_mode`).
     """
     if mode not in ("forward", "reverse", "remat"):
-        raise ValueError(f"grad_mode must be one of ('forward', 'reverse', 'remat') here (resolve 'auto' first), got {mode!r}")
+        raise ValueError(
+            f"grad_mode must be one of ('forward', 'reverse', 'remat') here (resolve 'auto' first), got {mode!r}"
+        )
 
     if mode == "forward":
         def fwd(z, keys):

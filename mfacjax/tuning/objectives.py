@@ -60,11 +60,15 @@ class Barrier:
         for name, v, ok in (("limit", self.limit, math.isfinite(self.limit)), ("width", self.width, self.width > 0),
                             ("weight", self.weight, self.weight >= 0)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and ok):
-                raise ValueError(f"Barrier {name} must be a finite number{' > 0' if name == 'width' else ' >= 0' if name == 'weight' else ''}, got {v!r}")
+                raise ValueError(
+                    f"Barrier {name} must be a finite number{' > 0' if name == 'width' else ' >= 0' if name == 'weight' else ''}, got {v!r}"
+                )
 
     def __call__(self, m: Array) -> Array:
         w = jnp.asarray(self.width, m.dtype)
-        return jnp.asarray(self.weight * self.width, m.dtype) * jax.nn.softplus((m - jnp.asarray(self.limit, m.dtype)) / w)
+        return jnp.asarray(self.weight * self.width, m.dtype) * jax.nn.softplus(
+            (m - jnp.asarray(self.limit, m.dtype)) / w
+        )
 
 
 def cvar(values: Array, alpha: float) -> Array:
@@ -138,7 +142,9 @@ class Objective:
 
     def raw(self, metrics: dict[str, Array]) -> Array:
         """``c_i``: the weighted metrics per seed plus the barriers (NaN where a metric is NaN)."""
-        missing = [n for n, _ in self.terms if n not in metrics] + [b.metric for b in self.barriers if b.metric not in metrics]
+        missing = [n for n, _ in self.terms if n not in metrics] + [
+            b.metric for b in self.barriers if b.metric not in metrics
+        ]
         if missing:
             raise ValueError(f"objective metric(s) {missing} not among the loop's metrics {sorted(metrics)}")
         c = None
@@ -188,7 +194,9 @@ class Perturbation:
             path = P.as_path(name)
             nominal = P.get(params, path)
             dt = jax.tree.leaves(nominal)[0].dtype
-            xi = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(jax.random.fold_in(k, 0x7E57), j), (), dt))(keys)
+            xi = jax.vmap(lambda k: jax.random.normal(jax.random.fold_in(jax.random.fold_in(k, 0x7E57), j), (), dt))(
+                keys
+            )
             params = P.set(params, path, jax.tree.map(lambda x: x * jnp.exp(jnp.asarray(sigma, dt) * xi), nominal))
             axis = P.set(axis, path, jax.tree.map(lambda _: 0, nominal))
         return params, axis

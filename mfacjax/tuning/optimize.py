@@ -38,8 +38,10 @@ def _resolve(params: Any, gains: str | Sequence[Any] | Callable[[P.Path], bool])
         P.check_tunable(params, _base(p))  # exists, has a declared range, is not a sample period
         values = [x for x in jax.tree.leaves(P.get(params, _base(p))) if not isinstance(x, jax.core.Tracer)]
         if not all(np.all(np.isfinite(np.asarray(x))) for x in values):
-            raise ValueError(f"gain path {P.path_name(p)!r} has a non-finite value ({values}): an unset limit cannot be "
-                             "tuned; give it a finite value first (tuning.with_gains) or leave it out of the gains")
+            raise ValueError(
+                f"gain path {P.path_name(p)!r} has a non-finite value ({values}): an unset limit cannot be "
+                "tuned; give it a finite value first (tuning.with_gains) or leave it out of the gains"
+            )
     return out
 
 
@@ -188,7 +190,12 @@ class TuningResult(NamedTuple):
 def tune(
     cost: Callable[[Any], Array],
     params: Any,
-    gains: Sequence[Any] | Callable[[P.Path], bool] = (("controller", "lam"), ("controller", "rho"), ("controller", "pg", "mu"), ("controller", "pg", "eta")),
+    gains: Sequence[Any] | Callable[[P.Path], bool] = (
+        ("controller", "lam"),
+        ("controller", "rho"),
+        ("controller", "pg", "mu"),
+        ("controller", "pg", "eta"),
+    ),
     *,
     optimizer: optax.GradientTransformation | None = None,
     steps: int = 50,
@@ -214,7 +221,9 @@ def tune(
     with jax.numpy_dtype_promotion("standard"):
         opt_state = optimizer.init(z)
 
-    update = jax.jit(gradient_step(optimizer, lambda zz: cost(constrain(zz, params)), "reverse", lambda zz: project(zz, params)))
+    update = jax.jit(
+        gradient_step(optimizer, lambda zz: cost(constrain(zz, params)), "reverse", lambda zz: project(zz, params))
+    )
 
     history, trace = [], {n: [] for n in names}
     for _ in range(steps):

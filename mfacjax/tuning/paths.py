@@ -52,7 +52,9 @@ def constraint(params: Any, path: str | Sequence[PathKey]) -> Interval:
     ``ValueError`` if the path exists but nothing declares its range."""
     found = tree.constraint(params, path)
     if found is None:
-        raise ValueError(f"gain path {path_name(as_path(path))!r} has no declared range (its params type declares none in constraints())")
+        raise ValueError(
+            f"gain path {path_name(as_path(path))!r} has no declared range (its params type declares none in constraints())"
+        )
     return found
 
 
@@ -130,8 +132,10 @@ class GainPaths(Sequence):
         return f"{len(self.rows)} tunable path(s)\n" + "\n".join(lines)
 
     def _repr_html_(self) -> str:
-        body = "".join(f"<tr><td><code>{html.escape(p)}</code></td><td>{html.escape(r)}</td><td>{html.escape(v)}</td></tr>"
-                       for p, r, v in self._cells())
+        body = "".join(
+            f"<tr><td><code>{html.escape(p)}</code></td><td>{html.escape(r)}</td><td>{html.escape(v)}</td></tr>"
+            for p, r, v in self._cells()
+        )
         return (f"<table><caption>{len(self.rows)} tunable path(s)</caption><thead><tr><th>path</th><th>range</th>"
                 f"<th>value</th></tr></thead><tbody>{body}</tbody></table>")
 

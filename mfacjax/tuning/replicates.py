@@ -69,7 +69,9 @@ def threshold(reference: float, target: float = TARGET) -> float:
     return float(reference) + float(target) * abs(float(reference))
 
 
-def time_to_target(wall_s: Sequence[float], costs: Sequence[float], reference: float, target: float = TARGET) -> float | None:
+def time_to_target(
+    wall_s: Sequence[float], costs: Sequence[float], reference: float, target: float = TARGET
+) -> float | None:
     """The first time ``wall_s[i]`` [s] at which the best so far of ``costs[:i+1]`` is at most
     :func:`threshold` (``reference``, ``target``); ``None`` when it never is. The times are those
     at which the costs were sampled (increasing): the result is exact up to that sampling."""
@@ -138,7 +140,14 @@ class Spread(NamedTuple):
     n: int
 
     def as_json(self) -> dict:
-        return {"mean": self.mean, "std": self.std, "min": self.min, "max": self.max, "ci95": list(self.ci95), "n": self.n}
+        return {
+            "mean": self.mean,
+            "std": self.std,
+            "min": self.min,
+            "max": self.max,
+            "ci95": list(self.ci95),
+            "n": self.n,
+        }
 
 
 def spread(values: Sequence[float]) -> Spread:

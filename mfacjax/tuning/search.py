@@ -64,7 +64,15 @@ from jax.flatten_util import ravel_pytree
 
 from mfacjax._validate import check_int
 from mfacjax.tuning.gradients import (
-    CHECKPOINT_OF, DEFAULT_MODE, check_mode, forward_chunk, per_seed_gradients, reduced_gradient, resolve_mode, seed_chunk, snr,
+    CHECKPOINT_OF,
+    DEFAULT_MODE,
+    check_mode,
+    forward_chunk,
+    per_seed_gradients,
+    reduced_gradient,
+    resolve_mode,
+    seed_chunk,
+    snr,
 )
 from mfacjax.tuning.optimize import constrain, gains_of, gradient_step, project, unconstrain
 from mfacjax.tuning.train import heldout_keys, train_keys
@@ -88,7 +96,9 @@ def parse_methods(text: str | None) -> tuple[str, ...]:
     names = [t.strip() for t in str(text).split(",")]
     bad = [n for n in names if n not in METHODS]
     if bad or not names or len(set(names)) != len(names):
-        raise ValueError(f"method must be a comma-separated list of distinct names from {', '.join(METHODS)}; got {text!r}")
+        raise ValueError(
+            f"method must be a comma-separated list of distinct names from {', '.join(METHODS)}; got {text!r}"
+        )
     return tuple(names)
 
 
@@ -183,15 +193,19 @@ class SearchConfig:
             v = getattr(self, name)
             ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
             if not ok:
-                raise ValueError(f"{name} must be a finite number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi == math.inf else ']'}, "
-                                 f"got {v!r}")
+                raise ValueError(
+                    f"{name} must be a finite number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi == math.inf else ']'}, "
+                    f"got {v!r}"
+                )
         check_int("seed", self.seed, 0)
         if self.max_iters is not None:
             check_int("max_iters", self.max_iters, 1)
         if self.popsize is not None:
             check_int("popsize", self.popsize, 2)
         if self.budget_s is None and self.max_iters is None:
-            raise ValueError("budget_s and max_iters are both None: set at least one (seconds or iterations per method)")
+            raise ValueError(
+                "budget_s and max_iters are both None: set at least one (seconds or iterations per method)"
+            )
         for name in ("budget_s", "learning_rate", "clip_norm", "width", "sigma0"):
             v = getattr(self, name)
             if name == "budget_s" and v is None:
@@ -228,8 +242,8 @@ class MethodResult(NamedTuple):
     trace: dict           # {"wall_s": [...], "z": [[...]], "label": [...]}: the current point over time
     history: dict         # per iteration: training loss (best of the batch), horizon, segment
     stopped: str          # "max_iters" (the whole iteration cap spent) or "budget" (the wall-clock ended it)
-    planned: dict         # the budget it was given (see above)
-    chosen_by: str = ""   # which part of the method produced the chosen candidate (e.g. "line search, restart 0, K=700")
+    planned: dict  # the budget it was given (see above)
+    chosen_by: str = ""  # which part of the method produced the chosen candidate (e.g. "line search, restart 0, K=700")
 
 
 def progress(elapsed_s: float, budget_s: float | None, done: int, max_iters: int | None) -> float:
@@ -281,9 +295,15 @@ def gradient_plan(cfg: SearchConfig, horizons: Sequence[int], validation_s: floa
 
 
 def _planned(cfg: SearchConfig, candidates: int, segments: Sequence[Segment]) -> dict:
-    return {"budget_s": cfg.budget_s, "max_iters": cfg.max_iters, "candidates_per_iteration": candidates,
-            "seeds_per_iteration": cfg.seeds,
-            "segments": [{"label": s.label, "horizon": s.horizon, "max_iters": s.max_iters, "end_s": s.end_s} for s in segments]}
+    return {
+        "budget_s": cfg.budget_s,
+        "max_iters": cfg.max_iters,
+        "candidates_per_iteration": candidates,
+        "seeds_per_iteration": cfg.seeds,
+        "segments": [
+            {"label": s.label, "horizon": s.horizon, "max_iters": s.max_iters, "end_s": s.end_s} for s in segments
+        ],
+    }
 
 
 def budget_text(budget_s: float | None, max_iters: int | None) -> str:
@@ -413,8 +433,11 @@ class Engine:
             def f(z, keys, p, x):
                 from mfacjax.sim._xla_cpu import auto_chunk_size
 
-                per = per_seed_gradients(lambda v, k: loss.per_seed(constrain(unravel(v), p), k, x, checkpoint=ck), mode,
-                                         auto_chunk_size(B, self.dtype))
+                per = per_seed_gradients(
+                    lambda v, k: loss.per_seed(constrain(unravel(v), p), k, x, checkpoint=ck),
+                    mode,
+                    auto_chunk_size(B, self.dtype),
+                )
                 J, G = per(z, keys)
                 return reduced_gradient(J, G, loss.objective.reduce)
         else:
@@ -424,8 +447,9 @@ class Engine:
                 v, g = value_and_grad(lambda zz: loss(constrain(unravel(zz), p), keys, x, checkpoint=ck), mode)(z)
                 return v, g, g[None, :]
         z = jnp.asarray(self.z0, self.dtype)
-        return self._compile(("vg", K, mode, exact), f, z, self.keys(0), self.params if exact else self.train_params_at(0.0),
-                             self.xs(K))
+        return self._compile(
+            ("vg", K, mode, exact), f, z, self.keys(0), self.params if exact else self.train_params_at(0.0), self.xs(K)
+        )
 
     def line_batch(self, n: int, K: int) -> tuple[Callable[[np.ndarray, Any], np.ndarray], float]:
         """``(f, compile_s)``: ``f(Z (n, d), keys) -> (costs (n,), Zp (n, d))``: the exact training
@@ -452,7 +476,9 @@ class Engine:
 
     def train_params_at(self, fraction: float) -> Any:
         """The params the gradient trains on at ``fraction`` ∈ [0, 1] of its budget."""
-        return self.params if self.train_params is None else self.train_params(self.params, min(max(fraction, 0.0), 1.0))
+        return (
+            self.params if self.train_params is None else self.train_params(self.params, min(max(fraction, 0.0), 1.0))
+        )
 
 
 class _Clock:
@@ -473,8 +499,19 @@ class _Clock:
         return end is None or self.elapsed + 0.5 * dt + reserve <= end
 
 
-def _finish(eng: Engine, name: str, shortlist: list[np.ndarray], clock: _Clock, compile_s: float, iters: int,
-            rollouts: int, trace: dict, history: dict, planned: dict, labels: Sequence[str] | None = None) -> MethodResult:
+def _finish(
+    eng: Engine,
+    name: str,
+    shortlist: list[np.ndarray],
+    clock: _Clock,
+    compile_s: float,
+    iters: int,
+    rollouts: int,
+    trace: dict,
+    history: dict,
+    planned: dict,
+    labels: Sequence[str] | None = None,
+) -> MethodResult:
     val, _ = eng.validator()
     Z = np.stack(shortlist)
     v = val(Z)
@@ -511,7 +548,9 @@ def gradient(eng: Engine) -> MethodResult:
     loss = eng.gradient_loss
     if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
         loss = dataclasses.replace(loss, chunk_size=seed_chunk(cfg.seeds, forward_chunk(eng.d, eng.dtype)))
-    opt = optax.chain(optax.clip_by_global_norm(cfg.clip_norm), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate))
+    opt = optax.chain(
+        optax.clip_by_global_norm(cfg.clip_norm), optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+    )
     base = eng.params
 
     def objective(zz, keys, p, x):
@@ -525,7 +564,9 @@ def gradient(eng: Engine) -> MethodResult:
     horizons = eng.horizons()
     updates = {}
     for K in horizons:
-        updates[K], dt = eng._compile(("grad", K), step_fn, z_tree, state0, eng.keys(0), eng.train_params_at(0.0), eng.xs(K))
+        updates[K], dt = eng._compile(
+            ("grad", K), step_fn, z_tree, state0, eng.keys(0), eng.train_params_at(0.0), eng.xs(K)
+        )
         compile_s += dt
     val, dt = eng.validator()
     compile_s += dt
@@ -563,8 +604,14 @@ def gradient(eng: Engine) -> MethodResult:
             value, gnorm = float(value), float(gnorm)
             dt = time.perf_counter() - t0
             t, n, rollouts = t + 1, n + 1, rollouts + cfg.seeds
-            for k, v in (("loss", value), ("grad_norm", gnorm), ("horizon", K), ("segment", seg.label), ("wall_s", clock.elapsed),
-                         ("lr", rate)):
+            for k, v in (
+                ("loss", value),
+                ("grad_norm", gnorm),
+                ("horizon", K),
+                ("segment", seg.label),
+                ("wall_s", clock.elapsed),
+                ("lr", rate),
+            ):
                 hist[k].append(v)
             _record(trace, clock, np.asarray(ravel_pytree(zt)[0]), seg.label)
         return np.asarray(ravel_pytree(zt)[0], np.float64)
@@ -717,7 +764,8 @@ def _line_gradient(eng: Engine) -> MethodResult:
                 raise ValueError(
                     f"surrogate: the gradient of the training surrogate (tau = {tau if tau is not None else 'n/a'} at the start) "
                     f"has cosine {c:.3f} with the exact gradient at the initial gains, below min_alignment = {cfg.min_alignment:g}: "
-                    f"it points elsewhere; train on the exact loop (surrogate 0) or a smaller tau")
+                    f"it points elsewhere; train on the exact loop (surrogate 0) or a smaller tau"
+                )
             if not keep:
                 horizons.remove(K)
 
@@ -759,8 +807,18 @@ def _line_gradient(eng: Engine) -> MethodResult:
             i, a, z_new = 0, 0.0, z
         rollouts += m * B
         t += 1
-        for k, v in (("loss", value), ("grad_norm", gnorm), ("horizon", K), ("segment", label), ("wall_s", clock.elapsed),
-                     ("alpha", a), ("line_index", i), ("snr_median", med), ("seeds", m * B), ("rule", "line")):
+        for k, v in (
+            ("loss", value),
+            ("grad_norm", gnorm),
+            ("horizon", K),
+            ("segment", label),
+            ("wall_s", clock.elapsed),
+            ("alpha", a),
+            ("line_index", i),
+            ("snr_median", med),
+            ("seeds", m * B),
+            ("rule", "line"),
+        ):
             hist[k].append(v)
         if math.isfinite(med) and med < cfg.snr_min and factor[0] < cfg.max_seed_factor:
             factor[0] = min(2 * factor[0], cfg.max_seed_factor)
@@ -810,8 +868,13 @@ def _popsize(eng: Engine) -> int:
     return eng.config.popsize or 4 + int(3 * math.log(eng.d))
 
 
-def _black_box(eng: Engine, name: str, propose: Callable[[int], np.ndarray], observe: Callable[[np.ndarray, np.ndarray], np.ndarray],
-               compile_extra: float = 0.0) -> MethodResult:
+def _black_box(
+    eng: Engine,
+    name: str,
+    propose: Callable[[int], np.ndarray],
+    observe: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    compile_extra: float = 0.0,
+) -> MethodResult:
     """The loop shared by random search and CMA-ES: ``propose(t) -> Z (P, d)``, evaluated on the
     keys of iteration ``t``; ``observe(Z, costs) -> (m, d)``: the points it adds to its shortlist
     (the last is its incumbent)."""
@@ -843,8 +906,18 @@ def _black_box(eng: Engine, name: str, propose: Callable[[int], np.ndarray], obs
         hist["wall_s"].append(clock.elapsed)
         _record(trace, clock, incumbents[-1], f"iteration {t}")
     planned = _planned(cfg, P, [Segment("population batches", eng.K, None, cfg.budget_s, cfg.max_iters)])
-    return _finish(eng, name, incumbents[-cfg.shortlist:], clock, compile_extra + c1 + c2, t, t * P * cfg.seeds, trace, hist,
-                   planned)
+    return _finish(
+        eng,
+        name,
+        incumbents[-cfg.shortlist :],
+        clock,
+        compile_extra + c1 + c2,
+        t,
+        t * P * cfg.seeds,
+        trace,
+        hist,
+        planned,
+    )
 
 
 def random(eng: Engine) -> MethodResult:
@@ -943,7 +1016,9 @@ def check_available(methods: Sequence[str]) -> None:
             m.requires()
 
 
-def run_methods(eng: Engine, methods: Sequence[str], report: Callable[[str], None] | None = None) -> dict[str, MethodResult]:
+def run_methods(
+    eng: Engine, methods: Sequence[str], report: Callable[[str], None] | None = None
+) -> dict[str, MethodResult]:
     """Each method of ``methods`` on ``eng``, one after the other, each with the full budget;
     ``report(line)`` after each (e.g. ``print``)."""
     check_available(methods)
@@ -993,7 +1068,9 @@ def random_search(
     names = list(z0)
     flat0, unravel = ravel_pytree(z0)
     rng = np.random.default_rng(seed)
-    cand = np.asarray(flat0)[None, :] + rng.uniform(-width, width, size=(budget, flat0.shape[0])).astype(np.asarray(flat0).dtype)
+    cand = np.asarray(flat0)[None, :] + rng.uniform(-width, width, size=(budget, flat0.shape[0])).astype(
+        np.asarray(flat0).dtype
+    )
     cand[0] = np.asarray(flat0)
     keys = train_keys(seed, 0, seeds, fresh=False)
 

@@ -162,7 +162,9 @@ def corridor_barrier(params: Any, *, width: float = 5.0, weight: float = 1.0,
     return Barrier(metric, float(params["safety"].corridor), float(width), float(weight))
 
 
-def training_objective(objective: Objective, params: Any, *, width: float = 5.0, weight: float | None = None) -> Objective:
+def training_objective(
+    objective: Objective, params: Any, *, width: float = 5.0, weight: float | None = None
+) -> Objective:
     """``objective`` with the corridor barrier of ``params`` added (:func:`corridor_barrier`;
     ``weight`` defaults to ``objective.fail_cost / width``: a seed ``width`` beyond the corridor
     costs about one failed seed's penalty scale more). A params tree without a corridor

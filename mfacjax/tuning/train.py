@@ -117,10 +117,14 @@ class TrainResult(NamedTuple):
 
 # ----------------------------------------------------------------------------- checkpoints
 def _fingerprint(config: TrainConfig, names: Sequence[str], extra: Any) -> str:
-    return json.dumps({"config": dataclasses.asdict(config), "gains": list(names), "extra": extra}, sort_keys=True, default=str)
+    return json.dumps(
+        {"config": dataclasses.asdict(config), "gains": list(names), "extra": extra}, sort_keys=True, default=str
+    )
 
 
-def _save_checkpoint(path: Path, fingerprint: str, z, opt_state, step: int, hist: dict, best: float, since: int) -> None:
+def _save_checkpoint(
+    path: Path, fingerprint: str, z, opt_state, step: int, hist: dict, best: float, since: int
+) -> None:
     arrays: dict[str, np.ndarray] = {"fingerprint": np.asarray(fingerprint), "step": np.asarray(step),
                                      "best": np.asarray(best), "since": np.asarray(since)}
     for i, leaf in enumerate(jax.tree.leaves(z)):
@@ -236,8 +240,13 @@ def train(
             step += 1
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix_str(f"loss {value:.4g} |g| {gnorm:.3g} " + " ".join(
-                    f"{nm.split('.')[-1] if nm.split('.')[-1] != '*' else nm.split('.')[-2]}={_short(v)}" for nm, v in current.items()))
+                bar.set_postfix_str(
+                    f"loss {value:.4g} |g| {gnorm:.3g} "
+                    + " ".join(
+                        f"{nm.split('.')[-1] if nm.split('.')[-1] != '*' else nm.split('.')[-2]}={_short(v)}"
+                        for nm, v in current.items()
+                    )
+                )
             if path is not None and config.checkpoint_every and step % config.checkpoint_every == 0:
                 _save_checkpoint(path, fp, z, opt_state, step, hist, best, since)
             if callback is not None:
@@ -281,7 +290,9 @@ def summarize_run(loss: Any, r: Any, xs: Any) -> dict[str, Any]:
         "seeds": int(J.size),
         "failed": int(np.sum(~ok)),
         "failures": {k: v for k, v in failure_counts(r.status).items() if v},
-        "metrics_valid_mean": {k: (float(np.mean(np.asarray(v)[ok])) if ok.any() else None) for k, v in r.metrics.items()},
+        "metrics_valid_mean": {
+            k: (float(np.mean(np.asarray(v)[ok])) if ok.any() else None) for k, v in r.metrics.items()
+        },
     }
 
 

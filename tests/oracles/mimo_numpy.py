@@ -29,7 +29,14 @@ def coupled_plant_step(y_k, y_km1, u_k, u_km1, d_k, a=0.8, b=0.16):
         y1(k+1) = −a sin(y1(k)) − b y1(k−1) + u1(k) + 1.7 u1(k−1) − 0.5 u2(k−1) + u2(k−1)/(1 + u2(k−1)²)
         y2(k+1) = −a y2(k)      − b y2(k−1) + u2(k) + 2 u2(k−1)   + 0.3 u1(k−1) + u1(k−1)/(1 + u1(k−1)²)
     """
-    y1 = -a * math.sin(y_k[0]) - b * y_km1[0] + u_k[0] + 1.7 * u_km1[0] - 0.5 * u_km1[1] + u_km1[1] / (1.0 + u_km1[1] ** 2)
+    y1 = (
+        -a * math.sin(y_k[0])
+        - b * y_km1[0]
+        + u_k[0]
+        + 1.7 * u_km1[0]
+        - 0.5 * u_km1[1]
+        + u_km1[1] / (1.0 + u_km1[1] ** 2)
+    )
     y2 = -a * y_k[1] - b * y_km1[1] + u_k[1] + 2.0 * u_km1[1] + 0.3 * u_km1[0] + u_km1[0] / (1.0 + u_km1[0] ** 2)
     return [y1 + d_k[0], y2 + d_k[1]]
 
@@ -153,7 +160,18 @@ def closed_loop(g, Ly, Lu, y_ref, d=None, dhat=None, a=0.8, b=0.16):
     ys, us, uraws, Phis, resets = [list(y_k)], [], [], [], []
     for k in range(K):
         Phi, u_raw, u, dys, dus, n_reset = mfac_step(
-            g, Ly, Lu, Phi, dys, dus, y_prev, u_prev, dhat_prev, y_k, [float(v) for v in y_ref[k + 1]], [float(v) for v in dhat[k]]
+            g,
+            Ly,
+            Lu,
+            Phi,
+            dys,
+            dus,
+            y_prev,
+            u_prev,
+            dhat_prev,
+            y_k,
+            [float(v) for v in y_ref[k + 1]],
+            [float(v) for v in dhat[k]],
         )
         y_next = coupled_plant_step(y_k, y_km1, u, u_km1, [float(v) for v in d[k]], a, b)
         y_prev, u_prev, dhat_prev = list(y_k), list(u), list(dhat[k])

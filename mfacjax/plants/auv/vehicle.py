@@ -111,9 +111,13 @@ class AUVJump(NamedTuple):
     shaft: Array
 
     def constraints(self) -> dict[str, C.Interval]:
-        return {"t": C.Interval(0.0, math.inf, lo_open=False, hi_open=False), "rudder": C.Interval(0.0, 2.0, False, False),
-                "stern": C.Interval(0.0, 2.0, False, False), "inertia": C.Interval(0.5, 2.0, False, False),
-                "shaft": C.Interval(0.0, 1.5, False, False)}
+        return {
+            "t": C.Interval(0.0, math.inf, lo_open=False, hi_open=False),
+            "rudder": C.Interval(0.0, 2.0, False, False),
+            "stern": C.Interval(0.0, 2.0, False, False),
+            "inertia": C.Interval(0.5, 2.0, False, False),
+            "shaft": C.Interval(0.0, 1.5, False, False),
+        }
 
 
 class FinBias(NamedTuple):
