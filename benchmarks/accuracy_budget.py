@@ -220,7 +220,8 @@ def main(argv=None) -> int:
         if "lv2_rel_error_max" in row:
             msg += (
                 f"  lv2 per seed max {100 * row['lv2_rel_error_max']:.3f}% mean {100 * row['lv2_rel_error_mean']:.3f}%;"
-                f" of the mean {100 * row['lv2_rel_error_of_mean']:.3f}%, of p95 {100 * row['lv2_rel_error_of_p95']:.3f}%"
+                f" of the mean {100 * row['lv2_rel_error_of_mean']:.3f}%, of p95 "
+                f"{100 * row['lv2_rel_error_of_p95']:.3f}%"
             )
         print(msg + f"  [{row['wall_s']['trials']:.0f}+{row['wall_s']['lv2']:.0f} s]", flush=True)
         res["load_after"] = os.getloadavg()

@@ -312,7 +312,8 @@ def main(argv=None) -> None:
             for name, c in (("NumPy", check), ("numba", check["numba"])):
                 print(
                     f"# agreement {name} float64, {check['B']} seeds x {check['K']} steps, noise on: max|dx| "
-                    f"{max(c['max_abs_diff_trajectory'].values()):.2e}, metrics max rel {c['max_rel_diff_metrics']:.2e} "
+                    f"{max(c['max_abs_diff_trajectory'].values()):.2e}, metrics max rel "
+                    f"{c['max_rel_diff_metrics']:.2e} "
                     f"({c['worst_metric']}), status equal {c['status_equal']}, k_fail equal {c['k_fail_equal']}",
                     flush=True,
                 )
@@ -330,10 +331,13 @@ def main(argv=None) -> None:
             }
             rows[f"{dtype}/{B}"] = row
             print(
-                f"{dtype} B={B:5d} JAX {j['seed_steps_per_s']:10.0f} seed-steps/s (first call {j['first_call_s']:.1f} s = "
-                f"lower {j['lower_s']:.1f} + compile {j['compile_s']:.1f} (cpu {j['compile_cpu_s']:.1f}) + run) | NumPy {n['seed_steps_per_s']:10.0f} "
+                f"{dtype} B={B:5d} JAX {j['seed_steps_per_s']:10.0f} seed-steps/s (first call {j['first_call_s']:.1f} "
+                "s = "
+                f"lower {j['lower_s']:.1f} + compile {j['compile_s']:.1f} (cpu {j['compile_cpu_s']:.1f}) + run) | "
+                f"NumPy {n['seed_steps_per_s']:10.0f} "
                 f"(K={n['K']}) | numba {m['seed_steps_per_s']:10.0f} ({m['threads']} threads) | JAX/NumPy "
-                f"{row['ratio_jax_over_numpy']:6.2f} | JAX/numba {row['ratio_jax_over_numba']:5.2f} | load {row['load_average'][0]:.1f}",
+                f"{row['ratio_jax_over_numpy']:6.2f} | JAX/numba {row['ratio_jax_over_numba']:5.2f} | load "
+                f"{row['load_average'][0]:.1f}",
                 flush=True,
             )
 
@@ -376,7 +380,8 @@ def main(argv=None) -> None:
             "path": "mfacjax.guidance.LV2_WAYPOINTS",
             "jax_driver": "mfacjax.sim.simulate, SaveAt(steps=False), default chunks",
             "numpy": "benchmarks/autopilot_numpy.py NumpyAutopilot, (B,) arrays, same params/ocean/sensor draws as JAX",
-            "numba": "benchmarks/autopilot_numba.py NumbaAutopilot, prange over seeds, scalar float64, same params/ocean, "
+            "numba": "benchmarks/autopilot_numba.py NumbaAutopilot, prange over seeds, scalar float64, same "
+                     "params/ocean, "
             "draws its own sensor noise from the JAX loop's streams",
         },
         "machine": info,
@@ -385,8 +390,10 @@ def main(argv=None) -> None:
         "per_B": rows,
         "targets": targets,
         "measurement_notes": {
-            "throughput": "seed-steps/s = B*K/time, best of the repeats after a warm-up call (JAX) / best of the repeats (NumPy)",
-            "first_call": "wall time of the first simulate call after jax.clear_caches(): trace + compile + one run of K steps",
+            "throughput": "seed-steps/s = B*K/time, best of the repeats after a warm-up call (JAX) / best of the "
+                          "repeats (NumPy)",
+            "first_call": "wall time of the first simulate call after jax.clear_caches(): trace + compile + one run of "
+                          "K steps",
             "lower_compile": "jax.jit(simulate).lower() and .compile() of the same program after jax.clear_caches()",
             "machine": "2-core VM shared with other jobs: wall times include their load (load_average_at_start)",
         },

@@ -571,7 +571,8 @@ def main() -> None:
         device_memory_stats=jax.devices()[0].memory_stats(),
     )
     print(
-        f"# {info.get('cpu_model', '?')}, {info['cpus_allowed']} CPUs, jax {jax.__version__}, numba {numba_version}, numpy {np.__version__}, dtype {w.dtype.name}"
+        f"# {info.get('cpu_model', '?')}, {info['cpus_allowed']} CPUs, jax {jax.__version__}, numba {numba_version}, "
+        f"numpy {np.__version__}, dtype {w.dtype.name}"
     )
     refs = RefLoops(w)
     print(f"# numba compile (first call): {refs.numba_compile_s:.2f} s")
@@ -582,9 +583,11 @@ def main() -> None:
     info.update(numba_threads=numba.get_num_threads(), load_average_at_start=list(os.getloadavg()))
     check = agreement_check(w, refs)
     print(
-        f"# agreement, {check['runs']} runs with spread gains, full trajectories: max|y_numba - y_jax| = {check['max_abs_dy_numba_vs_jax']:.3g}, "
+        f"# agreement, {check['runs']} runs with spread gains, full trajectories: max|y_numba - y_jax| = "
+        f"{check['max_abs_dy_numba_vs_jax']:.3g}, "
         f"max|y_numpy - y_jax| = {check['max_abs_dy_numpy_vs_jax']:.3g} (max|y| = {check['max_abs_y']:.3g}); "
-        f"metrics max rel {check['max_rel_metrics_numba_vs_jax']:.3g}; numpy == numba bitwise: {check['numpy_equals_numba_bitwise']}; "
+        f"metrics max rel {check['max_rel_metrics_numba_vs_jax']:.3g}; numpy == numba bitwise: "
+        f"{check['numpy_equals_numba_bitwise']}; "
         f"divergence flags equal: {check['diverged_equal']}"
     )
 
@@ -649,8 +652,10 @@ def main() -> None:
         }
         rows[B] = row
         print(
-            f"B={B:6d} all cores: JAX user call {fmt_rate(ju['seed_steps_per_s'])} ({ju['host_threads']} host threads), numba prange "
-            f"{fmt_rate(nbp['seed_steps_per_s'])} -> JAX/numba-prange {row['ratio_jax_over_numba_prange']:.2f} | unroll {args.unroll} "
+            f"B={B:6d} all cores: JAX user call {fmt_rate(ju['seed_steps_per_s'])} ({ju['host_threads']} host "
+            "threads), numba prange "
+            f"{fmt_rate(nbp['seed_steps_per_s'])} -> JAX/numba-prange {row['ratio_jax_over_numba_prange']:.2f} | "
+            f"unroll {args.unroll} "
             f"{jf['kernels_per_step']:.1f} kernels/step"
             + (
                 ""
@@ -662,10 +667,14 @@ def main() -> None:
             flush=True,
         )
         print(
-            f"B={B:6d} chunk={chunk_eff:5d} JAX {fmt_rate(jf['seed_steps_per_s'])} numba {fmt_rate(nb['seed_steps_per_s'])} "
-            f"numpy {fmt_rate(npy['seed_steps_per_s'])} | JAX/numba {row['ratio_jax_over_numba']:5.2f} JAX/numpy {row['ratio_jax_over_numpy']:6.1f} | "
-            f"first {jf['first_call_s']:.2f}s grad/fwd {jg['ratio']:.2f} [large chunks {jg_big['ratio']:.2f}, vs default fwd {jg_big['ratio_to_default_forward']:.2f}] (grad first {jg['first_call_s']:.2f}s) | "
-            f"mem XLA {jf['xla_bytes'] / 2**20:.1f} MiB, grad {jg['xla_bytes'] / 2**20:.1f} MiB | metrics rel {row['max_rel_metrics_numba_vs_jax']:.1e}",
+            f"B={B:6d} chunk={chunk_eff:5d} JAX {fmt_rate(jf['seed_steps_per_s'])} numba "
+            f"{fmt_rate(nb['seed_steps_per_s'])} "
+            f"numpy {fmt_rate(npy['seed_steps_per_s'])} | JAX/numba {row['ratio_jax_over_numba']:5.2f} JAX/numpy "
+            f"{row['ratio_jax_over_numpy']:6.1f} | "
+            f"first {jf['first_call_s']:.2f}s grad/fwd {jg['ratio']:.2f} [large chunks {jg_big['ratio']:.2f}, vs "
+            f"default fwd {jg_big['ratio_to_default_forward']:.2f}] (grad first {jg['first_call_s']:.2f}s) | "
+            f"mem XLA {jf['xla_bytes'] / 2**20:.1f} MiB, grad {jg['xla_bytes'] / 2**20:.1f} MiB | metrics rel "
+            f"{row['max_rel_metrics_numba_vs_jax']:.1e}",
             flush=True,
         )
 
@@ -678,21 +687,28 @@ def main() -> None:
     print()
     hdr = (
         f"{'B':>6} | {'JAX':>9} {'numba':>9} {'NumPy':>9} | {'JAX/nb':>6} {'JAX/np':>7} {'nb/np':>6} | {'first':>6} | "
-        f"{'grad/fwd':>8} {'g/f big':>7} {'grad1st':>7} | {'XLA MiB':>8} {'gXLA MiB':>8} {'RSS MiB':>8} | {'rel err':>7}"
+        f"{'grad/fwd':>8} {'g/f big':>7} {'grad1st':>7} | {'XLA MiB':>8} {'gXLA MiB':>8} {'RSS MiB':>8} | "
+        f"{'rel err':>7}"
     )
     print(
-        "Throughput in seed-steps/s (M = 1e6), times in s; grad/fwd: same chunking as the forward; g/f big: grad with chunks of "
-        f"min(B, {args.grad_chunk}) over the default forward; memory: XLA buffer assignment (fwd, grad), process peak RSS after the grad"
+        "Throughput in seed-steps/s (M = 1e6), times in s; grad/fwd: same chunking as the forward; g/f big: grad with "
+        "chunks of "
+        f"min(B, {args.grad_chunk}) over the default forward; memory: XLA buffer assignment (fwd, grad), process peak "
+        "RSS after the grad"
     )
     print(hdr)
     print("-" * len(hdr))
     for B, r in rows.items():
         rss = r["jax_grad_large_chunks"]["rss_hwm_mib"]
         print(
-            f"{B:>6} | {fmt_rate(r['jax']['seed_steps_per_s'])} {fmt_rate(r['numba']['seed_steps_per_s'])} {fmt_rate(r['numpy']['seed_steps_per_s'])} | "
-            f"{r['ratio_jax_over_numba']:6.2f} {r['ratio_jax_over_numpy']:7.1f} {r['ratio_numba_over_numpy']:6.1f} | {r['jax']['first_call_s']:6.2f} | "
-            f"{r['jax_grad']['ratio']:8.2f} {r['jax_grad_large_chunks']['ratio_to_default_forward']:7.2f} {r['jax_grad']['first_call_s']:7.2f} | {r['jax']['xla_bytes'] / 2**20:8.2f} "
-            f"{r['jax_grad']['xla_bytes'] / 2**20:8.1f} {rss if rss is not None else float('nan'):8.1f} | {r['max_rel_metrics_numba_vs_jax']:7.1e}"
+            f"{B:>6} | {fmt_rate(r['jax']['seed_steps_per_s'])} {fmt_rate(r['numba']['seed_steps_per_s'])} "
+            f"{fmt_rate(r['numpy']['seed_steps_per_s'])} | "
+            f"{r['ratio_jax_over_numba']:6.2f} {r['ratio_jax_over_numpy']:7.1f} {r['ratio_numba_over_numpy']:6.1f} | "
+            f"{r['jax']['first_call_s']:6.2f} | "
+            f"{r['jax_grad']['ratio']:8.2f} {r['jax_grad_large_chunks']['ratio_to_default_forward']:7.2f} "
+            f"{r['jax_grad']['first_call_s']:7.2f} | {r['jax']['xla_bytes'] / 2**20:8.2f} "
+            f"{r['jax_grad']['xla_bytes'] / 2**20:8.1f} {rss if rss is not None else float('nan'):8.1f} | "
+            f"{r['max_rel_metrics_numba_vs_jax']:7.1e}"
         )
     if extras:
         print()
@@ -746,11 +762,15 @@ def main() -> None:
     if not targets["grad_over_fwd_le_3"]["met"]:
         targets["grad_over_fwd_le_3"]["limit"] = (
             "Reverse mode on XLA:CPU. Each kernel has one output (no multi-output fusion on CPU), so a forward step is "
-            "~40 small kernels and a checkpointed grad step ~140 (forward with per-step carry writes into (K, B) residual "
+            "~40 small kernels and a checkpointed grad step ~140 (forward with per-step carry writes into (K, B) "
+            "residual "
             "stacks, recompute, backward); the residual stacks exceed XLA:CPU's 512-byte 'small buffer' limit, so the "
-            "grad loops run under the thread-pool executor, while the default forward runs its kernels sequentially in L1. "
-            "Profiled (jax.profiler, B=1024): ~150 kernels per step in the grad vs ~37 in the forward, plus DRAM traffic for "
-            "the residuals (XLA temp 54 MiB at B=1024, 764 MiB at B=16384). Without checkpoint=True the grad is ~2x slower "
+            "grad loops run under the thread-pool executor, while the default forward runs its kernels sequentially in "
+            "L1. "
+            "Profiled (jax.profiler, B=1024): ~150 kernels per step in the grad vs ~37 in the forward, plus DRAM "
+            "traffic for "
+            "the residuals (XLA temp 54 MiB at B=1024, 764 MiB at B=16384). Without checkpoint=True the grad is ~2x "
+            "slower "
             "(54 residual writes per step). Pinning to one core does not change the grad (measured 12.7x)."
         )
     targets["first_call_le_1s"] = {"met": all(r["jax"]["first_call_s"] <= 1.0 for r in rows.values()),
@@ -767,7 +787,8 @@ def main() -> None:
         ),
         "steps": args.steps,
         "gains": {"lam": 1.0, "rho": 0.6, "mu": 1.0, "eta": 1.0, "eps": 1e-5, "phi1": "pivot 1, others 0"},
-        "batching": "one controller gain set per run (params_axis = controller only), shared plant/reference; noise-free",
+        "batching": "one controller gain set per run (params_axis = controller only), shared plant/reference; "
+                    "noise-free",
         "machine": info,
         "jax_options": {"chunk": args.chunk, "unroll": args.unroll, "grad_checkpoint": checkpoint_grad},
         "numba_compile_s": refs.numba_compile_s,
@@ -777,7 +798,8 @@ def main() -> None:
         "targets": targets,
         "measurement_notes": {
             "throughput": "seed-steps/s = B*K/time; steady state (after a warm-up call), best of the repeats",
-            "first_call": "wall time of the first call of a fresh jax.jit after jax.clear_caches(): trace + compile + one run",
+            "first_call": "wall time of the first call of a fresh jax.jit after jax.clear_caches(): trace + compile + "
+                          "one run",
             "grad_over_fwd": "jit(grad(mean RMSE)) vs jit(mean RMSE), both record='metrics', interleaved, best of",
             "memory": "xla_bytes: arguments+outputs+temporaries of the compiled executable (memory_analysis); "
             "rss_peak_growth_mib: VmHWM growth over the steady-state calls after resetting it (clear_refs)",

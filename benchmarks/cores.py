@@ -231,13 +231,15 @@ def main() -> None:
                 rows.append(r)
                 print(
                     f"B={B:6d} noise={'on ' if noise else 'off'} load={r['loadavg_1min']:.1f} | single program "
-                    f"{r['single_program_seed_steps_per_s'] / 1e6:6.1f}M  threads {r['threads_seed_steps_per_s'] / 1e6:6.1f}M  ({r['speedup']:.2f}x)",
+                    f"{r['single_program_seed_steps_per_s'] / 1e6:6.1f}M  threads "
+                    f"{r['threads_seed_steps_per_s'] / 1e6:6.1f}M  ({r['speedup']:.2f}x)",
                     flush=True,
                 )
         for B in sizes:
             on, off = (next(r for r in rows if r["B"] == B and r["noise"] == n) for n in (True, False))
             print(
-                f"B={B:6d} threads: noise on costs {off['threads_seed_steps_per_s'] / on['threads_seed_steps_per_s']:.2f}x noise off"
+                f"B={B:6d} threads: noise on costs "
+                f"{off['threads_seed_steps_per_s'] / on['threads_seed_steps_per_s']:.2f}x noise off"
             )
         if args.out:
             sys.path.insert(0, os.path.dirname(HERE))
@@ -274,7 +276,8 @@ def main() -> None:
             off = next((r for r in rows if r["B"] == B and r["mode"] == mode and not r["noise"]), None)
             if on and off:
                 print(
-                    f"B={B:6d} {mode:15s} noise on costs {off['seed_steps_per_s'] / on['seed_steps_per_s']:.2f}x noise off"
+                    f"B={B:6d} {mode:15s} noise on costs {off['seed_steps_per_s'] / on['seed_steps_per_s']:.2f}x noise "
+                    "off"
                 )
     if args.out:
         sys.path.insert(0, os.path.dirname(HERE))
@@ -284,7 +287,8 @@ def main() -> None:
 
         doc = {
             "command": " ".join([os.path.basename(sys.executable)] + sys.argv),
-            "workload": "FFDL(3,3) on the paper benchmark, K=700, float32, save=METRICS_ONLY, per-run controller gains; noise: sigma=1e-5",
+            "workload": "FFDL(3,3) on the paper benchmark, K=700, float32, save=METRICS_ONLY, per-run controller "
+                        "gains; noise: sigma=1e-5",
             "metric": "seed-steps/s = B*K / wall time, best of repeats after a warm-up call",
             "cpu_count": os.cpu_count(),
             "machine": machine_info(),

@@ -86,9 +86,12 @@ def measure(name: str, B: int, K: int, make, variants, rounds: int) -> dict:
         )
         r = rows[-1]
         print(
-            f"{name:9s} B={B:5d} chunk={chunk:5d} unroll={unroll} kernels/step/chunk {r['kernels_per_step_per_chunk']:6.1f} "
-            f"bytes {r['bytes_per_step_per_chunk']:9.0f} compile {r['compile_s']:5.1f}s {r['seed_steps_per_s'] / 1e6:7.3f}M seed-steps/s "
-            f"cpu {r['cpu_s_per_1e6_seed_steps']:.3f} s/1e6 equal {r['metrics_bit_equal_to_first']} load {r['load_average'][0]:.1f}",
+            f"{name:9s} B={B:5d} chunk={chunk:5d} unroll={unroll} kernels/step/chunk "
+            f"{r['kernels_per_step_per_chunk']:6.1f} "
+            f"bytes {r['bytes_per_step_per_chunk']:9.0f} compile {r['compile_s']:5.1f}s "
+            f"{r['seed_steps_per_s'] / 1e6:7.3f}M seed-steps/s "
+            f"cpu {r['cpu_s_per_1e6_seed_steps']:.3f} s/1e6 equal {r['metrics_bit_equal_to_first']} load "
+            f"{r['load_average'][0]:.1f}",
             flush=True,
         )
     return rows

@@ -264,7 +264,8 @@ def main(argv=None) -> int:
         t = f" {v['seed_steps_per_cpu_s']:.3g} seed-steps/CPU-s, {v['seed_steps_per_s']:.3g}/s" if "cpu_s" in v else ""
         bad = [c for c, ok in v["checks"].items() if not ok]
         print(
-            f"{s:12s} {'ok ' if v['ok'] else 'BAD ' + ','.join(bad)} calm vs f64 ≤ {max(v['calm_max_rel_vs_f64'].values()):.1e}, "
+            f"{s:12s} {'ok ' if v['ok'] else 'BAD ' + ','.join(bad)} calm vs f64 ≤ "
+            f"{max(v['calm_max_rel_vs_f64'].values()):.1e}, "
             f"ocean vs default f32 ≤ {max(v['ocean_max_rel_vs_default_f32'].values()):.1e} (mean cross-track RMSE "
             f"{v['ocean_mean_cross_track_rmse_m']:.4f} m), bench |dy| ≤ {v['bench_max_abs_vs_f64']:.1e}{t}"
         )

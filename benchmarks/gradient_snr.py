@@ -161,7 +161,8 @@ def main() -> int:
                 flush=True,
             )
     res = {
-        "workload": "lv2 tuning loss (scenario objective, mean over seeds), whole mission unless --horizon, float32, shipped gains, "
+        "workload": "lv2 tuning loss (scenario objective, mean over seeds), whole mission unless --horizon, float32, "
+                    "shipped gains, "
         "forward-mode per-seed gradients in the unconstrained space",
         "machine": machine_info()
         | {"load_average_1_5_15min_start": load_start, "load_average_1_5_15min_end": os.getloadavg()},

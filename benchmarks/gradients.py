@@ -236,7 +236,8 @@ def main() -> int:
             r = measure(B, gains, args.repeats)
             rows.append(r)
             print(
-                f"B={B:5d} n={r['n_gains']}: forward {r['forward_s'] * 1e3:.1f} ms; grad/forward reverse {r['reverse_over_forward']:.2f}, "
+                f"B={B:5d} n={r['n_gains']}: forward {r['forward_s'] * 1e3:.1f} ms; grad/forward reverse "
+                f"{r['reverse_over_forward']:.2f}, "
                 f"forward {r['forward_over_forward']:.2f}, forward chunked {r['forward_chunked_over_forward']:.2f}",
                 file=sys.stderr,
                 flush=True,
@@ -247,7 +248,8 @@ def main() -> int:
                             variants=None if args.lv2_variants is None else tuple(args.lv2_variants.split(",")))
             rows.append(r)
             print(
-                f"lv2 {ctrl} B={args.lv2_batch} K={args.lv2_steps} n={r['n_gains']}: forward {r['forward_s']:.3f} s; grad/forward "
+                f"lv2 {ctrl} B={args.lv2_batch} K={args.lv2_steps} n={r['n_gains']}: forward {r['forward_s']:.3f} s; "
+                "grad/forward "
                 + ", ".join(
                     f"{k[: -len('_over_forward')]} {v:.2f}" for k, v in r.items() if k.endswith("_over_forward")
                 ),
@@ -262,7 +264,8 @@ def main() -> int:
     from closed_loop import machine_info  # CPU model and SIMD width, as every benchmark
 
     res = {
-        "workload": "mfacjax tune --scenario benchmark loss, FFDL(3,3), float32 (horizon study float64); lv2: the lv2 tuning loss",
+        "workload": "mfacjax tune --scenario benchmark loss, FFDL(3,3), float32 (horizon study float64); lv2: the lv2 "
+                    "tuning loss",
         "machine": machine_info()
         | {
             "cpu_count": os.cpu_count(),

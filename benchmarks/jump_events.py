@@ -90,7 +90,8 @@ def main() -> int:
         print(
             f" point {jj} (Δz {deltas[jj]:+.4f}) J {Js[jj]:.5f}: switches {sw.tolist()} done@{done[:1].tolist()} "
             f"flags {sorted(set(t['flag'].tolist()))} heading φ̂=φ̂(1) steps {len(rh)} (last {rh[-5:].tolist()}) "
-            f"pitch φ̂=φ̂(1) steps {len(rp)}; Δr_c=0 {int(((t['hdu'] == 0) & act).sum())}, Δq_c=0 {int(((t['pdu'] == 0) & act).sum())}; "
+            f"pitch φ̂=φ̂(1) steps {len(rp)}; Δr_c=0 {int(((t['hdu'] == 0) & act).sum())}, Δq_c=0 "
+            f"{int(((t['pdu'] == 0) & act).sum())}; "
             f"metrics {m}"
         )
         if prev is not None:

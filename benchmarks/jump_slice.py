@@ -202,7 +202,8 @@ def main() -> int:
                    "jumps": jumps, "wall_s": wall, "load_average_1_5_15min": os.getloadavg()}
         print(
             f"{args.label} {g}: {jumps['jumps']} of {args.seeds} seeds jump {jumps['jumping_seeds']} "
-            f"(largest step {100 * max(jumps['max_step_rel']):.1f} % of the cost; {wall:.0f} s, load {os.getloadavg()[0]:.2f})",
+            f"(largest step {100 * max(jumps['max_step_rel']):.1f} % of the cost; {wall:.0f} s, load "
+            f"{os.getloadavg()[0]:.2f})",
             file=sys.stderr,
             flush=True,
         )
@@ -227,7 +228,8 @@ def main() -> int:
             res = json.load(f)
     res.update(
         {
-            "workload": "lv2 tuning loss per seed (scenario objective), IESO-FFDL, whole mission K = 4200, float32, shipped "
+            "workload": "lv2 tuning loss per seed (scenario objective), IESO-FFDL, whole mission K = 4200, float32, "
+                        "shipped "
             "tuned gains; one unconstrained gain z_g moved over z_g* + linspace(-h, h, P), train_keys(0, 0, B)",
             "definition": {
                 "jump": DEFINITION,

@@ -30,7 +30,8 @@ def table(summary: dict) -> str:
             a, b = res["metrics"][out]["rmse"], dec["metrics"][out]["rmse"]
             fmt = lambda r: "—" if r["mean"] is None or r["mean"] != r["mean"] else f"{r['mean']:.4f} ± {r['std']:.4f}"  # noqa: E731
             rows.append(
-                f"| {MIMO_LABELS[key][5:]} | {out} | {fmt(a)} | {fmt(b)} | {res['metrics']['failed']} / {dec['metrics']['failed']} |"
+                f"| {MIMO_LABELS[key][5:]} | {out} | {fmt(a)} | {fmt(b)} | {res['metrics']['failed']} / "
+                f"{dec['metrics']['failed']} |"
             )
     return "\n".join(rows)
 

@@ -199,10 +199,12 @@ def main() -> int:
     rec["lv2_1e5_extrapolated"] = {
         "seeds": 100_000,
         "steps": 4200,
-        "from": f"the second chunk of {a.lv2_seeds} seeds × {a.lv2_steps} steps measured above (same machine, same load)",
+        "from": f"the second chunk of {a.lv2_seeds} seeds × {a.lv2_steps} steps measured above (same machine, same "
+                "load)",
         "chunk_loop_s": 1e5 * 4200 / rate,
         "hours": 1e5 * 4200 / rate / 3600,
-        "note": "extrapolated, not run: linear in seeds (chunks are independent); the measured rate already includes batching over the chunk",
+        "note": "extrapolated, not run: linear in seeds (chunks are independent); the measured rate already includes "
+                "batching over the chunk",
     }
     s = rec["streamed"]
     rec["targets"] = {

@@ -45,7 +45,8 @@ def _numba_source(Ly: int, Lu: int, record: bool, parallel: bool = False) -> str
     phs = [f"ph{i}" for i in range(L)]
     hs = [f"h{i}" for i in range(L)]
     add(
-        "def loop(lam, rho, mu, eta, eps, phi1, u_min, u_max, du_max, y_bound, y_ref_next, a_k, acc, div_out, kdiv_out, y_rec):"
+        "def loop(lam, rho, mu, eta, eps, phi1, u_min, u_max, du_max, y_bound, y_ref_next, a_k, acc, div_out, "
+        "kdiv_out, y_rec):"
     )
     add("    B = lam.shape[0]")
     add("    K = y_ref_next.shape[0]")

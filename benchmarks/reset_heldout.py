@@ -104,10 +104,12 @@ def main() -> int:
     what = (
         "excitation_reset True (paper) vs False (hold) on both attitude controllers"
         if args.compare == "reset"
-        else "ALOS crab estimate at tangent joins: reset (LOS.reset_at_joins=True, as built) vs keep (False); PG rule as shipped (hold)"
+        else "ALOS crab estimate at tangent joins: reset (LOS.reset_at_joins=True, as built) vs keep (False); PG rule "
+             "as shipped (hold)"
     )
     res = {
-        "workload": "lv2 tuning loss per held-out seed (scenario objective), whole mission K = 4200, float32, shipped tuned "
+        "workload": "lv2 tuning loss per held-out seed (scenario objective), whole mission K = 4200, float32, shipped "
+                    "tuned "
         "gains per row; " + what,
         "compare": args.compare,
         "keys": f"heldout_keys(0, {args.seeds}, 1)",

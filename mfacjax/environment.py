@@ -127,7 +127,8 @@ class Environment:
             v = C.concrete_float(given[name])
             if not used and v is not None and v != defaults[name]:
                 raise ValueError(
-                    f"{name}={v:g} has no effect with Environment(disturbance={self.disturbance!r}, noise={self.noise}); "
+                    f"{name}={v:g} has no effect with Environment(disturbance={self.disturbance!r}, "
+                    f"noise={self.noise}); "
                     f"leave it at its default {defaults[name]:g} or choose a configuration that uses it"
                 )
         return p

@@ -33,7 +33,8 @@ METRIC_DEFINITIONS = {
     "iae": "T * sum(|e|) [units of y * s]",
     "ise": "T * sum(e^2) [units of y^2 * s]",
     "max_abs_e": "max(|e|) [units of y]",
-    "effort": "total variation of the applied input, sum(|du|), du(k) = u(k) - u(k-1) [units of u]; not the energy sum(u^2)",
+    "effort": "total variation of the applied input, sum(|du|), du(k) = u(k) - u(k-1) [units of u]; not the energy "
+              "sum(u^2)",
 }
 #: Short axis/table labels of the metrics (``effort`` named for what it is).
 METRIC_LABELS = {

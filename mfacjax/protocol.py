@@ -86,7 +86,8 @@ def check_block(block: Any, kind: str, *, dtype: Any = None) -> None:
         hash(block)
     except TypeError:
         raise ProtocolError(
-            f"{kind} {type(block).__name__} is not hashable: a block is a static configuration (the loop is a static jit "
+            f"{kind} {type(block).__name__} is not hashable: a block is a static configuration (the loop is a static "
+            "jit "
             "argument); declare it with @dataclasses.dataclass(frozen=True)"
         ) from None
     dt = jnp.dtype(jnp.result_type(float) if dtype is None else dtype)
@@ -181,7 +182,8 @@ def _params(block: Any, name: str, dt: jnp.dtype) -> Any:
         )
         if not takes_dtype:
             raise ProtocolError(
-                f"{name}.params() does not accept dtype=: add a keyword `dtype=None` and build every float leaf with it "
+                f"{name}.params() does not accept dtype=: add a keyword `dtype=None` and build every float leaf with "
+                "it "
                 "(the loop asks each block for its params in the run's dtype)"
             ) from None
         missing = sig is not None and any(
@@ -211,7 +213,8 @@ def _same_state(name: str, old: Any, new: Any) -> None:
     if t_old != t_new:
         raise ProtocolError(
             f"{name}.step returns a state whose structure differs from {name.split()[1]}.init's "
-            f"(the loop scans the state: it must keep one structure):\n  init: {_structure(old)}\n  step: {_structure(new)}"
+            f"(the loop scans the state: it must keep one structure):\n  init: {_structure(old)}\n  step: "
+            f"{_structure(new)}"
         )
     for (kp, a), b in zip(jax.tree_util.tree_flatten_with_path(old)[0], jax.tree.leaves(new)):
         if (a.shape, a.dtype) != (b.shape, b.dtype):

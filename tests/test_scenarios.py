@@ -483,7 +483,8 @@ def fuzz(n_configs: int, seed: int = 0, combos: list[tuple[str, str]] | None = N
                 leaf = np.asarray(leaf)
                 if np.issubdtype(leaf.dtype, np.floating):
                     assert np.all(np.isfinite(leaf[ok])), (
-                        f"{name}/{ctrl}: final state {jax.tree_util.keystr(kp)} non-finite with status {status} (set {done})"
+                        f"{name}/{ctrl}: final state {jax.tree_util.keystr(kp)} non-finite with status {status} (set "
+                        f"{done})"
                     )
             counts["ran"] += 1
             counts["runs_ok"] += int(ok.sum())

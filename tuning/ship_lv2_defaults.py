@@ -116,7 +116,8 @@ def table(path: Path = OUT) -> str:
         return f"{np.mean(d):{f}} [{lo:{f}}, {hi:{f}}]"
 
     lines = [
-        "| controller (method) | held-out cost, tuned [95 % CI] | design-rule gains | paired tuned − design | paired vs PID |",
+        "| controller (method) | held-out cost, tuned [95 % CI] | design-rule gains | paired tuned − design | paired "
+        "vs PID |",
         "|---|---|---|---|---|",
     ]
     for c, r in rec.items():
@@ -158,7 +159,8 @@ def main(argv: list[str] | None = None) -> None:
     if len(protocols) > 1:
         raise SystemExit(f"the runs differ in more than the controller: {sorted(protocols)}")
     data = {
-        "about": "The shipped tuned attitude-loop gains of the Lv.2 controller rows (mfacjax.scenarios.lv2_controllers.tuned_record).",
+        "about": "The shipped tuned attitude-loop gains of the Lv.2 controller rows "
+                 "(mfacjax.scenarios.lv2_controllers.tuned_record).",
         "settings": {"pg": L.DEFAULT_PG, "rate_loops": L.DEFAULT_RATE_LOOPS},
         "protocol": protocols.pop(),
         "made_by": "python tuning/ship_lv2_defaults.py " + " ".join(str(f) for f in args.folders),

@@ -45,7 +45,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     sc = A.scenario_of(parser, args.scenario)
     if sc.study != "mission":
         parser.error(
-            f"--scenario {args.scenario!r}: demo runs guidance missions (study mission); use 'mfacjax reproduce {args.scenario}'"
+            f"--scenario {args.scenario!r}: demo runs guidance missions (study mission); use 'mfacjax reproduce "
+            f"{args.scenario}'"
         )
     from mfacjax.scenarios import MissionOptions, options_of
 
@@ -71,7 +72,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         )
 
     print(
-        f"{sc.name}: {len(ctrl)} controllers, {seeds} seeds, {trials} trials, K = {steps} ({steps * sc.sample_time:.0f} s) ...",
+        f"{sc.name}: {len(ctrl)} controllers, {seeds} seeds, {trials} trials, K = {steps} "
+        f"({steps * sc.sample_time:.0f} s) ...",
         file=sys.stderr,
         flush=True,
     )

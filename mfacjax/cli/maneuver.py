@@ -56,7 +56,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--n-sub",
         type=A.int_at_least(1, "--n-sub"),
         default=None,
-        help="RK4 sub-steps per sample (default: the vehicle model's, 1, chosen against the accuracy budget, docs/vehicle.md)",
+        help="RK4 sub-steps per sample (default: the vehicle model's, 1, chosen against the accuracy budget, "
+             "docs/vehicle.md)",
     )
     p.add_argument("--no-plot", "--no-figure", action="store_true", dest="no_plot", help="skip the PNG")
 

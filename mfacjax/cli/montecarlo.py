@@ -63,7 +63,8 @@ def add_arguments(mc: argparse.ArgumentParser) -> None:
         "--current-max",
         type=A.finite_float("--current-max", 0.0, 0.5, lo_open=True),
         default=None,
-        help=f"--worst-case upper bound of {CURRENT_PATH} [m/s] in (0, 0.5] (scenarios that search it; lv2 default 0.4)",
+        help=f"--worst-case upper bound of {CURRENT_PATH} [m/s] in (0, 0.5] (scenarios that search it; lv2 default "
+             "0.4)",
     )
     A.add_common(mc, scenario="benchmark")
 

@@ -42,7 +42,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     sc = A.scenario_of(parser, args.scenario)
     if args.trials is not None and sc.study not in TRIAL_STUDIES:
         parser.error(
-            f"--trials applies to studies with trials ({', '.join(TRIAL_STUDIES)}), not scenario {sc.name!r} (study {sc.study})"
+            f"--trials applies to studies with trials ({', '.join(TRIAL_STUDIES)}), not scenario {sc.name!r} (study "
+            f"{sc.study})"
         )
     if args.record == "metrics" and sc.study in TRIAL_STUDIES:
         parser.error(f"--record metrics applies to single-trial studies, not scenario {sc.name!r} (study {sc.study})")

@@ -61,7 +61,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--curriculum",
         default=None,
         metavar="K1,K2,...",
-        help="shorter training horizons of the gradient before the full one (lv2 1500,3000; 'none': the full horizon only)",
+        help="shorter training horizons of the gradient before the full one (lv2 1500,3000; 'none': the full horizon "
+             "only)",
     )
     p.add_argument(
         "--restarts", type=A.int_at_least(1, "--restarts"), default=None, help="gradient restarts (benchmark 4, lv2 3)"
@@ -208,7 +209,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.resume:
         parser.error(
             "--resume: the equal-budget methods keep no checkpoint (and under a wall-clock --budget their "
-            "iterations depend on the machine's speed); rerun it, or resume a step-counted run with mfacjax.tuning.train"
+            "iterations depend on the machine's speed); rerun it, or resume a step-counted run with "
+            "mfacjax.tuning.train"
         )
     sc = A.scenario_of(parser, args.scenario)
     d = sc.tuning

@@ -224,7 +224,8 @@ class MIMOMFAC:
             bound = float(cb1) * (2.0 * float(cal) + 1.0) * (m - 1)
             if not float(cb2) > bound:
                 raise ValueError(
-                    f"b2 must satisfy b2 > b1 (2 alpha + 1)(m - 1) = {bound:g} (diagonal dominance), got b2 = {float(cb2):g}"
+                    f"b2 must satisfy b2 > b1 (2 alpha + 1)(m - 1) = {bound:g} (diagonal dominance), got b2 = "
+                    f"{float(cb2):g}"
                 )
 
         if Phi1 is None:

@@ -76,7 +76,8 @@ class MFAILC(Aligned):
         ):
             if not ok:
                 raise ValueError(
-                    f"{name} out of range: eta in (0, 2), mu > 0, rho in (0, 1], lam >= 0, eps > 0, phi1 > 0; got {getattr(self, name)}"
+                    f"{name} out of range: eta in (0, 2), mu > 0, rho in (0, 1], lam >= 0, eps > 0, phi1 > 0; got "
+                    f"{getattr(self, name)}"
                 )
 
     def init(self, params: dict, xs: Any) -> TrialState:

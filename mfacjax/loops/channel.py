@@ -99,7 +99,8 @@ class Channel:
             raise ValueError(
                 f"observer=ieso() (ESO(model='pg')) needs a controller with a PG data model (data_model = True: "
                 f"mfacjax.controllers.MFAC, cfdl/pfdl/ffdl); got controller {type(self.controller).__name__}: use "
-                "observer=cfdl_model_eso() (ESO(model='nominal')), observer=gao_eso() (ESO(model='gao')) or observer=None"
+                "observer=cfdl_model_eso() (ESO(model='nominal')), observer=gao_eso() (ESO(model='gao')) or "
+                "observer=None"
             )
 
     @property

@@ -113,7 +113,8 @@ def n_points(params: Any, params_axis: Any) -> int:
     }
     if len(sizes) != 1 or 0 in sizes:
         raise ValueError(
-            f"params_axis: the batched parameter leaves must share one leading size (the points), got sizes {sorted(sizes)}"
+            "params_axis: the batched parameter leaves must share one leading size (the points), got sizes "
+            f"{sorted(sizes)}"
         )
     return sizes.pop()
 
@@ -320,8 +321,10 @@ def _open_store(
         old = json.loads(manifest.read_text())
         if old.get("fingerprint") != fp:
             raise ValueError(
-                f"resume: {str(store)!r} holds chunks of a different configuration (fingerprint {old.get('fingerprint', '?')[:12]}…, "
-                f"this run {fp[:12]}…: loop, parameters, inputs, seeds, seed and chunk must all be the same); run without resume to start afresh"
+                f"resume: {str(store)!r} holds chunks of a different configuration (fingerprint "
+                f"{old.get('fingerprint', '?')[:12]}…, "
+                f"this run {fp[:12]}…: loop, parameters, inputs, seeds, seed and chunk must all be the same); run "
+                "without resume to start afresh"
             )
         done = {}
         for i in range(n_chunks):

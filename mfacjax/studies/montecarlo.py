@@ -181,7 +181,8 @@ class MonteCarloStudy:
             "settings": [str(s) for s in self.overrides.all],
             "gains_file": None if self.overrides.gains is None else self.overrides.gains.source,
             "params": {c: params_record(self.setup(c)[1]) for c in self.ctrl},
-            "statistics": "over the seeds valid at that point (status ok); quantiles np.quantile (linear); cvar95 = mean of the worst ceil(5 %) values",
+            "statistics": "over the seeds valid at that point (status ok); quantiles np.quantile (linear); cvar95 = "
+                          "mean of the worst ceil(5 %) values",
             "command": command(),
             "versions": versions(),
         }
@@ -636,7 +637,8 @@ def table(run: Any, *, max_points: int = 8) -> str:
             lines.append(f"  … {len(res.points) - max_points} more points in montecarlo.json")
     tp = rec.throughput_seed_steps_per_s
     lines.append(
-        f"  throughput {tp:.3g} seed-steps/s (chunks after the first, which compiles), peak RSS {rec.peak_rss_mib:.0f} MiB"
+        f"  throughput {tp:.3g} seed-steps/s (chunks after the first, which compiles), peak RSS {rec.peak_rss_mib:.0f} "
+        "MiB"
         if tp
         else f"  every chunk resumed from disk; peak RSS {rec.peak_rss_mib:.0f} MiB"
     )

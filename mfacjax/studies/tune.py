@@ -564,7 +564,8 @@ def _replicate_entries(sc: Problem, runs, methods, test, target: float,
         replicates=1 + max(q.replicate for q in first),
         starts=1 + max(q.start for q in first),
         runs_per_method=len(first),
-        definition="time_to_target_s of a run: the first wall-clock second (after its compilation) at which its best-so-far "
+        definition="time_to_target_s of a run: the first wall-clock second (after its compilation) at which its "
+                   "best-so-far "
         "validation cost (running minimum over its trace: the incumbent sampled at "
         f"{TRACE_POINTS} evenly spaced times, and the chosen candidate at the end) is at most reference_cost + "
         "target * |reference_cost|, reference_cost: the lowest final (chosen) validation cost over all methods, "
@@ -572,13 +573,15 @@ def _replicate_entries(sc: Problem, runs, methods, test, target: float,
         nulls="a run that never reaches the threshold has time_to_target_s null and counts as +inf in the median and "
         "quartiles (linear interpolation between order statistics); a quantile that lands on such a run is null; "
         "reached: how many runs reached it",
-        seeds=f"replicate r: base seed seed + r * {RP.REPLICATE_STRIDE} for its training keys (set 0), restart design and "
+        seeds=f"replicate r: base seed seed + r * {RP.REPLICATE_STRIDE} for its training keys (set 0), restart design "
+              "and "
         "search draws; one validation set (set 3 of the base seed) chooses and traces every run; one held-out test "
         "set (set 1 of the base seed) evaluates every run",
         start_box=f"start 0: the design-rule start (the scenario's gains); start s >= 1: z0 + U(-{RP.START_WIDTH:g}, "
         f"{RP.START_WIDTH:g}) per unconstrained coordinate, numpy default_rng([seed, 0x57A275]), the same in every "
         "replicate; each replicate x start is a run",
-        heldout_over_replicates="mean, sample std, min, max and 95 % Student-t CI of the mean of the runs' held-out costs",
+        heldout_over_replicates="mean, sample std, min, max and 95 % Student-t CI of the mean of the runs' held-out "
+                                "costs",
     )
     return stats, record
 

@@ -61,7 +61,8 @@ class Barrier:
                             ("weight", self.weight, self.weight >= 0)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and ok):
                 raise ValueError(
-                    f"Barrier {name} must be a finite number{' > 0' if name == 'width' else ' >= 0' if name == 'weight' else ''}, got {v!r}"
+                    f"Barrier {name} must be a finite "
+                    f"number{' > 0' if name == 'width' else ' >= 0' if name == 'weight' else ''}, got {v!r}"
                 )
 
     def __call__(self, m: Array) -> Array:

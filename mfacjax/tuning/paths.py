@@ -53,7 +53,8 @@ def constraint(params: Any, path: str | Sequence[PathKey]) -> Interval:
     found = tree.constraint(params, path)
     if found is None:
         raise ValueError(
-            f"gain path {path_name(as_path(path))!r} has no declared range (its params type declares none in constraints())"
+            f"gain path {path_name(as_path(path))!r} has no declared range (its params type declares none in "
+            "constraints())"
         )
     return found
 

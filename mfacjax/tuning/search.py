@@ -194,7 +194,8 @@ class SearchConfig:
             ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
             if not ok:
                 raise ValueError(
-                    f"{name} must be a finite number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi == math.inf else ']'}, "
+                    f"{name} must be a finite number in {'(' if lo_open else '['}{lo:g}, "
+                    f"{hi:g}{')' if hi == math.inf else ']'}, "
                     f"got {v!r}"
                 )
         check_int("seed", self.seed, 0)
@@ -762,8 +763,10 @@ def _line_gradient(eng: Engine) -> MethodResult:
             if K == full and not keep:
                 tau = _surrogate_tau(p0)
                 raise ValueError(
-                    f"surrogate: the gradient of the training surrogate (tau = {tau if tau is not None else 'n/a'} at the start) "
-                    f"has cosine {c:.3f} with the exact gradient at the initial gains, below min_alignment = {cfg.min_alignment:g}: "
+                    f"surrogate: the gradient of the training surrogate (tau = {tau if tau is not None else 'n/a'} at "
+                    "the start) "
+                    f"has cosine {c:.3f} with the exact gradient at the initial gains, below min_alignment = "
+                    f"{cfg.min_alignment:g}: "
                     f"it points elsewhere; train on the exact loop (surrogate 0) or a smaller tau"
                 )
             if not keep:
