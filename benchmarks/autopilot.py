@@ -8,7 +8,8 @@ Workload (docs/autopilot.md, :func:`mfacjax.studies.lv2.run_lv2`): ``autopilot("
 ocean (0.2 m/s current, 64-component modified-PM waves H_s 0.5 m, T_p 3.5 s, sensor noise),
 navigation filter, ALOS guidance on :data:`mfacjax.guidance.LV2_WAYPOINTS`, IESO-FFDL(1,1)-MFAC
 heading and pitch channels, PI rate loops with fin limits, the T-SEA I as ``AUV()`` defaults (one
-RK4 step per T = 0.1 s, closed-form cross-flow, exact lags; recorded in the JSON), monitors and metrics — from rest at the origin, per seed its own ocean.
+RK4 step per T = 0.1 s, closed-form cross-flow, exact lags; recorded in the JSON), monitors and metrics — from rest at
+the origin, per seed its own ocean.
 
 Measured per batch size B (default {1, 64, 1024}):
 

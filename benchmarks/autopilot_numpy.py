@@ -549,7 +549,8 @@ class NumpyAutopilot:
         old_done = s["done"]
         flag = np.where((dist > saf.corridor) & ~old_done, LEFT_CORRIDOR, OK)
         flag = np.where(d1 > saf.max_depth, LEFT_DEPTH, flag)
-        # surfaced = back above surface_depth after having been deeper than dive_depth (the launch at the surface is no failure)
+        # surfaced = back above surface_depth after having been deeper than dive_depth (the launch at the surface is no
+        # failure)
         dived = s["dived"] | (d1 > saf.dive_depth)
         flag = np.where(dived & (d1 < saf.surface_depth), SURFACED, flag).astype(np.int32)
         active = ~old_done

@@ -720,7 +720,10 @@ def main() -> None:
                 main_r = rows.get(int(B))
                 line = f"extra {kind:15s} B={int(B):6d} {fmt_rate(r['seed_steps_per_s'])}"
                 if "numba_seed_steps_per_s" in r:
-                    line += f"  numba(1 core) {fmt_rate(r['numba_seed_steps_per_s'])}  ratio {r['seed_steps_per_s'] / r['numba_seed_steps_per_s']:.2f}"
+                    line += (
+                        f"  numba(1 core) {fmt_rate(r['numba_seed_steps_per_s'])}  "
+                        f"ratio {r['seed_steps_per_s'] / r['numba_seed_steps_per_s']:.2f}"
+                    )
                 if main_r and kind == "numba_parallel":
                     line += (
                         f"  JAX(default)/numba_prange {main_r['jax']['seed_steps_per_s'] / r['seed_steps_per_s']:.2f}"

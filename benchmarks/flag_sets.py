@@ -92,7 +92,6 @@ def bench(steps: int, dtype):
 
 
 def worker(a) -> int:
-    import mfacjax
     from mfacjax import _xla_flags
 
     import jax

@@ -3,7 +3,8 @@
 cross-track RMSE per trial over the seeds valid in every trial.
 
     .venv/bin/python benchmarks/learning_curves.py [--seeds 8] [--trials 6] [--redraw] [--decay P]
-        [--controllers pid,ieso_ffdl] [--learnings none,ieso,ilc,mfailc,ieso_iter] [--kappa K] [--out benchmarks/results]
+        [--controllers pid,ieso_ffdl] [--learnings none,ieso,ilc,mfailc,ieso_iter] [--kappa K]
+        [--out benchmarks/results]
 
 writes ``learning_curves[_redraw][_decayP].json`` and ``.png`` into ``--out``.
 """

@@ -64,8 +64,9 @@ keys = seed_keys(0, B)
 run = lambda: jax.block_until_ready(simulate(loop, params, keys, xs, save=METRICS_ONLY, params_axis=axis))
 t = time.perf_counter(); r = run(); first = time.perf_counter() - t
 t = time.perf_counter(); r = run(); dt = time.perf_counter() - t
-print(json.dumps({"variant": variant, "seeds": B, "steps": 700, "first_call_s": first, "run_s": dt, "seed_steps_per_s": B * 700 / dt,
-                  "failed": int((r.status != 0).sum()), "peak_rss_mib": peak_rss_mib()}))
+print(json.dumps({"variant": variant, "seeds": B, "steps": 700, "first_call_s": first, "run_s": dt,
+                  "seed_steps_per_s": B * 700 / dt, "failed": int((r.status != 0).sum()),
+                  "peak_rss_mib": peak_rss_mib()}))
 """
 
 

@@ -1,4 +1,5 @@
-"""numba re-implementation of the batched MFAC closed loop, for benchmarks/closed_loop.py (the NumPy one is the test oracle ``tests/oracles/siso_numpy.py``).
+"""numba re-implementation of the batched MFAC closed loop, for benchmarks/closed_loop.py (the NumPy one is the test
+oracle ``tests/oracles/siso_numpy.py``).
 
 It computes exactly the algorithm of ``mfacjax.loops.siso`` with an MFAC controller
 (any ``(Ly, Lu)``), the paper benchmark plant, no observer and a noise-free environment:

@@ -16,7 +16,8 @@ evaluation is the protocol's.
 :class:`mfacjax.guidance.LOS` ``reset_at_joins=True``, as built) with it kept (``keep``), both
 with the rows' shipped PG rule (hold), on any rows (PID included):
 
-    python benchmarks/reset_heldout.py --compare joins --rows ieso_ffdl,pid,ieso_ffdl_s,pid_s --seeds 64 --out benchmarks/results/joins_heldout.json
+    python benchmarks/reset_heldout.py --compare joins --rows ieso_ffdl,pid,ieso_ffdl_s,pid_s --seeds 64
+        --out benchmarks/results/joins_heldout.json
 
 Writes ``benchmarks/results/reset_heldout.json`` (``--out``).
 """

@@ -2,7 +2,8 @@
 
 Same equations as :mod:`mfacjax.plants.auv.vehicle` (Fossen REMUS layout, Munk couplings dropped,
 cross-flow integral in closed form for ``n_strips = 0`` or ``n_strips`` midpoint strips, fin and
-shaft lags solved exactly per sub-step for ``exact_lags`` or integrated with the body) and :mod:`mfacjax.ocean` (current + wave orbital
+shaft lags solved exactly per sub-step for ``exact_lags`` or integrated with the body) and
+:mod:`mfacjax.ocean` (current + wave orbital
 velocity/acceleration at the vehicle, held over the sample). ``P`` is the parameter vector in the
 field order of ``AUVParams``; ``X`` a (B, 15) state array in the order of ``AUVState``.
 """

@@ -27,7 +27,8 @@ the products ``n C₂`` round, by at most ``|n|·2⁻³⁵`` rad, far below the 
 **atan2** (float32). ``a = min(|x|, |y|) / max(|x|, |y|) ∈ [0, 1]``; for ``a > tan(π/8)`` the
 identity ``atan a = π/4 + atan((a − 1)/(a + 1))``; on ``[−tan(π/8), tan(π/8)]`` Cephes' ``atanf``
 polynomial ``t + t³ P(t²)`` (degree 9); the octant restored from ``|y| > |x|``, ``x < 0``,
-``y < 0``. Error ≤ 2.6e-7 rad (``jnp.arctan2``: 2.4e-7; ``tests/test_trig.py``). ``atan2(0, 0) = 0``; ``atan2(±0, x < 0)``
+``y < 0``. Error ≤ 2.6e-7 rad (``jnp.arctan2``: 2.4e-7; ``tests/test_trig.py``). ``atan2(0, 0) = 0``;
+``atan2(±0, x < 0)``
 is ``+π`` for both zeros (the C library gives ``±π``; every caller wraps or guards the origin).
 
 **wrap_pi** (every dtype): the angle in ``(−π, π]`` (docs/equations.md §5). float64:

@@ -287,7 +287,7 @@ def test_guarded_autopilot_uses_the_generic_wrappers():
     assert {"cross_track_rmse", "depth_ise", "heading_effort", "pitch_max_abs_e", "corner_deviation"} <= set(m)
 
 
-# ----------------------------------------------------------------------------- data-model outputs (docs/equations.md §2.1, §4.1)
+# -------------------------------------------------------------------- data-model outputs (docs/equations.md §2.1, §4.1)
 @pytest.fixture(scope="module")
 def pg_runs():
     """IESO-FFDL on Lv.2, 2 seeds, the first 150 s (small program, same loop step), one compiled

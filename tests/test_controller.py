@@ -1,4 +1,5 @@
-"""MFAC control law (docs/equations.md §3, paper 3.3–3.5), actuator limits, windows and start-up (docs/equations.md §6)."""
+"""MFAC control law (docs/equations.md §3, paper 3.3–3.5), actuator limits, windows and start-up
+(docs/equations.md §6)."""
 
 from __future__ import annotations
 
@@ -312,7 +313,7 @@ def test_wrap_angle_wraps_error_and_delta_y():
     assert abs(float(out.dH[0]) - u) < 1e-14
 
 
-# ----------------------------------------------------------------------------- PID with setpoint weight b (docs/equations.md §3.2)
+# ------------------------------------------------------------------ PID with setpoint weight b (docs/equations.md §3.2)
 def _closed_loop_u(ctrl, p, K=200, wrap=False):
     """``u(0…K−1)`` of ``ctrl`` on the integrator ``y(k+1) = y(k) + 0.1 u(k) + 0.002`` tracking a
     sum of sines (y(0) = 0)."""

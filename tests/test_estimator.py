@@ -189,7 +189,7 @@ def test_pg_params_rejects_bad_mu(bad):
         pg_params(eta=1.0, mu=bad, eps=1e-5, phi1=[1.0], pivot=0)
 
 
-# ----------------------------------------------------------------------------- nominal scales of ΔH (docs/equations.md §2.1)
+# ------------------------------------------------------------------------ nominal scales of ΔH (docs/equations.md §2.1)
 def test_scales_of_one_are_bit_identical_to_the_paper_estimator():
     """``scale = (1, …, 1)`` runs the normalised code path and must give the paper's estimator
     bit for bit (and ``()``, the default, is that estimator: no leaf is added)."""

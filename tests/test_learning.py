@@ -220,8 +220,6 @@ def _synthetic():
     reference a smooth random excitation, the course its first-order lag (pole 0.9), the position
     integrated from the course: the data the ILC identifies its model from. Returns
     ``(params, xs, e_1 (K,) numpy, trial-1 Recorded)``."""
-    from mfacjax.learning.base import Recorded
-
     K = _K
     params = {
         "sample_time": jnp.asarray(_T, F32),
@@ -464,9 +462,13 @@ def test_arx_fit_returns_on_non_finite_samples():
         yb = y.copy(); yb[200:] = np.nan; yb[150] = np.inf
         a, b = arx(jnp.asarray(u, jnp.float32), jnp.asarray(yb, jnp.float32), jnp.asarray(valid))
         v2 = valid.copy(); v2[150:] = False
-        a2, b2 = arx(jnp.asarray(u, jnp.float32), jnp.asarray(np.nan_to_num(yb, posinf=0.0), jnp.float32), jnp.asarray(v2))
+        a2, b2 = arx(
+            jnp.asarray(u, jnp.float32), jnp.asarray(np.nan_to_num(yb, posinf=0.0), jnp.float32), jnp.asarray(v2)
+        )
         assert np.all(np.isfinite(np.asarray(a))) and np.all(np.isfinite(np.asarray(b)))
-        print(float(np.max(np.abs(np.asarray(a) - np.asarray(a2)))), float(np.max(np.abs(np.asarray(b) - np.asarray(b2)))))
+        print(
+            float(np.max(np.abs(np.asarray(a) - np.asarray(a2)))), float(np.max(np.abs(np.asarray(b) - np.asarray(b2))))
+        )
     """)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]

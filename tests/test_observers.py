@@ -753,7 +753,7 @@ def test_cfdl_model_eso_keeps_its_name_and_the_old_alias():
         )
 
 
-# =============================================================================== κ: the estimate applied outside the law (docs/equations.md §3.1)
+# ===================================================== κ: the estimate applied outside the law (docs/equations.md §3.1)
 def _channel_run(kappa, observer, K=120, d=0.05, limit=math.inf):
     """A channel (FFDL(1,1), φ̂ frozen at the true (1, T)) on ``y(k+1) = y(k) + T(u(k) + d)`` (the
     integrator has the data model Δy(k+1) = Δy(k) + T Δu(k)), reference 0."""

@@ -12,7 +12,7 @@ import pytest
 
 from mfacjax import rng
 from mfacjax.ocean import Current, Ocean, OceanInputs, Sensors, Waves, pm_spectrum, jonswap_spectrum
-from mfacjax.plants.auv import AUV, AUVInputs
+from mfacjax.plants.auv import AUV
 
 
 def _series(waves, p, s, t, north=0.0, east=0.0, depth=0.0):

@@ -13,7 +13,8 @@ from mfacjax.cli import main
 
 @pytest.mark.slow
 def test_tune_writes_results_that_load_back(tmp_path, capsys):
-    """End to end (~1 min on a loaded 2-core machine, most of it compilation): slow, so that the default run stays within budget."""
+    """End to end (~1 min on a loaded 2-core machine, most of it compilation): slow, so that the default run stays
+    within budget."""
     out = tmp_path / "t"
     rc = main(
         [

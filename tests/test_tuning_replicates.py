@@ -160,7 +160,8 @@ def test_a_pg_that_does_not_move_in_the_closed_loop_is_flagged_and_a_pid_by_desi
 # ----------------------------------------------------------------------------- the CLI
 @pytest.mark.slow
 def test_tune_replicates_and_starts_write_the_new_keys_and_replot(tmp_path):
-    """``--replicates 2 --starts 1`` with a tiny budget (~1 min on the loaded 2-core machine, most of it compilation)."""
+    """``--replicates 2 --starts 1`` with a tiny budget (~1 min on the loaded 2-core machine, most of it
+    compilation)."""
     from mfacjax.cli import main
 
     out = tmp_path / "r"

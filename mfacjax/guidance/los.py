@@ -70,8 +70,8 @@ MODES = ("los", "ilos", "alos")
 
 
 class LOSParams(NamedTuple):
-    """waypoints (M, 3) NED [m] (the vertices; the corner metric reads them); lookahead Δ_h, lookahead_v Δ_v [m]; kappa κ, kappa_v κ_v (ILOS,
-    ≥ 0); gamma γ_h, gamma_v γ_v (ALOS adaptation gains [1/(m s)], ≥ 0); crab_max β_max [rad]
+    """waypoints (M, 3) NED [m] (the vertices; the corner metric reads them); lookahead Δ_h, lookahead_v Δ_v [m]; kappa
+    κ, kappa_v κ_v (ILOS, ≥ 0); gamma γ_h, gamma_v γ_v (ALOS adaptation gains [1/(m s)], ≥ 0); crab_max β_max [rad]
     (ALOS projection, horizontal), crab_max_v (vertical); acceptance R [m]; pitch_max θ_max [rad]; T sample time [s];
     path: the elements followed (:class:`~mfacjax.guidance.paths.PathGeometry`)."""
 

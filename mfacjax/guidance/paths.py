@@ -32,10 +32,11 @@ from jax import Array
 from mfacjax.trig import atan2
 
 #: The Lv.2 path (docs/autopilot.md §3): start at the origin on the surface, a first 30 m leg
-#: descending to 4 m (away from the surface quickly), three sharp 90° corners, a dive leg from 4 m to 12 m and a last leg at 12 m. Depths
-#: stay shallow enough that waves matter (the RMS orbital velocity of the Lv.2 sea, measured on
-#: one realisation, is 0.30 m/s at the surface, 0.05 m/s at 4 m and 0.006 m/s at 12 m) and far inside the 60 m working depth. Legs of 120 m: about
-#: three turning radii of the T-SEA I at 2°/s. Total length ≈ 480 m (≈ 375 s at 1.29 m/s).
+#: descending to 4 m (away from the surface quickly), three sharp 90° corners, a dive leg from 4 m to 12 m and a last
+#: leg at 12 m. Depths stay shallow enough that waves matter (the RMS orbital velocity of the Lv.2 sea, measured on
+#: one realisation, is 0.30 m/s at the surface, 0.05 m/s at 4 m and 0.006 m/s at 12 m) and far inside the 60 m
+#: working depth. Legs of 120 m: about three turning radii of the T-SEA I at 2°/s. Total length ≈ 480 m (≈ 375 s at
+#: 1.29 m/s).
 LV2_WAYPOINTS = (
     (0.0, 0.0, 0.0),
     (30.0, 0.0, 4.0),

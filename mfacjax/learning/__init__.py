@@ -2,8 +2,8 @@
 :class:`mfacjax.base.Learner` for :func:`mfacjax.sim.run_trials` (vmapped over seeds, jitted),
 its profiles stored on an arc-length grid (:mod:`mfacjax.learning.align`).
 
-``--learning`` names (the table :data:`LEARNERS`, its names :data:`LEARNINGS`, :func:`learner`): ``none`` (trials without learning),
-``ieso`` (the IESO's own feedforward learning, docs/equations.md §4), ``ilc`` (error-based ILC at
+``--learning`` names (the table :data:`LEARNERS`, its names :data:`LEARNINGS`, :func:`learner`): ``none`` (trials
+without learning), ``ieso`` (the IESO's own feedforward learning, docs/equations.md §4), ``ilc`` (error-based ILC at
 the guidance level with its design rule and convergence check, :mod:`~mfacjax.learning.ilc`),
 ``mfailc`` (its data-driven form, :mod:`~mfacjax.learning.mfailc`), ``ieso_iter`` (the IESO on
 the iteration axis, :mod:`~mfacjax.learning.ieso_iter`).

@@ -1,9 +1,9 @@
 """The MIMO loop: an m × m plant with one MIMO MFAC block (docs/mimo.md, docs/equations.md §10).
 
 Step ``k`` in causal order: measure ``y(k) + v(k)`` (per output, ``v_i(k) = σ_i n_i(k)`` with
-``n_i(k)`` draw ``i`` of width ``m`` of the run's per-step stream (:func:`mfacjax.rng.normal`) — the same draw as :class:`DecentralizedLoop`, so a MIMO
-and a decentralised run with the same key see the same noise) → MIMO MFAC (estimator, reset, law,
-limits; ``d̂ ≡ 0``: no observer) → plant gives ``y(k+1) = f(…, u(k)) + d(k)`` with an optional
+``n_i(k)`` draw ``i`` of width ``m`` of the run's per-step stream (:func:`mfacjax.rng.normal`) — the same draw as
+:class:`DecentralizedLoop`, so a MIMO and a decentralised run with the same key see the same noise) → MIMO MFAC
+(estimator, reset, law, limits; ``d̂ ≡ 0``: no observer) → plant gives ``y(k+1) = f(…, u(k)) + d(k)`` with an optional
 additive output disturbance ``d(k)`` (an exogenous input, zeros by default).
 
 ``mimo(...)`` builds the loop the study runs: ``Guard(Metrics(MIMOLoop(...)))`` with metrics per
@@ -16,9 +16,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, NamedTuple
 
-import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import Array
 
 from mfacjax import constraints as C

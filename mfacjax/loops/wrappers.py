@@ -8,8 +8,8 @@ own configuration is static, and its state holds the inner loop's state as ``.lo
   an ``active`` mask and extra accumulators (:class:`Total`, :class:`Peak`, :class:`First`);
 * :class:`TruncateGradient` — truncated-horizon derivatives (values unchanged).
 
-Stacking order: ``Guard(Metrics(loop))`` (with truncation ``Guard(Metrics(TruncateGradient(loop)))``). The guard's freeze then covers the accumulator too, so
-the metrics of a failed run cover exactly its valid samples.
+Stacking order: ``Guard(Metrics(loop))`` (with truncation ``Guard(Metrics(TruncateGradient(loop)))``). The guard's
+freeze then covers the accumulator too, so the metrics of a failed run cover exactly its valid samples.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """White Gaussian sensor noise on what the vehicle's sensors see.
 
 ``y_meas = y + σ · N(0, 1)`` per channel, independent: channel ``i`` at step ``k`` is draw ``i`` of
-width 12 of the ocean's sensor stream (:func:`mfacjax.rng.normal`): position N, E [m] (σ_position), depth [m] (σ_depth), attitude φ, θ, ψ [rad] (σ_attitude),
-rates p, q, r [rad/s] (σ_rate), body velocities u, v, w [m/s] (σ_velocity, a DVL). Defaults:
-0.5 m, 0.05 m, 0.2°, 0.1°/s, 0.01 m/s. Speed and actuator states pass through unchanged.
+width 12 of the ocean's sensor stream (:func:`mfacjax.rng.normal`): position N, E [m] (σ_position), depth [m] (σ_depth),
+attitude φ, θ, ψ [rad] (σ_attitude), rates p, q, r [rad/s] (σ_rate), body velocities u, v, w [m/s] (σ_velocity, a DVL).
+Defaults: 0.5 m, 0.05 m, 0.2°, 0.1°/s, 0.01 m/s. Speed and actuator states pass through unchanged.
 """
 
 from __future__ import annotations

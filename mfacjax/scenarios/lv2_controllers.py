@@ -23,7 +23,8 @@ with its one-line default below (:data:`DEFAULT_PG`, :data:`DEFAULT_RATE_LOOPS`)
 * ``rate_loops="rule"`` (the default) or ``"shipped"`` (the former PI ``k_p = 4, k_i = 1``) (docs/autopilot.md
   "Inner loops by a rule"): PI with the zero on the identified fin-response pole
   (``k_i/k_p = 1/T``), ``k_p`` for a rate-loop bandwidth ``RATE_RULE_RATIO = 10`` × the attitude
-  bandwidth ``ω_n = 0.15 rad/s``, and a low-pass (the PID's ``tm = 0.1 s``) on the measured rate; the same inner loops for every attitude controller.
+  bandwidth ``ω_n = 0.15 rad/s``, and a low-pass (the PID's ``tm = 0.1 s``) on the measured rate; the same inner loops
+  for every attitude controller.
 
 * ``gains="tuned"`` (the default) or ``"design"``: the rows tuned by the fair protocol of
   docs/tuning.md ("Shipped Lv.2 gains": every row the same tuner budget, the method that wins on
@@ -377,7 +378,8 @@ def controller(name: str) -> Lv2Controller:
 
 
 def setting_of(name: str, value: str | None, allowed: tuple[str, ...], default: str) -> str:
-    """``value`` (``None``: ``default``) if it is one of ``allowed``, else ``ValueError`` naming ``name`` and ``allowed``."""
+    """``value`` (``None``: ``default``) if it is one of ``allowed``, else ``ValueError`` naming ``name`` and
+    ``allowed``."""
     value = default if value is None else value
     if value not in allowed:
         raise ValueError(f"{name} must be one of {allowed}, got {value!r}")

@@ -275,8 +275,9 @@ class Evaluation:
     seeds) with ``heldout_ci95`` [lo, hi]; ``harsh_cost``, ``harsh_failed`` (failed seeds) and
     ``harsh_failures`` (by status); ``heldout`` / ``harsh`` (their records without the per-seed
     costs); the fixed-gain verdict ``fixed_gain``, ``why`` and ``pg_motion`` (relative, or ``None``)
-    (:mod:`mfacjax.tuning.adaptation`; ``fixed_gain`` ``None``: not assessed, a record older than the check); ``validation_cost`` on the validation seeds (``None``: not
-    evaluated there); ``study_gains``: the scenario's short names of the gains (``None``: it has none)."""
+    (:mod:`mfacjax.tuning.adaptation`; ``fixed_gain`` ``None``: not assessed, a record older than the check);
+    ``validation_cost`` on the validation seeds (``None``: not evaluated there); ``study_gains``: the scenario's short
+    names of the gains (``None``: it has none)."""
 
     gains: dict[str, Any]
     controller: str
@@ -719,8 +720,8 @@ def run(sc: Problem, gains, config: S.SearchConfig, methods=S.DEFAULT_METHODS, *
     the initial and every method's gains on the same ``test_seeds`` held-out seeds and on the
     harsher environment: a :class:`StudyResult` (``tune``: :class:`TuneRecord`, :class:`TuneArrays`,
     the side file ``gains.json`` with the best method's gains (chosen on the validation seeds)
-    and the figures); nothing is written (``.save(dir)`` writes ``tune.json`` once). ``anneal``: the gradient's smooth surrogate (:func:`engine`);
-    ``progress``: a line on stderr after each method.
+    and the figures); nothing is written (``.save(dir)`` writes ``tune.json`` once). ``anneal``: the gradient's smooth
+    surrogate (:func:`engine`); ``progress``: a line on stderr after each method.
 
     ``replicates`` × (1 + ``starts``) runs per method (:func:`_runs`; ``methods.<m>.replicates``):
     each with its own training seeds and search draws (replicate) from the design-rule start or

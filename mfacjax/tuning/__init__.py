@@ -8,8 +8,8 @@ move inward); a tuned gain that ends on a bound raises a :class:`BoundWarning`.
 Objectives (per-seed cost from the metrics, mean or CVaR over seeds, a smooth penalty for failed
 seeds, perturbed plants): :mod:`~mfacjax.tuning.objectives`; forward- and reverse-mode gradients:
 :mod:`~mfacjax.tuning.gradients`; the optimizer loop, held-out evaluation and resumable runs:
-:mod:`~mfacjax.tuning.train`; gradient, random search and CMA-ES at an equal budget (wall-clock and/or iterations) with common
-random numbers, restarts from a Sobol/LHS design and a horizon curriculum:
+:mod:`~mfacjax.tuning.train`; gradient, random search and CMA-ES at an equal budget (wall-clock and/or iterations) with
+common random numbers, restarts from a Sobol/LHS design and a horizon curriculum:
 :mod:`~mfacjax.tuning.search`. Ranges come from the params types' own declarations (:mod:`mfacjax.constraints`); no name
 tables. Tuning *runs* (configurations, seed sets, scripts) live in the repository's top-level
 ``tuning/`` folder.

@@ -3,8 +3,8 @@
 A closed bound must be reachable *with a non-zero derivative*: a gain that sits on it (η = 1 of
 the pseudo-gradient estimator, ρ = 1, γ = 0) has to move inward as soon as the cost asks for it.
 A sigmoid reaches a closed bound only in the limit, where its derivative vanishes (on the cost
-``(η − 0.5)²``, 40 Adam steps of 0.05 from η = 1 moved η by 1e-5). So each side of the interval gets its own map, with ``w = hi − lo``
-and the *fold* ``|z|₊ = z if z ≥ 0 else −z`` (derivative +1 at ``z = 0``):
+``(η − 0.5)²``, 40 Adam steps of 0.05 from η = 1 moved η by 1e-5). So each side of the interval gets its own map, with
+``w = hi − lo`` and the *fold* ``|z|₊ = z if z ≥ 0 else −z`` (derivative +1 at ``z = 0``):
 
 ====================  ===========================================  ===================================
 interval              ``x(z)``                                     canonical ``z`` (:func:`project`)

@@ -195,9 +195,9 @@ def local_wave_jacobian(loop: Any) -> Any:
     the primal differently) and whose derivative is ``J ∂x/∂θ``: the chain rule of the original,
     with the ``N``-component work done for 3 directions instead of ``n``. (A ``jax.custom_jvp``
     rule with the same Jacobian measured slower than plain forward mode: under the vmapped
-    tangents JAX batched the rule's primal part as well.) The wave field's own parameters and realisation carry no derivative here (nothing of
-    theirs is a gain); second derivatives are not those of the original. Reverse mode gets the
-    same first derivatives. A loop without an autopilot ocean is returned unchanged.
+    tangents JAX batched the rule's primal part as well.) The wave field's own parameters and realisation carry no
+    derivative here (nothing of theirs is a gain); second derivatives are not those of the original. Reverse mode gets
+    the same first derivatives. A loop without an autopilot ocean is returned unchanged.
     """
     import dataclasses
 

@@ -209,9 +209,9 @@ class MonteCarloLoss:
 
     Attributes (static): the ``loop``, its inputs ``xs`` are passed at call time; ``objective``;
     ``perturbation`` of the plant per seed (``None``: the nominal plant); ``chunk_size`` of
-    :func:`mfacjax.sim.simulate` (any number of keys: a remainder is padded, see :meth:`run`); ``truncate``: cut the state's derivatives every that many steps
-    (:func:`mfacjax.loops.truncate_gradients`; ``None``: full-horizon gradients). The loss value
-    does not depend on ``truncate``, only its gradient.
+    :func:`mfacjax.sim.simulate` (any number of keys: a remainder is padded, see :meth:`run`); ``truncate``: cut the
+    state's derivatives every that many steps (:func:`mfacjax.loops.truncate_gradients`; ``None``: full-horizon
+    gradients). The loss value does not depend on ``truncate``, only its gradient.
     """
 
     loop: Any

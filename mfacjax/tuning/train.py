@@ -62,8 +62,8 @@ class TrainConfig:
     schedule: ``"constant"`` or ``"cosine"`` (decay to 10 % over ``steps``); clip_norm > 0:
     global-norm clipping of the gradient; seeds: training seeds per step; seed: the base seed;
     fresh_seeds: new training seeds every step (else one fixed set); grad_mode: ``"forward"``,
-    ``"reverse"``, ``"remat"`` or ``"auto"`` (:mod:`mfacjax.tuning.gradients`); patience: stop after this many steps without
-    a relative improvement of the best loss by ``min_delta`` (0: never); checkpoint_every: write
+    ``"reverse"``, ``"remat"`` or ``"auto"`` (:mod:`mfacjax.tuning.gradients`); patience: stop after this many steps
+    without a relative improvement of the best loss by ``min_delta`` (0: never); checkpoint_every: write
     the checkpoint every this many steps (0: only at the end, when a path is given).
     """
 
@@ -175,8 +175,8 @@ def train(
     non-finite loss or gradient leaves the gains and the optimizer state unchanged (the step is
     still counted). Any number of seeds and gains: forward mode runs the seeds in even chunks
     (:func:`~mfacjax.tuning.gradients.seed_chunk`) and the loss pads a remainder with masked
-    seeds. A gain that ends on a bound raises a :class:`~mfacjax.tuning.BoundWarning`. ``checkpoint_path``: write gains, optimizer state, step and
-    history there (atomically) every ``config.checkpoint_every`` steps and at the end;
+    seeds. A gain that ends on a bound raises a :class:`~mfacjax.tuning.BoundWarning`. ``checkpoint_path``: write gains,
+    optimizer state, step and history there (atomically) every ``config.checkpoint_every`` steps and at the end;
     ``resume=True`` continues from it (the keys are a function of the step, so a resumed run
     ends exactly where an uninterrupted one does). ``callback(step, record)`` after each step
     (``record``: loss, grad_norm, gains) — e.g. to stop a run from outside by raising.

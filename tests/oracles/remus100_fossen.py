@@ -204,7 +204,7 @@ class Remus100:
 def jax_overrides(rm: "Remus100") -> dict:
     """The oracle's coefficient values as overrides of ``AUV('remus100').params`` (for a pointwise
     comparison of the two right-hand sides)."""
-    M, D0 = rm.M, rm.D0
+    D0 = rm.D0
     AR = rm.D**2 / rm.S
     return dict(mass=rm.m, buoyancy=rm.B, g=G_MU, Ix=rm.Ig[0, 0], Iy=rm.Ig[1, 1], Iz=rm.Ig[2, 2],
                 added_u=rm.MA[0, 0], added_v=rm.MA[1, 1], added_w=rm.MA[2, 2], added_p=rm.MA[3, 3],
