@@ -371,3 +371,43 @@ def test_literal_scanner_sees_comparisons(tmp_path):
     assert [h.split(":")[1] for h in hits] == ["2", "4", "9"]
     assert "sc.name == 'lv2'" in hits[0]
     assert [h.split(":")[1] for h in literal_comparisons([f], CONTROLLER_NAMES, tmp_path)] == ["6"]
+
+
+# --------------------------------------------------------------------------- string keys in the study layer
+
+
+def string_keys(path: Path) -> tuple[int, int]:
+    """``(string keys, lines)`` of a module: string constants used as dict-literal keys, as
+    subscripts (``d["x"]``, ``d[f"{a}_x"]``), as the first argument of ``.get``/``.pop``/
+    ``.setdefault``/``.option``, and on the left of ``in`` — the marks of a record kept as a dict
+    of string keys rather than a typed one."""
+    tree = ast.parse(path.read_text())
+    n = 0
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            n += sum(isinstance(k, ast.Constant) and isinstance(k.value, str) for k in node.keys)
+        elif isinstance(node, ast.Subscript):
+            sl = node.slice
+            n += (isinstance(sl, ast.Constant) and isinstance(sl.value, str)) or isinstance(sl, ast.JoinedStr)
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.args and \
+                node.func.attr in {"get", "pop", "setdefault", "option"}:
+            a = node.args[0]
+            n += isinstance(a, ast.JoinedStr) or (isinstance(a, ast.Constant) and isinstance(a.value, str))
+        elif isinstance(node, ast.Compare) and any(isinstance(o, (ast.In, ast.NotIn)) for o in node.ops):
+            n += isinstance(node.left, ast.Constant) and isinstance(node.left.value, str)
+    return n, len(path.read_text().splitlines())
+
+
+def string_keys_per_100_lines(paths: Iterable[Path]) -> float:
+    k = lines = 0
+    for p in paths:
+        a, b = string_keys(p)
+        k, lines = k + a, lines + b
+    return 100.0 * k / max(lines, 1)
+
+
+def test_string_key_counter_sees_dict_records(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text('def f(r, d):\n    x = {"a": 1, "b": 2}\n    y = r["a"] + r.get("b", 0) + d[f"{r}_x"]\n'
+                 '    return "a" in r, x, y, r.name\n')
+    assert string_keys(f) == (6, 4)
