@@ -27,7 +27,8 @@ def _cli(*argv: str) -> str:
 
 
 def check_schema(summary: dict) -> None:
-    assert {"claims", "config", "command", "versions", "wall_s", "verdict_rule"} <= set(summary)
+    assert {"claims", "config", "command", "versions", "wall_s", "verdict_rule", "definitions"} <= set(summary)
+    assert list(summary["definitions"]) == list(CL.ClaimRecord._fields)  # every field of a claim's record defined
     ids = [c["id"] for c in summary["claims"]]
     assert ids == [s.id for s in CL.SPECS]
     assert {i.rstrip("ab") for i in ids} == {f"C{n}" for n in range(1, 7)}
@@ -125,7 +126,7 @@ def test_an_experiment_that_raises_is_an_error_and_exits_non_zero(tmp_path, monk
     def boom(*args, **kw):
         raise RuntimeError("boom in the benchmark")
 
-    monkeypatch.setattr(CL.benchmark, "run", boom)
+    monkeypatch.setattr(CL.benchmark, "scheme_run", boom)
     with contextlib.redirect_stdout(io.StringIO()):
         assert main(["claims", "--only", "c1", "--no-plot", "--out", str(tmp_path)]) == 1
     summary = json.loads((tmp_path / "claims.json").read_text())  # written before the exit status
@@ -151,8 +152,12 @@ def test_auv_tuning_is_budgeted_in_iterations_and_scored_by_the_claims_validity(
 
     monkeypatch.setattr(auv, "fair_gains", fake_fair_gains)
     sc = auv.sharp_scenario()
-    auv.tuned(sc, "cfdl", CL.SeedSets(0, CL.QUICK), True, {})
+    ctx = CL.Context(CL.SeedSets(0, CL.QUICK))
+    auv.tuned(ctx, sc, "cfdl")
     assert seen == {"iterations": CL.QUICK.auv_iterations}
+    seen.clear()
+    auv.tuned(ctx, sc, "cfdl")  # once per run: the context's cache
+    assert seen == {} and len(ctx.cache) == 1
 
     class Stop(Exception):
         pass
@@ -176,8 +181,8 @@ def test_ieso_with_the_current_redrawn_redraws_it():
     _, params, xs = sc.build("ieso_ffdl", steps=20, dtype="float32")
     params = dict(params, sea=params["sea"]._replace(current_direction=np.float32(1.25)))
     for keep in (True, False):
-        arm = learning.parse_arm("ieso_ffdl/ieso" + ("" if keep else "+redrawn"))
-        ln = learning.learner_of(arm.learning, arm.keep_current, sc, arm.controller)
+        arm = CL.LearningArm("ieso_ffdl", "ieso", redrawn=not keep).check(sc)
+        ln = learning.learner_of(arm, sc)
         p, _ = ln.apply(ln.init(params, xs), params, xs)
         d = float(p["sea"].current_direction)
         assert (d == 1.25) if keep else math.isnan(d)  # NaN: the trial draws the direction from its own key
@@ -192,7 +197,7 @@ def test_training_keys_are_those_of_each_tuning_iteration():
     data = jax.random.key_data
     assert np.array_equal(data(s.train(2)), data(train_keys(3, 2, 4)))
     assert not np.array_equal(data(s.train(2)), data(s.train(0)))
-    assert "iteration t" in s.record()["keys"]["train"]
+    assert "iteration t" in s.record().keys.train
 
 
 def test_quick_help_states_the_quick_sizes():
@@ -206,3 +211,56 @@ def test_quick_help_states_the_quick_sizes():
     q = CL.QUICK
     assert f"{q.budget_s:g} s and at most {q.budget} iterations each" in text
     assert f"on the AUV {q.auv_iterations} iteration each" in text
+
+
+# ----------------------------------------------------------------------------- the one registry
+def test_every_list_of_the_study_is_derived_from_the_registry():
+    import argparse
+
+    from mfacjax.cli import claims as cli
+
+    assert CL.PARTS == tuple(e.name for e in CL.EXPERIMENTS)
+    assert CL.SPECS == tuple(s for e in CL.EXPERIMENTS for s in e.specs)
+    ids = [s.id for s in CL.SPECS]
+    assert len(ids) == len(set(ids)) and len(CL.PARTS) == len(set(CL.PARTS))  # every id and part unique
+    # the CLI's --only accepts exactly the experiments' names, and its help lists each with its claims
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    for e in CL.EXPERIMENTS:
+        assert p.parse_args(["--only", e.name]).only == (e.name,)
+    assert p.parse_args(["--only", ",".join(CL.PARTS)]).only == CL.PARTS
+    help_ = " ".join(p.format_help().split())
+    for e in CL.EXPERIMENTS:
+        assert f"{e.name} ({', '.join(s.id for s in e.specs)})" in help_
+    # the registry table of docs/claims.md is the one the registry writes
+    from pathlib import Path
+
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "claims.md").read_text()
+    assert CL.registry_table() in docs
+    for s in CL.SPECS:
+        assert f"| {s.id} |" in CL.registry_table()
+
+
+def test_an_experiment_must_return_its_own_claims():
+    spec = CL.SPECS[0]
+    e = CL.Experiment("fake", (spec,), lambda ctx: [CL.Outcome(CL.SPECS[1], np.zeros(2), None)])
+    with pytest.raises(ValueError, match="must return the outcomes of \\['C1a'\\]"):
+        e.outcomes(CL.Context(CL.SeedSets(0, CL.QUICK)))
+    with pytest.raises(ValueError, match="Experiment name"):
+        CL.Experiment("not a name", (spec,), lambda ctx: [])
+    with pytest.raises(ValueError, match="parts must be among"):
+        CL.run_claims(CL.QUICK, parts=("nothing",))
+
+
+def test_the_json_and_the_arrays_come_from_the_records():
+    from mfacjax.studies.claims import records as R
+    from mfacjax.studies.claims.benchmark import SchemeArm, SchemeRun
+
+    runs = {"ffdl": SchemeRun(np.ones(3), np.ones(3, bool), np.zeros((3, 5)))}
+    arr = R.arrays_of("C1a", runs)
+    assert set(arr) == {"C1a/ffdl/rmse", "C1a/ffdl/valid", "C1a/ffdl/abs_e"} and arr["C1a/ffdl/abs_e"].shape == (3, 5)
+    assert R.to_json({"ffdl": SchemeArm("FFDL", 0, 0.5)}) == {"ffdl": {"label": "FFDL", "failed": 0, "rmse_mean": 0.5}}
+    o = CL.Outcome(CL.SPECS[0], np.array([1.0, 2.0, 3.0]), np.zeros(3), arms={"ffdl": SchemeArm("FFDL", 0, 0.5)})
+    rec = R.to_json(o.record())
+    assert list(rec) == list(CL.ClaimRecord._fields) and rec["effect"] == pytest.approx(2.0)
+    assert CL.ClaimRecord.read(rec).ci95 == rec["ci95"]

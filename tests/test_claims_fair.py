@@ -37,10 +37,10 @@ def test_the_gradient_spends_at_most_the_iterations_of_the_others_and_the_row_sa
     eng = S.Engine(lambda params, keys, xs, checkpoint=False: (params.controller.lam - 2.0) ** 2, p, lambda K: None, 10,
                    ["controller.lam"], cfg)
     row = fair.method_row(S.gradient(eng))
-    assert row["iterations"] == 5 == row["iteration_cap"] == row["budget_iterations"] and row["stopped"] == "max_iters"
-    assert [s["max_iters"] for s in row["planned"]["segments"]] == [2, 1, 1, 1]
-    assert not row["budget_overrun"] and "budget_s" not in row
-    assert float(row["gains"]["controller.lam"]) != pytest.approx(1.0)  # it moved
+    assert row.iterations == 5 == row.iteration_cap == row.budget_iterations and row.stopped == "max_iters"
+    assert [s["max_iters"] for s in row.planned["segments"]] == [2, 1, 1, 1]
+    assert not row.budget_overrun and row.budget_s is None
+    assert float(row.gains["controller.lam"]) != pytest.approx(1.0)  # it moved
 
 
 def _result(iterations, wall_s, budget_s=10.0, max_iters=32):
@@ -53,16 +53,18 @@ def _result(iterations, wall_s, budget_s=10.0, max_iters=32):
 def test_what_each_method_spent_is_recorded_with_its_flags():
     over = fair.method_row(_result(1, 56.0))
     fine = fair.method_row(_result(5, 14.0))
-    assert over["budget_overrun"] and over["untuned_beyond_one_batch"] and over["iterations"] == 1
-    assert over["budget_s"] == 10.0 and over["iteration_cap"] == 32 and over["planned"]["candidates_per_iteration"] == 9
-    assert not fine["budget_overrun"] and not fine["untuned_beyond_one_batch"]
+    assert over.budget_overrun and over.untuned_beyond_one_batch and over.iterations == 1
+    assert over.budget_s == 10.0 and over.iteration_cap == 32 and over.planned["candidates_per_iteration"] == 9
+    assert over.budget_iterations is None
+    assert not fine.budget_overrun and not fine.untuned_beyond_one_batch
     w = fair.warnings_of({"random": over, "cmaes": fine})
     assert any("random overran its wall-clock budget: 56.0 s for 10 s" in x for x in w)
     assert any(x.startswith("random untuned beyond one batch") for x in w)
     assert fair.warnings_of({"random": over, "cmaes": over})[-1].startswith("untuned beyond one batch: every method")
     by_iter = fair.method_row(_result(3, 500.0, budget_s=None, max_iters=3))
-    assert by_iter["budget_iterations"] == 3 and not by_iter["budget_overrun"] and fair.warnings_of({"random": by_iter}) == []
+    assert by_iter.budget_iterations == 3 and by_iter.budget_s is None and not by_iter.budget_overrun
+    assert fair.warnings_of({"random": by_iter}) == []
     # the claim's record repeats them in its notes
-    o = CL.Outcome(CL.SPECS[0], np.zeros(4), np.ones(4), tuning={"M": {"warnings": w}})
-    assert [n for n in o.record()["notes"] if n.startswith("tuning of M: ")] == [f"tuning of M: {x}" for x in w]
+    o = CL.Outcome(CL.SPECS[0], np.zeros(4), np.ones(4), tuning={"M": fair.StatedOnly("r", warnings=tuple(w))})
+    assert [n for n in o.record().notes if n.startswith("tuning of M: ")] == [f"tuning of M: {x}" for x in w]
     assert f"C1a: tuning of M: {w[0]}" in CL.table({"claims": [o.record()], "verdict_rule": "r"})  # and the printed table

@@ -16,6 +16,9 @@ from mfacjax.cli import _args as A
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    # the parts and their help come from the study's one registry of experiments
+    from mfacjax.studies.claims import parts_help
+
     p.add_argument("--quick", action="store_true",
                    help="small sizes (8 training, 8 validation, 16 held-out seeds, 4 trials; tuning: random search and CMA-ES, "
                         "on the benchmark 3 s and at most 4 iterations each, on the AUV 1 iteration each: untuned beyond one batch)")
@@ -25,11 +28,21 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="held-out seeds (default 64, --quick 16); training and validation get half as many each (at least 2)")
     p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="root seed of the three disjoint key sets (default 0)")
     p.add_argument("--no-tune", action="store_true", help="compare the stated gains (no tuning step)")
-    p.add_argument("--only", default=None, help="comma-separated parts to run: c1,observer,learning,architecture,corners (default all)")
+    p.add_argument("--only", type=_parts, default=None, metavar="PARTS", help=parts_help())
     p.add_argument("--table", default=None, metavar="FILE", help="print the table of an existing claims.json and exit")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     p.add_argument("--out", default="results", help="output directory (default results/)")
     p.add_argument("--no-plot", action="store_true", help="draw no figures")
+
+
+def _parts(text: str) -> tuple[str, ...]:
+    """``--only``: comma-separated parts, each the name of an experiment of the registry."""
+    from mfacjax.studies.claims import PARTS
+
+    parts = tuple(p.strip() for p in text.split(",") if p.strip())
+    if not parts or any(p not in PARTS for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r}: parts must be among {', '.join(PARTS)}")
+    return parts
 
 
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
@@ -37,20 +50,18 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         path = Path(args.table)
         if not path.is_file():
             parser.error(f"--table {args.table!r}: no such file")
+        from mfacjax.studies.claims import Summary, markdown_table, table
+
         summary = json.loads(path.read_text())
-        if "claims" not in summary:
+        if not isinstance(summary, dict) or Summary.read(summary).claims == ():
             parser.error(f"--table {args.table!r}: not a claims.json (no 'claims' list)")
-        from mfacjax.studies.claims import markdown_table, table
 
         print(markdown_table(summary) if args.markdown else table(summary))
         return 0
     out = A.check_out_dir(parser, args.out)
-    from mfacjax.studies.claims import FULL, PARTS, QUICK, markdown_table, run_claims
+    from mfacjax.studies.claims import FULL, PARTS, QUICK, Summary, markdown_table, run_claims
 
-    parts = PARTS if args.only is None else tuple(p.strip() for p in args.only.split(",") if p.strip())
-    bad = [p for p in parts if p not in PARTS]
-    if bad or not parts:
-        parser.error(f"--only {args.only!r}: parts must be among {', '.join(PARTS)}")
+    parts = PARTS if args.only is None else args.only
     sizes = QUICK if args.quick else FULL
     if args.seeds is not None:
         half = max(2, args.seeds // 2)
@@ -73,10 +84,11 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     md = markdown_table(result.summary)
     atomic_write(out / "claims.md", lambda f: f.write(md + "\n"), binary=False)
-    print(f"claims: wrote {', '.join(str(p) for p in paths.values())}, {out / 'claims.md'} ({result.summary['wall_s']:.0f} s)")
+    summary = Summary.read(result.summary)
+    print(f"claims: wrote {', '.join(str(p) for p in paths.values())}, {out / 'claims.md'} ({summary.wall_s:.0f} s)")
     print(markdown_table(result.summary) if args.markdown else result.table())
-    if result.summary["errors"]:
-        print(f"claims: the experiments of {', '.join(result.summary['errors'])} raised (verdict error, notes in claims.json)",
+    if summary.errors:
+        print(f"claims: the experiments of {', '.join(summary.errors)} raised (verdict error, notes in claims.json)",
               file=sys.stderr)
         return 1
     return 0

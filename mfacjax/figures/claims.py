@@ -1,4 +1,5 @@
-"""Figures of the claims study (``mfacjax claims``), one per claim, from plain arrays.
+"""Figures of the claims study (``mfacjax claims``), one per claim, from the typed records of its
+experiments (the per-key arrays of each arm, by field).
 
 Every figure ends in the same panel (:func:`paired_panel`): the per-key paired differences
 ``a_i − b_i`` on the held-out keys valid in both arms (one dot per key, sorted), their mean and
@@ -8,6 +9,7 @@ its 95 % t-interval (:mod:`mfacjax.stats`), and the zero line the verdict is rea
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -35,22 +37,19 @@ def paired_panel(ax: Axes, a: np.ndarray, b: np.ndarray, valid: np.ndarray | Non
     ax.grid(alpha=0.3)
 
 
-def _valid_pair(arrays: Mapping[str, np.ndarray], x: str, y: str) -> np.ndarray:
-    return np.asarray(arrays[f"valid_{x}"], bool) & np.asarray(arrays[f"valid_{y}"], bool)
-
-
-def schemes(arrays: Mapping[str, np.ndarray], names: Sequence[str], labels: Mapping[str, str], *, other: str,
-            metric: str) -> Figure:
+def schemes(runs: Mapping[str, Any], names: Sequence[str], labels: Mapping[str, str], *, other: str, metric: str) -> Figure:
     """C1: mean |e(k)| over the held-out seeds per scheme, the per-seed metric of each scheme, and
-    the paired differences ``names[0] − other``."""
+    the paired differences ``names[0] − other`` (``runs``: scheme →
+    :class:`~mfacjax.studies.claims.benchmark.SchemeRun`)."""
     fig = new_figure((13.0, 4.0))
     ax1, ax2, ax3 = fig.subplots(1, 3)
     for i, n in enumerate(names):
-        e = np.asarray(arrays[f"abs_e_{n}"])
-        ok = np.asarray(arrays[f"valid_{n}"], bool)
+        r = runs[n]
+        e = np.asarray(r.abs_e)
+        ok = np.asarray(r.valid, bool)
         if ok.any():
             ax1.semilogy(np.nanmean(e[ok], axis=0), color=_COLORS[i], lw=1, label=labels[n])
-        v = np.asarray(arrays[f"rmse_{n}"])
+        v = np.asarray(r.rmse)
         ax2.plot(np.full(int(ok.sum()), i) + np.linspace(-0.2, 0.2, int(ok.sum())), v[ok], "o", ms=3, color=_COLORS[i])
     ax1.set_xlabel("k")
     ax1.set_ylabel("mean |e(k)| over held-out seeds")
@@ -59,10 +58,10 @@ def schemes(arrays: Mapping[str, np.ndarray], names: Sequence[str], labels: Mapp
     ax2.set_xticks(range(len(names)), [labels[n] for n in names])
     ax2.set_ylabel(metric)
     ax2.grid(alpha=0.3)
-    first = names[0]
-    paired_panel(ax3, arrays[f"rmse_{first}"], arrays[f"rmse_{other}"], _valid_pair(arrays, first, other),
-                 label=f"{metric}: {labels[first]} − {labels[other]}")
-    fig.suptitle(f"C1: {labels[first]} against {labels[other]} (each tuned by the same budget); paired per held-out seed")
+    a, b = runs[names[0]], runs[other]
+    paired_panel(ax3, a.rmse, b.rmse, np.asarray(a.valid, bool) & np.asarray(b.valid, bool),
+                 label=f"{metric}: {labels[names[0]]} − {labels[other]}")
+    fig.suptitle(f"C1: {labels[names[0]]} against {labels[other]} (each tuned by the same budget); paired per held-out seed")
     fig.tight_layout()
     return fig
 
@@ -79,20 +78,22 @@ def _first_corner(wp: np.ndarray) -> np.ndarray:
     return wp[-1]
 
 
-def corners(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figure:
+def corners(arrays: Any, labels: Mapping[str, str]) -> Figure:
     """C6: the paths near the first corner (every held-out seed, thin), the per-seed corner
-    deviation of each arm and the paired differences (first arm − second)."""
+    deviation of each arm and the paired differences (first arm − second) (``arrays``:
+    :class:`~mfacjax.studies.claims.corners.CornerArrays`; ``labels``: controller → label, in order)."""
     names = list(labels)
     fig = new_figure((13.0, 4.2))
     ax1, ax2, ax3 = fig.subplots(1, 3)
-    wp = np.asarray(arrays["waypoints"])
+    wp = np.asarray(arrays.waypoints)
     ax1.plot(wp[:, 1], wp[:, 0], "k--", lw=1, label="waypoints")
     for i, n in enumerate(names):
-        north = mask_after(np.asarray(arrays[f"north_{n}"], float), arrays.get(f"k_fail_{n}"))
-        east = mask_after(np.asarray(arrays[f"east_{n}"], float), arrays.get(f"k_fail_{n}"))
+        r = arrays.runs[n]
+        north = mask_after(np.asarray(r.north, float), r.k_fail)
+        east = mask_after(np.asarray(r.east, float), r.k_fail)
         for j in range(north.shape[0]):
             ax1.plot(east[j], north[j], color=_COLORS[i], lw=0.5, alpha=0.5, label=labels[n] if j == 0 else None)
-        v, ok = np.asarray(arrays[f"corner_{n}"]), np.asarray(arrays[f"valid_{n}"], bool)
+        v, ok = np.asarray(r.corner), np.asarray(r.valid, bool)
         ax2.plot(np.full(int(ok.sum()), i) + np.linspace(-0.2, 0.2, int(ok.sum())), v[ok], "o", ms=3, color=_COLORS[i])
     c = _first_corner(wp)
     ax1.set_xlim(c[1] - 60, c[1] + 60)
@@ -105,7 +106,8 @@ def corners(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figu
     ax2.set_xticks(range(len(names)), [labels[n] for n in names])
     ax2.set_ylabel("corner deviation [m]")
     ax2.grid(alpha=0.3)
-    paired_panel(ax3, arrays[f"corner_{names[0]}"], arrays[f"corner_{names[1]}"], _valid_pair(arrays, *names[:2]),
+    a, b = arrays.runs[names[0]], arrays.runs[names[1]]
+    paired_panel(ax3, a.corner, b.corner, np.asarray(a.valid, bool) & np.asarray(b.valid, bool),
                  label=f"corner deviation: {labels[names[0]]} − {labels[names[1]]}", unit="m")
     fig.suptitle("C6: sharp 90° corners; paired per held-out seed")
     fig.tight_layout()
@@ -116,15 +118,21 @@ def corners(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str]) -> Figu
 _LEARNING_COLORS = {"none": "#7f7f7f", "ieso": "#d62728", "ieso_iter": "#ff7f0e", "ilc": "#1f77b4", "mfailc": "#2ca02c"}
 
 
-def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, metric: str, unit: str = "",
-             groups: Mapping[str, Sequence[str]] | None = None, versus: Mapping[str, str] | None = None) -> Figure:
+def learning(runs: Mapping[str, Any], labels: Mapping[str, str], *, metric: str, unit: str = "",
+             groups: Mapping[str, Sequence[str]] | None = None, versus: Mapping[str, str] | None = None,
+             learnings: Mapping[str, Any] | None = None) -> Figure:
     """C3: per-trial curves (mean and 95 % t-interval over the keys valid in every trial) of every
-    arm, one panel per group (``groups``: panel title → its arms, e.g. a controller's arms with the
-    current kept, and those with the current redrawn; one panel when ``None``),
-    each learning arm's trial-``J`` error against its controller's ``none`` arm (``versus``: arm →
-    baseline arm; paired mean and 95 % interval), and the paired differences last trial − first
-    trial of the first arm (the claim's)."""
+    arm (``runs``: arm name → :class:`~mfacjax.studies.claims.learning.TrialRun`), one panel per
+    group (``groups``: panel title → its arms, e.g. a controller's arms with the current kept, and
+    those with the current redrawn; one panel when ``None``), each learning arm's trial-``J`` error
+    against its controller's ``none`` arm (``versus``: arm → baseline arm; paired mean and 95 %
+    interval), and the paired differences last trial − first trial of the first arm (the claim's).
+    ``learnings``: arm name → :class:`~mfacjax.studies.claims.arms.LearningArm` (its colour by
+    learning, dashed when the current is redrawn; parsed from the name when not given)."""
+    from mfacjax.studies.claims.arms import LearningArm
+
     names = list(labels)
+    arms = {n: (learnings or {}).get(n) or LearningArm.parse(n) for n in names}
     groups = {"": names} if groups is None else dict(groups)
     versus = dict(versus or {})
     n_panels = len(groups) + (1 if versus else 0) + 1
@@ -132,10 +140,10 @@ def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, met
     nrows = -(-n_panels // ncols)
     fig = new_figure((4.6 * ncols, 3.7 * nrows))
     axes = np.atleast_1d(fig.subplots(nrows, ncols)).reshape(-1)
-    J = np.asarray(arrays[f"per_trial_{names[0]}"]).shape[1]
-    for ax, (group, arms) in zip(axes, groups.items()):
-        for i, n in enumerate(arms):
-            _trial_curve(ax, arrays, n, J, i)
+    J = np.asarray(runs[names[0]].per_trial).shape[1]
+    for ax, (group, members) in zip(axes, groups.items()):
+        for i, n in enumerate(members):
+            _trial_curve(ax, runs[n], arms[n], J, i)
         ax.set_xlabel("trial j")
         ax.set_xticks(np.arange(1, J + 1))
         ax.set_ylabel(metric)
@@ -144,9 +152,10 @@ def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, met
         ax.grid(alpha=0.3)
     k = len(groups)
     if versus:
-        _versus_panel(axes[k], arrays, versus, J, unit)
+        _versus_panel(axes[k], runs, arms, versus, J, unit)
         k += 1
-    per, ok = np.asarray(arrays[f"per_trial_{names[0]}"]), np.asarray(arrays[f"valid_{names[0]}"], bool)
+    first = runs[names[0]]
+    per, ok = np.asarray(first.per_trial), np.asarray(first.valid, bool)
     paired_panel(axes[k], per[:, -1], per[:, 0], ok, label=f"C3, {labels[names[0]]}: trial {J} − trial 1", unit=unit)
     for ax in axes[k + 1:]:
         ax.set_visible(False)
@@ -154,26 +163,31 @@ def learning(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, met
     return fig
 
 
-def _trial_curve(ax: Axes, arrays: Mapping[str, np.ndarray], arm: str, J: int, i: int) -> None:
+def _how(arm: Any) -> str:
+    """An arm's learning as the legends write it (``ilc``, ``ilc+redrawn``)."""
+    return arm.learning + ("+redrawn" if arm.redrawn else "")
+
+
+def _trial_curve(ax: Axes, run: Any, arm: Any, J: int, i: int) -> None:
     """One arm's per-trial mean and 95 % t-interval (colour by learning, dashed: current redrawn)."""
-    per, ok = np.asarray(arrays[f"per_trial_{arm}"]), np.asarray(arrays[f"valid_{arm}"], bool)
+    per, ok = np.asarray(run.per_trial), np.asarray(run.valid, bool)
     ci = np.array([stats.t_interval(per[ok, j]) for j in range(J)])
-    how = arm.partition("/")[2]
-    color = _LEARNING_COLORS.get(how.partition("+")[0], _COLORS[i % len(_COLORS)])
+    color = _LEARNING_COLORS.get(arm.learning, _COLORS[i % len(_COLORS)])
     j = np.arange(1, J + 1)
-    ax.plot(j, ci[:, 0], "o-" if "+" not in how else "s--", ms=3, color=color, label=f"{how} (n = {int(ok.sum())})")
+    ax.plot(j, ci[:, 0], "s--" if arm.redrawn else "o-", ms=3, color=color, label=f"{_how(arm)} (n = {int(ok.sum())})")
     ax.fill_between(j, ci[:, 1], ci[:, 2], color=color, alpha=0.2)
 
 
-def _versus_panel(ax: Axes, arrays: Mapping[str, np.ndarray], versus: Mapping[str, str], J: int, unit: str) -> None:
+def _versus_panel(ax: Axes, runs: Mapping[str, Any], arms: Mapping[str, Any], versus: Mapping[str, str], J: int,
+                  unit: str) -> None:
     """Each learning arm's trial-``J`` error minus its ``none`` arm's, paired: mean and 95 % CI."""
     rows = list(versus.items())
     for y, (arm, base) in enumerate(rows):
-        ok = np.asarray(arrays[f"valid_{arm}"], bool) & np.asarray(arrays[f"valid_{base}"], bool)
-        d, _ = stats.paired_differences(np.asarray(arrays[f"per_trial_{arm}"])[:, -1], np.asarray(arrays[f"per_trial_{base}"])[:, -1],
-                                        ok, ok)
+        a, b = runs[arm], runs[base]
+        ok = np.asarray(a.valid, bool) & np.asarray(b.valid, bool)
+        d, _ = stats.paired_differences(np.asarray(a.per_trial)[:, -1], np.asarray(b.per_trial)[:, -1], ok, ok)
         m, lo, hi = stats.t_interval(d)
-        color = _LEARNING_COLORS.get(arm.partition("/")[2].partition("+")[0], "k")
+        color = _LEARNING_COLORS.get(arms[arm].learning, "k")
         ax.errorbar([m], [y], xerr=[[m - lo], [hi - m]] if np.isfinite(lo) else None, fmt="o", color=color, capsize=3)
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_yticks(range(len(rows)), [a for a, _ in rows], fontsize=7)
@@ -183,23 +197,25 @@ def _versus_panel(ax: Axes, arrays: Mapping[str, np.ndarray], versus: Mapping[st
     ax.grid(alpha=0.3)
 
 
-def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
-    """C2 (E-B). Top: the heading observer's estimate against the true data-model residual (one
-    held-out seed, κ = 1), the per-seed correlation of the two (C2a), and the paired heading-RMSE
-    differences κ = 1 − κ = 0 (C2b). Bottom, when the arrays hold the grid (:func:`observer_grid`):
-    heading RMSE and ``corr(f̂, r)`` per observer × ω0 × κ (mean and 95 % t-interval over the valid
-    keys; the no-observer arm a band), the paired κ = 1 − κ = 0 heading-RMSE effect per (observer,
-    ω0), and the observer's noise budget."""
-    grid = _grid_tags(arrays)
+def observer(arrays: Any, arms: Sequence[Any]) -> Figure:
+    """C2 (E-B) from :class:`~mfacjax.studies.claims.observer.ObserverArrays` and the grid's arms
+    (:class:`~mfacjax.studies.claims.observer.Arm`). Top: the heading observer's estimate against
+    the true data-model residual (one held-out seed, κ = 1), the per-seed correlation of the two
+    (C2a), and the paired heading-RMSE differences κ = 1 − κ = 0 (C2b). Bottom, when the grid has
+    observer arms (:func:`observer_grid`): heading RMSE and ``corr(f̂, r)`` per observer × ω0 × κ
+    (mean and 95 % t-interval over the valid keys; the no-observer arm a band), the paired
+    κ = 1 − κ = 0 heading-RMSE effect per (observer, ω0), and the observer's noise budget."""
+    grid = sorted((a.observer, a.kappa, a.omega0) for a in arms if a.observer in _OBS_STYLE and a.tag in arrays.grid)
     fig = new_figure((16.0, 8.4) if grid else (14.0, 4.2))
     gs = fig.add_gridspec(2 if grid else 1, 4, width_ratios=[1.0, 1.0, 1.0, 1.0])
     ax1 = fig.add_subplot(gs[0, :2])
     ax2, ax3 = fig.add_subplot(gs[0, 2]), fig.add_subplot(gs[0, 3])
-    t = np.asarray(arrays["t_kappa1"])
+    on, off = arrays.grid[arrays.on], arrays.grid[arrays.off]
+    t = np.asarray(on.t)
     T = float(t[1] - t[0]) if t.size > 1 else 1.0
-    r = np.asarray(arrays["residual_kappa1"])[0]
+    r = np.asarray(on.residual)[0]
     ax1.plot(t, np.degrees(r), color="#7f7f7f", lw=0.5, label="true residual r(k)")
-    ax1.plot(t, np.degrees(T * np.asarray(arrays["f_hat_kappa1"])[0]), color="#d62728", lw=1.0, label="estimate T f̂(k)")
+    ax1.plot(t, np.degrees(T * np.asarray(on.f_hat)[0]), color="#d62728", lw=1.0, label="estimate T f̂(k)")
     lim = np.nanquantile(np.abs(np.degrees(r)), 0.995) * 1.5
     if np.isfinite(lim) and lim > 0:
         ax1.set_ylim(-lim, lim)
@@ -208,7 +224,7 @@ def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
     ax1.set_title("IESO, held-out seed 0, estimate applied (κ = 1)", fontsize=9)
     ax1.legend(fontsize=7)
     ax1.grid(alpha=0.3)
-    c, ok = np.asarray(arrays["corr_kappa1"]), np.asarray(arrays["valid_kappa1"], bool)
+    c, ok = np.asarray(on.corr), np.asarray(on.ok, bool)
     m, lo, hi = stats.t_interval(c[ok & np.isfinite(c)])
     ax2.plot(np.zeros(int(ok.sum())) + np.linspace(-0.2, 0.2, int(ok.sum())), c[ok], "o", ms=3, color="#d62728")
     ax2.axhline(0.0, color="k", lw=0.8)
@@ -219,9 +235,8 @@ def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
     ax2.set_ylabel("corr(f̂, r) per seed")
     ax2.set_title("C2a: estimation (IESO, κ = 1)", fontsize=9)
     ax2.grid(alpha=0.3)
-    both = np.asarray(arrays["valid_kappa1"], bool) & np.asarray(arrays["valid_kappa0"], bool)
-    paired_panel(ax3, arrays["heading_rmse_kappa1"], arrays["heading_rmse_kappa0"], both,
-                 label="C2b: heading RMSE, κ = 1 − κ = 0 (IESO)", unit="deg")
+    both = np.asarray(on.ok, bool) & np.asarray(off.ok, bool)
+    paired_panel(ax3, on.heading, off.heading, both, label="C2b: heading RMSE, κ = 1 − κ = 0 (IESO)", unit="deg")
     if grid:
         observer_grid(arrays, [fig.add_subplot(gs[1, i]) for i in range(4)], grid)
     fig.suptitle("C2 (E-B): observers on the single loop S with a 3° rudder bias and a yaw moment N_d(s); "
@@ -231,18 +246,6 @@ def observer(arrays: Mapping[str, np.ndarray]) -> Figure:
 
 
 _OBS_STYLE = {"ieso": ("IESO", "#d62728"), "gao": ("Gao ESO", "#8c564b")}
-_BUDGET = ("all_on", "sensor_noise_off", "waves_off", "current_off", "all_off")
-
-
-def _grid_tags(arrays: Mapping[str, np.ndarray]) -> list[tuple[str, float, float]]:
-    """The grid arms ``(observer, κ, ω0)`` whose arrays are present (``valid_<obs>_k<κ>_w<ω0>``)."""
-    import re
-
-    out = []
-    for key in arrays:
-        if (mt := re.fullmatch(r"valid_(ieso|gao)_k([0-9.]+)_w([0-9.]+)", key)) is not None:
-            out.append((mt.group(1), float(mt.group(2)), float(mt.group(3))))
-    return sorted(out)
 
 
 def _ci_of(x: np.ndarray, ok: np.ndarray) -> tuple[float, float, float]:
@@ -251,17 +254,25 @@ def _ci_of(x: np.ndarray, ok: np.ndarray) -> tuple[float, float, float]:
     return tuple(np.nan if r[k] is None else r[k] for k in ("mean", "lo", "hi"))
 
 
-def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: Sequence[tuple[str, float, float]]) -> None:
+def _tag(observer: str, kappa: float, omega0: float) -> str:
+    """The tag of a grid arm (:attr:`mfacjax.studies.claims.observer.Arm.tag`)."""
+    from mfacjax.studies.claims.observer import Arm
+
+    return Arm(observer, kappa, omega0).tag
+
+
+def observer_grid(arrays: Any, axes: Sequence[Axes], grid: Sequence[tuple[str, float, float]]) -> None:
     """E-B's grid on four axes: heading RMSE and heading ``corr(f̂, r)`` per ω0 for each observer and
     κ (κ = 0 open, κ = 1 filled markers; the no-observer arm a grey band), the paired
     κ = 1 − κ = 0 heading-RMSE effect per (observer, ω0), and the noise budget (std of ``T f̂`` and
-    of ``r`` with each source off)."""
+    of ``r`` with each source off); ``grid``: the observer arms ``(observer, κ, ω0)``."""
     ax_h, ax_c, ax_k, ax_n = axes
     omegas = sorted({w for _, _, w in grid})
     x_of = {w: i for i, w in enumerate(omegas)}
-    tag = lambda o, k, w: f"{o}_k{k:g}_w{w:g}"  # noqa: E731
-    if "valid_none" in arrays:
-        m, lo, hi = _ci_of(arrays["heading_none"], arrays["valid_none"])
+    res = arrays.grid
+    none = res.get(_tag("none", 0.0, 0.0))
+    if none is not None:
+        m, lo, hi = _ci_of(none.heading, none.ok)
         ax_h.axhspan(lo, hi, color="#7f7f7f", alpha=0.25)
         ax_h.axhline(m, color="#7f7f7f", lw=1.0, label=f"no observer (FFDL): {m:.3g}")
     for j, (obs, (name, color)) in enumerate(_OBS_STYLE.items()):
@@ -270,21 +281,22 @@ def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: 
             if not ws:
                 continue
             dx = (j - 0.5) * 0.24 + (kappa - 0.5) * 0.1
-            for ax, key in ((ax_h, "heading"), (ax_c, "corr")):
-                ci = np.array([_ci_of(arrays[f"{key}_{tag(obs, kappa, w)}"], arrays[f"valid_{tag(obs, kappa, w)}"]) for w in ws])
-                xs = np.array([x_of[w] for w in ws]) + dx
+            runs = [res[_tag(obs, kappa, w)] for w in ws]
+            xs = np.array([x_of[w] for w in ws]) + dx
+            for ax, field in ((ax_h, "heading"), (ax_c, "corr")):
+                ci = np.array([_ci_of(getattr(r, field), r.ok) for r in runs])
                 ax.errorbar(xs, ci[:, 0], yerr=[ci[:, 0] - ci[:, 1], ci[:, 2] - ci[:, 0]], fmt="o", mfc=fill, mec=color,
                             color=color, ms=5, capsize=2, label=f"{name}, κ = {kappa:g}")
-            if obs == "gao" and all(f"corr_own_{tag(obs, kappa, w)}" in arrays for w in ws):  # against its own model
-                ci = np.array([_ci_of(arrays[f"corr_own_{tag(obs, kappa, w)}"], arrays[f"valid_{tag(obs, kappa, w)}"]) for w in ws])
+            if obs == "gao":  # against its own model
+                ci = np.array([_ci_of(r.corr_own, r.ok) for r in runs])
                 ax_c.errorbar(xs + 0.05, ci[:, 0], yerr=[ci[:, 0] - ci[:, 1], ci[:, 2] - ci[:, 0]], fmt="D", mfc=fill, mec=color,
                               color=color, ms=4, capsize=2, alpha=0.7, label=f"{name}, κ = {kappa:g}, vs its own model")
         ws = [w for o, k, w in grid if o == obs and k == 1.0 and (obs, 0.0, w) in grid]
         eff = []
         for w in ws:
-            a, b = tag(obs, 1.0, w), tag(obs, 0.0, w)
-            ok = np.asarray(arrays[f"valid_{a}"], bool) & np.asarray(arrays[f"valid_{b}"], bool)
-            d, _ = stats.paired_differences(arrays[f"heading_{a}"], arrays[f"heading_{b}"], ok, ok)
+            a, b = res[_tag(obs, 1.0, w)], res[_tag(obs, 0.0, w)]
+            ok = np.asarray(a.ok, bool) & np.asarray(b.ok, bool)
+            d, _ = stats.paired_differences(a.heading, b.heading, ok, ok)
             eff.append(stats.t_interval(d))
         if eff:
             e = np.array(eff)
@@ -306,21 +318,21 @@ def observer_grid(arrays: Mapping[str, np.ndarray], axes: Sequence[Axes], grid: 
         ax.set_ylim(lo, hi + 0.45 * (hi - lo))
     ax_c.axhline(0.0, color="k", lw=0.8)
     ax_k.axhline(0.0, color="k", lw=0.8)
-    present = [b for b in _BUDGET if f"budget_f_std_{b}" in arrays]
-    if present:
-        t = np.asarray(arrays["t_kappa1"])
+    budget = arrays.budget
+    if budget:
+        t = np.asarray(res[arrays.on].t)
         T = float(t[1] - t[0]) if t.size > 1 else 1.0
-        fs = [np.degrees(T * _ci_of(arrays[f"budget_f_std_{b}"], arrays[f"budget_valid_{b}"])[0]) for b in present]
-        rs = [np.degrees(_ci_of(arrays[f"budget_r_std_{b}"], arrays[f"budget_valid_{b}"])[0]) for b in present]
-        x = np.arange(len(present))
+        names = list(budget)
+        fs = [np.degrees(T * _ci_of(r.f_std, r.ok)[0]) for r in budget.values()]
+        rs = [np.degrees(_ci_of(r.r_std, r.ok)[0]) for r in budget.values()]
+        x = np.arange(len(names))
         ax_n.bar(x - 0.2, fs, 0.4, color="#d62728", label="std of T f̂ (IESO, κ = 1)")
         ax_n.bar(x + 0.2, rs, 0.4, color="#7f7f7f", label="std of the residual r")
-        for i, b in enumerate(present):
-            if f"budget_corr_{b}" in arrays:
-                c = _ci_of(arrays[f"budget_corr_{b}"], arrays[f"budget_valid_{b}"])[0]
-                ax_n.annotate(f"corr {c:.2f}", (i, max(fs[i], rs[i])), textcoords="offset points", xytext=(0, 3),
-                              ha="center", fontsize=7)
-        ax_n.set_xticks(x, [b.replace("_", " ").replace("sensor noise", "noise") for b in present], rotation=20, fontsize=7)
+        for i, r in enumerate(budget.values()):
+            c = _ci_of(r.corr, r.ok)[0]
+            ax_n.annotate(f"corr {c:.2f}", (i, max(fs[i], rs[i])), textcoords="offset points", xytext=(0, 3),
+                          ha="center", fontsize=7)
+        ax_n.set_xticks(x, [b.replace("sensor noise", "noise") for b in names], rotation=20, fontsize=7)
         ax_n.set_ylabel("per step [deg] (mean over seeds)")
         ax_n.set_title("noise budget: each source switched off", fontsize=9)
         ax_n.set_ylim(0.0, 1.5 * max(max(fs), max(rs)))
@@ -338,21 +350,24 @@ def _mean_of(ax: Axes, t: np.ndarray, x: np.ndarray, k_fail: np.ndarray | None, 
     ax.plot(t, mean, color=color, ls=ls, lw=1.0, label=label)
 
 
-def architecture(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, events: Sequence[str] | None = None,
-                 pairs: Mapping[str, Mapping[str, str]] | None = None) -> Figure:
-    """C4: the mean |heading error| of M and S over the mission (nominal, the claims' pair) with the
-    5° band; the settling time after each event (mean and 95 % CI over the valid keys) of M and S
-    of every pair; the paired differences of the mean settling time M − S of each pair."""
-    pairs = dict(pairs or {"": dict(labels)})
+def architecture(arrays: Any, *, events: Sequence[str] | None = None, pairs: Mapping[str, Mapping[str, str]]) -> Figure:
+    """C4 from :class:`~mfacjax.studies.claims.architecture.ECArrays` (``pairs``: pair → M/S →
+    label, the claims' pair first): the mean |heading error| of M and S over the mission (nominal,
+    the claims' pair) with the 5° band; the settling time after each event (mean and 95 % CI over
+    the valid keys) of M and S of every pair; the paired differences of the mean settling time
+    M − S of each pair."""
+    first = next(iter(pairs))
+    labels = pairs[first]
+    claims = arrays.pairs[first]
     fig = new_figure((13.0, 8.0))
     (ax1, ax2), bottom = fig.subplots(2, 2, gridspec_kw={"width_ratios": [1.6, 1.0]})
     for i, a in enumerate(("M", "S")):
-        _mean_of(ax1, arrays[f"t_{a}_nominal"], np.degrees(np.abs(arrays[f"heading_error_{a}_nominal"])),
-                 arrays.get(f"k_fail_{a}_nominal"), _COLORS[i], f"{a}: {labels[a]}")
+        tr = claims[a].nominal
+        _mean_of(ax1, tr.t, np.degrees(np.abs(tr.heading_error)), tr.k_fail, _COLORS[i], f"{a}: {labels[a]}")
     ax1.axhline(5.0, color="k", lw=0.8, ls="--", label="5° band")
-    if "events_M" in arrays:  # the events' mean times (M), where each settling interval starts
-        for e, te in enumerate(np.nanmean(np.asarray(arrays["events_M"], float), axis=0)):
-            ax1.axvline(te, color="#555555", lw=0.8, ls=":", label="events (mean time, M)" if e == 0 else None)
+    # the events' mean times (M), where each settling interval starts
+    for e, te in enumerate(np.nanmean(np.asarray(claims["M"].events, float), axis=0)):
+        ax1.axvline(te, color="#555555", lw=0.8, ls=":", label="events (mean time, M)" if e == 0 else None)
     ax1.set_xlabel("t [s]")
     ax1.set_ylabel("mean |heading error| over held-out seeds [deg]")
     ax1.set_title("nominal mission, the claims' pair", fontsize=9)
@@ -360,25 +375,23 @@ def architecture(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *,
     ax1.grid(alpha=0.3)
     _settling_panel(ax2, arrays, events, pairs)
     for ax, (p, lab) in zip(bottom, pairs.items()):
-        pre = "" if p == next(iter(pairs)) else f"{p}_"
-        both = np.asarray(arrays[f"valid_{pre}M"], bool) & np.asarray(arrays[f"valid_{pre}S"], bool)
-        paired_panel(ax, arrays[f"settling_{pre}M"], arrays[f"settling_{pre}S"], both,
-                     label=f"mean settling time over the events, M − S: {lab['M']}", unit="s")
+        m, s = arrays.pairs[p]["M"], arrays.pairs[p]["S"]
+        both = np.asarray(m.valid, bool) & np.asarray(s.valid, bool)
+        paired_panel(ax, m.settling, s.settling, both, label=f"mean settling time over the events, M − S: {lab['M']}", unit="s")
     fig.suptitle("C4: settling of the heading error into ±5° after the start and each turn; multi closed loop M against "
                  "single loop S, paired per held-out seed")
     return fig
 
 
-def _settling_panel(ax: Axes, arrays: Mapping[str, np.ndarray], events: Sequence[str] | None,
-                    pairs: Mapping[str, Mapping[str, str]]) -> None:
+def _settling_panel(ax: Axes, arrays: Any, events: Sequence[str] | None, pairs: Mapping[str, Mapping[str, str]]) -> None:
     """Settling time per event, mean and 95 % CI, of M and S of every pair (side by side)."""
-    first = next(iter(pairs))
-    series = [(p, a, "" if p == first else f"{p}_") for p in pairs for a in ("M", "S")]
-    n_ev = np.asarray(arrays[f"settle_{series[0][2]}M"]).shape[1]
+    series = [(p, a) for p in pairs for a in ("M", "S")]
+    n_ev = np.asarray(arrays.pairs[series[0][0]]["M"].settle).shape[1]
     x = np.arange(n_ev)
     width = 0.8 / len(series)
-    for i, (p, a, pre) in enumerate(series):
-        v, ok = np.asarray(arrays[f"settle_{pre}{a}"], float), np.asarray(arrays[f"valid_{pre}{a}"], bool)
+    for i, (p, a) in enumerate(series):
+        r = arrays.pairs[p][a]
+        v, ok = np.asarray(r.settle, float), np.asarray(r.valid, bool)
         ci = np.array([stats.t_interval(v[ok, e][np.isfinite(v[ok, e])]) for e in range(n_ev)])
         err = np.abs(ci[:, 1:] - ci[:, :1]).T if np.all(np.isfinite(ci[:, 1:])) else None
         color = _COLORS[list(pairs).index(p) % len(_COLORS)]  # one colour per pair; S hatched and lighter
@@ -391,45 +404,45 @@ def _settling_panel(ax: Axes, arrays: Mapping[str, np.ndarray], events: Sequence
     ax.grid(alpha=0.3, axis="y")
 
 
-def jumps(arrays: Mapping[str, np.ndarray], labels: Mapping[str, str], *, jumps: Sequence[str] | None = None,
-          pairs: Mapping[str, Mapping[str, str]] | None = None) -> Figure:
-    """C5: the mean cross-track error of M and S with and without the jump (the jump time
-    marked), the paired differences of the jump effects Δm_M − Δm_S of the claim's jump, and
-    Δm_M − Δm_S of every jump (``jumps``, the columns of ``dm_all_*``) for every pair."""
+def jumps(arrays: Any, *, jumps: Sequence[str] | None = None, pairs: Mapping[str, Mapping[str, str]]) -> Figure:
+    """C5 from :class:`~mfacjax.studies.claims.architecture.ECArrays`: the mean cross-track error of
+    M and S with and without the jump (the jump time marked), the paired differences of the jump
+    effects Δm_M − Δm_S of the claim's jump, and Δm_M − Δm_S of every jump (``jumps``, the columns
+    of ``dm_all``) for every pair."""
+    first = next(iter(pairs))
+    claims = arrays.pairs[first]
+    t_jump = float(arrays.t_jump)
     fig = new_figure((16.0, 4.4))
     ax1, ax2, ax3 = fig.subplots(1, 3, gridspec_kw={"width_ratios": [2.0, 1.0, 1.2]})
     for i, a in enumerate(("M", "S")):
         for tag, ls in (("nominal", ":"), ("jump", "-")):
-            _mean_of(ax1, arrays[f"t_{a}_{tag}"], np.abs(arrays[f"cross_track_{a}_{tag}"]), arrays.get(f"k_fail_{a}_{tag}"),
-                     _COLORS[i], f"{a} {tag}", ls)
-    ax1.axvline(float(arrays["t_jump"]), color="k", lw=0.8, ls="--", label="jump")
+            tr = getattr(claims[a], tag)
+            _mean_of(ax1, tr.t, np.abs(tr.cross_track), tr.k_fail, _COLORS[i], f"{a} {tag}", ls)
+    ax1.axvline(t_jump, color="k", lw=0.8, ls="--", label="jump")
     ax1.set_xlabel("t [s]")
     ax1.set_ylabel("mean cross-track error over held-out seeds [m]")
     ax1.legend(fontsize=7, ncol=2)
     ax1.grid(alpha=0.3)
-    both = np.asarray(arrays["valid_dm_M"], bool) & np.asarray(arrays["valid_dm_S"], bool)
-    paired_panel(ax2, arrays["dm_M"], arrays["dm_S"], both, label="Δm = RMSE(jump) − RMSE(none): M − S", unit="m")
-    if "dm_all_M" in arrays:
-        _jumps_panel(ax3, arrays, list(jumps) if jumps is not None else None, dict(pairs or {"": dict(labels)}))
-    else:
-        ax3.set_visible(False)
-    fig.suptitle(f"C5: rudder lift slope × 0.7 from t = {float(arrays['t_jump']):g} s; {labels['M']} in M and S")
+    m, s = claims["M"], claims["S"]
+    both = np.asarray(m.valid_dm, bool) & np.asarray(s.valid_dm, bool)
+    paired_panel(ax2, m.dm, s.dm, both, label="Δm = RMSE(jump) − RMSE(none): M − S", unit="m")
+    _jumps_panel(ax3, arrays, list(jumps) if jumps is not None else None, pairs)
+    fig.suptitle(f"C5: rudder lift slope × 0.7 from t = {t_jump:g} s; {pairs[first]['M']} in M and S")
     return fig
 
 
-def _jumps_panel(ax: Axes, arrays: Mapping[str, np.ndarray], names: list[str] | None, pairs: Mapping[str, Mapping[str, str]]) -> None:
+def _jumps_panel(ax: Axes, arrays: Any, names: list[str] | None, pairs: Mapping[str, Mapping[str, str]]) -> None:
     """Δm_M − Δm_S per jump and pair: paired mean and 95 % CI (left of 0: M less sensitive)."""
-    first = next(iter(pairs))
-    n_j = np.asarray(arrays["dm_all_M"]).shape[1]
+    n_j = np.asarray(arrays.pairs[next(iter(pairs))]["M"].dm_all).shape[1]
     names = names or [f"jump {j}" for j in range(n_j)]
     for i, p in enumerate(pairs):
-        pre = "" if p == first else f"{p}_"
+        m, s = arrays.pairs[p]["M"], arrays.pairs[p]["S"]
         for j in range(n_j):
-            am, vm = np.asarray(arrays[f"dm_all_{pre}M"])[:, j], np.asarray(arrays[f"valid_dm_all_{pre}M"], bool)[:, j]
-            as_, vs = np.asarray(arrays[f"dm_all_{pre}S"])[:, j], np.asarray(arrays[f"valid_dm_all_{pre}S"], bool)[:, j]
-            m, lo, hi = stats.t_interval(stats.paired_differences(am, as_, vm, vs)[0])
+            am, vm = np.asarray(m.dm_all)[:, j], np.asarray(m.valid_dm_all, bool)[:, j]
+            as_, vs = np.asarray(s.dm_all)[:, j], np.asarray(s.valid_dm_all, bool)[:, j]
+            mu, lo, hi = stats.t_interval(stats.paired_differences(am, as_, vm, vs)[0])
             y = j + (i - (len(pairs) - 1) / 2) * 0.25
-            ax.errorbar([m], [y], xerr=[[m - lo], [hi - m]] if np.isfinite(lo) else None, fmt="o", capsize=3,
+            ax.errorbar([mu], [y], xerr=[[mu - lo], [hi - mu]] if np.isfinite(lo) else None, fmt="o", capsize=3,
                         color=_COLORS[i % len(_COLORS)], label=pairs[p]["M"] if j == 0 else None)
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_yticks(range(n_j), names, fontsize=8)

@@ -2,6 +2,11 @@
 experiment with a paired effect on held-out keys, its 95 % t-interval and a verdict by the rule
 of :mod:`mfacjax.stats`.
 
+The study is the one tuple :data:`EXPERIMENTS` (:class:`~mfacjax.studies.claims.experiment.Experiment`
+values, in the order of the table); the claims (:data:`SPECS`), the parts of ``--only``
+(:data:`PARTS`), its help text and the registry table of docs/claims.md (:func:`registry_table`)
+are derived from it. Adding a claim is one module holding its experiment and one entry here.
+
 ==========  =====================================================  ================================
 claim       statement                                              experiment (module)
 ==========  =====================================================  ================================
@@ -10,7 +15,7 @@ C2a, C2b    the IESO estimates and compensates the disturbance      E-B observer
 C3          it learns from repeated iterations                      E-A learning (``learning``)
 C4          the multi closed loop converges faster                  E-C architecture (``architecture``)
 C5          and is less sensitive to parameter jumps                E-C architecture
-C6          IESO-MFAC is more accurate at sharp corners than CFDL   sharp polygon (``auv``)
+C6          IESO-MFAC is more accurate at sharp corners than CFDL   sharp polygon (``corners``)
 ==========  =====================================================  ================================
 
 Protocol (:mod:`~mfacjax.studies.claims.core`, :mod:`~mfacjax.studies.claims.fair`): disjoint
@@ -23,120 +28,92 @@ claims get the verdict ``"error"`` with the exception recorded (``mfacjax claims
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
-from typing import Any
-
-import numpy as np
+from collections.abc import Callable, Sequence
 
 from mfacjax import stats
 from mfacjax._io import command, versions
-from mfacjax.studies.claims import architecture, auv, benchmark, learning, observer
+from mfacjax.studies.claims import architecture, benchmark, corners, learning, observer
+from mfacjax.studies.claims.arms import LEARNING_GRID, LearningArm
 from mfacjax.studies.claims.core import FULL, QUICK, VALID_STATUSES, VERDICTS, ClaimSpec, Outcome, SeedSets, Sizes, timed
+from mfacjax.studies.claims.experiment import Context, Experiment
+from mfacjax.studies.claims.records import DEFINITIONS, ClaimRecord, RunConfig, Summary, arrays_of, to_json
+from mfacjax.studies.claims.table import markdown_table, rows, table
 from mfacjax.studies.result import StudyResult
 
+#: every experiment of the study, in the order of the table: the one registry
+EXPERIMENTS: tuple[Experiment, ...] = (benchmark.EXPERIMENT, observer.EXPERIMENT, learning.EXPERIMENT,
+                                       architecture.EXPERIMENT, corners.EXPERIMENT)
 #: every claim, in the order of the table
-SPECS: tuple[ClaimSpec, ...] = (*benchmark.SPECS, *observer.SPECS, learning.C3, *architecture.SPECS, auv.C6)
+SPECS: tuple[ClaimSpec, ...] = tuple(s for e in EXPERIMENTS for s in e.specs)
 #: what each part of a run is called on the command line (``--only``)
-PARTS = ("c1", "observer", "learning", "architecture", "corners")
-#: the claims of each part
-SPECS_OF = {"c1": benchmark.SPECS, "observer": observer.SPECS, "learning": (learning.C3,), "architecture": architecture.SPECS,
-            "corners": (auv.C6,)}
+PARTS: tuple[str, ...] = tuple(e.name for e in EXPERIMENTS)
 
-__all__ = ["FULL", "PARTS", "QUICK", "SPECS", "VALID_STATUSES", "VERDICTS", "ClaimSpec", "Outcome", "SeedSets", "Sizes",
-           "markdown_table", "run_claims", "table"]
-
-
-def _lv2() -> Any:
-    """The AUV scenario of E-A, E-B and E-C: Lv.2 on its feasible path when the tree has one."""
-    return auv.feasible_scenario()
+__all__ = ["DEFINITIONS", "EXPERIMENTS", "FULL", "LEARNING_GRID", "PARTS", "QUICK", "SPECS", "VALID_STATUSES", "VERDICTS",
+           "ClaimRecord", "ClaimSpec", "Context", "Experiment", "LearningArm", "Outcome", "SeedSets", "Sizes", "Summary",
+           "experiment",
+           "markdown_table", "parts_help", "registry_table", "rows", "run_claims", "table"]
 
 
-def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: tuple[str, ...] = PARTS,
-               progress=None) -> StudyResult:
-    """Run the experiments of ``parts`` at ``sizes`` and return the ``claims`` study: summary
-    ``{"claims": [...], "verdict_rule", "config", "command", "versions", "wall_s"}``, the arrays of
-    every figure (``<claim id>/<name>``) and one figure per claim (``claim_<id>.png``). A claim
-    whose part is not run is recorded as not run (verdict *inconclusive*); one whose experiment
-    raised gets the verdict *error* with the exception (``summary["errors"]`` lists them)."""
-    for p in parts:
-        if p not in PARTS:
-            raise ValueError(f"parts must be among {PARTS}, got {p!r}")
-    t0 = time.perf_counter()
-    seeds = SeedSets(seed, sizes)
-    cache: dict = {}
-    done: dict[str, Outcome] = {}
-    lv2 = _lv2() if set(parts) & {"observer", "learning", "architecture"} else None
-    steps = {
-        "c1": lambda: benchmark.run(seeds, tune=tune),
-        "observer": lambda: observer.run(lv2, seeds, tune=tune, cache=cache),
-        "learning": lambda: learning.run(lv2, seeds, tune=tune, cache=cache),
-        "architecture": lambda: architecture.run(lv2, seeds, tune=tune, cache=cache),
-        "corners": lambda: auv.run_c6(seeds, tune=tune, cache=cache),
-    }
-    for part in PARTS:
-        if part not in parts:
-            continue
-        try:
-            for o in timed(steps[part]):
-                done[o.spec.id] = o
-        except Exception as exc:  # one experiment's error leaves the others' results standing, and is recorded
-            for s in SPECS_OF[part]:
-                done[s.id] = Outcome.errored(s, exc)
-        if progress is not None:
-            progress(part, time.perf_counter() - t0)
-    outcomes = [done.get(s.id) or Outcome(s, np.zeros(0), None, notes=["not run in this invocation (--only)"]) for s in SPECS]
-    records = [o.record() for o in outcomes]
-    errors = [r["id"] for r in records if r["verdict"] == "error"]
-    arrays = {f"{o.spec.id}/{k}": np.asarray(v) for o in outcomes for k, v in o.arrays.items()}
-    figures = {f"claim_{o.spec.id}.png": (lambda o=o: o.figure(o.arrays)) for o in outcomes if o.figure is not None}
-    summary = {
-        "claims": records, "verdict_rule": stats.VERDICT_RULE,
-        "config": {"sizes": dataclasses.asdict(sizes), "seeds": seeds.record(), "tune": tune, "parts": list(parts),
-                   "lv2": None if lv2 is None else lv2.describe(), "dtype": "float32",
-                   "valid_statuses": list(VALID_STATUSES),
-                   "fair_comparison": "each compared controller tuned by the same methods with the same budget on the same training keys "
-                                      "(benchmark: the same wall-clock budget and iteration cap per method; AUV: the same number of "
-                                      "iterations per method when sizes.auv_iterations is set), the iterations and seconds each method "
-                                      "spent recorded under tuning; the candidate with the lowest validation cost kept (the stated gains "
-                                      "included); effects on the held-out keys only"},
-        "errors": errors, "command": command(), "versions": versions(), "wall_s": time.perf_counter() - t0,
-    }
-    return StudyResult("claims", summary, arrays, figures, table_fn=table)
+def experiment(name: str) -> Experiment:
+    """The experiment whose part is ``name`` (``ValueError`` naming the parts)."""
+    for e in EXPERIMENTS:
+        if e.name == name:
+            return e
+    raise ValueError(f"parts must be among {PARTS}, got {name!r}")
 
 
-def _num(v: Any, fmt: str = ".3g") -> str:
-    return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+def parts_help() -> str:
+    """The ``--only`` help text: every part and the claims it tests."""
+    listed = "; ".join(f"{e.name} ({', '.join(s.id for s in e.specs)})" for e in EXPERIMENTS)
+    return f"comma-separated parts to run: {listed} (default all)"
 
 
-def rows(summary: dict[str, Any]) -> list[list[str]]:
-    """One row per claim: id, statement, effect, 95 % CI, n, verdict."""
-    out = []
-    for c in summary["claims"]:
-        lo, hi = c["ci95"]
-        ci = "—" if lo is None or hi is None else f"[{_num(lo)}, {_num(hi)}]"
-        out.append([c["id"], c["statement"], c["metric"], _num(c["effect"]), ci, str(c["n_seeds"]), c["verdict"]])
-    return out
-
-
-HEAD = ("claim", "statement", "effect measured", "effect", "95 % CI", "n", "verdict")
-
-
-def markdown_table(summary: dict[str, Any]) -> str:
-    """The claims table of a ``claims.json`` summary as Markdown."""
-    lines = ["| " + " | ".join(HEAD) + " |", "|" + "---|" * len(HEAD)]
-    lines += ["| " + " | ".join(x.replace("|", "\\|") for x in r) + " |" for r in rows(summary)]
+def registry_table() -> str:
+    """The registry table of docs/claims.md (Markdown): per claim its part, module and claimed sign."""
+    lines = ["| claim | part (`--only`) | module | statement | claimed sign |", "|---|---|---|---|---|"]
+    for e in EXPERIMENTS:
+        module = e.run.__module__.rpartition(".")[2]
+        lines += [f"| {s.id} | `{e.name}` | `{module}` | {s.statement} | {s.direction} |" for s in e.specs]
     return "\n".join(lines)
 
 
-def table(summary: dict[str, Any]) -> str:
-    """The claims table as aligned text (statement and metric left out: see ``claims.json``),
-    then the notes of claims not run, raised and of their tuning step's warnings."""
-    keep = (0, 3, 4, 5, 6)
-    body = [[r[i] for i in keep] for r in rows(summary)]
-    head = [HEAD[i] for i in keep]
-    w = [max(len(x) for x in col) for col in zip(head, *body)]
-    fmt = lambda r: "  ".join(x.ljust(n) for x, n in zip(r, w)).rstrip()  # noqa: E731
-    notes = [f"  {c['id']}: {n}" for c in summary["claims"] for n in c.get("notes", ())
-             if n.startswith(("not run", "error", "tuning of"))]
-    return "\n".join([fmt(head), *map(fmt, body), f"rule: {summary['verdict_rule']}", *notes])
+def _run_one(e: Experiment, ctx: Context) -> list[Outcome]:
+    """``e``'s outcomes, or every claim of ``e`` with the verdict error when it raises: one
+    experiment's error leaves the others' results standing, and is recorded."""
+    try:
+        return timed(e.outcomes, ctx)
+    except Exception as exc:
+        return [Outcome.errored(s, exc) for s in e.specs]
+
+
+def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: Sequence[str] = PARTS,
+               progress: Callable[[str, float], None] | None = None, context: Context | None = None) -> StudyResult:
+    """Run the experiments of ``parts`` at ``sizes`` and return the ``claims`` study: summary
+    :class:`~mfacjax.studies.claims.records.Summary` as JSON, the arrays of every figure (by tree
+    path: ``<claim id>/<arm or part>/<field>``) and one figure per claim (``claim_<id>.png``). A
+    claim whose part is not run is recorded as not run (verdict *inconclusive*); one whose
+    experiment raised gets the verdict *error* with the exception (``summary["errors"]``).
+    ``context`` (default: a new one of ``sizes``, ``seed`` and ``tune``) is what the experiments
+    share."""
+    chosen = [experiment(p) for p in parts]  # a ValueError naming the parts, before anything runs
+    t0 = time.perf_counter()
+    ctx = context if context is not None else Context(SeedSets(seed, sizes), tune)
+    if learning.EXPERIMENT in chosen:  # the arms exist on the scenario they run on, before anything runs
+        learning.check_arms(ctx.lv2, ctx.sizes.learning_arms)
+    done: dict[str, Outcome] = {}
+    for e in EXPERIMENTS:
+        if e in chosen:
+            done.update((o.spec.id, o) for o in _run_one(e, ctx))
+            if progress is not None:
+                progress(e.name, time.perf_counter() - t0)
+    outcomes = [done.get(s.id) or Outcome.not_run(s) for s in SPECS]
+    records = tuple(o.record() for o in outcomes)
+    arrays = {k: v for o in outcomes for k, v in arrays_of(o.spec.id, o.arrays).items()}
+    figures = {f"claim_{o.spec.id}.png": (lambda o=o: o.figure(o.arrays)) for o in outcomes if o.figure is not None}
+    sz = ctx.sizes
+    config = RunConfig(dict(dataclasses.asdict(sz), learning_arms=[str(a) for a in sz.learning_arms]), ctx.seeds.record(),
+                       ctx.tune, tuple(parts), ctx.lv2.describe() if ctx.lv2_built else None, VALID_STATUSES)
+    summary = Summary(records, stats.VERDICT_RULE, config, tuple(r.id for r in records if r.verdict == "error"), command(),
+                      versions(), time.perf_counter() - t0)
+    return StudyResult("claims", to_json(summary), arrays, figures, table_fn=table)

@@ -27,9 +27,11 @@ and PID in M and S beside it in ``arms.pid``.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
-from typing import Any
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -37,53 +39,78 @@ from mfacjax import stats
 from mfacjax.metrics import FIXED_GAIN_LABEL, FIXED_GAIN_THRESHOLD, pg_convergence_time, settling_times
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt
-from mfacjax.studies.claims.auv import metric_of, missing, mission, tuned
-from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets
+from mfacjax.studies.claims.auv import metric_of, mission, tuned
+from mfacjax.studies.claims.core import ClaimSpec, Outcome
+from mfacjax.studies.claims.experiment import Context, Experiment
+from mfacjax.studies.claims.records import MeanInterval, interval
 
-EXPERIMENT = ("E-C architecture: Lv.2 feasible path, IESO-FFDL (and PID beside it) in the multi closed loop M and the single "
-              "loop S, each tuned by the same budget")
-C4 = ClaimSpec("C4", "The multi closed-loop structure converges faster than a single loop", EXPERIMENT,
+DESCRIPTION = ("E-C architecture: Lv.2 feasible path, IESO-FFDL (and PID beside it) in the multi closed loop M and the single "
+               "loop S, each tuned by the same budget")
+C4 = ClaimSpec("C4", "The multi closed-loop structure converges faster than a single loop", DESCRIPTION,
                "held-out settling time of the heading error into +-5 deg after the start and after each turn, mean over "
                "the events [s], M - S, paired per seed", "negative")
-C5 = ClaimSpec("C5", "The multi closed-loop structure is less sensitive to parameter jumps than a single loop", EXPERIMENT,
+C5 = ClaimSpec("C5", "The multi closed-loop structure is less sensitive to parameter jumps than a single loop", DESCRIPTION,
                "held-out jump effect dm = cross-track RMSE(rudder C_L x 0.7 from 150 s) - RMSE(no jump) [m], M - S, paired",
                "negative")
 SPECS = (C4, C5)
-#: pair → architecture → controller row; the first pair is the claims'
-PAIRS = {"ieso_ffdl": {"M": "ieso_ffdl", "S": "ieso_ffdl_s"}, "pid": {"M": "pid", "S": "pid_s"}}
-ARCHS = PAIRS["ieso_ffdl"]
+
+
+class Pair(NamedTuple):
+    """A controller in the multi closed loop (row ``M``) and in the single loop (row ``S``)."""
+
+    name: str
+    M: str
+    S: str
+
+
+#: the compared pairs; the first is the claims'
+PAIRS: tuple[Pair, ...] = (Pair("ieso_ffdl", "ieso_ffdl", "ieso_ffdl_s"), Pair("pid", "pid", "pid_s"))
+#: the architectures of a pair (its fields), multi loop first (effects: M − S)
+ARCHS: tuple[str, ...] = ("M", "S")
 T_JUMP = 150.0
-#: jump name → settings (dotted path, value); the first is claim C5's
-JUMPS = {
-    "rudder x0.7": (("vehicle.jump.rudder", 0.7),),
-    "rudder x0.5": (("vehicle.jump.rudder", 0.5),),
-    "inertia x1.3": (("vehicle.jump.inertia", 1.3),),
-    "shaft 1500->1100 rpm": (("vehicle.jump.shaft", 1100.0 / 1500.0),),
-}
+
+
+class Jump(NamedTuple):
+    """A parameter jump at :data:`T_JUMP`: its name and the settings (dotted path, value) it applies."""
+
+    name: str
+    settings: tuple[tuple[str, float], ...]
+
+
+#: the jumps; the first is claim C5's
+JUMPS: tuple[Jump, ...] = (
+    Jump("rudder x0.7", (("vehicle.jump.rudder", 0.7),)),
+    Jump("rudder x0.5", (("vehicle.jump.rudder", 0.5),)),
+    Jump("inertia x1.3", (("vehicle.jump.inertia", 1.3),)),
+    Jump("shaft 1500->1100 rpm", (("vehicle.jump.shaft", 1100.0 / 1500.0),)),
+)
+#: the nominal run (no jump)
+NOMINAL = Jump("none", ())
+#: the dotted path of the jump time
+JUMP_TIME_PATH = "vehicle.jump.t"
 BAND_DEG = 5.0
 SKIP_S = 20.0
 #: a vertex between two straight elements is a turn when the course changes by more than this [rad]
 TURN_MIN_RAD = math.radians(1.0)
 #: PG convergence: the band relative to |φ̂_ss| and the final fraction of the mission φ̂_ss is the mean of
 PG_BAND, PG_LAST = 0.1, 0.2
-#: what E-C keeps per step (every trajectory of each run)
-SIGNALS = ("t", "cross_track", "heading_error", "active", "path_s", "phi_heading")
 
 
-def signals(o: Any) -> dict:
+class Signals(NamedTuple):
+    """What E-C keeps per step (B, K) of each run: ``t`` [s], ``cross_track`` [m], ``heading_error``
+    [rad], ``active``, ``path_s`` (arc length reached [m]) and ``phi_heading`` (the heading PG)."""
+
+    t: Any
+    cross_track: Any
+    heading_error: Any
+    active: Any
+    path_s: Any
+    phi_heading: Any
+
+
+def signals(o: Any) -> Signals:
     """The per-step signals E-C keeps (module level: a stable, hashable selector)."""
-    return {k: getattr(o, k) for k in SIGNALS}
-
-
-def parts() -> list[str]:
-    """The parts of the toolkit E-C needs that this tree lacks."""
-    from mfacjax.plants.auv.vehicle import AUVJump
-    from mfacjax.scenarios.lv2_controllers import CONTROLLERS
-
-    need = [f"the single-loop controller {c!r}" for p in PAIRS.values() for c in p.values() if c not in CONTROLLERS]
-    if "rudder" not in AUVJump._fields:
-        need.append("the vehicle's parameter jumps (vehicle.jump.*)")
-    return need
+    return Signals(*(getattr(o, f) for f in Signals._fields))
 
 
 def outside_band(heading_error: np.ndarray, t: np.ndarray, active: np.ndarray, dt: float) -> np.ndarray:
@@ -109,13 +136,15 @@ def turn_starts(path: Any) -> np.ndarray:
     return np.asarray(out, float)
 
 
-def event_times(traj: dict, s_turns: np.ndarray, extra: tuple[float, ...] = ()) -> np.ndarray:
+def event_times(t: np.ndarray, path_s: np.ndarray, active: np.ndarray, s_turns: np.ndarray,
+                extra: tuple[float, ...] = ()) -> np.ndarray:
     """(B, 1 + n_turns + len(extra)) event times [s] of each run, in the order start, turns,
-    ``extra``: the first sample's time, the first active sample whose ``path_s`` reaches each turn
-    (NaN if none), and the ``extra`` times."""
-    t = np.asarray(traj["t"], float)
-    s = np.asarray(traj["path_s"], float)
-    act = np.asarray(traj["active"], bool)
+    ``extra``, from the (B, K) time ``t`` [s], arc length ``path_s`` [m] and ``active``: the first
+    sample's time, the first active sample whose ``path_s`` reaches each turn (NaN if none), and
+    the ``extra`` times."""
+    t = np.asarray(t, float)
+    s = np.asarray(path_s, float)
+    act = np.asarray(active, bool)
     cols = [t[:, 0]]
     for st in s_turns:
         hit = act & (s >= st)
@@ -124,166 +153,287 @@ def event_times(traj: dict, s_turns: np.ndarray, extra: tuple[float, ...] = ()) 
     return np.stack(cols, axis=1)
 
 
-def settle(traj: dict, events: np.ndarray) -> np.ndarray:
-    """(B, E) settling time [s] of the heading error into ±:data:`BAND_DEG` after each event
-    (:func:`mfacjax.metrics.settling_times`, the events sorted in time and the result returned in
-    the order of ``events``)."""
+def settle(heading_error: np.ndarray, t: np.ndarray, active: np.ndarray, events: np.ndarray) -> np.ndarray:
+    """(B, E) settling time [s] of the (B, K) heading error [rad] into ±:data:`BAND_DEG` after each
+    event (:func:`mfacjax.metrics.settling_times`, the events sorted in time and the result returned
+    in the order of ``events``)."""
     order = np.argsort(events, axis=1)  # NaN (not reached) last
     ev = np.take_along_axis(events, order, axis=1)
-    tau, _ = settling_times(np.asarray(traj["heading_error"], float), np.asarray(traj["t"], float)[0], ev,
-                            math.radians(BAND_DEG), np.asarray(traj["active"], bool))
+    tau, _ = settling_times(np.asarray(heading_error, float), np.asarray(t, float)[0], ev, math.radians(BAND_DEG),
+                            np.asarray(active, bool))
     return np.take_along_axis(tau, np.argsort(order, axis=1), axis=1)
 
 
-def _runs(sc: Scenario, ctrl: str, held: Any, gains: dict, s_turns: np.ndarray) -> dict[str, dict[str, Any]]:
-    """Nominal and every jump of :data:`JUMPS` for one controller: per run name the cross-track
-    RMSE, validity, settling per event, the proxy, PG motion and convergence, and the trajectory."""
-    runs = {}
-    for name, settings in (("none", ()), *JUMPS.items()):
-        jump = (("vehicle.jump.t", T_JUMP), *settings) if settings else ()
-        tr = mission(sc, ctrl, held, gains=gains, settings=jump, save=SaveAt(fn=signals))
-        xt, ok = metric_of(tr, sc, "cross_track_rmse_m")
-        traj = {k: np.asarray(v) for k, v in tr.last.trajectory.items()}
-        ev = event_times(traj, s_turns, (T_JUMP,) if settings else ())
-        conv, conv_ok = pg_convergence_time(traj["phi_heading"], traj["t"][0], traj["active"], rel=PG_BAND, last=PG_LAST)
-        runs[name] = {"cross": xt, "ok": ok, "settle": settle(traj, ev), "events": ev,
-                      "band": outside_band(traj["heading_error"], traj["t"], traj["active"], sc.sample_time),
-                      "pg_motion": np.asarray(tr.metrics["pg_motion"][:, -1], float), "pg_conv": conv, "pg_settled": conv_ok,
-                      "traj": traj if name in ("none", next(iter(JUMPS))) else None, "k_fail": np.asarray(tr.k_fail[:, -1])}
-    return runs
+class Run(NamedTuple):
+    """One controller's run (nominal or a jump) on the held-out keys: per key the cross-track RMSE
+    ``cross`` [m] and ``ok`` (valid), the settling time per event ``settle`` (B, E) [s] and the
+    ``events`` (B, E) [s], the former proxy ``band`` [s], ``pg_motion``, the PG convergence time
+    ``pg_conv`` [s] and whether it converged (``pg_settled``), the signals (``traj``, kept for the
+    nominal run and the claim's jump) and ``k_fail``."""
+
+    cross: np.ndarray
+    ok: np.ndarray
+    settle: np.ndarray
+    events: np.ndarray
+    band: np.ndarray
+    pg_motion: np.ndarray
+    pg_conv: np.ndarray
+    pg_settled: np.ndarray
+    traj: Signals | None
+    k_fail: np.ndarray
 
 
-def _arch_record(sc: Scenario, ctrl: str, runs: dict, event_names: list[str]) -> dict[str, Any]:
+def run_jump(sc: Scenario, ctrl: str, held: Any, gains: dict, s_turns: np.ndarray, jump: Jump, keep: bool) -> Run:
+    """``ctrl`` with ``gains`` under ``jump`` (:data:`NOMINAL`: none) on the keys ``held``."""
+    settings = ((JUMP_TIME_PATH, T_JUMP), *jump.settings) if jump.settings else ()
+    tr = mission(sc, ctrl, held, gains=gains, settings=settings, save=SaveAt(fn=signals))
+    xt, ok = metric_of(tr, sc, "cross_track_rmse_m")
+    traj = Signals(*(np.asarray(v) for v in tr.last.trajectory))
+    ev = event_times(traj.t, traj.path_s, traj.active, s_turns, (T_JUMP,) if jump.settings else ())
+    conv, conv_ok = pg_convergence_time(traj.phi_heading, traj.t[0], traj.active, rel=PG_BAND, last=PG_LAST)
+    return Run(xt, ok, settle(traj.heading_error, traj.t, traj.active, ev), ev,
+               outside_band(traj.heading_error, traj.t, traj.active, sc.sample_time),
+               np.asarray(tr.metrics["pg_motion"][:, -1], float), conv, conv_ok, traj if keep else None,
+               np.asarray(tr.k_fail[:, -1]))
+
+
+def runs_of(sc: Scenario, ctrl: str, held: Any, gains: dict, s_turns: np.ndarray) -> dict[str, Run]:
+    """Nominal and every jump of :data:`JUMPS` for one controller, by jump name (the signals kept
+    for the nominal run and the claim's jump)."""
+    return {j.name: run_jump(sc, ctrl, held, gains, s_turns, j, j in (NOMINAL, JUMPS[0])) for j in (NOMINAL, *JUMPS)}
+
+
+class ArchRecord(NamedTuple):
+    """One architecture of a pair in ``arms``: its ``label``, ``controller`` and ``stated_gains``,
+    the nominal failures and mean cross-track RMSE [m], the settling time [s] (mean over the events,
+    and per event), the former proxy [s], the PG's median motion and whether it is fixed-gain, its
+    convergence time [s] (adaptive PG only; else ``None`` and a note) and the runs that did not
+    converge."""
+
+    label: str
+    controller: str
+    stated_gains: Any
+    failed_nominal: int
+    cross_track_rmse_m_nominal_mean: float | None
+    settling_s_mean_over_events: MeanInterval
+    settling_s_per_event: dict[str, MeanInterval]
+    time_outside_5deg_s_mean: float | None
+    pg_motion_median: float
+    fixed_gain: bool | None
+    pg_convergence_s: MeanInterval | None
+    pg_not_converged: int | None
+    pg_convergence_note: str | None
+
+
+def arch_record(sc: Scenario, ctrl: str, runs: Mapping[str, Run], event_names: Sequence[str]) -> ArchRecord:
     from mfacjax.scenarios.lv2_controllers import gains_source
 
-    r = runs["none"]
-    ok = r["ok"]
-    motion = float(np.nanmedian(r["pg_motion"][ok])) if ok.any() else math.nan
+    r = runs[NOMINAL.name]
+    ok = r.ok
+    motion = float(np.nanmedian(r.pg_motion[ok])) if ok.any() else math.nan
     fixed = bool(motion < FIXED_GAIN_THRESHOLD) if math.isfinite(motion) else None
-    rec = {"label": sc.labels[ctrl], "controller": ctrl, "stated_gains": gains_source(ctrl),
-           "failed_nominal": int(np.sum(~ok)),
-           "cross_track_rmse_m_nominal_mean": float(np.nanmean(r["cross"][ok])) if ok.any() else None,
-           "settling_s_mean_over_events": stats.mean_interval(np.nanmean(r["settle"][ok], axis=1)),
-           "settling_s_per_event": {n: stats.mean_interval(r["settle"][ok, i]) for i, n in enumerate(event_names)},
-           "time_outside_5deg_s_mean": float(np.nanmean(r["band"][ok])) if ok.any() else None,
-           "pg_motion_median": motion, "fixed_gain": fixed}
-    if fixed is False:
-        rec["pg_convergence_s"] = stats.mean_interval(r["pg_conv"][ok])
-        rec["pg_not_converged"] = int(np.sum(~r["pg_settled"][ok]))
-    else:
-        rec["pg_convergence_s"] = None
-        rec["pg_convergence_note"] = (f"{FIXED_GAIN_LABEL}: the PG moved {motion:.3g} (median pg_motion) < "
-                                      f"{FIXED_GAIN_THRESHOLD:g}, no convergence time" if fixed else "no valid run")
-    return rec
+    adaptive = fixed is False
+    note = None if adaptive else (f"{FIXED_GAIN_LABEL}: the PG moved {motion:.3g} (median pg_motion) < "
+                                  f"{FIXED_GAIN_THRESHOLD:g}, no convergence time" if fixed else "no valid run")
+    return ArchRecord(sc.labels[ctrl], ctrl, gains_source(ctrl), int(np.sum(~ok)),
+                      float(np.nanmean(r.cross[ok])) if ok.any() else None,
+                      interval(np.nanmean(r.settle[ok], axis=1)),
+                      {n: interval(r.settle[ok, i]) for i, n in enumerate(event_names)},
+                      float(np.nanmean(r.band[ok])) if ok.any() else None, motion, fixed,
+                      interval(r.pg_conv[ok]) if adaptive else None,
+                      int(np.sum(~r.pg_settled[ok])) if adaptive else None, note)
 
 
-def _paired(per: dict, key: str, run: str = "none", col: int | None = None) -> dict[str, Any]:
-    m, s = per["M"][run], per["S"][run]
-    a, b = (x[key] if col is None else x[key][:, col] for x in (m, s))
+def paired(m: Run, s: Run, field: str, col: int | None = None) -> stats.PairedEffect:
+    """M − S of the per-key ``field`` of two runs (a (B, E) field: column ``col``, or the mean over
+    the events), paired over the keys valid and finite in both."""
+    a, b = (getattr(x, field) if col is None else getattr(x, field)[:, col] for x in (m, s))
     if a.ndim == 2:
         a, b = np.nanmean(a, axis=1), np.nanmean(b, axis=1)
-    return stats.paired_effect(a, b, m["ok"] & np.isfinite(a), s["ok"] & np.isfinite(b))._asdict()
+    return stats.paired_effect(a, b, m.ok & np.isfinite(a), s.ok & np.isfinite(b))
 
 
-def _dm(per: dict, arch: str, jump: str) -> tuple[np.ndarray, np.ndarray]:
-    r = per[arch]
-    return r[jump]["cross"] - r["none"]["cross"], r[jump]["ok"] & r["none"]["ok"]
+def dm(runs: Mapping[str, Run], jump: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per key the jump effect ``Δm = RMSE(jump) − RMSE(none)`` [m] and where it is valid."""
+    j, n = runs[jump], runs[NOMINAL.name]
+    return j.cross - n.cross, j.ok & n.ok
 
 
-def _pair_record(sc: Scenario, pair: dict[str, str], per: dict, event_names: list[str]) -> dict[str, Any]:
+class JumpEffect(NamedTuple):
+    """One jump of a pair: ``Δm_M − Δm_S`` [m] paired and its verdict by the claims' rule, each
+    architecture's ``Δm`` (one-sample) and the settling time after the jump M − S [s]."""
+
+    dm_M_minus_dm_S: stats.PairedEffect
+    verdict_same_rule: str
+    dm_M: stats.PairedEffect
+    dm_S: stats.PairedEffect
+    settling_after_jump_s_M_minus_S: stats.PairedEffect
+
+
+class PairRecord(NamedTuple):
+    """One pair M/S in ``arms.pairs``: each architecture's :class:`ArchRecord` and the paired M − S
+    effects (settling [s], per event, the proxy [s], the PG convergence [s] when both adapt, the
+    nominal cross-track RMSE [m], every jump) and the wall time of its runs [s]."""
+
+    M: ArchRecord
+    S: ArchRecord
+    settling_s_M_minus_S: stats.PairedEffect
+    settling_s_per_event_M_minus_S: dict[str, stats.PairedEffect]
+    time_outside_5deg_s_M_minus_S: stats.PairedEffect
+    pg_convergence_s_M_minus_S: stats.PairedEffect | None
+    nominal_cross_track_rmse_M_minus_S: stats.PairedEffect
+    jumps: dict[str, JumpEffect]
+    wall_s_runs: float
+
+
+def pair_record(sc: Scenario, pair: Pair, per: Mapping[str, Mapping[str, Run]], event_names: Sequence[str],
+                wall_s: float) -> PairRecord:
     """The record of one pair M/S: each architecture's, and the paired M − S effects."""
-    rec: dict[str, Any] = {a: _arch_record(sc, c, per[a], event_names) for a, c in pair.items()}
-    rec["settling_s_M_minus_S"] = _paired(per, "settle")
-    rec["settling_s_per_event_M_minus_S"] = {n: _paired(per, "settle", col=i) for i, n in enumerate(event_names)}
-    rec["time_outside_5deg_s_M_minus_S"] = _paired(per, "band")
-    adapt = all(rec[a]["fixed_gain"] is False for a in pair)
-    rec["pg_convergence_s_M_minus_S"] = _paired(per, "pg_conv") if adapt else None
-    rec["nominal_cross_track_rmse_M_minus_S"] = _paired(per, "cross")
-    jumps = {}
+    m, s = per["M"], per["S"]
+    nm, ns = m[NOMINAL.name], s[NOMINAL.name]
+    archs = [arch_record(sc, getattr(pair, a), per[a], event_names) for a in ARCHS]
     n = len(event_names)
+    jumps = {}
     for j in JUMPS:
-        (am, vm), (as_, vs) = _dm(per, "M", j), _dm(per, "S", j)
+        (am, vm), (as_, vs) = dm(m, j.name), dm(s, j.name)
         e = stats.paired_effect(am, as_, vm, vs)
-        jumps[j] = {"dm_M_minus_dm_S": e._asdict(), "verdict_same_rule": stats.verdict(e.ci, "negative"),
-                    "dm_M": stats.paired_effect(am, np.zeros_like(am), vm)._asdict(),
-                    "dm_S": stats.paired_effect(as_, np.zeros_like(as_), vs)._asdict(),
-                    "settling_after_jump_s_M_minus_S": _paired(per, "settle", j, col=n)}
-    rec["jumps"] = jumps
-    return rec
+        jumps[j.name] = JumpEffect(e, stats.verdict(e.ci, "negative"), stats.paired_effect(am, np.zeros_like(am), vm),
+                                   stats.paired_effect(as_, np.zeros_like(as_), vs), paired(m[j.name], s[j.name], "settle", n))
+    adapt = all(a.fixed_gain is False for a in archs)
+    return PairRecord(*archs, paired(nm, ns, "settle"), {e: paired(nm, ns, "settle", i) for i, e in enumerate(event_names)},
+                      paired(nm, ns, "band"), paired(nm, ns, "pg_conv") if adapt else None, paired(nm, ns, "cross"), jumps,
+                      wall_s)
 
 
-def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
-    if need := parts():
-        return missing(SPECS, need)
-    cache = {} if cache is None else cache
-    held = seeds.held_out()
+class Events(NamedTuple):
+    """The events the settling time is measured after: their ``names`` and the arc lengths [m] where
+    the turns start."""
+
+    names: list[str]
+    turn_start_path_s_m: list[float]
+    definition: str = ("the first sample (start) and the first active sample whose path_s reaches each turn's start (an arc, "
+                       "or a vertex where the course changes > 1 deg); in a jump run the jump time is one more event")
+
+
+class ArchitectureRecord(NamedTuple):
+    """C4's and C5's ``arms``: every pair's :class:`PairRecord` by name (the claims' first), the
+    jump time [s], the events and the definitions of the settling and PG convergence times."""
+
+    pairs: dict[str, PairRecord]
+    jump_time_s: float
+    events: Events
+    settling_definition: str
+    pg_convergence_definition: str
+
+
+class Trace(NamedTuple):
+    """A run's signals for the figures: ``t`` (K,) [s], ``cross_track`` and ``heading_error`` (B, K)
+    [m, rad] (NaN once the path is complete) and ``k_fail`` (B,)."""
+
+    t: np.ndarray
+    cross_track: np.ndarray
+    heading_error: np.ndarray
+    k_fail: np.ndarray
+
+
+class ArchArrays(NamedTuple):
+    """What the figures draw of one architecture of a pair: the ``nominal`` and claim's-``jump``
+    traces; per key the proxy ``band`` [s], ``valid``, the settling time per event ``settle``
+    (B, E) [s], the ``events`` (B, E) [s] and their mean ``settling`` [s]; the claim's jump effect
+    ``dm`` [m] and where valid, and every jump's (``dm_all``, B × jumps)."""
+
+    nominal: Trace
+    jump: Trace
+    band: np.ndarray
+    valid: np.ndarray
+    settle: np.ndarray
+    events: np.ndarray
+    settling: np.ndarray
+    dm: np.ndarray
+    valid_dm: np.ndarray
+    dm_all: np.ndarray
+    valid_dm_all: np.ndarray
+
+
+class ECArrays(NamedTuple):
+    """The arrays of C4 and C5: pair name → architecture (``M``, ``S``) → :class:`ArchArrays`, and
+    the jump time ``t_jump`` [s]."""
+
+    pairs: dict[str, dict[str, ArchArrays]]
+    t_jump: np.ndarray
+
+
+def trace(r: Run) -> Trace:
+    act = r.traj.active.astype(bool)  # until the path is complete
+    return Trace(r.traj.t[0], np.where(act, r.traj.cross_track.astype(float), np.nan),
+                 np.where(act, r.traj.heading_error.astype(float), np.nan), r.k_fail)
+
+
+def arch_arrays(runs: Mapping[str, Run]) -> ArchArrays:
+    nom = runs[NOMINAL.name]
+    d, v = dm(runs, JUMPS[0].name)
+    dms = [dm(runs, j.name) for j in JUMPS]
+    return ArchArrays(trace(nom), trace(runs[JUMPS[0].name]), nom.band, nom.ok, nom.settle, nom.events,
+                      np.nanmean(nom.settle, axis=1), d, v, np.stack([x for x, _ in dms], axis=1),
+                      np.stack([x for _, x in dms], axis=1))
+
+
+def run(ctx: Context) -> list[Outcome]:
+    """C4 and C5 on Lv.2's feasible path (module docstring)."""
+    sc = ctx.lv2
+    held = ctx.seeds.held_out()
     s_turns = turn_starts(sc.waypoints)
     event_names = ["start", *(f"turn {i + 1}" for i in range(s_turns.size))]
-    arrays: dict[str, np.ndarray] = {}
     tuning: dict[str, Any] = {}
-    records: dict[str, dict[str, Any]] = {}
-    per_pair: dict[str, dict] = {}
-    first_jump = next(iter(JUMPS))
-    for pname, pair in PAIRS.items():
+    records: dict[str, PairRecord] = {}
+    arrays: dict[str, dict[str, ArchArrays]] = {}
+    for pair in PAIRS:
         per, wall = {}, 0.0
-        pre = "" if pname == "ieso_ffdl" else f"{pname}_"
-        for arch, ctrl in pair.items():
-            gains, tuning[pre + arch] = tuned(sc, ctrl, seeds, tune, cache)
+        for arch in ARCHS:
+            ctrl = getattr(pair, arch)
+            gains, tuning[arch if pair == PAIRS[0] else f"{pair.name}_{arch}"] = tuned(ctx, sc, ctrl)
             t0 = time.perf_counter()
-            per[arch] = runs = _runs(sc, ctrl, held, gains, s_turns)
+            per[arch] = runs_of(sc, ctrl, held, gains, s_turns)
             wall += time.perf_counter() - t0
-            for name, tag in (("none", "nominal"), (first_jump, "jump")):
-                r, act = runs[name], runs[name]["traj"]["active"].astype(bool)  # until the path is complete
-                arrays[f"t_{pre}{arch}_{tag}"] = r["traj"]["t"][0]
-                arrays[f"cross_track_{pre}{arch}_{tag}"] = np.where(act, r["traj"]["cross_track"].astype(float), np.nan)
-                arrays[f"heading_error_{pre}{arch}_{tag}"] = np.where(act, r["traj"]["heading_error"].astype(float), np.nan)
-                arrays[f"k_fail_{pre}{arch}_{tag}"] = r["k_fail"]
-            arrays[f"band_{pre}{arch}"], arrays[f"valid_{pre}{arch}"] = runs["none"]["band"], runs["none"]["ok"]
-            arrays[f"settle_{pre}{arch}"], arrays[f"events_{pre}{arch}"] = runs["none"]["settle"], runs["none"]["events"]
-            arrays[f"settling_{pre}{arch}"] = np.nanmean(runs["none"]["settle"], axis=1)
-            arrays[f"dm_{pre}{arch}"], arrays[f"valid_dm_{pre}{arch}"] = _dm(per, arch, first_jump)
-            dms = [_dm(per, arch, j) for j in JUMPS]
-            arrays[f"dm_all_{pre}{arch}"] = np.stack([d for d, _ in dms], axis=1)
-            arrays[f"valid_dm_all_{pre}{arch}"] = np.stack([v for _, v in dms], axis=1)
-        per_pair[pname] = per
-        records[pname] = dict(_pair_record(sc, pair, per, event_names), wall_s_runs=wall)
-    arrays["t_jump"] = np.asarray(T_JUMP)
-    first = next(iter(PAIRS))
-    arms = {**records[first], **{p: r for p, r in records.items() if p != first}, "jump_time_s": T_JUMP,
-            "events": {"names": event_names, "turn_start_path_s_m": s_turns.tolist(),
-                       "definition": "the first sample (start) and the first active sample whose path_s reaches each turn's "
-                                     "start (an arc, or a vertex where the course changes > 1 deg); in a jump run the jump "
-                                     "time is one more event"},
-            "settling_definition": f"time from an event until |heading error| last enters the +-{BAND_DEG:g} deg band before "
-                                   "the next event (0 if it never leaves; the whole interval if it never settles); "
-                                   "mfacjax.metrics.settling_times",
-            "pg_convergence_definition": f"time until ||phi - phi_ss|| / ||phi_ss|| of the heading controller's PG stays "
-                                         f"below {PG_BAND:g}, phi_ss its mean over the last {PG_LAST:.0%} of the mission; "
-                                         f"only where the median pg_motion >= {FIXED_GAIN_THRESHOLD:g} (else fixed-gain)"}
-    labels = {a: sc.labels[c] for a, c in ARCHS.items()}
-    pair_labels = {p: {a: sc.labels[c] for a, c in pair.items()} for p, pair in PAIRS.items()}
-    per = per_pair[first]
-    okm, oks = per["M"]["none"]["ok"], per["S"]["none"]["ok"]
-    listed = ", ".join(f"{p} ({pr['M']} / {pr['S']})" for p, pr in PAIRS.items())
-    notes = [f"pairs: {listed}; the claims' pair: {first}, the others in arms.<pair>",
-             "stated gains (before the tuning step): " + ", ".join(f"{c}: {records[p][a]['stated_gains']}"
-                                                                    for p, pr in PAIRS.items() for a, c in pr.items())]
-    notes += [f"{records[p][a]['label']}: {records[p][a]['pg_convergence_note']}" for p, pr in PAIRS.items() for a in pr
-              if records[p][a].get("pg_convergence_note")]
-    c4 = Outcome(C4, arrays["settling_M"], arrays["settling_S"], okm & np.isfinite(arrays["settling_M"]),
-                 oks & np.isfinite(arrays["settling_S"]), arms=arms, tuning=tuning, arrays=arrays,
+        arrays[pair.name] = {a: arch_arrays(per[a]) for a in ARCHS}
+        records[pair.name] = pair_record(sc, pair, per, event_names, wall)
+    arms = ArchitectureRecord(
+        records, T_JUMP, Events(event_names, s_turns.tolist()),
+        f"time from an event until |heading error| last enters the +-{BAND_DEG:g} deg band before the next event (0 if it "
+        "never leaves; the whole interval if it never settles); mfacjax.metrics.settling_times",
+        f"time until ||phi - phi_ss|| / ||phi_ss|| of the heading controller's PG stays below {PG_BAND:g}, phi_ss its mean "
+        f"over the last {PG_LAST:.0%} of the mission; only where the median pg_motion >= {FIXED_GAIN_THRESHOLD:g} (else "
+        "fixed-gain)")
+    ec = ECArrays(arrays, np.asarray(T_JUMP))
+    pair_labels = {p.name: {a: sc.labels[getattr(p, a)] for a in ARCHS} for p in PAIRS}
+    m, s = arrays[PAIRS[0].name]["M"], arrays[PAIRS[0].name]["S"]
+    listed = ", ".join(f"{p.name} ({p.M} / {p.S})" for p in PAIRS)
+    notes = [f"pairs: {listed}; the claims' pair: {PAIRS[0].name}, the others in arms.pairs.<pair>",
+             "stated gains (before the tuning step): " + ", ".join(f"{getattr(p, a)}: {getattr(records[p.name], a).stated_gains}"
+                                                                    for p in PAIRS for a in ARCHS)]
+    notes += [f"{r.label}: {r.pg_convergence_note}" for p in PAIRS for a in ARCHS
+              if (r := getattr(records[p.name], a)).pg_convergence_note]
+    c4 = Outcome(C4, m.settling, s.settling, m.valid & np.isfinite(m.settling), s.valid & np.isfinite(s.settling), arms=arms,
+                 tuning=tuning, arrays=ec,
                  notes=notes + ["the former proxy (time outside 5 deg after 20 s) and the PG convergence time: arms"],
-                 figure=lambda arr: _figure(arr, labels, "C4", event_names, pair_labels))
-    c5 = Outcome(C5, arrays["dm_M"], arrays["dm_S"], arrays["valid_dm_M"], arrays["valid_dm_S"], arms=arms, tuning=tuning,
-                 arrays=arrays, notes=notes + [f"the other jumps: arms.jumps (same rule, {', '.join(list(JUMPS)[1:])})"],
-                 figure=lambda arr: _figure(arr, labels, "C5", event_names, pair_labels))
+                 figure=functools.partial(_c4_figure, events=event_names, pairs=pair_labels))
+    c5 = Outcome(C5, m.dm, s.dm, m.valid_dm, s.valid_dm, arms=arms, tuning=tuning, arrays=ec,
+                 notes=notes + [f"the other jumps: arms.pairs.<pair>.jumps (same rule, {', '.join(j.name for j in JUMPS[1:])})"],
+                 figure=functools.partial(_c5_figure, pairs=pair_labels))
     return [c4, c5]
 
 
-def _figure(arrays: dict[str, np.ndarray], labels: dict[str, str], which: str, events: list[str],
-            pairs: dict[str, dict[str, str]]) -> Any:
+def _c4_figure(arrays: ECArrays, *, events: list[str], pairs: dict[str, dict[str, str]]) -> Any:
     from mfacjax.figures import claims as F
 
-    if which == "C4":
-        return F.architecture(arrays, labels, events=events, pairs=pairs)
-    return F.jumps(arrays, labels, jumps=list(JUMPS), pairs=pairs)
+    return F.architecture(arrays, events=events, pairs=pairs)
+
+
+def _c5_figure(arrays: ECArrays, *, pairs: dict[str, dict[str, str]]) -> Any:
+    from mfacjax.figures import claims as F
+
+    return F.jumps(arrays, jumps=[j.name for j in JUMPS], pairs=pairs)
+
+
+#: E-C as an experiment of the claims study
+EXPERIMENT = Experiment("architecture", SPECS, run, "the multi closed loop converges faster and is less sensitive to jumps")

@@ -1,39 +1,42 @@
-"""The AUV claims on the Lv.2 mission (scenario ``lv2``, docs/autopilot.md): what every AUV
-experiment shares — one mission run of a controller on the held-out keys with its chosen gains,
-trials and learner — and the claim C6 (sharp corners).
-
-A claim whose experiment needs a part of the toolkit that this tree does not have is still
-recorded, with no effect, verdict *inconclusive* and a note naming the missing part
-(:func:`missing`), never with a number that was not measured.
-"""
+"""What every AUV claim experiment shares (scenario ``lv2``, docs/autopilot.md): the two Lv.2
+paths, one mission run of a controller on the held-out keys with its chosen gains, trials and
+learner, the fair tuning of a controller once per run, and a scenario metric read per key."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from mfacjax import scenarios
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt, run_trials
-from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
-from mfacjax.studies.claims.fair import apply_gains, fair_gains
+from mfacjax.studies.claims.core import valid
+from mfacjax.studies.claims.experiment import Context
+from mfacjax.studies.claims.fair import StatedOnly, TuningRecord, apply_gains, fair_gains
 from mfacjax.studies.settings import set_value
 
-#: what the figures of the AUV claims draw per step (the last trial)
-SIGNALS = ("t", "north", "east", "cross_track", "heading_error", "rudder", "active")
+
+class Signals(NamedTuple):
+    """What the AUV claims keep per step (B, K) by default: time ``t`` [s], position ``north``,
+    ``east`` [m], ``cross_track`` [m], ``heading_error`` [rad], ``rudder`` [rad], ``active``
+    (the mission not yet complete)."""
+
+    t: Any
+    north: Any
+    east: Any
+    cross_track: Any
+    heading_error: Any
+    rudder: Any
+    active: Any
 
 
-def signals(o: Any) -> dict:
+def signals(o: Any) -> Signals:
     """The per-step signals kept for the figures (module level: a stable, hashable selector)."""
-    return {k: getattr(o, k) for k in SIGNALS}
-
-
-def missing(specs: Sequence[ClaimSpec], what: Sequence[str]) -> list[Outcome]:
-    """The records of claims whose experiment could not run: ``what`` names the missing parts."""
-    return [Outcome(spec, np.zeros(0), None, notes=[f"not run: this tree lacks {', '.join(what)}"]) for spec in specs]
+    return Signals(*(getattr(o, f) for f in Signals._fields))
 
 
 def mission(sc: Scenario, ctrl: str, keys: Any, *, gains: dict[str, Any] | None = None, trials: int = 1,
@@ -54,16 +57,18 @@ def mission(sc: Scenario, ctrl: str, keys: Any, *, gains: dict[str, Any] | None 
                                      save=save or SaveAt(fn=signals)))
 
 
-def tuned(sc: Scenario, ctrl: str, seeds: SeedSets, tune: bool, cache: dict) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The fairly tuned gains of ``ctrl`` on ``sc`` (once per scenario and controller: ``cache``),
-    budgeted in ``seeds.sizes.auv_iterations`` iterations per method when set, or the stated gains
-    when ``tune`` is off."""
-    if not tune:
-        return {}, {"chosen": "stated", "rule": "tuning off (--no-tune): the controller's stated gains"}
-    key = (sc.name, sc.describe().get("path_length_m"), ctrl)
-    if key not in cache:
-        cache[key] = fair_gains(sc, ctrl, seeds, iterations=seeds.sizes.auv_iterations)
-    return cache[key]
+#: the tuning record of an arm run with its stated gains because tuning is off
+UNTUNED = StatedOnly("tuning off (--no-tune): the controller's stated gains")
+
+
+def tuned(ctx: Context, sc: Scenario, ctrl: str) -> tuple[dict[str, Any], TuningRecord | StatedOnly]:
+    """The fairly tuned gains of ``ctrl`` on ``sc`` (once per scenario, path and controller:
+    ``ctx.cache``), budgeted in ``ctx.sizes.auv_iterations`` iterations per method when set, or the
+    stated gains when ``ctx.tune`` is off."""
+    if not ctx.tune:
+        return {}, UNTUNED
+    key = (sc.name, float(sc.waypoints.length), ctrl)
+    return ctx.cache.get(key, lambda: fair_gains(sc, ctrl, ctx.seeds, iterations=ctx.sizes.auv_iterations))
 
 
 def metric_of(tr: Any, sc: Scenario, key: str, trial: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -73,11 +78,6 @@ def metric_of(tr: Any, sc: Scenario, key: str, trial: int = 0) -> tuple[np.ndarr
     return np.asarray(tr.metrics[m.source][:, trial], float) * m.scale, valid(tr.status[:, trial])
 
 
-# ----------------------------------------------------------------------------- C6: sharp corners
-C6 = ClaimSpec("C6", "IESO-MFAC is more accurate at sharp corners than traditional MFAC",
-               "C6 sharp polygon: Lv.2 with 90-degree corners, IESO-FFDL against CFDL, each tuned by the same budget",
-               "held-out max horizontal distance to the path within 30 m of a corner [m], IESO-FFDL - CFDL, paired per seed",
-               "negative")
 
 
 def sharp_scenario() -> Scenario:
@@ -93,38 +93,16 @@ def feasible_scenario() -> Scenario:
 
 
 def waypoints_of(sc: Scenario) -> np.ndarray:
-    """The vertices (n, 3) of the scenario's path (the polygon its arcs round)."""
+    """The vertices (n, 3) [m, NED] of the scenario's path (the polygon its arcs round)."""
     wp = sc.waypoints
     return np.asarray(getattr(wp, "waypoints", wp), float)
 
 
-def run_c6(seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
-    sc = sharp_scenario()
-    cache = {} if cache is None else cache
-    held = seeds.held_out()
-    arrays: dict[str, np.ndarray] = {"waypoints": waypoints_of(sc)}
-    arms, tuning = {}, {}
-    vals = {}
-    for ctrl in ("ieso_ffdl", "cfdl"):
-        gains, rec = tuned(sc, ctrl, seeds, tune, cache)
-        tuning[ctrl] = rec
-        tr = mission(sc, ctrl, held, gains=gains)
-        v, ok = metric_of(tr, sc, "corner_deviation_m")
-        vals[ctrl] = (v, ok)
-        arrays[f"corner_{ctrl}"], arrays[f"valid_{ctrl}"] = v, ok
-        for s in ("north", "east"):
-            arrays[f"{s}_{ctrl}"] = np.asarray(tr.last.trajectory[s])
-        arrays[f"k_fail_{ctrl}"] = np.asarray(tr.k_fail[:, -1])
-        arms[ctrl] = {"label": sc.labels[ctrl], "failed": int(np.sum(~ok)), "corner_deviation_m_mean": float(np.nanmean(v[ok]))
-                      if ok.any() else None}
-    (a, va), (b, vb) = vals["ieso_ffdl"], vals["cfdl"]
-    labels = {c: sc.labels[c] for c in ("ieso_ffdl", "cfdl")}
-    return [Outcome(C6, a, b, va, vb, arms=arms, tuning=tuning, arrays=arrays,
-                    notes=["pairs: the held-out keys valid in both arms; each arm's failures are counted in arms"],
-                    figure=lambda arr: _corners_figure(arr, labels))]
-
-
-def _corners_figure(arrays: dict[str, np.ndarray], labels: dict[str, str]):
-    from mfacjax.figures import claims as F
-
-    return F.corners(arrays, labels)
+def with_channel_kappa(params: dict, channel: str, kappa: float) -> dict:
+    """``params`` with ``κ`` (the observer's estimate applied outside the law, in the dtype of the
+    channel's controller) in the attitude ``channel`` (``"heading"`` or ``"pitch"``). A row that
+    does not apply the estimate holds ``kappa=None``: this adds the leaf (a change of the tree's
+    structure, which a setter of existing leaves cannot make)."""
+    ch = params[channel]
+    dt = jax.tree.leaves(ch.controller)[0].dtype
+    return dict(params, **{channel: ch._replace(kappa=jnp.asarray(kappa, dt))})

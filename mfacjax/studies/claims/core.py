@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
 import jax
@@ -34,6 +34,8 @@ import numpy as np
 from mfacjax import stats
 from mfacjax._validate import check_int
 from mfacjax.base import Status
+from mfacjax.studies.claims.records import ClaimRecord
+from mfacjax.studies.claims.arms import FULL_LEARNING_ARMS, QUICK_LEARNING_ARMS, LearningArm, as_arm
 
 #: the statuses of a valid run (module docstring): completed missions only
 VALID_STATUSES: tuple[int, ...] = (int(Status.OK),)
@@ -44,94 +46,6 @@ VERDICTS: tuple[str, ...] = (*stats.VERDICTS, "error")
 def valid(status: Any) -> np.ndarray:
     """``status`` (any shape, int codes of :class:`mfacjax.base.Status`) → bool: the run is valid."""
     return np.isin(np.asarray(status), VALID_STATUSES)
-
-
-#: the learnings that learn an IESO's feedforward (they need the IESO in the heading channel)
-IESO_LEARNINGS = ("ieso", "ieso_iter")
-
-
-class Arm(NamedTuple):
-    """A parsed learning arm: ``name`` as written, the controller row, ``kappa`` (``None``: the
-    row's own, no estimate applied outside the law), the learning and whether the current is
-    kept over the trials."""
-
-    name: str
-    controller: str
-    kappa: float | None
-    learning: str
-    keep_current: bool
-
-    @property
-    def spec(self) -> str:
-        """The controller with its κ option (``"ieso_ffdl@k1"``): the group of the arm."""
-        return self.name.partition("/")[0]
-
-
-def _observer(controller: str) -> Any:
-    from mfacjax.scenarios.lv2_controllers import controller as row
-
-    return row(controller).channel(True, 1, 1).observer
-
-
-def why_not(controller: str, kappa: float | None, learning: str) -> str | None:
-    """Why the E-A combination does not exist (``None``: it does): ``κ`` applies an observer's
-    estimate, so it needs an observer; the IESO's learnings (:data:`IESO_LEARNINGS`) learn the
-    feedforward of the IESO, so they need the iterative ESO (``model="pg"``) in the heading channel
-    (PID and FFDL have none; another ESO is not the IESO)."""
-    obs = _observer(controller)
-    if kappa is not None and obs is None:
-        return f"kappa applies an observer's estimate and {controller} has no observer"
-    if learning in IESO_LEARNINGS and getattr(obs, "model", None) != "pg":
-        have = "no observer" if obs is None else f"an ESO with model {obs.model!r}, not the IESO"
-        return f"{learning} learns the IESO's feedforward and {controller} has {have}"
-    return None
-
-
-def parse_arm(arm: str) -> Arm:
-    """``"controller[@k<κ>]/learning[+redrawn]"`` → :class:`Arm`. ``ValueError`` naming the arm for
-    a malformed one, an unknown controller or learning, ``κ`` outside [0, 1], or a combination
-    that does not exist (:func:`why_not`)."""
-    from mfacjax.learning import LEARNINGS
-    from mfacjax.scenarios.lv2_controllers import CONTROLLERS
-
-    spec, _, how = arm.partition("/")
-    ctrl, at, opt = spec.partition("@")
-    learning, _, extra = how.partition("+")
-    if not ctrl or not learning or extra not in ("", "redrawn") or (at and not opt.startswith("k")):
-        raise ValueError(f"a learning arm is 'controller[@k<kappa>]/learning[+redrawn]', got {arm!r}")
-    if ctrl not in CONTROLLERS:
-        raise ValueError(f"learning arm {arm!r}: controller must be one of {CONTROLLERS}, got {ctrl!r}")
-    if learning not in LEARNINGS:
-        raise ValueError(f"learning arm {arm!r}: learning must be one of {LEARNINGS}, got {learning!r}")
-    kappa = None
-    if at:
-        try:
-            kappa = float(opt[1:])
-        except ValueError:
-            kappa = float("nan")
-        if not 0.0 <= kappa <= 1.0:
-            raise ValueError(f"learning arm {arm!r}: kappa must be a number in [0, 1] ('@k1'), got {opt[1:]!r}")
-    if (reason := why_not(ctrl, kappa, learning)) is not None:
-        raise ValueError(f"learning arm {arm!r} does not exist: {reason}")
-    return Arm(arm, ctrl, kappa, learning, extra != "redrawn")
-
-
-#: E-A's whole grid (:mod:`~mfacjax.studies.claims.learning`): controllers {IESO-FFDL (κ = 0, the row as it is), IESO-FFDL
-#: with κ = 1, FFDL, PID} × learnings {none, ieso, ilc, mfailc, ieso_iter} where the combination exists (the IESO's
-#: learnings need the IESO: not for FFDL and PID), and the current redrawn every trial for IESO-FFDL with no learning,
-#: its own learning and the ILC. The claim's arm first. ``Sizes(learning_arms=LEARNING_GRID)`` runs it all.
-LEARNING_GRID: tuple[str, ...] = (
-    "ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "ieso_ffdl/mfailc",
-    "ieso_ffdl@k1/none", "ieso_ffdl@k1/ieso", "ieso_ffdl@k1/ieso_iter", "ieso_ffdl@k1/ilc", "ieso_ffdl@k1/mfailc",
-    "ffdl/none", "ffdl/ilc", "ffdl/mfailc", "pid/none", "pid/ilc", "pid/mfailc",
-    "ieso_ffdl/none+redrawn", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn")
-#: E-A's arms of ``mfacjax claims`` (the most informative part of the grid that fits its time: see docs/claims.md)
-#: (the redrawn arms are paired against the kept-current none arm: ``ieso_ffdl/none+redrawn`` is in the grid only)
-FULL_LEARNING_ARMS: tuple[str, ...] = (
-    "ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "ieso_ffdl/mfailc",
-    "ieso_ffdl@k1/none", "ieso_ffdl@k1/ieso", "pid/none", "pid/ilc", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn")
-#: E-A's arms of ``mfacjax claims --quick``
-QUICK_LEARNING_ARMS: tuple[str, ...] = ("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ilc", "pid/none", "pid/ilc")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,10 +71,10 @@ class Sizes:
     #: steps of the tuning rollouts and of the validation choice (None: the scenario's tuning horizon, on Lv.2 the
     #: whole mission, so that the chosen gains are validated on the mission they are compared on)
     tune_horizon: int | None = None
-    #: E-A arms ``controller[@k<κ>]/learning[+redrawn]`` (:func:`mfacjax.studies.claims.learning.parse_arm`:
-    #: ``learning`` of :data:`mfacjax.learning.LEARNINGS`, ``@k1`` the estimate applied outside the law with κ = 1,
-    #: ``+redrawn`` the current redrawn every trial); the first is claim C3's. :data:`LEARNING_GRID`: the whole grid
-    learning_arms: tuple[str, ...] = FULL_LEARNING_ARMS
+    #: E-A arms (:class:`~mfacjax.studies.claims.arms.LearningArm`, or their text form
+    #: ``controller[@k<κ>]/learning[+redrawn]``, parsed here); the first is claim C3's. Each is checked against the
+    #: scenario E-A runs on when the run starts. :data:`~mfacjax.studies.claims.arms.LEARNING_GRID`: the whole grid
+    learning_arms: tuple[LearningArm, ...] = FULL_LEARNING_ARMS
 
     def __post_init__(self) -> None:
         for f in ("train", "validation", "held_out", "trials", "budget"):
@@ -171,8 +85,8 @@ class Sizes:
             raise ValueError(f"budget_s must be > 0, got {self.budget_s!r}")
         if not self.learning_arms:
             raise ValueError("learning_arms must name at least one arm (the first is claim C3's)")
-        for arm in self.learning_arms:  # a ValueError naming a malformed or non-existent arm, before anything runs
-            parse_arm(arm)
+        # a ValueError naming a malformed arm, before anything runs (the scenario's check: when the run starts)
+        object.__setattr__(self, "learning_arms", tuple(as_arm(a) for a in self.learning_arms))
 
 
 #: ``mfacjax claims --quick``
@@ -210,12 +124,32 @@ class SeedSets:
 
         return heldout_keys(self.seed, self.sizes.held_out, 4)
 
-    def record(self) -> dict[str, Any]:
+    def record(self) -> SeedRecord:
         s = self.sizes
-        return {"seed": self.seed, "train": s.train, "validation": s.validation, "held_out": s.held_out,
-                "keys": {"train": "fold_in(fold_in(fold_in(key(seed),0),t),i) (the tuner's training keys of iteration t)",
-                         "validation": "fold_in(fold_in(key(seed),3),i)", "held_out": "fold_in(fold_in(key(seed),4),i)"},
-                "pairing": "every arm of a claim runs on the same held-out keys (common random numbers)"}
+        return SeedRecord(self.seed, s.train, s.validation, s.held_out, KEY_PATHS)
+
+
+class KeyPaths(NamedTuple):
+    """How each key set is drawn from the root seed (the ``fold_in`` path of key ``i``)."""
+
+    train: str
+    validation: str
+    held_out: str
+
+
+KEY_PATHS = KeyPaths("fold_in(fold_in(fold_in(key(seed),0),t),i) (the tuner's training keys of iteration t)",
+                     "fold_in(fold_in(key(seed),3),i)", "fold_in(fold_in(key(seed),4),i)")
+
+
+class SeedRecord(NamedTuple):
+    """The seed sets of a run in ``claims.json``: the root seed, the keys per set, how each is drawn."""
+
+    seed: int
+    train: int
+    validation: int
+    held_out: int
+    keys: KeyPaths
+    pairing: str = "every arm of a claim runs on the same held-out keys (common random numbers)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -238,19 +172,21 @@ class ClaimSpec:
 class Outcome:
     """One measured claim: per-key values ``a`` and ``b`` on the same held-out keys (effect
     ``a − b``; ``b`` ``None`` for a one-sample effect such as a correlation), the keys valid in
-    each, what was compared (``arms``), how the arms were tuned (``tuning``), notes, the arrays
-    the figure draws and the figure itself (``figure(arrays) -> Figure``)."""
+    each, what was compared (``arms``: the experiment's typed record), how the arms were tuned
+    (``tuning``: controller → :class:`~mfacjax.studies.claims.fair.TuningRecord`), notes, the
+    arrays the figure draws (a typed record; ``claims.npz`` keys them by tree path) and the figure
+    itself (``figure(arrays) -> Figure``)."""
 
     spec: ClaimSpec
     a: np.ndarray
     b: np.ndarray | None
     valid_a: np.ndarray | None = None
     valid_b: np.ndarray | None = None
-    arms: dict[str, Any] = dataclasses.field(default_factory=dict)
-    tuning: dict[str, Any] = dataclasses.field(default_factory=dict)
+    arms: Any = None
+    tuning: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     notes: list[str] = dataclasses.field(default_factory=list)
-    arrays: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
-    figure: Callable[[dict[str, np.ndarray]], Any] | None = None
+    arrays: Any = None
+    figure: Callable[[Any], Any] | None = None
     wall_s: float = 0.0
     #: the exception of an experiment that raised (``"TypeName: message"``): verdict ``"error"``
     error: str | None = None
@@ -260,22 +196,25 @@ class Outcome:
         """The record of a claim whose experiment raised ``exc``: no effect, verdict ``"error"``."""
         return cls(spec, np.zeros(0), None, error=f"{type(exc).__name__}: {exc}")
 
+    @classmethod
+    def not_run(cls, spec: ClaimSpec) -> Outcome:
+        """The record of a claim whose experiment was left out of the invocation (``--only``)."""
+        return cls(spec, np.zeros(0), None, notes=["not run in this invocation (--only)"])
+
     def effect(self) -> stats.PairedEffect:
         b = np.zeros_like(np.asarray(self.a, float)) if self.b is None else self.b
         return stats.paired_effect(self.a, b, self.valid_a, self.valid_b)
 
-    def record(self) -> dict[str, Any]:
+    def record(self) -> ClaimRecord:
         """The claim's entry of ``claims.json``; the tuning step's warnings of every arm (an overrun
         wall-clock budget, an arm untuned beyond one batch) are repeated in its notes."""
         e = self.effect()
         s = self.spec
         verdict = "error" if self.error is not None else stats.verdict(e.ci, s.direction)
         notes = ([f"error: the experiment raised {self.error}"] if self.error is not None else []) + list(self.notes)
-        notes += [f"tuning of {arm}: {w}" for arm, t in self.tuning.items() for w in t.get("warnings", ())]
-        return {"id": s.id, "statement": s.statement, "experiment": s.experiment, "metric": s.metric,
-                "claimed_sign": s.direction, "effect": e.effect, "ci95": [e.lo, e.hi], "n_seeds": e.n,
-                "seeds_dropped": e.dropped, "verdict": verdict, "error": self.error, "arms": self.arms,
-                "tuning": self.tuning, "notes": notes, "wall_s": self.wall_s}
+        notes += [f"tuning of {arm}: {w}" for arm, t in self.tuning.items() for w in t.warnings]
+        return ClaimRecord(s.id, s.statement, s.experiment, s.metric, s.direction, e.effect, (e.lo, e.hi), e.n, e.dropped,
+                           verdict, self.error, self.arms, dict(self.tuning), tuple(notes), self.wall_s)
 
 
 def timed(fn: Callable[..., list[Outcome]], *args: Any, **kw: Any) -> list[Outcome]:

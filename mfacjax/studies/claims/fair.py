@@ -33,7 +33,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 from mfacjax import scenarios, tuning
 from mfacjax.studies.claims.core import VALID_STATUSES, SeedSets, Sizes
@@ -43,6 +44,8 @@ from mfacjax.studies.settings import Overrides
 OVERRUN = 1.5
 #: the gradient's restarts (at most: one per iteration of the cap)
 RESTARTS = 4
+#: the candidate of the stated gains among a controller's candidates
+STATED = "stated"
 
 
 def search_config(sizes: Sizes, seed: int, *, iterations: int | None = None) -> Any:
@@ -56,34 +59,103 @@ def search_config(sizes: Sizes, seed: int, *, iterations: int | None = None) -> 
                           validation_seeds=sizes.validation, seed=seed, max_iters=total, restarts=min(RESTARTS, total))
 
 
-def method_row(r: Any) -> dict[str, Any]:
+class StatedRow(NamedTuple):
+    """The stated gains as a candidate: ``gains`` (dotted path → value) and their ``validation_cost``
+    (the scenario's objective, mean over the validation keys)."""
+
+    gains: dict[str, Any]
+    validation_cost: float
+
+
+class MethodRow(NamedTuple):
+    """One tuning method's candidate and what it spent: ``gains``, ``validation_cost`` (as
+    :class:`StatedRow`), ``iterations`` run of ``iteration_cap``, ``rollouts`` (mission runs),
+    ``wall_s`` and ``compile_s`` [s], why it ``stopped``, the tuner's ``planned`` budget; its budget
+    ``budget_s`` [s] (wall-clock budget, else ``None``) or ``budget_iterations`` (iteration budget,
+    else ``None``), and the flags of the module docstring."""
+
+    gains: dict[str, Any]
+    validation_cost: float
+    iterations: int
+    iteration_cap: int
+    rollouts: int
+    wall_s: float
+    compile_s: float
+    stopped: str
+    planned: dict[str, Any]
+    untuned_beyond_one_batch: bool
+    budget_s: float | None
+    budget_iterations: int | None
+    budget_overrun: bool
+
+
+class WallClockBudget(NamedTuple):
+    """The benchmark's budget: ``budget_s_per_method`` seconds and at most ``max_iterations_per_method``."""
+
+    budget_s_per_method: float
+    max_iterations_per_method: int
+    kind: str = "wall_clock"
+
+
+class IterationBudget(NamedTuple):
+    """The AUV's budget: exactly ``iterations_per_method`` iterations per method."""
+
+    iterations_per_method: int
+    kind: str = "iterations"
+
+
+class TuningRecord(NamedTuple):
+    """How one controller's gains were chosen (:func:`fair_gains`): every candidate (``stated`` and
+    each method, :class:`StatedRow` / :class:`MethodRow`) with its validation cost, the ``chosen``
+    one by ``rule``, the budget, the keys, the objective and the tuning step's ``warnings``."""
+
+    controller: str
+    scenario: str
+    paths: tuple[str, ...]
+    methods: tuple[str, ...]
+    budget: WallClockBudget | IterationBudget
+    train_seeds_per_iteration: int
+    validation_seeds: int
+    horizon_steps: int
+    objective: dict[str, Any]
+    valid_statuses: tuple[int, ...]
+    candidates: dict[str, StatedRow | MethodRow]
+    chosen: str
+    untuned_beyond_one_batch: bool
+    warnings: tuple[str, ...]
+    wall_s: float
+    rule: str = "the candidate with the lowest validation cost (the stated gains included)"
+
+
+class StatedOnly(NamedTuple):
+    """The record of a controller run with its stated gains (``--no-tune``, or by design)."""
+
+    rule: str
+    chosen: str = "stated"
+    warnings: tuple[str, ...] = ()
+
+
+def method_row(r: Any) -> MethodRow:
     """The record of one method's run ``r`` (:class:`~mfacjax.tuning.search.MethodResult`): the
     budget it was planned with (``planned``, ``iteration_cap``, ``budget_s`` or
     ``budget_iterations``), what it spent and the flags of the module docstring."""
     plan = r.planned
-    row = {"gains": r.gains, "validation_cost": float(r.validation_cost), "iterations": int(r.iterations),
-           "iteration_cap": plan["max_iters"], "rollouts": int(r.rollouts), "wall_s": float(r.wall_s),
-           "compile_s": float(r.compile_s), "stopped": r.stopped, "planned": plan, "untuned_beyond_one_batch": r.iterations <= 1}
-    if plan["budget_s"] is not None:
-        row.update(budget_s=plan["budget_s"], budget_overrun=bool(r.wall_s > OVERRUN * plan["budget_s"]))
-    else:
-        row.update(budget_iterations=plan["max_iters"], budget_overrun=False)
-    return row
+    cap, budget_s = plan["max_iters"], plan["budget_s"]  # the tuner's own plan record
+    return MethodRow(r.gains, float(r.validation_cost), int(r.iterations), cap, int(r.rollouts), float(r.wall_s),
+                     float(r.compile_s), r.stopped, plan, r.iterations <= 1, budget_s,
+                     cap if budget_s is None else None,
+                     budget_s is not None and bool(r.wall_s > OVERRUN * budget_s))
 
 
-def warnings_of(rows: dict[str, dict[str, Any]]) -> list[str]:
+def warnings_of(rows: Mapping[str, MethodRow]) -> list[str]:
     """What a claim must say of its tuning step (``rows``: method → :func:`method_row`)."""
-    out = []
-    for m, r in rows.items():
-        if r.get("budget_overrun"):
-            out.append(f"{m} overran its wall-clock budget: {r['wall_s']:.1f} s for {r['budget_s']:g} s "
-                       f"({r['iterations']} iterations)")
-    ran = {m: r for m, r in rows.items() if "iterations" in r}
-    if ran and all(r["untuned_beyond_one_batch"] for r in ran.values()):
-        spent = ", ".join(f"{m} {r['iterations']}" for m, r in ran.items())
+    out = [f"{m} overran its wall-clock budget: {r.wall_s:.1f} s for {r.budget_s:g} s ({r.iterations} iterations)"
+           for m, r in rows.items() if r.budget_overrun]
+    if rows and all(r.untuned_beyond_one_batch for r in rows.values()):
+        spent = ", ".join(f"{m} {r.iterations}" for m, r in rows.items())
         out.append(f"untuned beyond one batch: every method ran at most one iteration ({spent})")
     else:
-        out += [f"{m} untuned beyond one batch ({r['iterations']} iteration)" for m, r in ran.items() if r["untuned_beyond_one_batch"]]
+        out += [f"{m} untuned beyond one batch ({r.iterations} iteration)" for m, r in rows.items() if r.untuned_beyond_one_batch]
     return out
 
 
@@ -98,7 +170,7 @@ def with_claims_validity(scenario: Any) -> Any:
 
 def fair_gains(scenario: Any, controller: str, seeds: SeedSets, *, paths: tuple[str, ...] | None = None,
                horizon: int | None = None, iterations: int | None = None,
-               overrides: Overrides = Overrides()) -> tuple[dict[str, Any], dict[str, Any]]:
+               overrides: Overrides = Overrides()) -> tuple[dict[str, Any], TuningRecord]:
     """``(gains, record)``: the gains (dotted path → value) chosen for ``controller`` of
     ``scenario`` by the protocol above (``iterations``: the budget in iterations per method, else
     the wall-clock budget of ``seeds.sizes``), and the record of every candidate's validation cost
@@ -113,20 +185,16 @@ def fair_gains(scenario: Any, controller: str, seeds: SeedSets, *, paths: tuple[
     paths = tuple(paths or default_paths(prob))
     eng = engine(prob, paths, search_config(sz, seeds.seed, iterations=iterations))
     val, _ = eng.validator()
-    rows: dict[str, dict[str, Any]] = {"stated": {"gains": eng.gains_of(eng.z0), "validation_cost": float(val(eng.z0[None, :])[0])}}
-    for m, r in S.run_methods(eng, sz.methods).items():
-        rows[m] = method_row(r)
-    best = min(rows, key=lambda m: rows[m]["validation_cost"])
-    budget = ({"kind": "iterations", "iterations_per_method": iterations} if iterations is not None else
-              {"kind": "wall_clock", "budget_s_per_method": sz.budget_s, "max_iterations_per_method": sz.budget})
-    record = {"controller": controller, "scenario": prob.name, "paths": list(paths), "methods": list(sz.methods),
-              "budget": budget, "train_seeds_per_iteration": sz.train, "validation_seeds": sz.validation,
-              "horizon_steps": prob.steps, "objective": dict(prob.description["objective_terms"]),
-              "valid_statuses": list(VALID_STATUSES), "candidates": rows, "chosen": best,
-              "rule": "the candidate with the lowest validation cost (the stated gains included)",
-              "untuned_beyond_one_batch": all(rows[m]["untuned_beyond_one_batch"] for m in sz.methods),
-              "warnings": warnings_of({m: rows[m] for m in sz.methods}), "wall_s": time.perf_counter() - t0}
-    return rows[best]["gains"], record
+    stated = StatedRow(eng.gains_of(eng.z0), float(val(eng.z0[None, :])[0]))
+    methods = {m: method_row(r) for m, r in S.run_methods(eng, sz.methods).items()}
+    rows: dict[str, StatedRow | MethodRow] = {STATED: stated, **methods}
+    best = min(rows, key=lambda m: rows[m].validation_cost)
+    budget = IterationBudget(iterations) if iterations is not None else WallClockBudget(sz.budget_s, sz.budget)
+    objective = dict(prob.description["objective_terms"])  # the tuning problem's own description record
+    record = TuningRecord(controller, prob.name, paths, tuple(sz.methods), budget, sz.train, sz.validation, prob.steps,
+                          objective, VALID_STATUSES, rows, best, all(r.untuned_beyond_one_batch for r in methods.values()),
+                          tuple(warnings_of(methods)), time.perf_counter() - t0)
+    return rows[best].gains, record
 
 
 def apply_gains(params: Any, gains: dict[str, Any]) -> Any:

@@ -42,54 +42,84 @@ tuned on its own would otherwise change the law with the observer) (``arms``, th
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
 from mfacjax import scenarios, stats
-from mfacjax.scenarios import Scenario
-from mfacjax.sim import SaveAt
 from mfacjax.base import Status
+from mfacjax.scenarios import Scenario
 from mfacjax.scenarios.lv2_controllers import gains_source
-from mfacjax.studies.claims.auv import metric_of, missing, mission, tuned, waypoints_of
-from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
+from mfacjax.sim import SaveAt
+from mfacjax.studies.claims.auv import metric_of, mission, tuned, waypoints_of, with_channel_kappa
+from mfacjax.studies.claims.core import ClaimSpec, Outcome, valid
+from mfacjax.studies.claims.experiment import Context, Experiment
+from mfacjax.studies.claims.records import MeanInterval, interval
 
-EXPERIMENT = "E-B observer: architecture S on the feasible path, 3-degree rudder bias and a repeatable yaw moment N_d(s)"
-C2A = ClaimSpec("C2a", "The IESO estimates the disturbance (its estimate follows the true data-model residual)", EXPERIMENT,
+DESCRIPTION = "E-B observer: architecture S on the feasible path, 3-degree rudder bias and a repeatable yaw moment N_d(s)"
+C2A = ClaimSpec("C2a", "The IESO estimates the disturbance (its estimate follows the true data-model residual)", DESCRIPTION,
                 "per-seed correlation of the heading observer's f_hat with the true residual r(k) after 20 s, held-out (kappa = 1)",
                 "positive")
-C2B = ClaimSpec("C2b", "The IESO compensates the disturbance (applying its estimate lowers the tracking error)", EXPERIMENT,
+C2B = ClaimSpec("C2b", "The IESO compensates the disturbance (applying its estimate lowers the tracking error)", DESCRIPTION,
                 "held-out heading RMSE [deg], IESO-FFDL (S) with the estimate applied (kappa = 1) - not applied (kappa = 0), paired",
                 "negative")
 SPECS = (C2A, C2B)
 CONTROLLER = "ieso_ffdl_s"
 BIAS_RAD = math.radians(3.0)
-BUMPS = dict(amplitude=0.5, width=15.0, weight=(1.0, -1.0, 1.0), at=(0.25, 0.5, 0.75))
+
+
+class Bumps(NamedTuple):
+    """The repeatable yaw moment ``N_d(s)``: Gaussian bumps of ``amplitude`` [N·m] times ``weight``,
+    σ = ``width`` [m], centred at the fractions ``at`` of the path length."""
+
+    amplitude: float
+    width: float
+    weight: tuple[float, ...]
+    at: tuple[float, ...]
+
+
+BUMPS = Bumps(amplitude=0.5, width=15.0, weight=(1.0, -1.0, 1.0), at=(0.25, 0.5, 0.75))
 SKIP_S = 20.0
 KAPPAS = (1.0, 0.0)
 
 #: the grid's observers and their single-loop rows ("none": FFDL (S) without observer, one arm)
-ROWS = {"none": "ffdl_s", "ieso": "ieso_ffdl_s", "gao": "gao_eso_ffdl_s"}
+ROWS = dict(none="ffdl_s", ieso="ieso_ffdl_s", gao="gao_eso_ffdl_s")
 #: the grid's observer bandwidths [rad/s] (the heading observer's ω0)
 OMEGAS = (0.3, 1.0, 2.0)
 #: the full grid from this many held-out keys on; below (``--quick``: 16), each row's own ω0 only
 FULL_GRID_FROM = 32
-#: the noise budget: the sources and the params paths that switch each off (value 0)
-SOURCES = {
-    "sensor noise": ("ocean.sensors.sigma_position", "ocean.sensors.sigma_depth", "ocean.sensors.sigma_attitude",
-                     "ocean.sensors.sigma_rate", "ocean.sensors.sigma_velocity"),
-    "waves": ("ocean.waves.hs",),
-    "current": ("ocean.current.speed", "ocean.current.sigma_speed"),
-}
+#: the dotted path of the heading observer's ω0 (set range-checked)
+OMEGA0_PATH = "heading.observer.omega0"
+
+
+class Source(NamedTuple):
+    """A source of the noise budget: its ``name`` and the params ``paths`` that switch it off (value 0)."""
+
+    name: str
+    paths: tuple[str, ...]
+
+
+#: the noise budget's sources
+SOURCES: tuple[Source, ...] = (
+    Source("sensor noise", ("ocean.sensors.sigma_position", "ocean.sensors.sigma_depth", "ocean.sensors.sigma_attitude",
+                            "ocean.sensors.sigma_rate", "ocean.sensors.sigma_velocity")),
+    Source("waves", ("ocean.waves.hs",)),
+    Source("current", ("ocean.current.speed", "ocean.current.sigma_speed")),
+)
+#: the noise budget's runs with everything on and everything off (the others: ``"<source> off"``)
+ALL_ON, ALL_OFF = "all on", "all off"
 #: the depth [m] of the near-surface variant of the feasible path (every waypoint after the launch point)
 SURFACE_DEPTH_M = 1.5
 
 
 class Arm(NamedTuple):
     """One arm of the grid: ``observer`` ∈ :data:`ROWS`, the heading channel's ``kappa`` and its
-    observer's ``omega0`` [rad/s] (both ``None`` for ``"none"``)."""
+    observer's ``omega0`` [rad/s] (both ``None`` for ``"none"``; ``omega0`` ``None``: the row's, or
+    as tuned)."""
 
     observer: str
     kappa: float | None = None
@@ -110,7 +140,7 @@ def row_omega0(observer: str) -> float:
     """The heading observer's ω0 [rad/s] in the default gains of ``observer``'s row."""
     from mfacjax.scenarios.lv2_controllers import default_gains, gain_value
 
-    return gain_value(default_gains(ROWS[observer]), "heading.observer.omega0")
+    return gain_value(default_gains(ROWS[observer]), OMEGA0_PATH)
 
 
 def grid(held_out: int) -> tuple[Arm, ...]:
@@ -128,51 +158,51 @@ def claim_arms() -> tuple[Arm, Arm]:
     return Arm("ieso", 1.0, w), Arm("ieso", 0.0, w)
 
 
-def parts() -> list[str]:
-    """The parts of the toolkit E-B needs that this tree lacks."""
-    from mfacjax.loops.autopilot import AutopilotOutputs
-    from mfacjax.loops.channel import ChannelParams
-    from mfacjax.scenarios.lv2_controllers import CONTROLLERS
+class Signals(NamedTuple):
+    """What E-B keeps per step (B, K): ``t`` [s], the heading and pitch observers' ``f_hat`` and the
+    true data-model residuals (``residual``, ``residual_pitch``) [rad per step], ``active``, the
+    heading ``yaw`` [rad] and the rudder command ``rudder_cmd`` [rad]."""
 
-    need = []
-    for f in ("residual_heading", "residual_pitch"):
-        if f not in AutopilotOutputs._fields:
-            need.append(f"AutopilotOutputs.{f} (the true data-model residual)")
-    if "kappa" not in ChannelParams._fields:
-        need.append("the estimate applied outside the law (ChannelParams.kappa)")
-    need += [f"the single-loop controller {r!r}" for r in ROWS.values() if r not in CONTROLLERS]
-    return need
+    t: Any
+    f_hat: Any
+    residual: Any
+    f_hat_pitch: Any
+    residual_pitch: Any
+    active: Any
+    yaw: Any
+    rudder_cmd: Any
 
 
-def record(o: Any) -> dict:
+def record(o: Any) -> Signals:
     """What E-B keeps per step (module level: a stable, hashable selector)."""
-    return {"t": o.t, "f_hat": o.f_hat_heading, "residual": o.residual_heading, "f_hat_pitch": o.f_hat_pitch,
-            "residual_pitch": o.residual_pitch, "active": o.active, "yaw": o.yaw, "rudder_cmd": o.rudder_cmd}
+    return Signals(o.t, o.f_hat_heading, o.residual_heading, o.f_hat_pitch, o.residual_pitch, o.active, o.yaw, o.rudder_cmd)
 
 
-def disturbed(sc: Scenario, kappa: float | None, omega0: float | None = None, law: tuple | None = None):
-    """``edit(params)``: the disturbances of the module docstring, the heading channel's κ and its
-    observer's ω0 (``None``: the row's) and, when given, the controller params ``law`` =
-    ``(heading, pitch)`` of both channels (every arm of the grid runs the same FFDL law)."""
+def disturbed(sc: Scenario, kappa: float | None, law: tuple | None = None):
+    """``edit(params)``: the disturbances of the module docstring (they add the yaw moment and the
+    rudder bias to the tree), the heading channel's κ (``None``: the row's) and, when given, the
+    controller params ``law`` = ``(heading, pitch)`` of both channels (every arm of the grid runs
+    the same FFDL law). The observer's ω0 is a setting of the arm (:func:`arm_settings`)."""
     from mfacjax.ocean.yaw_moment import bumps_along, yaw_moment_params
 
     L = float(sc.waypoints.length)
-    centers = bumps_along(sc.waypoints, [f * L for f in BUMPS["at"]])
+    centers = bumps_along(sc.waypoints, [f * L for f in BUMPS.at])
 
     def edit(p: dict) -> dict:
         dt = p["heading"].controller.lam.dtype
-        ym = yaw_moment_params(BUMPS["amplitude"], centers, BUMPS["width"], BUMPS["weight"], dtype=dt)
+        ym = yaw_moment_params(BUMPS.amplitude, centers, BUMPS.width, BUMPS.weight, dtype=dt)
         veh = p["vehicle"]._replace(bias=p["vehicle"].bias._replace(rudder=jnp.asarray(BIAS_RAD, dt)))
-        h, q = p["heading"], p["pitch"]
+        p = dict(p, vehicle=veh, ocean=p["ocean"]._replace(yaw_moment=ym))
         if law is not None:
-            h, q = h._replace(controller=law[0]), q._replace(controller=law[1])
-        if kappa is not None:
-            h = h._replace(kappa=jnp.asarray(kappa, dt))
-        if omega0 is not None:
-            h = h._replace(observer=h.observer._replace(omega0=jnp.asarray(omega0, dt)))
-        return dict(p, vehicle=veh, ocean=p["ocean"]._replace(yaw_moment=ym), heading=h, pitch=q)
+            p = dict(p, heading=p["heading"]._replace(controller=law[0]), pitch=p["pitch"]._replace(controller=law[1]))
+        return p if kappa is None else with_channel_kappa(p, "heading", kappa)
 
     return edit
+
+
+def arm_settings(arm: Arm, settings: tuple[tuple[str, float], ...] = ()) -> tuple[tuple[str, float], ...]:
+    """The settings (dotted path, value; range-checked) of ``arm``: its observer's ω0 when given, then ``settings``."""
+    return (((OMEGA0_PATH, arm.omega0),) if arm.omega0 is not None else ()) + tuple(settings)
 
 
 def correlation(f_hat: np.ndarray, r: np.ndarray, use: np.ndarray) -> np.ndarray:
@@ -216,48 +246,69 @@ def law_of(sc: Scenario) -> tuple:
     return p["heading"].controller, p["pitch"].controller
 
 
+class ArmResult(NamedTuple):
+    """One arm under the disturbances, per held-out key (B,): ``ok`` (valid) and ``status``, the
+    ``heading`` RMSE [deg], ``cross``-track RMSE [m], ``fin`` activity [rad], the heading observer's
+    ``corr(f̂, r)`` and ``rel`` ``‖T f̂ − r‖/‖r‖``, the same of the pitch observer (``corr_pitch``,
+    ``rel_pitch``) and against the observer's own model (``corr_own``, ``rel_own``), the std of
+    ``f̂`` and of ``r`` (``f_std``, ``r_std``) over the active samples after :data:`SKIP_S` and
+    before a failure; ``t`` (K,) [s], ``f_hat`` and ``residual`` (2, K) of the first two keys."""
+
+    ok: np.ndarray
+    status: np.ndarray
+    heading: np.ndarray
+    cross: np.ndarray
+    fin: np.ndarray
+    corr: np.ndarray
+    rel: np.ndarray
+    corr_pitch: np.ndarray
+    rel_pitch: np.ndarray
+    corr_own: np.ndarray
+    rel_own: np.ndarray
+    f_std: np.ndarray
+    r_std: np.ndarray
+    t: np.ndarray
+    f_hat: np.ndarray
+    residual: np.ndarray
+
+
 def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
-            settings: tuple[tuple[str, float], ...] = ()) -> dict[str, np.ndarray]:
-    """One arm under the disturbances on ``keys``: per key ``ok`` (valid), ``heading`` [deg],
-    ``cross`` [m], ``fin`` [rad], the heading (``corr``, ``rel``) and pitch (``corr_pitch``,
-    ``rel_pitch``) observer scores, the std of ``f̂`` and of ``r`` (``f_std``, ``r_std``), over the
-    active samples after :data:`SKIP_S` and before a failure; ``t``, ``f_hat``, ``residual`` of
-    the first two keys."""
+            settings: tuple[tuple[str, float], ...] = ()) -> ArmResult:
+    """One arm under the disturbances on ``keys`` (:class:`ArmResult`)."""
     law = None if arm.row == CONTROLLER else law_of(sc)
-    tr = mission(sc, arm.row, keys, gains=gains, edit=disturbed(sc, arm.kappa, arm.omega0, law), settings=settings,
+    tr = mission(sc, arm.row, keys, gains=gains, edit=disturbed(sc, arm.kappa, law), settings=arm_settings(arm, settings),
                  save=SaveAt(fn=record))
-    traj = {k: np.asarray(v) for k, v in tr.last.trajectory.items()}
-    t = traj["t"]
+    traj = Signals(*(np.asarray(v) for v in tr.last.trajectory))
+    t = traj.t
     T = float(t[0, 1] - t[0, 0]) if t.shape[1] > 1 else 1.0
     k_fail = np.asarray(tr.k_fail[:, -1]).reshape(-1, 1)
-    use = traj["active"].astype(bool) & (t > SKIP_S) & (np.arange(t.shape[1])[None, :] < k_fail)
-    out = {"ok": valid(tr.status[:, 0]), "status": np.asarray(tr.status[:, 0])}
-    for name, key in (("heading", "heading_rmse_deg"), ("cross", "cross_track_rmse_m"), ("fin", "fin_activity_rad")):
-        out[name] = metric_of(tr, sc, key)[0]
-    nan = np.full(out["ok"].shape, np.nan)
-    for sfx, f, r in (("", "f_hat", "residual"), ("_pitch", "f_hat_pitch", "residual_pitch")):
-        c, e = score(traj[f], traj[r], use, T) if arm.observer != "none" else (nan, nan)
-        out["corr" + sfx], out["rel" + sfx] = c, e
+    use = traj.active.astype(bool) & (t > SKIP_S) & (np.arange(t.shape[1])[None, :] < k_fail)
+    ok = valid(tr.status[:, 0])
+    heading, cross, fin = (metric_of(tr, sc, key)[0] for key in ("heading_rmse_deg", "cross_track_rmse_m", "fin_activity_rad"))
+    nan = np.full(ok.shape, np.nan)
+    has = arm.observer != "none"
+    corr, rel = score(traj.f_hat, traj.residual, use, T) if has else (nan, nan)
+    corr_pitch, rel_pitch = score(traj.f_hat_pitch, traj.residual_pitch, use, T) if has else (nan, nan)
     if arm.observer == "gao":  # its estimate against the disturbance of its own model, beside r
         from mfacjax.scenarios.lv2_controllers import default_gains, gain_value
 
         b0 = gain_value(default_gains(arm.row), "heading.observer.b0")
-        out["corr_own"], out["rel_own"] = score(traj["f_hat"], gao_residual(traj["yaw"], traj["rudder_cmd"], T, b0), use, T)
+        corr_own, rel_own = score(traj.f_hat, gao_residual(traj.yaw, traj.rudder_cmd, T, b0), use, T)
     else:  # the IESO's own model is the data model of r
-        out["corr_own"], out["rel_own"] = out["corr"], out["rel"]
-    out["f_std"], out["r_std"] = _masked_std(traj["f_hat"], use), _masked_std(traj["residual"], use)
-    out["t"], out["f_hat"], out["residual"] = t[0], traj["f_hat"][:2], traj["residual"][:2]
-    return out
+        corr_own, rel_own = corr, rel
+    return ArmResult(ok, np.asarray(tr.status[:, 0]), heading, cross, fin, corr, rel, corr_pitch, rel_pitch, corr_own, rel_own,
+                     _masked_std(traj.f_hat, use), _masked_std(traj.residual, use), t[0], traj.f_hat[:2], traj.residual[:2])
 
 
-def failures(r: dict) -> dict[str, int]:
+def failures(r: ArmResult) -> dict[str, int]:
     """The failed keys of an arm by status name (``{"SURFACED": 3, …}``)."""
-    codes, n = np.unique(r["status"][~r["ok"]], return_counts=True)
+    codes, n = np.unique(r.status[~r.ok], return_counts=True)
     return {Status(int(c)).name: int(m) for c, m in zip(codes, n)}
 
 
-def _paired(a: dict, b: dict, key: str) -> dict:
-    return stats.paired_effect(a[key], b[key], a["ok"], b["ok"])._asdict()
+def paired(a: ArmResult, b: ArmResult, field: str) -> stats.PairedEffect:
+    """``a − b`` of the per-key ``field``, paired over the keys valid in both."""
+    return stats.paired_effect(getattr(a, field), getattr(b, field), a.ok, b.ok)
 
 
 def surface_scenario(sc: Scenario) -> Scenario:
@@ -268,144 +319,294 @@ def surface_scenario(sc: Scenario) -> Scenario:
     return scenarios.get("lv2", steps=sc.steps, path=wp, turn_radius_m=float(sc.waypoints.turn_radius_m))
 
 
-def noise_budget(runs: dict[str, dict]) -> dict[str, Any]:
-    """From the C2a arm with ``"all on"`` and each source of :data:`SOURCES` off (and ``"all off"``):
-    the per-key variance of the heading ``f̂`` (mean over the keys valid in both), the share of the
-    all-on variance each source carries ``(var_on − var_off)/var_on`` with the paired CI of the
-    variance difference, and the noise-driven part of ``T f̂`` against the std of ``r``."""
-    on = runs["all on"]
-    T = float(on["t"][1] - on["t"][0])
-    out: dict[str, Any] = {}
+# ----------------------------------------------------------------------------- the records
+class Effects(NamedTuple):
+    """Paired effects of an arm against another on the three tracking metrics: heading RMSE [deg],
+    cross-track RMSE [m], fin activity [rad]."""
+
+    heading_rmse_deg: stats.PairedEffect
+    cross_track_rmse_m: stats.PairedEffect
+    fin_activity_rad: stats.PairedEffect
+
+
+def effects(a: ArmResult, b: ArmResult) -> Effects:
+    return Effects(paired(a, b, "heading"), paired(a, b, "cross"), paired(a, b, "fin"))
+
+
+class GridArm(NamedTuple):
+    """One grid arm in ``arms.grid``: label, row, observer, κ, ω0 [rad/s], failures (count and by
+    status), and the mean and 95 % interval over the valid keys of each per-key value of
+    :class:`ArmResult` (units there)."""
+
+    label: str
+    row: str
+    observer: str
+    kappa: float | None
+    omega0: float | None
+    failed: int
+    failures: dict[str, int]
+    heading_rmse_deg: MeanInterval
+    cross_track_rmse_m: MeanInterval
+    fin_activity_rad: MeanInterval
+    corr_f_hat_residual: MeanInterval
+    rel_error: MeanInterval
+    pitch_corr_f_hat_residual: MeanInterval
+    pitch_rel_error: MeanInterval
+    own_model_corr: MeanInterval
+    own_model_rel_error: MeanInterval
+
+
+def grid_arm(sc: Scenario, a: Arm, r: ArmResult) -> GridArm:
+    label = sc.labels[a.row] + ("" if a.observer == "none" else f", kappa = {a.kappa:g}, omega0 = {a.omega0:g} rad/s")
+    means = (interval(x, r.ok) for x in (r.heading, r.cross, r.fin, r.corr, r.rel, r.corr_pitch, r.rel_pitch, r.corr_own, r.rel_own))
+    return GridArm(label, a.row, a.observer, a.kappa, a.omega0, int(np.sum(~r.ok)), failures(r), *means)
+
+
+class SourceRow(NamedTuple):
+    """One run of the noise budget (everything on, one source off, everything off): the mean std of
+    the heading ``f̂`` and of the residual ``r`` [rad per step], ``corr(f̂, r)``, failures; for a run
+    with something off, the paired variance difference on − off, the share of the all-on variance
+    it carries and the std attributed to it."""
+
+    f_hat_std_mean: float | None
+    residual_std_mean: float | None
+    corr_f_hat_residual: MeanInterval
+    failed: int
+    f_hat_variance_on_minus_off: stats.PairedEffect | None = None
+    share_of_f_hat_variance: float | None = None
+    f_hat_std_attributed: float | None = None
+
+
+class NoiseBudget(NamedTuple):
+    """The noise budget of the C2a arm: per run (:data:`ALL_ON`, ``"<source> off"``,
+    :data:`ALL_OFF`) its :class:`SourceRow`; the noise-driven part of ``T f̂`` [rad], the std of
+    ``r`` [rad] and whether the first stays below the second."""
+
+    runs: dict[str, SourceRow]
+    noise_driven_T_f_hat_std: float | None
+    residual_std: float | None
+    noise_driven_below_residual: bool | None
+
+
+def noise_budget(runs: Mapping[str, ArmResult]) -> NoiseBudget:
+    """From the C2a arm with :data:`ALL_ON` and each source of :data:`SOURCES` off (and
+    :data:`ALL_OFF`): the per-key variance of the heading ``f̂`` (mean over the keys valid in both),
+    the share of the all-on variance each source carries ``(var_on − var_off)/var_on`` with the
+    paired CI of the variance difference, and the noise-driven part of ``T f̂`` against the std of ``r``."""
+    on = runs[ALL_ON]
+    T = float(on.t[1] - on.t[0])
+    rows = {}
     for name, r in runs.items():
-        ok = on["ok"] & r["ok"]
-        out[name] = {"f_hat_std_mean": stats.mean_interval(r["f_std"], r["ok"])["mean"],
-                     "residual_std_mean": stats.mean_interval(r["r_std"], r["ok"])["mean"],
-                     "corr_f_hat_residual": stats.mean_interval(r["corr"], r["ok"]), "failed": int(np.sum(~r["ok"]))}
-        if name not in ("all on",):
-            var_on, var_off = on["f_std"] ** 2, r["f_std"] ** 2
+        row = SourceRow(interval(r.f_std, r.ok).mean, interval(r.r_std, r.ok).mean, interval(r.corr, r.ok), int(np.sum(~r.ok)))
+        if name != ALL_ON:
+            ok = on.ok & r.ok
+            var_on, var_off = on.f_std ** 2, r.f_std ** 2
             d = stats.paired_effect(var_on, var_off, ok, ok)
             tot = float(np.nanmean(var_on[ok])) if ok.any() else math.nan
-            out[name]["f_hat_variance_on_minus_off"] = d._asdict()
-            out[name]["share_of_f_hat_variance"] = d.effect / tot if tot > 0 else None
-            out[name]["f_hat_std_attributed"] = math.sqrt(max(d.effect, 0.0)) if math.isfinite(d.effect) else None
-    noise = out.get("sensor noise off", {}).get("f_hat_std_attributed")
-    r_std = out["all on"]["residual_std_mean"]
-    out["noise_driven_T_f_hat_std"] = None if noise is None else T * noise
-    out["residual_std"] = r_std
-    out["noise_driven_below_residual"] = None if noise is None or r_std is None else bool(T * noise < r_std)
+            row = row._replace(f_hat_variance_on_minus_off=d, share_of_f_hat_variance=d.effect / tot if tot > 0 else None,
+                               f_hat_std_attributed=math.sqrt(max(d.effect, 0.0)) if math.isfinite(d.effect) else None)
+        rows[name] = row
+    noise = rows[f"{SOURCES[0].name} off"].f_hat_std_attributed if f"{SOURCES[0].name} off" in rows else None
+    r_std = rows[ALL_ON].residual_std_mean
+    return NoiseBudget(rows, None if noise is None else T * noise, r_std,
+                       None if noise is None or r_std is None else bool(T * noise < r_std))
+
+
+class SurfaceArm(NamedTuple):
+    """An arm near the surface: failures, heading RMSE [deg], ``corr(f̂, r)``, mean std of ``r`` [rad]."""
+
+    failed: int
+    failures: dict[str, int]
+    heading_rmse_deg: MeanInterval
+    corr_f_hat_residual: MeanInterval
+    residual_std: float | None
+
+
+class NearSurface(NamedTuple):
+    """The claims' pair on the feasible path at :data:`SURFACE_DEPTH_M`: the depth [m], the path, each
+    κ's :class:`SurfaceArm` (``"kappa 1"``, ``"kappa 0"``), κ = 1 − κ = 0 heading RMSE [deg] and the
+    residual's std at the surface − at working depth (κ = 1) [rad]."""
+
+    depth_m: float
+    path_waypoints_ned_m: list
+    by_kappa: dict[str, SurfaceArm]
+    heading_rmse_deg_kappa1_minus_kappa0: stats.PairedEffect
+    residual_std_surface_minus_working_depth_kappa1: stats.PairedEffect
+
+
+class ClaimArm(NamedTuple):
+    """A claims' arm (κ = 1 or 0): label, failures, mean heading RMSE [deg], cross-track RMSE [m] and
+    ``corr(f̂, r)``."""
+
+    label: str
+    failed: int
+    heading_rmse_deg_mean: float
+    cross_track_rmse_m_mean: float
+    corr_f_hat_residual_mean: float
+
+
+class TunedRun(NamedTuple):
+    """The fairly tuned gains (chosen on the nominal mission) under the disturbances: failures and
+    mean heading RMSE over the valid keys [deg]."""
+
+    failed: int
+    heading_rmse_deg_mean_valid: float | None
+
+
+class GridSetup(NamedTuple):
+    """How the grid was made (module docstring)."""
+
+    rows: dict[str, str]
+    law: str
+    gains_source: dict[str, Any]
+    omega0_rad_s: list[float]
+    kappa: tuple[float, ...]
+    acts_on: str
+    full_grid_from_held_out: int
+
+
+class Setup(NamedTuple):
+    """E-B's disturbances and arms: the controller, the rudder bias [rad], the yaw moment, the
+    samples skipped [s], the std of ``f̂`` on key 0 (κ = 1), the gains, the grid, the noise
+    budget's switches and the tuned gains' runs under the disturbances (by κ)."""
+
+    controller: str
+    rudder_bias_rad: float
+    yaw_moment: Bumps
+    skip_s: float
+    f_hat_std_seed0: float
+    gains: str
+    grid: GridSetup
+    noise_budget_switches: dict[str, list[str]]
+    tuned_gains_under_the_disturbances: dict[str, TunedRun]
+
+
+class ObserverRecord(NamedTuple):
+    """C2a's and C2b's ``arms``: the claims' arms by κ (``"kappa 1"``, ``"kappa 0"``), their
+    cross-track RMSE difference [m], the grid (tag → :class:`GridArm`), each grid arm against no
+    observer and κ = 1 − κ = 0 per (observer, ω0) (:class:`Effects`), the noise budget, the
+    near-surface pair and the setup."""
+
+    claim_arms: dict[str, ClaimArm]
+    cross_track_rmse_m_kappa1_minus_kappa0: stats.PairedEffect
+    grid: dict[str, GridArm]
+    grid_vs_no_observer: dict[str, Effects]
+    grid_kappa1_minus_kappa0: dict[str, Effects]
+    noise_budget: NoiseBudget
+    near_surface: NearSurface
+    setup: Setup
+
+
+class ObserverArrays(NamedTuple):
+    """What the C2 figure draws: every grid arm's :class:`ArmResult` by tag (the claims' arms among
+    them: ``on`` κ = 1, ``off`` κ = 0), the noise budget's runs and the near-surface pair."""
+
+    grid: dict[str, ArmResult]
+    on: str
+    off: str
+    budget: dict[str, ArmResult]
+    surface: dict[str, ArmResult]
+
+
+def kappa_name(a: Arm) -> str:
+    return f"kappa {a.kappa:g}"
+
+
+# ----------------------------------------------------------------------------- the runs
+def tuned_under_disturbances(sc: Scenario, arms: Sequence[Arm], held: Any, gains: dict) -> dict[str, TunedRun]:
+    """The tuned gains (chosen on the nominal mission) under the disturbances, per κ of ``arms``
+    (ω0 as tuned)."""
+    out = {}
+    for arm in arms:
+        r = run_arm(sc, arm._replace(omega0=None), held, gains=gains)
+        out[kappa_name(arm)] = TunedRun(int(np.sum(~r.ok)), float(np.mean(r.heading[r.ok])) if r.ok.any() else None)
     return out
 
 
-def run(sc: Scenario, seeds: SeedSets, *, tune: bool = True, cache: dict | None = None) -> list[Outcome]:
-    if need := parts():
-        return missing(SPECS, need)
-    cache = {} if cache is None else cache
-    held = seeds.held_out()
-    gains, trec = tuned(sc, CONTROLLER, seeds, tune, cache)
+def budget_runs(sc: Scenario, arm: Arm, held: Any, all_on: ArmResult) -> dict[str, ArmResult]:
+    """``arm`` with every source on (``all_on``, already run), each source off and all off."""
+    runs = {ALL_ON: all_on}
+    for src in SOURCES:
+        runs[f"{src.name} off"] = run_arm(sc, arm, held, settings=tuple((p, 0.0) for p in src.paths))
+    runs[ALL_OFF] = run_arm(sc, arm, held, settings=tuple((p, 0.0) for src in SOURCES for p in src.paths))
+    return runs
+
+
+def near_surface(surf: Scenario, pair: tuple[Arm, Arm], surface: Mapping[str, ArmResult], on: ArmResult) -> NearSurface:
+    c_on, c_off = pair
+    s_on, s_off = surface[c_on.tag], surface[c_off.tag]
+    by = {kappa_name(a): SurfaceArm(int(np.sum(~r.ok)), failures(r), interval(r.heading, r.ok), interval(r.corr, r.ok),
+                                    interval(r.r_std, r.ok).mean) for a in pair for r in (surface[a.tag],)}
+    return NearSurface(SURFACE_DEPTH_M, waypoints_of(surf).tolist(), by, paired(s_on, s_off, "heading"),
+                       paired(s_on, on, "r_std"))
+
+
+def by_kappa(arms: Sequence[Arm], res: Mapping[str, ArmResult]) -> dict[str, Effects]:
+    """κ = 1 − κ = 0 at each (observer, ω0) of the grid where both ran."""
+    out = {}
+    for a in arms:
+        if a.observer != "none" and a.kappa == 1.0 and (b := a._replace(kappa=0.0)).tag in res:
+            out[f"{a.observer}_w{a.omega0:g}"] = effects(res[a.tag], res[b.tag])
+    return out
+
+
+def setup_of(arms: Sequence[Arm], on: ArmResult, tuned_runs: dict[str, TunedRun]) -> Setup:
+    grid_setup = GridSetup(dict(ROWS), f"every arm the FFDL law (controller params of both channels) of {CONTROLLER}",
+                           {r: gains_source(r) for r in ROWS.values()}, sorted({a.omega0 for a in arms if a.omega0 is not None}),
+                           (0.0, 1.0), "the heading channel's kappa and its observer's omega0; the pitch channel keeps its row's",
+                           FULL_GRID_FROM)
+    return Setup(CONTROLLER, BIAS_RAD, BUMPS, SKIP_S, float(np.nanstd(on.f_hat[0])), "the row's stated gains in both arms",
+                 grid_setup, {src.name: list(src.paths) for src in SOURCES}, tuned_runs)
+
+
+def run(ctx: Context) -> list[Outcome]:
+    """C2a and C2b on Lv.2's feasible path (module docstring), with the grid, the noise budget and
+    the near-surface pair beside them."""
+    sc = ctx.lv2
+    held = ctx.seeds.held_out()
+    gains, trec = tuned(ctx, sc, CONTROLLER)
     c_on, c_off = claim_arms()
-    # the tuned gains (chosen on the nominal mission) under the disturbances: recorded beside the claim
-    tuned_runs = {}
-    for arm in (c_on, c_off):  # (ω0 as tuned: omega0 None leaves it)
-        r = run_arm(sc, arm._replace(omega0=None), held, gains=gains)
-        tuned_runs[f"kappa {arm.kappa:g}"] = {"failed": int(np.sum(~r["ok"])), "heading_rmse_deg_mean_valid":
-                                              float(np.mean(r["heading"][r["ok"]])) if r["ok"].any() else None}
+    tuned_runs = tuned_under_disturbances(sc, (c_on, c_off), held, gains)
     # the grid (the claims' two arms among it), every arm with its row's stated gains except ω0 and κ
-    arms_run = grid(seeds.sizes.held_out)
+    arms_run = grid(ctx.sizes.held_out)
     if c_on not in arms_run or c_off not in arms_run:
         arms_run = (*arms_run, c_on, c_off)
     res = {a.tag: run_arm(sc, a, held) for a in arms_run}
-    # the noise budget of the C2a arm, and the near-surface pair
-    budget_runs = {"all on": res[c_on.tag]}
-    for name, paths in SOURCES.items():
-        budget_runs[f"{name} off"] = run_arm(sc, c_on, held, settings=tuple((p, 0.0) for p in paths))
-    budget_runs["all off"] = run_arm(sc, c_on, held, settings=tuple((p, 0.0) for ps in SOURCES.values() for p in ps))
+    on, off = res[c_on.tag], res[c_off.tag]
+    budget = budget_runs(sc, c_on, held, on)
     surf = surface_scenario(sc)
     surface = {a.tag: run_arm(surf, a, held) for a in (c_on, c_off)}
 
-    arrays: dict[str, np.ndarray] = {}
-    for tag, r in res.items():
-        for k in ("heading", "cross", "fin", "corr", "rel", "corr_pitch", "rel_pitch", "corr_own", "rel_own"):
-            arrays[f"{k}_{tag}"] = r[k]
-        arrays[f"valid_{tag}"] = r["ok"]
-    for kappa, arm in ((1, c_on), (0, c_off)):  # the claims' arms under their former names (the figure's first row)
-        r = res[arm.tag]
-        arrays[f"heading_rmse_kappa{kappa}"], arrays[f"valid_kappa{kappa}"], arrays[f"corr_kappa{kappa}"] = r["heading"], r["ok"], r["corr"]
-        arrays[f"t_kappa{kappa}"], arrays[f"f_hat_kappa{kappa}"], arrays[f"residual_kappa{kappa}"] = r["t"], r["f_hat"], r["residual"]
-    for name, r in budget_runs.items():
-        key = name.replace(" ", "_")
-        arrays[f"budget_f_std_{key}"], arrays[f"budget_r_std_{key}"], arrays[f"budget_valid_{key}"] = r["f_std"], r["r_std"], r["ok"]
-        arrays[f"budget_corr_{key}"] = r["corr"]
-    for tag, r in surface.items():
-        arrays[f"surface_heading_{tag}"], arrays[f"surface_valid_{tag}"] = r["heading"], r["ok"]
-    arrays["claim_tags"] = np.asarray([c_on.tag, c_off.tag])
-
-    on, off = res[c_on.tag], res[c_off.tag]
     labels = sc.labels
-    grid_rec = {}
-    for a in arms_run:
-        r = res[a.tag]
-        grid_rec[a.tag] = {
-            "label": labels[a.row] + ("" if a.observer == "none" else f", kappa = {a.kappa:g}, omega0 = {a.omega0:g} rad/s"),
-            "row": a.row, "observer": a.observer, "kappa": a.kappa, "omega0": a.omega0, "failed": int(np.sum(~r["ok"])),
-            "failures": failures(r),
-            **{name: stats.mean_interval(r[key], r["ok"]) for name, key in (
-                ("heading_rmse_deg", "heading"), ("cross_track_rmse_m", "cross"), ("fin_activity_rad", "fin"),
-                ("corr_f_hat_residual", "corr"), ("rel_error", "rel"), ("pitch_corr_f_hat_residual", "corr_pitch"),
-                ("pitch_rel_error", "rel_pitch"), ("own_model_corr", "corr_own"), ("own_model_rel_error", "rel_own"))},
-        }
-    none = res["none"]
-    vs_none = {a.tag: {m: _paired(res[a.tag], none, k) for m, k in
-                       (("heading_rmse_deg", "heading"), ("cross_track_rmse_m", "cross"), ("fin_activity_rad", "fin"))}
-               for a in arms_run if a.observer != "none"}
-    by_kappa = {}
-    for a in arms_run:
-        if a.observer != "none" and a.kappa == 1.0 and (b := a._replace(kappa=0.0)).tag in res:
-            by_kappa[f"{a.observer}_w{a.omega0:g}"] = {m: _paired(res[a.tag], res[b.tag], k) for m, k in
-                                                       (("heading_rmse_deg", "heading"), ("cross_track_rmse_m", "cross"),
-                                                        ("fin_activity_rad", "fin"))}
-    s_on, s_off = surface[c_on.tag], surface[c_off.tag]
-    near_surface = {
-        "depth_m": SURFACE_DEPTH_M, "path_waypoints_ned_m": waypoints_of(surf).tolist(),
-        **{f"kappa {a.kappa:g}": {"failed": int(np.sum(~surface[a.tag]["ok"])), "failures": failures(surface[a.tag]),
-                                  "heading_rmse_deg": stats.mean_interval(surface[a.tag]["heading"], surface[a.tag]["ok"]),
-                                  "corr_f_hat_residual": stats.mean_interval(surface[a.tag]["corr"], surface[a.tag]["ok"]),
-                                  "residual_std": stats.mean_interval(surface[a.tag]["r_std"], surface[a.tag]["ok"])["mean"]}
-           for a in (c_on, c_off)},
-        "heading_rmse_deg_kappa1_minus_kappa0": _paired(s_on, s_off, "heading"),
-        "residual_std_surface_minus_working_depth_kappa1": _paired(s_on, on, "r_std"),
-    }
-    arms = {f"kappa {a.kappa:g}": {"label": f"{labels[CONTROLLER]}, kappa = {a.kappa:g}", "failed": int(np.sum(~res[a.tag]["ok"])),
-                                   "heading_rmse_deg_mean": float(np.nanmean(res[a.tag]["heading"])),
-                                   "cross_track_rmse_m_mean": float(np.nanmean(res[a.tag]["cross"])),
-                                   "corr_f_hat_residual_mean": float(np.nanmean(res[a.tag]["corr"]))} for a in (c_on, c_off)}
-    arms["cross_track_rmse_m_kappa1_minus_kappa0"] = _paired(on, off, "cross")
-    arms["grid"] = grid_rec
-    arms["grid_vs_no_observer"] = vs_none
-    arms["grid_kappa1_minus_kappa0"] = by_kappa
-    arms["noise_budget"] = noise_budget(budget_runs)
-    arms["near_surface"] = near_surface
-    setup = {"controller": CONTROLLER, "rudder_bias_rad": BIAS_RAD, "yaw_moment": BUMPS, "skip_s": SKIP_S,
-             "f_hat_std_seed0": float(np.nanstd(on["f_hat"][0])), "gains": "the row's stated gains in both arms",
-             "grid": {"rows": ROWS, "law": f"every arm the FFDL law (controller params of both channels) of {CONTROLLER}",
-                      "gains_source": {r: gains_source(r) for r in ROWS.values()}, "omega0_rad_s": sorted({a.omega0 for a in arms_run if a.omega0 is not None}),
-                      "kappa": [0.0, 1.0], "acts_on": "the heading channel's kappa and its observer's omega0; the pitch "
-                      "channel keeps its row's", "full_grid_from_held_out": FULL_GRID_FROM},
-             "noise_budget_switches": {k: list(v) for k, v in SOURCES.items()},
-             "tuned_gains_under_the_disturbances": tuned_runs}
+    none = res[Arm("none").tag]
+    claim = {kappa_name(a): ClaimArm(f"{labels[CONTROLLER]}, kappa = {a.kappa:g}", int(np.sum(~r.ok)), float(np.nanmean(r.heading)),
+                                     float(np.nanmean(r.cross)), float(np.nanmean(r.corr)))
+             for a in (c_on, c_off) for r in (res[a.tag],)}
+    record_ = ObserverRecord(claim, paired(on, off, "cross"), {a.tag: grid_arm(sc, a, res[a.tag]) for a in arms_run},
+                             {a.tag: effects(res[a.tag], none) for a in arms_run if a.observer != "none"},
+                             by_kappa(arms_run, res), noise_budget(budget), near_surface(surf, (c_on, c_off), surface, on),
+                             setup_of(arms_run, on, tuned_runs))
+    B = held.shape[0]
     note = ("both arms run the row's stated gains; the fairly tuned gains (chosen on the nominal mission) under the same "
-            f"disturbances: failed {tuned_runs['kappa 1']['failed']}/{held.shape[0]} (kappa 1), "
-            f"{tuned_runs['kappa 0']['failed']}/{held.shape[0]} (kappa 0) held-out seeds (arms.setup)")
+            f"disturbances: failed {tuned_runs[kappa_name(c_on)].failed}/{B} (kappa 1), "
+            f"{tuned_runs[kappa_name(c_off)].failed}/{B} (kappa 0) held-out seeds (arms.setup)")
     grid_note = (f"grid of {len(arms_run)} arms (observer x kappa x omega0), the noise budget and the near-surface pair in "
                  "arms.grid, arms.noise_budget, arms.near_surface")
-    a = Outcome(C2A, on["corr"], None, on["ok"], None, arms={**arms, "setup": setup}, tuning={CONTROLLER: trec}, arrays=arrays,
+    arrays = ObserverArrays(res, c_on.tag, c_off.tag, budget, surface)
+    figure = functools.partial(_figure, arms=arms_run)
+    a = Outcome(C2A, on.corr, None, on.ok, None, arms=record_, tuning={CONTROLLER: trec}, arrays=arrays,
                 notes=["one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean", note,
-                       grid_note], figure=_figure)
-    b = Outcome(C2B, on["heading"], off["heading"], on["ok"], off["ok"], arms={**arms, "setup": setup},
-                tuning={CONTROLLER: trec}, arrays=arrays, notes=[note, grid_note], figure=_figure)
+                       grid_note], figure=figure)
+    b = Outcome(C2B, on.heading, off.heading, on.ok, off.ok, arms=record_, tuning={CONTROLLER: trec}, arrays=arrays,
+                notes=[note, grid_note], figure=figure)
     return [a, b]
 
 
-def _figure(arrays: dict[str, np.ndarray]):
+def _figure(arrays: ObserverArrays, *, arms: Sequence[Arm]) -> Any:
     from mfacjax.figures import claims as F
 
-    return F.observer(arrays)
+    return F.observer(arrays, arms)
+
+
+#: E-B as an experiment of the claims study
+EXPERIMENT = Experiment("observer", SPECS, run, "the IESO estimates and compensates the disturbance")

@@ -1,0 +1,177 @@
+"""The typed records of the claims study and the two ways they leave it: ``claims.json``
+(:func:`to_json`: a NamedTuple or dataclass becomes an object of its fields) and ``claims.npz``
+(:func:`arrays_of`: every array leaf keyed by its tree path, ``<claim id>/<arm or part>/<field>``).
+
+:class:`ClaimRecord` is one claim's entry of ``claims.json``; :data:`DEFINITIONS` (field → meaning
+and units), written beside the claims in ``claims.json``, says what each of its fields holds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterator, Mapping
+from typing import Any, NamedTuple
+
+import numpy as np
+
+
+def _is_record(x: Any) -> bool:
+    return isinstance(x, tuple) and hasattr(x, "_fields")
+
+
+def _fields(x: Any) -> Iterator[tuple[str, Any]]:
+    """The ``(name, value)`` of a NamedTuple's or dataclass's fields."""
+    if _is_record(x):
+        yield from zip(x._fields, x)
+    else:
+        yield from ((f.name, getattr(x, f.name)) for f in dataclasses.fields(x))
+
+
+def to_json(x: Any) -> Any:
+    """``x`` as JSON-able data: a NamedTuple or dataclass → an object of its fields, a mapping →
+    an object (keys as strings), a sequence or array → a list, a NumPy scalar → a Python number."""
+    if _is_record(x) or (dataclasses.is_dataclass(x) and not isinstance(x, type)):
+        return {k: to_json(v) for k, v in _fields(x)}
+    if isinstance(x, Mapping):
+        return {str(k): to_json(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [to_json(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return to_json(x.tolist())
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
+
+
+def leaves(tree: Any, prefix: tuple[str, ...] = ()) -> Iterator[tuple[tuple[str, ...], Any]]:
+    """``(path, leaf)`` of every non-``None`` leaf of ``tree`` (NamedTuples and dataclasses by field,
+    mappings by key; anything else — an array, a number — is a leaf)."""
+    if tree is None:
+        return
+    if _is_record(tree) or (dataclasses.is_dataclass(tree) and not isinstance(tree, type)):
+        for k, v in _fields(tree):
+            yield from leaves(v, (*prefix, k))
+    elif isinstance(tree, Mapping):
+        for k, v in tree.items():
+            yield from leaves(v, (*prefix, str(k)))
+    else:
+        yield prefix, tree
+
+
+def arrays_of(prefix: str, tree: Any) -> dict[str, np.ndarray]:
+    """The array leaves of ``tree`` keyed ``<prefix>/<path>`` (the one convention of
+    ``claims.npz``: the tree path of the record, joined by ``/``)."""
+    return {"/".join((prefix, *path)): np.asarray(v) for path, v in leaves(tree)}
+
+
+class MeanInterval(NamedTuple):
+    """The mean of the finite values and its 95 % t-interval ``[lo, hi]`` over ``n`` of them, in
+    the values' units (``None`` where a bound cannot be formed)."""
+
+    mean: float | None
+    lo: float | None
+    hi: float | None
+    n: int
+
+
+def interval(x: Any, valid: Any = None) -> MeanInterval:
+    """:func:`mfacjax.stats.mean_interval` of ``x`` where ``valid`` as a :class:`MeanInterval`."""
+    from mfacjax import stats
+
+    return MeanInterval(**stats.mean_interval(x, valid))
+
+
+def finite_or_none(v: float) -> float | None:
+    """``v`` as a float, ``None`` when it is not finite (JSON has no NaN)."""
+    return float(v) if math.isfinite(v) else None
+
+
+class ClaimRecord(NamedTuple):
+    """One claim's entry of ``claims.json`` (:data:`DEFINITIONS` says what each field holds)."""
+
+    id: str
+    statement: str
+    experiment: str
+    metric: str
+    claimed_sign: str
+    effect: float
+    ci95: tuple[float, float]
+    n_seeds: int
+    seeds_dropped: int
+    verdict: str
+    error: str | None
+    arms: Any
+    tuning: Any
+    notes: tuple[str, ...]
+    wall_s: float
+
+    @classmethod
+    def read(cls, entry: Mapping[str, Any]) -> ClaimRecord:
+        """The record of one entry of a ``claims.json`` read back (fields it lacks: ``None``)."""
+        if isinstance(entry, ClaimRecord):
+            return entry
+        return cls(*(entry.get(f) for f in cls._fields))
+
+
+#: field → meaning and units of :class:`ClaimRecord`, written in ``claims.json`` as ``definitions``
+DEFINITIONS: tuple[tuple[str, str], ...] = (
+    ("id", "the claim's id (C1a … C6)"),
+    ("statement", "the claim as the paper states it"),
+    ("experiment", "the experiment that tests it"),
+    ("metric", "what the effect measures, with its units and the sign convention (arm a - arm b)"),
+    ("claimed_sign", "the sign the effect has when the claim holds: negative or positive"),
+    ("effect", "the mean per-key paired difference a - b on the held-out keys valid in both arms (a one-sample "
+               "mean when there is no arm b), in the metric's units; NaN/null when not measured"),
+    ("ci95", "[lo, hi]: the 95 % t-interval of the effect, in the metric's units"),
+    ("n_seeds", "the held-out keys valid in both arms (the pairs)"),
+    ("seeds_dropped", "the held-out keys left out because a run of either arm was not valid (status other than OK)"),
+    ("verdict", "supported / contradicted / inconclusive by the rule verdict_rule, or error (the experiment raised)"),
+    ("error", "the exception of an experiment that raised ('TypeName: message'), else null"),
+    ("arms", "what was compared: per arm its label, failures and summary statistics (the experiment's own record)"),
+    ("tuning", "per tuned controller: the candidates, their validation costs and what each method spent"),
+    ("notes", "what the reader must know of this claim's run (pairing, tuning warnings, runs not made)"),
+    ("wall_s", "wall-clock seconds of the claim's experiment, shared evenly among its claims [s]"),
+)
+
+
+class RunConfig(NamedTuple):
+    """How a claims run was configured (``claims.json`` ``config``): the ``sizes``, the ``seeds``
+    (:class:`~mfacjax.studies.claims.core.SeedRecord`), ``tune``, the ``parts`` run, the Lv.2
+    scenario's record (``None`` when no part used it), the ``dtype``, the statuses of a valid run
+    and the rule of the fair comparison."""
+
+    sizes: dict[str, Any]
+    seeds: Any
+    tune: bool
+    parts: tuple[str, ...]
+    lv2: Any
+    valid_statuses: tuple[int, ...]
+    dtype: str = "float32"
+    fair_comparison: str = (
+        "each compared controller tuned by the same methods with the same budget on the same training keys "
+        "(benchmark: the same wall-clock budget and iteration cap per method; AUV: the same number of "
+        "iterations per method when sizes.auv_iterations is set), the iterations and seconds each method "
+        "spent recorded under tuning; the candidate with the lowest validation cost kept (the stated gains "
+        "included); effects on the held-out keys only")
+
+
+class Summary(NamedTuple):
+    """``claims.json``: one :class:`ClaimRecord` per claim in the order of the table, the
+    ``definitions`` of their fields, the verdict rule, the run's config, the ids of the claims whose
+    experiment raised (``errors``), the command line, the versions and the run's wall time [s]."""
+
+    claims: tuple[ClaimRecord, ...]
+    verdict_rule: str
+    config: Any
+    errors: tuple[str, ...]
+    command: Any
+    versions: Any
+    wall_s: float
+    definitions: dict[str, str] = dict(DEFINITIONS)
+
+    @classmethod
+    def read(cls, summary: Mapping[str, Any]) -> Summary:
+        """A ``claims.json`` read back (its claims as :class:`ClaimRecord`; fields it lacks: ``None``)."""
+        s = cls(*(summary.get(f) for f in cls._fields))
+        return s._replace(claims=tuple(ClaimRecord.read(c) for c in s.claims or ()), errors=tuple(s.errors or ()))

@@ -1,0 +1,50 @@
+"""The printed claims table: from a ``claims.json`` summary (a finished run's, or one read back),
+one row per claim — id, statement, effect measured, effect, 95 % CI, n, verdict — as Markdown
+(:func:`markdown_table`) or aligned text (:func:`table`)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+from mfacjax.studies.claims.records import Summary
+
+HEAD = ("claim", "statement", "effect measured", "effect", "95 % CI", "n", "verdict")
+#: the columns of the aligned text table (statement and metric left out: see ``claims.json``)
+TEXT_COLUMNS = (0, 3, 4, 5, 6)
+#: the notes the text table repeats: claims not run, raised, and their tuning step's warnings
+NOTE_PREFIXES = ("not run", "error", "tuning of")
+
+
+def _num(v: Any, fmt: str = ".3g") -> str:
+    return "—" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
+
+
+def rows(summary: Mapping[str, Any]) -> list[list[str]]:
+    """One row per claim: id, statement, metric, effect, 95 % CI, n, verdict."""
+    out = []
+    for c in Summary.read(summary).claims:
+        lo, hi = c.ci95
+        ci = "—" if lo is None or hi is None else f"[{_num(lo)}, {_num(hi)}]"
+        out.append([c.id, c.statement, c.metric, _num(c.effect), ci, str(c.n_seeds), c.verdict])
+    return out
+
+
+def markdown_table(summary: Mapping[str, Any]) -> str:
+    """The claims table of a ``claims.json`` summary as Markdown."""
+    lines = ["| " + " | ".join(HEAD) + " |", "|" + "---|" * len(HEAD)]
+    lines += ["| " + " | ".join(x.replace("|", "\\|") for x in r) + " |" for r in rows(summary)]
+    return "\n".join(lines)
+
+
+def table(summary: Mapping[str, Any]) -> str:
+    """The claims table as aligned text, then the notes of claims not run, raised and of their
+    tuning step's warnings."""
+    s = Summary.read(summary)
+    body = [[r[i] for i in TEXT_COLUMNS] for r in rows(summary)]
+    head = [HEAD[i] for i in TEXT_COLUMNS]
+    w = [max(len(x) for x in col) for col in zip(head, *body)]
+    fmt = lambda r: "  ".join(x.ljust(n) for x, n in zip(r, w)).rstrip()  # noqa: E731
+    notes = [f"  {c.id}: {n}" for c in s.claims for n in (c.notes or ()) if n.startswith(NOTE_PREFIXES)]
+    return "\n".join([fmt(head), *map(fmt, body), f"rule: {s.verdict_rule}", *notes])
