@@ -1,5 +1,5 @@
 """E-C (claims C4, C5): the settling time after events on synthetic signals, the PG convergence
-time, the turn events of the Lv.2 paths, the figures from plain arrays; the experiment itself at
+time, the turn events of the Lv.2 paths, the figures from the records; the experiment itself at
 test size (both pairs, IESO-FFDL and PID, in M and S) in the slow set."""
 
 from __future__ import annotations
@@ -98,8 +98,7 @@ def test_turn_events_of_the_lv2_paths():
     t = np.tile(_t(100), (2, 1))
     s = np.tile(np.arange(100) * 1.0, (2, 1))
     s[1] *= 0.5
-    traj = {"t": t, "path_s": s, "active": np.ones_like(t, bool)}
-    ev = A.event_times(traj, np.array([20.0, 60.0]), (5.0,))
+    ev = A.event_times(t, s, np.ones_like(t, bool), np.array([20.0, 60.0]), (5.0,))
     assert ev[0] == pytest.approx([0.0, 2.0, 6.0, 5.0])
     assert ev[1, :2] == pytest.approx([0.0, 4.0]) and math.isnan(ev[1, 2])  # 60 m never reached at half the speed
 
@@ -109,46 +108,39 @@ def test_settle_returns_the_events_in_their_own_order():
     t = np.tile(_t(300), (1, 1))
     e = np.zeros_like(t)
     e[0, (t[0] >= 20.0 - 1e-9) & (t[0] < 22.0 - 1e-9)] = math.radians(10.0)
-    traj = {"t": t, "heading_error": e, "active": np.ones_like(t, bool)}
-    tau = A.settle(traj, np.array([[0.0, 10.0, 25.0, 19.0]]))  # start, turn 1, turn 2, the jump at 19 s
+    tau = A.settle(e, t, np.ones_like(t, bool), np.array([[0.0, 10.0, 25.0, 19.0]]))  # start, turn 1, turn 2, the jump at 19 s
     assert tau[0] == pytest.approx([0.0, 0.0, 0.0, 3.0])
 
 
-def _fake_arrays(B: int = 6, K: int = 50, E: int = 4, rng=np.random.default_rng(0)) -> dict:
-    arr = {"t_jump": np.asarray(2.0)}
-    for pre in ("", "pid_"):
-        for a in ("M", "S"):
-            for tag in ("nominal", "jump"):
-                arr[f"t_{pre}{a}_{tag}"] = _t(K)
-                arr[f"heading_error_{pre}{a}_{tag}"] = rng.normal(0, 0.05, (B, K))
-                arr[f"cross_track_{pre}{a}_{tag}"] = rng.normal(0, 1, (B, K))
-                arr[f"k_fail_{pre}{a}_{tag}"] = np.full(B, K + 1)
-            arr[f"valid_{pre}{a}"] = np.ones(B, bool)
-            arr[f"settle_{pre}{a}"] = rng.uniform(0, 10, (B, E))
-            arr[f"settling_{pre}{a}"] = arr[f"settle_{pre}{a}"].mean(axis=1)
-            arr[f"band_{pre}{a}"] = rng.uniform(0, 10, B)
-            arr[f"dm_{pre}{a}"], arr[f"valid_dm_{pre}{a}"] = rng.normal(0, 1, B), np.ones(B, bool)
-            arr[f"dm_all_{pre}{a}"], arr[f"valid_dm_all_{pre}{a}"] = rng.normal(0, 1, (B, 4)), np.ones((B, 4), bool)
-    return arr
+def _fake_arrays(B: int = 6, K: int = 50, E: int = 4, rng=np.random.default_rng(0)) -> "A.ECArrays":
+    def trace():
+        return A.Trace(_t(K), rng.normal(0, 1, (B, K)), rng.normal(0, 0.05, (B, K)), np.full(B, K + 1))
+
+    def arch():
+        settle = rng.uniform(0, 10, (B, E))
+        return A.ArchArrays(trace(), trace(), rng.uniform(0, 10, B), np.ones(B, bool), settle, rng.uniform(0, 100, (B, E)),
+                            settle.mean(axis=1), rng.normal(0, 1, B), np.ones(B, bool), rng.normal(0, 1, (B, 4)),
+                            np.ones((B, 4), bool))
+
+    return A.ECArrays({p.name: {a: arch() for a in A.ARCHS} for p in A.PAIRS}, np.asarray(2.0))
 
 
-def test_the_figures_draw_both_pairs_from_plain_arrays():
+def test_the_figures_draw_both_pairs_from_the_records():
     from mfacjax.figures import claims as F
 
     arr = _fake_arrays()
     pairs = {"ieso_ffdl": {"M": "IESO-FFDL-MFAC", "S": "IESO-FFDL-MFAC (S)"}, "pid": {"M": "PID", "S": "PID (S)"}}
-    labels = pairs["ieso_ffdl"]
-    fig = F.architecture(arr, labels, events=["start", "turn 1", "turn 2", "turn 3"], pairs=pairs)
+    fig = F.architecture(arr, events=["start", "turn 1", "turn 2", "turn 3"], pairs=pairs)
     titles = [ax.get_title() for ax in fig.axes]
     assert any("PID" in x for x in titles) and any("IESO" in x for x in titles)
-    fig = F.jumps(arr, labels, jumps=list(A.JUMPS), pairs=pairs)
-    assert [t.get_text() for t in fig.axes[2].get_yticklabels()] == list(A.JUMPS)
+    fig = F.jumps(arr, jumps=[j.name for j in A.JUMPS], pairs=pairs)
+    assert [t.get_text() for t in fig.axes[2].get_yticklabels()] == [j.name for j in A.JUMPS]
 
 
 def test_the_pid_pair_is_compared_beside_the_claims_pair():
-    assert list(A.PAIRS) == ["ieso_ffdl", "pid"]
-    assert A.PAIRS["pid"] == {"M": "pid", "S": "pid_s"} and A.ARCHS == {"M": "ieso_ffdl", "S": "ieso_ffdl_s"}
-    assert A.parts() == []
+    assert [p.name for p in A.PAIRS] == ["ieso_ffdl", "pid"]
+    assert A.PAIRS[1] == A.Pair("pid", M="pid", S="pid_s") and A.PAIRS[0] == A.Pair("ieso_ffdl", M="ieso_ffdl", S="ieso_ffdl_s")
+    assert A.ARCHS == ("M", "S") == A.Pair._fields[1:]
 
 
 @pytest.mark.slow  # four controllers compiled, 20 short missions on 2 seeds (~1-2 min)
@@ -160,19 +152,21 @@ def test_ec_at_test_size_records_both_pairs(monkeypatch):
     # a 1700-step mission does not complete: count such runs valid here, to exercise the metrics on them
     monkeypatch.setattr(CL.core, "VALID_STATUSES", (int(Status.OK), int(Status.NOT_COMPLETED)))
     sc = feasible_scenario().replace(steps=1700)
-    out = A.run(sc, CL.SeedSets(0, CL.Sizes(held_out=2, learning_arms=("ieso_ffdl/ieso",))), tune=False)
+    ctx = CL.Context(CL.SeedSets(0, CL.Sizes(held_out=2, learning_arms=("ieso_ffdl/ieso",))), tune=False, lv2_factory=lambda: sc)
+    out = A.run(ctx)
     c4, c5 = (o.record() for o in out)
-    assert c4["id"] == "C4" and c5["id"] == "C5" and c4["n_seeds"] == 2
-    arms = c4["arms"]
-    for pair in (arms, arms["pid"]):
+    assert c4.id == "C4" and c5.id == "C5" and c4.n_seeds == 2
+    arms = c4.arms
+    assert list(arms.pairs) == ["ieso_ffdl", "pid"]
+    for pair in arms.pairs.values():
         for a in ("M", "S"):
-            r = pair[a]
-            assert {"settling_s_mean_over_events", "settling_s_per_event", "time_outside_5deg_s_mean", "pg_motion_median",
-                    "fixed_gain", "pg_convergence_s", "stated_gains"} <= set(r)
-            assert list(r["settling_s_per_event"]) == arms["events"]["names"]
-        assert {"settling_s_M_minus_S", "time_outside_5deg_s_M_minus_S", "jumps"} <= set(pair)
-        assert set(pair["jumps"]) == set(A.JUMPS)
-    assert arms["pid"]["M"]["fixed_gain"] is True and arms["pid"]["M"]["pg_convergence_s"] is None  # PID: no PG
-    assert arms["pid"]["pg_convergence_s_M_minus_S"] is None
-    assert out[0].arrays["settle_pid_M"].shape == (2, 4)
-    assert c4["effect"] == pytest.approx(float(np.mean(out[0].arrays["settling_M"] - out[0].arrays["settling_S"])))
+            r = getattr(pair, a)
+            assert list(r.settling_s_per_event) == arms.events.names and r.stated_gains
+        assert [j.name for j in A.JUMPS] == list(pair.jumps)
+    pid = arms.pairs["pid"]
+    assert pid.M.fixed_gain is True and pid.M.pg_convergence_s is None and pid.M.pg_convergence_note  # PID: no PG
+    assert pid.pg_convergence_s_M_minus_S is None
+    ec = out[0].arrays
+    assert ec.pairs["pid"]["M"].settle.shape == (2, 4)
+    m, s = ec.pairs["ieso_ffdl"]["M"], ec.pairs["ieso_ffdl"]["S"]
+    assert c4.effect == pytest.approx(float(np.mean(m.settling - s.settling)))

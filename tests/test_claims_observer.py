@@ -18,6 +18,7 @@ from mfacjax.scenarios.lv2_controllers import default_gains
 from mfacjax.sim import seed_keys, simulate
 from mfacjax.studies.claims import observer as OB
 from mfacjax.studies.claims.core import Sizes, SeedSets
+from mfacjax.studies.claims.experiment import Context
 from mfacjax.studies.settings import set_value
 
 from helpers import attitude_gradient, small_autopilot
@@ -53,47 +54,51 @@ def _fake_arm(sc, arm, keys, *, gains=None, settings=()):
     t = np.arange(1, 301) * 0.1
     nan = np.full(B, np.nan)
     obs = arm.observer != "none"
-    return {"ok": np.arange(B) != 1, "status": np.where(np.arange(B) != 1, 0, 5), "heading": 5.0 + rng.random(B),
-            "cross": 2.0 + rng.random(B), "fin": 3.0 + rng.random(B), "corr": rng.random(B) if obs else nan,
-            "rel": 1.0 + rng.random(B) if obs else nan, "corr_pitch": rng.random(B) if obs else nan,
-            "rel_pitch": rng.random(B) if obs else nan, "corr_own": rng.random(B) if obs else nan,
-            "rel_own": rng.random(B) if obs else nan, "f_std": f_std, "r_std": 0.002 + 0.001 * rng.random(B),
-            "t": t, "f_hat": rng.normal(size=(2, t.size)) * 0.01, "residual": rng.normal(size=(2, t.size)) * 1e-3}
+    return OB.ArmResult(ok=np.arange(B) != 1, status=np.where(np.arange(B) != 1, 0, 5), heading=5.0 + rng.random(B),
+                        cross=2.0 + rng.random(B), fin=3.0 + rng.random(B), corr=rng.random(B) if obs else nan,
+                        rel=1.0 + rng.random(B) if obs else nan, corr_pitch=rng.random(B) if obs else nan,
+                        rel_pitch=rng.random(B) if obs else nan, corr_own=rng.random(B) if obs else nan,
+                        rel_own=rng.random(B) if obs else nan, f_std=f_std, r_std=0.002 + 0.001 * rng.random(B),
+                        t=t, f_hat=rng.normal(size=(2, t.size)) * 0.01, residual=rng.normal(size=(2, t.size)) * 1e-3)
 
 
 def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, tmp_path):
     monkeypatch.setattr(OB, "run_arm", _fake_arm)
     sc = scenarios.get("lv2", steps=300, turn_radius_m=50.0)
-    seeds = SeedSets(0, Sizes(train=2, validation=2, held_out=4))
-    a, b = OB.run(sc, seeds, tune=False)
+    ctx = Context(SeedSets(0, Sizes(train=2, validation=2, held_out=4)), tune=False, lv2_factory=lambda: sc)
+    a, b = OB.run(ctx)
     assert (a.spec.id, b.spec.id) == ("C2a", "C2b")
     arms = a.arms
     tags = {x.tag for x in OB.grid(4)}
-    assert set(arms["grid"]) == tags
-    for tag, rec in arms["grid"].items():
-        assert {"heading_rmse_deg", "cross_track_rmse_m", "fin_activity_rad", "corr_f_hat_residual", "rel_error",
-                "pitch_corr_f_hat_residual", "pitch_rel_error", "own_model_corr", "own_model_rel_error", "failed", "failures"} <= set(rec), tag
-        assert rec["failed"] == 1 and rec["failures"] == {"SURFACED": 1}
-    assert set(arms["grid_vs_no_observer"]) == tags - {"none"}
+    assert set(arms.grid) == tags
+    for tag, rec in arms.grid.items():
+        assert rec.failed == 1 and rec.failures == {"SURFACED": 1}, tag
+        assert rec.heading_rmse_deg.n == 3
+    assert set(arms.grid_vs_no_observer) == tags - {"none"}
     wi, wg = (f"{OB.row_omega0(o):g}" for o in ("ieso", "gao"))  # held_out 4: each row's own omega0
-    assert set(arms["grid_kappa1_minus_kappa0"]) == {f"ieso_w{wi}", f"gao_w{wg}"}
-    eff = arms["grid_kappa1_minus_kappa0"][f"ieso_w{wi}"]["heading_rmse_deg"]
-    assert eff["n"] == 3 and eff["dropped"] == 1 and eff["lo"] <= eff["effect"] <= eff["hi"]
-    nb = arms["noise_budget"]
-    assert set(nb) >= {"all on", "sensor noise off", "waves off", "current off", "all off", "noise_driven_below_residual"}
+    assert set(arms.grid_kappa1_minus_kappa0) == {f"ieso_w{wi}", f"gao_w{wg}"}
+    eff = arms.grid_kappa1_minus_kappa0[f"ieso_w{wi}"].heading_rmse_deg
+    assert eff.n == 3 and eff.dropped == 1 and eff.lo <= eff.effect <= eff.hi
+    nb = arms.noise_budget
+    assert list(nb.runs) == ["all on", "sensor noise off", "waves off", "current off", "all off"]
     # the fake's sensor noise carries 0.01 of the 0.02 f_hat std: its share of the variance is about 3/4, the others' 0
-    assert nb["sensor noise off"]["share_of_f_hat_variance"] == pytest.approx(0.75, abs=0.1)
-    assert abs(nb["waves off"]["share_of_f_hat_variance"]) < 0.2
-    assert all(set(nb[c]["corr_f_hat_residual"]) == {"mean", "lo", "hi", "n"} for c in ("all on", "all off"))
-    assert nb["noise_driven_T_f_hat_std"] == pytest.approx(0.1 * nb["sensor noise off"]["f_hat_std_attributed"])
-    ns = arms["near_surface"]
-    assert ns["depth_m"] == OB.SURFACE_DEPTH_M and all(p[2] == OB.SURFACE_DEPTH_M for p in ns["path_waypoints_ned_m"][1:])
-    assert {"kappa 1", "kappa 0", "heading_rmse_deg_kappa1_minus_kappa0"} <= set(ns)
+    assert nb.runs["sensor noise off"].share_of_f_hat_variance == pytest.approx(0.75, abs=0.1)
+    assert abs(nb.runs["waves off"].share_of_f_hat_variance) < 0.2
+    assert nb.runs["all on"].f_hat_variance_on_minus_off is None  # nothing off
+    assert nb.noise_driven_T_f_hat_std == pytest.approx(0.1 * nb.runs["sensor noise off"].f_hat_std_attributed)
+    ns = arms.near_surface
+    assert ns.depth_m == OB.SURFACE_DEPTH_M and all(p[2] == OB.SURFACE_DEPTH_M for p in ns.path_waypoints_ned_m[1:])
+    assert set(ns.by_kappa) == {"kappa 1", "kappa 0"} and set(arms.claim_arms) == {"kappa 1", "kappa 0"}
     # the claims keep their definitions: C2a the kappa = 1 arm's correlations, C2b kappa 1 - kappa 0 heading RMSE
     on, off = (x.tag for x in OB.claim_arms())
-    np.testing.assert_array_equal(a.a, a.arrays[f"corr_{on}"])
-    np.testing.assert_array_equal(b.a - b.b, a.arrays[f"heading_{on}"] - a.arrays[f"heading_{off}"])
-    assert b.record()["n_seeds"] == 3
+    assert (a.arrays.on, a.arrays.off) == (on, off)
+    np.testing.assert_array_equal(a.a, a.arrays.grid[on].corr)
+    np.testing.assert_array_equal(b.a - b.b, a.arrays.grid[on].heading - a.arrays.grid[off].heading)
+    assert b.record().n_seeds == 3
+    from mfacjax.studies.claims.records import arrays_of, to_json
+
+    assert "C2a/grid/none/heading" in arrays_of("C2a", a.arrays)  # claims.npz: the tree path of the record
+    assert to_json(a.record())["arms"]["setup"]["yaw_moment"] == to_json(OB.BUMPS._asdict())
     fig = a.figure(a.arrays)  # the figure draws the claims' row and the grid's from these arrays
     assert len(fig.axes) == 7  # the claims row (the estimate over two columns) and the grid row
     fig.savefig(tmp_path / "c2.png")
@@ -132,7 +137,7 @@ def test_each_noise_budget_source_is_switched_off_by_its_paths():
     def off(*names):
         q = p
         for n in names:
-            for path in OB.SOURCES[n]:
+            for path in next(src.paths for src in OB.SOURCES if src.name == n):
                 q = set_value(q, path, 0.0)
         return q
 
@@ -143,7 +148,7 @@ def test_each_noise_budget_source_is_switched_off_by_its_paths():
     assert np.all(acc_w == 0.0) and v_w[2] == 0.0 and np.linalg.norm(v_w[:2]) > 0  # the current alone
     v_c, _, _ = fluid_and_noise(off("current"))
     np.testing.assert_allclose(v_c, v - v_w, atol=1e-6)  # the waves alone
-    v0, acc0, noise0 = fluid_and_noise(off(*OB.SOURCES))
+    v0, acc0, noise0 = fluid_and_noise(off(*(src.name for src in OB.SOURCES)))
     assert np.all(v0 == 0.0) and np.all(acc0 == 0.0) and noise0 == 0.0
 
 
@@ -189,8 +194,8 @@ def test_e_b_at_test_size_runs_every_arm_on_the_real_loop():
     """The whole E-B (grid at --quick's reduction, budget, surface pair) on 2 keys over 400 steps:
     every arm ran, the all-off residual is smaller than the all-on one, the no-noise f̂ differs."""
     sc = scenarios.get("lv2", steps=400, turn_radius_m=50.0)
-    a, _ = OB.run(sc, SeedSets(0, Sizes(train=2, validation=2, held_out=2)), tune=False)
-    arr = a.arrays  # per key, before the (unfinished: 40 s) mission's end; the record keeps completed missions only
-    assert np.all(arr["budget_r_std_all_off"] < arr["budget_r_std_all_on"])
-    assert np.all(arr["budget_f_std_sensor_noise_off"] != arr["budget_f_std_all_on"])
-    assert set(a.arms["grid"]) == {x.tag for x in OB.grid(2)}
+    a, _ = OB.run(Context(SeedSets(0, Sizes(train=2, validation=2, held_out=2)), tune=False, lv2_factory=lambda: sc))
+    bud = a.arrays.budget  # per key, before the (unfinished: 40 s) mission's end; the record keeps completed missions only
+    assert np.all(bud["all off"].r_std < bud["all on"].r_std)
+    assert np.all(bud["sensor noise off"].f_std != bud["all on"].f_std)
+    assert set(a.arms.grid) == {x.tag for x in OB.grid(2)}
