@@ -250,8 +250,10 @@ _OBS_STYLE = {"ieso": ("IESO", "#d62728"), "gao": ("Gao ESO", "#8c564b")}
 
 def _ci_of(x: np.ndarray, ok: np.ndarray) -> tuple[float, float, float]:
     """(mean, lo, hi) over the finite values where ``ok`` (NaN where a value cannot be formed)."""
-    r = stats.mean_interval(x, ok)
-    return tuple(np.nan if r[k] is None else r[k] for k in ("mean", "lo", "hi"))
+    from mfacjax.studies.claims.records import interval
+
+    r = interval(x, ok)
+    return tuple(np.nan if v is None else v for v in (r.mean, r.lo, r.hi))
 
 
 def _tag(observer: str, kappa: float, omega0: float) -> str:

@@ -8,6 +8,11 @@ from typing import Any
 
 import jax.numpy as jnp
 
+from mfacjax import tree
+
+#: the sea's current direction [rad] (NaN: drawn from the trial's key)
+CURRENT_DIRECTION = "sea.current_direction"
+
 
 @dataclasses.dataclass(frozen=True)
 class Redrawn:
@@ -22,8 +27,8 @@ class Redrawn:
 
     def apply(self, state: Any, params: dict, xs: Any) -> tuple[dict, Any]:
         params, xs = self.inner.apply(state, params, xs)
-        sea = params["sea"]
-        return dict(params, sea=sea._replace(current_direction=jnp.full_like(sea.current_direction, jnp.nan))), xs
+        # NaN is not a value a user may set (tree.set_checked refuses it): it means "draw it", so a plain set
+        return tree.set(params, CURRENT_DIRECTION, jnp.full_like(tree.get(params, CURRENT_DIRECTION), jnp.nan)), xs
 
     def save(self, out: Any) -> Any:
         return self.inner.save(out)

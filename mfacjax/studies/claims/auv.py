@@ -11,13 +11,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mfacjax import scenarios
+from mfacjax import scenarios, tree
 from mfacjax.scenarios import Scenario
 from mfacjax.sim import SaveAt, run_trials
 from mfacjax.studies.claims.core import valid
 from mfacjax.studies.claims.experiment import Context
 from mfacjax.studies.claims.fair import StatedOnly, TuningRecord, apply_gains, fair_gains
-from mfacjax.studies.settings import set_value
 
 
 class Signals(NamedTuple):
@@ -43,16 +42,17 @@ def mission(sc: Scenario, ctrl: str, keys: Any, *, gains: dict[str, Any] | None 
             learner: Any = None, settings: Sequence[tuple[str, float]] = (), edit: Callable[[Any], Any] | None = None,
             save: SaveAt | None = None) -> Any:
     """``run_trials`` of controller ``ctrl`` of ``sc`` over its whole horizon on ``keys`` with
-    ``gains`` and ``settings`` (dotted path → value) set and then ``edit(params)`` applied (a
-    change of the tree's structure, e.g. an observer's κ); ``learner`` the loop's own by default.
+    ``gains`` set, then ``edit(params)`` applied (a change of the tree's structure, e.g. κ where a
+    row has none, a disturbance the row lacks), then ``settings`` (dotted path → value, each set by
+    :func:`mfacjax.tree.set_checked`: range-checked); ``learner`` the loop's own by default.
     Returns the host copy of :class:`mfacjax.sim.trials.Trials`."""
     loop, params, xs = sc.build(ctrl, steps=sc.steps, dtype="float32")
     if gains:
         params = apply_gains(params, gains)
     if edit is not None:
         params = edit(params)
-    for path, value in settings:
-        params = set_value(params, path, value)
+    for path, value in settings:  # range-checked against the params types' declared ranges
+        params = tree.set_checked(params, path, value, what=f"setting {path}")
     return jax.device_get(run_trials(loop, params, keys, xs, trials, learner=learner or loop.learner(),
                                      save=save or SaveAt(fn=signals)))
 
@@ -103,6 +103,9 @@ def with_channel_kappa(params: dict, channel: str, kappa: float) -> dict:
     channel's controller) in the attitude ``channel`` (``"heading"`` or ``"pitch"``). A row that
     does not apply the estimate holds ``kappa=None``: this adds the leaf (a change of the tree's
     structure, which a setter of existing leaves cannot make)."""
-    ch = params[channel]
-    dt = jax.tree.leaves(ch.controller)[0].dtype
-    return dict(params, **{channel: ch._replace(kappa=jnp.asarray(kappa, dt))})
+    dt = jax.tree.leaves(tree.get(params, (channel, "controller")))[0].dtype
+    path = (channel, "kappa")
+    declared = tree.constraint(params, path)  # a row that applies the estimate declares κ's range
+    if declared is not None:
+        declared.check(tree.name(path), np.asarray(kappa))
+    return tree.set(params, path, jnp.asarray(kappa, dt))

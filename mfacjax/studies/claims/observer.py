@@ -47,10 +47,9 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
-import jax.numpy as jnp
 import numpy as np
 
-from mfacjax import scenarios, stats
+from mfacjax import scenarios, stats, tree
 from mfacjax.base import Status
 from mfacjax.scenarios import Scenario
 from mfacjax.scenarios.lv2_controllers import gains_source
@@ -94,6 +93,12 @@ OMEGAS = (0.3, 1.0, 2.0)
 FULL_GRID_FROM = 32
 #: the dotted path of the heading observer's ω0 (set range-checked)
 OMEGA0_PATH = "heading.observer.omega0"
+#: the attitude channels, heading first (κ and ω0 act on the heading channel only)
+CHANNELS = ("heading", "pitch")
+#: the paths of the disturbances: the rudder bias [rad] (range-checked) and the yaw moment's params
+RUDDER_BIAS, YAW_MOMENT = "vehicle.bias.rudder", "ocean.yaw_moment"
+#: the leaf whose dtype every value the disturbances add takes
+HEADING_LAM = "heading.controller.lam"
 
 
 class Source(NamedTuple):
@@ -189,13 +194,14 @@ def disturbed(sc: Scenario, kappa: float | None, law: tuple | None = None):
     centers = bumps_along(sc.waypoints, [f * L for f in BUMPS.at])
 
     def edit(p: dict) -> dict:
-        dt = p["heading"].controller.lam.dtype
-        ym = yaw_moment_params(BUMPS.amplitude, centers, BUMPS.width, BUMPS.weight, dtype=dt)
-        veh = p["vehicle"]._replace(bias=p["vehicle"].bias._replace(rudder=jnp.asarray(BIAS_RAD, dt)))
-        p = dict(p, vehicle=veh, ocean=p["ocean"]._replace(yaw_moment=ym))
-        if law is not None:
-            p = dict(p, heading=p["heading"]._replace(controller=law[0]), pitch=p["pitch"]._replace(controller=law[1]))
-        return p if kappa is None else with_channel_kappa(p, "heading", kappa)
+        dt = tree.get(p, HEADING_LAM).dtype
+        # the yaw moment's bumps replace the row's empty one (a change of the subtree's shapes: tree.set)
+        p = tree.set(p, YAW_MOMENT, yaw_moment_params(BUMPS.amplitude, centers, BUMPS.width, BUMPS.weight, dtype=dt))
+        p = tree.set_checked(p, RUDDER_BIAS, BIAS_RAD)
+        if law is not None:  # the IESO row's law in both channels (a subtree of the same structure)
+            for channel, controller in zip(CHANNELS, law):
+                p = tree.set(p, (channel, "controller"), controller)
+        return p if kappa is None else with_channel_kappa(p, CHANNELS[0], kappa)
 
     return edit
 
@@ -243,7 +249,7 @@ def law_of(sc: Scenario) -> tuple:
     """The controller params ``(heading, pitch)`` of the IESO row (:data:`CONTROLLER`) in ``sc``:
     the FFDL law every arm of the grid runs, so that the observer is the only difference."""
     _, p, _ = sc.build(CONTROLLER, steps=1)
-    return p["heading"].controller, p["pitch"].controller
+    return tuple(tree.get(p, (channel, "controller")) for channel in CHANNELS)
 
 
 class ArmResult(NamedTuple):
