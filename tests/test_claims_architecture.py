@@ -122,14 +122,14 @@ def _fake_arrays(B: int = 6, K: int = 50, E: int = 4, rng=np.random.default_rng(
                             settle.mean(axis=1), rng.normal(0, 1, B), np.ones(B, bool), rng.normal(0, 1, (B, 4)),
                             np.ones((B, 4), bool))
 
-    return A.ECArrays({p.name: {a: arch() for a in A.ARCHS} for p in A.PAIRS}, np.asarray(2.0))
+    return A.ECArrays({p.name: A.PairArrays(arch(), arch()) for p in A.PAIRS}, np.asarray(2.0))
 
 
 def test_the_figures_draw_both_pairs_from_the_records():
     from mfacjax.figures import claims as F
 
     arr = _fake_arrays()
-    pairs = {"ieso_ffdl": {"M": "IESO-FFDL-MFAC", "S": "IESO-FFDL-MFAC (S)"}, "pid": {"M": "PID", "S": "PID (S)"}}
+    pairs = {"ieso_ffdl": A.Pair("ieso_ffdl", M="IESO-FFDL-MFAC", S="IESO-FFDL-MFAC (S)"), "pid": A.Pair("pid", M="PID", S="PID (S)")}
     fig = F.architecture(arr, events=["start", "turn 1", "turn 2", "turn 3"], pairs=pairs)
     titles = [ax.get_title() for ax in fig.axes]
     assert any("PID" in x for x in titles) and any("IESO" in x for x in titles)
@@ -167,6 +167,6 @@ def test_ec_at_test_size_records_both_pairs(monkeypatch):
     assert pid.M.fixed_gain is True and pid.M.pg_convergence_s is None and pid.M.pg_convergence_note  # PID: no PG
     assert pid.pg_convergence_s_M_minus_S is None
     ec = out[0].arrays
-    assert ec.pairs["pid"]["M"].settle.shape == (2, 4)
-    m, s = ec.pairs["ieso_ffdl"]["M"], ec.pairs["ieso_ffdl"]["S"]
+    assert ec.pairs["pid"].M.settle.shape == (2, 4)
+    m, s = ec.pairs["ieso_ffdl"]
     assert c4.effect == pytest.approx(float(np.mean(m.settling - s.settling)))

@@ -246,6 +246,8 @@ def observer(arrays: Any, arms: Sequence[Any]) -> Figure:
 
 
 _OBS_STYLE = {"ieso": ("IESO", "#d62728"), "gao": ("Gao ESO", "#8c564b")}
+#: the architectures of an E-C pair, multi loop first (the fields of its arrays and labels)
+_ARCHS = ("M", "S")
 
 
 def _ci_of(x: np.ndarray, ok: np.ndarray) -> tuple[float, float, float]:
@@ -352,9 +354,10 @@ def _mean_of(ax: Axes, t: np.ndarray, x: np.ndarray, k_fail: np.ndarray | None, 
     ax.plot(t, mean, color=color, ls=ls, lw=1.0, label=label)
 
 
-def architecture(arrays: Any, *, events: Sequence[str] | None = None, pairs: Mapping[str, Mapping[str, str]]) -> Figure:
-    """C4 from :class:`~mfacjax.studies.claims.architecture.ECArrays` (``pairs``: pair → M/S →
-    label, the claims' pair first): the mean |heading error| of M and S over the mission (nominal,
+def architecture(arrays: Any, *, events: Sequence[str] | None = None, pairs: Mapping[str, Any]) -> Figure:
+    """C4 from :class:`~mfacjax.studies.claims.architecture.ECArrays` (``pairs``: pair name → its
+    labels, a :class:`~mfacjax.studies.claims.architecture.Pair` of the M and S labels, the claims'
+    pair first): the mean |heading error| of M and S over the mission (nominal,
     the claims' pair) with the 5° band; the settling time after each event (mean and 95 % CI over
     the valid keys) of M and S of every pair; the paired differences of the mean settling time
     M − S of each pair."""
@@ -363,12 +366,12 @@ def architecture(arrays: Any, *, events: Sequence[str] | None = None, pairs: Map
     claims = arrays.pairs[first]
     fig = new_figure((13.0, 8.0))
     (ax1, ax2), bottom = fig.subplots(2, 2, gridspec_kw={"width_ratios": [1.6, 1.0]})
-    for i, a in enumerate(("M", "S")):
-        tr = claims[a].nominal
-        _mean_of(ax1, tr.t, np.degrees(np.abs(tr.heading_error)), tr.k_fail, _COLORS[i], f"{a}: {labels[a]}")
+    for i, a in enumerate(_ARCHS):
+        tr = getattr(claims, a).nominal
+        _mean_of(ax1, tr.t, np.degrees(np.abs(tr.heading_error)), tr.k_fail, _COLORS[i], f"{a}: {getattr(labels, a)}")
     ax1.axhline(5.0, color="k", lw=0.8, ls="--", label="5° band")
     # the events' mean times (M), where each settling interval starts
-    for e, te in enumerate(np.nanmean(np.asarray(claims["M"].events, float), axis=0)):
+    for e, te in enumerate(np.nanmean(np.asarray(claims.M.events, float), axis=0)):
         ax1.axvline(te, color="#555555", lw=0.8, ls=":", label="events (mean time, M)" if e == 0 else None)
     ax1.set_xlabel("t [s]")
     ax1.set_ylabel("mean |heading error| over held-out seeds [deg]")
@@ -377,28 +380,29 @@ def architecture(arrays: Any, *, events: Sequence[str] | None = None, pairs: Map
     ax1.grid(alpha=0.3)
     _settling_panel(ax2, arrays, events, pairs)
     for ax, (p, lab) in zip(bottom, pairs.items()):
-        m, s = arrays.pairs[p]["M"], arrays.pairs[p]["S"]
+        m, s = arrays.pairs[p]
         both = np.asarray(m.valid, bool) & np.asarray(s.valid, bool)
-        paired_panel(ax, m.settling, s.settling, both, label=f"mean settling time over the events, M − S: {lab['M']}", unit="s")
+        paired_panel(ax, m.settling, s.settling, both, label=f"mean settling time over the events, M − S: {lab.M}", unit="s")
     fig.suptitle("C4: settling of the heading error into ±5° after the start and each turn; multi closed loop M against "
                  "single loop S, paired per held-out seed")
     return fig
 
 
-def _settling_panel(ax: Axes, arrays: Any, events: Sequence[str] | None, pairs: Mapping[str, Mapping[str, str]]) -> None:
+def _settling_panel(ax: Axes, arrays: Any, events: Sequence[str] | None, pairs: Mapping[str, Any]) -> None:
     """Settling time per event, mean and 95 % CI, of M and S of every pair (side by side)."""
-    series = [(p, a) for p in pairs for a in ("M", "S")]
-    n_ev = np.asarray(arrays.pairs[series[0][0]]["M"].settle).shape[1]
+    series = [(p, a) for p in pairs for a in _ARCHS]
+    n_ev = np.asarray(arrays.pairs[series[0][0]].M.settle).shape[1]
     x = np.arange(n_ev)
     width = 0.8 / len(series)
     for i, (p, a) in enumerate(series):
-        r = arrays.pairs[p][a]
+        r = getattr(arrays.pairs[p], a)
         v, ok = np.asarray(r.settle, float), np.asarray(r.valid, bool)
         ci = np.array([stats.t_interval(v[ok, e][np.isfinite(v[ok, e])]) for e in range(n_ev)])
         err = np.abs(ci[:, 1:] - ci[:, :1]).T if np.all(np.isfinite(ci[:, 1:])) else None
         color = _COLORS[list(pairs).index(p) % len(_COLORS)]  # one colour per pair; S hatched and lighter
         ax.bar(x + (i - (len(series) - 1) / 2) * width, ci[:, 0], width, yerr=err, capsize=2, color=color,
-               alpha=0.9 if a == "M" else 0.4, hatch=None if a == "M" else "//", edgecolor=color, label=f"{a}: {pairs[p][a]}")
+               alpha=0.9 if a == _ARCHS[0] else 0.4, hatch=None if a == _ARCHS[0] else "//", edgecolor=color,
+               label=f"{a}: {getattr(pairs[p], a)}")
     ax.set_xticks(x, list(events) if events is not None else [f"event {e}" for e in x], fontsize=8)
     ax.set_ylabel("settling time into ±5° [s]")
     ax.set_title("after each event (nominal): mean and 95 % CI", fontsize=9)
@@ -406,7 +410,7 @@ def _settling_panel(ax: Axes, arrays: Any, events: Sequence[str] | None, pairs: 
     ax.grid(alpha=0.3, axis="y")
 
 
-def jumps(arrays: Any, *, jumps: Sequence[str] | None = None, pairs: Mapping[str, Mapping[str, str]]) -> Figure:
+def jumps(arrays: Any, *, jumps: Sequence[str] | None = None, pairs: Mapping[str, Any]) -> Figure:
     """C5 from :class:`~mfacjax.studies.claims.architecture.ECArrays`: the mean cross-track error of
     M and S with and without the jump (the jump time marked), the paired differences of the jump
     effects Δm_M − Δm_S of the claim's jump, and Δm_M − Δm_S of every jump (``jumps``, the columns
@@ -416,36 +420,36 @@ def jumps(arrays: Any, *, jumps: Sequence[str] | None = None, pairs: Mapping[str
     t_jump = float(arrays.t_jump)
     fig = new_figure((16.0, 4.4))
     ax1, ax2, ax3 = fig.subplots(1, 3, gridspec_kw={"width_ratios": [2.0, 1.0, 1.2]})
-    for i, a in enumerate(("M", "S")):
+    for i, a in enumerate(_ARCHS):
         for tag, ls in (("nominal", ":"), ("jump", "-")):
-            tr = getattr(claims[a], tag)
+            tr = getattr(getattr(claims, a), tag)
             _mean_of(ax1, tr.t, np.abs(tr.cross_track), tr.k_fail, _COLORS[i], f"{a} {tag}", ls)
     ax1.axvline(t_jump, color="k", lw=0.8, ls="--", label="jump")
     ax1.set_xlabel("t [s]")
     ax1.set_ylabel("mean cross-track error over held-out seeds [m]")
     ax1.legend(fontsize=7, ncol=2)
     ax1.grid(alpha=0.3)
-    m, s = claims["M"], claims["S"]
+    m, s = claims
     both = np.asarray(m.valid_dm, bool) & np.asarray(s.valid_dm, bool)
     paired_panel(ax2, m.dm, s.dm, both, label="Δm = RMSE(jump) − RMSE(none): M − S", unit="m")
     _jumps_panel(ax3, arrays, list(jumps) if jumps is not None else None, pairs)
-    fig.suptitle(f"C5: rudder lift slope × 0.7 from t = {t_jump:g} s; {pairs[first]['M']} in M and S")
+    fig.suptitle(f"C5: rudder lift slope × 0.7 from t = {t_jump:g} s; {pairs[first].M} in M and S")
     return fig
 
 
-def _jumps_panel(ax: Axes, arrays: Any, names: list[str] | None, pairs: Mapping[str, Mapping[str, str]]) -> None:
+def _jumps_panel(ax: Axes, arrays: Any, names: list[str] | None, pairs: Mapping[str, Any]) -> None:
     """Δm_M − Δm_S per jump and pair: paired mean and 95 % CI (left of 0: M less sensitive)."""
-    n_j = np.asarray(arrays.pairs[next(iter(pairs))]["M"].dm_all).shape[1]
+    n_j = np.asarray(arrays.pairs[next(iter(pairs))].M.dm_all).shape[1]
     names = names or [f"jump {j}" for j in range(n_j)]
     for i, p in enumerate(pairs):
-        m, s = arrays.pairs[p]["M"], arrays.pairs[p]["S"]
+        m, s = arrays.pairs[p]
         for j in range(n_j):
             am, vm = np.asarray(m.dm_all)[:, j], np.asarray(m.valid_dm_all, bool)[:, j]
             as_, vs = np.asarray(s.dm_all)[:, j], np.asarray(s.valid_dm_all, bool)[:, j]
             mu, lo, hi = stats.t_interval(stats.paired_differences(am, as_, vm, vs)[0])
             y = j + (i - (len(pairs) - 1) / 2) * 0.25
             ax.errorbar([mu], [y], xerr=[[mu - lo], [hi - mu]] if np.isfinite(lo) else None, fmt="o", capsize=3,
-                        color=_COLORS[i % len(_COLORS)], label=pairs[p]["M"] if j == 0 else None)
+                        color=_COLORS[i % len(_COLORS)], label=pairs[p].M if j == 0 else None)
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_yticks(range(n_j), names, fontsize=8)
     ax.invert_yaxis()

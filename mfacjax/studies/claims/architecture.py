@@ -289,7 +289,7 @@ class PairRecord(NamedTuple):
 def pair_record(sc: Scenario, pair: Pair, per: Mapping[str, Mapping[str, Run]], event_names: Sequence[str],
                 wall_s: float) -> PairRecord:
     """The record of one pair M/S: each architecture's, and the paired M − S effects."""
-    m, s = per["M"], per["S"]
+    m, s = (per[a] for a in ARCHS)
     nm, ns = m[NOMINAL.name], s[NOMINAL.name]
     archs = [arch_record(sc, getattr(pair, a), per[a], event_names) for a in ARCHS]
     n = len(event_names)
@@ -355,11 +355,18 @@ class ArchArrays(NamedTuple):
     valid_dm_all: np.ndarray
 
 
-class ECArrays(NamedTuple):
-    """The arrays of C4 and C5: pair name → architecture (``M``, ``S``) → :class:`ArchArrays`, and
-    the jump time ``t_jump`` [s]."""
+class PairArrays(NamedTuple):
+    """The arrays of one pair: its multi-loop (``M``) and single-loop (``S``) :class:`ArchArrays`."""
 
-    pairs: dict[str, dict[str, ArchArrays]]
+    M: ArchArrays
+    S: ArchArrays
+
+
+class ECArrays(NamedTuple):
+    """The arrays of C4 and C5: pair name → :class:`PairArrays` (the claims' pair first), and the
+    jump time ``t_jump`` [s]."""
+
+    pairs: dict[str, PairArrays]
     t_jump: np.ndarray
 
 
@@ -386,7 +393,7 @@ def run(ctx: Context) -> list[Outcome]:
     event_names = ["start", *(f"turn {i + 1}" for i in range(s_turns.size))]
     tuning: dict[str, Any] = {}
     records: dict[str, PairRecord] = {}
-    arrays: dict[str, dict[str, ArchArrays]] = {}
+    arrays: dict[str, PairArrays] = {}
     for pair in PAIRS:
         per, wall = {}, 0.0
         for arch in ARCHS:
@@ -395,7 +402,7 @@ def run(ctx: Context) -> list[Outcome]:
             t0 = time.perf_counter()
             per[arch] = runs_of(sc, ctrl, held, gains, s_turns)
             wall += time.perf_counter() - t0
-        arrays[pair.name] = {a: arch_arrays(per[a]) for a in ARCHS}
+        arrays[pair.name] = PairArrays(*(arch_arrays(per[a]) for a in ARCHS))
         records[pair.name] = pair_record(sc, pair, per, event_names, wall)
     arms = ArchitectureRecord(
         records, T_JUMP, Events(event_names, s_turns.tolist()),
@@ -405,8 +412,8 @@ def run(ctx: Context) -> list[Outcome]:
         f"over the last {PG_LAST:.0%} of the mission; only where the median pg_motion >= {FIXED_GAIN_THRESHOLD:g} (else "
         "fixed-gain)")
     ec = ECArrays(arrays, np.asarray(T_JUMP))
-    pair_labels = {p.name: {a: sc.labels[getattr(p, a)] for a in ARCHS} for p in PAIRS}
-    m, s = arrays[PAIRS[0].name]["M"], arrays[PAIRS[0].name]["S"]
+    pair_labels = {p.name: Pair(p.name, *(sc.labels[getattr(p, a)] for a in ARCHS)) for p in PAIRS}
+    m, s = arrays[PAIRS[0].name]
     listed = ", ".join(f"{p.name} ({p.M} / {p.S})" for p in PAIRS)
     notes = [f"pairs: {listed}; the claims' pair: {PAIRS[0].name}, the others in arms.pairs.<pair>",
              "stated gains (before the tuning step): " + ", ".join(f"{getattr(p, a)}: {getattr(records[p.name], a).stated_gains}"
@@ -423,13 +430,13 @@ def run(ctx: Context) -> list[Outcome]:
     return [c4, c5]
 
 
-def _c4_figure(arrays: ECArrays, *, events: list[str], pairs: dict[str, dict[str, str]]) -> Any:
+def _c4_figure(arrays: ECArrays, *, events: list[str], pairs: dict[str, Pair]) -> Any:
     from mfacjax.figures import claims as F
 
     return F.architecture(arrays, events=events, pairs=pairs)
 
 
-def _c5_figure(arrays: ECArrays, *, pairs: dict[str, dict[str, str]]) -> Any:
+def _c5_figure(arrays: ECArrays, *, pairs: dict[str, Pair]) -> Any:
     from mfacjax.figures import claims as F
 
     return F.jumps(arrays, jumps=[j.name for j in JUMPS], pairs=pairs)
