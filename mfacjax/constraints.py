@@ -158,7 +158,10 @@ def validate(params: Any, prefix: str = "") -> Any:
     element. Traced values are skipped (see :mod:`mfacjax._validate`).
     """
     for name, interval in constraints_of(params).items():
-        interval.check(prefix + name, getattr(params, name))
+        value = getattr(params, name)
+        if value is None:  # an optional field left unset (e.g. a wave block's sample_time before a loop sets it)
+            continue
+        interval.check(prefix + name, value)
     if hasattr(params, "_fields"):
         for field in params._fields:
             child = getattr(params, field)

@@ -175,9 +175,11 @@ def test_auv_tuning_is_budgeted_in_iterations_and_scored_by_the_claims_validity(
 
 
 def test_ieso_with_the_current_redrawn_redraws_it():
-    from mfacjax.studies.claims import auv, learning
+    from mfacjax.studies.claims import learning
 
-    sc = auv.feasible_scenario()
+    from mfacjax.studies.claims.experiment import feasible_scenario
+
+    sc = feasible_scenario()
     _, params, xs = sc.build("ieso_ffdl", steps=20, dtype="float32")
     params = dict(params, sea=params["sea"]._replace(current_direction=np.float32(1.25)))
     for keep in (True, False):

@@ -88,7 +88,8 @@ def test_pg_convergence_time_of_an_exponential_approach():
 
 
 def test_turn_events_of_the_lv2_paths():
-    from mfacjax.studies.claims.auv import feasible_scenario, sharp_scenario
+    from mfacjax.studies.claims.auv import sharp_scenario
+    from mfacjax.studies.claims.experiment import feasible_scenario
 
     feasible = A.turn_starts(feasible_scenario().waypoints)
     sharp = A.turn_starts(sharp_scenario().waypoints)
@@ -126,7 +127,7 @@ def _fake_arrays(B: int = 6, K: int = 50, E: int = 4, rng=np.random.default_rng(
 
 
 def test_the_figures_draw_both_pairs_from_the_records():
-    from mfacjax.figures import claims as F
+    from mfacjax.studies.claims import figures as F
 
     arr = _fake_arrays()
     pairs = {"ieso_ffdl": A.Pair("ieso_ffdl", M="IESO-FFDL-MFAC", S="IESO-FFDL-MFAC (S)"), "pid": A.Pair("pid", M="PID", S="PID (S)")}
@@ -147,7 +148,7 @@ def test_the_pid_pair_is_compared_beside_the_claims_pair():
 def test_ec_at_test_size_records_both_pairs(monkeypatch):
     from mfacjax.base import Status
     from mfacjax.studies import claims as CL
-    from mfacjax.studies.claims.auv import feasible_scenario
+    from mfacjax.studies.claims.experiment import feasible_scenario
 
     # a 1700-step mission does not complete: count such runs valid here, to exercise the metrics on them
     monkeypatch.setattr(CL.core, "VALID_STATUSES", (int(Status.OK), int(Status.NOT_COMPLETED)))

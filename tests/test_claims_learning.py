@@ -15,7 +15,7 @@ from mfacjax.studies.claims import learning as L
 
 @pytest.fixture(scope="module")
 def sc():
-    from mfacjax.studies.claims.auv import feasible_scenario
+    from mfacjax.studies.claims.experiment import feasible_scenario
 
     return feasible_scenario()
 
@@ -123,7 +123,7 @@ def test_trials_to_90():
 
 
 def test_the_figure_groups_the_arms_by_controller():
-    from mfacjax.figures import claims as F
+    from mfacjax.studies.claims import figures as F
 
     rng = np.random.default_rng(0)
     names = ["ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl@k1/ilc", "ieso_ffdl@k1/none", "pid/ilc+redrawn", "pid/none"]
@@ -140,7 +140,7 @@ def test_the_figure_groups_the_arms_by_controller():
 
 @pytest.mark.slow  # three arms compiled on 2 seeds × 2 trials of the whole mission (~1-2 min)
 def test_ea_at_test_size_writes_every_arm_record():
-    from mfacjax.studies.claims.auv import feasible_scenario
+    from mfacjax.studies.claims.experiment import feasible_scenario
     from mfacjax.studies.claims.records import to_json
 
     arms = ("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl@k1/ilc+redrawn")

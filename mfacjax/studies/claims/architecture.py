@@ -431,13 +431,13 @@ def run(ctx: Context) -> list[Outcome]:
 
 
 def _c4_figure(arrays: ECArrays, *, events: list[str], pairs: dict[str, Pair]) -> Any:
-    from mfacjax.figures import claims as F
+    from mfacjax.studies.claims import figures as F
 
     return F.architecture(arrays, events=events, pairs=pairs)
 
 
 def _c5_figure(arrays: ECArrays, *, pairs: dict[str, Pair]) -> Any:
-    from mfacjax.figures import claims as F
+    from mfacjax.studies.claims import figures as F
 
     return F.jumps(arrays, jumps=[j.name for j in JUMPS], pairs=pairs)
 

@@ -15,8 +15,10 @@ import dataclasses
 import math
 from typing import Any
 
-#: the learnings that learn an IESO's feedforward (they need the IESO in the heading channel)
-IESO_LEARNINGS = ("ieso", "ieso_iter")
+# IESO_LEARNINGS: the learnings that learn an IESO's feedforward (they need the IESO in the heading
+# channel), read from the one learner table
+from mfacjax.learning import IESO_LEARNINGS
+
 #: the text form of an arm, in the errors that refuse a malformed one
 SYNTAX = "controller[@k<kappa>]/learning[+redrawn]"
 

@@ -85,13 +85,6 @@ def sharp_scenario() -> Scenario:
     return scenarios.get("lv2", turn_radius_m=0.0)
 
 
-def feasible_scenario() -> Scenario:
-    """Lv.2 on the feasible path (straight legs joined by arcs of the feasible radius)."""
-    from mfacjax.scenarios.lv2 import FEASIBLE_RADIUS_M
-
-    return scenarios.get("lv2", turn_radius_m=FEASIBLE_RADIUS_M)
-
-
 def waypoints_of(sc: Scenario) -> np.ndarray:
     """The vertices (n, 3) [m, NED] of the scenario's path (the polygon its arcs round)."""
     wp = sc.waypoints

@@ -93,7 +93,7 @@ def run(ctx: Context) -> list[Outcome]:
 
 
 def _figure(runs: dict[str, SchemeRun], *, other: str, labels: dict[str, str]) -> Any:
-    from mfacjax.figures import claims as F
+    from mfacjax.studies.claims import figures as F
 
     return F.schemes(runs, SCHEMES, labels, other=other, metric="held-out RMSE")
 

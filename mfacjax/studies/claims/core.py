@@ -32,7 +32,7 @@ import jax
 import numpy as np
 
 from mfacjax import stats
-from mfacjax._validate import check_int
+from mfacjax._validate import check_ci_seeds, check_int
 from mfacjax.base import Status
 from mfacjax.studies.claims.records import ClaimRecord
 from mfacjax.studies.claims.arms import FULL_LEARNING_ARMS, QUICK_LEARNING_ARMS, LearningArm, as_arm
@@ -77,8 +77,10 @@ class Sizes:
     learning_arms: tuple[LearningArm, ...] = FULL_LEARNING_ARMS
 
     def __post_init__(self) -> None:
-        for f in ("train", "validation", "held_out", "trials", "budget"):
-            check_int(f, getattr(self, f), 1 if f != "held_out" else 2)
+        for f in ("train", "validation", "trials", "budget"):
+            check_int(f, getattr(self, f), 1)
+        # the held-out seeds give every claim's confidence interval: refused below 2, warned below 10
+        check_ci_seeds("sizes.held_out", self.held_out, stacklevel=3)
         if self.auv_iterations is not None:
             check_int("auv_iterations", self.auv_iterations, 1)
         if not (self.budget_s > 0):

@@ -80,7 +80,7 @@ def run(ctx: Context) -> list[Outcome]:
 
 
 def _figure(arrays: CornerArrays, *, labels: dict[str, str]) -> Any:
-    from mfacjax.figures import claims as F
+    from mfacjax.studies.claims import figures as F
 
     return F.corners(arrays, labels)
 

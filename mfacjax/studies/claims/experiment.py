@@ -51,11 +51,9 @@ class Context:
 
     @property
     def lv2(self) -> Any:
-        """Lv.2 on its feasible path (:func:`mfacjax.studies.claims.auv.feasible_scenario`, or
+        """Lv.2 on its feasible path (:func:`feasible_scenario`, or
         ``lv2_factory()``), built on first use and then shared."""
         if self._lv2 is None:
-            from mfacjax.studies.claims.auv import feasible_scenario
-
             self._lv2 = (self.lv2_factory or feasible_scenario)()
         return self._lv2
 
@@ -89,3 +87,12 @@ class Experiment:
         if got != [s.id for s in self.specs]:
             raise ValueError(f"experiment {self.name!r} must return the outcomes of {[s.id for s in self.specs]}, got {got}")
         return out
+
+
+def feasible_scenario() -> Any:
+    """Lv.2 on the feasible path (straight legs joined by arcs of the feasible radius): the scenario
+    of the AUV claims (E-A, E-B, E-C)."""
+    from mfacjax import scenarios
+    from mfacjax.scenarios.lv2 import FEASIBLE_RADIUS_M
+
+    return scenarios.get("lv2", turn_radius_m=FEASIBLE_RADIUS_M)

@@ -288,7 +288,7 @@ def run(ctx: Context) -> list[Outcome]:
 
 def _figure(runs: Mapping[str, TrialRun], *, arms: tuple[LearningArm, ...], labels: dict[str, str],
             groups: dict[str, list[str]], versus: dict[str, str]) -> Any:
-    from mfacjax.figures import claims as F
+    from mfacjax.studies.claims import figures as F
 
     return F.learning(runs, labels, metric="cross-track RMSE [m]", unit="m", groups=groups, versus=versus,
                       learnings={a.name: a for a in arms})

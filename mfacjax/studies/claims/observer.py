@@ -609,7 +609,7 @@ def run(ctx: Context) -> list[Outcome]:
 
 
 def _figure(arrays: ObserverArrays, *, arms: Sequence[Arm]) -> Any:
-    from mfacjax.figures import claims as F
+    from mfacjax.studies.claims import figures as F
 
     return F.observer(arrays, arms)
 

@@ -206,6 +206,9 @@ def observer(arrays: Any, arms: Sequence[Any]) -> Figure:
     (mean and 95 % t-interval over the valid keys; the no-observer arm a band), the paired
     κ = 1 − κ = 0 heading-RMSE effect per (observer, ω0), and the observer's noise budget."""
     grid = sorted((a.observer, a.kappa, a.omega0) for a in arms if a.observer in _OBS_STYLE and a.tag in arrays.grid)
+    # the arms name themselves (Arm.tag): the figure looks their results up by that name
+    tags = {(a.observer, a.kappa, a.omega0): a.tag for a in arms}
+    tags["none"] = next((a.tag for a in arms if a.observer == "none"), "none")
     fig = new_figure((16.0, 8.4) if grid else (14.0, 4.2))
     gs = fig.add_gridspec(2 if grid else 1, 4, width_ratios=[1.0, 1.0, 1.0, 1.0])
     ax1 = fig.add_subplot(gs[0, :2])
@@ -238,7 +241,7 @@ def observer(arrays: Any, arms: Sequence[Any]) -> Figure:
     both = np.asarray(on.ok, bool) & np.asarray(off.ok, bool)
     paired_panel(ax3, on.heading, off.heading, both, label="C2b: heading RMSE, κ = 1 − κ = 0 (IESO)", unit="deg")
     if grid:
-        observer_grid(arrays, [fig.add_subplot(gs[1, i]) for i in range(4)], grid)
+        observer_grid(arrays, [fig.add_subplot(gs[1, i]) for i in range(4)], grid, tags)
     fig.suptitle("C2 (E-B): observers on the single loop S with a 3° rudder bias and a yaw moment N_d(s); "
                  "every arm on the same held-out seeds")
     fig.tight_layout()
@@ -258,23 +261,18 @@ def _ci_of(x: np.ndarray, ok: np.ndarray) -> tuple[float, float, float]:
     return tuple(np.nan if v is None else v for v in (r.mean, r.lo, r.hi))
 
 
-def _tag(observer: str, kappa: float, omega0: float) -> str:
-    """The tag of a grid arm (:attr:`mfacjax.studies.claims.observer.Arm.tag`)."""
-    from mfacjax.studies.claims.observer import Arm
-
-    return Arm(observer, kappa, omega0).tag
-
-
-def observer_grid(arrays: Any, axes: Sequence[Axes], grid: Sequence[tuple[str, float, float]]) -> None:
+def observer_grid(arrays: Any, axes: Sequence[Axes], grid: Sequence[tuple[str, float, float]],
+                  tags: Mapping[Any, str]) -> None:
     """E-B's grid on four axes: heading RMSE and heading ``corr(f̂, r)`` per ω0 for each observer and
     κ (κ = 0 open, κ = 1 filled markers; the no-observer arm a grey band), the paired
     κ = 1 − κ = 0 heading-RMSE effect per (observer, ω0), and the noise budget (std of ``T f̂`` and
-    of ``r`` with each source off); ``grid``: the observer arms ``(observer, κ, ω0)``."""
+    of ``r`` with each source off); ``grid``: the observer arms ``(observer, κ, ω0)``; ``tags``: each
+    arm's name in ``arrays.grid`` by ``(observer, κ, ω0)``, the no-observer arm's under ``"none"``."""
     ax_h, ax_c, ax_k, ax_n = axes
     omegas = sorted({w for _, _, w in grid})
     x_of = {w: i for i, w in enumerate(omegas)}
     res = arrays.grid
-    none = res.get(_tag("none", 0.0, 0.0))
+    none = res.get(tags["none"])
     if none is not None:
         m, lo, hi = _ci_of(none.heading, none.ok)
         ax_h.axhspan(lo, hi, color="#7f7f7f", alpha=0.25)
@@ -285,7 +283,7 @@ def observer_grid(arrays: Any, axes: Sequence[Axes], grid: Sequence[tuple[str, f
             if not ws:
                 continue
             dx = (j - 0.5) * 0.24 + (kappa - 0.5) * 0.1
-            runs = [res[_tag(obs, kappa, w)] for w in ws]
+            runs = [res[tags[(obs, kappa, w)]] for w in ws]
             xs = np.array([x_of[w] for w in ws]) + dx
             for ax, field in ((ax_h, "heading"), (ax_c, "corr")):
                 ci = np.array([_ci_of(getattr(r, field), r.ok) for r in runs])
@@ -298,7 +296,7 @@ def observer_grid(arrays: Any, axes: Sequence[Axes], grid: Sequence[tuple[str, f
         ws = [w for o, k, w in grid if o == obs and k == 1.0 and (obs, 0.0, w) in grid]
         eff = []
         for w in ws:
-            a, b = res[_tag(obs, 1.0, w)], res[_tag(obs, 0.0, w)]
+            a, b = res[tags[(obs, 1.0, w)]], res[tags[(obs, 0.0, w)]]
             ok = np.asarray(a.ok, bool) & np.asarray(b.ok, bool)
             d, _ = stats.paired_differences(a.heading, b.heading, ok, ok)
             eff.append(stats.t_interval(d))
