@@ -95,8 +95,17 @@ def test_claims_refuses_bad_options(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_every_experiment_at_test_size(tmp_path):
-    sizes = CL.Sizes(train=2, validation=2, held_out=3, trials=2, budget=1, budget_s=1.0, methods=("random",), tune_horizon=200,
-                     learning_arms=("ieso_ffdl/ieso", "pid/ilc"))
+    sizes = CL.Sizes(
+        train=2,
+        validation=2,
+        held_out=3,
+        trials=2,
+        budget=1,
+        budget_s=1.0,
+        methods=("random",),
+        tune_horizon=200,
+        learning_arms=("ieso_ffdl/ieso", "pid/ilc"),
+    )
     res = CL.run_claims(sizes, tune=False)  # the tuning step is covered by the C1 test above
     paths = res.save(tmp_path)
     check_schema(res.summary)
@@ -111,8 +120,20 @@ def test_demo_records_pg_motion_and_prints_fixed_gain(tmp_path):
     """lv2.json records pg_motion per controller (max over seeds); the fixed-gain label follows it
     (PG moved < 2 %) in the record, the printed list and the table, and PID (no data model) is
     fixed-gain by construction."""
-    text = _cli("demo", "--controllers", "ieso_ffdl,pid", "--seeds", "2", "--trials", "1", "--steps", "200", "--no-plot",
-                "--out", str(tmp_path))
+    text = _cli(
+        "demo",
+        "--controllers",
+        "ieso_ffdl,pid",
+        "--seeds",
+        "2",
+        "--trials",
+        "1",
+        "--steps",
+        "200",
+        "--no-plot",
+        "--out",
+        str(tmp_path),
+    )
     rows = json.loads((tmp_path / "lv2.json").read_text())["controllers"]
     c = rows["ieso_ffdl"]
     assert c["pg_motion"] >= 0.0 and c["fixed_gain"] is (c["pg_motion"] < 0.02)
@@ -167,11 +188,17 @@ def test_auv_tuning_is_budgeted_in_iterations_and_scored_by_the_claims_validity(
         raise Stop
 
     monkeypatch.setattr(tune, "problem", fake_problem)
-    assert int(Status.NOT_COMPLETED) in sc.tuning.ok_status  # the scenario's own tuning counts an unfinished mission valid
+    assert (
+        int(Status.NOT_COMPLETED) in sc.tuning.ok_status
+    )  # the scenario's own tuning counts an unfinished mission valid
     with pytest.raises(Stop):
         fair.fair_gains(sc, "cfdl", CL.SeedSets(0, CL.QUICK))
     assert seen["ok_status"] == CL.VALID_STATUSES == (int(Status.OK),)  # the claims' tuning does not
-    assert CL.core.valid(np.array([0, int(Status.NOT_COMPLETED), int(Status.LEFT_CORRIDOR)])).tolist() == [True, False, False]
+    assert CL.core.valid(np.array([0, int(Status.NOT_COMPLETED), int(Status.LEFT_CORRIDOR)])).tolist() == [
+        True,
+        False,
+        False,
+    ]
 
 
 def test_ieso_with_the_current_redrawn_redraws_it():

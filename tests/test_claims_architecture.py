@@ -109,7 +109,9 @@ def test_settle_returns_the_events_in_their_own_order():
     t = np.tile(_t(300), (1, 1))
     e = np.zeros_like(t)
     e[0, (t[0] >= 20.0 - 1e-9) & (t[0] < 22.0 - 1e-9)] = math.radians(10.0)
-    tau = A.settle(e, t, np.ones_like(t, bool), np.array([[0.0, 10.0, 25.0, 19.0]]))  # start, turn 1, turn 2, the jump at 19 s
+    tau = A.settle(
+        e, t, np.ones_like(t, bool), np.array([[0.0, 10.0, 25.0, 19.0]])
+    )  # start, turn 1, turn 2, the jump at 19 s
     assert tau[0] == pytest.approx([0.0, 0.0, 0.0, 3.0])
 
 
@@ -119,9 +121,19 @@ def _fake_arrays(B: int = 6, K: int = 50, E: int = 4, rng=np.random.default_rng(
 
     def arch():
         settle = rng.uniform(0, 10, (B, E))
-        return A.ArchArrays(trace(), trace(), rng.uniform(0, 10, B), np.ones(B, bool), settle, rng.uniform(0, 100, (B, E)),
-                            settle.mean(axis=1), rng.normal(0, 1, B), np.ones(B, bool), rng.normal(0, 1, (B, 4)),
-                            np.ones((B, 4), bool))
+        return A.ArchArrays(
+            trace(),
+            trace(),
+            rng.uniform(0, 10, B),
+            np.ones(B, bool),
+            settle,
+            rng.uniform(0, 100, (B, E)),
+            settle.mean(axis=1),
+            rng.normal(0, 1, B),
+            np.ones(B, bool),
+            rng.normal(0, 1, (B, 4)),
+            np.ones((B, 4), bool),
+        )
 
     return A.ECArrays({p.name: A.PairArrays(arch(), arch()) for p in A.PAIRS}, np.asarray(2.0))
 
@@ -130,7 +142,10 @@ def test_the_figures_draw_both_pairs_from_the_records():
     from mfacjax.studies.claims import figures as F
 
     arr = _fake_arrays()
-    pairs = {"ieso_ffdl": A.Pair("ieso_ffdl", M="IESO-FFDL-MFAC", S="IESO-FFDL-MFAC (S)"), "pid": A.Pair("pid", M="PID", S="PID (S)")}
+    pairs = {
+        "ieso_ffdl": A.Pair("ieso_ffdl", M="IESO-FFDL-MFAC", S="IESO-FFDL-MFAC (S)"),
+        "pid": A.Pair("pid", M="PID", S="PID (S)"),
+    }
     fig = F.architecture(arr, events=["start", "turn 1", "turn 2", "turn 3"], pairs=pairs)
     titles = [ax.get_title() for ax in fig.axes]
     assert any("PID" in x for x in titles) and any("IESO" in x for x in titles)
@@ -140,7 +155,9 @@ def test_the_figures_draw_both_pairs_from_the_records():
 
 def test_the_pid_pair_is_compared_beside_the_claims_pair():
     assert [p.name for p in A.PAIRS] == ["ieso_ffdl", "pid"]
-    assert A.PAIRS[1] == A.Pair("pid", M="pid", S="pid_s") and A.PAIRS[0] == A.Pair("ieso_ffdl", M="ieso_ffdl", S="ieso_ffdl_s")
+    assert A.PAIRS[1] == A.Pair("pid", M="pid", S="pid_s") and A.PAIRS[0] == A.Pair(
+        "ieso_ffdl", M="ieso_ffdl", S="ieso_ffdl_s"
+    )
     assert A.ARCHS == ("M", "S") == A.Pair._fields[1:]
 
 
@@ -153,7 +170,9 @@ def test_ec_at_test_size_records_both_pairs(monkeypatch):
     # a 1700-step mission does not complete: count such runs valid here, to exercise the metrics on them
     monkeypatch.setattr(CL.core, "VALID_STATUSES", (int(Status.OK), int(Status.NOT_COMPLETED)))
     sc = feasible_scenario().replace(steps=1700)
-    ctx = CL.Context(CL.SeedSets(0, CL.Sizes(held_out=2, learning_arms=("ieso_ffdl/ieso",))), tune=False, lv2_factory=lambda: sc)
+    ctx = CL.Context(
+        CL.SeedSets(0, CL.Sizes(held_out=2, learning_arms=("ieso_ffdl/ieso",))), tune=False, lv2_factory=lambda: sc
+    )
     out = A.run(ctx)
     c4, c5 = (o.record() for o in out)
     assert c4.id == "C4" and c5.id == "C5" and c4.n_seeds == 2

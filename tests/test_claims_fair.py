@@ -46,8 +46,16 @@ def test_the_gradient_spends_at_most_the_iterations_of_the_others_and_the_row_sa
 def _result(iterations, wall_s, budget_s=10.0, max_iters=32):
     planned = {"budget_s": budget_s, "max_iters": max_iters, "candidates_per_iteration": 9, "seeds_per_iteration": 32,
                "segments": []}
-    return SimpleNamespace(gains={}, validation_cost=1.0, iterations=iterations, rollouts=9 * 32 * iterations, wall_s=wall_s,
-                           compile_s=1.0, stopped="budget", planned=planned)
+    return SimpleNamespace(
+        gains={},
+        validation_cost=1.0,
+        iterations=iterations,
+        rollouts=9 * 32 * iterations,
+        wall_s=wall_s,
+        compile_s=1.0,
+        stopped="budget",
+        planned=planned,
+    )
 
 
 def test_what_each_method_spent_is_recorded_with_its_flags():
@@ -67,4 +75,6 @@ def test_what_each_method_spent_is_recorded_with_its_flags():
     # the claim's record repeats them in its notes
     o = CL.Outcome(CL.SPECS[0], np.zeros(4), np.ones(4), tuning={"M": fair.StatedOnly("r", warnings=tuple(w))})
     assert [n for n in o.record().notes if n.startswith("tuning of M: ")] == [f"tuning of M: {x}" for x in w]
-    assert f"C1a: tuning of M: {w[0]}" in CL.table({"claims": [o.record()], "verdict_rule": "r"})  # and the printed table
+    assert f"C1a: tuning of M: {w[0]}" in CL.table(
+        {"claims": [o.record()], "verdict_rule": "r"}
+    )  # and the printed table

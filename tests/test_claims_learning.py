@@ -1,4 +1,5 @@
-"""E-A (claim C3): arms as values checked against the scenario (the row table, a user's row), the arm syntax (κ option, redrawn current, the refusal of combinations that do
+"""E-A (claim C3): arms as values checked against the scenario (the row table, a user's row), the arm syntax
+(κ option, redrawn current, the refusal of combinations that do
 not exist), the grid and the run sets, the guard counts, the baseline pairing, the figure from
 plain arrays; E-A itself at test size in the slow set."""
 
@@ -22,7 +23,13 @@ def sc():
 
 def test_an_arm_parses_its_kappa_and_its_current():
     a = L.LearningArm.parse("ieso_ffdl@k1/ilc+redrawn")
-    assert (a.controller, a.kappa, a.learning, a.keep_current, a.spec) == ("ieso_ffdl", 1.0, "ilc", False, "ieso_ffdl@k1")
+    assert (a.controller, a.kappa, a.learning, a.keep_current, a.spec) == (
+        "ieso_ffdl",
+        1.0,
+        "ilc",
+        False,
+        "ieso_ffdl@k1",
+    )
     assert a == L.LearningArm("ieso_ffdl", "ilc", 1.0, redrawn=True) and str(a) == "ieso_ffdl@k1/ilc+redrawn"
     b = L.LearningArm.parse("pid/none")
     assert (b.controller, b.kappa, b.learning, b.keep_current, b.spec) == ("pid", None, "none", True, "pid")
@@ -74,11 +81,20 @@ def test_a_row_registered_in_the_scenario_can_be_an_arm(sc):
 
 def test_the_grid_and_the_run_sets(sc):
     arms, absent = L.grid(sc)
-    assert set(absent) == {"pid/ieso", "pid/ieso_iter", "ffdl/ieso", "ffdl/ieso_iter"}  # the IESO's learnings need the IESO
+    assert set(absent) == {
+        "pid/ieso",
+        "pid/ieso_iter",
+        "ffdl/ieso",
+        "ffdl/ieso_iter",
+    }  # the IESO's learnings need the IESO
     assert all("no observer" in why for why in absent.values())
     grid = CL.LEARNING_GRID
     assert set(arms) <= set(grid) and len(set(grid)) == len(grid)
-    assert {str(a) for a in grid if a.redrawn} == {"ieso_ffdl/none+redrawn", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn"}
+    assert {str(a) for a in grid if a.redrawn} == {
+        "ieso_ffdl/none+redrawn",
+        "ieso_ffdl/ieso+redrawn",
+        "ieso_ffdl/ilc+redrawn",
+    }
     for sizes in (CL.FULL, CL.QUICK):
         assert str(sizes.learning_arms[0]) == "ieso_ffdl/ieso"  # the claim's arm: IESO-FFDL with its own learning
         assert set(sizes.learning_arms) <= set(grid)
@@ -91,9 +107,16 @@ def test_the_baseline_is_the_same_controller_without_learning():
              "ieso_ffdl/ieso+redrawn", "ieso_ffdl/none+redrawn", "pid/ilc")
     run = tuple(L.LearningArm.parse(n) for n in names)
     base = {str(a): (None if (b := L.baseline_of(a, run)) is None else str(b)) for a in run}
-    assert base == {"ieso_ffdl/ieso": "ieso_ffdl/none", "ieso_ffdl/none": None, "ieso_ffdl@k1/ieso": "ieso_ffdl@k1/none",
-                    "ieso_ffdl@k1/none": None, "ieso_ffdl/ilc+redrawn": "ieso_ffdl/none+redrawn",
-                    "ieso_ffdl/ieso+redrawn": "ieso_ffdl/none+redrawn", "ieso_ffdl/none+redrawn": None, "pid/ilc": None}
+    assert base == {
+        "ieso_ffdl/ieso": "ieso_ffdl/none",
+        "ieso_ffdl/none": None,
+        "ieso_ffdl@k1/ieso": "ieso_ffdl@k1/none",
+        "ieso_ffdl@k1/none": None,
+        "ieso_ffdl/ilc+redrawn": "ieso_ffdl/none+redrawn",
+        "ieso_ffdl/ieso+redrawn": "ieso_ffdl/none+redrawn",
+        "ieso_ffdl/none+redrawn": None,
+        "pid/ilc": None,
+    }
     # a redrawn arm without a redrawn baseline falls back on the kept one
     assert L.baseline_of(L.LearningArm.parse("ieso_ffdl/ilc+redrawn"), (L.LearningArm.parse("ieso_ffdl/none"),)) == \
         L.LearningArm.parse("ieso_ffdl/none")
@@ -110,8 +133,13 @@ def test_guard_counts_read_every_watch_of_the_learner_state():
     from mfacjax.learning.mfailc import MFAILCLearned
 
     z = np.zeros(4)
-    state = ILCLearned(z, z, None, None, watch([LEARNING, DIVERGED, LEARNING, REFUSED]), watch([DIVERGED, DIVERGED, LEARNING, REFUSED]))
-    assert L.guard_counts(state) == {"heading": L.GuardCount(stopped=1, refused=1), "pitch": L.GuardCount(stopped=2, refused=1)}
+    state = ILCLearned(
+        z, z, None, None, watch([LEARNING, DIVERGED, LEARNING, REFUSED]), watch([DIVERGED, DIVERGED, LEARNING, REFUSED])
+    )
+    assert L.guard_counts(state) == {
+        "heading": L.GuardCount(stopped=1, refused=1),
+        "pitch": L.GuardCount(stopped=2, refused=1),
+    }
     one = MFAILCLearned(z, z, z, z, z, None, watch([REFUSED, LEARNING, LEARNING, LEARNING]))
     assert L.guard_counts(one) == {"heading": L.GuardCount(stopped=0, refused=1)}
     assert L.guard_counts((np.zeros(4), np.zeros((4, 3)))) is None  # no guard in the learner
@@ -130,7 +158,11 @@ def test_the_figure_groups_the_arms_by_controller():
     arr = {n: L.TrialRun(2.0 + rng.normal(0, 0.1, (8, 4)), np.ones(8, bool)) for n in names}
     labels = {n: f"{n.partition('/')[0].split('@')[0].upper()}, {n.partition('/')[2]}" for n in names}
     groups = {"IESO-FFDL": names[:2], "IESO-FFDL, κ = 1": names[2:4], "PID": names[4:]}
-    versus = {"ieso_ffdl/ieso": "ieso_ffdl/none", "ieso_ffdl@k1/ilc": "ieso_ffdl@k1/none", "pid/ilc+redrawn": "pid/none"}
+    versus = {
+        "ieso_ffdl/ieso": "ieso_ffdl/none",
+        "ieso_ffdl@k1/ilc": "ieso_ffdl@k1/none",
+        "pid/ilc+redrawn": "pid/none",
+    }
     fig = F.learning(arr, labels, metric="cross-track RMSE [m]", unit="m", groups=groups, versus=versus)
     visible = [ax for ax in fig.axes if ax.get_visible()]
     assert len(visible) == 5  # three controllers, the effect against no learning, the claim's paired panel

@@ -37,12 +37,19 @@ def test_grid_is_observer_by_kappa_by_omega0_with_one_no_observer_arm():
     assert {(a.observer, a.kappa, a.omega0) for a in full[1:]} == {
         (o, k, w) for o in ("ieso", "gao") for k in (0.0, 1.0) for w in (0.3, 1.0, 2.0)}
     assert {a.row for a in full} == {"ffdl_s", "ieso_ffdl_s", "gao_eso_ffdl_s"}
-    # the claims' arms: IESO at the row's own omega0 (the shipped one; run() adds them to the grid when it is not a grid point)
+    # the claims' arms: IESO at the row's own omega0 (the shipped one; run() adds them to the grid when it is not a
+    # grid point)
     w = OB.row_omega0("ieso")
     assert OB.claim_arms() == (OB.Arm("ieso", 1.0, w), OB.Arm("ieso", 0.0, w))
     quick = OB.grid(16)  # --quick: each row's own omega0
     wg = OB.row_omega0("gao")
-    assert [a.tag for a in quick] == ["none", f"ieso_k0_w{w:g}", f"ieso_k1_w{w:g}", f"gao_k0_w{wg:g}", f"gao_k1_w{wg:g}"]
+    assert [a.tag for a in quick] == [
+        "none",
+        f"ieso_k0_w{w:g}",
+        f"ieso_k1_w{w:g}",
+        f"gao_k0_w{wg:g}",
+        f"gao_k1_w{wg:g}",
+    ]
 
 
 def _fake_arm(sc, arm, keys, *, gains=None, settings=()):
@@ -195,7 +202,9 @@ def test_e_b_at_test_size_runs_every_arm_on_the_real_loop():
     every arm ran, the all-off residual is smaller than the all-on one, the no-noise f̂ differs."""
     sc = scenarios.get("lv2", steps=400, turn_radius_m=50.0)
     a, _ = OB.run(Context(SeedSets(0, Sizes(train=2, validation=2, held_out=2)), tune=False, lv2_factory=lambda: sc))
-    bud = a.arrays.budget  # per key, before the (unfinished: 40 s) mission's end; the record keeps completed missions only
+    bud = (
+        a.arrays.budget
+    )  # per key, before the (unfinished: 40 s) mission's end; the record keeps completed missions only
     assert np.all(bud["all off"].r_std < bud["all on"].r_std)
     assert np.all(bud["sensor noise off"].f_std != bud["all on"].f_std)
     assert set(a.arms.grid) == {x.tag for x in OB.grid(2)}

@@ -19,14 +19,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     # the parts and their help come from the study's one registry of experiments
     from mfacjax.studies.claims import parts_help
 
-    p.add_argument("--quick", action="store_true",
-                   help="small sizes (8 training, 8 validation, 16 held-out seeds, 4 trials; tuning: random search and CMA-ES, "
-                        "on the benchmark 3 s and at most 4 iterations each, on the AUV 1 iteration each: untuned beyond one batch)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="small sizes (8 training, 8 validation, 16 held-out seeds, 4 trials; tuning: random search and CMA-ES, "
+        "on the benchmark 3 s and at most 4 iterations each, on the AUV 1 iteration each: untuned beyond one batch)",
+    )
     p.add_argument("--auv-iterations", type=A.int_at_least(1, "--auv-iterations"), default=None,
                    help="the AUV tuning budget: exactly this many iterations per method (default 3, --quick 1)")
-    p.add_argument("--seeds", type=A.int_at_least(2, "--seeds"), default=None,
-                   help="held-out seeds (default 64, --quick 16); training and validation get half as many each (at least 2)")
-    p.add_argument("--seed", type=A.int_at_least(0, "--seed"), default=0, help="root seed of the three disjoint key sets (default 0)")
+    p.add_argument(
+        "--seeds",
+        type=A.int_at_least(2, "--seeds"),
+        default=None,
+        help="held-out seeds (default 64, --quick 16); training and validation get half as many each (at least 2)",
+    )
+    p.add_argument(
+        "--seed",
+        type=A.int_at_least(0, "--seed"),
+        default=0,
+        help="root seed of the three disjoint key sets (default 0)",
+    )
     p.add_argument("--no-tune", action="store_true", help="compare the stated gains (no tuning step)")
     p.add_argument("--only", type=_parts, default=None, metavar="PARTS", help=parts_help())
     p.add_argument("--table", default=None, metavar="FILE", help="print the table of an existing claims.json and exit")
@@ -74,10 +86,19 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     auv = f"{sizes.budget_s:g} s and at most {sizes.budget} iterations" if sizes.auv_iterations is None else \
         f"{sizes.auv_iterations} iteration{'s' if sizes.auv_iterations > 1 else ''}"
-    how = "tuning off" if args.no_tune else \
-        f"tuning {'/'.join(sizes.methods)}: benchmark {sizes.budget_s:g} s and at most {sizes.budget} iterations each, AUV {auv} each"
-    print(f"claims: {', '.join(parts)}; seeds train {sizes.train}, validation {sizes.validation}, held-out {sizes.held_out}; "
-          f"trials {sizes.trials}; {how} ...", file=sys.stderr, flush=True)
+    how = (
+        "tuning off"
+        if args.no_tune
+        else f"tuning {'/'.join(sizes.methods)}: benchmark {sizes.budget_s:g} s and at most {sizes.budget} iterations "
+        f"each, AUV {auv} each"
+    )
+    print(
+        f"claims: {', '.join(parts)}; seeds train {sizes.train}, validation {sizes.validation}, "
+        f"held-out {sizes.held_out}; "
+        f"trials {sizes.trials}; {how} ...",
+        file=sys.stderr,
+        flush=True,
+    )
     result = run_claims(sizes, seed=args.seed, tune=not args.no_tune, parts=parts, progress=tick)
     paths = result.save(out, plot=not args.no_plot, progress=A.figure_line("claims"))
     from mfacjax._io import atomic_write

@@ -35,7 +35,17 @@ from mfacjax import stats
 from mfacjax._io import command, versions
 from mfacjax.studies.claims import architecture, benchmark, corners, learning, observer
 from mfacjax.studies.claims.arms import LEARNING_GRID, LearningArm
-from mfacjax.studies.claims.core import FULL, QUICK, VALID_STATUSES, VERDICTS, ClaimSpec, Outcome, SeedSets, Sizes, timed
+from mfacjax.studies.claims.core import (
+    FULL,
+    QUICK,
+    VALID_STATUSES,
+    VERDICTS,
+    ClaimSpec,
+    Outcome,
+    SeedSets,
+    Sizes,
+    timed,
+)
 from mfacjax.studies.claims.experiment import Context, Experiment
 from mfacjax.studies.claims.records import DEFINITIONS, ClaimRecord, RunConfig, Summary, arrays_of, to_json
 from mfacjax.studies.claims.table import markdown_table, rows, table
@@ -49,10 +59,33 @@ SPECS: tuple[ClaimSpec, ...] = tuple(s for e in EXPERIMENTS for s in e.specs)
 #: what each part of a run is called on the command line (``--only``)
 PARTS: tuple[str, ...] = tuple(e.name for e in EXPERIMENTS)
 
-__all__ = ["DEFINITIONS", "EXPERIMENTS", "FULL", "LEARNING_GRID", "PARTS", "QUICK", "SPECS", "VALID_STATUSES", "VERDICTS",
-           "ClaimRecord", "ClaimSpec", "Context", "Experiment", "LearningArm", "Outcome", "SeedSets", "Sizes", "Summary",
-           "experiment",
-           "markdown_table", "parts_help", "registry_table", "rows", "run_claims", "table"]
+__all__ = [
+    "DEFINITIONS",
+    "EXPERIMENTS",
+    "FULL",
+    "LEARNING_GRID",
+    "PARTS",
+    "QUICK",
+    "SPECS",
+    "VALID_STATUSES",
+    "VERDICTS",
+    "ClaimRecord",
+    "ClaimSpec",
+    "Context",
+    "Experiment",
+    "LearningArm",
+    "Outcome",
+    "SeedSets",
+    "Sizes",
+    "Summary",
+    "experiment",
+    "markdown_table",
+    "parts_help",
+    "registry_table",
+    "rows",
+    "run_claims",
+    "table",
+]
 
 
 def experiment(name: str) -> Experiment:
@@ -112,8 +145,21 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
     arrays = {k: v for o in outcomes for k, v in arrays_of(o.spec.id, o.arrays).items()}
     figures = {f"claim_{o.spec.id}.png": (lambda o=o: o.figure(o.arrays)) for o in outcomes if o.figure is not None}
     sz = ctx.sizes
-    config = RunConfig(dict(dataclasses.asdict(sz), learning_arms=[str(a) for a in sz.learning_arms]), ctx.seeds.record(),
-                       ctx.tune, tuple(parts), ctx.lv2.describe() if ctx.lv2_built else None, VALID_STATUSES)
-    summary = Summary(records, stats.VERDICT_RULE, config, tuple(r.id for r in records if r.verdict == "error"), command(),
-                      versions(), time.perf_counter() - t0)
+    config = RunConfig(
+        dict(dataclasses.asdict(sz), learning_arms=[str(a) for a in sz.learning_arms]),
+        ctx.seeds.record(),
+        ctx.tune,
+        tuple(parts),
+        ctx.lv2.describe() if ctx.lv2_built else None,
+        VALID_STATUSES,
+    )
+    summary = Summary(
+        records,
+        stats.VERDICT_RULE,
+        config,
+        tuple(r.id for r in records if r.verdict == "error"),
+        command(),
+        versions(),
+        time.perf_counter() - t0,
+    )
     return StudyResult("claims", to_json(summary), arrays, figures, table_fn=table)

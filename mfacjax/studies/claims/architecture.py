@@ -44,14 +44,25 @@ from mfacjax.studies.claims.core import ClaimSpec, Outcome
 from mfacjax.studies.claims.experiment import Context, Experiment
 from mfacjax.studies.claims.records import MeanInterval, interval
 
-DESCRIPTION = ("E-C architecture: Lv.2 feasible path, IESO-FFDL (and PID beside it) in the multi closed loop M and the single "
-               "loop S, each tuned by the same budget")
-C4 = ClaimSpec("C4", "The multi closed-loop structure converges faster than a single loop", DESCRIPTION,
-               "held-out settling time of the heading error into +-5 deg after the start and after each turn, mean over "
-               "the events [s], M - S, paired per seed", "negative")
-C5 = ClaimSpec("C5", "The multi closed-loop structure is less sensitive to parameter jumps than a single loop", DESCRIPTION,
-               "held-out jump effect dm = cross-track RMSE(rudder C_L x 0.7 from 150 s) - RMSE(no jump) [m], M - S, paired",
-               "negative")
+DESCRIPTION = (
+    "E-C architecture: Lv.2 feasible path, IESO-FFDL (and PID beside it) in the multi closed loop M and the single "
+    "loop S, each tuned by the same budget"
+)
+C4 = ClaimSpec(
+    "C4",
+    "The multi closed-loop structure converges faster than a single loop",
+    DESCRIPTION,
+    "held-out settling time of the heading error into +-5 deg after the start and after each turn, mean over "
+    "the events [s], M - S, paired per seed",
+    "negative",
+)
+C5 = ClaimSpec(
+    "C5",
+    "The multi closed-loop structure is less sensitive to parameter jumps than a single loop",
+    DESCRIPTION,
+    "held-out jump effect dm = cross-track RMSE(rudder C_L x 0.7 from 150 s) - RMSE(no jump) [m], M - S, paired",
+    "negative",
+)
 SPECS = (C4, C5)
 
 
@@ -130,7 +141,9 @@ def turn_starts(path: Any) -> np.ndarray:
     course = np.arctan2(end[:, 1] - start[:, 1], end[:, 0] - start[:, 0])
     out = []
     for e in range(1, s0.size):
-        corner = turn[e - 1] == 0 and turn[e] == 0 and abs(np.angle(np.exp(1j * (course[e] - course[e - 1])))) > TURN_MIN_RAD
+        corner = (
+            turn[e - 1] == 0 and turn[e] == 0 and abs(np.angle(np.exp(1j * (course[e] - course[e - 1])))) > TURN_MIN_RAD
+        )
         if turn[e] != 0 or corner:
             out.append(s0[e])
     return np.asarray(out, float)
@@ -297,12 +310,24 @@ def pair_record(sc: Scenario, pair: Pair, per: Mapping[str, Mapping[str, Run]], 
     for j in JUMPS:
         (am, vm), (as_, vs) = dm(m, j.name), dm(s, j.name)
         e = stats.paired_effect(am, as_, vm, vs)
-        jumps[j.name] = JumpEffect(e, stats.verdict(e.ci, "negative"), stats.paired_effect(am, np.zeros_like(am), vm),
-                                   stats.paired_effect(as_, np.zeros_like(as_), vs), paired(m[j.name], s[j.name], "settle", n))
+        jumps[j.name] = JumpEffect(
+            e,
+            stats.verdict(e.ci, "negative"),
+            stats.paired_effect(am, np.zeros_like(am), vm),
+            stats.paired_effect(as_, np.zeros_like(as_), vs),
+            paired(m[j.name], s[j.name], "settle", n),
+        )
     adapt = all(a.fixed_gain is False for a in archs)
-    return PairRecord(*archs, paired(nm, ns, "settle"), {e: paired(nm, ns, "settle", i) for i, e in enumerate(event_names)},
-                      paired(nm, ns, "band"), paired(nm, ns, "pg_conv") if adapt else None, paired(nm, ns, "cross"), jumps,
-                      wall_s)
+    return PairRecord(
+        *archs,
+        paired(nm, ns, "settle"),
+        {e: paired(nm, ns, "settle", i) for i, e in enumerate(event_names)},
+        paired(nm, ns, "band"),
+        paired(nm, ns, "pg_conv") if adapt else None,
+        paired(nm, ns, "cross"),
+        jumps,
+        wall_s,
+    )
 
 
 class Events(NamedTuple):
@@ -311,8 +336,10 @@ class Events(NamedTuple):
 
     names: list[str]
     turn_start_path_s_m: list[float]
-    definition: str = ("the first sample (start) and the first active sample whose path_s reaches each turn's start (an arc, "
-                       "or a vertex where the course changes > 1 deg); in a jump run the jump time is one more event")
+    definition: str = (
+        "the first sample (start) and the first active sample whose path_s reaches each turn's start (an arc, "
+        "or a vertex where the course changes > 1 deg); in a jump run the jump time is one more event"
+    )
 
 
 class ArchitectureRecord(NamedTuple):
@@ -405,28 +432,53 @@ def run(ctx: Context) -> list[Outcome]:
         arrays[pair.name] = PairArrays(*(arch_arrays(per[a]) for a in ARCHS))
         records[pair.name] = pair_record(sc, pair, per, event_names, wall)
     arms = ArchitectureRecord(
-        records, T_JUMP, Events(event_names, s_turns.tolist()),
-        f"time from an event until |heading error| last enters the +-{BAND_DEG:g} deg band before the next event (0 if it "
+        records,
+        T_JUMP,
+        Events(event_names, s_turns.tolist()),
+        f"time from an event until |heading error| last enters the +-{BAND_DEG:g} deg band before the next event "
+        "(0 if it "
         "never leaves; the whole interval if it never settles); mfacjax.metrics.settling_times",
-        f"time until ||phi - phi_ss|| / ||phi_ss|| of the heading controller's PG stays below {PG_BAND:g}, phi_ss its mean "
-        f"over the last {PG_LAST:.0%} of the mission; only where the median pg_motion >= {FIXED_GAIN_THRESHOLD:g} (else "
-        "fixed-gain)")
+        f"time until ||phi - phi_ss|| / ||phi_ss|| of the heading controller's PG stays below {PG_BAND:g}, "
+        "phi_ss its mean "
+        f"over the last {PG_LAST:.0%} of the mission; only where the median pg_motion >= "
+        f"{FIXED_GAIN_THRESHOLD:g} (else "
+        "fixed-gain)",
+    )
     ec = ECArrays(arrays, np.asarray(T_JUMP))
     pair_labels = {p.name: Pair(p.name, *(sc.labels[getattr(p, a)] for a in ARCHS)) for p in PAIRS}
     m, s = arrays[PAIRS[0].name]
     listed = ", ".join(f"{p.name} ({p.M} / {p.S})" for p in PAIRS)
-    notes = [f"pairs: {listed}; the claims' pair: {PAIRS[0].name}, the others in arms.pairs.<pair>",
-             "stated gains (before the tuning step): " + ", ".join(f"{getattr(p, a)}: {getattr(records[p.name], a).stated_gains}"
-                                                                    for p in PAIRS for a in ARCHS)]
+    notes = [
+        f"pairs: {listed}; the claims' pair: {PAIRS[0].name}, the others in arms.pairs.<pair>",
+        "stated gains (before the tuning step): "
+        + ", ".join(f"{getattr(p, a)}: {getattr(records[p.name], a).stated_gains}" for p in PAIRS for a in ARCHS),
+    ]
     notes += [f"{r.label}: {r.pg_convergence_note}" for p in PAIRS for a in ARCHS
               if (r := getattr(records[p.name], a)).pg_convergence_note]
-    c4 = Outcome(C4, m.settling, s.settling, m.valid & np.isfinite(m.settling), s.valid & np.isfinite(s.settling), arms=arms,
-                 tuning=tuning, arrays=ec,
-                 notes=notes + ["the former proxy (time outside 5 deg after 20 s) and the PG convergence time: arms"],
-                 figure=functools.partial(_c4_figure, events=event_names, pairs=pair_labels))
-    c5 = Outcome(C5, m.dm, s.dm, m.valid_dm, s.valid_dm, arms=arms, tuning=tuning, arrays=ec,
-                 notes=notes + [f"the other jumps: arms.pairs.<pair>.jumps (same rule, {', '.join(j.name for j in JUMPS[1:])})"],
-                 figure=functools.partial(_c5_figure, pairs=pair_labels))
+    c4 = Outcome(
+        C4,
+        m.settling,
+        s.settling,
+        m.valid & np.isfinite(m.settling),
+        s.valid & np.isfinite(s.settling),
+        arms=arms,
+        tuning=tuning,
+        arrays=ec,
+        notes=notes + ["the former proxy (time outside 5 deg after 20 s) and the PG convergence time: arms"],
+        figure=functools.partial(_c4_figure, events=event_names, pairs=pair_labels),
+    )
+    c5 = Outcome(
+        C5,
+        m.dm,
+        s.dm,
+        m.valid_dm,
+        s.valid_dm,
+        arms=arms,
+        tuning=tuning,
+        arrays=ec,
+        notes=notes + [f"the other jumps: arms.pairs.<pair>.jumps (same rule, {', '.join(j.name for j in JUMPS[1:])})"],
+        figure=functools.partial(_c5_figure, pairs=pair_labels),
+    )
     return [c4, c5]
 
 
@@ -443,4 +495,6 @@ def _c5_figure(arrays: ECArrays, *, pairs: dict[str, Pair]) -> Any:
 
 
 #: E-C as an experiment of the claims study
-EXPERIMENT = Experiment("architecture", SPECS, run, "the multi closed loop converges faster and is less sensitive to jumps")
+EXPERIMENT = Experiment(
+    "architecture", SPECS, run, "the multi closed loop converges faster and is less sensitive to jumps"
+)

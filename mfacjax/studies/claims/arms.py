@@ -39,11 +39,17 @@ class LearningArm:
         from mfacjax.learning import LEARNINGS
 
         if not isinstance(self.controller, str) or not self.controller:
-            raise ValueError(f"learning arm: controller must be a non-empty controller row name, got {self.controller!r}")
+            raise ValueError(
+                f"learning arm: controller must be a non-empty controller row name, got {self.controller!r}"
+            )
         if self.learning not in LEARNINGS:
-            raise ValueError(f"learning arm of {self.controller}: learning must be one of {LEARNINGS}, got {self.learning!r}")
+            raise ValueError(
+                f"learning arm of {self.controller}: learning must be one of {LEARNINGS}, got {self.learning!r}"
+            )
         if self.kappa is not None and not (isinstance(self.kappa, (int, float)) and 0.0 <= self.kappa <= 1.0):
-            raise ValueError(f"learning arm of {self.controller}: kappa must be a number in [0, 1] ('@k1'), got {self.kappa!r}")
+            raise ValueError(
+                f"learning arm of {self.controller}: kappa must be a number in [0, 1] ('@k1'), got {self.kappa!r}"
+            )
 
     def __str__(self) -> str:
         k = "" if self.kappa is None else f"@k{self.kappa:g}"
@@ -133,7 +139,8 @@ def _arms(*texts: str) -> tuple[LearningArm, ...]:
     return tuple(LearningArm.parse(t) for t in texts)
 
 
-#: E-A's whole grid (:mod:`~mfacjax.studies.claims.learning`): controllers {IESO-FFDL (κ = 0, the row as it is), IESO-FFDL
+#: E-A's whole grid (:mod:`~mfacjax.studies.claims.learning`): controllers {IESO-FFDL (κ = 0, the row as it is),
+#: IESO-FFDL
 #: with κ = 1, FFDL, PID} × learnings {none, ieso, ilc, mfailc, ieso_iter} where the combination exists (the IESO's
 #: learnings need the IESO: not for FFDL and PID), and the current redrawn every trial for IESO-FFDL with no learning,
 #: its own learning and the ILC. The claim's arm first. ``Sizes(learning_arms=LEARNING_GRID)`` runs it all.
@@ -148,4 +155,6 @@ FULL_LEARNING_ARMS: tuple[LearningArm, ...] = _arms(
     "ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ieso_iter", "ieso_ffdl/ilc", "ieso_ffdl/mfailc",
     "ieso_ffdl@k1/none", "ieso_ffdl@k1/ieso", "pid/none", "pid/ilc", "ieso_ffdl/ieso+redrawn", "ieso_ffdl/ilc+redrawn")
 #: E-A's arms of ``mfacjax claims --quick``
-QUICK_LEARNING_ARMS: tuple[LearningArm, ...] = _arms("ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ilc", "pid/none", "pid/ilc")
+QUICK_LEARNING_ARMS: tuple[LearningArm, ...] = _arms(
+    "ieso_ffdl/ieso", "ieso_ffdl/none", "ieso_ffdl/ilc", "pid/none", "pid/ilc"
+)

@@ -22,7 +22,9 @@ from mfacjax.studies.claims.core import ClaimSpec, Outcome, SeedSets, valid
 from mfacjax.studies.claims.experiment import Context, Experiment
 from mfacjax.studies.claims.fair import apply_gains, fair_gains
 
-DESCRIPTION = "C1 benchmark: scenario 2 noise + sine disturbance, plants spread per seed, each scheme tuned by the same budget"
+DESCRIPTION = (
+    "C1 benchmark: scenario 2 noise + sine disturbance, plants spread per seed, each scheme tuned by the same budget"
+)
 C1A = ClaimSpec("C1a", "FFDL-MFAC tracks the benchmark more accurately than CFDL-MFAC", DESCRIPTION,
                 "held-out RMSE [units of y], FFDL(3,3) - CFDL, paired per seed", "negative")
 C1B = ClaimSpec("C1b", "FFDL-MFAC tracks the benchmark more accurately than PFDL-MFAC", DESCRIPTION,
@@ -75,7 +77,9 @@ def scheme_run(sc: Any, name: str, seeds: SeedSets, tune: bool) -> tuple[SchemeR
     prob = problem(sc, controller=name)
     r = _held_out_run(prob, apply_gains(prob.params, gains), seeds.held_out())
     rmse = np.asarray(r.metrics[RMSE], float)
-    return SchemeRun(rmse, valid(r.status), np.abs(np.asarray(prob.xs.y_ref_next)[None, :] - np.asarray(r.trajectory))), rec
+    return SchemeRun(
+        rmse, valid(r.status), np.abs(np.asarray(prob.xs.y_ref_next)[None, :] - np.asarray(r.trajectory))
+    ), rec
 
 
 def run(ctx: Context) -> list[Outcome]:

@@ -93,8 +93,17 @@ class Sizes:
 
 #: ``mfacjax claims --quick``
 #: (the AUV arms tuned by one batch per method: "untuned beyond one batch", said in every such claim's notes)
-QUICK = Sizes(train=8, validation=8, held_out=16, trials=4, budget=4, budget_s=3.0, auv_iterations=1, methods=("random", "cmaes"),
-              learning_arms=QUICK_LEARNING_ARMS)
+QUICK = Sizes(
+    train=8,
+    validation=8,
+    held_out=16,
+    trials=4,
+    budget=4,
+    budget_s=3.0,
+    auv_iterations=1,
+    methods=("random", "cmaes"),
+    learning_arms=QUICK_LEARNING_ARMS,
+)
 #: ``mfacjax claims``: the minimum seed counts of a fair comparison (32 training per iteration, 32 validation, 64
 #: held-out), 10 trials; tuning by random search and CMA-ES: on the benchmark 10 s and at most 32 iterations each,
 #: on the AUV 3 iterations each (the gradient method is left out of the default run to bound its wall time;
@@ -215,8 +224,23 @@ class Outcome:
         verdict = "error" if self.error is not None else stats.verdict(e.ci, s.direction)
         notes = ([f"error: the experiment raised {self.error}"] if self.error is not None else []) + list(self.notes)
         notes += [f"tuning of {arm}: {w}" for arm, t in self.tuning.items() for w in t.warnings]
-        return ClaimRecord(s.id, s.statement, s.experiment, s.metric, s.direction, e.effect, (e.lo, e.hi), e.n, e.dropped,
-                           verdict, self.error, self.arms, dict(self.tuning), tuple(notes), self.wall_s)
+        return ClaimRecord(
+            s.id,
+            s.statement,
+            s.experiment,
+            s.metric,
+            s.direction,
+            e.effect,
+            (e.lo, e.hi),
+            e.n,
+            e.dropped,
+            verdict,
+            self.error,
+            self.arms,
+            dict(self.tuning),
+            tuple(notes),
+            self.wall_s,
+        )
 
 
 def timed(fn: Callable[..., list[Outcome]], *args: Any, **kw: Any) -> list[Outcome]:

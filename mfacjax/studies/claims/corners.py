@@ -17,10 +17,13 @@ from mfacjax.studies.claims.auv import metric_of, mission, sharp_scenario, tuned
 from mfacjax.studies.claims.core import ClaimSpec, Outcome
 from mfacjax.studies.claims.experiment import Context, Experiment
 
-C6 = ClaimSpec("C6", "IESO-MFAC is more accurate at sharp corners than traditional MFAC",
-               "C6 sharp polygon: Lv.2 with 90-degree corners, IESO-FFDL against CFDL, each tuned by the same budget",
-               "held-out max horizontal distance to the path within 30 m of a corner [m], IESO-FFDL - CFDL, paired per seed",
-               "negative")
+C6 = ClaimSpec(
+    "C6",
+    "IESO-MFAC is more accurate at sharp corners than traditional MFAC",
+    "C6 sharp polygon: Lv.2 with 90-degree corners, IESO-FFDL against CFDL, each tuned by the same budget",
+    "held-out max horizontal distance to the path within 30 m of a corner [m], IESO-FFDL - CFDL, paired per seed",
+    "negative",
+)
 #: the compared controllers, the claim's first (effect: first − second)
 CONTROLLERS = ("ieso_ffdl", "cfdl")
 #: the scenario metric of the claim
@@ -70,13 +73,28 @@ def run(ctx: Context) -> list[Outcome]:
     runs, tuning = {}, {}
     for ctrl in CONTROLLERS:
         runs[ctrl], tuning[ctrl] = corner_run(ctx, sc, ctrl)
-    arms = {c: CornerArm(sc.labels[c], int(np.sum(~r.valid)), float(np.nanmean(r.corner[r.valid])) if r.valid.any() else None)
-            for c, r in runs.items()}
+    arms = {
+        c: CornerArm(
+            sc.labels[c], int(np.sum(~r.valid)), float(np.nanmean(r.corner[r.valid])) if r.valid.any() else None
+        )
+        for c, r in runs.items()
+    }
     a, b = (runs[c] for c in CONTROLLERS)
     labels = {c: sc.labels[c] for c in CONTROLLERS}
-    return [Outcome(C6, a.corner, b.corner, a.valid, b.valid, arms=arms, tuning=tuning, arrays=CornerArrays(waypoints_of(sc), runs),
-                    notes=["pairs: the held-out keys valid in both arms; each arm's failures are counted in arms"],
-                    figure=functools.partial(_figure, labels=labels))]
+    return [
+        Outcome(
+            C6,
+            a.corner,
+            b.corner,
+            a.valid,
+            b.valid,
+            arms=arms,
+            tuning=tuning,
+            arrays=CornerArrays(waypoints_of(sc), runs),
+            notes=["pairs: the held-out keys valid in both arms; each arm's failures are counted in arms"],
+            figure=functools.partial(_figure, labels=labels),
+        )
+    ]
 
 
 def _figure(arrays: CornerArrays, *, labels: dict[str, str]) -> Any:

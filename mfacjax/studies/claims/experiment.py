@@ -23,7 +23,9 @@ class TuneCache:
 
     entries: dict[tuple[str, Any, str], tuple[dict[str, Any], Any]] = dataclasses.field(default_factory=dict)
 
-    def get(self, key: tuple[str, Any, str], make: Callable[[], tuple[dict[str, Any], Any]]) -> tuple[dict[str, Any], Any]:
+    def get(
+        self, key: tuple[str, Any, str], make: Callable[[], tuple[dict[str, Any], Any]]
+    ) -> tuple[dict[str, Any], Any]:
         """The entry of ``key``, made by ``make()`` the first time."""
         if key not in self.entries:
             self.entries[key] = make()
@@ -85,7 +87,9 @@ class Experiment:
         out = list(self.run(ctx))
         got = [o.spec.id for o in out]
         if got != [s.id for s in self.specs]:
-            raise ValueError(f"experiment {self.name!r} must return the outcomes of {[s.id for s in self.specs]}, got {got}")
+            raise ValueError(
+                f"experiment {self.name!r} must return the outcomes of {[s.id for s in self.specs]}, got {got}"
+            )
         return out
 
 

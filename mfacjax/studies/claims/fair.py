@@ -17,7 +17,8 @@ numbers). The budget (:func:`search_config`), the same for every method:
 
 An iteration is a gradient step or a batch of the population (random search, CMA-ES: the same
 population, so the same rollouts); the tuner's ``max_iters`` is a method's total, which the
-gradient splits evenly over its ``min(RESTARTS, N)`` restarts (the claims' tuning has no curriculum) (``⌈N·(r+1)/R⌉ − ⌈N·r/R⌉`` for
+gradient splits evenly over its ``min(RESTARTS, N)`` restarts (the claims' tuning has no curriculum)
+(``⌈N·(r+1)/R⌉ − ⌈N·r/R⌉`` for
 restart ``r``: :func:`mfacjax.tuning.search.gradient_plan`), its learning rate decaying over
 each restart's iterations. What each method was given (its
 ``planned`` budget, from the tuner's result) and what it actually spent — iterations, seconds,
@@ -155,7 +156,11 @@ def warnings_of(rows: Mapping[str, MethodRow]) -> list[str]:
         spent = ", ".join(f"{m} {r.iterations}" for m, r in rows.items())
         out.append(f"untuned beyond one batch: every method ran at most one iteration ({spent})")
     else:
-        out += [f"{m} untuned beyond one batch ({r.iterations} iteration)" for m, r in rows.items() if r.untuned_beyond_one_batch]
+        out += [
+            f"{m} untuned beyond one batch ({r.iterations} iteration)"
+            for m, r in rows.items()
+            if r.untuned_beyond_one_batch
+        ]
     return out
 
 
@@ -191,9 +196,23 @@ def fair_gains(scenario: Any, controller: str, seeds: SeedSets, *, paths: tuple[
     best = min(rows, key=lambda m: rows[m].validation_cost)
     budget = IterationBudget(iterations) if iterations is not None else WallClockBudget(sz.budget_s, sz.budget)
     objective = dict(prob.description["objective_terms"])  # the tuning problem's own description record
-    record = TuningRecord(controller, prob.name, paths, tuple(sz.methods), budget, sz.train, sz.validation, prob.steps,
-                          objective, VALID_STATUSES, rows, best, all(r.untuned_beyond_one_batch for r in methods.values()),
-                          tuple(warnings_of(methods)), time.perf_counter() - t0)
+    record = TuningRecord(
+        controller,
+        prob.name,
+        paths,
+        tuple(sz.methods),
+        budget,
+        sz.train,
+        sz.validation,
+        prob.steps,
+        objective,
+        VALID_STATUSES,
+        rows,
+        best,
+        all(r.untuned_beyond_one_batch for r in methods.values()),
+        tuple(warnings_of(methods)),
+        time.perf_counter() - t0,
+    )
     return rows[best].gains, record
 
 

@@ -21,7 +21,9 @@ from mfacjax.figures.common import mask_after, new_figure
 _COLORS = ("#d62728", "#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
 
 
-def paired_panel(ax: Axes, a: np.ndarray, b: np.ndarray, valid: np.ndarray | None, *, label: str, unit: str = "") -> None:
+def paired_panel(
+    ax: Axes, a: np.ndarray, b: np.ndarray, valid: np.ndarray | None, *, label: str, unit: str = ""
+) -> None:
     """Per-key paired differences ``a − b`` (sorted dots), their mean and 95 % t-interval, 0."""
     d, _ = stats.paired_differences(a, b, valid, valid)
     m, lo, hi = stats.t_interval(d)
@@ -37,7 +39,9 @@ def paired_panel(ax: Axes, a: np.ndarray, b: np.ndarray, valid: np.ndarray | Non
     ax.grid(alpha=0.3)
 
 
-def schemes(runs: Mapping[str, Any], names: Sequence[str], labels: Mapping[str, str], *, other: str, metric: str) -> Figure:
+def schemes(
+    runs: Mapping[str, Any], names: Sequence[str], labels: Mapping[str, str], *, other: str, metric: str
+) -> Figure:
     """C1: mean |e(k)| over the held-out seeds per scheme, the per-seed metric of each scheme, and
     the paired differences ``names[0] − other`` (``runs``: scheme →
     :class:`~mfacjax.studies.claims.benchmark.SchemeRun`)."""
@@ -61,7 +65,9 @@ def schemes(runs: Mapping[str, Any], names: Sequence[str], labels: Mapping[str, 
     a, b = runs[names[0]], runs[other]
     paired_panel(ax3, a.rmse, b.rmse, np.asarray(a.valid, bool) & np.asarray(b.valid, bool),
                  label=f"{metric}: {labels[names[0]]} − {labels[other]}")
-    fig.suptitle(f"C1: {labels[names[0]]} against {labels[other]} (each tuned by the same budget); paired per held-out seed")
+    fig.suptitle(
+        f"C1: {labels[names[0]]} against {labels[other]} (each tuned by the same budget); paired per held-out seed"
+    )
     fig.tight_layout()
     return fig
 
@@ -291,8 +297,19 @@ def observer_grid(arrays: Any, axes: Sequence[Axes], grid: Sequence[tuple[str, f
                             color=color, ms=5, capsize=2, label=f"{name}, κ = {kappa:g}")
             if obs == "gao":  # against its own model
                 ci = np.array([_ci_of(r.corr_own, r.ok) for r in runs])
-                ax_c.errorbar(xs + 0.05, ci[:, 0], yerr=[ci[:, 0] - ci[:, 1], ci[:, 2] - ci[:, 0]], fmt="D", mfc=fill, mec=color,
-                              color=color, ms=4, capsize=2, alpha=0.7, label=f"{name}, κ = {kappa:g}, vs its own model")
+                ax_c.errorbar(
+                    xs + 0.05,
+                    ci[:, 0],
+                    yerr=[ci[:, 0] - ci[:, 1], ci[:, 2] - ci[:, 0]],
+                    fmt="D",
+                    mfc=fill,
+                    mec=color,
+                    color=color,
+                    ms=4,
+                    capsize=2,
+                    alpha=0.7,
+                    label=f"{name}, κ = {kappa:g}, vs its own model",
+                )
         ws = [w for o, k, w in grid if o == obs and k == 1.0 and (obs, 0.0, w) in grid]
         eff = []
         for w in ws:
@@ -303,8 +320,16 @@ def observer_grid(arrays: Any, axes: Sequence[Axes], grid: Sequence[tuple[str, f
         if eff:
             e = np.array(eff)
             xs = np.array([x_of[w] for w in ws]) + (j - 0.5) * 0.2
-            ax_k.errorbar(xs, e[:, 0], yerr=[e[:, 0] - e[:, 1], e[:, 2] - e[:, 0]], fmt="s", color=color, ms=5, capsize=2,
-                          label=name)
+            ax_k.errorbar(
+                xs,
+                e[:, 0],
+                yerr=[e[:, 0] - e[:, 1], e[:, 2] - e[:, 0]],
+                fmt="s",
+                color=color,
+                ms=5,
+                capsize=2,
+                label=name,
+            )
     for ax, ylab, title in ((ax_h, "heading RMSE [deg]", "tracking: mean and 95 % CI"),
                             (ax_c, "corr(f̂, r), heading", "estimation: mean and 95 % CI"),
                             (ax_k, "heading RMSE, κ = 1 − κ = 0 [deg]", "compensation: paired effect and 95 % CI")):
@@ -344,7 +369,9 @@ def observer_grid(arrays: Any, axes: Sequence[Axes], grid: Sequence[tuple[str, f
         ax_n.set_axis_off()
 
 
-def _mean_of(ax: Axes, t: np.ndarray, x: np.ndarray, k_fail: np.ndarray | None, color: str, label: str, ls: str = "-") -> None:
+def _mean_of(
+    ax: Axes, t: np.ndarray, x: np.ndarray, k_fail: np.ndarray | None, color: str, label: str, ls: str = "-"
+) -> None:
     """The mean over the seeds valid (finite, before their failure) at each sample."""
     x = mask_after(np.asarray(x, float), k_fail)
     n = np.sum(np.isfinite(x), axis=0)
@@ -380,9 +407,13 @@ def architecture(arrays: Any, *, events: Sequence[str] | None = None, pairs: Map
     for ax, (p, lab) in zip(bottom, pairs.items()):
         m, s = arrays.pairs[p]
         both = np.asarray(m.valid, bool) & np.asarray(s.valid, bool)
-        paired_panel(ax, m.settling, s.settling, both, label=f"mean settling time over the events, M − S: {lab.M}", unit="s")
-    fig.suptitle("C4: settling of the heading error into ±5° after the start and each turn; multi closed loop M against "
-                 "single loop S, paired per held-out seed")
+        paired_panel(
+            ax, m.settling, s.settling, both, label=f"mean settling time over the events, M − S: {lab.M}", unit="s"
+        )
+    fig.suptitle(
+        "C4: settling of the heading error into ±5° after the start and each turn; multi closed loop M against "
+        "single loop S, paired per held-out seed"
+    )
     return fig
 
 

@@ -20,7 +20,8 @@ interval), the trials to 90 % of the drop, the seeds the measured-error guard st
 design check refused, and the paired difference of its trial-``J`` error against the same
 controller's ``none`` arm (the effect of learning beyond trial-to-trial noise).
 
-Combinations that do not exist (:func:`~mfacjax.studies.claims.arms.why_not`): the IESO's learnings (``ieso``, ``ieso_iter``)
+Combinations that do not exist (:func:`~mfacjax.studies.claims.arms.why_not`): the IESO's learnings
+(``ieso``, ``ieso_iter``)
 learn the feedforward of an IESO, so they need the iterative ESO (``model="pg"``) in the heading
 channel — PID and FFDL have no observer, and another ESO is not the IESO; ``κ`` applies an
 observer's estimate, so it needs an observer.
@@ -45,13 +46,24 @@ from mfacjax.studies.claims.core import ClaimSpec, Outcome, valid
 from mfacjax.studies.claims.experiment import Context, Experiment
 from mfacjax.studies.claims.records import MeanInterval, interval
 
-DESCRIPTION = "E-A learning: Lv.2 mission repeated J trials per key, current direction kept per key, waves and noise new"
-C3 = ClaimSpec("C3", "IESO-MFAC learns from repeated iterations (the tracking error falls over the trials)", DESCRIPTION,
-               "held-out cross-track RMSE [m], last trial - first trial of IESO-FFDL with its iteration learning, paired per seed",
-               "negative")
+DESCRIPTION = (
+    "E-A learning: Lv.2 mission repeated J trials per key, current direction kept per key, waves and noise new"
+)
+C3 = ClaimSpec(
+    "C3",
+    "IESO-MFAC learns from repeated iterations (the tracking error falls over the trials)",
+    DESCRIPTION,
+    "held-out cross-track RMSE [m], last trial - first trial of IESO-FFDL with its iteration learning, paired per seed",
+    "negative",
+)
 METRIC = "cross_track_rmse_m"
 #: the controllers and learnings of the specified grid (:data:`~mfacjax.studies.claims.arms.LEARNING_GRID`)
-GRID_CONTROLLERS: tuple[tuple[str, float | None], ...] = (("ieso_ffdl", None), ("ieso_ffdl", 1.0), ("ffdl", None), ("pid", None))
+GRID_CONTROLLERS: tuple[tuple[str, float | None], ...] = (
+    ("ieso_ffdl", None),
+    ("ieso_ffdl", 1.0),
+    ("ffdl", None),
+    ("pid", None),
+)
 GRID_LEARNINGS = ("none", "ieso", "ilc", "mfailc", "ieso_iter")
 #: the channels whose κ an arm's ``kappa`` sets (the estimate applied outside the law)
 KAPPA_CHANNELS = ("heading", "pitch")
@@ -272,18 +284,37 @@ def run(ctx: Context) -> list[Outcome]:
         title = sc.labels[arm.controller] + ("" if arm.kappa is None else f", κ = {arm.kappa:g}") + \
             ("" if arm.keep_current else ", current redrawn every trial")
         groups.setdefault(title, []).append(arm.name)
-    notes = [f"J = {ctx.sizes.trials} trials; pairs: the keys valid in every trial; the claim's arm: {arms[0].name}; wall_s of an "
-             "arm: its mission runs and their compilation, not its controller's tuning",
-             "vs_none_trial_J: trial J of the arm - trial J of the same controller's none arm, paired per key (the effect "
-             "of learning beyond trial-to-trial noise)"]
+    notes = [
+        f"J = {ctx.sizes.trials} trials; pairs: the keys valid in every trial; the claim's arm: {arms[0].name}; "
+        "wall_s of an "
+        "arm: its mission runs and their compilation, not its controller's tuning",
+        "vs_none_trial_J: trial J of the arm - trial J of the same controller's none arm, paired per key (the effect "
+        "of learning beyond trial-to-trial noise)",
+    ]
     if any(a.kappa is not None for a in arms):
-        notes.append("a kappa arm runs its controller's gains as tuned for the row (the estimate not applied outside the law)")
+        notes.append(
+            "a kappa arm runs its controller's gains as tuned for the row (the estimate not applied outside the law)"
+        )
     if absent:
         notes.append("combinations that do not exist (arms.combinations_that_do_not_exist): "
                      + "; ".join(f"{k}: {v}" for k, v in absent.items()))
-    figure = functools.partial(_figure, arms=tuple(arms), labels={n: r.label for n, r in recs.items()}, groups=groups, versus=versus)
-    return [Outcome(C3, claim.per_trial[:, -1], claim.per_trial[:, 0], claim.valid, claim.valid, arms=record, tuning=tuning,
-                    arrays=runs, notes=notes, figure=figure)]
+    figure = functools.partial(
+        _figure, arms=tuple(arms), labels={n: r.label for n, r in recs.items()}, groups=groups, versus=versus
+    )
+    return [
+        Outcome(
+            C3,
+            claim.per_trial[:, -1],
+            claim.per_trial[:, 0],
+            claim.valid,
+            claim.valid,
+            arms=record,
+            tuning=tuning,
+            arrays=runs,
+            notes=notes,
+            figure=figure,
+        )
+    ]
 
 
 def _figure(runs: Mapping[str, TrialRun], *, arms: tuple[LearningArm, ...], labels: dict[str, str],

@@ -2,7 +2,8 @@
 
 The single-loop architecture S (attitude controller → fins) on the feasible Lv.2 path with two
 disturbances the feedback does not already reject: a constant rudder bias of 3° and a repeatable
-position-dependent yaw moment ``N_d(s)`` (three Gaussian bumps of ±0.5 N·m — each about the moment of a 3° rudder — σ = 15 m, at 25, 50
+position-dependent yaw moment ``N_d(s)`` (three Gaussian bumps of ±0.5 N·m — each about the moment of a 3° rudder —
+σ = 15 m, at 25, 50
 and 75 % of the path). IESO-FFDL (S) with its estimate applied outside the law, κ = 1
 (``u = u_MFAC − κ d̂/φ̂_p``), against the same controller with κ = 0, both with the row's stated
 gains, so that the estimate is the only difference; the gains the fair tuning step chooses on the
@@ -59,13 +60,24 @@ from mfacjax.studies.claims.core import ClaimSpec, Outcome, valid
 from mfacjax.studies.claims.experiment import Context, Experiment
 from mfacjax.studies.claims.records import MeanInterval, interval
 
-DESCRIPTION = "E-B observer: architecture S on the feasible path, 3-degree rudder bias and a repeatable yaw moment N_d(s)"
-C2A = ClaimSpec("C2a", "The IESO estimates the disturbance (its estimate follows the true data-model residual)", DESCRIPTION,
-                "per-seed correlation of the heading observer's f_hat with the true residual r(k) after 20 s, held-out (kappa = 1)",
-                "positive")
-C2B = ClaimSpec("C2b", "The IESO compensates the disturbance (applying its estimate lowers the tracking error)", DESCRIPTION,
-                "held-out heading RMSE [deg], IESO-FFDL (S) with the estimate applied (kappa = 1) - not applied (kappa = 0), paired",
-                "negative")
+DESCRIPTION = (
+    "E-B observer: architecture S on the feasible path, 3-degree rudder bias and a repeatable yaw moment N_d(s)"
+)
+C2A = ClaimSpec(
+    "C2a",
+    "The IESO estimates the disturbance (its estimate follows the true data-model residual)",
+    DESCRIPTION,
+    "per-seed correlation of the heading observer's f_hat with the true residual r(k) after 20 s, held-out (kappa = 1)",
+    "positive",
+)
+C2B = ClaimSpec(
+    "C2b",
+    "The IESO compensates the disturbance (applying its estimate lowers the tracking error)",
+    DESCRIPTION,
+    "held-out heading RMSE [deg], IESO-FFDL (S) with the estimate applied (kappa = 1) - not applied (kappa = 0), "
+    "paired",
+    "negative",
+)
 SPECS = (C2A, C2B)
 CONTROLLER = "ieso_ffdl_s"
 BIAS_RAD = math.radians(3.0)
@@ -180,7 +192,9 @@ class Signals(NamedTuple):
 
 def record(o: Any) -> Signals:
     """What E-B keeps per step (module level: a stable, hashable selector)."""
-    return Signals(o.t, o.f_hat_heading, o.residual_heading, o.f_hat_pitch, o.residual_pitch, o.active, o.yaw, o.rudder_cmd)
+    return Signals(
+        o.t, o.f_hat_heading, o.residual_heading, o.f_hat_pitch, o.residual_pitch, o.active, o.yaw, o.rudder_cmd
+    )
 
 
 def disturbed(sc: Scenario, kappa: float | None, law: tuple | None = None):
@@ -282,15 +296,24 @@ def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
             settings: tuple[tuple[str, float], ...] = ()) -> ArmResult:
     """One arm under the disturbances on ``keys`` (:class:`ArmResult`)."""
     law = None if arm.row == CONTROLLER else law_of(sc)
-    tr = mission(sc, arm.row, keys, gains=gains, edit=disturbed(sc, arm.kappa, law), settings=arm_settings(arm, settings),
-                 save=SaveAt(fn=record))
+    tr = mission(
+        sc,
+        arm.row,
+        keys,
+        gains=gains,
+        edit=disturbed(sc, arm.kappa, law),
+        settings=arm_settings(arm, settings),
+        save=SaveAt(fn=record),
+    )
     traj = Signals(*(np.asarray(v) for v in tr.last.trajectory))
     t = traj.t
     T = float(t[0, 1] - t[0, 0]) if t.shape[1] > 1 else 1.0
     k_fail = np.asarray(tr.k_fail[:, -1]).reshape(-1, 1)
     use = traj.active.astype(bool) & (t > SKIP_S) & (np.arange(t.shape[1])[None, :] < k_fail)
     ok = valid(tr.status[:, 0])
-    heading, cross, fin = (metric_of(tr, sc, key)[0] for key in ("heading_rmse_deg", "cross_track_rmse_m", "fin_activity_rad"))
+    heading, cross, fin = (
+        metric_of(tr, sc, key)[0] for key in ("heading_rmse_deg", "cross_track_rmse_m", "fin_activity_rad")
+    )
     nan = np.full(ok.shape, np.nan)
     has = arm.observer != "none"
     corr, rel = score(traj.f_hat, traj.residual, use, T) if has else (nan, nan)
@@ -302,8 +325,24 @@ def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
         corr_own, rel_own = score(traj.f_hat, gao_residual(traj.yaw, traj.rudder_cmd, T, b0), use, T)
     else:  # the IESO's own model is the data model of r
         corr_own, rel_own = corr, rel
-    return ArmResult(ok, np.asarray(tr.status[:, 0]), heading, cross, fin, corr, rel, corr_pitch, rel_pitch, corr_own, rel_own,
-                     _masked_std(traj.f_hat, use), _masked_std(traj.residual, use), t[0], traj.f_hat[:2], traj.residual[:2])
+    return ArmResult(
+        ok,
+        np.asarray(tr.status[:, 0]),
+        heading,
+        cross,
+        fin,
+        corr,
+        rel,
+        corr_pitch,
+        rel_pitch,
+        corr_own,
+        rel_own,
+        _masked_std(traj.f_hat, use),
+        _masked_std(traj.residual, use),
+        t[0],
+        traj.f_hat[:2],
+        traj.residual[:2],
+    )
 
 
 def failures(r: ArmResult) -> dict[str, int]:
@@ -364,7 +403,10 @@ class GridArm(NamedTuple):
 
 def grid_arm(sc: Scenario, a: Arm, r: ArmResult) -> GridArm:
     label = sc.labels[a.row] + ("" if a.observer == "none" else f", kappa = {a.kappa:g}, omega0 = {a.omega0:g} rad/s")
-    means = (interval(x, r.ok) for x in (r.heading, r.cross, r.fin, r.corr, r.rel, r.corr_pitch, r.rel_pitch, r.corr_own, r.rel_own))
+    means = (
+        interval(x, r.ok)
+        for x in (r.heading, r.cross, r.fin, r.corr, r.rel, r.corr_pitch, r.rel_pitch, r.corr_own, r.rel_own)
+    )
     return GridArm(label, a.row, a.observer, a.kappa, a.omega0, int(np.sum(~r.ok)), failures(r), *means)
 
 
@@ -403,14 +445,19 @@ def noise_budget(runs: Mapping[str, ArmResult]) -> NoiseBudget:
     T = float(on.t[1] - on.t[0])
     rows = {}
     for name, r in runs.items():
-        row = SourceRow(interval(r.f_std, r.ok).mean, interval(r.r_std, r.ok).mean, interval(r.corr, r.ok), int(np.sum(~r.ok)))
+        row = SourceRow(
+            interval(r.f_std, r.ok).mean, interval(r.r_std, r.ok).mean, interval(r.corr, r.ok), int(np.sum(~r.ok))
+        )
         if name != ALL_ON:
             ok = on.ok & r.ok
             var_on, var_off = on.f_std ** 2, r.f_std ** 2
             d = stats.paired_effect(var_on, var_off, ok, ok)
             tot = float(np.nanmean(var_on[ok])) if ok.any() else math.nan
-            row = row._replace(f_hat_variance_on_minus_off=d, share_of_f_hat_variance=d.effect / tot if tot > 0 else None,
-                               f_hat_std_attributed=math.sqrt(max(d.effect, 0.0)) if math.isfinite(d.effect) else None)
+            row = row._replace(
+                f_hat_variance_on_minus_off=d,
+                share_of_f_hat_variance=d.effect / tot if tot > 0 else None,
+                f_hat_std_attributed=math.sqrt(max(d.effect, 0.0)) if math.isfinite(d.effect) else None,
+            )
         rows[name] = row
     noise = rows[f"{SOURCES[0].name} off"].f_hat_std_attributed if f"{SOURCES[0].name} off" in rows else None
     r_std = rows[ALL_ON].residual_std_mean
@@ -557,12 +604,26 @@ def by_kappa(arms: Sequence[Arm], res: Mapping[str, ArmResult]) -> dict[str, Eff
 
 
 def setup_of(arms: Sequence[Arm], on: ArmResult, tuned_runs: dict[str, TunedRun]) -> Setup:
-    grid_setup = GridSetup(dict(ROWS), f"every arm the FFDL law (controller params of both channels) of {CONTROLLER}",
-                           {r: gains_source(r) for r in ROWS.values()}, sorted({a.omega0 for a in arms if a.omega0 is not None}),
-                           (0.0, 1.0), "the heading channel's kappa and its observer's omega0; the pitch channel keeps its row's",
-                           FULL_GRID_FROM)
-    return Setup(CONTROLLER, BIAS_RAD, BUMPS, SKIP_S, float(np.nanstd(on.f_hat[0])), "the row's stated gains in both arms",
-                 grid_setup, {src.name: list(src.paths) for src in SOURCES}, tuned_runs)
+    grid_setup = GridSetup(
+        dict(ROWS),
+        f"every arm the FFDL law (controller params of both channels) of {CONTROLLER}",
+        {r: gains_source(r) for r in ROWS.values()},
+        sorted({a.omega0 for a in arms if a.omega0 is not None}),
+        (0.0, 1.0),
+        "the heading channel's kappa and its observer's omega0; the pitch channel keeps its row's",
+        FULL_GRID_FROM,
+    )
+    return Setup(
+        CONTROLLER,
+        BIAS_RAD,
+        BUMPS,
+        SKIP_S,
+        float(np.nanstd(on.f_hat[0])),
+        "the row's stated gains in both arms",
+        grid_setup,
+        {src.name: list(src.paths) for src in SOURCES},
+        tuned_runs,
+    )
 
 
 def run(ctx: Context) -> list[Outcome]:
@@ -585,24 +646,55 @@ def run(ctx: Context) -> list[Outcome]:
 
     labels = sc.labels
     none = res[Arm("none").tag]
-    claim = {kappa_name(a): ClaimArm(f"{labels[CONTROLLER]}, kappa = {a.kappa:g}", int(np.sum(~r.ok)), float(np.nanmean(r.heading)),
-                                     float(np.nanmean(r.cross)), float(np.nanmean(r.corr)))
-             for a in (c_on, c_off) for r in (res[a.tag],)}
-    record_ = ObserverRecord(claim, paired(on, off, "cross"), {a.tag: grid_arm(sc, a, res[a.tag]) for a in arms_run},
-                             {a.tag: effects(res[a.tag], none) for a in arms_run if a.observer != "none"},
-                             by_kappa(arms_run, res), noise_budget(budget), near_surface(surf, (c_on, c_off), surface, on),
-                             setup_of(arms_run, on, tuned_runs))
+    claim = {
+        kappa_name(a): ClaimArm(
+            f"{labels[CONTROLLER]}, kappa = {a.kappa:g}",
+            int(np.sum(~r.ok)),
+            float(np.nanmean(r.heading)),
+            float(np.nanmean(r.cross)),
+            float(np.nanmean(r.corr)),
+        )
+        for a in (c_on, c_off)
+        for r in (res[a.tag],)
+    }
+    record_ = ObserverRecord(
+        claim,
+        paired(on, off, "cross"),
+        {a.tag: grid_arm(sc, a, res[a.tag]) for a in arms_run},
+        {a.tag: effects(res[a.tag], none) for a in arms_run if a.observer != "none"},
+        by_kappa(arms_run, res),
+        noise_budget(budget),
+        near_surface(surf, (c_on, c_off), surface, on),
+        setup_of(arms_run, on, tuned_runs),
+    )
     B = held.shape[0]
-    note = ("both arms run the row's stated gains; the fairly tuned gains (chosen on the nominal mission) under the same "
-            f"disturbances: failed {tuned_runs[kappa_name(c_on)].failed}/{B} (kappa 1), "
-            f"{tuned_runs[kappa_name(c_off)].failed}/{B} (kappa 0) held-out seeds (arms.setup)")
-    grid_note = (f"grid of {len(arms_run)} arms (observer x kappa x omega0), the noise budget and the near-surface pair in "
-                 "arms.grid, arms.noise_budget, arms.near_surface")
+    note = (
+        "both arms run the row's stated gains; the fairly tuned gains (chosen on the nominal mission) under the same "
+        f"disturbances: failed {tuned_runs[kappa_name(c_on)].failed}/{B} (kappa 1), "
+        f"{tuned_runs[kappa_name(c_off)].failed}/{B} (kappa 0) held-out seeds (arms.setup)"
+    )
+    grid_note = (
+        f"grid of {len(arms_run)} arms (observer x kappa x omega0), the noise budget and the near-surface pair in "
+        "arms.grid, arms.noise_budget, arms.near_surface"
+    )
     arrays = ObserverArrays(res, c_on.tag, c_off.tag, budget, surface)
     figure = functools.partial(_figure, arms=arms_run)
-    a = Outcome(C2A, on.corr, None, on.ok, None, arms=record_, tuning={CONTROLLER: trec}, arrays=arrays,
-                notes=["one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean", note,
-                       grid_note], figure=figure)
+    a = Outcome(
+        C2A,
+        on.corr,
+        None,
+        on.ok,
+        None,
+        arms=record_,
+        tuning={CONTROLLER: trec},
+        arrays=arrays,
+        notes=[
+            "one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean",
+            note,
+            grid_note,
+        ],
+        figure=figure,
+    )
     b = Outcome(C2B, on.heading, off.heading, on.ok, off.ok, arms=record_, tuning={CONTROLLER: trec}, arrays=arrays,
                 notes=[note, grid_note], figure=figure)
     return [a, b]
