@@ -103,6 +103,10 @@ def test_mask_after_trailing_axes_and_wrong_seed_count():
 
 # ----------------------------------------------------------------------------- Lv.2
 def _lv2_runs(B=3, K=300, J=2, seed=0):
+    """Typed runs (:class:`mfacjax.studies.lv2.Lv2Run`) of two made-up controllers; seed 1 of ``b``
+    fails at k = 120 in the last trial."""
+    from mfacjax.studies.lv2 import Lv2Run, Trajectory
+
     rng = np.random.default_rng(seed)
     t = np.tile(np.arange(K) * 0.1, (B, 1))
     runs = {}
@@ -110,11 +114,12 @@ def _lv2_runs(B=3, K=300, J=2, seed=0):
         walk = lambda s: np.cumsum(s * rng.standard_normal((B, K)), axis=1)  # noqa: E731
         tr = {k: walk(0.01) for k in ("roll", "pitch", "p", "q", "r", "v", "w", "theta_ref", "depth_error")}
         tr.update(t=t, north=np.linspace(0, 100, K) + walk(0.1), east=walk(0.3), down=np.linspace(0, 8, K) + walk(0.02),
-                  yaw=np.linspace(0, 7, K) + walk(0.01), psi_ref=np.linspace(0, 7, K) + 0 * t, u=1.3 + walk(0.001))
-        runs[name] = {"trajectory": tr, "status": np.zeros((B, J), int), "k_fail": np.full((B, J), IMAX),
-                      "metrics": {"cross_track_rmse": 5 + c + rng.random((B, J))}}
-    runs["b"]["status"][1, -1] = 4
-    runs["b"]["k_fail"][1, -1] = 120
+                  yaw=np.linspace(0, 7, K) + walk(0.01), psi_ref=np.linspace(0, 7, K) + 0 * t, u=1.3 + walk(0.001),
+                  rudder=np.zeros((B, K)), stern=np.zeros((B, K)), cross_track=walk(0.1))
+        runs[name] = Lv2Run({"cross_track_rmse": 5 + c + rng.random((B, J))}, np.zeros((B, J), int), np.full((B, J), IMAX),
+                            Trajectory(**tr))
+    runs["b"].status[1, -1] = 4
+    runs["b"].k_fail[1, -1] = 120
     return runs
 
 
@@ -140,7 +145,7 @@ def test_figure6_masks_failed_seeds_and_its_legend_covers_no_data():
     ax_q = fig.axes[5]  # column (c), row 1: pitch rate q [deg/s]
     assert ax_q.get_ylabel() == "q [deg/s]"
     means = [ln for ln in ax_q.get_lines() if ln.get_color() == STYLES["b"]["color"]]
-    want = common.seed_band(np.degrees(runs["b"]["trajectory"]["q"]), runs["b"]["k_fail"][:, -1])
+    want = common.seed_band(np.degrees(runs["b"].trajectory.q), runs["b"].k_fail[:, -1])
     np.testing.assert_allclose(means[0].get_ydata(), want.mean)
     assert "p05–p95 over the seeds still valid at each sample" in lv2.title_note(3, 2)
 
@@ -168,21 +173,26 @@ def test_lv2_learning_curve_uses_seeds_valid_in_every_trial():
     fig = lv2.learning(runs, styles=STYLES)
     ax = fig.axes[0]
     line = [ln for ln in ax.get_lines() if ln.get_color() == STYLES["b"]["color"]][0]
-    np.testing.assert_allclose(line.get_ydata(), runs["b"]["metrics"]["cross_track_rmse"][[0, 2]].mean(axis=0))
+    np.testing.assert_allclose(line.get_ydata(), runs["b"].metrics["cross_track_rmse"][[0, 2]].mean(axis=0))
     assert "(2 seeds)" in line.get_label()
 
 
-def test_lv2_runs_from_npz_round_trip():
+def test_lv2_arrays_round_trip_by_tree_path():
+    """lv2.npz's keys are tree paths (``<controller>/<signal>``, ``<controller>/metrics/<name>``,
+    ``<controller>/status``, ``waypoints``) and :meth:`Lv2Arrays.from_arrays` rebuilds the typed runs."""
+    from mfacjax.studies.lv2 import Lv2Arrays
+    from mfacjax.studies.result import flatten
+
     runs = _lv2_runs()
-    flat = {"waypoints": WAYPOINTS}
-    for name, r in runs.items():
-        flat[f"{name}/status"], flat[f"{name}/k_fail"] = r["status"], r["k_fail"]
-        flat.update({f"{name}/metric_{k}": v for k, v in r["metrics"].items()})
-        flat.update({f"{name}/{k}": v for k, v in r["trajectory"].items()})
-    back = lv2.runs_from_npz(flat)
-    assert set(back) == set(runs)
-    np.testing.assert_array_equal(back["b"]["k_fail"], runs["b"]["k_fail"])
-    np.testing.assert_array_equal(back["a"]["trajectory"]["north"], runs["a"]["trajectory"]["north"])
+    flat = flatten(Lv2Arrays(runs, WAYPOINTS))
+    assert {"a/north", "b/metrics/cross_track_rmse", "b/status", "b/k_fail", "waypoints"} <= set(flat)
+    assert "b/trajectory/north" not in flat and "b/metric_cross_track_rmse" not in flat
+    back = Lv2Arrays.from_arrays(flat)
+    assert list(back.runs) == list(runs)
+    np.testing.assert_array_equal(back.runs["b"].k_fail, runs["b"].k_fail)
+    np.testing.assert_array_equal(back.runs["a"].trajectory.north, runs["a"].trajectory.north)
+    np.testing.assert_array_equal(back.runs["b"].metrics["cross_track_rmse"], runs["b"].metrics["cross_track_rmse"])
+    np.testing.assert_array_equal(back.waypoints, WAYPOINTS)
 
 
 def _inside(pts, box, tol=0.0):

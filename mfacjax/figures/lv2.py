@@ -1,15 +1,17 @@
 """Figures of the AUV scenario Lv.2: figure 6 (3-D trajectories, attitude, rates, body
 velocities), the top view with the depth profile, and the per-trial learning curve.
 
-Input: ``runs``, per controller name a dict of host arrays (what the Lv.2 study keeps, or
-:func:`runs_from_npz` of its ``lv2.npz``):
+Input: ``runs``, per controller name its :class:`mfacjax.studies.lv2.Lv2Run` (what the Lv.2
+study keeps; a saved one: ``StudyResult.load(dir).data.runs``):
 
-    ``trajectory``  {signal: (B, K)} of the last trial: ``t`` [s], ``north``, ``east``,
-                    ``down`` [m], ``roll``, ``pitch``, ``yaw`` [rad], ``p``, ``q``, ``r``
-                    [rad/s], ``u``, ``v``, ``w`` [m/s], ``theta_ref``, ``psi_ref`` [rad],
-                    ``depth_error`` [m] (used: the path depth is ``down − depth_error``);
+    ``trajectory``  :class:`~mfacjax.studies.lv2.Trajectory` of the last trial, each (B, K):
+                    ``t`` [s], ``north``, ``east``, ``down`` [m], ``roll``, ``pitch``, ``yaw``
+                    [rad], ``p``, ``q``, ``r`` [rad/s], ``u``, ``v``, ``w`` [m/s],
+                    ``theta_ref``, ``psi_ref`` [rad], ``depth_error`` [m] (used: the path depth
+                    is ``down − depth_error``);
     ``status``, ``k_fail``  (B, J) per seed and trial;
-    ``metrics``     {name: (B, J)}; the learning curve reads ``cross_track_rmse`` [m].
+    ``metrics``     {name: (B, J)}; the learning curve reads ``metric`` (default
+                    ``cross_track_rmse`` [m]).
 
 Every band follows :data:`mfacjax.figures.common.BAND_RULE`; the samples of a seed from its
 ``k_fail`` (last trial) on are masked everywhere, the 3-D and top-view tracks included.
@@ -42,7 +44,7 @@ from mfacjax.figures.common import (
     style,
 )
 
-__all__ = ["FILES", "LAUNCH_S", "figure6", "learning", "runs_from_npz", "title_note", "topview_depth", "write"]
+__all__ = ["FILES", "LAUNCH_S", "figure6", "learning", "title_note", "topview_depth", "write"]
 
 #: The launch (from rest, at the surface, in the waves) is left out of the time panels' y-range.
 LAUNCH_S = 15.0
@@ -51,34 +53,16 @@ FILES = {"figure6": "lv2_figure6.png", "topview": "lv2_topview_depth.png", "lear
 _DEG = 180.0 / math.pi
 
 
-def runs_from_npz(arrays: Mapping[str, np.ndarray]) -> dict[str, dict[str, Any]]:
-    """``runs`` rebuilt from the arrays of ``lv2.npz`` (keys ``<controller>/<signal>``,
-    ``<controller>/metric_<name>``, ``<controller>/status``, ``<controller>/k_fail``)."""
-    runs: dict[str, dict[str, Any]] = {}
-    for key in arrays:
-        if "/" not in key:
-            continue
-        name, field = key.split("/", 1)
-        r = runs.setdefault(name, {"trajectory": {}, "metrics": {}})
-        v = np.asarray(arrays[key])
-        if field in ("status", "k_fail"):
-            r[field] = v
-        elif field.startswith("metric_"):
-            r["metrics"][field[len("metric_"):]] = v
-        else:
-            r["trajectory"][field] = v
-    return runs
-
-
 def title_note(seeds: int, trials: int) -> str:
     """What the figures show, in words (seeds, trial, band rule)."""
     tr = "trial 1" if trials == 1 else f"trial {trials} of {trials} (after {trials - 1} learning trial{'s' if trials > 2 else ''})"
     return f"{seeds} seeds, {tr}; {BAND_RULE}"
 
 
-def _masked(r: Mapping[str, Any], key: str) -> np.ndarray:
-    """``(B, K)`` signal of the last trial, NaN from each seed's failure on."""
-    return mask_after(r["trajectory"][key], np.asarray(r["k_fail"]).reshape(np.shape(r["k_fail"])[0], -1)[:, -1])
+def _masked(r: Any, key: str) -> np.ndarray:
+    """``(B, K)`` signal ``key`` (a :class:`~mfacjax.studies.lv2.Trajectory` field) of the last
+    trial of run ``r``, NaN from each seed's failure on."""
+    return mask_after(getattr(r.trajectory, key), np.asarray(r.k_fail).reshape(np.shape(r.k_fail)[0], -1)[:, -1])
 
 
 def _styles(runs: Mapping[str, Any], styles: Styles | None) -> dict[str, dict[str, Any]]:
@@ -127,7 +111,7 @@ def figure6(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | None = 
             ax = fig.add_subplot(gs[row, col])
             bands, t = [], None
             for name, r in runs.items():
-                t = np.asarray(r["trajectory"]["t"][0], float)
+                t = np.asarray(r.trajectory.t[0], float)
                 x = _masked(r, key)
                 band = seed_band((_unwrapped(x) if key == "yaw" else x) * scale)
                 draw_band(ax, t, band, color=st[name]["color"], ls=st[name]["ls"], label=st[name]["label"])
@@ -174,11 +158,11 @@ def topview_depth(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | N
     a.set_title("top view, every seed")
     a.grid(alpha=0.3)
     for name, r in runs.items():
-        draw_band(b, r["trajectory"]["t"][0], seed_band(_masked(r, "down")), color=st[name]["color"], ls=st[name]["ls"],
+        draw_band(b, r.trajectory.t[0], seed_band(_masked(r, "down")), color=st[name]["color"], ls=st[name]["ls"],
                   label=st[name]["label"])
     r0 = runs[next(iter(runs))]
     ref = _masked(r0, "down") - _masked(r0, "depth_error")
-    b.plot(r0["trajectory"]["t"][0], ref[0], "k--", lw=1.0, label="path depth (seed 0)")
+    b.plot(r0.trajectory.t[0], ref[0], "k--", lw=1.0, label="path depth (seed 0)")
     b.invert_yaxis()
     b.set_xlabel("time [s]")
     b.set_ylabel("depth [m]")
@@ -189,17 +173,18 @@ def topview_depth(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | N
     return fig
 
 
-def learning(runs: Mapping[str, Any], *, styles: Styles | None = None) -> Figure:
-    """Cross-track RMSE [m] per trial j = 1…J over the seeds valid in *every* trial (the same set
-    in each, so the curve shows learning, not a changing set): mean with markers and p05–p95."""
+def learning(runs: Mapping[str, Any], *, styles: Styles | None = None, metric: str = "cross_track_rmse") -> Figure:
+    """Cross-track RMSE [m] (the runs' metric ``metric``) per trial j = 1…J over the seeds valid in
+    *every* trial (the same set in each, so the curve shows learning, not a changing set): mean
+    with markers and p05–p95."""
     st = _styles(runs, styles)
     fig = new_figure((8.5, 4.5))
     ax = fig.add_subplot(1, 1, 1)
     J = 1
     for i, (name, r) in enumerate(runs.items()):
-        x = np.array(r["metrics"]["cross_track_rmse"], dtype=float)
+        x = np.array(r.metrics[metric], dtype=float)
         J = x.shape[1]
-        every = np.all(np.asarray(r["status"]) == 0, axis=1)
+        every = np.all(np.asarray(r.status) == 0, axis=1)
         x[~every] = np.nan
         dodge = 0.05 * (i - (len(runs) - 1) / 2)  # side by side, so that the bars do not hide each other
         draw_band(ax, np.arange(1, J + 1) + dodge, seed_band(x), color=st[name]["color"], ls=st[name]["ls"], marker="o",

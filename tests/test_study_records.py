@@ -1,0 +1,53 @@
+"""The typed records of the mission (lv2) and MIMO studies: what they save (JSON = the record
+plus its definitions; NPZ by tree path) is what ``StudyResult.load`` gives back, typed, and the
+table reads the record."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from mfacjax.studies.result import StudyResult
+
+
+def _lv2_result():
+    """A small made-up lv2 result (no simulation): two controllers, B = 3 seeds, J = 2 trials."""
+    from mfacjax.studies import lv2 as L
+
+    B, J, K = 3, 2, 5
+    rng = np.random.default_rng(0)
+    stats = lambda m: L.Stats(m, 0.1, m - 0.2, m, m + 0.2, B)  # noqa: E731
+    rows, runs = {}, {}
+    for i, name in enumerate(("ieso_ffdl", "pid")):
+        rows[name] = L.ControllerSummary(
+            label=name.upper(), data_model="FFDL" if i == 0 else None, gains={"heading": {"lam": 1.0}}, tuned_gains=None,
+            metrics={"cross_track_rmse_m": stats(2.0 + i)}, metrics_last_trial={"cross_track_rmse_m": stats(1.5 + i)},
+            failures=i, failures_by_status={"not_completed": i}, failures_last_trial=0,
+            per_trial={"cross_track_rmse_m": [2.0 + i, 1.5 + i], "seeds_valid_in_every_trial": B - i, "failures": [i, 0]},
+            per_seed_status=["ok"] * B, pg_motion=0.1 if i == 0 else None, fixed_gain=i == 1, wall_s=1.0)
+        runs[name] = L.Lv2Run({"cross_track_rmse": rng.random((B, J))}, np.zeros((B, J), np.int32),
+                              np.full((B, J), 99, np.int32), L.Trajectory(*(rng.random((B, K)) for _ in L.RECORD)))
+    rec = L.Lv2Record({"scenario": "lv2", "seeds": B, "trials": J, "main_metric": "cross_track_rmse_m"}, rows, {"numpy": "x"}, 3.0)
+    data = L.Lv2Arrays(runs, np.zeros((3, 3)))
+    return StudyResult.of("lv2", rec, data, definitions=L.DEFINITIONS, table_fn=L.table), rec, data
+
+
+def test_lv2_saves_the_record_with_definitions_and_loads_it_typed(tmp_path):
+    from mfacjax.studies import lv2 as L
+
+    res, rec, data = _lv2_result()
+    res.save(tmp_path, plot=False)
+    d = json.loads((tmp_path / "lv2.json").read_text())
+    assert set(d["definitions"]) == set(L.Lv2Record._fields)
+    assert d["controllers"]["pid"]["metrics"]["cross_track_rmse_m"] == {"mean": 3.0, "std": 0.1, "p05": 2.8, "p50": 3.0,
+                                                                        "p95": 3.2, "n": 3}
+    with np.load(tmp_path / "lv2.npz") as z:
+        assert {"ieso_ffdl/north", "ieso_ffdl/metrics/cross_track_rmse", "pid/status", "pid/k_fail", "waypoints"} <= set(z.files)
+    back = StudyResult.load(tmp_path)
+    assert isinstance(back.record, L.Lv2Record) and back.record == rec
+    assert isinstance(back.record.controllers["pid"].metrics["cross_track_rmse_m"], L.Stats)
+    assert isinstance(back.data, L.Lv2Arrays)
+    np.testing.assert_array_equal(back.data.runs["pid"].trajectory.depth_error, data.runs["pid"].trajectory.depth_error)
+    assert back.table() == res.table() == L.table(d)
+    assert "| PID (fixed-gain) |" in back.table() and "| IESO_FFDL |" in back.table()
