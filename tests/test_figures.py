@@ -279,12 +279,13 @@ def test_plot_runs_reference_and_window(tmp_path):
 def test_plot_mimo_and_observer_run_with_styles(tmp_path):
     rng = np.random.default_rng(3)
     k, m = 60, 2
-    d = {"y_ref": np.zeros((k + 1, m))}
-    for s in ("b",):
-        d[f"y_{s}"] = 0.1 * rng.standard_normal((3, k + 1, m))
-        d[f"u_{s}"] = rng.standard_normal((3, k, m))
-        d[f"phi_{s}"] = rng.standard_normal((3, k, m, 2 * m))
-    fig = figures.plot_mimo(d, ("b",), styles=STYLES)
+    from mfacjax.studies.mimo import MimoArrays, SchemeArrays
+
+    arm = SchemeArrays(np.zeros(3, int), np.full(3, IMAX), np.array(0), np.array(0.1), np.array(0.5), np.array(2.0), {},
+                       y=0.1 * rng.standard_normal((3, k + 1, m)), u=rng.standard_normal((3, k, m)),
+                       phi=rng.standard_normal((3, k, m, 2 * m)))
+    d = MimoArrays(np.zeros((k + 1, m)), {"b": arm}, {})
+    fig = figures.plot_mimo(d, styles=STYLES)
     fig.canvas.draw()
     r = fig.canvas.get_renderer()
     for ax in fig.axes:

@@ -220,9 +220,9 @@ def test_cli_writes_json_npz_png(mimo_run):
             assert key in c, key
         assert np.shape(c["Phi1"]) == (2, 2 * L) and len(c["rho"]) == L
         assert c["Phi1"][0][Ly * 2] == 1.5 and c["b2"] == 1.3 and c["lambda"] == pytest.approx(0.01)
-        y, u = arrays[f"y_{s}"], arrays[f"u_{s}"]
+        y, u = arrays[f"{s}/y"], arrays[f"{s}/u"]
         assert y.shape == (N, K + 1, 2) and u.shape == (N, K, 2)
-        assert arrays[f"phi_{s}"].shape == (N, K, 2, 2 * L)
+        assert arrays[f"{s}/phi"].shape == (N, K, 2, 2 * L)
         m = data["schemes"][s]["metrics"]
         assert m["seeds"] == N and m["failed"] == 0
         for i, n in enumerate(("y1", "y2")):
@@ -230,8 +230,8 @@ def test_cli_writes_json_npz_png(mimo_run):
             assert m[n]["rmse"]["mean"] == pytest.approx(float(want.mean()), rel=1e-4)
             assert m[n]["rmse"]["n"] == N and "iae" in m[n]
         dm = data["decentralized"][s]["metrics"]
-        assert dm["y1"]["rmse"]["mean"] > 0 and arrays[f"y_siso_{s}"].shape == (N, K + 1, 2)
-        assert not np.allclose(arrays[f"y_siso_{s}"], y)  # a different controller
+        assert dm["y1"]["rmse"]["mean"] > 0 and arrays[f"decentralized/{s}/y"].shape == (N, K + 1, 2)
+        assert not np.allclose(arrays[f"decentralized/{s}/y"], y)  # a different controller
 
 
 @pytest.mark.parametrize(
@@ -260,5 +260,5 @@ def test_cli_record_metrics_writes_no_trajectories(tmp_path):
     assert rc == 0
     assert not (tmp_path / "mimo.png").exists()
     arrays = np.load(tmp_path / "mimo.npz")
-    assert "y_cfdl" not in arrays and arrays["y1_rmse_cfdl"].shape == (2,)
+    assert "cfdl/y" not in arrays and arrays["cfdl/metrics/y1_rmse"].shape == (2,)
     assert json.loads((tmp_path / "mimo.json").read_text())["config"]["record"] == "metrics"

@@ -51,3 +51,36 @@ def test_lv2_saves_the_record_with_definitions_and_loads_it_typed(tmp_path):
     np.testing.assert_array_equal(back.data.runs["pid"].trajectory.depth_error, data.runs["pid"].trajectory.depth_error)
     assert back.table() == res.table() == L.table(d)
     assert "| PID (fixed-gain) |" in back.table() and "| IESO_FFDL |" in back.table()
+
+
+def test_mimo_saves_by_tree_path_and_loads_it_typed(tmp_path):
+    """A made-up MIMO result (no simulation): the NPZ keys are tree paths, the loaded record and
+    arrays are typed, the table reads the record; a scheme without trajectories (record=metrics)
+    loads with y, u, phi None."""
+    from mfacjax.studies import mimo as M
+
+    N, K, m = 2, 4, 2
+    rng = np.random.default_rng(1)
+    full = M.SchemeArrays(np.zeros(N, np.int32), np.full(N, 99), np.array(2), np.array(0.1), np.array(0.5), np.array(2.0),
+                          {"y1_rmse": rng.random(N)}, y=rng.random((N, K + 1, m)), u=rng.random((N, K, m)),
+                          phi=rng.random((N, K, m, 2 * m)))
+    bare = full._replace(y=None, u=None, phi=None)
+    twin = M.TwinArrays(np.zeros(N, np.int32), {"y1_rmse": rng.random(N)}, y=rng.random((N, K + 1, m)))
+    metrics = {"y1": {"rmse": {"mean": 0.25}}, "y2": {"rmse": {"mean": 0.5}}, "seeds": N, "failed": 1}
+    row = M.SchemeSummary({"name": "x", "lambda": 0.01}, metrics)
+    rec = M.MimoRecord("mimo", {"seeds": N}, {"cfdl": row, "ffdl": row}, {"cfdl": row})
+    data = M.MimoArrays(np.zeros((K + 1, m)), {"cfdl": full, "ffdl": bare}, {"cfdl": twin})
+    StudyResult.of("mimo", rec, data, definitions=M.DEFINITIONS, table_fn=M.mimo_table).save(tmp_path, plot=False)
+    with np.load(tmp_path / "mimo.npz") as z:
+        keys = set(z.files)
+    assert {"y_ref", "cfdl/y", "cfdl/phi", "cfdl/pivot", "cfdl/metrics/y1_rmse", "ffdl/status", "decentralized/cfdl/y",
+            "decentralized/cfdl/metrics/y1_rmse"} <= keys
+    assert "ffdl/y" not in keys and "decentralized/cfdl/u" not in keys and not any(k.startswith("y_") and k != "y_ref" for k in keys)
+    back = StudyResult.load(tmp_path)
+    assert isinstance(back.record, M.MimoRecord) and back.record == rec
+    assert isinstance(back.data, M.MimoArrays) and back.data.schemes["ffdl"].y is None
+    np.testing.assert_array_equal(back.data.schemes["cfdl"].phi, full.phi)
+    np.testing.assert_array_equal(back.data.decentralized["cfdl"].y, twin.y)
+    assert back.table().splitlines() == ["  MIMO cfdl  RMSE y1 0.25000, y2 0.50000  failed 1/2",
+                                         "  MIMO ffdl  RMSE y1 0.25000, y2 0.50000  failed 1/2",
+                                         "  SISO cfdl  RMSE y1 0.25000, y2 0.50000  failed 1/2"]

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -79,6 +80,7 @@ __all__ = [
     "plot_mimo",
     "plot_observer",
     "plot_runs",
+    "select_arm",
     "select_seeds",
     "sliding_variance",
 ]
@@ -226,8 +228,10 @@ def select_seeds(
     limit: int = MAX_PLOT_SEEDS,
 ) -> SeedSelection:
     """The first ``limit`` seeds of ``tag`` and the step from which each is masked; ``check``
-    keys (seed axis first, time on axis 1) must be finite while a seed is valid."""
-    valid = np.ones(n_total, bool)
+    keys (seed axis first, time on axis 1) must be finite while a seed is valid. The arrays are
+    ``data``'s ``status_<tag>`` (or ``diverged_<tag>``) and ``k_fail_<tag>`` where present
+    (:func:`select_arm` for typed arrays)."""
+    valid = None
     if f"status_{tag}" in data:
         status = np.asarray(data[f"status_{tag}"]).reshape(-1)
         if status.size != n_total:
@@ -238,19 +242,32 @@ def select_seeds(
         valid = ~div.any(axis=1)
     k_fail_all = None
     if f"k_fail_{tag}" in data:
-        k_fail_all = np.asarray(data[f"k_fail_{tag}"]).reshape(-1).astype(np.int64)
+        k_fail_all = np.asarray(data[f"k_fail_{tag}"]).reshape(-1)
         if k_fail_all.size != n_total:
             raise ValueError(f"figures: 'k_fail_{tag}' has {k_fail_all.size} seeds, expected {n_total}")
+    return select_arm(n_total, valid, k_fail_all, [data[k] for k in check if k in data], limit)
 
+
+def select_arm(
+    n_total: int,
+    valid: np.ndarray | None = None,
+    k_fail: np.ndarray | None = None,
+    check: Sequence[np.ndarray] = (),
+    limit: int = MAX_PLOT_SEEDS,
+) -> SeedSelection:
+    """The first ``limit`` of ``n_total`` seeds and the step from which each is masked: ``valid``
+    (N,) bool whether a seed's run is valid (``None``: every seed), ``k_fail`` (N,) the step it
+    failed at (``None``: unknown); the ``check`` arrays (seed axis first, time on axis 1) must be
+    finite while a seed is valid."""
+    valid = np.ones(n_total, bool) if valid is None else np.asarray(valid, bool)
+    k_fail_all = None if k_fail is None else np.asarray(k_fail).reshape(-1).astype(np.int64)
     idx = np.arange(min(int(limit), n_total))
     valid_to = np.full(idx.size, INT32_MAX, np.int64)
     bad = ~valid[idx]
     valid_to[bad] = k_fail_all[idx][bad] if k_fail_all is not None else 0
     extra = np.zeros(idx.size, bool)
-    for key in check:
-        if key not in data:
-            continue
-        a = np.asarray(data[key])
+    for a in check:
+        a = np.asarray(a)
         a = a[None] if n_total == 1 and (a.ndim < 2 or a.shape[0] != 1) else a
         a = np.asarray(a[idx], float).reshape(idx.size, a.shape[1] if a.ndim > 1 else 1, -1)
         fin = np.isfinite(a).all(axis=2)  # (n, T)
@@ -258,11 +275,11 @@ def select_seeds(
         extra |= (first < INT32_MAX) & ~bad
         valid_to = np.minimum(valid_to, first)
     failed = np.flatnonzero(~valid)
-    k_fail = np.zeros(0, int)
+    k_fail_ticks = np.zeros(0, int)
     if k_fail_all is not None and failed.size:
         kf = k_fail_all[failed[:limit]]
-        k_fail = kf[kf < INT32_MAX]
-    return SeedSelection(idx=idx, valid_to=valid_to, n_total=n_total, n_failed=int(failed.size + extra.sum()), k_fail=k_fail)
+        k_fail_ticks = kf[kf < INT32_MAX]
+    return SeedSelection(idx=idx, valid_to=valid_to, n_total=n_total, n_failed=int(failed.size + extra.sum()), k_fail=k_fail_ticks)
 
 
 def _take(data: Mapping[str, np.ndarray], key: str, ndim: int, sel: SeedSelection, length: int | None = None) -> np.ndarray:
@@ -272,8 +289,19 @@ def _take(data: Mapping[str, np.ndarray], key: str, ndim: int, sel: SeedSelectio
 
 
 def _n_seeds(data: Mapping[str, np.ndarray], key: str, ndim: int) -> int:
-    x = _raw(data, key)
-    return 1 if x.ndim == ndim - 1 else int(x.shape[0])
+    return _n_of(_raw(data, key), ndim)
+
+
+def _n_of(x: np.ndarray, ndim: int) -> int:
+    """Seeds of ``x`` (a missing seed axis: one)."""
+    return 1 if np.ndim(x) == ndim - 1 else int(np.shape(x)[0])
+
+
+def _take_arm(x: np.ndarray, name: str, ndim: int, sel: SeedSelection, length: int | None = None) -> np.ndarray:
+    """The drawn seeds of array ``x`` (called ``name`` in errors; time on axis 1), masked from each
+    seed's failure on."""
+    x = _seeded(np.asarray(x), ndim, name, length)
+    return mask_after(np.asarray(x[sel.idx], dtype=float), sel.valid_to)
 
 
 def _label(name: str, labels: Mapping[str, str] | None, default: str | None = None) -> str:
@@ -825,8 +853,8 @@ def plot_runs(
 
 
 def plot_mimo(
-    data: Mapping[str, np.ndarray],
-    schemes: Sequence[str] = ("cfdl", "pfdl", "ffdl"),
+    data: Any,
+    schemes: Sequence[str] | None = None,
     *,
     title: str = "",
     labels: Mapping[str, str] | None = None,
@@ -836,16 +864,17 @@ def plot_mimo(
     """The MIMO study (docs/mimo.md): tracking, error and input per output/channel, and the
     pivot block of the pseudo-(partitioned-)Jacobian with its reset bounds.
 
-    Arrays (``m`` outputs, ``K`` steps, ``N`` seeds; a missing seed axis means ``N = 1``):
-    ``y_ref`` (K+1, m); ``y_<s>`` (N, K+1, m); ``u_<s>`` (N, K, m); ``phi_<s>`` (N, K, m, mL)
-    = Φ̂(k); ``pivot_<s>`` first column of the pivot block (default 0); optional ``b1_<s>``,
-    ``b2_<s>``, ``alpha_<s>`` (reset bounds, drawn as dotted lines: diagonal in [b2, α b2],
-    |off-diagonal| ≤ b1), ``status_<s>``, ``k_fail_<s>`` (N,).
+    ``data``: the study's :class:`~mfacjax.studies.mimo.MimoArrays` (``m`` outputs, ``K`` steps,
+    ``N`` seeds; a missing seed axis means ``N = 1``): ``y_ref`` (K+1, m) and per scheme ``s`` of
+    ``schemes`` (default: every scheme of ``data``) its :class:`~mfacjax.studies.mimo.SchemeArrays`:
+    ``y`` (N, K+1, m), ``u`` (N, K, m; ``None``: not drawn), ``phi`` (N, K, m, mL) = Φ̂(k),
+    ``pivot`` first column of the pivot block, the reset bounds ``b1``, ``b2``, ``alpha`` (drawn as
+    dotted lines: diagonal in [b2, α b2], |off-diagonal| ≤ b1), ``status``, ``k_fail`` (N,).
 
     Axes gids, in ``fig.axes`` order: ``"tracking_y<i>"`` (y*_i black, seed mean of y_i per
     scheme with its min–max band), ``"error_y<i>"`` (windowed RMS of e_i = y*_i − y_i over
     the last ``window`` samples, ``sqrt(mean e_i(j)², j = max(1, k−w+1)…k)``, k ≥ 1, log axis when
-    it spans a decade; with ``y_siso_<s>`` (N, K+1, m) in ``data`` the decentralised SISO baseline
+    it spans a decade; with ``data.decentralized[s].y`` (N, K+1, m) the decentralised SISO baseline
     of the same form is drawn thin and dotted in the scheme's colour), ``"input_u<i>"`` (u_i(k)) for i = 1…m, then ``"pjm_diag"`` (φ̂_ii of the
     pivot block) and ``"pjm_offdiag"`` (φ̂_ij, i ≠ j), seed means. Scheme ``s`` keeps one colour
     and line style (``styles[s]`` where given) in every panel except the PJM panels, where the
@@ -853,7 +882,8 @@ def plot_mimo(
     panels, never over the data.
     """
     labels = _labels(labels, styles)
-    y_ref = np.asarray(_raw(data, "y_ref"), dtype=float)
+    schemes = tuple(data.schemes) if schemes is None else tuple(schemes)
+    y_ref = np.asarray(data.y_ref, dtype=float)
     if y_ref.ndim != 2:
         raise ValueError(f"figures: 'y_ref' must be 2-D (K+1, m), got shape {y_ref.shape}")
     kp1, m = y_ref.shape
@@ -891,26 +921,30 @@ def plot_mimo(
     for idx, s in enumerate(schemes):
         color, ls = _style(idx, s, styles)
         name = _label(s, labels)
-        n = _n_seeds(data, f"y_{s}", 3)
-        sel = select_seeds(data, s, n, check=(f"y_{s}",))
+        a = data.schemes[s]
+        if a.y is None or a.phi is None:
+            raise ValueError(f"figures: scheme {s!r} has no recorded trajectories (y, phi): record='full' draws them")
+        n = _n_of(a.y, 3)
+        sel = select_arm(n, np.asarray(a.status).reshape(-1) == 0, a.k_fail, (a.y,))
         notes.append(f"{name}: {sel.n_plotted} seeds" + (f", {sel.n_failed} failed" if sel.n_failed else ""))
         note = _seed_note(sel)
-        y = _take(data, f"y_{s}", 3, sel, kp1)
+        y = _take_arm(a.y, f"{s}.y", 3, sel, kp1)
         if y.shape[2] != m:
-            raise ValueError(f"figures: 'y_{s}' has {y.shape[2]} outputs, y_ref has {m}")
-        u = _take(data, f"u_{s}", 3, sel, kp1 - 1) if f"u_{s}" in data else None
+            raise ValueError(f"figures: '{s}.y' has {y.shape[2]} outputs, y_ref has {m}")
+        u = None if a.u is None else _take_arm(a.u, f"{s}.u", 3, sel, kp1 - 1)
+        twin = data.decentralized.get(s)
         for i in range(m):
             _mean_band(ax_t[i], k_y, y[:, :, i], color=color, ls=ls, label=name + note, gid=f"y_{s}_{i + 1}")
             _fail_ticks(ax_t[i], sel, color, f"kfail_{s}_{i + 1}")
             abs_e[i].append((s, _rms(y_ref[None, 1:, i] - y[:, 1:, i]), color, ls, name, 1.5))
-            if f"y_siso_{s}" in data:
-                sel_d = select_seeds(data, f"siso_{s}", _n_seeds(data, f"y_siso_{s}", 3), check=(f"y_siso_{s}",))
-                yd = _take(data, f"y_siso_{s}", 3, sel_d, kp1)
+            if twin is not None and twin.y is not None:
+                sel_d = select_arm(_n_of(twin.y, 3), np.asarray(twin.status).reshape(-1) == 0, None, (twin.y,))
+                yd = _take_arm(twin.y, f"decentralized.{s}.y", 3, sel_d, kp1)
                 abs_e[i].append((f"siso_{s}", _rms(y_ref[None, 1:, i] - yd[:, 1:, i]), color, ":", f"decentralised SISO ({name[5:] if name.startswith('MIMO-') else name})", 1.0))
             if u is not None:
                 _mean_band(ax_u[i], k_u, u[:, :, i], color=color, ls=ls, label=name, gid=f"u_{s}_{i + 1}")
-        phi = _take(data, f"phi_{s}", 4, sel, kp1 - 1)
-        c0 = int(np.asarray(data.get(f"pivot_{s}", 0)).item())
+        phi = _take_arm(a.phi, f"{s}.phi", 4, sel, kp1 - 1)
+        c0 = int(np.asarray(a.pivot).item())
         if not sel.n_valid_drawn:
             continue
         blk = phi[:, :, :, c0 : c0 + m]
@@ -925,15 +959,14 @@ def plot_mimo(
                     (ln,) = ax_o.plot(k_u, P[:, i, jj], color=color, lw=1.6, ls=elem_ls[j % 4], label=f"{name}: φ̂{i + 1}{jj + 1}")
                     ln.set_gid(f"phi_{s}_{i + 1}{jj + 1}")
                     j += 1
-        if all(f"{g}_{s}" in data for g in ("b1", "b2", "alpha")):
-            b1, b2, al = (float(np.asarray(data[f"{g}_{s}"]).reshape(-1)[0]) for g in ("b1", "b2", "alpha"))
-            if (b1, b2, al) not in bounds_drawn:
-                first = not bounds_drawn
-                bounds_drawn.add((b1, b2, al))
-                for v in (b2, al * b2):
-                    ax_d.axhline(v, color="0.35", lw=0.9, ls=":", zorder=0, label="reset bounds b2, α·b2" if first and v == b2 else "_")
-                for v in (-b1, b1):
-                    ax_o.axhline(v, color="0.35", lw=0.9, ls=":", zorder=0, label="reset bounds ±b1" if first and v == b1 else "_")
+        b1, b2, al = (float(np.asarray(g).reshape(-1)[0]) for g in (a.b1, a.b2, a.alpha))
+        if (b1, b2, al) not in bounds_drawn:  # each distinct set of reset bounds drawn once
+            first = not bounds_drawn
+            bounds_drawn.add((b1, b2, al))
+            for v in (b2, al * b2):
+                ax_d.axhline(v, color="0.35", lw=0.9, ls=":", zorder=0, label="reset bounds b2, α·b2" if first and v == b2 else "_")
+            for v in (-b1, b1):
+                ax_o.axhline(v, color="0.35", lw=0.9, ls=":", zorder=0, label="reset bounds ±b1" if first and v == b1 else "_")
 
     for i in range(m):
         floor = _abs_floor([a for _, a, *_ in abs_e[i]])
@@ -951,7 +984,7 @@ def plot_mimo(
         ax_e[i].set_title(f"({next(letter)}) tracking error e{i + 1} = y{i + 1}* − y{i + 1}: RMS over the last {w} samples", loc="left", fontsize=10)
         ax_e[i].set_ylabel(f"RMS e{i + 1}")
     for i in range(m):
-        recorded = any(f"u_{s}" in data for s in schemes)
+        recorded = any(data.schemes[s].u is not None for s in schemes)
         ax_u[i].set_title(f"({next(letter)}) control input u{i + 1}(k)" + ("" if recorded else "  (not recorded)"), loc="left", fontsize=10)
         ax_u[i].set_ylabel(f"u{i + 1}")
     ax_d.set_title(f"({next(letter)}) PJM pivot block (coefficient of Δu(k)): diagonal φ̂ii(k), seed mean", loc="left", fontsize=10)
