@@ -84,3 +84,27 @@ def test_mimo_saves_by_tree_path_and_loads_it_typed(tmp_path):
     assert back.table().splitlines() == ["  MIMO cfdl  RMSE y1 0.25000, y2 0.50000  failed 1/2",
                                          "  MIMO ffdl  RMSE y1 0.25000, y2 0.50000  failed 1/2",
                                          "  SISO cfdl  RMSE y1 0.25000, y2 0.50000  failed 1/2"]
+
+
+def test_paper_and_observer_records_load_typed(tmp_path):
+    """The benchmark and observer studies' JSON is their record plus definitions; StudyResult.load
+    gives the typed record back (the arrays keep their flat keys), and the tables read it."""
+    from mfacjax.studies import paper as P
+
+    metrics = {"rmse": {"mean": 0.125, "std": 0.5}, "failed": 1, "failures": {"diverged": 1, "lost_tracking": 0}}
+    rec = P.PaperRecord("scenario1", {"seeds": 4}, {"cfdl": P.SchemeSummary({"Ly": 0, "Lu": 1}, metrics)})
+    arrays = {"y_ref": np.zeros(3), "y_cfdl": np.ones((4, 3))}
+    StudyResult.of("scenario1", rec, arrays, definitions=P.PAPER_DEFINITIONS, table_fn=P.paper_table).save(tmp_path / "a", plot=False)
+    back = StudyResult.load(tmp_path / "a")
+    assert isinstance(back.record, P.PaperRecord) and back.record == rec
+    assert set(json.loads((tmp_path / "a" / "scenario1.json").read_text())["definitions"]) == set(P.PaperRecord._fields)
+    np.testing.assert_array_equal(back.arrays["y_cfdl"], arrays["y_cfdl"])
+    assert back.table() == "  cfdl  RMSE = 0.12500 ± 0.50000  failed 1/4 (diverged 1)"
+    run = P.ObserverRun({"Ly": 0}, None, {"rmse": {"mean": 0.25}, "failed": 0}, {"rmse": {"mean": 0.5}, "failed": 0}, [0.5, 0.25],
+                        [0.0, 0.0])
+    orec = P.ObserverRecord("observer", {"seeds": 2}, {"step": {"ffdl": run}})
+    StudyResult.of("observer", orec, {"y_ref": np.zeros(3)}, definitions=P.OBSERVER_DEFINITIONS,
+                   table_fn=P.observer_table).save(tmp_path / "b", plot=False)
+    oback = StudyResult.load(tmp_path / "b")
+    assert isinstance(oback.record.results["step"]["ffdl"], P.ObserverRun) and oback.record == orec
+    assert oback.table() == "  step         ffdl       RMSE(last trial) = 0.25000  failed 0/2"

@@ -11,7 +11,8 @@ path of every controller, the command and the versions.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -22,10 +23,91 @@ from mfacjax.metrics import METRIC_DEFINITIONS
 from mfacjax.scenarios import Scenario, SisoOptions, TrialsOptions, options_of
 from mfacjax.scenarios.paper import BENCHMARK_TRACKING, noise_record
 from mfacjax.sim import SaveAt, run_trials, seed_keys, simulate, summarize_metrics
-from mfacjax.studies.result import StudyResult
+from mfacjax.studies.result import Definition, StudyResult, definitions, register
 from mfacjax.studies.settings import Overrides, controller_setups, params_record
 
 RECORD_MODES = ("full", "metrics")
+
+
+# --------------------------------------------------------------------------- records (<scenario>.json)
+class SchemeSummary(NamedTuple):
+    """One controller of a benchmark study: ``controller`` (:func:`controller_record`: windows
+    ``Ly``, ``Lu`` and the gains ``lambda``, ``rho``, ``mu``, ``eta``, ``epsilon``, ``phi1`` as the
+    paper states them) and ``metrics`` (:func:`mfacjax.sim.summarize_metrics`: per metric its
+    statistics over the valid seeds, output units; ``seeds``, ``failed``, ``failures`` by status)."""
+
+    controller: dict[str, Any]
+    metrics: dict[str, Any]
+
+
+class PaperRecord(NamedTuple):
+    """``<scenario>.json`` of :func:`run_paper`: ``study`` (the scenario), ``config``
+    (:func:`_config`: scenario record, horizon, seeds, gains, settings, noise, bound, lost-tracking
+    check, dtype, record, metric definitions, params, command, versions), ``schemes`` (controller →
+    :class:`SchemeSummary`)."""
+
+    study: str
+    config: dict[str, Any]
+    schemes: dict[str, SchemeSummary]
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "PaperRecord":
+        """The typed record of a saved benchmark JSON (its ``definitions`` are the table's)."""
+        return cls(d["study"], d["config"], {c: SchemeSummary(**r) for c, r in d["schemes"].items()})
+
+
+#: field → meaning and units of a benchmark study's JSON (written beside the record)
+PAPER_DEFINITIONS: dict[str, Definition] = definitions(
+    PaperRecord,
+    study=Definition("the scenario's name"),
+    config=Definition("the configuration: scenario record, steps, seeds, gains, settings, noise, y_bound, lost-tracking check, "
+                      "dtype, record, metric definitions, params, command, versions"),
+    schemes=Definition("per controller: its windows and gains (controller) and per metric its statistics over the valid seeds",
+                       "output units"),
+)
+
+
+class ObserverRun(NamedTuple):
+    """One controller under one disturbance variant of the observer study: ``controller``
+    (:func:`controller_record`), ``observer`` (model, gains, limiter, ``omega0`` [rad/step],
+    ``gamma``, ``b0``; ``None``: no observer), ``metrics_last_trial`` / ``metrics_first_trial``
+    (:func:`mfacjax.sim.summarize_metrics` over the seeds valid in every trial, output units),
+    ``rmse_per_trial_mean`` / ``rmse_per_trial_std`` (J,) the RMSE per trial over those seeds
+    (``None``: no seed valid in every trial)."""
+
+    controller: dict[str, Any]
+    observer: dict[str, Any] | None
+    metrics_last_trial: dict[str, Any]
+    metrics_first_trial: dict[str, Any]
+    rmse_per_trial_mean: list[float] | None
+    rmse_per_trial_std: list[float] | None
+
+
+class ObserverRecord(NamedTuple):
+    """``observer.json`` of :func:`run_observer`: ``study``, ``config`` (as :class:`PaperRecord`'s
+    plus ``trials``, ``learning``, ``disturbances``), ``results`` (variant → controller →
+    :class:`ObserverRun`)."""
+
+    study: str
+    config: dict[str, Any]
+    results: dict[str, dict[str, ObserverRun]]
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "ObserverRecord":
+        """The typed record of a saved observer JSON."""
+        res = {v: {c: ObserverRun(**r) for c, r in rows.items()} for v, rows in d["results"].items()}
+        return cls(d["study"], d["config"], res)
+
+
+#: field → meaning and units of the observer study's JSON (written beside the record)
+OBSERVER_DEFINITIONS: dict[str, Definition] = definitions(
+    ObserverRecord,
+    study=Definition("the scenario's name"),
+    config=Definition("the configuration: as a benchmark study's, plus trials, learning (gamma, lead, q_window, omega0, b0) "
+                      "and the disturbance variants"),
+    results=Definition("per disturbance variant and controller: gains, observer, metrics of the first and last trial, the "
+                       "RMSE per trial", "output units"),
+)
 
 
 def check_sizes(seeds: int, steps: int, seed: int, record: str = "full") -> None:
@@ -110,13 +192,11 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
         arrays[f"k_fail_{name}"] = np.asarray(r.k_fail)
         for m, v in r.metrics.items():
             arrays[f"{m}_{name}"] = np.asarray(v)
-        schemes[name] = {"controller": controller_record(loop, params), "metrics": summarize_metrics(r.metrics, r.status)}
+        schemes[name] = SchemeSummary(controller_record(loop, params), summarize_metrics(r.metrics, r.status))
         if progress is not None:
             progress(name)
-    summary = {"study": sc.name,
-               "config": _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record=record, overrides=overrides,
-                                 params=recorded, plant="paper"),
-               "schemes": schemes}
+    rec_ = PaperRecord(sc.name, _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record=record, overrides=overrides,
+                                        params=recorded, plant="paper"), schemes)
     figures = {}
     if record == "full":
         from mfacjax.figures.paper import plot_benchmark
@@ -124,14 +204,18 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
         snr = options_of(sc, SisoOptions).snr_db
         noise = "no disturbance" if snr is None else f"white noise, SNR {snr:g} dB"
         figures[f"{sc.name}.png"] = lambda: plot_benchmark(arrays, ctrl, title=f"{sc.name}: {noise}", labels=sc.labels)
-    return StudyResult(sc.name, summary, arrays, figures, table_fn=paper_table)
+    # (the arrays keep their flat keys y_<controller>, …: the figures and tests read them so)
+    return StudyResult.of(sc.name, rec_, arrays, definitions=PAPER_DEFINITIONS, figures=figures, table_fn=paper_table)
 
 
-def paper_table(summary: dict[str, Any]) -> str:
-    seeds = summary["config"]["seeds"]
+def paper_table(run: Any) -> str:
+    """The printed table (``run``: a :class:`PaperRecord` or its JSON): per controller the RMSE
+    (mean ± std over the valid seeds) and the failures by status."""
+    rec = run if isinstance(run, PaperRecord) else PaperRecord.from_json(run)
+    seeds = rec.config["seeds"]
     lines = []
-    for name, res in summary["schemes"].items():
-        m = res["metrics"]
+    for name, res in rec.schemes.items():
+        m = res.metrics
         r = m["rmse"]
         rmse = "None (every seed failed)" if _missing(r["mean"]) else f"{r['mean']:.5f} ± {r['std']:.5f}"
         why = ", ".join(f"{k} {v}" for k, v in m["failures"].items() if v)
@@ -183,41 +267,55 @@ def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | N
             ok = np.all(tr.status == 0, axis=1)
             status_any = np.where(ok, 0, np.max(tr.status, axis=1))
             obs = loop.loop.loop.observer
-            results[dist][name] = {
-                "controller": controller_record(loop, params),
-                "observer": None if obs is None else {
-                    "model": obs.model, "gains": obs.gains, "limiter": obs.limiter,
-                    **{f: float(getattr(params.observer, f)) for f in ("omega0", "gamma", "b0")}},
-                "metrics_last_trial": summarize_metrics({n: v[:, -1] for n, v in tr.metrics.items()}, status_any),
-                "metrics_first_trial": summarize_metrics({n: v[:, 0] for n, v in tr.metrics.items()}, status_any),
-                "rmse_per_trial_mean": np.mean(tr.metrics["rmse"][ok], axis=0).tolist() if ok.any() else None,
-                "rmse_per_trial_std": np.std(tr.metrics["rmse"][ok], axis=0).tolist() if ok.any() else None,
-            }
+            results[dist][name] = ObserverRun(
+                controller=controller_record(loop, params),
+                observer=None if obs is None else dict(
+                    model=obs.model, gains=obs.gains, limiter=obs.limiter,
+                    **{f: float(getattr(params.observer, f)) for f in ("omega0", "gamma", "b0")}),
+                metrics_last_trial=summarize_metrics({n: v[:, -1] for n, v in tr.metrics.items()}, status_any),
+                metrics_first_trial=summarize_metrics({n: v[:, 0] for n, v in tr.metrics.items()}, status_any),
+                rmse_per_trial_mean=np.mean(tr.metrics["rmse"][ok], axis=0).tolist() if ok.any() else None,
+                rmse_per_trial_std=np.std(tr.metrics["rmse"][ok], axis=0).tolist() if ok.any() else None,
+            )
             if progress is not None:
                 progress(tag)
     disturbances = dict(opt.disturbances)
-    summary = {
-        "study": sc.name,
-        "config": _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record="full", overrides=overrides, params=recorded,
-                          plant="paper", trials=J,
-                          learning={k: getattr(opt, k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
-                          disturbances=[{"kind": d, **disturbances.get(d, {})} for d in dists]),
-        "results": results,
-    }
+    rec_ = ObserverRecord(sc.name, _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record="full", overrides=overrides,
+                                           params=recorded, plant="paper", trials=J,
+                                           learning={k: getattr(opt, k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
+                                           disturbances=[{"kind": d, **disturbances.get(d, {})} for d in dists]),
+                          results)
     from mfacjax.figures.paper import plot_observer
 
     figures = {f"{sc.name}.png": lambda: plot_observer(arrays, list(dists), ctrl, labels=sc.labels,
                                                        title=f"Observer study: last of {J} trials, {seeds} seeds")}
-    return StudyResult(sc.name, summary, arrays, figures, table_fn=observer_table)
+    return StudyResult.of(sc.name, rec_, arrays, definitions=OBSERVER_DEFINITIONS, figures=figures, table_fn=observer_table)
 
 
-def observer_table(summary: dict[str, Any]) -> str:
-    seeds = summary["config"]["seeds"]
+def observer_table(run: Any) -> str:
+    """The printed table (``run``: an :class:`ObserverRecord` or its JSON): per variant and
+    controller the last trial's RMSE over the seeds valid in every trial and the failures."""
+    rec = run if isinstance(run, ObserverRecord) else ObserverRecord.from_json(run)
+    seeds = rec.config["seeds"]
     lines = []
-    for dist, rows in summary["results"].items():
+    for dist, rows in rec.results.items():
         for name, res in rows.items():
-            m = res["metrics_last_trial"]
+            m = res.metrics_last_trial
             mean = m["rmse"]["mean"]
             lines.append(f"  {dist:12s} {name:10s} RMSE(last trial) = {'None' if _missing(mean) else f'{mean:.5f}'}  "
                          f"failed {m['failed']}/{seeds}")
     return "\n".join(lines)
+
+
+def _loader(name: str, record: type, table_fn: Any) -> None:
+    """Register how StudyResult.load reads the study saved as ``<name>.json`` back (typed record)."""
+    @register(name)
+    def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
+        # the arrays keep their flat keys (y_<controller>, …): returned as saved, untyped
+        return StudyResult(name, summary, arrays, table_fn=table_fn, record=record.from_json(summary), data=arrays or None)
+
+
+# the built-in scenarios of these studies (a scenario of your own is read back untyped)
+for _name in ("scenario1", "scenario2", "benchmark"):
+    _loader(_name, PaperRecord, paper_table)
+_loader("observer", ObserverRecord, observer_table)
