@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -65,8 +65,16 @@ def _masked(r: Any, key: str) -> np.ndarray:
     return mask_after(getattr(r.trajectory, key), np.asarray(r.k_fail).reshape(np.shape(r.k_fail)[0], -1)[:, -1])
 
 
-def _styles(runs: Mapping[str, Any], styles: Styles | None) -> dict[str, dict[str, Any]]:
-    return {name: style(name, styles, i) for i, name in enumerate(runs)}
+class _Look(NamedTuple):
+    """How one controller is drawn: ``label``, ``color``, line style ``ls`` (:func:`style`)."""
+
+    label: str
+    color: Any
+    ls: Any
+
+
+def _styles(runs: Mapping[str, Any], styles: Styles | None) -> dict[str, _Look]:
+    return {name: _Look(**style(name, styles, i)) for i, name in enumerate(runs)}
 
 
 def _unwrapped(x: np.ndarray) -> np.ndarray:
@@ -79,8 +87,8 @@ def _tracks(ax, runs, st, keys, *, lw: float) -> None:
     for name, r in runs.items():
         xs = [_masked(r, k) for k in keys]
         for i in range(xs[0].shape[0]):
-            ax.plot(*(x[i] for x in xs), color=st[name]["color"], lw=lw, ls=st[name]["ls"], alpha=0.9 if i == 0 else 0.35,
-                    label=st[name]["label"] if i == 0 else None)
+            ax.plot(*(x[i] for x in xs), color=st[name].color, lw=lw, ls=st[name].ls, alpha=0.9 if i == 0 else 0.35,
+                    label=st[name].label if i == 0 else None)
 
 
 def figure6(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | None = None, note: str = "") -> Figure:
@@ -114,7 +122,7 @@ def figure6(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | None = 
                 t = np.asarray(r.trajectory.t[0], float)
                 x = _masked(r, key)
                 band = seed_band((_unwrapped(x) if key == "yaw" else x) * scale)
-                draw_band(ax, t, band, color=st[name]["color"], ls=st[name]["ls"], label=st[name]["label"])
+                draw_band(ax, t, band, color=st[name].color, ls=st[name].ls, label=st[name].label)
                 bands.append(band)
             extra = []
             if key in ("pitch", "yaw"):
@@ -134,11 +142,11 @@ def figure6(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | None = 
     handles = [Line2D([], [], color="k", ls="--", lw=1.5), Line2D([], [], color="k", ls="none", marker="o", ms=4)]
     labels = ["reference path", "waypoints"]
     for name in runs:
-        handles.append(Line2D([], [], color=st[name]["color"], ls=st[name]["ls"], lw=2.0))
-        labels.append(st[name]["label"])
+        handles.append(Line2D([], [], color=st[name].color, ls=st[name].ls, lw=2.0))
+        labels.append(st[name].label)
     if ref_line is not None:
         handles.append(ref_line)
-        labels.append(f"references θ_R, ψ_R (seed 0, {st[first]['label']})")
+        labels.append(f"references θ_R, ψ_R (seed 0, {st[first].label})")
     fig.legend(handles, labels, loc="outside lower center", ncol=min(len(handles), 6), fontsize=9, frameon=False)
     fig.suptitle("Figure 6 — Lv.2" + (f": {note}" if note else ""))
     return fig
@@ -158,8 +166,8 @@ def topview_depth(runs: Mapping[str, Any], *, waypoints: Any, styles: Styles | N
     a.set_title("top view, every seed")
     a.grid(alpha=0.3)
     for name, r in runs.items():
-        draw_band(b, r.trajectory.t[0], seed_band(_masked(r, "down")), color=st[name]["color"], ls=st[name]["ls"],
-                  label=st[name]["label"])
+        draw_band(b, r.trajectory.t[0], seed_band(_masked(r, "down")), color=st[name].color, ls=st[name].ls,
+                  label=st[name].label)
     r0 = runs[next(iter(runs))]
     ref = _masked(r0, "down") - _masked(r0, "depth_error")
     b.plot(r0.trajectory.t[0], ref[0], "k--", lw=1.0, label="path depth (seed 0)")
@@ -187,8 +195,8 @@ def learning(runs: Mapping[str, Any], *, styles: Styles | None = None, metric: s
         every = np.all(np.asarray(r.status) == 0, axis=1)
         x[~every] = np.nan
         dodge = 0.05 * (i - (len(runs) - 1) / 2)  # side by side, so that the bars do not hide each other
-        draw_band(ax, np.arange(1, J + 1) + dodge, seed_band(x), color=st[name]["color"], ls=st[name]["ls"], marker="o",
-                  bars=True, label=f"{st[name]['label']} ({int(every.sum())} seeds)")
+        draw_band(ax, np.arange(1, J + 1) + dodge, seed_band(x), color=st[name].color, ls=st[name].ls, marker="o",
+                  bars=True, label=f"{st[name].label} ({int(every.sum())} seeds)")
     ax.set_xlabel("trial j (same path, same current; new waves and noise)")
     ax.set_ylabel("cross-track RMSE [m]")
     ax.set_xticks(np.arange(1, J + 1))
