@@ -108,3 +108,18 @@ def test_paper_and_observer_records_load_typed(tmp_path):
     oback = StudyResult.load(tmp_path / "b")
     assert isinstance(oback.record.results["step"]["ffdl"], P.ObserverRun) and oback.record == orec
     assert oback.table() == "  step         ffdl       RMSE(last trial) = 0.25000  failed 0/2"
+
+
+def test_results_saved_before_tree_paths_load_with_their_arrays_untyped():
+    """A lv2 / mimo folder written before the tree paths (``<c>/metric_<m>``, ``y_cfdl``) loads:
+    the record typed, the arrays as saved, ``data`` None (nothing guessed)."""
+    from mfacjax.studies import lv2 as L
+    from mfacjax.studies import mimo as M
+
+    res, rec, _ = _lv2_result()
+    old = {"pid/metric_cross_track_rmse": np.zeros((3, 2)), "pid/north": np.zeros((3, 5)), "waypoints": np.zeros((3, 3))}
+    back = L._load(res.summary, old)
+    assert back.record == rec and back.data is None and back.arrays is old
+    mrec = M.MimoRecord("mimo", {"seeds": 1}, {"cfdl": M.SchemeSummary({}, {"failed": 0})})
+    mback = M._load(StudyResult.of("mimo", mrec).summary, {"y_ref": np.zeros((3, 2)), "y_cfdl": np.zeros((1, 3, 2))})
+    assert mback.record == mrec and mback.data is None

@@ -338,7 +338,10 @@ def _figures(sc: Scenario, runs: dict[str, Lv2Run], seeds: int, trials: int) -> 
 
 @register("lv2")
 def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
-    data = Lv2Arrays.from_arrays(arrays) if arrays else None  # --no-npz: the record only
+    try:
+        data = Lv2Arrays.from_arrays(arrays) if arrays else None  # --no-npz: the record only
+    except (KeyError, TypeError, AttributeError):  # an NPZ of the layout before tree paths (<c>/metric_<m>): arrays only
+        data = None
     return StudyResult("lv2", summary, arrays, table_fn=table, record=Lv2Record.from_json(summary), data=data)
 
 

@@ -244,7 +244,10 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
 
 @register("mimo")
 def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
-    data = MimoArrays.from_arrays(arrays) if arrays else None  # --no-npz: the record only
+    try:
+        data = MimoArrays.from_arrays(arrays) if arrays else None  # --no-npz: the record only
+    except (KeyError, TypeError, AttributeError):  # an NPZ of the layout before tree paths (y_cfdl, …): arrays only
+        data = None
     return StudyResult(summary["study"], summary, arrays, table_fn=mimo_table, record=MimoRecord.from_json(summary), data=data)
 
 
