@@ -140,7 +140,9 @@ def bench_runs(tmp_path_factory):
     out = {}
     for scenario in ("scenario1", "scenario2"):
         d = tmp_path_factory.mktemp(scenario) / "out"
-        rc, stdout = run_main(["reproduce", scenario, "--seeds", str(N_SEEDS), "--steps", str(K_STEPS), "--out", str(d)])
+        rc, stdout = run_main(
+            ["reproduce", scenario, "--seeds", str(N_SEEDS), "--steps", str(K_STEPS), "--out", str(d)]
+        )
         out[scenario] = (d, stdout, rc)
     return out
 
@@ -148,7 +150,18 @@ def bench_runs(tmp_path_factory):
 @pytest.fixture(scope="module")
 def observer_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("observer") / "nested" / "out"
-    argv = ["reproduce", "observer", "--seeds", str(N_SEEDS), "--steps", str(K_STEPS), "--trials", str(N_TRIALS), "--out", str(d)]
+    argv = [
+        "reproduce",
+        "observer",
+        "--seeds",
+        str(N_SEEDS),
+        "--steps",
+        str(K_STEPS),
+        "--trials",
+        str(N_TRIALS),
+        "--out",
+        str(d),
+    ]
     rc, stdout = run_main(argv)
     return d, stdout, rc
 
@@ -231,7 +244,9 @@ def test_benchmark_metrics_match_npz(bench_runs, scenario):
     assert summary["config"]["dtype"] == "float32"  # the CLI default (--dtype float64 on request)
     for key in BENCH_SCHEMES:
         m = summary["schemes"][key]["metrics"]
-        check_metrics_against_npz(m, z["y_ref"], z[f"y_{key}"], z[f"u_{key}"], z[f"status_{key}"] != 0, rtol=1e-4)  # float32 trajectories
+        check_metrics_against_npz(
+            m, z["y_ref"], z[f"y_{key}"], z[f"u_{key}"], z[f"status_{key}"] != 0, rtol=1e-4
+        )  # float32 trajectories
 
 
 def test_scenario1_seeds_identical_scenario2_seeds_differ(bench_runs):
@@ -390,7 +405,17 @@ def test_console_script_end_to_end(tmp_path):
     out = tmp_path / "cli_out"
     env = {**os.environ, "JAX_PLATFORMS": os.environ.get("JAX_PLATFORMS", "cpu")}
     proc = subprocess.run(
-        [str(_console_script()), "reproduce", "scenario2", "--seeds", str(N_SEEDS), "--steps", str(K_STEPS), "--out", str(out)],
+        [
+            str(_console_script()),
+            "reproduce",
+            "scenario2",
+            "--seeds",
+            str(N_SEEDS),
+            "--steps",
+            str(K_STEPS),
+            "--out",
+            str(out),
+        ],
         capture_output=True,
         text=True,
         timeout=300,
@@ -446,7 +471,9 @@ def test_main_reports_fully_diverged_schemes(tmp_path, monkeypatch):
     scenarios.names()  # the built-in registry is loaded before it is patched
     monkeypatch.setitem(scenarios._REGISTRY, "scenario1", lambda **kw: paper.scenario1(**{"y_bound": 1e-3, **kw}))
     out = tmp_path / "div"
-    rc, stdout = run_main(["reproduce", "scenario1", "--seeds", str(N_SEEDS), "--steps", str(K_STEPS), "--out", str(out)])
+    rc, stdout = run_main(
+        ["reproduce", "scenario1", "--seeds", str(N_SEEDS), "--steps", str(K_STEPS), "--out", str(out)]
+    )
     assert rc == 0
     summary = load_strict_json(out / "scenario1.json")
     for key in BENCH_SCHEMES:

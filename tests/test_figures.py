@@ -19,7 +19,10 @@ from mfacjax import figures
 from mfacjax.figures import common, lv2, maneuvers, montecarlo, paper, tuning, worst_case
 
 IMAX = np.iinfo(np.int32).max
-STYLES = {"a": {"label": "Ctrl A", "color": "#d62728", "ls": "-"}, "b": {"label": "Ctrl B", "color": "#1f77b4", "ls": "--"}}
+STYLES = {
+    "a": {"label": "Ctrl A", "color": "#d62728", "ls": "-"},
+    "b": {"label": "Ctrl B", "color": "#1f77b4", "ls": "--"},
+}
 
 
 @pytest.fixture(autouse=True)
@@ -116,8 +119,12 @@ def _lv2_runs(B=3, K=300, J=2, seed=0):
         tr.update(t=t, north=np.linspace(0, 100, K) + walk(0.1), east=walk(0.3), down=np.linspace(0, 8, K) + walk(0.02),
                   yaw=np.linspace(0, 7, K) + walk(0.01), psi_ref=np.linspace(0, 7, K) + 0 * t, u=1.3 + walk(0.001),
                   rudder=np.zeros((B, K)), stern=np.zeros((B, K)), cross_track=walk(0.1))
-        runs[name] = Lv2Run({"cross_track_rmse": 5 + c + rng.random((B, J))}, np.zeros((B, J), int), np.full((B, J), IMAX),
-                            Trajectory(**tr))
+        runs[name] = Lv2Run(
+            {"cross_track_rmse": 5 + c + rng.random((B, J))},
+            np.zeros((B, J), int),
+            np.full((B, J), IMAX),
+            Trajectory(**tr),
+        )
     runs["b"].status[1, -1] = 4
     runs["b"].k_fail[1, -1] = 120
     return runs
@@ -128,7 +135,9 @@ WAYPOINTS = np.array([[0.0, 0.0, 0.0], [100.0, 0.0, 4.0], [100.0, 50.0, 8.0]])
 
 def test_lv2_write_calls_progress_and_writes_every_png(tmp_path):
     seen = []
-    paths = lv2.write(_lv2_runs(K=120), tmp_path, waypoints=WAYPOINTS, seeds=3, trials=2, styles=STYLES, progress=seen.append, dpi=40)
+    paths = lv2.write(
+        _lv2_runs(K=120), tmp_path, waypoints=WAYPOINTS, seeds=3, trials=2, styles=STYLES, progress=seen.append, dpi=40
+    )
     assert seen == ["figure6", "topview", "learning"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(lv2.FILES.values())
     for p in paths.values():
@@ -258,7 +267,9 @@ def test_plot_benchmark_zoom_window_and_switch_are_arguments(tmp_path):
     assert not [a for a in nozoom.axes if a.get_gid() == "zoom"][0].get_visible()
     assert [a for a in nozoom.axes if a.get_gid() == "error"][0].get_title(loc="left").startswith("(b) tracking error")
     plain = figures.plot_benchmark(d, ("a",), zoom=(100, 150), switch=None)
-    assert not [ln for ln in [a for a in plain.axes if a.get_gid() == "zoom"][0].get_lines() if ln.get_linestyle() == ":"]
+    assert not [
+        ln for ln in [a for a in plain.axes if a.get_gid() == "zoom"][0].get_lines() if ln.get_linestyle() == ":"
+    ]
     with pytest.raises(ValueError, match="zoom"):
         figures.plot_benchmark(d, ("a",), zoom=(150, 100))
 
@@ -266,7 +277,9 @@ def test_plot_benchmark_zoom_window_and_switch_are_arguments(tmp_path):
 def test_plot_runs_reference_and_window(tmp_path):
     sig = np.cumsum(np.random.default_rng(2).standard_normal((4, 200)), axis=1)
     ref = np.linspace(0, 5, 200)
-    fig = figures.plot_runs(sig, np.array([0, 0, 3, 0]), np.array([IMAX, IMAX, 50, IMAX]), reference=ref, window=(20, 80))
+    fig = figures.plot_runs(
+        sig, np.array([0, 0, 3, 0]), np.array([IMAX, IMAX, 50, IMAX]), reference=ref, window=(20, 80)
+    )
     ax = fig.axes[0]
     np.testing.assert_array_equal(ax.get_lines()[0].get_ydata(), ref)
     assert ax.get_xlim() == (20, 80)
@@ -321,7 +334,9 @@ def test_montecarlo_figures(tmp_path):
     grid = [np.array([0.5, 1.0, 1.5]), np.array([1.0, 2.0])]
     pts = np.array([[x, y] for x in grid[0] for y in grid[1]])
     arrays = _mc(pts)
-    h = montecarlo.histogram(*arrays, controllers=("a", "b"), metric="rmse", metric_label="RMSE [m]", styles=STYLES, name="demo")
+    h = montecarlo.histogram(
+        *arrays, controllers=("a", "b"), metric="rmse", metric_label="RMSE [m]", styles=STYLES, name="demo"
+    )
     assert h.axes[0].get_title().startswith("Ctrl A: 200 seeds")
     assert h.axes[0].get_xlabel() == "RMSE [m]"
     h.canvas.draw()
@@ -330,7 +345,9 @@ def test_montecarlo_figures(tmp_path):
             assert not _overlaps_data(ax.get_legend().get_window_extent(), ax)
     _png(_save(h, tmp_path / "hist.png"))
     for g, p in ((grid, pts), (None, pts), (None, pts[:, :1])):
-        f = montecarlo.robustness_map(*_mc(p), controllers=("a",), metric="rmse", grid=g, axis_labels=["x [m]", "y [s]"][: p.shape[1]])
+        f = montecarlo.robustness_map(
+            *_mc(p), controllers=("a",), metric="rmse", grid=g, axis_labels=["x [m]", "y [s]"][: p.shape[1]]
+        )
         _png(_save(f, tmp_path / f"map{p.shape[1]}{g is None}.png"))
     assert montecarlo.nominal_point(arrays[1]) in (2, 3)
     with pytest.raises(ValueError, match="stat"):
@@ -339,7 +356,9 @@ def test_montecarlo_figures(tmp_path):
 
 def test_montecarlo_replay_siso_and_path(tmp_path):
     K = 50
-    siso = SimpleNamespace(status=np.array([0]), trajectory=SimpleNamespace(y_next=np.sin(np.arange(K))[None], u=np.ones((1, K))))
+    siso = SimpleNamespace(
+        status=np.array([0]), trajectory=SimpleNamespace(y_next=np.sin(np.arange(K))[None], u=np.ones((1, K)))
+    )
     f = montecarlo.replay(siso, title="replay: a", reference=np.sin(np.arange(K + 1)))
     assert "status ok" in f.get_suptitle()
     _png(_save(f, tmp_path / "r1.png"))
@@ -390,9 +409,21 @@ def _trial(kind):
     tr = {"t": t, "speed_through_water": 2.0 * ramp, "rpm": 1500 * ramp, "north": np.cumsum(np.cos(t / 8)) * 0.2,
           "east": np.cumsum(np.sin(t / 8)) * 0.2, "down": 0.05 * t, "pitch": -0.3 * ramp, "stern": 0.09 * ramp,
           "r": 0.1 * ramp, "rudder": 0.2 * np.sign(np.sin(t)), "ur": 2 * ramp + 0.1, "vr": 0.1 * ramp, "k_execute": 100}
-    res = {"steady_speed_mps": 2.0, "time_to_90pct_s": 4.5, "tactical_diameter_m": 30.0, "advance_m": 18.0, "transfer_m": 14.0,
-           "steady_yaw_rate_degps": 5.0, "turning_diameter_m": 31.0, "steady_pitch_deg": -17.0, "steady_depth_rate_mps": 0.8,
-           "rudder_deg": 10.0, "reversal_times_s": [11.0, 14.0, 17.0, 20.0], "first_overshoot_deg": 3.0, "second_overshoot_deg": 2.5}
+    res = {
+        "steady_speed_mps": 2.0,
+        "time_to_90pct_s": 4.5,
+        "tactical_diameter_m": 30.0,
+        "advance_m": 18.0,
+        "transfer_m": 14.0,
+        "steady_yaw_rate_degps": 5.0,
+        "turning_diameter_m": 31.0,
+        "steady_pitch_deg": -17.0,
+        "steady_depth_rate_mps": 0.8,
+        "rudder_deg": 10.0,
+        "reversal_times_s": [11.0, 14.0, 17.0, 20.0],
+        "first_overshoot_deg": 3.0,
+        "second_overshoot_deg": 2.5,
+    }
     tr["dpsi_deg"] = 14 * np.sin((t[100:] - t[100]) * 2 * np.pi / 6)
     tr["check_deg"] = 10.0
     return res, tr
@@ -416,8 +447,13 @@ def test_worst_case_figures(tmp_path):
     f = worst_case.disturbance(d, path=tmp_path / "wc.png", dpi=40)
     _png(tmp_path / "wc.png")
     assert plt.fignum_exists(f.number)  # returned open, for a notebook
-    p = SimpleNamespace(**base, disturbance=np.array([0.1, 120.0]), random_draws=rng.random((31, 2)) * [0.1, 100] + [0, 50],
-                        iterates=rng.random((10, 2)), config={"metric": "rmse", "parameters": {"A": (0.0, 0.1), "P": (50.0, 150.0)}})
+    p = SimpleNamespace(
+        **base,
+        disturbance=np.array([0.1, 120.0]),
+        random_draws=rng.random((31, 2)) * [0.1, 100] + [0, 50],
+        iterates=rng.random((10, 2)),
+        config={"metric": "rmse", "parameters": {"A": (0.0, 0.1), "P": (50.0, 150.0)}},
+    )
     worst_case.parameters(p, labels={"A": "A [-]"}, path=tmp_path / "wcp.png", dpi=40)
     _png(tmp_path / "wcp.png")
 

@@ -23,7 +23,7 @@ from mfacjax.environment import Environment
 from mfacjax.loops import siso
 from mfacjax.plants import PaperBenchmark
 from mfacjax.references import paper_reference
-from mfacjax.sim import METRICS_ONLY, save_npz, seed_keys, simulate, write_text_atomic
+from mfacjax.sim import save_npz, seed_keys, simulate, write_text_atomic
 
 EXE = Path(sys.executable).parent / "mfacjax"
 
@@ -41,8 +41,24 @@ def test_100k_seeds_metrics_only_under_1_gib(tmp_path):
     )
     out = tmp_path / "big"
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", script, "reproduce", "scenario2", "--seeds", "100000", "--record", "metrics", "--out", str(out)],
-                       capture_output=True, text=True, timeout=600)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            script,
+            "reproduce",
+            "scenario2",
+            "--seeds",
+            "100000",
+            "--record",
+            "metrics",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     wall = time.perf_counter() - t0
     assert p.returncode == 0, p.stderr
     peak = float(p.stdout.split("PEAK_MIB")[1].split()[0])
@@ -112,14 +128,40 @@ def test_gains_round_trip(tmp_path):
     back as a gains file, reproduce it exactly."""
     from mfacjax.studies.settings import write_gains
 
-    gains = write_gains(tmp_path / "gains.json", "scenario1", None,
-                        {"controller.lam": 2.0, "controller.rho.*": 0.45, "controller.pg.mu": 0.7, "controller.pg.eta": 0.9})
+    gains = write_gains(
+        tmp_path / "gains.json",
+        "scenario1",
+        None,
+        {"controller.lam": 2.0, "controller.rho.*": 0.45, "controller.pg.mu": 0.7, "controller.pg.eta": 0.9},
+    )
     a, b = tmp_path / "a", tmp_path / "b"
-    assert main(["reproduce", "scenario1", "--seeds", "2", "--steps", "100", "--gains", str(gains), "--no-plot", "--out", str(a)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "scenario1",
+                "--seeds",
+                "2",
+                "--steps",
+                "100",
+                "--gains",
+                str(gains),
+                "--no-plot",
+                "--out",
+                str(a),
+            ]
+        )
+        == 0
+    )
     ja = json.loads((a / "scenario1.json").read_text())
     assert ja["config"]["gains_file"] == str(gains)
     # as given, no float32 artefact
-    assert ja["config"]["settings"] == ["controller.lam=2", "controller.rho.*=0.45", "controller.pg.mu=0.7", "controller.pg.eta=0.9"]
+    assert ja["config"]["settings"] == [
+        "controller.lam=2",
+        "controller.rho.*=0.45",
+        "controller.pg.mu=0.7",
+        "controller.pg.eta=0.9",
+    ]
     for key in ("cfdl", "pfdl", "ffdl"):
         rec = ja["schemes"][key]["controller"]
         assert rec["lambda"] == 2.0
@@ -128,7 +170,24 @@ def test_gains_round_trip(tmp_path):
     ran = ja["config"]["params"]["ffdl"]  # what ran, by dotted path
     paths = ["controller.lam", "controller.pg.mu", "controller.pg.eta", *(f"controller.rho.{i}" for i in range(6))]
     back = write_gains(tmp_path / "ran.json", "scenario1", "ffdl", {p: ran[p] for p in paths})
-    assert main(["reproduce", "scenario1", "--seeds", "2", "--steps", "100", "--gains", str(back), "--no-plot", "--out", str(b)]) == 0
+    assert (
+        main(
+            [
+                "reproduce",
+                "scenario1",
+                "--seeds",
+                "2",
+                "--steps",
+                "100",
+                "--gains",
+                str(back),
+                "--no-plot",
+                "--out",
+                str(b),
+            ]
+        )
+        == 0
+    )
     jb = json.loads((b / "scenario1.json").read_text())
     assert jb["config"]["params"]["ffdl"] == ran
     assert ja["schemes"]["ffdl"] == jb["schemes"]["ffdl"]
@@ -142,11 +201,16 @@ def _gains_file(gains: dict) -> dict:
 
 @pytest.mark.parametrize(
     "content, message",
-    [(_gains_file({"controller.lamda": 1.0}), "controller.lamda: unknown parameter path 'controller.lamda'"),
-     (_gains_file({"controller.lam": -1.0}), "controller.lam must lie in"),
-     (_gains_file({"controller.rho.*": 2.0}), "controller.rho.* must lie in"),
-     ({"lam": 1.0}, "not a gains.json"),
-     ({**_gains_file({"controller.lam": 1.0}), "scenario": "mimo"}, "the gains are for scenario 'mimo', not 'scenario1'")],
+    [
+        (_gains_file({"controller.lamda": 1.0}), "controller.lamda: unknown parameter path 'controller.lamda'"),
+        (_gains_file({"controller.lam": -1.0}), "controller.lam must lie in"),
+        (_gains_file({"controller.rho.*": 2.0}), "controller.rho.* must lie in"),
+        ({"lam": 1.0}, "not a gains.json"),
+        (
+            {**_gains_file({"controller.lam": 1.0}), "scenario": "mimo"},
+            "the gains are for scenario 'mimo', not 'scenario1'",
+        ),
+    ],
 )
 def test_bad_gains_file_named(tmp_path, capsys, content, message):
     g = tmp_path / "g.json"

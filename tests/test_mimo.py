@@ -249,7 +249,9 @@ def test_m1_equals_siso_when_no_reset(windows):
     siso = MFAC(Ly, Lu)
     sp = siso.params(lam=0.5, rho=rho, mu=0.5, eta=0.7, eps=1e-10, phi1=jnp.asarray(phi1), **lim)
     mimo = MIMOMFAC(1, Ly, Lu)
-    mp = mimo.params(lam=0.5, rho=rho, mu=0.5, eta=0.7, b1=1.0, b2=0.05, alpha=100.0, Phi1=jnp.asarray(phi1[None]), **lim)
+    mp = mimo.params(
+        lam=0.5, rho=rho, mu=0.5, eta=0.7, b1=1.0, b2=0.05, alpha=100.0, Phi1=jnp.asarray(phi1[None]), **lim
+    )
     k = np.arange(K)
     r_next = jnp.asarray(0.8 * np.sin(k / 15.0) + 0.3 * np.sign(np.sin(k / 40.0)))
     dhat = jnp.asarray(0.02 * np.cos(k / 9.0))
@@ -264,7 +266,16 @@ def test_m1_equals_siso_when_no_reset(windows):
             kk, rn, dh = x
             ss, os_ = siso.step(sp, ss, MFACInputs(ys, rn, dh))
             ms, om = mimo.step(mp, ms, MIMOInputs(ym[None], rn[None], dh[None]))
-            return (plant(ys, os_.u, kk), ss, plant(ym, om.u[0], kk), ms), (os_.u, os_.u_raw, os_.phi, os_.dH, om.u[0], om.u_raw[0], om.Phi[0], om.dH)
+            return (plant(ys, os_.u, kk), ss, plant(ym, om.u[0], kk), ms), (
+                os_.u,
+                os_.u_raw,
+                os_.phi,
+                os_.dH,
+                om.u[0],
+                om.u_raw[0],
+                om.Phi[0],
+                om.dH,
+            )
 
         z = jnp.zeros(())
         return jax.lax.scan(body, (z, siso.init(sp), z, mimo.init(mp)), (jnp.arange(K), r_next, dhat))[1]

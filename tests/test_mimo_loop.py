@@ -8,7 +8,6 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -66,7 +65,9 @@ def test_loop_through_simulate_equals_oracle(scheme):
         np.testing.assert_allclose(Phi[b], ref["Phi"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(y_meas, y)  # noise=False: measured = true output
     np.testing.assert_allclose(e, r[None, 1:] - y_next, rtol=0, atol=0)
-    np.testing.assert_allclose(du, np.diff(np.concatenate([np.zeros((2, 1, 2)), u], axis=1), axis=1), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        du, np.diff(np.concatenate([np.zeros((2, 1, 2)), u], axis=1), axis=1), rtol=0, atol=1e-15
+    )
     # the run exercises what it claims: resets fire (noise-free cases), limits bind (with d)
     assert ref["resets"].sum() > 0 if d is None else np.any(np.abs(u_raw - u) > 1e-6)
     # streaming metrics per output equal the trajectory's (whole run, k = 1…K)
@@ -86,7 +87,9 @@ def test_noise_is_drawn_per_output_from_the_run_key():
     K = 30
     res = simulate(loop, p, keys, loop.inputs(jnp.asarray(mimo_reference(K))), save=SaveAt(fn=_traj))
     y, y_meas = np.asarray(res.trajectory[0]), np.asarray(res.trajectory[5])
-    draw = jax.jit(jax.vmap(lambda key, k: jnp.stack(rng.normals(rng.stream(key), k, 2, jnp.float64)), in_axes=(None, 0)))
+    draw = jax.jit(
+        jax.vmap(lambda key, k: jnp.stack(rng.normals(rng.stream(key), k, 2, jnp.float64)), in_axes=(None, 0))
+    )
     for b in range(2):
         want = std * np.asarray(draw(keys[b], jnp.arange(K)))
         np.testing.assert_allclose(y_meas[b] - y[b], want, rtol=1e-12, atol=1e-15)
@@ -113,7 +116,13 @@ def test_decentralized_baseline_equals_siso_channels():
     K = 40
     r = mimo_reference(K)
     key = seed_keys(1, 1)
-    res = simulate(loop, p, key, loop.inputs({"y1": jnp.asarray(r[:, 0]), "y2": jnp.asarray(r[:, 1])}), save=SaveAt(fn=lambda o: o.y_next))
+    res = simulate(
+        loop,
+        p,
+        key,
+        loop.inputs({"y1": jnp.asarray(r[:, 0]), "y2": jnp.asarray(r[:, 1])}),
+        save=SaveAt(fn=lambda o: o.y_next),
+    )
     pp = PLANT.params()
     ps, cs = PLANT.init(pp), [sc.init(cp), sc.init(cp)]
     ys = []
@@ -244,7 +253,11 @@ def test_cli_writes_json_npz_png(mimo_run):
 )
 def test_cli_refuses_options_by_name(extra, message, tmp_path, capsys):
     gains = tmp_path / "gains.json"
-    gains.write_text(json.dumps({"scenario": "scenario1", "controller": None, "gains": {"controller.lam": 1.0, "controller.rho.*": 0.6}}))
+    gains.write_text(
+        json.dumps(
+            {"scenario": "scenario1", "controller": None, "gains": {"controller.lam": 1.0, "controller.rho.*": 0.6}}
+        )
+    )
     extra = [str(gains) if a == "GAINS" else a for a in extra]
     with pytest.raises(SystemExit) as exc:
         main(["reproduce", "mimo", "--steps", "5", "--seeds", "1", "--no-plot", "--out", str(tmp_path), *extra])
@@ -256,7 +269,9 @@ def test_cli_refuses_options_by_name(extra, message, tmp_path, capsys):
 
 
 def test_cli_record_metrics_writes_no_trajectories(tmp_path):
-    rc, _ = run_main(["reproduce", "mimo", "--seeds", "2", "--steps", "20", "--record", "metrics", "--out", str(tmp_path)])
+    rc, _ = run_main(
+        ["reproduce", "mimo", "--seeds", "2", "--steps", "20", "--record", "metrics", "--out", str(tmp_path)]
+    )
     assert rc == 0
     assert not (tmp_path / "mimo.png").exists()
     arrays = np.load(tmp_path / "mimo.npz")

@@ -35,7 +35,7 @@ def test_stacked_loops_equal_separate_loops():
     assert not np.allclose(np.asarray(s2.phi_vec[0]), np.asarray(s2.phi_vec[1]))
 
 
-# ----------------------------------------------------------------------------- inner loops by a rule (docs/autopilot.md)
+# -------------------------------------------------------------------------- inner loops by a rule (docs/autopilot.md)
 def test_rule_rate_loops_follow_the_identified_fin_response():
     """``rate_loops="rule"``: a PI on each rate with ``k_i/k_p = 1/T`` (T identified: yaw
     T_N ≈ 0.6 s), ``k_p`` for a rate-loop bandwidth ≥ 5 × the attitude bandwidth and a low-pass

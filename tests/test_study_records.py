@@ -21,14 +21,30 @@ def _lv2_result():
     rows, runs = {}, {}
     for i, name in enumerate(("ieso_ffdl", "pid")):
         rows[name] = L.ControllerSummary(
-            label=name.upper(), data_model="FFDL" if i == 0 else None, gains={"heading": {"lam": 1.0}}, tuned_gains=None,
-            metrics={"cross_track_rmse_m": stats(2.0 + i)}, metrics_last_trial={"cross_track_rmse_m": stats(1.5 + i)},
-            failures=i, failures_by_status={"not_completed": i}, failures_last_trial=0,
-            per_trial={"cross_track_rmse_m": [2.0 + i, 1.5 + i], "seeds_valid_in_every_trial": B - i, "failures": [i, 0]},
-            per_seed_status=["ok"] * B, pg_motion=0.1 if i == 0 else None, fixed_gain=i == 1, wall_s=1.0)
+            label=name.upper(),
+            data_model="FFDL" if i == 0 else None,
+            gains={"heading": {"lam": 1.0}},
+            tuned_gains=None,
+            metrics={"cross_track_rmse_m": stats(2.0 + i)},
+            metrics_last_trial={"cross_track_rmse_m": stats(1.5 + i)},
+            failures=i,
+            failures_by_status={"not_completed": i},
+            failures_last_trial=0,
+            per_trial={
+                "cross_track_rmse_m": [2.0 + i, 1.5 + i],
+                "seeds_valid_in_every_trial": B - i,
+                "failures": [i, 0],
+            },
+            per_seed_status=["ok"] * B,
+            pg_motion=0.1 if i == 0 else None,
+            fixed_gain=i == 1,
+            wall_s=1.0,
+        )
         runs[name] = L.Lv2Run({"cross_track_rmse": rng.random((B, J))}, np.zeros((B, J), np.int32),
                               np.full((B, J), 99, np.int32), L.Trajectory(*(rng.random((B, K)) for _ in L.RECORD)))
-    rec = L.Lv2Record({"scenario": "lv2", "seeds": B, "trials": J, "main_metric": "cross_track_rmse_m"}, rows, {"numpy": "x"}, 3.0)
+    rec = L.Lv2Record(
+        {"scenario": "lv2", "seeds": B, "trials": J, "main_metric": "cross_track_rmse_m"}, rows, {"numpy": "x"}, 3.0
+    )
     data = L.Lv2Arrays(runs, np.zeros((3, 3)))
     return StudyResult.of("lv2", rec, data, definitions=L.DEFINITIONS, table_fn=L.table), rec, data
 
@@ -43,7 +59,13 @@ def test_lv2_saves_the_record_with_definitions_and_loads_it_typed(tmp_path):
     assert d["controllers"]["pid"]["metrics"]["cross_track_rmse_m"] == {"mean": 3.0, "std": 0.1, "p05": 2.8, "p50": 3.0,
                                                                         "p95": 3.2, "n": 3}
     with np.load(tmp_path / "lv2.npz") as z:
-        assert {"ieso_ffdl/north", "ieso_ffdl/metrics/cross_track_rmse", "pid/status", "pid/k_fail", "waypoints"} <= set(z.files)
+        assert {
+            "ieso_ffdl/north",
+            "ieso_ffdl/metrics/cross_track_rmse",
+            "pid/status",
+            "pid/k_fail",
+            "waypoints",
+        } <= set(z.files)
     back = StudyResult.load(tmp_path)
     assert isinstance(back.record, L.Lv2Record) and back.record == rec
     assert isinstance(back.record.controllers["pid"].metrics["cross_track_rmse_m"], L.Stats)
@@ -61,9 +83,18 @@ def test_mimo_saves_by_tree_path_and_loads_it_typed(tmp_path):
 
     N, K, m = 2, 4, 2
     rng = np.random.default_rng(1)
-    full = M.SchemeArrays(np.zeros(N, np.int32), np.full(N, 99), np.array(2), np.array(0.1), np.array(0.5), np.array(2.0),
-                          {"y1_rmse": rng.random(N)}, y=rng.random((N, K + 1, m)), u=rng.random((N, K, m)),
-                          phi=rng.random((N, K, m, 2 * m)))
+    full = M.SchemeArrays(
+        np.zeros(N, np.int32),
+        np.full(N, 99),
+        np.array(2),
+        np.array(0.1),
+        np.array(0.5),
+        np.array(2.0),
+        {"y1_rmse": rng.random(N)},
+        y=rng.random((N, K + 1, m)),
+        u=rng.random((N, K, m)),
+        phi=rng.random((N, K, m, 2 * m)),
+    )
     bare = full._replace(y=None, u=None, phi=None)
     twin = M.TwinArrays(np.zeros(N, np.int32), {"y1_rmse": rng.random(N)}, y=rng.random((N, K + 1, m)))
     metrics = {"y1": {"rmse": {"mean": 0.25}}, "y2": {"rmse": {"mean": 0.5}}, "seeds": N, "failed": 1}
@@ -75,7 +106,11 @@ def test_mimo_saves_by_tree_path_and_loads_it_typed(tmp_path):
         keys = set(z.files)
     assert {"y_ref", "cfdl/y", "cfdl/phi", "cfdl/pivot", "cfdl/metrics/y1_rmse", "ffdl/status", "decentralized/cfdl/y",
             "decentralized/cfdl/metrics/y1_rmse"} <= keys
-    assert "ffdl/y" not in keys and "decentralized/cfdl/u" not in keys and not any(k.startswith("y_") and k != "y_ref" for k in keys)
+    assert (
+        "ffdl/y" not in keys
+        and "decentralized/cfdl/u" not in keys
+        and not any(k.startswith("y_") and k != "y_ref" for k in keys)
+    )
     back = StudyResult.load(tmp_path)
     assert isinstance(back.record, M.MimoRecord) and back.record == rec
     assert isinstance(back.data, M.MimoArrays) and back.data.schemes["ffdl"].y is None
@@ -94,14 +129,22 @@ def test_paper_and_observer_records_load_typed(tmp_path):
     metrics = {"rmse": {"mean": 0.125, "std": 0.5}, "failed": 1, "failures": {"diverged": 1, "lost_tracking": 0}}
     rec = P.PaperRecord("scenario1", {"seeds": 4}, {"cfdl": P.SchemeSummary({"Ly": 0, "Lu": 1}, metrics)})
     arrays = {"y_ref": np.zeros(3), "y_cfdl": np.ones((4, 3))}
-    StudyResult.of("scenario1", rec, arrays, definitions=P.PAPER_DEFINITIONS, table_fn=P.paper_table).save(tmp_path / "a", plot=False)
+    StudyResult.of("scenario1", rec, arrays, definitions=P.PAPER_DEFINITIONS, table_fn=P.paper_table).save(
+        tmp_path / "a", plot=False
+    )
     back = StudyResult.load(tmp_path / "a")
     assert isinstance(back.record, P.PaperRecord) and back.record == rec
     assert set(json.loads((tmp_path / "a" / "scenario1.json").read_text())["definitions"]) == set(P.PaperRecord._fields)
     np.testing.assert_array_equal(back.arrays["y_cfdl"], arrays["y_cfdl"])
     assert back.table() == "  cfdl  RMSE = 0.12500 ± 0.50000  failed 1/4 (diverged 1)"
-    run = P.ObserverRun({"Ly": 0}, None, {"rmse": {"mean": 0.25}, "failed": 0}, {"rmse": {"mean": 0.5}, "failed": 0}, [0.5, 0.25],
-                        [0.0, 0.0])
+    run = P.ObserverRun(
+        {"Ly": 0},
+        None,
+        {"rmse": {"mean": 0.25}, "failed": 0},
+        {"rmse": {"mean": 0.5}, "failed": 0},
+        [0.5, 0.25],
+        [0.0, 0.0],
+    )
     orec = P.ObserverRecord("observer", {"seeds": 2}, {"step": {"ffdl": run}})
     StudyResult.of("observer", orec, {"y_ref": np.zeros(3)}, definitions=P.OBSERVER_DEFINITIONS,
                    table_fn=P.observer_table).save(tmp_path / "b", plot=False)
@@ -117,7 +160,11 @@ def test_results_saved_before_tree_paths_load_with_their_arrays_untyped():
     from mfacjax.studies import mimo as M
 
     res, rec, _ = _lv2_result()
-    old = {"pid/metric_cross_track_rmse": np.zeros((3, 2)), "pid/north": np.zeros((3, 5)), "waypoints": np.zeros((3, 3))}
+    old = {
+        "pid/metric_cross_track_rmse": np.zeros((3, 2)),
+        "pid/north": np.zeros((3, 5)),
+        "waypoints": np.zeros((3, 3)),
+    }
     back = L._load(res.summary, old)
     assert back.record == rec and back.data is None and back.arrays is old
     mrec = M.MimoRecord("mimo", {"seeds": 1}, {"cfdl": M.SchemeSummary({}, {"failed": 0})})

@@ -55,7 +55,11 @@ _DEG = 180.0 / math.pi
 
 def title_note(seeds: int, trials: int) -> str:
     """What the figures show, in words (seeds, trial, band rule)."""
-    tr = "trial 1" if trials == 1 else f"trial {trials} of {trials} (after {trials - 1} learning trial{'s' if trials > 2 else ''})"
+    tr = (
+        "trial 1"
+        if trials == 1
+        else f"trial {trials} of {trials} (after {trials - 1} learning trial{'s' if trials > 2 else ''})"
+    )
     return f"{seeds} seeds, {tr}; {BAND_RULE}"
 
 

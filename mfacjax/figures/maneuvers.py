@@ -151,6 +151,8 @@ def maneuver(kind: str, res: Mapping[str, Any], tr: Mapping[str, Any], *, title:
     return fig
 
 
-def write(kind: str, res: Mapping[str, Any], tr: Mapping[str, Any], path: str | Path, *, title: str = "", dpi: int = 110) -> Path:
+def write(
+    kind: str, res: Mapping[str, Any], tr: Mapping[str, Any], path: str | Path, *, title: str = "", dpi: int = 110
+) -> Path:
     """Draw the trial's figure and save it atomically to ``path``."""
     return save(maneuver(kind, res, tr, title=title), path, dpi=dpi)

@@ -109,7 +109,9 @@ def histogram(
     pt = np.asarray(sweep.values)[point]
     where = ", ".join(f"{s} = {x:.3g}" for s, x in zip(_sweep_names(sweep, sweep_names), pt))
     head = f"{name}: " if name else ""
-    fig.suptitle(f"{head}per-seed {metric} over the valid seeds" + (f"\npoint {point}: {where}" if where else ""), fontsize=10)
+    fig.suptitle(
+        f"{head}per-seed {metric} over the valid seeds" + (f"\npoint {point}: {where}" if where else ""), fontsize=10
+    )
     return fig
 
 

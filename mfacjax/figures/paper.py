@@ -279,10 +279,14 @@ def select_arm(
     if k_fail_all is not None and failed.size:
         kf = k_fail_all[failed[:limit]]
         k_fail_ticks = kf[kf < INT32_MAX]
-    return SeedSelection(idx=idx, valid_to=valid_to, n_total=n_total, n_failed=int(failed.size + extra.sum()), k_fail=k_fail_ticks)
+    return SeedSelection(
+        idx=idx, valid_to=valid_to, n_total=n_total, n_failed=int(failed.size + extra.sum()), k_fail=k_fail_ticks
+    )
 
 
-def _take(data: Mapping[str, np.ndarray], key: str, ndim: int, sel: SeedSelection, length: int | None = None) -> np.ndarray:
+def _take(
+    data: Mapping[str, np.ndarray], key: str, ndim: int, sel: SeedSelection, length: int | None = None
+) -> np.ndarray:
     """The drawn seeds of ``data[key]`` (time on axis 1), masked from each seed's failure on."""
     x = _seeded(_raw(data, key), ndim, key, length)
     return mask_after(np.asarray(x[sel.idx], dtype=float), sel.valid_to)
@@ -588,11 +592,19 @@ def plot_benchmark(
     ax_e.set_title(f"({'bc'[1 - skip]}) tracking error |e(k)| = |y*(k) − y(k)|, k ≥ 1", loc="left", fontsize=10)
     ax_e.set_ylabel("|e|")
     _legend_right(ax_e)
-    ax_u.set_title(f"({'cd'[1 - skip]}) control input u(k)" + ("" if any(f"u_{s}" in data for s in schemes) else "  (not recorded)"),
-                   loc="left", fontsize=10)
+    ax_u.set_title(
+        f"({'cd'[1 - skip]}) control input u(k)"
+        + ("" if any(f"u_{s}" in data for s in schemes) else "  (not recorded)"),
+        loc="left",
+        fontsize=10,
+    )
     ax_u.set_ylabel("u")
     _legend_right(ax_u)
-    ax_v.set_title(f"({chr(ord('e') - skip + len(schemes))}) variance of e over sliding windows of {w} samples (at window end)", loc="left", fontsize=10)
+    ax_v.set_title(
+        f"({chr(ord('e') - skip + len(schemes))}) variance of e over sliding windows of {w} samples (at window end)",
+        loc="left",
+        fontsize=10,
+    )
     ax_v.set_ylabel("var(e)")
     ax_v.set_xlabel("k")
     if var_plotted:
@@ -875,7 +887,8 @@ def plot_mimo(
     scheme with its min–max band), ``"error_y<i>"`` (windowed RMS of e_i = y*_i − y_i over
     the last ``window`` samples, ``sqrt(mean e_i(j)², j = max(1, k−w+1)…k)``, k ≥ 1, log axis when
     it spans a decade; with ``data.decentralized[s].y`` (N, K+1, m) the decentralised SISO baseline
-    of the same form is drawn thin and dotted in the scheme's colour), ``"input_u<i>"`` (u_i(k)) for i = 1…m, then ``"pjm_diag"`` (φ̂_ii of the
+    of the same form is drawn thin and dotted in the scheme's colour), ``"input_u<i>"`` (u_i(k)) for i = 1…m,
+    then ``"pjm_diag"`` (φ̂_ii of the
     pivot block) and ``"pjm_offdiag"`` (φ̂_ij, i ≠ j), seed means. Scheme ``s`` keeps one colour
     and line style (``styles[s]`` where given) in every panel except the PJM panels, where the
     line style tells the element. Legends sit right of each row's last panel or below the PJM
@@ -940,7 +953,16 @@ def plot_mimo(
             if twin is not None and twin.y is not None:
                 sel_d = select_arm(_n_of(twin.y, 3), np.asarray(twin.status).reshape(-1) == 0, None, (twin.y,))
                 yd = _take_arm(twin.y, f"decentralized.{s}.y", 3, sel_d, kp1)
-                abs_e[i].append((f"siso_{s}", _rms(y_ref[None, 1:, i] - yd[:, 1:, i]), color, ":", f"decentralised SISO ({name[5:] if name.startswith('MIMO-') else name})", 1.0))
+                abs_e[i].append(
+                    (
+                        f"siso_{s}",
+                        _rms(y_ref[None, 1:, i] - yd[:, 1:, i]),
+                        color,
+                        ":",
+                        f"decentralised SISO ({name[5:] if name.startswith('MIMO-') else name})",
+                        1.0,
+                    )
+                )
             if u is not None:
                 _mean_band(ax_u[i], k_u, u[:, :, i], color=color, ls=ls, label=name, gid=f"u_{s}_{i + 1}")
         phi = _take_arm(a.phi, f"{s}.phi", 4, sel, kp1 - 1)
@@ -956,7 +978,9 @@ def plot_mimo(
         for i in range(m):
             for jj in range(m):
                 if i != jj:
-                    (ln,) = ax_o.plot(k_u, P[:, i, jj], color=color, lw=1.6, ls=elem_ls[j % 4], label=f"{name}: φ̂{i + 1}{jj + 1}")
+                    (ln,) = ax_o.plot(
+                        k_u, P[:, i, jj], color=color, lw=1.6, ls=elem_ls[j % 4], label=f"{name}: φ̂{i + 1}{jj + 1}"
+                    )
                     ln.set_gid(f"phi_{s}_{i + 1}{jj + 1}")
                     j += 1
         b1, b2, al = (float(np.asarray(g).reshape(-1)[0]) for g in (a.b1, a.b2, a.alpha))
@@ -964,15 +988,33 @@ def plot_mimo(
             first = not bounds_drawn
             bounds_drawn.add((b1, b2, al))
             for v in (b2, al * b2):
-                ax_d.axhline(v, color="0.35", lw=0.9, ls=":", zorder=0, label="reset bounds b2, α·b2" if first and v == b2 else "_")
+                ax_d.axhline(
+                    v,
+                    color="0.35",
+                    lw=0.9,
+                    ls=":",
+                    zorder=0,
+                    label="reset bounds b2, α·b2" if first and v == b2 else "_",
+                )
             for v in (-b1, b1):
-                ax_o.axhline(v, color="0.35", lw=0.9, ls=":", zorder=0, label="reset bounds ±b1" if first and v == b1 else "_")
+                ax_o.axhline(
+                    v, color="0.35", lw=0.9, ls=":", zorder=0, label="reset bounds ±b1" if first and v == b1 else "_"
+                )
 
     for i in range(m):
         floor = _abs_floor([a for _, a, *_ in abs_e[i]])
         for s, ae, color, ls, name, lw in abs_e[i]:
-            _mean_band(ax_e[i], k_y[1:], np.maximum(ae, floor), color=color, ls=ls, lw=lw, label=name, gid=f"rmsE_{s}_{i + 1}",
-                       band_alpha=BAND_ALPHA if lw > 1 else 0.0)
+            _mean_band(
+                ax_e[i],
+                k_y[1:],
+                np.maximum(ae, floor),
+                color=color,
+                ls=ls,
+                lw=lw,
+                label=name,
+                gid=f"rmsE_{s}_{i + 1}",
+                band_alpha=BAND_ALPHA if lw > 1 else 0.0,
+            )
         if abs_e[i]:
             _maybe_log(ax_e[i], *[np.maximum(a, floor) for _, a, *_ in abs_e[i] if a.size])
 
@@ -981,15 +1023,27 @@ def plot_mimo(
         ax_t[i].set_title(f"({next(letter)}) output y{i + 1}(k) vs y{i + 1}*(k)", loc="left", fontsize=10)
         ax_t[i].set_ylabel(f"y{i + 1}")
     for i in range(m):
-        ax_e[i].set_title(f"({next(letter)}) tracking error e{i + 1} = y{i + 1}* − y{i + 1}: RMS over the last {w} samples", loc="left", fontsize=10)
+        ax_e[i].set_title(
+            f"({next(letter)}) tracking error e{i + 1} = y{i + 1}* − y{i + 1}: RMS over the last {w} samples",
+            loc="left",
+            fontsize=10,
+        )
         ax_e[i].set_ylabel(f"RMS e{i + 1}")
     for i in range(m):
         recorded = any(data.schemes[s].u is not None for s in schemes)
-        ax_u[i].set_title(f"({next(letter)}) control input u{i + 1}(k)" + ("" if recorded else "  (not recorded)"), loc="left", fontsize=10)
+        ax_u[i].set_title(
+            f"({next(letter)}) control input u{i + 1}(k)" + ("" if recorded else "  (not recorded)"),
+            loc="left",
+            fontsize=10,
+        )
         ax_u[i].set_ylabel(f"u{i + 1}")
-    ax_d.set_title(f"({next(letter)}) PJM pivot block (coefficient of Δu(k)): diagonal φ̂ii(k), seed mean", loc="left", fontsize=10)
+    ax_d.set_title(
+        f"({next(letter)}) PJM pivot block (coefficient of Δu(k)): diagonal φ̂ii(k), seed mean", loc="left", fontsize=10
+    )
     ax_d.set_ylabel("φ̂ii")
-    ax_o.set_title(f"({next(letter)}) PJM pivot block: off-diagonal φ̂ij(k), i ≠ j (coupling), seed mean", loc="left", fontsize=10)
+    ax_o.set_title(
+        f"({next(letter)}) PJM pivot block: off-diagonal φ̂ij(k), i ≠ j (coupling), seed mean", loc="left", fontsize=10
+    )
     ax_o.set_ylabel("φ̂ij")
     for ax in (ax_d, ax_o):
         ax.set_xlabel("k")
@@ -999,5 +1053,7 @@ def plot_mimo(
     for row in (ax_t, ax_e, ax_u):  # one legend per row, right of its last panel
         _legend_right(row[-1])
     head = title + "\n" if title else ""
-    fig.suptitle(f"{head}{'; '.join(notes)}  ({BAND_RULE}; at most {MAX_PLOT_SEEDS} seeds drawn per scheme)", fontsize=11)
+    fig.suptitle(
+        f"{head}{'; '.join(notes)}  ({BAND_RULE}; at most {MAX_PLOT_SEEDS} seeds drawn per scheme)", fontsize=11
+    )
     return fig

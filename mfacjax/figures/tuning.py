@@ -55,11 +55,21 @@ def loss(summary: Mapping[str, Any], best_so_far: np.ndarray, *, name: str = "")
     for key, c in (("initial", "k"), ("tuned", "C3"), ("random_search", "C2")):
         a.axhline(summary[key]["heldout_cost"], color=c, ls="--", lw=1, label=f"held-out cost, {key.replace('_', ' ')}")
     head = f"{name}: " if name else ""
-    _log_panel(a, "optimizer step", "cost J (objective units)", f"{head}loss ({summary['config']['objective']['risk']} over seeds)")
+    _log_panel(
+        a,
+        "optimizer step",
+        "cost J (objective units)",
+        f"{head}loss ({summary['config']['objective']['risk']} over seeds)",
+    )
     bud = summary["budget"]["update_over_forward"]
     best = np.asarray(best_so_far, float)
     b.plot(np.arange(1, best.size + 1), best, color="C2", label="random search: best so far (train seeds)")
-    b.plot(np.arange(1, cost.size + 1) * (bud if math.isfinite(bud) else 1.0), cost, color="C0", label="gradient: training loss")
+    b.plot(
+        np.arange(1, cost.size + 1) * (bud if math.isfinite(bud) else 1.0),
+        cost,
+        color="C0",
+        label="gradient: training loss",
+    )
     _log_panel(b, "budget [forward rollouts of the training batch]", "cost J (objective units)",
                f"equal budget (1 update = {bud:.1f} forward rollouts)")
     return fig
@@ -71,7 +81,9 @@ def best_so_far(costs: Sequence[float]) -> np.ndarray:
     return np.fmin.accumulate(c) if c.size else c
 
 
-def wallclock(summary: Mapping[str, Any], *, name: str = "", budget: str = "", colors: Mapping[str, str] | None = None) -> Figure:
+def wallclock(
+    summary: Mapping[str, Any], *, name: str = "", budget: str = "", colors: Mapping[str, str] | None = None
+) -> Figure:
     """Each method's validation cost against its wall-clock [s] (``methods.<m>.trace``: the
     method's current point at up to 8 times of the run, evaluated afterwards on the validation
     seeds; the last point is the chosen candidate): the best so far (the running minimum of those
@@ -141,15 +153,37 @@ def _replicated(ax: Axes, summary: Mapping[str, Any], colors: Mapping[str, str])
         t = e["time_to_target_s"]
         if t["median"] is not None:
             x25, x75 = t["q25"], t["q75"] if t["q75"] is not None else end
-            ax.errorbar([t["median"]], [ttt["threshold"]], xerr=[[t["median"] - x25], [x75 - t["median"]]], color=c,
-                        marker="v", ms=7, capsize=3, ls="none",
-                        label=f"{m}: time to target, median {t['median']:.1f} s [q25, q75], reached {t['reached']}/{t['runs']}")
+            ax.errorbar(
+                [t["median"]],
+                [ttt["threshold"]],
+                xerr=[[t["median"] - x25], [x75 - t["median"]]],
+                color=c,
+                marker="v",
+                ms=7,
+                capsize=3,
+                ls="none",
+                label=f"{m}: time to target, median {t['median']:.1f} s [q25, q75], reached {t['reached']}/{t['runs']}",
+            )
         else:
-            ax.plot([], [], " ", label=f"{m}: time to target not reached by the median run ({t['reached']}/{t['runs']} reached)")
+            ax.plot(
+                [],
+                [],
+                " ",
+                label=f"{m}: time to target not reached by the median run ({t['reached']}/{t['runs']} reached)",
+            )
         h = e["heldout_over_replicates"]
         wall = float(np.median([q["wall_s"] for q in runs]))
-        ax.errorbar([wall], [h["mean"]], yerr=[[max(0.0, h["mean"] - h["min"])], [max(0.0, h["max"] - h["mean"])]], color=c,
-                    marker="s", ms=7, capsize=4, ls="none", label=f"{m}: held-out cost, mean of the runs (bar: min–max)")
+        ax.errorbar(
+            [wall],
+            [h["mean"]],
+            yerr=[[max(0.0, h["mean"] - h["min"])], [max(0.0, h["max"] - h["mean"])]],
+            color=c,
+            marker="s",
+            ms=7,
+            capsize=4,
+            ls="none",
+            label=f"{m}: held-out cost, mean of the runs (bar: min–max)",
+        )
 
 
 def _unit(path: str, units: Mapping[str, str] | None) -> str:
@@ -232,10 +266,20 @@ def closed_loop(traj: Mapping[str, Sequence[np.ndarray]], *, reference: np.ndarr
     return fig
 
 
-def write(summary: Mapping[str, Any], best_so_far: np.ndarray, traj: Mapping[str, Sequence[np.ndarray]], out: str | Path, *,
-          name: str = "", reference: np.ndarray | None = None, waypoints: np.ndarray | None = None,
-          sample_time: float = 1.0, units: Mapping[str, str] | None = None, progress: Progress = None,
-          dpi: int = 120) -> list[Path]:
+def write(
+    summary: Mapping[str, Any],
+    best_so_far: np.ndarray,
+    traj: Mapping[str, Sequence[np.ndarray]],
+    out: str | Path,
+    *,
+    name: str = "",
+    reference: np.ndarray | None = None,
+    waypoints: np.ndarray | None = None,
+    sample_time: float = 1.0,
+    units: Mapping[str, str] | None = None,
+    progress: Progress = None,
+    dpi: int = 120,
+) -> list[Path]:
     """Draw and save the three tuning figures into ``out`` (:data:`FILES`); ``progress(key)``
     is called before each. Returns the paths in that order."""
     out = Path(out)

@@ -29,7 +29,9 @@ def _budget_panel(b: Axes, result: Any, what: str) -> None:
     failed run (cost ``+inf``) is drawn on a line above the finite costs, labelled."""
     ratio = result.budget["grad_over_forward"]
     starts = result.budget.get("starts", 0)
-    finite = np.concatenate([result.history[np.isfinite(result.history)], result.random_costs[np.isfinite(result.random_costs)]])
+    finite = np.concatenate(
+        [result.history[np.isfinite(result.history)], result.random_costs[np.isfinite(result.random_costs)]]
+    )
     top = (1.08 * finite.max() if finite.size and finite.max() > 0 else 1.0)
 
     def shown(v):
@@ -75,7 +77,15 @@ def disturbance(result: Any, *, T: float = 1.0, u_label: str = "u", window: tupl
     t = np.arange(k0, k1) * T
     fig = new_figure((12, 4.8))
     a, b = fig.subplots(1, 2)
-    a.plot(t, result.random_worst_disturbance[k0:k1], ".-", color="0.6", lw=0.8, ms=3, label=f"worst of {result.random_costs.size} random")
+    a.plot(
+        t,
+        result.random_worst_disturbance[k0:k1],
+        ".-",
+        color="0.6",
+        lw=0.8,
+        ms=3,
+        label=f"worst of {result.random_costs.size} random",
+    )
     a.plot(t, result.disturbance[k0:k1], ".-", color="C3", lw=1.0, ms=3, label="gradient ascent")
     a.set_xlabel("step k" if T == 1.0 else "time [s]")
     a.set_ylabel(f"input disturbance d_u(k) [units of {u_label}]")

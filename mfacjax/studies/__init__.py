@@ -2,7 +2,7 @@
 :class:`~mfacjax.studies.result.StudyResult` (``.save(dir)``, ``.table()``, ``.summary``) and
 writes nothing itself: the command saves it (``StudyResult.save``), and
 ``StudyResult.load(dir)`` reads a saved one back (typed records for the studies that register
-theirs: Monte Carlo, tuning).
+theirs: Monte Carlo, tuning, the Lv.2 mission, MIMO and the benchmark studies).
 
 Siblings on one floor: :mod:`~mfacjax.studies.paper` (the benchmark scenarios, the observer
 study), :mod:`~mfacjax.studies.mimo`, :mod:`~mfacjax.studies.lv2` (the AUV mission),

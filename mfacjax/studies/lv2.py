@@ -171,15 +171,21 @@ CONTROLLER_DEFINITIONS: dict[str, Definition] = definitions(
     data_model=Definition("the MFAC data model (CFDL, FFDL, ...); null: none (nothing adapts)"),
     gains=Definition("the scenario's gains of the controller, per loop"),
     tuned_gains=Definition("dotted path -> value that replaced the defaults (--gains, --set); null: none"),
-    metrics=Definition("trial 1: per metric mean, std, p05, p50, p95 over the valid seeds and n", "the metric key's suffix"),
+    metrics=Definition(
+        "trial 1: per metric mean, std, p05, p50, p95 over the valid seeds and n", "the metric key's suffix"
+    ),
     metrics_last_trial=Definition("the last trial: as metrics", "the metric key's suffix"),
     failures=Definition("seeds failed in trial 1"),
     failures_by_status=Definition("trial 1: failed seeds per failure status"),
     failures_last_trial=Definition("seeds failed in the last trial"),
-    per_trial=Definition("per trial: the main metric's mean over the seeds valid in every trial, their number, the failures",
-                         "the main metric's"),
+    per_trial=Definition(
+        "per trial: the main metric's mean over the seeds valid in every trial, their number, the failures",
+        "the main metric's",
+    ),
     per_seed_status=Definition("trial 1: the status of each seed"),
-    pg_motion=Definition("max over the seeds (trial 1) of max_k |phi_i(k) - phi_i(1)| / |phi_i(1)|; null: not reported"),
+    pg_motion=Definition(
+        "max over the seeds (trial 1) of max_k |phi_i(k) - phi_i(1)| / |phi_i(1)|; null: not reported"
+    ),
     fixed_gain=Definition("no data model, or the PG moved less than 2 % (pg_motion < 0.02)"),
     wall_s=Definition("wall-clock of the controller's run, compilation included", "s"),
 )
@@ -207,7 +213,9 @@ _CONTROLLERS = Lv2Record._fields[1]
 #: field → meaning and units of ``lv2.json`` (written beside the record)
 DEFINITIONS: dict[str, Definition] = definitions(
     Lv2Record,
-    config=Definition("the configuration: scenario record, seeds, trials, learning, horizon, settings, params, command"),
+    config=Definition(
+        "the configuration: scenario record, seeds, trials, learning, horizon, settings, params, command"
+    ),
     controllers=Definition("per controller its summary (definitions: mfacjax.studies.lv2.CONTROLLER_DEFINITIONS)"),
     versions=Definition("package versions, XLA flags, git commit"),
     wall_s=Definition("wall-clock of the whole study", "s"),
@@ -220,9 +228,19 @@ def _stats(values: np.ndarray, valid: np.ndarray) -> Stats:
     return Stats(*(s[k] for k in Stats._fields))
 
 
-def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None, seed: int = 0, steps: int | None = None,
-            dtype: str = "float32", controllers: tuple[str, ...] | None = None, overrides: Overrides = Overrides(),
-            progress=None, learning: str = "ieso") -> StudyResult:
+def run_lv2(
+    sc: Scenario,
+    *,
+    seeds: int | None = None,
+    trials: int | None = None,
+    seed: int = 0,
+    steps: int | None = None,
+    dtype: str = "float32",
+    controllers: tuple[str, ...] | None = None,
+    overrides: Overrides = Overrides(),
+    progress=None,
+    learning: str = "ieso",
+) -> StudyResult:
     """Run every controller of ``sc`` (default: all) for ``trials`` trials on ``seeds`` seeds,
     learning between trials by ``learning`` (one of :data:`mfacjax.learning.LEARNINGS`; ``ieso``:
     the IESO's own learning, as before). ``progress(name, wall_s)`` is called after each controller.
@@ -252,19 +270,35 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
         t0 = time.perf_counter()
         loop, params, xs = overrides.build(sc, name, steps=K, dtype=dtype)
         recorded[name] = params_record(params)
-        tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=make_learner(learning, loop, controller=name), save=_SAVE))
-        runs[name] = Lv2Run({k: np.asarray(v) for k, v in tr.metrics.items()}, np.asarray(tr.status), np.asarray(tr.k_fail),
-                            Trajectory(*(np.asarray(v) for v in tr.last.trajectory)))
+        tr = jax.device_get(
+            run_trials(loop, params, keys, xs, J, learner=make_learner(learning, loop, controller=name), save=_SAVE)
+        )
+        runs[name] = Lv2Run(
+            {k: np.asarray(v) for k, v in tr.metrics.items()},
+            np.asarray(tr.status),
+            np.asarray(tr.k_fail),
+            Trajectory(*(np.asarray(v) for v in tr.last.trajectory)),
+        )
         walls[name] = time.perf_counter() - t0
         tuned[name] = overrides.applied(name, params) or None
         if progress is not None:
             progress(name, walls[name])
     config = {
-        **sc.describe(), "seeds": B, "trials": J, "learning": learning, "seed": seed, "steps": K, "horizon_s": K * sc.sample_time,
-        "dtype": dtype, "controllers": list(ctrl), "gains_file": None if overrides.gains is None else overrides.gains.source,
-        "settings": [str(s) for s in overrides.all], "params": recorded,
-        "statistics": "metrics: over the seeds valid in that trial (status ok); per_trial: over the seeds valid in every "
-                      "trial (the same set in each, so the curve shows learning, not a changing set); failures counted by status",
+        **sc.describe(),
+        "seeds": B,
+        "trials": J,
+        "learning": learning,
+        "seed": seed,
+        "steps": K,
+        "horizon_s": K * sc.sample_time,
+        "dtype": dtype,
+        "controllers": list(ctrl),
+        "gains_file": None if overrides.gains is None else overrides.gains.source,
+        "settings": [str(s) for s in overrides.all],
+        "params": recorded,
+        "statistics": "metrics: over the seeds valid in that trial (status ok); per_trial: over the seeds valid in "
+        "every "
+        "trial (the same set in each, so the curve shows learning, not a changing set); failures counted by status",
         "command": command(),
     }
     rows = {name: summarize(sc, name, r, walls[name], tuned[name]) for name, r in runs.items()}
@@ -273,7 +307,9 @@ def run_lv2(sc: Scenario, *, seeds: int | None = None, trials: int | None = None
     return StudyResult.of("lv2", rec, data, definitions=DEFINITIONS, figures=_figures(sc, runs, B, J), table_fn=table)
 
 
-def summarize(sc: Scenario, name: str, r: Lv2Run, wall_s: float, tuned_gains: dict[str, Any] | None) -> ControllerSummary:
+def summarize(
+    sc: Scenario, name: str, r: Lv2Run, wall_s: float, tuned_gains: dict[str, Any] | None
+) -> ControllerSummary:
     """The record of controller ``name``'s run ``r``: per trial the scenario's metrics (scaled to
     their units) over the seeds valid in that trial, the learning curve of the main metric over the
     seeds valid in every trial, the failures, the PG-motion diagnostic."""
@@ -289,15 +325,23 @@ def summarize(sc: Scenario, name: str, r: Lv2Run, wall_s: float, tuned_gains: di
                  "seeds_valid_in_every_trial": int(np.sum(every)),
                  "failures": [int(np.sum(st[:, j] != 0)) for j in range(st.shape[1])]}
     return ControllerSummary(
-        label=spec.label, data_model=spec.data_model, gains=spec.gains,
+        label=spec.label,
+        data_model=spec.data_model,
+        gains=spec.gains,
         # the values (path → value) that replaced the controller's defaults (--gains, --set)
         tuned_gains=tuned_gains,
-        metrics=trial_summ[0], metrics_last_trial=trial_summ[-1],
-        failures=int(np.sum(st[:, 0] != 0)), failures_by_status=dict(failure_counts(st[:, 0])),
-        failures_last_trial=int(np.sum(st[:, -1] != 0)), per_trial=per_trial,
+        metrics=trial_summ[0],
+        metrics_last_trial=trial_summ[-1],
+        failures=int(np.sum(st[:, 0] != 0)),
+        failures_by_status=dict(failure_counts(st[:, 0])),
+        failures_last_trial=int(np.sum(st[:, -1] != 0)),
+        per_trial=per_trial,
         per_seed_status=[STATUS_NAMES[int(s)] for s in st[:, 0]],
-        # the PG-motion diagnostic: max over the seeds (trial 1) of max_k |phi_i(k) - phi_i(1)| / |phi_i(1)|; fixed-gain below 2 %
-        pg_motion=pg, fixed_gain=(not spec.data_model) or _fixed(pg), wall_s=wall_s,
+        # the PG-motion diagnostic: max over the seeds (trial 1) of max_k |phi_i(k) - phi_i(1)| / |phi_i(1)|;
+        # fixed-gain below 2 %
+        pg_motion=pg,
+        fixed_gain=(not spec.data_model) or _fixed(pg),
+        wall_s=wall_s,
     )
 
 
@@ -305,7 +349,8 @@ _PG = "pg_motion"  # the loop's metric of the PG-motion diagnostic (absent: the 
 
 
 def _pg_motion(metrics: dict[str, np.ndarray], status: np.ndarray) -> float | None:
-    """The PG-motion diagnostic (docs/equations.md §2.1) of a controller: max over the seeds of trial 1 of the run's ``pg_motion``
+    """The PG-motion diagnostic (docs/equations.md §2.1) of a controller: max over the seeds of trial 1 of the run's
+    ``pg_motion``
     (``None`` when the loop does not report it)."""
     if _PG not in metrics:
         return None
@@ -340,7 +385,11 @@ def _figures(sc: Scenario, runs: dict[str, Lv2Run], seeds: int, trials: int) -> 
 def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
     try:
         data = Lv2Arrays.from_arrays(arrays) if arrays else None  # --no-npz: the record only
-    except (KeyError, TypeError, AttributeError):  # an NPZ of the layout before tree paths (<c>/metric_<m>): arrays only
+    except (
+        KeyError,
+        TypeError,
+        AttributeError,
+    ):  # an NPZ of the layout before tree paths (<c>/metric_<m>): arrays only
         data = None
     return StudyResult("lv2", summary, arrays, table_fn=table, record=Lv2Record.from_json(summary), data=data)
 
@@ -360,12 +409,22 @@ def table(run: Any) -> str:
     cols = tuple(k for k in COLUMNS if k in first.metrics) or tuple(first.metrics)
     main = cfg.get("main_metric", "cross_track_rmse_m")
     head = "| controller | " + " | ".join(cols) + f" | failed (trial 1) | {main} per trial (seeds valid in all) |"
-    lines = [f"{cfg.get('scenario', 'lv2')}, {cfg['seeds']} seeds, {cfg['trials']} trials; trial 1, mean ± std over valid seeds",
-             head, "|" + "---|" * (len(cols) + 3)]
+    lines = [
+        f"{cfg.get('scenario', 'lv2')}, {cfg['seeds']} seeds, {cfg['trials']} trials; trial 1, mean ± std over "
+        "valid seeds",
+        head,
+        "|" + "---|" * (len(cols) + 3),
+    ]
     for c in rec.controllers.values():
         cells = [_cell(c.metrics[k]) for k in cols]
         why = ", ".join(f"{k} {v}" for k, v in c.failures_by_status.items() if v)
         per = ", ".join("—" if v is None or v != v else f"{v:.2f}" for v in c.per_trial[main])
         label = c.label + (" (fixed-gain)" if c.fixed_gain else "")
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {c.failures}/{cfg['seeds']}" + (f" ({why})" if why else "") + f" | {per} |")
+        lines.append(
+            f"| {label} | "
+            + " | ".join(cells)
+            + f" | {c.failures}/{cfg['seeds']}"
+            + (f" ({why})" if why else "")
+            + f" | {per} |"
+        )
     return "\n".join(lines)

@@ -162,9 +162,23 @@ def _mimo_gains(c: Any, cp: Any) -> dict[str, Any]:
     Phi1[:, c.pivot : c.pivot + c.m] = g["Phi_p1"]
     lim = cp.limits
     # "lambda" is a Python keyword: the one field given by a string
-    return dict(name=c.name, m=c.m, Ly=c.Ly, Lu=c.Lu, **{"lambda": g["lam"]}, rho=[g["rho"]] * c.L, mu=g["mu"], eta=g["eta"],
-                b1=g["b1"], b2=g["b2"], alpha=g["alpha"], Phi1=Phi1.tolist(), u_min=np.asarray(lim.u_min).tolist(),
-                u_max=np.asarray(lim.u_max).tolist(), du_max=np.asarray(lim.du_max).tolist())
+    return dict(
+        name=c.name,
+        m=c.m,
+        Ly=c.Ly,
+        Lu=c.Lu,
+        **{"lambda": g["lam"]},
+        rho=[g["rho"]] * c.L,
+        mu=g["mu"],
+        eta=g["eta"],
+        b1=g["b1"],
+        b2=g["b2"],
+        alpha=g["alpha"],
+        Phi1=Phi1.tolist(),
+        u_min=np.asarray(lim.u_min).tolist(),
+        u_max=np.asarray(lim.u_max).tolist(),
+        du_max=np.asarray(lim.du_max).tolist(),
+    )
 
 
 def _twin_gains(sc_ctrl: Any) -> dict[str, Any]:
@@ -199,36 +213,68 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
         recorded[key] = rec
         c = loop.loop.loop.controller if hasattr(loop.loop, "loop") else loop.loop.controller
         cp = params.controller
-        r = jax.device_get(simulate(loop, params, keys, xs, save=SaveAt(fn=_mimo_traj) if save else SaveAt(steps=False)))
+        r = jax.device_get(
+            simulate(loop, params, keys, xs, save=SaveAt(fn=_mimo_traj) if save else SaveAt(steps=False))
+        )
         traj = {}
         if r.trajectory is not None:
             y, u, Phi, y_next = r.trajectory
             traj = dict(y=np.concatenate([y, y_next[:, -1:]], axis=1), u=u, phi=Phi)
-        arms[key] = SchemeArrays(np.asarray(r.status), np.asarray(r.k_fail), np.asarray(c.pivot), np.asarray(cp.b1),
-                                 np.asarray(cp.b2), np.asarray(cp.alpha), {m: np.asarray(v) for m, v in r.metrics.items()},
-                                 **traj)
-        schemes[key] = SchemeSummary(_mimo_gains(c, cp), _per_output(summarize_metrics(r.metrics, r.status), loop.names))
+        arms[key] = SchemeArrays(
+            np.asarray(r.status),
+            np.asarray(r.k_fail),
+            np.asarray(c.pivot),
+            np.asarray(cp.b1),
+            np.asarray(cp.b2),
+            np.asarray(cp.alpha),
+            {m: np.asarray(v) for m, v in r.metrics.items()},
+            **traj,
+        )
+        schemes[key] = SchemeSummary(
+            _mimo_gains(c, cp), _per_output(summarize_metrics(r.metrics, r.status), loop.names)
+        )
         if progress is not None:
             progress(key)
         if not opt.decentralized:
             continue
         dloop, dparams, dxs, sc_ctrl = decentralized_setup(sc, key, K, dtype)
-        dr = jax.device_get(simulate(dloop, dparams, keys, dxs, save=SaveAt(fn=_dec_traj) if save else SaveAt(steps=False)))
+        dr = jax.device_get(
+            simulate(dloop, dparams, keys, dxs, save=SaveAt(fn=_dec_traj) if save else SaveAt(steps=False))
+        )
         dtraj = {}
         if dr.trajectory is not None:
             yd, ynd, ud = dr.trajectory
             names = loop.names
-            dtraj = dict(y=np.concatenate([np.stack([yd[n] for n in names], -1), np.stack([ynd[n] for n in names], -1)[:, -1:]], axis=1),
-                         u=np.stack([ud[n] for n in names], -1))
+            dtraj = dict(
+                y=np.concatenate(
+                    [np.stack([yd[n] for n in names], -1), np.stack([ynd[n] for n in names], -1)[:, -1:]], axis=1
+                ),
+                u=np.stack([ud[n] for n in names], -1),
+            )
         twins[key] = TwinArrays(np.asarray(dr.status), {m: np.asarray(v) for m, v in dr.metrics.items()}, **dtraj)
-        dec[key] = SchemeSummary(_twin_gains(sc_ctrl), _per_output(summarize_metrics(dr.metrics, dr.status), loop.names))
+        dec[key] = SchemeSummary(
+            _twin_gains(sc_ctrl), _per_output(summarize_metrics(dr.metrics, dr.status), loop.names)
+        )
         if progress is not None:
             progress(f"siso_{key}")
     config = {
-        **sc.describe(), "plant": dict(sc.record)["plant"], "steps": K, "seeds": seeds, "seed": seed,
-        "noise": {"std": noise_std, "kind": "white Gaussian measurement noise per output, mfacjax.rng.normal(stream(key), k, i, m)"},
-        "y_bound": opt.y_bound, "dtype": dtype, "record": record, "settings": [str(s) for s in overrides.all],
-        "metric_definitions": METRIC_DEFINITIONS, "params": recorded, "command": command(), "versions": versions(),
+        **sc.describe(),
+        "plant": dict(sc.record)["plant"],
+        "steps": K,
+        "seeds": seeds,
+        "seed": seed,
+        "noise": {
+            "std": noise_std,
+            "kind": "white Gaussian measurement noise per output, mfacjax.rng.normal(stream(key), k, i, m)",
+        },
+        "y_bound": opt.y_bound,
+        "dtype": dtype,
+        "record": record,
+        "settings": [str(s) for s in overrides.all],
+        "metric_definitions": METRIC_DEFINITIONS,
+        "params": recorded,
+        "command": command(),
+        "versions": versions(),
     }
     rec_ = MimoRecord(sc.name, config, schemes, dec if opt.decentralized else None)
     data = MimoArrays(np.asarray(sc.reference(K)), arms, twins)
@@ -237,8 +283,9 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
         from mfacjax.figures.paper import plot_mimo
 
         noise = "noise-free" if noise_std == 0 else f"measurement noise σ = {noise_std:g}"
-        figures[f"{sc.name}.png"] = lambda: plot_mimo(data, ctrl, labels=sc.labels,
-                                                      title=f"MIMO MFAC on the coupled 2×2 benchmark (HouCoupled2x2), {noise}")
+        figures[f"{sc.name}.png"] = lambda: plot_mimo(
+            data, ctrl, labels=sc.labels, title=f"MIMO MFAC on the coupled 2×2 benchmark (HouCoupled2x2), {noise}"
+        )
     return StudyResult.of(sc.name, rec_, data, definitions=DEFINITIONS, figures=figures, table_fn=mimo_table)
 
 
@@ -248,7 +295,9 @@ def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult
         data = MimoArrays.from_arrays(arrays) if arrays else None  # --no-npz: the record only
     except (KeyError, TypeError, AttributeError):  # an NPZ of the layout before tree paths (y_cfdl, …): arrays only
         data = None
-    return StudyResult(summary["study"], summary, arrays, table_fn=mimo_table, record=MimoRecord.from_json(summary), data=data)
+    return StudyResult(
+        summary["study"], summary, arrays, table_fn=mimo_table, record=MimoRecord.from_json(summary), data=data
+    )
 
 
 def _fmt(v: Any) -> str:

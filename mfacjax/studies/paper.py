@@ -60,10 +60,14 @@ class PaperRecord(NamedTuple):
 PAPER_DEFINITIONS: dict[str, Definition] = definitions(
     PaperRecord,
     study=Definition("the scenario's name"),
-    config=Definition("the configuration: scenario record, steps, seeds, gains, settings, noise, y_bound, lost-tracking check, "
-                      "dtype, record, metric definitions, params, command, versions"),
-    schemes=Definition("per controller: its windows and gains (controller) and per metric its statistics over the valid seeds",
-                       "output units"),
+    config=Definition(
+        "the configuration: scenario record, steps, seeds, gains, settings, noise, y_bound, lost-tracking check, "
+        "dtype, record, metric definitions, params, command, versions"
+    ),
+    schemes=Definition(
+        "per controller: its windows and gains (controller) and per metric its statistics over the valid seeds",
+        "output units",
+    ),
 )
 
 
@@ -103,10 +107,15 @@ class ObserverRecord(NamedTuple):
 OBSERVER_DEFINITIONS: dict[str, Definition] = definitions(
     ObserverRecord,
     study=Definition("the scenario's name"),
-    config=Definition("the configuration: as a benchmark study's, plus trials, learning (gamma, lead, q_window, omega0, b0) "
-                      "and the disturbance variants"),
-    results=Definition("per disturbance variant and controller: gains, observer, metrics of the first and last trial, the "
-                       "RMSE per trial", "output units"),
+    config=Definition(
+        "the configuration: as a benchmark study's, plus trials, learning (gamma, lead, q_window, omega0, b0) "
+        "and the disturbance variants"
+    ),
+    results=Definition(
+        "per disturbance variant and controller: gains, observer, metrics of the first and last trial, the "
+        "RMSE per trial",
+        "output units",
+    ),
 )
 
 
@@ -155,13 +164,23 @@ def _config(sc: Scenario, *, seeds: int, steps: int, seed: int, dtype: str, reco
         else {"snr_db": None, "noise_std": 0.0}
     g = opt.gains
     return {
-        **sc.describe(), "steps": steps, "seeds": seeds, "seed": seed, **extra,
+        **sc.describe(),
+        "steps": steps,
+        "seeds": seeds,
+        "seed": seed,
+        **extra,
         "gains": None if g is None else {k: getattr(g, k) for k in ("lam", "rho", "mu", "eta", "eps", "phi_p1")},
-        "settings": [str(s) for s in overrides.all], "gains_file": None if overrides.gains is None else overrides.gains.source,
-        "noise": noise, "y_bound": opt.y_bound,
+        "settings": [str(s) for s in overrides.all],
+        "gains_file": None if overrides.gains is None else overrides.gains.source,
+        "noise": noise,
+        "y_bound": opt.y_bound,
         "lost_tracking": dataclasses.asdict(BENCHMARK_TRACKING) if opt.tracking else None,
-        "dtype": dtype, "record": record, "metric_definitions": METRIC_DEFINITIONS,
-        "params": params, "command": command(), "versions": versions(),
+        "dtype": dtype,
+        "record": record,
+        "metric_definitions": METRIC_DEFINITIONS,
+        "params": params,
+        "command": command(),
+        "versions": versions(),
     }
 
 
@@ -195,8 +214,21 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
         schemes[name] = SchemeSummary(controller_record(loop, params), summarize_metrics(r.metrics, r.status))
         if progress is not None:
             progress(name)
-    rec_ = PaperRecord(sc.name, _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record=record, overrides=overrides,
-                                        params=recorded, plant="paper"), schemes)
+    rec_ = PaperRecord(
+        sc.name,
+        _config(
+            sc,
+            seeds=seeds,
+            steps=K,
+            seed=seed,
+            dtype=dtype,
+            record=record,
+            overrides=overrides,
+            params=recorded,
+            plant="paper",
+        ),
+        schemes,
+    )
     figures = {}
     if record == "full":
         from mfacjax.figures.paper import plot_benchmark
@@ -227,9 +259,19 @@ def _missing(v: Any) -> bool:
     return v is None or (isinstance(v, float) and v != v)
 
 
-def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | None = None, trials: int | None = None,
-                 dtype: str = "float32", controllers: tuple[str, ...] | None = None, variants: tuple[str, ...] | None = None,
-                 overrides: Overrides = Overrides(), progress=None) -> StudyResult:
+def run_observer(
+    sc: Scenario,
+    *,
+    seeds: int = 16,
+    seed: int = 0,
+    steps: int | None = None,
+    trials: int | None = None,
+    dtype: str = "float32",
+    controllers: tuple[str, ...] | None = None,
+    variants: tuple[str, ...] | None = None,
+    overrides: Overrides = Overrides(),
+    progress=None,
+) -> StudyResult:
     """The observer study: every controller under each variant (disturbance) of ``sc``, ``trials``
     repetitions of the same task; only a controller with learning (γ > 0) learns across them."""
     K = sc.steps if steps is None else steps
@@ -249,8 +291,17 @@ def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | N
         for name in ctrl:
             loop, params, xs = overrides.build(sc, name, steps=K, dtype=dtype, variant=dist)
             recorded[f"{dist}/{name}"] = params_record(params)
-            tr = jax.device_get(run_trials(loop, params, keys, xs, J, learner=loop.learner(lead=lead, q_window=q_window),
-                                           save=SaveAt(fn=_observer_traj)))
+            tr = jax.device_get(
+                run_trials(
+                    loop,
+                    params,
+                    keys,
+                    xs,
+                    J,
+                    learner=loop.learner(lead=lead, q_window=q_window),
+                    save=SaveAt(fn=_observer_traj),
+                )
+            )
             y, u, phi, y_next, dhat, d, inc = tr.last.trajectory
             tag = f"{dist}_{name}"
             arrays[f"y_{tag}"] = np.concatenate([y, y_next[:, -1:]], axis=1)
@@ -280,16 +331,31 @@ def run_observer(sc: Scenario, *, seeds: int = 16, seed: int = 0, steps: int | N
             if progress is not None:
                 progress(tag)
     disturbances = dict(opt.disturbances)
-    rec_ = ObserverRecord(sc.name, _config(sc, seeds=seeds, steps=K, seed=seed, dtype=dtype, record="full", overrides=overrides,
-                                           params=recorded, plant="paper", trials=J,
-                                           learning={k: getattr(opt, k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
-                                           disturbances=[{"kind": d, **disturbances.get(d, {})} for d in dists]),
-                          results)
+    rec_ = ObserverRecord(
+        sc.name,
+        _config(
+            sc,
+            seeds=seeds,
+            steps=K,
+            seed=seed,
+            dtype=dtype,
+            record="full",
+            overrides=overrides,
+            params=recorded,
+            plant="paper",
+            trials=J,
+            learning={k: getattr(opt, k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
+            disturbances=[{"kind": d, **disturbances.get(d, {})} for d in dists],
+        ),
+        results,
+    )
     from mfacjax.figures.paper import plot_observer
 
     figures = {f"{sc.name}.png": lambda: plot_observer(arrays, list(dists), ctrl, labels=sc.labels,
                                                        title=f"Observer study: last of {J} trials, {seeds} seeds")}
-    return StudyResult.of(sc.name, rec_, arrays, definitions=OBSERVER_DEFINITIONS, figures=figures, table_fn=observer_table)
+    return StudyResult.of(
+        sc.name, rec_, arrays, definitions=OBSERVER_DEFINITIONS, figures=figures, table_fn=observer_table
+    )
 
 
 def observer_table(run: Any) -> str:
@@ -312,7 +378,9 @@ def _loader(name: str, record: type, table_fn: Any) -> None:
     @register(name)
     def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
         # the arrays keep their flat keys (y_<controller>, …): returned as saved, untyped
-        return StudyResult(name, summary, arrays, table_fn=table_fn, record=record.from_json(summary), data=arrays or None)
+        return StudyResult(
+            name, summary, arrays, table_fn=table_fn, record=record.from_json(summary), data=arrays or None
+        )
 
 
 # the built-in scenarios of these studies (a scenario of your own is read back untyped)

@@ -217,7 +217,8 @@ class StudyResult:
 #: the study modules that register a loader (:func:`register`), imported when a result is loaded
 #: (by name, as :data:`mfacjax.cli.COMMANDS` names its modules: the studies import this module,
 #: so it must not import them)
-STUDY_MODULES = ("mfacjax.studies.montecarlo", "mfacjax.studies.tune")
+STUDY_MODULES = ("mfacjax.studies.montecarlo", "mfacjax.studies.tune", "mfacjax.studies.lv2", "mfacjax.studies.mimo",
+                 "mfacjax.studies.paper")
 
 
 def _known() -> tuple[str, ...]:
