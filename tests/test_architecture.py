@@ -411,3 +411,17 @@ def test_string_key_counter_sees_dict_records(tmp_path):
     f.write_text('def f(r, d):\n    x = {"a": 1, "b": 2}\n    y = r["a"] + r.get("b", 0) + d[f"{r}_x"]\n'
                  '    return "a" in r, x, y, r.name\n')
     assert string_keys(f) == (6, 4)
+
+
+#: string keys per 100 lines, at most (a ratchet: measured at 10.3 / 0.7 / 6.0 when the study layer moved to
+#: typed records, from 31.7 / 30.1 / 10.5; the issue's target for the studies is 8, not met yet: the benchmark
+#: study's NPZ and the settings module still speak string keys)
+STRING_KEYS_AT_MOST = {"studies": 10.5, "studies/claims": 1.0, "figures": 6.5}
+
+
+@pytest.mark.parametrize("sub", sorted(STRING_KEYS_AT_MOST))
+def test_the_study_layer_speaks_typed_records(sub):
+    paths = [p for p in (PKG / sub).rglob("*.py") if sub != "studies" or "claims" not in p.relative_to(PKG).parts]
+    got = string_keys_per_100_lines(paths)
+    limit = STRING_KEYS_AT_MOST[sub]
+    assert got <= limit, f"mfacjax/{sub}: {got:.1f} string keys per 100 lines (at most {limit})"
