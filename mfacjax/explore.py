@@ -291,26 +291,27 @@ class Explorer:
             raise ValueError(f"path {path!r} has no slider; sliders: {self.paths}")
         tree.set_checked(self.params0, path, float(value), what=f"explorer.set({path!r})", require_range=True)
         self.values[path] = float(value)
-        s = self._ui.get("sliders", {}).get(path)
-        if s is not None:
-            spec = self.specs[path]
-            if value < spec.lo or value > spec.hi:  # widen the slider to hold the value
-                lo, hi = min(spec.lo, value), max(spec.hi, value)
-                self.specs[path] = spec._replace(lo=lo, hi=hi)
-                self._busy = True
-                try:
-                    if spec.log:
-                        s.min, s.max = math.log10(lo), math.log10(hi)
-                    else:
-                        s.min, s.max = lo, hi
-                finally:
-                    self._busy = False
-            self._busy = True
-            try:
-                s.value = float(value)
-            finally:
-                self._busy = False
+        self._move_slider(path, float(value))
         return self.refresh()
+
+    def _move_slider(self, path: str, value: float) -> None:
+        """Put the slider of ``path`` at ``value``, widening its bounds to hold it, without the
+        move triggering a re-run (``_busy``)."""
+        s = self._ui.get("sliders", {}).get(path)
+        if s is None:
+            return
+        spec = self.specs[path]
+        lo, hi = min(spec.lo, value), max(spec.hi, value)
+        self.specs[path] = spec._replace(lo=lo, hi=hi)
+        self._busy = True
+        try:
+            if spec.log:
+                s.min, s.max = math.log10(lo), math.log10(hi)
+            else:
+                s.min, s.max = lo, hi
+            s.value = value
+        finally:
+            self._busy = False
 
     def set_seeds(self, n: int | None = None, seed: int | None = None) -> float:
         """Show the first ``n`` (1 … N) of the compiled seeds and/or draw them from base seed
@@ -381,20 +382,7 @@ class Explorer:
         for p in self.paths:
             v = _first_value(tuned.params, p)
             self.values[p] = v
-            s = self._ui.get("sliders", {}).get(p)
-            if s is not None:
-                spec = self.specs[p]
-                lo, hi = min(spec.lo, v), max(spec.hi, v)
-                self.specs[p] = spec._replace(lo=lo, hi=hi)
-                self._busy = True
-                try:
-                    if spec.log:
-                        s.min, s.max = math.log10(lo), math.log10(hi)
-                    else:
-                        s.min, s.max = lo, hi
-                    s.value = v
-                finally:
-                    self._busy = False
+            self._move_slider(p, v)
         self.refresh()
         return tuned
 
