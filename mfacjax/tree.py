@@ -278,7 +278,8 @@ def _revalidate(tree: Any, path: Path) -> None:
 
 
 def _scalars(label: str, base: Path, value: Any, leaves: list, shared: bool) -> list[float]:
-    seq = isinstance(value, (list, tuple)) or (jnp.ndim(value) > 0)
+    traced = isinstance(value, jax.core.Tracer)
+    seq = isinstance(value, (list, tuple)) or (value.ndim > 0 if traced else np.ndim(value) > 0)
     if shared or len(leaves) == 1:
         if seq:
             raise ValueError(f"{label}: expected one number, got {len(value)} value(s)")
