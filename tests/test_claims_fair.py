@@ -78,3 +78,11 @@ def test_what_each_method_spent_is_recorded_with_its_flags():
     assert f"C1a: tuning of M: {w[0]}" in CL.table(
         {"claims": [o.record()], "verdict_rule": "r"}
     )  # and the printed table
+
+
+def test_sizes_methods_come_from_the_method_table():
+    from mfacjax.tuning.search import DEFAULT_METHODS
+
+    assert CL.Sizes().methods == DEFAULT_METHODS
+    with pytest.raises(ValueError, match="sizes.methods must name methods of"):
+        CL.Sizes(methods=("gradient", "newton"))

@@ -34,6 +34,7 @@ import numpy as np
 from mfacjax import stats
 from mfacjax._validate import check_ci_seeds, check_int
 from mfacjax.base import Status
+from mfacjax.tuning.search import DEFAULT_METHODS, METHODS
 from mfacjax.studies.claims.records import ClaimRecord
 from mfacjax.studies.claims.arms import FULL_LEARNING_ARMS, QUICK_LEARNING_ARMS, LearningArm, as_arm
 
@@ -67,7 +68,7 @@ class Sizes:
     budget: int = 32              # at most this many iterations per tuning method
     budget_s: float = 30.0        # wall-clock seconds per tuning method (after compilation)
     auv_iterations: int | None = None  # the AUV tuning budget: exactly this many iterations per method (None: as above)
-    methods: tuple[str, ...] = ("gradient", "random", "cmaes")
+    methods: tuple[str, ...] = DEFAULT_METHODS  # names of the tuning-method table (mfacjax.tuning.search.TABLE)
     #: steps of the tuning rollouts and of the validation choice (None: the scenario's tuning horizon, on Lv.2 the
     #: whole mission, so that the chosen gains are validated on the mission they are compared on)
     tune_horizon: int | None = None
@@ -83,6 +84,9 @@ class Sizes:
         check_ci_seeds("sizes.held_out", self.held_out, stacklevel=3)
         if self.auv_iterations is not None:
             check_int("auv_iterations", self.auv_iterations, 1)
+        unknown = [m for m in self.methods if m not in METHODS]
+        if not self.methods or unknown:
+            raise ValueError(f"sizes.methods must name methods of {METHODS}, got {self.methods!r}")
         if not (self.budget_s > 0):
             raise ValueError(f"budget_s must be > 0, got {self.budget_s!r}")
         if not self.learning_arms:
