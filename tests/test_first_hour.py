@@ -123,6 +123,12 @@ def test_written_files_have_ordinary_permissions(tmp_path):
     assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~mask
 
 
+def _reproduce_with(*, gains_file, out) -> int:
+    """``mfacjax reproduce scenario1`` on 2 seeds × 100 steps with a gains file, no figure."""
+    argv = ["reproduce", "scenario1", "--seeds", "2", "--steps", "100", "--gains", str(gains_file), "--no-plot"]
+    return main([*argv, "--out", str(out)])
+
+
 def test_gains_round_trip(tmp_path):
     """A gains.json read with --gains reaches every controller; the params a run records, written
     back as a gains file, reproduce it exactly."""
@@ -135,24 +141,7 @@ def test_gains_round_trip(tmp_path):
         {"controller.lam": 2.0, "controller.rho.*": 0.45, "controller.pg.mu": 0.7, "controller.pg.eta": 0.9},
     )
     a, b = tmp_path / "a", tmp_path / "b"
-    assert (
-        main(
-            [
-                "reproduce",
-                "scenario1",
-                "--seeds",
-                "2",
-                "--steps",
-                "100",
-                "--gains",
-                str(gains),
-                "--no-plot",
-                "--out",
-                str(a),
-            ]
-        )
-        == 0
-    )
+    assert _reproduce_with(gains_file=gains, out=a) == 0
     ja = json.loads((a / "scenario1.json").read_text())
     assert ja["config"]["gains_file"] == str(gains)
     # as given, no float32 artefact
@@ -170,24 +159,7 @@ def test_gains_round_trip(tmp_path):
     ran = ja["config"]["params"]["ffdl"]  # what ran, by dotted path
     paths = ["controller.lam", "controller.pg.mu", "controller.pg.eta", *(f"controller.rho.{i}" for i in range(6))]
     back = write_gains(tmp_path / "ran.json", "scenario1", "ffdl", {p: ran[p] for p in paths})
-    assert (
-        main(
-            [
-                "reproduce",
-                "scenario1",
-                "--seeds",
-                "2",
-                "--steps",
-                "100",
-                "--gains",
-                str(back),
-                "--no-plot",
-                "--out",
-                str(b),
-            ]
-        )
-        == 0
-    )
+    assert _reproduce_with(gains_file=back, out=b) == 0
     jb = json.loads((b / "scenario1.json").read_text())
     assert jb["config"]["params"]["ffdl"] == ran
     assert ja["schemes"]["ffdl"] == jb["schemes"]["ffdl"]
