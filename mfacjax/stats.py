@@ -68,10 +68,11 @@ def paired_differences(a: Any, b: Any, valid_a: Any = None, valid_b: Any = None)
     return a[keep] - b[keep], keep
 
 
-def t_interval(x: Any, level: float = 0.95) -> tuple[float, float, float]:
+def t_interval(x: Any, level: float = 0.95, *, warn_few: bool = True) -> tuple[float, float, float]:
     """``(mean, lo, hi)``: Student's ``level`` t-interval of the mean of the samples ``x``
     (``lo = hi = NaN`` for fewer than 2 samples; ``mean`` NaN for none; a
-    :class:`mfacjax.sim.montecarlo.FewSeedsWarning` for 2 to 9 samples)."""
+    :class:`mfacjax.sim.montecarlo.FewSeedsWarning` for 2 to 9 samples unless ``warn_few`` is off:
+    an interval over a few tuning draws, whose count the caller states, is small by design)."""
     if not 0.0 < level < 1.0:
         raise ValueError(f"level must be in (0, 1), got {level!r}")
     x = np.asarray(x, np.float64).reshape(-1)
@@ -81,7 +82,7 @@ def t_interval(x: Any, level: float = 0.95) -> tuple[float, float, float]:
     m = float(np.mean(x))
     if n < 2:
         return m, math.nan, math.nan
-    if n < 10:  # formed, but say so: a CI over a handful of seeds looks as firm as one over hundreds
+    if n < 10 and warn_few:  # formed, but say so: a CI over a handful of seeds looks as firm as one over hundreds
         from mfacjax._validate import MIN_CI_SEEDS, check_ci_seeds
 
         check_ci_seeds("t_interval: number of samples n", n, minimum=MIN_CI_SEEDS, stacklevel=3)
@@ -177,7 +178,7 @@ def _tcdf(x: float, df: int) -> float:
     return float(t.cdf(x, df))
 
 
-def refereed(d: Any, delta: float, direction: str) -> Refereed:
+def refereed(d: Any, delta: float, direction: str, *, warn_few: bool = True) -> Refereed:
     """The three one-sided tests of the paired differences ``d`` (shape (n,), non-finite values
     dropped) against the margin ``delta`` > 0, for a claimed sign ``direction``; the verdict is
     that of a study of this one row (:func:`referee` for several)."""
@@ -188,7 +189,7 @@ def refereed(d: Any, delta: float, direction: str) -> Refereed:
     d = np.asarray(d, np.float64).reshape(-1)
     d = d[np.isfinite(d)]
     n = int(d.size)
-    m, lo, hi = t_interval(d) if n else (math.nan, math.nan, math.nan)
+    m, lo, hi = t_interval(d, warn_few=warn_few) if n else (math.nan, math.nan, math.nan)
     if n < 2:
         return referee_rows([Refereed(m, lo, hi, n, float(delta), direction, 1.0, 1.0, 1.0)])[0]
     s = float(np.std(d, ddof=1))
@@ -269,7 +270,7 @@ def over_draws(diffs: list[Any], delta: float, direction: str, *,
         raise ValueError(f"over_draws needs at least 2 tuning draws, got {len(diffs)}")
     per = tuple(refereed(d, delta, direction) for d in diffs)
     means = np.array([r.effect for r in per])
-    pooled = refereed(means, delta, direction)
+    pooled = refereed(means, delta, direction, warn_few=False)  # over the draws: their count is pooled.n
     finite = [np.asarray(d, float)[np.isfinite(np.asarray(d, float))] for d in diffs]
     se = tuple(float(np.std(f, ddof=1) / math.sqrt(f.size)) if f.size >= 2 else math.nan for f in finite)
     agree = float(np.mean([r.verdict == pooled.verdict for r in per]))
