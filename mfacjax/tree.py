@@ -40,7 +40,7 @@ Path = tuple[PathKey, ...]
 PathLike = str | Sequence[PathKey]
 
 __all__ = ["Path", "PathKey", "PathLike", "UnknownPath", "as_path", "close_matches", "constraint", "get", "key_name",
-           "leaves_by_name", "name", "paths", "set", "set_checked", "set_many"]
+           "key_parts", "leaves_by_name", "name", "paths", "set", "set_checked", "set_many"]
 
 
 class UnknownPath(KeyError, ValueError):
@@ -73,9 +73,9 @@ def name(path: PathLike) -> str:
     return path if isinstance(path, str) else ".".join(str(p) for p in path)
 
 
-def key_name(keypath: Sequence[Any]) -> str:
-    """The dotted name of a JAX key path (``jax.tree_util.tree_flatten_with_path``): the same
-    names as :func:`name` (field names, dict keys, indices), not ``keystr``'s ``['a'].b[0]``."""
+def key_parts(keypath: Sequence[Any]) -> tuple[str, ...]:
+    """The keys of a JAX key path (``jax.tree_util.tree_flatten_with_path``) as the names
+    :func:`name` joins: field names, dict keys, indices (not ``keystr``'s ``['a'].b[0]``)."""
     parts = []
     for k in keypath:
         for attr in ("name", "key", "idx"):
@@ -84,7 +84,12 @@ def key_name(keypath: Sequence[Any]) -> str:
                 break
         else:
             parts.append(str(k))
-    return ".".join(parts)
+    return tuple(parts)
+
+
+def key_name(keypath: Sequence[Any]) -> str:
+    """The dotted name of a JAX key path (:func:`key_parts` joined by ``.``)."""
+    return ".".join(key_parts(keypath))
 
 
 def _children(node: Any) -> list[tuple[PathKey, Any]]:

@@ -89,7 +89,6 @@ def _named(tree) -> dict:
     """Trajectory leaves by path (``y``, ``channel/heading/u`` …)."""
     import jax
 
-    out = {}
-    for kp, v in jax.tree_util.tree_flatten_with_path(tree)[0]:
-        out["/".join(str(getattr(k, "name", getattr(k, "key", getattr(k, "idx", k)))) for k in kp)] = v
-    return out
+    from mfacjax.tree import key_parts
+
+    return {"/".join(key_parts(kp)): v for kp, v in jax.tree_util.tree_flatten_with_path(tree)[0]}

@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from mfacjax import tree
 from mfacjax._io import atomic_write
 from mfacjax.metrics import METRIC_NAMES
 from mfacjax.base import GUARD_STATUSES, STATUS_NAMES, Status, merge_statuses, statuses_of
@@ -255,7 +256,7 @@ class Result(NamedTuple):
             arrays["statuses"] = np.asarray(self.statuses, np.int32)
         if self.trajectory is not None:
             for kp, leaf in jax.tree_util.tree_flatten_with_path(self.trajectory)[0]:
-                arrays["/".join(("traj", *(_key_part(_key_name(k)) for k in kp)))] = np.asarray(leaf)
+                arrays["/".join(("traj", *(_key_part(k) for k in tree.key_parts(kp))))] = np.asarray(leaf)
         for k, v in extra.items():
             if k in arrays or k.split("/")[0] in _RESERVED or k.startswith("metrics/"):
                 raise ValueError(
@@ -813,13 +814,6 @@ def _record_names(t: Any) -> list[str] | None:
     if isinstance(t, (tuple, list)):
         return [str(i) for i in range(len(t))]
     return None
-
-
-def _key_name(k: Any) -> Any:
-    for attr in ("name", "key", "idx"):
-        if hasattr(k, attr):
-            return getattr(k, attr)
-    return str(k)
 
 
 def _key_part(name: Any) -> str:
