@@ -230,3 +230,41 @@ def test_snr_is_the_mean_over_its_standard_error():
     assert s[0] == pytest.approx(2.0 / (np.std([1.0, 3.0], ddof=1) / np.sqrt(2)))
     assert s[1] == 0.0 and s[2] == np.inf
     assert np.isnan(G.snr(C[:1])).all()
+
+
+# ----------------------------------------------------------------------------- the hand-off to CMA-ES
+def test_the_handoff_stops_the_gradient_at_its_noise_floor_and_cma_es_goes_on_from_there():
+    pytest.importorskip("cma")
+    p = _params()
+    z0 = _z0(p)
+    off = np.array([0.6, -0.4, 0.8, 0.5]) * 2.0
+    cfg = S.SearchConfig(seeds=8, validation_seeds=8, restarts=1, budget_s=None, max_iters=20)
+    eng = S.Engine(NoisyBowl(tuple(z0 + off), 0.5), p, lambda K: None, 100, GAINS, cfg)
+    h = S.handoff(eng)
+    ph = h.history["phase"]
+    n_g = ph.count("gradient")
+    assert ph == ["gradient"] * n_g + ["cmaes"] * (len(ph) - n_g) and 1 <= n_g <= 10  # ≤ ⌈0.5 · 20⌉ steps
+    assert h.iterations == 20 and h.stopped == "max_iters"
+    snrs = h.history["snr_median"][:n_g]
+    seg = h.planned["handoff"]["segments"][0]
+    # the gradient stopped at its first step below snr_min (near z*: the noise dominates), before its
+    # share of the steps, without growing its seeds
+    assert seg["noise"] and seg["steps"] == n_g < 10
+    assert snrs[-1] < cfg.snr_min and all(s >= cfg.snr_min for s in snrs[:-1])
+    assert h.history["seeds"][:n_g] == [8] * n_g
+    # CMA-ES starts at the gradient's point with sigma0 = min(sigma0, max(handoff_sigma, last step))
+    last = h.planned["handoff"]["last_step"]
+    assert h.planned["handoff"]["cmaes"]["sigma0"] == pytest.approx(min(cfg.sigma0, max(cfg.handoff_sigma, last)))
+    labels = h.trace["label"]
+    assert any(lab.startswith("cmaes ") for lab in labels) and not labels[0].startswith("cmaes")
+    assert np.all(np.diff(h.trace["wall_s"]) >= 0)  # one clock over both phases
+    # the choice: never worse on validation than the gradient phase alone, and near the minimum
+    g = S._line_gradient(S._with(eng, dataclasses.replace(cfg, max_iters=n_g)), stop_at_noise=True)
+    assert h.validation_cost <= g.validation_cost + 1e-9
+    assert np.linalg.norm(_zs(h.params) - (z0 + off)) < 0.3
+
+
+def test_handoff_settings_are_validated():
+    for name, bad in (("handoff_share", 0.0), ("handoff_share", 1.5), ("handoff_sigma", 0.0)):
+        with pytest.raises(ValueError, match=name):
+            S.SearchConfig(**{name: bad})

@@ -49,6 +49,7 @@ its shortlist: the best candidate and the mean of each of its last generations.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -157,6 +158,11 @@ class SearchConfig:
     step double, up to max_seed_factor ≥ 1 times ``seeds``; min_alignment ∈ [−1, 1]: the smallest
     cosine between the gradient a stage or a surrogate trains on and the exact full-horizon
     gradient at the start point (a surrogate below it is refused, a curriculum stage dropped).
+
+    The hand-off (:func:`handoff`): handoff_share ∈ (0, 1]: the largest share of the budget the
+    gradient phase may use; handoff_sigma > 0: the smallest initial step of the CMA-ES phase
+    (unconstrained units; it starts at ``max(handoff_sigma, last accepted line-search step)``,
+    capped at sigma0).
     """
 
     budget_s: float | None = 60.0
@@ -181,6 +187,8 @@ class SearchConfig:
     snr_min: float = 2.0
     max_seed_factor: int = 8
     min_alignment: float = 0.8
+    handoff_share: float = 0.5
+    handoff_sigma: float = 0.3
 
     def __post_init__(self) -> None:
         for name in ("seeds", "validation_seeds", "restarts", "shortlist", "max_seed_factor"):
@@ -189,7 +197,8 @@ class SearchConfig:
         if self.step_rule not in STEP_RULES:
             raise ValueError(f"step_rule must be one of {STEP_RULES}, got {self.step_rule!r}")
         for name, lo, hi, lo_open in (("line_ratio", 1.0, math.inf, True), ("line_start", 0.0, math.inf, True),
-                                      ("snr_min", 0.0, math.inf, False), ("min_alignment", -1.0, 1.0, False)):
+                                      ("snr_min", 0.0, math.inf, False), ("min_alignment", -1.0, 1.0, False),
+                                      ("handoff_share", 0.0, 1.0, True), ("handoff_sigma", 0.0, math.inf, True)):
             v = getattr(self, name)
             ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
             if not ok:
@@ -678,7 +687,7 @@ def _surrogate_tau(p: Any) -> float | None:
     return float(np.max(np.asarray(leaves[0]))) if leaves else None
 
 
-def _line_gradient(eng: Engine) -> MethodResult:
+def _line_gradient(eng: Engine, stop_at_noise: bool = False) -> MethodResult:
     """The gradient with the line-search step rule (``SearchConfig.step_rule = "line"``).
 
     Each iteration at the point ``z``, on the training keys of iteration ``t``:
@@ -706,6 +715,10 @@ def _line_gradient(eng: Engine) -> MethodResult:
     in ``planned["alignment"]``. Restarts and segments are those of :func:`gradient_plan` over the
     horizons kept. One iteration costs ``m·B`` seeds of the gradient plus ``m·B·(line_steps + 1)``
     forward rollouts.
+
+    ``stop_at_noise`` (the gradient phase of :func:`handoff`): instead of doubling the seeds, a
+    segment ends after the first step whose median SNR is below ``snr_min``; ``planned["handoff"]``
+    records where each segment stopped and the last accepted step length.
     """
     cfg = eng.config
     mode = resolve_mode(cfg.grad_mode, eng.d)
@@ -775,6 +788,7 @@ def _line_gradient(eng: Engine) -> MethodResult:
     plan = gradient_plan(cfg, horizons, tv)
     t = 0
     factor = [1]
+    noisy = [False]  # stop_at_noise: the current segment's gradient fell below snr_min
 
     def step_at(z: np.ndarray, K: int, center: float, label: str) -> tuple[np.ndarray, float]:
         nonlocal t, rollouts
@@ -823,23 +837,29 @@ def _line_gradient(eng: Engine) -> MethodResult:
             ("rule", "line"),
         ):
             hist[k].append(v)
-        if math.isfinite(med) and med < cfg.snr_min and factor[0] < cfg.max_seed_factor:
-            factor[0] = min(2 * factor[0], cfg.max_seed_factor)
+        if math.isfinite(med) and med < cfg.snr_min:
+            if stop_at_noise:
+                noisy[0] = True
+            elif factor[0] < cfg.max_seed_factor:
+                factor[0] = min(2 * factor[0], cfg.max_seed_factor)
         return z_new, center
 
     def run_segment(z: np.ndarray, seg: Segment, center: float) -> tuple[np.ndarray, float]:
         deadline, cap = seg.end_s, seg.max_iters
         z = project_flat(z)
         dt, n = 0.0, 0
+        noisy[0] = False
         _record(trace, clock, z, seg.label)
-        while (cap is None or n < cap) and (n == 0 or clock.go(dt, 0.0, deadline)):
+        while (cap is None or n < cap) and (n == 0 or clock.go(dt, 0.0, deadline)) and not noisy[0]:
             t1 = time.perf_counter()
             z, center = step_at(z, seg.horizon, center, seg.label)
             dt = time.perf_counter() - t1
             n += 1
             _record(trace, clock, z, seg.label)
+        stops.append({"segment": seg.label, "steps": n, "noise": noisy[0], "at_s": clock.elapsed})
         return z, center
 
+    stops: list[dict] = []
     first = [g for g in plan if g.restart is not None]
     ends: list[np.ndarray] = []
     labels: list[str] = []
@@ -857,12 +877,16 @@ def _line_gradient(eng: Engine) -> MethodResult:
         for g in plan[len(first):]:
             z, c = run_segment(z, g, c)
         shortlist, labels = [z, ends[b]], [f"line search, {plan[-1].label}", labels[b]]
+        last_step = c
     else:
         shortlist = ends
+        last_step = float(np.median(centers))
     planned = {**_planned(cfg, P, plan), "step_rule": "line", "grad_mode": mode, "alignment": alignment,
                "seeds_per_iteration_final": factor[0] * B,
                "line_search": {"steps": cfg.line_steps, "ratio": cfg.line_ratio, "start": cfg.line_start},
                "endgame": {"snr_min": cfg.snr_min, "max_seed_factor": cfg.max_seed_factor}}
+    if stop_at_noise:
+        planned["handoff"] = {"segments": stops, "last_step": last_step}
     return _finish(eng, "gradient", shortlist, clock, compile_s, t, rollouts, trace, hist, planned, labels)
 
 
@@ -971,6 +995,76 @@ def cmaes(eng: Engine) -> MethodResult:
     return _black_box(eng, "cmaes", propose, observe)
 
 
+def _with(eng: Engine, config: SearchConfig, z0: np.ndarray | None = None) -> Engine:
+    """A view of ``eng`` with another configuration (and start ``z0``) sharing its compiled
+    programs, inputs and validation set (the seeds of a view are those of ``eng``)."""
+    view = copy.copy(eng)
+    view.config = config
+    if z0 is not None:
+        view.z0 = np.asarray(z0, np.float64).copy()
+    return view
+
+
+def _offset(trace: dict, dt: float, prefix: str) -> dict:
+    return {"wall_s": [w + dt for w in trace["wall_s"]], "z": list(trace["z"]),
+            "label": [f"{prefix}{lab}" for lab in trace["label"]]}
+
+
+def handoff(eng: Engine) -> MethodResult:
+    """The gradient while its signal dominates, then CMA-ES from where it stopped.
+
+    Phase 1: the line-search gradient (:func:`_line_gradient`, its restarts and step rule) with
+    at most ``handoff_share`` of the budget (and of ``max_iters``), each segment ending at the
+    first step whose median per-gain SNR is below ``snr_min`` (there the seed growth of
+    :func:`gradient` would start: the remaining error is noise the gradient resolves only with
+    many more seeds). Phase 2: CMA-ES (:func:`cmaes`) with the rest of the budget, its mean at the
+    gradient's chosen point and its initial step ``σ₀ = min(sigma0, max(handoff_sigma, α))``,
+    α the last accepted line-search step (unconstrained units). Both phases choose on the same
+    validation seeds and the lower choice is returned: never worse on validation than phase 1's.
+    The two phases share one clock (CMA-ES's compilation, if any, excluded like every method's);
+    ``trace`` and ``history`` are the phases' in order, ``planned["handoff"]`` says where the
+    gradient stopped and with what step.
+    """
+    cfg = eng.config
+    share = cfg.handoff_share
+    g_iters = None if cfg.max_iters is None else max(1, math.ceil(share * cfg.max_iters))
+    g_cfg = dataclasses.replace(cfg, budget_s=None if cfg.budget_s is None else share * cfg.budget_s,
+                                max_iters=g_iters)
+    g = _line_gradient(_with(eng, g_cfg), stop_at_noise=True)
+    info = dict(g.planned.get("handoff", {}))
+    left_s = None if cfg.budget_s is None else cfg.budget_s - g.wall_s
+    left_it = None if cfg.max_iters is None else cfg.max_iters - g.iterations
+    if (left_s is not None and left_s <= 0) or (left_it is not None and left_it <= 0):
+        planned = {**g.planned, "handoff": {**info, "cmaes": None}}
+        return g._replace(name="handoff", planned=planned, chosen_by=f"gradient phase: {g.chosen_by}")
+    sigma = float(min(cfg.sigma0, max(cfg.handoff_sigma, info.get("last_step", cfg.handoff_sigma))))
+    c_cfg = dataclasses.replace(cfg, budget_s=left_s, max_iters=left_it, sigma0=sigma)
+    c = cmaes(_with(eng, c_cfg, z0=g.z))
+    trace = {k: list(g.trace[k]) + _offset(c.trace, g.wall_s, "cmaes ")[k] for k in g.trace}
+    keys = list(dict.fromkeys([*g.history, *c.history]))
+    n_g, n_c = len(g.history.get("loss", ())), len(c.history.get("loss", ()))
+    history = {}
+    for k in keys:
+        a = list(g.history.get(k, [None] * n_g))
+        b = list(c.history.get(k, [None] * n_c))
+        if k == "wall_s":
+            b = [w + g.wall_s for w in b]
+        history[k] = a + b
+    history["phase"] = ["gradient"] * n_g + ["cmaes"] * n_c
+    planned = {**g.planned, "budget_s": cfg.budget_s, "max_iters": cfg.max_iters,
+               "handoff": {**info, "gradient_wall_s": g.wall_s, "gradient_iterations": g.iterations,
+                           "cmaes": {"sigma0": sigma, "budget_s": left_s, "max_iters": left_it,
+                                     "popsize": c.planned.get("candidates_per_iteration")}}}
+    # both phases chose on the same validation seeds: the lower of their choices (ties: phase 1)
+    best = g if g.validation_cost <= c.validation_cost else c
+    chosen = f"gradient phase: {g.chosen_by}" if best is g else f"cmaes phase: {c.chosen_by}"
+    iters = g.iterations + c.iterations
+    stopped = "max_iters" if cfg.max_iters is not None and iters >= cfg.max_iters else "budget"
+    return MethodResult("handoff", best.params, best.z, best.gains, best.validation_cost, g.wall_s + c.wall_s,
+                        g.compile_s + c.compile_s, iters, g.rollouts + c.rollouts, trace, history, stopped,
+                        planned, chosen)
+
+
 class Method(NamedTuple):
     """One entry of the tuning-method table :data:`TABLE`: ``name`` (the ``--method`` value and
     the key of ``tune.json``'s ``methods``), ``run`` (``Engine -> MethodResult``), ``color`` (a
@@ -991,6 +1085,7 @@ TABLE: tuple[Method, ...] = (
     Method("gradient", gradient, "C3"),
     Method("random", random, "C2"),
     Method("cmaes", cmaes, "C1", requires=require_cma),
+    Method("handoff", handoff, "C4", default=False, requires=require_cma),
 )
 #: the method names (``--method`` choices)
 METHODS: tuple[str, ...] = tuple(m.name for m in TABLE)
