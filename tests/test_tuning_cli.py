@@ -303,6 +303,7 @@ def test_method_help_names_every_method_of_the_table():
     p = build_parser(["tune"])
     sub = next(a for a in p._subparsers._group_actions[0].choices["tune"]._actions if a.dest == "method")
     assert sub.default is None and ", ".join(S.METHODS) in sub.help
+    assert f"default: {', '.join(S.DEFAULT_METHODS)})" in sub.help
 
 
 def test_replot_rebuilds_the_problem_from_the_record_with_its_settings(tmp_path):

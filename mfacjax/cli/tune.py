@@ -24,7 +24,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--method", default=None, metavar="METHODS",
                    help="comma-separated methods, each with the same budget: the names of mfacjax.tuning.search.TABLE "
-                        "(gradient, random, cmaes; default: every entry marked default, all three)")
+                        "(gradient, random, cmaes, handoff; handoff: the gradient until its signal-to-noise ratio "
+                        "falls below 2, then CMA-ES from its point; default: gradient, random, cmaes)")
     p.add_argument(
         "--budget",
         type=A.finite_float("--budget", 0.0, lo_open=True),
