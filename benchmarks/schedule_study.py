@@ -17,7 +17,8 @@ validates on it).
 
 Pairs (per-seed differences on the same held-out seeds, Student t 95 % CI of the mean):
 
-* ``gradient_minus_cmaes``: per N and replicate (the same training keys for both methods);
+* ``<m>_minus_cmaes`` (``gradient_minus_cmaes``, ``handoff_minus_cmaes``, …): per N and replicate
+  (the same training keys for both methods);
   and across replicates, the t-interval of the replicate means (n = replicates).
 * ``vs_constant``: schedule N minus constant gains (N = 1) of the same method and replicate;
   ``floor``: the validation-chosen method of (N, r) minus that of (1, r).
@@ -285,6 +286,8 @@ def main(argv=None) -> int:
                     "iterations": mr.iterations,
                     "rollouts": mr.rollouts,
                     "stopped": mr.stopped,
+                    "chosen_by": mr.chosen_by,
+                    "gains": {k: np.asarray(v).tolist() for k, v in mr.gains.items()},
                 }
             best = min(res, key=lambda m: res[m].validation_cost)
             per_seed[(N, r, "best")] = per_seed[(N, r, best)]
@@ -292,8 +295,9 @@ def main(argv=None) -> int:
             rec["best_gains"] = {k: np.asarray(v).tolist() for k, v in res[best].gains.items()}
             rec["wall_s"] = time.perf_counter() - t0
             rec["load_average"]["end"] = list(os.getloadavg())
-            if "gradient" in res and "cmaes" in res:
-                rec["gradient_minus_cmaes"] = ci(per_seed[(N, r, "gradient")] - per_seed[(N, r, "cmaes")])
+            for m in res:  # every method against CMA-ES, paired on the held-out seeds
+                if m != "cmaes" and "cmaes" in res:
+                    rec[f"{m}_minus_cmaes"] = ci(per_seed[(N, r, m)] - per_seed[(N, r, "cmaes")])
             if (1, r, "best") in per_seed:
                 rec["vs_constant"] = {m: ci(per_seed[(N, r, m)] - per_seed[(1, r, m)]) for m in methods}
                 rec["floor_vs_constant"] = ci(per_seed[(N, r, "best")] - per_seed[(1, r, "best")])
@@ -307,12 +311,13 @@ def main(argv=None) -> int:
             pairs["heldout_cost_mean_over_replicates"] = {
                 m: ci([e["methods"][m]["heldout_cost"] for e in reps]) for m in methods
             }
-            if all("gradient_minus_cmaes" in e for e in reps):
-                g = [e["gradient_minus_cmaes"] for e in reps]
-                pairs["gradient_minus_cmaes"] = {**ci([x["mean"] for x in g]),
-                                                 "every_replicate_ci_below_0": bool(all(x["ci95"][1] < 0 for x in g)),
-                                                 "replicates_ci_below_0": int(sum(x["ci95"][1] < 0 for x in g)),
-                                                 "replicates_ci_above_0": int(sum(x["ci95"][0] > 0 for x in g))}
+            for key in [f"{m}_minus_cmaes" for m in methods if m != "cmaes"]:
+                if all(key in e for e in reps):
+                    g = [e[key] for e in reps]
+                    pairs[key] = {**ci([x["mean"] for x in g]),
+                                  "every_replicate_ci_below_0": bool(all(x["ci95"][1] < 0 for x in g)),
+                                  "replicates_ci_below_0": int(sum(x["ci95"][1] < 0 for x in g)),
+                                  "replicates_ci_above_0": int(sum(x["ci95"][0] > 0 for x in g))}
             if all("vs_constant" in e for e in reps):
                 pairs["vs_constant"] = {m: ci([e["vs_constant"][m]["mean"] for e in reps]) for m in methods}
                 f = [e["floor_vs_constant"] for e in reps]
