@@ -39,8 +39,12 @@ PathKey = str | int
 Path = tuple[PathKey, ...]
 PathLike = str | Sequence[PathKey]
 
-__all__ = ["Path", "PathKey", "PathLike", "UnknownPath", "as_path", "close_matches", "constraint", "get", "key_name",
-           "key_parts", "leaves_by_name", "name", "paths", "set", "set_checked", "set_many"]
+__all__ = ["ARRAY_SEP", "Path", "PathKey", "PathLike", "UnknownPath", "array_key", "as_path", "close_matches",
+           "constraint", "get", "key_name", "key_parts", "leaves_by_name", "name", "paths", "set", "set_checked",
+           "set_many"]
+
+#: the separator of the tree paths that name saved arrays (NPZ entries: ``ffdl/metrics/rmse``)
+ARRAY_SEP = "/"
 
 
 class UnknownPath(KeyError, ValueError):
@@ -85,6 +89,13 @@ def key_parts(keypath: Sequence[Any]) -> tuple[str, ...]:
         else:
             parts.append(str(k))
     return tuple(parts)
+
+
+def array_key(*parts: Any) -> str:
+    """The name of a saved array (an NPZ entry) at the tree path ``parts``: the keys joined by
+    :data:`ARRAY_SEP` (``array_key("step", "ffdl", "y")`` → ``"step/ffdl/y"``); what every study's
+    NPZ and the figures that read it use."""
+    return ARRAY_SEP.join(str(p) for p in parts)
 
 
 def key_name(keypath: Sequence[Any]) -> str:

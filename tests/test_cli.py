@@ -187,7 +187,7 @@ def test_benchmark_json_schema(bench_runs, scenario):
     z = np.load(d / f"{scenario}.npz")
     assert {"study", "config", "schemes"} <= set(summary)
     assert summary["study"] == scenario
-    check_common_config(summary["config"], z["y_cfdl"].dtype)
+    check_common_config(summary["config"], z["cfdl/y"].dtype)
     assert set(summary["schemes"]) == set(BENCH_SCHEMES)
     for key, (Ly, Lu) in BENCH_SCHEMES.items():
         rec = summary["schemes"][key]
@@ -223,7 +223,7 @@ def test_benchmark_npz_schema(bench_runs, scenario, paper_ref):
     assert summary["config"]["noise"]["signal_power"] == pytest.approx(float(np.mean(y_ref**2)), rel=1e-12)
     for key, (Ly, Lu) in BENCH_SCHEMES.items():
         L = Ly + Lu
-        y, u, phi = z[f"y_{key}"], z[f"u_{key}"], z[f"phi_{key}"]
+        y, u, phi = z[f"{key}/y"], z[f"{key}/u"], z[f"{key}/phi"]
         assert y.shape == (N_SEEDS, K_STEPS + 1), key
         assert u.shape == (N_SEEDS, K_STEPS), key
         assert phi.shape == (N_SEEDS, K_STEPS, L), key
@@ -245,7 +245,7 @@ def test_benchmark_metrics_match_npz(bench_runs, scenario):
     for key in BENCH_SCHEMES:
         m = summary["schemes"][key]["metrics"]
         check_metrics_against_npz(
-            m, z["y_ref"], z[f"y_{key}"], z[f"u_{key}"], z[f"status_{key}"] != 0, rtol=1e-4
+            m, z["y_ref"], z[f"{key}/y"], z[f"{key}/u"], z[f"{key}/status"] != 0, rtol=1e-4
         )  # float32 trajectories
 
 
@@ -255,9 +255,9 @@ def test_scenario1_seeds_identical_scenario2_seeds_differ(bench_runs):
     j1 = load_strict_json(bench_runs["scenario1"][0] / "scenario1.json")
     j2 = load_strict_json(bench_runs["scenario2"][0] / "scenario2.json")
     for key in BENCH_SCHEMES:
-        y1, y2 = z1[f"y_{key}"], z2[f"y_{key}"]
+        y1, y2 = z1[f"{key}/y"], z2[f"{key}/y"]
         np.testing.assert_array_equal(y1[0], y1[1])  # no randomness without noise
-        np.testing.assert_array_equal(z1[f"u_{key}"][0], z1[f"u_{key}"][1])
+        np.testing.assert_array_equal(z1[f"{key}/u"][0], z1[f"{key}/u"][1])
         assert j1["schemes"][key]["metrics"]["rmse"]["std"] == 0.0
         assert not np.array_equal(y2[0], y2[1]), key  # each seed draws its own noise
         assert np.max(np.abs(y2[0] - y2[1])) > 1e-7
@@ -291,7 +291,7 @@ def test_observer_writes_files_and_json_schema(observer_run):
     z = np.load(d / "observer.npz")
     assert summary["study"] == "observer"
     cfg = summary["config"]
-    check_common_config(cfg, z["y_step_cfdl"].dtype)
+    check_common_config(cfg, z["step/cfdl/y"].dtype)
     assert cfg["trials"] == N_TRIALS
     learning = cfg["learning"]
     assert set(learning) >= {"gamma", "lead", "q_window"}
@@ -325,11 +325,11 @@ def test_observer_npz_schema_and_consistency(observer_run):
     y_ref = z["y_ref"]
     np.testing.assert_array_equal(y_ref, paper_reference(K))
     for s in OBS_DISTURBANCES:
-        assert z[f"d_{s}"].shape == (N, K), s
-        assert np.all(np.isfinite(z[f"d_{s}"]))
+        assert z[f"{s}/d"].shape == (N, K), s
+        assert np.all(np.isfinite(z[f"{s}/d"]))
         for c in OBS_SCHEMES:
-            t = f"{s}_{c}"
-            y, dhat, rmse_tr, f_ff = z[f"y_{t}"], z[f"dhat_{t}"], z[f"rmse_trials_{t}"], z[f"f_ff_{t}"]
+            t = f"{s}/{c}"
+            y, dhat, rmse_tr, f_ff = z[f"{t}/y"], z[f"{t}/dhat"], z[f"{t}/metrics/rmse"], z[f"{t}/f_ff"]
             assert y.shape == (N, K + 1), t
             assert dhat.shape == (N, K), t
             assert rmse_tr.shape == (N, J), t
@@ -347,11 +347,11 @@ def test_observer_npz_schema_and_consistency(observer_run):
             else:
                 np.testing.assert_array_equal(f_ff, 0.0, err_msg=t)
             r = summary["results"][s][c]
-            ok = ~np.asarray(z[f"status_trials_{t}"] != 0).any(axis=-1)
+            ok = ~np.asarray(z[f"{t}/status_trials"] != 0).any(axis=-1)
             assert r["metrics_last_trial"]["failed"] == int(np.sum(~ok))
             assert ok.all(), t
             # The recorded trajectory is the last trial's: its RMSE is rmse_trials[:, -1].
-            rmse_last = per_seed_metrics(y_ref, y, z[f"u_{t}"])["rmse"]
+            rmse_last = per_seed_metrics(y_ref, y, z[f"{t}/u"])["rmse"]
             np.testing.assert_allclose(rmse_tr[:, -1], rmse_last, rtol=1e-6)
             assert r["metrics_last_trial"]["rmse"]["mean"] == pytest.approx(float(rmse_last.mean()), rel=1e-6)
             np.testing.assert_allclose(r["rmse_per_trial_mean"], rmse_tr.mean(axis=0), rtol=1e-9)
@@ -360,7 +360,7 @@ def test_observer_npz_schema_and_consistency(observer_run):
 def test_observer_random_walk_differs_between_seeds(observer_run):
     d, _, _ = observer_run
     z = np.load(d / "observer.npz")
-    w = z["d_random_walk"]
+    w = z["random_walk/d"]
     assert np.max(np.abs(w)) > 0
     assert not np.allclose(w[0], w[1])
 
@@ -428,14 +428,14 @@ def test_console_script_end_to_end(tmp_path):
     summary = load_strict_json(out / "scenario2.json")
     z = np.load(out / "scenario2.npz")
     # A fresh process does not inherit the test suite's x64 setting: the config records the dtype used.
-    check_common_config(summary["config"], z["y_cfdl"].dtype)
-    rtol = 1e-6 if z["y_cfdl"].dtype == np.float64 else 1e-4
+    check_common_config(summary["config"], z["cfdl/y"].dtype)
+    rtol = 1e-6 if z["cfdl/y"].dtype == np.float64 else 1e-4
     for key, (Ly, Lu) in BENCH_SCHEMES.items():
         rec = summary["schemes"][key]
         check_controller(rec["controller"], Ly, Lu)
         m = rec["metrics"]
         check_metric_block(m, N_SEEDS)
-        rmse = per_seed_metrics(z["y_ref"], z[f"y_{key}"], z[f"u_{key}"])["rmse"]
+        rmse = per_seed_metrics(z["y_ref"], z[f"{key}/y"], z[f"{key}/u"])["rmse"]
         assert m["rmse"]["mean"] == pytest.approx(float(rmse.mean()), rel=rtol)
         match = re.search(rf"^\s*{key}\s+RMSE = ([0-9.]+) ± ([0-9.]+)\s+failed (\d+)/(\d+)", proc.stdout, re.M)
         assert match, f"no RMSE line for {key} in:\n{proc.stdout}"

@@ -248,9 +248,9 @@ def _bench(n=3, k=500):
     y_ref = 0.5 * np.sin(kk / 30)
     d = {"y_ref": y_ref}
     for c in ("a", "b"):
-        d[f"y_{c}"] = y_ref + 0.05 * rng.standard_normal((n, k + 1))
-        d[f"u_{c}"] = rng.standard_normal((n, k))
-        d[f"phi_{c}"] = 0.5 + 0.1 * rng.standard_normal((n, k, 2))
+        d[f"{c}/y"] = y_ref + 0.05 * rng.standard_normal((n, k + 1))
+        d[f"{c}/u"] = rng.standard_normal((n, k))
+        d[f"{c}/phi"] = 0.5 + 0.1 * rng.standard_normal((n, k, 2))
     return d
 
 
@@ -306,11 +306,11 @@ def test_plot_mimo_and_observer_run_with_styles(tmp_path):
             box = ax.get_legend().get_window_extent(r)
             assert not any(box.overlaps(a.get_window_extent(r)) for a in fig.axes), ax.get_gid()
     _png(_save(fig, tmp_path / "mimo.png"))
-    obs = {"y_ref": np.zeros(k + 1), "d_s": rng.standard_normal((3, k))}
+    obs = {"y_ref": np.zeros(k + 1), "s/d": rng.standard_normal((3, k))}
     for c in ("a", "b"):
-        obs[f"y_s_{c}"] = 0.1 * rng.standard_normal((3, k + 1))
-        obs[f"dhat_s_{c}"] = rng.standard_normal((3, k))
-        obs[f"rmse_trials_s_{c}"] = rng.random((3, 4))
+        obs[f"s/{c}/y"] = 0.1 * rng.standard_normal((3, k + 1))
+        obs[f"s/{c}/dhat"] = rng.standard_normal((3, k))
+        obs[f"s/{c}/metrics/rmse"] = rng.random((3, 4))
     _png(_save(figures.plot_observer(obs, ("s",), ("a", "b"), styles=STYLES), tmp_path / "obs.png"))
 
 

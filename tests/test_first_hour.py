@@ -66,7 +66,7 @@ def test_100k_seeds_metrics_only_under_1_gib(tmp_path):
     summary = json.loads((out / "scenario2.json").read_text())
     assert summary["config"]["seeds"] == 100000 and summary["config"]["record"] == "metrics"
     z = np.load(out / "scenario2.npz")
-    assert z["rmse_ffdl"].shape == (100000,) and "y_ffdl" not in z
+    assert z["ffdl/metrics/rmse"].shape == (100000,) and "ffdl/y" not in z
     assert not (out / "scenario2.png").exists()
     print(f"100k seeds: {wall:.1f} s, peak RSS {peak:.0f} MiB")
 
@@ -164,7 +164,7 @@ def test_gains_round_trip(tmp_path):
     assert jb["config"]["params"]["ffdl"] == ran
     assert ja["schemes"]["ffdl"] == jb["schemes"]["ffdl"]
     za, zb = np.load(a / "scenario1.npz"), np.load(b / "scenario1.npz")
-    np.testing.assert_array_equal(za["y_ffdl"], zb["y_ffdl"])
+    np.testing.assert_array_equal(za["ffdl/y"], zb["ffdl/y"])
 
 
 def _gains_file(gains: dict) -> dict:

@@ -24,10 +24,10 @@ def _benchmark_data(n: int, k: int = 80, seed: int = 0) -> dict[str, np.ndarray]
     y_ref = 0.5 * np.sin(kk / 20)
     data: dict[str, np.ndarray] = {"y_ref": y_ref}
     for c in SCHEMES:
-        data[f"y_{c}"] = y_ref[None] + 0.05 * rng.standard_normal((n, k + 1)) * np.exp(-kk / 30)
-        data[f"u_{c}"] = rng.standard_normal((n, k))
-        data[f"phi_{c}"] = 0.5 + 0.1 * rng.standard_normal((n, k, L_OF[c]))
-    data["pivot_ffdl"] = np.array(1)
+        data[f"{c}/y"] = y_ref[None] + 0.05 * rng.standard_normal((n, k + 1)) * np.exp(-kk / 30)
+        data[f"{c}/u"] = rng.standard_normal((n, k))
+        data[f"{c}/phi"] = 0.5 + 0.1 * rng.standard_normal((n, k, L_OF[c]))
+    data["ffdl/pivot"] = np.array(1)
     return data
 
 
@@ -40,13 +40,13 @@ def _observer_data(n: int, j: int, k: int = 60, seed: int = 1):
     data: dict[str, np.ndarray] = {"y_ref": y_ref}
     for s in scen:
         d = 0.1 * np.sin(np.arange(k) / 7)[None] + 0.02 * rng.standard_normal((n, k))
-        data[f"d_{s}"] = d
+        data[f"{s}/d"] = d
         for c in schemes:
-            data[f"y_{s}_{c}"] = y_ref[None] + 0.03 * rng.standard_normal((n, k + 1))
-            data[f"dhat_{s}_{c}"] = np.zeros((n, k)) if c == "mfac" else d + 0.01 * rng.standard_normal((n, k))
+            data[f"{s}/{c}/y"] = y_ref[None] + 0.03 * rng.standard_normal((n, k + 1))
+            data[f"{s}/{c}/dhat"] = np.zeros((n, k)) if c == "mfac" else d + 0.01 * rng.standard_normal((n, k))
             if c != "mfac":
-                data[f"resid_{s}_{c}"] = d + 0.02 * rng.standard_normal((n, k))
-            data[f"rmse_trials_{s}_{c}"] = np.exp(-np.arange(j))[None] * (1 + rng.random((n, j)))
+                data[f"{s}/{c}/resid"] = d + 0.02 * rng.standard_normal((n, k))
+            data[f"{s}/{c}/metrics/rmse"] = np.exp(-np.arange(j))[None] * (1 + rng.random((n, j)))
     return data, scen, schemes
 
 
@@ -151,8 +151,8 @@ def test_data_model_residual_is_zero_on_an_exact_data_model():
 
 
 def _fail(data, scheme, status, k_fail):
-    data[f"status_{scheme}"] = np.asarray(status)
-    data[f"k_fail_{scheme}"] = np.asarray(k_fail)
+    data[f"{scheme}/status"] = np.asarray(status)
+    data[f"{scheme}/k_fail"] = np.asarray(k_fail)
 
 
 @pytest.mark.parametrize("n", [3, 1])
@@ -180,7 +180,7 @@ def test_plot_benchmark(tmp_path, n):
     styles = set()
     for c in SCHEMES:
         ln = _line(ax_t, f"y_{c}")
-        np.testing.assert_allclose(ln.get_ydata(), data[f"y_{c}"].mean(axis=0))
+        np.testing.assert_allclose(ln.get_ydata(), data[f"{c}/y"].mean(axis=0))
         styles.add((ln.get_color(), ln.get_linestyle()))
         bands = _band(ax_t, f"y_{c}_band")
         if n == 1:
@@ -188,27 +188,27 @@ def test_plot_benchmark(tmp_path, n):
         else:
             assert len(bands) == 1 and isinstance(bands[0], PolyCollection)
             lo, hi = _band_bounds(bands[0])
-            q05, q95 = _p05_p95(data[f"y_{c}"])
+            q05, q95 = _p05_p95(data[f"{c}/y"])
             assert lo == pytest.approx(q05.min())
             assert hi == pytest.approx(q95.max())
         # error panel: |y* - y| from k = 1, log axis
         le = _line(ax_e, f"absE_{c}")
         np.testing.assert_allclose(
-            le.get_ydata(), np.abs(data["y_ref"][1:] - data[f"y_{c}"][:, 1:]).mean(axis=0), rtol=1e-9
+            le.get_ydata(), np.abs(data["y_ref"][1:] - data[f"{c}/y"][:, 1:]).mean(axis=0), rtol=1e-9
         )
         np.testing.assert_array_equal(le.get_xdata(), np.arange(1, 81))
         lu = _line(ax_u, f"u_{c}")
-        np.testing.assert_allclose(lu.get_ydata(), data[f"u_{c}"].mean(axis=0))
+        np.testing.assert_allclose(lu.get_ydata(), data[f"{c}/u"].mean(axis=0))
     assert len({s[0] for s in styles}) == 3 and len({s[1] for s in styles}) == 3  # colour and style differ
     assert ax_e.get_yscale() == "log"
 
     # PG panels: every component, labelled by its increment; pivot thickest
     for c in SCHEMES:
         ax_p = _ax(fig, f"pg_{c}")
-        pivot = int(data.get(f"pivot_{c}", 0))
+        pivot = int(data.get(f"{c}/pivot", 0))
         lines = [_line(ax_p, f"phi_{c}_{i}") for i in range(L_OF[c])]
         for i, ln in enumerate(lines):
-            np.testing.assert_allclose(ln.get_ydata(), data[f"phi_{c}"][:, :, i].mean(axis=0))
+            np.testing.assert_allclose(ln.get_ydata(), data[f"{c}/phi"][:, :, i].mean(axis=0))
         assert int(np.argmax([ln.get_linewidth() for ln in lines])) == pivot
         texts = [t.get_text() for t in ax_p.get_legend().get_texts()]
         assert len(texts) == L_OF[c] and all(t.startswith(f"φ̂{i + 1} ·") for i, t in enumerate(texts))
@@ -217,7 +217,7 @@ def test_plot_benchmark(tmp_path, n):
 
     # variance of e = y_ref - y, seed mean, at window end
     for c in SCHEMES:
-        e = data["y_ref"][None] - data[f"y_{c}"]
+        e = data["y_ref"][None] - data[f"{c}/y"]
         direct = np.array([[np.var(e[s, i : i + window]) for i in range(81 - window + 1)] for s in range(n)])
         ln = _line(ax_v, f"var_{c}")
         np.testing.assert_allclose(ln.get_ydata(), direct.mean(axis=0), rtol=1e-10)
@@ -247,7 +247,7 @@ def test_plot_benchmark_zoom_on_reference_switch():
     assert ax_z.get_xlim() == (350, 430)
     ln = _line(ax_z, "y_cfdl")
     np.testing.assert_array_equal(ln.get_xdata(), np.arange(350, 431))
-    np.testing.assert_allclose(ln.get_ydata(), data["y_cfdl"][:, 350:431].mean(axis=0))
+    np.testing.assert_allclose(ln.get_ydata(), data["cfdl/y"][:, 350:431].mean(axis=0))
     # a horizon that ends before the switch zooms on the start-up instead
     short = mp.plot_benchmark(_benchmark_data(2, k=100), ("cfdl",))
     assert _ax(short, "zoom").get_xlim() == (0, 80)
@@ -257,17 +257,17 @@ def test_plot_benchmark_uses_only_valid_seeds_and_marks_failures():
     data = _benchmark_data(5)
     imax = np.iinfo(np.int32).max
     _fail(data, "pfdl", [0, 2, 0, 1, 0], [imax, 30, imax, 55, imax])
-    data["y_pfdl"][1, 30:] = data["y_pfdl"][1, 30]  # frozen after failure, as the simulator records
-    data["y_pfdl"][3, 55:] = 1e3
+    data["pfdl/y"][1, 30:] = data["pfdl/y"][1, 30]  # frozen after failure, as the simulator records
+    data["pfdl/y"][3, 55:] = 1e3
     fig = mp.plot_benchmark(data, SCHEMES)
     ax_t = _ax(fig, "tracking")
     # a failed seed counts until its failure step, and nowhere after it
-    want = _masked(data["y_pfdl"], [81, 30, 81, 55, 81])
+    want = _masked(data["pfdl/y"], [81, 30, 81, 55, 81])
     np.testing.assert_allclose(_line(ax_t, "y_pfdl").get_ydata(), np.nanmean(want, axis=0))
     lo, hi = _band_bounds(_band(ax_t, "y_pfdl_band")[0])
     assert hi == pytest.approx(np.nanmax(_p05_p95(want)[1]))
     assert ax_t.get_ylim()[1] < 10  # the 1e3 after the failure is masked, not drawn
-    np.testing.assert_allclose(_line(ax_t, "y_cfdl").get_ydata(), data["y_cfdl"].mean(axis=0))
+    np.testing.assert_allclose(_line(ax_t, "y_cfdl").get_ydata(), data["cfdl/y"].mean(axis=0))
     ticks = _line(ax_t, "kfail_pfdl")
     np.testing.assert_array_equal(np.sort(ticks.get_xdata()), [30, 55])
     assert _line(_ax(fig, "error"), "kfail_pfdl") is not None
@@ -281,23 +281,23 @@ def test_plot_benchmark_all_seeds_failed_draws_no_mean():
     _fail(data, "ffdl", [1, 1, 1], [5, 6, 7])
     fig = mp.plot_benchmark(data, SCHEMES)
     mean = _line(_ax(fig, "tracking"), "y_ffdl").get_ydata()
-    np.testing.assert_allclose(mean[:5], data["y_ffdl"][:, :5].mean(axis=0))
-    np.testing.assert_allclose(mean[6], data["y_ffdl"][2, 6])  # only the seed failing at 7 is valid
+    np.testing.assert_allclose(mean[:5], data["ffdl/y"][:, :5].mean(axis=0))
+    np.testing.assert_allclose(mean[6], data["ffdl/y"][2, 6])  # only the seed failing at 7 is valid
     assert np.isnan(mean[7:]).all()  # no seed is valid from step 7 on
     np.testing.assert_array_equal(_line(_ax(fig, "tracking"), "kfail_ffdl").get_xdata(), [5, 6, 7])
     # failed at an unknown step: valid nowhere, no mean drawn
-    del data["k_fail_ffdl"]
+    del data["ffdl/k_fail"]
     fig = mp.plot_benchmark(data, SCHEMES)
     assert not [ln for ln in _ax(fig, "tracking").get_lines() if ln.get_gid() == "y_ffdl"]
 
 
 def test_plot_benchmark_nonfinite_seed_counts_as_failed():
     data = _benchmark_data(3)
-    data["y_cfdl"][2, 40:] = np.nan
+    data["cfdl/y"][2, 40:] = np.nan
     fig = mp.plot_benchmark(data, SCHEMES)
     mean = _line(_ax(fig, "tracking"), "y_cfdl").get_ydata()
-    np.testing.assert_allclose(mean[:40], data["y_cfdl"][:, :40].mean(axis=0))
-    np.testing.assert_allclose(mean[40:], data["y_cfdl"][:2, 40:].mean(axis=0))
+    np.testing.assert_allclose(mean[:40], data["cfdl/y"][:, :40].mean(axis=0))
+    np.testing.assert_allclose(mean[40:], data["cfdl/y"][:2, 40:].mean(axis=0))
     assert "1 failed" in fig.get_suptitle()
 
 
@@ -307,13 +307,13 @@ def test_seed_subset_is_bounded():
     status = np.zeros(n, int)
     status[:5] = 1
     _fail(data, "cfdl", status, np.where(status, 3, np.iinfo(np.int32).max))
-    sel = mp.select_seeds(data, "cfdl", n, check=("y_cfdl",))
+    sel = mp.select_seeds(data, "cfdl", n, check=("cfdl/y",))
     np.testing.assert_array_equal(sel.idx, np.arange(mp.MAX_PLOT_SEEDS))
     np.testing.assert_array_equal(sel.valid_to[:6], [3, 3, 3, 3, 3, np.iinfo(np.int32).max])
     assert sel.n_failed == 5 and sel.n_total == n
     fig = mp.plot_benchmark(data, ("cfdl",))
     ln = _line(_ax(fig, "tracking"), "y_cfdl")
-    want = _masked(data["y_cfdl"][: mp.MAX_PLOT_SEEDS], [3] * 5 + [21] * (mp.MAX_PLOT_SEEDS - 5))
+    want = _masked(data["cfdl/y"][: mp.MAX_PLOT_SEEDS], [3] * 5 + [21] * (mp.MAX_PLOT_SEEDS - 5))
     np.testing.assert_allclose(ln.get_ydata(), np.nanmean(want, axis=0))
     assert any(
         f"first {mp.MAX_PLOT_SEEDS} of {n} drawn" in t.get_text() for t in _ax(fig, "tracking").get_legend().get_texts()
@@ -326,7 +326,7 @@ def test_plot_benchmark_small_k_and_labels(tmp_path):
     ax_t, ax_v = _ax(fig, "tracking"), _ax(fig, "variance")
     assert [t.get_text() for t in ax_t.get_legend().get_texts()] == ["y* (reference)", "CFDL", "FFDL(2,2)"]
     ln = _line(ax_v, "var_ffdl")
-    e = data["y_ref"][None] - data["y_ffdl"]
+    e = data["y_ref"][None] - data["ffdl/y"]
     np.testing.assert_allclose(ln.get_ydata(), [np.var(e, axis=1).mean()])
     np.testing.assert_array_equal(ln.get_xdata(), [4])
     assert ln.get_marker() == "o"  # a single point must be visible
@@ -335,18 +335,18 @@ def test_plot_benchmark_small_k_and_labels(tmp_path):
 
 def test_plot_benchmark_rejects_bad_shapes():
     data = _benchmark_data(2, k=10)
-    data["y_pfdl"] = data["y_pfdl"][:, :-1]
-    with pytest.raises(ValueError, match="y_pfdl"):
+    data["pfdl/y"] = data["pfdl/y"][:, :-1]
+    with pytest.raises(ValueError, match="pfdl/y"):
         mp.plot_benchmark(data)
-    del data["phi_cfdl"]
-    with pytest.raises(KeyError, match="phi_cfdl"):
+    del data["cfdl/phi"]
+    with pytest.raises(KeyError, match="cfdl/phi"):
         mp.plot_benchmark(data, ("cfdl",))
 
 
 def test_plot_benchmark_linear_scale_when_variance_has_zeros():
     data = _benchmark_data(2, k=20)
     for c in SCHEMES:
-        data[f"y_{c}"] = np.repeat(data["y_ref"][None], 2, axis=0)  # perfect tracking
+        data[f"{c}/y"] = np.repeat(data["y_ref"][None], 2, axis=0)  # perfect tracking
     fig = mp.plot_benchmark(data, window=5)
     assert _ax(fig, "variance").get_yscale() == "linear"
 
@@ -355,7 +355,7 @@ def test_plot_benchmark_linear_scale_when_variance_spans_less_than_a_decade():
     data = _benchmark_data(2, k=30)
     rng = np.random.default_rng(5)
     for c in SCHEMES:
-        data[f"y_{c}"] = data["y_ref"][None] + 0.1 * rng.standard_normal((2, 31))  # stationary error
+        data[f"{c}/y"] = data["y_ref"][None] + 0.1 * rng.standard_normal((2, 31))  # stationary error
     fig = mp.plot_benchmark(data, window=25)
     var = np.concatenate([ln.get_ydata() for ln in _ax(fig, "variance").get_lines()])
     assert var.max() / var.min() < 10
@@ -389,7 +389,7 @@ def test_plot_observer(tmp_path, n, j):
         for c in schemes:
             ln = _line(ax_e, f"absE_{s}_{c}")
             np.testing.assert_allclose(
-                ln.get_ydata(), np.abs(data["y_ref"][1:] - data[f"y_{s}_{c}"][:, 1:]).mean(axis=0), rtol=1e-9
+                ln.get_ydata(), np.abs(data["y_ref"][1:] - data[f"{s}/{c}/y"][:, 1:]).mean(axis=0), rtol=1e-9
             )
             assert len(_band(ax_e, f"absE_{s}_{c}_band")) == (1 if n > 1 else 0)
 
@@ -397,18 +397,18 @@ def test_plot_observer(tmp_path, n, j):
         assert [ln.get_gid() for ln in ax_d.get_lines()] == [f"d_{s}"]
         truth = _line(ax_d, f"d_{s}")
         assert matplotlib.colors.to_hex(truth.get_color()) == "#000000"
-        np.testing.assert_allclose(truth.get_ydata(), data[f"d_{s}"].mean(axis=0))
+        np.testing.assert_allclose(truth.get_ydata(), data[f"{s}/d"].mean(axis=0))
 
         # d̂ against the residual it estimates, only for the scheme with an observer
         assert [ln.get_gid() for ln in ax_h.get_lines()] == [f"resid_{s}_ieso", f"dhat_{s}_ieso"]
-        np.testing.assert_allclose(_line(ax_h, f"resid_{s}_ieso").get_ydata(), data[f"resid_{s}_ieso"].mean(axis=0))
-        np.testing.assert_allclose(_line(ax_h, f"dhat_{s}_ieso").get_ydata(), data[f"dhat_{s}_ieso"].mean(axis=0))
+        np.testing.assert_allclose(_line(ax_h, f"resid_{s}_ieso").get_ydata(), data[f"{s}/ieso/resid"].mean(axis=0))
+        np.testing.assert_allclose(_line(ax_h, f"dhat_{s}_ieso").get_ydata(), data[f"{s}/ieso/dhat"].mean(axis=0))
         assert "IESO-FFDL" in ax_h.get_title(loc="left") and "corr" in ax_h.get_title(loc="left")
 
         for c in schemes:
             ln = _line(ax_j, f"rmse_{s}_{c}")
             np.testing.assert_array_equal(ln.get_xdata(), np.arange(1, j + 1))
-            np.testing.assert_allclose(ln.get_ydata(), data[f"rmse_trials_{s}_{c}"].mean(axis=0))
+            np.testing.assert_allclose(ln.get_ydata(), data[f"{s}/{c}/metrics/rmse"].mean(axis=0))
             assert ln.get_marker() == "o"
             bands = _band(ax_j, f"rmse_{s}_{c}_band")
             if n == 1:
@@ -435,22 +435,22 @@ def test_plot_observer(tmp_path, n, j):
 def test_plot_observer_computes_residual_when_absent_and_masks_failures():
     data, scen, schemes = _observer_data(4, 3)
     for s in scen:
-        del data[f"resid_{s}_ieso"]
-    data["phi_repeatable_ieso"] = 0.2 * np.ones((4, 60, 2))
-    data["u_repeatable_ieso"] = np.random.default_rng(0).standard_normal((4, 60))
-    data["pivot_ieso"] = np.array(1)
-    data["status_repeatable_ieso"] = np.array([0, 4, 0, 0])
-    data["k_fail_repeatable_ieso"] = np.array(
+        del data[f"{s}/ieso/resid"]
+    data["repeatable/ieso/phi"] = 0.2 * np.ones((4, 60, 2))
+    data["repeatable/ieso/u"] = np.random.default_rng(0).standard_normal((4, 60))
+    data["repeatable/ieso/pivot"] = np.array(1)
+    data["repeatable/ieso/status"] = np.array([0, 4, 0, 0])
+    data["repeatable/ieso/k_fail"] = np.array(
         [np.iinfo(np.int32).max, 17, np.iinfo(np.int32).max, np.iinfo(np.int32).max]
     )
     fig = mp.plot_observer(data, scen, schemes)
     ax_e, _, ax_h, ax_j = fig.axes[:4]
     ok = [0, 2, 3]
-    want = mp.data_model_residual(_masked(data["y_repeatable_ieso"], [61, 17, 61, 61]),
-                                  _masked(data["u_repeatable_ieso"], [60, 17, 60, 60]), data["phi_repeatable_ieso"], 1)
+    want = mp.data_model_residual(_masked(data["repeatable/ieso/y"], [61, 17, 61, 61]),
+                                  _masked(data["repeatable/ieso/u"], [60, 17, 60, 60]), data["repeatable/ieso/phi"], 1)
     np.testing.assert_allclose(_line(ax_h, "resid_repeatable_ieso").get_ydata(), np.nanmean(want, axis=0))
     np.testing.assert_allclose(
-        _line(ax_j, "rmse_repeatable_ieso").get_ydata(), data["rmse_trials_repeatable_ieso"][ok].mean(axis=0)
+        _line(ax_j, "rmse_repeatable_ieso").get_ydata(), data["repeatable/ieso/metrics/rmse"][ok].mean(axis=0)
     )
     np.testing.assert_array_equal(_line(ax_e, "kfail_repeatable_ieso").get_xdata(), [17])
     assert "1/4 failed" in fig.get_suptitle()
@@ -462,8 +462,8 @@ def test_plot_observer_single_scenario_missing_key():
     data, scen, schemes = _observer_data(2, 3)
     fig = mp.plot_observer(data, scen[:1], schemes)
     assert len(fig.axes) == 4
-    del data["d_random"]
-    with pytest.raises(KeyError, match="d_random"):
+    del data["random/d"]
+    with pytest.raises(KeyError, match="random/d"):
         mp.plot_observer(data, scen, schemes)
 
 

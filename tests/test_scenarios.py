@@ -130,7 +130,7 @@ def test_own_scenario_runs_through_reproduce(tmp_path):
     cfg = load(tmp_path / "bench_short.json")["config"]
     assert (cfg["scenario"], cfg["steps"], cfg["seeds"]) == ("bench_short", SHORT_BENCH_STEPS, 2)
     with np.load(tmp_path / "bench_short.npz") as z:
-        assert z["y_ffdl"].shape == (2, SHORT_BENCH_STEPS + 1)  # y(0…K)
+        assert z["ffdl/y"].shape == (2, SHORT_BENCH_STEPS + 1)  # y(0…K)
     for c in ("cfdl", "pfdl", "ffdl"):
         assert c in out
 

@@ -122,20 +122,26 @@ def test_mimo_saves_by_tree_path_and_loads_it_typed(tmp_path):
 
 
 def test_paper_and_observer_records_load_typed(tmp_path):
-    """The benchmark and observer studies' JSON is their record plus definitions; StudyResult.load
-    gives the typed record back (the arrays keep their flat keys), and the tables read it."""
+    """The benchmark and observer studies' JSON is their record plus definitions, their NPZ their
+    typed arrays by tree path; StudyResult.load gives both back typed, and the tables read them."""
     from mfacjax.studies import paper as P
 
     metrics = {"rmse": {"mean": 0.125, "std": 0.5}, "failed": 1, "failures": {"diverged": 1, "lost_tracking": 0}}
     rec = P.PaperRecord("scenario1", {"seeds": 4}, {"cfdl": P.SchemeSummary({"Ly": 0, "Lu": 1}, metrics)})
-    arrays = {"y_ref": np.zeros(3), "y_cfdl": np.ones((4, 3))}
-    StudyResult.of("scenario1", rec, arrays, definitions=P.PAPER_DEFINITIONS, table_fn=P.paper_table).save(
+    arm = P.BenchArrays(np.array([0, 1, 0, 0]), np.array([9, 2, 9, 9]), np.array(0), {"rmse": np.arange(4.0)},
+                        y=np.ones((4, 3)), u=np.ones((4, 2)), phi=np.ones((4, 2, 1)))
+    data = P.PaperArrays(np.zeros(3), {"cfdl": arm})
+    StudyResult.of("scenario1", rec, data, definitions=P.PAPER_DEFINITIONS, table_fn=P.paper_table).save(
         tmp_path / "a", plot=False
     )
     back = StudyResult.load(tmp_path / "a")
     assert isinstance(back.record, P.PaperRecord) and back.record == rec
     assert set(json.loads((tmp_path / "a" / "scenario1.json").read_text())["definitions"]) == set(P.PaperRecord._fields)
-    np.testing.assert_array_equal(back.arrays["y_cfdl"], arrays["y_cfdl"])
+    assert sorted(back.arrays) == ["cfdl/k_fail", "cfdl/metrics/rmse", "cfdl/phi", "cfdl/pivot", "cfdl/status",
+                                   "cfdl/u", "cfdl/y", "y_ref"]
+    assert isinstance(back.data.schemes["cfdl"], P.BenchArrays)
+    np.testing.assert_array_equal(back.data.schemes["cfdl"].y, arm.y)
+    np.testing.assert_array_equal(back.data.schemes["cfdl"].metrics["rmse"], arm.metrics["rmse"])
     assert back.table() == "  cfdl  RMSE = 0.12500 ± 0.50000  failed 1/4 (diverged 1)"
     run = P.ObserverRun(
         {"Ly": 0},
@@ -146,10 +152,19 @@ def test_paper_and_observer_records_load_typed(tmp_path):
         [0.0, 0.0],
     )
     orec = P.ObserverRecord("observer", {"seeds": 2}, {"step": {"ffdl": run}})
-    StudyResult.of("observer", orec, {"y_ref": np.zeros(3)}, definitions=P.OBSERVER_DEFINITIONS,
+    n, k = np.ones((2, 2)), np.ones((2, 3))
+    trial = P.TrialArrays(k, n, np.ones((2, 2, 2)), 2 * n, 3 * n, 4 * n, np.zeros(2), np.zeros(2), np.zeros((2, 2)),
+                          {"rmse": np.full((2, 2), 0.5)})
+    odata = P.ObserverArrays(np.zeros(3), {"step": P.VariantArrays(5 * n, {"ffdl": trial})})
+    StudyResult.of("observer", orec, odata, definitions=P.OBSERVER_DEFINITIONS,
                    table_fn=P.observer_table).save(tmp_path / "b", plot=False)
     oback = StudyResult.load(tmp_path / "b")
     assert isinstance(oback.record.results["step"]["ffdl"], P.ObserverRun) and oback.record == orec
+    assert {"step/d", "step/ffdl/y", "step/ffdl/metrics/rmse", "step/ffdl/status_trials"} <= set(oback.arrays)
+    got = oback.data.variants["step"]
+    np.testing.assert_array_equal(got.d, 5 * n)
+    np.testing.assert_array_equal(got.runs["ffdl"].f_ff, 4 * n)
+    np.testing.assert_array_equal(got.runs["ffdl"].metrics["rmse"], trial.metrics["rmse"])
     assert oback.table() == "  step         ffdl       RMSE(last trial) = 0.25000  failed 0/2"
 
 
@@ -170,3 +185,10 @@ def test_results_saved_before_tree_paths_load_with_their_arrays_untyped():
     mrec = M.MimoRecord("mimo", {"seeds": 1}, {"cfdl": M.SchemeSummary({}, {"failed": 0})})
     mback = M._load(StudyResult.of("mimo", mrec).summary, {"y_ref": np.zeros((3, 2)), "y_cfdl": np.zeros((1, 3, 2))})
     assert mback.record == mrec and mback.data is None
+    from mfacjax.studies import paper as P
+    from mfacjax.studies.result import _LOADERS
+
+    prec = P.PaperRecord("scenario1", {"seeds": 1}, {"cfdl": P.SchemeSummary({}, {"failed": 0})})
+    flat = {"y_ref": np.zeros(3), "y_cfdl": np.zeros((1, 3)), "status_cfdl": np.zeros(1)}
+    pback = _LOADERS["scenario1"](StudyResult.of("scenario1", prec).summary, flat)
+    assert pback.record == prec and pback.data is None and pback.arrays is flat

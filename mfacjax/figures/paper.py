@@ -12,9 +12,9 @@ Monte Carlo convention (all figures; :mod:`mfacjax.figures.common`)
     * **Seed band.** A line is the **mean**, the shaded band the **p05–p95** quantiles over the
       seeds still valid at each sample (:data:`~mfacjax.figures.common.BAND_RULE`); with one
       valid seed there is no band.
-    * **Validity.** A seed is valid at step k while ``k < k_fail_<tag>`` (first invalid step,
-      int32 max if never). A failed seed (``status_<tag> != 0``; without a status array,
-      ``diverged_<tag>`` true in any trial) without a ``k_fail_<tag>`` is valid nowhere. A
+    * **Validity.** A seed is valid at step k while ``k < <tag>/k_fail`` (first invalid step,
+      int32 max if never). A failed seed (``<tag>/status != 0``; without a status array,
+      ``<tag>/diverged`` true in any trial) without a ``<tag>/k_fail`` is valid nowhere. A
       drawn seed whose plotted arrays turn non-finite is failed from that sample on.
     * **Bounded cost.** At most :data:`MAX_PLOT_SEEDS` (64) seeds are drawn per scheme: the
       *first* 64 in seed order, so drawing cost does not grow with the number of seeds (the
@@ -22,25 +22,29 @@ Monte Carlo convention (all figures; :mod:`mfacjax.figures.common`)
       are drawn and how many failed (``failed m/N``); the failure steps of failed seeds are
       marked by ``|`` ticks along the bottom of the tracking / error panels (at most 64).
 
-Array schemas (``K`` steps, ``N`` seeds, ``J`` trials, ``L = Ly + Lu`` PG length)
+Array schemas (``K`` steps, ``N`` seeds, ``J`` trials, ``L = Ly + Lu`` PG length). The keys are
+the tree paths of the studies' NPZ (:func:`mfacjax.tree.array_key`: ``<scheme>/y``), so a
+study's ``arrays`` or its loaded ``.npz`` is what these functions take.
 
-Benchmark (:func:`plot_benchmark`), ``tag = <scheme>``
+Benchmark (:func:`plot_benchmark`; :class:`~mfacjax.studies.paper.PaperArrays`), ``tag = <scheme>``
     ``y_ref``          (K+1,)     y*(k), k = 0..K
-    ``y_<scheme>``     (N, K+1)   y(k)
-    ``u_<scheme>``     (N, K)     u(k), k = 0..K-1 (optional: panel left empty without it)
-    ``phi_<scheme>``   (N, K, L)  φ̂(k)
-    ``pivot_<scheme>`` scalar     0-based index of φ̂_p = Ly (default 0); fixes the component labels
-    ``status_<scheme>``, ``k_fail_<scheme>``, ``diverged_<scheme>``   (N,) optional
+    ``<scheme>/y``     (N, K+1)   y(k)
+    ``<scheme>/u``     (N, K)     u(k), k = 0..K-1 (optional: panel left empty without it)
+    ``<scheme>/phi``   (N, K, L)  φ̂(k)
+    ``<scheme>/pivot`` scalar     0-based index of φ̂_p = Ly (default 0); fixes the component labels
+    ``<scheme>/status``, ``<scheme>/k_fail``, ``<scheme>/diverged``   (N,) optional
 
-Observer (:func:`plot_observer`), ``tag = <dist>_<scheme>`` (last trial's trajectories)
+Observer (:func:`plot_observer`; :class:`~mfacjax.studies.paper.ObserverArrays`),
+``tag = <dist>/<scheme>`` (last trial's trajectories)
     ``y_ref``                (K+1,)
-    ``y_<tag>``              (N, K+1)
-    ``dhat_<tag>``           (N, K)    d̂(k); all zeros for schemes without observer
-    ``resid_<tag>``          (N, K)    optional: data-model residual y(k+1) − y(k) − φ̂(k)ᵀΔH(k)
-    ``u_<tag>``, ``phi_<tag>`` (N, K), (N, K, L)  used to compute the residual when it is absent
-    ``rmse_trials_<tag>``    (N, J)    RMSE of trial j = 1..J
-    ``d_<dist>``             (N, K)    additive disturbance d(k)
-    ``status_<tag>``, ``k_fail_<tag>`` (N,), ``diverged_<tag>`` (N,) or (N, J)   optional
+    ``<tag>/y``              (N, K+1)
+    ``<tag>/dhat``           (N, K)    d̂(k); all zeros for schemes without observer
+    ``<tag>/resid``          (N, K)    optional: data-model residual y(k+1) − y(k) − φ̂(k)ᵀΔH(k)
+    ``<tag>/u``, ``<tag>/phi`` (N, K), (N, K, L)  used to compute the residual when it is absent
+    (``<tag>/pivot``: the pivot, default L // 2)
+    ``<tag>/metrics/rmse``   (N, J)    RMSE of trial j = 1..J
+    ``<dist>/d``             (N, K)    additive disturbance d(k)
+    ``<tag>/status``, ``<tag>/k_fail`` (N,), ``<tag>/diverged`` (N,) or (N, J)   optional
 
 A seed axis may be omitted (``(K+1,)`` instead of ``(1, K+1)``, etc.); it is then ``N = 1``.
 """
@@ -67,6 +71,7 @@ from mfacjax.figures.common import (
 )
 from mfacjax.figures.common import draw_band as _draw_band
 from mfacjax.figures.common import legend_right as _legend_right
+from mfacjax.tree import array_key as _key
 
 __all__ = [
     "BAND_DESCRIPTION",
@@ -229,22 +234,23 @@ def select_seeds(
 ) -> SeedSelection:
     """The first ``limit`` seeds of ``tag`` and the step from which each is masked; ``check``
     keys (seed axis first, time on axis 1) must be finite while a seed is valid. The arrays are
-    ``data``'s ``status_<tag>`` (or ``diverged_<tag>``) and ``k_fail_<tag>`` where present
+    ``data``'s ``<tag>/status`` (or ``<tag>/diverged``) and ``<tag>/k_fail`` where present
     (:func:`select_arm` for typed arrays)."""
     valid = None
-    if f"status_{tag}" in data:
-        status = np.asarray(data[f"status_{tag}"]).reshape(-1)
+    status_key, diverged_key, k_fail_key = (_key(tag, f) for f in ("status", "diverged", "k_fail"))
+    if status_key in data:
+        status = np.asarray(data[status_key]).reshape(-1)
         if status.size != n_total:
-            raise ValueError(f"figures: 'status_{tag}' has {status.size} seeds, expected {n_total}")
+            raise ValueError(f"figures: {status_key!r} has {status.size} seeds, expected {n_total}")
         valid = status == 0
-    elif f"diverged_{tag}" in data:
-        div = np.asarray(data[f"diverged_{tag}"], bool).reshape(n_total, -1)
+    elif diverged_key in data:
+        div = np.asarray(data[diverged_key], bool).reshape(n_total, -1)
         valid = ~div.any(axis=1)
     k_fail_all = None
-    if f"k_fail_{tag}" in data:
-        k_fail_all = np.asarray(data[f"k_fail_{tag}"]).reshape(-1)
+    if k_fail_key in data:
+        k_fail_all = np.asarray(data[k_fail_key]).reshape(-1)
         if k_fail_all.size != n_total:
-            raise ValueError(f"figures: 'k_fail_{tag}' has {k_fail_all.size} seeds, expected {n_total}")
+            raise ValueError(f"figures: {k_fail_key!r} has {k_fail_all.size} seeds, expected {n_total}")
     return select_arm(n_total, valid, k_fail_all, [data[k] for k in check if k in data], limit)
 
 
@@ -456,7 +462,7 @@ def plot_benchmark(
     ``"var_<s>"``, ``"phi_<s>_<i>"``, ``"kfail_<s>"``; bands ``"<line gid>_band"``.
 
     Args:
-        data: arrays as in the module docstring (``u_<scheme>`` optional).
+        data: arrays as in the module docstring (``<scheme>/u`` optional).
         schemes: scheme names in drawing order.
         title: figure suptitle (omitted if empty).
         window: sliding-window length ``w``; clamped to [1, K+1].
@@ -511,11 +517,12 @@ def plot_benchmark(
     for idx, scheme in enumerate(schemes):
         color, ls = _style(idx, scheme, styles)
         name = _label(scheme, labels)
-        n = _n_seeds(data, f"y_{scheme}", 2)
-        sel = select_seeds(data, scheme, n, check=(f"y_{scheme}",))
+        y_key, u_key, phi_key = _key(scheme, "y"), _key(scheme, "u"), _key(scheme, "phi")
+        n = _n_seeds(data, y_key, 2)
+        sel = select_seeds(data, scheme, n, check=(y_key,))
         note = _seed_note(sel)
         notes.append(f"{name}: {sel.n_plotted} seeds" + (f", {sel.n_failed} failed" if sel.n_failed else ""))
-        y = _take(data, f"y_{scheme}", 2, sel, kp1)
+        y = _take(data, y_key, 2, sel, kp1)
 
         _mean_band(ax_t, k_y, y, color=color, ls=ls, label=name + note, gid=f"y_{scheme}")
         _mean_band(ax_z, k_y[zsl], y[:, zsl], color=color, ls=ls, label=name, gid=f"y_{scheme}")
@@ -531,15 +538,15 @@ def plot_benchmark(
         abs_lines.append((scheme, k_y[1:], ae, color, ls, name))
         abs_plotted.append(ae)
 
-        if f"u_{scheme}" in data:
-            u = _take(data, f"u_{scheme}", 2, sel, kp1 - 1)
+        if u_key in data:
+            u = _take(data, u_key, 2, sel, kp1 - 1)
             _mean_band(ax_u, k_u, u, color=color, ls=ls, label=name, gid=f"u_{scheme}")
 
-        phi = _take(data, f"phi_{scheme}", 3, sel, kp1 - 1)
+        phi = _take(data, phi_key, 3, sel, kp1 - 1)
         n_l = phi.shape[2]
-        pivot = int(np.asarray(data.get(f"pivot_{scheme}", 0)).item())
+        pivot = int(np.asarray(data.get(_key(scheme, "pivot"), 0)).item())
         if not 0 <= pivot < n_l:
-            raise ValueError(f"figures: pivot_{scheme}={pivot} outside 0..{n_l - 1}")
+            raise ValueError(f"figures: {_key(scheme, 'pivot')}={pivot} outside 0..{n_l - 1}")
         ax_p = ax_pg[idx]
         ax_p.set_gid(f"pg_{scheme}")
         if sel.n_valid_drawn:
@@ -594,7 +601,7 @@ def plot_benchmark(
     _legend_right(ax_e)
     ax_u.set_title(
         f"({'cd'[1 - skip]}) control input u(k)"
-        + ("" if any(f"u_{s}" in data for s in schemes) else "  (not recorded)"),
+        + ("" if any(_key(s, "u") in data for s in schemes) else "  (not recorded)"),
         loc="left",
         fontsize=10,
     )
@@ -626,9 +633,10 @@ def plot_benchmark(
 
 def _trials(data: Mapping[str, np.ndarray], key: str, tag: str, sel: SeedSelection) -> np.ndarray:
     """Per-trial values ``(n, J)`` of the drawn seeds; a failed trial is NaN: per trial from
-    ``diverged_<tag>`` (N, J) when given, else every trial of a failed seed."""
+    ``<tag>/diverged`` (N, J) when given, else every trial of a failed seed."""
     x = np.array(_seeded(_raw(data, key), 2, key)[sel.idx], dtype=float)
-    div = np.asarray(data[f"diverged_{tag}"], bool) if f"diverged_{tag}" in data else None
+    div_key = _key(tag, "diverged")
+    div = np.asarray(data[div_key], bool) if div_key in data else None
     if div is not None and div.size == sel.n_total * x.shape[1]:
         x[div.reshape(sel.n_total, x.shape[1])[sel.idx]] = np.nan
     else:
@@ -653,7 +661,7 @@ def plot_observer(
     Row 2, gid ``"dhat_<s>"``: for every scheme with an observer (``dhat`` not all zero), its
         estimate d̂(k) (dashed) against the data-model residual
         r(k) = y(k+1) − y(k) − φ̂(k)ᵀΔH(k) it estimates (thin solid, same colour): from
-        ``resid_<tag>`` when given, else computed by :func:`data_model_residual` from the
+        ``<dist>/<scheme>/resid`` when given, else computed by :func:`data_model_residual` from the
         recorded y, u, φ̂. The legend gives the correlation of the two seed means.
     Row 3, gid ``"trials_<s>"``: RMSE per trial j = 1..J per scheme, seed mean with markers and
         a band (error bars when J = 1); log y-axis when the values span a decade.
@@ -695,11 +703,11 @@ def plot_observer(
             ax.set_gid(f"{g}_{s}")
         s_name = _label(s, labels, default=s)
 
-        n_d = _n_seeds(data, f"d_{s}", 2)
+        n_d = _n_seeds(data, _key(s, "d"), 2)
         n_d_drawn = min(n_d, MAX_PLOT_SEEDS)
         d_sel = SeedSelection(idx=np.arange(n_d_drawn), valid_to=np.full(n_d_drawn, INT32_MAX), n_total=n_d, n_failed=0,
                               k_fail=np.zeros(0, int))
-        d = _take(data, f"d_{s}", 2, d_sel, kp1 - 1)
+        d = _take(data, _key(s, "d"), 2, d_sel, kp1 - 1)
         _mean_band(ax_d, k_u, d, color="k", label="d(k), additive disturbance", gid=f"d_{s}", lw=1.2)
 
         abs_vals: list[np.ndarray] = []
@@ -710,33 +718,33 @@ def plot_observer(
         for idx, c in enumerate(schemes):
             color, ls = _style(idx, c, styles)
             name = _label(c, labels)
-            tag = f"{s}_{c}"
-            n = _n_seeds(data, f"y_{tag}", 2)
-            sel = select_seeds(data, tag, n, check=(f"y_{tag}",))
+            tag, gtag = _key(s, c), f"{s}_{c}"  # the arrays' tree path, the lines' gid suffix
+            n = _n_seeds(data, _key(tag, "y"), 2)
+            sel = select_seeds(data, tag, n, check=(_key(tag, "y"),))
             if sel.n_failed:
                 summary.append(f"{s_name}/{name}: {sel.n_failed}/{sel.n_total} failed")
-            y = _take(data, f"y_{tag}", 2, sel, kp1)
+            y = _take(data, _key(tag, "y"), 2, sel, kp1)
             ae = np.abs(y_ref[None, 1:] - y[:, 1:])  # e(0) = 0 by the start-up convention
             abs_vals.append(ae)
-            abs_lines.append((tag, ae, color, ls, name + _seed_note(sel)))
-            _fail_ticks(ax_e, sel, color, f"kfail_{tag}")
+            abs_lines.append((gtag, ae, color, ls, name + _seed_note(sel)))
+            _fail_ticks(ax_e, sel, color, f"kfail_{gtag}")
 
-            dhat = _take(data, f"dhat_{tag}", 2, sel, kp1 - 1)
+            dhat = _take(data, _key(tag, "dhat"), 2, sel, kp1 - 1)
             if dhat.size and np.any(np.nan_to_num(dhat) != 0):
                 n_est += 1
                 resid = None
                 src = ""
-                if f"resid_{tag}" in data:
-                    resid = _take(data, f"resid_{tag}", 2, sel, kp1 - 1)
-                elif f"u_{tag}" in data and f"phi_{tag}" in data:
-                    phi = _take(data, f"phi_{tag}", 3, sel, kp1 - 1)
-                    pivot = int(np.asarray(data.get(f"pivot_{tag}", data.get(f"pivot_{c}", phi.shape[2] // 2))).item())
-                    resid = data_model_residual(y, _take(data, f"u_{tag}", 2, sel, kp1 - 1), phi, pivot)
+                if _key(tag, "resid") in data:
+                    resid = _take(data, _key(tag, "resid"), 2, sel, kp1 - 1)
+                elif _key(tag, "u") in data and _key(tag, "phi") in data:
+                    phi = _take(data, _key(tag, "phi"), 3, sel, kp1 - 1)
+                    pivot = int(np.asarray(data.get(_key(tag, "pivot"), phi.shape[2] // 2)).item())
+                    resid = data_model_residual(y, _take(data, _key(tag, "u"), 2, sel, kp1 - 1), phi, pivot)
                     src = " (from y, u, φ̂)"
                 corr = ""
                 if resid is not None and resid.shape[0]:
                     _mean_band(ax_h, k_u, resid, color=color, ls="-", lw=0.8, band_alpha=0.0,
-                               label=f"{name}: residual r(k){src}", gid=f"resid_{tag}", zorder=2)
+                               label=f"{name}: residual r(k){src}", gid=f"resid_{gtag}", zorder=2)
                     a, b = seed_band(dhat).mean, seed_band(resid).mean
                     both = np.isfinite(a) & np.isfinite(b)
                     a, b = a[both], b[both]
@@ -744,11 +752,11 @@ def plot_observer(
                         corr = f"{np.corrcoef(a, b)[0, 1]:.2f}"
                         corrs.append(f"{name} {corr}")
                 _mean_band(ax_h, k_u, dhat, color=color, ls="--", lw=1.6,
-                           label=f"{name}: d̂(k)", gid=f"dhat_{tag}", zorder=3)
+                           label=f"{name}: d̂(k)", gid=f"dhat_{gtag}", zorder=3)
 
-            rmse = _trials(data, f"rmse_trials_{tag}", tag, sel)
+            rmse = _trials(data, _key(tag, "metrics", "rmse"), tag, sel)
             trials = np.arange(1, rmse.shape[1] + 1)
-            _mean_band(ax_j, trials, rmse, color=color, ls=ls, label=name, gid=f"rmse_{tag}", marker="o")
+            _mean_band(ax_j, trials, rmse, color=color, ls=ls, label=name, gid=f"rmse_{gtag}", marker="o")
             if rmse.size:
                 rmse_plotted.append(rmse)
 

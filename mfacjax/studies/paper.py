@@ -6,6 +6,13 @@ repeated trials, learning across them (``mfacjax reproduce observer``).
 Summaries come from :func:`mfacjax.sim.summarize_metrics` (over valid seeds, failures counted by
 status); the configuration record holds the scenario's own description, every params leaf by
 path of every controller, the command and the versions.
+
+Arrays (the NPZ, by tree path as every study's): a benchmark study :class:`PaperArrays` —
+``y_ref``, ``<controller>/{y,u,phi,pivot,status,k_fail}``, ``<controller>/metrics/<metric>``; the
+observer study :class:`ObserverArrays` — ``y_ref``, ``<variant>/d``,
+``<variant>/<controller>/{y,u,phi,dhat,resid,f_ff,status,k_fail,status_trials}``,
+``<variant>/<controller>/metrics/<metric>`` (per trial). ``StudyResult.load(dir)`` reads them
+back typed.
 """
 
 from __future__ import annotations
@@ -23,10 +30,114 @@ from mfacjax.metrics import METRIC_DEFINITIONS
 from mfacjax.scenarios import Scenario, SisoOptions, TrialsOptions, options_of
 from mfacjax.scenarios.paper import BENCHMARK_TRACKING, noise_record
 from mfacjax.sim import SaveAt, run_trials, seed_keys, simulate, summarize_metrics
-from mfacjax.studies.result import Definition, StudyResult, definitions, register
+from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
 from mfacjax.studies.settings import Overrides, controller_setups, params_record
 
 RECORD_MODES = ("full", "metrics")
+
+
+_Y_REF = "y_ref"  # the NPZ key of the reference (no controller or variant may be named so)
+
+
+# --------------------------------------------------------------------------- arrays (<scenario>.npz)
+class BenchArrays(NamedTuple):
+    """One controller of a benchmark study over N seeds (K steps, L = Ly + Lu): ``status`` (N,)
+    int (0 = valid, else the failure code), ``k_fail`` (N,) int (the step a run failed at; a large
+    sentinel for a valid one), ``pivot`` () int (0-based index of φ̂_p in φ̂, = Ly), ``metrics``
+    (the loop's metric name, ``rmse``, ``iae``, … → (N,), output units); with ``record="full"``
+    also ``y`` (N, K+1) the outputs y(0…K), ``u`` (N, K) the inputs u(0…K−1), ``phi`` (N, K, L)
+    φ̂(k) (``None``: not recorded)."""
+
+    status: np.ndarray
+    k_fail: np.ndarray
+    pivot: np.ndarray
+    metrics: dict[str, np.ndarray]
+    y: np.ndarray | None = None
+    u: np.ndarray | None = None
+    phi: np.ndarray | None = None
+
+
+class PaperArrays(NamedTuple):
+    """``<scenario>.npz`` of :func:`run_paper`: ``y_ref`` (K+1,) the reference y*(0…K) and per
+    controller its :class:`BenchArrays` (``schemes``, in the order they ran)."""
+
+    y_ref: np.ndarray
+    schemes: dict[str, BenchArrays]
+
+    def tree(self) -> dict[str, Any]:
+        """The NPZ tree: the controllers (arms) at the top level, beside ``y_ref``."""
+        return {**self.schemes, _Y_REF: self.y_ref}
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> "PaperArrays":
+        """The typed arrays of a saved benchmark NPZ (its tree paths)."""
+        t = unflatten(arrays)
+        y_ref = t.pop(_Y_REF)
+        return cls(y_ref, {c: BenchArrays(**a) for c, a in t.items()})
+
+
+class TrialArrays(NamedTuple):
+    """One controller under one disturbance variant of the observer study, N seeds, J trials, K
+    steps (trajectories of the last trial): ``y`` (N, K+1) y(0…K); ``u`` (N, K); ``phi`` (N, K, L)
+    φ̂(k); ``dhat`` (N, K) d̂(k) (zeros without an observer); ``resid`` (N, K) the data-model
+    residual d̂ estimates, y(k+1) − y(k) − φ̂(k)ᵀΔH(k); ``f_ff`` (N, K) the feedforward learned
+    over the trials; ``status``, ``k_fail`` (N,) of the last trial; ``status_trials`` (N, J) every
+    trial's status; ``metrics`` (the loop's metric name → (N, J), per trial, output units)."""
+
+    y: np.ndarray
+    u: np.ndarray
+    phi: np.ndarray
+    dhat: np.ndarray
+    resid: np.ndarray
+    f_ff: np.ndarray
+    status: np.ndarray
+    k_fail: np.ndarray
+    status_trials: np.ndarray
+    metrics: dict[str, np.ndarray]
+
+
+_D = "d"  # the NPZ key of a variant's disturbance (no controller may be named so)
+
+
+class VariantArrays(NamedTuple):
+    """One disturbance variant of the observer study: ``d`` (N, K) the additive disturbance d(k)
+    and per controller its :class:`TrialArrays` (``runs``, in the order they ran)."""
+
+    d: np.ndarray
+    runs: dict[str, TrialArrays]
+
+    def tree(self) -> dict[str, Any]:
+        """The variant's NPZ subtree: the controllers at its top level, beside ``d``."""
+        return {**self.runs, _D: self.d}
+
+
+class ObserverArrays(NamedTuple):
+    """``observer.npz`` of :func:`run_observer`: ``y_ref`` (K+1,) and per disturbance variant its
+    :class:`VariantArrays` (``variants``, in the order they ran)."""
+
+    y_ref: np.ndarray
+    variants: dict[str, VariantArrays]
+
+    def tree(self) -> dict[str, Any]:
+        """The NPZ tree: the variants at the top level, beside ``y_ref``."""
+        return {**self.variants, _Y_REF: self.y_ref}
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> "ObserverArrays":
+        """The typed arrays of a saved ``observer.npz`` (its tree paths)."""
+        t = unflatten(arrays)
+        y_ref = t.pop(_Y_REF)
+        variants = {}
+        for v, sub in t.items():
+            d = sub.pop(_D)
+            variants[v] = VariantArrays(d, {c: TrialArrays(**a) for c, a in sub.items()})
+        return cls(y_ref, variants)
+
+
+def _check_names(names: tuple[str, ...], reserved: tuple[str, ...], what: str) -> None:
+    clash = set(names) & set(reserved)
+    if clash:
+        raise ValueError(f"{what}: none may be named {sorted(reserved)} (NPZ keys), got {sorted(clash)}")
 
 
 # --------------------------------------------------------------------------- records (<scenario>.json)
@@ -192,25 +303,22 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
     K = sc.steps if steps is None else steps
     check_sizes(seeds, K, seed, record)
     ctrl = sc.controller_names if controllers is None else tuple(controllers)
+    _check_names(ctrl, (_Y_REF,), "controllers")
     keys = seed_keys(seed, seeds)
-    y_ref = sc.reference(K)
-    arrays: dict[str, np.ndarray] = {"y_ref": np.asarray(y_ref)}
+    arms: dict[str, BenchArrays] = {}
     schemes: dict[str, Any] = {}
     recorded: dict[str, Any] = {}
     for name, loop, params, xs, rec in controller_setups(sc, ctrl, K, dtype, overrides):
         recorded[name] = rec
         save = SaveAt(fn=_bench_traj) if record == "full" else SaveAt(steps=False)
         r = jax.device_get(simulate(loop, params, keys, xs, save=save))
+        traj = {}
         if r.trajectory is not None:
             y, u, phi, y_next = r.trajectory
-            arrays[f"y_{name}"] = np.concatenate([y, y_next[:, -1:]], axis=1)
-            arrays[f"u_{name}"] = u
-            arrays[f"phi_{name}"] = phi
-        arrays[f"pivot_{name}"] = np.asarray(loop.loop.loop.controller.pivot)
-        arrays[f"status_{name}"] = np.asarray(r.status)
-        arrays[f"k_fail_{name}"] = np.asarray(r.k_fail)
-        for m, v in r.metrics.items():
-            arrays[f"{m}_{name}"] = np.asarray(v)
+            traj = dict(y=np.concatenate([y, y_next[:, -1:]], axis=1), u=u, phi=phi)
+        arms[name] = BenchArrays(np.asarray(r.status), np.asarray(r.k_fail),
+                                 np.asarray(loop.loop.loop.controller.pivot),
+                                 {m: np.asarray(v) for m, v in r.metrics.items()}, **traj)
         schemes[name] = SchemeSummary(controller_record(loop, params), summarize_metrics(r.metrics, r.status))
         if progress is not None:
             progress(name)
@@ -229,15 +337,16 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
         ),
         schemes,
     )
-    figures = {}
+    data = PaperArrays(np.asarray(sc.reference(K)), arms)
+    out = StudyResult.of(sc.name, rec_, data, definitions=PAPER_DEFINITIONS, table_fn=paper_table)
     if record == "full":
         from mfacjax.figures.paper import plot_benchmark
 
         snr = options_of(sc, SisoOptions).snr_db
         noise = "no disturbance" if snr is None else f"white noise, SNR {snr:g} dB"
-        figures[f"{sc.name}.png"] = lambda: plot_benchmark(arrays, ctrl, title=f"{sc.name}: {noise}", labels=sc.labels)
-    # (the arrays keep their flat keys y_<controller>, …: the figures and tests read them so)
-    return StudyResult.of(sc.name, rec_, arrays, definitions=PAPER_DEFINITIONS, figures=figures, table_fn=paper_table)
+        out.figures[f"{sc.name}.png"] = lambda: plot_benchmark(out.arrays, ctrl, title=f"{sc.name}: {noise}",
+                                                               labels=sc.labels)
+    return out
 
 
 def paper_table(run: Any) -> str:
@@ -281,13 +390,17 @@ def run_observer(
     check_int("trials", J, 1)
     ctrl = sc.controller_names if controllers is None else tuple(controllers)
     dists = sc.variants if variants is None else tuple(variants)
+    _check_names(ctrl, (_D,), "controllers")
+    _check_names(dists, (_Y_REF,), "variants")
     keys = seed_keys(seed, seeds)
-    arrays: dict[str, np.ndarray] = {"y_ref": np.asarray(sc.reference(K))}
+    variants: dict[str, VariantArrays] = {}
     results: dict[str, Any] = {}
     recorded: dict[str, Any] = {}
     lead, q_window = opt.lead, opt.q_window
     for dist in dists:
         results[dist] = {}
+        runs: dict[str, TrialArrays] = {}
+        d = None
         for name in ctrl:
             loop, params, xs = overrides.build(sc, name, steps=K, dtype=dtype, variant=dist)
             recorded[f"{dist}/{name}"] = params_record(params)
@@ -303,18 +416,11 @@ def run_observer(
                 )
             )
             y, u, phi, y_next, dhat, d, inc = tr.last.trajectory
-            tag = f"{dist}_{name}"
-            arrays[f"y_{tag}"] = np.concatenate([y, y_next[:, -1:]], axis=1)
-            arrays[f"u_{tag}"] = u
-            arrays[f"dhat_{tag}"] = dhat
-            arrays[f"resid_{tag}"] = y_next - y - inc  # what d̂ estimates: y(k+1) − y(k) − φ̂ᵀΔH(k)
-            arrays[f"phi_{tag}"] = phi
-            arrays[f"f_ff_{tag}"] = np.asarray(tr.learned[0])
-            arrays[f"rmse_trials_{tag}"] = tr.metrics["rmse"]
-            arrays[f"status_{tag}"] = tr.status[:, -1]
-            arrays[f"k_fail_{tag}"] = tr.k_fail[:, -1]
-            arrays[f"status_trials_{tag}"] = tr.status
-            arrays[f"d_{dist}"] = d
+            runs[name] = TrialArrays(
+                y=np.concatenate([y, y_next[:, -1:]], axis=1), u=u, phi=phi, dhat=dhat,
+                resid=y_next - y - inc,  # what d̂ estimates: y(k+1) − y(k) − φ̂ᵀΔH(k)
+                f_ff=np.asarray(tr.learned[0]), status=tr.status[:, -1], k_fail=tr.k_fail[:, -1],
+                status_trials=tr.status, metrics={m: np.asarray(v) for m, v in tr.metrics.items()})
             ok = np.all(tr.status == 0, axis=1)
             status_any = np.where(ok, 0, np.max(tr.status, axis=1))
             obs = loop.loop.loop.observer
@@ -329,7 +435,8 @@ def run_observer(
                 rmse_per_trial_std=np.std(tr.metrics["rmse"][ok], axis=0).tolist() if ok.any() else None,
             )
             if progress is not None:
-                progress(tag)
+                progress(f"{dist}_{name}")
+        variants[dist] = VariantArrays(d, runs)  # the disturbance of the seeds (the same for every controller)
     disturbances = dict(opt.disturbances)
     rec_ = ObserverRecord(
         sc.name,
@@ -351,11 +458,11 @@ def run_observer(
     )
     from mfacjax.figures.paper import plot_observer
 
-    figures = {f"{sc.name}.png": lambda: plot_observer(arrays, list(dists), ctrl, labels=sc.labels,
-                                                       title=f"Observer study: last of {J} trials, {seeds} seeds")}
-    return StudyResult.of(
-        sc.name, rec_, arrays, definitions=OBSERVER_DEFINITIONS, figures=figures, table_fn=observer_table
-    )
+    out = StudyResult.of(sc.name, rec_, ObserverArrays(np.asarray(sc.reference(K)), variants),
+                         definitions=OBSERVER_DEFINITIONS, table_fn=observer_table)
+    out.figures[f"{sc.name}.png"] = lambda: plot_observer(out.arrays, list(dists), ctrl, labels=sc.labels,
+                                                          title=f"Observer study: last of {J} trials, {seeds} seeds")
+    return out
 
 
 def observer_table(run: Any) -> str:
@@ -373,17 +480,18 @@ def observer_table(run: Any) -> str:
     return "\n".join(lines)
 
 
-def _loader(name: str, record: type, table_fn: Any) -> None:
-    """Register how StudyResult.load reads the study saved as ``<name>.json`` back (typed record)."""
+def _loader(name: str, record: type, arrays_type: type, table_fn: Any) -> None:
+    """Register how StudyResult.load reads the study saved as ``<name>.json`` back (typed record and arrays)."""
     @register(name)
     def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
-        # the arrays keep their flat keys (y_<controller>, …): returned as saved, untyped
-        return StudyResult(
-            name, summary, arrays, table_fn=table_fn, record=record.from_json(summary), data=arrays or None
-        )
+        try:
+            data = arrays_type.from_arrays(arrays) if arrays else None  # --no-npz: the record only
+        except (KeyError, TypeError, AttributeError):  # an NPZ of the layout before tree paths (y_cfdl, …): arrays only
+            data = None
+        return StudyResult(name, summary, arrays, table_fn=table_fn, record=record.from_json(summary), data=data)
 
 
 # the built-in scenarios of these studies (a scenario of your own is read back untyped)
 for _name in ("scenario1", "scenario2", "benchmark"):
-    _loader(_name, PaperRecord, paper_table)
-_loader("observer", ObserverRecord, observer_table)
+    _loader(_name, PaperRecord, PaperArrays, paper_table)
+_loader("observer", ObserverRecord, ObserverArrays, observer_table)

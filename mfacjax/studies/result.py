@@ -21,9 +21,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from mfacjax._io import write_json
-
-#: the separator of the tree paths that name NPZ arrays (``ffdl/status``)
-SEP = "/"
+from mfacjax.tree import ARRAY_SEP as SEP  # the separator of the tree paths that name NPZ arrays (ffdl/status)
 
 
 class Definition(NamedTuple):
