@@ -24,7 +24,7 @@ from mfacjax.scenarios import MimoOptions, Scenario, options_of
 from mfacjax.scenarios.mimo import MIMO_GAINS, decentralized_setup, siso_gains
 from mfacjax.sim import SaveAt, seed_keys, simulate, summarize_metrics
 from mfacjax.studies.paper import check_sizes
-from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
+from mfacjax.studies.result import Definition, StudyResult, as_json, definitions, register, unflatten
 from mfacjax.studies.settings import Overrides, controller_setups
 
 
@@ -108,6 +108,36 @@ class SchemeSummary(NamedTuple):
 
     controller: dict[str, Any]
     metrics: dict[str, Any]
+
+
+class MimoNoise(NamedTuple):
+    """The measurement noise of the MIMO study: ``std`` (per output, output units) and ``kind``."""
+
+    std: float
+    kind: str
+
+
+class MimoConfig(NamedTuple):
+    """What the MIMO study records of its run (``config`` of ``mimo.json``, beside the scenario's
+    own description, :meth:`~mfacjax.scenarios.Scenario.describe`, in the same object): ``plant``
+    (the plant and its source), ``steps`` K, ``seeds`` N, ``seed`` (the base seed), ``noise``
+    (:class:`MimoNoise`), ``y_bound`` (|y_i| beyond it: diverged, output units), ``dtype``,
+    ``record`` (``full`` or ``metrics``), ``settings`` (the ``--set`` lines),
+    ``metric_definitions``, ``params`` (every leaf by path, per scheme), ``command``, ``versions``."""
+
+    plant: Any
+    steps: int
+    seeds: int
+    seed: int
+    noise: MimoNoise
+    y_bound: float
+    dtype: str
+    record: str
+    settings: list[str]
+    metric_definitions: dict[str, str]
+    params: dict[str, Any]
+    command: str
+    versions: dict[str, Any]
 
 
 class MimoRecord(NamedTuple):
@@ -257,25 +287,13 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
         )
         if progress is not None:
             progress(f"siso_{key}")
-    config = {
-        **sc.describe(),
-        "plant": dict(sc.record)["plant"],
-        "steps": K,
-        "seeds": seeds,
-        "seed": seed,
-        "noise": {
-            "std": noise_std,
-            "kind": "white Gaussian measurement noise per output, mfacjax.rng.normal(stream(key), k, i, m)",
-        },
-        "y_bound": opt.y_bound,
-        "dtype": dtype,
-        "record": record,
-        "settings": [str(s) for s in overrides.all],
-        "metric_definitions": METRIC_DEFINITIONS,
-        "params": recorded,
-        "command": command(),
-        "versions": versions(),
-    }
+    run = MimoConfig(
+        plant=dict(sc.record)["plant"], steps=K, seeds=seeds, seed=seed,
+        noise=MimoNoise(noise_std,
+                        "white Gaussian measurement noise per output, mfacjax.rng.normal(stream(key), k, i, m)"),
+        y_bound=opt.y_bound, dtype=dtype, record=record, settings=[str(s) for s in overrides.all],
+        metric_definitions=METRIC_DEFINITIONS, params=recorded, command=command(), versions=versions())
+    config = {**sc.describe(), **as_json(run)}
     rec_ = MimoRecord(sc.name, config, schemes, dec if opt.decentralized else None)
     data = MimoArrays(np.asarray(sc.reference(K)), arms, twins)
     figures = {}

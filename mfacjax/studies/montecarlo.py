@@ -49,15 +49,31 @@ def summarize(
     v = np.where(status == 0, np.nan_to_num(np.asarray(metrics[main], float), nan=-np.inf), -np.inf)
     n_ok = int(np.sum(status == 0))
     idx = np.argsort(-v, kind="stable")[: min(n_worst, n_ok)]
-    out["worst"] = {
-        "metric": main,
-        "valid": [{"seed_index": int(i), main: float(metrics[main][i])} for i in idx],
-        "failed": [
-            {"seed_index": int(i), "status": int(status[i]), "k_fail": int(k_fail[i])}
-            for i in np.flatnonzero(status != 0)[:n_worst]
-        ],
-    }
+    out["worst"] = as_json(WorstSeeds(
+        main,
+        [{"seed_index": int(i), main: float(metrics[main][i])} for i in idx],  # keyed by the metric's name
+        [FailedSeed(int(i), int(status[i]), int(k_fail[i])) for i in np.flatnonzero(status != 0)[:n_worst]],
+    ))
     return out
+
+
+class FailedSeed(NamedTuple):
+    """One failed seed of a batch: ``seed_index`` (in ``seed_keys(seed, seeds)``), ``status`` (the
+    failure code) and ``k_fail`` (the step it failed at)."""
+
+    seed_index: int
+    status: int
+    k_fail: int
+
+
+class WorstSeeds(NamedTuple):
+    """The worst seeds of a batch (``summary["worst"]``): ``metric`` (the main metric),
+    ``valid`` — the largest values of it among the valid seeds, each ``{seed_index, <metric>:
+    value}`` — and ``failed`` (:class:`FailedSeed`, the first failed seeds)."""
+
+    metric: str
+    valid: list[dict[str, Any]]
+    failed: list[FailedSeed]
 
 
 def peak_rss_mib() -> float:
@@ -162,30 +178,20 @@ class MonteCarloStudy:
         return out
 
     def config(self) -> dict[str, Any]:
-        sc = self.sc
-        return {
-            **sc.describe(),
-            "steps": self.K,
-            "dtype": self.dtype,
-            "controllers": list(self.ctrl),
-            "seeds": self.seeds,
-            "seed": self.seed,
-            "chunk": self.chunk_size,
-            "keys": "run (point p, seed i) uses seed_keys(seed, seeds)[i] at every point (common random numbers)",
-            "sweep": [
-                {"path": s.name.rstrip("*"), "relative": s.relative, "values": list(s.values), "bounds": s.bounds}
-                for s in self.sweeps
-            ],
-            "lhs": self.lhs,
-            "points": self.points().tolist(),
-            "settings": [str(s) for s in self.overrides.all],
-            "gains_file": None if self.overrides.gains is None else self.overrides.gains.source,
-            "params": {c: params_record(self.setup(c)[1]) for c in self.ctrl},
-            "statistics": "over the seeds valid at that point (status ok); quantiles np.quantile (linear); cvar95 = "
-                          "mean of the worst ceil(5 %) values",
-            "command": command(),
-            "versions": versions(),
-        }
+        """``montecarlo.json``'s ``config``: the scenario's description
+        (:meth:`~mfacjax.scenarios.Scenario.describe`) and the :class:`MonteCarloConfig` of the run, in one object."""
+        run = MonteCarloConfig(
+            steps=self.K, dtype=self.dtype, controllers=list(self.ctrl), seeds=self.seeds, seed=self.seed,
+            chunk=self.chunk_size,
+            keys="run (point p, seed i) uses seed_keys(seed, seeds)[i] at every point (common random numbers)",
+            sweep=[SweptPath(s.name.rstrip("*"), s.relative, list(s.values), s.bounds) for s in self.sweeps],
+            lhs=self.lhs, points=self.points().tolist(), settings=[str(s) for s in self.overrides.all],
+            gains_file=None if self.overrides.gains is None else self.overrides.gains.source,
+            params={c: params_record(self.setup(c)[1]) for c in self.ctrl},
+            statistics="over the seeds valid at that point (status ok); quantiles np.quantile (linear); cvar95 = "
+                       "mean of the worst ceil(5 %) values",
+            command=command(), versions=versions())
+        return {**self.sc.describe(), **as_json(run)}
 
     def spec(self) -> "ReplaySpec":
         """What :meth:`from_json` needs to rebuild this study (replay), typed."""
@@ -232,6 +238,44 @@ class MonteCarloStudy:
         settings = tuple(Setting(p, v, c) for c, p, v in r.settings)
         return cls(r.scenario, tuple(r.controllers), r.seeds, r.seed, r.chunk, sweeps, r.lhs, r.steps, r.dtype,
                    tuple(tuple(o) for o in r.options), Overrides(settings))
+
+
+class SweptPath(NamedTuple):
+    """One swept parameter as ``config.sweep`` records it: ``path`` (dotted, without a trailing
+    ``*``), ``relative`` (factors on the nominal), ``values`` (the grid's), ``bounds`` ([lo, hi] of a
+    Latin hypercube; ``None``: a grid)."""
+
+    path: str
+    relative: bool
+    values: list[float]
+    bounds: Any
+
+
+class MonteCarloConfig(NamedTuple):
+    """What the Monte Carlo study records of its run (``config`` of ``montecarlo.json``, beside the
+    scenario's description): ``steps`` K, ``dtype``, ``controllers``, ``seeds`` N, ``seed`` (the base
+    seed), ``chunk`` (seeds per chunk), ``keys`` (how the runs draw their keys), ``sweep``
+    (:class:`SweptPath` per swept parameter), ``lhs`` (Latin-hypercube points; ``None``: a grid),
+    ``points`` (P, S) the swept values, ``settings`` (the ``--set`` lines), ``gains_file``
+    (``--gains``; ``None``: none), ``params`` (every leaf by path, per controller), ``statistics``
+    (how the summaries are computed), ``command``, ``versions``."""
+
+    steps: int
+    dtype: str
+    controllers: list[str]
+    seeds: int
+    seed: int
+    chunk: int | None
+    keys: str
+    sweep: list[SweptPath]
+    lhs: int | None
+    points: list[list[float]]
+    settings: list[str]
+    gains_file: str | None
+    params: dict[str, Any]
+    statistics: str
+    command: str
+    versions: dict[str, Any]
 
 
 class SweepSpec(NamedTuple):

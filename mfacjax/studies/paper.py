@@ -30,7 +30,7 @@ from mfacjax.metrics import METRIC_DEFINITIONS
 from mfacjax.scenarios import Scenario, SisoOptions, TrialsOptions, options_of
 from mfacjax.scenarios.paper import BENCHMARK_TRACKING, noise_record
 from mfacjax.sim import SaveAt, run_trials, seed_keys, simulate, summarize_metrics
-from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
+from mfacjax.studies.result import Definition, StudyResult, as_json, definitions, register, unflatten
 from mfacjax.studies.settings import Overrides, controller_setups, params_record
 
 RECORD_MODES = ("full", "metrics")
@@ -268,31 +268,63 @@ def controller_record(loop: Any, params: Any) -> dict[str, Any]:
     return out
 
 
+class BenchConfig(NamedTuple):
+    """What a benchmark or observer study records of its run (``config`` of its JSON, beside the
+    scenario's own description, :meth:`~mfacjax.scenarios.Scenario.describe`, in the same object):
+    ``plant`` (``"paper"``), ``steps`` K, ``seeds`` N, ``seed`` (the base seed), ``gains`` (the
+    scenario's gain table: ``lam``, ``rho``, ``mu``, ``eta``, ``eps``, ``phi_p1``; ``None``: none),
+    ``settings`` (the ``--set`` lines), ``gains_file`` (``--gains``; ``None``: none), ``noise``
+    (``snr_db``, ``signal_power`` = mean(y*²), ``noise_std``), ``y_bound`` (|y| beyond it: diverged,
+    output units), ``lost_tracking`` (the criterion, ``None``: not checked), ``dtype``, ``record``
+    (``full`` or ``metrics``), ``metric_definitions``, ``params`` (every leaf by path, per
+    controller), ``command``, ``versions``."""
+
+    plant: str
+    steps: int
+    seeds: int
+    seed: int
+    gains: dict[str, Any] | None
+    settings: list[str]
+    gains_file: str | None
+    noise: dict[str, Any]
+    y_bound: float
+    lost_tracking: dict[str, Any] | None
+    dtype: str
+    record: str
+    metric_definitions: dict[str, str]
+    params: dict[str, Any]
+    command: str
+    versions: dict[str, Any]
+
+
+class TrialsConfig(NamedTuple):
+    """What the observer study adds to :class:`BenchConfig`: ``trials`` J, ``learning`` (``gamma``,
+    ``lead``, ``q_window``, ``omega0`` [rad/step], ``b0``) and ``disturbances`` (per variant its
+    ``kind`` and settings)."""
+
+    trials: int
+    learning: dict[str, Any]
+    disturbances: list[dict[str, Any]]
+
+
 def _config(sc: Scenario, *, seeds: int, steps: int, seed: int, dtype: str, record: str, overrides: Overrides,
-            params: dict[str, Any], **extra: Any) -> dict[str, Any]:
+            params: dict[str, Any], trials: TrialsConfig | None = None) -> dict[str, Any]:
+    """The ``config`` of a benchmark or observer JSON: the scenario's description, then the
+    :class:`BenchConfig` of the run (and the observer study's :class:`TrialsConfig`)."""
     opt = options_of(sc, SisoOptions)
     noise = noise_record(opt.snr_db, sc.reference(steps))[1] if sc.reference is not None \
         else {"snr_db": None, "noise_std": 0.0}
     g = opt.gains
-    return {
-        **sc.describe(),
-        "steps": steps,
-        "seeds": seeds,
-        "seed": seed,
-        **extra,
-        "gains": None if g is None else {k: getattr(g, k) for k in ("lam", "rho", "mu", "eta", "eps", "phi_p1")},
-        "settings": [str(s) for s in overrides.all],
-        "gains_file": None if overrides.gains is None else overrides.gains.source,
-        "noise": noise,
-        "y_bound": opt.y_bound,
-        "lost_tracking": dataclasses.asdict(BENCHMARK_TRACKING) if opt.tracking else None,
-        "dtype": dtype,
-        "record": record,
-        "metric_definitions": METRIC_DEFINITIONS,
-        "params": params,
-        "command": command(),
-        "versions": versions(),
-    }
+    run = BenchConfig(
+        plant="paper", steps=steps, seeds=seeds, seed=seed,
+        gains=None if g is None else {k: getattr(g, k) for k in ("lam", "rho", "mu", "eta", "eps", "phi_p1")},
+        settings=[str(s) for s in overrides.all],
+        gains_file=None if overrides.gains is None else overrides.gains.source,
+        noise=noise, y_bound=opt.y_bound,
+        lost_tracking=dataclasses.asdict(BENCHMARK_TRACKING) if opt.tracking else None,
+        dtype=dtype, record=record, metric_definitions=METRIC_DEFINITIONS, params=params, command=command(),
+        versions=versions())
+    return {**sc.describe(), **as_json(run), **(as_json(trials) if trials is not None else {})}
 
 
 def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None = None, record: str = "full",
@@ -333,7 +365,6 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
             record=record,
             overrides=overrides,
             params=recorded,
-            plant="paper",
         ),
         schemes,
     )
@@ -449,10 +480,8 @@ def run_observer(
             record="full",
             overrides=overrides,
             params=recorded,
-            plant="paper",
-            trials=J,
-            learning={k: getattr(opt, k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
-            disturbances=[{"kind": d, **disturbances.get(d, {})} for d in dists],
+            trials=TrialsConfig(J, {k: getattr(opt, k) for k in ("gamma", "lead", "q_window", "omega0", "b0")},
+                                [{"kind": d, **disturbances.get(d, {})} for d in dists]),
         ),
         results,
     )

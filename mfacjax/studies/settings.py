@@ -18,7 +18,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -81,6 +81,35 @@ def set_value(params: Any, path: str, value: float, *, what: str = "--set") -> A
     return tree.set_checked(params, path, value, what=f"{what} {path}")
 
 
+class _GainsJson(NamedTuple):
+    """The fields of a ``gains.json`` that :meth:`GainsFile.read` reads, as found (unchecked;
+    ``None``: absent): ``scenario``, ``controller``, ``gains`` (dotted path → value or knots),
+    ``schedule`` (the record of a scheduled file)."""
+
+    scenario: Any = None
+    controller: Any = None
+    gains: Any = None
+    schedule: Any = None
+
+    @classmethod
+    def of(cls, data: Any) -> "_GainsJson":
+        """The fields of the parsed JSON ``data`` (empty for anything but an object). A
+        ``tune.json`` of earlier versions (its gains under ``tuned``) gives its tuned gains, vector
+        gains split into their elements."""
+        if not isinstance(data, dict):
+            return cls()
+        tuned = data.get(_TUNED)
+        if isinstance(tuned, dict) and _GAINS not in data:
+            old = cls(data.get(_SCENARIO), **{k: tuned.get(k) for k in (_CONTROLLER, _GAINS)})
+            vector = isinstance(old.gains, dict) and all(_number_like(v) for v in old.gains.values())
+            return old._replace(gains=scalar_gains(old.gains)) if vector else old
+        return cls(**{k: data.get(k) for k in cls._fields})
+
+
+_SCENARIO, _CONTROLLER, _GAINS, _SCHEDULE = _GainsJson._fields
+_TUNED = "tuned"  # where a tune.json of earlier versions kept its gains
+
+
 @dataclasses.dataclass(frozen=True)
 class GainsFile:
     """A parsed ``gains.json`` (see the module docstring). A file with a ``"schedule"`` record
@@ -104,29 +133,13 @@ class GainsFile:
             raise ValueError(f"cannot read it ({exc.strerror})") from None
         except json.JSONDecodeError as exc:
             raise ValueError(f"not JSON ({exc})") from None
-        if isinstance(data, dict) and isinstance(data.get("tuned"), dict) and "gains" not in data:
-            # a tune.json of earlier versions: its tuned gains by path
-            data = {
-                "scenario": data.get("scenario"),
-                "controller": data["tuned"].get("controller"),
-                "gains": data["tuned"].get("gains"),
-            }
-            if isinstance(data["gains"], dict):
-                data["gains"] = (
-                    scalar_gains(data["gains"])
-                    if all(_number_like(v) for v in data["gains"].values())
-                    else data["gains"]
-                )
-        if (
-            not isinstance(data, dict)
-            or not isinstance(data.get("gains"), dict)
-            or not isinstance(data.get("scenario"), str)
-        ):
+        f = _GainsJson.of(data)
+        if not isinstance(f.gains, dict) or not isinstance(f.scenario, str):
             raise ValueError("not a gains.json: expected {\"scenario\": name, \"controller\": name or null, "
                              "\"gains\": {\"<dotted path>\": value, …}} (mfacjax tune writes one into its --out)")
-        sched = _read_schedule(data.get("schedule")) if data.get("schedule") is not None else None
+        sched = _read_schedule(f.schedule) if f.schedule is not None else None
         gains, knots = [], []
-        for k, v in data["gains"].items():
+        for k, v in f.gains.items():
             if sched is not None and isinstance(v, list):
                 a = _knot_list(k, v)
                 if a.shape[-1] != sched["knots"]:
@@ -142,10 +155,9 @@ class GainsFile:
             gains.append((str(k), float(v)))
         if not gains and not knots:
             raise ValueError("no gains in the file")
-        ctrl = data.get("controller")
-        if ctrl is not None and not isinstance(ctrl, str):
-            raise ValueError(f"'controller' must be a name or null, got {ctrl!r}")
-        return cls(data["scenario"], ctrl, tuple(gains), str(path), tuple(knots), sched)
+        if f.controller is not None and not isinstance(f.controller, str):
+            raise ValueError(f"'controller' must be a name or null, got {f.controller!r}")
+        return cls(f.scenario, f.controller, tuple(gains), str(path), tuple(knots), sched)
 
     def setup(self, scenario: Any, loop: Any, params: Any, steps: int) -> tuple[Any, Any]:
         """``(loop, params)`` with this file's schedules: the loop wrapped in
