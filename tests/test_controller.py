@@ -363,3 +363,64 @@ def test_pid_setpoint_weight_validated():
 
     with pytest.raises(ValueError, match=r"b must lie in \[0, 1\]"):
         PID().params(b=1.5)
+
+
+# ------------------------------------------------------------------ PID under a rate limit (issue 31: the P kick)
+def _pid_u(pid, p, ref, plant=None):
+    """``u(0…K−1)`` of ``pid`` tracking ``ref`` (K,) on ``y(k+1) = plant(y, u)`` (default: y held at 0)."""
+    from mfacjax.controllers.base import ControllerInputs
+
+    plant = plant or (lambda y, u: y)
+
+    def body(c, r):
+        s, y = c
+        s, o = pid.step(p, s, ControllerInputs(y, r, jnp.zeros(())))
+        return (s, plant(y, o.u)), o.u
+
+    return np.asarray(jax.lax.scan(body, (pid.init(p), jnp.zeros((), jnp.float64)), jnp.asarray(ref, jnp.float64))[1])
+
+
+def test_pid_positional_form_keeps_the_proportional_kick_through_a_rate_limit():
+    """P only, y held at 0, a unit reference step at k = 5, K_p = 2, Δu_max = 0.25: the
+    positional form ramps u to K_p = 2 at Δu_max per sample and holds it; the velocity form
+    moves u by Δu_max once and loses the rest of the kick (it stays at 0.25)."""
+    from mfacjax.controllers import PID
+
+    ref = np.where(np.arange(30) >= 5, 1.0, 0.0)
+    kw = dict(kp=2.0, ki=0.0, T=0.1, du_max=0.25, dtype=jnp.float64)
+    k = np.arange(30)
+    want = np.clip(0.25 * (k - 4), 0.0, 2.0)
+    np.testing.assert_allclose(_pid_u(PID(form="positional"), PID().params(**kw), ref), want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(_pid_u(PID(), PID().params(**kw), ref), np.where(k >= 5, 0.25, 0.0), rtol=0, atol=1e-12)
+
+
+def test_pid_positional_form_is_the_positional_law_followed_at_the_rate_limit():
+    """On the integrator y(k+1) = y(k) + 0.1 u(k), the positional form's input is, step by step,
+    u(k) = u(k−1) + clip(u_c(k) − u(k−1), ±Δu_max) with u_c(k) = K_p e(k) + K_i T Σ_{j≤k} e(j)
+    (no saturation bound), computed here independently; without a rate limit both forms agree
+    bit for bit (saturation included)."""
+    from mfacjax.controllers import PID
+
+    K, kp, ki, T, dmax = 120, 1.5, 0.4, 0.1, 0.05
+    ref = np.where(np.arange(K) >= 3, 1.0, 0.0) + 0.3 * np.sin(np.arange(K) / 9.0)
+    plant = lambda y, u: y + 0.1 * u  # noqa: E731
+    got = _pid_u(PID(form="positional"), PID().params(kp=kp, ki=ki, T=T, du_max=dmax, dtype=jnp.float64), ref, plant)
+    y, u, s, want = 0.0, 0.0, 0.0, []
+    for k in range(K):
+        e = ref[k] - y
+        s += ki * T * e
+        u_c = kp * e + s - (kp * (ref[0] - 0.0))  # the velocity law's start-up: no proportional kick at k = 0
+        u = u + np.clip(u_c - u, -dmax, dmax)
+        want.append(u)
+        y = y + 0.1 * u
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    for lim in (dict(), dict(u_min=-0.3, u_max=0.6)):
+        p = PID().params(kp=kp, ki=ki, kd=0.05, T=T, tf=0.2, dtype=jnp.float64, **lim)
+        assert np.array_equal(_pid_u(PID(form="positional"), p, ref, plant), _pid_u(PID(), p, ref, plant))
+
+
+def test_pid_form_validated():
+    from mfacjax.controllers import PID
+
+    with pytest.raises(ValueError, match="form must be one of"):
+        PID(form="ideal")

@@ -14,10 +14,25 @@ with its PG frozen at ``φ = (φ_1, φ_2)``. An optional low-pass on the measure
 ``y_f(0) = y(0)``, to the law in place of ``y(k)`` (the AUV's rate loops on the measured rate;
 not meant for angles). Then the rate limit and saturation of :mod:`mfacjax.controllers.limits`. The derivative acts on
 the measurement (no derivative kick at reference steps) through a first-order filter of time
-constant ``T_f`` (backward Euler). Anti-windup: the increment is added to the *applied*
-``u(k−1)``, so the integral action is the output itself and cannot wind up beyond the limits —
-the velocity form's natural anti-windup. The first step uses ``e(−1) = e(0)`` and ``y(−1) = y(0)``
+constant ``T_f`` (backward Euler). The first step uses ``e(−1) = e(0)`` and ``y(−1) = y(0)``
 (no proportional or derivative kick at start-up); ``u(−1) = 0``.
+
+Two forms under the limits (``PID(form=…)``; ``ΔP(k) = K_p (b Δy*(k+1) − Δy(k))``, the increment
+of the proportional term, ``ΔI(k) = K_i T e(k)``, ``ΔD(k) = D(k) − D(k−1)``):
+
+* ``"velocity"`` (the default): ``u_raw(k) = u(k−1) + ΔP(k) + ΔI(k) + ΔD(k)`` on the *applied*
+  ``u(k−1)``, then the rate limit and the saturation. The integral action is the output itself
+  and cannot wind up beyond the limits (the velocity form's natural anti-windup), but whatever
+  the **rate limit** cuts from an increment is lost: a reference step of ``S`` with
+  ``K_p S > Δu_max`` moves ``u`` by ``Δu_max`` once, the rest of the proportional kick ``K_p S``
+  never comes, and the proportional term stays offset until the integral makes it up.
+* ``"positional"``: the controller keeps its own output ``u_c``, the law before the rate limit,
+  saturated only (the anti-windup against the saturation):
+  ``u_raw(k) = u_c(k−1) + ΔP(k) + ΔI(k) + ΔD(k)``, ``u_c(k) = sat(u_raw(k))``, and the actuator
+  follows it: ``u(k) = sat(rate_limit(u_c(k), u(k−1)))``. Without saturation ``u_c`` is the
+  positional PID ``K_p (b y* − y) + Σ K_i T e + D`` exactly, whatever the rate limit did: the
+  proportional term is not distorted by it, and the applied input ramps to it at ``Δu_max`` per
+  sample. ``u_c(−1) = u(−1)``.
 
 The inputs of every controller (:class:`~mfacjax.controllers.base.ControllerInputs`) (``d̂`` is ignored), so a PID
 plugs into any loop wired for MFAC.
@@ -37,6 +52,7 @@ from mfacjax._validate import check_bool, float_dtype, number, numbers
 from mfacjax.angles import wrap_pi
 from mfacjax.controllers.limits import Limits, apply_limits, limits
 from mfacjax.controllers.base import ControllerInputs
+from mfacjax.smooth import soft_clip
 
 
 class PIDParams(NamedTuple):
@@ -66,8 +82,10 @@ class PIDParams(NamedTuple):
 
 
 class PIDState(NamedTuple):
-    """``e(k−1)``, ``y(k−1)``, ``D(k−1)``, ``u(k−1)`` (shape () each), whether step 0 is next, and
-    the low-passed measurement ``y_f(k−1)`` (``None`` without the filter)."""
+    """``e(k−1)``, ``y(k−1)``, ``D(k−1)``, ``u(k−1)`` (applied; shape () each), whether step 0 is
+    next, the low-passed measurement ``y_f(k−1)`` (``None`` without the filter) and, in the
+    positional form, the controller's output before the rate limit ``u_c(k−1)`` (``None``:
+    the velocity form)."""
 
     e_prev: Array
     y_prev: Array
@@ -75,6 +93,7 @@ class PIDState(NamedTuple):
     u_prev: Array
     first: Array
     y_f: Array | None = None
+    u_c: Array | None = None
 
 
 class PIDOutputs(NamedTuple):
@@ -83,15 +102,23 @@ class PIDOutputs(NamedTuple):
     du: Array
 
 
+#: the forms of the law under the limits (module docstring)
+FORMS = ("velocity", "positional")
+
+
 @dataclasses.dataclass(frozen=True)
 class PID:
-    """Incremental PID (static configuration: ``wrap_angle`` for heading loops)."""
+    """Incremental PID (static configuration: ``wrap_angle`` for heading loops; ``form`` one of
+    :data:`FORMS`, how the law meets the rate limit, module docstring)."""
 
     wrap_angle: bool = False
+    form: str = "velocity"
     data_model: ClassVar[bool] = False  # no PG estimate: an IESO cannot serve it (mfacjax.controllers.base)
 
     def __post_init__(self) -> None:
         check_bool("wrap_angle", self.wrap_angle)
+        if self.form not in FORMS:
+            raise ValueError(f"form must be one of {FORMS}, got {self.form!r}")
 
     @property
     def name(self) -> str:
@@ -125,8 +152,9 @@ class PID:
 
     def init(self, params: PIDParams, y_prev: float | Array = 0.0, u_prev: float | Array = 0.0) -> PIDState:
         zero = jnp.zeros((), params.kp.dtype)
+        u_c = zero + u_prev if self.form == "positional" else None
         return PIDState(e_prev=zero, y_prev=zero + y_prev, d_prev=zero, u_prev=zero + u_prev, first=jnp.ones((), bool),
-                        y_f=None if params.tm is None else zero)
+                        y_f=None if params.tm is None else zero, u_c=u_c)
 
     def step(self, params: PIDParams, state: PIDState, inputs: ControllerInputs) -> tuple[PIDState, PIDOutputs]:
         y, y_ref_next, _ = inputs
@@ -151,8 +179,15 @@ class PID:
             if self.wrap_angle:
                 dref = wrap_pi(dref)
             de = de + (params.b - 1.0) * dref
-        u_raw = state.u_prev + params.kp * de + params.ki * params.T * e + (d - state.d_prev)
-        u = apply_limits(params.limits, u_raw, state.u_prev)
+        increment = params.kp * de + params.ki * params.T * e + (d - state.d_prev)
+        u_c = None
+        if self.form == "velocity":  # on the applied u(k−1)
+            u_raw = state.u_prev + increment
+        else:  # positional: on the controller's own output u_c(k−1), saturated only
+            lim = params.limits
+            u_raw = state.u_c + increment
+            u_c = soft_clip(u_raw, lim.u_min, lim.u_max, lim.softness)
+        u = apply_limits(params.limits, u_raw if u_c is None else u_c, state.u_prev)
         du = u - state.u_prev
-        new = PIDState(e_prev=e, y_prev=y, d_prev=d, u_prev=u, first=jnp.zeros((), bool), y_f=y_f)
+        new = PIDState(e_prev=e, y_prev=y, d_prev=d, u_prev=u, first=jnp.zeros((), bool), y_f=y_f, u_c=u_c)
         return new, PIDOutputs(u=u, u_raw=u_raw, du=du)
