@@ -414,9 +414,9 @@ def test_string_key_counter_sees_dict_records(tmp_path):
 
 
 #: string keys per 100 lines, at most (a ratchet: measured at 10.3 / 0.7 / 6.0 when the study layer moved to
-#: typed records, from 31.7 / 30.1 / 10.5; the issue's target for the studies is 8, not met yet: the benchmark
-#: study's NPZ and the settings module still speak string keys)
-STRING_KEYS_AT_MOST = {"studies": 10.5, "studies/claims": 1.0, "figures": 6.5}
+#: typed records, from 31.7 / 30.1 / 10.5; the studies at 7.40 once the benchmark and observer NPZ took tree paths
+#: and the study configs and the gains file became records — the issue's target of 8 met)
+STRING_KEYS_AT_MOST = {"studies": 7.5, "studies/claims": 1.0, "figures": 6.5}
 
 
 @pytest.mark.parametrize("sub", sorted(STRING_KEYS_AT_MOST))
