@@ -373,9 +373,8 @@ def run_paper(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None 
     if record == "full":
         from mfacjax.figures.paper import plot_benchmark
 
-        snr = options_of(sc, SisoOptions).snr_db
-        noise = "no disturbance" if snr is None else f"white noise, SNR {snr:g} dB"
-        out.figures[f"{sc.name}.png"] = lambda: plot_benchmark(out.arrays, ctrl, title=f"{sc.name}: {noise}",
+        # the scenario's own description (its environment may be its own: the SNR option alone does not say it)
+        out.figures[f"{sc.name}.png"] = lambda: plot_benchmark(out.arrays, ctrl, title=f"{sc.name}: {sc.description}",
                                                                labels=sc.labels)
     return out
 
