@@ -179,13 +179,11 @@ class PID:
             if self.wrap_angle:
                 dref = wrap_pi(dref)
             de = de + (params.b - 1.0) * dref
-        increment = params.kp * de + params.ki * params.T * e + (d - state.d_prev)
         u_c = None
-        if self.form == "velocity":  # on the applied u(k−1)
-            u_raw = state.u_prev + increment
-        else:  # positional: on the controller's own output u_c(k−1), saturated only
+        base = state.u_prev if self.form == "velocity" else state.u_c  # the applied u(k−1), or the controller's own
+        u_raw = base + params.kp * de + params.ki * params.T * e + (d - state.d_prev)  # (one association: bit for bit)
+        if self.form == "positional":  # its own output, saturated only
             lim = params.limits
-            u_raw = state.u_c + increment
             u_c = soft_clip(u_raw, lim.u_min, lim.u_max, lim.softness)
         u = apply_limits(params.limits, u_raw if u_c is None else u_c, state.u_prev)
         du = u - state.u_prev
