@@ -356,10 +356,10 @@ def test_learning_decreases_rmse_and_settles(observer_study, kind):
     (for the seed mean and for each of the 16 seeds) and settles: trials 8–10 within 5 % of each
     other (measured 1.3 % for both), last trial ≤ 0.6 × trial 1 (measured 0.53 / 0.53)."""
     arrays, summary = observer_study
-    rmse = arrays[f"rmse_trials_{kind}_ieso_ffdl"]
+    rmse = arrays[f"{kind}/ieso_ffdl/metrics/rmse"]
     assert rmse.shape == (16, 10)
-    assert arrays[f"status_trials_{kind}_ieso_ffdl"].shape == (16, 10)
-    assert not arrays[f"status_trials_{kind}_ieso_ffdl"].any()  # every seed and trial valid (was diverged_*)
+    assert arrays[f"{kind}/ieso_ffdl/status_trials"].shape == (16, 10)
+    assert not arrays[f"{kind}/ieso_ffdl/status_trials"].any()  # every seed and trial valid (was diverged_*)
     mean = rmse.mean(axis=0)
     np.testing.assert_allclose(mean, summary["results"][kind]["ieso_ffdl"]["rmse_per_trial_mean"], rtol=1e-12)
     assert np.all(np.diff(mean[:5]) < 0), mean
@@ -437,7 +437,7 @@ def test_ieso_after_learning_beats_ffdl(observer_study, kind):
     # the claim
     assert ieso_last < 0.8 * ffdl_last
     # per seed too (paired: same keys)
-    assert np.all(arrays[f"rmse_trials_{kind}_ieso_ffdl"][:, -1] < arrays[f"rmse_trials_{kind}_ffdl"][:, -1])
+    assert np.all(arrays[f"{kind}/ieso_ffdl/metrics/rmse"][:, -1] < arrays[f"{kind}/ffdl/metrics/rmse"][:, -1])
     # the documented finding: time axis only is worse than plain FFDL
     assert ffdl_first == pytest.approx(ffdl_last, rel=1e-3)
     assert 1.25 * ffdl_first < ieso_first < eso_first
