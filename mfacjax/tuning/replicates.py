@@ -151,13 +151,14 @@ class Spread(NamedTuple):
 
 
 def spread(values: Sequence[float]) -> Spread:
-    """:class:`Spread` of ``values`` (finite numbers, at least one)."""
+    """:class:`Spread` of ``values`` (finite numbers, at least one): over tuning runs, whose count
+    ``n`` is small by design and stated (no few-seeds warning)."""
     from mfacjax.stats import t_interval
 
     x = np.asarray(values, np.float64).reshape(-1)
     if x.size == 0 or not np.all(np.isfinite(x)):
         raise ValueError(f"spread needs at least one value, all finite; got {x.tolist()}")
-    m, lo, hi = t_interval(x)
+    m, lo, hi = t_interval(x, warn_few=False)
     ci = (m, m) if x.size < 2 else (lo, hi)
     return Spread(float(m), float(np.std(x, ddof=1)) if x.size > 1 else None, float(np.min(x)), float(np.max(x)),
                   (float(ci[0]), float(ci[1])), int(x.size))
