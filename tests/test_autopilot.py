@@ -144,7 +144,8 @@ def test_ieso_trial_learning_does_not_degrade_tracking():
 def test_demo_writes_json_npz_png(tmp_path):
     from mfacjax.cli import main
 
-    assert main(["demo", "--seeds", "8", "--trials", "2", "--steps", "600", "--out", str(tmp_path)]) == 0
+    argv = ["demo", "--seeds", "8", "--trials", "2", "--steps", "600", "--allow-short", "--out", str(tmp_path)]
+    assert main(argv) == 0
     data = json.loads((tmp_path / "lv2.json").read_text())
     assert data["config"]["seeds"] == 8 and data["config"]["trials"] == 2
     from mfacjax.scenarios.lv2 import DEMO_CONTROLLERS

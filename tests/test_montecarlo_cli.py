@@ -218,7 +218,8 @@ def test_lv2_montecarlo_sweeps_vehicle_and_ocean(tmp_path):
     """The AUV scenario through the same driver: a sweep of the vehicle mass (factors) and the
     current speed; ~2 min, nearly all compilation of the autopilot step."""
     out = tmp_path / "lv2"
-    assert cli.main(["montecarlo", "--scenario", "lv2", "--seeds", "3", "--steps", "60", "--no-plot", "--out", str(out),
+    assert cli.main(["montecarlo", "--scenario", "lv2", "--seeds", "3", "--steps", "60", "--allow-short", "--no-plot",
+                     "--out", str(out),
                      "--sweep", "vehicle.mass*=0.7,1.3", "--sweep", "ocean.current.speed=0,0.5"]) == 0
     d = json.loads((out / "montecarlo.json").read_text())
     z = _npz(out / "montecarlo.npz")

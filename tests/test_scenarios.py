@@ -183,6 +183,7 @@ def test_demo_records_a_set_value_and_the_gains_file(tmp_path):
             "1",
             "--steps",
             "200",
+            "--allow-short",
             "--no-plot",
             "--set",
             "heading.controller.lam=0.5",

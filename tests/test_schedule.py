@@ -259,6 +259,7 @@ def test_demo_runs_a_scheduled_gains_file(tmp_path):
                 str(f),
                 "--steps",
                 "150",
+                "--allow-short",
                 "--seeds",
                 "2",
                 "--trials",

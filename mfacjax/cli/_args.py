@@ -84,15 +84,23 @@ def check_out_dir(parser: argparse.ArgumentParser, out: str, option: str = "--ou
 
 
 class _PathFile(argparse.Action):
-    """``--path FILE``: the path file read and checked at parse time (a parser error naming the
-    file and the field); the :class:`mfacjax.guidance.Path` is stored on the namespace and kept on
-    the parser, where :func:`scenario_of` hands it to the scenario's factory (``path=``)."""
+    """``--path FILE|NAME``: a built-in path by name (:data:`mfacjax.scenarios.lv2.PATH_NAMES`,
+    unless a file of that name exists) or the path file read and checked at parse time (a parser
+    error naming the file and the field); the :class:`mfacjax.guidance.Path` is stored on the
+    namespace and kept on the parser, where :func:`scenario_of` hands it to the scenario's factory
+    (``path=``)."""
 
     def __call__(self, parser, namespace, value, option_string=None):
         from mfacjax.guidance.paths import read_path
+        from mfacjax.scenarios.lv2 import PATH_NAMES, named_path
 
         try:
-            path = read_path(value)
+            if value in PATH_NAMES and not os.path.exists(value):
+                path = named_path(value)
+            elif not os.path.exists(value):
+                raise ValueError(f"{value!r} is neither a built-in path ({', '.join(PATH_NAMES)}) nor a path file")
+            else:
+                path = read_path(value)
         except ValueError as exc:
             parser.error(f"--path: {exc}")
         setattr(namespace, self.dest, value)
@@ -112,10 +120,12 @@ def add_common(
         )
     p.add_argument(
         "--path",
-        metavar="FILE",
+        metavar="FILE|NAME",
         action=_PathFile,
         default=None,
-        help='the path of a guidance scenario from a JSON file {"waypoints": [[N, E, D], ...], "turn_radius_m": r} '
+        help="the path of a guidance scenario: a built-in feasible path by name (the table "
+        "mfacjax.scenarios.lv2.PATHS: lv2, the default, and the others docs/compare.md lists) or a JSON file "
+        '{"waypoints": [[N, E, D], ...], "turn_radius_m": r} '
         "(NED, m; r >= 0, 0 = sharp corners, r > 0 = legs joined by arcs of radius r); recorded in the results",
     )
     p.add_argument("--set", action="append", default=[], metavar="[CONTROLLER:]PATH=VALUE", dest="settings",
@@ -151,6 +161,24 @@ def scenario_of(parser: argparse.ArgumentParser, name: str, **options: Any):
         if given is not None and "path" in str(exc):
             parser.error(f"--path: scenario {name!r} follows no path (its factory takes no path=)")
         parser.error(f"scenario {name!r} does not take that option ({exc})")
+    except ValueError as exc:
+        parser.error(str(exc))
+
+
+def add_allow_short(p: argparse.ArgumentParser) -> None:
+    """``--allow-short``: run a horizon too short to finish the path (smoke tests)."""
+    p.add_argument("--allow-short", action="store_true",
+                   help="run a --steps too short to finish the scenario's path at cruise speed (a smoke test: every "
+                        "seed ends not_completed; refused without it)")
+
+
+def check_horizon(parser: argparse.ArgumentParser, args: argparse.Namespace, sc: Any, steps: int | None) -> None:
+    """The horizon ``--steps`` (``None``: the scenario's, planned from its path) checked against
+    the scenario's path before anything runs (:meth:`mfacjax.scenarios.Scenario.check_steps`): a
+    parser error naming ``--steps`` and the minimum when it cannot finish the path (a warning with
+    ``--allow-short``), a warning when it is shorter than planned."""
+    try:
+        sc.check_steps(steps, allow_short=bool(getattr(args, "allow_short", False)))
     except ValueError as exc:
         parser.error(str(exc))
 

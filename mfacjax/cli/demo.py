@@ -36,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--learning", choices=LEARNINGS, default="ieso",
                    help="learning between trials (docs/learning.md; default ieso, the IESO's own feedforward learning)")
+    A.add_allow_short(p)
     A.add_common(p, scenario="lv2")
 
 
@@ -56,6 +57,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error(f"--scenario: {exc}")
     ctrl = A.controllers_of(parser, sc, args.controllers, opt.controllers or sc.controller_names)
     ov = A.overrides(parser, args, sc, ctrl, steps=args.steps)
+    A.check_horizon(parser, args, sc, args.steps)
     from mfacjax.studies.lv2 import run_lv2
 
     seeds = args.seeds or opt.seeds

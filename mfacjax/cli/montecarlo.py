@@ -66,6 +66,7 @@ def add_arguments(mc: argparse.ArgumentParser) -> None:
         help=f"--worst-case upper bound of {CURRENT_PATH} [m/s] in (0, 0.5] (scenarios that search it; lv2 default "
              "0.4)",
     )
+    A.add_allow_short(mc)
     A.add_common(mc, scenario="benchmark")
 
 
@@ -110,6 +111,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         parser.error("--lhs needs at least one --sweep PATH=LO:HI (it draws points over their ranges)")
     ctrl = A.controllers_of(parser, sc, args.controllers, sc.defaults)
     ov = A.overrides(parser, args, sc, ctrl, steps=args.steps)
+    A.check_horizon(parser, args, sc, args.steps)
     from mfacjax.studies import montecarlo as M
 
     try:

@@ -33,6 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="keep trajectories (full) or per-seed metrics only",
     )
     p.add_argument("--no-npz", action="store_true", help="write no NPZ arrays")
+    A.add_allow_short(p)
     A.add_common(p, scenario=None)
 
 
@@ -48,6 +49,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.record == "metrics" and sc.study in TRIAL_STUDIES:
         parser.error(f"--record metrics applies to single-trial studies, not scenario {sc.name!r} (study {sc.study})")
     ov = A.overrides(parser, args, sc, sc.controller_names, steps=args.steps)
+    A.check_horizon(parser, args, sc, args.steps)
     from mfacjax import studies
 
     kw = dict(seeds=args.seeds, steps=args.steps, seed=args.seed, dtype=args.dtype, overrides=ov)

@@ -17,7 +17,9 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, Setup, TuningDefaults, WorstCaseSpace
+from mfacjax.scenarios.base import (
+    ControllerSpec, Horizon, HorizonWarning, MetricSpec, Scenario, Setup, TuningDefaults, WorstCaseSpace,
+)
 from mfacjax.scenarios.options import MimoOptions, MissionOptions, SisoOptions, TrialsOptions, options_of
 
 _REGISTRY: dict[str, Callable[..., Scenario]] = {}
@@ -84,6 +86,8 @@ def get(name: str | Scenario, **overrides: Any) -> Scenario:
 
 __all__ = [
     "ControllerSpec",
+    "Horizon",
+    "HorizonWarning",
     "MetricSpec",
     "MimoOptions",
     "MissionOptions",

@@ -17,6 +17,8 @@ below instead. A new mission is one factory returning a :class:`Scenario`, regis
 from __future__ import annotations
 
 import dataclasses
+import math
+import warnings
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
@@ -129,6 +131,59 @@ class WorstCaseSpace:
             raise ValueError(f"WorstCaseSpace.kind must be 'input' or 'parameters', got {self.kind!r}")
 
 
+class HorizonWarning(UserWarning):
+    """A horizon shorter than the one planned for the path (the run may not finish it)."""
+
+
+class Horizon(NamedTuple):
+    """The horizon a guidance scenario plans for its path: the path's 3-D length ``path_length_m``
+    L [m] at the vehicle's cruise speed ``cruise_speed_mps`` U [m/s] (through still water), with a
+    ``factor`` f on that time and ``launch_s`` t₀ [s] for the start from rest, sampled at
+    ``sample_time`` T [s]:
+
+        K_min  = ⌈ L / (U T) ⌉                               (the path cannot be finished sooner)
+        K_plan = ⌈ (f L / U + t₀) / 10 s ⌉ · 10 s / T        (the default horizon, whole 10 s)
+
+    (Lv.2 feasible path: L 416.1 m, U 1.286 m/s, f 1.25, t₀ 15 s → 420 s, K 4200 at T 0.1 s.)"""
+
+    path_length_m: float
+    cruise_speed_mps: float
+    sample_time: float
+    factor: float = 1.25
+    launch_s: float = 15.0
+
+    @property
+    def minimum_steps(self) -> int:
+        return int(math.ceil(self.path_length_m / (self.cruise_speed_mps * self.sample_time) - 1e-9))
+
+    @property
+    def planned_steps(self) -> int:
+        t = self.factor * self.path_length_m / self.cruise_speed_mps + self.launch_s
+        return int(round(math.ceil(t / 10.0 - 1e-9) * 10.0 / self.sample_time))
+
+    def check(self, steps: int, *, allow_short: bool = False) -> str | None:
+        """``None`` when ``steps`` covers :attr:`planned_steps`; the warning text when it lies
+        between :attr:`minimum_steps` and it; ``ValueError`` naming ``steps`` (``--steps``) and the
+        minimum when it is below :attr:`minimum_steps` (with ``allow_short``: the warning text —
+        a smoke run that ends before the path, every seed ``not_completed``)."""
+        T, L, U = self.sample_time, self.path_length_m, self.cruise_speed_mps
+        head = (f"steps (--steps) K = {steps} ({steps * T:g} s) for a path of {L:.0f} m at the cruise speed "
+                f"{U:.3g} m/s")
+        if steps < self.minimum_steps:
+            if allow_short:
+                return (f"{head} cannot finish it (it takes {L / U:.0f} s at cruise speed, steps >= "
+                        f"{self.minimum_steps}): every seed ends not_completed")
+            raise ValueError(f"{head} cannot finish it: the path takes {L / U:.0f} s at cruise speed; steps must be "
+                             f">= {self.minimum_steps} (the planned default is {self.planned_steps}, "
+                             f"{self.planned_steps * T:g} s; --allow-short / allow_short=True: a run that ends "
+                             "before the path, every seed not_completed)")
+        if steps < self.planned_steps:
+            return (f"{head} is shorter than the planned {self.planned_steps} ({self.planned_steps * T:g} s = "
+                    f"{self.factor:g} x {L / U:.0f} s + {self.launch_s:g} s launch): runs that are slowed by the "
+                    "current or the corners end not_completed")
+        return None
+
+
 def _dtype(dtype: Any) -> Any:
     if dtype is None:  # jnp.dtype(None) is float64: refuse it rather than run in a precision not asked for
         raise ValueError("dtype must be float32 or float64, got None")
@@ -199,6 +254,8 @@ class Scenario:
     #: the variables a gain schedule may use besides ``"time"`` (every scenario has it: the step
     #: index over the horizon), :class:`mfacjax.loops.schedule.Variable` s (e.g. the AUV's arc length)
     schedule_variables: tuple[Any, ...] = ()
+    #: the horizon planned for the path of a guidance scenario (:class:`Horizon`; ``None``: no path)
+    horizon: Horizon | None = None
 
     def __post_init__(self) -> None:
         if not self.controllers:
@@ -268,6 +325,17 @@ class Scenario:
         v = self.variant(variant)
         loop, params = spec.build(self, dt, v, K)
         return Setup(loop, params, self.inputs(loop, K, dt, v))
+
+    def check_steps(self, steps: int | None = None, *, allow_short: bool = False) -> None:
+        """Before a run of ``steps`` samples (default :attr:`steps`) on the scenario's path:
+        ``ValueError`` naming ``steps`` and the minimum when the horizon cannot finish the path at
+        cruise speed (a warning with ``allow_short``), a :class:`HorizonWarning` when it is
+        shorter than the planned one (:class:`Horizon`); nothing for a scenario without a path."""
+        if self.horizon is None:
+            return
+        msg = self.horizon.check(self.steps if steps is None else int(steps), allow_short=allow_short)
+        if msg is not None:
+            warnings.warn(HorizonWarning(msg), stacklevel=1)  # one location: each text once per process
 
     def replace(self, **changes: Any) -> "Scenario":
         """A copy with ``changes`` (``dataclasses.replace``), e.g. another horizon or name."""

@@ -12,6 +12,15 @@ variant) and the feasible path (``turn_radius_m =`` :data:`FEASIBLE_RADIUS_M` = 
 legs joined by arcs of curvature ≤ 0.75 r_lim/U, :func:`mfacjax.guidance.feasible_radius`).
 ``lv2(turn_radius_m=50)`` or ``lv2(path=FILE)`` (``--path FILE`` on the command line) selects
 one; :data:`DEFAULT_TURN_RADIUS_M` is the default's.
+
+Built-in feasible paths by name (:data:`PATHS`, ``lv2(path="survey")``, ``--path survey``): every
+one has a turn radius of at least the feasible radius of the vehicle (:func:`feasible_radius` of
+the 2°/s rate limit at the cruise speed :data:`CRUISE_SPEED`), checked when this module loads.
+
+The default horizon is planned from the path (:class:`~mfacjax.scenarios.Horizon`): 1.25 times its
+3-D length over the cruise speed, plus 15 s for the launch from rest, in whole 10 s (the default
+path: 420 s, K = 4200); a horizon too short to finish the path at cruise speed is refused before
+a run, one shorter than planned warned of (:meth:`~mfacjax.scenarios.Scenario.check_steps`).
 """
 
 from __future__ import annotations
@@ -23,14 +32,18 @@ from typing import Any
 import numpy as np
 
 from mfacjax.base import Status
-from mfacjax.guidance import LV2_WAYPOINTS, Path, as_path, path_length
+from typing import NamedTuple
+
+from mfacjax.guidance import LV2_WAYPOINTS, Path, as_path, feasible_radius, lawnmower, path_length
 from mfacjax.ocean import Ocean
+from mfacjax.plants.auv.presets import TSEA1_SPEED
 from mfacjax.scenarios import register
-from mfacjax.scenarios.base import ControllerSpec, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
+from mfacjax.scenarios.base import ControllerSpec, Horizon, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
 from mfacjax.scenarios.options import MissionOptions
 from mfacjax.scenarios.lv2_controllers import (
     CONTROLLER_TABLE, DEFAULT_GAINS, GAINS_SETTINGS, build_autopilot, default_gains, gains_source, setting_of,
 )
+from mfacjax.scenarios.lv2_controllers import _R_LIM as YAW_RATE_LIMIT  # |r_c| <= 2°/s [rad/s]
 
 SAMPLE_TIME = 0.1
 #: turn radius [m] of the feasible Lv.2 path (T-SEA I at 2°/s and 1.29 m/s needs ≥ 49.3 m)
@@ -38,6 +51,64 @@ FEASIBLE_RADIUS_M = 50.0
 #: turn radius [m] of the default ``lv2`` path: the feasible path (0 = the sharp polygon, the stress
 #: variant: ``--path`` a file with ``"turn_radius_m": 0`` or ``lv2(turn_radius_m=0)``)
 DEFAULT_TURN_RADIUS_M = FEASIBLE_RADIUS_M
+#: cruise speed U [m/s] of the T-SEA I at 1500 rpm (2.5 kn): the planned horizon's speed
+CRUISE_SPEED = TSEA1_SPEED
+
+
+class MissionPath(NamedTuple):
+    """One built-in path: ``name`` (``--path NAME``), ``waypoints`` ``(M, 3)`` NED [m], the turn
+    radius ``turn_radius_m`` [m] of its arcs and a one-line ``description``."""
+
+    name: str
+    waypoints: tuple
+    turn_radius_m: float
+    description: str
+
+    @property
+    def path(self) -> Path:
+        return Path(self.waypoints, self.turn_radius_m)
+
+
+#: the built-in feasible paths (the default first); their names are :data:`PATH_NAMES`
+PATHS = (
+    MissionPath("lv2", LV2_WAYPOINTS, FEASIBLE_RADIUS_M,
+                "the Lv.2 mission: three 90° corners and a dive from 4 m to 12 m, arcs of 50 m (416 m)"),
+    MissionPath("survey", tuple(map(tuple, lawnmower(150.0, 110.0, 3, depth=6.0))), FEASIBLE_RADIUS_M,
+                "a lawnmower survey at 6 m: three 150 m lanes 110 m apart, four 90° turns on arcs of 50 m"),
+    MissionPath("long", ((0.0, 0.0, 0.0), (30.0, 0.0, 4.0), (200.0, 0.0, 4.0), (300.0, 100.0, 8.0),
+                         (300.0, 300.0, 8.0), (150.0, 400.0, 12.0), (0.0, 400.0, 12.0)), 60.0,
+                "a long mission: 45° and 90° turns on arcs of 60 m, descending from 4 m to 12 m"),
+)
+PATH_NAMES = tuple(p.name for p in PATHS)
+
+
+def named_path(name: str) -> Path:
+    """The built-in path ``name`` (one of :data:`PATH_NAMES`); ``ValueError`` naming them."""
+    for p in PATHS:
+        if p.name == name:
+            return p.path
+    raise ValueError(f"path must be one of the built-in paths {PATH_NAMES} or a path file, got {name!r}")
+
+
+def check_feasible(path: Path, *, what: str = "path") -> None:
+    """``ValueError`` unless every turn of ``path`` has a radius of at least the feasible radius of
+    the vehicle, :func:`feasible_radius` (2°/s at :data:`CRUISE_SPEED`: 49.3 m)."""
+    r_min = feasible_radius(YAW_RATE_LIMIT, CRUISE_SPEED)
+    if path.max_curvature > 1.0 / r_min:
+        raise ValueError(f"{what}: turn radius {path.turn_radius_m:g} m is below the feasible radius {r_min:.1f} m "
+                         f"of the T-SEA I (2 deg/s at {CRUISE_SPEED:.3g} m/s)")
+
+
+for _p in PATHS:  # the table holds feasible paths only
+    check_feasible(_p.path, what=f"built-in path {_p.name!r}")
+
+
+def planned_horizon(path: Path) -> Horizon:
+    """The horizon planned for ``path`` (:class:`~mfacjax.scenarios.Horizon`: its 3-D length at
+    :data:`CRUISE_SPEED`, at T = :data:`SAMPLE_TIME`)."""
+    r = path.turn_radius_m
+    length = path_length(np.asarray(path)) if r == 0.0 else path.length_3d
+    return Horizon(length, CRUISE_SPEED, SAMPLE_TIME)
 
 #: the controllers ``mfacjax demo`` compares by default: the paper's IESO-FFDL-MFAC, traditional
 #: CFDL-MFAC, the classic (Gao) ESO baseline and PID (every row stays reachable by ``--controllers``)
@@ -153,7 +224,10 @@ def mission_path(path: Any = None, turn_radius_m: float | None = None) -> Path:
     """The path of the mission: ``path`` — ``None`` (the Lv.2 waypoints with
     :data:`DEFAULT_TURN_RADIUS_M`), waypoints ``(M, 3)`` (sharp corners), a path file
     (``{"waypoints": …, "turn_radius_m": r}``) or a :class:`~mfacjax.guidance.Path`;
-    ``turn_radius_m`` [m], when given, replaces its turn radius."""
+    ``turn_radius_m`` [m], when given, replaces its turn radius. A name of :data:`PATH_NAMES`
+    (that is not a file) is the built-in path."""
+    if isinstance(path, str) and path in PATH_NAMES and not os.path.exists(path):
+        return as_path(named_path(path), turn_radius_m)
     if path is None:
         return as_path(LV2_WAYPOINTS, DEFAULT_TURN_RADIUS_M if turn_radius_m is None else turn_radius_m)
     return as_path(path, turn_radius_m)
@@ -165,6 +239,8 @@ def _path_record(path: Path, source: Any) -> tuple:
     length3d = path_length(np.asarray(path)) if r == 0.0 else path.length_3d
     out = (("waypoints_ned_m", [list(p) for p in path]), ("turn_radius_m", r), ("path_length_m", length3d),
            ("path_arc_length_m", path.length))
+    if isinstance(source, str) and source in PATH_NAMES and not os.path.exists(source):
+        return out + (("path_name", source),)
     return out + ((("path_file", str(source)),) if isinstance(source, (str, os.PathLike)) else ())
 
 
@@ -199,14 +275,18 @@ def schedule_variables(path: Path) -> tuple:
 
 
 def lv2(
-    *, steps: int = 4200, path: Any = None, turn_radius_m: float | None = None, gains: str | None = None
+    *, steps: int | None = None, path: Any = None, turn_radius_m: float | None = None, gains: str | None = None
 ) -> Scenario:
-    """The Lv.2 mission (see the module docstring); ``steps`` at T = 0.1 s; ``path`` and
+    """The Lv.2 mission (see the module docstring); ``steps`` at T = 0.1 s (default: planned from
+    the path, :func:`planned_horizon`; 4200 for the default path); ``path`` (a name of
+    :data:`PATH_NAMES` too) and
     ``turn_radius_m`` as in :func:`mission_path` (``ValueError`` naming the field on a bad one);
     ``gains`` ∈ ``("tuned", "design")`` the rows' default gains (``None``: ``"tuned"``, the shipped
     gains of the fair tuning protocol where a row has them; :mod:`~mfacjax.scenarios.lv2_controllers`)."""
     gains = setting_of("gains", gains, GAINS_SETTINGS, DEFAULT_GAINS)
     wp = mission_path(path, turn_radius_m)
+    horizon = planned_horizon(wp)
+    steps = horizon.planned_steps if steps is None else steps
     tuning = TuningDefaults(
         gains=(
             "heading.controller.lam",
@@ -251,7 +331,7 @@ def lv2(
         main_metric="cross_track_rmse_m", study="mission", default_controllers=("ieso_ffdl",), sample_time=SAMPLE_TIME,
         metrics=METRICS, tuning=tuning, harsh=_harsh, worst_case=worst, record=record, waypoints=wp,
         chunk=4096, options=MissionOptions(seeds=32, trials=3, controllers=tuple(DEMO_CONTROLLERS)),
-        schedule_variables=schedule_variables(wp),
+        schedule_variables=schedule_variables(wp), horizon=horizon,
     )
 
 

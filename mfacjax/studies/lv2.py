@@ -257,6 +257,7 @@ def run_lv2(
     K = sc.steps if steps is None else steps
     check_sizes(B, K, seed)
     check_int("trials", J, 1)
+    sc.check_steps(K, allow_short=True)  # before the run: a horizon shorter than the path's is warned of
     ctrl = sc.controller_names if controllers is None else tuple(controllers)
     if _WAYPOINTS in ctrl:
         raise ValueError(f"controllers: a controller must not be named {_WAYPOINTS!r} (the NPZ key of the path)")

@@ -153,6 +153,7 @@ class MonteCarloStudy:
         applied (validates every override and sweep path before anything runs)."""
         sc = self.sc
         self.overrides.check(sc, self.ctrl, steps=self.K, dtype=self.dtype)
+        sc.check_steps(self.K, allow_short=True)  # a horizon shorter than the path's is warned of before the run
         pts = self.points()
         out = {}
         for c in self.ctrl:
