@@ -23,6 +23,11 @@ COMMANDS = {
     "replay": ("mfacjax.cli.replay", "rerun one seed of DIR/montecarlo.json with full trajectories"),
     "tune": ("mfacjax.cli.tune", "tune gains through the closed loop; DIR/tune.{json,npz,png}, DIR/gains.json"),
     "maneuver": ("mfacjax.cli.maneuver", "standard manoeuvring trials of the vehicle presets"),
+    "compare": (
+        "mfacjax.cli.compare",
+        "two arms on the same seeds at every cell of a sweep: B - A with 95 % CIs and Holm-refereed verdicts, "
+        "DIR/compare.{json,npz,png}",
+    ),
     "claims": (
         "mfacjax.cli.claims",
         "the paper's claims C1-C6 as paired experiments with 95 % CIs and verdicts: DIR/claims.json",

@@ -218,7 +218,7 @@ class StudyResult:
 #: (by name, as :data:`mfacjax.cli.COMMANDS` names its modules: the studies import this module,
 #: so it must not import them)
 STUDY_MODULES = ("mfacjax.studies.montecarlo", "mfacjax.studies.tune", "mfacjax.studies.lv2", "mfacjax.studies.mimo",
-                 "mfacjax.studies.paper")
+                 "mfacjax.studies.paper", "mfacjax.studies.compare")
 
 
 def _known() -> tuple[str, ...]:

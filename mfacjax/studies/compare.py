@@ -1,0 +1,413 @@
+"""Paired comparison maps (``mfacjax compare``): two arms of one scenario — two controller rows,
+or one row under two settings — run on the **same seeds** at every cell of a sweep grid (or of a
+Latin hypercube), and per cell the paired difference of one metric, arm B minus arm A:
+
+    d_i(p) = m_B,i(p) − m_A,i(p)        over the seeds i valid in both arms at cell p,
+
+its mean and Student 95 % t-interval from :func:`mfacjax.sim.result.paired_table` (the one
+implementation of the paired statistic, also behind :func:`mfacjax.sim.result.compare`), and a
+verdict by the refereed rule (:func:`mfacjax.stats.refereed`) with the smallest effect of interest
+δ and the claimed sign, Holm-adjusted across the cells (:func:`mfacjax.stats.referee_rows`). A
+seed that failed (status ≠ ok) in either arm at a cell is left out of that cell's pairs; ``n`` and
+the failures of each arm are reported.
+
+Each arm is a :class:`~mfacjax.studies.montecarlo.MonteCarloStudy` of one controller over the same
+seeds, seed keys and sweep points (common random numbers: seed ``i`` draws the same current, waves
+and noise in both arms at every cell); the arm's own settings (``--arm-set B:PATH=V``) come after
+the shared ``--gains`` and ``--set``.
+
+Results: ``DIR/compare.json`` (:class:`CompareRecord`: configuration, command, versions, machine,
+the arms, one :class:`Cell` per point), ``DIR/compare.npz`` (:class:`CompareArrays`: per arm the
+per-seed metrics, status and ``k_fail``, shape (P, N); the sweep) and ``DIR/compare.png`` (a 2-D
+grid: the map of the mean difference with its verdict marked in each cell; 1-D: the mean
+difference against the swept value with its 95 % band; otherwise one row per cell).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from mfacjax import scenarios
+from mfacjax._host import machine
+from mfacjax._io import command, versions
+from mfacjax.scenarios import Scenario
+from mfacjax.sim.result import paired_table
+from mfacjax.stats import DIRECTIONS, REFEREED_RULE, paired_differences, referee_rows, refereed
+from mfacjax.studies.montecarlo import Batch, MonteCarloStudy, SweepArrays, peak_rss_mib
+from mfacjax.studies.montecarlo import run as run_montecarlo
+from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
+from mfacjax.studies.settings import Overrides, Setting, params_record
+from mfacjax.studies.sweeps import Sweep, sweep_points
+
+#: the two arms' names: the effect is B − A
+ARM_NAMES = ("A", "B")
+#: δ used for ``delta = 0`` (the tests against 0: no cell can be "equivalent")
+TINY_DELTA = float(np.finfo(np.float64).tiny)
+
+
+@dataclasses.dataclass(frozen=True)
+class Arm:
+    """One arm: ``name`` (``"A"`` or ``"B"``), the ``controller`` row and the arm's own
+    ``settings`` (applied after the shared overrides)."""
+
+    name: str
+    controller: str
+    settings: tuple[Setting, ...] = ()
+
+    def label(self, sc: Scenario) -> str:
+        extra = ", ".join(f"{s.path}={s.value:g}" for s in self.settings)
+        return sc.labels[self.controller] + (f" [{extra}]" if extra else "")
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareStudy:
+    """Two arms of ``scenario`` (a name or ``module:factory``, with factory ``options``) over
+    ``seeds`` seeds from base ``seed``, at every point of ``sweeps`` (a grid, or ``lhs`` points of a
+    Latin hypercube), horizon ``steps`` (``None``: the scenario's), ``dtype``; the shared
+    ``overrides`` (``--gains``, ``--set``); the compared ``metric`` (``None``: the scenario's main
+    metric), the smallest effect of interest ``delta`` ≥ 0 [metric units] (0: tests against 0) and
+    the claimed sign ``direction`` of B − A (``"negative"``: B lower)."""
+
+    scenario: str
+    arms: tuple[Arm, Arm]
+    seeds: int = 64
+    seed: int = 0
+    sweeps: tuple[Sweep, ...] = ()
+    lhs: int | None = None
+    steps: int | None = None
+    dtype: str = "float32"
+    options: tuple[tuple[str, Any], ...] = ()
+    overrides: Overrides = Overrides()
+    metric: str | None = None
+    delta: float = 0.0
+    direction: str = "negative"
+    chunk: int | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.arms) != 2 or tuple(a.name for a in self.arms) != ARM_NAMES:
+            raise ValueError(f"arms must be two arms named {ARM_NAMES}, got {[a.name for a in self.arms]}")
+        a, b = self.arms
+        if a.controller == b.controller and a.settings == b.settings:
+            raise ValueError(f"arms: A and B are the same ({a.controller!r} with the same settings); name two "
+                             "controllers or give an arm its own settings (--arm-set B:PATH=VALUE)")
+        for name, v, lo in (("seeds", self.seeds, 2), ("seed", self.seed, 0)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if not (isinstance(self.delta, (int, float)) and math.isfinite(self.delta) and self.delta >= 0):
+            raise ValueError(f"delta (the smallest effect of interest) must be a finite number >= 0, got "
+                             f"{self.delta!r}")
+        if self.direction not in DIRECTIONS:
+            raise ValueError(f"direction must be one of {DIRECTIONS}, got {self.direction!r}")
+        sc = self.sc
+        keys = [m.key for m in sc.metrics]
+        if self.metric is not None and keys and self.metric not in keys:
+            raise ValueError(f"metric must be one of {keys} (scenario {sc.name!r}), got {self.metric!r}")
+        for arm in self.arms:
+            sc.controller(arm.controller)  # refuses by name
+        sweep_points(self.sweeps, self.lhs, self.seed)  # refuses now, by name
+
+    @property
+    def sc(self) -> Scenario:
+        try:
+            return scenarios.get(self.scenario, **dict(self.options))
+        except TypeError as exc:
+            raise ValueError(f"scenario {self.scenario!r}: {exc}") from None
+
+    @property
+    def metric_key(self) -> str:
+        return self.metric or self.sc.main_metric
+
+    @property
+    def K(self) -> int:
+        return self.sc.steps if self.steps is None else self.steps
+
+    def arm_study(self, arm: Arm) -> MonteCarloStudy:
+        """The Monte Carlo study of one arm: its controller over the shared seeds and sweep, with
+        the shared overrides and then the arm's own settings."""
+        ov = Overrides(self.overrides.settings + arm.settings, self.overrides.gains)
+        return MonteCarloStudy(self.scenario, (arm.controller,), self.seeds, self.seed, self.chunk, self.sweeps,
+                               self.lhs, self.steps, self.dtype, self.options, ov)
+
+    def points(self) -> np.ndarray:
+        return sweep_points(self.sweeps, self.lhs, self.seed)
+
+    def prepare(self) -> None:
+        """Every override, arm setting and sweep path checked (params only, nothing runs), and the
+        horizon against the path (:meth:`~mfacjax.scenarios.Scenario.check_steps`)."""
+        for arm in self.arms:
+            self.arm_study(arm).prepare()
+
+    def config(self) -> dict[str, Any]:
+        sc = self.sc
+        return {
+            **sc.describe(),
+            "steps": self.K,
+            "dtype": self.dtype,
+            "seeds": self.seeds,
+            "seed": self.seed,
+            "keys": "seed i uses seed_keys(seed, seeds)[i] in both arms and at every cell (common random numbers)",
+            "sweep": [{"path": s.name.rstrip("*"), "relative": s.relative, "values": list(s.values), "bounds": s.bounds}
+                      for s in self.sweeps],
+            "lhs": self.lhs,
+            "points": self.points().tolist(),
+            "settings": [str(s) for s in self.overrides.all],
+            "gains_file": None if self.overrides.gains is None else self.overrides.gains.source,
+            "params": {a.name: params_record(self.arm_study(a).setup(a.controller)[1]) for a in self.arms},
+            "command": command(),
+            "versions": versions(),
+            "machine": machine(),
+        }
+
+
+# --------------------------------------------------------------------------- records
+class ArmRecord(NamedTuple):
+    """One arm as recorded: ``controller`` row, ``label``, its own ``settings`` (``PATH=VALUE``),
+    the run's ``wall_s`` [s] and ``throughput_seed_steps_per_s`` (chunks after the first)."""
+
+    controller: str
+    label: str
+    settings: list[str]
+    wall_s: float
+    throughput_seed_steps_per_s: float | None
+
+
+class Cell(NamedTuple):
+    """One cell of the map: ``point`` (swept path → value), the ``metric``, the means of each arm
+    over the pairs ``mean_a``, ``mean_b``, the mean paired difference ``mean_diff`` = mean(B − A)
+    and its Student 95 % interval ``ci95`` [lo, hi] over ``n`` pairs (seeds valid in both arms;
+    ``dropped`` = seeds − n), the failures of each arm ``failed_a``, ``failed_b``, the one-sided
+    p-values of the refereed rule (raw) and the ``verdict`` after Holm across the cells."""
+
+    point: dict[str, float]
+    metric: str
+    mean_a: float
+    mean_b: float
+    mean_diff: float
+    ci95: list[float]
+    n: int
+    dropped: int
+    failed_a: int
+    failed_b: int
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    verdict: str
+
+
+class CompareRecord(NamedTuple):
+    """``compare.json``: ``study`` (``"compare"``), ``config`` (:meth:`CompareStudy.config`),
+    ``arms`` (``A``, ``B`` → :class:`ArmRecord`), ``metric`` and its ``unit``, ``effect`` (the
+    difference's definition), ``delta`` [metric units] and ``direction`` of the ``claim``, the
+    ``rule`` (:data:`mfacjax.stats.REFEREED_RULE`, Holm over the cells), ``cells`` (:class:`Cell`
+    per point), ``verdicts`` (verdict → count of cells), ``wall_s`` [s], ``peak_rss_mib``."""
+
+    study: str
+    config: dict[str, Any]
+    arms: dict[str, ArmRecord]
+    metric: str
+    unit: str
+    effect: str
+    delta: float
+    direction: str
+    claim: str
+    rule: str
+    cells: list[Cell]
+    verdicts: dict[str, int]
+    wall_s: float
+    peak_rss_mib: float
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "CompareRecord":
+        fields = {f: d[f] for f in cls._fields}
+        fields["arms"] = {k: ArmRecord(**v) for k, v in d["arms"].items()}
+        fields["cells"] = [Cell(**c) for c in d["cells"]]
+        return cls(**fields)
+
+
+class CompareArrays(NamedTuple):
+    """``compare.npz``: ``sweep/{values,paths,nominal}`` and per arm ``A``/``B`` its
+    ``metrics/<metric>``, ``status``, ``k_fail`` of shape (P, N) (P cells, N seeds;
+    :class:`~mfacjax.studies.montecarlo.Batch`)."""
+
+    sweep: SweepArrays
+    A: Batch
+    B: Batch
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> "CompareArrays":
+        t = unflatten(arrays)
+        return cls(SweepArrays(**t["sweep"]), Batch(**t["A"]), Batch(**t["B"]))
+
+
+DEFINITIONS: dict[str, Definition] = definitions(
+    CompareRecord,
+    study=Definition("the study kind, 'compare'"),
+    config=Definition("the configuration: scenario record, horizon, seeds, sweep, settings, params of each arm, "
+                      "command, versions, machine"),
+    arms=Definition("the two arms: controller row, label, own settings, wall-clock and throughput"),
+    metric=Definition("the compared metric (per seed)"),
+    unit=Definition("the metric's unit"),
+    effect=Definition("the paired difference per seed, arm B minus arm A"),
+    delta=Definition("the smallest effect of interest (0: the tests against 0, no equivalence)", "metric unit"),
+    direction=Definition("the claimed sign of B - A ('negative': B lower)"),
+    claim=Definition("the claim every cell is refereed on, in words"),
+    rule=Definition("the verdict rule (refereed, Holm-adjusted across the cells)"),
+    cells=Definition("per cell: point, means, mean difference, 95 % t-interval, pairs, failures, p-values, verdict"),
+    verdicts=Definition("verdict -> number of cells"),
+    wall_s=Definition("wall-clock of both arms", "s"),
+    peak_rss_mib=Definition("peak resident set size of the process (VmHWM)", "MiB"),
+)
+
+
+def cells_of(batch_a: Batch, batch_b: Batch, points: list[dict[str, float]], metric: str, delta: float,
+             direction: str) -> list[Cell]:
+    """The cells from the per-seed arrays of both arms (``metrics[metric]``, ``status``: (P, N)):
+    per cell :func:`~mfacjax.sim.result.paired_table` of B against A over the seeds valid in both
+    (status 0 and finite), the refereed tests of the same differences, Holm across the cells."""
+    rows, tests = [], []
+    for p, point in enumerate(points):
+        mb, ma = batch_b.metrics[metric][p], batch_a.metrics[metric][p]
+        vb, va = batch_b.status[p] == 0, batch_a.status[p] == 0
+        (row,) = paired_table({metric: mb}, vb, {metric: ma}, va, [metric])  # B − A
+        d, _ = paired_differences(mb, ma, vb, va)
+        rows.append((point, row, int(np.sum(~va)), int(np.sum(~vb))))
+        tests.append(refereed(d, delta if delta > 0 else TINY_DELTA, direction, warn_few=False))
+    out = []
+    for (point, row, fa, fb), t in zip(rows, referee_rows(tests)):
+        out.append(Cell(point, metric, row.mean_b, row.mean_a, row.effect, [row.lo, row.hi], row.n, row.dropped,
+                        fa, fb, t.p_claimed, t.p_opposite, t.p_equivalent, t.verdict))
+    return out
+
+
+def run(study: CompareStudy, *, progress: Any = True, plot: bool = True) -> StudyResult:
+    """Run both arms of ``study`` and referee every cell: the :class:`StudyResult` ``compare``
+    (:class:`CompareRecord`, :class:`CompareArrays`, figure ``compare.png``); ``.save(dir)`` writes it."""
+    study.prepare()
+    sc = study.sc
+    metric = study.metric_key
+    t0 = time.perf_counter()
+    batches: dict[str, Batch] = {}
+    arms: dict[str, ArmRecord] = {}
+    sweep = None
+    for arm in study.arms:
+        res = run_montecarlo(study.arm_study(arm), None, progress=progress, plot=False)
+        batches[arm.name] = res.data.runs[arm.controller]
+        sweep = res.data.sweep
+        r = res.record.controllers[arm.controller]
+        arms[arm.name] = ArmRecord(arm.controller, arm.label(sc), [f"{s.path}={s.value:g}" for s in arm.settings],
+                                   r.wall_s, r.throughput_seed_steps_per_s)
+    pts = study.points()
+    points = [{s.name: float(pts[p, d]) for d, s in enumerate(study.sweeps)} for p in range(pts.shape[0])]
+    cells = cells_of(batches["A"], batches["B"], points, metric, study.delta, study.direction)
+    unit = sc.metric(metric).unit
+    side = "below" if study.direction == "negative" else "above"
+    claim = (f"{metric} of B ({arms['B'].label}) lies {side} that of A ({arms['A'].label}) by more than "
+             f"delta = {study.delta:g} {unit} on the same seeds" if study.delta > 0 else
+             f"{metric} of B ({arms['B'].label}) lies {side} that of A ({arms['A'].label}) on the same seeds")
+    counts = {v: sum(c.verdict == v for c in cells) for v in ("supported", "contradicted", "equivalent",
+                                                              "inconclusive")}
+    record = CompareRecord("compare", study.config(), arms, metric, unit, f"{metric}(B) - {metric}(A) per seed",
+                           float(study.delta), study.direction, claim, REFEREED_RULE + " (Holm across the cells)",
+                           cells, counts, time.perf_counter() - t0, peak_rss_mib())
+    data = CompareArrays(sweep, batches["A"], batches["B"])
+    figs = {"compare.png": lambda: compare_figure(record, study.sweeps, study.lhs)} if plot else {}
+    return StudyResult.of("compare", record, data, definitions=DEFINITIONS, figures=figs, table_fn=table,
+                          json_indent=1)
+
+
+@register("compare")
+def _load(summary: dict[str, Any], arrays: dict[str, np.ndarray]) -> StudyResult:
+    record = CompareRecord.from_json(summary)
+    data = CompareArrays.from_arrays(arrays) if arrays else None
+    return StudyResult("compare", summary, arrays, table_fn=table, json_indent=1, record=record, data=data)
+
+
+# --------------------------------------------------------------------------- table and figure
+_MARK = {"supported": "SUPPORTED", "contradicted": "CONTRADICTED", "equivalent": "EQUIVALENT", "inconclusive": "n.s."}
+
+
+def table(rec: Any, *, max_cells: int = 30) -> str:
+    """The printed map: one line per cell (point, mean B − A with its 95 % interval, pairs, verdict)."""
+    rec = rec if isinstance(rec, CompareRecord) else CompareRecord.from_json(rec)
+    lines = [f"compare {rec.config['scenario']}: B − A of {rec.metric} [{rec.unit}], B = {rec.arms['B'].label}, "
+             f"A = {rec.arms['A'].label}; claim: {rec.claim}"]
+    for c in rec.cells[:max_cells]:
+        where = ", ".join(f"{k}={v:.3g}" for k, v in c.point.items()) or "nominal"
+        lines.append(f"  {where}: {c.mean_diff:+.4g} [{c.ci95[0]:+.4g}, {c.ci95[1]:+.4g}] n={c.n} "
+                     f"(failed A {c.failed_a}, B {c.failed_b}) {c.verdict}")
+    if len(rec.cells) > max_cells:
+        lines.append(f"  … {len(rec.cells) - max_cells} more cells in compare.json")
+    lines.append("  verdicts: " + ", ".join(f"{k} {v}" for k, v in rec.verdicts.items()))
+    return "\n".join(lines)
+
+
+def compare_figure(rec: CompareRecord, sweeps: tuple[Sweep, ...], lhs: int | None):
+    """The map of B − A: 2-D grid — the mean difference in each cell (diverging colours centred on
+    0) with its verdict marked (+ supported, − contradicted, = equivalent, blank inconclusive) and
+    the interval printed; 1-D grid — the mean difference against the swept value with its 95 %
+    band; otherwise (LHS, more axes) the cells in a row with their intervals."""
+    from matplotlib.colors import TwoSlopeNorm
+
+    from mfacjax.figures.common import new_figure
+
+    cells = rec.cells
+    title = f"{rec.metric}: B − A [{rec.unit}]\nB = {rec.arms['B'].label}, A = {rec.arms['A'].label}"
+    bound = f"{'-' if rec.direction == 'negative' and rec.delta > 0 else ''}{rec.delta:g}"
+    foot = (f"{rec.config['seeds']} seeds per cell, the same seeds in both arms; per cell: verdict, mean B − A, 95 % "
+            f"t-interval, pairs n; claim B − A {'<' if rec.direction == 'negative' else '>'} {bound}, refereed, "
+            f"Holm over {len(cells)} cells (n.s.: inconclusive)")
+    diff = np.array([c.mean_diff for c in cells], float)
+    lo = np.array([c.ci95[0] for c in cells], float)
+    hi = np.array([c.ci95[1] for c in cells], float)
+    if len(sweeps) == 2 and lhs is None:
+        xs, ys = sweeps[0].values, sweeps[1].values
+        grid = diff.reshape(len(xs), len(ys)).T  # rows: the second axis
+        fig = new_figure((1.7 * len(xs) + 3.0, 1.1 * len(ys) + 2.6))
+        ax = fig.add_subplot()
+        span = np.nanmax(np.abs(grid)) if np.isfinite(grid).any() else 1.0
+        span = span if span > 0 else 1.0
+        im = ax.imshow(grid, origin="lower", cmap="RdBu_r", norm=TwoSlopeNorm(0.0, -span, span), aspect="auto")
+        for i in range(len(xs)):
+            for j in range(len(ys)):
+                c = cells[i * len(ys) + j]
+                dark = np.isfinite(c.mean_diff) and abs(c.mean_diff) > 0.55 * span
+                ax.text(i, j, f"{_MARK[c.verdict]}\n{c.mean_diff:+.3g}\n[{c.ci95[0]:+.2g}, {c.ci95[1]:+.2g}]\nn={c.n}",
+                        ha="center", va="center", fontsize=7, color="white" if dark else "black",
+                        fontweight="bold" if c.verdict != "inconclusive" else "normal")
+        ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs])
+        ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
+        ax.set_xlabel(sweeps[0].name)
+        ax.set_ylabel(sweeps[1].name)
+        fig.colorbar(im, ax=ax, label=f"mean B − A [{rec.unit}]")
+    elif len(sweeps) == 1 and lhs is None:
+        x = np.asarray(sweeps[0].values, float)
+        fig = new_figure((7.0, 4.2))
+        ax = fig.add_subplot()
+        ax.fill_between(x, lo, hi, alpha=0.3, label="95 % t-interval")
+        ax.plot(x, diff, "o-", label="mean B − A")
+        for xi, c in zip(x, cells):
+            ax.annotate(_MARK[c.verdict], (xi, c.mean_diff), textcoords="offset points", xytext=(0, 7), ha="center",
+                        fontsize=7)
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xlabel(sweeps[0].name)
+        ax.set_ylabel(f"B − A [{rec.unit}]")
+        ax.legend(fontsize=8)
+    else:
+        fig = new_figure((max(7.0, 0.35 * len(cells) + 2), 4.2))
+        ax = fig.add_subplot()
+        i = np.arange(len(cells))
+        ax.errorbar(i, diff, yerr=[diff - lo, hi - diff], fmt="o", capsize=2)
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xlabel("cell (compare.json cells[i])")
+        ax.set_ylabel(f"B − A [{rec.unit}]")
+    ax.set_title(title, fontsize=9)
+    import textwrap
+
+    fig.supxlabel(textwrap.fill(foot, int(14 * fig.get_size_inches()[0])), fontsize=6.5)
+    return fig
