@@ -81,9 +81,6 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     ctrl = A.controllers_of(parser, sc, args.controllers, sc.defaults)
     if args.lhs is not None and not args.sweep:
         parser.error("--lhs needs at least one --sweep PATH=LO:HI (it draws points over their ranges)")
-    keys = [m.key for m in sc.metrics]
-    if args.metric is not None and keys and args.metric not in keys:
-        parser.error(f"--metric must be one of {', '.join(keys)} (scenario {sc.name!r}), got {args.metric!r}")
     ov = A.overrides(parser, args, sc, tuple(dict.fromkeys(ctrl)), steps=args.steps)
     arms = _arms(parser, args, sc, ctrl)
     A.check_horizon(parser, args, sc, args.steps)
@@ -97,7 +94,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                                args.chunk)
         study.prepare()  # unknown paths / out-of-range values refused here, before anything runs
     except ValueError as exc:
-        parser.error(str(exc))
+        parser.error(str(exc).replace("metric must", "--metric must", 1))
     res = C.run(study, plot=not args.no_plot)
     paths = res.save(out, plot=not args.no_plot)
     print(f"compare: wrote {', '.join(str(p) for p in paths.values())}")

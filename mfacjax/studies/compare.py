@@ -105,9 +105,6 @@ class CompareStudy:
         if self.direction not in DIRECTIONS:
             raise ValueError(f"direction must be one of {DIRECTIONS}, got {self.direction!r}")
         sc = self.sc
-        keys = [m.key for m in sc.metrics]
-        if self.metric is not None and keys and self.metric not in keys:
-            raise ValueError(f"metric must be one of {keys} (scenario {sc.name!r}), got {self.metric!r}")
         for arm in self.arms:
             sc.controller(arm.controller)  # refuses by name
         sweep_points(self.sweeps, self.lhs, self.seed)  # refuses now, by name
@@ -127,6 +124,20 @@ class CompareStudy:
     def K(self) -> int:
         return self.sc.steps if self.steps is None else self.steps
 
+    def metric_names(self) -> tuple[str, ...]:
+        """The metrics a run reports: the scenario's declared ones, else the loop's own (read from
+        the shapes of a 2-step run of arm A, nothing computed)."""
+        sc = self.sc
+        if sc.metrics:
+            return tuple(m.key for m in sc.metrics)
+        import jax
+
+        from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
+
+        loop, params, xs = sc.build(self.arms[0].controller, steps=2, dtype=self.dtype)
+        r = jax.eval_shape(lambda p: simulate(loop, p, seed_keys(0, 1), xs, save=METRICS_ONLY), params)
+        return tuple(sc.report(r.metrics))
+
     def arm_study(self, arm: Arm) -> MonteCarloStudy:
         """The Monte Carlo study of one arm: its controller over the shared seeds and sweep, with
         the shared overrides and then the arm's own settings."""
@@ -140,6 +151,10 @@ class CompareStudy:
     def prepare(self) -> None:
         """Every override, arm setting and sweep path checked (params only, nothing runs), and the
         horizon against the path (:meth:`~mfacjax.scenarios.Scenario.check_steps`)."""
+        names = self.metric_names()
+        if self.metric_key not in names:
+            raise ValueError(f"metric must be one of {', '.join(names)} (scenario {self.sc.name!r}), got "
+                             f"{self.metric_key!r}")
         for arm in self.arms:
             self.arm_study(arm).prepare()
 
