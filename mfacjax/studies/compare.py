@@ -44,6 +44,7 @@ from mfacjax.studies.montecarlo import run as run_montecarlo
 from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
 from mfacjax.studies.settings import Overrides, Setting, params_record
 from mfacjax.studies.sweeps import Sweep, sweep_points
+from mfacjax.tree import as_path
 
 #: the two arms' names: the effect is B − A
 ARM_NAMES = ("A", "B")
@@ -331,7 +332,7 @@ def run(study: CompareStudy, *, progress: Any = True, plot: bool = True) -> Stud
                            float(study.delta), study.direction, claim, REFEREED_RULE + " (Holm across the cells)",
                            cells, counts, time.perf_counter() - t0, peak_rss_mib())
     data = CompareArrays(sweep, batches["A"], batches["B"])
-    figs = {"compare.png": lambda: compare_figure(record, study.sweeps, study.lhs)} if plot else {}
+    figs = {"compare.png": lambda: compare_figure(record)} if plot else {}
     return StudyResult.of("compare", record, data, definitions=DEFINITIONS, figures=figs, table_fn=table,
                           json_indent=1)
 
@@ -362,21 +363,28 @@ def table(rec: Any, *, max_cells: int = 30) -> str:
     return "\n".join(lines)
 
 
-def compare_figure(rec: CompareRecord, sweeps: tuple[Sweep, ...], lhs: int | None):
-    """The map of B − A: 2-D grid — the mean difference in each cell (diverging colours centred on
-    0) with its verdict marked (+ supported, − contradicted, = equivalent, blank inconclusive) and
-    the interval printed; 1-D grid — the mean difference against the swept value with its 95 %
-    band; otherwise (LHS, more axes) the cells in a row with their intervals."""
+def compare_figure(rec: CompareRecord):
+    """The map of B − A from the record alone (``StudyResult.load(DIR).record`` redraws it): 2-D
+    grid — the mean difference in each cell (diverging colours centred on 0) with its verdict
+    written in (SUPPORTED: B − A beyond δ on the claimed side, CONTRADICTED: beyond δ on the other,
+    EQUIVALENT: inside ±δ, n.s.: inconclusive), the 95 % interval and n; 1-D grid — the mean
+    difference against the swept value with its 95 % band and the verdicts; otherwise (LHS, more
+    axes) the cells in a row with their intervals."""
+    sweeps = [Sweep(as_path(w["path"]), tuple(w["values"]), w["relative"]) for w in rec.config["sweep"]]
+    lhs = rec.config["lhs"]
     from matplotlib.colors import TwoSlopeNorm
 
     from mfacjax.figures.common import new_figure
 
     cells = rec.cells
     title = f"{rec.metric}: B − A [{rec.unit}]\nB = {rec.arms['B'].label}, A = {rec.arms['A'].label}"
-    bound = f"{'-' if rec.direction == 'negative' and rec.delta > 0 else ''}{rec.delta:g}"
+    lower = rec.direction == "negative"
+    bound = f"{'-' if lower and rec.delta > 0 else ''}{rec.delta:g}"
     foot = (f"{rec.config['seeds']} seeds per cell, the same seeds in both arms; per cell: verdict, mean B − A, 95 % "
-            f"t-interval, pairs n; claim B − A {'<' if rec.direction == 'negative' else '>'} {bound}, refereed, "
-            f"Holm over {len(cells)} cells (n.s.: inconclusive)")
+            f"t-interval, pairs n. Claim B − A {'<' if lower else '>'} {bound} {rec.unit}: SUPPORTED = B "
+            f"{'lower' if lower else 'higher'} by more than δ = {rec.delta:g}, CONTRADICTED = B "
+            f"{'higher' if lower else 'lower'} by more than δ, EQUIVALENT = within ±δ, n.s. = inconclusive; "
+            f"one-sided paired t-tests, Holm over {len(cells)} cells, α = 0.05")
     diff = np.array([c.mean_diff for c in cells], float)
     lo = np.array([c.ci95[0] for c in cells], float)
     hi = np.array([c.ci95[1] for c in cells], float)
@@ -413,6 +421,32 @@ def compare_figure(rec: CompareRecord, sweeps: tuple[Sweep, ...], lhs: int | Non
         ax.set_xlabel(sweeps[0].name)
         ax.set_ylabel(f"B − A [{rec.unit}]")
         ax.legend(fontsize=8)
+    elif len(sweeps) == 2:  # a Latin hypercube over two axes: the points, coloured by the mean difference
+        fig = new_figure((7.5, 5.2))
+        ax = fig.add_subplot()
+        xy = np.array([[c.point[w.name] for w in sweeps] for c in cells], float)
+        span = float(np.nanmax(np.abs(diff))) if np.isfinite(diff).any() and np.nanmax(np.abs(diff)) > 0 else 1.0
+        im = None
+        for v, marker in (("supported", "v"), ("contradicted", "^"), ("equivalent", "s"), ("inconclusive", "o")):
+            k = np.array([c.verdict == v for c in cells])
+            if k.any():
+                im = ax.scatter(xy[k, 0], xy[k, 1], c=diff[k], cmap="RdBu_r", norm=TwoSlopeNorm(0.0, -span, span),
+                                marker=marker, s=90, edgecolors="k", label=_MARK[v])
+        ax.set_xlabel(sweeps[0].name)
+        ax.set_ylabel(sweeps[1].name)
+        ax.legend(fontsize=7, title="verdict", title_fontsize=7)
+        fig.colorbar(im, ax=ax, label=f"mean B − A [{rec.unit}]")
+    elif len(sweeps) == 1:  # a Latin hypercube over one axis: the points in order with their intervals
+        fig = new_figure((7.0, 4.2))
+        ax = fig.add_subplot()
+        x = np.array([c.point[sweeps[0].name] for c in cells], float)
+        ax.errorbar(x, diff, yerr=[diff - lo, hi - diff], fmt="o", capsize=2, label="mean B − A, 95 % t-interval")
+        for xi, c in zip(x, cells):
+            ax.annotate(_MARK[c.verdict], (xi, c.mean_diff), textcoords="offset points", xytext=(0, 7), ha="center",
+                        fontsize=7)
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_xlabel(sweeps[0].name)
+        ax.set_ylabel(f"B − A [{rec.unit}]")
     else:
         fig = new_figure((max(7.0, 0.35 * len(cells) + 2), 4.2))
         ax = fig.add_subplot()
