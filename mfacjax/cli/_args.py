@@ -175,10 +175,11 @@ def add_allow_short(p: argparse.ArgumentParser) -> None:
 def check_horizon(parser: argparse.ArgumentParser, args: argparse.Namespace, sc: Any, steps: int | None) -> None:
     """The horizon ``--steps`` (``None``: the scenario's, planned from its path) checked against
     the scenario's path before anything runs (:meth:`mfacjax.scenarios.Scenario.check_steps`): a
-    parser error naming ``--steps`` and the minimum when it cannot finish the path (a warning with
-    ``--allow-short``), a warning when it is shorter than planned."""
+    parser error naming ``--steps`` and the minimum when a ``--steps`` given cannot finish the path
+    (a warning with ``--allow-short``, or for the horizon a scenario of the user's own declares), a
+    warning when it is shorter than planned."""
     try:
-        sc.check_steps(steps, allow_short=bool(getattr(args, "allow_short", False)))
+        sc.check_steps(steps, allow_short=steps is None or bool(getattr(args, "allow_short", False)))
     except ValueError as exc:
         parser.error(str(exc))
 
