@@ -363,6 +363,10 @@ def table(rec: Any, *, max_cells: int = 30) -> str:
     return "\n".join(lines)
 
 
+def _axis(s: Sweep) -> str:
+    return f"{s.name.rstrip('*')} [× nominal]" if s.relative else s.name
+
+
 def compare_figure(rec: CompareRecord):
     """The map of B − A from the record alone (``StudyResult.load(DIR).record`` redraws it): 2-D
     grid — the mean difference in each cell (diverging colours centred on 0) with its verdict
@@ -377,7 +381,9 @@ def compare_figure(rec: CompareRecord):
     from mfacjax.figures.common import new_figure
 
     cells = rec.cells
-    title = f"{rec.metric}: B − A [{rec.unit}]\nB = {rec.arms['B'].label}, A = {rec.arms['A'].label}"
+    shared = rec.config.get("settings") or []
+    title = (f"{rec.config['scenario']}, {rec.metric}: B − A [{rec.unit}]\nB = {rec.arms['B'].label}, "
+             f"A = {rec.arms['A'].label}" + (f"; both: {', '.join(shared)}" if shared else ""))
     lower = rec.direction == "negative"
     bound = f"{'-' if lower and rec.delta > 0 else ''}{rec.delta:g}"
     foot = (f"{rec.config['seeds']} seeds per cell, the same seeds in both arms; per cell: verdict, mean B − A, 95 % "
@@ -400,13 +406,15 @@ def compare_figure(rec: CompareRecord):
             for j in range(len(ys)):
                 c = cells[i * len(ys) + j]
                 dark = np.isfinite(c.mean_diff) and abs(c.mean_diff) > 0.55 * span
-                ax.text(i, j, f"{_MARK[c.verdict]}\n{c.mean_diff:+.3g}\n[{c.ci95[0]:+.2g}, {c.ci95[1]:+.2g}]\nn={c.n}",
+                fails = f" (failed A {c.failed_a}, B {c.failed_b})" if c.failed_a or c.failed_b else ""
+                ax.text(i, j, f"{_MARK[c.verdict]}\n{c.mean_diff:+.3g}\n[{c.ci95[0]:+.2g}, {c.ci95[1]:+.2g}]\n"
+                              f"n={c.n}{fails}",
                         ha="center", va="center", fontsize=7, color="white" if dark else "black",
                         fontweight="bold" if c.verdict != "inconclusive" else "normal")
         ax.set_xticks(range(len(xs)), [f"{v:.3g}" for v in xs])
         ax.set_yticks(range(len(ys)), [f"{v:.3g}" for v in ys])
-        ax.set_xlabel(sweeps[0].name)
-        ax.set_ylabel(sweeps[1].name)
+        ax.set_xlabel(_axis(sweeps[0]))
+        ax.set_ylabel(_axis(sweeps[1]))
         fig.colorbar(im, ax=ax, label=f"mean B − A [{rec.unit}]")
     elif len(sweeps) == 1 and lhs is None:
         x = np.asarray(sweeps[0].values, float)
@@ -418,7 +426,7 @@ def compare_figure(rec: CompareRecord):
             ax.annotate(_MARK[c.verdict], (xi, c.mean_diff), textcoords="offset points", xytext=(0, 7), ha="center",
                         fontsize=7)
         ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_xlabel(sweeps[0].name)
+        ax.set_xlabel(_axis(sweeps[0]))
         ax.set_ylabel(f"B − A [{rec.unit}]")
         ax.legend(fontsize=8)
     elif len(sweeps) == 2:  # a Latin hypercube over two axes: the points, coloured by the mean difference
@@ -432,8 +440,8 @@ def compare_figure(rec: CompareRecord):
             if k.any():
                 im = ax.scatter(xy[k, 0], xy[k, 1], c=diff[k], cmap="RdBu_r", norm=TwoSlopeNorm(0.0, -span, span),
                                 marker=marker, s=90, edgecolors="k", label=_MARK[v])
-        ax.set_xlabel(sweeps[0].name)
-        ax.set_ylabel(sweeps[1].name)
+        ax.set_xlabel(_axis(sweeps[0]))
+        ax.set_ylabel(_axis(sweeps[1]))
         ax.legend(fontsize=7, title="verdict", title_fontsize=7)
         fig.colorbar(im, ax=ax, label=f"mean B − A [{rec.unit}]")
     elif len(sweeps) == 1:  # a Latin hypercube over one axis: the points in order with their intervals
@@ -445,7 +453,7 @@ def compare_figure(rec: CompareRecord):
             ax.annotate(_MARK[c.verdict], (xi, c.mean_diff), textcoords="offset points", xytext=(0, 7), ha="center",
                         fontsize=7)
         ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_xlabel(sweeps[0].name)
+        ax.set_xlabel(_axis(sweeps[0]))
         ax.set_ylabel(f"B − A [{rec.unit}]")
     else:
         fig = new_figure((max(7.0, 0.35 * len(cells) + 2), 4.2))
