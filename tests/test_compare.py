@@ -143,7 +143,8 @@ def test_compare_cli_writes_compare_json_with_cells_and_their_paired_intervals(t
     d = json.loads((out / "compare.json").read_text())
     assert d["study"] == "compare" and d["metric"] == "rmse" and d["config"]["seeds"] == 12
     assert "compare" in d["config"]["command"] and "jax" in d["config"]["versions"]
-    assert {a: d["arms"][a]["controller"] for a in ("A", "B")} == {"A": "cfdl", "B": "ffdl"}
+    assert (d["arm_a"]["name"], d["arm_a"]["controller"], d["arm_b"]["name"], d["arm_b"]["controller"]) == (
+        "A", "cfdl", "B", "ffdl")
     assert [c["point"] for c in d["cells"]] == [{"env.noise_std": x, "controller.lam": y}
                                                 for x in (0.05, 0.2) for y in (0.5, 1.0)]
     assert set(Cell._fields) <= set(d["cells"][0])
@@ -167,7 +168,7 @@ def test_compare_one_row_under_two_settings(tmp_path):
     with contextlib.redirect_stderr(io.StringIO()):
         assert main(argv) == 0
     d = json.loads((out / "compare.json").read_text())
-    assert d["arms"]["A"]["settings"] == [] and d["arms"]["B"]["settings"] == ["controller.lam=2"]
+    assert d["arm_a"]["settings"] == [] and d["arm_b"]["settings"] == ["controller.lam=2"]
     assert d["config"]["params"]["B"]["controller.lam"] == 2.0 != d["config"]["params"]["A"]["controller.lam"]
     assert len(d["cells"]) == 1 and d["cells"][0]["point"] == {} and d["cells"][0]["mean_diff"] != 0.0
 

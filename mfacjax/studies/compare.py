@@ -38,8 +38,8 @@ from mfacjax._host import machine
 from mfacjax._io import command, versions
 from mfacjax.scenarios import Scenario
 from mfacjax.sim.result import paired_table
-from mfacjax.stats import DIRECTIONS, REFEREED_RULE, paired_differences, referee_rows, refereed
-from mfacjax.studies.montecarlo import Batch, MonteCarloStudy, SweepArrays, peak_rss_mib
+from mfacjax.stats import DIRECTIONS, REFEREED_RULE, REFEREED_VERDICTS, paired_differences, referee_rows, refereed
+from mfacjax.studies.montecarlo import Batch, MonteCarloStudy, SweepArrays, SweptPath, peak_rss_mib
 from mfacjax.studies.montecarlo import run as run_montecarlo
 from mfacjax.studies.result import Definition, StudyResult, definitions, register, unflatten
 from mfacjax.studies.settings import Overrides, Setting, params_record
@@ -159,33 +159,57 @@ class CompareStudy:
         for arm in self.arms:
             self.arm_study(arm).prepare()
 
-    def config(self) -> dict[str, Any]:
+    def config(self) -> "CompareConfig":
+        """``compare.json``'s ``config``: the scenario's description and the run (:class:`CompareConfig`)."""
         sc = self.sc
-        return {
-            **sc.describe(),
-            "steps": self.K,
-            "dtype": self.dtype,
-            "seeds": self.seeds,
-            "seed": self.seed,
-            "keys": "seed i uses seed_keys(seed, seeds)[i] in both arms and at every cell (common random numbers)",
-            "sweep": [{"path": s.name.rstrip("*"), "relative": s.relative, "values": list(s.values), "bounds": s.bounds}
-                      for s in self.sweeps],
-            "lhs": self.lhs,
-            "points": self.points().tolist(),
-            "settings": [str(s) for s in self.overrides.all],
-            "gains_file": None if self.overrides.gains is None else self.overrides.gains.source,
-            "params": {a.name: params_record(self.arm_study(a).setup(a.controller)[1]) for a in self.arms},
-            "command": command(),
-            "versions": versions(),
-            "machine": machine(),
-        }
+        return CompareConfig(
+            sc.name, sc.describe(), self.K, self.dtype, self.seeds, self.seed,
+            "seed i uses seed_keys(seed, seeds)[i] in both arms and at every cell (common random numbers)",
+            [SweptPath(s.name.rstrip("*"), s.relative, list(s.values), s.bounds) for s in self.sweeps], self.lhs,
+            self.points().tolist(), [str(s) for s in self.overrides.all],
+            None if self.overrides.gains is None else self.overrides.gains.source,
+            {a.name: params_record(self.arm_study(a).setup(a.controller)[1]) for a in self.arms},
+            command(), versions(), machine())
 
 
 # --------------------------------------------------------------------------- records
-class ArmRecord(NamedTuple):
-    """One arm as recorded: ``controller`` row, ``label``, its own ``settings`` (``PATH=VALUE``),
-    the run's ``wall_s`` [s] and ``throughput_seed_steps_per_s`` (chunks after the first)."""
+class CompareConfig(NamedTuple):
+    """What the comparison records of its run: ``scenario`` (its name), ``description`` (the
+    scenario's own record, :meth:`~mfacjax.scenarios.Scenario.describe`), ``steps`` K, ``dtype``,
+    ``seeds`` N per cell, ``seed`` (the base seed), ``keys`` (how both arms draw their keys),
+    ``sweep`` (:class:`~mfacjax.studies.montecarlo.SweptPath` per swept parameter), ``lhs``
+    (Latin-hypercube points; ``None``: a grid), ``points`` (P, S) the swept values, ``settings``
+    (the shared ``--gains`` and ``--set`` lines), ``gains_file``, ``params`` (every leaf by path, per
+    arm ``A`` / ``B``), ``command``, ``versions`` and ``machine`` (CPU, cores, load average)."""
 
+    scenario: str
+    description: dict[str, Any]
+    steps: int
+    dtype: str
+    seeds: int
+    seed: int
+    keys: str
+    sweep: list[SweptPath]
+    lhs: int | None
+    points: list[list[float]]
+    settings: list[str]
+    gains_file: str | None
+    params: dict[str, Any]
+    command: str
+    versions: dict[str, Any]
+    machine: dict[str, Any]
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "CompareConfig":
+        return cls(**{**d, "sweep": [SweptPath(**w) for w in d["sweep"]]})
+
+
+class ArmRecord(NamedTuple):
+    """One arm as recorded: its ``name`` (``A`` or ``B``), ``controller`` row, ``label``, its own
+    ``settings`` (``PATH=VALUE``), the run's ``wall_s`` [s] and ``throughput_seed_steps_per_s``
+    (chunks after the first)."""
+
+    name: str
     controller: str
     label: str
     settings: list[str]
@@ -217,15 +241,16 @@ class Cell(NamedTuple):
 
 
 class CompareRecord(NamedTuple):
-    """``compare.json``: ``study`` (``"compare"``), ``config`` (:meth:`CompareStudy.config`),
-    ``arms`` (``A``, ``B`` → :class:`ArmRecord`), ``metric`` and its ``unit``, ``effect`` (the
+    """``compare.json``: ``study`` (``"compare"``), ``config`` (:class:`CompareConfig`), ``arm_a``
+    and ``arm_b`` (:class:`ArmRecord`; the effect is B − A), ``metric`` and its ``unit``, ``effect`` (the
     difference's definition), ``delta`` [metric units] and ``direction`` of the ``claim``, the
     ``rule`` (:data:`mfacjax.stats.REFEREED_RULE`, Holm over the cells), ``cells`` (:class:`Cell`
     per point), ``verdicts`` (verdict → count of cells), ``wall_s`` [s], ``peak_rss_mib``."""
 
     study: str
-    config: dict[str, Any]
-    arms: dict[str, ArmRecord]
+    config: CompareConfig
+    arm_a: ArmRecord
+    arm_b: ArmRecord
     metric: str
     unit: str
     effect: str
@@ -240,10 +265,9 @@ class CompareRecord(NamedTuple):
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> "CompareRecord":
-        fields = {f: d[f] for f in cls._fields}
-        fields["arms"] = {k: ArmRecord(**v) for k, v in d["arms"].items()}
-        fields["cells"] = [Cell(**c) for c in d["cells"]]
-        return cls(**fields)
+        return cls(**{**{f: d[f] for f in cls._fields}, "config": CompareConfig.from_json(d["config"]),
+                      "arm_a": ArmRecord(**d["arm_a"]), "arm_b": ArmRecord(**d["arm_b"]),
+                      "cells": [Cell(**c) for c in d["cells"]]})
 
 
 class CompareArrays(NamedTuple):
@@ -266,7 +290,8 @@ DEFINITIONS: dict[str, Definition] = definitions(
     study=Definition("the study kind, 'compare'"),
     config=Definition("the configuration: scenario record, horizon, seeds, sweep, settings, params of each arm, "
                       "command, versions, machine"),
-    arms=Definition("the two arms: controller row, label, own settings, wall-clock and throughput"),
+    arm_a=Definition("arm A: name, controller row, label, own settings, wall-clock and throughput"),
+    arm_b=Definition("arm B (the effect is B - A): as arm A"),
     metric=Definition("the compared metric (per seed)"),
     unit=Definition("the metric's unit"),
     effect=Definition("the paired difference per seed, arm B minus arm A"),
@@ -308,30 +333,29 @@ def run(study: CompareStudy, *, progress: Any = True, plot: bool = True) -> Stud
     sc = study.sc
     metric = study.metric_key
     t0 = time.perf_counter()
-    batches: dict[str, Batch] = {}
-    arms: dict[str, ArmRecord] = {}
+    batches: list[Batch] = []
+    arms: list[ArmRecord] = []
     sweep = None
     for arm in study.arms:
         res = run_montecarlo(study.arm_study(arm), None, progress=progress, plot=False)
-        batches[arm.name] = res.data.runs[arm.controller]
+        batches.append(res.data.runs[arm.controller])
         sweep = res.data.sweep
         r = res.record.controllers[arm.controller]
-        arms[arm.name] = ArmRecord(arm.controller, arm.label(sc), [f"{s.path}={s.value:g}" for s in arm.settings],
-                                   r.wall_s, r.throughput_seed_steps_per_s)
+        arms.append(ArmRecord(arm.name, arm.controller, arm.label(sc), [f"{s.path}={s.value:g}" for s in arm.settings],
+                              r.wall_s, r.throughput_seed_steps_per_s))
+    arm_a, arm_b = arms
     pts = study.points()
     points = [{s.name: float(pts[p, d]) for d, s in enumerate(study.sweeps)} for p in range(pts.shape[0])]
-    cells = cells_of(batches["A"], batches["B"], points, metric, study.delta, study.direction)
+    cells = cells_of(*batches, points, metric, study.delta, study.direction)
     unit = sc.metric(metric).unit
     side = "below" if study.direction == "negative" else "above"
-    claim = (f"{metric} of B ({arms['B'].label}) lies {side} that of A ({arms['A'].label}) by more than "
-             f"delta = {study.delta:g} {unit} on the same seeds" if study.delta > 0 else
-             f"{metric} of B ({arms['B'].label}) lies {side} that of A ({arms['A'].label}) on the same seeds")
-    counts = {v: sum(c.verdict == v for c in cells) for v in ("supported", "contradicted", "equivalent",
-                                                              "inconclusive")}
-    record = CompareRecord("compare", study.config(), arms, metric, unit, f"{metric}(B) - {metric}(A) per seed",
+    by = f" by more than delta = {study.delta:g} {unit}" if study.delta > 0 else ""
+    claim = f"{metric} of B ({arm_b.label}) lies {side} that of A ({arm_a.label}){by} on the same seeds"
+    counts = {v: sum(c.verdict == v for c in cells) for v in REFEREED_VERDICTS}
+    record = CompareRecord("compare", study.config(), arm_a, arm_b, metric, unit, f"{metric}(B) - {metric}(A) per seed",
                            float(study.delta), study.direction, claim, REFEREED_RULE + " (Holm across the cells)",
                            cells, counts, time.perf_counter() - t0, peak_rss_mib())
-    data = CompareArrays(sweep, batches["A"], batches["B"])
+    data = CompareArrays(sweep, *batches)
     figs = {"compare.png": lambda: compare_figure(record)} if plot else {}
     return StudyResult.of("compare", record, data, definitions=DEFINITIONS, figures=figs, table_fn=table,
                           json_indent=1)
@@ -351,8 +375,8 @@ _MARK = {"supported": "SUPPORTED", "contradicted": "CONTRADICTED", "equivalent":
 def table(rec: Any, *, max_cells: int = 30) -> str:
     """The printed map: one line per cell (point, mean B − A with its 95 % interval, pairs, verdict)."""
     rec = rec if isinstance(rec, CompareRecord) else CompareRecord.from_json(rec)
-    lines = [f"compare {rec.config['scenario']}: B − A of {rec.metric} [{rec.unit}], B = {rec.arms['B'].label}, "
-             f"A = {rec.arms['A'].label}; claim: {rec.claim}"]
+    lines = [f"compare {rec.config.scenario}: B − A of {rec.metric} [{rec.unit}], B = {rec.arm_b.label}, "
+             f"A = {rec.arm_a.label}; claim: {rec.claim}"]
     for c in rec.cells[:max_cells]:
         where = ", ".join(f"{k}={v:.3g}" for k, v in c.point.items()) or "nominal"
         lines.append(f"  {where}: {c.mean_diff:+.4g} [{c.ci95[0]:+.4g}, {c.ci95[1]:+.4g}] n={c.n} "
@@ -374,19 +398,19 @@ def compare_figure(rec: CompareRecord):
     EQUIVALENT: inside ±δ, n.s.: inconclusive), the 95 % interval and n; 1-D grid — the mean
     difference against the swept value with its 95 % band and the verdicts; otherwise (LHS, more
     axes) the cells in a row with their intervals."""
-    sweeps = [Sweep(as_path(w["path"]), tuple(w["values"]), w["relative"]) for w in rec.config["sweep"]]
-    lhs = rec.config["lhs"]
+    sweeps = [Sweep(as_path(w.path), tuple(w.values), w.relative) for w in rec.config.sweep]
+    lhs = rec.config.lhs
     from matplotlib.colors import TwoSlopeNorm
 
     from mfacjax.figures.common import new_figure
 
     cells = rec.cells
-    shared = rec.config.get("settings") or []
-    title = (f"{rec.config['scenario']}, {rec.metric}: B − A [{rec.unit}]\nB = {rec.arms['B'].label}, "
-             f"A = {rec.arms['A'].label}" + (f"; both: {', '.join(shared)}" if shared else ""))
+    shared = rec.config.settings
+    title = (f"{rec.config.scenario}, {rec.metric}: B − A [{rec.unit}]\nB = {rec.arm_b.label}, "
+             f"A = {rec.arm_a.label}" + (f"; both: {', '.join(shared)}" if shared else ""))
     lower = rec.direction == "negative"
     bound = f"{'-' if lower and rec.delta > 0 else ''}{rec.delta:g}"
-    foot = (f"{rec.config['seeds']} seeds per cell, the same seeds in both arms; per cell: verdict, mean B − A, 95 % "
+    foot = (f"{rec.config.seeds} seeds per cell, the same seeds in both arms; per cell: verdict, mean B − A, 95 % "
             f"t-interval, pairs n. Claim B − A {'<' if lower else '>'} {bound} {rec.unit}: SUPPORTED = B "
             f"{'lower' if lower else 'higher'} by more than δ = {rec.delta:g}, CONTRADICTED = B "
             f"{'higher' if lower else 'lower'} by more than δ, EQUIVALENT = within ±δ, n.s. = inconclusive; "
