@@ -41,3 +41,20 @@ def attitude_gradient(loop, p0, steps: int, block: str, key: str, values) -> np.
         return jnp.mean(m["cross_track_ise"] + 100.0 * m["heading_ise"] + 100.0 * m["pitch_ise"])
 
     return np.asarray(jax.jit(jax.jacfwd(cost))(jnp.asarray(values, jnp.float32)))
+
+
+def refused(argv: list[str]) -> str:
+    """stderr of a refused ``mfacjax`` command line (exit code 2, no traceback)."""
+    import contextlib
+    import io
+
+    import pytest
+
+    from mfacjax.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err), pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2, err.getvalue()
+    assert "Traceback" not in err.getvalue()
+    return err.getvalue()

@@ -14,21 +14,13 @@ import pytest
 from scipy import stats as st
 
 from mfacjax import scenarios
+from helpers import refused
+
 from mfacjax.cli import main
 from mfacjax.scenarios import HorizonWarning
 from mfacjax.scenarios.lv2 import PATH_NAMES, PATHS, check_feasible, lv2, named_path
 from mfacjax.studies.compare import Cell, CompareArrays, cells_of
 from mfacjax.studies.montecarlo import Batch
-
-
-def refused(argv: list[str]) -> str:
-    """stderr of a refused command (exit code 2, no traceback)."""
-    err = io.StringIO()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err), pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2, err.getvalue()
-    assert "Traceback" not in err.getvalue()
-    return err.getvalue()
 
 
 # ----------------------------------------------------------------------------- horizons

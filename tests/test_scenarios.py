@@ -29,6 +29,8 @@ import numpy as np
 import pytest
 
 from mfacjax import scenarios
+from helpers import refused
+
 from mfacjax.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,16 +70,6 @@ def cli(argv: list[str]) -> tuple[int, str, str]:
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         rc = main(argv)
     return rc, out.getvalue(), err.getvalue()
-
-
-def refused(argv: list[str]) -> str:
-    """stderr of a refused command (exit code 2, no traceback)."""
-    err = io.StringIO()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err), pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2, err.getvalue()
-    assert "Traceback" not in err.getvalue()
-    return err.getvalue()
 
 
 def load(path: Path) -> dict:
