@@ -8,9 +8,12 @@ result gets the permissions of an ordinary new file (0666 masked by the process 
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import os
+import shlex
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -99,8 +102,25 @@ def versions() -> dict[str, str]:
     return out
 
 
+#: the command line of the ``mfacjax`` call in progress (set by :func:`mfacjax.cli.main`, so that a
+#: call with its own ``argv`` — a test, a notebook, a script — records that line, not the host's)
+_COMMAND: contextvars.ContextVar[str | None] = contextvars.ContextVar("mfacjax_command", default=None)
+
+
+@contextlib.contextmanager
+def recording_command(argv: Sequence[str]) -> Iterator[None]:
+    """Within the block, :func:`command` is ``"mfacjax " + " ".join(argv)`` (shell-quoted)."""
+    token = _COMMAND.set(" ".join(["mfacjax", *(shlex.quote(a) for a in argv)]))
+    try:
+        yield
+    finally:
+        _COMMAND.reset(token)
+
+
 def command() -> str:
-    """The command line that made a result."""
+    """The command line that made a result: the ``mfacjax`` command being run (:func:`recording_command`),
+    else the process's ``sys.argv``."""
     import sys
 
-    return " ".join(sys.argv)
+    c = _COMMAND.get()
+    return " ".join(sys.argv) if c is None else c

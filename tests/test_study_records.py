@@ -192,3 +192,15 @@ def test_results_saved_before_tree_paths_load_with_their_arrays_untyped():
     flat = {"y_ref": np.zeros(3), "y_cfdl": np.zeros((1, 3)), "status_cfdl": np.zeros(1)}
     pback = _LOADERS["scenario1"](StudyResult.of("scenario1", prec).summary, flat)
     assert pback.record == prec and pback.data is None and pback.arrays is flat
+
+
+def test_a_result_records_the_mfacjax_command_it_was_called_with_not_the_host_process():
+    """``mfacjax.cli.main(argv)`` from a test, a notebook or a script: the results record
+    ``mfacjax <argv>`` (shell-quoted), not ``sys.argv`` of the process that called it."""
+    import sys
+
+    from mfacjax import _io
+
+    with _io.recording_command(["tune", "--set", "controller.lam=0.5 x"]):
+        assert _io.command() == "mfacjax tune --set 'controller.lam=0.5 x'"
+    assert _io.command() == " ".join(sys.argv)

@@ -61,7 +61,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv)
     args = parser.parse_args(argv)
-    return importlib.import_module(COMMANDS[args.command][0]).run(args.command_parser, args)
+    from mfacjax._io import recording_command
+
+    with recording_command(argv):  # every result records this command line, whoever called main
+        return importlib.import_module(COMMANDS[args.command][0]).run(args.command_parser, args)
 
 
 if __name__ == "__main__":
