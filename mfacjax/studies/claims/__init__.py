@@ -42,8 +42,10 @@ from mfacjax.studies.claims.core import (
     VERDICTS,
     ClaimSpec,
     Outcome,
+    ROLES,
     SeedSets,
     Sizes,
+    referee_study,
     timed,
 )
 from mfacjax.studies.claims.experiment import Context, Experiment
@@ -58,6 +60,10 @@ EXPERIMENTS: tuple[Experiment, ...] = (benchmark.EXPERIMENT, observer.EXPERIMENT
 SPECS: tuple[ClaimSpec, ...] = tuple(s for e in EXPERIMENTS for s in e.specs)
 #: what each part of a run is called on the command line (``--only``)
 PARTS: tuple[str, ...] = tuple(e.name for e in EXPERIMENTS)
+#: the rule every run states (``claims.json`` ``verdict_rule``)
+VERDICT_RULE = (f"{stats.REFEREED_RULE}; the family of the Holm adjustment: the primary rows that ran (n >= 2, no "
+                "error); secondary and control rows refereed alone (unadjusted), each labelled by its role; a control "
+                "row holds when it reads equivalent")
 
 __all__ = [
     "DEFINITIONS",
@@ -66,9 +72,11 @@ __all__ = [
     "LEARNING_GRID",
     "PARTS",
     "QUICK",
+    "ROLES",
     "SPECS",
     "VALID_STATUSES",
     "VERDICTS",
+    "VERDICT_RULE",
     "ClaimRecord",
     "ClaimSpec",
     "Context",
@@ -81,6 +89,8 @@ __all__ = [
     "experiment",
     "markdown_table",
     "parts_help",
+    "declared_table",
+    "referee_study",
     "registry_table",
     "rows",
     "run_claims",
@@ -104,10 +114,20 @@ def parts_help() -> str:
 
 def registry_table() -> str:
     """The registry table of docs/claims.md (Markdown): per claim its part, module and claimed sign."""
-    lines = ["| claim | part (`--only`) | module | statement | claimed sign |", "|---|---|---|---|---|"]
+    lines = ["| claim | role | part (`--only`) | module | statement | claimed sign |", "|---|---|---|---|---|---|"]
     for e in EXPERIMENTS:
         module = e.run.__module__.rpartition(".")[2]
-        lines += [f"| {s.id} | `{e.name}` | `{module}` | {s.statement} | {s.direction} |" for s in e.specs]
+        lines += [f"| {s.id} | {s.role} | `{e.name}` | `{module}` | {s.statement} | {s.direction} |" for s in e.specs]
+    return "\n".join(lines)
+
+
+def declared_table() -> str:
+    """The table "declared before the run" of docs/claims.md (Markdown, SPEC R14): per row its
+    role, the primary row it belongs to, its metric, band or threshold, smallest effect of interest
+    δ (metric units) and claimed sign, from the specs of the registry."""
+    lines = ["| row | role | of | metric | band | δ | claimed sign |", "|---|---|---|---|---|---|---|"]
+    lines += [f"| {s.id} | {s.role} | {s.of or '—'} | {s.metric} | {s.band or '—'} | {s.delta:g} | {s.direction} |"
+              for s in SPECS]
     return "\n".join(lines)
 
 
@@ -141,7 +161,7 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
             if progress is not None:
                 progress(e.name, time.perf_counter() - t0)
     outcomes = [done.get(s.id) or Outcome.not_run(s) for s in SPECS]
-    records = tuple(o.record() for o in outcomes)
+    records = referee_study([o.record() for o in outcomes])
     arrays = {k: v for o in outcomes for k, v in arrays_of(o.spec.id, o.arrays).items()}
     figures = {f"claim_{o.spec.id}.png": (lambda o=o: o.figure(o.arrays)) for o in outcomes if o.figure is not None}
     sz = ctx.sizes
@@ -155,7 +175,7 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
     )
     summary = Summary(
         records,
-        stats.VERDICT_RULE,
+        VERDICT_RULE,
         config,
         tuple(r.id for r in records if r.verdict == "error"),
         command(),

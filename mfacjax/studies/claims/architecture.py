@@ -23,6 +23,16 @@ and PID in M and S beside it in ``arms.pid``.
   sensitive). The claim's jump: rudder lift slope × 0.7 from t = 150 s; the other jumps (rudder
   × 0.5, inertia and added mass × 1.3, shaft 1500 → 1100 rpm) are recorded beside it with their
   own paired intervals, and the settling time after the jump (the jump an event of its own).
+
+The settling band is a free parameter (SPEC R14): the settling time is measured over the sweep
+:data:`BANDS_DEG` (±3, 5, 7.5, 10°); the verdict of C4 uses the band declared before the run,
+±5° (:data:`BAND_DEG`), and the other bands are secondary rows (``C4-band3``, ``C4-band7.5``,
+``C4-band10``). C4b (secondary, accuracy): the nominal cross-track RMSE M − S [m], claimed
+negative (M more accurate).
+
+δ (declared before the run, docs/claims.md): 2 % of the single loop's mean of the run of
+docs/claims.md — settling (S 75.5 s) 1.5 s, at every band; C5's ``Δm_S`` (1.04 m) 0.02 m; C4b
+0.05 m (2 % of a cross-track RMSE of about 2.5 m).
 """
 
 from __future__ import annotations
@@ -55,6 +65,41 @@ C4 = ClaimSpec(
     "held-out settling time of the heading error into +-5 deg after the start and after each turn, mean over "
     "the events [s], M - S, paired per seed",
     "negative",
+    1.5,
+    band="+-5 deg (declared; sweep +-3, 5, 7.5, 10 deg)",
+)
+#: the settling bands of the sweep [deg]; :data:`BAND_DEG` (±5°) is C4's, declared before the run
+BANDS_DEG: tuple[float, ...] = (3.0, 5.0, 7.5, 10.0)
+BAND_DEG = 5.0
+
+
+def band_spec(band: float) -> ClaimSpec:
+    """The secondary row of C4 at the settling band ±``band`` [deg] (the sweep of SPEC R14)."""
+    return ClaimSpec(
+        f"C4-band{band:g}",
+        f"C4 at the settling band +-{band:g} deg (the sweep; the verdict of C4 uses +-{BAND_DEG:g} deg)",
+        DESCRIPTION,
+        f"held-out settling time of the heading error into +-{band:g} deg after the start and after each turn, mean "
+        "over the events [s], M - S, paired per seed",
+        "negative",
+        1.5,
+        role="secondary",
+        band=f"+-{band:g} deg",
+        of="C4",
+    )
+
+
+#: band [deg] → its secondary row (every band of the sweep but C4's own)
+C4_BAND_ROWS: dict[float, ClaimSpec] = {b: band_spec(b) for b in BANDS_DEG if b != BAND_DEG}
+C4B = ClaimSpec(
+    "C4b",
+    "Accuracy beside C4: the multi closed loop tracks the path more accurately than a single loop",
+    DESCRIPTION,
+    "held-out cross-track RMSE of the nominal mission [m], M - S, paired per seed",
+    "negative",
+    0.05,
+    role="secondary",
+    of="C4",
 )
 C5 = ClaimSpec(
     "C5",
@@ -62,8 +107,10 @@ C5 = ClaimSpec(
     DESCRIPTION,
     "held-out jump effect dm = cross-track RMSE(rudder C_L x 0.7 from 150 s) - RMSE(no jump) [m], M - S, paired",
     "negative",
+    0.02,
+    band="rudder lift slope x 0.7 from 150 s",
 )
-SPECS = (C4, C5)
+SPECS = (C4, *C4_BAND_ROWS.values(), C4B, C5)
 
 
 class Pair(NamedTuple):
@@ -99,7 +146,6 @@ JUMPS: tuple[Jump, ...] = (
 NOMINAL = Jump("none", ())
 #: the dotted path of the jump time
 JUMP_TIME_PATH = "vehicle.jump.t"
-BAND_DEG = 5.0
 SKIP_S = 20.0
 #: a vertex between two straight elements is a turn when the course changes by more than this [rad]
 TURN_MIN_RAD = math.radians(1.0)
@@ -166,27 +212,30 @@ def event_times(t: np.ndarray, path_s: np.ndarray, active: np.ndarray, s_turns: 
     return np.stack(cols, axis=1)
 
 
-def settle(heading_error: np.ndarray, t: np.ndarray, active: np.ndarray, events: np.ndarray) -> np.ndarray:
-    """(B, E) settling time [s] of the (B, K) heading error [rad] into ±:data:`BAND_DEG` after each
+def settle(heading_error: np.ndarray, t: np.ndarray, active: np.ndarray, events: np.ndarray,
+           band_deg: float = BAND_DEG) -> np.ndarray:
+    """(B, E) settling time [s] of the (B, K) heading error [rad] into ±``band_deg`` [deg] after each
     event (:func:`mfacjax.metrics.settling_times`, the events sorted in time and the result returned
     in the order of ``events``)."""
     order = np.argsort(events, axis=1)  # NaN (not reached) last
     ev = np.take_along_axis(events, order, axis=1)
-    tau, _ = settling_times(np.asarray(heading_error, float), np.asarray(t, float)[0], ev, math.radians(BAND_DEG),
+    tau, _ = settling_times(np.asarray(heading_error, float), np.asarray(t, float)[0], ev, math.radians(band_deg),
                             np.asarray(active, bool))
     return np.take_along_axis(tau, np.argsort(order, axis=1), axis=1)
 
 
 class Run(NamedTuple):
     """One controller's run (nominal or a jump) on the held-out keys: per key the cross-track RMSE
-    ``cross`` [m] and ``ok`` (valid), the settling time per event ``settle`` (B, E) [s] and the
-    ``events`` (B, E) [s], the former proxy ``band`` [s], ``pg_motion``, the PG convergence time
+    ``cross`` [m] and ``ok`` (valid), the settling time per event ``settle`` (B, E) [s] into
+    ±:data:`BAND_DEG`, the same at every band of :data:`BANDS_DEG` (``settle_sweep``, (bands, B, E)
+    [s]) and the ``events`` (B, E) [s], the former proxy ``band`` [s], ``pg_motion``, the PG convergence time
     ``pg_conv`` [s] and whether it converged (``pg_settled``), the signals (``traj``, kept for the
     nominal run and the claim's jump) and ``k_fail``."""
 
     cross: np.ndarray
     ok: np.ndarray
     settle: np.ndarray
+    settle_sweep: np.ndarray
     events: np.ndarray
     band: np.ndarray
     pg_motion: np.ndarray
@@ -204,7 +253,8 @@ def run_jump(sc: Scenario, ctrl: str, held: Any, gains: dict, s_turns: np.ndarra
     traj = Signals(*(np.asarray(v) for v in tr.last.trajectory))
     ev = event_times(traj.t, traj.path_s, traj.active, s_turns, (T_JUMP,) if jump.settings else ())
     conv, conv_ok = pg_convergence_time(traj.phi_heading, traj.t[0], traj.active, rel=PG_BAND, last=PG_LAST)
-    return Run(xt, ok, settle(traj.heading_error, traj.t, traj.active, ev), ev,
+    sweep = np.stack([settle(traj.heading_error, traj.t, traj.active, ev, b) for b in BANDS_DEG])
+    return Run(xt, ok, sweep[BANDS_DEG.index(BAND_DEG)], sweep, ev,
                outside_band(traj.heading_error, traj.t, traj.active, sc.sample_time),
                np.asarray(tr.metrics["pg_motion"][:, -1], float), conv, conv_ok, traj if keep else None,
                np.asarray(tr.k_fail[:, -1]))
@@ -366,8 +416,10 @@ class Trace(NamedTuple):
 class ArchArrays(NamedTuple):
     """What the figures draw of one architecture of a pair: the ``nominal`` and claim's-``jump``
     traces; per key the proxy ``band`` [s], ``valid``, the settling time per event ``settle``
-    (B, E) [s], the ``events`` (B, E) [s] and their mean ``settling`` [s]; the claim's jump effect
-    ``dm`` [m] and where valid, and every jump's (``dm_all``, B × jumps)."""
+    (B, E) [s], the ``events`` (B, E) [s] and their mean ``settling`` [s], that mean at every band of
+    :data:`BANDS_DEG` (``settling_sweep``, B × bands) [s], the nominal cross-track RMSE ``cross``
+    (B,) [m]; the claim's jump effect ``dm`` [m] and where valid, and every jump's (``dm_all``,
+    B × jumps)."""
 
     nominal: Trace
     jump: Trace
@@ -376,6 +428,8 @@ class ArchArrays(NamedTuple):
     settle: np.ndarray
     events: np.ndarray
     settling: np.ndarray
+    settling_sweep: np.ndarray
+    cross: np.ndarray
     dm: np.ndarray
     valid_dm: np.ndarray
     dm_all: np.ndarray
@@ -408,7 +462,8 @@ def arch_arrays(runs: Mapping[str, Run]) -> ArchArrays:
     d, v = dm(runs, JUMPS[0].name)
     dms = [dm(runs, j.name) for j in JUMPS]
     return ArchArrays(trace(nom), trace(runs[JUMPS[0].name]), nom.band, nom.ok, nom.settle, nom.events,
-                      np.nanmean(nom.settle, axis=1), d, v, np.stack([x for x, _ in dms], axis=1),
+                      np.nanmean(nom.settle, axis=1), np.nanmean(nom.settle_sweep, axis=2).T, nom.cross, d, v,
+                      np.stack([x for x, _ in dms], axis=1),
                       np.stack([x for _, x in dms], axis=1))
 
 
@@ -467,6 +522,16 @@ def run(ctx: Context) -> list[Outcome]:
         notes=notes + ["the former proxy (time outside 5 deg after 20 s) and the PG convergence time: arms"],
         figure=functools.partial(_c4_figure, events=event_names, pairs=pair_labels),
     )
+    bands = []
+    for band, spec in C4_BAND_ROWS.items():
+        i = BANDS_DEG.index(band)
+        a, b = m.settling_sweep[:, i], s.settling_sweep[:, i]
+        bands.append(Outcome(spec, a, b, m.valid & np.isfinite(a), s.valid & np.isfinite(b),
+                             notes=["secondary: the settling band's sweep; the verdict of C4 uses +-5 deg"]))
+    c4b = Outcome(C4B, m.cross, s.cross, m.valid, s.valid, arms={a: getattr(records[PAIRS[0].name], a).label
+                                                                   for a in ARCHS},
+                  notes=["secondary: accuracy beside C4, the nominal missions of C4; the PID pair's in "
+                         "arms.pairs.pid.nominal_cross_track_rmse_M_minus_S of C4"])
     c5 = Outcome(
         C5,
         m.dm,
@@ -479,7 +544,7 @@ def run(ctx: Context) -> list[Outcome]:
         notes=notes + [f"the other jumps: arms.pairs.<pair>.jumps (same rule, {', '.join(j.name for j in JUMPS[1:])})"],
         figure=functools.partial(_c5_figure, pairs=pair_labels),
     )
-    return [c4, c5]
+    return [c4, *bands, c4b, c5]
 
 
 def _c4_figure(arrays: ECArrays, *, events: list[str], pairs: dict[str, Pair]) -> Any:

@@ -79,6 +79,27 @@ def metric_of(tr: Any, sc: Scenario, key: str, trial: int = 0) -> tuple[np.ndarr
 
 
 
+#: the attitude channels whose controller params :func:`law_edit` carries over
+ATTITUDE_CHANNELS = ("heading", "pitch")
+
+
+def law_edit(sc: Scenario, ctrl: str, gains: dict[str, Any] | None = None) -> Callable[[Any], Any]:
+    """``edit(params)`` for :func:`mission` that gives another row (e.g. ``"ffdl"``, no observer)
+    the controller params of both attitude channels of ``ctrl`` with ``gains`` applied (e.g. the
+    tuned IESO-FFDL): the same law, so that a comparison with and without the observer changes the
+    observer only. The rows' controllers must have the same structure (FFDL of the same orders)."""
+    _, p, _ = sc.build(ctrl, steps=1, dtype="float32")
+    if gains:
+        p = apply_gains(p, gains)
+    law = {ch: tree.get(p, (ch, "controller")) for ch in ATTITUDE_CHANNELS}
+
+    def edit(q: Any) -> Any:
+        for ch, c in law.items():
+            q = tree.set(q, (ch, "controller"), c)
+        return q
+
+    return edit
+
 
 def sharp_scenario() -> Scenario:
     """Lv.2 on the sharp polygon (corners not rounded)."""

@@ -24,8 +24,9 @@ rule (:func:`mfacjax.studies.claims.fair.fair_gains`).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 import jax
@@ -35,13 +36,19 @@ from mfacjax import stats
 from mfacjax._validate import check_ci_seeds, check_int
 from mfacjax.base import Status
 from mfacjax.tuning.search import DEFAULT_METHODS, METHODS
-from mfacjax.studies.claims.records import ClaimRecord
+from mfacjax.studies.claims.records import ClaimRecord, Holm, Referee
 from mfacjax.studies.claims.arms import FULL_LEARNING_ARMS, QUICK_LEARNING_ARMS, LearningArm, as_arm
 
 #: the statuses of a valid run (module docstring): completed missions only
 VALID_STATUSES: tuple[int, ...] = (int(Status.OK),)
-#: the verdicts of a claim record: :data:`mfacjax.stats.VERDICTS` and ``"error"`` (its experiment raised)
-VERDICTS: tuple[str, ...] = (*stats.VERDICTS, "error")
+#: the verdicts of a claim record: the refereed rule's (:data:`mfacjax.stats.REFEREED_VERDICTS`) and ``"error"``
+#: (its experiment raised)
+VERDICTS: tuple[str, ...] = (*stats.REFEREED_VERDICTS, "error")
+#: the role of a row of the table (SPEC R13, R14): ``primary`` (the paper's claim in its own form; its verdict Holm-
+#: adjusted over the primary rows of the run), ``secondary`` (a variant, a sweep value, a share: refereed alone,
+#: unadjusted) and ``control`` (a negative control, R12: the statistic with the cause removed, refereed alone; it
+#: holds when it reads ``equivalent``, i.e. inside (−δ, δ))
+ROLES: tuple[str, ...] = ("primary", "secondary", "control")
 
 
 def valid(status: Any) -> np.ndarray:
@@ -169,18 +176,33 @@ class SeedRecord(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class ClaimSpec:
-    """A claim of the paper as a test: ``direction`` is the sign its paired effect has when the
-    claim holds (:func:`mfacjax.stats.verdict`)."""
+    """A row of the claims table as a test, declared before any run (SPEC R14): ``direction`` is the
+    sign its paired effect has when the claim holds, ``delta`` > 0 the smallest effect of interest in
+    the metric's units (:func:`mfacjax.stats.refereed`), ``role`` one of :data:`ROLES` and ``band``
+    the band or threshold the metric is read with (``""`` where it has none); ``of`` the primary row a
+    secondary or control row belongs to."""
 
     id: str
     statement: str
     experiment: str
     metric: str
     direction: str
+    delta: float
+    role: str = "primary"
+    band: str = ""
+    of: str | None = None
 
     def __post_init__(self) -> None:
         if self.direction not in stats.DIRECTIONS:
             raise ValueError(f"direction must be one of {stats.DIRECTIONS}, got {self.direction!r}")
+        if not (isinstance(self.delta, (int, float)) and math.isfinite(self.delta) and self.delta > 0):
+            raise ValueError(f"{self.id}: delta (the smallest effect of interest) must be a number > 0, "
+                             f"got {self.delta!r}")
+        if self.role not in ROLES:
+            raise ValueError(f"{self.id}: role must be one of {ROLES}, got {self.role!r}")
+        if (self.role == "primary") != (self.of is None):
+            raise ValueError(f"{self.id}: a primary row belongs to no other (of=None), a {self.role} row names "
+                             f"its primary row (of), got of={self.of!r}")
 
 
 @dataclasses.dataclass
@@ -220,31 +242,67 @@ class Outcome:
         b = np.zeros_like(np.asarray(self.a, float)) if self.b is None else self.b
         return stats.paired_effect(self.a, b, self.valid_a, self.valid_b)
 
+    def refereed(self) -> stats.Refereed:
+        """The row refereed alone (:func:`mfacjax.stats.refereed` of the paired differences against
+        the spec's ``delta``); :func:`referee_study` adjusts the primary rows of a run together."""
+        b = np.zeros_like(np.asarray(self.a, float)) if self.b is None else self.b
+        d, _ = stats.paired_differences(self.a, b, self.valid_a, self.valid_b)
+        return stats.refereed(d, self.spec.delta, self.spec.direction)
+
     def record(self) -> ClaimRecord:
-        """The claim's entry of ``claims.json``; the tuning step's warnings of every arm (an overrun
-        wall-clock budget, an arm untuned beyond one batch) are repeated in its notes."""
+        """The claim's entry of ``claims.json``, its verdict that of the row refereed alone (the
+        primary rows' verdicts are Holm-adjusted by :func:`referee_study`); the tuning step's warnings
+        of every arm (an overrun wall-clock budget, an arm untuned beyond one batch) are repeated in
+        its notes."""
         e = self.effect()
         s = self.spec
-        verdict = "error" if self.error is not None else stats.verdict(e.ci, s.direction)
+        r = self.refereed()
+        verdict = "error" if self.error is not None else r.verdict
         notes = ([f"error: the experiment raised {self.error}"] if self.error is not None else []) + list(self.notes)
         notes += [f"tuning of {arm}: {w}" for arm, t in self.tuning.items() for w in t.warnings]
         return ClaimRecord(
             s.id,
+            s.role,
+            s.of,
             s.statement,
             s.experiment,
             s.metric,
+            s.band,
             s.direction,
+            s.delta,
             e.effect,
             (e.lo, e.hi),
             e.n,
             e.dropped,
             verdict,
+            Referee(r.p_claimed, r.p_opposite, r.p_equivalent, r.verdict, None),
+            "error" if self.error is not None else stats.verdict(e.ci, s.direction),
             self.error,
             self.arms,
             dict(self.tuning),
             tuple(notes),
             self.wall_s,
         )
+
+
+def referee_study(records: Sequence[ClaimRecord], alpha: float = 0.05) -> tuple[ClaimRecord, ...]:
+    """``records`` with the verdicts of the primary rows Holm-adjusted together (SPEC R14,
+    :func:`mfacjax.stats.referee_rows`): the family is the primary rows that ran (``n_seeds`` ≥ 2,
+    no error); each of the three families of one-sided p-values (claimed side beyond δ, opposite
+    side beyond δ, inside ±δ) is adjusted over it and recorded in ``referee.holm``. Secondary and
+    control rows keep the verdict of the row alone (unadjusted, labelled by their role)."""
+    fam = [i for i, r in enumerate(records) if r.role == "primary" and r.error is None and r.n_seeds >= 2]
+    rows = [stats.Refereed(records[i].effect, *records[i].ci95, records[i].n_seeds, records[i].delta,
+                           records[i].claimed_sign, records[i].referee.p_claimed, records[i].referee.p_opposite,
+                           records[i].referee.p_equivalent) for i in fam]
+    adjusted = stats.referee_rows(rows, alpha)
+    holm = [stats.holm([getattr(r, f) for r in rows]) for f in ("p_claimed", "p_opposite", "p_equivalent")]
+    ids = tuple(records[i].id for i in fam)
+    out = list(records)
+    for j, (i, a) in enumerate(zip(fam, adjusted)):
+        h = Holm(float(holm[0][j]), float(holm[1][j]), float(holm[2][j]), ids, alpha)
+        out[i] = records[i]._replace(verdict=a.verdict, referee=records[i].referee._replace(holm=h))
+    return tuple(out)
 
 
 def timed(fn: Callable[..., list[Outcome]], *args: Any, **kw: Any) -> list[Outcome]:

@@ -4,6 +4,15 @@ Lv.2 with its 90° corners not rounded (:func:`~mfacjax.studies.claims.auv.sharp
 IESO-FFDL and CFDL each tuned by the same budget, then run on the held-out keys; the effect is the
 paired per-key difference of the scenario metric ``corner_deviation_m`` (the maximum horizontal
 distance to the path within 30 m of a corner), IESO-FFDL minus CFDL (negative: IESO-FFDL better).
+
+C6-observer (secondary, the observer's share of C6): the tuned IESO-FFDL against FFDL (no observer)
+running the same law — the controller params of both attitude channels of the tuned IESO-FFDL
+(:func:`~mfacjax.studies.claims.auv.law_edit`), so that only the observer differs; same metric,
+IESO-FFDL minus FFDL-with-its-law. Beside the tuned comparison, it says how much of C6's effect the
+observer carries (the rest is the tuned law).
+
+δ (declared before the run, docs/claims.md): 2 % of CFDL's mean corner deviation (12.3 m) in the
+run of docs/claims.md: 0.25 m, for both rows.
 """
 
 from __future__ import annotations
@@ -13,7 +22,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mfacjax.studies.claims.auv import metric_of, mission, sharp_scenario, tuned, waypoints_of
+from mfacjax.studies.claims.auv import law_edit, metric_of, mission, sharp_scenario, tuned, waypoints_of
 from mfacjax.studies.claims.core import ClaimSpec, Outcome
 from mfacjax.studies.claims.experiment import Context, Experiment
 
@@ -23,7 +32,23 @@ C6 = ClaimSpec(
     "C6 sharp polygon: Lv.2 with 90-degree corners, IESO-FFDL against CFDL, each tuned by the same budget",
     "held-out max horizontal distance to the path within 30 m of a corner [m], IESO-FFDL - CFDL, paired per seed",
     "negative",
+    0.25,
+    band="within 30 m of a corner",
 )
+C6_OBSERVER = ClaimSpec(
+    "C6-observer",
+    "The observer's share of C6: the same law with and without the IESO",
+    "C6 sharp polygon: the tuned IESO-FFDL against FFDL running the tuned IESO-FFDL's law (no observer)",
+    "held-out max horizontal distance to the path within 30 m of a corner [m], IESO-FFDL - FFDL with the same law, "
+    "paired per seed",
+    "negative",
+    0.25,
+    role="secondary",
+    band="within 30 m of a corner",
+    of="C6",
+)
+#: the row without the observer of C6-observer (it runs the IESO-FFDL's law)
+NO_OBSERVER = "ffdl"
 #: the compared controllers, the claim's first (effect: first − second)
 CONTROLLERS = ("ieso_ffdl", "cfdl")
 #: the scenario metric of the claim
@@ -61,10 +86,14 @@ class CornerArm(NamedTuple):
 def corner_run(ctx: Context, sc: Any, ctrl: str) -> tuple[CornerRun, Any]:
     """``ctrl`` tuned (once per run) and run on the held-out keys of ``sc``: its run and tuning record."""
     gains, rec = tuned(ctx, sc, ctrl)
-    tr = mission(sc, ctrl, ctx.seeds.held_out(), gains=gains)
+    return _run(sc, ctrl, ctx.seeds.held_out(), gains=gains), rec
+
+
+def _run(sc: Any, ctrl: str, keys: Any, **kw: Any) -> CornerRun:
+    tr = mission(sc, ctrl, keys, **kw)
     v, ok = metric_of(tr, sc, METRIC)
     last = tr.last.trajectory
-    return CornerRun(v, ok, np.asarray(last.north), np.asarray(last.east), np.asarray(tr.k_fail[:, -1])), rec
+    return CornerRun(v, ok, np.asarray(last.north), np.asarray(last.east), np.asarray(tr.k_fail[:, -1]))
 
 
 def run(ctx: Context) -> list[Outcome]:
@@ -81,6 +110,13 @@ def run(ctx: Context) -> list[Outcome]:
     }
     a, b = (runs[c] for c in CONTROLLERS)
     labels = {c: sc.labels[c] for c in CONTROLLERS}
+    # the observer's share: the same (tuned) law without the observer
+    ieso = CONTROLLERS[0]
+    gains, _ = tuned(ctx, sc, ieso)
+    bare = _run(sc, NO_OBSERVER, ctx.seeds.held_out(), edit=law_edit(sc, ieso, gains))
+    share_arms = {ieso: arms[ieso], f"{NO_OBSERVER} with the law of {ieso}": CornerArm(
+        f"{sc.labels[NO_OBSERVER]} with the law of {sc.labels[ieso]}", int(np.sum(~bare.valid)),
+        float(np.nanmean(bare.corner[bare.valid])) if bare.valid.any() else None)}
     return [
         Outcome(
             C6,
@@ -93,7 +129,17 @@ def run(ctx: Context) -> list[Outcome]:
             arrays=CornerArrays(waypoints_of(sc), runs),
             notes=["pairs: the held-out keys valid in both arms; each arm's failures are counted in arms"],
             figure=functools.partial(_figure, labels=labels),
-        )
+        ),
+        Outcome(
+            C6_OBSERVER,
+            a.corner,
+            bare.corner,
+            a.valid,
+            bare.valid,
+            arms=share_arms,
+            notes=["secondary: the observer's share of C6; FFDL runs the controller params of both attitude "
+                   "channels of the tuned IESO-FFDL (the same law), so only the observer differs"],
+        ),
     ]
 
 
@@ -104,4 +150,4 @@ def _figure(arrays: CornerArrays, *, labels: dict[str, str]) -> Any:
 
 
 #: C6 as an experiment of the claims study
-EXPERIMENT = Experiment("corners", (C6,), run, "IESO-MFAC is more accurate at sharp corners than CFDL")
+EXPERIMENT = Experiment("corners", (C6, C6_OBSERVER), run, "IESO-MFAC is more accurate at sharp corners than CFDL")

@@ -206,8 +206,9 @@ def _versus_panel(ax: Axes, runs: Mapping[str, Any], arms: Mapping[str, Any], ve
 def observer(arrays: Any, arms: Sequence[Any]) -> Figure:
     """C2 (E-B) from :class:`~mfacjax.studies.claims.observer.ObserverArrays` and the grid's arms
     (:class:`~mfacjax.studies.claims.observer.Arm`). Top: the heading observer's estimate against
-    the true data-model residual (one held-out seed, κ = 1), the per-seed correlation of the two
-    (C2a), and the paired heading-RMSE differences κ = 1 − κ = 0 (C2b). Bottom, when the grid has
+    the true data-model residual (one held-out seed, κ = 1), C2a's per-seed statistic
+    ``corr(T Δf̂, Δr)`` with the disturbance and its control at each κ, and the paired heading-RMSE
+    differences κ = 1 − κ = 0 on the single loop (C2b-S-k1). Bottom, when the grid has
     observer arms (:func:`observer_grid`): heading RMSE and ``corr(f̂, r)`` per observer × ω0 × κ
     (mean and 95 % t-interval over the valid keys; the no-observer arm a band), the paired
     κ = 1 − κ = 0 heading-RMSE effect per (observer, ω0), and the observer's noise budget."""
@@ -233,19 +234,29 @@ def observer(arrays: Any, arms: Sequence[Any]) -> Figure:
     ax1.set_title("IESO, held-out seed 0, estimate applied (κ = 1)", fontsize=9)
     ax1.legend(fontsize=7)
     ax1.grid(alpha=0.3)
-    c, ok = np.asarray(on.corr), np.asarray(on.ok, bool)
-    m, lo, hi = stats.t_interval(c[ok & np.isfinite(c)])
-    ax2.plot(np.zeros(int(ok.sum())) + np.linspace(-0.2, 0.2, int(ok.sum())), c[ok], "o", ms=3, color="#d62728")
+    for i, (kname, x) in enumerate(sorted(arrays.attribution.items())):
+        for j, (c, ok, lab) in enumerate(((x.corr, x.valid, "with the disturbance"),
+                                          (x.control, x.valid_control, "control (disturbance off, two draws)"))):
+            c, ok = np.asarray(c, float), np.asarray(ok, bool) & np.isfinite(np.asarray(c, float))
+            pos = 2 * i + j
+            ax2.plot(np.full(int(ok.sum()), pos) + np.linspace(-0.2, 0.2, int(ok.sum())), c[ok], "o", ms=3,
+                     color="#d62728" if j == 0 else "#7f7f7f", label=lab if i == 0 else None)
+            m, lo, hi = stats.t_interval(c[ok], warn_few=False)
+            if np.isfinite(lo):
+                ax2.plot([pos - 0.3, pos + 0.3], [m, m], color="k", lw=1.5)
+                ax2.fill_between([pos - 0.3, pos + 0.3], lo, hi, color="k", alpha=0.15)
+    names = sorted(arrays.attribution)
+    ax2.set_xticks([2 * i + 0.5 for i in range(len(names))], names, fontsize=8)
     ax2.axhline(0.0, color="k", lw=0.8)
-    if np.isfinite(lo):
-        ax2.axhspan(lo, hi, color="#d62728", alpha=0.2, label=f"mean {m:.3g}, 95 % CI [{lo:.3g}, {hi:.3g}]")
-        ax2.legend(fontsize=7)
-    ax2.set_xticks([])
-    ax2.set_ylabel("corr(f̂, r) per seed")
-    ax2.set_title("C2a: estimation (IESO, κ = 1)", fontsize=9)
+    for y in (-0.1, 0.1):
+        ax2.axhline(y, color="k", lw=0.5, ls=":")
+    ax2.legend(fontsize=7)
+    ax2.set_ylabel("corr(T Δf̂, Δr) per seed")
+    ax2.set_title("C2a: the disturbance-attributable estimate (mean, 95 % CI; δ ±0.1 dotted)", fontsize=9)
     ax2.grid(alpha=0.3)
     both = np.asarray(on.ok, bool) & np.asarray(off.ok, bool)
-    paired_panel(ax3, on.heading, off.heading, both, label="C2b: heading RMSE, κ = 1 − κ = 0 (IESO)", unit="deg")
+    paired_panel(ax3, on.heading, off.heading, both,
+                 label="C2b-S-k1 (secondary): heading RMSE, κ = 1 − κ = 0 (IESO, S)", unit="deg")
     if grid:
         observer_grid(arrays, [fig.add_subplot(gs[1, i]) for i in range(4)], grid, tags)
     fig.suptitle("C2 (E-B): observers on the single loop S with a 3° rudder bias and a yaw moment N_d(s); "

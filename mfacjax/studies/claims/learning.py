@@ -55,6 +55,8 @@ C3 = ClaimSpec(
     DESCRIPTION,
     "held-out cross-track RMSE [m], last trial - first trial of IESO-FFDL with its iteration learning, paired per seed",
     "negative",
+    # δ declared before the run: 2 % of trial 1's mean cross-track RMSE (2.234 m) in the run of docs/claims.md
+    0.045,
 )
 METRIC = "cross_track_rmse_m"
 #: the controllers and learnings of the specified grid (:data:`~mfacjax.studies.claims.arms.LEARNING_GRID`)

@@ -9,11 +9,41 @@ and 75 % of the path). IESO-FFDL (S) with its estimate applied outside the law, 
 gains, so that the estimate is the only difference; the gains the fair tuning step chooses on the
 nominal mission are run under the same disturbances too and their failures recorded.
 
-* C2a (estimation): per held-out key, the correlation of the heading observer's ``f̂(k)`` with
-  the true data-model residual ``r(k) = ψ(k+1) − ψ(k) − φ̂(k)ᵀΔH(k)`` (on the true state) over
-  the mission after the first 20 s (κ = 1). Claimed positive; one-sample t-interval of the mean.
-* C2b (compensation): the paired per-key difference of the heading RMSE, κ = 1 minus κ = 0
-  (negative: applying the estimate helps). The cross-track RMSE difference is recorded beside it.
+The rows (SPEC §12; δ and the roles declared before the run in docs/claims.md):
+
+* **C2a** (estimation, primary), scored against the injected disturbance (R12): IESO-FFDL (S),
+  κ = 0 (the paper's form: the estimate inside the law), the row's ω0, run on the same keys with the
+  disturbances on and off. The disturbance-attributable parts are ``Δf̂ = f̂_on − f̂_off`` and
+  ``Δr = r_on − r_off`` (common random numbers: the noise, waves and current of key ``i`` are the
+  same draw in both halves, so what they put in ``f̂`` and ``r`` cancels to first order); the
+  statistic is, per key, the correlation ``corr(T Δf̂, Δr)`` over the samples active in both halves
+  after :data:`SKIP_S` (:func:`attributable_score`; its relative error ``‖T Δf̂ − Δr‖/‖Δr‖`` is
+  recorded beside it). The row's effect is that statistic minus the control's, paired per key,
+  claimed positive with δ = 0.1: supported only when the statistic with the cause exceeds the
+  control's by more than the margin. The correlation, not the relative error, is the statistic
+  because its control has a known value (0) whatever the scale of the two signals.
+* **C2a-control** (the negative control): the same statistic with the cause removed from the
+  estimate — ``f̂_off − f̂'_off`` of two disturbance-free runs on two noise draws (key ``i`` and
+  ``fold_in(key_i, 1)``: every random input drawn anew, the current's direction included) against the
+  same injected ``Δr`` (:func:`control_score`). An observer that does not see the disturbance gives
+  ~0; the row holds when it reads *equivalent* (inside ±0.1). (The control cannot be the same key
+  twice: with the disturbance off in both halves of one key ``Δf̂ = Δr = 0``.)
+* **C2a-k1** (secondary): C2a with κ = 1 (the estimate applied outside the law), its own control.
+* **C2b** (compensation, primary, the paper's form, R13): the multi closed loop M on Lv.2 (the
+  scenario's waves and current, no injected disturbance), the tuned IESO-FFDL (the IESO inside the
+  law, κ = 0) against FFDL-MFAC running the same law (the tuned IESO-FFDL's controller params in
+  both attitude channels, :func:`~mfacjax.studies.claims.auv.law_edit`): held-out heading RMSE
+  [deg], IESO − no observer, paired (negative: the observer helps). Cross-track beside it.
+* **C2b-k1** (secondary): the same M pair's IESO-FFDL with κ = 1 in both attitude channels minus
+  κ = 0.
+* **C2b-S**, **C2b-S-k1** (secondary): E-B's single loop under the disturbances, IESO κ = 0 minus no
+  observer, and κ = 1 minus κ = 0 (the former C2b), the row's stated gains.
+
+δ (declared before the run): 0.1 for the correlations; 0.09° of heading RMSE (2 % of the 4.70° of
+the single loop without observer in the run of docs/claims.md) for every C2b row.
+
+Departure from SPEC R12's wording "on the same seeds": C2a-control uses a second draw of every key
+(above); its target ``Δr`` is the one of the same keys.
 
 Beside the claims, on the same held-out keys (common random numbers), each arm with its row's
 observer gains except the heading observer's ω0 and the heading channel's κ, and every arm with
@@ -65,20 +95,87 @@ DESCRIPTION = (
 )
 C2A = ClaimSpec(
     "C2a",
-    "The IESO estimates the disturbance (its estimate follows the true data-model residual)",
+    "The IESO estimates the disturbance (the disturbance-attributable part of its estimate follows the injected one)",
     DESCRIPTION,
-    "per-seed correlation of the heading observer's f_hat with the true residual r(k) after 20 s, held-out (kappa = 1)",
+    "per-seed corr(T df_hat, dr) of the heading observer, df_hat = f_hat(disturbance on) - f_hat(off), dr = the "
+    "same of the true residual, same keys, after 20 s, IESO-FFDL (S) kappa = 0; minus the control's, paired",
     "positive",
+    0.1,
+    band="after 20 s, samples active in every run",
 )
+C2A_CONTROL = ClaimSpec(
+    "C2a-control",
+    "Negative control of C2a: the same statistic with the disturbance off in both halves (two noise draws)",
+    DESCRIPTION,
+    "per-seed corr(T (f_hat_off - f_hat_off'), dr): two disturbance-free runs (key i and fold_in(key i, 1)) against "
+    "the injected dr of key i, IESO-FFDL (S) kappa = 0; one-sample",
+    "positive",
+    0.1,
+    role="control",
+    band="after 20 s, samples active in every run",
+    of="C2a",
+)
+C2A_K1 = ClaimSpec(
+    "C2a-k1",
+    "C2a with the estimate applied outside the law (kappa = 1)",
+    DESCRIPTION,
+    "as C2a with kappa = 1 (its own control): corr(T df_hat, dr) - control, paired",
+    "positive",
+    0.1,
+    role="secondary",
+    band="after 20 s, samples active in every run",
+    of="C2a",
+)
+#: δ of the C2b rows [deg of heading RMSE] (module docstring)
+C2B_DELTA = 0.09
 C2B = ClaimSpec(
     "C2b",
-    "The IESO compensates the disturbance (applying its estimate lowers the tracking error)",
+    "The IESO compensates the disturbance (with the IESO inside the law the tracking error is lower than without it)",
+    "E-B / Lv.2 multi closed loop: the tuned IESO-FFDL against FFDL-MFAC running the same law, waves and current",
+    "held-out heading RMSE [deg], IESO-FFDL (M, kappa = 0) - FFDL (M) with the same law, paired",
+    "negative",
+    C2B_DELTA,
+    band="the whole mission",
+)
+C2B_K1 = ClaimSpec(
+    "C2b-k1",
+    "C2b with the estimate applied outside the law (kappa = 1) against inside it (kappa = 0)",
+    "E-B / Lv.2 multi closed loop, the tuned IESO-FFDL",
+    "held-out heading RMSE [deg], IESO-FFDL (M) kappa = 1 in both attitude channels - kappa = 0, paired",
+    "negative",
+    C2B_DELTA,
+    role="secondary",
+    band="the whole mission",
+    of="C2b",
+)
+C2B_S = ClaimSpec(
+    "C2b-S",
+    "C2b on the single loop under the injected disturbances: IESO inside the law against no observer",
+    DESCRIPTION,
+    "held-out heading RMSE [deg], IESO-FFDL (S) kappa = 0 - FFDL (S) with the same law, stated gains, paired",
+    "negative",
+    C2B_DELTA,
+    role="secondary",
+    band="the whole mission",
+    of="C2b",
+)
+C2B_S_K1 = ClaimSpec(
+    "C2b-S-k1",
+    "The former C2b: on the single loop under the disturbances, applying the estimate (kappa = 1) against not",
     DESCRIPTION,
     "held-out heading RMSE [deg], IESO-FFDL (S) with the estimate applied (kappa = 1) - not applied (kappa = 0), "
     "paired",
     "negative",
+    C2B_DELTA,
+    role="secondary",
+    band="the whole mission",
+    of="C2b",
 )
-SPECS = (C2A, C2B)
+SPECS = (C2A, C2A_CONTROL, C2A_K1, C2B, C2B_K1, C2B_S, C2B_S_K1)
+#: the multi-loop rows of C2b: the IESO-FFDL and the row without observer that runs its law
+MULTI, NO_OBSERVER_M = "ieso_ffdl", "ffdl"
+#: the second noise draw of C2a-control: key i → fold_in(key i, CONTROL_DRAW)
+CONTROL_DRAW = 1
 CONTROLLER = "ieso_ffdl_s"
 BIAS_RAD = math.radians(3.0)
 
@@ -197,11 +294,13 @@ def record(o: Any) -> Signals:
     )
 
 
-def disturbed(sc: Scenario, kappa: float | None, law: tuple | None = None):
+def disturbed(sc: Scenario, kappa: float | None, law: tuple | None = None, *, on: bool = True):
     """``edit(params)``: the disturbances of the module docstring (they add the yaw moment and the
     rudder bias to the tree), the heading channel's κ (``None``: the row's) and, when given, the
     controller params ``law`` = ``(heading, pitch)`` of both channels (every arm of the grid runs
-    the same FFDL law). The observer's ω0 is a setting of the arm (:func:`arm_settings`)."""
+    the same FFDL law). The observer's ω0 is a setting of the arm (:func:`arm_settings`). ``on``
+    off: the same tree with the yaw moment's amplitude and the rudder bias 0 (the disturbance-free
+    half of C2a: the same structure, so the same compiled run)."""
     from mfacjax.ocean.yaw_moment import bumps_along, yaw_moment_params
 
     L = float(sc.waypoints.length)
@@ -210,8 +309,9 @@ def disturbed(sc: Scenario, kappa: float | None, law: tuple | None = None):
     def edit(p: dict) -> dict:
         dt = tree.get(p, HEADING_LAM).dtype
         # the yaw moment's bumps replace the row's empty one (a change of the subtree's shapes: tree.set)
-        p = tree.set(p, YAW_MOMENT, yaw_moment_params(BUMPS.amplitude, centers, BUMPS.width, BUMPS.weight, dtype=dt))
-        p = tree.set_checked(p, RUDDER_BIAS, BIAS_RAD)
+        amp, bias = (BUMPS.amplitude, BIAS_RAD) if on else (0.0, 0.0)
+        p = tree.set(p, YAW_MOMENT, yaw_moment_params(amp, centers, BUMPS.width, BUMPS.weight, dtype=dt))
+        p = tree.set_checked(p, RUDDER_BIAS, bias)
         if law is not None:  # the IESO row's law in both channels (a subtree of the same structure)
             for channel, controller in zip(CHANNELS, law):
                 p = tree.set(p, (channel, "controller"), controller)
@@ -292,16 +392,35 @@ class ArmResult(NamedTuple):
     residual: np.ndarray
 
 
+class Estimate(NamedTuple):
+    """The heading observer's estimate and the true residual of one run, per key and step (B, K):
+    ``f_hat`` [rad/s], ``residual`` [rad per step], ``use`` (active, after :data:`SKIP_S`, before a
+    failure), ``ok`` (B,) (valid) and the sample time ``T`` [s]."""
+
+    f_hat: np.ndarray
+    residual: np.ndarray
+    use: np.ndarray
+    ok: np.ndarray
+    T: float
+
+
 def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
             settings: tuple[tuple[str, float], ...] = ()) -> ArmResult:
     """One arm under the disturbances on ``keys`` (:class:`ArmResult`)."""
+    return run_arm_estimate(sc, arm, keys, gains=gains, settings=settings)[0]
+
+
+def run_arm_estimate(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
+                     settings: tuple[tuple[str, float], ...] = (), on: bool = True) -> tuple[ArmResult, Estimate]:
+    """One arm on ``keys`` with the disturbances ``on`` (off: the same tree, amplitude and bias 0):
+    its :class:`ArmResult` and the per-step :class:`Estimate` C2a is scored from."""
     law = None if arm.row == CONTROLLER else law_of(sc)
     tr = mission(
         sc,
         arm.row,
         keys,
         gains=gains,
-        edit=disturbed(sc, arm.kappa, law),
+        edit=disturbed(sc, arm.kappa, law, on=on),
         settings=arm_settings(arm, settings),
         save=SaveAt(fn=record),
     )
@@ -325,6 +444,7 @@ def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
         corr_own, rel_own = score(traj.f_hat, gao_residual(traj.yaw, traj.rudder_cmd, T, b0), use, T)
     else:  # the IESO's own model is the data model of r
         corr_own, rel_own = corr, rel
+    est = Estimate(np.asarray(traj.f_hat, float), np.asarray(traj.residual, float), use, ok, T)
     return ArmResult(
         ok,
         np.asarray(tr.status[:, 0]),
@@ -342,7 +462,24 @@ def run_arm(sc: Scenario, arm: Arm, keys: Any, *, gains: dict | None = None,
         t[0],
         traj.f_hat[:2],
         traj.residual[:2],
-    )
+    ), est
+
+
+def attributable_score(on: Estimate, off: Estimate) -> tuple[np.ndarray, np.ndarray]:
+    """C2a's statistic per key (B,): ``(corr(T Δf̂, Δr), ‖T Δf̂ − Δr‖/‖Δr‖)`` with ``Δf̂ = f̂_on −
+    f̂_off`` and ``Δr = r_on − r_off`` of the same keys (disturbance on and off), over the samples
+    used in both (:func:`score`); NaN for a key whose ``Δf̂`` or ``Δr`` is constant there."""
+    use = on.use & off.use
+    return score(on.f_hat - off.f_hat, on.residual - off.residual, use, on.T)
+
+
+def control_score(on: Estimate, off: Estimate, off2: Estimate) -> tuple[np.ndarray, np.ndarray]:
+    """C2a-control's statistic per key (B,): the same as :func:`attributable_score` with the cause
+    removed from the estimate — ``Δf̂' = f̂_off − f̂'_off`` of two disturbance-free runs (``off``,
+    ``off2``: two noise draws) against the injected ``Δr = r_on − r_off`` of ``on`` and ``off``
+    (~0 for an observer that does not see the disturbance)."""
+    use = on.use & off.use & off2.use
+    return score(off.f_hat - off2.f_hat, on.residual - off.residual, use, on.T)
 
 
 def failures(r: ArmResult) -> dict[str, int]:
@@ -535,11 +672,14 @@ class Setup(NamedTuple):
 
 
 class ObserverRecord(NamedTuple):
-    """C2a's and C2b's ``arms``: the claims' arms by κ (``"kappa 1"``, ``"kappa 0"``), their
+    """C2a's and C2b's ``arms``: C2a's statistic by κ name (:class:`Attribution`), C2b's multi-loop
+    runs (:class:`MultiLoop`), the single-loop arms by κ (``"kappa 1"``, ``"kappa 0"``), their
     cross-track RMSE difference [m], the grid (tag → :class:`GridArm`), each grid arm against no
     observer and κ = 1 − κ = 0 per (observer, ω0) (:class:`Effects`), the noise budget, the
     near-surface pair and the setup."""
 
+    attribution: dict[str, Attribution]
+    multi_loop: MultiLoop
     claim_arms: dict[str, ClaimArm]
     cross_track_rmse_m_kappa1_minus_kappa0: stats.PairedEffect
     grid: dict[str, GridArm]
@@ -550,15 +690,72 @@ class ObserverRecord(NamedTuple):
     setup: Setup
 
 
+class Attribution(NamedTuple):
+    """C2a's statistic at one κ (IESO-FFDL (S), the row's ω0), mean and 95 % interval over the keys:
+    ``corr(T Δf̂, Δr)`` and ``‖T Δf̂ − Δr‖/‖Δr‖`` with the cause (:func:`attributable_score`) and
+    of the control (:func:`control_score`); the former statistic ``corr(f̂, r)`` with the disturbance
+    on and off (it cannot fail: both follow the same sensor noise); the failed keys of the
+    disturbance-free runs (key i and the second draw) and how the second draw is made."""
+
+    kappa: float
+    corr_attributable: MeanInterval
+    rel_error_attributable: MeanInterval
+    corr_control: MeanInterval
+    rel_error_control: MeanInterval
+    corr_f_hat_r_disturbance_on: MeanInterval
+    corr_f_hat_r_disturbance_off: MeanInterval
+    failed_off: int
+    failed_off_second_draw: int
+    second_draw: str = f"every held-out key i drawn again as fold_in(key i, {CONTROL_DRAW})"
+
+
+class AttributionArrays(NamedTuple):
+    """Per key (B,) at one κ: C2a's statistic ``corr`` with the cause, the control's ``control``,
+    and where each is valid (``valid``: both halves valid; ``valid_control``: all three runs)."""
+
+    corr: np.ndarray
+    control: np.ndarray
+    valid: np.ndarray
+    valid_control: np.ndarray
+
+
+class MultiLoop(NamedTuple):
+    """C2b's runs on the multi closed loop M (Lv.2, tuned IESO-FFDL): per arm (``ieso`` κ = 0,
+    ``ieso_kappa1``, ``no_observer``: FFDL with the same law) its label, failures and mean heading
+    [deg] and cross-track RMSE [m]; the paired effects IESO − no observer and κ = 1 − κ = 0 of both
+    metrics."""
+
+    labels: dict[str, str]
+    failed: dict[str, int]
+    heading_rmse_deg_mean: dict[str, float | None]
+    cross_track_rmse_m_mean: dict[str, float | None]
+    heading_ieso_minus_no_observer: stats.PairedEffect
+    cross_track_ieso_minus_no_observer: stats.PairedEffect
+    heading_kappa1_minus_kappa0: stats.PairedEffect
+    cross_track_kappa1_minus_kappa0: stats.PairedEffect
+
+
+class MultiArrays(NamedTuple):
+    """Per key (B,) of each multi-loop arm (``ieso``, ``ieso_kappa1``, ``no_observer``): heading RMSE
+    [deg], cross-track RMSE [m] and ``ok``."""
+
+    heading: dict[str, np.ndarray]
+    cross: dict[str, np.ndarray]
+    ok: dict[str, np.ndarray]
+
+
 class ObserverArrays(NamedTuple):
     """What the C2 figure draws: every grid arm's :class:`ArmResult` by tag (the claims' arms among
-    them: ``on`` κ = 1, ``off`` κ = 0), the noise budget's runs and the near-surface pair."""
+    them: ``on`` κ = 1, ``off`` κ = 0), the noise budget's runs, the near-surface pair, C2a's
+    per-key statistic and control by κ name and the multi-loop arms of C2b."""
 
     grid: dict[str, ArmResult]
     on: str
     off: str
     budget: dict[str, ArmResult]
     surface: dict[str, ArmResult]
+    attribution: dict[str, AttributionArrays]
+    multi: MultiArrays
 
 
 def kappa_name(a: Arm) -> str:
@@ -626,9 +823,65 @@ def setup_of(arms: Sequence[Arm], on: ArmResult, tuned_runs: dict[str, TunedRun]
     )
 
 
+def attribution(sc: Scenario, arm: Arm, held: Any, on: tuple[ArmResult, Estimate]
+                ) -> tuple[Attribution, AttributionArrays]:
+    """C2a's statistic at ``arm`` (its run with the disturbances ``on`` given): the disturbance-free
+    run on the same keys and on their second draw, the statistic and its control per key."""
+    import jax
+
+    r_on, e_on = on
+    r_off, e_off = run_arm_estimate(sc, arm, held, on=False)
+    held2 = jax.vmap(lambda k: jax.random.fold_in(k, CONTROL_DRAW))(held)
+    r_off2, e_off2 = run_arm_estimate(sc, arm, held2, on=False)
+    corr, rel = attributable_score(e_on, e_off)
+    c_corr, c_rel = control_score(e_on, e_off, e_off2)
+    ok = r_on.ok & r_off.ok
+    ok_c = ok & r_off2.ok
+    rec = Attribution(float(arm.kappa), interval(corr, ok), interval(rel, ok), interval(c_corr, ok_c),
+                      interval(c_rel, ok_c), interval(r_on.corr, r_on.ok), interval(r_off.corr, r_off.ok),
+                      int(np.sum(~r_off.ok)), int(np.sum(~r_off2.ok)))
+    return rec, AttributionArrays(corr, c_corr, ok, ok_c)
+
+
+def multi_loop(ctx: Context, sc: Scenario, held: Any) -> tuple[MultiLoop, MultiArrays, Any]:
+    """C2b's three runs on the multi closed loop (module docstring) and the IESO-FFDL's tuning record."""
+    from mfacjax.studies.claims.auv import ATTITUDE_CHANNELS, law_edit
+
+    gains, trec = tuned(ctx, sc, MULTI)
+
+    def kappa1(p: dict) -> dict:
+        for ch in ATTITUDE_CHANNELS:
+            p = with_channel_kappa(p, ch, 1.0)
+        return p
+
+    runs = {
+        "ieso": mission(sc, MULTI, held, gains=gains),
+        "ieso_kappa1": mission(sc, MULTI, held, gains=gains, edit=kappa1),
+        "no_observer": mission(sc, NO_OBSERVER_M, held, edit=law_edit(sc, MULTI, gains)),
+    }
+    heading = {k: metric_of(tr, sc, "heading_rmse_deg")[0] for k, tr in runs.items()}
+    cross = {k: metric_of(tr, sc, "cross_track_rmse_m")[0] for k, tr in runs.items()}
+    ok = {k: metric_of(tr, sc, "heading_rmse_deg")[1] for k, tr in runs.items()}
+    lab = sc.labels
+    labels = {"ieso": f"{lab[MULTI]} (tuned, kappa = 0)", "ieso_kappa1": f"{lab[MULTI]} (tuned, kappa = 1)",
+              "no_observer": f"{lab[NO_OBSERVER_M]} with the law of the tuned {lab[MULTI]}"}
+
+    def mean(x: np.ndarray, v: np.ndarray) -> float | None:
+        return float(np.mean(x[v])) if v.any() else None
+
+    def pe(x: dict, a: str, b: str) -> stats.PairedEffect:
+        return stats.paired_effect(x[a], x[b], ok[a], ok[b])
+
+    rec = MultiLoop(labels, {k: int(np.sum(~v)) for k, v in ok.items()},
+                    {k: mean(heading[k], ok[k]) for k in runs}, {k: mean(cross[k], ok[k]) for k in runs},
+                    pe(heading, "ieso", "no_observer"), pe(cross, "ieso", "no_observer"),
+                    pe(heading, "ieso_kappa1", "ieso"), pe(cross, "ieso_kappa1", "ieso"))
+    return rec, MultiArrays(heading, cross, ok), trec
+
+
 def run(ctx: Context) -> list[Outcome]:
-    """C2a and C2b on Lv.2's feasible path (module docstring), with the grid, the noise budget and
-    the near-surface pair beside them."""
+    """The rows of E-B (module docstring) on Lv.2's feasible path, with the grid, the noise budget
+    and the near-surface pair beside them."""
     sc = ctx.lv2
     held = ctx.seeds.held_out()
     gains, trec = tuned(ctx, sc, CONTROLLER)
@@ -638,8 +891,18 @@ def run(ctx: Context) -> list[Outcome]:
     arms_run = grid(ctx.sizes.held_out)
     if c_on not in arms_run or c_off not in arms_run:
         arms_run = (*arms_run, c_on, c_off)
-    res = {a.tag: run_arm(sc, a, held) for a in arms_run}
+    res, est = {}, {}
+    for a in arms_run:
+        res[a.tag], e = run_arm_estimate(sc, a, held)
+        if a in (c_on, c_off):  # the per-step estimate is kept of C2a's arms only
+            est[a.tag] = e
     on, off = res[c_on.tag], res[c_off.tag]
+    # C2a: the statistic with the cause and its control, at κ = 0 (the row) and κ = 1 (secondary)
+    attr, attr_arrays = {}, {}
+    for a in (c_off, c_on):
+        attr[kappa_name(a)], attr_arrays[kappa_name(a)] = attribution(sc, a, held, (res[a.tag], est[a.tag]))
+    del est
+    multi, multi_arrays, trec_m = multi_loop(ctx, sc, held)
     budget = budget_runs(sc, c_on, held, on)
     surf = surface_scenario(sc)
     surface = {a.tag: run_arm(surf, a, held) for a in (c_on, c_off)}
@@ -658,6 +921,8 @@ def run(ctx: Context) -> list[Outcome]:
         for r in (res[a.tag],)
     }
     record_ = ObserverRecord(
+        attr,
+        multi,
         claim,
         paired(on, off, "cross"),
         {a.tag: grid_arm(sc, a, res[a.tag]) for a in arms_run},
@@ -669,35 +934,36 @@ def run(ctx: Context) -> list[Outcome]:
     )
     B = held.shape[0]
     note = (
-        "both arms run the row's stated gains; the fairly tuned gains (chosen on the nominal mission) under the same "
-        f"disturbances: failed {tuned_runs[kappa_name(c_on)].failed}/{B} (kappa 1), "
+        "the single-loop arms run the row's stated gains; the fairly tuned gains (chosen on the nominal mission) "
+        f"under the same disturbances: failed {tuned_runs[kappa_name(c_on)].failed}/{B} (kappa 1), "
         f"{tuned_runs[kappa_name(c_off)].failed}/{B} (kappa 0) held-out seeds (arms.setup)"
     )
     grid_note = (
         f"grid of {len(arms_run)} arms (observer x kappa x omega0), the noise budget and the near-surface pair in "
         "arms.grid, arms.noise_budget, arms.near_surface"
     )
-    arrays = ObserverArrays(res, c_on.tag, c_off.tag, budget, surface)
+    arrays = ObserverArrays(res, c_on.tag, c_off.tag, budget, surface, attr_arrays, multi_arrays)
     figure = functools.partial(_figure, arms=arms_run)
-    a = Outcome(
-        C2A,
-        on.corr,
-        None,
-        on.ok,
-        None,
-        arms=record_,
-        tuning={CONTROLLER: trec},
-        arrays=arrays,
-        notes=[
-            "one-sample: the effect is the mean per-seed correlation, its CI the t-interval of that mean",
-            note,
-            grid_note,
-        ],
-        figure=figure,
-    )
-    b = Outcome(C2B, on.heading, off.heading, on.ok, off.ok, arms=record_, tuning={CONTROLLER: trec}, arrays=arrays,
-                notes=[note, grid_note], figure=figure)
-    return [a, b]
+    k0, k1 = attr_arrays[kappa_name(c_off)], attr_arrays[kappa_name(c_on)]
+    tun = {CONTROLLER: trec}
+    c2a_note = ("paired per key: the statistic with the cause minus the control's; the former statistic corr(f_hat, "
+                "r) with the disturbance on and off in arms.attribution")
+    h, m_ok = multi_arrays.heading, multi_arrays.ok
+    m_note = "multi closed loop M on Lv.2 (waves and current, no injected disturbance): arms.multi_loop"
+    return [
+        Outcome(C2A, k0.corr, k0.control, k0.valid, k0.valid_control, arms=record_, tuning=tun, arrays=arrays,
+                notes=[c2a_note, note, grid_note], figure=figure),
+        Outcome(C2A_CONTROL, k0.control, None, k0.valid_control, None,
+                notes=["one-sample: the control's mean per-key correlation; it holds when it reads equivalent "
+                       "(inside +-delta)", "arms: C2a's arms.attribution"]),
+        Outcome(C2A_K1, k1.corr, k1.control, k1.valid, k1.valid_control, notes=[c2a_note]),
+        Outcome(C2B, h["ieso"], h["no_observer"], m_ok["ieso"], m_ok["no_observer"], arms=multi,
+                tuning={MULTI: trec_m}, notes=[m_note]),
+        Outcome(C2B_K1, h["ieso_kappa1"], h["ieso"], m_ok["ieso_kappa1"], m_ok["ieso"], arms=multi,
+                notes=[m_note]),
+        Outcome(C2B_S, off.heading, none.heading, off.ok, none.ok, notes=[note, "arms: C2a's arms.grid"]),
+        Outcome(C2B_S_K1, on.heading, off.heading, on.ok, off.ok, notes=[note, "arms: C2a's arms.claim_arms"]),
+    ]
 
 
 def _figure(arrays: ObserverArrays, *, arms: Sequence[Arm]) -> Any:

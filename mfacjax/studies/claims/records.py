@@ -87,19 +87,48 @@ def finite_or_none(v: float) -> float | None:
     return float(v) if math.isfinite(v) else None
 
 
+class Holm(NamedTuple):
+    """The Holm-adjusted one-sided p-values of a primary row (claimed side beyond δ, opposite side
+    beyond δ, inside ±δ), the ids of the primary rows the adjustment ran over (``family``) and α."""
+
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    family: tuple[str, ...]
+    alpha: float
+
+
+class Referee(NamedTuple):
+    """The refereed rule's tests of one row (:func:`mfacjax.stats.refereed`): the raw one-sided
+    p-values, the verdict of the row alone (``verdict_alone``) and, for a primary row, the Holm
+    adjustment its verdict was read from (``holm``; ``None`` for secondary and control rows)."""
+
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    verdict_alone: str
+    holm: Holm | None
+
+
 class ClaimRecord(NamedTuple):
     """One claim's entry of ``claims.json`` (:data:`DEFINITIONS` says what each field holds)."""
 
     id: str
+    role: str
+    of: str | None
     statement: str
     experiment: str
     metric: str
+    band: str
     claimed_sign: str
+    delta: float
     effect: float
     ci95: tuple[float, float]
     n_seeds: int
     seeds_dropped: int
     verdict: str
+    referee: Referee
+    verdict_vs_zero: str
     error: str | None
     arms: Any
     tuning: Any
@@ -116,17 +145,28 @@ class ClaimRecord(NamedTuple):
 
 #: field → meaning and units of :class:`ClaimRecord`, written in ``claims.json`` as ``definitions``
 DEFINITIONS: tuple[tuple[str, str], ...] = (
-    ("id", "the claim's id (C1a … C6)"),
-    ("statement", "the claim as the paper states it"),
+    ("id", "the row's id (C1a … C6; a secondary or control row: <primary id>-<what>, e.g. C2a-control)"),
+    ("role", "primary (the paper's claim in its own form, Holm-adjusted with the other primary rows), secondary "
+             "(a variant, a sweep value or a share, refereed alone) or control (a negative control: the statistic "
+             "with the cause removed, refereed alone; it holds when it reads equivalent)"),
+    ("of", "the primary row a secondary or control row belongs to (null for a primary row)"),
+    ("statement", "the claim as the paper states it (a secondary or control row: what it measures)"),
     ("experiment", "the experiment that tests it"),
     ("metric", "what the effect measures, with its units and the sign convention (arm a - arm b)"),
+    ("band", "the band or threshold the metric is read with, declared before the run (empty where none)"),
     ("claimed_sign", "the sign the effect has when the claim holds: negative or positive"),
+    ("delta", "the smallest effect of interest, declared before the run, in the metric's units"),
     ("effect", "the mean per-key paired difference a - b on the held-out keys valid in both arms (a one-sample "
                "mean when there is no arm b), in the metric's units; NaN/null when not measured"),
     ("ci95", "[lo, hi]: the 95 % t-interval of the effect, in the metric's units"),
     ("n_seeds", "the held-out keys valid in both arms (the pairs)"),
     ("seeds_dropped", "the held-out keys left out because a run of either arm was not valid (status other than OK)"),
-    ("verdict", "supported / contradicted / inconclusive by the rule verdict_rule, or error (the experiment raised)"),
+    ("verdict", "supported / contradicted / equivalent / inconclusive by the rule verdict_rule (primary rows: after "
+                "Holm over the primary rows that ran), or error (the experiment raised)"),
+    ("referee", "the one-sided p-values of the refereed rule (claimed side beyond delta, opposite side beyond delta, "
+                "inside +-delta), the verdict of the row alone and, for a primary row, the Holm-adjusted p-values "
+                "and the family they were adjusted over"),
+    ("verdict_vs_zero", "the former rule, for comparison: the 95 % interval against 0 (no delta, no Holm)"),
     ("error", "the exception of an experiment that raised ('TypeName: message'), else null"),
     ("arms", "what was compared: per arm its label, failures and summary statistics (the experiment's own record)"),
     ("tuning", "per tuned controller: the candidates, their validation costs and what each method spent"),

@@ -1,5 +1,6 @@
 """The printed claims table: from a ``claims.json`` summary (a finished run's, or one read back),
-one row per claim — id, statement, effect measured, effect, 95 % CI, n, verdict — as Markdown
+one row per claim — id, role (primary / secondary / control), statement, effect measured, effect,
+95 % CI, the declared smallest effect of interest δ, n, verdict — as Markdown
 (:func:`markdown_table`) or aligned text (:func:`table`)."""
 
 from __future__ import annotations
@@ -10,9 +11,9 @@ from typing import Any
 
 from mfacjax.studies.claims.records import Summary
 
-HEAD = ("claim", "statement", "effect measured", "effect", "95 % CI", "n", "verdict")
+HEAD = ("claim", "role", "statement", "effect measured", "effect", "95 % CI", "δ", "n", "verdict")
 #: the columns of the aligned text table (statement and metric left out: see ``claims.json``)
-TEXT_COLUMNS = (0, 3, 4, 5, 6)
+TEXT_COLUMNS = (0, 1, 4, 5, 6, 7, 8)
 #: the notes the text table repeats: claims not run, raised, and their tuning step's warnings
 NOTE_PREFIXES = ("not run", "error", "tuning of")
 
@@ -22,12 +23,14 @@ def _num(v: Any, fmt: str = ".3g") -> str:
 
 
 def rows(summary: Mapping[str, Any]) -> list[list[str]]:
-    """One row per claim: id, statement, metric, effect, 95 % CI, n, verdict."""
+    """One row per claim: id, role, statement, metric, effect, 95 % CI, δ, n, verdict (a claims.json
+    of the former rule, without role and δ, reads "—" there)."""
     out = []
     for c in Summary.read(summary).claims:
         lo, hi = c.ci95
         ci = "—" if lo is None or hi is None else f"[{_num(lo)}, {_num(hi)}]"
-        out.append([c.id, c.statement, c.metric, _num(c.effect), ci, str(c.n_seeds), c.verdict])
+        out.append([c.id, c.role or "—", c.statement, c.metric, _num(c.effect), ci, _num(c.delta), str(c.n_seeds),
+                    c.verdict])
     return out
 
 
