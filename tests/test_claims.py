@@ -16,7 +16,8 @@ from mfacjax import stats
 from mfacjax.cli import main
 from mfacjax.studies import claims as CL
 
-KEYS = ("id", "statement", "experiment", "metric", "effect", "ci95", "n_seeds", "verdict")
+KEYS = ("id", "role", "of", "statement", "experiment", "metric", "band", "delta", "effect", "ci95", "n_seeds",
+        "verdict", "referee", "verdict_vs_zero")
 
 
 def _cli(*argv: str) -> str:
@@ -31,16 +32,28 @@ def check_schema(summary: dict) -> None:
     assert list(summary["definitions"]) == list(CL.ClaimRecord._fields)  # every field of a claim's record defined
     ids = [c["id"] for c in summary["claims"]]
     assert ids == [s.id for s in CL.SPECS]
-    assert {i.rstrip("ab") for i in ids} == {f"C{n}" for n in range(1, 7)}
+    assert {i[:2] for i in ids} == {f"C{n}" for n in range(1, 7)}
+    family = [c["id"] for c in summary["claims"] if c["role"] == "primary" and c["n_seeds"] >= 2 and not c["error"]]
     for c in summary["claims"]:
         assert set(KEYS) <= set(c), c["id"]
         assert c["verdict"] in CL.VERDICTS
+        assert c["role"] in CL.ROLES and c["delta"] > 0  # declared with the spec, before the run
+        assert (c["role"] == "primary") is (c["of"] is None)
         lo, hi = c["ci95"]
         if c["n_seeds"] >= 2:
             assert math.isfinite(lo) and math.isfinite(hi) and lo <= c["effect"] <= hi
-            assert c["verdict"] == stats.verdict((lo, hi), c["claimed_sign"])
+            assert c["verdict_vs_zero"] == stats.verdict((lo, hi), c["claimed_sign"])
         else:
             assert c["verdict"] in ("inconclusive", "error") and c["notes"]
+        ref = c["referee"]
+        if c["id"] in family:  # the verdict read from the Holm-adjusted p-values over the primary rows that ran
+            h = ref["holm"]
+            assert h["family"] == family
+            want = ("supported" if h["p_claimed"] < h["alpha"] else "contradicted" if h["p_opposite"] < h["alpha"]
+                    else "equivalent" if h["p_equivalent"] < h["alpha"] else "inconclusive")
+            assert c["verdict"] == want, c["id"]
+        elif c["verdict"] != "error":  # secondary and control rows: refereed alone
+            assert ref["holm"] is None and c["verdict"] == ref["verdict_alone"], c["id"]
         assert (c["verdict"] == "error") is (c["id"] in summary["errors"]) is (c["error"] is not None)
 
 
@@ -69,7 +82,7 @@ def test_claims_writes_the_schema_with_every_claim(c1_run):
             assert r["budget_overrun"] is (r["wall_s"] > 1.5 * CL.QUICK.budget_s)
     assert summary["errors"] == []
     assert summary["config"]["sizes"]["held_out"] == 4
-    assert "C1a" in text and "supported" in text
+    assert "C1a" in text and "supported" in text and "primary" in text and "C1c" in text
     assert (out / "claims.md").read_text().startswith("| claim |")
     # the printer reads the file back; Markdown on request
     assert _cli("claims", "--table", str(out / "claims.json")).splitlines()[0].startswith("claim")
@@ -293,3 +306,62 @@ def test_the_json_and_the_arrays_come_from_the_records():
     rec = R.to_json(o.record())
     assert list(rec) == list(CL.ClaimRecord._fields) and rec["effect"] == pytest.approx(2.0)
     assert CL.ClaimRecord.read(rec).ci95 == rec["ci95"]
+
+
+# ----------------------------------------------------------------------------- the refereed rule in the table
+def _spec(id_, role="primary", of=None, delta=0.1, direction="negative"):
+    return CL.ClaimSpec(id_, f"statement {id_}", "test", "metric [m]", direction, delta, role=role, of=of)
+
+
+def test_rows_carry_their_role_and_delta_and_holm_runs_over_the_primary_rows_only():
+    rng = np.random.default_rng(1)
+    n = 40
+    # a null inside the margin: the rule can say "no effect" (C3's form: 0.000 [-0.004, +0.004] against delta 0.045)
+    null = CL.Outcome(_spec("C3", delta=0.045), 2.23 + rng.normal(0, 0.01, n), np.full(n, 2.23))
+    # an effect whose one-sided p against delta lies between 0.05/3 and 0.05: supported alone, not after Holm
+    x = rng.normal(0, 1, n)
+    d = -0.2 + (x - x.mean()) / x.std(ddof=1) * (0.1 / 1.95) * np.sqrt(n)  # mean -0.2: t = 1.95 beyond delta 0.1
+    weak = CL.Outcome(_spec("C5"), d, np.zeros(n))
+    strong = CL.Outcome(_spec("C1a"), -1.0 + rng.normal(0, 0.01, n), np.zeros(n))
+    second = CL.Outcome(_spec("C5-x", role="secondary", of="C5"), d, np.zeros(n))
+    alone = weak.refereed()
+    assert alone.verdict == "supported" and 0.05 / 3 < alone.p_claimed < 0.05, alone
+    recs = CL.referee_study([o.record() for o in (strong, null, weak, second)])
+    by = {r.id: r for r in recs}
+    assert by["C3"].verdict == "equivalent" and by["C1a"].verdict == "supported"
+    assert by["C5"].verdict == "inconclusive"  # Holm over the three primary rows
+    assert by["C5-x"].verdict == "supported" and by["C5-x"].referee.holm is None  # a secondary row: alone
+    assert by["C5"].referee.holm.family == ("C1a", "C3", "C5")
+    assert by["C5"].referee.verdict_alone == "supported"
+    assert [(r.role, r.delta) for r in recs] == [("primary", 0.1), ("primary", 0.045), ("primary", 0.1),
+                                                 ("secondary", 0.1)]
+    summary = R_json(recs)
+    text = CL.table(summary)
+    assert "equivalent" in text and "secondary" in text
+    row = next(r for r in CL.rows(summary) if r[0] == "C3")
+    assert row[1] == "primary" and row[6] == "0.045" and row[-1] == "equivalent"
+    md = CL.markdown_table(summary)
+    assert "| C5-x | secondary |" in md and "| δ |" in md
+
+
+def R_json(recs):
+    from mfacjax.studies.claims.records import Summary, to_json
+
+    return to_json(Summary(tuple(recs), CL.VERDICT_RULE, None, (), None, None, 0.0))
+
+
+def test_every_row_declares_its_delta_and_role_in_the_docs():
+    from pathlib import Path
+
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "claims.md").read_text()
+    assert CL.declared_table() in docs  # the table "declared before the run" is the registry's
+    ids = {s.id for s in CL.SPECS}
+    for s in CL.SPECS:
+        assert s.role in CL.ROLES and s.delta > 0
+        assert (s.of in ids and s.role != "primary") or (s.of is None and s.role == "primary"), s.id
+    assert {"C2a-control", "C4b", "C6-observer", "C1c", "C2b-k1"} <= ids
+    assert next(s for s in CL.SPECS if s.id == "C2a-control").role == "control"
+    with pytest.raises(ValueError, match="delta"):
+        _spec("X", delta=0.0)
+    with pytest.raises(ValueError, match="names its primary row"):
+        _spec("X", role="secondary")

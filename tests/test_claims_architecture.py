@@ -129,6 +129,8 @@ def _fake_arrays(B: int = 6, K: int = 50, E: int = 4, rng=np.random.default_rng(
             settle,
             rng.uniform(0, 100, (B, E)),
             settle.mean(axis=1),
+            rng.uniform(0, 10, (B, len(A.BANDS_DEG))),
+            rng.uniform(1, 3, B),
             rng.normal(0, 1, B),
             np.ones(B, bool),
             rng.normal(0, 1, (B, 4)),

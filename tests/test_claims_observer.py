@@ -19,6 +19,7 @@ from mfacjax.sim import seed_keys, simulate
 from mfacjax.studies.claims import observer as OB
 from mfacjax.studies.claims.core import Sizes, SeedSets
 from mfacjax.studies.claims.experiment import Context
+from mfacjax.studies.claims.fair import StatedOnly
 from mfacjax.studies.settings import set_value
 
 from helpers import attitude_gradient, small_autopilot
@@ -69,12 +70,44 @@ def _fake_arm(sc, arm, keys, *, gains=None, settings=()):
                         t=t, f_hat=rng.normal(size=(2, t.size)) * 0.01, residual=rng.normal(size=(2, t.size)) * 1e-3)
 
 
+def _fake_arm_estimate(sc, arm, keys, *, gains=None, settings=(), on=True):
+    """What :func:`observer.run_arm_estimate` returns (no simulation): the fake arm and an estimate
+    that follows an injected bump when ``on`` (the same noise draw per key, a new one for the second draw)."""
+    r = _fake_arm(sc, arm, keys, gains=gains, settings=settings)
+    B, K = keys.shape[0], 300
+    draw = int(np.asarray(jax.random.key_data(keys)).sum() % 1000)
+    rng = np.random.default_rng(draw)
+    noise = rng.normal(size=(B, K)) * 1e-3
+    bump = np.exp(-0.5 * ((np.arange(K) - 150) / 20.0) ** 2)[None, :] * 5e-3 * on
+    resid = noise + bump
+    return r, OB.Estimate(resid / 0.1, resid, np.ones((B, K), bool), r.ok, 0.1)
+
+
+def _fake_multi(ctx, sc, held):
+    B = held.shape[0]
+    rng = np.random.default_rng(7)
+    h = {k: 3.0 + rng.random(B) for k in ("ieso", "ieso_kappa1", "no_observer")}
+    ok = {k: np.ones(B, bool) for k in h}
+    pe = OB.stats.paired_effect(h["ieso"], h["no_observer"])
+    rec = OB.MultiLoop({k: k for k in h}, {k: 0 for k in h}, {k: 3.0 for k in h}, {k: 2.0 for k in h}, pe, pe, pe, pe)
+    return rec, OB.MultiArrays(h, h, ok), StatedOnly("fake")
+
+
 def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, tmp_path):
-    monkeypatch.setattr(OB, "run_arm", _fake_arm)
+    monkeypatch.setattr(OB, "run_arm_estimate", _fake_arm_estimate)
+    monkeypatch.setattr(OB, "multi_loop", _fake_multi)
     sc = scenarios.get("lv2", steps=300, turn_radius_m=50.0)
     ctx = Context(SeedSets(0, Sizes(train=2, validation=2, held_out=4)), tune=False, lv2_factory=lambda: sc)
-    a, b = OB.run(ctx)
-    assert (a.spec.id, b.spec.id) == ("C2a", "C2b")
+    rows = OB.run(ctx)
+    assert [o.spec.id for o in rows] == [s.id for s in OB.SPECS]
+    by = {o.spec.id: o for o in rows}
+    a, b = by["C2a"], by["C2b-S-k1"]
+    # C2a: the fake estimate follows its injected bump exactly (corr 1) and its control, two noise draws, does not
+    ok = a.valid_a
+    assert np.allclose(a.a[ok], 1.0) and np.all(np.abs(a.b[ok]) < 0.5)
+    np.testing.assert_array_equal(by["C2a-control"].a, a.b)
+    assert by["C2a-control"].spec.role == "control" and by["C2a"].spec.role == "primary"
+    np.testing.assert_array_equal(by["C2b"].a, _fake_multi(None, None, jnp.zeros(4))[1].heading["ieso"])
     arms = a.arms
     tags = {x.tag for x in OB.grid(4)}
     assert set(arms.grid) == tags
@@ -96,10 +129,9 @@ def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, 
     ns = arms.near_surface
     assert ns.depth_m == OB.SURFACE_DEPTH_M and all(p[2] == OB.SURFACE_DEPTH_M for p in ns.path_waypoints_ned_m[1:])
     assert set(ns.by_kappa) == {"kappa 1", "kappa 0"} and set(arms.claim_arms) == {"kappa 1", "kappa 0"}
-    # the claims keep their definitions: C2a the kappa = 1 arm's correlations, C2b kappa 1 - kappa 0 heading RMSE
+    # the former C2b (now C2b-S-k1): kappa 1 - kappa 0 heading RMSE on the single loop
     on, off = (x.tag for x in OB.claim_arms())
     assert (a.arrays.on, a.arrays.off) == (on, off)
-    np.testing.assert_array_equal(a.a, a.arrays.grid[on].corr)
     np.testing.assert_array_equal(b.a - b.b, a.arrays.grid[on].heading - a.arrays.grid[off].heading)
     assert b.record().n_seeds == 3
     from mfacjax.studies.claims.records import arrays_of, to_json
@@ -109,6 +141,47 @@ def test_the_record_holds_every_arm_effect_budget_and_surface_pair(monkeypatch, 
     fig = a.figure(a.arrays)  # the figure draws the claims' row and the grid's from these arrays
     assert len(fig.axes) == 7  # the claims row (the estimate over two columns) and the grid row
     fig.savefig(tmp_path / "c2.png")
+
+
+# ----------------------------------------------------------------------------- C2a and its negative control
+def _lowpass(x, a=0.5):
+    """A synthetic observer that shares the residual's noise: f̂(k) = a f̂(k−1) + (1 − a) r(k)/T (T = 0.1 s)."""
+    out = np.zeros_like(x)
+    out[:, 0] = (1 - a) * x[:, 0] / 0.1
+    for k in range(1, x.shape[1]):
+        out[:, k] = a * out[:, k - 1] + (1 - a) * x[:, k] / 0.1
+    return out
+
+
+def _estimate(r, f):
+    return OB.Estimate(f, r, np.ones(r.shape, bool), np.ones(r.shape[0], bool), 0.1)
+
+
+def test_the_negative_control_falls_to_zero_for_an_observer_fed_no_disturbance():
+    """The old statistic corr(f̂, r) is as high without the disturbance as with it (both follow the noise);
+    the disturbance-attributable statistic is high only with the cause, its control ~0 (within ±0.1)."""
+    rng = np.random.default_rng(0)
+    B, K = 16, 3000
+    k = np.arange(K)
+    d = 2e-3 * (np.exp(-0.5 * ((k - 800) / 120.0) ** 2) - np.exp(-0.5 * ((k - 2000) / 120.0) ** 2))[None, :]
+    n1, n2 = (rng.normal(size=(B, K)) * 1e-3 for _ in range(2))
+    on, off, off2 = (_estimate(r, _lowpass(r)) for r in (n1 + d, n1, n2))
+    use = np.ones((B, K), bool)
+    old_on, old_off = OB.correlation(on.f_hat, on.residual, use), OB.correlation(off.f_hat, off.residual, use)
+    assert abs(np.mean(old_on) - np.mean(old_off)) < 0.2  # the old C2a could not fail
+    corr, _ = OB.attributable_score(on, off)
+    ctrl, rel = OB.control_score(on, off, off2)
+    assert np.mean(corr) > 0.5
+    assert abs(np.mean(ctrl)) < 0.1 and np.all(rel > 0.9)
+    # an observer that does not see the disturbance: its estimate is the same with and without it
+    blind = _estimate(n1 + d, off.f_hat)
+    c_blind, _ = OB.attributable_score(blind, off)
+    assert np.all(np.isnan(c_blind))  # Δf̂ = 0: no correlation to report, no pair, the row cannot be supported
+    # the verdicts the rule gives: supported for the statistic over its control, equivalent for the control
+    from mfacjax import stats
+
+    assert stats.refereed(corr - ctrl, OB.C2A.delta, "positive").verdict == "supported"
+    assert stats.refereed(ctrl, OB.C2A_CONTROL.delta, "positive").verdict == "equivalent"
 
 
 def test_gao_residual_recovers_the_disturbance_of_gaos_model():
@@ -201,7 +274,7 @@ def test_e_b_at_test_size_runs_every_arm_on_the_real_loop():
     """The whole E-B (grid at --quick's reduction, budget, surface pair) on 2 keys over 400 steps:
     every arm ran, the all-off residual is smaller than the all-on one, the no-noise f̂ differs."""
     sc = scenarios.get("lv2", steps=400, turn_radius_m=50.0)
-    a, _ = OB.run(Context(SeedSets(0, Sizes(train=2, validation=2, held_out=2)), tune=False, lv2_factory=lambda: sc))
+    a, *_ = OB.run(Context(SeedSets(0, Sizes(train=2, validation=2, held_out=2)), tune=False, lv2_factory=lambda: sc))
     bud = (
         a.arrays.budget
     )  # per key, before the (unfinished: 40 s) mission's end; the record keeps completed missions only
