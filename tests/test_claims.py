@@ -166,8 +166,8 @@ def test_an_experiment_that_raises_is_an_error_and_exits_non_zero(tmp_path, monk
     summary = json.loads((tmp_path / "claims.json").read_text())  # written before the exit status
     check_schema(summary)
     by = {c["id"]: c for c in summary["claims"]}
-    assert summary["errors"] == ["C1a", "C1b"]
-    for i in ("C1a", "C1b"):
+    assert summary["errors"] == ["C1a", "C1b", "C1c"]
+    for i in ("C1a", "C1b", "C1c"):
         assert by[i]["verdict"] == "error" and by[i]["error"] == "RuntimeError: boom in the benchmark"
     assert by["C6"]["verdict"] == "inconclusive" and by["C6"]["error"] is None  # left out by --only, not an error
     assert "error: the experiment raised RuntimeError" in CL.table(summary)
