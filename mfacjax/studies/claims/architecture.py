@@ -323,7 +323,8 @@ def dm(runs: Mapping[str, Run], jump: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 class JumpEffect(NamedTuple):
-    """One jump of a pair: ``Δm_M − Δm_S`` [m] paired and its verdict by the claims' rule, each
+    """One jump of a pair: ``Δm_M − Δm_S`` [m] paired and its verdict by the refereed rule with C5's δ
+    (alone, no Holm: a secondary record), each
     architecture's ``Δm`` (one-sample) and the settling time after the jump M − S [s]."""
 
     dm_M_minus_dm_S: stats.PairedEffect
@@ -362,7 +363,7 @@ def pair_record(sc: Scenario, pair: Pair, per: Mapping[str, Mapping[str, Run]], 
         e = stats.paired_effect(am, as_, vm, vs)
         jumps[j.name] = JumpEffect(
             e,
-            stats.verdict(e.ci, "negative"),
+            stats.refereed(stats.paired_differences(am, as_, vm, vs)[0], C5.delta, "negative").verdict,
             stats.paired_effect(am, np.zeros_like(am), vm),
             stats.paired_effect(as_, np.zeros_like(as_), vs),
             paired(m[j.name], s[j.name], "settle", n),
