@@ -163,6 +163,44 @@ def test_the_pid_pair_is_compared_beside_the_claims_pair():
     assert A.ARCHS == ("M", "S") == A.Pair._fields[1:]
 
 
+def _fake_runs(sc, ctrl, held, gains, s_turns):
+    """What :func:`architecture.runs_of` returns (no simulation): the multi loop settles in half the time of the
+    single loop at every band, a wider band settles sooner, the single loop is 0.25 m more accurate."""
+    B, K, E = held.shape[0], 50, 1 + s_turns.size
+    multi = ctrl in [p.M for p in A.PAIRS]
+    rng = np.random.default_rng(len(ctrl))
+    t = np.tile(np.arange(K) * 0.1, (B, 1))
+    traj = A.Signals(t, rng.normal(size=(B, K)), rng.normal(size=(B, K)) * 0.1, np.ones((B, K)), t, np.ones((B, K)))
+    out = {}
+    for j in (A.NOMINAL, *A.JUMPS):
+        E_j = E + (j is not A.NOMINAL)
+        base = (10.0 if multi else 20.0) + rng.random((B, E_j))
+        sweep = np.stack([base * 5.0 / b for b in A.BANDS_DEG])
+        cross = (2.5 if multi else 2.25) + 0.01 * rng.random(B)
+        out[j.name] = A.Run(cross, np.ones(B, bool), sweep[A.BANDS_DEG.index(A.BAND_DEG)], sweep, np.zeros((B, E_j)),
+                            rng.random(B), rng.random(B), rng.random(B), np.ones(B, bool), traj, np.full(B, K + 1))
+    return out
+
+
+def test_c4_is_read_at_its_declared_band_and_the_sweep_and_accuracy_are_secondary_rows(monkeypatch):
+    from mfacjax.studies import claims as CL
+    from mfacjax.studies.claims.experiment import feasible_scenario
+
+    monkeypatch.setattr(A, "runs_of", _fake_runs)
+    sc = feasible_scenario()
+    ctx = CL.Context(CL.SeedSets(0, CL.Sizes(held_out=12)), tune=False, lv2_factory=lambda: sc)
+    by = {o.spec.id: o for o in A.run(ctx)}
+    assert list(by) == ["C4", "C4-band3", "C4-band7.5", "C4-band10", "C4b", "C5"]
+    assert A.C4.band.startswith("+-5 deg") and A.BAND_DEG == 5.0 and A.BANDS_DEG == (3.0, 5.0, 7.5, 10.0)
+    for band in A.BANDS_DEG:  # every band: M settles in half the time of S (the fake), scaled by 5 / band
+        o = by["C4" if band == A.BAND_DEG else f"C4-band{band:g}"]
+        assert o.record().effect == pytest.approx(-10.0 * 5.0 / band, abs=0.5 * 5.0 / band), band
+        assert o.spec.role == ("primary" if band == A.BAND_DEG else "secondary") and o.spec.delta == A.C4.delta
+    c4b = by["C4b"].record()
+    assert c4b.role == "secondary" and c4b.of == "C4" and c4b.effect == pytest.approx(0.25, abs=0.01)
+    assert c4b.verdict == "contradicted"  # the single loop is the more accurate (beyond delta 0.05 m)
+
+
 @pytest.mark.slow  # four controllers compiled, 20 short missions on 2 seeds (~1-2 min)
 def test_ec_at_test_size_records_both_pairs(monkeypatch):
     from mfacjax.base import Status
@@ -176,8 +214,11 @@ def test_ec_at_test_size_records_both_pairs(monkeypatch):
         CL.SeedSets(0, CL.Sizes(held_out=2, learning_arms=("ieso_ffdl/ieso",))), tune=False, lv2_factory=lambda: sc
     )
     out = A.run(ctx)
-    c4, c5 = (o.record() for o in out)
-    assert c4.id == "C4" and c5.id == "C5" and c4.n_seeds == 2
+    by = {o.spec.id: o.record() for o in out}
+    assert list(by) == [s.id for s in A.SPECS]
+    c4 = by["C4"]
+    assert by["C5"].n_seeds == 2
+    assert c4.n_seeds == 2 and by["C4b"].role == "secondary"
     arms = c4.arms
     assert list(arms.pairs) == ["ieso_ffdl", "pid"]
     for pair in arms.pairs.values():
