@@ -81,6 +81,15 @@ def test_claims_writes_the_schema_with_every_claim(c1_run):
             assert 1 <= r["iterations"] <= r["iteration_cap"] == CL.QUICK.budget
             assert r["budget_overrun"] is (r["wall_s"] > 1.5 * CL.QUICK.budget_s)
     assert summary["errors"] == []
+    # C1c: the gap at every SNR of the sweep, the noise sigma rising as the SNR falls, 90 dB against no noise
+    sweep = c1["C1c"]["arms"]
+    names = [CL.benchmark.snr_name(x) for x in CL.benchmark.SNR_SWEEP_DB]
+    assert list(sweep["noise_std"]) == names and sweep["noise_std"]["no noise"] == 0.0
+    assert np.all(np.diff(list(sweep["noise_std"].values())) > 0)
+    assert set(sweep["gaps"]) == {"cfdl", "pfdl"} and list(sweep["gaps"]["cfdl"]) == names
+    g = sweep["gaps"]["cfdl"]
+    assert c1["C1c"]["effect"] == pytest.approx(g["90 dB"]["gap_minus_gap_no_noise"]["effect"])
+    assert g["20 dB"]["gap"]["effect"] != g["no noise"]["gap"]["effect"]
     assert summary["config"]["sizes"]["held_out"] == 4
     assert "C1a" in text and "supported" in text and "primary" in text and "C1c" in text
     assert (out / "claims.md").read_text().startswith("| claim |")

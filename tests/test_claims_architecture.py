@@ -233,3 +233,36 @@ def test_ec_at_test_size_records_both_pairs(monkeypatch):
     assert ec.pairs["pid"].M.settle.shape == (2, 4)
     m, s = ec.pairs["ieso_ffdl"]
     assert c4.effect == pytest.approx(float(np.mean(m.settling - s.settling)))
+
+
+def test_the_observer_share_runs_the_same_law_without_the_observer(monkeypatch):
+    """law_edit gives FFDL (no observer) the tuned IESO-FFDL's controller params in both attitude channels;
+    C6-observer compares the tuned IESO-FFDL with that run (secondary, of C6)."""
+    from mfacjax import tree
+    from mfacjax.studies import claims as CL
+    from mfacjax.studies.claims import corners
+    from mfacjax.studies.claims.auv import law_edit
+
+    sc = corners.sharp_scenario()
+    gains = {"heading.controller.lam": 0.123, "pitch.controller.lam": 0.0456, "heading.observer.omega0": 2.5}
+    _, bare, _ = sc.build("ffdl", steps=1, dtype="float32")
+    same = law_edit(sc, "ieso_ffdl", gains)(bare)
+    assert float(tree.get(same, "heading.controller.lam")) == pytest.approx(0.123)
+    assert float(tree.get(same, "pitch.controller.lam")) == pytest.approx(0.0456)
+    assert tree.get(same, ("heading", "observer")) is None  # still no observer
+
+    seen = []
+
+    def fake_run(sc_, ctrl, keys, **kw):
+        seen.append((ctrl, "edit" in kw))
+        B = keys.shape[0]
+        v = np.full(B, {"ieso_ffdl": 11.0, "cfdl": 12.0, "ffdl": 11.5}[ctrl])
+        return corners.CornerRun(v, np.ones(B, bool), np.zeros((B, 3)), np.zeros((B, 3)), np.full(B, 4))
+
+    monkeypatch.setattr(corners, "_run", fake_run)
+    ctx = CL.Context(CL.SeedSets(0, CL.Sizes(held_out=12)), tune=False)
+    c6, share = (o.record() for o in corners.run(ctx))
+    assert seen == [("ieso_ffdl", False), ("cfdl", False), ("ffdl", True)]
+    assert (c6.id, share.id, share.role, share.of) == ("C6", "C6-observer", "secondary", "C6")
+    assert c6.effect == pytest.approx(-1.0) and share.effect == pytest.approx(-0.5)
+    assert share.verdict == "supported"  # the differences are exact (s = 0): beyond delta 0.25 m
