@@ -1,6 +1,8 @@
 """The paper's claims, tested (``mfacjax claims``; docs/claims.md): each claim C1–C6 turned into an
-experiment with a paired effect on held-out keys, its 95 % t-interval and a verdict by the rule
-of :mod:`mfacjax.stats`.
+experiment with a paired effect on held-out keys, its 95 % t-interval and a verdict by the refereed
+rule of :mod:`mfacjax.stats` (SPEC §12): each row declares its role (primary / secondary /
+control), band and smallest effect of interest δ before the run (:class:`ClaimSpec`); the primary
+rows' verdicts are Holm-adjusted together (:func:`referee_study`), the others refereed alone.
 
 The study is the one tuple :data:`EXPERIMENTS` (:class:`~mfacjax.studies.claims.experiment.Experiment`
 values, in the order of the table); the claims (:data:`SPECS`), the parts of ``--only``
@@ -10,13 +12,17 @@ are derived from it. Adding a claim is one module holding its experiment and one
 ==========  =====================================================  ================================
 claim       statement                                              experiment (module)
 ==========  =====================================================  ================================
-C1a, C1b    FFDL-MFAC beats CFDL- and PFDL-MFAC                     benchmark (``benchmark``)
+C1a–C1c     FFDL-MFAC beats CFDL- and PFDL-MFAC, more so with noise benchmark (``benchmark``)
 C2a, C2b    the IESO estimates and compensates the disturbance      E-B observer (``observer``)
 C3          it learns from repeated iterations                      E-A learning (``learning``)
 C4          the multi closed loop converges faster                  E-C architecture (``architecture``)
 C5          and is less sensitive to parameter jumps                E-C architecture
 C6          IESO-MFAC is more accurate at sharp corners than CFDL   sharp polygon (``corners``)
 ==========  =====================================================  ================================
+
+Beside the primary rows: C2a's negative control (``C2a-control``) and κ = 1 variant, C2b's κ = 1
+and single-loop variants, C4's settling-band sweep and accuracy row (``C4b``), C6's observer share
+(:data:`SPECS` lists them all, docs/claims.md the table declared before the run).
 
 Protocol (:mod:`~mfacjax.studies.claims.core`, :mod:`~mfacjax.studies.claims.fair`): disjoint
 training, validation and held-out keys from one root seed; every compared controller tuned by the
