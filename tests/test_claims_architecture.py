@@ -129,6 +129,8 @@ def _fake_arrays(B: int = 6, K: int = 50, E: int = 4, rng=np.random.default_rng(
             settle,
             rng.uniform(0, 100, (B, E)),
             settle.mean(axis=1),
+            rng.uniform(0, 10, (B, len(A.BANDS_DEG))),
+            rng.uniform(1, 3, B),
             rng.normal(0, 1, B),
             np.ones(B, bool),
             rng.normal(0, 1, (B, 4)),
@@ -161,6 +163,44 @@ def test_the_pid_pair_is_compared_beside_the_claims_pair():
     assert A.ARCHS == ("M", "S") == A.Pair._fields[1:]
 
 
+def _fake_runs(sc, ctrl, held, gains, s_turns):
+    """What :func:`architecture.runs_of` returns (no simulation): the multi loop settles in half the time of the
+    single loop at every band, a wider band settles sooner, the single loop is 0.25 m more accurate."""
+    B, K, E = held.shape[0], 50, 1 + s_turns.size
+    multi = ctrl in [p.M for p in A.PAIRS]
+    rng = np.random.default_rng(len(ctrl))
+    t = np.tile(np.arange(K) * 0.1, (B, 1))
+    traj = A.Signals(t, rng.normal(size=(B, K)), rng.normal(size=(B, K)) * 0.1, np.ones((B, K)), t, np.ones((B, K)))
+    out = {}
+    for j in (A.NOMINAL, *A.JUMPS):
+        E_j = E + (j is not A.NOMINAL)
+        base = (10.0 if multi else 20.0) + rng.random((B, E_j))
+        sweep = np.stack([base * 5.0 / b for b in A.BANDS_DEG])
+        cross = (2.5 if multi else 2.25) + 0.01 * rng.random(B)
+        out[j.name] = A.Run(cross, np.ones(B, bool), sweep[A.BANDS_DEG.index(A.BAND_DEG)], sweep, np.zeros((B, E_j)),
+                            rng.random(B), rng.random(B), rng.random(B), np.ones(B, bool), traj, np.full(B, K + 1))
+    return out
+
+
+def test_c4_is_read_at_its_declared_band_and_the_sweep_and_accuracy_are_secondary_rows(monkeypatch):
+    from mfacjax.studies import claims as CL
+    from mfacjax.studies.claims.experiment import feasible_scenario
+
+    monkeypatch.setattr(A, "runs_of", _fake_runs)
+    sc = feasible_scenario()
+    ctx = CL.Context(CL.SeedSets(0, CL.Sizes(held_out=12)), tune=False, lv2_factory=lambda: sc)
+    by = {o.spec.id: o for o in A.run(ctx)}
+    assert list(by) == ["C4", "C4-band3", "C4-band7.5", "C4-band10", "C4b", "C5"]
+    assert A.C4.band.startswith("+-5 deg") and A.BAND_DEG == 5.0 and A.BANDS_DEG == (3.0, 5.0, 7.5, 10.0)
+    for band in A.BANDS_DEG:  # every band: M settles in half the time of S (the fake), scaled by 5 / band
+        o = by["C4" if band == A.BAND_DEG else f"C4-band{band:g}"]
+        assert o.record().effect == pytest.approx(-10.0 * 5.0 / band, abs=0.5 * 5.0 / band), band
+        assert o.spec.role == ("primary" if band == A.BAND_DEG else "secondary") and o.spec.delta == A.C4.delta
+    c4b = by["C4b"].record()
+    assert c4b.role == "secondary" and c4b.of == "C4" and c4b.effect == pytest.approx(0.25, abs=0.01)
+    assert c4b.verdict == "contradicted"  # the single loop is the more accurate (beyond delta 0.05 m)
+
+
 @pytest.mark.slow  # four controllers compiled, 20 short missions on 2 seeds (~1-2 min)
 def test_ec_at_test_size_records_both_pairs(monkeypatch):
     from mfacjax.base import Status
@@ -174,8 +214,11 @@ def test_ec_at_test_size_records_both_pairs(monkeypatch):
         CL.SeedSets(0, CL.Sizes(held_out=2, learning_arms=("ieso_ffdl/ieso",))), tune=False, lv2_factory=lambda: sc
     )
     out = A.run(ctx)
-    c4, c5 = (o.record() for o in out)
-    assert c4.id == "C4" and c5.id == "C5" and c4.n_seeds == 2
+    by = {o.spec.id: o.record() for o in out}
+    assert list(by) == [s.id for s in A.SPECS]
+    c4 = by["C4"]
+    assert by["C5"].n_seeds == 2
+    assert c4.n_seeds == 2 and by["C4b"].role == "secondary"
     arms = c4.arms
     assert list(arms.pairs) == ["ieso_ffdl", "pid"]
     for pair in arms.pairs.values():
@@ -190,3 +233,36 @@ def test_ec_at_test_size_records_both_pairs(monkeypatch):
     assert ec.pairs["pid"].M.settle.shape == (2, 4)
     m, s = ec.pairs["ieso_ffdl"]
     assert c4.effect == pytest.approx(float(np.mean(m.settling - s.settling)))
+
+
+def test_the_observer_share_runs_the_same_law_without_the_observer(monkeypatch):
+    """law_edit gives FFDL (no observer) the tuned IESO-FFDL's controller params in both attitude channels;
+    C6-observer compares the tuned IESO-FFDL with that run (secondary, of C6)."""
+    from mfacjax import tree
+    from mfacjax.studies import claims as CL
+    from mfacjax.studies.claims import corners
+    from mfacjax.studies.claims.auv import law_edit
+
+    sc = corners.sharp_scenario()
+    gains = {"heading.controller.lam": 0.123, "pitch.controller.lam": 0.0456, "heading.observer.omega0": 2.5}
+    _, bare, _ = sc.build("ffdl", steps=1, dtype="float32")
+    same = law_edit(sc, "ieso_ffdl", gains)(bare)
+    assert float(tree.get(same, "heading.controller.lam")) == pytest.approx(0.123)
+    assert float(tree.get(same, "pitch.controller.lam")) == pytest.approx(0.0456)
+    assert tree.get(same, ("heading", "observer")) is None  # still no observer
+
+    seen = []
+
+    def fake_run(sc_, ctrl, keys, **kw):
+        seen.append((ctrl, "edit" in kw))
+        B = keys.shape[0]
+        v = np.full(B, {"ieso_ffdl": 11.0, "cfdl": 12.0, "ffdl": 11.5}[ctrl])
+        return corners.CornerRun(v, np.ones(B, bool), np.zeros((B, 3)), np.zeros((B, 3)), np.full(B, 4))
+
+    monkeypatch.setattr(corners, "_run", fake_run)
+    ctx = CL.Context(CL.SeedSets(0, CL.Sizes(held_out=12)), tune=False)
+    c6, share = (o.record() for o in corners.run(ctx))
+    assert seen == [("ieso_ffdl", False), ("cfdl", False), ("ffdl", True)]
+    assert (c6.id, share.id, share.role, share.of) == ("C6", "C6-observer", "secondary", "C6")
+    assert c6.effect == pytest.approx(-1.0) and share.effect == pytest.approx(-0.5)
+    assert share.verdict == "supported"  # the differences are exact (s = 0): beyond delta 0.25 m

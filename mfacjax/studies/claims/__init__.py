@@ -1,6 +1,8 @@
 """The paper's claims, tested (``mfacjax claims``; docs/claims.md): each claim C1–C6 turned into an
-experiment with a paired effect on held-out keys, its 95 % t-interval and a verdict by the rule
-of :mod:`mfacjax.stats`.
+experiment with a paired effect on held-out keys, its 95 % t-interval and a verdict by the refereed
+rule of :mod:`mfacjax.stats` (SPEC §12): each row declares its role (primary / secondary /
+control), band and smallest effect of interest δ before the run (:class:`ClaimSpec`); the primary
+rows' verdicts are Holm-adjusted together (:func:`referee_study`), the others refereed alone.
 
 The study is the one tuple :data:`EXPERIMENTS` (:class:`~mfacjax.studies.claims.experiment.Experiment`
 values, in the order of the table); the claims (:data:`SPECS`), the parts of ``--only``
@@ -10,13 +12,17 @@ are derived from it. Adding a claim is one module holding its experiment and one
 ==========  =====================================================  ================================
 claim       statement                                              experiment (module)
 ==========  =====================================================  ================================
-C1a, C1b    FFDL-MFAC beats CFDL- and PFDL-MFAC                     benchmark (``benchmark``)
+C1a–C1c     FFDL-MFAC beats CFDL- and PFDL-MFAC, more so with noise benchmark (``benchmark``)
 C2a, C2b    the IESO estimates and compensates the disturbance      E-B observer (``observer``)
 C3          it learns from repeated iterations                      E-A learning (``learning``)
 C4          the multi closed loop converges faster                  E-C architecture (``architecture``)
 C5          and is less sensitive to parameter jumps                E-C architecture
 C6          IESO-MFAC is more accurate at sharp corners than CFDL   sharp polygon (``corners``)
 ==========  =====================================================  ================================
+
+Beside the primary rows: C2a's negative control (``C2a-control``) and κ = 1 variant, C2b's κ = 1
+and single-loop variants, C4's settling-band sweep and accuracy row (``C4b``), C6's observer share
+(:data:`SPECS` lists them all, docs/claims.md the table declared before the run).
 
 Protocol (:mod:`~mfacjax.studies.claims.core`, :mod:`~mfacjax.studies.claims.fair`): disjoint
 training, validation and held-out keys from one root seed; every compared controller tuned by the
@@ -42,8 +48,10 @@ from mfacjax.studies.claims.core import (
     VERDICTS,
     ClaimSpec,
     Outcome,
+    ROLES,
     SeedSets,
     Sizes,
+    referee_study,
     timed,
 )
 from mfacjax.studies.claims.experiment import Context, Experiment
@@ -58,6 +66,10 @@ EXPERIMENTS: tuple[Experiment, ...] = (benchmark.EXPERIMENT, observer.EXPERIMENT
 SPECS: tuple[ClaimSpec, ...] = tuple(s for e in EXPERIMENTS for s in e.specs)
 #: what each part of a run is called on the command line (``--only``)
 PARTS: tuple[str, ...] = tuple(e.name for e in EXPERIMENTS)
+#: the rule every run states (``claims.json`` ``verdict_rule``)
+VERDICT_RULE = (f"{stats.REFEREED_RULE}; the family of the Holm adjustment: the primary rows that ran (n >= 2, no "
+                "error); secondary and control rows refereed alone (unadjusted), each labelled by its role; a control "
+                "row holds when it reads equivalent")
 
 __all__ = [
     "DEFINITIONS",
@@ -66,9 +78,11 @@ __all__ = [
     "LEARNING_GRID",
     "PARTS",
     "QUICK",
+    "ROLES",
     "SPECS",
     "VALID_STATUSES",
     "VERDICTS",
+    "VERDICT_RULE",
     "ClaimRecord",
     "ClaimSpec",
     "Context",
@@ -81,6 +95,8 @@ __all__ = [
     "experiment",
     "markdown_table",
     "parts_help",
+    "declared_table",
+    "referee_study",
     "registry_table",
     "rows",
     "run_claims",
@@ -104,10 +120,20 @@ def parts_help() -> str:
 
 def registry_table() -> str:
     """The registry table of docs/claims.md (Markdown): per claim its part, module and claimed sign."""
-    lines = ["| claim | part (`--only`) | module | statement | claimed sign |", "|---|---|---|---|---|"]
+    lines = ["| claim | role | part (`--only`) | module | statement | claimed sign |", "|---|---|---|---|---|---|"]
     for e in EXPERIMENTS:
         module = e.run.__module__.rpartition(".")[2]
-        lines += [f"| {s.id} | `{e.name}` | `{module}` | {s.statement} | {s.direction} |" for s in e.specs]
+        lines += [f"| {s.id} | {s.role} | `{e.name}` | `{module}` | {s.statement} | {s.direction} |" for s in e.specs]
+    return "\n".join(lines)
+
+
+def declared_table() -> str:
+    """The table "declared before the run" of docs/claims.md (Markdown, SPEC R14): per row its
+    role, the primary row it belongs to, its metric, band or threshold, smallest effect of interest
+    δ (metric units) and claimed sign, from the specs of the registry."""
+    lines = ["| row | role | of | metric | band | δ | claimed sign |", "|---|---|---|---|---|---|---|"]
+    lines += [f"| {s.id} | {s.role} | {s.of or '—'} | {s.metric} | {s.band or '—'} | {s.delta:g} | {s.direction} |"
+              for s in SPECS]
     return "\n".join(lines)
 
 
@@ -141,7 +167,7 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
             if progress is not None:
                 progress(e.name, time.perf_counter() - t0)
     outcomes = [done.get(s.id) or Outcome.not_run(s) for s in SPECS]
-    records = tuple(o.record() for o in outcomes)
+    records = referee_study([o.record() for o in outcomes])
     arrays = {k: v for o in outcomes for k, v in arrays_of(o.spec.id, o.arrays).items()}
     figures = {f"claim_{o.spec.id}.png": (lambda o=o: o.figure(o.arrays)) for o in outcomes if o.figure is not None}
     sz = ctx.sizes
@@ -155,7 +181,7 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
     )
     summary = Summary(
         records,
-        stats.VERDICT_RULE,
+        VERDICT_RULE,
         config,
         tuple(r.id for r in records if r.verdict == "error"),
         command(),
