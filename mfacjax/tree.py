@@ -263,7 +263,7 @@ def set_checked(tree: Any, path: PathLike, value: Any, *, what: str = "", requir
     if any(x.ndim for x in leaves):
         new = _knots(label, value, leaves, shared)
     else:
-        vals = _scalars(label, base, value, leaves, shared)
+        vals = _scalars(label, base, value, leaves, shared, isinstance(old, (tuple, list)))
         new = [v if py else jnp.asarray(v, x.dtype) for v, x, py in zip(vals, leaves, plain)]
     for v in new:
         if isinstance(v, jax.core.Tracer):  # a traced value (jax.grad through a setter) has no number to check
@@ -293,9 +293,13 @@ def _revalidate(tree: Any, path: Path) -> None:
         validate(holder, prefix)
 
 
-def _scalars(label: str, base: Path, value: Any, leaves: list, shared: bool) -> list[float]:
+def _scalars(label: str, base: Path, value: Any, leaves: list, shared: bool, sequence: bool) -> list[float]:
+    """The numbers for the scalar ``leaves`` (``sequence``: the path holds a sequence of them, so a
+    1-element rho takes ``[v]`` as well as ``v``, e.g. from a gains.json list)."""
     traced = isinstance(value, jax.core.Tracer)
     seq = isinstance(value, (list, tuple)) or (value.ndim > 0 if traced else np.ndim(value) > 0)
+    if seq and sequence and not shared and len(leaves) == 1 and len(value) == 1:
+        return [_number(label, value[0])]
     if shared or len(leaves) == 1:
         if seq:
             raise ValueError(f"{label}: expected one number, got {len(value)} value(s)")

@@ -95,3 +95,19 @@ def test_scheduled_knots_set_shared_or_in_order():
     np.testing.assert_array_equal(q["g"]["b"], [4, 5, 6])
     with pytest.raises(ValueError, match="knot value"):
         tree.set_checked(leaves, "g", [1.0, 2.0])
+
+
+def test_a_one_element_sequence_takes_a_one_element_list_and_a_scalar_leaf_refuses_one():
+    """A CFDL's ρ is a 1-tuple: a gains.json list ``[v]`` (how a tuned vector gain is written) sets
+    it; a scalar leaf (λ) still refuses a list."""
+    from mfacjax.controllers import cfdl
+
+    p = {"controller": cfdl().params(lam=0.5, rho=0.6)}
+    assert len(p["controller"].rho) == 1
+    for v in ([0.3], (0.3,), np.array([0.3]), 0.3):
+        q = tree.set_checked(p, "controller.rho", v)
+        assert float(q["controller"].rho[0]) == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="controller.lam: expected one number, got 1 value"):
+        tree.set_checked(p, "controller.lam", [0.3])
+    with pytest.raises(ValueError, match=r"controller.rho must lie in \(0, 1\], got 1.5"):
+        tree.set_checked(p, "controller.rho", [1.5])
