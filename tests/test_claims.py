@@ -96,6 +96,9 @@ def test_claims_writes_the_schema_with_every_claim(c1_run):
     # the printer reads the file back; Markdown on request
     assert _cli("claims", "--table", str(out / "claims.json")).splitlines()[0].startswith("claim")
     assert "| C6 |" in _cli("claims", "--table", str(out / "claims.json"), "--markdown")
+    # the claims of the parts not run read "not run" in the table, not the rule's "inconclusive"
+    c6 = next(ln for ln in text.splitlines() if ln.startswith("C6 "))
+    assert c6.split()[-1] == "run" and c6.rstrip().endswith("not run") and c6.split()[-2] == "not"
 
 
 def test_seed_sets_are_disjoint():

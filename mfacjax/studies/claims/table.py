@@ -29,8 +29,10 @@ def rows(summary: Mapping[str, Any]) -> list[list[str]]:
     for c in Summary.read(summary).claims:
         lo, hi = c.ci95
         ci = "—" if lo is None or hi is None else f"[{_num(lo)}, {_num(hi)}]"
+        # a claim whose part did not run (--only) or raised shows that, not the rule's "inconclusive"
+        shown = next((p for p in ("not run", "error") if any(n.startswith(p) for n in c.notes or ())), c.verdict)
         out.append([c.id, c.role or "—", c.statement, c.metric, _num(c.effect), ci, _num(c.delta), str(c.n_seeds),
-                    c.verdict])
+                    shown])
     return out
 
 
