@@ -92,10 +92,10 @@ class _PathFile(argparse.Action):
 
     def __call__(self, parser, namespace, value, option_string=None):
         from mfacjax.guidance.paths import read_path
-        from mfacjax.scenarios.lv2 import PATH_NAMES, named_path
+        from mfacjax.scenarios.lv2 import PATH_NAMES, builtin_name, named_path
 
         try:
-            if value in PATH_NAMES and not os.path.exists(value):
+            if builtin_name(value) is not None:
                 path = named_path(value)
             elif not os.path.exists(value):
                 raise ValueError(f"{value!r} is neither a built-in path ({', '.join(PATH_NAMES)}) nor a path file")

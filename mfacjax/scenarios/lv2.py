@@ -27,13 +27,11 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from mfacjax.base import Status
-from typing import NamedTuple
-
 from mfacjax.guidance import LV2_WAYPOINTS, Path, as_path, feasible_radius, lawnmower, path_length
 from mfacjax.ocean import Ocean
 from mfacjax.plants.auv.presets import TSEA1_SPEED
@@ -41,9 +39,9 @@ from mfacjax.scenarios import register
 from mfacjax.scenarios.base import ControllerSpec, Horizon, MetricSpec, Scenario, TuningDefaults, WorstCaseSpace
 from mfacjax.scenarios.options import MissionOptions
 from mfacjax.scenarios.lv2_controllers import (
-    CONTROLLER_TABLE, DEFAULT_GAINS, GAINS_SETTINGS, build_autopilot, default_gains, gains_source, setting_of,
+    CONTROLLER_TABLE, DEFAULT_GAINS, GAINS_SETTINGS, YAW_RATE_LIMIT, build_autopilot, default_gains, gains_source,
+    setting_of,
 )
-from mfacjax.scenarios.lv2_controllers import _R_LIM as YAW_RATE_LIMIT  # |r_c| <= 2°/s [rad/s]
 
 SAMPLE_TIME = 0.1
 #: turn radius [m] of the feasible Lv.2 path (T-SEA I at 2°/s and 1.29 m/s needs ≥ 49.3 m)
@@ -82,6 +80,13 @@ PATHS = (
 PATH_NAMES = tuple(p.name for p in PATHS)
 
 
+def builtin_name(source: Any) -> str | None:
+    """``source`` when it names a built-in path (one of :data:`PATH_NAMES` that is not a file of
+    that name), else ``None``: the one rule by which ``--path``, :func:`mission_path` and the
+    results' record tell a name from a file."""
+    return source if isinstance(source, str) and source in PATH_NAMES and not os.path.exists(source) else None
+
+
 def named_path(name: str) -> Path:
     """The built-in path ``name`` (one of :data:`PATH_NAMES`); ``ValueError`` naming them."""
     for p in PATHS:
@@ -106,9 +111,12 @@ for _p in PATHS:  # the table holds feasible paths only
 def planned_horizon(path: Path) -> Horizon:
     """The horizon planned for ``path`` (:class:`~mfacjax.scenarios.Horizon`: its 3-D length at
     :data:`CRUISE_SPEED`, at T = :data:`SAMPLE_TIME`)."""
-    r = path.turn_radius_m
-    length = path_length(np.asarray(path)) if r == 0.0 else path.length_3d
-    return Horizon(length, CRUISE_SPEED, SAMPLE_TIME)
+    return Horizon(_length_3d(path), CRUISE_SPEED, SAMPLE_TIME)
+
+
+def _length_3d(path: Path) -> float:
+    """The 3-D length [m] of ``path``: of its polygon with sharp corners, of its legs and arcs otherwise."""
+    return path_length(np.asarray(path)) if path.turn_radius_m == 0.0 else path.length_3d
 
 #: the controllers ``mfacjax demo`` compares by default: the paper's IESO-FFDL-MFAC, traditional
 #: CFDL-MFAC, the classic (Gao) ESO baseline and PID (every row stays reachable by ``--controllers``)
@@ -226,7 +234,7 @@ def mission_path(path: Any = None, turn_radius_m: float | None = None) -> Path:
     (``{"waypoints": …, "turn_radius_m": r}``) or a :class:`~mfacjax.guidance.Path`;
     ``turn_radius_m`` [m], when given, replaces its turn radius. A name of :data:`PATH_NAMES`
     (that is not a file) is the built-in path."""
-    if isinstance(path, str) and path in PATH_NAMES and not os.path.exists(path):
+    if builtin_name(path) is not None:
         return as_path(named_path(path), turn_radius_m)
     if path is None:
         return as_path(LV2_WAYPOINTS, DEFAULT_TURN_RADIUS_M if turn_radius_m is None else turn_radius_m)
@@ -235,11 +243,9 @@ def mission_path(path: Any = None, turn_radius_m: float | None = None) -> Path:
 
 def _path_record(path: Path, source: Any) -> tuple:
     """What the results record of the path: waypoints, turn radius, lengths, the file it came from."""
-    r = path.turn_radius_m
-    length3d = path_length(np.asarray(path)) if r == 0.0 else path.length_3d
-    out = (("waypoints_ned_m", [list(p) for p in path]), ("turn_radius_m", r), ("path_length_m", length3d),
-           ("path_arc_length_m", path.length))
-    if isinstance(source, str) and source in PATH_NAMES and not os.path.exists(source):
+    out = (("waypoints_ned_m", [list(p) for p in path]), ("turn_radius_m", path.turn_radius_m),
+           ("path_length_m", _length_3d(path)), ("path_arc_length_m", path.length))
+    if builtin_name(source) is not None:
         return out + (("path_name", source),)
     return out + ((("path_file", str(source)),) if isinstance(source, (str, os.PathLike)) else ())
 

@@ -106,6 +106,8 @@ def _design(T: float = 0.1) -> tuple[float, float, float, float]:
 
 
 _R_LIM = _Q_LIM = math.radians(2.0)  # attitude-loop output limits: |r_c|, |q_c| ≤ 2°/s
+#: the multi loop's yaw-rate command limit |r_c| ≤ 2°/s [rad/s] (what a feasible path's turns must allow)
+YAW_RATE_LIMIT = _R_LIM
 
 
 #: φ̂(1) of the single-loop data model ``y(k+1) = y(k) + φ_1 Δy(k) + φ_2 Δu(k)`` (Nomoto, T = 0.1 s):
