@@ -58,4 +58,9 @@ def apply_limits(lim: Limits, u_raw: Array, u_prev: Array) -> Array:
     """The applied input: ``u_raw`` rate-limited around ``u_prev``, then saturated (softly where
     ``lim.softness`` > 0, see the module docstring)."""
     u = soft_clip(u_raw, u_prev - lim.du_max, u_prev + lim.du_max, lim.softness)
+    return saturate(lim, u)
+
+
+def saturate(lim: Limits, u: Array) -> Array:
+    """``u`` clipped to ``[u_min, u_max]`` (the saturation alone, the second clip of :func:`apply_limits`)."""
     return soft_clip(u, lim.u_min, lim.u_max, lim.softness)

@@ -50,9 +50,8 @@ from jax import Array
 from mfacjax import constraints as C
 from mfacjax._validate import check_bool, float_dtype, number, numbers
 from mfacjax.angles import wrap_pi
-from mfacjax.controllers.limits import Limits, apply_limits, limits
+from mfacjax.controllers.limits import Limits, apply_limits, limits, saturate
 from mfacjax.controllers.base import ControllerInputs
-from mfacjax.smooth import soft_clip
 
 
 class PIDParams(NamedTuple):
@@ -183,8 +182,7 @@ class PID:
         base = state.u_prev if self.form == "velocity" else state.u_c  # the applied u(k−1), or the controller's own
         u_raw = base + params.kp * de + params.ki * params.T * e + (d - state.d_prev)  # (one association: bit for bit)
         if self.form == "positional":  # its own output, saturated only
-            lim = params.limits
-            u_c = soft_clip(u_raw, lim.u_min, lim.u_max, lim.softness)
+            u_c = saturate(params.limits, u_raw)
         u = apply_limits(params.limits, u_raw if u_c is None else u_c, state.u_prev)
         du = u - state.u_prev
         new = PIDState(e_prev=e, y_prev=y, d_prev=d, u_prev=u, first=jnp.zeros((), bool), y_f=y_f, u_c=u_c)
