@@ -127,7 +127,7 @@ def verdict(ci: tuple[float, float], direction: str) -> str:
     return "inconclusive"
 
 
-# --------------------------------------------------------------------------- the refereed rule (R14, R15)
+# --------------------------------------------------------------------------- the refereed rule (docs/claims.md)
 #
 # The rule above can never say "no effect": an interval around 0 is always "inconclusive". The
 # refereed rule declares, before any run, a smallest effect of interest δ > 0 in the metric's
@@ -242,7 +242,7 @@ def referee_rows(rows: list[Refereed], alpha: float = 0.05) -> list[Refereed]:
 
 
 class OverDraws(NamedTuple):
-    """An effect over independent tuning draws (R15): per draw pair the paired effect over seeds
+    """An effect over independent tuning draws: per draw pair the paired effect over seeds
     (``per_draw``: :class:`Refereed` rows, each refereed alone), the pooled effect with the
     t-interval over the draw-pair means (``pooled``: n = number of draws; its spread holds the
     tuning variance and the seeds' alike), the within-draw standard error of each mean
@@ -263,7 +263,7 @@ MIN_DRAW_AGREEMENT = 0.8
 
 def over_draws(diffs: list[Any], delta: float, direction: str, *,
                min_agreement: float = MIN_DRAW_AGREEMENT) -> OverDraws:
-    """R15 over draw pairs: ``diffs[j]`` holds the paired differences (over the held-out seeds)
+    """The rule over tuning draw pairs: ``diffs[j]`` holds the paired differences (over the held-out seeds)
     of draw pair ``j``. The pooled interval is Student's t over the draw means (``len(diffs) − 1``
     degrees of freedom), so it covers draws × seeds; each draw is also refereed on its own."""
     if len(diffs) < 2:

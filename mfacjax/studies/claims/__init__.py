@@ -1,6 +1,6 @@
 """The paper's claims, tested (``mfacjax claims``; docs/claims.md): each claim C1–C6 turned into an
 experiment with a paired effect on held-out keys, its 95 % t-interval and a verdict by the refereed
-rule of :mod:`mfacjax.stats` (SPEC §12): each row declares its role (primary / secondary /
+rule of :mod:`mfacjax.stats` (docs/claims.md): each row declares its role (primary / secondary /
 control), band and smallest effect of interest δ before the run (:class:`ClaimSpec`); the primary
 rows' verdicts are Holm-adjusted together (:func:`referee_study`), the others refereed alone.
 
@@ -128,7 +128,7 @@ def registry_table() -> str:
 
 
 def declared_table() -> str:
-    """The table "declared before the run" of docs/claims.md (Markdown, SPEC R14): per row its
+    """The table "declared before the run" of docs/claims.md (Markdown): per row its
     role, the primary row it belongs to, its metric, band or threshold, smallest effect of interest
     δ (metric units) and claimed sign, from the specs of the registry."""
     lines = ["| row | role | of | metric | band | δ | claimed sign |", "|---|---|---|---|---|---|---|"]

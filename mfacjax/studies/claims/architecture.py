@@ -24,7 +24,7 @@ and PID in M and S beside it in ``arms.pid``.
   × 0.5, inertia and added mass × 1.3, shaft 1500 → 1100 rpm) are recorded beside it with their
   own paired intervals, and the settling time after the jump (the jump an event of its own).
 
-The settling band is a free parameter (SPEC R14): the settling time is measured over the sweep
+The settling band is a free parameter (docs/claims.md, the verdict rule): the settling time is measured over the sweep
 :data:`BANDS_DEG` (±3, 5, 7.5, 10°); the verdict of C4 uses the band declared before the run,
 ±5° (:data:`BAND_DEG`), and the other bands are secondary rows (``C4-band3``, ``C4-band7.5``,
 ``C4-band10``). C4b (secondary, accuracy): the nominal cross-track RMSE M − S [m], claimed
@@ -74,7 +74,7 @@ BAND_DEG = 5.0
 
 
 def band_spec(band: float) -> ClaimSpec:
-    """The secondary row of C4 at the settling band ±``band`` [deg] (the sweep of SPEC R14)."""
+    """The secondary row of C4 at the settling band ±``band`` [deg] (the band's sweep)."""
     return ClaimSpec(
         f"C4-band{band:g}",
         f"C4 at the settling band +-{band:g} deg (the sweep; the verdict of C4 uses +-{BAND_DEG:g} deg)",

@@ -44,9 +44,9 @@ VALID_STATUSES: tuple[int, ...] = (int(Status.OK),)
 #: the verdicts of a claim record: the refereed rule's (:data:`mfacjax.stats.REFEREED_VERDICTS`) and ``"error"``
 #: (its experiment raised)
 VERDICTS: tuple[str, ...] = (*stats.REFEREED_VERDICTS, "error")
-#: the role of a row of the table (SPEC R13, R14): ``primary`` (the paper's claim in its own form; its verdict Holm-
+#: the role of a row of the table (docs/claims.md): ``primary`` (the paper's claim in its own form; its verdict Holm-
 #: adjusted over the primary rows of the run), ``secondary`` (a variant, a sweep value, a share: refereed alone,
-#: unadjusted) and ``control`` (a negative control, R12: the statistic with the cause removed, refereed alone; it
+#: unadjusted) and ``control`` (a negative control: the statistic with the cause removed, refereed alone; it
 #: holds when it reads ``equivalent``, i.e. inside (−δ, δ))
 ROLES: tuple[str, ...] = ("primary", "secondary", "control")
 
@@ -176,7 +176,7 @@ class SeedRecord(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class ClaimSpec:
-    """A row of the claims table as a test, declared before any run (SPEC R14): ``direction`` is the
+    """A row of the claims table as a test, declared before any run (docs/claims.md): ``direction`` is the
     sign its paired effect has when the claim holds, ``delta`` > 0 the smallest effect of interest in
     the metric's units (:func:`mfacjax.stats.refereed`), ``role`` one of :data:`ROLES` and ``band``
     the band or threshold the metric is read with (``""`` where it has none); ``of`` the primary row a
@@ -286,7 +286,7 @@ class Outcome:
 
 
 def referee_study(records: Sequence[ClaimRecord], alpha: float = 0.05) -> tuple[ClaimRecord, ...]:
-    """``records`` with the verdicts of the primary rows Holm-adjusted together (SPEC R14,
+    """``records`` with the verdicts of the primary rows Holm-adjusted together (docs/claims.md,
     :func:`mfacjax.stats.referee_rows`): the family is the primary rows that ran (``n_seeds`` ≥ 2,
     no error); each of the three families of one-sided p-values (claimed side beyond δ, opposite
     side beyond δ, inside ±δ) is adjusted over it and recorded in ``referee.holm``. Secondary and

@@ -9,9 +9,9 @@ and 75 % of the path). IESO-FFDL (S) with its estimate applied outside the law, 
 gains, so that the estimate is the only difference; the gains the fair tuning step chooses on the
 nominal mission are run under the same disturbances too and their failures recorded.
 
-The rows (SPEC §12; δ and the roles declared before the run in docs/claims.md):
+The rows (δ and the roles declared before the run in docs/claims.md):
 
-* **C2a** (estimation, primary), scored against the injected disturbance (R12): IESO-FFDL (S),
+* **C2a** (estimation, primary), scored against the injected disturbance: IESO-FFDL (S),
   κ = 0 (the paper's form: the estimate inside the law), the row's ω0, run on the same keys with the
   disturbances on and off. The disturbance-attributable parts are ``Δf̂ = f̂_on − f̂_off`` and
   ``Δr = r_on − r_off`` (common random numbers: the noise, waves and current of key ``i`` are the
@@ -29,7 +29,7 @@ The rows (SPEC §12; δ and the roles declared before the run in docs/claims.md)
   ~0; the row holds when it reads *equivalent* (inside ±0.1). (The control cannot be the same key
   twice: with the disturbance off in both halves of one key ``Δf̂ = Δr = 0``.)
 * **C2a-k1** (secondary): C2a with κ = 1 (the estimate applied outside the law), its own control.
-* **C2b** (compensation, primary, the paper's form, R13): the multi closed loop M on Lv.2 (the
+* **C2b** (compensation, primary, the paper's form): the multi closed loop M on Lv.2 (the
   scenario's waves and current, no injected disturbance), the tuned IESO-FFDL (the IESO inside the
   law, κ = 0) against FFDL-MFAC running the same law (the tuned IESO-FFDL's controller params in
   both attitude channels, :func:`~mfacjax.studies.claims.auv.law_edit`): held-out heading RMSE
@@ -42,7 +42,7 @@ The rows (SPEC §12; δ and the roles declared before the run in docs/claims.md)
 δ (declared before the run): 0.1 for the correlations; 0.09° of heading RMSE (2 % of the 4.70° of
 the single loop without observer in the run of docs/claims.md) for every C2b row.
 
-Departure from SPEC R12's wording "on the same seeds": C2a-control uses a second draw of every key
+Departure from the negative control's "same seeds" (docs/claims.md): C2a-control uses a second draw of every key
 (above); its target ``Δr`` is the one of the same keys.
 
 Beside the claims, on the same held-out keys (common random numbers), each arm with its row's
