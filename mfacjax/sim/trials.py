@@ -54,24 +54,29 @@ def _run_trials(loop, learner, params, key, xs, n_trials, save, keep, checkpoint
         lstate = learner.update(lstate, p_j, for_learner)
         return lstate, r._replace(trajectory=kept)
 
-    def body(lstate, j):
+    # One copy of the mission in the program: every trial runs in the one scan, and the last
+    # trial's result rides in the carry (starting from zeros of its shape), where the former
+    # driver ran the last trial again after the scan. Two copies doubled the compile of every
+    # trials program (the Lv.2 demo's 19 s -> 48 s with the hoisted flag set, docs/scale.md).
+    def body(carry, j):
+        lstate, _ = carry
         lstate, r = trial(lstate, j)
-        return lstate, (r.metrics, r.status, r.k_fail, r.trajectory if keep == "all" else None)
+        return (lstate, r), (r.metrics, r.status, r.k_fail, r.trajectory if keep == "all" else None)
 
     lstate = learner.init(params, xs)
-    lstate, (m, st, kf, traj) = jax.lax.scan(body, lstate, jnp.arange(n_trials - 1, dtype=jnp.uint32))
-    lstate, last = trial(lstate, jnp.uint32(n_trials - 1))
-    cat = lambda a, b: jnp.concatenate([a, b[None]], axis=0)
-    metrics = {name: cat(m[name], last.metrics[name]) for name in last.metrics}
-    traj_all = None if keep != "all" else jax.tree.map(cat, traj, last.trajectory)
-    return Trials(
-        metrics=metrics,
-        status=cat(st, last.status),
-        k_fail=cat(kf, last.k_fail),
-        last=last,
-        learned=lstate,
-        trajectory=traj_all,
-    )
+    shapes = jax.eval_shape(trial, lstate, jnp.uint32(0))[1]
+    last0 = jax.tree.map(lambda s: _zeros(s, key), shapes)
+    (lstate, last), (m, st, kf, traj) = jax.lax.scan(body, (lstate, last0), jnp.arange(n_trials, dtype=jnp.uint32))
+    return Trials(metrics=m, status=st, k_fail=kf, last=last, learned=lstate, trajectory=traj)
+
+
+def _zeros(s: jax.ShapeDtypeStruct, key: Array) -> Array:
+    """Zeros of shape and dtype ``s``; a typed PRNG key leaf gets zero key data of ``key``'s
+    implementation (the initial carry of a trial's result, overwritten by the first trial)."""
+    if jnp.issubdtype(s.dtype, jax.dtypes.prng_key):
+        data = jax.random.key_data(key)
+        return jax.random.wrap_key_data(jnp.zeros(s.shape + data.shape, data.dtype), impl=jax.random.key_impl(key))
+    return jnp.zeros(s.shape, s.dtype)
 
 
 class _Both(NamedTuple):
