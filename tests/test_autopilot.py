@@ -260,6 +260,7 @@ def test_truncate_gradients_on_the_autopilot():
     assert not np.allclose(g1, full, rtol=1e-3)
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_guarded_autopilot_uses_the_generic_wrappers():
     """The guarded autopilot is Guard(Metrics(Autopilot)) with the monitor and completion on the
     guard and the extra accumulators on Metrics, and takes per-seed perturbed parameters;

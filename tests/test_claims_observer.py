@@ -233,6 +233,7 @@ def test_each_noise_budget_source_is_switched_off_by_its_paths():
 
 
 # ----------------------------------------------------------------------------- the autopilot's pitch residual
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_residual_pitch_is_the_pitch_data_model_residual_on_the_true_pitch():
     """``residual_pitch(k) = θ(k+1) − θ(k) − φ̂(k)ᵀΔH_true(k)``, ΔH_true = (Δθ_true(k), Δu(k)) for
     FFDL(1, 1) (single loop: u = −δs), from the recorded trajectory (k ≥ 2, where θ(k−1) is recorded)."""
@@ -251,6 +252,7 @@ def test_residual_pitch_is_the_pitch_data_model_residual_on_the_true_pitch():
 
 
 # ----------------------------------------------------------------------------- the single-loop Gao row
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_gao_single_loop_row_runs_with_its_channel_b0_and_a_finite_omega0_gradient():
     """``gao_eso_ffdl_s``: Gao's ESO on the fins with b0 = φ_2(1)/T of each channel, κ = 1; d cost /
     d (heading ω0, pitch ω0) by forward mode through ``simulate`` (2 seeds, 60 steps) is finite

@@ -77,6 +77,7 @@ def test_the_scenario_records_which_gains_each_row_runs():
     assert set(dict(scenarios.get("mfacjax.scenarios.lv2:lv2_design").record)["default_gains"].values()) == {"design"}
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_ship_script_refuses_runs_of_different_protocols(tmp_path):
     def fake(folder, controller, command):
         g = L.default_gains(controller, gains="design")

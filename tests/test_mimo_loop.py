@@ -268,6 +268,7 @@ def test_cli_refuses_options_by_name(extra, message, tmp_path, capsys):
     assert not (tmp_path / "mimo.json").exists()
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_cli_record_metrics_writes_no_trajectories(tmp_path):
     rc, _ = run_main(
         ["reproduce", "mimo", "--seeds", "2", "--steps", "20", "--record", "metrics", "--out", str(tmp_path)]

@@ -42,6 +42,7 @@ def test_single_loop_commands_the_fins_with_fin_limits_and_nomoto_phi1():
         Autopilot(ap.heading, ap.pitch, architecture="X")
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_single_loop_runs_through_simulate_with_finite_gradients():
     """S (FFDL, no observer; 2 seeds, 40 steps): d cost / d (heading λ, pitch λ) by forward mode
     through ``simulate`` is finite and non-zero."""

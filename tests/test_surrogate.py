@@ -119,6 +119,7 @@ def _saturated_siso(du_max: float = 1e-4):
     return loop, p, xs
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_siso_surrogate_is_exact_at_final_temperature_and_has_a_gradient_where_the_clip_has_none():
     loop, p, xs = _saturated_siso()
     keys = seed_keys(0, 2)

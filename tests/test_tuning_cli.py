@@ -306,6 +306,7 @@ def test_method_help_names_every_method_of_the_table():
     assert f"default: {', '.join(S.DEFAULT_METHODS)})" in sub.help
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_replot_rebuilds_the_problem_from_the_record_with_its_settings(tmp_path):
     """A run made with --set replots (the problem is rebuilt from config.problem, no command line
     parsed): the rebuilt starting point carries the --set value; tune.json is written once."""

@@ -99,6 +99,7 @@ def _benchmark_loss(K):
     return loss, p, xs
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_reverse_mode_with_checkpointed_blocks_equals_forward_mode_per_seed():
     """K = 130 in float64: two blocks of 64 steps and a tail of 2 (time_block: no divisor of 130
     in 33…64), so the nested checkpoint of the blocks (simulate(checkpoint="blocks")) and the tail
