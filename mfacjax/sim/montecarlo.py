@@ -11,7 +11,7 @@ from __future__ import annotations
 import concurrent.futures
 import functools
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import jax
@@ -261,7 +261,6 @@ def _threaded(parts: int, loop, params, keys, xs, *, chunk_size, params_axis, xs
     chunks (copies of the last run, dropped), so every run keeps its position within its chunk
     and its result is bit-identical to the single-program call.
     """
-    global _POOL
     B = keys.shape[0]
     chunk = chunk_size or _xla_cpu.auto_chunk_size(B, dtype_of(params))
     # More slices than threads, taken in turn by whichever thread is free: a core that another
@@ -269,13 +268,24 @@ def _threaded(parts: int, loop, params, keys, xs, *, chunk_size, params_axis, xs
     n_slices = max(parts, min(_xla_cpu.SLICES_PER_THREAD * parts, B // (_xla_cpu.MIN_CHUNKS_PER_THREAD * chunk)))
     per = -(-B // (n_slices * chunk)) * chunk
     args = _split(params, keys, xs, n=n_slices, per=per, params_axis=params_axis, xs_axis=xs_axis)
+    run_one = functools.partial(_simulate, loop, chunk_size=chunk, params_axis=params_axis, xs_axis=xs_axis, **kw)
+    return _join(host_map(lambda a: run_one(*a), args), B=B)
+
+
+def host_map(fn: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+    """``[fn(x) for x in items]``, run by the :func:`host_workers` threads of one shared pool,
+    each result blocked on in its thread (in the order of ``items``).
+
+    Why: XLA:CPU executes calls made from different host threads concurrently, while one
+    program's loop runs on one core; the simulation's slices (:func:`simulate`) and the tuner's
+    candidate batches (:mod:`mfacjax.tuning.search`) use this to fill every core. Blocking in the
+    worker makes a thread take its next item only once its last one has run (an asynchronous
+    dispatch would hand out every item at once, and a core another process holds would keep
+    the whole map waiting)."""
+    global _POOL
     if _POOL is None:
         _POOL = concurrent.futures.ThreadPoolExecutor(max_workers=host_workers(), thread_name_prefix="mfacjax-sim")
-    run_one = functools.partial(_simulate, loop, chunk_size=chunk, params_axis=params_axis, xs_axis=xs_axis, **kw)
-    # block in the worker, so that a thread takes its next slice only once its last one has run
-    # (the balancing above; an async dispatch would hand out every slice at once).
-    outs = list(_POOL.map(lambda a: jax.block_until_ready(run_one(*a)), args))
-    return _join(outs, B=B)
+    return list(_POOL.map(lambda x: jax.block_until_ready(fn(x)), items))
 
 
 # Split and join are jitted: as eager ops, one per leaf and slice, they cost more than the runs

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -382,7 +383,35 @@ class Engine:
         self._compiled[key] = c
         return c, time.perf_counter() - t0
 
-    # -- batched forward costs: candidates × seeds in one call
+    # -- every core: a batch of candidates as equal slices, one compiled call per host thread
+    @staticmethod
+    def parts(n: int) -> tuple[int, int]:
+        """``(w, m)``: a batch of ``n`` candidates runs as ``w`` slices of ``m`` (``w·m ≥ n``) from
+        ``w`` host threads (:func:`~mfacjax.sim.montecarlo.host_workers`, on the CPU backend).
+
+        Why: the hoisted time loop of one compiled call runs on one core (measured: ``mfacjax tune``
+        at 99 % CPU of two cores); calls from different threads run concurrently. Each candidate's
+        cost is computed alone (vmapped over candidates), so a slice gives the same numbers as the
+        whole batch (``tests/test_tuning_threads.py``)."""
+        from mfacjax.sim.montecarlo import host_workers
+
+        w = 1 if jax.default_backend() != "cpu" else max(1, min(host_workers(), int(n)))
+        return w, -(-int(n) // w)
+
+    def _on_threads(self, call: Callable[[Any], Any], Zh: np.ndarray, w: int, m: int) -> Any:
+        """``call`` over ``Zh`` (n, d) as ``w`` slices of ``m`` rows (the last padded with copies of
+        the last candidate), outputs concatenated and cut back to ``n`` rows."""
+        Zh = np.asarray(Zh, np.float64).reshape(-1, self.d)
+        n = Zh.shape[0]
+        if w == 1:
+            return call(jnp.asarray(Zh, self.dtype))
+        from mfacjax.sim.montecarlo import host_map
+
+        pad = np.concatenate([Zh, np.repeat(Zh[-1:], w * m - n, axis=0)])
+        outs = host_map(call, [jnp.asarray(pad[i * m:(i + 1) * m], self.dtype) for i in range(w)])
+        return jax.tree.map(lambda *o: np.concatenate([np.asarray(x) for x in o])[:n], *outs)
+
+    # -- batched forward costs: candidates × seeds in one call per thread
     def batch(self, n: int, K: int, validation: bool = False) -> tuple[Callable[[np.ndarray, Any], np.ndarray], float]:
         """``(f, compile_s)``: ``f(Z (n, d), keys) -> costs (n,)`` at horizon ``K`` (non-finite → inf)."""
         loss = self.validation_loss if validation else self.loss
@@ -392,12 +421,14 @@ class Engine:
             return jax.vmap(lambda v: loss(constrain(unravel(v), p), keys, x))(Z)  # reflected, as params_of
 
         keys = self.validation_keys if validation else train_keys(self.config.seed, 0, self.config.seeds)
-        Z = jnp.zeros((n, self.d), self.dtype)
-        c, dt = self._compile(("batch", n, K, validation), costs, Z, keys, self.params, self.xs(K))
+        w, m = self.parts(n)
+        Z = jnp.zeros((m, self.d), self.dtype)
+        c, dt = self._compile(("batch", m, K, validation), costs, Z, keys, self.params, self.xs(K))
         xs = self.xs(K)
 
         def f(Zh: np.ndarray, keys: Any) -> np.ndarray:
-            out = np.asarray(c(jnp.asarray(Zh, self.dtype), keys, self.params, xs), np.float64)
+            out = self._on_threads(lambda Zi: c(Zi, keys, self.params, xs), Zh, w, m)
+            out = np.asarray(out, np.float64)
             return np.where(np.isfinite(out), out, np.inf)
 
         return f, dt
@@ -437,29 +468,51 @@ class Engine:
         loss = self.loss if exact else self.gradient_loss
         unravel, ck = self.unravel, CHECKPOINT_OF[mode]
         B = self.config.seeds
-        if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
-            loss = dataclasses.replace(loss, chunk_size=seed_chunk(B, forward_chunk(self.d, self.dtype)))
-        if hasattr(loss, "per_seed") and hasattr(loss, "objective"):
-            def f(z, keys, p, x):
-                from mfacjax.sim._xla_cpu import auto_chunk_size
-
-                per = per_seed_gradients(
-                    lambda v, k: loss.per_seed(constrain(unravel(v), p), k, x, checkpoint=ck),
-                    mode,
-                    auto_chunk_size(B, self.dtype),
-                )
-                J, G = per(z, keys)
-                return reduced_gradient(J, G, loss.objective.reduce)
-        else:
+        z = jnp.asarray(self.z0, self.dtype)
+        p0 = self.params if exact else self.train_params_at(0.0)
+        if not (hasattr(loss, "per_seed") and hasattr(loss, "objective")):
             from mfacjax.tuning.gradients import value_and_grad
 
             def f(z, keys, p, x):
                 v, g = value_and_grad(lambda zz: loss(constrain(unravel(zz), p), keys, x, checkpoint=ck), mode)(z)
                 return v, g, g[None, :]
-        z = jnp.asarray(self.z0, self.dtype)
-        return self._compile(
-            ("vg", K, mode, exact), f, z, self.keys(0), self.params if exact else self.train_params_at(0.0), self.xs(K)
-        )
+
+            return self._compile(("vg", K, mode, exact), f, z, self.keys(0), p0, self.xs(K))
+        # Per-seed costs and gradients are computed seed by seed, so the seeds split into slices
+        # of m, one compiled call per host thread (Engine.parts), and are reduced once joined.
+        w, m = self.parts(B)
+        if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
+            loss = dataclasses.replace(loss, chunk_size=seed_chunk(m, forward_chunk(self.d, self.dtype)))
+
+        def per(z, keys, p, x):
+            from mfacjax.sim._xla_cpu import auto_chunk_size
+
+            return per_seed_gradients(
+                lambda v, k: loss.per_seed(constrain(unravel(v), p), k, x, checkpoint=ck),
+                mode,
+                auto_chunk_size(m, self.dtype),
+            )(z, keys)
+
+        c, dt = self._compile(("vg", K, mode, exact, m), per, z, self.keys(0)[:m], p0, self.xs(K))
+        # jit, not ahead of time: the seed-doubling of a noisy step reduces 2B, 4B, … seeds
+        reduce = jax.jit(functools.partial(reduced_gradient, reduce=loss.objective.reduce))
+        t0 = time.perf_counter()
+        jax.block_until_ready(reduce(jnp.zeros((B,), self.dtype), jnp.zeros((B, self.d), self.dtype)))
+        dt += time.perf_counter() - t0
+
+        def f(z, keys, p, x):
+            n = keys.shape[0]
+            if n == m:
+                return reduce(*c(z, keys, p, x))
+            from mfacjax.sim.montecarlo import host_map
+
+            idx = jnp.minimum(jnp.arange(-(-n // m) * m), n - 1)  # padded with copies of the last seed, dropped
+            kp = keys[idx]
+            outs = host_map(lambda i: c(z, kp[i * m:(i + 1) * m], p, x), range(-(-n // m)))
+            J, G = (jnp.concatenate([o[j] for o in outs])[:n] for j in (0, 1))
+            return reduce(J, G)
+
+        return f, dt
 
     def line_batch(self, n: int, K: int) -> tuple[Callable[[np.ndarray, Any], np.ndarray], float]:
         """``(f, compile_s)``: ``f(Z (n, d), keys) -> (costs (n,), Zp (n, d))``: the exact training
@@ -473,12 +526,13 @@ class Engine:
                 return loss(constrain(zp, p), keys, x), ravel_pytree(zp)[0]
             return jax.vmap(one)(Z)
 
-        Z = jnp.zeros((n, self.d), self.dtype)
-        c, dt = self._compile(("line", n, K), costs, Z, self.keys(0), self.params, self.xs(K))
+        w, m = self.parts(n)
+        Z = jnp.zeros((m, self.d), self.dtype)
+        c, dt = self._compile(("line", m, K), costs, Z, self.keys(0), self.params, self.xs(K))
         xs = self.xs(K)
 
         def f(Zh: np.ndarray, keys: Any) -> tuple[np.ndarray, np.ndarray]:
-            out, zp = c(jnp.asarray(Zh, self.dtype), keys, self.params, xs)
+            out, zp = self._on_threads(lambda Zi: c(Zi, keys, self.params, xs), Zh, w, m)
             out = np.asarray(out, np.float64)
             return np.where(np.isfinite(out), out, np.inf), np.asarray(zp, np.float64)
 
