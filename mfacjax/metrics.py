@@ -21,6 +21,7 @@ the run's status says why) — never a plausible 0.
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
@@ -143,6 +144,75 @@ def pg_deviation(phi: Array, phi1: Array) -> Array:
     nz = phi1 != 0
     rel = jnp.abs(phi - phi1) / jnp.where(nz, jnp.abs(phi1), 1.0)
     return jnp.max(jnp.where(nz, rel, 0.0), axis=-1)
+
+
+#: A PG whose magnitude grew or shrank by more than this factor from ``|φ̂(1)|`` has *drifted*
+#: (``pg_drift > DRIFT_FACTOR``; :func:`drifted`).
+DRIFT_FACTOR = 1000.0
+#: The streamed PG diagnostics of every loop with a PG estimator (and of a PID: 0 and 1): the
+#: running maxima over the valid (active) samples of :func:`pg_deviation` and :func:`pg_growth`.
+PG_METRIC_NAMES = ("pg_motion", "pg_drift")
+PG_METRIC_DEFINITIONS = {
+    "pg_motion": "max_k max_i |phi_i(k) - phi_i(1)| / |phi_i(1)| over the elements with phi_i(1) != 0 and the loop's "
+                 "PG estimators (0 without PG) [dimensionless]; < 0.02: fixed-gain",
+    "pg_drift": "max_k max(|phi(k)|_inf / |phi(1)|_inf, |phi(1)|_inf / |phi(k)|_inf), |x|_inf = max_i |x_i|, over the "
+                "loop's PG estimators (1 without PG) [dimensionless]; > 1000: drifted",
+}
+
+
+def pg_growth(phi: Array, phi1: Array) -> Array:
+    """Growth factor of the PG magnitude of one sample against the start,
+
+        g(k) = max(‖φ̂(k)‖_∞ / ‖φ̂(1)‖_∞, ‖φ̂(1)‖_∞ / ‖φ̂(k)‖_∞),   ‖x‖_∞ = max_i |x_i|
+
+    (dimensionless, ≥ 1; shapes (..., L) → (...); 1 for ``L = 0``, a controller without data
+    model; ``inf`` where ``φ̂(k) = 0`` or ``φ̂(1) = 0``). The running maximum of it over a run is
+    the run's ``pg_drift``; beyond :data:`DRIFT_FACTOR` the PG has *drifted* (up or down).
+    A MIMO PPJM Φ̂ (m, mL) is passed flattened (the norm over all its elements)."""
+    phi = jnp.asarray(phi)
+    phi1 = jnp.broadcast_to(jnp.asarray(phi1, phi.dtype), phi.shape)
+    if phi.shape[-1] == 0:
+        return jnp.ones(phi.shape[:-1], phi.dtype)
+    m = jnp.max(jnp.abs(phi), axis=-1)
+    m1 = jnp.max(jnp.abs(phi1), axis=-1)
+    ok = (m > 0) & (m1 > 0)
+    # the safe-where form: a zero magnitude gives inf without a NaN in any derivative
+    ms, m1s = jnp.where(ok, m, 1.0), jnp.where(ok, m1, 1.0)
+    return jnp.where(ok, jnp.maximum(ms / m1s, m1s / ms), jnp.inf)
+
+
+def drifted(pg_drift: float | Array, factor: float = DRIFT_FACTOR) -> Array:
+    """Whether each run's PG drifted: ``pg_drift > factor`` (×1000 by default) — its magnitude
+    moved more than that factor up or down from ``‖φ̂(1)‖_∞`` (NaN: not drifted)."""
+    return np.asarray(pg_drift, np.float64) > factor
+
+
+def pg_line(pg_motion: Any, pg_drift: Any, threshold: float = FIXED_GAIN_THRESHOLD,
+            factor: float = DRIFT_FACTOR) -> str:
+    """The one-line PG diagnostic of a batch from its per-run ``pg_motion`` and ``pg_drift``
+    (any shapes, NaN runs ignored; host-side): ``"PG: fixed-gain (moved < 2 %)"`` when the
+    largest motion over the runs is below ``threshold`` (:func:`fixed_gain`), else ``"PG: moved
+    up to X %"``; then ``"; drifted beyond ×1000 in n/N seeds (worst ×W)"`` when any run
+    :func:`drifted`, else ``"; no drift beyond ×1000 (worst ×W)"`` (left out when the magnitude
+    never moved, ``W = 1``)."""
+    mo = np.asarray(pg_motion, np.float64).reshape(-1)
+    dr = np.asarray(pg_drift, np.float64).reshape(-1)
+    mo, fin = mo[np.isfinite(mo)], dr[~np.isnan(dr)]
+    if not mo.size and not fin.size:
+        return "PG: no valid sample"
+    top = float(np.max(mo)) if mo.size else math.nan
+    if mo.size and fixed_gain(top, threshold):
+        s = f"PG: {FIXED_GAIN_LABEL} (moved < {100 * threshold:g} %)"
+    else:
+        s = f"PG: moved up to {100 * top:.3g} %"
+    if fin.size:
+        worst = float(np.max(fin))
+        n = int(np.sum(drifted(fin, factor)))
+        if n:
+            s += f"; drifted beyond ×{factor:g} in {n}/{dr.size} seeds (worst ×{worst:.3g})"
+        elif worst > 1.0:
+            s += f"; no drift beyond ×{factor:g} (worst ×{worst:.3g})"
+    return s
 
 
 def fixed_gain(pg_motion: float | Array, threshold: float = FIXED_GAIN_THRESHOLD) -> bool:

@@ -22,9 +22,9 @@ from mfacjax._validate import check_interval
 from mfacjax.angles import wrap_pi
 from mfacjax.base import dtype_of
 from mfacjax.environment import Environment
-from mfacjax.estimators import unstack
+from mfacjax.estimators import stack, unstack
 from mfacjax.loops.channel import Channel, ChannelInputs, ChannelParams, ChannelState
-from mfacjax.loops.wrappers import Guard, LostTracking, Metrics
+from mfacjax.loops.wrappers import Guard, LostTracking, Metrics, pg_metrics
 from mfacjax.observers import ESO, learn_feedforward
 from mfacjax.plants.benchmarks import PlantInputs
 from mfacjax.protocol import check_siso
@@ -228,6 +228,19 @@ class FeedforwardLearner:
         return (f_next, phi_next)
 
 
+def pg_pairs(params: SISOParams, out: SISOOutputs) -> tuple[tuple[Array, Array], ...]:
+    """The SISO loop's PG estimator as ``((φ̂(k) (L,), φ̂(1) (L,)),)`` — ``()`` for a controller
+    without one (a PID) — for :func:`mfacjax.loops.wrappers.pg_metrics`."""
+    pg = getattr(params.controller, "pg", None)
+    if pg is None or not len(pg.phi1) or out.phi.shape[-1] == 0:
+        return ()
+    return ((out.phi, stack(pg.phi1)),)
+
+
+#: The SISO loop's extra metrics: ``pg_motion`` and ``pg_drift`` (:func:`mfacjax.loops.wrappers.pg_metrics`).
+EXTRA_METRICS = pg_metrics(pg_pairs)
+
+
 def siso(
     plant: Any,
     controller: Any,
@@ -240,11 +253,14 @@ def siso(
 ) -> Guard:
     """The standard SISO loop: ``Guard(Metrics(SISOLoop(...)))``.
 
-    Metrics over ``e = y* − y`` and ``Δu`` (IAE/ISE scaled by ``T``); the guard flags
+    Metrics over ``e = y* − y`` and ``Δu`` (IAE/ISE scaled by ``T``) and the PG diagnostics
+    ``pg_motion``, ``pg_drift`` (:data:`EXTRA_METRICS`: dimensionless, 0 and 1 for a PID); the guard flags
     non-finite ``u``/``y``, ``|y| > y_bound`` and, with ``tracking``, lost tracking.
 
     ``T``: sample period [s], finite and > 0 (``ValueError`` naming ``T`` otherwise: a negative
     one would make the ISE negative, a zero one every cost 0). ``y_bound`` in ``(0, inf]``.
     """
     _check_period("T", T)
-    return Guard(Metrics(SISOLoop(plant, controller, observer, env), T=T), bound=y_bound, tracking=tracking)
+    return Guard(
+        Metrics(SISOLoop(plant, controller, observer, env), T=T, extra=EXTRA_METRICS), bound=y_bound, tracking=tracking
+    )

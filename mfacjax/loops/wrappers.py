@@ -5,7 +5,8 @@ own configuration is static, and its state holds the inner loop's state as ``.lo
 * :class:`Guard` — flags a run with a status code and freezes its state at the last valid value
   (non-finite signals, a bound, lost tracking, a loop's own ``monitor`` code, completion);
 * :class:`Metrics` — streaming metrics over chosen error signals (nothing of size K kept), with
-  an ``active`` mask and extra accumulators (:class:`Total`, :class:`Peak`, :class:`First`);
+  an ``active`` mask and extra accumulators (:class:`Total`, :class:`Peak`, :class:`First`,
+  :class:`PGPeak`: the PG diagnostics ``pg_motion`` and ``pg_drift`` of :func:`pg_metrics`);
 * :class:`TruncateGradient` — truncated-horizon derivatives (values unchanged).
 
 Stacking order: ``Guard(Metrics(loop))`` (with truncation ``Guard(Metrics(TruncateGradient(loop)))``). The guard's
@@ -245,6 +246,52 @@ class First:
         return jnp.where(seen, v, jnp.nan)
 
 
+@dataclasses.dataclass(frozen=True)
+class PGPeak:
+    """Extra accumulator of a PG diagnostic: ``max(floor, max_k max_j measure(φ̂_j(k), φ̂_j(1)))``
+    over the active samples and the loop's PG estimators ``j``, reported as ``name``.
+
+    ``measure``: a per-sample function of ``(φ̂(k) (L,), φ̂(1) (L,))`` returning a scalar
+    (:func:`mfacjax.metrics.pg_deviation`, :func:`mfacjax.metrics.pg_growth`); ``pg``: a function
+    of ``(params, outputs)`` returning the pairs ``(φ̂_j(k), φ̂_j(1))`` of the step (``()`` for a
+    loop without PG: the metric stays at ``floor``). It reads the params (φ̂(1) is a gain), so
+    :class:`Metrics` hands them to it (``uses_params``). :func:`pg_metrics` builds the pair the
+    loops stream."""
+
+    name: str
+    measure: Callable[[Any, Any], Any]
+    pg: Callable[[Any, Any], Any]
+    floor: float = 0.0
+    uses_params = True  # not a field: Metrics passes the params to update
+
+    def init(self, dtype: Any) -> Array:
+        return jnp.asarray(self.floor, dtype)
+
+    def update(self, acc: Array, out: Any, active: Array, params: Any = None) -> Array:
+        pairs = tuple(self.pg(params, out))
+        if not pairs:
+            return acc
+        v = self.measure(*pairs[0])
+        for phi, phi1 in pairs[1:]:
+            v = jnp.maximum(v, self.measure(phi, phi1))
+        return jnp.where(active, jnp.maximum(acc, v.astype(acc.dtype)), acc)
+
+    def result(self, acc: Array) -> Array:
+        return acc
+
+
+def pg_metrics(pg: Callable[[Any, Any], Any]) -> tuple[PGPeak, PGPeak]:
+    """The streamed PG diagnostics of a loop whose PG estimators ``pg(params, outputs)`` lists
+    (pairs ``(φ̂(k), φ̂(1))``, :class:`PGPeak`), dimensionless, one value per run:
+
+        pg_motion = max_k max_j max_i |φ̂_ji(k) − φ̂_ji(1)| / |φ̂_ji(1)|     (:func:`mfacjax.metrics.pg_deviation`; 0 without PG)
+        pg_drift  = max_k max_j max(‖φ̂_j(k)‖_∞/‖φ̂_j(1)‖_∞, ‖φ̂_j(1)‖_∞/‖φ̂_j(k)‖_∞)   (:func:`mfacjax.metrics.pg_growth`; 1 without PG)
+
+    ``pg_motion < 0.02``: fixed-gain (:func:`mfacjax.metrics.fixed_gain`); ``pg_drift > 1000``:
+    drifted (:func:`mfacjax.metrics.drifted`)."""
+    return (PGPeak("pg_motion", M.pg_deviation, pg, 0.0), PGPeak("pg_drift", M.pg_growth, pg, 1.0))
+
+
 class MetricsState(NamedTuple):
     loop: Any
     acc: Any  # an Accumulator, or a dict of them (one per named error signal)
@@ -265,9 +312,10 @@ class Metrics(_Wrapper):
       names: the keys of the error dict (``()``: one scalar error signal).
       active: optional selector of a ``bool`` per step: samples where it is false are not counted
         (e.g. after the AUV completed its path; ``None``: every sample counts).
-      extra: further accumulators (:class:`Total`, :class:`Peak`, :class:`First`, or any object
-        with ``name``, ``init(dtype)``, ``update(acc, outputs, active)``, ``result(acc)``),
-        reported under their names after the tracking metrics.
+      extra: further accumulators (:class:`Total`, :class:`Peak`, :class:`First`, :class:`PGPeak`,
+        or any object with ``name``, ``init(dtype)``, ``update(acc, outputs, active)`` —
+        ``update(acc, outputs, active, params)`` when it has ``uses_params = True`` —
+        ``result(acc)``), reported under their names after the tracking metrics.
     """
 
     loop: Any
@@ -306,7 +354,11 @@ class Metrics(_Wrapper):
             acc = M.accumulate(acc, e, du, active)
         extra = state.extra
         if self.extra:
-            extra = {x.name: x.update(state.extra[x.name], out, active) for x in self.extra}
+            extra = {
+                x.name: (x.update(state.extra[x.name], out, active, params) if getattr(x, "uses_params", False)
+                         else x.update(state.extra[x.name], out, active))
+                for x in self.extra
+            }
         return MetricsState(loop=inner, acc=acc, extra=extra), out
 
     def metrics(self, params: Any, state: MetricsState) -> dict[str, Array]:
