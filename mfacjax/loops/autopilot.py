@@ -52,7 +52,7 @@ from mfacjax.controllers import PID
 from mfacjax.controllers.base import ControllerInputs
 from mfacjax.guidance import LOS, LOSInputs, Navigation, path_projection
 from mfacjax.loops.channel import Channel, ChannelInputs, ChannelParams
-from mfacjax.loops.wrappers import First, Guard, Metrics, Peak, Total
+from mfacjax.loops.wrappers import First, Guard, Metrics, Peak, Total, pg_metrics
 from mfacjax.metrics import pg_deviation
 from mfacjax.observers import learn_feedforward
 from mfacjax.ocean import Ocean, OceanInputs
@@ -439,11 +439,6 @@ class Autopilot:
             near = jnp.zeros((), bool)
         s_r, pred = self._residual(state["residual_heading"], y.yaw, wrap_pi(m.yaw), c_h.phi, c_h.increment)
         s_rp, pred_p = self._residual(state["residual_pitch"], y.pitch, m.pitch, c_p.phi, c_p.increment, wrap=False)
-        dev = jnp.zeros((), dt)
-        for c, part in ((c_h, "heading"), (c_p, "pitch")):
-            phi1 = _phi1(p[part])
-            if phi1 is not None and c.phi.shape[-1]:
-                dev = jnp.maximum(dev, pg_deviation(c.phi, phi1))
         no_phi = jnp.zeros((1,), dt)
         new = {"vehicle": s_v, "ocean": s_o, "guidance": s_g, "navigation": s_n, "heading": s_h, "pitch": s_p,
                "yaw_rate": s_yr, "pitch_rate": s_pr, "dived": dived, "residual_heading": s_r,
@@ -492,11 +487,14 @@ class Autopilot:
             path_s=s_path,
             phi_heading=c_h.phi if c_h.phi.shape[-1] else no_phi,
             phi_pitch=c_p.phi if c_p.phi.shape[-1] else no_phi,
-            pg_deviation=dev,
+            pg_deviation=jnp.zeros((), dt),  # set below, from the same pairs the pg metrics read
             residual_heading=wrap_pi(y1.yaw - y.yaw) - pred,
             residual_pitch=(y1.pitch - y.pitch) - pred_p,
         )
-        return new, out
+        dev = jnp.zeros((), dt)
+        for phi, phi1 in pg_pairs(p, out):
+            dev = jnp.maximum(dev, pg_deviation(phi, phi1))
+        return new, out._replace(pg_deviation=dev)
 
     def learner(self, *, lead: int | None = None, q_window: int = 25) -> "AutopilotLearner":
         return AutopilotLearner(lead=lead if lead is not None else 3, q_window=q_window,
@@ -586,13 +584,24 @@ def sample_time(params: dict) -> Array:
     return params["sample_time"]
 
 
+def pg_pairs(params: dict, out: AutopilotOutputs) -> tuple[tuple[Array, Array], ...]:
+    """The attitude loops' PG estimators as ``(φ̂(k) (L,), φ̂(1) (L,))`` (a controller without
+    one left out), for :func:`mfacjax.loops.wrappers.pg_metrics` and ``pg_deviation``."""
+    pairs = []
+    for part, phi in (("heading", out.phi_heading), ("pitch", out.phi_pitch)):
+        phi1 = _phi1(params[part])
+        if phi1 is not None and phi1.shape[-1]:
+            pairs.append((phi, phi1))
+    return tuple(pairs)
+
+
 #: The autopilot's extra metrics, over the samples before path completion.
 EXTRA_METRICS = (
     Total("fin_activity", "fin_change"),
     Total("energy", "energy_step"),
     Peak("corner_deviation", "cross_track", where="near_corner"),
     First("completion_time", "t", when="done"),
-    Peak("pg_motion", "pg_deviation"),
+    *pg_metrics(pg_pairs),
 )
 
 
@@ -604,7 +613,10 @@ def guarded(loop: Autopilot) -> Guard:
     ``Σ(|Δδr| + |Δδs|)`` [rad], energy ``Σ P T`` [J], corner deviation (max cross-track within
     ``corner_radius`` of an inner waypoint) [m], completion time [s] (NaN if never) and
     ``pg_motion = max_k max_i |φ̂_i(k) − φ̂_i(1)| / |φ̂_i(1)|`` over both attitude loops (0 for
-    controllers without PG; below 2 % the controller is *fixed-gain*, :func:`mfacjax.metrics.fixed_gain`). Statuses:
+    controllers without PG; below 2 % the controller is *fixed-gain*, :func:`mfacjax.metrics.fixed_gain`) and
+    ``pg_drift = max_k max(‖φ̂(k)‖_∞/‖φ̂(1)‖_∞, ‖φ̂(1)‖_∞/‖φ̂(k)‖_∞)`` (1 without PG; beyond ×1000
+    *drifted*, :func:`mfacjax.metrics.drifted`), both dimensionless
+    (:func:`mfacjax.loops.wrappers.pg_metrics`). Statuses:
     non-finite command or vehicle state, the step's ``flag`` (surfaced, left the working depth,
     left the corridor), ``NOT_COMPLETED``."""
     if not isinstance(loop, Autopilot):

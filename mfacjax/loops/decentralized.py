@@ -151,3 +151,15 @@ def inputs_of(out: DecentralizedOutputs) -> dict[str, Array]:
     return {n: o.u for n, o in out.channel.items()}
 
 
+
+
+def pg_pairs(params: dict, out: DecentralizedOutputs) -> tuple[tuple[Array, Array], ...]:
+    """Every channel's PG estimator as ``(φ̂(k) (L,), φ̂(1) (L,))`` (channels without one, a
+    PID, left out), for :func:`mfacjax.loops.wrappers.pg_metrics`: the loop's ``pg_motion`` and
+    ``pg_drift`` are the largest over its channels."""
+    pairs = []
+    for n, o in out.channel.items():
+        pg = getattr(params[n].controller, "pg", None)
+        if pg is not None and len(pg.phi1) and o.phi.shape[-1]:
+            pairs.append((o.phi, jnp.stack(pg.phi1, axis=-1)))
+    return tuple(pairs)

@@ -29,7 +29,8 @@ from mfacjax.loops.decentralized import DecentralizedLoop
 from mfacjax.loops.decentralized import effort as _dec_effort
 from mfacjax.loops.decentralized import errors as _dec_errors
 from mfacjax.loops.decentralized import inputs_of as _dec_inputs
-from mfacjax.loops.wrappers import Guard, Metrics
+from mfacjax.loops.decentralized import pg_pairs as _dec_pg_pairs
+from mfacjax.loops.wrappers import Guard, Metrics, pg_metrics
 from mfacjax.plants.mimo import MIMOPlantInputs
 from mfacjax.references import as_reference
 
@@ -180,13 +181,28 @@ def efforts(out: MIMOLoopOutputs) -> dict[str, Array]:
     return {n: out.du[i] for i, n in enumerate(output_names(out.du.shape[-1]))}
 
 
+def pg_pairs(params: MIMOLoopParams, out: MIMOLoopOutputs) -> tuple[tuple[Array, Array], ...]:
+    """The MIMO loop's PPJM as one PG, flattened: ``((vec Φ̂(k) (m·mL,), vec Φ̂(1) (m·mL,)),)``
+    (for :func:`mfacjax.loops.wrappers.pg_metrics`: the relative motion over every element
+    with ``Φ̂_ij(1) ≠ 0``, the growth of ``max_ij |Φ̂_ij|``)."""
+    return ((out.Phi.reshape(out.Phi.shape[:-2] + (-1,)), params.controller.Phi1.reshape(-1)),)
+
+
+#: The MIMO loop's extra metrics: ``pg_motion`` and ``pg_drift`` of its PPJM (:func:`pg_pairs`).
+EXTRA_METRICS = pg_metrics(pg_pairs)
+#: The decentralised baseline's: over its channels' PG estimators (:func:`mfacjax.loops.decentralized.pg_pairs`).
+DECENTRALIZED_EXTRA_METRICS = pg_metrics(_dec_pg_pairs)
+
+
 def mimo(plant: Any, controller: MIMOMFAC, *, noise: bool = False, y_bound: float = 1e3, T: float = 1.0) -> Guard:
     """The standard MIMO loop: ``Guard(Metrics(MIMOLoop(...)))``, metrics per output
-    (``y1_rmse``, …, IAE/ISE scaled by ``T``); the guard flags non-finite ``u``/``y`` and any
-    ``|y_i| > y_bound``."""
+    (``y1_rmse``, …, IAE/ISE scaled by ``T``) and the PPJM diagnostics ``pg_motion``,
+    ``pg_drift`` (:data:`EXTRA_METRICS`, dimensionless); the guard flags non-finite ``u``/``y``
+    and any ``|y_i| > y_bound``."""
     loop = MIMOLoop(plant, controller, noise)
     return Guard(
-        Metrics(loop, error=errors, effort=efforts, T=T, names=loop.names), output="y_next", input="u", bound=y_bound
+        Metrics(loop, error=errors, effort=efforts, T=T, names=loop.names, extra=EXTRA_METRICS),
+        output="y_next", input="u", bound=y_bound,
     )
 
 
@@ -220,12 +236,13 @@ class WithoutDisturbance:
 def decentralized_mimo(plant: Any, controller: Any, *, y_bound: float = 1e3, T: float = 1.0) -> Guard:
     """Decentralised SISO baseline on an m × m plant: one channel ``"y<i>"`` with the SISO
     ``controller`` (e.g. :func:`mfacjax.controllers.cfdl`) per output/input pair, wrapped as
-    :func:`mimo` (same metric names). Params: ``loop.params(y1=..., y2=..., noise_std={...})``;
+    :func:`mimo` (same metric names; ``pg_motion``, ``pg_drift`` the largest over the channels'
+    PG estimators). Params: ``loop.params(y1=..., y2=..., noise_std={...})``;
     inputs: ``loop.inputs({"y1": y_ref[:, 0], …})``."""
     m = plant.m
     loop = DecentralizedLoop(WithoutDisturbance(plant), tuple((n, Channel(controller)) for n in output_names(m)))
     return Guard(
-        Metrics(loop, error=_dec_errors, effort=_dec_effort, T=T, names=loop.names),
+        Metrics(loop, error=_dec_errors, effort=_dec_effort, T=T, names=loop.names, extra=DECENTRALIZED_EXTRA_METRICS),
         output="y_next",
         input=_dec_inputs,
         bound=y_bound,

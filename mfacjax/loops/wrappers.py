@@ -284,8 +284,11 @@ def pg_metrics(pg: Callable[[Any, Any], Any]) -> tuple[PGPeak, PGPeak]:
     """The streamed PG diagnostics of a loop whose PG estimators ``pg(params, outputs)`` lists
     (pairs ``(φ̂(k), φ̂(1))``, :class:`PGPeak`), dimensionless, one value per run:
 
-        pg_motion = max_k max_j max_i |φ̂_ji(k) − φ̂_ji(1)| / |φ̂_ji(1)|     (:func:`mfacjax.metrics.pg_deviation`; 0 without PG)
-        pg_drift  = max_k max_j max(‖φ̂_j(k)‖_∞/‖φ̂_j(1)‖_∞, ‖φ̂_j(1)‖_∞/‖φ̂_j(k)‖_∞)   (:func:`mfacjax.metrics.pg_growth`; 1 without PG)
+        pg_motion = max_k max_j max_i |φ̂_ji(k) − φ̂_ji(1)| / |φ̂_ji(1)|               (0 without PG)
+        pg_drift  = max_k max_j max(‖φ̂_j(k)‖_∞/‖φ̂_j(1)‖_∞, ‖φ̂_j(1)‖_∞/‖φ̂_j(k)‖_∞)   (1 without PG)
+
+(the per-sample :func:`mfacjax.metrics.pg_deviation` and :func:`mfacjax.metrics.pg_growth`;
+``‖x‖_∞ = max_i |x_i|``, the max over the elements with ``φ̂_ji(1) ≠ 0``).
 
     ``pg_motion < 0.02``: fixed-gain (:func:`mfacjax.metrics.fixed_gain`); ``pg_drift > 1000``:
     drifted (:func:`mfacjax.metrics.drifted`)."""
