@@ -31,10 +31,13 @@ The rule (stated once here and in docs/own_plant.md, "First gains from a step te
    plant that is not the model has no margin). The pair with the least mean ISE, every run
    valid, wins. For an observer: ``ω0 = min(1, 10 T/τ)``.
 
-**Drift diagnostic** (:func:`drift`): over a closed-loop result that saved ``phi_max``
-(``max_i |φ̂_i(k)|`` per step, what :func:`mfacjax.explore` keeps), a seed *drifted* when its PG
-magnitude moved by more than ``DRIFT_FACTOR`` (×1000) up or down from ``|φ̂(1)|``; the controller
-is *fixed-gain* when η is on its floor (:func:`mfacjax.tuning.adaptation.eta_at_floor`).
+**Drift diagnostic** (:func:`drift`): over a closed-loop result — its streamed ``pg_drift`` and
+``pg_motion`` metrics (:func:`mfacjax.loops.wrappers.pg_metrics`; a result that saved only
+``phi_max = max_i |φ̂_i(k)|`` per step is read from that) — a seed *drifted* when its PG
+magnitude moved by more than ``DRIFT_FACTOR`` (×1000) up or down from ``‖φ̂(1)‖_∞``
+(``pg_drift > 1000``, :func:`mfacjax.metrics.drifted`); the controller is *fixed-gain* when η is
+on its floor (:func:`mfacjax.tuning.adaptation.eta_at_floor`) or its PG moved less than 2 % in
+every seed (``pg_motion < 0.02``, :func:`mfacjax.metrics.fixed_gain`).
 
 The ship of docs/own_plant.md (:class:`ShipHeading`, :class:`ShipWaves`, :func:`ship_loop`) is
 here too, so that tests, notebooks and the docs use one definition.
@@ -51,6 +54,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mfacjax import constraints as C
+from mfacjax import metrics as M
 from mfacjax import rng
 
 __all__ = [
@@ -71,8 +75,8 @@ __all__ = [
 INTEGRATOR_TOL = 2e-3
 #: μ is at least this many times the noise-only ‖ΔH‖².
 MU_NOISE = 100.0
-#: A PG magnitude moved by this factor (up or down) from |φ̂(1)| is a drift.
-DRIFT_FACTOR = 1000.0
+#: A PG magnitude moved by this factor (up or down) from |φ̂(1)| is a drift (:data:`mfacjax.metrics.DRIFT_FACTOR`).
+DRIFT_FACTOR = M.DRIFT_FACTOR
 
 
 # ----------------------------------------------------------------------------- the data model
@@ -510,53 +514,78 @@ def step_test(
 
 # ----------------------------------------------------------------------------- drift diagnostic
 class Drift(NamedTuple):
-    """PG drift over a closed-loop result (module docstring): per seed the largest factor
-    ``max(max_k |φ̂|_∞ / |φ̂(1)|_∞, |φ̂(1)|_∞ / min_k |φ̂|_∞)``; ``drifted`` the seeds beyond
-    :data:`DRIFT_FACTOR`; ``worst`` the largest factor; ``eta_floor`` the estimators whose η is on
-    its floor (fixed-gain)."""
+    """PG drift over a closed-loop result (module docstring): per seed the growth factor
+    ``pg_drift = max_k max(‖φ̂(k)‖_∞ / ‖φ̂(1)‖_∞, ‖φ̂(1)‖_∞ / ‖φ̂(k)‖_∞)`` (dimensionless,
+    :func:`mfacjax.metrics.pg_growth`) in ``factor`` (shape: the result's seeds); ``drifted``
+    the seeds beyond :data:`DRIFT_FACTOR`; ``worst`` the largest factor; ``eta_floor`` the
+    estimators whose η is on its floor (fixed-gain); ``motion`` the per-seed ``pg_motion``
+    (:func:`mfacjax.metrics.pg_deviation`'s running maximum; ``None`` where the result has none)."""
 
     factor: np.ndarray
     drifted: int
     seeds: int
     worst: float
     eta_floor: tuple[str, ...]
+    motion: np.ndarray | None = None
 
     @property
     def fixed_gain(self) -> bool:
-        return bool(self.eta_floor)
+        """η on its floor, or the PG moved less than 2 % in every seed (:func:`mfacjax.metrics.fixed_gain`)."""
+        if self.eta_floor:
+            return True
+        mo = None if self.motion is None else np.asarray(self.motion, float)
+        mo = None if mo is None else mo[np.isfinite(mo)]
+        return bool(mo is not None and mo.size and M.fixed_gain(np.max(mo)))
 
     def text(self) -> str:
         s = (f"PG drift: worst ×{self.worst:.3g} of |φ̂(1)|; {self.drifted}/{self.seeds} seeds drifted "
              f"beyond ×{DRIFT_FACTOR:g}")
-        if self.fixed_gain:
+        if self.motion is not None:
+            mo = np.asarray(self.motion, float)
+            mo = mo[np.isfinite(mo)]
+            if mo.size:
+                s += f"; moved up to {100 * float(np.max(mo)):.3g} %"
+        if self.eta_floor:
             s += "; FIXED-GAIN: " + "; ".join(self.eta_floor)
+        elif self.fixed_gain:
+            s += f"; {M.FIXED_GAIN_LABEL.upper()}: the PG moved < {100 * M.FIXED_GAIN_THRESHOLD:g} %"
         return s
 
 
 def drift(result: Any, params: Any) -> Drift | None:
-    """The :class:`Drift` of a result whose trajectory saved ``phi_max`` (None otherwise, or
-    when the params hold no PG estimator)."""
+    """The :class:`Drift` of a result: from its streamed ``pg_drift`` and ``pg_motion`` metrics
+    (every loop with a PG estimator streams them, :func:`mfacjax.loops.wrappers.pg_metrics`),
+    else from a trajectory that saved ``phi_max`` (``max_i |φ̂_i(k)|`` per step, against the
+    first estimator's φ̂(1), the same :func:`mfacjax.metrics.pg_growth`); ``None`` when it has
+    neither or the params hold no PG estimator. The η-at-floor part reads ``params``."""
     from mfacjax.tuning.adaptation import eta_at_floor, pg_estimators
 
-    t = result.trajectory
-    if t is None:
-        return None
-    pm = t.get("phi_max") if isinstance(t, dict) else getattr(t, "phi_max", None)
     ests = list(pg_estimators(params))
-    if pm is None or not ests:
+    if not ests:
         return None
-    phi1 = float(np.max(np.abs(np.asarray(ests[0][1].phi1_vec))))
-    pm = np.asarray(pm, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        up = np.nanmax(np.where(np.isfinite(pm), pm, np.nan), axis=-1) / phi1
-        down = phi1 / np.nanmin(np.where(np.isfinite(pm), pm, np.nan), axis=-1)
-    factor = np.maximum(up, down)
+    metrics = getattr(result, "metrics", None) or {}
+    motion = None
+    if "pg_drift" in metrics:
+        factor = np.asarray(jax.device_get(metrics["pg_drift"]), float).reshape(-1)
+        if "pg_motion" in metrics:
+            motion = np.asarray(jax.device_get(metrics["pg_motion"]), float).reshape(-1)
+    else:
+        t = result.trajectory
+        pm = None if t is None else (t.get("phi_max") if isinstance(t, dict) else getattr(t, "phi_max", None))
+        if pm is None:
+            return None
+        pm = np.asarray(pm, float)
+        phi1 = np.asarray(ests[0][1].phi1_vec, float)
+        g = np.asarray(M.pg_growth(jnp.asarray(pm)[..., None], jnp.asarray(phi1)), float)
+        with np.errstate(invalid="ignore"):
+            factor = np.nanmax(np.where(np.isfinite(pm), g, np.nan), axis=-1).reshape(-1)
     return Drift(
         factor,
-        int(np.sum(factor > DRIFT_FACTOR)),
+        int(np.sum(M.drifted(factor))),
         int(factor.size),
-        float(np.nanmax(factor)) if factor.size else math.nan,
+        float(np.nanmax(factor)) if factor.size and not np.all(np.isnan(factor)) else math.nan,
         tuple(eta_at_floor(params)),
+        motion,
     )
 
 

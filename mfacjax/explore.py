@@ -120,7 +120,9 @@ class _Run(NamedTuple):
 
 
 def _default_save(out: Any) -> dict[str, Any]:
-    """y, u and the PG's largest element magnitude per step (for the drift diagnostic)."""
+    """y, u and the PG's largest element magnitude per step (the drift diagnostic reads the
+    loop's streamed ``pg_drift``/``pg_motion`` metrics, :func:`mfacjax.design.drift`; ``phi_max``
+    serves a loop that does not stream them)."""
     keep = {"y": out.y, "u": out.u}
     phi = getattr(out, "phi", None)
     if phi is not None and jnp.shape(phi)[-1] > 0:

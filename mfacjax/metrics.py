@@ -133,10 +133,14 @@ FIXED_GAIN_LABEL = "fixed-gain"
 
 
 def pg_deviation(phi: Array, phi1: Array) -> Array:
-    """Relative PG deviation of one sample: ``max_i |φ̂_i − φ̂_i(1)| / |φ̂_i(1)|`` over the elements
-    with ``φ̂_i(1) ≠ 0`` (shapes (..., L); 0 for ``L = 0``, i.e. a controller without data model).
+    """Relative PG deviation of one sample (dimensionless),
 
-    The running maximum of it over a run is the run's ``pg_motion``."""
+        δ(k) = max_i |φ̂_i(k) − φ̂_i(1)| / |φ̂_i(1)|      over the elements with φ̂_i(1) ≠ 0
+
+    (shapes (..., L) → (...); 0 for ``L = 0``, i.e. a controller without data model).
+
+    The running maximum of it over a run is the run's ``pg_motion`` (the one definition: the
+    loops stream it through :func:`mfacjax.loops.wrappers.pg_metrics`)."""
     phi = jnp.asarray(phi)
     phi1 = jnp.broadcast_to(jnp.asarray(phi1, phi.dtype), phi.shape)
     if phi.shape[-1] == 0:
@@ -166,7 +170,7 @@ def pg_growth(phi: Array, phi1: Array) -> Array:
         g(k) = max(‖φ̂(k)‖_∞ / ‖φ̂(1)‖_∞, ‖φ̂(1)‖_∞ / ‖φ̂(k)‖_∞),   ‖x‖_∞ = max_i |x_i|
 
     (dimensionless, ≥ 1; shapes (..., L) → (...); 1 for ``L = 0``, a controller without data
-    model; ``inf`` where ``φ̂(k) = 0`` or ``φ̂(1) = 0``). The running maximum of it over a run is
+    model; ``inf`` where ``φ̂(k) = 0`` or ``φ̂(1) = 0``, NaN where either is NaN). The running maximum of it over a run is
     the run's ``pg_drift``; beyond :data:`DRIFT_FACTOR` the PG has *drifted* (up or down).
     A MIMO PPJM Φ̂ (m, mL) is passed flattened (the norm over all its elements)."""
     phi = jnp.asarray(phi)
@@ -178,7 +182,8 @@ def pg_growth(phi: Array, phi1: Array) -> Array:
     ok = (m > 0) & (m1 > 0)
     # the safe-where form: a zero magnitude gives inf without a NaN in any derivative
     ms, m1s = jnp.where(ok, m, 1.0), jnp.where(ok, m1, 1.0)
-    return jnp.where(ok, jnp.maximum(ms / m1s, m1s / ms), jnp.inf)
+    bad = jnp.where(jnp.isnan(m) | jnp.isnan(m1), jnp.nan, jnp.inf).astype(phi.dtype)
+    return jnp.where(ok, jnp.maximum(ms / m1s, m1s / ms), bad)
 
 
 def drifted(pg_drift: float | Array, factor: float = DRIFT_FACTOR) -> Array:

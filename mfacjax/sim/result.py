@@ -1,7 +1,8 @@
 """What a rollout returns: saved signals, the final state, metrics and a status per run.
 
 A :class:`Result` prints short (``repr``: shape, dtype, failures by status with a Wilson
-interval, the metrics' mean ± std; ``_repr_html_`` a small table in Jupyter) whatever the number
+interval, the PG drift line where the loop streams ``pg_motion``/``pg_drift``
+(:meth:`Result.pg_line`), the metrics' mean ± std; ``_repr_html_`` a small table in Jupyter) whatever the number
 of seeds, summarises itself (:meth:`Result.summary`), draws a saved signal
 (:meth:`Result.plot`) and round-trips through an ``.npz`` with its field names
 (:meth:`Result.save`, :meth:`Result.load`).
@@ -23,7 +24,7 @@ from jax import Array
 
 from mfacjax import tree
 from mfacjax._io import atomic_write
-from mfacjax.metrics import METRIC_NAMES
+from mfacjax.metrics import METRIC_NAMES, PG_METRIC_NAMES, pg_line
 from mfacjax.base import GUARD_STATUSES, STATUS_NAMES, Status, merge_statuses, statuses_of
 from mfacjax.sim.summary import TAIL_QUANTILES, failure_probability, summarize_metrics
 
@@ -189,6 +190,20 @@ class Result(NamedTuple):
         more = f", … {len(names) - REPR_FIELDS} more" if len(names) > REPR_FIELDS else ""
         return ", ".join(names[:REPR_FIELDS]) + more
 
+    def pg_line(self) -> str | None:
+        """The PG drift diagnostic of this result (:func:`mfacjax.metrics.pg_line`) from its
+        streamed ``pg_motion`` and ``pg_drift`` over every seed (a failed one too: its metrics
+        stop at its last valid sample, and a drift is what often made it fail), e.g. ``"PG:
+        fixed-gain (moved < 2 %)"`` or ``"PG: moved up to 80 %; drifted beyond ×1000 in 3/100
+        seeds (worst ×5e+04)"``; ``None`` when the metrics hold neither (a loop without them)."""
+        if not all(n in self.metrics for n in PG_METRIC_NAMES):
+            return None
+        try:
+            m = jax.device_get({n: self.metrics[n] for n in PG_METRIC_NAMES})
+        except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+            return None
+        return pg_line(m["pg_motion"], m["pg_drift"])
+
     def _overview(self) -> tuple[dict[str, Any], str] | None:
         """(summary, "<shape>, <dtype>; saved: <fields>") — ``None`` for a traced result."""
         try:
@@ -204,7 +219,11 @@ class Result(NamedTuple):
             return f"Result(traced, status {jnp.shape(self.status)})"
         s, head = ov
         lines = [f"Result: {head}", _failures_line(s)]
-        names = _main_first(self.metrics)
+        pg = self.pg_line()
+        if pg is not None:
+            lines.append(pg)
+        # the PG diagnostics are the line above, not rows of the table (the text stays short)
+        names = [n for n in _main_first(self.metrics) if pg is None or n not in PG_METRIC_NAMES]
         if names:
             lines.append(f"{'metric':<12} {'mean ± std':>23} {'p50':>10} {'p99':>10}   (valid seeds)")
             for name in names[:REPR_METRICS]:
@@ -223,6 +242,9 @@ class Result(NamedTuple):
             return f"<pre>{html.escape(repr(self))}</pre>"
         s, text = ov
         head = f"<b>Result</b>: {html.escape(text)}<br>{html.escape(_failures_line(s))}"
+        pg = self.pg_line()
+        if pg is not None:
+            head += f"<br>{html.escape(pg)}"
         cols = ("n", "mean", "std", "p05", "p50", "p95", "p99", "max")
         rows = "".join(
             "<tr><td>"

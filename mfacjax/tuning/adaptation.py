@@ -15,9 +15,11 @@ it fixed-gain when
 the largest step); it is reported with every other gain on a bound by
 :func:`mfacjax.tuning.warn_on_bounds` (a :class:`~mfacjax.tuning.BoundWarning`), not as fixed-gain.
 
-The PG motion is read from the loop's ``pg_motion`` metric where it reports one (the autopilot),
-else computed from the recorded ``phi`` outputs against ``controller.pg.phi1`` (the SISO loops),
-else not measured (``None``; the flag then rests on η alone).
+The PG motion is read from the loop's streamed ``pg_motion`` metric (every loop with a PG
+estimator reports one: the SISO loops, the autopilot, the MIMO loops;
+:func:`mfacjax.loops.wrappers.pg_metrics`), else computed from the recorded ``phi`` outputs
+against ``controller.pg.phi1`` with the same :func:`mfacjax.metrics.pg_deviation` (a loop of
+its own that does not stream it), else not measured (``None``; the flag then rests on η alone).
 """
 
 from __future__ import annotations
@@ -93,24 +95,27 @@ def pg_motion(loop: Any, params: Any, keys: Any, xs: Any, perturbation: Any = No
     of :func:`mfacjax.metrics.pg_deviation` over its valid steps), ``None`` where the loop has no PG.
 
     ``run``: a finished run of these params and keys (a :class:`mfacjax.sim.Result`) whose
-    metrics are read first (the autopilot's ``pg_motion``); otherwise one run recording ``phi``
-    (the SISO loops), with the plant ``perturbation`` of :class:`~mfacjax.tuning.Perturbation`."""
+    streamed ``pg_motion`` is read first; otherwise one run of ``loop`` (with the plant
+    ``perturbation`` of :class:`~mfacjax.tuning.Perturbation`) that keeps its metrics only when
+    the loop streams ``pg_motion`` (:func:`streams_pg_motion`: the SISO loops, the autopilot),
+    else records ``phi`` (a loop of its own with ``phi`` outputs)."""
     if run is not None and "pg_motion" in run.metrics:
-        v = np.asarray(run.metrics["pg_motion"], np.float64).reshape(-1)
-        v = v[np.isfinite(v)]
-        return float(np.max(v)) if v.size else None
+        return _max_finite(run.metrics["pg_motion"])
     if loop is None or keys is None or xs is None or not list(pg_estimators(params)):
         return None
-    c = getattr(params, "controller", None)
-    pg = getattr(c, "pg", None)
-    if pg is None or not len(pg.phi1):
-        return None  # a loop with its PG elsewhere and no pg_motion metric: not measured
-    from mfacjax.sim import SaveAt, simulate
+    from mfacjax.sim import METRICS_ONLY, SaveAt, simulate
 
     axis = None
     p = params
     if perturbation is not None and perturbation.paths:
         p, axis = perturbation.apply(params, keys)
+    if streams_pg_motion(loop):
+        r = jax.device_get(simulate(loop, p, keys, xs, save=METRICS_ONLY, params_axis=axis))
+        return _max_finite(r.metrics["pg_motion"])
+    c = getattr(params, "controller", None)
+    pg = getattr(c, "pg", None)
+    if pg is None or not len(pg.phi1):
+        return None  # a loop with its PG elsewhere and no pg_motion metric: not measured
     try:
         r = jax.device_get(simulate(loop, p, keys, xs, save=SaveAt(fn=_phi), params_axis=axis))
     except AttributeError:  # the loop's outputs have no `phi`
@@ -123,6 +128,27 @@ def pg_motion(loop: Any, params: Any, keys: Any, xs: Any, perturbation: Any = No
     per_seed = np.where(valid, dev, -np.inf).max(axis=-1)
     per_seed = per_seed[np.isfinite(per_seed)]
     return float(np.max(per_seed)) if per_seed.size else None
+
+
+def _max_finite(v: Any) -> float | None:
+    """The largest finite value of a per-seed metric (``None``: none finite)."""
+    v = np.asarray(v, np.float64).reshape(-1)
+    v = v[np.isfinite(v)]
+    return float(np.max(v)) if v.size else None
+
+
+def streams_pg_motion(loop: Any) -> bool:
+    """Whether ``loop`` (through its wrappers) has a :class:`~mfacjax.loops.Metrics` wrapper
+    whose extra accumulators report ``pg_motion``."""
+    from mfacjax.loops.wrappers import Metrics
+
+    seen = 0
+    while loop is not None and seen < 32:
+        if isinstance(loop, Metrics):
+            return any(getattr(x, "name", None) == "pg_motion" for x in loop.extra)
+        loop = loop.__dict__.get("loop") if hasattr(loop, "__dict__") else None
+        seen += 1
+    return False
 
 
 def check(params: Any, *, loop: Any = None, keys: Any = None, xs: Any = None, perturbation: Any = None, run: Any = None,
