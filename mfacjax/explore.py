@@ -23,6 +23,7 @@ the explorer is built).
 
 from __future__ import annotations
 
+import html
 import io
 import json
 import math
@@ -406,10 +407,11 @@ class Explorer:
         )
         d = drift(r, self.params)
         alarm = d is not None and (d.drifted > 0 or d.fixed_gain)
+        line = r.pg_line()  # no PG estimator (a PID): the streamed line, fixed-gain by design
         tail = (
             (f"<br><span style='color:#b00'><b>warning</b>: {d.text()}</span>" if alarm else f"<br>{d.text()}")
             if d is not None
-            else ""
+            else (f"<br>{html.escape(line)}" if line else "")
         )
         timing = (f"<br>round trip {self.last_seconds:.3f} s (simulation {self.last_sim_seconds:.3f} s), "
                   f"compilations {self.compiles}")

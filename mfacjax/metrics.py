@@ -197,9 +197,9 @@ def pg_line(pg_motion: Any, pg_drift: Any, threshold: float = FIXED_GAIN_THRESHO
     """The one-line PG diagnostic of a batch from its per-run ``pg_motion`` and ``pg_drift``
     (any shapes, NaN runs ignored; host-side): ``"PG: fixed-gain (moved < 2 %)"`` when the
     largest motion over the runs is below ``threshold`` (:func:`fixed_gain`), else ``"PG: moved
-    up to X %"``; then ``"; drifted beyond ×1000 in n/N seeds (worst ×W)"`` when any run
-    :func:`drifted`, else ``"; no drift beyond ×1000 (worst ×W)"`` (left out when the magnitude
-    never moved, ``W = 1``)."""
+    up to X %"`` (``"… X×|φ̂_i(1)|"`` from 1000 %); then ``"; drifted beyond ×1000 in n/N
+    seeds (worst ×W)"`` when any run :func:`drifted`, else ``"; no drift beyond ×1000 (worst
+    ×W)"`` (left out when the magnitude never moved, ``W = 1``)."""
     mo = np.asarray(pg_motion, np.float64).reshape(-1)
     dr = np.asarray(pg_drift, np.float64).reshape(-1)
     mo, fin = mo[np.isfinite(mo)], dr[~np.isnan(dr)]
@@ -209,7 +209,7 @@ def pg_line(pg_motion: Any, pg_drift: Any, threshold: float = FIXED_GAIN_THRESHO
     if mo.size and fixed_gain(top, threshold):
         s = f"PG: {FIXED_GAIN_LABEL} (moved < {100 * threshold:g} %)"
     else:
-        s = f"PG: moved up to {100 * top:.3g} %"
+        s = f"PG: moved up to {100 * top:.3g} %" if top < 10 else f"PG: moved up to {top:.3g}×|φ̂_i(1)|"
     if fin.size:
         worst = float(np.max(fin))
         n = int(np.sum(drifted(fin, factor)))
