@@ -19,7 +19,7 @@ import jax
 import numpy as np
 
 from mfacjax._io import command, versions
-from mfacjax.metrics import METRIC_DEFINITIONS
+from mfacjax.metrics import METRIC_DEFINITIONS, PG_METRIC_DEFINITIONS
 from mfacjax.scenarios import MimoOptions, Scenario, options_of
 from mfacjax.scenarios.mimo import MIMO_GAINS, decentralized_setup, siso_gains
 from mfacjax.sim import SaveAt, seed_keys, simulate, summarize_metrics
@@ -292,7 +292,8 @@ def run_mimo(sc: Scenario, *, seeds: int = 5, seed: int = 0, steps: int | None =
         noise=MimoNoise(noise_std,
                         "white Gaussian measurement noise per output, mfacjax.rng.normal(stream(key), k, i, m)"),
         y_bound=opt.y_bound, dtype=dtype, record=record, settings=[str(s) for s in overrides.all],
-        metric_definitions=METRIC_DEFINITIONS, params=recorded, command=command(), versions=versions())
+        metric_definitions={**METRIC_DEFINITIONS, **PG_METRIC_DEFINITIONS},
+        params=recorded, command=command(), versions=versions())
     config = {**sc.describe(), **as_json(run)}
     rec_ = MimoRecord(sc.name, config, schemes, dec if opt.decentralized else None)
     data = MimoArrays(np.asarray(sc.reference(K)), arms, twins)

@@ -26,7 +26,7 @@ import numpy as np
 
 from mfacjax._io import command, versions
 from mfacjax._validate import check_int
-from mfacjax.metrics import METRIC_DEFINITIONS
+from mfacjax.metrics import METRIC_DEFINITIONS, PG_METRIC_DEFINITIONS
 from mfacjax.scenarios import Scenario, SisoOptions, TrialsOptions, options_of
 from mfacjax.scenarios.paper import BENCHMARK_TRACKING, noise_record
 from mfacjax.sim import SaveAt, run_trials, seed_keys, simulate, summarize_metrics
@@ -322,7 +322,8 @@ def _config(sc: Scenario, *, seeds: int, steps: int, seed: int, dtype: str, reco
         gains_file=None if overrides.gains is None else overrides.gains.source,
         noise=noise, y_bound=opt.y_bound,
         lost_tracking=dataclasses.asdict(BENCHMARK_TRACKING) if opt.tracking else None,
-        dtype=dtype, record=record, metric_definitions=METRIC_DEFINITIONS, params=params, command=command(),
+        dtype=dtype, record=record, metric_definitions={**METRIC_DEFINITIONS, **PG_METRIC_DEFINITIONS},
+        params=params, command=command(),
         versions=versions())
     return {**sc.describe(), **as_json(run), **(as_json(trials) if trials is not None else {})}
 
