@@ -575,8 +575,8 @@ def drift(result: Any, params: Any) -> Drift | None:
         if pm is None:
             return None
         pm = np.asarray(pm, float)
-        phi1 = np.asarray(ests[0][1].phi1_vec, float)
-        g = np.asarray(M.pg_growth(jnp.asarray(pm)[..., None], jnp.asarray(phi1)), float)
+        mag1 = np.max(np.abs(np.asarray(ests[0][1].phi1_vec, float)), keepdims=True)  # ‖φ̂(1)‖_∞, (1,)
+        g = np.asarray(M.pg_growth(jnp.asarray(pm)[..., None], jnp.asarray(mag1)), float)
         with np.errstate(invalid="ignore"):
             factor = np.nanmax(np.where(np.isfinite(pm), g, np.nan), axis=-1).reshape(-1)
     return Drift(

@@ -126,7 +126,10 @@ def test_repr_of_a_run_names_shape_fields_and_metrics(run):
     assert text.startswith("Result: 6 seeds × 60 steps, float32; saved: y, u, pair") or text.startswith(
         "Result: 6 seeds × 60 steps, float32; saved: pair, u, y"
     )
-    assert "rmse" in text.splitlines()[3]  # the main metric first
+    lines = text.splitlines()
+    assert lines[2].startswith("PG: ")  # the drift line of a loop that streams pg_motion / pg_drift
+    assert "rmse" in lines[4]  # the main metric first
+    assert not any(line.startswith(("pg_motion", "pg_drift")) for line in lines)  # the line, not two rows
 
 
 def test_save_load_keeps_field_names(run, tmp_path):

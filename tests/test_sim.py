@@ -13,6 +13,7 @@ from mfacjax.base import Status
 from mfacjax.controllers import cfdl, ffdl, pfdl
 from mfacjax.environment import Environment
 from mfacjax.loops import SISOParams, siso
+from mfacjax.metrics import PG_METRIC_NAMES
 from mfacjax.plants import HouSwitched, HouSwitchedState, PaperBenchmark, PaperBenchmarkState, PlantInputs, get_plant
 from mfacjax.sim import METRICS_ONLY, NEVER, SaveAt, rollout, run_trials, seed_keys, simulate
 
@@ -340,7 +341,9 @@ def test_float32_agrees_with_float64(ctrl, paper_ref):
     assert np.max(np.abs(f(r32.trajectory.u) - f(r64.trajectory.u))) < 1e-6
     assert np.max(np.abs(f(r32.trajectory.phi) - f(r64.trajectory.phi))) < 1e-5
     for name in r64.metrics:
-        np.testing.assert_allclose(f(r32.metrics[name]), f(r64.metrics[name]), rtol=1e-5)
+        # the PG diagnostics are ratios to φ̂_i(1) of a φ̂ that agrees to 1e-5 (absolute): 1e-4
+        rtol = 1e-4 if name in PG_METRIC_NAMES else 1e-5
+        np.testing.assert_allclose(f(r32.metrics[name]), f(r64.metrics[name]), rtol=rtol, err_msg=name)
 
 
 # ----------------------------------------------------------------------------- divergence (docs/equations.md §6)
