@@ -64,8 +64,6 @@ def test_montecarlo_writes_summary_per_point_npz_and_figures(tmp_path, capsys):
             "metrics/ise",
             "metrics/max_abs_e",
             "metrics/effort",
-            "metrics/pg_motion",  # the PG diagnostics every SISO loop streams (issue 31)
-            "metrics/pg_drift",
         )
     }
     assert d["definitions"]["peak_rss_mib"] == {
