@@ -161,3 +161,33 @@ def test_mimo_and_decentralized_loops_stream_their_pg():
         gr.append(np.max(np.maximum(mag / np.max(np.abs(phi1)), np.max(np.abs(phi1)) / mag), axis=-1))
     np.testing.assert_allclose(np.asarray(dr.metrics["pg_motion"])[ok], np.maximum(*mo)[ok], rtol=1e-6)
     np.testing.assert_allclose(np.asarray(dr.metrics["pg_drift"])[ok], np.maximum(*gr)[ok], rtol=1e-6)
+
+
+def _small_error(out):
+    """Active-mask selector: the samples with |e| < 5° (module level: one compilation)."""
+    return jnp.abs(out.e) < 5.0
+
+
+def test_the_pg_metrics_count_only_the_active_samples():
+    """A Metrics wrapper with an ``active`` mask (as the autopilot's, until path completion):
+    pg_motion / pg_drift are the maxima over the active samples only."""
+    from mfacjax.loops import Guard, Metrics, SISOLoop
+    from mfacjax.loops.siso import EXTRA_METRICS
+
+    c = ffdl(1, 1)
+    base = D.ship_loop(c, T=T)
+    loop = Guard(Metrics(SISOLoop(base.plant, c, None, base.env), T=T, active=_small_error, extra=EXTRA_METRICS),
+                 bound=720.0)
+    p = D.ship_params(base, c.params(dtype=F64, **GOOD))
+    r = simulate(loop, p, seed_keys(3, SEEDS), loop.inputs(_ref()))
+    assert np.all(np.asarray(r.status) == 0)
+    act = np.abs(np.asarray(r.trajectory.e)) < 5.0
+    assert act.any(axis=1).all() and not act.all()
+    phi = np.asarray(r.trajectory.phi)
+    phi1 = np.asarray(p.controller.pg.phi1_vec)
+    dev = np.max(np.abs(phi - phi1) / np.abs(phi1), axis=-1)
+    mag, mag1 = np.max(np.abs(phi), axis=-1), np.max(np.abs(phi1))
+    gr = np.maximum(mag / mag1, mag1 / mag)
+    np.testing.assert_allclose(np.asarray(r.metrics["pg_motion"]), np.where(act, dev, 0.0).max(axis=1), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(r.metrics["pg_drift"]), np.where(act, gr, 1.0).max(axis=1), rtol=1e-12)
+    assert np.any(np.where(act, dev, 0.0).max(axis=1) < dev.max(axis=1))  # the mask matters here
