@@ -544,7 +544,8 @@ class Drift(NamedTuple):
             mo = np.asarray(self.motion, float)
             mo = mo[np.isfinite(mo)]
             if mo.size:
-                s += f"; moved up to {100 * float(np.max(mo)):.3g} %"
+                top = float(np.max(mo))
+                s += f"; moved up to {100 * top:.3g} %" if top < 10 else f"; moved up to {top:.3g}×|φ̂_i(1)|"
         if self.eta_floor:
             s += "; FIXED-GAIN: " + "; ".join(self.eta_floor)
         elif self.fixed_gain:

@@ -151,8 +151,6 @@ def inputs_of(out: DecentralizedOutputs) -> dict[str, Array]:
     return {n: o.u for n, o in out.channel.items()}
 
 
-
-
 def pg_pairs(params: dict, out: DecentralizedOutputs) -> tuple[tuple[Array, Array], ...]:
     """Every channel's PG estimator as ``(φ̂(k) (L,), φ̂(1) (L,))`` (channels without one, a
     PID, left out), for :func:`mfacjax.loops.wrappers.pg_metrics`: the loop's ``pg_motion`` and
