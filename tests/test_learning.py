@@ -320,6 +320,7 @@ def test_the_measured_error_guard_stops_a_design_the_check_let_through():
     assert np.all(r[3:] <= 1.05 * r[:3].min()), r
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_mfailc_learns_nothing_with_a_refused_design():
     """A design refused by the check (no lead against the loop's lag, L|P| = 5): ψ_ff stays 0."""
     from mfacjax.learning import REFUSED
