@@ -33,7 +33,23 @@ def _engine():
     p = loop.params(c.params(lam=1.0, rho=0.6, mu=1.0, eta=0.5), env=env.params(noise_std=0.01))
     loss = MonteCarloLoss(loop, Objective((("ise", 1.0),)))
     cfg = S.SearchConfig(seeds=4, validation_seeds=4, restarts=1, budget_s=None, max_iters=1, shortlist=3)
-    return S.Engine(loss, p, lambda K: loop.inputs(paper_reference(K)), 60, GAINS, cfg)
+    eng = S.Engine(loss, p, lambda K: loop.inputs(paper_reference(K)), 60, GAINS, cfg)
+    eng.min_runs_per_thread = 1  # split even these small batches (the rule would keep them on one thread)
+    return eng
+
+
+def test_small_batches_stay_on_one_thread_by_simulates_rule(workers):
+    """A thread only where it gets ``MIN_CHUNKS_PER_THREAD`` seed chunks (512 float32 runs on two)."""
+    workers(2)
+    eng = _engine()
+    eng.min_runs_per_thread = None
+    chunk = 512 // np.dtype(eng.dtype).itemsize  # simulate's seed chunk: a 512-byte buffer
+    need = 2 * 2 * chunk  # two threads of MIN_CHUNKS_PER_THREAD = 2 chunks
+    assert eng.parts(10, need // 10 - 1) == (1, 10)
+    assert eng.parts(10, -(-need // 10)) == (2, 5)
+    assert eng.parts(3, 10**6) == (2, 2)
+    workers(1)
+    assert eng.parts(10, 10**6) == (1, 10)
 
 
 @pytest.mark.parametrize("n", [5, 6])

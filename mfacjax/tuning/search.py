@@ -354,6 +354,8 @@ class Engine:
         self._compiled: dict[tuple, Any] = {}
         self.validation_keys = heldout_keys(config.seed, config.validation_seeds, VALIDATION_SET)
         self.validation_time_s = math.nan
+        #: runs a host thread must get before a batch is split over threads (:meth:`parts`; None: simulate's rule)
+        self.min_runs_per_thread: int | None = None
 
     # -- helpers
     def xs(self, K: int) -> Any:
@@ -384,19 +386,28 @@ class Engine:
         return c, time.perf_counter() - t0
 
     # -- every core: a batch of candidates as equal slices, one compiled call per host thread
-    @staticmethod
-    def parts(n: int) -> tuple[int, int]:
-        """``(w, m)``: a batch of ``n`` candidates runs as ``w`` slices of ``m`` (``w·m ≥ n``) from
-        ``w`` host threads (:func:`~mfacjax.sim.montecarlo.host_workers`, on the CPU backend).
+    def parts(self, n: int, runs_each: int = 1) -> tuple[int, int]:
+        """``(w, m)``: a batch of ``n`` items (candidates, or seeds of a gradient) of ``runs_each``
+        closed-loop runs each runs as ``w`` slices of ``m`` (``w·m ≥ n``) from ``w`` host threads
+        (:func:`~mfacjax.sim.montecarlo.host_workers`, CPU backend), by :func:`simulate`'s rule:
+        a thread only where it gets at least ``min_runs_per_thread`` runs (default
+        ``MIN_CHUNKS_PER_THREAD`` seed chunks: 512 runs in float32 on two threads).
 
         Why: the hoisted time loop of one compiled call runs on one core (measured: ``mfacjax tune``
         at 99 % CPU of two cores); calls from different threads run concurrently. Each candidate's
-        cost is computed alone (vmapped over candidates), so a slice gives the same numbers as the
-        whole batch (``tests/test_tuning_threads.py``)."""
+        cost and each seed's gradient are computed alone (vmapped), so a slice gives the numbers of
+        the whole batch (``tests/test_tuning_threads.py``). Below the rule's size the split's
+        dispatch costs more than the second core gives (the benchmark's 6 ms gradient: 0.6×)."""
+        from mfacjax.sim import _xla_cpu
         from mfacjax.sim.montecarlo import host_workers
 
-        w = 1 if jax.default_backend() != "cpu" else max(1, min(host_workers(), int(n)))
-        return w, -(-int(n) // w)
+        n = int(n)
+        total = n * int(runs_each)
+        floor = self.min_runs_per_thread
+        if floor is None:
+            floor = _xla_cpu.MIN_CHUNKS_PER_THREAD * _xla_cpu.auto_chunk_size(total, self.dtype)
+        w = 1 if jax.default_backend() != "cpu" else max(1, min(host_workers(), n, total // max(1, floor)))
+        return w, -(-n // w)
 
     def _on_threads(self, call: Callable[[Any], Any], Zh: np.ndarray, w: int, m: int) -> Any:
         """``call`` over ``Zh`` (n, d) as ``w`` slices of ``m`` rows (the last padded with copies of
@@ -421,7 +432,7 @@ class Engine:
             return jax.vmap(lambda v: loss(constrain(unravel(v), p), keys, x))(Z)  # reflected, as params_of
 
         keys = self.validation_keys if validation else train_keys(self.config.seed, 0, self.config.seeds)
-        w, m = self.parts(n)
+        w, m = self.parts(n, keys.shape[0])
         Z = jnp.zeros((m, self.d), self.dtype)
         c, dt = self._compile(("batch", m, K, validation), costs, Z, keys, self.params, self.xs(K))
         xs = self.xs(K)
@@ -480,7 +491,7 @@ class Engine:
             return self._compile(("vg", K, mode, exact), f, z, self.keys(0), p0, self.xs(K))
         # Per-seed costs and gradients are computed seed by seed, so the seeds split into slices
         # of m, one compiled call per host thread (Engine.parts), and are reduced once joined.
-        w, m = self.parts(B)
+        w, m = self.parts(B, self.d if mode == "forward" else 1)  # forward mode: d tangent runs per seed
         if mode == "forward" and getattr(loss, "chunk_size", 0) is None:
             loss = dataclasses.replace(loss, chunk_size=seed_chunk(m, forward_chunk(self.d, self.dtype)))
 
@@ -497,7 +508,10 @@ class Engine:
         # jit, not ahead of time: the seed-doubling of a noisy step reduces 2B, 4B, … seeds
         reduce = jax.jit(functools.partial(reduced_gradient, reduce=loss.objective.reduce))
         t0 = time.perf_counter()
+        J0, G0 = jnp.zeros((m,), self.dtype), jnp.zeros((m, self.d), self.dtype)
         jax.block_until_ready(reduce(jnp.zeros((B,), self.dtype), jnp.zeros((B, self.d), self.dtype)))
+        if w > 1:  # the split and join of B seeds, compiled now (not in the budget)
+            jax.block_until_ready((_seed_slices(self.keys(0), m=m), _join_reduce([(J0, G0)] * w, n=B, reduce=reduce)))
         dt += time.perf_counter() - t0
 
         def f(z, keys, p, x):
@@ -506,11 +520,10 @@ class Engine:
                 return reduce(*c(z, keys, p, x))
             from mfacjax.sim.montecarlo import host_map
 
-            idx = jnp.minimum(jnp.arange(-(-n // m) * m), n - 1)  # padded with copies of the last seed, dropped
-            kp = keys[idx]
-            outs = host_map(lambda i: c(z, kp[i * m:(i + 1) * m], p, x), range(-(-n // m)))
-            J, G = (jnp.concatenate([o[j] for o in outs])[:n] for j in (0, 1))
-            return reduce(J, G)
+            # split and join jitted: as eager ops (a dozen per call) they cost the benchmark's
+            # 11 ms gradient 20 %
+            outs = host_map(lambda k: c(z, k, p, x), _seed_slices(keys, m=m))
+            return _join_reduce(outs, n=n, reduce=reduce)
 
         return f, dt
 
@@ -526,7 +539,7 @@ class Engine:
                 return loss(constrain(zp, p), keys, x), ravel_pytree(zp)[0]
             return jax.vmap(one)(Z)
 
-        w, m = self.parts(n)
+        w, m = self.parts(n, self.config.seeds)
         Z = jnp.zeros((m, self.d), self.dtype)
         c, dt = self._compile(("line", m, K), costs, Z, self.keys(0), self.params, self.xs(K))
         xs = self.xs(K)
@@ -543,6 +556,24 @@ class Engine:
         return (
             self.params if self.train_params is None else self.train_params(self.params, min(max(fraction, 0.0), 1.0))
         )
+
+
+@functools.partial(jax.jit, static_argnames=("m",))
+def _seed_slices(keys: Any, *, m: int) -> list[Any]:
+    """``keys`` (n,) as slices of ``m``, the last padded with copies of the last key (dropped by
+    :func:`_join_reduce`)."""
+    n = keys.shape[0]
+    s = -(-n // m)
+    kp = keys[jnp.minimum(jnp.arange(s * m), n - 1)]
+    return [kp[i * m:(i + 1) * m] for i in range(s)]
+
+
+@functools.partial(jax.jit, static_argnames=("n", "reduce"))
+def _join_reduce(outs: list[tuple[Any, Any]], *, n: int, reduce: Callable[..., Any]) -> Any:
+    """The per-seed ``(J, G)`` of the slices joined, the padding dropped, then ``reduce(J, G)``."""
+    J = jnp.concatenate([o[0] for o in outs])[:n]
+    G = jnp.concatenate([o[1] for o in outs])[:n]
+    return reduce(J, G)
 
 
 class _Clock:
