@@ -44,12 +44,15 @@ def timed(f) -> tuple[float, object]:
     return time.perf_counter() - t0, out
 
 
-def run_case(name: str, seeds: int | None, lv2_steps: int | None, n: int, rounds: int) -> dict:
+def run_case(name: str, seeds: int | None, lv2_steps: int | None, n: int, rounds: int, force: bool) -> dict:
     workers = montecarlo.host_workers()
     calls, compile_s = {}, {}
     for w in (1, workers):
         montecarlo.host_workers(w)
         eng, _, B = GC.case(name, seeds, lv2_steps)
+        if force:
+            eng.min_runs_per_thread = 1
+        split = {"batch": eng.parts(n, B)[0], "grad": eng.parts(B, eng.d)[0]}
         rng = np.random.default_rng(0)
         Z = eng.z0[None, :] + 0.2 * rng.standard_normal((n, eng.d))
         keys = eng.keys(0)
@@ -76,6 +79,7 @@ def run_case(name: str, seeds: int | None, lv2_steps: int | None, n: int, rounds
     g1, g2 = (np.asarray(outs[(1, "grad")][1]), np.asarray(outs[(workers, "grad")][1]))
     return {
         "case": name, "B": B, "K": eng.K, "d": eng.d, "candidates": n, "workers": workers, "rounds": rounds,
+        "threads_used": split, "forced": force,
         "median_s": {str(w): med[w] for w in med},
         "speedup": {k: med[1][k] / med[workers][k] for k in ("batch", "grad")},
         "compile_s": {str(w): compile_s[w] for w in compile_s},
@@ -91,11 +95,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lv2-steps", type=int, default=600)
     ap.add_argument("--candidates", type=int, default=10)
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--force-split", action="store_true", help="split every call (Engine.min_runs_per_thread = 1)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     res = {"host": _host.machine(), "load_before": os.getloadavg(), "cases": []}
     for name in a.cases.split(","):
-        r = run_case(name, a.seeds, a.lv2_steps, a.candidates, a.rounds)
+        r = run_case(name, a.seeds, a.lv2_steps, a.candidates, a.rounds, a.force_split)
         print(json.dumps(r))
         res["cases"].append(r)
     res["load_after"] = os.getloadavg()
