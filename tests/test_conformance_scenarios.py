@@ -17,6 +17,7 @@ import pytest
 
 from mfacjax import scenarios, tuning
 from mfacjax.base import Status
+from mfacjax.metrics import PG_METRIC_NAMES
 from mfacjax.sim import METRICS_ONLY, seed_keys, simulate
 
 STEPS = 2
@@ -56,8 +57,10 @@ def test_scenario_builds_runs_and_reports_its_metrics(name, controller):
         assert set(status[status != 0].tolist()) <= declared, (status, declared)
         reported = sc.report(r.metrics)
         assert reported, f"{name}: no metrics"
-        if sc.metrics:  # declared metrics: exactly those, from sources the loop has
-            assert list(reported) == [m.key for m in sc.metrics]
+        if sc.metrics:  # declared metrics: exactly those, from sources the loop has, then the PG diagnostics
+            pg = [n for n in PG_METRIC_NAMES if n in r.metrics]
+            assert list(reported) == [m.key for m in sc.metrics] + pg
+            assert pg == list(PG_METRIC_NAMES), f"{name}/{controller}: the loop streams no PG diagnostics"
             assert all(m.source in r.metrics for m in sc.metrics)
         assert sc.main_metric in reported or any(k.endswith(sc.main_metric) for k in reported), (
             sc.main_metric,

@@ -64,8 +64,11 @@ def test_montecarlo_writes_summary_per_point_npz_and_figures(tmp_path, capsys):
             "metrics/ise",
             "metrics/max_abs_e",
             "metrics/effort",
+            "metrics/pg_motion",  # the PG diagnostics: in every result whose loop streams them
+            "metrics/pg_drift",
         )
     }
+    assert np.all(z["ffdl/metrics/pg_drift"][z["ffdl/status"] == 0] >= 1.0)
     assert d["definitions"]["peak_rss_mib"] == {
         "meaning": "peak resident set size of the process (VmHWM)",
         "units": "MiB",

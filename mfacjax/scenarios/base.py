@@ -344,10 +344,17 @@ class Scenario:
     # ------------------------------------------------------------------ reading
     def report(self, raw: dict[str, Any]) -> dict[str, Any]:
         """The reported metrics from the loop's raw metrics: named and scaled by :attr:`metrics`
-        (the raw ones as they are when the scenario declares none)."""
-        if not self.metrics:
-            return dict(raw)
-        return {m.key: raw[m.source] * m.scale for m in self.metrics}
+        (the raw ones as they are when the scenario declares none), then the PG diagnostics
+        ``pg_motion`` and ``pg_drift`` (dimensionless, :data:`mfacjax.metrics.PG_METRIC_NAMES`)
+        wherever the loop streams them: every result says whether its estimator moved
+        (fixed-gain) or drifted, whatever the scenario declared."""
+        from mfacjax.metrics import PG_METRIC_NAMES
+
+        out = dict(raw) if not self.metrics else {m.key: raw[m.source] * m.scale for m in self.metrics}
+        for n in PG_METRIC_NAMES:
+            if n in raw and n not in out:
+                out[n] = raw[n]
+        return out
 
     def metric(self, key: str) -> MetricSpec:
         for m in self.metrics:
@@ -357,7 +364,10 @@ class Scenario:
 
     @property
     def metric_definitions(self) -> dict[str, str]:
-        return {m.key: m.definition for m in self.metrics}
+        """Each reported metric's definition (the PG diagnostics' too: reported where the loop streams them)."""
+        from mfacjax.metrics import PG_METRIC_DEFINITIONS
+
+        return {m.key: m.definition for m in self.metrics} | dict(PG_METRIC_DEFINITIONS)
 
     def describe(self) -> dict[str, Any]:
         """The scenario's own record (JSON-able; the studies add the params tree by path)."""
