@@ -414,3 +414,34 @@ def test_divergence_by_non_finite_output_is_flagged(paper_ref):
     # After the failure the state is frozen and finite; the step outputs are recomputed from it
     # (documented in Guard) and are masked by k_fail: the valid part is finite.
     assert np.all(np.isfinite(np.asarray(r.trajectory.y)[: kd]))
+
+
+def test_run_trials_host_loop_equals_the_scan_of_trials():
+    """A concrete ``run_trials`` (host loop over one compiled trial) gives the numbers of the
+    traced one (one program, an outer ``lax.scan``): metrics, statuses, the last trial's
+    trajectory, every trial's with ``keep="all"`` and the learned profile (float64, to rounding:
+    the trial compiles as its own program)."""
+    from mfacjax.observers import ieso
+    from mfacjax.references import paper_reference
+    from mfacjax.sim import trials as TR
+
+    c = ffdl(2, 2)
+    env = Environment("sine", noise=True)
+    loop = siso(PaperBenchmark(), c, ieso(), env)
+    p = loop.params(c.params(), observer=ieso().params(omega0=0.5, gamma=0.5),
+                    env=env.params(noise_std=1e-3, amplitude=0.05, period=60.0))
+    xs = loop.inputs(jnp.asarray(paper_reference(120)))
+    keys = seed_keys(3, 4)
+    learner = loop.learner(lead=3, q_window=5)
+    for keep in ("last", "all"):
+        host = run_trials(loop, p, keys, xs, 4, learner=learner, keep=keep)
+        scan = TR._run_trials_batch(loop, learner, p, keys, xs, n_trials=4, save=SaveAt(), keep=keep,
+                                    checkpoint=False)
+        assert host.metrics["rmse"].shape == (4, 4)
+        curve = np.asarray(host.metrics["rmse"]).mean(0)
+        assert curve[-1] < curve[0]  # it learned: the check compares a moving profile
+        for a, b in zip(jax.tree.leaves(host), jax.tree.leaves(scan)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)
+    # inside a user's jit the traced driver runs, with the same numbers
+    jitted = jax.jit(lambda q: run_trials(loop, q, keys, xs, 4, learner=learner).metrics["rmse"])(p)
+    np.testing.assert_allclose(np.asarray(jitted), np.asarray(host.metrics["rmse"]), rtol=1e-9)

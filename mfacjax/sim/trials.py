@@ -44,7 +44,9 @@ class Trials(NamedTuple):
         return self.status == 0
 
 
-def _run_trials(loop, learner, params, key, xs, n_trials, save, keep, checkpoint):
+def _trial_fn(loop, learner, params, key, xs, save, checkpoint):
+    """``trial(lstate, j) -> (lstate, Result)``: trial ``j`` of one seed (its randomness from
+    ``fold_in(key, j)``), then the learner's update; the one definition both drivers run."""
     rec = SaveAt(fn=_Both(learner, save))
 
     def trial(lstate, j):
@@ -54,6 +56,17 @@ def _run_trials(loop, learner, params, key, xs, n_trials, save, keep, checkpoint
         lstate = learner.update(lstate, p_j, for_learner)
         return lstate, r._replace(trajectory=kept)
 
+    return trial
+
+
+def _outputs(r: Result, keep: str) -> tuple:
+    """What a trial adds to the per-trial record: metrics, status, k_fail (and its trajectory)."""
+    return r.metrics, r.status, r.k_fail, r.trajectory if keep == "all" else None
+
+
+def _run_trials(loop, learner, params, key, xs, n_trials, save, keep, checkpoint):
+    trial = _trial_fn(loop, learner, params, key, xs, save, checkpoint)
+
     # One copy of the mission in the program: every trial runs in the one scan, and the last
     # trial's result rides in the carry (starting from zeros of its shape), where the former
     # driver ran the last trial again after the scan. Two copies doubled the compile of every
@@ -61,12 +74,47 @@ def _run_trials(loop, learner, params, key, xs, n_trials, save, keep, checkpoint
     def body(carry, j):
         lstate, _ = carry
         lstate, r = trial(lstate, j)
-        return (lstate, r), (r.metrics, r.status, r.k_fail, r.trajectory if keep == "all" else None)
+        return (lstate, r), _outputs(r, keep)
 
     lstate = learner.init(params, xs)
     shapes = jax.eval_shape(trial, lstate, jnp.uint32(0))[1]
     last0 = jax.tree.map(lambda s: _zeros(s, key), shapes)
     (lstate, last), (m, st, kf, traj) = jax.lax.scan(body, (lstate, last0), jnp.arange(n_trials, dtype=jnp.uint32))
+    return Trials(metrics=m, status=st, k_fail=kf, last=last, learned=lstate, trajectory=traj)
+
+
+@functools.partial(jax.jit, static_argnames=("learner",))
+def _init_batch(learner, params, keys, xs):
+    """The learner's initial state, one per seed (B, …)."""
+    return jax.vmap(lambda _: learner.init(params, xs))(keys)
+
+
+@functools.partial(jax.jit, static_argnames=("loop", "learner", "save", "keep", "checkpoint"))
+def _one_trial_batch(loop, learner, params, keys, xs, lstate, j, *, save, keep, checkpoint):
+    """Trial ``j`` (traced: one program for every trial) of every seed: the learner states after
+    it, the trial's record (:func:`_outputs`) and its :class:`Result`."""
+    def one(key, ls):
+        ls, r = _trial_fn(loop, learner, params, key, xs, save, checkpoint)(ls, j)
+        return ls, _outputs(r, keep), r
+
+    return jax.vmap(one)(keys, lstate)
+
+
+def _run_trials_host(loop, learner, params, keys, xs, *, n_trials, save, keep, checkpoint):
+    """The trials as a host loop over one compiled trial (concrete calls): the same ``trial`` as
+    the scan of :func:`_run_trials`, its numbers bit-equal (``tests/test_sim.py``).
+
+    Why: XLA:CPU's hoisted flag set compiles a ``while`` loop whose body holds the whole mission
+    and a learner's update as one kernel; for the arc-length learners (ILC, MFAILC) that compile
+    ran past 15 min for three trials where one trial compiles in 28 s (docs/scale.md). A host loop
+    over the trials compiles the trial once and costs one dispatch per trial."""
+    lstate = _init_batch(learner, params, keys, xs)
+    recs = []
+    for j in range(n_trials):
+        lstate, out, last = _one_trial_batch(loop, learner, params, keys, xs, lstate, jnp.uint32(j), save=save,
+                                             keep=keep, checkpoint=checkpoint)
+        recs.append(out)
+    m, st, kf, traj = jax.tree.map(lambda *a: jnp.stack(a, axis=1), *recs)
     return Trials(metrics=m, status=st, k_fail=kf, last=last, learned=lstate, trajectory=traj)
 
 
@@ -109,8 +157,10 @@ def run_trials(
 ) -> Trials:
     """Repeat the same task for ``n_trials`` trials per seed, learning between trials.
 
-    Outer ``lax.scan`` over trials ``j`` (carry: the learner's state), inner scan over time,
-    vmapped over ``keys`` (shape (B,)), jitted. Trial ``j`` of seed key ``s`` draws its
+    Trials ``j`` in turn (carry: the learner's state), inner scan over time, vmapped over
+    ``keys`` (shape (B,)), jitted: a concrete call runs a host loop over one compiled trial, a
+    traced one (inside a user's ``jit`` or ``grad``) an outer ``lax.scan`` — the same trial,
+    the same numbers. Trial ``j`` of seed key ``s`` draws its
     randomness from ``fold_in(s, j)``: repeatable disturbances (step, sine) are identical in every
     trial, random ones (noise, random walk) are new.
 
@@ -130,6 +180,7 @@ def run_trials(
         raise ValueError(f"keys must have shape (B,) (one typed key per run), got shape {keys.shape}")
     xs = as_inputs(xs)
     horizon(xs)
-    return _run_trials_batch(
-        loop, learner, params, keys, xs, n_trials=n_trials, save=save, keep=keep, checkpoint=checkpoint
-    )
+    kw = dict(n_trials=n_trials, save=save, keep=keep, checkpoint=checkpoint)
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((params, keys, xs))):
+        return _run_trials_batch(loop, learner, params, keys, xs, **kw)  # inside a user's jit/grad: one program
+    return _run_trials_host(loop, learner, params, keys, xs, **kw)
