@@ -40,6 +40,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="root seed of the three disjoint key sets (default 0)",
     )
     p.add_argument("--no-tune", action="store_true", help="compare the stated gains (no tuning step)")
+    p.add_argument(
+        "--draws",
+        type=A.int_at_least(1, "--draws"),
+        default=1,
+        help="independent tuning draws per tuned row (default 1: one tuning draw). N >= 2: each row with a tuned arm "
+        "is tuned N times on disjoint tuning keys, measured on the same held-out keys, and refereed over the draws "
+        "(pooled verdict, 'draw-dependent' when the draws disagree); the rule asks for >= 5, so the full study runs "
+        "--draws 5 (N times the tuning and the runs of the parts with a tuned arm)",
+    )
     p.add_argument("--only", type=_parts, default=None, metavar="PARTS", help=parts_help())
     p.add_argument("--table", default=None, metavar="FILE", help="print the table of an existing claims.json and exit")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
@@ -86,11 +95,12 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
     auv = f"{sizes.budget_s:g} s and at most {sizes.budget} iterations" if sizes.auv_iterations is None else \
         f"{sizes.auv_iterations} iteration{'s' if sizes.auv_iterations > 1 else ''}"
+    draws = "" if args.no_tune or args.draws == 1 else f", {args.draws} tuning draws"
     how = (
         "tuning off"
         if args.no_tune
         else f"tuning {'/'.join(sizes.methods)}: benchmark {sizes.budget_s:g} s and at most {sizes.budget} iterations "
-        f"each, AUV {auv} each"
+        f"each, AUV {auv} each{draws}"
     )
     print(
         f"claims: {', '.join(parts)}; seeds train {sizes.train}, validation {sizes.validation}, "
@@ -99,7 +109,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
-    result = run_claims(sizes, seed=args.seed, tune=not args.no_tune, parts=parts, progress=tick)
+    result = run_claims(sizes, seed=args.seed, tune=not args.no_tune, parts=parts, progress=tick, draws=args.draws)
     paths = result.save(out, plot=not args.no_plot, progress=A.figure_line("claims"))
     from mfacjax._io import atomic_write
 

@@ -69,7 +69,9 @@ PARTS: tuple[str, ...] = tuple(e.name for e in EXPERIMENTS)
 #: the rule every run states (``claims.json`` ``verdict_rule``)
 VERDICT_RULE = (f"{stats.REFEREED_RULE}; the family of the Holm adjustment: the primary rows that ran (n >= 2, no "
                 "error); secondary and control rows refereed alone (unadjusted), each labelled by its role; a control "
-                "row holds when it reads equivalent")
+                "row holds when it reads equivalent; with --draws N >= 2, a row with a tuned arm is refereed over "
+                "its N tuning draws: the t-test over the draw means (its p-values those Holm adjusts), draw-dependent "
+                f"when fewer than {stats.MIN_DRAW_AGREEMENT:.0%} of the draws give the pooled verdict")
 
 __all__ = [
     "DEFINITIONS",
@@ -146,15 +148,52 @@ def _run_one(e: Experiment, ctx: Context) -> list[Outcome]:
         return [Outcome.errored(s, exc) for s in e.specs]
 
 
+def _run_draws(e: Experiment, ctx: Context, draws: int,
+               progress: Callable[[str, float], None] | None = None, t0: float = 0.0) -> list[Outcome]:
+    """``e``'s outcomes over ``draws`` tuning draws (docs/claims.md, "Tuning draws"): the first draw
+    is ``ctx`` itself (a run of one draw); when ``ctx.tune`` is on and a row of ``e`` has a tuned arm,
+    ``e`` runs again for each further draw on ``ctx.draw(j)`` (its own tuning keys, the same held-out
+    keys) and each tuned row carries the others (``Outcome.other_draws``). A row with no tuned arm
+    keeps the first draw only (its further runs are the same gains on the same keys). ``progress``
+    hears of each draw but the last (``"<part> draw j/N"``); the caller, of the part."""
+    first = _run_one(e, ctx)
+    if draws < 2 or any(o.error is not None for o in first):
+        return first
+    if not ctx.tune or not any(o.tuned for o in first):
+        why = "tuning off (--no-tune): one draw" if not ctx.tune else "no tuned arm (stated gains): one draw"
+        for o in first:
+            o.draw_note = why
+        return first
+    rest = []
+    for j in range(1, draws):
+        if progress is not None:
+            progress(f"{e.name} draw {j}/{draws}", time.perf_counter() - t0)
+        outs = _run_one(e, ctx.draw(j))
+        if any(o.error is not None for o in outs):  # a draw that raised: the experiment's rows are errors
+            return outs
+        rest.append(outs)
+    for i, o in enumerate(first):
+        o.wall_s += sum(r[i].wall_s for r in rest)
+        if o.tuned:
+            o.other_draws = [r[i] for r in rest]
+        else:
+            o.draw_note = "no tuned arm (stated gains): one draw (its further draws ran the same gains)"
+    return first
+
+
 def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: Sequence[str] = PARTS,
-               progress: Callable[[str, float], None] | None = None, context: Context | None = None) -> StudyResult:
+               progress: Callable[[str, float], None] | None = None, context: Context | None = None,
+               draws: int = 1) -> StudyResult:
     """Run the experiments of ``parts`` at ``sizes`` and return the ``claims`` study: summary
     :class:`~mfacjax.studies.claims.records.Summary` as JSON, the arrays of every figure (by tree
     path: ``<claim id>/<arm or part>/<field>``) and one figure per claim (``claim_<id>.png``). A
     claim whose part is not run is recorded as not run (verdict *inconclusive*); one whose
     experiment raised gets the verdict *error* with the exception (``summary["errors"]``).
     ``context`` (default: a new one of ``sizes``, ``seed`` and ``tune``) is what the experiments
-    share."""
+    share. ``draws`` >= 2: every row with a tuned arm is tuned ``draws`` times on independent tuning
+    keys and refereed over the draws (:func:`mfacjax.stats.over_draws`; docs/claims.md, "Tuning draws")."""
+    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
+        raise ValueError(f"draws (the tuning draws, --draws) must be an integer >= 1, got {draws!r}")
     chosen = [experiment(p) for p in parts]  # a ValueError naming the parts, before anything runs
     t0 = time.perf_counter()
     ctx = context if context is not None else Context(SeedSets(seed, sizes), tune)
@@ -163,7 +202,7 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
     done: dict[str, Outcome] = {}
     for e in EXPERIMENTS:
         if e in chosen:
-            done.update((o.spec.id, o) for o in _run_one(e, ctx))
+            done.update((o.spec.id, o) for o in _run_draws(e, ctx, draws, progress, t0))
             if progress is not None:
                 progress(e.name, time.perf_counter() - t0)
     outcomes = [done.get(s.id) or Outcome.not_run(s) for s in SPECS]
@@ -178,6 +217,8 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
         tuple(parts),
         ctx.lv2.describe() if ctx.lv2_built else None,
         VALID_STATUSES,
+        draws=draws,
+        tuning_seeds=tuple(ctx.seeds.draw(j).tune_seed for j in range(draws)) if ctx.tune else (),
     )
     summary = Summary(
         records,

@@ -36,14 +36,15 @@ from mfacjax import stats
 from mfacjax._validate import check_ci_seeds, check_int
 from mfacjax.base import Status
 from mfacjax.tuning.search import DEFAULT_METHODS, METHODS
-from mfacjax.studies.claims.records import ClaimRecord, Holm, Referee
+from mfacjax.studies.claims.records import ClaimRecord, Draws, DrawRow, Holm, Pooled, Referee, finite_or_none
 from mfacjax.studies.claims.arms import FULL_LEARNING_ARMS, QUICK_LEARNING_ARMS, LearningArm, as_arm
 
 #: the statuses of a valid run (module docstring): completed missions only
 VALID_STATUSES: tuple[int, ...] = (int(Status.OK),)
-#: the verdicts of a claim record: the refereed rule's (:data:`mfacjax.stats.REFEREED_VERDICTS`) and ``"error"``
-#: (its experiment raised)
-VERDICTS: tuple[str, ...] = (*stats.REFEREED_VERDICTS, "error")
+#: the verdicts of a claim record: the refereed rule's (:data:`mfacjax.stats.REFEREED_VERDICTS`),
+#: ``"draw-dependent"`` (a tuned row over ``--draws`` N >= 2 whose draws disagree: :func:`mfacjax.stats.over_draws`)
+#: and ``"error"`` (its experiment raised)
+VERDICTS: tuple[str, ...] = (*stats.REFEREED_VERDICTS, "draw-dependent", "error")
 #: the role of a row of the table (docs/claims.md): ``primary`` (the paper's claim in its own form; its verdict Holm-
 #: adjusted over the primary rows of the run), ``secondary`` (a variant, a sweep value, a share: refereed alone,
 #: unadjusted) and ``control`` (a negative control: the statistic with the cause removed, refereed alone; it
@@ -125,21 +126,33 @@ FULL = Sizes(budget_s=10.0, auv_iterations=3, methods=("random", "cmaes"),
 
 @dataclasses.dataclass(frozen=True)
 class SeedSets:
-    """The three disjoint key sets of a claims run (module docstring)."""
+    """The three disjoint key sets of a claims run (module docstring). ``tuning_seed`` (default: ``seed``)
+    roots the tuning's keys (training and validation) alone: a tuning draw of ``mfacjax claims --draws``
+    (:func:`draw_seed`) tunes on its own keys while every draw measures on the same held-out keys of ``seed``."""
 
     seed: int
     sizes: Sizes
+    tuning_seed: int | None = None
+
+    @property
+    def tune_seed(self) -> int:
+        """The root seed of the tuning's training and validation keys."""
+        return self.seed if self.tuning_seed is None else self.tuning_seed
+
+    def draw(self, j: int) -> SeedSets:
+        """These key sets with the tuning keys of draw ``j`` (:func:`draw_seed`); the held-out keys unchanged."""
+        return dataclasses.replace(self, tuning_seed=draw_seed(self.seed, j))
 
     def train(self, t: int = 0) -> jax.Array:
         """The training keys of tuning iteration ``t`` (those the tuner draws for it)."""
         from mfacjax.tuning import train_keys
 
-        return train_keys(self.seed, t, self.sizes.train)
+        return train_keys(self.tune_seed, t, self.sizes.train)
 
     def validation(self) -> jax.Array:
         from mfacjax.tuning import heldout_keys
 
-        return heldout_keys(self.seed, self.sizes.validation, 3)
+        return heldout_keys(self.tune_seed, self.sizes.validation, 3)
 
     def held_out(self) -> jax.Array:
         from mfacjax.tuning import heldout_keys
@@ -149,6 +162,18 @@ class SeedSets:
     def record(self) -> SeedRecord:
         s = self.sizes
         return SeedRecord(self.seed, s.train, s.validation, s.held_out, KEY_PATHS)
+
+
+#: the root seeds of two tuning draws differ by this much (draw ``j`` of root ``seed``: ``seed + DRAW_STRIDE * j``)
+DRAW_STRIDE = 1_000_003
+
+
+def draw_seed(seed: int, j: int) -> int:
+    """The root seed of tuning draw ``j`` of a run of root ``seed``: draw 0 tunes on the run's own keys (what a
+    run of one draw does), draw ``j`` on ``seed + DRAW_STRIDE * j``. A draw's tuning keys are its root's sets 0
+    (training) and 3 (validation), never set 4 (held-out) of any root: disjoint from the held-out keys."""
+    check_int("draw j", j, 0)
+    return int(seed) + DRAW_STRIDE * int(j)
 
 
 class KeyPaths(NamedTuple):
@@ -227,6 +252,11 @@ class Outcome:
     wall_s: float = 0.0
     #: the exception of an experiment that raised (``"TypeName: message"``): verdict ``"error"``
     error: str | None = None
+    #: the row's further tuning draws (draws 2 … N of ``mfacjax claims --draws N``): the same row measured on the
+    #: same held-out keys with its arms tuned on each draw's own tuning keys (:meth:`SeedSets.draw`)
+    other_draws: list[Outcome] = dataclasses.field(default_factory=list)
+    #: why the row has one draw, when it has one (``""``: said by :meth:`draws_record`)
+    draw_note: str = ""
 
     @classmethod
     def errored(cls, spec: ClaimSpec, exc: BaseException) -> Outcome:
@@ -236,11 +266,50 @@ class Outcome:
     @classmethod
     def not_run(cls, spec: ClaimSpec) -> Outcome:
         """The record of a claim whose experiment was left out of the invocation (``--only``)."""
-        return cls(spec, np.zeros(0), None, notes=["not run in this invocation (--only)"])
+        return cls(spec, np.zeros(0), None, notes=["not run in this invocation (--only)"],
+                   draw_note="not run in this invocation (--only)")
 
     def effect(self) -> stats.PairedEffect:
         b = np.zeros_like(np.asarray(self.a, float)) if self.b is None else self.b
         return stats.paired_effect(self.a, b, self.valid_a, self.valid_b)
+
+    def differences(self) -> np.ndarray:
+        """The paired differences ``a − b`` over the held-out keys valid in both arms."""
+        b = np.zeros_like(np.asarray(self.a, float)) if self.b is None else self.b
+        return stats.paired_differences(self.a, b, self.valid_a, self.valid_b)[0]
+
+    @property
+    def tuned(self) -> bool:
+        """Whether an arm of the row was tuned (its gains depend on the tuning draw)."""
+        return any(is_tuned(t) for t in self.tuning.values())
+
+    def over_draws(self) -> stats.OverDraws | None:
+        """The row over its tuning draws (:func:`mfacjax.stats.over_draws` of every draw's paired
+        differences, this outcome's first), ``None`` when it has one draw."""
+        if not self.other_draws:
+            return None
+        return stats.over_draws([o.differences() for o in (self, *self.other_draws)], self.spec.delta,
+                                self.spec.direction)
+
+    def draws_record(self, od: stats.OverDraws | None = None) -> Draws:
+        """The row's :class:`~mfacjax.studies.claims.records.Draws` (``od``: :meth:`over_draws`)."""
+        outs = (self, *self.other_draws)
+        seeds = tuple(s for s in (tuning_seed_of(o) for o in outs) if s is not None) if self.tuned else ()
+        per = od.per_draw if od is not None else ((self.refereed(),) if self.tuned else ())
+        se = od.within_se if od is not None else tuple(_se(o.differences()) for o in outs[:len(per)])
+        rows = tuple(
+            DrawRow(tuning_seed_of(o), {k: t.chosen for k, t in o.tuning.items() if is_tuned(t)}, r.effect,
+                    (r.lo, r.hi), r.n, finite_or_none(e), r.p_claimed, r.p_opposite, r.p_equivalent, r.verdict)
+            for o, r, e in zip(outs, per, se))
+        if od is None:
+            note = self.draw_note or ("one tuning draw (--draws 1); the rule asks for >= 5 (--draws 5)" if self.tuned
+                                      else "no tuned arm (stated gains): one draw")
+            return Draws(1, seeds, rows, None, None, None, note)
+        p = od.pooled
+        pooled = Pooled(p.effect, (p.lo, p.hi), p.n, p.p_claimed, p.p_opposite, p.p_equivalent, p.verdict)
+        note = (f"{len(outs)} tuning draws, each on its own tuning keys and the same held-out keys; pooled over the "
+                f"draw means (t-interval over {len(outs)} draws)")
+        return Draws(len(outs), seeds, rows, pooled, od.agreement, od.verdict, note, stats.MIN_DRAW_AGREEMENT)
 
     def refereed(self) -> stats.Refereed:
         """The row refereed alone (:func:`mfacjax.stats.refereed` of the paired differences against
@@ -256,10 +325,26 @@ class Outcome:
         its notes."""
         e = self.effect()
         s = self.spec
-        r = self.refereed()
-        verdict = "error" if self.error is not None else r.verdict
+        od = self.over_draws() if self.error is None else None
+        draws = self.draws_record(od) if self.error is None else Draws(1, (), (), None, None, None,
+                                                                          "the experiment raised")
         notes = ([f"error: the experiment raised {self.error}"] if self.error is not None else []) + list(self.notes)
-        notes += [f"tuning of {arm}: {w}" for arm, t in self.tuning.items() for w in t.warnings]
+        for o in (self, *self.other_draws):  # every draw's tuning warnings, each said once
+            notes += [n for arm, t in o.tuning.items() for w in t.warnings
+                      if (n := f"tuning of {arm}: {w}") not in notes]
+        if od is None:
+            r = self.refereed()
+            effect, ci, n, dropped = e.effect, (e.lo, e.hi), e.n, e.dropped
+            referee, alone = Referee(r.p_claimed, r.p_opposite, r.p_equivalent, r.verdict, None), r.verdict
+        else:  # the pooled result over the draws (R15): Holm adjusts its p-values
+            p = od.pooled
+            effect, ci, alone = p.effect, (p.lo, p.hi), od.verdict
+            n = min(r.n for r in od.per_draw)
+            dropped = max(o.effect().dropped for o in (self, *self.other_draws))
+            referee = Referee(p.p_claimed, p.p_opposite, p.p_equivalent, od.verdict, None)
+            notes.append(f"draws: {draws.n} tuning draws, over the draws alone {od.verdict} (agreement "
+                         f"{od.agreement:.0%}; per draw {', '.join(r.verdict for r in od.per_draw)}; a primary row's "
+                         "verdict after Holm on the pooled p-values)")
         return ClaimRecord(
             s.id,
             s.role,
@@ -270,19 +355,44 @@ class Outcome:
             s.band,
             s.direction,
             s.delta,
-            e.effect,
-            (e.lo, e.hi),
-            e.n,
-            e.dropped,
-            verdict,
-            Referee(r.p_claimed, r.p_opposite, r.p_equivalent, r.verdict, None),
-            "error" if self.error is not None else stats.verdict(e.ci, s.direction),
+            effect,
+            ci,
+            n,
+            dropped,
+            "error" if self.error is not None else alone,
+            referee,
+            "error" if self.error is not None else stats.verdict(ci, s.direction),
             self.error,
             self.arms,
             dict(self.tuning),
             tuple(notes),
             self.wall_s,
+            draws,
         )
+
+
+def is_tuned(rec: Any) -> bool:
+    """Whether ``rec`` (an arm's tuning record) is that of a tuning step (not the stated gains)."""
+    return getattr(rec, "candidates", None) is not None
+
+
+def tuning_seed_of(o: Outcome) -> int | None:
+    """The root seed of the tuning keys of ``o``'s tuned arms (``None``: no tuned arm)."""
+    return next((t.tuning_seed for t in o.tuning.values() if is_tuned(t)), None)
+
+
+def _se(d: np.ndarray) -> float:
+    return float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size >= 2 else math.nan
+
+
+def _get(x: Any, f: str) -> Any:
+    return x.get(f) if isinstance(x, Mapping) else getattr(x, f, None)
+
+
+def pooled_n(r: ClaimRecord) -> int:
+    """The sample count a row's test ran over: its draws when pooled over draws, else its pairs."""
+    p = _get(r.draws, "pooled") if r.draws is not None else None
+    return int(_get(p, "n_draws")) if p is not None else r.n_seeds
 
 
 def referee_study(records: Sequence[ClaimRecord], alpha: float = 0.05) -> tuple[ClaimRecord, ...]:
@@ -290,9 +400,13 @@ def referee_study(records: Sequence[ClaimRecord], alpha: float = 0.05) -> tuple[
     :func:`mfacjax.stats.referee_rows`): the family is the primary rows that ran (``n_seeds`` ≥ 2,
     no error); each of the three families of one-sided p-values (claimed side beyond δ, opposite
     side beyond δ, inside ±δ) is adjusted over it and recorded in ``referee.holm``. Secondary and
-    control rows keep the verdict of the row alone (unadjusted, labelled by their role)."""
+    control rows keep the verdict of the row alone (unadjusted, labelled by their role).
+
+    A row over tuning draws (``draws.n`` >= 2) carries its pooled p-values (over the draw means,
+    :func:`mfacjax.stats.over_draws`) into the adjustment; its verdict stays ``draw-dependent`` when
+    its draws disagree, else is the Holm-adjusted pooled verdict."""
     fam = [i for i, r in enumerate(records) if r.role == "primary" and r.error is None and r.n_seeds >= 2]
-    rows = [stats.Refereed(records[i].effect, *records[i].ci95, records[i].n_seeds, records[i].delta,
+    rows = [stats.Refereed(records[i].effect, *records[i].ci95, pooled_n(records[i]), records[i].delta,
                            records[i].claimed_sign, records[i].referee.p_claimed, records[i].referee.p_opposite,
                            records[i].referee.p_equivalent) for i in fam]
     adjusted = stats.referee_rows(rows, alpha)
@@ -301,7 +415,9 @@ def referee_study(records: Sequence[ClaimRecord], alpha: float = 0.05) -> tuple[
     out = list(records)
     for j, (i, a) in enumerate(zip(fam, adjusted)):
         h = Holm(float(holm[0][j]), float(holm[1][j]), float(holm[2][j]), ids, alpha)
-        out[i] = records[i]._replace(verdict=a.verdict, referee=records[i].referee._replace(holm=h))
+        dependent = records[i].draws is not None and _get(records[i].draws, "verdict") == "draw-dependent"
+        out[i] = records[i]._replace(verdict="draw-dependent" if dependent else a.verdict,
+                                     referee=records[i].referee._replace(holm=h))
     return tuple(out)
 
 

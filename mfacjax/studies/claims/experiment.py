@@ -59,6 +59,12 @@ class Context:
             self._lv2 = (self.lv2_factory or feasible_scenario)()
         return self._lv2
 
+    def draw(self, j: int) -> Context:
+        """The context of tuning draw ``j`` (``mfacjax claims --draws``): the tuning keys of draw ``j``
+        (:meth:`~mfacjax.studies.claims.core.SeedSets.draw`), the same held-out keys, a tuning cache of
+        its own and this run's Lv.2 scenario."""
+        return Context(self.seeds.draw(j), self.tune, TuneCache(), lambda: self.lv2)
+
     @property
     def lv2_built(self) -> bool:
         """Whether an experiment of this run has used :attr:`lv2` (its record goes in the config)."""

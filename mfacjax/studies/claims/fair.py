@@ -108,7 +108,8 @@ class IterationBudget(NamedTuple):
 class TuningRecord(NamedTuple):
     """How one controller's gains were chosen (:func:`fair_gains`): every candidate (``stated`` and
     each method, :class:`StatedRow` / :class:`MethodRow`) with its validation cost, the ``chosen``
-    one by ``rule``, the budget, the keys, the objective and the tuning step's ``warnings``."""
+    one by ``rule``, the budget, the keys (``tuning_seed``: their root), the objective and the tuning step's
+    ``warnings``."""
 
     controller: str
     scenario: str
@@ -126,6 +127,8 @@ class TuningRecord(NamedTuple):
     warnings: tuple[str, ...]
     wall_s: float
     rule: str = "the candidate with the lowest validation cost (the stated gains included)"
+    #: the root seed of the tuning's training and validation keys (:attr:`SeedSets.tune_seed`: a draw's own)
+    tuning_seed: int | None = None
 
 
 class StatedOnly(NamedTuple):
@@ -188,7 +191,7 @@ def fair_gains(scenario: Any, controller: str, seeds: SeedSets, *, paths: tuple[
     h = horizon if horizon is not None else sz.tune_horizon
     prob = problem(with_claims_validity(scenario), controller=controller, horizon=h, overrides=overrides)
     paths = tuple(paths or default_paths(prob))
-    eng = engine(prob, paths, search_config(sz, seeds.seed, iterations=iterations))
+    eng = engine(prob, paths, search_config(sz, seeds.tune_seed, iterations=iterations))
     val, _ = eng.validator()
     stated = StatedRow(eng.gains_of(eng.z0), float(val(eng.z0[None, :])[0]))
     methods = {m: method_row(r) for m, r in S.run_methods(eng, sz.methods).items()}
@@ -212,6 +215,7 @@ def fair_gains(scenario: Any, controller: str, seeds: SeedSets, *, paths: tuple[
         all(r.untuned_beyond_one_batch for r in methods.values()),
         tuple(warnings_of(methods)),
         time.perf_counter() - t0,
+        tuning_seed=seeds.tune_seed,
     )
     return rows[best].gains, record
 

@@ -110,6 +110,57 @@ class Referee(NamedTuple):
     holm: Holm | None
 
 
+class DrawRow(NamedTuple):
+    """One tuning draw of a row (``mfacjax claims --draws``): the root seed of its tuning keys
+    (``tuning_seed``), the candidate each tuned arm kept (``chosen``: arm → candidate), its paired
+    effect over the held-out keys with the 95 % t-interval, pairs and within-draw standard error,
+    and the draw refereed alone (raw one-sided p-values, ``verdict``)."""
+
+    tuning_seed: int | None
+    chosen: dict[str, str]
+    effect: float
+    ci95: tuple[float, float]
+    n_seeds: int
+    within_se: float | None
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    verdict: str
+
+
+class Pooled(NamedTuple):
+    """The pooled effect of a row over its tuning draws (:func:`mfacjax.stats.over_draws`): the mean of
+    the draw means, its 95 % t-interval over the draws (``n_draws`` − 1 degrees of freedom: the
+    tuning's spread and the seeds' alike), the raw one-sided p-values (those Holm adjusts for a
+    primary row) and the pooled verdict of the row alone."""
+
+    effect: float
+    ci95: tuple[float, float]
+    n_draws: int
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    verdict: str
+
+
+class Draws(NamedTuple):
+    """A row's tuning draws: how many (``n``), the root seed of every draw's tuning keys
+    (``tuning_seeds``; empty when no arm of the row was tuned), the draws (``per_draw``, :class:`DrawRow`),
+    the pooled result (``pooled``, ``None`` for one draw), the share of draws whose verdict equals the
+    pooled one (``agreement``), the verdict over the draws alone (``verdict``: the pooled one, or
+    ``draw-dependent`` when fewer than ``min_agreement`` of the draws agree; ``None`` for one draw)
+    and why the row has the draws it has (``note``)."""
+
+    n: int
+    tuning_seeds: tuple[int, ...]
+    per_draw: tuple[DrawRow, ...]
+    pooled: Pooled | None
+    agreement: float | None
+    verdict: str | None
+    note: str
+    min_agreement: float | None = None
+
+
 class ClaimRecord(NamedTuple):
     """One claim's entry of ``claims.json`` (:data:`DEFINITIONS` says what each field holds)."""
 
@@ -134,6 +185,7 @@ class ClaimRecord(NamedTuple):
     tuning: Any
     notes: tuple[str, ...]
     wall_s: float
+    draws: Draws | None = None
 
     @classmethod
     def read(cls, entry: Mapping[str, Any]) -> ClaimRecord:
@@ -172,14 +224,19 @@ DEFINITIONS: tuple[tuple[str, str], ...] = (
     ("tuning", "per tuned controller: the candidates, their validation costs and what each method spent"),
     ("notes", "what the reader must know of this claim's run (pairing, tuning warnings, runs not made)"),
     ("wall_s", "wall-clock seconds of the claim's experiment, shared evenly among its claims [s]"),
+    ("draws", "the tuning draws of the row (mfacjax claims --draws N): n, the root seed of every draw's tuning keys, "
+              "per draw its chosen candidates, effect, 95 % CI, pairs and verdict alone, the pooled effect with the "
+              "t-interval over the draw means and its p-values, the agreement of the draws and their verdict "
+              "(draw-dependent when they disagree); a row with no tuned arm, or --no-tune, has one draw. With "
+              "n >= 2, effect, ci95, referee and verdict are the pooled ones"),
 )
 
 
 class RunConfig(NamedTuple):
     """How a claims run was configured (``claims.json`` ``config``): the ``sizes``, the ``seeds``
     (:class:`~mfacjax.studies.claims.core.SeedRecord`), ``tune``, the ``parts`` run, the Lv.2
-    scenario's record (``None`` when no part used it), the ``dtype``, the statuses of a valid run
-    and the rule of the fair comparison."""
+    scenario's record (``None`` when no part used it), the ``dtype``, the statuses of a valid run,
+    the tuning ``draws`` with their ``tuning_seeds`` and the rule of the fair comparison."""
 
     sizes: dict[str, Any]
     seeds: Any
@@ -188,6 +245,9 @@ class RunConfig(NamedTuple):
     lv2: Any
     valid_statuses: tuple[int, ...]
     dtype: str = "float32"
+    #: the tuning draws asked for (``--draws``) and the root seed of each draw's tuning keys
+    draws: int = 1
+    tuning_seeds: tuple[int, ...] = ()
     fair_comparison: str = (
         "each compared controller tuned by the same methods with the same budget on the same training keys "
         "(benchmark: the same wall-clock budget and iteration cap per method; AUV: the same number of "

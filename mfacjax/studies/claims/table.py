@@ -1,7 +1,9 @@
 """The printed claims table: from a ``claims.json`` summary (a finished run's, or one read back),
 one row per claim — id, role (primary / secondary / control), statement, effect measured, effect,
-95 % CI, the declared smallest effect of interest δ, n, verdict — as Markdown
-(:func:`markdown_table`) or aligned text (:func:`table`)."""
+95 % CI, the declared smallest effect of interest δ, n, the tuning draws, verdict — as Markdown
+(:func:`markdown_table`) or aligned text (:func:`table`). A row over N >= 2 tuning draws
+(``mfacjax claims --draws N``) shows its pooled effect and interval (over the draw means) and its
+pooled verdict, or ``draw-dependent`` where its draws disagree."""
 
 from __future__ import annotations
 
@@ -11,11 +13,18 @@ from typing import Any
 
 from mfacjax.studies.claims.records import Summary
 
-HEAD = ("claim", "role", "statement", "effect measured", "effect", "95 % CI", "δ", "n", "verdict")
+HEAD = ("claim", "role", "statement", "effect measured", "effect", "95 % CI", "δ", "n", "draws", "verdict")
 #: the columns of the aligned text table (statement and metric left out: see ``claims.json``)
-TEXT_COLUMNS = (0, 1, 4, 5, 6, 7, 8)
-#: the notes the text table repeats: claims not run, raised, and their tuning step's warnings
-NOTE_PREFIXES = ("not run", "error", "tuning of")
+TEXT_COLUMNS = (0, 1, 4, 5, 6, 7, 8, 9)
+#: the notes the text table repeats: claims not run, raised, their tuning step's warnings and their draws' verdicts
+NOTE_PREFIXES = ("not run", "error", "tuning of", "draws:")
+
+
+def _draws(d: Any) -> str:
+    """The draws column: the number of tuning draws (``—`` for a claims.json without them)."""
+    if d is None:
+        return "—"
+    return str(d.get("n") if isinstance(d, Mapping) else d.n)
 
 
 def _num(v: Any, fmt: str = ".3g") -> str:
@@ -23,8 +32,8 @@ def _num(v: Any, fmt: str = ".3g") -> str:
 
 
 def rows(summary: Mapping[str, Any]) -> list[list[str]]:
-    """One row per claim: id, role, statement, metric, effect, 95 % CI, δ, n, verdict (a claims.json
-    of the former rule, without role and δ, reads "—" there)."""
+    """One row per claim: id, role, statement, metric, effect, 95 % CI, δ, n, draws, verdict (a claims.json
+    of the former rule, without role, δ or draws, reads "—" there; with N >= 2 draws effect and CI are pooled)."""
     out = []
     for c in Summary.read(summary).claims:
         lo, hi = c.ci95
@@ -32,7 +41,7 @@ def rows(summary: Mapping[str, Any]) -> list[list[str]]:
         # a claim whose part did not run (--only) or raised shows that, not the rule's "inconclusive"
         shown = next((p for p in ("not run", "error") if any(n.startswith(p) for n in c.notes or ())), c.verdict)
         out.append([c.id, c.role or "—", c.statement, c.metric, _num(c.effect), ci, _num(c.delta), str(c.n_seeds),
-                    shown])
+                    _draws(c.draws), shown])
     return out
 
 
