@@ -212,3 +212,23 @@ def test_cli_two_draws_writes_the_draws_and_the_pooled_fields(c1_two_draws):
     assert by["C6"]["draws"]["n"] == 1 and "not run" in by["C6"]["draws"]["note"]
     head = next(line for line in text.splitlines() if line.startswith("claim"))
     assert "draws" in head and math.isfinite(by["C1a"]["effect"])
+
+
+def test_fair_gains_tunes_on_the_keys_of_its_draw(monkeypatch):
+    from mfacjax.studies.claims import fair
+
+    class Stop(Exception):
+        pass
+
+    seen = []
+
+    def config(sizes, seed, **kw):
+        seen.append(seed)
+        raise Stop
+
+    monkeypatch.setattr(fair, "search_config", config)
+    s = SeedSets(3, QUICK)
+    for j in (0, 1, 2):
+        with pytest.raises(Stop):
+            fair.fair_gains("benchmark", "ffdl", s.draw(j), horizon=8)
+    assert seen == [3, draw_seed(3, 1), draw_seed(3, 2)]
