@@ -232,3 +232,11 @@ def test_fair_gains_tunes_on_the_keys_of_its_draw(monkeypatch):
         with pytest.raises(Stop):
             fair.fair_gains("benchmark", "ffdl", s.draw(j), horizon=8)
     assert seen == [3, draw_seed(3, 1), draw_seed(3, 2)]
+
+
+def test_a_draw_is_one_context_shared_by_every_experiment_of_the_run():
+    ctx = Context(SeedSets(0, QUICK), lv2_factory=lambda: "lv2")
+    d1 = ctx.draw(1)
+    assert ctx.draw(1) is d1 and ctx.draw(2) is not d1  # one tuning cache per draw, as the run's own
+    assert d1.cache is not ctx.cache and d1.lv2 == "lv2" and ctx.lv2_built  # the run's scenario
+    assert d1.seeds.held_out is not None and d1.seeds.seed == ctx.seeds.seed

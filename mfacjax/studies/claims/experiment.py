@@ -46,6 +46,7 @@ class Context:
     cache: TuneCache = dataclasses.field(default_factory=TuneCache)
     lv2_factory: Callable[[], Any] | None = None
     _lv2: Any = dataclasses.field(default=None, init=False, repr=False)
+    _draws: dict[int, Context] = dataclasses.field(default_factory=dict, init=False, repr=False)
 
     @property
     def sizes(self) -> Any:
@@ -62,8 +63,11 @@ class Context:
     def draw(self, j: int) -> Context:
         """The context of tuning draw ``j`` (``mfacjax claims --draws``): the tuning keys of draw ``j``
         (:meth:`~mfacjax.studies.claims.core.SeedSets.draw`), the same held-out keys, a tuning cache of
-        its own and this run's Lv.2 scenario."""
-        return Context(self.seeds.draw(j), self.tune, TuneCache(), lambda: self.lv2)
+        its own, shared by every experiment of the draw as the run's is (made once per ``j``), and this run's
+        Lv.2 scenario."""
+        if j not in self._draws:
+            self._draws[j] = Context(self.seeds.draw(j), self.tune, TuneCache(), lambda: self.lv2)
+        return self._draws[j]
 
     @property
     def lv2_built(self) -> bool:
