@@ -6,6 +6,7 @@ pooled p-values carried into Holm over the primary rows."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import json
 import math
@@ -240,3 +241,84 @@ def test_a_draw_is_one_context_shared_by_every_experiment_of_the_run():
     assert ctx.draw(1) is d1 and ctx.draw(2) is not d1  # one tuning cache per draw, as the run's own
     assert d1.cache is not ctx.cache and d1.lv2 == "lv2" and ctx.lv2_built  # the run's scenario
     assert d1.seeds.held_out is not None and d1.seeds.seed == ctx.seeds.seed
+
+
+# --------------------------------------------------------------------------- --path: the Lv.2 rows per path
+
+
+def _path_outcome(spec, per_path, paths=("lv2", "survey", "long")):
+    outs = []
+    for name, diffs in zip(paths, per_path):
+        o = _outcome(spec, diffs) if len(diffs) > 1 else CL.Outcome(spec, diffs[0], np.zeros_like(diffs[0]))
+        o.path = name
+        outs.append(o)
+    outs[0].other_paths = outs[1:]
+    return outs[0]
+
+
+def test_a_row_over_paths_is_refereed_per_path_and_pooled_over_the_path_effects():
+    rng = np.random.default_rng(4)
+    per_path = [[-0.5 + rng.normal(0, 0.05, 16)], _draws((-0.4, -0.45), n=16, seed=5), [-0.6 + rng.normal(0, 0.05, 16)]]
+    o = _path_outcome(_spec(), per_path)
+    rec = o.record()
+    alone = [o.record_one(), *(p.record_one() for p in o.other_paths)]
+    assert [r.path for r in rec.paths.per_path] == ["lv2", "survey", "long"]
+    assert [r.n_draws for r in rec.paths.per_path] == [1, 2, 1]
+    assert [r.effect for r in rec.paths.per_path] == pytest.approx([r.effect for r in alone])
+    assert [r.verdict for r in rec.paths.per_path] == [r.verdict for r in alone]
+    want = stats.refereed([r.effect for r in alone], 0.1, "negative", warn_few=False)
+    assert rec.effect == pytest.approx(want.effect) and rec.ci95 == pytest.approx((want.lo, want.hi))
+    assert rec.referee.p_claimed == pytest.approx(want.p_claimed) and rec.paths.n == 3
+    assert rec.verdict == rec.paths.verdict
+    # Holm over the primary rows carries the pooled p-values over the paths
+    other = CL.Outcome(_spec("C3"), -0.3 + rng.normal(0, 0.1, 30), np.zeros(30))
+    recs = CL.referee_study([rec, other.record()])
+    assert recs[0].referee.holm.p_claimed == pytest.approx(stats.holm([want.p_claimed, other.refereed().p_claimed])[0])
+
+
+def test_paths_that_disagree_read_path_dependent():
+    rng = np.random.default_rng(6)
+    per_path = [[-0.5 + rng.normal(0, 0.01, 16)], [0.5 + rng.normal(0, 0.01, 16)]]
+    rec = _path_outcome(_spec(), per_path, ("lv2", "survey")).record()
+    assert [r.verdict for r in rec.paths.per_path] == ["supported", "contradicted"]
+    assert rec.verdict == "path-dependent" == rec.paths.verdict and rec.paths.agreement == 0.0
+    assert CL.referee_study([rec])[0].verdict == "path-dependent"
+    assert "paths: lv2 supported" in CL.table(_summary([rec]))
+
+
+def test_run_claims_runs_the_lv2_experiments_per_path(monkeypatch):
+    from mfacjax.studies import claims as C
+
+    seen = []
+
+    def run(ctx):
+        seen.append(ctx.lv2)
+        shift = {"lv2": -0.5, "survey": -0.4}[ctx.lv2]
+        d = shift + np.random.default_rng(1).normal(0, 0.01, ctx.sizes.held_out)
+        return [CL.Outcome(s, d, np.zeros_like(d)) for s in C.observer.EXPERIMENT.specs]
+
+    class FakeScenario(str):
+        def describe(self):
+            return {"path": str(self)}
+
+    monkeypatch.setattr(C, "path_scenario", FakeScenario)
+    exps = tuple(dataclasses.replace(e, run=run) if e.name == "observer" else e for e in C.EXPERIMENTS)
+    monkeypatch.setattr(C, "EXPERIMENTS", exps)
+    r = C.run_claims(QUICK, parts=("observer",), paths=("lv2", "survey"))
+    assert seen == ["lv2", "survey"]
+    by = {c["id"]: c for c in r.summary["claims"]}
+    c = by["C2a"]
+    assert [p["path"] for p in c["paths"]["per_path"]] == ["lv2", "survey"] and c["paths"]["n"] == 2
+    assert [p["effect"] for p in c["paths"]["per_path"]] == pytest.approx([-0.5, -0.4], abs=0.01)
+    assert c["effect"] == pytest.approx(-0.45, abs=0.01) and r.summary["config"]["paths"] == ["lv2", "survey"]
+    assert r.summary["config"]["lv2"] == {"lv2": {"path": "lv2"}, "survey": {"path": "survey"}}
+    assert by["C1a"]["paths"] is None  # not a Lv.2 row
+    with pytest.raises(ValueError, match="paths"):
+        C.run_claims(QUICK, parts=("observer",), paths=("nowhere",))
+
+
+def test_claims_refuses_an_unknown_or_repeated_path(tmp_path, capsys):
+    for argv in (["--path", "nowhere"], ["--path", "lv2", "--path", "lv2"]):
+        with pytest.raises(SystemExit) as e:
+            main(["claims", *argv, "--only", "observer", "--out", str(tmp_path)])
+        assert e.value.code == 2 and "--path" in capsys.readouterr().err

@@ -49,6 +49,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(pooled verdict, 'draw-dependent' when the draws disagree); the rule asks for >= 5, so the full study runs "
         "--draws 5 (N times the tuning and the runs of the parts with a tuned arm)",
     )
+    p.add_argument(
+        "--path",
+        action="append",
+        type=_path,
+        default=None,
+        metavar="NAME",
+        help="repeatable: run the Lv.2 rows (parts observer, learning, architecture) on this built-in path "
+        "(lv2, survey, long; its horizon planned from the path), each path with its own tuning; each row refereed "
+        "per path and pooled over the paths ('path-dependent' when they disagree); default: the feasible Lv.2 "
+        "path alone",
+    )
     p.add_argument("--only", type=_parts, default=None, metavar="PARTS", help=parts_help())
     p.add_argument("--table", default=None, metavar="FILE", help="print the table of an existing claims.json and exit")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
@@ -66,6 +77,15 @@ def _parts(text: str) -> tuple[str, ...]:
     return parts
 
 
+def _path(text: str) -> str:
+    """``--path``: a built-in path name (:data:`mfacjax.scenarios.lv2.PATH_NAMES`)."""
+    from mfacjax.scenarios.lv2 import PATH_NAMES, builtin_name
+
+    if builtin_name(text) is None:
+        raise argparse.ArgumentTypeError(f"{text!r}: --path must name a built-in path among {', '.join(PATH_NAMES)}")
+    return text
+
+
 def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.table is not None:
         path = Path(args.table)
@@ -79,6 +99,9 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
         print(markdown_table(summary) if args.markdown else table(summary))
         return 0
+    paths = tuple(args.path or ())
+    if len(set(paths)) != len(paths):
+        parser.error(f"--path: each path at most once, got {', '.join(paths)}")
     out = A.check_out_dir(parser, args.out)
     from mfacjax.studies.claims import FULL, PARTS, QUICK, Summary, markdown_table, run_claims
 
@@ -96,6 +119,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     auv = f"{sizes.budget_s:g} s and at most {sizes.budget} iterations" if sizes.auv_iterations is None else \
         f"{sizes.auv_iterations} iteration{'s' if sizes.auv_iterations > 1 else ''}"
     draws = "" if args.no_tune or args.draws == 1 else f", {args.draws} tuning draws"
+    draws += f"; Lv.2 rows on the paths {', '.join(paths)}" if paths else ""
     how = (
         "tuning off"
         if args.no_tune
@@ -109,7 +133,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         file=sys.stderr,
         flush=True,
     )
-    result = run_claims(sizes, seed=args.seed, tune=not args.no_tune, parts=parts, progress=tick, draws=args.draws)
+    result = run_claims(sizes, seed=args.seed, tune=not args.no_tune, parts=parts, progress=tick, draws=args.draws,
+                        paths=paths)
     paths = result.save(out, plot=not args.no_plot, progress=A.figure_line("claims"))
     from mfacjax._io import atomic_write
 

@@ -34,6 +34,7 @@ claims get the verdict ``"error"`` with the exception recorded (``mfacjax claims
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Sequence
 
@@ -54,7 +55,8 @@ from mfacjax.studies.claims.core import (
     referee_study,
     timed,
 )
-from mfacjax.studies.claims.experiment import Context, Experiment
+from mfacjax.scenarios.lv2 import PATH_NAMES, builtin_name
+from mfacjax.studies.claims.experiment import Context, Experiment, path_scenario
 from mfacjax.studies.claims.records import DEFINITIONS, ClaimRecord, RunConfig, Summary, arrays_of, to_json
 from mfacjax.studies.claims.table import markdown_table, rows, table
 from mfacjax.studies.result import StudyResult
@@ -71,7 +73,9 @@ VERDICT_RULE = (f"{stats.REFEREED_RULE}; the family of the Holm adjustment: the 
                 "error); secondary and control rows refereed alone (unadjusted), each labelled by its role; a control "
                 "row holds when it reads equivalent; with --draws N >= 2, a row with a tuned arm is refereed over "
                 "its N tuning draws: the t-test over the draw means (its p-values those Holm adjusts), draw-dependent "
-                f"when fewer than {stats.MIN_DRAW_AGREEMENT:.0%} of the draws give the pooled verdict")
+                f"when fewer than {stats.MIN_DRAW_AGREEMENT:.0%} of the draws give the pooled verdict; with --path, "
+                "a Lv.2 row is refereed per path and over the paths alike (the t-test over the path effects, "
+                "path-dependent when the paths disagree)")
 
 __all__ = [
     "DEFINITIONS",
@@ -181,9 +185,32 @@ def _run_draws(e: Experiment, ctx: Context, draws: int,
     return first
 
 
+def _run_paths(e: Experiment, contexts: dict[str, Context], draws: int,
+               progress: Callable[[str, float], None] | None = None, t0: float = 0.0) -> list[Outcome]:
+    """``e``'s outcomes on every path of ``contexts`` (path → its context, in order; each over
+    ``draws`` tuning draws, :func:`_run_draws`): the first path's outcomes, each carrying the same row
+    on the others (``Outcome.other_paths``); an experiment that raised on a path: its error rows."""
+    per = []
+    for k, (name, c) in enumerate(contexts.items()):
+        outs = _run_draws(e, c, draws, progress, t0)
+        if any(o.error is not None for o in outs):
+            for o in outs:
+                o.error = f"on path {name}: {o.error}"
+            return outs
+        for o in outs:
+            o.path = name
+        per.append(outs)
+        if progress is not None and k < len(contexts) - 1:
+            progress(f"{e.name} path {name}", time.perf_counter() - t0)
+    for i, o in enumerate(per[0]):
+        o.other_paths = [outs[i] for outs in per[1:]]
+        o.wall_s += sum(outs[i].wall_s for outs in per[1:])
+    return per[0]
+
+
 def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: Sequence[str] = PARTS,
                progress: Callable[[str, float], None] | None = None, context: Context | None = None,
-               draws: int = 1) -> StudyResult:
+               draws: int = 1, paths: Sequence[str] = ()) -> StudyResult:
     """Run the experiments of ``parts`` at ``sizes`` and return the ``claims`` study: summary
     :class:`~mfacjax.studies.claims.records.Summary` as JSON, the arrays of every figure (by tree
     path: ``<claim id>/<arm or part>/<field>``) and one figure per claim (``claim_<id>.png``). A
@@ -191,18 +218,28 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
     experiment raised gets the verdict *error* with the exception (``summary["errors"]``).
     ``context`` (default: a new one of ``sizes``, ``seed`` and ``tune``) is what the experiments
     share. ``draws`` >= 2: every row with a tuned arm is tuned ``draws`` times on independent tuning
-    keys and refereed over the draws (:func:`mfacjax.stats.over_draws`; docs/claims.md, "Tuning draws")."""
+    keys and refereed over the draws (:func:`mfacjax.stats.over_draws`; docs/claims.md, "Tuning draws").
+    ``paths`` (built-in Lv.2 path names, ``--path``): the Lv.2 experiments (``Experiment.on_lv2``) run
+    on each path, every path with its own tuning, and each of their rows is refereed per path and
+    pooled over the paths (docs/claims.md, "Paths"); the others run once."""
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ValueError(f"draws (the tuning draws, --draws) must be an integer >= 1, got {draws!r}")
+    paths = tuple(paths)
+    if len(set(paths)) != len(paths) or any(builtin_name(p) is None for p in paths):
+        raise ValueError(f"paths (--path) must be distinct built-in paths among {PATH_NAMES}, got {list(paths)}")
     chosen = [experiment(p) for p in parts]  # a ValueError naming the parts, before anything runs
     t0 = time.perf_counter()
     ctx = context if context is not None else Context(SeedSets(seed, sizes), tune)
+    on_path = {p: Context(ctx.seeds, ctx.tune, lv2_factory=functools.partial(path_scenario, p)) for p in paths}
     if learning.EXPERIMENT in chosen:  # the arms exist on the scenario they run on, before anything runs
-        learning.check_arms(ctx.lv2, ctx.sizes.learning_arms)
+        for c in on_path.values() or (ctx,):
+            learning.check_arms(c.lv2, ctx.sizes.learning_arms)
     done: dict[str, Outcome] = {}
     for e in EXPERIMENTS:
         if e in chosen:
-            done.update((o.spec.id, o) for o in _run_draws(e, ctx, draws, progress, t0))
+            outs = (_run_paths(e, on_path, draws, progress, t0) if paths and e.on_lv2
+                    else _run_draws(e, ctx, draws, progress, t0))
+            done.update((o.spec.id, o) for o in outs)
             if progress is not None:
                 progress(e.name, time.perf_counter() - t0)
     outcomes = [done.get(s.id) or Outcome.not_run(s) for s in SPECS]
@@ -215,10 +252,12 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
         ctx.seeds.record(),
         ctx.tune,
         tuple(parts),
-        ctx.lv2.describe() if ctx.lv2_built else None,
+        ({p: c.lv2.describe() for p, c in on_path.items() if c.lv2_built} or None) if paths
+        else ctx.lv2.describe() if ctx.lv2_built else None,
         VALID_STATUSES,
         draws=draws,
         tuning_seeds=tuple(ctx.seeds.draw(j).tune_seed for j in range(draws)) if ctx.tune else (),
+        paths=paths,
     )
     summary = Summary(
         records,

@@ -562,5 +562,5 @@ def _c5_figure(arrays: ECArrays, *, pairs: dict[str, Pair]) -> Any:
 
 #: E-C as an experiment of the claims study
 EXPERIMENT = Experiment(
-    "architecture", SPECS, run, "the multi closed loop converges faster and is less sensitive to jumps"
+    "architecture", SPECS, run, "the multi closed loop converges faster and is less sensitive to jumps", on_lv2=True
 )

@@ -36,15 +36,18 @@ from mfacjax import stats
 from mfacjax._validate import check_ci_seeds, check_int
 from mfacjax.base import Status
 from mfacjax.tuning.search import DEFAULT_METHODS, METHODS
-from mfacjax.studies.claims.records import ClaimRecord, Draws, DrawRow, Holm, Pooled, Referee, finite_or_none
+from mfacjax.studies.claims.records import (ClaimRecord, Draws, DrawRow, Holm, PathRow, Paths, Pooled, Referee,
+                                            finite_or_none)
 from mfacjax.studies.claims.arms import FULL_LEARNING_ARMS, QUICK_LEARNING_ARMS, LearningArm, as_arm
 
 #: the statuses of a valid run (module docstring): completed missions only
 VALID_STATUSES: tuple[int, ...] = (int(Status.OK),)
 #: the verdicts of a claim record: the refereed rule's (:data:`mfacjax.stats.REFEREED_VERDICTS`),
 #: ``"draw-dependent"`` (a tuned row over ``--draws`` N >= 2 whose draws disagree: :func:`mfacjax.stats.over_draws`)
-#: and ``"error"`` (its experiment raised)
-VERDICTS: tuple[str, ...] = (*stats.REFEREED_VERDICTS, "draw-dependent", "error")
+#: ``"path-dependent"`` (a Lv.2 row over ``--path`` paths that disagree) and ``"error"`` (its experiment raised)
+VERDICTS: tuple[str, ...] = (*stats.REFEREED_VERDICTS, "draw-dependent", "path-dependent", "error")
+#: the verdicts of a row whose draws (``--draws``) or paths (``--path``) disagree: kept through Holm
+DEPENDENT: tuple[str, ...] = ("draw-dependent", "path-dependent")
 #: the role of a row of the table (docs/claims.md): ``primary`` (the paper's claim in its own form; its verdict Holm-
 #: adjusted over the primary rows of the run), ``secondary`` (a variant, a sweep value, a share: refereed alone,
 #: unadjusted) and ``control`` (a negative control: the statistic with the cause removed, refereed alone; it
@@ -257,6 +260,10 @@ class Outcome:
     other_draws: list[Outcome] = dataclasses.field(default_factory=list)
     #: why the row has one draw, when it has one (``""``: said by :meth:`draws_record`)
     draw_note: str = ""
+    #: the built-in Lv.2 path it ran on (``mfacjax claims --path``; ``None``: the feasible Lv.2 path, no ``--path``)
+    path: str | None = None
+    #: the row on the further paths of ``--path`` (each with its own ``path``, draws and tuning)
+    other_paths: list[Outcome] = dataclasses.field(default_factory=list)
 
     @classmethod
     def errored(cls, spec: ClaimSpec, exc: BaseException) -> Outcome:
@@ -319,7 +326,36 @@ class Outcome:
         return stats.refereed(d, self.spec.delta, self.spec.direction)
 
     def record(self) -> ClaimRecord:
-        """The claim's entry of ``claims.json``, its verdict that of the row refereed alone (the
+        """The claim's entry of ``claims.json`` (:meth:`record_one`); a row run on several paths
+        (``--path``) is pooled over them: the t-test over the path effects (each pooled over its draws
+        where it has several), ``path-dependent`` when fewer than :data:`mfacjax.stats.MIN_DRAW_AGREEMENT`
+        of the paths give the pooled verdict."""
+        one = self.record_one()
+        if self.path is None or self.error is not None:
+            return one
+        outs = (self, *self.other_paths)
+        recs = [one, *(o.record_one() for o in self.other_paths)]
+        rows = tuple(PathRow(o.path, r.effect, r.ci95, r.n_seeds, r.draws.n, r.referee.p_claimed,
+                             r.referee.p_opposite, r.referee.p_equivalent, r.verdict) for o, r in zip(outs, recs))
+        if len(outs) == 1:
+            return one._replace(paths=Paths(1, rows))
+        s = self.spec
+        p = stats.refereed([r.effect for r in recs], s.delta, s.direction, warn_few=False)
+        agree = float(np.mean([r.verdict == p.verdict for r in recs]))
+        verdict = p.verdict if agree >= stats.MIN_DRAW_AGREEMENT else "path-dependent"
+        paths = Paths(len(outs), rows, p.effect, (p.lo, p.hi), p.p_claimed, p.p_opposite, p.p_equivalent, p.verdict,
+                      agree, verdict, stats.MIN_DRAW_AGREEMENT)
+        note = (f"paths: {', '.join(f'{r.path} {r.verdict} {r.effect:.3g}' for r in rows)}; over the {len(outs)} "
+                f"paths alone {verdict} (agreement {agree:.0%}; a primary row's verdict after Holm on the pooled "
+                "p-values)")
+        return one._replace(effect=p.effect, ci95=(p.lo, p.hi), n_seeds=min(r.n_seeds for r in recs),
+                            seeds_dropped=max(r.seeds_dropped for r in recs), verdict=verdict,
+                            referee=Referee(p.p_claimed, p.p_opposite, p.p_equivalent, verdict, None),
+                            verdict_vs_zero=stats.verdict((p.lo, p.hi), s.direction),
+                            notes=(*one.notes, note), wall_s=sum(r.wall_s for r in recs), paths=paths)
+
+    def record_one(self) -> ClaimRecord:
+        """The claim's entry of ``claims.json`` on its one path, its verdict that of the row refereed alone (the
         primary rows' verdicts are Holm-adjusted by :func:`referee_study`); the tuning step's warnings
         of every arm (an overrun wall-clock budget, an arm untuned beyond one batch) are repeated in
         its notes."""
@@ -390,7 +426,10 @@ def _get(x: Any, f: str) -> Any:
 
 
 def pooled_n(r: ClaimRecord) -> int:
-    """The sample count a row's test ran over: its draws when pooled over draws, else its pairs."""
+    """The sample count a row's test ran over: its paths when pooled over paths, its draws when pooled
+    over draws, else its pairs."""
+    if r.paths is not None and (_get(r.paths, "n") or 0) >= 2:
+        return int(_get(r.paths, "n"))
     p = _get(r.draws, "pooled") if r.draws is not None else None
     return int(_get(p, "n_draws")) if p is not None else r.n_seeds
 
@@ -403,8 +442,9 @@ def referee_study(records: Sequence[ClaimRecord], alpha: float = 0.05) -> tuple[
     control rows keep the verdict of the row alone (unadjusted, labelled by their role).
 
     A row over tuning draws (``draws.n`` >= 2) carries its pooled p-values (over the draw means,
-    :func:`mfacjax.stats.over_draws`) into the adjustment; its verdict stays ``draw-dependent`` when
-    its draws disagree, else is the Holm-adjusted pooled verdict."""
+    :func:`mfacjax.stats.over_draws`) into the adjustment, a row over paths (``paths.n`` >= 2) those
+    over the path effects; its verdict stays ``draw-dependent`` / ``path-dependent`` when its draws /
+    paths disagree, else is the Holm-adjusted pooled verdict."""
     fam = [i for i, r in enumerate(records) if r.role == "primary" and r.error is None and r.n_seeds >= 2]
     rows = [stats.Refereed(records[i].effect, *records[i].ci95, pooled_n(records[i]), records[i].delta,
                            records[i].claimed_sign, records[i].referee.p_claimed, records[i].referee.p_opposite,
@@ -415,8 +455,8 @@ def referee_study(records: Sequence[ClaimRecord], alpha: float = 0.05) -> tuple[
     out = list(records)
     for j, (i, a) in enumerate(zip(fam, adjusted)):
         h = Holm(float(holm[0][j]), float(holm[1][j]), float(holm[2][j]), ids, alpha)
-        dependent = records[i].draws is not None and _get(records[i].draws, "verdict") == "draw-dependent"
-        out[i] = records[i]._replace(verdict="draw-dependent" if dependent else a.verdict,
+        dependent = records[i].verdict in DEPENDENT  # the draws or paths disagree: so it stays
+        out[i] = records[i]._replace(verdict=records[i].verdict if dependent else a.verdict,
                                      referee=records[i].referee._replace(holm=h))
     return tuple(out)
 

@@ -79,12 +79,15 @@ class Context:
 class Experiment:
     """One experiment of the claims study: ``name`` (its ``--only`` part), the claims it tests
     (``specs``, in the order of the table), ``run(ctx)`` returning one outcome per spec, and what
-    the table of docs/claims.md says of it (``summary``: the claims in a few words)."""
+    the table of docs/claims.md says of it (``summary``: the claims in a few words); ``on_lv2``: it runs on
+    the context's Lv.2 scenario (``--path`` runs it once per path)."""
 
     name: str
     specs: tuple[ClaimSpec, ...]
     run: Callable[[Context], Sequence[Outcome]]
     summary: str = ""
+    #: whether it is measured on :attr:`Context.lv2` (the Lv.2 rows: ``mfacjax claims --path`` runs it per path)
+    on_lv2: bool = False
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.isidentifier():
@@ -101,6 +104,17 @@ class Experiment:
                 f"experiment {self.name!r} must return the outcomes of {[s.id for s in self.specs]}, got {got}"
             )
         return out
+
+
+def path_scenario(name: str) -> Any:
+    """Lv.2 on the built-in path ``name`` (:data:`mfacjax.scenarios.lv2.PATH_NAMES`; its horizon
+    planned from the path): the scenario of the Lv.2 rows under ``mfacjax claims --path NAME``."""
+    from mfacjax import scenarios
+    from mfacjax.scenarios.lv2 import PATH_NAMES, builtin_name
+
+    if builtin_name(name) is None:
+        raise ValueError(f"path must be one of the built-in paths {PATH_NAMES}, got {name!r}")
+    return scenarios.get("lv2", path=name)
 
 
 def feasible_scenario() -> Any:

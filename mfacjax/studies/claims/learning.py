@@ -328,4 +328,4 @@ def _figure(runs: Mapping[str, TrialRun], *, arms: tuple[LearningArm, ...], labe
 
 
 #: E-A as an experiment of the claims study
-EXPERIMENT = Experiment("learning", (C3,), run, "it learns from repeated iterations")
+EXPERIMENT = Experiment("learning", (C3,), run, "it learns from repeated iterations", on_lv2=True)

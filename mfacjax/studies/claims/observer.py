@@ -973,4 +973,4 @@ def _figure(arrays: ObserverArrays, *, arms: Sequence[Arm]) -> Any:
 
 
 #: E-B as an experiment of the claims study
-EXPERIMENT = Experiment("observer", SPECS, run, "the IESO estimates and compensates the disturbance")
+EXPERIMENT = Experiment("observer", SPECS, run, "the IESO estimates and compensates the disturbance", on_lv2=True)

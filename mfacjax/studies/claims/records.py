@@ -161,6 +161,42 @@ class Draws(NamedTuple):
     min_agreement: float | None = None
 
 
+class PathRow(NamedTuple):
+    """A row on one Lv.2 path (``mfacjax claims --path``): the built-in ``path``, its effect with the 95 %
+    interval (pooled over its tuning draws where it has several), its pairs, its tuning draws, its raw
+    one-sided p-values and its verdict alone."""
+
+    path: str
+    effect: float
+    ci95: tuple[float, float]
+    n_seeds: int
+    n_draws: int
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    verdict: str
+
+
+class Paths(NamedTuple):
+    """A Lv.2 row over the paths of ``--path`` (``n`` of them): each path's result (``per_path``,
+    :class:`PathRow`) and, for ``n`` >= 2, the pooled effect with the t-interval over the path effects
+    (``n`` − 1 degrees of freedom), its raw one-sided p-values (those Holm adjusts for a primary row),
+    the pooled verdict alone, the share of paths whose verdict equals it (``agreement``) and the
+    ``verdict`` over the paths (``path-dependent`` when fewer than ``min_agreement`` of them agree)."""
+
+    n: int
+    per_path: tuple[PathRow, ...]
+    effect: float | None = None
+    ci95: tuple[float, float] | None = None
+    p_claimed: float | None = None
+    p_opposite: float | None = None
+    p_equivalent: float | None = None
+    pooled_verdict: str | None = None
+    agreement: float | None = None
+    verdict: str | None = None
+    min_agreement: float | None = None
+
+
 class ClaimRecord(NamedTuple):
     """One claim's entry of ``claims.json`` (:data:`DEFINITIONS` says what each field holds)."""
 
@@ -186,6 +222,7 @@ class ClaimRecord(NamedTuple):
     notes: tuple[str, ...]
     wall_s: float
     draws: Draws | None = None
+    paths: Paths | None = None
 
     @classmethod
     def read(cls, entry: Mapping[str, Any]) -> ClaimRecord:
@@ -229,6 +266,11 @@ DEFINITIONS: tuple[tuple[str, str], ...] = (
               "t-interval over the draw means and its p-values, the agreement of the draws and their verdict "
               "(draw-dependent when they disagree); a row with no tuned arm, or --no-tune, has one draw. With "
               "n >= 2, effect, ci95, referee and verdict are the pooled ones"),
+    ("paths", "a Lv.2 row run on the paths of mfacjax claims --path (null without --path): per path its effect, 95 % "
+              "CI, pairs, tuning draws, p-values and verdict alone; with two or more paths the pooled effect with the "
+              "t-interval over the path effects, its p-values, the agreement of the paths and their verdict "
+              "(path-dependent when they disagree); then effect, ci95, referee and verdict are the pooled ones and "
+              "arms, tuning and draws those of the first path"),
 )
 
 
@@ -248,6 +290,8 @@ class RunConfig(NamedTuple):
     #: the tuning draws asked for (``--draws``) and the root seed of each draw's tuning keys
     draws: int = 1
     tuning_seeds: tuple[int, ...] = ()
+    #: the built-in paths of the Lv.2 rows (``--path``; empty: the feasible Lv.2 path alone, ``lv2`` its record)
+    paths: tuple[str, ...] = ()
     fair_comparison: str = (
         "each compared controller tuned by the same methods with the same budget on the same training keys "
         "(benchmark: the same wall-clock budget and iteration cap per method; AUV: the same number of "

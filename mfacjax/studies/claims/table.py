@@ -3,7 +3,8 @@ one row per claim — id, role (primary / secondary / control), statement, effec
 95 % CI, the declared smallest effect of interest δ, n, the tuning draws, verdict — as Markdown
 (:func:`markdown_table`) or aligned text (:func:`table`). A row over N >= 2 tuning draws
 (``mfacjax claims --draws N``) shows its pooled effect and interval (over the draw means) and its
-pooled verdict, or ``draw-dependent`` where its draws disagree."""
+pooled verdict, or ``draw-dependent`` where its draws disagree; a Lv.2 row over the paths of ``--path``
+its effect pooled over the paths, or ``path-dependent``."""
 
 from __future__ import annotations
 
@@ -16,8 +17,8 @@ from mfacjax.studies.claims.records import Summary
 HEAD = ("claim", "role", "statement", "effect measured", "effect", "95 % CI", "δ", "n", "draws", "verdict")
 #: the columns of the aligned text table (statement and metric left out: see ``claims.json``)
 TEXT_COLUMNS = (0, 1, 4, 5, 6, 7, 8, 9)
-#: the notes the text table repeats: claims not run, raised, their tuning step's warnings and their draws' verdicts
-NOTE_PREFIXES = ("not run", "error", "tuning of", "draws:")
+#: the notes the text table repeats: claims not run, raised, their tuning warnings, their draws' and paths' verdicts
+NOTE_PREFIXES = ("not run", "error", "tuning of", "draws:", "paths:")
 
 
 def _draws(d: Any) -> str:
