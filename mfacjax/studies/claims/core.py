@@ -355,10 +355,11 @@ class Outcome:
                             notes=(*one.notes, note), wall_s=sum(r.wall_s for r in recs), paths=paths)
 
     def record_one(self) -> ClaimRecord:
-        """The claim's entry of ``claims.json`` on its one path, its verdict that of the row refereed alone (the
-        primary rows' verdicts are Holm-adjusted by :func:`referee_study`); the tuning step's warnings
-        of every arm (an overrun wall-clock budget, an arm untuned beyond one batch) are repeated in
-        its notes."""
+        """The claim's entry of ``claims.json`` on its one path, its verdict that of the row refereed
+        alone (the primary rows' verdicts are Holm-adjusted by :func:`referee_study`) — over its tuning
+        draws when it has several (:meth:`over_draws`: effect, interval and p-values pooled over the
+        draw means); the tuning step's warnings of every arm and draw (an overrun wall-clock budget, an
+        arm untuned beyond one batch) are repeated in its notes, each once."""
         e = self.effect()
         s = self.spec
         od = self.over_draws() if self.error is None else None
