@@ -46,6 +46,7 @@ class Context:
     cache: TuneCache = dataclasses.field(default_factory=TuneCache)
     lv2_factory: Callable[[], Any] | None = None
     _lv2: Any = dataclasses.field(default=None, init=False, repr=False)
+    _draws: dict[int, Context] = dataclasses.field(default_factory=dict, init=False, repr=False)
 
     @property
     def sizes(self) -> Any:
@@ -59,6 +60,15 @@ class Context:
             self._lv2 = (self.lv2_factory or feasible_scenario)()
         return self._lv2
 
+    def draw(self, j: int) -> Context:
+        """The context of tuning draw ``j`` (``mfacjax claims --draws``): the tuning keys of draw ``j``
+        (:meth:`~mfacjax.studies.claims.core.SeedSets.draw`), the same held-out keys, a tuning cache of
+        its own, shared by every experiment of the draw as the run's is (made once per ``j``), and this run's
+        Lv.2 scenario."""
+        if j not in self._draws:
+            self._draws[j] = Context(self.seeds.draw(j), self.tune, TuneCache(), lambda: self.lv2)
+        return self._draws[j]
+
     @property
     def lv2_built(self) -> bool:
         """Whether an experiment of this run has used :attr:`lv2` (its record goes in the config)."""
@@ -69,12 +79,15 @@ class Context:
 class Experiment:
     """One experiment of the claims study: ``name`` (its ``--only`` part), the claims it tests
     (``specs``, in the order of the table), ``run(ctx)`` returning one outcome per spec, and what
-    the table of docs/claims.md says of it (``summary``: the claims in a few words)."""
+    the table of docs/claims.md says of it (``summary``: the claims in a few words); ``on_lv2``: it runs on
+    the context's Lv.2 scenario (``--path`` runs it once per path)."""
 
     name: str
     specs: tuple[ClaimSpec, ...]
     run: Callable[[Context], Sequence[Outcome]]
     summary: str = ""
+    #: whether it is measured on :attr:`Context.lv2` (the Lv.2 rows: ``mfacjax claims --path`` runs it per path)
+    on_lv2: bool = False
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.isidentifier():
@@ -91,6 +104,17 @@ class Experiment:
                 f"experiment {self.name!r} must return the outcomes of {[s.id for s in self.specs]}, got {got}"
             )
         return out
+
+
+def path_scenario(name: str) -> Any:
+    """Lv.2 on the built-in path ``name`` (:data:`mfacjax.scenarios.lv2.PATH_NAMES`; its horizon
+    planned from the path): the scenario of the Lv.2 rows under ``mfacjax claims --path NAME``."""
+    from mfacjax import scenarios
+    from mfacjax.scenarios.lv2 import PATH_NAMES, builtin_name
+
+    if builtin_name(name) is None:
+        raise ValueError(f"path must be one of the built-in paths {PATH_NAMES}, got {name!r}")
+    return scenarios.get("lv2", path=name)
 
 
 def feasible_scenario() -> Any:

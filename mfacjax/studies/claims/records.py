@@ -110,6 +110,93 @@ class Referee(NamedTuple):
     holm: Holm | None
 
 
+class DrawRow(NamedTuple):
+    """One tuning draw of a row (``mfacjax claims --draws``): the root seed of its tuning keys
+    (``tuning_seed``), the candidate each tuned arm kept (``chosen``: arm → candidate), its paired
+    effect over the held-out keys with the 95 % t-interval, pairs and within-draw standard error,
+    and the draw refereed alone (raw one-sided p-values, ``verdict``)."""
+
+    tuning_seed: int | None
+    chosen: dict[str, str]
+    effect: float
+    ci95: tuple[float, float]
+    n_seeds: int
+    within_se: float | None
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    verdict: str
+
+
+class Pooled(NamedTuple):
+    """The pooled effect of a row over its tuning draws (:func:`mfacjax.stats.over_draws`): the mean of
+    the draw means, its 95 % t-interval over the draws (``n_draws`` − 1 degrees of freedom: the
+    tuning's spread and the seeds' alike), the raw one-sided p-values (those Holm adjusts for a
+    primary row) and the pooled verdict of the row alone."""
+
+    effect: float
+    ci95: tuple[float, float]
+    n_draws: int
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    verdict: str
+
+
+class Draws(NamedTuple):
+    """A row's tuning draws: how many (``n``), the root seed of every draw's tuning keys
+    (``tuning_seeds``; empty when no arm of the row was tuned), the draws (``per_draw``, :class:`DrawRow`),
+    the pooled result (``pooled``, ``None`` for one draw), the share of draws whose verdict equals the
+    pooled one (``agreement``), the verdict over the draws alone (``verdict``: the pooled one, or
+    ``draw-dependent`` when fewer than ``min_agreement`` of the draws agree; ``None`` for one draw)
+    and why the row has the draws it has (``note``)."""
+
+    n: int
+    tuning_seeds: tuple[int, ...]
+    per_draw: tuple[DrawRow, ...]
+    pooled: Pooled | None
+    agreement: float | None
+    verdict: str | None
+    note: str
+    min_agreement: float | None = None
+
+
+class PathRow(NamedTuple):
+    """A row on one Lv.2 path (``mfacjax claims --path``): the built-in ``path``, its effect with the 95 %
+    interval (pooled over its tuning draws where it has several), its pairs, its tuning draws, its raw
+    one-sided p-values and its verdict alone."""
+
+    path: str
+    effect: float
+    ci95: tuple[float, float]
+    n_seeds: int
+    n_draws: int
+    p_claimed: float
+    p_opposite: float
+    p_equivalent: float
+    verdict: str
+
+
+class Paths(NamedTuple):
+    """A Lv.2 row over the paths of ``--path`` (``n`` of them): each path's result (``per_path``,
+    :class:`PathRow`) and, for ``n`` >= 2, the pooled effect with the t-interval over the path effects
+    (``n`` − 1 degrees of freedom), its raw one-sided p-values (those Holm adjusts for a primary row),
+    the pooled verdict alone, the share of paths whose verdict equals it (``agreement``) and the
+    ``verdict`` over the paths (``path-dependent`` when fewer than ``min_agreement`` of them agree)."""
+
+    n: int
+    per_path: tuple[PathRow, ...]
+    effect: float | None = None
+    ci95: tuple[float, float] | None = None
+    p_claimed: float | None = None
+    p_opposite: float | None = None
+    p_equivalent: float | None = None
+    pooled_verdict: str | None = None
+    agreement: float | None = None
+    verdict: str | None = None
+    min_agreement: float | None = None
+
+
 class ClaimRecord(NamedTuple):
     """One claim's entry of ``claims.json`` (:data:`DEFINITIONS` says what each field holds)."""
 
@@ -134,6 +221,8 @@ class ClaimRecord(NamedTuple):
     tuning: Any
     notes: tuple[str, ...]
     wall_s: float
+    draws: Draws | None = None
+    paths: Paths | None = None
 
     @classmethod
     def read(cls, entry: Mapping[str, Any]) -> ClaimRecord:
@@ -172,14 +261,24 @@ DEFINITIONS: tuple[tuple[str, str], ...] = (
     ("tuning", "per tuned controller: the candidates, their validation costs and what each method spent"),
     ("notes", "what the reader must know of this claim's run (pairing, tuning warnings, runs not made)"),
     ("wall_s", "wall-clock seconds of the claim's experiment, shared evenly among its claims [s]"),
+    ("draws", "the tuning draws of the row (mfacjax claims --draws N): n, the root seed of every draw's tuning keys, "
+              "per draw its chosen candidates, effect, 95 % CI, pairs and verdict alone, the pooled effect with the "
+              "t-interval over the draw means and its p-values, the agreement of the draws and their verdict "
+              "(draw-dependent when they disagree); a row with no tuned arm, or --no-tune, has one draw. With "
+              "n >= 2, effect, ci95, referee and verdict are the pooled ones"),
+    ("paths", "a Lv.2 row run on the paths of mfacjax claims --path (null without --path): per path its effect, 95 % "
+              "CI, pairs, tuning draws, p-values and verdict alone; with two or more paths the pooled effect with the "
+              "t-interval over the path effects, its p-values, the agreement of the paths and their verdict "
+              "(path-dependent when they disagree); then effect, ci95, referee and verdict are the pooled ones and "
+              "arms, tuning and draws those of the first path"),
 )
 
 
 class RunConfig(NamedTuple):
     """How a claims run was configured (``claims.json`` ``config``): the ``sizes``, the ``seeds``
     (:class:`~mfacjax.studies.claims.core.SeedRecord`), ``tune``, the ``parts`` run, the Lv.2
-    scenario's record (``None`` when no part used it), the ``dtype``, the statuses of a valid run
-    and the rule of the fair comparison."""
+    scenario's record (``None`` when no part used it), the ``dtype``, the statuses of a valid run,
+    the tuning ``draws`` with their ``tuning_seeds`` and the rule of the fair comparison."""
 
     sizes: dict[str, Any]
     seeds: Any
@@ -188,6 +287,11 @@ class RunConfig(NamedTuple):
     lv2: Any
     valid_statuses: tuple[int, ...]
     dtype: str = "float32"
+    #: the tuning draws asked for (``--draws``) and the root seed of each draw's tuning keys
+    draws: int = 1
+    tuning_seeds: tuple[int, ...] = ()
+    #: the built-in paths of the Lv.2 rows (``--path``; empty: the feasible Lv.2 path alone, ``lv2`` its record)
+    paths: tuple[str, ...] = ()
     fair_comparison: str = (
         "each compared controller tuned by the same methods with the same budget on the same training keys "
         "(benchmark: the same wall-clock budget and iteration cap per method; AUV: the same number of "
