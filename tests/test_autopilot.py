@@ -47,6 +47,7 @@ def test_ieso_ffdl_completes_the_path_and_beats_cfdl():
     assert x_ieso < 0.95 * x_cfdl, (x_ieso, x_cfdl)
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_surfaced_means_back_at_the_surface_after_having_dived():
     """The launch at the surface, riding the waves before the vehicle has speed, is not a failure;
     rising above ``surface_depth`` once deeper than ``dive_depth`` is."""

@@ -193,6 +193,7 @@ def c1_two_draws(tmp_path_factory):
     return json.loads((out / "claims.json").read_text()), buf.getvalue()
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_cli_two_draws_writes_the_draws_and_the_pooled_fields(c1_two_draws):
     summary, text = c1_two_draws
     assert summary["config"]["draws"] == 2 and len(set(summary["config"]["tuning_seeds"])) == 2

@@ -173,6 +173,7 @@ def test_grad_through_simulate_matches_central_differences():
             assert gj == pytest.approx(fd, rel=1e-5, abs=1e-9), (i, j)
 
 
+@pytest.mark.slow  # 13-40 s, one Lv.2 or tuner compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_tune_lambda_by_path_on_the_mimo_loop():
     ctrl = MIMOMFAC(2, 0, 1)
     loop = mimo(PLANT, ctrl, noise=True)

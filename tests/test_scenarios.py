@@ -235,6 +235,8 @@ def bench_tuned(tmp_path_factory) -> Path:
             "tune",
             "--scenario",
             "benchmark",
+            "--method",  # one method: the chain tune -> gains.json -> other commands, not the methods (test_tuning_*)
+            "gradient",
             "--steps",
             "1",
             "--seeds",
