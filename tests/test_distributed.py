@@ -72,7 +72,7 @@ def single():
     return simulate(loop, p, seed_keys(7, B), xs, save=METRICS_ONLY)
 
 
-@pytest.mark.parametrize("host_devices", [1, 2])
+@pytest.mark.parametrize("host_devices", [pytest.param(1, marks=pytest.mark.slow), 2])  # 2 devices in the default run
 def test_two_processes_match_one(tmp_path, single, host_devices):
     got = _launch(tmp_path, 2, host_devices)
     assert int(got["devices"]) == host_devices

@@ -20,6 +20,7 @@ F32 = jnp.float32
 _small = small_autopilot
 
 
+@pytest.mark.slow  # 8-18 s, one compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_single_loop_commands_the_fins_with_fin_limits_and_nomoto_phi1():
     loop = _small("ieso_ffdl_s")
     ap = loop.loop.loop

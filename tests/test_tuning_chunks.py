@@ -59,7 +59,8 @@ def test_pad_keys_repeats_the_last_key_only_when_needed():
     assert np.array_equal(np.asarray(data(padded[10:])), np.asarray(data(keys[jnp.asarray([9, 9])])))
 
 
-@pytest.mark.parametrize("chunk", [4, pytest.param(3, marks=pytest.mark.slow), pytest.param(7, marks=pytest.mark.slow)])
+# all slow (8-18 s each): the padding's mask stays in the default run (test_train_runs_for_any_gain_and_seed_count_...)
+@pytest.mark.parametrize("chunk", [pytest.param(c, marks=pytest.mark.slow) for c in (4, 3, 7)])
 def test_padded_loss_and_gradient_equal_the_unpadded_ones(chunk):
     """10 seeds in chunks of 3, 4 or 7 (padded to 12, 12, 14) against one unpadded batch, value and
     gradient, forward and reverse mode; CVaR reduction so that a stray padded seed would show."""

@@ -63,6 +63,7 @@ def _diverging():
     return loop, loop.params(c.params(lam=1.0)), xs
 
 
+@pytest.mark.slow  # 8-18 s, one compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_a_diverged_seed_gives_a_finite_loss_and_a_gradient_away_from_divergence():
     loop, p, xs = _diverging()
     loss = MonteCarloLoss(loop, Objective((("ise", 1.0),), fail_cost=1.0))

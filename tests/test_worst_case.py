@@ -83,6 +83,7 @@ def _sine_bench():
     return loop, p, loop.inputs(jnp.asarray(paper_reference(K), jnp.float64))
 
 
+@pytest.mark.slow  # 8-18 s, one compile: `make test-slow` (default run under 10 min, 2 cores)
 def test_search_parameters_climbs_to_the_worst_edge_of_a_box():
     """Output sine disturbance d = A sin(2πk/P), P = 100: the RMSE grows with A (checked on a grid),
     so on A ∈ [0, 0.1] the worst case is A = 0.1. From one random start far below it (A ≈ 0.04,
