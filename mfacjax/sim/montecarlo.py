@@ -26,7 +26,7 @@ from mfacjax._validate import MIN_CI_SEEDS, MIN_CI_SEEDS_HARD, FewSeedsWarning, 
 from mfacjax.base import dtype_of
 from mfacjax.sim import _xla_cpu
 from mfacjax.sim.result import Result
-from mfacjax.sim.rollout import SaveAt, _check_key, as_inputs, check_tree, diagnose, horizon, run
+from mfacjax.sim.rollout import SaveAt, _check_key, as_inputs, check_tree, diagnose, horizon, run, traced
 
 
 def seed_keys(seed: int, n: int) -> Array:
@@ -240,7 +240,7 @@ def _host_parts(keys: Array, params: Any, xs: Any, chunk_size: int | None) -> in
     is part of a user's program: ``jit``, ``grad``), the default device is a CPU and the batch has
     at least ``_xla_cpu.MIN_CHUNKS_PER_THREAD`` chunks per thread."""
     w = host_workers()
-    if w == 1 or any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((keys, params, xs))):
+    if w == 1 or traced(keys, params, xs):
         return 1
     if jax.default_backend() != "cpu":
         return 1

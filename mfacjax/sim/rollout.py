@@ -49,6 +49,12 @@ class SaveAt:
 METRICS_ONLY = SaveAt(steps=False)
 
 
+def traced(*trees: Any) -> bool:
+    """Whether any leaf of ``trees`` is a tracer: the call is part of a user's program (``jit``,
+    ``grad``), so a driver stays one program (no host threads, no host loop)."""
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(trees))
+
+
 def as_inputs(xs: Any) -> Any:
     """``xs`` as a pytree with a leading time axis: an int ``K`` means the step indices
     ``0…K−1`` (int32), for loops whose only exogenous input is the step index."""

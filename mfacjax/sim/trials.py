@@ -1,6 +1,7 @@
 """The iteration axis: the same task repeated over trials, learning between them.
 
-:func:`run_trials` repeats a rollout ``J`` times per seed (an outer ``lax.scan``), and between
+:func:`run_trials` repeats a rollout ``J`` times per seed (a host loop over one compiled trial, or an
+outer ``lax.scan`` when traced), and between
 trials lets a :class:`~mfacjax.base.Learner` update what the next trial runs with (for the IESO
 loops, the feedforward profile of docs/equations.md §4: ``mfacjax.loops.FeedforwardLearner``; for
 the AUV's repeated path, the learners of :mod:`mfacjax.learning`, aligned by arc length,
@@ -18,7 +19,7 @@ from jax import Array
 
 from mfacjax._validate import check_int
 from mfacjax.sim.result import Result
-from mfacjax.sim.rollout import SaveAt, _check_key, as_inputs, horizon, run
+from mfacjax.sim.rollout import SaveAt, _check_key, as_inputs, horizon, run, traced
 
 
 class Trials(NamedTuple):
@@ -102,7 +103,9 @@ def _one_trial_batch(loop, learner, params, keys, xs, lstate, j, *, save, keep, 
 
 def _run_trials_host(loop, learner, params, keys, xs, *, n_trials, save, keep, checkpoint):
     """The trials as a host loop over one compiled trial (concrete calls): the same ``trial`` as
-    the scan of :func:`_run_trials`, its numbers bit-equal (``tests/test_sim.py``).
+    the scan of :func:`_run_trials`, its numbers equal to rounding (compiled as its own program,
+    XLA fuses it otherwise: float64 to 1e-9 in ``tests/test_sim.py``; the Lv.2 ILC demo's float32
+    metrics within 7e-6 relative).
 
     Why: XLA:CPU's hoisted flag set compiles a ``while`` loop whose body holds the whole mission
     and a learner's update as one kernel; for the arc-length learners (ILC, MFAILC) that compile
@@ -160,7 +163,7 @@ def run_trials(
     Trials ``j`` in turn (carry: the learner's state), inner scan over time, vmapped over
     ``keys`` (shape (B,)), jitted: a concrete call runs a host loop over one compiled trial, a
     traced one (inside a user's ``jit`` or ``grad``) an outer ``lax.scan`` — the same trial,
-    the same numbers. Trial ``j`` of seed key ``s`` draws its
+    the same numbers to rounding. Trial ``j`` of seed key ``s`` draws its
     randomness from ``fold_in(s, j)``: repeatable disturbances (step, sine) are identical in every
     trial, random ones (noise, random walk) are new.
 
@@ -181,6 +184,6 @@ def run_trials(
     xs = as_inputs(xs)
     horizon(xs)
     kw = dict(n_trials=n_trials, save=save, keep=keep, checkpoint=checkpoint)
-    if any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((params, keys, xs))):
+    if traced(params, keys, xs):
         return _run_trials_batch(loop, learner, params, keys, xs, **kw)  # inside a user's jit/grad: one program
     return _run_trials_host(loop, learner, params, keys, xs, **kw)
