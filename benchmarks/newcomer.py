@@ -63,10 +63,12 @@ def main(argv: list[str] | None = None) -> int:
     mark("tune button (its gradient step compiled, then its steps)")
     line = ex.set_line()
     mark("gains as a --set line")
+    from mfacjax._io import versions
+
     rec = {"marks_s": marks, "slider_round_trip_s": float(np.median(times)), "compiles": ex.compiles,
            "ise_design": before, "ise_after_tune": after, "set_line": line,
-           "machine": mfacjax._host.machine(), "load": os.getloadavg()}
-    print(json.dumps({k: v for k, v in rec.items() if k != "machine"}))
+           "machine": mfacjax._host.machine(), "versions": versions(), "load": os.getloadavg()}
+    print(json.dumps({k: v for k, v in rec.items() if k not in ("machine", "versions")}))
     if a.out:
         with open(a.out, "w") as fh:
             json.dump(rec, fh, indent=1)

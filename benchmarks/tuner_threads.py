@@ -11,7 +11,8 @@ round, ``--rounds`` rounds, medians; wall clock — for
   contributions on ``B`` seeds),
 
 and their results compared (the batch's costs bit-equal, the gradient to rounding). The record
-states the CPU, its ISA, the XLA flag set and the load (``mfacjax._host``).
+states the CPU, its ISA and the load (``mfacjax._host.machine``), the package versions, the XLA flag set and
+flags in effect (``mfacjax._io.versions``).
 
     python benchmarks/tuner_threads.py --out benchmarks/results/tuner_threads.json
     python benchmarks/tuner_threads.py --cases lv2 --lv2-steps 600 --seeds 32 --rounds 5
@@ -35,6 +36,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import gradient_cost as GC  # noqa: E402
 
 from mfacjax import _host  # noqa: E402
+from mfacjax._io import versions  # noqa: E402
 from mfacjax.sim import montecarlo  # noqa: E402
 
 
@@ -98,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force-split", action="store_true", help="split every call (Engine.min_runs_per_thread = 1)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
-    res = {"host": _host.machine(), "load_before": os.getloadavg(), "cases": []}
+    res = {"host": _host.machine(), "versions": versions(), "load_before": os.getloadavg(), "cases": []}
     for name in a.cases.split(","):
         r = run_case(name, a.seeds, a.lv2_steps, a.candidates, a.rounds, a.force_split)
         print(json.dumps(r))

@@ -396,7 +396,8 @@ class Engine:
         Why: the hoisted time loop of one compiled call runs on one core (measured: ``mfacjax tune``
         at 99 % CPU of two cores); calls from different threads run concurrently. Each candidate's
         cost and each seed's gradient are computed alone (vmapped), so a slice gives the numbers of
-        the whole batch (``tests/test_tuning_threads.py``). Below the rule's size the split's
+        the whole batch (bit-equal; forward-mode gradients to rounding;
+        ``tests/test_tuning_threads.py``). Below the rule's size the split's
         dispatch costs more than the second core gives (the benchmark's 6 ms gradient: 0.6×)."""
         from mfacjax.sim import _xla_cpu
         from mfacjax.sim.montecarlo import host_workers
