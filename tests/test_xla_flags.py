@@ -2,8 +2,9 @@
 
 Each set runs in its own process (XLA reads its flags once): the calm Lv.2 mission and the
 benchmark trajectory in float32 against float64, the Lv.2 mission in its ocean against the default
-set's float32 seed by seed (``benchmarks/flag_sets.py``). The refused ``512`` set runs too: the
-test shows whether its fault is present on the CPU at hand (it passes on AVX2 CPUs, where the
+set's float32 seed by seed (``benchmarks/flag_sets.py``). The default run checks the reference set
+and the one ``auto`` picks on this CPU; ``make test-slow`` checks every set, the refused ``512`` too:
+the test shows whether its fault is present on the CPU at hand (it passes on AVX2 CPUs, where the
 512-bit preference has no 512-bit target).
 """
 
@@ -24,10 +25,32 @@ sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
 import flag_sets as FS  # noqa: E402
 
 
+#: The sets the default run checks: the reference and the one this machine runs under. The other
+#: sets (the other ISA's choice, the refused ``512``) are checked by ``make test-slow``; each set is
+#: a process compiling two Lv.2 missions, and on an AVX2 CPU the 512-bit sets compile to 256-bit code.
+FAST_SETS = tuple(dict.fromkeys(("default", _xla_flags.auto_choice())))
+
+
+def _selected_sets(session) -> tuple[str, ...]:
+    """The sets whose test was collected and not deselected (``-m 'not slow'`` leaves FAST_SETS)."""
+    names = {
+        item.callspec.params["name"]
+        for item in session.items
+        if getattr(item, "originalname", "") == "test_flag_set_matches_references"
+    }
+    return tuple(s for s in FS.SETS if s in names or s in FAST_SETS)
+
+
 @pytest.fixture(scope="module")
-def flag_set_results():
+def flag_set_results(request):
     a = argparse.Namespace(
-        sets=FS.SETS, lv2_seeds=2, lv2_steps=4200, bench_steps=700, rounds=0, time_seeds=0, time_steps=0
+        sets=_selected_sets(request.session),
+        lv2_seeds=2,
+        lv2_steps=4200,
+        bench_steps=700,
+        rounds=0,
+        time_seeds=0,
+        time_steps=0,
     )
     procs = {s: FS.start(s, a, f64=(s == "default")) for s in a.sets}
     import json
@@ -41,7 +64,7 @@ def flag_set_results():
     return res
 
 
-@pytest.mark.parametrize("name", FS.SETS)
+@pytest.mark.parametrize("name", [s if s in FAST_SETS else pytest.param(s, marks=pytest.mark.slow) for s in FS.SETS])
 def test_flag_set_matches_references(flag_set_results, name):
     res = flag_set_results[name]
     expect = _xla_flags.compose("", _xla_flags.FLAG_SETS[name])
@@ -56,12 +79,13 @@ def test_verdict_rejects_a_changed_result(flag_set_results):
     """The check can fail: a 1e-3 relative change of one calm metric, of one ocean seed's metric,
     or 1e-5 on one benchmark sample (what a miscompile far smaller than the 2x of the 512-bit
     fault would do) each fails the verdict."""
-    ref = flag_set_results["default"]
+    ref, good = flag_set_results["default"], flag_set_results[FAST_SETS[-1]]
+    assert FS.verdict(good, ref)["ok"]
     for part, key in (("calm_f32", "cross_track_rmse"), ("ocean_f32", "depth_rmse")):
-        bad = copy.deepcopy(flag_set_results["hoisted"])
+        bad = copy.deepcopy(good)
         bad[part]["metrics"][key][0] *= 1.001
         assert not FS.verdict(bad, ref)["ok"], part
-    bad = copy.deepcopy(flag_set_results["hoisted"])
+    bad = copy.deepcopy(good)
     bad["bench_f32"][300] += 1e-5
     assert not FS.verdict(bad, ref)["checks"]["bench_trajectory"]
 
