@@ -61,6 +61,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "path alone",
     )
     p.add_argument("--only", type=_parts, default=None, metavar="PARTS", help=parts_help())
+    p.add_argument(
+        "--merge",
+        action="append",
+        default=None,
+        metavar="DIR",
+        help="repeatable: combine the claims runs of parts (each DIR a run's --out of mfacjax claims --only ...) into "
+        "one study, the primary rows Holm-adjusted over every part; the runs must share sizes, seeds, draws, paths "
+        "and versions, each part in one run; runs nothing else",
+    )
     p.add_argument("--table", default=None, metavar="FILE", help="print the table of an existing claims.json and exit")
     p.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     p.add_argument("--out", default="results", help="output directory (default results/)")
@@ -99,6 +108,8 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
         print(markdown_table(summary) if args.markdown else table(summary))
         return 0
+    if args.merge is not None:
+        return _merge(parser, args)
     paths = tuple(args.path or ())
     if len(set(paths)) != len(paths):
         parser.error(f"--path: each path at most once, got {', '.join(paths)}")
@@ -148,3 +159,25 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 1
     return 0
+
+
+def _merge(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``--merge DIR …``: the study combined from runs of its parts, saved to ``--out``."""
+    from mfacjax._io import atomic_write
+    from mfacjax.studies.claims import Summary, markdown_table, merge_claims
+
+    out = A.check_out_dir(parser, args.out)
+    if any(Path(d).resolve() == out.resolve() for d in args.merge):
+        parser.error(f"--out {args.out!r} must not be one of the --merge folders")
+    try:
+        result = merge_claims(args.merge, figures=not args.no_plot)
+    except ValueError as e:
+        parser.error(str(e))
+    paths = result.save(out)
+    md = markdown_table(result.summary)
+    atomic_write(out / "claims.md", lambda f: f.write(md + "\n"), binary=False)
+    summary = Summary.read(result.summary)
+    print(f"claims: merged {len(args.merge)} runs ({', '.join(summary.config['parts'])}) into "
+          f"{paths['json']}, {out / 'claims.md'} (their wall time {summary.wall_s:.0f} s)")
+    print(md if args.markdown else result.table())
+    return 1 if summary.errors else 0

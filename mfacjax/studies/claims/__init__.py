@@ -37,6 +37,8 @@ import dataclasses
 import functools
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 from mfacjax import stats
 from mfacjax._io import command, versions
@@ -57,6 +59,7 @@ from mfacjax.studies.claims.core import (
 )
 from mfacjax.scenarios.lv2 import PATH_NAMES, builtin_name
 from mfacjax.studies.claims.experiment import Context, Experiment, path_scenario
+from mfacjax.studies.claims.merge import PartRun, merge_summaries
 from mfacjax.studies.claims.records import DEFINITIONS, ClaimRecord, RunConfig, Summary, arrays_of, to_json
 from mfacjax.studies.claims.table import markdown_table, rows, table
 from mfacjax.studies.result import StudyResult
@@ -95,11 +98,13 @@ __all__ = [
     "Experiment",
     "LearningArm",
     "Outcome",
+    "PartRun",
     "SeedSets",
     "Sizes",
     "Summary",
     "experiment",
     "markdown_table",
+    "merge_claims",
     "parts_help",
     "declared_table",
     "referee_study",
@@ -269,3 +274,36 @@ def run_claims(sizes: Sizes = FULL, *, seed: int = 0, tune: bool = True, parts: 
         time.perf_counter() - t0,
     )
     return StudyResult("claims", to_json(summary), arrays, figures, table_fn=table)
+
+
+def merge_claims(dirs: Sequence[str | Path], *, figures: bool = True) -> StudyResult:
+    """The study combined from runs of its parts (``mfacjax claims --only P --out DIR``, one run per
+    part or group of parts; ``mfacjax claims --merge DIR …``): each run's own rows, the primary rows
+    Holm-adjusted again over every run's primary rows (:mod:`mfacjax.studies.claims.merge`: the
+    runs must be one study), the arrays of each run's claims, and (``figures``) its figures copied.
+    ``ValueError`` names a folder without a ``claims.json`` or a run that does not belong."""
+    import json
+    import shutil
+
+    import numpy as np
+
+    srcs = [Path(d) for d in dirs]
+    for d in srcs:
+        if not (d / "claims.json").is_file():
+            raise ValueError(f"--merge {str(d)!r}: no claims.json in it")
+    raw = [json.loads((d / "claims.json").read_text()) for d in srcs]
+    part_specs = {e.name: tuple(s.id for s in e.specs) for e in EXPERIMENTS}
+    summary = merge_summaries(raw, [str(d) for d in srcs], part_specs, [s.id for s in SPECS], command())
+    arrays: dict[str, Any] = {}
+    files: dict[str, Any] = {}
+    for d, r in zip(srcs, raw):
+        ids = {i for p in (r.get("config") or {}).get("parts") or () for i in part_specs.get(p, ())}
+        if (d / "claims.npz").is_file():
+            with np.load(d / "claims.npz") as z:
+                arrays.update((k, z[k]) for k in z.files if k.split("/", 1)[0] in ids)
+        if figures:
+            for i in sorted(ids):
+                png = d / f"claim_{i}.png"
+                if png.is_file():
+                    files[png.name] = lambda path, png=png: Path(shutil.copyfile(png, path))
+    return StudyResult("claims", to_json(summary), arrays, table_fn=table, files=files)

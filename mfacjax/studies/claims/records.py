@@ -303,7 +303,9 @@ class RunConfig(NamedTuple):
 class Summary(NamedTuple):
     """``claims.json``: one :class:`ClaimRecord` per claim in the order of the table, the
     ``definitions`` of their fields, the verdict rule, the run's config, the ids of the claims whose
-    experiment raised (``errors``), the command line, the versions and the run's wall time [s]."""
+    experiment raised (``errors``), the command line, the versions and the run's wall time [s]; a
+    study combined from runs of its parts (``mfacjax claims --merge``) lists them in ``merged_from``
+    (:class:`~mfacjax.studies.claims.merge.PartRun`; its wall time is their sum)."""
 
     claims: tuple[ClaimRecord, ...]
     verdict_rule: str
@@ -313,9 +315,11 @@ class Summary(NamedTuple):
     versions: Any
     wall_s: float
     definitions: dict[str, str] = dict(DEFINITIONS)
+    merged_from: tuple[Any, ...] = ()
 
     @classmethod
     def read(cls, summary: Mapping[str, Any]) -> Summary:
         """A ``claims.json`` read back (its claims as :class:`ClaimRecord`; fields it lacks: ``None``)."""
         s = cls(*(summary.get(f) for f in cls._fields))
-        return s._replace(claims=tuple(ClaimRecord.read(c) for c in s.claims or ()), errors=tuple(s.errors or ()))
+        return s._replace(claims=tuple(ClaimRecord.read(c) for c in s.claims or ()), errors=tuple(s.errors or ()),
+                          definitions=s.definitions or dict(DEFINITIONS), merged_from=tuple(s.merged_from or ()))
