@@ -2,10 +2,11 @@
 
 Each set runs in its own process (XLA reads its flags once): the calm Lv.2 mission and the
 benchmark trajectory in float32 against float64, the Lv.2 mission in its ocean against the default
-set's float32 seed by seed (``benchmarks/flag_sets.py``). The default run checks the reference set
-and the one ``auto`` picks on this CPU; ``make test-slow`` checks every set, the refused ``512`` too:
-the test shows whether its fault is present on the CPU at hand (it passes on AVX2 CPUs, where the
-512-bit preference has no 512-bit target).
+set's float32 seed by seed (``benchmarks/flag_sets.py``). The refused ``512`` set runs too: the
+test shows whether its fault is present on the CPU at hand (it passes on AVX2 CPUs, where the
+512-bit preference has no 512-bit target). On AVX2 the default run checks ``default`` and
+``hoisted`` (:data:`FAST_SETS`: the 512-bit sets are their bit-equal twins there), ``make test-slow``
+every set.
 """
 
 from __future__ import annotations
@@ -25,10 +26,13 @@ sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
 import flag_sets as FS  # noqa: E402
 
 
-#: The sets the default run checks: the reference and the one this machine runs under. The other
-#: sets (the other ISA's choice, the refused ``512``) are checked by ``make test-slow``; each set is
-#: a process compiling two Lv.2 missions, and on an AVX2 CPU the 512-bit sets compile to 256-bit code.
-FAST_SETS = tuple(dict.fromkeys(("default", _xla_flags.auto_choice())))
+#: The sets the default run checks. On a CPU with AVX-512 every set (the 512-bit preference changes
+#: the code there, and the sets are what this test is for). On a CPU without it the two 512-bit sets
+#: are their 256-bit twins, bit for bit (measured on AVX2: ``hoisted+512`` = ``hoisted`` and ``512`` =
+#: ``default`` in every metric of both missions and the benchmark trajectory), so the default run
+#: checks the reference and the set ``auto`` picks, and ``make test-slow`` the twins too: each set is a
+#: process compiling two Lv.2 missions.
+FAST_SETS = FS.SETS if _xla_flags.auto_choice() == "hoisted+512" else ("default", "hoisted")
 
 
 def _selected_sets(session) -> tuple[str, ...]:
@@ -79,7 +83,7 @@ def test_verdict_rejects_a_changed_result(flag_set_results):
     """The check can fail: a 1e-3 relative change of one calm metric, of one ocean seed's metric,
     or 1e-5 on one benchmark sample (what a miscompile far smaller than the 2x of the 512-bit
     fault would do) each fails the verdict."""
-    ref, good = flag_set_results["default"], flag_set_results[FAST_SETS[-1]]
+    ref, good = flag_set_results["default"], flag_set_results[_xla_flags.auto_choice()]
     assert FS.verdict(good, ref)["ok"]
     for part, key in (("calm_f32", "cross_track_rmse"), ("ocean_f32", "depth_rmse")):
         bad = copy.deepcopy(good)
@@ -88,6 +92,18 @@ def test_verdict_rejects_a_changed_result(flag_set_results):
     bad = copy.deepcopy(good)
     bad["bench_f32"][300] += 1e-5
     assert not FS.verdict(bad, ref)["checks"]["bench_trajectory"]
+
+
+@pytest.mark.slow  # needs the results of every set (the default run computes FAST_SETS only)
+def test_the_default_run_leaves_out_only_bit_equal_twins(flag_set_results):
+    """Why :data:`FAST_SETS` may leave sets out: on a CPU without AVX-512 each 512-bit set gives its
+    256-bit twin's results bit for bit; with AVX-512 nothing is left out."""
+    if _xla_flags.auto_choice() == "hoisted+512":
+        assert FAST_SETS == FS.SETS
+        return
+    for a, b in (("hoisted", "hoisted+512"), ("default", "512")):
+        for part in ("ocean_f32", "calm_f32", "bench_f32"):
+            assert flag_set_results[a][part] == flag_set_results[b][part], (a, b, part)
 
 
 def test_this_process_runs_the_auto_set():
