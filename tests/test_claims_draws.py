@@ -287,6 +287,26 @@ def test_paths_that_disagree_read_path_dependent():
     assert "paths: lv2 supported" in CL.table(_summary([rec]))
 
 
+def test_the_report_tables_show_every_path_and_every_draw():
+    rng = np.random.default_rng(6)
+    per_path = [_draws((-0.5, -0.45, 0.5), n=16, seed=2), [0.5 + rng.normal(0, 0.01, 16)]]
+    rec = _path_outcome(_spec(), per_path, ("lv2", "survey")).record()
+    plain = CL.Outcome(_spec("C3"), -0.3 + rng.normal(0, 0.1, 30), np.zeros(30)).record()
+    s = _summary(CL.referee_study([rec, plain]))
+    p = CL.paths_markdown(s).splitlines()
+    assert p[0].startswith("| claim | role | lv2: effect") and "survey: effect" in p[0] and len(p) == 3  # C1a only
+    lv2, survey = rec.paths.per_path
+    assert f"{lv2.effect:.3g} [{lv2.ci95[0]:.3g}, {lv2.ci95[1]:.3g}], {lv2.verdict}" in p[2]
+    assert f", {survey.verdict} |" in p[2] and p[2].endswith(f"| {rec.verdict} |")
+    d = CL.draws_markdown(s).splitlines()
+    assert "draw 3" in d[0] and len(d) == 3
+    assert [f"{r.effect:.3g}, {r.verdict}" for r in rec.draws.per_draw] == d[2].split(" | ")[2:5]
+    assert f"{rec.draws.agreement:.0%}" in d[2]
+    md = CL.report_markdown(s)
+    assert md.startswith(CL.markdown_table(s)) and "Per path" in md and "Per tuning draw" in md
+    assert CL.report_markdown(_summary([plain])) == CL.markdown_table(_summary([plain]))
+
+
 def test_run_claims_runs_the_lv2_experiments_per_path(monkeypatch):
     from mfacjax.studies import claims as C
 

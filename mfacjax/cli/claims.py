@@ -100,13 +100,13 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         path = Path(args.table)
         if not path.is_file():
             parser.error(f"--table {args.table!r}: no such file")
-        from mfacjax.studies.claims import Summary, markdown_table, table
+        from mfacjax.studies.claims import Summary, report_markdown, table
 
         summary = json.loads(path.read_text())
         if not isinstance(summary, dict) or Summary.read(summary).claims == ():
             parser.error(f"--table {args.table!r}: not a claims.json (no 'claims' list)")
 
-        print(markdown_table(summary) if args.markdown else table(summary))
+        print(report_markdown(summary) if args.markdown else table(summary))
         return 0
     if args.merge is not None:
         return _merge(parser, args)
@@ -114,7 +114,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if len(set(paths)) != len(paths):
         parser.error(f"--path: each path at most once, got {', '.join(paths)}")
     out = A.check_out_dir(parser, args.out)
-    from mfacjax.studies.claims import FULL, PARTS, QUICK, Summary, markdown_table, run_claims
+    from mfacjax.studies.claims import FULL, PARTS, QUICK, Summary, report_markdown, run_claims
 
     parts = PARTS if args.only is None else args.only
     sizes = QUICK if args.quick else FULL
@@ -149,11 +149,11 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     paths = result.save(out, plot=not args.no_plot, progress=A.figure_line("claims"))
     from mfacjax._io import atomic_write
 
-    md = markdown_table(result.summary)
+    md = report_markdown(result.summary)
     atomic_write(out / "claims.md", lambda f: f.write(md + "\n"), binary=False)
     summary = Summary.read(result.summary)
     print(f"claims: wrote {', '.join(str(p) for p in paths.values())}, {out / 'claims.md'} ({summary.wall_s:.0f} s)")
-    print(markdown_table(result.summary) if args.markdown else result.table())
+    print(report_markdown(result.summary) if args.markdown else result.table())
     if summary.errors:
         print(f"claims: the experiments of {', '.join(summary.errors)} raised (verdict error, notes in claims.json)",
               file=sys.stderr)
@@ -164,7 +164,7 @@ def run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 def _merge(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """``--merge DIR …``: the study combined from runs of its parts, saved to ``--out``."""
     from mfacjax._io import atomic_write
-    from mfacjax.studies.claims import Summary, markdown_table, merge_claims
+    from mfacjax.studies.claims import Summary, report_markdown, merge_claims
 
     out = A.check_out_dir(parser, args.out)
     if any(Path(d).resolve() == out.resolve() for d in args.merge):
@@ -174,7 +174,7 @@ def _merge(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     except ValueError as e:
         parser.error(str(e))
     paths = result.save(out)
-    md = markdown_table(result.summary)
+    md = report_markdown(result.summary)
     atomic_write(out / "claims.md", lambda f: f.write(md + "\n"), binary=False)
     summary = Summary.read(result.summary)
     print(f"claims: merged {len(args.merge)} runs ({', '.join(summary.config['parts'])}) into "

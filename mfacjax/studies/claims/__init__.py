@@ -61,7 +61,7 @@ from mfacjax.scenarios.lv2 import PATH_NAMES, builtin_name
 from mfacjax.studies.claims.experiment import Context, Experiment, path_scenario
 from mfacjax.studies.claims.merge import PartRun, merge_summaries
 from mfacjax.studies.claims.records import DEFINITIONS, ClaimRecord, RunConfig, Summary, arrays_of, to_json
-from mfacjax.studies.claims.table import markdown_table, rows, table
+from mfacjax.studies.claims.table import draws_markdown, markdown_table, paths_markdown, report_markdown, rows, table
 from mfacjax.studies.result import StudyResult
 
 #: every experiment of the study, in the order of the table: the one registry
@@ -103,8 +103,11 @@ __all__ = [
     "Sizes",
     "Summary",
     "experiment",
+    "draws_markdown",
     "markdown_table",
     "merge_claims",
+    "paths_markdown",
+    "report_markdown",
     "parts_help",
     "declared_table",
     "referee_study",

@@ -63,3 +63,66 @@ def table(summary: Mapping[str, Any]) -> str:
     fmt = lambda r: "  ".join(x.ljust(n) for x, n in zip(r, w)).rstrip()  # noqa: E731
     notes = [f"  {c.id}: {n}" for c in s.claims for n in (c.notes or ()) if n.startswith(NOTE_PREFIXES)]
     return "\n".join([fmt(head), *map(fmt, body), f"rule: {s.verdict_rule}", *notes])
+
+
+def _ci(ci: Any) -> str:
+    if ci is None or ci[0] is None or ci[1] is None:
+        return "—"
+    return f"[{_num(ci[0])}, {_num(ci[1])}]"
+
+
+def _g(x: Any, f: str) -> Any:
+    return x.get(f) if isinstance(x, Mapping) else getattr(x, f, None)
+
+
+def paths_markdown(summary: Mapping[str, Any]) -> str:
+    """The rows run on several paths (``--path``) as Markdown: per path effect, 95 % CI (over its
+    tuning draws where it has several) and verdict alone, then the pooled effect over the paths with
+    its interval and the row's verdict (after Holm for a primary row). ``""`` when no row has paths."""
+    recs = [c for c in Summary.read(summary).claims if c.paths is not None and (_g(c.paths, "n") or 0) >= 1]
+    if not recs:
+        return ""
+    names = [_g(p, "path") for p in _g(recs[0].paths, "per_path")]
+    head = ["claim", "role", *(f"{n}: effect [95 % CI], verdict" for n in names), "over the paths", "verdict"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for c in recs:
+        per = {_g(p, "path"): p for p in _g(c.paths, "per_path")}
+        cells = [f"{_num(_g(per[n], 'effect'))} {_ci(_g(per[n], 'ci95'))}, {_g(per[n], 'verdict')}" if n in per
+                 else "—" for n in names]
+        pooled = f"{_num(_g(c.paths, 'effect'))} {_ci(_g(c.paths, 'ci95'))}" if (_g(c.paths, "n") or 0) >= 2 else "—"
+        lines.append("| " + " | ".join([c.id, c.role or "—", *cells, pooled, c.verdict]) + " |")
+    return "\n".join(lines)
+
+
+def draws_markdown(summary: Mapping[str, Any]) -> str:
+    """The rows with several tuning draws (``--draws``) as Markdown: each draw's effect and verdict
+    alone (on the first path of ``--path``), the pooled effect over the draw means with its interval,
+    the share of draws that agree with it and the verdict over the draws. ``""`` when none has."""
+    recs = [c for c in Summary.read(summary).claims if c.draws is not None and (_g(c.draws, "n") or 0) >= 2]
+    if not recs:
+        return ""
+    n = max(_g(c.draws, "n") for c in recs)
+    head = ["claim", "role", *(f"draw {j + 1}" for j in range(n)), "pooled over the draws", "agreement",
+            "over the draws"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for c in recs:
+        d = c.draws
+        per = [f"{_num(_g(r, 'effect'))}, {_g(r, 'verdict')}" for r in _g(d, "per_draw")]
+        per += ["—"] * (n - len(per))
+        p = _g(d, "pooled")
+        pooled = f"{_num(_g(p, 'effect'))} {_ci(_g(p, 'ci95'))}" if p is not None else "—"
+        agree = _g(d, "agreement")
+        lines.append("| " + " | ".join([c.id, c.role or "—", *per, pooled, "—" if agree is None else f"{agree:.0%}",
+                                         str(_g(d, "verdict"))]) + " |")
+    return "\n".join(lines)
+
+
+def report_markdown(summary: Mapping[str, Any]) -> str:
+    """``DIR/claims.md``: the claims table, then (where the run has them) the rows per path and per
+    tuning draw (:func:`paths_markdown`, :func:`draws_markdown`)."""
+    parts = [markdown_table(summary)]
+    if p := paths_markdown(summary):
+        parts += ["Per path (`--path`; each path's effect over its tuning draws):", p]
+    if d := draws_markdown(summary):
+        parts += ["Per tuning draw (`--draws`; on the first path where the row ran on several):", d]
+    return "\n\n".join(parts)
