@@ -21,6 +21,7 @@ pairs, a non-finite bound).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -247,8 +248,7 @@ class OverDraws(NamedTuple):
     t-interval over the draw-pair means (``pooled``: n = number of draws; its spread holds the
     tuning variance and the seeds' alike), the within-draw standard error of each mean
     (``within_se``), the share of draws whose verdict equals the pooled one (``agreement``) and the
-    ``verdict``: the pooled one when at least ``min_agreement`` of the draws agree, else
-    ``"draw-dependent"``."""
+    ``verdict`` over the draws (:func:`over_verdict`)."""
 
     per_draw: tuple[Refereed, ...]
     pooled: Refereed
@@ -259,6 +259,24 @@ class OverDraws(NamedTuple):
 
 #: a claim's effect is claimed only when this share of its tuning draws gives the same verdict
 MIN_DRAW_AGREEMENT = 0.8
+
+
+def over_verdict(per: Sequence[str], pooled: str, dependent: str, min_agreement: float = MIN_DRAW_AGREEMENT) -> str:
+    """The verdict of a row over its units (tuning draws, R15; paths, R16): ``per`` the verdict of
+    each unit alone, ``pooled`` the verdict of the test over the unit means.
+
+    A claim of the pooled test (supported, contradicted, equivalent) holds when at least
+    ``min_agreement`` of the units give it, else the row reads ``dependent`` (``"draw-dependent"``,
+    ``"path-dependent"``). An inconclusive pooled test stays *inconclusive* when the units agree
+    among themselves (one verdict in at least ``min_agreement`` of them: every draw supported, say,
+    and the interval over the few draw means still reaching inside δ), and reads ``dependent`` when
+    they do not (what the draws or paths say depends on which one is looked at)."""
+    if not per:
+        raise ValueError("over_verdict needs the verdict of at least one unit")
+    share = {v: sum(p == v for p in per) / len(per) for v in set(per)}
+    if pooled != "inconclusive":
+        return pooled if share.get(pooled, 0.0) >= min_agreement else dependent
+    return "inconclusive" if max(share.values()) >= min_agreement else dependent
 
 
 def over_draws(diffs: list[Any], delta: float, direction: str, *,
@@ -274,4 +292,5 @@ def over_draws(diffs: list[Any], delta: float, direction: str, *,
     finite = [np.asarray(d, float)[np.isfinite(np.asarray(d, float))] for d in diffs]
     se = tuple(float(np.std(f, ddof=1) / math.sqrt(f.size)) if f.size >= 2 else math.nan for f in finite)
     agree = float(np.mean([r.verdict == pooled.verdict for r in per]))
-    return OverDraws(per, pooled, se, agree, pooled.verdict if agree >= min_agreement else "draw-dependent")
+    return OverDraws(per, pooled, se, agree,
+                     over_verdict([r.verdict for r in per], pooled.verdict, "draw-dependent", min_agreement))

@@ -120,3 +120,28 @@ def test_cli_merge_writes_the_study_and_its_table(fake_study, tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["claims", "--merge", str(tmp_path / "p1"), "--merge", str(tmp_path / "p1"), "--out", str(out)])
     assert e.value.code == 2 and "ran in" in capsys.readouterr().err
+
+
+def test_merge_derives_the_verdict_over_the_paths_again_by_this_codes_rule():
+    """A row recorded by the former rule (every path supported, the t-interval over the three path
+    effects inside delta: then ``path-dependent``) reads ``inconclusive`` once merged, and says so."""
+    from mfacjax.studies.claims import merge
+    from mfacjax.studies.claims.records import ClaimRecord, to_json
+
+    rng = np.random.default_rng(0)
+    outs = []
+    for name, m in (("lv2", -0.3), ("survey", -0.5), ("long", -2.0)):
+        d = m + 0.01 * rng.standard_normal(16)
+        o = C.Outcome(_spec("A"), d, np.zeros_like(d))
+        o.path = name
+        outs.append(o)
+    outs[0].other_paths = outs[1:]
+    rec = outs[0].record()
+    assert [r.verdict for r in rec.paths.per_path] == ["supported"] * 3 and rec.verdict == "inconclusive"
+    old = json.loads(json.dumps(to_json(rec)))
+    old["verdict"] = old["referee"]["verdict_alone"] = old["paths"]["verdict"] = "path-dependent"
+    back = merge._typed(ClaimRecord.read(old))
+    assert back.verdict == back.referee.verdict_alone == back.paths["verdict"] == "inconclusive"
+    assert "the run recorded path-dependent" in back.notes[-1]
+    same = merge._typed(ClaimRecord.read(json.loads(json.dumps(to_json(rec)))))
+    assert same.verdict == "inconclusive" and same.notes == rec.notes

@@ -147,3 +147,27 @@ def test_refereed_rule_refuses_a_missing_margin_or_sign():
             stats.refereed([0.1, 0.2], delta, "negative")
     with pytest.raises(ValueError, match="direction"):
         stats.refereed([0.1, 0.2], 0.1, "down")
+
+
+def test_over_verdict_claims_only_what_the_units_agree_on():
+    ov = stats.over_verdict
+    assert ov(["supported"] * 5, "supported", "draw-dependent") == "supported"
+    assert ov(["supported"] * 4 + ["inconclusive"], "supported", "draw-dependent") == "supported"  # 80 %
+    assert ov(["supported"] * 3 + ["inconclusive"] * 2, "supported", "draw-dependent") == "draw-dependent"
+    # every unit says the same but the interval over the few unit means reaches inside delta: no claim, no split
+    assert ov(["supported"] * 3, "inconclusive", "path-dependent") == "inconclusive"
+    assert ov(["inconclusive"] * 5, "inconclusive", "draw-dependent") == "inconclusive"
+    assert ov(["supported", "contradicted", "supported"], "inconclusive", "path-dependent") == "path-dependent"
+    assert ov(["equivalent"] * 5, "equivalent", "draw-dependent") == "equivalent"
+    with pytest.raises(ValueError, match="at least one unit"):
+        ov([], "supported", "draw-dependent")
+
+
+def test_over_draws_unanimous_draws_with_a_wide_pooled_interval_read_inconclusive():
+    """Three draws, each clearly beyond delta, whose means spread so much that the t-interval over
+    three means reaches inside delta: inconclusive (the draws agree; the pooled test is not met)."""
+    rng = np.random.default_rng(0)
+    diffs = [m + 0.01 * rng.standard_normal(64) for m in (-0.3, -0.5, -2.0)]
+    od = stats.over_draws(diffs, 0.1, "negative")
+    assert [r.verdict for r in od.per_draw] == ["supported"] * 3
+    assert od.pooled.verdict == "inconclusive" and od.agreement == 0.0 and od.verdict == "inconclusive"

@@ -296,7 +296,8 @@ def merge_claims(dirs: Sequence[str | Path], *, figures: bool = True) -> StudyRe
             raise ValueError(f"--merge {str(d)!r}: no claims.json in it")
     raw = [json.loads((d / "claims.json").read_text()) for d in srcs]
     part_specs = {e.name: tuple(s.id for s in e.specs) for e in EXPERIMENTS}
-    summary = merge_summaries(raw, [str(d) for d in srcs], part_specs, [s.id for s in SPECS], command())
+    summary = merge_summaries(raw, [str(d) for d in srcs], part_specs, [s.id for s in SPECS], command(),
+                              versions())
     arrays: dict[str, Any] = {}
     files: dict[str, Any] = {}
     for d, r in zip(srcs, raw):

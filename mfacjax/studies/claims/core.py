@@ -328,8 +328,8 @@ class Outcome:
     def record(self) -> ClaimRecord:
         """The claim's entry of ``claims.json`` (:meth:`record_one`); a row run on several paths
         (``--path``) is pooled over them: the t-test over the path effects (each pooled over its draws
-        where it has several), ``path-dependent`` when fewer than :data:`mfacjax.stats.MIN_DRAW_AGREEMENT`
-        of the paths give the pooled verdict."""
+        where it has several), its verdict over the paths by :func:`mfacjax.stats.over_verdict`
+        (``path-dependent`` when the paths disagree)."""
         one = self.record_one()
         if self.path is None or self.error is not None:
             return one
@@ -342,7 +342,7 @@ class Outcome:
         s = self.spec
         p = stats.refereed([r.effect for r in recs], s.delta, s.direction, warn_few=False)
         agree = float(np.mean([r.verdict == p.verdict for r in recs]))
-        verdict = p.verdict if agree >= stats.MIN_DRAW_AGREEMENT else "path-dependent"
+        verdict = stats.over_verdict([r.verdict for r in recs], p.verdict, "path-dependent")
         paths = Paths(len(outs), rows, p.effect, (p.lo, p.hi), p.p_claimed, p.p_opposite, p.p_equivalent, p.verdict,
                       agree, verdict, stats.MIN_DRAW_AGREEMENT)
         note = (f"paths: {', '.join(f'{r.path} {r.verdict} {r.effect:.3g}' for r in rows)}; over the {len(outs)} "

@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
+from mfacjax import stats
 from mfacjax.studies.claims.core import referee_study
 from mfacjax.studies.claims.records import ClaimRecord, Holm, Referee, RunConfig, Summary
 
@@ -26,12 +27,52 @@ SHARED_CONFIG: tuple[str, ...] = ("sizes", "seeds", "tune", "valid_statuses", "d
 
 class PartRun(NamedTuple):
     """One run a merged study was made of (``claims.json`` ``merged_from``): where it was read,
-    its ``parts`` (``--only``), its command line and its wall time [s]."""
+    its ``parts`` (``--only``), its command line, its wall time [s] and the versions it ran with
+    (the merged study's ``versions`` are those of the process that merged)."""
 
     source: str
     parts: tuple[str, ...]
     command: str
     wall_s: float
+    versions: Any = None
+
+
+def _g(x: Any, f: str) -> Any:
+    return x.get(f) if isinstance(x, Mapping) else getattr(x, f, None)
+
+
+def _with(x: Any, **kw: Any) -> Any:
+    return {**x, **kw} if isinstance(x, Mapping) else x._replace(**kw)
+
+
+def reverdict(rec: ClaimRecord) -> ClaimRecord:
+    """``rec`` with its verdict over its tuning draws and over its paths derived again by the rule of
+    this code (:func:`mfacjax.stats.over_verdict`) from the per-draw and per-path verdicts it
+    recorded, its ``referee.verdict_alone`` with it (Holm is applied after, by
+    :func:`referee_study`). The first path's own verdict is its draws'; a further path's own
+    verdict is taken as its run recorded it (its draws' verdicts are not in the record). A changed
+    verdict is said in the notes."""
+    if rec.error is not None:
+        return rec
+    alone, draws, paths = _g(rec.referee, "verdict_alone"), rec.draws, rec.paths
+    pooled = _g(draws, "pooled") if draws is not None else None
+    if pooled is not None and _g(draws, "per_draw"):
+        alone = stats.over_verdict([_g(r, "verdict") for r in _g(draws, "per_draw")], _g(pooled, "verdict"),
+                                   "draw-dependent", _g(draws, "min_agreement") or stats.MIN_DRAW_AGREEMENT)
+        draws = _with(draws, verdict=alone)
+    if paths is not None and (_g(paths, "n") or 0) >= 2:
+        rows = list(_g(paths, "per_path"))
+        if pooled is not None:
+            rows[0] = _with(rows[0], verdict=alone)
+        alone = stats.over_verdict([_g(r, "verdict") for r in rows], _g(paths, "pooled_verdict"), "path-dependent",
+                                   _g(paths, "min_agreement") or stats.MIN_DRAW_AGREEMENT)
+        paths = _with(paths, per_path=tuple(rows), verdict=alone)
+    notes = tuple(rec.notes or ())
+    if alone != _g(rec.referee, "verdict_alone"):
+        notes += (f"verdict over the draws and paths derived again when merged, by the rule of this code: {alone} "
+                  f"(the run recorded {_g(rec.referee, 'verdict_alone')})",)
+    return rec._replace(draws=draws, paths=paths, verdict=alone, notes=notes,
+                        referee=_with(rec.referee, verdict_alone=alone))
 
 
 def _typed(rec: ClaimRecord) -> ClaimRecord:
@@ -43,11 +84,11 @@ def _typed(rec: ClaimRecord) -> ClaimRecord:
         if isinstance(holm, Mapping):
             holm = Holm(*(holm.get(f) for f in Holm._fields))._replace(family=tuple(holm.get("family") or ()))
         ref = Referee(*(ref.get(f) for f in Referee._fields))._replace(holm=holm)
-    return rec._replace(referee=ref, ci95=tuple(rec.ci95), notes=tuple(rec.notes or ()))
+    return reverdict(rec._replace(referee=ref, ci95=tuple(rec.ci95), notes=tuple(rec.notes or ())))
 
 
 def merge_summaries(summaries: Sequence[Mapping[str, Any]], sources: Sequence[str], part_specs: Mapping[str, Any],
-                    order: Sequence[str], command: str) -> Summary:
+                    order: Sequence[str], command: str, versions: Any) -> Summary:
     """One :class:`Summary` of the study whose parts ``summaries`` (``claims.json`` read back, one
     per run; ``sources`` says where each was read) ran, re-refereed over all of them.
 
@@ -93,9 +134,9 @@ def merge_summaries(summaries: Sequence[Mapping[str, Any]], sources: Sequence[st
     parts = tuple(p for p in part_specs if p in owner)
     config = first._replace(parts=parts, lv2=lv2[0] if lv2 else None)
     errors = tuple(i for s in read for i in s.errors)
-    merged = tuple(PartRun(src, tuple(c.parts), str(s.command), float(s.wall_s or 0.0))
+    merged = tuple(PartRun(src, tuple(c.parts), str(s.command), float(s.wall_s or 0.0), s.versions)
                    for src, c, s in zip(sources, configs, read))
-    return Summary(records, read[0].verdict_rule, config, errors, command, read[0].versions,
+    return Summary(records, read[0].verdict_rule, config, errors, command, versions,
                    sum(m.wall_s for m in merged), merged_from=merged)
 
 
