@@ -252,11 +252,11 @@ def observer(arrays: Any, arms: Sequence[Any]) -> Figure:
         ax2.axhline(y, color="k", lw=0.5, ls=":")
     ax2.legend(fontsize=7)
     ax2.set_ylabel("corr(T Δf̂, Δr) per seed")
-    ax2.set_title("C2a: the disturbance-attributable estimate (mean, 95 % CI; δ ±0.1 dotted)", fontsize=9)
+    ax2.set_title("C2a: disturbance-attributable f̂\n(mean, 95 % CI; δ ±0.1 dotted)", fontsize=9)
     ax2.grid(alpha=0.3)
     both = np.asarray(on.ok, bool) & np.asarray(off.ok, bool)
     paired_panel(ax3, on.heading, off.heading, both,
-                 label="C2b-S-k1 (secondary): heading RMSE, κ = 1 − κ = 0 (IESO, S)", unit="deg")
+                 label="C2b-S-k1 (secondary): heading RMSE,\nκ = 1 − κ = 0 (IESO, S)", unit="deg")
     if grid:
         observer_grid(arrays, [fig.add_subplot(gs[1, i]) for i in range(4)], grid, tags)
     fig.suptitle("C2 (E-B): observers on the single loop S with a 3° rudder bias and a yaw moment N_d(s); "
