@@ -36,7 +36,11 @@ FAST_SETS = FS.SETS if _xla_flags.auto_choice() == "hoisted+512" else ("default"
 
 
 def _selected_sets(session) -> tuple[str, ...]:
-    """The sets whose test was collected and not deselected (``-m 'not slow'`` leaves FAST_SETS)."""
+    """The sets whose test was collected and not deselected (``-m 'not slow'`` leaves FAST_SETS);
+    every set when the twins' test runs (it compares them all)."""
+    selected = {getattr(item, "originalname", item.name) for item in session.items}
+    if "test_the_default_run_leaves_out_only_bit_equal_twins" in selected:
+        return FS.SETS
     names = {
         item.callspec.params["name"]
         for item in session.items
@@ -47,15 +51,8 @@ def _selected_sets(session) -> tuple[str, ...]:
 
 @pytest.fixture(scope="module")
 def flag_set_results(request):
-    a = argparse.Namespace(
-        sets=_selected_sets(request.session),
-        lv2_seeds=2,
-        lv2_steps=4200,
-        bench_steps=700,
-        rounds=0,
-        time_seeds=0,
-        time_steps=0,
-    )
+    a = argparse.Namespace(sets=_selected_sets(request.session), lv2_seeds=2, lv2_steps=4200, bench_steps=700,
+                           rounds=0, time_seeds=0, time_steps=0)
     procs = {s: FS.start(s, a, f64=(s == "default")) for s in a.sets}
     import json
 

@@ -37,7 +37,7 @@ from mfacjax._validate import check_ci_seeds, check_int
 from mfacjax.base import Status
 from mfacjax.tuning.search import DEFAULT_METHODS, METHODS
 from mfacjax.studies.claims.records import (ClaimRecord, Draws, DrawRow, Holm, PathRow, Paths, Pooled, Referee,
-                                            finite_or_none)
+                                            field_of, finite_or_none)
 from mfacjax.studies.claims.arms import FULL_LEARNING_ARMS, QUICK_LEARNING_ARMS, LearningArm, as_arm
 
 #: the statuses of a valid run (module docstring): completed missions only
@@ -422,17 +422,13 @@ def _se(d: np.ndarray) -> float:
     return float(np.std(d, ddof=1) / math.sqrt(d.size)) if d.size >= 2 else math.nan
 
 
-def _get(x: Any, f: str) -> Any:
-    return x.get(f) if isinstance(x, Mapping) else getattr(x, f, None)
-
-
 def pooled_n(r: ClaimRecord) -> int:
     """The sample count a row's test ran over: its paths when pooled over paths, its draws when pooled
     over draws, else its pairs."""
-    if r.paths is not None and (_get(r.paths, "n") or 0) >= 2:
-        return int(_get(r.paths, "n"))
-    p = _get(r.draws, "pooled") if r.draws is not None else None
-    return int(_get(p, "n_draws")) if p is not None else r.n_seeds
+    if r.paths is not None and (field_of(r.paths, "n") or 0) >= 2:
+        return int(field_of(r.paths, "n"))
+    p = field_of(r.draws, "pooled") if r.draws is not None else None
+    return int(field_of(p, "n_draws")) if p is not None else r.n_seeds
 
 
 def referee_study(records: Sequence[ClaimRecord], alpha: float = 0.05) -> tuple[ClaimRecord, ...]:

@@ -13,12 +13,13 @@ two of them.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from typing import Any, NamedTuple
 
 from mfacjax import stats
 from mfacjax.studies.claims.core import referee_study
-from mfacjax.studies.claims.records import ClaimRecord, Holm, Referee, RunConfig, Summary
+from mfacjax.studies.claims.records import ClaimRecord, Holm, Referee, RunConfig, Summary, field_of, to_json
 
 #: the fields of :class:`RunConfig` the runs of one study share (``lv2``: where a part used it)
 SHARED_CONFIG: tuple[str, ...] = ("sizes", "seeds", "tune", "valid_statuses", "dtype", "draws", "tuning_seeds",
@@ -37,10 +38,6 @@ class PartRun(NamedTuple):
     versions: Any = None
 
 
-def _g(x: Any, f: str) -> Any:
-    return x.get(f) if isinstance(x, Mapping) else getattr(x, f, None)
-
-
 def _with(x: Any, **kw: Any) -> Any:
     return {**x, **kw} if isinstance(x, Mapping) else x._replace(**kw)
 
@@ -54,23 +51,24 @@ def reverdict(rec: ClaimRecord) -> ClaimRecord:
     verdict is said in the notes."""
     if rec.error is not None:
         return rec
-    alone, draws, paths = _g(rec.referee, "verdict_alone"), rec.draws, rec.paths
-    pooled = _g(draws, "pooled") if draws is not None else None
-    if pooled is not None and _g(draws, "per_draw"):
-        alone = stats.over_verdict([_g(r, "verdict") for r in _g(draws, "per_draw")], _g(pooled, "verdict"),
-                                   "draw-dependent", _g(draws, "min_agreement") or stats.MIN_DRAW_AGREEMENT)
+    alone, draws, paths = field_of(rec.referee, "verdict_alone"), rec.draws, rec.paths
+    pooled = field_of(draws, "pooled") if draws is not None else None
+    if pooled is not None and field_of(draws, "per_draw"):
+        per = [field_of(r, "verdict") for r in field_of(draws, "per_draw")]
+        alone = stats.over_verdict(per, field_of(pooled, "verdict"), "draw-dependent",
+                                   field_of(draws, "min_agreement") or stats.MIN_DRAW_AGREEMENT)
         draws = _with(draws, verdict=alone)
-    if paths is not None and (_g(paths, "n") or 0) >= 2:
-        rows = list(_g(paths, "per_path"))
+    if paths is not None and (field_of(paths, "n") or 0) >= 2:
+        rows = list(field_of(paths, "per_path"))
         if pooled is not None:
             rows[0] = _with(rows[0], verdict=alone)
-        alone = stats.over_verdict([_g(r, "verdict") for r in rows], _g(paths, "pooled_verdict"), "path-dependent",
-                                   _g(paths, "min_agreement") or stats.MIN_DRAW_AGREEMENT)
+        alone = stats.over_verdict([field_of(r, "verdict") for r in rows], field_of(paths, "pooled_verdict"),
+                                   "path-dependent", field_of(paths, "min_agreement") or stats.MIN_DRAW_AGREEMENT)
         paths = _with(paths, per_path=tuple(rows), verdict=alone)
     notes = tuple(rec.notes or ())
-    if alone != _g(rec.referee, "verdict_alone"):
+    if alone != field_of(rec.referee, "verdict_alone"):
         notes += (f"verdict over the draws and paths derived again when merged, by the rule of this code: {alone} "
-                  f"(the run recorded {_g(rec.referee, 'verdict_alone')})",)
+                  f"(the run recorded {field_of(rec.referee, 'verdict_alone')})",)
     return rec._replace(draws=draws, paths=paths, verdict=alone, notes=notes,
                         referee=_with(rec.referee, verdict_alone=alone))
 
@@ -102,10 +100,10 @@ def merge_summaries(summaries: Sequence[Mapping[str, Any]], sources: Sequence[st
     first = configs[0]
     for src, c, s in zip(sources[1:], configs[1:], read[1:]):
         for f in SHARED_CONFIG:
-            if _norm(getattr(c, f)) != _norm(getattr(first, f)):
+            if not _same(getattr(c, f), getattr(first, f)):
                 raise ValueError(f"--merge {src}: config.{f} differs from {sources[0]}'s ({getattr(c, f)!r} against "
                                  f"{getattr(first, f)!r}): the runs are not one study")
-        if _norm(s.versions) != _norm(read[0].versions):
+        if not _same(s.versions, read[0].versions):
             raise ValueError(f"--merge {src}: versions differ from {sources[0]}'s ({s.versions!r} against "
                              f"{read[0].versions!r}): the runs are not one study")
     owner: dict[str, str] = {}
@@ -120,7 +118,7 @@ def merge_summaries(summaries: Sequence[Mapping[str, Any]], sources: Sequence[st
                 raise ValueError(f"--merge {src}: part {p!r} ran in {owner[p]} too: each part in one run")
             owner[p] = src
     lv2 = [c.lv2 for c in configs if c.lv2 is not None]
-    if any(_norm(x) != _norm(lv2[0]) for x in lv2[1:]):
+    if any(not _same(x, lv2[0]) for x in lv2[1:]):
         raise ValueError("--merge: config.lv2 (the Lv.2 scenario's record) differs between the runs")
     by_id: dict[str, ClaimRecord] = {}
     for src, c, s in zip(sources, configs, read):
@@ -147,12 +145,6 @@ def _field(config: Any, f: str) -> Any:
     return tuple(v) if isinstance(v, list) else v
 
 
-def _norm(x: Any) -> Any:
-    """``x`` with lists as tuples and mappings as sorted items: JSON read back compares with records."""
-    if isinstance(x, Mapping):
-        return tuple(sorted((k, _norm(v)) for k, v in x.items()))
-    if isinstance(x, (list, tuple)):
-        return tuple(_norm(v) for v in x)
-    if hasattr(x, "_asdict"):
-        return _norm(x._asdict())
-    return x
+def _same(a: Any, b: Any) -> bool:
+    """Whether two config values are equal as ``claims.json`` writes them (records and tuples as JSON)."""
+    return json.dumps(to_json(a), sort_keys=True) == json.dumps(to_json(b), sort_keys=True)

@@ -28,6 +28,12 @@ def _fields(x: Any) -> Iterator[tuple[str, Any]]:
         yield from ((f.name, getattr(x, f.name)) for f in dataclasses.fields(x))
 
 
+def field_of(x: Any, f: str) -> Any:
+    """Field ``f`` of a record, typed (a NamedTuple) or read back from ``claims.json`` (a mapping);
+    ``None`` when absent."""
+    return x.get(f) if isinstance(x, Mapping) else getattr(x, f, None)
+
+
 def to_json(x: Any) -> Any:
     """``x`` as JSON-able data: a NamedTuple or dataclass → an object of its fields, a mapping →
     an object (keys as strings), a sequence or array → a list, a NumPy scalar → a Python number."""

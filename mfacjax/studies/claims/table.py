@@ -12,7 +12,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from mfacjax.studies.claims.records import Summary
+from mfacjax.studies.claims.records import Summary, field_of
 
 HEAD = ("claim", "role", "statement", "effect measured", "effect", "95 % CI", "δ", "n", "draws", "verdict")
 #: the columns of the aligned text table (statement and metric left out: see ``claims.json``)
@@ -25,7 +25,7 @@ def _draws(d: Any) -> str:
     """The draws column: the number of tuning draws (``—`` for a claims.json without them)."""
     if d is None:
         return "—"
-    return str(d.get("n") if isinstance(d, Mapping) else d.n)
+    return str(field_of(d, "n"))
 
 
 def _num(v: Any, fmt: str = ".3g") -> str:
@@ -71,25 +71,25 @@ def _ci(ci: Any) -> str:
     return f"[{_num(ci[0])}, {_num(ci[1])}]"
 
 
-def _g(x: Any, f: str) -> Any:
-    return x.get(f) if isinstance(x, Mapping) else getattr(x, f, None)
+def _cell(x: Any) -> str:
+    """``effect [lo, hi]`` of a record with ``effect`` and ``ci95``."""
+    return f"{_num(field_of(x, 'effect'))} {_ci(field_of(x, 'ci95'))}"
 
 
 def paths_markdown(summary: Mapping[str, Any]) -> str:
     """The rows run on several paths (``--path``) as Markdown: per path effect, 95 % CI (over its
     tuning draws where it has several) and verdict alone, then the pooled effect over the paths with
     its interval and the row's verdict (after Holm for a primary row). ``""`` when no row has paths."""
-    recs = [c for c in Summary.read(summary).claims if c.paths is not None and (_g(c.paths, "n") or 0) >= 1]
+    recs = [c for c in Summary.read(summary).claims if c.paths is not None and (field_of(c.paths, "n") or 0) >= 1]
     if not recs:
         return ""
-    names = [_g(p, "path") for p in _g(recs[0].paths, "per_path")]
+    names = [field_of(p, "path") for p in field_of(recs[0].paths, "per_path")]
     head = ["claim", "role", *(f"{n}: effect [95 % CI], verdict" for n in names), "over the paths", "verdict"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for c in recs:
-        per = {_g(p, "path"): p for p in _g(c.paths, "per_path")}
-        cells = [f"{_num(_g(per[n], 'effect'))} {_ci(_g(per[n], 'ci95'))}, {_g(per[n], 'verdict')}" if n in per
-                 else "—" for n in names]
-        pooled = f"{_num(_g(c.paths, 'effect'))} {_ci(_g(c.paths, 'ci95'))}" if (_g(c.paths, "n") or 0) >= 2 else "—"
+        per = {field_of(p, "path"): p for p in field_of(c.paths, "per_path")}
+        cells = [_cell(per[n]) + f", {field_of(per[n], 'verdict')}" if n in per else "—" for n in names]
+        pooled = _cell(c.paths) if (field_of(c.paths, "n") or 0) >= 2 else "—"
         lines.append("| " + " | ".join([c.id, c.role or "—", *cells, pooled, c.verdict]) + " |")
     return "\n".join(lines)
 
@@ -98,22 +98,22 @@ def draws_markdown(summary: Mapping[str, Any]) -> str:
     """The rows with several tuning draws (``--draws``) as Markdown: each draw's effect and verdict
     alone (on the first path of ``--path``), the pooled effect over the draw means with its interval,
     the share of draws that agree with it and the verdict over the draws. ``""`` when none has."""
-    recs = [c for c in Summary.read(summary).claims if c.draws is not None and (_g(c.draws, "n") or 0) >= 2]
+    recs = [c for c in Summary.read(summary).claims if c.draws is not None and (field_of(c.draws, "n") or 0) >= 2]
     if not recs:
         return ""
-    n = max(_g(c.draws, "n") for c in recs)
+    n = max(field_of(c.draws, "n") for c in recs)
     head = ["claim", "role", *(f"draw {j + 1}" for j in range(n)), "pooled over the draws", "agreement",
             "over the draws"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for c in recs:
         d = c.draws
-        per = [f"{_num(_g(r, 'effect'))}, {_g(r, 'verdict')}" for r in _g(d, "per_draw")]
+        per = [f"{_num(field_of(r, 'effect'))}, {field_of(r, 'verdict')}" for r in field_of(d, "per_draw")]
         per += ["—"] * (n - len(per))
-        p = _g(d, "pooled")
-        pooled = f"{_num(_g(p, 'effect'))} {_ci(_g(p, 'ci95'))}" if p is not None else "—"
-        agree = _g(d, "agreement")
+        p = field_of(d, "pooled")
+        pooled = _cell(p) if p is not None else "—"
+        agree = field_of(d, "agreement")
         lines.append("| " + " | ".join([c.id, c.role or "—", *per, pooled, "—" if agree is None else f"{agree:.0%}",
-                                         str(_g(d, "verdict"))]) + " |")
+                                         str(field_of(d, "verdict"))]) + " |")
     return "\n".join(lines)
 
 
